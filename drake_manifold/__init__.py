@@ -2,11 +2,15 @@
 
 Pipeline (one module per stage, data flowing one way)::
 
-    skill -> demos -> graph -> lsml (tangent model) -> geodesic (planner) -> systems -> viz
+    skill -> demos -> graph -> lsml (tangent model) -> geodesic (planner) -> manifold
+          -> evaluation -> viz
 
-See the README for the method and the API by example.
+The package root is the generic library; each robot is a wing that uses it
+(:mod:`drake_manifold.arm`, :mod:`drake_manifold.humanoid`). See the README for the method
+and the API by example, and ``docs/DESIGN.md`` for the design rationale.
 """
 
+from drake_manifold.demos import DemoSet, solve_goal_paths
 from drake_manifold.errors import (
     DataFileError,
     DrakeManifoldError,
@@ -14,14 +18,36 @@ from drake_manifold.errors import (
     OptimiserFailure,
     UnreachableGoalError,
 )
+from drake_manifold.evaluation import PathOptimality, path_optimality
+from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
+from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.lsml import TangentSpaceModel, select_model
+from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
+from drake_manifold.skill import OptimalPose, Skill, TaskRegion
 
 __version__ = "0.1.0"
 
 __all__ = [
     "DataFileError",
+    "DemoSet",
     "DrakeManifoldError",
+    "GeodesicPlanner",
+    "GeodesicResult",
     "InputError",
+    "NeighbourhoodGraph",
+    "OptimalPose",
     "OptimiserFailure",
+    "OutsideSupportWarning",
+    "PathOptimality",
+    "Skill",
+    "SkillManifold",
+    "TangentSpaceModel",
+    "TaskGoalResult",
+    "TaskRegion",
     "UnreachableGoalError",
     "__version__",
+    "build_neighbourhood_graph",
+    "path_optimality",
+    "select_model",
+    "solve_goal_paths",
 ]

@@ -41,7 +41,7 @@ def _check(value: float, bound: float, at_least: bool) -> dict:
 
 def bench_arm(quick: bool = False, seed: int = 0) -> list[BenchRow]:
     """The arm's §3.1 protocol (quick: 1 trial of 10 queries per kind, a coarser grid)."""
-    from drake_manifold.arm_experiment import ArmSettings, evaluate, generate_demos, learn
+    from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 
     settings = ArmSettings(seed=seed)
     if quick:

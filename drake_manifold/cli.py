@@ -77,7 +77,7 @@ def _add_walk(commands) -> None:
 
 
 def _walk(args) -> int:
-    from drake_manifold import walk
+    from drake_manifold.humanoid import walk
 
     if args.steps is None and not (args.meshcat or args.html or args.json):
         summary = walk.run_default_walk(".", progress=not args.no_progress)
@@ -413,7 +413,7 @@ def _add_arm(commands) -> None:
 
 
 def _arm_settings(args, **overrides):
-    from drake_manifold.arm_experiment import ArmSettings
+    from drake_manifold.arm.experiment import ArmSettings
 
     settings = ArmSettings(seed=args.seed)
     for key, value in overrides.items():
@@ -422,7 +422,7 @@ def _arm_settings(args, **overrides):
 
 
 def _arm_demos(args) -> int:
-    from drake_manifold.arm_experiment import generate_demos
+    from drake_manifold.arm.experiment import generate_demos
 
     settings = _arm_settings(args, grid_points=args.grid)
     demos = generate_demos(settings, workers=args.workers, show_progress=not args.no_progress)
@@ -434,7 +434,7 @@ def _arm_demos(args) -> int:
 
 
 def _arm_learn(args) -> int:
-    from drake_manifold.arm_experiment import learn
+    from drake_manifold.arm.experiment import learn
     from drake_manifold.demos import DemoSet
 
     demos = DemoSet.load(args.demos)
@@ -455,7 +455,7 @@ def _arm_learn(args) -> int:
 
 
 def _arm_manifold(args, settings):
-    from drake_manifold.arm_experiment import generate_demos, learn
+    from drake_manifold.arm.experiment import generate_demos, learn
     from drake_manifold.manifold import SkillManifold
 
     if getattr(args, "manifold", None):
@@ -466,7 +466,7 @@ def _arm_manifold(args, settings):
 
 def _settings_of(manifold, settings):
     """The loaded manifold's own training settings, with this run's evaluation settings."""
-    from drake_manifold.arm_experiment import ArmSettings
+    from drake_manifold.arm.experiment import ArmSettings
 
     trained = ArmSettings(**manifold.metadata.get("settings", {}))
     for key in ("trials", "trajectories", "n_via", "seed"):
@@ -483,7 +483,7 @@ def _writable(path: Path) -> Path:
 
 
 def _arm_evaluate(args) -> int:
-    from drake_manifold.arm_experiment import evaluate
+    from drake_manifold.arm.experiment import evaluate
     from drake_manifold.evaluation import write_report
 
     settings = _arm_settings(
@@ -513,7 +513,7 @@ def _arm_evaluate(args) -> int:
 
 
 def _arm_figures(args) -> int:
-    from drake_manifold.arm_figures import draw_arm_figures
+    from drake_manifold.arm.figures import draw_arm_figures
 
     settings = _arm_settings(args)
     written = draw_arm_figures(
@@ -529,8 +529,8 @@ def _arm_figures(args) -> int:
 
 
 def _arm_run(args) -> int:
-    from drake_manifold.arm_experiment import evaluate
-    from drake_manifold.arm_figures import draw_arm_figures
+    from drake_manifold.arm.experiment import evaluate
+    from drake_manifold.arm.figures import draw_arm_figures
     from drake_manifold.evaluation import write_report
 
     settings = _arm_settings(args, trials=args.trials)

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from drake_manifold.arm_experiment import ArmSettings, evaluate, generate_demos, learn
+from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.cli import main
 from drake_manifold.errors import DataFileError
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold

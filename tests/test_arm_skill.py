@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from drake_manifold.arm import ThreeLinkArmSkill, tip_position
+from drake_manifold.arm.skill import ThreeLinkArmSkill, tip_position
 from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
 
 

@@ -41,7 +41,7 @@ def test_installed_copy_loads_models(installed, tmp_path):
     script = (
         "import drake_manifold, drake_manifold.models as m\n"
         f"assert drake_manifold.__file__.startswith({str(target)!r}), drake_manifold.__file__\n"
-        "from drake_manifold.arm import build_arm_plant\n"
+        "from drake_manifold.arm.skill import build_arm_plant\n"
         "plant, _ = build_arm_plant()\n"
         "print(m.models_dir(), plant.num_positions())\n"
     )

@@ -13,6 +13,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_manifold.errors import InputError
+from drake_manifold.humanoid.footsteps import (
+    Footstep,
+    FootstepSource,
+    footsteps_from_targets,
+    random_footsteps,
+)
 from drake_manifold.humanoid.model import (
     JOINT_NAMES,
     actuator_joint_order,
@@ -22,13 +28,9 @@ from drake_manifold.humanoid.model import (
     joint_position_indices,
     set_pose,
 )
-from drake_manifold.systems import (
-    Footstep,
-    FootstepSource,
+from drake_manifold.humanoid.systems import (
     GeodesicStepPlanner,
     ServoDroopCompensation,
-    footsteps_from_targets,
-    random_footsteps,
     target_in_sole_frame,
 )
 

@@ -9,16 +9,15 @@ import subprocess
 import numpy as np
 import pytest
 
+from drake_manifold.humanoid.diagram import WalkStart, build_walk_diagram
+from drake_manifold.humanoid.footsteps import footsteps_from_targets, random_footsteps
 from drake_manifold.humanoid.model import actuator_joint_order, sole_frame
 from drake_manifold.humanoid.step_planner import StepPlanner
-from drake_manifold.systems import footsteps_from_targets, random_footsteps
-from drake_manifold.walk import (
+from drake_manifold.humanoid.walk import (
     DEFAULT_HTML,
     DEFAULT_JSON,
     FOOTHOLD_ERROR_BAR_M,
     PLANNING_TIME_BAR_S,
-    WalkStart,
-    build_walk_diagram,
     run_walk,
     walk_benchmark,
 )
@@ -177,7 +176,7 @@ def test_walk_on_a_user_list_of_footholds(planner):
 def test_default_walk_writes_walk_html_and_json_to_the_current_folder(
     planner, tmp_path, monkeypatch
 ):
-    from drake_manifold import walk
+    from drake_manifold.humanoid import walk
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(walk, "DEFAULT_STEPS", 2)  # keep CI short; same code path

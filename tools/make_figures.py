@@ -6,8 +6,8 @@ Usage: python tools/make_figures.py [--out docs] [--arm-trials 10] [--humanoid-s
 import argparse
 from pathlib import Path
 
-from drake_manifold.arm_experiment import ArmSettings, evaluate, generate_demos, learn
-from drake_manifold.arm_figures import draw_arm_figures
+from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
+from drake_manifold.arm.figures import draw_arm_figures
 from drake_manifold.humanoid.experiment import HumanoidSettings, run
 from drake_manifold.humanoid.figures import draw_humanoid_figures
 

@@ -1,8 +1,18 @@
-"""The KHR-1HV humanoid: model (``model``), stepping skills (``skills``), demos (``stepping``).
+"""The KHR-1HV humanoid wing: model, stepping skills and demos, step planner, walk diagrams.
 
-Import the submodules directly; this package only re-exports the model helpers.
+Modules: ``model`` (the SDF robot), ``skills`` (the Drake stepping programs), ``stepping``
+(demo generation), ``kinematics`` (batched numpy kinematics), ``step_planner`` (steps
+planned on the learnt manifolds), ``footsteps``, ``systems`` (the planner LeafSystem),
+``diagram`` (the walk's Drake diagram) and ``walk`` (simulation and summary).
 """
 
+from drake_manifold.humanoid.diagram import WalkHandles, WalkStart, build_walk_diagram
+from drake_manifold.humanoid.footsteps import (
+    Footstep,
+    FootstepSource,
+    footsteps_from_targets,
+    random_footsteps,
+)
 from drake_manifold.humanoid.model import (
     JOINT_NAMES,
     LEG_JOINTS,
@@ -13,14 +23,29 @@ from drake_manifold.humanoid.model import (
     nominal_pose,
     set_pose,
 )
+from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
+from drake_manifold.humanoid.systems import GeodesicStepPlanner
+from drake_manifold.humanoid.walk import run_default_walk, run_walk
 
 __all__ = [
     "JOINT_NAMES",
     "LEG_JOINTS",
+    "Footstep",
+    "FootstepSource",
+    "GeodesicStepPlanner",
+    "StepPlan",
+    "StepPlanner",
+    "WalkHandles",
+    "WalkStart",
     "add_ground",
     "add_khr1hv",
+    "build_walk_diagram",
+    "footsteps_from_targets",
     "joint_position_indices",
     "mirror_pose",
     "nominal_pose",
+    "random_footsteps",
+    "run_default_walk",
+    "run_walk",
     "set_pose",
 ]

@@ -1,7 +1,7 @@
 """The paper's §4 experiment on the KHR-1HV: demos → graphs → manifolds → step planner → evaluation.
 
 Each stage is a function of the previous stage's output and a :class:`HumanoidSettings`, so
-the CLI, the notebooks and the tests run the same code (as :mod:`drake_manifold.arm_experiment`
+the CLI, the notebooks and the tests run the same code (as :mod:`drake_manifold.arm.experiment`
 does for the arm):
 
 - :func:`generate_demos`: 20 random optimal steps (:mod:`drake_manifold.humanoid.stepping`),

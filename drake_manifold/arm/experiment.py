@@ -12,7 +12,7 @@ from functools import partial
 
 import numpy as np
 
-from drake_manifold.arm import (
+from drake_manifold.arm.skill import (
     DEFAULT_EXTRAPOLATION_MARGIN,
     DEFAULT_Q_C,
     DEFAULT_REGION,

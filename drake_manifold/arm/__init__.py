@@ -1,0 +1,19 @@
+"""The planar 3-link arm wing: the paper's section 3 redundancy-resolution skill.
+
+``skill`` holds the Drake skill, ``experiment`` the paper's protocol on it, ``figures`` the
+Fig. 1/2 analogues.
+"""
+
+from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
+from drake_manifold.arm.figures import draw_arm_figures
+from drake_manifold.arm.skill import ThreeLinkArmSkill, tip_position
+
+__all__ = [
+    "ArmSettings",
+    "ThreeLinkArmSkill",
+    "draw_arm_figures",
+    "evaluate",
+    "generate_demos",
+    "learn",
+    "tip_position",
+]
