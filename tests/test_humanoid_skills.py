@@ -18,8 +18,8 @@ from drake_manifold.humanoid.skills import (
     SwingSkill,
     WeightShiftSkill,
     constraint_violations,
-    mirror_goal,
 )
+from drake_manifold.humanoid.task_space import mirror_goal
 
 
 @pytest.fixture(scope="module")

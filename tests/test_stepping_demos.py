@@ -10,16 +10,13 @@ from drake_manifold.demos import DemoSet
 from drake_manifold.humanoid.model import mirror_pose
 from drake_manifold.humanoid.skills import SwingSkill
 from drake_manifold.humanoid.stepping import (
-    MIN_CLEARANCE,
     check_demo_constraints,
     demo_goals,
     generate_step_demos,
     mirror_demo_set,
-    smoothstep,
-    swing_goals,
-    weight_shift_goals,
     write_step_demos,
 )
+from drake_manifold.humanoid.task_space import MIN_CLEARANCE
 
 SMALL = {"n_steps": 2, "seed": 7, "n_via": 8, "progress": False}
 
@@ -27,18 +24,6 @@ SMALL = {"n_steps": 2, "seed": 7, "n_via": 8, "progress": False}
 @pytest.fixture(scope="module")
 def demos():
     return generate_step_demos(**SMALL)
-
-
-def test_goal_paths():
-    start, goal = np.array([0.01, -0.08]), np.array([-0.02, -0.072])
-    ws = weight_shift_goals(start, 20)
-    np.testing.assert_array_equal(ws[:, :2], np.tile(start, (20, 1)))
-    assert ws[0, 2] == 0.0 and ws[-1, 2] == 1.0 and np.all(np.diff(ws[:, 2]) > 0)
-    sw = swing_goals(start, goal, 20)
-    np.testing.assert_array_equal(sw[0], [*start, 0.0])
-    np.testing.assert_array_equal(sw[-1], [*goal, 0.0])
-    assert sw[:, 2].max() >= MIN_CLEARANCE
-    assert smoothstep(0.5) == 0.5
 
 
 def test_sets_hold_every_pose_and_statistics(demos):

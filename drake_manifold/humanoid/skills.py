@@ -65,6 +65,15 @@ from drake_manifold.humanoid.model import (
     other_side,
     set_pose,
 )
+from drake_manifold.humanoid.task_space import (
+    REACH_LOWER_LEFT,
+    REACH_S,
+    REACH_UPPER_LEFT,
+    SWING_REGION_LEFT,
+    WEIGHT_SHIFT_REGION_LEFT,
+    mirror_task,
+    region_for,
+)
 from drake_manifold.skill import OptimalPose, Skill, TaskRegion
 
 # --- tolerances of the check on every returned pose -------------------------------------
@@ -106,39 +115,10 @@ JOINT_COST_WEIGHTS = {
 #: Weights (1/rad^2) of the torso's roll, pitch and yaw relative to the stance sole.
 TORSO_COST_WEIGHTS = (30.0, 30.0, 3.0)
 
-# --- task-space regions (region of support of the demos) ----------------------------------
-#: Swing, left stance (right foot swings), metres in the left-sole frame: step length
-#: dx in [-3, 3] cm (so steps of 0-6 cm between start and goal footholds), sole centres
-#: 7-9 cm apart laterally (the soles are 61 mm wide: the inner edges stay >= 9 mm apart),
-#: swing height z in [0, 3] cm. No turning (the swing sole is yaw-aligned).
-SWING_REGION_LEFT = TaskRegion(np.array([-0.03, -0.09, 0.0]), np.array([0.03, -0.07, 0.03]))
-#: Weight shift, left stance: the right sole at (dx, dy) as above, s in [0, 1].
-WEIGHT_SHIFT_REGION_LEFT = TaskRegion(np.array([-0.03, -0.09, 0.0]), np.array([0.03, -0.07, 1.0]))
-#: Goals outside this box (left stance; y mirrored for the right stance) are rejected as
-#: unreachable: step length |dx| <= 10 cm, lateral distance 5-16 cm, swing height
-#: -5 mm to 8 cm, weight-shift fraction s in [-0.5, 1.5]. (Reachable-looking goals inside
-#: it may still be infeasible; those are reported as solver failures.)
-REACH_LOWER_LEFT = np.array([-0.10, -0.16, -0.005])
-REACH_UPPER_LEFT = np.array([0.10, -0.05, 0.08])
-REACH_S = (-0.5, 1.5)
-
 # Lever arms (m) of the points that fix a sole's orientation: a point on its x axis fixes
 # yaw and pitch, a point on its y axis fixes roll.
 _LEVER_X = 0.05
 _LEVER_Y = 0.03
-
-
-def _mirror_goal(x: np.ndarray) -> np.ndarray:
-    x = np.array(x, dtype=float)
-    x[..., 1] *= -1.0
-    return x
-
-
-def _region_for(region_left: TaskRegion, stance: str) -> TaskRegion:
-    if stance == "left":
-        return region_left
-    lo, hi = _mirror_goal(region_left.lower), _mirror_goal(region_left.upper)
-    return TaskRegion(np.minimum(lo, hi), np.maximum(lo, hi))
 
 
 class StepPoseProgram:
@@ -412,7 +392,7 @@ class _SteppingSkill(Skill):
         self.program = StepPoseProgram("left")
         self.joint_lower = self.program.joint_lower.copy()
         self.joint_upper = self.program.joint_upper.copy()
-        self.region = _region_for(self._region_left, stance)
+        self.region = region_for(self._region_left, stance)
         self.name = f"{self.base_name}_{stance}_stance"
 
     base_name = "step"
@@ -449,8 +429,9 @@ class _SteppingSkill(Skill):
         return self._task_jacobian_from(kin["X_SO"].translation(), kin["com"], jp, jc)
 
     def is_reachable(self, x: np.ndarray) -> bool:
-        """False for goals far beyond the leg's reach (see :data:`REACH_LOWER_LEFT`)."""
-        x_left = _mirror_goal(x) if self.stance == "right" else np.asarray(x, dtype=float)
+        """False for goals far beyond the leg's reach
+        (:data:`~drake_manifold.humanoid.task_space.REACH_LOWER_LEFT`)."""
+        x_left = mirror_task(x) if self.stance == "right" else np.asarray(x, dtype=float)
         p, _ = self._targets_left(x_left)
         ok = bool(np.all(p >= REACH_LOWER_LEFT) and np.all(p <= REACH_UPPER_LEFT))
         if self.task_names[-1] == "s":
@@ -468,7 +449,7 @@ class _SteppingSkill(Skill):
     def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
         guess = self.default_initial_guess(x) if q_init is None else q_init
         if self.stance == "right":
-            x_left, guess = _mirror_goal(x), mirror_pose(guess)
+            x_left, guess = mirror_task(x), mirror_pose(guess)
         else:
             x_left = x
         p, c = self._targets_left(x_left)
@@ -580,7 +561,8 @@ class SwingSkill(_SteppingSkill):
 
     The stance sole is flat at the origin, the swing sole level and yaw-aligned at ``x``, the
     CoM ground projection at the stance sole's centre. Region of support (left stance):
-    :data:`SWING_REGION_LEFT`; for ``stance="right"`` the same with y negated.
+    :data:`~drake_manifold.humanoid.task_space.SWING_REGION_LEFT`; for ``stance="right"``
+    the same with y negated.
     """
 
     base_name = "swing"
@@ -607,7 +589,8 @@ class WeightShiftSkill(_SteppingSkill):
     CoM ground projection at ``(1 - s) (dx, dy)``: the fraction ``s`` of the way from the
     other sole's centre (s = 0) to the stance sole's centre (s = 1). The task map measures
     ``s`` as the CoM projection's progress along that segment. Region of support (left
-    stance): :data:`WEIGHT_SHIFT_REGION_LEFT`; for ``stance="right"`` y negated.
+    stance): :data:`~drake_manifold.humanoid.task_space.WEIGHT_SHIFT_REGION_LEFT`; for
+    ``stance="right"`` y negated.
     """
 
     base_name = "weight_shift"
@@ -634,11 +617,6 @@ class WeightShiftSkill(_SteppingSkill):
         return np.vstack([_sole_corners(), _sole_corners(X_SO)])
 
 
-def mirror_goal(x: np.ndarray) -> np.ndarray:
-    """A goal of the other stance's skill: y -> -y (swing and weight shift alike)."""
-    return _mirror_goal(as_array(x, "goal x", (3,), allow_batch=True))
-
-
 __all__ = [
     "COM_SUPPORT_MARGIN_MIN",
     "COM_TOL",
@@ -646,12 +624,9 @@ __all__ = [
     "JOINT_LIMIT_TOL",
     "LEG_DISTANCE_MIN",
     "SOLE_ANGLE_TOL",
-    "SWING_REGION_LEFT",
-    "WEIGHT_SHIFT_REGION_LEFT",
     "StepPoseProgram",
     "SwingSkill",
     "WeightShiftSkill",
     "constraint_violations",
-    "mirror_goal",
     "support_polygon_margin",
 ]

@@ -71,8 +71,18 @@ from drake_manifold.humanoid.kinematics import (
     weight_shift_task_from,
 )
 from drake_manifold.humanoid.model import JOINT_NAMES, mirror_pose
-from drake_manifold.humanoid.skills import REACH_LOWER_LEFT, REACH_UPPER_LEFT
-from drake_manifold.humanoid.stepping import smoothstep
+from drake_manifold.humanoid.task_space import (
+    MAX_CLEARANCE,
+    MIN_CLEARANCE,
+    REACH_LOWER_LEFT,
+    REACH_UPPER_LEFT,
+    SWING_APEX,
+    check_stance,
+    mirror_task,
+    smoothstep,
+    swing_goals,
+    weight_shift_goals,
+)
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
 from drake_manifold.skill import TaskRegion
 
@@ -125,18 +135,6 @@ N_ANCHORS = {"swing": 2, "weight_shift": 3}
 
 class PlanningError(InputError):
     """The learnt manifold could not carry a plan (a query far outside the demos)."""
-
-
-def _mirror_task(x: np.ndarray) -> np.ndarray:
-    x = np.array(x, dtype=float)
-    x[..., 1] *= -1.0
-    return x
-
-
-def _check_stance(stance: str) -> str:
-    if stance not in ("left", "right"):
-        raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
-    return stance
 
 
 # --------------------------------------------------------------------------------------
@@ -487,7 +485,7 @@ class StepPlanner:
         swing: SkillManifold,
         weight_shift: SkillManifold,
         n_via: int = 30,
-        clearance: float = 0.022,
+        clearance: float = SWING_APEX,
         n_anchors: int | dict[str, int] | None = None,
         kinematics: KHR1HVKinematics | None = None,
         swing_mode: str = "anchors",
@@ -507,8 +505,10 @@ class StepPlanner:
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
                 raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
         clearance = float(clearance)
-        if not np.isfinite(clearance) or not 0.015 <= clearance <= 0.05:
-            raise InputError(f"clearance must be in [0.015, 0.05] m, got {clearance}")
+        if not np.isfinite(clearance) or not MIN_CLEARANCE <= clearance <= MAX_CLEARANCE:
+            raise InputError(
+                f"clearance must be in [{MIN_CLEARANCE}, {MAX_CLEARANCE}] m, got {clearance}"
+            )
         self.n_via = int(n_via)
         self.clearance = clearance
         self.n_anchors = {k: int(v) for k, v in n_anchors.items()}
@@ -525,8 +525,6 @@ class StepPlanner:
             )
             for kind, manifold in (("swing", swing), ("weight_shift", weight_shift))
         }
-        self._t = np.linspace(0.0, 1.0, self.n_via)
-        self._ss = smoothstep(self._t)
         self.swing_mode = swing_mode
         # Lift-off -> apex and apex -> touch-down, sharing the apex via point.
         self._apex = (self.n_via - 1) // 2
@@ -553,8 +551,8 @@ class StepPlanner:
         manifold was learnt on (its region of support): valid, accurate targets."""
         region = self.swing_manifold.region
         lo, hi = region.lower[:2].copy(), region.upper[:2].copy()
-        if _check_stance(stance) == "right":
-            lo, hi = _mirror_task(hi), _mirror_task(lo)
+        if check_stance(stance) == "right":
+            lo, hi = mirror_task(hi), mirror_task(lo)
             lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
         return TaskRegion(lo, hi)
 
@@ -617,12 +615,12 @@ class StepPlanner:
         Found on the learnt manifold from the nearest demo poses (no optimiser); start a walk
         from it, or re-anchor a commanded pose on it.
         """
-        stance = _check_stance(stance)
+        stance = check_stance(stance)
         foothold = as_array(foothold, "foothold", (2,))
         s = float(as_array(s, "s", ()))
         if not -0.5 <= s <= 1.5:
             raise InputError(f"s must be in [-0.5, 1.5], got {s}")
-        left = _mirror_task(foothold) if stance == "right" else foothold
+        left = mirror_task(foothold) if stance == "right" else foothold
         self._check_foothold(left, "initial", [])
         q = self._double_support_pose(left, s)
         return mirror_pose(q) if stance == "right" else q
@@ -688,11 +686,11 @@ class StepPlanner:
         """
         t_start = time.perf_counter()
         q_start = as_array(q_start, "q_start", (_D,))
-        stance = _check_stance(stance)
+        stance = check_stance(stance)
         target = as_array(target, "target", (2,))
         right = stance == "right"
         q0 = mirror_pose(q_start) if right else q_start
-        goal = _mirror_task(target) if right else target
+        goal = mirror_task(target) if right else target
         notes: list[str] = []
 
         # The start pose: both soles down.
@@ -715,11 +713,7 @@ class StepPlanner:
         # The swing first: lift-off at the start foothold (the weight fully on the stance
         # foot), along the demos' arc, touch-down exactly at the target.
         t0 = time.perf_counter()
-        X_sw = np.empty((self.n_via, 3))  # noqa: N806
-        X_sw[:, :2] = (1.0 - self._ss)[:, None] * start + self._ss[:, None] * goal
-        X_sw[:, 2] = self.clearance * np.sin(np.pi * self._t)
-        X_sw[0] = [start[0], start[1], 0.0]
-        X_sw[-1] = [goal[0], goal[1], 0.0]
+        X_sw = swing_goals(start, goal, self.n_via, self.clearance)  # noqa: N806
         Q_sw, rel_sw, d_sw = sw.path(X_sw, TASK_TOL)  # noqa: N806
         if self.swing_mode == "geodesic":
             Q_sw = self._geodesic_swing(Q_sw, notes)  # noqa: N806
@@ -728,10 +722,7 @@ class StepPlanner:
 
         # Then the weight shift from q_start: (dx0, dy0, s) with s -> 1, the other foot
         # planted, ending exactly at the swing's lift-off pose.
-        X_ws = np.empty((self.n_via, 3))  # noqa: N806
-        X_ws[:, :2] = start
-        X_ws[:, 2] = x_ws0[2] + (1.0 - x_ws0[2]) * self._ss
-        X_ws[0] = x_ws0
+        X_ws = weight_shift_goals(start, self.n_via, float(x_ws0[2]))  # noqa: N806
         Q_ws, rel_ws, d_ws = ws.path(X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0])  # noqa: N806
         t2 = time.perf_counter()
         f_ws = weight_shift_task_from(rel_ws, False)[0]
@@ -743,9 +734,9 @@ class StepPlanner:
             ("swing", Q_sw, f_sw, d_sw, t1 - t0),
         ):
             if right:
-                Q, f = mirror_pose(Q), _mirror_task(f)  # noqa: N806
+                Q, f = mirror_pose(Q), mirror_task(f)  # noqa: N806
             phases.append(PhasePlan(name, stance, Q, f, elapsed, float(np.max(dist))))
-        start_out = _mirror_task(start) if right else start
+        start_out = mirror_task(start) if right else start
         return StepPlan(
             stance,
             start_out,

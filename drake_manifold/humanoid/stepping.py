@@ -1,7 +1,8 @@
 """Optimal quasi-static stepping demos of the KHR-1HV (the paper's section 4 training data).
 
 Each random step (left stance: the right foot steps) has two phases, each a smooth
-task-space path solved pose by pose, warm-started along the path:
+task-space path (:func:`~drake_manifold.humanoid.task_space.step_goal_paths`) solved pose by
+pose, warm-started along the path:
 
 1. **Weight shift** (:class:`~drake_manifold.humanoid.skills.WeightShiftSkill`): both soles
    down, the right sole at the start foothold ``(dx0, dy0)``; ``s`` goes 0 -> 1 along
@@ -43,26 +44,17 @@ from drake_manifold.demos import (
 from drake_manifold.errors import InputError
 from drake_manifold.fileio import write_json
 from drake_manifold.humanoid.model import mirror_pose
-from drake_manifold.humanoid.skills import (
+from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill, constraint_violations
+from drake_manifold.humanoid.task_space import (
+    MIN_CLEARANCE,
+    PHASES,
+    SWING_APEX,
     SWING_REGION_LEFT,
-    SwingSkill,
-    WeightShiftSkill,
-    constraint_violations,
+    step_goal_paths,
 )
 from drake_manifold.skill import OptimalPose
 
-#: Swing arc apex (m) above the ground.
-SWING_APEX = 0.022
-#: The smallest swing-foot clearance the demos guarantee (m).
-MIN_CLEARANCE = 0.015
-PHASES = ("weight_shift", "swing")
 _SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
-
-
-def smoothstep(t: np.ndarray) -> np.ndarray:
-    """``3 t^2 - 2 t^3`` on [0, 1]: zero slope at both ends."""
-    t = np.clip(np.asarray(t, dtype=float), 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
 
 
 def sample_footholds(n_steps: int, rng: np.random.Generator) -> np.ndarray:
@@ -71,39 +63,6 @@ def sample_footholds(n_steps: int, rng: np.random.Generator) -> np.ndarray:
     uniform in the swing region's horizontal extent."""
     lo, hi = SWING_REGION_LEFT.lower[:2], SWING_REGION_LEFT.upper[:2]
     return rng.uniform(lo, hi, size=(n_steps, 2, 2))
-
-
-def weight_shift_goals(start: np.ndarray, n_via: int) -> np.ndarray:
-    """Goals ``(n_via, 3)`` = ``(dx0, dy0, s)`` with ``s = smoothstep(t)`` from 0 to 1."""
-    s = smoothstep(np.linspace(0.0, 1.0, n_via))
-    return np.column_stack([np.full(n_via, start[0]), np.full(n_via, start[1]), s])
-
-
-def swing_goals(
-    start: np.ndarray, goal: np.ndarray, n_via: int, apex: float = SWING_APEX
-) -> np.ndarray:
-    """Swing-sole goals ``(n_via, 3)`` (m): from ``(start, 0)`` to ``(goal, 0)``, horizontal
-    progress ``smoothstep(t)``, height ``apex sin(pi t)`` (exactly 0 at both ends)."""
-    t = np.linspace(0.0, 1.0, n_via)
-    s = smoothstep(t)[:, None]
-    # (1 - s) a + s b: exactly the footholds at both ends.
-    xy = (1.0 - s) * np.asarray(start)[None, :] + s * np.asarray(goal)[None, :]
-    z = apex * np.sin(np.pi * t)
-    z[0] = z[-1] = 0.0
-    return np.column_stack([xy, z])
-
-
-def step_goal_paths(
-    footholds: np.ndarray, n_via: int, apex: float = SWING_APEX
-) -> dict[str, list[np.ndarray]]:
-    """The goal paths of every step's phases: ``{"weight_shift": [...], "swing": [...]}``,
-    one ``(n_via, 3)`` array per step, for footholds ``(n_steps, 2, 2)`` (see
-    :func:`sample_footholds`)."""
-    footholds = np.asarray(footholds, dtype=float)
-    return {
-        "weight_shift": [weight_shift_goals(start, n_via) for start, _ in footholds],
-        "swing": [swing_goals(start, goal, n_via, apex) for start, goal in footholds],
-    }
 
 
 def demo_goals(demos: DemoSet) -> np.ndarray:
