@@ -12,9 +12,7 @@ import platform
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-#: Bars from the issues (full run) and loose bounds for the quick run.
-ARM_BARS = {"interp_rmse_mean": 1.9e-4, "extrap_rmse_mean": 6.84e-2, "speedup_median": 5.0}
-ARM_QUICK_BARS = {"interp_rmse_mean": 1.9e-4, "extrap_rmse_mean": 6.84e-2, "speedup_median": 3.0}
+from drake_manifold.bars import ARM_BARS, ARM_QUICK_BARS, HUMANOID_BARS, HUMANOID_QUICK_BARS
 
 
 @dataclass
@@ -74,16 +72,6 @@ def bench_arm(quick: bool = False, seed: int = 0) -> list[BenchRow]:
             "rad",
         ),
     ]
-
-
-HUMANOID_BARS = {
-    "swing_rmse_deg_mean": 0.12,
-    "weight_shift_rmse_deg_mean": 0.06,
-    "foothold_error_m_max": 2e-3,
-    "com_margin_m_min": 5e-3,
-    "speedup_median": 50.0,
-}
-HUMANOID_QUICK_BARS = {**HUMANOID_BARS, "speedup_median": 10.0}
 
 
 def bench_humanoid(quick: bool = False, seed: int = 1) -> list[BenchRow]:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
+from drake_manifold.bars import ARM_BARS, ARM_QUICK_BARS
 from drake_manifold.cli import main
 from drake_manifold.errors import DataFileError
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
@@ -52,10 +53,10 @@ def test_evaluation_report(pipeline):
     ):
         assert key in report
     # The paper's interpolation figure is 1.9e-4 rad; even this small model beats it.
-    assert report["interp_rmse_mean"] < 1.9e-4
-    assert report["interp_rmse_mean"] < report["extrap_rmse_mean"] < 6.84e-2
+    assert report["interp_rmse_mean"] < ARM_BARS["interp_rmse_mean"]
+    assert report["interp_rmse_mean"] < report["extrap_rmse_mean"] < ARM_BARS["extrap_rmse_mean"]
     # Loose: the planner is faster than the warm-started optimiser on the same paths.
-    assert report["speedup_median"] > 3.0
+    assert report["speedup_median"] > ARM_QUICK_BARS["speedup_median"]
     assert paths["interp_paths"].shape == (2, 4, settings.n_via, 3)
     assert report["task_goal_error_max"] < 1e-8
 

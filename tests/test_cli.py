@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from drake_manifold.bars import HUMANOID_BARS
 from drake_manifold.cli import build_parser, main
 
 
@@ -58,6 +59,7 @@ def test_humanoid_evaluate_cli(tmp_path, capsys):
     code = main(["humanoid", "evaluate", "--trials", "2", "--json", str(report), "--no-progress"])
     assert code == 0
     data = json.loads(report.read_text())
-    assert data["swing_rmse_deg_mean"] < 0.12 and data["weight_shift_rmse_deg_mean"] < 0.06
+    for key in ("swing_rmse_deg_mean", "weight_shift_rmse_deg_mean"):
+        assert data[key] < HUMANOID_BARS[key]
     assert report.with_suffix(".npz").is_file()
     assert "speedup_median" in capsys.readouterr().out

@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
+from drake_manifold.bars import HUMANOID_BARS as BARS
 from drake_manifold.evaluation import PLANNED_PATHS_KIND
 from drake_manifold.fileio import load_npz
 from drake_manifold.humanoid.experiment import (
-    BARS,
     DEFAULT_DEMO_FILES,
     HumanoidSettings,
     evaluate,
@@ -22,7 +22,9 @@ from drake_manifold.humanoid.experiment import (
     write_report,
 )
 from drake_manifold.humanoid.figures import draw_humanoid_figures
+from drake_manifold.humanoid.skills import LEG_DISTANCE_MIN
 from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
+from drake_manifold.humanoid.task_space import MIN_CLEARANCE
 from drake_manifold.manifold import SkillManifold
 
 REPORT_KEYS = {
@@ -66,9 +68,9 @@ def test_small_evaluation_report(small_run):
     assert report["weight_shift_rmse_deg_mean"] <= BARS["weight_shift_rmse_deg_mean"]
     assert report["foothold_error_m_max"] <= BARS["foothold_error_m_max"]
     assert report["com_margin_m_min"] >= BARS["com_margin_m_min"]
-    assert report["leg_distance_m_min"] >= 0.005 - 1e-6
+    assert report["leg_distance_m_min"] >= LEG_DISTANCE_MIN - 1e-6
     assert report["joint_limit_margin_rad_min"] >= 0.0
-    assert report["swing_apex_m_min"] >= 0.015
+    assert report["swing_apex_m_min"] >= MIN_CLEARANCE
     assert report["planner_step_time_median_s"] < report["optimiser_step_time_median_s"]
     assert paths["swing_paths"].shape == (3, 30, 19)
     assert paths["weight_shift_optimal"].shape == (3, 30, 19)

@@ -9,10 +9,12 @@ import warnings
 import numpy as np
 import pytest
 
+from drake_manifold.bars import HUMANOID_BARS
 from drake_manifold.errors import InputError, UnreachableGoalError
 from drake_manifold.humanoid.model import mirror_pose
 from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill
 from drake_manifold.humanoid.step_planner import PhasePlan, StepPlan, StepPlanner
+from drake_manifold.humanoid.task_space import MIN_CLEARANCE
 from drake_manifold.manifold import OutsideSupportWarning
 
 START = np.array([0.012, -0.078])
@@ -75,13 +77,13 @@ def test_step_touches_down_at_the_target_with_clearance(plans, skills, stance):
     assert [p.name for p in plan.phases] == ["weight_shift", "swing"]
     # Touch-down: Drake's forward kinematics of the final pose against the target.
     final = skills["swing", stance].task_map(plan.final_pose)
-    assert np.linalg.norm(final - [*target, 0.0]) <= 2e-3
+    assert np.linalg.norm(final - [*target, 0.0]) <= HUMANOID_BARS["foothold_error_m_max"]
     assert np.linalg.norm(final - [*target, 0.0]) <= 1e-8  # in fact to the solver tolerance
     np.testing.assert_allclose(plan.target_foothold, target)
     np.testing.assert_allclose(plan.start_foothold, START if stance == "left" else _mirror(START))
     # Clearance: the swing sole rises at least 1.5 cm; it is down at both ends.
     z = skills["swing", stance].task_map(plan.swing.path)[:, 2]
-    assert z.max() >= 0.015
+    assert z.max() >= MIN_CLEARANCE
     assert abs(z[0]) < 1e-6 and abs(z[-1]) < 1e-8
     # Weight shift: the other foot stays planted, the CoM moves onto the stance foot.
     ws = skills["weight_shift", stance].task_map(plan.weight_shift.path)
@@ -215,7 +217,7 @@ def test_geodesic_swing_mode_plans_on_the_manifold(skills):
     plan = planner.plan_step(q0, "left", TARGET)
     skill = skills["swing", "left"]
     z = skill.task_map(plan.swing.path)[:, 2]
-    assert z.max() >= 0.015 and z[1:-1].min() > 0.0  # lifted clear between the ends
+    assert z.max() >= MIN_CLEARANCE and z[1:-1].min() > 0.0  # lifted clear between the ends
     final = skill.task_map(plan.final_pose)
     assert np.linalg.norm(final - [*TARGET, 0.0]) <= 1e-8
     np.testing.assert_array_equal(plan.weight_shift.path[-1], plan.swing.path[0])

@@ -9,6 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from drake_manifold.bars import WALK_FOOTHOLD_ERROR_BAR_M, WALK_PLANNING_TIME_BAR_S
 from drake_manifold.humanoid.diagram import WalkStart, build_walk_diagram
 from drake_manifold.humanoid.footsteps import footsteps_from_targets, random_footsteps
 from drake_manifold.humanoid.model import actuator_joint_order, sole_frame
@@ -16,14 +17,12 @@ from drake_manifold.humanoid.step_planner import StepPlanner
 from drake_manifold.humanoid.walk import (
     DEFAULT_HTML,
     DEFAULT_JSON,
-    FOOTHOLD_ERROR_BAR_M,
-    PLANNING_TIME_BAR_S,
     run_walk,
     walk_benchmark,
 )
 
 #: The CI walk's foothold tolerance (m): the issue's bar.
-FOOTHOLD_TOL = 0.01
+FOOTHOLD_TOL = WALK_FOOTHOLD_ERROR_BAR_M
 
 
 @pytest.fixture(scope="module")
@@ -196,8 +195,8 @@ def test_bars_five_seeds_twenty_steps(planner, tmp_path):
     )
     assert result["falls"] == 0
     assert result["steps_completed"] == [20] * 5
-    assert result["foothold_error_max_m"] <= FOOTHOLD_ERROR_BAR_M
-    assert result["planning_time_median_s"] <= PLANNING_TIME_BAR_S
+    assert result["foothold_error_max_m"] <= WALK_FOOTHOLD_ERROR_BAR_M
+    assert result["planning_time_median_s"] <= WALK_PLANNING_TIME_BAR_S
     assert all(result["passed"].values())
 
 

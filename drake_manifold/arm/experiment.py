@@ -18,6 +18,7 @@ from drake_manifold.arm.skill import (
     DEFAULT_REGION,
     ThreeLinkArmSkill,
 )
+from drake_manifold.bars import PAPER_ARM
 from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_paths
 from drake_manifold.errors import InputError
 from drake_manifold.evaluation import mean_std, path_optimality
@@ -30,14 +31,6 @@ from drake_manifold.skill import TaskRegion
 
 #: RK4 substeps of the task-goal reach (its step control refines where needed).
 REACH_SUBSTEPS = 5
-
-#: The paper's §3.1 figures (mean ± std of the optimality RMSE, radians).
-PAPER_ARM = {
-    "interp_rmse_mean": 1.8935e-4,
-    "interp_rmse_std": 3.6013e-5,
-    "extrap_rmse_mean": 6.84e-2,
-    "extrap_rmse_std": 2.19e-2,
-}
 
 
 @dataclass

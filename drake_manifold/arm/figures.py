@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from drake_manifold import viz
-from drake_manifold.arm.experiment import PAPER_ARM, ArmSettings, generate_demos, learn
+from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn
 from drake_manifold.arm.skill import tip_position
+from drake_manifold.bars import PAPER_ARM
 from drake_manifold.demos import DemoSet
 from drake_manifold.evaluation import load_report
 from drake_manifold.manifold import SkillManifold

@@ -11,8 +11,8 @@ does for the arm):
   error (:func:`~drake_manifold.lsml.select_model`); the selection tables are returned.
 - :func:`evaluate`: random steps (start and target footholds within the demonstrated range,
   alternating stance feet) planned by :class:`~drake_manifold.humanoid.step_planner.StepPlanner`
-  and compared with the optimiser at every via point (DESIGN §3): optimality RMSE per phase,
-  foothold error, constraint margins along every path, planner and optimiser time.
+  and compared with the optimiser at every via point (docs/DESIGN.md §3): optimality RMSE
+  per phase, foothold error, constraint margins along every path, planner and optimiser time.
 - :func:`regenerate_default_models`: the models shipped in ``drake_manifold/data``.
 
 Graph metric (task space): metres for the foothold and swing-sole coordinates (isotropic:
@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from drake_manifold import evaluation
+from drake_manifold.bars import HUMANOID_BARS as BARS
+from drake_manifold.bars import PAPER_HUMANOID
 from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError
 from drake_manifold.evaluation import mean_std, path_optimality
@@ -46,31 +48,15 @@ from drake_manifold.humanoid.skills import (
 )
 from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
 from drake_manifold.humanoid.stepping import generate_step_demos
+from drake_manifold.humanoid.task_space import PHASES
 from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.progress import progress
 
-PHASES = ("swing", "weight_shift")
 #: The shipped demo sets (package ``drake_manifold.data``), left stance.
 DEFAULT_DEMO_FILES = {
     "swing": "khr1hv_swing_demos.npz",
     "weight_shift": "khr1hv_weight_shift_demos.npz",
-}
-#: The paper's §4.1 figures: mean per-joint optimality RMSE (degrees) and planning time.
-PAPER_HUMANOID = {
-    "swing_rmse_deg": 0.12,
-    "weight_shift_rmse_deg": 0.06,
-    "planner_step_time_s_mean": 1.5552,
-    "planner_step_time_s_std": 0.4785,
-    "optimiser_step_time_s": 120.0,
-}
-#: Bars of the issue (measured by :func:`evaluate`).
-BARS = {
-    "swing_rmse_deg_mean": 0.12,
-    "weight_shift_rmse_deg_mean": 0.06,
-    "foothold_error_m_max": 0.002,
-    "com_margin_m_min": 0.005,
-    "speedup_median": 50.0,
 }
 _SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
 
@@ -345,7 +331,7 @@ def evaluate(
     trials: int | None = None,
     show_progress: bool = True,
 ) -> tuple[dict, dict[str, np.ndarray]]:
-    """Plan ``trials`` random steps and compare them with the optimiser (DESIGN §3).
+    """Plan ``trials`` random steps and compare them with the optimiser (docs/DESIGN.md §3).
 
     Per step: the start pose is the planner's double-support pose at the start foothold
     with the CoM over the other foot (``s = 0``, :meth:`StepPlanner.initial_pose`); the

@@ -21,10 +21,10 @@ import numpy as np
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from drake_manifold import viz
+from drake_manifold.bars import PAPER_HUMANOID
 from drake_manifold.demos import DemoSet
 from drake_manifold.evaluation import load_report
 from drake_manifold.humanoid.experiment import (
-    PAPER_HUMANOID,
     HumanoidSettings,
     evaluate,
     load_default_demos,

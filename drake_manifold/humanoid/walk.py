@@ -38,6 +38,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context
 
+from drake_manifold.bars import WALK_FOOTHOLD_ERROR_BAR_M as FOOTHOLD_ERROR_BAR_M
+from drake_manifold.bars import WALK_PLANNING_TIME_BAR_S as PLANNING_TIME_BAR_S
 from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.fileio import write_atomic_bytes, write_json
 from drake_manifold.humanoid.diagram import (
@@ -409,12 +411,6 @@ def run_default_walk(out_dir: str | os.PathLike = ".", progress: bool = True) ->
         json_path=out / DEFAULT_JSON,
         progress=progress,
     )
-
-
-#: The issue's bars for 20-step random walks: foothold error (m) and median planning time
-#: per step (s).
-FOOTHOLD_ERROR_BAR_M = 0.01
-PLANNING_TIME_BAR_S = 0.010
 
 
 def walk_benchmark(
