@@ -1,4 +1,4 @@
-"""Accuracy and time of planned paths against the skill's optimiser (DESIGN.md §3).
+"""Accuracy and time of planned paths against the skill's optimiser (docs/DESIGN.md §3).
 
 *Optimality RMSE* of a path ``{q_i}``: with ``q*_i = optimiser(f(q_i))``,
 ``sqrt(mean_i ||q_i - q*_i||^2)`` (Euclidean per via point, radians), and the per-joint

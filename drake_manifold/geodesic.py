@@ -1,4 +1,4 @@
-"""Geodesic paths on a learnt skill manifold (DESIGN §2.3, paper §2.2).
+"""Geodesic paths on a learnt skill manifold (docs/DESIGN.md §2.3, paper §2.2).
 
 A tangent model ``H(q)`` (any object with the :class:`TangentField` methods, e.g. the LSML
 model) gives, at every joint-space point ``q`` (D,), a (D, d) matrix whose columns span the

@@ -1,21 +1,20 @@
 """Tangent-space model of a skill manifold: Locally Smooth Manifold Learning (LSML).
 
-Dollár, Rabaud & Belongie (NIPS 2006, ICML 2007), as used by Havoutis & Ramamoorthy (2013),
-DESIGN §2.1. Poses ``q ∈ R^D`` (radians) lie on a ``d``-dimensional manifold. The model learns
-a field of tangent bases ``H(q) ∈ R^{D×d}``, linear in its parameters::
+Dollár, Rabaud & Belongie (NIPS 2006, ICML 2007), as used by Havoutis & Ramamoorthy (2013).
+The model, its training and the reasons for its details are in docs/DESIGN.md §2.1. Poses
+``q ∈ R^D`` (radians) lie on a ``d``-dimensional manifold. The model learns a field of
+tangent bases ``H(q) ∈ R^{D×d}``, linear in its parameters::
 
     H(q) = [Θ¹ φ(q), …, Θ^d φ(q)],   Θ^k ∈ R^{D×f},   theta_[k] = Θ^k,
 
 from neighbour pairs ``(i, j)`` of a graph: the displacement ``Δ_ij = q_j − q_i`` should lie in
-the span of ``H`` at the midpoint ``x̄_ij = (q_i + q_j) / 2``.
+the span of ``H`` at the midpoint ``x̄_ij = (q_i + q_j) / 2``. Only ``span H`` is meaningful.
 
 Features ``φ(q) ∈ R^f``: ``n_rbf`` Gaussian RBFs ``exp(−‖q − c‖² / w)`` with centres from a
 seeded k-means++ on the data and widths ``w = rbf_scale × (squared distance from the centre to
 its nearest other centre)``; with ``linear_features`` they are followed by the affine terms
-``[1, (q − offset_) / scale_]``, so that ``H`` extrapolates linearly outside the data instead of
-decaying to zero there. ``offset_`` is the data mean and ``scale_`` the RMS distance of the data
-to it: a single scalar, so this normalisation only conditions the linear terms and leaves the
-geometry (angles, spans) untouched. RBF values below ``exp(−80)`` are set to exactly 0.
+``[1, (q − offset_) / scale_]`` (``offset_`` the data mean, ``scale_`` the scalar RMS distance
+of the data to it). RBF values below ``exp(−80)`` are exactly 0.
 
 Training objective over the ``M`` training pairs, in the pair coordinates
 ``α_p = ε_p / ‖Δ_p‖``::
@@ -24,25 +23,11 @@ Training objective over the ``M`` training pairs, in the pair coordinates
       + reg · 1/M Σ_p ‖H(q_i) − H(q_j)‖_F²       LSML smoothness over the same pairs
       + 1e-8 · (1/M Σ_p ‖α_p‖² + ‖θ‖²)            ridges, for numerical safety only
 
-Dividing each pair by ``‖Δ_p‖²`` makes short and long edges weigh alike, and turns the data
-term into the mean squared sine of the angle between an edge and ``span H`` at its midpoint.
-Alternating least squares minimises ``J``: the α-step is one d×d solve per pair (batched), the
-θ-step ``D`` regressions sharing one (d·f)×(d·f) Gram, solved with one Cholesky. Each sweep
-also tries a longer step along the last change of θ (kept only if it lowers ``J``), so ``J``
-never increases (``loss_history_``). The data term is invariant to ``H → cH, ε → ε/c`` and the
-penalties are not, so ALS slowly shrinks ``H`` (a few per cent over 50 sweeps): ``reg`` acts
-relative to the starting scale, where the columns of ``H`` have about unit length. Only
-``span H`` is meaningful.
-
-Restarts: 0 starts from local tangent frames aligned along a BFS tree of the graph, 1 from the
-principal d-plane of the data, later ones alternately from a random d-plane and a random θ;
-the restart with the lowest ``J`` is kept. Held-out pairs (``test_fraction``) give
-``test_error_``.
-
-Speed: the ALS issues thousands of small BLAS calls. On small virtual machines OpenBLAS's
-multi-threading made a D = 19, d = 3 fit about 10× slower than one thread; if ``threadpoolctl``
-is installed, :meth:`TangentSpaceModel.fit` limits BLAS to one thread while it runs, otherwise
-set ``OPENBLAS_NUM_THREADS=1`` before numpy is imported.
+minimised by alternating least squares; ``J`` never increases (``loss_history_``). Restarts
+start from graph-aligned local frames (0), the principal ``d``-plane (1), then alternately a
+random plane and random parameters; the lowest ``J`` is kept, and held-out pairs
+(``test_fraction``) give ``test_error_``. :meth:`TangentSpaceModel.fit` limits BLAS to one
+thread while it runs when ``threadpoolctl`` is installed (docs/DESIGN.md §2.1, "Speed").
 """
 
 from __future__ import annotations
@@ -107,7 +92,8 @@ class TangentSpaceModel:
     rbf_scale:
         RBF width factor: ``w = rbf_scale × squared distance to the nearest other centre``.
     reg:
-        Weight ``λ`` of the LSML smoothness regulariser (see the module docstring).
+        Weight ``λ`` of the LSML smoothness regulariser (see the module docstring and
+        docs/DESIGN.md §2.1).
     n_restarts, n_iter:
         Restarts of the alternating least squares (how each starts: module docstring) and
         sweeps per restart. The restart with the lowest training objective is kept.
@@ -817,7 +803,7 @@ def _rbf_widths(X: np.ndarray, centres: np.ndarray, rbf_scale: float) -> np.ndar
 
 
 def _one_blas_thread() -> contextlib.AbstractContextManager:
-    """Limit BLAS to one thread if threadpoolctl is available (see the module docstring)."""
+    """Limit BLAS to one thread if threadpoolctl is available (docs/DESIGN.md §2.1)."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:

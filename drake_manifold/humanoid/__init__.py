@@ -1,6 +1,7 @@
 """The KHR-1HV humanoid wing: model, stepping skills and demos, step planner, walk diagrams.
 
-Modules: ``model`` (the SDF robot), ``skills`` (the Drake stepping programs), ``stepping``
+Modules: ``model`` (the SDF robot), ``task_space`` (the stepping skills' regions, mirroring
+and goal paths, pure numpy), ``skills`` (the Drake stepping programs), ``stepping``
 (demo generation), ``kinematics`` (batched numpy kinematics), ``step_planner`` (steps
 planned on the learnt manifolds), ``footsteps``, ``systems`` (the planner LeafSystem),
 ``diagram`` (the walk's Drake diagram) and ``walk`` (simulation and summary).
@@ -25,11 +26,20 @@ from drake_manifold.humanoid.model import (
 )
 from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
 from drake_manifold.humanoid.systems import GeodesicStepPlanner
+from drake_manifold.humanoid.task_space import (
+    PHASES,
+    mirror_goal,
+    phase_region,
+    smoothstep,
+    swing_goals,
+    weight_shift_goals,
+)
 from drake_manifold.humanoid.walk import run_default_walk, run_walk
 
 __all__ = [
     "JOINT_NAMES",
     "LEG_JOINTS",
+    "PHASES",
     "Footstep",
     "FootstepSource",
     "GeodesicStepPlanner",
@@ -42,10 +52,15 @@ __all__ = [
     "build_walk_diagram",
     "footsteps_from_targets",
     "joint_position_indices",
+    "mirror_goal",
     "mirror_pose",
     "nominal_pose",
+    "phase_region",
     "random_footsteps",
     "run_default_walk",
     "run_walk",
     "set_pose",
+    "smoothstep",
+    "swing_goals",
+    "weight_shift_goals",
 ]

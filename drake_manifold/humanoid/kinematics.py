@@ -1,18 +1,12 @@
 """Batched numpy forward kinematics of the KHR-1HV, read from the Drake plant.
 
-The step planner evaluates the task maps of both stepping skills at tens of via points per
-Newton iteration. Drake's per-pose kinematics from Python (``SetPositions`` +
-``CalcRelativeTransform`` + Jacobians) costs tens of microseconds per pose and call, so it
-would dominate the planner. :class:`KHR1HVKinematics` computes the same quantities for a
-whole batch of poses ``Q`` (``(N, 19)``, radians, :data:`~drake_manifold.humanoid.model.JOINT_NAMES`
-order) with a few vectorised numpy operations per *tree level* (the 19 joints form a tree of
-depth 6 rooted at the torso; all joints of one depth are handled together).
-
-Nothing is hand-typed: at construction every joint's parent/child body, the fixed poses of
-its frames on the parent (``X_PF``) and on the child (``X_CM``), its axis, every body's mass
-and centre of mass, and the sole frames' fixed poses in their foot bodies are read from a
-finalised :class:`~pydrake.multibody.plant.MultibodyPlant` (by default a fresh one built
-from ``sdf/khr1hv.sdf``). Only revolute joints are supported (the KHR-1HV has no others).
+:class:`KHR1HVKinematics` computes, for a whole batch of poses ``Q`` (``(N, 19)``, radians,
+:data:`~drake_manifold.humanoid.model.JOINT_NAMES` order), the other sole and the centre of
+mass relative to the stance sole, with analytic Jacobians, in a few vectorised numpy
+operations per level of the kinematic tree. Every joint, body, mass and frame is read from a
+finalised :class:`~pydrake.multibody.plant.MultibodyPlant` (by default a fresh one built from
+``sdf/khr1hv.sdf``); only revolute joints are supported. Why and how (the Jacobian formulas):
+docs/DESIGN.md §4.5. The tests compare all of it with Drake's own kinematics to 1e-10.
 
 Frames and outputs (all relative to the STANCE sole frame ``S``: origin at the centre of
 the stance sole's bottom surface, x forward, y left, z up; ``O`` is the other sole):
@@ -23,19 +17,8 @@ the stance sole's bottom surface, x forward, y left, z up; ``O`` is the other so
   of ``O`` relative to ``S``, expressed in ``S``, per unit joint rate (dimensionless);
 - ``com`` ``(N, 3)``: whole-body centre of mass in ``S`` (m), with ``Jc`` ``(N, 3, 19)``.
 
-Jacobians are analytic: a revolute joint ``j`` with unit axis ``a_j`` and origin ``o_j`` moves
-a point ``x`` of its subtree by ``a_j × (x - o_j)`` per radian. Seen from the stance sole,
-stance-leg joints move everything else the opposite way, so for the other sole
-``Jp[:, j] = ± R_TSᵀ (a_j × (p_O - o_j))`` (+ other leg, − stance leg, 0 arms and head),
-and for the CoM
-``Jc[:, j] = R_TSᵀ (a_j × (m_j (c_j - o_j)) / M - [j ∈ stance leg] a_j × (c - o_j))``,
-with ``m_j``, ``c_j`` the mass and CoM of the joint's subtree. The tests compare all of it
-with Drake's own kinematics (:class:`~drake_manifold.humanoid.skills.StepPoseProgram`) to
-1e-10.
-
-The task maps of the skills follow: swing ``x = p``; weight shift
-``x = (p_x, p_y, 1 - (c·o)/(o·o))`` with ``o = p_xy``, ``c = com_xy`` (see
-:mod:`drake_manifold.humanoid.skills`).
+The task maps of the skills follow (docs/DESIGN.md §3.1): swing ``x = p``; weight shift
+``x = (p_x, p_y, 1 - (c·o)/(o·o))`` with ``o = p_xy``, ``c = com_xy``.
 """
 
 from __future__ import annotations

@@ -1,54 +1,20 @@
 """Step planning for the KHR-1HV on the learnt swing and weight-shift manifolds.
 
-A step onto the ``stance`` foot has two phases, each planned on its own learnt d = 3 skill
-manifold (:class:`~drake_manifold.manifold.SkillManifold`, learnt for the LEFT stance; the
-right stance uses the model's exact mirror symmetry: the pose and the target are mirrored,
-the step is planned for the left stance and the result mirrored back):
+:class:`StepPlanner` plans a step onto a ``stance`` foot from a double-support pose: a
+weight-shift phase (the other foot planted, the CoM moving onto the stance foot along the
+task line of :func:`~drake_manifold.humanoid.task_space.weight_shift_goals`), then a swing
+phase (the other foot on the arc of :func:`~drake_manifold.humanoid.task_space.swing_goals`,
+touching down exactly at the target). Each phase is planned on its own learnt ``d = 3``
+:class:`~drake_manifold.manifold.SkillManifold` (learnt for the LEFT stance; the right
+stance by mirror symmetry), every via point found on the manifold from the nearest demo
+poses. The Drake optimiser is never called. The method and its reasons are in
+docs/DESIGN.md §5: the via points in docs/DESIGN.md §5.2, how the phases are joined in
+docs/DESIGN.md §5.4.
 
-1. **Weight shift** (both soles down, the other foot planted): the task path
-   ``x(t) = (dx0, dy0, s(t))``, ``s`` from the start pose's value to 1 along
-   ``smoothstep``. A joint-space geodesic between two poses would let the planted foot
-   slide (its task values are free in between), so every via point is pinned to the task
-   line instead.
-2. **Swing**: the demos' task path, from lift-off at the start foothold to the target,
-   horizontally along ``smoothstep`` and lifted on the arc ``z = clearance sin(pi t)``;
-   touch-down exactly at the target (``z = 0``).
-
-**Every via point is a goal in task space whose pose is found on the learnt manifold from
-the demos (no optimiser).** The demo poses are exact samples of the manifold; a via point
-with task value ``x`` is reached from its nearest demo anchors ``a`` (task values ``x_a``)
-by moving along the learnt manifold, ``dq/dλ = G(q) (x − x_a)`` with the tangent map
-``G = H (J H)⁻¹`` (``H`` the learnt tangent basis, ``J`` the task Jacobian: the smallest
-tangent move with the wanted task change, DESIGN §2.3). One Heun step (``G`` at the anchor
-and at the Euler point) per anchor, batched over all anchors of a phase, then a weighted
-blend of the anchors' results (Shepard weights ``∝ 1/d − 1/d_{K+1}`` over the ``K``
-nearest anchors, which vary continuously along the path) and chord steps
-``q ← q + G (x − f(q))`` onto the task values (to 1e-9). Anchors: for the swing, the
-nearest demo poses of each via point in task space (metres); for the weight shift, the
-demo trajectories of the nearest footholds, evaluated at the via point's ``s`` (a cubic
-spline of each trajectory in ``s``), so the transport is short and only across footholds.
-
-Why not integrate the task path from the start pose (a task-guided geodesic)? Measured
-here, the learnt field's error accumulates along a whole phase (0.1-0.6° per joint over a
-weight shift), while the transports from nearby demos stay short (a few mm in task space)
-and do not accumulate: every via point, and so every touch-down pose, is as accurate as
-the manifold is near the demos, step after step. The field is smooth and the anchors vary
-continuously, so the paths are smooth too.
-
-Joining the phases: both ends of a weight shift are swing poses (the same program:
-``s = 1`` is the swing pose with the sole down, ``s = 0`` the mirror image of the swing
-pose at ``(-dx, dy, 0)``), and the swing manifold, learnt from demos that move across the
-footholds, is the more accurate there. So the swing is planned first; the weight shift
-starts exactly at ``q_start`` and ends exactly at the swing's lift-off pose, the
-differences to its own transported poses being faded out along the phase (only their part
-normal to the manifold, so that the task values stay; then projected again).
-:meth:`StepPlanner.initial_pose` anchors double-support poses on the swing manifold the
-same way.
-
-The batched forward kinematics (:mod:`drake_manifold.humanoid.kinematics`, numpy, read
-from the plant) makes a step 5-7 kinematics calls of 30-90 poses in all: about 2 ms here.
-Everything uses the learnt manifolds and the demos they were learnt from; the Drake
-optimiser is never called.
+Shapes and units: poses ``(19,)`` or ``(n, 19)`` joint angles (rad,
+:data:`~drake_manifold.humanoid.model.JOINT_NAMES` order); footholds ``(2,)``, the swing
+sole's centre in the stance-sole frame (m); task values ``(n, 3)`` in the stance-sole frame
+(m, and the dimensionless ``s`` for the weight shift); times in seconds.
 """
 
 from __future__ import annotations
@@ -477,7 +443,7 @@ class StepPlanner:
             the anchors. Both are accurate far beyond the bars; the geodesic mode costs about
             3x the planning time (see the humanoid report's ``geodesic_swing`` section).
 
-    No optimiser is used; see the module docstring for the method.
+    No optimiser is used; the method is described in docs/DESIGN.md §5.
     """
 
     def __init__(

@@ -1,47 +1,25 @@
-"""Drake systems of a KHR-1HV walk: the geodesic step planner and the footstep source.
+"""Drake systems of a KHR-1HV walk: the step planner LeafSystem and its servo compensation.
 
-:class:`GeodesicStepPlanner` turns footstep targets into desired joint states for the
+:class:`GeodesicStepPlanner` turns the walk's footsteps into desired joint states for the
 plant's PD actuators, planning every step on the learnt skill manifolds alone
 (:class:`~drake_manifold.humanoid.step_planner.StepPlanner`; no optimiser in the loop).
+Footstep sources are in :mod:`drake_manifold.humanoid.footsteps`, the diagram in
+:mod:`drake_manifold.humanoid.diagram`. Why the system works as it does: docs/DESIGN.md §6.
 
-Timing. Step ``k`` (``k = 0, 1, ...``) starts at ``t_k = first_step_time + k T`` with
-``T = weight_shift_duration + swing_duration + dwell_duration``: weight shift, swing, then
-a dwell holding the step's final pose so the swing foot settles on the ground. Before
-``t_0`` the initial pose is held (the robot settles on the ground).
+Timing: step ``k`` (``k = 0, 1, ...``) starts at ``t_k = first_step_time + k T`` with
+``T = weight_shift_duration + swing_duration + dwell_duration`` (weight shift, swing, then
+a dwell holding the step's final pose); before ``t_0`` the initial pose is held
+(docs/DESIGN.md §6.1). At each ``t_k`` the planner reads the plant's measured state and
+plans step ``k`` to its world-frame target expressed in the measured stance-sole frame,
+from the commanded pose (docs/DESIGN.md §6.2). The set-points carry the static-torque
+feed-forward of :class:`ServoDroopCompensation` unless ``compensate_droop=False``
+(docs/DESIGN.md §6.3); with ``reanchor=True`` each plan starts from the manifold's own pose
+of the commanded pose's task value, the difference blended out over the weight shift as
+``delta (1 - smoothstep)`` (docs/DESIGN.md §6.4).
 
-Re-planning from measurement. At every ``t_k`` (a periodic unrestricted-update event) the
-planner reads the plant's *measured* state, computes the pose of the stance sole in the
-world and expresses the world-frame target of step ``k`` in that measured stance-sole
-frame. So a foot that landed a few millimetres off, or slid, does not offset the following
-steps: each target is reached relative to where the robot really stands. The joint-space
-start of each plan is the *commanded* pose (the previous plan's final pose), so the
-desired trajectory is continuous.
-
-Servo droop. The joints are PD position servos, which sag under load by ``u / K_p``. The
-planner adds the static-torque feed-forward of :class:`ServoDroopCompensation` (from the
-robot model: static equilibrium on one or both soles) to the set-points, so the robot holds
-the planned poses (measured with optimiser-made plans: swing-foot landing error 4.4 mm
-without it, under 1 mm with it). ``compensate_droop=False`` outputs the plan alone.
-
-Re-anchoring (optional, ``reanchor=True``). Chaining plans (each step starting at the
-previous step's final pose) can let a learnt, not exactly integrable tangent field drift in
-joint space: the pose reached for a task value depends on the path taken, and over a walk
-the start poses may move away from the demos until a plan fails (measured with an early
-planner that kept its start pose's offset along the whole path: 0.005-0.05 rad per step, a
-failed plan after 5 steps). With ``reanchor`` the planner asks the library for the
-manifold's own pose of the commanded pose's task value
-(``StepPlanner.initial_pose(stance, foothold, s)``, no optimiser), plans the step from it
-and blends the difference out over the weight shift (``delta (1 - smoothstep)``, zero
-velocity at both ends), so the command stays continuous and drift cannot accumulate. The
-shipped :class:`~drake_manifold.humanoid.step_planner.StepPlanner` fades a start pose's
-offset from the manifold out along its own paths (chained drift stays below 0.01 rad), so
-the default is off: plans start at the commanded pose itself.
-
-Footsteps. The planner's ``footstep_target`` input is an abstract value: the walk's
-footsteps, a ``tuple`` of :class:`Footstep` in order (the planner takes entry ``k`` at
-``t_k``; a source may extend the tuple while the walk runs). :class:`FootstepSource` is a
-constant source of it; :func:`random_footsteps` draws random forward steps within the
-planner's range, :func:`footsteps_from_targets` wraps a user's list of world footholds.
+The footstep input is an abstract value: all the walk's footsteps, a ``tuple`` of
+:class:`~drake_manifold.humanoid.footsteps.Footstep` in order (entry ``k`` is taken at
+``t_k``; a source may extend the tuple while the walk runs; docs/DESIGN.md §6.5).
 
 Frames and units: world x forward, y left, z up (the ground is z = 0); metres, radians,
 seconds. Joint vectors of 19 entries are in

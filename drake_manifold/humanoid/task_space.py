@@ -3,7 +3,7 @@
 Pure numpy: the Drake programs (:mod:`drake_manifold.humanoid.skills`), the demo generator
 (:mod:`drake_manifold.humanoid.stepping`) and the step planner
 (:mod:`drake_manifold.humanoid.step_planner`) all take their task-space definitions from
-here, so the planner needs neither of the first two (docs/DESIGN.md §5).
+here, so the planner needs neither of the first two (docs/DESIGN.md §5.6).
 
 Task values live in the STANCE-sole frame (x forward, y left, z up; metres):
 
