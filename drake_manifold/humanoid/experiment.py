@@ -26,6 +26,7 @@ all) and drown the leg joints that carry the manifold's geometry.
 from __future__ import annotations
 
 import time
+import uuid
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -34,8 +35,9 @@ import numpy as np
 
 from drake_manifold import evaluation
 from drake_manifold.demos import DemoSet
-from drake_manifold.errors import InputError
+from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.evaluation import mean_std, path_optimality
+from drake_manifold.fileio import verify_file_set, write_file_set
 from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
 from drake_manifold.humanoid.model import JOINT_NAMES
 from drake_manifold.humanoid.skills import (
@@ -45,12 +47,14 @@ from drake_manifold.humanoid.skills import (
     constraint_violations,
 )
 from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
-from drake_manifold.humanoid.stepping import generate_step_demos
+from drake_manifold.humanoid.stepping import check_one_run, check_phase, generate_step_demos
 from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.progress import progress
 
 PHASES = ("swing", "weight_shift")
+#: The manifest that :func:`regenerate_default_models` writes last into its folder.
+MODELS_MANIFEST = "models_manifest.json"
 #: The shipped demo sets (package ``drake_manifold.data``), left stance.
 DEFAULT_DEMO_FILES = {
     "swing": "khr1hv_swing_demos.npz",
@@ -191,6 +195,10 @@ def learn_phase(
         raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
     if demos.metadata.get("stance", "left") != "left":
         raise InputError("learn from left-stance demos (the right stance is their mirror)")
+    try:
+        check_phase(demos, kind)
+    except DataFileError as exc:
+        raise InputError(str(exc)) from exc
     skill = _SKILLS[kind]("left")
     graph = neighbourhood_graph(demos, kind, settings)
     start = time.perf_counter()
@@ -245,7 +253,15 @@ def learn_phase(
             "settings": settings.to_dict(),
             "demos": {
                 k: demos.metadata.get(k)
-                for k in ("generator", "n_steps", "seed", "n_via", "swing_apex_m", "stance")
+                for k in (
+                    "generator",
+                    "n_steps",
+                    "seed",
+                    "n_via",
+                    "swing_apex_m",
+                    "stance",
+                    "run_id",
+                )
             },
         },
     )
@@ -291,16 +307,51 @@ def regenerate_default_models(
     out = Path(out_dir)
     if demos is None:
         demos = generate_demos(settings, workers=workers, show_progress=show_progress)
+    for kind in PHASES:
+        check_phase(demos[kind], kind, f"the {kind} demos")
+    check_one_run(demos["swing"], demos["weight_shift"], "the demos")
     learnt = learn(demos, settings)
+    writers = {}
+    for kind in PHASES:
+        writers[DEFAULT_MODEL_FILES[kind]] = learnt[kind].save
+        writers[DEFAULT_DEMO_FILES[kind]] = demos[kind].save
+    run_id = uuid.uuid4().hex
+    paths = write_file_set(out, writers, MODELS_MANIFEST, run_id, "humanoid phase manifolds")
     written = {}
     for kind in PHASES:
-        written[f"{kind}_manifold"] = str(learnt[kind].save(out / DEFAULT_MODEL_FILES[kind]))
-        written[f"{kind}_demos"] = str(demos[kind].save(out / DEFAULT_DEMO_FILES[kind]))
+        written[f"{kind}_manifold"] = str(paths[DEFAULT_MODEL_FILES[kind]])
+        written[f"{kind}_demos"] = str(paths[DEFAULT_DEMO_FILES[kind]])
     return {
         "files": written,
         "selection": learnt["selection"],
         "selected": {k: learnt[k].metadata["selected"] for k in PHASES},
     }
+
+
+def load_models(folder: str | Path) -> dict[str, SkillManifold]:
+    """The two phase manifolds of a folder written by :func:`regenerate_default_models`:
+    ``{"swing": SkillManifold, "weight_shift": SkillManifold}``.
+
+    Raises :class:`DataFileError` naming the file when a file holds another skill or phase
+    (e.g. the two files swapped), when the folder's manifest does not list these exact files
+    (an interrupted write), or when the two were learnt from different demo runs.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataFileError(f"{folder}: no such model folder")
+    verify_file_set(folder, MODELS_MANIFEST, [DEFAULT_MODEL_FILES[k] for k in PHASES])
+    models = {
+        kind: SkillManifold.load(folder / DEFAULT_MODEL_FILES[kind], f"{kind}_left_stance")
+        for kind in PHASES
+    }
+    runs = {k: (m.metadata.get("demos") or {}).get("run_id") for k, m in models.items()}
+    if runs["swing"] != runs["weight_shift"]:
+        raise DataFileError(
+            f"{folder}: the swing and weight-shift manifolds were learnt from different demo "
+            f"runs ({runs['swing']} and {runs['weight_shift']}); relearn both with "
+            "'humanoid learn'"
+        )
+    return models
 
 
 # --- evaluation ---------------------------------------------------------------------------

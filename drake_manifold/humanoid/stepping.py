@@ -27,12 +27,14 @@ crouch), run in this process, with joblib (``workers``) or on a Dask cluster
 from __future__ import annotations
 
 import os
+import uuid
 import warnings
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from drake_manifold.checks import check_seed
 from drake_manifold.demos import (
     DemoSet,
     cached_skill,
@@ -40,8 +42,8 @@ from drake_manifold.demos import (
     solve_goal_path,
     solve_goal_paths,
 )
-from drake_manifold.errors import InputError
-from drake_manifold.fileio import write_json
+from drake_manifold.errors import DataFileError, InputError
+from drake_manifold.fileio import verify_file_set, write_file_set, write_json
 from drake_manifold.humanoid.model import mirror_pose
 from drake_manifold.humanoid.skills import (
     SWING_REGION_LEFT,
@@ -56,6 +58,10 @@ SWING_APEX = 0.022
 #: The smallest swing-foot clearance the demos guarantee (m).
 MIN_CLEARANCE = 0.015
 PHASES = ("weight_shift", "swing")
+#: The manifest that :func:`write_step_demos` writes last into a demo folder.
+DEMOS_MANIFEST = "demos_manifest.json"
+#: What identifies one generation run in demo files without a run id (older files).
+_RUN_KEYS = ("generator", "n_steps", "seed", "n_via", "swing_apex_m", "footholds")
 _SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
 
 
@@ -163,6 +169,7 @@ def generate_step_demos(
         raise InputError(
             f"apex {apex} m must be in [{MIN_CLEARANCE}, {SWING_REGION_LEFT.upper[2]}]"
         )
+    check_seed(seed)
     footholds = sample_footholds(n_steps, np.random.default_rng(seed))
     goal_paths = step_goal_paths(footholds, n_via, apex)
     jobs = [(kind, goal_paths[kind][i]) for i in range(n_steps) for kind in PHASES]
@@ -185,6 +192,8 @@ def generate_step_demos(
         "footholds": footholds.tolist(),
         "stance": "left",
         "right_stance": "mirror_demo_set (mirror symmetry)",
+        # Ties the phases of one run together: readers refuse a mix of two runs.
+        "run_id": uuid.uuid4().hex,
     }
     stats = {kind: _statistics(paths) for kind, paths in by_kind.items()}
     all_paths = [p for paths in by_kind.values() for p in paths]
@@ -305,15 +314,67 @@ def check_demo_constraints(
 def write_step_demos(out_dir: str | os.PathLike, **kwargs) -> dict:
     """Generate the demos (keyword arguments of :func:`generate_step_demos`) and write
     ``swing.npz``, ``weight_shift.npz`` (left stance, :class:`DemoSet` files) and
-    ``summary.json`` to ``out_dir``. Returns the summary."""
+    ``summary.json`` to ``out_dir`` as one set (:func:`~drake_manifold.fileio.write_file_set`,
+    manifest :data:`DEMOS_MANIFEST` last). Returns the summary."""
     out = Path(out_dir)
     sets = generate_step_demos(**kwargs)
-    summary = {"files": {}, "phase_continuity_rad": None}
+    run_id = sets["swing"].metadata["run_id"]
+    summary = {"files": {}, "run_id": run_id, "phase_continuity_rad": None}
+    writers = {}
     for kind, demos in sets.items():
-        path = demos.save(out / f"{kind}.npz")
-        summary["files"][kind] = str(path)
+        writers[f"{kind}.npz"] = demos.save
+        summary["files"][kind] = str(out / f"{kind}.npz")
         summary[kind] = {**demos.summary(), **demos.metadata["solver_statistics"]}
         summary["phase_continuity_rad"] = demos.metadata["phase_continuity_rad"]
     summary["all_phases"] = sets["swing"].metadata["solver_statistics_all_phases"]
-    write_json(out / "summary.json", summary)
+    writers["summary.json"] = partial(_write_summary, summary)
+    write_file_set(out, writers, DEMOS_MANIFEST, run_id, "humanoid stepping demos")
     return summary
+
+
+def _write_summary(summary: dict, path: Path) -> Path:
+    return write_json(path, summary)
+
+
+def load_step_demos(folder: str | os.PathLike) -> dict[str, DemoSet]:
+    """Read the ``swing.npz`` and ``weight_shift.npz`` of a folder written by
+    :func:`write_step_demos`: ``{"swing": DemoSet, "weight_shift": DemoSet}``.
+
+    Raises :class:`DataFileError` naming the file when a file holds another phase or other
+    data (e.g. arm demos), when the folder's manifest does not list these exact files (an
+    interrupted write), or when the two files come from different generation runs.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataFileError(f"{folder}: no such demo folder")
+    names = {kind: f"{kind}.npz" for kind in ("swing", "weight_shift")}
+    verify_file_set(folder, DEMOS_MANIFEST, list(names.values()))
+    sets = {kind: DemoSet.load(folder / name) for kind, name in names.items()}
+    for kind, demos in sets.items():
+        check_phase(demos, kind, folder / names[kind])
+    check_one_run(sets["swing"], sets["weight_shift"], folder)
+    return sets
+
+
+def check_phase(demos: DemoSet, kind: str, source: str | os.PathLike = "demo set") -> None:
+    """Raise :class:`DataFileError` naming ``source`` unless ``demos`` are left-stance
+    demos of the humanoid's ``kind`` phase (their metadata's ``phase`` and joint count)."""
+    phase = demos.metadata.get("phase")
+    if phase != kind or demos.joint_dim != 19:
+        raise DataFileError(
+            f"{source}: holds demos of skill {demos.metadata.get('skill')!r} (phase {phase!r}, "
+            f"{demos.joint_dim} joints), not of the KHR-1HV {kind!r} phase"
+        )
+
+
+def check_one_run(swing: DemoSet, weight_shift: DemoSet, source: str | os.PathLike) -> None:
+    """Raise :class:`DataFileError` unless both phases come from one generation run (same
+    run id; for files without one, the same generation settings and footholds)."""
+    a, b = swing.metadata, weight_shift.metadata
+    keys = ("run_id",) if "run_id" in a or "run_id" in b else _RUN_KEYS
+    differ = [k for k in keys if a.get(k) != b.get(k)]
+    if differ:
+        raise DataFileError(
+            f"{source}: swing and weight-shift demos come from different generation runs "
+            f"({', '.join(differ)} differ); regenerate both with 'humanoid demos'"
+        )
