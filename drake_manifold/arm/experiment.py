@@ -18,6 +18,7 @@ from drake_manifold.arm.skill import (
     DEFAULT_REGION,
     ThreeLinkArmSkill,
 )
+from drake_manifold.checks import check_result_size, check_seed
 from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_paths
 from drake_manifold.errors import InputError
 from drake_manifold.evaluation import mean_std, path_optimality
@@ -72,14 +73,20 @@ class ArmSettings:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def check(self) -> ArmSettings:
-        """Raise :class:`InputError` for settings no experiment can run with."""
+    def check(self, learning: bool = True) -> ArmSettings:
+        """Raise :class:`InputError` for settings no experiment can run with (``learning``
+        False: only what making the demos needs; ``n_train`` is checked against the demos
+        when learning)."""
+        check_seed(self.seed)
         minimum = {"grid_points": 2, "n_train": 2, "trials": 1, "trajectories": 1, "n_via": 3}
         for name, low in minimum.items():
             value = getattr(self, name)
             if not isinstance(value, int) or value < low:
                 raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
-        if self.n_train > self.grid_points**2:
+        check_result_size(
+            (4, self.trials, self.trajectories, self.n_via, 3), "the evaluation's planned paths"
+        )
+        if learning and self.n_train > self.grid_points**2:
             raise InputError(
                 f"n_train ({self.n_train}) exceeds the {self.grid_points**2} demo poses of a "
                 f"{self.grid_points} x {self.grid_points} grid"
@@ -95,7 +102,7 @@ def demo_goal_paths(settings: ArmSettings) -> list[np.ndarray]:
 
 def generate_demos(settings: ArmSettings, workers: int = 1, show_progress: bool = True) -> DemoSet:
     """Optimal poses on the task-space grid, each grid row solved warm-started along it."""
-    skill = settings.check().skill()
+    skill = settings.check(learning=False).skill()
     paths = demo_goal_paths(settings)
     factory = partial(ThreeLinkArmSkill, np.array(settings.q_c), settings.region, settings.solver)
     results = solve_goal_paths(
@@ -115,7 +122,7 @@ def learn(
     demos: DemoSet, settings: ArmSettings, verbose: bool = False
 ) -> tuple[SkillManifold, list[dict]]:
     """Subsample ``n_train`` poses, build the graph, select and fit the tangent model."""
-    settings.check()
+    settings.check(learning=False)
     if (
         demos.joint_dim != 3
         or demos.task_dim != 2
@@ -125,6 +132,8 @@ def learn(
             f"these demos are of skill {demos.metadata.get('skill')!r} ({demos.joint_dim} joints, "
             f"{demos.task_dim}-D task), not of the 3-link arm"
         )
+    if settings.n_train > len(demos):
+        raise InputError(f"n_train ({settings.n_train}) exceeds the {len(demos)} demo poses")
     train = demos.subsample(settings.n_train, settings.seed)
     graph = build_neighbourhood_graph(train.x, train.trajectory, k=settings.k_neighbours)
     model, table = select_model(
