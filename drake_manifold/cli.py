@@ -7,12 +7,11 @@ work shows progress bars on stderr.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 import warnings
 from pathlib import Path
 
+from drake_manifold import checks
 from drake_manifold.errors import DrakeManifoldError
 
 
@@ -47,8 +46,27 @@ def build_parser() -> argparse.ArgumentParser:
 # --- shared pieces -----------------------------------------------------------------------
 def _seed(parser: argparse.ArgumentParser, default: int = 0) -> None:
     parser.add_argument(
-        "--seed", type=int, default=default, help=f"random seed (default {default})"
+        "--seed",
+        type=checks.non_negative_int,
+        default=default,
+        help=f"random seed, an integer >= 0 (default {default})",
     )
+
+
+def _workers(parser: argparse.ArgumentParser, text: str = "parallel joblib workers") -> None:
+    parser.add_argument(
+        "--workers", type=checks.positive_int, default=1, help=f"{text} (default 1: serial)"
+    )
+
+
+def _own_help(parser: argparse.ArgumentParser) -> None:
+    """A command group given no subcommand prints its own help, not the top-level one."""
+
+    def show(_args) -> int:
+        parser.print_help()
+        return 2
+
+    parser.set_defaults(run=show)
 
 
 def _quiet(parser: argparse.ArgumentParser) -> None:
@@ -56,7 +74,13 @@ def _quiet(parser: argparse.ArgumentParser) -> None:
 
 
 def _print_json(payload: dict, keys: list[str]) -> None:
-    print(json.dumps({k: payload[k] for k in keys if k in payload}, indent=2))
+    print(_dumps({k: payload[k] for k in keys if k in payload}))
+
+
+def _dumps(payload) -> str:
+    from drake_manifold.fileio import dumps_strict
+
+    return dumps_strict(payload, indent=2)
 
 
 # --- walk --------------------------------------------------------------------------------
@@ -79,6 +103,13 @@ def _add_walk(commands) -> None:
 def _walk(args) -> int:
     from drake_manifold.humanoid import walk
 
+    # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.
+    if args.steps is None and not (args.meshcat or args.html or args.json):
+        checks.check_output_file(Path(walk.DEFAULT_HTML), "--html")
+        checks.check_output_file(Path(walk.DEFAULT_JSON), "--json")
+    for option, path in (("--html", args.html), ("--json", args.json)):
+        if path is not None:
+            checks.check_output_file(path, option)
     if args.steps is None and not (args.meshcat or args.html or args.json):
         summary = walk.run_default_walk(".", progress=not args.no_progress)
     else:
@@ -120,6 +151,8 @@ def _add_view(commands) -> None:
 def _view(args) -> int:
     from drake_manifold.viewer import view_model
 
+    if args.html is not None:
+        checks.check_output_file(args.html, "--html")
     path = view_model(args.model, html=args.html)
     if path is not None:
         print(f"wrote {path}")
@@ -146,7 +179,7 @@ def _add_bench(commands) -> None:
     bench.add_argument("--json", type=Path, default=None, help="write the results (JSON)")
     bench.add_argument(
         "--seed",
-        type=int,
+        type=checks.non_negative_int,
         default=None,
         help="query seed of every benchmark (default: each one's fixed seed)",
     )
@@ -161,6 +194,8 @@ def _bench(args) -> int:
     unknown = sorted(set(args.names) - set(BENCHMARKS))
     if unknown:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {sorted(BENCHMARKS)}")
+    if args.json:
+        checks.check_output_file(args.json, "--json")
     result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
     print(format_table(result))
     if args.json:
@@ -172,13 +207,14 @@ def _bench(args) -> int:
 # --- humanoid ----------------------------------------------------------------------------
 def _add_humanoid(commands) -> None:
     humanoid = commands.add_parser("humanoid", help="the KHR-1HV stepping skills (paper §4)")
+    _own_help(humanoid)
     sub = humanoid.add_subparsers(title="humanoid commands")
 
     demos = sub.add_parser("demos", help="optimal stepping demos (swing and weight shift)")
     demos.add_argument("--steps", type=int, default=20, help="demonstrated steps")
     demos.add_argument("--via", type=int, default=20, help="via points per phase")
     demos.add_argument("--out", type=Path, default=Path("out/humanoid"), help="output folder")
-    demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    _workers(demos)
     demos.add_argument(
         "--dask-scheduler",
         default=None,
@@ -202,7 +238,7 @@ def _add_humanoid(commands) -> None:
         help="folder with swing.npz and weight_shift.npz (from 'humanoid demos')",
     )
     learn.add_argument("--out", type=Path, default=Path("out/humanoid"), help="output folder")
-    learn.add_argument("--workers", type=int, default=1, help="parallel workers for the demos")
+    _workers(learn, "parallel workers for the demos")
     _seed(learn)
     _quiet(learn)
     learn.set_defaults(run=_humanoid_learn)
@@ -263,12 +299,11 @@ def _humanoid_settings(args):
 
 
 def _humanoid_learn(args) -> int:
-    from drake_manifold.demos import DemoSet
     from drake_manifold.humanoid.experiment import regenerate_default_models
+    from drake_manifold.humanoid.stepping import load_step_demos
 
-    demos = None
-    if args.demos is not None:
-        demos = {k: DemoSet.load(args.demos / f"{k}.npz") for k in ("swing", "weight_shift")}
+    checks.check_output_dir(args.out, "--out")
+    demos = None if args.demos is None else load_step_demos(args.demos)
     result = regenerate_default_models(
         args.out,
         _humanoid_settings(args),
@@ -276,27 +311,25 @@ def _humanoid_learn(args) -> int:
         workers=args.workers,
         show_progress=not args.no_progress,
     )
-    print(json.dumps({"files": result["files"], "selected": result["selected"]}, indent=2))
+    print(_dumps({"files": result["files"], "selected": result["selected"]}))
     return 0
 
 
 def _humanoid_planner(args, settings):
-    from drake_manifold.humanoid.experiment import planner_options
-    from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
-    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.humanoid.experiment import load_models, planner_options
+    from drake_manifold.humanoid.step_planner import StepPlanner
 
     if args.models is None:
         return None
-    swing, shift = (
-        SkillManifold.load(args.models / DEFAULT_MODEL_FILES[k]) for k in ("swing", "weight_shift")
-    )
-    return StepPlanner(swing, shift, **planner_options(settings))
+    models = load_models(args.models)
+    return StepPlanner(models["swing"], models["weight_shift"], **planner_options(settings))
 
 
 def _humanoid_evaluate(args) -> int:
     from drake_manifold.humanoid.experiment import run
 
     settings = _humanoid_settings(args)
+    checks.check_output_file(args.json, "--json")
     report = run(
         settings,
         planner=_humanoid_planner(args, settings),
@@ -323,6 +356,7 @@ HUMANOID_REPORT_KEYS = [
 def _humanoid_figures(args) -> int:
     from drake_manifold.humanoid.figures import draw_humanoid_figures
 
+    checks.check_output_dir(args.out, "--out")
     written = draw_humanoid_figures(
         args.out,
         _humanoid_settings(args),
@@ -337,6 +371,9 @@ def _humanoid_figures(args) -> int:
 def _humanoid_demos(args) -> int:
     from drake_manifold.humanoid.stepping import write_step_demos
 
+    checks.check_output_dir(args.out, "--out")
+    if args.dask_scheduler is not None:
+        checks.check_dask_address(args.dask_scheduler)
     summary = write_step_demos(
         args.out,
         n_steps=args.steps,
@@ -346,19 +383,20 @@ def _humanoid_demos(args) -> int:
         dask_scheduler=args.dask_scheduler,
         progress=not args.no_progress,
     )
-    print(json.dumps(summary, indent=2))
+    print(_dumps(summary))
     return 0
 
 
 # --- arm ---------------------------------------------------------------------------------
 def _add_arm(commands) -> None:
     arm = commands.add_parser("arm", help="the planar 3-link arm skill (the paper's §3)")
+    _own_help(arm)
     sub = arm.add_subparsers(title="arm commands")
 
     demos = sub.add_parser("demos", help="optimal poses on a task-space grid (Drake SNOPT)")
     demos.add_argument("--out", type=Path, default=Path("out/arm"), help="output folder")
     demos.add_argument("--grid", type=int, default=30, help="grid points per task axis")
-    demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    _workers(demos)
     _seed(demos)
     _quiet(demos)
     demos.set_defaults(run=_arm_demos)
@@ -424,10 +462,11 @@ def _arm_settings(args, **overrides):
 def _arm_demos(args) -> int:
     from drake_manifold.arm.experiment import generate_demos
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args, grid_points=args.grid)
     demos = generate_demos(settings, workers=args.workers, show_progress=not args.no_progress)
     path = demos.save(args.out / "arm_demos.npz")
-    print(f"wrote {path}: {json.dumps(demos.summary())}")
+    print(f"wrote {path}: {_dumps(demos.summary())}")
     for failure in demos.failures:
         print(f"  failed goal {failure['goal']}: {failure['status']}", file=sys.stderr)
     return 0
@@ -437,7 +476,12 @@ def _arm_learn(args) -> int:
     from drake_manifold.arm.experiment import learn
     from drake_manifold.demos import DemoSet
 
+    checks.check_output_dir(args.out, "--out")
     demos = DemoSet.load(args.demos)
+    if args.n_train > len(demos):
+        from drake_manifold.errors import InputError
+
+        raise InputError(f"--n-train {args.n_train} exceeds the {len(demos)} poses in {args.demos}")
     manifold, table = learn(demos, _arm_settings(args, n_train=args.n_train))
     path = manifold.save(args.out / "arm_manifold.npz")
     for row in table:
@@ -474,14 +518,6 @@ def _settings_of(manifold, settings):
     return trained
 
 
-def _writable(path: Path) -> Path:
-    """Fail now, not after a long run, when ``path``'s folder cannot be written."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not os.access(path.parent, os.W_OK):
-        raise PermissionError(f"cannot write to {path.parent}")
-    return path
-
-
 def _arm_evaluate(args) -> int:
     from drake_manifold.arm.experiment import evaluate
     from drake_manifold.evaluation import write_report
@@ -490,7 +526,7 @@ def _arm_evaluate(args) -> int:
         args, trials=args.trials, trajectories=args.trajectories, n_via=args.n_via
     )
     settings.check()
-    _writable(args.json)
+    checks.check_output_file(args.json, "--json")
     manifold, _ = _arm_manifold(args, settings)
     if args.manifold:
         settings = _settings_of(manifold, settings)
@@ -515,6 +551,7 @@ def _arm_evaluate(args) -> int:
 def _arm_figures(args) -> int:
     from drake_manifold.arm.figures import draw_arm_figures
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args)
     written = draw_arm_figures(
         args.out,
@@ -533,6 +570,7 @@ def _arm_run(args) -> int:
     from drake_manifold.arm.figures import draw_arm_figures
     from drake_manifold.evaluation import write_report
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args, trials=args.trials)
     manifold, demos = _arm_manifold(args, settings)
     demos.save(args.out / "arm_demos.npz")
