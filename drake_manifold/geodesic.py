@@ -59,6 +59,10 @@ _REUSE_RADIUS = 1e-3
 # reach_task_goal accepts an RK4 step when its embedded error estimate is below this fraction
 # of the step's length.
 _RK_RTOL = 1e-5
+# A solved path's segments may differ in length by at most this fraction of their median
+# (a fixed point has equally spaced via points up to the curvature's O(h²)): a longer one
+# tunnels across the manifold between two branches near the cut locus.
+_SPACING_RTOL = 0.25
 
 __all__ = [
     "GeodesicPlanner",
@@ -100,13 +104,16 @@ class GeodesicResult:
         converged: True when a Newton step fell below ``tol · max(1, ‖q_end - q_start‖)``
             before the iteration cap. False otherwise; ``path`` is then the last finite
             iterate (never NaN) and still has the exact endpoints. Converged means the fixed
-            point was found, not that the field is consistent: check ``manifold_residual``.
+            point was found with equally spaced via points (segment lengths within 25 % of
+            their median; otherwise a segment tunnels across the manifold, e.g. near the cut
+            locus), not that the field is consistent: check ``manifold_residual``.
         manifold_residual: max over segments of ``‖(I - P_H(q̄_i)) Δ_i‖ / ‖Δ_i‖``: the sine of
             the angle between a segment and the tangent space at its midpoint. Rounding level
             (~1e-15) for the sphere and for flat manifolds; O(h²) on other curved exact fields
             (the midpoint rule's own error, h the segment length); for a learnt field it
             measures how inconsistent the field is between the two endpoints.
         solve_time_s: wall-clock time of the whole ``plan`` call, seconds.
+        reason: why ``converged`` is False (``""`` when converged).
     """
 
     path: np.ndarray
@@ -115,6 +122,7 @@ class GeodesicResult:
     converged: bool
     manifold_residual: float
     solve_time_s: float
+    reason: str = ""
 
     def as_trajectory(
         self, duration: float, start_time: float = 0.0, kind: str = "cubic"
@@ -411,7 +419,7 @@ class GeodesicPlanner:
         else:
             attempts = [self.init]
 
-        best: tuple[float, np.ndarray, bool, float] | None = None  # (|F|, path, conv, resid)
+        best: tuple | None = None  # (|F|, path, conv, resid, reason)
         total_iter = 0
         first_error: Exception | None = None
         for attempt in attempts:
@@ -422,8 +430,12 @@ class GeodesicPlanner:
                 first_error = first_error or exc
                 continue
             total_iter += iters
+            reason = "" if conv else f"no fixed point within {self.max_iter} Newton iterations"
+            if conv:
+                reason = _spacing_violation(Q)
+                conv = not reason
             if best is None or (conv and not best[2]) or (conv == best[2] and fnorm < best[0]):
-                best = (fnorm, Q, conv, resid)
+                best = (fnorm, Q, conv, resid, reason)
             if conv:
                 break
         if best is None:
@@ -432,7 +444,7 @@ class GeodesicPlanner:
                 f"path between q_start and q_end ({first_error}); are the endpoints inside the "
                 "field's region of support?"
             )
-        _, Q, conv, resid = best
+        _, Q, conv, resid, reason = best
         return GeodesicResult(
             path=Q,
             length=path_length(Q),
@@ -440,6 +452,7 @@ class GeodesicPlanner:
             converged=conv,
             manifold_residual=resid,
             solve_time_s=time.perf_counter() - t0,
+            reason=reason,
         )
 
     def _initial_path(self, kind, q_start, q_end, n, D, initial_path):  # noqa: N803
@@ -822,6 +835,21 @@ def _max_ratio(r: np.ndarray, delta: np.ndarray) -> float:
     """max_i ‖r_i‖ / ‖Δ_i‖ over the segments; a zero-length segment (r = 0 there) counts 0."""
     ratio2 = np.einsum("sa,sa->s", r, r) / np.maximum(np.einsum("sa,sa->s", delta, delta), 1e-300)
     return math.sqrt(float(ratio2.max()))
+
+
+def _spacing_violation(path: np.ndarray) -> str:
+    """Why a solved path's via points are not equally spaced (``""`` when they are)."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    median = float(np.median(seg))
+    spread = float(seg.max() - seg.min())
+    if median > 0.0 and spread <= _SPACING_RTOL * median:
+        return ""
+    worst = int(np.argmax(np.abs(seg - median)))
+    return (
+        f"via points not equally spaced: segment {worst} is {seg[worst] / max(median, 1e-300):.3g}"
+        " times the median segment (the path tunnels across the manifold, e.g. between two "
+        "nearly equally short geodesics)"
+    )
 
 
 def _resample(path: np.ndarray, n: int) -> np.ndarray:
