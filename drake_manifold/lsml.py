@@ -310,10 +310,12 @@ class TangentSpaceModel:
         """Tangent basis ``H(q)``: (D,) -> (D, d); (N, D) -> (N, D, d).
 
         Columns span the tangent space; they are neither orthonormal nor of fixed length
-        (orthonormalise with ``np.linalg.qr`` if needed). For speed only the shape is checked:
-        NaN in ``Q`` gives NaN out.
+        (orthonormalise with ``np.linalg.qr`` if needed). NaN or inf in ``Q`` raise
+        :class:`InputError` (one cheap check of the small input, never of the output).
         """
         q, single = self._fast_input(Q)
+        if not np.isfinite(q).all():
+            raise InputError("Q contains NaN or infinite values")
         H = (self._phi_n((q - self.offset_) * self._inv_scale) @ self._W).reshape(
             q.shape[0], self.joint_dim_, self.n_components
         )

@@ -23,6 +23,12 @@ from drake_manifold.skill import TaskRegion
 
 MANIFOLD_KIND = "skill_manifold"
 MANIFOLD_VERSION = 1
+#: A pose warns as off the manifold when :meth:`SkillManifold.manifold_offset` exceeds
+#: ``max(OFF_MANIFOLD_MIN_RAD, OFF_MANIFOLD_FACTOR * the model's own leave-one-out offset)``.
+OFF_MANIFOLD_MIN_RAD = 0.01
+OFF_MANIFOLD_FACTOR = 20.0
+#: Midpoint steps of the tangent flow that projects a pose onto the manifold.
+_PROJECTION_STEPS = 6
 
 
 class OutsideSupportWarning(UserWarning):
@@ -65,9 +71,12 @@ class SkillManifold:
         self.skill_name = skill_name
         self.n_via = int(n_via)
         self.warn_distance = float(warn_distance)
+        if not np.isfinite(self.warn_distance) or self.warn_distance < 0:
+            raise InputError(f"warn_distance must be a finite number >= 0, got {warn_distance!r}")
         self.metadata = dict(metadata or {})
         self.planner = GeodesicPlanner(model, n_via=self.n_via)
         self._tree = cKDTree(self.support_q)
+        self._off_threshold: float | None = None
         self._support_spacing = float(np.median(self._tree.query(self.support_q, k=2)[0][:, 1]))
 
     @property
@@ -101,9 +110,65 @@ class SkillManifold:
             )
         return distance
 
+    def project(self, q: np.ndarray) -> np.ndarray:
+        """The point of the learnt manifold nearest to each pose ``(D,)`` or ``(N, D)``.
+
+        Flows from the nearest training pose along the learnt tangent spaces towards ``q``
+        (midpoint steps ``p += P_H(p + P_H(p) v / 2) v``, ``v = q - p``) until ``q - p`` is
+        normal to the manifold: the foot of the perpendicular, found through the model only.
+        """
+        q = as_array(q, "q", (self.joint_dim,), allow_batch=True)
+        target = np.atleast_2d(q)
+        p = self.support_q[self._tree.query(target)[1]]
+        for _ in range(_PROJECTION_STEPS):
+            v = target - p
+            p = p + self._tangent_part(p + 0.5 * self._tangent_part(p, v), v)
+        return p.reshape(q.shape)
+
+    def manifold_offset(self, q: np.ndarray) -> np.ndarray:
+        """Distance (radians) of each pose from the learnt manifold: ``‖q - project(q)‖``."""
+        q = as_array(q, "q", (self.joint_dim,), allow_batch=True)
+        return np.linalg.norm(np.atleast_2d(q) - np.atleast_2d(self.project(q)), axis=1).reshape(
+            q.shape[:-1]
+        )
+
+    @property
+    def off_manifold_threshold(self) -> float:
+        """The offset (rad) beyond which a pose warns: ``OFF_MANIFOLD_FACTOR`` times the
+        largest offset of a training pose projected from its nearest other training pose
+        (the model's own inconsistency at the data spacing), at least
+        ``OFF_MANIFOLD_MIN_RAD``."""
+        if self._off_threshold is None:
+            other = self._tree.query(self.support_q, k=2)[1][:, 1]
+            p, target = self.support_q[other], self.support_q
+            for _ in range(_PROJECTION_STEPS):
+                v = target - p
+                p = p + self._tangent_part(p + 0.5 * self._tangent_part(p, v), v)
+            loo = float(np.max(np.linalg.norm(target - p, axis=1)))
+            self._off_threshold = max(OFF_MANIFOLD_MIN_RAD, OFF_MANIFOLD_FACTOR * loo)
+        return self._off_threshold
+
+    def _tangent_part(self, points: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``P_H(points) v`` row by row (orthogonal projection onto the tangent spaces)."""
+        basis = np.linalg.qr(self.model.tangent_basis(points))[0]
+        return np.einsum("nij,nj->ni", basis, np.einsum("nji,nj->ni", basis, v))
+
     def check_pose(self, q: np.ndarray, name: str) -> np.ndarray:
-        """Validate a pose and warn when it is far (≫ the data's spacing) from every demo."""
+        """Validate a pose; warn when it lies off the learnt manifold (its own distance from
+        the manifold, :meth:`manifold_offset`, beyond :attr:`off_manifold_threshold`) or far
+        (≫ the data's spacing) from every demo."""
         q = as_array(q, name, (self.joint_dim,))
+        offset = float(self.manifold_offset(q))
+        if offset > self.off_manifold_threshold:
+            warnings.warn(
+                OutsideSupportWarning(
+                    f"{self.skill_name}: {name} lies {offset:.3g} rad off the learnt manifold "
+                    f"(warning beyond {self.off_manifold_threshold:.3g} rad): paths from it are "
+                    "inaccurate; start from a pose on the manifold",
+                    offset,
+                ),
+                stacklevel=3,
+            )
         distance = float(self.support_distance(q))
         if distance > 10.0 * self._support_spacing:
             warnings.warn(
@@ -134,6 +199,11 @@ class SkillManifold:
     ) -> TaskGoalResult:
         """The pose on the manifold whose task value is ``x_goal``, found from ``q_start``
         by moving along the manifold (no optimiser)."""
+        for what, function in (("task_map", task_map), ("task_jacobian", task_jacobian)):
+            if not callable(function):
+                raise InputError(
+                    f"{what} must be a function of a pose (D,), got {type(function).__name__}"
+                )
         q_start = self.check_pose(q_start, "q_start")
         x_goal = as_array(x_goal, "x_goal", (self.task_dim,))
         self.check_goal(x_goal)
@@ -188,7 +258,7 @@ class SkillManifold:
             )
         model_arrays = {k[6:]: v for k, v in arrays.items() if k.startswith("model/")}
         try:
-            model = TangentSpaceModel.from_arrays(model_arrays, meta["model"])
+            model = TangentSpaceModel.from_arrays(model_arrays, meta["model"], source=str(path))
             region = TaskRegion(np.array(meta["region_lower"]), np.array(meta["region_upper"]))
             return cls(
                 model,
