@@ -20,7 +20,11 @@ from drake_manifold.errors import (
 )
 from drake_manifold.evaluation import PathOptimality, path_optimality
 from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
-from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.graph import (
+    DisconnectedDataWarning,
+    NeighbourhoodGraph,
+    build_neighbourhood_graph,
+)
 from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
 from drake_manifold.skill import OptimalPose, Skill, TaskRegion
@@ -30,6 +34,7 @@ __version__ = "0.1.0"
 __all__ = [
     "DataFileError",
     "DemoSet",
+    "DisconnectedDataWarning",
     "DrakeManifoldError",
     "GeodesicPlanner",
     "GeodesicResult",

@@ -7,6 +7,7 @@ connected: ``k`` grows until it is.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +16,14 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError, as_array
+
+
+class DisconnectedDataWarning(UserWarning):
+    """The demos form separate clusters: the graph joins them only by long edges."""
+
+
+#: A joining edge longer than this many median k-NN edges means the data are disconnected.
+_JOIN_FACTOR = 5.0
 
 
 @dataclass(frozen=True)
@@ -86,20 +95,54 @@ def build_neighbourhood_graph(
     tree = cKDTree(x)
     max_k = n - 1 if max_k is None else min(max_k, n - 1)
     k = min(k, n - 1)
+    k_start = k
+    initial_labels = None
     while True:
         _, neighbours = tree.query(x, k=k + 1)
         rows = np.repeat(np.arange(n), k)
         knn_pairs = np.stack([rows, neighbours[:, 1:].ravel()], axis=1)
         edges = _unique_undirected(np.vstack([knn_pairs, temporal_pairs]))
         if _n_components(edges, n) == 1:
+            if initial_labels is not None:
+                _warn_if_clusters(x, edges, initial_labels, k_start, k)
             temporal_count = len(_unique_undirected(temporal_pairs)) if len(temporal_pairs) else 0
             return NeighbourhoodGraph(edges, n, k, temporal_count)
+        if initial_labels is None:
+            initial_labels = _labels(edges, n)
         if k >= max_k:
             raise InputError(
                 f"the neighbourhood graph is still disconnected with k={k}: the demos form "
                 "separate clusters in task space"
             )
         k += 1
+
+
+def _warn_if_clusters(
+    x: np.ndarray, edges: np.ndarray, labels: np.ndarray, k_start: int, k: int
+) -> None:
+    """Warn when the edges that joined the components at ``k_start`` are all much longer
+    than the graph's typical edge: the data are separate clusters, not one manifold."""
+    lengths = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+    joining = labels[edges[:, 0]] != labels[edges[:, 1]]
+    typical = float(np.median(lengths[~joining])) if np.any(~joining) else 0.0
+    shortest = float(lengths[joining].min())
+    if shortest > _JOIN_FACTOR * typical:
+        warnings.warn(
+            DisconnectedDataWarning(
+                f"the data are disconnected: at k={k_start} the neighbourhood graph has "
+                f"{labels.max() + 1} separate clusters, joined at k={k} only by edges of task "
+                f"distance >= {shortest:.3g} ({shortest / max(typical, 1e-300):.0f}x the median "
+                f"edge {typical:.3g}); a manifold learnt across the gap is not supported by "
+                "data there"
+            ),
+            stacklevel=3,
+        )
+
+
+def _labels(edges: np.ndarray, n: int) -> np.ndarray:
+    data = np.ones(len(edges))
+    adjacency = coo_matrix((data, (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return connected_components(adjacency, directed=False)[1]
 
 
 def _unique_undirected(pairs: np.ndarray) -> np.ndarray:
