@@ -91,7 +91,10 @@ def check_result_size(shape: tuple[int, ...], name: str) -> None:
         )
 
 
-_DASK_ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss|inproc|ucx)://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+_DASK_ADDRESS = re.compile(
+    r"^(?:(?:tcp|tls|ws|wss|ucx)://)?[^\s/]+:\d{1,5}$"  # host:port, with a scheme or not
+    r"|^inproc://\S+$"  # an in-process cluster's address
+)
 
 
 def check_dask_address(address: str) -> str:

@@ -10,19 +10,31 @@ from __future__ import annotations
 import json
 import os
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from drake_manifold.errors import DataFileError, InputError, OptimiserFailure, as_array
+from drake_manifold.checks import check_dask_address, check_workers
+from drake_manifold.errors import (
+    DataFileError,
+    InputError,
+    OptimiserFailure,
+    WorkersLostError,
+    as_array,
+)
 from drake_manifold.fileio import load_npz, require_arrays, save_npz
 from drake_manifold.progress import progress
 from drake_manifold.skill import OptimalPose, Skill
 
 DEMO_SET_KIND = "demo_set"
 DEMO_SET_VERSION = 1
+#: Seconds a Dask run waits with no worker left before it gives up (WorkersLostError).
+DASK_NO_WORKER_TIMEOUT_S = 60.0
+#: Seconds to wait for a Dask scheduler to answer a connection.
+DASK_CONNECT_TIMEOUT_S = 10.0
 
 
 @dataclass
@@ -192,6 +204,25 @@ def _solve_in_worker(
     return solve_goal_path(cached_skill(factory), goals, q_init)
 
 
+_PARENT_WATCH: list[int] = []
+
+
+def _exit_with_parent(period_s: float = 0.5) -> None:
+    """In a joblib worker: exit as soon as the process that started it is gone (killed),
+    instead of idling on as an orphan until loky's five-minute idle timeout."""
+    if _PARENT_WATCH:
+        return
+    parent = os.getppid()
+    _PARENT_WATCH.append(parent)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(period_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def solve_goal_paths(
     skill_factory: Callable[[], Skill] | Sequence[Callable[[], Skill]],
     goal_paths: Sequence[np.ndarray],
@@ -207,8 +238,10 @@ def solve_goal_paths(
     path, or one per path; each worker builds each skill once. Paths are independent, so
     the results are identical whatever ``workers`` is. With ``dask_scheduler`` (an address
     such as ``tcp://host:8786``, or a ``distributed.Client``) the paths run on a Dask cluster
-    instead of joblib. Failed solves stay in the returned lists.
+    instead of joblib; when every worker is gone for :data:`DASK_NO_WORKER_TIMEOUT_S`
+    seconds, :class:`WorkersLostError` is raised. Failed solves stay in the returned lists.
     """
+    check_workers(workers)
     n = len(goal_paths)
     factories = list(skill_factory) if isinstance(skill_factory, Sequence) else [skill_factory] * n
     guesses = list(initial_guesses) if initial_guesses is not None else [None] * n
@@ -219,32 +252,83 @@ def solve_goal_paths(
         return _solve_with_dask(jobs, dask_scheduler, desc, show_progress)
     if workers <= 1:
         return [_solve_in_worker(*job) for job in progress(jobs, desc, enabled=show_progress)]
-    from joblib import Parallel, delayed
+    from joblib import Parallel, delayed, parallel_config
 
-    parallel = Parallel(n_jobs=workers, return_as="generator")
-    calls = (delayed(_solve_in_worker)(*job) for job in jobs)
-    return list(progress(parallel(calls), desc, total=n, enabled=show_progress))
+    # Each new worker watches this process from its start and exits when it is killed.
+    with parallel_config(backend="loky", initializer=_exit_with_parent):
+        parallel = Parallel(n_jobs=workers, return_as="generator")
+        calls = (delayed(_solve_in_worker)(*job) for job in jobs)
+        try:
+            return list(progress(parallel(calls), desc, total=n, enabled=show_progress))
+        finally:
+            _stop_joblib_workers()
+
+
+def _stop_joblib_workers() -> None:
+    """Kill loky's idle worker processes now: otherwise they linger for five minutes after
+    the run (and after an interrupted one), holding a Drake program each."""
+    from joblib.externals.loky import get_reusable_executor
+
+    get_reusable_executor().shutdown(wait=False, kill_workers=True)
 
 
 def _solve_with_dask(jobs, scheduler, desc: str, show_progress: bool) -> list:
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise InputError(
             "a Dask scheduler needs dask.distributed: pip install 'drake-manifold[dask]'"
         ) from exc
-    client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+    client = scheduler if isinstance(scheduler, Client) else _connect(Client, scheduler)
     try:
         futures = [client.submit(_solve_in_worker, *job, pure=False) for job in jobs]
         order = {f.key: i for i, f in enumerate(futures)}
         results: list = [None] * len(futures)
-        done = as_completed(futures)
+        done = _completed(client, futures, DASK_NO_WORKER_TIMEOUT_S)
         for future in progress(done, desc, total=len(futures), enabled=show_progress):
             results[order[future.key]] = future.result()
         return results
     finally:
         if client is not scheduler:
             client.close()
+
+
+def _connect(client_class, address):
+    """A Dask client of the scheduler at ``address``; InputError naming it when there is none."""
+    address = check_dask_address(address)
+    try:
+        return client_class(address, timeout=DASK_CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from exc
+
+
+def _completed(client, futures, no_worker_timeout: float, poll_s: float = 1.0):
+    """Yield ``futures`` as they finish; raise WorkersLostError once the cluster has had no
+    worker for ``no_worker_timeout`` seconds (the scheduler would wait for one forever)."""
+    from distributed import wait
+
+    pending = set(futures)
+    since: float | None = None
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=poll_s, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        yield from done
+        if done or not pending:
+            since = None
+            continue
+        if client.scheduler_info().get("workers"):
+            since = None
+        elif since is None:
+            since = time.monotonic()
+        elif time.monotonic() - since > no_worker_timeout:
+            client.cancel(list(pending))
+            raise WorkersLostError(
+                f"every Dask worker of {client.scheduler.address} is gone and none came back "
+                f"within {no_worker_timeout:g} s; {len(pending)} of {len(futures)} jobs were "
+                "not done (start workers and run again)"
+            )
 
 
 def _factory_key(factory: Callable[[], Skill]) -> str:

@@ -30,6 +30,10 @@ class OptimiserFailure(DrakeManifoldError, RuntimeError):
         self.status = status
 
 
+class WorkersLostError(DrakeManifoldError, RuntimeError):
+    """Every parallel worker is gone (killed, or the cluster shut down) before the work ended."""
+
+
 class DataFileError(DrakeManifoldError, OSError):
     """A saved dataset or model file is missing, corrupt, of another kind or version."""
 
