@@ -218,12 +218,15 @@ def run_walk(
     wall_start = time.perf_counter()
     bar = progress_bar(range(len(footsteps)), desc="walk", enabled=progress)
     error = None
+    checked_tilts, checked_heights = [], []  # the fall checks' own samples, kept
     try:
         for k in bar:
             t_end = boundaries[k]
             while context.get_time() < t_end - 1e-9:
                 simulator.AdvanceTo(min(t_end, context.get_time() + FALL_CHECK_PERIOD_S))
                 height, tilt = torso_height_and_tilt(plant, plant_context, model)
+                checked_tilts.append(tilt)
+                checked_heights.append(height)
                 if height < FALL_HEIGHT_M or tilt > FALL_TILT_DEG:
                     fell, fall_time = True, context.get_time()
                     fall_reason = (
@@ -257,6 +260,9 @@ def run_walk(
         handles, records, final_soles, fell, fall_reason, fall_time, sim_time, wall
     )
     summary["error"] = error
+    # The logged trace is sampled more sparsely than the fall checks: the extremes cover both,
+    # so a fall's tilt is never above the summary's maximum.
+    tilts, heights = np.append(tilts, checked_tilts), np.append(heights, checked_heights)
     summary["max_torso_tilt_deg"] = float(np.max(tilts)) if len(tilts) else float("nan")
     summary["min_torso_height_m"] = float(np.min(heights)) if len(heights) else float("nan")
     summary["initial_torso_height_m"] = height0
@@ -288,12 +294,14 @@ def run_walk(
     if recording:
         handles.visualizer.StopRecording()
         handles.visualizer.PublishRecording()
+    # The summary first: if the recording cannot be written (a full disk), it is kept.
     if html is not None:
-        path = write_atomic_bytes(html, viewer.StaticHtml().encode())
-        summary["files"]["html"] = str(path)
+        summary["files"]["html"] = str(Path(html))
     if json_path is not None:
         summary["files"]["json"] = str(Path(json_path))
         write_json(json_path, summary)
+    if html is not None:
+        write_atomic_bytes(html, viewer.StaticHtml().encode())
     if meshcat is True:
         summary["meshcat_url"] = viewer.web_url()
         if wait is None or wait:
