@@ -118,14 +118,30 @@ def write_report(
     return written, npz
 
 
-def load_report(json_path) -> tuple[dict, dict[str, np.ndarray]]:
-    """Read a report written by :func:`write_report`: ``(report, paths)``."""
+def load_report(
+    json_path, report_keys=(), path_keys=(), what: str = "evaluation report"
+) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a report written by :func:`write_report`: ``(report, paths)``.
+
+    ``report_keys`` and ``path_keys``: entries the caller needs (e.g. an arm report's
+    ``interp_rmse_mean`` and ``interp_paths``); a report without them (of another skill, say)
+    is a :class:`DataFileError` naming the file and ``what`` was expected.
+    """
     json_path = Path(json_path)
     try:
         report = json.loads(json_path.read_text())
     except (OSError, ValueError) as exc:
         raise DataFileError(f"{json_path}: cannot read the report ({exc})") from exc
-    paths, _ = load_npz(json_path.with_suffix(".npz"), PLANNED_PATHS_KIND, PLANNED_PATHS_VERSION)
+    if not isinstance(report, dict):
+        raise DataFileError(f"{json_path}: not a report (a JSON object expected)")
+    missing = [k for k in report_keys if k not in report]
+    if missing:
+        raise DataFileError(f"{json_path}: not an {what} (no {', '.join(missing)})")
+    npz = json_path.with_suffix(".npz")
+    paths, _ = load_npz(npz, PLANNED_PATHS_KIND, PLANNED_PATHS_VERSION)
+    missing = [k for k in path_keys if k not in paths]
+    if missing:
+        raise DataFileError(f"{npz}: not the paths of an {what} (no {', '.join(missing)})")
     return report, paths
 
 

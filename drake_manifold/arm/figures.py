@@ -13,6 +13,9 @@ from drake_manifold.demos import DemoSet
 from drake_manifold.evaluation import load_report
 from drake_manifold.manifold import SkillManifold
 
+#: What Fig. 2 needs of a report and of its planned paths.
+ARM_REPORT_KEYS = (("interp_rmse_mean", "extrap_rmse_mean"), ("interp_paths", "extrap_paths"))
+
 
 def draw_fig1(out: Path, demos: DemoSet, manifold: SkillManifold, settings: ArmSettings) -> Path:
     """Task-space samples, neighbourhood graph, joint-space manifold, learnt tangent field."""
@@ -86,6 +89,9 @@ def draw_arm_figures(
 ) -> list[Path]:
     """Draw Fig. 1 (and Fig. 2 when a report is given or found), computing what is missing."""
     out = Path(out)
+    if report is None and report_path is not None:
+        # Read (and check) before any work: a wrong report must not leave Fig. 1 behind.
+        report, paths = load_report(report_path, *ARM_REPORT_KEYS, what="arm evaluation report")
     if demos is None:
         demos = generate_demos(settings, show_progress=show_progress)
     if manifold is None:
@@ -95,8 +101,6 @@ def draw_arm_figures(
             else learn(demos, settings)[0]
         )
     written = [draw_fig1(out, demos, manifold, settings)]
-    if report is None and report_path is not None:
-        report, paths = load_report(report_path)
     if report is not None and paths is not None:
         written.append(draw_fig2(out, demos, report, paths, settings))
     return written

@@ -35,6 +35,11 @@ from drake_manifold.humanoid.step_planner import StepPlanner
 from drake_manifold.manifold import SkillManifold
 
 CM = 100.0
+#: What Fig. 4 needs of a report and of its planned paths.
+HUMANOID_REPORT_KEYS = (
+    ("swing_rmse_deg_mean", "weight_shift_rmse_deg_mean"),
+    ("swing_tasks", "stance_right"),
+)
 PHASE_KEYS = ("swing", "weight_shift")
 
 
@@ -170,12 +175,15 @@ def draw_humanoid_figures(
     """
     settings = settings or HumanoidSettings()
     out = Path(out)
+    if report is None and report_path is not None:
+        # Read (and check) before any work: a wrong report must not leave Fig. 3 behind.
+        report, paths = load_report(
+            report_path, *HUMANOID_REPORT_KEYS, what="humanoid evaluation report"
+        )
     demos = demos or load_default_demos()
     planner = planner or StepPlanner.default(**planner_options(settings))
     manifolds = {"swing": planner.swing_manifold, "weight_shift": planner.weight_shift_manifold}
     written = [draw_fig3(out, demos, settings, manifolds)]
-    if report is None and report_path is not None:
-        report, paths = load_report(report_path)
     if report is None:
         report, paths = evaluate(planner, settings, trials=trials, show_progress=show_progress)
     written.append(draw_fig4(out, report, paths))
