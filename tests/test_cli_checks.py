@@ -171,3 +171,21 @@ def test_a_json_file_given_as_npz_says_so(tmp_path, capsys):
     assert main(["arm", "learn", "--demos", str(fake), "--out", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert "looks like JSON" in err and "allow_pickle" not in err
+
+
+def test_the_api_refuses_negative_seeds_and_huge_humanoid_evaluations():
+    from drake_manifold.errors import InputError
+    from drake_manifold.humanoid.experiment import HumanoidSettings, evaluate
+    from drake_manifold.humanoid.stepping import generate_step_demos
+    from drake_manifold.humanoid.walk import run_walk
+
+    with pytest.raises(InputError, match="seed must be an integer >= 0"):
+        generate_step_demos(n_steps=1, seed=-1)
+
+    class Planner:
+        n_via = 30
+
+    with pytest.raises(InputError, match="seed must be an integer >= 0"):
+        run_walk(steps=1, seed=-1, planner=Planner())
+    with pytest.raises(InputError, match="GiB"):
+        evaluate(Planner(), HumanoidSettings(), trials=10**9)

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_manifold import evaluation
+from drake_manifold.checks import check_result_size
 from drake_manifold.demos import DemoSet
 from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.evaluation import mean_std, path_optimality
@@ -409,6 +410,7 @@ def evaluate(
     trials = settings.trials if trials is None else int(trials)
     if trials < 1:
         raise InputError(f"trials must be >= 1, got {trials}")
+    check_result_size((6, trials, planner.n_via, 19), "the evaluation's planned paths")
     skills = {(kind, st): _SKILLS[kind](st) for kind in PHASES for st in ("left", "right")}
     queries = step_queries(planner, settings, trials)
     n = planner.n_via

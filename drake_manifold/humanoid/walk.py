@@ -38,6 +38,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context
 
+from drake_manifold.checks import check_seed
 from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.fileio import write_atomic_bytes, write_json
 from drake_manifold.humanoid.diagram import (
@@ -169,6 +170,7 @@ def run_walk(
     else:
         if int(steps) < 1:
             raise InputError(f"steps must be >= 1, got {steps}")
+        check_seed(seed)
         footsteps = random_footsteps(
             planner, int(steps), np.random.default_rng(seed), start.stance_xy, start.other_xy,
             first_stance,
