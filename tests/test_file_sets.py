@@ -91,12 +91,24 @@ def test_arm_demos_are_refused(tmp_path):
         learn_phase(arm, "swing", HumanoidSettings(**TINY))
 
 
-def test_a_failed_write_keeps_the_old_set(runs, tmp_path, monkeypatch):
-    """A full disk while writing the second file: the old set stays whole and loads."""
-    folder = _copy(runs, "a", tmp_path)
-    before = _bytes(folder)
-    sets = load_step_demos(runs / "b")
-    monkeypatch.setattr(stepping, "generate_step_demos", lambda **_: sets)
+def _crash_on_second_rename(monkeypatch):
+    """Make the second rename of a file into place raise KeyboardInterrupt, standing for
+    the kill: nothing after it runs (temporary files are written by renames too)."""
+    real = os.replace
+    calls = []
+
+    def crash(src, dst):
+        if not os.path.basename(dst).startswith("."):  # a rename into place
+            calls.append(dst)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(src, dst)
+
+    monkeypatch.setattr(fileio.os, "replace", crash)
+
+
+def _full_disk_on_second_write(monkeypatch):
+    """Make the second file write fail with ENOSPC."""
     real = fileio.write_atomic_bytes
     calls = []
 
@@ -107,6 +119,15 @@ def test_a_failed_write_keeps_the_old_set(runs, tmp_path, monkeypatch):
         return real(path, data)
 
     monkeypatch.setattr(fileio, "write_atomic_bytes", full_disk)
+
+
+def test_a_failed_write_keeps_the_old_set(runs, tmp_path, monkeypatch):
+    """A full disk while writing the second file: the old set stays whole and loads."""
+    folder = _copy(runs, "a", tmp_path)
+    before = _bytes(folder)
+    sets = load_step_demos(runs / "b")
+    monkeypatch.setattr(stepping, "generate_step_demos", lambda **_: sets)
+    _full_disk_on_second_write(monkeypatch)
     code = main(["humanoid", "demos", "--out", str(folder), "--no-progress"])
     assert code == 1
     assert _bytes(folder) == before
@@ -118,18 +139,8 @@ def test_a_crash_between_the_renames_is_refused(runs, tmp_path, monkeypatch):
     """Killed after the first file was renamed into place: the readers refuse the mix."""
     folder = _copy(runs, "a", tmp_path)
     sets = load_step_demos(runs / "b")
-    real = os.replace
-    calls = []
-
-    def crash(src, dst):
-        if not os.path.basename(dst).startswith("."):  # a rename into place
-            calls.append(dst)
-        if len(calls) == 2:
-            raise KeyboardInterrupt  # stands for the kill: nothing after it runs
-        return real(src, dst)
-
     monkeypatch.setattr(stepping, "generate_step_demos", lambda **_: sets)
-    monkeypatch.setattr(fileio.os, "replace", crash)
+    _crash_on_second_rename(monkeypatch)
     with pytest.raises(KeyboardInterrupt):
         write_step_demos(folder)
     monkeypatch.undo()
@@ -191,19 +202,22 @@ def test_learnt_models_load_and_swaps_are_refused(model_folder, tmp_path):
 def test_a_failed_learn_write_keeps_the_old_models(runs, model_folder, tmp_path, monkeypatch):
     folder = tmp_path / "m"
     shutil.copytree(model_folder, folder)
-    names = sorted(p.name for p in folder.iterdir())
-    before = {n: (folder / n).read_bytes() for n in names}
-    real = os.replace
-    calls = []
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    _full_disk_on_second_write(monkeypatch)
+    with pytest.raises(OSError, match="No space left"):
+        regenerate_default_models(
+            folder, HumanoidSettings(**TINY), load_step_demos(runs / "b"), show_progress=False
+        )
+    monkeypatch.undo()
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    load_models(folder)
 
-    def crash(src, dst):
-        if not os.path.basename(dst).startswith("."):  # a rename into place
-            calls.append(dst)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real(src, dst)
 
-    monkeypatch.setattr(fileio.os, "replace", crash)
+def test_a_learn_killed_between_renames_is_refused(runs, model_folder, tmp_path, monkeypatch):
+    folder = tmp_path / "m"
+    shutil.copytree(model_folder, folder)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    _crash_on_second_rename(monkeypatch)
     with pytest.raises(KeyboardInterrupt):
         regenerate_default_models(
             folder, HumanoidSettings(**TINY), load_step_demos(runs / "b"), show_progress=False
