@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError
-from drake_manifold.graph import build_neighbourhood_graph
+from drake_manifold.graph import DisconnectedDataWarning, build_neighbourhood_graph
 
 
 def test_graph_is_symmetric_unique_and_connected():
@@ -20,7 +20,8 @@ def test_temporal_neighbours_join_consecutive_poses():
     x = np.stack([np.linspace(0, 1, 10), np.zeros(10)], axis=1)
     x = np.vstack([x, x + [0, 5]])  # two far-apart trajectories
     traj = np.repeat([0, 1], 10)
-    graph = build_neighbourhood_graph(x, traj, k=1)
+    with pytest.warns(DisconnectedDataWarning, match="2 separate clusters"):
+        graph = build_neighbourhood_graph(x, traj, k=1)
     pairs = {tuple(e) for e in graph.edges}
     assert all((i, i + 1) in pairs for i in range(9))
     assert graph.temporal_edges == 18
@@ -31,7 +32,8 @@ def test_temporal_neighbours_join_consecutive_poses():
 def test_neighbours_come_from_task_space():
     # Two points near in task space are neighbours whatever their other coordinates.
     x = np.array([[0.0, 0.0], [0.01, 0.0], [1.0, 0.0], [1.01, 0.0]])
-    graph = build_neighbourhood_graph(x, k=1)
+    with pytest.warns(DisconnectedDataWarning):  # two pairs 1 apart, 100x their own edge
+        graph = build_neighbourhood_graph(x, k=1)
     assert (0, 1) in {tuple(e) for e in graph.edges}
 
 
