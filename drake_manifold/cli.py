@@ -71,15 +71,66 @@ def _add_walk(commands) -> None:
     walk.add_argument("--meshcat", action="store_true", help="live Meshcat server (prints URL)")
     walk.add_argument("--html", type=Path, default=None, help="write a self-contained recording")
     walk.add_argument("--json", type=Path, default=None, help="write the walk summary (JSON)")
+    _walk_steering(walk)
     _seed(walk)
     _quiet(walk)
     walk.set_defaults(run=_walk)
 
 
+def _walk_steering(walk) -> None:
+    """The walk's pushes, reactive re-planning, goal and footstep-file options."""
+    walk.add_argument(
+        "--push",
+        action="append",
+        default=[],
+        metavar="T:FX,FY,FZ[:DURATION]",
+        help="a torso push at T s with force (FX, FY, FZ) N (world), 0.1 s unless given; "
+        "repeatable",
+    )
+    walk.add_argument("--pushes", type=int, default=0, help="number of random pushes (--seed)")
+    walk.add_argument(
+        "--push-impulse", type=float, default=None, help="impulse of each random push (N s)"
+    )
+    walk.add_argument(
+        "--reactive",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="re-plan within a step from the measured state (default on)",
+    )
+    goal = walk.add_mutually_exclusive_group()
+    goal.add_argument("--to", default=None, metavar="X,Y", help="walk to this goal (m, world)")
+    goal.add_argument(
+        "--footsteps", type=Path, default=None, help="walk the footholds of a CSV or JSON file"
+    )
+    walk.add_argument(
+        "--max-steps", type=int, default=None, help="step budget of --to (default 40)"
+    )
+
+
+def _walk_options(args) -> dict:
+    """run_walk keywords from the steering options (checked before any simulation)."""
+    from drake_manifold.humanoid import walk
+
+    options: dict = {"pushes": walk.parse_pushes(args.push)}
+    if args.pushes or args.push_impulse is not None:
+        options["random_pushes"] = walk.check_random_pushes(args.pushes, args.push_impulse)
+    if args.reactive is not None:
+        options["reactive"] = args.reactive
+    if args.to is not None:
+        options["goal"] = walk.parse_xy(args.to, "--to")
+    if args.max_steps is not None:
+        options["max_steps"] = args.max_steps
+    if args.footsteps is not None:
+        options["footsteps_file"] = args.footsteps
+    return options
+
+
 def _walk(args) -> int:
     from drake_manifold.humanoid import walk
 
-    if args.steps is None and not (args.meshcat or args.html or args.json):
+    options = _walk_options(args)
+    steered = bool(options["pushes"]) or len(options) > 1
+    if args.steps is None and not (args.meshcat or args.html or args.json or steered):
         summary = walk.run_default_walk(".", progress=not args.no_progress)
     else:
         summary = walk.run_walk(
@@ -89,6 +140,7 @@ def _walk(args) -> int:
             html=args.html,
             json_path=args.json,
             progress=not args.no_progress,
+            **options,
         )
     _print_json(summary, WALK_SUMMARY_KEYS)
     if summary.get("error"):
@@ -103,6 +155,11 @@ WALK_SUMMARY_KEYS = [
     "max_torso_tilt_deg",
     "real_time_factor",
     "planning_time_median_s",
+    "pushes",
+    "replan_count",
+    "replan_time_median_s",
+    "goal",
+    "footholds_planned",
     "error",
     "html",
     "json",
@@ -140,7 +197,8 @@ def _add_bench(commands) -> None:
         "names",
         nargs="*",
         metavar="NAME",
-        help=f"benchmarks to run (default all: {', '.join(BENCHMARKS)})",
+        help=f"benchmarks to run (default all: {', '.join(BENCHMARKS)}); walk-push: the "
+        "push-recovery table (slow; run on its own)",
     )
     bench.add_argument("--quick", action="store_true", help="small settings, loose bounds")
     bench.add_argument("--json", type=Path, default=None, help="write the results (JSON)")
@@ -158,15 +216,39 @@ def _bench(args) -> int:
     from drake_manifold.errors import InputError
     from drake_manifold.fileio import write_json
 
+    if "walk-push" in args.names:
+        return _bench_walk_push(args)
     unknown = sorted(set(args.names) - set(BENCHMARKS))
     if unknown:
-        raise InputError(f"unknown benchmark(s) {unknown}; choose from {sorted(BENCHMARKS)}")
+        known = sorted([*BENCHMARKS, "walk-push"])
+        raise InputError(f"unknown benchmark(s) {unknown}; choose from {known}")
     result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
     print(format_table(result))
     if args.json:
         write_json(args.json, result)
         print(f"wrote {args.json}")
     return 0 if result["passed"] else 1
+
+
+def _bench_walk_push(args) -> int:
+    """``bench walk-push``: the push-recovery table (reactive vs per-step planner)."""
+    from drake_manifold.errors import InputError
+    from drake_manifold.humanoid.push_bench import (
+        QUICK_SETTINGS,
+        format_push_table,
+        push_benchmark,
+    )
+
+    if args.names != ["walk-push"]:
+        raise InputError("run walk-push on its own: drake-manifold bench walk-push")
+    settings = dict(QUICK_SETTINGS) if args.quick else {}
+    if args.seed is not None:
+        settings["seeds"] = (args.seed,)
+    result = push_benchmark(json_path=args.json, **settings)
+    print(format_push_table(result))
+    if args.json:
+        print(f"wrote {args.json}")
+    return 0 if all(result["passed"].values()) else 1
 
 
 # --- humanoid ----------------------------------------------------------------------------

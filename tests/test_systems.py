@@ -1,4 +1,4 @@
-"""The walk's Drake systems: footsteps, the footstep source, the geodesic step planner."""
+"""The walk's Drake systems: footsteps, the footstep source, the manifold step planner."""
 
 from __future__ import annotations
 
@@ -29,12 +29,16 @@ from drake_manifold.humanoid.model import (
     set_pose,
 )
 from drake_manifold.humanoid.systems import (
-    GeodesicStepPlanner,
+    ManifoldStepPlanner,
     ServoDroopCompensation,
     target_in_sole_frame,
 )
 
 N = len(JOINT_NAMES)
+#: Short phases for the logic tests: weight shift, swing, dwell, first step time (s).
+_DURATIONS = dict(
+    weight_shift_duration=0.4, swing_duration=0.6, dwell_duration=0.1, first_step_time=0.2
+)
 
 
 # --- a stand-in planner for the system's own logic (the library planner is tested below) --
@@ -101,7 +105,7 @@ def _state_with_sole_at(plant, model, q, stance, X_WS):  # noqa: N803
 def _run_planner_alone(system, x_plant, footsteps, t_end):
     context = system.CreateDefaultContext()
     system.GetInputPort("plant_state").FixValue(context, x_plant)
-    system.GetInputPort("footstep_target").FixValue(context, tuple(footsteps))
+    system.GetInputPort("footsteps").FixValue(context, tuple(footsteps))
     simulator = Simulator(system, context)
     simulator.AdvanceTo(t_end)
     return simulator, context
@@ -146,7 +150,7 @@ def test_footstep_source_outputs_the_footsteps():
     steps = footsteps_from_targets([(0.02, -0.04), (0.04, 0.04)])
     source = FootstepSource(steps)
     context = source.CreateDefaultContext()
-    assert source.GetOutputPort("footstep_target").Eval(context) == steps
+    assert source.GetOutputPort("footsteps").Eval(context) == steps
 
 
 def test_target_in_sole_frame_uses_the_sole_pose():
@@ -158,7 +162,9 @@ def test_target_in_sole_frame_uses_the_sole_pose():
 # --- the planner system (logic, with the stand-in planner) ---------------------------------
 def test_planner_system_ports_and_prerequisites(plant_and_model):
     plant, model = plant_and_model
-    system = GeodesicStepPlanner(_StubPlanner(), plant, model, np.zeros(N))
+    system = ManifoldStepPlanner(
+        step_planner=_StubPlanner(), plant=plant, model=model, q_initial=np.zeros(N)
+    )
     assert system.GetInputPort("plant_state").size() == plant.num_multibody_states()
     assert system.GetOutputPort("desired_state").size() == 2 * N
     assert system.num_abstract_states() == 1
@@ -171,9 +177,10 @@ def test_planner_system_replans_from_the_measured_stance_sole(plant_and_model):
     plant, model = plant_and_model
     stub = _StubPlanner()
     q0 = np.linspace(-0.1, 0.1, N)
-    system = GeodesicStepPlanner(
-        stub, plant, model, q0, 0.4, 0.6, 0.1, 0.2, compensate_droop=False, reanchor=False
-    )
+    system = ManifoldStepPlanner(
+        step_planner=stub, plant=plant, model=model, q_initial=q0, **_DURATIONS,
+        compensate_droop=False, reanchor=False,
+    )  # fmt: skip
     # The robot stands with its left sole yawed by 0.1 rad, 2 mm off the nominal spot.
     X_WS = RigidTransform(RollPitchYaw(0, 0, 0.1), [0.002, 0.041, 0.0])  # noqa: N806
     x = _state_with_sole_at(plant, model, q0, "left", X_WS)
@@ -209,9 +216,10 @@ def test_planner_system_output_follows_the_plan_in_actuator_order(plant_and_mode
     plant, model = plant_and_model
     stub = _StubPlanner()
     q0 = np.linspace(-0.1, 0.1, N)
-    system = GeodesicStepPlanner(
-        stub, plant, model, q0, 0.5, 0.5, 0.2, first_step_time=0.3, compensate_droop=False
-    )
+    system = ManifoldStepPlanner(
+        step_planner=stub, plant=plant, model=model, q_initial=q0, weight_shift_duration=0.5,
+        swing_duration=0.5, dwell_duration=0.2, first_step_time=0.3, compensate_droop=False,
+    )  # fmt: skip
     x = _state_with_sole_at(plant, model, q0, "left", RigidTransform([0, 0.04, 0]))
     steps = footsteps_from_targets([(0.02, -0.04)])
     simulator, context = _run_planner_alone(system, x, steps, 0.3 + 1e-9)
@@ -237,9 +245,10 @@ def test_reanchoring_plans_from_the_manifold_pose_and_blends_continuously(plant_
     plant, model = plant_and_model
     stub = _StubPlanner()
     q0 = np.linspace(-0.1, 0.1, N)
-    system = GeodesicStepPlanner(
-        stub, plant, model, q0, 0.4, 0.6, 0.1, 0.2, compensate_droop=False, reanchor=True
-    )
+    system = ManifoldStepPlanner(
+        step_planner=stub, plant=plant, model=model, q_initial=q0, **_DURATIONS,
+        compensate_droop=False, reanchor=True,
+    )  # fmt: skip
     x = _state_with_sole_at(plant, model, q0, "left", RigidTransform([0, 0.04, 0]))
     steps = footsteps_from_targets([(0.02, -0.04), (0.04, 0.04)])
     t1 = system.step_start_time(1)
@@ -348,9 +357,10 @@ def test_planner_system_gives_the_library_planners_output(plant_and_model, step_
     times = (0.31, 0.55, 1.1, 1.6, 2.1, 2.4)
 
     # Without the servo offsets: exactly the library plan, in actuator order.
-    system = GeodesicStepPlanner(
-        step_planner, plant, model, q0, **durations, first_step_time=0.3, compensate_droop=False
-    )
+    system = ManifoldStepPlanner(
+        step_planner=step_planner, plant=plant, model=model, q_initial=q0, **durations,
+        first_step_time=0.3, compensate_droop=False,
+    )  # fmt: skip
     simulator, context = _run_planner_alone(system, x, steps, 0.3 + 1e-9)
     record = system.get_state(context).records[0]
     np.testing.assert_allclose(record.target_in_stance, expected_target, atol=1e-12)
@@ -366,7 +376,10 @@ def test_planner_system_gives_the_library_planners_output(plant_and_model, step_
 
     # With them: the plan plus the static-torque offsets (double support in the weight
     # shift, single support from the lift-off on), at the offsets' sample times.
-    system = GeodesicStepPlanner(step_planner, plant, model, q0, **durations, first_step_time=0.3)
+    system = ManifoldStepPlanner(
+        step_planner=step_planner, plant=plant, model=model, q_initial=q0, **durations,
+        first_step_time=0.3,
+    )  # fmt: skip
     simulator, context = _run_planner_alone(system, x, steps, 0.3 + 1e-9)
     comp = ServoDroopCompensation(plant, model)
     t_sample = np.linspace(0.3, 1.1, system.offset_samples)[1]

@@ -2,15 +2,21 @@
 
 Modules: ``model`` (the SDF robot), ``skills`` (the Drake stepping programs), ``stepping``
 (demo generation), ``kinematics`` (batched numpy kinematics), ``step_planner`` (steps
-planned on the learnt manifolds), ``footsteps``, ``systems`` (the planner LeafSystem),
-``diagram`` (the walk's Drake diagram) and ``walk`` (simulation and summary).
+planned on the learnt manifolds), ``footsteps``, ``disturbances`` (torso pushes),
+``reactive`` (capture point, re-planning within a step), ``systems`` (the planner
+LeafSystem), ``diagram`` (the walk's Drake diagram), ``walk`` (simulation and summary) and
+``push_bench`` (the push-recovery benchmark).
 """
 
 from drake_manifold.humanoid.diagram import WalkHandles, WalkStart, build_walk_diagram
+from drake_manifold.humanoid.disturbances import Push, PushSource, parse_push, random_pushes
 from drake_manifold.humanoid.footsteps import (
     Footstep,
     FootstepSource,
+    check_footsteps_in_range,
     footsteps_from_targets,
+    footsteps_to_goal,
+    load_footsteps,
     random_footsteps,
 )
 from drake_manifold.humanoid.model import (
@@ -24,7 +30,7 @@ from drake_manifold.humanoid.model import (
     set_pose,
 )
 from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
-from drake_manifold.humanoid.systems import GeodesicStepPlanner
+from drake_manifold.humanoid.systems import ManifoldStepPlanner, ReplanRecord
 from drake_manifold.humanoid.walk import run_default_walk, run_walk
 
 __all__ = [
@@ -32,7 +38,10 @@ __all__ = [
     "LEG_JOINTS",
     "Footstep",
     "FootstepSource",
-    "GeodesicStepPlanner",
+    "ManifoldStepPlanner",
+    "Push",
+    "PushSource",
+    "ReplanRecord",
     "StepPlan",
     "StepPlanner",
     "WalkHandles",
@@ -40,11 +49,16 @@ __all__ = [
     "add_ground",
     "add_khr1hv",
     "build_walk_diagram",
+    "check_footsteps_in_range",
     "footsteps_from_targets",
+    "footsteps_to_goal",
     "joint_position_indices",
+    "load_footsteps",
     "mirror_pose",
     "nominal_pose",
+    "parse_push",
     "random_footsteps",
+    "random_pushes",
     "run_default_walk",
     "run_walk",
     "set_pose",

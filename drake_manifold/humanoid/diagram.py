@@ -2,7 +2,7 @@
 
 ::
 
-    footstep source ──footsteps──► GeodesicStepPlanner ──desired_state──► plant
+    footstep source ──footsteps──► ManifoldStepPlanner ──desired_state──► plant
                                           ▲                                 │
                                           └──────────── plant_state ────────┘
                                                                    (+ SceneGraph, Meshcat)
@@ -39,6 +39,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from drake_manifold.errors import InputError
+from drake_manifold.humanoid.disturbances import Push, PushSource
 from drake_manifold.humanoid.footsteps import (
     Footstep,
     FootstepSource,
@@ -50,7 +51,7 @@ from drake_manifold.humanoid.model import (
     add_khr1hv,
     set_pose,
 )
-from drake_manifold.humanoid.systems import GeodesicStepPlanner
+from drake_manifold.humanoid.systems import ManifoldStepPlanner
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.step_planner import StepPlanner
@@ -112,7 +113,7 @@ class WalkHandles:
 
     Attributes:
         plant, scene_graph, model: the MultibodyPlant, its SceneGraph, the KHR-1HV instance.
-        planner: the :class:`~drake_manifold.humanoid.systems.GeodesicStepPlanner`.
+        planner: the :class:`~drake_manifold.humanoid.systems.ManifoldStepPlanner`.
         footstep_source: the :class:`~drake_manifold.humanoid.systems.FootstepSource`.
         footsteps: the walk's footsteps (world targets).
         visualizer: the MeshcatVisualizer, or None.
@@ -123,12 +124,14 @@ class WalkHandles:
             default positions put them on the ground (the diagram's default context is the
             walk's initial state).
         end_time: the time (s) at which the walk is over (after the final hold).
+        push_source: the :class:`~drake_manifold.humanoid.disturbances.PushSource`, or
+            None (the diagram then exports ``applied_spatial_force``).
     """
 
     plant: MultibodyPlant
     scene_graph: SceneGraph
     model: ModelInstanceIndex
-    planner: GeodesicStepPlanner
+    planner: ManifoldStepPlanner
     footstep_source: FootstepSource
     footsteps: tuple[Footstep, ...]
     visualizer: MeshcatVisualizer | None
@@ -137,6 +140,7 @@ class WalkHandles:
     start: WalkStart
     q_initial: np.ndarray
     end_time: float
+    push_source: PushSource | None = None
 
 
 def build_walk_diagram(
@@ -153,6 +157,8 @@ def build_walk_diagram(
     publish_period: float = 1.0 / 32.0,
     compensate_droop: bool = True,
     reanchor: bool = False,
+    pushes: Sequence[Push] | None = None,
+    reactive: bool = False,
 ) -> tuple[Diagram, WalkHandles]:
     """Build the walk diagram: plant (discrete SAP, ground contact), planner, footstep source.
 
@@ -171,8 +177,13 @@ def build_walk_diagram(
         start: the initial stance (default :meth:`WalkStart.default` of the first stance).
         log_period: period (s) of the plant-state log (``handles.state_log``).
         publish_period: Meshcat publishing (and recording frame) period (s).
-        compensate_droop, reanchor: options of the
-            :class:`~drake_manifold.humanoid.systems.GeodesicStepPlanner`.
+        compensate_droop, reanchor, reactive: options of the
+            :class:`~drake_manifold.humanoid.systems.ManifoldStepPlanner`.
+        pushes: torso pushes (:class:`~drake_manifold.humanoid.disturbances.Push`) applied
+            by a :class:`~drake_manifold.humanoid.disturbances.PushSource` into the plant's
+            applied-spatial-force input. None: that input is exported instead as the
+            diagram's ``applied_spatial_force`` port (a list of
+            ``ExternallyAppliedSpatialForce``; leave it unconnected for no forces).
 
     Returns:
         ``(diagram, handles)``; ``diagram.CreateDefaultContext()`` is the initial state (the
@@ -208,27 +219,39 @@ def build_walk_diagram(
 
     source = builder.AddNamedSystem("footstep_source", FootstepSource(footsteps))
     step_planner = builder.AddNamedSystem(
-        "geodesic_step_planner",
-        GeodesicStepPlanner(
-            planner,
-            plant,
-            model,
-            q_initial,
+        "manifold_step_planner",
+        ManifoldStepPlanner(
+            step_planner=planner,
+            plant=plant,
+            model=model,
+            q_initial=q_initial,
             weight_shift_duration=weight_shift_duration,
             swing_duration=swing_duration,
             dwell_duration=dwell_duration,
             first_step_time=settle_duration,
             compensate_droop=compensate_droop,
             reanchor=reanchor,
+            reactive=reactive,
         ),
     )
     builder.Connect(
-        source.GetOutputPort("footstep_target"), step_planner.GetInputPort("footstep_target")
+        source.GetOutputPort("footsteps"), step_planner.GetInputPort("footsteps")
     )
     builder.Connect(plant.get_state_output_port(), step_planner.GetInputPort("plant_state"))
     builder.Connect(
         step_planner.GetOutputPort("desired_state"), plant.get_desired_state_input_port(model)
     )
+    push_source = None
+    if pushes is not None:
+        push_source = builder.AddNamedSystem(
+            "push_source", PushSource(plant=plant, model=model, pushes=pushes)
+        )
+        builder.Connect(
+            push_source.GetOutputPort("spatial_forces"),
+            plant.get_applied_spatial_force_input_port(),
+        )
+    else:
+        builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
     state_log = LogVectorOutput(plant.get_state_output_port(), builder, log_period)
     state_log.set_name("plant_state_log")
 
@@ -255,6 +278,7 @@ def build_walk_diagram(
         start=start,
         q_initial=q_initial,
         end_time=end_time,
+        push_source=push_source,
     )
     return diagram, handles
 

@@ -1,8 +1,9 @@
-"""Drake systems of a KHR-1HV walk: the geodesic step planner and the footstep source.
+"""The Drake system of a KHR-1HV walk: the step planner on the learnt manifolds.
 
-:class:`GeodesicStepPlanner` turns footstep targets into desired joint states for the
-plant's PD actuators, planning every step on the learnt skill manifolds alone
-(:class:`~drake_manifold.humanoid.step_planner.StepPlanner`; no optimiser in the loop).
+:class:`ManifoldStepPlanner` turns footsteps into desired joint states for the plant's PD
+actuators, planning every step on the learnt skill manifolds alone
+(:class:`~drake_manifold.humanoid.step_planner.StepPlanner`; no optimiser in the loop). It
+plans geodesic swings only when its step planner is told to (``swing_mode="geodesic"``).
 
 Timing. Step ``k`` (``k = 0, 1, ...``) starts at ``t_k = first_step_time + k T`` with
 ``T = weight_shift_duration + swing_duration + dwell_duration``: weight shift, swing, then
@@ -37,7 +38,17 @@ shipped :class:`~drake_manifold.humanoid.step_planner.StepPlanner` fades a start
 offset from the manifold out along its own paths (chained drift stays below 0.01 rad), so
 the default is off: plans start at the commanded pose itself.
 
-Footsteps. The planner's ``footstep_target`` input is an abstract value: the walk's
+Reactive re-planning (optional, ``reactive=True``). A periodic update at
+``reactive_period`` (100 Hz by default) compares the measured joint angles with the planned
+ones and computes the measured capture point (:mod:`drake_manifold.humanoid.reactive`).
+When the deviation exceeds ``deviation_threshold``, or the capture point leaves the
+phase's support by more than ``capture_margin``, the rest of the phase is re-planned on the
+learnt manifolds from the measured pose's projection (the manifold's pose at the measured
+task value) toward the same target, or toward the learnt-range foothold nearest the capture
+point (landing within ``capture_swing_duration``). Every re-plan is a :class:`ReplanRecord`.
+See ``docs/DESIGN.md`` (reactive re-planning).
+
+Footsteps. The planner's ``footsteps`` input is an abstract value: the walk's
 footsteps, a ``tuple`` of :class:`Footstep` in order (the planner takes entry ``k`` at
 ``t_k``; a source may extend the tuple while the walk runs). :class:`FootstepSource` is a
 constant source of it; :func:`random_footsteps` draws random forward steps within the
@@ -52,7 +63,7 @@ seconds. Joint vectors of 19 entries are in
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -63,29 +74,53 @@ from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_manifold.errors import InputError, as_array
+from drake_manifold.errors import DrakeManifoldError, InputError, as_array
 from drake_manifold.humanoid.model import (
     JOINT_NAMES,
     TORSO_BODY,
     actuator_joint_order,
+    joint_position_indices,
     joint_velocity_indices,
     other_side,
     set_pose,
     sole_frame,
+)
+from drake_manifold.humanoid.reactive import (
+    capture_foothold,
+    capture_point,
+    outside_support,
+    replan_swing,
+    replan_weight_shift,
+    support_box,
 )
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
 
 __all__ = [
-    "GeodesicStepPlanner",
+    "ManifoldStepPlanner",
     "PlannerState",
+    "ReplanRecord",
     "ServoDroopCompensation",
     "StepRecord",
     "target_in_sole_frame",
 ]
 
 _N = len(JOINT_NAMES)
+
+#: Joint deviation from the plan (rad, any joint) that triggers a reactive re-plan: above
+#: the tracking error of a walk without pushes (see docs/DESIGN.md).
+DEFAULT_DEVIATION_THRESHOLD_RAD = 0.02
+#: Capture-point distance outside the support (m) that triggers a new foothold.
+DEFAULT_CAPTURE_MARGIN_M = 0.01
+#: Longest rest of a swing after a capture-point re-plan (s): land soon, on the new foothold.
+DEFAULT_CAPTURE_SWING_S = 0.35
+#: A capture-point foothold this close to the current target (m) is not a new target.
+CAPTURE_TARGET_TOL_M = 0.005
+#: Shortest time between two deviation re-plans (s): the servos need a moment to follow.
+REPLAN_COOLDOWN_S = 0.1
+#: No reactive re-plan this close to the end of a phase (s).
+MIN_REPLAN_REMAINING_S = 0.06
 
 
 # --------------------------------------------------------------------------------------
@@ -141,16 +176,59 @@ class StepRecord:
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (arrays as lists)."""
 
-        def conv(v):
-            if isinstance(v, np.ndarray):
-                return v.tolist()
-            if isinstance(v, dict):
-                return {k: conv(x) for k, x in v.items()}
-            if isinstance(v, tuple):
-                return list(v)
-            return v
+        return {k: _to_json(v) for k, v in self.__dict__.items()}
 
-        return {k: conv(v) for k, v in self.__dict__.items()}
+
+def _to_json(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, dict):
+        return {k: _to_json(x) for k, x in v.items()}
+    if isinstance(v, tuple):
+        return [_to_json(x) for x in v]
+    if isinstance(v, np.floating | np.integer):
+        return v.item()
+    return v
+
+
+@dataclass(frozen=True)
+class ReplanRecord:
+    """One reactive re-plan within a step (stance-sole frame unless stated).
+
+    Attributes:
+        time_s: when (s).
+        step: the step index ``k``.
+        phase: ``"weight_shift"`` or ``"swing"``, or ``"boundary"`` (a target moved into
+            the learnt range at the start of a step).
+        reasons: why: ``"deviation"`` (measured joints off the plan), ``"capture_point"``
+            (the capture point outside the support), ``"target_out_of_range"``.
+        deviation_rad: ``max |q_measured - q_planned|`` over the joints (rad).
+        capture_point_m: ``(2,)`` the measured capture point (m), or None.
+        capture_outside_m: its distance outside the support (m).
+        target_before_m, target_after_m: ``(2,)`` the step's target before and after (m).
+        projection_rad: ``max |q_measured - q_projected|`` (rad), the measured pose's
+            distance from its projection onto the learnt manifold.
+        planning_time_s: wall time of the re-plan (s), projection included, servo
+            feed-forward excluded.
+        remaining_s: the re-planned rest of the phase (s).
+    """
+
+    time_s: float
+    step: int
+    phase: str
+    reasons: tuple[str, ...]
+    deviation_rad: float
+    capture_point_m: np.ndarray | None
+    capture_outside_m: float
+    target_before_m: np.ndarray
+    target_after_m: np.ndarray
+    projection_rad: float
+    planning_time_s: float
+    remaining_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict (arrays as lists)."""
+        return {k: _to_json(v) for k, v in self.__dict__.items()}
 
 
 @dataclass(frozen=True)
@@ -170,6 +248,11 @@ class PlannerState:
             rows, rad), added to the trajectory, or None; ``blend_velocity`` its derivative.
         plan: the current :class:`~drake_manifold.humanoid.step_planner.StepPlan` or None.
         records: one :class:`StepRecord` per boundary handled so far.
+        stance: the current step's stance foot, or None.
+        step_start: the current step's start time ``t_k`` (s).
+        target: ``(2,)`` the current step's target (m, measured stance-sole frame), or None;
+            ``planned_target`` the one planned at ``t_k`` (before any reactive change).
+        replans: every reactive re-plan so far (:class:`ReplanRecord`).
     """
 
     step: int
@@ -182,6 +265,11 @@ class PlannerState:
     blend_velocity: PiecewisePolynomial | None = None
     plan: StepPlan | None = None
     records: tuple[StepRecord, ...] = field(default_factory=tuple)
+    stance: str | None = None
+    step_start: float = float("nan")
+    target: np.ndarray | None = None
+    planned_target: np.ndarray | None = None
+    replans: tuple[ReplanRecord, ...] = field(default_factory=tuple)
 
 
 def target_in_sole_frame(X_WS: RigidTransform, target_world: np.ndarray) -> np.ndarray:  # noqa: N803
@@ -192,6 +280,16 @@ def target_in_sole_frame(X_WS: RigidTransform, target_world: np.ndarray) -> np.n
     """
     p_W = np.array([target_world[0], target_world[1], X_WS.translation()[2]])  # noqa: N806
     return (X_WS.inverse() @ p_W)[:2]
+
+
+def _spline(path: np.ndarray, t0: float, duration: float) -> PiecewisePolynomial:
+    """A C² cubic spline through the via points ``path`` ``(n, 19)`` at uniform times over
+    ``[t0, t0 + duration]``, at rest at both ends (as the step planner's phases are)."""
+    breaks = t0 + duration * np.linspace(0.0, 1.0, len(path))
+    zero = np.zeros((path.shape[1], 1))
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        breaks, path.T.copy(), zero, zero
+    )
 
 
 def _yaw(X: RigidTransform) -> float:  # noqa: N803
@@ -274,13 +372,22 @@ class ServoDroopCompensation:
         return self.torques(q, stance, support) / self.kp
 
 
-class GeodesicStepPlanner(LeafSystem):
+class ManifoldStepPlanner(LeafSystem):
     """Plans each step of a walk on the learnt manifolds and outputs the desired joint state.
+
+    .. pydrake_system::
+
+        name: ManifoldStepPlanner
+        input_ports:
+        - plant_state
+        - footsteps
+        output_ports:
+        - desired_state
 
     Input ports:
         ``plant_state``: the plant's full state ``[q; v]`` (size ``nq + nv`` of ``plant``).
-        ``footstep_target`` (abstract): the walk's footsteps, a ``tuple`` of
-        :class:`Footstep`; entry ``k`` is read at ``t_k``.
+        ``footsteps`` (abstract): all the walk's footsteps, a ``tuple`` of
+        :class:`~drake_manifold.humanoid.footsteps.Footstep`; entry ``k`` is read at ``t_k``.
 
     Output port:
         ``desired_state``: ``[q_d; v_d]`` (size 38, the plant's actuator order; rad and
@@ -292,9 +399,10 @@ class GeodesicStepPlanner(LeafSystem):
     ``step_planner.plan_step(q_start, stance, target)`` with ``q_start`` the commanded pose
     (the previous plan's final pose). ``q_d(t) = plan.trajectory(t_k, ...)(t) + offset(t)``,
     ``v_d(t)`` the trajectory's derivative; ``offset`` is the servo droop feed-forward
-    (:class:`ServoDroopCompensation`, zero with ``compensate_droop=False``).
+    (:class:`ServoDroopCompensation`, zero with ``compensate_droop=False``). With
+    ``reactive`` it also re-plans within a step (module docstring).
 
-    Args:
+    Args (keyword-only):
         step_planner: the library planner on the learnt manifolds.
         plant: the (finalised) plant being controlled; private contexts of it serve to
             compute the measured sole poses and the feed-forward.
@@ -309,14 +417,21 @@ class GeodesicStepPlanner(LeafSystem):
             commanded pose's task value (``step_planner.initial_pose``) and blend the
             difference out over the weight shift, for planners whose chained plans drift
             in joint space (see the module docstring). Off: plan from the commanded pose.
+        reactive: re-plan within a step from the measured state (module docstring).
+        reactive_period: period of the reactive check (s, <= 0.01: >= 100 Hz).
+        deviation_threshold: joint deviation from the plan that triggers a re-plan (rad).
+        capture_margin: capture-point distance outside the support that triggers a new
+            foothold (m).
+        capture_swing_duration: longest rest of a swing after a capture-point re-plan (s).
 
-    The plan, the trajectories and the per-step records (measured sole poses, targets,
-    planning time) live in one abstract state (:class:`PlannerState`); read them with
-    :meth:`get_state`.
+    The plan, the trajectories, the per-step records (measured sole poses, targets,
+    planning time) and the re-plans live in one abstract state (:class:`PlannerState`);
+    read them with :meth:`get_state`.
     """
 
     def __init__(
         self,
+        *,
         step_planner: StepPlanner,
         plant: MultibodyPlant,
         model: ModelInstanceIndex,
@@ -328,6 +443,11 @@ class GeodesicStepPlanner(LeafSystem):
         compensate_droop: bool = True,
         offset_samples: int = 9,
         reanchor: bool = False,
+        reactive: bool = False,
+        reactive_period: float = 0.01,
+        deviation_threshold: float = DEFAULT_DEVIATION_THRESHOLD_RAD,
+        capture_margin: float = DEFAULT_CAPTURE_MARGIN_M,
+        capture_swing_duration: float = DEFAULT_CAPTURE_SWING_S,
     ):
         super().__init__()
         self._planner = step_planner
@@ -338,12 +458,20 @@ class GeodesicStepPlanner(LeafSystem):
             "weight_shift_duration": weight_shift_duration,
             "swing_duration": swing_duration,
             "first_step_time": first_step_time,
+            "capture_swing_duration": capture_swing_duration,
+            "deviation_threshold": deviation_threshold,
         }
         for name, value in durations.items():
             if not (np.isfinite(value) and value > 0):
-                raise InputError(f"{name} must be a positive number of seconds, got {value}")
+                raise InputError(f"{name} must be a positive number, got {value}")
         if not (np.isfinite(dwell_duration) and dwell_duration >= 0):
             raise InputError(f"dwell_duration must be >= 0 s, got {dwell_duration}")
+        if not (np.isfinite(capture_margin) and capture_margin >= 0):
+            raise InputError(f"capture_margin must be >= 0 m, got {capture_margin}")
+        if not (np.isfinite(reactive_period) and 0 < reactive_period <= 0.01):
+            raise InputError(
+                f"reactive_period must be in (0, 0.01] s (>= 100 Hz), got {reactive_period}"
+            )
         if int(offset_samples) < 2:
             raise InputError(f"offset_samples must be >= 2, got {offset_samples}")
         self.weight_shift_duration = float(weight_shift_duration)
@@ -354,11 +482,17 @@ class GeodesicStepPlanner(LeafSystem):
         self.compensate_droop = bool(compensate_droop)
         self.offset_samples = int(offset_samples)
         self.reanchor = bool(reanchor)
+        self.reactive = bool(reactive)
+        self.reactive_period = float(reactive_period)
+        self.deviation_threshold = float(deviation_threshold)
+        self.capture_margin = float(capture_margin)
+        self.capture_swing_duration = float(capture_swing_duration)
 
         # Kinematics of the measured state, in a private context of the plant.
         self._plant_context = plant.CreateDefaultContext()
         self._soles = {side: sole_frame(plant, model, side) for side in ("left", "right")}
         self._actuator_perm = actuator_joint_order(plant, model)
+        self._joint_q = joint_position_indices(plant, model)
         self._nq = plant.num_positions()
         self._compensation = ServoDroopCompensation(plant, model)
         # The initial pose is double support (the split does not depend on which sole is
@@ -370,9 +504,7 @@ class GeodesicStepPlanner(LeafSystem):
         self._state_port = self.DeclareVectorInputPort(
             "plant_state", plant.num_positions() + plant.num_velocities()
         )
-        self._footstep_port = self.DeclareAbstractInputPort(
-            "footstep_target", AbstractValue.Make(())
-        )
+        self._footstep_port = self.DeclareAbstractInputPort("footsteps", AbstractValue.Make(()))
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(
                 PlannerState(step=0, q_hold=self._q_initial.copy(), offset_hold=offset0)
@@ -390,6 +522,13 @@ class GeodesicStepPlanner(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             self.step_period, self.first_step_time, self._on_step_boundary
         )
+        if self.reactive:
+            # Half a period after the boundaries, so the two never coincide.
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                self.reactive_period,
+                self.first_step_time + 0.5 * self.reactive_period,
+                self._on_reactive_tick,
+            )
 
     # --- timing -----------------------------------------------------------------------
     def step_start_time(self, k: int) -> float:
@@ -487,11 +626,26 @@ class GeodesicStepPlanner(LeafSystem):
                 q_hold=q_start,
                 offset_hold=current.offset_hold,
                 records=(*current.records, record),
+                replans=current.replans,
             )
         else:
             step = footsteps[k]
             X_WS = soles[step.stance]  # noqa: N806
             target = target_in_sole_frame(X_WS, step.xy)
+            replans = current.replans
+            if self.reactive:
+                # After a reactive foothold the world targets may lie outside the learnt
+                # range from where the robot stands: take the nearest foothold inside it.
+                clipped = self._clip_to_learnt_range(target, step.stance)
+                if np.linalg.norm(clipped - target) > 1e-9:
+                    replans = (
+                        *replans,
+                        ReplanRecord(
+                            t, k, "boundary", ("target_out_of_range",), 0.0, None, 0.0,
+                            target.copy(), clipped, 0.0, 0.0, 0.0,
+                        ),
+                    )  # fmt: skip
+                    target = clipped
             start = time.perf_counter()
             q_plan, blend, blend_velocity, drift, anchor_time = q_start, None, None, 0.0, 0.0
             if self.reanchor and current.plan is not None:
@@ -543,5 +697,151 @@ class GeodesicStepPlanner(LeafSystem):
                 blend_velocity=blend_velocity,
                 plan=plan,
                 records=(*current.records, record),
+                stance=step.stance,
+                step_start=t,
+                target=np.asarray(target, dtype=float).copy(),
+                planned_target=np.asarray(target, dtype=float).copy(),
+                replans=replans,
             )
         state.get_mutable_abstract_state(int(self._state_index)).set_value(new)
+
+    # --- reactive re-planning ----------------------------------------------------------
+    def _learnt_box(self, stance: str) -> tuple[np.ndarray, np.ndarray]:
+        box = self._planner.footholds_range(stance)
+        lower, upper = (box.lower, box.upper) if hasattr(box, "lower") else box
+        return np.asarray(lower, dtype=float)[:2], np.asarray(upper, dtype=float)[:2]
+
+    def _clip_to_learnt_range(self, target: np.ndarray, stance: str) -> np.ndarray:
+        lower, upper = self._learnt_box(stance)
+        return np.clip(np.asarray(target, dtype=float), lower, upper)
+
+    def measured_balance(self, plant_state: np.ndarray, stance: str):
+        """The measured CoM state in the ``stance``-sole frame: ``(capture point (2,),
+        other sole centre (2,), CoM (3,))`` (m), from a plant state ``[q; v]``."""
+        ctx = self._plant_context
+        self._plant.SetPositionsAndVelocities(ctx, np.asarray(plant_state))
+        models = [self._model]
+        com = self._plant.CalcCenterOfMassPositionInWorld(ctx, models)
+        v = self._plant.CalcCenterOfMassTranslationalVelocityInWorld(ctx, models)
+        X_WS = self._soles[stance].CalcPoseInWorld(ctx)  # noqa: N806
+        X_WO = self._soles[other_side(stance)].CalcPoseInWorld(ctx)  # noqa: N806
+        X_SW = X_WS.inverse()  # noqa: N806
+        com_S = X_SW @ com  # noqa: N806
+        v_S = X_SW.rotation() @ v  # noqa: N806
+        cp = capture_point(com_S, v_S, max(float(com_S[2]), 0.05))
+        return cp, (X_SW @ X_WO).translation()[:2], com_S
+
+    def _on_reactive_tick(self, context: Context, state: State) -> None:
+        current = self.get_state(context)
+        t = context.get_time()
+        traj = current.trajectory
+        if current.plan is None or traj is None or current.stance is None:
+            return
+        t_ws = current.step_start + self.weight_shift_duration
+        if t < current.step_start or t > traj.end_time() - MIN_REPLAN_REMAINING_S:
+            return
+        phase = "weight_shift" if t < t_ws else "swing"
+        if phase == "weight_shift" and t > t_ws - MIN_REPLAN_REMAINING_S:
+            return
+        x = self._state_port.Eval(context)
+        q_measured = np.asarray(x)[self._joint_q]
+        q_planned, _ = self.planned_joint_state(current, t)
+        deviation = float(np.max(np.abs(q_measured - q_planned)))
+        stance = current.stance
+        cp, other, _ = self.measured_balance(x, stance)
+        outside = outside_support(cp, support_box(phase, other))
+        reasons, target = [], current.target
+        if outside > self.capture_margin:
+            candidate = capture_foothold(cp, current.planned_target, self._learnt_box(stance))
+            if np.linalg.norm(candidate - current.target) > CAPTURE_TARGET_TOL_M:
+                reasons.append("capture_point")
+                target = candidate
+        last = current.replans[-1].time_s if current.replans else -np.inf
+        if deviation > self.deviation_threshold and t - last >= REPLAN_COOLDOWN_S:
+            reasons.append("deviation")
+        if not reasons:
+            return
+        try:
+            new = self._replan(current, t, phase, q_measured, target, reasons)
+        except DrakeManifoldError:
+            return  # the manifold cannot carry it from here: keep the current plan
+        record = new.replans[-1]
+        record = ReplanRecord(
+            **{**record.__dict__, "deviation_rad": deviation, "capture_point_m": cp,
+               "capture_outside_m": outside}
+        )  # fmt: skip
+        new = replace(new, replans=(*current.replans, record))
+        state.get_mutable_abstract_state(int(self._state_index)).set_value(new)
+
+    def _replan(self, current, t, phase, q_measured, target, reasons) -> PlannerState:
+        """The rest of the phase re-planned from the measured pose's projection onto the
+        learnt manifold, toward ``target`` (stance-sole frame)."""
+        stance = current.stance
+        t_ws = current.step_start + self.weight_shift_duration
+        start = time.perf_counter()
+        if phase == "weight_shift" and np.linalg.norm(target - current.target) > 1e-9:
+            # A new foothold: the whole rest of the step, from the projection.
+            foothold, s = self.weight_shift_task(q_measured, stance)
+            q_projected = np.asarray(
+                self._planner.initial_pose(stance, foothold, float(np.clip(s, 0.0, 1.0)))
+            )
+            plan = self._planner.plan_step(q_projected, stance, target)
+            elapsed = time.perf_counter() - start
+            remaining = t_ws - t
+            traj = plan.trajectory(t, remaining, self.swing_duration)
+            q_end, projection = plan.final_pose, float(np.max(np.abs(q_measured - q_projected)))
+        elif phase == "weight_shift":
+            # The same foothold: the rest of the weight shift onto the planned lift-off.
+            plan = current.plan
+            shift = replan_weight_shift(self._planner, q_measured, stance, plan.swing.path[0])
+            elapsed = time.perf_counter() - start
+            remaining = t_ws - t
+            traj = _spline(shift.path, t, remaining)
+            traj.ConcatenateInTime(_spline(plan.swing.path, t_ws, self.swing_duration))
+            q_end, projection = plan.final_pose, shift.projection_rad
+        else:
+            swing = replan_swing(self._planner, q_measured, stance, target)
+            elapsed = time.perf_counter() - start
+            remaining = current.trajectory.end_time() - t
+            if "capture_point" in reasons:
+                remaining = min(remaining, self.capture_swing_duration)
+            traj = _spline(swing.path, t, remaining)
+            plan, q_end, projection = current.plan, swing.path[-1], swing.projection_rad
+        offset, offset_end = self._reactive_offsets(traj, stance, t, t_ws)
+        record = ReplanRecord(
+            t, current.step, phase, tuple(reasons), 0.0, None, 0.0,
+            np.asarray(current.target, dtype=float).copy(), np.asarray(target, dtype=float),
+            projection, elapsed, float(remaining),
+        )  # fmt: skip
+        return replace(
+            current,
+            q_hold=np.asarray(q_end, dtype=float).copy(),
+            offset_hold=offset_end,
+            trajectory=traj,
+            velocity=traj.derivative(1),
+            offset=offset,
+            blend=None,
+            blend_velocity=None,
+            plan=plan,
+            target=np.asarray(target, dtype=float).copy(),
+            replans=(*current.replans, record),
+        )
+
+    def _reactive_offsets(self, traj, stance: str, t0: float, t_ws: float):
+        """Servo offsets over a re-planned trajectory (double support before ``t_ws``)."""
+        if not self.compensate_droop:
+            return None, np.zeros(_N)
+        times = np.linspace(t0, traj.end_time(), 2 * self.offset_samples - 1)
+        values = np.array(
+            [
+                self._compensation.offsets(
+                    traj.value(ti).ravel(), stance, "double" if ti < t_ws else "single"
+                )
+                for ti in times
+            ]
+        )
+        return PiecewisePolynomial.FirstOrderHold(times, values.T.copy()), values[-1]
+
+
+#: The class's former name, kept so that code written against it keeps working.
+GeodesicStepPlanner = ManifoldStepPlanner

@@ -50,8 +50,14 @@ from drake_manifold.humanoid.diagram import (
     build_walk_diagram,
     draw_com_trace,
 )
+from drake_manifold.humanoid.disturbances import Push, draw_push_arrows, parse_push
+from drake_manifold.humanoid.disturbances import random_pushes as random_push_list
 from drake_manifold.humanoid.footsteps import (
+    DEFAULT_MAX_STEPS,
+    check_footsteps_in_range,
     footsteps_from_targets,
+    footsteps_to_goal,
+    load_footsteps,
     random_footsteps,
 )
 from drake_manifold.humanoid.model import (
@@ -78,6 +84,9 @@ __all__ = [
 DEFAULT_STEPS = 6
 DEFAULT_HTML = "walk.html"
 DEFAULT_JSON = "walk.json"
+#: Reactive re-planning within a step is on by default (see docs/DESIGN.md: without pushes
+#: it never triggers, so the walks are the per-step planner's).
+DEFAULT_REACTIVE = True
 #: The robot has fallen when its torso origin is below this height (m) ...
 FALL_HEIGHT_M = 0.12
 #: ... or the torso's z axis is tilted more than this from the vertical (degrees).
@@ -120,6 +129,12 @@ def run_walk(
     wait: bool | None = None,
     compensate_droop: bool = True,
     reanchor: bool = False,
+    pushes: Sequence[Push] = (),
+    reactive: bool = DEFAULT_REACTIVE,
+    random_pushes: tuple[int, float] | None = None,
+    goal: Sequence[float] | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    footsteps_file: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """Simulate a walk of the KHR-1HV and return its summary.
 
@@ -148,6 +163,17 @@ def run_walk(
         compensate_droop, reanchor: options of the
             :class:`~drake_manifold.humanoid.systems.GeodesicStepPlanner` (servo droop
             feed-forward; re-anchoring the start poses on the manifold).
+        pushes: torso pushes (:class:`~drake_manifold.humanoid.disturbances.Push`), drawn
+            as arrows in the recording.
+        reactive: re-plan within a step from the measured state (the planner's option).
+        random_pushes: ``(n, impulse)``: also ``n`` horizontal pushes of ``impulse`` (N s,
+            0.1 s each) at random times during the steps and in random directions, drawn
+            with ``seed``.
+        goal: ``(x, y)`` (m, world): walk there (:func:`footsteps_to_goal`, at most
+            ``max_steps`` steps; refused before the simulation when out of reach).
+        footsteps_file: walk the footholds of this CSV or JSON file
+            (:func:`~drake_manifold.humanoid.footsteps.load_footsteps`); footholds outside
+            the learnt range are refused before the simulation, naming the step.
 
     Returns:
         The summary dict: ``steps_requested``, ``steps_completed``, ``fell`` (and
@@ -157,14 +183,30 @@ def run_walk(
         ``max_torso_tilt_deg``, ``min_torso_height_m``, ``real_time_factor`` (simulated /
         wall time of the simulation), ``planning_time_s`` (per step), its median and max,
         ``error`` (None, or why the planner refused a step: the walk stops there),
-        ``steps`` (per-step details), ``seed``, ``settings``, ``files``.
+        ``steps`` (per-step details), ``seed``, ``settings``, ``files``; ``pushes`` (each
+        push), ``replans`` (each reactive re-plan: time, reasons, deviation, planning
+        time, targets) with ``replan_count`` and ``replan_time_median_s``.
     """
+    pushes = tuple(pushes)
     if planner is None:
         from drake_manifold.humanoid.step_planner import StepPlanner
 
         planner = StepPlanner.default()
     start = WalkStart.default(first_stance)
-    if footholds is not None:
+    sources = [goal is not None, footsteps_file is not None, footholds is not None]
+    if sum(sources) > 1:
+        raise InputError("give at most one of goal, footsteps_file and footholds")
+    if goal is not None:
+        footsteps = footsteps_to_goal(
+            planner, goal, start.stance_xy, start.other_xy, first_stance, max_steps
+        )
+    elif footsteps_file is not None:
+        footsteps, rows = load_footsteps(footsteps_file, first_stance)
+        if footsteps[0].stance != first_stance:
+            start = WalkStart.default(footsteps[0].stance)
+            first_stance = start.stance
+        check_footsteps_in_range(planner, footsteps, start.stance_xy, start.other_xy, rows)
+    elif footholds is not None:
         footsteps = footsteps_from_targets(footholds, first_stance)
     else:
         if int(steps) < 1:
@@ -173,6 +215,15 @@ def run_walk(
             planner, int(steps), np.random.default_rng(seed), start.stance_xy, start.other_xy,
             first_stance,
         )  # fmt: skip
+
+    if random_pushes is not None:
+        n, impulse = check_random_pushes(*random_pushes)
+        period = sum(phase_durations) + dwell_duration
+        window = (settle_duration, settle_duration + len(footsteps) * period)
+        pushes = tuple(sorted(
+            (*pushes, *random_push_list(n, impulse, np.random.default_rng([seed, 1]), window)),
+            key=lambda p: p.time_s,
+        ))  # fmt: skip
 
     live = meshcat is True or isinstance(meshcat, Meshcat)
     viewer: Meshcat | None = None
@@ -199,6 +250,8 @@ def run_walk(
         start=start,
         compensate_droop=compensate_droop,
         reanchor=reanchor,
+        pushes=pushes,
+        reactive=reactive,
     )
     simulator = Simulator(diagram)
     if realtime_rate:
@@ -257,13 +310,24 @@ def run_walk(
         handles, records, final_soles, fell, fall_reason, fall_time, sim_time, wall
     )
     summary["error"] = error
+    summary.update(_disturbance_summary(pushes, handles.planner.get_state(planner_context)))
     summary["max_torso_tilt_deg"] = float(np.max(tilts)) if len(tilts) else float("nan")
     summary["min_torso_height_m"] = float(np.min(heights)) if len(heights) else float("nan")
     summary["initial_torso_height_m"] = height0
     summary["seed"] = int(seed) if footholds is None else None
+    summary["goal"] = _goal_summary(goal, final_soles)
+    summary["footholds_planned"] = [
+        {"step": k, "stance": f.stance, "target_world_m": list(f.target)}
+        for k, f in enumerate(footsteps)
+    ]
     summary["settings"] = {
         "steps": len(footsteps),
-        "footholds": "user list" if footholds is not None else "random (forward)",
+        "footholds": (
+            "user list" if footholds is not None
+            else f"goal {list(map(float, goal))}" if goal is not None
+            else f"file {footsteps_file}" if footsteps_file is not None
+            else "random (forward)"
+        ),  # fmt: skip
         "first_stance": first_stance,
         "phase_durations_s": [float(d) for d in phase_durations],
         "dwell_duration_s": float(dwell_duration),
@@ -280,11 +344,20 @@ def run_walk(
         "swing_clearance_m": getattr(planner, "clearance", None),
         "compensate_droop": bool(compensate_droop),
         "reanchor": bool(reanchor),
+        "reactive": bool(reactive),
     }
     summary["files"] = {}
 
     if viewer is not None:
         draw_com_trace(viewer, com)
+        if pushes:
+            draw_push_arrows(
+                viewer,
+                pushes,
+                log.sample_times(),
+                _torso_positions(plant, model, log.data()),
+                handles.visualizer.get_mutable_recording() if recording else None,
+            )
     if recording:
         handles.visualizer.StopRecording()
         handles.visualizer.PublishRecording()
@@ -304,6 +377,73 @@ def run_walk(
             except KeyboardInterrupt:
                 pass
     return summary
+
+
+def parse_pushes(specs: Sequence[str]) -> tuple[Push, ...]:
+    """Pushes from their CLI spellings ``T:FX,FY,FZ[:DURATION]`` (see
+    :func:`~drake_manifold.humanoid.disturbances.parse_push`)."""
+    return tuple(parse_push(spec) for spec in specs)
+
+
+def check_random_pushes(n: int, impulse: float | None) -> tuple[int, float]:
+    """``(n, impulse)`` of random pushes, checked: ``n >= 1`` needs an impulse > 0 (N s)."""
+    if isinstance(n, bool) or int(n) != n or n < 0:
+        raise InputError(f"the number of random pushes must be an integer >= 0, got {n!r}")
+    if impulse is None:
+        raise InputError("random pushes need an impulse (--push-impulse, N s)")
+    if n < 1:
+        raise InputError("--push-impulse needs --pushes N (N >= 1)")
+    if not (np.isfinite(impulse) and impulse > 0):
+        raise InputError(f"the push impulse must be > 0 N s, got {impulse}")
+    return int(n), float(impulse)
+
+
+def parse_xy(text: str, what: str) -> tuple[float, float]:
+    """``"X,Y"`` as two finite floats (m); an :class:`InputError` naming ``what``."""
+    parts = str(text).split(",")
+    try:
+        xy = tuple(float(p) for p in parts)
+    except ValueError:
+        xy = ()
+    if len(xy) != 2 or not np.all(np.isfinite(xy)):
+        raise InputError(f"{what} expects X,Y in metres (e.g. 0.3,0.05), got {text!r}")
+    return xy
+
+
+def _goal_summary(goal, final_soles) -> dict[str, Any] | None:
+    """Where the walk ended against its goal: the soles' midpoint (m, world)."""
+    if goal is None:
+        return None
+    middle = 0.5 * (final_soles["left"][:2] + final_soles["right"][:2])
+    return {
+        "goal_m": [float(g) for g in goal],
+        "reached_m": middle.tolist(),
+        "error_m": float(np.linalg.norm(middle - np.asarray(goal, dtype=float))),
+    }
+
+
+def _disturbance_summary(pushes, planner_state) -> dict[str, Any]:
+    """The pushes and the reactive re-plans of a walk (JSON-ready)."""
+    replans = [r.to_json() for r in planner_state.replans]
+    timed = [r["planning_time_s"] for r in replans if r["phase"] != "boundary"]
+    return {
+        "pushes": [p.to_json() for p in pushes],
+        "replans": replans,
+        "replan_count": len(timed),
+        "replan_time_median_s": _median(timed),
+    }
+
+
+def _torso_positions(plant: MultibodyPlant, model, data: np.ndarray) -> np.ndarray:
+    """Torso origin positions ``(N, 3)`` (m, world) of a state log ``(nx, N)``."""
+    ctx = plant.CreateDefaultContext()
+    torso = plant.GetBodyByName(TORSO_BODY, model)
+    nq = plant.num_positions()
+    out = []
+    for x in np.asarray(data).T:
+        plant.SetPositions(ctx, x[:nq])
+        out.append(torso.EvalPoseInWorld(ctx).translation())
+    return np.asarray(out).reshape(-1, 3)
 
 
 def _trace(plant: MultibodyPlant, model, data: np.ndarray):
