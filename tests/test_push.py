@@ -1,0 +1,243 @@
+"""Pushes, reactive re-planning, footsteps to a goal and from files, the push benchmark."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_manifold.cli import main
+from drake_manifold.errors import DataFileError, InputError, UnreachableGoalError
+from drake_manifold.fileio import write_json
+from drake_manifold.humanoid import skills as skills_module
+from drake_manifold.humanoid.diagram import WalkStart
+from drake_manifold.humanoid.disturbances import Push, PushSource, parse_push, random_pushes
+from drake_manifold.humanoid.footsteps import (
+    check_footsteps_in_range,
+    footsteps_from_targets,
+    footsteps_to_goal,
+    load_footsteps,
+)
+from drake_manifold.humanoid.model import add_ground, add_khr1hv
+from drake_manifold.humanoid.reactive import (
+    capture_foothold,
+    capture_point,
+    outside_support,
+    replan_swing,
+    replan_weight_shift,
+    support_box,
+)
+from drake_manifold.humanoid.step_planner import StepPlanner
+from drake_manifold.humanoid.walk import run_walk
+from drake_manifold.skill import Skill
+
+START = WalkStart.default("left")
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return StepPlanner.default()
+
+
+@pytest.fixture
+def no_optimiser(monkeypatch):
+    """Every path to the Drake optimiser raises: planning must use the manifolds alone."""
+
+    class _Refused:
+        def __init__(self, *args, **kwargs):
+            raise AssertionError("the optimiser was called")
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the optimiser was called")
+
+    monkeypatch.setattr(skills_module, "SnoptSolver", _Refused)
+    monkeypatch.setattr(skills_module, "IpoptSolver", _Refused)
+    monkeypatch.setattr(Skill, "solve", refuse)
+    monkeypatch.setattr(Skill, "solve_path", refuse)
+
+
+# --- pushes ---------------------------------------------------------------------------------
+def test_push_specs_parse_and_bad_ones_are_clear_errors():
+    push = parse_push("1.8:0,5,0")
+    assert push == Push(1.8, (0.0, 5.0, 0.0), 0.1) and push.impulse == pytest.approx(0.5)
+    assert parse_push("2.5:-8,0,1e-1:0.05").duration_s == 0.05
+    for bad in ("1.8:0,5", "x:0,0,0", "1.8:0,5,0:", "1.8:0,5,0:0", "-1:1,0,0", "1.8:nan,0,0"):
+        with pytest.raises(InputError, match="bad push"):
+            parse_push(bad)
+    assert not push.active(1.79) and push.active(1.8) and not push.active(1.901)
+
+
+def test_random_pushes_are_seeded_with_the_impulse():
+    a = random_pushes(4, 0.6, 3, (0.3, 5.0))
+    assert a == random_pushes(4, 0.6, np.random.default_rng(3), (0.3, 5.0))
+    assert a != random_pushes(4, 0.6, 4, (0.3, 5.0))
+    assert all(p.impulse == pytest.approx(0.6) and p.force[2] == 0.0 for p in a)
+    assert [p.time_s for p in a] == sorted(p.time_s for p in a)
+    with pytest.raises(InputError):
+        random_pushes(2, -1.0, 0, (0.0, 1.0))
+
+
+def test_push_source_outputs_the_active_forces_on_the_torso():
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
+    model = add_khr1hv(plant)
+    add_ground(plant)
+    plant.Finalize()
+    source = PushSource(plant=plant, model=model, pushes=[Push(1.0, (3.0, -2.0, 0.0), 0.2)])
+    context = source.CreateDefaultContext()
+    port = source.GetOutputPort("spatial_forces")
+    assert port.Eval(context) == []
+    context.SetTime(1.1)
+    (force,) = port.Eval(context)
+    assert force.body_index == plant.GetBodyByName("torso", model).index()
+    np.testing.assert_allclose(force.F_Bq_W.translational(), [3.0, -2.0, 0.0])
+    np.testing.assert_allclose(source.active_force(1.25), 0.0)
+
+
+# --- capture point and footholds ---------------------------------------------------------------
+def test_capture_point_uses_omega_of_the_com_height():
+    cp = capture_point(np.array([0.01, 0.0, 0.2]), np.array([0.14, -0.07, 0.0]), 0.2)
+    omega = np.sqrt(9.81 / 0.2)
+    assert omega == pytest.approx(7.0, abs=0.01)
+    np.testing.assert_allclose(cp, [0.01 + 0.14 / omega, -0.07 / omega])
+    with pytest.raises(InputError):
+        capture_point(np.zeros(3), np.zeros(3), 0.0)
+
+
+def test_support_and_capture_foothold():
+    swing = support_box("swing")
+    assert outside_support([0.0, 0.0], swing) == 0.0
+    assert outside_support([0.08, 0.0], swing) == pytest.approx(0.03)
+    both = support_box("weight_shift", np.array([0.0, -0.08]))
+    assert outside_support([0.0, -0.06], both) == 0.0
+    box = (np.array([-0.03, -0.09]), np.array([0.03, -0.07]))
+    planned = np.array([0.01, -0.08])
+    # Inside the stance sole: keep the plan. Ahead: step forward, within the learnt range.
+    np.testing.assert_allclose(capture_foothold([0.0, 0.0], planned, box), planned)
+    np.testing.assert_allclose(capture_foothold([0.065, 0.0], planned, box), [0.025, -0.08])
+    np.testing.assert_allclose(capture_foothold([0.2, 0.0], planned, box), [0.03, -0.08])
+    # Towards the swing side: wider; away from it: the plan's width (no crossing).
+    np.testing.assert_allclose(capture_foothold([0.0, -0.05], planned, box), [0.01, -0.09])
+    np.testing.assert_allclose(capture_foothold([0.0, 0.05], planned, box), planned)
+
+
+def test_reactive_replans_stay_on_the_manifold_without_the_optimiser(planner, no_optimiser):
+    q0 = planner.initial_pose("right", np.array([0.0, 0.08]), 0.5)
+    plan = planner.plan_step(q0, "right", np.array([0.02, 0.08]))
+    mid = len(plan.swing.path) // 2
+    # A measured pose a little off the plan, mid swing: the rest goes to a new target.
+    q_measured = plan.swing.path[mid] + 0.01 * np.sin(np.arange(19))
+    target = np.array([0.03, 0.085])
+    swing = replan_swing(planner, q_measured, "right", target)
+    np.testing.assert_allclose(swing.task[-1], [*target, 0.0], atol=1e-7)
+    np.testing.assert_allclose(swing.task[0], swing.measured_task, atol=1e-6)
+    assert np.all(swing.task[:, 2] >= -1e-7)
+    assert 0.0 < swing.projection_rad < 0.05
+    assert np.max(np.abs(np.diff(swing.path, axis=0))) < 0.1  # smooth
+    # The weight shift: from the measured pose's projection onto the planned lift-off.
+    q_ws = plan.weight_shift.path[5] + 0.005
+    shift = replan_weight_shift(planner, q_ws, "right", plan.swing.path[0])
+    np.testing.assert_array_equal(shift.path[-1], plan.swing.path[0])
+    assert shift.measured_task[2] == pytest.approx(plan.weight_shift.task[5, 2], abs=0.05)
+
+
+# --- footsteps to a goal and from files ---------------------------------------------------------
+def test_footsteps_to_goal_stay_in_range_and_end_at_the_goal(planner):
+    steps = footsteps_to_goal(planner, (0.3, 0.05), START.stance_xy, START.other_xy)
+    check_footsteps_in_range(planner, steps, START.stance_xy, START.other_xy)
+    last = {s.swing: s.xy for s in steps}
+    np.testing.assert_allclose(0.5 * (last["left"] + last["right"]), [0.3, 0.05], atol=1e-3)
+    with pytest.raises(UnreachableGoalError, match="within 40 steps"):
+        footsteps_to_goal(planner, (3.0, 0.0), START.stance_xy, START.other_xy)
+    with pytest.raises(UnreachableGoalError, match="within 5 steps"):
+        footsteps_to_goal(planner, (0.3, 0.05), START.stance_xy, START.other_xy, max_steps=5)
+
+
+def test_unreachable_goal_is_refused_before_the_simulation(planner, monkeypatch, capsys):
+    from drake_manifold.humanoid import walk
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("the simulation was built")
+
+    monkeypatch.setattr(walk, "build_walk_diagram", no_simulation)
+    with pytest.raises(UnreachableGoalError):
+        run_walk(goal=(2.0, 0.5), planner=planner, progress=False)
+    assert main(["walk", "--to", "2,0.5", "--no-progress"]) == 1
+    assert "cannot be reached" in capsys.readouterr().err
+    assert main(["walk", "--to", "0.3", "--no-progress"]) == 1
+    assert "X,Y" in capsys.readouterr().err
+
+
+def test_footstep_files_with_bad_rows_are_refused_naming_the_row(planner, tmp_path):
+    good = tmp_path / "plan.csv"
+    good.write_text("x,y\n0.02,-0.04\n0.04,0.04\n")
+    steps, rows = load_footsteps(good)
+    assert steps == footsteps_from_targets([(0.02, -0.04), (0.04, 0.04)])
+    assert rows[1] == "row 3 of plan.csv"
+    check_footsteps_in_range(planner, steps, START.stance_xy, START.other_xy, rows)
+    cases = {
+        "nan.csv": ("x,y\n0.02,-0.04\nabc,0.04\n", DataFileError, "row 3"),
+        "cols.csv": ("a,b\n0.02,-0.04\n", DataFileError, "columns x and y"),
+        "stance.csv": ("x,y,stance\n0.02,-0.04,left\n0.04,0.04,left\n", DataFileError, "both"),
+        "bad.json": ('{"footsteps": [[0.02, -0.04], [0.04]]}', DataFileError, "entry 1"),
+        "text.json": ("[[0.02, -0.04], [0.04, true]]", DataFileError, "numbers"),
+    }
+    for name, (text, error, match) in cases.items():
+        (tmp_path / name).write_text(text)
+        with pytest.raises(error, match=match):
+            load_footsteps(tmp_path / name)
+    # A foothold outside the learnt range: step 2 (row 4) is 10 cm ahead of the left sole.
+    far = tmp_path / "far.csv"
+    far.write_text("x,y\n0.02,-0.04\n0.04,0.04\n0.14,-0.04\n")
+    steps, rows = load_footsteps(far)
+    with pytest.raises(InputError, match=r"footstep 2 \(row 4 of far.csv\).*outside the learnt"):
+        check_footsteps_in_range(planner, steps, START.stance_xy, START.other_xy, rows)
+    assert main(["walk", "--footsteps", str(far), "--no-progress"]) == 1
+    js = tmp_path / "plan.json"
+    js.write_text(json.dumps([{"target": [0.02, -0.04]}, {"target": [0.04, 0.04]}]))
+    assert load_footsteps(js)[0] == steps[:2]
+
+
+# --- walks with pushes ------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def pushed_walks(planner):
+    """One step (seed 7) pushed sideways at mid swing: 0.3 N s outwards is recovered,
+    1.5 N s towards the swing foot falls."""
+    kwargs = dict(steps=1, seed=7, planner=planner, progress=False, final_hold=0.6)
+    soft = run_walk(pushes=[Push(1.8, (0.0, 3.0, 0.0))], **kwargs)
+    hard = run_walk(pushes=[Push(1.75, (0.0, -15.0, 0.0))], **kwargs)
+    return soft, hard
+
+
+def test_a_soft_push_is_recovered(pushed_walks, tmp_path):
+    soft, _ = pushed_walks
+    assert soft["fell"] is False and soft["error"] is None
+    assert soft["steps_completed"] == 1
+    assert soft["pushes"] == [Push(1.8, (0.0, 3.0, 0.0)).to_json()]
+    assert soft["settings"]["reactive"] is True
+    assert soft["max_torso_tilt_deg"] > 1.0  # the push did move the robot
+    path = write_json(tmp_path / "walk.json", soft)
+    assert json.loads(path.read_text(), parse_constant=None)["pushes"] == soft["pushes"]
+
+
+def test_a_hard_push_falls_and_is_reported(pushed_walks):
+    _, hard = pushed_walks
+    assert hard["fell"] is True
+    assert hard["fall_time_s"] > 1.75 and "torso" in hard["fall_reason"]
+    assert hard["steps_completed"] == 0
+    # The reactive planner saw it and re-planned on the manifolds (recorded in the summary).
+    assert hard["replan_count"] >= 1
+    replan = hard["replans"][0]
+    assert replan["time_s"] >= 1.75 and replan["phase"] == "swing"
+    assert set(replan["reasons"]) <= {"capture_point", "deviation"}
+    assert replan["planning_time_s"] > 0 and replan["capture_point_m"] is not None
+
+
+def test_walk_cli_pushes_and_random_pushes(tmp_path, capsys):
+    assert main(["walk", "--push", "1.8:0,5", "--no-progress"]) == 1
+    assert "T:FX,FY,FZ" in capsys.readouterr().err
+    assert main(["walk", "--push-impulse", "0.3", "--no-progress"]) == 1
+    assert "--pushes" in capsys.readouterr().err
