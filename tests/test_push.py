@@ -241,3 +241,44 @@ def test_walk_cli_pushes_and_random_pushes(tmp_path, capsys):
     assert "T:FX,FY,FZ" in capsys.readouterr().err
     assert main(["walk", "--push-impulse", "0.3", "--no-progress"]) == 1
     assert "--pushes" in capsys.readouterr().err
+
+
+# --- the push-recovery benchmark ----------------------------------------------------------------
+def test_quick_push_benchmark_brackets_the_survived_impulse(planner, tmp_path):
+    from drake_manifold.humanoid.push_bench import format_push_table, push_benchmark
+
+    result = push_benchmark(
+        seeds=(7,),
+        phases=("mid_swing",),
+        directions=("+y",),
+        max_force=24.0,
+        iterations=2,
+        steps=1,
+        planner=planner,
+        json_path=tmp_path / "push.json",
+        progress=False,
+        final_hold=0.4,
+    )
+    (cell,) = result["cells"]
+    for name in ("reactive", "per_step"):
+        (run,) = cell["probes"][name]
+        probes = run["probes"]
+        # 24 N falls (1.5 N s sideways at mid swing); the survived force is the bracket's
+        # low end: 12 N if that probe survived, else 0.
+        assert probes[0] == {"force_n": 24.0, "survived": False}
+        assert cell[f"{name}_median_ns"] == pytest.approx(1.2 if probes[1]["survived"] else 0.0)
+    text = format_push_table(result)
+    assert "mid_swing" in text and "ratio min" in text
+    saved = json.loads((tmp_path / "push.json").read_text())
+    assert saved["settings"]["iterations"] == 2 and "passed" in saved
+
+
+@pytest.mark.benchmark
+@pytest.mark.slow
+def test_full_push_benchmark_meets_the_bars(planner):
+    from drake_manifold.humanoid.push_bench import format_push_table, push_benchmark
+
+    result = push_benchmark(planner=planner, progress=False)
+    print(format_push_table(result))
+    assert result["passed"]["ratio_min"], result["ratio_min"]
+    assert result["passed"]["ratio_median"], result["ratio_median"]

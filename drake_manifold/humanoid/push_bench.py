@@ -8,7 +8,7 @@ does not fall and the planner refuses no step. The survived impulse is ``F * dur
 the bracket's low end (0 when even the first probe falls). Both planners see the same
 walks and the same pushes. :func:`push_benchmark` returns the table with medians over seeds,
 the ratios reactive / per-step and their median over cells; :func:`format_push_table`
-prints it. See ``docs/DESIGN.md`` (push recovery).
+prints it. See docs/DESIGN.md §6.7.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ re-planned on the learnt manifold from a measured pose.
 
 Frames and units: the stance-sole frame (x forward, y left, z up), metres, seconds;
 joint vectors ``(19,)`` in :data:`~drake_manifold.humanoid.model.JOINT_NAMES` order (rad).
-See ``docs/DESIGN.md`` (reactive re-planning) for the rationale.
+See docs/DESIGN.md §6.6 for the rationale.
 """
 
 from __future__ import annotations

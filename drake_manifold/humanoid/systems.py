@@ -46,7 +46,7 @@ phase's support by more than ``capture_margin``, the rest of the phase is re-pla
 learnt manifolds from the measured pose's projection (the manifold's pose at the measured
 task value) toward the same target, or toward the learnt-range foothold nearest the capture
 point (landing within ``capture_swing_duration``). Every re-plan is a :class:`ReplanRecord`.
-See ``docs/DESIGN.md`` (reactive re-planning).
+See docs/DESIGN.md §6.6.
 
 Footsteps. The planner's ``footsteps`` input is an abstract value: the walk's
 footsteps, a ``tuple`` of :class:`Footstep` in order (the planner takes entry ``k`` at
@@ -109,7 +109,7 @@ __all__ = [
 _N = len(JOINT_NAMES)
 
 #: Joint deviation from the plan (rad, any joint) that triggers a reactive re-plan: above
-#: the tracking error of a walk without pushes (see docs/DESIGN.md).
+#: the tracking error of a walk without pushes (see docs/DESIGN.md §6.6).
 DEFAULT_DEVIATION_THRESHOLD_RAD = 0.02
 #: Capture-point distance outside the support (m) that triggers a new foothold.
 DEFAULT_CAPTURE_MARGIN_M = 0.01

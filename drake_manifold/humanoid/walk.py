@@ -84,7 +84,7 @@ __all__ = [
 DEFAULT_STEPS = 6
 DEFAULT_HTML = "walk.html"
 DEFAULT_JSON = "walk.json"
-#: Reactive re-planning within a step is on by default (see docs/DESIGN.md: without pushes
+#: Reactive re-planning within a step is on by default (see docs/DESIGN.md §6.6: without pushes
 #: it never triggers, so the walks are the per-step planner's).
 DEFAULT_REACTIVE = True
 #: The robot has fallen when its torso origin is below this height (m) ...
@@ -323,9 +323,12 @@ def run_walk(
     summary["settings"] = {
         "steps": len(footsteps),
         "footholds": (
-            "user list" if footholds is not None
-            else f"goal {list(map(float, goal))}" if goal is not None
-            else f"file {footsteps_file}" if footsteps_file is not None
+            "user list"
+            if footholds is not None
+            else f"goal {list(map(float, goal))}"
+            if goal is not None
+            else f"file {footsteps_file}"
+            if footsteps_file is not None
             else "random (forward)"
         ),  # fmt: skip
         "first_stance": first_stance,
