@@ -109,10 +109,10 @@ def test_capture_point_uses_omega_of_the_com_height():
 
 def test_support_and_capture_foothold():
     swing = support_box("swing")
-    assert outside_support([0.0, 0.0], swing) == 0.0
+    assert outside_support([0.0, 0.0], swing) == pytest.approx(-0.0305)  # inside: negative
     assert outside_support([0.08, 0.0], swing) == pytest.approx(0.03)
     both = support_box("weight_shift", np.array([0.0, -0.08]))
-    assert outside_support([0.0, -0.06], both) == 0.0
+    assert outside_support([0.0, -0.06], both) < 0.0
     box = (np.array([-0.03, -0.09]), np.array([0.03, -0.07]))
     planned = np.array([0.01, -0.08])
     # Inside the stance sole: keep the plan. Ahead: step forward, within the learnt range.
@@ -122,6 +122,10 @@ def test_support_and_capture_foothold():
     # Towards the swing side: wider; away from it: the plan's width (no crossing).
     np.testing.assert_allclose(capture_foothold([0.0, -0.05], planned, box), [0.01, -0.09])
     np.testing.assert_allclose(capture_foothold([0.0, 0.05], planned, box), planned)
+    # From 1 cm inside the sole's edges the excess counts (the planner's default trigger).
+    np.testing.assert_allclose(
+        capture_foothold([0.0, -0.03], planned, box, inset=0.01), [0.01, -0.0895]
+    )
 
 
 def test_reactive_replans_stay_on_the_manifold_without_the_optimiser(planner, no_optimiser):

@@ -79,10 +79,14 @@ def support_box(phase: str, other_sole: np.ndarray | None = None) -> tuple[np.nd
 
 
 def outside_support(point: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> float:
-    """Distance (m) of ``point`` ``(2,)`` outside the box ``(lower, upper)`` (0 inside)."""
-    lower, upper = box
+    """Signed distance (m) of ``point`` ``(2,)`` outside the box ``(lower, upper)``:
+    positive outside, negative inside (minus the distance to the nearest edge)."""
+    lower, upper = (np.asarray(b, dtype=float) for b in box)
     p = np.asarray(point, dtype=float)[:2]
-    return float(np.linalg.norm(np.maximum(lower - p, 0.0) + np.maximum(p - upper, 0.0)))
+    outside = np.maximum(lower - p, 0.0) + np.maximum(p - upper, 0.0)
+    if np.any(outside > 0.0):
+        return float(np.linalg.norm(outside))
+    return -float(np.min(np.concatenate([p - lower, upper - p])))
 
 
 def capture_foothold(
@@ -90,6 +94,7 @@ def capture_foothold(
     planned: np.ndarray,
     box: tuple[np.ndarray, np.ndarray],
     gain: float = 1.0,
+    inset: float = 0.0,
 ) -> np.ndarray:
     """The foothold ``(2,)`` (m, stance-sole frame) within the learnt range ``box`` that best
     restores balance for the capture point ``cp`` ``(2,)``.
@@ -98,12 +103,13 @@ def capture_foothold(
     foothold by ``gain`` times the capture point's excess beyond the stance sole in each
     axis (so a capture point still within the stance sole's span in an axis keeps the
     planned coordinate: a lateral push does not shorten the step, a sagittal one does not
-    narrow it), then clipped to the learnt range.
+    narrow it), then clipped to the learnt range. ``inset`` (m) shrinks the stance sole's
+    span first (the capture point's excess counts from that far inside the sole's edges).
     """
     cp = as_array(cp, "capture point", (2,))
     planned = as_array(planned, "planned foothold", (2,))
     lower, upper = (np.asarray(b, dtype=float)[:2] for b in box)
-    half = np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0
+    half = np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0 - float(inset)
     excess = np.maximum(cp - half, 0.0) + np.minimum(cp + half, 0.0)
     # Laterally the swing foot is on one side: only an excess towards it moves the step
     # (the other side is the stance foot's own; crossing the legs is outside the range).

@@ -111,7 +111,9 @@ _N = len(JOINT_NAMES)
 #: Joint deviation from the plan (rad, any joint) that triggers a reactive re-plan: above
 #: the tracking error of a walk without pushes (see docs/DESIGN.md §6.6).
 DEFAULT_DEVIATION_THRESHOLD_RAD = 0.02
-#: Capture-point distance outside the support (m) that triggers a new foothold.
+#: Capture-point distance outside the support (m) that triggers a new foothold (negative:
+#: inside the support's edges; a walk without pushes keeps it within 3 mm of the stance
+#: sole's centre line in the swing). Measured with -0.01 m: no gain on the pushes tried.
 DEFAULT_CAPTURE_MARGIN_M = 0.01
 #: Longest rest of a swing after a capture-point re-plan (s): land soon, on the new foothold.
 DEFAULT_CAPTURE_SWING_S = 0.35
@@ -421,7 +423,7 @@ class ManifoldStepPlanner(LeafSystem):
         reactive_period: period of the reactive check (s, <= 0.01: >= 100 Hz).
         deviation_threshold: joint deviation from the plan that triggers a re-plan (rad).
         capture_margin: capture-point distance outside the support that triggers a new
-            foothold (m).
+            foothold (m; negative: that far inside the support's edges).
         capture_swing_duration: longest rest of a swing after a capture-point re-plan (s).
 
     The plan, the trajectories, the per-step records (measured sole poses, targets,
@@ -466,8 +468,8 @@ class ManifoldStepPlanner(LeafSystem):
                 raise InputError(f"{name} must be a positive number, got {value}")
         if not (np.isfinite(dwell_duration) and dwell_duration >= 0):
             raise InputError(f"dwell_duration must be >= 0 s, got {dwell_duration}")
-        if not (np.isfinite(capture_margin) and capture_margin >= 0):
-            raise InputError(f"capture_margin must be >= 0 m, got {capture_margin}")
+        if not (np.isfinite(capture_margin) and -0.025 <= capture_margin <= 0.05):
+            raise InputError(f"capture_margin must be in [-0.025, 0.05] m, got {capture_margin}")
         if not (np.isfinite(reactive_period) and 0 < reactive_period <= 0.01):
             raise InputError(
                 f"reactive_period must be in (0, 0.01] s (>= 100 Hz), got {reactive_period}"
@@ -752,7 +754,12 @@ class ManifoldStepPlanner(LeafSystem):
         outside = outside_support(cp, support_box(phase, other))
         reasons, target = [], current.target
         if outside > self.capture_margin:
-            candidate = capture_foothold(cp, current.planned_target, self._learnt_box(stance))
+            candidate = capture_foothold(
+                cp,
+                current.planned_target,
+                self._learnt_box(stance),
+                inset=max(-self.capture_margin, 0.0),
+            )
             if np.linalg.norm(candidate - current.target) > CAPTURE_TARGET_TOL_M:
                 reasons.append("capture_point")
                 target = candidate

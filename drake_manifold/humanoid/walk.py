@@ -135,6 +135,7 @@ def run_walk(
     goal: Sequence[float] | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
     footsteps_file: str | os.PathLike | None = None,
+    keep_trace: bool = False,
 ) -> dict[str, Any]:
     """Simulate a walk of the KHR-1HV and return its summary.
 
@@ -174,6 +175,8 @@ def run_walk(
         footsteps_file: walk the footholds of this CSV or JSON file
             (:func:`~drake_manifold.humanoid.footsteps.load_footsteps`); footholds outside
             the learnt range are refused before the simulation, naming the step.
+        keep_trace: also return ``trace``: the logged ``time_s`` ``(N,)``, ``com_m``
+            ``(N, 3)`` (world) and ``torso_tilt_deg`` ``(N,)``.
 
     Returns:
         The summary dict: ``steps_requested``, ``steps_completed``, ``fell`` (and
@@ -314,6 +317,12 @@ def run_walk(
     summary["max_torso_tilt_deg"] = float(np.max(tilts)) if len(tilts) else float("nan")
     summary["min_torso_height_m"] = float(np.min(heights)) if len(heights) else float("nan")
     summary["initial_torso_height_m"] = height0
+    if keep_trace:
+        summary["trace"] = {
+            "time_s": log.sample_times().tolist(),
+            "com_m": com.tolist(),
+            "torso_tilt_deg": tilts.tolist(),
+        }
     summary["seed"] = int(seed) if footholds is None else None
     summary["goal"] = _goal_summary(goal, final_soles)
     summary["footholds_planned"] = [

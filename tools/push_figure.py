@@ -1,0 +1,78 @@
+"""The README's pushed-walk figure: the same push on the reactive and the per-step planner.
+
+Usage: python tools/push_figure.py [--push 1.75:10,0,0] [--seed 7] [--steps 2]
+       [--out docs/fig5_walk_push.png] [--html out/walk_push.html]
+
+Draws the torso tilt and the CoM's ground path of both walks, the push interval shaded and
+the reactive re-plans marked; writes the reactive walk's Meshcat recording (push arrow
+included) with --html.
+"""
+
+import argparse
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from drake_manifold.fileio import write_atomic_bytes  # noqa: E402
+from drake_manifold.humanoid.disturbances import parse_push  # noqa: E402
+from drake_manifold.humanoid.step_planner import StepPlanner  # noqa: E402
+from drake_manifold.humanoid.walk import run_walk  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--push", default="1.75:10,0,0")
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--steps", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("docs/fig5_walk_push.png"))
+    parser.add_argument("--html", type=Path, default=None)
+    args = parser.parse_args()
+    push = parse_push(args.push)
+    planner = StepPlanner.default()
+    runs = {}
+    for name, reactive in (("reactive", True), ("per-step", False)):
+        runs[name] = run_walk(
+            steps=args.steps,
+            seed=args.seed,
+            planner=planner,
+            pushes=[push],
+            reactive=reactive,
+            progress=False,
+            keep_trace=True,
+            html=args.html if reactive else None,
+        )
+    fig, (ax_tilt, ax_path) = plt.subplots(1, 2, figsize=(11, 4))
+    colours = {"reactive": "tab:green", "per-step": "tab:red"}
+    for name, summary in runs.items():
+        trace = summary["trace"]
+        verdict = f"fell at {summary['fall_time_s']:.2f} s" if summary["fell"] else "recovered"
+        label = f"{name}: {verdict}"
+        ax_tilt.plot(trace["time_s"], trace["torso_tilt_deg"], color=colours[name], label=label)
+        com = np.asarray(trace["com_m"])
+        ax_path.plot(com[:, 0], com[:, 1], color=colours[name], label=label)
+        for replan in summary["replans"]:
+            ax_tilt.axvline(replan["time_s"], color=colours[name], lw=0.5, alpha=0.4)
+    ax_tilt.axvspan(push.time_s, push.end_s, color="0.8", label=f"push {push.impulse:.2f} N s")
+    ax_tilt.axhline(30.0, color="k", ls=":", lw=0.8, label="fall (30°)")
+    ax_tilt.set(xlabel="time (s)", ylabel="torso tilt (deg)", ylim=(0, 40))
+    ax_tilt.legend(fontsize=8)
+    ax_path.set(xlabel="x (m)", ylabel="y (m)", title="CoM ground path")
+    ax_path.axis("equal")
+    ax_path.legend(fontsize=8)
+    force = ", ".join(f"{f:g}" for f in push.force)
+    fig.suptitle(f"Torso push ({force}) N for {push.duration_s:g} s at t = {push.time_s:g} s")
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    print(f"wrote {write_atomic_bytes(args.out, buffer.getvalue())}")
+    for name, summary in runs.items():
+        print(name, "fell" if summary["fell"] else "recovered", len(summary["replans"]), "re-plans")
+
+
+if __name__ == "__main__":
+    main()
