@@ -109,6 +109,7 @@ def _walk_steering(walk) -> None:
 
 def _walk_options(args) -> dict:
     """run_walk keywords from the steering options (checked before any simulation)."""
+    from drake_manifold.errors import InputError
     from drake_manifold.humanoid import walk
 
     options: dict = {"pushes": walk.parse_pushes(args.push)}
@@ -119,6 +120,8 @@ def _walk_options(args) -> dict:
     if args.to is not None:
         options["goal"] = walk.parse_xy(args.to, "--to")
     if args.max_steps is not None:
+        if args.to is None:
+            raise InputError("--max-steps is the step budget of --to X,Y")
         options["max_steps"] = args.max_steps
     if args.footsteps is not None:
         options["footsteps_file"] = args.footsteps
