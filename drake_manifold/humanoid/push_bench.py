@@ -33,6 +33,7 @@ __all__ = [
     "format_push_table",
     "push_benchmark",
     "push_survives",
+    "replan_timing",
 ]
 
 #: Push duration (s).
@@ -164,6 +165,7 @@ def push_benchmark(
         "swing": sw,
     }
     jobs = [(p, d, s) for p in phases for d in directions for s in seeds]
+    replan_times: list[float] = []
     cells: dict[str, dict[str, Any]] = {}
     for phase, direction, seed in progress_bar(jobs, desc="walk-push", enabled=progress):
         t = push_time(phase, push_step, timing)
@@ -177,7 +179,11 @@ def push_benchmark(
 
             def survives(force, reactive=reactive, t=t, seed=seed, unit=unit):
                 push = Push(t, tuple(force * unit), PUSH_DURATION_S)
-                return push_survives(push, reactive, seed, steps, planner, **walk_kwargs)[0]
+                ok, summary = push_survives(push, reactive, seed, steps, planner, **walk_kwargs)
+                replan_times.extend(
+                    r["planning_time_s"] for r in summary["replans"] if r["phase"] != "boundary"
+                )
+                return ok
 
             force, probes = _bisect(survives, max_force, iterations)
             cell.setdefault(name, []).append(force * PUSH_DURATION_S)
@@ -195,6 +201,9 @@ def push_benchmark(
         "cells": list(cells.values()),
         "ratio_min": float(min(ratios)) if ratios and np.isfinite(min(ratios)) else None,
         "ratio_median": float(np.median(ratios)) if finite else None,
+        "replans": len(replan_times),
+        "replan_time_median_s": float(np.median(replan_times)) if replan_times else None,
+        "replan_timing": replan_timing(planner),
         "bars": PUSH_BARS,
         "settings": {
             "seeds": [int(s) for s in seeds],
@@ -218,6 +227,40 @@ def push_benchmark(
     if json_path is not None:
         write_json(json_path, result)
     return result
+
+
+def replan_timing(planner, n: int = 20, seed: int = 0) -> dict[str, Any]:
+    """Median wall times (s) of a reactive swing re-plan, a reactive weight-shift re-plan
+    and a whole step (``plan_step``) in one run, from ``n`` random steps (``seed``): each
+    re-plan starts from a pose of the step's plan offset by 0.01 rad noise (a measured
+    pose off the manifold), mid phase, the swing with the via points of the half left."""
+    import time
+
+    from drake_manifold.humanoid.reactive import replan_swing, replan_weight_shift
+
+    rng = np.random.default_rng(seed)
+    box = planner.footholds_range("left")
+    times: dict[str, list[float]] = {"swing_replan": [], "weight_shift_replan": [], "step": []}
+    for _ in range(int(n)):
+        start, target = rng.uniform(box.lower, box.upper, (2, 2))
+        q0 = planner.initial_pose("left", start, 0.5)
+        t0 = time.perf_counter()
+        plan = planner.plan_step(q0, "left", target)
+        times["step"].append(time.perf_counter() - t0)
+        mid = len(plan.swing.path) // 2
+        noise = 0.01 * rng.standard_normal((2, 19))
+        # Mid swing the planner system re-plans the remaining half with half the via points.
+        n_via = max(8, int(np.ceil(planner.n_via / 2)))
+        swing = replan_swing(planner, plan.swing.path[mid] + noise[0], "left", target, n_via)
+        times["swing_replan"].append(swing.planner_time_s)
+        shift = replan_weight_shift(
+            planner, plan.weight_shift.path[mid] + noise[1], "left", plan.swing.path[0]
+        )
+        times["weight_shift_replan"].append(shift.planner_time_s)
+    out = {f"{k}_median_s": float(np.median(v)) for k, v in times.items()}
+    out["swing_replan_vs_step"] = out["swing_replan_median_s"] / out["step_median_s"]
+    out["n"] = int(n)
+    return out
 
 
 def _drake_version() -> str:
@@ -246,6 +289,14 @@ def format_push_table(result: dict[str, Any]) -> str:
         return "n/a" if v is None else f"{v:.2f}"
 
     settings = result["settings"]
+    timing = result.get("replan_timing")
+    if timing:
+        lines.append(
+            f"re-plan (median of {timing['n']}, one run): swing "
+            f"{timing['swing_replan_median_s'] * 1e3:.2f} ms, weight shift "
+            f"{timing['weight_shift_replan_median_s'] * 1e3:.2f} ms; whole step "
+            f"{timing['step_median_s'] * 1e3:.2f} ms"
+        )
     lines.append(
         f"ratio min {fmt(result['ratio_min'])} (bar {PUSH_BARS['ratio_min']}), median "
         f"{fmt(result['ratio_median'])} (bar {PUSH_BARS['ratio_median']}); seeds "

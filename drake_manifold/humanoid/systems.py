@@ -807,11 +807,13 @@ class ManifoldStepPlanner(LeafSystem):
             traj.ConcatenateInTime(_spline(plan.swing.path, t_ws, self.swing_duration))
             q_end, projection = plan.final_pose, shift.projection_rad
         else:
-            swing = replan_swing(self._planner, q_measured, stance, target)
-            elapsed = time.perf_counter() - start
             remaining = current.trajectory.end_time() - t
             if "capture_point" in reasons:
                 remaining = min(remaining, self.capture_swing_duration)
+            # Via points in proportion to the time left (the planner's spacing), at least 8.
+            n_via = max(8, int(np.ceil(self._planner.n_via * remaining / self.swing_duration)))
+            swing = replan_swing(self._planner, q_measured, stance, target, n_via=n_via)
+            elapsed = time.perf_counter() - start
             traj = _spline(swing.path, t, remaining)
             plan, q_end, projection = current.plan, swing.path[-1], swing.projection_rad
         offset, offset_end = self._reactive_offsets(traj, stance, t, t_ws)
