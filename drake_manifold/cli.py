@@ -95,7 +95,7 @@ def _walk_steering(walk) -> None:
         "--reactive",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="re-plan within a step from the measured state (default on)",
+        help="re-plan within a step from the measured state (default off)",
     )
     goal = walk.add_mutually_exclusive_group()
     goal.add_argument("--to", default=None, metavar="X,Y", help="walk to this goal (m, world)")

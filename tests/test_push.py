@@ -210,7 +210,7 @@ def test_footstep_files_with_bad_rows_are_refused_naming_the_row(planner, tmp_pa
 def pushed_walks(planner):
     """One step (seed 7) pushed sideways at mid swing: 0.3 N s outwards is recovered,
     1.5 N s towards the swing foot falls."""
-    kwargs = dict(steps=1, seed=7, planner=planner, progress=False, final_hold=0.6)
+    kwargs = dict(steps=1, seed=7, planner=planner, progress=False, final_hold=0.6, reactive=True)
     soft = run_walk(pushes=[Push(1.8, (0.0, 3.0, 0.0))], **kwargs)
     hard = run_walk(pushes=[Push(1.75, (0.0, -15.0, 0.0))], **kwargs)
     return soft, hard

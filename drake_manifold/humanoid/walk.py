@@ -84,9 +84,10 @@ __all__ = [
 DEFAULT_STEPS = 6
 DEFAULT_HTML = "walk.html"
 DEFAULT_JSON = "walk.json"
-#: Reactive re-planning within a step is on by default (see docs/DESIGN.md §6.6: without pushes
-#: it never triggers, so the walks are the per-step planner's).
-DEFAULT_REACTIVE = True
+#: Reactive re-planning within a step is off by default: on the push benchmark it survived
+#: the same impulse as the per-step planner in 15 of 16 cells and less in one (seed 7;
+#: docs/DESIGN.md §6.6).
+DEFAULT_REACTIVE = False
 #: The robot has fallen when its torso origin is below this height (m) ...
 FALL_HEIGHT_M = 0.12
 #: ... or the torso's z axis is tilted more than this from the vertical (degrees).
