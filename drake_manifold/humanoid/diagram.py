@@ -234,9 +234,7 @@ def build_walk_diagram(
             reactive=reactive,
         ),
     )
-    builder.Connect(
-        source.GetOutputPort("footsteps"), step_planner.GetInputPort("footsteps")
-    )
+    builder.Connect(source.GetOutputPort("footsteps"), step_planner.GetInputPort("footsteps"))
     builder.Connect(plant.get_state_output_port(), step_planner.GetInputPort("plant_state"))
     builder.Connect(
         step_planner.GetOutputPort("desired_state"), plant.get_desired_state_input_port(model)
