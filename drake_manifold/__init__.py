@@ -16,11 +16,13 @@ from drake_manifold.errors import (
     DrakeManifoldError,
     InputError,
     OptimiserFailure,
+    SkillContractError,
     UnreachableGoalError,
 )
 from drake_manifold.evaluation import PathOptimality, path_optimality
 from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
 from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.ik import DrakeIKSkill
 from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
 from drake_manifold.skill import OptimalPose, Skill, TaskRegion
@@ -30,6 +32,7 @@ __version__ = "0.1.0"
 __all__ = [
     "DataFileError",
     "DemoSet",
+    "DrakeIKSkill",
     "DrakeManifoldError",
     "GeodesicPlanner",
     "GeodesicResult",
@@ -44,6 +47,7 @@ __all__ = [
     "TangentSpaceModel",
     "TaskGoalResult",
     "TaskRegion",
+    "SkillContractError",
     "UnreachableGoalError",
     "__version__",
     "build_neighbourhood_graph",

@@ -30,6 +30,11 @@ class OptimiserFailure(DrakeManifoldError, RuntimeError):
         self.status = status
 
 
+class SkillContractError(DrakeManifoldError, TypeError):
+    """A Skill subclass broke the contract of :class:`~drake_manifold.skill.Skill` (e.g. its
+    ``_solve`` did not return an OptimalPose or left ``solver_time_s`` unset)."""
+
+
 class DataFileError(DrakeManifoldError, OSError):
     """A saved dataset or model file is missing, corrupt, of another kind or version."""
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_manifold.errors import InputError, OptimiserFailure, as_array
+from drake_manifold.errors import InputError, OptimiserFailure, SkillContractError, as_array
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,8 @@ class OptimalPose:
     solve_time_s: float
     constraint_violation: float
     details: dict = field(default_factory=dict)
-    solver_time_s: float = float("nan")
+    #: Must be filled by the skill's ``_solve`` (None is a contract error, see Skill.solve).
+    solver_time_s: float | None = None
 
     def raise_if_failed(self) -> OptimalPose:
         if not self.success:
@@ -111,9 +112,27 @@ class OptimalPose:
 class Skill(ABC):
     """A robot skill: task map ``f: R^D -> R^d``, optimiser ``x -> q*(x)``, task region.
 
-    Subclasses set ``name``, ``joint_names`` (length ``D``), ``task_names`` (length ``d``),
-    ``joint_lower``/``joint_upper`` (``(D,)``, radians) and ``region``; and implement
-    :meth:`task_map`, :meth:`task_jacobian` and :meth:`_solve`.
+    **The contract.** Subclasses set ``name``, ``joint_names`` (length ``D``),
+    ``task_names`` (length ``d``), ``joint_lower``/``joint_upper`` (``(D,)``, radians) and
+    ``region`` (a :class:`TaskRegion`), and implement:
+
+    - ``task_map(q)``: ``(D,) -> (d,)`` and ``(N, D) -> (N, d)``;
+    - ``task_jacobian(q)``: ``(D,) -> (d, D)``;
+    - ``_solve(x, q_init)``: run the optimiser for one already checked goal ``x``
+      (``(d,)``), warm-started at ``q_init`` (``(D,)`` or None: a cold start). It must
+      return an :class:`OptimalPose`, decide ``success`` itself (the solver's verdict AND a
+      re-check of the returned pose against the constraints), and fill
+      ``solver_time_s`` with the time spent inside the solvers (an :class:`OptimalPose`
+      whose ``solver_time_s`` is left unset or NaN makes :meth:`solve` raise
+      :class:`~drake_manifold.errors.SkillContractError`). :meth:`solve` fills
+      ``solve_time_s`` (the whole call).
+
+    Optional: :meth:`is_reachable` (goals that cannot be reached at all), :meth:`is_regular_goal`
+    (goals fair to evaluate on: reachable and clear of singular poses),
+    :meth:`default_initial_guess`, :meth:`describe`.
+
+    A skill solved by a Drake InverseKinematics program gets all of ``_solve`` from
+    :class:`~drake_manifold.ik.DrakeIKSkill`, whose docstring lists what is left to write.
     """
 
     name: str
@@ -149,6 +168,13 @@ class Skill(ABC):
         """Cheap necessary check that goal ``x`` can be reached at all (default: always)."""
         return True
 
+    def is_regular_goal(self, x: np.ndarray) -> bool:
+        """Whether goal ``x`` (``(d,)``) is fair to evaluate a planner on: reachable, and its
+        optimal pose clear of singular configurations (e.g. an arm at full stretch). The
+        evaluation draws its extrapolation goals among these. Default: :meth:`is_reachable`.
+        """
+        return self.is_reachable(x)
+
     def default_initial_guess(self, x: np.ndarray) -> np.ndarray:
         """Initial guess for a cold start, shape ``(D,)``."""
         return 0.5 * (self.joint_lower + self.joint_upper)
@@ -169,7 +195,18 @@ class Skill(ABC):
             raise UnreachableGoalError(f"{self.name}: goal {x} is out of the robot's reach")
         start = time.perf_counter()
         result = self._solve(x, q_init)
-        result.solve_time_s = time.perf_counter() - start
+        elapsed = time.perf_counter() - start
+        if not isinstance(result, OptimalPose):
+            raise SkillContractError(
+                f"{type(self).__name__}._solve must return an OptimalPose, "
+                f"got {type(result).__name__}"
+            )
+        if result.solver_time_s is None or not np.isfinite(result.solver_time_s):
+            raise SkillContractError(
+                f"{type(self).__name__}._solve left OptimalPose.solver_time_s unset "
+                f"({result.solver_time_s}): fill it with the time inside the solvers"
+            )
+        result.solve_time_s = elapsed
         return result
 
     def solve_path(

@@ -9,18 +9,16 @@ program (a built-in position constraint and a quadratic error cost, no Python ca
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
 from drake_manifold.errors import InputError, as_array
+from drake_manifold.ik import DrakeIKSkill
 from drake_manifold.models import ConfigureParser, model_url
-from drake_manifold.skill import OptimalPose, Skill, TaskRegion
+from drake_manifold.skill import TaskRegion
 
 #: Convenience pose of the redundancy resolution (radians).
 DEFAULT_Q_C = np.array([0.3, 0.8, 0.8])
@@ -33,6 +31,8 @@ TASK_TOLERANCE = 1e-9
 #: Largest accepted first-order optimality residual, see ``stationarity_residual`` (radians).
 STATIONARITY_TOLERANCE = 1e-7
 LINK_LENGTH = 1.0
+#: Goals fair to evaluate on stay this close to the base (metres): clear of full stretch.
+REGULAR_REACH = 2.9
 
 
 def tip_position(q: np.ndarray) -> np.ndarray:
@@ -57,8 +57,11 @@ def build_arm_plant() -> tuple[MultibodyPlant, object]:
     return plant, plant.CreateDefaultContext()
 
 
-class ThreeLinkArmSkill(Skill):
+class ThreeLinkArmSkill(DrakeIKSkill):
     """Redundancy resolution ``min ||q - q_c||^2 s.t. tip(q) = x`` for the planar 3-link arm.
+
+    A :class:`~drake_manifold.ik.DrakeIKSkill`: the program is built once (:meth:`build`);
+    each solve only moves the tip position constraint's bounds (:meth:`set_goal`).
 
     Args:
         q_c: ``(3,)`` convenience pose, radians.
@@ -69,6 +72,11 @@ class ThreeLinkArmSkill(Skill):
     name = "three_link_arm"
     joint_names = ("joint1", "joint2", "joint3")
     task_names = ("tip_x", "tip_y")
+    snopt_options = {"Major optimality tolerance": 1e-10, "Major feasibility tolerance": 1e-12}
+    ipopt_options = {"tol": 1e-12}
+    task_tolerance = TASK_TOLERANCE
+    constraint_tolerance = TASK_TOLERANCE
+    kkt_tolerance = STATIONARITY_TOLERANCE
 
     def __init__(
         self,
@@ -78,34 +86,26 @@ class ThreeLinkArmSkill(Skill):
     ):
         self.q_c = as_array(q_c, "q_c", (3,))
         self.region = region
-        if solver not in ("snopt", "ipopt"):
-            raise InputError(f"solver must be 'snopt' or 'ipopt', got {solver!r}")
-        self.solver_name = solver
-        self.plant, self._context = build_arm_plant()
-        self.joint_lower = self.plant.GetPositionLowerLimits()
-        self.joint_upper = self.plant.GetPositionUpperLimits()
-        self._tip = self.plant.GetFrameByName("tip")
-        self._build_program()
+        plant, context = build_arm_plant()
+        self._tip = plant.GetFrameByName("tip")
+        super().__init__(plant, context, solver=solver)
+        self._context = self.plant_context
 
-    def _build_program(self) -> None:
-        # Built once; each solve only moves the position constraint's bounds.
-        self._ik = InverseKinematics(self.plant, self._context, with_joint_limits=True)
-        self._q = self._ik.q()
-        self._position = self._ik.AddPositionConstraint(
+    def build(self, ik: InverseKinematics, q) -> None:
+        """Tip at the goal (x, y; z free) and the quadratic cost ``||q - q_c||²``."""
+        self.goal = ik.AddPositionConstraint(
             self._tip,
             np.zeros(3),
             self.plant.world_frame(),
             np.array([0.0, 0.0, -np.inf]),
             np.array([0.0, 0.0, np.inf]),
         )
-        self._ik.get_mutable_prog().AddQuadraticErrorCost(np.eye(3), self.q_c, self._q)
-        self._solvers = {"snopt": SnoptSolver(), "ipopt": IpoptSolver()}
-        options = SolverOptions()
-        snopt = SnoptSolver.id()
-        options.SetOption(snopt, "Major optimality tolerance", 1e-10)
-        options.SetOption(snopt, "Major feasibility tolerance", 1e-12)
-        options.SetOption(IpoptSolver.id(), "tol", 1e-12)
-        self._options = options
+        ik.get_mutable_prog().AddQuadraticErrorCost(np.eye(3), self.q_c, q)
+
+    def set_goal(self, x: np.ndarray) -> None:
+        bound = np.array([x[0], x[1], 0.0])
+        free_z = np.array([0.0, 0.0, np.inf])
+        self.goal.evaluator().set_bounds(bound - free_z, bound + free_z)
 
     # --- task map -------------------------------------------------------------------------
     def task_map(self, q: np.ndarray) -> np.ndarray:
@@ -132,66 +132,24 @@ class ThreeLinkArmSkill(Skill):
     def is_reachable(self, x: np.ndarray) -> bool:
         return float(np.linalg.norm(x)) <= 3.0 * LINK_LENGTH
 
+    def is_regular_goal(self, x: np.ndarray) -> bool:
+        """Clear of full stretch (``|x| < REGULAR_REACH``), where the optimal pose is singular."""
+        return float(np.linalg.norm(x)) < REGULAR_REACH
+
     def default_initial_guess(self, x: np.ndarray) -> np.ndarray:
         return self.q_c.copy()
 
-    # --- optimiser ------------------------------------------------------------------------
-    def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
-        bound = np.array([x[0], x[1], 0.0])
-        self._position.evaluator().set_bounds(
-            bound - np.array([0, 0, np.inf]), bound + np.array([0, 0, np.inf])
-        )
-        guess = self.default_initial_guess(x) if q_init is None else q_init
-        order = [self.solver_name] + [s for s in self._solvers if s != self.solver_name]
-        solver_time = 0.0
-        for name in order:
-            start = time.perf_counter()
-            result = self._solvers[name].Solve(self._ik.prog(), guess, self._options)
-            solver_time += time.perf_counter() - start
-            q = result.GetSolution(self._q)
-            violation = self._violation(q, x)
-            stationarity = self.stationarity_residual(q)
-            status = str(result.get_solution_result()).split(".")[-1]
-            ok = violation <= TASK_TOLERANCE and (
-                result.is_success() or self._converged_at_precision_limit(result, stationarity)
-            )
-            if ok:
-                break
-        if not ok and violation > TASK_TOLERANCE:
-            status += f" (task error {violation:.2e} m, tolerance {TASK_TOLERANCE:g})"
-        return OptimalPose(
-            goal=x.copy(),
-            q=q,
-            success=bool(ok),
-            solver=name,
-            status=status,
-            cost=float(np.sum((q - self.q_c) ** 2)),
-            solve_time_s=0.0,
-            constraint_violation=violation,
-            details={"stationarity_residual": stationarity},
-            solver_time_s=solver_time,
-        )
-
     def stationarity_residual(self, q: np.ndarray) -> float:
-        """``||(I - J⁺J)(q - q_c)||``: the first-order optimality residual (radians).
+        """``||(I - J⁺J)(q - q_c)||``: the first-order optimality residual (radians) when no
+        joint limit is active (then it equals ``details["kkt_residual"]``, which also accounts
+        for active limits).
 
-        At an optimum with no active joint limit, ``q - q_c`` lies in the row space of the
-        task Jacobian, so its null-space component vanishes.
+        At such an optimum ``q - q_c`` lies in the row space of the task Jacobian, so its
+        null-space component vanishes.
         """
         jacobian = self.task_jacobian(q)
         offset = q - self.q_c
         return float(np.linalg.norm(offset - np.linalg.pinv(jacobian) @ (jacobian @ offset)))
 
-    def _converged_at_precision_limit(self, result, stationarity: float) -> bool:
-        # SNOPT's info 41 ("current point cannot be improved") at these tight tolerances means
-        # it reached machine precision; accept it when the optimality residual confirms.
-        info = getattr(result.get_solver_details(), "info", None)
-        return info == 41 and stationarity <= STATIONARITY_TOLERANCE
-
-    def _violation(self, q: np.ndarray, x: np.ndarray) -> float:
-        task = float(np.linalg.norm(self.task_map(q) - x))
-        limits = float(np.max(np.maximum(self.joint_lower - q, q - self.joint_upper)))
-        return max(task, limits, 0.0)
-
     def describe(self) -> dict:
-        return {**super().describe(), "q_c": self.q_c.tolist(), "solver": self.solver_name}
+        return {**super().describe(), "q_c": self.q_c.tolist()}
