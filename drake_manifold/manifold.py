@@ -19,7 +19,7 @@ from drake_manifold.errors import DataFileError, InputError, as_array
 from drake_manifold.fileio import load_npz, require_arrays, save_npz
 from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
 from drake_manifold.lsml import TangentSpaceModel
-from drake_manifold.skill import TaskRegion
+from drake_manifold.skill import Skill, TaskRegion
 
 MANIFOLD_KIND = "skill_manifold"
 MANIFOLD_VERSION = 1
@@ -34,7 +34,12 @@ class OutsideSupportWarning(UserWarning):
 
 
 class SkillManifold:
-    """Plans on the learnt manifold of one skill.
+    """Plans on the learnt manifold of one skill, bound to that skill.
+
+    A manifold bound to its :class:`~drake_manifold.skill.Skill` (``skill=`` here, in
+    :meth:`load`, or :meth:`bind`) plans to task goals with the skill's own task map and
+    Jacobian: ``plan_to_goal(q, x)``, ``reach(q, x)``. An unbound one (e.g. loaded without
+    its skill) still plans pose to pose (:meth:`plan`); for task goals pass the callables.
 
     Args:
         model: a fitted :class:`~drake_manifold.lsml.TangentSpaceModel` (``H_θ``).
@@ -45,6 +50,8 @@ class SkillManifold:
         n_via: via points of planned paths.
         warn_distance: task-space distance outside ``region`` beyond which queries warn
             (task units; ``0`` warns for any goal outside the region).
+        metadata: JSON-ready provenance (graph, model selection, settings).
+        skill: the skill to bind (see :meth:`bind`).
     """
 
     def __init__(
@@ -57,6 +64,7 @@ class SkillManifold:
         n_via: int = 30,
         warn_distance: float = 0.0,
         metadata: dict | None = None,
+        skill: Skill | None = None,
     ):
         self.model = model
         self.support_q = as_array(support_q, "support_q", (None, None))
@@ -69,6 +77,33 @@ class SkillManifold:
         self.planner = GeodesicPlanner(model, n_via=self.n_via)
         self._tree = cKDTree(self.support_q)
         self._support_spacing = float(np.median(self._tree.query(self.support_q, k=2)[0][:, 1]))
+        self.skill: Skill | None = None
+        if skill is not None:
+            self.bind(skill)
+
+    def bind(self, skill: Skill) -> SkillManifold:
+        """Bind the skill whose manifold this is (same name and dimensions); returns self."""
+        if skill.name != self.skill_name:
+            raise InputError(f"a manifold of skill {self.skill_name!r} cannot bind {skill.name!r}")
+        if (skill.joint_dim, skill.task_dim) != (self.joint_dim, self.task_dim):
+            raise InputError(
+                f"{skill.name}: the skill has D={skill.joint_dim}, d={skill.task_dim}; the "
+                f"manifold D={self.joint_dim}, d={self.task_dim}"
+            )
+        self.skill = skill
+        return self
+
+    def _task_functions(self, task_map, task_jacobian) -> tuple[Callable, Callable]:
+        if task_map is None and task_jacobian is None:
+            if self.skill is None:
+                raise InputError(
+                    f"{self.skill_name}: this manifold is not bound to its skill; call "
+                    "manifold.bind(skill) (or pass task_map and task_jacobian)"
+                )
+            return self.skill.task_map, self.skill.task_jacobian
+        if task_map is None or task_jacobian is None:
+            raise InputError("pass both task_map and task_jacobian, or neither")
+        return task_map, task_jacobian
 
     @property
     def joint_dim(self) -> int:
@@ -128,12 +163,14 @@ class SkillManifold:
         self,
         q_start: np.ndarray,
         x_goal: np.ndarray,
-        task_map: Callable[[np.ndarray], np.ndarray],
-        task_jacobian: Callable[[np.ndarray], np.ndarray],
+        task_map: Callable[[np.ndarray], np.ndarray] | None = None,
+        task_jacobian: Callable[[np.ndarray], np.ndarray] | None = None,
         **kwargs,
     ) -> TaskGoalResult:
         """The pose on the manifold whose task value is ``x_goal``, found from ``q_start``
-        by moving along the manifold (no optimiser)."""
+        by moving along the manifold (no optimiser). The task map and Jacobian default to
+        the bound skill's."""
+        task_map, task_jacobian = self._task_functions(task_map, task_jacobian)
         q_start = self.check_pose(q_start, "q_start")
         x_goal = as_array(x_goal, "x_goal", (self.task_dim,))
         self.check_goal(x_goal)
@@ -148,10 +185,11 @@ class SkillManifold:
         self,
         q_start: np.ndarray,
         x_goal: np.ndarray,
-        task_map: Callable[[np.ndarray], np.ndarray],
-        task_jacobian: Callable[[np.ndarray], np.ndarray],
+        task_map: Callable[[np.ndarray], np.ndarray] | None = None,
+        task_jacobian: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> tuple[GeodesicResult, TaskGoalResult]:
-        """Pose → task goal: find the goal pose on the manifold, then the geodesic to it."""
+        """Pose → task goal: find the goal pose on the manifold, then the geodesic to it
+        (task map and Jacobian: the bound skill's unless given)."""
         goal = self.reach(q_start, x_goal, task_map, task_jacobian)
         if not goal.converged:
             raise InputError(
@@ -178,8 +216,13 @@ class SkillManifold:
         return save_npz(path, MANIFOLD_KIND, MANIFOLD_VERSION, arrays, meta)
 
     @classmethod
-    def load(cls, path: str | os.PathLike, skill_name: str | None = None) -> SkillManifold:
-        """Read a manifold; with ``skill_name``, refuse one learnt for another skill."""
+    def load(
+        cls, path: str | os.PathLike, skill_name: str | None = None, skill: Skill | None = None
+    ) -> SkillManifold:
+        """Read a manifold; with ``skill_name`` (or ``skill``), refuse one learnt for another
+        skill; with ``skill``, bind it."""
+        if skill is not None:
+            skill_name = skill.name
         arrays, meta = load_npz(path, MANIFOLD_KIND, MANIFOLD_VERSION)
         require_arrays(path, arrays, ["support_q", "support_x"])
         if skill_name is not None and meta.get("skill") != skill_name:
@@ -190,7 +233,7 @@ class SkillManifold:
         try:
             model = TangentSpaceModel.from_arrays(model_arrays, meta["model"])
             region = TaskRegion(np.array(meta["region_lower"]), np.array(meta["region_upper"]))
-            return cls(
+            manifold = cls(
                 model,
                 arrays["support_q"],
                 arrays["support_x"],
@@ -202,3 +245,9 @@ class SkillManifold:
             )
         except (KeyError, InputError, ValueError) as exc:
             raise DataFileError(f"{path}: inconsistent manifold file ({exc})") from exc
+        if skill is not None:
+            try:
+                manifold.bind(skill)
+            except InputError as exc:
+                raise DataFileError(f"{path}: {exc}") from exc
+        return manifold

@@ -40,15 +40,12 @@ Their task maps and constraint checks use the right-foot kinematics directly.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Role, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import ComPositionConstraint, InverseKinematics
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import JacobianWrtVariable, RpyFloatingJoint
-from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 from pydrake.systems.framework import DiagramBuilder
 from scipy.spatial import ConvexHull
 
@@ -65,7 +62,8 @@ from drake_manifold.humanoid.model import (
     other_side,
     set_pose,
 )
-from drake_manifold.skill import OptimalPose, Skill, TaskRegion
+from drake_manifold.ik import DrakeIKSkill
+from drake_manifold.skill import OptimalPose, TaskRegion
 
 # --- tolerances of the check on every returned pose -------------------------------------
 #: Foothold position error (m): ``|p(q) - p_goal|``.
@@ -144,9 +142,13 @@ def _region_for(region_left: TaskRegion, stance: str) -> TaskRegion:
 class StepPoseProgram:
     """The quasi-static pose program shared by both stepping skills, for one stance foot.
 
-    Built once; :meth:`solve` only moves the bounds of the other-sole and CoM constraints
-    and warm-starts. Also hosts the kinematics used by the skills' task maps and checks
-    (a separate plant context, so checks never disturb the program's context).
+    Holds the program's model (the KHR-1HV on an ``RpyFloatingJoint``, in a diagram with
+    its SceneGraph for the leg-distance constraint), adds the program's constraints and
+    costs to an InverseKinematics (:meth:`add_to`, called by the skills'
+    :meth:`~drake_manifold.ik.DrakeIKSkill.build`) and moves its goal bounds
+    (:meth:`set_targets`). Solving is :class:`~drake_manifold.ik.DrakeIKSkill`'s job. Also
+    hosts the kinematics used by the skills' task maps and checks (a separate plant context,
+    so checks never disturb the program's context).
     """
 
     def __init__(self, stance: str = "left"):
@@ -166,7 +168,7 @@ class StepPoseProgram:
         self._exclude_sole_spheres_from_distance()
         self.diagram = builder.Build()
         self._context = self.diagram.CreateDefaultContext()
-        self._plant_context = self.plant.GetMyMutableContextFromRoot(self._context)
+        self.plant_context = self.plant.GetMyMutableContextFromRoot(self._context)
         # Separate contexts for the kinematics of task maps and checks.
         self._check_context = self.diagram.CreateDefaultContext()
         self._check_plant_context = self.plant.GetMyMutableContextFromRoot(self._check_context)
@@ -186,7 +188,6 @@ class StepPoseProgram:
             ]
         )
         self._leg_geometry = self._leg_geometry_sides()
-        self._build_program()
 
     # --- construction ---------------------------------------------------------------------
     def _exclude_sole_spheres_from_distance(self) -> None:
@@ -210,83 +211,62 @@ class StepPoseProgram:
             sides[gid] = body.name().split("_")[0]
         return sides
 
-    def _build_program(self) -> None:
+    def add_to(self, ik: InverseKinematics, q, name_inequality) -> None:
+        """Add the program's constraints and costs to ``ik`` (built on :attr:`plant` and
+        :attr:`plant_context`; ``q`` its position variables). ``name_inequality(binding,
+        name)`` names the inequality constraints. The goal bounds start at zero."""
         plant, world = self.plant, self.plant.world_frame()
-        self.ik = InverseKinematics(plant, self._plant_context, with_joint_limits=True)
-        prog = self.ik.get_mutable_prog()
-        q = self.ik.q()
-        self._q_vars = q
+        prog = ik.get_mutable_prog()
         inf = np.inf
         zero = np.zeros(3)
         # Stance sole flat at the origin, x forward: exactly 6 independent equalities
         # (origin 3, a point on its x axis: y and z, a point on its y axis: z), which keeps
         # the constraint Jacobian full rank (an orientation constraint with a zero angle
         # bound would be degenerate at the solution).
-        self.ik.AddPositionConstraint(self.stance_sole, zero, world, zero, zero)
-        self.ik.AddPositionConstraint(
+        ik.AddPositionConstraint(self.stance_sole, zero, world, zero, zero)
+        ik.AddPositionConstraint(
             self.stance_sole, [_LEVER_X, 0, 0], world, [-inf, 0, 0], [inf, 0, 0]
         )
-        self.ik.AddPositionConstraint(
+        ik.AddPositionConstraint(
             self.stance_sole, [0, _LEVER_Y, 0], world, [-inf, -inf, 0], [inf, inf, 0]
         )
         # Other sole level and yaw-aligned at p, in the stance-sole frame (bounds per solve).
-        self._other_origin = self.ik.AddPositionConstraint(
+        self._other_origin = ik.AddPositionConstraint(
             self.other_sole, zero, self.stance_sole, zero, zero
         ).evaluator()
-        self._other_x = self.ik.AddPositionConstraint(
+        self._other_x = ik.AddPositionConstraint(
             self.other_sole, [_LEVER_X, 0, 0], self.stance_sole, [-inf, 0, 0], [inf, 0, 0]
         ).evaluator()
-        self._other_y = self.ik.AddPositionConstraint(
+        self._other_y = ik.AddPositionConstraint(
             self.other_sole, [0, _LEVER_Y, 0], self.stance_sole, [-inf, -inf, 0], [inf, inf, 0]
         ).evaluator()
         # CoM ground projection (x, y in the stance-sole frame) at c. A ComPositionConstraint
         # ties 3 extra variables r to the CoM, whose x, y bounds move per solve (the bounds of
         # a ComInPolyhedronConstraint cannot be updated from Python).
-        self._com_vars = prog.NewContinuousVariables(3, "com")
+        self.com_vars = prog.NewContinuousVariables(3, "com")
         prog.AddConstraint(
-            ComPositionConstraint(plant, None, self.stance_sole, self._plant_context),
-            np.concatenate([q, self._com_vars]),
+            ComPositionConstraint(plant, None, self.stance_sole, self.plant_context),
+            np.concatenate([q, self.com_vars]),
         )
         self._com = prog.AddBoundingBoxConstraint(
-            np.zeros(2), np.zeros(2), self._com_vars[:2]
+            np.zeros(2), np.zeros(2), self.com_vars[:2]
         ).evaluator()
         # Legs apart (smooth penalty formulation; pairs beyond bound + offset do not count).
-        self.ik.AddMinimumDistanceLowerBoundConstraint(LEG_DISTANCE_MIN, 0.01)
+        name_inequality(
+            ik.AddMinimumDistanceLowerBoundConstraint(LEG_DISTANCE_MIN, 0.01), "legs_apart"
+        )
         # Cost: deviation from the nominal crouch, torso upright.
         prog.AddQuadraticErrorCost(np.diag(self.joint_weights), self.q_nominal, q[self.q_index])
         base = plant.GetJointByName("base", self.model)
         rpy = q[base.position_start() : base.position_start() + 3]
         prog.AddQuadraticErrorCost(np.diag(TORSO_COST_WEIGHTS), np.zeros(3), rpy)
-        self.prog = prog
         self._q_slots = prog.FindDecisionVariableIndices(q)
-        self._com_slots = prog.FindDecisionVariableIndices(self._com_vars)
+        self._com_slots = prog.FindDecisionVariableIndices(self.com_vars)
+        self._num_vars = prog.num_vars()
 
-        self._snopt, self._ipopt = SnoptSolver(), IpoptSolver()
-        options = SolverOptions()
-        options.SetOption(SnoptSolver.id(), "Major optimality tolerance", SNOPT_OPTIMALITY_TOL)
-        options.SetOption(SnoptSolver.id(), "Major feasibility tolerance", SNOPT_FEASIBILITY_TOL)
-        options.SetOption(SnoptSolver.id(), "Major iterations limit", 2000)
-        options.SetOption(IpoptSolver.id(), "tol", IPOPT_TOL)
-        options.SetOption(IpoptSolver.id(), "print_level", 0)
-        # The fallback is for the rare SNOPT failure near a feasible goal; bound its time
-        # on infeasible goals.
-        options.SetOption(IpoptSolver.id(), "max_iter", 500)
-        self._options = options
-
-    # --- solving --------------------------------------------------------------------------
-    def full_positions(self, q: np.ndarray) -> np.ndarray:
-        """Plant positions (base + joints) with joint angles ``q`` and the stance sole at the
-        origin, ``(25,)``."""
-        self._set_joints(q)
-        set_pose(self.plant, self._check_plant_context, q, self.stance, model=self.model)
-        return self.plant.GetPositions(self._check_plant_context).copy()
-
-    def solve(self, p_other: np.ndarray, com_xy: np.ndarray, q_guess: np.ndarray) -> dict:
-        """Solve for the other sole at ``p_other`` (``(3,)``, m, stance-sole frame) and the CoM
-        ground projection at ``com_xy`` (``(2,)``, m), warm-started at joint angles
-        ``q_guess`` (``(19,)``). Returns ``q`` (``(19,)``), ``ok``, ``solver``, ``status``,
-        ``cost``.
-        """
+    def set_targets(self, p_other: np.ndarray, com_xy: np.ndarray) -> None:
+        """Move the goal bounds: the other sole at ``p_other`` (``(3,)``, m, stance-sole
+        frame), the CoM ground projection at ``com_xy`` (``(2,)``, m)."""
         p = np.asarray(p_other, dtype=float)
         c = np.asarray(com_xy, dtype=float)
         inf = np.inf
@@ -294,38 +274,22 @@ class StepPoseProgram:
         self._other_x.set_bounds([-inf, p[1], p[2]], [inf, p[1], p[2]])
         self._other_y.set_bounds([-inf, -inf, p[2]], [inf, inf, p[2]])
         self._com.set_bounds(c, c)
-        positions = self.full_positions(np.clip(q_guess, self.joint_lower, self.joint_upper))
-        guess = np.zeros(self.prog.num_vars())
-        guess[self._q_slots] = positions
-        guess[self._com_slots] = self.plant.CalcCenterOfMassPositionInWorld(
-            self._check_plant_context
-        )
-        attempts = []
-        solver_time = 0.0
-        for solver in (self._snopt, self._ipopt):
-            start = time.perf_counter()
-            result = solver.Solve(self.prog, guess, self._options)
-            solver_time += time.perf_counter() - start
-            details = result.get_solver_details()
-            info = getattr(details, "info", getattr(details, "status", None))
-            attempts.append(
-                {
-                    "q": result.GetSolution(self._q_vars)[self.q_index],
-                    "ok": bool(result.is_success()),
-                    "solver": solver.solver_id().name().lower(),
-                    "status": str(result.get_solution_result()).split(".")[-1],
-                    "solver_info": None if info is None else int(info),
-                    "cost": float(result.get_optimal_cost()),
-                }
-            )
-            if attempts[-1]["ok"]:
-                break
-        out = attempts[-1]
-        out["solver_time_s"] = solver_time
-        out["attempts"] = [
-            f"{a['solver']}: {a['status']} (info {a['solver_info']})" for a in attempts
-        ]
-        return out
+
+    def program_values(self, q: np.ndarray) -> np.ndarray:
+        """The decision vector for joint angles ``q`` (``(19,)``): the plant positions with
+        the stance sole at the origin, and the CoM variables at that pose's CoM."""
+        z = np.zeros(self._num_vars)
+        z[self._q_slots] = self.full_positions(q)
+        z[self._com_slots] = self.plant.CalcCenterOfMassPositionInWorld(self._check_plant_context)
+        return z
+
+    # --- poses --------------------------------------------------------------------------------
+    def full_positions(self, q: np.ndarray) -> np.ndarray:
+        """Plant positions (base + joints) with joint angles ``q`` and the stance sole at the
+        origin, ``(25,)``."""
+        self._set_joints(q)
+        set_pose(self.plant, self._check_plant_context, q, self.stance, model=self.model)
+        return self.plant.GetPositions(self._check_plant_context).copy()
 
     # --- kinematics (separate context) --------------------------------------------------------
     def _set_joints(self, q: np.ndarray) -> None:
@@ -397,11 +361,30 @@ def _sole_corners(X=None) -> np.ndarray:  # noqa: N803
     return (X @ corners.T).T[:, :2]
 
 
-class _SteppingSkill(Skill):
-    """What the swing and weight-shift skills share; subclasses define the task."""
+class _SteppingSkill(DrakeIKSkill):
+    """What the swing and weight-shift skills share; subclasses define the task.
+
+    A :class:`~drake_manifold.ik.DrakeIKSkill` on the left-stance :class:`StepPoseProgram`
+    (right-stance skills solve it by mirror symmetry). Its own constraint checks
+    (:meth:`check_constraints`, in physical units) run on every returned pose.
+    """
 
     joint_names = JOINT_NAMES
     _region_left: TaskRegion
+    snopt_options = {
+        "Major optimality tolerance": SNOPT_OPTIMALITY_TOL,
+        "Major feasibility tolerance": SNOPT_FEASIBILITY_TOL,
+        "Major iterations limit": 2000,
+    }
+    # The fallback is for the rare SNOPT failure near a feasible goal; max_iter bounds its
+    # time on infeasible goals.
+    ipopt_options = {"tol": IPOPT_TOL, "print_level": 0, "max_iter": 500}
+    # The task error and the goal constraints are checked by check_constraints, in their own
+    # units and tolerances (the weight-shift fraction s has no metric of its own).
+    task_tolerance = None
+    constraint_tolerance = FOOTHOLD_TOL
+    # The shipped demos were made without accepting SNOPT's info 41 (IPOPT takes over).
+    kkt_tolerance = None
 
     def __init__(self, stance: str = "left"):
         if stance not in ("left", "right"):
@@ -410,10 +393,30 @@ class _SteppingSkill(Skill):
         self.other = other_side(stance)
         # Always the left-stance program: right-stance skills solve by mirror symmetry.
         self.program = StepPoseProgram("left")
-        self.joint_lower = self.program.joint_lower.copy()
-        self.joint_upper = self.program.joint_upper.copy()
         self.region = _region_for(self._region_left, stance)
         self.name = f"{self.base_name}_{stance}_stance"
+        super().__init__(self.program.plant, self.program.plant_context)
+
+    def build(self, ik, q) -> None:
+        """The stepping program (:meth:`StepPoseProgram.add_to`)."""
+        self.program.add_to(ik, q, self.name_inequality)
+
+    def set_goal(self, x: np.ndarray) -> None:
+        """Goal ``x`` of the LEFT-stance program (right-stance goals arrive mirrored)."""
+        self.program.set_targets(*self._targets(x))
+
+    def program_values(self, q: np.ndarray) -> np.ndarray:
+        return self.program.program_values(q)
+
+    def initial_values(self, q_guess: np.ndarray) -> np.ndarray:
+        return self.program.program_values(
+            np.clip(q_guess, self.program.joint_lower, self.program.joint_upper)
+        )
+
+    def check_solution(self, q, x, z) -> tuple[list[str], dict]:
+        """:meth:`check_constraints` of the left-stance program's pose ``q`` for goal ``x``."""
+        margins = self._margins(q, x, "left")
+        return constraint_violations(margins)[1], {"margins": margins}
 
     base_name = "step"
 
@@ -467,36 +470,30 @@ class _SteppingSkill(Skill):
 
     def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
         guess = self.default_initial_guess(x) if q_init is None else q_init
-        if self.stance == "right":
-            x_left, guess = _mirror_goal(x), mirror_pose(guess)
-        else:
-            x_left = x
-        p, c = self._targets_left(x_left)
-        raw = self.program.solve(p, c, guess)
-        q = mirror_pose(raw["q"]) if self.stance == "right" else raw["q"]
-        margins = self.check_constraints(q, x)
-        violation, violated = constraint_violations(margins)
-        success = raw["ok"] and not violated
-        parts = [] if raw["ok"] else [f"solver {raw['solver']}: {raw['status']}"]
-        if violated:
-            parts.append("violated: " + ", ".join(violated))
-        status = "; ".join(parts) or "ok"
-        return OptimalPose(
-            goal=np.asarray(x, dtype=float),
-            q=q,
-            success=success,
-            solver=raw["solver"],
-            status=status,
-            cost=raw["cost"],
-            solve_time_s=float("nan"),
-            constraint_violation=violation,
-            details={
-                "margins": margins,
-                "solver_status": raw["status"],
-                "attempts": raw["attempts"],
-            },
-            solver_time_s=raw["solver_time_s"],
+        if self.stance == "left":
+            return self._with_violation(self.solve_program(x, guess))
+        pose = self.solve_program(_mirror_goal(x), mirror_pose(guess))
+        # Back to the right stance: the pose mirrored, re-checked with right-foot kinematics.
+        pose.goal = np.array(x, dtype=float)
+        pose.q = mirror_pose(pose.q)
+        margins = self.check_constraints(pose.q, x)
+        violated = pose.details["program_violated"] + constraint_violations(margins)[1]
+        pose.details["margins"] = margins
+        pose.success = bool(pose.details["solver_accepted"] and not violated)
+        pose.status = (
+            pose.details["solver_status"]
+            if pose.details["solver_accepted"]
+            else (f"solver {pose.solver}: {pose.details['solver_status']}")
         )
+        if violated:
+            pose.status += "; violated: " + ", ".join(violated)
+        return self._with_violation(pose)
+
+    def _with_violation(self, pose: OptimalPose) -> OptimalPose:
+        # The largest violation in the checks' own units (m, rad), program rows included.
+        own = constraint_violations(pose.details["margins"])[0]
+        pose.constraint_violation = max(pose.constraint_violation, own)
+        return pose
 
     def check_constraints(self, q: np.ndarray, x: np.ndarray) -> dict:
         """Margins of every constraint of the program for pose ``q`` (``(19,)``) and goal ``x``.
@@ -511,7 +508,10 @@ class _SteppingSkill(Skill):
         """
         q = as_array(q, "q", (self.joint_dim,))
         x = as_array(x, "goal x", (self.task_dim,))
-        kin = self.program.relative_kinematics(q, self.stance)
+        return self._margins(q, x, self.stance)
+
+    def _margins(self, q: np.ndarray, x: np.ndarray, stance: str) -> dict:
+        kin = self.program.relative_kinematics(q, stance)
         X_SO = kin["X_SO"]  # noqa: N806
         p_goal, c_goal = self._targets(x)
         R = X_SO.rotation().matrix()  # noqa: N806
