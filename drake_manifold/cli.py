@@ -14,6 +14,7 @@ import warnings
 from pathlib import Path
 
 from drake_manifold.errors import DrakeManifoldError
+from drake_manifold.errors import InputError as DrakeManifoldInputError
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_humanoid(commands)
     _add_view(commands)
     _add_bench(commands)
+    _add_user_skill(commands)
     return parser
 
 
@@ -544,6 +546,164 @@ def _arm_run(args) -> int:
     )
     _print_json(report, ["interp_rmse_mean", "extrap_rmse_mean", "speedup_median"])
     print(f"outputs in {args.out}")
+    return 0
+
+
+# --- any skill: demos, learn, evaluate, figures --skill package.module:ClassName ----------
+def _skill_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--skill",
+        required=True,
+        metavar="MODULE:CLASS",
+        help="your Skill subclass, e.g. mypackage.skills:PlanarArm or path/to/file.py:PlanarArm "
+        "(built with no arguments)",
+    )
+
+
+def _add_user_skill(commands) -> None:
+    demos = commands.add_parser(
+        "demos", help="optimal demos of your skill on a task-space grid (--skill MODULE:CLASS)"
+    )
+    _skill_option(demos)
+    demos.add_argument("--grid", type=int, default=10, help="grid points per task axis")
+    demos.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    _quiet(demos)
+    demos.set_defaults(run=_skill_demos)
+
+    learn = commands.add_parser(
+        "learn", help="graph + model selection + fit: your skill's manifold (--skill)"
+    )
+    _skill_option(learn)
+    learn.add_argument("--demos", type=Path, required=True, help="demo file (from 'demos')")
+    learn.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    learn.add_argument("--n-train", type=int, default=None, help="poses to subsample (all)")
+    learn.add_argument("--k", type=int, default=6, help="task-space neighbours of the graph")
+    learn.add_argument("--n-rbf", type=int, nargs="+", default=[10, 20, 30], help="RBF grid")
+    learn.add_argument("--reg", type=float, nargs="+", default=[1e-4, 1e-3], help="λ grid")
+    learn.add_argument(
+        "--rbf-scale", type=float, nargs="+", default=[2.0, 4.0, 8.0], help="RBF scale grid"
+    )
+    learn.add_argument("--restarts", type=int, default=10, help="restarts per fit")
+    learn.add_argument("--n-via", type=int, default=30, help="via points of planned paths")
+    _seed(learn)
+    _quiet(learn)
+    learn.set_defaults(run=_skill_learn)
+
+    evaluate = commands.add_parser(
+        "evaluate", help="interpolation/extrapolation queries vs the optimiser (--skill)"
+    )
+    _skill_option(evaluate)
+    evaluate.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
+    evaluate.add_argument("--trials", type=int, default=10)
+    evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
+    evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
+    evaluate.add_argument(
+        "--json", type=Path, default=Path("report.json"), help="report (paths beside it, .npz)"
+    )
+    _seed(evaluate)
+    _quiet(evaluate)
+    evaluate.set_defaults(run=_skill_evaluate)
+
+    figures = commands.add_parser("figures", help="manifold and evaluation figures (--skill)")
+    _skill_option(figures)
+    figures.add_argument("--demos", type=Path, required=True)
+    figures.add_argument("--manifold", type=Path, required=True)
+    figures.add_argument("--report", type=Path, default=None, help="report (.json with its .npz)")
+    figures.add_argument("--out", type=Path, default=Path("out/figures"))
+    figures.set_defaults(run=_skill_figures)
+
+
+def _skill_demos(args) -> int:
+    from drake_manifold.pipeline import load_skill, make_demos
+
+    skill = load_skill(args.skill)
+    if args.grid < 2:
+        raise DrakeManifoldInputError(f"--grid must be >= 2, got {args.grid}")
+    out = _writable(args.out / f"{skill.name}_demos.npz")
+    source = type(skill) if args.workers > 1 else skill
+    demos = make_demos(
+        source,
+        grid=args.grid,
+        workers=args.workers,
+        show_progress=not args.no_progress,
+        metadata={"skill_spec": args.skill, "grid_points": args.grid},
+    )
+    print(f"wrote {demos.save(out)}: {json.dumps(demos.summary())}")
+    return 0
+
+
+def _skill_learn(args) -> int:
+    from drake_manifold.demos import DemoSet
+    from drake_manifold.pipeline import LearnSettings, learn_manifold, load_skill
+
+    skill = load_skill(args.skill)
+    out = _writable(args.out / f"{skill.name}_manifold.npz")
+    settings = LearnSettings(
+        n_train=args.n_train,
+        seed=args.seed,
+        k_neighbours=args.k,
+        n_rbf_grid=tuple(args.n_rbf),
+        reg_grid=tuple(args.reg),
+        rbf_scale_grid=tuple(args.rbf_scale),
+        n_restarts=args.restarts,
+        n_via=args.n_via,
+    )
+    manifold = learn_manifold(
+        DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill}
+    )
+    print(f"wrote {manifold.save(out)}: {json.dumps(manifold.metadata['selected'])}")
+    return 0
+
+
+def _skill_evaluate(args) -> int:
+    from drake_manifold.evaluation import EvaluationSettings, evaluate_manifold, write_report
+    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.pipeline import load_skill
+
+    settings = EvaluationSettings(
+        trials=args.trials, trajectories=args.trajectories, n_via=args.n_via, seed=args.seed
+    ).check()
+    _writable(args.json)
+    skill = load_skill(args.skill)
+    manifold = SkillManifold.load(args.manifold, skill=skill)
+    report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
+    report["skill_spec"] = args.skill
+    write_report(report, paths, args.json)
+    _print_json(report, [*SKILL_REPORT_KEYS])
+    print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
+    return 0
+
+
+SKILL_REPORT_KEYS = [
+    "interp_rmse_mean",
+    "interp_rmse_std",
+    "extrap_rmse_mean",
+    "extrap_rmse_std",
+    "planner_time_median_s",
+    "optimiser_time_median_s",
+    "speedup_median",
+]
+
+
+def _skill_figures(args) -> int:
+    from drake_manifold import viz
+    from drake_manifold.demos import DemoSet
+    from drake_manifold.evaluation import load_report
+    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.pipeline import check_demos_for, load_skill
+
+    skill = load_skill(args.skill)
+    demos = check_demos_for(DemoSet.load(args.demos), skill)
+    manifold = SkillManifold.load(args.manifold, skill=skill)
+    fig = viz.draw_manifold_figure(demos, manifold)
+    written = [viz.save_figure(fig, args.out / f"{skill.name}_manifold.png")]
+    if args.report is not None:
+        report, paths = load_report(args.report)
+        fig = viz.draw_evaluation_figure(report, paths, skill, grid_x=demos.x)
+        written.append(viz.save_figure(fig, args.out / f"{skill.name}_evaluation.png"))
+    for path in written:
+        print(f"wrote {path}")
     return 0
 
 

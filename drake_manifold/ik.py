@@ -123,8 +123,9 @@ class DrakeIKSkill(Skill):
     }
     #: IPOPT options (the fallback).
     ipopt_options: ClassVar[dict] = {"tol": 1e-12}
-    #: Largest accepted task error ``||f(q) - x||`` (task units).
-    task_tolerance: float = 1e-9
+    #: Largest accepted task error ``||f(q) - x||`` (task units; None: left to
+    #: :meth:`check_solution`).
+    task_tolerance: float | None = 1e-9
     #: Largest accepted violation of any constraint row of the program (the rows' units).
     constraint_tolerance: float = 1e-9
     #: Largest KKT residual with which SNOPT's info 41 counts as a success (None: never).
@@ -244,7 +245,7 @@ class DrakeIKSkill(Skill):
         it holds. Joint limits as ``"joint_lower:<joint>"``/``"joint_upper:<joint>"``
         (radians or metres), other inequalities by name (the smallest over their rows)."""
         q = self.check_pose(q)
-        return self._margins(self.evaluate_rows(self.program_values(q)))
+        return self._inequality_margins(self.evaluate_rows(self.program_values(q)))
 
     def kkt(self, z: np.ndarray, rows: ConstraintRows | None = None) -> dict:
         """KKT residual, multiplier-sign violation and active set at decision vector ``z``
@@ -370,7 +371,7 @@ class DrakeIKSkill(Skill):
                 names.append(rows.names[i])
         return active, names
 
-    def _margins(self, rows: ConstraintRows) -> dict[str, float]:
+    def _inequality_margins(self, rows: ConstraintRows) -> dict[str, float]:
         margins: dict[str, float] = {}
         for i in np.flatnonzero(~rows.equality):
             sides = []
@@ -406,15 +407,18 @@ class DrakeIKSkill(Skill):
             and kkt["residual"] <= self.kkt_tolerance
         )
         accepted = bool(result.is_success() or precision_limit)
-        violated, check_details = self.check_solution(q, x, z)
-        violated = list(violated)
-        if task_error > self.task_tolerance:
-            violated.append(f"task error {task_error:.2e} (tolerance {self.task_tolerance:g})")
+        program_violated = []
+        if self.task_tolerance is not None and task_error > self.task_tolerance:
+            program_violated.append(
+                f"task error {task_error:.2e} (tolerance {self.task_tolerance:g})"
+            )
         if rows.violation > self.constraint_tolerance:
-            worst = rows.names[
-                int(np.argmax(np.maximum(rows.lower - rows.value, rows.value - rows.upper)))
-            ]
-            violated.append(f"constraint {worst} by {rows.violation:.2e}")
+            gap = np.maximum(rows.lower - rows.value, rows.value - rows.upper)
+            program_violated.append(
+                f"constraint {rows.names[int(np.argmax(gap))]} by {rows.violation:.2e}"
+            )
+        checked, check_details = self.check_solution(q, x, z)
+        violated = program_violated + list(checked)
         text = status if accepted else f"solver {name}: {status}"
         if violated:
             text += "; violated: " + ", ".join(violated)
@@ -429,7 +433,7 @@ class DrakeIKSkill(Skill):
             "cost": float(result.get_optimal_cost()),
             "violation": max(task_error, rows.violation),
             "kkt": kkt,
-            "check_details": check_details,
+            "check_details": {**check_details, "program_violated": program_violated},
             "summary": f"{name}: {status} (info {None if info is None else int(info)})",
         }
 

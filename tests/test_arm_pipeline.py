@@ -146,7 +146,7 @@ def test_demos_of_another_skill_are_refused(tmp_path):
     from drake_manifold.errors import InputError
 
     humanoid = DemoSet.load(files("drake_manifold.data") / "khr1hv_swing_demos.npz")
-    with pytest.raises(InputError, match="not of the 3-link arm"):
+    with pytest.raises(InputError, match="not of .three_link_arm."):
         learn(humanoid, ArmSettings(**SMALL))
 
 

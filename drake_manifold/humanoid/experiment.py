@@ -25,18 +25,17 @@ all) and drown the leg joints that carry the manifold's geometry.
 
 from __future__ import annotations
 
-import time
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from drake_manifold import evaluation
+from drake_manifold import evaluation, pipeline
 from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError
 from drake_manifold.evaluation import mean_std, path_optimality
-from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.graph import NeighbourhoodGraph
 from drake_manifold.humanoid.model import JOINT_NAMES
 from drake_manifold.humanoid.skills import (
     LEG_DISTANCE_MIN,
@@ -46,8 +45,8 @@ from drake_manifold.humanoid.skills import (
 )
 from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
 from drake_manifold.humanoid.stepping import generate_step_demos
-from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import SkillManifold
+from drake_manifold.pipeline import LearnSettings, learn_manifold
 from drake_manifold.progress import progress
 
 PHASES = ("swing", "weight_shift")
@@ -161,16 +160,20 @@ def load_default_demos() -> dict[str, DemoSet]:
 
 
 # --- learning -----------------------------------------------------------------------------
+def learn_settings(kind: str, settings: HumanoidSettings) -> LearnSettings:
+    """The generic chain's learning settings of one phase: every demo pose, the task-space
+    graph scaled to metres (see the module docstring), the phase's neighbour count."""
+    k = settings.swing_k_neighbours if kind == "swing" else settings.weight_shift_k_neighbours
+    return LearnSettings.from_settings(
+        settings, n_train=None, k_neighbours=k, task_scale=settings.task_scale(kind)
+    )
+
+
 def neighbourhood_graph(
     demos: DemoSet, kind: str, settings: HumanoidSettings
 ) -> NeighbourhoodGraph:
     """Task-space (scaled, see the module docstring) plus temporal neighbourhood graph."""
-    k = settings.swing_k_neighbours if kind == "swing" else settings.weight_shift_k_neighbours
-    return build_neighbourhood_graph(demos.x * settings.task_scale(kind), demos.trajectory, k=k)
-
-
-def _model_kwargs(settings: HumanoidSettings) -> dict:
-    return {"n_restarts": settings.n_restarts, "n_iter": settings.n_iter}
+    return pipeline.neighbourhood_graph(demos, learn_settings(kind, settings))
 
 
 def learn_phase(
@@ -179,69 +182,25 @@ def learn_phase(
     settings: HumanoidSettings,
     hyper: dict | None = None,
 ) -> tuple[SkillManifold, list[dict]]:
-    """Learn one phase's manifold from its demos.
+    """Learn one phase's manifold from its demos (:func:`~drake_manifold.pipeline.learn_manifold`).
 
     Without ``hyper`` the number of RBFs, λ and the RBF scale are selected on the settings'
     grids by held-out error; with ``hyper`` (``{"n_rbf", "reg", "rbf_scale"}``, e.g. a
     shipped model's choice) the model is only refitted, which reproduces the selected
-    model exactly (same seed, same pairs). Returns the manifold and the selection table
-    (empty with ``hyper``).
+    model exactly (same seed, same pairs). Returns the manifold (bound to the left-stance
+    skill) and the selection table (empty with ``hyper``).
     """
     if kind not in _SKILLS:
         raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
     if demos.metadata.get("stance", "left") != "left":
         raise InputError("learn from left-stance demos (the right stance is their mirror)")
-    skill = _SKILLS[kind]("left")
-    graph = neighbourhood_graph(demos, kind, settings)
-    start = time.perf_counter()
-    if hyper is None:
-        model, table = select_model(
-            demos.q,
-            graph.edges,
-            n_components=3,
-            n_rbf_grid=settings.n_rbf_grid,
-            reg_grid=settings.reg_grid,
-            rbf_scale_grid=settings.rbf_scale_grid,
-            random_state=settings.model_seed,
-            test_fraction=settings.test_fraction,
-            **_model_kwargs(settings),
-        )
-    else:
-        model = TangentSpaceModel(
-            3,
-            n_rbf=int(hyper["n_rbf"]),
-            reg=float(hyper["reg"]),
-            rbf_scale=float(hyper["rbf_scale"]),
-            test_fraction=0.0,
-            random_state=settings.model_seed,
-            **_model_kwargs(settings),
-        ).fit(demos.q, graph.edges)
-        model.test_error_ = float(hyper.get("test_error", float("nan")))
-        table = []
-    learn_time = time.perf_counter() - start
-    selected = {
-        "n_rbf": int(model.n_rbf),
-        "reg": float(model.reg),
-        "rbf_scale": float(model.rbf_scale),
-        "train_error": float(model.train_error_),
-        "test_error": float(model.test_error_),
-    }
-    manifold = SkillManifold(
-        model,
-        demos.q,
-        demos.x,
-        skill.region,
-        skill.name,
-        n_via=settings.n_via,
-        warn_distance=settings.warn_distance,
+    manifold = learn_manifold(
+        demos,
+        _SKILLS[kind]("left"),
+        learn_settings(kind, settings),
+        hyper=hyper,
         metadata={
             "phase": kind,
-            "trajectory": demos.trajectory.tolist(),
-            "graph": graph.describe(),
-            "graph_edges": graph.edges.tolist(),
-            "selection": table,
-            "selected": selected,
-            "learn_time_s": learn_time,
             "settings": settings.to_dict(),
             "demos": {
                 k: demos.metadata.get(k)
@@ -249,7 +208,7 @@ def learn_phase(
             },
         },
     )
-    return manifold, table
+    return manifold, manifold.metadata["selection"]
 
 
 def learn(demos: dict[str, DemoSet], settings: HumanoidSettings) -> dict:

@@ -1,0 +1,330 @@
+"""The generic chain, for any skill, D and d: demos → graph → model selection → manifold.
+
+- :func:`grid_goal_paths` / :func:`make_demos`: optimal demos along goal paths (each
+  warm-started along itself), by default the rows of a task-space grid over the region;
+- :func:`learn_manifold`: subsample, neighbourhood graph, model selection (or a refit with
+  given hyper-parameters), fit; returns a :class:`~drake_manifold.manifold.SkillManifold`
+  bound to its skill.
+
+The evaluation protocol on a learnt manifold is :func:`drake_manifold.evaluation.evaluate_manifold`;
+the figures are in :mod:`drake_manifold.viz`. The arm and humanoid experiments are thin users
+of this chain.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_path, solve_goal_paths
+from drake_manifold.errors import DrakeManifoldError, InputError
+from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.lsml import TangentSpaceModel, select_model
+from drake_manifold.manifold import SkillManifold
+from drake_manifold.progress import progress
+from drake_manifold.skill import Skill, TaskRegion
+
+
+# --- demos ----------------------------------------------------------------------------------
+def grid_goal_paths(region: TaskRegion, points_per_axis: int | tuple[int, ...]) -> list[np.ndarray]:
+    """The rows of a regular task-space grid over ``region``: goal paths along the last task
+    axis, each ``(points_per_axis[-1], d)`` (task units)."""
+    counts = np.broadcast_to(np.asarray(points_per_axis, dtype=int), (region.dim,))
+    if np.any(counts < 1):
+        raise InputError(f"points_per_axis must be >= 1, got {points_per_axis}")
+    grid = region.grid(tuple(counts))
+    return list(grid.reshape(-1, int(counts[-1]), region.dim))
+
+
+def make_demos(
+    skill: Skill | Callable[[], Skill],
+    goal_paths: Sequence[np.ndarray] | None = None,
+    grid: int | tuple[int, ...] = 10,
+    initial_guesses: Sequence[np.ndarray | None] | None = None,
+    workers: int = 1,
+    show_progress: bool = True,
+    metadata: dict | None = None,
+) -> DemoSet:
+    """Optimal demos of ``skill`` along ``goal_paths`` (default: :func:`grid_goal_paths`
+    of its region with ``grid`` points per axis), each path warm-started along itself from
+    ``initial_guesses`` (default: the skill's cold start). Failed solves are recorded in
+    the demo set's ``failures``.
+
+    ``skill``: a skill (solved in this process) or, for ``workers > 1``, a picklable factory
+    (the class, or a ``functools.partial``), since Drake programs do not pickle.
+    """
+    instance = skill if isinstance(skill, Skill) else None
+    if instance is None and not callable(skill):
+        raise InputError(f"skill must be a Skill or a factory of one, got {skill!r}")
+    if instance is not None and workers > 1:
+        raise InputError("workers > 1 needs a picklable skill factory (e.g. the class)")
+    probe = instance or skill()
+    paths = grid_goal_paths(probe.region, grid) if goal_paths is None else list(goal_paths)
+    paths = [np.asarray(p, dtype=float).reshape(-1, probe.task_dim) for p in paths]
+    guesses = list(initial_guesses) if initial_guesses is not None else [None] * len(paths)
+    if instance is not None:
+        if len(guesses) != len(paths):
+            raise InputError("initial_guesses must have one entry per goal path")
+        jobs = list(zip(paths, guesses))
+        results = [
+            solve_goal_path(instance, goals, guess)
+            for goals, guess in progress(jobs, f"{probe.name} demos", enabled=show_progress)
+        ]
+    else:
+        results = solve_goal_paths(
+            skill,
+            paths,
+            guesses,
+            workers=workers,
+            desc=f"{probe.name} demos",
+            show_progress=show_progress,
+        )
+    return collect_demo_set(results, probe, metadata)
+
+
+# --- learning -------------------------------------------------------------------------------
+@dataclass
+class LearnSettings:
+    """How :func:`learn_manifold` turns demos into a manifold (recorded in its metadata).
+
+    ``n_train``: poses subsampled from the demos (seed ``seed``; None: all). Graph:
+    ``k_neighbours`` task-space neighbours (grown until connected) plus temporal ones, on
+    the task values scaled per axis by ``task_scale`` (None: unscaled). Model selection:
+    ``n_rbf_grid`` × ``reg_grid`` × ``rbf_scale_grid`` by held-out error (``test_fraction``
+    of the pairs), ``n_restarts`` restarts of ``n_iter`` sweeps, seed ``model_seed`` (None:
+    ``seed``). Manifold: ``n_via`` via points per path, queries warn beyond
+    ``warn_distance`` outside the region (task units).
+    """
+
+    n_train: int | None = None
+    seed: int = 0
+    k_neighbours: int = 6
+    task_scale: tuple[float, ...] | None = None
+    n_rbf_grid: tuple[int, ...] = (10, 20, 30)
+    reg_grid: tuple[float, ...] = (1e-4, 1e-3)
+    rbf_scale_grid: tuple[float, ...] = (2.0, 4.0, 8.0)
+    test_fraction: float = 0.2
+    n_restarts: int = 25
+    n_iter: int = 50
+    model_seed: int | None = None
+    n_via: int = 30
+    warn_distance: float = 0.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_settings(cls, settings, **overrides) -> LearnSettings:
+        """The fields of an experiment's settings (any object) that share these names, then
+        ``overrides``."""
+        values = {
+            name: getattr(settings, name)
+            for name in cls.__dataclass_fields__
+            if hasattr(settings, name)
+        }
+        values.update(overrides)
+        for name in ("n_rbf_grid", "reg_grid", "rbf_scale_grid", "task_scale"):
+            if values.get(name) is not None:
+                values[name] = tuple(values[name])
+        if values.get("task_scale") is not None:
+            values["task_scale"] = tuple(float(v) for v in values["task_scale"])
+        return cls(**values)
+
+    def check(self) -> LearnSettings:
+        """Raise :class:`InputError` for settings no model can be learnt with."""
+        if self.n_train is not None and (not isinstance(self.n_train, int) or self.n_train < 2):
+            raise InputError(f"n_train must be None or an integer >= 2, got {self.n_train!r}")
+        if not isinstance(self.k_neighbours, int) or self.k_neighbours < 1:
+            raise InputError(f"k_neighbours must be an integer >= 1, got {self.k_neighbours!r}")
+        if not 0.0 < self.test_fraction < 1.0:
+            raise InputError(f"test_fraction must be in (0, 1), got {self.test_fraction}")
+        if not (self.n_rbf_grid and self.reg_grid and self.rbf_scale_grid):
+            raise InputError("the model-selection grids must not be empty")
+        if not isinstance(self.n_via, int) or self.n_via < 3:
+            raise InputError(f"n_via must be an integer >= 3, got {self.n_via!r}")
+        return self
+
+
+def check_demos_for(demos: DemoSet, skill: Skill) -> DemoSet:
+    """Refuse demos of another skill (by name and dimensions)."""
+    name = demos.metadata.get("skill")
+    if name != skill.name or (demos.joint_dim, demos.task_dim) != (skill.joint_dim, skill.task_dim):
+        raise InputError(
+            f"these demos are of skill {name!r} ({demos.joint_dim} joints, {demos.task_dim}-D "
+            f"task), not of {skill.name!r} ({skill.joint_dim} joints, {skill.task_dim}-D task)"
+        )
+    return demos
+
+
+def neighbourhood_graph(demos: DemoSet, settings: LearnSettings) -> NeighbourhoodGraph:
+    """Task-space (scaled by ``settings.task_scale``) plus temporal neighbourhood graph."""
+    scale = np.ones(demos.task_dim) if settings.task_scale is None else settings.task_scale
+    scale = np.asarray(scale, dtype=float)
+    if scale.shape != (demos.task_dim,) or np.any(scale <= 0):
+        raise InputError(f"task_scale must be {demos.task_dim} positive numbers, got {scale}")
+    return build_neighbourhood_graph(demos.x * scale, demos.trajectory, k=settings.k_neighbours)
+
+
+def fit_tangent_model(
+    q: np.ndarray, edges: np.ndarray, d: int, settings: LearnSettings, hyper: dict | None = None
+) -> tuple[TangentSpaceModel, list[dict]]:
+    """Select (or, with ``hyper`` = ``{"n_rbf", "reg", "rbf_scale"[, "test_error"]}``, only
+    refit) the tangent model of dimension ``d`` on poses ``q`` and graph ``edges``."""
+    seed = settings.seed if settings.model_seed is None else settings.model_seed
+    fit = {"n_restarts": settings.n_restarts, "n_iter": settings.n_iter}
+    if hyper is None:
+        return select_model(
+            q,
+            edges,
+            n_components=d,
+            n_rbf_grid=settings.n_rbf_grid,
+            reg_grid=settings.reg_grid,
+            rbf_scale_grid=settings.rbf_scale_grid,
+            random_state=seed,
+            test_fraction=settings.test_fraction,
+            **fit,
+        )
+    try:
+        model = TangentSpaceModel(
+            d,
+            n_rbf=int(hyper["n_rbf"]),
+            reg=float(hyper["reg"]),
+            rbf_scale=float(hyper["rbf_scale"]),
+            test_fraction=0.0,
+            random_state=seed,
+            **fit,
+        ).fit(q, edges)
+    except KeyError as exc:
+        raise InputError(f"hyper needs n_rbf, reg and rbf_scale; missing {exc}") from exc
+    model.test_error_ = float(hyper.get("test_error", float("nan")))
+    return model, []
+
+
+def learn_manifold(
+    demos: DemoSet,
+    skill: Skill,
+    selection: LearnSettings | None = None,
+    hyper: dict | None = None,
+    metadata: dict | None = None,
+) -> SkillManifold:
+    """Subsample, build the graph, select and fit the tangent model: the skill's manifold.
+
+    Returns a :class:`SkillManifold` bound to ``skill``, whose ``metadata`` holds the graph
+    (``"graph"``, ``"graph_edges"``), the trajectory ids of its poses (``"trajectory"``), the
+    selection table (``"selection"``, empty with ``hyper``), the chosen hyper-parameters
+    (``"selected"``), ``"learn_time_s"``, the settings (``"learn_settings"``) and
+    ``metadata``.
+    """
+    settings = (selection or LearnSettings()).check()
+    check_demos_for(demos, skill)
+    train = demos
+    if settings.n_train is not None:
+        if settings.n_train > len(demos):
+            raise InputError(f"n_train ({settings.n_train}) exceeds the {len(demos)} demo poses")
+        train = demos.subsample(settings.n_train, settings.seed)
+    graph = neighbourhood_graph(train, settings)
+    start = time.perf_counter()
+    model, table = fit_tangent_model(train.q, graph.edges, skill.task_dim, settings, hyper)
+    learn_time = time.perf_counter() - start
+    selected = {
+        "n_rbf": int(model.n_rbf),
+        "reg": float(model.reg),
+        "rbf_scale": float(model.rbf_scale),
+        "train_error": float(model.train_error_),
+        "test_error": float(model.test_error_),
+    }
+    return SkillManifold(
+        model,
+        train.q,
+        train.x,
+        skill.region,
+        skill.name,
+        n_via=settings.n_via,
+        warn_distance=settings.warn_distance,
+        metadata={
+            "trajectory": train.trajectory.tolist(),
+            "graph": graph.describe(),
+            "graph_edges": graph.edges.tolist(),
+            "selection": table,
+            "selected": selected,
+            "learn_time_s": learn_time,
+            "learn_settings": settings.to_dict(),
+            **(metadata or {}),
+        },
+        skill=skill,
+    )
+
+
+# --- a user's skill by name -----------------------------------------------------------------
+def load_skill(spec: str) -> Skill:
+    """The skill named by ``spec``: ``"package.module:ClassName"`` or ``"path/file.py:ClassName"``,
+    built with no arguments. Raises :class:`InputError` with what went wrong."""
+    module_name, sep, class_name = str(spec).partition(":")
+    if not sep or not module_name or not class_name.isidentifier():
+        raise InputError(f"--skill must look like package.module:ClassName, got {spec!r}")
+    module = _import_skill_module(module_name)
+    cls = getattr(module, class_name, None)
+    if cls is None:
+        raise InputError(f"{module_name} has no {class_name!r}")
+    if not (isinstance(cls, type) and issubclass(cls, Skill)):
+        raise InputError(f"{spec} is not a Skill subclass")
+    try:
+        return cls()
+    except DrakeManifoldError:
+        raise
+    except Exception as exc:
+        raise InputError(
+            f"{spec}() failed: {type(exc).__name__}: {exc} (a --skill class is built with no "
+            "arguments)"
+        ) from exc
+
+
+def _import_skill_module(name: str):
+    import importlib
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    if name.endswith(".py"):
+        path = Path(name)
+        if not path.is_file():
+            raise InputError(f"no such skill file: {path}")
+        spec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[path.stem] = module
+        try:
+            spec.loader.exec_module(module)
+        except Exception as exc:
+            sys.modules.pop(path.stem, None)
+            raise InputError(f"cannot import {path}: {type(exc).__name__}: {exc}") from exc
+        return module
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        # The console script does not put the working folder on the path; a user's module
+        # next to them should still be found.
+        if exc.name != name.split(".")[0] or "" in sys.path or str(Path.cwd()) in sys.path:
+            raise InputError(f"cannot import the skill module {name!r} ({exc})") from exc
+        sys.path.insert(0, str(Path.cwd()))
+        try:
+            return importlib.import_module(name)
+        except ModuleNotFoundError as again:
+            sys.path.remove(str(Path.cwd()))
+            raise InputError(f"cannot import the skill module {name!r} ({again})") from again
+    except Exception as exc:
+        raise InputError(f"cannot import {name}: {type(exc).__name__}: {exc}") from exc
+
+
+__all__ = [
+    "LearnSettings",
+    "check_demos_for",
+    "fit_tangent_model",
+    "grid_goal_paths",
+    "learn_manifold",
+    "load_skill",
+    "make_demos",
+    "neighbourhood_graph",
+]
