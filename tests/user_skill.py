@@ -30,7 +30,7 @@ def planar_arm_sdf(lengths) -> str:
 class PlanarFourLink(DrakeIKSkill):
     name = "planar_four_link"
     task_names = ("tip_x", "tip_y")
-    region = TaskRegion(np.array([0.4, 0.2]), np.array([0.8, 0.6]))
+    region = TaskRegion(np.array([0.6, 0.3]), np.array([1.0, 0.7]))
     q_rest = np.array([0.3, 0.6, 0.6, 0.3])
     fold_limit = 2.4  # q2 + q3 <= fold_limit (rad)
 
