@@ -113,13 +113,18 @@ WALK_SUMMARY_KEYS = [
 
 # --- view --------------------------------------------------------------------------------
 def _add_view(commands) -> None:
-    view = commands.add_parser("view", help="show a shipped model in Meshcat with joint sliders")
-    view.add_argument("model", nargs="?", default="khr1hv", help="khr1hv or three_link_arm")
+    view = commands.add_parser(
+        "view", help="show a shipped or user model in Meshcat with joint sliders"
+    )
+    view.add_argument(
+        "model", nargs="?", default="khr1hv", help="a shipped model's name or a .sdf/.urdf file"
+    )
     view.add_argument("--html", type=Path, default=None, help="write a static page instead")
     view.set_defaults(run=_view)
 
 
 def _view(args) -> int:
+    import drake_manifold.humanoid  # noqa: F401  (registers the KHR-1HV's view)
     from drake_manifold.viewer import view_model
 
     path = view_model(args.model, html=args.html)

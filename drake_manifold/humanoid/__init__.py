@@ -25,7 +25,11 @@ from drake_manifold.humanoid.model import (
 )
 from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
 from drake_manifold.humanoid.systems import GeodesicStepPlanner
+from drake_manifold.humanoid.view import view_khr1hv
 from drake_manifold.humanoid.walk import run_default_walk, run_walk
+from drake_manifold.viewer import register_view
+
+register_view("khr1hv", view_khr1hv)
 
 __all__ = [
     "JOINT_NAMES",
