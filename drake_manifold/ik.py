@@ -116,10 +116,12 @@ class DrakeIKSkill(Skill):
     :meth:`constraint_margins` ``(q)`` gives every inequality's margin (``>= 0`` feasible).
     """
 
-    #: SNOPT options (tight, so that the optimal pose is reproducible and smooth in ``x``).
+    #: SNOPT options (tight, so that the optimal pose is reproducible and smooth in ``x``;
+    #: SNOPT holds linear constraints and bounds to its *minor* feasibility tolerance).
     snopt_options: ClassVar[dict] = {
         "Major optimality tolerance": 1e-10,
         "Major feasibility tolerance": 1e-12,
+        "Minor feasibility tolerance": 1e-12,
     }
     #: IPOPT options (the fallback).
     ipopt_options: ClassVar[dict] = {"tol": 1e-12}

@@ -62,6 +62,9 @@ class PlanarFourLink(DrakeIKSkill):
         dy = np.cumsum((LENGTHS * np.cos(angles))[::-1])[::-1]
         return np.stack([dx, dy])
 
+    def default_initial_guess(self, x):
+        return self.q_rest.copy()
+
     def is_reachable(self, x):
         return float(np.linalg.norm(x)) <= sum(LENGTHS)
 
