@@ -2,8 +2,11 @@
 
 Pipeline (one module per stage, data flowing one way)::
 
-    skill -> demos -> graph -> lsml (tangent model) -> geodesic (planner) -> manifold
-          -> evaluation -> viz
+    skill (ik: DrakeIKSkill) -> demos -> graph -> lsml (tangent model) -> geodesic (planner)
+          -> manifold -> evaluation -> viz
+
+``pipeline`` chains them for any skill (``make_demos``, ``learn_manifold``), and
+``evaluation.evaluate_manifold`` runs the evaluation protocol.
 
 The package root is the generic library; each robot is a wing that uses it
 (:mod:`drake_manifold.arm`, :mod:`drake_manifold.humanoid`). See the README for the method
@@ -19,12 +22,24 @@ from drake_manifold.errors import (
     SkillContractError,
     UnreachableGoalError,
 )
-from drake_manifold.evaluation import PathOptimality, path_optimality
+from drake_manifold.evaluation import (
+    EvaluationSettings,
+    PathOptimality,
+    evaluate_manifold,
+    path_optimality,
+)
 from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
 from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
 from drake_manifold.ik import DrakeIKSkill
 from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
+from drake_manifold.pipeline import (
+    LearnSettings,
+    grid_goal_paths,
+    learn_manifold,
+    load_skill,
+    make_demos,
+)
 from drake_manifold.skill import OptimalPose, Skill, TaskRegion
 
 __version__ = "0.1.0"
@@ -34,9 +49,11 @@ __all__ = [
     "DemoSet",
     "DrakeIKSkill",
     "DrakeManifoldError",
+    "EvaluationSettings",
     "GeodesicPlanner",
     "GeodesicResult",
     "InputError",
+    "LearnSettings",
     "NeighbourhoodGraph",
     "OptimalPose",
     "OptimiserFailure",
@@ -51,6 +68,11 @@ __all__ = [
     "UnreachableGoalError",
     "__version__",
     "build_neighbourhood_graph",
+    "evaluate_manifold",
+    "grid_goal_paths",
+    "learn_manifold",
+    "load_skill",
+    "make_demos",
     "path_optimality",
     "select_model",
     "solve_goal_paths",
