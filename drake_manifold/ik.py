@@ -6,7 +6,7 @@ inside the solvers' ``Solve`` calls, the re-check of every returned pose against
 constraint of the program, the active inequality set and the KKT optimality residual. A
 new skill writes only its model, its costs and constraints (:meth:`DrakeIKSkill.build`),
 how a goal moves the goal constraint's bounds (:meth:`DrakeIKSkill.set_goal`), its task map
-and Jacobian, and its region. See ``docs/DESIGN.md`` (§ "The Drake IK skill base").
+and Jacobian, and its region. Rationale: docs/DESIGN.md §8.
 """
 
 from __future__ import annotations

@@ -1,54 +1,20 @@
 """Step planning for the KHR-1HV on the learnt swing and weight-shift manifolds.
 
-A step onto the ``stance`` foot has two phases, each planned on its own learnt d = 3 skill
-manifold (:class:`~drake_manifold.manifold.SkillManifold`, learnt for the LEFT stance; the
-right stance uses the model's exact mirror symmetry: the pose and the target are mirrored,
-the step is planned for the left stance and the result mirrored back):
+:class:`StepPlanner` plans a step onto a ``stance`` foot from a double-support pose: a
+weight-shift phase (the other foot planted, the CoM moving onto the stance foot along the
+task line of :func:`~drake_manifold.humanoid.task_space.weight_shift_goals`), then a swing
+phase (the other foot on the arc of :func:`~drake_manifold.humanoid.task_space.swing_goals`,
+touching down exactly at the target). Each phase is planned on its own learnt ``d = 3``
+:class:`~drake_manifold.manifold.SkillManifold` (learnt for the LEFT stance; the right
+stance by mirror symmetry), every via point found on the manifold from the nearest demo
+poses. The Drake optimiser is never called. The method and its reasons are in
+docs/DESIGN.md §5: the via points in docs/DESIGN.md §5.2, how the phases are joined in
+docs/DESIGN.md §5.4.
 
-1. **Weight shift** (both soles down, the other foot planted): the task path
-   ``x(t) = (dx0, dy0, s(t))``, ``s`` from the start pose's value to 1 along
-   ``smoothstep``. A joint-space geodesic between two poses would let the planted foot
-   slide (its task values are free in between), so every via point is pinned to the task
-   line instead.
-2. **Swing**: the demos' task path, from lift-off at the start foothold to the target,
-   horizontally along ``smoothstep`` and lifted on the arc ``z = clearance sin(pi t)``;
-   touch-down exactly at the target (``z = 0``).
-
-**Every via point is a goal in task space whose pose is found on the learnt manifold from
-the demos (no optimiser).** The demo poses are exact samples of the manifold; a via point
-with task value ``x`` is reached from its nearest demo anchors ``a`` (task values ``x_a``)
-by moving along the learnt manifold, ``dq/dλ = G(q) (x − x_a)`` with the tangent map
-``G = H (J H)⁻¹`` (``H`` the learnt tangent basis, ``J`` the task Jacobian: the smallest
-tangent move with the wanted task change, DESIGN §2.3). One Heun step (``G`` at the anchor
-and at the Euler point) per anchor, batched over all anchors of a phase, then a weighted
-blend of the anchors' results (Shepard weights ``∝ 1/d − 1/d_{K+1}`` over the ``K``
-nearest anchors, which vary continuously along the path) and chord steps
-``q ← q + G (x − f(q))`` onto the task values (to 1e-9). Anchors: for the swing, the
-nearest demo poses of each via point in task space (metres); for the weight shift, the
-demo trajectories of the nearest footholds, evaluated at the via point's ``s`` (a cubic
-spline of each trajectory in ``s``), so the transport is short and only across footholds.
-
-Why not integrate the task path from the start pose (a task-guided geodesic)? Measured
-here, the learnt field's error accumulates along a whole phase (0.1-0.6° per joint over a
-weight shift), while the transports from nearby demos stay short (a few mm in task space)
-and do not accumulate: every via point, and so every touch-down pose, is as accurate as
-the manifold is near the demos, step after step. The field is smooth and the anchors vary
-continuously, so the paths are smooth too.
-
-Joining the phases: both ends of a weight shift are swing poses (the same program:
-``s = 1`` is the swing pose with the sole down, ``s = 0`` the mirror image of the swing
-pose at ``(-dx, dy, 0)``), and the swing manifold, learnt from demos that move across the
-footholds, is the more accurate there. So the swing is planned first; the weight shift
-starts exactly at ``q_start`` and ends exactly at the swing's lift-off pose, the
-differences to its own transported poses being faded out along the phase (only their part
-normal to the manifold, so that the task values stay; then projected again).
-:meth:`StepPlanner.initial_pose` anchors double-support poses on the swing manifold the
-same way.
-
-The batched forward kinematics (:mod:`drake_manifold.humanoid.kinematics`, numpy, read
-from the plant) makes a step 5-7 kinematics calls of 30-90 poses in all: about 2 ms here.
-Everything uses the learnt manifolds and the demos they were learnt from; the Drake
-optimiser is never called.
+Shapes and units: poses ``(19,)`` or ``(n, 19)`` joint angles (rad,
+:data:`~drake_manifold.humanoid.model.JOINT_NAMES` order); footholds ``(2,)``, the swing
+sole's centre in the stance-sole frame (m); task values ``(n, 3)`` in the stance-sole frame
+(m, and the dimensionless ``s`` for the weight shift); times in seconds.
 """
 
 from __future__ import annotations
@@ -71,8 +37,18 @@ from drake_manifold.humanoid.kinematics import (
     weight_shift_task_from,
 )
 from drake_manifold.humanoid.model import JOINT_NAMES, mirror_pose
-from drake_manifold.humanoid.skills import REACH_LOWER_LEFT, REACH_UPPER_LEFT
-from drake_manifold.humanoid.stepping import smoothstep
+from drake_manifold.humanoid.task_space import (
+    MAX_CLEARANCE,
+    MIN_CLEARANCE,
+    REACH_LOWER_LEFT,
+    REACH_UPPER_LEFT,
+    SWING_APEX,
+    check_stance,
+    mirror_task,
+    smoothstep,
+    swing_goals,
+    weight_shift_goals,
+)
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
 from drake_manifold.skill import TaskRegion
 
@@ -125,18 +101,6 @@ N_ANCHORS = {"swing": 2, "weight_shift": 3}
 
 class PlanningError(InputError):
     """The learnt manifold could not carry a plan (a query far outside the demos)."""
-
-
-def _mirror_task(x: np.ndarray) -> np.ndarray:
-    x = np.array(x, dtype=float)
-    x[..., 1] *= -1.0
-    return x
-
-
-def _check_stance(stance: str) -> str:
-    if stance not in ("left", "right"):
-        raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
-    return stance
 
 
 # --------------------------------------------------------------------------------------
@@ -479,7 +443,7 @@ class StepPlanner:
             the anchors. Both are accurate far beyond the bars; the geodesic mode costs about
             3x the planning time (see the humanoid report's ``geodesic_swing`` section).
 
-    No optimiser is used; see the module docstring for the method.
+    No optimiser is used; the method is described in docs/DESIGN.md §5.
     """
 
     def __init__(
@@ -487,7 +451,7 @@ class StepPlanner:
         swing: SkillManifold,
         weight_shift: SkillManifold,
         n_via: int = 30,
-        clearance: float = 0.022,
+        clearance: float = SWING_APEX,
         n_anchors: int | dict[str, int] | None = None,
         kinematics: KHR1HVKinematics | None = None,
         swing_mode: str = "anchors",
@@ -507,8 +471,10 @@ class StepPlanner:
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
                 raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
         clearance = float(clearance)
-        if not np.isfinite(clearance) or not 0.015 <= clearance <= 0.05:
-            raise InputError(f"clearance must be in [0.015, 0.05] m, got {clearance}")
+        if not np.isfinite(clearance) or not MIN_CLEARANCE <= clearance <= MAX_CLEARANCE:
+            raise InputError(
+                f"clearance must be in [{MIN_CLEARANCE}, {MAX_CLEARANCE}] m, got {clearance}"
+            )
         self.n_via = int(n_via)
         self.clearance = clearance
         self.n_anchors = {k: int(v) for k, v in n_anchors.items()}
@@ -525,8 +491,6 @@ class StepPlanner:
             )
             for kind, manifold in (("swing", swing), ("weight_shift", weight_shift))
         }
-        self._t = np.linspace(0.0, 1.0, self.n_via)
-        self._ss = smoothstep(self._t)
         self.swing_mode = swing_mode
         # Lift-off -> apex and apex -> touch-down, sharing the apex via point.
         self._apex = (self.n_via - 1) // 2
@@ -553,8 +517,8 @@ class StepPlanner:
         manifold was learnt on (its region of support): valid, accurate targets."""
         region = self.swing_manifold.region
         lo, hi = region.lower[:2].copy(), region.upper[:2].copy()
-        if _check_stance(stance) == "right":
-            lo, hi = _mirror_task(hi), _mirror_task(lo)
+        if check_stance(stance) == "right":
+            lo, hi = mirror_task(hi), mirror_task(lo)
             lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
         return TaskRegion(lo, hi)
 
@@ -617,12 +581,12 @@ class StepPlanner:
         Found on the learnt manifold from the nearest demo poses (no optimiser); start a walk
         from it, or re-anchor a commanded pose on it.
         """
-        stance = _check_stance(stance)
+        stance = check_stance(stance)
         foothold = as_array(foothold, "foothold", (2,))
         s = float(as_array(s, "s", ()))
         if not -0.5 <= s <= 1.5:
             raise InputError(f"s must be in [-0.5, 1.5], got {s}")
-        left = _mirror_task(foothold) if stance == "right" else foothold
+        left = mirror_task(foothold) if stance == "right" else foothold
         self._check_foothold(left, "initial", [])
         q = self._double_support_pose(left, s)
         return mirror_pose(q) if stance == "right" else q
@@ -688,11 +652,11 @@ class StepPlanner:
         """
         t_start = time.perf_counter()
         q_start = as_array(q_start, "q_start", (_D,))
-        stance = _check_stance(stance)
+        stance = check_stance(stance)
         target = as_array(target, "target", (2,))
         right = stance == "right"
         q0 = mirror_pose(q_start) if right else q_start
-        goal = _mirror_task(target) if right else target
+        goal = mirror_task(target) if right else target
         notes: list[str] = []
 
         # The start pose: both soles down.
@@ -715,11 +679,7 @@ class StepPlanner:
         # The swing first: lift-off at the start foothold (the weight fully on the stance
         # foot), along the demos' arc, touch-down exactly at the target.
         t0 = time.perf_counter()
-        X_sw = np.empty((self.n_via, 3))  # noqa: N806
-        X_sw[:, :2] = (1.0 - self._ss)[:, None] * start + self._ss[:, None] * goal
-        X_sw[:, 2] = self.clearance * np.sin(np.pi * self._t)
-        X_sw[0] = [start[0], start[1], 0.0]
-        X_sw[-1] = [goal[0], goal[1], 0.0]
+        X_sw = swing_goals(start, goal, self.n_via, self.clearance)  # noqa: N806
         Q_sw, rel_sw, d_sw = sw.path(X_sw, TASK_TOL)  # noqa: N806
         if self.swing_mode == "geodesic":
             Q_sw = self._geodesic_swing(Q_sw, notes)  # noqa: N806
@@ -728,10 +688,7 @@ class StepPlanner:
 
         # Then the weight shift from q_start: (dx0, dy0, s) with s -> 1, the other foot
         # planted, ending exactly at the swing's lift-off pose.
-        X_ws = np.empty((self.n_via, 3))  # noqa: N806
-        X_ws[:, :2] = start
-        X_ws[:, 2] = x_ws0[2] + (1.0 - x_ws0[2]) * self._ss
-        X_ws[0] = x_ws0
+        X_ws = weight_shift_goals(start, self.n_via, float(x_ws0[2]))  # noqa: N806
         Q_ws, rel_ws, d_ws = ws.path(X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0])  # noqa: N806
         t2 = time.perf_counter()
         f_ws = weight_shift_task_from(rel_ws, False)[0]
@@ -743,9 +700,9 @@ class StepPlanner:
             ("swing", Q_sw, f_sw, d_sw, t1 - t0),
         ):
             if right:
-                Q, f = mirror_pose(Q), _mirror_task(f)  # noqa: N806
+                Q, f = mirror_pose(Q), mirror_task(f)  # noqa: N806
             phases.append(PhasePlan(name, stance, Q, f, elapsed, float(np.max(dist))))
-        start_out = _mirror_task(start) if right else start
+        start_out = mirror_task(start) if right else start
         return StepPlan(
             stance,
             start_out,
