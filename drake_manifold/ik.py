@@ -13,15 +13,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
 from drake_manifold.errors import InputError
 from drake_manifold.skill import OptimalPose, Skill
+
+if TYPE_CHECKING:  # imported when a skill is built: planners need not load Drake's IK
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
 
 #: SNOPT's "current point cannot be improved" exit (a precision limit, not a failure per se).
 SNOPT_INFO_CANNOT_IMPROVE = 41
@@ -144,6 +146,8 @@ class DrakeIKSkill(Skill):
         self.plant_context = plant_context or plant.CreateDefaultContext()
         self.solver_name = solver
         self._set_joints()
+        from pydrake.multibody.inverse_kinematics import InverseKinematics
+
         self.ik = InverseKinematics(plant, self.plant_context, with_joint_limits=True)
         self.q_vars = self.ik.q()
         self.prog = self.ik.get_mutable_prog()

@@ -265,9 +265,10 @@ def draw_manifold_figure(demos, manifold, title: str | None = None) -> Figure:
     plot_task_samples(ax_a, demos.x, train_x, manifold.region, labels)
     plot_graph(ax_b, train_x, edges.reshape(-1, 2), labels=labels)
     joints = projection_joints(demos.q, 3 if three_d else 2)
-    plot_joint_manifold(
-        ax_c, demos.q, train_q, "(c) Optimality manifold in joint space", joints, names
-    )
+    panel = "(c) Optimality manifold in joint space"
+    if demos.joint_dim > len(joints):
+        panel += f"\n(the {len(joints)} of {demos.joint_dim} joints that move most)"
+    plot_joint_manifold(ax_c, demos.q, train_q, panel, joints, names)
     every = max(1, len(demos.q) // 250)
     grid_q = demos.q[::every]
     plot_tangent_field(

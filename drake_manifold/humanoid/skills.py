@@ -460,6 +460,9 @@ class _SteppingSkill(DrakeIKSkill):
         margins = self.check_constraints(pose.q, x)
         violated = pose.details["program_violated"] + constraint_violations(margins)[1]
         pose.details["margins"] = margins
+        # The KKT residual is mirror-invariant; the active set names the left-stance
+        # program's constraints (joint names as in that program).
+        pose.details["active_set_of"] = "the left-stance program this pose mirrors"
         pose.success = bool(pose.details["solver_accepted"] and not violated)
         pose.status = (
             pose.details["solver_status"]
