@@ -57,6 +57,18 @@ def _quiet(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
+#: The keys of an evaluation-protocol report (arm or any skill) that the CLI prints.
+PROTOCOL_REPORT_KEYS = [
+    "interp_rmse_mean",
+    "interp_rmse_std",
+    "extrap_rmse_mean",
+    "extrap_rmse_std",
+    "planner_time_median_s",
+    "optimiser_time_median_s",
+    "speedup_median",
+]
+
+
 def _print_json(payload: dict, keys: list[str]) -> None:
     print(json.dumps({k: payload[k] for k in keys if k in payload}, indent=2))
 
@@ -503,18 +515,7 @@ def _arm_evaluate(args) -> int:
         settings = _settings_of(manifold, settings)
     report, paths = evaluate(manifold, settings, show_progress=not args.no_progress)
     write_report(report, paths, args.json)
-    _print_json(
-        report,
-        [
-            "interp_rmse_mean",
-            "interp_rmse_std",
-            "extrap_rmse_mean",
-            "extrap_rmse_std",
-            "planner_time_median_s",
-            "optimiser_time_median_s",
-            "speedup_median",
-        ],
-    )
+    _print_json(report, PROTOCOL_REPORT_KEYS)
     print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
     return 0
 
@@ -565,21 +566,25 @@ def _skill_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _skill_command(commands, name: str, help_text: str, run) -> argparse.ArgumentParser:
+    parser = commands.add_parser(name, help=f"{help_text} (--skill MODULE:CLASS)")
+    _skill_option(parser)
+    _quiet(parser)
+    parser.set_defaults(run=run)
+    return parser
+
+
 def _add_user_skill(commands) -> None:
-    demos = commands.add_parser(
-        "demos", help="optimal demos of your skill on a task-space grid (--skill MODULE:CLASS)"
+    demos = _skill_command(
+        commands, "demos", "optimal demos of your skill on a task-space grid", _skill_demos
     )
-    _skill_option(demos)
     demos.add_argument("--grid", type=int, default=10, help="grid points per task axis")
     demos.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
-    _quiet(demos)
-    demos.set_defaults(run=_skill_demos)
 
-    learn = commands.add_parser(
-        "learn", help="graph + model selection + fit: your skill's manifold (--skill)"
+    learn = _skill_command(
+        commands, "learn", "graph + model selection + fit: your skill's manifold", _skill_learn
     )
-    _skill_option(learn)
     learn.add_argument("--demos", type=Path, required=True, help="demo file (from 'demos')")
     learn.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     learn.add_argument("--n-train", type=int, default=None, help="poses to subsample (all)")
@@ -592,13 +597,13 @@ def _add_user_skill(commands) -> None:
     learn.add_argument("--restarts", type=int, default=10, help="restarts per fit")
     learn.add_argument("--n-via", type=int, default=30, help="via points of planned paths")
     _seed(learn)
-    _quiet(learn)
-    learn.set_defaults(run=_skill_learn)
 
-    evaluate = commands.add_parser(
-        "evaluate", help="interpolation/extrapolation queries vs the optimiser (--skill)"
+    evaluate = _skill_command(
+        commands,
+        "evaluate",
+        "interpolation/extrapolation queries vs the optimiser",
+        _skill_evaluate,
     )
-    _skill_option(evaluate)
     evaluate.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
     evaluate.add_argument("--trials", type=int, default=10)
     evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
@@ -607,16 +612,12 @@ def _add_user_skill(commands) -> None:
         "--json", type=Path, default=Path("report.json"), help="report (paths beside it, .npz)"
     )
     _seed(evaluate)
-    _quiet(evaluate)
-    evaluate.set_defaults(run=_skill_evaluate)
 
-    figures = commands.add_parser("figures", help="manifold and evaluation figures (--skill)")
-    _skill_option(figures)
+    figures = _skill_command(commands, "figures", "manifold and evaluation figures", _skill_figures)
     figures.add_argument("--demos", type=Path, required=True)
     figures.add_argument("--manifold", type=Path, required=True)
     figures.add_argument("--report", type=Path, default=None, help="report (.json with its .npz)")
     figures.add_argument("--out", type=Path, default=Path("out/figures"))
-    figures.set_defaults(run=_skill_figures)
 
 
 def _skill_demos(args) -> int:
@@ -675,20 +676,9 @@ def _skill_evaluate(args) -> int:
     report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
     report["skill_spec"] = args.skill
     write_report(report, paths, args.json)
-    _print_json(report, [*SKILL_REPORT_KEYS])
+    _print_json(report, PROTOCOL_REPORT_KEYS)
     print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
     return 0
-
-
-SKILL_REPORT_KEYS = [
-    "interp_rmse_mean",
-    "interp_rmse_std",
-    "extrap_rmse_mean",
-    "extrap_rmse_std",
-    "planner_time_median_s",
-    "optimiser_time_median_s",
-    "speedup_median",
-]
 
 
 def _skill_figures(args) -> int:

@@ -111,8 +111,13 @@ def test_kkt_residual_accounts_for_an_active_inequality():
     gradient = np.diag([1.0, 1.0, 2.0, 4.0]) @ (pose.q - skill.q_rest)
     assert np.linalg.norm(gradient - np.linalg.pinv(jac) @ jac @ gradient) > 1e-2
     # Free of the inequality, the residual is the arm's ||(I - J⁺J)(q - q_c)|| form.
-    free = PlanarFourLink().solve(np.array([0.6, 0.4]))
-    assert free.details["active_set"] == [] and free.details["kkt_residual"] < 1e-9
+    arm = PlanarFourLink()
+    free = arm.solve(np.array([0.8, 0.5]))
+    assert free.details["active_set"] == [] and free.details["kkt_residual"] < 1e-7
+    jac = arm.task_jacobian(free.q)
+    gradient = np.diag([1.0, 1.0, 2.0, 4.0]) @ (free.q - arm.q_rest)
+    projected = np.linalg.norm(gradient - np.linalg.pinv(jac) @ jac @ gradient)
+    assert free.details["kkt_residual"] == pytest.approx(projected, rel=1e-3, abs=1e-12)
 
 
 def _snopt_result(z, info=41):
