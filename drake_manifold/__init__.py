@@ -29,7 +29,11 @@ from drake_manifold.evaluation import (
     path_optimality,
 )
 from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
-from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.graph import (
+    DisconnectedDataWarning,
+    NeighbourhoodGraph,
+    build_neighbourhood_graph,
+)
 from drake_manifold.ik import DrakeIKSkill
 from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
@@ -47,6 +51,7 @@ __version__ = "0.1.0"
 __all__ = [
     "DataFileError",
     "DemoSet",
+    "DisconnectedDataWarning",
     "DrakeIKSkill",
     "DrakeManifoldError",
     "EvaluationSettings",

@@ -7,12 +7,11 @@ work shows progress bars on stderr.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 import warnings
 from pathlib import Path
 
+from drake_manifold import checks
 from drake_manifold.errors import DrakeManifoldError
 from drake_manifold.errors import InputError as DrakeManifoldInputError
 
@@ -49,8 +48,27 @@ def build_parser() -> argparse.ArgumentParser:
 # --- shared pieces -----------------------------------------------------------------------
 def _seed(parser: argparse.ArgumentParser, default: int = 0) -> None:
     parser.add_argument(
-        "--seed", type=int, default=default, help=f"random seed (default {default})"
+        "--seed",
+        type=checks.non_negative_int,
+        default=default,
+        help=f"random seed, an integer >= 0 (default {default})",
     )
+
+
+def _workers(parser: argparse.ArgumentParser, text: str = "parallel joblib workers") -> None:
+    parser.add_argument(
+        "--workers", type=checks.positive_int, default=1, help=f"{text} (default 1: serial)"
+    )
+
+
+def _own_help(parser: argparse.ArgumentParser) -> None:
+    """A command group given no subcommand prints its own help, not the top-level one."""
+
+    def show(_args) -> int:
+        parser.print_help()
+        return 2
+
+    parser.set_defaults(run=show)
 
 
 def _quiet(parser: argparse.ArgumentParser) -> None:
@@ -70,7 +88,13 @@ PROTOCOL_REPORT_KEYS = [
 
 
 def _print_json(payload: dict, keys: list[str]) -> None:
-    print(json.dumps({k: payload[k] for k in keys if k in payload}, indent=2))
+    print(_dumps({k: payload[k] for k in keys if k in payload}))
+
+
+def _dumps(payload) -> str:
+    from drake_manifold.fileio import dumps_strict
+
+    return dumps_strict(payload, indent=2)
 
 
 # --- walk --------------------------------------------------------------------------------
@@ -93,6 +117,13 @@ def _add_walk(commands) -> None:
 def _walk(args) -> int:
     from drake_manifold.humanoid import walk
 
+    # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.
+    if args.steps is None and not (args.meshcat or args.html or args.json):
+        checks.check_output_file(Path(walk.DEFAULT_HTML), "--html")
+        checks.check_output_file(Path(walk.DEFAULT_JSON), "--json")
+    for option, path in (("--html", args.html), ("--json", args.json)):
+        if path is not None:
+            checks.check_output_file(path, option)
     if args.steps is None and not (args.meshcat or args.html or args.json):
         summary = walk.run_default_walk(".", progress=not args.no_progress)
     else:
@@ -139,6 +170,8 @@ def _view(args) -> int:
     import drake_manifold.humanoid  # noqa: F401  (registers the KHR-1HV's view)
     from drake_manifold.viewer import view_model
 
+    if args.html is not None:
+        checks.check_output_file(args.html, "--html")
     path = view_model(args.model, html=args.html)
     if path is not None:
         print(f"wrote {path}")
@@ -165,7 +198,7 @@ def _add_bench(commands) -> None:
     bench.add_argument("--json", type=Path, default=None, help="write the results (JSON)")
     bench.add_argument(
         "--seed",
-        type=int,
+        type=checks.non_negative_int,
         default=None,
         help="query seed of every benchmark (default: each one's fixed seed)",
     )
@@ -180,6 +213,8 @@ def _bench(args) -> int:
     unknown = sorted(set(args.names) - set(BENCHMARKS))
     if unknown:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {sorted(BENCHMARKS)}")
+    if args.json:
+        checks.check_output_file(args.json, "--json")
     result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
     print(format_table(result))
     if args.json:
@@ -191,13 +226,14 @@ def _bench(args) -> int:
 # --- humanoid ----------------------------------------------------------------------------
 def _add_humanoid(commands) -> None:
     humanoid = commands.add_parser("humanoid", help="the KHR-1HV stepping skills (paper §4)")
+    _own_help(humanoid)
     sub = humanoid.add_subparsers(title="humanoid commands")
 
     demos = sub.add_parser("demos", help="optimal stepping demos (swing and weight shift)")
     demos.add_argument("--steps", type=int, default=20, help="demonstrated steps")
     demos.add_argument("--via", type=int, default=20, help="via points per phase")
     demos.add_argument("--out", type=Path, default=Path("out/humanoid"), help="output folder")
-    demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    _workers(demos)
     demos.add_argument(
         "--dask-scheduler",
         default=None,
@@ -221,7 +257,7 @@ def _add_humanoid(commands) -> None:
         help="folder with swing.npz and weight_shift.npz (from 'humanoid demos')",
     )
     learn.add_argument("--out", type=Path, default=Path("out/humanoid"), help="output folder")
-    learn.add_argument("--workers", type=int, default=1, help="parallel workers for the demos")
+    _workers(learn, "parallel workers for the demos")
     _seed(learn)
     _quiet(learn)
     learn.set_defaults(run=_humanoid_learn)
@@ -282,12 +318,11 @@ def _humanoid_settings(args):
 
 
 def _humanoid_learn(args) -> int:
-    from drake_manifold.demos import DemoSet
     from drake_manifold.humanoid.experiment import regenerate_default_models
+    from drake_manifold.humanoid.stepping import load_step_demos
 
-    demos = None
-    if args.demos is not None:
-        demos = {k: DemoSet.load(args.demos / f"{k}.npz") for k in ("swing", "weight_shift")}
+    checks.check_output_dir(args.out, "--out")
+    demos = None if args.demos is None else load_step_demos(args.demos)
     result = regenerate_default_models(
         args.out,
         _humanoid_settings(args),
@@ -295,27 +330,25 @@ def _humanoid_learn(args) -> int:
         workers=args.workers,
         show_progress=not args.no_progress,
     )
-    print(json.dumps({"files": result["files"], "selected": result["selected"]}, indent=2))
+    print(_dumps({"files": result["files"], "selected": result["selected"]}))
     return 0
 
 
 def _humanoid_planner(args, settings):
-    from drake_manifold.humanoid.experiment import planner_options
-    from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
-    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.humanoid.experiment import load_models, planner_options
+    from drake_manifold.humanoid.step_planner import StepPlanner
 
     if args.models is None:
         return None
-    swing, shift = (
-        SkillManifold.load(args.models / DEFAULT_MODEL_FILES[k]) for k in ("swing", "weight_shift")
-    )
-    return StepPlanner(swing, shift, **planner_options(settings))
+    models = load_models(args.models)
+    return StepPlanner(models["swing"], models["weight_shift"], **planner_options(settings))
 
 
 def _humanoid_evaluate(args) -> int:
     from drake_manifold.humanoid.experiment import run
 
     settings = _humanoid_settings(args)
+    checks.check_output_file(args.json, "--json")
     report = run(
         settings,
         planner=_humanoid_planner(args, settings),
@@ -342,6 +375,7 @@ HUMANOID_REPORT_KEYS = [
 def _humanoid_figures(args) -> int:
     from drake_manifold.humanoid.figures import draw_humanoid_figures
 
+    checks.check_output_dir(args.out, "--out")
     written = draw_humanoid_figures(
         args.out,
         _humanoid_settings(args),
@@ -356,6 +390,9 @@ def _humanoid_figures(args) -> int:
 def _humanoid_demos(args) -> int:
     from drake_manifold.humanoid.stepping import write_step_demos
 
+    checks.check_output_dir(args.out, "--out")
+    if args.dask_scheduler is not None:
+        checks.check_dask_address(args.dask_scheduler)
     summary = write_step_demos(
         args.out,
         n_steps=args.steps,
@@ -365,19 +402,20 @@ def _humanoid_demos(args) -> int:
         dask_scheduler=args.dask_scheduler,
         progress=not args.no_progress,
     )
-    print(json.dumps(summary, indent=2))
+    print(_dumps(summary))
     return 0
 
 
 # --- arm ---------------------------------------------------------------------------------
 def _add_arm(commands) -> None:
     arm = commands.add_parser("arm", help="the planar 3-link arm skill (the paper's §3)")
+    _own_help(arm)
     sub = arm.add_subparsers(title="arm commands")
 
     demos = sub.add_parser("demos", help="optimal poses on a task-space grid (Drake SNOPT)")
     demos.add_argument("--out", type=Path, default=Path("out/arm"), help="output folder")
     demos.add_argument("--grid", type=int, default=30, help="grid points per task axis")
-    demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    _workers(demos)
     _seed(demos)
     _quiet(demos)
     demos.set_defaults(run=_arm_demos)
@@ -443,10 +481,11 @@ def _arm_settings(args, **overrides):
 def _arm_demos(args) -> int:
     from drake_manifold.arm.experiment import generate_demos
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args, grid_points=args.grid)
     demos = generate_demos(settings, workers=args.workers, show_progress=not args.no_progress)
     path = demos.save(args.out / "arm_demos.npz")
-    print(f"wrote {path}: {json.dumps(demos.summary())}")
+    print(f"wrote {path}: {_dumps(demos.summary())}")
     for failure in demos.failures:
         print(f"  failed goal {failure['goal']}: {failure['status']}", file=sys.stderr)
     return 0
@@ -456,7 +495,12 @@ def _arm_learn(args) -> int:
     from drake_manifold.arm.experiment import learn
     from drake_manifold.demos import DemoSet
 
+    checks.check_output_dir(args.out, "--out")
     demos = DemoSet.load(args.demos)
+    if args.n_train > len(demos):
+        from drake_manifold.errors import InputError
+
+        raise InputError(f"--n-train {args.n_train} exceeds the {len(demos)} poses in {args.demos}")
     manifold, table = learn(demos, _arm_settings(args, n_train=args.n_train))
     path = manifold.save(args.out / "arm_manifold.npz")
     for row in table:
@@ -493,14 +537,6 @@ def _settings_of(manifold, settings):
     return trained
 
 
-def _writable(path: Path) -> Path:
-    """Fail now, not after a long run, when ``path``'s folder cannot be written."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not os.access(path.parent, os.W_OK):
-        raise PermissionError(f"cannot write to {path.parent}")
-    return path
-
-
 def _arm_evaluate(args) -> int:
     from drake_manifold.arm.experiment import evaluate
     from drake_manifold.evaluation import write_report
@@ -509,7 +545,7 @@ def _arm_evaluate(args) -> int:
         args, trials=args.trials, trajectories=args.trajectories, n_via=args.n_via
     )
     settings.check()
-    _writable(args.json)
+    checks.check_output_file(args.json, "--json")
     manifold, _ = _arm_manifold(args, settings)
     if args.manifold:
         settings = _settings_of(manifold, settings)
@@ -523,6 +559,7 @@ def _arm_evaluate(args) -> int:
 def _arm_figures(args) -> int:
     from drake_manifold.arm.figures import draw_arm_figures
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args)
     written = draw_arm_figures(
         args.out,
@@ -541,6 +578,7 @@ def _arm_run(args) -> int:
     from drake_manifold.arm.figures import draw_arm_figures
     from drake_manifold.evaluation import write_report
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args, trials=args.trials)
     manifold, demos = _arm_manifold(args, settings)
     demos.save(args.out / "arm_demos.npz")
@@ -580,7 +618,9 @@ def _add_user_skill(commands) -> None:
     )
     demos.add_argument("--grid", type=int, default=10, help="grid points per task axis")
     demos.add_argument("--out", type=Path, default=Path("out"), help="output folder")
-    demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    demos.add_argument(
+        "--workers", type=checks.positive_int, default=1, help="parallel joblib workers"
+    )
 
     learn = _skill_command(
         commands, "learn", "graph + model selection + fit: your skill's manifold", _skill_learn
@@ -626,7 +666,7 @@ def _skill_demos(args) -> int:
     skill = load_skill(args.skill)
     if args.grid < 2:
         raise DrakeManifoldInputError(f"--grid must be >= 2, got {args.grid}")
-    out = _writable(args.out / f"{skill.name}_demos.npz")
+    out = checks.check_output_file(args.out / f"{skill.name}_demos.npz", "--out")
     source = type(skill) if args.workers > 1 else skill
     demos = make_demos(
         source,
@@ -635,7 +675,7 @@ def _skill_demos(args) -> int:
         show_progress=not args.no_progress,
         metadata={"skill_spec": args.skill, "grid_points": args.grid},
     )
-    print(f"wrote {demos.save(out)}: {json.dumps(demos.summary())}")
+    print(f"wrote {demos.save(out)}: {_dumps(demos.summary())}")
     return 0
 
 
@@ -644,7 +684,7 @@ def _skill_learn(args) -> int:
     from drake_manifold.pipeline import LearnSettings, learn_manifold, load_skill
 
     skill = load_skill(args.skill)
-    out = _writable(args.out / f"{skill.name}_manifold.npz")
+    out = checks.check_output_file(args.out / f"{skill.name}_manifold.npz", "--out")
     settings = LearnSettings(
         n_train=args.n_train,
         seed=args.seed,
@@ -658,7 +698,7 @@ def _skill_learn(args) -> int:
     manifold = learn_manifold(
         DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill}
     )
-    print(f"wrote {manifold.save(out)}: {json.dumps(manifold.metadata['selected'])}")
+    print(f"wrote {manifold.save(out)}: {_dumps(manifold.metadata['selected'])}")
     return 0
 
 
@@ -670,7 +710,7 @@ def _skill_evaluate(args) -> int:
     settings = EvaluationSettings(
         trials=args.trials, trajectories=args.trajectories, n_via=args.n_via, seed=args.seed
     ).check()
-    _writable(args.json)
+    checks.check_output_file(args.json, "--json")
     skill = load_skill(args.skill)
     manifold = SkillManifold.load(args.manifold, skill=skill)
     report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
@@ -688,6 +728,7 @@ def _skill_figures(args) -> int:
     from drake_manifold.manifold import SkillManifold
     from drake_manifold.pipeline import check_demos_for, load_skill
 
+    checks.check_output_dir(args.out, "--out")
     skill = load_skill(args.skill)
     demos = check_demos_for(DemoSet.load(args.demos), skill)
     manifold = SkillManifold.load(args.manifold, skill=skill)

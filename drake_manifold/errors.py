@@ -35,6 +35,10 @@ class SkillContractError(DrakeManifoldError, TypeError):
     ``_solve`` did not return an OptimalPose or left ``solver_time_s`` unset)."""
 
 
+class WorkersLostError(DrakeManifoldError, RuntimeError):
+    """Every parallel worker is gone (killed, or the cluster shut down) before the work ended."""
+
+
 class DataFileError(DrakeManifoldError, OSError):
     """A saved dataset or model file is missing, corrupt, of another kind or version."""
 

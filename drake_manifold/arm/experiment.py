@@ -20,6 +20,7 @@ from drake_manifold.arm.skill import (
     ThreeLinkArmSkill,
 )
 from drake_manifold.bars import PAPER_ARM
+from drake_manifold.checks import check_result_size, check_seed
 from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError
 from drake_manifold.evaluation import EvaluationSettings, evaluate_manifold
@@ -63,14 +64,20 @@ class ArmSettings:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def check(self) -> ArmSettings:
-        """Raise :class:`InputError` for settings no experiment can run with."""
+    def check(self, learning: bool = True) -> ArmSettings:
+        """Raise :class:`InputError` for settings no experiment can run with (``learning``
+        False: only what making the demos needs; ``n_train`` is checked against the demos
+        when learning)."""
+        check_seed(self.seed)
         minimum = {"grid_points": 2, "n_train": 2, "trials": 1, "trajectories": 1, "n_via": 3}
         for name, low in minimum.items():
             value = getattr(self, name)
             if not isinstance(value, int) or value < low:
                 raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
-        if self.n_train > self.grid_points**2:
+        check_result_size(
+            (4, self.trials, self.trajectories, self.n_via, 3), "the evaluation's planned paths"
+        )
+        if learning and self.n_train > self.grid_points**2:
             raise InputError(
                 f"n_train ({self.n_train}) exceeds the {self.grid_points**2} demo poses of a "
                 f"{self.grid_points} x {self.grid_points} grid"
@@ -99,7 +106,7 @@ def learn_settings(settings: ArmSettings) -> LearnSettings:
 def generate_demos(settings: ArmSettings, workers: int = 1, show_progress: bool = True) -> DemoSet:
     """Optimal poses on the task-space grid, each grid row solved warm-started along it
     from ``q_c``."""
-    skill = settings.check().skill()
+    skill = settings.check(learning=False).skill()
     factory = partial(ThreeLinkArmSkill, np.array(settings.q_c), settings.region, settings.solver)
     return make_demos(
         factory if workers > 1 else skill,
@@ -116,7 +123,7 @@ def learn(
     """Subsample ``n_train`` poses, build the graph, select and fit the tangent model
     (:func:`~drake_manifold.pipeline.learn_manifold`); returns the bound manifold and the
     selection table."""
-    settings.check()
+    settings.check(learning=False)
     manifold = learn_manifold(
         demos, settings.skill(), learn_settings(settings), metadata={"settings": settings.to_dict()}
     )
