@@ -111,7 +111,11 @@ class SkillManifold:
                 )
             return self.skill.task_map, self.skill.task_jacobian
         if task_map is None or task_jacobian is None:
-            raise InputError("pass both task_map and task_jacobian, or neither")
+            missing = "task_map" if task_map is None else "task_jacobian"
+            raise InputError(
+                f"{missing} must be a function of a pose (D,), got NoneType (pass both "
+                "task_map and task_jacobian, or neither for the bound skill's)"
+            )
         return task_map, task_jacobian
 
     @property
