@@ -13,6 +13,7 @@ from pathlib import Path
 
 from drake_manifold import checks
 from drake_manifold.errors import DrakeManifoldError
+from drake_manifold.errors import InputError as DrakeManifoldInputError
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_humanoid(commands)
     _add_view(commands)
     _add_bench(commands)
+    _add_user_skill(commands)
     return parser
 
 
@@ -71,6 +73,18 @@ def _own_help(parser: argparse.ArgumentParser) -> None:
 
 def _quiet(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
+
+
+#: The keys of an evaluation-protocol report (arm or any skill) that the CLI prints.
+PROTOCOL_REPORT_KEYS = [
+    "interp_rmse_mean",
+    "interp_rmse_std",
+    "extrap_rmse_mean",
+    "extrap_rmse_std",
+    "planner_time_median_s",
+    "optimiser_time_median_s",
+    "speedup_median",
+]
 
 
 def _print_json(payload: dict, keys: list[str]) -> None:
@@ -203,13 +217,18 @@ WALK_SUMMARY_KEYS = [
 
 # --- view --------------------------------------------------------------------------------
 def _add_view(commands) -> None:
-    view = commands.add_parser("view", help="show a shipped model in Meshcat with joint sliders")
-    view.add_argument("model", nargs="?", default="khr1hv", help="khr1hv or three_link_arm")
+    view = commands.add_parser(
+        "view", help="show a shipped or user model in Meshcat with joint sliders"
+    )
+    view.add_argument(
+        "model", nargs="?", default="khr1hv", help="a shipped model's name or a .sdf/.urdf file"
+    )
     view.add_argument("--html", type=Path, default=None, help="write a static page instead")
     view.set_defaults(run=_view)
 
 
 def _view(args) -> int:
+    import drake_manifold.humanoid  # noqa: F401  (registers the KHR-1HV's view)
     from drake_manifold.viewer import view_model
 
     if args.html is not None:
@@ -618,18 +637,7 @@ def _arm_evaluate(args) -> int:
         settings = _settings_of(manifold, settings)
     report, paths = evaluate(manifold, settings, show_progress=not args.no_progress)
     write_report(report, paths, args.json)
-    _print_json(
-        report,
-        [
-            "interp_rmse_mean",
-            "interp_rmse_std",
-            "extrap_rmse_mean",
-            "extrap_rmse_std",
-            "planner_time_median_s",
-            "optimiser_time_median_s",
-            "speedup_median",
-        ],
-    )
+    _print_json(report, PROTOCOL_REPORT_KEYS)
     print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
     return 0
 
@@ -668,6 +676,156 @@ def _arm_run(args) -> int:
     )
     _print_json(report, ["interp_rmse_mean", "extrap_rmse_mean", "speedup_median"])
     print(f"outputs in {args.out}")
+    return 0
+
+
+# --- any skill: demos, learn, evaluate, figures --skill package.module:ClassName ----------
+def _skill_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--skill",
+        required=True,
+        metavar="MODULE:CLASS",
+        help="your Skill subclass, e.g. mypackage.skills:PlanarArm or path/to/file.py:PlanarArm "
+        "(built with no arguments)",
+    )
+
+
+def _skill_command(commands, name: str, help_text: str, run) -> argparse.ArgumentParser:
+    parser = commands.add_parser(name, help=f"{help_text} (--skill MODULE:CLASS)")
+    _skill_option(parser)
+    _quiet(parser)
+    parser.set_defaults(run=run)
+    return parser
+
+
+def _add_user_skill(commands) -> None:
+    demos = _skill_command(
+        commands, "demos", "optimal demos of your skill on a task-space grid", _skill_demos
+    )
+    demos.add_argument("--grid", type=int, default=10, help="grid points per task axis")
+    demos.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    demos.add_argument(
+        "--workers", type=checks.positive_int, default=1, help="parallel joblib workers"
+    )
+
+    learn = _skill_command(
+        commands, "learn", "graph + model selection + fit: your skill's manifold", _skill_learn
+    )
+    learn.add_argument("--demos", type=Path, required=True, help="demo file (from 'demos')")
+    learn.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    learn.add_argument("--n-train", type=int, default=None, help="poses to subsample (all)")
+    learn.add_argument("--k", type=int, default=6, help="task-space neighbours of the graph")
+    learn.add_argument("--n-rbf", type=int, nargs="+", default=[10, 20, 30], help="RBF grid")
+    learn.add_argument("--reg", type=float, nargs="+", default=[1e-4, 1e-3], help="λ grid")
+    learn.add_argument(
+        "--rbf-scale", type=float, nargs="+", default=[2.0, 4.0, 8.0], help="RBF scale grid"
+    )
+    learn.add_argument("--restarts", type=int, default=10, help="restarts per fit")
+    learn.add_argument("--n-via", type=int, default=30, help="via points of planned paths")
+    _seed(learn)
+
+    evaluate = _skill_command(
+        commands,
+        "evaluate",
+        "interpolation/extrapolation queries vs the optimiser",
+        _skill_evaluate,
+    )
+    evaluate.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
+    evaluate.add_argument("--trials", type=int, default=10)
+    evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
+    evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
+    evaluate.add_argument(
+        "--json", type=Path, default=Path("report.json"), help="report (paths beside it, .npz)"
+    )
+    _seed(evaluate)
+
+    figures = _skill_command(commands, "figures", "manifold and evaluation figures", _skill_figures)
+    figures.add_argument("--demos", type=Path, required=True)
+    figures.add_argument("--manifold", type=Path, required=True)
+    figures.add_argument("--report", type=Path, default=None, help="report (.json with its .npz)")
+    figures.add_argument("--out", type=Path, default=Path("out/figures"))
+
+
+def _skill_demos(args) -> int:
+    from drake_manifold.pipeline import load_skill, make_demos
+
+    skill = load_skill(args.skill)
+    if args.grid < 2:
+        raise DrakeManifoldInputError(f"--grid must be >= 2, got {args.grid}")
+    out = checks.check_output_file(args.out / f"{skill.name}_demos.npz", "--out")
+    source = type(skill) if args.workers > 1 else skill
+    demos = make_demos(
+        source,
+        grid=args.grid,
+        workers=args.workers,
+        show_progress=not args.no_progress,
+        metadata={"skill_spec": args.skill, "grid_points": args.grid},
+    )
+    print(f"wrote {demos.save(out)}: {_dumps(demos.summary())}")
+    return 0
+
+
+def _skill_learn(args) -> int:
+    from drake_manifold.demos import DemoSet
+    from drake_manifold.pipeline import LearnSettings, learn_manifold, load_skill
+
+    skill = load_skill(args.skill)
+    out = checks.check_output_file(args.out / f"{skill.name}_manifold.npz", "--out")
+    settings = LearnSettings(
+        n_train=args.n_train,
+        seed=args.seed,
+        k_neighbours=args.k,
+        n_rbf_grid=tuple(args.n_rbf),
+        reg_grid=tuple(args.reg),
+        rbf_scale_grid=tuple(args.rbf_scale),
+        n_restarts=args.restarts,
+        n_via=args.n_via,
+    )
+    manifold = learn_manifold(
+        DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill}
+    )
+    print(f"wrote {manifold.save(out)}: {_dumps(manifold.metadata['selected'])}")
+    return 0
+
+
+def _skill_evaluate(args) -> int:
+    from drake_manifold.evaluation import EvaluationSettings, evaluate_manifold, write_report
+    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.pipeline import load_skill
+
+    settings = EvaluationSettings(
+        trials=args.trials, trajectories=args.trajectories, n_via=args.n_via, seed=args.seed
+    ).check()
+    checks.check_output_file(args.json, "--json")
+    skill = load_skill(args.skill)
+    manifold = SkillManifold.load(args.manifold, skill=skill)
+    report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
+    report["skill_spec"] = args.skill
+    write_report(report, paths, args.json)
+    _print_json(report, PROTOCOL_REPORT_KEYS)
+    print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
+    return 0
+
+
+def _skill_figures(args) -> int:
+    from drake_manifold import viz
+    from drake_manifold.demos import DemoSet
+    from drake_manifold.evaluation import load_report
+    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.pipeline import check_demos_for, load_skill
+
+    checks.check_output_dir(args.out, "--out")
+    skill = load_skill(args.skill)
+    demos = check_demos_for(DemoSet.load(args.demos), skill)
+    manifold = SkillManifold.load(args.manifold, skill=skill)
+    fig = viz.draw_manifold_figure(demos, manifold)
+    written = [viz.save_figure(fig, args.out / f"{skill.name}_manifold.png")]
+    if args.report is not None:
+        report, paths = load_report(args.report)
+        fig = viz.draw_evaluation_figure(report, paths, skill, grid_x=demos.x)
+        written.append(viz.save_figure(fig, args.out / f"{skill.name}_evaluation.png"))
+    for path in written:
+        print(f"wrote {path}")
     return 0
 
 

@@ -9,10 +9,10 @@ import pytest
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
+from drake_manifold import ik as ik_module
 from drake_manifold.cli import main
 from drake_manifold.errors import DataFileError, InputError, UnreachableGoalError
 from drake_manifold.fileio import write_json
-from drake_manifold.humanoid import skills as skills_module
 from drake_manifold.humanoid.diagram import WalkStart
 from drake_manifold.humanoid.disturbances import Push, PushSource, parse_push, random_pushes
 from drake_manifold.humanoid.footsteps import (
@@ -53,8 +53,9 @@ def no_optimiser(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("the optimiser was called")
 
-    monkeypatch.setattr(skills_module, "SnoptSolver", _Refused)
-    monkeypatch.setattr(skills_module, "IpoptSolver", _Refused)
+    # The solvers live in the IK skill base (drake_manifold.ik) that every Drake skill uses.
+    monkeypatch.setattr(ik_module, "SnoptSolver", _Refused)
+    monkeypatch.setattr(ik_module, "IpoptSolver", _Refused)
     monkeypatch.setattr(Skill, "solve", refuse)
     monkeypatch.setattr(Skill, "solve_path", refuse)
 

@@ -40,7 +40,11 @@ from drake_manifold.humanoid.task_space import (
     swing_goals,
     weight_shift_goals,
 )
+from drake_manifold.humanoid.view import view_khr1hv
 from drake_manifold.humanoid.walk import run_default_walk, run_walk
+from drake_manifold.viewer import register_view
+
+register_view("khr1hv", view_khr1hv)
 
 __all__ = [
     "JOINT_NAMES",

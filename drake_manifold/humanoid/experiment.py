@@ -25,7 +25,6 @@ all) and drown the leg joints that carry the manifold's geometry.
 
 from __future__ import annotations
 
-import time
 import uuid
 from dataclasses import asdict, dataclass, field
 from importlib import resources
@@ -33,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_manifold import evaluation
+from drake_manifold import evaluation, pipeline
 from drake_manifold.bars import HUMANOID_BARS as BARS
 from drake_manifold.bars import PAPER_HUMANOID
 from drake_manifold.checks import check_result_size
@@ -41,7 +40,7 @@ from drake_manifold.demos import DemoSet
 from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.evaluation import mean_std, path_optimality
 from drake_manifold.fileio import verify_file_set, write_file_set
-from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.graph import NeighbourhoodGraph
 from drake_manifold.humanoid.model import JOINT_NAMES
 from drake_manifold.humanoid.skills import (
     LEG_DISTANCE_MIN,
@@ -52,8 +51,8 @@ from drake_manifold.humanoid.skills import (
 from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
 from drake_manifold.humanoid.stepping import check_one_run, check_phase, generate_step_demos
 from drake_manifold.humanoid.task_space import PHASES
-from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import SkillManifold
+from drake_manifold.pipeline import LearnSettings, learn_manifold
 from drake_manifold.progress import progress
 
 #: The manifest that :func:`regenerate_default_models` writes last into its folder.
@@ -152,16 +151,20 @@ def load_default_demos() -> dict[str, DemoSet]:
 
 
 # --- learning -----------------------------------------------------------------------------
+def learn_settings(kind: str, settings: HumanoidSettings) -> LearnSettings:
+    """The generic chain's learning settings of one phase: every demo pose, the task-space
+    graph scaled to metres (see the module docstring), the phase's neighbour count."""
+    k = settings.swing_k_neighbours if kind == "swing" else settings.weight_shift_k_neighbours
+    return LearnSettings.from_settings(
+        settings, n_train=None, k_neighbours=k, task_scale=settings.task_scale(kind)
+    )
+
+
 def neighbourhood_graph(
     demos: DemoSet, kind: str, settings: HumanoidSettings
 ) -> NeighbourhoodGraph:
     """Task-space (scaled, see the module docstring) plus temporal neighbourhood graph."""
-    k = settings.swing_k_neighbours if kind == "swing" else settings.weight_shift_k_neighbours
-    return build_neighbourhood_graph(demos.x * settings.task_scale(kind), demos.trajectory, k=k)
-
-
-def _model_kwargs(settings: HumanoidSettings) -> dict:
-    return {"n_restarts": settings.n_restarts, "n_iter": settings.n_iter}
+    return pipeline.neighbourhood_graph(demos, learn_settings(kind, settings))
 
 
 def learn_phase(
@@ -170,13 +173,13 @@ def learn_phase(
     settings: HumanoidSettings,
     hyper: dict | None = None,
 ) -> tuple[SkillManifold, list[dict]]:
-    """Learn one phase's manifold from its demos.
+    """Learn one phase's manifold from its demos (:func:`~drake_manifold.pipeline.learn_manifold`).
 
     Without ``hyper`` the number of RBFs, λ and the RBF scale are selected on the settings'
     grids by held-out error; with ``hyper`` (``{"n_rbf", "reg", "rbf_scale"}``, e.g. a
     shipped model's choice) the model is only refitted, which reproduces the selected
-    model exactly (same seed, same pairs). Returns the manifold and the selection table
-    (empty with ``hyper``).
+    model exactly (same seed, same pairs). Returns the manifold (bound to the left-stance
+    skill) and the selection table (empty with ``hyper``).
     """
     if kind not in _SKILLS:
         raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
@@ -186,57 +189,13 @@ def learn_phase(
         check_phase(demos, kind)
     except DataFileError as exc:
         raise InputError(str(exc)) from exc
-    skill = _SKILLS[kind]("left")
-    graph = neighbourhood_graph(demos, kind, settings)
-    start = time.perf_counter()
-    if hyper is None:
-        model, table = select_model(
-            demos.q,
-            graph.edges,
-            n_components=3,
-            n_rbf_grid=settings.n_rbf_grid,
-            reg_grid=settings.reg_grid,
-            rbf_scale_grid=settings.rbf_scale_grid,
-            random_state=settings.model_seed,
-            test_fraction=settings.test_fraction,
-            **_model_kwargs(settings),
-        )
-    else:
-        model = TangentSpaceModel(
-            3,
-            n_rbf=int(hyper["n_rbf"]),
-            reg=float(hyper["reg"]),
-            rbf_scale=float(hyper["rbf_scale"]),
-            test_fraction=0.0,
-            random_state=settings.model_seed,
-            **_model_kwargs(settings),
-        ).fit(demos.q, graph.edges)
-        model.test_error_ = float(hyper.get("test_error", float("nan")))
-        table = []
-    learn_time = time.perf_counter() - start
-    selected = {
-        "n_rbf": int(model.n_rbf),
-        "reg": float(model.reg),
-        "rbf_scale": float(model.rbf_scale),
-        "train_error": float(model.train_error_),
-        "test_error": float(model.test_error_),
-    }
-    manifold = SkillManifold(
-        model,
-        demos.q,
-        demos.x,
-        skill.region,
-        skill.name,
-        n_via=settings.n_via,
-        warn_distance=settings.warn_distance,
+    manifold = learn_manifold(
+        demos,
+        _SKILLS[kind]("left"),
+        learn_settings(kind, settings),
+        hyper=hyper,
         metadata={
             "phase": kind,
-            "trajectory": demos.trajectory.tolist(),
-            "graph": graph.describe(),
-            "graph_edges": graph.edges.tolist(),
-            "selection": table,
-            "selected": selected,
-            "learn_time_s": learn_time,
             "settings": settings.to_dict(),
             "demos": {
                 k: demos.metadata.get(k)
@@ -252,7 +211,7 @@ def learn_phase(
             },
         },
     )
-    return manifold, table
+    return manifold, manifold.metadata["selection"]
 
 
 def learn(demos: dict[str, DemoSet], settings: HumanoidSettings) -> dict:
