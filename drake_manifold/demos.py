@@ -7,9 +7,7 @@ solve (goal and solver status): failures are reported, never dropped silently.
 
 from __future__ import annotations
 
-import json
 import os
-import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +16,7 @@ import numpy as np
 
 from drake_manifold.errors import DataFileError, InputError, OptimiserFailure, as_array
 from drake_manifold.fileio import load_npz, require_arrays, save_npz
-from drake_manifold.progress import progress
+from drake_manifold.parallel import cached, run_jobs
 from drake_manifold.skill import OptimalPose, Skill
 
 DEMO_SET_KIND = "demo_set"
@@ -168,22 +166,11 @@ def solve_goal_path(
     return skill.solve_path(goals, q_init=q_init, warm_start=True)
 
 
-# Drake programs do not pickle, so workers get a factory and build (then reuse) their own
-# skill. The cache is per thread as well as per process: a Dask worker (or a
-# LocalCluster(processes=False)) runs jobs in threads, and one Drake program must never be
-# solved from two threads at once.
-_LOCAL = threading.local()
-
-
 def cached_skill(factory: Callable[[], Skill]) -> Skill:
-    """This thread's skill built by ``factory`` (built on first use, then reused)."""
-    cache = getattr(_LOCAL, "skills", None)
-    if cache is None:
-        cache = _LOCAL.skills = {}
-    key = _factory_key(factory)
-    if key not in cache:
-        cache[key] = factory()
-    return cache[key]
+    """This thread's skill built by ``factory`` (built on first use, then reused; see
+    :func:`drake_manifold.parallel.cached`: Drake programs do not pickle, so workers get a
+    factory, and one program is never solved from two threads at once)."""
+    return cached(factory)
 
 
 def _solve_in_worker(
@@ -207,7 +194,8 @@ def solve_goal_paths(
     path, or one per path; each worker builds each skill once. Paths are independent, so
     the results are identical whatever ``workers`` is. With ``dask_scheduler`` (an address
     such as ``tcp://host:8786``, or a ``distributed.Client``) the paths run on a Dask cluster
-    instead of joblib. Failed solves stay in the returned lists.
+    instead of joblib (both through :func:`drake_manifold.parallel.run_jobs`). Failed solves
+    stay in the returned lists.
     """
     n = len(goal_paths)
     factories = list(skill_factory) if isinstance(skill_factory, Sequence) else [skill_factory] * n
@@ -215,44 +203,12 @@ def solve_goal_paths(
     if len(guesses) != n or len(factories) != n:
         raise InputError("initial_guesses and skill factories must have one entry per goal path")
     jobs = list(zip(factories, goal_paths, guesses))
-    if dask_scheduler is not None:
-        return _solve_with_dask(jobs, dask_scheduler, desc, show_progress)
-    if workers <= 1:
-        return [_solve_in_worker(*job) for job in progress(jobs, desc, enabled=show_progress)]
-    from joblib import Parallel, delayed
-
-    parallel = Parallel(n_jobs=workers, return_as="generator")
-    calls = (delayed(_solve_in_worker)(*job) for job in jobs)
-    return list(progress(parallel(calls), desc, total=n, enabled=show_progress))
-
-
-def _solve_with_dask(jobs, scheduler, desc: str, show_progress: bool) -> list:
-    try:
-        from distributed import Client, as_completed
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        raise InputError(
-            "a Dask scheduler needs dask.distributed: pip install 'drake-manifold[dask]'"
-        ) from exc
-    client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-    try:
-        futures = [client.submit(_solve_in_worker, *job, pure=False) for job in jobs]
-        order = {f.key: i for i, f in enumerate(futures)}
-        results: list = [None] * len(futures)
-        done = as_completed(futures)
-        for future in progress(done, desc, total=len(futures), enabled=show_progress):
-            results[order[future.key]] = future.result()
-        return results
-    finally:
-        if client is not scheduler:
-            client.close()
-
-
-def _factory_key(factory: Callable[[], Skill]) -> str:
-    func = getattr(factory, "func", factory)
-    args = getattr(factory, "args", ())
-    keywords = getattr(factory, "keywords", {})
-    name = f"{getattr(func, '__module__', '')}.{getattr(func, '__qualname__', repr(func))}"
-    return name + json.dumps([repr(a) for a in args] + sorted(map(repr, keywords.items())))
+    results: list = [None] * n
+    for index, result in run_jobs(
+        _solve_in_worker, jobs, max(int(workers), 1), dask_scheduler, desc, show_progress
+    ):
+        results[index] = result
+    return results
 
 
 def collect_demo_set(
