@@ -153,6 +153,7 @@ def build_walk_diagram(
     publish_period: float = 1.0 / 32.0,
     compensate_droop: bool = True,
     reanchor: bool = False,
+    contact_approximation: str = "sap",
 ) -> tuple[Diagram, WalkHandles]:
     """Build the walk diagram: plant (discrete SAP, ground contact), planner, footstep source.
 
@@ -173,6 +174,9 @@ def build_walk_diagram(
         publish_period: Meshcat publishing (and recording frame) period (s).
         compensate_droop, reanchor: options of the
             :class:`~drake_manifold.humanoid.systems.GeodesicStepPlanner`.
+        contact_approximation: the plant's discrete contact approximation (``"sap"``,
+            ``"similar"`` or ``"lagged"``; see
+            :class:`~drake_manifold.humanoid.simulation.SimulationSettings`).
 
     Returns:
         ``(diagram, handles)``; ``diagram.CreateDefaultContext()`` is the initial state (the
@@ -190,7 +194,9 @@ def build_walk_diagram(
     weight_shift_duration, swing_duration = (float(d) for d in phase_durations)
 
     builder = DiagramBuilder()
-    config = MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="sap")
+    config = MultibodyPlantConfig(
+        time_step=time_step, discrete_contact_approximation=contact_approximation
+    )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     model = add_khr1hv(plant)
     add_ground(plant)

@@ -39,7 +39,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context
 
 from drake_manifold.errors import DrakeManifoldError, InputError
-from drake_manifold.fileio import write_atomic_bytes, write_json
+from drake_manifold.fileio import json_safe, write_atomic_bytes, write_json
 from drake_manifold.humanoid.diagram import (
     DEFAULT_DWELL,
     DEFAULT_FINAL_HOLD,
@@ -58,6 +58,7 @@ from drake_manifold.humanoid.model import (
     TORSO_BODY,
     sole_frame,
 )
+from drake_manifold.humanoid.simulation import SimulationSettings
 from drake_manifold.progress import progress as progress_bar
 
 if TYPE_CHECKING:
@@ -68,9 +69,11 @@ __all__ = [
     "DEFAULT_JSON",
     "DEFAULT_STEPS",
     "run_default_walk",
+    "is_timing_key",
     "run_walk",
     "torso_height_and_tilt",
     "walk_benchmark",
+    "without_timing",
 ]
 
 
@@ -84,8 +87,12 @@ FALL_HEIGHT_M = 0.12
 FALL_TILT_DEG = 30.0
 #: A landed sole is "down" when its centre is at most this high (m).
 TOUCHDOWN_HEIGHT_M = 0.003
-#: How often the simulation loop checks for a fall (s).
+#: How often the legacy simulation loop checked for a fall (s); the period in use is
+#: ``SimulationSettings.fall_check_period``.
 FALL_CHECK_PERIOD_S = 0.05
+#: Summary keys that hold simulated (not wall-clock) times or settings although they
+#: mention time.
+_SIMULATED_TIME_KEYS = frozenset({"sim_time_s", "fall_time_s", "time_step_s"})
 
 
 # --------------------------------------------------------------------------------------
@@ -112,7 +119,7 @@ def run_walk(
     progress: bool = True,
     planner: StepPlanner | None = None,
     first_stance: str = "left",
-    time_step: float = 1e-3,
+    time_step: float | None = None,
     dwell_duration: float = DEFAULT_DWELL,
     settle_duration: float = DEFAULT_SETTLE,
     final_hold: float = DEFAULT_FINAL_HOLD,
@@ -120,6 +127,7 @@ def run_walk(
     wait: bool | None = None,
     compensate_droop: bool = True,
     reanchor: bool = False,
+    sim: SimulationSettings | str | None = None,
 ) -> dict[str, Any]:
     """Simulate a walk of the KHR-1HV and return its summary.
 
@@ -140,7 +148,7 @@ def run_walk(
         progress: show a progress bar (one tick per step).
         planner: the step planner (default ``StepPlanner.default()``, the shipped models).
         first_stance: stance foot of the first step.
-        time_step: plant time step (s).
+        time_step: plant time step (s); overrides ``sim``'s.
         dwell_duration, settle_duration, final_hold: see :func:`build_walk_diagram`.
         realtime_rate: target real-time rate of the simulator (None: as fast as possible;
             a live Meshcat defaults to 1).
@@ -148,6 +156,8 @@ def run_walk(
         compensate_droop, reanchor: options of the
             :class:`~drake_manifold.humanoid.systems.GeodesicStepPlanner` (servo droop
             feed-forward; re-anchoring the start poses on the manifold).
+        sim: the :class:`~drake_manifold.humanoid.simulation.SimulationSettings` or a
+            preset name (``"default"``, ``"legacy"``); None: the default.
 
     Returns:
         The summary dict: ``steps_requested``, ``steps_completed``, ``fell`` (and
@@ -155,10 +165,16 @@ def run_walk(
         sole's centre against its target, horizontal, world, measured in the simulation
         ``dwell_duration`` after the swing), ``foothold_error_max_m``,
         ``max_torso_tilt_deg``, ``min_torso_height_m``, ``real_time_factor`` (simulated /
-        wall time of the simulation), ``planning_time_s`` (per step), its median and max,
+        wall time of the simulation), ``cpu_time_s`` (this thread's CPU time in the
+        simulation loop), ``planning_time_s`` (per step), its median and max,
         ``error`` (None, or why the planner refused a step: the walk stops there),
-        ``steps`` (per-step details), ``seed``, ``settings``, ``files``.
+        ``steps`` (per-step details), ``seed``, ``settings``, ``files``. The wall-clock
+        fields (which vary from run to run) are those :func:`is_timing_key` names;
+        :func:`without_timing` drops them.
     """
+    sim = SimulationSettings.named(sim)
+    if time_step is not None:
+        sim = sim.with_time_step(time_step)
     if planner is None:
         from drake_manifold.humanoid.step_planner import StepPlanner
 
@@ -191,7 +207,7 @@ def run_walk(
         planner,
         footsteps,
         meshcat=viewer,
-        time_step=time_step,
+        time_step=sim.time_step,
         phase_durations=phase_durations,
         dwell_duration=dwell_duration,
         settle_duration=settle_duration,
@@ -199,6 +215,9 @@ def run_walk(
         start=start,
         compensate_droop=compensate_droop,
         reanchor=reanchor,
+        log_period=sim.log_period,
+        publish_period=sim.publish_period,
+        contact_approximation=sim.contact_approximation,
     )
     simulator = Simulator(diagram)
     if realtime_rate:
@@ -215,14 +234,14 @@ def run_walk(
     height0, _ = torso_height_and_tilt(plant, plant_context, model)
     boundaries = [handles.planner.step_start_time(k) for k in range(1, len(footsteps) + 1)]
     boundaries[-1] = handles.end_time
-    wall_start = time.perf_counter()
+    wall_start, cpu_start = time.perf_counter(), time.thread_time()
     bar = progress_bar(range(len(footsteps)), desc="walk", enabled=progress)
     error = None
     try:
         for k in bar:
             t_end = boundaries[k]
             while context.get_time() < t_end - 1e-9:
-                simulator.AdvanceTo(min(t_end, context.get_time() + FALL_CHECK_PERIOD_S))
+                simulator.AdvanceTo(min(t_end, context.get_time() + sim.fall_check_period))
                 height, tilt = torso_height_and_tilt(plant, plant_context, model)
                 if height < FALL_HEIGHT_M or tilt > FALL_TILT_DEG:
                     fell, fall_time = True, context.get_time()
@@ -242,6 +261,7 @@ def run_walk(
         # A step the planner refused (e.g. a target out of reach): stop and report it.
         error = f"t = {context.get_time():.3f} s: {type(exc).__name__}: {exc}"
     wall = time.perf_counter() - wall_start
+    cpu = time.thread_time() - cpu_start
     sim_time = context.get_time()
 
     planner_context = handles.planner.GetMyContextFromRoot(context)
@@ -257,6 +277,9 @@ def run_walk(
         handles, records, final_soles, fell, fall_reason, fall_time, sim_time, wall
     )
     summary["error"] = error
+    # CPU time of this thread in the simulation loop: unlike the wall time, it does not
+    # grow when other processes share the cores (benchmarks compare it).
+    summary["cpu_time_s"] = float(cpu)
     summary["max_torso_tilt_deg"] = float(np.max(tilts)) if len(tilts) else float("nan")
     summary["min_torso_height_m"] = float(np.min(heights)) if len(heights) else float("nan")
     summary["initial_torso_height_m"] = height0
@@ -269,8 +292,9 @@ def run_walk(
         "dwell_duration_s": float(dwell_duration),
         "settle_duration_s": float(settle_duration),
         "final_hold_s": float(final_hold),
-        "time_step_s": float(time_step),
-        "contact": "discrete SAP",
+        "time_step_s": float(sim.time_step),
+        "contact": f"discrete, {sim.contact_approximation.upper()}",
+        "simulation": sim.to_json(),
         "realtime_rate": realtime_rate,
         "start": asdict(start),
         "fall_height_m": FALL_HEIGHT_M,
@@ -293,7 +317,7 @@ def run_walk(
         summary["files"]["html"] = str(path)
     if json_path is not None:
         summary["files"]["json"] = str(Path(json_path))
-        write_json(json_path, summary)
+        write_json(json_path, json_safe(summary))
     if meshcat is True:
         summary["meshcat_url"] = viewer.web_url()
         if wait is None or wait:
@@ -303,6 +327,31 @@ def run_walk(
                     time.sleep(1.0)
             except KeyboardInterrupt:
                 pass
+    return summary
+
+
+def is_timing_key(key: str) -> bool:
+    """Whether a summary key holds a wall-clock measurement (which varies from run to run):
+    ``wall_time_s``, ``real_time_factor`` and every planning/planner/compensation/re-anchor
+    time (``*time*`` keys other than the simulated ``sim_time_s``, ``fall_time_s`` and the
+    ``time_step_s`` setting)."""
+    if key == "real_time_factor":
+        return True
+    return "time" in key and key not in _SIMULATED_TIME_KEYS
+
+
+def without_timing(summary: Any) -> Any:
+    """A walk summary (or any part of it) without its wall-clock fields
+    (:func:`is_timing_key`) and its ``files`` (where it was written), recursively: what
+    depends only on the walk's seed and settings."""
+    if isinstance(summary, dict):
+        return {
+            k: without_timing(v)
+            for k, v in summary.items()
+            if not is_timing_key(k) and k != "files"
+        }
+    if isinstance(summary, list):
+        return [without_timing(v) for v in summary]
     return summary
 
 
