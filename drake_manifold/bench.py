@@ -28,6 +28,8 @@ class BenchRow:
     rmse: float
     rmse_unit: str
     checks: dict[str, dict] = field(default_factory=dict)
+    #: Extra measurements printed under the row (e.g. walks per minute).
+    notes: str = ""
 
     @property
     def passed(self) -> bool:
@@ -152,9 +154,62 @@ def bench_humanoid(quick: bool = False, seed: int = 1) -> list[BenchRow]:
     return rows
 
 
+#: The walk-simulation bars (issue 15): the default simulation at least 3x faster than the
+#: legacy one (2x in the quick run), the walks standing, footholds within 1 cm.
+WALK_BARS = {"speedup": 3.0, "foothold_error_max_m": 0.01, "falls": 0}
+WALK_QUICK_BARS = {**WALK_BARS, "speedup": 2.0}
+
+
+def bench_walks(quick: bool = False, seed: int = 0) -> list[BenchRow]:
+    """Random walks under the default and the legacy simulation settings, interleaved in
+    one run (quick: 1 walk of 3 steps; full: seeds ``seed..seed+2``, 6 steps).
+
+    One row: the "planner" column is the default settings' simulation CPU time per walk,
+    the "optimiser" column the legacy settings', the ratio their speedup, the "RMSE" the
+    largest distance between a landed sole under the two settings (m). The checks carry
+    walks per minute and the real-time factor of both (bound: the legacy value)."""
+    from drake_manifold.humanoid.campaign import compare_simulations
+
+    seeds = [seed] if quick else [seed, seed + 1, seed + 2]
+    result = compare_simulations(seeds, steps=3 if quick else 6, show_progress=False)
+    new, old = result["presets"]["default"], result["presets"]["legacy"]
+    bars = WALK_QUICK_BARS if quick else WALK_BARS
+    checks = {
+        "speedup": _check(new["speedup"], bars["speedup"], True),
+        "foothold_error_max_m": _check(
+            new["foothold_error_max_m"], bars["foothold_error_max_m"], False
+        ),
+        "falls": _check(float(new["falls"]), float(bars["falls"]), False),
+        "walks_per_minute": _check(new["walks_per_minute"], old["walks_per_minute"], True),
+        "real_time_factor": _check(
+            new["real_time_factor_median"], old["real_time_factor_median"], True
+        ),
+    }
+    return [
+        BenchRow(
+            "walk simulation, default vs legacy",
+            new["sim_cpu_time_s"] / len(seeds),
+            old["sim_cpu_time_s"] / len(seeds),
+            new["speedup"],
+            new["landed_difference_max_m"]
+            if new["landed_difference_max_m"] is not None
+            else float("nan"),
+            "m",
+            checks,
+            notes=(
+                f"walks/min {new['walks_per_minute']:.1f} (legacy {old['walks_per_minute']:.1f}), "
+                f"real-time factor {new['real_time_factor_median']:.2f} (legacy "
+                f"{old['real_time_factor_median']:.2f}), {result['steps']}-step walks, "
+                f"seeds {seeds}"
+            ),
+        )
+    ]
+
+
 BENCHMARKS: dict[str, Callable[..., list[BenchRow]]] = {
     "arm": bench_arm,
     "humanoid": bench_humanoid,
+    "walks": bench_walks,
 }
 
 
@@ -195,6 +250,8 @@ def format_table(result: dict) -> str:
             f"{row['optimiser_median_s'] * 1e3:8.2f}ms {row['ratio']:7.1f}x "
             f"{row['rmse']:9.2e} {row['rmse_unit']:3s} {verdict}"
         )
+        if row.get("notes"):
+            lines.append(f"    {row['notes']}")
     return "\n".join(lines)
 
 

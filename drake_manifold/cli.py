@@ -37,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(title="commands")
     _add_walk(commands)
+    _add_walks(commands)
     _add_arm(commands)
     _add_humanoid(commands)
     _add_view(commands)
@@ -71,6 +72,7 @@ def _add_walk(commands) -> None:
     walk.add_argument("--meshcat", action="store_true", help="live Meshcat server (prints URL)")
     walk.add_argument("--html", type=Path, default=None, help="write a self-contained recording")
     walk.add_argument("--json", type=Path, default=None, help="write the walk summary (JSON)")
+    _sim(walk)
     _seed(walk)
     _quiet(walk)
     walk.set_defaults(run=_walk)
@@ -79,7 +81,7 @@ def _add_walk(commands) -> None:
 def _walk(args) -> int:
     from drake_manifold.humanoid import walk
 
-    if args.steps is None and not (args.meshcat or args.html or args.json):
+    if args.steps is None and not (args.meshcat or args.html or args.json or args.sim):
         summary = walk.run_default_walk(".", progress=not args.no_progress)
     else:
         summary = walk.run_walk(
@@ -89,6 +91,7 @@ def _walk(args) -> int:
             html=args.html,
             json_path=args.json,
             progress=not args.no_progress,
+            sim=args.sim,
         )
     _print_json(summary, WALK_SUMMARY_KEYS)
     if summary.get("error"):
@@ -107,6 +110,61 @@ WALK_SUMMARY_KEYS = [
     "html",
     "json",
 ]
+
+
+def _sim(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--sim",
+        choices=["default", "legacy"],
+        default=None,
+        help="simulation settings: default (4 ms steps) or legacy (the first walks' 1 ms)",
+    )
+
+
+# --- walks -------------------------------------------------------------------------------
+def _add_walks(commands) -> None:
+    walks = commands.add_parser(
+        "walks",
+        help="a campaign of random walks, one per seed, in parallel, with statistics",
+        description="Run one random walk per seed on joblib workers or a Dask cluster; write "
+        "each walk's summary to OUT/walks/ as it finishes, then OUT/report.json (fall rate "
+        "with its Wilson interval, foothold error, tilt and planning-time quantiles) and "
+        "OUT/campaign.png. A re-run with the same --out skips the walks already done.",
+    )
+    walks.add_argument("--seeds", required=True, help="seeds: A-B, A,B,C or a mix (0-9,20)")
+    walks.add_argument("--steps", type=int, default=20, help="random steps per walk (default 20)")
+    where = walks.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    where.add_argument(
+        "--dask-scheduler", default=None, metavar="ADDRESS", help="Dask scheduler (tcp://host:8786)"
+    )
+    walks.add_argument("--out", type=Path, required=True, help="campaign folder")
+    walks.add_argument(
+        "--record",
+        default="none",
+        metavar="WHICH",
+        help="HTML recordings of: none (default), fell, all, or a seed list (3,7-9)",
+    )
+    _sim(walks)
+    _quiet(walks)
+    walks.set_defaults(run=_walks)
+
+
+def _walks(args) -> int:
+    from drake_manifold.humanoid.campaign import CampaignSettings, run_campaign
+
+    report = run_campaign(
+        args.seeds,
+        args.out,
+        CampaignSettings(steps=args.steps, sim=args.sim),
+        workers=args.workers,
+        dask_scheduler=args.dask_scheduler,
+        record=args.record,
+        show_progress=not args.no_progress,
+    )
+    keys = ["walks", "falls", "refused", "fall_rate", "fall_rate_ci95", "run", "files"]
+    _print_json(report, keys)
+    return 0
 
 
 # --- view --------------------------------------------------------------------------------

@@ -103,7 +103,7 @@ def _run_joblib(func, jobs, workers: int, max_restarts: int) -> Iterator[tuple[i
     restarts = 0
     while pending:
         parallel = Parallel(n_jobs=min(workers, len(pending)), return_as="generator_unordered")
-        calls = (delayed(_indexed)(i, func, job) for i, job in pending.items())
+        calls = [delayed(_indexed)(i, func, job) for i, job in pending.items()]
         try:
             for index, result in parallel(calls):
                 if pending.pop(index, None) is not None:
