@@ -23,6 +23,7 @@ from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalRes
 from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
 from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
+from drake_manifold.parallel import run_jobs
 from drake_manifold.skill import OptimalPose, Skill, TaskRegion
 
 __version__ = "0.1.0"
@@ -48,6 +49,7 @@ __all__ = [
     "__version__",
     "build_neighbourhood_graph",
     "path_optimality",
+    "run_jobs",
     "select_model",
     "solve_goal_paths",
 ]

@@ -90,7 +90,8 @@ def test_short_walk_does_not_fall_and_lands_on_target(short_walk):
         c, s = np.cos(yaw), np.sin(yaw)
         offset = np.asarray(step["target_world_m"]) - [x, y]
         relative = np.array([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
-        np.testing.assert_allclose(step["target_in_stance_m"], relative, atol=1e-5)  # tilt
+        # The sole's small tilt (under 1 mrad with 4 ms steps) is left out of ``relative``.
+        np.testing.assert_allclose(step["target_in_stance_m"], relative, atol=5e-5)
 
 
 def test_summary_json_is_written(short_walk):

@@ -3,9 +3,16 @@
 Modules: ``model`` (the SDF robot), ``skills`` (the Drake stepping programs), ``stepping``
 (demo generation), ``kinematics`` (batched numpy kinematics), ``step_planner`` (steps
 planned on the learnt manifolds), ``footsteps``, ``systems`` (the planner LeafSystem),
-``diagram`` (the walk's Drake diagram) and ``walk`` (simulation and summary).
+``diagram`` (the walk's Drake diagram), ``simulation`` (its settings), ``walk`` (simulation
+and summary) and ``campaign`` (many walks in parallel, with statistics).
 """
 
+from drake_manifold.humanoid.campaign import (
+    CampaignSettings,
+    RecordPolicy,
+    compare_simulations,
+    run_campaign,
+)
 from drake_manifold.humanoid.diagram import WalkHandles, WalkStart, build_walk_diagram
 from drake_manifold.humanoid.footsteps import (
     Footstep,
@@ -23,6 +30,7 @@ from drake_manifold.humanoid.model import (
     nominal_pose,
     set_pose,
 )
+from drake_manifold.humanoid.simulation import SimulationSettings
 from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
 from drake_manifold.humanoid.systems import GeodesicStepPlanner
 from drake_manifold.humanoid.walk import run_default_walk, run_walk
@@ -30,9 +38,12 @@ from drake_manifold.humanoid.walk import run_default_walk, run_walk
 __all__ = [
     "JOINT_NAMES",
     "LEG_JOINTS",
+    "CampaignSettings",
     "Footstep",
     "FootstepSource",
     "GeodesicStepPlanner",
+    "RecordPolicy",
+    "SimulationSettings",
     "StepPlan",
     "StepPlanner",
     "WalkHandles",
@@ -40,11 +51,13 @@ __all__ = [
     "add_ground",
     "add_khr1hv",
     "build_walk_diagram",
+    "compare_simulations",
     "footsteps_from_targets",
     "joint_position_indices",
     "mirror_pose",
     "nominal_pose",
     "random_footsteps",
+    "run_campaign",
     "run_default_walk",
     "run_walk",
     "set_pose",

@@ -251,14 +251,28 @@ def _open_manifest(out: Path, settings: CampaignSettings) -> None:
     if path.exists():
         manifest = _read_json(path, CAMPAIGN_KIND)
         if manifest.get("settings") != wanted:
+            theirs = _flatten(manifest.get("settings") or {})
+            mine = _flatten(wanted)
+            diff = {k: (theirs.get(k), mine.get(k)) for k in sorted(set(theirs) | set(mine))
+                    if theirs.get(k) != mine.get(k)}  # fmt: skip
             raise InputError(
-                f"{out} holds a campaign with other settings ({manifest.get('settings')}); "
-                f"these are {wanted}: use another --out, or the same settings to continue it"
+                f"{out} holds a campaign with other settings (theirs, these: {diff}); use "
+                "another --out, or the same settings to continue it"
             )
         return
     payload = {"kind": CAMPAIGN_KIND, "format_version": CAMPAIGN_FORMAT_VERSION,
                "settings": wanted}  # fmt: skip
     write_atomic_bytes(path, _strict_json_bytes(payload))
+
+
+def _flatten(settings: dict, prefix: str = "") -> dict[str, Any]:
+    flat = {}
+    for key, value in settings.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
 
 
 def _write_walk(out: Path, seed: int, settings: CampaignSettings, summary: dict, html) -> dict:
@@ -496,7 +510,7 @@ def draw_campaign(summaries: Sequence[dict], report: dict, path: str | os.PathLi
         _draw_distribution(ax, values[key], report[key], scale, label, title)
     sim = report["settings"]["simulation"]
     fig.suptitle(
-        f"{report['walks']} random walks of {report['settings']['steps']} steps "
+        f"{report['walks']} random walks of {report['settings']['steps']} step(s) "
         f"(seeds {min(report['seeds'])}-{max(report['seeds'])}; simulation "
         f"{sim['name']}: {sim['time_step_s'] * 1e3:g} ms {sim['contact_approximation'].upper()})",
         fontsize=10,
