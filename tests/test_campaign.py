@@ -273,41 +273,17 @@ def test_dask_campaign_survives_a_killed_worker(tmp_path):
     """A scheduler and two worker processes started here; one worker is killed while the
     campaign runs: every walk is still done once, with the results of a joblib run."""
     pytest.importorskip("distributed")
-    bin_dir = Path(sys.executable).parent
+    # Through this interpreter: a venv's `dask` script may name another environment's Python.
+    scheduler = [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1"]
+    worker = [sys.executable, "-m", "distributed.cli.dask_worker", "--nthreads", "1"]
     port = 18786 + os.getpid() % 1000
     address = f"tcp://127.0.0.1:{port}"
-    procs = [
-        _start(
-            [
-                str(bin_dir / "dask"),
-                "scheduler",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                str(port),
-                "--dashboard-address",
-                ":0",
-            ],
-            tmp_path / "scheduler.log",
-        )  # fmt: skip
-    ]
+    argv = [*scheduler, "--port", str(port), "--dashboard-address", ":0"]
+    procs = [_start(argv, tmp_path / "scheduler.log")]
     try:
         for k in range(2):
-            procs.append(
-                _start(
-                    [
-                        str(bin_dir / "dask"),
-                        "worker",
-                        address,
-                        "--nthreads",
-                        "1",
-                        "--no-nanny",
-                        "--name",
-                        f"w{k}",
-                    ],
-                    tmp_path / f"worker{k}.log",
-                )  # fmt: skip
-            )
+            argv = [*worker, "--no-nanny", "--name", f"w{k}", address]
+            procs.append(_start(argv, tmp_path / f"worker{k}.log"))
         from distributed import Client
 
         client = Client(address, timeout=60)
@@ -322,6 +298,7 @@ def test_dask_campaign_survives_a_killed_worker(tmp_path):
         thread.start()
         deadline = time.time() + 600
         while not list((out / "walks").glob("seed_*.json")) and time.time() < deadline:
+            assert thread.is_alive(), "the campaign ended before its first walk"
             time.sleep(0.2)
         procs[1].kill()  # one worker dies mid-campaign
         procs[1].wait()
