@@ -18,7 +18,7 @@ A walk's result depends only on its seed and settings (the planner and simulatio
 deterministic and each walk builds its own diagram), so the summaries, apart from the
 wall-clock fields (:func:`~drake_manifold.humanoid.walk.is_timing_key`), are the same
 whatever the worker count. All files are written by the calling process, so Dask workers on
-other machines need no shared folder.
+other machines need no shared folder. Rationale: docs/DESIGN.md §8.3.
 """
 
 from __future__ import annotations

@@ -8,8 +8,7 @@ Two named presets:
   steps), kept so that both can be compared in one run (``drake-manifold bench walks``,
   ``--sim legacy``).
 
-``docs/DESIGN.md`` ("Walk simulation speed") has the profile and the measurements behind
-the default.
+docs/DESIGN.md §8.1-8.2 has the profile and the measurements behind the default.
 """
 
 from __future__ import annotations
