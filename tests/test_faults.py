@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_manifold import demos
+from drake_manifold import parallel
 from drake_manifold.demos import solve_goal_paths
 from drake_manifold.errors import InputError, WorkersLostError
 
@@ -30,7 +30,7 @@ def test_the_results_of_a_sleepy_run_are_the_goals():
 
 def test_dask_fails_cleanly_once_every_worker_is_gone(monkeypatch):
     distributed = pytest.importorskip("distributed")
-    monkeypatch.setattr(demos, "DASK_NO_WORKER_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(parallel, "DASK_NO_WORKER_TIMEOUT_S", 2.0)
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
@@ -58,7 +58,7 @@ def test_a_bad_dask_address_is_a_clean_error(address):
 
 def test_an_unreachable_dask_scheduler_is_a_clean_error(monkeypatch):
     pytest.importorskip("distributed")
-    monkeypatch.setattr(demos, "DASK_CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(parallel, "DASK_CONNECT_TIMEOUT_S", 1.0)
     with pytest.raises(InputError, match="cannot connect to the Dask scheduler"):
         solve_goal_paths(partial(SleepySkill, 0.0), GOALS, dask_scheduler="tcp://127.0.0.1:9")
 

@@ -5,10 +5,17 @@ and goal paths, pure numpy), ``skills`` (the Drake stepping programs), ``steppin
 (demo generation), ``kinematics`` (batched numpy kinematics), ``step_planner`` (steps
 planned on the learnt manifolds), ``footsteps``, ``disturbances`` (torso pushes),
 ``reactive`` (capture point, re-planning within a step), ``systems`` (the planner
-LeafSystem), ``diagram`` (the walk's Drake diagram), ``walk`` (simulation and summary) and
+LeafSystem), ``diagram`` (the walk's Drake diagram), ``simulation`` (its settings), ``walk``
+(simulation and summary), ``campaign`` (many walks in parallel, with statistics) and
 ``push_bench`` (the push-recovery benchmark).
 """
 
+from drake_manifold.humanoid.campaign import (
+    CampaignSettings,
+    RecordPolicy,
+    compare_simulations,
+    run_campaign,
+)
 from drake_manifold.humanoid.diagram import WalkHandles, WalkStart, build_walk_diagram
 from drake_manifold.humanoid.disturbances import Push, PushSource, parse_push, random_pushes
 from drake_manifold.humanoid.footsteps import (
@@ -30,6 +37,7 @@ from drake_manifold.humanoid.model import (
     nominal_pose,
     set_pose,
 )
+from drake_manifold.humanoid.simulation import SimulationSettings
 from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
 from drake_manifold.humanoid.systems import ManifoldStepPlanner, ReplanRecord
 from drake_manifold.humanoid.task_space import (
@@ -49,13 +57,16 @@ register_view("khr1hv", view_khr1hv)
 __all__ = [
     "JOINT_NAMES",
     "LEG_JOINTS",
-    "PHASES",
+    "CampaignSettings",
     "Footstep",
     "FootstepSource",
     "ManifoldStepPlanner",
+    "PHASES",
     "Push",
     "PushSource",
+    "RecordPolicy",
     "ReplanRecord",
+    "SimulationSettings",
     "StepPlan",
     "StepPlanner",
     "WalkHandles",
@@ -64,6 +75,7 @@ __all__ = [
     "add_khr1hv",
     "build_walk_diagram",
     "check_footsteps_in_range",
+    "compare_simulations",
     "footsteps_from_targets",
     "footsteps_to_goal",
     "joint_position_indices",
@@ -75,6 +87,7 @@ __all__ = [
     "phase_region",
     "random_footsteps",
     "random_pushes",
+    "run_campaign",
     "run_default_walk",
     "run_walk",
     "set_pose",

@@ -159,6 +159,7 @@ def build_walk_diagram(
     reanchor: bool = False,
     pushes: Sequence[Push] | None = None,
     reactive: bool = False,
+    contact_approximation: str = "sap",
 ) -> tuple[Diagram, WalkHandles]:
     """Build the walk diagram: plant (discrete SAP, ground contact), planner, footstep source.
 
@@ -184,6 +185,9 @@ def build_walk_diagram(
             applied-spatial-force input. None: that input is exported instead as the
             diagram's ``applied_spatial_force`` port (a list of
             ``ExternallyAppliedSpatialForce``; leave it unconnected for no forces).
+        contact_approximation: the plant's discrete contact approximation (``"sap"``,
+            ``"similar"`` or ``"lagged"``; see
+            :class:`~drake_manifold.humanoid.simulation.SimulationSettings`).
 
     Returns:
         ``(diagram, handles)``; ``diagram.CreateDefaultContext()`` is the initial state (the
@@ -201,7 +205,9 @@ def build_walk_diagram(
     weight_shift_duration, swing_duration = (float(d) for d in phase_durations)
 
     builder = DiagramBuilder()
-    config = MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="sap")
+    config = MultibodyPlantConfig(
+        time_step=time_step, discrete_contact_approximation=contact_approximation
+    )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     model = add_khr1hv(plant)
     add_ground(plant)

@@ -67,6 +67,7 @@ from drake_manifold.humanoid.model import (
     TORSO_BODY,
     sole_frame,
 )
+from drake_manifold.humanoid.simulation import SimulationSettings
 from drake_manifold.progress import progress as progress_bar
 
 if TYPE_CHECKING:
@@ -77,9 +78,11 @@ __all__ = [
     "DEFAULT_JSON",
     "DEFAULT_STEPS",
     "run_default_walk",
+    "is_timing_key",
     "run_walk",
     "torso_height_and_tilt",
     "walk_benchmark",
+    "without_timing",
 ]
 
 
@@ -97,8 +100,12 @@ FALL_HEIGHT_M = 0.12
 FALL_TILT_DEG = 30.0
 #: A landed sole is "down" when its centre is at most this high (m).
 TOUCHDOWN_HEIGHT_M = 0.003
-#: How often the simulation loop checks for a fall (s).
+#: How often the legacy simulation loop checked for a fall (s); the period in use is
+#: ``SimulationSettings.fall_check_period``.
 FALL_CHECK_PERIOD_S = 0.05
+#: Summary keys that hold simulated (not wall-clock) times or settings although they
+#: mention time.
+_SIMULATED_TIME_KEYS = frozenset({"sim_time_s", "fall_time_s", "time_step_s"})
 
 
 # --------------------------------------------------------------------------------------
@@ -125,7 +132,7 @@ def run_walk(
     progress: bool = True,
     planner: StepPlanner | None = None,
     first_stance: str = "left",
-    time_step: float = 1e-3,
+    time_step: float | None = None,
     dwell_duration: float = DEFAULT_DWELL,
     settle_duration: float = DEFAULT_SETTLE,
     final_hold: float = DEFAULT_FINAL_HOLD,
@@ -140,6 +147,7 @@ def run_walk(
     max_steps: int = DEFAULT_MAX_STEPS,
     footsteps_file: str | os.PathLike | None = None,
     keep_trace: bool = False,
+    sim: SimulationSettings | str | None = None,
 ) -> dict[str, Any]:
     """Simulate a walk of the KHR-1HV and return its summary.
 
@@ -160,7 +168,7 @@ def run_walk(
         progress: show a progress bar (one tick per step).
         planner: the step planner (default ``StepPlanner.default()``, the shipped models).
         first_stance: stance foot of the first step.
-        time_step: plant time step (s).
+        time_step: plant time step (s); overrides ``sim``'s.
         dwell_duration, settle_duration, final_hold: see :func:`build_walk_diagram`.
         realtime_rate: target real-time rate of the simulator (None: as fast as possible;
             a live Meshcat defaults to 1).
@@ -181,6 +189,8 @@ def run_walk(
             the learnt range are refused before the simulation, naming the step.
         keep_trace: also return ``trace``: the logged ``time_s`` ``(N,)``, ``com_m``
             ``(N, 3)`` (world) and ``torso_tilt_deg`` ``(N,)``.
+        sim: the :class:`~drake_manifold.humanoid.simulation.SimulationSettings` or a
+            preset name (``"default"``, ``"legacy"``); None: the default.
 
     Returns:
         The summary dict: ``steps_requested``, ``steps_completed``, ``fell`` (and
@@ -188,13 +198,19 @@ def run_walk(
         sole's centre against its target, horizontal, world, measured in the simulation
         ``dwell_duration`` after the swing), ``foothold_error_max_m``,
         ``max_torso_tilt_deg``, ``min_torso_height_m``, ``real_time_factor`` (simulated /
-        wall time of the simulation), ``planning_time_s`` (per step), its median and max,
+        wall time of the simulation), ``cpu_time_s`` (this thread's CPU time in the
+        simulation loop), ``planning_time_s`` (per step), its median and max,
         ``error`` (None, or why the planner refused a step: the walk stops there),
         ``steps`` (per-step details), ``seed``, ``settings``, ``files``; ``pushes`` (each
         push), ``replans`` (each reactive re-plan: time, reasons, deviation, planning
-        time, targets) with ``replan_count`` and ``replan_time_median_s``.
+        time, targets) with ``replan_count`` and ``replan_time_median_s``. The wall-clock
+        fields (which vary from run to run) are those :func:`is_timing_key` names;
+        :func:`without_timing` drops them.
     """
     pushes = tuple(pushes)
+    sim = SimulationSettings.named(sim)
+    if time_step is not None:
+        sim = sim.with_time_step(time_step)
     if planner is None:
         from drake_manifold.humanoid.step_planner import StepPlanner
 
@@ -250,7 +266,7 @@ def run_walk(
         planner,
         footsteps,
         meshcat=viewer,
-        time_step=time_step,
+        time_step=sim.time_step,
         phase_durations=phase_durations,
         dwell_duration=dwell_duration,
         settle_duration=settle_duration,
@@ -260,6 +276,9 @@ def run_walk(
         reanchor=reanchor,
         pushes=pushes,
         reactive=reactive,
+        log_period=sim.log_period,
+        publish_period=sim.publish_period,
+        contact_approximation=sim.contact_approximation,
     )
     simulator = Simulator(diagram)
     if realtime_rate:
@@ -276,7 +295,7 @@ def run_walk(
     height0, _ = torso_height_and_tilt(plant, plant_context, model)
     boundaries = [handles.planner.step_start_time(k) for k in range(1, len(footsteps) + 1)]
     boundaries[-1] = handles.end_time
-    wall_start = time.perf_counter()
+    wall_start, cpu_start = time.perf_counter(), time.thread_time()
     bar = progress_bar(range(len(footsteps)), desc="walk", enabled=progress)
     error = None
     checked_tilts, checked_heights = [], []  # the fall checks' own samples, kept
@@ -284,7 +303,7 @@ def run_walk(
         for k in bar:
             t_end = boundaries[k]
             while context.get_time() < t_end - 1e-9:
-                simulator.AdvanceTo(min(t_end, context.get_time() + FALL_CHECK_PERIOD_S))
+                simulator.AdvanceTo(min(t_end, context.get_time() + sim.fall_check_period))
                 height, tilt = torso_height_and_tilt(plant, plant_context, model)
                 checked_tilts.append(tilt)
                 checked_heights.append(height)
@@ -306,6 +325,7 @@ def run_walk(
         # A step the planner refused (e.g. a target out of reach): stop and report it.
         error = f"t = {context.get_time():.3f} s: {type(exc).__name__}: {exc}"
     wall = time.perf_counter() - wall_start
+    cpu = time.thread_time() - cpu_start
     sim_time = context.get_time()
 
     planner_context = handles.planner.GetMyContextFromRoot(context)
@@ -321,6 +341,9 @@ def run_walk(
         handles, records, final_soles, fell, fall_reason, fall_time, sim_time, wall
     )
     summary["error"] = error
+    # CPU time of this thread in the simulation loop: unlike the wall time, it does not
+    # grow when other processes share the cores (benchmarks compare it).
+    summary["cpu_time_s"] = float(cpu)
     summary.update(_disturbance_summary(pushes, handles.planner.get_state(planner_context)))
     # The logged trace is sampled more sparsely than the fall checks: the extremes cover both,
     # so a fall's tilt is never above the summary's maximum.
@@ -361,8 +384,9 @@ def run_walk(
         "dwell_duration_s": float(dwell_duration),
         "settle_duration_s": float(settle_duration),
         "final_hold_s": float(final_hold),
-        "time_step_s": float(time_step),
-        "contact": "discrete SAP",
+        "time_step_s": float(sim.time_step),
+        "contact": f"discrete, {sim.contact_approximation.upper()}",
+        "simulation": sim.to_json(),
         "realtime_rate": realtime_rate,
         "start": asdict(start),
         "fall_height_m": FALL_HEIGHT_M,
@@ -474,6 +498,31 @@ def _torso_positions(plant: MultibodyPlant, model, data: np.ndarray) -> np.ndarr
         plant.SetPositions(ctx, x[:nq])
         out.append(torso.EvalPoseInWorld(ctx).translation())
     return np.asarray(out).reshape(-1, 3)
+
+
+def is_timing_key(key: str) -> bool:
+    """Whether a summary key holds a wall-clock measurement (which varies from run to run):
+    ``wall_time_s``, ``real_time_factor`` and every planning/planner/compensation/re-anchor
+    time (``*time*`` keys other than the simulated ``sim_time_s``, ``fall_time_s`` and the
+    ``time_step_s`` setting)."""
+    if key == "real_time_factor":
+        return True
+    return "time" in key and key not in _SIMULATED_TIME_KEYS
+
+
+def without_timing(summary: Any) -> Any:
+    """A walk summary (or any part of it) without its wall-clock fields
+    (:func:`is_timing_key`) and its ``files`` (where it was written), recursively: what
+    depends only on the walk's seed and settings."""
+    if isinstance(summary, dict):
+        return {
+            k: without_timing(v)
+            for k, v in summary.items()
+            if not is_timing_key(k) and k != "files"
+        }
+    if isinstance(summary, list):
+        return [without_timing(v) for v in summary]
+    return summary
 
 
 def _trace(plant: MultibodyPlant, model, data: np.ndarray):
