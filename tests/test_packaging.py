@@ -34,6 +34,16 @@ def test_wheel_contains_models_and_package_xml(installed):
     names = set(zipfile.ZipFile(wheel).namelist())
     for model in ("package.xml", "three_link_arm.sdf", "khr1hv.sdf", "ground.sdf"):
         assert f"drake_manifold/sdf/{model}" in names
+    assert "drake_manifold/py.typed" in names  # PEP 561: the package is typed
+
+
+def test_license_and_citation_files_exist():
+    license_text = (ROOT / "LICENSE").read_text()
+    assert "BSD 3-Clause License" in license_text
+    assert 'license = "BSD-3-Clause"' in (ROOT / "pyproject.toml").read_text()
+    citation = (ROOT / "CITATION.cff").read_text()
+    assert "cff-version: 1.2.0" in citation and "doi: 10.1007/978-3-642-36368-9_4" in citation
+    assert "## [0.1.0]" in (ROOT / "CHANGELOG.md").read_text()
 
 
 def test_installed_copy_loads_models(installed, tmp_path):
