@@ -9,8 +9,12 @@ side by side in one process, on the same queries and fixed seeds.
 from __future__ import annotations
 
 import platform
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+
+from drake_manifold.machine import format_machine_load, machine_load
+from drake_manifold.progress import progress as progress_bar
 
 #: Bars from the issues (full run) and loose bounds for the quick run.
 ARM_BARS = {"interp_rmse_mean": 1.9e-4, "extrap_rmse_mean": 6.84e-2, "speedup_median": 5.0}
@@ -39,16 +43,17 @@ def _check(value: float, bound: float, at_least: bool) -> dict:
     return {"value": value, "bound": bound, "kind": ">=" if at_least else "<=", "passed": passed}
 
 
-def bench_arm(quick: bool = False, seed: int = 0) -> list[BenchRow]:
-    """The arm's §3.1 protocol (quick: 1 trial of 10 queries per kind, a coarser grid)."""
+def bench_arm(quick: bool = False, seed: int = 0, progress: bool = False) -> list[BenchRow]:
+    """The arm's §3.1 protocol (quick: 1 trial of 10 queries per kind, a coarser grid);
+    ``progress`` shows the demo and evaluation bars."""
     from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 
     settings = ArmSettings(seed=seed)
     if quick:
         settings.grid_points, settings.trials, settings.trajectories = 20, 1, 10
         settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (20,), (1e-3,), (8.0,)
-    manifold, _ = learn(generate_demos(settings, show_progress=False), settings)
-    report, _ = evaluate(manifold, settings, show_progress=False)
+    manifold, _ = learn(generate_demos(settings, show_progress=progress), settings)
+    report, _ = evaluate(manifold, settings, show_progress=progress)
     bars = ARM_QUICK_BARS if quick else ARM_BARS
     checks = {
         "interp_rmse_mean": _check(report["interp_rmse_mean"], bars["interp_rmse_mean"], False),
@@ -86,13 +91,14 @@ HUMANOID_BARS = {
 HUMANOID_QUICK_BARS = {**HUMANOID_BARS, "speedup_median": 10.0}
 
 
-def bench_humanoid(quick: bool = False, seed: int = 1) -> list[BenchRow]:
-    """Random steps planned on the shipped manifolds vs the optimiser (quick: 4 steps)."""
+def bench_humanoid(quick: bool = False, seed: int = 1, progress: bool = False) -> list[BenchRow]:
+    """Random steps planned on the shipped manifolds vs the optimiser (quick: 4 steps);
+    ``progress`` shows the evaluation bars."""
     from drake_manifold.humanoid.experiment import HumanoidSettings, run
 
     trials = 4 if quick else 50
     report = run(
-        HumanoidSettings(trials=trials, eval_seed=seed), trials=trials, show_progress=False
+        HumanoidSettings(trials=trials, eval_seed=seed), trials=trials, show_progress=progress
     )
     bars = HUMANOID_QUICK_BARS if quick else HUMANOID_BARS
     step_checks = {
@@ -121,7 +127,7 @@ def bench_humanoid(quick: bool = False, seed: int = 1) -> list[BenchRow]:
     geodesic = run(
         HumanoidSettings(trials=trials, eval_seed=seed, swing_mode="geodesic"),
         trials=trials,
-        show_progress=False,
+        show_progress=progress,
     )
     rows.append(
         BenchRow(
@@ -159,15 +165,20 @@ BENCHMARKS: dict[str, Callable[..., list[BenchRow]]] = {
 
 
 def run_benchmarks(
-    names: list[str] | None = None, quick: bool = False, seed: int | None = None
+    names: list[str] | None = None,
+    quick: bool = False,
+    seed: int | None = None,
+    progress: bool = False,
 ) -> dict:
     """Run the named benchmarks (default: all); return a JSON-ready result with settings.
 
-    ``seed``: the query seed of every benchmark (default: each one's own fixed seed)."""
+    ``seed``: the query seed of every benchmark (default: each one's own fixed seed);
+    ``progress``: progress bars on stderr."""
     rows: list[BenchRow] = []
-    for name in names or list(BENCHMARKS):
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
+    for name in progress_bar(names or list(BENCHMARKS), desc="bench", enabled=progress):
         kwargs = {} if seed is None else {"seed": seed}
-        rows.extend(BENCHMARKS[name](quick=quick, **kwargs))
+        rows.extend(BENCHMARKS[name](quick=quick, progress=progress, **kwargs))
     return {
         "rows": [asdict(r) | {"passed": r.passed} for r in rows],
         "passed": all(r.passed for r in rows),
@@ -177,6 +188,9 @@ def run_benchmarks(
             "python": platform.python_version(),
             "processor": platform.processor() or platform.machine(),
             "cpus": _cpu_count(),
+            "load": machine_load(
+                run=(time.perf_counter() - wall_start, time.process_time() - cpu_start)
+            ).to_dict(),
         },
     }
 
@@ -195,6 +209,8 @@ def format_table(result: dict) -> str:
             f"{row['optimiser_median_s'] * 1e3:8.2f}ms {row['ratio']:7.1f}x "
             f"{row['rmse']:9.2e} {row['rmse_unit']:3s} {verdict}"
         )
+    if "load" in result.get("machine", {}):
+        lines.append(format_machine_load(result["machine"]["load"]))
     return "\n".join(lines)
 
 

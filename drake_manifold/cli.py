@@ -30,11 +30,57 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, except where there is none (None, a flag's False) or
+    the help text already says it."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False or "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Every (sub)command's parser shows the defaults in its help."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
+def version_text() -> str:
+    """``drake-manifold X (drake Y, Python Z)``: the package's and Drake's versions."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    from drake_manifold import __version__
+
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:  # a source build of Drake, not the PyPI wheel
+        import pydrake
+
+        drake = getattr(pydrake, "__version__", "unknown")
+    return f"drake-manifold {__version__} (drake {drake}, Python {platform.python_version()})"
+
+
+def output_file(value: str) -> Path:
+    """An ``--html``/``--json`` path: its folder must exist (a typo must not create one)."""
+    path = Path(value)
+    folder = path.parent
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {str(folder)!r} does not exist (create it first)")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{value!r} is a folder, not a file")
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="drake-manifold",
         description="Learn skill manifolds from optimal Drake demos and plan geodesics on them.",
     )
+    parser.add_argument("--version", action="version", version=version_text())
     commands = parser.add_subparsers(title="commands")
     _add_walk(commands)
     _add_arm(commands)
@@ -46,9 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # --- shared pieces -----------------------------------------------------------------------
 def _seed(parser: argparse.ArgumentParser, default: int = 0) -> None:
-    parser.add_argument(
-        "--seed", type=int, default=default, help=f"random seed (default {default})"
-    )
+    parser.add_argument("--seed", type=int, default=default, help="random seed")
 
 
 def _quiet(parser: argparse.ArgumentParser) -> None:
@@ -69,8 +113,12 @@ def _add_walk(commands) -> None:
     )
     walk.add_argument("--steps", type=int, default=None, help="number of random steps")
     walk.add_argument("--meshcat", action="store_true", help="live Meshcat server (prints URL)")
-    walk.add_argument("--html", type=Path, default=None, help="write a self-contained recording")
-    walk.add_argument("--json", type=Path, default=None, help="write the walk summary (JSON)")
+    walk.add_argument(
+        "--html", type=output_file, default=None, help="write a self-contained recording"
+    )
+    walk.add_argument(
+        "--json", type=output_file, default=None, help="write the walk summary (JSON)"
+    )
     _seed(walk)
     _quiet(walk)
     walk.set_defaults(run=_walk)
@@ -91,9 +139,21 @@ def _walk(args) -> int:
             progress=not args.no_progress,
         )
     _print_json(summary, WALK_SUMMARY_KEYS)
+    _print_written(summary.get("files", {}))
     if summary.get("error"):
         print(f"drake-manifold: walk stopped: {summary['error']}", file=sys.stderr)
     return 1 if summary.get("fell") or summary.get("error") else 0
+
+
+_FILE_KINDS = {
+    "html": "the Meshcat recording: open it in a browser",
+    "json": "the walk summary",
+}
+
+
+def _print_written(files: dict) -> None:
+    for kind, path in files.items():
+        print(f"wrote {Path(path).resolve()} ({_FILE_KINDS.get(kind, kind)})")
 
 
 WALK_SUMMARY_KEYS = [
@@ -104,6 +164,7 @@ WALK_SUMMARY_KEYS = [
     "real_time_factor",
     "planning_time_median_s",
     "error",
+    "machine",
     "html",
     "json",
 ]
@@ -113,7 +174,7 @@ WALK_SUMMARY_KEYS = [
 def _add_view(commands) -> None:
     view = commands.add_parser("view", help="show a shipped model in Meshcat with joint sliders")
     view.add_argument("model", nargs="?", default="khr1hv", help="khr1hv or three_link_arm")
-    view.add_argument("--html", type=Path, default=None, help="write a static page instead")
+    view.add_argument("--html", type=output_file, default=None, help="write a static page instead")
     view.set_defaults(run=_view)
 
 
@@ -143,13 +204,14 @@ def _add_bench(commands) -> None:
         help=f"benchmarks to run (default all: {', '.join(BENCHMARKS)})",
     )
     bench.add_argument("--quick", action="store_true", help="small settings, loose bounds")
-    bench.add_argument("--json", type=Path, default=None, help="write the results (JSON)")
+    bench.add_argument("--json", type=output_file, default=None, help="write the results (JSON)")
     bench.add_argument(
         "--seed",
         type=int,
         default=None,
         help="query seed of every benchmark (default: each one's fixed seed)",
     )
+    _quiet(bench)
     bench.set_defaults(run=_bench)
 
 
@@ -161,7 +223,9 @@ def _bench(args) -> int:
     unknown = sorted(set(args.names) - set(BENCHMARKS))
     if unknown:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {sorted(BENCHMARKS)}")
-    result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
+    result = run_benchmarks(
+        args.names or None, quick=args.quick, seed=args.seed, progress=not args.no_progress
+    )
     print(format_table(result))
     if args.json:
         write_json(args.json, result)
@@ -213,7 +277,7 @@ def _add_humanoid(commands) -> None:
     evaluate.add_argument("--trials", type=int, default=50, help="random steps")
     evaluate.add_argument(
         "--json",
-        type=Path,
+        type=output_file,
         default=Path("report.json"),
         help="report path; the planned paths go beside it as .npz",
     )
@@ -229,7 +293,9 @@ def _add_humanoid(commands) -> None:
     evaluate.set_defaults(run=_humanoid_evaluate)
 
     figures = sub.add_parser("figures", help="the paper's Fig. 3 and Fig. 4 analogues (PNG)")
-    figures.add_argument("--out", type=Path, default=Path("out/humanoid/figures"))
+    figures.add_argument(
+        "--out", type=Path, default=Path("out/humanoid/figures"), help="output folder"
+    )
     figures.add_argument(
         "--report",
         type=Path,
@@ -247,7 +313,7 @@ def _swing_mode(parser: argparse.ArgumentParser) -> None:
         "--swing-mode",
         choices=["anchors", "geodesic"],
         default="anchors",
-        help="plan the swing by demo-anchor transport (default) or by geodesics",
+        help="plan the swing by demo-anchor transport or by geodesics",
     )
 
 
@@ -364,7 +430,12 @@ def _add_arm(commands) -> None:
     demos.set_defaults(run=_arm_demos)
 
     learn = sub.add_parser("learn", help="neighbourhood graph + LSML tangent model")
-    learn.add_argument("--demos", type=Path, default=Path("out/arm/arm_demos.npz"))
+    learn.add_argument(
+        "--demos",
+        type=Path,
+        default=Path("out/arm/arm_demos.npz"),
+        help="demo set from 'arm demos' (.npz)",
+    )
     learn.add_argument("--out", type=Path, default=Path("out/arm"), help="output folder")
     learn.add_argument("--n-train", type=int, default=100, help="training poses to subsample")
     _seed(learn)
@@ -378,12 +449,12 @@ def _add_arm(commands) -> None:
         default=None,
         help="learnt manifold (.npz); default: make demos and learn first",
     )
-    evaluate.add_argument("--trials", type=int, default=10)
+    evaluate.add_argument("--trials", type=int, default=10, help="independent trials")
     evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
     evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
     evaluate.add_argument(
         "--json",
-        type=Path,
+        type=output_file,
         default=Path("report.json"),
         help="report path; the paths go beside it as .npz",
     )
@@ -392,21 +463,26 @@ def _add_arm(commands) -> None:
     evaluate.set_defaults(run=_arm_evaluate)
 
     figures = sub.add_parser("figures", help="the paper's Fig. 1 and Fig. 2 analogues (PNG)")
-    figures.add_argument("--out", type=Path, default=Path("out/arm/figures"))
+    figures.add_argument("--out", type=Path, default=Path("out/arm/figures"), help="output folder")
     figures.add_argument(
         "--report",
         type=Path,
         default=None,
         help="evaluation report (.json, with its .npz) for Fig. 2",
     )
-    figures.add_argument("--manifold", type=Path, default=None)
+    figures.add_argument(
+        "--manifold",
+        type=Path,
+        default=None,
+        help="learnt manifold (.npz); default: make demos and learn first",
+    )
     _seed(figures)
     _quiet(figures)
     figures.set_defaults(run=_arm_figures)
 
     run = sub.add_parser("run", help="the whole arm pipeline: demos, learn, evaluate, figures")
-    run.add_argument("--out", type=Path, default=Path("out/arm"))
-    run.add_argument("--trials", type=int, default=2)
+    run.add_argument("--out", type=Path, default=Path("out/arm"), help="output folder")
+    run.add_argument("--trials", type=int, default=2, help="evaluation trials")
     _seed(run)
     _quiet(run)
     run.set_defaults(run=_arm_run)

@@ -8,6 +8,7 @@ slider per position with :class:`~pydrake.multibody.meshcat.JointSliders` direct
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from pathlib import Path
@@ -26,6 +27,18 @@ from drake_manifold.models import ConfigureParser, model_url, models_dir
 
 #: How often the KHR-1HV viewer polls its sliders (s).
 POLL_PERIOD_S = 0.05
+
+
+def page_meshcat() -> Meshcat:
+    """A Meshcat for writing static pages: Drake's "Meshcat listening for connections at
+    http://localhost:..." log line is not shown, since nobody is meant to connect."""
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(max(level, logging.WARNING))
+    try:
+        return Meshcat()
+    finally:
+        logger.setLevel(level)
 
 
 def available_models() -> list[str]:
@@ -48,7 +61,7 @@ def view_model(
     """
     if name not in available_models():
         raise InputError(f"unknown model {name!r}; shipped models: {available_models()}")
-    meshcat = meshcat or Meshcat()
+    meshcat = meshcat or (page_meshcat() if html is not None else Meshcat())
     if name == "khr1hv":
         return _view_khr1hv(meshcat, html, duration_s)
     return _view_generic(meshcat, name, html, duration_s)
@@ -61,9 +74,7 @@ def _add_visualizer(builder, scene_graph, meshcat) -> None:
 
 
 def _write_html(meshcat: Meshcat, html) -> Path:
-    path = write_atomic_bytes(html, meshcat.StaticHtml().encode())
-    print(f"wrote {path}")
-    return path
+    return write_atomic_bytes(html, meshcat.StaticHtml().encode())
 
 
 def _view_khr1hv(meshcat: Meshcat, html, duration_s: float) -> Path | None:

@@ -18,7 +18,9 @@ def _assert_rows_pass(result):
 def test_quick_benchmarks_meet_loose_bounds():
     result = run_benchmarks(quick=True)
     _assert_rows_pass(result)
-    assert "ratio" in format_table(result)
+    table = format_table(result)
+    assert "ratio" in table and "calibration ratio" in table  # the machine's load beside
+    assert result["machine"]["load"]["calibration_ratio"] >= 1.0
 
 
 def test_bench_cli_writes_json(tmp_path, capsys):

@@ -61,3 +61,70 @@ def test_humanoid_evaluate_cli(tmp_path, capsys):
     assert data["swing_rmse_deg_mean"] < 0.12 and data["weight_shift_rmse_deg_mean"] < 0.06
     assert report.with_suffix(".npz").is_file()
     assert "speedup_median" in capsys.readouterr().out
+
+
+def test_version_names_the_package_and_drake(capsys):
+    from importlib.metadata import version
+
+    import drake_manifold
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert f"drake-manifold {drake_manifold.__version__}" in out
+    assert f"drake {version('drake')}" in out
+
+
+def _subparsers(parser):
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield name, sub
+                for inner, subsub in _subparsers(sub):
+                    yield f"{name} {inner}", subsub
+
+
+def test_every_option_has_help_and_shows_its_default():
+    for name, parser in _subparsers(build_parser()):
+        help_text = parser.format_help()
+        for action in parser._actions:
+            if not action.option_strings or action.dest == "help":
+                continue
+            assert action.help, f"{name} {action.option_strings[0]} has no help text"
+            if action.default is not None and action.default is not False:
+                assert "default" in help_text, f"{name}: no default shown"
+                assert str(action.default) in " ".join(help_text.split()), (
+                    f"{name} {action.option_strings[0]}: default {action.default} not shown"
+                )
+
+
+def test_view_html_says_wrote_once(tmp_path, capsys):
+    page = tmp_path / "arm.html"
+    assert main(["view", "three_link_arm", "--html", str(page)]) == 0
+    captured = capsys.readouterr()
+    assert sum(line.startswith("wrote ") for line in captured.out.splitlines()) == 1
+    assert page.is_file()
+    assert "Meshcat listening" not in captured.out + captured.err
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["view", "--html"],
+        ["walk", "--html"],
+        ["walk", "--json"],
+        ["bench", "--json"],
+        ["humanoid", "evaluate", "--json"],
+        ["arm", "evaluate", "--json"],
+    ],
+)
+def test_output_into_a_missing_folder_is_a_clear_error(command, tmp_path, capsys):
+    target = tmp_path / "missing" / "out.file"
+    with pytest.raises(SystemExit) as done:
+        main([*command, str(target)])
+    assert done.value.code == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not target.parent.exists()

@@ -110,6 +110,8 @@ def test_summary_json_is_written(short_walk):
         assert key in loaded
     assert loaded["foothold_errors_m"] == pytest.approx(summary["foothold_errors_m"])
     assert loaded["files"]["html"].endswith("walk.html")
+    # The machine's load beside the timings.
+    assert loaded["machine"]["cpus"] >= 1 and loaded["machine"]["calibration_ratio"] >= 1.0
 
 
 def _screenshot(html, png, tmp_path) -> None:

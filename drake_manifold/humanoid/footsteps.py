@@ -113,6 +113,7 @@ def random_footsteps(
     first_stance: str = "left",
     forward: bool = True,
     margin: float = 0.003,
+    min_step: float = 0.0,
 ) -> tuple[Footstep, ...]:
     """Random footsteps of a walk, alternating stances from ``first_stance``.
 
@@ -122,7 +123,9 @@ def random_footsteps(
     ``margin`` (m) on every side, so that a stance foot that lands a few millimetres off its
     target still leaves the next target inside the learnt range. With ``forward`` the step's
     dx (in the stance-sole frame) is drawn in ``[max(lower, 0), upper]``: every step puts the
-    swing foot level with or ahead of the stance foot, so the walk progresses.
+    swing foot level with or ahead of the stance foot, so the walk progresses; ``min_step``
+    (m) raises that lower bound (e.g. 0.02: every foot moves 4-5 cm per step), never past
+    the range's upper bound.
 
     Args:
         planner: gives the valid range of targets.
@@ -133,6 +136,7 @@ def random_footsteps(
         first_stance: stance foot of step 0.
         forward: draw non-negative step lengths.
         margin: inset (m) of the sampling box inside the planner's range.
+        min_step: with ``forward``, the smallest dx (m) of a step in the stance-sole frame.
 
     Returns:
         ``tuple`` of ``n_steps`` :class:`Footstep`; step ``k``'s stance foot stands on step
@@ -149,7 +153,7 @@ def random_footsteps(
         lower, upper = _bounds(planner.footholds_range(stance))
         lower, upper = lower + margin, upper - margin
         if forward:
-            lower[0] = max(lower[0], 0.0)
+            lower[0] = min(max(lower[0], 0.0, float(min_step)), upper[0])
         if np.any(upper < lower):
             raise InputError(f"the footholds range {lower}..{upper} is empty after the margin")
         rel = rng.uniform(lower, upper)

@@ -58,7 +58,9 @@ from drake_manifold.humanoid.model import (
     TORSO_BODY,
     sole_frame,
 )
+from drake_manifold.machine import machine_load
 from drake_manifold.progress import progress as progress_bar
+from drake_manifold.viewer import page_meshcat
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.step_planner import StepPlanner
@@ -76,6 +78,10 @@ __all__ = [
 
 #: The embedded default walk: number of steps and output files (current folder).
 DEFAULT_STEPS = 6
+#: ... each swing foot landing 2.2-2.7 cm ahead of the stance foot (the learnt range ends at
+#: 3 cm, less the sampling margin), so that every foot moves about 5 cm per step and the
+#: default walk covers about 15 cm instead of stepping in place.
+DEFAULT_MIN_STEP_M = 0.022
 DEFAULT_HTML = "walk.html"
 DEFAULT_JSON = "walk.json"
 #: The robot has fallen when its torso origin is below this height (m) ...
@@ -120,6 +126,7 @@ def run_walk(
     wait: bool | None = None,
     compensate_droop: bool = True,
     reanchor: bool = False,
+    min_step: float = 0.0,
 ) -> dict[str, Any]:
     """Simulate a walk of the KHR-1HV and return its summary.
 
@@ -148,6 +155,8 @@ def run_walk(
         compensate_droop, reanchor: options of the
             :class:`~drake_manifold.humanoid.systems.GeodesicStepPlanner` (servo droop
             feed-forward; re-anchoring the start poses on the manifold).
+        min_step: smallest forward dx (m) of a random step in the stance-sole frame (see
+            :func:`~drake_manifold.humanoid.footsteps.random_footsteps`).
 
     Returns:
         The summary dict: ``steps_requested``, ``steps_completed``, ``fell`` (and
@@ -171,15 +180,17 @@ def run_walk(
             raise InputError(f"steps must be >= 1, got {steps}")
         footsteps = random_footsteps(
             planner, int(steps), np.random.default_rng(seed), start.stance_xy, start.other_xy,
-            first_stance,
+            first_stance, min_step=min_step,
         )  # fmt: skip
 
     live = meshcat is True or isinstance(meshcat, Meshcat)
     viewer: Meshcat | None = None
     if isinstance(meshcat, Meshcat):
         viewer = meshcat
-    elif meshcat is True or html is not None:
+    elif meshcat is True:
         viewer = Meshcat()
+    elif html is not None:
+        viewer = page_meshcat()  # only for the recording: no server log line
     if meshcat is True:
         print(f"Meshcat: {viewer.web_url()}", flush=True)
         if realtime_rate is None:
@@ -215,7 +226,7 @@ def run_walk(
     height0, _ = torso_height_and_tilt(plant, plant_context, model)
     boundaries = [handles.planner.step_start_time(k) for k in range(1, len(footsteps) + 1)]
     boundaries[-1] = handles.end_time
-    wall_start = time.perf_counter()
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
     bar = progress_bar(range(len(footsteps)), desc="walk", enabled=progress)
     error = None
     try:
@@ -241,7 +252,7 @@ def run_walk(
     except DrakeManifoldError as exc:
         # A step the planner refused (e.g. a target out of reach): stop and report it.
         error = f"t = {context.get_time():.3f} s: {type(exc).__name__}: {exc}"
-    wall = time.perf_counter() - wall_start
+    wall, cpu = time.perf_counter() - wall_start, time.process_time() - cpu_start
     sim_time = context.get_time()
 
     planner_context = handles.planner.GetMyContextFromRoot(context)
@@ -257,6 +268,8 @@ def run_walk(
         handles, records, final_soles, fell, fall_reason, fall_time, sim_time, wall
     )
     summary["error"] = error
+    # How busy the machine was beside the timings (planning time, real-time factor).
+    summary["machine"] = machine_load(run=(wall, cpu)).to_dict()
     summary["max_torso_tilt_deg"] = float(np.max(tilts)) if len(tilts) else float("nan")
     summary["min_torso_height_m"] = float(np.min(heights)) if len(heights) else float("nan")
     summary["initial_torso_height_m"] = height0
@@ -264,6 +277,7 @@ def run_walk(
     summary["settings"] = {
         "steps": len(footsteps),
         "footholds": "user list" if footholds is not None else "random (forward)",
+        "min_step_m": None if footholds is not None else float(min_step),
         "first_stance": first_stance,
         "phase_durations_s": [float(d) for d in phase_durations],
         "dwell_duration_s": float(dwell_duration),
@@ -399,12 +413,14 @@ def _median(values) -> float:
 
 def run_default_walk(out_dir: str | os.PathLike = ".", progress: bool = True) -> dict[str, Any]:
     """The embedded default walk (``drake-manifold walk`` with no options): the shipped
-    models, :data:`DEFAULT_STEPS` random steps (seed 0), writing :data:`DEFAULT_HTML` and
+    models, :data:`DEFAULT_STEPS` random forward steps of at least
+    :data:`DEFAULT_MIN_STEP_M` (seed 0), writing :data:`DEFAULT_HTML` and
     :data:`DEFAULT_JSON` to ``out_dir``. Returns the summary."""
     out = Path(out_dir)
     return run_walk(
         steps=DEFAULT_STEPS,
         seed=0,
+        min_step=DEFAULT_MIN_STEP_M,
         html=out / DEFAULT_HTML,
         json_path=out / DEFAULT_JSON,
         progress=progress,
@@ -455,6 +471,7 @@ def walk_benchmark(
         "planning_time_max_s": float(np.max(planning)) if planning else float("nan"),
         "real_time_factor_min": float(min(rtf)),
         "real_time_factor_median": float(np.median(rtf)),
+        "machine": machine_load().to_dict(),
         "bars": {
             "foothold_error_m": FOOTHOLD_ERROR_BAR_M,
             "planning_time_median_s": PLANNING_TIME_BAR_S,

@@ -1,0 +1,44 @@
+"""The machine-load record beside every timing: load average, CPUs, calibration ratio."""
+
+import json
+
+import pytest
+
+from drake_manifold import machine
+from drake_manifold.machine import MachineLoad, format_machine_load, machine_load
+
+
+def test_machine_load_is_measured_and_strict_json():
+    load = machine_load(repeats=5)
+    assert isinstance(load, MachineLoad)
+    assert load.cpus >= 1 and load.repeats == 5
+    assert load.calibration_cpu_s > 0 and load.calibration_wall_s > 0
+    assert load.calibration_ratio >= 1.0
+    assert load.load_average is None or len(load.load_average) == 3
+    json.dumps(load.to_dict(), allow_nan=False)
+    line = format_machine_load(load.to_dict())
+    assert f"{load.cpus} CPUs" in line and "calibration ratio" in line
+
+
+def test_calibration_ratio_is_wall_over_cpu_time(monkeypatch):
+    # A process that got the CPU a quarter of the time: 4 s of wall time for 1 s of CPU.
+    walls, cpus = iter([10.0, 14.0]), iter([2.0, 3.0])
+    monkeypatch.setattr(machine.time, "perf_counter", lambda: next(walls))
+    monkeypatch.setattr(machine.time, "thread_time", lambda: next(cpus))
+    load = machine_load(repeats=2)
+    assert load.calibration_wall_s == pytest.approx(4.0)
+    assert load.calibration_cpu_s == pytest.approx(1.0)
+    assert load.calibration_ratio == pytest.approx(4.0)
+    assert "calibration ratio 4.00" in format_machine_load(load)
+    assert load.run_ratio is None
+
+
+def test_a_timed_run_is_recorded_with_its_ratio():
+    load = machine_load(repeats=2, run=(6.0, 2.0))
+    assert (load.run_wall_s, load.run_cpu_s, load.run_ratio) == (6.0, 2.0, 3.0)
+    assert "whole run 3.00" in format_machine_load(load)
+
+
+def test_bad_repeats_is_an_error():
+    with pytest.raises(ValueError, match="repeats"):
+        machine_load(repeats=0)
