@@ -42,12 +42,14 @@ def _draw_region(ax, region: TaskRegion, label: str = "region of support") -> No
     )
 
 
-def plot_task_samples(ax, grid_x: np.ndarray, train_x: np.ndarray, region: TaskRegion) -> None:
+def plot_task_samples(
+    ax, grid_x: np.ndarray, train_x: np.ndarray, region: TaskRegion, title: str = "(a) Task space"
+) -> None:
     """Task-space grid (grey) and training goals (blue), metres."""
     ax.scatter(grid_x[:, 0], grid_x[:, 1], **GRID_STYLE, label="optimal-pose grid")
     ax.scatter(train_x[:, 0], train_x[:, 1], s=14, c="tab:blue", label="training points")
     _draw_region(ax, region)
-    ax.set(xlabel="x [m]", ylabel="y [m]", title="(a) Task space", aspect="equal")
+    ax.set(xlabel="x [m]", ylabel="y [m]", title=title, aspect="equal")
     ax.legend(loc="lower left", fontsize=7)
 
 
@@ -69,17 +71,36 @@ def plot_joint_manifold(ax, grid_q: np.ndarray, train_q: np.ndarray, title: str)
     ax.scatter(*grid_q.T, **GRID_STYLE)
     ax.scatter(*train_q.T, s=10, c="tab:blue", depthshade=False)
     ax.set(xlabel="q1 [rad]", ylabel="q2 [rad]", zlabel="q3 [rad]", title=title)
+    sparse_ticks_3d(ax)
 
 
-def plot_tangent_field(ax, q: np.ndarray, bases: np.ndarray, length: float = 0.08) -> None:
+def sparse_ticks_3d(ax, n: int = 5) -> None:
+    """At most about ``n`` plain tick labels per axis of a 3-D plot (the default locator
+    crowds them, and a near-constant axis gets an unreadable offset such as
+    ``1e-9 - 7.9999999``)."""
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(n))
+        formatter = axis.get_major_formatter()
+        if hasattr(formatter, "set_useOffset"):
+            formatter.set_useOffset(False)
+
+
+def plot_tangent_field(
+    ax,
+    q: np.ndarray,
+    bases: np.ndarray,
+    length: float = 0.08,
+    title: str = "(d) Learnt tangent space",
+) -> None:
     """Tangent bases ``(N, 3, 2)`` at poses ``(N, 3)``: first column blue, second green."""
     ax.scatter(*q.T, **GRID_STYLE)
     for k, colour in enumerate(["tab:blue", "tab:green"][: bases.shape[2]]):
         v = bases[:, :, k] / np.linalg.norm(bases[:, :, k], axis=1, keepdims=True)
         ax.quiver(*q.T, *v.T, length=length, color=colour, linewidth=0.6)
-    ax.set(
-        xlabel="q1 [rad]", ylabel="q2 [rad]", zlabel="q3 [rad]", title="(d) Learnt tangent space"
-    )
+    ax.set(xlabel="q1 [rad]", ylabel="q2 [rad]", zlabel="q3 [rad]", title=title)
+    sparse_ticks_3d(ax)
 
 
 def plot_task_paths(
@@ -116,19 +137,28 @@ def plot_bars(
         ax.plot([], [], "k--", label="paper")
         ax.legend(fontsize=7)
     ax.set_xticks(x, labels)
+    # Each value is written above its bar's whisker, and the axis leaves room above the
+    # highest label and reference line so that none touches the title.
+    upper = np.asarray(values, dtype=float)
+    if errors is not None:
+        whiskers = np.asarray(errors, dtype=float)
+        upper = upper + (whiskers[1] if whiskers.ndim == 2 else whiskers)
     for i, value in enumerate(values):
         ax.annotate(
             f"{value:.2g}",
-            (i, value),
+            (i, upper[i]),
             ha="center",
             va="bottom",
             fontsize=8,
             xytext=(0, 2),
             textcoords="offset points",
         )
+    top = max([*upper, *(reference or {}).values()])
     if log:
         ax.set_yscale("log")
-        ax.set_ylim(bottom=min(v for v in values if v > 0) / 4)
+        ax.set_ylim(bottom=min(v for v in values if v > 0) / 4, top=top * 4)
+    else:
+        ax.set_ylim(top=top * 1.15)
     ax.set(ylabel=ylabel, title=title)
 
 

@@ -1,5 +1,5 @@
 """The notebooks run top to bottom (shortened with DRAKE_MANIFOLD_FAST=1) and are stored
-without outputs."""
+without outputs; the executed walk notebook holds its Meshcat recording."""
 
 import os
 from pathlib import Path
@@ -27,3 +27,14 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
         resources={"metadata": {"path": str(tmp_path)}},
     )
     client.execute(env=dict(os.environ))
+    if path.name.startswith("02_"):
+        pages = [
+            output["data"]["text/html"]
+            for cell in notebook.cells
+            for output in cell.get("outputs", [])
+            if "text/html" in output.get("data", {})
+        ]
+        embedded = [p for p in pages if p.startswith("<iframe srcdoc=") and len(p) > 100_000]
+        assert embedded, "the walk notebook's output holds no embedded Meshcat recording"
+        # The recording itself (Meshcat's animation), not only an empty scene.
+        assert "animation" in embedded[0]

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import json
-import shutil
-import subprocess
 
 import numpy as np
 import pytest
+from screenshots import (
+    changed_pixel_fraction,
+    changed_pixels,
+    filled_height_fraction,
+    screenshot,
+)
 
 from drake_manifold.humanoid.diagram import WalkStart, build_walk_diagram
 from drake_manifold.humanoid.footsteps import footsteps_from_targets, random_footsteps
@@ -33,15 +37,22 @@ def planner():
 
 @pytest.fixture(scope="module")
 def short_walk(planner, tmp_path_factory):
+    from drake_manifold.viewer import page_meshcat
+
     out = tmp_path_factory.mktemp("walk")
+    viewer = page_meshcat()
     summary = run_walk(
         steps=3,
         seed=1,
         planner=planner,
+        meshcat=viewer,
         html=out / "walk.html",
         json_path=out / "walk.json",
         progress=False,
     )
+    # The same recording with the robot hidden: the reference for the robot's pixels.
+    viewer.SetProperty("/drake/visualizer/khr1hv", "visible", False)
+    (out / "walk_robot_hidden.html").write_text(viewer.StaticHtml())
     return summary, out
 
 
@@ -114,39 +125,6 @@ def test_summary_json_is_written(short_walk):
     assert loaded["machine"]["cpus"] >= 1 and loaded["machine"]["calibration_ratio"] >= 1.0
 
 
-def _screenshot(html, png, tmp_path) -> None:
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    if chromium is None:
-        pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
-    cmd = [
-        chromium,
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        f"--user-data-dir={tmp_path / 'chromium-profile'}",
-        f"--screenshot={png}",
-        "--window-size=800,600",
-        "--virtual-time-budget=5000",
-        html.resolve().as_uri(),
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
-
-
-def _changed_pixel_fraction(png, reference_png) -> float:
-    """Fraction of pixels whose colour differs from the reference screenshot's by more than
-    0.15 (sum over RGB in [0, 1])."""
-    import matplotlib.image as mpimg
-
-    image = mpimg.imread(png)[..., :3].astype(float)
-    reference = mpimg.imread(reference_png)[..., :3].astype(float)
-    return float(np.mean(np.abs(image - reference).sum(axis=2) > 0.15))
-
-
 def test_html_recording_shows_the_scene_in_headless_chromium(short_walk, tmp_path):
     from pydrake.geometry import Meshcat
 
@@ -157,11 +135,15 @@ def test_html_recording_shows_the_scene_in_headless_chromium(short_walk, tmp_pat
     # Reference: an empty Meshcat scene (background gradient, grid, axes), rendered alike.
     empty = tmp_path / "empty.html"
     empty.write_text(Meshcat().StaticHtml())
-    _screenshot(empty, tmp_path / "empty.png", tmp_path)
-    _screenshot(html, tmp_path / "walk.png", tmp_path)
+    screenshot(empty, tmp_path / "empty.png", tmp_path)
+    screenshot(html, tmp_path / "walk.png", tmp_path)
     # The robot, the ground and the footholds fill a good part of the view (measured: about
     # 60 % of the pixels differ from the empty scene).
-    assert _changed_pixel_fraction(tmp_path / "walk.png", tmp_path / "empty.png") > 0.15
+    assert changed_pixel_fraction(tmp_path / "walk.png", tmp_path / "empty.png") > 0.15
+    # The robot alone spans at least a third of the frame's height.
+    screenshot(out / "walk_robot_hidden.html", tmp_path / "hidden.png", tmp_path)
+    robot = changed_pixels(tmp_path / "walk.png", tmp_path / "hidden.png")
+    assert filled_height_fraction(robot) >= 1 / 3
 
 
 def test_walk_on_a_user_list_of_footholds(planner):

@@ -73,6 +73,9 @@ DEFAULT_DWELL = 0.2
 DEFAULT_SETTLE = 0.3
 #: Default time standing after the last step (s).
 DEFAULT_FINAL_HOLD = 0.5
+#: Height of the standing KHR-1HV's illustration geometry (m, top of the head), for the
+#: camera.
+ROBOT_HEIGHT_M = 0.34
 
 
 @dataclass(frozen=True)
@@ -277,15 +280,16 @@ def draw_targets(meshcat: Meshcat, footsteps: Sequence[Footstep], path: str = "/
 
 
 def aim_camera(meshcat: Meshcat, footsteps: Sequence[Footstep], start: WalkStart) -> None:
-    """Point the Meshcat camera at the walk: from the front left, looking at the middle of
-    the footholds at knee height, far enough to see them all."""
+    """Point the Meshcat camera at the walk from the front left and above, close enough that
+    the box around every sole outline (start and targets), up to the robot's height, fills
+    most of the view (:func:`~drake_manifold.viewer.aim_camera_at_box`)."""
+    from drake_manifold.viewer import aim_camera_at_box
+
     points = np.vstack([np.asarray(start.stance_xy), start.other_xy, *[f.xy for f in footsteps]])
-    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
-    extent = float(np.max(points.max(axis=0) - points.min(axis=0)))
-    distance = 0.6 + 0.8 * extent
-    target = np.array([centre[0], centre[1], 0.1])
-    direction = np.array([0.55, 0.75, 0.45]) / np.linalg.norm([0.55, 0.75, 0.45])
-    meshcat.SetCameraPose(target + distance * direction, target)
+    half_sole = np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2
+    lower = np.append(points.min(axis=0) - half_sole, 0.0)
+    upper = np.append(points.max(axis=0) + half_sole, ROBOT_HEIGHT_M)
+    aim_camera_at_box(meshcat, lower, upper, view="front", fill=0.8)
 
 
 def draw_com_trace(meshcat: Meshcat, com: np.ndarray, path: str = "/walk") -> None:

@@ -50,6 +50,7 @@ def _draw_paths_3d(ax, paths: list[np.ndarray], title: str, mirror: bool = False
         ax.scatter(*p[0], s=8, color=line.get_color(), marker="o", depthshade=False)
         ax.scatter(*p[-1], s=10, color=line.get_color(), marker="s", depthshade=False)
     ax.set(xlabel="x [cm]", ylabel="y [cm]", zlabel="z [cm]", title=title)
+    viz.sparse_ticks_3d(ax)
 
 
 def _draw_graph_3d(ax, points: np.ndarray, edges: np.ndarray, labels, title: str) -> None:
