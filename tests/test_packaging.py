@@ -65,3 +65,35 @@ def test_installed_copy_loads_models(installed, tmp_path):
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith(" 3")
     assert str(target) in done.stdout
+
+
+def test_quickstart_outputs_and_venvs_are_ignored_by_git():
+    """After the quickstart (install, default walk, tests) a clone shows nothing untracked:
+    every file those commands write is matched by .gitignore."""
+    from drake_manifold.humanoid.walk import DEFAULT_HTML, DEFAULT_JSON
+
+    if subprocess.run(["git", "-C", str(ROOT), "rev-parse"], capture_output=True).returncode:
+        pytest.skip("not a git checkout")
+    written = [
+        DEFAULT_HTML,  # drake-manifold walk, in the current folder
+        DEFAULT_JSON,
+        "drake_manifold.egg-info/PKG-INFO",  # pip install -e .
+        "build/lib/drake_manifold/__init__.py",
+        ".venv/bin/python",  # .ci/run's two virtual environments
+        ".venv-second/bin/python",
+        ".pytest_cache/README.md",  # python -m pytest
+        "tests/__pycache__/conftest.cpython-311.pyc",
+        "drake_manifold/__pycache__/cli.cpython-312.pyc",
+        ".ruff_cache/CACHEDIR.TAG",
+        "notebooks/.ipynb_checkpoints/02_khr1hv_walk-checkpoint.ipynb",
+    ]
+    done = subprocess.run(
+        ["git", "-C", str(ROOT), "check-ignore", "--no-index", "--verbose", "--non-matching"]
+        + written,
+        capture_output=True,
+        text=True,
+    )
+    not_ignored = [
+        line.split("\t")[-1] for line in done.stdout.splitlines() if line.startswith("::")
+    ]
+    assert not not_ignored, f"not ignored by .gitignore: {not_ignored}"
