@@ -162,6 +162,26 @@ def plot_bars(
     ax.set(ylabel=ylabel, title=title)
 
 
+def machine_note(fig: Figure, report: dict) -> None:
+    """Under a figure of timings, the machine's load while they were measured (the
+    report's ``machine`` record, :mod:`drake_manifold.machine`), so that times from a busy
+    machine are not read as a quiet one's. Nothing when the report has none."""
+    load = report.get("machine") or {}
+    ratio = load.get("run_ratio") or load.get("calibration_ratio")
+    if ratio is None:
+        return
+    fig.text(
+        0.5,
+        -0.04,
+        f"Timed with {load.get('cpus', '?')} CPUs at a wall/CPU time ratio of {ratio:.1f} "
+        "(1 = a quiet machine): absolute times are about that many times a quiet machine's; "
+        "the ratios between bars hold.",
+        ha="center",
+        fontsize=9,
+        color="0.3",
+    )
+
+
 def figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (6, 5), **kwargs) -> tuple:
     """``plt.subplots`` with a consistent size per panel."""
     return plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), **kwargs)

@@ -42,3 +42,16 @@ def test_a_timed_run_is_recorded_with_its_ratio():
 def test_bad_repeats_is_an_error():
     with pytest.raises(ValueError, match="repeats"):
         machine_load(repeats=0)
+
+
+def test_figures_of_timings_carry_the_machine_note():
+    import matplotlib.pyplot as plt
+
+    from drake_manifold import viz
+
+    fig = plt.figure()
+    viz.machine_note(fig, {"speedup_median": 9.0})  # a report without a machine record
+    assert not fig.texts
+    viz.machine_note(fig, {"machine": machine_load(repeats=2, run=(3.0, 1.0)).to_dict()})
+    assert "wall/CPU time ratio of 3.0" in fig.texts[0].get_text()
+    plt.close(fig)

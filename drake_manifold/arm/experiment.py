@@ -24,6 +24,7 @@ from drake_manifold.evaluation import mean_std, path_optimality
 from drake_manifold.geodesic import GeodesicPlanner
 from drake_manifold.graph import build_neighbourhood_graph
 from drake_manifold.lsml import select_model
+from drake_manifold.machine import machine_load
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.progress import progress
 from drake_manifold.skill import TaskRegion
@@ -258,13 +259,18 @@ def evaluate(
         for kind in kinds
         for j in range(settings.trajectories)
     ]
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
     for trial, kind, j in progress(jobs, "arm evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
         result = plan_query(skill, planner, x_start, x_end)
         paths[f"{kind}_paths"][trial, j] = result.pose_path
         paths[f"{kind}_goal_paths"][trial, j] = result.goal_path
         rows[kind].append({"trial": trial, **result.row})
-    return summarise(rows, settings, manifold), paths
+    report = summarise(rows, settings, manifold)
+    # How busy the machine was beside the timings.
+    run = (time.perf_counter() - wall_start, time.process_time() - cpu_start)
+    report["machine"] = machine_load(run=run).to_dict()
+    return report, paths
 
 
 def summarise(rows: dict[str, list[dict]], settings: ArmSettings, manifold: SkillManifold) -> dict:

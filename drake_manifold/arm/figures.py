@@ -70,6 +70,7 @@ def draw_fig2(
         f"(d) Planning time ({settings.n_via} via points)",
     )
     fig.suptitle("3-link arm: geodesic paths on the learnt manifold vs the optimiser (cf. Fig. 2)")
+    viz.machine_note(fig, report)
     return viz.save_figure(fig, out / "fig2_arm_evaluation.png")
 
 

@@ -47,6 +47,7 @@ from drake_manifold.humanoid.skills import (
 from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
 from drake_manifold.humanoid.stepping import generate_step_demos
 from drake_manifold.lsml import TangentSpaceModel, select_model
+from drake_manifold.machine import machine_load
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.progress import progress
 
@@ -373,6 +374,7 @@ def evaluate(
         "stance_right": np.zeros(trials, dtype=bool),
     }
     rows = []
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
     for k, query in enumerate(progress(queries, "humanoid evaluate", enabled=show_progress)):
         stance = query["stance"]
         q_start = planner.initial_pose(stance, query["start"], 0.0)
@@ -414,7 +416,11 @@ def evaluate(
         paths["target_footholds"][k] = query["target"]
         paths["stance_right"][k] = stance == "right"
         rows.append(row)
-    return summarise(rows, settings, planner), paths
+    report = summarise(rows, settings, planner)
+    # How busy the machine was beside the timings.
+    run = (time.perf_counter() - wall_start, time.process_time() - cpu_start)
+    report["machine"] = machine_load(run=run).to_dict()
+    return report, paths
 
 
 def summarise(rows: list[dict], settings: HumanoidSettings, planner: StepPlanner) -> dict:

@@ -149,6 +149,7 @@ def draw_fig4(out: Path, report: dict, paths: dict[str, np.ndarray], max_paths: 
         "KHR-1HV: steps planned on the learnt manifolds against the optimiser (cf. paper Fig. 4)",
         y=1.02,
     )
+    viz.machine_note(fig, report)
     return viz.save_figure(fig, Path(out) / "fig4_humanoid_evaluation.png")
 
 
