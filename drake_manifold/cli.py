@@ -30,11 +30,55 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, except where there is none (None, a flag's False) or
+    the help text already says it."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False or "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Every (sub)command's parser shows the defaults in its help."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
+def version_text() -> str:
+    """``drake-manifold X (drake Y, Python Z)``: the package's and Drake's versions."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    from drake_manifold import __version__
+
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:  # a source build of Drake, not the PyPI wheel
+        import pydrake
+
+        drake = getattr(pydrake, "__version__", "unknown")
+    return f"drake-manifold {__version__} (drake {drake}, Python {platform.python_version()})"
+
+
+def output_file(value: str) -> Path:
+    """An ``--html``/``--json`` path: its folder must exist (a typo must not create one)."""
+    path = Path(value)
+    folder = path.parent
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {str(folder)!r} does not exist (create it first)")
+    return path  # a folder or an unwritable place: checks.check_output_file, before the work
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="drake-manifold",
         description="Learn skill manifolds from optimal Drake demos and plan geodesics on them.",
     )
+    parser.add_argument("--version", action="version", version=version_text())
     commands = parser.add_subparsers(title="commands")
     _add_walk(commands)
     _add_walks(commands)
@@ -108,8 +152,12 @@ def _add_walk(commands) -> None:
     )
     walk.add_argument("--steps", type=int, default=None, help="number of random steps")
     walk.add_argument("--meshcat", action="store_true", help="live Meshcat server (prints URL)")
-    walk.add_argument("--html", type=Path, default=None, help="write a self-contained recording")
-    walk.add_argument("--json", type=Path, default=None, help="write the walk summary (JSON)")
+    walk.add_argument(
+        "--html", type=output_file, default=None, help="write a self-contained recording"
+    )
+    walk.add_argument(
+        "--json", type=output_file, default=None, help="write the walk summary (JSON)"
+    )
     _walk_steering(walk)
     _sim(walk)
     _seed(walk)
@@ -195,9 +243,21 @@ def _walk(args) -> int:
             sim=args.sim,
         )
     _print_json(summary, WALK_SUMMARY_KEYS)
+    _print_written(summary.get("files", {}))
     if summary.get("error"):
         print(f"drake-manifold: walk stopped: {summary['error']}", file=sys.stderr)
     return 1 if summary.get("fell") or summary.get("error") else 0
+
+
+_FILE_KINDS = {
+    "html": "the Meshcat recording: open it in a browser",
+    "json": "the walk summary",
+}
+
+
+def _print_written(files: dict) -> None:
+    for kind, path in files.items():
+        print(f"wrote {Path(path).resolve()} ({_FILE_KINDS.get(kind, kind)})")
 
 
 WALK_SUMMARY_KEYS = [
@@ -213,6 +273,7 @@ WALK_SUMMARY_KEYS = [
     "goal",
     "footholds_planned",
     "error",
+    "machine",
     "html",
     "json",
 ]
@@ -281,11 +342,12 @@ def _add_view(commands) -> None:
     view.add_argument(
         "model", nargs="?", default="khr1hv", help="a shipped model's name or a .sdf/.urdf file"
     )
-    view.add_argument("--html", type=Path, default=None, help="write a static page instead")
+    view.add_argument("--html", type=output_file, default=None, help="write a static page instead")
     view.set_defaults(run=_view)
 
 
 def _view(args) -> int:
+    import drake_manifold.arm  # noqa: F401  (registers the arm's top view)
     import drake_manifold.humanoid  # noqa: F401  (registers the KHR-1HV's view)
     from drake_manifold.viewer import view_model
 
@@ -315,13 +377,14 @@ def _add_bench(commands) -> None:
         "push-recovery table (slow; run on its own)",
     )
     bench.add_argument("--quick", action="store_true", help="small settings, loose bounds")
-    bench.add_argument("--json", type=Path, default=None, help="write the results (JSON)")
+    bench.add_argument("--json", type=output_file, default=None, help="write the results (JSON)")
     bench.add_argument(
         "--seed",
         type=checks.non_negative_int,
         default=None,
         help="query seed of every benchmark (default: each one's fixed seed)",
     )
+    _quiet(bench)
     bench.set_defaults(run=_bench)
 
 
@@ -338,7 +401,9 @@ def _bench(args) -> int:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {known}")
     if args.json:
         checks.check_output_file(args.json, "--json")
-    result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
+    result = run_benchmarks(
+        args.names or None, quick=args.quick, seed=args.seed, progress=not args.no_progress
+    )
     print(format_table(result))
     if args.json:
         write_json(args.json, result)
@@ -412,7 +477,7 @@ def _add_humanoid(commands) -> None:
     evaluate.add_argument("--trials", type=int, default=50, help="random steps")
     evaluate.add_argument(
         "--json",
-        type=Path,
+        type=output_file,
         default=Path("report.json"),
         help="report path; the planned paths go beside it as .npz",
     )
@@ -428,7 +493,9 @@ def _add_humanoid(commands) -> None:
     evaluate.set_defaults(run=_humanoid_evaluate)
 
     figures = sub.add_parser("figures", help="the paper's Fig. 3 and Fig. 4 analogues (PNG)")
-    figures.add_argument("--out", type=Path, default=Path("out/humanoid/figures"))
+    figures.add_argument(
+        "--out", type=Path, default=Path("out/humanoid/figures"), help="output folder"
+    )
     figures.add_argument(
         "--report",
         type=Path,
@@ -446,7 +513,7 @@ def _swing_mode(parser: argparse.ArgumentParser) -> None:
         "--swing-mode",
         choices=["anchors", "geodesic"],
         default="anchors",
-        help="plan the swing by demo-anchor transport (default) or by geodesics",
+        help="plan the swing by demo-anchor transport or by geodesics",
     )
 
 
@@ -565,7 +632,12 @@ def _add_arm(commands) -> None:
     demos.set_defaults(run=_arm_demos)
 
     learn = sub.add_parser("learn", help="neighbourhood graph + LSML tangent model")
-    learn.add_argument("--demos", type=Path, default=Path("out/arm/arm_demos.npz"))
+    learn.add_argument(
+        "--demos",
+        type=Path,
+        default=Path("out/arm/arm_demos.npz"),
+        help="demo set from 'arm demos' (.npz)",
+    )
     learn.add_argument("--out", type=Path, default=Path("out/arm"), help="output folder")
     learn.add_argument("--n-train", type=int, default=100, help="training poses to subsample")
     _seed(learn)
@@ -579,12 +651,12 @@ def _add_arm(commands) -> None:
         default=None,
         help="learnt manifold (.npz); default: make demos and learn first",
     )
-    evaluate.add_argument("--trials", type=int, default=10)
+    evaluate.add_argument("--trials", type=int, default=10, help="independent trials")
     evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
     evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
     evaluate.add_argument(
         "--json",
-        type=Path,
+        type=output_file,
         default=Path("report.json"),
         help="report path; the paths go beside it as .npz",
     )
@@ -593,21 +665,26 @@ def _add_arm(commands) -> None:
     evaluate.set_defaults(run=_arm_evaluate)
 
     figures = sub.add_parser("figures", help="the paper's Fig. 1 and Fig. 2 analogues (PNG)")
-    figures.add_argument("--out", type=Path, default=Path("out/arm/figures"))
+    figures.add_argument("--out", type=Path, default=Path("out/arm/figures"), help="output folder")
     figures.add_argument(
         "--report",
         type=Path,
         default=None,
         help="evaluation report (.json, with its .npz) for Fig. 2",
     )
-    figures.add_argument("--manifold", type=Path, default=None)
+    figures.add_argument(
+        "--manifold",
+        type=Path,
+        default=None,
+        help="learnt manifold (.npz); default: make demos and learn first",
+    )
     _seed(figures)
     _quiet(figures)
     figures.set_defaults(run=_arm_figures)
 
     run = sub.add_parser("run", help="the whole arm pipeline: demos, learn, evaluate, figures")
-    run.add_argument("--out", type=Path, default=Path("out/arm"))
-    run.add_argument("--trials", type=int, default=2)
+    run.add_argument("--out", type=Path, default=Path("out/arm"), help="output folder")
+    run.add_argument("--trials", type=int, default=2, help="evaluation trials")
     _seed(run)
     _quiet(run)
     run.set_defaults(run=_arm_run)
@@ -789,7 +866,7 @@ def _add_user_skill(commands) -> None:
         _skill_evaluate,
     )
     evaluate.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
-    evaluate.add_argument("--trials", type=int, default=10)
+    evaluate.add_argument("--trials", type=int, default=10, help="independent trials")
     evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
     evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
     evaluate.add_argument(
@@ -798,10 +875,10 @@ def _add_user_skill(commands) -> None:
     _seed(evaluate)
 
     figures = _skill_command(commands, "figures", "manifold and evaluation figures", _skill_figures)
-    figures.add_argument("--demos", type=Path, required=True)
-    figures.add_argument("--manifold", type=Path, required=True)
+    figures.add_argument("--demos", type=Path, required=True, help="demo file (from 'demos')")
+    figures.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
     figures.add_argument("--report", type=Path, default=None, help="report (.json with its .npz)")
-    figures.add_argument("--out", type=Path, default=Path("out/figures"))
+    figures.add_argument("--out", type=Path, default=Path("out/figures"), help="output folder")
 
 
 def _skill_demos(args) -> int:

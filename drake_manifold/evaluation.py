@@ -23,6 +23,7 @@ import numpy as np
 from drake_manifold.errors import DataFileError, InputError, OptimiserFailure
 from drake_manifold.fileio import load_npz, save_npz, write_json
 from drake_manifold.geodesic import GeodesicPlanner
+from drake_manifold.machine import machine_load
 from drake_manifold.progress import progress
 from drake_manifold.skill import Skill
 
@@ -328,6 +329,7 @@ def evaluate_manifold(
         for kind in QUERY_KINDS
         for j in range(settings.trajectories)
     ]
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
     for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
         result = plan_query(
@@ -336,7 +338,11 @@ def evaluate_manifold(
         paths[f"{kind}_paths"][trial, j] = result.pose_path
         paths[f"{kind}_goal_paths"][trial, j] = result.goal_path
         rows[kind].append({"trial": trial, **result.row})
-    return summarise_queries(rows, settings, manifold, skill), paths
+    report = summarise_queries(rows, settings, manifold, skill)
+    # How busy the machine was beside the timings (docs/DESIGN.md §3).
+    run = (time.perf_counter() - wall_start, time.process_time() - cpu_start)
+    report["machine"] = machine_load(run=run).to_dict()
+    return report, paths
 
 
 def summarise_queries(

@@ -61,13 +61,14 @@ def plot_task_samples(
     train_x: np.ndarray,
     region: TaskRegion,
     labels: tuple[str, ...] | None = None,
+    title: str = "(a) Task space",
 ) -> None:
     """Task-space grid (grey) and training goals (blue): the first two task axes."""
     grid_x, train_x = _plane(grid_x), _plane(train_x)
     ax.scatter(grid_x[:, 0], grid_x[:, 1], **GRID_STYLE, label="optimal-pose grid")
     ax.scatter(train_x[:, 0], train_x[:, 1], s=14, c="tab:blue", label="training points")
     _draw_region(ax, region)
-    ax.set(**_task_labels(labels), title="(a) Task space", aspect="equal")
+    ax.set(**_task_labels(labels), title=title, aspect="equal")
     ax.legend(loc="lower left", fontsize=7)
 
 
@@ -108,6 +109,8 @@ def _joint_axes(ax, joints: np.ndarray, joint_names, title: str) -> None:
     ]
     keys = ("xlabel", "ylabel", "zlabel")[: len(names) if _is_3d(ax) else 2]
     ax.set(**dict(zip(keys, names)), title=title)
+    if _is_3d(ax):
+        sparse_ticks_3d(ax)
 
 
 def _columns(q: np.ndarray, joints: np.ndarray, ax) -> list[np.ndarray]:
@@ -135,6 +138,19 @@ def plot_joint_manifold(
     extra = {"depthshade": False} if _is_3d(ax) else {}
     ax.scatter(*_columns(train_q, joints, ax), s=10, c="tab:blue", **extra)
     _joint_axes(ax, joints, joint_names, title)
+
+
+def sparse_ticks_3d(ax, n: int = 5) -> None:
+    """At most about ``n`` plain tick labels per axis of a 3-D plot (the default locator
+    crowds them, and a near-constant axis gets an unreadable offset such as
+    ``1e-9 - 7.9999999``)."""
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(n))
+        formatter = axis.get_major_formatter()
+        if hasattr(formatter, "set_useOffset"):
+            formatter.set_useOffset(False)
 
 
 def plot_tangent_field(
@@ -220,20 +236,49 @@ def plot_bars(
         ax.plot([], [], "k--", label="paper")
         ax.legend(fontsize=7)
     ax.set_xticks(x, labels)
+    # Each value is written above its bar's whisker, and the axis leaves room above the
+    # highest label and reference line so that none touches the title.
+    upper = np.asarray(values, dtype=float)
+    if errors is not None:
+        whiskers = np.asarray(errors, dtype=float)
+        upper = upper + (whiskers[1] if whiskers.ndim == 2 else whiskers)
     for i, value in enumerate(values):
         ax.annotate(
             f"{value:.2g}",
-            (i, value),
+            (i, upper[i]),
             ha="center",
             va="bottom",
             fontsize=8,
             xytext=(0, 2),
             textcoords="offset points",
         )
+    top = max([*upper, *(reference or {}).values()])
     if log:
         ax.set_yscale("log")
-        ax.set_ylim(bottom=min(v for v in values if v > 0) / 4)
+        ax.set_ylim(bottom=min(v for v in values if v > 0) / 4, top=top * 4)
+    else:
+        ax.set_ylim(top=top * 1.15)
     ax.set(ylabel=ylabel, title=title)
+
+
+def machine_note(fig: Figure, report: dict) -> None:
+    """Under a figure of timings, the machine's load while they were measured (the
+    report's ``machine`` record, :mod:`drake_manifold.machine`), so that times from a busy
+    machine are not read as a quiet one's. Nothing when the report has none."""
+    load = report.get("machine") or {}
+    ratio = load.get("run_ratio") or load.get("calibration_ratio")
+    if ratio is None:
+        return
+    fig.text(
+        0.5,
+        -0.04,
+        f"Timed with {load.get('cpus', '?')} CPUs at a wall/CPU time ratio of {ratio:.1f} "
+        "(1 = a quiet machine): absolute times are about that many times a quiet machine's; "
+        "the ratios between bars hold.",
+        ha="center",
+        fontsize=9,
+        color="0.3",
+    )
 
 
 def figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (6, 5), **kwargs) -> tuple:
@@ -325,4 +370,5 @@ def draw_evaluation_figure(
         f"(d) Planning time ({report['n_via_points']} via points)",
     )
     fig.suptitle(title or f"{skill.name}: geodesic paths on the learnt manifold vs the optimiser")
+    machine_note(fig, report)
     return fig

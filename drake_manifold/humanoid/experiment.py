@@ -25,6 +25,7 @@ all) and drown the leg joints that carry the manifold's geometry.
 
 from __future__ import annotations
 
+import time
 import uuid
 from dataclasses import asdict, dataclass, field
 from importlib import resources
@@ -51,6 +52,7 @@ from drake_manifold.humanoid.skills import (
 from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
 from drake_manifold.humanoid.stepping import check_one_run, check_phase, generate_step_demos
 from drake_manifold.humanoid.task_space import PHASES
+from drake_manifold.machine import machine_load
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.pipeline import LearnSettings, learn_manifold
 from drake_manifold.progress import progress
@@ -371,6 +373,7 @@ def evaluate(
         "stance_right": np.zeros(trials, dtype=bool),
     }
     rows = []
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
     for k, query in enumerate(progress(queries, "humanoid evaluate", enabled=show_progress)):
         stance = query["stance"]
         q_start = planner.initial_pose(stance, query["start"], 0.0)
@@ -412,7 +415,11 @@ def evaluate(
         paths["target_footholds"][k] = query["target"]
         paths["stance_right"][k] = stance == "right"
         rows.append(row)
-    return summarise(rows, settings, planner), paths
+    report = summarise(rows, settings, planner)
+    # How busy the machine was beside the timings.
+    run = (time.perf_counter() - wall_start, time.process_time() - cpu_start)
+    report["machine"] = machine_load(run=run).to_dict()
+    return report, paths
 
 
 def summarise(rows: list[dict], settings: HumanoidSettings, planner: StepPlanner) -> dict:

@@ -68,7 +68,9 @@ from drake_manifold.humanoid.model import (
     sole_frame,
 )
 from drake_manifold.humanoid.simulation import SimulationSettings
+from drake_manifold.machine import machine_load
 from drake_manifold.progress import progress as progress_bar
+from drake_manifold.viewer import page_meshcat
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.step_planner import StepPlanner
@@ -88,6 +90,10 @@ __all__ = [
 
 #: The embedded default walk: number of steps and output files (current folder).
 DEFAULT_STEPS = 6
+#: ... each swing foot landing 2.2-2.7 cm ahead of the stance foot (the learnt range ends at
+#: 3 cm, less the sampling margin), so that every foot moves about 5 cm per step and the
+#: default walk covers about 15 cm instead of stepping in place.
+DEFAULT_MIN_STEP_M = 0.022
 DEFAULT_HTML = "walk.html"
 DEFAULT_JSON = "walk.json"
 #: Reactive re-planning within a step is off by default: on the push benchmark it survived
@@ -148,6 +154,7 @@ def run_walk(
     footsteps_file: str | os.PathLike | None = None,
     keep_trace: bool = False,
     sim: SimulationSettings | str | None = None,
+    min_step: float = 0.0,
 ) -> dict[str, Any]:
     """Simulate a walk of the KHR-1HV and return its summary.
 
@@ -191,6 +198,8 @@ def run_walk(
             ``(N, 3)`` (world) and ``torso_tilt_deg`` ``(N,)``.
         sim: the :class:`~drake_manifold.humanoid.simulation.SimulationSettings` or a
             preset name (``"default"``, ``"legacy"``); None: the default.
+        min_step: smallest forward dx (m) of a random step in the stance-sole frame (see
+            :func:`~drake_manifold.humanoid.footsteps.random_footsteps`).
 
     Returns:
         The summary dict: ``steps_requested``, ``steps_completed``, ``fell`` (and
@@ -237,7 +246,7 @@ def run_walk(
         check_seed(seed)
         footsteps = random_footsteps(
             planner, int(steps), np.random.default_rng(seed), start.stance_xy, start.other_xy,
-            first_stance,
+            first_stance, min_step=min_step,
         )  # fmt: skip
 
     if random_pushes is not None:
@@ -253,8 +262,10 @@ def run_walk(
     viewer: Meshcat | None = None
     if isinstance(meshcat, Meshcat):
         viewer = meshcat
-    elif meshcat is True or html is not None:
+    elif meshcat is True:
         viewer = Meshcat()
+    elif html is not None:
+        viewer = page_meshcat()  # only for the recording: no server log line
     if meshcat is True:
         print(f"Meshcat: {viewer.web_url()}", flush=True)
         if realtime_rate is None:
@@ -344,6 +355,8 @@ def run_walk(
     # CPU time of this thread in the simulation loop: unlike the wall time, it does not
     # grow when other processes share the cores (benchmarks compare it).
     summary["cpu_time_s"] = float(cpu)
+    # How busy the machine was beside the timings (planning time, real-time factor).
+    summary["machine"] = machine_load(run=(wall, cpu)).to_dict()
     summary.update(_disturbance_summary(pushes, handles.planner.get_state(planner_context)))
     # The logged trace is sampled more sparsely than the fall checks: the extremes cover both,
     # so a fall's tilt is never above the summary's maximum.
@@ -379,6 +392,7 @@ def run_walk(
             if footsteps_file is not None
             else "random (forward)"
         ),  # fmt: skip
+        "min_step_m": None if footholds is not None else float(min_step),
         "first_stance": first_stance,
         "phase_durations_s": [float(d) for d in phase_durations],
         "dwell_duration_s": float(dwell_duration),
@@ -504,8 +518,8 @@ def is_timing_key(key: str) -> bool:
     """Whether a summary key holds a wall-clock measurement (which varies from run to run):
     ``wall_time_s``, ``real_time_factor`` and every planning/planner/compensation/re-anchor
     time (``*time*`` keys other than the simulated ``sim_time_s``, ``fall_time_s`` and the
-    ``time_step_s`` setting)."""
-    if key == "real_time_factor":
+    ``time_step_s`` setting), and ``machine`` (the machine's load at the time)."""
+    if key in ("real_time_factor", "machine"):
         return True
     return "time" in key and key not in _SIMULATED_TIME_KEYS
 
@@ -618,12 +632,14 @@ def _median(values) -> float:
 
 def run_default_walk(out_dir: str | os.PathLike = ".", progress: bool = True) -> dict[str, Any]:
     """The embedded default walk (``drake-manifold walk`` with no options): the shipped
-    models, :data:`DEFAULT_STEPS` random steps (seed 0), writing :data:`DEFAULT_HTML` and
+    models, :data:`DEFAULT_STEPS` random forward steps of at least
+    :data:`DEFAULT_MIN_STEP_M` (seed 0), writing :data:`DEFAULT_HTML` and
     :data:`DEFAULT_JSON` to ``out_dir``. Returns the summary."""
     out = Path(out_dir)
     return run_walk(
         steps=DEFAULT_STEPS,
         seed=0,
+        min_step=DEFAULT_MIN_STEP_M,
         html=out / DEFAULT_HTML,
         json_path=out / DEFAULT_JSON,
         progress=progress,
@@ -668,6 +684,7 @@ def walk_benchmark(
         "planning_time_max_s": float(np.max(planning)) if planning else float("nan"),
         "real_time_factor_min": float(min(rtf)),
         "real_time_factor_median": float(np.median(rtf)),
+        "machine": machine_load().to_dict(),
         "bars": {
             "foothold_error_m": FOOTHOLD_ERROR_BAR_M,
             "planning_time_median_s": PLANNING_TIME_BAR_S,
