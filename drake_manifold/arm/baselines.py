@@ -1,0 +1,126 @@
+"""The arm's geodesic planner against the baselines, on the §3.1 queries.
+
+:func:`compare_arm` learns the manifold as :func:`~drake_manifold.arm.experiment.learn`
+does, fits every baseline of :mod:`drake_manifold.baselines` on the same ``n_train`` demo
+poses (the ProMP, which needs whole trajectories, on the grid rows they were drawn from),
+and compares all of them on the same interpolation and extrapolation queries
+(:func:`~drake_manifold.arm.experiment.query_goals`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn, query_goals
+from drake_manifold.arm.skill import LINK_LENGTH, ThreeLinkArmSkill
+from drake_manifold.baselines import (
+    KinematicTrajOptBaseline,
+    LinearJointBaseline,
+    NearestDemoBaseline,
+    ProMPBaseline,
+    RegressionBaseline,
+)
+from drake_manifold.comparison import (
+    PLANNER,
+    Method,
+    baseline_method,
+    compare_pose_queries,
+    planner_bars,
+    summarise_methods,
+)
+from drake_manifold.demos import DemoSet
+from drake_manifold.geodesic import GeodesicPlanner
+from drake_manifold.manifold import SkillManifold
+
+
+def stationarity_constraint(q_c: np.ndarray):
+    """The arm's optimality condition as a Drake constraint on ``q`` ``(3,)``: the offset
+    ``q - q_c`` has no component along the task Jacobian's null space ``n = J₁ × J₂``,
+    ``n(q)·(q − q_c) = 0`` (with no limit active, the optimal poses are exactly its
+    solutions near the demos: the skill manifold). Evaluates with floats and AutoDiffXd."""
+    from pydrake.math import cos, sin
+    from pydrake.solvers import MathematicalProgram
+
+    q_c = np.asarray(q_c, dtype=float)
+
+    def residual(q):
+        angles = [q[0], q[0] + q[1], q[0] + q[1] + q[2]]
+        s = [LINK_LENGTH * sin(a) for a in angles]
+        c = [LINK_LENGTH * cos(a) for a in angles]
+        jx = np.array([-(s[0] + s[1] + s[2]), -(s[1] + s[2]), -s[2]])
+        jy = np.array([c[0] + c[1] + c[2], c[1] + c[2], c[2]])
+        n = np.cross(jx, jy)
+        return np.array([np.dot(n, q - q_c)])
+
+    prog = MathematicalProgram()
+    z = prog.NewContinuousVariables(3, "q")
+    binding = prog.AddConstraint(residual, np.zeros(1), np.zeros(1), z)
+    return binding.evaluator()  # shared: it outlives the scratch program
+
+
+def arm_methods(
+    skill: ThreeLinkArmSkill,
+    manifold: SkillManifold,
+    train: DemoSet,
+    rows: DemoSet,
+    n_via: int,
+    seed: int,
+    kinematic_trajopt: bool = True,
+) -> list[Method]:
+    """The geodesic planner first, then every baseline fitted on ``train`` (ProMP on
+    ``rows``, the demo trajectories)."""
+    planner = GeodesicPlanner(manifold.model, n_via=n_via)
+
+    def tangent_map(Q):  # noqa: N803
+        H = manifold.model.tangent_basis(Q)  # noqa: N806
+        J = np.array([skill.task_jacobian(q) for q in Q])  # noqa: N806
+        return H @ np.linalg.inv(J @ H)
+
+    baselines = [
+        RegressionBaseline(skill.task_map, random_state=seed).fit(train),
+        NearestDemoBaseline(skill.task_map, skill.task_jacobian).fit(train),
+        NearestDemoBaseline(skill.task_map, tangent_map=tangent_map, correction="tangent").fit(
+            train
+        ),
+        LinearJointBaseline().fit(train),
+        ProMPBaseline().fit(rows),
+    ]
+    if kinematic_trajopt:
+        baselines.append(
+            KinematicTrajOptBaseline(
+                skill.joint_lower, skill.joint_upper, stationarity_constraint(skill.q_c)
+            ).fit()
+        )
+    geodesic = Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)
+    return [geodesic] + [baseline_method(b, n_via) for b in baselines]
+
+
+def compare_arm(
+    settings: ArmSettings, demos: DemoSet | None = None, show_progress: bool = False
+) -> dict:
+    """Learn (demos generated unless given), fit the baselines, compare on
+    ``settings.trials`` × ``settings.trajectories`` queries per kind; JSON-ready result with
+    the per-method table, the bars and the regression's selection."""
+    settings.check()
+    skill = settings.skill()
+    demos = demos if demos is not None else generate_demos(settings, show_progress=False)
+    manifold, _ = learn(demos, settings)
+    train = demos.subsample(settings.n_train, settings.seed)
+    methods = arm_methods(skill, manifold, train, demos, settings.n_via, settings.seed)
+    queries = {
+        kind: np.concatenate(
+            [query_goals(skill, settings, t, kind) for t in range(settings.trials)]
+        )
+        for kind in ("interp", "extrap")
+    }
+    rows = compare_pose_queries(skill, methods, queries, show_progress=show_progress)
+    summary = summarise_methods(rows, methods)
+    summary.update(
+        skill="three_link_arm",
+        seed=settings.seed,
+        n_via=settings.n_via,
+        n_train=settings.n_train,
+        bars=planner_bars(summary, ("interp", "extrap")),
+        units={"rmse": "rad", "goal_task_error": "m", "violation": "rad"},
+    )
+    return summary
