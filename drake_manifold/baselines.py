@@ -50,6 +50,7 @@ __all__ = [
     "RBF_KERNELS",
     "RegressionBaseline",
     "fade_endpoints",
+    "learnt_tangent_map",
 ]
 
 #: Kernels tried by :class:`RegressionBaseline` (scipy's names). The first three are
@@ -70,6 +71,21 @@ def fade_endpoints(path: np.ndarray, q_start: np.ndarray, q_end: np.ndarray) -> 
     end-point offsets are blended out linearly along the via points."""
     t = np.linspace(0.0, 1.0, len(path))[:, None]
     return path + (1.0 - t) * (q_start - path[0]) + t * (q_end - path[-1])
+
+
+def learnt_tangent_map(
+    model, task_jacobian: Callable[[np.ndarray], np.ndarray]
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``Q (N, D) -> G (N, D, d)``, ``G = H (J H)⁻¹``: the joint change per unit task change
+    along a learnt tangent model ``model`` (``tangent_basis`` ``(N, D) -> (N, D, d)``), with
+    ``task_jacobian`` ``(D,) -> (d, D)`` the skill's."""
+
+    def tangent_map(Q: np.ndarray) -> np.ndarray:  # noqa: N803
+        H = model.tangent_basis(Q)  # noqa: N806
+        J = np.array([task_jacobian(q) for q in Q])  # noqa: N806
+        return H @ np.linalg.inv(J @ H)
+
+    return tangent_map
 
 
 def _check_fitted(estimator, attribute: str) -> None:
@@ -328,9 +344,12 @@ class ProMPBaseline(Baseline):
 
     Each demo trajectory (poses of one ``trajectory`` id, in stored order; at least 3) is
     one demonstration, its phase the normalised cumulative joint-space arc length in
-    ``[0, 1]``. ``n_weights_per_dim`` Gaussian basis functions per joint; the conditioning
+    ``[0, 1]`` (resampled on a common phase grid). ``n_weights_per_dim`` Gaussian basis
+    functions per joint, weights fitted per demo by ridge regression (``ridge``), their
+    mean and covariance (plus ``ridge · I``) the weight distribution; the conditioning
     pins the mean at phase 0 and 1 with covariance ``condition_variance · I`` (rad²). The
-    planned path is the conditioned mean at ``n_via`` uniform phases.
+    planned path is the conditioned mean at ``n_via`` uniform phases, its small end-point
+    errors faded out (:func:`fade_endpoints`).
 
     Learnt: ``promp_`` (``movement_primitives.promp.ProMP``), ``n_demos_``.
     """
@@ -338,8 +357,11 @@ class ProMPBaseline(Baseline):
     name = "ProMP (both ends)"
     answers = frozenset({"poses"})
 
-    def __init__(self, n_weights_per_dim: int = 10, condition_variance: float = 1e-8):
+    def __init__(
+        self, n_weights_per_dim: int = 10, condition_variance: float = 1e-8, ridge: float = 1e-8
+    ):
         super().__init__(None)
+        self.ridge = float(ridge)
         self.n_weights_per_dim = int(n_weights_per_dim)
         self.condition_variance = float(condition_variance)
 
@@ -366,8 +388,15 @@ class ProMPBaseline(Baseline):
                 for s, q in zip(times, poses)
             ]
         )
-        self.promp_ = ProMP(n_dims=demos.joint_dim, n_weights_per_dim=self.n_weights_per_dim)
-        self.promp_.imitate(np.tile(phase, (len(ys), 1)), ys.transpose(0, 2, 1))
+        promp = ProMP(n_dims=demos.joint_dim, n_weights_per_dim=self.n_weights_per_dim)
+        # Per-demo ridge weights (Paraschos et al.'s fit) rather than the library's EM
+        # imitate(), which takes minutes for 19 joints; the basis is the library's own.
+        phi = promp._rbfs_1d_sequence(phase)  # (n_weights_per_dim, n_steps)
+        gram = phi @ phi.T + self.ridge * np.eye(len(phi))
+        weights = np.linalg.solve(gram, phi @ ys.reshape(-1, length).T).T
+        weights = weights.reshape(len(ys), -1)  # joint-major, as the library orders them
+        cov = np.cov(weights, rowvar=False) + self.ridge * np.eye(weights.shape[1])
+        self.promp_ = promp.from_weight_distribution(weights.mean(axis=0), cov)
         self.n_demos_ = len(ys)
         return self
 
@@ -376,7 +405,9 @@ class ProMPBaseline(Baseline):
         cov = self.condition_variance * np.eye(len(q_start))
         conditioned = self.promp_.condition_position(q_start, cov, 0.0, 1.0)
         conditioned = conditioned.condition_position(q_end, cov, 1.0, 1.0)
-        return conditioned.mean_trajectory(np.linspace(0.0, 1.0, n_via))
+        # The conditioned mean misses the ends by up to ~1e-3 rad: faded out like the others.
+        mean = conditioned.mean_trajectory(np.linspace(0.0, 1.0, n_via))
+        return fade_endpoints(mean, np.asarray(q_start), np.asarray(q_end))
 
 
 # --------------------------------------------------------------------------------------

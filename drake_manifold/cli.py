@@ -150,7 +150,40 @@ def _add_bench(commands) -> None:
         default=None,
         help="query seed of every benchmark (default: each one's fixed seed)",
     )
+    _add_bench_runs(bench)
     bench.set_defaults(run=_bench)
+
+
+def _add_bench_runs(bench) -> None:
+    from drake_manifold.benchruns import DEFAULT_RATIO_TOLERANCE, DEFAULT_RMSE_TOLERANCE
+
+    bench.add_argument(
+        "--baselines",
+        action="store_true",
+        help="the planners against the learnt baselines (regression, nearest demo, ProMP, ...) "
+        "on the same queries, on seeds 0, 1, 2 (quick: 0; --seed: that one)",
+    )
+    bench.add_argument("--save", type=Path, default=None, help="store this run (strict JSON)")
+    bench.add_argument(
+        "--compare",
+        type=Path,
+        default=None,
+        metavar="RUN.json",
+        help="compare with a stored run: exit 1 naming every ratio or RMSE that regressed "
+        "beyond its tolerance (the exit status then reflects the comparison only)",
+    )
+    bench.add_argument(
+        "--ratio-tolerance",
+        type=float,
+        default=DEFAULT_RATIO_TOLERANCE,
+        help=f"relative loss allowed on a time ratio (default {DEFAULT_RATIO_TOLERANCE})",
+    )
+    bench.add_argument(
+        "--rmse-tolerance",
+        type=float,
+        default=DEFAULT_RMSE_TOLERANCE,
+        help=f"relative growth allowed on an RMSE (default {DEFAULT_RMSE_TOLERANCE})",
+    )
 
 
 def _bench(args) -> int:
@@ -161,12 +194,53 @@ def _bench(args) -> int:
     unknown = sorted(set(args.names) - set(BENCHMARKS))
     if unknown:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {sorted(BENCHMARKS)}")
-    result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
-    print(format_table(result))
+    stored = _stored_run(args)
+    if getattr(args, "baselines", False):
+        from drake_manifold.baseline_bench import format_baselines, run_baseline_benchmarks
+
+        seeds = None if args.seed is None else (args.seed,)
+        result = run_baseline_benchmarks(args.names or None, quick=args.quick, seeds=seeds)
+        print(format_baselines(result))
+    else:
+        result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
+        print(format_table(result))
     if args.json:
         write_json(args.json, result)
         print(f"wrote {args.json}")
-    return 0 if result["passed"] else 1
+    return _finish_bench_run(args, result, stored)
+
+
+def _stored_run(args) -> dict | None:
+    """The run to compare with, read (and checked) before the long work starts."""
+    if getattr(args, "compare", None) is None:
+        return None
+    from drake_manifold.benchruns import load_run
+
+    return load_run(args.compare)
+
+
+def _finish_bench_run(args, result: dict, stored: dict | None) -> int:
+    from drake_manifold.benchruns import compare_runs, save_run
+
+    if getattr(args, "save", None) is not None:
+        settings = {
+            "names": args.names,
+            "quick": args.quick,
+            "seed": args.seed,
+            "baselines": args.baselines,
+        }
+        print(f"wrote {save_run(args.save, result, settings)}")
+    if stored is None:
+        return 0 if result["passed"] else 1
+    regressions = compare_runs(stored, result, args.ratio_tolerance, args.rmse_tolerance)
+    print(
+        f"compared with {args.compare} (ratio tolerance {args.ratio_tolerance:g}, "
+        f"RMSE tolerance {args.rmse_tolerance:g}): "
+        + ("no regression" if not regressions else f"{len(regressions)} regression(s)")
+    )
+    for regression in regressions:
+        print(f"REGRESSED {regression}")
+    return 1 if regressions else 0
 
 
 # --- humanoid ----------------------------------------------------------------------------

@@ -36,7 +36,8 @@ class Method:
 
     ``plan(q_start, q_end) -> (n_via, D)``: the path (radians). ``pose_for(x) -> (D,)``:
     the pose for one task goal, or ``None`` for pose-only methods. ``learnt``: learnt from
-    the demos (the accuracy bars compare the planner with these).
+    the demos (the accuracy bars compare the planner with these). ``max_queries``: run on
+    only the first this many queries of each kind (for a method too slow for all).
     """
 
     name: str
@@ -44,9 +45,10 @@ class Method:
     pose_for: Callable[[np.ndarray], np.ndarray] | None = None
     learnt: bool = True
     details: dict = field(default_factory=dict)
+    max_queries: int | None = None
 
 
-def baseline_method(baseline: Baseline, n_via: int) -> Method:
+def baseline_method(baseline: Baseline, n_via: int, max_queries: int | None = None) -> Method:
     """A fitted :class:`~drake_manifold.baselines.Baseline` as a :class:`Method`."""
     goals = "goals" in baseline.answers
     return Method(
@@ -55,6 +57,7 @@ def baseline_method(baseline: Baseline, n_via: int) -> Method:
         baseline.pose_for if goals else None,
         baseline.learnt,
         baseline.describe() if hasattr(baseline, "describe") else {},
+        max_queries,
     )
 
 
@@ -92,6 +95,8 @@ def compare_pose_queries(
         q_start = skill.solve(x_start).raise_if_failed().q
         q_end = skill.solve(x_end).raise_if_failed().q
         for index, method in enumerate(methods):
+            if method.max_queries is not None and j >= method.max_queries:
+                continue
             start = time.perf_counter()
             path = np.asarray(method.plan(q_start, q_end), dtype=float)
             elapsed = time.perf_counter() - start
@@ -135,6 +140,7 @@ def summarise_methods(
             values = [r[rmse_key] for r in rows[kind] if r["method"] == method.name]
             entry[f"{kind}_rmse_mean"] = float(np.mean(values))
             entry[f"{kind}_rmse_max"] = float(np.max(values))
+        entry["queries"] = len(mine)
         entry["time_median_s"] = float(np.median([r["time_s"] for r in mine]))
         ratios = [
             r["time_s"] / keyed[kind, r["query"], REFERENCE]["time_s"]
@@ -148,9 +154,10 @@ def summarise_methods(
         entry["violation_max"] = float(np.max([r["violation"] for r in mine]))
         table[method.name] = entry
     first = [r for r in every if "optimiser_time_s" in r]
+    cold = [r["optimiser_cold_time_s"] for r in first if r["optimiser_cold_time_s"] is not None]
     optimiser = {
         "warm_time_median_s": float(np.median([r["optimiser_time_s"] for r in first])),
-        "cold_time_median_s": float(np.median([r["optimiser_cold_time_s"] for r in first])),
+        "cold_time_median_s": float(np.median(cold)) if cold else None,
     }
     return {
         "methods": table,

@@ -19,6 +19,7 @@ from drake_manifold.baselines import (
     NearestDemoBaseline,
     ProMPBaseline,
     RegressionBaseline,
+    learnt_tangent_map,
 )
 from drake_manifold.comparison import (
     PLANNER,
@@ -65,17 +66,14 @@ def arm_methods(
     rows: DemoSet,
     n_via: int,
     seed: int,
-    kinematic_trajopt: bool = True,
+    kinematic_trajopt_queries: int = 2,
 ) -> list[Method]:
     """The geodesic planner first, then every baseline fitted on ``train`` (ProMP on
-    ``rows``, the demo trajectories)."""
+    ``rows``, the demo trajectories); Drake's trajectory optimisation (seconds per query)
+    on the first ``kinematic_trajopt_queries`` queries of each kind only (0: left out)."""
     planner = GeodesicPlanner(manifold.model, n_via=n_via)
 
-    def tangent_map(Q):  # noqa: N803
-        H = manifold.model.tangent_basis(Q)  # noqa: N806
-        J = np.array([skill.task_jacobian(q) for q in Q])  # noqa: N806
-        return H @ np.linalg.inv(J @ H)
-
+    tangent_map = learnt_tangent_map(manifold.model, skill.task_jacobian)
     baselines = [
         RegressionBaseline(skill.task_map, random_state=seed).fit(train),
         NearestDemoBaseline(skill.task_map, skill.task_jacobian).fit(train),
@@ -85,18 +83,21 @@ def arm_methods(
         LinearJointBaseline().fit(train),
         ProMPBaseline().fit(rows),
     ]
-    if kinematic_trajopt:
-        baselines.append(
-            KinematicTrajOptBaseline(
-                skill.joint_lower, skill.joint_upper, stationarity_constraint(skill.q_c)
-            ).fit()
-        )
     geodesic = Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)
-    return [geodesic] + [baseline_method(b, n_via) for b in baselines]
+    methods = [geodesic] + [baseline_method(b, n_via) for b in baselines]
+    if kinematic_trajopt_queries > 0:
+        trajopt = KinematicTrajOptBaseline(
+            skill.joint_lower, skill.joint_upper, stationarity_constraint(skill.q_c)
+        ).fit()
+        methods.append(baseline_method(trajopt, n_via, kinematic_trajopt_queries))
+    return methods
 
 
 def compare_arm(
-    settings: ArmSettings, demos: DemoSet | None = None, show_progress: bool = False
+    settings: ArmSettings,
+    demos: DemoSet | None = None,
+    kinematic_trajopt_queries: int = 2,
+    show_progress: bool = False,
 ) -> dict:
     """Learn (demos generated unless given), fit the baselines, compare on
     ``settings.trials`` × ``settings.trajectories`` queries per kind; JSON-ready result with
@@ -106,7 +107,9 @@ def compare_arm(
     demos = demos if demos is not None else generate_demos(settings, show_progress=False)
     manifold, _ = learn(demos, settings)
     train = demos.subsample(settings.n_train, settings.seed)
-    methods = arm_methods(skill, manifold, train, demos, settings.n_via, settings.seed)
+    methods = arm_methods(
+        skill, manifold, train, demos, settings.n_via, settings.seed, kinematic_trajopt_queries
+    )
     queries = {
         kind: np.concatenate(
             [query_goals(skill, settings, t, kind) for t in range(settings.trials)]

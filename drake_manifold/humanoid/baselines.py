@@ -1,0 +1,229 @@
+"""The step planner against the baselines, on the same random steps (both phases, whole steps).
+
+Every baseline is fitted on the shipped left-stance demos of each phase (the demos the
+shipped manifolds were learnt from); right-stance queries are mirrored, as the planner
+does. Each step is planned by the :class:`~drake_manifold.humanoid.step_planner.StepPlanner`
+first; then, on the planner's own task path of each phase (the same via-point goals), the
+goal models (:class:`~drake_manifold.baselines.RegressionBaseline`,
+:class:`~drake_manifold.baselines.NearestDemoBaseline`) give a pose per via point, and the
+pose-to-pose models (:class:`~drake_manifold.baselines.LinearJointBaseline`,
+:class:`~drake_manifold.baselines.ProMPBaseline`) a path between the planner's end poses of
+the phase. Every path is compared with the optimiser at every via point (per-joint RMSE in
+degrees, DESIGN §3), and with the phase skill's constraints at the via-point goals.
+
+Queries: ``"interp"`` steps have both footholds uniform in the learnt footholds box of the
+stance; ``"extrap"`` steps both in the band up to :data:`EXTRAPOLATION_BAND_M` outside it
+(the planner refuses beyond 10 mm).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from drake_manifold.baselines import (
+    LinearJointBaseline,
+    NearestDemoBaseline,
+    ProMPBaseline,
+    RegressionBaseline,
+    learnt_tangent_map,
+)
+from drake_manifold.comparison import PLANNER, planner_bars, summarise_methods
+from drake_manifold.demos import DemoSet
+from drake_manifold.errors import InputError
+from drake_manifold.evaluation import path_optimality
+from drake_manifold.humanoid.experiment import PHASES, load_default_demos
+from drake_manifold.humanoid.model import mirror_pose
+from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill, constraint_violations
+from drake_manifold.humanoid.step_planner import StepPlanner
+from drake_manifold.manifold import OutsideSupportWarning
+from drake_manifold.progress import progress
+
+#: Extrapolation queries: footholds at most this far outside the learnt box (m).
+EXTRAPOLATION_BAND_M = 0.008
+_SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
+
+
+def _mirror_task(x: np.ndarray) -> np.ndarray:
+    x = np.array(x, dtype=float)
+    x[..., 1] *= -1.0
+    return x
+
+
+def phase_baselines(kind: str, demos: DemoSet, planner: StepPlanner, seed: int = 0) -> list:
+    """The baselines of one phase, fitted on its left-stance demos."""
+    skill = _SKILLS[kind]("left")
+    manifold = planner.swing_manifold if kind == "swing" else planner.weight_shift_manifold
+    tangent = learnt_tangent_map(manifold.model, skill.task_jacobian)
+    return [
+        RegressionBaseline(skill.task_map, random_state=seed).fit(demos),
+        NearestDemoBaseline(skill.task_map, skill.task_jacobian).fit(demos),
+        NearestDemoBaseline(skill.task_map, tangent_map=tangent, correction="tangent").fit(demos),
+        LinearJointBaseline().fit(demos),
+        ProMPBaseline().fit(demos),
+    ]
+
+
+def step_goals(
+    planner: StepPlanner, kind: str, trials: int, seed: int
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """``trials`` steps ``(stance, start, target)``, stances alternating from the left."""
+    rng = np.random.default_rng([seed, 0 if kind == "interp" else 1])
+    out = []
+    for k in range(trials):
+        stance = "left" if k % 2 == 0 else "right"
+        box = planner.footholds_range(stance)
+        if kind == "interp":
+            start, target = box.sample(rng, 2)
+        elif kind == "extrap":
+            band = box.sample_band(rng, 40, EXTRAPOLATION_BAND_M)
+            start, target = band[box.distance(band) <= EXTRAPOLATION_BAND_M][:2]
+        else:
+            raise InputError(f"query kind must be 'interp' or 'extrap', got {kind!r}")
+        out.append((stance, start, target))
+    return out
+
+
+def _violation_along(skill, path: np.ndarray, goals: np.ndarray) -> float:
+    return max(
+        constraint_violations(skill.check_constraints(q, x))[0]
+        for q, x in zip(path, goals, strict=True)
+    )
+
+
+def _baseline_phase_path(baseline, phase, right: bool) -> tuple[np.ndarray, float, bool]:
+    """The baseline's path for one planned phase (stance frame) and its time."""
+    goals = _mirror_task(phase.task) if right else phase.task
+    ends = mirror_pose(phase.path[[0, -1]]) if right else phase.path[[0, -1]]
+    start = time.perf_counter()
+    if "goals" in baseline.answers:
+        path = baseline.plan_goals(goals)
+    else:
+        path = baseline.plan_path(ends[0], ends[1], len(phase.path))
+    elapsed = time.perf_counter() - start
+    return (mirror_pose(path) if right else path), elapsed, "goals" in baseline.answers
+
+
+def compare_humanoid(
+    trials: int = 10,
+    seed: int = 1,
+    planner: StepPlanner | None = None,
+    demos: dict[str, DemoSet] | None = None,
+    kinds: tuple[str, ...] = ("interp", "extrap"),
+    show_progress: bool = False,
+) -> dict:
+    """Plan ``trials`` steps per query kind with the planner (default: the shipped one) and
+    every baseline; JSON-ready per-phase and whole-step tables and the bars."""
+    planner = planner or StepPlanner.default()
+    demos = demos or load_default_demos()
+    baselines = {kind: phase_baselines(kind, demos[kind], planner, seed) for kind in PHASES}
+    names = [PLANNER] + [b.name for b in baselines["swing"]]
+    skills = {(kind, st): _SKILLS[kind](st) for kind in PHASES for st in ("left", "right")}
+    rows = {kind: {q: [] for q in kinds} for kind in (*PHASES, "step")}
+    jobs = [(q, k, g) for q in kinds for k, g in enumerate(step_goals(planner, q, trials, seed))]
+    for query_kind, k, (stance, start_foothold, target) in progress(
+        jobs, "humanoid baselines", enabled=show_progress
+    ):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OutsideSupportWarning)
+            q_start = planner.initial_pose(stance, start_foothold, 0.0)
+            plan = planner.plan_step(q_start, stance, target)
+        right = stance == "right"
+        step = {name: {"time_s": 0.0, "rmse_deg": 0.0, "violation": 0.0} for name in names}
+        step[PLANNER]["time_s"] = plan.planner_time_s
+        final = {}
+        for phase in plan.phases:
+            skill = skills[phase.name, stance]
+            candidates = [(PLANNER, phase.path, phase.planner_time_s, True)]
+            for baseline in baselines[phase.name]:
+                path, elapsed, goals = _baseline_phase_path(baseline, phase, right)
+                candidates.append((baseline.name, path, elapsed, goals))
+            for index, (name, path, elapsed, goals) in enumerate(candidates):
+                opt = path_optimality(skill, path, q_init=phase.path[0], cold=False)
+                task_error = np.linalg.norm(skill.task_map(path) - phase.task, axis=1)
+                row = {
+                    "method": name,
+                    "query": k,
+                    "rmse": opt.rmse,
+                    "rmse_deg": float(np.degrees(opt.rmse_per_joint)),
+                    "time_s": elapsed,
+                    "goal_task_error": float(task_error.max()) if goals else None,
+                    "violation": _violation_along(skill, path, phase.task),
+                }
+                if index == 0:
+                    row["optimiser_time_s"] = opt.optimiser_time_s
+                    row["optimiser_cold_time_s"] = None
+                rows[phase.name][query_kind].append(row)
+                if name != PLANNER:
+                    step[name]["time_s"] += elapsed
+                step[name]["rmse_deg"] = max(step[name]["rmse_deg"], row["rmse_deg"])
+                step[name]["violation"] = max(step[name]["violation"], row["violation"])
+                if phase.name == "swing":
+                    final[name] = path[-1]
+        for name in names:
+            foothold = skills["swing", stance].task_map(final[name])
+            rows["step"][query_kind].append(
+                {
+                    "method": name,
+                    "query": k,
+                    **step[name],
+                    "goal_task_error": float(np.linalg.norm(foothold - [*target, 0.0])),
+                }
+            )
+    return _summarise(rows, names, baselines, trials, seed, kinds)
+
+
+def _summarise(rows, names, baselines, trials, seed, kinds) -> dict:
+    learnt = {PLANNER: True} | {b.name: b.learnt for b in baselines["swing"]}
+    details = {
+        kind: {b.name: b.describe() for b in baselines[kind] if hasattr(b, "describe")}
+        for kind in PHASES
+    }
+
+    class _M:  # the (name, learnt, details) summarise_methods reads
+        def __init__(self, name, kind):
+            self.name, self.learnt = name, learnt[name]
+            self.details = details.get(kind, {}).get(name, {})
+
+    out: dict = {"skill": "khr1hv", "trials": trials, "seed": seed, "phases": {}}
+    for kind in (*PHASES, "step"):
+        methods = [_M(n, kind) for n in names]
+        if kind == "step":
+            summary = _summarise_step(rows["step"], methods)
+        else:
+            summary = summarise_methods(rows[kind], methods, rmse_key="rmse_deg")
+            summary["bars"] = planner_bars(summary, kinds)
+        out["phases"][kind] = summary
+    out["units"] = {
+        "rmse": "deg (per joint)",
+        "goal_task_error": "m (phases: largest task error at the via-point goals; step: "
+        "foothold error)",
+        "violation": "largest constraint violation along the path (m or rad)",
+    }
+    return out
+
+
+def _summarise_step(rows: dict[str, list[dict]], methods) -> dict:
+    """Whole steps: time median (both phases), worst per-joint RMSE, foothold error."""
+    table = {}
+    every = [r for kind in rows for r in rows[kind]]
+    for method in methods:
+        mine = [r for r in every if r["method"] == method.name]
+        entry = {"learnt": method.learnt}
+        for kind in rows:
+            values = [r["rmse_deg"] for r in rows[kind] if r["method"] == method.name]
+            entry[f"{kind}_rmse_mean"] = float(np.mean(values))
+            entry[f"{kind}_rmse_max"] = float(np.max(values))
+        entry["time_median_s"] = float(np.median([r["time_s"] for r in mine]))
+        entry["goal_task_error_max"] = float(np.max([r["goal_task_error"] for r in mine]))
+        entry["violation_max"] = float(np.max([r["violation"] for r in mine]))
+        table[method.name] = entry
+    regression = [r["time_s"] for r in every if r["method"] == "rbf regression"]
+    for method in methods:
+        mine = [r["time_s"] for r in every if r["method"] == method.name]
+        table[method.name]["time_ratio_to_regression"] = float(
+            np.median(np.array(mine) / np.array(regression))
+        )
+    return {"methods": table}

@@ -1,0 +1,183 @@
+"""Baselines, the side-by-side comparison and stored benchmark runs.
+
+The estimators are tested on a synthetic skill (no Drake); the arm comparison runs on a
+small grid with loose ratio checks only; the --save/--compare round trip injects a
+regression into a stored run.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_manifold import baseline_bench
+from drake_manifold.baselines import (
+    LinearJointBaseline,
+    NearestDemoBaseline,
+    ProMPBaseline,
+    RegressionBaseline,
+    fade_endpoints,
+)
+from drake_manifold.benchruns import comparable_metrics, compare_runs, load_run, save_run
+from drake_manifold.cli import main
+from drake_manifold.comparison import PLANNER
+from drake_manifold.demos import DemoSet
+from drake_manifold.errors import DataFileError, InputError
+
+
+def _optimal(x):
+    """A smooth synthetic 'optimal pose' map R^2 -> R^3."""
+    x = np.atleast_2d(x)
+    return np.stack([np.sin(x[:, 0]), x[:, 0] * x[:, 1], np.cos(x[:, 1]) + 0.1 * x[:, 0]], -1)
+
+
+def _demos(n_rows=8, n_cols=10):
+    g0, g1 = np.meshgrid(np.linspace(0, 1, n_cols), np.linspace(0, 1, n_rows))
+    x = np.stack([g0.ravel(), g1.ravel()], -1)
+    return DemoSet(_optimal(x), x, np.repeat(np.arange(n_rows), n_cols))
+
+
+def test_regression_selects_by_held_out_error_and_interpolates():
+    model = RegressionBaseline(random_state=3)
+    assert model.fit(_demos()) is model
+    assert {row["kernel"] for row in model.selection_} >= {"quintic", "gaussian"}
+    assert model.held_out_rmse_ == min(
+        r["held_out_rmse"] for r in model.selection_ if r["held_out_rmse"] is not None
+    )
+    goals = np.random.default_rng(0).uniform(0.1, 0.9, (20, 2))
+    assert np.max(np.abs(model.plan_goals(goals) - _optimal(goals))) < 1e-3
+    assert model.pose_for(goals[0]).shape == (3,)
+
+
+def test_unfitted_and_bad_queries_are_clear_errors():
+    with pytest.raises(InputError, match="not fitted"):
+        RegressionBaseline().plan_goals(np.zeros((1, 2)))
+    model = RegressionBaseline().fit(_demos())
+    with pytest.raises(InputError):
+        model.plan_goals(np.zeros((2, 5)))
+    with pytest.raises(InputError, match="task_map"):
+        model.plan_path(np.zeros(3), np.ones(3), 5)
+    with pytest.raises(InputError, match="kernels"):
+        RegressionBaseline(kernels=("bogus",))
+    with pytest.raises(InputError, match="pose-to-pose"):
+        LinearJointBaseline().fit().plan_goals(np.zeros((1, 2)))
+
+
+def test_nearest_demo_first_order_corrections():
+    # A linear task map x = A q: the J+ step is exact in task space.
+    A = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])  # noqa: N806
+    demos = _demos()
+    demos = DemoSet(demos.q, demos.q @ A.T, demos.trajectory)
+    model = NearestDemoBaseline(lambda q: q @ A.T, lambda q: A).fit(demos)
+    goal = demos.x[7] + np.array([0.01, -0.02])
+    assert np.allclose(model.pose_for(goal) @ A.T, goal, atol=1e-12)
+    exact = NearestDemoBaseline(
+        tangent_map=lambda Q: np.broadcast_to(np.linalg.pinv(A), (len(Q), 3, 2)),
+        correction="tangent",
+    ).fit(demos)
+    assert np.allclose(exact.pose_for(goal), model.pose_for(goal))
+    with pytest.raises(InputError, match="task_jacobian"):
+        NearestDemoBaseline()
+
+
+def test_pose_to_pose_paths_start_and_end_at_the_query():
+    demos = _demos()
+    q0, q1 = demos.q[0], demos.q[-1]
+    regression = RegressionBaseline(lambda Q: demos.x[[0, -1]])  # the ends' task values
+    path = fade_endpoints(np.zeros((5, 3)), q0, q1)
+    assert np.allclose(path[[0, -1]], [q0, q1])
+    line = LinearJointBaseline().fit().plan_path(q0, q1, 7)
+    assert np.allclose(line[3], 0.5 * (q0 + q1))
+    promp = ProMPBaseline().fit(demos)
+    for model in (promp, regression.fit(demos)):
+        path = model.plan_path(q0, q1, 9)
+        assert path.shape == (9, 3) and np.allclose(path[[0, -1]], [q0, q1])
+    # Conditioned on a demo row's own ends, the ProMP stays near that row (its phase is the
+    # arc length, the row's poses are uniform in x: not the same timing).
+    row = demos.q[demos.trajectory == 2]
+    assert np.abs(promp.plan_path(row[0], row[-1], len(row)) - row).max() < 0.1
+
+
+@pytest.fixture(scope="module")
+def arm_comparison():
+    from drake_manifold.arm.baselines import compare_arm
+    from drake_manifold.arm.experiment import ArmSettings
+
+    settings = ArmSettings(seed=4, grid_points=12, n_train=50, trials=1, trajectories=2, n_via=12)
+    settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (20,), (1e-3,), (8.0,)
+    settings.n_restarts, settings.n_iter = 3, 40
+    return compare_arm(settings, kinematic_trajopt_queries=1)
+
+
+def test_arm_comparison_loose_ratios(arm_comparison):
+    methods = arm_comparison["methods"]
+    planner, regression = methods[PLANNER], methods["rbf regression"]
+    line, promp = methods["joint-space line"], methods["ProMP (both ends)"]
+    for kind in ("interp", "extrap"):
+        # Both learnt models follow the optimiser far better than the joint-space line.
+        assert planner[f"{kind}_rmse_mean"] < 0.5 * line[f"{kind}_rmse_mean"]
+        assert regression[f"{kind}_rmse_mean"] < 0.5 * line[f"{kind}_rmse_mean"]
+        assert planner[f"{kind}_rmse_mean"] < 0.5 * promp[f"{kind}_rmse_mean"]
+    assert regression["time_ratio_to_regression"] == 1.0
+    assert planner["time_ratio_to_regression"] > 0
+    # The trajectory optimisation on the manifold constraint is accurate but slow.
+    trajopt = methods["Drake KinematicTrajectoryOptimization"]
+    assert trajopt["queries"] == 2 and trajopt["interp_rmse_mean"] < 1e-3
+    assert trajopt["time_ratio_to_regression"] > planner["time_ratio_to_regression"]
+    assert set(arm_comparison["bars"]) == {
+        "interp_rmse_below_learnt_baselines",
+        "extrap_rmse_below_learnt_baselines",
+        "time_ratio_to_regression",
+    }
+    json.dumps(arm_comparison, allow_nan=False)
+
+
+def _fake_run(scale_rmse=1.0, scale_ratio=1.0):
+    entry = {
+        "learnt": True,
+        "interp_rmse_mean": 1e-4 * scale_rmse,
+        "extrap_rmse_mean": 1e-3,
+        "time_median_s": float("nan"),
+        "time_ratio_to_regression": 5.0 * scale_ratio,
+        "goal_task_error_max": None,
+        "violation_max": 0.0,
+    }
+    table = {"methods": {PLANNER: entry, "rbf regression": {**entry, "learnt": True}}, "bars": {}}
+    return {"baselines": {"arm seed 0": table}, "passed": True, "quick": True, "seeds": [0]}
+
+
+def test_save_and_compare_round_trip(tmp_path):
+    path = save_run(tmp_path / "run.json", _fake_run(), {"quick": True})
+    text = path.read_text()
+    assert "NaN" not in text and json.loads(text)["drake_version"]
+    stored = load_run(path)
+    assert compare_runs(stored, _fake_run()) == []
+    worse = compare_runs(stored, _fake_run(scale_rmse=2.0, scale_ratio=2.0))
+    names = sorted(r.name for r in worse)
+    assert names == [
+        f"arm seed 0 / {PLANNER} / interp_rmse_mean",
+        f"arm seed 0 / {PLANNER} / time_ratio_to_regression",
+        "arm seed 0 / rbf regression / interp_rmse_mean",
+    ]
+    assert compare_runs(stored, _fake_run(scale_rmse=2.0), rmse_tolerance=1.5) == []
+    assert "time_ratio_to_regression" in " ".join(comparable_metrics(stored))
+    with pytest.raises(InputError, match="quick"):
+        compare_runs(stored, {**_fake_run(), "quick": False})
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(DataFileError, match="not a stored benchmark run"):
+        load_run(tmp_path / "bad.json")
+
+
+def test_bench_cli_save_then_compare_fails_on_injected_regression(tmp_path, capsys, monkeypatch):
+    runs = iter([_fake_run(), _fake_run(), _fake_run(scale_rmse=3.0)])
+    monkeypatch.setattr(
+        baseline_bench, "run_baseline_benchmarks", lambda *a, **k: next(runs), raising=True
+    )
+    stored = tmp_path / "run.json"
+    assert main(["bench", "--baselines", "--quick", "--save", str(stored)]) == 0
+    assert main(["bench", "--baselines", "--quick", "--compare", str(stored)]) == 0
+    assert "no regression" in capsys.readouterr().out
+    assert main(["bench", "--baselines", "--quick", "--compare", str(stored)]) == 1
+    out = capsys.readouterr().out
+    assert f"REGRESSED arm seed 0 / {PLANNER} / interp_rmse_mean" in out
+    assert main(["bench", "--baselines", "--compare", str(tmp_path / "missing.json")]) == 1
