@@ -10,6 +10,13 @@ The package root is the generic library; each robot is a wing that uses it
 and the API by example, and ``docs/DESIGN.md`` for the design rationale.
 """
 
+from drake_manifold.baselines import (
+    KinematicTrajOptBaseline,
+    LinearJointBaseline,
+    NearestDemoBaseline,
+    ProMPBaseline,
+    RegressionBaseline,
+)
 from drake_manifold.demos import DemoSet, solve_goal_paths
 from drake_manifold.errors import (
     DataFileError,
@@ -34,11 +41,16 @@ __all__ = [
     "GeodesicPlanner",
     "GeodesicResult",
     "InputError",
+    "KinematicTrajOptBaseline",
+    "LinearJointBaseline",
+    "NearestDemoBaseline",
     "NeighbourhoodGraph",
     "OptimalPose",
     "OptimiserFailure",
     "OutsideSupportWarning",
     "PathOptimality",
+    "ProMPBaseline",
+    "RegressionBaseline",
     "Skill",
     "SkillManifold",
     "TangentSpaceModel",

@@ -4,6 +4,7 @@
 Fig. 1/2 analogues.
 """
 
+from drake_manifold.arm.baselines import compare_arm
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.arm.figures import draw_arm_figures
 from drake_manifold.arm.skill import ThreeLinkArmSkill, tip_position
@@ -11,6 +12,7 @@ from drake_manifold.arm.skill import ThreeLinkArmSkill, tip_position
 __all__ = [
     "ArmSettings",
     "ThreeLinkArmSkill",
+    "compare_arm",
     "draw_arm_figures",
     "evaluate",
     "generate_demos",

@@ -6,6 +6,7 @@ planned on the learnt manifolds), ``footsteps``, ``systems`` (the planner LeafSy
 ``diagram`` (the walk's Drake diagram) and ``walk`` (simulation and summary).
 """
 
+from drake_manifold.humanoid.baselines import compare_humanoid
 from drake_manifold.humanoid.diagram import WalkHandles, WalkStart, build_walk_diagram
 from drake_manifold.humanoid.footsteps import (
     Footstep,
@@ -40,6 +41,7 @@ __all__ = [
     "add_ground",
     "add_khr1hv",
     "build_walk_diagram",
+    "compare_humanoid",
     "footsteps_from_targets",
     "joint_position_indices",
     "mirror_pose",
