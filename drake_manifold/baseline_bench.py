@@ -21,7 +21,7 @@ def _arm_settings(seed: int, quick: bool):
     from drake_manifold.arm.experiment import ArmSettings
 
     settings = ArmSettings(seed=seed)
-    settings.trials, settings.trajectories = 1, (6 if quick else 20)
+    settings.trials, settings.trajectories = 1, (6 if quick else 12)
     if quick:
         settings.grid_points = 20
         settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (20,), (1e-3,), (8.0,)
@@ -38,7 +38,7 @@ def _arm_table(seed: int, quick: bool, demos) -> dict:
 def _humanoid_tables(seed: int, quick: bool) -> dict:
     from drake_manifold.humanoid.baselines import compare_humanoid
 
-    result = compare_humanoid(trials=2 if quick else 6, seed=seed)
+    result = compare_humanoid(trials=2 if quick else 4, seed=seed)
     return {
         f"KHR-1HV {phase.replace('_', ' ')}": table for phase, table in result["phases"].items()
     }

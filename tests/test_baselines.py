@@ -181,3 +181,21 @@ def test_bench_cli_save_then_compare_fails_on_injected_regression(tmp_path, caps
     out = capsys.readouterr().out
     assert f"REGRESSED arm seed 0 / {PLANNER} / interp_rmse_mean" in out
     assert main(["bench", "--baselines", "--compare", str(tmp_path / "missing.json")]) == 1
+
+
+@pytest.mark.slow
+def test_humanoid_comparison_loose_ratios():
+    from drake_manifold.humanoid.baselines import compare_humanoid
+
+    result = compare_humanoid(trials=1, seed=5)
+    for phase in ("swing", "weight_shift"):
+        methods = result["phases"][phase]["methods"]
+        planner, line = methods[PLANNER], methods["joint-space line"]
+        # The planner follows the optimiser far better than the joint-space line and
+        # reaches its via-point goals to the planner's tolerance.
+        assert planner["interp_rmse_mean"] < 0.5 * line["interp_rmse_mean"]
+        assert planner["goal_task_error_max"] < 1e-6
+        assert methods["rbf regression"]["time_ratio_to_regression"] == 1.0
+    step = result["phases"]["step"]["methods"]
+    assert step[PLANNER]["goal_task_error_max"] < 2e-3  # the foothold bar
+    json.dumps(result, allow_nan=False)
