@@ -109,3 +109,23 @@ def format_baselines(result: dict) -> str:
                 f"{'ok' if check['passed'] else 'FAIL'}"
             )
     return "\n".join(lines)
+
+
+def markdown_baselines(result: dict, title: str) -> str:
+    """One table of a run as Markdown (the README's form): RMSE mean per kind, largest goal
+    error and violation, median time and the median ratio to the regression's time."""
+    table = result["baselines"][title]
+    unit = "deg" if title.startswith("KHR") else "rad"
+    lines = [
+        f"| {title} | interp RMSE ({unit}) | extrap RMSE ({unit}) | goal error | violation "
+        "| time | × regression |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, m in table["methods"].items():
+        goal, ratio = m["goal_task_error_max"], m["time_ratio_to_regression"]
+        lines.append(
+            f"| {name} | {m['interp_rmse_mean']:.2e} | {m['extrap_rmse_mean']:.2e} | "
+            f"{'–' if goal is None else f'{goal:.1e}'} | {m['violation_max']:.1e} | "
+            f"{m['time_median_s'] * 1e3:.2f} ms | {'–' if ratio is None else f'{ratio:.2f}'} |"
+        )
+    return "\n".join(lines)

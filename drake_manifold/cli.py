@@ -205,7 +205,9 @@ def _bench(args) -> int:
         result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
         print(format_table(result))
     if args.json:
-        write_json(args.json, result)
+        from drake_manifold.benchruns import strict
+
+        write_json(args.json, strict(result))
         print(f"wrote {args.json}")
     return _finish_bench_run(args, result, stored)
 
