@@ -98,16 +98,17 @@ def format_baselines(result: dict) -> str:
                 f"{o['warm_time_median_s'] * 1e3:.2f}ms / "
                 f"{'-' if cold is None else f'{cold * 1e3:.2f}ms'}"
             )
-        for key, check in table.get("bars", {}).items():
-            extra = (
-                f" (best baseline: {check['best_baseline']})" if check.get("best_baseline") else ""
-            )
-            bound = check["bound"]
-            lines.append(
-                f"  bar {key}: {PLANNER} {check['value']:.3g} {check['kind']} "
-                f"{'-' if bound is None else f'{bound:.3g}'}{extra}: "
-                f"{'ok' if check['passed'] else 'FAIL'}"
-            )
+        groups = [(PLANNER, table.get("bars", {}))] + list(table.get("candidate_bars", {}).items())
+        for who, bars in groups:
+            for key, check in bars.items():
+                best = check.get("best_baseline")
+                extra = f" (best baseline: {best})" if best else ""
+                bound = check["bound"]
+                lines.append(
+                    f"  bar {key}: {who} {check['value']:.3g} {check['kind']} "
+                    f"{'-' if bound is None else f'{bound:.3g}'}{extra}: "
+                    f"{'ok' if check['passed'] else 'FAIL'}"
+                )
     return "\n".join(lines)
 
 

@@ -38,6 +38,8 @@ class Method:
     the pose for one task goal, or ``None`` for pose-only methods. ``learnt``: learnt from
     the demos (the accuracy bars compare the planner with these). ``max_queries``: run on
     only the first this many queries of each kind (for a method too slow for all).
+    ``candidate``: a planner proposed in place of the default one, not a baseline (left
+    out of the default planner's rivals; its own bars are reported beside).
     """
 
     name: str
@@ -46,6 +48,7 @@ class Method:
     learnt: bool = True
     details: dict = field(default_factory=dict)
     max_queries: int | None = None
+    candidate: bool = False
 
 
 def baseline_method(baseline: Baseline, n_via: int, max_queries: int | None = None) -> Method:
@@ -135,7 +138,11 @@ def summarise_methods(
     keyed = {(kind, r["query"], r["method"]): r for kind in kinds for r in rows[kind]}
     for method in methods:
         mine = [r for r in every if r["method"] == method.name]
-        entry: dict = {"learnt": method.learnt, "details": method.details}
+        entry: dict = {
+            "learnt": method.learnt,
+            "candidate": method.candidate,
+            "details": method.details,
+        }
         for kind in kinds:
             values = [r[rmse_key] for r in rows[kind] if r["method"] == method.name]
             entry[f"{kind}_rmse_mean"] = float(np.mean(values))
@@ -166,15 +173,22 @@ def summarise_methods(
     }
 
 
-def planner_bars(summary: dict, kinds: tuple[str, ...], max_time_ratio: float = 10.0) -> dict:
-    """The issue's bars on one summary: the planner's RMSE below every learnt baseline's
-    for each kind, and its time at most ``max_time_ratio`` × the regression's."""
+def planner_bars(
+    summary: dict, kinds: tuple[str, ...], max_time_ratio: float = 10.0, planner: str = PLANNER
+) -> dict:
+    """The issue's bars on one summary: ``planner``'s RMSE below every learnt baseline's
+    (candidate planners are not baselines) for each kind, and its time at most
+    ``max_time_ratio`` × the regression's."""
     methods = summary["methods"]
-    mine = methods[PLANNER]
+    mine = methods[planner]
     checks = {}
     for kind in kinds:
         key = f"{kind}_rmse_mean"
-        rivals = {n: m[key] for n, m in methods.items() if n != PLANNER and m["learnt"]}
+        rivals = {
+            n: m[key]
+            for n, m in methods.items()
+            if n not in (planner, PLANNER) and m["learnt"] and not m.get("candidate")
+        }
         best = min(rivals, key=rivals.get) if rivals else None
         checks[f"{kind}_rmse_below_learnt_baselines"] = {
             "value": mine[key],

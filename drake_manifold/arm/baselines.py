@@ -9,6 +9,8 @@ and compares all of them on the same interpolation and extrapolation queries
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn, query_goals
@@ -21,6 +23,7 @@ from drake_manifold.baselines import (
     RegressionBaseline,
     learnt_tangent_map,
 )
+from drake_manifold.chart import SensitivityChart, demo_sensitivities
 from drake_manifold.comparison import (
     PLANNER,
     Method,
@@ -70,7 +73,9 @@ def arm_methods(
 ) -> list[Method]:
     """The geodesic planner first, then every baseline fitted on ``train`` (ProMP on
     ``rows``, the demo trajectories); Drake's trajectory optimisation (seconds per query)
-    on the first ``kinematic_trajopt_queries`` queries of each kind only (0: left out)."""
+    on the first ``kinematic_trajopt_queries`` queries of each kind only (0: left out);
+    and the candidate planner :class:`~drake_manifold.chart.SensitivityChart` on the same
+    ``train`` poses with their optimiser sensitivities."""
     planner = GeodesicPlanner(manifold.model, n_via=n_via)
 
     tangent_map = learnt_tangent_map(manifold.model, skill.task_jacobian)
@@ -85,6 +90,9 @@ def arm_methods(
     ]
     geodesic = Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)
     methods = [geodesic] + [baseline_method(b, n_via) for b in baselines]
+    chart = SensitivityChart(skill.task_map, random_state=seed)
+    chart.fit(train, demo_sensitivities(skill, train))
+    methods.append(replace(baseline_method(chart, n_via), candidate=True))
     if kinematic_trajopt_queries > 0:
         trajopt = KinematicTrajOptBaseline(
             skill.joint_lower, skill.joint_upper, stationarity_constraint(skill.q_c)
@@ -124,6 +132,11 @@ def compare_arm(
         n_via=settings.n_via,
         n_train=settings.n_train,
         bars=planner_bars(summary, ("interp", "extrap")),
+        candidate_bars={
+            m.name: planner_bars(summary, ("interp", "extrap"), planner=m.name)
+            for m in methods
+            if m.candidate
+        },
         units={"rmse": "rad", "goal_task_error": "m", "violation": "rad"},
     )
     return summary
