@@ -199,3 +199,42 @@ def test_humanoid_comparison_loose_ratios():
     step = result["phases"]["step"]["methods"]
     assert step[PLANNER]["goal_task_error_max"] < 2e-3  # the foothold bar
     json.dumps(result, allow_nan=False)
+
+
+def _jacobian_of_optimal(x):
+    x = np.atleast_2d(x)
+    zero = np.zeros(len(x))
+    rows = [
+        [np.cos(x[:, 0]), zero],
+        [x[:, 1], x[:, 0]],
+        [0.1 + zero, -np.sin(x[:, 1])],
+    ]
+    return np.stack([np.stack(r, -1) for r in rows], 1)  # (N, 3, 2)
+
+
+def test_sensitivity_chart_uses_the_tangents():
+    from drake_manifold.chart import SensitivityChart
+
+    # Sparse demos (4 x 4): values and exact tangents beat values alone.
+    demos = _demos(4, 4)
+    A = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])  # noqa: N806  a linear task map
+    demos = DemoSet(demos.q, demos.x, demos.trajectory)
+    chart = SensitivityChart(None, newton_steps=0)  # no task correction: no task map
+    chart.fit(demos, _jacobian_of_optimal(demos.x))
+    goals = np.random.default_rng(1).uniform(0.05, 0.95, (30, 2))
+    chart_error = np.abs(chart.plan_goals(goals) - _optimal(goals)).max()
+    value_only = RegressionBaseline(random_state=0).fit(demos)
+    assert chart_error < 0.2 * np.abs(value_only.plan_goals(goals) - _optimal(goals)).max()
+    # At the demos the chart reproduces the poses (up to its ridge and conditioning).
+    assert np.allclose(chart.plan_goals(demos.x), demos.q, atol=1e-4)
+    # With Newton steps, every pose meets its task goal exactly. A skill whose task map is
+    # x = A q: demo x = A q*(u), sensitivity dq/dx = (dq/du) (A dq/du)^-1.
+    u = demos.x + 0.5  # away from u = 0, where dq/du loses rank
+    dq_du = _jacobian_of_optimal(u)
+    linear = DemoSet(_optimal(u), _optimal(u) @ A.T, demos.trajectory)
+    exact = SensitivityChart(lambda q: np.atleast_2d(q) @ A.T, newton_steps=3)
+    exact.fit(linear, dq_du @ np.linalg.inv(A @ dq_du))
+    targets = _optimal(goals + 0.5) @ A.T
+    assert np.allclose(exact.plan_goals(targets) @ A.T, targets, atol=1e-9)
+    with pytest.raises(InputError, match="sensitivities"):
+        SensitivityChart(lambda q: q).fit(demos)
