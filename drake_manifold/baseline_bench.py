@@ -85,7 +85,8 @@ def format_baselines(result: dict) -> str:
             goal = m["goal_task_error_max"]
             ratio = m["time_ratio_to_regression"]
             lines.append(
-                f"{name:38s} {m['interp_rmse_mean']:9.2e} {m['extrap_rmse_mean']:9.2e} "
+                f"{name:38s} {_num(m['interp_rmse_mean'], '9.2e')} "
+                f"{_num(m['extrap_rmse_mean'], '9.2e')} "
                 f"{'-' if goal is None else f'{goal:.2e}':>9s} {m['violation_max']:9.1e} "
                 f"{m['time_median_s'] * 1e3:8.3f}ms "
                 f"{'-' if ratio is None else f'{ratio:.2f}':>8s}"
@@ -112,6 +113,11 @@ def format_baselines(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _num(value, spec: str) -> str:
+    """``value`` formatted with ``spec``, or a dash for a missing figure."""
+    return "–" if value is None else format(value, spec)
+
+
 def markdown_baselines(result: dict, title: str) -> str:
     """One table of a run as Markdown (the README's form): RMSE mean per kind, largest goal
     error and violation, median time and the median ratio to the regression's time."""
@@ -125,7 +131,8 @@ def markdown_baselines(result: dict, title: str) -> str:
     for name, m in table["methods"].items():
         goal, ratio = m["goal_task_error_max"], m["time_ratio_to_regression"]
         lines.append(
-            f"| {name} | {m['interp_rmse_mean']:.2e} | {m['extrap_rmse_mean']:.2e} | "
+            f"| {name} | {_num(m['interp_rmse_mean'], '.2e')} | "
+            f"{_num(m['extrap_rmse_mean'], '.2e')} | "
             f"{'–' if goal is None else f'{goal:.1e}'} | {m['violation_max']:.1e} | "
             f"{m['time_median_s'] * 1e3:.2f} ms | {'–' if ratio is None else f'{ratio:.2f}'} |"
         )

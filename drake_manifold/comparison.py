@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_manifold.baselines import Baseline
-from drake_manifold.errors import InputError
+from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
 from drake_manifold.evaluation import path_optimality
 from drake_manifold.progress import progress
 from drake_manifold.skill import Skill
@@ -104,16 +104,22 @@ def compare_pose_queries(
             path = np.asarray(method.plan(q_start, q_end), dtype=float)
             elapsed = time.perf_counter() - start
             first = index == 0
-            opt = path_optimality(skill, path, q_init=q_start, cold=first)
             row = {
                 "method": method.name,
                 "query": j,
-                "rmse": opt.rmse,
-                "rmse_per_joint": opt.rmse_per_joint,
                 "time_s": elapsed,
                 "goal_task_error": None,
                 "violation": violation(path),
             }
+            try:
+                opt = path_optimality(skill, path, q_init=q_start, cold=first)
+            except (OptimiserFailure, UnreachableGoalError) as exc:
+                # A path whose task values the optimiser cannot solve has no ground truth:
+                # counted and reported, never averaged in as a number.
+                row.update(rmse=None, rmse_per_joint=None, ground_truth_failure=str(exc))
+                out[kind].append(row)
+                continue
+            row.update(rmse=opt.rmse, rmse_per_joint=opt.rmse_per_joint)
             if method.pose_for is not None:
                 pose = np.asarray(method.pose_for(x_end), dtype=float)
                 row["goal_task_error"] = float(np.linalg.norm(skill.task_map(pose) - x_end))
@@ -129,9 +135,10 @@ def summarise_methods(
 ) -> dict:
     """Per method: ``{kind}_rmse_mean``/``_max`` (of ``rmse_key``), ``time_median_s``,
     ``time_ratio_to_regression`` (median over queries of its time over the regression's on
-    the same query; ``None`` without a regression), ``goal_task_error_max`` and
-    ``violation_max``; plus the optimiser's warm and cold medians on the first method's
-    paths."""
+    the same query; ``None`` without a regression), ``goal_task_error_max``,
+    ``violation_max`` and ``ground_truth_failures`` (paths the optimiser could not solve
+    at some via point: left out of the RMSE); plus the optimiser's warm and cold medians
+    on the first method's paths."""
     table: dict[str, dict] = {}
     kinds = list(rows)
     every = [r for kind in kinds for r in rows[kind]]
@@ -144,9 +151,14 @@ def summarise_methods(
             "details": method.details,
         }
         for kind in kinds:
-            values = [r[rmse_key] for r in rows[kind] if r["method"] == method.name]
-            entry[f"{kind}_rmse_mean"] = float(np.mean(values))
-            entry[f"{kind}_rmse_max"] = float(np.max(values))
+            values = [
+                r[rmse_key]
+                for r in rows[kind]
+                if r["method"] == method.name and r[rmse_key] is not None
+            ]
+            entry[f"{kind}_rmse_mean"] = float(np.mean(values)) if values else None
+            entry[f"{kind}_rmse_max"] = float(np.max(values)) if values else None
+        entry["ground_truth_failures"] = sum(r.get("rmse") is None for r in mine)
         entry["queries"] = len(mine)
         entry["time_median_s"] = float(np.median([r["time_s"] for r in mine]))
         ratios = [
@@ -187,7 +199,10 @@ def planner_bars(
         rivals = {
             n: m[key]
             for n, m in methods.items()
-            if n not in (planner, PLANNER) and m["learnt"] and not m.get("candidate")
+            if n not in (planner, PLANNER)
+            and m["learnt"]
+            and not m.get("candidate")
+            and m[key] is not None
         }
         best = min(rivals, key=rivals.get) if rivals else None
         checks[f"{kind}_rmse_below_learnt_baselines"] = {
@@ -195,7 +210,7 @@ def planner_bars(
             "bound": rivals[best] if best else None,
             "best_baseline": best,
             "kind": "<",
-            "passed": best is None or mine[key] < rivals[best],
+            "passed": mine[key] is not None and (best is None or mine[key] < rivals[best]),
         }
     ratio = mine["time_ratio_to_regression"]
     checks["time_ratio_to_regression"] = {

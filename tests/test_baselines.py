@@ -238,3 +238,39 @@ def test_sensitivity_chart_uses_the_tangents():
     assert np.allclose(exact.plan_goals(targets) @ A.T, targets, atol=1e-9)
     with pytest.raises(InputError, match="sensitivities"):
         SensitivityChart(lambda q: q).fit(demos)
+
+
+def test_summary_counts_paths_without_ground_truth():
+    from drake_manifold.comparison import REFERENCE, Method, planner_bars, summarise_methods
+
+    def row(method, query, rmse, time_s):
+        return {
+            "method": method,
+            "query": query,
+            "rmse": rmse,
+            "time_s": time_s,
+            "goal_task_error": None,
+            "violation": 0.0,
+        }
+
+    rows = {
+        kind: [
+            {
+                **row(PLANNER, 0, 1e-5, 2e-3),
+                "optimiser_time_s": 1e-2,
+                "optimiser_cold_time_s": None,
+            },
+            row(REFERENCE, 0, 2e-5, 1e-3),
+            row("line", 0, None, 1e-4),
+        ]
+        for kind in ("interp", "extrap")
+    }
+    methods = [Method(PLANNER, None), Method(REFERENCE, None), Method("line", None)]
+    summary = summarise_methods(rows, methods)
+    line = summary["methods"]["line"]
+    assert line["interp_rmse_mean"] is None and line["ground_truth_failures"] == 2
+    assert summary["methods"][PLANNER]["time_ratio_to_regression"] == 2.0
+    bars = planner_bars(summary, ("interp", "extrap"))
+    assert bars["interp_rmse_below_learnt_baselines"]["best_baseline"] == REFERENCE
+    assert all(b["passed"] for b in bars.values())
+    assert summary["optimiser"]["cold_time_median_s"] is None

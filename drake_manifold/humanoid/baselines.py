@@ -32,7 +32,7 @@ from drake_manifold.baselines import (
 )
 from drake_manifold.comparison import PLANNER, planner_bars, summarise_methods
 from drake_manifold.demos import DemoSet
-from drake_manifold.errors import InputError
+from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
 from drake_manifold.evaluation import path_optimality
 from drake_manifold.humanoid.experiment import PHASES, load_default_demos
 from drake_manifold.humanoid.model import mirror_pose
@@ -141,24 +141,33 @@ def compare_humanoid(
                 path, elapsed, goals = _baseline_phase_path(baseline, phase, right)
                 candidates.append((baseline.name, path, elapsed, goals))
             for index, (name, path, elapsed, goals) in enumerate(candidates):
-                opt = path_optimality(skill, path, q_init=phase.path[0], cold=False)
                 task_error = np.linalg.norm(skill.task_map(path) - phase.task, axis=1)
                 row = {
                     "method": name,
                     "query": k,
-                    "rmse": opt.rmse,
-                    "rmse_deg": float(np.degrees(opt.rmse_per_joint)),
+                    "rmse": None,
+                    "rmse_deg": None,
                     "time_s": elapsed,
                     "goal_task_error": float(task_error.max()) if goals else None,
                     "violation": _violation_along(skill, path, phase.task),
                 }
+                try:
+                    opt = path_optimality(skill, path, q_init=phase.path[0], cold=False)
+                    row.update(rmse=opt.rmse, rmse_deg=float(np.degrees(opt.rmse_per_joint)))
+                except (OptimiserFailure, UnreachableGoalError) as exc:
+                    row["ground_truth_failure"] = str(exc)  # no ground truth: not averaged
+                    if index == 0:
+                        raise
                 if index == 0:
                     row["optimiser_time_s"] = opt.optimiser_time_s
                     row["optimiser_cold_time_s"] = None
                 rows[phase.name][query_kind].append(row)
                 if name != PLANNER:
                     step[name]["time_s"] += elapsed
-                step[name]["rmse_deg"] = max(step[name]["rmse_deg"], row["rmse_deg"])
+                if row["rmse_deg"] is None or step[name]["rmse_deg"] is None:
+                    step[name]["rmse_deg"] = None
+                else:
+                    step[name]["rmse_deg"] = max(step[name]["rmse_deg"], row["rmse_deg"])
                 step[name]["violation"] = max(step[name]["violation"], row["violation"])
                 if phase.name == "swing":
                     final[name] = path[-1]
@@ -213,9 +222,14 @@ def _summarise_step(rows: dict[str, list[dict]], methods) -> dict:
         mine = [r for r in every if r["method"] == method.name]
         entry = {"learnt": method.learnt}
         for kind in rows:
-            values = [r["rmse_deg"] for r in rows[kind] if r["method"] == method.name]
-            entry[f"{kind}_rmse_mean"] = float(np.mean(values))
-            entry[f"{kind}_rmse_max"] = float(np.max(values))
+            values = [
+                r["rmse_deg"]
+                for r in rows[kind]
+                if r["method"] == method.name and r["rmse_deg"] is not None
+            ]
+            entry[f"{kind}_rmse_mean"] = float(np.mean(values)) if values else None
+            entry[f"{kind}_rmse_max"] = float(np.max(values)) if values else None
+        entry["ground_truth_failures"] = sum(r["rmse_deg"] is None for r in mine)
         entry["time_median_s"] = float(np.median([r["time_s"] for r in mine]))
         entry["goal_task_error_max"] = float(np.max([r["goal_task_error"] for r in mine]))
         entry["violation_max"] = float(np.max([r["violation"] for r in mine]))
