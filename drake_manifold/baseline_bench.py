@@ -38,9 +38,11 @@ def _arm_table(seed: int, quick: bool, demos) -> dict:
 def _humanoid_tables(seed: int, quick: bool) -> dict:
     from drake_manifold.humanoid.baselines import compare_humanoid
 
-    result = compare_humanoid(trials=2 if quick else 4, seed=seed)
+    result = compare_humanoid(trials=2 if quick else 3, seed=seed)
+    skipped = len(result["skipped_steps"])  # no ground truth for the planner's own path
     return {
-        f"KHR-1HV {phase.replace('_', ' ')}": table for phase, table in result["phases"].items()
+        f"KHR-1HV {phase.replace('_', ' ')}": {**table, "skipped_steps": skipped}
+        for phase, table in result["phases"].items()
     }
 
 

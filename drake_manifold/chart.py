@@ -182,8 +182,20 @@ class SensitivityChart(Baseline):
                 ],
                 axis=-1,
             )
-            z = z + np.linalg.solve(J, (goals - self.task_map(q))[..., None])[..., 0]
-        return self._evaluate(z, self.X_, self.coef_, self.eps2_)
+            residual = goals - self.task_map(q)
+            trial = z + np.linalg.solve(J, residual[..., None])[..., 0]
+            # Keep a step only where it brings the task value closer to the goal: far
+            # outside the demos the chart's Newton iteration can diverge.
+            closer = np.linalg.norm(
+                goals - self.task_map(self._evaluate(trial, *self._fit)), axis=1
+            )
+            better = closer < np.linalg.norm(residual, axis=1)
+            z = np.where(better[:, None], trial, z)
+        return self._evaluate(z, *self._fit)
+
+    @property
+    def _fit(self):
+        return self.X_, self.coef_, self.eps2_
 
     def plan_path(self, q_start: np.ndarray, q_end: np.ndarray, n_via: int) -> np.ndarray:
         x0, x1 = self.task_map(np.stack([q_start, q_end]))

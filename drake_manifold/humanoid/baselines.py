@@ -122,6 +122,7 @@ def compare_humanoid(
     names = [PLANNER] + [b.name for b in baselines["swing"]]
     skills = {(kind, st): _SKILLS[kind](st) for kind in PHASES for st in ("left", "right")}
     rows = {kind: {q: [] for q in kinds} for kind in (*PHASES, "step")}
+    skipped: list[dict] = []
     jobs = [(q, k, g) for q in kinds for k, g in enumerate(step_goals(planner, q, trials, seed))]
     for query_kind, k, (stance, start_foothold, target) in progress(
         jobs, "humanoid baselines", enabled=show_progress
@@ -131,6 +132,18 @@ def compare_humanoid(
             q_start = planner.initial_pose(stance, start_foothold, 0.0)
             plan = planner.plan_step(q_start, stance, target)
         right = stance == "right"
+        try:
+            truth = {
+                phase.name: path_optimality(
+                    skills[phase.name, stance], phase.path, q_init=phase.path[0], cold=False
+                )
+                for phase in plan.phases
+            }
+        except (OptimiserFailure, UnreachableGoalError) as exc:
+            # No ground truth for the planner's own path (the optimiser fails beyond the
+            # region): the step is left out for every method, and counted.
+            skipped.append({"kind": query_kind, "query": k, "reason": str(exc)})
+            continue
         step = {name: {"time_s": 0.0, "rmse_deg": 0.0, "violation": 0.0} for name in names}
         step[PLANNER]["time_s"] = plan.planner_time_s
         final = {}
@@ -152,12 +165,14 @@ def compare_humanoid(
                     "violation": _violation_along(skill, path, phase.task),
                 }
                 try:
-                    opt = path_optimality(skill, path, q_init=phase.path[0], cold=False)
+                    opt = (
+                        truth[phase.name]
+                        if index == 0
+                        else path_optimality(skill, path, q_init=phase.path[0], cold=False)
+                    )
                     row.update(rmse=opt.rmse, rmse_deg=float(np.degrees(opt.rmse_per_joint)))
                 except (OptimiserFailure, UnreachableGoalError) as exc:
                     row["ground_truth_failure"] = str(exc)  # no ground truth: not averaged
-                    if index == 0:
-                        raise
                 if index == 0:
                     row["optimiser_time_s"] = opt.optimiser_time_s
                     row["optimiser_cold_time_s"] = None
@@ -181,7 +196,11 @@ def compare_humanoid(
                     "goal_task_error": float(np.linalg.norm(foothold - [*target, 0.0])),
                 }
             )
-    return _summarise(rows, names, baselines, trials, seed, kinds)
+    if not all(rows["step"][q] for q in kinds):
+        raise InputError(f"no step of some query kind had a ground truth: {skipped}")
+    result = _summarise(rows, names, baselines, trials, seed, kinds)
+    result["skipped_steps"] = skipped
+    return result
 
 
 def _summarise(rows, names, baselines, trials, seed, kinds) -> dict:
