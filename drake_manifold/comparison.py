@@ -147,7 +147,7 @@ def summarise_methods(
         mine = [r for r in every if r["method"] == method.name]
         entry: dict = {
             "learnt": method.learnt,
-            "candidate": method.candidate,
+            "candidate": getattr(method, "candidate", False),
             "details": method.details,
         }
         for kind in kinds:

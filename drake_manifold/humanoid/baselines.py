@@ -212,7 +212,7 @@ def _summarise(rows, names, baselines, trials, seed, kinds) -> dict:
 
     class _M:  # the (name, learnt, details) summarise_methods reads
         def __init__(self, name, kind):
-            self.name, self.learnt = name, learnt[name]
+            self.name, self.learnt, self.candidate = name, learnt[name], False
             self.details = details.get(kind, {}).get(name, {})
 
     out: dict = {"skill": "khr1hv", "trials": trials, "seed": seed, "phases": {}}
