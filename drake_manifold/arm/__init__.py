@@ -4,6 +4,7 @@
 Fig. 1/2 analogues.
 """
 
+from drake_manifold.arm.baselines import compare_arm
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.arm.figures import draw_arm_figures
 from drake_manifold.arm.skill import DEFAULT_Q_C, ThreeLinkArmSkill, tip_position
@@ -15,6 +16,7 @@ register_pose("three_link_arm", "top", DEFAULT_Q_C)
 __all__ = [
     "ArmSettings",
     "ThreeLinkArmSkill",
+    "compare_arm",
     "draw_arm_figures",
     "evaluate",
     "generate_demos",
