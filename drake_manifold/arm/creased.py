@@ -1,0 +1,214 @@
+"""The arm's §3.1 protocol on the creased example skills, beside the plain arm.
+
+``variant`` names a skill: ``"none"`` (the plain arm), ``"joint_limit"``
+(:class:`ArmJointLimitSkill`) or ``"keep_out"`` (:class:`ArmKeepOutSkill`). Demos, queries
+and settings are the arm's (:class:`~drake_manifold.arm.experiment.ArmSettings`); the
+model is one LSML chart per active set (:class:`~drake_manifold.creases.CreasedManifold`),
+selected per chart with the arm's grid.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+
+import numpy as np
+
+from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
+from drake_manifold.arm.experiment import (
+    ArmSettings,
+    demo_goal_paths,
+    plan_query,
+    query_goals,
+    summarise,
+)
+from drake_manifold.arm.skill import ThreeLinkArmSkill
+from drake_manifold.creases import (
+    CreasedManifold,
+    learn_creased_manifold,
+    path_violation,
+)
+from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_paths
+from drake_manifold.errors import InputError
+from drake_manifold.lsml import select_model
+from drake_manifold.manifold import SkillManifold
+from drake_manifold.progress import progress
+
+VARIANTS = {
+    "none": ThreeLinkArmSkill,
+    "joint_limit": ArmJointLimitSkill,
+    "keep_out": ArmKeepOutSkill,
+}
+
+
+def skill_factory(variant: str, settings: ArmSettings):
+    """A picklable factory of the ``variant`` skill with the settings' ``q_c``/region/solver."""
+    if variant not in VARIANTS:
+        raise InputError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
+    return partial(VARIANTS[variant], np.array(settings.q_c), settings.region, settings.solver)
+
+
+def generate_demos(
+    settings: ArmSettings, variant: str, workers: int = 1, show_progress: bool = True
+) -> DemoSet:
+    """Optimal poses of the ``variant`` skill on the arm's task grid (rows warm-started)."""
+    factory = skill_factory(variant, settings.check())
+    skill = factory()
+    paths = demo_goal_paths(settings)
+    results = solve_goal_paths(
+        factory,
+        paths,
+        [skill.q_c] * len(paths),
+        workers=workers,
+        desc=f"arm demos ({variant})",
+        show_progress=show_progress,
+    )
+    return collect_demo_set(
+        results, skill, {"seed": settings.seed, "grid_points": settings.grid_points}
+    )
+
+
+def _chart_fitter(settings: ArmSettings, tables: list):
+    def fit(Q, edges):
+        model, table = select_model(
+            Q,
+            edges,
+            n_components=2,
+            n_rbf_grid=settings.n_rbf_grid,
+            reg_grid=settings.reg_grid,
+            rbf_scale_grid=settings.rbf_scale_grid,
+            random_state=settings.seed,
+            n_restarts=settings.n_restarts,
+            n_iter=settings.n_iter,
+        )
+        tables.append(table)
+        return model
+
+    return fit
+
+
+def learn(demos: DemoSet, settings: ArmSettings, skill) -> CreasedManifold:
+    """Subsample ``n_train`` poses (as the arm does), then one LSML chart per active set."""
+    settings.check()
+    if demos.metadata.get("skill") != skill.name:
+        raise InputError(
+            f"these demos are of skill {demos.metadata.get('skill')!r}, not {skill.name!r}"
+        )
+    train = demos.subsample(settings.n_train, settings.seed)
+    tables: list = []
+    manifold = learn_creased_manifold(
+        skill,
+        train.q,
+        train.x,
+        train.trajectory,
+        _chart_fitter(settings, tables),
+        k_neighbours=settings.k_neighbours,
+        n_via=settings.n_via,
+        metadata={"settings": settings.to_dict(), "skill": skill.describe()},
+    )
+    manifold.metadata["selection"] = tables
+    return manifold
+
+
+def _chart_summary_manifold(manifold: CreasedManifold, settings: ArmSettings) -> SkillManifold:
+    # summarise() reads one model's settings; give it the largest chart's and add the rest.
+    active = manifold.active_sets[0]
+    chart = manifold.charts.get(active) or next(iter(manifold.charts.values()))
+    return SkillManifold(
+        chart,
+        manifold.support_q,
+        manifold.support_x,
+        settings.region,
+        manifold.skill.name,
+        n_via=settings.n_via,
+        metadata={"settings": settings.to_dict(), "selection": None},
+    )
+
+
+def evaluate(
+    manifold: CreasedManifold, settings: ArmSettings, show_progress: bool = True
+) -> tuple[dict, dict[str, np.ndarray]]:
+    """The arm's §3.1 protocol (same queries as :func:`drake_manifold.arm.evaluate`) on a
+    creased manifold. Adds, per kind: the queries that cross a crease, their planning
+    time beside the others', and the largest constraint violation along planned paths."""
+    settings.check()
+    skill = manifold.skill
+    kinds = ("interp", "extrap")
+    rows: dict[str, list[dict]] = {kind: [] for kind in kinds}
+    shape = (settings.trials, settings.trajectories, settings.n_via, 3)
+    paths = {f"{kind}{tag}_paths": np.zeros(shape) for kind in kinds for tag in ("", "_goal")}
+    jobs = [
+        (t, kind, j)
+        for t in range(settings.trials)
+        for kind in kinds
+        for j in range(settings.trajectories)
+    ]
+    goals = {
+        (t, k): query_goals(skill, settings, t, k) for t in range(settings.trials) for k in kinds
+    }
+    reasons: list[str] = []
+    for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
+        x_start, x_end = goals[trial, kind][j]
+        result = plan_query(skill, manifold, x_start, x_end)
+        paths[f"{kind}_paths"][trial, j] = result.pose_path
+        paths[f"{kind}_goal_paths"][trial, j] = result.goal_path
+        crossings = len(manifold.plan(result.pose_path[0], result.pose_path[-1]).crossings)
+        row = {
+            "trial": trial,
+            **result.row,
+            "crossings": crossings,
+            "violation": path_violation(skill, result.pose_path),
+            "goal_violation": path_violation(skill, result.goal_path),
+        }
+        rows[kind].append(row)
+        if not row["converged"]:
+            reasons.append(manifold.plan(result.pose_path[0], result.pose_path[-1]).reason)
+    report = summarise(rows, settings, _chart_summary_manifold(manifold, settings))
+    report.update(crease_summary(rows))
+    report["not_converged_reasons"] = reasons
+    report["skill"] = skill.describe()
+    report["model"] = manifold.describe()
+    report["model"]["selection"] = manifold.metadata.get("selection")
+    return report, paths
+
+
+def crease_summary(rows: dict[str, list[dict]]) -> dict:
+    """Crossing counts, planning time of crossing vs non-crossing queries, violations."""
+    every = rows["interp"] + rows["extrap"]
+    crossing = [e for e in every if e["crossings"] > 0]
+    plain = [e for e in every if e["crossings"] == 0]
+
+    def median(entries, key):
+        return float(np.median([e[key] for e in entries])) if entries else None
+
+    out = {
+        f"{kind}_crossing_queries": int(sum(e["crossings"] > 0 for e in rows[kind]))
+        for kind in rows
+    }
+    t_cross, t_plain = median(crossing, "planner_time_s"), median(plain, "planner_time_s")
+    out.update(
+        crossing_planner_time_median_s=t_cross,
+        plain_planner_time_median_s=t_plain,
+        crossing_time_ratio=(t_cross / t_plain) if t_cross and t_plain else None,
+        crossing_not_converged=int(sum(not e["converged"] for e in crossing)),
+        violation_max=float(max(e["violation"] for e in every)),
+        task_goal_violation_max=float(max(e["goal_violation"] for e in every)),
+    )
+    return out
+
+
+def run_variant(
+    settings: ArmSettings, variant: str, show_progress: bool = False
+) -> tuple[dict, dict[str, np.ndarray], CreasedManifold]:
+    """Demos → learn → evaluate for one variant; the report carries the stage times."""
+    start = time.perf_counter()
+    demos = generate_demos(settings, variant, show_progress=show_progress)
+    skill = skill_factory(variant, settings)()
+    manifold = learn(demos, settings, skill)
+    learnt = time.perf_counter()
+    report, paths = evaluate(manifold, settings, show_progress=show_progress)
+    report["variant"] = variant
+    report["demo_failures"] = len(demos.failures)
+    report["learn_time_s"] = learnt - start
+    report["evaluate_time_s"] = time.perf_counter() - learnt
+    return report, paths, manifold

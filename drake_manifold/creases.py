@@ -1,0 +1,689 @@
+"""Creased skill manifolds: skills whose active inequality constraints change across the region.
+
+At an optimum of ``min J(q) s.t. f(q) = x, g(q) >= 0`` with active set ``A``, the pose
+satisfies the KKT conditions ``∇J + J_fᵀλ + J_Aᵀμ = 0``, ``f = x``, ``g_A = 0``. Where ``A``
+changes the manifold of optimal poses is continuous but its tangent jumps: a *crease*.
+One smooth tangent model fitted across it is wrong on both sides (``docs/DESIGN.md``,
+"Creased manifolds"). This module
+
+* diagnoses: the active set of every demo (from the skill's cheap ``inequality_margins``),
+  how many distinct sets there are and which graph edges cross a switch
+  (:func:`diagnose_creases`, :class:`CreaseWarning`);
+* locates the switching surface exactly: the crease point on a task-space segment solves
+  the KKT conditions of the smaller active set together with the switching constraint at
+  zero (:func:`crease_point`);
+* keeps constraints: via points are projected onto their active face with the task value
+  held (:func:`project_to_face`);
+* plans on a piecewise manifold, one LSML chart per active set
+  (:class:`CreasedManifold`): a path is planned in every chart it passes through and the
+  pieces join at exact crease points.
+
+A skill used here provides ``task_map``, ``task_jacobian``, ``inequality_margins(q) ->
+dict[str, float]`` (``>= 0`` feasible; without it the joint limits ``joint_lower``/
+``joint_upper`` are the inequalities) and, for crease points and KKT residuals,
+``cost_gradient(q) -> (D,)``.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from drake_manifold.errors import InputError, as_array
+from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult, path_length
+
+#: A margin at or below this counts as active (radians or metres); SNOPT's feasibility
+#: tolerance is 1e-12, so active constraints of demos sit far below it.
+ACTIVE_TOLERANCE = 1e-7
+#: Step of the central differences of margins (joint units).
+_FD_STEP = 1e-6
+#: Tolerance of the crease-point and face-projection Newton iterations.
+_NEWTON_TOL = 1e-12
+
+ActiveSet = tuple[str, ...]
+
+
+class CreaseWarning(UserWarning):
+    """One smooth model is fitted across demos whose active constraint sets differ."""
+
+
+# --------------------------------------------------------------------------------------
+# Margins, active sets, KKT
+# --------------------------------------------------------------------------------------
+
+
+def inequality_margins(skill, q: np.ndarray) -> dict[str, float]:
+    """The skill's inequality margins at pose ``q`` (``(D,)``): name -> margin, ``>= 0`` ok.
+
+    Uses ``skill.inequality_margins`` when the skill has it, else its joint limits
+    (``joint_lower:<joint>``/``joint_upper:<joint>``, radians).
+    """
+    own = getattr(skill, "inequality_margins", None)
+    if callable(own):
+        return own(q)
+    q = np.asarray(q, dtype=float)
+    out = {}
+    for name, lo, hi, value in zip(skill.joint_names, skill.joint_lower, skill.joint_upper, q):
+        out[f"joint_lower:{name}"] = float(value - lo)
+        out[f"joint_upper:{name}"] = float(hi - value)
+    return out
+
+
+def active_set(margins: dict[str, float], tol: float = ACTIVE_TOLERANCE) -> ActiveSet:
+    """Sorted names of the inequalities with margin ``<= tol``."""
+    return tuple(sorted(name for name, value in margins.items() if value <= tol))
+
+
+def margin_values(skill, q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """The margins of ``names`` at ``q`` as an array ``(len(names),)``."""
+    margins = inequality_margins(skill, q)
+    return np.array([margins[n] for n in names], dtype=float)
+
+
+def margin_jacobian(skill, q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """``d g_names / dq`` by central differences, shape ``(len(names), D)``."""
+    q = np.asarray(q, dtype=float)
+    cols = []
+    for e in np.eye(q.size):
+        plus = margin_values(skill, q + _FD_STEP * e, names)
+        minus = margin_values(skill, q - _FD_STEP * e, names)
+        cols.append((plus - minus) / (2 * _FD_STEP))
+    return np.stack(cols, axis=1).reshape(len(names), q.size)
+
+
+def _cost_gradient(skill, q: np.ndarray) -> np.ndarray:
+    grad = getattr(skill, "cost_gradient", None)
+    if not callable(grad):
+        raise InputError(
+            f"skill {getattr(skill, 'name', skill)!r} has no cost_gradient(q): crease points "
+            "and KKT residuals need the gradient of its cost"
+        )
+    return np.asarray(grad(q), dtype=float)
+
+
+def _constraint_rows(skill, q: np.ndarray, active: Sequence[str]) -> np.ndarray:
+    rows = [np.asarray(skill.task_jacobian(q), dtype=float)]
+    if active:
+        rows.append(margin_jacobian(skill, q, active))
+    return np.vstack(rows)
+
+
+def kkt_multipliers(skill, q: np.ndarray, active: Sequence[str]) -> tuple[np.ndarray, float]:
+    """Least-squares multipliers ``ν = (λ, μ_A)`` of ``∇J = J_fᵀλ + J_Aᵀμ`` at ``q``.
+
+    With margins ``g >= 0`` an optimum has ``μ >= 0``. Returns ``(ν, residual)``, the
+    residual ``‖∇J - Gᵀν‖`` being the first-order optimality error (cost units per radian).
+    """
+    rows = _constraint_rows(skill, q, active)
+    grad = _cost_gradient(skill, q)
+    nu = np.linalg.lstsq(rows.T, grad, rcond=None)[0]
+    return nu, float(np.linalg.norm(grad - rows.T @ nu))
+
+
+def kkt_residual(skill, q: np.ndarray, active: Sequence[str]) -> float:
+    """``‖∇J - J_fᵀλ - J_Aᵀμ‖`` with the best multipliers: 0 at a KKT point with set ``A``."""
+    return kkt_multipliers(skill, q, active)[1]
+
+
+# --------------------------------------------------------------------------------------
+# Diagnosis
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class CreaseDiagnosis:
+    """Active sets of a set of demo poses and where they switch.
+
+    Attributes:
+        active_sets: the distinct active sets, most frequent first.
+        labels: ``(N,)`` index into ``active_sets`` of each demo pose.
+        switching_edges: ``(M, 2)`` neighbour-graph edges whose ends have different sets.
+        switch_points: ``(M, d)`` task-space midpoints of those edges (task units).
+    """
+
+    active_sets: list[ActiveSet]
+    labels: np.ndarray
+    switching_edges: np.ndarray
+    switch_points: np.ndarray
+
+    @property
+    def n_active_sets(self) -> int:
+        return len(self.active_sets)
+
+    @property
+    def counts(self) -> list[int]:
+        return np.bincount(self.labels, minlength=self.n_active_sets).tolist()
+
+    @property
+    def has_creases(self) -> bool:
+        return self.n_active_sets > 1
+
+    def message(self) -> str:
+        """One plain sentence per finding."""
+        parts = [
+            f"{c} poses with {'{' + ', '.join(s) + '}' if s else 'no constraint'} active"
+            for s, c in zip(self.active_sets, self.counts)
+        ]
+        text = f"{self.n_active_sets} active set(s): " + "; ".join(parts)
+        if self.has_creases:
+            text += (
+                f". {len(self.switching_edges)} neighbour edges cross a switch of the active "
+                "set: the manifold has a crease there"
+            )
+        return text
+
+    def describe(self) -> dict:
+        """JSON-ready summary (the per-pose labels included)."""
+        return {
+            "n_active_sets": self.n_active_sets,
+            "active_sets": [list(s) for s in self.active_sets],
+            "counts": self.counts,
+            "labels": self.labels.tolist(),
+            "switching_edges": self.switching_edges.tolist(),
+            "switch_points": self.switch_points.tolist(),
+        }
+
+
+def pose_active_sets(skill, Q: np.ndarray, tol: float = ACTIVE_TOLERANCE) -> list[ActiveSet]:
+    """The active set of each pose of ``Q`` (``(N, D)``)."""
+    Q = as_array(Q, "poses", (None, None))
+    return [active_set(inequality_margins(skill, q), tol) for q in Q]
+
+
+def diagnose_creases(
+    skill, Q: np.ndarray, X: np.ndarray, edges: np.ndarray, tol: float = ACTIVE_TOLERANCE
+) -> CreaseDiagnosis:
+    """Active sets of the demo poses ``Q`` (``(N, D)``, task values ``X`` ``(N, d)``) and
+    the edges of the neighbour graph ``edges`` (``(M, 2)``) that cross a switch."""
+    Q = as_array(Q, "poses", (None, None))
+    X = as_array(X, "task values", (len(Q), None))
+    edges = np.asarray(edges, dtype=int).reshape(-1, 2)
+    sets = pose_active_sets(skill, Q, tol)
+    distinct = sorted(set(sets), key=lambda s: (-sets.count(s), s))
+    index = {s: i for i, s in enumerate(distinct)}
+    labels = np.array([index[s] for s in sets], dtype=int)
+    crossing = edges[labels[edges[:, 0]] != labels[edges[:, 1]]] if len(edges) else edges
+    points = 0.5 * (X[crossing[:, 0]] + X[crossing[:, 1]]) if len(crossing) else np.empty((0, 2))
+    return CreaseDiagnosis(distinct, labels, crossing, points.reshape(-1, X.shape[1]))
+
+
+def warn_if_creased(diagnosis: CreaseDiagnosis, what: str = "one smooth tangent model") -> bool:
+    """Warn (:class:`CreaseWarning`) when ``what`` is fitted across a switch; True if so."""
+    if not diagnosis.has_creases:
+        return False
+    warnings.warn(
+        CreaseWarning(
+            f"{what} is fitted across a switch of the active constraints ({diagnosis.message()})."
+            " It assumes a smooth manifold and will be inaccurate near the crease; learn one "
+            "chart per active set instead (drake_manifold.creases.learn_creased_manifold)"
+        ),
+        stacklevel=2,
+    )
+    return True
+
+
+# --------------------------------------------------------------------------------------
+# Exact crease points and face projection
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class CreasePoint:
+    """Where a task-space segment ``x_a -> x_b`` crosses the switching surface.
+
+    ``s``: position along the segment (0 at ``x_a``); ``x``: the task value; ``q`` the
+    optimal pose there (``(D,)``), at which both adjacent charts agree; ``converged``
+    whether the Newton iteration met its tolerance; ``residual`` its final residual.
+    """
+
+    s: float
+    x: np.ndarray
+    q: np.ndarray
+    converged: bool
+    residual: float
+    iterations: int
+
+
+def _crease_residual(skill, z, x_a, dx, common, switching):
+    q, s = z[:-1], z[-1]
+    names = list(common) + [switching]
+    rows = _constraint_rows(skill, q, list(common))
+    grad = _cost_gradient(skill, q)
+    nu = np.linalg.lstsq(rows.T, grad, rcond=None)[0]
+    return np.concatenate(
+        [
+            np.asarray(skill.task_map(q), dtype=float) - (x_a + s * dx),
+            margin_values(skill, q, names),
+            grad - rows.T @ nu,
+        ]
+    )
+
+
+def crease_point(
+    skill,
+    x_a: np.ndarray,
+    x_b: np.ndarray,
+    common: Sequence[str],
+    switching: str,
+    q0: np.ndarray,
+    s0: float,
+    max_iter: int = 25,
+) -> CreasePoint:
+    """The crease point on ``x_a -> x_b`` where constraint ``switching`` starts or stops
+    binding, the constraints ``common`` staying active.
+
+    It solves the KKT conditions of the smaller set (stationarity with ``common`` only,
+    i.e. the switching multiplier is 0) together with ``g_switching(q) = 0``, the task
+    ``f(q) = x_a + s (x_b - x_a)``: ``D + 1`` unknowns ``(q, s)``, solved by Gauss-Newton
+    (finite-difference Jacobian) from ``(q0, s0)``, e.g. a demo next to the switch.
+    """
+    x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
+    dx = x_b - x_a
+    z = np.append(np.asarray(q0, dtype=float), float(s0))
+    r = _crease_residual(skill, z, x_a, dx, common, switching)
+    norm = float(np.linalg.norm(r))
+    it = 0
+    while norm > _NEWTON_TOL and it < max_iter:
+        it += 1
+        jac = np.empty((r.size, z.size))
+        for k in range(z.size):
+            h = np.zeros(z.size)
+            h[k] = _FD_STEP
+            jac[:, k] = (
+                _crease_residual(skill, z + h, x_a, dx, common, switching)
+                - _crease_residual(skill, z - h, x_a, dx, common, switching)
+            ) / (2 * _FD_STEP)
+        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        alpha = 1.0
+        for _ in range(20):
+            z_try = z + alpha * step
+            r_try = _crease_residual(skill, z_try, x_a, dx, common, switching)
+            n_try = float(np.linalg.norm(r_try))
+            if np.isfinite(n_try) and n_try < norm:
+                break
+            alpha *= 0.5
+        else:
+            break
+        z, r, norm = z_try, r_try, n_try
+    q, s = z[:-1], float(z[-1])
+    # FD noise floors the residual near 1e-10; accept what a demo's own KKT check would.
+    return CreasePoint(s, x_a + s * dx, q, bool(norm <= 1e-8), norm, it)
+
+
+def project_to_face(
+    skill, q: np.ndarray, names: Sequence[str], x: np.ndarray | None = None, max_iter: int = 10
+) -> np.ndarray:
+    """The pose nearest ``q`` with the inequalities ``names`` at zero margin and task value
+    ``x`` (default ``f(q)``): Gauss-Newton with minimum-norm steps, ``(D,) -> (D,)``."""
+    q = np.asarray(q, dtype=float).copy()
+    if not names:
+        return q
+    names = list(names)
+    x = np.asarray(skill.task_map(q), dtype=float) if x is None else np.asarray(x, float)
+    for _ in range(max_iter):
+        r = np.concatenate([skill.task_map(q) - x, margin_values(skill, q, names)])
+        if float(np.max(np.abs(r))) <= _NEWTON_TOL:
+            break
+        rows = np.vstack([skill.task_jacobian(q), margin_jacobian(skill, q, names)])
+        q = q - np.linalg.lstsq(rows, r, rcond=None)[0]
+    return q
+
+
+def keep_constraints(skill, path: np.ndarray, active: Sequence[str]) -> np.ndarray:
+    """Project every interior via point of ``path`` (``(n, D)``) onto the face of ``active``
+    plus any inequality it violates, its task value held. Endpoints are kept."""
+    out = np.array(path, dtype=float, copy=True)
+    for i in range(1, len(out) - 1):
+        margins = inequality_margins(skill, out[i])
+        names = sorted(set(active) | {n for n, v in margins.items() if v < 0.0})
+        if names:
+            out[i] = project_to_face(skill, out[i], names)
+    return out
+
+
+def path_violation(skill, path: np.ndarray) -> float:
+    """Largest inequality violation over the via points of ``path`` (``(n, D)``); 0 if none."""
+    worst = min(min(inequality_margins(skill, q).values()) for q in np.asarray(path, float))
+    return max(0.0, -worst)
+
+
+# --------------------------------------------------------------------------------------
+# The piecewise manifold
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class CreasedPath(GeodesicResult):
+    """A path planned across creases (a :class:`GeodesicResult` with what it crossed).
+
+    ``charts``: the active set of each piece in order; ``crossings``: the crease points
+    joining them; ``reason``: why the plan did not converge (None when it did).
+    """
+
+    charts: list[ActiveSet] = field(default_factory=list)
+    crossings: list[CreasePoint] = field(default_factory=list)
+    reason: str | None = None
+
+
+@dataclass
+class CreasedGoalResult(TaskGoalResult):
+    """A task-goal pose found across creases; ``reason`` says why it failed, if it did."""
+
+    charts: list[ActiveSet] = field(default_factory=list)
+    crossings: list[CreasePoint] = field(default_factory=list)
+    reason: str | None = None
+
+
+class CreasedManifold:
+    """One tangent chart per active set, joined along the switching surfaces.
+
+    Args:
+        skill: the skill (margins, task map and Jacobian, cost gradient).
+        charts: active set -> fitted tangent model of that set's demos.
+        support_q, support_x: ``(N, D)`` / ``(N, d)`` the training demos.
+        labels: ``(N,)`` active set of each demo, as an index into ``active_sets``.
+        active_sets: the distinct active sets of the demos.
+        n_via: via points of a planned path (all pieces together).
+        diagnosis: the :class:`CreaseDiagnosis` of the training demos.
+
+    A query line through the task space is split where the nearest demos' active set
+    changes; each switch is then solved exactly (:func:`crease_point`) and the path
+    planned with the geodesic planner of each chart. A skill with one active set has one
+    chart, and planning is exactly :class:`~drake_manifold.geodesic.GeodesicPlanner`'s.
+    """
+
+    #: Samples of a task-space query line classified by the nearest demo.
+    line_samples = 48
+
+    def __init__(
+        self,
+        skill,
+        charts: dict[ActiveSet, object],
+        support_q: np.ndarray,
+        support_x: np.ndarray,
+        labels: np.ndarray,
+        active_sets: list[ActiveSet],
+        n_via: int = 30,
+        diagnosis: CreaseDiagnosis | None = None,
+        metadata: dict | None = None,
+    ):
+        if not charts:
+            raise InputError("a creased manifold needs at least one chart")
+        self.skill = skill
+        self.charts = dict(charts)
+        self.support_q = as_array(support_q, "support_q", (None, None))
+        self.support_x = as_array(support_x, "support_x", (len(self.support_q), None))
+        self.labels = np.asarray(labels, dtype=int).reshape(len(self.support_q))
+        self.active_sets = [tuple(s) for s in active_sets]
+        self.n_via = int(n_via)
+        self.diagnosis = diagnosis
+        self.metadata = dict(metadata or {})
+        self._tree = cKDTree(self.support_x)
+        self._planners: dict[tuple[ActiveSet, int], GeodesicPlanner] = {}
+
+    # --- where things are -------------------------------------------------------------
+    def pose_chart(self, q: np.ndarray) -> ActiveSet:
+        """The active set of pose ``q`` from the skill's margins."""
+        return active_set(inequality_margins(self.skill, q))
+
+    def goal_chart(self, x: np.ndarray) -> ActiveSet:
+        """The active set of the demo nearest to task goal ``x``."""
+        return self.active_sets[self.labels[self._tree.query(np.asarray(x, float))[1]]]
+
+    def planner(self, chart: ActiveSet, n_via: int) -> GeodesicPlanner:
+        key = (chart, n_via)
+        if key not in self._planners:
+            self._planners[key] = GeodesicPlanner(self.charts[chart], n_via=n_via)
+        return self._planners[key]
+
+    def _chart_sequence(self, x_a, x_b, first: ActiveSet, last: ActiveSet):
+        """Charts met along the segment ``x_a -> x_b`` and the brackets ``(s_lo, s_hi)`` of
+        each switch, from the nearest demos; the end charts are the given ones."""
+        s = np.linspace(0.0, 1.0, self.line_samples)
+        idx = self._tree.query(x_a[None] + s[:, None] * (x_b - x_a)[None])[1]
+        sets = [self.active_sets[self.labels[i]] for i in idx]
+        sets[0], sets[-1] = first, last
+        charts, brackets = [sets[0]], []
+        for k in range(1, len(sets)):
+            if sets[k] != charts[-1]:
+                charts.append(sets[k])
+                brackets.append((s[k - 1], s[k]))
+        return charts, brackets
+
+    def _crossings(self, x_a, x_b, charts, brackets) -> tuple[list[CreasePoint], str | None]:
+        crossings = []
+        for (a, b), (lo, hi) in zip(zip(charts[:-1], charts[1:]), brackets):
+            diff = set(a) ^ set(b)
+            if len(diff) != 1:
+                return crossings, (
+                    f"the path switches {sorted(diff)} at once between charts {a} and {b}; "
+                    "only one constraint may switch at a crease"
+                )
+            s0 = 0.5 * (lo + hi)
+            q0 = self.support_q[self._tree.query(x_a + s0 * (x_b - x_a))[1]]
+            point = crease_point(self.skill, x_a, x_b, sorted(set(a) & set(b)), diff.pop(), q0, s0)
+            if not point.converged or not -1e-9 <= point.s <= 1 + 1e-9:
+                return crossings, (
+                    f"crease crossed between {a} and {b} near s = {s0:.3f}, but its exact "
+                    f"point was not found (KKT residual {point.residual:.2e}, s = {point.s:.3f})"
+                )
+            crossings.append(point)
+        return crossings, None
+
+    def _missing_chart(self, charts) -> str | None:
+        for c in charts:
+            if c not in self.charts:
+                return f"the path enters active set {list(c)}, for which no chart was learnt"
+        return None
+
+    # --- planning ---------------------------------------------------------------------
+    def plan(self, q_start: np.ndarray, q_end: np.ndarray) -> CreasedPath:
+        """Path ``(n_via, D)`` from ``q_start`` to ``q_end`` across any creases between them.
+
+        Pieces are geodesics of each chart between consecutive crease points (via points
+        shared in proportion to the pieces' joint-space chord lengths); every interior via
+        point is projected onto its active face. Never raises on a planning failure:
+        ``converged`` is False and ``reason`` says why.
+        """
+        t0 = time.perf_counter()
+        skill = self.skill
+        q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
+        q_end = as_array(q_end, "q_end", (self.support_q.shape[1],))
+        first, last = self.pose_chart(q_start), self.pose_chart(q_end)
+        x_a = np.asarray(skill.task_map(q_start), float)
+        x_b = np.asarray(skill.task_map(q_end), float)
+        charts, brackets = self._chart_sequence(x_a, x_b, first, last)
+        reason = self._missing_chart(charts)
+        crossings: list[CreasePoint] = []
+        if reason is None:
+            crossings, reason = self._crossings(x_a, x_b, charts, brackets)
+        if reason is not None:
+            straight = np.linspace(q_start, q_end, self.n_via)
+            return CreasedPath(
+                straight, path_length(straight), 0, False, float("nan"),
+                time.perf_counter() - t0, charts, crossings, reason,
+            )  # fmt: skip
+        nodes = [q_start] + [c.q for c in crossings] + [q_end]
+        counts = _share_via_points([np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])],
+                                   self.n_via)  # fmt: skip
+        pieces, converged, residual, iterations, reason = [], True, 0.0, 0, None
+        for k, (chart, a, b, n) in enumerate(zip(charts, nodes, nodes[1:], counts)):
+            if n == 2 or np.array_equal(a, b):
+                piece = np.linspace(a, b, n)
+            else:
+                result = self.planner(chart, n).plan(a, b)
+                piece, iterations = result.path, iterations + result.iterations
+                residual = max(residual, result.manifold_residual)
+                if not result.converged and reason is None:
+                    converged = False
+                    reason = f"piece {k} in chart {list(chart)} did not converge"
+            pieces.append(keep_constraints(skill, piece, chart))
+        path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
+        return CreasedPath(
+            path, path_length(path), iterations, converged, residual,
+            time.perf_counter() - t0, charts, crossings, reason,
+        )  # fmt: skip
+
+    def reach_task_goal(
+        self,
+        q_start: np.ndarray,
+        x_goal: np.ndarray,
+        task_map=None,
+        task_jacobian=None,
+        **kwargs,
+    ) -> CreasedGoalResult:
+        """The pose on the manifold with task value ``x_goal``, from ``q_start``, without the
+        optimiser: jump to the exact crease points on the task line, then move along the
+        last chart (:meth:`GeodesicPlanner.reach_task_goal`) and project onto its face.
+
+        ``task_map``/``task_jacobian`` default to the skill's (same signature as the
+        single-chart planner's); ``kwargs`` go to the last chart's reach.
+        """
+        t0 = time.perf_counter()
+        skill = self.skill
+        task_map = task_map or skill.task_map
+        task_jacobian = task_jacobian or skill.task_jacobian
+        q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
+        x_goal = as_array(x_goal, "x_goal", (self.support_x.shape[1],))
+        x_a = np.asarray(task_map(q_start), float)
+        charts, brackets = self._chart_sequence(
+            x_a, x_goal, self.pose_chart(q_start), self.goal_chart(x_goal)
+        )
+        reason = self._missing_chart(charts)
+        crossings: list[CreasePoint] = []
+        if reason is None:
+            crossings, reason = self._crossings(x_a, x_goal, charts, brackets)
+        if reason is not None:
+            err = float(np.linalg.norm(task_map(q_start) - x_goal))
+            return CreasedGoalResult(
+                q_start, err, 0, False, q_start[None], time.perf_counter() - t0,
+                charts, crossings, reason,
+            )  # fmt: skip
+        q = crossings[-1].q if crossings else q_start
+        chart = charts[-1]
+        goal = self.planner(chart, self.n_via).reach_task_goal(
+            q, x_goal, task_map, task_jacobian, **kwargs
+        )
+        pose = keep_constraints(skill, np.stack([q, goal.pose, goal.pose]), chart)[1]
+        err = float(np.linalg.norm(task_map(pose) - x_goal))
+        tol = kwargs.get("tol", 1e-10)
+        reason = None
+        if not goal.converged:
+            reason = _reach_failure_reason(self, goal, chart, x_goal)
+        poses = np.vstack([q_start[None]] + [c.q[None] for c in crossings] + [goal.poses, pose])
+        return CreasedGoalResult(
+            pose, err, goal.iterations, bool(goal.converged and err <= tol), poses,
+            time.perf_counter() - t0, charts, crossings, reason,
+        )  # fmt: skip
+
+    def describe(self) -> dict:
+        out = {
+            "charts": [
+                {
+                    "active_set": list(s),
+                    "n_demos": int(np.sum(self.labels == self.active_sets.index(s))),
+                    "n_rbf": getattr(m, "n_rbf", None),
+                    "reg": getattr(m, "reg", None),
+                    "rbf_scale": getattr(m, "rbf_scale", None),
+                    "held_out_error": getattr(m, "test_error_", None),
+                }
+                for s, m in self.charts.items()
+            ]
+        }
+        if self.diagnosis is not None:
+            out["diagnosis"] = {k: v for k, v in self.diagnosis.describe().items() if k != "labels"}
+        return out
+
+
+def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str:
+    """Why a reach in one chart stopped short: singular J·H, or a goal outside the region."""
+    skill = manifold.skill
+    region = getattr(skill, "region", None)
+    if region is not None and float(region.distance(x_goal)) > 0.0:
+        where = f"goal lies {float(region.distance(x_goal)):.3g} outside the region of support"
+    else:
+        where = "goal lies inside the region of support"
+    H = manifold.charts[chart].tangent_basis(goal.pose[None])[0]
+    sv = np.linalg.svd(np.asarray(skill.task_jacobian(goal.pose)) @ H, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    kind = "singular J·H" if cond > 1e6 else f"J·H condition number {cond:.3g}"
+    return (
+        f"reach stopped {goal.task_error:.3g} from the goal in chart {list(chart)}: {kind}; {where}"
+    )
+
+
+def _share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:
+    """Points per piece (each >= 2, sharing junctions) in proportion to ``lengths``, so that
+    ``sum(n_k - 1) + 1 == n_via``."""
+    k = len(lengths)
+    segments = n_via - 1
+    if segments < k:
+        raise InputError(f"{n_via} via points cannot cover {k} pieces")
+    lengths = np.maximum(np.asarray(lengths, float), 0.0)
+    total = lengths.sum()
+    share = np.full(k, segments / k) if total <= 0 else lengths / total * segments
+    counts = np.maximum(1, np.floor(share).astype(int))
+    while counts.sum() < segments:
+        counts[np.argmax(share - counts)] += 1
+    while counts.sum() > segments:
+        counts[np.argmax(np.where(counts > 1, counts - share, -np.inf))] -= 1
+    return (counts + 1).tolist()
+
+
+# --------------------------------------------------------------------------------------
+# Learning
+# --------------------------------------------------------------------------------------
+
+
+def learn_creased_manifold(
+    skill,
+    Q: np.ndarray,
+    X: np.ndarray,
+    trajectory: np.ndarray,
+    fit_chart,
+    k_neighbours: int = 6,
+    n_via: int = 30,
+    min_chart_demos: int = 8,
+    metadata: dict | None = None,
+) -> CreasedManifold:
+    """One chart per active set of the demos ``Q`` (``(N, D)``, task values ``X``).
+
+    ``fit_chart(Q_chart, edges) -> model`` fits a tangent model (e.g. a closure over
+    :func:`~drake_manifold.lsml.select_model`) on one chart's demos and their own
+    neighbour graph. Active sets with fewer than ``min_chart_demos`` demos get no chart (a
+    path entering one reports it). The diagnosis is of the graph over all demos.
+    """
+    from drake_manifold.graph import build_neighbourhood_graph
+
+    Q = as_array(Q, "poses", (None, None))
+    X = as_array(X, "task values", (len(Q), None))
+    trajectory = np.asarray(trajectory, dtype=int).reshape(len(Q))
+    graph = build_neighbourhood_graph(X, trajectory, k=k_neighbours)
+    diagnosis = diagnose_creases(skill, Q, X, graph.edges)
+    charts = {}
+    for index, active in enumerate(diagnosis.active_sets):
+        member = np.flatnonzero(diagnosis.labels == index)
+        if len(member) < min_chart_demos:
+            continue
+        sub = build_neighbourhood_graph(X[member], trajectory[member], k=k_neighbours)
+        charts[active] = fit_chart(Q[member], sub.edges)
+    if not charts:
+        raise InputError(
+            f"no active set has {min_chart_demos} demos or more: {diagnosis.message()}"
+        )
+    return CreasedManifold(
+        skill,
+        charts,
+        Q,
+        X,
+        diagnosis.labels,
+        diagnosis.active_sets,
+        n_via=n_via,
+        diagnosis=diagnosis,
+        metadata=metadata,
+    )
