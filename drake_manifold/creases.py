@@ -42,8 +42,13 @@ from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalRes
 ACTIVE_TOLERANCE = 1e-7
 #: Step of the central differences of margins (joint units).
 _FD_STEP = 1e-6
-#: Tolerance of the crease-point and face-projection Newton iterations.
+#: Tolerance of the face-projection Newton iteration (task and margin units).
 _NEWTON_TOL = 1e-12
+#: Residual at which the crease-point iteration stops: the finite-difference Jacobian's
+#: noise floor is near 1e-10, and the next Newton step would be below 1e-10 rad.
+_CREASE_TOL = 1e-10
+#: Difference step of the face projector's derivative (radians).
+_FACE_FD_STEP = 1e-5
 
 ActiveSet = tuple[str, ...]
 
@@ -81,19 +86,54 @@ def active_set(margins: dict[str, float], tol: float = ACTIVE_TOLERANCE) -> Acti
 
 def margin_values(skill, q: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """The margins of ``names`` at ``q`` as an array ``(len(names),)``."""
-    margins = inequality_margins(skill, q)
-    return np.array([margins[n] for n in names], dtype=float)
+    return margin_batch(skill, np.asarray(q, dtype=float)[None], names)[0]
+
+
+def margin_batch(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """Margins of ``names`` at every pose of ``Q`` (``(N, D)``), shape ``(N, len(names))``.
+
+    Uses the skill's vectorised ``margin_array(Q, names)`` when it has one (the planner's
+    hot loop), else one ``inequality_margins`` call per pose.
+    """
+    Q = np.asarray(Q, dtype=float)
+    fast = getattr(skill, "margin_array", None)
+    if callable(fast):
+        return np.asarray(fast(Q, list(names)), dtype=float).reshape(len(Q), len(names))
+    out = np.empty((len(Q), len(names)))
+    for i, q in enumerate(Q):
+        margins = inequality_margins(skill, q)
+        out[i] = [margins[n] for n in names]
+    return out
 
 
 def margin_jacobian(skill, q: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """``d g_names / dq`` by central differences, shape ``(len(names), D)``."""
-    q = np.asarray(q, dtype=float)
-    cols = []
-    for e in np.eye(q.size):
-        plus = margin_values(skill, q + _FD_STEP * e, names)
-        minus = margin_values(skill, q - _FD_STEP * e, names)
-        cols.append((plus - minus) / (2 * _FD_STEP))
-    return np.stack(cols, axis=1).reshape(len(names), q.size)
+    return margin_jacobian_batch(skill, np.asarray(q, dtype=float)[None], names)[0]
+
+
+def margin_jacobian_batch(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """``d g_names / dq`` at every pose of ``Q`` (``(N, D)``), shape ``(N, len(names), D)``:
+    the skill's ``margin_gradients(Q, names)`` when it has one, else central differences
+    in one batched margin call."""
+    Q = np.asarray(Q, dtype=float)
+    N, D = Q.shape
+    fast = getattr(skill, "margin_gradients", None)
+    if callable(fast):
+        return np.asarray(fast(Q, list(names)), dtype=float).reshape(N, len(names), D)
+    steps = _FD_STEP * np.eye(D)
+    probes = np.concatenate([Q[:, None] + steps[None], Q[:, None] - steps[None]], axis=1)
+    values = margin_batch(skill, probes.reshape(-1, D), names).reshape(N, 2, D, len(names))
+    return ((values[:, 0] - values[:, 1]) / (2 * _FD_STEP)).transpose(0, 2, 1)
+
+
+def task_jacobian_batch(skill, Q: np.ndarray) -> np.ndarray:
+    """``J(q)`` at every pose of ``Q`` (``(N, D)``), shape ``(N, d, D)`` (the skill's
+    vectorised ``task_jacobians`` when it has one)."""
+    Q = np.asarray(Q, dtype=float)
+    fast = getattr(skill, "task_jacobians", None)
+    if callable(fast):
+        return np.asarray(fast(Q), dtype=float)
+    return np.stack([np.asarray(skill.task_jacobian(q), dtype=float) for q in Q])
 
 
 def _cost_gradient(skill, q: np.ndarray) -> np.ndarray:
@@ -249,19 +289,23 @@ class CreasePoint:
     iterations: int
 
 
-def _crease_residual(skill, z, x_a, dx, common, switching):
-    q, s = z[:-1], z[-1]
+def _crease_residual(skill, Z, x_a, dx, common, switching):
+    """Residuals ``(N, d + |C| + 1 + D)`` of the crease conditions at ``Z = (q, s)`` rows."""
+    Q, s = Z[:, :-1], Z[:, -1]
     names = list(common) + [switching]
-    rows = _constraint_rows(skill, q, list(common))
-    grad = _cost_gradient(skill, q)
-    nu = np.linalg.lstsq(rows.T, grad, rcond=None)[0]
-    return np.concatenate(
-        [
-            np.asarray(skill.task_map(q), dtype=float) - (x_a + s * dx),
-            margin_values(skill, q, names),
-            grad - rows.T @ nu,
-        ]
-    )
+    rows = task_jacobian_batch(skill, Q)
+    if common:
+        rows = np.concatenate([rows, margin_jacobian_batch(skill, Q, list(common))], axis=1)
+    if getattr(skill, "cost_gradient_is_batched", False):
+        grad = _cost_gradient(skill, Q)
+    else:
+        grad = np.stack([_cost_gradient(skill, q) for q in Q])
+    # Least-squares multipliers of grad = Gᵀν by the normal equations (G has full row rank
+    # away from singular poses).
+    nu = np.linalg.solve(rows @ rows.transpose(0, 2, 1), (rows @ grad[:, :, None]))
+    stat = grad - (rows.transpose(0, 2, 1) @ nu)[..., 0]
+    task = np.asarray(skill.task_map(Q), dtype=float) - (x_a[None] + s[:, None] * dx[None])
+    return np.concatenate([task, margin_batch(skill, Q, names), stat], axis=1)
 
 
 def crease_point(
@@ -280,38 +324,38 @@ def crease_point(
     It solves the KKT conditions of the smaller set (stationarity with ``common`` only,
     i.e. the switching multiplier is 0) together with ``g_switching(q) = 0``, the task
     ``f(q) = x_a + s (x_b - x_a)``: ``D + 1`` unknowns ``(q, s)``, solved by Gauss-Newton
-    (finite-difference Jacobian) from ``(q0, s0)``, e.g. a demo next to the switch.
+    from ``(q0, s0)``, e.g. a demo next to the switch. Its Jacobian comes from central
+    differences, evaluated with the residual in one batched call per iteration.
     """
     x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
     dx = x_b - x_a
     z = np.append(np.asarray(q0, dtype=float), float(s0))
-    r = _crease_residual(skill, z, x_a, dx, common, switching)
-    norm = float(np.linalg.norm(r))
-    it = 0
-    while norm > _NEWTON_TOL and it < max_iter:
+    n = z.size
+    steps = _FD_STEP * np.eye(n)
+    norm, best_z, step, alpha, it = np.inf, z, np.zeros(n), 1.0, 0
+    # One batched residual call per iteration: the point itself and its difference probes.
+    while it < max_iter:
         it += 1
-        jac = np.empty((r.size, z.size))
-        for k in range(z.size):
-            h = np.zeros(z.size)
-            h[k] = _FD_STEP
-            jac[:, k] = (
-                _crease_residual(skill, z + h, x_a, dx, common, switching)
-                - _crease_residual(skill, z - h, x_a, dx, common, switching)
-            ) / (2 * _FD_STEP)
-        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
-        alpha = 1.0
-        for _ in range(20):
-            z_try = z + alpha * step
-            r_try = _crease_residual(skill, z_try, x_a, dx, common, switching)
-            n_try = float(np.linalg.norm(r_try))
-            if np.isfinite(n_try) and n_try < norm:
-                break
+        values = _crease_residual(
+            skill, np.concatenate([z[None], z[None] + steps, z[None] - steps]), x_a, dx,
+            common, switching,
+        )  # fmt: skip
+        r_norm = float(np.linalg.norm(values[0]))
+        if not r_norm < norm:  # no decrease (or not finite): shorten the last step
             alpha *= 0.5
-        else:
+            if alpha < 1e-3:
+                break
+            z = best_z + alpha * step
+            continue
+        best_z, norm, alpha = z, r_norm, 1.0
+        if norm <= _CREASE_TOL:
             break
-        z, r, norm = z_try, r_try, n_try
+        jac = ((values[1 : n + 1] - values[n + 1 :]) / (2 * _FD_STEP)).T
+        step = np.linalg.lstsq(jac, -values[0], rcond=None)[0]
+        z = best_z + step
+    z = best_z
     q, s = z[:-1], float(z[-1])
-    # FD noise floors the residual near 1e-10; accept what a demo's own KKT check would.
+    # Finite differences floor the residual near 1e-10; accept what a demo's KKT check would.
     return CreasePoint(s, x_a + s * dx, q, bool(norm <= 1e-8), norm, it)
 
 
@@ -320,41 +364,139 @@ def project_to_face(
 ) -> np.ndarray:
     """The pose nearest ``q`` with the inequalities ``names`` at zero margin and task value
     ``x`` (default ``f(q)``): Gauss-Newton with minimum-norm steps, ``(D,) -> (D,)``."""
-    q = np.asarray(q, dtype=float).copy()
-    if not names:
-        return q
+    q = np.asarray(q, dtype=float)
+    X = None if x is None else np.asarray(x, dtype=float)[None]
+    return project_batch_to_face(skill, q[None], names, X, max_iter)[0]
+
+
+def project_batch_to_face(
+    skill, Q: np.ndarray, names: Sequence[str], X: np.ndarray | None = None, max_iter: int = 10
+) -> np.ndarray:
+    """:func:`project_to_face` for every pose of ``Q`` (``(N, D)``) at once, same ``names``;
+    ``X`` (``(N, d)``) the task values to hold (default ``f(Q)``)."""
+    Q = np.array(Q, dtype=float, copy=True)
+    if not names or not len(Q):
+        return Q
     names = list(names)
-    x = np.asarray(skill.task_map(q), dtype=float) if x is None else np.asarray(x, float)
+    X = np.asarray(skill.task_map(Q), dtype=float) if X is None else np.asarray(X, float)
     for _ in range(max_iter):
-        r = np.concatenate([skill.task_map(q) - x, margin_values(skill, q, names)])
+        r = np.concatenate([skill.task_map(Q) - X, margin_batch(skill, Q, names)], axis=1)
         if float(np.max(np.abs(r))) <= _NEWTON_TOL:
             break
-        rows = np.vstack([skill.task_jacobian(q), margin_jacobian(skill, q, names)])
-        q = q - np.linalg.lstsq(rows, r, rcond=None)[0]
-    return q
+        rows = np.concatenate(
+            [task_jacobian_batch(skill, Q), margin_jacobian_batch(skill, Q, names)], axis=1
+        )
+        if rows.shape[1] <= rows.shape[2]:
+            # Minimum-norm step rowsᵀ (rows rowsᵀ)⁻¹ r, batched.
+            w = np.linalg.solve(rows @ rows.transpose(0, 2, 1), r[:, :, None])
+            Q -= (rows.transpose(0, 2, 1) @ w)[..., 0]
+        else:
+            Q -= np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(rows, r)])
+    return Q
 
 
 def keep_constraints(skill, path: np.ndarray, active: Sequence[str]) -> np.ndarray:
     """Project every interior via point of ``path`` (``(n, D)``) onto the face of ``active``
     plus any inequality it violates, its task value held. Endpoints are kept."""
     out = np.array(path, dtype=float, copy=True)
-    for i in range(1, len(out) - 1):
-        margins = inequality_margins(skill, out[i])
-        names = sorted(set(active) | {n for n, v in margins.items() if v < 0.0})
-        if names:
-            out[i] = project_to_face(skill, out[i], names)
+    if len(out) <= 2:
+        return out
+    inner = out[1:-1]
+    names = all_inequality_names(skill, out[0])
+    margins = margin_batch(skill, inner, names)
+    violated = margins < 0.0
+    active = set(active)
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for i, row in enumerate(violated):
+        key = tuple(sorted(active | {n for n, v in zip(names, row) if v}))
+        if key:
+            groups.setdefault(key, []).append(i)
+    for key, index in groups.items():
+        inner[index] = project_batch_to_face(skill, inner[index], key)
+    out[1:-1] = inner
     return out
+
+
+def all_inequality_names(skill, q: np.ndarray) -> list[str]:
+    """Names of every inequality of the skill (from one margins call at ``q``)."""
+    return list(inequality_margins(skill, q).keys())
 
 
 def path_violation(skill, path: np.ndarray) -> float:
     """Largest inequality violation over the via points of ``path`` (``(n, D)``); 0 if none."""
-    worst = min(min(inequality_margins(skill, q).values()) for q in np.asarray(path, float))
-    return max(0.0, -worst)
+    path = np.asarray(path, dtype=float)
+    worst = margin_batch(skill, path, all_inequality_names(skill, path[0])).min()
+    return max(0.0, -float(worst))
 
 
 # --------------------------------------------------------------------------------------
 # The piecewise manifold
 # --------------------------------------------------------------------------------------
+
+
+class FaceTangentField:
+    """A chart's tangent field made exactly tangent to its active face.
+
+    On a chart with active set ``A`` every optimal pose has ``g_A(q) = 0``, so the
+    manifold's tangents lie in the null space of ``G = ∂g_A/∂q`` (``P = I - G⁺G`` projects
+    onto it). Two cases (the planner's :class:`~drake_manifold.geodesic.TangentField`):
+
+    * the face has the manifold's dimension (``D - |A| = d``): the face *is* the manifold
+      there, and ``H(q) = P(q) B`` (``B`` the face's tangent basis at ``q_ref``, a demo of
+      the chart) spans its tangent space exactly; the learnt model is not needed;
+    * otherwise ``H(q) = P(q) H_learnt(q)``: the learnt tangents with their components off
+      the face removed.
+
+    The Jacobian uses central differences of ``G`` for ``dP``.
+    """
+
+    def __init__(self, field, skill, active: Sequence[str], q_ref: np.ndarray, d: int):
+        self.field = field
+        self.skill = skill
+        self.active = list(active)
+        q_ref = np.asarray(q_ref, dtype=float)
+        self.exact = q_ref.size - len(self.active) == d
+        self.basis = None
+        if self.exact:
+            G = margin_jacobian_batch(skill, q_ref[None], self.active)[0]
+            self.basis = np.linalg.svd(G)[2][len(self.active) :].T  # (D, d), null space of G
+
+    def _projector(self, Q: np.ndarray, G: np.ndarray | None = None):
+        """``P = I - G⁺G`` (``(N, D, D)``) and ``G⁺ = Gᵀ(GGᵀ)⁻¹`` (``(N, D, k)``)."""
+        G = margin_jacobian_batch(self.skill, Q, self.active) if G is None else G
+        Gt = G.transpose(0, 2, 1)
+        # G has full row rank on a face of independent constraints.
+        Gp = np.linalg.solve(G @ Gt, G).transpose(0, 2, 1)
+        return np.eye(Q.shape[1])[None] - Gp @ G, Gp
+
+    def _raw(self, Q: np.ndarray) -> np.ndarray:
+        return self.basis[None] if self.exact else self.field.tangent_basis(Q)
+
+    def tangent_basis(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+        Q = np.asarray(Q, dtype=float)
+        return self._projector(Q)[0] @ self._raw(Q)
+
+    def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+        Q = np.asarray(Q, dtype=float)
+        N, D = Q.shape
+        G = margin_jacobian_batch(self.skill, Q, self.active)
+        P, Gp = self._projector(Q, G)
+        # dP = -P dGᵀ G⁺ᵀ - G⁺ dG P, with dG/dq_b from central differences of G.
+        steps = _FACE_FD_STEP * np.eye(D)
+        probes = np.concatenate([Q[:, None] + steps, Q[:, None] - steps], axis=1)
+        Gpm = margin_jacobian_batch(self.skill, probes.reshape(-1, D), self.active)
+        Gpm = Gpm.reshape(N, 2, D, len(self.active), D)
+        dG = (Gpm[:, 0] - Gpm[:, 1]) / (2 * _FACE_FD_STEP)  # (N, b, k, D)
+        A = Gp[:, None] @ dG @ P[:, None]  # (N, b, D, D)
+        dP = -A - A.transpose(0, 1, 3, 2)
+        raw = self._raw(Q)
+        H = np.broadcast_to(raw, (N, D, raw.shape[2]))
+        out = np.ascontiguousarray((dP @ H[:, None]).transpose(0, 2, 3, 1))
+        if not self.exact:
+            d = H.shape[2]
+            dH = self.field.tangent_basis_jacobian(Q)  # (N, D, d, D)
+            out += (P @ dH.reshape(N, D, d * D)).reshape(N, D, d, D)
+        return out
 
 
 @dataclass
@@ -425,6 +567,7 @@ class CreasedManifold:
         self.metadata = dict(metadata or {})
         self._tree = cKDTree(self.support_x)
         self._planners: dict[tuple[ActiveSet, int], GeodesicPlanner] = {}
+        self._fields: dict[ActiveSet, object] = {}
 
     # --- where things are -------------------------------------------------------------
     def pose_chart(self, q: np.ndarray) -> ActiveSet:
@@ -435,10 +578,22 @@ class CreasedManifold:
         """The active set of the demo nearest to task goal ``x``."""
         return self.active_sets[self.labels[self._tree.query(np.asarray(x, float))[1]]]
 
+    def chart_field(self, chart: ActiveSet):
+        """The tangent field planned on in ``chart``: the learnt model, projected onto the
+        chart's active face when it has active constraints (:class:`FaceTangentField`)."""
+        if chart not in self._fields:
+            model = self.charts[chart]
+            if chart:
+                member = self.support_q[self.labels == self.active_sets.index(chart)]
+                q_ref = member[np.argmin(np.linalg.norm(member - member.mean(0), axis=1))]
+                model = FaceTangentField(model, self.skill, chart, q_ref, self.support_x.shape[1])
+            self._fields[chart] = model
+        return self._fields[chart]
+
     def planner(self, chart: ActiveSet, n_via: int) -> GeodesicPlanner:
         key = (chart, n_via)
         if key not in self._planners:
-            self._planners[key] = GeodesicPlanner(self.charts[chart], n_via=n_via)
+            self._planners[key] = GeodesicPlanner(self.chart_field(chart), n_via=n_via)
         return self._planners[key]
 
     def _chart_sequence(self, x_a, x_b, first: ActiveSet, last: ActiveSet):
@@ -455,25 +610,55 @@ class CreasedManifold:
                 brackets.append((s[k - 1], s[k]))
         return charts, brackets
 
-    def _crossings(self, x_a, x_b, charts, brackets) -> tuple[list[CreasePoint], str | None]:
-        crossings = []
-        for (a, b), (lo, hi) in zip(zip(charts[:-1], charts[1:]), brackets):
+    def _crossings(self, x_a, x_b, charts, brackets, strict_end: bool = True):
+        """Exact crease points of the switches in ``brackets``; returns the charts actually
+        crossed (a guessed switch with no crease point is skipped, a switch and its undoing
+        at one point cancel), the crease points and a failure reason (None on success).
+        With ``strict_end`` the last chart must be ``charts[-1]`` (known from a pose)."""
+        out_charts, crossings, skipped = [charts[0]], [], []
+        for b, (lo, hi) in zip(charts[1:], brackets):
+            a = out_charts[-1]
+            if a == b:
+                continue
             diff = set(a) ^ set(b)
             if len(diff) != 1:
-                return crossings, (
-                    f"the path switches {sorted(diff)} at once between charts {a} and {b}; "
-                    "only one constraint may switch at a crease"
+                return (
+                    out_charts,
+                    crossings,
+                    (
+                        f"the path switches {sorted(diff)} at once between charts {list(a)} and "
+                        f"{list(b)}; only one constraint may switch at a crease"
+                    ),
                 )
             s0 = 0.5 * (lo + hi)
             q0 = self.support_q[self._tree.query(x_a + s0 * (x_b - x_a))[1]]
-            point = crease_point(self.skill, x_a, x_b, sorted(set(a) & set(b)), diff.pop(), q0, s0)
-            if not point.converged or not -1e-9 <= point.s <= 1 + 1e-9:
-                return crossings, (
-                    f"crease crossed between {a} and {b} near s = {s0:.3f}, but its exact "
-                    f"point was not found (KKT residual {point.residual:.2e}, s = {point.s:.3f})"
+            switching = diff.pop()
+            point = crease_point(self.skill, x_a, x_b, sorted(set(a) & set(b)), switching, q0, s0)
+            after = crossings[-1].s if crossings else 0.0
+            if not point.converged or not after - 1e-9 <= point.s <= 1 + 1e-9:
+                # No crease on the segment here: the nearest-demo labels only guessed one.
+                skipped.append(
+                    f"{switching!r} near s = {s0:.3f} (KKT residual {point.residual:.2e}, "
+                    f"s = {point.s:.3f})"
                 )
+                continue
+            if crossings and abs(point.s - crossings[-1].s) < 1e-7 and len(out_charts) > 1:
+                # The nearest-demo labels flickered at one crease: no piece in between.
+                crossings.pop()
+                out_charts.pop()
+                continue
             crossings.append(point)
-        return crossings, None
+            out_charts.append(b)
+        if strict_end and out_charts[-1] != charts[-1]:
+            return (
+                out_charts,
+                crossings,
+                (
+                    f"the path must end in chart {list(charts[-1])} but no exact crease point "
+                    f"into it was found on the task line (tried: {'; '.join(skipped)})"
+                ),
+            )
+        return out_charts, crossings, None
 
     def _missing_chart(self, charts) -> str | None:
         for c in charts:
@@ -501,7 +686,7 @@ class CreasedManifold:
         reason = self._missing_chart(charts)
         crossings: list[CreasePoint] = []
         if reason is None:
-            crossings, reason = self._crossings(x_a, x_b, charts, brackets)
+            charts, crossings, reason = self._crossings(x_a, x_b, charts, brackets)
         if reason is not None:
             straight = np.linspace(q_start, q_end, self.n_via)
             return CreasedPath(
@@ -516,7 +701,20 @@ class CreasedManifold:
             if n == 2 or np.array_equal(a, b):
                 piece = np.linspace(a, b, n)
             else:
-                result = self.planner(chart, n).plan(a, b)
+                # On a face, start from the chord's points moved onto the face with their
+                # task values held (on the manifold where the face has its dimension): a
+                # straight chord across a curved face can trap the Newton iteration.
+                start = project_batch_to_face(skill, np.linspace(a, b, n), chart) if chart else None
+                result = self.planner(chart, n).plan(a, b, initial_path=start)
+                if not result.converged:
+                    # Start again from the chart's own poses along the task line.
+                    walk = self.planner(chart, n).reach_task_goal(
+                        a, skill.task_map(b), skill.task_map, skill.task_jacobian, n_substeps=n
+                    )
+                    retry = self.planner(chart, n).plan(
+                        a, b, initial_path=np.vstack([walk.poses, b[None]])
+                    )
+                    result = retry if retry.converged else result
                 piece, iterations = result.path, iterations + result.iterations
                 residual = max(residual, result.manifold_residual)
                 if not result.converged and reason is None:
@@ -557,7 +755,9 @@ class CreasedManifold:
         reason = self._missing_chart(charts)
         crossings: list[CreasePoint] = []
         if reason is None:
-            crossings, reason = self._crossings(x_a, x_goal, charts, brackets)
+            charts, crossings, reason = self._crossings(
+                x_a, x_goal, charts, brackets, strict_end=False
+            )
         if reason is not None:
             err = float(np.linalg.norm(task_map(q_start) - x_goal))
             return CreasedGoalResult(
@@ -566,9 +766,28 @@ class CreasedManifold:
             )  # fmt: skip
         q = crossings[-1].q if crossings else q_start
         chart = charts[-1]
-        goal = self.planner(chart, self.n_via).reach_task_goal(
-            q, x_goal, task_map, task_jacobian, **kwargs
-        )
+        planner = self.planner(chart, self.n_via)
+        goal = planner.reach_task_goal(q, x_goal, task_map, task_jacobian, **kwargs)
+        # The goal's chart was only guessed from the nearest demo: if the reached pose
+        # violates a constraint of another chart, or has a negative multiplier, the line
+        # crosses one more crease. Find it exactly and reach on from there.
+        for _ in range(len(self.charts)):
+            missed = self._missed_switch(goal.pose, chart) if goal.converged else None
+            if missed is None:
+                break
+            switching, common, s0 = missed
+            x_from = np.asarray(task_map(q), float)
+            q0 = self.support_q[self._tree.query(x_from + s0 * (x_goal - x_from))[1]]
+            point = crease_point(skill, x_from, x_goal, common, switching, q0, s0)
+            new_chart = tuple(sorted(set(chart) ^ {switching}))
+            if not point.converged or not 0.0 <= point.s <= 1.0 or new_chart not in self.charts:
+                break
+            crossings.append(point)
+            charts.append(new_chart)
+            q, chart = point.q, new_chart
+            goal = self.planner(chart, self.n_via).reach_task_goal(
+                q, x_goal, task_map, task_jacobian, **kwargs
+            )
         pose = keep_constraints(skill, np.stack([q, goal.pose, goal.pose]), chart)[1]
         err = float(np.linalg.norm(task_map(pose) - x_goal))
         tol = kwargs.get("tol", 1e-10)
@@ -580,6 +799,22 @@ class CreasedManifold:
             pose, err, goal.iterations, bool(goal.converged and err <= tol), poses,
             time.perf_counter() - t0, charts, crossings, reason,
         )  # fmt: skip
+
+    def _missed_switch(self, pose: np.ndarray, chart: ActiveSet):
+        """``(constraint, common set, s guess)`` of a switch that ``pose``, reached in
+        ``chart``, shows was missed: a violated inequality, or an active one whose
+        multiplier has turned negative; None if the pose is a KKT point of ``chart``."""
+        margins = inequality_margins(self.skill, pose)
+        violated = [n for n, v in margins.items() if v < -ACTIVE_TOLERANCE and n not in chart]
+        if violated:
+            return violated[0], list(chart), 0.5
+        if chart:
+            nu, _ = kkt_multipliers(self.skill, pose, list(chart))
+            mu = nu[-len(chart) :]
+            if mu.min() < 0.0:
+                k = int(np.argmin(mu))
+                return chart[k], [c for i, c in enumerate(chart) if i != k], 0.5
+        return None
 
     def describe(self) -> dict:
         out = {
@@ -608,7 +843,7 @@ def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str
         where = f"goal lies {float(region.distance(x_goal)):.3g} outside the region of support"
     else:
         where = "goal lies inside the region of support"
-    H = manifold.charts[chart].tangent_basis(goal.pose[None])[0]
+    H = manifold.chart_field(chart).tangent_basis(goal.pose[None])[0]
     sv = np.linalg.svd(np.asarray(skill.task_jacobian(goal.pose)) @ H, compute_uv=False)
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     kind = "singular J·H" if cond > 1e6 else f"J·H condition number {cond:.3g}"

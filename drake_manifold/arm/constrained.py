@@ -38,6 +38,8 @@ KEEP_OUT_CENTRE = np.array([2.0, 0.4])
 KEEP_OUT_RADIUS = 0.4
 #: Largest constraint violation of a solver exit that Newton steps may polish (metres).
 POLISH_DISTANCE = 1e-6
+#: Offsets from ``q_c`` of the restarts tried after a failed solve (radians).
+RETRY_OFFSETS = (np.array([0.3, 0.0, 0.0]), np.array([0.0, 0.4, 0.0]), np.array([0.0, 0.0, -0.5]))
 
 
 def wrist_position(q: np.ndarray) -> np.ndarray:
@@ -79,9 +81,61 @@ class ConstrainedArmSkill(ThreeLinkArmSkill):
         out.update(self.extra_margins(q))
         return out
 
+    #: :meth:`cost_gradient` takes ``(N, 3)`` batches as well.
+    cost_gradient_is_batched = True
+
     def cost_gradient(self, q: np.ndarray) -> np.ndarray:
-        """Gradient of the cost ``||q - q_c||²`` at ``q``, shape ``(3,)``."""
+        """Gradient of the cost ``||q - q_c||²``: ``(3,) -> (3,)`` or ``(N, 3) -> (N, 3)``."""
         return 2.0 * (np.asarray(q, dtype=float) - self.q_c)
+
+    def margin_array(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """Vectorised :meth:`inequality_margins`: ``(N, 3)`` poses -> ``(N, len(names))``."""
+        Q = np.asarray(Q, dtype=float)
+        columns = []
+        extra = self.extra_margin_array(Q)
+        for name in names:
+            kind, _, joint = name.partition(":")
+            if kind in ("joint_lower", "joint_upper") and joint in self.joint_names:
+                j = self.joint_names.index(joint)
+                if kind == "joint_lower":
+                    columns.append(Q[:, j] - self.joint_lower[j])
+                else:
+                    columns.append(self.joint_upper[j] - Q[:, j])
+            elif name in extra:
+                columns.append(extra[name])
+            else:
+                raise InputError(f"{self.name} has no inequality named {name!r}")
+        return np.stack(columns, axis=1) if columns else np.empty((len(Q), 0))
+
+    def extra_margin_array(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Vectorised :meth:`extra_margins`: name -> ``(N,)`` margins of ``(N, 3)`` poses."""
+        return {}
+
+    def margin_gradients(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """``d margin / dq`` of ``names`` at ``(N, 3)`` poses, shape ``(N, len(names), 3)``."""
+        Q = np.asarray(Q, dtype=float)
+        extra = self.extra_margin_gradients(Q)
+        out = np.zeros((len(Q), len(names), 3))
+        for k, name in enumerate(names):
+            kind, _, joint = name.partition(":")
+            if kind in ("joint_lower", "joint_upper") and joint in self.joint_names:
+                out[:, k, self.joint_names.index(joint)] = 1.0 if kind == "joint_lower" else -1.0
+            elif name in extra:
+                out[:, k] = extra[name]
+            else:
+                raise InputError(f"{self.name} has no inequality named {name!r}")
+        return out
+
+    def extra_margin_gradients(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Gradients ``(N, 3)`` of :meth:`extra_margin_array`'s margins."""
+        return {}
+
+    def task_jacobians(self, Q: np.ndarray) -> np.ndarray:
+        """``df/dq`` of ``(N, 3)`` poses, shape ``(N, 2, 3)``."""
+        angles = np.cumsum(np.asarray(Q, dtype=float), axis=1)
+        dx = -np.cumsum((LINK_LENGTH * np.sin(angles))[:, ::-1], axis=1)[:, ::-1]
+        dy = np.cumsum((LINK_LENGTH * np.cos(angles))[:, ::-1], axis=1)[:, ::-1]
+        return np.stack([dx, dy], axis=1)
 
     def stationarity_residual(self, q: np.ndarray) -> float:
         """First-order optimality residual with the active inequalities (radians)."""
@@ -93,6 +147,15 @@ class ConstrainedArmSkill(ThreeLinkArmSkill):
 
     def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
         result = super()._solve(x, q_init)
+        for guess in RETRY_OFFSETS if not result.success else ():
+            # A constraint that cuts the joint space can leave SNOPT stuck infeasible from
+            # one start; retry from nearby starts (their solver time is counted too).
+            retry = super()._solve(x, self.q_c + guess)
+            retry.solver_time_s += result.solver_time_s
+            result = retry
+            if result.success:
+                result.status += " (after a restart)"
+                break
         active = active_set(self.inequality_margins(result.q), ACTIVE_TOLERANCE)
         if not result.success and result.constraint_violation <= POLISH_DISTANCE:
             self._polish(result, x, active)
@@ -170,8 +233,21 @@ class ArmKeepOutSkill(ConstrainedArmSkill):
         )
 
     def extra_margins(self, q: np.ndarray) -> dict[str, float]:
-        distance = float(np.linalg.norm(wrist_position(q) - self.centre))
+        return {k: float(v[0]) for k, v in self.extra_margin_array(np.asarray(q)[None]).items()}
+
+    def extra_margin_array(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        distance = np.linalg.norm(wrist_position(Q) - self.centre, axis=-1)
         return {"keep_out:wrist_disc": distance - self.radius}
+
+    def extra_margin_gradients(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        Q = np.asarray(Q, dtype=float)
+        offset = wrist_position(Q) - self.centre
+        unit = offset / np.linalg.norm(offset, axis=-1, keepdims=True)
+        a1, a2 = Q[:, 0], Q[:, 0] + Q[:, 1]
+        # Wrist Jacobian: joint 1 moves both links, joint 2 the second, joint 3 neither.
+        jx = -LINK_LENGTH * np.stack([np.sin(a1) + np.sin(a2), np.sin(a2), 0 * a1], -1)
+        jy = LINK_LENGTH * np.stack([np.cos(a1) + np.cos(a2), np.cos(a2), 0 * a1], -1)
+        return {"keep_out:wrist_disc": unit[:, :1] * jx + unit[:, 1:] * jy}
 
     def describe(self) -> dict:
         return {**super().describe(), "centre": self.centre.tolist(), "radius": self.radius}

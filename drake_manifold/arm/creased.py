@@ -212,3 +212,78 @@ def run_variant(
     report["learn_time_s"] = learnt - start
     report["evaluate_time_s"] = time.perf_counter() - learnt
     return report, paths, manifold
+
+
+#: The issue's bars for a creased skill, against the same skill without its constraint.
+CREASE_BARS = {
+    "interp_rmse_ratio": 10.0,
+    "extrap_rmse_ratio": 10.0,
+    "not_converged": 0,
+    "crossing_time_ratio": 3.0,
+    "violation_max": 1e-6,
+    "speedup_median": 5.0,
+}
+
+
+def crease_bars(report: dict, plain: dict) -> dict[str, dict]:
+    """Each bar of :data:`CREASE_BARS` for ``report`` (a creased variant) against ``plain``
+    (the arm without the constraint, same settings, same run): value, bound, passed."""
+
+    def ratio(key):
+        return report[key] / plain[key] if plain[key] else float("inf")
+
+    values = {
+        "interp_rmse_ratio": (ratio("interp_rmse_mean"), False),
+        "extrap_rmse_ratio": (ratio("extrap_rmse_mean"), False),
+        "not_converged": (report["interp_not_converged"] + report["extrap_not_converged"], False),
+        "crossing_time_ratio": (report["crossing_time_ratio"], False),
+        "violation_max": (report["violation_max"], False),
+        "speedup_median": (report["speedup_median"], True),
+    }
+    out = {}
+    for name, (value, at_least) in values.items():
+        bound = CREASE_BARS[name]
+        passed = value is not None and (value >= bound if at_least else value <= bound)
+        out[name] = {"value": value, "bound": bound, "at_least": at_least, "passed": passed}
+    return out
+
+
+def compare_variants(
+    settings: ArmSettings,
+    variants: tuple[str, ...] = ("none", "joint_limit", "keep_out"),
+    out_dir=None,
+    show_progress: bool = False,
+) -> dict:
+    """Run every variant with the same settings (and queries) in one process; with
+    ``out_dir`` write each report (JSON + planned paths) and ``creases_summary.json``.
+    The summary holds each variant's headline numbers and, for the creased variants, the
+    bars against ``"none"``."""
+    from pathlib import Path
+
+    from drake_manifold.evaluation import write_report
+    from drake_manifold.fileio import write_json
+
+    if "none" not in variants:
+        raise InputError("compare_variants needs the 'none' variant to compare with")
+    reports = {}
+    for variant in variants:
+        report, paths, _ = run_variant(settings, variant, show_progress=show_progress)
+        reports[variant] = report
+        if out_dir is not None:
+            write_report(report, paths, Path(out_dir) / f"creases_{variant}.json")
+    headline = (
+        "interp_rmse_mean", "extrap_rmse_mean", "interp_not_converged", "extrap_not_converged",
+        "speedup_median", "planner_time_median_s", "optimiser_time_median_s",
+        "crossing_time_ratio", "crossing_planner_time_median_s", "plain_planner_time_median_s",
+        "interp_crossing_queries", "extrap_crossing_queries", "violation_max",
+        "task_goal_violation_max", "task_goal_interp_rmse_mean", "task_goal_extrap_rmse_mean",
+    )  # fmt: skip
+    summary = {
+        "settings": settings.to_dict(),
+        "variants": {v: {k: r.get(k) for k in headline} for v, r in reports.items()},
+        "bars": {v: crease_bars(r, reports["none"]) for v, r in reports.items() if v != "none"},
+        "charts": {v: r["model"] for v, r in reports.items()},
+    }
+    if out_dir is not None:
+        write_json(Path(out_dir) / "creases_summary.json", summary)
+    return summary

@@ -18,6 +18,7 @@ from drake_manifold.arm.skill import (
     DEFAULT_REGION,
     ThreeLinkArmSkill,
 )
+from drake_manifold.creases import diagnose_creases, warn_if_creased
 from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_paths
 from drake_manifold.errors import InputError
 from drake_manifold.evaluation import mean_std, path_optimality
@@ -127,6 +128,9 @@ def learn(
         )
     train = demos.subsample(settings.n_train, settings.seed)
     graph = build_neighbourhood_graph(train.x, train.trajectory, k=settings.k_neighbours)
+    # One smooth model assumes one active set: say so plainly when the demos have more.
+    creases = diagnose_creases(settings.skill(), train.q, train.x, graph.edges)
+    warn_if_creased(creases, "the arm's one smooth tangent model")
     model, table = select_model(
         train.q,
         graph.edges,
@@ -150,6 +154,7 @@ def learn(
             "graph": {**graph.describe(), "edges": graph.edges.tolist()},
             "selection": table,
             "settings": settings.to_dict(),
+            "active_sets": {k: v for k, v in creases.describe().items() if k != "labels"},
         },
     )
     return manifold, table

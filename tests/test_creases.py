@@ -1,0 +1,240 @@
+"""Creased manifolds: diagnosis, exact crease points, face projection, piecewise planning."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from drake_manifold.creases import (
+    CreaseWarning,
+    FaceTangentField,
+    _share_via_points,
+    active_set,
+    crease_point,
+    diagnose_creases,
+    kkt_multipliers,
+    margin_jacobian_batch,
+    path_violation,
+    project_to_face,
+    warn_if_creased,
+)
+from drake_manifold.errors import InputError
+
+
+class ToySkill:
+    """min ||q||² s.t. q1 + q2 = x, q2 <= u: the optimum is (x/2, x/2) up to x = 2u, then
+    (x - u, u). Closed form, no Drake."""
+
+    name = "toy"
+    joint_names = ("a", "b")
+    u = 0.5
+
+    def task_map(self, q):
+        q = np.asarray(q, float)
+        return q.sum(axis=-1, keepdims=True)
+
+    def task_jacobian(self, q):
+        return np.ones((1, 2))
+
+    def inequality_margins(self, q):
+        return {"upper:b": float(self.u - q[1])}
+
+    def cost_gradient(self, q):
+        return 2.0 * np.asarray(q, float)
+
+    def optimum(self, x):
+        return np.array([x / 2, x / 2]) if x <= 2 * self.u else np.array([x - self.u, self.u])
+
+
+def test_active_set_and_diagnosis_find_the_switching_edges():
+    skill = ToySkill()
+    xs = np.linspace(0.0, 2.0, 11)
+    Q = np.array([skill.optimum(x) for x in xs])
+    edges = np.stack([np.arange(10), np.arange(1, 11)], axis=1)
+    diagnosis = diagnose_creases(skill, Q, xs[:, None], edges)
+    assert diagnosis.n_active_sets == 2
+    assert sorted(diagnosis.counts) == [5, 6]  # x = 1.0 sits on the crease (margin 0)
+    assert diagnosis.switching_edges.tolist() == [[4, 5]]
+    np.testing.assert_allclose(diagnosis.switch_points, [[0.9]])
+    assert active_set({"a": 0.0, "b": 1e-3, "c": -1.0}) == ("a", "c")
+    with pytest.warns(CreaseWarning, match="2 active set"):
+        assert warn_if_creased(diagnosis)
+
+
+def test_one_active_set_does_not_warn():
+    skill = ToySkill()
+    Q = np.array([skill.optimum(x) for x in (0.1, 0.2, 0.3)])
+    diagnosis = diagnose_creases(skill, Q, Q.sum(1, keepdims=True), np.array([[0, 1], [1, 2]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert not warn_if_creased(diagnosis)
+
+
+def test_crease_point_is_exact():
+    skill = ToySkill()
+    point = crease_point(skill, np.array([0.2]), np.array([1.8]), [], "upper:b", [0.3, 0.3], 0.2)
+    assert point.converged
+    np.testing.assert_allclose(point.x, [1.0], atol=1e-10)
+    np.testing.assert_allclose(point.q, [0.5, 0.5], atol=1e-10)
+    assert point.s == pytest.approx(0.5, abs=1e-10)
+
+
+def test_kkt_multiplier_is_positive_on_the_active_side_only():
+    skill = ToySkill()
+    nu, residual = kkt_multipliers(skill, skill.optimum(1.6), ["upper:b"])
+    assert residual < 1e-12 and nu[1] > 0
+    nu, _ = kkt_multipliers(
+        skill, project_to_face(skill, skill.optimum(0.6), ["upper:b"]), ["upper:b"]
+    )
+    assert nu[1] < 0  # pushing q2 up to the limit below the crease is not optimal
+
+
+def test_projection_holds_the_task_and_meets_the_face():
+    skill = ToySkill()
+    q = project_to_face(skill, np.array([0.3, 0.9]), ["upper:b"])
+    np.testing.assert_allclose(q, [0.7, 0.5], atol=1e-12)
+    assert path_violation(skill, np.array([[0.0, 0.6], q])) == pytest.approx(0.1)
+
+
+def test_via_points_are_shared_by_length():
+    assert _share_via_points([1.0, 1.0], 31) == [16, 16]
+    counts = _share_via_points([3.0, 0.01, 1.0], 30)
+    assert sum(c - 1 for c in counts) == 29 and min(counts) >= 2
+    with pytest.raises(InputError):
+        _share_via_points([1.0] * 5, 4)
+
+
+# --- the Drake arm skills -------------------------------------------------------------------
+
+arm = pytest.importorskip("drake_manifold.arm.creased")
+from drake_manifold.arm.constrained import (  # noqa: E402
+    ArmJointLimitSkill,
+    ArmKeepOutSkill,
+    wrist_position,
+)
+from drake_manifold.arm.experiment import ArmSettings  # noqa: E402
+from drake_manifold.geodesic import GeodesicPlanner  # noqa: E402
+
+
+def small_settings() -> ArmSettings:
+    settings = ArmSettings(grid_points=12, n_train=70, trials=1, trajectories=4, n_restarts=4)
+    settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (10,), (1e-3,), (8.0,)
+    return settings
+
+
+@pytest.fixture(scope="module")
+def joint_limit():
+    settings = small_settings()
+    demos = arm.generate_demos(settings, "joint_limit", show_progress=False)
+    skill = arm.skill_factory("joint_limit", settings)()
+    return skill, arm.learn(demos, settings, skill), demos
+
+
+def test_constrained_skills_record_active_sets_and_keep_their_constraints():
+    skill = ArmKeepOutSkill()
+    # Where the plain arm's wrist would enter the disc the keep-out binds.
+    result = skill.solve(np.array([1.8, 1.2])).raise_if_failed()
+    assert result.details["active_set"] == ["keep_out:wrist_disc"]
+    assert result.details["kkt_residual"] < 1e-6
+    assert np.linalg.norm(wrist_position(result.q) - skill.centre) >= skill.radius - 1e-9
+    limited = ArmJointLimitSkill().solve(np.array([1.2, 1.2])).raise_if_failed()
+    assert limited.q[2] <= 1.4 + 1e-9
+
+
+def test_keep_out_margin_gradients_match_differences():
+    skill = ArmKeepOutSkill()
+    Q = np.random.default_rng(3).uniform(-1.0, 1.0, size=(5, 3))
+    names = ["keep_out:wrist_disc", "joint_upper:joint2", "joint_lower:joint3"]
+
+    class Plain:  # the same margins without the analytic gradients
+        margin_array = skill.margin_array
+
+    np.testing.assert_allclose(
+        skill.margin_gradients(Q, names), margin_jacobian_batch(Plain(), Q, names), atol=1e-8
+    )
+
+
+def test_learnt_charts_one_per_active_set(joint_limit):
+    skill, manifold, _ = joint_limit
+    assert set(manifold.charts) == {(), ("joint_upper:joint3",)}
+    assert manifold.diagnosis.has_creases and len(manifold.diagnosis.switching_edges) > 0
+
+
+def test_path_across_the_crease_is_optimal_and_feasible(joint_limit):
+    skill, manifold, _ = joint_limit
+    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q  # joint 3 free
+    q_b = skill.solve(np.array([1.2, 1.2])).raise_if_failed().q  # joint 3 at its limit
+    result = manifold.plan(q_a, q_b)
+    assert result.converged, result.reason
+    assert len(result.crossings) >= 1 and result.charts[0] == ()
+    assert result.path.shape == (manifold.n_via, 3)
+    assert path_violation(skill, result.path) <= 1e-9
+    optimal = np.array([skill.solve(x).q for x in skill.task_map(result.path)])
+    assert np.sqrt(np.mean(np.sum((result.path - optimal) ** 2, axis=1))) < 2e-3
+    crossing = result.crossings[0]
+    np.testing.assert_allclose(skill.solve(crossing.x).q, crossing.q, atol=1e-7)
+
+
+def test_task_goal_across_the_crease(joint_limit):
+    skill, manifold, _ = joint_limit
+    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    goal = np.array([1.2, 1.2])
+    result = manifold.reach_task_goal(q_a, goal, skill.task_map, skill.task_jacobian)
+    assert result.converged, result.reason
+    assert result.task_error <= 1e-10 and len(result.crossings) >= 1
+    np.testing.assert_allclose(result.pose, skill.solve(goal).q, atol=1e-6)
+
+
+def test_single_active_set_plans_exactly_like_the_smooth_planner(joint_limit):
+    skill, manifold, _ = joint_limit
+    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    q_b = skill.solve(np.array([1.6, 1.0])).raise_if_failed().q
+    assert manifold.pose_chart(q_a) == manifold.pose_chart(q_b) == ()
+    result = manifold.plan(q_a, q_b)
+    if result.crossings:
+        pytest.skip("the nearest demos put this pair across the crease")
+    plain = GeodesicPlanner(manifold.charts[()], n_via=manifold.n_via).plan(q_a, q_b)
+    np.testing.assert_array_equal(result.path, plain.path)
+
+
+def test_a_missing_chart_is_the_stated_reason(joint_limit):
+    skill, manifold, _ = joint_limit
+    charts = {(): manifold.charts[()]}
+    crippled = type(manifold)(
+        skill, charts, manifold.support_q, manifold.support_x, manifold.labels,
+        manifold.active_sets, n_via=manifold.n_via,
+    )  # fmt: skip
+    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    q_b = skill.solve(np.array([1.2, 1.2])).raise_if_failed().q
+    result = crippled.plan(q_a, q_b)
+    assert not result.converged and "no chart was learnt" in result.reason
+
+
+def test_face_field_is_tangent_to_the_keep_out_face_and_its_jacobian_is_right():
+    skill = ArmKeepOutSkill()
+    q = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    field = FaceTangentField(None, skill, ["keep_out:wrist_disc"], q, 2)
+    assert field.exact
+    Q = q[None] + np.array([[0.0, 0.0, 0.0], [0.01, -0.02, 0.03]])
+    H = field.tangent_basis(Q)
+    normal = skill.margin_gradients(Q, ["keep_out:wrist_disc"])
+    np.testing.assert_allclose(normal @ H, 0.0, atol=1e-12)
+    h = 1e-6
+    numeric = np.stack(
+        [
+            (field.tangent_basis(Q + h * e) - field.tangent_basis(Q - h * e)) / (2 * h)
+            for e in np.eye(3)
+        ],
+        axis=-1,
+    )
+    np.testing.assert_allclose(field.tangent_basis_jacobian(Q), numeric, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_compare_variants_meets_the_accuracy_and_feasibility_bars(tmp_path):
+    summary = arm.compare_variants(small_settings(), out_dir=tmp_path)
+    for variant in ("joint_limit", "keep_out"):
+        bars = summary["bars"][variant]
+        assert bars["violation_max"]["passed"]
+        assert bars["interp_rmse_ratio"]["passed"], bars
+    assert (tmp_path / "creases_summary.json").exists()

@@ -1,0 +1,28 @@
+"""The creased-manifold comparison: the plain arm, the joint-limit arm and the keep-out arm
+with the arm's evaluation protocol in one run, reports and README figures.
+
+Usage: python tools/creases_report.py [--out docs] [--trials 10]
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from drake_manifold.arm.creased import compare_variants
+from drake_manifold.arm.experiment import ArmSettings
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("out/creases"))
+    parser.add_argument("--trials", type=int, default=10)
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = compare_variants(
+        ArmSettings(trials=args.trials), out_dir=args.out, show_progress=True
+    )
+    print(json.dumps({"variants": summary["variants"], "bars": summary["bars"]}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
