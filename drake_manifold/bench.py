@@ -152,9 +152,58 @@ def bench_humanoid(quick: bool = False, seed: int = 1) -> list[BenchRow]:
     return rows
 
 
+#: Loose bounds of the quick creased-arm run (the full run uses the issue's bars,
+#: ``drake_manifold.arm.creased.CREASE_BARS``).
+CREASE_QUICK_BARS = {
+    "interp_rmse_ratio": 10.0,
+    "extrap_rmse_ratio": 10.0,
+    "not_converged": 1,
+    "crossing_time_ratio": 5.0,
+    "violation_max": 1e-6,
+    "speedup_median": 1.5,
+}
+
+
+def bench_creases(quick: bool = False, seed: int = 0) -> list[BenchRow]:
+    """The arm's protocol on the joint-limit and keep-out arms (one chart per active set)
+    against the plain arm, same queries, one run (quick: 1 trial of 8 queries per kind)."""
+    from drake_manifold.arm.creased import CREASE_BARS, compare_variants
+    from drake_manifold.arm.experiment import ArmSettings
+
+    settings = ArmSettings(seed=seed)
+    if quick:
+        settings.grid_points, settings.trials, settings.trajectories = 16, 1, 8
+        settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (20,), (1e-3,), (8.0,)
+        settings.n_restarts = 10
+    summary = compare_variants(settings)
+    bounds = CREASE_QUICK_BARS if quick else CREASE_BARS
+    rows = []
+    for variant, label in (("joint_limit", "joint limit"), ("keep_out", "keep-out disc")):
+        numbers = summary["variants"][variant]
+        checks = {}
+        for name, bar in summary["bars"][variant].items():
+            value = bar["value"]
+            checks[name] = _check(
+                float("inf") if value is None else value, bounds[name], bar["at_least"]
+            )
+        rows.append(
+            BenchRow(
+                f"arm + {label} (creased)",
+                numbers["planner_time_median_s"],
+                numbers["optimiser_time_median_s"],
+                numbers["speedup_median"],
+                numbers["interp_rmse_mean"],
+                "rad",
+                checks,
+            )
+        )
+    return rows
+
+
 BENCHMARKS: dict[str, Callable[..., list[BenchRow]]] = {
     "arm": bench_arm,
     "humanoid": bench_humanoid,
+    "creases": bench_creases,
 }
 
 

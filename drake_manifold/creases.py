@@ -714,7 +714,12 @@ class CreasedManifold:
                     retry = self.planner(chart, n).plan(
                         a, b, initial_path=np.vstack([walk.poses, b[None]])
                     )
-                    result = retry if retry.converged else result
+                    if retry.converged:
+                        result = retry
+                    elif walk.converged:
+                        # No geodesic, but the walk itself lies on the chart: return it
+                        # (resampled) rather than a diverged iterate; still not converged.
+                        result.path = _resample_path(np.vstack([walk.poses, b[None]]), n)
                 piece, iterations = result.path, iterations + result.iterations
                 residual = max(residual, result.manifold_residual)
                 if not result.converged and reason is None:
@@ -850,6 +855,16 @@ def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str
     return (
         f"reach stopped {goal.task_error:.3g} from the goal in chart {list(chart)}: {kind}; {where}"
     )
+
+
+def _resample_path(path: np.ndarray, n: int) -> np.ndarray:
+    """``(k, D)`` polyline -> ``(n, D)`` points equally spaced in arc length, same ends."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    targets = np.linspace(0.0, s[-1], n)
+    out = np.stack([np.interp(targets, s, path[:, a]) for a in range(path.shape[1])], axis=1)
+    out[0], out[-1] = path[0], path[-1]
+    return out
 
 
 def _share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:

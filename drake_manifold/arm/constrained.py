@@ -57,6 +57,9 @@ class ConstrainedArmSkill(ThreeLinkArmSkill):
     KKT residual used to accept SNOPT's precision-limit exits) is shared.
     """
 
+    #: Whether a cold start (no initial guess) tries the restarts and keeps the best.
+    cold_multistart = False
+
     def _build_program(self) -> None:
         super()._build_program()
         self.build(self._ik, self._q)
@@ -147,6 +150,16 @@ class ConstrainedArmSkill(ThreeLinkArmSkill):
 
     def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
         result = super()._solve(x, q_init)
+        if q_init is None and self.cold_multistart:
+            # A keep-out region makes the problem non-convex: from q_c alone SNOPT can end
+            # in a poor local optimum. A cold start takes the best of the restarts.
+            for guess in RETRY_OFFSETS:
+                other = super()._solve(x, self.q_c + guess)
+                other.solver_time_s += result.solver_time_s
+                if other.success and (not result.success or other.cost < result.cost - 1e-9):
+                    result = other
+                else:
+                    result.solver_time_s = other.solver_time_s
         for guess in RETRY_OFFSETS if not result.success else ():
             # A constraint that cuts the joint space can leave SNOPT stuck infeasible from
             # one start; retry from nearby starts (their solver time is counted too).
@@ -204,6 +217,7 @@ class ArmKeepOutSkill(ConstrainedArmSkill):
     """The arm whose wrist keeps ``radius`` metres away from ``centre`` (world plane)."""
 
     name = "three_link_arm_keep_out"
+    cold_multistart = True
 
     def __init__(
         self,
