@@ -132,11 +132,11 @@ def joint_limit():
 
 def test_constrained_skills_record_active_sets_and_keep_their_constraints():
     skill = ArmKeepOutSkill()
-    # Where the plain arm's wrist would enter the disc the keep-out binds.
+    # Where the plain arm's wrist would cross the wall the keep-out binds.
     result = skill.solve(np.array([1.8, 1.2])).raise_if_failed()
-    assert result.details["active_set"] == ["keep_out:wrist_disc"]
+    assert result.details["active_set"] == ["keep_out:wrist_wall"]
     assert result.details["kkt_residual"] < 1e-6
-    assert np.linalg.norm(wrist_position(result.q) - skill.centre) >= skill.radius - 1e-9
+    assert wrist_position(result.q)[0] <= skill.wall_x + 1e-9
     limited = ArmJointLimitSkill().solve(np.array([1.2, 1.2])).raise_if_failed()
     assert limited.q[2] <= 1.4 + 1e-9
 
@@ -144,7 +144,7 @@ def test_constrained_skills_record_active_sets_and_keep_their_constraints():
 def test_keep_out_margin_gradients_match_differences():
     skill = ArmKeepOutSkill()
     Q = np.random.default_rng(3).uniform(-1.0, 1.0, size=(5, 3))
-    names = ["keep_out:wrist_disc", "joint_upper:joint2", "joint_lower:joint3"]
+    names = ["keep_out:wrist_wall", "joint_upper:joint2", "joint_lower:joint3"]
 
     class Plain:  # the same margins without the analytic gradients
         margin_array = skill.margin_array
@@ -213,11 +213,11 @@ def test_a_missing_chart_is_the_stated_reason(joint_limit):
 def test_face_field_is_tangent_to_the_keep_out_face_and_its_jacobian_is_right():
     skill = ArmKeepOutSkill()
     q = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
-    field = FaceTangentField(None, skill, ["keep_out:wrist_disc"], q, 2)
+    field = FaceTangentField(None, skill, ["keep_out:wrist_wall"], q, 2)
     assert field.exact
     Q = q[None] + np.array([[0.0, 0.0, 0.0], [0.01, -0.02, 0.03]])
     H = field.tangent_basis(Q)
-    normal = skill.margin_gradients(Q, ["keep_out:wrist_disc"])
+    normal = skill.margin_gradients(Q, ["keep_out:wrist_wall"])
     np.testing.assert_allclose(normal @ H, 0.0, atol=1e-12)
     h = 1e-6
     numeric = np.stack(

@@ -4,9 +4,11 @@ Two example skills for creased manifolds (``docs/DESIGN.md``, "Creased manifolds
 
 * :class:`ArmJointLimitSkill`: joint 3 limited to ``q3 <= 1.4 rad``; about half of the
   default demo grid's unconstrained optima have ``q3 > 1.4``, so the limit binds there.
-* :class:`ArmKeepOutSkill`: the wrist (the origin of link 3, the end of link 2) keeps at
-  least 0.4 m from the point ``(2.0, 0.4)`` m of the world plane: a keep-out disc that
-  about 40 % of the unconstrained optima would enter.
+* :class:`ArmKeepOutSkill`: the wrist (the origin of link 3, the end of link 2) keeps out
+  of the half-plane ``x > 1.72`` m of the world plane (a wall), which about 40 % of the
+  default grid's unconstrained optima would enter. (A keep-out *disc* was tried first: it
+  splits the wrist's feasible positions into two homotopy classes, so warm-started demos
+  jump between two families of local optima, a discontinuity rather than a crease.)
 
 Each adds its constraint to the Drake :class:`InverseKinematics` program in one method,
 ``build(ik, q)``, and gives a cheap numpy check of every inequality of the skill,
@@ -33,9 +35,8 @@ from drake_manifold.skill import OptimalPose, TaskRegion
 
 #: Upper limit of joint 3 of :class:`ArmJointLimitSkill` (radians).
 JOINT3_UPPER = 1.4
-#: Keep-out disc of :class:`ArmKeepOutSkill`: centre (metres, world plane) and radius (m).
-KEEP_OUT_CENTRE = np.array([2.0, 0.4])
-KEEP_OUT_RADIUS = 0.4
+#: The wall of :class:`ArmKeepOutSkill`: the wrist keeps to ``x <= KEEP_OUT_WALL_X`` (m).
+KEEP_OUT_WALL_X = 1.72
 #: Largest constraint violation of a solver exit that Newton steps may polish (metres).
 POLISH_DISTANCE = 1e-6
 #: Offsets from ``q_c`` of the restarts tried after a failed solve (radians).
@@ -214,54 +215,45 @@ class ArmJointLimitSkill(ConstrainedArmSkill):
 
 
 class ArmKeepOutSkill(ConstrainedArmSkill):
-    """The arm whose wrist keeps ``radius`` metres away from ``centre`` (world plane)."""
+    """The arm whose wrist keeps out of the half-plane ``x > wall_x`` (a wall, metres)."""
 
     name = "three_link_arm_keep_out"
-    cold_multistart = True
 
     def __init__(
         self,
         q_c: np.ndarray = DEFAULT_Q_C,
         region: TaskRegion = DEFAULT_REGION,
         solver: str = "snopt",
-        centre: np.ndarray = KEEP_OUT_CENTRE,
-        radius: float = KEEP_OUT_RADIUS,
+        wall_x: float = KEEP_OUT_WALL_X,
     ):
-        self.centre = np.asarray(centre, dtype=float).reshape(2)
-        self.radius = float(radius)
-        if not self.radius > 0:
-            raise InputError(f"keep-out radius must be positive, got {radius}")
+        self.wall_x = float(wall_x)
+        if not np.isfinite(self.wall_x):
+            raise InputError(f"wall_x must be finite, got {wall_x}")
         super().__init__(q_c, region, solver)
 
     def build(self, ik, q) -> None:
         super().build(ik, q)
-        # Drake's built-in distance constraint between the wrist and a world point: no
-        # Python callback in the solver loop.
-        ik.AddPointToPointDistanceConstraint(
+        # Drake's built-in position constraint on the wrist point: no Python callback.
+        ik.AddPositionConstraint(
             self.plant.GetFrameByName("link3"),
             np.zeros(3),
             self.plant.world_frame(),
-            np.array([self.centre[0], self.centre[1], 0.0]),
-            self.radius,
-            np.inf,
+            np.array([-np.inf, -np.inf, -np.inf]),
+            np.array([self.wall_x, np.inf, np.inf]),
         )
 
     def extra_margins(self, q: np.ndarray) -> dict[str, float]:
         return {k: float(v[0]) for k, v in self.extra_margin_array(np.asarray(q)[None]).items()}
 
     def extra_margin_array(self, Q: np.ndarray) -> dict[str, np.ndarray]:
-        distance = np.linalg.norm(wrist_position(Q) - self.centre, axis=-1)
-        return {"keep_out:wrist_disc": distance - self.radius}
+        return {"keep_out:wrist_wall": self.wall_x - wrist_position(Q)[..., 0]}
 
     def extra_margin_gradients(self, Q: np.ndarray) -> dict[str, np.ndarray]:
         Q = np.asarray(Q, dtype=float)
-        offset = wrist_position(Q) - self.centre
-        unit = offset / np.linalg.norm(offset, axis=-1, keepdims=True)
         a1, a2 = Q[:, 0], Q[:, 0] + Q[:, 1]
-        # Wrist Jacobian: joint 1 moves both links, joint 2 the second, joint 3 neither.
-        jx = -LINK_LENGTH * np.stack([np.sin(a1) + np.sin(a2), np.sin(a2), 0 * a1], -1)
-        jy = LINK_LENGTH * np.stack([np.cos(a1) + np.cos(a2), np.cos(a2), 0 * a1], -1)
-        return {"keep_out:wrist_disc": unit[:, :1] * jx + unit[:, 1:] * jy}
+        # -d(wrist x)/dq: joint 1 moves both links, joint 2 the second, joint 3 neither.
+        grad = LINK_LENGTH * np.stack([np.sin(a1) + np.sin(a2), np.sin(a2), 0 * a1], -1)
+        return {"keep_out:wrist_wall": grad}
 
     def describe(self) -> dict:
-        return {**super().describe(), "centre": self.centre.tolist(), "radius": self.radius}
+        return {**super().describe(), "wall_x": self.wall_x}
