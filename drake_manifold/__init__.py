@@ -10,6 +10,12 @@ The package root is the generic library; each robot is a wing that uses it
 and the API by example, and ``docs/DESIGN.md`` for the design rationale.
 """
 
+from drake_manifold.creases import (
+    CreasedManifold,
+    CreaseWarning,
+    diagnose_creases,
+    learn_creased_manifold,
+)
 from drake_manifold.demos import DemoSet, solve_goal_paths
 from drake_manifold.errors import (
     DataFileError,
@@ -28,6 +34,8 @@ from drake_manifold.skill import OptimalPose, Skill, TaskRegion
 __version__ = "0.1.0"
 
 __all__ = [
+    "CreaseWarning",
+    "CreasedManifold",
     "DataFileError",
     "DemoSet",
     "DrakeManifoldError",
@@ -47,6 +55,8 @@ __all__ = [
     "UnreachableGoalError",
     "__version__",
     "build_neighbourhood_graph",
+    "diagnose_creases",
+    "learn_creased_manifold",
     "path_optimality",
     "select_model",
     "solve_goal_paths",

@@ -411,6 +411,34 @@ def _add_arm(commands) -> None:
     _quiet(run)
     run.set_defaults(run=_arm_run)
 
+    creases = sub.add_parser(
+        "creases",
+        help="the arm with a joint limit and with a keep-out wall (creased manifolds) beside "
+        "the plain arm: evaluate all three, check the bars, draw the figures",
+    )
+    creases.add_argument("--out", type=Path, default=Path("out/creases"))
+    creases.add_argument("--trials", type=int, default=2)
+    creases.add_argument(
+        "--figures-only", action="store_true", help="redraw the figures from the reports in --out"
+    )
+    _seed(creases)
+    _quiet(creases)
+    creases.set_defaults(run=_arm_creases)
+
+
+def _arm_creases(args) -> int:
+    from drake_manifold.arm.crease_figures import draw_creases_figures
+    from drake_manifold.arm.creased import compare_variants
+
+    settings = _arm_settings(args, trials=args.trials).check()
+    args.out.mkdir(parents=True, exist_ok=True)
+    if not args.figures_only:
+        summary = compare_variants(settings, out_dir=args.out, show_progress=not args.no_progress)
+        print(json.dumps({"variants": summary["variants"], "bars": summary["bars"]}, indent=2))
+    for path in draw_creases_figures(args.out, args.out, settings):
+        print(f"wrote {path}")
+    return 0
+
 
 def _arm_settings(args, **overrides):
     from drake_manifold.arm.experiment import ArmSettings

@@ -238,3 +238,10 @@ def test_compare_variants_meets_the_accuracy_and_feasibility_bars(tmp_path):
         assert bars["violation_max"]["passed"]
         assert bars["interp_rmse_ratio"]["passed"], bars
     assert (tmp_path / "creases_summary.json").exists()
+
+
+def test_creases_cli_without_reports_is_a_clean_error(tmp_path, capsys):
+    from drake_manifold.cli import main
+
+    assert main(["arm", "creases", "--out", str(tmp_path), "--figures-only"]) == 1
+    assert "cannot read the comparison" in capsys.readouterr().err

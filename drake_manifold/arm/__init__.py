@@ -4,11 +4,14 @@
 Fig. 1/2 analogues.
 """
 
+from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.arm.figures import draw_arm_figures
 from drake_manifold.arm.skill import ThreeLinkArmSkill, tip_position
 
 __all__ = [
+    "ArmJointLimitSkill",
+    "ArmKeepOutSkill",
     "ArmSettings",
     "ThreeLinkArmSkill",
     "draw_arm_figures",
