@@ -35,7 +35,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError, as_array
-from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult, path_length
+from drake_manifold.geodesic import (
+    GeodesicPlanner,
+    GeodesicResult,
+    TaskGoalResult,
+    _resample,
+    path_length,
+)
 
 #: A margin at or below this counts as active (radians or metres); SNOPT's feasibility
 #: tolerance is 1e-12, so active constraints of demos sit far below it.
@@ -719,7 +725,7 @@ class CreasedManifold:
                     elif walk.converged:
                         # No geodesic, but the walk itself lies on the chart: return it
                         # (resampled) rather than a diverged iterate; still not converged.
-                        result.path = _resample_path(np.vstack([walk.poses, b[None]]), n)
+                        result.path = _resample(np.vstack([walk.poses, b[None]]), n)
                 piece, iterations = result.path, iterations + result.iterations
                 residual = max(residual, result.manifold_residual)
                 if not result.converged and reason is None:
@@ -855,16 +861,6 @@ def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str
     return (
         f"reach stopped {goal.task_error:.3g} from the goal in chart {list(chart)}: {kind}; {where}"
     )
-
-
-def _resample_path(path: np.ndarray, n: int) -> np.ndarray:
-    """``(k, D)`` polyline -> ``(n, D)`` points equally spaced in arc length, same ends."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    targets = np.linspace(0.0, s[-1], n)
-    out = np.stack([np.interp(targets, s, path[:, a]) for a in range(path.shape[1])], axis=1)
-    out[0], out[-1] = path[0], path[-1]
-    return out
 
 
 def _share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:

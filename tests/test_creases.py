@@ -245,3 +245,19 @@ def test_creases_cli_without_reports_is_a_clean_error(tmp_path, capsys):
 
     assert main(["arm", "creases", "--out", str(tmp_path), "--figures-only"]) == 1
     assert "cannot read the comparison" in capsys.readouterr().err
+
+
+def test_plain_arm_learns_the_same_single_chart_as_the_smooth_pipeline():
+    from drake_manifold.arm.experiment import generate_demos, learn
+
+    settings = small_settings()
+    demos = generate_demos(settings, show_progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CreaseWarning)
+        smooth, _ = learn(demos, settings)
+    creased = arm.learn(demos, settings, settings.skill())
+    assert list(creased.charts) == [()]
+    assert smooth.metadata["active_sets"]["n_active_sets"] == 1
+    ours, _ = creased.charts[()].to_arrays()
+    theirs, _ = smooth.model.to_arrays()
+    assert all(np.array_equal(ours[k], theirs[k]) for k in theirs)
