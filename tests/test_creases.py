@@ -138,7 +138,7 @@ def test_constrained_skills_record_active_sets_and_keep_their_constraints():
     assert result.details["kkt_residual"] < 1e-6
     assert wrist_position(result.q)[0] <= skill.wall_x + 1e-9
     limited = ArmJointLimitSkill().solve(np.array([1.2, 1.2])).raise_if_failed()
-    assert limited.q[2] <= 1.4 + 1e-9
+    assert limited.q[0] >= -0.27 - 1e-9
 
 
 def test_keep_out_margin_gradients_match_differences():
@@ -156,14 +156,14 @@ def test_keep_out_margin_gradients_match_differences():
 
 def test_learnt_charts_one_per_active_set(joint_limit):
     skill, manifold, _ = joint_limit
-    assert set(manifold.charts) == {(), ("joint_upper:joint3",)}
+    assert set(manifold.charts) == {(), ("joint_lower:joint1",)}
     assert manifold.diagnosis.has_creases and len(manifold.diagnosis.switching_edges) > 0
 
 
 def test_path_across_the_crease_is_optimal_and_feasible(joint_limit):
     skill, manifold, _ = joint_limit
-    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q  # joint 3 free
-    q_b = skill.solve(np.array([1.2, 1.2])).raise_if_failed().q  # joint 3 at its limit
+    q_a = skill.solve(np.array([0.9, 1.5])).raise_if_failed().q  # joint 1 free
+    q_b = skill.solve(np.array([1.2, 1.2])).raise_if_failed().q  # joint 1 at its limit
     result = manifold.plan(q_a, q_b)
     assert result.converged, result.reason
     assert len(result.crossings) >= 1 and result.charts[0] == ()
@@ -177,7 +177,7 @@ def test_path_across_the_crease_is_optimal_and_feasible(joint_limit):
 
 def test_task_goal_across_the_crease(joint_limit):
     skill, manifold, _ = joint_limit
-    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    q_a = skill.solve(np.array([0.9, 1.5])).raise_if_failed().q
     goal = np.array([1.2, 1.2])
     result = manifold.reach_task_goal(q_a, goal, skill.task_map, skill.task_jacobian)
     assert result.converged, result.reason
@@ -187,8 +187,8 @@ def test_task_goal_across_the_crease(joint_limit):
 
 def test_single_active_set_plans_exactly_like_the_smooth_planner(joint_limit):
     skill, manifold, _ = joint_limit
-    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
-    q_b = skill.solve(np.array([1.6, 1.0])).raise_if_failed().q
+    q_a = skill.solve(np.array([0.8, 1.4])).raise_if_failed().q
+    q_b = skill.solve(np.array([0.9, 1.7])).raise_if_failed().q
     assert manifold.pose_chart(q_a) == manifold.pose_chart(q_b) == ()
     result = manifold.plan(q_a, q_b)
     if result.crossings:
@@ -204,7 +204,7 @@ def test_a_missing_chart_is_the_stated_reason(joint_limit):
         skill, charts, manifold.support_q, manifold.support_x, manifold.labels,
         manifold.active_sets, n_via=manifold.n_via,
     )  # fmt: skip
-    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    q_a = skill.solve(np.array([0.9, 1.5])).raise_if_failed().q
     q_b = skill.solve(np.array([1.2, 1.2])).raise_if_failed().q
     result = crippled.plan(q_a, q_b)
     assert not result.converged and "no chart was learnt" in result.reason

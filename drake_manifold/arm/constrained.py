@@ -2,8 +2,10 @@
 
 Two example skills for creased manifolds (``docs/DESIGN.md``, "Creased manifolds"):
 
-* :class:`ArmJointLimitSkill`: joint 3 limited to ``q3 <= 1.4 rad``; about half of the
-  default demo grid's unconstrained optima have ``q3 > 1.4``, so the limit binds there.
+* :class:`ArmJointLimitSkill`: joint 1 limited to ``q1 >= -0.27 rad``; about half of the
+  default demo grid's unconstrained optima have ``q1 < -0.27``, so the limit binds there.
+  (A limit that stops the arm folding, such as ``q3 <= 1.4``, also binds there but makes
+  part of the extrapolation band unreachable; a base-joint limit keeps it reachable.)
 * :class:`ArmKeepOutSkill`: the wrist (the origin of link 3, the end of link 2) keeps out
   of the half-plane ``x > 1.72`` m of the world plane (a wall), which about 40 % of the
   default grid's unconstrained optima would enter. (A keep-out *disc* was tried first: it
@@ -33,8 +35,8 @@ from drake_manifold.creases import ACTIVE_TOLERANCE, active_set, kkt_residual, p
 from drake_manifold.errors import InputError
 from drake_manifold.skill import OptimalPose, TaskRegion
 
-#: Upper limit of joint 3 of :class:`ArmJointLimitSkill` (radians).
-JOINT3_UPPER = 1.4
+#: Lower limit of joint 1 of :class:`ArmJointLimitSkill` (radians).
+JOINT1_LOWER = -0.27
 #: The wall of :class:`ArmKeepOutSkill`: the wrist keeps to ``x <= KEEP_OUT_WALL_X`` (m).
 KEEP_OUT_WALL_X = 1.72
 #: Largest constraint violation of a solver exit that Newton steps may polish (metres).
@@ -190,7 +192,7 @@ class ConstrainedArmSkill(ThreeLinkArmSkill):
 
 
 class ArmJointLimitSkill(ConstrainedArmSkill):
-    """The arm with joint 3 limited to ``q3 <= joint3_upper`` (radians)."""
+    """The arm with joint 1 limited to ``q1 >= joint1_lower`` (radians)."""
 
     name = "three_link_arm_joint_limit"
 
@@ -199,19 +201,19 @@ class ArmJointLimitSkill(ConstrainedArmSkill):
         q_c: np.ndarray = DEFAULT_Q_C,
         region: TaskRegion = DEFAULT_REGION,
         solver: str = "snopt",
-        joint3_upper: float = JOINT3_UPPER,
+        joint1_lower: float = JOINT1_LOWER,
     ):
-        self.joint3_upper = float(joint3_upper)
+        self.joint1_lower = float(joint1_lower)
         super().__init__(q_c, region, solver)
-        self.joint_upper = self.joint_upper.copy()
-        self.joint_upper[2] = min(self.joint_upper[2], self.joint3_upper)
+        self.joint_lower = self.joint_lower.copy()
+        self.joint_lower[0] = max(self.joint_lower[0], self.joint1_lower)
 
     def build(self, ik, q) -> None:
         super().build(ik, q)
-        ik.get_mutable_prog().AddBoundingBoxConstraint(-np.inf, self.joint3_upper, q[2])
+        ik.get_mutable_prog().AddBoundingBoxConstraint(self.joint1_lower, np.inf, q[0])
 
     def describe(self) -> dict:
-        return {**super().describe(), "joint3_upper": self.joint3_upper}
+        return {**super().describe(), "joint1_lower": self.joint1_lower}
 
 
 class ArmKeepOutSkill(ConstrainedArmSkill):

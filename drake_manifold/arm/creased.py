@@ -29,7 +29,7 @@ from drake_manifold.creases import (
     path_violation,
 )
 from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_paths
-from drake_manifold.errors import InputError
+from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
 from drake_manifold.lsml import select_model
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.progress import progress
@@ -147,9 +147,15 @@ def evaluate(
         (t, k): query_goals(skill, settings, t, k) for t in range(settings.trials) for k in kinds
     }
     reasons: list[str] = []
+    unreachable: list[dict] = []
     for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
-        result = plan_query(skill, manifold, x_start, x_end)
+        try:
+            result = plan_query(skill, manifold, x_start, x_end)
+        except (UnreachableGoalError, OptimiserFailure) as exc:
+            # Reported, never averaged away: the summary lists every query it skipped.
+            unreachable.append({"trial": trial, "kind": kind, "query": j, "error": str(exc)})
+            continue
         paths[f"{kind}_paths"][trial, j] = result.pose_path
         paths[f"{kind}_goal_paths"][trial, j] = result.goal_path
         crossings = len(manifold.plan(result.pose_path[0], result.pose_path[-1]).crossings)
@@ -166,6 +172,7 @@ def evaluate(
     report = summarise(rows, settings, _chart_summary_manifold(manifold, settings))
     report.update(crease_summary(rows))
     report["not_converged_reasons"] = reasons
+    report["skipped_queries"] = unreachable
     report["skill"] = skill.describe()
     report["model"] = manifold.describe()
     report["model"]["selection"] = manifold.metadata.get("selection")
@@ -235,7 +242,12 @@ def crease_bars(report: dict, plain: dict) -> dict[str, dict]:
     values = {
         "interp_rmse_ratio": (ratio("interp_rmse_mean"), False),
         "extrap_rmse_ratio": (ratio("extrap_rmse_mean"), False),
-        "not_converged": (report["interp_not_converged"] + report["extrap_not_converged"], False),
+        "not_converged": (
+            report["interp_not_converged"]
+            + report["extrap_not_converged"]
+            + len(report.get("skipped_queries", [])),
+            False,
+        ),
         "crossing_time_ratio": (report["crossing_time_ratio"], False),
         "violation_max": (report["violation_max"], False),
         "speedup_median": (report["speedup_median"], True),
@@ -277,6 +289,7 @@ def compare_variants(
         "crossing_time_ratio", "crossing_planner_time_median_s", "plain_planner_time_median_s",
         "interp_crossing_queries", "extrap_crossing_queries", "violation_max",
         "task_goal_violation_max", "task_goal_interp_rmse_mean", "task_goal_extrap_rmse_mean",
+        "skipped_queries",
     )  # fmt: skip
     summary = {
         "settings": settings.to_dict(),
