@@ -637,10 +637,20 @@ class CreasedManifold:
                     ),
                 )
             s0 = 0.5 * (lo + hi)
-            q0 = self.support_q[self._tree.query(x_a + s0 * (x_b - x_a))[1]]
             switching = diff.pop()
-            point = crease_point(self.skill, x_a, x_b, sorted(set(a) & set(b)), switching, q0, s0)
             after = crossings[-1].s if crossings else 0.0
+            common = sorted(set(a) & set(b))
+            # The nearest demo at the guessed switch first; then, when the chart sequence
+            # needs this switch to end right (far from the demos, when extrapolating), seeds
+            # spread along the segment.
+            seeds = [s0]
+            if strict_end and b == charts[-1]:
+                seeds += [after + f * (1.0 - after) for f in (0.1, 0.3, 0.5, 0.7, 0.9)]
+            for seed in seeds:
+                q0 = self.support_q[self._tree.query(x_a + seed * (x_b - x_a))[1]]
+                point = crease_point(self.skill, x_a, x_b, common, switching, q0, seed)
+                if point.converged and after - 1e-9 <= point.s <= 1 + 1e-9:
+                    break
             if not point.converged or not after - 1e-9 <= point.s <= 1 + 1e-9:
                 # No crease on the segment here: the nearest-demo labels only guessed one.
                 skipped.append(
@@ -694,7 +704,9 @@ class CreasedManifold:
         if reason is None:
             charts, crossings, reason = self._crossings(x_a, x_b, charts, brackets)
         if reason is not None:
-            straight = np.linspace(q_start, q_end, self.n_via)
+            # No plan: the straight chord, its via points still moved onto the faces they
+            # would violate, so that even a failed plan keeps the constraints.
+            straight = keep_constraints(skill, np.linspace(q_start, q_end, self.n_via), ())
             return CreasedPath(
                 straight, path_length(straight), 0, False, float("nan"),
                 time.perf_counter() - t0, charts, crossings, reason,

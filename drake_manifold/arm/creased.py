@@ -283,6 +283,15 @@ def compare_variants(
         reports[variant] = report
         if out_dir is not None:
             write_report(report, paths, Path(out_dir) / f"creases_{variant}.json")
+    summary = summarise_variants(reports, settings)
+    if out_dir is not None:
+        write_json(Path(out_dir) / "creases_summary.json", summary)
+    return summary
+
+
+def summarise_variants(reports: dict[str, dict], settings: ArmSettings) -> dict:
+    """Headline numbers of every variant's report and the bars of the creased ones against
+    ``reports["none"]``."""
     headline = (
         "interp_rmse_mean", "extrap_rmse_mean", "interp_not_converged", "extrap_not_converged",
         "speedup_median", "planner_time_median_s", "optimiser_time_median_s",
@@ -297,6 +306,4 @@ def compare_variants(
         "bars": {v: crease_bars(r, reports["none"]) for v, r in reports.items() if v != "none"},
         "charts": {v: r["model"] for v, r in reports.items()},
     }
-    if out_dir is not None:
-        write_json(Path(out_dir) / "creases_summary.json", summary)
     return summary
