@@ -18,6 +18,7 @@ from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
 from drake_manifold.arm.experiment import (
     ArmSettings,
     demo_goal_paths,
+    fit_tangent_model,
     plan_query,
     query_goals,
     summarise,
@@ -30,7 +31,6 @@ from drake_manifold.creases import (
 )
 from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_paths
 from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
-from drake_manifold.lsml import select_model
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.progress import progress
 
@@ -70,17 +70,7 @@ def generate_demos(
 
 def _chart_fitter(settings: ArmSettings, tables: list):
     def fit(Q, edges):
-        model, table = select_model(
-            Q,
-            edges,
-            n_components=2,
-            n_rbf_grid=settings.n_rbf_grid,
-            reg_grid=settings.reg_grid,
-            rbf_scale_grid=settings.rbf_scale_grid,
-            random_state=settings.seed,
-            n_restarts=settings.n_restarts,
-            n_iter=settings.n_iter,
-        )
+        model, table = fit_tangent_model(Q, edges, settings)
         tables.append(table)
         return model
 

@@ -24,7 +24,7 @@ from drake_manifold.errors import InputError
 from drake_manifold.evaluation import mean_std, path_optimality
 from drake_manifold.geodesic import GeodesicPlanner
 from drake_manifold.graph import build_neighbourhood_graph
-from drake_manifold.lsml import select_model
+from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.progress import progress
 from drake_manifold.skill import TaskRegion
@@ -112,6 +112,24 @@ def generate_demos(settings: ArmSettings, workers: int = 1, show_progress: bool 
     )
 
 
+def fit_tangent_model(
+    q: np.ndarray, edges: np.ndarray, settings: ArmSettings
+) -> tuple[TangentSpaceModel, list[dict]]:
+    """Select and fit the arm's tangent model (``d = 2``) on poses ``q`` and graph ``edges``
+    with the settings' grid, seed, restarts and iterations."""
+    return select_model(
+        q,
+        edges,
+        n_components=2,
+        n_rbf_grid=settings.n_rbf_grid,
+        reg_grid=settings.reg_grid,
+        rbf_scale_grid=settings.rbf_scale_grid,
+        random_state=settings.seed,
+        n_restarts=settings.n_restarts,
+        n_iter=settings.n_iter,
+    )
+
+
 def learn(
     demos: DemoSet, settings: ArmSettings, verbose: bool = False
 ) -> tuple[SkillManifold, list[dict]]:
@@ -131,17 +149,7 @@ def learn(
     # One smooth model assumes one active set: say so plainly when the demos have more.
     creases = diagnose_creases(settings.skill(), train.q, train.x, graph.edges)
     warn_if_creased(creases, "the arm's one smooth tangent model")
-    model, table = select_model(
-        train.q,
-        graph.edges,
-        n_components=2,
-        n_rbf_grid=settings.n_rbf_grid,
-        reg_grid=settings.reg_grid,
-        rbf_scale_grid=settings.rbf_scale_grid,
-        random_state=settings.seed,
-        n_restarts=settings.n_restarts,
-        n_iter=settings.n_iter,
-    )
+    model, table = fit_tangent_model(train.q, graph.edges, settings)
     manifold = SkillManifold(
         model,
         train.q,
