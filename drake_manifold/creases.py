@@ -71,12 +71,14 @@ class CreaseWarning(UserWarning):
 def inequality_margins(skill, q: np.ndarray) -> dict[str, float]:
     """The skill's inequality margins at pose ``q`` (``(D,)``): name -> margin, ``>= 0`` ok.
 
-    Uses ``skill.inequality_margins`` when the skill has it, else its joint limits
+    Uses ``skill.inequality_margins`` (or ``constraint_margins``, the Drake IK skills' name
+    for the same check) when the skill has it, else its joint limits
     (``joint_lower:<joint>``/``joint_upper:<joint>``, radians).
     """
-    own = getattr(skill, "inequality_margins", None)
-    if callable(own):
-        return own(q)
+    for name in ("inequality_margins", "constraint_margins"):
+        own = getattr(skill, name, None)
+        if callable(own):
+            return own(q)
     q = np.asarray(q, dtype=float)
     out = {}
     for name, lo, hi, value in zip(skill.joint_names, skill.joint_lower, skill.joint_upper, q):
