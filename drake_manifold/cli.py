@@ -7,13 +7,13 @@ work shows progress bars on stderr.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 import warnings
 from pathlib import Path
 
+from drake_manifold import checks
 from drake_manifold.errors import DrakeManifoldError
+from drake_manifold.errors import InputError as DrakeManifoldInputError
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,22 +41,60 @@ def build_parser() -> argparse.ArgumentParser:
     _add_humanoid(commands)
     _add_view(commands)
     _add_bench(commands)
+    _add_user_skill(commands)
     return parser
 
 
 # --- shared pieces -----------------------------------------------------------------------
 def _seed(parser: argparse.ArgumentParser, default: int = 0) -> None:
     parser.add_argument(
-        "--seed", type=int, default=default, help=f"random seed (default {default})"
+        "--seed",
+        type=checks.non_negative_int,
+        default=default,
+        help=f"random seed, an integer >= 0 (default {default})",
     )
+
+
+def _workers(parser: argparse.ArgumentParser, text: str = "parallel joblib workers") -> None:
+    parser.add_argument(
+        "--workers", type=checks.positive_int, default=1, help=f"{text} (default 1: serial)"
+    )
+
+
+def _own_help(parser: argparse.ArgumentParser) -> None:
+    """A command group given no subcommand prints its own help, not the top-level one."""
+
+    def show(_args) -> int:
+        parser.print_help()
+        return 2
+
+    parser.set_defaults(run=show)
 
 
 def _quiet(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
+#: The keys of an evaluation-protocol report (arm or any skill) that the CLI prints.
+PROTOCOL_REPORT_KEYS = [
+    "interp_rmse_mean",
+    "interp_rmse_std",
+    "extrap_rmse_mean",
+    "extrap_rmse_std",
+    "planner_time_median_s",
+    "optimiser_time_median_s",
+    "speedup_median",
+]
+
+
 def _print_json(payload: dict, keys: list[str]) -> None:
-    print(json.dumps({k: payload[k] for k in keys if k in payload}, indent=2))
+    print(_dumps({k: payload[k] for k in keys if k in payload}))
+
+
+def _dumps(payload) -> str:
+    from drake_manifold.fileio import dumps_strict
+
+    return dumps_strict(payload, indent=2)
 
 
 # --- walk --------------------------------------------------------------------------------
@@ -71,15 +109,77 @@ def _add_walk(commands) -> None:
     walk.add_argument("--meshcat", action="store_true", help="live Meshcat server (prints URL)")
     walk.add_argument("--html", type=Path, default=None, help="write a self-contained recording")
     walk.add_argument("--json", type=Path, default=None, help="write the walk summary (JSON)")
+    _walk_steering(walk)
     _seed(walk)
     _quiet(walk)
     walk.set_defaults(run=_walk)
 
 
+def _walk_steering(walk) -> None:
+    """The walk's pushes, reactive re-planning, goal and footstep-file options."""
+    walk.add_argument(
+        "--push",
+        action="append",
+        default=[],
+        metavar="T:FX,FY,FZ[:DURATION]",
+        help="a torso push at T s with force (FX, FY, FZ) N (world), 0.1 s unless given; "
+        "repeatable",
+    )
+    walk.add_argument("--pushes", type=int, default=0, help="number of random pushes (--seed)")
+    walk.add_argument(
+        "--push-impulse", type=float, default=None, help="impulse of each random push (N s)"
+    )
+    walk.add_argument(
+        "--reactive",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="re-plan within a step from the measured state (default off)",
+    )
+    goal = walk.add_mutually_exclusive_group()
+    goal.add_argument("--to", default=None, metavar="X,Y", help="walk to this goal (m, world)")
+    goal.add_argument(
+        "--footsteps", type=Path, default=None, help="walk the footholds of a CSV or JSON file"
+    )
+    walk.add_argument(
+        "--max-steps", type=int, default=None, help="step budget of --to (default 40)"
+    )
+
+
+def _walk_options(args) -> dict:
+    """run_walk keywords from the steering options (checked before any simulation)."""
+    from drake_manifold.errors import InputError
+    from drake_manifold.humanoid import walk
+
+    options: dict = {"pushes": walk.parse_pushes(args.push)}
+    if args.pushes or args.push_impulse is not None:
+        options["random_pushes"] = walk.check_random_pushes(args.pushes, args.push_impulse)
+    if args.reactive is not None:
+        options["reactive"] = args.reactive
+    if args.to is not None:
+        options["goal"] = walk.parse_xy(args.to, "--to")
+    if args.max_steps is not None:
+        if args.to is None:
+            raise InputError("--max-steps is the step budget of --to X,Y")
+        options["max_steps"] = args.max_steps
+    if args.footsteps is not None:
+        options["footsteps_file"] = args.footsteps
+    return options
+
+
 def _walk(args) -> int:
     from drake_manifold.humanoid import walk
 
-    if args.steps is None and not (args.meshcat or args.html or args.json):
+    options = _walk_options(args)
+    steered = bool(options["pushes"]) or len(options) > 1
+    default_walk = args.steps is None and not (args.meshcat or args.html or args.json or steered)
+    # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.
+    if default_walk:
+        checks.check_output_file(Path(walk.DEFAULT_HTML), "--html")
+        checks.check_output_file(Path(walk.DEFAULT_JSON), "--json")
+    for option, path in (("--html", args.html), ("--json", args.json)):
+        if path is not None:
+            checks.check_output_file(path, option)
+    if default_walk:
         summary = walk.run_default_walk(".", progress=not args.no_progress)
     else:
         summary = walk.run_walk(
@@ -89,6 +189,7 @@ def _walk(args) -> int:
             html=args.html,
             json_path=args.json,
             progress=not args.no_progress,
+            **options,
         )
     _print_json(summary, WALK_SUMMARY_KEYS)
     if summary.get("error"):
@@ -103,6 +204,11 @@ WALK_SUMMARY_KEYS = [
     "max_torso_tilt_deg",
     "real_time_factor",
     "planning_time_median_s",
+    "pushes",
+    "replan_count",
+    "replan_time_median_s",
+    "goal",
+    "footholds_planned",
     "error",
     "html",
     "json",
@@ -111,15 +217,22 @@ WALK_SUMMARY_KEYS = [
 
 # --- view --------------------------------------------------------------------------------
 def _add_view(commands) -> None:
-    view = commands.add_parser("view", help="show a shipped model in Meshcat with joint sliders")
-    view.add_argument("model", nargs="?", default="khr1hv", help="khr1hv or three_link_arm")
+    view = commands.add_parser(
+        "view", help="show a shipped or user model in Meshcat with joint sliders"
+    )
+    view.add_argument(
+        "model", nargs="?", default="khr1hv", help="a shipped model's name or a .sdf/.urdf file"
+    )
     view.add_argument("--html", type=Path, default=None, help="write a static page instead")
     view.set_defaults(run=_view)
 
 
 def _view(args) -> int:
+    import drake_manifold.humanoid  # noqa: F401  (registers the KHR-1HV's view)
     from drake_manifold.viewer import view_model
 
+    if args.html is not None:
+        checks.check_output_file(args.html, "--html")
     path = view_model(args.model, html=args.html)
     if path is not None:
         print(f"wrote {path}")
@@ -140,13 +253,14 @@ def _add_bench(commands) -> None:
         "names",
         nargs="*",
         metavar="NAME",
-        help=f"benchmarks to run (default all: {', '.join(BENCHMARKS)})",
+        help=f"benchmarks to run (default all: {', '.join(BENCHMARKS)}); walk-push: the "
+        "push-recovery table (slow; run on its own)",
     )
     bench.add_argument("--quick", action="store_true", help="small settings, loose bounds")
     bench.add_argument("--json", type=Path, default=None, help="write the results (JSON)")
     bench.add_argument(
         "--seed",
-        type=int,
+        type=checks.non_negative_int,
         default=None,
         help="query seed of every benchmark (default: each one's fixed seed)",
     )
@@ -158,9 +272,14 @@ def _bench(args) -> int:
     from drake_manifold.errors import InputError
     from drake_manifold.fileio import write_json
 
+    if "walk-push" in args.names:
+        return _bench_walk_push(args)
     unknown = sorted(set(args.names) - set(BENCHMARKS))
     if unknown:
-        raise InputError(f"unknown benchmark(s) {unknown}; choose from {sorted(BENCHMARKS)}")
+        known = sorted([*BENCHMARKS, "walk-push"])
+        raise InputError(f"unknown benchmark(s) {unknown}; choose from {known}")
+    if args.json:
+        checks.check_output_file(args.json, "--json")
     result = run_benchmarks(args.names or None, quick=args.quick, seed=args.seed)
     print(format_table(result))
     if args.json:
@@ -169,16 +288,38 @@ def _bench(args) -> int:
     return 0 if result["passed"] else 1
 
 
+def _bench_walk_push(args) -> int:
+    """``bench walk-push``: the push-recovery table (reactive vs per-step planner)."""
+    from drake_manifold.errors import InputError
+    from drake_manifold.humanoid.push_bench import (
+        QUICK_SETTINGS,
+        format_push_table,
+        push_benchmark,
+    )
+
+    if args.names != ["walk-push"]:
+        raise InputError("run walk-push on its own: drake-manifold bench walk-push")
+    settings = dict(QUICK_SETTINGS) if args.quick else {}
+    if args.seed is not None:
+        settings["seeds"] = (args.seed,)
+    result = push_benchmark(json_path=args.json, **settings)
+    print(format_push_table(result))
+    if args.json:
+        print(f"wrote {args.json}")
+    return 0 if all(result["passed"].values()) else 1
+
+
 # --- humanoid ----------------------------------------------------------------------------
 def _add_humanoid(commands) -> None:
     humanoid = commands.add_parser("humanoid", help="the KHR-1HV stepping skills (paper §4)")
+    _own_help(humanoid)
     sub = humanoid.add_subparsers(title="humanoid commands")
 
     demos = sub.add_parser("demos", help="optimal stepping demos (swing and weight shift)")
     demos.add_argument("--steps", type=int, default=20, help="demonstrated steps")
     demos.add_argument("--via", type=int, default=20, help="via points per phase")
     demos.add_argument("--out", type=Path, default=Path("out/humanoid"), help="output folder")
-    demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    _workers(demos)
     demos.add_argument(
         "--dask-scheduler",
         default=None,
@@ -202,7 +343,7 @@ def _add_humanoid(commands) -> None:
         help="folder with swing.npz and weight_shift.npz (from 'humanoid demos')",
     )
     learn.add_argument("--out", type=Path, default=Path("out/humanoid"), help="output folder")
-    learn.add_argument("--workers", type=int, default=1, help="parallel workers for the demos")
+    _workers(learn, "parallel workers for the demos")
     _seed(learn)
     _quiet(learn)
     learn.set_defaults(run=_humanoid_learn)
@@ -263,12 +404,11 @@ def _humanoid_settings(args):
 
 
 def _humanoid_learn(args) -> int:
-    from drake_manifold.demos import DemoSet
     from drake_manifold.humanoid.experiment import regenerate_default_models
+    from drake_manifold.humanoid.stepping import load_step_demos
 
-    demos = None
-    if args.demos is not None:
-        demos = {k: DemoSet.load(args.demos / f"{k}.npz") for k in ("swing", "weight_shift")}
+    checks.check_output_dir(args.out, "--out")
+    demos = None if args.demos is None else load_step_demos(args.demos)
     result = regenerate_default_models(
         args.out,
         _humanoid_settings(args),
@@ -276,27 +416,25 @@ def _humanoid_learn(args) -> int:
         workers=args.workers,
         show_progress=not args.no_progress,
     )
-    print(json.dumps({"files": result["files"], "selected": result["selected"]}, indent=2))
+    print(_dumps({"files": result["files"], "selected": result["selected"]}))
     return 0
 
 
 def _humanoid_planner(args, settings):
-    from drake_manifold.humanoid.experiment import planner_options
-    from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
-    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.humanoid.experiment import load_models, planner_options
+    from drake_manifold.humanoid.step_planner import StepPlanner
 
     if args.models is None:
         return None
-    swing, shift = (
-        SkillManifold.load(args.models / DEFAULT_MODEL_FILES[k]) for k in ("swing", "weight_shift")
-    )
-    return StepPlanner(swing, shift, **planner_options(settings))
+    models = load_models(args.models)
+    return StepPlanner(models["swing"], models["weight_shift"], **planner_options(settings))
 
 
 def _humanoid_evaluate(args) -> int:
     from drake_manifold.humanoid.experiment import run
 
     settings = _humanoid_settings(args)
+    checks.check_output_file(args.json, "--json")
     report = run(
         settings,
         planner=_humanoid_planner(args, settings),
@@ -323,6 +461,7 @@ HUMANOID_REPORT_KEYS = [
 def _humanoid_figures(args) -> int:
     from drake_manifold.humanoid.figures import draw_humanoid_figures
 
+    checks.check_output_dir(args.out, "--out")
     written = draw_humanoid_figures(
         args.out,
         _humanoid_settings(args),
@@ -337,6 +476,9 @@ def _humanoid_figures(args) -> int:
 def _humanoid_demos(args) -> int:
     from drake_manifold.humanoid.stepping import write_step_demos
 
+    checks.check_output_dir(args.out, "--out")
+    if args.dask_scheduler is not None:
+        checks.check_dask_address(args.dask_scheduler)
     summary = write_step_demos(
         args.out,
         n_steps=args.steps,
@@ -346,19 +488,20 @@ def _humanoid_demos(args) -> int:
         dask_scheduler=args.dask_scheduler,
         progress=not args.no_progress,
     )
-    print(json.dumps(summary, indent=2))
+    print(_dumps(summary))
     return 0
 
 
 # --- arm ---------------------------------------------------------------------------------
 def _add_arm(commands) -> None:
     arm = commands.add_parser("arm", help="the planar 3-link arm skill (the paper's §3)")
+    _own_help(arm)
     sub = arm.add_subparsers(title="arm commands")
 
     demos = sub.add_parser("demos", help="optimal poses on a task-space grid (Drake SNOPT)")
     demos.add_argument("--out", type=Path, default=Path("out/arm"), help="output folder")
     demos.add_argument("--grid", type=int, default=30, help="grid points per task axis")
-    demos.add_argument("--workers", type=int, default=1, help="parallel joblib workers")
+    _workers(demos)
     _seed(demos)
     _quiet(demos)
     demos.set_defaults(run=_arm_demos)
@@ -431,10 +574,11 @@ def _arm_creases(args) -> int:
     from drake_manifold.arm.creased import compare_variants
 
     settings = _arm_settings(args, trials=args.trials).check()
+    checks.check_output_dir(args.out, "--out")
     args.out.mkdir(parents=True, exist_ok=True)
     if not args.figures_only:
         summary = compare_variants(settings, out_dir=args.out, show_progress=not args.no_progress)
-        print(json.dumps({"variants": summary["variants"], "bars": summary["bars"]}, indent=2))
+        print(_dumps({"variants": summary["variants"], "bars": summary["bars"]}))
     for path in draw_creases_figures(args.out, args.out, settings):
         print(f"wrote {path}")
     return 0
@@ -452,10 +596,11 @@ def _arm_settings(args, **overrides):
 def _arm_demos(args) -> int:
     from drake_manifold.arm.experiment import generate_demos
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args, grid_points=args.grid)
     demos = generate_demos(settings, workers=args.workers, show_progress=not args.no_progress)
     path = demos.save(args.out / "arm_demos.npz")
-    print(f"wrote {path}: {json.dumps(demos.summary())}")
+    print(f"wrote {path}: {_dumps(demos.summary())}")
     for failure in demos.failures:
         print(f"  failed goal {failure['goal']}: {failure['status']}", file=sys.stderr)
     return 0
@@ -465,7 +610,12 @@ def _arm_learn(args) -> int:
     from drake_manifold.arm.experiment import learn
     from drake_manifold.demos import DemoSet
 
+    checks.check_output_dir(args.out, "--out")
     demos = DemoSet.load(args.demos)
+    if args.n_train > len(demos):
+        from drake_manifold.errors import InputError
+
+        raise InputError(f"--n-train {args.n_train} exceeds the {len(demos)} poses in {args.demos}")
     manifold, table = learn(demos, _arm_settings(args, n_train=args.n_train))
     path = manifold.save(args.out / "arm_manifold.npz")
     for row in table:
@@ -502,14 +652,6 @@ def _settings_of(manifold, settings):
     return trained
 
 
-def _writable(path: Path) -> Path:
-    """Fail now, not after a long run, when ``path``'s folder cannot be written."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not os.access(path.parent, os.W_OK):
-        raise PermissionError(f"cannot write to {path.parent}")
-    return path
-
-
 def _arm_evaluate(args) -> int:
     from drake_manifold.arm.experiment import evaluate
     from drake_manifold.evaluation import write_report
@@ -518,24 +660,13 @@ def _arm_evaluate(args) -> int:
         args, trials=args.trials, trajectories=args.trajectories, n_via=args.n_via
     )
     settings.check()
-    _writable(args.json)
+    checks.check_output_file(args.json, "--json")
     manifold, _ = _arm_manifold(args, settings)
     if args.manifold:
         settings = _settings_of(manifold, settings)
     report, paths = evaluate(manifold, settings, show_progress=not args.no_progress)
     write_report(report, paths, args.json)
-    _print_json(
-        report,
-        [
-            "interp_rmse_mean",
-            "interp_rmse_std",
-            "extrap_rmse_mean",
-            "extrap_rmse_std",
-            "planner_time_median_s",
-            "optimiser_time_median_s",
-            "speedup_median",
-        ],
-    )
+    _print_json(report, PROTOCOL_REPORT_KEYS)
     print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
     return 0
 
@@ -543,6 +674,7 @@ def _arm_evaluate(args) -> int:
 def _arm_figures(args) -> int:
     from drake_manifold.arm.figures import draw_arm_figures
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args)
     written = draw_arm_figures(
         args.out,
@@ -561,6 +693,7 @@ def _arm_run(args) -> int:
     from drake_manifold.arm.figures import draw_arm_figures
     from drake_manifold.evaluation import write_report
 
+    checks.check_output_dir(args.out, "--out")
     settings = _arm_settings(args, trials=args.trials)
     manifold, demos = _arm_manifold(args, settings)
     demos.save(args.out / "arm_demos.npz")
@@ -572,6 +705,156 @@ def _arm_run(args) -> int:
     )
     _print_json(report, ["interp_rmse_mean", "extrap_rmse_mean", "speedup_median"])
     print(f"outputs in {args.out}")
+    return 0
+
+
+# --- any skill: demos, learn, evaluate, figures --skill package.module:ClassName ----------
+def _skill_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--skill",
+        required=True,
+        metavar="MODULE:CLASS",
+        help="your Skill subclass, e.g. mypackage.skills:PlanarArm or path/to/file.py:PlanarArm "
+        "(built with no arguments)",
+    )
+
+
+def _skill_command(commands, name: str, help_text: str, run) -> argparse.ArgumentParser:
+    parser = commands.add_parser(name, help=f"{help_text} (--skill MODULE:CLASS)")
+    _skill_option(parser)
+    _quiet(parser)
+    parser.set_defaults(run=run)
+    return parser
+
+
+def _add_user_skill(commands) -> None:
+    demos = _skill_command(
+        commands, "demos", "optimal demos of your skill on a task-space grid", _skill_demos
+    )
+    demos.add_argument("--grid", type=int, default=10, help="grid points per task axis")
+    demos.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    demos.add_argument(
+        "--workers", type=checks.positive_int, default=1, help="parallel joblib workers"
+    )
+
+    learn = _skill_command(
+        commands, "learn", "graph + model selection + fit: your skill's manifold", _skill_learn
+    )
+    learn.add_argument("--demos", type=Path, required=True, help="demo file (from 'demos')")
+    learn.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    learn.add_argument("--n-train", type=int, default=None, help="poses to subsample (all)")
+    learn.add_argument("--k", type=int, default=6, help="task-space neighbours of the graph")
+    learn.add_argument("--n-rbf", type=int, nargs="+", default=[10, 20, 30], help="RBF grid")
+    learn.add_argument("--reg", type=float, nargs="+", default=[1e-4, 1e-3], help="λ grid")
+    learn.add_argument(
+        "--rbf-scale", type=float, nargs="+", default=[2.0, 4.0, 8.0], help="RBF scale grid"
+    )
+    learn.add_argument("--restarts", type=int, default=10, help="restarts per fit")
+    learn.add_argument("--n-via", type=int, default=30, help="via points of planned paths")
+    _seed(learn)
+
+    evaluate = _skill_command(
+        commands,
+        "evaluate",
+        "interpolation/extrapolation queries vs the optimiser",
+        _skill_evaluate,
+    )
+    evaluate.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
+    evaluate.add_argument("--trials", type=int, default=10)
+    evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
+    evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
+    evaluate.add_argument(
+        "--json", type=Path, default=Path("report.json"), help="report (paths beside it, .npz)"
+    )
+    _seed(evaluate)
+
+    figures = _skill_command(commands, "figures", "manifold and evaluation figures", _skill_figures)
+    figures.add_argument("--demos", type=Path, required=True)
+    figures.add_argument("--manifold", type=Path, required=True)
+    figures.add_argument("--report", type=Path, default=None, help="report (.json with its .npz)")
+    figures.add_argument("--out", type=Path, default=Path("out/figures"))
+
+
+def _skill_demos(args) -> int:
+    from drake_manifold.pipeline import load_skill, make_demos
+
+    skill = load_skill(args.skill)
+    if args.grid < 2:
+        raise DrakeManifoldInputError(f"--grid must be >= 2, got {args.grid}")
+    out = checks.check_output_file(args.out / f"{skill.name}_demos.npz", "--out")
+    source = type(skill) if args.workers > 1 else skill
+    demos = make_demos(
+        source,
+        grid=args.grid,
+        workers=args.workers,
+        show_progress=not args.no_progress,
+        metadata={"skill_spec": args.skill, "grid_points": args.grid},
+    )
+    print(f"wrote {demos.save(out)}: {_dumps(demos.summary())}")
+    return 0
+
+
+def _skill_learn(args) -> int:
+    from drake_manifold.demos import DemoSet
+    from drake_manifold.pipeline import LearnSettings, learn_manifold, load_skill
+
+    skill = load_skill(args.skill)
+    out = checks.check_output_file(args.out / f"{skill.name}_manifold.npz", "--out")
+    settings = LearnSettings(
+        n_train=args.n_train,
+        seed=args.seed,
+        k_neighbours=args.k,
+        n_rbf_grid=tuple(args.n_rbf),
+        reg_grid=tuple(args.reg),
+        rbf_scale_grid=tuple(args.rbf_scale),
+        n_restarts=args.restarts,
+        n_via=args.n_via,
+    )
+    manifold = learn_manifold(
+        DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill}
+    )
+    print(f"wrote {manifold.save(out)}: {_dumps(manifold.metadata['selected'])}")
+    return 0
+
+
+def _skill_evaluate(args) -> int:
+    from drake_manifold.evaluation import EvaluationSettings, evaluate_manifold, write_report
+    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.pipeline import load_skill
+
+    settings = EvaluationSettings(
+        trials=args.trials, trajectories=args.trajectories, n_via=args.n_via, seed=args.seed
+    ).check()
+    checks.check_output_file(args.json, "--json")
+    skill = load_skill(args.skill)
+    manifold = SkillManifold.load(args.manifold, skill=skill)
+    report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
+    report["skill_spec"] = args.skill
+    write_report(report, paths, args.json)
+    _print_json(report, PROTOCOL_REPORT_KEYS)
+    print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
+    return 0
+
+
+def _skill_figures(args) -> int:
+    from drake_manifold import viz
+    from drake_manifold.demos import DemoSet
+    from drake_manifold.evaluation import load_report
+    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.pipeline import check_demos_for, load_skill
+
+    checks.check_output_dir(args.out, "--out")
+    skill = load_skill(args.skill)
+    demos = check_demos_for(DemoSet.load(args.demos), skill)
+    manifold = SkillManifold.load(args.manifold, skill=skill)
+    fig = viz.draw_manifold_figure(demos, manifold)
+    written = [viz.save_figure(fig, args.out / f"{skill.name}_manifold.png")]
+    if args.report is not None:
+        report, paths = load_report(args.report)
+        fig = viz.draw_evaluation_figure(report, paths, skill, grid_x=demos.x)
+        written.append(viz.save_figure(fig, args.out / f"{skill.name}_evaluation.png"))
+    for path in written:
+        print(f"wrote {path}")
     return 0
 
 

@@ -3,10 +3,10 @@
 At an optimum of ``min J(q) s.t. f(q) = x, g(q) >= 0`` with active set ``A``, the pose
 satisfies the KKT conditions ``∇J + J_fᵀλ + J_Aᵀμ = 0``, ``f = x``, ``g_A = 0``. Where ``A``
 changes the manifold of optimal poses is continuous but its tangent jumps: a *crease*.
-One smooth tangent model fitted across it is wrong on both sides (``docs/DESIGN.md``,
-"Creased manifolds"). This module
+One smooth tangent model fitted across it is wrong on both sides (docs/DESIGN.md §10).
+This module
 
-* diagnoses: the active set of every demo (from the skill's cheap ``inequality_margins``),
+* diagnoses: the active set of every demo (from the skill's ``constraint_margins``),
   how many distinct sets there are and which graph edges cross a switch
   (:func:`diagnose_creases`, :class:`CreaseWarning`);
 * locates the switching surface exactly: the crease point on a task-space segment solves
@@ -18,7 +18,7 @@ One smooth tangent model fitted across it is wrong on both sides (``docs/DESIGN.
   (:class:`CreasedManifold`): a path is planned in every chart it passes through and the
   pieces join at exact crease points.
 
-A skill used here provides ``task_map``, ``task_jacobian``, ``inequality_margins(q) ->
+A skill used here provides ``task_map``, ``task_jacobian``, ``constraint_margins(q) ->
 dict[str, float]`` (``>= 0`` feasible; without it the joint limits ``joint_lower``/
 ``joint_upper`` are the inequalities) and, for crease points and KKT residuals,
 ``cost_gradient(q) -> (D,)``.
@@ -71,14 +71,13 @@ class CreaseWarning(UserWarning):
 def inequality_margins(skill, q: np.ndarray) -> dict[str, float]:
     """The skill's inequality margins at pose ``q`` (``(D,)``): name -> margin, ``>= 0`` ok.
 
-    Uses ``skill.inequality_margins`` (or ``constraint_margins``, the Drake IK skills' name
-    for the same check) when the skill has it, else its joint limits
+    Uses ``skill.constraint_margins`` (every :class:`~drake_manifold.ik.DrakeIKSkill` has
+    it) when the skill has it, else its joint limits
     (``joint_lower:<joint>``/``joint_upper:<joint>``, radians).
     """
-    for name in ("inequality_margins", "constraint_margins"):
-        own = getattr(skill, name, None)
-        if callable(own):
-            return own(q)
+    own = getattr(skill, "constraint_margins", None)
+    if callable(own):
+        return own(q)
     q = np.asarray(q, dtype=float)
     out = {}
     for name, lo, hi, value in zip(skill.joint_names, skill.joint_lower, skill.joint_upper, q):
@@ -101,7 +100,7 @@ def margin_batch(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """Margins of ``names`` at every pose of ``Q`` (``(N, D)``), shape ``(N, len(names))``.
 
     Uses the skill's vectorised ``margin_array(Q, names)`` when it has one (the planner's
-    hot loop), else one ``inequality_margins`` call per pose.
+    hot loop), else one ``constraint_margins`` call per pose.
     """
     Q = np.asarray(Q, dtype=float)
     fast = getattr(skill, "margin_array", None)
@@ -225,13 +224,13 @@ class CreaseDiagnosis:
             )
         return text
 
-    def describe(self) -> dict:
-        """JSON-ready summary (the per-pose labels included)."""
+    def describe(self, labels: bool = True) -> dict:
+        """JSON-ready summary (the per-pose labels too with ``labels``)."""
         return {
             "n_active_sets": self.n_active_sets,
             "active_sets": [list(s) for s in self.active_sets],
             "counts": self.counts,
-            "labels": self.labels.tolist(),
+            **({"labels": self.labels.tolist()} if labels else {}),
             "switching_edges": self.switching_edges.tolist(),
             "switch_points": self.switch_points.tolist(),
         }
@@ -512,12 +511,12 @@ class CreasedPath(GeodesicResult):
     """A path planned across creases (a :class:`GeodesicResult` with what it crossed).
 
     ``charts``: the active set of each piece in order; ``crossings``: the crease points
-    joining them; ``reason``: why the plan did not converge (None when it did).
+    joining them; ``reason`` (the base's field): why the plan did not converge (``""`` when
+    it did).
     """
 
     charts: list[ActiveSet] = field(default_factory=list)
     crossings: list[CreasePoint] = field(default_factory=list)
-    reason: str | None = None
 
 
 @dataclass
@@ -711,7 +710,7 @@ class CreasedManifold:
             straight = keep_constraints(skill, np.linspace(q_start, q_end, self.n_via), ())
             return CreasedPath(
                 straight, path_length(straight), 0, False, float("nan"),
-                time.perf_counter() - t0, charts, crossings, reason,
+                time.perf_counter() - t0, reason, charts, crossings,
             )  # fmt: skip
         nodes = [q_start] + [c.q for c in crossings] + [q_end]
         counts = _share_via_points([np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])],
@@ -745,11 +744,12 @@ class CreasedManifold:
                 if not result.converged and reason is None:
                     converged = False
                     reason = f"piece {k} in chart {list(chart)} did not converge"
+                    reason += f" ({result.reason})" if result.reason else ""
             pieces.append(keep_constraints(skill, piece, chart))
         path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
         return CreasedPath(
             path, path_length(path), iterations, converged, residual,
-            time.perf_counter() - t0, charts, crossings, reason,
+            time.perf_counter() - t0, reason or "", charts, crossings,
         )  # fmt: skip
 
     def reach_task_goal(
@@ -856,7 +856,7 @@ class CreasedManifold:
             ]
         }
         if self.diagnosis is not None:
-            out["diagnosis"] = {k: v for k, v in self.diagnosis.describe().items() if k != "labels"}
+            out["diagnosis"] = self.diagnosis.describe(labels=False)
         return out
 
 

@@ -36,7 +36,7 @@ class ToySkill:
     def task_jacobian(self, q):
         return np.ones((1, 2))
 
-    def inequality_margins(self, q):
+    def constraint_margins(self, q):
         return {"upper:b": float(self.u - q[1])}
 
     def cost_gradient(self, q):
@@ -134,17 +134,48 @@ def test_constrained_skills_record_active_sets_and_keep_their_constraints():
     skill = ArmKeepOutSkill()
     # Where the plain arm's wrist would cross the wall the keep-out binds.
     result = skill.solve(np.array([1.8, 1.2])).raise_if_failed()
-    assert result.details["active_set"] == ["keep_out:wrist_wall"]
+    assert result.details["active_set"] == ["wrist_wall"]
     assert result.details["kkt_residual"] < 1e-6
-    assert wrist_position(result.q)[0] <= skill.wall_x + 1e-9
+    assert wrist_position(result.q)[0] <= skill.bound + 1e-9
     limited = ArmJointLimitSkill().solve(np.array([1.2, 1.2])).raise_if_failed()
     assert limited.q[0] >= -0.27 - 1e-9
+
+
+@pytest.mark.parametrize("skill_class", [ArmJointLimitSkill, ArmKeepOutSkill])
+def test_numpy_margins_equal_the_drake_programs(skill_class):
+    # The planner's vectorised margins must be the Drake program's own inequalities.
+    skill = skill_class()
+    Q = np.random.default_rng(4).uniform(-1.5, 1.5, size=(6, 3))
+    names = list(skill.constraint_margins(Q[0]))
+    assert len(names) == 7  # six joint limits and the skill's own constraint
+    drake = np.array([[skill.constraint_margins(q)[n] for n in names] for q in Q])
+    np.testing.assert_allclose(skill.margin_array(Q, names), drake, atol=1e-12)
+
+
+def test_learn_manifold_warns_across_a_crease(joint_limit):
+    from drake_manifold.arm.experiment import learn_settings
+    from drake_manifold.pipeline import learn_manifold
+
+    skill, _, demos = joint_limit
+    with pytest.warns(CreaseWarning, match="joint1_lower"):
+        smooth = learn_manifold(demos, skill, learn_settings(small_settings()))
+    assert smooth.metadata["active_sets"]["n_active_sets"] == 2
+
+
+def test_an_exit_just_outside_the_limit_is_polished_onto_it():
+    # SNOPT reports success here 1e-8 rad below the limit, above the re-check's tolerance.
+    skill = ArmJointLimitSkill()
+    q_start = skill.solve(np.array([1.78941079, 0.35604918])).raise_if_failed().q
+    result = skill.solve(np.array([1.75554, 0.37068]), q_init=q_start).raise_if_failed()
+    assert result.details["active_set"] == ["joint1_lower"]
+    assert result.constraint_violation <= 1e-12 and result.details["kkt_residual"] < 1e-9
+    assert "polished" in result.status
 
 
 def test_keep_out_margin_gradients_match_differences():
     skill = ArmKeepOutSkill()
     Q = np.random.default_rng(3).uniform(-1.0, 1.0, size=(5, 3))
-    names = ["keep_out:wrist_wall", "joint_upper:joint2", "joint_lower:joint3"]
+    names = ["wrist_wall", "joint_upper:joint2", "joint_lower:joint3"]
 
     class Plain:  # the same margins without the analytic gradients
         margin_array = skill.margin_array
@@ -156,7 +187,7 @@ def test_keep_out_margin_gradients_match_differences():
 
 def test_learnt_charts_one_per_active_set(joint_limit):
     skill, manifold, _ = joint_limit
-    assert set(manifold.charts) == {(), ("joint_lower:joint1",)}
+    assert set(manifold.charts) == {(), ("joint1_lower",)}
     assert manifold.diagnosis.has_creases and len(manifold.diagnosis.switching_edges) > 0
 
 
@@ -213,11 +244,11 @@ def test_a_missing_chart_is_the_stated_reason(joint_limit):
 def test_face_field_is_tangent_to_the_keep_out_face_and_its_jacobian_is_right():
     skill = ArmKeepOutSkill()
     q = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
-    field = FaceTangentField(None, skill, ["keep_out:wrist_wall"], q, 2)
+    field = FaceTangentField(None, skill, ["wrist_wall"], q, 2)
     assert field.exact
     Q = q[None] + np.array([[0.0, 0.0, 0.0], [0.01, -0.02, 0.03]])
     H = field.tangent_basis(Q)
-    normal = skill.margin_gradients(Q, ["keep_out:wrist_wall"])
+    normal = skill.margin_gradients(Q, ["wrist_wall"])
     np.testing.assert_allclose(normal @ H, 0.0, atol=1e-12)
     h = 1e-6
     numeric = np.stack(

@@ -5,11 +5,11 @@ Usage: python tools/creases_report.py [--out docs] [--trials 10]
 """
 
 import argparse
-import json
 from pathlib import Path
 
 from drake_manifold.arm.creased import compare_variants
 from drake_manifold.arm.experiment import ArmSettings
+from drake_manifold.fileio import dumps_strict
 
 
 def main() -> None:
@@ -21,7 +21,7 @@ def main() -> None:
     summary = compare_variants(
         ArmSettings(trials=args.trials), out_dir=args.out, show_progress=True
     )
-    print(json.dumps({"variants": summary["variants"], "bars": summary["bars"]}, indent=1))
+    print(dumps_strict({"variants": summary["variants"], "bars": summary["bars"]}, indent=1))
 
 
 if __name__ == "__main__":

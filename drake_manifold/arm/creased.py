@@ -15,23 +15,18 @@ from functools import partial
 import numpy as np
 
 from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
-from drake_manifold.arm.experiment import (
-    ArmSettings,
-    demo_goal_paths,
-    fit_tangent_model,
-    plan_query,
-    query_goals,
-    summarise,
-)
+from drake_manifold.arm.experiment import ArmSettings, evaluation_settings, learn_settings
 from drake_manifold.arm.skill import ThreeLinkArmSkill
 from drake_manifold.creases import (
     CreasedManifold,
     learn_creased_manifold,
     path_violation,
 )
-from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_paths
+from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
+from drake_manifold.evaluation import QUERY_KINDS, plan_query, query_goals, summarise_queries
 from drake_manifold.manifold import SkillManifold
+from drake_manifold.pipeline import check_demos_for, fit_tangent_model, grid_goal_paths, make_demos
 from drake_manifold.progress import progress
 
 VARIANTS = {
@@ -52,25 +47,21 @@ def generate_demos(
     settings: ArmSettings, variant: str, workers: int = 1, show_progress: bool = True
 ) -> DemoSet:
     """Optimal poses of the ``variant`` skill on the arm's task grid (rows warm-started)."""
-    factory = skill_factory(variant, settings.check())
-    skill = factory()
-    paths = demo_goal_paths(settings)
-    results = solve_goal_paths(
-        factory,
-        paths,
-        [skill.q_c] * len(paths),
+    factory = skill_factory(variant, settings.check(learning=False))
+    return make_demos(
+        factory if workers > 1 else factory(),
+        grid_goal_paths(settings.region, settings.grid_points),
         workers=workers,
-        desc=f"arm demos ({variant})",
         show_progress=show_progress,
-    )
-    return collect_demo_set(
-        results, skill, {"seed": settings.seed, "grid_points": settings.grid_points}
+        metadata={"seed": settings.seed, "grid_points": settings.grid_points},
     )
 
 
 def _chart_fitter(settings: ArmSettings, tables: list):
     def fit(Q, edges):
-        model, table = fit_tangent_model(Q, edges, settings)
+        model, table = fit_tangent_model(
+            Q, edges, len(ThreeLinkArmSkill.task_names), learn_settings(settings)
+        )
         tables.append(table)
         return model
 
@@ -80,10 +71,7 @@ def _chart_fitter(settings: ArmSettings, tables: list):
 def learn(demos: DemoSet, settings: ArmSettings, skill) -> CreasedManifold:
     """Subsample ``n_train`` poses (as the arm does), then one LSML chart per active set."""
     settings.check()
-    if demos.metadata.get("skill") != skill.name:
-        raise InputError(
-            f"these demos are of skill {demos.metadata.get('skill')!r}, not {skill.name!r}"
-        )
+    check_demos_for(demos, skill)
     train = demos.subsample(settings.n_train, settings.seed)
     tables: list = []
     manifold = learn_creased_manifold(
@@ -122,8 +110,9 @@ def evaluate(
     creased manifold. Adds, per kind: the queries that cross a crease, their planning
     time beside the others', and the largest constraint violation along planned paths."""
     settings.check()
+    protocol = evaluation_settings(settings)
     skill = manifold.skill
-    kinds = ("interp", "extrap")
+    kinds = QUERY_KINDS
     rows: dict[str, list[dict]] = {kind: [] for kind in kinds}
     shape = (settings.trials, settings.trajectories, settings.n_via, 3)
     paths = {f"{kind}{tag}_paths": np.zeros(shape) for kind in kinds for tag in ("", "_goal")}
@@ -134,14 +123,16 @@ def evaluate(
         for j in range(settings.trajectories)
     ]
     goals = {
-        (t, k): query_goals(skill, settings, t, k) for t in range(settings.trials) for k in kinds
+        (t, k): query_goals(skill, protocol, t, k) for t in range(settings.trials) for k in kinds
     }
     reasons: list[str] = []
     unreachable: list[dict] = []
     for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
         try:
-            result = plan_query(skill, manifold, x_start, x_end)
+            result = plan_query(
+                skill, manifold, x_start, x_end, protocol.reach_substeps, protocol.cold_starts
+            )
         except (UnreachableGoalError, OptimiserFailure) as exc:
             # Reported, never averaged away: the summary lists every query it skipped.
             unreachable.append({"trial": trial, "kind": kind, "query": j, "error": str(exc)})
@@ -159,11 +150,11 @@ def evaluate(
         rows[kind].append(row)
         if not row["converged"]:
             reasons.append(manifold.plan(result.pose_path[0], result.pose_path[-1]).reason)
-    report = summarise(rows, settings, _chart_summary_manifold(manifold, settings))
+    report = summarise_queries(rows, protocol, _chart_summary_manifold(manifold, settings), skill)
     report.update(crease_summary(rows))
     report["not_converged_reasons"] = reasons
     report["skipped_queries"] = unreachable
-    report["skill"] = skill.describe()
+    report["settings"] = settings.to_dict()
     report["model"] = manifold.describe()
     report["model"]["selection"] = manifold.metadata.get("selection")
     return report, paths

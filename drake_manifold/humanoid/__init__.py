@@ -1,16 +1,23 @@
 """The KHR-1HV humanoid wing: model, stepping skills and demos, step planner, walk diagrams.
 
-Modules: ``model`` (the SDF robot), ``skills`` (the Drake stepping programs), ``stepping``
+Modules: ``model`` (the SDF robot), ``task_space`` (the stepping skills' regions, mirroring
+and goal paths, pure numpy), ``skills`` (the Drake stepping programs), ``stepping``
 (demo generation), ``kinematics`` (batched numpy kinematics), ``step_planner`` (steps
-planned on the learnt manifolds), ``footsteps``, ``systems`` (the planner LeafSystem),
-``diagram`` (the walk's Drake diagram) and ``walk`` (simulation and summary).
+planned on the learnt manifolds), ``footsteps``, ``disturbances`` (torso pushes),
+``reactive`` (capture point, re-planning within a step), ``systems`` (the planner
+LeafSystem), ``diagram`` (the walk's Drake diagram), ``walk`` (simulation and summary) and
+``push_bench`` (the push-recovery benchmark).
 """
 
 from drake_manifold.humanoid.diagram import WalkHandles, WalkStart, build_walk_diagram
+from drake_manifold.humanoid.disturbances import Push, PushSource, parse_push, random_pushes
 from drake_manifold.humanoid.footsteps import (
     Footstep,
     FootstepSource,
+    check_footsteps_in_range,
     footsteps_from_targets,
+    footsteps_to_goal,
+    load_footsteps,
     random_footsteps,
 )
 from drake_manifold.humanoid.model import (
@@ -24,15 +31,31 @@ from drake_manifold.humanoid.model import (
     set_pose,
 )
 from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
-from drake_manifold.humanoid.systems import GeodesicStepPlanner
+from drake_manifold.humanoid.systems import ManifoldStepPlanner, ReplanRecord
+from drake_manifold.humanoid.task_space import (
+    PHASES,
+    mirror_goal,
+    phase_region,
+    smoothstep,
+    swing_goals,
+    weight_shift_goals,
+)
+from drake_manifold.humanoid.view import view_khr1hv
 from drake_manifold.humanoid.walk import run_default_walk, run_walk
+from drake_manifold.viewer import register_view
+
+register_view("khr1hv", view_khr1hv)
 
 __all__ = [
     "JOINT_NAMES",
     "LEG_JOINTS",
+    "PHASES",
     "Footstep",
     "FootstepSource",
-    "GeodesicStepPlanner",
+    "ManifoldStepPlanner",
+    "Push",
+    "PushSource",
+    "ReplanRecord",
     "StepPlan",
     "StepPlanner",
     "WalkHandles",
@@ -40,12 +63,22 @@ __all__ = [
     "add_ground",
     "add_khr1hv",
     "build_walk_diagram",
+    "check_footsteps_in_range",
     "footsteps_from_targets",
+    "footsteps_to_goal",
     "joint_position_indices",
+    "load_footsteps",
+    "mirror_goal",
     "mirror_pose",
     "nominal_pose",
+    "parse_push",
+    "phase_region",
     "random_footsteps",
+    "random_pushes",
     "run_default_walk",
     "run_walk",
     "set_pose",
+    "smoothstep",
+    "swing_goals",
+    "weight_shift_goals",
 ]

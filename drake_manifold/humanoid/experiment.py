@@ -11,8 +11,8 @@ does for the arm):
   error (:func:`~drake_manifold.lsml.select_model`); the selection tables are returned.
 - :func:`evaluate`: random steps (start and target footholds within the demonstrated range,
   alternating stance feet) planned by :class:`~drake_manifold.humanoid.step_planner.StepPlanner`
-  and compared with the optimiser at every via point (DESIGN §3): optimality RMSE per phase,
-  foothold error, constraint margins along every path, planner and optimiser time.
+  and compared with the optimiser at every via point (docs/DESIGN.md §3): optimality RMSE
+  per phase, foothold error, constraint margins along every path, planner and optimiser time.
 - :func:`regenerate_default_models`: the models shipped in ``drake_manifold/data``.
 
 Graph metric (task space): metres for the foothold and swing-sole coordinates (isotropic:
@@ -25,18 +25,22 @@ all) and drown the leg joints that carry the manifold's geometry.
 
 from __future__ import annotations
 
-import time
+import uuid
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from drake_manifold import evaluation
+from drake_manifold import evaluation, pipeline
+from drake_manifold.bars import HUMANOID_BARS as BARS
+from drake_manifold.bars import PAPER_HUMANOID
+from drake_manifold.checks import check_result_size
 from drake_manifold.demos import DemoSet
-from drake_manifold.errors import InputError
+from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.evaluation import mean_std, path_optimality
-from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.fileio import verify_file_set, write_file_set
+from drake_manifold.graph import NeighbourhoodGraph
 from drake_manifold.humanoid.model import JOINT_NAMES
 from drake_manifold.humanoid.skills import (
     LEG_DISTANCE_MIN,
@@ -45,32 +49,18 @@ from drake_manifold.humanoid.skills import (
     constraint_violations,
 )
 from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
-from drake_manifold.humanoid.stepping import generate_step_demos
-from drake_manifold.lsml import TangentSpaceModel, select_model
+from drake_manifold.humanoid.stepping import check_one_run, check_phase, generate_step_demos
+from drake_manifold.humanoid.task_space import PHASES
 from drake_manifold.manifold import SkillManifold
+from drake_manifold.pipeline import LearnSettings, learn_manifold
 from drake_manifold.progress import progress
 
-PHASES = ("swing", "weight_shift")
+#: The manifest that :func:`regenerate_default_models` writes last into its folder.
+MODELS_MANIFEST = "models_manifest.json"
 #: The shipped demo sets (package ``drake_manifold.data``), left stance.
 DEFAULT_DEMO_FILES = {
     "swing": "khr1hv_swing_demos.npz",
     "weight_shift": "khr1hv_weight_shift_demos.npz",
-}
-#: The paper's §4.1 figures: mean per-joint optimality RMSE (degrees) and planning time.
-PAPER_HUMANOID = {
-    "swing_rmse_deg": 0.12,
-    "weight_shift_rmse_deg": 0.06,
-    "planner_step_time_s_mean": 1.5552,
-    "planner_step_time_s_std": 0.4785,
-    "optimiser_step_time_s": 120.0,
-}
-#: Bars of the issue (measured by :func:`evaluate`).
-BARS = {
-    "swing_rmse_deg_mean": 0.12,
-    "weight_shift_rmse_deg_mean": 0.06,
-    "foothold_error_m_max": 0.002,
-    "com_margin_m_min": 0.005,
-    "speedup_median": 50.0,
 }
 _SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
 
@@ -161,16 +151,20 @@ def load_default_demos() -> dict[str, DemoSet]:
 
 
 # --- learning -----------------------------------------------------------------------------
+def learn_settings(kind: str, settings: HumanoidSettings) -> LearnSettings:
+    """The generic chain's learning settings of one phase: every demo pose, the task-space
+    graph scaled to metres (see the module docstring), the phase's neighbour count."""
+    k = settings.swing_k_neighbours if kind == "swing" else settings.weight_shift_k_neighbours
+    return LearnSettings.from_settings(
+        settings, n_train=None, k_neighbours=k, task_scale=settings.task_scale(kind)
+    )
+
+
 def neighbourhood_graph(
     demos: DemoSet, kind: str, settings: HumanoidSettings
 ) -> NeighbourhoodGraph:
     """Task-space (scaled, see the module docstring) plus temporal neighbourhood graph."""
-    k = settings.swing_k_neighbours if kind == "swing" else settings.weight_shift_k_neighbours
-    return build_neighbourhood_graph(demos.x * settings.task_scale(kind), demos.trajectory, k=k)
-
-
-def _model_kwargs(settings: HumanoidSettings) -> dict:
-    return {"n_restarts": settings.n_restarts, "n_iter": settings.n_iter}
+    return pipeline.neighbourhood_graph(demos, learn_settings(kind, settings))
 
 
 def learn_phase(
@@ -179,77 +173,45 @@ def learn_phase(
     settings: HumanoidSettings,
     hyper: dict | None = None,
 ) -> tuple[SkillManifold, list[dict]]:
-    """Learn one phase's manifold from its demos.
+    """Learn one phase's manifold from its demos (:func:`~drake_manifold.pipeline.learn_manifold`).
 
     Without ``hyper`` the number of RBFs, λ and the RBF scale are selected on the settings'
     grids by held-out error; with ``hyper`` (``{"n_rbf", "reg", "rbf_scale"}``, e.g. a
     shipped model's choice) the model is only refitted, which reproduces the selected
-    model exactly (same seed, same pairs). Returns the manifold and the selection table
-    (empty with ``hyper``).
+    model exactly (same seed, same pairs). Returns the manifold (bound to the left-stance
+    skill) and the selection table (empty with ``hyper``).
     """
     if kind not in _SKILLS:
         raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
     if demos.metadata.get("stance", "left") != "left":
         raise InputError("learn from left-stance demos (the right stance is their mirror)")
-    skill = _SKILLS[kind]("left")
-    graph = neighbourhood_graph(demos, kind, settings)
-    start = time.perf_counter()
-    if hyper is None:
-        model, table = select_model(
-            demos.q,
-            graph.edges,
-            n_components=3,
-            n_rbf_grid=settings.n_rbf_grid,
-            reg_grid=settings.reg_grid,
-            rbf_scale_grid=settings.rbf_scale_grid,
-            random_state=settings.model_seed,
-            test_fraction=settings.test_fraction,
-            **_model_kwargs(settings),
-        )
-    else:
-        model = TangentSpaceModel(
-            3,
-            n_rbf=int(hyper["n_rbf"]),
-            reg=float(hyper["reg"]),
-            rbf_scale=float(hyper["rbf_scale"]),
-            test_fraction=0.0,
-            random_state=settings.model_seed,
-            **_model_kwargs(settings),
-        ).fit(demos.q, graph.edges)
-        model.test_error_ = float(hyper.get("test_error", float("nan")))
-        table = []
-    learn_time = time.perf_counter() - start
-    selected = {
-        "n_rbf": int(model.n_rbf),
-        "reg": float(model.reg),
-        "rbf_scale": float(model.rbf_scale),
-        "train_error": float(model.train_error_),
-        "test_error": float(model.test_error_),
-    }
-    manifold = SkillManifold(
-        model,
-        demos.q,
-        demos.x,
-        skill.region,
-        skill.name,
-        n_via=settings.n_via,
-        warn_distance=settings.warn_distance,
+    try:
+        check_phase(demos, kind)
+    except DataFileError as exc:
+        raise InputError(str(exc)) from exc
+    manifold = learn_manifold(
+        demos,
+        _SKILLS[kind]("left"),
+        learn_settings(kind, settings),
+        hyper=hyper,
         metadata={
             "phase": kind,
-            "trajectory": demos.trajectory.tolist(),
-            "graph": graph.describe(),
-            "graph_edges": graph.edges.tolist(),
-            "selection": table,
-            "selected": selected,
-            "learn_time_s": learn_time,
             "settings": settings.to_dict(),
             "demos": {
                 k: demos.metadata.get(k)
-                for k in ("generator", "n_steps", "seed", "n_via", "swing_apex_m", "stance")
+                for k in (
+                    "generator",
+                    "n_steps",
+                    "seed",
+                    "n_via",
+                    "swing_apex_m",
+                    "stance",
+                    "run_id",
+                )
             },
         },
     )
-    return manifold, table
+    return manifold, manifold.metadata["selection"]
 
 
 def learn(demos: dict[str, DemoSet], settings: HumanoidSettings) -> dict:
@@ -291,16 +253,51 @@ def regenerate_default_models(
     out = Path(out_dir)
     if demos is None:
         demos = generate_demos(settings, workers=workers, show_progress=show_progress)
+    for kind in PHASES:
+        check_phase(demos[kind], kind, f"the {kind} demos")
+    check_one_run(demos["swing"], demos["weight_shift"], "the demos")
     learnt = learn(demos, settings)
+    writers = {}
+    for kind in PHASES:
+        writers[DEFAULT_MODEL_FILES[kind]] = learnt[kind].save
+        writers[DEFAULT_DEMO_FILES[kind]] = demos[kind].save
+    run_id = uuid.uuid4().hex
+    paths = write_file_set(out, writers, MODELS_MANIFEST, run_id, "humanoid phase manifolds")
     written = {}
     for kind in PHASES:
-        written[f"{kind}_manifold"] = str(learnt[kind].save(out / DEFAULT_MODEL_FILES[kind]))
-        written[f"{kind}_demos"] = str(demos[kind].save(out / DEFAULT_DEMO_FILES[kind]))
+        written[f"{kind}_manifold"] = str(paths[DEFAULT_MODEL_FILES[kind]])
+        written[f"{kind}_demos"] = str(paths[DEFAULT_DEMO_FILES[kind]])
     return {
         "files": written,
         "selection": learnt["selection"],
         "selected": {k: learnt[k].metadata["selected"] for k in PHASES},
     }
+
+
+def load_models(folder: str | Path) -> dict[str, SkillManifold]:
+    """The two phase manifolds of a folder written by :func:`regenerate_default_models`:
+    ``{"swing": SkillManifold, "weight_shift": SkillManifold}``.
+
+    Raises :class:`DataFileError` naming the file when a file holds another skill or phase
+    (e.g. the two files swapped), when the folder's manifest does not list these exact files
+    (an interrupted write), or when the two were learnt from different demo runs.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataFileError(f"{folder}: no such model folder")
+    verify_file_set(folder, MODELS_MANIFEST, [DEFAULT_MODEL_FILES[k] for k in PHASES])
+    models = {
+        kind: SkillManifold.load(folder / DEFAULT_MODEL_FILES[kind], f"{kind}_left_stance")
+        for kind in PHASES
+    }
+    runs = {k: (m.metadata.get("demos") or {}).get("run_id") for k, m in models.items()}
+    if runs["swing"] != runs["weight_shift"]:
+        raise DataFileError(
+            f"{folder}: the swing and weight-shift manifolds were learnt from different demo "
+            f"runs ({runs['swing']} and {runs['weight_shift']}); relearn both with "
+            "'humanoid learn'"
+        )
+    return models
 
 
 # --- evaluation ---------------------------------------------------------------------------
@@ -345,7 +342,7 @@ def evaluate(
     trials: int | None = None,
     show_progress: bool = True,
 ) -> tuple[dict, dict[str, np.ndarray]]:
-    """Plan ``trials`` random steps and compare them with the optimiser (DESIGN §3).
+    """Plan ``trials`` random steps and compare them with the optimiser (docs/DESIGN.md §3).
 
     Per step: the start pose is the planner's double-support pose at the start foothold
     with the CoM over the other foot (``s = 0``, :meth:`StepPlanner.initial_pose`); the
@@ -358,6 +355,7 @@ def evaluate(
     trials = settings.trials if trials is None else int(trials)
     if trials < 1:
         raise InputError(f"trials must be >= 1, got {trials}")
+    check_result_size((6, trials, planner.n_via, 19), "the evaluation's planned paths")
     skills = {(kind, st): _SKILLS[kind](st) for kind in PHASES for st in ("left", "right")}
     queries = step_queries(planner, settings, trials)
     n = planner.n_via
