@@ -46,8 +46,6 @@ POLISH_DISTANCE = 1e-6
 JOINT1_LIMIT = "joint1_lower"
 #: Name of :class:`ArmKeepOutSkill`'s wall in active sets and margins.
 WALL = "wrist_wall"
-#: Offsets from ``q_c`` of the restarts tried after a failed solve (radians).
-RETRY_OFFSETS = (np.array([0.3, 0.0, 0.0]), np.array([0.0, 0.4, 0.0]), np.array([0.0, 0.0, -0.5]))
 
 
 def wrist_position(q: np.ndarray) -> np.ndarray:
@@ -155,19 +153,6 @@ class ConstrainedArmSkill(ThreeLinkArmSkill):
         dx = -np.cumsum((LINK_LENGTH * np.sin(angles))[:, ::-1], axis=1)[:, ::-1]
         dy = np.cumsum((LINK_LENGTH * np.cos(angles))[:, ::-1], axis=1)[:, ::-1]
         return np.stack([dx, dy], axis=1)
-
-    def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
-        result = super()._solve(x, q_init)
-        for guess in RETRY_OFFSETS if not result.success else ():
-            # A constraint that cuts the joint space can leave SNOPT stuck infeasible from
-            # one start; retry from nearby starts (their solver time is counted too).
-            retry = self.solve_program(x, self.q_c + guess)
-            retry.solver_time_s += result.solver_time_s
-            result = retry
-            if result.success:
-                result.status += " (after a restart)"
-                break
-        return result
 
     def solve_program(self, x: np.ndarray, q_guess: np.ndarray) -> OptimalPose:
         """The base's solve, then a Newton finish of an accepted exit just outside a bound."""
