@@ -43,6 +43,7 @@ from drake_manifold.graph import (
 from drake_manifold.ik import DrakeIKSkill
 from drake_manifold.lsml import TangentSpaceModel, select_model
 from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
+from drake_manifold.parallel import run_jobs
 from drake_manifold.pipeline import (
     LearnSettings,
     grid_goal_paths,
@@ -89,6 +90,7 @@ __all__ = [
     "load_skill",
     "make_demos",
     "path_optimality",
+    "run_jobs",
     "select_model",
     "solve_goal_paths",
 ]

@@ -34,6 +34,16 @@ def test_wheel_contains_models_and_package_xml(installed):
     names = set(zipfile.ZipFile(wheel).namelist())
     for model in ("package.xml", "three_link_arm.sdf", "khr1hv.sdf", "ground.sdf"):
         assert f"drake_manifold/sdf/{model}" in names
+    assert "drake_manifold/py.typed" in names  # PEP 561: the package is typed
+
+
+def test_license_and_citation_files_exist():
+    license_text = (ROOT / "LICENSE").read_text()
+    assert "BSD 3-Clause License" in license_text
+    assert 'license = "BSD-3-Clause"' in (ROOT / "pyproject.toml").read_text()
+    citation = (ROOT / "CITATION.cff").read_text()
+    assert "cff-version: 1.2.0" in citation and "doi: 10.1007/978-3-642-36368-9_4" in citation
+    assert "## [0.1.0]" in (ROOT / "CHANGELOG.md").read_text()
 
 
 def test_installed_copy_loads_models(installed, tmp_path):
@@ -55,3 +65,35 @@ def test_installed_copy_loads_models(installed, tmp_path):
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith(" 3")
     assert str(target) in done.stdout
+
+
+def test_quickstart_outputs_and_venvs_are_ignored_by_git():
+    """After the quickstart (install, default walk, tests) a clone shows nothing untracked:
+    every file those commands write is matched by .gitignore."""
+    from drake_manifold.humanoid.walk import DEFAULT_HTML, DEFAULT_JSON
+
+    if subprocess.run(["git", "-C", str(ROOT), "rev-parse"], capture_output=True).returncode:
+        pytest.skip("not a git checkout")
+    written = [
+        DEFAULT_HTML,  # drake-manifold walk, in the current folder
+        DEFAULT_JSON,
+        "drake_manifold.egg-info/PKG-INFO",  # pip install -e .
+        "build/lib/drake_manifold/__init__.py",
+        ".venv/bin/python",  # .ci/run's two virtual environments
+        ".venv-second/bin/python",
+        ".pytest_cache/README.md",  # python -m pytest
+        "tests/__pycache__/conftest.cpython-311.pyc",
+        "drake_manifold/__pycache__/cli.cpython-312.pyc",
+        ".ruff_cache/CACHEDIR.TAG",
+        "notebooks/.ipynb_checkpoints/02_khr1hv_walk-checkpoint.ipynb",
+    ]
+    done = subprocess.run(
+        ["git", "-C", str(ROOT), "check-ignore", "--no-index", "--verbose", "--non-matching"]
+        + written,
+        capture_output=True,
+        text=True,
+    )
+    not_ignored = [
+        line.split("\t")[-1] for line in done.stdout.splitlines() if line.startswith("::")
+    ]
+    assert not not_ignored, f"not ignored by .gitignore: {not_ignored}"

@@ -7,7 +7,11 @@ Fig. 1/2 analogues.
 from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.arm.figures import draw_arm_figures
-from drake_manifold.arm.skill import ThreeLinkArmSkill, tip_position
+from drake_manifold.arm.skill import DEFAULT_Q_C, ThreeLinkArmSkill, tip_position
+from drake_manifold.viewer import register_pose
+
+# The planar arm is seen from above, bent in its convenience pose (not a line edge-on).
+register_pose("three_link_arm", "top", DEFAULT_Q_C)
 
 __all__ = [
     "ArmJointLimitSkill",

@@ -55,6 +55,7 @@ def _draw_paths_3d(ax, paths: list[np.ndarray], title: str, mirror: bool = False
         ax.scatter(*p[0], s=8, color=line.get_color(), marker="o", depthshade=False)
         ax.scatter(*p[-1], s=10, color=line.get_color(), marker="s", depthshade=False)
     ax.set(xlabel="x [cm]", ylabel="y [cm]", zlabel="z [cm]", title=title)
+    viz.sparse_ticks_3d(ax)
 
 
 def _draw_graph_3d(ax, points: np.ndarray, edges: np.ndarray, labels, title: str) -> None:
@@ -153,6 +154,7 @@ def draw_fig4(out: Path, report: dict, paths: dict[str, np.ndarray], max_paths: 
         "KHR-1HV: steps planned on the learnt manifolds against the optimiser (cf. paper Fig. 4)",
         y=1.02,
     )
+    viz.machine_note(fig, report)
     return viz.save_figure(fig, Path(out) / "fig4_humanoid_evaluation.png")
 
 

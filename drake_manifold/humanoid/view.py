@@ -24,7 +24,13 @@ from drake_manifold.humanoid.model import (
     nominal_pose,
     set_pose,
 )
-from drake_manifold.viewer import POLL_PERIOD_S, add_visualizer, write_html
+from drake_manifold.viewer import (
+    POLL_PERIOD_S,
+    add_visualizer,
+    aim_camera_at_box,
+    model_box,
+    write_html,
+)
 
 
 def view_khr1hv(meshcat: Meshcat, html, duration_s: float) -> Path | None:
@@ -32,7 +38,7 @@ def view_khr1hv(meshcat: Meshcat, html, duration_s: float) -> Path | None:
     torso placed so that the left sole stays flat (see :func:`drake_manifold.viewer.view_model`)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    add_khr1hv(plant)
+    model = add_khr1hv(plant)
     add_ground(plant)
     plant.Finalize()
     add_visualizer(builder, scene_graph, meshcat)
@@ -47,16 +53,19 @@ def view_khr1hv(meshcat: Meshcat, html, duration_s: float) -> Path | None:
         diagram.ForcedPublish(context)
 
     show(nominal_pose())
+    aim_camera_at_box(meshcat, *model_box(plant, scene_graph, context, [model]), view="front")
     if html is not None:
         return write_html(meshcat, html)
 
     # Sliders for the 19 joints only: a second plant with the torso welded to the world
     # holds exactly those positions (the floating base follows from the left sole).
     slider_plant = MultibodyPlant(0.0)
-    model = add_khr1hv(slider_plant)
-    slider_plant.WeldFrames(slider_plant.world_frame(), slider_plant.GetFrameByName("torso", model))
+    slider_model = add_khr1hv(slider_plant)
+    slider_plant.WeldFrames(
+        slider_plant.world_frame(), slider_plant.GetFrameByName("torso", slider_model)
+    )
     slider_plant.Finalize()
-    order = [slider_plant.GetJointByName(n, model).position_start() for n in JOINT_NAMES]
+    order = [slider_plant.GetJointByName(n, slider_model).position_start() for n in JOINT_NAMES]
     initial = np.zeros(slider_plant.num_positions())
     initial[order] = nominal_pose()
     sliders = JointSliders(meshcat, slider_plant, initial_value=initial)
