@@ -695,10 +695,7 @@ def _add_arm(commands) -> None:
         "the plain arm: evaluate all three, check the bars, draw the figures",
     )
     creases.add_argument(
-        "--out",
-        type=Path,
-        default=Path("out/creases"),
-        help="folder of the reports and figures (default %(default)s)",
+        "--out", type=Path, default=Path("out/creases"), help="reports and figures (%(default)s)"
     )
     creases.add_argument(
         "--trials", type=int, default=2, help="trials of 50 queries per kind (default %(default)s)"
