@@ -20,6 +20,12 @@ from drake_manifold.baselines import (
     ProMPBaseline,
     RegressionBaseline,
 )
+from drake_manifold.creases import (
+    CreasedManifold,
+    CreaseWarning,
+    diagnose_creases,
+    learn_creased_manifold,
+)
 from drake_manifold.demos import DemoSet, solve_goal_paths
 from drake_manifold.errors import (
     DataFileError,
@@ -57,6 +63,8 @@ from drake_manifold.skill import OptimalPose, Skill, TaskRegion
 __version__ = "0.1.0"
 
 __all__ = [
+    "CreaseWarning",
+    "CreasedManifold",
     "DataFileError",
     "DemoSet",
     "DisconnectedDataWarning",
@@ -86,6 +94,8 @@ __all__ = [
     "UnreachableGoalError",
     "__version__",
     "build_neighbourhood_graph",
+    "diagnose_creases",
+    "learn_creased_manifold",
     "evaluate_manifold",
     "grid_goal_paths",
     "learn_manifold",

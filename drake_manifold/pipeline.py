@@ -19,6 +19,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from drake_manifold.creases import (
+    ACTIVE_TOLERANCE,
+    CreaseDiagnosis,
+    diagnose_creases,
+    warn_if_creased,
+)
 from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_path, solve_goal_paths
 from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
@@ -215,8 +221,9 @@ def learn_manifold(
     Returns a :class:`SkillManifold` bound to ``skill``, whose ``metadata`` holds the graph
     (``"graph"``, ``"graph_edges"``), the trajectory ids of its poses (``"trajectory"``), the
     selection table (``"selection"``, empty with ``hyper``), the chosen hyper-parameters
-    (``"selected"``), ``"learn_time_s"``, the settings (``"learn_settings"``) and
-    ``metadata``.
+    (``"selected"``), ``"learn_time_s"``, the settings (``"learn_settings"``), for a
+    skill with ``constraint_margins`` the demos' active sets and where they switch
+    (``"active_sets"``, see :func:`diagnose_active_sets`) and ``metadata``.
     """
     settings = (selection or LearnSettings()).check()
     check_demos_for(demos, skill)
@@ -226,6 +233,7 @@ def learn_manifold(
             raise InputError(f"n_train ({settings.n_train}) exceeds the {len(demos)} demo poses")
         train = demos.subsample(settings.n_train, settings.seed)
     graph = neighbourhood_graph(train, settings)
+    creases = diagnose_active_sets(train, skill, graph)
     start = time.perf_counter()
     model, table = fit_tangent_model(train.q, graph.edges, skill.task_dim, settings, hyper)
     learn_time = time.perf_counter() - start
@@ -252,10 +260,28 @@ def learn_manifold(
             "selected": selected,
             "learn_time_s": learn_time,
             "learn_settings": settings.to_dict(),
+            **({} if creases is None else {"active_sets": creases.describe(labels=False)}),
             **(metadata or {}),
         },
         skill=skill,
     )
+
+
+def diagnose_active_sets(
+    demos: DemoSet, skill: Skill, graph: NeighbourhoodGraph
+) -> CreaseDiagnosis | None:
+    """The active inequality sets of the demo poses and the graph edges that cross a switch
+    (:func:`~drake_manifold.creases.diagnose_creases`, from the skill's
+    ``constraint_margins`` with its ``active_tol``); warns with a
+    :class:`~drake_manifold.creases.CreaseWarning` when there is more than one set, since
+    one smooth model is then fitted across a crease (docs/DESIGN.md §10.2). None for a
+    skill without ``constraint_margins``."""
+    if not callable(getattr(skill, "constraint_margins", None)):
+        return None
+    tol = getattr(skill, "active_tol", ACTIVE_TOLERANCE)
+    diagnosis = diagnose_creases(skill, demos.q, demos.x, graph.edges, tol=tol)
+    warn_if_creased(diagnosis, f"{skill.name}'s one smooth tangent model")
+    return diagnosis
 
 
 # --- a user's skill by name -----------------------------------------------------------------
@@ -321,6 +347,7 @@ def _import_skill_module(name: str):
 __all__ = [
     "LearnSettings",
     "check_demos_for",
+    "diagnose_active_sets",
     "fit_tangent_model",
     "grid_goal_paths",
     "learn_manifold",

@@ -5,6 +5,7 @@ Fig. 1/2 analogues.
 """
 
 from drake_manifold.arm.baselines import compare_arm
+from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.arm.figures import draw_arm_figures
 from drake_manifold.arm.skill import DEFAULT_Q_C, ThreeLinkArmSkill, tip_position
@@ -14,6 +15,8 @@ from drake_manifold.viewer import register_pose
 register_pose("three_link_arm", "top", DEFAULT_Q_C)
 
 __all__ = [
+    "ArmJointLimitSkill",
+    "ArmKeepOutSkill",
     "ArmSettings",
     "ThreeLinkArmSkill",
     "compare_arm",

@@ -1,0 +1,949 @@
+"""Creased skill manifolds: skills whose active inequality constraints change across the region.
+
+At an optimum of ``min J(q) s.t. f(q) = x, g(q) >= 0`` with active set ``A``, the pose
+satisfies the KKT conditions ``∇J + J_fᵀλ + J_Aᵀμ = 0``, ``f = x``, ``g_A = 0``. Where ``A``
+changes the manifold of optimal poses is continuous but its tangent jumps: a *crease*.
+One smooth tangent model fitted across it is wrong on both sides (docs/DESIGN.md §10).
+This module
+
+* diagnoses: the active set of every demo (from the skill's ``constraint_margins``),
+  how many distinct sets there are and which graph edges cross a switch
+  (:func:`diagnose_creases`, :class:`CreaseWarning`);
+* locates the switching surface exactly: the crease point on a task-space segment solves
+  the KKT conditions of the smaller active set together with the switching constraint at
+  zero (:func:`crease_point`);
+* keeps constraints: via points are projected onto their active face with the task value
+  held (:func:`project_to_face`);
+* plans on a piecewise manifold, one LSML chart per active set
+  (:class:`CreasedManifold`): a path is planned in every chart it passes through and the
+  pieces join at exact crease points.
+
+A skill used here provides ``task_map``, ``task_jacobian``, ``constraint_margins(q) ->
+dict[str, float]`` (``>= 0`` feasible; without it the joint limits ``joint_lower``/
+``joint_upper`` are the inequalities) and, for crease points and KKT residuals,
+``cost_gradient(q) -> (D,)``.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from drake_manifold.errors import InputError, as_array
+from drake_manifold.geodesic import (
+    GeodesicPlanner,
+    GeodesicResult,
+    TaskGoalResult,
+    _resample,
+    path_length,
+)
+
+#: A margin at or below this counts as active (radians or metres); SNOPT's feasibility
+#: tolerance is 1e-12, so active constraints of demos sit far below it.
+ACTIVE_TOLERANCE = 1e-7
+#: Step of the central differences of margins (joint units).
+_FD_STEP = 1e-6
+#: Tolerance of the face-projection Newton iteration (task and margin units).
+_NEWTON_TOL = 1e-12
+#: Residual at which the crease-point iteration stops: the finite-difference Jacobian's
+#: noise floor is near 1e-10, and the next Newton step would be below 1e-10 rad.
+_CREASE_TOL = 1e-10
+#: Difference step of the face projector's derivative (radians).
+_FACE_FD_STEP = 1e-5
+
+ActiveSet = tuple[str, ...]
+
+
+class CreaseWarning(UserWarning):
+    """One smooth model is fitted across demos whose active constraint sets differ."""
+
+
+# --------------------------------------------------------------------------------------
+# Margins, active sets, KKT
+# --------------------------------------------------------------------------------------
+
+
+def inequality_margins(skill, q: np.ndarray) -> dict[str, float]:
+    """The skill's inequality margins at pose ``q`` (``(D,)``): name -> margin, ``>= 0`` ok.
+
+    Uses ``skill.constraint_margins`` (every :class:`~drake_manifold.ik.DrakeIKSkill` has
+    it) when the skill has it, else its joint limits
+    (``joint_lower:<joint>``/``joint_upper:<joint>``, radians).
+    """
+    own = getattr(skill, "constraint_margins", None)
+    if callable(own):
+        return own(q)
+    q = np.asarray(q, dtype=float)
+    out = {}
+    for name, lo, hi, value in zip(skill.joint_names, skill.joint_lower, skill.joint_upper, q):
+        out[f"joint_lower:{name}"] = float(value - lo)
+        out[f"joint_upper:{name}"] = float(hi - value)
+    return out
+
+
+def active_set(margins: dict[str, float], tol: float = ACTIVE_TOLERANCE) -> ActiveSet:
+    """Sorted names of the inequalities with margin ``<= tol``."""
+    return tuple(sorted(name for name, value in margins.items() if value <= tol))
+
+
+def margin_values(skill, q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """The margins of ``names`` at ``q`` as an array ``(len(names),)``."""
+    return margin_batch(skill, np.asarray(q, dtype=float)[None], names)[0]
+
+
+def margin_batch(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """Margins of ``names`` at every pose of ``Q`` (``(N, D)``), shape ``(N, len(names))``.
+
+    Uses the skill's vectorised ``margin_array(Q, names)`` when it has one (the planner's
+    hot loop), else one ``constraint_margins`` call per pose.
+    """
+    Q = np.asarray(Q, dtype=float)
+    fast = getattr(skill, "margin_array", None)
+    if callable(fast):
+        return np.asarray(fast(Q, list(names)), dtype=float).reshape(len(Q), len(names))
+    out = np.empty((len(Q), len(names)))
+    for i, q in enumerate(Q):
+        margins = inequality_margins(skill, q)
+        out[i] = [margins[n] for n in names]
+    return out
+
+
+def margin_jacobian(skill, q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """``d g_names / dq`` by central differences, shape ``(len(names), D)``."""
+    return margin_jacobian_batch(skill, np.asarray(q, dtype=float)[None], names)[0]
+
+
+def margin_jacobian_batch(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """``d g_names / dq`` at every pose of ``Q`` (``(N, D)``), shape ``(N, len(names), D)``:
+    the skill's ``margin_gradients(Q, names)`` when it has one, else central differences
+    in one batched margin call."""
+    Q = np.asarray(Q, dtype=float)
+    N, D = Q.shape
+    fast = getattr(skill, "margin_gradients", None)
+    if callable(fast):
+        return np.asarray(fast(Q, list(names)), dtype=float).reshape(N, len(names), D)
+    steps = _FD_STEP * np.eye(D)
+    probes = np.concatenate([Q[:, None] + steps[None], Q[:, None] - steps[None]], axis=1)
+    values = margin_batch(skill, probes.reshape(-1, D), names).reshape(N, 2, D, len(names))
+    return ((values[:, 0] - values[:, 1]) / (2 * _FD_STEP)).transpose(0, 2, 1)
+
+
+def task_jacobian_batch(skill, Q: np.ndarray) -> np.ndarray:
+    """``J(q)`` at every pose of ``Q`` (``(N, D)``), shape ``(N, d, D)`` (the skill's
+    vectorised ``task_jacobians`` when it has one)."""
+    Q = np.asarray(Q, dtype=float)
+    fast = getattr(skill, "task_jacobians", None)
+    if callable(fast):
+        return np.asarray(fast(Q), dtype=float)
+    return np.stack([np.asarray(skill.task_jacobian(q), dtype=float) for q in Q])
+
+
+def _cost_gradient(skill, q: np.ndarray) -> np.ndarray:
+    grad = getattr(skill, "cost_gradient", None)
+    if not callable(grad):
+        raise InputError(
+            f"skill {getattr(skill, 'name', skill)!r} has no cost_gradient(q): crease points "
+            "and KKT residuals need the gradient of its cost"
+        )
+    return np.asarray(grad(q), dtype=float)
+
+
+def _constraint_rows(skill, q: np.ndarray, active: Sequence[str]) -> np.ndarray:
+    rows = [np.asarray(skill.task_jacobian(q), dtype=float)]
+    if active:
+        rows.append(margin_jacobian(skill, q, active))
+    return np.vstack(rows)
+
+
+def kkt_multipliers(skill, q: np.ndarray, active: Sequence[str]) -> tuple[np.ndarray, float]:
+    """Least-squares multipliers ``ν = (λ, μ_A)`` of ``∇J = J_fᵀλ + J_Aᵀμ`` at ``q``.
+
+    With margins ``g >= 0`` an optimum has ``μ >= 0``. Returns ``(ν, residual)``, the
+    residual ``‖∇J - Gᵀν‖`` being the first-order optimality error (cost units per radian).
+    """
+    rows = _constraint_rows(skill, q, active)
+    grad = _cost_gradient(skill, q)
+    nu = np.linalg.lstsq(rows.T, grad, rcond=None)[0]
+    return nu, float(np.linalg.norm(grad - rows.T @ nu))
+
+
+def kkt_residual(skill, q: np.ndarray, active: Sequence[str]) -> float:
+    """``‖∇J - J_fᵀλ - J_Aᵀμ‖`` with the best multipliers: 0 at a KKT point with set ``A``."""
+    return kkt_multipliers(skill, q, active)[1]
+
+
+# --------------------------------------------------------------------------------------
+# Diagnosis
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class CreaseDiagnosis:
+    """Active sets of a set of demo poses and where they switch.
+
+    Attributes:
+        active_sets: the distinct active sets, most frequent first.
+        labels: ``(N,)`` index into ``active_sets`` of each demo pose.
+        switching_edges: ``(M, 2)`` neighbour-graph edges whose ends have different sets.
+        switch_points: ``(M, d)`` task-space midpoints of those edges (task units).
+    """
+
+    active_sets: list[ActiveSet]
+    labels: np.ndarray
+    switching_edges: np.ndarray
+    switch_points: np.ndarray
+
+    @property
+    def n_active_sets(self) -> int:
+        return len(self.active_sets)
+
+    @property
+    def counts(self) -> list[int]:
+        return np.bincount(self.labels, minlength=self.n_active_sets).tolist()
+
+    @property
+    def has_creases(self) -> bool:
+        return self.n_active_sets > 1
+
+    def message(self) -> str:
+        """One plain sentence per finding."""
+        parts = [
+            f"{c} poses with {'{' + ', '.join(s) + '}' if s else 'no constraint'} active"
+            for s, c in zip(self.active_sets, self.counts)
+        ]
+        text = f"{self.n_active_sets} active set(s): " + "; ".join(parts)
+        if self.has_creases:
+            text += (
+                f". {len(self.switching_edges)} neighbour edges cross a switch of the active "
+                "set: the manifold has a crease there"
+            )
+        return text
+
+    def describe(self, labels: bool = True) -> dict:
+        """JSON-ready summary (the per-pose labels too with ``labels``)."""
+        return {
+            "n_active_sets": self.n_active_sets,
+            "active_sets": [list(s) for s in self.active_sets],
+            "counts": self.counts,
+            **({"labels": self.labels.tolist()} if labels else {}),
+            "switching_edges": self.switching_edges.tolist(),
+            "switch_points": self.switch_points.tolist(),
+        }
+
+
+def pose_active_sets(skill, Q: np.ndarray, tol: float = ACTIVE_TOLERANCE) -> list[ActiveSet]:
+    """The active set of each pose of ``Q`` (``(N, D)``)."""
+    Q = as_array(Q, "poses", (None, None))
+    return [active_set(inequality_margins(skill, q), tol) for q in Q]
+
+
+def diagnose_creases(
+    skill, Q: np.ndarray, X: np.ndarray, edges: np.ndarray, tol: float = ACTIVE_TOLERANCE
+) -> CreaseDiagnosis:
+    """Active sets of the demo poses ``Q`` (``(N, D)``, task values ``X`` ``(N, d)``) and
+    the edges of the neighbour graph ``edges`` (``(M, 2)``) that cross a switch."""
+    Q = as_array(Q, "poses", (None, None))
+    X = as_array(X, "task values", (len(Q), None))
+    edges = np.asarray(edges, dtype=int).reshape(-1, 2)
+    sets = pose_active_sets(skill, Q, tol)
+    distinct = sorted(set(sets), key=lambda s: (-sets.count(s), s))
+    index = {s: i for i, s in enumerate(distinct)}
+    labels = np.array([index[s] for s in sets], dtype=int)
+    crossing = edges[labels[edges[:, 0]] != labels[edges[:, 1]]] if len(edges) else edges
+    points = 0.5 * (X[crossing[:, 0]] + X[crossing[:, 1]]) if len(crossing) else np.empty((0, 2))
+    return CreaseDiagnosis(distinct, labels, crossing, points.reshape(-1, X.shape[1]))
+
+
+def warn_if_creased(diagnosis: CreaseDiagnosis, what: str = "one smooth tangent model") -> bool:
+    """Warn (:class:`CreaseWarning`) when ``what`` is fitted across a switch; True if so."""
+    if not diagnosis.has_creases:
+        return False
+    warnings.warn(
+        CreaseWarning(
+            f"{what} is fitted across a switch of the active constraints ({diagnosis.message()})."
+            " It assumes a smooth manifold and will be inaccurate near the crease; learn one "
+            "chart per active set instead (drake_manifold.creases.learn_creased_manifold)"
+        ),
+        stacklevel=2,
+    )
+    return True
+
+
+# --------------------------------------------------------------------------------------
+# Exact crease points and face projection
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class CreasePoint:
+    """Where a task-space segment ``x_a -> x_b`` crosses the switching surface.
+
+    ``s``: position along the segment (0 at ``x_a``); ``x``: the task value; ``q`` the
+    optimal pose there (``(D,)``), at which both adjacent charts agree; ``converged``
+    whether the Newton iteration met its tolerance; ``residual`` its final residual.
+    """
+
+    s: float
+    x: np.ndarray
+    q: np.ndarray
+    converged: bool
+    residual: float
+    iterations: int
+
+
+def _crease_residual(skill, Z, x_a, dx, common, switching):
+    """Residuals ``(N, d + |C| + 1 + D)`` of the crease conditions at ``Z = (q, s)`` rows."""
+    Q, s = Z[:, :-1], Z[:, -1]
+    names = list(common) + [switching]
+    rows = task_jacobian_batch(skill, Q)
+    if common:
+        rows = np.concatenate([rows, margin_jacobian_batch(skill, Q, list(common))], axis=1)
+    if getattr(skill, "cost_gradient_is_batched", False):
+        grad = _cost_gradient(skill, Q)
+    else:
+        grad = np.stack([_cost_gradient(skill, q) for q in Q])
+    # Least-squares multipliers of grad = Gᵀν by the normal equations (G has full row rank
+    # away from singular poses).
+    nu = np.linalg.solve(rows @ rows.transpose(0, 2, 1), (rows @ grad[:, :, None]))
+    stat = grad - (rows.transpose(0, 2, 1) @ nu)[..., 0]
+    task = np.asarray(skill.task_map(Q), dtype=float) - (x_a[None] + s[:, None] * dx[None])
+    return np.concatenate([task, margin_batch(skill, Q, names), stat], axis=1)
+
+
+def crease_point(
+    skill,
+    x_a: np.ndarray,
+    x_b: np.ndarray,
+    common: Sequence[str],
+    switching: str,
+    q0: np.ndarray,
+    s0: float,
+    max_iter: int = 25,
+) -> CreasePoint:
+    """The crease point on ``x_a -> x_b`` where constraint ``switching`` starts or stops
+    binding, the constraints ``common`` staying active.
+
+    It solves the KKT conditions of the smaller set (stationarity with ``common`` only,
+    i.e. the switching multiplier is 0) together with ``g_switching(q) = 0``, the task
+    ``f(q) = x_a + s (x_b - x_a)``: ``D + 1`` unknowns ``(q, s)``, solved by Gauss-Newton
+    from ``(q0, s0)``, e.g. a demo next to the switch. Its Jacobian comes from central
+    differences, evaluated with the residual in one batched call per iteration.
+    """
+    x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
+    dx = x_b - x_a
+    z = np.append(np.asarray(q0, dtype=float), float(s0))
+    n = z.size
+    steps = _FD_STEP * np.eye(n)
+    norm, best_z, step, alpha, it = np.inf, z, np.zeros(n), 1.0, 0
+    # One batched residual call per iteration: the point itself and its difference probes.
+    while it < max_iter:
+        it += 1
+        values = _crease_residual(
+            skill, np.concatenate([z[None], z[None] + steps, z[None] - steps]), x_a, dx,
+            common, switching,
+        )  # fmt: skip
+        r_norm = float(np.linalg.norm(values[0]))
+        if not r_norm < norm:  # no decrease (or not finite): shorten the last step
+            alpha *= 0.5
+            if alpha < 1e-3:
+                break
+            z = best_z + alpha * step
+            continue
+        best_z, norm, alpha = z, r_norm, 1.0
+        if norm <= _CREASE_TOL:
+            break
+        jac = ((values[1 : n + 1] - values[n + 1 :]) / (2 * _FD_STEP)).T
+        step = np.linalg.lstsq(jac, -values[0], rcond=None)[0]
+        z = best_z + step
+    z = best_z
+    q, s = z[:-1], float(z[-1])
+    # Finite differences floor the residual near 1e-10; accept what a demo's KKT check would.
+    return CreasePoint(s, x_a + s * dx, q, bool(norm <= 1e-8), norm, it)
+
+
+def project_to_face(
+    skill, q: np.ndarray, names: Sequence[str], x: np.ndarray | None = None, max_iter: int = 10
+) -> np.ndarray:
+    """The pose nearest ``q`` with the inequalities ``names`` at zero margin and task value
+    ``x`` (default ``f(q)``): Gauss-Newton with minimum-norm steps, ``(D,) -> (D,)``."""
+    q = np.asarray(q, dtype=float)
+    X = None if x is None else np.asarray(x, dtype=float)[None]
+    return project_batch_to_face(skill, q[None], names, X, max_iter)[0]
+
+
+def project_batch_to_face(
+    skill, Q: np.ndarray, names: Sequence[str], X: np.ndarray | None = None, max_iter: int = 10
+) -> np.ndarray:
+    """:func:`project_to_face` for every pose of ``Q`` (``(N, D)``) at once, same ``names``;
+    ``X`` (``(N, d)``) the task values to hold (default ``f(Q)``)."""
+    Q = np.array(Q, dtype=float, copy=True)
+    if not names or not len(Q):
+        return Q
+    names = list(names)
+    X = np.asarray(skill.task_map(Q), dtype=float) if X is None else np.asarray(X, float)
+    for _ in range(max_iter):
+        r = np.concatenate([skill.task_map(Q) - X, margin_batch(skill, Q, names)], axis=1)
+        if float(np.max(np.abs(r))) <= _NEWTON_TOL:
+            break
+        rows = np.concatenate(
+            [task_jacobian_batch(skill, Q), margin_jacobian_batch(skill, Q, names)], axis=1
+        )
+        if rows.shape[1] <= rows.shape[2]:
+            # Minimum-norm step rowsᵀ (rows rowsᵀ)⁻¹ r, batched.
+            w = np.linalg.solve(rows @ rows.transpose(0, 2, 1), r[:, :, None])
+            Q -= (rows.transpose(0, 2, 1) @ w)[..., 0]
+        else:
+            Q -= np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(rows, r)])
+    return Q
+
+
+def keep_constraints(skill, path: np.ndarray, active: Sequence[str]) -> np.ndarray:
+    """Project every interior via point of ``path`` (``(n, D)``) onto the face of ``active``
+    plus any inequality it violates, its task value held. Endpoints are kept."""
+    out = np.array(path, dtype=float, copy=True)
+    if len(out) <= 2:
+        return out
+    inner = out[1:-1]
+    names = all_inequality_names(skill, out[0])
+    margins = margin_batch(skill, inner, names)
+    violated = margins < 0.0
+    active = set(active)
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for i, row in enumerate(violated):
+        key = tuple(sorted(active | {n for n, v in zip(names, row) if v}))
+        if key:
+            groups.setdefault(key, []).append(i)
+    for key, index in groups.items():
+        inner[index] = project_batch_to_face(skill, inner[index], key)
+    out[1:-1] = inner
+    return out
+
+
+def all_inequality_names(skill, q: np.ndarray) -> list[str]:
+    """Names of every inequality of the skill (from one margins call at ``q``)."""
+    return list(inequality_margins(skill, q).keys())
+
+
+def path_violation(skill, path: np.ndarray) -> float:
+    """Largest inequality violation over the via points of ``path`` (``(n, D)``); 0 if none."""
+    path = np.asarray(path, dtype=float)
+    worst = margin_batch(skill, path, all_inequality_names(skill, path[0])).min()
+    return max(0.0, -float(worst))
+
+
+# --------------------------------------------------------------------------------------
+# The piecewise manifold
+# --------------------------------------------------------------------------------------
+
+
+class FaceTangentField:
+    """A chart's tangent field made exactly tangent to its active face.
+
+    On a chart with active set ``A`` every optimal pose has ``g_A(q) = 0``, so the
+    manifold's tangents lie in the null space of ``G = ∂g_A/∂q`` (``P = I - G⁺G`` projects
+    onto it). Two cases (the planner's :class:`~drake_manifold.geodesic.TangentField`):
+
+    * the face has the manifold's dimension (``D - |A| = d``): the face *is* the manifold
+      there, and ``H(q) = P(q) B`` (``B`` the face's tangent basis at ``q_ref``, a demo of
+      the chart) spans its tangent space exactly; the learnt model is not needed;
+    * otherwise ``H(q) = P(q) H_learnt(q)``: the learnt tangents with their components off
+      the face removed.
+
+    The Jacobian uses central differences of ``G`` for ``dP``.
+    """
+
+    def __init__(self, field, skill, active: Sequence[str], q_ref: np.ndarray, d: int):
+        self.field = field
+        self.skill = skill
+        self.active = list(active)
+        q_ref = np.asarray(q_ref, dtype=float)
+        self.exact = q_ref.size - len(self.active) == d
+        self.basis = None
+        if self.exact:
+            G = margin_jacobian_batch(skill, q_ref[None], self.active)[0]
+            self.basis = np.linalg.svd(G)[2][len(self.active) :].T  # (D, d), null space of G
+
+    def _projector(self, Q: np.ndarray, G: np.ndarray | None = None):
+        """``P = I - G⁺G`` (``(N, D, D)``) and ``G⁺ = Gᵀ(GGᵀ)⁻¹`` (``(N, D, k)``)."""
+        G = margin_jacobian_batch(self.skill, Q, self.active) if G is None else G
+        Gt = G.transpose(0, 2, 1)
+        # G has full row rank on a face of independent constraints.
+        Gp = np.linalg.solve(G @ Gt, G).transpose(0, 2, 1)
+        return np.eye(Q.shape[1])[None] - Gp @ G, Gp
+
+    def _raw(self, Q: np.ndarray) -> np.ndarray:
+        return self.basis[None] if self.exact else self.field.tangent_basis(Q)
+
+    def tangent_basis(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+        Q = np.asarray(Q, dtype=float)
+        return self._projector(Q)[0] @ self._raw(Q)
+
+    def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+        Q = np.asarray(Q, dtype=float)
+        N, D = Q.shape
+        G = margin_jacobian_batch(self.skill, Q, self.active)
+        P, Gp = self._projector(Q, G)
+        # dP = -P dGᵀ G⁺ᵀ - G⁺ dG P, with dG/dq_b from central differences of G.
+        steps = _FACE_FD_STEP * np.eye(D)
+        probes = np.concatenate([Q[:, None] + steps, Q[:, None] - steps], axis=1)
+        Gpm = margin_jacobian_batch(self.skill, probes.reshape(-1, D), self.active)
+        Gpm = Gpm.reshape(N, 2, D, len(self.active), D)
+        dG = (Gpm[:, 0] - Gpm[:, 1]) / (2 * _FACE_FD_STEP)  # (N, b, k, D)
+        A = Gp[:, None] @ dG @ P[:, None]  # (N, b, D, D)
+        dP = -A - A.transpose(0, 1, 3, 2)
+        raw = self._raw(Q)
+        H = np.broadcast_to(raw, (N, D, raw.shape[2]))
+        out = np.ascontiguousarray((dP @ H[:, None]).transpose(0, 2, 3, 1))
+        if not self.exact:
+            d = H.shape[2]
+            dH = self.field.tangent_basis_jacobian(Q)  # (N, D, d, D)
+            out += (P @ dH.reshape(N, D, d * D)).reshape(N, D, d, D)
+        return out
+
+
+@dataclass
+class CreasedPath(GeodesicResult):
+    """A path planned across creases (a :class:`GeodesicResult` with what it crossed).
+
+    ``charts``: the active set of each piece in order; ``crossings``: the crease points
+    joining them; ``reason`` (the base's field): why the plan did not converge (``""`` when
+    it did).
+    """
+
+    charts: list[ActiveSet] = field(default_factory=list)
+    crossings: list[CreasePoint] = field(default_factory=list)
+
+
+@dataclass
+class CreasedGoalResult(TaskGoalResult):
+    """A task-goal pose found across creases; ``reason`` says why it failed, if it did."""
+
+    charts: list[ActiveSet] = field(default_factory=list)
+    crossings: list[CreasePoint] = field(default_factory=list)
+    reason: str | None = None
+
+
+class CreasedManifold:
+    """One tangent chart per active set, joined along the switching surfaces.
+
+    Args:
+        skill: the skill (margins, task map and Jacobian, cost gradient).
+        charts: active set -> fitted tangent model of that set's demos.
+        support_q, support_x: ``(N, D)`` / ``(N, d)`` the training demos.
+        labels: ``(N,)`` active set of each demo, as an index into ``active_sets``.
+        active_sets: the distinct active sets of the demos.
+        n_via: via points of a planned path (all pieces together).
+        diagnosis: the :class:`CreaseDiagnosis` of the training demos.
+
+    A query line through the task space is split where the nearest demos' active set
+    changes; each switch is then solved exactly (:func:`crease_point`) and the path
+    planned with the geodesic planner of each chart. A skill with one active set has one
+    chart, and planning is exactly :class:`~drake_manifold.geodesic.GeodesicPlanner`'s.
+    """
+
+    #: Samples of a task-space query line classified by the nearest demo.
+    line_samples = 48
+
+    def __init__(
+        self,
+        skill,
+        charts: dict[ActiveSet, object],
+        support_q: np.ndarray,
+        support_x: np.ndarray,
+        labels: np.ndarray,
+        active_sets: list[ActiveSet],
+        n_via: int = 30,
+        diagnosis: CreaseDiagnosis | None = None,
+        metadata: dict | None = None,
+    ):
+        if not charts:
+            raise InputError("a creased manifold needs at least one chart")
+        self.skill = skill
+        self.charts = dict(charts)
+        self.support_q = as_array(support_q, "support_q", (None, None))
+        self.support_x = as_array(support_x, "support_x", (len(self.support_q), None))
+        self.labels = np.asarray(labels, dtype=int).reshape(len(self.support_q))
+        self.active_sets = [tuple(s) for s in active_sets]
+        self.n_via = int(n_via)
+        self.diagnosis = diagnosis
+        self.metadata = dict(metadata or {})
+        self._tree = cKDTree(self.support_x)
+        self._planners: dict[tuple[ActiveSet, int], GeodesicPlanner] = {}
+        self._fields: dict[ActiveSet, object] = {}
+
+    # --- where things are -------------------------------------------------------------
+    def pose_chart(self, q: np.ndarray) -> ActiveSet:
+        """The active set of pose ``q`` from the skill's margins."""
+        return active_set(inequality_margins(self.skill, q))
+
+    def goal_chart(self, x: np.ndarray) -> ActiveSet:
+        """The active set of the demo nearest to task goal ``x``."""
+        return self.active_sets[self.labels[self._tree.query(np.asarray(x, float))[1]]]
+
+    def chart_field(self, chart: ActiveSet):
+        """The tangent field planned on in ``chart``: the learnt model, projected onto the
+        chart's active face when it has active constraints (:class:`FaceTangentField`)."""
+        if chart not in self._fields:
+            model = self.charts[chart]
+            if chart:
+                member = self.support_q[self.labels == self.active_sets.index(chart)]
+                q_ref = member[np.argmin(np.linalg.norm(member - member.mean(0), axis=1))]
+                model = FaceTangentField(model, self.skill, chart, q_ref, self.support_x.shape[1])
+            self._fields[chart] = model
+        return self._fields[chart]
+
+    def planner(self, chart: ActiveSet, n_via: int) -> GeodesicPlanner:
+        key = (chart, n_via)
+        if key not in self._planners:
+            self._planners[key] = GeodesicPlanner(self.chart_field(chart), n_via=n_via)
+        return self._planners[key]
+
+    def _chart_sequence(self, x_a, x_b, first: ActiveSet, last: ActiveSet):
+        """Charts met along the segment ``x_a -> x_b`` and the brackets ``(s_lo, s_hi)`` of
+        each switch, from the nearest demos; the end charts are the given ones."""
+        s = np.linspace(0.0, 1.0, self.line_samples)
+        idx = self._tree.query(x_a[None] + s[:, None] * (x_b - x_a)[None])[1]
+        sets = [self.active_sets[self.labels[i]] for i in idx]
+        sets[0], sets[-1] = first, last
+        charts, brackets = [sets[0]], []
+        for k in range(1, len(sets)):
+            if sets[k] != charts[-1]:
+                charts.append(sets[k])
+                brackets.append((s[k - 1], s[k]))
+        return charts, brackets
+
+    def _crossings(self, x_a, x_b, charts, brackets, strict_end: bool = True):
+        """Exact crease points of the switches in ``brackets``; returns the charts actually
+        crossed (a guessed switch with no crease point is skipped, a switch and its undoing
+        at one point cancel), the crease points and a failure reason (None on success).
+        With ``strict_end`` the last chart must be ``charts[-1]`` (known from a pose)."""
+        out_charts, crossings, skipped = [charts[0]], [], []
+        for b, (lo, hi) in zip(charts[1:], brackets):
+            a = out_charts[-1]
+            if a == b:
+                continue
+            diff = set(a) ^ set(b)
+            if len(diff) != 1:
+                return (
+                    out_charts,
+                    crossings,
+                    (
+                        f"the path switches {sorted(diff)} at once between charts {list(a)} and "
+                        f"{list(b)}; only one constraint may switch at a crease"
+                    ),
+                )
+            s0 = 0.5 * (lo + hi)
+            switching = diff.pop()
+            after = crossings[-1].s if crossings else 0.0
+            common = sorted(set(a) & set(b))
+            # The nearest demo at the guessed switch first; then, when the chart sequence
+            # needs this switch to end right (far from the demos, when extrapolating), seeds
+            # spread along the segment.
+            seeds = [s0]
+            if strict_end and b == charts[-1]:
+                seeds += [after + f * (1.0 - after) for f in (0.1, 0.3, 0.5, 0.7, 0.9)]
+            for seed in seeds:
+                q0 = self.support_q[self._tree.query(x_a + seed * (x_b - x_a))[1]]
+                point = crease_point(self.skill, x_a, x_b, common, switching, q0, seed)
+                if point.converged and after - 1e-9 <= point.s <= 1 + 1e-9:
+                    break
+            if not point.converged or not after - 1e-9 <= point.s <= 1 + 1e-9:
+                # No crease on the segment here: the nearest-demo labels only guessed one.
+                skipped.append(
+                    f"{switching!r} near s = {s0:.3f} (KKT residual {point.residual:.2e}, "
+                    f"s = {point.s:.3f})"
+                )
+                continue
+            if crossings and abs(point.s - crossings[-1].s) < 1e-7 and len(out_charts) > 1:
+                # The nearest-demo labels flickered at one crease: no piece in between.
+                crossings.pop()
+                out_charts.pop()
+                continue
+            crossings.append(point)
+            out_charts.append(b)
+        if strict_end and out_charts[-1] != charts[-1]:
+            return (
+                out_charts,
+                crossings,
+                (
+                    f"the path must end in chart {list(charts[-1])} but no exact crease point "
+                    f"into it was found on the task line (tried: {'; '.join(skipped)})"
+                ),
+            )
+        return out_charts, crossings, None
+
+    def _missing_chart(self, charts) -> str | None:
+        for c in charts:
+            if c not in self.charts:
+                return f"the path enters active set {list(c)}, for which no chart was learnt"
+        return None
+
+    # --- planning ---------------------------------------------------------------------
+    def plan(self, q_start: np.ndarray, q_end: np.ndarray) -> CreasedPath:
+        """Path ``(n_via, D)`` from ``q_start`` to ``q_end`` across any creases between them.
+
+        Pieces are geodesics of each chart between consecutive crease points (via points
+        shared in proportion to the pieces' joint-space chord lengths); every interior via
+        point is projected onto its active face. Never raises on a planning failure:
+        ``converged`` is False and ``reason`` says why.
+        """
+        t0 = time.perf_counter()
+        skill = self.skill
+        q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
+        q_end = as_array(q_end, "q_end", (self.support_q.shape[1],))
+        first, last = self.pose_chart(q_start), self.pose_chart(q_end)
+        x_a = np.asarray(skill.task_map(q_start), float)
+        x_b = np.asarray(skill.task_map(q_end), float)
+        charts, brackets = self._chart_sequence(x_a, x_b, first, last)
+        reason = self._missing_chart(charts)
+        crossings: list[CreasePoint] = []
+        if reason is None:
+            charts, crossings, reason = self._crossings(x_a, x_b, charts, brackets)
+        if reason is not None:
+            # No plan: the straight chord, its via points still moved onto the faces they
+            # would violate, so that even a failed plan keeps the constraints.
+            straight = keep_constraints(skill, np.linspace(q_start, q_end, self.n_via), ())
+            return CreasedPath(
+                straight, path_length(straight), 0, False, float("nan"),
+                time.perf_counter() - t0, reason, charts, crossings,
+            )  # fmt: skip
+        nodes = [q_start] + [c.q for c in crossings] + [q_end]
+        counts = _share_via_points([np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])],
+                                   self.n_via)  # fmt: skip
+        pieces, converged, residual, iterations, reason = [], True, 0.0, 0, None
+        for k, (chart, a, b, n) in enumerate(zip(charts, nodes, nodes[1:], counts)):
+            if n == 2 or np.array_equal(a, b):
+                piece = np.linspace(a, b, n)
+            else:
+                # On a face, start from the chord's points moved onto the face with their
+                # task values held (on the manifold where the face has its dimension): a
+                # straight chord across a curved face can trap the Newton iteration.
+                start = project_batch_to_face(skill, np.linspace(a, b, n), chart) if chart else None
+                result = self.planner(chart, n).plan(a, b, initial_path=start)
+                if not result.converged:
+                    # Start again from the chart's own poses along the task line.
+                    walk = self.planner(chart, n).reach_task_goal(
+                        a, skill.task_map(b), skill.task_map, skill.task_jacobian, n_substeps=n
+                    )
+                    retry = self.planner(chart, n).plan(
+                        a, b, initial_path=np.vstack([walk.poses, b[None]])
+                    )
+                    if retry.converged:
+                        result = retry
+                    elif walk.converged:
+                        # No geodesic, but the walk itself lies on the chart: return it
+                        # (resampled) rather than a diverged iterate; still not converged.
+                        result.path = _resample(np.vstack([walk.poses, b[None]]), n)
+                piece, iterations = result.path, iterations + result.iterations
+                residual = max(residual, result.manifold_residual)
+                if not result.converged and reason is None:
+                    converged = False
+                    reason = f"piece {k} in chart {list(chart)} did not converge"
+                    reason += f" ({result.reason})" if result.reason else ""
+            pieces.append(keep_constraints(skill, piece, chart))
+        path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
+        return CreasedPath(
+            path, path_length(path), iterations, converged, residual,
+            time.perf_counter() - t0, reason or "", charts, crossings,
+        )  # fmt: skip
+
+    def reach_task_goal(
+        self,
+        q_start: np.ndarray,
+        x_goal: np.ndarray,
+        task_map=None,
+        task_jacobian=None,
+        **kwargs,
+    ) -> CreasedGoalResult:
+        """The pose on the manifold with task value ``x_goal``, from ``q_start``, without the
+        optimiser: jump to the exact crease points on the task line, then move along the
+        last chart (:meth:`GeodesicPlanner.reach_task_goal`) and project onto its face.
+
+        ``task_map``/``task_jacobian`` default to the skill's (same signature as the
+        single-chart planner's); ``kwargs`` go to the last chart's reach.
+        """
+        t0 = time.perf_counter()
+        skill = self.skill
+        task_map = task_map or skill.task_map
+        task_jacobian = task_jacobian or skill.task_jacobian
+        q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
+        x_goal = as_array(x_goal, "x_goal", (self.support_x.shape[1],))
+        x_a = np.asarray(task_map(q_start), float)
+        charts, brackets = self._chart_sequence(
+            x_a, x_goal, self.pose_chart(q_start), self.goal_chart(x_goal)
+        )
+        reason = self._missing_chart(charts)
+        crossings: list[CreasePoint] = []
+        if reason is None:
+            charts, crossings, reason = self._crossings(
+                x_a, x_goal, charts, brackets, strict_end=False
+            )
+        if reason is not None:
+            err = float(np.linalg.norm(task_map(q_start) - x_goal))
+            return CreasedGoalResult(
+                q_start, err, 0, False, q_start[None], time.perf_counter() - t0,
+                charts, crossings, reason,
+            )  # fmt: skip
+        q = crossings[-1].q if crossings else q_start
+        chart = charts[-1]
+        planner = self.planner(chart, self.n_via)
+        goal = planner.reach_task_goal(q, x_goal, task_map, task_jacobian, **kwargs)
+        # The goal's chart was only guessed from the nearest demo: if the reached pose
+        # violates a constraint of another chart, or has a negative multiplier, the line
+        # crosses one more crease. Find it exactly and reach on from there.
+        for _ in range(len(self.charts)):
+            missed = self._missed_switch(goal.pose, chart) if goal.converged else None
+            if missed is None:
+                break
+            switching, common, s0 = missed
+            x_from = np.asarray(task_map(q), float)
+            q0 = self.support_q[self._tree.query(x_from + s0 * (x_goal - x_from))[1]]
+            point = crease_point(skill, x_from, x_goal, common, switching, q0, s0)
+            new_chart = tuple(sorted(set(chart) ^ {switching}))
+            if not point.converged or not 0.0 <= point.s <= 1.0 or new_chart not in self.charts:
+                break
+            crossings.append(point)
+            charts.append(new_chart)
+            q, chart = point.q, new_chart
+            goal = self.planner(chart, self.n_via).reach_task_goal(
+                q, x_goal, task_map, task_jacobian, **kwargs
+            )
+        pose = keep_constraints(skill, np.stack([q, goal.pose, goal.pose]), chart)[1]
+        err = float(np.linalg.norm(task_map(pose) - x_goal))
+        tol = kwargs.get("tol", 1e-10)
+        reason = None
+        if not goal.converged:
+            reason = _reach_failure_reason(self, goal, chart, x_goal)
+        poses = np.vstack([q_start[None]] + [c.q[None] for c in crossings] + [goal.poses, pose])
+        return CreasedGoalResult(
+            pose, err, goal.iterations, bool(goal.converged and err <= tol), poses,
+            time.perf_counter() - t0, charts, crossings, reason,
+        )  # fmt: skip
+
+    def _missed_switch(self, pose: np.ndarray, chart: ActiveSet):
+        """``(constraint, common set, s guess)`` of a switch that ``pose``, reached in
+        ``chart``, shows was missed: a violated inequality, or an active one whose
+        multiplier has turned negative; None if the pose is a KKT point of ``chart``."""
+        margins = inequality_margins(self.skill, pose)
+        violated = [n for n, v in margins.items() if v < -ACTIVE_TOLERANCE and n not in chart]
+        if violated:
+            return violated[0], list(chart), 0.5
+        if chart:
+            nu, _ = kkt_multipliers(self.skill, pose, list(chart))
+            mu = nu[-len(chart) :]
+            if mu.min() < 0.0:
+                k = int(np.argmin(mu))
+                return chart[k], [c for i, c in enumerate(chart) if i != k], 0.5
+        return None
+
+    def describe(self) -> dict:
+        out = {
+            "charts": [
+                {
+                    "active_set": list(s),
+                    "n_demos": int(np.sum(self.labels == self.active_sets.index(s))),
+                    "n_rbf": getattr(m, "n_rbf", None),
+                    "reg": getattr(m, "reg", None),
+                    "rbf_scale": getattr(m, "rbf_scale", None),
+                    "held_out_error": getattr(m, "test_error_", None),
+                }
+                for s, m in self.charts.items()
+            ]
+        }
+        if self.diagnosis is not None:
+            out["diagnosis"] = self.diagnosis.describe(labels=False)
+        return out
+
+
+def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str:
+    """Why a reach in one chart stopped short: singular J·H, or a goal outside the region."""
+    skill = manifold.skill
+    region = getattr(skill, "region", None)
+    if region is not None and float(region.distance(x_goal)) > 0.0:
+        where = f"goal lies {float(region.distance(x_goal)):.3g} outside the region of support"
+    else:
+        where = "goal lies inside the region of support"
+    H = manifold.chart_field(chart).tangent_basis(goal.pose[None])[0]
+    sv = np.linalg.svd(np.asarray(skill.task_jacobian(goal.pose)) @ H, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    kind = "singular J·H" if cond > 1e6 else f"J·H condition number {cond:.3g}"
+    return (
+        f"reach stopped {goal.task_error:.3g} from the goal in chart {list(chart)}: {kind}; {where}"
+    )
+
+
+def _share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:
+    """Points per piece (each >= 2, sharing junctions) in proportion to ``lengths``, so that
+    ``sum(n_k - 1) + 1 == n_via``."""
+    k = len(lengths)
+    segments = n_via - 1
+    if segments < k:
+        raise InputError(f"{n_via} via points cannot cover {k} pieces")
+    lengths = np.maximum(np.asarray(lengths, float), 0.0)
+    total = lengths.sum()
+    share = np.full(k, segments / k) if total <= 0 else lengths / total * segments
+    counts = np.maximum(1, np.floor(share).astype(int))
+    while counts.sum() < segments:
+        counts[np.argmax(share - counts)] += 1
+    while counts.sum() > segments:
+        counts[np.argmax(np.where(counts > 1, counts - share, -np.inf))] -= 1
+    return (counts + 1).tolist()
+
+
+# --------------------------------------------------------------------------------------
+# Learning
+# --------------------------------------------------------------------------------------
+
+
+def learn_creased_manifold(
+    skill,
+    Q: np.ndarray,
+    X: np.ndarray,
+    trajectory: np.ndarray,
+    fit_chart,
+    k_neighbours: int = 6,
+    n_via: int = 30,
+    min_chart_demos: int = 8,
+    metadata: dict | None = None,
+) -> CreasedManifold:
+    """One chart per active set of the demos ``Q`` (``(N, D)``, task values ``X``).
+
+    ``fit_chart(Q_chart, edges) -> model`` fits a tangent model (e.g. a closure over
+    :func:`~drake_manifold.lsml.select_model`) on one chart's demos and their own
+    neighbour graph. Active sets with fewer than ``min_chart_demos`` demos get no chart (a
+    path entering one reports it). The diagnosis is of the graph over all demos.
+    """
+    from drake_manifold.graph import build_neighbourhood_graph
+
+    Q = as_array(Q, "poses", (None, None))
+    X = as_array(X, "task values", (len(Q), None))
+    trajectory = np.asarray(trajectory, dtype=int).reshape(len(Q))
+    graph = build_neighbourhood_graph(X, trajectory, k=k_neighbours)
+    diagnosis = diagnose_creases(skill, Q, X, graph.edges)
+    charts = {}
+    for index, active in enumerate(diagnosis.active_sets):
+        member = np.flatnonzero(diagnosis.labels == index)
+        if len(member) < min_chart_demos:
+            continue
+        sub = build_neighbourhood_graph(X[member], trajectory[member], k=k_neighbours)
+        charts[active] = fit_chart(Q[member], sub.edges)
+    if not charts:
+        raise InputError(
+            f"no active set has {min_chart_demos} demos or more: {diagnosis.message()}"
+        )
+    return CreasedManifold(
+        skill,
+        charts,
+        Q,
+        X,
+        diagnosis.labels,
+        diagnosis.active_sets,
+        n_via=n_via,
+        diagnosis=diagnosis,
+        metadata=metadata,
+    )
