@@ -80,9 +80,9 @@ def learnt_tangent_map(
     along a learnt tangent model ``model`` (``tangent_basis`` ``(N, D) -> (N, D, d)``), with
     ``task_jacobian`` ``(D,) -> (d, D)`` the skill's."""
 
-    def tangent_map(Q: np.ndarray) -> np.ndarray:  # noqa: N803
-        H = model.tangent_basis(Q)  # noqa: N806
-        J = np.array([task_jacobian(q) for q in Q])  # noqa: N806
+    def tangent_map(Q: np.ndarray) -> np.ndarray:
+        H = model.tangent_basis(Q)
+        J = np.array([task_jacobian(q) for q in Q])
         return H @ np.linalg.inv(J @ H)
 
     return tangent_map
@@ -366,7 +366,7 @@ class ProMPBaseline(Baseline):
         self.condition_variance = float(condition_variance)
 
     def fit(self, demos: DemoSet) -> ProMPBaseline:
-        ProMP = _require_movement_primitives()  # noqa: N806
+        ProMP = _require_movement_primitives()
         times, poses = [], []
         for t in np.unique(demos.trajectory):
             q = demos.q[demos.trajectory == t]
@@ -453,7 +453,7 @@ class KinematicTrajOptBaseline(Baseline):
         from pydrake.solvers import Solve
         from pydrake.trajectories import BsplineTrajectory
 
-        D = len(q_start)  # noqa: N806
+        D = len(q_start)
         trajopt = KinematicTrajectoryOptimization(D, self.num_control_points, spline_order=4)
         trajopt.AddPathLengthCost(1.0)
         trajopt.AddPositionBounds(self.joint_lower, self.joint_upper)

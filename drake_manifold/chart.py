@@ -45,7 +45,7 @@ def demo_sensitivities(
     return out
 
 
-def _kernel_blocks(X, Y, eps2):  # noqa: N803
+def _kernel_blocks(X, Y, eps2):
     """Gaussian kernel ``phi`` ``(n, m)`` and the differences ``r = X_i - Y_j`` ``(n, m, d)``."""
     r = X[:, None, :] - Y[None, :, :]
     return np.exp(-eps2 * np.sum(r**2, axis=-1)), r
@@ -83,10 +83,10 @@ class SensitivityChart(Baseline):
         self.random_state = random_state
 
     # --- the Hermite system -----------------------------------------------------------
-    def _system(self, X, eps2):  # noqa: N803
+    def _system(self, X, eps2):
         n, d = X.shape
         phi, r = _kernel_blocks(X, X, eps2)
-        A = np.empty((n * (1 + d), n * (1 + d)))  # noqa: N806
+        A = np.empty((n * (1 + d), n * (1 + d)))
         A[:n, :n] = phi
         grad = 2 * eps2 * r * phi[..., None]  # d phi / d y_k at (x_i, x_j)
         A[:n, n:] = grad.reshape(n, n * d)
@@ -96,11 +96,11 @@ class SensitivityChart(Baseline):
         A[n:, n:] = hess.transpose(0, 2, 1, 3).reshape(n * d, n * d)
         return A + self.ridge * np.eye(len(A))
 
-    def _solve(self, X, Q, G, eps2):  # noqa: N803
+    def _solve(self, X, Q, G, eps2):
         rhs = np.concatenate([Q, G.transpose(0, 2, 1).reshape(-1, Q.shape[1])])
         return cho_solve(cho_factor(self._system(X, eps2)), rhs)
 
-    def _evaluate(self, Xq, X, coef, eps2, jacobian=False):  # noqa: N803
+    def _evaluate(self, Xq, X, coef, eps2, jacobian=False):
         """Chart values ``(m, D)`` at ``Xq`` ``(m, d)`` (and the Jacobians ``(m, D, d)``):
         one matrix product per output, the coefficients stacked by derivative direction."""
         d = X.shape[1]
@@ -126,12 +126,12 @@ class SensitivityChart(Baseline):
     def fit(self, demos: DemoSet, sensitivities: np.ndarray | None = None) -> SensitivityChart:
         if sensitivities is None:
             raise InputError("the chart needs the demos' sensitivities (demo_sensitivities)")
-        G = as_array(sensitivities, "sensitivities", (len(demos), demos.joint_dim, demos.task_dim))  # noqa: N806
+        G = as_array(sensitivities, "sensitivities", (len(demos), demos.joint_dim, demos.task_dim))
         self.x_mean_ = demos.x.mean(axis=0)
         spread = demos.x.std(axis=0)
         self.x_scale_ = np.where(spread > 0, spread, 1.0)
-        X = (demos.x - self.x_mean_) / self.x_scale_  # noqa: N806
-        Gs = G * self.x_scale_  # dq / d(scaled x)  # noqa: N806
+        X = (demos.x - self.x_mean_) / self.x_scale_
+        Gs = G * self.x_scale_  # dq / d(scaled x)
         spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
         order = np.random.default_rng(self.random_state).permutation(len(X))
         n_test = max(1, int(round(self.test_fraction * len(X))))
@@ -174,7 +174,7 @@ class SensitivityChart(Baseline):
             # Move the chart coordinate so that f(chart(z)) = goal: a d x d Newton system,
             # d f(chart)/dz by central differences of the batched task map along dq.
             h = self.difference_step
-            J = np.stack(  # noqa: N806
+            J = np.stack(
                 [
                     (self.task_map(q + h * dq[:, :, l]) - self.task_map(q - h * dq[:, :, l]))
                     / (2 * h)

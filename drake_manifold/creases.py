@@ -479,11 +479,11 @@ class FaceTangentField:
     def _raw(self, Q: np.ndarray) -> np.ndarray:
         return self.basis[None] if self.exact else self.field.tangent_basis(Q)
 
-    def tangent_basis(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+    def tangent_basis(self, Q: np.ndarray) -> np.ndarray:
         Q = np.asarray(Q, dtype=float)
         return self._projector(Q)[0] @ self._raw(Q)
 
-    def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+    def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:
         Q = np.asarray(Q, dtype=float)
         N, D = Q.shape
         G = margin_jacobian_batch(self.skill, Q, self.active)

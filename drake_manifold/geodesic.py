@@ -78,11 +78,11 @@ __all__ = [
 class TangentField(Protocol):
     """What the planner needs from a tangent-space model H(q) of a d-dimensional manifold."""
 
-    def tangent_basis(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+    def tangent_basis(self, Q: np.ndarray) -> np.ndarray:
         """(N, D) points → (N, D, d): columns span the tangent space; not orthonormal in general."""
         ...
 
-    def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+    def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:
         """(N, D) points → (N, D, d, D): ``dH[n, a, k] / dq[n, b]``."""
         ...
 
@@ -247,7 +247,7 @@ class _FieldNotFinite(Exception):
     """The field returned NaN/inf or a singular basis at some iterate (handled internally)."""
 
 
-def _call_basis(field: TangentField, Z: np.ndarray, D: int) -> np.ndarray:  # noqa: N803
+def _call_basis(field: TangentField, Z: np.ndarray, D: int) -> np.ndarray:
     H = np.asarray(field.tangent_basis(Z), dtype=float)
     if H.ndim != 3 or H.shape[:2] != (Z.shape[0], D) or not 1 <= H.shape[2] < D:
         raise InputError(
@@ -257,7 +257,7 @@ def _call_basis(field: TangentField, Z: np.ndarray, D: int) -> np.ndarray:  # no
     return H
 
 
-def _call_jacobian(field: TangentField, Z: np.ndarray, D: int, d: int) -> np.ndarray:  # noqa: N803
+def _call_jacobian(field: TangentField, Z: np.ndarray, D: int, d: int) -> np.ndarray:
     dH = np.asarray(field.tangent_basis_jacobian(Z), dtype=float)
     if dH.shape != (Z.shape[0], D, d, D):
         raise InputError(
@@ -267,7 +267,7 @@ def _call_jacobian(field: TangentField, Z: np.ndarray, D: int, d: int) -> np.nda
     return dH
 
 
-def _projector_parts(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # noqa: N803
+def _projector_parts(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, D, d) bases → pseudo-inverses H⁺ (N, d, D) and normal projectors I - P (N, D, D)."""
     Ht = H.transpose(0, 2, 1)
     try:
@@ -280,7 +280,7 @@ def _projector_parts(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # noqa: N
 
 
 @lru_cache(maxsize=64)
-def _band_pattern(m: int, D: int) -> tuple[np.ndarray, int, tuple[int, int]]:  # noqa: N803
+def _band_pattern(m: int, D: int) -> tuple[np.ndarray, int, tuple[int, int]]:
     """Flat indices into LAPACK band storage for the block-tridiagonal Jacobian.
 
     Built once per (number of interior points m, D) and cached: the hot loop then scatters
@@ -455,7 +455,7 @@ class GeodesicPlanner:
             reason=reason,
         )
 
-    def _initial_path(self, kind, q_start, q_end, n, D, initial_path):  # noqa: N803
+    def _initial_path(self, kind, q_start, q_end, n, D, initial_path):
         if kind == "given":
             Q = _resample(initial_path, n)
         elif kind == "linear":
@@ -467,7 +467,7 @@ class GeodesicPlanner:
         Q[-1] = q_end
         return Q
 
-    def _march(self, q_start, q_end, n, D):  # noqa: N803
+    def _march(self, q_start, q_end, n, D):
         """Walk along the manifold towards q_end: midpoint-rule steps along P_H (q_end - q).
 
         Each step covers 1/(steps left) of the remaining straight distance, so the walk
@@ -501,7 +501,7 @@ class GeodesicPlanner:
         Q[-1] = q_end
         return Q
 
-    def _solve(self, Q, D, scale):  # noqa: N803
+    def _solve(self, Q, D, scale):
         """Damped Newton on the fixed-point equations. Returns (Q, converged, |F|, resid, it).
 
         Near convergence the banded LU of the last Jacobian is reused (chord steps) while the
@@ -578,14 +578,14 @@ class GeodesicPlanner:
             moved += alpha * step_norm
         return Q, converged, fnorm, resid, it
 
-    def _segment_residual(self, Q, D):  # noqa: N803
+    def _segment_residual(self, Q, D):
         """max_i ‖(I - P̄_i) Δ_i‖ / ‖Δ_i‖ with one basis call at the midpoints (no Jacobian)."""
         delta = Q[1:] - Q[:-1]
         H = _call_basis(self.field, 0.5 * (Q[1:] + Q[:-1]), D)
         Hp, IP = _projector_parts(H)
         return _max_ratio((IP @ delta[:, :, None])[..., 0], delta)
 
-    def _linearise(self, Q, D, jacobian):  # noqa: N803
+    def _linearise(self, Q, D, jacobian):
         """Fixed-point residual F (m, D), stacked Jacobian blocks, manifold residual of Q.
 
         With ``jacobian`` False the blocks are None and the tangent-basis Jacobian is only
@@ -824,7 +824,7 @@ def _task_value(task_map, q: np.ndarray, dx: int) -> np.ndarray:
     return value
 
 
-def _task_jac(task_jacobian, q: np.ndarray, dx: int, D: int) -> np.ndarray:  # noqa: N803
+def _task_jac(task_jacobian, q: np.ndarray, dx: int, D: int) -> np.ndarray:
     value = np.asarray(task_jacobian(q), dtype=float)
     if value.shape != (dx, D):
         raise InputError(f"task_jacobian must return shape ({dx}, {D}), got {value.shape}")

@@ -34,7 +34,7 @@ def model_url(file_name: str) -> str:
     return f"package://{PACKAGE_NAME}/{file_name}"
 
 
-def ConfigureParser(parser: Parser) -> Parser:  # noqa: N802 - the name manipulation uses
+def ConfigureParser(parser: Parser) -> Parser:  # the name manipulation uses
     """Register the ``drake_manifold`` package with ``parser`` (strict parsing on)."""
     package_map = parser.package_map()
     if not package_map.Contains(PACKAGE_NAME):

@@ -65,7 +65,7 @@ def test_unfitted_and_bad_queries_are_clear_errors():
 
 def test_nearest_demo_first_order_corrections():
     # A linear task map x = A q: the J+ step is exact in task space.
-    A = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])  # noqa: N806
+    A = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])
     demos = _demos()
     demos = DemoSet(demos.q, demos.q @ A.T, demos.trajectory)
     model = NearestDemoBaseline(lambda q: q @ A.T, lambda q: A).fit(demos)
@@ -217,7 +217,7 @@ def test_sensitivity_chart_uses_the_tangents():
 
     # Sparse demos (4 x 4): values and exact tangents beat values alone.
     demos = _demos(4, 4)
-    A = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])  # noqa: N806  a linear task map
+    A = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])  # a linear task map
     demos = DemoSet(demos.q, demos.x, demos.trajectory)
     chart = SensitivityChart(None, newton_steps=0)  # no task correction: no task map
     chart.fit(demos, _jacobian_of_optimal(demos.x))

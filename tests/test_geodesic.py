@@ -34,16 +34,16 @@ class PlaneField:
     def __init__(self, basis: np.ndarray):
         self.basis = np.asarray(basis, dtype=float)
 
-    def tangent_basis(self, Q):  # noqa: N803
+    def tangent_basis(self, Q):
         return np.broadcast_to(self.basis, (len(Q), *self.basis.shape)).copy()
 
-    def tangent_basis_jacobian(self, Q):  # noqa: N803
+    def tangent_basis_jacobian(self, Q):
         D, d = self.basis.shape
         return np.zeros((len(Q), D, d, D))
 
 
 class SphereField:
-    def tangent_basis(self, Q):  # noqa: N803
+    def tangent_basis(self, Q):
         Q = np.asarray(Q, dtype=float)
         x, y, z = Q.T
         H = np.zeros((len(Q), 3, 2))
@@ -51,7 +51,7 @@ class SphereField:
         H[:, 1, 1], H[:, 2, 1] = z, -y
         return H
 
-    def tangent_basis_jacobian(self, Q):  # noqa: N803
+    def tangent_basis_jacobian(self, Q):
         dH = np.zeros((len(Q), 3, 2, 3))
         dH[:, 0, 0, 2] = 1.0
         dH[:, 2, 0, 0] = -1.0
@@ -64,7 +64,7 @@ class ScaledSphereField(SphereField):
     """H(q) A(q) with A = [[2 + x, 0.3 + y], [0.5 z, 1 + x^2]], invertible for |q| <= 1."""
 
     @staticmethod
-    def _mix(Q):  # noqa: N803
+    def _mix(Q):
         x, y, z = np.asarray(Q, dtype=float).T
         A = np.empty((len(Q), 2, 2))
         A[:, 0, 0], A[:, 0, 1] = 2.0 + x, 0.3 + y
@@ -76,11 +76,11 @@ class ScaledSphereField(SphereField):
         dA[:, 1, 1, 0] = 2.0 * x
         return A, dA
 
-    def tangent_basis(self, Q):  # noqa: N803
+    def tangent_basis(self, Q):
         A, _ = self._mix(Q)
         return super().tangent_basis(Q) @ A
 
-    def tangent_basis_jacobian(self, Q):  # noqa: N803
+    def tangent_basis_jacobian(self, Q):
         H = super().tangent_basis(Q)
         dH = super().tangent_basis_jacobian(Q)
         A, dA = self._mix(Q)
@@ -96,17 +96,17 @@ class GraphField:
         self.A = 0.5 * rng.standard_normal(D - d)
         self.W = rng.standard_normal((D - d, d))
 
-    def g(self, U):  # noqa: N803
+    def g(self, U):
         return self.A * np.sin(np.atleast_2d(U) @ self.W.T)
 
-    def tangent_basis(self, Q):  # noqa: N803
+    def tangent_basis(self, Q):
         c = np.cos(Q[:, : self.d] @ self.W.T)
         H = np.zeros((len(Q), self.D, self.d))
         H[:, : self.d, :] = np.eye(self.d)
         H[:, self.d :, :] = (self.A * c)[:, :, None] * self.W[None]
         return H
 
-    def tangent_basis_jacobian(self, Q):  # noqa: N803
+    def tangent_basis_jacobian(self, Q):
         s = np.sin(Q[:, : self.d] @ self.W.T)
         dH = np.zeros((len(Q), self.D, self.d, self.D))
         dH[:, self.d :, :, : self.d] = (
@@ -122,14 +122,14 @@ class HeisenbergField:
     def __init__(self, a: float):
         self.a = a
 
-    def tangent_basis(self, Q):  # noqa: N803
+    def tangent_basis(self, Q):
         H = np.zeros((len(Q), 3, 2))
         H[:, 0, 0] = 1.0
         H[:, 1, 1] = 1.0
         H[:, 2, 0] = self.a * Q[:, 1]
         return H
 
-    def tangent_basis_jacobian(self, Q):  # noqa: N803
+    def tangent_basis_jacobian(self, Q):
         dH = np.zeros((len(Q), 3, 2, 3))
         dH[:, 2, 0, 1] = self.a
         return dH
@@ -416,11 +416,11 @@ def test_field_without_the_protocol_or_with_wrong_shapes_raises_input_error():
         GeodesicPlanner(object())
 
     class WrongJacobian(SphereField):
-        def tangent_basis_jacobian(self, Q):  # noqa: N803
+        def tangent_basis_jacobian(self, Q):
             return np.zeros((len(Q), 3, 2))
 
     class WrongBasis(SphereField):
-        def tangent_basis(self, Q):  # noqa: N803
+        def tangent_basis(self, Q):
             return np.zeros((len(Q), 4, 2))  # a 4-D field used with 3-D poses
 
     a, b = sphere_point(30, 0), sphere_point(30, 90)
@@ -434,7 +434,7 @@ def test_field_without_the_protocol_or_with_wrong_shapes_raises_input_error():
 
 def test_field_returning_nan_is_an_error_not_a_nan_path():
     class NanField(SphereField):
-        def tangent_basis(self, Q):  # noqa: N803
+        def tangent_basis(self, Q):
             return np.full((len(Q), 3, 2), np.nan)
 
     with pytest.raises(InputError, match="NaN"):
@@ -445,7 +445,7 @@ def test_auto_falls_back_to_marching_when_the_straight_line_leaves_the_support()
     class SupportedSphere(SphereField):
         """NaN inside |q| < 0.9, as a learnt field is meaningless far from its data."""
 
-        def tangent_basis(self, Q):  # noqa: N803
+        def tangent_basis(self, Q):
             H = super().tangent_basis(Q)
             H[np.linalg.norm(Q, axis=1) < 0.9] = np.nan
             return H

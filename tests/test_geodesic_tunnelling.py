@@ -11,13 +11,13 @@ from drake_manifold.geodesic import GeodesicPlanner
 class CylinderField:
     """The unit cylinder x² + y² = 1 in R³: H = [(-y, x, 0), (0, 0, 1)] (exact)."""
 
-    def tangent_basis(self, Q):  # noqa: N803
-        H = np.zeros((len(Q), 3, 2))  # noqa: N806
+    def tangent_basis(self, Q):
+        H = np.zeros((len(Q), 3, 2))
         H[:, 0, 0], H[:, 1, 0], H[:, 2, 1] = -Q[:, 1], Q[:, 0], 1.0
         return H
 
-    def tangent_basis_jacobian(self, Q):  # noqa: N803
-        J = np.zeros((len(Q), 3, 2, 3))  # noqa: N806
+    def tangent_basis_jacobian(self, Q):
+        J = np.zeros((len(Q), 3, 2, 3))
         J[:, 0, 0, 1], J[:, 1, 0, 0] = -1.0, 1.0
         return J
 
@@ -29,14 +29,14 @@ class CylinderField:
 class FlatTorusField:
     """The flat torus (cos a, sin a, cos b, sin b) in R⁴ (exact)."""
 
-    def tangent_basis(self, Q):  # noqa: N803
-        H = np.zeros((len(Q), 4, 2))  # noqa: N806
+    def tangent_basis(self, Q):
+        H = np.zeros((len(Q), 4, 2))
         H[:, 0, 0], H[:, 1, 0] = -Q[:, 1], Q[:, 0]
         H[:, 2, 1], H[:, 3, 1] = -Q[:, 3], Q[:, 2]
         return H
 
-    def tangent_basis_jacobian(self, Q):  # noqa: N803
-        J = np.zeros((len(Q), 4, 2, 4))  # noqa: N806
+    def tangent_basis_jacobian(self, Q):
+        J = np.zeros((len(Q), 4, 2, 4))
         J[:, 0, 0, 1], J[:, 1, 0, 0] = -1.0, 1.0
         J[:, 2, 1, 3], J[:, 3, 1, 2] = -1.0, 1.0
         return J

@@ -118,8 +118,8 @@ def test_regenerated_model_agrees_with_the_shipped_one(kind):
     graph = neighbourhood_graph(demos, kind, settings)
     np.testing.assert_array_equal(graph.edges, shipped.metadata["graph_edges"])
     again, _ = learn_phase(demos, kind, settings, hyper=shipped.metadata["selected"])
-    H_shipped = shipped.model.tangent_basis(demos.q)  # noqa: N806
-    H_again = again.model.tangent_basis(demos.q)  # noqa: N806
+    H_shipped = shipped.model.tangent_basis(demos.q)
+    H_again = again.model.tangent_basis(demos.q)
     assert _max_sine(H_shipped, H_again) < 1e-6
 
 

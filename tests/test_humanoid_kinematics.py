@@ -43,13 +43,13 @@ def test_relative_kinematics_and_jacobians_match_drake(kin, program, poses, stan
 def test_angular_jacobian_matches_finite_differences(kin, poses):
     q = poses[0]
     h = 1e-6
-    R0 = kin.relative(q, "left").R[0]  # noqa: N806
-    Jw = kin.relative(q, "left").Jw[0]  # noqa: N806
+    R0 = kin.relative(q, "left").R[0]
+    Jw = kin.relative(q, "left").Jw[0]
     for j in range(19):
         dq = np.zeros(19)
         dq[j] = h
-        dR = (kin.relative(q + dq, "left").R[0] - kin.relative(q - dq, "left").R[0]) / (2 * h)  # noqa: N806
-        W = dR @ R0.T  # noqa: N806  skew(omega) in the stance-sole frame
+        dR = (kin.relative(q + dq, "left").R[0] - kin.relative(q - dq, "left").R[0]) / (2 * h)
+        W = dR @ R0.T  # skew(omega) in the stance-sole frame
         np.testing.assert_allclose([W[2, 1], W[0, 2], W[1, 0]], Jw[:, j], atol=1e-8)
 
 
@@ -94,7 +94,7 @@ def test_shapes_and_bad_input(kin):
     single = kin.relative(q, "left")
     assert single.p.shape == (1, 3) and single.Jp.shape == (1, 3, 19)
     assert kin.relative(q, "left", jacobians=False).Jp is None
-    x, J = kin.task("weight_shift", np.stack([q, q]), "right")  # noqa: N806
+    x, J = kin.task("weight_shift", np.stack([q, q]), "right")
     assert x.shape == (2, 3) and J.shape == (2, 3, 19)
     assert kin.body_transforms(q).shape == (19, 1, 4, 7)
     with pytest.raises(InputError):

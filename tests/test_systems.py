@@ -96,7 +96,7 @@ def plant_and_model():
     return plant, model
 
 
-def _state_with_sole_at(plant, model, q, stance, X_WS):  # noqa: N803
+def _state_with_sole_at(plant, model, q, stance, X_WS):
     ctx = plant.CreateDefaultContext()
     set_pose(plant, ctx, q, stance, X_WS, model=model)
     return plant.GetPositionsAndVelocities(ctx)
@@ -154,7 +154,7 @@ def test_footstep_source_outputs_the_footsteps():
 
 
 def test_target_in_sole_frame_uses_the_sole_pose():
-    X_WS = RigidTransform(RollPitchYaw(0, 0, np.pi / 2), [1.0, 2.0, 0.001])  # noqa: N806
+    X_WS = RigidTransform(RollPitchYaw(0, 0, np.pi / 2), [1.0, 2.0, 0.001])
     # A point 1 cm along world +x is 1 cm along the sole's -y (the sole faces world +y).
     np.testing.assert_allclose(target_in_sole_frame(X_WS, [1.01, 2.0]), [0.0, -0.01], atol=1e-12)
 
@@ -182,7 +182,7 @@ def test_planner_system_replans_from_the_measured_stance_sole(plant_and_model):
         compensate_droop=False, reanchor=False,
     )  # fmt: skip
     # The robot stands with its left sole yawed by 0.1 rad, 2 mm off the nominal spot.
-    X_WS = RigidTransform(RollPitchYaw(0, 0, 0.1), [0.002, 0.041, 0.0])  # noqa: N806
+    X_WS = RigidTransform(RollPitchYaw(0, 0, 0.1), [0.002, 0.041, 0.0])
     x = _state_with_sole_at(plant, model, q0, "left", X_WS)
     steps = footsteps_from_targets([(0.02, -0.04), (0.04, 0.04)])
     # Before the first step: hold q0.
@@ -204,7 +204,7 @@ def test_planner_system_replans_from_the_measured_stance_sole(plant_and_model):
     first_final = _Plan(q0, stub.calls[0][2], "left").final_pose
     np.testing.assert_array_equal(q_start, first_final)
     assert stance == "right"
-    X_WR = system.measured_sole_poses(x)["right"]  # noqa: N806
+    X_WR = system.measured_sole_poses(x)["right"]
     np.testing.assert_allclose(target, target_in_sole_frame(X_WR, steps[1].xy), atol=1e-12)
     records = system.get_state(context).records
     assert [r.step for r in records] == [0, 1]
@@ -280,7 +280,7 @@ def test_reanchoring_plans_from_the_manifold_pose_and_blends_continuously(plant_
 
 
 # --- servo droop compensation -------------------------------------------------------------
-def _hold_pose(q, stance, X_WS, compensate, support="double", duration=1.0):  # noqa: N803
+def _hold_pose(q, stance, X_WS, compensate, support="double", duration=1.0):
     builder = DiagramBuilder()
     config = MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap")
     plant, _ = AddMultibodyPlant(config, builder)
@@ -307,7 +307,7 @@ def test_droop_compensation_removes_most_of_the_servo_sag():
     from drake_manifold.humanoid.model import nominal_pose
 
     q = nominal_pose()
-    X_WS = RigidTransform([0, 0.0375, 0])  # noqa: N806
+    X_WS = RigidTransform([0, 0.0375, 0])
     sag = _hold_pose(q, "left", X_WS, compensate=False)
     compensated = _hold_pose(q, "left", X_WS, compensate=True)
     print(sag, compensated)
@@ -345,7 +345,7 @@ def test_planner_system_gives_the_library_planners_output(plant_and_model, step_
     plant, model = plant_and_model
     q0 = step_planner.initial_pose("left", np.array([0.005, -0.08]), 0.5)
     # The measured left sole is a little off and turned: the target is taken relative to it.
-    X_WS = RigidTransform(RollPitchYaw(0, 0, 0.03), [0.004, 0.042, 0.0003])  # noqa: N806
+    X_WS = RigidTransform(RollPitchYaw(0, 0, 0.03), [0.004, 0.042, 0.0003])
     x = _state_with_sole_at(plant, model, q0, "left", X_WS)
     steps = footsteps_from_targets([(0.02, -0.038)], "left")
     durations = dict(weight_shift_duration=0.8, swing_duration=1.0, dwell_duration=0.2)

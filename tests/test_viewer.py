@@ -18,7 +18,7 @@ from drake_manifold.viewer import (
 class _Camera:
     """Records SetCameraPose calls (a Meshcat stand-in)."""
 
-    def SetCameraPose(self, camera, target):  # noqa: N802 - Meshcat's name
+    def SetCameraPose(self, camera, target):  # Meshcat's name
         self.camera, self.target = np.asarray(camera), np.asarray(target)
 
 

@@ -63,7 +63,7 @@ def test_build_walk_diagram_starts_on_the_ground(planner):
     plant, model = handles.plant, handles.model
     plant_context = plant.GetMyContextFromRoot(context)
     for side, xy in (("right", start.stance_xy), ("left", start.other_xy)):
-        X = sole_frame(plant, model, side).CalcPoseInWorld(plant_context)  # noqa: N806
+        X = sole_frame(plant, model, side).CalcPoseInWorld(plant_context)
         np.testing.assert_allclose(X.translation(), [*xy, 0.0], atol=2e-3)
         assert X.rotation().matrix()[2, 2] > np.cos(0.02)
     # Connected: the plant's PD input is driven by the planner (held initial pose at t = 0).

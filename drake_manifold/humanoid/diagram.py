@@ -222,7 +222,7 @@ def build_walk_diagram(
         dtype=float,
     )
     scratch = plant.CreateDefaultContext()
-    X_WS = RigidTransform([start.stance_xy[0], start.stance_xy[1], 0.0])  # noqa: N806
+    X_WS = RigidTransform([start.stance_xy[0], start.stance_xy[1], 0.0])
     set_pose(plant, scratch, q_initial, start.stance, X_WS, model=model)
     plant.SetDefaultPositions(plant.GetPositions(scratch))
 

@@ -214,7 +214,7 @@ def _arrow_pose(origin: np.ndarray, force: np.ndarray) -> tuple[RigidTransform, 
     lo, hi = ARROW_LENGTH_BOUNDS_M
     length = float(np.clip(ARROW_M_PER_N * magnitude, lo, hi))
     direction = np.asarray(force) / max(magnitude, 1e-12)
-    R = RotationMatrix.MakeFromOneVector(direction, 2)  # noqa: N806
+    R = RotationMatrix.MakeFromOneVector(direction, 2)
     # The shaft ends at the torso: the push comes from outside.
     return RigidTransform(R, np.asarray(origin) - 0.5 * length * direction), length
 

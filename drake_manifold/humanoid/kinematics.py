@@ -140,16 +140,16 @@ class KHR1HVKinematics:
 
         # Fixed frame poses and axes. The axis is expressed in F (and in M: M rotates
         # about it).
-        A_PF = np.zeros((_D, 4, 4))  # noqa: N806
-        A_MC = np.zeros((_D, 4, 4))  # noqa: N806  X_MC = X_CM^-1
-        axis_M = np.zeros((_D, 3))  # noqa: N806
+        A_PF = np.zeros((_D, 4, 4))
+        A_MC = np.zeros((_D, 4, 4))  # X_MC = X_CM^-1
+        axis_M = np.zeros((_D, 3))
         self.axes = np.zeros((_D, 3))
         for j, joint in enumerate(joints):
             A_PF[j] = joint.frame_on_parent().GetFixedPoseInBodyFrame().GetAsMatrix4()
             A_MC[j] = joint.frame_on_child().GetFixedPoseInBodyFrame().inverse().GetAsMatrix4()
             axis = np.asarray(joint.revolute_axis(), dtype=float)
             self.axes[j] = axis_M[j] = axis / np.linalg.norm(axis)
-        K = np.zeros((_D, 4, 4))  # noqa: N806
+        K = np.zeros((_D, 4, 4))
         K[:, :3, :3] = [_skew(a) for a in axis_M]
         # X_PC(q) = X_PF X_FM(q) X_MC, X_FM = I + sin(q) K + (1 - cos(q)) K² (Rodrigues): an
         # affine function of (1, sin q, 1 - cos q) with constant 4x4 coefficients.
@@ -167,8 +167,8 @@ class KHR1HVKinematics:
         self.total_mass = float(self.masses.sum())
         # Three homogeneous columns carried along with each child body's pose: the joint
         # axis (a direction), the joint origin (M's origin) and the body's CoM, in C.
-        X_CM = np.linalg.inv(A_MC)  # noqa: N806
-        V = np.zeros((_D, 4, 3))  # noqa: N806
+        X_CM = np.linalg.inv(A_MC)
+        V = np.zeros((_D, 4, 3))
         V[:, :3, 0] = np.einsum("jab,jb->ja", X_CM[:, :3, :3], axis_M)
         V[:, :3, 1] = X_CM[:, :3, 3]
         V[:, 3, 1] = 1.0
@@ -255,7 +255,7 @@ class KHR1HVKinematics:
         np.cos(qt, out=basis[:, :, 2])
         np.subtract(1.0, basis[:, :, 2], out=basis[:, :, 2])
         local = (basis @ self._coeff_i).reshape(_D, n, 4, 7)  # X_PC(q) [I | V]
-        T = np.empty_like(local)  # noqa: N806
+        T = np.empty_like(local)
         for k, (a, b) in enumerate(self._bounds):
             if k == 0:
                 T[a:b] = local[a:b]
@@ -284,12 +284,12 @@ class KHR1HVKinematics:
         joint (in :data:`JOINT_NAMES` order), and each joint's axis ``(N, 19, 3)`` and origin
         ``(N, 19, 3)`` (m), both in the torso frame.
         """
-        T = self.body_transforms(Q).transpose(1, 0, 2, 3)  # noqa: N806
+        T = self.body_transforms(Q).transpose(1, 0, 2, 3)
         return T[..., :3, :3], T[..., :3, 3], T[..., :3, 4], T[..., :3, 5]
 
     def relative(
         self,
-        Q: np.ndarray,  # noqa: N803
+        Q: np.ndarray,
         stance: str,
         jacobians: bool = True,
         com_jacobian: bool = True,
@@ -302,15 +302,15 @@ class KHR1HVKinematics:
         skip ``Jc``/``Jw`` (left ``None``)."""
         if stance not in ("left", "right"):
             raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
-        T = self._forward(self._check(Q))  # noqa: N806  internal order
+        T = self._forward(self._check(Q))  # internal order
         st, ot = self._sole[stance], self._sole[other_side(stance)]
-        T_TS = T[st["joint_i"], :, :, :4] @ st["A"]  # noqa: N806  (N, 4, 4)
-        T_TO = T[ot["joint_i"], :, :, :4] @ ot["A"]  # noqa: N806
-        R_ST = T_TS[:, :3, :3].transpose(0, 2, 1)  # noqa: N806
-        p_TS = T_TS[:, :3, 3]  # noqa: N806
-        p_TO = T_TO[:, :3, 3]  # noqa: N806
+        T_TS = T[st["joint_i"], :, :, :4] @ st["A"]  # (N, 4, 4)
+        T_TO = T[ot["joint_i"], :, :, :4] @ ot["A"]
+        R_ST = T_TS[:, :3, :3].transpose(0, 2, 1)
+        p_TS = T_TS[:, :3, 3]
+        p_TO = T_TO[:, :3, 3]
         coms = T[:, :, :3, 6]  # (19, N, 3)
-        com_T = self._torso_moment + np.tensordot(self._masses_i, coms, axes=(0, 0))  # noqa: N806
+        com_T = self._torso_moment + np.tensordot(self._masses_i, coms, axes=(0, 0))
         com_T /= self.total_mass
         rel = RelativeKinematics(
             (R_ST @ (p_TO - p_TS)[:, :, None])[:, :, 0],

@@ -204,7 +204,7 @@ def set_pose(
     context: Context,
     q: np.ndarray,
     stance: str = "left",
-    X_WS: RigidTransform | None = None,  # noqa: N803 - Drake's monogram notation
+    X_WS: RigidTransform | None = None,  # Drake's monogram notation
     model: ModelInstanceIndex | None = None,
 ) -> RigidTransform:
     """Set the 19 joint angles ``q`` (rad, :data:`JOINT_NAMES` order) and place the torso so
@@ -215,14 +215,14 @@ def set_pose(
     """
     q = as_array(q, "q", (len(JOINT_NAMES),))
     model = plant.GetModelInstanceByName("khr1hv") if model is None else model
-    X_WS = RigidTransform() if X_WS is None else X_WS  # noqa: N806
+    X_WS = RigidTransform() if X_WS is None else X_WS
     positions = plant.GetPositions(context).copy()
     positions[joint_position_indices(plant, model)] = q
     plant.SetPositions(context, positions)
     torso = plant.GetBodyByName(TORSO_BODY, model)
     # The sole's pose relative to the torso depends on the joints only.
-    X_BS = sole_frame(plant, model, stance).CalcPose(context, torso.body_frame())  # noqa: N806
-    X_WB = X_WS @ X_BS.inverse()  # noqa: N806
+    X_BS = sole_frame(plant, model, stance).CalcPose(context, torso.body_frame())
+    X_WB = X_WS @ X_BS.inverse()
     if torso.is_floating_base_body():
         plant.SetFloatingBaseBodyPoseInWorldFrame(context, torso, X_WB)
     else:

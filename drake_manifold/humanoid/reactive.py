@@ -183,16 +183,16 @@ def replan_swing(
     n = int(n_via or planner.n_via)
     tau = np.linspace(0.0, 1.0, n)
     ss = smoothstep(tau)
-    X = np.empty((n, 3))  # noqa: N806
+    X = np.empty((n, 3))
     X[:, :2] = (1.0 - ss)[:, None] * x_m[:2] + ss[:, None] * goal
     travel = float(np.linalg.norm(goal - x_m[:2]))
     arc = min(planner.clearance, 0.5 * travel) * np.sin(np.pi * tau)
     X[:, 2] = np.maximum(x_m[2], 0.0) * (1.0 - ss) + arc
     X[-1] = [goal[0], goal[1], 0.0]
-    Q, rel, _ = sw.path(X, TASK_TOL)  # noqa: N806
+    Q, rel, _ = sw.path(X, TASK_TOL)
     task = rel.p
     if right:
-        Q, task = mirror_pose(Q), task * np.array([1.0, -1.0, 1.0])  # noqa: N806
+        Q, task = mirror_pose(Q), task * np.array([1.0, -1.0, 1.0])
         x_m = x_m * np.array([1.0, -1.0, 1.0])
     return SwingReplan(
         path=Q,
@@ -247,12 +247,12 @@ def replan_weight_shift(
     x_m[2] = float(np.clip(x_m[2], 0.0, 1.0))
     n = int(n_via or planner.n_via)
     ss = smoothstep(np.linspace(0.0, 1.0, n))
-    X = np.empty((n, 3))  # noqa: N806
+    X = np.empty((n, 3))
     X[:, :2] = x_m[:2]
     X[:, 2] = x_m[2] + (1.0 - x_m[2]) * ss
-    Q, _, _ = ws.path(X, TASK_TOL, q_last=q_end)  # noqa: N806
+    Q, _, _ = ws.path(X, TASK_TOL, q_last=q_end)
     if right:
-        Q = mirror_pose(Q)  # noqa: N806
+        Q = mirror_pose(Q)
         x_m = x_m * np.array([1.0, -1.0, 1.0])
     return WeightShiftReplan(
         path=Q,

@@ -289,8 +289,8 @@ class StepPoseProgram:
         ctx = self._check_plant_context
         stance_frame = self.plant.GetFrameByName(f"{stance}_sole", self.model)
         other_frame = self.plant.GetFrameByName(f"{other_side(stance)}_sole", self.model)
-        X_WS = stance_frame.CalcPoseInWorld(ctx)  # noqa: N806
-        X_SO = other_frame.CalcPose(ctx, stance_frame)  # noqa: N806
+        X_WS = stance_frame.CalcPoseInWorld(ctx)
+        X_SO = other_frame.CalcPose(ctx, stance_frame)
         com = X_WS.inverse() @ self.plant.CalcCenterOfMassPositionInWorld(ctx)
         return {"X_SO": X_SO, "com": com}
 
@@ -333,7 +333,7 @@ def support_polygon_margin(points_xy: np.ndarray, c: np.ndarray) -> float:
     return float(np.min(-(hull.equations[:, :2] @ c + hull.equations[:, 2])))
 
 
-def _sole_corners(X=None) -> np.ndarray:  # noqa: N803
+def _sole_corners(X=None) -> np.ndarray:
     hx, hy = SOLE_SUPPORT_HALF_EXTENTS
     corners = np.array([[hx, hy, 0], [hx, -hy, 0], [-hx, -hy, 0], [-hx, hy, 0]], dtype=float)
     if X is None:
@@ -412,7 +412,7 @@ class _SteppingSkill(DrakeIKSkill):
     def _task_jacobian_from(self, p, com, jp, jc) -> np.ndarray:
         raise NotImplementedError
 
-    def _support_points(self, X_SO: RigidTransform) -> np.ndarray:  # noqa: N803
+    def _support_points(self, X_SO: RigidTransform) -> np.ndarray:
         raise NotImplementedError
 
     # --- Skill interface --------------------------------------------------------------------
@@ -496,9 +496,9 @@ class _SteppingSkill(DrakeIKSkill):
 
     def _margins(self, q: np.ndarray, x: np.ndarray, stance: str) -> dict:
         kin = self.program.relative_kinematics(q, stance)
-        X_SO = kin["X_SO"]  # noqa: N806
+        X_SO = kin["X_SO"]
         p_goal, c_goal = self._targets(x)
-        R = X_SO.rotation().matrix()  # noqa: N806
+        R = X_SO.rotation().matrix()
         com_xy = kin["com"][:2]
         return {
             # atan2 of the z axes' cross and dot products: accurate near zero tilt.
@@ -581,7 +581,7 @@ class SwingSkill(_SteppingSkill):
     def _task_jacobian_from(self, p, com, jp, jc):
         return jp
 
-    def _support_points(self, X_SO):  # noqa: N803
+    def _support_points(self, X_SO):
         return _sole_corners()
 
 
@@ -616,7 +616,7 @@ class WeightShiftSkill(_SteppingSkill):
         ds = -((jcx.T @ o + jo.T @ c) * oo - (c @ o) * 2.0 * (jo.T @ o)) / oo**2
         return np.vstack([jo, ds])
 
-    def _support_points(self, X_SO):  # noqa: N803
+    def _support_points(self, X_SO):
         return np.vstack([_sole_corners(), _sole_corners(X_SO)])
 
 

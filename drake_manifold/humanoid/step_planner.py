@@ -276,25 +276,25 @@ class _PhaseModel:
         self.footholds = np.array(footholds)
 
     # --- kinematics on the learnt manifold ---------------------------------------------
-    def task_and_jacobian(self, Q: np.ndarray):  # noqa: N803
+    def task_and_jacobian(self, Q: np.ndarray):
         return self.kinematics.task(self.kind, Q, "left", jacobian=True)
 
-    def task(self, Q: np.ndarray) -> np.ndarray:  # noqa: N803
+    def task(self, Q: np.ndarray) -> np.ndarray:
         return self.kinematics.task(self.kind, Q, "left", jacobian=False)[0]
 
-    def tangent_map(self, Q: np.ndarray, J: np.ndarray | None = None) -> np.ndarray:  # noqa: N803
+    def tangent_map(self, Q: np.ndarray, J: np.ndarray | None = None) -> np.ndarray:
         """``G = H (J H)⁻¹`` ``(N, 19, 3)`` at poses ``Q`` ``(N, 19)``."""
         if J is None:
-            _, J = self.task_and_jacobian(Q)  # noqa: N806
-        H = self.field.tangent_basis(Q)  # noqa: N806
+            _, J = self.task_and_jacobian(Q)
+        H = self.field.tangent_basis(Q)
         return H @ np.linalg.inv(J @ H)
 
     # --- anchors -------------------------------------------------------------------------
-    def anchors(self, X: np.ndarray):  # noqa: N803
+    def anchors(self, X: np.ndarray):
         """Demo anchors of task values ``X`` ``(n, 3)``: poses ``(n, K, 19)``, their task
         values ``(n, K, 3)``, tangent maps ``(n, K, 19, 3)``, weights ``(n, K)`` and the
         distance (task units) to the nearest anchor ``(n,)``."""
-        K = self.n_anchors  # noqa: N806
+        K = self.n_anchors
         n = len(X)
         if self.kind == "swing":
             dist, idx = self.tree.query(X, k=K + 1)
@@ -308,14 +308,14 @@ class _PhaseModel:
         weights = np.broadcast_to(_shepard_weights(dist[order]), (n, K))
         s = X[:, 2]
         values = np.stack([self.splines[j](s) for j in order[:K]], axis=1)  # (n, K, 76)
-        A = values[..., :_D]  # noqa: N806
-        GA = values[..., _D:].reshape(n, K, _D, 3)  # noqa: N806
-        XA = np.empty((n, K, 3))  # noqa: N806
+        A = values[..., :_D]
+        GA = values[..., _D:].reshape(n, K, _D, 3)
+        XA = np.empty((n, K, 3))
         XA[..., :2] = self.footholds[order[:K]]
         XA[..., 2] = s[:, None]
         return A, XA, GA, weights, np.full(n, dist[order[0]])
 
-    def transport(self, X: np.ndarray):  # noqa: N803
+    def transport(self, X: np.ndarray):
         """Poses on the learnt manifold for task values ``X`` ``(n, 3)``, moved along the
         manifold from the demo anchors and blended. Returns ``Q`` ``(n, 19)``, the tangent
         maps ``G`` ``(n, 19, 3)`` and Jacobians ``J`` ``(n, 3, 19)`` near ``Q``, and the
@@ -328,28 +328,28 @@ class _PhaseModel:
         anchors.
         """
         n = len(X)
-        A, XA, GA, W, dist = self.anchors(X)  # noqa: N806
-        K = A.shape[1]  # noqa: N806
-        A, XA, GA = A.reshape(n * K, _D), XA.reshape(n * K, 3), GA.reshape(n * K, _D, 3)  # noqa: N806
-        Xr = np.repeat(X, K, axis=0)  # noqa: N806
+        A, XA, GA, W, dist = self.anchors(X)
+        K = A.shape[1]
+        A, XA, GA = A.reshape(n * K, _D), XA.reshape(n * K, 3), GA.reshape(n * K, _D, 3)
+        Xr = np.repeat(X, K, axis=0)
         dx = (Xr - XA)[:, :, None]
         q1 = A + (GA @ dx)[:, :, 0]
-        f1, J1 = self.task_and_jacobian(q1)  # noqa: N806
-        G1 = self.tangent_map(q1, J1)  # noqa: N806
+        f1, J1 = self.task_and_jacobian(q1)
+        G1 = self.tangent_map(q1, J1)
         q2 = A + 0.5 * ((GA + G1) @ dx)[:, :, 0]
         r = Xr - f1 - (J1 @ (q2 - q1)[:, :, None])[:, :, 0]
         q3 = q2 + (G1 @ r[:, :, None])[:, :, 0]
-        Wf = W.reshape(n, K, 1)  # noqa: N806
-        Q = np.sum(Wf * q3.reshape(n, K, _D), axis=1)  # noqa: N806
-        G = np.sum(Wf[..., None] * G1.reshape(n, K, _D, 3), axis=1)  # noqa: N806
-        J = np.sum(Wf[..., None] * J1.reshape(n, K, 3, _D), axis=1)  # noqa: N806
+        Wf = W.reshape(n, K, 1)
+        Q = np.sum(Wf * q3.reshape(n, K, _D), axis=1)
+        G = np.sum(Wf[..., None] * G1.reshape(n, K, _D, 3), axis=1)
+        J = np.sum(Wf[..., None] * J1.reshape(n, K, 3, _D), axis=1)
         return Q, G, J, dist
 
     def project(
         self,
-        Q: np.ndarray,  # noqa: N803
-        X: np.ndarray,  # noqa: N803
-        G: np.ndarray,  # noqa: N803
+        Q: np.ndarray,
+        X: np.ndarray,
+        G: np.ndarray,
         tol: float,
         free: slice,
     ):
@@ -358,7 +358,7 @@ class _PhaseModel:
         the transport (the poses are already within ~1e-6 of their task values), then full
         Newton steps with fresh tangent maps if the chord steps stall. Returns the poses and
         their relative kinematics (no Jacobians)."""
-        Q = Q.copy()  # noqa: N806
+        Q = Q.copy()
         rel = self.kinematics.relative(Q, "left", jacobians=False)
         previous = np.inf
         for _ in range(6):
@@ -367,8 +367,8 @@ class _PhaseModel:
             if norm <= tol:
                 break
             if norm > 0.1 * previous:
-                _, J = self.task_and_jacobian(Q[free])  # noqa: N806
-                G = G.copy()  # noqa: N806
+                _, J = self.task_and_jacobian(Q[free])
+                G = G.copy()
                 G[free] = self.tangent_map(Q[free], J)
             previous = norm
             Q[free] += (G[free] @ err[:, :, None])[:, :, 0]
@@ -390,7 +390,7 @@ class _PhaseModel:
 
     def path(
         self,
-        X: np.ndarray,  # noqa: N803
+        X: np.ndarray,
         tol: float,
         q_first: np.ndarray | None = None,
         q_last: np.ndarray | None = None,
@@ -404,7 +404,7 @@ class _PhaseModel:
         ``(n, 19)``, the relative kinematics at them and the distance to the nearest demo
         anchor of each via point ``(n,)``.
         """
-        Q, G, J, dist = self.transport(X)  # noqa: N806
+        Q, G, J, dist = self.transport(X)
         n = len(X)
         ramp = smoothstep(np.linspace(0.0, 1.0, n))
         start, stop = 0, n
@@ -419,7 +419,7 @@ class _PhaseModel:
             start = 1
         if q_last is not None:
             stop = n - 1
-        Q, rel = self.project(Q, X, G, tol, slice(start, stop))  # noqa: N806
+        Q, rel = self.project(Q, X, G, tol, slice(start, stop))
         return Q, rel, dist
 
 
@@ -606,15 +606,15 @@ class StepPlanner:
         ends, _, _, _ = sw.transport(
             np.array([[-foothold[0], foothold[1], 0.0], [foothold[0], foothold[1], 0.0]])
         )
-        E = (mirror_pose(ends[0]), ends[1])  # noqa: N806  s = 0, s = 1
-        X = np.array([[foothold[0], foothold[1], v] for v in (0.0, s, 1.0)])  # noqa: N806
-        T, G, J, _ = ws.transport(X)  # noqa: N806
+        E = (mirror_pose(ends[0]), ends[1])  # s = 0, s = 1
+        X = np.array([[foothold[0], foothold[1], v] for v in (0.0, s, 1.0)])
+        T, G, J, _ = ws.transport(X)
         w = float(np.clip(s, 0.0, 1.0))
         q = T[1].copy()
         for weight, end, pose in ((1.0 - w, E[0], T[0]), (w, E[1], T[2])):
             delta = end - pose
             q += weight * (delta - G[1] @ (J[1] @ delta))
-        Q, _ = ws.project(q[None], X[1:2], G[1:2], TASK_TOL, slice(0, 1))  # noqa: N806
+        Q, _ = ws.project(q[None], X[1:2], G[1:2], TASK_TOL, slice(0, 1))
         return Q[0]
 
     # --- steps ---------------------------------------------------------------------------
@@ -679,28 +679,28 @@ class StepPlanner:
         # The swing first: lift-off at the start foothold (the weight fully on the stance
         # foot), along the demos' arc, touch-down exactly at the target.
         t0 = time.perf_counter()
-        X_sw = swing_goals(start, goal, self.n_via, self.clearance)  # noqa: N806
-        Q_sw, rel_sw, d_sw = sw.path(X_sw, TASK_TOL)  # noqa: N806
+        X_sw = swing_goals(start, goal, self.n_via, self.clearance)
+        Q_sw, rel_sw, d_sw = sw.path(X_sw, TASK_TOL)
         if self.swing_mode == "geodesic":
-            Q_sw = self._geodesic_swing(Q_sw, notes)  # noqa: N806
+            Q_sw = self._geodesic_swing(Q_sw, notes)
             rel_sw = self.kinematics.relative(Q_sw, "left", jacobians=False)
         t1 = time.perf_counter()
 
         # Then the weight shift from q_start: (dx0, dy0, s) with s -> 1, the other foot
         # planted, ending exactly at the swing's lift-off pose.
-        X_ws = weight_shift_goals(start, self.n_via, float(x_ws0[2]))  # noqa: N806
-        Q_ws, rel_ws, d_ws = ws.path(X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0])  # noqa: N806
+        X_ws = weight_shift_goals(start, self.n_via, float(x_ws0[2]))
+        Q_ws, rel_ws, d_ws = ws.path(X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0])
         t2 = time.perf_counter()
         f_ws = weight_shift_task_from(rel_ws, False)[0]
         f_sw = rel_sw.p
 
         phases = []
-        for name, Q, f, dist, elapsed in (  # noqa: N806
+        for name, Q, f, dist, elapsed in (
             ("weight_shift", Q_ws, f_ws, d_ws, t2 - t1),
             ("swing", Q_sw, f_sw, d_sw, t1 - t0),
         ):
             if right:
-                Q, f = mirror_pose(Q), mirror_task(f)  # noqa: N806
+                Q, f = mirror_pose(Q), mirror_task(f)
             phases.append(PhasePlan(name, stance, Q, f, elapsed, float(np.max(dist))))
         start_out = mirror_task(start) if right else start
         return StepPlan(

@@ -249,13 +249,13 @@ class PlannerState:
     replans: tuple[ReplanRecord, ...] = field(default_factory=tuple)
 
 
-def target_in_sole_frame(X_WS: RigidTransform, target_world: np.ndarray) -> np.ndarray:  # noqa: N803
+def target_in_sole_frame(X_WS: RigidTransform, target_world: np.ndarray) -> np.ndarray:
     """A world-frame ground target ``(2,)`` (m) in the sole frame ``X_WS``, ``(2,)`` (m).
 
     The target is taken at the sole's height (a foothold on the same ground), so a sole
     that sits a little into or above the ground, or is tilted slightly, does not shift it.
     """
-    p_W = np.array([target_world[0], target_world[1], X_WS.translation()[2]])  # noqa: N806
+    p_W = np.array([target_world[0], target_world[1], X_WS.translation()[2]])
     return (X_WS.inverse() @ p_W)[:2]
 
 
@@ -269,8 +269,8 @@ def _spline(path: np.ndarray, t0: float, duration: float) -> PiecewisePolynomial
     )
 
 
-def _yaw(X: RigidTransform) -> float:  # noqa: N803
-    R = X.rotation().matrix()  # noqa: N806
+def _yaw(X: RigidTransform) -> float:
+    R = X.rotation().matrix()
     return float(np.arctan2(R[1, 0], R[0, 0]))
 
 
@@ -335,12 +335,12 @@ class ServoDroopCompensation:
         set_pose(self._plant, self._context, q, stance, model=self._model)
         tau_g = self._plant.CalcGravityGeneralizedForces(self._context)
         if support == "single":
-            J = self._jacobian(stance)  # noqa: N806
+            J = self._jacobian(stance)
             wrench = np.linalg.solve(J[:, self._base_v].T, -tau_g[self._base_v])
         else:
-            J = np.vstack([self._jacobian(stance), self._jacobian(other_side(stance))])  # noqa: N806
-            A = J[:, self._base_v].T  # noqa: N806  (6, 12)
-            AW = A * self._inverse_weights  # noqa: N806
+            J = np.vstack([self._jacobian(stance), self._jacobian(other_side(stance))])
+            A = J[:, self._base_v].T  # (6, 12)
+            AW = A * self._inverse_weights
             wrench = AW.T @ np.linalg.solve(AW @ A.T, -tau_g[self._base_v])
         return -(tau_g[self._joint_v] + J[:, self._joint_v].T @ wrench)
 
@@ -560,7 +560,7 @@ class ManifoldStepPlanner(LeafSystem):
         centre (0) to the stance sole's (1)."""
         ctx = self._plant_context
         set_pose(self._plant, ctx, q, stance, model=self._model)
-        X_WS = self._soles[stance].CalcPoseInWorld(ctx)  # noqa: N806
+        X_WS = self._soles[stance].CalcPoseInWorld(ctx)
         o = (X_WS.inverse() @ self._soles[other_side(stance)].CalcPoseInWorld(ctx)).translation()
         c = X_WS.inverse() @ self._plant.CalcCenterOfMassPositionInWorld(ctx, [self._model])
         o, c = o[:2], c[:2]
@@ -607,7 +607,7 @@ class ManifoldStepPlanner(LeafSystem):
             )
         else:
             step = footsteps[k]
-            X_WS = soles[step.stance]  # noqa: N806
+            X_WS = soles[step.stance]
             target = target_in_sole_frame(X_WS, step.xy)
             replans = current.replans
             if self.reactive:
@@ -700,11 +700,11 @@ class ManifoldStepPlanner(LeafSystem):
         models = [self._model]
         com = self._plant.CalcCenterOfMassPositionInWorld(ctx, models)
         v = self._plant.CalcCenterOfMassTranslationalVelocityInWorld(ctx, models)
-        X_WS = self._soles[stance].CalcPoseInWorld(ctx)  # noqa: N806
-        X_WO = self._soles[other_side(stance)].CalcPoseInWorld(ctx)  # noqa: N806
-        X_SW = X_WS.inverse()  # noqa: N806
-        com_S = X_SW @ com  # noqa: N806
-        v_S = X_SW.rotation() @ v  # noqa: N806
+        X_WS = self._soles[stance].CalcPoseInWorld(ctx)
+        X_WO = self._soles[other_side(stance)].CalcPoseInWorld(ctx)
+        X_SW = X_WS.inverse()
+        com_S = X_SW @ com
+        v_S = X_SW.rotation() @ v
         cp = capture_point(com_S, v_S, max(float(com_S[2]), 0.05))
         return cp, (X_SW @ X_WO).translation()[:2], com_S
 
@@ -825,7 +825,3 @@ class ManifoldStepPlanner(LeafSystem):
             ]
         )
         return PiecewisePolynomial.FirstOrderHold(times, values.T.copy()), values[-1]
-
-
-#: The class's former name, kept so that code written against it keeps working.
-GeodesicStepPlanner = ManifoldStepPlanner

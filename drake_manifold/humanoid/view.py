@@ -46,7 +46,7 @@ def view_khr1hv(meshcat: Meshcat, html, duration_s: float) -> Path | None:
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     # Left sole flat at y = +half stance width, so the robot stands centred on the origin.
-    X_WS = RigidTransform([0.0, NOMINAL_STANCE_WIDTH / 2, 0.0])  # noqa: N806
+    X_WS = RigidTransform([0.0, NOMINAL_STANCE_WIDTH / 2, 0.0])
 
     def show(q: np.ndarray) -> None:
         set_pose(plant, plant_context, q, "left", X_WS)

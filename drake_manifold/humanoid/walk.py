@@ -122,7 +122,7 @@ _SIMULATED_TIME_KEYS = frozenset({"sim_time_s", "fall_time_s", "time_step_s"})
 def torso_height_and_tilt(plant: MultibodyPlant, plant_context: Context, model) -> tuple:
     """``(height m, tilt deg)`` of the torso: its origin's z and the angle of its z axis
     from the world's vertical."""
-    X = plant.EvalBodyPoseInWorld(plant_context, plant.GetBodyByName(TORSO_BODY, model))  # noqa: N806
+    X = plant.EvalBodyPoseInWorld(plant_context, plant.GetBodyByName(TORSO_BODY, model))
     tilt = np.degrees(np.arccos(np.clip(X.rotation().matrix()[2, 2], -1.0, 1.0)))
     return float(X.translation()[2]), float(tilt)
 
