@@ -24,7 +24,7 @@ from pathlib import Path
 
 from drake_manifold.comparison import PLANNER
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.fileio import write_json
+from drake_manifold.fileio import read_json_object, write_json
 
 RUN_KIND = "benchmark_run"
 RUN_VERSION = 1
@@ -82,12 +82,7 @@ def save_run(path, result: dict, settings: dict | None = None) -> Path:
 def load_run(path) -> dict:
     """Read a run written by :func:`save_run`; a clean :class:`DataFileError` otherwise."""
     path = Path(path)
-    try:
-        run = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise DataFileError(f"{path}: cannot read the stored run ({exc})") from exc
-    if not isinstance(run, dict) or run.get("kind") != RUN_KIND:
-        raise DataFileError(f"{path}: not a stored benchmark run (kind {RUN_KIND!r} missing)")
+    run = read_json_object(path, "stored benchmark run", RUN_KIND)
     if run.get("run_version") != RUN_VERSION:
         raise DataFileError(
             f"{path}: stored run version {run.get('run_version')!r}, this version reads "

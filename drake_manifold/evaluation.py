@@ -13,7 +13,6 @@ the same queries.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_manifold.errors import DataFileError, InputError, OptimiserFailure
-from drake_manifold.fileio import load_npz, save_npz, write_json
+from drake_manifold.fileio import load_npz, read_json_object, save_npz, write_json
 from drake_manifold.geodesic import GeodesicPlanner
 from drake_manifold.machine import machine_load
 from drake_manifold.progress import progress
@@ -131,12 +130,7 @@ def load_report(
     is a :class:`DataFileError` naming the file and ``what`` was expected.
     """
     json_path = Path(json_path)
-    try:
-        report = json.loads(json_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise DataFileError(f"{json_path}: cannot read the report ({exc})") from exc
-    if not isinstance(report, dict):
-        raise DataFileError(f"{json_path}: not a report (a JSON object expected)")
+    report = read_json_object(json_path, "report")
     missing = [k for k in report_keys if k not in report]
     if missing:
         raise DataFileError(f"{json_path}: not an {what} (no {', '.join(missing)})")

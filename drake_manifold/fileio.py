@@ -112,6 +112,22 @@ def write_json(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     return write_atomic_bytes(path, (text + "\n").encode())
 
 
+def read_json_object(path: str | os.PathLike, what: str, kind: str | None = None) -> dict:
+    """The JSON object in file ``path``; a :class:`DataFileError` naming the file and ``what``
+    it should hold when it cannot be read, is not JSON, is not an object, or (with ``kind``)
+    has another ``"kind"`` entry."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise DataFileError(f"{path}: cannot read the {what} ({exc})") from exc
+    if not isinstance(data, dict):
+        raise DataFileError(f"{path}: not a {what} (a JSON object expected)")
+    if kind is not None and data.get("kind") != kind:
+        raise DataFileError(f"{path}: not a {what} (kind {kind!r} expected)")
+    return data
+
+
 def save_npz(
     path: str | os.PathLike,
     kind: str,
@@ -263,16 +279,9 @@ def verify_file_set(folder: str | os.PathLike, manifest: str, names: list[str]) 
     path = folder / manifest
     if not path.exists():
         return None
-    try:
-        meta = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise DataFileError(f"{path}: corrupt or unreadable manifest ({exc})") from exc
-    if (
-        not isinstance(meta, dict)
-        or meta.get("kind") != FILE_SET_KIND
-        or not isinstance(meta.get("files"), dict)
-    ):
-        raise DataFileError(f"{path}: not a drake-manifold manifest")
+    meta = read_json_object(path, "drake-manifold manifest", FILE_SET_KIND)
+    if not isinstance(meta.get("files"), dict):
+        raise DataFileError(f"{path}: not a drake-manifold manifest (no file list)")
     for name in names:
         entry = meta["files"].get(name)
         if not isinstance(entry, dict) or "sha256" not in entry:

@@ -85,7 +85,7 @@ def test_a_corrupt_manifest_and_report_are_named(tmp_path):
 
     write_step_demos(tmp_path / "d", n_steps=1, n_via=3, progress=False)
     (tmp_path / "d" / DEMOS_MANIFEST).write_text("{ truncated")
-    with pytest.raises(DataFileError, match="demos_manifest.json: corrupt"):
+    with pytest.raises(DataFileError, match="demos_manifest.json: cannot read the"):
         load_step_demos(tmp_path / "d")
     report, _ = write_report({"a": 1}, {"p": np.zeros(2)}, tmp_path / "r.json")
     report.write_text("[1, 2")

@@ -275,7 +275,7 @@ def test_creases_cli_without_reports_is_a_clean_error(tmp_path, capsys):
     from drake_manifold.cli import main
 
     assert main(["arm", "creases", "--out", str(tmp_path), "--figures-only"]) == 1
-    assert "cannot read the comparison" in capsys.readouterr().err
+    assert "cannot read the crease comparison" in capsys.readouterr().err
 
 
 def test_plain_arm_learns_the_same_single_chart_as_the_smooth_pipeline():

@@ -136,17 +136,13 @@ def draw_comparison_figure(out: Path, summary: dict) -> Path:
 
 def draw_creases_figures(report_dir: Path, out: Path, settings: ArmSettings) -> list[Path]:
     """All crease figures from the reports ``compare_variants`` wrote to ``report_dir``."""
-    import json
 
-    from drake_manifold.errors import DataFileError
     from drake_manifold.evaluation import load_report
+    from drake_manifold.fileio import read_json_object
 
     report_dir, out = Path(report_dir), Path(out)
     summary_path = report_dir / "creases_summary.json"
-    try:
-        summary = json.loads(summary_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise DataFileError(f"{summary_path}: cannot read the comparison ({exc})") from exc
+    summary = read_json_object(summary_path, "crease comparison")
     written = [draw_comparison_figure(out, summary)]
     for variant in ("joint_limit", "keep_out"):
         _, paths = load_report(report_dir / f"creases_{variant}.json")

@@ -23,7 +23,6 @@ other machines need no shared folder. Rationale: docs/DESIGN.md §11.3.
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import tempfile
@@ -37,7 +36,13 @@ from typing import Any
 import numpy as np
 
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.fileio import dumps_strict, report_header, strict_json, write_atomic_bytes
+from drake_manifold.fileio import (
+    dumps_strict,
+    read_json_object,
+    report_header,
+    strict_json,
+    write_atomic_bytes,
+)
 from drake_manifold.humanoid.simulation import SimulationSettings
 from drake_manifold.parallel import cached, run_jobs
 from drake_manifold.progress import progress as progress_bar
@@ -229,12 +234,7 @@ def _recording_path(out: Path, seed: int) -> Path:
 
 
 def _read_json(path: Path, kind: str) -> dict:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise DataFileError(f"{path}: unreadable or not JSON ({exc})") from exc
-    if not isinstance(data, dict) or data.get("kind") != kind:
-        raise DataFileError(f"{path}: not a {kind!r} file")
+    data = read_json_object(path, f"{kind!r} file", kind)
     version = data.get("format_version")
     if not isinstance(version, int) or not 1 <= version <= CAMPAIGN_FORMAT_VERSION:
         raise DataFileError(
