@@ -132,6 +132,16 @@ PROTOCOL_REPORT_KEYS = [
 ]
 
 
+def _write_protocol_report(report: dict, paths: dict, json_path: Path) -> int:
+    """Write an evaluation-protocol report and its paths, print its headline numbers."""
+    from drake_manifold.evaluation import write_report
+
+    write_report(report, paths, json_path)
+    _print_json(report, PROTOCOL_REPORT_KEYS)
+    print(f"wrote {json_path} and {json_path.with_suffix('.npz')}")
+    return 0
+
+
 def _print_json(payload: dict, keys: list[str]) -> None:
     print(_dumps({k: payload[k] for k in keys if k in payload}))
 
@@ -869,7 +879,6 @@ def _settings_of(manifold, settings):
 
 def _arm_evaluate(args) -> int:
     from drake_manifold.arm.experiment import evaluate
-    from drake_manifold.evaluation import write_report
 
     settings = _arm_settings(
         args, trials=args.trials, trajectories=args.trajectories, n_via=args.n_via
@@ -880,10 +889,7 @@ def _arm_evaluate(args) -> int:
     if args.manifold:
         settings = _settings_of(manifold, settings)
     report, paths = evaluate(manifold, settings, show_progress=not args.no_progress)
-    write_report(report, paths, args.json)
-    _print_json(report, PROTOCOL_REPORT_KEYS)
-    print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
-    return 0
+    return _write_protocol_report(report, paths, args.json)
 
 
 def _arm_figures(args) -> int:
@@ -1033,7 +1039,7 @@ def _skill_learn(args) -> int:
 
 
 def _skill_evaluate(args) -> int:
-    from drake_manifold.evaluation import EvaluationSettings, evaluate_manifold, write_report
+    from drake_manifold.evaluation import EvaluationSettings, evaluate_manifold
     from drake_manifold.manifold import SkillManifold
     from drake_manifold.pipeline import load_skill
 
@@ -1045,10 +1051,7 @@ def _skill_evaluate(args) -> int:
     manifold = SkillManifold.load(args.manifold, skill=skill)
     report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
     report["skill_spec"] = args.skill
-    write_report(report, paths, args.json)
-    _print_json(report, PROTOCOL_REPORT_KEYS)
-    print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
-    return 0
+    return _write_protocol_report(report, paths, args.json)
 
 
 def _skill_figures(args) -> int:
