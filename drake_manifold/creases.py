@@ -133,6 +133,24 @@ def margin_jacobian_batch(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndar
     return ((values[:, 0] - values[:, 1]) / (2 * _FD_STEP)).transpose(0, 2, 1)
 
 
+def margin_hessian_batch(
+    skill, Q: np.ndarray, names: Sequence[str], step: float = _FACE_FD_STEP
+) -> np.ndarray:
+    """``d² g_names / dq²`` at every pose of ``Q`` (``(N, D)``), shape
+    ``(N, len(names), D, D)`` (``[n, k, i, b] = ∂²g_k / ∂q_i ∂q_b``): the skill's
+    ``margin_hessians(Q, names)`` when it has one, else central differences of
+    :func:`margin_jacobian_batch` with ``step`` (radians)."""
+    Q = np.asarray(Q, dtype=float)
+    N, D = Q.shape
+    fast = getattr(skill, "margin_hessians", None)
+    if callable(fast):
+        return np.asarray(fast(Q, list(names)), dtype=float).reshape(N, len(names), D, D)
+    steps = step * np.eye(D)
+    probes = np.concatenate([Q[:, None] + steps, Q[:, None] - steps], axis=1)
+    G = margin_jacobian_batch(skill, probes.reshape(-1, D), names).reshape(N, 2, D, -1, D)
+    return ((G[:, 0] - G[:, 1]) / (2 * step)).transpose(0, 2, 3, 1)
+
+
 def task_jacobian_batch(skill, Q: np.ndarray) -> np.ndarray:
     """``J(q)`` at every pose of ``Q`` (``(N, D)``), shape ``(N, d, D)`` (the skill's
     vectorised ``task_jacobians`` when it has one)."""
@@ -402,19 +420,26 @@ def project_batch_to_face(
     return Q
 
 
-def keep_constraints(skill, path: np.ndarray, active: Sequence[str]) -> np.ndarray:
+def keep_constraints(
+    skill, path: np.ndarray, active: Sequence[str], names: Sequence[str] | None = None
+) -> np.ndarray:
     """Project every interior via point of ``path`` (``(n, D)``) onto the face of ``active``
-    plus any inequality it violates, its task value held. Endpoints are kept."""
+    plus any inequality it violates, its task value held. Endpoints are kept; points
+    already on their face (margins within the projection's tolerance) are not moved.
+    ``names``: every inequality of the skill (default: from one margins call)."""
     out = np.array(path, dtype=float, copy=True)
     if len(out) <= 2:
         return out
     inner = out[1:-1]
-    names = all_inequality_names(skill, out[0])
+    names = list(names) if names is not None else all_inequality_names(skill, out[0])
     margins = margin_batch(skill, inner, names)
     violated = margins < 0.0
     active = set(active)
+    held = np.array([n in active for n in names], dtype=bool)
     groups: dict[tuple[str, ...], list[int]] = {}
     for i, row in enumerate(violated):
+        if not row[~held].any() and np.all(np.abs(margins[i, held]) <= _NEWTON_TOL):
+            continue
         key = tuple(sorted(active | {n for n, v in zip(names, row) if v}))
         if key:
             groups.setdefault(key, []).append(i)
@@ -454,7 +479,8 @@ class FaceTangentField:
     * otherwise ``H(q) = P(q) H_learnt(q)``: the learnt tangents with their components off
       the face removed.
 
-    The Jacobian uses central differences of ``G`` for ``dP``.
+    The Jacobian needs ``dG``: the skill's ``margin_hessians`` when it has them, else
+    central differences of ``G`` (:func:`margin_hessian_batch`).
     """
 
     def __init__(self, field, skill, active: Sequence[str], q_ref: np.ndarray, d: int):
@@ -488,12 +514,8 @@ class FaceTangentField:
         N, D = Q.shape
         G = margin_jacobian_batch(self.skill, Q, self.active)
         P, Gp = self._projector(Q, G)
-        # dP = -P dGᵀ G⁺ᵀ - G⁺ dG P, with dG/dq_b from central differences of G.
-        steps = _FACE_FD_STEP * np.eye(D)
-        probes = np.concatenate([Q[:, None] + steps, Q[:, None] - steps], axis=1)
-        Gpm = margin_jacobian_batch(self.skill, probes.reshape(-1, D), self.active)
-        Gpm = Gpm.reshape(N, 2, D, len(self.active), D)
-        dG = (Gpm[:, 0] - Gpm[:, 1]) / (2 * _FACE_FD_STEP)  # (N, b, k, D)
+        # dP = -P dGᵀ G⁺ᵀ - G⁺ dG P, with dG/dq_b the margins' second derivatives.
+        dG = margin_hessian_batch(self.skill, Q, self.active).transpose(0, 3, 1, 2)  # (N,b,k,D)
         A = Gp[:, None] @ dG @ P[:, None]  # (N, b, D, D)
         dP = -A - A.transpose(0, 1, 3, 2)
         raw = self._raw(Q)
@@ -575,11 +597,18 @@ class CreasedManifold:
         self._tree = cKDTree(self.support_x)
         self._planners: dict[tuple[ActiveSet, int], GeodesicPlanner] = {}
         self._fields: dict[ActiveSet, object] = {}
+        #: Every inequality of the skill, in its margins' order.
+        self.inequality_names = all_inequality_names(skill, self.support_q[0])
 
     # --- where things are -------------------------------------------------------------
     def pose_chart(self, q: np.ndarray) -> ActiveSet:
-        """The active set of pose ``q`` from the skill's margins."""
-        return active_set(inequality_margins(self.skill, q))
+        """The active set of pose ``q`` (``(D,)``) from the skill's margins."""
+        margins = margin_values(self.skill, q, self.inequality_names)
+        return active_set(dict(zip(self.inequality_names, margins)))
+
+    def keep_constraints(self, path: np.ndarray, chart: ActiveSet) -> np.ndarray:
+        """:func:`keep_constraints` with this manifold's skill and inequality names."""
+        return keep_constraints(self.skill, path, chart, self.inequality_names)
 
     def goal_chart(self, x: np.ndarray) -> ActiveSet:
         """The active set of the demo nearest to task goal ``x``."""
@@ -707,7 +736,7 @@ class CreasedManifold:
         if reason is not None:
             # No plan: the straight chord, its via points still moved onto the faces they
             # would violate, so that even a failed plan keeps the constraints.
-            straight = keep_constraints(skill, np.linspace(q_start, q_end, self.n_via), ())
+            straight = self.keep_constraints(np.linspace(q_start, q_end, self.n_via), ())
             return CreasedPath(
                 straight, path_length(straight), 0, False, float("nan"),
                 time.perf_counter() - t0, reason, charts, crossings,
@@ -745,7 +774,7 @@ class CreasedManifold:
                     converged = False
                     reason = f"piece {k} in chart {list(chart)} did not converge"
                     reason += f" ({result.reason})" if result.reason else ""
-            pieces.append(keep_constraints(skill, piece, chart))
+            pieces.append(self.keep_constraints(piece, chart))
         path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
         return CreasedPath(
             path, path_length(path), iterations, converged, residual,
@@ -813,7 +842,7 @@ class CreasedManifold:
             goal = self.planner(chart, self.n_via).reach_task_goal(
                 q, x_goal, task_map, task_jacobian, **kwargs
             )
-        pose = keep_constraints(skill, np.stack([q, goal.pose, goal.pose]), chart)[1]
+        pose = self.keep_constraints(np.stack([q, goal.pose, goal.pose]), chart)[1]
         err = float(np.linalg.norm(task_map(pose) - x_goal))
         tol = kwargs.get("tol", 1e-10)
         reason = None
@@ -829,7 +858,9 @@ class CreasedManifold:
         """``(constraint, common set, s guess)`` of a switch that ``pose``, reached in
         ``chart``, shows was missed: a violated inequality, or an active one whose
         multiplier has turned negative; None if the pose is a KKT point of ``chart``."""
-        margins = inequality_margins(self.skill, pose)
+        margins = dict(
+            zip(self.inequality_names, margin_values(self.skill, pose, self.inequality_names))
+        )
         violated = [n for n, v in margins.items() if v < -ACTIVE_TOLERANCE and n not in chart]
         if violated:
             return violated[0], list(chart), 0.5

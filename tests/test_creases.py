@@ -12,7 +12,9 @@ from drake_manifold.creases import (
     active_set,
     crease_point,
     diagnose_creases,
+    keep_constraints,
     kkt_multipliers,
+    margin_hessian_batch,
     margin_jacobian_batch,
     path_violation,
     project_to_face,
@@ -183,6 +185,34 @@ def test_keep_out_margin_gradients_match_differences():
     np.testing.assert_allclose(
         skill.margin_gradients(Q, names), margin_jacobian_batch(Plain(), Q, names), atol=1e-8
     )
+
+
+@pytest.mark.parametrize("skill_class", [ArmKeepOutSkill, ArmJointLimitSkill])
+def test_margin_hessians_match_differences_of_the_gradients(skill_class):
+    skill = skill_class()
+    Q = np.random.default_rng(4).uniform(-1.0, 1.0, size=(5, 3))
+    names = list(skill.constraint_margins(Q[0]))  # joint limits and the extra constraint
+
+    class Plain:  # the same gradients without the analytic Hessians
+        margin_gradients = skill.margin_gradients
+
+    analytic = skill.margin_hessians(Q, names)
+    np.testing.assert_allclose(analytic, margin_hessian_batch(Plain(), Q, names), atol=1e-8)
+    np.testing.assert_array_equal(analytic, analytic.transpose(0, 1, 3, 2))
+    with pytest.raises(InputError, match="no inequality named"):
+        skill.margin_hessians(Q, ["elbow_height"])
+
+
+def test_keep_constraints_leaves_points_on_their_face_alone():
+    skill = ArmKeepOutSkill()
+    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    q_b = skill.solve(np.array([1.9, 1.0])).raise_if_failed().q
+    names = list(skill.constraint_margins(q_a))
+    path = np.linspace(q_a, q_b, 6)  # the chord leaves the wall's face between the ends
+    kept = keep_constraints(skill, path, ["wrist_wall"], names)
+    assert np.abs(skill.margin_array(kept, ["wrist_wall"])).max() <= 1e-12
+    np.testing.assert_allclose(skill.task_map(kept), skill.task_map(path), atol=1e-12)
+    np.testing.assert_array_equal(keep_constraints(skill, kept, ["wrist_wall"], names), kept)
 
 
 def test_learnt_charts_one_per_active_set(joint_limit):

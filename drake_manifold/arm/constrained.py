@@ -133,6 +133,19 @@ class ConstrainedArmSkill(ThreeLinkArmSkill):
                 raise InputError(f"{self.name} has no inequality named {name!r}")
         return out
 
+    def margin_hessians(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """``d² margin / dq²`` of ``names`` at ``(N, 3)`` poses, shape ``(N, len(names), 3, 3)``
+        (joint limits are linear: zero)."""
+        Q = np.asarray(Q, dtype=float)
+        extra = self.extra_margin_hessians(Q)
+        out = np.zeros((len(Q), len(names), 3, 3))
+        for k, name in enumerate(names):
+            if name in extra:
+                out[:, k] = extra[name]
+            elif self._joint_limit(name)[0] is None:
+                raise InputError(f"{self.name} has no inequality named {name!r}")
+        return out
+
     def _joint_limit(self, name: str) -> tuple[int | None, bool]:
         kind, _, joint = name.partition(":")
         if kind in ("joint_lower", "joint_upper") and joint in self.joint_names:
@@ -145,6 +158,10 @@ class ConstrainedArmSkill(ThreeLinkArmSkill):
 
     def extra_margin_gradients(self, Q: np.ndarray) -> dict[str, np.ndarray]:
         """Gradients ``(N, 3)`` of :meth:`extra_margin_array`'s margins."""
+        return {}
+
+    def extra_margin_hessians(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Hessians ``(N, 3, 3)`` of :meth:`extra_margin_array`'s margins."""
         return {}
 
     def task_jacobians(self, Q: np.ndarray) -> np.ndarray:
@@ -209,6 +226,9 @@ class ArmJointLimitSkill(ConstrainedArmSkill):
         grad[:, 0] = 1.0
         return {JOINT1_LIMIT: grad}
 
+    def extra_margin_hessians(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        return {JOINT1_LIMIT: np.zeros((len(Q), 3, 3))}
+
 
 class ArmKeepOutSkill(ConstrainedArmSkill):
     """The arm whose wrist keeps out of the half-plane ``x > bound`` (a wall, metres,
@@ -239,3 +259,11 @@ class ArmKeepOutSkill(ConstrainedArmSkill):
         # -d(wrist x)/dq: joint 1 moves both links, joint 2 the second, joint 3 neither.
         grad = LINK_LENGTH * np.stack([np.sin(a1) + np.sin(a2), np.sin(a2), 0 * a1], -1)
         return {WALL: grad}
+
+    def extra_margin_hessians(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        Q = np.asarray(Q, dtype=float)
+        c1, c2 = np.cos(Q[:, 0]), np.cos(Q[:, 0] + Q[:, 1])
+        hess = np.zeros((len(Q), 3, 3))
+        hess[:, 0, 0] = c1 + c2
+        hess[:, 0, 1] = hess[:, 1, 0] = hess[:, 1, 1] = c2
+        return {WALL: LINK_LENGTH * hess}
