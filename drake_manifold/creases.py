@@ -26,15 +26,18 @@ dict[str, float]`` (``>= 0`` feasible; without it the joint limits ``joint_lower
 
 from __future__ import annotations
 
+import os
 import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from drake_manifold.errors import InputError, as_array
+from drake_manifold.errors import DataFileError, InputError, as_array
+from drake_manifold.fileio import load_npz, require_arrays, save_npz
 from drake_manifold.geodesic import (
     GeodesicPlanner,
     GeodesicResult,
@@ -43,6 +46,9 @@ from drake_manifold.geodesic import (
     path_length,
 )
 
+#: Kind and format version of a saved :class:`CreasedManifold`.
+CREASED_KIND = "creased_manifold"
+CREASED_VERSION = 1
 #: A margin at or below this counts as active (radians or metres); SNOPT's feasibility
 #: tolerance is 1e-12, so active constraints of demos sit far below it.
 ACTIVE_TOLERANCE = 1e-7
@@ -871,6 +877,88 @@ class CreasedManifold:
                 k = int(np.argmin(mu))
                 return chart[k], [c for i, c in enumerate(chart) if i != k], 0.5
         return None
+
+    # --- files ----------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> Path:
+        """One ``.npz`` (atomic, with a format version): every chart's model, the support
+        demos with their active-set labels, the diagnosis and the metadata. Charts must be
+        :class:`~drake_manifold.lsml.TangentSpaceModel` s (anything with ``to_arrays``)."""
+        arrays = {
+            "support_q": self.support_q,
+            "support_x": self.support_x,
+            "labels": self.labels,
+        }
+        charts = []
+        for k, (active, model) in enumerate(self.charts.items()):
+            if not callable(getattr(model, "to_arrays", None)):
+                raise InputError(
+                    f"chart {list(active)} is a {type(model).__name__}, which cannot be saved "
+                    "(no to_arrays); save needs TangentSpaceModel charts"
+                )
+            model_arrays, model_meta = model.to_arrays()
+            arrays.update({f"chart{k}/{name}": v for name, v in model_arrays.items()})
+            charts.append({"active_set": list(active), "model": model_meta})
+        if self.diagnosis is not None:
+            arrays["switching_edges"] = self.diagnosis.switching_edges
+            arrays["switch_points"] = self.diagnosis.switch_points
+        meta = {
+            "skill": getattr(self.skill, "name", None),
+            "n_via": self.n_via,
+            "active_sets": [list(a) for a in self.active_sets],
+            "charts": charts,
+            "has_diagnosis": self.diagnosis is not None,
+            "metadata": self.metadata,
+        }
+        return save_npz(path, CREASED_KIND, CREASED_VERSION, arrays, meta)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, skill) -> CreasedManifold:
+        """Read a file written by :meth:`save` and bind it to ``skill``; refuses a file
+        learnt for another skill, or one whose active sets are not the skill's
+        inequalities (:class:`~drake_manifold.errors.DataFileError`)."""
+        from drake_manifold.lsml import TangentSpaceModel
+
+        arrays, meta = load_npz(path, CREASED_KIND, CREASED_VERSION)
+        require_arrays(path, arrays, ["support_q", "support_x", "labels"])
+        name = getattr(skill, "name", None)
+        if meta.get("skill") != name:
+            raise DataFileError(
+                f"{path}: a creased manifold of skill {meta.get('skill')!r}, expected {name!r}"
+            )
+        try:
+            active_sets = [tuple(a) for a in meta["active_sets"]]
+            charts = {}
+            for k, entry in enumerate(meta["charts"]):
+                prefix = f"chart{k}/"
+                model_arrays = {
+                    n[len(prefix) :]: v for n, v in arrays.items() if n.startswith(prefix)
+                }
+                charts[tuple(entry["active_set"])] = TangentSpaceModel.from_arrays(
+                    model_arrays, entry["model"], source=str(path)
+                )
+            diagnosis = None
+            if meta["has_diagnosis"]:
+                require_arrays(path, arrays, ["switching_edges", "switch_points"])
+                diagnosis = CreaseDiagnosis(
+                    active_sets,
+                    np.asarray(arrays["labels"], dtype=int),
+                    np.asarray(arrays["switching_edges"], dtype=int).reshape(-1, 2),
+                    np.asarray(arrays["switch_points"], dtype=float),
+                )
+            manifold = cls(
+                skill, charts, arrays["support_q"], arrays["support_x"], arrays["labels"],
+                active_sets, n_via=meta["n_via"], diagnosis=diagnosis,
+                metadata=meta.get("metadata"),
+            )  # fmt: skip
+        except (KeyError, TypeError, InputError, ValueError) as exc:
+            raise DataFileError(f"{path}: inconsistent creased-manifold file ({exc})") from exc
+        unknown = sorted({n for a in active_sets for n in a} - set(manifold.inequality_names))
+        if unknown:
+            raise DataFileError(
+                f"{path}: its active sets name {unknown}, which are not inequalities of "
+                f"skill {name!r}"
+            )
+        return manifold
 
     def describe(self) -> dict:
         out = {

@@ -322,3 +322,26 @@ def test_plain_arm_learns_the_same_single_chart_as_the_smooth_pipeline():
     ours, _ = creased.charts[()].to_arrays()
     theirs, _ = smooth.model.to_arrays()
     assert all(np.array_equal(ours[k], theirs[k]) for k in theirs)
+
+
+def test_a_saved_creased_manifold_plans_the_same_paths(joint_limit, tmp_path):
+    skill, manifold, _ = joint_limit
+    path = manifold.save(tmp_path / "creased.npz")
+    loaded = type(manifold).load(path, skill)
+    assert set(loaded.charts) == set(manifold.charts)
+    assert loaded.diagnosis.describe() == manifold.diagnosis.describe()
+    q_a = skill.solve(np.array([0.9, 1.5])).raise_if_failed().q
+    q_b = skill.solve(np.array([1.2, 1.2])).raise_if_failed().q
+    np.testing.assert_array_equal(loaded.plan(q_a, q_b).path, manifold.plan(q_a, q_b).path)
+
+
+def test_a_creased_manifold_file_for_another_skill_is_refused(joint_limit, tmp_path):
+    from drake_manifold.errors import DataFileError
+
+    skill, manifold, _ = joint_limit
+    path = manifold.save(tmp_path / "creased.npz")
+    with pytest.raises(DataFileError, match="expected 'three_link_arm_keep_out'"):
+        type(manifold).load(path, ArmKeepOutSkill())
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(DataFileError, match="corrupt"):
+        type(manifold).load(path, skill)

@@ -248,7 +248,9 @@ def compare_variants(
     show_progress: bool = False,
 ) -> dict:
     """Run every variant with the same settings (and queries) in one process; with
-    ``out_dir`` write each report (JSON + planned paths) and ``creases_summary.json``.
+    ``out_dir`` write each report (JSON + planned paths), its manifold
+    (``creases_<variant>_manifold.npz``, :meth:`CreasedManifold.save`) and
+    ``creases_summary.json``.
     The summary holds each variant's headline numbers and, for the creased variants, the
     bars against ``"none"``."""
     from pathlib import Path
@@ -260,10 +262,11 @@ def compare_variants(
         raise InputError("compare_variants needs the 'none' variant to compare with")
     reports = {}
     for variant in variants:
-        report, paths, _ = run_variant(settings, variant, show_progress=show_progress)
+        report, paths, manifold = run_variant(settings, variant, show_progress=show_progress)
         reports[variant] = report
         if out_dir is not None:
             write_report(report, paths, Path(out_dir) / f"creases_{variant}.json")
+            manifold.save(Path(out_dir) / f"creases_{variant}_manifold.npz")
     summary = summarise_variants(reports, settings)
     if out_dir is not None:
         write_json(Path(out_dir) / "creases_summary.json", summary)
