@@ -410,19 +410,23 @@ def project_batch_to_face(
         return Q
     names = list(names)
     X = np.asarray(skill.task_map(Q), dtype=float) if X is None else np.asarray(X, float)
+    todo = np.arange(len(Q))  # the poses not yet on their face: converged ones stop moving
     for _ in range(max_iter):
-        r = np.concatenate([skill.task_map(Q) - X, margin_batch(skill, Q, names)], axis=1)
-        if float(np.max(np.abs(r))) <= _NEWTON_TOL:
+        P = Q[todo]
+        r = np.concatenate([skill.task_map(P) - X[todo], margin_batch(skill, P, names)], axis=1)
+        moving = np.max(np.abs(r), axis=1) > _NEWTON_TOL
+        if not moving.any():
             break
+        todo, P, r = todo[moving], P[moving], r[moving]
         rows = np.concatenate(
-            [task_jacobian_batch(skill, Q), margin_jacobian_batch(skill, Q, names)], axis=1
+            [task_jacobian_batch(skill, P), margin_jacobian_batch(skill, P, names)], axis=1
         )
         if rows.shape[1] <= rows.shape[2]:
             # Minimum-norm step rowsᵀ (rows rowsᵀ)⁻¹ r, batched.
             w = np.linalg.solve(rows @ rows.transpose(0, 2, 1), r[:, :, None])
-            Q -= (rows.transpose(0, 2, 1) @ w)[..., 0]
+            Q[todo] = P - (rows.transpose(0, 2, 1) @ w)[..., 0]
         else:
-            Q -= np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(rows, r)])
+            Q[todo] = P - np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(rows, r)])
     return Q
 
 

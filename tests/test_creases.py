@@ -115,6 +115,7 @@ from drake_manifold.arm.constrained import (  # noqa: E402
     wrist_position,
 )
 from drake_manifold.arm.experiment import ArmSettings  # noqa: E402
+from drake_manifold.arm.skill import ThreeLinkArmSkill  # noqa: E402
 from drake_manifold.geodesic import GeodesicPlanner  # noqa: E402
 
 
@@ -143,13 +144,14 @@ def test_constrained_skills_record_active_sets_and_keep_their_constraints():
     assert limited.q[0] >= -0.27 - 1e-9
 
 
-@pytest.mark.parametrize("skill_class", [ArmJointLimitSkill, ArmKeepOutSkill])
+@pytest.mark.parametrize("skill_class", [ThreeLinkArmSkill, ArmJointLimitSkill, ArmKeepOutSkill])
 def test_numpy_margins_equal_the_drake_programs(skill_class):
     # The planner's vectorised margins must be the Drake program's own inequalities.
     skill = skill_class()
     Q = np.random.default_rng(4).uniform(-1.5, 1.5, size=(6, 3))
     names = list(skill.constraint_margins(Q[0]))
-    assert len(names) == 7  # six joint limits and the skill's own constraint
+    # Six joint limits, and the constrained skills' own constraint.
+    assert len(names) == (6 if skill_class is ThreeLinkArmSkill else 7)
     drake = np.array([[skill.constraint_margins(q)[n] for n in names] for q in Q])
     np.testing.assert_allclose(skill.margin_array(Q, names), drake, atol=1e-12)
 
@@ -187,7 +189,7 @@ def test_keep_out_margin_gradients_match_differences():
     )
 
 
-@pytest.mark.parametrize("skill_class", [ArmKeepOutSkill, ArmJointLimitSkill])
+@pytest.mark.parametrize("skill_class", [ThreeLinkArmSkill, ArmKeepOutSkill, ArmJointLimitSkill])
 def test_margin_hessians_match_differences_of_the_gradients(skill_class):
     skill = skill_class()
     Q = np.random.default_rng(4).uniform(-1.0, 1.0, size=(5, 3))

@@ -123,6 +123,87 @@ class ThreeLinkArmSkill(DrakeIKSkill):
         dy = np.cumsum((LINK_LENGTH * np.cos(angles))[::-1])[::-1]
         return np.stack([dx, dy])
 
+    # --- vectorised inequalities, for the crease planner's hot loops (docs/DESIGN.md §10) ---
+    #: :meth:`cost_gradient` takes ``(N, 3)`` batches as well.
+    cost_gradient_is_batched = True
+
+    def cost_gradient(self, q: np.ndarray) -> np.ndarray:
+        """Gradient of the cost ``||q - q_c||²``: ``(3,) -> (3,)`` or ``(N, 3) -> (N, 3)``."""
+        return 2.0 * (np.asarray(q, dtype=float) - self.q_c)
+
+    def margin_array(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """Vectorised :meth:`constraint_margins` of ``names``: ``(N, 3)`` poses ->
+        ``(N, len(names))`` (radians for joint limits, metres for the others)."""
+        Q = np.asarray(Q, dtype=float)
+        extra = self.extra_margin_array(Q)
+        columns = []
+        for name in names:
+            joint, lower = self._joint_limit(name)
+            if joint is not None:
+                columns.append(
+                    Q[:, joint] - self.joint_lower[joint]
+                    if lower
+                    else self.joint_upper[joint] - Q[:, joint]
+                )
+            elif name in extra:
+                columns.append(extra[name])
+            else:
+                raise InputError(f"{self.name} has no inequality named {name!r}")
+        return np.stack(columns, axis=1) if columns else np.empty((len(Q), 0))
+
+    def margin_gradients(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """``d margin / dq`` of ``names`` at ``(N, 3)`` poses, shape ``(N, len(names), 3)``."""
+        Q = np.asarray(Q, dtype=float)
+        extra = self.extra_margin_gradients(Q)
+        out = np.zeros((len(Q), len(names), 3))
+        for k, name in enumerate(names):
+            joint, lower = self._joint_limit(name)
+            if joint is not None:
+                out[:, k, joint] = 1.0 if lower else -1.0
+            elif name in extra:
+                out[:, k] = extra[name]
+            else:
+                raise InputError(f"{self.name} has no inequality named {name!r}")
+        return out
+
+    def margin_hessians(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """``d² margin / dq²`` of ``names`` at ``(N, 3)`` poses, shape ``(N, len(names), 3, 3)``
+        (joint limits are linear: zero)."""
+        Q = np.asarray(Q, dtype=float)
+        extra = self.extra_margin_hessians(Q)
+        out = np.zeros((len(Q), len(names), 3, 3))
+        for k, name in enumerate(names):
+            if name in extra:
+                out[:, k] = extra[name]
+            elif self._joint_limit(name)[0] is None:
+                raise InputError(f"{self.name} has no inequality named {name!r}")
+        return out
+
+    def _joint_limit(self, name: str) -> tuple[int | None, bool]:
+        kind, _, joint = name.partition(":")
+        if kind in ("joint_lower", "joint_upper") and joint in self.joint_names:
+            return self.joint_names.index(joint), kind == "joint_lower"
+        return None, False
+
+    def extra_margin_array(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Margins of the constraints :meth:`build` adds: name -> ``(N,)`` at ``(N, 3)``."""
+        return {}
+
+    def extra_margin_gradients(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Gradients ``(N, 3)`` of :meth:`extra_margin_array`'s margins."""
+        return {}
+
+    def extra_margin_hessians(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Hessians ``(N, 3, 3)`` of :meth:`extra_margin_array`'s margins."""
+        return {}
+
+    def task_jacobians(self, Q: np.ndarray) -> np.ndarray:
+        """``df/dq`` of ``(N, 3)`` poses, shape ``(N, 2, 3)``."""
+        angles = np.cumsum(np.asarray(Q, dtype=float), axis=1)
+        dx = -np.cumsum((LINK_LENGTH * np.sin(angles))[:, ::-1], axis=1)[:, ::-1]
+        dy = np.cumsum((LINK_LENGTH * np.cos(angles))[:, ::-1], axis=1)[:, ::-1]
+        return np.stack([dx, dy], axis=1)
+
     def plant_task_map(self, q: np.ndarray) -> np.ndarray:
         """The tip position from the MultibodyPlant's kinematics (checks :meth:`task_map`)."""
         self.plant.SetPositions(self._context, np.asarray(q, dtype=float))
