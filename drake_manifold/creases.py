@@ -521,21 +521,36 @@ class FaceTangentField:
 
     def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:
         Q = np.asarray(Q, dtype=float)
+        return self.tangent_basis_and_jacobian(Q, len(Q))[1]
+
+    def tangent_basis_and_jacobian(
+        self, Q: np.ndarray, n_jac: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``H`` (``(N, D, d)``) at every pose of ``Q`` (``(N, D)``) and its Jacobian
+        (``(n_jac, D, d, D)``) at the first ``n_jac``, sharing the margins' Jacobian and
+        the projector between the two (the planner's fused call)."""
+        Q = np.asarray(Q, dtype=float)
         N, D = Q.shape
         G = margin_jacobian_batch(self.skill, Q, self.active)
         P, Gp = self._projector(Q, G)
-        # dP = -P dGᵀ G⁺ᵀ - G⁺ dG P, with dG/dq_b the margins' second derivatives.
-        dG = margin_hessian_batch(self.skill, Q, self.active).transpose(0, 3, 1, 2)  # (N,b,k,D)
-        A = Gp[:, None] @ dG @ P[:, None]  # (N, b, D, D)
-        dP = -A - A.transpose(0, 1, 3, 2)
         raw = self._raw(Q)
-        H = np.broadcast_to(raw, (N, D, raw.shape[2]))
-        out = np.ascontiguousarray((dP @ H[:, None]).transpose(0, 2, 3, 1))
+        H = P @ raw
+        # dP = -P dGᵀ G⁺ᵀ - G⁺ dG P, with dG/dq_b the margins' second derivatives.
+        J = slice(0, n_jac)
+        dG = margin_hessian_batch(self.skill, Q[J], self.active).transpose(0, 3, 1, 2)
+        A = Gp[J, None] @ dG @ P[J, None]  # (n_jac, b, D, D)
+        dP = -A - A.transpose(0, 1, 3, 2)
+        raw_j = np.broadcast_to(raw, (N, D, raw.shape[2]))[J]
+        dH = np.ascontiguousarray((dP @ raw_j[:, None]).transpose(0, 2, 3, 1))
         if not self.exact:
-            d = H.shape[2]
-            dH = self.field.tangent_basis_jacobian(Q)  # (N, D, d, D)
-            out += (P @ dH.reshape(N, D, d * D)).reshape(N, D, d, D)
-        return out
+            d = raw.shape[2]
+            fused = getattr(self.field, "tangent_basis_and_jacobian", None)
+            if callable(fused):
+                dH_learnt = fused(Q[J], n_jac)[1]  # (n_jac, D, d, D)
+            else:
+                dH_learnt = self.field.tangent_basis_jacobian(Q[J])
+            dH += (P[J] @ dH_learnt.reshape(n_jac, D, d * D)).reshape(n_jac, D, d, D)
+        return H, dH
 
 
 @dataclass

@@ -291,6 +291,9 @@ def test_face_field_is_tangent_to_the_keep_out_face_and_its_jacobian_is_right():
         axis=-1,
     )
     np.testing.assert_allclose(field.tangent_basis_jacobian(Q), numeric, atol=1e-6)
+    H_fused, dH_fused = field.tangent_basis_and_jacobian(Q, 1)  # the planner's one call
+    np.testing.assert_array_equal(H_fused, H)
+    np.testing.assert_array_equal(dH_fused, field.tangent_basis_jacobian(Q[:1]))
 
 
 @pytest.mark.slow
