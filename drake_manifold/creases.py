@@ -442,19 +442,22 @@ def keep_constraints(
         return out
     inner = out[1:-1]
     names = list(names) if names is not None else all_inequality_names(skill, out[0])
+    if not names:
+        return out
     margins = margin_batch(skill, inner, names)
     violated = margins < 0.0
     active = set(active)
     held = np.array([n in active for n in names], dtype=bool)
-    groups: dict[tuple[str, ...], list[int]] = {}
-    for i, row in enumerate(violated):
-        if not row[~held].any() and np.all(np.abs(margins[i, held]) <= _NEWTON_TOL):
-            continue
-        key = tuple(sorted(active | {n for n, v in zip(names, row) if v}))
+    on_face = ~violated[:, ~held].any(axis=1) & (np.abs(margins[:, held]) <= _NEWTON_TOL).all(1)
+    # One batched projection per distinct set of constraints to hold (the chart's, plus
+    # those a point violates).
+    moving = np.flatnonzero(~on_face)
+    patterns, which = np.unique(violated[moving] | held, axis=0, return_inverse=True)
+    for k, pattern in enumerate(patterns):
+        key = tuple(sorted(n for n, v in zip(names, pattern) if v))
         if key:
-            groups.setdefault(key, []).append(i)
-    for key, index in groups.items():
-        inner[index] = project_batch_to_face(skill, inner[index], key)
+            index = moving[which.reshape(-1) == k]
+            inner[index] = project_batch_to_face(skill, inner[index], key)
     out[1:-1] = inner
     return out
 

@@ -9,6 +9,8 @@ program (a built-in position constraint and a quadratic error cost, no Python ca
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import InverseKinematics
@@ -55,6 +57,18 @@ def build_arm_plant() -> tuple[MultibodyPlant, object]:
     parser.AddModelsFromUrl(model_url("three_link_arm.sdf"))
     plant.Finalize()
     return plant, plant.CreateDefaultContext()
+
+
+@dataclass(frozen=True)
+class _MarginLayout:
+    """Columns of a margin list: joint limits ``sign * q[joint] + offset``, then extras."""
+
+    names: tuple[str, ...]
+    limit_columns: np.ndarray
+    limit_joints: np.ndarray
+    signs: np.ndarray
+    offsets: np.ndarray
+    extra: tuple[tuple[int, str], ...]
 
 
 class ThreeLinkArmSkill(DrakeIKSkill):
@@ -135,36 +149,51 @@ class ThreeLinkArmSkill(DrakeIKSkill):
         """Vectorised :meth:`constraint_margins` of ``names``: ``(N, 3)`` poses ->
         ``(N, len(names))`` (radians for joint limits, metres for the others)."""
         Q = np.asarray(Q, dtype=float)
-        extra = self.extra_margin_array(Q)
-        columns = []
-        for name in names:
-            joint, lower = self._joint_limit(name)
-            if joint is not None:
-                columns.append(
-                    Q[:, joint] - self.joint_lower[joint]
-                    if lower
-                    else self.joint_upper[joint] - Q[:, joint]
-                )
-            elif name in extra:
-                columns.append(extra[name])
-            else:
-                raise InputError(f"{self.name} has no inequality named {name!r}")
-        return np.stack(columns, axis=1) if columns else np.empty((len(Q), 0))
+        layout = self._margin_layout(names)
+        out = np.empty((len(Q), len(layout.names)))
+        out[:, layout.limit_columns] = Q[:, layout.limit_joints] * layout.signs + layout.offsets
+        if layout.extra:
+            extra = self.extra_margin_array(Q)
+            for k, name in layout.extra:
+                out[:, k] = extra[name]
+        return out
 
     def margin_gradients(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
         """``d margin / dq`` of ``names`` at ``(N, 3)`` poses, shape ``(N, len(names), 3)``."""
         Q = np.asarray(Q, dtype=float)
-        extra = self.extra_margin_gradients(Q)
-        out = np.zeros((len(Q), len(names), 3))
-        for k, name in enumerate(names):
-            joint, lower = self._joint_limit(name)
-            if joint is not None:
-                out[:, k, joint] = 1.0 if lower else -1.0
-            elif name in extra:
+        layout = self._margin_layout(names)
+        out = np.zeros((len(Q), len(layout.names), 3))
+        out[:, layout.limit_columns, layout.limit_joints] = layout.signs
+        if layout.extra:
+            extra = self.extra_margin_gradients(Q)
+            for k, name in layout.extra:
                 out[:, k] = extra[name]
-            else:
-                raise InputError(f"{self.name} has no inequality named {name!r}")
         return out
+
+    def _margin_layout(self, names: list[str]) -> _MarginLayout:
+        """Which of ``names`` are joint limits (column, joint, sign, offset) and which are
+        the extra constraints; cached per name list, it is the same in every hot loop."""
+        key = tuple(names)
+        cache = self.__dict__.setdefault("_margin_layouts", {})
+        if key not in cache:
+            extra_names = set(self.extra_margin_array(np.zeros((1, 3))))
+            columns, joints, signs, offsets, extra = [], [], [], [], []
+            for k, name in enumerate(key):
+                joint, lower = self._joint_limit(name)
+                if joint is not None:
+                    columns.append(k)
+                    joints.append(joint)
+                    signs.append(1.0 if lower else -1.0)
+                    offsets.append(-self.joint_lower[joint] if lower else self.joint_upper[joint])
+                elif name in extra_names:
+                    extra.append((k, name))
+                else:
+                    raise InputError(f"{self.name} has no inequality named {name!r}")
+            cache[key] = _MarginLayout(
+                key, np.array(columns, int), np.array(joints, int), np.array(signs),
+                np.array(offsets, float), tuple(extra),
+            )  # fmt: skip
+        return cache[key]
 
     def margin_hessians(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
         """``d² margin / dq²`` of ``names`` at ``(N, 3)`` poses, shape ``(N, len(names), 3, 3)``
