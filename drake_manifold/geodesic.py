@@ -64,6 +64,8 @@ _RK_RTOL = 1e-5
 # tunnels across the manifold between two branches near the cut locus.
 _SPACING_RTOL = 0.25
 
+_ADJUGATE_SIGNS = np.array([[1.0, -1.0], [-1.0, 1.0]])
+
 __all__ = [
     "GeodesicPlanner",
     "GeodesicResult",
@@ -249,12 +251,16 @@ class _FieldNotFinite(Exception):
 
 def _call_basis(field: TangentField, Z: np.ndarray, D: int) -> np.ndarray:
     H = np.asarray(field.tangent_basis(Z), dtype=float)
-    if H.ndim != 3 or H.shape[:2] != (Z.shape[0], D) or not 1 <= H.shape[2] < D:
+    _check_basis(H, Z.shape[0], D)
+    return H
+
+
+def _check_basis(H: np.ndarray, N: int, D: int) -> None:
+    if H.ndim != 3 or H.shape[:2] != (N, D) or not 1 <= H.shape[2] < D:
         raise InputError(
             f"field.tangent_basis must return shape (N, {D}, d) with 1 <= d < {D} for "
-            f"{Z.shape[0]} points, got {H.shape}"
+            f"{N} points, got {H.shape}"
         )
-    return H
 
 
 def _call_jacobian(field: TangentField, Z: np.ndarray, D: int, d: int) -> np.ndarray:
@@ -268,15 +274,81 @@ def _call_jacobian(field: TangentField, Z: np.ndarray, D: int, d: int) -> np.nda
 
 
 def _projector_parts(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, D, d) bases → pseudo-inverses H⁺ (N, d, D) and normal projectors I - P (N, D, D)."""
+    """(N, D, d) bases → pseudo-inverses H⁺ (N, d, D) and normal projectors I - P (N, D, D).
+
+    Raises :class:`_FieldNotFinite` where a basis has lost rank (or is not finite).
+    """
     Ht = H.transpose(0, 2, 1)
+    Hp = _gram_inverse(Ht @ H) @ Ht
+    IP = _identity(H.shape[1]) - H @ Hp
+    return Hp, IP
+
+
+def _gram_inverse(gram: np.ndarray) -> np.ndarray:
+    """Inverses of (N, d, d) symmetric Gram matrices HᵀH.
+
+    d ≤ 2 in closed form (the adjugate over the determinant: a few array operations, where
+    LAPACK's batched inverse costs tens of microseconds in call overhead alone at N ~ 60);
+    larger d by ``np.linalg.inv``. A determinant that is not positive (a basis that lost
+    rank, or NaN) raises :class:`_FieldNotFinite`.
+    """
+    d = gram.shape[1]
+    if d == 1:
+        det = gram[:, 0, 0]
+        if not np.all(det > 0.0):
+            raise _FieldNotFinite("tangent basis lost rank")
+        return 1.0 / gram
+    if d == 2:
+        g00, g01, g11 = gram[:, 0, 0], gram[:, 0, 1], gram[:, 1, 1]
+        det = g00 * g11 - g01 * g01
+        if not np.all(det > 0.0):
+            raise _FieldNotFinite("tangent basis lost rank")
+        inv = gram[:, ::-1, ::-1] * _ADJUGATE_SIGNS  # [[g11, -g10], [-g01, g00]]
+        inv /= det[:, None, None]
+        return inv
     try:
-        # inv of the small d x d Gram matrices is about twice as fast as solve here.
-        Hp = np.linalg.inv(Ht @ H) @ Ht
+        return np.linalg.inv(gram)
     except np.linalg.LinAlgError as exc:
         raise _FieldNotFinite("tangent basis lost rank") from exc
-    IP = np.eye(H.shape[1]) - H @ Hp
-    return Hp, IP
+
+
+@lru_cache(maxsize=16)
+def _identity(D: int) -> np.ndarray:
+    """Read-only D × D identity (the hot loop must not allocate one per call)."""
+    eye = np.eye(D)
+    eye.setflags(write=False)
+    return eye
+
+
+class _Segments:
+    """The segments of one linearised path: r_i = (I - P̄_i) Δ_i, Δ_i, I - P̄_i and Cᵀ_i.
+
+    Enough for the path's manifold residual, and for the residual after a final Newton step
+    below the tolerance without another field call (see :meth:`residual_after`).
+    """
+
+    __slots__ = ("Ct", "IP", "delta", "r")
+
+    def __init__(self, r: np.ndarray, delta: np.ndarray, IP: np.ndarray, Ct: np.ndarray):
+        self.r, self.delta, self.IP, self.Ct = r, delta, IP, Ct
+
+    def residual(self) -> float:
+        """max_i ‖r_i‖ / ‖Δ_i‖ (see :attr:`GeodesicResult.manifold_residual`)."""
+        return _max_ratio(self.r, self.delta)
+
+    def residual_after(self, step: np.ndarray) -> float:
+        """The residual once the interior via points moved by ``step`` (m, D).
+
+        r is updated with its exact first derivatives, dr_i = (I-P̄_i)(s_{i+1} - s_i)
+        - C_i (s_{i+1} + s_i): the error is O(‖step‖²), i.e. ~1e-20 after a step below the
+        Newton tolerance, far below the rounding of r itself.
+        """
+        full = np.zeros((step.shape[0] + 2, step.shape[1]))
+        full[1:-1] = step
+        ds = full[1:] - full[:-1]
+        ss = full[1:] + full[:-1]
+        r = self.r + (self.IP @ ds[:, :, None])[..., 0] - (ss[:, None, :] @ self.Ct)[:, 0, :]
+        return _max_ratio(r, self.delta + ds)
 
 
 @lru_cache(maxsize=64)
@@ -361,6 +433,9 @@ class GeodesicPlanner:
                 f"(the TangentField protocol), got {type(field).__name__}"
             )
         self.field = field
+        # Optional fast path of a field (the LSML model has it): H and dH from one call.
+        fused = getattr(field, "tangent_basis_and_jacobian", None)
+        self._fused = fused if callable(fused) else None
         self.n_via = _check_int(n_via, "n_via", minimum=3)
         self.max_iter = _check_int(max_iter, "max_iter", minimum=1)
         self.tol = _check_positive(tol, "tol")
@@ -512,21 +587,20 @@ class GeodesicPlanner:
         n = Q.shape[0]
         m = n - 2
         idx, k, ab_shape = _band_pattern(m, D)
-        F, blocks, resid = self._linearise(Q, D, True)  # _FieldNotFinite: unusable start
+        F, blocks, seg = self._linearise(Q, D, True)  # _FieldNotFinite: unusable start
         fnorm = float(np.max(np.abs(F)))
         thresh = self.tol * scale
         radius = _REUSE_RADIUS * scale
         lu = piv = None
         moved = np.inf  # distance moved since the factorisation in use
         stale = False
-        converged = False
         it = 0
         while it < self.max_iter:
             it += 1
             chord = lu is not None and moved <= radius and not stale
             if not chord:
                 if blocks is None:
-                    F, blocks, resid = self._linearise(Q, D, True)
+                    F, blocks, seg = self._linearise(Q, D, True)
                 abT = np.zeros(ab_shape)
                 abT.ravel()[idx] = blocks
                 lu, piv, info = lapack.dgbtrf(abT.T, k, k, overwrite_ab=True)
@@ -535,18 +609,16 @@ class GeodesicPlanner:
                 moved = 0.0
                 stale = False
             step, info = lapack.dgbtrs(lu, k, k, -F.reshape(-1, 1), piv)
-            if info != 0 or not np.all(np.isfinite(step)):
-                break
             step = step.reshape(m, D)
-            step_norm = float(np.max(np.abs(step)))
+            step_norm = float(np.max(np.abs(step)))  # NaN if the step is not finite
+            if info != 0 or not math.isfinite(step_norm):
+                break
             if step_norm <= thresh:
                 # A step below tolerance: the fixed point is reached to rounding. Take it and
                 # skip a whole re-linearisation; only the manifold residual is refreshed.
                 Q = Q.copy()
                 Q[1:-1] += step
-                resid = self._segment_residual(Q, D)
-                converged = True
-                break
+                return Q, True, fnorm, seg.residual_after(step), it
             # The Jacobian at the new point is needed unless the next step can be a chord step.
             need_jac = moved + step_norm > radius
             alpha = 1.0
@@ -555,7 +627,7 @@ class GeodesicPlanner:
                 Q_try = Q.copy()
                 Q_try[1:-1] += alpha * step
                 try:
-                    F_try, blocks_try, resid_try = self._linearise(Q_try, D, need_jac)
+                    F_try, blocks_try, seg_try = self._linearise(Q_try, D, need_jac)
                     f_try = float(np.max(np.abs(F_try)))
                 except _FieldNotFinite:
                     f_try = np.inf  # stepped outside the field's domain: shorten the step
@@ -573,20 +645,33 @@ class GeodesicPlanner:
                 break
             if chord and f_try > 0.25 * fnorm:
                 stale = True  # slow contraction with the old Jacobian: refactorise next time
-            Q, F, blocks, resid = Q_try, F_try, blocks_try, resid_try
+            Q, F, blocks, seg = Q_try, F_try, blocks_try, seg_try
             fnorm = f_try
             moved += alpha * step_norm
-        return Q, converged, fnorm, resid, it
+        return Q, False, fnorm, seg.residual(), it
 
-    def _segment_residual(self, Q, D):
-        """max_i ‖(I - P̄_i) Δ_i‖ / ‖Δ_i‖ with one basis call at the midpoints (no Jacobian)."""
-        delta = Q[1:] - Q[:-1]
-        H = _call_basis(self.field, 0.5 * (Q[1:] + Q[:-1]), D)
-        Hp, IP = _projector_parts(H)
-        return _max_ratio((IP @ delta[:, :, None])[..., 0], delta)
+    def _basis_and_jacobian(self, Z, D, n_jac):
+        """H (N, D, d) at the points Z (N, D) and dH (n_jac, D, d, D) at the first n_jac.
+
+        One call of the field's ``tangent_basis_and_jacobian`` when it has one (the LSML
+        model: one feature evaluation for both), else one call of each protocol method.
+        """
+        if self._fused is not None:
+            H, dH = self._fused(Z, n_jac)
+            H, dH = np.asarray(H, dtype=float), np.asarray(dH, dtype=float)
+            _check_basis(H, Z.shape[0], D)
+        else:
+            H = _call_basis(self.field, Z, D)
+            dH = _call_jacobian(self.field, Z[:n_jac], D, H.shape[2])
+        if dH.shape != (n_jac, D, H.shape[2], D):
+            raise InputError(
+                f"the field's basis Jacobian must have shape ({n_jac}, {D}, {H.shape[2]}, {D}), "
+                f"got {dH.shape}"
+            )
+        return H, dH
 
     def _linearise(self, Q, D, jacobian):
-        """Fixed-point residual F (m, D), stacked Jacobian blocks, manifold residual of Q.
+        """Fixed-point residual F (m, D), stacked Jacobian blocks, and the segments' state.
 
         With ``jacobian`` False the blocks are None and the tangent-basis Jacobian is only
         evaluated at the midpoints (F needs it there, the via-point part only for K).
@@ -596,30 +681,38 @@ class GeodesicPlanner:
         the length gradient. The Jacobian uses Gauss-Newton for err_M (terms ∝ residual
         times second derivatives of H dropped: they vanish at an exact solution) and the exact
         derivative of the projector P_j. The algebra below is arranged to use as few batched
-        (N, D, D) products as possible: they dominate the cost for D ~ 20.
+        (N, D, D) products as possible (they dominate the cost for D ~ 20) and as few numpy
+        calls as possible (their overhead dominates for D ~ 3). Contractions of dH use its
+        (n, b, a, k) transpose, the layout the LSML model computes.
         """
         n = Q.shape[0]
         S = n - 1
         m = n - 2
-        Z = np.concatenate([0.5 * (Q[1:] + Q[:-1]), Q[1:-1]])  # midpoints, then via points
-        H = _call_basis(self.field, Z, D)
+        Z = np.empty((S + m, D))  # midpoints, then via points
+        np.add(Q[1:], Q[:-1], out=Z[:S])
+        Z[:S] *= 0.5
+        Z[S:] = Q[1:-1]
+        H, dH = self._basis_and_jacobian(Z, D, S + m if jacobian else S)
         d = H.shape[2]
-        dH = _call_jacobian(self.field, Z if jacobian else Z[:S], D, d)
         Hp, IP = _projector_parts(H)
-        eye = np.eye(D)
+        dHt = dH.transpose(0, 3, 1, 2)  # dHt[n, b, a, k] = dH[n, a, k, b]
 
         # --- segments: r_i = (I - P̄_i) Δ_i and its exact Jacobian (first derivatives of H).
-        Hps, IPs, dHs = Hp[:S], IP[:S], dH[:S]
+        Hps, IPs, dHts = Hp[:S], IP[:S], dHt[:S]
         delta = Q[1:] - Q[:-1]
-        eps = (Hps @ delta[:, :, None])[..., 0]  # ε_i = H̄⁺ Δ_i
+        eps = Hps @ delta[:, :, None]  # ε_i = H̄⁺ Δ_i, (S, d, 1)
         r = (IPs @ delta[:, :, None])[..., 0]
-        G = (eps[:, None, None, :] @ dHs).reshape(S, D, D)  # d(H ε)/dq̄ at fixed ε
-        Mr = (r[:, None, :] @ dHs.reshape(S, D, d * D)).reshape(S, d, D)  # Σ_a r_a dH[a]
+        Gt = (dHts.reshape(S, D * D, d) @ eps).reshape(S, D, D)  # Gᵀ, G = d(H ε)/dq̄ at fixed ε
+        MrT = (r[:, None, None, :] @ dHts)[:, :, 0, :]  # Mrᵀ (S, D, d), Mr = Σ_a r_a dH[a]
         # dr/dq̄ = -(I-P̄) G - H̄⁺ᵀ Mr; each segment end moves q̄ by half, so with
         # C = ½((I-P̄) G + H̄⁺ᵀ Mr): dr/dq_{i+1} = (I-P̄) - C, dr/dq_i = -(I-P̄) - C.
-        IPG = IPs @ G
-        C = 0.5 * (IPG + Hps.transpose(0, 2, 1) @ Mr)
-        Ctr = (r[:, None, :] @ C)[:, 0, :]  # Cᵀ r
+        # Built as Cᵀ = V + ½ Mrᵀ H̄⁺ with V = ½ Gᵀ (I-P̄) = ((I-P̄) C)ᵀ (because (I-P̄) H̄⁺ᵀ = 0).
+        V = Gt @ IPs
+        V *= 0.5
+        Ct = MrT @ Hps
+        Ct *= 0.5
+        Ct += V
+        Ctr = (Ct @ r[:, :, None])[..., 0]  # Cᵀ r
         gM = r[:-1] - r[1:] - Ctr[:-1] - Ctr[1:]  # Jpᵀ r from segment j-1, Jmᵀ r from j
 
         # --- via points: F = g - (I-P) x with x = g - gM, i.e. gM + P (g - gM).
@@ -629,42 +722,47 @@ class GeodesicPlanner:
         F = g - (IPp @ x[:, :, None])[..., 0]
         if not math.isfinite(float(F.sum())):  # NaN/inf anywhere in H or dH ends up in F
             raise _FieldNotFinite("tangent field returned NaN/inf")
-        resid = _max_ratio(r, delta)
+        seg = _Segments(r, delta, IPs, Ct)
         if not jacobian:
-            return F, None, resid
+            return F, None, seg
 
         # Gauss-Newton pieces of ½ err_M: JpᵀJp, JmᵀJm, JmᵀJp (Jp = dr/dq_{i+1}, Jm = dr/dq_i).
-        Ct = C.transpose(0, 2, 1)
-        CtC = Ct @ C
-        IPC = 0.5 * IPG  # (I-P̄) C, because (I-P̄) H̄⁺ᵀ = 0
-        X = IPC + IPC.transpose(0, 2, 1)
-        Hdiag = (IPs[:-1] - X[:-1] + CtC[:-1]) + (IPs[1:] + X[1:] + CtC[1:])
-        Hup = (-IPs + IPC - IPC.transpose(0, 2, 1) + CtC)[1:-1]  # block (j, j+1)
+        C = Ct.transpose(0, 2, 1)
+        U = Ct @ C  # CᵀC
+        Vt = V.transpose(0, 2, 1)  # (I-P̄) C
+        Hup = U[1:-1] - IPs[1:-1]  # block (j, j+1) = -(I-P̄) + (I-P̄)C - Cᵀ(I-P̄) + CᵀC
+        Hup += Vt[1:-1]
+        Hup -= V[1:-1]
         Hlo = Hup.transpose(0, 2, 1)  # block (j+1, j)
+        U += IPs
+        X = V + Vt
+        Hdiag = U[:-1] - X[:-1]
+        Hdiag += U[1:]
+        Hdiag += X[1:]
 
         # --- via-point rows of the Jacobian.
-        Hpp, dHp = Hp[S:], dH[S:]
-        Pp = eye - IPp
+        Hpp, dHtp = Hp[S:], dHt[S:]
+        Pp = _identity(D) - IPp
         # Exact projector derivative: (dP[v]) x = (I-P) A v + H⁺ᵀ B v.
-        a = (Hpp @ x[:, :, None])[..., 0]
+        a = Hpp @ x[:, :, None]  # (m, d, 1)
         b = g - F  # = (I-P) x
-        A = (a[:, None, None, :] @ dHp).reshape(m, D, D)
-        B = (b[:, None, :] @ dHp.reshape(m, D, d * D)).reshape(m, d, D)
+        At = (dHtp.reshape(m, D * D, d) @ a).reshape(m, D, D)  # Aᵀ
+        BT = (b[:, None, None, :] @ dHtp)[:, :, 0, :]  # Bᵀ (m, D, d)
         # K_jj = (I-P_j)(Hdiag + A) + 2 P_j + H⁺ᵀ B; K_j,j±1 = (I-P_j) H_j,j±1 - P_j.
         # Written straight into one buffer in the band pattern's order (diag, upper, lower):
         # concatenating (N, D, D) temporaries cost more than the products themselves.
         blocks = np.empty((3 * m - 2, D, D))
         Kd, Ku, Kl = blocks[:m], blocks[m : 2 * m - 1], blocks[2 * m - 1 :]
-        Hdiag += A
+        Hdiag += At.transpose(0, 2, 1)
         np.matmul(IPp, Hdiag, out=Kd)
-        Kd += Hpp.transpose(0, 2, 1) @ B
-        Kd += 2.0 * Pp
+        Kd += (BT @ Hpp).transpose(0, 2, 1)
+        Pp2 = Pp + Pp
+        Kd += Pp2
         np.matmul(IPp[:-1], Hup, out=Ku)
         Ku -= Pp[:-1]
         np.matmul(IPp[1:], Hlo, out=Kl)
         Kl -= Pp[1:]
-        blocks = blocks.reshape(-1)
-        return F, blocks, resid
+        return F, blocks.reshape(-1), seg
 
     # ---------------------------------------------------------------- pose -> task goal
     def reach_task_goal(

@@ -60,6 +60,8 @@ _RIDGE = 1e-8  # on ||θ||², keeps the Cholesky factorisable when features are 
 _ALPHA_RIDGE = 1e-8  # on mean ||α||², keeps each α-solve well posed where H is degenerate
 _MIN_EDGE = 1e-12  # normalised edge length below which a pair carries no direction
 _RBF_CUTOFF = 80.0  # RBF features with exponent beyond this are exactly 0
+# OpenBLAS runs a GEMM on one thread when m·n·k is at most 65536·4 (interface/gemm.c).
+_GEMM_ONE_THREAD = 65536 * 4
 
 _PARAM_NAMES = (
     "n_components",
@@ -310,10 +312,34 @@ class TangentSpaceModel:
     def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:
         """``dH[n, a, k] / dq[n, b]``: (N, D) -> (N, D, d, D); (D,) -> (D, d, D). Per radian."""
         q, single = self._fast_input(Q)
-        J = self._phi_jacobian_n((q - self.offset_) * self._inv_scale)
-        dim, d = self.joint_dim_, self.n_components
-        dH = (self._W.T @ J).reshape(q.shape[0], dim, d, dim)
+        qn = (q - self.offset_) * self._inv_scale
+        dH = self._basis_jacobian(qn, self._phi_n(qn)).copy()  # C order, like H
         return dH[0] if single else dH
+
+    def tangent_basis_and_jacobian(
+        self, Q: np.ndarray, n_jacobian: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``H(q)`` at all points and ``dH/dq`` at the first ``n_jacobian``, from one feature
+        evaluation (what a Newton step of the geodesic planner needs).
+
+        ``Q`` (N, D) -> H (N, D, d) and dH (n_jacobian, D, d, D) (default ``n_jacobian = N``;
+        0 gives an empty dH); a single point (D,) gives (D, d) and (D, d, D). The values are
+        those of :meth:`tangent_basis` and :meth:`tangent_basis_jacobian` up to rounding; dH
+        is a strided view (its memory is laid out as (n, b, a, k)). NaN or inf in ``Q``
+        raise :class:`InputError`.
+        """
+        q, single = self._fast_input(Q)
+        if not np.isfinite(q).all():
+            raise InputError("Q contains NaN or infinite values")
+        n = q.shape[0]
+        n_jac = n if n_jacobian is None else int(n_jacobian)
+        if not 0 <= n_jac <= n:
+            raise InputError(f"n_jacobian must lie in [0, {n}], got {n_jacobian!r}")
+        qn = (q - self.offset_) * self._inv_scale
+        phi = self._phi_n(qn)
+        H = (phi @ self._W).reshape(n, self.joint_dim_, self.n_components)
+        dH = self._basis_jacobian(qn[:n_jac], phi[:n_jac])
+        return (H[0], dH[0]) if single else (H, dH)
 
     def features(self, Q: np.ndarray) -> np.ndarray:
         """Feature vectors ``φ(q)``: (N, D) -> (N, f) (also (D,) -> (f,)), dimensionless."""
@@ -460,8 +486,21 @@ class TangentSpaceModel:
 
     def _prepare_theta(self) -> None:
         # W[f, a*d + k] = theta[k, a, f], so that phi @ W reshapes straight to (N, D, d).
-        f = self.n_features_
-        self._W = np.ascontiguousarray(self.theta_.transpose(2, 1, 0).reshape(f, -1))
+        f, dim = self.n_features_, self.joint_dim_
+        m = self._cn.shape[0]
+        W = np.ascontiguousarray(self.theta_.transpose(2, 1, 0).reshape(f, -1))
+        # The basis Jacobian as ONE product (see _basis_jacobian): row f < m of _jac_W is
+        # [W_f, cn_f[0] W_f, ..., cn_f[D-1] W_f]; row m holds minus the constant derivative
+        # of the linear features, [0, -W_lin / scale].
+        dd = W.shape[1]
+        jac_W = np.zeros((m + 1, dd * (1 + dim)))
+        jac_W[:m, :dd] = W[:m]
+        jac_W[:m, dd:] = (self._cn[:, :, None] * W[:m, None, :]).reshape(m, dim * dd)
+        if self.linear_features:
+            jac_W[m, dd:] = -(W[m + 1 :] * self._inv_scale).reshape(-1)
+        self._jac_W = jac_W
+        self._jac_w = -2.0 * self._inv_scale * self._inv_w  # dφ_f/dq = jac_w_f φ_f (q̂ - ĉ_f)
+        self._W = W
 
     def _require_fitted(self) -> None:
         if getattr(self, "_W", None) is None:
@@ -524,6 +563,33 @@ class TangentSpaceModel:
         if self.linear_features:
             J[:, m + 1 :] = np.eye(dim) * self._inv_scale
         return J
+
+    def _basis_jacobian(self, qn: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """``dH/dq`` (N, D, d, D), per radian, at normalised points ``qn`` (N, D) with features
+        ``phi`` (N, f); a strided view of an (N, b, a, k) array.
+
+        ``dH[n, a, k, b] = Σ_f W[f, ak] c_nf (q̂_nb - ĉ_fb) + L[b, ak]`` (c the RBF's derivative
+        factor, L the linear features' constant part) is computed as
+        ``q̂_nb (c W)_n,ak - (c [ĉ W; -L])_n,b,ak``: one GEMM over the RBFs instead of N
+        small products and no (N, n_rbf, D) difference array; this is what makes the
+        geodesic planner's Newton iteration cheap.
+        """
+        n, dim = qn.shape
+        d = self.n_components
+        m = self._cn.shape[0]
+        dd = dim * d
+        c = np.empty((n, m + 1))
+        np.multiply(phi[:, :m], self._jac_w, out=c[:, :m])
+        c[:, m] = 1.0
+        T = np.empty((n, self._jac_W.shape[1]))  # (n, dd + D dd)
+        # In row blocks small enough for OpenBLAS to stay on one thread: at D ~ 20 one
+        # threaded GEMM ran several times slower on a busy 2-core machine than the blocks.
+        rows = max(1, _GEMM_ONE_THREAD // self._jac_W.size)
+        for i in range(0, n, rows):
+            np.matmul(c[i : i + rows], self._jac_W, out=T[i : i + rows])
+        dHt = qn[:, :, None] * T[:, None, :dd]
+        dHt -= T[:, dd:].reshape(n, dim, dd)
+        return dHt.reshape(n, dim, dim, d).transpose(0, 2, 3, 1)
 
     def _pair_loss(self, Qn: np.ndarray, edges: np.ndarray) -> float:
         """Mean squared sine between each edge and span H(midpoint); edges already clean."""
