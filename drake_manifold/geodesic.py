@@ -273,15 +273,16 @@ def _call_jacobian(field: TangentField, Z: np.ndarray, D: int, d: int) -> np.nda
     return dH
 
 
-def _projector_parts(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, D, d) bases → pseudo-inverses H⁺ (N, d, D) and normal projectors I - P (N, D, D).
+def _projector_parts(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N, D, d) bases → pseudo-inverses H⁺ (N, d, D), projectors P = H H⁺ and normal
+    projectors I - P (both (N, D, D)).
 
     Raises :class:`_FieldNotFinite` where a basis has lost rank (or is not finite).
     """
-    Ht = H.transpose(0, 2, 1)
+    Ht = np.ascontiguousarray(H.transpose(0, 2, 1))  # batched products run faster on it
     Hp = _gram_inverse(Ht @ H) @ Ht
-    IP = _identity(H.shape[1]) - H @ Hp
-    return Hp, IP
+    P = H @ Hp
+    return Hp, P, _identity(H.shape[1]) - P
 
 
 def _gram_inverse(gram: np.ndarray) -> np.ndarray:
@@ -349,6 +350,28 @@ class _Segments:
         ss = full[1:] + full[:-1]
         r = self.r + (self.IP @ ds[:, :, None])[..., 0] - (ss[:, None, :] @ self.Ct)[:, 0, :]
         return _max_ratio(r, self.delta + ds)
+
+
+@lru_cache(maxsize=64)
+def _path_operator(n: int) -> np.ndarray:
+    """(4n - 7, n) matrix that maps a path Q (n, D) to its stacked linear pieces.
+
+    Rows: the n - 1 segment midpoints ½(q_i + q_{i+1}), the n - 2 interior via points, the
+    n - 1 segments Δ_i = q_{i+1} - q_i, the same halved, and the n - 2 second differences
+    g_j = 2q_j - q_{j-1} - q_{j+1}: one matrix product instead of a dozen small array
+    operations per linearisation. The weights are powers of two, so the midpoints, Δ and ½Δ
+    are exactly the elementwise values.
+    """
+    S, m = n - 1, n - 2
+    L = np.zeros((3 * S + 2 * m, n))
+    i, j = np.arange(S), np.arange(m)
+    L[i, i] = L[i, i + 1] = 0.5
+    L[S + j, j + 1] = 1.0
+    L[S + m + i, i], L[S + m + i, i + 1] = -1.0, 1.0
+    L[2 * S + m + i, i], L[2 * S + m + i, i + 1] = -0.5, 0.5
+    L[3 * S + m + j, j], L[3 * S + m + j, j + 1], L[3 * S + m + j, j + 2] = -1.0, 2.0, -1.0
+    L.setflags(write=False)
+    return L
 
 
 @lru_cache(maxsize=64)
@@ -558,7 +581,7 @@ class GeodesicPlanner:
             H = _call_basis(self.field, p[None], D)
             if not np.all(np.isfinite(H)):
                 raise _FieldNotFinite("tangent basis not finite during the march")
-            _, IP = _projector_parts(H)
+            IP = _projector_parts(H)[2]
             to_go = q_end - p
             v = to_go - IP[0] @ to_go
             nv = np.linalg.norm(v)
@@ -588,7 +611,7 @@ class GeodesicPlanner:
         m = n - 2
         idx, k, ab_shape = _band_pattern(m, D)
         F, blocks, seg = self._linearise(Q, D, True)  # _FieldNotFinite: unusable start
-        fnorm = float(np.max(np.abs(F)))
+        fnorm = float(np.abs(F).max())
         thresh = self.tol * scale
         radius = _REUSE_RADIUS * scale
         lu = piv = None
@@ -610,7 +633,7 @@ class GeodesicPlanner:
                 stale = False
             step, info = lapack.dgbtrs(lu, k, k, -F.reshape(-1, 1), piv)
             step = step.reshape(m, D)
-            step_norm = float(np.max(np.abs(step)))  # NaN if the step is not finite
+            step_norm = float(np.abs(step).max())  # NaN if the step is not finite
             if info != 0 or not math.isfinite(step_norm):
                 break
             if step_norm <= thresh:
@@ -628,7 +651,7 @@ class GeodesicPlanner:
                 Q_try[1:-1] += alpha * step
                 try:
                     F_try, blocks_try, seg_try = self._linearise(Q_try, D, need_jac)
-                    f_try = float(np.max(np.abs(F_try)))
+                    f_try = float(np.abs(F_try).max())
                 except _FieldNotFinite:
                     f_try = np.inf  # stepped outside the field's domain: shorten the step
                 # Accept any decrease (or a residual already at the tolerance).
@@ -688,27 +711,25 @@ class GeodesicPlanner:
         n = Q.shape[0]
         S = n - 1
         m = n - 2
-        Z = np.empty((S + m, D))  # midpoints, then via points
-        np.add(Q[1:], Q[:-1], out=Z[:S])
-        Z[:S] *= 0.5
-        Z[S:] = Q[1:-1]
+        # Midpoints and via points (the field's points), Δ_i, ½Δ_i and g_j in one product.
+        Y = _path_operator(n) @ Q
+        Z, delta, half_delta, g = Y[: S + m], Y[S + m : 2 * S + m], Y[2 * S + m : 3 * S + m], Y[-m:]
         H, dH = self._basis_and_jacobian(Z, D, S + m if jacobian else S)
         d = H.shape[2]
-        Hp, IP = _projector_parts(H)
+        Hp, P, IP = _projector_parts(H)
         dHt = dH.transpose(0, 3, 1, 2)  # dHt[n, b, a, k] = dH[n, a, k, b]
 
         # --- segments: r_i = (I - P̄_i) Δ_i and its exact Jacobian (first derivatives of H).
         Hps, IPs, dHts = Hp[:S], IP[:S], dHt[:S]
-        delta = Q[1:] - Q[:-1]
-        eps = Hps @ delta[:, :, None]  # ε_i = H̄⁺ Δ_i, (S, d, 1)
+        half_eps = Hps @ half_delta[:, :, None]  # ½ε_i = H̄⁺ Δ_i / 2, (S, d, 1)
         r = (IPs @ delta[:, :, None])[..., 0]
-        Gt = (dHts.reshape(S, D * D, d) @ eps).reshape(S, D, D)  # Gᵀ, G = d(H ε)/dq̄ at fixed ε
+        # ½Gᵀ, G = d(H ε)/dq̄ at fixed ε
+        half_Gt = (dHts.reshape(S, D * D, d) @ half_eps).reshape(S, D, D)
         MrT = (r[:, None, None, :] @ dHts)[:, :, 0, :]  # Mrᵀ (S, D, d), Mr = Σ_a r_a dH[a]
         # dr/dq̄ = -(I-P̄) G - H̄⁺ᵀ Mr; each segment end moves q̄ by half, so with
         # C = ½((I-P̄) G + H̄⁺ᵀ Mr): dr/dq_{i+1} = (I-P̄) - C, dr/dq_i = -(I-P̄) - C.
         # Built as Cᵀ = V + ½ Mrᵀ H̄⁺ with V = ½ Gᵀ (I-P̄) = ((I-P̄) C)ᵀ (because (I-P̄) H̄⁺ᵀ = 0).
-        V = Gt @ IPs
-        V *= 0.5
+        V = half_Gt @ IPs
         Ct = MrT @ Hps
         Ct *= 0.5
         Ct += V
@@ -717,7 +738,6 @@ class GeodesicPlanner:
 
         # --- via points: F = g - (I-P) x with x = g - gM, i.e. gM + P (g - gM).
         IPp = IP[S:]
-        g = 2.0 * Q[1:-1] - Q[:-2] - Q[2:]
         x = g - gM
         F = g - (IPp @ x[:, :, None])[..., 0]
         if not math.isfinite(float(F.sum())):  # NaN/inf anywhere in H or dH ends up in F
@@ -741,8 +761,7 @@ class GeodesicPlanner:
         Hdiag += X[1:]
 
         # --- via-point rows of the Jacobian.
-        Hpp, dHtp = Hp[S:], dHt[S:]
-        Pp = _identity(D) - IPp
+        Hpp, dHtp, Pp = Hp[S:], dHt[S:], P[S:]
         # Exact projector derivative: (dP[v]) x = (I-P) A v + H⁺ᵀ B v.
         a = Hpp @ x[:, :, None]  # (m, d, 1)
         b = g - F  # = (I-P) x
@@ -937,11 +956,13 @@ def _max_ratio(r: np.ndarray, delta: np.ndarray) -> float:
 
 def _spacing_violation(path: np.ndarray) -> str:
     """Why a solved path's via points are not equally spaced (``""`` when they are)."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    median = float(np.median(seg))
-    spread = float(seg.max() - seg.min())
+    seg = np.sort(np.linalg.norm(path[1:] - path[:-1], axis=1))
+    half = seg.size // 2  # the median, as np.median computes it, without its overhead
+    median = float(seg[half] if seg.size % 2 else 0.5 * (seg[half - 1] + seg[half]))
+    spread = float(seg[-1] - seg[0])
     if median > 0.0 and spread <= _SPACING_RTOL * median:
         return ""
+    seg = np.linalg.norm(path[1:] - path[:-1], axis=1)
     worst = int(np.argmax(np.abs(seg - median)))
     return (
         f"via points not equally spaced: segment {worst} is {seg[worst] / max(median, 1e-300):.3g}"

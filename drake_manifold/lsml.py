@@ -482,6 +482,7 @@ class TangentSpaceModel:
         self._inv_scale = 1.0 / self.scale_
         self._cn = (self.centres_ - self.offset_) * self._inv_scale
         self._cn_sq = np.sum(self._cn**2, axis=1)
+        self._cn_m2t = np.ascontiguousarray(-2.0 * self._cn.T)
         self._inv_w = self.scale_**2 / self.widths_
 
     def _prepare_theta(self) -> None:
@@ -536,11 +537,14 @@ class TangentSpaceModel:
         phi = np.empty((n, self.n_features_))
         if m:
             # Expanded squared distance: one matmul instead of an (N, m, D) temporary.
-            sq = np.sum(qn * qn, axis=1)[:, None] + self._cn_sq - 2.0 * (qn @ self._cn.T)
-            np.maximum(sq, 0.0, out=sq)
-            arg = sq * self._inv_w
+            arg = qn @ self._cn_m2t  # -2 q̂·ĉ
+            arg += self._cn_sq
+            arg += np.einsum("na,na->n", qn, qn)[:, None]
+            np.maximum(arg, 0.0, out=arg)
+            arg *= self._inv_w
             rbf = phi[:, :m]
-            np.exp(-arg, out=rbf)
+            np.negative(arg, out=rbf)
+            np.exp(rbf, out=rbf)
             # Far tails would underflow to subnormal products inside BLAS, which run ~20×
             # slower; a cut at exp(-80) ≈ 2e-35 is far below any effect on H.
             rbf[arg > _RBF_CUTOFF] = 0.0
