@@ -484,6 +484,7 @@ class TangentSpaceModel:
         self._cn_sq = np.sum(self._cn**2, axis=1)
         self._cn_m2t = np.ascontiguousarray(-2.0 * self._cn.T)
         self._inv_w = self.scale_**2 / self.widths_
+        self._neg_inv_w = -self._inv_w
 
     def _prepare_theta(self) -> None:
         # W[f, a*d + k] = theta[k, a, f], so that phi @ W reshapes straight to (N, D, d).
@@ -491,16 +492,19 @@ class TangentSpaceModel:
         m = self._cn.shape[0]
         W = np.ascontiguousarray(self.theta_.transpose(2, 1, 0).reshape(f, -1))
         # The basis Jacobian as ONE product (see _basis_jacobian): row f < m of _jac_W is
-        # [W_f, cn_f[0] W_f, ..., cn_f[D-1] W_f]; row m holds minus the constant derivative
-        # of the linear features, [0, -W_lin / scale].
+        # [W_f, cn_f[0] W_f, ..., cn_f[D-1] W_f]; with linear features a row m (it meets
+        # the constant feature 1) holds minus their constant derivative, [0, -W_lin / scale].
         dd = W.shape[1]
-        jac_W = np.zeros((m + 1, dd * (1 + dim)))
+        linear = bool(self.linear_features)
+        jac_W = np.zeros((m + linear, dd * (1 + dim)))
         jac_W[:m, :dd] = W[:m]
         jac_W[:m, dd:] = (self._cn[:, :, None] * W[:m, None, :]).reshape(m, dim * dd)
-        if self.linear_features:
+        # Per-feature factors c_f of the product: dφ_f/dq = c_f φ_f (q̂ - ĉ_f) for the RBFs.
+        jac_w = -2.0 * self._inv_scale * self._inv_w
+        if linear:
             jac_W[m, dd:] = -(W[m + 1 :] * self._inv_scale).reshape(-1)
-        self._jac_W = jac_W
-        self._jac_w = -2.0 * self._inv_scale * self._inv_w  # dφ_f/dq = jac_w_f φ_f (q̂ - ĉ_f)
+            jac_w = np.append(jac_w, 1.0)
+        self._jac_W, self._jac_w = jac_W, jac_w
         self._W = W
 
     def _require_fitted(self) -> None:
@@ -541,13 +545,12 @@ class TangentSpaceModel:
             arg += self._cn_sq
             arg += np.einsum("na,na->n", qn, qn)[:, None]
             np.maximum(arg, 0.0, out=arg)
-            arg *= self._inv_w
+            arg *= self._neg_inv_w  # minus the exponent
             rbf = phi[:, :m]
-            np.negative(arg, out=rbf)
-            np.exp(rbf, out=rbf)
+            np.exp(arg, out=rbf)
             # Far tails would underflow to subnormal products inside BLAS, which run ~20×
             # slower; a cut at exp(-80) ≈ 2e-35 is far below any effect on H.
-            rbf[arg > _RBF_CUTOFF] = 0.0
+            rbf[arg < -_RBF_CUTOFF] = 0.0
         if self.linear_features:
             phi[:, m] = 1.0
             phi[:, m + 1 :] = qn
@@ -580,17 +583,18 @@ class TangentSpaceModel:
         """
         n, dim = qn.shape
         d = self.n_components
-        m = self._cn.shape[0]
         dd = dim * d
-        c = np.empty((n, m + 1))
-        np.multiply(phi[:, :m], self._jac_w, out=c[:, :m])
-        c[:, m] = 1.0
-        T = np.empty((n, self._jac_W.shape[1]))  # (n, dd + D dd)
+        jac_W = self._jac_W
+        c = phi[:, : jac_W.shape[0]] * self._jac_w  # (n, m [+ 1]): the constant feature's 1
         # In row blocks small enough for OpenBLAS to stay on one thread: at D ~ 20 one
         # threaded GEMM ran several times slower on a busy 2-core machine than the blocks.
-        rows = max(1, _GEMM_ONE_THREAD // self._jac_W.size)
-        for i in range(0, n, rows):
-            np.matmul(c[i : i + rows], self._jac_W, out=T[i : i + rows])
+        rows = max(1, _GEMM_ONE_THREAD // jac_W.size)
+        if rows >= n:
+            T = c @ jac_W  # (n, dd + D dd)
+        else:
+            T = np.empty((n, jac_W.shape[1]))
+            for i in range(0, n, rows):
+                np.matmul(c[i : i + rows], jac_W, out=T[i : i + rows])
         dHt = qn[:, :, None] * T[:, None, :dd]
         dHt -= T[:, dd:].reshape(n, dim, dd)
         return dHt.reshape(n, dim, dim, d).transpose(0, 2, 3, 1)
