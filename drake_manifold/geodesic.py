@@ -211,7 +211,12 @@ def path_length(path: np.ndarray) -> float:
     path = as_array(path, "path", (None, None))
     if path.shape[0] < 2:
         return 0.0
-    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    return _length(path)
+
+
+def _length(path: np.ndarray) -> float:
+    """path_length of a checked (n >= 2, D) float array (the planner's own results)."""
+    return float(np.linalg.norm(path[1:] - path[:-1], axis=1).sum())
 
 
 def manifold_residual(field: TangentField, path: np.ndarray) -> float:
@@ -296,13 +301,13 @@ def _gram_inverse(gram: np.ndarray) -> np.ndarray:
     d = gram.shape[1]
     if d == 1:
         det = gram[:, 0, 0]
-        if not np.all(det > 0.0):
+        if not (det > 0.0).all():
             raise _FieldNotFinite("tangent basis lost rank")
         return 1.0 / gram
     if d == 2:
         g00, g01, g11 = gram[:, 0, 0], gram[:, 0, 1], gram[:, 1, 1]
         det = g00 * g11 - g01 * g01
-        if not np.all(det > 0.0):
+        if not (det > 0.0).all():
             raise _FieldNotFinite("tangent basis lost rank")
         inv = gram[:, ::-1, ::-1] * _ADJUGATE_SIGNS  # [[g11, -g10], [-g01, g00]]
         inv /= det[:, None, None]
@@ -311,6 +316,17 @@ def _gram_inverse(gram: np.ndarray) -> np.ndarray:
         return np.linalg.inv(gram)
     except np.linalg.LinAlgError as exc:
         raise _FieldNotFinite("tangent basis lost rank") from exc
+
+
+def _contract_rows(dHt: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``out[n, b, k] = Σ_a v[n, a] dHt[n, b, a, k]`` for dHt (N, D, D, d), v (N, D).
+
+    As one batched (D, D·d) @ (D·d, d) product with the block matrix v ⊗ I_d: broadcasting a
+    row vector against dHt instead costs N·D tiny products (slow at D ~ 20).
+    """
+    N, D, _, d = dHt.shape
+    kron = (v[:, :, None, None] * _identity(d)).reshape(N, D * d, d)
+    return dHt.reshape(N, D, D * d) @ kron
 
 
 @lru_cache(maxsize=16)
@@ -350,6 +366,16 @@ class _Segments:
         ss = full[1:] + full[:-1]
         r = self.r + (self.IP @ ds[:, :, None])[..., 0] - (ss[:, None, :] @ self.Ct)[:, 0, :]
         return _max_ratio(r, self.delta + ds)
+
+
+@lru_cache(maxsize=64)
+def _line_weights(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``t = linspace(0, 1, n)`` and ``1 - t`` as read-only (n, 1) columns."""
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    one_minus_t = 1.0 - t
+    t.setflags(write=False)
+    one_minus_t.setflags(write=False)
+    return t, one_minus_t
 
 
 @lru_cache(maxsize=64)
@@ -545,7 +571,7 @@ class GeodesicPlanner:
         _, Q, conv, resid, reason = best
         return GeodesicResult(
             path=Q,
-            length=path_length(Q),
+            length=_length(Q),
             iterations=total_iter,
             converged=conv,
             manifold_residual=resid,
@@ -557,8 +583,8 @@ class GeodesicPlanner:
         if kind == "given":
             Q = _resample(initial_path, n)
         elif kind == "linear":
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            Q = (1.0 - t) * q_start + t * q_end
+            t, one_minus_t = _line_weights(n)
+            Q = one_minus_t * q_start + t * q_end
         else:
             Q = self._march(q_start, q_end, n, D)
         Q[0] = q_start
@@ -725,7 +751,7 @@ class GeodesicPlanner:
         r = (IPs @ delta[:, :, None])[..., 0]
         # ½Gᵀ, G = d(H ε)/dq̄ at fixed ε
         half_Gt = (dHts.reshape(S, D * D, d) @ half_eps).reshape(S, D, D)
-        MrT = (r[:, None, None, :] @ dHts)[:, :, 0, :]  # Mrᵀ (S, D, d), Mr = Σ_a r_a dH[a]
+        MrT = _contract_rows(dHts, r)  # Mrᵀ (S, D, d), Mr = Σ_a r_a dH[a]
         # dr/dq̄ = -(I-P̄) G - H̄⁺ᵀ Mr; each segment end moves q̄ by half, so with
         # C = ½((I-P̄) G + H̄⁺ᵀ Mr): dr/dq_{i+1} = (I-P̄) - C, dr/dq_i = -(I-P̄) - C.
         # Built as Cᵀ = V + ½ Mrᵀ H̄⁺ with V = ½ Gᵀ (I-P̄) = ((I-P̄) C)ᵀ (because (I-P̄) H̄⁺ᵀ = 0).
@@ -747,8 +773,8 @@ class GeodesicPlanner:
             return F, None, seg
 
         # Gauss-Newton pieces of ½ err_M: JpᵀJp, JmᵀJm, JmᵀJp (Jp = dr/dq_{i+1}, Jm = dr/dq_i).
-        C = Ct.transpose(0, 2, 1)
-        U = Ct @ C  # CᵀC
+        C = np.ascontiguousarray(Ct.transpose(0, 2, 1))
+        U = C.transpose(0, 2, 1) @ C  # CᵀC (faster with the transposed operand first)
         Vt = V.transpose(0, 2, 1)  # (I-P̄) C
         Hup = U[1:-1] - IPs[1:-1]  # block (j, j+1) = -(I-P̄) + (I-P̄)C - Cᵀ(I-P̄) + CᵀC
         Hup += Vt[1:-1]
@@ -766,7 +792,7 @@ class GeodesicPlanner:
         a = Hpp @ x[:, :, None]  # (m, d, 1)
         b = g - F  # = (I-P) x
         At = (dHtp.reshape(m, D * D, d) @ a).reshape(m, D, D)  # Aᵀ
-        BT = (b[:, None, None, :] @ dHtp)[:, :, 0, :]  # Bᵀ (m, D, d)
+        BT = _contract_rows(dHtp, b)  # Bᵀ (m, D, d)
         # K_jj = (I-P_j)(Hdiag + A) + 2 P_j + H⁺ᵀ B; K_j,j±1 = (I-P_j) H_j,j±1 - P_j.
         # Written straight into one buffer in the band pattern's order (diag, upper, lower):
         # concatenating (N, D, D) temporaries cost more than the products themselves.
