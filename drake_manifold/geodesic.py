@@ -779,7 +779,6 @@ class GeodesicPlanner:
         Hup = U[1:-1] - IPs[1:-1]  # block (j, j+1) = -(I-P̄) + (I-P̄)C - Cᵀ(I-P̄) + CᵀC
         Hup += Vt[1:-1]
         Hup -= V[1:-1]
-        Hlo = Hup.transpose(0, 2, 1)  # block (j+1, j)
         U += IPs
         X = V + Vt
         Hdiag = U[:-1] - X[:-1]
@@ -805,7 +804,7 @@ class GeodesicPlanner:
         Kd += Pp2
         np.matmul(IPp[:-1], Hup, out=Ku)
         Ku -= Pp[:-1]
-        np.matmul(IPp[1:], Hlo, out=Kl)
+        np.matmul(Hup, IPp[1:], out=Kl.transpose(0, 2, 1))  # (I-P) Hupᵀ = (Hup (I-P))ᵀ
         Kl -= Pp[1:]
         return F, blocks.reshape(-1), seg
 
