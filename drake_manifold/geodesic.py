@@ -27,12 +27,15 @@ manifold's tangent space there. This module plans on that model without the opti
   line, then Newton-corrected.
 
 Newton iteration. Unknowns are the (n-2)·D interior coordinates; each iteration makes ONE
-batched call to ``tangent_basis`` and one to ``tangent_basis_jacobian`` (midpoints and via
-points stacked), forms the block-tridiagonal Jacobian with batched numpy and solves it with
-LAPACK's banded LU (``dgbtrf``/``dgbtrs``; the band pattern is cached per (n, D)). Only first
-derivatives of ``H`` are used (the dropped terms are proportional to err_M's residual and
-vanish at an exact solution), so the convergence is quadratic for exact fields and
-fast-linear for inconsistent learnt ones. Near convergence the factorisation is reused.
+batched field evaluation (midpoints and via points stacked): the field's optional
+``tangent_basis_and_jacobian(Q, n_jacobian)`` when it has one (the LSML model does: H and
+dH from one feature evaluation), else one call each to ``tangent_basis`` and
+``tangent_basis_jacobian``. It forms the block-tridiagonal Jacobian with batched numpy and
+solves it with LAPACK's banded LU (``dgbtrf``/``dgbtrs``; the band pattern is cached per
+(n, D)). Only first derivatives of ``H`` are used (the dropped terms are proportional to
+err_M's residual and vanish at an exact solution), so the convergence is quadratic for
+exact fields and fast-linear for inconsistent learnt ones. Near convergence the
+factorisation is reused. How the arithmetic is arranged for speed: docs/DESIGN.md §2.3.
 """
 
 from __future__ import annotations
@@ -456,7 +459,7 @@ class GeodesicPlanner:
           segments are from the tangent spaces.
         * ``converged`` False is reported, never raised; the path is then the best finite
           iterate. Non-finite field values on every initial path raise :class:`InputError`.
-        * Time is dominated by one ``tangent_basis`` + ``tangent_basis_jacobian`` call on
+        * Time is dominated by one evaluation of the basis and its Jacobian on
           2n - 3 points per iteration (3-5 iterations from a straight-line start), plus a
           banded solve of size (n-2)·D. Pass the previous path as ``initial_path`` when
           re-planning nearby.
