@@ -452,11 +452,12 @@ def keep_constraints(
     # One batched projection per distinct set of constraints to hold (the chart's, plus
     # those a point violates).
     moving = np.flatnonzero(~on_face)
-    patterns, which = np.unique(violated[moving] | held, axis=0, return_inverse=True)
-    for k, pattern in enumerate(patterns):
-        key = tuple(sorted(n for n, v in zip(names, pattern) if v))
+    groups: dict[tuple[bool, ...], list[int]] = {}
+    for i, row in zip(moving.tolist(), (violated[moving] | held).tolist()):
+        groups.setdefault(tuple(row), []).append(i)
+    for row, index in groups.items():
+        key = tuple(sorted(n for n, v in zip(names, row) if v))
         if key:
-            index = moving[which.reshape(-1) == k]
             inner[index] = project_batch_to_face(skill, inner[index], key)
     out[1:-1] = inner
     return out
