@@ -6,26 +6,29 @@ the sensitivity ``dq*/dx`` (``(D, d)``), from ``2 d`` extra warm-started solves 
 optimiser's active set stays the same on both sides). :class:`SensitivityChart` interpolates
 values *and* sensitivities (Hermite interpolation with a Gaussian kernel, shape parameter
 chosen by held-out error), then corrects each pose so that its task value is the goal
-(Newton steps on ``x`` through the chart). Compared with a value-only regression from the
-same poses it knows the manifold's tangent at every demo: the error shrinks most where
-the demos are sparse and beyond the region of support.
+(damped Newton steps on the chart coordinate, :meth:`SensitivityChart.correct`). Compared
+with a value-only regression from the same poses it knows the manifold's tangent at every
+demo: the error shrinks most where the demos are sparse and beyond the region of support.
+docs/DESIGN.md §13.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import LinAlgWarning, solve
 from scipy.spatial import cKDTree
 
-from drake_manifold.baselines import Baseline, fade_endpoints
+from drake_manifold.baselines import Baseline
 from drake_manifold.demos import DemoSet
-from drake_manifold.errors import InputError, OptimiserFailure, as_array
+from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError, as_array
 from drake_manifold.progress import progress
 from drake_manifold.skill import Skill
 
-__all__ = ["SensitivityChart", "demo_sensitivities"]
+__all__ = ["ChartPoses", "SensitivityChart", "demo_sensitivities"]
 
 
 def demo_sensitivities(
@@ -45,10 +48,160 @@ def demo_sensitivities(
     return out
 
 
-def _kernel_blocks(X, Y, eps2):
-    """Gaussian kernel ``phi`` ``(n, m)`` and the differences ``r = X_i - Y_j`` ``(n, m, d)``."""
-    r = X[:, None, :] - Y[None, :, :]
-    return np.exp(-eps2 * np.sum(r**2, axis=-1)), r
+_ = OptimiserFailure  # raised through OptimalPose.raise_if_failed (documented above)
+
+
+# --------------------------------------------------------------------------------------
+# The Gaussian Hermite interpolant
+# --------------------------------------------------------------------------------------
+
+
+def _hermite_system(X: np.ndarray, eps2: float, ridge: float) -> np.ndarray:
+    """The symmetric positive definite Hermite matrix ``(n (1 + d), n (1 + d))`` of the
+    Gaussian ``exp(-eps2 |x - y|²)`` at centres ``X`` ``(n, d)``: values, then the
+    derivative functionals ordered ``(centre, direction)``."""
+    n, d = X.shape
+    r = X[:, None, :] - X[None, :, :]
+    phi = np.exp(-eps2 * np.sum(r**2, axis=-1))
+    A = np.empty((n * (1 + d), n * (1 + d)))
+    A[:n, :n] = phi
+    grad = 2 * eps2 * r * phi[..., None]  # d phi / d y_k at (x_i, x_j)
+    A[:n, n:] = grad.reshape(n, n * d)
+    A[n:, :n] = -grad.transpose(0, 2, 1).reshape(n * d, n)
+    hess = 2 * eps2 * np.eye(d)[None, None] - 4 * eps2**2 * r[..., :, None] * r[..., None, :]
+    hess = hess * phi[..., None, None]  # (i, j, l, k)
+    A[n:, n:] = hess.transpose(0, 2, 1, 3).reshape(n * d, n * d)
+    return A + ridge * np.eye(len(A))
+
+
+@dataclass(frozen=True)
+class _Interpolant:
+    """``s(z) = Σ_j a_j φ_j(z) + Σ_jk b_jk ∂φ_j/∂X_jk + c0 + z C`` with
+    ``φ_j = exp(-eps2 |z - X_j|²)``: beyond the demos the Gaussians fade and the chart
+    tends to its affine tail instead of to zero.
+
+    Value and Jacobian are linear in the features ``φ_j``, ``r_jk φ_j`` and
+    ``r_jk r_jl φ_j`` (``r = z - X_j``, ``k <= l``): one product ``features @ weights``
+    gives both, the weights fixed at fit time (:func:`_feature_weights`). The features are
+    formed from ``r`` itself, not expanded in powers of the centres, so that the large
+    coefficients of a flat Gaussian do not cancel catastrophically."""
+
+    centres: np.ndarray  # (n, d), scaled task coordinates
+    weights: np.ndarray  # (n * features + 1 + d, (1 + d) * D), the tail's rows last
+    value_weights: np.ndarray  # ((1 + d) n + 1 + d, D): the value-only product
+    eps2: float
+
+    @classmethod
+    def fit(cls, X: np.ndarray, Q: np.ndarray, G: np.ndarray, eps2: float, ridge: float):
+        """Through values ``Q`` ``(n, D)`` and gradients ``G`` ``(n, D, d)`` at ``X``, plus
+        an affine tail ``c0 + z C`` (the saddle-point system of a conditionally positive
+        definite interpolant: the kernel coefficients are orthogonal to affine functions)."""
+        n, d = X.shape
+        D = Q.shape[1]
+        tail = np.zeros((n * (1 + d), 1 + d))
+        tail[:n, 0], tail[:n, 1:] = 1.0, X
+        for k in range(d):
+            tail[n + k :: d, 1 + k] = 1.0  # the derivative functionals see the slope only
+        system = np.block(
+            [[_hermite_system(X, eps2, ridge), tail], [tail.T, np.zeros((1 + d,) * 2)]]
+        )
+        rhs = np.concatenate([Q, G.transpose(0, 2, 1).reshape(-1, D), np.zeros((1 + d, D))])
+        with warnings.catch_warnings():
+            # Flat Gaussians are ill-conditioned by nature: the ridge regularises them and
+            # the held-out error judges the result.
+            warnings.simplefilter("ignore", LinAlgWarning)
+            coef = solve(system, rhs, assume_a="sym")
+        if not np.all(np.isfinite(coef)):
+            raise np.linalg.LinAlgError("the Hermite system is singular")
+        m = n * (1 + d)
+        weights = _feature_weights(coef[:n], coef[n:m].reshape(n, d, D), eps2)
+        # The tail's rows: [1, z] -> value c0 + z C, Jacobian C.
+        tail_rows = np.zeros((1 + d, 1 + d, D))
+        tail_rows[0, 0], tail_rows[0, 1:], tail_rows[1:, 0] = coef[m], coef[m + 1 :], coef[m + 1 :]
+        weights = np.vstack([weights, tail_rows.reshape(1 + d, -1)])
+        value_rows = np.r_[0 : (1 + d) * n, len(weights) - 1 - d : len(weights)]
+        return cls(X, weights, weights[value_rows, :D].copy(), eps2)
+
+    def __call__(self, z: np.ndarray, jacobian: bool = False):
+        """Values ``(m, D)`` at ``z`` ``(m, d)``; with ``jacobian``, also ``ds/dz``
+        ``(m, D, d)``."""
+        m, d = z.shape
+        n = len(self.centres)
+        blocks = 1 + d + (d * (d + 1) // 2 if jacobian else 0)
+        # The features, then the affine tail's [1, z]: one product gives everything.
+        F = np.empty((m, blocks * n + 1 + d))
+        # Per-direction (m, n) differences: a broadcast (m, n, d) array is several times
+        # slower at these sizes.
+        r = [z[:, k, None] - self.centres[None, :, k] for k in range(d)]
+        phi = F[:, :n]
+        np.exp(-self.eps2 * sum(rk * rk for rk in r), out=phi)
+        for k in range(d):
+            np.multiply(r[k], phi, out=F[:, (1 + k) * n : (2 + k) * n])
+        if jacobian:
+            col = 1 + d
+            for k in range(d):
+                for l in range(k, d):
+                    first_l = F[:, (1 + l) * n : (2 + l) * n]
+                    np.multiply(r[k], first_l, out=F[:, col * n : (col + 1) * n])
+                    col += 1
+        F[:, blocks * n] = 1.0
+        F[:, blocks * n + 1 :] = z
+        if not jacobian:
+            return F @ self.value_weights
+        out = (F @ self.weights).reshape(m, 1 + d, -1)
+        return out[:, 0], out[:, 1:].transpose(0, 2, 1)
+
+
+def _feature_weights(a: np.ndarray, b: np.ndarray, eps2: float) -> np.ndarray:
+    """Weights ``(n (1 + d + d (d + 1) / 2), (1 + d) D)`` from the features ``φ``,
+    ``r_k φ`` (k), ``r_k r_l φ`` (k <= l) to ``[s, ds/dz_1, ..., ds/dz_d]``, for kernel
+    coefficients ``a`` ``(n, D)`` and ``b`` ``(n, d, D)``: ``s = Σ φ a + 2ε² Σ_k r_k φ b_k``
+    and ``ds/dz_l = Σ (2ε² φ b_l - 2ε² r_l φ a - 4ε⁴ Σ_k r_k r_l φ b_k)``."""
+    n, d, D = b.shape
+    two = 2.0 * eps2
+    pairs = [(k, l) for k in range(d) for l in range(k, d)]
+    W = np.zeros((1 + d + len(pairs), n, 1 + d, D))
+    W[0, :, 0] = a
+    W[0, :, 1:] = two * b
+    for k in range(d):
+        W[1 + k, :, 0] = two * b[:, k]
+        W[1 + k, :, 1 + k] = -two * a
+    for row, (k, l) in enumerate(pairs, start=1 + d):
+        W[row, :, 1 + l] -= two * two * b[:, k]
+        if k != l:
+            W[row, :, 1 + k] -= two * two * b[:, l]
+    return W.reshape((1 + d + len(pairs)) * n, (1 + d) * D)
+
+
+# --------------------------------------------------------------------------------------
+# The chart
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class ChartPoses:
+    """The chart's poses for a batch of goals, after the task correction.
+
+    ``q`` ``(n, D)`` (radians); ``task_error`` ``(n,)``: ``|f(q) - goal|`` (task units);
+    ``converged`` ``(n,)``: ``task_error <= goal_tolerance``; ``iterations``: Newton steps
+    taken (the most over the batch)."""
+
+    q: np.ndarray
+    task_error: np.ndarray
+    converged: np.ndarray
+    iterations: int
+
+    def raise_if_failed(self, goals: np.ndarray) -> ChartPoses:
+        """Raise :class:`UnreachableGoalError` naming the first goal not met; else self."""
+        if not self.converged.all():
+            i = int(np.flatnonzero(~self.converged)[0])
+            raise UnreachableGoalError(
+                "the chart's correction does not meet goal "
+                f"{np.array2string(goals[i], precision=5)}"
+                f" (task error {self.task_error[i]:.3g}; {int((~self.converged).sum())} of "
+                f"{len(goals)} goals missed): no pose on the chart reaches it"
+            )
+        return self
 
 
 class SensitivityChart(Baseline):
@@ -56,10 +209,12 @@ class SensitivityChart(Baseline):
 
     ``fit(demos, sensitivities)``; ``sensitivities`` ``(N, D, d)`` from
     :func:`demo_sensitivities`. The skill's batched ``task_map`` ``(N, D) -> (N, d)``
-    drives the task correction (``newton_steps`` Newton steps on the chart coordinate, the
-    chart's task Jacobian by central differences of step ``difference_step`` along the
-    chart) and the pose-to-pose queries (the straight task line). Learnt:
-    ``epsilon_``, ``held_out_rmse_``, ``selection_``.
+    drives the task correction (:meth:`correct`: at most ``newton_steps`` damped Newton
+    steps on the chart coordinate until ``|f(q) - goal| <= goal_tolerance``) and the
+    pose-to-pose queries (the straight task line). ``on_failure``: ``"raise"`` (a goal the
+    correction cannot meet raises :class:`UnreachableGoalError`) or ``"keep"`` (its
+    closest pose is returned; the caller measures the task error, as the baseline
+    comparison does). Learnt: ``epsilon_``, ``held_out_rmse_``, ``selection_``.
     """
 
     name = "sensitivity chart (demos + dq*/dx)"
@@ -70,58 +225,25 @@ class SensitivityChart(Baseline):
         epsilon_grid: Sequence[float] = (0.03, 0.05, 0.1, 0.2, 0.3, 0.5),
         test_fraction: float = 0.2,
         ridge: float = 1e-10,
-        newton_steps: int = 2,
+        newton_steps: int = 20,
+        goal_tolerance: float = 1e-9,
         difference_step: float = 1e-6,
+        on_failure: str = "raise",
         random_state: int = 0,
     ):
         super().__init__(task_map)
+        if on_failure not in ("raise", "keep"):
+            raise InputError(f"on_failure must be 'raise' or 'keep', got {on_failure!r}")
+        if not 0.0 < test_fraction < 1.0:
+            raise InputError(f"test_fraction must be in (0, 1), got {test_fraction}")
         self.epsilon_grid = tuple(float(c) for c in epsilon_grid)
         self.test_fraction = float(test_fraction)
         self.ridge = float(ridge)
         self.newton_steps = int(newton_steps)
+        self.goal_tolerance = float(goal_tolerance)
         self.difference_step = float(difference_step)
+        self.on_failure = on_failure
         self.random_state = random_state
-
-    # --- the Hermite system -----------------------------------------------------------
-    def _system(self, X, eps2):
-        n, d = X.shape
-        phi, r = _kernel_blocks(X, X, eps2)
-        A = np.empty((n * (1 + d), n * (1 + d)))
-        A[:n, :n] = phi
-        grad = 2 * eps2 * r * phi[..., None]  # d phi / d y_k at (x_i, x_j)
-        A[:n, n:] = grad.reshape(n, n * d)
-        A[n:, :n] = -grad.transpose(0, 2, 1).reshape(n * d, n)
-        hess = 2 * eps2 * np.eye(d)[None, None] - 4 * eps2**2 * r[..., :, None] * r[..., None, :]
-        hess = hess * phi[..., None, None]  # (i, j, l, k)
-        A[n:, n:] = hess.transpose(0, 2, 1, 3).reshape(n * d, n * d)
-        return A + self.ridge * np.eye(len(A))
-
-    def _solve(self, X, Q, G, eps2):
-        rhs = np.concatenate([Q, G.transpose(0, 2, 1).reshape(-1, Q.shape[1])])
-        return cho_solve(cho_factor(self._system(X, eps2)), rhs)
-
-    def _evaluate(self, Xq, X, coef, eps2, jacobian=False):
-        """Chart values ``(m, D)`` at ``Xq`` ``(m, d)`` (and the Jacobians ``(m, D, d)``):
-        one matrix product per output, the coefficients stacked by derivative direction."""
-        d = X.shape[1]
-        phi = np.exp(-eps2 * ((Xq[:, None, :] - X[None, :, :]) ** 2).sum(axis=-1))
-        r = [Xq[:, k, None] - X[None, :, k] for k in range(d)]
-        two = 2 * eps2
-        value = np.hstack([phi] + [two * rk * phi for rk in r]) @ coef
-        if not jacobian:
-            return value
-        jac = np.empty((len(Xq), coef.shape[1], d))
-        for l in range(d):
-            blocks = [-two * r[l] * phi] + [
-                ((two if k == l else 0.0) - two * two * r[k] * r[l]) * phi for k in range(d)
-            ]
-            jac[:, :, l] = np.hstack(blocks) @ coef
-        return value, jac
-
-    def _stack(self, coef, n, d):
-        """Reorder ``[a; b_(j,k)]`` (the system's order) to ``[a; b_(:,1); ...; b_(:,d)]``."""
-        b = coef[n:].reshape(n, d, -1)
-        return np.vstack([coef[:n]] + [b[:, k] for k in range(d)])
 
     def fit(self, demos: DemoSet, sensitivities: np.ndarray | None = None) -> SensitivityChart:
         if sensitivities is None:
@@ -133,81 +255,169 @@ class SensitivityChart(Baseline):
         X = (demos.x - self.x_mean_) / self.x_scale_
         Gs = G * self.x_scale_  # dq / d(scaled x)
         spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
-        order = np.random.default_rng(self.random_state).permutation(len(X))
-        n_test = max(1, int(round(self.test_fraction * len(X))))
-        test, train = order[:n_test], order[n_test:]
+        folds = _selection_folds(X, self.test_fraction, self.random_state)
         table = []
         for c in self.epsilon_grid:
             eps2 = (c / spacing) ** 2
-            try:
-                coef = self._stack(
-                    self._solve(X[train], demos.q[train], Gs[train], eps2), len(train), X.shape[1]
-                )
-                error = self._evaluate(X[test], X[train], coef, eps2) - demos.q[test]
-                rmse = float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
-            except np.linalg.LinAlgError:
-                rmse = float("inf")
+            scores = {
+                kind: _held_out_rmse(X, demos.q, Gs, pairs, eps2, self.ridge)
+                for kind, pairs in folds.items()
+                if pairs
+            }
+            score = float(np.sqrt(scores["interp"] * scores.get("extrap", scores["interp"])))
             table.append(
-                {"epsilon": c / spacing, "held_out_rmse": rmse if np.isfinite(rmse) else None}
+                {
+                    "epsilon": c / spacing,
+                    "held_out_rmse": _finite_or_none(scores["interp"]),
+                    "held_out_extrap_rmse": _finite_or_none(scores.get("extrap", np.inf)),
+                    "score": _finite_or_none(score),
+                }
             )
-        finite = [row for row in table if row["held_out_rmse"] is not None]
+        finite = [row for row in table if row["score"] is not None]
         if not finite:
             raise InputError("no shape parameter gives a well-posed Hermite system")
-        best = min(finite, key=lambda row: row["held_out_rmse"])
+        best = min(finite, key=lambda row: row["score"])
         self.epsilon_, self.held_out_rmse_, self.selection_ = (
             best["epsilon"],
             best["held_out_rmse"],
             table,
         )
-        self.X_, self.eps2_ = X, best["epsilon"] ** 2
-        self.coef_ = self._stack(self._solve(X, demos.q, Gs, self.eps2_), len(X), X.shape[1])
+        self.chart_ = _Interpolant.fit(X, demos.q, Gs, best["epsilon"] ** 2, self.ridge)
         self.task_dim_ = demos.task_dim
         return self
 
-    def plan_goals(self, goals: np.ndarray) -> np.ndarray:
-        if not hasattr(self, "coef_"):
+    def _scaled(self, goals: np.ndarray) -> np.ndarray:
+        if not hasattr(self, "chart_"):
             raise InputError("SensitivityChart is not fitted: call fit(demos, sensitivities)")
         goals = as_array(goals, "goals", (None, self.task_dim_))
-        z = (goals - self.x_mean_) / self.x_scale_
-        for _ in range(self.newton_steps):
-            q, dq = self._evaluate(z, self.X_, self.coef_, self.eps2_, jacobian=True)
-            # Move the chart coordinate so that f(chart(z)) = goal: a d x d Newton system,
-            # d f(chart)/dz by central differences of the batched task map along dq.
-            h = self.difference_step
-            J = np.stack(
-                [
-                    (self.task_map(q + h * dq[:, :, l]) - self.task_map(q - h * dq[:, :, l]))
-                    / (2 * h)
-                    for l in range(self.task_dim_)
-                ],
-                axis=-1,
-            )
-            residual = goals - self.task_map(q)
-            trial = z + np.linalg.solve(J, residual[..., None])[..., 0]
-            # Keep a step only where it brings the task value closer to the goal: far
-            # outside the demos the chart's Newton iteration can diverge.
-            closer = np.linalg.norm(
-                goals - self.task_map(self._evaluate(trial, *self._fit)), axis=1
-            )
-            better = closer < np.linalg.norm(residual, axis=1)
-            z = np.where(better[:, None], trial, z)
-        return self._evaluate(z, *self._fit)
+        return (goals - self.x_mean_) / self.x_scale_
 
-    @property
-    def _fit(self):
-        return self.X_, self.coef_, self.eps2_
+    def _task_jacobian(self, q: np.ndarray, tangent: np.ndarray) -> np.ndarray:
+        """``d f(chart(z)) / dz`` ``(m, d, d)``: central differences of the task map along
+        the chart's analytic tangent columns ``tangent`` ``(m, D, d)``, one batched call."""
+        m, D, d = tangent.shape
+        h = self.difference_step
+        shifts = h * tangent.transpose(0, 2, 1)  # (m, d, D)
+        probes = np.concatenate([q[:, None] + shifts, q[:, None] - shifts], axis=1)
+        f = np.asarray(self.task_map(probes.reshape(-1, D))).reshape(m, 2 * d, d)
+        return ((f[:, :d] - f[:, d:]) / (2 * h)).transpose(0, 2, 1)
 
-    def plan_path(self, q_start: np.ndarray, q_end: np.ndarray, n_via: int) -> np.ndarray:
-        x0, x1 = self.task_map(np.stack([q_start, q_end]))
-        t = np.linspace(0.0, 1.0, n_via)[:, None]
-        return fade_endpoints(self.plan_goals((1.0 - t) * x0 + t * x1), q_start, q_end)
+    def correct(self, goals: np.ndarray) -> ChartPoses:
+        """The chart's poses for ``goals`` ``(n, d)``, each moved along the chart until its
+        task value is the goal.
+
+        Damped Newton on the chart coordinate ``z``: the step solves
+        ``(d f(chart)/dz) δ = goal - f(chart(z))`` and is halved (at most ``_HALVINGS``
+        times) until the task error drops by a sufficient fraction (Armijo); a goal whose
+        step cannot be made to decrease the error (the chart's image does not reach it)
+        stops there, reported as not converged. Only the goals still above ``goal_tolerance`` are
+        iterated: the work is vectorised over the rest of the batch."""
+        z = self._scaled(goals)
+        goals = np.asarray(goals, dtype=float)
+        q, tangent = self.chart_(z, jacobian=True)
+        residual = goals - self.task_map(q)
+        error = np.linalg.norm(residual, axis=1)
+        active = error > self.goal_tolerance
+        steps = 0
+        state = (z, q, residual, error)
+        while steps < self.newton_steps and active.any():
+            steps += 1
+            rows = np.flatnonzero(active)
+            step = np.zeros_like(z)
+            step[rows] = _newton_step(self._task_jacobian(q[rows], tangent[rows]), residual[rows])
+            stalled = self._line_search(goals, state, rows, step)
+            active[stalled] = False  # no descent along the Newton direction
+            active &= error > self.goal_tolerance
+            if steps < self.newton_steps and active.any():
+                again = np.flatnonzero(active)
+                q[again], tangent[again] = self.chart_(z[again], jacobian=True)
+        return ChartPoses(q, error, error <= self.goal_tolerance, steps)
+
+    def _line_search(self, goals, state, rows: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """Backtrack ``z[rows] + alpha step[rows]`` (alpha = 1, 1/2, ...) until the task
+        error drops (Armijo); updates ``state = (z, q, residual, error)`` in place for the
+        rows that moved and returns the rows that never did."""
+        z, q, residual, error = state
+        pending, alpha = rows, 1.0
+        for _ in range(_HALVINGS + 1):
+            trial = z[pending] + alpha * step[pending]
+            q_t = self.chart_(trial)
+            residual_t = goals[pending] - self.task_map(q_t)
+            error_t = np.linalg.norm(residual_t, axis=1)
+            ok = error_t <= (1.0 - 1e-4 * alpha) * error[pending]  # False for NaN
+            done = pending[ok]
+            z[done], q[done], residual[done], error[done] = (
+                trial[ok],
+                q_t[ok],
+                residual_t[ok],
+                error_t[ok],
+            )
+            pending, alpha = pending[~ok], 0.5 * alpha
+            if not len(pending):
+                break
+        return pending
+
+    def plan_goals(self, goals: np.ndarray) -> np.ndarray:
+        """Poses ``(n, D)`` for ``goals`` ``(n, d)`` (:meth:`correct`; with
+        ``on_failure="raise"``, a goal not met raises :class:`UnreachableGoalError`)."""
+        if self.newton_steps <= 0:
+            return self.chart_(self._scaled(goals))
+        poses = self.correct(goals)
+        if self.on_failure == "raise":
+            poses.raise_if_failed(np.asarray(goals, dtype=float))
+        return poses.q
 
     def describe(self) -> dict:
         return {
             "epsilon": self.epsilon_,
             "held_out_rmse_rad": self.held_out_rmse_,
             "kernel": "gaussian (Hermite)",
+            "goal_tolerance": self.goal_tolerance,
         }
 
 
-_ = OptimiserFailure  # raised through OptimalPose.raise_if_failed (documented above)
+def _selection_folds(X: np.ndarray, fraction: float, seed) -> dict[str, list]:
+    """Held-out folds ``{"interp": [(train, test)], "extrap": [(train, test), ...]}`` of
+    the scaled demo goals ``X`` ``(n, d)``: a random ``fraction`` (seed ``seed``), and,
+    for extrapolation, each outer slab ``±z_k`` beyond the ``1 - fraction`` quantile in
+    turn (the chart fitted on the rest must reach across it)."""
+    order = np.random.default_rng(seed).permutation(len(X))
+    n_test = max(1, int(round(fraction * len(X))))
+    folds = {"interp": [(order[n_test:], order[:n_test])], "extrap": []}
+    for k in range(X.shape[1]):
+        for side in (1.0, -1.0):
+            v = side * X[:, k]
+            outer = v >= np.quantile(v, 1.0 - fraction)
+            if 0 < outer.sum() < len(X):
+                folds["extrap"].append((np.flatnonzero(~outer), np.flatnonzero(outer)))
+    return folds
+
+
+def _held_out_rmse(X, Q, G, pairs, eps2: float, ridge: float) -> float:
+    """RMS joint error (radians) of the chart fitted on each ``train`` at its ``test``
+    demos, pooled over ``pairs``; ``inf`` when a system is singular."""
+    errors = []
+    for train, test in pairs:
+        try:
+            chart = _Interpolant.fit(X[train], Q[train], G[train], eps2, ridge)
+        except np.linalg.LinAlgError:
+            return float("inf")
+        errors.append(np.sum((chart(X[test]) - Q[test]) ** 2, axis=1))
+    return float(np.sqrt(np.mean(np.concatenate(errors))))
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if np.isfinite(value) else None
+
+
+#: Step halvings of the line search before a goal counts as stalled.
+_HALVINGS = 8
+
+
+def _newton_step(jacobian: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """``δ`` ``(m, d)`` with ``jacobian δ = residual`` per row (least squares where a
+    Jacobian ``(m, d, d)`` is singular)."""
+    try:
+        return np.linalg.solve(jacobian, residual[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        return (np.linalg.pinv(jacobian) @ residual[..., None])[..., 0]

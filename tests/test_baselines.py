@@ -217,8 +217,6 @@ def test_sensitivity_chart_uses_the_tangents():
 
     # Sparse demos (4 x 4): values and exact tangents beat values alone.
     demos = _demos(4, 4)
-    A = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])  # a linear task map
-    demos = DemoSet(demos.q, demos.x, demos.trajectory)
     chart = SensitivityChart(None, newton_steps=0)  # no task correction: no task map
     chart.fit(demos, _jacobian_of_optimal(demos.x))
     goals = np.random.default_rng(1).uniform(0.05, 0.95, (30, 2))
@@ -228,14 +226,16 @@ def test_sensitivity_chart_uses_the_tangents():
     # At the demos the chart reproduces the poses (up to its ridge and conditioning).
     assert np.allclose(chart.plan_goals(demos.x), demos.q, atol=1e-4)
     # With Newton steps, every pose meets its task goal exactly. A skill whose task map is
-    # x = A q: demo x = A q*(u), sensitivity dq/dx = (dq/du) (A dq/du)^-1.
-    u = demos.x + 0.5  # away from u = 0, where dq/du loses rank
+    # x = A q: demo x = A q*(u), sensitivity dq/dx = (dq/du) (A dq/du)^-1; this A keeps
+    # u -> x one-to-one on the square (a fold would make q*(x) two-valued).
+    A = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    u = 0.8 * demos.x + 0.3  # away from u = 0, where dq/du loses rank
     dq_du = _jacobian_of_optimal(u)
     linear = DemoSet(_optimal(u), _optimal(u) @ A.T, demos.trajectory)
     exact = SensitivityChart(lambda q: np.atleast_2d(q) @ A.T, newton_steps=3)
     exact.fit(linear, dq_du @ np.linalg.inv(A @ dq_du))
-    targets = _optimal(goals + 0.5) @ A.T
-    assert np.allclose(exact.plan_goals(targets) @ A.T, targets, atol=1e-9)
+    targets = _optimal(0.8 * goals + 0.3) @ A.T
+    assert np.abs(exact.plan_goals(targets) @ A.T - targets).max() < 1e-9
     with pytest.raises(InputError, match="sensitivities"):
         SensitivityChart(lambda q: q).fit(demos)
 

@@ -91,7 +91,9 @@ def arm_methods(
     ]
     geodesic = Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)
     methods = [geodesic] + [baseline_method(b, n_via) for b in baselines]
-    chart = SensitivityChart(skill.task_map, random_state=seed)
+    # A goal the chart's correction cannot meet is kept, not raised: the comparison records
+    # its task error (goal error column) instead of losing the whole run.
+    chart = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
     chart.fit(train, demo_sensitivities(skill, train))
     methods.append(replace(baseline_method(chart, n_via), candidate=True))
     if kinematic_trajopt_queries > 0:
