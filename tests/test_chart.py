@@ -1,0 +1,89 @@
+"""The sensitivity chart: its Hermite interpolant, its task correction beyond the demos, and
+the report of a goal it cannot meet (docs/DESIGN.md §13)."""
+
+import numpy as np
+import pytest
+
+from drake_manifold.chart import SensitivityChart, _Interpolant, demo_sensitivities
+from drake_manifold.errors import UnreachableGoalError
+
+
+def _smooth(x):
+    """A smooth map R^2 -> R^3 and its Jacobian (N, 3, 2)."""
+    value = np.stack([np.sin(x[:, 0]), x[:, 0] * x[:, 1], np.cos(x[:, 1]) + 0.1 * x[:, 0]], -1)
+    zero = np.zeros(len(x))
+    jac = np.stack(
+        [
+            np.stack([np.cos(x[:, 0]), zero], -1),
+            np.stack([x[:, 1], x[:, 0]], -1),
+            np.stack([0.1 + zero, -np.sin(x[:, 1])], -1),
+        ],
+        1,
+    )
+    return value, jac
+
+
+def test_interpolant_matches_values_gradients_and_its_own_jacobian():
+    g = np.linspace(-1.0, 1.0, 5)
+    X = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    Q, G = _smooth(X)
+    chart = _Interpolant.fit(X, Q, G, eps2=(0.5 / 0.5) ** 2, ridge=1e-12)
+    value, jac = chart(X, jacobian=True)
+    assert np.abs(value - Q).max() < 1e-6  # a Hermite interpolant: values and gradients
+    assert np.abs(jac - G).max() < 1e-5
+    z = np.random.default_rng(0).uniform(-3.0, 3.0, (20, 2))  # inside and far outside
+    value, jac = chart(z, jacobian=True)
+    assert np.allclose(chart(z), value)
+    h = 1e-6
+    numeric = np.stack([(chart(z + h * e) - chart(z - h * e)) / (2 * h) for e in np.eye(2)], -1)
+    assert np.abs(jac - numeric).max() < 1e-6
+
+
+@pytest.fixture(scope="module")
+def arm_chart():
+    from drake_manifold.arm.experiment import ArmSettings, generate_demos
+
+    settings = ArmSettings(grid_points=8)
+    skill = settings.skill()
+    demos = generate_demos(settings, show_progress=False)
+    sensitivities = demo_sensitivities(skill, demos)
+    chart = SensitivityChart(skill.task_map, on_failure="keep").fit(demos, sensitivities)
+    return skill, chart, demos, sensitivities
+
+
+def test_selection_scores_interpolation_and_extrapolation(arm_chart):
+    chart = arm_chart[1]
+    rows = [r for r in chart.selection_ if r["score"] is not None]
+    assert all(r["held_out_extrap_rmse"] is not None for r in rows)
+    best = min(rows, key=lambda r: r["score"])
+    assert best["epsilon"] == chart.epsilon_
+    assert np.isclose(best["score"], np.sqrt(best["held_out_rmse"] * best["held_out_extrap_rmse"]))
+
+
+def test_correction_meets_goals_far_beyond_the_demos(arm_chart):
+    # The region is [0.6, 1.8]^2 m. These goals lie up to 0.4 m beyond it, where the
+    # previous chart (no affine tail, two undamped Newton steps) ended up to 0.14 m off.
+    skill, chart = arm_chart[:2]
+    goals = np.array(
+        [[0.2697, 1.3917], [0.2486, 1.3692], [0.8016, 0.2094], [1.9775, 1.9912], [1.2, 1.2]]
+    )
+    poses = chart.correct(goals)
+    assert poses.converged.all()
+    assert poses.task_error.max() <= chart.goal_tolerance
+    assert np.abs(skill.task_map(poses.q) - goals).max() < 1e-8
+    optimal = np.array([skill.solve(x).raise_if_failed().q for x in goals])
+    assert np.abs(poses.q - optimal).max() < 2e-2  # near the optimum, not merely on the goal
+    assert np.abs(poses.q[-1] - optimal[-1]).max() < 1e-4  # inside the region: close
+
+
+def test_a_goal_out_of_reach_is_reported_not_hidden(arm_chart):
+    skill, chart, demos, sensitivities = arm_chart
+    goals = np.array([[1.0, 1.0], [3.4, 0.5]])  # the arm reaches 3 m at full stretch
+    poses = chart.correct(goals)
+    assert poses.converged.tolist() == [True, False]
+    assert poses.task_error[1] > 0.3
+    assert np.all(np.isfinite(poses.q))
+    strict = SensitivityChart(skill.task_map).fit(demos, sensitivities)  # on_failure="raise"
+    with pytest.raises(UnreachableGoalError, match=r"1 of 2 goals missed"):
+        strict.plan_goals(goals)
+    assert np.allclose(strict.plan_goals(goals[:1]), poses.q[:1])
