@@ -199,7 +199,8 @@ class ChartPoses:
                 "the chart's correction does not meet goal "
                 f"{np.array2string(goals[i], precision=5)}"
                 f" (task error {self.task_error[i]:.3g}; {int((~self.converged).sum())} of "
-                f"{len(goals)} goals missed): no pose on the chart reaches it"
+                f"{len(goals)} goals missed): the Newton iteration on the chart stalled or ran "
+                "out of steps"
             )
         return self
 
@@ -214,7 +215,9 @@ class SensitivityChart(Baseline):
     pose-to-pose queries (the straight task line). ``on_failure``: ``"raise"`` (a goal the
     correction cannot meet raises :class:`UnreachableGoalError`) or ``"keep"`` (its
     closest pose is returned; the caller measures the task error, as the baseline
-    comparison does). Learnt: ``epsilon_``, ``held_out_rmse_``, ``selection_``.
+    comparison does). Learnt: ``epsilon_``, ``held_out_rmse_``, ``selection_`` (per shape
+    parameter: the interpolation and extrapolation held-out RMSE and their geometric mean,
+    the score it is chosen by), ``chart_``.
     """
 
     name = "sensitivity chart (demos + dq*/dx)"

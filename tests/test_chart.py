@@ -84,6 +84,6 @@ def test_a_goal_out_of_reach_is_reported_not_hidden(arm_chart):
     assert poses.task_error[1] > 0.3
     assert np.all(np.isfinite(poses.q))
     strict = SensitivityChart(skill.task_map).fit(demos, sensitivities)  # on_failure="raise"
-    with pytest.raises(UnreachableGoalError, match=r"1 of 2 goals missed"):
+    with pytest.raises(UnreachableGoalError, match=r"1 of 2 goals missed.*stalled"):
         strict.plan_goals(goals)
     assert np.allclose(strict.plan_goals(goals[:1]), poses.q[:1])
