@@ -780,10 +780,10 @@ class CreasedManifold:
             else:
                 # On a face, start from the chord's points moved onto the face with their
                 # task values held (on the manifold where the face has its dimension): a
-                # straight chord across a curved face can trap the Newton iteration. Two
-                # Gauss-Newton steps put a start within ~1e-8 of the face; more buy nothing.
+                # straight chord across a curved face can trap the Newton iteration. One
+                # Gauss-Newton step is start enough: more leave the iterations unchanged.
                 chord = np.linspace(a, b, n)
-                start = project_batch_to_face(skill, chord, chart, max_iter=2) if chart else None
+                start = project_batch_to_face(skill, chord, chart, max_iter=1) if chart else None
                 result = self.planner(chart, n).plan(a, b, initial_path=start)
                 if not result.converged:
                     # Start again from the chart's own poses along the task line.

@@ -151,7 +151,8 @@ class ThreeLinkArmSkill(DrakeIKSkill):
         Q = np.asarray(Q, dtype=float)
         layout = self._margin_layout(names)
         out = np.empty((len(Q), len(layout.names)))
-        out[:, layout.limit_columns] = Q[:, layout.limit_joints] * layout.signs + layout.offsets
+        if len(layout.limit_joints):
+            out[:, layout.limit_columns] = Q[:, layout.limit_joints] * layout.signs + layout.offsets
         if layout.extra:
             extra = self.extra_margin_array(Q)
             for k, name in layout.extra:
@@ -163,7 +164,8 @@ class ThreeLinkArmSkill(DrakeIKSkill):
         Q = np.asarray(Q, dtype=float)
         layout = self._margin_layout(names)
         out = np.zeros((len(Q), len(layout.names), 3))
-        out[:, layout.limit_columns, layout.limit_joints] = layout.signs
+        if len(layout.limit_joints):
+            out[:, layout.limit_columns, layout.limit_joints] = layout.signs
         if layout.extra:
             extra = self.extra_margin_gradients(Q)
             for k, name in layout.extra:
