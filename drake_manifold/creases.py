@@ -42,6 +42,7 @@ from drake_manifold.geodesic import (
     GeodesicPlanner,
     GeodesicResult,
     TaskGoalResult,
+    _identity,
     _resample,
     path_length,
 )
@@ -511,10 +512,12 @@ class FaceTangentField:
     def _projector(self, Q: np.ndarray, G: np.ndarray | None = None):
         """``P = I - G⁺G`` (``(N, D, D)``) and ``G⁺ = Gᵀ(GGᵀ)⁻¹`` (``(N, D, k)``)."""
         G = margin_jacobian_batch(self.skill, Q, self.active) if G is None else G
-        Gt = G.transpose(0, 2, 1)
         # G has full row rank on a face of independent constraints.
-        Gp = np.linalg.solve(G @ Gt, G).transpose(0, 2, 1)
-        return np.eye(Q.shape[1])[None] - Gp @ G, Gp
+        if G.shape[1] == 1:  # one active constraint: GGᵀ is a number (LAPACK's call costs more)
+            Gp = G.transpose(0, 2, 1) / np.sum(G * G, axis=2, keepdims=True)
+        else:
+            Gp = np.linalg.solve(G @ G.transpose(0, 2, 1), G).transpose(0, 2, 1)
+        return _identity(Q.shape[1]) - Gp @ G, Gp
 
     def _raw(self, Q: np.ndarray) -> np.ndarray:
         return self.basis[None] if self.exact else self.field.tangent_basis(Q)
