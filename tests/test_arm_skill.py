@@ -29,6 +29,15 @@ def test_task_jacobian_matches_finite_differences(skill):
     np.testing.assert_allclose(skill.task_jacobian(q), numeric, atol=1e-8)
 
 
+def test_batched_kinematics_equal_the_per_pose_ones(skill):
+    Q = np.random.default_rng(2).uniform(-np.pi, np.pi, size=(9, 3))
+    np.testing.assert_allclose(tip_position(Q), [tip_position(q) for q in Q], atol=1e-15)
+    np.testing.assert_allclose(
+        skill.task_jacobians(Q), [skill.task_jacobian(q) for q in Q], atol=1e-15
+    )
+    np.testing.assert_allclose(skill.cost_gradient(Q), 2.0 * (Q - skill.q_c), atol=0)
+
+
 def test_optimiser_meets_the_goal_to_1e_8(skill):
     for x in skill.region.grid(4):
         result = skill.solve(x)

@@ -174,13 +174,17 @@ class ArmKeepOutSkill(ConstrainedArmSkill):
         self.name_inequality(wall, WALL)
 
     def extra_margin_array(self, Q: np.ndarray) -> dict[str, np.ndarray]:
-        return {WALL: self.bound - wrist_position(Q)[..., 0]}
+        Q = np.asarray(Q, dtype=float)
+        wrist_x = LINK_LENGTH * (np.cos(Q[:, 0]) + np.cos(Q[:, 0] + Q[:, 1]))
+        return {WALL: self.bound - wrist_x}
 
     def extra_margin_gradients(self, Q: np.ndarray) -> dict[str, np.ndarray]:
         Q = np.asarray(Q, dtype=float)
-        a1, a2 = Q[:, 0], Q[:, 0] + Q[:, 1]
         # -d(wrist x)/dq: joint 1 moves both links, joint 2 the second, joint 3 neither.
-        grad = LINK_LENGTH * np.stack([np.sin(a1) + np.sin(a2), np.sin(a2), 0 * a1], -1)
+        grad = np.zeros((len(Q), 3))
+        np.sin(Q[:, 0] + Q[:, 1], out=grad[:, 1])
+        grad[:, 0] = np.sin(Q[:, 0]) + grad[:, 1]
+        grad *= LINK_LENGTH
         return {WALL: grad}
 
     def extra_margin_hessians(self, Q: np.ndarray) -> dict[str, np.ndarray]:

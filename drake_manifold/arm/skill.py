@@ -47,7 +47,12 @@ def tip_position(q: np.ndarray) -> np.ndarray:
     if q.shape[-1:] != (3,):
         raise InputError(f"arm poses must have shape (3,) or (N, 3), got {q.shape}")
     angles = np.cumsum(q, axis=-1)
-    return LINK_LENGTH * np.stack([np.cos(angles).sum(axis=-1), np.sin(angles).sum(axis=-1)], -1)
+    # Written into one buffer: np.stack costs more than the trigonometry at N ~ 30.
+    out = np.empty(q.shape[:-1] + (2,))
+    np.sum(np.cos(angles), axis=-1, out=out[..., 0])
+    np.sum(np.sin(angles), axis=-1, out=out[..., 1])
+    out *= LINK_LENGTH
+    return out
 
 
 def build_arm_plant() -> tuple[MultibodyPlant, object]:
@@ -231,9 +236,13 @@ class ThreeLinkArmSkill(DrakeIKSkill):
     def task_jacobians(self, Q: np.ndarray) -> np.ndarray:
         """``df/dq`` of ``(N, 3)`` poses, shape ``(N, 2, 3)``."""
         angles = np.cumsum(np.asarray(Q, dtype=float), axis=1)
-        dx = -np.cumsum((LINK_LENGTH * np.sin(angles))[:, ::-1], axis=1)[:, ::-1]
-        dy = np.cumsum((LINK_LENGTH * np.cos(angles))[:, ::-1], axis=1)[:, ::-1]
-        return np.stack([dx, dy], axis=1)
+        # Joint k moves every link from k on: reverse cumulative sums of the link terms.
+        out = np.empty((len(angles), 2, 3))
+        np.cumsum(np.sin(angles)[:, ::-1], axis=1, out=out[:, 0, ::-1])
+        np.cumsum(np.cos(angles)[:, ::-1], axis=1, out=out[:, 1, ::-1])
+        out[:, 0] *= -LINK_LENGTH
+        out[:, 1] *= LINK_LENGTH
+        return out
 
     def plant_task_map(self, q: np.ndarray) -> np.ndarray:
         """The tip position from the MultibodyPlant's kinematics (checks :meth:`task_map`)."""
