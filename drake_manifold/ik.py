@@ -11,6 +11,7 @@ and Jacobian, and its region. Rationale: docs/DESIGN.md §9.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
@@ -66,6 +67,13 @@ class ConstraintRows:
             return 0.0
         gap = np.maximum(self.lower - self.value, self.value - self.upper)
         return float(max(np.max(gap), 0.0))
+
+
+def _recorded_solver_failures(record: logging.LogRecord) -> bool:
+    """Drops Drake's "IPOPT terminated after exceeding the maximum iteration limit" line:
+    every attempt's status is in the returned pose (``details["attempts"]``), and a sweep of
+    hard goals would otherwise print it once per goal."""
+    return not record.getMessage().startswith("IPOPT terminated after exceeding the maximum")
 
 
 class DrakeIKSkill(Skill):
@@ -216,14 +224,19 @@ class DrakeIKSkill(Skill):
         self.set_goal(x)
         z0 = self.initial_values(q_guess)
         attempts, solver_time = [], 0.0
-        for name in self._solver_order():
-            start = time.perf_counter()
-            result = self._solvers[name].Solve(self.prog, z0, self._options)
-            solver_time += time.perf_counter() - start
-            outcome = self._outcome(name, result, x)
-            attempts.append(outcome)
-            if outcome["success"]:
-                break
+        drake_log = logging.getLogger("drake")
+        drake_log.addFilter(_recorded_solver_failures)
+        try:
+            for name in self._solver_order():
+                start = time.perf_counter()
+                result = self._solvers[name].Solve(self.prog, z0, self._options)
+                solver_time += time.perf_counter() - start
+                outcome = self._outcome(name, result, x)
+                attempts.append(outcome)
+                if outcome["success"]:
+                    break
+        finally:
+            drake_log.removeFilter(_recorded_solver_failures)
         outcome = attempts[-1]
         return OptimalPose(
             goal=np.array(x, dtype=float),

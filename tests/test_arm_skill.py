@@ -1,3 +1,5 @@
+import logging
+
 import numpy as np
 import pytest
 
@@ -106,3 +108,18 @@ def test_task_map_checks_shapes(skill):
         skill.task_map(np.zeros(5))
     with pytest.raises(InputError, match="one arm pose"):
         skill.task_jacobian(np.zeros((2, 3)))
+
+
+def test_an_iteration_limited_fallback_is_recorded_not_printed(caplog):
+    class Capped(ThreeLinkArmSkill):  # both solvers stop after one iteration
+        ipopt_options = {"tol": 1e-14, "max_iter": 1}
+        snopt_options = {"Major iterations limit": 1}
+
+    skill = Capped(solver="ipopt")
+    with caplog.at_level("WARNING", logger="drake"):
+        result = skill.solve_program(np.array([1.2, 1.0]), np.array([2.0, -1.0, 0.5]))
+    assert not result.success
+    assert result.details["attempts"][0] == "ipopt: kIterationLimit (info 1)"
+    assert not [r for r in caplog.records if "IPOPT terminated" in r.getMessage()]
+    logging.getLogger("drake").warning("IPOPT terminated after exceeding the maximum, outside")
+    assert any("outside" in r.getMessage() for r in caplog.records)  # only inside a solve
