@@ -59,6 +59,7 @@ from drake_manifold.pipeline import (
     make_demos,
 )
 from drake_manifold.skill import OptimalPose, Skill, TaskRegion
+from drake_manifold.skill_baselines import compare_skill
 
 __version__ = "0.1.0"
 
@@ -94,6 +95,7 @@ __all__ = [
     "UnreachableGoalError",
     "__version__",
     "build_neighbourhood_graph",
+    "compare_skill",
     "diagnose_creases",
     "learn_creased_manifold",
     "evaluate_manifold",

@@ -72,6 +72,30 @@ def run_baseline_benchmarks(
     return {"baselines": tables, "passed": passed, "quick": quick, "seeds": list(seeds)}
 
 
+def run_skill_baselines(
+    spec: str, demos_path, manifold_path, quick: bool = False, seeds: tuple[int, ...] | None = None
+) -> dict:
+    """:func:`run_baseline_benchmarks`'s result for a user skill (``MODULE:CLASS``, see
+    :func:`~drake_manifold.pipeline.load_skill`), its demo file and the manifold learnt
+    from it: :func:`~drake_manifold.skill_baselines.compare_skill` on each query seed (6
+    queries per kind quick, else 12)."""
+    from drake_manifold.demos import DemoSet
+    from drake_manifold.evaluation import EvaluationSettings
+    from drake_manifold.manifold import SkillManifold
+    from drake_manifold.pipeline import check_demos_for, load_skill
+    from drake_manifold.skill_baselines import compare_skill
+
+    skill = load_skill(spec)
+    demos = check_demos_for(DemoSet.load(demos_path), skill)
+    manifold = SkillManifold.load(manifold_path, skill=skill)
+    seeds = tuple(seeds) if seeds is not None else (SEEDS[:1] if quick else SEEDS)
+    settings = EvaluationSettings(trials=1, trajectories=6 if quick else 12, n_via=manifold.n_via)
+    per_seed = compare_skill(manifold, demos, seeds, settings)
+    tables = {f"{skill.name} seed {seed}": table for seed, table in per_seed.items()}
+    passed = all(c["passed"] for t in tables.values() for c in t["bars"].values())
+    return {"baselines": tables, "passed": passed, "quick": quick, "seeds": list(seeds)}
+
+
 def format_baselines(result: dict) -> str:
     """One fixed-width table per skill and seed: RMSE, goal error, violation, time, ratio."""
     lines = []
@@ -101,6 +125,8 @@ def format_baselines(result: dict) -> str:
                 f"{o['warm_time_median_s'] * 1e3:.2f}ms / "
                 f"{'-' if cold is None else f'{cold * 1e3:.2f}ms'}"
             )
+        for name, why in table.get("left_out", {}).items():
+            lines.append(f"{name:38s} left out: {why}")
         groups = [(PLANNER, table.get("bars", {}))] + list(table.get("candidate_bars", {}).items())
         for who, bars in groups:
             for key, check in bars.items():

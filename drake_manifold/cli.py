@@ -408,6 +408,15 @@ def _add_bench_runs(bench) -> None:
         help="the planners against the learnt baselines (regression, nearest demo, ProMP, ...) "
         "on the same queries, on seeds 0, 1, 2 (quick: 0; --seed: that one)",
     )
+    bench.add_argument(
+        "--skill",
+        default=None,
+        metavar="MODULE:CLASS",
+        help="with --baselines: your skill instead of the shipped ones (needs --demos and "
+        "--manifold, from 'demos' and 'learn')",
+    )
+    bench.add_argument("--demos", type=Path, default=None, help="--skill's demo file")
+    bench.add_argument("--manifold", type=Path, default=None, help="--skill's manifold file")
     bench.add_argument("--save", type=Path, default=None, help="store this run (strict JSON)")
     bench.add_argument(
         "--compare",
@@ -445,7 +454,9 @@ def _bench(args) -> int:
     if args.json:
         checks.check_output_file(args.json, "--json")
     stored = _stored_run(args)
-    if getattr(args, "baselines", False):
+    if args.skill is not None or args.demos is not None or args.manifold is not None:
+        result = _bench_user_skill(args)
+    elif getattr(args, "baselines", False):
         from drake_manifold.baseline_bench import format_baselines, run_baseline_benchmarks
 
         seeds = None if args.seed is None else (args.seed,)
@@ -462,6 +473,26 @@ def _bench(args) -> int:
         write_json(args.json, strict(result))
         print(f"wrote {args.json}")
     return _finish_bench_run(args, result, stored)
+
+
+def _bench_user_skill(args) -> dict:
+    """``bench --baselines --skill S --demos D --manifold M``: a user skill's table."""
+    from drake_manifold.baseline_bench import format_baselines, run_skill_baselines
+    from drake_manifold.errors import InputError
+
+    given = {"--skill": args.skill, "--demos": args.demos, "--manifold": args.manifold}
+    missing = [flag for flag, value in given.items() if value is None]
+    missing += [] if args.baselines else ["--baselines"]
+    if missing or args.names:
+        raise InputError(
+            "a user skill's bench is 'bench --baselines --skill MODULE:CLASS --demos D "
+            f"--manifold M' with no benchmark names; missing: {missing or 'none'}"
+            + (f", names given: {args.names}" if args.names else "")
+        )
+    seeds = None if args.seed is None else (args.seed,)
+    result = run_skill_baselines(args.skill, args.demos, args.manifold, args.quick, seeds)
+    print(format_baselines(result))
+    return result
 
 
 def _stored_run(args) -> dict | None:
@@ -482,6 +513,10 @@ def _finish_bench_run(args, result: dict, stored: dict | None) -> int:
             "quick": args.quick,
             "seed": args.seed,
             "baselines": args.baselines,
+            **{
+                name: None if getattr(args, name) is None else str(getattr(args, name))
+                for name in ("skill", "demos", "manifold")
+            },
         }
         print(f"wrote {save_run(args.save, result, settings)}")
     if stored is None:
