@@ -295,6 +295,24 @@ class SensitivityChart(Baseline):
         goals = as_array(goals, "goals", (None, self.task_dim_))
         return (goals - self.x_mean_) / self.x_scale_
 
+    @property
+    def joint_dim(self) -> int:
+        """``D``, the number of joints of the chart's poses (fitted charts only)."""
+        if not hasattr(self, "chart_"):
+            raise InputError("SensitivityChart is not fitted: call fit(demos, sensitivities)")
+        return int(self.chart_.value_weights.shape[1])
+
+    def chart_coordinates(self, goals: np.ndarray) -> np.ndarray:
+        """The chart coordinates ``z`` ``(n, d)`` of task values ``goals`` ``(n, d)``: the
+        task values standardised by the demos' mean and spread (dimensionless)."""
+        return self._scaled(goals)
+
+    def chart_poses(self, z: np.ndarray, jacobian: bool = False):
+        """The chart's poses ``(n, D)`` (radians) at chart coordinates ``z`` ``(n, d)``, before
+        any task correction; with ``jacobian``, also ``dq/dz`` ``(n, D, d)`` (analytic).
+        ``z`` is not checked: this is the planners' inner loop."""
+        return self.chart_(z, jacobian=jacobian)
+
     def _task_jacobian(self, q: np.ndarray, tangent: np.ndarray) -> np.ndarray:
         """``d f(chart(z)) / dz`` ``(m, d, d)``: central differences of the task map along
         the chart's analytic tangent columns ``tangent`` ``(m, D, d)``, one batched call."""

@@ -24,6 +24,7 @@ from drake_manifold.baselines import (
     learnt_tangent_map,
 )
 from drake_manifold.chart import SensitivityChart, demo_sensitivities
+from drake_manifold.chart_geodesic import ChartGeodesicPlanner
 from drake_manifold.comparison import (
     PLANNER,
     Method,
@@ -96,12 +97,33 @@ def arm_methods(
     chart = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
     chart.fit(train, demo_sensitivities(skill, train))
     methods.append(replace(baseline_method(chart, n_via), candidate=True))
+    methods.append(chart_geodesic_method(chart, n_via, CHART_GEODESIC))
     if kinematic_trajopt_queries > 0:
         trajopt = KinematicTrajOptBaseline(
             skill.joint_lower, skill.joint_upper, stationarity_constraint(skill.q_c)
         ).fit()
         methods.append(baseline_method(trajopt, n_via, kinematic_trajopt_queries))
     return methods
+
+
+#: The chart geodesic's name in the comparison.
+CHART_GEODESIC = "chart geodesic (demos + dq*/dx)"
+
+
+def chart_geodesic_method(chart: SensitivityChart, n_via: int, name: str) -> Method:
+    """The :class:`~drake_manifold.chart_geodesic.ChartGeodesicPlanner` on ``chart`` as a
+    :class:`~drake_manifold.comparison.Method` named ``name``: pose-to-pose paths are its
+    geodesics, the pose for a goal the chart's corrected pose."""
+    planner = ChartGeodesicPlanner(chart, n_via=n_via)
+    details = {**chart.describe(), "planner": "chart geodesic", "tol_rad": planner.tol}
+    return Method(
+        name,
+        lambda q0, q1: planner.plan(q0, q1).path,
+        chart.pose_for,
+        True,
+        details,
+        candidate=True,
+    )
 
 
 def compare_arm(

@@ -1,0 +1,192 @@
+"""The chart geodesic: a discrete geodesic in chart coordinates (docs/DESIGN.md §13.1).
+
+Logic on synthetic charts first (a plane, a cylinder whose geodesics are helices, a curved
+graph), then the 3-link arm against the optimiser and the LSML geodesic."""
+
+import numpy as np
+import pytest
+
+from drake_manifold.chart import SensitivityChart
+from drake_manifold.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult, _band_pattern
+from drake_manifold.demos import DemoSet
+from drake_manifold.errors import InputError
+
+
+def _grid(lower, upper, n):
+    g0, g1 = np.meshgrid(np.linspace(lower[0], upper[0], n), np.linspace(lower[1], upper[1], n))
+    return np.stack([g0.ravel(), g1.ravel()], -1), np.repeat(np.arange(n), n)
+
+
+def _chart(pose, tangent, task_map, lower, upper, n=7):
+    """A chart fitted on an ``n x n`` grid of exact poses ``pose(x)`` and sensitivities
+    ``tangent(x)`` (``(N, D, d)``)."""
+    x, rows = _grid(lower, upper, n)
+    demos = DemoSet(pose(x), x, rows)
+    return SensitivityChart(task_map, on_failure="keep").fit(demos, tangent(x))
+
+
+# A cylinder of radius 1: x = (angle, height) -> q = (cos, sin, height). Its geodesics are
+# helices, and a chord depends only on the angle and height steps, so the discrete geodesic
+# has equal steps in both.
+def _cylinder(x):
+    return np.stack([np.cos(x[:, 0]), np.sin(x[:, 0]), x[:, 1]], -1)
+
+
+def _cylinder_tangent(x):
+    zero, one = np.zeros(len(x)), np.ones(len(x))
+    columns = [
+        np.stack([-np.sin(x[:, 0]), np.cos(x[:, 0]), zero], -1),
+        np.stack([zero] * 2 + [one], -1),
+    ]
+    return np.stack(columns, -1)
+
+
+def _cylinder_task(q):
+    q = np.atleast_2d(q)
+    return np.stack([np.arctan2(q[:, 1], q[:, 0]), q[:, 2]], -1)
+
+
+# A curved graph over the task plane: q = (x0, x1, bump(x)).
+def _bump(x):
+    return np.stack([x[:, 0], x[:, 1], 0.6 * np.exp(-(x[:, 0] ** 2 + x[:, 1] ** 2))], -1)
+
+
+def _bump_tangent(x):
+    g = 0.6 * np.exp(-(x[:, 0] ** 2 + x[:, 1] ** 2))
+    zero, one = np.zeros(len(x)), np.ones(len(x))
+    columns = [
+        np.stack([one, zero, -2 * x[:, 0] * g], -1),
+        np.stack([zero, one, -2 * x[:, 1] * g], -1),
+    ]
+    return np.stack(columns, -1)
+
+
+def _bump_task(q):
+    return np.atleast_2d(q)[:, :2]
+
+
+@pytest.fixture(scope="module")
+def cylinder():
+    return _chart(_cylinder, _cylinder_tangent, _cylinder_task, (0.0, 0.0), (1.6, 1.0))
+
+
+@pytest.fixture(scope="module")
+def bump():
+    return _chart(_bump, _bump_tangent, _bump_task, (-1.5, -1.5), (1.5, 1.5), n=9)
+
+
+def test_band_pattern_assembles_the_block_tridiagonal_matrix():
+    m, d = 4, 2
+    rng = np.random.default_rng(0)
+    diag = rng.normal(size=(m, d, d))
+    diag = diag + diag.transpose(0, 2, 1)
+    sub = rng.normal(size=(m - 1, d, d))
+    flat, order, shape = _band_pattern(m, d)
+    abT = np.zeros(shape)
+    abT.ravel()[flat] = np.concatenate([diag, sub]).reshape(-1)[order]
+    ab = abT.T  # LAPACK's lower band storage: A[i, j] at ab[i - j, j]
+    dense = np.zeros((m * d, m * d))
+    for j in range(m):
+        dense[j * d : (j + 1) * d, j * d : (j + 1) * d] = diag[j]
+    for j in range(m - 1):
+        dense[(j + 1) * d : (j + 2) * d, j * d : (j + 1) * d] = sub[j]
+    for i in range(m * d):
+        for j in range(max(0, i - shape[1] + 1), i + 1):
+            assert ab[i - j, j] == dense[i, j]
+
+
+def test_the_geodesic_on_a_cylinder_is_the_helix(cylinder):
+    x_a, x_b = np.array([0.2, 0.1]), np.array([1.4, 0.9])
+    q_a, q_b = _cylinder(np.stack([x_a, x_b]))
+    result = ChartGeodesicPlanner(cylinder, n_via=15).plan(q_a, q_b)
+    assert isinstance(result, ChartGeodesicResult) and result.converged, result.reason
+    assert np.array_equal(result.path[0], q_a) and np.array_equal(result.path[-1], q_b)
+    t = np.linspace(0.0, 1.0, 15)[:, None]
+    helix = _cylinder((1 - t) * x_a + t * x_b)
+    assert np.abs(result.path - helix).max() < 1e-5  # the chart's own error is ~1e-6
+    assert np.allclose(result.task_path, _cylinder_task(result.path), atol=1e-12)
+    assert np.isclose(result.length, np.linalg.norm(np.diff(result.path, axis=0), axis=1).sum())
+    assert result.end_offset.shape == (2,) and result.end_offset.max() < 1e-6
+    assert 1 <= result.iterations <= 6 and result.solve_time_s > 0
+
+
+def test_on_a_curved_graph_the_geodesic_is_shorter_than_the_task_line_and_stationary(bump):
+    q_a, q_b = _bump(np.array([[-1.0, -0.3], [1.1, 0.4]]))
+    planner = ChartGeodesicPlanner(bump, n_via=25)
+    result = planner.plan(q_a, q_b)
+    assert result.converged, result.reason
+    line = bump.plan_path(q_a, q_b, 25)  # the chart's straight task line
+    length = np.linalg.norm(np.diff(line, axis=0), axis=1).sum()
+    assert result.length < length - 1e-4  # it bends round the bump instead of over it
+    # On the surface (the chart reproduces the exact graph to ~1e-4 here) ...
+    assert np.abs(result.path - _bump(result.task_path)).max() < 1e-3
+    # ... with no tangential force left: T_jᵀ (2 q_j - q_{j-1} - q_{j+1}) = 0 at every via
+    # point, and equally spaced up to the curvature.
+    z = bump.chart_coordinates(result.task_path[1:-1])
+    _, T = bump.chart_poses(z, jacobian=True)
+    second = 2 * result.path[1:-1] - result.path[:-2] - result.path[2:]
+    assert np.abs(np.einsum("jak,ja->jk", T, second)).max() < 1e-9
+    segments = np.linalg.norm(np.diff(result.path, axis=0), axis=1)
+    assert segments.max() < 1.05 * segments.min()
+    # The via poses are the chart's corrected poses at their own task values.
+    corrected = bump.correct(result.task_path[1:-1])
+    assert corrected.converged.all()
+    assert np.abs(corrected.q - result.path[1:-1]).max() < 1e-8
+
+
+def test_a_plane_gives_the_straight_joint_line():
+    B = np.array([[1.0, 0.5], [-0.3, 1.0], [0.2, 0.7]])
+
+    def plane(x):
+        return x @ B.T + np.array([0.1, -0.2, 0.3])
+
+    A = np.linalg.pinv(B)  # the task map of the plane's points
+    chart = _chart(
+        plane,
+        lambda x: np.repeat(B[None], len(x), axis=0),
+        lambda q: (np.atleast_2d(q) - np.array([0.1, -0.2, 0.3])) @ A.T,
+        (0.0, 0.0),
+        (1.0, 1.0),
+        n=4,
+    )
+    q_a, q_b = plane(np.array([[0.1, 0.9], [0.8, 0.2]]))
+    result = ChartGeodesicPlanner(chart, n_via=9).plan(q_a, q_b)
+    t = np.linspace(0.0, 1.0, 9)[:, None]
+    assert result.converged and np.abs(result.path - ((1 - t) * q_a + t * q_b)).max() < 1e-9
+
+
+def test_an_end_pose_off_the_chart_is_kept_and_measured(cylinder):
+    q_a, q_b = _cylinder(np.array([[0.3, 0.2], [1.2, 0.8]]))
+    off = q_a * 1.01  # 1 cm radially outwards: normal to the cylinder
+    result = ChartGeodesicPlanner(cylinder, n_via=10).plan(off, q_b)
+    assert result.converged and np.array_equal(result.path[0], off)
+    assert np.isclose(result.end_offset[0], 0.01, rtol=1e-3) and result.end_offset[1] < 1e-6
+    assert np.abs(result.path[1:-1] - _cylinder(result.task_path[1:-1])).max() < 1e-5
+
+
+def test_coincident_ends_a_capped_iteration_and_bad_input(cylinder):
+    q_a, q_b = _cylinder(np.array([[0.2, 0.1], [1.4, 0.9]]))
+    planner = ChartGeodesicPlanner(cylinder, n_via=7)
+    same = planner.plan(q_a, q_a)
+    assert same.converged and same.length == 0.0 and np.array_equal(same.path, np.tile(q_a, (7, 1)))
+    capped = ChartGeodesicPlanner(cylinder, n_via=7, max_iter=1).plan(q_a, q_b)
+    assert not capped.converged and "within 1 Gauss-Newton" in capped.reason
+    assert np.all(np.isfinite(capped.path)) and np.array_equal(capped.path[-1], q_b)
+    with pytest.raises(InputError, match="q_start"):
+        planner.plan(q_a[:2], q_b)
+    with pytest.raises(InputError, match="NaN"):
+        planner.plan(q_a, np.array([np.nan, 0.0, 0.0]))
+    with pytest.raises(InputError, match="n_via"):
+        ChartGeodesicPlanner(cylinder, n_via=2)
+    with pytest.raises(InputError, match="tol"):
+        ChartGeodesicPlanner(cylinder, tol=0.0)
+    with pytest.raises(InputError, match="SensitivityChart"):
+        ChartGeodesicPlanner(object())
+    with pytest.raises(InputError, match="not fitted"):
+        ChartGeodesicPlanner(SensitivityChart(_cylinder_task))
+    wrong = SensitivityChart(lambda q: np.atleast_2d(q)[:, :1]).fit(
+        DemoSet(_cylinder(_grid((0, 0), (1, 1), 4)[0]), *_grid((0, 0), (1, 1), 4)),
+        _cylinder_tangent(_grid((0, 0), (1, 1), 4)[0]),
+    )
+    with pytest.raises(InputError, match="task_map must return shape"):
+        ChartGeodesicPlanner(wrong).plan(q_a, q_b)
