@@ -17,6 +17,8 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
+from itertools import combinations_with_replacement
 
 import numpy as np
 from scipy.linalg import LinAlgWarning, solve
@@ -150,6 +152,54 @@ class _Interpolant:
             return F @ self.value_weights
         out = (F @ self.weights).reshape(m, 1 + d, -1)
         return out[:, 0], out[:, 1:].transpose(0, 2, 1)
+
+    def hessian(self, z: np.ndarray) -> np.ndarray:
+        """Second derivatives ``d²s/dz_k dz_l`` ``(m, D, d, d)`` at ``z`` ``(m, d)`` (the
+        affine tail has none): linear in the features ``φ``, ``r_k φ``, ``r_k r_l φ`` and
+        ``r_k r_l r_p φ`` (non-decreasing index tuples), one product with
+        :attr:`_hessian_weights`."""
+        m, d = z.shape
+        r = [z[:, k, None] - self.centres[None, :, k] for k in range(d)]
+        features = [np.exp(-self.eps2 * sum(rk * rk for rk in r))]
+        for order in (1, 2, 3):
+            for index in combinations_with_replacement(range(d), order):
+                features.append(np.prod([r[k] for k in index], axis=0) * features[0])
+        out = np.hstack(features) @ self._hessian_weights  # (m, pairs * D)
+        out = out.reshape(m, -1, self.weights.shape[1] // (1 + d))  # (m, pairs, D)
+        H = np.empty((m, out.shape[2], d, d))
+        for o, (k, l) in enumerate(combinations_with_replacement(range(d), 2)):
+            H[:, :, k, l] = H[:, :, l, k] = out[:, o]
+        return H
+
+    @cached_property
+    def _hessian_weights(self) -> np.ndarray:
+        """Weights from :meth:`hessian`'s features to its ``(k <= l)`` second derivatives,
+        from the kernel coefficients ``a``, ``b`` read back out of :attr:`weights`
+        (``a`` = the ``φ`` rows of the value, ``2ε² b_k`` = the ``r_k φ`` rows): with
+        ``c = 2ε²``, ``d²s/dz_k dz_l = Σ_j [δ_kl (-c a - c² Σ_p b_p r_p) φ
+        - c² (b_k r_l + b_l r_k) φ + c² a r_k r_l φ + c³ Σ_p b_p r_p r_k r_l φ]``."""
+        n, d = self.centres.shape
+        D = self.weights.shape[1] // (1 + d)
+        c = 2.0 * self.eps2
+        a = self.weights[:n, :D]
+        b = [self.weights[(1 + k) * n : (2 + k) * n, :D] / c for k in range(d)]
+        monomials = [()] + [
+            index for order in (1, 2, 3) for index in combinations_with_replacement(range(d), order)
+        ]
+        row = {index: i for i, index in enumerate(monomials)}
+        pairs = list(combinations_with_replacement(range(d), 2))
+        W = np.zeros((len(monomials), n, len(pairs), D))
+        for o, (k, l) in enumerate(pairs):
+            if k == l:
+                W[row[()], :, o] -= c * a
+                for p in range(d):
+                    W[row[(p,)], :, o] -= c * c * b[p]
+            W[row[(l,)], :, o] -= c * c * b[k]
+            W[row[(k,)], :, o] -= c * c * b[l]
+            W[row[(k, l)], :, o] += c * c * a
+            for p in range(d):
+                W[row[tuple(sorted((p, k, l)))], :, o] += c**3 * b[p]
+        return W.reshape(len(monomials) * n, len(pairs) * D)
 
 
 def _feature_weights(a: np.ndarray, b: np.ndarray, eps2: float) -> np.ndarray:
@@ -312,6 +362,11 @@ class SensitivityChart(Baseline):
         any task correction; with ``jacobian``, also ``dq/dz`` ``(n, D, d)`` (analytic).
         ``z`` is not checked: this is the planners' inner loop."""
         return self.chart_(z, jacobian=jacobian)
+
+    def chart_hessians(self, z: np.ndarray) -> np.ndarray:
+        """The chart's second derivatives ``d²q/dz_k dz_l`` ``(n, D, d, d)`` (radians per
+        squared chart unit, analytic) at chart coordinates ``z`` ``(n, d)``, unchecked."""
+        return self.chart_.hessian(z)
 
     def _task_jacobian(self, q: np.ndarray, tangent: np.ndarray) -> np.ndarray:
         """``d f(chart(z)) / dz`` ``(m, d, d)``: central differences of the task map along

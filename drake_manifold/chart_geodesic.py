@@ -181,14 +181,21 @@ class ChartGeodesicPlanner:
         thresh = self.tol * max(1.0, float(np.linalg.norm(ends[1] - ends[0])))
         delta = _segments(Q, ends)
         energy = 0.5 * float(np.einsum("ia,ia->", delta, delta))
+        newton, last_move = False, np.inf
         for it in range(1, self.max_iter + 1):
             # Normal equations of min ½|r + J s|², r the segments: Jᵀr_j = T_jᵀ(Δ_{j-1} - Δ_j).
             Tt = T.transpose(0, 2, 1)
-            rhs = (Tt @ (delta[1:] - delta[:-1])[:, :, None]).reshape(-1, 1)
+            second = delta[:-1] - delta[1:]  # w_j = 2 q_j - q_{j-1} - q_{j+1}
+            rhs = -(Tt @ second[:, :, None]).reshape(-1, 1)
             blocks = np.concatenate([2.0 * (Tt @ T), -(Tt[1:] @ T[:-1])])
-            abT = np.zeros(shape)
-            abT.ravel()[index] = blocks.reshape(-1)[order]
-            _, step, info = lapack.dpbsv(abT.T, rhs, lower=1, overwrite_ab=True)
+            step, info = None, 0
+            if newton:
+                # The energy's exact Hessian adds Σ_a w_ja d²q_a/dz² to each diagonal block;
+                # away from a minimum it may be indefinite, and Gauss-Newton steps in.
+                curvature = np.einsum("ja,jakl->jkl", second, self.chart.chart_hessians(Z))
+                step, info = _banded_solve(blocks, curvature, rhs, index, order, shape)
+            if step is None or info != 0:
+                step, info = _banded_solve(blocks, None, rhs, index, order, shape)
             if info != 0:
                 return Q, it, False, _singular_reason(info, d)
             step = step.reshape(m, d)
@@ -196,6 +203,9 @@ class ChartGeodesicPlanner:
             move_norm = float(np.abs(move).max())
             if not math.isfinite(move_norm):
                 return Q, it, False, "the Gauss-Newton step is not finite"
+            # Gauss-Newton drops the curvature term: where it matters the contraction is slow.
+            newton = newton or move_norm > _SLOW_CONTRACTION * last_move
+            last_move = move_norm
             if move_norm <= thresh:
                 # Below the tolerance the first-order move is exact to O(tol²): no new
                 # chart evaluation.
@@ -217,6 +227,24 @@ class ChartGeodesicPlanner:
             Z, Q, T, delta, energy = Z_try, Q_try, T_try, delta_try, energy_try
         reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
         return Q, self.max_iter, False, reason
+
+
+#: Gauss-Newton steps shrinking by less than this factor switch the iteration to Newton's.
+_SLOW_CONTRACTION = 0.1
+
+
+def _banded_solve(blocks, curvature, rhs, index, order, shape):
+    """Solve the symmetric block-tridiagonal system ``blocks`` (diagonal ``(m, d, d)`` then
+    sub-diagonal ``(m - 1, d, d)``, stacked), plus ``curvature`` ``(m, d, d)`` on the
+    diagonal when given, for ``rhs`` ``(m d, 1)`` by banded Cholesky. Returns
+    ``(solution, info)``; ``info > 0``: not positive definite."""
+    if curvature is not None:
+        blocks = blocks.copy()
+        blocks[: len(curvature)] += curvature
+    abT = np.zeros(shape)
+    abT.ravel()[index] = blocks.reshape(-1)[order]
+    _, step, info = lapack.dpbsv(abT.T, rhs, lower=1, overwrite_ab=True)
+    return step, info
 
 
 #: Relative rounding level of the path energy (a sum of ~n squares of rounded differences).

@@ -75,6 +75,22 @@ def bump():
     return _chart(_bump, _bump_tangent, _bump_task, (-1.5, -1.5), (1.5, 1.5), n=9)
 
 
+def test_the_chart_hessian_is_the_derivative_of_its_jacobian():
+    from drake_manifold.chart import _Interpolant
+
+    X = _grid((-1.0, -1.0), (1.0, 1.0), 5)[0]
+    rng = np.random.default_rng(1)
+    chart = _Interpolant.fit(X, _bump(X), rng.normal(size=(25, 3, 2)), eps2=1.0, ridge=1e-12)
+    z = rng.uniform(-3.0, 3.0, (10, 2))  # inside and far outside
+    H = chart.hessian(z)
+    h = 1e-5  # central differences of the analytic Jacobian: O(h²) off, and rounding / h
+    numeric = np.stack(
+        [(chart(z + h * e, True)[1] - chart(z - h * e, True)[1]) / (2 * h) for e in np.eye(2)], -1
+    )
+    assert H.shape == (10, 3, 2, 2) and np.allclose(H, H.transpose(0, 1, 3, 2))
+    assert np.abs(H - numeric).max() < 1e-6 * np.abs(H).max()
+
+
 def test_band_pattern_assembles_the_block_tridiagonal_matrix():
     m, d = 4, 2
     rng = np.random.default_rng(0)
@@ -114,7 +130,9 @@ def test_on_a_curved_graph_the_geodesic_is_shorter_than_the_task_line_and_statio
     q_a, q_b = _bump(np.array([[-1.0, -0.3], [1.1, 0.4]]))
     planner = ChartGeodesicPlanner(bump, n_via=25)
     result = planner.plan(q_a, q_b)
-    assert result.converged, result.reason
+    # Gauss-Newton alone contracts slowly here (18 steps): the curvature term matters, and
+    # the iteration switches to Newton's.
+    assert result.converged and result.iterations <= 8, (result.iterations, result.reason)
     line = bump.plan_path(q_a, q_b, 25)  # the chart's straight task line
     length = np.linalg.norm(np.diff(line, axis=0), axis=1).sum()
     assert result.length < length - 1e-4  # it bends round the bump instead of over it
