@@ -208,3 +208,53 @@ def test_coincident_ends_a_capped_iteration_and_bad_input(cylinder):
     )
     with pytest.raises(InputError, match="task_map must return shape"):
         ChartGeodesicPlanner(wrong).plan(q_a, q_b)
+
+
+# --------------------------------------------------------------------------------------
+# The 3-link arm: against the optimiser, the chart's task line and the LSML geodesic
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def arm():
+    from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn
+    from drake_manifold.chart import demo_sensitivities
+
+    settings = ArmSettings(grid_points=12, n_train=80, n_rbf_grid=(20,), reg_grid=(1e-4,))
+    settings.n_restarts = 4
+    skill = settings.skill()
+    demos = generate_demos(settings, show_progress=False)
+    manifold, _ = learn(demos, settings)
+    train = demos.subsample(settings.n_train, settings.seed)
+    chart = SensitivityChart(skill.task_map, on_failure="keep").fit(
+        train, demo_sensitivities(skill, train)
+    )
+    goals = np.array([[0.75, 0.8], [1.7, 1.55], [0.7, 1.65], [1.6, 0.7]])
+    poses = np.array([skill.solve(x).raise_if_failed().q for x in goals])
+    return skill, manifold, chart, poses
+
+
+def test_on_the_arm_the_chart_geodesic_is_short_optimal_and_agrees_with_the_lsml_one(arm):
+    from drake_manifold.evaluation import path_optimality
+    from drake_manifold.geodesic import GeodesicPlanner
+
+    skill, manifold, chart, poses = arm
+    planner = ChartGeodesicPlanner(chart, n_via=30)
+    lsml = GeodesicPlanner(manifold.model, n_via=30)
+    for q_a, q_b in ((poses[0], poses[1]), (poses[2], poses[3])):
+        result = planner.plan(q_a, q_b)
+        assert result.converged, result.reason
+        assert result.path.shape == (30, 3) and result.task_path.shape == (30, 2)
+        line = chart.plan_path(q_a, q_b, 30)
+        assert result.length < np.linalg.norm(np.diff(line, axis=0), axis=1).sum() - 1e-3
+        # Every via point is the optimiser's pose for its own task value.
+        truth = path_optimality(skill, result.path, q_init=q_a, cold=False)
+        assert truth.max_error < 2e-6 and truth.rmse < 1e-6
+        # The paper's geodesic on the learnt tangent field: the same path, within its own
+        # distance from the optimiser.
+        paper = lsml.plan(q_a, q_b)
+        paper_error = path_optimality(skill, paper.path, q_init=q_a, cold=False).max_error
+        assert np.abs(result.path - paper.path).max() < 2 * paper_error + 1e-6
+        assert np.allclose(skill.task_map(result.path), result.task_path, atol=1e-12)
+    trajectory = result.as_trajectory(2.0)
+    assert np.allclose(trajectory.value(2.0).ravel(), poses[3])
