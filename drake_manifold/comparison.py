@@ -38,8 +38,9 @@ class Method:
     the pose for one task goal, or ``None`` for pose-only methods. ``learnt``: learnt from
     the demos (the accuracy bars compare the planner with these). ``max_queries``: run on
     only the first this many queries of each kind (for a method too slow for all).
-    ``candidate``: a planner proposed in place of the default one, not a baseline (left
-    out of the default planner's rivals; its own bars are reported beside).
+    ``candidate``: a planner beside the default one, not a baseline (one proposed in its
+    place, or one it replaced, e.g. the paper's): left out of the default planner's rivals;
+    its own bars are reported beside.
     """
 
     name: str

@@ -1,10 +1,12 @@
-"""The arm's geodesic planner against the baselines, on the §3.1 queries.
+"""The arm's planners against the baselines, on the §3.1 queries.
 
 :func:`compare_arm` learns the manifold as :func:`~drake_manifold.arm.experiment.learn`
 does, fits every baseline of :mod:`drake_manifold.baselines` on the same ``n_train`` demo
 poses (the ProMP, which needs whole trajectories, on the grid rows they were drawn from),
 and compares all of them on the same interpolation and extrapolation queries
-(:func:`~drake_manifold.evaluation.query_goals`).
+(:func:`~drake_manifold.evaluation.query_goals`). The default planner is the chart
+geodesic (:mod:`drake_manifold.chart_geodesic`, docs/DESIGN.md §13.1); the paper's LSML
+geodesic is reported beside it as :data:`PAPER_GEODESIC`.
 """
 
 from __future__ import annotations
@@ -64,6 +66,10 @@ def stationarity_constraint(q_c: np.ndarray):
     return binding.evaluator()  # shared: it outlives the scratch program
 
 
+#: The paper's planner (the geodesic on the LSML tangent model), reported beside the default.
+PAPER_GEODESIC = "lsml geodesic (paper)"
+
+
 def arm_methods(
     skill: ThreeLinkArmSkill,
     manifold: SkillManifold,
@@ -73,13 +79,18 @@ def arm_methods(
     seed: int,
     kinematic_trajopt_queries: int = 2,
 ) -> list[Method]:
-    """The geodesic planner first, then every baseline fitted on ``train`` (ProMP on
-    ``rows``, the demo trajectories); Drake's trajectory optimisation (seconds per query)
-    on the first ``kinematic_trajopt_queries`` queries of each kind only (0: left out);
-    and the candidate planner :class:`~drake_manifold.chart.SensitivityChart` on the same
-    ``train`` poses with their optimiser sensitivities."""
-    planner = GeodesicPlanner(manifold.model, n_via=n_via)
-
+    """The default planner first (:data:`~drake_manifold.comparison.PLANNER`: the
+    :class:`~drake_manifold.chart_geodesic.ChartGeodesicPlanner` on a
+    :class:`~drake_manifold.chart.SensitivityChart` of the ``train`` poses and their
+    optimiser sensitivities), then every baseline fitted on ``train`` (ProMP on ``rows``,
+    the demo trajectories); beside them, not as baselines, the paper's geodesic on the LSML
+    tangent model ``manifold`` (:data:`PAPER_GEODESIC`) and the chart's straight task line;
+    last, Drake's trajectory optimisation (seconds per query) on the first
+    ``kinematic_trajopt_queries`` queries of each kind only (0: left out)."""
+    # A goal the chart's correction cannot meet is kept, not raised: the comparison records
+    # its task error (goal error column) instead of losing the whole run.
+    chart = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
+    chart.fit(train, demo_sensitivities(skill, train))
     tangent_map = learnt_tangent_map(manifold.model, skill.task_jacobian)
     baselines = [
         RegressionBaseline(skill.task_map, random_state=seed).fit(train),
@@ -90,14 +101,20 @@ def arm_methods(
         LinearJointBaseline().fit(train),
         ProMPBaseline().fit(rows),
     ]
-    geodesic = Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)
-    methods = [geodesic] + [baseline_method(b, n_via) for b in baselines]
-    # A goal the chart's correction cannot meet is kept, not raised: the comparison records
-    # its task error (goal error column) instead of losing the whole run.
-    chart = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
-    chart.fit(train, demo_sensitivities(skill, train))
-    methods.append(replace(baseline_method(chart, n_via), candidate=True))
-    methods.append(chart_geodesic_method(chart, n_via, CHART_GEODESIC))
+    paper = GeodesicPlanner(manifold.model, n_via=n_via)
+    methods = [chart_geodesic_method(chart, n_via, PLANNER)]
+    methods += [baseline_method(b, n_via) for b in baselines]
+    methods += [
+        Method(
+            PAPER_GEODESIC,
+            lambda q0, q1: paper.plan(q0, q1).path,
+            None,
+            True,
+            {"planner": "GeodesicPlanner on the LSML tangent model"},
+            candidate=True,
+        ),
+        replace(baseline_method(chart, n_via), candidate=True),
+    ]
     if kinematic_trajopt_queries > 0:
         trajopt = KinematicTrajOptBaseline(
             skill.joint_lower, skill.joint_upper, stationarity_constraint(skill.q_c)
@@ -106,24 +123,17 @@ def arm_methods(
     return methods
 
 
-#: The chart geodesic's name in the comparison.
-CHART_GEODESIC = "chart geodesic (demos + dq*/dx)"
-
-
 def chart_geodesic_method(chart: SensitivityChart, n_via: int, name: str) -> Method:
     """The :class:`~drake_manifold.chart_geodesic.ChartGeodesicPlanner` on ``chart`` as a
     :class:`~drake_manifold.comparison.Method` named ``name``: pose-to-pose paths are its
     geodesics, the pose for a goal the chart's corrected pose."""
     planner = ChartGeodesicPlanner(chart, n_via=n_via)
-    details = {**chart.describe(), "planner": "chart geodesic", "tol_rad": planner.tol}
-    return Method(
-        name,
-        lambda q0, q1: planner.plan(q0, q1).path,
-        chart.pose_for,
-        True,
-        details,
-        candidate=True,
-    )
+    details = {
+        **chart.describe(),
+        "planner": "ChartGeodesicPlanner on the sensitivity chart",
+        "tol_rad": planner.tol,
+    }
+    return Method(name, lambda q0, q1: planner.plan(q0, q1).path, chart.pose_for, True, details)
 
 
 def compare_arm(
