@@ -134,7 +134,7 @@ class _Interpolant:
         F = np.empty((m, blocks * n + 1 + d))
         # Per-direction (m, n) differences: a broadcast (m, n, d) array is several times
         # slower at these sizes.
-        r = [z[:, k, None] - self.centres[None, :, k] for k in range(d)]
+        r = [zk[:, None] - ck for zk, ck in zip(z.T, self._centre_columns, strict=True)]
         phi = F[:, :n]
         np.exp(-self.eps2 * sum(rk * rk for rk in r), out=phi)
         for k in range(d):
@@ -152,6 +152,12 @@ class _Interpolant:
             return F @ self.value_weights
         out = (F @ self.weights).reshape(m, 1 + d, -1)
         return out[:, 0], out[:, 1:].transpose(0, 2, 1)
+
+    @cached_property
+    def _centre_columns(self) -> tuple[np.ndarray, ...]:
+        """The centres' coordinates as contiguous ``(n,)`` columns (a strided column makes
+        the per-direction differences slower)."""
+        return tuple(np.ascontiguousarray(column) for column in self.centres.T)
 
     def hessian(self, z: np.ndarray) -> np.ndarray:
         """Second derivatives ``d²s/dz_k dz_l`` ``(m, D, d, d)`` at ``z`` ``(m, d)`` (the

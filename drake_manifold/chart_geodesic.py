@@ -39,7 +39,14 @@ from scipy.linalg import lapack
 
 from drake_manifold.chart import SensitivityChart
 from drake_manifold.errors import InputError, as_array
-from drake_manifold.geodesic import GeodesicResult, _check_int, _check_positive, _line_weights
+from drake_manifold.geodesic import (
+    GeodesicResult,
+    _check_int,
+    _check_positive,
+    _FieldNotFinite,
+    _gram_inverse,
+    _line_weights,
+)
 
 if TYPE_CHECKING:
     from pydrake.trajectories import PiecewisePolynomial
@@ -254,11 +261,15 @@ _ROUNDING = 1e-12
 def _normal_offsets(ends: np.ndarray, poses: np.ndarray, tangents: np.ndarray) -> np.ndarray:
     """``(2,)`` distances (radians) of the end poses from the chart's surface: the part of
     ``end - q(z)`` normal to the chart's tangent ``T(z)`` ``(D, d)`` at the chart pose
-    ``q(z)`` of the end's task value (first order in the chart's own task error)."""
-    offset = (ends - poses)[:, :, None]
+    ``q(z)`` of the end's task value (first order in the chart's own task error); NaN where
+    ``T`` has lost rank."""
+    offset = ends - poses
     Tt = tangents.transpose(0, 2, 1)
-    coeff = np.linalg.solve(Tt @ tangents, Tt @ offset)
-    return np.linalg.norm((offset - tangents @ coeff)[..., 0], axis=1)
+    try:
+        coeff = _gram_inverse(Tt @ tangents) @ (Tt @ offset[:, :, None])
+    except _FieldNotFinite:
+        return np.full(len(ends), np.nan)
+    return np.linalg.norm(offset - (tangents @ coeff)[..., 0], axis=1)
 
 
 def _segments(Q: np.ndarray, ends: np.ndarray) -> np.ndarray:
