@@ -20,6 +20,7 @@ from drake_manifold.baselines import (
     ProMPBaseline,
     RegressionBaseline,
 )
+from drake_manifold.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
 from drake_manifold.creases import (
     CreasedManifold,
     CreaseWarning,
@@ -63,6 +64,8 @@ from drake_manifold.skill import OptimalPose, Skill, TaskRegion
 __version__ = "0.1.0"
 
 __all__ = [
+    "ChartGeodesicPlanner",
+    "ChartGeodesicResult",
     "CreaseWarning",
     "CreasedManifold",
     "DataFileError",
