@@ -12,10 +12,13 @@ i.e. the pull-back metric ``Tᵀ T`` does the work of the joint-space metric. Ga
 residuals ``q_{i+1} - q_i`` are linear in the via poses, so the normal matrix is
 block-tridiagonal with ``d x d`` blocks, ``2 T_jᵀ T_j`` on the diagonal and ``-T_jᵀ T_{j+1}``
 beside it, symmetric positive definite while every ``T_j`` has full rank; LAPACK's banded
-Cholesky (``dpbsv``, bandwidth ``2d - 1``) solves it. The terms it drops are the chart's
-second derivatives times the second differences of the path, ``O(h²)`` against the kept
-``O(1)``, so the iteration contracts by about ``h²`` per step (``h`` the segment's share
-of the path): two to four steps from the straight task line.
+Cholesky (``dpbsv``, bandwidth ``2d - 1``) solves it. The term it drops, the chart's
+second derivatives weighted by the path's second differences, is as large as the matrix's
+smallest eigenvalue (both ``O(1/n²)``): on the arm the steps still shrink by 30× or more
+(2–6 steps from the straight task line), but where the surface is strongly curved they
+shrink slowly, and a step that shrinks by less than 10× switches the iteration to Newton's
+with the chart's analytic second derivatives (a matrix that is then not positive definite
+falls back to Gauss-Newton's for that step).
 
 The via poses are chart poses ``q(z_i)``: their task values ``x_i = f(q(z_i))`` are what
 they are, and the chart's own correction
@@ -63,16 +66,17 @@ class ChartGeodesicResult:
             poses, the others chart poses (on the chart's surface).
         task_path: ``(n, d)`` the task values ``f(path_i)`` (task units).
         length: Σ of the Euclidean segment lengths (radians).
-        iterations: Gauss-Newton iterations spent.
+        iterations: Gauss-Newton (or Newton) iterations spent.
         converged: True when a Gauss-Newton step moved every via pose by less than
             ``tol · max(1, |q_end - q_start|)`` (∞-norm, radians) before the iteration
             cap; else ``path`` is the last iterate (finite, exact ends) and ``reason`` says
             why.
         end_offset: ``(2,)`` distance (radians) of ``q_start`` and ``q_end`` from the chart's
-            pose at their own task values: the chart's error there for optimal end poses,
-            larger when an end pose is off the manifold (the first or last segment then
-            leaves the manifold by that much). NaN when the chart's correction did not meet
-            an end's task value.
+            surface: the part of ``q - q(z)`` normal to the chart's tangent at the chart
+            pose ``q(z)`` of the end's task value (first order in the chart's task error).
+            About the chart's error for optimal end poses; larger when an end pose is off
+            the manifold (the first or last segment then leaves the surface by that much).
+            NaN where the chart's tangent has lost rank.
         solve_time_s: wall-clock time of the whole ``plan`` call, seconds.
         reason: why ``converged`` is False (``""`` when converged).
     """
@@ -102,10 +106,10 @@ class ChartGeodesicPlanner:
     Args:
         chart: a fitted chart whose ``task_map`` ``(N, D) -> (N, d)`` is the skill's.
         n_via: via points of a path, ends included (>= 3).
-        max_iter: Gauss-Newton iteration cap.
+        max_iter: iteration cap (Gauss-Newton or Newton steps).
         tol: a step that moves every via pose by at most ``tol · max(1, |q_end - q_start|)``
             (radians, ∞-norm) ends the iteration (it is taken, to first order). The chart's
-            own rounding puts a floor near 1e-9 rad under it (docs/DESIGN.md §13.1).
+            own rounding puts a floor near 1e-10 rad under it (docs/DESIGN.md §13.1).
         max_backtracks: step halvings tried when a step does not lower the path energy.
 
     The planner keeps no state between calls except cached index patterns, so one instance
@@ -180,7 +184,8 @@ class ChartGeodesicPlanner:
         )
 
     def _solve(self, Z, Q, T, ends):
-        """Damped Gauss-Newton on the interior chart coordinates ``Z`` ``(m, d)`` from the
+        """Damped Gauss-Newton (Newton's once it contracts slowly) on the path energy over the
+        interior chart coordinates ``Z`` ``(m, d)``, from the
         poses ``Q`` ``(m, D)`` and tangents ``T`` ``(m, D, d)`` there, between the fixed
         ``ends`` ``(2, D)``. Returns ``(Q, iterations, converged, reason)``."""
         m, _, d = T.shape
