@@ -124,6 +124,13 @@ def test_arm_comparison_loose_ratios(arm_comparison):
     trajopt = methods["Drake KinematicTrajectoryOptimization"]
     assert trajopt["queries"] == 2 and trajopt["interp_rmse_mean"] < 1e-3
     assert trajopt["time_ratio_to_regression"] > planner["time_ratio_to_regression"]
+    # The default planner is the chart geodesic; the paper's LSML geodesic is reported
+    # beside it, not as a baseline, with its own bars.
+    assert planner["details"]["planner"].startswith("ChartGeodesicPlanner")
+    paper = methods["lsml geodesic (paper)"]
+    assert paper["candidate"] and not planner["candidate"]
+    assert "lsml geodesic (paper)" in arm_comparison["candidate_bars"]
+    assert planner["interp_rmse_mean"] < 0.3 * paper["interp_rmse_mean"]
     assert set(arm_comparison["bars"]) == {
         "interp_rmse_below_learnt_baselines",
         "extrap_rmse_below_learnt_baselines",
