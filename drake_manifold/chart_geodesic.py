@@ -46,7 +46,6 @@ from drake_manifold.geodesic import (
     GeodesicResult,
     _check_int,
     _check_positive,
-    _FieldNotFinite,
     _gram_inverse,
     _line_weights,
 )
@@ -164,13 +163,14 @@ class ChartGeodesicPlanner:
                 "the chart's poses along the straight task line between f(q_start) and "
                 "f(q_end) are not finite"
             )
-        offset = _normal_offsets(ends, Q[[0, -1]], T[[0, -1]])
+        scale = _path_scale(ends, z_ends)
+        offset = _normal_offsets(ends, Q[[0, -1]], T[[0, -1]], scale)
         if np.array_equal(q_start, q_end):
             path, task_path = np.repeat(ends[:1], n, axis=0), np.repeat(x_ends[:1], n, axis=0)
             return ChartGeodesicResult(
                 path, task_path, 0.0, 0, True, offset, time.perf_counter() - t0
             )
-        Q, iterations, converged, reason = self._solve(Z[1:-1], Q[1:-1], T[1:-1], ends)
+        Q, iterations, converged, reason = self._solve(Z[1:-1], Q[1:-1], T[1:-1], ends, scale)
         path = np.concatenate([ends[:1], Q, ends[1:]])
         return ChartGeodesicResult(
             path=path,
@@ -183,11 +183,12 @@ class ChartGeodesicPlanner:
             reason=reason,
         )
 
-    def _solve(self, Z, Q, T, ends):
+    def _solve(self, Z, Q, T, ends, scale):
         """Damped Gauss-Newton (Newton's once it contracts slowly) on the path energy over the
         interior chart coordinates ``Z`` ``(m, d)``, from the
         poses ``Q`` ``(m, D)`` and tangents ``T`` ``(m, D, d)`` there, between the fixed
-        ``ends`` ``(2, D)``. Returns ``(Q, iterations, converged, reason)``."""
+        ``ends`` ``(2, D)``; ``scale``: :func:`_path_scale`. Returns ``(Q, iterations,
+        converged, reason)``."""
         m, _, d = T.shape
         index, order, shape = _band_pattern(m, d)
         thresh = self.tol * max(1.0, float(np.linalg.norm(ends[1] - ends[0])))
@@ -235,7 +236,10 @@ class ChartGeodesicPlanner:
                     break
                 alpha *= 0.5
             else:
-                return Q, it, False, _stall_reason(self.max_backtracks, move_norm, thresh)
+                reason = _rank_reason(T, scale) or _stall_reason(
+                    self.max_backtracks, move_norm, thresh
+                )
+                return Q, it, False, reason
             Z, Q, T, delta, energy = Z_try, Q_try, T_try, delta_try, energy_try
         reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
         return Q, self.max_iter, False, reason
@@ -263,18 +267,23 @@ def _banded_solve(blocks, curvature, rhs, index, order, shape):
 _ROUNDING = 1e-12
 
 
-def _normal_offsets(ends: np.ndarray, poses: np.ndarray, tangents: np.ndarray) -> np.ndarray:
+def _normal_offsets(
+    ends: np.ndarray, poses: np.ndarray, tangents: np.ndarray, scale: float
+) -> np.ndarray:
     """``(2,)`` distances (radians) of the end poses from the chart's surface: the part of
     ``end - q(z)`` normal to the chart's tangent ``T(z)`` ``(D, d)`` at the chart pose
     ``q(z)`` of the end's task value (first order in the chart's own task error); NaN where
-    ``T`` has lost rank."""
+    ``T`` has lost rank (:func:`_rank_lost`, ``scale`` the path's)."""
     offset = ends - poses
-    Tt = tangents.transpose(0, 2, 1)
-    try:
-        coeff = _gram_inverse(Tt @ tangents) @ (Tt @ offset[:, :, None])
-    except _FieldNotFinite:
+    lost = _rank_lost(tangents, scale)
+    if lost.all():
         return np.full(len(ends), np.nan)
-    return np.linalg.norm(offset - (tangents @ coeff)[..., 0], axis=1)
+    Tt = tangents.transpose(0, 2, 1)
+    gram = Tt @ tangents
+    gram[lost] = np.eye(gram.shape[1])  # the row is NaN below; keep the inverse finite
+    coeff = _gram_inverse(gram) @ (Tt @ offset[:, :, None])
+    normal = np.linalg.norm(offset - (tangents @ coeff)[..., 0], axis=1)
+    return np.where(lost, np.nan, normal)
 
 
 def _segments(Q: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -291,6 +300,32 @@ def _stall_reason(halvings: int, move: float, thresh: float) -> str:
         f"no decrease of the path energy along the Gauss-Newton step after {halvings} "
         f"halvings (the step moves a via pose by {move:.3g} rad, above the tolerance "
         f"{thresh:.3g})"
+    )
+
+
+def _path_scale(ends: np.ndarray, z_ends: np.ndarray) -> float:
+    """The path's own scale of ``dq/dz``: ``|q_end - q_start| / |z_end - z_start|`` (radians
+    per chart unit; 0 for coincident ends)."""
+    span = float(np.linalg.norm(z_ends[1] - z_ends[0]))
+    return float(np.linalg.norm(ends[1] - ends[0])) / span if span > 0.0 else 0.0
+
+
+def _rank_lost(T: np.ndarray, scale: float) -> np.ndarray:
+    """``(m,)``: whether each chart Jacobian ``T_j`` ``(D, d)`` has (nearly) lost rank, its
+    smallest singular value at most ``1e-8`` times ``scale`` or its largest one (an SVD
+    per matrix: for diagnoses, not for every step)."""
+    values = np.linalg.svd(T, compute_uv=False)
+    return values[:, -1] <= 1e-8 * np.maximum(scale, values[:, 0])
+
+
+def _rank_reason(T: np.ndarray, scale: float) -> str:
+    """Why the iteration failed if some ``T_j`` lost rank (``""`` otherwise)."""
+    lost = np.flatnonzero(_rank_lost(T, scale))
+    if not len(lost):
+        return ""
+    return (
+        f"the chart's Jacobian lost rank at via point {lost[0] + 1} ({len(lost)} of {len(T)} "
+        "via points): the chart does not span the manifold's tangent there"
     )
 
 

@@ -182,6 +182,20 @@ def test_an_end_pose_off_the_chart_is_kept_and_measured(cylinder):
     assert np.abs(result.path[1:-1] - _cylinder(result.task_path[1:-1])).max() < 1e-5
 
 
+def test_a_chart_without_tangents_is_reported_not_solved():
+    # A chart through one pose with zero sensitivities: dq/dz = 0 everywhere (up to
+    # rounding), so the path energy does not depend on the via points.
+    x, rows = _grid((0.0, 0.0), (1.0, 1.0), 4)
+    flat = DemoSet(np.tile([0.3, -0.2, 0.5], (len(x), 1)), x, rows)
+    chart = SensitivityChart(_bump_task, on_failure="keep").fit(flat, np.zeros((len(x), 3, 2)))
+    q_a, q_b = np.array([0.2, 0.3, 0.5]), np.array([0.7, 0.6, 0.5])
+    result = ChartGeodesicPlanner(chart, n_via=6).plan(q_a, q_b)
+    assert not result.converged and "lost rank" in result.reason
+    assert np.isnan(result.end_offset).all()  # no tangent to measure a normal against
+    assert np.array_equal(result.path[[0, -1]], np.stack([q_a, q_b]))
+    assert np.all(np.isfinite(result.path))
+
+
 def test_coincident_ends_a_capped_iteration_and_bad_input(cylinder):
     q_a, q_b = _cylinder(np.array([[0.2, 0.1], [1.4, 0.9]]))
     planner = ChartGeodesicPlanner(cylinder, n_via=7)
