@@ -273,17 +273,34 @@ def _normal_offsets(
     """``(2,)`` distances (radians) of the end poses from the chart's surface: the part of
     ``end - q(z)`` normal to the chart's tangent ``T(z)`` ``(D, d)`` at the chart pose
     ``q(z)`` of the end's task value (first order in the chart's own task error); NaN where
-    ``T`` has lost rank (:func:`_rank_lost`, ``scale`` the path's)."""
+    ``T`` has lost rank (as :func:`_rank_lost` decides, ``scale`` the path's)."""
     offset = ends - poses
-    lost = _rank_lost(tangents, scale)
-    if lost.all():
-        return np.full(len(ends), np.nan)
     Tt = tangents.transpose(0, 2, 1)
     gram = Tt @ tangents
+    low, high = _gram_extremes(gram)
+    lost = np.sqrt(low) <= 1e-8 * np.maximum(scale, np.sqrt(high))
+    if lost.all():
+        return np.full(len(ends), np.nan)
     gram[lost] = np.eye(gram.shape[1])  # the row is NaN below; keep the inverse finite
     coeff = _gram_inverse(gram) @ (Tt @ offset[:, :, None])
     normal = np.linalg.norm(offset - (tangents @ coeff)[..., 0], axis=1)
     return np.where(lost, np.nan, normal)
+
+
+def _gram_extremes(gram: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest eigenvalues ``(N,)`` of symmetric ``(N, d, d)`` Gram matrices:
+    closed form for ``d <= 2`` (the smallest as ``det / largest``, free of cancellation;
+    an SVD costs as much as the rest of the end offsets), ``eigvalsh`` beyond."""
+    d = gram.shape[1]
+    if d == 1:
+        return gram[:, 0, 0], gram[:, 0, 0]
+    if d == 2:
+        half = 0.5 * (gram[:, 0, 0] + gram[:, 1, 1])
+        det = gram[:, 0, 0] * gram[:, 1, 1] - gram[:, 0, 1] * gram[:, 1, 0]
+        high = half + np.sqrt(np.maximum(half * half - det, 0.0))
+        return np.where(high > 0.0, np.maximum(det, 0.0) / np.maximum(high, 1e-300), 0.0), high
+    values = np.linalg.eigvalsh(gram)
+    return np.maximum(values[:, 0], 0.0), values[:, -1]
 
 
 def _segments(Q: np.ndarray, ends: np.ndarray) -> np.ndarray:

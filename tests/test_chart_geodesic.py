@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 
 from drake_manifold.chart import SensitivityChart
-from drake_manifold.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult, _band_pattern
+from drake_manifold.chart_geodesic import (
+    ChartGeodesicPlanner,
+    ChartGeodesicResult,
+    _band_pattern,
+    _gram_extremes,
+)
 from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError
 
@@ -89,6 +94,21 @@ def test_the_chart_hessian_is_the_derivative_of_its_jacobian():
     )
     assert H.shape == (10, 3, 2, 2) and np.allclose(H, H.transpose(0, 1, 3, 2))
     assert np.abs(H - numeric).max() < 1e-6 * np.abs(H).max()
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_gram_extremes_match_eigvalsh_and_see_lost_rank(d):
+    T = np.random.default_rng(d).normal(size=(20, 4, d))
+    T[0] *= 1e-9
+    T[1, :, -1] = 2.0 * T[1, :, 0]  # collinear columns: rank d - 1 (0 for d = 1 after *0)
+    if d == 1:
+        T[1] = 0.0
+    gram = T.transpose(0, 2, 1) @ T
+    low, high = _gram_extremes(gram)
+    values = np.linalg.eigvalsh(gram)
+    assert np.allclose(high, values[:, -1], rtol=1e-12)
+    assert np.allclose(low, np.maximum(values[:, 0], 0.0), rtol=1e-9, atol=1e-14 * high.max())
+    assert low[1] <= 1e-14 * high[1]
 
 
 def test_band_pattern_assembles_the_block_tridiagonal_matrix():
