@@ -66,10 +66,10 @@ class ChartGeodesicResult:
         task_path: ``(n, d)`` the task values ``f(path_i)`` (task units).
         length: Σ of the Euclidean segment lengths (radians).
         iterations: Gauss-Newton (or Newton) iterations spent.
-        converged: True when a Gauss-Newton step moved every via pose by less than
+        converged: True when a step moved every via pose by less than
             ``tol · max(1, |q_end - q_start|)`` (∞-norm, radians) before the iteration
-            cap; else ``path`` is the last iterate (finite, exact ends) and ``reason`` says
-            why.
+            cap, or when the contraction seen predicts the next one below it; else ``path``
+            is the last iterate (finite, exact ends) and ``reason`` says why.
         end_offset: ``(2,)`` distance (radians) of ``q_start`` and ``q_end`` from the chart's
             surface: the part of ``q - q(z)`` normal to the chart's tangent at the chart
             pose ``q(z)`` of the end's task value (first order in the chart's task error).
@@ -107,7 +107,8 @@ class ChartGeodesicPlanner:
         n_via: via points of a path, ends included (>= 3).
         max_iter: iteration cap (Gauss-Newton or Newton steps).
         tol: a step that moves every via pose by at most ``tol · max(1, |q_end - q_start|)``
-            (radians, ∞-norm) ends the iteration (it is taken, to first order). The chart's
+            (radians, ∞-norm) ends the iteration (it is taken, to first order), and so does
+            one whose successor the contraction predicts below that. The chart's
             own rounding puts a floor near 1e-10 rad under it (docs/DESIGN.md §13.1).
         max_backtracks: step halvings tried when a step does not lower the path energy.
 
@@ -194,7 +195,7 @@ class ChartGeodesicPlanner:
         thresh = self.tol * max(1.0, float(np.linalg.norm(ends[1] - ends[0])))
         delta = _segments(Q, ends)
         energy = 0.5 * float(np.einsum("ia,ia->", delta, delta))
-        newton, last_move = False, np.inf
+        newton, last_move, full = False, np.inf, False
         for it in range(1, self.max_iter + 1):
             # Normal equations of min ½|r + J s|², r the segments: Jᵀr_j = T_jᵀ(Δ_{j-1} - Δ_j).
             Tt = T.transpose(0, 2, 1)
@@ -216,12 +217,15 @@ class ChartGeodesicPlanner:
             move_norm = float(np.abs(move).max())
             if not math.isfinite(move_norm):
                 return Q, it, False, "the Gauss-Newton step is not finite"
+            ratio = move_norm / last_move  # 0 on the first step
             # Gauss-Newton drops the curvature term: where it matters the contraction is slow.
-            newton = newton or move_norm > _SLOW_CONTRACTION * last_move
+            newton = newton or ratio > _SLOW_CONTRACTION
             last_move = move_norm
-            if move_norm <= thresh:
-                # Below the tolerance the first-order move is exact to O(tol²): no new
-                # chart evaluation.
+            # Below the tolerance the first-order move is exact to O(step²): no new chart
+            # evaluation. So is a step whose successor, at the contraction just seen after a
+            # full step, would be below the tolerance (and whose square is).
+            settled = full and ratio < _SLOW_CONTRACTION and move_norm * max(ratio, move_norm)
+            if move_norm <= thresh or (settled and settled <= thresh):
                 return Q + move, it, True, ""
             # The model's predicted decrease, ½ sᵀ(-Jᵀr); below the energy's rounding the
             # energy cannot confirm a step, and the model is trusted.
@@ -241,6 +245,7 @@ class ChartGeodesicPlanner:
                 )
                 return Q, it, False, reason
             Z, Q, T, delta, energy = Z_try, Q_try, T_try, delta_try, energy_try
+            full = alpha == 1.0
         reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
         return Q, self.max_iter, False, reason
 
