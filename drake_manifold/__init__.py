@@ -20,6 +20,7 @@ from drake_manifold.baselines import (
     ProMPBaseline,
     RegressionBaseline,
 )
+from drake_manifold.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
 from drake_manifold.creases import (
     CreasedManifold,
     CreaseWarning,
@@ -64,6 +65,8 @@ from drake_manifold.skill_baselines import compare_skill
 __version__ = "0.1.0"
 
 __all__ = [
+    "ChartGeodesicPlanner",
+    "ChartGeodesicResult",
     "CreaseWarning",
     "CreasedManifold",
     "DataFileError",
