@@ -37,17 +37,30 @@ def demo_sensitivities(
     skill: Skill, demos: DemoSet, step: float = 1e-4, show_progress: bool = False
 ) -> np.ndarray:
     """``dq*/dx`` ``(N, D, d)`` at every demo by central differences of the optimiser,
-    warm-started at the demo pose (``step`` in task units). Raises
-    :class:`OptimiserFailure` naming the goal when a solve fails."""
+    warm-started at the demo pose (``step`` in task units). Where the optimiser refuses one
+    side (a demo on the region's edge, or where an inequality starts to bind), the
+    second-order one-sided difference from the other side,
+    ``±(−3 q_i + 4 q(x_i ± h) − q(x_i ± 2h)) / 2h``. Raises :class:`OptimiserFailure`
+    naming the goal when neither side can be solved."""
     out = np.empty((len(demos), demos.joint_dim, demos.task_dim))
     eye = np.eye(demos.task_dim) * step
     for i in progress(range(len(demos)), f"{skill.name} sensitivities", enabled=show_progress):
         for k in range(demos.task_dim):
-            ends = [skill.solve(demos.x[i] + sign * eye[k], demos.q[i]) for sign in (1, -1)]
-            for end in ends:
-                end.raise_if_failed()
-            out[i, :, k] = (ends[0].q - ends[1].q) / (2 * step)
+            out[i, :, k] = _sensitivity_column(skill, demos.x[i], demos.q[i], eye[k], step)
     return out
+
+
+def _sensitivity_column(skill: Skill, x, q, offset: np.ndarray, step: float) -> np.ndarray:
+    ends = [skill.solve(x + sign * offset, q) for sign in (1, -1)]
+    if all(end.success for end in ends):
+        return (ends[0].q - ends[1].q) / (2 * step)
+    for sign, end in zip((1, -1), ends, strict=True):
+        if end.success:
+            far = skill.solve(x + 2 * sign * offset, end.q)
+            if far.success:
+                return sign * (-3 * q + 4 * end.q - far.q) / (2 * step)
+    ends[0 if not ends[0].success else 1].raise_if_failed()
+    raise AssertionError("unreachable: a failed end raised")  # pragma: no cover
 
 
 _ = OptimiserFailure  # raised through OptimalPose.raise_if_failed (documented above)

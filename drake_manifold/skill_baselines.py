@@ -6,9 +6,10 @@
 needs whole trajectories, on the demo set's trajectories), and compares them with the
 geodesic planner on the evaluation protocol's interpolation and extrapolation queries
 (:func:`~drake_manifold.evaluation.query_goals`), path by path against the optimiser.
-The :class:`~drake_manifold.chart.SensitivityChart` on the same poses with their exact
-sensitivities (``2 d`` extra solves per training pose) is reported beside the planner as
-a candidate. Drake's ``KinematicTrajectoryOptimization`` is left out here: it needs the
+Beside the planner, as candidates, the :class:`~drake_manifold.chart.SensitivityChart` on
+the same poses with their exact sensitivities (``2 d`` extra solves per training pose):
+its geodesic (:class:`~drake_manifold.chart_geodesic.ChartGeodesicPlanner`) and its
+straight task line. Drake's ``KinematicTrajectoryOptimization`` is left out here: it needs the
 skill's optimality as a constraint, which only the arm wing writes down.
 
 ``drake-manifold bench --baselines --skill MODULE:CLASS --demos D --manifold M`` runs it.
@@ -23,6 +24,7 @@ from dataclasses import replace
 import numpy as np
 
 from drake_manifold.baselines import (
+    Baseline,
     LinearJointBaseline,
     NearestDemoBaseline,
     ProMPBaseline,
@@ -30,6 +32,7 @@ from drake_manifold.baselines import (
     learnt_tangent_map,
 )
 from drake_manifold.chart import SensitivityChart, demo_sensitivities
+from drake_manifold.chart_geodesic import ChartGeodesicPlanner
 from drake_manifold.comparison import (
     PLANNER,
     Method,
@@ -39,14 +42,25 @@ from drake_manifold.comparison import (
     planner_bars,
     summarise_methods,
 )
+from drake_manifold.creases import ACTIVE_TOLERANCE, pose_active_sets
 from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError, OptimiserFailure
 from drake_manifold.evaluation import EvaluationSettings, query_goals
 from drake_manifold.geodesic import GeodesicPlanner
+from drake_manifold.lsml import TangentSpaceModel
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.skill import Skill
 
-__all__ = ["compare_skill", "manifold_training_set", "skill_methods", "skill_violation"]
+__all__ = [
+    "CHART_GEODESIC",
+    "chart_geodesic_method",
+    "compare_skill",
+    "learnt_baselines",
+    "manifold_training_set",
+    "one_active_set",
+    "skill_methods",
+    "skill_violation",
+]
 
 
 def manifold_training_set(manifold: SkillManifold) -> DemoSet:
@@ -72,22 +86,18 @@ def skill_violation(skill: Skill) -> Callable[[np.ndarray], float]:
     return violation
 
 
-def skill_methods(
-    manifold: SkillManifold,
+def learnt_baselines(
+    skill: Skill,
+    model: TangentSpaceModel,
     train: DemoSet,
     trajectories: DemoSet,
-    n_via: int,
     seed: int = 0,
-    chart: bool = True,
-) -> tuple[list[Method], dict[str, str]]:
-    """The geodesic planner first, then every learnt baseline fitted on ``train`` (the
-    ProMP on ``trajectories``), then the chart candidate (``chart``). Returns the methods
-    and ``{method: why it was left out}``: the ProMP without movement_primitives, the
-    chart when the optimiser fails at a sensitivity step."""
-    skill = manifold.skill
-    planner = GeodesicPlanner(manifold.model, n_via=n_via)
-    tangent_map = learnt_tangent_map(manifold.model, skill.task_jacobian)
-    baselines = [
+) -> tuple[list[Baseline], dict[str, str]]:
+    """Every learnt baseline fitted on ``train`` (the ProMP on ``trajectories``, the
+    tangent step along ``model``, the manifold's tangent model). Returns them and
+    ``{baseline: why it was left out}`` (the ProMP without movement_primitives)."""
+    tangent_map = learnt_tangent_map(model, skill.task_jacobian)
+    baselines: list[Baseline] = [
         RegressionBaseline(skill.task_map, random_state=seed).fit(train),
         NearestDemoBaseline(skill.task_map, skill.task_jacobian).fit(train),
         NearestDemoBaseline(skill.task_map, tangent_map=tangent_map, correction="tangent").fit(
@@ -102,18 +112,80 @@ def skill_methods(
         if "movement_primitives" not in str(exc):
             raise
         left_out[ProMPBaseline.name] = str(exc)
+    return baselines, left_out
+
+
+def one_active_set(skill: Skill, demos: DemoSet) -> DemoSet:
+    """The demos on the most frequent active inequality set of a skill with
+    ``constraint_margins`` (all of them otherwise): one smooth chart cannot span a crease,
+    and a single demo on another face, with its kinked sensitivity, spoils a Gaussian
+    Hermite chart everywhere (docs/DESIGN.md §12). The subset's metadata says how many
+    poses were left out (``"other_active_set_poses"``)."""
+    if not callable(getattr(skill, "constraint_margins", None)):
+        return demos
+    sets = pose_active_sets(skill, demos.q, getattr(skill, "active_tol", ACTIVE_TOLERANCE))
+    common = sorted(set(sets), key=lambda s: (-sets.count(s), s))[0]  # ties: by name
+    keep = np.array([s == common for s in sets])
+    subset = demos.subset(np.flatnonzero(keep))
+    subset.metadata["other_active_set_poses"] = int((~keep).sum())
+    return subset
+
+
+def chart_geodesic_method(chart: SensitivityChart, n_via: int, name: str) -> Method:
+    """The :class:`~drake_manifold.chart_geodesic.ChartGeodesicPlanner` on ``chart`` as a
+    :class:`~drake_manifold.comparison.Method` named ``name``: pose-to-pose paths are its
+    geodesics, the pose for a goal the chart's corrected pose."""
+    planner = ChartGeodesicPlanner(chart, n_via=n_via)
+    details = {
+        **chart.describe(),
+        "planner": "ChartGeodesicPlanner on the sensitivity chart",
+        "tol_rad": planner.tol,
+    }
+    return Method(name, lambda q0, q1: planner.plan(q0, q1).path, chart.pose_for, True, details)
+
+
+#: The candidate rows of a user skill's comparison: the chart geodesic and the chart's
+#: straight task line, both on the sensitivity chart of the manifold's training poses.
+CHART_GEODESIC = "chart geodesic (demos + dq*/dx)"
+
+
+def skill_methods(
+    manifold: SkillManifold,
+    train: DemoSet,
+    trajectories: DemoSet,
+    n_via: int,
+    seed: int = 0,
+    chart: bool = True,
+) -> tuple[list[Method], dict[str, str]]:
+    """The manifold's geodesic planner first (the user's manifold file is the default
+    planner), then every learnt baseline (:func:`learnt_baselines`), then, with ``chart``,
+    two candidates on a :class:`~drake_manifold.chart.SensitivityChart` of ``train``: the
+    chart geodesic (:data:`CHART_GEODESIC`) and the chart's straight task line. Returns the
+    methods and ``{method: why it was left out}``: the ProMP without movement_primitives,
+    the charts when the optimiser fails at a sensitivity step."""
+    skill = manifold.skill
+    baselines, left_out = learnt_baselines(skill, manifold.model, train, trajectories, seed)
+    planner = GeodesicPlanner(manifold.model, n_via=n_via)
     methods = [Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)]
     methods += [baseline_method(b, n_via) for b in baselines]
     if chart:
         candidate = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
+        chart_train = one_active_set(skill, train)
         try:
-            candidate.fit(train, demo_sensitivities(skill, train))
+            candidate.fit(chart_train, demo_sensitivities(skill, chart_train))
         except OptimiserFailure as exc:
-            # Central differences need a solve on both sides of every training pose; at
-            # the region's edge or on a constraint the optimiser may refuse one.
-            left_out[candidate.name] = f"no sensitivities: {exc}"
+            for name in (CHART_GEODESIC, candidate.name):
+                left_out[name] = f"no sensitivities: {exc}"
         else:
-            methods.append(replace(baseline_method(candidate, n_via), candidate=True))
+            fitted_on = {
+                "chart_poses": len(chart_train),
+                "other_active_set_poses": chart_train.metadata.get("other_active_set_poses", 0),
+            }
+            for method in (
+                chart_geodesic_method(candidate, n_via, CHART_GEODESIC),
+                baseline_method(candidate, n_via),
+            ):
+                methods.append(replace(method, candidate=True, details=method.details | fitted_on))
     return methods, left_out
 
 

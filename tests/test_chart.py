@@ -87,3 +87,33 @@ def test_a_goal_out_of_reach_is_reported_not_hidden(arm_chart):
     with pytest.raises(UnreachableGoalError, match=r"1 of 2 goals missed.*stalled"):
         strict.plan_goals(goals)
     assert np.allclose(strict.plan_goals(goals[:1]), poses.q[:1])
+
+
+class _EdgeSkill:
+    """``q*(x) = _smooth(x)``, solved exactly, refused for ``x[0] > 1`` (a region edge)."""
+
+    name = "edge"
+
+    def solve(self, x, q_init=None):
+        from drake_manifold.skill import OptimalPose
+
+        x = np.asarray(x, dtype=float)
+        q = _smooth(x[None])[0][0]
+        ok = bool(x[0] <= 1.0)
+        return OptimalPose(x, q, ok, "exact", "ok" if ok else "refused", 0.0, 0.0, 0.0)
+
+
+def test_sensitivities_fall_back_to_one_side_at_an_edge_and_raise_past_it():
+    from drake_manifold.demos import DemoSet
+    from drake_manifold.errors import OptimiserFailure
+
+    X = np.array([[0.2, 0.3], [1.0, -0.4]])  # the second demo sits on the edge
+    Q, G = _smooth(X)
+    demos = DemoSet(Q, X, np.zeros(2, dtype=int))
+    out = demo_sensitivities(_EdgeSkill(), demos, step=1e-3)
+    assert np.abs(out[0] - G[0]).max() < 1e-6  # central: O(h^2)
+    assert np.abs(out[1] - G[1]).max() < 1e-5  # one-sided, second order: O(h^2) too
+    far = np.array([[1.5, 0.0]])
+    beyond = DemoSet(_smooth(far)[0], far, np.zeros(1, dtype=int))
+    with pytest.raises(OptimiserFailure, match="refused"):
+        demo_sensitivities(_EdgeSkill(), beyond)

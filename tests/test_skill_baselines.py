@@ -15,7 +15,13 @@ from drake_manifold.errors import InputError
 from drake_manifold.evaluation import EvaluationSettings
 from drake_manifold.manifold import SkillManifold
 from drake_manifold.pipeline import LearnSettings, learn_manifold, make_demos
-from drake_manifold.skill_baselines import compare_skill, manifold_training_set, skill_violation
+from drake_manifold.skill_baselines import (
+    CHART_GEODESIC,
+    compare_skill,
+    manifold_training_set,
+    one_active_set,
+    skill_violation,
+)
 
 SPEC = f"{Path(__file__).with_name('user_skill.py')}:PlanarFourLink"
 SMALL_LEARN = LearnSettings(
@@ -49,9 +55,14 @@ def test_the_planner_and_every_baseline_on_the_same_queries(chain):
     }
     # The manifold's paths stay on it; the joint-space line cuts across it.
     assert methods[PLANNER]["interp_rmse_mean"] < methods["joint-space line"]["interp_rmse_mean"]
-    # Either the chart is a candidate with its own bars, or the table says why it is not.
-    chart = [n for n, m in methods.items() if m["candidate"]]
-    assert chart == list(table["candidate_bars"]) or "sensitivity" in " ".join(table["left_out"])
+    # The chart candidates, with their own bars, fitted on the poses of one active set.
+    charts = [n for n, m in methods.items() if m["candidate"]]
+    assert charts == [CHART_GEODESIC, "sensitivity chart (demos + dq*/dx)"]
+    assert list(table["candidate_bars"]) == charts and not table["left_out"]
+    fitted = methods[CHART_GEODESIC]["details"]
+    assert fitted["chart_poses"] + fitted["other_active_set_poses"] == len(manifold.support_q)
+    assert fitted["other_active_set_poses"] >= 1  # the fold's corner
+    assert methods[CHART_GEODESIC]["interp_rmse_mean"] < methods[PLANNER]["interp_rmse_mean"]
     # The seeds draw different queries from the same fitted methods.
     assert tables[0]["methods"][PLANNER] != tables[1]["methods"][PLANNER]
     json.dumps(table, allow_nan=False)
@@ -62,6 +73,15 @@ def test_the_training_set_is_the_manifolds_support(chain):
     train = manifold_training_set(manifold)
     np.testing.assert_array_equal(train.q, manifold.support_q)
     assert len(np.unique(train.trajectory)) > 1  # the trajectory ids came along
+
+
+def test_the_chart_is_fitted_on_the_most_frequent_active_set(chain):
+    skill, _, manifold = chain
+    train = manifold_training_set(manifold)
+    subset = one_active_set(skill, train)
+    margins = [min(skill.constraint_margins(q)["fold"], 1.0) for q in subset.q]
+    assert min(margins) > 1e-6  # the fold binds on none of them
+    assert len(subset) + subset.metadata["other_active_set_poses"] == len(train)
 
 
 def test_violation_counts_joint_limits_and_named_inequalities():

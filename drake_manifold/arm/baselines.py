@@ -17,16 +17,8 @@ import numpy as np
 
 from drake_manifold.arm.experiment import ArmSettings, evaluation_settings, generate_demos, learn
 from drake_manifold.arm.skill import LINK_LENGTH, ThreeLinkArmSkill
-from drake_manifold.baselines import (
-    KinematicTrajOptBaseline,
-    LinearJointBaseline,
-    NearestDemoBaseline,
-    ProMPBaseline,
-    RegressionBaseline,
-    learnt_tangent_map,
-)
+from drake_manifold.baselines import KinematicTrajOptBaseline
 from drake_manifold.chart import SensitivityChart, demo_sensitivities
-from drake_manifold.chart_geodesic import ChartGeodesicPlanner
 from drake_manifold.comparison import (
     PLANNER,
     Method,
@@ -36,9 +28,11 @@ from drake_manifold.comparison import (
     summarise_methods,
 )
 from drake_manifold.demos import DemoSet
+from drake_manifold.errors import InputError
 from drake_manifold.evaluation import query_goals
 from drake_manifold.geodesic import GeodesicPlanner
 from drake_manifold.manifold import SkillManifold
+from drake_manifold.skill_baselines import chart_geodesic_method, learnt_baselines
 
 
 def stationarity_constraint(q_c: np.ndarray):
@@ -91,16 +85,9 @@ def arm_methods(
     # its task error (goal error column) instead of losing the whole run.
     chart = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
     chart.fit(train, demo_sensitivities(skill, train))
-    tangent_map = learnt_tangent_map(manifold.model, skill.task_jacobian)
-    baselines = [
-        RegressionBaseline(skill.task_map, random_state=seed).fit(train),
-        NearestDemoBaseline(skill.task_map, skill.task_jacobian).fit(train),
-        NearestDemoBaseline(skill.task_map, tangent_map=tangent_map, correction="tangent").fit(
-            train
-        ),
-        LinearJointBaseline().fit(train),
-        ProMPBaseline().fit(rows),
-    ]
+    baselines, left_out = learnt_baselines(skill, manifold.model, train, rows, seed)
+    if left_out:
+        raise InputError(f"the arm comparison needs every baseline: {left_out}")
     paper = GeodesicPlanner(manifold.model, n_via=n_via)
     methods = [chart_geodesic_method(chart, n_via, PLANNER)]
     methods += [baseline_method(b, n_via) for b in baselines]
@@ -121,19 +108,6 @@ def arm_methods(
         ).fit()
         methods.append(baseline_method(trajopt, n_via, kinematic_trajopt_queries))
     return methods
-
-
-def chart_geodesic_method(chart: SensitivityChart, n_via: int, name: str) -> Method:
-    """The :class:`~drake_manifold.chart_geodesic.ChartGeodesicPlanner` on ``chart`` as a
-    :class:`~drake_manifold.comparison.Method` named ``name``: pose-to-pose paths are its
-    geodesics, the pose for a goal the chart's corrected pose."""
-    planner = ChartGeodesicPlanner(chart, n_via=n_via)
-    details = {
-        **chart.describe(),
-        "planner": "ChartGeodesicPlanner on the sensitivity chart",
-        "tol_rad": planner.tol,
-    }
-    return Method(name, lambda q0, q1: planner.plan(q0, q1).path, chart.pose_for, True, details)
 
 
 def compare_arm(
