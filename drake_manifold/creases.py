@@ -31,9 +31,11 @@ import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import DataFileError, InputError, as_array
@@ -60,6 +62,9 @@ _NEWTON_TOL = 1e-12
 #: Residual at which the crease-point iteration stops: the finite-difference Jacobian's
 #: noise floor is near 1e-10, and the next Newton step would be below 1e-10 rad.
 _CREASE_TOL = 1e-10
+#: Relative size of ``R``'s smallest diagonal entry below which a QR least-squares step
+#: counts as rank-deficient (the crease point then falls back to the SVD).
+_RANK_RTOL = 1e-10
 #: Difference step of the face projector's derivative (radians).
 _FACE_FD_STEP = 1e-5
 
@@ -321,23 +326,80 @@ class CreasePoint:
     iterations: int
 
 
+def _spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A⁻¹ B`` for batches of small symmetric positive definite ``A`` (``(N, k, k)``,
+    ``B`` ``(N, k, m)``): ``k <= 2`` in closed form (LAPACK's batched call costs more in
+    overhead than the arithmetic at these sizes), larger ``k`` by ``np.linalg.solve``."""
+    k = A.shape[1]
+    if k == 1:
+        return B / A
+    if k == 2:
+        a, b, c = A[:, 0, 0], A[:, 0, 1], A[:, 1, 1]
+        det = (a * c - b * b)[:, None]
+        out = np.empty(np.broadcast_shapes(A.shape[:1] + (2,) + B.shape[2:], B.shape))
+        out[:, 0] = (c[:, None] * B[:, 0] - b[:, None] * B[:, 1]) / det
+        out[:, 1] = (a[:, None] * B[:, 1] - b[:, None] * B[:, 0]) / det
+        return out
+    return np.linalg.solve(A, B)
+
+
+class _CreaseResidual:
+    """The crease conditions on the segment ``x_a + s dx`` as a batched function of
+    ``Z = (q, s)`` rows (``(N, D + 1)`` -> ``(N, d + |C| + 1 + D)``): the task, the margins
+    of ``common`` and ``switching``, and the stationarity ``∇J - Gᵀν`` of the smaller set
+    (``G`` the task Jacobian and the ``common`` margins' gradients, ``ν`` least squares).
+    What does not change between Newton iterations is looked up once."""
+
+    def __init__(self, skill, x_a, dx, common: Sequence[str], switching: str):
+        self.skill, self.x_a, self.dx = skill, x_a, dx
+        self.common = list(common)
+        self.names = self.common + [switching]
+        self.gradient = getattr(skill, "cost_gradient", None)
+        if not callable(self.gradient):
+            _cost_gradient(skill, x_a)  # raises the plain error
+        self.batched = bool(getattr(skill, "cost_gradient_is_batched", False))
+
+    def __call__(self, Z: np.ndarray) -> np.ndarray:
+        skill = self.skill
+        Q, s = Z[:, :-1], Z[:, -1]
+        rows = task_jacobian_batch(skill, Q)
+        if self.common:
+            rows = np.concatenate([rows, margin_jacobian_batch(skill, Q, self.common)], axis=1)
+        if self.batched:
+            grad = np.asarray(self.gradient(Q), dtype=float)
+        else:
+            grad = np.stack([np.asarray(self.gradient(q), dtype=float) for q in Q])
+        # Least-squares multipliers of grad = Gᵀν by the normal equations (G has full row
+        # rank away from singular poses).
+        rows_t = rows.transpose(0, 2, 1)
+        nu = _spd_solve(rows @ rows_t, rows @ grad[:, :, None])
+        stat = grad - (rows_t @ nu)[..., 0]
+        out = np.empty((len(Z), self.x_a.size + len(self.names) + Q.shape[1]))
+        d, k = self.x_a.size, self.x_a.size + len(self.names)
+        np.subtract(skill.task_map(Q), self.x_a, out=out[:, :d])
+        out[:, :d] -= s[:, None] * self.dx
+        out[:, d:k] = margin_batch(skill, Q, self.names)
+        out[:, k:] = stat
+        return out
+
+
 def _crease_residual(skill, Z, x_a, dx, common, switching):
     """Residuals ``(N, d + |C| + 1 + D)`` of the crease conditions at ``Z = (q, s)`` rows."""
-    Q, s = Z[:, :-1], Z[:, -1]
-    names = list(common) + [switching]
-    rows = task_jacobian_batch(skill, Q)
-    if common:
-        rows = np.concatenate([rows, margin_jacobian_batch(skill, Q, list(common))], axis=1)
-    if getattr(skill, "cost_gradient_is_batched", False):
-        grad = _cost_gradient(skill, Q)
-    else:
-        grad = np.stack([_cost_gradient(skill, q) for q in Q])
-    # Least-squares multipliers of grad = Gᵀν by the normal equations (G has full row rank
-    # away from singular poses).
-    nu = np.linalg.solve(rows @ rows.transpose(0, 2, 1), (rows @ grad[:, :, None]))
-    stat = grad - (rows.transpose(0, 2, 1) @ nu)[..., 0]
-    task = np.asarray(skill.task_map(Q), dtype=float) - (x_a[None] + s[:, None] * dx[None])
-    return np.concatenate([task, margin_batch(skill, Q, names), stat], axis=1)
+    return _CreaseResidual(skill, x_a, dx, common, switching)(Z)
+
+
+def _least_squares_step(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``argmin ‖jac·step + r‖`` (``jac`` ``(m, n)``): LAPACK's QR least squares
+    (``dgels``, a microsecond where ``np.linalg.lstsq`` costs ten in overhead) when
+    ``jac`` is well conditioned (``R``'s diagonal within ``1e10`` of its largest entry),
+    else ``lstsq``'s SVD and its minimum-norm answer, as before."""
+    m, n = jac.shape
+    if m >= n:
+        lqr, x, info = lapack.dgels(jac, -r[:, None])
+        diag = np.abs(np.diagonal(lqr)[:n])
+        if info == 0 and diag.min() > _RANK_RTOL * diag.max():
+            return x[:n, 0]
+    return np.linalg.lstsq(jac, -r, rcond=None)[0]
 
 
 def crease_point(
@@ -361,17 +423,16 @@ def crease_point(
     """
     x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
     dx = x_b - x_a
+    residual = _CreaseResidual(skill, x_a, dx, common, switching)
     z = np.append(np.asarray(q0, dtype=float), float(s0))
     n = z.size
-    steps = _FD_STEP * np.eye(n)
+    # The point itself and its central-difference probes, as offsets of one batch.
+    offsets = np.concatenate([np.zeros((1, n)), _FD_STEP * np.eye(n), -_FD_STEP * np.eye(n)])
     norm, best_z, step, alpha, it = np.inf, z, np.zeros(n), 1.0, 0
     # One batched residual call per iteration: the point itself and its difference probes.
     while it < max_iter:
         it += 1
-        values = _crease_residual(
-            skill, np.concatenate([z[None], z[None] + steps, z[None] - steps]), x_a, dx,
-            common, switching,
-        )  # fmt: skip
+        values = residual(z + offsets)
         r_norm = float(np.linalg.norm(values[0]))
         if not r_norm < norm:  # no decrease (or not finite): shorten the last step
             alpha *= 0.5
@@ -383,7 +444,7 @@ def crease_point(
         if norm <= _CREASE_TOL:
             break
         jac = ((values[1 : n + 1] - values[n + 1 :]) / (2 * _FD_STEP)).T
-        step = np.linalg.lstsq(jac, -values[0], rcond=None)[0]
+        step = _least_squares_step(jac, values[0])
         z = best_z + step
     z = best_z
     q, s = z[:-1], float(z[-1])
@@ -410,11 +471,19 @@ def project_batch_to_face(
     if not names or not len(Q):
         return Q
     names = list(names)
-    X = np.asarray(skill.task_map(Q), dtype=float) if X is None else np.asarray(X, float)
+    task_now = None
+    if X is None:
+        # The task values to hold are the poses' own: the first residual's task part is 0.
+        X = np.asarray(skill.task_map(Q), dtype=float)
+        task_now = np.zeros_like(X)
+    else:
+        X = np.asarray(X, float)
     todo = np.arange(len(Q))  # the poses not yet on their face: converged ones stop moving
     for _ in range(max_iter):
         P = Q[todo]
-        r = np.concatenate([skill.task_map(P) - X[todo], margin_batch(skill, P, names)], axis=1)
+        task = skill.task_map(P) - X[todo] if task_now is None else task_now
+        task_now = None
+        r = np.concatenate([task, margin_batch(skill, P, names)], axis=1)
         moving = np.max(np.abs(r), axis=1) > _NEWTON_TOL
         if not moving.any():
             break
@@ -422,13 +491,36 @@ def project_batch_to_face(
         rows = np.concatenate(
             [task_jacobian_batch(skill, P), margin_jacobian_batch(skill, P, names)], axis=1
         )
-        if rows.shape[1] <= rows.shape[2]:
+        if rows.shape[1] == rows.shape[2]:
+            # As many conditions as joints: the minimum-norm step is the Newton step.
+            Q[todo] = P - np.linalg.solve(rows, r[:, :, None])[..., 0]
+        elif rows.shape[1] < rows.shape[2]:
             # Minimum-norm step rowsᵀ (rows rowsᵀ)⁻¹ r, batched.
             w = np.linalg.solve(rows @ rows.transpose(0, 2, 1), r[:, :, None])
             Q[todo] = P - (rows.transpose(0, 2, 1) @ w)[..., 0]
         else:
             Q[todo] = P - np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(rows, r)])
     return Q
+
+
+def face_start(skill, chord: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """A face piece's initial path: the interior points of ``chord`` (``(n, D)``) moved by
+    one minimum-norm Gauss-Newton step ``-Gᵀ(GGᵀ)⁻¹ g`` onto the face of ``names`` (``g``
+    their margins, ``G`` the gradients); the endpoints are kept.
+
+    The task values are not held: moving only along the face normal keeps the chord's even
+    spacing, and the geodesic from it needs fewer Newton iterations than from the chord
+    projected with its task values held (8 % fewer on the keep-out arm's face pieces).
+    """
+    out = np.array(chord, dtype=float, copy=True)
+    if len(out) <= 2 or not names:
+        return out
+    names = list(names)
+    inner = out[1:-1]
+    g = margin_batch(skill, inner, names)[:, :, None]  # (m, k, 1)
+    G = margin_jacobian_batch(skill, inner, names)  # (m, k, D)
+    inner -= (G.transpose(0, 2, 1) @ _spd_solve(G @ G.transpose(0, 2, 1), g))[..., 0]
+    return out
 
 
 def keep_constraints(
@@ -535,8 +627,18 @@ class FaceTangentField:
     ) -> tuple[np.ndarray, np.ndarray]:
         """``H`` (``(N, D, d)``) at every pose of ``Q`` (``(N, D)``) and its Jacobian
         (``(n_jac, D, d, D)``) at the first ``n_jac``, sharing the margins' Jacobian and
-        the projector between the two (the planner's fused call)."""
+        the projector between the two (the planner's fused call). One active constraint
+        takes a closed form without the ``(N, D, D)`` projector
+        (:meth:`_one_constraint_basis_and_jacobian`)."""
         Q = np.asarray(Q, dtype=float)
+        if len(self.active) == 1:
+            return self._one_constraint_basis_and_jacobian(Q, n_jac)
+        return self._projected_basis_and_jacobian(Q, n_jac)
+
+    def _projected_basis_and_jacobian(
+        self, Q: np.ndarray, n_jac: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`tangent_basis_and_jacobian` for any number of active constraints."""
         N, D = Q.shape
         G = margin_jacobian_batch(self.skill, Q, self.active)
         P, Gp = self._projector(Q, G)
@@ -551,12 +653,50 @@ class FaceTangentField:
         dH = np.ascontiguousarray((dP @ raw_j[:, None]).transpose(0, 2, 3, 1))
         if not self.exact:
             d = raw.shape[2]
-            fused = getattr(self.field, "tangent_basis_and_jacobian", None)
-            if callable(fused):
-                dH_learnt = fused(Q[J], n_jac)[1]  # (n_jac, D, d, D)
-            else:
-                dH_learnt = self.field.tangent_basis_jacobian(Q[J])
+            dH_learnt = self._learnt_jacobian(Q[J], n_jac)
             dH += (P[J] @ dH_learnt.reshape(n_jac, D, d * D)).reshape(n_jac, D, d, D)
+        return H, dH
+
+    def _learnt_jacobian(self, Q: np.ndarray, n_jac: int) -> np.ndarray:
+        fused = getattr(self.field, "tangent_basis_and_jacobian", None)
+        if callable(fused):
+            return fused(Q, n_jac)[1]  # (n_jac, D, d, D)
+        return self.field.tangent_basis_jacobian(Q)
+
+    def _one_constraint_basis_and_jacobian(
+        self, Q: np.ndarray, n_jac: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`tangent_basis_and_jacobian` for one active constraint, gradient ``g``.
+
+        With ``u = g/|g|²`` the projector is ``P = I - u gᵀ``, so ``H = R - u (gᵀR)`` (``R``
+        the raw basis) and, with ``W = P ∇²g`` (column ``b``: ``P ∂g/∂q_b``),
+        ``∂P/∂q_b = -(u W_bᵀ + W_b uᵀ)``, i.e. ``∂H/∂q_b = -(u (RᵀW_b)ᵀ + W_b (Rᵀu)ᵀ)``:
+        broadcast products of ``(N, D)`` and ``(N, d, D)`` arrays where the general form
+        multiplies ``(N, D, D, D)`` stacks (the arm's face pieces spent half their field
+        time there). Equal to :meth:`_projected_basis_and_jacobian` to rounding (tested).
+        """
+        N, D = Q.shape
+        g = margin_jacobian_batch(self.skill, Q, self.active)[:, 0]  # (N, D)
+        inv_norm2 = 1.0 / np.einsum("na,na->n", g, g)
+        u = g * inv_norm2[:, None]
+        raw = self._raw(Q)  # (1, D, d) when exact, else (N, D, d)
+        gR = g @ raw[0] if self.exact else np.einsum("na,nak->nk", g, raw)  # (N, d)
+        H = raw - u[:, :, None] * gR[:, None, :]
+        J = slice(0, n_jac)
+        h = margin_hessian_batch(self.skill, Q[J], self.active)[:, 0]  # (n_jac, D, D)
+        uJ = u[J]
+        W = h - uJ[:, :, None] * np.einsum("na,nab->nb", g[J], h)[:, None, :]
+        RtW = (raw[0].T @ W) if self.exact else raw[J].transpose(0, 2, 1) @ W  # (n_jac, d, D)
+        Rtu = gR[J] * inv_norm2[J, None]  # (n_jac, d)
+        dH = uJ[:, :, None, None] * RtW[:, None, :, :]
+        dH += W[:, :, None, :] * Rtu[:, None, :, None]
+        np.negative(dH, out=dH)
+        if not self.exact:
+            dH_learnt = self._learnt_jacobian(Q[J], n_jac)  # (n_jac, D, d, D)
+            dH += (
+                dH_learnt
+                - uJ[:, :, None, None] * np.einsum("na,nakb->nkb", g[J], dH_learnt)[:, None]
+            )
         return H, dH
 
 
@@ -635,8 +775,12 @@ class CreasedManifold:
     # --- where things are -------------------------------------------------------------
     def pose_chart(self, q: np.ndarray) -> ActiveSet:
         """The active set of pose ``q`` (``(D,)``) from the skill's margins."""
-        margins = margin_values(self.skill, q, self.inequality_names)
-        return active_set(dict(zip(self.inequality_names, margins)))
+        return self.pose_charts(np.asarray(q, dtype=float)[None])[0]
+
+    def pose_charts(self, Q: np.ndarray) -> list[ActiveSet]:
+        """:meth:`pose_chart` of every pose of ``Q`` (``(N, D)``), in one margins call."""
+        names = self.inequality_names
+        return [active_set(dict(zip(names, row))) for row in margin_batch(self.skill, Q, names)]
 
     def keep_constraints(self, path: np.ndarray, chart: ActiveSet) -> np.ndarray:
         """:func:`keep_constraints` with this manifold's skill and inequality names."""
@@ -667,16 +811,25 @@ class CreasedManifold:
     def _chart_sequence(self, x_a, x_b, first: ActiveSet, last: ActiveSet):
         """Charts met along the segment ``x_a -> x_b`` and the brackets ``(s_lo, s_hi)`` of
         each switch, from the nearest demos; the end charts are the given ones."""
-        s = np.linspace(0.0, 1.0, self.line_samples)
+        s = _unit_samples(self.line_samples)
         idx = self._tree.query(x_a[None] + s[:, None] * (x_b - x_a)[None])[1]
-        sets = [self.active_sets[self.labels[i]] for i in idx]
-        sets[0], sets[-1] = first, last
-        charts, brackets = [sets[0]], []
-        for k in range(1, len(sets)):
-            if sets[k] != charts[-1]:
-                charts.append(sets[k])
-                brackets.append((s[k - 1], s[k]))
+        # Consecutive samples compared as label indices (the end charts, which may be no
+        # demo's set, get their own), one comparison for the whole line.
+        lab = self.labels[idx]
+        lab[0] = self._set_index(first, -1)
+        lab[-1] = self._set_index(last, -2 if last != first else lab[0])
+        switches = (np.flatnonzero(lab[1:] != lab[:-1]) + 1).tolist()
+        end = len(s) - 1
+        charts = [first] + [last if k == end else self.active_sets[lab[k]] for k in switches]
+        brackets = [(s[k - 1], s[k]) for k in switches]
         return charts, brackets
+
+    def _set_index(self, active: ActiveSet, missing: int) -> int:
+        """Index of ``active`` in :attr:`active_sets`, ``missing`` if it is none of them."""
+        try:
+            return self.active_sets.index(active)
+        except ValueError:
+            return missing
 
     def _crossings(self, x_a, x_b, charts, brackets, strict_end: bool = True):
         """Exact crease points of the switches in ``brackets``; returns the charts actually
@@ -757,9 +910,8 @@ class CreasedManifold:
         skill = self.skill
         q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
         q_end = as_array(q_end, "q_end", (self.support_q.shape[1],))
-        first, last = self.pose_chart(q_start), self.pose_chart(q_end)
-        x_a = np.asarray(skill.task_map(q_start), float)
-        x_b = np.asarray(skill.task_map(q_end), float)
+        first, last = self.pose_charts(np.stack([q_start, q_end]))
+        x_a, x_b = np.asarray(skill.task_map(np.stack([q_start, q_end])), float)
         charts, brackets = self._chart_sequence(x_a, x_b, first, last)
         reason = self._missing_chart(charts)
         crossings: list[CreasePoint] = []
@@ -781,12 +933,11 @@ class CreasedManifold:
             if n == 2 or np.array_equal(a, b):
                 piece = np.linspace(a, b, n)
             else:
-                # On a face, start from the chord's points moved onto the face with their
-                # task values held (on the manifold where the face has its dimension): a
-                # straight chord across a curved face can trap the Newton iteration. One
-                # Gauss-Newton step is start enough: more leave the iterations unchanged.
+                # On a face, start from the chord's points moved onto the face (a straight
+                # chord across a curved face can trap the Newton iteration): one
+                # minimum-norm step along the margins' gradients (docs/DESIGN.md §10.6).
                 chord = np.linspace(a, b, n)
-                start = project_batch_to_face(skill, chord, chart, max_iter=1) if chart else None
+                start = face_start(skill, chord, chart) if chart else None
                 result = self.planner(chart, n).plan(a, b, initial_path=start)
                 if not result.converged:
                     # Start again from the chart's own poses along the task line.
@@ -1022,6 +1173,14 @@ def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str
     return (
         f"reach stopped {goal.task_error:.3g} from the goal in chart {list(chart)}: {kind}; {where}"
     )
+
+
+@lru_cache(maxsize=8)
+def _unit_samples(n: int) -> np.ndarray:
+    """``linspace(0, 1, n)``, read-only (the same on every query line)."""
+    s = np.linspace(0.0, 1.0, n)
+    s.setflags(write=False)
+    return s
 
 
 def _share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:

@@ -1,0 +1,190 @@
+"""The crease planner's fast paths equal the formulas they replace (docs/DESIGN.md §10.11)."""
+
+import numpy as np
+import pytest
+
+from drake_manifold.creases import (
+    ACTIVE_TOLERANCE,
+    FaceTangentField,
+    _CreaseResidual,
+    _least_squares_step,
+    _spd_solve,
+    active_set,
+    crease_point,
+    face_start,
+    inequality_margins,
+    margin_batch,
+    margin_jacobian_batch,
+    project_batch_to_face,
+    task_jacobian_batch,
+)
+
+
+def test_small_spd_solve_equals_numpy():
+    rng = np.random.default_rng(0)
+    for k in (1, 2, 3):
+        M = rng.normal(size=(7, k, k))
+        A = M @ M.transpose(0, 2, 1) + 0.1 * np.eye(k)
+        B = rng.normal(size=(7, k, 2))
+        np.testing.assert_allclose(_spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-12)
+
+
+def test_least_squares_step_equals_lstsq():
+    rng = np.random.default_rng(1)
+    jac, r = rng.normal(size=(6, 4)), rng.normal(size=6)
+    np.testing.assert_allclose(
+        _least_squares_step(jac, r), np.linalg.lstsq(jac, -r, rcond=None)[0], rtol=1e-12
+    )
+    jac[:, 3] = jac[:, 2]  # rank-deficient: lstsq's minimum-norm answer
+    np.testing.assert_allclose(
+        _least_squares_step(jac, r), np.linalg.lstsq(jac, -r, rcond=None)[0], atol=1e-12
+    )
+
+
+class LinearField:
+    """A made-up tangent field ``H(q) = M + T q`` (``(3, 1)``; not a face): for the
+    projected (non-exact) face field."""
+
+    def __init__(self):
+        rng = np.random.default_rng(2)
+        self.M, self.T = rng.normal(size=(3, 1)), 0.3 * rng.normal(size=(3, 1, 3))
+
+    def tangent_basis(self, Q):
+        return self.M[None] + np.einsum("akb,nb->nak", self.T, Q)
+
+    def tangent_basis_jacobian(self, Q):
+        return np.broadcast_to(self.T, (len(Q), 3, 1, 3)).copy()
+
+
+arm = pytest.importorskip("drake_manifold.arm.constrained")
+
+
+@pytest.mark.parametrize("d", [2, 1])  # the exact face field, then a projected learnt one
+def test_one_constraint_face_field_equals_the_general_projector(d):
+    skill = arm.ArmKeepOutSkill()
+    q = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    field = FaceTangentField(LinearField(), skill, [arm.WALL], q, d)
+    assert field.exact == (d == 2)
+    Q = q + np.random.default_rng(3).normal(scale=0.05, size=(9, 3))
+    H, dH = field.tangent_basis_and_jacobian(Q, 5)
+    H_ref, dH_ref = field._projected_basis_and_jacobian(Q, 5)
+    np.testing.assert_allclose(H, H_ref, atol=1e-14)
+    np.testing.assert_allclose(dH, dH_ref, atol=1e-13)
+    np.testing.assert_allclose(H, field.tangent_basis(Q), atol=1e-14)
+
+
+def _old_crease_residual(skill, Z, x_a, dx, common, switching):
+    # The formulas as they were before the fast path: generic helpers, np.linalg.solve.
+    Q, s = Z[:, :-1], Z[:, -1]
+    rows = task_jacobian_batch(skill, Q)
+    if common:
+        rows = np.concatenate([rows, margin_jacobian_batch(skill, Q, list(common))], axis=1)
+    grad = skill.cost_gradient(Q)
+    nu = np.linalg.solve(rows @ rows.transpose(0, 2, 1), rows @ grad[:, :, None])
+    stat = grad - (rows.transpose(0, 2, 1) @ nu)[..., 0]
+    task = skill.task_map(Q) - (x_a[None] + s[:, None] * dx[None])
+    return np.concatenate([task, margin_batch(skill, Q, list(common) + [switching]), stat], 1)
+
+
+@pytest.mark.parametrize("common", [[], ["joint_upper:joint2"]])
+def test_crease_residual_equals_the_old_formulas(common):
+    skill = arm.ArmKeepOutSkill()
+    x_a, dx = np.array([1.7, 1.0]), np.array([0.3, 0.2])
+    Z = np.random.default_rng(4).uniform(-1.0, 1.0, size=(9, 4))
+    args = (skill, Z, x_a, dx, common, arm.WALL)
+    np.testing.assert_allclose(
+        _CreaseResidual(*args[:1], *args[2:])(Z), _old_crease_residual(*args), atol=1e-13
+    )
+
+
+def test_crease_point_on_the_wall_is_a_kkt_point_on_the_face():
+    skill = arm.ArmKeepOutSkill()
+    x_a, x_b = np.array([1.5, 1.4]), np.array([2.0, 1.0])
+    q0 = skill.solve(0.5 * (x_a + x_b)).raise_if_failed().q
+    point = crease_point(skill, x_a, x_b, [], arm.WALL, q0, 0.5)
+    assert point.converged and point.iterations <= 8
+    free = skill.solve(point.x).raise_if_failed().q
+    np.testing.assert_allclose(point.q, free, atol=1e-7)
+    assert abs(skill.margin_array(point.q[None], [arm.WALL])[0, 0]) <= 1e-10
+
+
+def test_face_start_moves_only_along_the_face_normal():
+    skill = arm.ArmKeepOutSkill()
+    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    q_b = skill.solve(np.array([1.9, 0.9])).raise_if_failed().q
+    chord = np.linspace(q_a, q_b, 8)
+    start = face_start(skill, chord, [arm.WALL])
+    np.testing.assert_array_equal(start[[0, -1]], chord[[0, -1]])
+    before = np.abs(margin_batch(skill, chord[1:-1], [arm.WALL])).max()
+    after = np.abs(margin_batch(skill, start[1:-1], [arm.WALL])).max()
+    assert before > 1e-4 and after < 3 * before**2  # one Newton step: quadratically closer
+    G = margin_jacobian_batch(skill, chord[1:-1], [arm.WALL])[:, 0]
+    moved = start[1:-1] - chord[1:-1]
+    np.testing.assert_allclose(np.cross(moved, G), 0.0, atol=1e-15)  # along the normal
+    # A joint limit is linear: one step lands on it exactly.
+    limit = arm.ArmJointLimitSkill()
+    on = face_start(limit, chord, [arm.JOINT1_LIMIT])
+    np.testing.assert_allclose(on[1:-1, 0], limit.bound, atol=1e-15)
+
+
+def _old_projection(skill, Q, names, max_iter=10):
+    # The minimum-norm Gauss-Newton projection as it was (rowsᵀ (rows rowsᵀ)⁻¹ r).
+    Q = np.array(Q, dtype=float)
+    X = skill.task_map(Q)
+    for _ in range(max_iter):
+        r = np.concatenate([skill.task_map(Q) - X, margin_batch(skill, Q, names)], axis=1)
+        rows = np.concatenate(
+            [task_jacobian_batch(skill, Q), margin_jacobian_batch(skill, Q, names)], axis=1
+        )
+        w = np.linalg.solve(rows @ rows.transpose(0, 2, 1), r[:, :, None])
+        Q = Q - (rows.transpose(0, 2, 1) @ w)[..., 0]
+    return Q
+
+
+@pytest.mark.parametrize("max_iter", [1, 10])
+def test_square_face_projection_equals_the_minimum_norm_step(max_iter):
+    skill = arm.ArmKeepOutSkill()
+    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    q_b = skill.solve(np.array([1.9, 0.9])).raise_if_failed().q
+    chord = np.linspace(q_a, q_b, 8)
+    np.testing.assert_allclose(
+        project_batch_to_face(skill, chord, [arm.WALL], max_iter=max_iter),
+        _old_projection(skill, chord, [arm.WALL], max_iter),
+        atol=1e-13,
+    )
+
+
+def _old_chart_sequence(manifold, x_a, x_b, first, last):
+    # The per-sample loop as it was.
+    s = np.linspace(0.0, 1.0, manifold.line_samples)
+    idx = manifold._tree.query(x_a[None] + s[:, None] * (x_b - x_a)[None])[1]
+    sets = [manifold.active_sets[manifold.labels[i]] for i in idx]
+    sets[0], sets[-1] = first, last
+    charts, brackets = [sets[0]], []
+    for k in range(1, len(sets)):
+        if sets[k] != charts[-1]:
+            charts.append(sets[k])
+            brackets.append((s[k - 1], s[k]))
+    return charts, brackets
+
+
+def test_chart_sequence_and_pose_charts_equal_the_per_sample_forms():
+    from drake_manifold.creases import CreasedManifold
+
+    skill = arm.ArmKeepOutSkill()
+    rng = np.random.default_rng(5)
+    X = rng.uniform([1.2, 0.4], [2.2, 1.6], size=(60, 2))
+    Q = np.array([skill.solve(x).raise_if_failed().q for x in X])
+    margins = margin_batch(skill, Q, [arm.WALL])[:, 0]
+    labels = (margins <= ACTIVE_TOLERANCE).astype(int)
+    sets = [(), (arm.WALL,)]
+    manifold = CreasedManifold(skill, {(): None}, Q, X, labels, sets)
+    odd = ("joint_lower:joint1",)  # an end chart no demo has
+    for _ in range(30):
+        x_a, x_b = rng.uniform([1.2, 0.4], [2.2, 1.6], size=(2, 2))
+        for first, last in [((), ()), (sets[1], ()), ((), sets[1]), (odd, ()), (odd, odd)]:
+            assert manifold._chart_sequence(x_a, x_b, first, last) == _old_chart_sequence(
+                manifold, x_a, x_b, first, last
+            )
+    assert manifold.pose_charts(Q) == [active_set(inequality_margins(skill, q)) for q in Q]
+    assert manifold.pose_charts(Q) == [sets[i] for i in labels]
