@@ -65,6 +65,8 @@ _CREASE_TOL = 1e-10
 #: Relative size of ``R``'s smallest diagonal entry below which a QR least-squares step
 #: counts as rank-deficient (the crease point then falls back to the SVD).
 _RANK_RTOL = 1e-10
+#: A face-projection step below this (joint units) lets the next reuse its Jacobian.
+_CHORD_RADIUS = 1e-4
 #: Difference step of the face projector's derivative (radians).
 _FACE_FD_STEP = 1e-5
 
@@ -327,19 +329,12 @@ class CreasePoint:
 
 
 def _spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A⁻¹ B`` for batches of small symmetric positive definite ``A`` (``(N, k, k)``,
-    ``B`` ``(N, k, m)``): ``k <= 2`` in closed form (LAPACK's batched call costs more in
-    overhead than the arithmetic at these sizes), larger ``k`` by ``np.linalg.solve``."""
-    k = A.shape[1]
-    if k == 1:
+    """``A⁻¹ B`` for batches of symmetric positive definite ``A`` (``(N, k, k)``, ``B``
+    ``(N, k, m)``): a division for ``k = 1`` (LAPACK's batched call costs more in overhead
+    than the arithmetic), ``np.linalg.solve`` otherwise (as fast as a closed form at
+    ``k = 2``)."""
+    if A.shape[1] == 1:
         return B / A
-    if k == 2:
-        a, b, c = A[:, 0, 0], A[:, 0, 1], A[:, 1, 1]
-        det = (a * c - b * b)[:, None]
-        out = np.empty(np.broadcast_shapes(A.shape[:1] + (2,) + B.shape[2:], B.shape))
-        out[:, 0] = (c[:, None] * B[:, 0] - b[:, None] * B[:, 1]) / det
-        out[:, 1] = (a[:, None] * B[:, 1] - b[:, None] * B[:, 0]) / det
-        return out
     return np.linalg.solve(A, B)
 
 
@@ -479,6 +474,7 @@ def project_batch_to_face(
     else:
         X = np.asarray(X, float)
     todo = np.arange(len(Q))  # the poses not yet on their face: converged ones stop moving
+    inverse, small = None, None  # the last step's (pseudo-)inverse, and which steps were small
     for _ in range(max_iter):
         P = Q[todo]
         task = skill.task_map(P) - X[todo] if task_now is None else task_now
@@ -488,19 +484,39 @@ def project_batch_to_face(
         if not moving.any():
             break
         todo, P, r = todo[moving], P[moving], r[moving]
-        rows = np.concatenate(
-            [task_jacobian_batch(skill, P), margin_jacobian_batch(skill, P, names)], axis=1
-        )
-        if rows.shape[1] == rows.shape[2]:
-            # As many conditions as joints: the minimum-norm step is the Newton step.
-            Q[todo] = P - np.linalg.solve(rows, r[:, :, None])[..., 0]
-        elif rows.shape[1] < rows.shape[2]:
-            # Minimum-norm step rowsᵀ (rows rowsᵀ)⁻¹ r, batched.
-            w = np.linalg.solve(rows @ rows.transpose(0, 2, 1), r[:, :, None])
-            Q[todo] = P - (rows.transpose(0, 2, 1) @ w)[..., 0]
+        if inverse is not None and small[moving].all():
+            # After a step below _CHORD_RADIUS the Jacobian has moved by as little: the
+            # old inverse's (chord) step leaves an error of the two steps' product.
+            inverse = inverse[moving]
         else:
-            Q[todo] = P - np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(rows, r)])
+            inverse = _step_inverse(
+                np.concatenate(
+                    [task_jacobian_batch(skill, P), margin_jacobian_batch(skill, P, names)], 1
+                )
+            )
+        if inverse is None:  # more conditions than joints: least squares per pose
+            rows = np.concatenate(
+                [task_jacobian_batch(skill, P), margin_jacobian_batch(skill, P, names)], 1
+            )
+            step = np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(rows, r)])
+        else:
+            step = (inverse @ r[:, :, None])[..., 0]
+        small = np.abs(step).max(axis=1) <= _CHORD_RADIUS
+        Q[todo] = P - step
     return Q
+
+
+def _step_inverse(rows: np.ndarray) -> np.ndarray | None:
+    """The minimum-norm Gauss-Newton step's matrix for condition Jacobians ``rows``
+    (``(N, k, D)``): ``rows⁻¹`` when square, ``rowsᵀ (rows rowsᵀ)⁻¹`` when ``k < D``, None
+    when ``k > D`` (no exact solution)."""
+    k, D = rows.shape[1:]
+    if k == D:
+        return np.linalg.inv(rows)
+    if k < D:
+        rows_t = rows.transpose(0, 2, 1)
+        return rows_t @ np.linalg.inv(rows @ rows_t)
+    return None
 
 
 def face_start(skill, chord: np.ndarray, names: Sequence[str]) -> np.ndarray:
@@ -542,12 +558,18 @@ def keep_constraints(
     active = set(active)
     held = np.array([n in active for n in names], dtype=bool)
     on_face = ~violated[:, ~held].any(axis=1) & (np.abs(margins[:, held]) <= _NEWTON_TOL).all(1)
-    # One batched projection per distinct set of constraints to hold (the chart's, plus
-    # those a point violates).
     moving = np.flatnonzero(~on_face)
-    groups: dict[tuple[bool, ...], list[int]] = {}
-    for i, row in zip(moving.tolist(), (violated[moving] | held).tolist()):
-        groups.setdefault(tuple(row), []).append(i)
+    if not len(moving):
+        return out
+    # One batched projection per distinct set of constraints to hold (the chart's, plus
+    # those a point violates); usually every moving point holds the same set.
+    need = violated[moving] | held
+    if (need == need[0]).all():
+        groups = {tuple(need[0].tolist()): moving}
+    else:
+        groups = {}
+        for i, row in zip(moving.tolist(), need.tolist()):
+            groups.setdefault(tuple(row), []).append(i)
     for row, index in groups.items():
         key = tuple(sorted(n for n, v in zip(names, row) if v))
         if key:
