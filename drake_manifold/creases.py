@@ -62,6 +62,10 @@ _NEWTON_TOL = 1e-12
 #: Residual at which the crease-point iteration stops: the finite-difference Jacobian's
 #: noise floor is near 1e-10, and the next Newton step would be below 1e-10 rad.
 _CREASE_TOL = 1e-10
+#: A crease-point Newton step this short (joint units, and ``s``) is the last: the residual
+#: after it is O(step²) (below 1e-14 on every step of the arm examples' queries, where
+#: the next call would have met _CREASE_TOL).
+_CREASE_LAST_STEP = 1e-7
 #: Relative size of ``R``'s smallest diagonal entry below which a QR least-squares step
 #: counts as rank-deficient (the crease point then falls back to the SVD).
 _RANK_RTOL = 1e-10
@@ -317,7 +321,8 @@ class CreasePoint:
 
     ``s``: position along the segment (0 at ``x_a``); ``x``: the task value; ``q`` the
     optimal pose there (``(D,)``), at which both adjacent charts agree; ``converged``
-    whether the Newton iteration met its tolerance; ``residual`` its final residual.
+    whether the Newton iteration met its tolerance; ``residual`` its final residual
+    (after a last step too short to evaluate again, the residual's first-order update).
     """
 
     s: float
@@ -414,7 +419,9 @@ def crease_point(
     i.e. the switching multiplier is 0) together with ``g_switching(q) = 0``, the task
     ``f(q) = x_a + s (x_b - x_a)``: ``D + 1`` unknowns ``(q, s)``, solved by Gauss-Newton
     from ``(q0, s0)``, e.g. a demo next to the switch. Its Jacobian comes from central
-    differences, evaluated with the residual in one batched call per iteration.
+    differences, evaluated with the residual in one batched call per iteration. A step
+    below ``_CREASE_LAST_STEP`` is taken as the last one without a further call; the
+    residual reported is then its first-order update (error O(step²)).
     """
     x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
     dx = x_b - x_a
@@ -441,6 +448,11 @@ def crease_point(
         jac = ((values[1 : n + 1] - values[n + 1 :]) / (2 * _FD_STEP)).T
         step = _least_squares_step(jac, values[0])
         z = best_z + step
+        if it < max_iter and float(np.abs(step).max()) <= _CREASE_LAST_STEP:
+            # So short a Newton step lands within O(|step|²) ~ 1e-14 of a root: take it
+            # without another residual call (the residual is its first-order update).
+            best_z, norm = z, float(np.linalg.norm(values[0] + jac @ step))
+            break
     z = best_z
     q, s = z[:-1], float(z[-1])
     # Finite differences floor the residual near 1e-10; accept what a demo's KKT check would.
@@ -932,8 +944,9 @@ class CreasedManifold:
         skill = self.skill
         q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
         q_end = as_array(q_end, "q_end", (self.support_q.shape[1],))
-        first, last = self.pose_charts(np.stack([q_start, q_end]))
-        x_a, x_b = np.asarray(skill.task_map(np.stack([q_start, q_end])), float)
+        ends = np.stack([q_start, q_end])
+        first, last = self.pose_charts(ends)
+        x_a, x_b = np.asarray(skill.task_map(ends), float)
         charts, brackets = self._chart_sequence(x_a, x_b, first, last)
         reason = self._missing_chart(charts)
         crossings: list[CreasePoint] = []
@@ -958,8 +971,7 @@ class CreasedManifold:
                 # On a face, start from the chord's points moved onto the face (a straight
                 # chord across a curved face can trap the Newton iteration): one
                 # minimum-norm step along the margins' gradients (docs/DESIGN.md §10.6).
-                chord = np.linspace(a, b, n)
-                start = face_start(skill, chord, chart) if chart else None
+                start = face_start(skill, np.linspace(a, b, n), chart) if chart else None
                 result = self.planner(chart, n).plan(a, b, initial_path=start)
                 if not result.converged:
                     # Start again from the chart's own poses along the task line.

@@ -99,10 +99,10 @@ def test_crease_residual_equals_the_old_formulas(common):
 
 def test_crease_point_on_the_wall_is_a_kkt_point_on_the_face():
     skill = arm.ArmKeepOutSkill()
-    x_a, x_b = np.array([1.5, 1.4]), np.array([2.0, 1.0])
+    x_a, x_b = np.array([1.0, 1.5]), np.array([1.9, 1.1])  # free, then on the wall
     q0 = skill.solve(0.5 * (x_a + x_b)).raise_if_failed().q
     point = crease_point(skill, x_a, x_b, [], arm.WALL, q0, 0.5)
-    assert point.converged and point.iterations <= 8
+    assert point.converged and point.iterations <= 8 and 0.0 < point.s < 1.0
     free = skill.solve(point.x).raise_if_failed().q
     np.testing.assert_allclose(point.q, free, atol=1e-7)
     assert abs(skill.margin_array(point.q[None], [arm.WALL])[0, 0]) <= 1e-10
@@ -188,3 +188,22 @@ def test_chart_sequence_and_pose_charts_equal_the_per_sample_forms():
             )
     assert manifold.pose_charts(Q) == [active_set(inequality_margins(skill, q)) for q in Q]
     assert manifold.pose_charts(Q) == [sets[i] for i in labels]
+
+
+def test_a_last_short_step_is_the_point_the_next_evaluation_would_accept(monkeypatch):
+    import drake_manifold.creases as creases
+
+    skill = arm.ArmKeepOutSkill()
+    x_a, x_b = np.array([1.0, 1.5]), np.array([1.9, 1.1])  # free, then on the wall
+    q0 = skill.solve(0.5 * (x_a + x_b)).raise_if_failed().q
+    fast = crease_point(skill, x_a, x_b, [], arm.WALL, q0, 0.5)
+    assert 0.0 < fast.s < 1.0
+    monkeypatch.setattr(creases, "_CREASE_LAST_STEP", 0.0)  # every step evaluated again
+    slow = crease_point(skill, x_a, x_b, [], arm.WALL, q0, 0.5)
+    assert fast.converged and slow.converged and fast.iterations == slow.iterations - 1
+    np.testing.assert_array_equal(fast.q, slow.q)
+    assert fast.s == slow.s
+    true = np.linalg.norm(
+        _CreaseResidual(skill, x_a, x_b - x_a, [], arm.WALL)(np.append(fast.q, fast.s)[None])
+    )
+    assert true <= 1e-10 and fast.residual <= 1e-10
