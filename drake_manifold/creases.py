@@ -814,7 +814,8 @@ class CreasedManifold:
     def pose_charts(self, Q: np.ndarray) -> list[ActiveSet]:
         """:meth:`pose_chart` of every pose of ``Q`` (``(N, D)``), in one margins call."""
         names = self.inequality_names
-        return [active_set(dict(zip(names, row))) for row in margin_batch(self.skill, Q, names)]
+        rows = margin_batch(self.skill, Q, names).tolist()
+        return [active_set(dict(zip(names, row))) for row in rows]
 
     def keep_constraints(self, path: np.ndarray, chart: ActiveSet) -> np.ndarray:
         """:func:`keep_constraints` with this manifold's skill and inequality names."""
