@@ -48,6 +48,7 @@ from drake_manifold.geodesic import (
     _resample,
     path_length,
 )
+from drake_manifold.joined_geodesic import joined_planner, solve_joined_pieces
 
 #: Kind and format version of a saved :class:`CreasedManifold`.
 CREASED_KIND = "creased_manifold"
@@ -803,6 +804,8 @@ class CreasedManifold:
         self._tree = cKDTree(self.support_x)
         self._planners: dict[tuple[ActiveSet, int], GeodesicPlanner] = {}
         self._fields: dict[ActiveSet, object] = {}
+        #: Pinned planners of multi-piece paths, by charts and via points per piece.
+        self._joined: dict[tuple, object] = {}
         #: Every inequality of the skill, in its margins' order.
         self.inequality_names = all_inequality_names(skill, self.support_q[0])
 
@@ -964,6 +967,12 @@ class CreasedManifold:
         nodes = [q_start] + [c.q for c in crossings] + [q_end]
         counts = _share_via_points([np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])],
                                    self.n_via)  # fmt: skip
+        joined = self._joined_pieces(charts, nodes, counts)
+        if joined is not None:
+            return CreasedPath(
+                joined[0], path_length(joined[0]), joined[1], True, joined[2],
+                time.perf_counter() - t0, "", charts, crossings,
+            )  # fmt: skip
         pieces, converged, residual, iterations, reason = [], True, 0.0, 0, None
         for k, (chart, a, b, n) in enumerate(zip(charts, nodes, nodes[1:], counts)):
             if n == 2 or np.array_equal(a, b):
@@ -1000,6 +1009,33 @@ class CreasedManifold:
             path, path_length(path), iterations, converged, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
         )  # fmt: skip
+
+    def _joined_pieces(self, charts, nodes, counts):
+        """The pieces solved as one pinned path (:mod:`drake_manifold.joined_geodesic`),
+        each projected onto its face: ``(path, iterations, residual)``, or None when there
+        is one piece, a piece of zero length, or the joint solve did not converge (the
+        pieces are then solved one by one). A two-point piece is its chord either way."""
+        if len(charts) < 2 or max(counts) < 3:
+            return None
+        if any(np.array_equal(a, b) for a, b in zip(nodes, nodes[1:])):
+            return None
+        key = (tuple(charts), tuple(counts))
+        if key not in self._joined:
+            fields = [self.chart_field(c) for c in charts]
+            self._joined[key] = joined_planner(fields, counts)
+        starts = [
+            face_start(self.skill, np.linspace(a, b, n), c) if c else None
+            for c, a, b, n in zip(charts, nodes, nodes[1:], counts)
+        ]
+        solved = solve_joined_pieces(self._joined[key], nodes, counts, starts)
+        if solved is None:
+            return None
+        Q, iterations, residual = solved
+        offset = 0
+        for chart, n in zip(charts, counts):
+            Q[offset : offset + n] = self.keep_constraints(Q[offset : offset + n], chart)
+            offset += n - 1
+        return Q, iterations, residual
 
     def reach_task_goal(
         self,

@@ -8,6 +8,7 @@ from drake_manifold.creases import (
     FaceTangentField,
     _CreaseResidual,
     _least_squares_step,
+    _share_via_points,
     _spd_solve,
     active_set,
     crease_point,
@@ -207,3 +208,70 @@ def test_a_last_short_step_is_the_point_the_next_evaluation_would_accept(monkeyp
         _CreaseResidual(skill, x_a, x_b - x_a, [], arm.WALL)(np.append(fast.q, fast.s)[None])
     )
     assert true <= 1e-10 and fast.residual <= 1e-10
+
+
+# --- the pieces of a path solved as one pinned Newton system ---------------------------------
+
+
+class ConstantField:
+    """``H(q) = value`` everywhere (for checking which field a row is sent to)."""
+
+    def __init__(self, value):
+        self.value = float(value)
+
+    def tangent_basis(self, Q):
+        return np.full((len(Q), 3, 1), self.value)
+
+    def tangent_basis_jacobian(self, Q):
+        return np.full((len(Q), 3, 1, 3), self.value)
+
+
+def test_piecewise_field_sends_each_row_to_its_piece():
+    from drake_manifold.joined_geodesic import PiecewiseField
+
+    field = PiecewiseField([ConstantField(1.0), ConstantField(2.0)], [4, 3])  # n = 6
+    Z = np.zeros((5 + 4, 3))  # 5 segment midpoints, then the 4 interior via points
+    H, dH = field.tangent_basis_and_jacobian(Z, 5)
+    # Segments 0-2 and via points 1-3 (3: the junction) are piece 0's.
+    np.testing.assert_array_equal(H[:, 0, 0], [1, 1, 1, 2, 2, 1, 1, 1, 2])
+    np.testing.assert_array_equal(dH[:, 0, 0, 0], [1, 1, 1, 2, 2])
+    assert field.tangent_basis_jacobian(Z).shape == (9, 3, 1, 3)
+    with pytest.raises(ValueError, match="n_jac"):
+        field.tangent_basis_and_jacobian(Z, 3)
+
+
+def _keep_out_manifold():
+    from drake_manifold.arm.creased import generate_demos, learn, skill_factory
+    from drake_manifold.arm.experiment import ArmSettings
+
+    settings = ArmSettings(grid_points=12, n_train=70, trials=1, trajectories=4, n_restarts=4)
+    settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (10,), (1e-3,), (8.0,)
+    demos = generate_demos(settings, "keep_out", show_progress=False)
+    skill = skill_factory("keep_out", settings)()
+    return skill, learn(demos, settings, skill)
+
+
+def test_joined_pieces_equal_the_pieces_solved_one_by_one(monkeypatch):
+    skill, manifold = _keep_out_manifold()
+    rng = np.random.default_rng(6)
+    crossing = 0
+    for _ in range(12):
+        x_a, x_b = skill.region.sample(rng, 2)
+        q_a, q_b = skill.solve(x_a).raise_if_failed().q, skill.solve(x_b).raise_if_failed().q
+        joined = manifold.plan(q_a, q_b)
+        if not joined.crossings:
+            continue
+        crossing += 1
+        with monkeypatch.context() as m:
+            m.setattr(manifold, "_joined_pieces", lambda *args: None)  # the piece-by-piece loop
+            alone = manifold.plan(q_a, q_b)
+        assert joined.converged and alone.converged
+        np.testing.assert_allclose(joined.path, alone.path, atol=1e-12)
+        assert joined.manifold_residual == pytest.approx(alone.manifold_residual, abs=1e-12)
+        # The junctions are the crease points exactly: pinned points never move.
+        nodes = [q_a] + [c.q for c in joined.crossings] + [q_b]
+        lengths = [np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])]
+        junctions = np.cumsum([c - 1 for c in _share_via_points(lengths, manifold.n_via)])[:-1]
+        for j, point in zip(junctions, joined.crossings):
+            np.testing.assert_array_equal(joined.path[j], point.q)
+    assert crossing >= 3
