@@ -72,6 +72,10 @@ _CREASE_LAST_STEP = 1e-7
 _RANK_RTOL = 1e-10
 #: A face-projection step below this (joint units) lets the next reuse its Jacobian.
 _CHORD_RADIUS = 1e-4
+#: Face-projection Newton steps all below this (joint units) are the last: the residual
+#: after them is O(step²), far below _NEWTON_TOL, so the check that would follow is skipped
+#: (the geodesic's via points on a face start ~1e-10 off it).
+_LAST_PROJECTION_STEP = 1e-8
 #: Difference step of the face projector's derivative (radians).
 _FACE_FD_STEP = 1e-5
 
@@ -497,7 +501,8 @@ def project_batch_to_face(
         if not moving.any():
             break
         todo, P, r = todo[moving], P[moving], r[moving]
-        if inverse is not None and small[moving].all():
+        chord = inverse is not None and bool(small[moving].all())
+        if chord:
             # After a step below _CHORD_RADIUS the Jacobian has moved by as little: the
             # old inverse's (chord) step leaves an error of the two steps' product.
             inverse = inverse[moving]
@@ -514,8 +519,12 @@ def project_batch_to_face(
             step = np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(rows, r)])
         else:
             step = (inverse @ r[:, :, None])[..., 0]
-        small = np.abs(step).max(axis=1) <= _CHORD_RADIUS
+        size = np.abs(step).max(axis=1)
         Q[todo] = P - step
+        if not chord and size.max() <= _LAST_PROJECTION_STEP:
+            # Newton steps this short leave O(step²) ~ 1e-16: the check would pass.
+            break
+        small = size <= _CHORD_RADIUS
     return Q
 
 

@@ -275,3 +275,15 @@ def test_joined_pieces_equal_the_pieces_solved_one_by_one(monkeypatch):
         for j, point in zip(junctions, joined.crossings):
             np.testing.assert_array_equal(joined.path[j], point.q)
     assert crossing >= 3
+
+
+def test_a_projection_from_just_off_the_face_takes_one_unchecked_step():
+    skill = arm.ArmKeepOutSkill()
+    q_a = skill.solve(np.array([1.8, 1.2])).raise_if_failed().q
+    q_b = skill.solve(np.array([1.9, 0.9])).raise_if_failed().q
+    on = _old_projection(skill, np.linspace(q_a, q_b, 8), [arm.WALL])
+    near = on + 1e-10 * np.random.default_rng(7).normal(size=on.shape)  # a geodesic's points
+    projected = project_batch_to_face(skill, near, [arm.WALL])
+    np.testing.assert_allclose(projected, _old_projection(skill, near, [arm.WALL]), atol=1e-15)
+    assert np.abs(margin_batch(skill, projected, [arm.WALL])).max() <= 1e-14
+    np.testing.assert_allclose(skill.task_map(projected), skill.task_map(near), atol=1e-14)
