@@ -72,6 +72,8 @@ _CREASE_LAST_STEP = 1e-7
 _RANK_RTOL = 1e-10
 #: A face-projection step below this (joint units) lets the next reuse its Jacobian.
 _CHORD_RADIUS = 1e-4
+#: Up to this many support demos, nearest-demo look-ups compare against every demo at once.
+_BRUTE_FORCE_DEMOS = 256
 #: Face-projection Newton steps all below this (joint units) are the last: the residual
 #: after them is O(step²), far below _NEWTON_TOL, so the check that would follow is skipped
 #: (the geodesic's via points on a face start ~1e-10 off it).
@@ -811,6 +813,7 @@ class CreasedManifold:
         self.diagnosis = diagnosis
         self.metadata = dict(metadata or {})
         self._tree = cKDTree(self.support_x)
+        self._support_columns = np.ascontiguousarray(self.support_x.T)  # (d, N)
         self._planners: dict[tuple[ActiveSet, int], GeodesicPlanner] = {}
         self._fields: dict[ActiveSet, object] = {}
         #: Pinned planners of multi-piece paths, by charts and via points per piece.
@@ -835,7 +838,7 @@ class CreasedManifold:
 
     def goal_chart(self, x: np.ndarray) -> ActiveSet:
         """The active set of the demo nearest to task goal ``x``."""
-        return self.active_sets[self.labels[self._tree.query(np.asarray(x, float))[1]]]
+        return self.active_sets[self.labels[self._nearest(np.asarray(x, float))]]
 
     def chart_field(self, chart: ActiveSet):
         """The tangent field planned on in ``chart``: the learnt model, projected onto the
@@ -859,7 +862,7 @@ class CreasedManifold:
         """Charts met along the segment ``x_a -> x_b`` and the brackets ``(s_lo, s_hi)`` of
         each switch, from the nearest demos; the end charts are the given ones."""
         s = _unit_samples(self.line_samples)
-        idx = self._tree.query(x_a[None] + s[:, None] * (x_b - x_a)[None])[1]
+        idx = self._nearest(x_a[None] + s[:, None] * (x_b - x_a)[None])
         # Consecutive samples compared as label indices (the end charts, which may be no
         # demo's set, get their own), one comparison for the whole line.
         lab = self.labels[idx]
@@ -870,6 +873,25 @@ class CreasedManifold:
         charts = [first] + [last if k == end else self.active_sets[lab[k]] for k in switches]
         brackets = [(s[k - 1], s[k]) for k in switches]
         return charts, brackets
+
+    def _nearest(self, x: np.ndarray):
+        """Index of the support demo nearest to task value ``x`` (``(d,)``; an ``(M, d)``
+        batch gives ``(M,)``): the k-d tree, or for up to ``_BRUTE_FORCE_DEMOS`` demos the
+        same sums of squared differences, one task coordinate at a time, against every demo
+        at once (a third of the tree's call overhead for one point at the arm's 100 demos,
+        three quarters for a query line's 48)."""
+        if len(self.support_x) > _BRUTE_FORCE_DEMOS:
+            return self._tree.query(x)[1]
+        x = np.asarray(x, float)
+        P = x.reshape(-1, x.shape[-1])
+        columns = self._support_columns
+        diff = P[:, :1] - columns[0]
+        dist2 = diff * diff
+        for k in range(1, P.shape[1]):
+            diff = P[:, k : k + 1] - columns[k]
+            dist2 += diff * diff
+        index = np.argmin(dist2, axis=1)
+        return index if x.ndim > 1 else int(index[0])
 
     def _set_index(self, active: ActiveSet, missing: int) -> int:
         """Index of ``active`` in :attr:`active_sets`, ``missing`` if it is none of them."""
@@ -909,7 +931,7 @@ class CreasedManifold:
             if strict_end and b == charts[-1]:
                 seeds += [after + f * (1.0 - after) for f in (0.1, 0.3, 0.5, 0.7, 0.9)]
             for seed in seeds:
-                q0 = self.support_q[self._tree.query(x_a + seed * (x_b - x_a))[1]]
+                q0 = self.support_q[self._nearest(x_a + seed * (x_b - x_a))]
                 point = crease_point(self.skill, x_a, x_b, common, switching, q0, seed)
                 if point.converged and after - 1e-9 <= point.s <= 1 + 1e-9:
                     break
@@ -1096,7 +1118,7 @@ class CreasedManifold:
                 break
             switching, common, s0 = missed
             x_from = np.asarray(task_map(q), float)
-            q0 = self.support_q[self._tree.query(x_from + s0 * (x_goal - x_from))[1]]
+            q0 = self.support_q[self._nearest(x_from + s0 * (x_goal - x_from))]
             point = crease_point(skill, x_from, x_goal, common, switching, q0, s0)
             new_chart = tuple(sorted(set(chart) ^ {switching}))
             if not point.converged or not 0.0 <= point.s <= 1.0 or new_chart not in self.charts:

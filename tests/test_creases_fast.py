@@ -188,6 +188,9 @@ def test_chart_sequence_and_pose_charts_equal_the_per_sample_forms():
                 manifold, x_a, x_b, first, last
             )
     assert manifold.pose_charts(Q) == [active_set(inequality_margins(skill, q)) for q in Q]
+    probes = rng.uniform([1.0, 0.2], [2.4, 1.8], size=(200, 2))
+    np.testing.assert_array_equal(manifold._nearest(probes), manifold._tree.query(probes)[1])
+    assert manifold._nearest(probes[3]) == manifold._tree.query(probes[3])[1]
     assert manifold.pose_charts(Q) == [sets[i] for i in labels]
 
 
