@@ -578,6 +578,25 @@ def _add_humanoid(commands) -> None:
     _quiet(evaluate)
     evaluate.set_defaults(run=_humanoid_evaluate)
 
+    sensitivities = sub.add_parser(
+        "sensitivities",
+        help="the optimiser's sensitivities dq*/dx at the demos (for the sensitivity chart)",
+        description="Six warm-started solves per demo pose (central differences), with "
+        "active-set and one-sided-difference checks; writes khr1hv_{swing,weight_shift}"
+        "_sensitivities.npz. Copy them to drake_manifold/data to ship them.",
+    )
+    sensitivities.add_argument(
+        "--demos",
+        type=Path,
+        default=None,
+        help="folder with swing.npz and weight_shift.npz (default: the shipped demos)",
+    )
+    sensitivities.add_argument(
+        "--out", type=Path, default=Path("out/humanoid"), help="output folder"
+    )
+    _quiet(sensitivities)
+    sensitivities.set_defaults(run=_humanoid_sensitivities)
+
     figures = sub.add_parser("figures", help="the paper's Fig. 3 and Fig. 4 analogues (PNG)")
     figures.add_argument(
         "--out", type=Path, default=Path("out/humanoid/figures"), help="output folder"
@@ -700,6 +719,17 @@ def _humanoid_demos(args) -> int:
         progress=not args.no_progress,
     )
     print(_dumps(summary))
+    return 0
+
+
+def _humanoid_sensitivities(args) -> int:
+    from drake_manifold.humanoid.sensitivities import write_sensitivities
+    from drake_manifold.humanoid.stepping import load_step_demos
+
+    checks.check_output_dir(args.out, "--out")
+    demos = None if args.demos is None else load_step_demos(args.demos)
+    result = write_sensitivities(args.out, demos, show_progress=not args.no_progress)
+    print(_dumps(result))
     return 0
 
 
