@@ -169,6 +169,12 @@ def _add_walk(commands) -> None:
         "--json", type=output_file, default=None, help="write the walk summary (JSON)"
     )
     _walk_steering(walk)
+    walk.add_argument(
+        "--chart",
+        action="store_true",
+        help="plan each phase's via points with its sensitivity chart (the opt-in candidate "
+        "planner; fits the charts first, a few seconds)",
+    )
     _sim(walk)
     _seed(walk)
     _quiet(walk)
@@ -230,6 +236,10 @@ def _walk(args) -> int:
     from drake_manifold.humanoid import walk
 
     options = _walk_options(args)
+    if args.chart:
+        from drake_manifold.humanoid.step_planner import StepPlanner
+
+        options["planner"] = StepPlanner.with_charts()
     steered = bool(options["pushes"]) or len(options) > 1 or bool(args.sim)
     default_walk = args.steps is None and not (args.meshcat or args.html or args.json or steered)
     # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.

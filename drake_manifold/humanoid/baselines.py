@@ -11,6 +11,11 @@ pose-to-pose models (:class:`~drake_manifold.baselines.LinearJointBaseline`,
 the phase. Every path is compared with the optimiser at every via point (per-joint RMSE in
 degrees, docs/DESIGN.md §3), and with the phase skill's constraints at the via-point goals.
 
+The candidate planner :class:`~drake_manifold.humanoid.phase_chart.PhaseChart` (a
+sensitivity chart per phase, fitted on the same demos and their optimiser sensitivities
+``dq*/dx``, :mod:`~drake_manifold.humanoid.sensitivities`) answers the same via-point goals;
+it is reported beside the planner with its own bars (``candidate_bars``), not as a rival.
+
 Queries: ``"interp"`` steps have both footholds uniform in the learnt footholds box of the
 stance; ``"extrap"`` steps both in the band up to :data:`EXTRAPOLATION_BAND_M` outside it
 (the planner refuses beyond 10 mm).
@@ -36,6 +41,8 @@ from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalE
 from drake_manifold.evaluation import path_optimality
 from drake_manifold.humanoid.experiment import PHASES, load_default_demos
 from drake_manifold.humanoid.model import mirror_pose
+from drake_manifold.humanoid.phase_chart import phase_chart
+from drake_manifold.humanoid.sensitivities import PhaseSensitivities, load_default_sensitivities
 from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill, constraint_violations
 from drake_manifold.humanoid.step_planner import StepPlanner
 from drake_manifold.manifold import OutsideSupportWarning
@@ -64,6 +71,14 @@ def phase_baselines(kind: str, demos: DemoSet, planner: StepPlanner, seed: int =
         LinearJointBaseline().fit(demos),
         ProMPBaseline().fit(demos),
     ]
+
+
+def phase_candidates(
+    kind: str, demos: DemoSet, sensitivities: PhaseSensitivities, seed: int = 0
+) -> list:
+    """The candidate planners of one phase: its sensitivity chart. A goal the chart's
+    correction cannot meet is kept (the goal error column shows it), not raised."""
+    return [phase_chart(kind, demos, sensitivities, random_state=seed, on_failure="keep")]
 
 
 def step_goals(
@@ -113,12 +128,20 @@ def compare_humanoid(
     demos: dict[str, DemoSet] | None = None,
     kinds: tuple[str, ...] = ("interp", "extrap"),
     show_progress: bool = False,
+    sensitivities: dict[str, PhaseSensitivities] | None = None,
+    candidates: bool = True,
 ) -> dict:
     """Plan ``trials`` steps per query kind with the planner (default: the shipped one) and
-    every baseline; JSON-ready per-phase and whole-step tables and the bars."""
+    every baseline (and, with ``candidates``, the candidate planners of
+    :func:`phase_candidates`, on ``sensitivities`` of the demos; default: the shipped
+    ones); JSON-ready per-phase and whole-step tables, the bars and the candidates' bars."""
     planner = planner or StepPlanner.default()
     demos = demos or load_default_demos()
     baselines = {kind: phase_baselines(kind, demos[kind], planner, seed) for kind in PHASES}
+    if candidates:
+        sensitivities = sensitivities or load_default_sensitivities(demos)
+        for kind in PHASES:
+            baselines[kind] += phase_candidates(kind, demos[kind], sensitivities[kind], seed)
     names = [PLANNER] + [b.name for b in baselines["swing"]]
     skills = {(kind, st): _SKILLS[kind](st) for kind in PHASES for st in ("left", "right")}
     rows = {kind: {q: [] for q in kinds} for kind in (*PHASES, "step")}
@@ -205,6 +228,7 @@ def compare_humanoid(
 
 def _summarise(rows, names, baselines, trials, seed, kinds) -> dict:
     learnt = {PLANNER: True} | {b.name: b.learnt for b in baselines["swing"]}
+    candidates = {b.name for b in baselines["swing"] if getattr(b, "candidate", False)}
     details = {
         kind: {b.name: b.describe() for b in baselines[kind] if hasattr(b, "describe")}
         for kind in PHASES
@@ -212,7 +236,8 @@ def _summarise(rows, names, baselines, trials, seed, kinds) -> dict:
 
     class _M:  # the (name, learnt, details) summarise_methods reads
         def __init__(self, name, kind):
-            self.name, self.learnt, self.candidate = name, learnt[name], False
+            self.name, self.learnt = name, learnt[name]
+            self.candidate = name in candidates
             self.details = details.get(kind, {}).get(name, {})
 
     out: dict = {"skill": "khr1hv", "trials": trials, "seed": seed, "phases": {}}
@@ -223,6 +248,9 @@ def _summarise(rows, names, baselines, trials, seed, kinds) -> dict:
         else:
             summary = summarise_methods(rows[kind], methods, rmse_key="rmse_deg")
             summary["bars"] = planner_bars(summary, kinds)
+            summary["candidate_bars"] = {
+                name: planner_bars(summary, kinds, planner=name) for name in sorted(candidates)
+            }
         out["phases"][kind] = summary
     out["units"] = {
         "rmse": "deg (per joint)",
@@ -239,7 +267,7 @@ def _summarise_step(rows: dict[str, list[dict]], methods) -> dict:
     every = [r for kind in rows for r in rows[kind]]
     for method in methods:
         mine = [r for r in every if r["method"] == method.name]
-        entry = {"learnt": method.learnt}
+        entry = {"learnt": method.learnt, "candidate": method.candidate}
         for kind in rows:
             values = [
                 r["rmse_deg"]

@@ -345,6 +345,25 @@ class _PhaseModel:
         J = np.sum(Wf[..., None] * J1.reshape(n, K, 3, _D), axis=1)
         return Q, G, J, dist
 
+    def demo_distance(self, X: np.ndarray) -> np.ndarray:
+        """Task-space distance ``(n,)`` from each task value ``X`` ``(n, 3)`` to the nearest
+        demo (weight shift: from the foothold to the nearest demo foothold)."""
+        if self.kind == "swing":
+            return self.tree.query(X)[0]
+        foot = X[:, :2].mean(axis=0)
+        return np.full(len(X), np.min(np.linalg.norm(self.footholds - foot, axis=1)))
+
+    def from_chart(self, chart, X: np.ndarray):
+        """Poses for task values ``X`` ``(n, 3)`` from a sensitivity chart of this phase,
+        as :meth:`transport` returns them: ``Q`` ``(n, 19)``, the chart's tangent maps
+        ``G`` ``(n, 19, 3)``, the task Jacobians ``J`` ``(n, 3, 19)`` at ``Q`` and the
+        distance to the nearest demo ``(n,)``. A goal the chart's correction leaves above
+        its tolerance is left to :meth:`project` (which refuses it beyond
+        :data:`ACCEPT_TOL`)."""
+        poses, G = chart.poses_and_tangents(X)
+        _, J = self.task_and_jacobian(poses.q)
+        return poses.q, G, J, self.demo_distance(X)
+
     def project(
         self,
         Q: np.ndarray,
@@ -394,8 +413,12 @@ class _PhaseModel:
         tol: float,
         q_first: np.ndarray | None = None,
         q_last: np.ndarray | None = None,
+        chart=None,
     ):
-        """Via points on the manifold for the task path ``X`` ``(n, 3)``.
+        """Via points on the manifold for the task path ``X`` ``(n, 3)``: transported from
+        the demo anchors, or, with ``chart`` (a fitted
+        :class:`~drake_manifold.humanoid.phase_chart.PhaseChart` of this phase), the
+        chart's poses (:meth:`from_chart`).
 
         With ``q_first``/``q_last`` the path starts/ends exactly there: the difference
         between the given pose and the manifold's own pose of ``X[0]``/``X[-1]`` is faded
@@ -404,7 +427,7 @@ class _PhaseModel:
         ``(n, 19)``, the relative kinematics at them and the distance to the nearest demo
         anchor of each via point ``(n,)``.
         """
-        Q, G, J, dist = self.transport(X)
+        Q, G, J, dist = self.transport(X) if chart is None else self.from_chart(chart, X)
         n = len(X)
         ramp = smoothstep(np.linspace(0.0, 1.0, n))
         start, stop = 0, n
@@ -421,6 +444,21 @@ class _PhaseModel:
             stop = n - 1
         Q, rel = self.project(Q, X, G, tol, slice(start, stop))
         return Q, rel, dist
+
+
+def _check_charts(charts: dict | None) -> dict | None:
+    """``charts`` checked: ``None``, or a fitted chart of each phase under its name."""
+    if charts is None:
+        return None
+    if not isinstance(charts, dict) or set(charts) != {"swing", "weight_shift"}:
+        raise InputError("charts must map 'swing' and 'weight_shift' to their phase charts")
+    for kind, chart in charts.items():
+        if getattr(chart, "kind", None) != kind or not hasattr(chart, "chart_"):
+            raise InputError(
+                f"charts[{kind!r}] must be a fitted PhaseChart of the {kind!r} phase, got "
+                f"{type(chart).__name__}"
+            )
+    return dict(charts)
 
 
 class StepPlanner:
@@ -442,6 +480,11 @@ class StepPlanner:
             the apex pose and from there to touch-down, the three waypoint poses found from
             the anchors. Both are accurate far beyond the bars; the geodesic mode costs about
             3x the planning time (see the humanoid report's ``geodesic_swing`` section).
+        charts: ``None`` (default) or ``{"swing": chart, "weight_shift": chart}``, fitted
+            :class:`~drake_manifold.humanoid.phase_chart.PhaseChart` s of the phases: the
+            via points of each phase are then the chart's poses on the planner's task path
+            (docs/DESIGN.md §13.4), joined and projected as the anchored ones are. See
+            :meth:`with_charts`.
 
     No optimiser is used; the method is described in docs/DESIGN.md §5.
     """
@@ -455,6 +498,7 @@ class StepPlanner:
         n_anchors: int | dict[str, int] | None = None,
         kinematics: KHR1HVKinematics | None = None,
         swing_mode: str = "anchors",
+        charts: dict | None = None,
     ):
         if swing_mode not in SWING_MODES:
             raise InputError(f"swing_mode must be one of {SWING_MODES}, got {swing_mode!r}")
@@ -492,6 +536,7 @@ class StepPlanner:
             for kind, manifold in (("swing", swing), ("weight_shift", weight_shift))
         }
         self.swing_mode = swing_mode
+        self.charts = _check_charts(charts)
         # Lift-off -> apex and apex -> touch-down, sharing the apex via point.
         self._apex = (self.n_via - 1) // 2
         self._geodesic_halves = (
@@ -510,6 +555,24 @@ class StepPlanner:
             with resources.as_file(data / name) as path:
                 manifolds[kind] = SkillManifold.load(path, f"{kind}_left_stance")
         return cls(manifolds["swing"], manifolds["weight_shift"], **kwargs)
+
+    @classmethod
+    def with_charts(
+        cls, demos: dict | None = None, sensitivities: dict | None = None, **kwargs
+    ) -> StepPlanner:
+        """The shipped planner (:meth:`default`) in chart mode: each phase's via points
+        from a :class:`~drake_manifold.humanoid.phase_chart.PhaseChart` fitted on
+        ``demos`` and their ``sensitivities`` (default: the shipped ones, which the
+        shipped models were learnt from). Fitting takes a few seconds per phase.
+        ``kwargs`` go to the constructor."""
+        from drake_manifold.humanoid.experiment import load_default_demos
+        from drake_manifold.humanoid.phase_chart import phase_chart
+        from drake_manifold.humanoid.sensitivities import load_default_sensitivities
+
+        demos = demos or load_default_demos()
+        sensitivities = sensitivities or load_default_sensitivities(demos)
+        charts = {k: phase_chart(k, demos[k], sensitivities[k]) for k in ("swing", "weight_shift")}
+        return cls.default(charts=charts, **kwargs)
 
     # --- ranges ------------------------------------------------------------------------
     def footholds_range(self, stance: str) -> TaskRegion:
@@ -679,8 +742,9 @@ class StepPlanner:
         # The swing first: lift-off at the start foothold (the weight fully on the stance
         # foot), along the demos' arc, touch-down exactly at the target.
         t0 = time.perf_counter()
+        charts = self.charts or {}
         X_sw = swing_goals(start, goal, self.n_via, self.clearance)
-        Q_sw, rel_sw, d_sw = sw.path(X_sw, TASK_TOL)
+        Q_sw, rel_sw, d_sw = sw.path(X_sw, TASK_TOL, chart=charts.get("swing"))
         if self.swing_mode == "geodesic":
             Q_sw = self._geodesic_swing(Q_sw, notes)
             rel_sw = self.kinematics.relative(Q_sw, "left", jacobians=False)
@@ -689,7 +753,9 @@ class StepPlanner:
         # Then the weight shift from q_start: (dx0, dy0, s) with s -> 1, the other foot
         # planted, ending exactly at the swing's lift-off pose.
         X_ws = weight_shift_goals(start, self.n_via, float(x_ws0[2]))
-        Q_ws, rel_ws, d_ws = ws.path(X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0])
+        Q_ws, rel_ws, d_ws = ws.path(
+            X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0], chart=charts.get("weight_shift")
+        )
         t2 = time.perf_counter()
         f_ws = weight_shift_task_from(rel_ws, False)[0]
         f_sw = rel_sw.p

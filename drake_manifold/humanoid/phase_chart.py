@@ -1,0 +1,204 @@
+"""The sensitivity chart of a KHR-1HV phase: ``x -> q*(x)`` from the demos and their ``dq*/dx``.
+
+:class:`PhaseChart` is a :class:`~drake_manifold.chart.SensitivityChart` of one phase
+(left stance), fitted on the shipped demos and their optimiser sensitivities
+(:mod:`drake_manifold.humanoid.sensitivities`), with the phase's batched kinematics
+(:class:`~drake_manifold.humanoid.kinematics.PhaseTaskMap`) as its task map. What it adds
+for the humanoid (docs/DESIGN.md §13.3):
+
+- the shape parameter is chosen by the held-out error of whole demo trajectories
+  (:data:`TRAJECTORY_FOLDS` folds, each a set of demo trajectories held out and predicted
+  from the rest), which is what a step query asks: a new foothold between or beyond the
+  demonstrated ones. The generic selection's outer slabs also hold out the ends of the
+  weight shift's ``s`` range, which no step query extrapolates to, and there chose a
+  kernel that extrapolates the footholds badly;
+- the task correction uses the kinematics' analytic task Jacobian: ``A = J(q) dq/dz`` at
+  the chart's first pose, then chord steps ``q <- q + (dq/dz) A⁻¹ (x - f(q))`` along the
+  chart's tangent there (each one batched task map), instead of the generic damped Newton
+  iteration with a finite-difference Jacobian and a chart evaluation per step;
+- :meth:`PhaseChart.poses_and_tangents`: the poses with their tangent maps
+  ``dq/dx = (dq/dz) diag(1 / scale)`` ``(n, 19, 3)``, which the step planner's chart mode
+  needs to join the phases.
+
+Right-stance queries are answered by mirror symmetry by the caller
+(:func:`~drake_manifold.humanoid.model.mirror_pose`, goal ``y -> -y``), as for every other
+model learnt from the left-stance demos.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from drake_manifold.chart import ChartPoses, SensitivityChart, _held_out_rmse
+from drake_manifold.demos import DemoSet
+from drake_manifold.errors import InputError, as_array
+from drake_manifold.humanoid.kinematics import KHR1HVKinematics, PhaseTaskMap
+from drake_manifold.humanoid.sensitivities import PhaseSensitivities
+from drake_manifold.humanoid.task_space import PHASES
+
+__all__ = ["CHORD_STEPS", "TRAJECTORY_FOLDS", "PhaseChart", "phase_chart"]
+
+#: Chord steps of the task correction before a goal counts as not met.
+CHORD_STEPS = 6
+#: Folds of whole demo trajectories for the shape parameter's selection.
+TRAJECTORY_FOLDS = 5
+
+
+class PhaseChart(SensitivityChart):
+    """:class:`~drake_manifold.chart.SensitivityChart` of phase ``kind`` (left stance).
+
+    ``kind``: ``"swing"`` or ``"weight_shift"``; ``kinematics``: batched kinematics
+    (default: the packaged model's); ``correction``: ``"chord"`` (default: the analytic
+    Jacobian once, then chord steps on the chart, see the module) or ``"newton"`` (the
+    generic damped Newton correction of the base class). Other keywords go to
+    :class:`~drake_manifold.chart.SensitivityChart`. ``fit(demos, sensitivities)`` takes a
+    :class:`~drake_manifold.humanoid.sensitivities.PhaseSensitivities` of the same phase
+    (checked against the demos) or a plain ``(N, 19, 3)`` array.
+    """
+
+    #: A planner proposed in place of the step planner's phases, not a baseline: the
+    #: comparison reports it beside the planner with its own bars.
+    candidate = True
+
+    def __init__(
+        self,
+        kind: str,
+        kinematics: KHR1HVKinematics | None = None,
+        correction: str = "chord",
+        **kwargs,
+    ):
+        if kind not in PHASES:
+            raise InputError(f"phase must be one of {PHASES}, got {kind!r}")
+        if correction not in ("chord", "newton"):
+            raise InputError(f"correction must be 'chord' or 'newton', got {correction!r}")
+        self.kind = kind
+        self.correction = correction
+        self.phase_map = PhaseTaskMap(kind, "left", kinematics)
+        super().__init__(self._task_values, **kwargs)
+        if correction == "newton":
+            self.name = "sensitivity chart (demos + dq*/dx, Newton)"
+
+    def _task_values(self, Q: np.ndarray) -> np.ndarray:
+        return self.phase_map.kinematics.task(self.kind, Q, "left", jacobian=False)[0]
+
+    def fit(self, demos: DemoSet, sensitivities=None) -> PhaseChart:
+        if isinstance(sensitivities, PhaseSensitivities):
+            if sensitivities.kind != self.kind:
+                raise InputError(
+                    f"sensitivities of the {sensitivities.kind!r} phase for a {self.kind!r} chart"
+                )
+            sensitivities.check_demos(demos, f"the {self.kind} sensitivities")
+            sensitivities = sensitivities.G
+        if sensitivities is None:
+            raise InputError("the chart needs the demos' sensitivities (phase_sensitivities)")
+        G = as_array(sensitivities, "sensitivities", (len(demos), demos.joint_dim, demos.task_dim))
+        grid = self.epsilon_grid
+        self.trajectory_selection_ = _trajectory_selection(
+            demos, G, grid, self.ridge, self.random_state
+        )
+        best = min(self.trajectory_selection_, key=_score)
+        if best["held_out_trajectory_rmse"] is None:
+            raise InputError("no shape parameter gives a well-posed Hermite system")
+        self.epsilon_grid = (best["c"],)
+        try:
+            super().fit(demos, G)
+        finally:
+            self.epsilon_grid = grid
+        return self
+
+    def describe(self) -> dict:
+        return {
+            **super().describe(),
+            "selection": "held-out demo trajectories",
+            "trajectory_selection": self.trajectory_selection_,
+            "correction": self.correction,
+        }
+
+    def correct(self, goals: np.ndarray) -> ChartPoses:
+        """The chart's poses for ``goals`` ``(n, 3)`` (left stance), each moved along the
+        chart until its task value is the goal (see the module; ``"newton"``: the base
+        class's correction)."""
+        if self.correction == "newton":
+            return super().correct(goals)
+        return self._chord(goals)[0]
+
+    def poses_and_tangents(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray]:
+        """:meth:`correct`'s poses and the chart's tangent map ``dq/dx`` ``(n, 19, 3)``
+        (rad per task unit) at the goals."""
+        return self._chord(goals)
+
+    def _chord(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray]:
+        z = self._scaled(goals)
+        goals = np.asarray(goals, dtype=float)
+        q, dq_dz = self.chart_(z, jacobian=True)
+        f, J = self.phase_map.task_and_jacobian(q)
+        A = J @ dq_dz  # (n, 3, 3): d f(chart(z)) / dz
+        residual = goals - f
+        error = np.linalg.norm(residual, axis=1)
+        active = error > self.goal_tolerance
+        steps = 0
+        while steps < min(self.newton_steps, CHORD_STEPS) and active.any():
+            steps += 1
+            rows = np.flatnonzero(active)
+            delta = np.linalg.solve(A[rows], residual[rows][..., None])  # (m, 3, 1)
+            # Along the chart's tangent at its first pose: the steps are ~1e-5 in z, so
+            # the pose leaves the chart by the curvature term only (~1e-10 rad), and no
+            # second evaluation of the chart is needed.
+            q_new = q[rows] + (dq_dz[rows] @ delta)[..., 0]
+            r_new = goals[rows] - self._task_values(q_new)
+            e_new = np.linalg.norm(r_new, axis=1)
+            # A chord step that does not shrink the error (the chart's image does not reach
+            # the goal, or the first Jacobian is too far off) is not taken: that goal stops.
+            better = e_new < error[rows]  # False for NaN
+            moved = rows[better]
+            q[moved], residual[moved], error[moved] = (
+                q_new[better],
+                r_new[better],
+                e_new[better],
+            )
+            active[rows[~better]] = False
+            active &= error > self.goal_tolerance
+        tangents = dq_dz / self.x_scale_[None, None, :]
+        return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents
+
+
+def _trajectory_selection(demos: DemoSet, G: np.ndarray, grid, ridge: float, seed) -> list:
+    """Per shape parameter ``c`` of ``grid`` (``epsilon = c / spacing`` in the chart's
+    standardised task coordinates): the RMS joint error (rad) of the chart fitted without
+    each fold of whole demo trajectories at that fold's demos, pooled."""
+    spread = demos.x.std(axis=0)
+    scale = np.where(spread > 0, spread, 1.0)
+    X = (demos.x - demos.x.mean(axis=0)) / scale
+    spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
+    ids = np.random.default_rng(seed).permutation(np.unique(demos.trajectory))
+    folds = min(TRAJECTORY_FOLDS, len(ids))
+    if folds < 2:
+        raise InputError("the chart's selection needs demos of at least 2 trajectories")
+    pairs = []
+    for k in range(folds):
+        held = np.isin(demos.trajectory, ids[k::folds])
+        pairs.append((np.flatnonzero(~held), np.flatnonzero(held)))
+    table = []
+    for c in grid:
+        rmse = _held_out_rmse(X, demos.q, G * scale, pairs, (c / spacing) ** 2, ridge)
+        table.append({"c": c, "held_out_trajectory_rmse": rmse if np.isfinite(rmse) else None})
+    return table
+
+
+def _score(row: dict) -> float:
+    value = row["held_out_trajectory_rmse"]
+    return np.inf if value is None else value
+
+
+def phase_chart(
+    kind: str,
+    demos: DemoSet,
+    sensitivities: PhaseSensitivities | np.ndarray,
+    random_state: int = 0,
+    kinematics: KHR1HVKinematics | None = None,
+    **kwargs,
+) -> PhaseChart:
+    """A fitted :class:`PhaseChart` of phase ``kind`` on its left-stance ``demos``."""
+    chart = PhaseChart(kind, kinematics, random_state=random_state, **kwargs)
+    return chart.fit(demos, sensitivities)

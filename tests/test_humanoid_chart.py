@@ -1,0 +1,242 @@
+"""The KHR-1HV demo sensitivities (files, loader errors) and the phase sensitivity chart.
+
+The file and summary logic runs on synthetic data; the chart is fitted on the shipped demos
+with one shape parameter (about a second) and compared with the optimiser on a few goals.
+"""
+
+from __future__ import annotations
+
+from importlib.resources import files
+
+import numpy as np
+import pytest
+
+from drake_manifold.comparison import PLANNER
+from drake_manifold.demos import DemoSet
+from drake_manifold.errors import DataFileError, InputError
+from drake_manifold.fileio import save_npz
+from drake_manifold.humanoid.sensitivities import (
+    DEFAULT_SENSITIVITY_FILES,
+    SENSITIVITY_KIND,
+    PhaseSensitivities,
+    demos_fingerprint,
+    load_default_sensitivities,
+    load_sensitivities,
+)
+
+
+def _demos(n=5, seed=0) -> DemoSet:
+    rng = np.random.default_rng(seed)
+    return DemoSet(rng.normal(size=(n, 19)), rng.normal(size=(n, 3)), np.zeros(n, dtype=int))
+
+
+def _sensitivities(demos: DemoSet, kind="swing") -> PhaseSensitivities:
+    G = np.arange(len(demos) * 57, dtype=float).reshape(len(demos), 19, 3)
+    meta = {"demos_sha256": demos_fingerprint(demos), "difference_steps": [1e-4] * 3}
+    return PhaseSensitivities(kind, G, np.zeros((len(demos), 3)), meta)
+
+
+def test_sensitivity_file_round_trip(tmp_path):
+    demos = _demos()
+    path = _sensitivities(demos).save(tmp_path / "s.npz")
+    back = load_sensitivities(path, "swing", demos)
+    assert np.array_equal(back.G, np.arange(5 * 57, dtype=float).reshape(5, 19, 3))
+    assert back.metadata["difference_steps"] == [1e-4] * 3
+
+
+def test_sensitivity_loader_refuses_wrong_files(tmp_path):
+    demos = _demos()
+    path = _sensitivities(demos).save(tmp_path / "s.npz")
+    with pytest.raises(DataFileError, match="'swing' phase, not of 'weight_shift'"):
+        load_sensitivities(path, "weight_shift")
+    with pytest.raises(DataFileError, match="other demos"):
+        load_sensitivities(path, "swing", _demos(seed=1))
+    with pytest.raises(DataFileError, match="do not fit 6 demos"):
+        load_sensitivities(path, "swing", _demos(n=6))
+    demo_file = demos.save(tmp_path / "demos.npz")
+    with pytest.raises(DataFileError, match="expected a 'demo_sensitivities'"):
+        load_sensitivities(demo_file, "swing")
+    newer = save_npz(
+        tmp_path / "new.npz", SENSITIVITY_KIND, 99, {"G": np.zeros((1, 19, 3))}, {"phase": "swing"}
+    )
+    with pytest.raises(DataFileError, match="format version 99"):
+        load_sensitivities(newer, "swing")
+    bad = save_npz(
+        tmp_path / "bad.npz",
+        SENSITIVITY_KIND,
+        1,
+        {"G": np.zeros((2, 18, 3)), "asymmetry": np.zeros((2, 3))},
+        {"phase": "swing"},
+    )
+    with pytest.raises(DataFileError, match="inconsistent sensitivity file"):
+        load_sensitivities(bad, "swing")
+    with pytest.raises(InputError, match="phase"):
+        load_sensitivities(path, "walk")
+
+
+def test_shipped_sensitivities_belong_to_the_shipped_demos():
+    shipped = load_default_sensitivities()
+    for kind, sens in shipped.items():
+        assert sens.G.shape == (400, 19, 3) and np.all(np.isfinite(sens.G))
+        checks = sens.metadata["checks"]
+        # Measured when they were made: the active set never changes within the step and
+        # the one-sided differences agree to well under a percent of the derivative.
+        assert checks["demos_whose_active_set_changes_within_the_step"] == 0
+        assert checks["inconsistent_demos"] == 0
+        assert sens.metadata["drake_version"] and sens.metadata["phase"] == kind
+    swapped = files("drake_manifold.data") / DEFAULT_SENSITIVITY_FILES["weight_shift"]
+    with pytest.raises(DataFileError, match="not of 'swing'"):
+        load_sensitivities(swapped, "swing")
+
+
+def test_candidate_is_reported_beside_the_planner_not_as_a_rival():
+    from drake_manifold.humanoid.baselines import _summarise
+
+    class _Model:
+        def __init__(self, name, candidate=False):
+            self.name, self.learnt, self.candidate = name, True, candidate
+
+    names = [PLANNER, "rbf regression", "chart"]
+    rmse = {PLANNER: 2.0, "rbf regression": 3.0, "chart": 1.0}
+    time = {PLANNER: 5.0, "rbf regression": 1.0, "chart": 20.0}
+
+    def row(name, kind, k):
+        return {
+            "method": name,
+            "query": k,
+            "rmse": rmse[name],
+            "rmse_deg": rmse[name],
+            "time_s": time[name],
+            "goal_task_error": 0.0,
+            "violation": 0.0,
+            **({"optimiser_time_s": 1.0, "optimiser_cold_time_s": None} if name == PLANNER else {}),
+        }
+
+    kinds = ("interp", "extrap")
+    phase = {kind: [row(n, kind, k) for k in range(2) for n in names] for kind in kinds}
+    step = {kind: [{**row(n, kind, k)} for k in range(2) for n in names] for kind in kinds}
+    rows = {"swing": phase, "weight_shift": phase, "step": step}
+    models = [_Model("rbf regression"), _Model("chart", candidate=True)]
+    out = _summarise(rows, names, {"swing": models, "weight_shift": models}, 2, 0, kinds)
+    swing = out["phases"]["swing"]
+    # The planner's rival is the regression only; the chart has its own bars.
+    assert swing["bars"]["interp_rmse_below_learnt_baselines"]["best_baseline"] == "rbf regression"
+    assert swing["bars"]["interp_rmse_below_learnt_baselines"]["passed"]
+    chart_bars = swing["candidate_bars"]["chart"]
+    assert chart_bars["interp_rmse_below_learnt_baselines"]["passed"]
+    assert chart_bars["time_ratio_to_regression"]["value"] == 20.0
+    assert not chart_bars["time_ratio_to_regression"]["passed"]
+    assert swing["methods"]["chart"]["candidate"]
+    assert out["phases"]["step"]["methods"]["chart"]["candidate"]
+
+
+# --- the chart on the shipped demos ----------------------------------------------------------
+@pytest.fixture(scope="module")
+def swing_chart():
+    from drake_manifold.humanoid.experiment import load_default_demos
+    from drake_manifold.humanoid.phase_chart import phase_chart
+
+    demos = load_default_demos()
+    sens = load_default_sensitivities(demos)
+    return phase_chart("swing", demos["swing"], sens["swing"], epsilon_grid=(0.1,)), demos
+
+
+def test_phase_chart_refuses_other_sensitivities(swing_chart):
+    from drake_manifold.humanoid.phase_chart import PhaseChart
+
+    _, demos = swing_chart
+    sens = load_default_sensitivities(demos)
+    with pytest.raises(InputError, match="'weight_shift' phase for a 'swing' chart"):
+        PhaseChart("swing").fit(demos["swing"], sens["weight_shift"])
+    with pytest.raises(DataFileError, match="other demos"):
+        PhaseChart("weight_shift").fit(demos["swing"], sens["weight_shift"])
+    with pytest.raises(InputError, match="correction"):
+        PhaseChart("swing", correction="exact")
+
+
+def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
+    from drake_manifold.humanoid.skills import SwingSkill
+
+    chart, demos = swing_chart
+    d = demos["swing"]
+    # Between the demo arcs: the midpoints of random pairs of nearby demos.
+    rng = np.random.default_rng(3)
+    i = rng.choice(len(d), 4, replace=False)
+    j = np.argsort(np.linalg.norm(d.x[:, None] - d.x[None, i], axis=2), axis=0)[5]
+    goals = 0.5 * (d.x[i] + d.x[j])
+    poses, tangents = chart.poses_and_tangents(goals)
+    assert poses.converged.all() and poses.task_error.max() <= 1e-9
+    assert tangents.shape == (4, 19, 3)
+    skill = SwingSkill("left")
+    for goal, q, qi in zip(goals, poses.q, d.q[i], strict=True):
+        optimum = skill.solve(goal, qi).raise_if_failed().q
+        assert np.abs(q - optimum).max() < 1e-3  # rad; the regression misses by more
+    # The tangent is the optimiser's sensitivity at a demo.
+    _, at_demo = chart.poses_and_tangents(d.x[i[:1]])
+    sens = load_default_sensitivities(demos)["swing"].G[i[0]]
+    assert np.abs(at_demo[0] - sens).max() < 1e-3 * np.abs(sens).max()
+
+
+def test_mirrored_queries_answer_the_right_stance(swing_chart):
+    from drake_manifold.humanoid.baselines import _baseline_phase_path
+    from drake_manifold.humanoid.kinematics import PhaseTaskMap
+    from drake_manifold.humanoid.step_planner import PhasePlan
+
+    chart, demos = swing_chart
+    left = demos["swing"].x[10:13] + np.array([0.001, 0.0005, 0.0])
+    right = left * np.array([1.0, -1.0, 1.0])
+    phase = PhasePlan("swing", "right", np.zeros((3, 19)), right, 0.0)
+    path, _, goals = _baseline_phase_path(chart, phase, right=True)
+    assert goals
+    assert np.allclose(PhaseTaskMap("swing", "right").task_map(path), right, atol=1e-9)
+
+
+# --- the step planner's chart mode ------------------------------------------------------------
+@pytest.fixture(scope="module")
+def chart_planner(swing_chart):
+    from drake_manifold.humanoid.phase_chart import phase_chart
+    from drake_manifold.humanoid.step_planner import StepPlanner
+
+    swing, demos = swing_chart
+    sens = load_default_sensitivities(demos)
+    # One shape parameter per phase (the ones the selection picks) keeps the fit short.
+    shift = phase_chart(
+        "weight_shift", demos["weight_shift"], sens["weight_shift"], epsilon_grid=(0.03,)
+    )
+    charts = {"swing": swing, "weight_shift": shift}
+    return StepPlanner.default(charts=charts), StepPlanner.default()
+
+
+@pytest.mark.parametrize("stance", ["left", "right"])
+def test_chart_mode_meets_footholds_and_the_optimiser(chart_planner, stance):
+    from drake_manifold.evaluation import path_optimality
+    from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill
+
+    planner, default = chart_planner
+    box = planner.footholds_range(stance)
+    start, target = box.sample(np.random.default_rng(7), 2)
+    q0 = default.initial_pose(stance, start, 0.0)
+    plan = planner.plan_step(q0, stance, target)
+    assert np.array_equal(plan.weight_shift.path[0], q0)
+    assert np.array_equal(plan.weight_shift.path[-1], plan.swing.path[0])
+    swing = SwingSkill(stance)
+    foothold = swing.task_map(plan.final_pose)
+    assert np.linalg.norm(foothold - [*target, 0.0]) < 1e-9
+    skills = {"swing": swing, "weight_shift": WeightShiftSkill(stance)}
+    for phase in plan.phases:
+        # A few via points against the optimiser (warm-started at the plan's own pose).
+        few = phase.path[[0, 7, 15, 22, -1]]
+        opt = path_optimality(skills[phase.name], few, q_init=few[0], cold=False)
+        assert np.degrees(opt.rmse_per_joint) < 0.01  # the regression misses by 0.03-0.06
+        assert np.allclose(skills[phase.name].task_map(phase.path), phase.task, atol=1e-9)
+
+
+def test_chart_mode_refuses_wrong_charts(chart_planner):
+    from drake_manifold.humanoid.step_planner import StepPlanner
+
+    planner, _ = chart_planner
+    with pytest.raises(InputError, match="'swing' and 'weight_shift'"):
+        StepPlanner.default(charts={"swing": planner.charts["swing"]})
+    swapped = {"swing": planner.charts["weight_shift"], "weight_shift": planner.charts["swing"]}
+    with pytest.raises(InputError, match="PhaseChart of the 'swing' phase"):
+        StepPlanner.default(charts=swapped)
