@@ -240,3 +240,25 @@ def test_chart_mode_refuses_wrong_charts(chart_planner):
     swapped = {"swing": planner.charts["weight_shift"], "weight_shift": planner.charts["swing"]}
     with pytest.raises(InputError, match="PhaseChart of the 'swing' phase"):
         StepPlanner.default(charts=swapped)
+
+
+def test_regenerated_sensitivities_reproduce_the_shipped_ones(tmp_path, capsys):
+    from drake_manifold.cli import main
+    from drake_manifold.humanoid.experiment import load_default_demos
+    from drake_manifold.humanoid.sensitivities import load_sensitivity_folder, write_sensitivities
+
+    demos = load_default_demos()
+    index = np.array([0, 57, 213])
+    few = {kind: d.subset(index) for kind, d in demos.items()}
+    summary = write_sensitivities(tmp_path, few, show_progress=False)
+    assert summary["swing"]["solver_statistics"]["solves"] == 3 * 6
+    back = load_sensitivity_folder(tmp_path, few)
+    shipped = load_default_sensitivities(demos)
+    for kind in back:
+        assert np.allclose(back[kind].G, shipped[kind].G[index], rtol=1e-6, atol=1e-6)
+    (tmp_path / "khr1hv_swing_sensitivities.npz").write_bytes(b"")
+    with pytest.raises(DataFileError):
+        load_sensitivity_folder(tmp_path, few)
+    with pytest.raises(SystemExit):
+        main(["humanoid", "sensitivities", "--help"])
+    assert "--demos" in capsys.readouterr().out

@@ -7,7 +7,8 @@ planned on the learnt manifolds), ``footsteps``, ``disturbances`` (torso pushes)
 ``reactive`` (capture point, re-planning within a step), ``systems`` (the planner
 LeafSystem), ``diagram`` (the walk's Drake diagram), ``simulation`` (its settings), ``walk``
 (simulation and summary), ``campaign`` (many walks in parallel, with statistics) and
-``push_bench`` (the push-recovery benchmark).
+``push_bench`` (the push-recovery benchmark); ``sensitivities`` (the optimiser's ``dq*/dx``
+at the demos) and ``phase_chart`` (the candidate sensitivity chart of a phase).
 """
 
 from drake_manifold.humanoid.campaign import (
@@ -37,6 +38,14 @@ from drake_manifold.humanoid.model import (
     nominal_pose,
     set_pose,
 )
+from drake_manifold.humanoid.phase_chart import PhaseChart, phase_chart
+from drake_manifold.humanoid.sensitivities import (
+    PhaseSensitivities,
+    load_default_sensitivities,
+    load_sensitivities,
+    phase_sensitivities,
+    write_sensitivities,
+)
 from drake_manifold.humanoid.simulation import SimulationSettings
 from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
 from drake_manifold.humanoid.systems import ManifoldStepPlanner, ReplanRecord
@@ -62,6 +71,8 @@ __all__ = [
     "FootstepSource",
     "ManifoldStepPlanner",
     "PHASES",
+    "PhaseChart",
+    "PhaseSensitivities",
     "Push",
     "PushSource",
     "RecordPolicy",
@@ -79,12 +90,16 @@ __all__ = [
     "footsteps_from_targets",
     "footsteps_to_goal",
     "joint_position_indices",
+    "load_default_sensitivities",
     "load_footsteps",
+    "load_sensitivities",
     "mirror_goal",
     "mirror_pose",
     "nominal_pose",
     "parse_push",
+    "phase_chart",
     "phase_region",
+    "phase_sensitivities",
     "random_footsteps",
     "random_pushes",
     "run_campaign",
@@ -94,4 +109,5 @@ __all__ = [
     "smoothstep",
     "swing_goals",
     "weight_shift_goals",
+    "write_sensitivities",
 ]

@@ -58,6 +58,7 @@ __all__ = [
     "demos_fingerprint",
     "load_default_sensitivities",
     "load_sensitivities",
+    "load_sensitivity_folder",
     "phase_sensitivities",
     "write_sensitivities",
 ]
