@@ -262,3 +262,11 @@ def test_regenerated_sensitivities_reproduce_the_shipped_ones(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["humanoid", "sensitivities", "--help"])
     assert "--demos" in capsys.readouterr().out
+
+
+def test_walk_offers_the_chart_mode(capsys):
+    from drake_manifold.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["walk", "--help"])
+    assert "--chart" in capsys.readouterr().out

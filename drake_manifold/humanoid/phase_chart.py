@@ -27,6 +27,8 @@ model learnt from the left-stance demos.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -129,6 +131,10 @@ class PhaseChart(SensitivityChart):
         return self._chord(goals)
 
     def _chord(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray]:
+        with _one_blas_thread():
+            return self._chord_steps(goals)
+
+    def _chord_steps(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray]:
         z = self._scaled(goals)
         goals = np.asarray(goals, dtype=float)
         q, dq_dz = self.chart_(z, jacobian=True)
@@ -161,6 +167,21 @@ class PhaseChart(SensitivityChart):
             active &= error > self.goal_tolerance
         tangents = dq_dz / self.x_scale_[None, None, :]
         return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents
+
+
+@cache
+def _blas_controller():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _one_blas_thread():
+    """BLAS limited to one thread (docs/DESIGN.md §13.3: the chart's products are just above
+    OpenBLAS's threading threshold, and on a shared machine its second thread waits for a
+    core). The controller is made once: entering its limit costs ~10 µs, where
+    ``threadpool_limits`` inspects the loaded libraries on every call (~1 ms)."""
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 def _trajectory_selection(demos: DemoSet, G: np.ndarray, grid, ridge: float, seed) -> list:
