@@ -196,6 +196,10 @@ def test_humanoid_comparison_loose_ratios():
         assert planner["interp_rmse_mean"] < 0.5 * line["interp_rmse_mean"]
         assert planner["goal_task_error_max"] < 1e-6
         assert methods["rbf regression"]["time_ratio_to_regression"] == 1.0
+        # The sensitivity chart is a candidate with its own bars, meeting its goals.
+        chart = "sensitivity chart (demos + dq*/dx)"
+        assert methods[chart]["candidate"] and methods[chart]["goal_task_error_max"] < 1e-8
+        assert set(result["phases"][phase]["candidate_bars"]) == {chart}
     step = result["phases"]["step"]["methods"]
     assert step[PLANNER]["goal_task_error_max"] < 2e-3  # the foothold bar
     json.dumps(result, allow_nan=False)

@@ -44,8 +44,6 @@ from drake_manifold.fileio import (
     verify_file_set,
     write_file_set,
 )
-from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill
-from drake_manifold.humanoid.stepping import check_phase
 from drake_manifold.humanoid.task_space import PHASES
 from drake_manifold.skill import OptimalPose
 
@@ -81,7 +79,6 @@ DIFFERENCE_STEPS = {"swing": (1e-4, 1e-4, 1e-4), "weight_shift": (1e-4, 1e-4, 2e
 #: ``±h``) when the one-sided differences of an axis differ by more than this fraction of
 #: that axis's largest sensitivity entry.
 KINK_FRACTION = 0.05
-_SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
 _JOINTS, _TASK = 19, 3
 
 
@@ -217,13 +214,17 @@ def phase_sensitivities(
     task axis (default :data:`DIFFERENCE_STEPS`). Warns when a demo's differences are
     inconsistent; raises :class:`~drake_manifold.errors.OptimiserFailure` naming the goal
     when a solve fails."""
+    # The Drake programs are imported here only: loading the files needs none of them.
+    from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill
+    from drake_manifold.humanoid.stepping import check_phase
+
     check_phase(demos, kind, f"the {kind} demos")
     if demos.metadata.get("stance", "left") != "left":
         raise InputError(f"the {kind} demos must be left-stance demos (mirror them back)")
     h = np.asarray(steps if steps is not None else DIFFERENCE_STEPS[kind], dtype=float)
     if h.shape != (_TASK,) or not np.all(np.isfinite(h)) or np.any(h <= 0):
         raise InputError(f"steps must be 3 positive numbers, got {steps!r}")
-    skill = _SKILLS[kind]("left")
+    skill = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}[kind]("left")
     recorder = _ScaledRecorder(skill, h)
     scaled = DemoSet(demos.q, demos.x / h, demos.trajectory)
     start = time.perf_counter()
