@@ -98,7 +98,8 @@ class PhaseSensitivities:
     ``kind``: ``"swing"`` or ``"weight_shift"``; ``G`` ``(N, 19, 3)``: rad per task unit;
     ``asymmetry`` ``(N, 3)``: per demo and task axis, the largest joint difference between
     the forward and the backward one-sided difference (rad per task unit; ``h |q''|``
-    where the optimum is smooth); ``metadata``: settings, checks, solver statistics and
+    where the optimum is smooth; NaN where one side failed and the difference is
+    one-sided); ``metadata``: settings, checks, solver statistics and
     software versions (JSON-ready), ``demos_sha256`` the :func:`demos_fingerprint` of the
     demos they were computed at.
     """
@@ -112,7 +113,12 @@ class PhaseSensitivities:
         if self.kind not in PHASES:
             raise InputError(f"phase must be one of {PHASES}, got {self.kind!r}")
         self.G = as_array(self.G, "sensitivities G", (None, _JOINTS, _TASK))
-        self.asymmetry = as_array(self.asymmetry, "asymmetry", (len(self.G), _TASK))
+        # NaN marks a one-sided difference (one side of the step failed): allowed here.
+        self.asymmetry = np.asarray(self.asymmetry, dtype=float)
+        if self.asymmetry.shape != (len(self.G), _TASK):
+            raise InputError(
+                f"asymmetry must have shape ({len(self.G)}, {_TASK}), got {self.asymmetry.shape}"
+            )
 
     def __len__(self) -> int:
         return len(self.G)
@@ -189,17 +195,27 @@ def load_default_sensitivities(
 class _ScaledRecorder:
     """The phase skill seen in task coordinates divided by ``steps`` (so that one scalar
     step of :func:`demo_sensitivities` is ``steps[k]`` on axis ``k``), keeping every
-    solve it makes in call order."""
+    solve it makes (``poses``) and the first one at each goal (``by_goal``, keyed by the
+    goal's bytes in the scaled coordinates)."""
 
     def __init__(self, skill, steps: np.ndarray):
         self.skill, self.steps = skill, steps
         self.name = skill.name
         self.poses: list[OptimalPose] = []
+        self.by_goal: dict[bytes, OptimalPose] = {}
 
     def solve(self, x: np.ndarray, q_init: np.ndarray | None = None) -> OptimalPose:
-        pose = self.skill.solve(np.asarray(x) * self.steps, q_init)
+        x = np.asarray(x, dtype=float)
+        pose = self.skill.solve(x * self.steps, q_init)
         self.poses.append(pose)
+        self.by_goal.setdefault(x.tobytes(), pose)
         return pose
+
+    def ends(self, x: np.ndarray, k: int) -> list[OptimalPose | None]:
+        """The solves at ``x ± e_k`` (scaled coordinates, the same arithmetic as
+        :func:`demo_sensitivities`' unit step), ``None`` where none was made."""
+        offset = np.eye(len(x))[k]
+        return [self.by_goal.get((x + sign * offset).tobytes()) for sign in (1, -1)]
 
 
 def phase_sensitivities(
@@ -230,11 +246,15 @@ def phase_sensitivities(
     start = time.perf_counter()
     G = demo_sensitivities(recorder, scaled, step=1.0, show_progress=show_progress) / h
     elapsed = time.perf_counter() - start
-    ends = np.array([p.q for p in recorder.poses]).reshape(len(demos), _TASK, 2, _JOINTS)
-    forward = (ends[:, :, 0] - demos.q[:, None]) / h[None, :, None]
-    backward = (demos.q[:, None] - ends[:, :, 1]) / h[None, :, None]
-    asymmetry = np.max(np.abs(forward - backward), axis=2)  # (N, 3)
-    checks = _consistency(skill, demos, recorder.poses, G, asymmetry)
+    ends = [[recorder.ends(scaled.x[i], k) for k in range(_TASK)] for i in range(len(demos))]
+    asymmetry = np.full((len(demos), _TASK), np.nan)  # NaN: a one-sided difference only
+    for i, axes in enumerate(ends):
+        for k, (up, down) in enumerate(axes):
+            if up is not None and down is not None and up.success and down.success:
+                forward = (up.q - demos.q[i]) / h[k]
+                backward = (demos.q[i] - down.q) / h[k]
+                asymmetry[i, k] = np.max(np.abs(forward - backward))
+    checks = _consistency(skill, demos, ends, recorder.poses, G, asymmetry)
     if checks["inconsistent_demos"]:
         warnings.warn(
             f"{kind}: {checks['inconsistent_demos']} demos have one-sided differences that "
@@ -267,28 +287,37 @@ def phase_sensitivities(
     return PhaseSensitivities(kind, G, asymmetry, metadata)
 
 
-def _consistency(skill, demos: DemoSet, poses: list[OptimalPose], G, asymmetry) -> dict:
+def _consistency(skill, demos: DemoSet, ends, poses: list[OptimalPose], G, asymmetry) -> dict:
     """The checks of the module docstring, JSON-ready: active sets at the demos and at
-    every ``±h`` solve, and the one-sided differences' disagreement relative to each
-    axis's largest sensitivity."""
-    per_demo = [poses[i * 2 * _TASK : (i + 1) * 2 * _TASK] for i in range(len(demos))]
+    every successful ``±h`` solve (``ends[i][k]``), and the one-sided differences'
+    disagreement relative to each axis's largest sensitivity (NaN where one side failed
+    and the difference was one-sided: counted apart)."""
     own = [skill.kkt(skill.program_values(q))["active_set"] for q in demos.q]
     changed = [
-        i for i, ends in enumerate(per_demo) if any(p.details["active_set"] != own[i] for p in ends)
+        i
+        for i, axes in enumerate(ends)
+        if any(
+            p is not None and p.success and p.details["active_set"] != own[i]
+            for pair in axes
+            for p in pair
+        )
     ]
     seen = [n for s in own for n in s] + [n for p in poses for n in p.details["active_set"]]
     names = sorted(set(seen))
     scale = np.max(np.abs(G), axis=1)  # (N, 3): largest entry per axis
     relative = asymmetry / np.where(scale > 0, scale, 1.0)
+    one_sided = ~np.isfinite(relative)
+    relative = np.where(one_sided, 0.0, relative)
     bad = np.flatnonzero(np.any(relative > KINK_FRACTION, axis=1))
     return {
+        "one_sided_differences": int(one_sided.sum()),
         "demos_with_active_inequalities": int(sum(bool(s) for s in own)),
         "demos_whose_active_set_changes_within_the_step": len(changed),
         "active_set_changes_at": changed[:20],
         "active_inequalities_seen": names,
         "asymmetry_relative_max": float(relative.max()),
         "asymmetry_relative_median": float(np.median(relative)),
-        "asymmetry_max_per_axis": asymmetry.max(axis=0).tolist(),
+        "asymmetry_max_per_axis": np.where(one_sided, 0.0, asymmetry).max(axis=0).tolist(),
         "kink_fraction": KINK_FRACTION,
         "inconsistent_demos": int(len(bad)),
         "inconsistent_at": bad[:20].tolist(),
