@@ -20,6 +20,7 @@ from drake_manifold.baselines import (
     ProMPBaseline,
     RegressionBaseline,
 )
+from drake_manifold.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
 from drake_manifold.creases import (
     CreasedManifold,
     CreaseWarning,
@@ -59,10 +60,13 @@ from drake_manifold.pipeline import (
     make_demos,
 )
 from drake_manifold.skill import OptimalPose, Skill, TaskRegion
+from drake_manifold.skill_baselines import compare_skill
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ChartGeodesicPlanner",
+    "ChartGeodesicResult",
     "CreaseWarning",
     "CreasedManifold",
     "DataFileError",
@@ -94,6 +98,7 @@ __all__ = [
     "UnreachableGoalError",
     "__version__",
     "build_neighbourhood_graph",
+    "compare_skill",
     "diagnose_creases",
     "learn_creased_manifold",
     "evaluate_manifold",

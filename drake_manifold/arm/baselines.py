@@ -1,10 +1,12 @@
-"""The arm's geodesic planner against the baselines, on the §3.1 queries.
+"""The arm's planners against the baselines, on the §3.1 queries.
 
 :func:`compare_arm` learns the manifold as :func:`~drake_manifold.arm.experiment.learn`
 does, fits every baseline of :mod:`drake_manifold.baselines` on the same ``n_train`` demo
 poses (the ProMP, which needs whole trajectories, on the grid rows they were drawn from),
 and compares all of them on the same interpolation and extrapolation queries
-(:func:`~drake_manifold.evaluation.query_goals`).
+(:func:`~drake_manifold.evaluation.query_goals`). The default planner is the chart
+geodesic (:mod:`drake_manifold.chart_geodesic`, docs/DESIGN.md §13.1); the paper's LSML
+geodesic is reported beside it as :data:`PAPER_GEODESIC`.
 """
 
 from __future__ import annotations
@@ -15,14 +17,7 @@ import numpy as np
 
 from drake_manifold.arm.experiment import ArmSettings, evaluation_settings, generate_demos, learn
 from drake_manifold.arm.skill import LINK_LENGTH, ThreeLinkArmSkill
-from drake_manifold.baselines import (
-    KinematicTrajOptBaseline,
-    LinearJointBaseline,
-    NearestDemoBaseline,
-    ProMPBaseline,
-    RegressionBaseline,
-    learnt_tangent_map,
-)
+from drake_manifold.baselines import KinematicTrajOptBaseline
 from drake_manifold.chart import SensitivityChart, demo_sensitivities
 from drake_manifold.comparison import (
     PLANNER,
@@ -33,9 +28,11 @@ from drake_manifold.comparison import (
     summarise_methods,
 )
 from drake_manifold.demos import DemoSet
+from drake_manifold.errors import InputError
 from drake_manifold.evaluation import query_goals
 from drake_manifold.geodesic import GeodesicPlanner
 from drake_manifold.manifold import SkillManifold
+from drake_manifold.skill_baselines import chart_geodesic_method, learnt_baselines
 
 
 def stationarity_constraint(q_c: np.ndarray):
@@ -63,6 +60,10 @@ def stationarity_constraint(q_c: np.ndarray):
     return binding.evaluator()  # shared: it outlives the scratch program
 
 
+#: The paper's planner (the geodesic on the LSML tangent model), reported beside the default.
+PAPER_GEODESIC = "lsml geodesic (paper)"
+
+
 def arm_methods(
     skill: ThreeLinkArmSkill,
     manifold: SkillManifold,
@@ -72,30 +73,35 @@ def arm_methods(
     seed: int,
     kinematic_trajopt_queries: int = 2,
 ) -> list[Method]:
-    """The geodesic planner first, then every baseline fitted on ``train`` (ProMP on
-    ``rows``, the demo trajectories); Drake's trajectory optimisation (seconds per query)
-    on the first ``kinematic_trajopt_queries`` queries of each kind only (0: left out);
-    and the candidate planner :class:`~drake_manifold.chart.SensitivityChart` on the same
-    ``train`` poses with their optimiser sensitivities."""
-    planner = GeodesicPlanner(manifold.model, n_via=n_via)
-
-    tangent_map = learnt_tangent_map(manifold.model, skill.task_jacobian)
-    baselines = [
-        RegressionBaseline(skill.task_map, random_state=seed).fit(train),
-        NearestDemoBaseline(skill.task_map, skill.task_jacobian).fit(train),
-        NearestDemoBaseline(skill.task_map, tangent_map=tangent_map, correction="tangent").fit(
-            train
-        ),
-        LinearJointBaseline().fit(train),
-        ProMPBaseline().fit(rows),
-    ]
-    geodesic = Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)
-    methods = [geodesic] + [baseline_method(b, n_via) for b in baselines]
+    """The default planner first (:data:`~drake_manifold.comparison.PLANNER`: the
+    :class:`~drake_manifold.chart_geodesic.ChartGeodesicPlanner` on a
+    :class:`~drake_manifold.chart.SensitivityChart` of the ``train`` poses and their
+    optimiser sensitivities), then every baseline fitted on ``train`` (ProMP on ``rows``,
+    the demo trajectories); beside them, not as baselines, the paper's geodesic on the LSML
+    tangent model ``manifold`` (:data:`PAPER_GEODESIC`) and the chart's straight task line;
+    last, Drake's trajectory optimisation (seconds per query) on the first
+    ``kinematic_trajopt_queries`` queries of each kind only (0: left out)."""
     # A goal the chart's correction cannot meet is kept, not raised: the comparison records
     # its task error (goal error column) instead of losing the whole run.
     chart = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
     chart.fit(train, demo_sensitivities(skill, train))
-    methods.append(replace(baseline_method(chart, n_via), candidate=True))
+    baselines, left_out = learnt_baselines(skill, manifold.model, train, rows, seed)
+    if left_out:
+        raise InputError(f"the arm comparison needs every baseline: {left_out}")
+    paper = GeodesicPlanner(manifold.model, n_via=n_via)
+    methods = [chart_geodesic_method(chart, n_via, PLANNER)]
+    methods += [baseline_method(b, n_via) for b in baselines]
+    methods += [
+        Method(
+            PAPER_GEODESIC,
+            lambda q0, q1: paper.plan(q0, q1).path,
+            None,
+            True,
+            {"planner": "GeodesicPlanner on the LSML tangent model"},
+            candidate=True,
+        ),
+        replace(baseline_method(chart, n_via), candidate=True),
+    ]
     if kinematic_trajopt_queries > 0:
         trajopt = KinematicTrajOptBaseline(
             skill.joint_lower, skill.joint_upper, stationarity_constraint(skill.q_c)

@@ -135,9 +135,9 @@ class PhaseChart(SensitivityChart):
             return self._chord_steps(goals)
 
     def _chord_steps(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray]:
-        z = self._scaled(goals)
+        z = self.chart_coordinates(goals)
         goals = np.asarray(goals, dtype=float)
-        q, dq_dz = self.chart_(z, jacobian=True)
+        q, dq_dz = self.chart_poses(z, jacobian=True)
         f, J = self.phase_map.task_and_jacobian(q)
         A = J @ dq_dz  # (n, 3, 3): d f(chart(z)) / dz
         residual = goals - f
