@@ -169,6 +169,12 @@ def _add_walk(commands) -> None:
         "--json", type=output_file, default=None, help="write the walk summary (JSON)"
     )
     _walk_steering(walk)
+    walk.add_argument(
+        "--chart",
+        action="store_true",
+        help="plan each phase's via points with its sensitivity chart (the opt-in candidate "
+        "planner; fits the charts first, a few seconds)",
+    )
     _sim(walk)
     _seed(walk)
     _quiet(walk)
@@ -230,6 +236,10 @@ def _walk(args) -> int:
     from drake_manifold.humanoid import walk
 
     options = _walk_options(args)
+    if args.chart:
+        from drake_manifold.humanoid.step_planner import StepPlanner
+
+        options["planner"] = StepPlanner.with_charts()
     steered = bool(options["pushes"]) or len(options) > 1 or bool(args.sim)
     default_walk = args.steps is None and not (args.meshcat or args.html or args.json or steered)
     # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.
@@ -613,6 +623,25 @@ def _add_humanoid(commands) -> None:
     _quiet(evaluate)
     evaluate.set_defaults(run=_humanoid_evaluate)
 
+    sensitivities = sub.add_parser(
+        "sensitivities",
+        help="the optimiser's sensitivities dq*/dx at the demos (for the sensitivity chart)",
+        description="Six warm-started solves per demo pose (central differences), with "
+        "active-set and one-sided-difference checks; writes khr1hv_{swing,weight_shift}"
+        "_sensitivities.npz. Copy them to drake_manifold/data to ship them.",
+    )
+    sensitivities.add_argument(
+        "--demos",
+        type=Path,
+        default=None,
+        help="folder with swing.npz and weight_shift.npz (default: the shipped demos)",
+    )
+    sensitivities.add_argument(
+        "--out", type=Path, default=Path("out/humanoid"), help="output folder"
+    )
+    _quiet(sensitivities)
+    sensitivities.set_defaults(run=_humanoid_sensitivities)
+
     figures = sub.add_parser("figures", help="the paper's Fig. 3 and Fig. 4 analogues (PNG)")
     figures.add_argument(
         "--out", type=Path, default=Path("out/humanoid/figures"), help="output folder"
@@ -735,6 +764,17 @@ def _humanoid_demos(args) -> int:
         progress=not args.no_progress,
     )
     print(_dumps(summary))
+    return 0
+
+
+def _humanoid_sensitivities(args) -> int:
+    from drake_manifold.humanoid.sensitivities import write_sensitivities
+    from drake_manifold.humanoid.stepping import load_step_demos
+
+    checks.check_output_dir(args.out, "--out")
+    demos = None if args.demos is None else load_step_demos(args.demos)
+    result = write_sensitivities(args.out, demos, show_progress=not args.no_progress)
+    print(_dumps(result))
     return 0
 
 
