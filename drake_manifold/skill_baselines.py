@@ -54,6 +54,7 @@ from drake_manifold.skill import Skill
 __all__ = [
     "CHART_GEODESIC",
     "chart_geodesic_method",
+    "compare_on_queries",
     "compare_skill",
     "learnt_baselines",
     "manifold_training_set",
@@ -222,15 +223,31 @@ def compare_skill(
         manifold, manifold_training_set(manifold), demos, settings.n_via, seeds[0], chart
     )
     return {
-        seed: _compare_on_queries(skill, methods, replace(settings, seed=seed), show_progress)
+        seed: compare_on_queries(
+            skill,
+            methods,
+            replace(settings, seed=seed),
+            violation=skill_violation(skill),
+            show_progress=show_progress,
+        )
         | {"left_out": left_out}
         for seed in seeds
     }
 
 
-def _compare_on_queries(
-    skill: Skill, methods: list[Method], settings: EvaluationSettings, show_progress: bool
+def compare_on_queries(
+    skill: Skill,
+    methods: list[Method],
+    settings: EvaluationSettings,
+    violation: Callable[[np.ndarray], float] | None = None,
+    show_progress: bool = False,
 ) -> dict:
+    """``methods`` (the default planner first) on the protocol's interpolation and
+    extrapolation queries of ``settings`` (:func:`~drake_manifold.evaluation.query_goals`),
+    scored path by path against the optimiser
+    (:func:`~drake_manifold.comparison.compare_pose_queries`, ``violation`` its constraint
+    check): the :func:`~drake_manifold.comparison.summarise_methods` table with the seed,
+    the settings, the default planner's bars and each candidate's."""
     queries = {
         kind: np.concatenate(
             [query_goals(skill, settings, t, kind) for t in range(settings.trials)]
@@ -238,7 +255,7 @@ def _compare_on_queries(
         for kind in ("interp", "extrap")
     }
     rows = compare_pose_queries(
-        skill, methods, queries, violation=skill_violation(skill), show_progress=show_progress
+        skill, methods, queries, violation=violation, show_progress=show_progress
     )
     summary = summarise_methods(rows, methods)
     summary.update(

@@ -23,16 +23,16 @@ from drake_manifold.comparison import (
     PLANNER,
     Method,
     baseline_method,
-    compare_pose_queries,
-    planner_bars,
-    summarise_methods,
 )
 from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError
-from drake_manifold.evaluation import query_goals
 from drake_manifold.geodesic import GeodesicPlanner
 from drake_manifold.manifold import SkillManifold
-from drake_manifold.skill_baselines import chart_geodesic_method, learnt_baselines
+from drake_manifold.skill_baselines import (
+    chart_geodesic_method,
+    compare_on_queries,
+    learnt_baselines,
+)
 
 
 def stationarity_constraint(q_c: np.ndarray):
@@ -127,26 +127,13 @@ def compare_arm(
     methods = arm_methods(
         skill, manifold, train, demos, settings.n_via, settings.seed, kinematic_trajopt_queries
     )
-    protocol = evaluation_settings(settings)
-    queries = {
-        kind: np.concatenate(
-            [query_goals(skill, protocol, t, kind) for t in range(settings.trials)]
-        )
-        for kind in ("interp", "extrap")
-    }
-    rows = compare_pose_queries(skill, methods, queries, show_progress=show_progress)
-    summary = summarise_methods(rows, methods)
+    summary = compare_on_queries(
+        skill, methods, evaluation_settings(settings), show_progress=show_progress
+    )
     summary.update(
         skill="three_link_arm",
-        seed=settings.seed,
         n_via=settings.n_via,
         n_train=settings.n_train,
-        bars=planner_bars(summary, ("interp", "extrap")),
-        candidate_bars={
-            m.name: planner_bars(summary, ("interp", "extrap"), planner=m.name)
-            for m in methods
-            if m.candidate
-        },
         units={"rmse": "rad", "goal_task_error": "m", "violation": "rad"},
     )
     return summary
