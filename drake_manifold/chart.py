@@ -30,7 +30,7 @@ from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalE
 from drake_manifold.progress import progress
 from drake_manifold.skill import Skill
 
-__all__ = ["ChartPoses", "SensitivityChart", "demo_sensitivities"]
+__all__ = ["ChartPoses", "SensitivityChart", "demo_sensitivities", "held_out_rmse"]
 
 
 def demo_sensitivities(
@@ -332,7 +332,7 @@ class SensitivityChart(Baseline):
         for c in self.epsilon_grid:
             eps2 = (c / spacing) ** 2
             scores = {
-                kind: _held_out_rmse(X, demos.q, Gs, pairs, eps2, self.ridge)
+                kind: held_out_rmse(X, demos.q, Gs, pairs, eps2, self.ridge)
                 for kind, pairs in folds.items()
                 if pairs
             }
@@ -488,9 +488,20 @@ def _selection_folds(X: np.ndarray, fraction: float, seed) -> dict[str, list]:
     return folds
 
 
-def _held_out_rmse(X, Q, G, pairs, eps2: float, ridge: float) -> float:
-    """RMS joint error (radians) of the chart fitted on each ``train`` at its ``test``
-    demos, pooled over ``pairs``; ``inf`` when a system is singular."""
+def held_out_rmse(
+    X: np.ndarray,
+    Q: np.ndarray,
+    G: np.ndarray,
+    pairs: Sequence[tuple[np.ndarray, np.ndarray]],
+    eps2: float,
+    ridge: float,
+) -> float:
+    """RMS joint error (radians) of the Gaussian Hermite interpolant (``eps2`` the squared
+    shape parameter in the units of ``X`` ``(N, d)``, ``ridge`` its diagonal term) fitted
+    on each ``(train, test)`` index pair's ``train`` demos (poses ``Q`` ``(N, D)``,
+    sensitivities ``G`` ``(N, D, d)``) at its ``test`` demos, pooled over ``pairs``;
+    ``inf`` when a system is singular. Wings that choose the shape parameter on folds of
+    their own (the KHR-1HV's demo trajectories) score them with it."""
     errors = []
     for train, test in pairs:
         try:

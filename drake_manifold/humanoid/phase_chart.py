@@ -32,7 +32,7 @@ from functools import cache
 import numpy as np
 from scipy.spatial import cKDTree
 
-from drake_manifold.chart import ChartPoses, SensitivityChart, _held_out_rmse
+from drake_manifold.chart import ChartPoses, SensitivityChart, held_out_rmse
 from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError, as_array
 from drake_manifold.humanoid.kinematics import KHR1HVKinematics, PhaseTaskMap
@@ -202,7 +202,7 @@ def _trajectory_selection(demos: DemoSet, G: np.ndarray, grid, ridge: float, see
         pairs.append((np.flatnonzero(~held), np.flatnonzero(held)))
     table = []
     for c in grid:
-        rmse = _held_out_rmse(X, demos.q, G * scale, pairs, (c / spacing) ** 2, ridge)
+        rmse = held_out_rmse(X, demos.q, G * scale, pairs, (c / spacing) ** 2, ridge)
         table.append({"c": c, "held_out_trajectory_rmse": rmse if np.isfinite(rmse) else None})
     return table
 
