@@ -900,11 +900,12 @@ class CreasedManifold:
         except ValueError:
             return missing
 
-    def _crossings(self, x_a, x_b, charts, brackets, strict_end: bool = True):
+    def _crossings(self, x_a, x_b, charts, brackets, strict_end: bool = True, ends=None):
         """Exact crease points of the switches in ``brackets``; returns the charts actually
         crossed (a guessed switch with no crease point is skipped, a switch and its undoing
         at one point cancel), the crease points and a failure reason (None on success).
-        With ``strict_end`` the last chart must be ``charts[-1]`` (known from a pose)."""
+        With ``strict_end`` the last chart must be ``charts[-1]`` (known from a pose);
+        ``ends`` ``(2, D)``, the query's end poses, seed a last search for that switch."""
         out_charts, crossings, skipped = [charts[0]], [], []
         for b, (lo, hi) in zip(charts[1:], brackets):
             a = out_charts[-1]
@@ -924,14 +925,8 @@ class CreasedManifold:
             switching = diff.pop()
             after = crossings[-1].s if crossings else 0.0
             common = sorted(set(a) & set(b))
-            # The nearest demo at the guessed switch first; then, when the chart sequence
-            # needs this switch to end right (far from the demos, when extrapolating), seeds
-            # spread along the segment.
-            seeds = [s0]
-            if strict_end and b == charts[-1]:
-                seeds += [after + f * (1.0 - after) for f in (0.1, 0.3, 0.5, 0.7, 0.9)]
-            for seed in seeds:
-                q0 = self.support_q[self._nearest(x_a + seed * (x_b - x_a))]
+            seeds = self._crease_seeds(x_a, x_b, s0, after, strict_end and b == charts[-1], ends)
+            for seed, q0 in seeds:
                 point = crease_point(self.skill, x_a, x_b, common, switching, q0, seed)
                 if point.converged and after - 1e-9 <= point.s <= 1 + 1e-9:
                     break
@@ -960,6 +955,24 @@ class CreasedManifold:
             )
         return out_charts, crossings, None
 
+    def _crease_seeds(self, x_a, x_b, s0: float, after: float, needed: bool, ends):
+        """``(s, q0)`` starts of the crease-point search, lazily: the nearest demo at the
+        guessed switch first; when the path needs this switch to end in the right chart,
+        demos along the rest of the segment; last, with ``ends``, the straight joint line
+        between the end poses there. Far beyond the region the nearest demos can lie
+        nearer another root of the crease conditions (an extrapolated query whose every
+        demo seed converged at s = 1.75, its crease at s = 0.35); the end poses are exact
+        optimal poses of the query itself."""
+        yield s0, self.support_q[self._nearest(x_a + s0 * (x_b - x_a))]
+        if not needed:
+            return
+        spread = [after + f * (1.0 - after) for f in (0.1, 0.3, 0.5, 0.7, 0.9)]
+        for s in spread:
+            yield s, self.support_q[self._nearest(x_a + s * (x_b - x_a))]
+        if ends is not None:
+            for s in spread:
+                yield s, (1.0 - s) * ends[0] + s * ends[1]
+
     def _missing_chart(self, charts) -> str | None:
         for c in charts:
             if c not in self.charts:
@@ -986,7 +999,7 @@ class CreasedManifold:
         reason = self._missing_chart(charts)
         crossings: list[CreasePoint] = []
         if reason is None:
-            charts, crossings, reason = self._crossings(x_a, x_b, charts, brackets)
+            charts, crossings, reason = self._crossings(x_a, x_b, charts, brackets, ends=ends)
         if reason is not None:
             # No plan: the straight chord, its via points still moved onto the faces they
             # would violate, so that even a failed plan keeps the constraints.

@@ -350,3 +350,22 @@ def test_a_creased_manifold_file_for_another_skill_is_refused(joint_limit, tmp_p
     path.write_bytes(path.read_bytes()[:100])
     with pytest.raises(DataFileError, match="corrupt"):
         type(manifold).load(path, skill)
+
+
+def test_a_far_extrapolated_crossing_is_found_from_the_end_poses(joint_limit):
+    # Far beyond the region (the 10-trial protocol's one failing query): every demo seed
+    # of the crease-point search converges to another root of the crease conditions, at
+    # s = 1.75; the straight joint line between the query's end poses finds the crease.
+    skill, manifold, _ = joint_limit
+    x_a, x_b = np.array([0.30232837, 0.31258126]), np.array([0.42301072, 0.60923073])
+    ends = np.stack([skill.solve(x_a).q, skill.solve(x_b).q])
+    charts, brackets = manifold._chart_sequence(x_a, x_b, *manifold.pose_charts(ends))
+    assert charts == [(), ("joint1_lower",)]
+    reason = manifold._crossings(x_a, x_b, charts, brackets)[2]
+    assert "no exact crease point" in reason and "s = 1.746" in reason
+    path = manifold.plan(*ends)
+    assert path.converged, path.reason
+    (crossing,) = path.crossings
+    assert 0.3 < crossing.s < 0.4 and crossing.residual < 1e-8
+    margins = skill.constraint_margins(crossing.q)
+    assert abs(margins["joint1_lower"]) < 1e-9
