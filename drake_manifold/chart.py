@@ -34,19 +34,27 @@ __all__ = ["ChartPoses", "SensitivityChart", "demo_sensitivities", "held_out_rms
 
 
 def demo_sensitivities(
-    skill: Skill, demos: DemoSet, step: float = 1e-4, show_progress: bool = False
+    skill: Skill,
+    demos: DemoSet,
+    step: float | Sequence[float] = 1e-4,
+    show_progress: bool = False,
 ) -> np.ndarray:
     """``dq*/dx`` ``(N, D, d)`` at every demo by central differences of the optimiser,
-    warm-started at the demo pose (``step`` in task units). Where the optimiser refuses one
-    side (a demo on the region's edge, or where an inequality starts to bind), the
-    second-order one-sided difference from the other side,
-    ``±(−3 q_i + 4 q(x_i ± h) − q(x_i ± 2h)) / 2h``. Raises :class:`OptimiserFailure`
-    naming the goal when neither side can be solved."""
+    warm-started at the demo pose (``step`` in task units: one for every axis, or ``(d,)``
+    one per axis). Where the optimiser refuses one side (a demo on the region's edge, or
+    where an inequality starts to bind), the second-order one-sided difference from the
+    other side, ``±(−3 q_i + 4 q(x_i ± h) − q(x_i ± 2h)) / 2h``. Raises
+    :class:`OptimiserFailure` naming the goal when neither side can be solved."""
+    steps = np.broadcast_to(np.asarray(step, dtype=float), (demos.task_dim,))
+    if not np.all(np.isfinite(steps) & (steps > 0)):
+        raise InputError(f"the difference step must be > 0 on every task axis, got {step!r}")
     out = np.empty((len(demos), demos.joint_dim, demos.task_dim))
-    eye = np.eye(demos.task_dim) * step
+    offsets = np.diag(steps)
     for i in progress(range(len(demos)), f"{skill.name} sensitivities", enabled=show_progress):
         for k in range(demos.task_dim):
-            out[i, :, k] = _sensitivity_column(skill, demos.x[i], demos.q[i], eye[k], step)
+            out[i, :, k] = _sensitivity_column(
+                skill, demos.x[i], demos.q[i], offsets[k], float(steps[k])
+            )
     return out
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from drake_manifold.chart import SensitivityChart, _Interpolant, demo_sensitivities
-from drake_manifold.errors import UnreachableGoalError
+from drake_manifold.errors import InputError, UnreachableGoalError
 
 
 def _smooth(x):
@@ -113,6 +113,10 @@ def test_sensitivities_fall_back_to_one_side_at_an_edge_and_raise_past_it():
     out = demo_sensitivities(_EdgeSkill(), demos, step=1e-3)
     assert np.abs(out[0] - G[0]).max() < 1e-6  # central: O(h^2)
     assert np.abs(out[1] - G[1]).max() < 1e-5  # one-sided, second order: O(h^2) too
+    per_axis = demo_sensitivities(_EdgeSkill(), demos, step=(1e-3, 2e-3))
+    assert np.abs(per_axis - G).max() < 1e-5  # one step per task axis
+    with pytest.raises(InputError, match="difference step"):
+        demo_sensitivities(_EdgeSkill(), demos, step=(1e-3, 0.0))
     far = np.array([[1.5, 0.0]])
     beyond = DemoSet(_smooth(far)[0], far, np.zeros(1, dtype=int))
     with pytest.raises(OptimiserFailure, match="refused"):

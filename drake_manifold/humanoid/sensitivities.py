@@ -192,30 +192,26 @@ def load_default_sensitivities(
 
 
 # --- computing them --------------------------------------------------------------------
-class _ScaledRecorder:
-    """The phase skill seen in task coordinates divided by ``steps`` (so that one scalar
-    step of :func:`demo_sensitivities` is ``steps[k]`` on axis ``k``), keeping every
-    solve it makes (``poses``) and the first one at each goal (``by_goal``, keyed by the
-    goal's bytes in the scaled coordinates)."""
+class _Recorder:
+    """The phase skill, keeping every solve it makes (``poses``) and the first one at each
+    goal (``by_goal``, keyed by the goal's bytes)."""
 
     def __init__(self, skill, steps: np.ndarray):
-        self.skill, self.steps = skill, steps
-        self.name = skill.name
+        self.skill, self.name = skill, skill.name
+        self.offsets = np.diag(steps)  # the same arithmetic as demo_sensitivities' steps
         self.poses: list[OptimalPose] = []
         self.by_goal: dict[bytes, OptimalPose] = {}
 
     def solve(self, x: np.ndarray, q_init: np.ndarray | None = None) -> OptimalPose:
         x = np.asarray(x, dtype=float)
-        pose = self.skill.solve(x * self.steps, q_init)
+        pose = self.skill.solve(x, q_init)
         self.poses.append(pose)
         self.by_goal.setdefault(x.tobytes(), pose)
         return pose
 
     def ends(self, x: np.ndarray, k: int) -> list[OptimalPose | None]:
-        """The solves at ``x ± e_k`` (scaled coordinates, the same arithmetic as
-        :func:`demo_sensitivities`' unit step), ``None`` where none was made."""
-        offset = np.eye(len(x))[k]
-        return [self.by_goal.get((x + sign * offset).tobytes()) for sign in (1, -1)]
+        """The solves at ``x ± h_k e_k``, ``None`` where none was made."""
+        return [self.by_goal.get((x + sign * self.offsets[k]).tobytes()) for sign in (1, -1)]
 
 
 def phase_sensitivities(
@@ -241,12 +237,11 @@ def phase_sensitivities(
     if h.shape != (_TASK,) or not np.all(np.isfinite(h)) or np.any(h <= 0):
         raise InputError(f"steps must be 3 positive numbers, got {steps!r}")
     skill = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}[kind]("left")
-    recorder = _ScaledRecorder(skill, h)
-    scaled = DemoSet(demos.q, demos.x / h, demos.trajectory)
+    recorder = _Recorder(skill, h)
     start = time.perf_counter()
-    G = demo_sensitivities(recorder, scaled, step=1.0, show_progress=show_progress) / h
+    G = demo_sensitivities(recorder, demos, step=h, show_progress=show_progress)
     elapsed = time.perf_counter() - start
-    ends = [[recorder.ends(scaled.x[i], k) for k in range(_TASK)] for i in range(len(demos))]
+    ends = [[recorder.ends(demos.x[i], k) for k in range(_TASK)] for i in range(len(demos))]
     asymmetry = np.full((len(demos), _TASK), np.nan)  # NaN: a one-sided difference only
     for i, axes in enumerate(ends):
         for k, (up, down) in enumerate(axes):
