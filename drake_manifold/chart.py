@@ -292,9 +292,12 @@ class SensitivityChart(Baseline):
     pose-to-pose queries (the straight task line). ``on_failure``: ``"raise"`` (a goal the
     correction cannot meet raises :class:`UnreachableGoalError`) or ``"keep"`` (its
     closest pose is returned; the caller measures the task error, as the baseline
-    comparison does). Learnt: ``epsilon_``, ``held_out_rmse_``, ``selection_`` (per shape
-    parameter: the interpolation and extrapolation held-out RMSE and their geometric mean,
-    the score it is chosen by), ``chart_``.
+    comparison does). ``shape``: a shape parameter ``c`` fixed in advance (``epsilon = c /
+    spacing``, the median nearest-demo distance in standardised task coordinates): no
+    selection, ``selection_`` empty and ``held_out_rmse_`` ``None``. Learnt: ``epsilon_``,
+    ``held_out_rmse_``, ``selection_`` (per shape parameter: the interpolation and
+    extrapolation held-out RMSE and their geometric mean, the score it is chosen by),
+    ``chart_``.
     """
 
     name = "sensitivity chart (demos + dq*/dx)"
@@ -310,8 +313,12 @@ class SensitivityChart(Baseline):
         difference_step: float = 1e-6,
         on_failure: str = "raise",
         random_state: int = 0,
+        shape: float | None = None,
     ):
         super().__init__(task_map)
+        if shape is not None and not (np.isfinite(shape) and shape > 0):
+            raise InputError(f"shape must be a positive number or None, got {shape!r}")
+        self.shape = None if shape is None else float(shape)
         if on_failure not in ("raise", "keep"):
             raise InputError(f"on_failure must be 'raise' or 'keep', got {on_failure!r}")
         if not 0.0 < test_fraction < 1.0:
@@ -335,6 +342,12 @@ class SensitivityChart(Baseline):
         X = (demos.x - self.x_mean_) / self.x_scale_
         Gs = G * self.x_scale_  # dq / d(scaled x)
         spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
+        if self.shape is not None:
+            # A shape parameter chosen before (e.g. shipped with the models): no selection.
+            self.epsilon_, self.held_out_rmse_, self.selection_ = self.shape / spacing, None, []
+            self.chart_ = _Interpolant.fit(X, demos.q, Gs, self.epsilon_**2, self.ridge)
+            self.task_dim_ = demos.task_dim
+            return self
         folds = _selection_folds(X, self.test_fraction, self.random_state)
         table = []
         for c in self.epsilon_grid:

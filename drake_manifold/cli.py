@@ -170,10 +170,11 @@ def _add_walk(commands) -> None:
     )
     _walk_steering(walk)
     walk.add_argument(
-        "--chart",
-        action="store_true",
-        help="plan each phase's via points with its sensitivity chart (the opt-in candidate "
-        "planner; fits the charts first, a few seconds)",
+        "--phase-model",
+        choices=("chart", "anchors"),
+        default="chart",
+        help="how each phase's via points are placed: 'chart' (default), the phase's "
+        "sensitivity chart; 'anchors', transported from the learnt manifold's demo anchors",
     )
     _sim(walk)
     _seed(walk)
@@ -236,10 +237,10 @@ def _walk(args) -> int:
     from drake_manifold.humanoid import walk
 
     options = _walk_options(args)
-    if args.chart:
+    if args.phase_model != "chart":
         from drake_manifold.humanoid.step_planner import StepPlanner
 
-        options["planner"] = StepPlanner.with_charts()
+        options["planner"] = StepPlanner.default(phase_model=args.phase_model)
     steered = bool(options["pushes"]) or len(options) > 1 or bool(args.sim)
     default_walk = args.steps is None and not (args.meshcat or args.html or args.json or steered)
     # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.

@@ -164,17 +164,51 @@ def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
     i = rng.choice(len(d), 4, replace=False)
     j = np.argsort(np.linalg.norm(d.x[:, None] - d.x[None, i], axis=2), axis=0)[5]
     goals = 0.5 * (d.x[i] + d.x[j])
-    poses, tangents = chart.poses_and_tangents(goals)
+    poses, tangents, jacobians = chart.poses_and_tangents(goals)
     assert poses.converged.all() and poses.task_error.max() <= 1e-9
     assert tangents.shape == (4, 19, 3)
+    # The Jacobians are the task map's, at the chart's pose before its ~1e-5 rad correction.
+    _, exact = chart.phase_map.task_and_jacobian(poses.q)
+    assert np.abs(jacobians - exact).max() < 1e-3 * np.abs(exact).max()
     skill = SwingSkill("left")
     for goal, q, qi in zip(goals, poses.q, d.q[i], strict=True):
         optimum = skill.solve(goal, qi).raise_if_failed().q
         assert np.abs(q - optimum).max() < 1e-3  # rad; the regression misses by more
     # The tangent is the optimiser's sensitivity at a demo.
-    _, at_demo = chart.poses_and_tangents(d.x[i[:1]])
+    _, at_demo, _ = chart.poses_and_tangents(d.x[i[:1]])
     sens = load_default_sensitivities(demos)["swing"].G[i[0]]
     assert np.abs(at_demo[0] - sens).max() < 1e-3 * np.abs(sens).max()
+
+
+def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing_chart):
+    from drake_manifold.humanoid.phase_chart import PhaseChart
+    from drake_manifold.humanoid.skills import SwingSkill
+
+    chart, demos = swing_chart
+    d = demos["swing"]
+    sens = load_default_sensitivities(demos)["swing"]
+    plain = PhaseChart("swing", shape=0.1, extension="none").fit(d, sens)
+    assert chart.extension == "taylor" and plain.describe()["extension"] == "none"
+    # Continuous with a continuous derivative across the box face.
+    z_face = chart.chart_coordinates(d.x[:1]).copy()
+    z_face[0, 1] = chart.box_lower_[1]
+    q_face, J_face = chart.chart_poses(z_face, jacobian=True)
+    outward = z_face - np.array([[0.0, 1e-7, 0.0]])
+    q_out, J_out = chart.chart_poses(outward, jacobian=True)
+    assert np.allclose(q_out, q_face - 1e-7 * J_face[:, :, 1], atol=1e-12)
+    assert np.allclose(J_out, J_face, atol=1e-5)
+    assert np.array_equal(chart.chart_poses(z_face), plain.chart_poses(z_face))
+    # On the ground 5-8 mm beyond the widest demonstrated stance, where the interpolant's
+    # own continuation is 0.1-0.2 deg per joint off the optimiser, the polynomial is closer.
+    goals = np.array([[0.015, -0.098, 0.0], [-0.004, -0.096, 0.0], [0.028, -0.097, 0.0]])
+    assert np.all(chart.chart_coordinates(goals)[:, 1] < chart.box_lower_[1])
+    skill = SwingSkill("left")
+    errors = {}
+    for name, model in (("taylor", chart), ("none", plain)):
+        q = model.correct(goals).q
+        truth = np.array([skill.solve(g, p).raise_if_failed().q for g, p in zip(goals, q)])
+        errors[name] = np.degrees(np.sqrt(np.mean((q - truth) ** 2, axis=1)))
+    assert np.all(errors["taylor"] < errors["none"]) and errors["taylor"].max() < 0.1, errors
 
 
 def test_mirrored_queries_answer_the_right_stance(swing_chart):
@@ -191,20 +225,55 @@ def test_mirrored_queries_answer_the_right_stance(swing_chart):
     assert np.allclose(PhaseTaskMap("swing", "right").task_map(path), right, atol=1e-9)
 
 
+def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_chart):
+    from drake_manifold.humanoid.phase_chart import PhaseChart, phase_chart
+
+    chart, demos = swing_chart
+    sens = load_default_sensitivities(demos)["swing"]
+    fixed = phase_chart("swing", demos["swing"], sens, shape=0.1)
+    assert fixed.epsilon_ == chart.epsilon_
+    assert fixed.selection_ == [] and fixed.held_out_rmse_ is None
+    assert fixed.describe()["selection"] == "fixed shape"
+    goals = demos["swing"].x[5:8] + 1e-3
+    assert np.allclose(fixed.correct(goals).q, chart.correct(goals).q, atol=1e-12)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="shape must be a positive number"):
+            PhaseChart("swing", shape=bad)
+
+
+@pytest.mark.parametrize("kind", ["swing", "weight_shift"])
+def test_the_shipped_shapes_are_the_ones_the_selection_picks(kind):
+    """The shipped planner fits its charts at SHIPPED_SHAPES; the trajectory selection on
+    the shipped demos and sensitivities (seed 0) must still pick them."""
+    from drake_manifold.chart import SensitivityChart
+    from drake_manifold.humanoid.experiment import load_default_demos
+    from drake_manifold.humanoid.phase_chart import SHIPPED_SHAPES, _score, _trajectory_selection
+
+    demos = load_default_demos()[kind]
+    sens = load_default_sensitivities()[kind]
+    defaults = SensitivityChart(lambda q: q)
+    table = _trajectory_selection(demos, sens.G, defaults.epsilon_grid, defaults.ridge, 0)
+    assert min(table, key=_score)["c"] == SHIPPED_SHAPES[kind]
+
+
 # --- the step planner's chart mode ------------------------------------------------------------
 @pytest.fixture(scope="module")
-def chart_planner(swing_chart):
-    from drake_manifold.humanoid.phase_chart import phase_chart
+def chart_planner():
+    """The shipped planner (chart mode, the default) and the same in anchor mode."""
     from drake_manifold.humanoid.step_planner import StepPlanner
 
-    swing, demos = swing_chart
-    sens = load_default_sensitivities(demos)
-    # One shape parameter per phase (the ones the selection picks) keeps the fit short.
-    shift = phase_chart(
-        "weight_shift", demos["weight_shift"], sens["weight_shift"], epsilon_grid=(0.03,)
-    )
-    charts = {"swing": swing, "weight_shift": shift}
-    return StepPlanner.default(charts=charts), StepPlanner.default()
+    return StepPlanner.default(), StepPlanner.default(phase_model="anchors")
+
+
+def test_the_shipped_planner_is_in_chart_mode(chart_planner):
+    from drake_manifold.humanoid.phase_chart import SHIPPED_SHAPES
+    from drake_manifold.humanoid.step_planner import StepPlanner
+
+    planner, anchors = chart_planner
+    assert anchors.charts is None
+    assert {k: c.shape for k, c in planner.charts.items()} == SHIPPED_SHAPES
+    with pytest.raises(InputError, match="phase_model must be one of"):
+        StepPlanner.default(phase_model="charts")
 
 
 @pytest.mark.parametrize("stance", ["left", "right"])
@@ -264,9 +333,12 @@ def test_regenerated_sensitivities_reproduce_the_shipped_ones(tmp_path, capsys):
     assert "--demos" in capsys.readouterr().out
 
 
-def test_walk_offers_the_chart_mode(capsys):
+def test_walk_offers_both_phase_models(capsys):
     from drake_manifold.cli import main
 
     with pytest.raises(SystemExit):
         main(["walk", "--help"])
-    assert "--chart" in capsys.readouterr().out
+    assert "--phase-model {chart,anchors}" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["walk", "--phase-model", "geodesic"])
+    assert "invalid choice: 'geodesic'" in capsys.readouterr().err

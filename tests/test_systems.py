@@ -356,7 +356,9 @@ def test_planner_system_gives_the_library_planners_output(plant_and_model, step_
     traj = plan.trajectory(0.3, 0.8, 1.0)
     times = (0.31, 0.55, 1.1, 1.6, 2.1, 2.4)
 
-    # Without the servo offsets: exactly the library plan, in actuator order.
+    # Without the servo offsets: the library plan, in actuator order. The target from the
+    # measured sole differs from expected_target by rounding, and the planner's task
+    # correction stops at 1e-9 (task units): the two plans agree to ~1e-8 rad, not to 1e-16.
     system = ManifoldStepPlanner(
         step_planner=step_planner, plant=plant, model=model, q_initial=q0, **durations,
         first_step_time=0.3, compensate_droop=False,
@@ -370,9 +372,9 @@ def test_planner_system_gives_the_library_planners_output(plant_and_model, step_
         t_plan = min(t, traj.end_time())
         q = traj.value(t_plan).ravel()
         v = traj.EvalDerivative(t_plan, 1).ravel() if t <= traj.end_time() else 0 * q
-        np.testing.assert_allclose(out[:19], q[perm], atol=1e-10)
-        np.testing.assert_allclose(out[19:], v[perm], atol=1e-10)
-    np.testing.assert_allclose(system.get_state(context).q_hold, plan.final_pose, atol=1e-12)
+        np.testing.assert_allclose(out[:19], q[perm], atol=1e-7)
+        np.testing.assert_allclose(out[19:], v[perm], atol=1e-6)
+    np.testing.assert_allclose(system.get_state(context).q_hold, plan.final_pose, atol=1e-7)
 
     # With them: the plan plus the static-torque offsets (double support in the weight
     # shift, single support from the lift-off on), at the offsets' sample times.
@@ -388,4 +390,4 @@ def test_planner_system_gives_the_library_planners_output(plant_and_model, step_
         out = system.GetOutputPort("desired_state").Eval(context)
         q = traj.value(min(t, traj.end_time())).ravel()
         expected = q + comp.offsets(q, "left", support)
-        np.testing.assert_allclose(out[:19], expected[perm], atol=1e-10)
+        np.testing.assert_allclose(out[:19], expected[perm], atol=1e-7)

@@ -107,7 +107,7 @@ class CampaignSettings:
         return {
             "steps": self.steps,
             "simulation": self.sim.to_json(),
-            "planner": "StepPlanner.default() (shipped models)",
+            "planner": "StepPlanner.default() (shipped models, chart mode)",
             "walk": "run_walk defaults (random forward footholds, first stance left)",
         }
 

@@ -39,12 +39,25 @@ from drake_manifold.humanoid.kinematics import KHR1HVKinematics, PhaseTaskMap
 from drake_manifold.humanoid.sensitivities import PhaseSensitivities
 from drake_manifold.humanoid.task_space import PHASES
 
-__all__ = ["CHORD_STEPS", "TRAJECTORY_FOLDS", "PhaseChart", "phase_chart"]
+__all__ = [
+    "CHORD_STEPS",
+    "SHIPPED_SHAPES",
+    "TRAJECTORY_FOLDS",
+    "PhaseChart",
+    "phase_chart",
+    "shipped_phase_charts",
+]
 
 #: Chord steps of the task correction before a goal counts as not met.
 CHORD_STEPS = 6
+#: How the chart continues beyond the demos' bounding box (see :meth:`PhaseChart.chart_poses`).
+EXTENSIONS = ("taylor", "none")
 #: Folds of whole demo trajectories for the shape parameter's selection.
 TRAJECTORY_FOLDS = 5
+#: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
+#: demos and sensitivities (seed 0; a test re-runs the selection and compares), so that the
+#: shipped planner fits its charts without re-running it: ~0.2 s a phase instead of ~5 s.
+SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.03}
 
 
 class PhaseChart(SensitivityChart):
@@ -68,14 +81,18 @@ class PhaseChart(SensitivityChart):
         kind: str,
         kinematics: KHR1HVKinematics | None = None,
         correction: str = "chord",
+        extension: str = "taylor",
         **kwargs,
     ):
         if kind not in PHASES:
             raise InputError(f"phase must be one of {PHASES}, got {kind!r}")
         if correction not in ("chord", "newton"):
             raise InputError(f"correction must be 'chord' or 'newton', got {correction!r}")
+        if extension not in EXTENSIONS:
+            raise InputError(f"extension must be one of {EXTENSIONS}, got {extension!r}")
         self.kind = kind
         self.correction = correction
+        self.extension = extension
         self.phase_map = PhaseTaskMap(kind, "left", kinematics)
         super().__init__(self._task_values, **kwargs)
         if correction == "newton":
@@ -95,6 +112,9 @@ class PhaseChart(SensitivityChart):
         if sensitivities is None:
             raise InputError("the chart needs the demos' sensitivities (phase_sensitivities)")
         G = as_array(sensitivities, "sensitivities", (len(demos), demos.joint_dim, demos.task_dim))
+        if self.shape is not None:  # chosen before (the shipped charts): no selection
+            self.trajectory_selection_ = []
+            return self._fit_chart(demos, G)
         grid = self.epsilon_grid
         self.trajectory_selection_ = _trajectory_selection(
             demos, G, grid, self.ridge, self.random_state
@@ -104,17 +124,48 @@ class PhaseChart(SensitivityChart):
             raise InputError("no shape parameter gives a well-posed Hermite system")
         self.epsilon_grid = (best["c"],)
         try:
-            super().fit(demos, G)
+            self._fit_chart(demos, G)
         finally:
             self.epsilon_grid = grid
         return self
 
+    def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:
+        super().fit(demos, G)
+        z = self.chart_coordinates(demos.x)
+        self.box_lower_, self.box_upper_ = z.min(axis=0), z.max(axis=0)
+        return self
+
+    def chart_poses(self, z: np.ndarray, jacobian: bool = False):
+        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` (and ``dq/dz``
+        ``(n, 19, 3)``). With ``extension="taylor"``, beyond the demos' bounding box
+        (``box_lower_``/``box_upper_``) the chart's second-order Taylor polynomial at the
+        nearest point ``b`` of the box, its second derivative along ``h = z - b`` taken from
+        the Jacobian at the mirror point ``b - h`` inside: ``q(b) + (q'(b) + Δ / 2) h``
+        with ``Δ = q'(b) - q'(b - h)``, and its derivative ``q'(b) + Δ`` (docs/DESIGN.md
+        §13.3). The interpolant's own continuation there fades towards its affine tail."""
+        if self.extension == "none":
+            return super().chart_poses(z, jacobian)
+        inside = np.clip(z, self.box_lower_, self.box_upper_)
+        rows = np.flatnonzero(np.any(inside != z, axis=1))
+        if not len(rows):
+            return super().chart_poses(z, jacobian)
+        h = (z - inside)[rows]
+        # One evaluation for the box points and the mirror points.
+        q, dq_dz = super().chart_poses(np.vstack([inside, inside[rows] - h]), jacobian=True)
+        m = len(z)
+        q, dq_dz, bend = q[:m], dq_dz[:m], dq_dz[rows] - dq_dz[m:]
+        q[rows] += np.einsum("mDk,mk->mD", dq_dz[rows] + 0.5 * bend, h)
+        dq_dz[rows] += bend
+        return (q, dq_dz) if jacobian else q
+
     def describe(self) -> dict:
         return {
             **super().describe(),
-            "selection": "held-out demo trajectories",
+            "selection": "held-out demo trajectories" if self.shape is None else "fixed shape",
+            "shape": self.shape,
             "trajectory_selection": self.trajectory_selection_,
             "correction": self.correction,
+            "extension": self.extension,
         }
 
     def correct(self, goals: np.ndarray) -> ChartPoses:
@@ -125,16 +176,18 @@ class PhaseChart(SensitivityChart):
             return super().correct(goals)
         return self._chord(goals)[0]
 
-    def poses_and_tangents(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray]:
-        """:meth:`correct`'s poses and the chart's tangent map ``dq/dx`` ``(n, 19, 3)``
-        (rad per task unit) at the goals."""
+    def poses_and_tangents(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
+        """:meth:`correct`'s poses, the chart's tangent map ``dq/dx`` ``(n, 19, 3)`` (rad per
+        task unit) at the goals and the task Jacobian ``(n, 3, 19)`` at the chart's pose
+        before the correction (which moves it by ~1e-5 rad: ample for projecting a joint
+        offset onto the tangent space, see ``step_planner._PhaseModel.path``)."""
         return self._chord(goals)
 
-    def _chord(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray]:
+    def _chord(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
         with _one_blas_thread():
             return self._chord_steps(goals)
 
-    def _chord_steps(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray]:
+    def _chord_steps(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
         z = self.chart_coordinates(goals)
         goals = np.asarray(goals, dtype=float)
         q, dq_dz = self.chart_poses(z, jacobian=True)
@@ -166,7 +219,7 @@ class PhaseChart(SensitivityChart):
             active[rows[~better]] = False
             active &= error > self.goal_tolerance
         tangents = dq_dz / self.x_scale_[None, None, :]
-        return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents
+        return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents, J
 
 
 @cache
@@ -223,3 +276,18 @@ def phase_chart(
     """A fitted :class:`PhaseChart` of phase ``kind`` on its left-stance ``demos``."""
     chart = PhaseChart(kind, kinematics, random_state=random_state, **kwargs)
     return chart.fit(demos, sensitivities)
+
+
+@cache
+def shipped_phase_charts() -> dict[str, PhaseChart]:
+    """The charts of both phases on the shipped demos and sensitivities, at
+    :data:`SHIPPED_SHAPES` (fitted once per process; read-only once fitted, so shared)."""
+    from drake_manifold.humanoid.experiment import load_default_demos
+    from drake_manifold.humanoid.sensitivities import load_default_sensitivities
+
+    demos = load_default_demos()
+    sensitivities = load_default_sensitivities(demos)
+    return {
+        kind: phase_chart(kind, demos[kind], sensitivities[kind], shape=SHIPPED_SHAPES[kind])
+        for kind in PHASES
+    }

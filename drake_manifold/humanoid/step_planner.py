@@ -77,6 +77,8 @@ MAX_EXTRAPOLATION_M = 0.01
 
 #: How the swing phase is planned (see :class:`StepPlanner`).
 SWING_MODES = ("anchors", "geodesic")
+#: How :meth:`StepPlanner.default` places each phase's via points.
+PHASE_MODELS = ("chart", "anchors")
 
 #: The shipped default models (package ``drake_manifold.data``).
 DEFAULT_MODEL_FILES = {
@@ -353,6 +355,11 @@ class _PhaseModel:
         foot = X[:, :2].mean(axis=0)
         return np.full(len(X), np.min(np.linalg.norm(self.footholds - foot, axis=1)))
 
+    def place(self, X: np.ndarray, chart=None):
+        """Poses for task values ``X`` ``(n, 3)``: :meth:`transport` from the demo anchors,
+        or with ``chart`` :meth:`from_chart`; same returns."""
+        return self.transport(X) if chart is None else self.from_chart(chart, X)
+
     def from_chart(self, chart, X: np.ndarray):
         """Poses for task values ``X`` ``(n, 3)`` from a sensitivity chart of this phase,
         as :meth:`transport` returns them: ``Q`` ``(n, 19)``, the chart's tangent maps
@@ -360,8 +367,7 @@ class _PhaseModel:
         distance to the nearest demo ``(n,)``. A goal the chart's correction leaves above
         its tolerance is left to :meth:`project` (which refuses it beyond
         :data:`ACCEPT_TOL`)."""
-        poses, G = chart.poses_and_tangents(X)
-        _, J = self.task_and_jacobian(poses.q)
+        poses, G, J = chart.poses_and_tangents(X)
         return poses.q, G, J, self.demo_distance(X)
 
     def project(
@@ -427,7 +433,7 @@ class _PhaseModel:
         ``(n, 19)``, the relative kinematics at them and the distance to the nearest demo
         anchor of each via point ``(n,)``.
         """
-        Q, G, J, dist = self.transport(X) if chart is None else self.from_chart(chart, X)
+        Q, G, J, dist = self.place(X, chart)
         n = len(X)
         ramp = smoothstep(np.linspace(0.0, 1.0, n))
         start, stop = 0, n
@@ -545,15 +551,27 @@ class StepPlanner:
         )
 
     @classmethod
-    def default(cls, **kwargs) -> StepPlanner:
+    def default(cls, phase_model: str = "chart", **kwargs) -> StepPlanner:
         """The planner on the shipped default models (``drake_manifold/data``), no training.
 
-        ``kwargs`` go to the constructor (``n_via``, ``clearance``, ``n_anchors``)."""
+        ``phase_model``: ``"chart"`` (default): each phase's via points from the shipped
+        phase charts (:func:`~drake_manifold.humanoid.phase_chart.shipped_phase_charts`,
+        fitted on the shipped demos and sensitivities at their selected shape, about 0.5 s
+        once per process; docs/DESIGN.md §13.4); ``"anchors"``: transported from the demo
+        anchors of the learnt manifolds (§5.2). ``kwargs`` go to the constructor
+        (``n_via``, ``clearance``, ``n_anchors``, ``swing_mode``; ``charts`` overrides the
+        shipped ones)."""
+        if phase_model not in PHASE_MODELS:
+            raise InputError(f"phase_model must be one of {PHASE_MODELS}, got {phase_model!r}")
         data = resources.files("drake_manifold.data")
         manifolds = {}
         for kind, name in DEFAULT_MODEL_FILES.items():
             with resources.as_file(data / name) as path:
                 manifolds[kind] = SkillManifold.load(path, f"{kind}_left_stance")
+        if phase_model == "chart" and "charts" not in kwargs:
+            from drake_manifold.humanoid.phase_chart import shipped_phase_charts
+
+            kwargs["charts"] = shipped_phase_charts()
         return cls(manifolds["swing"], manifolds["weight_shift"], **kwargs)
 
     @classmethod
@@ -641,8 +659,8 @@ class StepPlanner:
         the other sole at ``foothold`` ``(2,)`` (m, ``stance``-sole frame), the CoM the
         fraction ``s`` of the way from the other sole's centre to the stance sole's.
 
-        Found on the learnt manifold from the nearest demo poses (no optimiser); start a walk
-        from it, or re-anchor a commanded pose on it.
+        Found on the phase charts (chart mode) or on the learnt manifold from the nearest
+        demo poses (no optimiser); start a walk from it, or re-anchor a commanded pose on it.
         """
         stance = check_stance(stance)
         foothold = as_array(foothold, "foothold", (2,))
@@ -661,17 +679,19 @@ class StepPlanner:
         exactly): ``s = 1`` is the swing pose with the sole down at the foothold, ``s = 0``
         the mirror image of the swing pose at ``(-dx, dy, 0)`` (the CoM over the other sole
         with the feet swapped). The swing manifold is learnt from demos that move across the
-        footholds, so its poses there are the more accurate; the weight-shift transport at
-        ``s`` is corrected by the differences at both ends (normal parts, weights
-        ``1 - s`` and ``s``).
+        footholds, so its poses there are the more accurate; the weight-shift pose at ``s``
+        is corrected by the differences at both ends (normal parts, weights ``1 - s`` and
+        ``s``). In chart mode every pose comes from the phase charts, the same way.
         """
         sw, ws = self._phases["swing"], self._phases["weight_shift"]
-        ends, _, _, _ = sw.transport(
-            np.array([[-foothold[0], foothold[1], 0.0], [foothold[0], foothold[1], 0.0]])
+        charts = self.charts or {}
+        ends, _, _, _ = sw.place(
+            np.array([[-foothold[0], foothold[1], 0.0], [foothold[0], foothold[1], 0.0]]),
+            charts.get("swing"),
         )
         E = (mirror_pose(ends[0]), ends[1])  # s = 0, s = 1
         X = np.array([[foothold[0], foothold[1], v] for v in (0.0, s, 1.0)])
-        T, G, J, _ = ws.transport(X)
+        T, G, J, _ = ws.place(X, charts.get("weight_shift"))
         w = float(np.clip(s, 0.0, 1.0))
         q = T[1].copy()
         for weight, end, pose in ((1.0 - w, E[0], T[0]), (w, E[1], T[2])):
