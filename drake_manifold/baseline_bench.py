@@ -15,6 +15,9 @@ from drake_manifold.comparison import PLANNER
 MAX_TIME_RATIO = 10.0
 #: Seeds of the full run (the quick run uses the first).
 SEEDS = (0, 1, 2)
+#: Random KHR-1HV steps per query kind and seed (quick: 2). Three were too few: one step
+#: whose start lies 6 mm outside the learnt box decided a whole cell's mean.
+HUMANOID_TRIALS = 10
 
 
 def _arm_settings(seed: int, quick: bool):
@@ -38,7 +41,7 @@ def _arm_table(seed: int, quick: bool, demos) -> dict:
 def _humanoid_tables(seed: int, quick: bool) -> dict:
     from drake_manifold.humanoid.baselines import compare_humanoid
 
-    result = compare_humanoid(trials=2 if quick else 3, seed=seed)
+    result = compare_humanoid(trials=2 if quick else HUMANOID_TRIALS, seed=seed)
     skipped = len(result["skipped_steps"])  # no ground truth for the planner's own path
     return {
         f"KHR-1HV {phase.replace('_', ' ')}": {**table, "skipped_steps": skipped}
