@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from itertools import combinations_with_replacement
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import LinAlgWarning, solve
@@ -97,6 +98,17 @@ def _hermite_system(X: np.ndarray, eps2: float, ridge: float) -> np.ndarray:
     return A + ridge * np.eye(len(A))
 
 
+class _JacobianWeights(NamedTuple):
+    """The weights of :meth:`_Interpolant.__call__`'s Jacobian products, read from its
+    value weights ``[a; c b_1; ...; c b_d; c0; C]`` (``c = 2ε²``): ``ds/dz_l = φ (c b_l)
+    + (r_l φ)(-c a) + Σ_k (r_k r_l φ)(-c² b_k) + C_l``, each term summed over the centres."""
+
+    phi: np.ndarray  # (n, d D): [c b_1 | ... | c b_d], the weights of φ in every ds/dz_l
+    first: np.ndarray  # (n, D): -c a, the weights of r_l φ in ds/dz_l
+    second: np.ndarray  # (d n, D): [-c² b_1; ...; -c² b_d], of r_k r_l φ in ds/dz_l (b_k)
+    slope: np.ndarray  # (d, D): C, the tail's slope
+
+
 @dataclass(frozen=True)
 class _Interpolant:
     """``s(z) = Σ_j a_j φ_j(z) + Σ_jk b_jk ∂φ_j/∂X_jk + c0 + z C`` with
@@ -104,14 +116,15 @@ class _Interpolant:
     tends to its affine tail instead of to zero.
 
     Value and Jacobian are linear in the features ``φ_j``, ``r_jk φ_j`` and
-    ``r_jk r_jl φ_j`` (``r = z - X_j``, ``k <= l``): one product ``features @ weights``
-    gives both, the weights fixed at fit time (:func:`_feature_weights`). The features are
-    formed from ``r`` itself, not expanded in powers of the centres, so that the large
-    coefficients of a flat Gaussian do not cancel catastrophically."""
+    ``r_jk r_jl φ_j`` (``r = z - X_j``, ``k <= l``), with weights fixed at fit time. The
+    features are formed from ``r`` itself, not expanded in powers of the centres, so that
+    the large coefficients of a flat Gaussian do not cancel catastrophically. A feature
+    block feeds few outputs (``r_k r_l φ`` only ``ds/dz_k`` and ``ds/dz_l``): the value is
+    one product, and the Jacobian a few more that skip the zero blocks
+    (:class:`_JacobianWeights`, docs/DESIGN.md §13)."""
 
     centres: np.ndarray  # (n, d), scaled task coordinates
-    weights: np.ndarray  # (n * features + 1 + d, (1 + d) * D), the tail's rows last
-    value_weights: np.ndarray  # ((1 + d) n + 1 + d, D): the value-only product
+    value_weights: np.ndarray  # ((1 + d) n + 1 + d, D): rows a, 2ε² b_1, ..., 2ε² b_d, c0, C
     eps2: float
 
     @classmethod
@@ -137,22 +150,51 @@ class _Interpolant:
         if not np.all(np.isfinite(coef)):
             raise np.linalg.LinAlgError("the Hermite system is singular")
         m = n * (1 + d)
-        weights = _feature_weights(coef[:n], coef[n:m].reshape(n, d, D), eps2)
-        # The tail's rows: [1, z] -> value c0 + z C, Jacobian C.
-        tail_rows = np.zeros((1 + d, 1 + d, D))
-        tail_rows[0, 0], tail_rows[0, 1:], tail_rows[1:, 0] = coef[m], coef[m + 1 :], coef[m + 1 :]
-        weights = np.vstack([weights, tail_rows.reshape(1 + d, -1)])
-        value_rows = np.r_[0 : (1 + d) * n, len(weights) - 1 - d : len(weights)]
-        return cls(X, weights, weights[value_rows, :D].copy(), eps2)
+        return cls.from_coefficients(
+            X, coef[:n], coef[n:m].reshape(n, d, D), coef[m], coef[m + 1 :], eps2
+        )
+
+    @classmethod
+    def from_coefficients(
+        cls,
+        X: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+        c0: np.ndarray,
+        C: np.ndarray,
+        eps2: float,
+    ) -> _Interpolant:
+        """The interpolant with centres ``X`` ``(n, d)``, kernel coefficients ``a``
+        ``(n, D)`` and ``b`` ``(n, d, D)`` and tail ``c0`` ``(D,)``, ``C`` ``(d, D)``."""
+        D = a.shape[1]
+        kernel_b = 2.0 * eps2 * b.transpose(1, 0, 2).reshape(-1, D)  # ∂φ/∂X_k = 2ε² r_k φ
+        return cls(X, np.concatenate([a, kernel_b, c0[None], C]), eps2)
 
     def __call__(self, z: np.ndarray, jacobian: bool = False):
         """Values ``(m, D)`` at ``z`` ``(m, d)``; with ``jacobian``, also ``ds/dz``
         ``(m, D, d)``."""
         m, d = z.shape
+        V = self.value_weights
+        F = self._features(z, second_order=jacobian)
+        if not jacobian:
+            return F @ V
+        out = np.empty((m, 1 + d, V.shape[1]))
+        if m * self._dense_weights_size >= _BLOCK_PRODUCTS_MIN:
+            np.matmul(F[:, : len(V)], V, out=out[:, 0])
+            self._fill_jacobian(F, out[:, 1:])
+        else:  # a small product: one call costs less than the zero blocks
+            np.matmul(F, self._dense_weights, out=out.reshape(m, -1))
+        return out[:, 0], out[:, 1:].transpose(0, 2, 1)
+
+    def _features(self, z: np.ndarray, second_order: bool) -> np.ndarray:
+        """The features ``(m, (1 + d) n + 1 + d)`` at ``z`` ``(m, d)``: ``φ``, ``r_1 φ``,
+        ..., ``r_d φ`` (``n`` columns each), then the tail's ``1, z``; with
+        ``second_order``, then ``r_k r_l φ`` (``k <= l``, ordered by ``k``, then ``l``)."""
+        m, d = z.shape
         n = len(self.centres)
-        blocks = 1 + d + (d * (d + 1) // 2 if jacobian else 0)
-        # The features, then the affine tail's [1, z]: one product gives everything.
-        F = np.empty((m, blocks * n + 1 + d))
+        kernel = (1 + d) * n
+        width = kernel + 1 + d
+        F = np.empty((m, width + (d * (d + 1) // 2 * n if second_order else 0)))
         # Per-direction (m, n) differences: a broadcast (m, n, d) array is several times
         # slower at these sizes.
         r = [zk[:, None] - ck for zk, ck in zip(z.T, self._centre_columns, strict=True)]
@@ -160,19 +202,82 @@ class _Interpolant:
         np.exp(-self.eps2 * sum(rk * rk for rk in r), out=phi)
         for k in range(d):
             np.multiply(r[k], phi, out=F[:, (1 + k) * n : (2 + k) * n])
-        if jacobian:
-            col = 1 + d
+        F[:, kernel] = 1.0
+        F[:, kernel + 1 : width] = z
+        if second_order:
+            col = width
             for k in range(d):
+                first_k = F[:, (1 + k) * n : (2 + k) * n]
                 for l in range(k, d):
-                    first_l = F[:, (1 + l) * n : (2 + l) * n]
-                    np.multiply(r[k], first_l, out=F[:, col * n : (col + 1) * n])
-                    col += 1
-        F[:, blocks * n] = 1.0
-        F[:, blocks * n + 1 :] = z
-        if not jacobian:
-            return F @ self.value_weights
-        out = (F @ self.weights).reshape(m, 1 + d, -1)
-        return out[:, 0], out[:, 1:].transpose(0, 2, 1)
+                    np.multiply(r[l], first_k, out=F[:, col : col + n])
+                    col += n
+        return F
+
+    def _fill_jacobian(self, F: np.ndarray, jac: np.ndarray) -> None:
+        """Write ``ds/dz_l`` into ``jac[:, l]`` (``jac`` ``(m, d, D)``, a view of the
+        output) from the features ``F`` (:meth:`_features`, second order): one product per
+        contiguous run of features with nonzero weights (:class:`_JacobianWeights`). The
+        run ``r_k r_{k..d} φ`` feeds ``ds/dz_k`` in one product; each of its ``r_k r_l φ``
+        (``l > k``) feeds ``ds/dz_l`` in one more."""
+        n, d = self.centres.shape
+        m = len(F)
+        w = self._jacobian_weights
+        np.matmul(F[:, :n], w.phi, out=jac.reshape(m, -1))
+        for l in range(d):
+            jac[:, l] += F[:, (1 + l) * n : (2 + l) * n] @ w.first
+        start = len(self.value_weights)
+        for k in range(d):
+            run = F[:, start : start + (d - k) * n]
+            jac[:, k] += run @ w.second[k * n :]
+            for l in range(k + 1, d):
+                jac[:, l] += run[:, (l - k) * n : (l - k + 1) * n] @ w.second[k * n : (k + 1) * n]
+            start += (d - k) * n
+        jac += w.slope
+
+    @cached_property
+    def _jacobian_weights(self) -> _JacobianWeights:
+        n, d = self.centres.shape
+        V = self.value_weights
+        c = 2.0 * self.eps2
+        kernel_b = V[n : (1 + d) * n]  # c b_k, k = 1..d
+        return _JacobianWeights(
+            phi=kernel_b.reshape(d, n, -1).transpose(1, 0, 2).reshape(n, -1),
+            first=-c * V[:n],
+            second=-c * kernel_b,
+            slope=V[(1 + d) * n + 1 :].copy(),
+        )
+
+    @cached_property
+    def _dense_weights_size(self) -> int:
+        """Multiply-adds per goal of the single product with :attr:`_dense_weights`."""
+        n, d = self.centres.shape
+        rows = len(self.value_weights) + d * (d + 1) // 2 * n
+        return rows * (1 + d) * self.value_weights.shape[1]
+
+    @cached_property
+    def _dense_weights(self) -> np.ndarray:
+        """All of :meth:`_features`' second-order features to ``[s, ds/dz_1, ..., ds/dz_d]``
+        ``(rows, (1 + d) D)`` in one matrix, zero blocks included (small charts)."""
+        n, d = self.centres.shape
+        V = self.value_weights
+        D = V.shape[1]
+        w = self._jacobian_weights
+        value_rows = np.zeros((len(V), 1 + d, D))
+        value_rows[:, 0] = V
+        value_rows[:n, 1:] = w.phi.reshape(n, d, D)
+        for k in range(d):
+            value_rows[(1 + k) * n : (2 + k) * n, 1 + k] = w.first
+        value_rows[(1 + d) * n, 1:] = w.slope  # the tail's 1: the slope of every ds/dz_l
+        second = w.second.reshape(d, n, D)
+        pair_rows = []
+        for k in range(d):
+            for l in range(k, d):
+                rows = np.zeros((n, 1 + d, D))
+                rows[:, 1 + k] += second[l]
+                if l != k:
+                    rows[:, 1 + l] += second[k]
+                pair_rows.append(rows)
+        return np.concatenate([value_rows, *pair_rows]).reshape(-1, (1 + d) * D)
 
     @cached_property
     def _centre_columns(self) -> tuple[np.ndarray, ...]:
@@ -192,7 +297,7 @@ class _Interpolant:
             for index in combinations_with_replacement(range(d), order):
                 features.append(np.prod([r[k] for k in index], axis=0) * features[0])
         out = np.hstack(features) @ self._hessian_weights  # (m, pairs * D)
-        out = out.reshape(m, -1, self.weights.shape[1] // (1 + d))  # (m, pairs, D)
+        out = out.reshape(m, -1, self.value_weights.shape[1])  # (m, pairs, D)
         H = np.empty((m, out.shape[2], d, d))
         for o, (k, l) in enumerate(combinations_with_replacement(range(d), 2)):
             H[:, :, k, l] = H[:, :, l, k] = out[:, o]
@@ -201,15 +306,15 @@ class _Interpolant:
     @cached_property
     def _hessian_weights(self) -> np.ndarray:
         """Weights from :meth:`hessian`'s features to its ``(k <= l)`` second derivatives,
-        from the kernel coefficients ``a``, ``b`` read back out of :attr:`weights`
-        (``a`` = the ``φ`` rows of the value, ``2ε² b_k`` = the ``r_k φ`` rows): with
+        from the kernel coefficients ``a``, ``b`` read back out of :attr:`value_weights`
+        (``a`` = the ``φ`` rows, ``2ε² b_k`` = the ``r_k φ`` rows): with
         ``c = 2ε²``, ``d²s/dz_k dz_l = Σ_j [δ_kl (-c a - c² Σ_p b_p r_p) φ
         - c² (b_k r_l + b_l r_k) φ + c² a r_k r_l φ + c³ Σ_p b_p r_p r_k r_l φ]``."""
         n, d = self.centres.shape
-        D = self.weights.shape[1] // (1 + d)
+        D = self.value_weights.shape[1]
         c = 2.0 * self.eps2
-        a = self.weights[:n, :D]
-        b = [self.weights[(1 + k) * n : (2 + k) * n, :D] / c for k in range(d)]
+        a = self.value_weights[:n]
+        b = [self.value_weights[(1 + k) * n : (2 + k) * n] / c for k in range(d)]
         monomials = [()] + [
             index for order in (1, 2, 3) for index in combinations_with_replacement(range(d), order)
         ]
@@ -227,27 +332,6 @@ class _Interpolant:
             for p in range(d):
                 W[row[tuple(sorted((p, k, l)))], :, o] += c**3 * b[p]
         return W.reshape(len(monomials) * n, len(pairs) * D)
-
-
-def _feature_weights(a: np.ndarray, b: np.ndarray, eps2: float) -> np.ndarray:
-    """Weights ``(n (1 + d + d (d + 1) / 2), (1 + d) D)`` from the features ``φ``,
-    ``r_k φ`` (k), ``r_k r_l φ`` (k <= l) to ``[s, ds/dz_1, ..., ds/dz_d]``, for kernel
-    coefficients ``a`` ``(n, D)`` and ``b`` ``(n, d, D)``: ``s = Σ φ a + 2ε² Σ_k r_k φ b_k``
-    and ``ds/dz_l = Σ (2ε² φ b_l - 2ε² r_l φ a - 4ε⁴ Σ_k r_k r_l φ b_k)``."""
-    n, d, D = b.shape
-    two = 2.0 * eps2
-    pairs = [(k, l) for k in range(d) for l in range(k, d)]
-    W = np.zeros((1 + d + len(pairs), n, 1 + d, D))
-    W[0, :, 0] = a
-    W[0, :, 1:] = two * b
-    for k in range(d):
-        W[1 + k, :, 0] = two * b[:, k]
-        W[1 + k, :, 1 + k] = -two * a
-    for row, (k, l) in enumerate(pairs, start=1 + d):
-        W[row, :, 1 + l] -= two * two * b[:, k]
-        if k != l:
-            W[row, :, 1 + k] -= two * two * b[:, l]
-    return W.reshape((1 + d + len(pairs)) * n, (1 + d) * D)
 
 
 # --------------------------------------------------------------------------------------
@@ -523,6 +607,11 @@ def held_out_rmse(
 def _finite_or_none(value: float) -> float | None:
     return value if np.isfinite(value) else None
 
+
+#: Multiply-adds of the single dense product (all goals) from which the Jacobian is formed by
+#: the block products instead (:meth:`_Interpolant._fill_jacobian`): below it the calls cost
+#: more than the zero blocks (docs/DESIGN.md §13).
+_BLOCK_PRODUCTS_MIN = 1_000_000
 
 #: Step halvings of the line search before a goal counts as stalled.
 _HALVINGS = 8

@@ -1,0 +1,70 @@
+"""The chart interpolant's block-sparse evaluation against the formula it implements
+(docs/DESIGN.md §13): value and Jacobian from the same coefficients, computed densely here."""
+
+import numpy as np
+import pytest
+
+from drake_manifold import chart as chart_module
+from drake_manifold.chart import _Interpolant
+
+
+def _dense(X, a, b, c0, C, eps2, z):
+    """``s(z) = Σ_j a_j φ_j + 2ε² Σ_jk b_jk r_jk φ_j + c0 + z C`` and its Jacobian
+    ``(m, D, d)``, straight from the (m, n, d) differences."""
+    c = 2.0 * eps2
+    r = z[:, None, :] - X[None]
+    phi = np.exp(-eps2 * np.sum(r * r, axis=-1))
+    value = phi @ a + c * np.einsum("mnk,mn,nkD->mD", r, phi, b) + c0 + z @ C
+    jac = (
+        c * np.einsum("mn,nlD->mDl", phi, b)
+        - c * np.einsum("mnl,mn,nD->mDl", r, phi, a)
+        - c * c * np.einsum("mnk,mnl,mn,nkD->mDl", r, r, phi, b)
+        + C.T[None]
+    )
+    return value, jac
+
+
+@pytest.fixture(params=["block products", "one product"])
+def layout(request, monkeypatch):
+    """Both ways of forming the Jacobian, whatever the sizes: the block products (large
+    charts) and the single product with the zero blocks (small ones)."""
+    minimum = 0 if request.param == "block products" else float("inf")
+    monkeypatch.setattr(chart_module, "_BLOCK_PRODUCTS_MIN", minimum)
+    return request.param
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+@pytest.mark.parametrize("m", [1, 9])
+def test_value_and_jacobian_match_the_dense_formula(d, m, layout):
+    rng = np.random.default_rng(10 * d + m)
+    n, D, eps2 = 17, 5, 0.7
+    X = rng.normal(size=(n, d))
+    a, b = rng.normal(size=(n, D)), rng.normal(size=(n, d, D))
+    c0, C = rng.normal(size=D), rng.normal(size=(d, D))
+    chart = _Interpolant.from_coefficients(X, a, b, c0, C, eps2)
+    z = np.concatenate([rng.normal(size=(m - m // 3, d)), rng.uniform(-6, 6, (m // 3, d))])
+    value, jac = chart(z, jacobian=True)
+    ref_value, ref_jac = _dense(X, a, b, c0, C, eps2, z)
+    assert value.shape == (m, D) and jac.shape == (m, D, d)
+    assert np.abs(value - ref_value).max() <= 1e-12 * np.abs(ref_value).max()
+    assert np.abs(jac - ref_jac).max() <= 1e-12 * np.abs(ref_jac).max()
+    # The value-only call: the same features, its own product.
+    assert np.abs(chart(z) - value).max() <= 1e-13 * np.abs(ref_value).max()
+
+
+def test_a_fitted_chart_reads_its_coefficients_back_in_the_same_layout(layout):
+    # fit() goes through from_coefficients: the value weights are [a; 2ε² b_k; c0; C].
+    rng = np.random.default_rng(3)
+    X = np.stack(np.meshgrid(np.linspace(-1, 1, 4), np.linspace(-1, 1, 3)), -1).reshape(-1, 2)
+    Q, G = rng.normal(size=(12, 4)), rng.normal(size=(12, 4, 2))
+    chart = _Interpolant.fit(X, Q, G, eps2=2.0, ridge=1e-12)
+    n, d, D = 12, 2, 4
+    V = chart.value_weights
+    assert V.shape == ((1 + d) * n + 1 + d, D)
+    a, b = V[:n], V[n : (1 + d) * n].reshape(d, n, D).transpose(1, 0, 2) / (2 * chart.eps2)
+    z = rng.uniform(-2, 2, (6, 2))
+    value, jac = chart(z, jacobian=True)
+    ref_value, ref_jac = _dense(X, a, b, V[(1 + d) * n], V[(1 + d) * n + 1 :], chart.eps2, z)
+    assert np.abs(value - ref_value).max() <= 1e-9 * np.abs(ref_value).max()
+    assert np.abs(jac - ref_jac).max() <= 1e-9 * np.abs(ref_jac).max()
+    assert np.abs(chart(X) - Q).max() < 1e-6  # still the Hermite interpolant of the data
