@@ -19,7 +19,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from itertools import combinations_with_replacement
-from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import LinAlgWarning, solve
@@ -98,17 +97,6 @@ def _hermite_system(X: np.ndarray, eps2: float, ridge: float) -> np.ndarray:
     return A + ridge * np.eye(len(A))
 
 
-class _JacobianWeights(NamedTuple):
-    """The weights of :meth:`_Interpolant.__call__`'s Jacobian products, read from its
-    value weights ``[a; c b_1; ...; c b_d; c0; C]`` (``c = 2ε²``): ``ds/dz_l = φ (c b_l)
-    + (r_l φ)(-c a) + Σ_k (r_k r_l φ)(-c² b_k) + C_l``, each term summed over the centres."""
-
-    phi: np.ndarray  # (n, d D): [c b_1 | ... | c b_d], the weights of φ in every ds/dz_l
-    first: np.ndarray  # (n, D): -c a, the weights of r_l φ in ds/dz_l
-    second: np.ndarray  # (d n, D): [-c² b_1; ...; -c² b_d], of r_k r_l φ in ds/dz_l (b_k)
-    slope: np.ndarray  # (d, D): C, the tail's slope
-
-
 @dataclass(frozen=True)
 class _Interpolant:
     """``s(z) = Σ_j a_j φ_j(z) + Σ_jk b_jk ∂φ_j/∂X_jk + c0 + z C`` with
@@ -120,8 +108,8 @@ class _Interpolant:
     features are formed from ``r`` itself, not expanded in powers of the centres, so that
     the large coefficients of a flat Gaussian do not cancel catastrophically. A feature
     block feeds few outputs (``r_k r_l φ`` only ``ds/dz_k`` and ``ds/dz_l``): the value is
-    one product, and the Jacobian a few more that skip the zero blocks
-    (:class:`_JacobianWeights`, docs/DESIGN.md §13)."""
+    one product, and on large charts the Jacobian a few more that skip the zero blocks
+    (:meth:`_fill_jacobian`, docs/DESIGN.md §13)."""
 
     centres: np.ndarray  # (n, d), scaled task coordinates
     value_weights: np.ndarray  # ((1 + d) n + 1 + d, D): rows a, 2ε² b_1, ..., 2ε² b_d, c0, C
@@ -179,7 +167,7 @@ class _Interpolant:
         if not jacobian:
             return F @ V
         out = np.empty((m, 1 + d, V.shape[1]))
-        if m * self._dense_weights_size >= _BLOCK_PRODUCTS_MIN:
+        if self._zero_weights >= _BLOCK_PRODUCTS_MIN:
             np.matmul(F[:, : len(V)], V, out=out[:, 0])
             self._fill_jacobian(F, out[:, 1:])
         else:  # a small product: one call costs less than the zero blocks
@@ -215,67 +203,63 @@ class _Interpolant:
 
     def _fill_jacobian(self, F: np.ndarray, jac: np.ndarray) -> None:
         """Write ``ds/dz_l`` into ``jac[:, l]`` (``jac`` ``(m, d, D)``, a view of the
-        output) from the features ``F`` (:meth:`_features`, second order): one product per
-        contiguous run of features with nonzero weights (:class:`_JacobianWeights`). The
-        run ``r_k r_{k..d} φ`` feeds ``ds/dz_k`` in one product; each of its ``r_k r_l φ``
+        output) from the features ``F`` (:meth:`_features`, second order), one product per
+        contiguous run of features with nonzero weights, all of them blocks of the value
+        weights ``[a; c b_1; ...; c b_d; c0; C]`` (``c = 2ε²``): ``ds/dz_l = φ (c b_l)
+        - c [(r_l φ) a + Σ_k (r_k r_l φ)(c b_k)] + C_l``, summed over the centres. The run
+        ``r_k r_{k..d} φ`` feeds ``ds/dz_k`` in one product; each of its ``r_k r_l φ``
         (``l > k``) feeds ``ds/dz_l`` in one more."""
         n, d = self.centres.shape
-        m = len(F)
-        w = self._jacobian_weights
-        np.matmul(F[:, :n], w.phi, out=jac.reshape(m, -1))
+        V = self.value_weights
+        kernel_b = [V[(1 + k) * n : (2 + k) * n] for k in range(d)]  # c b_k
         for l in range(d):
-            jac[:, l] += F[:, (1 + l) * n : (2 + l) * n] @ w.first
-        start = len(self.value_weights)
+            np.matmul(F[:, :n], kernel_b[l], out=jac[:, l])
+        inner = np.empty_like(jac)  # the bracket, scaled by -c at the end
+        for l in range(d):
+            np.matmul(F[:, (1 + l) * n : (2 + l) * n], V[:n], out=inner[:, l])
+        start = len(V)
         for k in range(d):
             run = F[:, start : start + (d - k) * n]
-            jac[:, k] += run @ w.second[k * n :]
+            inner[:, k] += run @ V[(1 + k) * n : (1 + d) * n]
             for l in range(k + 1, d):
-                jac[:, l] += run[:, (l - k) * n : (l - k + 1) * n] @ w.second[k * n : (k + 1) * n]
+                inner[:, l] += run[:, (l - k) * n : (l - k + 1) * n] @ kernel_b[k]
             start += (d - k) * n
-        jac += w.slope
+        inner *= -2.0 * self.eps2
+        jac += inner
+        jac += V[(1 + d) * n + 1 :]
 
     @cached_property
-    def _jacobian_weights(self) -> _JacobianWeights:
+    def _zero_weights(self) -> int:
+        """The zero kernel entries of :attr:`_dense_weights` (multiply-adds per goal that the
+        block products skip): ``n D`` times the zero blocks, ``(1 + d) (1 + d + d (d + 1) / 2)``
+        blocks less the ``1 + 3 d + d²`` nonzero ones (19 of 40 for d = 3)."""
         n, d = self.centres.shape
-        V = self.value_weights
-        c = 2.0 * self.eps2
-        kernel_b = V[n : (1 + d) * n]  # c b_k, k = 1..d
-        return _JacobianWeights(
-            phi=kernel_b.reshape(d, n, -1).transpose(1, 0, 2).reshape(n, -1),
-            first=-c * V[:n],
-            second=-c * kernel_b,
-            slope=V[(1 + d) * n + 1 :].copy(),
-        )
-
-    @cached_property
-    def _dense_weights_size(self) -> int:
-        """Multiply-adds per goal of the single product with :attr:`_dense_weights`."""
-        n, d = self.centres.shape
-        rows = len(self.value_weights) + d * (d + 1) // 2 * n
-        return rows * (1 + d) * self.value_weights.shape[1]
+        blocks = (1 + d) * (1 + d + d * (d + 1) // 2) - (1 + 3 * d + d * d)
+        return n * self.value_weights.shape[1] * blocks
 
     @cached_property
     def _dense_weights(self) -> np.ndarray:
         """All of :meth:`_features`' second-order features to ``[s, ds/dz_1, ..., ds/dz_d]``
-        ``(rows, (1 + d) D)`` in one matrix, zero blocks included (small charts)."""
+        ``(rows, (1 + d) D)`` in one matrix, zero blocks included (small charts), from the
+        same value-weight blocks as :meth:`_fill_jacobian`."""
         n, d = self.centres.shape
         V = self.value_weights
         D = V.shape[1]
-        w = self._jacobian_weights
+        c = 2.0 * self.eps2
+        kernel_b = V[n : (1 + d) * n].reshape(d, n, D)  # c b_k
         value_rows = np.zeros((len(V), 1 + d, D))
         value_rows[:, 0] = V
-        value_rows[:n, 1:] = w.phi.reshape(n, d, D)
+        value_rows[:n, 1:] = kernel_b.transpose(1, 0, 2)
         for k in range(d):
-            value_rows[(1 + k) * n : (2 + k) * n, 1 + k] = w.first
-        value_rows[(1 + d) * n, 1:] = w.slope  # the tail's 1: the slope of every ds/dz_l
-        second = w.second.reshape(d, n, D)
+            value_rows[(1 + k) * n : (2 + k) * n, 1 + k] = -c * V[:n]
+        value_rows[(1 + d) * n, 1:] = V[(1 + d) * n + 1 :]  # the tail's 1: each slope C_l
         pair_rows = []
         for k in range(d):
             for l in range(k, d):
                 rows = np.zeros((n, 1 + d, D))
-                rows[:, 1 + k] += second[l]
+                rows[:, 1 + k] -= c * kernel_b[l]
                 if l != k:
-                    rows[:, 1 + l] += second[k]
+                    rows[:, 1 + l] -= c * kernel_b[k]
                 pair_rows.append(rows)
         return np.concatenate([value_rows, *pair_rows]).reshape(-1, (1 + d) * D)
 
@@ -608,10 +592,12 @@ def _finite_or_none(value: float) -> float | None:
     return value if np.isfinite(value) else None
 
 
-#: Multiply-adds of the single dense product (all goals) from which the Jacobian is formed by
-#: the block products instead (:meth:`_Interpolant._fill_jacobian`): below it the calls cost
-#: more than the zero blocks (docs/DESIGN.md §13).
-_BLOCK_PRODUCTS_MIN = 1_000_000
+#: Zero weights per goal (:attr:`_Interpolant._zero_weights`) from which the Jacobian is
+#: formed by block products (:meth:`_Interpolant._fill_jacobian`) instead of one dense
+#: product: below it their extra calls cost more than the zero blocks. Measured: the arm's
+#: chart (2 100) is faster with the one product, the KHR-1HV phase charts (159 600) with
+#: the blocks, from a single goal on (docs/DESIGN.md §13).
+_BLOCK_PRODUCTS_MIN = 20_000
 
 #: Step halvings of the line search before a goal counts as stalled.
 _HALVINGS = 8

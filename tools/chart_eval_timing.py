@@ -64,7 +64,7 @@ class DenseInterpolant(_Interpolant):
         n = len(self.centres)
         blocks = 1 + d + d * (d + 1) // 2
         F = np.empty((m, blocks * n + 1 + d))
-        r = [z[:, k, None] - self._centres_t[k] for k in range(d)]
+        r = [zk[:, None] - ck for zk, ck in zip(z.T, self._centre_columns, strict=True)]
         phi = F[:, :n]
         np.exp(-self.eps2 * sum(rk * rk for rk in r), out=phi)
         for k in range(d):
@@ -82,23 +82,60 @@ class DenseInterpolant(_Interpolant):
         return out[:, 0], out[:, 1:].transpose(0, 2, 1)
 
 
-def interleaved(calls: dict, repeats: int) -> dict:
-    """Median wall time (s) of each of ``calls`` (name -> function), run in turn."""
+def interleaved(calls: dict, repeats: int, burst: int = 1) -> dict:
+    """Median wall time (s) of each of ``calls`` (name -> function), taking turns
+    ``repeats`` times, each turn ``burst`` calls in a row (1: every call follows the other
+    method's, its weights evicted from the cache; 10: most calls find them warm)."""
     times = {name: [] for name in calls}
     for _ in range(repeats):
         for name, call in calls.items():
-            t0 = time.perf_counter()
-            call()
-            times[name].append(time.perf_counter() - t0)
+            for _ in range(burst):
+                t0 = time.perf_counter()
+                call()
+                times[name].append(time.perf_counter() - t0)
     return {name: float(np.median(t)) for name, t in times.items()}
 
 
+def _extended(chart: _Interpolant, z: np.ndarray):
+    """Value and Jacobian of ``chart`` at ``z`` from its coefficients in extended precision
+    (``np.longdouble``), the dense formula: the yardstick of both evaluations' rounding."""
+    L = np.longdouble
+    n, d = chart.centres.shape
+    V = chart.value_weights.astype(L)
+    eps2, z, X = L(chart.eps2), z.astype(L), chart.centres.astype(L)
+    c = 2 * eps2
+    a, cb = V[:n], V[n : (1 + d) * n].reshape(d, n, -1)
+    r = z[:, None, :] - X[None]
+    phi = np.exp(-eps2 * np.sum(r * r, axis=-1))
+    value = phi @ a + sum((r[..., k] * phi) @ cb[k] for k in range(d))
+    value = value + V[(1 + d) * n] + z @ V[(1 + d) * n + 1 :]
+    jac = [
+        phi @ cb[l]
+        - c * ((r[..., l] * phi) @ a)
+        - c * sum((r[..., k] * r[..., l] * phi) @ cb[k] for k in range(d))
+        + V[(1 + d) * n + 1 + l]
+        for l in range(d)
+    ]
+    return value, np.stack(jac, axis=-1)
+
+
 def _difference(chart: _Interpolant, z: np.ndarray) -> dict:
+    """Largest differences, relative to the largest entry: block-sparse against dense, and
+    each against the extended-precision evaluation (their rounding)."""
     new, old = chart(z, jacobian=True), DenseInterpolant.like(chart)(z, jacobian=True)
-    return {
-        "value_rel": float(np.abs(new[0] - old[0]).max() / np.abs(old[0]).max()),
-        "jacobian_rel": float(np.abs(new[1] - old[1]).max() / np.abs(old[1]).max()),
-    }
+    exact = _extended(chart, z)
+
+    def rel(x, y):
+        return float(np.abs(x - y).max() / np.abs(y).max())
+
+    out = {}
+    for i, part in enumerate(("value", "jacobian")):
+        out[part] = {
+            "block_sparse_vs_dense": rel(new[i], old[i]),
+            "dense_vs_extended": rel(old[i], exact[i]),
+            "block_sparse_vs_extended": rel(new[i], exact[i]),
+        }
+    return out
 
 
 def _timing_row(times: dict, sizes: dict, difference: dict) -> dict:
@@ -131,13 +168,15 @@ def phase_rows(chart, goals: np.ndarray, repeats: int) -> dict:
     n, d = new.centres.shape
     sizes = {"n": n, "d": d, "D": chart.joint_dim, "m": len(z)}
     out = {}
-    for name, call in {
-        "chart_poses_jacobian": lambda: chart.chart_poses(z, jacobian=True),
-        "poses_and_tangents": lambda: chart.poses_and_tangents(goals),
-    }.items():
+    for name, call, burst in [
+        ("chart_poses_jacobian", lambda: chart.chart_poses(z, jacobian=True), 1),
+        ("chart_poses_jacobian_warm", lambda: chart.chart_poses(z, jacobian=True), 10),
+        ("poses_and_tangents", lambda: chart.poses_and_tangents(goals), 1),
+    ]:
         calls = {"dense": _swapped(chart, dense, call), "block_sparse": _swapped(chart, new, call)}
         with _one_blas_thread():
-            out[name] = _timing_row(interleaved(calls, repeats), sizes, {})
+            times = interleaved(calls, repeats // burst, burst)
+        out[name] = _timing_row(times, sizes, {})
     chart.chart_ = new
     out["chart_poses_jacobian"]["difference"] = _difference(new, z)
     return out
