@@ -171,7 +171,7 @@ class _Interpolant:
             np.matmul(F[:, : len(V)], V, out=out[:, 0])
             self._fill_jacobian(F, out[:, 1:])
         else:  # a small product: one call costs less than the zero blocks
-            np.matmul(F, self._dense_weights, out=out.reshape(m, -1))
+            np.matmul(F, self._dense_weights, out=out.reshape(m, (1 + d) * V.shape[1]))
         return out[:, 0], out[:, 1:].transpose(0, 2, 1)
 
     def _features(self, z: np.ndarray, second_order: bool) -> np.ndarray:

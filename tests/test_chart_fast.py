@@ -68,3 +68,15 @@ def test_a_fitted_chart_reads_its_coefficients_back_in_the_same_layout(layout):
     assert np.abs(value - ref_value).max() <= 1e-9 * np.abs(ref_value).max()
     assert np.abs(jac - ref_jac).max() <= 1e-9 * np.abs(ref_jac).max()
     assert np.abs(chart(X) - Q).max() < 1e-6  # still the Hermite interpolant of the data
+
+
+def test_an_empty_batch_gives_empty_values_and_jacobians(layout):
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(8, 3))
+    chart = _Interpolant.from_coefficients(
+        X, rng.normal(size=(8, 2)), rng.normal(size=(8, 3, 2)), np.zeros(2), np.eye(3, 2), 0.5
+    )
+    value, jac = chart(np.zeros((0, 3)), jacobian=True)
+    assert (
+        value.shape == (0, 2) and jac.shape == (0, 2, 3) and chart(np.zeros((0, 3))).shape == (0, 2)
+    )
