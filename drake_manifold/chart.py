@@ -183,11 +183,15 @@ class _Interpolant:
         kernel = (1 + d) * n
         width = kernel + 1 + d
         F = np.empty((m, width + (d * (d + 1) // 2 * n if second_order else 0)))
-        # Per-direction (m, n) differences: a broadcast (m, n, d) array is several times
-        # slower at these sizes.
-        r = [zk[:, None] - ck for zk, ck in zip(z.T, self._centre_columns, strict=True)]
+        # Per-direction (m, n) differences, written into one buffer: a broadcast (m, n, d)
+        # array is several times slower at these sizes, and every fresh temporary costs.
+        r = np.empty((d, m, n))
+        for rk, zk, ck in zip(r, z.T, self._centre_columns, strict=True):
+            np.subtract(zk[:, None], ck, out=rk)
         phi = F[:, :n]
-        np.exp(-self.eps2 * sum(rk * rk for rk in r), out=phi)
+        exponent = np.einsum("kij,kij->ij", r, r)
+        exponent *= -self.eps2
+        np.exp(exponent, out=phi)
         for k in range(d):
             np.multiply(r[k], phi, out=F[:, (1 + k) * n : (2 + k) * n])
         F[:, kernel] = 1.0
