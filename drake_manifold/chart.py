@@ -104,14 +104,15 @@ class _Interpolant:
     tends to its affine tail instead of to zero.
 
     Value and Jacobian are linear in the features ``φ_j``, ``r_jk φ_j`` and
-    ``r_jk r_jl φ_j`` (``r = z - X_j``, ``k <= l``): one product ``features @ weights``
-    gives both, the weights fixed at fit time (:func:`_feature_weights`). The features are
-    formed from ``r`` itself, not expanded in powers of the centres, so that the large
-    coefficients of a flat Gaussian do not cancel catastrophically."""
+    ``r_jk r_jl φ_j`` (``r = z - X_j``, ``k <= l``), with weights fixed at fit time. The
+    features are formed from ``r`` itself, not expanded in powers of the centres, so that
+    the large coefficients of a flat Gaussian do not cancel catastrophically. A feature
+    block feeds few outputs (``r_k r_l φ`` only ``ds/dz_k`` and ``ds/dz_l``): the value is
+    one product, and on large charts the Jacobian a few more that skip the zero blocks
+    (:meth:`_fill_jacobian`, docs/DESIGN.md §13)."""
 
     centres: np.ndarray  # (n, d), scaled task coordinates
-    weights: np.ndarray  # (n * features + 1 + d, (1 + d) * D), the tail's rows last
-    value_weights: np.ndarray  # ((1 + d) n + 1 + d, D): the value-only product
+    value_weights: np.ndarray  # ((1 + d) n + 1 + d, D): rows a, 2ε² b_1, ..., 2ε² b_d, c0, C
     eps2: float
 
     @classmethod
@@ -137,42 +138,134 @@ class _Interpolant:
         if not np.all(np.isfinite(coef)):
             raise np.linalg.LinAlgError("the Hermite system is singular")
         m = n * (1 + d)
-        weights = _feature_weights(coef[:n], coef[n:m].reshape(n, d, D), eps2)
-        # The tail's rows: [1, z] -> value c0 + z C, Jacobian C.
-        tail_rows = np.zeros((1 + d, 1 + d, D))
-        tail_rows[0, 0], tail_rows[0, 1:], tail_rows[1:, 0] = coef[m], coef[m + 1 :], coef[m + 1 :]
-        weights = np.vstack([weights, tail_rows.reshape(1 + d, -1)])
-        value_rows = np.r_[0 : (1 + d) * n, len(weights) - 1 - d : len(weights)]
-        return cls(X, weights, weights[value_rows, :D].copy(), eps2)
+        return cls.from_coefficients(
+            X, coef[:n], coef[n:m].reshape(n, d, D), coef[m], coef[m + 1 :], eps2
+        )
+
+    @classmethod
+    def from_coefficients(
+        cls,
+        X: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+        c0: np.ndarray,
+        C: np.ndarray,
+        eps2: float,
+    ) -> _Interpolant:
+        """The interpolant with centres ``X`` ``(n, d)``, kernel coefficients ``a``
+        ``(n, D)`` and ``b`` ``(n, d, D)`` and tail ``c0`` ``(D,)``, ``C`` ``(d, D)``."""
+        D = a.shape[1]
+        kernel_b = 2.0 * eps2 * b.transpose(1, 0, 2).reshape(-1, D)  # ∂φ/∂X_k = 2ε² r_k φ
+        return cls(X, np.concatenate([a, kernel_b, c0[None], C]), eps2)
 
     def __call__(self, z: np.ndarray, jacobian: bool = False):
         """Values ``(m, D)`` at ``z`` ``(m, d)``; with ``jacobian``, also ``ds/dz``
         ``(m, D, d)``."""
         m, d = z.shape
+        V = self.value_weights
+        F = self._features(z, second_order=jacobian)
+        if not jacobian:
+            return F @ V
+        out = np.empty((m, 1 + d, V.shape[1]))
+        if self._zero_weights >= _BLOCK_PRODUCTS_MIN:
+            np.matmul(F[:, : len(V)], V, out=out[:, 0])
+            self._fill_jacobian(F, out[:, 1:])
+        else:  # a small product: one call costs less than the zero blocks
+            np.matmul(F, self._dense_weights, out=out.reshape(m, (1 + d) * V.shape[1]))
+        return out[:, 0], out[:, 1:].transpose(0, 2, 1)
+
+    def _features(self, z: np.ndarray, second_order: bool) -> np.ndarray:
+        """The features ``(m, (1 + d) n + 1 + d)`` at ``z`` ``(m, d)``: ``φ``, ``r_1 φ``,
+        ..., ``r_d φ`` (``n`` columns each), then the tail's ``1, z``; with
+        ``second_order``, then ``r_k r_l φ`` (``k <= l``, ordered by ``k``, then ``l``)."""
+        m, d = z.shape
         n = len(self.centres)
-        blocks = 1 + d + (d * (d + 1) // 2 if jacobian else 0)
-        # The features, then the affine tail's [1, z]: one product gives everything.
-        F = np.empty((m, blocks * n + 1 + d))
-        # Per-direction (m, n) differences: a broadcast (m, n, d) array is several times
-        # slower at these sizes.
-        r = [zk[:, None] - ck for zk, ck in zip(z.T, self._centre_columns, strict=True)]
+        kernel = (1 + d) * n
+        width = kernel + 1 + d
+        F = np.empty((m, width + (d * (d + 1) // 2 * n if second_order else 0)))
+        # Per-direction (m, n) differences, written into one buffer: a broadcast (m, n, d)
+        # array is several times slower at these sizes, and every fresh temporary costs.
+        r = np.empty((d, m, n))
+        for rk, zk, ck in zip(r, z.T, self._centre_columns, strict=True):
+            np.subtract(zk[:, None], ck, out=rk)
         phi = F[:, :n]
-        np.exp(-self.eps2 * sum(rk * rk for rk in r), out=phi)
+        exponent = np.einsum("kij,kij->ij", r, r)
+        exponent *= -self.eps2
+        np.exp(exponent, out=phi)
         for k in range(d):
             np.multiply(r[k], phi, out=F[:, (1 + k) * n : (2 + k) * n])
-        if jacobian:
-            col = 1 + d
+        F[:, kernel] = 1.0
+        F[:, kernel + 1 : width] = z
+        if second_order:
+            col = width
             for k in range(d):
+                first_k = F[:, (1 + k) * n : (2 + k) * n]
                 for l in range(k, d):
-                    first_l = F[:, (1 + l) * n : (2 + l) * n]
-                    np.multiply(r[k], first_l, out=F[:, col * n : (col + 1) * n])
-                    col += 1
-        F[:, blocks * n] = 1.0
-        F[:, blocks * n + 1 :] = z
-        if not jacobian:
-            return F @ self.value_weights
-        out = (F @ self.weights).reshape(m, 1 + d, -1)
-        return out[:, 0], out[:, 1:].transpose(0, 2, 1)
+                    np.multiply(r[l], first_k, out=F[:, col : col + n])
+                    col += n
+        return F
+
+    def _fill_jacobian(self, F: np.ndarray, jac: np.ndarray) -> None:
+        """Write ``ds/dz_l`` into ``jac[:, l]`` (``jac`` ``(m, d, D)``, a view of the
+        output) from the features ``F`` (:meth:`_features`, second order), one product per
+        contiguous run of features with nonzero weights, all of them blocks of the value
+        weights ``[a; c b_1; ...; c b_d; c0; C]`` (``c = 2ε²``): ``ds/dz_l = φ (c b_l)
+        - c [(r_l φ) a + Σ_k (r_k r_l φ)(c b_k)] + C_l``, summed over the centres. The run
+        ``r_k r_{k..d} φ`` feeds ``ds/dz_k`` in one product; each of its ``r_k r_l φ``
+        (``l > k``) feeds ``ds/dz_l`` in one more."""
+        n, d = self.centres.shape
+        V = self.value_weights
+        kernel_b = [V[(1 + k) * n : (2 + k) * n] for k in range(d)]  # c b_k
+        for l in range(d):
+            np.matmul(F[:, :n], kernel_b[l], out=jac[:, l])
+        inner = np.empty_like(jac)  # the bracket, scaled by -c at the end
+        for l in range(d):
+            np.matmul(F[:, (1 + l) * n : (2 + l) * n], V[:n], out=inner[:, l])
+        start = len(V)
+        for k in range(d):
+            run = F[:, start : start + (d - k) * n]
+            inner[:, k] += run @ V[(1 + k) * n : (1 + d) * n]
+            for l in range(k + 1, d):
+                inner[:, l] += run[:, (l - k) * n : (l - k + 1) * n] @ kernel_b[k]
+            start += (d - k) * n
+        inner *= -2.0 * self.eps2
+        jac += inner
+        jac += V[(1 + d) * n + 1 :]
+
+    @cached_property
+    def _zero_weights(self) -> int:
+        """The zero kernel entries of :attr:`_dense_weights` (multiply-adds per goal that the
+        block products skip): ``n D`` times the zero blocks, ``(1 + d) (1 + d + d (d + 1) / 2)``
+        blocks less the ``1 + 3 d + d²`` nonzero ones (19 of 40 for d = 3)."""
+        n, d = self.centres.shape
+        blocks = (1 + d) * (1 + d + d * (d + 1) // 2) - (1 + 3 * d + d * d)
+        return n * self.value_weights.shape[1] * blocks
+
+    @cached_property
+    def _dense_weights(self) -> np.ndarray:
+        """All of :meth:`_features`' second-order features to ``[s, ds/dz_1, ..., ds/dz_d]``
+        ``(rows, (1 + d) D)`` in one matrix, zero blocks included (small charts), from the
+        same value-weight blocks as :meth:`_fill_jacobian`."""
+        n, d = self.centres.shape
+        V = self.value_weights
+        D = V.shape[1]
+        c = 2.0 * self.eps2
+        kernel_b = V[n : (1 + d) * n].reshape(d, n, D)  # c b_k
+        value_rows = np.zeros((len(V), 1 + d, D))
+        value_rows[:, 0] = V
+        value_rows[:n, 1:] = kernel_b.transpose(1, 0, 2)
+        for k in range(d):
+            value_rows[(1 + k) * n : (2 + k) * n, 1 + k] = -c * V[:n]
+        value_rows[(1 + d) * n, 1:] = V[(1 + d) * n + 1 :]  # the tail's 1: each slope C_l
+        pair_rows = []
+        for k in range(d):
+            for l in range(k, d):
+                rows = np.zeros((n, 1 + d, D))
+                rows[:, 1 + k] -= c * kernel_b[l]
+                if l != k:
+                    rows[:, 1 + l] -= c * kernel_b[k]
+                pair_rows.append(rows)
+        return np.concatenate([value_rows, *pair_rows]).reshape(-1, (1 + d) * D)
 
     @cached_property
     def _centre_columns(self) -> tuple[np.ndarray, ...]:
@@ -192,7 +285,7 @@ class _Interpolant:
             for index in combinations_with_replacement(range(d), order):
                 features.append(np.prod([r[k] for k in index], axis=0) * features[0])
         out = np.hstack(features) @ self._hessian_weights  # (m, pairs * D)
-        out = out.reshape(m, -1, self.weights.shape[1] // (1 + d))  # (m, pairs, D)
+        out = out.reshape(m, -1, self.value_weights.shape[1])  # (m, pairs, D)
         H = np.empty((m, out.shape[2], d, d))
         for o, (k, l) in enumerate(combinations_with_replacement(range(d), 2)):
             H[:, :, k, l] = H[:, :, l, k] = out[:, o]
@@ -201,15 +294,15 @@ class _Interpolant:
     @cached_property
     def _hessian_weights(self) -> np.ndarray:
         """Weights from :meth:`hessian`'s features to its ``(k <= l)`` second derivatives,
-        from the kernel coefficients ``a``, ``b`` read back out of :attr:`weights`
-        (``a`` = the ``φ`` rows of the value, ``2ε² b_k`` = the ``r_k φ`` rows): with
+        from the kernel coefficients ``a``, ``b`` read back out of :attr:`value_weights`
+        (``a`` = the ``φ`` rows, ``2ε² b_k`` = the ``r_k φ`` rows): with
         ``c = 2ε²``, ``d²s/dz_k dz_l = Σ_j [δ_kl (-c a - c² Σ_p b_p r_p) φ
         - c² (b_k r_l + b_l r_k) φ + c² a r_k r_l φ + c³ Σ_p b_p r_p r_k r_l φ]``."""
         n, d = self.centres.shape
-        D = self.weights.shape[1] // (1 + d)
+        D = self.value_weights.shape[1]
         c = 2.0 * self.eps2
-        a = self.weights[:n, :D]
-        b = [self.weights[(1 + k) * n : (2 + k) * n, :D] / c for k in range(d)]
+        a = self.value_weights[:n]
+        b = [self.value_weights[(1 + k) * n : (2 + k) * n] / c for k in range(d)]
         monomials = [()] + [
             index for order in (1, 2, 3) for index in combinations_with_replacement(range(d), order)
         ]
@@ -227,27 +320,6 @@ class _Interpolant:
             for p in range(d):
                 W[row[tuple(sorted((p, k, l)))], :, o] += c**3 * b[p]
         return W.reshape(len(monomials) * n, len(pairs) * D)
-
-
-def _feature_weights(a: np.ndarray, b: np.ndarray, eps2: float) -> np.ndarray:
-    """Weights ``(n (1 + d + d (d + 1) / 2), (1 + d) D)`` from the features ``φ``,
-    ``r_k φ`` (k), ``r_k r_l φ`` (k <= l) to ``[s, ds/dz_1, ..., ds/dz_d]``, for kernel
-    coefficients ``a`` ``(n, D)`` and ``b`` ``(n, d, D)``: ``s = Σ φ a + 2ε² Σ_k r_k φ b_k``
-    and ``ds/dz_l = Σ (2ε² φ b_l - 2ε² r_l φ a - 4ε⁴ Σ_k r_k r_l φ b_k)``."""
-    n, d, D = b.shape
-    two = 2.0 * eps2
-    pairs = [(k, l) for k in range(d) for l in range(k, d)]
-    W = np.zeros((1 + d + len(pairs), n, 1 + d, D))
-    W[0, :, 0] = a
-    W[0, :, 1:] = two * b
-    for k in range(d):
-        W[1 + k, :, 0] = two * b[:, k]
-        W[1 + k, :, 1 + k] = -two * a
-    for row, (k, l) in enumerate(pairs, start=1 + d):
-        W[row, :, 1 + l] -= two * two * b[:, k]
-        if k != l:
-            W[row, :, 1 + k] -= two * two * b[:, l]
-    return W.reshape((1 + d + len(pairs)) * n, (1 + d) * D)
 
 
 # --------------------------------------------------------------------------------------
@@ -536,6 +608,13 @@ def held_out_rmse(
 def _finite_or_none(value: float) -> float | None:
     return value if np.isfinite(value) else None
 
+
+#: Zero weights per goal (:attr:`_Interpolant._zero_weights`) from which the Jacobian is
+#: formed by block products (:meth:`_Interpolant._fill_jacobian`) instead of one dense
+#: product: below it their extra calls cost more than the zero blocks. Measured: the arm's
+#: chart (2 100) is faster with the one product, the KHR-1HV phase charts (159 600) with
+#: the blocks, from a single goal on (docs/DESIGN.md §13).
+_BLOCK_PRODUCTS_MIN = 20_000
 
 #: Step halvings of the line search before a goal counts as stalled.
 _HALVINGS = 8
