@@ -170,6 +170,10 @@ def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
     # The Jacobians are the task map's, at the chart's pose before its ~1e-5 rad correction.
     _, exact = chart.phase_map.task_and_jacobian(poses.q)
     assert np.abs(jacobians - exact).max() < 1e-3 * np.abs(exact).max()
+    # One unchecked chord step (the step planner's, which checks on its own) lands there too.
+    q1, tangents1, jacobians1 = chart.first_step(goals)
+    assert np.abs(q1 - poses.q).max() < 1e-9
+    assert np.array_equal(tangents1, tangents) and np.array_equal(jacobians1, jacobians)
     skill = SwingSkill("left")
     for goal, q, qi in zip(goals, poses.q, d.q[i], strict=True):
         optimum = skill.solve(goal, qi).raise_if_failed().q

@@ -183,16 +183,32 @@ class PhaseChart(SensitivityChart):
         offset onto the tangent space, see ``step_planner._PhaseModel.path``)."""
         return self._chord(goals)
 
+    def first_step(self, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The chart's poses ``(n, 19)`` for ``goals`` ``(n, 3)`` after one chord step, its
+        tangent maps and task Jacobians as :meth:`poses_and_tangents` returns them, the
+        step's result not checked: one task map fewer, for callers that check the task
+        values themselves (the step planner's projection, which also refuses a goal the
+        step leaves too far off)."""
+        with _one_blas_thread():
+            goals = np.asarray(goals, dtype=float)
+            q, dq_dz, f, J, A = self._chart_and_jacobians(goals)
+            q += (dq_dz @ np.linalg.solve(A, (goals - f)[..., None]))[..., 0]
+        return q, dq_dz / self.x_scale_[None, None, :], J
+
+    def _chart_and_jacobians(self, goals: np.ndarray):
+        """The chart's poses and ``dq/dz`` at ``goals``, their task values and Jacobians, and
+        ``A = J dq/dz`` ``(n, 3, 3)``: ``d f(chart(z)) / dz``."""
+        q, dq_dz = self.chart_poses(self.chart_coordinates(goals), jacobian=True)
+        f, J = self.phase_map.task_and_jacobian(q)
+        return q, dq_dz, f, J, J @ dq_dz
+
     def _chord(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
         with _one_blas_thread():
             return self._chord_steps(goals)
 
     def _chord_steps(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
-        z = self.chart_coordinates(goals)
         goals = np.asarray(goals, dtype=float)
-        q, dq_dz = self.chart_poses(z, jacobian=True)
-        f, J = self.phase_map.task_and_jacobian(q)
-        A = J @ dq_dz  # (n, 3, 3): d f(chart(z)) / dz
+        q, dq_dz, f, J, A = self._chart_and_jacobians(goals)
         residual = goals - f
         error = np.linalg.norm(residual, axis=1)
         active = error > self.goal_tolerance

@@ -364,11 +364,12 @@ class _PhaseModel:
         """Poses for task values ``X`` ``(n, 3)`` from a sensitivity chart of this phase,
         as :meth:`transport` returns them: ``Q`` ``(n, 19)``, the chart's tangent maps
         ``G`` ``(n, 19, 3)``, the task Jacobians ``J`` ``(n, 3, 19)`` at ``Q`` and the
-        distance to the nearest demo ``(n,)``. A goal the chart's correction leaves above
-        its tolerance is left to :meth:`project` (which refuses it beyond
+        distance to the nearest demo ``(n,)``. The poses are the chart's after one chord
+        step (:meth:`~drake_manifold.humanoid.phase_chart.PhaseChart.first_step`), checked
+        by :meth:`project` (which moves them on or refuses them beyond
         :data:`ACCEPT_TOL`)."""
-        poses, G, J = chart.poses_and_tangents(X)
-        return poses.q, G, J, self.demo_distance(X)
+        Q, G, J = chart.first_step(X)
+        return Q, G, J, self.demo_distance(X)
 
     def project(
         self,
