@@ -52,6 +52,11 @@ __all__ = [
 CHORD_STEPS = 6
 #: How the chart continues beyond the demos' bounding box (see :meth:`PhaseChart.chart_poses`).
 EXTENSIONS = ("taylor", "none")
+#: The box beyond which the Taylor continuation takes over: the demos' bounding box grown
+#: by this fraction of their median nearest-neighbour spacing (chart coordinates), within
+#: which the interpolant itself is as good as inside. It keeps the swing's apex (2.2 cm,
+#: 0.08 mm above the highest demo) on the interpolant.
+BOX_MARGIN = 0.1
 #: Folds of whole demo trajectories for the shape parameter's selection.
 TRAJECTORY_FOLDS = 5
 #: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
@@ -132,15 +137,17 @@ class PhaseChart(SensitivityChart):
     def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:
         super().fit(demos, G)
         z = self.chart_coordinates(demos.x)
-        self.box_lower_, self.box_upper_ = z.min(axis=0), z.max(axis=0)
+        margin = BOX_MARGIN * float(np.median(cKDTree(z).query(z, k=2)[0][:, 1]))
+        self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
         return self
 
     def chart_poses(self, z: np.ndarray, jacobian: bool = False):
         """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` (and ``dq/dz``
         ``(n, 19, 3)``). With ``extension="taylor"``, beyond the demos' bounding box
-        (``box_lower_``/``box_upper_``) the chart's second-order Taylor polynomial at the
-        nearest point ``b`` of the box, its second derivative along ``h = z - b`` taken from
-        the Jacobian at the mirror point ``b - h`` inside: ``q(b) + (q'(b) + Δ / 2) h``
+        (``box_lower_``/``box_upper_``, grown by :data:`BOX_MARGIN`) the chart's
+        second-order Taylor polynomial at the nearest point ``b`` of the box, its second
+        derivative along ``h = z - b`` taken from the Jacobian at the mirror point ``b - h``
+        inside: ``q(b) + (q'(b) + Δ / 2) h``
         with ``Δ = q'(b) - q'(b - h)``, and its derivative ``q'(b) + Δ`` (docs/DESIGN.md
         §13.3). The interpolant's own continuation there fades towards its affine tail."""
         if self.extension == "none":
