@@ -16,9 +16,16 @@ for the humanoid (docs/DESIGN.md §13.3):
   the chart's first pose, then chord steps ``q <- q + (dq/dz) A⁻¹ (x - f(q))`` along the
   chart's tangent there (each one batched task map), instead of the generic damped Newton
   iteration with a finite-difference Jacobian and a chart evaluation per step;
+- beyond the demos' bounding box (grown by :data:`BOX_MARGIN`), the chart's second-order
+  Taylor polynomial at the nearest box point (``extension="taylor"``,
+  :meth:`PhaseChart.chart_poses`): 5-8 mm beyond the widest stance it is 0.01-0.02 deg per
+  joint off the optimiser where the interpolant's own continuation is 0.1-0.2 deg;
 - :meth:`PhaseChart.poses_and_tangents`: the poses with their tangent maps
-  ``dq/dx = (dq/dz) diag(1 / scale)`` ``(n, 19, 3)``, which the step planner's chart mode
-  needs to join the phases.
+  ``dq/dx = (dq/dz) diag(1 / scale)`` ``(n, 19, 3)`` and task Jacobians, which the step
+  planner's chart mode (its default) needs to join the phases, and
+  :meth:`PhaseChart.first_step`, the same after one unchecked chord step;
+- :func:`shipped_phase_charts`: both phases' charts on the shipped demos and
+  sensitivities, at the shapes the selection picks there (:data:`SHIPPED_SHAPES`).
 
 Right-stance queries are answered by mirror symmetry by the caller
 (:func:`~drake_manifold.humanoid.model.mirror_pose`, goal ``y -> -y``), as for every other
@@ -147,9 +154,9 @@ class PhaseChart(SensitivityChart):
         (``box_lower_``/``box_upper_``, grown by :data:`BOX_MARGIN`) the chart's
         second-order Taylor polynomial at the nearest point ``b`` of the box, its second
         derivative along ``h = z - b`` taken from the Jacobian at the mirror point ``b - h``
-        inside: ``q(b) + (q'(b) + Δ / 2) h``
-        with ``Δ = q'(b) - q'(b - h)``, and its derivative ``q'(b) + Δ`` (docs/DESIGN.md
-        §13.3). The interpolant's own continuation there fades towards its affine tail."""
+        inside: ``q(b) + (q'(b) + Δ / 2) h`` with ``Δ = q'(b) - q'(b - h)``, and its
+        derivative ``q'(b) + Δ`` (docs/DESIGN.md §13.3). The interpolant's own continuation
+        there bends towards its affine tail."""
         if self.extension == "none":
             return super().chart_poses(z, jacobian)
         inside = np.clip(z, self.box_lower_, self.box_upper_)
