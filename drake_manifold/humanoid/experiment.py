@@ -512,6 +512,7 @@ def summarise(rows: list[dict], settings: HumanoidSettings, planner: StepPlanner
             "clearance_m": planner.clearance,
             "n_anchors": planner.n_anchors,
             "swing_mode": planner.swing_mode,
+            "phase_model": "chart" if planner.charts else "anchors",
         },
         bars=BARS,
         paper=PAPER_HUMANOID,

@@ -134,8 +134,11 @@ def draw_fig4(out: Path, report: dict, paths: dict[str, np.ndarray], max_paths: 
             "weight shift": PAPER_HUMANOID["weight_shift_rmse_deg"],
         },
     )
-    mode = report.get("settings", {}).get("swing_mode", "anchors")
-    labels = [f"manifold planner\n(swing: {mode})", "optimiser\nwarm"]
+    phases = {"chart": "phase charts", "anchors": "demo anchors"}
+    label = phases[report.get("planner", {}).get("phase_model", "anchors")]
+    if report.get("settings", {}).get("swing_mode") == "geodesic":
+        label += ",\ngeodesic swing"
+    labels = [f"step planner\n({label})", "optimiser\nwarm"]
     values = [report["planner_step_time_median_s"], report["optimiser_step_time_median_s"]]
     if report.get("optimiser_cold_step_time_median_s"):
         labels.append("optimiser\ncold")
@@ -151,7 +154,7 @@ def draw_fig4(out: Path, report: dict, paths: dict[str, np.ndarray], max_paths: 
     )
     fig.subplots_adjust(wspace=0.35)
     fig.suptitle(
-        "KHR-1HV: steps planned on the learnt manifolds against the optimiser (cf. paper Fig. 4)",
+        "KHR-1HV: steps planned without the optimiser, against it (cf. paper Fig. 4)",
         y=1.02,
     )
     viz.machine_note(fig, report)
