@@ -84,8 +84,8 @@ class PhaseChart(SensitivityChart):
     (checked against the demos) or a plain ``(N, 19, 3)`` array.
     """
 
-    #: A planner proposed in place of the step planner's phases, not a baseline: the
-    #: comparison reports it beside the planner with its own bars.
+    #: A planner, not a baseline (the step planner's chart mode is built on it): the
+    #: comparison reports the chart on its own beside the planner, with its own bars.
     candidate = True
 
     def __init__(
