@@ -557,7 +557,7 @@ def _bench_walk_push(args) -> int:
     settings = dict(QUICK_SETTINGS) if args.quick else {}
     if args.seed is not None:
         settings["seeds"] = (args.seed,)
-    result = push_benchmark(json_path=args.json, **settings)
+    result = push_benchmark(json_path=args.json, progress=not args.no_progress, **settings)
     print(format_push_table(result))
     if args.json:
         print(f"wrote {args.json}")

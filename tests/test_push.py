@@ -287,3 +287,20 @@ def test_full_push_benchmark_meets_the_bars(planner):
     print(format_push_table(result))
     assert result["passed"]["ratio_min"], result["ratio_min"]
     assert result["passed"]["ratio_median"], result["ratio_median"]
+
+
+def test_bench_walk_push_cli_passes_its_options(monkeypatch, capsys):
+    import drake_manifold.humanoid.push_bench as push_bench
+    from drake_manifold.cli import main
+
+    seen = {}
+
+    def fake_benchmark(**kwargs):
+        seen.update(kwargs)
+        return {"passed": {"ratio_min": False, "ratio_median": True}}
+
+    monkeypatch.setattr(push_bench, "push_benchmark", fake_benchmark)
+    monkeypatch.setattr(push_bench, "format_push_table", lambda result: "the table")
+    assert main(["bench", "walk-push", "--no-progress", "--seed", "3"]) == 1
+    assert seen["progress"] is False and seen["seeds"] == (3,) and seen["json_path"] is None
+    assert "the table" in capsys.readouterr().out
