@@ -557,8 +557,8 @@ class StepPlanner:
 
         ``phase_model``: ``"chart"`` (default): each phase's via points from the shipped
         phase charts (:func:`~drake_manifold.humanoid.phase_chart.shipped_phase_charts`,
-        fitted on the shipped demos and sensitivities at their selected shape, about 0.5 s
-        once per process; docs/DESIGN.md §13.4); ``"anchors"``: transported from the demo
+        fitted on the shipped demos and sensitivities at their selected shape, about a
+        second once per process; docs/DESIGN.md §13.4); ``"anchors"``: transported from the demo
         anchors of the learnt manifolds (§5.2). ``kwargs`` go to the constructor
         (``n_via``, ``clearance``, ``n_anchors``, ``swing_mode``; ``charts`` overrides the
         shipped ones)."""
