@@ -369,7 +369,8 @@ class SensitivityChart(Baseline):
     selection, ``selection_`` empty and ``held_out_rmse_`` ``None``. Learnt: ``epsilon_``,
     ``held_out_rmse_``, ``selection_`` (per shape parameter: the interpolation and
     extrapolation held-out RMSE and their geometric mean, the score it is chosen by),
-    ``chart_``.
+    ``chart_``, ``spacing_`` (the demos' median nearest-neighbour distance in chart
+    coordinates).
     """
 
     name = "sensitivity chart (demos + dq*/dx)"
@@ -414,6 +415,7 @@ class SensitivityChart(Baseline):
         X = (demos.x - self.x_mean_) / self.x_scale_
         Gs = G * self.x_scale_  # dq / d(scaled x)
         spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
+        self.spacing_ = spacing
         if self.shape is not None:
             # A shape parameter chosen before (e.g. shipped with the models): no selection.
             self.epsilon_, self.held_out_rmse_, self.selection_ = self.shape / spacing, None, []

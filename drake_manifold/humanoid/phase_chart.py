@@ -144,7 +144,7 @@ class PhaseChart(SensitivityChart):
     def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:
         super().fit(demos, G)
         z = self.chart_coordinates(demos.x)
-        margin = BOX_MARGIN * float(np.median(cKDTree(z).query(z, k=2)[0][:, 1]))
+        margin = BOX_MARGIN * self.spacing_
         self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
         return self
 
