@@ -158,6 +158,21 @@ class _Interpolant:
         kernel_b = 2.0 * eps2 * b.transpose(1, 0, 2).reshape(-1, D)  # ∂φ/∂X_k = 2ε² r_k φ
         return cls(X, np.concatenate([a, kernel_b, c0[None], C]), eps2)
 
+    def with_tangents(self, ridge: float) -> _Interpolant:
+        """An interpolant of ``D (1 + d)`` outputs on the same centres and shape: this one's
+        values, then a Hermite interpolant of its Jacobian ``ds/dz`` (flattened ``(D, d)``)
+        through that Jacobian and its second derivatives at the centres. Both come from the
+        first-order features in one product, where the analytic Jacobian needs the
+        second-order ones and several more products (docs/DESIGN.md §13.3); at the centres
+        the tangents are the Jacobian itself, between them an interpolant of it."""
+        n, d = self.centres.shape
+        D = self.value_weights.shape[1]
+        jacobian = self(self.centres, jacobian=True)[1].reshape(n, D * d)
+        second = self.hessian(self.centres).reshape(n, D * d, d)
+        tangents = _Interpolant.fit(self.centres, jacobian, second, self.eps2, ridge)
+        weights = np.concatenate([self.value_weights, tangents.value_weights], axis=1)
+        return _Interpolant(self.centres, weights, self.eps2)
+
     def __call__(self, z: np.ndarray, jacobian: bool = False):
         """Values ``(m, D)`` at ``z`` ``(m, d)``; with ``jacobian``, also ``ds/dz``
         ``(m, D, d)``."""

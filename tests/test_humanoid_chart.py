@@ -184,6 +184,30 @@ def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
     assert np.abs(at_demo[0] - sens).max() < 1e-3 * np.abs(sens).max()
 
 
+def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart):
+    chart, demos = swing_chart
+    d = demos["swing"]
+    rng = np.random.default_rng(5)
+    i = rng.choice(len(d), 6, replace=False)
+    j = np.argsort(np.linalg.norm(d.x[:, None] - d.x[None, i], axis=2), axis=0)[3]
+    z_demo = chart.chart_coordinates(d.x[i])
+    z_between = chart.chart_coordinates(0.5 * (d.x[i] + d.x[j]))
+    for z, tolerance in ((z_demo, 1e-4), (z_between, 1e-3)):
+        q, jacobian = chart.chart_poses(z, jacobian=True)
+        q_t, tangents = chart.chart_poses_and_tangents(z)
+        assert tangents.shape == jacobian.shape == (len(z), 19, 3)
+        assert np.abs(q_t - q).max() < 1e-7
+        assert np.abs(tangents - jacobian).max() < tolerance * np.abs(jacobian).max()
+    # Beyond the box: the same Taylor continuation, on the tangents.
+    z_out = z_between.copy()
+    z_out[:, 1] = chart.box_lower_[1] - 0.3
+    q, jacobian = chart.chart_poses(z_out, jacobian=True)
+    q_t, tangents = chart.chart_poses_and_tangents(z_out)
+    assert np.abs(q_t - q).max() < 5e-5  # rad: the tangents' error times the distance
+    assert np.abs(tangents - jacobian).max() < 1e-2 * np.abs(jacobian).max()
+    assert not np.allclose(q, chart.chart_(np.clip(z_out, chart.box_lower_, chart.box_upper_)))
+
+
 def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing_chart):
     from drake_manifold.humanoid.phase_chart import PhaseChart
     from drake_manifold.humanoid.skills import SwingSkill

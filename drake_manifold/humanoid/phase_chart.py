@@ -12,16 +12,20 @@ for the humanoid (docs/DESIGN.md §13.3):
   demonstrated ones. The generic selection's outer slabs also hold out the ends of the
   weight shift's ``s`` range, which no step query extrapolates to, and there chose a
   kernel that extrapolates the footholds badly;
-- the task correction uses the kinematics' analytic task Jacobian: ``A = J(q) dq/dz`` at
-  the chart's first pose, then chord steps ``q <- q + (dq/dz) A⁻¹ (x - f(q))`` along the
-  chart's tangent there (each one batched task map), instead of the generic damped Newton
-  iteration with a finite-difference Jacobian and a chart evaluation per step;
+- the task correction uses the kinematics' analytic task Jacobian: ``A = J(q) T`` at
+  the chart's first pose, then chord steps ``q <- q + T A⁻¹ (x - f(q))`` along the
+  chart's tangents ``T`` there (each one batched task map), instead of the generic damped
+  Newton iteration with a finite-difference Jacobian and a chart evaluation per step. The
+  tangents ``T`` come with the poses from one product: a Hermite interpolant of the
+  chart's Jacobian ``dq/dz`` through its values and second derivatives at the demos
+  (:meth:`PhaseChart.chart_poses_and_tangents`, within 1e-3 of ``dq/dz``), which costs
+  about two thirds of the analytic Jacobian;
 - beyond the demos' bounding box (grown by :data:`BOX_MARGIN`), the chart's second-order
   Taylor polynomial at the nearest box point (``extension="taylor"``,
   :meth:`PhaseChart.chart_poses`): 5-8 mm beyond the widest stance it is 0.01-0.02 deg per
   joint off the optimiser where the interpolant's own continuation is 0.1-0.2 deg;
 - :meth:`PhaseChart.poses_and_tangents`: the poses with their tangent maps
-  ``dq/dx = (dq/dz) diag(1 / scale)`` ``(n, 19, 3)`` and task Jacobians, which the step
+  ``dq/dx = T diag(1 / scale)`` ``(n, 19, 3)`` and task Jacobians, which the step
   planner's chart mode (its default) needs to join the phases, and
   :meth:`PhaseChart.first_step`, the same after one unchecked chord step;
 - :func:`shipped_phase_charts`: both phases' charts on the shipped demos and
@@ -146,6 +150,8 @@ class PhaseChart(SensitivityChart):
         z = self.chart_coordinates(demos.x)
         margin = BOX_MARGIN * self.spacing_
         self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
+        with _one_blas_thread():  # the same weights in every process, whatever its threads
+            self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
         return self
 
     def chart_poses(self, z: np.ndarray, jacobian: bool = False):
@@ -159,18 +165,48 @@ class PhaseChart(SensitivityChart):
         there bends towards its affine tail."""
         if self.extension == "none":
             return super().chart_poses(z, jacobian)
-        inside = np.clip(z, self.box_lower_, self.box_upper_)
-        rows = np.flatnonzero(np.any(inside != z, axis=1))
+        inside, rows = self._box_rows(z)
         if not len(rows):
             return super().chart_poses(z, jacobian)
-        h = (z - inside)[rows]
         # One evaluation for the box points and the mirror points.
-        q, dq_dz = super().chart_poses(np.vstack([inside, inside[rows] - h]), jacobian=True)
+        points = _with_mirror_points(z, inside, rows)
+        q, dq_dz = self._continued(z, inside, rows, super().chart_poses(points, jacobian=True))
+        return (q, dq_dz) if jacobian else q
+
+    def chart_poses_and_tangents(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` and its tangents
+        ``(n, 19, 3)``: the Hermite interpolant of ``dq/dz`` (``tangent_chart_``, through
+        the chart's Jacobian and second derivatives at the demos) in place of the analytic
+        ``dq/dz``, both from one product. On the shipped charts the tangents are within
+        1e-3 of ``dq/dz`` (relative; 1e-4 typical) between the demos, and the poses the
+        same to 1e-8 rad. Beyond the box, the same Taylor polynomial as :meth:`chart_poses`
+        with the tangents as its derivatives: its poses differ by the tangents' error times
+        the distance (1e-5 rad at 0.3 chart units)."""
+        D = self.joint_dim
+        inside, rows = self._box_rows(z)
+        if self.extension == "none" or not len(rows):
+            out = self.tangent_chart_(z)
+            return out[:, :D], out[:, D:].reshape(len(z), D, -1)
+        out = self.tangent_chart_(_with_mirror_points(z, inside, rows))
+        both = (out[:, :D], out[:, D:].reshape(len(out), D, -1))
+        return self._continued(z, inside, rows, both)
+
+    def _box_rows(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``z`` clipped to the grown box, and the rows that lie beyond it."""
+        inside = np.clip(z, self.box_lower_, self.box_upper_)
+        return inside, np.flatnonzero(np.any(inside != z, axis=1))
+
+    @staticmethod
+    def _continued(z, inside, rows, evaluated) -> tuple[np.ndarray, np.ndarray]:
+        """The Taylor continuation from the poses and derivatives ``evaluated`` at the box
+        points ``inside`` and then at the mirror points of ``rows`` (see :meth:`chart_poses`)."""
+        q, dq_dz = evaluated
         m = len(z)
+        h = (z - inside)[rows]
         q, dq_dz, bend = q[:m], dq_dz[:m], dq_dz[rows] - dq_dz[m:]
         q[rows] += np.einsum("mDk,mk->mD", dq_dz[rows] + 0.5 * bend, h)
         dq_dz[rows] += bend
-        return (q, dq_dz) if jacobian else q
+        return q, dq_dz
 
     def describe(self) -> dict:
         return {
@@ -180,6 +216,7 @@ class PhaseChart(SensitivityChart):
             "trajectory_selection": self.trajectory_selection_,
             "correction": self.correction,
             "extension": self.extension,
+            "tangents": "Hermite interpolant of dq/dz (values and second derivatives at the demos)",
         }
 
     def correct(self, goals: np.ndarray) -> ChartPoses:
@@ -210,9 +247,10 @@ class PhaseChart(SensitivityChart):
         return q, dq_dz / self.x_scale_[None, None, :], J
 
     def _chart_and_jacobians(self, goals: np.ndarray):
-        """The chart's poses and ``dq/dz`` at ``goals``, their task values and Jacobians, and
-        ``A = J dq/dz`` ``(n, 3, 3)``: ``d f(chart(z)) / dz``."""
-        q, dq_dz = self.chart_poses(self.chart_coordinates(goals), jacobian=True)
+        """The chart's poses and tangents (:meth:`chart_poses_and_tangents`) at ``goals``,
+        their task values and Jacobians, and ``A = J dq/dz`` ``(n, 3, 3)``:
+        ``d f(chart(z)) / dz``."""
+        q, dq_dz = self.chart_poses_and_tangents(self.chart_coordinates(goals))
         f, J = self.phase_map.task_and_jacobian(q)
         return q, dq_dz, f, J, J @ dq_dz
 
@@ -250,6 +288,11 @@ class PhaseChart(SensitivityChart):
             active &= error > self.goal_tolerance
         tangents = dq_dz / self.x_scale_[None, None, :]
         return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents, J
+
+
+def _with_mirror_points(z: np.ndarray, inside: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The box points ``inside`` of ``z``, then the mirror points ``b - h`` of ``rows``."""
+    return np.vstack([inside, 2.0 * inside[rows] - z[rows]])
 
 
 @cache

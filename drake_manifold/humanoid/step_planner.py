@@ -119,7 +119,9 @@ class PhasePlan:
     order); ``task`` ``(n, 3)`` the phase skill's task values along it (stance-sole frame:
     metres, and ``s`` for the weight shift); ``planner_time_s`` wall time of this phase;
     ``anchor_distance`` the largest task-space distance from a via point to its nearest demo
-    anchor (m; for the weight shift the foothold's distance to the nearest demo foothold).
+    anchor (m; for the weight shift the foothold's distance to the nearest demo foothold),
+    ``None`` in chart mode, which moves no anchors (a goal beyond the learnt region is
+    reported by :class:`~drake_manifold.manifold.OutsideSupportWarning`, with its distance).
     """
 
     name: str
@@ -127,7 +129,7 @@ class PhasePlan:
     path: np.ndarray
     task: np.ndarray
     planner_time_s: float
-    anchor_distance: float = 0.0
+    anchor_distance: float | None = None
 
 
 @dataclass
@@ -347,29 +349,22 @@ class _PhaseModel:
         J = np.sum(Wf[..., None] * J1.reshape(n, K, 3, _D), axis=1)
         return Q, G, J, dist
 
-    def demo_distance(self, X: np.ndarray) -> np.ndarray:
-        """Task-space distance ``(n,)`` from each task value ``X`` ``(n, 3)`` to the nearest
-        demo (weight shift: from the foothold to the nearest demo foothold)."""
-        if self.kind == "swing":
-            return self.tree.query(X)[0]
-        foot = X[:, :2].mean(axis=0)
-        return np.full(len(X), np.min(np.linalg.norm(self.footholds - foot, axis=1)))
-
     def place(self, X: np.ndarray, chart=None):
         """Poses for task values ``X`` ``(n, 3)``: :meth:`transport` from the demo anchors,
-        or with ``chart`` :meth:`from_chart`; same returns."""
-        return self.transport(X) if chart is None else self.from_chart(chart, X)
+        or with ``chart`` :meth:`from_chart`; same returns, but no anchor distance
+        (``None``) from the chart."""
+        if chart is None:
+            return self.transport(X)
+        return (*self.from_chart(chart, X), None)
 
     def from_chart(self, chart, X: np.ndarray):
-        """Poses for task values ``X`` ``(n, 3)`` from a sensitivity chart of this phase,
-        as :meth:`transport` returns them: ``Q`` ``(n, 19)``, the chart's tangent maps
-        ``G`` ``(n, 19, 3)``, the task Jacobians ``J`` ``(n, 3, 19)`` at ``Q`` and the
-        distance to the nearest demo ``(n,)``. The poses are the chart's after one chord
-        step (:meth:`~drake_manifold.humanoid.phase_chart.PhaseChart.first_step`), checked
-        by :meth:`project` (which moves them on or refuses them beyond
-        :data:`ACCEPT_TOL`)."""
-        Q, G, J = chart.first_step(X)
-        return Q, G, J, self.demo_distance(X)
+        """Poses for task values ``X`` ``(n, 3)`` from a sensitivity chart of this phase:
+        ``Q`` ``(n, 19)``, the chart's tangent maps ``G`` ``(n, 19, 3)`` and the task
+        Jacobians ``J`` ``(n, 3, 19)`` at ``Q``, as :meth:`transport` returns them. The poses
+        are the chart's after one chord step
+        (:meth:`~drake_manifold.humanoid.phase_chart.PhaseChart.first_step`), checked by
+        :meth:`project` (which moves them on or refuses them beyond :data:`ACCEPT_TOL`)."""
+        return chart.first_step(X)
 
     def project(
         self,
@@ -425,16 +420,28 @@ class _PhaseModel:
         """Via points on the manifold for the task path ``X`` ``(n, 3)``: transported from
         the demo anchors, or, with ``chart`` (a fitted
         :class:`~drake_manifold.humanoid.phase_chart.PhaseChart` of this phase), the
-        chart's poses (:meth:`from_chart`).
+        chart's poses (:meth:`from_chart`); then :meth:`join`, which returns the via points
+        ``(n, 19)``, the relative kinematics at them and the distance to the nearest demo
+        anchor of each via point ``(n,)`` (``None`` with ``chart``)."""
+        return self.join(self.place(X, chart), X, tol, q_first, q_last)
+
+    def join(
+        self,
+        placed: tuple,
+        X: np.ndarray,
+        tol: float,
+        q_first: np.ndarray | None = None,
+        q_last: np.ndarray | None = None,
+    ):
+        """The via points of :meth:`path` from the poses ``placed`` (:meth:`place`'s returns)
+        for the task path ``X`` ``(n, 3)``.
 
         With ``q_first``/``q_last`` the path starts/ends exactly there: the difference
         between the given pose and the manifold's own pose of ``X[0]``/``X[-1]`` is faded
         out along the path (only its part normal to the manifold, so the task values
-        stay), and the fixed ends are not moved by the projection. Returns the via points
-        ``(n, 19)``, the relative kinematics at them and the distance to the nearest demo
-        anchor of each via point ``(n,)``.
-        """
-        Q, G, J, dist = self.place(X, chart)
+        stay), and the fixed ends are not moved by the projection."""
+        Q, G, J, dist = placed
+        Q = Q.copy()
         n = len(X)
         ramp = smoothstep(np.linspace(0.0, 1.0, n))
         start, stop = 0, n
@@ -451,6 +458,12 @@ class _PhaseModel:
             stop = n - 1
         Q, rel = self.project(Q, X, G, tol, slice(start, stop))
         return Q, rel, dist
+
+
+def _metres(values: np.ndarray) -> str:
+    """``values`` as ``[a, b]`` to 0.1 mm, for the planner's messages: a step beyond the
+    learnt region formats three of them, and ``np.array2string`` takes ~50 µs each."""
+    return "[" + ", ".join(f"{v:.4f}" for v in values) + "]"
 
 
 def _check_charts(charts: dict | None) -> dict | None:
@@ -608,45 +621,37 @@ class StepPlanner:
         """``foothold`` ``(2,)`` in LEFT-stance coordinates: an error beyond the robot's reach,
         a warning (with the distance) outside the learnt region."""
         p = np.array([foothold[0], foothold[1], 0.0])
+        where = f"{what} foothold {_metres(foothold)} m (left-stance frame"
         if np.any(p < REACH_LOWER_LEFT) or np.any(p > REACH_UPPER_LEFT):
             raise UnreachableGoalError(
-                f"{what} foothold {np.array2string(foothold, precision=4)} m (left-stance "
-                f"frame; y mirrored for the right stance) is out of the robot's reach: dx in "
+                f"{where}; y mirrored for the right stance) is out of the robot's reach: dx in "
                 f"[{REACH_LOWER_LEFT[0]}, {REACH_UPPER_LEFT[0]}], dy in "
                 f"[{REACH_LOWER_LEFT[1]}, {REACH_UPPER_LEFT[1]}]"
             )
         region = self.swing_manifold.region
         box = TaskRegion(region.lower[:2], region.upper[:2])
         distance = float(box.distance(foothold))
+        outside = (
+            f"{where}) lies {distance * 1000:.1f} mm outside the learnt footholds "
+            f"[{_metres(box.lower)} .. {_metres(box.upper)}] m"
+        )
         if distance > MAX_EXTRAPOLATION_M:
             raise PlanningError(
-                f"{what} foothold {np.array2string(foothold, precision=4)} m (left-stance "
-                f"frame) lies {distance * 1000:.1f} mm outside the learnt footholds "
-                f"[{box.lower} .. {box.upper}] m, beyond the {MAX_EXTRAPOLATION_M * 1000:.0f} mm "
-                "the manifold extrapolates accurately; learn from demos that cover it"
+                f"{outside}, beyond the {MAX_EXTRAPOLATION_M * 1000:.0f} mm the manifold "
+                "extrapolates accurately; learn from demos that cover it"
             )
         if distance > self.swing_manifold.warn_distance:
-            message = (
-                f"{what} foothold {np.array2string(foothold, precision=4)} m (left-stance "
-                f"frame) lies {distance * 1000:.1f} mm outside the learnt footholds "
-                f"[{box.lower} .. {box.upper}] m: the plan extrapolates the manifold"
-            )
+            message = f"{outside}: the plan extrapolates the manifold"
             notes.append(message)
             warnings.warn(OutsideSupportWarning(message, distance), stacklevel=3)
 
-    def _check_start_on_manifold(
-        self, q0: np.ndarray, foothold: np.ndarray, s: float, notes: list[str]
-    ) -> None:
-        """Compare the start pose with the manifold's own pose at its task value: a start far
-        off the manifold makes the whole weight shift inaccurate. In chart mode that pose is
-        the weight-shift chart's before its task correction: within ~1e-5 rad of the
-        corrected one, far below the warning's 0.02 rad, at a twentieth of the cost."""
-        if self.charts:
-            chart = self.charts["weight_shift"]
-            z = chart.chart_coordinates(np.array([[foothold[0], foothold[1], s]]))
-            own = chart.chart_poses(z)[0]
-        else:
-            own = self._double_support_pose(foothold, s)
+    def _check_start_on_manifold(self, q0: np.ndarray, own: np.ndarray, notes: list[str]) -> None:
+        """Compare the start pose ``q0`` with ``own``, the manifold's own pose at its task
+        value: a start far off the manifold makes the whole weight shift inaccurate. In
+        chart mode that pose is the weight-shift chart's first via point after its one
+        chord step (within ~1e-5 rad of the projected one, far below the warning's 0.02
+        rad), which the weight shift places anyway; with the anchors, the double-support
+        pose (:meth:`initial_pose`)."""
         offset = float(np.linalg.norm(q0 - own))
         if offset > START_OFFSET_MAX_RAD:
             raise PlanningError(
@@ -766,12 +771,13 @@ class StepPlanner:
         start = x_ws0[:2].copy()
         self._check_foothold(start, "start", notes)
         self._check_foothold(goal, "target", notes)
-        self._check_start_on_manifold(q0, start, float(x_ws0[2]), notes)
+        charts = self.charts or {}
+        if not charts:
+            self._check_start_on_manifold(q0, self._double_support_pose(start, x_ws0[2]), notes)
 
         # The swing first: lift-off at the start foothold (the weight fully on the stance
         # foot), along the demos' arc, touch-down exactly at the target.
         t0 = time.perf_counter()
-        charts = self.charts or {}
         X_sw = swing_goals(start, goal, self.n_via, self.clearance)
         Q_sw, rel_sw, d_sw = sw.path(X_sw, TASK_TOL, chart=charts.get("swing"))
         if self.swing_mode == "geodesic":
@@ -782,9 +788,10 @@ class StepPlanner:
         # Then the weight shift from q_start: (dx0, dy0, s) with s -> 1, the other foot
         # planted, ending exactly at the swing's lift-off pose.
         X_ws = weight_shift_goals(start, self.n_via, float(x_ws0[2]))
-        Q_ws, rel_ws, d_ws = ws.path(
-            X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0], chart=charts.get("weight_shift")
-        )
+        placed = ws.place(X_ws, charts.get("weight_shift"))
+        if charts:  # the chart's own pose at the start's task value: the first via point
+            self._check_start_on_manifold(q0, placed[0][0], notes)
+        Q_ws, rel_ws, d_ws = ws.join(placed, X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0])
         t2 = time.perf_counter()
         f_ws = weight_shift_task_from(rel_ws, False)[0]
         f_sw = rel_sw.p
@@ -796,7 +803,8 @@ class StepPlanner:
         ):
             if right:
                 Q, f = mirror_pose(Q), mirror_task(f)
-            phases.append(PhasePlan(name, stance, Q, f, elapsed, float(np.max(dist))))
+            anchor = None if dist is None else float(np.max(dist))
+            phases.append(PhasePlan(name, stance, Q, f, elapsed, anchor))
         start_out = mirror_task(start) if right else start
         return StepPlan(
             stance,
