@@ -154,16 +154,20 @@ def test_phase_chart_refuses_other_sensitivities(swing_chart):
         PhaseChart("swing", correction="exact")
 
 
+def _between_demos(d: DemoSet, count: int, seed: int, neighbour: int):
+    """``count`` random demos (indices) and the midpoints of their task values with their
+    ``neighbour``-th nearest demo's: goals between the demo arcs."""
+    i = np.random.default_rng(seed).choice(len(d), count, replace=False)
+    j = np.argsort(np.linalg.norm(d.x[:, None] - d.x[None, i], axis=2), axis=0)[neighbour]
+    return i, 0.5 * (d.x[i] + d.x[j])
+
+
 def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
     from drake_manifold.humanoid.skills import SwingSkill
 
     chart, demos = swing_chart
     d = demos["swing"]
-    # Between the demo arcs: the midpoints of random pairs of nearby demos.
-    rng = np.random.default_rng(3)
-    i = rng.choice(len(d), 4, replace=False)
-    j = np.argsort(np.linalg.norm(d.x[:, None] - d.x[None, i], axis=2), axis=0)[5]
-    goals = 0.5 * (d.x[i] + d.x[j])
+    i, goals = _between_demos(d, 4, seed=3, neighbour=5)
     poses, tangents, jacobians = chart.poses_and_tangents(goals)
     assert poses.converged.all() and poses.task_error.max() <= 1e-9
     assert tangents.shape == (4, 19, 3)
@@ -187,11 +191,9 @@ def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
 def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart):
     chart, demos = swing_chart
     d = demos["swing"]
-    rng = np.random.default_rng(5)
-    i = rng.choice(len(d), 6, replace=False)
-    j = np.argsort(np.linalg.norm(d.x[:, None] - d.x[None, i], axis=2), axis=0)[3]
+    i, between = _between_demos(d, 6, seed=5, neighbour=3)
     z_demo = chart.chart_coordinates(d.x[i])
-    z_between = chart.chart_coordinates(0.5 * (d.x[i] + d.x[j]))
+    z_between = chart.chart_coordinates(between)
     for z, tolerance in ((z_demo, 1e-4), (z_between, 1e-3)):
         q, jacobian = chart.chart_poses(z, jacobian=True)
         q_t, tangents = chart.chart_poses_and_tangents(z)

@@ -5,13 +5,13 @@ Usage: python tools/step_timing.py [--rounds 3] [--seeds 0 1 2] [--json out.json
 
 The queries are ``drake-manifold bench --baselines``'s (10 interpolation and 10
 extrapolation steps per seed, :func:`~drake_manifold.humanoid.baselines.step_goals`). Before
-every step a 16 MB copy evicts the caches, as the optimiser's solves do between the bench's
+every step an 8 MB copy evicts the caches, as the optimiser's solves do between the bench's
 steps. Each round plans every step twice, once per mode, in alternating order:
 ``tangents`` (the shipped planner: poses and tangents from one product,
 ``PhaseChart.chart_poses_and_tangents``) and ``analytic`` (the same planner with the
 chart's analytic Jacobian in their place). Prints the median phase and step times (ms) per
-query kind, the ratios analytic / tangents and the largest difference of the planned paths
-(rad) (docs/DESIGN.md §13.3).
+query kind, the ratios analytic / tangents and, per kind, the largest difference of the
+planned paths (rad) (docs/DESIGN.md §13.3).
 """
 
 from __future__ import annotations
@@ -57,12 +57,12 @@ def _jobs(planner, seeds: list[int]) -> list[tuple[str, tuple]]:
     return jobs
 
 
-def _rounds(planner, jobs: list, rounds: int) -> tuple[dict, float]:
-    """Phase and step times (s) per mode and ``phase/kind``, and the largest path
+def _rounds(planner, jobs: list, rounds: int) -> tuple[dict, dict]:
+    """Phase and step times (s) per mode and ``phase/kind``, and per kind the largest path
     difference between the modes (rad)."""
-    source, scratch = np.ones(2_000_000), np.empty(2_000_000)
+    source, scratch = np.ones(1_000_000), np.empty(1_000_000)
     times: dict = {mode: {} for mode in MODES}
-    difference = 0.0
+    difference = {"interp": 0.0, "extrap": 0.0}
     for r in range(rounds):
         for kind, job in jobs:
             paths = {}
@@ -75,7 +75,7 @@ def _rounds(planner, jobs: list, rounds: int) -> tuple[dict, float]:
                     times[mode].setdefault(key, []).append(phase.planner_time_s)
                 times[mode].setdefault(f"step/{kind}", []).append(plan.planner_time_s)
             step_difference = np.abs(paths["tangents"] - paths["analytic"]).max()
-            difference = max(difference, float(step_difference))
+            difference[kind] = max(difference[kind], float(step_difference))
     plan_in_mode(planner, "tangents", jobs[0][1])  # leave the shipped mode behind
     return times, difference
 

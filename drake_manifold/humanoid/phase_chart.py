@@ -181,7 +181,7 @@ class PhaseChart(SensitivityChart):
         1e-3 of ``dq/dz`` (relative; 1e-4 typical) between the demos, and the poses the
         same to 1e-8 rad. Beyond the box, the same Taylor polynomial as :meth:`chart_poses`
         with the tangents as its derivatives: its poses differ by the tangents' error times
-        the distance (1e-5 rad at 0.3 chart units)."""
+        the distance (up to 3e-4 rad on the bench's extrapolated goals)."""
         D = self.joint_dim
         inside, rows = self._box_rows(z)
         if self.extension == "none" or not len(rows):
