@@ -207,7 +207,7 @@ def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart)
     q_t, tangents = chart.chart_poses_and_tangents(z_out)
     assert np.abs(q_t - q).max() < 5e-5  # rad: the tangents' error times the distance
     assert np.abs(tangents - jacobian).max() < 1e-2 * np.abs(jacobian).max()
-    assert not np.allclose(q, chart.chart_(np.clip(z_out, chart.box_lower_, chart.box_upper_)))
+    assert not np.allclose(q_t, chart.chart_(np.clip(z_out, chart.box_lower_, chart.box_upper_)))
 
 
 def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing_chart):
@@ -228,6 +228,11 @@ def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing
     assert np.allclose(q_out, q_face - 1e-7 * J_face[:, :, 1], atol=1e-12)
     assert np.allclose(J_out, J_face, atol=1e-5)
     assert np.array_equal(chart.chart_poses(z_face), plain.chart_poses(z_face))
+    # Without the continuation, goals beyond the box get the analytic Jacobian: the tangent
+    # interpolant tends to its own affine tail out there.
+    far = z_face - np.array([[0.0, 3.0, 0.0]])
+    for got, want in zip(plain.chart_poses_and_tangents(far), plain.chart_poses(far, True)):
+        assert np.array_equal(got, want)
     # On the ground 5-8 mm beyond the widest demonstrated stance, where the interpolant's
     # own continuation is 0.1-0.2 deg per joint off the optimiser, the polynomial is closer.
     goals = np.array([[0.015, -0.098, 0.0], [-0.004, -0.096, 0.0], [0.028, -0.097, 0.0]])

@@ -4,8 +4,10 @@
 Usage: python tools/chart_eval_timing.py [--repeats 400] [--arm-queries 20] [--json out.json]
 
 On the shipped KHR-1HV phase charts (30 goals from the demos' own task values) it times
-``chart_poses(z, jacobian=True)`` and the phase's chart correction ``poses_and_tangents``,
-both under the one-BLAS-thread limit the phase chart applies; on the arm (seed 0, the
+``chart_poses(z, jacobian=True)``, cold and warm, under the one-BLAS-thread limit the phase
+chart applies (the chart's correction takes its tangents from ``tangent_chart_`` since
+docs/DESIGN.md §13.3, which this layout does not touch: ``tools/step_timing.py`` times
+that); on the arm (seed 0, the
 bench's chart and 30 via points) the chart geodesic's ``plan`` per path. Prints medians,
 ratios (dense / block-sparse) and the largest difference of the two evaluations
 (docs/DESIGN.md §13).
@@ -159,7 +161,7 @@ def _swapped(chart: SensitivityChart, interpolant: _Interpolant, call):
 
 
 def phase_rows(chart, goals: np.ndarray, repeats: int) -> dict:
-    """``chart_poses(z, jacobian=True)`` (one BLAS thread) and ``poses_and_tangents(goals)``
+    """``chart_poses(z, jacobian=True)`` (one BLAS thread, cold and warm)
     of one phase chart, dense against block-sparse."""
     from drake_manifold.humanoid.phase_chart import _one_blas_thread
 
@@ -171,7 +173,6 @@ def phase_rows(chart, goals: np.ndarray, repeats: int) -> dict:
     for name, call, burst in [
         ("chart_poses_jacobian", lambda: chart.chart_poses(z, jacobian=True), 1),
         ("chart_poses_jacobian_warm", lambda: chart.chart_poses(z, jacobian=True), 10),
-        ("poses_and_tangents", lambda: chart.poses_and_tangents(goals), 1),
     ]:
         calls = {"dense": _swapped(chart, dense, call), "block_sparse": _swapped(chart, new, call)}
         with _one_blas_thread():

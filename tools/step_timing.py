@@ -11,7 +11,8 @@ steps. Each round plans every step twice, once per mode, in alternating order:
 ``PhaseChart.chart_poses_and_tangents``) and ``analytic`` (the same planner with the
 chart's analytic Jacobian in their place). Prints the median phase and step times (ms) per
 query kind, the ratios analytic / tangents and, per kind, the largest difference of the
-planned paths (rad) (docs/DESIGN.md §13.3).
+planned paths (rad) (docs/DESIGN.md §13.3). All 60 steps are timed, also the 3-4 per seed
+that the bench leaves out for want of an optimiser's ground truth.
 """
 
 from __future__ import annotations
@@ -76,7 +77,6 @@ def _rounds(planner, jobs: list, rounds: int) -> tuple[dict, dict]:
                 times[mode].setdefault(f"step/{kind}", []).append(plan.planner_time_s)
             step_difference = np.abs(paths["tangents"] - paths["analytic"]).max()
             difference[kind] = max(difference[kind], float(step_difference))
-    plan_in_mode(planner, "tangents", jobs[0][1])  # leave the shipped mode behind
     return times, difference
 
 
@@ -85,10 +85,14 @@ def timings(rounds: int, seeds: list[int]) -> dict:
     from drake_manifold.humanoid.step_planner import StepPlanner
 
     planner = StepPlanner.default()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", OutsideSupportWarning)
-        jobs = _jobs(planner, seeds)
-        times, difference = _rounds(planner, jobs, rounds)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OutsideSupportWarning)
+            jobs = _jobs(planner, seeds)
+            times, difference = _rounds(planner, jobs, rounds)
+    finally:  # the shipped charts are shared by the whole process
+        for chart in planner.charts.values():
+            chart.__dict__.pop("chart_poses_and_tangents", None)
     medians = {
         mode: {key: float(np.median(v)) * 1e3 for key, v in sorted(rows.items())}
         for mode, rows in times.items()

@@ -18,8 +18,8 @@ for the humanoid (docs/DESIGN.md §13.3):
   Newton iteration with a finite-difference Jacobian and a chart evaluation per step. The
   tangents ``T`` come with the poses from one product: a Hermite interpolant of the
   chart's Jacobian ``dq/dz`` through its values and second derivatives at the demos
-  (:meth:`PhaseChart.chart_poses_and_tangents`, within 1e-3 of ``dq/dz``), which costs
-  about two thirds of the analytic Jacobian;
+  (:meth:`PhaseChart.chart_poses_and_tangents`, within about 2e-3 of ``dq/dz`` in the box),
+  which costs about two thirds of the analytic Jacobian;
 - beyond the demos' bounding box (grown by :data:`BOX_MARGIN`), the chart's second-order
   Taylor polynomial at the nearest box point (``extension="taylor"``,
   :meth:`PhaseChart.chart_poses`): 5-8 mm beyond the widest stance it is 0.01-0.02 deg per
@@ -72,7 +72,8 @@ BOX_MARGIN = 0.1
 TRAJECTORY_FOLDS = 5
 #: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
 #: demos and sensitivities (seed 0; a test re-runs the selection and compares), so that the
-#: shipped planner fits its charts without re-running it: ~0.2 s a phase instead of ~5 s.
+#: shipped planner fits its charts without re-running it: ~0.5 s a phase (with its tangents)
+#: instead of ~5 s.
 SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.03}
 
 
@@ -150,7 +151,9 @@ class PhaseChart(SensitivityChart):
         z = self.chart_coordinates(demos.x)
         margin = BOX_MARGIN * self.spacing_
         self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
-        with _one_blas_thread():  # the same weights in every process, whatever its threads
+        # Derived from chart_: refit it whenever chart_ changes. One BLAS thread: the same
+        # weights in every process, whatever its threads.
+        with _one_blas_thread():
             self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
         return self
 
@@ -178,15 +181,22 @@ class PhaseChart(SensitivityChart):
         ``(n, 19, 3)``: the Hermite interpolant of ``dq/dz`` (``tangent_chart_``, through
         the chart's Jacobian and second derivatives at the demos) in place of the analytic
         ``dq/dz``, both from one product. On the shipped charts the tangents are within
-        1e-3 of ``dq/dz`` (relative; 1e-4 typical) between the demos, and the poses the
-        same to 1e-8 rad. Beyond the box, the same Taylor polynomial as :meth:`chart_poses`
-        with the tangents as its derivatives: its poses differ by the tangents' error times
-        the distance (up to 3e-4 rad on the bench's extrapolated goals)."""
+        6e-4 of ``dq/dz`` (relative; 1e-4 typical) on the bench's goals between the demos
+        (at most 2.4e-3 on uniform samples of the swing's box, far from any demo), and the
+        poses the same to 1e-8 rad. Beyond the box,
+        the same Taylor polynomial as :meth:`chart_poses` with the tangents as its
+        derivatives: its poses differ by the tangents' error times the distance (up to 3e-4
+        rad on the bench's extrapolated goals), and its slope steps by the tangents' error
+        at the box's faces. With ``extension="none"``, goals beyond the box get the analytic
+        Jacobian (the tangent interpolant tends to its own affine tail there, where the
+        chart's slope tends to a constant)."""
         D = self.joint_dim
         inside, rows = self._box_rows(z)
-        if self.extension == "none" or not len(rows):
+        if not len(rows):
             out = self.tangent_chart_(z)
             return out[:, :D], out[:, D:].reshape(len(z), D, -1)
+        if self.extension == "none":
+            return super().chart_poses(z, jacobian=True)
         out = self.tangent_chart_(_with_mirror_points(z, inside, rows))
         both = (out[:, :D], out[:, D:].reshape(len(out), D, -1))
         return self._continued(z, inside, rows, both)

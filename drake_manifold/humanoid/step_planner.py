@@ -473,7 +473,8 @@ def _check_charts(charts: dict | None) -> dict | None:
     if not isinstance(charts, dict) or set(charts) != {"swing", "weight_shift"}:
         raise InputError("charts must map 'swing' and 'weight_shift' to their phase charts")
     for kind, chart in charts.items():
-        if getattr(chart, "kind", None) != kind or not hasattr(chart, "chart_"):
+        fitted = hasattr(chart, "chart_") and hasattr(chart, "tangent_chart_")
+        if getattr(chart, "kind", None) != kind or not fitted:
             raise InputError(
                 f"charts[{kind!r}] must be a fitted PhaseChart of the {kind!r} phase, got "
                 f"{type(chart).__name__}"
@@ -649,9 +650,10 @@ class StepPlanner:
         """Compare the start pose ``q0`` with ``own``, the manifold's own pose at its task
         value: a start far off the manifold makes the whole weight shift inaccurate. In
         chart mode that pose is the weight-shift chart's first via point after its one
-        chord step (within ~1e-5 rad of the projected one, far below the warning's 0.02
-        rad), which the weight shift places anyway; with the anchors, the double-support
-        pose (:meth:`initial_pose`)."""
+        chord step (inside the box within ~1e-10 rad of the projected one, far below the
+        warning's 0.02 rad), which the weight shift places anyway, so the check comes after
+        the swing is planned; with the anchors, the double-support pose
+        (:meth:`initial_pose`), before anything is planned."""
         offset = float(np.linalg.norm(q0 - own))
         if offset > START_OFFSET_MAX_RAD:
             raise PlanningError(
