@@ -212,6 +212,26 @@ def test_planner_system_replans_from_the_measured_stance_sole(plant_and_model):
     np.testing.assert_allclose(records[0].stance_sole_pose, [0.002, 0.041, 0.0, 0.1], atol=1e-12)
 
 
+def test_planner_state_is_shared_by_copies_and_replaced_by_updates(plant_and_model):
+    import copy
+
+    plant, model = plant_and_model
+    q0 = np.linspace(-0.1, 0.1, N)
+    system = ManifoldStepPlanner(
+        step_planner=_StubPlanner(), plant=plant, model=model, q_initial=q0, **_DURATIONS,
+        compensate_droop=False, reanchor=False,
+    )  # fmt: skip
+    x = _state_with_sole_at(plant, model, q0, "left", RigidTransform([0.0, 0.04, 0.0]))
+    steps = footsteps_from_targets([(0.02, -0.04)])
+    initial = system.get_state(system.CreateDefaultContext())
+    # Never mutated, so a copy (Drake's, at every unrestricted update) may share it.
+    assert copy.deepcopy(initial) is initial
+    _, context = _run_planner_alone(system, x, steps, 0.2 + 1.1)
+    planned = system.get_state(context)
+    assert planned is not initial and planned.step == 1 and initial.step == 0
+    assert initial.plan is None and initial.records == ()
+
+
 def test_planner_system_output_follows_the_plan_in_actuator_order(plant_and_model):
     plant, model = plant_and_model
     stub = _StubPlanner()

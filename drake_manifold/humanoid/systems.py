@@ -210,7 +210,9 @@ class ReplanRecord:
 
 @dataclass(frozen=True)
 class PlannerState:
-    """The planner's abstract state (replaced, never mutated, at each step boundary).
+    """The planner's abstract state (replaced, never mutated, at each step boundary and
+    re-plan; ``copy.deepcopy`` returns the object itself, so its arrays and trajectories must
+    not be changed in place).
 
     Attributes:
         step: index of the next step to plan (= number of boundaries handled).
@@ -247,6 +249,13 @@ class PlannerState:
     target: np.ndarray | None = None
     planned_target: np.ndarray | None = None
     replans: tuple[ReplanRecord, ...] = field(default_factory=tuple)
+
+    def __deepcopy__(self, memo: dict) -> PlannerState:
+        # Never mutated, only replaced, so a copy may share it. Drake copies the abstract
+        # state for every unrestricted update, i.e. at each 100 Hz reactive check; a deep
+        # copy of the plans and trajectories cost more than the check itself
+        # (docs/DESIGN.md §6.6).
+        return self
 
 
 def target_in_sole_frame(X_WS: RigidTransform, target_world: np.ndarray) -> np.ndarray:
