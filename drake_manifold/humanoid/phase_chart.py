@@ -183,13 +183,13 @@ class PhaseChart(SensitivityChart):
         ``dq/dz``, both from one product. On the shipped charts the tangents are within
         6e-4 of ``dq/dz`` (relative; 1e-4 typical) on the bench's goals between the demos
         (at most 2.4e-3 on uniform samples of the swing's box, far from any demo), and the
-        poses the same to 1e-8 rad. Beyond the box,
-        the same Taylor polynomial as :meth:`chart_poses` with the tangents as its
-        derivatives: its poses differ by the tangents' error times the distance (up to 3e-4
-        rad on the bench's extrapolated goals), and its slope steps by the tangents' error
-        at the box's faces. With ``extension="none"``, goals beyond the box get the analytic
-        Jacobian (the tangent interpolant tends to its own affine tail there, where the
-        chart's slope tends to a constant)."""
+        poses the same to 1e-8 rad. Beyond the box, the same Taylor polynomial as
+        :meth:`chart_poses` with the tangents as its derivatives: its poses differ by the
+        tangents' error times the distance (up to 3e-4 rad on the bench's extrapolated
+        goals), and its slope steps by the tangents' error at the box's faces. With
+        ``extension="none"``, goals beyond the box get the analytic Jacobian (the tangent
+        interpolant tends to its own affine tail there, where the chart's slope tends to a
+        constant)."""
         D = self.joint_dim
         inside, rows = self._box_rows(z)
         if not len(rows):
