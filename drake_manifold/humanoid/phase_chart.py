@@ -190,16 +190,19 @@ class PhaseChart(SensitivityChart):
         ``extension="none"``, goals beyond the box get the analytic Jacobian (the tangent
         interpolant tends to its own affine tail there, where the chart's slope tends to a
         constant)."""
-        D = self.joint_dim
         inside, rows = self._box_rows(z)
         if not len(rows):
-            out = self.tangent_chart_(z)
-            return out[:, :D], out[:, D:].reshape(len(z), D, -1)
+            return self._poses_and_tangents_at(z)
         if self.extension == "none":
             return super().chart_poses(z, jacobian=True)
-        out = self.tangent_chart_(_with_mirror_points(z, inside, rows))
-        both = (out[:, :D], out[:, D:].reshape(len(out), D, -1))
-        return self._continued(z, inside, rows, both)
+        at_box = self._poses_and_tangents_at(_with_mirror_points(z, inside, rows))
+        return self._continued(z, inside, rows, at_box)
+
+    def _poses_and_tangents_at(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 3)`` at ``z``."""
+        D = self.joint_dim
+        out = self.tangent_chart_(z)
+        return out[:, :D], out[:, D:].reshape(len(z), D, -1)
 
     def _box_rows(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``z`` clipped to the grown box, and the rows that lie beyond it."""
