@@ -50,18 +50,10 @@ class _Parser(argparse.ArgumentParser):
 
 def version_text() -> str:
     """``drake-manifold X (drake Y, Python Z)``: the package's and Drake's versions."""
-    import platform
-    from importlib.metadata import PackageNotFoundError, version
+    from drake_manifold.machine import software_versions
 
-    from drake_manifold import __version__
-
-    try:
-        drake = version("drake")
-    except PackageNotFoundError:  # a source build of Drake, not the PyPI wheel
-        import pydrake
-
-        drake = getattr(pydrake, "__version__", "unknown")
-    return f"drake-manifold {__version__} (drake {drake}, Python {platform.python_version()})"
+    v = software_versions()
+    return f"drake-manifold {v['drake_manifold']} (drake {v['drake']}, Python {v['python']})"
 
 
 def output_file(value: str) -> Path:

@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["MachineLoad", "format_machine_load", "machine_load"]
+__all__ = ["MachineLoad", "format_machine_load", "machine_load", "software_versions"]
 
 #: Size of the calibration workload (an LU solve and a matrix product of this order).
 CALIBRATION_SIZE = 120
@@ -128,3 +128,20 @@ def format_machine_load(load: MachineLoad | dict) -> str:
     if data.get("run_ratio") is not None:
         line += f", whole run {data['run_ratio']:.2f}"
     return line
+
+
+def software_versions() -> dict[str, str]:
+    """The versions a report was made with: ``python``, ``drake`` (the PyPI wheel's, or
+    pydrake's own for a source build) and ``drake_manifold``."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    from drake_manifold import __version__
+
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:
+        import pydrake
+
+        drake = getattr(pydrake, "__version__", "unknown")
+    return {"python": platform.python_version(), "drake": drake, "drake_manifold": __version__}

@@ -14,7 +14,6 @@ prints it. See docs/DESIGN.md §6.7.
 from __future__ import annotations
 
 import os
-import platform
 from collections.abc import Sequence
 from typing import Any
 
@@ -23,6 +22,7 @@ import numpy as np
 from drake_manifold.errors import InputError
 from drake_manifold.fileio import write_json
 from drake_manifold.humanoid.disturbances import Push
+from drake_manifold.machine import software_versions
 from drake_manifold.progress import progress as progress_bar
 
 __all__ = [
@@ -33,7 +33,9 @@ __all__ = [
     "format_push_table",
     "push_benchmark",
     "push_survives",
+    "push_time",
     "replan_timing",
+    "walk_timing",
 ]
 
 #: Push duration (s).
@@ -60,6 +62,26 @@ QUICK_SETTINGS = {
 }
 #: The planners compared: summary name -> ``reactive`` option.
 PLANNERS = {"reactive": True, "per_step": False}
+
+
+def walk_timing(**walk_kwargs: Any) -> dict[str, float]:
+    """The walk's schedule (s) for :func:`push_time`: ``settle``, ``period`` (one step),
+    ``weight_shift`` and ``swing``, from the :func:`~drake_manifold.humanoid.walk.run_walk`
+    options ``phase_durations``, ``settle_duration`` and ``dwell_duration`` (defaults where
+    absent)."""
+    from drake_manifold.humanoid.diagram import (
+        DEFAULT_DWELL,
+        DEFAULT_PHASE_DURATIONS,
+        DEFAULT_SETTLE,
+    )
+
+    ws, sw = walk_kwargs.get("phase_durations", DEFAULT_PHASE_DURATIONS)
+    return {
+        "settle": walk_kwargs.get("settle_duration", DEFAULT_SETTLE),
+        "period": ws + sw + walk_kwargs.get("dwell_duration", DEFAULT_DWELL),
+        "weight_shift": ws,
+        "swing": sw,
+    }
 
 
 def push_time(phase: str, push_step: int, walk_timing: dict[str, float]) -> float:
@@ -140,12 +162,6 @@ def push_benchmark(
     per seed and its median (N s), the ratio of the medians), ``ratio_min``,
     ``ratio_median``, ``passed`` against :data:`PUSH_BARS`, ``settings`` and ``software``.
     """
-    from drake_manifold.humanoid.diagram import (
-        DEFAULT_DWELL,
-        DEFAULT_PHASE_DURATIONS,
-        DEFAULT_SETTLE,
-    )
-
     if planner is None:
         from drake_manifold.humanoid.step_planner import StepPlanner
 
@@ -157,13 +173,7 @@ def push_benchmark(
         raise InputError(f"unknown direction(s) {bad}; choose from {list(DIRECTIONS)}")
     if not (0 <= push_step < steps):
         raise InputError(f"push_step must be in [0, {steps}), got {push_step}")
-    ws, sw = walk_kwargs.get("phase_durations", DEFAULT_PHASE_DURATIONS)
-    timing = {
-        "settle": walk_kwargs.get("settle_duration", DEFAULT_SETTLE),
-        "period": ws + sw + walk_kwargs.get("dwell_duration", DEFAULT_DWELL),
-        "weight_shift": ws,
-        "swing": sw,
-    }
+    timing = walk_timing(**walk_kwargs)
     jobs = [(p, d, s) for p in phases for d in directions for s in seeds]
     replan_times: list[float] = []
     cells: dict[str, dict[str, Any]] = {}
@@ -216,7 +226,7 @@ def push_benchmark(
             "steps": int(steps),
             "push_step": int(push_step),
         },
-        "software": {"python": platform.python_version(), "drake": _drake_version()},
+        "software": software_versions(),
     }
     result["passed"] = {
         "ratio_min": result["ratio_min"] is not None
@@ -261,15 +271,6 @@ def replan_timing(planner, n: int = 20, seed: int = 0) -> dict[str, Any]:
     out["swing_replan_vs_step"] = out["swing_replan_median_s"] / out["step_median_s"]
     out["n"] = int(n)
     return out
-
-
-def _drake_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("drake")
-    except PackageNotFoundError:
-        return "unknown"
 
 
 def format_push_table(result: dict[str, Any]) -> str:
