@@ -7,7 +7,8 @@ planned on the learnt manifolds), ``footsteps``, ``disturbances`` (torso pushes)
 ``reactive`` (capture point, re-planning within a step), ``systems`` (the planner
 LeafSystem), ``diagram`` (the walk's Drake diagram), ``simulation`` (its settings), ``walk``
 (simulation and summary), ``campaign`` (many walks in parallel, with statistics) and
-``push_bench`` (the push-recovery benchmark); ``sensitivities`` (the optimiser's ``dq*/dx``
+``push_bench`` (the push-recovery benchmark), ``capturability`` (what a push needs of a
+capture step); ``sensitivities`` (the optimiser's ``dq*/dx``
 at the demos) and ``phase_chart`` (the candidate sensitivity chart of a phase).
 """
 

@@ -1,0 +1,140 @@
+"""The capture analysis of pushes: the pendulum's geometry without the heavy stack, then one
+measured push and the swing skill's reach."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_manifold.errors import InputError
+from drake_manifold.humanoid.capturability import (
+    VERDICTS,
+    capturing_foothold,
+    diverged_capture_point,
+    foothold_verdict,
+    format_capturability,
+    measure_push,
+    push_capturability,
+    touchdown_reach,
+)
+from drake_manifold.humanoid.disturbances import Push
+from drake_manifold.humanoid.model import SOLE_SUPPORT_HALF_EXTENTS
+
+H = np.asarray(SOLE_SUPPORT_HALF_EXTENTS)
+SOLE = (-H, H)
+LEARNT = (np.array([-0.03, -0.09]), np.array([0.03, -0.07]))
+REACH = (np.array([-0.12, -0.13]), np.array([0.11, -0.07]))
+PLANNED = np.array([0.0, -0.08])
+
+
+def test_the_capture_point_diverges_from_the_nearest_support_point():
+    inside = np.array([0.01, 0.0])
+    np.testing.assert_allclose(diverged_capture_point(inside, SOLE, 7.0, 0.3), inside)
+    ahead = np.array([H[0] + 0.01, 0.0])
+    out = diverged_capture_point(ahead, SOLE, 7.0, 0.1)
+    np.testing.assert_allclose(out, [H[0] + 0.01 * np.exp(0.7), 0.0])
+    np.testing.assert_allclose(diverged_capture_point(ahead, SOLE, 7.0, 0.0), ahead)
+    with pytest.raises(InputError):
+        diverged_capture_point(ahead, SOLE, 0.0, 0.1)
+    with pytest.raises(InputError):
+        diverged_capture_point(ahead, SOLE, 7.0, -0.1)
+
+
+def _in_double_support(cp, foothold) -> bool:
+    """Brute force: is cp a convex combination of a point of each sole's rectangle?"""
+    lam = np.linspace(0.0, 1.0, 4001)[:, None]
+    a_lo, a_hi = -H * (1 - lam), H * (1 - lam)
+    b_lo, b_hi = lam * (foothold - H), lam * (foothold + H)
+    return bool(np.any(np.all((cp >= a_lo + b_lo - 1e-9) & (cp <= a_hi + b_hi + 1e-9), axis=1)))
+
+
+def test_the_capturing_foothold_puts_the_capture_point_in_the_double_support():
+    # Already between the soles: the planned foothold holds it.
+    np.testing.assert_allclose(capturing_foothold([0.0, -0.04], PLANNED), PLANNED)
+    # Wider than the planned foothold: move outward just far enough.
+    f = capturing_foothold([0.0, -0.12], PLANNED)
+    np.testing.assert_allclose(f, [0.0, -0.12 + H[1]], atol=1e-12)
+    # Ahead of the stance sole and to the swing side: a forward step, nearest the plan.
+    cp = np.array([0.08, -0.05])
+    f = capturing_foothold(cp, PLANNED)
+    assert _in_double_support(cp, f)
+    for k in (0.05, 0.5):  # nearer the planned foothold: no longer holds it
+        assert not _in_double_support(cp, f + k * (PLANNED - f))
+    # Confined to a box that cannot hold it: None.
+    assert capturing_foothold(cp, PLANNED, LEARNT) is None
+    assert _in_double_support(cp, capturing_foothold(cp, PLANNED, REACH))
+
+
+def test_verdicts_say_where_the_capture_step_must_land():
+    assert foothold_verdict([0.0, -0.1], PLANNED, LEARNT, REACH)[0] == "learnt range"
+    verdict, f = foothold_verdict([0.0, -0.14], PLANNED, LEARNT, REACH)
+    assert verdict == "reach" and LEARNT[0][1] > f[1] >= REACH[0][1]
+    assert foothold_verdict([0.0, -0.3], PLANNED, LEARNT, REACH) == ("beyond one step", None)
+    # Past the stance sole's outer edge: no foothold of the other foot can follow.
+    assert foothold_verdict([0.0, H[1] + 0.001], PLANNED, LEARNT, REACH) == ("outward", None)
+    assert VERDICTS[0] == "no step" and len(set(VERDICTS)) == 5
+
+
+@pytest.fixture(scope="module")
+def planner():
+    from drake_manifold.humanoid.step_planner import StepPlanner
+
+    return StepPlanner.default()
+
+
+def test_a_measured_forward_push_moves_the_capture_point_forward(planner):
+    quiet = measure_push(Push(1.75, (0.0, 0.0, 0.0), 0.1), 0, planner)
+    pushed = measure_push(Push(1.75, (6.0, 0.0, 0.0), 0.1), 0, planner)
+    assert quiet.stance == pushed.stance == "left" and not pushed.fell
+    assert 6.0 < pushed.omega < 9.0 and 0.1 < pushed.com[2] < 0.2
+    assert pushed.com_velocity[0] > 0.1 > abs(quiet.com_velocity[0])
+    assert pushed.capture_point[0] > quiet.capture_point[0] + 0.02
+
+
+def test_push_capturability_classifies_each_cell_and_writes_strict_json(planner, tmp_path):
+    table = {
+        "cells": [
+            {"phase": "mid_swing", "direction": "+y", "per_step_median_ns": 0.375},
+            {"phase": "mid_swing", "direction": "-y", "per_step_median_ns": 0.5},
+        ],
+        "settings": {"steps": 2, "push_step": 0},
+    }
+    result = push_capturability(
+        table,
+        factors=(1.5,),
+        delays=(0.1,),
+        planner=planner,
+        reach={
+            "lower": list(REACH[0]),
+            "upper": list(REACH[1]),
+            "resolution_m": 0.005,
+            "solves": 0,
+        },
+        json_path=tmp_path / "cap.json",
+        progress=False,
+    )
+    rows = {r["direction"]: r for r in result["rows"]}
+    # Outward in single support (left stance): past the stance sole's outer edge.
+    assert rows["+y"]["needs"][0]["verdict"] == "outward"
+    assert rows["+y"]["capture_point_m"][1] > H[1]
+    assert rows["-y"]["needs"][0]["verdict"] in VERDICTS[1:4]
+    assert sum(result["counts"]["x1.5 after 0.1 s"].values()) == 2
+    assert json.loads((tmp_path / "cap.json").read_text())["rows"][0]["impulse_ns"] == 0.5625
+    assert "outward" in format_capturability(result)
+    for bad in ({"factors": (0.0,)}, {"delays": (-0.1,)}, {"seed": -1}):
+        with pytest.raises(InputError):
+            push_capturability(table, planner=planner, progress=False, **bad)
+    for broken in ({"cells": []}, {"cells": [{"phase": "jump"}], "settings": table["settings"]}):
+        with pytest.raises(InputError, match="push_benchmark result"):
+            push_capturability(broken, planner=planner, progress=False)
+
+
+def test_the_swing_skill_reaches_beyond_the_learnt_range():
+    reach = touchdown_reach(resolution=0.02)
+    lower, upper = np.asarray(reach["lower"]), np.asarray(reach["upper"])
+    assert np.all(lower <= LEARNT[0]) and np.all(upper[0] >= LEARNT[1][0])
+    assert upper[1] <= -0.06  # the legs do not cross
+    with pytest.raises(InputError):
+        touchdown_reach(resolution=0.0)
