@@ -141,7 +141,10 @@ def software_versions() -> dict[str, str]:
     try:
         drake = version("drake")
     except PackageNotFoundError:
-        import pydrake
+        try:
+            import pydrake
 
-        drake = getattr(pydrake, "__version__", "unknown")
+            drake = getattr(pydrake, "__version__", "unknown")
+        except ImportError:
+            drake = "unknown"
     return {"python": platform.python_version(), "drake": drake, "drake_manifold": __version__}

@@ -17,6 +17,7 @@ from drake_manifold.humanoid.capturability import (
     format_capturability,
     measure_push,
     push_capturability,
+    to_stance_frame,
     touchdown_reach,
 )
 from drake_manifold.humanoid.disturbances import Push
@@ -68,13 +69,46 @@ def test_the_capturing_foothold_puts_the_capture_point_in_the_double_support():
 
 
 def test_verdicts_say_where_the_capture_step_must_land():
-    assert foothold_verdict([0.0, -0.1], PLANNED, LEARNT, REACH)[0] == "learnt range"
-    verdict, f = foothold_verdict([0.0, -0.14], PLANNED, LEARNT, REACH)
-    assert verdict == "reach" and LEARNT[0][1] > f[1] >= REACH[0][1]
-    assert foothold_verdict([0.0, -0.3], PLANNED, LEARNT, REACH) == ("beyond one step", None)
-    # Past the stance sole's outer edge: no foothold of the other foot can follow.
-    assert foothold_verdict([0.0, H[1] + 0.001], PLANNED, LEARNT, REACH) == ("outward", None)
-    assert VERDICTS[0] == "no step" and len(set(VERDICTS)) == 5
+    def verdict(cp, delay=0.1, **kw):
+        return foothold_verdict(cp, PLANNED, LEARNT, REACH, 7.0, delay, **kw)
+
+    assert verdict([0.0, -0.1])[0] == "learnt range"
+    kind, f = verdict([0.0, -0.14])
+    assert kind == "reach" and LEARNT[0][1] > f[1] >= REACH[0][1]
+    assert verdict([0.0, -0.3]) == ("beyond one step", None)
+    # Past the stance sole's outer edge the stance foot must side-step once the swing foot
+    # carries the weight. With the centre of pressure 8 cm inward the capture point runs
+    # fast: a quick step (20 ms) reaches it, one of 0.1 s does not.
+    kind, f = verdict([0.0, H[1] + 0.001], delay=0.02)
+    assert kind == "side step" and f[1] > 0.0  # the stance foot steps outward
+    assert f[1] - PLANNED[1] <= -REACH[0][1] + 1e-12  # within the mirrored reach
+    assert verdict([0.0, H[1] + 0.001]) == ("outward", None)
+    assert verdict([0.0, 0.035], delay=0.05, swing_down=True)[0] == "side step"
+    with pytest.raises(InputError, match="within"):
+        capturing_foothold([0.0, 0.0], PLANNED, within=(0.0, 1.0, 2.0))
+    with pytest.raises(InputError, match="samples"):
+        capturing_foothold([0.0, 0.0], PLANNED, samples=1)
+
+
+def test_world_points_go_to_the_left_stance_frame():
+    pose = (1.0, 2.0, 0.0, np.pi / 2)  # stance sole at (1, 2), facing +y
+    ahead_world = np.array([1.0, 2.1, 0.2])
+    np.testing.assert_allclose(
+        to_stance_frame(ahead_world, pose, "left"), [0.1, 0, 0.2], atol=1e-12
+    )
+    right_of_it = np.array([1.05, 2.0, 0.0])  # world +x is the sole's right
+    np.testing.assert_allclose(
+        to_stance_frame(right_of_it, pose, "left"), [0, -0.05, 0], atol=1e-12
+    )
+    # A right stance is mirrored: the sole's left (the swing side) becomes y < 0.
+    left_of_it = np.array([0.95, 2.0, 0.0])
+    np.testing.assert_allclose(
+        to_stance_frame(left_of_it, pose, "right"), [0, -0.05, 0], atol=1e-12
+    )
+    velocity = np.array([0.0, 0.3, 0.0])
+    np.testing.assert_allclose(
+        to_stance_frame(velocity, pose, "right", vectors=True), [0.3, 0.0, 0.0], atol=1e-12
+    )
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +122,9 @@ def test_a_measured_forward_push_moves_the_capture_point_forward(planner):
     quiet = measure_push(Push(1.75, (0.0, 0.0, 0.0), 0.1), 0, planner)
     pushed = measure_push(Push(1.75, (6.0, 0.0, 0.0), 0.1), 0, planner)
     assert quiet.stance == pushed.stance == "left" and not pushed.fell
+    assert 1.85 <= pushed.time_s <= 1.85 + 0.02  # the first sample after the push
+    np.testing.assert_allclose(pushed.other_sole, [0.0, -0.08])
+    assert LEARNT[0][1] <= pushed.planned[1] <= LEARNT[1][1]
     assert 6.0 < pushed.omega < 9.0 and 0.1 < pushed.com[2] < 0.2
     assert pushed.com_velocity[0] > 0.1 > abs(quiet.com_velocity[0])
     assert pushed.capture_point[0] > quiet.capture_point[0] + 0.02
@@ -116,17 +153,24 @@ def test_push_capturability_classifies_each_cell_and_writes_strict_json(planner,
         progress=False,
     )
     rows = {r["direction"]: r for r in result["rows"]}
-    # Outward in single support (left stance): past the stance sole's outer edge.
-    assert rows["+y"]["needs"][0]["verdict"] == "outward"
+    # Away from the swing foot in single support: past the stance sole's outer edge.
     assert rows["+y"]["capture_point_m"][1] > H[1]
-    assert rows["-y"]["needs"][0]["verdict"] in VERDICTS[1:4]
+    assert rows["+y"]["needs"][0]["verdict"] in ("side step", "outward")
+    assert rows["-y"]["capture_point_m"][1] < 0.0
+    assert rows["-y"]["needs"][0]["verdict"] in VERDICTS[:4]
     assert sum(result["counts"]["x1.5 after 0.1 s"].values()) == 2
     assert json.loads((tmp_path / "cap.json").read_text())["rows"][0]["impulse_ns"] == 0.5625
     assert "outward" in format_capturability(result)
     for bad in ({"factors": (0.0,)}, {"delays": (-0.1,)}, {"seed": -1}):
         with pytest.raises(InputError):
             push_capturability(table, planner=planner, progress=False, **bad)
-    for broken in ({"cells": []}, {"cells": [{"phase": "jump"}], "settings": table["settings"]}):
+    late = {"steps": 2, "push_step": 2}
+    for broken in (
+        {"cells": []},
+        {"cells": [{"phase": "jump"}], "settings": table["settings"]},
+        {"cells": table["cells"], "settings": late},
+        {"cells": [{**table["cells"][0], "per_step_median_ns": np.inf}], "settings": late},
+    ):
         with pytest.raises(InputError, match="push_benchmark result"):
             push_capturability(broken, planner=planner, progress=False)
 

@@ -11,15 +11,18 @@ planner survives. This module says why, and what a stepping planner could surviv
   the double support after touch-down (the hull of both soles' contact rectangles)
   contains a capture point: a support containing the capture point stops the motion.
 - :func:`foothold_verdict`: where a capture step must land: in the ``"learnt range"``,
-  within the skill's ``"reach"`` only, or ``"beyond one step"``; ``"outward"`` when the
-  capture point is past the stance sole's outer edge, where no step of the other foot can
-  follow it; a capture point that stays in the present support needs ``"no step"``.
+  within the skill's ``"reach"`` only, or ``"beyond one step"``. A capture point past
+  the stance sole's outer edge, where no foothold of the swing foot can follow, needs a
+  ``"side step"`` of the stance foot once the other foot carries the weight, or is
+  ``"outward"`` when not even that lands within the reach; one that stays in the present
+  support needs ``"no step"``.
 - :func:`touchdown_reach`: the box of touch-down footholds the swing skill's optimiser
   solves (its reach pre-check lifted), found outward from the nominal foothold.
 - :func:`measure_push`: one per-step walk with one push; the CoM state and the capture
-  point at the push's end, in the stance-sole frame.
+  point at the first logged sample after the push's end, in the stance-sole frame.
 - :func:`push_capturability`: for each cell of a push table, pushes of ``factor`` times
-  the per-step planner's survived impulse, measured and classified for each delay.
+  the per-step planner's survived impulse, measured and classified for each touch-down
+  delay after the push.
 
 Frames and units: the stance-sole frame of the pushed step (x forward, y left), left
 stance (a right stance is mirrored), metres, seconds, newton seconds. See
@@ -31,18 +34,22 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from drake_manifold.checks import check_seed
-from drake_manifold.errors import InputError, as_array
+from drake_manifold.errors import DrakeManifoldError, InputError, as_array
 from drake_manifold.fileio import write_json
 from drake_manifold.humanoid import push_bench
 from drake_manifold.humanoid.disturbances import Push
 from drake_manifold.humanoid.model import SOLE_SUPPORT_HALF_EXTENTS
 from drake_manifold.humanoid.reactive import GRAVITY
+from drake_manifold.machine import software_versions
 from drake_manifold.progress import progress as progress_bar
+
+if TYPE_CHECKING:
+    from drake_manifold.humanoid.step_planner import StepPlanner
 
 __all__ = [
     "VERDICTS",
@@ -53,11 +60,12 @@ __all__ = [
     "format_capturability",
     "measure_push",
     "push_capturability",
+    "to_stance_frame",
     "touchdown_reach",
 ]
 
 #: The verdicts of :func:`foothold_verdict`, from the least to the most demanding.
-VERDICTS = ("no step", "learnt range", "reach", "beyond one step", "outward")
+VERDICTS = ("no step", "learnt range", "reach", "beyond one step", "side step", "outward")
 #: Half extents (m) of one sole's contact rectangle: where the centre of pressure can be.
 _HALF = np.asarray(SOLE_SUPPORT_HALF_EXTENTS, dtype=float)
 
@@ -97,12 +105,14 @@ def capturing_foothold(
     """
     cp = as_array(cp, "capture point", (2,))
     planned = as_array(planned, "planned foothold", (2,))
+    if int(samples) < 2:
+        raise InputError(f"samples must be >= 2, got {samples}")
     lam = np.linspace(1.0, 0.0, int(samples), endpoint=False)[:, None]
     lower = (cp - (1.0 - lam) * _HALF) / lam - _HALF
     upper = (cp + (1.0 - lam) * _HALF) / lam + _HALF
     if within is not None:
-        lower = np.maximum(lower, np.asarray(within[0], dtype=float)[:2])
-        upper = np.minimum(upper, np.asarray(within[1], dtype=float)[:2])
+        box_lower, box_upper = _box(within, "within")
+        lower, upper = np.maximum(lower, box_lower), np.minimum(upper, box_upper)
     feasible = np.all(lower <= upper, axis=1)
     if not np.any(feasible):
         return None
@@ -115,28 +125,60 @@ def foothold_verdict(
     planned: np.ndarray,
     learnt: tuple[np.ndarray, np.ndarray],
     reach: tuple[np.ndarray, np.ndarray],
+    omega: float,
+    delay: float,
+    swing_down: bool = False,
 ) -> tuple[str, np.ndarray | None]:
     """Where a capture step for the capture point ``cp`` (``(2,)``, m, left stance: the
     swing sole at y < 0) outside the present support must land: ``(verdict, foothold)``.
 
-    "outward": ``cp`` is past the stance sole's outer edge (y > its half width). Every
-    foothold of the swing foot lies on the other side (the legs cannot cross), so the
-    centre of pressure can never get beyond ``cp`` and no sequence of steps stops it.
     "learnt range" / "reach": the nearest capturing foothold (:func:`capturing_foothold`)
-    inside the ``learnt`` range, else inside the ``reach`` box (``(lower, upper)``, m).
-    "beyond one step": neither holds one; more or faster steps would be needed.
+    of the swing foot inside the ``learnt`` range, else inside the ``reach`` box (both
+    ``(lower, upper)``, m; the reach is the box :func:`touchdown_reach` probed along its
+    axes). "beyond one step": neither holds one.
+
+    Past the stance sole's outer edge (y > its half width) no foothold of the swing foot
+    can follow ``cp``: the legs cannot cross. The one way left is a side step of the
+    stance foot once the swing foot carries the weight. The swing foot lands at
+    ``planned`` after ``delay`` s (already down when ``swing_down``, as in the weight
+    shift), then the stance foot steps for another ``delay`` s while the centre of
+    pressure stays on the swing sole (``omega``, 1/s). "side step": the stance foot's
+    capturing foothold lies within the reach mirrored about the swing sole; the foothold
+    returned is that one. "outward": not even that.
     """
     cp = as_array(cp, "capture point", (2,))
-    if cp[1] > _HALF[1]:
+    planned = as_array(planned, "planned foothold", (2,))
+    if cp[1] <= _HALF[1]:
+        for verdict, box in (("learnt range", learnt), ("reach", reach)):
+            foothold = capturing_foothold(cp, planned, box)
+            if foothold is not None:
+                return verdict, foothold
+        return "beyond one step", None
+    if not swing_down:
+        cp = diverged_capture_point(cp, (-_HALF, _HALF), omega, delay)
+    # From the swing sole: the capture point runs on, then the stance foot must hold it.
+    relative = diverged_capture_point(cp - planned, (-_HALF, _HALF), omega, delay)
+    lower, upper = _box(reach, "reach")
+    mirrored = (np.array([lower[0], -upper[1]]), np.array([upper[0], -lower[1]]))
+    foothold = capturing_foothold(relative, -planned, mirrored)
+    if foothold is None:
         return "outward", None
-    for verdict, box in (("learnt range", learnt), ("reach", reach)):
-        foothold = capturing_foothold(cp, planned, box)
-        if foothold is not None:
-            return verdict, foothold
-    return "beyond one step", None
+    return "side step", foothold + planned
 
 
-def touchdown_reach(resolution: float = 0.005, nominal=(0.0, -0.08)) -> dict[str, Any]:
+def _box(box, name: str) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        lower, upper = (np.asarray(b, dtype=float).reshape(-1)[:2] for b in box)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a (lower, upper) pair of (2,) arrays") from None
+    if lower.shape != (2,) or upper.shape != (2,) or not np.all(lower <= upper):
+        raise InputError(f"{name} must be a (lower, upper) pair of (2,) arrays, lower <= upper")
+    return lower, upper
+
+
+def touchdown_reach(
+    resolution: float = 0.005, nominal: tuple[float, float] = (0.0, -0.08)
+) -> dict[str, Any]:
     """The swing skill's touch-down reach (left stance), measured with its own optimiser.
 
     From the nominal foothold ``(dx, dy)`` (m), touch-down goals ``(dx, dy, 0)`` are solved
@@ -148,7 +190,7 @@ def touchdown_reach(resolution: float = 0.005, nominal=(0.0, -0.08)) -> dict[str
     from drake_manifold.humanoid.skills import SwingSkill
 
     class _ReachProbe(SwingSkill):
-        def is_reachable(self, x):
+        def is_reachable(self, x: np.ndarray) -> bool:
             return True
 
     if not (np.isfinite(resolution) and 0.001 <= resolution <= 0.05):
@@ -180,67 +222,108 @@ def touchdown_reach(resolution: float = 0.005, nominal=(0.0, -0.08)) -> dict[str
 
 @dataclass(frozen=True)
 class PushMeasurement:
-    """The measured state at a push's end (stance-sole frame of the pushed step, m, m/s).
+    """The measured state just after a push (left-stance frame of the pushed step: the
+    stance sole at the origin, a right stance mirrored; m, m/s, s).
 
     Attributes:
         fell, error: the walk's verdicts (fallen; a refused step's message or None).
-        com: ``(3,)`` the CoM (z above the stance sole).
-        com_velocity: ``(3,)`` its velocity (central difference of the logged CoM).
+        time_s: the first logged time at or after the push's end.
+        com: ``(3,)`` the CoM then (z above the stance sole).
+        com_velocity: ``(3,)`` its velocity (forward difference over the next log period).
         omega: ``sqrt(g / z)`` (1/s).
         capture_point: ``(2,)`` ``com + v / omega``.
+        planned: ``(2,)`` the step's target foothold.
+        other_sole: ``(2,)`` where the swing sole stood when the step began.
         stance: the pushed step's stance foot.
     """
 
     fell: bool
     error: str | None
+    time_s: float
     com: np.ndarray
     com_velocity: np.ndarray
     omega: float
     capture_point: np.ndarray
+    planned: np.ndarray
+    other_sole: np.ndarray
     stance: str
 
 
+def to_stance_frame(
+    points: np.ndarray, sole_pose: Sequence[float], stance: str, vectors: bool = False
+) -> np.ndarray:
+    """World points (or ``vectors``: velocities) ``(..., 3)`` in the left-stance frame of a
+    stance sole at ``sole_pose`` ``(x, y, z, yaw)`` (m, rad): rotated by ``-yaw`` about z,
+    with y negated for ``stance="right"`` (so the swing side is always y < 0)."""
+    x, y, z, yaw = (float(v) for v in sole_pose)
+    c, s = np.cos(yaw), np.sin(yaw)
+    rotation = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    p = np.asarray(points, dtype=float)
+    local = (p if vectors else p - np.array([x, y, z])) @ rotation.T
+    return local * [1.0, -1.0, 1.0] if stance == "right" else local
+
+
 def measure_push(
-    push: Push, seed: int, planner, steps: int = 2, push_step: int = 0, **walk_kwargs: Any
+    push: Push,
+    seed: int,
+    planner: StepPlanner,
+    steps: int = 2,
+    push_step: int = 0,
+    **walk_kwargs: Any,
 ) -> PushMeasurement:
     """Walk ``steps`` random steps (``seed``) with the per-step planner and one ``push`` in
-    step ``push_step``; the :class:`PushMeasurement` at ``push.end_s``."""
+    step ``push_step``; the :class:`PushMeasurement` at the first logged sample at or after
+    ``push.end_s``. Raises :class:`~drake_manifold.errors.DrakeManifoldError` when the log
+    ends within one period of the push's end (a walk that fell during the push)."""
     _, summary = push_bench.push_survives(
         push, False, seed, steps, planner, keep_trace=True, **walk_kwargs
     )
     t = np.asarray(summary["trace"]["time_s"])
     com = np.asarray(summary["trace"]["com_m"])
-    i = int(np.clip(np.searchsorted(t, push.end_s), 1, len(t) - 2))
-    velocity = (com[i + 1] - com[i - 1]) / (t[i + 1] - t[i - 1])
+    i = int(np.searchsorted(t, push.end_s - 1e-9))
+    if i + 1 >= len(t):
+        raise DrakeManifoldError(
+            f"the walk's log ends at {t[-1]:.3f} s, before the push's end at {push.end_s:.3f} s "
+            "plus one log period: nothing to measure after the push"
+        )
     step = summary["steps"][push_step]
-    x, y, z, yaw = step["stance_sole_pose_xyz_yaw"]
-    c, s = np.cos(yaw), np.sin(yaw)
-    to_sole = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-    com_s = to_sole @ (com[i] - np.array([x, y, z]))
-    v_s = to_sole @ velocity
-    if step["stance"] == "right":  # left-stance frame: y mirrored
-        com_s, v_s = com_s * [1, -1, 1], v_s * [1, -1, 1]
+    pose, stance = step["stance_sole_pose_xyz_yaw"], step["stance"]
+    com_s = to_stance_frame(com[i], pose, stance)
+    v_s = to_stance_frame((com[i + 1] - com[i]) / (t[i + 1] - t[i]), pose, stance, vectors=True)
+    mirror = np.array([1.0, -1.0]) if stance == "right" else np.ones(2)
+    if push_step == 0:  # the walk's start foothold, in the (real) stance-sole frame
+        other = mirror * np.asarray(summary["settings"]["start"]["foothold"], dtype=float)
+    else:  # the swing foot stood where the previous step's stance sole was
+        previous = summary["steps"][push_step - 1]["stance_sole_pose_xyz_yaw"]
+        other = to_stance_frame(np.asarray(previous[:3]), pose, stance)[:2]
     omega = float(np.sqrt(GRAVITY / max(com_s[2], 0.05)))
     return PushMeasurement(
         fell=bool(summary["fell"]),
         error=summary["error"],
+        time_s=float(t[i]),
         com=com_s,
         com_velocity=v_s,
         omega=omega,
         capture_point=com_s[:2] + v_s[:2] / omega,
-        stance=step["stance"],
+        planned=mirror * np.asarray(step["target_in_stance_m"], dtype=float),
+        other_sole=other,
+        stance=stance,
     )
 
 
-def _is_push_table(table) -> bool:
+def _is_push_table(table: Any) -> bool:
     try:
         cells, settings = table["cells"], table["settings"]
-        int(settings["steps"]), int(settings["push_step"])
-        return all(
-            c["phase"] in {name for name, _, _ in push_bench.PHASES}
-            and c["direction"] in push_bench.DIRECTIONS
-            and float(c["per_step_median_ns"]) >= 0
-            for c in cells
+        steps, push_step = int(settings["steps"]), int(settings["push_step"])
+        return (
+            0 <= push_step < steps
+            and len(cells) > 0
+            and all(
+                c["phase"] in {name for name, _, _ in push_bench.PHASES}
+                and c["direction"] in push_bench.DIRECTIONS
+                and 0 < float(c["per_step_median_ns"]) < np.inf
+                for c in cells
+            )
         )
     except (KeyError, TypeError, ValueError):
         return False
@@ -255,10 +338,10 @@ def _support(phase_part: str, other_sole: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def push_capturability(
     table: dict[str, Any] | None = None,
-    factors: Sequence[float] = (1.5, 2.0),
+    factors: Sequence[float] = (1.0, 1.5, 2.0),
     delays: Sequence[float] = (0.1, 0.2),
     seed: int = 0,
-    planner=None,
+    planner: StepPlanner | None = None,
     reach: dict[str, Any] | None = None,
     json_path: str | os.PathLike | None = None,
     progress: bool = True,
@@ -270,16 +353,19 @@ def push_capturability(
             it is measured here for ``seed`` alone (all phases and directions, the bench's
             default bracket, a few minutes).
         factors: pushes of these multiples of each cell's per-step survived impulse (median
-            over the table's seeds); the push bars ask for 1.5 and 2.
+            over the table's seeds); 1 is the survived impulse, the push bars ask for 1.5
+            and 2.
         delays: touch-down delays after the push's end (s) at which a capturing foothold
             is sought.
-        seed: the walk's seed for the measurements.
+        seed: the walk's seed for the measurements (the walk's default schedule, as the
+            bench's: :func:`~drake_manifold.humanoid.push_bench.walk_timing`).
         planner: the step planner (default ``StepPlanner.default()``).
         reach: a :func:`touchdown_reach` result (measured here when None).
         json_path: also write the result here (strict JSON).
 
     Returns ``rows`` (per cell and factor: the impulse, the walk's fall and error, the CoM
-    state and capture point at the push's end, and per delay the diverged capture point,
+    state and capture point just after the push (``measured_at_s``), the step's planned
+    foothold and the other sole's start, and per delay the diverged capture point,
     the capturing foothold and its verdict), ``counts`` (per factor and delay, how many
     cells fall in each verdict), ``learnt_range``, ``reach``, ``settings``, ``software``.
     """
@@ -294,8 +380,8 @@ def push_capturability(
     check_seed(seed)
     if table is not None and not _is_push_table(table):
         raise InputError(
-            "table must be a push_benchmark result: cells with phase, direction and "
-            "per_step_median_ns, and settings with steps and push_step"
+            "table must be a push_benchmark result: cells with phase, direction and a "
+            "finite per_step_median_ns > 0, and settings with 0 <= push_step < steps"
         )
     planner = planner or StepPlanner.default()
     if table is None:
@@ -316,14 +402,27 @@ def push_capturability(
         force = impulse / push_bench.PUSH_DURATION_S * unit
         push = Push(t, tuple(force), push_bench.PUSH_DURATION_S)
         m = measure_push(push, seed, planner, settings["steps"], settings["push_step"])
-        planned = np.mean(learnt, axis=0)
-        support = _support(parts[cell["phase"]], planned)
+        part = parts[cell["phase"]]
+        support = _support(part, m.other_sole)
+        # In the weight shift the swing foot is still where it stood.
+        planned = m.other_sole if part == "weight_shift" else m.planned
         needs = []
         for delay in delays:
             cp_t = diverged_capture_point(m.capture_point, support, m.omega, delay)
             inside = bool(np.all(cp_t >= support[0]) and np.all(cp_t <= support[1]))
             verdict, foothold = (
-                ("no step", None) if inside else foothold_verdict(cp_t, planned, learnt, reach_box)
+                ("no step", None)
+                if inside
+                else foothold_verdict(
+                    # The side step starts from the capture point at the push's end.
+                    cp_t if cp_t[1] <= _HALF[1] else m.capture_point,
+                    planned,
+                    learnt,
+                    reach_box,
+                    m.omega,
+                    delay,
+                    swing_down=part == "weight_shift",
+                )
             )
             needs.append(
                 {
@@ -341,6 +440,9 @@ def push_capturability(
                 "impulse_ns": float(impulse),
                 "fell": m.fell,
                 "error": m.error,
+                "measured_at_s": m.time_s,
+                "planned_foothold_m": m.planned.tolist(),
+                "other_sole_m": m.other_sole.tolist(),
                 "com_m": m.com.tolist(),
                 "com_velocity_m_s": m.com_velocity.tolist(),
                 "omega_per_s": m.omega,
@@ -375,7 +477,7 @@ def push_capturability(
             "support_half_extents_m": _HALF.tolist(),
             "model": "linear inverted pendulum, centre of pressure at the nearest support point",
         },
-        "software": push_bench.software_versions(),
+        "software": software_versions(),
     }
     if json_path is not None:
         write_json(json_path, result)
