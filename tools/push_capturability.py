@@ -5,12 +5,12 @@ Usage: python tools/push_capturability.py [--table out/walk_push.json] [--seed 0
 
 For each cell of the push table (``drake-manifold bench walk-push --json``; without
 ``--table`` the table is measured here for ``--seed`` alone, about 4 minutes), a push of
-each factor times the per-step planner's survived impulse is simulated, and the capture
-point at the push's end is classified (``drake_manifold.humanoid.capturability``): no step
+each factor times the per-step planner's survived impulse is simulated. The capture point
+just after the push is classified (``drake_manifold.humanoid.capturability``): no step
 needed, a capture step in the learnt range, one within the swing skill's reach, none within
 one step; past the stance sole's outer edge, a side step of the stance foot, or outward
-where not even that lands within the reach. Prints the table and
-the counts; writes the JSON with the settings and software versions.
+where not even that lands within the reach. Prints the table and the counts; writes the
+JSON with the settings and software versions.
 """
 
 import argparse
