@@ -25,6 +25,7 @@ from drake_manifold.humanoid.model import add_ground, add_khr1hv
 from drake_manifold.humanoid.reactive import (
     capture_foothold,
     capture_point,
+    double_support_holds,
     outside_support,
     replan_swing,
     replan_weight_shift,
@@ -123,6 +124,10 @@ def test_support_and_capture_foothold():
     # Towards the swing side: wider; away from it: the plan's width (no crossing).
     np.testing.assert_allclose(capture_foothold([0.0, -0.05], planned, box), [0.01, -0.09])
     np.testing.assert_allclose(capture_foothold([0.0, 0.05], planned, box), planned)
+    # Between the stance sole and the planned foothold: landing as planned holds it.
+    assert double_support_holds([0.0, -0.04], planned)
+    assert not double_support_holds([0.08, 0.0], planned)
+    assert not double_support_holds([0.0, 0.05], planned)  # past the stance sole's edge
     # From 1 cm inside the sole's edges the excess counts (the planner's default trigger).
     np.testing.assert_allclose(
         capture_foothold([0.0, -0.03], planned, box, inset=0.01), [0.01, -0.0895]
@@ -239,6 +244,18 @@ def test_a_hard_push_falls_and_is_reported(pushed_walks):
     assert replan["time_s"] >= 1.75 and replan["phase"] == "swing"
     assert set(replan["reasons"]) <= {"capture_point", "deviation"}
     assert replan["planning_time_s"] > 0 and replan["capture_point_m"] is not None
+
+
+def test_an_inward_push_in_early_swing_lands_as_planned(planner):
+    """Toward the swing foot the planned touch-down's double support holds the capture
+    point, so the reactive planner keeps the foothold and the timing. Before that rule it
+    moved the foothold out and landed within 0.35 s, and the landing threw the robot
+    over the stance sole (seed 0, 0.75 N s)."""
+    push = Push(1.45, (0.0, -7.5, 0.0))
+    walk = run_walk(steps=2, seed=0, planner=planner, pushes=[push], reactive=True, progress=False)
+    assert walk["fell"] is False and walk["error"] is None
+    assert walk["max_torso_tilt_deg"] > 10.0  # a real push
+    assert not any("capture_point" in r["reasons"] for r in walk["replans"])
 
 
 def test_walk_cli_pushes_and_random_pushes(tmp_path, capsys):

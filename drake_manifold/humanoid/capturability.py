@@ -44,7 +44,11 @@ from drake_manifold.fileio import write_json
 from drake_manifold.humanoid import push_bench
 from drake_manifold.humanoid.disturbances import Push
 from drake_manifold.humanoid.model import SOLE_SUPPORT_HALF_EXTENTS
-from drake_manifold.humanoid.reactive import GRAVITY
+from drake_manifold.humanoid.reactive import (  # _box: same wing, the shared box check
+    GRAVITY,
+    _box,
+    capturing_foothold,
+)
 from drake_manifold.machine import software_versions
 from drake_manifold.progress import progress as progress_bar
 
@@ -82,42 +86,6 @@ def diverged_capture_point(
         raise InputError(f"need omega > 0 and delay >= 0, got {omega}, {delay}")
     cop = np.clip(cp, lower, upper)
     return cop + (cp - cop) * np.exp(float(omega) * float(delay))
-
-
-def capturing_foothold(
-    cp: np.ndarray,
-    planned: np.ndarray,
-    within: tuple[np.ndarray, np.ndarray] | None = None,
-    samples: int = 2001,
-) -> np.ndarray | None:
-    """The swing sole's centre ``(2,)`` (m) nearest ``planned`` (``(2,)``), inside the box
-    ``within`` (``(lower, upper)``; None: anywhere), at which the double support after
-    touch-down contains the capture point ``cp`` (``(2,)``); None when no such foothold is
-    inside ``within``.
-
-    The double support is the convex hull of the stance sole's contact rectangle (at the
-    origin) and the swing sole's (at the foothold ``f``), both axis-aligned. ``cp`` lies in
-    it when ``cp = (1 - lam) a + lam b`` for some ``lam`` in ``[0, 1]``, ``a`` in the stance
-    rectangle and ``b`` in the swing one. For a fixed ``lam > 0`` that leaves a box of
-    feasible ``f`` per axis, ``[(cp - (1 - lam) h) / lam - h, (cp + (1 - lam) h) / lam + h]``
-    (``h`` the half extents); the nearest ``f`` over ``samples`` values of ``lam`` is
-    returned (``lam = 1``: the swing sole alone holds ``cp``).
-    """
-    cp = as_array(cp, "capture point", (2,))
-    planned = as_array(planned, "planned foothold", (2,))
-    if int(samples) < 2:
-        raise InputError(f"samples must be >= 2, got {samples}")
-    lam = np.linspace(1.0, 0.0, int(samples), endpoint=False)[:, None]
-    lower = (cp - (1.0 - lam) * _HALF) / lam - _HALF
-    upper = (cp + (1.0 - lam) * _HALF) / lam + _HALF
-    if within is not None:
-        box_lower, box_upper = _box(within, "within")
-        lower, upper = np.maximum(lower, box_lower), np.minimum(upper, box_upper)
-    feasible = np.all(lower <= upper, axis=1)
-    if not np.any(feasible):
-        return None
-    candidates = np.clip(planned, lower[feasible], upper[feasible])
-    return candidates[np.argmin(np.linalg.norm(candidates - planned, axis=1))]
 
 
 def foothold_verdict(
@@ -164,16 +132,6 @@ def foothold_verdict(
     if foothold is None:
         return "outward", None
     return "side step", foothold + planned
-
-
-def _box(box, name: str) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        lower, upper = (np.asarray(b, dtype=float).reshape(-1)[:2] for b in box)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a (lower, upper) pair of (2,) arrays") from None
-    if lower.shape != (2,) or upper.shape != (2,) or not np.all(lower <= upper):
-        raise InputError(f"{name} must be a (lower, upper) pair of (2,) arrays, lower <= upper")
-    return lower, upper
 
 
 def touchdown_reach(

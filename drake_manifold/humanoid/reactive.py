@@ -29,7 +29,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from drake_manifold.errors import InputError, as_array
-from drake_manifold.humanoid.model import SOLE_LENGTH, SOLE_WIDTH, mirror_pose
+from drake_manifold.humanoid.model import (
+    SOLE_LENGTH,
+    SOLE_SUPPORT_HALF_EXTENTS,
+    SOLE_WIDTH,
+    mirror_pose,
+)
 from drake_manifold.humanoid.task_space import smoothstep
 
 if TYPE_CHECKING:
@@ -41,6 +46,8 @@ __all__ = [
     "WeightShiftReplan",
     "capture_foothold",
     "capture_point",
+    "capturing_foothold",
+    "double_support_holds",
     "outside_support",
     "replan_swing",
     "replan_weight_shift",
@@ -49,6 +56,8 @@ __all__ = [
 
 #: Gravity (m/s^2).
 GRAVITY = 9.81
+#: Half extents (m) of one sole's contact rectangle: where the centre of pressure can be.
+_CONTACT_HALF = np.asarray(SOLE_SUPPORT_HALF_EXTENTS, dtype=float)
 
 
 def capture_point(com: np.ndarray, com_velocity: np.ndarray, height: float) -> np.ndarray:
@@ -88,6 +97,59 @@ def outside_support(point: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> fl
     if np.any(outside > 0.0):
         return float(np.linalg.norm(outside))
     return -float(np.min(np.concatenate([p - lower, upper - p])))
+
+
+def capturing_foothold(
+    cp: np.ndarray,
+    planned: np.ndarray,
+    within: tuple[np.ndarray, np.ndarray] | None = None,
+    samples: int = 2001,
+) -> np.ndarray | None:
+    """The swing sole's centre ``(2,)`` (m) nearest ``planned`` (``(2,)``), inside the box
+    ``within`` (``(lower, upper)``; None: anywhere), at which the double support after
+    touch-down contains the capture point ``cp`` (``(2,)``); None when no such foothold is
+    inside ``within``.
+
+    The double support is the convex hull of the stance sole's contact rectangle (at the
+    origin) and the swing sole's (at the foothold ``f``), both axis-aligned. ``cp`` lies in
+    it when ``cp = (1 - lam) a + lam b`` for some ``lam`` in ``[0, 1]``, ``a`` in the stance
+    rectangle and ``b`` in the swing one. For a fixed ``lam > 0`` that leaves a box of
+    feasible ``f`` per axis, ``[(cp - (1 - lam) h) / lam - h, (cp + (1 - lam) h) / lam + h]``
+    (``h`` the half extents); the nearest ``f`` over ``samples`` values of ``lam`` is
+    returned (``lam = 1``: the swing sole alone holds ``cp``).
+    """
+    cp = as_array(cp, "capture point", (2,))
+    planned = as_array(planned, "planned foothold", (2,))
+    if int(samples) < 2:
+        raise InputError(f"samples must be >= 2, got {samples}")
+    lam = np.linspace(1.0, 0.0, int(samples), endpoint=False)[:, None]
+    lower = (cp - (1.0 - lam) * _CONTACT_HALF) / lam - _CONTACT_HALF
+    upper = (cp + (1.0 - lam) * _CONTACT_HALF) / lam + _CONTACT_HALF
+    if within is not None:
+        box_lower, box_upper = _box(within, "within")
+        lower, upper = np.maximum(lower, box_lower), np.minimum(upper, box_upper)
+    feasible = np.all(lower <= upper, axis=1)
+    if not np.any(feasible):
+        return None
+    candidates = np.clip(planned, lower[feasible], upper[feasible])
+    return candidates[np.argmin(np.linalg.norm(candidates - planned, axis=1))]
+
+
+def double_support_holds(cp: np.ndarray, foothold: np.ndarray) -> bool:
+    """Whether the double support with the swing sole at ``foothold`` (``(2,)``, m) holds
+    the capture point ``cp`` (``(2,)``): the foothold itself is capturing."""
+    held = capturing_foothold(cp, foothold)
+    return bool(held is not None and np.allclose(held, foothold, rtol=0.0, atol=1e-12))
+
+
+def _box(box, name: str) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        lower, upper = (np.asarray(b, dtype=float).reshape(-1)[:2] for b in box)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a (lower, upper) pair of (2,) arrays") from None
+    if lower.shape != (2,) or upper.shape != (2,) or not np.all(lower <= upper):
+        raise InputError(f"{name} must be a (lower, upper) pair of (2,) arrays, lower <= upper")
+    return lower, upper
 
 
 def capture_foothold(

@@ -63,6 +63,7 @@ from drake_manifold.humanoid.model import (
 from drake_manifold.humanoid.reactive import (
     capture_foothold,
     capture_point,
+    double_support_holds,
     outside_support,
     replan_swing,
     replan_weight_shift,
@@ -737,7 +738,10 @@ class ManifoldStepPlanner(LeafSystem):
         cp, other, _ = self.measured_balance(x, stance)
         outside = outside_support(cp, support_box(phase, other))
         reasons, target = [], current.target
-        if outside > self.capture_margin:
+        # In the swing a capture point the planned touch-down's double support holds needs
+        # no new foothold: landing as planned catches it (docs/DESIGN.md §6.6).
+        held = phase == "swing" and double_support_holds(cp, current.target)
+        if outside > self.capture_margin and not held:
             candidate = capture_foothold(
                 cp,
                 current.planned_target,

@@ -96,9 +96,9 @@ DEFAULT_STEPS = 6
 DEFAULT_MIN_STEP_M = 0.022
 DEFAULT_HTML = "walk.html"
 DEFAULT_JSON = "walk.json"
-#: Reactive re-planning within a step is off by default: on the push benchmark it survived
-#: the same impulse as the per-step planner in 15 of 16 cells and less in one (seed 7;
-#: docs/DESIGN.md §6.6).
+#: Reactive re-planning within a step is off by default: on the push benchmark (seeds 0-4)
+#: it survives the same impulse as the per-step planner in all 16 cells, no more
+#: (docs/DESIGN.md §6.6).
 DEFAULT_REACTIVE = False
 #: The robot has fallen when its torso origin is below this height (m) ...
 FALL_HEIGHT_M = 0.12
