@@ -130,3 +130,17 @@ def test_output_into_a_missing_folder_is_a_clear_error(command, tmp_path, capsys
     assert done.value.code == 2
     assert "does not exist" in capsys.readouterr().err
     assert not target.parent.exists()
+
+
+def test_the_planner_mode_choices_are_the_planners_own():
+    """The CLI spells the modes out, so that ``--help`` need not import the step planner
+    (about 0.9 s); they must stay the step planner's."""
+    from drake_manifold.humanoid.step_planner import PHASE_MODELS, SWING_MODES
+
+    choices = {
+        action.dest: tuple(action.choices)
+        for _, parser in _subparsers(build_parser())
+        for action in parser._actions
+        if action.dest in ("phase_model", "swing_mode")
+    }
+    assert choices == {"phase_model": PHASE_MODELS, "swing_mode": SWING_MODES}
