@@ -26,7 +26,8 @@ With ``reactive=True`` a periodic update (100 Hz by default) compares the measur
 angles with the plan and computes the measured capture point; past ``deviation_threshold``,
 or with the capture point ``capture_margin`` outside the phase's support, the rest of the
 phase is re-planned on the learnt manifolds from the measured pose's projection, toward the
-same target or a learnt-range foothold near the capture point. Every re-plan is a
+same target or a learnt-range foothold near the capture point (not in the swing while the
+planned touch-down's double support holds the capture point). Every re-plan is a
 :class:`ReplanRecord` (docs/DESIGN.md §6.6).
 
 Frames and units: world x forward, y left, z up (the ground is z = 0); metres, radians,
