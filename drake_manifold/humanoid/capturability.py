@@ -43,11 +43,12 @@ from drake_manifold.errors import DrakeManifoldError, InputError, as_array
 from drake_manifold.fileio import write_json
 from drake_manifold.humanoid import push_bench
 from drake_manifold.humanoid.disturbances import Push
-from drake_manifold.humanoid.model import SOLE_SUPPORT_HALF_EXTENTS
-from drake_manifold.humanoid.reactive import (  # _box: same wing, the shared box check
+from drake_manifold.humanoid.reactive import (  # the private names: same wing, shared
+    _CONTACT_HALF,
     GRAVITY,
     _box,
     capturing_foothold,
+    support_box,
 )
 from drake_manifold.machine import software_versions
 from drake_manifold.progress import progress as progress_bar
@@ -71,7 +72,7 @@ __all__ = [
 #: The verdicts of :func:`foothold_verdict`, from the least to the most demanding.
 VERDICTS = ("no step", "learnt range", "reach", "beyond one step", "side step", "outward")
 #: Half extents (m) of one sole's contact rectangle: where the centre of pressure can be.
-_HALF = np.asarray(SOLE_SUPPORT_HALF_EXTENTS, dtype=float)
+_HALF = _CONTACT_HALF
 
 
 def diverged_capture_point(
@@ -287,13 +288,6 @@ def _is_push_table(table: Any) -> bool:
         return False
 
 
-def _support(phase_part: str, other_sole: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    lower, upper = -_HALF, _HALF.copy()
-    if phase_part == "weight_shift":
-        lower, upper = np.minimum(lower, other_sole - _HALF), np.maximum(upper, other_sole + _HALF)
-    return lower, upper
-
-
 def push_capturability(
     table: dict[str, Any] | None = None,
     factors: Sequence[float] = (1.0, 1.5, 2.0),
@@ -361,7 +355,7 @@ def push_capturability(
         push = Push(t, tuple(force), push_bench.PUSH_DURATION_S)
         m = measure_push(push, seed, planner, settings["steps"], settings["push_step"])
         part = parts[cell["phase"]]
-        support = _support(part, m.other_sole)
+        support = support_box(part, m.other_sole, contact=True)
         # In the weight shift the swing foot is still where it stood.
         planned = m.other_sole if part == "weight_shift" else m.planned
         needs = []

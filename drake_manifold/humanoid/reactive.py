@@ -72,11 +72,15 @@ def capture_point(com: np.ndarray, com_velocity: np.ndarray, height: float) -> n
     return np.asarray(com[:2], dtype=float) + v / omega
 
 
-def support_box(phase: str, other_sole: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def support_box(
+    phase: str, other_sole: np.ndarray | None = None, contact: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """``(lower, upper)`` ``(2,)`` (m, stance-sole frame) of the support region: the stance
     sole's outline (``phase="swing"``), or the box around both soles' outlines
-    (``"weight_shift"``, ``other_sole`` ``(2,)`` the other sole's centre)."""
-    half = np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0
+    (``"weight_shift"``, ``other_sole`` ``(2,)`` the other sole's centre). ``contact``:
+    the soles' contact rectangles instead of their outlines (where the centre of pressure
+    can be)."""
+    half = _CONTACT_HALF if contact else np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0
     lower, upper = -half, half.copy()
     if phase == "weight_shift":
         if other_sole is None:

@@ -741,8 +741,9 @@ class ManifoldStepPlanner(LeafSystem):
         reasons, target = [], current.target
         # In the swing a capture point the planned touch-down's double support holds needs
         # no new foothold: landing as planned catches it (docs/DESIGN.md §6.6).
-        held = phase == "swing" and double_support_holds(cp, current.target)
-        if outside > self.capture_margin and not held:
+        if outside > self.capture_margin and not (
+            phase == "swing" and double_support_holds(cp, current.target)
+        ):
             candidate = capture_foothold(
                 cp,
                 current.planned_target,
