@@ -13,21 +13,15 @@ The package root is the generic library; each robot is a wing that uses it
 and the API by example, and ``docs/DESIGN.md`` for the design rationale.
 """
 
-from drake_manifold.baselines import (
+from drake_manifold._version import __version__
+from drake_manifold.baselines.models import (
     KinematicTrajOptBaseline,
     LinearJointBaseline,
     NearestDemoBaseline,
     ProMPBaseline,
     RegressionBaseline,
 )
-from drake_manifold.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
-from drake_manifold.creases import (
-    CreasedManifold,
-    CreaseWarning,
-    diagnose_creases,
-    learn_creased_manifold,
-)
-from drake_manifold.demos import DemoSet, solve_goal_paths
+from drake_manifold.baselines.skill import compare_skill
 from drake_manifold.errors import (
     DataFileError,
     DrakeManifoldError,
@@ -36,22 +30,18 @@ from drake_manifold.errors import (
     SkillContractError,
     UnreachableGoalError,
 )
-from drake_manifold.evaluation import (
+from drake_manifold.evaluation.protocol import (
     EvaluationSettings,
     PathOptimality,
     evaluate_manifold,
     path_optimality,
 )
-from drake_manifold.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
-from drake_manifold.graph import (
+from drake_manifold.learning.graph import (
     DisconnectedDataWarning,
     NeighbourhoodGraph,
     build_neighbourhood_graph,
 )
-from drake_manifold.ik import DrakeIKSkill
-from drake_manifold.lsml import TangentSpaceModel, select_model
-from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
-from drake_manifold.parallel import run_jobs
+from drake_manifold.learning.lsml import TangentSpaceModel, select_model
 from drake_manifold.pipeline import (
     LearnSettings,
     grid_goal_paths,
@@ -59,10 +49,19 @@ from drake_manifold.pipeline import (
     load_skill,
     make_demos,
 )
-from drake_manifold.skill import OptimalPose, Skill, TaskRegion
-from drake_manifold.skill_baselines import compare_skill
-
-__version__ = "0.1.0"
+from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
+from drake_manifold.planning.creases.manifold import (
+    CreasedManifold,
+    CreaseWarning,
+    diagnose_creases,
+    learn_creased_manifold,
+)
+from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
+from drake_manifold.planning.manifold import OutsideSupportWarning, SkillManifold
+from drake_manifold.skills.demos import DemoSet, solve_goal_paths
+from drake_manifold.skills.ik import DrakeIKSkill
+from drake_manifold.skills.skill import OptimalPose, Skill, TaskRegion
+from drake_manifold.utils.parallel import run_jobs
 
 __all__ = [
     "ChartGeodesicPlanner",

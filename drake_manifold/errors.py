@@ -31,7 +31,7 @@ class OptimiserFailure(DrakeManifoldError, RuntimeError):
 
 
 class SkillContractError(DrakeManifoldError, TypeError):
-    """A Skill subclass broke the contract of :class:`~drake_manifold.skill.Skill` (e.g. its
+    """A Skill subclass broke the contract of :class:`~drake_manifold.skills.skill.Skill` (e.g. its
     ``_solve`` did not return an OptimalPose or left ``solver_time_s`` unset)."""
 
 

@@ -3,11 +3,11 @@
 - :func:`grid_goal_paths` / :func:`make_demos`: optimal demos along goal paths (each
   warm-started along itself), by default the rows of a task-space grid over the region;
 - :func:`learn_manifold`: subsample, neighbourhood graph, model selection (or a refit with
-  given hyper-parameters), fit; returns a :class:`~drake_manifold.manifold.SkillManifold`
+  given hyper-parameters), fit; returns a :class:`~drake_manifold.planning.manifold.SkillManifold`
   bound to its skill.
 
-The evaluation protocol on a learnt manifold is :func:`drake_manifold.evaluation.evaluate_manifold`;
-the figures are in :mod:`drake_manifold.viz`. The arm and humanoid experiments are thin users
+The evaluation protocol on a learnt manifold is :func:`drake_manifold.evaluation.protocol.evaluate_manifold`;
+the figures are in :mod:`drake_manifold.visualization.figures`. The arm and humanoid experiments are thin users
 of this chain.
 """
 
@@ -19,19 +19,19 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from drake_manifold.creases import (
+from drake_manifold.errors import DrakeManifoldError, InputError
+from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhood_graph
+from drake_manifold.learning.lsml import TangentSpaceModel, select_model
+from drake_manifold.planning.creases.manifold import (
     ACTIVE_TOLERANCE,
     CreaseDiagnosis,
     diagnose_creases,
     warn_if_creased,
 )
-from drake_manifold.demos import DemoSet, collect_demo_set, solve_goal_path, solve_goal_paths
-from drake_manifold.errors import DrakeManifoldError, InputError
-from drake_manifold.graph import NeighbourhoodGraph, build_neighbourhood_graph
-from drake_manifold.lsml import TangentSpaceModel, select_model
-from drake_manifold.manifold import SkillManifold
-from drake_manifold.progress import progress
-from drake_manifold.skill import Skill, TaskRegion
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.demos import DemoSet, collect_demo_set, solve_goal_path, solve_goal_paths
+from drake_manifold.skills.skill import Skill, TaskRegion
+from drake_manifold.utils.progress import progress
 
 
 # --- demos ----------------------------------------------------------------------------------
@@ -271,9 +271,9 @@ def diagnose_active_sets(
     demos: DemoSet, skill: Skill, graph: NeighbourhoodGraph
 ) -> CreaseDiagnosis | None:
     """The active inequality sets of the demo poses and the graph edges that cross a switch
-    (:func:`~drake_manifold.creases.diagnose_creases`, from the skill's
+    (:func:`~drake_manifold.planning.creases.manifold.diagnose_creases`, from the skill's
     ``constraint_margins`` with its ``active_tol``); warns with a
-    :class:`~drake_manifold.creases.CreaseWarning` when there is more than one set, since
+    :class:`~drake_manifold.planning.creases.manifold.CreaseWarning` when there is more than one set, since
     one smooth model is then fitted across a crease (docs/DESIGN.md §10.2). None for a
     skill without ``constraint_margins``."""
     if not callable(getattr(skill, "constraint_margins", None)):

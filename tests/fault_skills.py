@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_manifold.skill import OptimalPose
+from drake_manifold.skills.skill import OptimalPose
 
 
 class SleepySkill:

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
-from drake_manifold.bars import ARM_BARS, ARM_QUICK_BARS
-from drake_manifold.cli import main
+from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError
-from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
+from drake_manifold.evaluation.bars import ARM_BARS, ARM_QUICK_BARS
+from drake_manifold.planning.manifold import OutsideSupportWarning, SkillManifold
 
 SMALL = dict(
     grid_points=15,
@@ -144,8 +144,8 @@ def test_cli_rejects_bad_arguments(argv, message, tmp_path, monkeypatch, capsys)
 def test_demos_of_another_skill_are_refused(tmp_path):
     from importlib.resources import files
 
-    from drake_manifold.demos import DemoSet
     from drake_manifold.errors import InputError
+    from drake_manifold.skills.demos import DemoSet
 
     humanoid = DemoSet.load(files("drake_manifold.data") / "khr1hv_swing_demos.npz")
     with pytest.raises(InputError, match="not of .three_link_arm."):

@@ -83,7 +83,7 @@ class _FlakySkill(ThreeLinkArmSkill):
 
 
 def test_failed_demo_solves_are_reported_not_dropped():
-    from drake_manifold.demos import collect_demo_set, solve_goal_paths
+    from drake_manifold.skills.demos import collect_demo_set, solve_goal_paths
 
     goals = [np.array([[1.0, 1.0], [1.0, 1.6], [1.0, 1.2]])]
     results = solve_goal_paths(_FlakySkill, goals, show_progress=False)

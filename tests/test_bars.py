@@ -1,4 +1,4 @@
-"""Bars and paper figures live in drake_manifold.bars, and every user takes them from there."""
+"""Bars and paper figures live in drake_manifold.evaluation.bars, and every user takes them from there."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import ast
 import json
 from pathlib import Path
 
-from drake_manifold import bars
+from drake_manifold.evaluation import bars
 
 
 def test_bars_module_is_pure_data():
@@ -35,10 +35,10 @@ def test_quick_bars_are_looser_versions_of_the_full_ones():
 
 
 def test_the_modules_use_the_bars_from_one_place():
-    from drake_manifold import bench
     from drake_manifold.arm import experiment as arm_experiment
-    from drake_manifold.humanoid import experiment as humanoid_experiment
-    from drake_manifold.humanoid import walk
+    from drake_manifold.bench import suite as bench
+    from drake_manifold.humanoid.experiment import protocol as humanoid_experiment
+    from drake_manifold.humanoid.sim import walk
 
     assert bench.ARM_BARS is bars.ARM_BARS and bench.ARM_QUICK_BARS is bars.ARM_QUICK_BARS
     assert bench.HUMANOID_BARS is bars.HUMANOID_BARS is humanoid_experiment.BARS

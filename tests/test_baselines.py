@@ -10,19 +10,19 @@ import json
 import numpy as np
 import pytest
 
-from drake_manifold import baseline_bench
-from drake_manifold.baselines import (
+from drake_manifold.baselines.comparison import PLANNER
+from drake_manifold.baselines.models import (
     LinearJointBaseline,
     NearestDemoBaseline,
     ProMPBaseline,
     RegressionBaseline,
     fade_endpoints,
 )
-from drake_manifold.benchruns import comparable_metrics, compare_runs, load_run, save_run
-from drake_manifold.cli import main
-from drake_manifold.comparison import PLANNER
-from drake_manifold.demos import DemoSet
+from drake_manifold.bench import baselines as baseline_bench
+from drake_manifold.bench.runs import comparable_metrics, compare_runs, load_run, save_run
+from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError, InputError
+from drake_manifold.skills.demos import DemoSet
 
 
 def _optimal(x):
@@ -192,7 +192,7 @@ def test_bench_cli_save_then_compare_fails_on_injected_regression(tmp_path, caps
 
 @pytest.mark.slow
 def test_humanoid_comparison_loose_ratios():
-    from drake_manifold.humanoid.baselines import compare_humanoid
+    from drake_manifold.humanoid.experiment.baselines import compare_humanoid
 
     result = compare_humanoid(trials=1, seed=5)
     for phase in ("swing", "weight_shift"):
@@ -224,7 +224,7 @@ def _jacobian_of_optimal(x):
 
 
 def test_sensitivity_chart_uses_the_tangents():
-    from drake_manifold.chart import SensitivityChart
+    from drake_manifold.learning.chart import SensitivityChart
 
     # Sparse demos (4 x 4): values and exact tangents beat values alone.
     demos = _demos(4, 4)
@@ -252,7 +252,12 @@ def test_sensitivity_chart_uses_the_tangents():
 
 
 def test_summary_counts_paths_without_ground_truth():
-    from drake_manifold.comparison import REFERENCE, Method, planner_bars, summarise_methods
+    from drake_manifold.baselines.comparison import (
+        REFERENCE,
+        Method,
+        planner_bars,
+        summarise_methods,
+    )
 
     def row(method, query, rmse, time_s):
         return {

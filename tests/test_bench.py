@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from drake_manifold.bench import format_table, run_benchmarks
-from drake_manifold.cli import main
+from drake_manifold.bench.suite import format_table, run_benchmarks
+from drake_manifold.cli.main import main
 
 
 def _assert_rows_pass(result):

@@ -14,8 +14,7 @@ from pathlib import Path
 import pytest
 
 from drake_manifold.errors import InputError
-from drake_manifold.fileio import report_header
-from drake_manifold.humanoid.campaign import (
+from drake_manifold.humanoid.sim.campaign import (
     CampaignSettings,
     RecordPolicy,
     campaign_report,
@@ -24,9 +23,10 @@ from drake_manifold.humanoid.campaign import (
     run_campaign,
     wilson_interval,
 )
-from drake_manifold.humanoid.simulation import SimulationSettings
-from drake_manifold.humanoid.walk import is_timing_key, without_timing
-from drake_manifold.parallel import run_jobs
+from drake_manifold.humanoid.sim.settings import SimulationSettings
+from drake_manifold.humanoid.sim.walk import is_timing_key, without_timing
+from drake_manifold.io.files import report_header
+from drake_manifold.utils.parallel import run_jobs
 
 #: Short walks keep the default run fast: one step (about 3 s simulated).
 SHORT = CampaignSettings(steps=1)
@@ -94,7 +94,7 @@ def test_campaign_report_statistics_and_strict_json():
         report["per_walk"][1]["foothold_error_max_m"]
         != report["per_walk"][1]["foothold_error_max_m"]
     )  # NaN in memory ...
-    from drake_manifold.humanoid.campaign import _strict_json_bytes
+    from drake_manifold.humanoid.sim.campaign import _strict_json_bytes
 
     text = _strict_json_bytes(report).decode()  # ... null on disk
     assert "NaN" not in text and json.loads(text)["per_walk"][1]["foothold_error_max_m"] is None
@@ -120,7 +120,7 @@ def test_simulation_presets():
 
 
 def test_a_folder_refuses_other_settings(tmp_path):
-    from drake_manifold.humanoid.campaign import _open_manifest
+    from drake_manifold.humanoid.sim.campaign import _open_manifest
 
     _open_manifest(tmp_path, SHORT)
     _open_manifest(tmp_path, CampaignSettings(steps=1))  # the same settings: fine
@@ -150,8 +150,8 @@ def test_run_jobs_reruns_the_jobs_of_a_killed_joblib_worker(tmp_path):
 
 _KILL_MID_WRITE = """
 import os, signal, sys
-import drake_manifold.fileio as fileio
-from drake_manifold.humanoid.campaign import CampaignSettings, _write_walk
+import drake_manifold.io.files as fileio
+from drake_manifold.humanoid.sim.campaign import CampaignSettings, _write_walk
 real_fdopen = os.fdopen
 class Dying:
     def __init__(self, handle): self.handle = handle
@@ -167,7 +167,7 @@ _write_walk(__import__("pathlib").Path(sys.argv[1]), 4, CampaignSettings(steps=1
 
 
 def test_a_walk_killed_mid_write_leaves_no_half_file(tmp_path):
-    from drake_manifold.humanoid.campaign import _open_manifest, _remove_stale_temporaries
+    from drake_manifold.humanoid.sim.campaign import _open_manifest, _remove_stale_temporaries
 
     _open_manifest(tmp_path, SHORT)
     proc = subprocess.run([sys.executable, "-c", _KILL_MID_WRITE, str(tmp_path)], check=False)
@@ -182,7 +182,7 @@ def test_a_walk_killed_mid_write_leaves_no_half_file(tmp_path):
 
 # --- real walks ----------------------------------------------------------------------------
 def _walk_cli_summary(tmp_path, seed: int, steps: int, sim: str | None = None) -> dict:
-    from drake_manifold.cli import main
+    from drake_manifold.cli.main import main
 
     path = tmp_path / f"single_{seed}.json"
     argv = ["walk", "--seed", str(seed), "--steps", str(steps), "--json", str(path)]
@@ -236,7 +236,7 @@ def test_a_rerun_skips_the_walks_done(short_campaign):
 
 
 def test_walks_cli(tmp_path, capsys):
-    from drake_manifold.cli import main
+    from drake_manifold.cli.main import main
 
     out = tmp_path / "cli"
     assert main(["walks", "--seeds", "5", "--steps", "1", "--out", str(out), "--no-progress"]) == 0
@@ -319,7 +319,7 @@ def test_dask_campaign_survives_a_killed_worker(tmp_path):
 # --- speed ---------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_two_workers_are_at_least_1_7x_as_fast_as_one(tmp_path):
-    """The issue's bar: seeds 0-39 on 2 workers at least 1.7x as fast as on 1 (6-step
+    """The parallel bar: seeds 0-39 on 2 workers at least 1.7x as fast as on 1 (6-step
     walks; needs two free cores: check ``uptime``), with identical summaries."""
     settings = CampaignSettings(steps=6)
     one = run_campaign("0-39", tmp_path / "one", settings, workers=1, show_progress=False)

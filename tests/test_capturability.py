@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.capturability import (
+from drake_manifold.humanoid.experiment.capturability import (
     VERDICTS,
     capturing_foothold,
     diverged_capture_point,
@@ -20,8 +20,8 @@ from drake_manifold.humanoid.capturability import (
     to_stance_frame,
     touchdown_reach,
 )
-from drake_manifold.humanoid.disturbances import Push
-from drake_manifold.humanoid.model import SOLE_SUPPORT_HALF_EXTENTS
+from drake_manifold.humanoid.robot.model import SOLE_SUPPORT_HALF_EXTENTS
+from drake_manifold.humanoid.systems.disturbances import Push
 
 H = np.asarray(SOLE_SUPPORT_HALF_EXTENTS)
 SOLE = (-H, H)
@@ -113,7 +113,7 @@ def test_world_points_go_to_the_left_stance_frame():
 
 @pytest.fixture(scope="module")
 def planner():
-    from drake_manifold.humanoid.step_planner import StepPlanner
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     return StepPlanner.default()
 

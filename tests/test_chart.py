@@ -4,8 +4,8 @@ the report of a goal it cannot meet (docs/DESIGN.md §13)."""
 import numpy as np
 import pytest
 
-from drake_manifold.chart import SensitivityChart, _Interpolant, demo_sensitivities
 from drake_manifold.errors import InputError, UnreachableGoalError
+from drake_manifold.learning.chart import SensitivityChart, _Interpolant, demo_sensitivities
 
 
 def _smooth(x):
@@ -95,7 +95,7 @@ class _EdgeSkill:
     name = "edge"
 
     def solve(self, x, q_init=None):
-        from drake_manifold.skill import OptimalPose
+        from drake_manifold.skills.skill import OptimalPose
 
         x = np.asarray(x, dtype=float)
         q = _smooth(x[None])[0][0]
@@ -104,8 +104,8 @@ class _EdgeSkill:
 
 
 def test_sensitivities_fall_back_to_one_side_at_an_edge_and_raise_past_it():
-    from drake_manifold.demos import DemoSet
     from drake_manifold.errors import OptimiserFailure
+    from drake_manifold.skills.demos import DemoSet
 
     X = np.array([[0.2, 0.3], [1.0, -0.4]])  # the second demo sits on the edge
     Q, G = _smooth(X)

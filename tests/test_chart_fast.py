@@ -4,8 +4,8 @@
 import numpy as np
 import pytest
 
-from drake_manifold import chart as chart_module
-from drake_manifold.chart import _Interpolant
+from drake_manifold.learning import chart as chart_module
+from drake_manifold.learning.chart import _Interpolant
 
 
 def _dense(X, a, b, c0, C, eps2, z):

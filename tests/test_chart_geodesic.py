@@ -6,15 +6,15 @@ graph), then the 3-link arm against the optimiser and the LSML geodesic."""
 import numpy as np
 import pytest
 
-from drake_manifold.chart import SensitivityChart
-from drake_manifold.chart_geodesic import (
+from drake_manifold.errors import InputError
+from drake_manifold.learning.chart import SensitivityChart
+from drake_manifold.planning.chart_geodesic import (
     ChartGeodesicPlanner,
     ChartGeodesicResult,
     _band_pattern,
     _gram_extremes,
 )
-from drake_manifold.demos import DemoSet
-from drake_manifold.errors import InputError
+from drake_manifold.skills.demos import DemoSet
 
 
 def _grid(lower, upper, n):
@@ -81,7 +81,7 @@ def bump():
 
 
 def test_the_chart_hessian_is_the_derivative_of_its_jacobian():
-    from drake_manifold.chart import _Interpolant
+    from drake_manifold.learning.chart import _Interpolant
 
     X = _grid((-1.0, -1.0), (1.0, 1.0), 5)[0]
     rng = np.random.default_rng(1)
@@ -252,7 +252,7 @@ def test_coincident_ends_a_capped_iteration_and_bad_input(cylinder):
 @pytest.fixture(scope="module")
 def arm():
     from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn
-    from drake_manifold.chart import demo_sensitivities
+    from drake_manifold.learning.chart import demo_sensitivities
 
     settings = ArmSettings(grid_points=12, n_train=80, n_rbf_grid=(20,), reg_grid=(1e-4,))
     settings.n_restarts = 4
@@ -269,8 +269,8 @@ def arm():
 
 
 def test_on_the_arm_the_chart_geodesic_is_short_optimal_and_agrees_with_the_lsml_one(arm):
-    from drake_manifold.evaluation import path_optimality
-    from drake_manifold.geodesic import GeodesicPlanner
+    from drake_manifold.evaluation.protocol import path_optimality
+    from drake_manifold.planning.geodesic import GeodesicPlanner
 
     skill, manifold, chart, poses = arm
     planner = ChartGeodesicPlanner(chart, n_via=30)

@@ -1,5 +1,4 @@
-"""The command line refuses bad input before any work, with a clean message naming it
-(issue 10, items 3, 7, 9, 10 and 11)."""
+"""The command line refuses bad input before any work, with a clean message naming it."""
 
 import errno
 import time
@@ -7,9 +6,9 @@ import time
 import numpy as np
 import pytest
 
-from drake_manifold import checks
-from drake_manifold.cli import main
-from drake_manifold.evaluation import write_report
+from drake_manifold.cli.main import main
+from drake_manifold.evaluation.protocol import write_report
+from drake_manifold.utils import validation as checks
 
 
 def _no_work(*args, **kwargs):
@@ -18,7 +17,7 @@ def _no_work(*args, **kwargs):
 
 @pytest.fixture
 def no_walk(monkeypatch):
-    from drake_manifold.humanoid import walk
+    from drake_manifold.humanoid.sim import walk
 
     monkeypatch.setattr(walk, "run_walk", _no_work)
     monkeypatch.setattr(walk, "run_default_walk", _no_work)
@@ -50,8 +49,8 @@ def test_walk_refuses_a_bad_html_before_simulating(tmp_path, no_walk, capsys):
 )
 def test_every_command_checks_its_outputs_first(argv, message, tmp_path, monkeypatch, capsys):
     from drake_manifold.arm import experiment as arm
-    from drake_manifold.humanoid import experiment as humanoid
-    from drake_manifold.humanoid import walk
+    from drake_manifold.humanoid.experiment import protocol as humanoid
+    from drake_manifold.humanoid.sim import walk
 
     for module, name in [
         (arm, "generate_demos"),
@@ -175,9 +174,9 @@ def test_a_json_file_given_as_npz_says_so(tmp_path, capsys):
 
 def test_the_api_refuses_negative_seeds_and_huge_humanoid_evaluations():
     from drake_manifold.errors import InputError
-    from drake_manifold.humanoid.experiment import HumanoidSettings, evaluate
-    from drake_manifold.humanoid.stepping import generate_step_demos
-    from drake_manifold.humanoid.walk import run_walk
+    from drake_manifold.humanoid.experiment.protocol import HumanoidSettings, evaluate
+    from drake_manifold.humanoid.sim.walk import run_walk
+    from drake_manifold.humanoid.skills.stepping import generate_step_demos
 
     with pytest.raises(InputError, match="seed must be an integer >= 0"):
         generate_step_demos(n_steps=1, seed=-1)

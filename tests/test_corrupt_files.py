@@ -1,5 +1,5 @@
 """A corrupt file in every reader is a DataFileError naming the file, and a full disk while
-writing leaves no partial file (issue 10: fault tests)."""
+writing leaves no partial file."""
 
 import errno
 import json
@@ -8,16 +8,17 @@ import shutil
 import numpy as np
 import pytest
 
-from drake_manifold import bench, fileio
-from drake_manifold.cli import main
-from drake_manifold.demos import DemoSet
+from drake_manifold.bench import suite as bench
+from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError
-from drake_manifold.evaluation import load_report, write_report
-from drake_manifold.humanoid.experiment import DEFAULT_DEMO_FILES, load_models
-from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES
-from drake_manifold.humanoid.stepping import DEMOS_MANIFEST, load_step_demos
-from drake_manifold.lsml import TangentSpaceModel
-from drake_manifold.manifold import SkillManifold
+from drake_manifold.evaluation.protocol import load_report, write_report
+from drake_manifold.humanoid.experiment.protocol import load_models
+from drake_manifold.humanoid.shipped import DEFAULT_DEMO_FILES, DEFAULT_MODEL_FILES
+from drake_manifold.humanoid.skills.stepping import DEMOS_MANIFEST, load_step_demos
+from drake_manifold.io import files as fileio
+from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.demos import DemoSet
 
 
 def _corruptions(good: bytes):
@@ -81,7 +82,7 @@ def test_every_npz_reader_names_a_corrupt_file(shipped, reader, kind):
 
 
 def test_a_corrupt_manifest_and_report_are_named(tmp_path):
-    from drake_manifold.humanoid.stepping import write_step_demos
+    from drake_manifold.humanoid.skills.stepping import write_step_demos
 
     write_step_demos(tmp_path / "d", n_steps=1, n_via=3, progress=False)
     (tmp_path / "d" / DEMOS_MANIFEST).write_text("{ truncated")

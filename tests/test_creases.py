@@ -5,7 +5,8 @@ import warnings
 import numpy as np
 import pytest
 
-from drake_manifold.creases import (
+from drake_manifold.errors import InputError
+from drake_manifold.planning.creases.manifold import (
     CreaseWarning,
     FaceTangentField,
     _share_via_points,
@@ -20,7 +21,6 @@ from drake_manifold.creases import (
     project_to_face,
     warn_if_creased,
 )
-from drake_manifold.errors import InputError
 
 
 class ToySkill:
@@ -116,7 +116,7 @@ from drake_manifold.arm.constrained import (  # noqa: E402
 )
 from drake_manifold.arm.experiment import ArmSettings  # noqa: E402
 from drake_manifold.arm.skill import ThreeLinkArmSkill  # noqa: E402
-from drake_manifold.geodesic import GeodesicPlanner  # noqa: E402
+from drake_manifold.planning.geodesic import GeodesicPlanner  # noqa: E402
 
 
 def small_settings() -> ArmSettings:
@@ -307,7 +307,7 @@ def test_compare_variants_meets_the_accuracy_and_feasibility_bars(tmp_path):
 
 
 def test_creases_cli_without_reports_is_a_clean_error(tmp_path, capsys):
-    from drake_manifold.cli import main
+    from drake_manifold.cli.main import main
 
     assert main(["arm", "creases", "--out", str(tmp_path), "--figures-only"]) == 1
     assert "cannot read the crease comparison" in capsys.readouterr().err

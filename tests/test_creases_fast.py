@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from drake_manifold.creases import (
+from drake_manifold.planning.creases.manifold import (
     ACTIVE_TOLERANCE,
     FaceTangentField,
     _CreaseResidual,
@@ -170,7 +170,7 @@ def _old_chart_sequence(manifold, x_a, x_b, first, last):
 
 
 def test_chart_sequence_and_pose_charts_equal_the_per_sample_forms():
-    from drake_manifold.creases import CreasedManifold
+    from drake_manifold.planning.creases.manifold import CreasedManifold
 
     skill = arm.ArmKeepOutSkill()
     rng = np.random.default_rng(5)
@@ -195,7 +195,7 @@ def test_chart_sequence_and_pose_charts_equal_the_per_sample_forms():
 
 
 def test_a_last_short_step_is_the_point_the_next_evaluation_would_accept(monkeypatch):
-    import drake_manifold.creases as creases
+    import drake_manifold.planning.creases.manifold as creases
 
     skill = arm.ArmKeepOutSkill()
     x_a, x_b = np.array([1.0, 1.5]), np.array([1.9, 1.1])  # free, then on the wall
@@ -230,7 +230,7 @@ class ConstantField:
 
 
 def test_piecewise_field_sends_each_row_to_its_piece():
-    from drake_manifold.joined_geodesic import PiecewiseField
+    from drake_manifold.planning.creases.joined import PiecewiseField
 
     field = PiecewiseField([ConstantField(1.0), ConstantField(2.0)], [4, 3])  # n = 6
     Z = np.zeros((5 + 4, 3))  # 5 segment midpoints, then the 4 interior via points

@@ -1,4 +1,4 @@
-"""Faults of the parallel runs (issue 10, items 8 and 11): every Dask worker gone, a killed
+"""Faults of the parallel runs: every Dask worker gone, a killed
 joblib run, bad worker counts and scheduler addresses."""
 
 import os
@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_manifold import parallel
-from drake_manifold.demos import solve_goal_paths
 from drake_manifold.errors import InputError, WorkersLostError
+from drake_manifold.skills.demos import solve_goal_paths
+from drake_manifold.utils import parallel
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fault_skills import SleepySkill  # noqa: E402
@@ -86,7 +86,7 @@ def test_a_killed_joblib_run_leaves_no_orphan_workers(tmp_path):
         from functools import partial
         import numpy as np
         from fault_skills import SleepySkill
-        from drake_manifold.demos import solve_goal_paths
+        from drake_manifold.skills.demos import solve_goal_paths
         goals = [np.full((4, 2), float(i)) for i in range(60)]
         solve_goal_paths(partial(SleepySkill, 0.2), goals, workers=2, show_progress=False)
         """

@@ -1,5 +1,4 @@
-"""Demo and model folders are written as one set, and their readers refuse a mixed one
-(issue 10, items 1-2): wrong phases, two runs mixed, a write interrupted between files."""
+"""Demo and model folders are written as one set, and their readers refuse a mixed one: wrong phases, two runs mixed, a write interrupted between files."""
 
 import errno
 import os
@@ -10,17 +9,17 @@ import textwrap
 
 import pytest
 
-from drake_manifold import fileio
-from drake_manifold.cli import main
+from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.humanoid import stepping
-from drake_manifold.humanoid.experiment import (
+from drake_manifold.humanoid.experiment.protocol import (
     HumanoidSettings,
     learn_phase,
     load_models,
     regenerate_default_models,
 )
-from drake_manifold.humanoid.stepping import load_step_demos, write_step_demos
+from drake_manifold.humanoid.skills import stepping
+from drake_manifold.humanoid.skills.stepping import load_step_demos, write_step_demos
+from drake_manifold.io import files as fileio
 
 TINY = dict(n_rbf_grid=(5,), reg_grid=(1e-3,), n_restarts=1, n_iter=10)
 NAMES = ("swing.npz", "weight_shift.npz", "summary.json")
@@ -155,9 +154,9 @@ def test_killed_process_leaves_old_or_new_set(runs, tmp_path):
     script = textwrap.dedent(
         f"""
         import os, sys
-        from drake_manifold import fileio
-        from drake_manifold.cli import main
-        from drake_manifold.humanoid import stepping
+        from drake_manifold.io import files as fileio
+        from drake_manifold.cli.main import main
+        from drake_manifold.humanoid.skills import stepping
         sets = stepping.load_step_demos({str(runs / "b")!r})
         stepping.generate_step_demos = lambda **_: sets
         real, calls = fileio.write_atomic_bytes, []

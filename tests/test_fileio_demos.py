@@ -4,9 +4,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from drake_manifold.demos import DemoSet
 from drake_manifold.errors import DataFileError
-from drake_manifold.fileio import load_npz, save_npz, write_json
+from drake_manifold.io.files import load_npz, save_npz, write_json
+from drake_manifold.skills.demos import DemoSet
 
 
 def _demo_set():

@@ -18,7 +18,7 @@ import pytest
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_manifold.errors import InputError
-from drake_manifold.geodesic import (
+from drake_manifold.planning.geodesic import (
     GeodesicPlanner,
     GeodesicResult,
     TangentField,

@@ -5,7 +5,7 @@ Gram inverses, contractions on dH's transposed layout, the last manifold residua
 linearisation). These tests pin its results to the straightforward formulas: the model's
 fused call against its separate calls and the feature Jacobian, F and the Jacobian blocks
 against a plain dense re-derivation, and whole plans against the same plans through the bare
-:class:`~drake_manifold.geodesic.TangentField` protocol.
+:class:`~drake_manifold.planning.geodesic.TangentField` protocol.
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ import pytest
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError
-from drake_manifold.geodesic import (
+from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.planning.geodesic import (
     GeodesicPlanner,
     _FieldNotFinite,
     _gram_inverse,
     manifold_residual,
 )
-from drake_manifold.lsml import TangentSpaceModel
 
 
 def sphere_data(n: int = 120, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

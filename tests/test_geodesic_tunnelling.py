@@ -1,11 +1,11 @@
-"""Near the cut locus the geodesic must not tunnel (issue 10, item 5): on exact tangent fields
+"""Near the cut locus the geodesic must not tunnel: on exact tangent fields
 of a cylinder and a flat torus, a path that jumps across in one segment is not converged
 (with its reason), and the default planner finds the equally spaced geodesic instead."""
 
 import numpy as np
 import pytest
 
-from drake_manifold.geodesic import GeodesicPlanner
+from drake_manifold.planning.geodesic import GeodesicPlanner
 
 
 class CylinderField:

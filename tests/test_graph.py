@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError
-from drake_manifold.graph import DisconnectedDataWarning, build_neighbourhood_graph
+from drake_manifold.learning.graph import DisconnectedDataWarning, build_neighbourhood_graph
 
 
 def test_graph_is_symmetric_unique_and_connected():

@@ -1,12 +1,12 @@
 """Two far-apart clusters of demos: the graph still connects them (k grows) but says that
-the data are disconnected (issue 10, item 11); connected data stay quiet."""
+the data are disconnected; connected data stay quiet."""
 
 import warnings
 
 import numpy as np
 import pytest
 
-from drake_manifold.graph import DisconnectedDataWarning, build_neighbourhood_graph
+from drake_manifold.learning.graph import DisconnectedDataWarning, build_neighbourhood_graph
 
 
 def test_two_far_clusters_warn_that_the_data_are_disconnected():

@@ -11,18 +11,17 @@ from importlib.resources import files
 import numpy as np
 import pytest
 
-from drake_manifold.comparison import PLANNER
-from drake_manifold.demos import DemoSet
+from drake_manifold.baselines.comparison import PLANNER
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.fileio import save_npz
-from drake_manifold.humanoid.sensitivities import (
-    DEFAULT_SENSITIVITY_FILES,
+from drake_manifold.humanoid.shipped import DEFAULT_SENSITIVITY_FILES, load_default_sensitivities
+from drake_manifold.humanoid.skills.sensitivities import (
     SENSITIVITY_KIND,
     PhaseSensitivities,
     demos_fingerprint,
-    load_default_sensitivities,
     load_sensitivities,
 )
+from drake_manifold.io.files import save_npz
+from drake_manifold.skills.demos import DemoSet
 
 
 def _demos(n=5, seed=0) -> DemoSet:
@@ -90,7 +89,7 @@ def test_shipped_sensitivities_belong_to_the_shipped_demos():
 
 
 def test_candidate_is_reported_beside_the_planner_not_as_a_rival():
-    from drake_manifold.humanoid.baselines import _summarise
+    from drake_manifold.humanoid.experiment.baselines import _summarise
 
     class _Model:
         def __init__(self, name, candidate=False):
@@ -133,8 +132,8 @@ def test_candidate_is_reported_beside_the_planner_not_as_a_rival():
 # --- the chart on the shipped demos ----------------------------------------------------------
 @pytest.fixture(scope="module")
 def swing_chart():
-    from drake_manifold.humanoid.experiment import load_default_demos
-    from drake_manifold.humanoid.phase_chart import phase_chart
+    from drake_manifold.humanoid.planning.phase_chart import phase_chart
+    from drake_manifold.humanoid.shipped import load_default_demos
 
     demos = load_default_demos()
     sens = load_default_sensitivities(demos)
@@ -142,7 +141,7 @@ def swing_chart():
 
 
 def test_phase_chart_refuses_other_sensitivities(swing_chart):
-    from drake_manifold.humanoid.phase_chart import PhaseChart
+    from drake_manifold.humanoid.planning.phase_chart import PhaseChart
 
     _, demos = swing_chart
     sens = load_default_sensitivities(demos)
@@ -163,7 +162,7 @@ def _between_demos(d: DemoSet, count: int, seed: int, neighbour: int):
 
 
 def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
-    from drake_manifold.humanoid.skills import SwingSkill
+    from drake_manifold.humanoid.skills.programs import SwingSkill
 
     chart, demos = swing_chart
     d = demos["swing"]
@@ -211,8 +210,8 @@ def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart)
 
 
 def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing_chart):
-    from drake_manifold.humanoid.phase_chart import PhaseChart
-    from drake_manifold.humanoid.skills import SwingSkill
+    from drake_manifold.humanoid.planning.phase_chart import PhaseChart
+    from drake_manifold.humanoid.skills.programs import SwingSkill
 
     chart, demos = swing_chart
     d = demos["swing"]
@@ -247,9 +246,9 @@ def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing
 
 
 def test_mirrored_queries_answer_the_right_stance(swing_chart):
-    from drake_manifold.humanoid.baselines import _baseline_phase_path
-    from drake_manifold.humanoid.kinematics import PhaseTaskMap
-    from drake_manifold.humanoid.step_planner import PhasePlan
+    from drake_manifold.humanoid.experiment.baselines import _baseline_phase_path
+    from drake_manifold.humanoid.planning.step_planner import PhasePlan
+    from drake_manifold.humanoid.robot.kinematics import PhaseTaskMap
 
     chart, demos = swing_chart
     left = demos["swing"].x[10:13] + np.array([0.001, 0.0005, 0.0])
@@ -261,7 +260,7 @@ def test_mirrored_queries_answer_the_right_stance(swing_chart):
 
 
 def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_chart):
-    from drake_manifold.humanoid.phase_chart import PhaseChart, phase_chart
+    from drake_manifold.humanoid.planning.phase_chart import PhaseChart, phase_chart
 
     chart, demos = swing_chart
     sens = load_default_sensitivities(demos)["swing"]
@@ -280,9 +279,13 @@ def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_char
 def test_the_shipped_shapes_are_the_ones_the_selection_picks(kind):
     """The shipped planner fits its charts at SHIPPED_SHAPES; the trajectory selection on
     the shipped demos and sensitivities (seed 0) must still pick them."""
-    from drake_manifold.chart import SensitivityChart
-    from drake_manifold.humanoid.experiment import load_default_demos
-    from drake_manifold.humanoid.phase_chart import SHIPPED_SHAPES, _score, _trajectory_selection
+    from drake_manifold.humanoid.planning.phase_chart import (
+        SHIPPED_SHAPES,
+        _score,
+        _trajectory_selection,
+    )
+    from drake_manifold.humanoid.shipped import load_default_demos
+    from drake_manifold.learning.chart import SensitivityChart
 
     demos = load_default_demos()[kind]
     sens = load_default_sensitivities()[kind]
@@ -295,14 +298,14 @@ def test_the_shipped_shapes_are_the_ones_the_selection_picks(kind):
 @pytest.fixture(scope="module")
 def chart_planner():
     """The shipped planner (chart mode, the default) and the same in anchor mode."""
-    from drake_manifold.humanoid.step_planner import StepPlanner
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     return StepPlanner.default(), StepPlanner.default(phase_model="anchors")
 
 
 def test_the_shipped_planner_is_in_chart_mode(chart_planner):
-    from drake_manifold.humanoid.phase_chart import SHIPPED_SHAPES
-    from drake_manifold.humanoid.step_planner import StepPlanner
+    from drake_manifold.humanoid.planning.phase_chart import SHIPPED_SHAPES
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     planner, anchors = chart_planner
     assert anchors.charts is None
@@ -313,8 +316,8 @@ def test_the_shipped_planner_is_in_chart_mode(chart_planner):
 
 @pytest.mark.parametrize("stance", ["left", "right"])
 def test_chart_mode_meets_footholds_and_the_optimiser(chart_planner, stance):
-    from drake_manifold.evaluation import path_optimality
-    from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill
+    from drake_manifold.evaluation.protocol import path_optimality
+    from drake_manifold.humanoid.skills.programs import SwingSkill, WeightShiftSkill
 
     planner, default = chart_planner
     box = planner.footholds_range(stance)
@@ -336,7 +339,7 @@ def test_chart_mode_meets_footholds_and_the_optimiser(chart_planner, stance):
 
 
 def test_chart_mode_refuses_wrong_charts(chart_planner):
-    from drake_manifold.humanoid.step_planner import StepPlanner
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     planner, _ = chart_planner
     with pytest.raises(InputError, match="'swing' and 'weight_shift'"):
@@ -347,9 +350,12 @@ def test_chart_mode_refuses_wrong_charts(chart_planner):
 
 
 def test_regenerated_sensitivities_reproduce_the_shipped_ones(tmp_path, capsys):
-    from drake_manifold.cli import main
-    from drake_manifold.humanoid.experiment import load_default_demos
-    from drake_manifold.humanoid.sensitivities import load_sensitivity_folder, write_sensitivities
+    from drake_manifold.cli.main import main
+    from drake_manifold.humanoid.shipped import (
+        load_default_demos,
+        load_sensitivity_folder,
+        write_sensitivities,
+    )
 
     demos = load_default_demos()
     index = np.array([0, 57, 213])
@@ -369,7 +375,7 @@ def test_regenerated_sensitivities_reproduce_the_shipped_ones(tmp_path, capsys):
 
 
 def test_walk_offers_both_phase_models(capsys):
-    from drake_manifold.cli import main
+    from drake_manifold.cli.main import main
 
     with pytest.raises(SystemExit):
         main(["walk", "--help"])

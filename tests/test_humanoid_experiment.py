@@ -8,24 +8,27 @@ import json
 import numpy as np
 import pytest
 
-from drake_manifold.bars import HUMANOID_BARS as BARS
-from drake_manifold.evaluation import PLANNED_PATHS_KIND
-from drake_manifold.fileio import load_npz
-from drake_manifold.humanoid.experiment import (
-    DEFAULT_DEMO_FILES,
+from drake_manifold.evaluation.bars import HUMANOID_BARS as BARS
+from drake_manifold.evaluation.protocol import PLANNED_PATHS_KIND
+from drake_manifold.humanoid.experiment.figures import draw_humanoid_figures
+from drake_manifold.humanoid.experiment.protocol import (
     HumanoidSettings,
     evaluate,
     learn_phase,
-    load_default_demos,
     neighbourhood_graph,
     regenerate_default_models,
     write_report,
 )
-from drake_manifold.humanoid.figures import draw_humanoid_figures
-from drake_manifold.humanoid.skills import LEG_DISTANCE_MIN
-from drake_manifold.humanoid.step_planner import DEFAULT_MODEL_FILES, StepPlanner
-from drake_manifold.humanoid.task_space import MIN_CLEARANCE
-from drake_manifold.manifold import SkillManifold
+from drake_manifold.humanoid.planning.step_planner import StepPlanner
+from drake_manifold.humanoid.shipped import (
+    DEFAULT_DEMO_FILES,
+    DEFAULT_MODEL_FILES,
+    load_default_demos,
+)
+from drake_manifold.humanoid.skills.programs import LEG_DISTANCE_MIN
+from drake_manifold.humanoid.skills.task_space import MIN_CLEARANCE
+from drake_manifold.io.files import load_npz
+from drake_manifold.planning.manifold import SkillManifold
 
 REPORT_KEYS = {
     "swing_rmse_deg_mean",

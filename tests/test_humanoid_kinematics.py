@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.kinematics import KHR1HVKinematics, PhaseTaskMap
-from drake_manifold.humanoid.model import JOINT_NAMES, mirror_pose, nominal_pose
-from drake_manifold.humanoid.skills import StepPoseProgram, SwingSkill, WeightShiftSkill
+from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap
+from drake_manifold.humanoid.robot.model import JOINT_NAMES, mirror_pose, nominal_pose
+from drake_manifold.humanoid.skills.programs import StepPoseProgram, SwingSkill, WeightShiftSkill
 
 
 @pytest.fixture(scope="module")

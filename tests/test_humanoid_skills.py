@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import UnreachableGoalError
-from drake_manifold.humanoid.model import JOINT_NAMES, mirror_pose, nominal_pose
-from drake_manifold.humanoid.skills import (
+from drake_manifold.humanoid.robot.model import JOINT_NAMES, mirror_pose, nominal_pose
+from drake_manifold.humanoid.skills.programs import (
     COM_SUPPORT_MARGIN_MIN,
     COM_TOL,
     FOOTHOLD_TOL,
@@ -19,7 +19,7 @@ from drake_manifold.humanoid.skills import (
     WeightShiftSkill,
     constraint_violations,
 )
-from drake_manifold.humanoid.task_space import mirror_goal
+from drake_manifold.humanoid.skills.task_space import mirror_goal
 
 
 @pytest.fixture(scope="module")

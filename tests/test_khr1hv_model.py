@@ -11,8 +11,8 @@ from pydrake.multibody.tree import RevoluteJoint
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_manifold.humanoid import model as M
-from drake_manifold.humanoid.model import (
+from drake_manifold.humanoid.robot import model as M
+from drake_manifold.humanoid.robot.model import (
     JOINT_NAMES,
     add_ground,
     add_khr1hv,
@@ -316,7 +316,7 @@ def test_pd_stands_for_5_seconds():
 def test_viewer_writes_a_static_page_and_runs_the_sliders(tmp_path):
     from pydrake.geometry import Meshcat
 
-    from drake_manifold.viewer import available_models, view_model
+    from drake_manifold.visualization.meshcat import available_models, view_model
 
     assert {"khr1hv", "ground", "three_link_arm"} <= set(available_models())
     meshcat = Meshcat()

@@ -12,8 +12,8 @@ from scipy.linalg import subspace_angles
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.fileio import load_npz, save_npz
-from drake_manifold.lsml import NotFittedError, TangentSpaceModel, select_model
+from drake_manifold.io.files import load_npz, save_npz
+from drake_manifold.learning.lsml import NotFittedError, TangentSpaceModel, select_model
 
 # ---------------------------------------------------------------------- known manifolds
 

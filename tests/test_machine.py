@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from drake_manifold import machine
-from drake_manifold.machine import MachineLoad, format_machine_load, machine_load
+from drake_manifold.io import provenance as machine
+from drake_manifold.io.provenance import MachineLoad, format_machine_load, machine_load
 
 
 def test_machine_load_is_measured_and_strict_json():
@@ -47,7 +47,7 @@ def test_bad_repeats_is_an_error():
 def test_figures_of_timings_carry_the_machine_note():
     import matplotlib.pyplot as plt
 
-    from drake_manifold import viz
+    from drake_manifold.visualization import figures as viz
 
     fig = plt.figure()
     viz.machine_note(fig, {"speedup_median": 9.0})  # a report without a machine record

@@ -1,5 +1,4 @@
-"""Off-manifold poses, bad model files and bad arguments of the manifold API (issue 10,
-items 4, 7, 10 and 11): a warning or a clean error naming the input."""
+"""Off-manifold poses, bad model files and bad arguments of the manifold API: a warning or a clean error naming the input."""
 
 import json
 import warnings
@@ -10,7 +9,7 @@ import pytest
 
 from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.manifold import OutsideSupportWarning, SkillManifold
+from drake_manifold.planning.manifold import OutsideSupportWarning, SkillManifold
 
 SMALL = dict(grid_points=15, n_train=40, n_rbf_grid=(20,), reg_grid=(1e-4,), n_restarts=4)
 
@@ -49,7 +48,7 @@ def test_on_manifold_poses_stay_quiet(arm):
 
 
 def test_the_shipped_humanoid_demos_are_on_their_manifolds():
-    from drake_manifold.humanoid.step_planner import StepPlanner
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     planner = StepPlanner.default()
     for manifold in (planner.swing_manifold, planner.weight_shift_manifold):

@@ -49,7 +49,7 @@ def test_license_and_citation_files_exist():
 def test_installed_copy_loads_models(installed, tmp_path):
     _, target = installed
     script = (
-        "import drake_manifold, drake_manifold.models as m\n"
+        "import drake_manifold, drake_manifold.io.resources as m\n"
         f"assert drake_manifold.__file__.startswith({str(target)!r}), drake_manifold.__file__\n"
         "from drake_manifold.arm.skill import build_arm_plant\n"
         "plant, _ = build_arm_plant()\n"
@@ -70,7 +70,7 @@ def test_installed_copy_loads_models(installed, tmp_path):
 def test_quickstart_outputs_and_venvs_are_ignored_by_git():
     """After the quickstart (install, default walk, tests) a clone shows nothing untracked:
     every file those commands write is matched by .gitignore."""
-    from drake_manifold.humanoid.walk import DEFAULT_HTML, DEFAULT_JSON
+    from drake_manifold.humanoid.sim.walk import DEFAULT_HTML, DEFAULT_JSON
 
     if subprocess.run(["git", "-C", str(ROOT), "rev-parse"], capture_output=True).returncode:
         pytest.skip("not a git checkout")

@@ -9,20 +9,15 @@ import pytest
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_manifold import ik as ik_module
-from drake_manifold.cli import main
+from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError, InputError, UnreachableGoalError
-from drake_manifold.fileio import write_json
-from drake_manifold.humanoid.diagram import WalkStart
-from drake_manifold.humanoid.disturbances import Push, PushSource, parse_push, random_pushes
-from drake_manifold.humanoid.footsteps import (
+from drake_manifold.humanoid.planning.footsteps import (
     check_footsteps_in_range,
     footsteps_from_targets,
     footsteps_to_goal,
     load_footsteps,
 )
-from drake_manifold.humanoid.model import add_ground, add_khr1hv
-from drake_manifold.humanoid.reactive import (
+from drake_manifold.humanoid.planning.reactive import (
     capture_foothold,
     capture_point,
     double_support_holds,
@@ -31,9 +26,14 @@ from drake_manifold.humanoid.reactive import (
     replan_weight_shift,
     support_box,
 )
-from drake_manifold.humanoid.step_planner import StepPlanner
-from drake_manifold.humanoid.walk import run_walk
-from drake_manifold.skill import Skill
+from drake_manifold.humanoid.planning.step_planner import StepPlanner
+from drake_manifold.humanoid.robot.model import add_ground, add_khr1hv
+from drake_manifold.humanoid.sim.walk import run_walk
+from drake_manifold.humanoid.systems.diagram import WalkStart
+from drake_manifold.humanoid.systems.disturbances import Push, PushSource, parse_push, random_pushes
+from drake_manifold.io.files import write_json
+from drake_manifold.skills import ik as ik_module
+from drake_manifold.skills.skill import Skill
 
 START = WalkStart.default("left")
 
@@ -54,7 +54,7 @@ def no_optimiser(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("the optimiser was called")
 
-    # The solvers live in the IK skill base (drake_manifold.ik) that every Drake skill uses.
+    # The solvers live in the IK skill base (drake_manifold.skills.ik) that every Drake skill uses.
     monkeypatch.setattr(ik_module, "SnoptSolver", _Refused)
     monkeypatch.setattr(ik_module, "IpoptSolver", _Refused)
     monkeypatch.setattr(Skill, "solve", refuse)
@@ -167,7 +167,7 @@ def test_footsteps_to_goal_stay_in_range_and_end_at_the_goal(planner):
 
 
 def test_unreachable_goal_is_refused_before_the_simulation(planner, monkeypatch, capsys):
-    from drake_manifold.humanoid import walk
+    from drake_manifold.humanoid.sim import walk
 
     def no_simulation(*args, **kwargs):
         raise AssertionError("the simulation was built")
@@ -267,7 +267,7 @@ def test_walk_cli_pushes_and_random_pushes(tmp_path, capsys):
 
 # --- the push-recovery benchmark ----------------------------------------------------------------
 def test_quick_push_benchmark_brackets_the_survived_impulse(planner, tmp_path):
-    from drake_manifold.humanoid.push_bench import format_push_table, push_benchmark
+    from drake_manifold.humanoid.experiment.push_bench import format_push_table, push_benchmark
 
     result = push_benchmark(
         seeds=(7,),
@@ -298,7 +298,7 @@ def test_quick_push_benchmark_brackets_the_survived_impulse(planner, tmp_path):
 @pytest.mark.benchmark
 @pytest.mark.slow
 def test_full_push_benchmark_meets_the_bars(planner):
-    from drake_manifold.humanoid.push_bench import format_push_table, push_benchmark
+    from drake_manifold.humanoid.experiment.push_bench import format_push_table, push_benchmark
 
     result = push_benchmark(planner=planner, progress=False)
     print(format_push_table(result))
@@ -307,8 +307,8 @@ def test_full_push_benchmark_meets_the_bars(planner):
 
 
 def test_bench_walk_push_cli_passes_its_options(monkeypatch, capsys):
-    import drake_manifold.humanoid.push_bench as push_bench
-    from drake_manifold.cli import main
+    import drake_manifold.humanoid.experiment.push_bench as push_bench
+    from drake_manifold.cli.main import main
 
     seen = {}
 

@@ -45,7 +45,7 @@ def test_block_compiles(block):
 def fast_library(monkeypatch, tmp_path):
     """The notebooks' fast settings, applied to the library the blocks import."""
     from drake_manifold.arm import experiment as arm_experiment
-    from drake_manifold.humanoid import walk
+    from drake_manifold.humanoid.sim import walk
 
     @dataclasses.dataclass
     class FastArmSettings(arm_experiment.ArmSettings):

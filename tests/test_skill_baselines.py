@@ -1,4 +1,4 @@
-"""A user skill's manifold against the baselines (drake_manifold.skill_baselines), by API
+"""A user skill's manifold against the baselines (drake_manifold.baselines.skill), by API
 and by ``bench --baselines --skill``; stored runs compare with themselves."""
 
 import json
@@ -9,19 +9,19 @@ import numpy as np
 import pytest
 from user_skill import PlanarFourLink
 
-from drake_manifold.cli import main
-from drake_manifold.comparison import PLANNER
-from drake_manifold.errors import InputError
-from drake_manifold.evaluation import EvaluationSettings
-from drake_manifold.manifold import SkillManifold
-from drake_manifold.pipeline import LearnSettings, learn_manifold, make_demos
-from drake_manifold.skill_baselines import (
+from drake_manifold.baselines.comparison import PLANNER
+from drake_manifold.baselines.skill import (
     CHART_GEODESIC,
     compare_skill,
     manifold_training_set,
     one_active_set,
     skill_violation,
 )
+from drake_manifold.cli.main import main
+from drake_manifold.errors import InputError
+from drake_manifold.evaluation.protocol import EvaluationSettings
+from drake_manifold.pipeline import LearnSettings, learn_manifold, make_demos
+from drake_manifold.planning.manifold import SkillManifold
 
 SPEC = f"{Path(__file__).with_name('user_skill.py')}:PlanarFourLink"
 SMALL_LEARN = LearnSettings(

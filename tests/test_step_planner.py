@@ -9,13 +9,13 @@ import warnings
 import numpy as np
 import pytest
 
-from drake_manifold.bars import HUMANOID_BARS
 from drake_manifold.errors import InputError, UnreachableGoalError
-from drake_manifold.humanoid.model import mirror_pose
-from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill
-from drake_manifold.humanoid.step_planner import PhasePlan, StepPlan, StepPlanner
-from drake_manifold.humanoid.task_space import MIN_CLEARANCE
-from drake_manifold.manifold import OutsideSupportWarning
+from drake_manifold.evaluation.bars import HUMANOID_BARS
+from drake_manifold.humanoid.planning.step_planner import PhasePlan, StepPlan, StepPlanner
+from drake_manifold.humanoid.robot.model import mirror_pose
+from drake_manifold.humanoid.skills.programs import SwingSkill, WeightShiftSkill
+from drake_manifold.humanoid.skills.task_space import MIN_CLEARANCE
+from drake_manifold.planning.manifold import OutsideSupportWarning
 
 START = np.array([0.012, -0.078])
 TARGET = np.array([-0.018, -0.084])
@@ -231,8 +231,8 @@ def test_geodesic_swing_mode_plans_on_the_manifold(skills):
 
 
 def test_start_pose_off_the_manifold_warns_or_is_refused(planner):
-    from drake_manifold.humanoid.model import nominal_pose
-    from drake_manifold.humanoid.step_planner import PlanningError
+    from drake_manifold.humanoid.planning.step_planner import PlanningError
+    from drake_manifold.humanoid.robot.model import nominal_pose
 
     with pytest.warns(OutsideSupportWarning, match="rad from the learnt weight-shift manifold"):
         planner.plan_step(nominal_pose(), "left", TARGET)
@@ -241,7 +241,7 @@ def test_start_pose_off_the_manifold_warns_or_is_refused(planner):
 
 
 def test_far_extrapolation_is_refused(planner, plans):
-    from drake_manifold.humanoid.step_planner import PlanningError
+    from drake_manifold.humanoid.planning.step_planner import PlanningError
 
     q0, _ = plans["left"]
     with pytest.raises(PlanningError, match="30.0 mm outside the learnt footholds"):

@@ -6,17 +6,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_manifold.demos import DemoSet
-from drake_manifold.humanoid.model import mirror_pose
-from drake_manifold.humanoid.skills import SwingSkill
-from drake_manifold.humanoid.stepping import (
+from drake_manifold.humanoid.robot.model import mirror_pose
+from drake_manifold.humanoid.skills.programs import SwingSkill
+from drake_manifold.humanoid.skills.stepping import (
     check_demo_constraints,
     demo_goals,
     generate_step_demos,
     mirror_demo_set,
     write_step_demos,
 )
-from drake_manifold.humanoid.task_space import MIN_CLEARANCE
+from drake_manifold.humanoid.skills.task_space import MIN_CLEARANCE
+from drake_manifold.skills.demos import DemoSet
 
 SMALL = {"n_steps": 2, "seed": 7, "n_via": 8, "progress": False}
 

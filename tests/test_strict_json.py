@@ -1,4 +1,4 @@
-"""Every JSON the project writes is strict JSON (issue 10, item 6): NaN and inf are written
+"""Every JSON the project writes is strict JSON : NaN and inf are written
 as null, so that strict parsers (JavaScript's JSON.parse) read them; the walk summary's
 maximum tilt covers its fall reason's tilt (item 11)."""
 
@@ -8,10 +8,11 @@ import re
 import numpy as np
 import pytest
 
-from drake_manifold import bench, fileio
-from drake_manifold.cli import main
+from drake_manifold.bench import suite as bench
+from drake_manifold.cli.main import main
 from drake_manifold.errors import InputError
-from drake_manifold.evaluation import load_report, write_report
+from drake_manifold.evaluation.protocol import load_report, write_report
+from drake_manifold.io import files as fileio
 
 
 def _reject(constant):
@@ -68,7 +69,7 @@ def test_demo_summary_and_manifest_are_strict(tmp_path, capsys):
 
 
 def test_a_falling_walk_writes_strict_json_and_a_consistent_max_tilt(tmp_path, monkeypatch):
-    from drake_manifold.humanoid import walk
+    from drake_manifold.humanoid.sim import walk
 
     monkeypatch.setattr(walk, "FALL_TILT_DEG", 0.5)  # "falls" at once: a short simulation
     summary = walk.run_walk(steps=1, seed=0, json_path=tmp_path / "w.json", progress=False)

@@ -13,13 +13,13 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.footsteps import (
+from drake_manifold.humanoid.planning.footsteps import (
     Footstep,
     FootstepSource,
     footsteps_from_targets,
     random_footsteps,
 )
-from drake_manifold.humanoid.model import (
+from drake_manifold.humanoid.robot.model import (
     JOINT_NAMES,
     actuator_joint_order,
     add_ground,
@@ -28,7 +28,7 @@ from drake_manifold.humanoid.model import (
     joint_position_indices,
     set_pose,
 )
-from drake_manifold.humanoid.systems import (
+from drake_manifold.humanoid.systems.planner import (
     ManifoldStepPlanner,
     ServoDroopCompensation,
     target_in_sole_frame,
@@ -324,7 +324,7 @@ def _hold_pose(q, stance, X_WS, compensate, support="double", duration=1.0):
 
 
 def test_droop_compensation_removes_most_of_the_servo_sag():
-    from drake_manifold.humanoid.model import nominal_pose
+    from drake_manifold.humanoid.robot.model import nominal_pose
 
     q = nominal_pose()
     X_WS = RigidTransform([0, 0.0375, 0])
@@ -336,7 +336,7 @@ def test_droop_compensation_removes_most_of_the_servo_sag():
 
 
 def test_droop_torques_are_a_static_equilibrium(plant_and_model):
-    from drake_manifold.humanoid.model import mirror_pose, nominal_pose
+    from drake_manifold.humanoid.robot.model import mirror_pose, nominal_pose
 
     plant, model = plant_and_model
     comp = ServoDroopCompensation(plant, model)
@@ -356,7 +356,7 @@ def test_droop_torques_are_a_static_equilibrium(plant_and_model):
 # --- the planner system against the library planner ----------------------------------------
 @pytest.fixture(scope="module")
 def step_planner():
-    from drake_manifold.humanoid.step_planner import StepPlanner
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     return StepPlanner.default()
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.task_space import (
+from drake_manifold.humanoid.skills.task_space import (
     MIN_CLEARANCE,
     PHASES,
     SWING_APEX,
@@ -103,17 +103,17 @@ def test_mirroring_and_regions():
 def test_step_planner_imports_neither_the_drake_programs_nor_the_demo_generator():
     code = (
         "import sys, json\n"
-        "import drake_manifold.humanoid.step_planner\n"
+        "import drake_manifold.humanoid.planning.step_planner\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout
     modules = set(json.loads(out))
-    assert "drake_manifold.humanoid.step_planner" in modules
-    assert "drake_manifold.humanoid.task_space" in modules
-    assert "drake_manifold.humanoid.skills" not in modules
-    assert "drake_manifold.humanoid.stepping" not in modules
+    assert "drake_manifold.humanoid.planning.step_planner" in modules
+    assert "drake_manifold.humanoid.skills.task_space" in modules
+    assert "drake_manifold.humanoid.skills.programs" not in modules
+    assert "drake_manifold.humanoid.skills.stepping" not in modules
     # Drake's IK programs stay out too (pydrake.solvers itself comes with
     # pydrake.systems.framework, which the walk systems need).
     assert "pydrake.multibody.inverse_kinematics" not in modules

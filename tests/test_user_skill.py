@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 from user_skill import FoldedFourLink, PlanarFourLink
 
-from drake_manifold import OptimalPose, Skill, SkillManifold, TaskRegion, viz
-from drake_manifold.cli import main
+from drake_manifold import OptimalPose, Skill, SkillManifold, TaskRegion
+from drake_manifold.cli.main import main
 from drake_manifold.errors import InputError, SkillContractError
-from drake_manifold.evaluation import EvaluationSettings, evaluate_manifold
+from drake_manifold.evaluation.protocol import EvaluationSettings, evaluate_manifold
 from drake_manifold.pipeline import LearnSettings, learn_manifold, load_skill, make_demos
+from drake_manifold.visualization import figures as viz
 
 SPEC = f"{Path(__file__).with_name('user_skill.py')}:PlanarFourLink"
 SMALL_LEARN = LearnSettings(
@@ -87,8 +88,8 @@ def test_cli_chain_on_a_user_skill(tmp_path, monkeypatch, capsys):
         ("no_colon", "must look like package.module:ClassName"),
         ("no_such_module_xyz:Arm", "cannot import the skill module"),
         ("json:JSONDecoder", "is not a Skill subclass"),
-        ("drake_manifold.skill:Nope", "has no 'Nope'"),
-        ("drake_manifold.skill:Skill", "failed"),
+        ("drake_manifold.skills.skill:Nope", "has no 'Nope'"),
+        ("drake_manifold.skills.skill:Skill", "failed"),
         ("missing/file.py:Arm", "no such skill file"),
     ],
 )

@@ -7,7 +7,7 @@ import pytest
 from screenshots import changed_pixels, filled_height_fraction, screenshot
 
 from drake_manifold.errors import InputError
-from drake_manifold.viewer import (
+from drake_manifold.visualization.meshcat import (
     aim_camera_at_box,
     page_meshcat,
     srcdoc_iframe,

@@ -13,19 +13,19 @@ from screenshots import (
     screenshot,
 )
 
-from drake_manifold.bars import WALK_FOOTHOLD_ERROR_BAR_M, WALK_PLANNING_TIME_BAR_S
-from drake_manifold.humanoid.diagram import WalkStart, build_walk_diagram
-from drake_manifold.humanoid.footsteps import footsteps_from_targets, random_footsteps
-from drake_manifold.humanoid.model import actuator_joint_order, sole_frame
-from drake_manifold.humanoid.step_planner import StepPlanner
-from drake_manifold.humanoid.walk import (
+from drake_manifold.evaluation.bars import WALK_FOOTHOLD_ERROR_BAR_M, WALK_PLANNING_TIME_BAR_S
+from drake_manifold.humanoid.planning.footsteps import footsteps_from_targets, random_footsteps
+from drake_manifold.humanoid.planning.step_planner import StepPlanner
+from drake_manifold.humanoid.robot.model import actuator_joint_order, sole_frame
+from drake_manifold.humanoid.sim.walk import (
     DEFAULT_HTML,
     DEFAULT_JSON,
     run_walk,
     walk_benchmark,
 )
+from drake_manifold.humanoid.systems.diagram import WalkStart, build_walk_diagram
 
-#: The CI walk's foothold tolerance (m): the issue's bar.
+#: The CI walk's foothold tolerance (m): the walk bar.
 FOOTHOLD_TOL = WALK_FOOTHOLD_ERROR_BAR_M
 
 
@@ -36,7 +36,7 @@ def planner():
 
 @pytest.fixture(scope="module")
 def short_walk(planner, tmp_path_factory):
-    from drake_manifold.viewer import page_meshcat
+    from drake_manifold.visualization.meshcat import page_meshcat
 
     out = tmp_path_factory.mktemp("walk")
     viewer = page_meshcat()
@@ -160,7 +160,7 @@ def test_walk_on_a_user_list_of_footholds(planner):
 def test_default_walk_writes_walk_html_and_json_to_the_current_folder(
     planner, tmp_path, monkeypatch
 ):
-    from drake_manifold.humanoid import walk
+    from drake_manifold.humanoid.sim import walk
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(walk, "DEFAULT_STEPS", 2)  # keep CI short; same code path
@@ -172,7 +172,7 @@ def test_default_walk_writes_walk_html_and_json_to_the_current_folder(
 
 @pytest.mark.slow
 def test_bars_five_seeds_twenty_steps(planner, tmp_path):
-    """The issue's bars: 5 seeds x 20 steps, no fall, footholds within 1 cm, median
+    """The walk bars: 5 seeds x 20 steps, no fall, footholds within 1 cm, median
     planning time <= 10 ms (run with ``pytest -m slow tests/test_walk.py``)."""
     result = walk_benchmark(planner=planner, json_path=tmp_path / "bars.json", progress=False)
     print(

@@ -23,8 +23,8 @@ from functools import cached_property
 
 import numpy as np
 
-from drake_manifold.chart import SensitivityChart, _Interpolant, demo_sensitivities
-from drake_manifold.fileio import report_header, write_json
+from drake_manifold.io.files import report_header, write_json
+from drake_manifold.learning.chart import SensitivityChart, _Interpolant, demo_sensitivities
 
 
 class DenseInterpolant(_Interpolant):
@@ -163,7 +163,7 @@ def _swapped(chart: SensitivityChart, interpolant: _Interpolant, call):
 def phase_rows(chart, goals: np.ndarray, repeats: int) -> dict:
     """``chart_poses(z, jacobian=True)`` (one BLAS thread, cold and warm)
     of one phase chart, dense against block-sparse."""
-    from drake_manifold.humanoid.phase_chart import _one_blas_thread
+    from drake_manifold.humanoid.planning.phase_chart import _one_blas_thread
 
     z = chart.chart_coordinates(goals)
     new, dense = chart.chart_, DenseInterpolant.like(chart.chart_)
@@ -186,9 +186,8 @@ def phase_rows(chart, goals: np.ndarray, repeats: int) -> dict:
 def humanoid_rows(repeats: int) -> dict:
     """Per phase (the shipped demos and sensitivities): :func:`phase_rows` on 30 goals
     drawn (seed 0) from the phase's demos."""
-    from drake_manifold.humanoid.experiment import load_default_demos
-    from drake_manifold.humanoid.phase_chart import phase_chart
-    from drake_manifold.humanoid.sensitivities import load_default_sensitivities
+    from drake_manifold.humanoid.planning.phase_chart import phase_chart
+    from drake_manifold.humanoid.shipped import load_default_demos, load_default_sensitivities
 
     demos = load_default_demos()
     sens = load_default_sensitivities(demos)
@@ -205,8 +204,8 @@ def arm_row(queries: int, repeats: int) -> dict:
     sensitivities, 30 via points) per path on the first ``queries`` interpolation and
     extrapolation queries of trial 0."""
     from drake_manifold.arm.experiment import ArmSettings, evaluation_settings, generate_demos
-    from drake_manifold.chart_geodesic import ChartGeodesicPlanner
-    from drake_manifold.evaluation import query_goals
+    from drake_manifold.evaluation.protocol import query_goals
+    from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
 
     settings = ArmSettings(seed=0)
     skill = settings.skill()

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from drake_manifold.arm.creased import compare_variants
 from drake_manifold.arm.experiment import ArmSettings
-from drake_manifold.fileio import dumps_strict
+from drake_manifold.io.files import dumps_strict
 
 
 def main() -> None:

@@ -8,8 +8,8 @@ from pathlib import Path
 
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.arm.figures import draw_arm_figures
-from drake_manifold.humanoid.experiment import HumanoidSettings, run
-from drake_manifold.humanoid.figures import draw_humanoid_figures
+from drake_manifold.humanoid.experiment.figures import draw_humanoid_figures
+from drake_manifold.humanoid.experiment.protocol import HumanoidSettings, run
 
 
 def main() -> None:

@@ -7,7 +7,7 @@ Usage: python tools/push_capturability.py [--table out/walk_push.json] [--seed 0
 For each cell of the push table (``drake-manifold bench walk-push --json``; without
 ``--table`` the table is measured here for ``--seed`` alone, about 4 minutes), a push of
 each factor times the per-step planner's survived impulse is simulated. The capture point
-just after the push is classified (``drake_manifold.humanoid.capturability``): no step
+just after the push is classified (``drake_manifold.humanoid.experiment.capturability``): no step
 needed, a capture step in the learnt range, one within the swing skill's reach, none within
 one step; past the stance sole's outer edge, a side step of the stance foot, or outward
 where not even that lands within the reach. Prints the table and the counts; writes the
@@ -26,15 +26,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from drake_manifold.checks import check_output_file  # noqa: E402
 from drake_manifold.errors import DrakeManifoldError  # noqa: E402
-from drake_manifold.humanoid.capturability import (  # noqa: E402
+from drake_manifold.humanoid.experiment.capturability import (  # noqa: E402
     VERDICTS,
     format_capturability,
     push_capturability,
 )
-from drake_manifold.humanoid.model import SOLE_SUPPORT_HALF_EXTENTS  # noqa: E402
-from drake_manifold.viz import save_figure  # noqa: E402
+from drake_manifold.humanoid.robot.model import SOLE_SUPPORT_HALF_EXTENTS  # noqa: E402
+from drake_manifold.utils.validation import check_output_file  # noqa: E402
+from drake_manifold.visualization.figures import save_figure  # noqa: E402
 
 CM = 100.0
 COLOURS = dict(

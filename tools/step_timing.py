@@ -4,7 +4,7 @@ tangent interpolant against its analytic Jacobian, interleaved in one process.
 Usage: python tools/step_timing.py [--rounds 3] [--seeds 0 1 2] [--json out.json]
 
 The queries are ``drake-manifold bench --baselines``'s (10 interpolation and 10
-extrapolation steps per seed, :func:`~drake_manifold.humanoid.baselines.step_goals`). Before
+extrapolation steps per seed, :func:`~drake_manifold.humanoid.experiment.baselines.step_goals`). Before
 every step an 8 MB copy evicts the caches, as the optimiser's solves do between the bench's
 steps. Each round plans every step twice, once per mode, in alternating order:
 ``tangents`` (the shipped planner: poses and tangents from one product,
@@ -24,8 +24,8 @@ import warnings
 
 import numpy as np
 
-from drake_manifold.fileio import write_json
-from drake_manifold.manifold import OutsideSupportWarning
+from drake_manifold.io.files import write_json
+from drake_manifold.planning.manifold import OutsideSupportWarning
 
 MODES = ("tangents", "analytic")
 
@@ -48,7 +48,7 @@ def plan_in_mode(planner, mode: str, job):
 
 def _jobs(planner, seeds: list[int]) -> list[tuple[str, tuple]]:
     """The bench's steps as ``(kind, (stance, q_start, target))``."""
-    from drake_manifold.humanoid.baselines import step_goals
+    from drake_manifold.humanoid.experiment.baselines import step_goals
 
     jobs = []
     for kind in ("interp", "extrap"):
@@ -82,7 +82,7 @@ def _rounds(planner, jobs: list, rounds: int) -> tuple[dict, dict]:
 
 def timings(rounds: int, seeds: list[int]) -> dict:
     """Median times (ms) per mode, their ratios and the largest path difference."""
-    from drake_manifold.humanoid.step_planner import StepPlanner
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     planner = StepPlanner.default()
     try:

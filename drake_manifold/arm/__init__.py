@@ -9,15 +9,12 @@ from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.arm.figures import draw_arm_figures
 from drake_manifold.arm.skill import DEFAULT_Q_C, ThreeLinkArmSkill, tip_position
-from drake_manifold.viewer import register_pose
-
-# The planar arm is seen from above, bent in its convenience pose (not a line edge-on).
-register_pose("three_link_arm", "top", DEFAULT_Q_C)
 
 __all__ = [
     "ArmJointLimitSkill",
     "ArmKeepOutSkill",
     "ArmSettings",
+    "DEFAULT_Q_C",
     "ThreeLinkArmSkill",
     "compare_arm",
     "draw_arm_figures",

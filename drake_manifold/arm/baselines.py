@@ -1,11 +1,11 @@
 """The arm's planners against the baselines, on the §3.1 queries.
 
 :func:`compare_arm` learns the manifold as :func:`~drake_manifold.arm.experiment.learn`
-does, fits every baseline of :mod:`drake_manifold.baselines` on the same ``n_train`` demo
+does, fits every baseline of :mod:`drake_manifold.baselines.models` on the same ``n_train`` demo
 poses (the ProMP, which needs whole trajectories, on the grid rows they were drawn from),
 and compares all of them on the same interpolation and extrapolation queries
-(:func:`~drake_manifold.evaluation.query_goals`). The default planner is the chart
-geodesic (:mod:`drake_manifold.chart_geodesic`, docs/DESIGN.md §13.1); the paper's LSML
+(:func:`~drake_manifold.evaluation.protocol.query_goals`). The default planner is the chart
+geodesic (:mod:`drake_manifold.planning.chart_geodesic`, docs/DESIGN.md §13.1); the paper's LSML
 geodesic is reported beside it as :data:`PAPER_GEODESIC`.
 """
 
@@ -17,22 +17,22 @@ import numpy as np
 
 from drake_manifold.arm.experiment import ArmSettings, evaluation_settings, generate_demos, learn
 from drake_manifold.arm.skill import LINK_LENGTH, ThreeLinkArmSkill
-from drake_manifold.baselines import KinematicTrajOptBaseline
-from drake_manifold.chart import SensitivityChart, demo_sensitivities
-from drake_manifold.comparison import (
+from drake_manifold.baselines.comparison import (
     PLANNER,
     Method,
     baseline_method,
 )
-from drake_manifold.demos import DemoSet
-from drake_manifold.errors import InputError
-from drake_manifold.geodesic import GeodesicPlanner
-from drake_manifold.manifold import SkillManifold
-from drake_manifold.skill_baselines import (
+from drake_manifold.baselines.models import KinematicTrajOptBaseline
+from drake_manifold.baselines.skill import (
     chart_geodesic_method,
     compare_on_queries,
     learnt_baselines,
 )
+from drake_manifold.errors import InputError
+from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
+from drake_manifold.planning.geodesic import GeodesicPlanner
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.demos import DemoSet
 
 
 def stationarity_constraint(q_c: np.ndarray):
@@ -73,9 +73,9 @@ def arm_methods(
     seed: int,
     kinematic_trajopt_queries: int = 2,
 ) -> list[Method]:
-    """The default planner first (:data:`~drake_manifold.comparison.PLANNER`: the
-    :class:`~drake_manifold.chart_geodesic.ChartGeodesicPlanner` on a
-    :class:`~drake_manifold.chart.SensitivityChart` of the ``train`` poses and their
+    """The default planner first (:data:`~drake_manifold.baselines.comparison.PLANNER`: the
+    :class:`~drake_manifold.planning.chart_geodesic.ChartGeodesicPlanner` on a
+    :class:`~drake_manifold.learning.chart.SensitivityChart` of the ``train`` poses and their
     optimiser sensitivities), then every baseline fitted on ``train`` (ProMP on ``rows``,
     the demo trajectories); beside them, not as baselines, the paper's geodesic on the LSML
     tangent model ``manifold`` (:data:`PAPER_GEODESIC`) and the chart's straight task line;

@@ -14,7 +14,7 @@ Two example skills for creased manifolds (docs/DESIGN.md §10):
 
 Each adds its constraint to the Drake :class:`InverseKinematics` program in one method,
 ``build(ik, q)``, named with ``name_inequality``; the
-:class:`~drake_manifold.ik.DrakeIKSkill` base then records each solve's active set and KKT
+:class:`~drake_manifold.skills.ik.DrakeIKSkill` base then records each solve's active set and KKT
 residual in ``OptimalPose.details`` (``"active_set"``, ``"kkt_residual"``) and gives
 ``constraint_margins(q)`` (``>= 0`` feasible; joint limits ``joint_lower:<joint>`` /
 ``joint_upper:<joint>``). The skills add only the vectorised numpy margins, their
@@ -31,10 +31,10 @@ from drake_manifold.arm.skill import (
     LINK_LENGTH,
     ThreeLinkArmSkill,
 )
-from drake_manifold.creases import ACTIVE_TOLERANCE, active_set, project_to_face
 from drake_manifold.errors import InputError
-from drake_manifold.ik import DrakeIKSkill
-from drake_manifold.skill import OptimalPose, TaskRegion
+from drake_manifold.planning.creases.manifold import ACTIVE_TOLERANCE, active_set, project_to_face
+from drake_manifold.skills.ik import DrakeIKSkill
+from drake_manifold.skills.skill import OptimalPose, TaskRegion
 
 #: Lower limit of joint 1 of :class:`ArmJointLimitSkill` (radians).
 JOINT1_LOWER = -0.27
@@ -58,7 +58,7 @@ def wrist_position(q: np.ndarray) -> np.ndarray:
 class ConstrainedArmSkill(ThreeLinkArmSkill):
     """The arm skill plus extra inequality constraints added in :meth:`build`.
 
-    The :class:`~drake_manifold.ik.DrakeIKSkill` base records every solve's active set and
+    The :class:`~drake_manifold.skills.ik.DrakeIKSkill` base records every solve's active set and
     KKT residual and gives :meth:`constraint_margins` (from the Drake program itself).
     ``bound``: the one number of the subclass's constraint (default :attr:`default_bound`).
     Subclasses add their constraint in :meth:`build` (calling ``super().build``, naming it

@@ -14,12 +14,12 @@ import numpy as np
 
 from drake_manifold.arm.creased import generate_demos, skill_factory
 from drake_manifold.arm.experiment import ArmSettings
-from drake_manifold.creases import (
+from drake_manifold.learning.graph import build_neighbourhood_graph
+from drake_manifold.planning.creases.manifold import (
     crease_point,
     diagnose_creases,
     pose_active_sets,
 )
-from drake_manifold.graph import build_neighbourhood_graph
 
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 
@@ -60,7 +60,7 @@ def draw_crease_figure(
     """Task space and joint space of one creased variant with its crossing paths."""
     import matplotlib.pyplot as plt
 
-    from drake_manifold.viz import save_figure
+    from drake_manifold.visualization.figures import save_figure
 
     skill = skill_factory(variant, settings)()
     demos = generate_demos(settings, variant, show_progress=False)
@@ -106,7 +106,7 @@ def draw_comparison_figure(out: Path, summary: dict) -> Path:
     """Interpolation/extrapolation RMSE and speed-up of every variant (one run)."""
     import matplotlib.pyplot as plt
 
-    from drake_manifold.viz import save_figure
+    from drake_manifold.visualization.figures import save_figure
 
     variants = list(summary["variants"])
     numbers = summary["variants"]
@@ -137,8 +137,8 @@ def draw_comparison_figure(out: Path, summary: dict) -> Path:
 def draw_creases_figures(report_dir: Path, out: Path, settings: ArmSettings) -> list[Path]:
     """All crease figures from the reports ``compare_variants`` wrote to ``report_dir``."""
 
-    from drake_manifold.evaluation import load_report
-    from drake_manifold.fileio import read_json_object
+    from drake_manifold.evaluation.protocol import load_report
+    from drake_manifold.io.files import read_json_object
 
     report_dir, out = Path(report_dir), Path(out)
     summary_path = report_dir / "creases_summary.json"

@@ -3,7 +3,7 @@
 ``variant`` names a skill: ``"none"`` (the plain arm), ``"joint_limit"``
 (:class:`ArmJointLimitSkill`) or ``"keep_out"`` (:class:`ArmKeepOutSkill`). Demos, queries
 and settings are the arm's (:class:`~drake_manifold.arm.experiment.ArmSettings`); the
-model is one LSML chart per active set (:class:`~drake_manifold.creases.CreasedManifold`),
+model is one LSML chart per active set (:class:`~drake_manifold.planning.creases.manifold.CreasedManifold`),
 selected per chart with the arm's grid.
 """
 
@@ -17,17 +17,22 @@ import numpy as np
 from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
 from drake_manifold.arm.experiment import ArmSettings, evaluation_settings, learn_settings
 from drake_manifold.arm.skill import ThreeLinkArmSkill
-from drake_manifold.creases import (
+from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
+from drake_manifold.evaluation.protocol import (
+    QUERY_KINDS,
+    plan_query,
+    query_goals,
+    summarise_queries,
+)
+from drake_manifold.pipeline import check_demos_for, fit_tangent_model, grid_goal_paths, make_demos
+from drake_manifold.planning.creases.manifold import (
     CreasedManifold,
     learn_creased_manifold,
     path_violation,
 )
-from drake_manifold.demos import DemoSet
-from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
-from drake_manifold.evaluation import QUERY_KINDS, plan_query, query_goals, summarise_queries
-from drake_manifold.manifold import SkillManifold
-from drake_manifold.pipeline import check_demos_for, fit_tangent_model, grid_goal_paths, make_demos
-from drake_manifold.progress import progress
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.demos import DemoSet
+from drake_manifold.utils.progress import progress
 
 VARIANTS = {
     "none": ThreeLinkArmSkill,
@@ -202,7 +207,7 @@ def run_variant(
     return report, paths, manifold
 
 
-#: The issue's bars for a creased skill, against the same skill without its constraint.
+#: The bars for a creased skill, against the same skill without its constraint.
 CREASE_BARS = {
     "interp_rmse_ratio": 10.0,
     "extrap_rmse_ratio": 10.0,
@@ -255,8 +260,8 @@ def compare_variants(
     bars against ``"none"``."""
     from pathlib import Path
 
-    from drake_manifold.evaluation import write_report
-    from drake_manifold.fileio import write_json
+    from drake_manifold.evaluation.protocol import write_report
+    from drake_manifold.io.files import write_json
 
     if "none" not in variants:
         raise InputError("compare_variants needs the 'none' variant to compare with")

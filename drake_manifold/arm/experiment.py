@@ -1,7 +1,7 @@
 """The paper's §3 experiment on the 3-link arm: demos → graph → model → evaluation.
 
 A thin user of the generic chain (:mod:`drake_manifold.pipeline`,
-:func:`drake_manifold.evaluation.evaluate_manifold`): each stage is a function of the
+:func:`drake_manifold.evaluation.protocol.evaluate_manifold`): each stage is a function of the
 previous stage's output and an :class:`ArmSettings`, so the CLI, the notebooks and the tests
 run the same code; the paper's figures (:data:`PAPER_ARM`) go into this report only.
 """
@@ -19,14 +19,14 @@ from drake_manifold.arm.skill import (
     DEFAULT_REGION,
     ThreeLinkArmSkill,
 )
-from drake_manifold.bars import PAPER_ARM
-from drake_manifold.checks import check_result_size, check_seed
-from drake_manifold.demos import DemoSet
 from drake_manifold.errors import InputError
-from drake_manifold.evaluation import EvaluationSettings, evaluate_manifold
-from drake_manifold.manifold import SkillManifold
+from drake_manifold.evaluation.bars import PAPER_ARM
+from drake_manifold.evaluation.protocol import EvaluationSettings, evaluate_manifold
 from drake_manifold.pipeline import LearnSettings, grid_goal_paths, learn_manifold, make_demos
-from drake_manifold.skill import TaskRegion
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.demos import DemoSet
+from drake_manifold.skills.skill import TaskRegion
+from drake_manifold.utils.validation import check_result_size, check_seed
 
 #: RK4 substeps of the task-goal reach (its step control refines where needed).
 REACH_SUBSTEPS = 5
@@ -133,7 +133,7 @@ def learn(
 def evaluate(
     manifold: SkillManifold, settings: ArmSettings, show_progress: bool = True
 ) -> tuple[dict, dict[str, np.ndarray]]:
-    """The §3.1 protocol (:func:`~drake_manifold.evaluation.evaluate_manifold`) on the arm,
+    """The §3.1 protocol (:func:`~drake_manifold.evaluation.protocol.evaluate_manifold`) on the arm,
     with the paper's figures beside it. Returns (report, path arrays of shape
     ``(trials, trajectories, n_via, 3)``, radians)."""
     settings.check()

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_manifold import viz
 from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn
-from drake_manifold.bars import PAPER_ARM
-from drake_manifold.demos import DemoSet
-from drake_manifold.evaluation import load_report
-from drake_manifold.manifold import SkillManifold
+from drake_manifold.evaluation.bars import PAPER_ARM
+from drake_manifold.evaluation.protocol import load_report
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.demos import DemoSet
+from drake_manifold.visualization import figures as viz
 
 #: What Fig. 2 needs of a report and of its planned paths.
 ARM_REPORT_KEYS = (("interp_rmse_mean", "extrap_rmse_mean"), ("interp_paths", "extrap_paths"))

@@ -18,9 +18,9 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from drake_manifold.errors import InputError, as_array
-from drake_manifold.ik import DrakeIKSkill
-from drake_manifold.models import ConfigureParser, model_url
-from drake_manifold.skill import TaskRegion
+from drake_manifold.io.resources import ConfigureParser, model_url
+from drake_manifold.skills.ik import DrakeIKSkill
+from drake_manifold.skills.skill import TaskRegion
 
 #: Convenience pose of the redundancy resolution (radians).
 DEFAULT_Q_C = np.array([0.3, 0.8, 0.8])
@@ -79,7 +79,7 @@ class _MarginLayout:
 class ThreeLinkArmSkill(DrakeIKSkill):
     """Redundancy resolution ``min ||q - q_c||^2 s.t. tip(q) = x`` for the planar 3-link arm.
 
-    A :class:`~drake_manifold.ik.DrakeIKSkill`: the program is built once (:meth:`build`);
+    A :class:`~drake_manifold.skills.ik.DrakeIKSkill`: the program is built once (:meth:`build`);
     each solve only moves the tip position constraint's bounds (:meth:`set_goal`).
 
     Args:

@@ -1,26 +1,23 @@
-"""The KHR-1HV humanoid wing: model, stepping skills and demos, step planner, walk diagrams.
+"""The KHR-1HV humanoid wing: the robot, its stepping skills, steps planned on the learnt
+manifolds, and walks simulated as Drake diagrams.
 
-Modules: ``model`` (the SDF robot), ``task_space`` (the stepping skills' regions, mirroring
-and goal paths, pure numpy), ``skills`` (the Drake stepping programs), ``stepping``
-(demo generation), ``kinematics`` (batched numpy kinematics), ``step_planner`` (steps
-planned on the learnt manifolds), ``footsteps``, ``disturbances`` (torso pushes),
-``reactive`` (capture point, re-planning within a step), ``systems`` (the planner
-LeafSystem), ``diagram`` (the walk's Drake diagram), ``simulation`` (its settings), ``walk``
-(simulation and summary), ``campaign`` (many walks in parallel, with statistics) and
-``push_bench`` (the push-recovery benchmark), ``capturability`` (what a push needs of a
-capture step); ``sensitivities`` (the optimiser's ``dq*/dx``
-at the demos) and ``phase_chart`` (the candidate sensitivity chart of a phase).
+Subpackages, in the pipeline's order: ``robot`` (the SDF model, batched kinematics, a
+viewer), ``skills`` (task regions, the Drake stepping programs, demos and their
+sensitivities), ``planning`` (phase charts, the step planner, footsteps, capture-point
+re-planning), ``systems`` (the planner ``LeafSystem``, pushes, the walk diagram), ``sim``
+(simulation settings, one walk, campaigns) and ``experiment`` (the paper's protocol,
+baselines, figures, the push benchmark and capture analysis); ``shipped`` loads what the
+package ships.
+
+Importing this face is light: the simulation's names (walks, campaigns, diagrams, the planner
+system and the viewer) load on first use, so reading :data:`JOINT_NAMES` does not start
+Meshcat, joblib or Dask.
 """
 
-from drake_manifold.humanoid.campaign import (
-    CampaignSettings,
-    RecordPolicy,
-    compare_simulations,
-    run_campaign,
-)
-from drake_manifold.humanoid.diagram import WalkHandles, WalkStart, build_walk_diagram
-from drake_manifold.humanoid.disturbances import Push, PushSource, parse_push, random_pushes
-from drake_manifold.humanoid.footsteps import (
+from typing import TYPE_CHECKING
+
+from drake_manifold._lazy import lazy_names
+from drake_manifold.humanoid.planning.footsteps import (
     Footstep,
     FootstepSource,
     check_footsteps_in_range,
@@ -29,7 +26,9 @@ from drake_manifold.humanoid.footsteps import (
     load_footsteps,
     random_footsteps,
 )
-from drake_manifold.humanoid.model import (
+from drake_manifold.humanoid.planning.phase_chart import PhaseChart, phase_chart
+from drake_manifold.humanoid.planning.step_planner import StepPlan, StepPlanner
+from drake_manifold.humanoid.robot.model import (
     JOINT_NAMES,
     LEG_JOINTS,
     add_ground,
@@ -39,18 +38,13 @@ from drake_manifold.humanoid.model import (
     nominal_pose,
     set_pose,
 )
-from drake_manifold.humanoid.phase_chart import PhaseChart, phase_chart
-from drake_manifold.humanoid.sensitivities import (
+from drake_manifold.humanoid.shipped import load_default_sensitivities, write_sensitivities
+from drake_manifold.humanoid.skills.sensitivities import (
     PhaseSensitivities,
-    load_default_sensitivities,
     load_sensitivities,
     phase_sensitivities,
-    write_sensitivities,
 )
-from drake_manifold.humanoid.simulation import SimulationSettings
-from drake_manifold.humanoid.step_planner import StepPlan, StepPlanner
-from drake_manifold.humanoid.systems import ManifoldStepPlanner, ReplanRecord
-from drake_manifold.humanoid.task_space import (
+from drake_manifold.humanoid.skills.task_space import (
     PHASES,
     mirror_goal,
     phase_region,
@@ -58,18 +52,55 @@ from drake_manifold.humanoid.task_space import (
     swing_goals,
     weight_shift_goals,
 )
-from drake_manifold.humanoid.view import view_khr1hv
-from drake_manifold.humanoid.walk import run_default_walk, run_walk
-from drake_manifold.viewer import register_view
 
-register_view("khr1hv", view_khr1hv)
+if TYPE_CHECKING:
+    from drake_manifold.humanoid.robot.view import view_khr1hv
+    from drake_manifold.humanoid.sim.campaign import (
+        CampaignSettings,
+        RecordPolicy,
+        compare_simulations,
+        run_campaign,
+    )
+    from drake_manifold.humanoid.sim.settings import SimulationSettings
+    from drake_manifold.humanoid.sim.walk import run_default_walk, run_walk
+    from drake_manifold.humanoid.systems.diagram import WalkHandles, WalkStart, build_walk_diagram
+    from drake_manifold.humanoid.systems.disturbances import (
+        Push,
+        PushSource,
+        parse_push,
+        random_pushes,
+    )
+    from drake_manifold.humanoid.systems.planner import ManifoldStepPlanner, ReplanRecord
+
+#: Names loaded on first use, by module (they pull in the simulation and Meshcat).
+_LAZY = {
+    "SimulationSettings": "drake_manifold.humanoid.sim.settings",
+    "Push": "drake_manifold.humanoid.systems.disturbances",
+    "PushSource": "drake_manifold.humanoid.systems.disturbances",
+    "parse_push": "drake_manifold.humanoid.systems.disturbances",
+    "random_pushes": "drake_manifold.humanoid.systems.disturbances",
+    "view_khr1hv": "drake_manifold.humanoid.robot.view",
+    "CampaignSettings": "drake_manifold.humanoid.sim.campaign",
+    "RecordPolicy": "drake_manifold.humanoid.sim.campaign",
+    "compare_simulations": "drake_manifold.humanoid.sim.campaign",
+    "run_campaign": "drake_manifold.humanoid.sim.campaign",
+    "run_default_walk": "drake_manifold.humanoid.sim.walk",
+    "run_walk": "drake_manifold.humanoid.sim.walk",
+    "WalkHandles": "drake_manifold.humanoid.systems.diagram",
+    "WalkStart": "drake_manifold.humanoid.systems.diagram",
+    "build_walk_diagram": "drake_manifold.humanoid.systems.diagram",
+    "ManifoldStepPlanner": "drake_manifold.humanoid.systems.planner",
+    "ReplanRecord": "drake_manifold.humanoid.systems.planner",
+}
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 __all__ = [
-    "JOINT_NAMES",
-    "LEG_JOINTS",
     "CampaignSettings",
     "Footstep",
     "FootstepSource",
+    "JOINT_NAMES",
+    "LEG_JOINTS",
     "ManifoldStepPlanner",
     "PHASES",
     "PhaseChart",
@@ -83,6 +114,7 @@ __all__ = [
     "StepPlanner",
     "WalkHandles",
     "WalkStart",
+    "view_khr1hv",
     "add_ground",
     "add_khr1hv",
     "build_walk_diagram",

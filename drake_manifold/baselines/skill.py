@@ -1,0 +1,273 @@
+"""Any skill's learnt manifold against the baselines, through the generic pipeline.
+
+:func:`compare_skill` takes a manifold from :func:`~drake_manifold.pipeline.learn_manifold`
+(bound to its skill) and the demo set it was learnt from, fits every learnt baseline of
+:mod:`drake_manifold.baselines.models` on the manifold's own training poses (the ProMP, which
+needs whole trajectories, on the demo set's trajectories), and compares them with the
+geodesic planner on the evaluation protocol's interpolation and extrapolation queries
+(:func:`~drake_manifold.evaluation.protocol.query_goals`), path by path against the optimiser.
+Beside the planner, as candidates, the :class:`~drake_manifold.learning.chart.SensitivityChart` on
+the same poses with their exact sensitivities (``2 d`` extra solves per training pose):
+its geodesic (:class:`~drake_manifold.planning.chart_geodesic.ChartGeodesicPlanner`) and its
+straight task line. Drake's ``KinematicTrajectoryOptimization`` is left out here: it needs the
+skill's optimality as a constraint, which only the arm wing writes down.
+
+``drake-manifold bench --baselines --skill MODULE:CLASS --demos D --manifold M`` runs it.
+docs/DESIGN.md §12.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from drake_manifold.baselines.comparison import (
+    PLANNER,
+    Method,
+    baseline_method,
+    compare_pose_queries,
+    joint_limit_violation,
+    planner_bars,
+    summarise_methods,
+)
+from drake_manifold.baselines.models import (
+    Baseline,
+    LinearJointBaseline,
+    NearestDemoBaseline,
+    ProMPBaseline,
+    RegressionBaseline,
+    learnt_tangent_map,
+)
+from drake_manifold.errors import InputError, OptimiserFailure
+from drake_manifold.evaluation.protocol import EvaluationSettings, query_goals
+from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
+from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
+from drake_manifold.planning.creases.manifold import ACTIVE_TOLERANCE, pose_active_sets
+from drake_manifold.planning.geodesic import GeodesicPlanner
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.demos import DemoSet
+from drake_manifold.skills.skill import Skill
+
+__all__ = [
+    "CHART_GEODESIC",
+    "chart_geodesic_method",
+    "compare_on_queries",
+    "compare_skill",
+    "learnt_baselines",
+    "manifold_training_set",
+    "one_active_set",
+    "skill_methods",
+    "skill_violation",
+]
+
+
+def manifold_training_set(manifold: SkillManifold) -> DemoSet:
+    """The poses the manifold was learnt from (its support), with their trajectory ids
+    (all one trajectory when the manifold's metadata does not record them)."""
+    ids = manifold.metadata.get("trajectory")
+    trajectory = np.zeros(len(manifold.support_q), dtype=int) if ids is None else np.asarray(ids)
+    return DemoSet(manifold.support_q, manifold.support_x, trajectory)
+
+
+def skill_violation(skill: Skill) -> Callable[[np.ndarray], float]:
+    """``path (n, D) -> float``: the largest violation along a path of the skill's joint
+    limits and, for a skill with ``constraint_margins`` (every
+    :class:`~drake_manifold.skills.ik.DrakeIKSkill`), of its named inequalities (rad or m, >= 0)."""
+    margins = getattr(skill, "constraint_margins", None)
+
+    def violation(path: np.ndarray) -> float:
+        worst = joint_limit_violation(skill, path)
+        if margins is not None:
+            worst = max(worst, max(-min(margins(q).values(), default=0.0) for q in path))
+        return float(max(0.0, worst))
+
+    return violation
+
+
+def learnt_baselines(
+    skill: Skill,
+    model: TangentSpaceModel,
+    train: DemoSet,
+    trajectories: DemoSet,
+    seed: int = 0,
+) -> tuple[list[Baseline], dict[str, str]]:
+    """Every learnt baseline fitted on ``train`` (the ProMP on ``trajectories``, the
+    tangent step along ``model``, the manifold's tangent model). Returns them and
+    ``{baseline: why it was left out}`` (the ProMP without movement_primitives)."""
+    tangent_map = learnt_tangent_map(model, skill.task_jacobian)
+    baselines: list[Baseline] = [
+        RegressionBaseline(skill.task_map, random_state=seed).fit(train),
+        NearestDemoBaseline(skill.task_map, skill.task_jacobian).fit(train),
+        NearestDemoBaseline(skill.task_map, tangent_map=tangent_map, correction="tangent").fit(
+            train
+        ),
+        LinearJointBaseline().fit(train),
+    ]
+    left_out: dict[str, str] = {}
+    try:
+        baselines.append(ProMPBaseline().fit(trajectories))
+    except InputError as exc:
+        if "movement_primitives" not in str(exc):
+            raise
+        left_out[ProMPBaseline.name] = str(exc)
+    return baselines, left_out
+
+
+def one_active_set(skill: Skill, demos: DemoSet) -> DemoSet:
+    """The demos on the most frequent active inequality set of a skill with
+    ``constraint_margins`` (all of them otherwise): one smooth chart cannot span a crease,
+    and a single demo on another face, with its kinked sensitivity, spoils a Gaussian
+    Hermite chart everywhere (docs/DESIGN.md §12). The subset's metadata says how many
+    poses were left out (``"other_active_set_poses"``)."""
+    if not callable(getattr(skill, "constraint_margins", None)):
+        return demos
+    sets = pose_active_sets(skill, demos.q, getattr(skill, "active_tol", ACTIVE_TOLERANCE))
+    common = sorted(set(sets), key=lambda s: (-sets.count(s), s))[0]  # ties: by name
+    keep = np.array([s == common for s in sets])
+    subset = demos.subset(np.flatnonzero(keep))
+    subset.metadata["other_active_set_poses"] = int((~keep).sum())
+    return subset
+
+
+def chart_geodesic_method(chart: SensitivityChart, n_via: int, name: str) -> Method:
+    """The :class:`~drake_manifold.planning.chart_geodesic.ChartGeodesicPlanner` on ``chart`` as a
+    :class:`~drake_manifold.baselines.comparison.Method` named ``name``: pose-to-pose paths are its
+    geodesics, the pose for a goal the chart's corrected pose."""
+    planner = ChartGeodesicPlanner(chart, n_via=n_via)
+    details = {
+        **chart.describe(),
+        "planner": "ChartGeodesicPlanner on the sensitivity chart",
+        "tol_rad": planner.tol,
+    }
+    return Method(name, lambda q0, q1: planner.plan(q0, q1).path, chart.pose_for, True, details)
+
+
+#: The candidate rows of a user skill's comparison: the chart geodesic and the chart's
+#: straight task line, both on the sensitivity chart of the manifold's training poses.
+CHART_GEODESIC = "chart geodesic (demos + dq*/dx)"
+
+
+def skill_methods(
+    manifold: SkillManifold,
+    train: DemoSet,
+    trajectories: DemoSet,
+    n_via: int,
+    seed: int = 0,
+    chart: bool = True,
+) -> tuple[list[Method], dict[str, str]]:
+    """The manifold's geodesic planner first (the user's manifold file is the default
+    planner), then every learnt baseline (:func:`learnt_baselines`), then, with ``chart``,
+    two candidates on a :class:`~drake_manifold.learning.chart.SensitivityChart` of ``train``: the
+    chart geodesic (:data:`CHART_GEODESIC`) and the chart's straight task line. Returns the
+    methods and ``{method: why it was left out}``: the ProMP without movement_primitives,
+    the charts when the optimiser fails at a sensitivity step."""
+    skill = manifold.skill
+    baselines, left_out = learnt_baselines(skill, manifold.model, train, trajectories, seed)
+    planner = GeodesicPlanner(manifold.model, n_via=n_via)
+    methods = [Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)]
+    methods += [baseline_method(b, n_via) for b in baselines]
+    if chart:
+        candidate = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
+        chart_train = one_active_set(skill, train)
+        try:
+            candidate.fit(chart_train, demo_sensitivities(skill, chart_train))
+        except OptimiserFailure as exc:
+            for name in (CHART_GEODESIC, candidate.name):
+                left_out[name] = f"no sensitivities: {exc}"
+        else:
+            fitted_on = {
+                "chart_poses": len(chart_train),
+                "other_active_set_poses": chart_train.metadata.get("other_active_set_poses", 0),
+            }
+            for method in (
+                chart_geodesic_method(candidate, n_via, CHART_GEODESIC),
+                baseline_method(candidate, n_via),
+            ):
+                methods.append(replace(method, candidate=True, details=method.details | fitted_on))
+    return methods, left_out
+
+
+def compare_skill(
+    manifold: SkillManifold,
+    demos: DemoSet,
+    seeds: tuple[int, ...] = (0,),
+    settings: EvaluationSettings | None = None,
+    chart: bool = True,
+    show_progress: bool = False,
+) -> dict[int, dict]:
+    """The planner and the baselines, fitted once, on each query seed's
+    ``settings.trials`` × ``settings.trajectories`` queries of each kind (default: 1 × 12,
+    ``n_via`` the manifold's; ``settings.seed`` is replaced by each seed). ``demos``: the
+    set the manifold was learnt from (checked against the manifold's skill); its
+    trajectories train the ProMP. Returns ``{seed: summary}``, each JSON-ready: the
+    per-method table (RMSE in rad, the skill's task units for the goal error), the
+    optimiser's medians, the bars and ``left_out`` (methods that could not be fitted, and
+    why)."""
+    skill = getattr(manifold, "skill", None)
+    if skill is None:
+        raise InputError("bind the manifold to its skill first (SkillManifold.load(path, skill))")
+    if demos.joint_dim != manifold.joint_dim or demos.task_dim != manifold.task_dim:
+        raise InputError(
+            f"the demos (D={demos.joint_dim}, d={demos.task_dim}) are not of the manifold's "
+            f"skill {skill.name!r} (D={manifold.joint_dim}, d={manifold.task_dim})"
+        )
+    if not seeds:
+        raise InputError("compare on at least one query seed")
+    settings = (
+        settings or EvaluationSettings(trials=1, trajectories=12, n_via=manifold.n_via)
+    ).check()
+    methods, left_out = skill_methods(
+        manifold, manifold_training_set(manifold), demos, settings.n_via, seeds[0], chart
+    )
+    return {
+        seed: compare_on_queries(
+            skill,
+            methods,
+            replace(settings, seed=seed),
+            violation=skill_violation(skill),
+            show_progress=show_progress,
+        )
+        | {"left_out": left_out}
+        for seed in seeds
+    }
+
+
+def compare_on_queries(
+    skill: Skill,
+    methods: list[Method],
+    settings: EvaluationSettings,
+    violation: Callable[[np.ndarray], float] | None = None,
+    show_progress: bool = False,
+) -> dict:
+    """``methods`` (the default planner first) on the protocol's interpolation and
+    extrapolation queries of ``settings`` (:func:`~drake_manifold.evaluation.protocol.query_goals`),
+    scored path by path against the optimiser
+    (:func:`~drake_manifold.baselines.comparison.compare_pose_queries`, ``violation`` its constraint
+    check): the :func:`~drake_manifold.baselines.comparison.summarise_methods` table with the seed,
+    the settings, the default planner's bars and each candidate's."""
+    queries = {
+        kind: np.concatenate(
+            [query_goals(skill, settings, t, kind) for t in range(settings.trials)]
+        )
+        for kind in ("interp", "extrap")
+    }
+    rows = compare_pose_queries(
+        skill, methods, queries, violation=violation, show_progress=show_progress
+    )
+    summary = summarise_methods(rows, methods)
+    summary.update(
+        skill=skill.name,
+        seed=settings.seed,
+        settings=settings.to_dict(),
+        bars=planner_bars(summary, ("interp", "extrap")),
+        candidate_bars={
+            m.name: planner_bars(summary, ("interp", "extrap"), planner=m.name)
+            for m in methods
+            if m.candidate
+        },
+        units={"rmse": "rad", "goal_task_error": "task units", "violation": "rad or m"},
+    )
+    return summary

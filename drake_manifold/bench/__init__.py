@@ -1,0 +1,73 @@
+"""The benchmarks behind ``drake-manifold bench``: the suite against the optimiser
+(``suite``), the baselines tables (``baselines``) and stored runs to compare against (``runs``).
+"""
+
+from drake_manifold.bench.baselines import (
+    HUMANOID_TRIALS,
+    MAX_TIME_RATIO,
+    SEEDS,
+    format_baselines,
+    markdown_baselines,
+    run_baseline_benchmarks,
+    run_skill_baselines,
+)
+from drake_manifold.bench.runs import (
+    DEFAULT_RATIO_TOLERANCE,
+    DEFAULT_RMSE_TOLERANCE,
+    RMSE_FLOOR,
+    RUN_KIND,
+    RUN_VERSION,
+    Metric,
+    Regression,
+    comparable_metrics,
+    compare_runs,
+    load_run,
+    save_run,
+    strict,
+)
+from drake_manifold.bench.suite import (
+    BENCHMARKS,
+    CREASE_QUICK_BARS,
+    WALK_BARS,
+    WALK_QUICK_BARS,
+    BenchRow,
+    bench_arm,
+    bench_creases,
+    bench_humanoid,
+    bench_walks,
+    format_table,
+    run_benchmarks,
+)
+
+__all__ = [
+    "BENCHMARKS",
+    "BenchRow",
+    "CREASE_QUICK_BARS",
+    "DEFAULT_RATIO_TOLERANCE",
+    "DEFAULT_RMSE_TOLERANCE",
+    "HUMANOID_TRIALS",
+    "MAX_TIME_RATIO",
+    "Metric",
+    "RMSE_FLOOR",
+    "RUN_KIND",
+    "RUN_VERSION",
+    "Regression",
+    "SEEDS",
+    "WALK_BARS",
+    "WALK_QUICK_BARS",
+    "bench_arm",
+    "bench_creases",
+    "bench_humanoid",
+    "bench_walks",
+    "comparable_metrics",
+    "compare_runs",
+    "format_baselines",
+    "format_table",
+    "load_run",
+    "markdown_baselines",
+    "run_baseline_benchmarks",
+    "run_benchmarks",
+    "run_skill_baselines",
+    "save_run",
+    "strict",
+]

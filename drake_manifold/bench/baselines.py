@@ -1,0 +1,170 @@
+"""``drake-manifold bench --baselines``: the planners and the baselines side by side.
+
+:func:`run_baseline_benchmarks` runs :func:`~drake_manifold.arm.baselines.compare_arm` and
+:func:`~drake_manifold.humanoid.experiment.baselines.compare_humanoid` on each seed, in one process, on
+the same queries, and collects the comparison bars (the default planner's interpolation and
+extrapolation RMSE below every learnt baseline's; its time at most
+:data:`MAX_TIME_RATIO` × the regression's). :func:`format_baselines` prints the tables.
+"""
+
+from __future__ import annotations
+
+from drake_manifold.baselines.comparison import PLANNER
+
+#: The planner may take at most this many times the regression's time (median ratio).
+MAX_TIME_RATIO = 10.0
+#: Seeds of the full run (the quick run uses the first).
+SEEDS = (0, 1, 2)
+#: Random KHR-1HV steps per query kind and seed (quick: 2). Three were too few: one step
+#: whose start lies 6 mm outside the learnt box decided a whole cell's mean.
+HUMANOID_TRIALS = 10
+
+
+def _arm_settings(seed: int, quick: bool):
+    from drake_manifold.arm.experiment import ArmSettings
+
+    settings = ArmSettings(seed=seed)
+    settings.trials, settings.trajectories = 1, (6 if quick else 12)
+    if quick:
+        settings.grid_points = 20
+        settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (20,), (1e-3,), (8.0,)
+    return settings
+
+
+def _arm_table(seed: int, quick: bool, demos) -> dict:
+    from drake_manifold.arm.baselines import compare_arm
+
+    settings = _arm_settings(seed, quick)
+    return compare_arm(settings, demos, kinematic_trajopt_queries=1 if quick else 2)
+
+
+def _humanoid_tables(seed: int, quick: bool) -> dict:
+    from drake_manifold.humanoid.experiment.baselines import compare_humanoid
+
+    result = compare_humanoid(trials=2 if quick else HUMANOID_TRIALS, seed=seed)
+    skipped = len(result["skipped_steps"])  # no ground truth for the planner's own path
+    return {
+        f"KHR-1HV {phase.replace('_', ' ')}": {**table, "skipped_steps": skipped}
+        for phase, table in result["phases"].items()
+    }
+
+
+def run_baseline_benchmarks(
+    names: list[str] | None = None, quick: bool = False, seeds: tuple[int, ...] | None = None
+) -> dict:
+    """``{"baselines": {table name: summary}, "passed": bool, ...}`` for the named skills
+    (``"arm"``, ``"humanoid"``; default both) on each seed (default :data:`SEEDS`, quick:
+    the first). Each summary is a :func:`~drake_manifold.baselines.comparison.summarise_methods`
+    table with its ``bars`` (none for whole steps: the bars are per phase)."""
+    names = names or ["arm", "humanoid"]
+    seeds = tuple(seeds) if seeds is not None else (SEEDS[:1] if quick else SEEDS)
+    tables: dict[str, dict] = {}
+    arm_demos = None
+    if "arm" in names:
+        from drake_manifold.arm.experiment import generate_demos
+
+        # The demo grid does not depend on the seed (the training subsample does).
+        arm_demos = generate_demos(_arm_settings(seeds[0], quick), show_progress=False)
+    for seed in seeds:
+        if "arm" in names:
+            tables[f"arm seed {seed}"] = _arm_table(seed, quick, arm_demos)
+        if "humanoid" in names:
+            for name, table in _humanoid_tables(seed, quick).items():
+                tables[f"{name} seed {seed}"] = table
+    passed = all(c["passed"] for t in tables.values() for c in t.get("bars", {}).values())
+    return {"baselines": tables, "passed": passed, "quick": quick, "seeds": list(seeds)}
+
+
+def run_skill_baselines(
+    spec: str, demos_path, manifold_path, quick: bool = False, seeds: tuple[int, ...] | None = None
+) -> dict:
+    """:func:`run_baseline_benchmarks`'s result for a user skill (``MODULE:CLASS``, see
+    :func:`~drake_manifold.pipeline.load_skill`), its demo file and the manifold learnt
+    from it: :func:`~drake_manifold.baselines.skill.compare_skill` on each query seed (6
+    queries per kind quick, else 12)."""
+    from drake_manifold.baselines.skill import compare_skill
+    from drake_manifold.evaluation.protocol import EvaluationSettings
+    from drake_manifold.pipeline import check_demos_for, load_skill
+    from drake_manifold.planning.manifold import SkillManifold
+    from drake_manifold.skills.demos import DemoSet
+
+    skill = load_skill(spec)
+    demos = check_demos_for(DemoSet.load(demos_path), skill)
+    manifold = SkillManifold.load(manifold_path, skill=skill)
+    seeds = tuple(seeds) if seeds is not None else (SEEDS[:1] if quick else SEEDS)
+    settings = EvaluationSettings(trials=1, trajectories=6 if quick else 12, n_via=manifold.n_via)
+    per_seed = compare_skill(manifold, demos, seeds, settings)
+    tables = {f"{skill.name} seed {seed}": table for seed, table in per_seed.items()}
+    passed = all(c["passed"] for t in tables.values() for c in t["bars"].values())
+    return {"baselines": tables, "passed": passed, "quick": quick, "seeds": list(seeds)}
+
+
+def format_baselines(result: dict) -> str:
+    """One fixed-width table per skill and seed: RMSE, goal error, violation, time, ratio."""
+    lines = []
+    for title, table in result["baselines"].items():
+        unit = "deg" if title.startswith("KHR") else "rad"
+        lines += [
+            "",
+            f"{title} (RMSE per {'joint, deg' if unit == 'deg' else 'via point, rad'})",
+            f"{'method':38s} {'interp':>9s} {'extrap':>9s} {'goal err':>9s} {'violation':>9s} "
+            f"{'time':>10s} {'x regr.':>8s}",
+        ]
+        for name, m in table["methods"].items():
+            goal = m["goal_task_error_max"]
+            ratio = m["time_ratio_to_regression"]
+            lines.append(
+                f"{name:38s} {_num(m['interp_rmse_mean'], '9.2e')} "
+                f"{_num(m['extrap_rmse_mean'], '9.2e')} "
+                f"{'-' if goal is None else f'{goal:.2e}':>9s} {m['violation_max']:9.1e} "
+                f"{m['time_median_s'] * 1e3:8.3f}ms "
+                f"{'-' if ratio is None else f'{ratio:.2f}':>8s}"
+            )
+        if "optimiser" in table:
+            o = table["optimiser"]
+            cold = o["cold_time_median_s"]
+            lines.append(
+                f"{'optimiser on the planner path (warm / cold)':38s} "
+                f"{o['warm_time_median_s'] * 1e3:.2f}ms / "
+                f"{'-' if cold is None else f'{cold * 1e3:.2f}ms'}"
+            )
+        for name, why in table.get("left_out", {}).items():
+            lines.append(f"{name:38s} left out: {why}")
+        groups = [(PLANNER, table.get("bars", {}))] + list(table.get("candidate_bars", {}).items())
+        for who, bars in groups:
+            for key, check in bars.items():
+                best = check.get("best_baseline")
+                extra = f" (best baseline: {best})" if best else ""
+                bound = check["bound"]
+                lines.append(
+                    f"  bar {key}: {who} {check['value']:.3g} {check['kind']} "
+                    f"{'-' if bound is None else f'{bound:.3g}'}{extra}: "
+                    f"{'ok' if check['passed'] else 'FAIL'}"
+                )
+    return "\n".join(lines)
+
+
+def _num(value, spec: str) -> str:
+    """``value`` formatted with ``spec``, or a dash for a missing figure."""
+    return "–" if value is None else format(value, spec)
+
+
+def markdown_baselines(result: dict, title: str) -> str:
+    """One table of a run as Markdown (the README's form): RMSE mean per kind, largest goal
+    error and violation, median time and the median ratio to the regression's time."""
+    table = result["baselines"][title]
+    unit = "deg" if title.startswith("KHR") else "rad"
+    lines = [
+        f"| {title} | interp RMSE ({unit}) | extrap RMSE ({unit}) | goal error | violation "
+        "| time | × regression |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, m in table["methods"].items():
+        goal, ratio = m["goal_task_error_max"], m["time_ratio_to_regression"]
+        lines.append(
+            f"| {name} | {_num(m['interp_rmse_mean'], '.2e')} | "
+            f"{_num(m['extrap_rmse_mean'], '.2e')} | "
+            f"{'–' if goal is None else f'{goal:.1e}'} | {m['violation_max']:.1e} | "
+            f"{m['time_median_s'] * 1e3:.2f} ms | {'–' if ratio is None else f'{ratio:.2f}'} |"
+        )
+    return "\n".join(lines)

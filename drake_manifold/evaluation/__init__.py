@@ -1,0 +1,55 @@
+"""Stage 4, evaluation: the optimality protocol against the optimiser (``protocol``) and the
+accuracy and speed bars the benchmarks check (``bars``).
+"""
+
+from drake_manifold.evaluation.bars import (
+    ARM_BARS,
+    ARM_QUICK_BARS,
+    HUMANOID_BARS,
+    HUMANOID_QUICK_BARS,
+    PAPER_ARM,
+    PAPER_HUMANOID,
+    WALK_FOOTHOLD_ERROR_BAR_M,
+    WALK_PLANNING_TIME_BAR_S,
+)
+from drake_manifold.evaluation.protocol import (
+    PLANNED_PATHS_KIND,
+    PLANNED_PATHS_VERSION,
+    QUERY_KINDS,
+    EvaluationSettings,
+    PathOptimality,
+    QueryResult,
+    evaluate_manifold,
+    load_report,
+    mean_std,
+    path_optimality,
+    plan_query,
+    query_goals,
+    summarise_queries,
+    write_report,
+)
+
+__all__ = [
+    "ARM_BARS",
+    "ARM_QUICK_BARS",
+    "EvaluationSettings",
+    "HUMANOID_BARS",
+    "HUMANOID_QUICK_BARS",
+    "PAPER_ARM",
+    "PAPER_HUMANOID",
+    "PLANNED_PATHS_KIND",
+    "PLANNED_PATHS_VERSION",
+    "PathOptimality",
+    "QUERY_KINDS",
+    "QueryResult",
+    "WALK_FOOTHOLD_ERROR_BAR_M",
+    "WALK_PLANNING_TIME_BAR_S",
+    "evaluate_manifold",
+    "load_report",
+    "mean_std",
+    "path_optimality",
+    "plan_query",
+    "query_goals",
+    "summarise_queries",
+    "write_report",
+]

@@ -1,0 +1,412 @@
+"""Accuracy and time of planned paths against the skill's optimiser (docs/DESIGN.md §3).
+
+*Optimality RMSE* of a path ``{q_i}``: with ``q*_i = optimiser(f(q_i))``,
+``sqrt(mean_i ||q_i - q*_i||^2)`` (Euclidean per via point, radians), and the per-joint
+RMSE ``sqrt(mean_{i,j} (q_ij - q*_ij)^2)``. *Optimiser time for a trajectory*: solving at
+every via point, warm-started from the previous one; cold starts (from the skill's default
+guess) are timed too. The optimiser time counts only the solvers' own ``Solve`` calls
+(:attr:`~drake_manifold.skills.skill.OptimalPose.solver_time_s`), not this library's input and
+constraint checks around them, so that speed-ups are not flattered; the whole calls are
+timed as well (``*_call_time_s``). Planner and optimiser always run in the same process on
+the same queries.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drake_manifold.errors import DataFileError, InputError, OptimiserFailure
+from drake_manifold.io.files import load_npz, read_json_object, save_npz, write_json
+from drake_manifold.io.provenance import machine_load
+from drake_manifold.planning.geodesic import GeodesicPlanner
+from drake_manifold.skills.skill import Skill
+from drake_manifold.utils.progress import progress
+
+
+@dataclass
+class PathOptimality:
+    """A planned path compared with the optimiser at each of its via points.
+
+    ``optimal``: ``(n, D)`` optimiser poses ``q*_i`` (warm-started chain), radians.
+    ``rmse``: Euclidean RMSE over via points (radians); ``rmse_per_joint``: over all entries.
+    ``optimiser_time_s``/``optimiser_cold_time_s``: total time inside the solvers over the via
+    points (warm/cold); ``optimiser_call_time_s``: the whole warm ``solve`` calls.
+    ``cold_mismatch``: largest ``||q*_warm - q*_cold||``, a check that both reach one branch.
+    """
+
+    optimal: np.ndarray
+    rmse: float
+    rmse_per_joint: float
+    max_error: float
+    optimiser_time_s: float
+    optimiser_cold_time_s: float
+    cold_mismatch: float
+    optimiser_call_time_s: float
+
+
+def path_optimality(
+    skill: Skill, path: np.ndarray, q_init: np.ndarray | None = None, cold: bool = True
+) -> PathOptimality:
+    """Solve the optimiser at ``f(q_i)`` for every via point of ``path`` (``(n, D)``).
+
+    Raises :class:`OptimiserFailure` naming the goal when any solve fails: a failed ground
+    truth must not be averaged away.
+    """
+    goals = skill.task_map(path)
+    start = time.perf_counter()
+    warm = skill.solve_path(goals, q_init=path[0] if q_init is None else q_init)
+    call_time = time.perf_counter() - start
+    _raise_first_failure(warm)
+    warm_time = _solver_time(warm)
+    optimal = np.array([r.q for r in warm])
+    cold_time, mismatch = float("nan"), float("nan")
+    if cold:
+        cold_results = skill.solve_path(goals, warm_start=False)
+        _raise_first_failure(cold_results)
+        cold_time = _solver_time(cold_results)
+        cold_q = np.array([r.q for r in cold_results])
+        mismatch = float(np.max(np.linalg.norm(cold_q - optimal, axis=1)))
+    error = path - optimal
+    per_point = np.linalg.norm(error, axis=1)
+    return PathOptimality(
+        optimal=optimal,
+        rmse=float(np.sqrt(np.mean(per_point**2))),
+        rmse_per_joint=float(np.sqrt(np.mean(error**2))),
+        max_error=float(per_point.max()),
+        optimiser_time_s=warm_time,
+        optimiser_cold_time_s=cold_time,
+        cold_mismatch=mismatch,
+        optimiser_call_time_s=call_time,
+    )
+
+
+def _solver_time(results) -> float:
+    return float(sum(r.solver_time_s for r in results))
+
+
+def _raise_first_failure(results) -> None:
+    for index, result in enumerate(results):
+        if not result.success:
+            raise OptimiserFailure(
+                f"ground-truth optimiser failed at via point {index}, goal "
+                f"{np.array2string(result.goal, precision=5)}: {result.status}",
+                goal=result.goal,
+                status=result.status,
+            )
+
+
+#: Kind and version of the ``.npz`` of planned paths that goes beside every report.
+PLANNED_PATHS_KIND = "planned_paths"
+PLANNED_PATHS_VERSION = 1
+
+
+def write_report(
+    report: dict, paths: dict[str, np.ndarray], json_path, metadata: dict | None = None
+) -> tuple[Path, Path]:
+    """Write an evaluation report (JSON) and its companion ``.npz`` of planned paths."""
+    json_path = Path(json_path)
+    written = write_json(json_path, report)
+    npz = save_npz(
+        json_path.with_suffix(".npz"),
+        PLANNED_PATHS_KIND,
+        PLANNED_PATHS_VERSION,
+        paths,
+        {"settings": report.get("settings", {}), **(metadata or {})},
+    )
+    return written, npz
+
+
+def load_report(
+    json_path, report_keys=(), path_keys=(), what: str = "evaluation report"
+) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a report written by :func:`write_report`: ``(report, paths)``.
+
+    ``report_keys`` and ``path_keys``: entries the caller needs (e.g. an arm report's
+    ``interp_rmse_mean`` and ``interp_paths``); a report without them (of another skill, say)
+    is a :class:`DataFileError` naming the file and ``what`` was expected.
+    """
+    json_path = Path(json_path)
+    report = read_json_object(json_path, "report")
+    missing = [k for k in report_keys if k not in report]
+    if missing:
+        raise DataFileError(f"{json_path}: not an {what} (no {', '.join(missing)})")
+    npz = json_path.with_suffix(".npz")
+    paths, _ = load_npz(npz, PLANNED_PATHS_KIND, PLANNED_PATHS_VERSION)
+    missing = [k for k in path_keys if k not in paths]
+    if missing:
+        raise DataFileError(f"{npz}: not the paths of an {what} (no {', '.join(missing)})")
+    return report, paths
+
+
+def mean_std(values) -> tuple[float, float]:
+    values = np.asarray(values, dtype=float)
+    return float(np.mean(values)), float(np.std(values))
+
+
+# --- the evaluation protocol, for any skill ------------------------------------------------
+#: The kinds of query: start and end goals inside the region, or in the band around it.
+QUERY_KINDS = ("interp", "extrap")
+
+
+@dataclass
+class EvaluationSettings:
+    """The evaluation protocol's settings (recorded in reports).
+
+    ``trials`` × ``trajectories`` queries of each kind, ``n_via`` via points per path, seed
+    ``seed`` (queries of trial ``t``: ``default_rng([seed, t, 0 interp / 1 extrap])``).
+    Extrapolation goals lie outside the region but within ``extrapolation_margin`` of it
+    (task units, per axis; None: a third of the region's extent), among the skill's
+    :meth:`~drake_manifold.skills.skill.Skill.is_regular_goal` goals. ``reach_substeps``: RK4
+    substeps of the task-goal reach. ``cold_starts``: also time the optimiser cold.
+    """
+
+    trials: int = 10
+    trajectories: int = 50
+    n_via: int = 30
+    seed: int = 0
+    extrapolation_margin: float | list[float] | None = None
+    reach_substeps: int = 5
+    cold_starts: bool = True
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def check(self) -> EvaluationSettings:
+        minimum = {"trials": 1, "trajectories": 1, "n_via": 3, "reach_substeps": 1}
+        for name, low in minimum.items():
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < low:
+                raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
+        return self
+
+    def margin(self, skill: Skill) -> np.ndarray:
+        """The extrapolation band's width per task axis."""
+        if self.extrapolation_margin is None:
+            return (skill.region.upper - skill.region.lower) / 3.0
+        margin = np.broadcast_to(np.asarray(self.extrapolation_margin, float), (skill.task_dim,))
+        if np.any(margin <= 0):
+            raise InputError(f"extrapolation_margin must be positive, got {margin}")
+        return margin
+
+
+def query_goals(skill: Skill, settings: EvaluationSettings, trial: int, kind: str) -> np.ndarray:
+    """``(trajectories, 2, d)`` start/end goals of one trial and kind (seeded, see
+    :class:`EvaluationSettings`)."""
+    if kind not in QUERY_KINDS:
+        raise InputError(f"query kind must be one of {QUERY_KINDS}, got {kind!r}")
+    rng = np.random.default_rng([settings.seed, trial, QUERY_KINDS.index(kind)])
+    n = 2 * settings.trajectories
+    if kind == "interp":
+        goals = skill.region.sample(rng, n)
+    else:
+        goals = _regular_band_goals(skill, rng, n, settings.margin(skill))
+    return goals.reshape(settings.trajectories, 2, skill.task_dim)
+
+
+def _regular_band_goals(
+    skill: Skill, rng: np.random.Generator, n: int, margin: np.ndarray, max_rounds: int = 100
+) -> np.ndarray:
+    out = np.empty((0, skill.task_dim))
+    for _ in range(max_rounds):
+        band = skill.region.sample_band(rng, 4 * n, margin)
+        keep = np.array([skill.is_regular_goal(x) for x in band], dtype=bool)
+        out = np.vstack([out, band[keep]])
+        if len(out) >= n:
+            return out[:n]
+    raise InputError(
+        f"{skill.name}: too few regular goals (is_regular_goal) in the extrapolation band of "
+        f"width {margin}; narrow it"
+    )
+
+
+@dataclass
+class QueryResult:
+    """One query planned both ways and compared with the optimiser.
+
+    ``pose_path``: geodesic between the optimal start and end poses (the paper's protocol).
+    ``goal_path``: from the optimal start pose to the task goal, the end pose found on the
+    manifold without the optimiser, then the geodesic to it. Both ``(n_via, D)``, radians.
+    """
+
+    pose_path: np.ndarray
+    goal_path: np.ndarray
+    row: dict
+
+
+def plan_query(
+    skill: Skill,
+    planner: GeodesicPlanner,
+    x_start: np.ndarray,
+    x_end: np.ndarray,
+    reach_substeps: int = 5,
+    cold: bool = True,
+) -> QueryResult:
+    """Plan one start/end query and time the planner and the optimiser on the same paths."""
+    q_start = skill.solve(x_start).raise_if_failed().q
+    q_end = skill.solve(x_end).raise_if_failed().q
+
+    start = time.perf_counter()
+    geodesic = planner.plan(q_start, q_end)
+    pose_time = time.perf_counter() - start
+
+    start = time.perf_counter()
+    goal = planner.reach_task_goal(
+        q_start, x_end, skill.task_map, skill.task_jacobian, n_substeps=reach_substeps
+    )
+    to_goal = planner.plan(q_start, goal.pose)
+    goal_time = time.perf_counter() - start
+
+    pose_opt = path_optimality(skill, geodesic.path, q_init=q_start, cold=cold)
+    goal_opt = path_optimality(skill, to_goal.path, q_init=q_start, cold=False)
+    row = {
+        "rmse": pose_opt.rmse,
+        "planner_time_s": pose_time,
+        "optimiser_time_s": pose_opt.optimiser_time_s,
+        "optimiser_cold_time_s": pose_opt.optimiser_cold_time_s,
+        "optimiser_call_time_s": pose_opt.optimiser_call_time_s,
+        "cold_mismatch": pose_opt.cold_mismatch,
+        "converged": bool(geodesic.converged),
+        "manifold_residual": geodesic.manifold_residual,
+        "length": geodesic.length,
+        "goal_rmse": goal_opt.rmse,
+        "goal_planner_time_s": goal_time,
+        "goal_optimiser_time_s": goal_opt.optimiser_time_s,
+        "goal_converged": bool(goal.converged and to_goal.converged),
+        "goal_task_error": goal.task_error,
+        "goal_pose_error": float(np.linalg.norm(goal.pose - q_end)),
+    }
+    return QueryResult(geodesic.path, to_goal.path, row)
+
+
+def evaluate_manifold(
+    manifold,
+    settings: EvaluationSettings | None = None,
+    skill: Skill | None = None,
+    show_progress: bool = True,
+) -> tuple[dict, dict[str, np.ndarray]]:
+    """The protocol on a learnt manifold: ``trials`` × ``trajectories`` interpolation and
+    extrapolation queries; optimality RMSE; planner and optimiser time in the same run.
+
+    ``skill``: the ground truth (default: the manifold's bound skill). Returns ``(report,
+    paths)``: the JSON-ready report (:func:`summarise_queries`) and the path arrays
+    ``{interp,extrap}_paths`` and ``{interp,extrap}_goal_paths``, each of shape
+    ``(trials, trajectories, n_via, D)`` in radians.
+    """
+    settings = (settings or EvaluationSettings()).check()
+    skill = skill or manifold.skill
+    if skill is None:
+        raise InputError("evaluate_manifold needs the skill: bind it to the manifold or pass it")
+    if (skill.name, skill.joint_dim, skill.task_dim) != (
+        manifold.skill_name,
+        manifold.joint_dim,
+        manifold.task_dim,
+    ):
+        raise InputError(
+            f"a manifold of {manifold.skill_name!r} cannot be evaluated on {skill.name!r}"
+        )
+    planner = GeodesicPlanner(manifold.model, n_via=settings.n_via)
+    rows: dict[str, list[dict]] = {kind: [] for kind in QUERY_KINDS}
+    shape = (settings.trials, settings.trajectories, settings.n_via, skill.joint_dim)
+    paths = {f"{k}{tag}_paths": np.zeros(shape) for k in QUERY_KINDS for tag in ("", "_goal")}
+    goals = {
+        (t, k): query_goals(skill, settings, t, k)
+        for t in range(settings.trials)
+        for k in QUERY_KINDS
+    }
+    jobs = [
+        (t, kind, j)
+        for t in range(settings.trials)
+        for kind in QUERY_KINDS
+        for j in range(settings.trajectories)
+    ]
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
+    for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
+        x_start, x_end = goals[trial, kind][j]
+        result = plan_query(
+            skill, planner, x_start, x_end, settings.reach_substeps, settings.cold_starts
+        )
+        paths[f"{kind}_paths"][trial, j] = result.pose_path
+        paths[f"{kind}_goal_paths"][trial, j] = result.goal_path
+        rows[kind].append({"trial": trial, **result.row})
+    report = summarise_queries(rows, settings, manifold, skill)
+    # How busy the machine was beside the timings (docs/DESIGN.md §3).
+    run = (time.perf_counter() - wall_start, time.process_time() - cpu_start)
+    report["machine"] = machine_load(run=run).to_dict()
+    return report, paths
+
+
+def summarise_queries(
+    rows: dict[str, list[dict]], settings: EvaluationSettings, manifold, skill: Skill
+) -> dict:
+    """Per-trial mean RMSE → mean ± std over trials; time medians and ratios; worst errors."""
+    report: dict = {"skill": skill.name}
+    for kind, entries in rows.items():
+        for tag, key in (("", "rmse"), ("task_goal_", "goal_rmse")):
+            per_trial = [
+                np.mean([e[key] for e in entries if e["trial"] == t])
+                for t in range(settings.trials)
+            ]
+            report[f"{tag}{kind}_rmse_mean"], report[f"{tag}{kind}_rmse_std"] = mean_std(per_trial)
+            report[f"{tag}{kind}_rmse_max"] = float(max(e[key] for e in entries))
+        report[f"{kind}_not_converged"] = int(sum(not e["converged"] for e in entries))
+        report[f"task_goal_{kind}_not_converged"] = int(
+            sum(not e["goal_converged"] for e in entries)
+        )
+    every = rows["interp"] + rows["extrap"]
+
+    def column(key: str) -> np.ndarray:
+        return np.array([e[key] for e in every])
+
+    planner, warm = column("planner_time_s"), column("optimiser_time_s")
+    cold = column("optimiser_cold_time_s")
+    goal_planner = column("goal_planner_time_s")
+    report.update(
+        planner_time_median_s=float(np.median(planner)),
+        optimiser_time_median_s=float(np.median(warm)),
+        optimiser_cold_time_median_s=float(np.median(cold)) if settings.cold_starts else None,
+        speedup_median=float(np.median(warm / planner)),
+        speedup_cold_median=float(np.median(cold / planner)) if settings.cold_starts else None,
+        optimiser_call_time_median_s=float(np.median(column("optimiser_call_time_s"))),
+        speedup_call_median=float(np.median(column("optimiser_call_time_s") / planner)),
+        task_goal_planner_time_median_s=float(np.median(goal_planner)),
+        task_goal_speedup_median=float(np.median(column("goal_optimiser_time_s") / goal_planner)),
+        task_goal_error_max=float(column("goal_task_error").max()),
+        task_goal_pose_error_max_rad=float(column("goal_pose_error").max()),
+        manifold_residual_max=float(column("manifold_residual").max()),
+        optimiser_cold_vs_warm_max_rad=float(column("cold_mismatch").max())
+        if settings.cold_starts
+        else None,
+        n_via_points=settings.n_via,
+        seeds={
+            "seed": settings.seed,
+            "queries": "default_rng([seed, trial, 0 for interp / 1 for extrap])",
+        },
+        evaluation_settings=settings.to_dict(),
+        skill_settings=skill.describe(),
+        model_settings=manifold.metadata.get("settings", manifold.metadata.get("learn_settings")),
+        model={
+            "n_rbf": manifold.model.n_rbf,
+            "reg": manifold.model.reg,
+            "rbf_scale": manifold.model.rbf_scale,
+            "train_error": manifold.model.train_error_,
+            "held_out_error": manifold.model.test_error_,
+            "selection": manifold.metadata.get("selection"),
+        },
+        protocol=(
+            "Each query: start and end goals drawn in the region (interp) or in the band "
+            "around it (extrap, regular goals of the skill only); start and end poses from "
+            "the optimiser; the geodesic between them (*_rmse_*, planner_time); and, from the "
+            "start pose to the end *task goal* found on the manifold without the optimiser "
+            "(task_goal_*). RMSE: for every via point q_i, q*_i = optimiser(f(q_i)) "
+            "warm-started along the path; sqrt(mean_i ||q_i - q*_i||^2) in radians; mean over "
+            "each trial's queries, then mean and std over trials. Optimiser time: the time "
+            "inside the solvers' Solve calls over all via points of the path, warm (cold: "
+            "each from the skill's default initial guess); optimiser_call_time also counts "
+            "the library's checks around them."
+        ),
+    )
+    return report

@@ -1,0 +1,466 @@
+"""Which foothold a push needs: the linear inverted pendulum's capture analysis of a measured
+push, set against the learnt footholds range and the swing skill's own reach.
+
+The push benchmark (:mod:`~drake_manifold.humanoid.experiment.push_bench`) says how large a push each
+planner survives. This module says why, and what a stepping planner could survive at best:
+
+- :func:`diverged_capture_point`: the instantaneous capture point after ``delay`` seconds
+  when the centre of pressure stays at the support point nearest it (the best an ankle
+  can do): ``cp(T) = p + (cp - p) exp(omega T)``.
+- :func:`capturing_foothold`: the swing sole's centre nearest the planned foothold at which
+  the double support after touch-down (the hull of both soles' contact rectangles)
+  contains a capture point: a support containing the capture point stops the motion.
+- :func:`foothold_verdict`: where a capture step must land: in the ``"learnt range"``,
+  within the skill's ``"reach"`` only, or ``"beyond one step"``. A capture point past
+  the stance sole's outer edge, where no foothold of the swing foot can follow, needs a
+  ``"side step"`` of the stance foot once the other foot carries the weight, or is
+  ``"outward"`` when not even that lands within the reach; one that stays in the present
+  support needs ``"no step"``.
+- :func:`touchdown_reach`: the box of touch-down footholds the swing skill's optimiser
+  solves (its reach pre-check lifted), found outward from the nominal foothold.
+- :func:`measure_push`: one per-step walk with one push; the CoM state and the capture
+  point at the first logged sample after the push's end, in the stance-sole frame.
+- :func:`push_capturability`: for each cell of a push table, pushes of ``factor`` times
+  the per-step planner's survived impulse, measured and classified for each touch-down
+  delay after the push.
+
+Frames and units: the stance-sole frame of the pushed step (x forward, y left), left
+stance (a right stance is mirrored), metres, seconds, newton seconds. See
+docs/DESIGN.md §6.9.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from drake_manifold.errors import DrakeManifoldError, InputError, as_array
+from drake_manifold.humanoid.experiment import push_bench
+from drake_manifold.humanoid.planning.reactive import (  # the private names: same wing, shared
+    _CONTACT_HALF,
+    GRAVITY,
+    _box,
+    capturing_foothold,
+    support_box,
+)
+from drake_manifold.humanoid.systems.disturbances import Push
+from drake_manifold.io.files import write_json
+from drake_manifold.io.provenance import software_versions
+from drake_manifold.utils.progress import progress as progress_bar
+from drake_manifold.utils.validation import check_seed
+
+if TYPE_CHECKING:
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
+
+__all__ = [
+    "VERDICTS",
+    "PushMeasurement",
+    "capturing_foothold",
+    "diverged_capture_point",
+    "foothold_verdict",
+    "format_capturability",
+    "measure_push",
+    "push_capturability",
+    "to_stance_frame",
+    "touchdown_reach",
+]
+
+#: The verdicts of :func:`foothold_verdict`, from the least to the most demanding.
+VERDICTS = ("no step", "learnt range", "reach", "beyond one step", "side step", "outward")
+#: Half extents (m) of one sole's contact rectangle: where the centre of pressure can be.
+_HALF = _CONTACT_HALF
+
+
+def diverged_capture_point(
+    cp: np.ndarray, support: tuple[np.ndarray, np.ndarray], omega: float, delay: float
+) -> np.ndarray:
+    """The capture point ``(2,)`` (m) ``delay`` s later, the centre of pressure held at the
+    point of the ``support`` box ``(lower, upper)`` nearest ``cp`` (``(2,)``, m);
+    ``omega`` (1/s) the pendulum's. A capture point inside the support stays put."""
+    cp = as_array(cp, "capture point", (2,))
+    lower, upper = (np.asarray(b, dtype=float)[:2] for b in support)
+    if not (np.isfinite(omega) and omega > 0 and np.isfinite(delay) and delay >= 0):
+        raise InputError(f"need omega > 0 and delay >= 0, got {omega}, {delay}")
+    cop = np.clip(cp, lower, upper)
+    return cop + (cp - cop) * np.exp(float(omega) * float(delay))
+
+
+def foothold_verdict(
+    cp: np.ndarray,
+    planned: np.ndarray,
+    learnt: tuple[np.ndarray, np.ndarray],
+    reach: tuple[np.ndarray, np.ndarray],
+    omega: float,
+    delay: float,
+    swing_down: bool = False,
+) -> tuple[str, np.ndarray | None]:
+    """Where a capture step for the capture point ``cp`` (``(2,)``, m, left stance: the
+    swing sole at y < 0) outside the present support must land: ``(verdict, foothold)``.
+
+    "learnt range" / "reach": the nearest capturing foothold (:func:`capturing_foothold`)
+    of the swing foot inside the ``learnt`` range, else inside the ``reach`` box (both
+    ``(lower, upper)``, m; the reach is the box :func:`touchdown_reach` probed along its
+    axes). "beyond one step": neither holds one.
+
+    Past the stance sole's outer edge (y > its half width) no foothold of the swing foot
+    can follow ``cp``: the legs cannot cross. The one way left is a side step of the
+    stance foot once the swing foot carries the weight. The swing foot lands at
+    ``planned`` after ``delay`` s (already down when ``swing_down``, as in the weight
+    shift), then the stance foot steps for another ``delay`` s while the centre of
+    pressure stays on the swing sole (``omega``, 1/s). "side step": the stance foot's
+    capturing foothold lies within the reach mirrored about the swing sole; the foothold
+    returned is that one. "outward": not even that.
+    """
+    cp = as_array(cp, "capture point", (2,))
+    planned = as_array(planned, "planned foothold", (2,))
+    if cp[1] <= _HALF[1]:
+        for verdict, box in (("learnt range", learnt), ("reach", reach)):
+            foothold = capturing_foothold(cp, planned, box)
+            if foothold is not None:
+                return verdict, foothold
+        return "beyond one step", None
+    if not swing_down:
+        cp = diverged_capture_point(cp, (-_HALF, _HALF), omega, delay)
+    # From the swing sole: the capture point runs on, then the stance foot must hold it.
+    relative = diverged_capture_point(cp - planned, (-_HALF, _HALF), omega, delay)
+    lower, upper = _box(reach, "reach")
+    mirrored = (np.array([lower[0], -upper[1]]), np.array([upper[0], -lower[1]]))
+    foothold = capturing_foothold(relative, -planned, mirrored)
+    if foothold is None:
+        return "outward", None
+    return "side step", foothold + planned
+
+
+def touchdown_reach(
+    resolution: float = 0.005, nominal: tuple[float, float] = (0.0, -0.08)
+) -> dict[str, Any]:
+    """The swing skill's touch-down reach (left stance), measured with its own optimiser.
+
+    From the nominal foothold ``(dx, dy)`` (m), touch-down goals ``(dx, dy, 0)`` are solved
+    outward along +x, -x, -y (wider) and +y (narrower) in ``resolution`` steps, each warm-
+    started from the last, with the skill's reach pre-check lifted, until a solve fails.
+    Returns ``{"lower": [dx, dy], "upper": [dx, dy], "resolution_m", "solves"}``: the last
+    solved footholds (m) in each direction.
+    """
+    from drake_manifold.humanoid.skills.programs import SwingSkill
+
+    class _ReachProbe(SwingSkill):
+        def is_reachable(self, x: np.ndarray) -> bool:
+            return True
+
+    if not (np.isfinite(resolution) and 0.001 <= resolution <= 0.05):
+        raise InputError(f"resolution must be in [0.001, 0.05] m, got {resolution}")
+    skill = _ReachProbe("left")
+    start = np.array([*nominal, 0.0])
+    q_start = skill.solve(start).raise_if_failed().q
+    solves = 1
+    last = {}
+    for name, axis, sign in (("+x", 0, 1), ("-x", 0, -1), ("+y", 1, 1), ("-y", 1, -1)):
+        goal, q = start.copy(), q_start
+        while True:
+            trial = goal.copy()
+            trial[axis] += sign * resolution
+            result = skill.solve(trial, q)
+            solves += 1
+            if not result.success or abs(trial[axis] - start[axis]) > 0.5:
+                break
+            goal, q = trial, result.q
+        last[name] = float(goal[axis])
+    # Rounded: the steps' sums carry float noise in the last digits.
+    return {
+        "lower": [round(last["-x"], 9), round(last["-y"], 9)],
+        "upper": [round(last["+x"], 9), round(last["+y"], 9)],
+        "resolution_m": float(resolution),
+        "solves": solves,
+    }
+
+
+@dataclass(frozen=True)
+class PushMeasurement:
+    """The measured state just after a push (left-stance frame of the pushed step: the
+    stance sole at the origin, a right stance mirrored; m, m/s, s).
+
+    Attributes:
+        fell, error: the walk's verdicts (fallen; a refused step's message or None).
+        time_s: the first logged time at or after the push's end.
+        com: ``(3,)`` the CoM then (z above the stance sole).
+        com_velocity: ``(3,)`` its velocity (forward difference over the next log period).
+        omega: ``sqrt(g / z)`` (1/s).
+        capture_point: ``(2,)`` ``com + v / omega``.
+        planned: ``(2,)`` the step's target foothold.
+        other_sole: ``(2,)`` where the swing sole stood when the step began.
+        stance: the pushed step's stance foot.
+    """
+
+    fell: bool
+    error: str | None
+    time_s: float
+    com: np.ndarray
+    com_velocity: np.ndarray
+    omega: float
+    capture_point: np.ndarray
+    planned: np.ndarray
+    other_sole: np.ndarray
+    stance: str
+
+
+def to_stance_frame(
+    points: np.ndarray, sole_pose: Sequence[float], stance: str, vectors: bool = False
+) -> np.ndarray:
+    """World points (or ``vectors``: velocities) ``(..., 3)`` in the left-stance frame of a
+    stance sole at ``sole_pose`` ``(x, y, z, yaw)`` (m, rad): rotated by ``-yaw`` about z,
+    with y negated for ``stance="right"`` (so the swing side is always y < 0)."""
+    x, y, z, yaw = (float(v) for v in sole_pose)
+    c, s = np.cos(yaw), np.sin(yaw)
+    rotation = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    p = np.asarray(points, dtype=float)
+    local = (p if vectors else p - np.array([x, y, z])) @ rotation.T
+    return local * [1.0, -1.0, 1.0] if stance == "right" else local
+
+
+def measure_push(
+    push: Push,
+    seed: int,
+    planner: StepPlanner,
+    steps: int = 2,
+    push_step: int = 0,
+    **walk_kwargs: Any,
+) -> PushMeasurement:
+    """Walk ``steps`` random steps (``seed``) with the per-step planner and one ``push`` in
+    step ``push_step``; the :class:`PushMeasurement` at the first logged sample at or after
+    ``push.end_s``. Raises :class:`~drake_manifold.errors.DrakeManifoldError` when the log
+    ends within one period of the push's end (a walk that fell during the push)."""
+    _, summary = push_bench.push_survives(
+        push, False, seed, steps, planner, keep_trace=True, **walk_kwargs
+    )
+    t = np.asarray(summary["trace"]["time_s"])
+    com = np.asarray(summary["trace"]["com_m"])
+    i = int(np.searchsorted(t, push.end_s - 1e-9))
+    if i + 1 >= len(t):
+        raise DrakeManifoldError(
+            f"the walk's log ends at {t[-1]:.3f} s, before the push's end at {push.end_s:.3f} s "
+            "plus one log period: nothing to measure after the push"
+        )
+    step = summary["steps"][push_step]
+    pose, stance = step["stance_sole_pose_xyz_yaw"], step["stance"]
+    com_s = to_stance_frame(com[i], pose, stance)
+    v_s = to_stance_frame((com[i + 1] - com[i]) / (t[i + 1] - t[i]), pose, stance, vectors=True)
+    mirror = np.array([1.0, -1.0]) if stance == "right" else np.ones(2)
+    if push_step == 0:  # the walk's start foothold, in the (real) stance-sole frame
+        other = mirror * np.asarray(summary["settings"]["start"]["foothold"], dtype=float)
+    else:  # the swing foot stood where the previous step's stance sole was
+        previous = summary["steps"][push_step - 1]["stance_sole_pose_xyz_yaw"]
+        other = to_stance_frame(np.asarray(previous[:3]), pose, stance)[:2]
+    omega = float(np.sqrt(GRAVITY / max(com_s[2], 0.05)))
+    return PushMeasurement(
+        fell=bool(summary["fell"]),
+        error=summary["error"],
+        time_s=float(t[i]),
+        com=com_s,
+        com_velocity=v_s,
+        omega=omega,
+        capture_point=com_s[:2] + v_s[:2] / omega,
+        planned=mirror * np.asarray(step["target_in_stance_m"], dtype=float),
+        other_sole=other,
+        stance=stance,
+    )
+
+
+def _is_push_table(table: Any) -> bool:
+    try:
+        cells, settings = table["cells"], table["settings"]
+        steps, push_step = int(settings["steps"]), int(settings["push_step"])
+        return (
+            0 <= push_step < steps
+            and len(cells) > 0
+            and all(
+                c["phase"] in {name for name, _, _ in push_bench.PHASES}
+                and c["direction"] in push_bench.DIRECTIONS
+                and 0 < float(c["per_step_median_ns"]) < np.inf
+                for c in cells
+            )
+        )
+    except (KeyError, TypeError, ValueError):
+        return False
+
+
+def push_capturability(
+    table: dict[str, Any] | None = None,
+    factors: Sequence[float] = (1.0, 1.5, 2.0),
+    delays: Sequence[float] = (0.1, 0.2),
+    seed: int = 0,
+    planner: StepPlanner | None = None,
+    reach: dict[str, Any] | None = None,
+    json_path: str | os.PathLike | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The capture analysis of a push table (see the module docstring).
+
+    Args:
+        table: a :func:`~drake_manifold.humanoid.experiment.push_bench.push_benchmark` result; None:
+            it is measured here for ``seed`` alone (all phases and directions, the bench's
+            default bracket, a few minutes).
+        factors: pushes of these multiples of each cell's per-step survived impulse (median
+            over the table's seeds); 1 is the survived impulse, the push bars ask for 1.5
+            and 2.
+        delays: touch-down delays after the push's end (s) at which a capturing foothold
+            is sought.
+        seed: the walk's seed for the measurements (the walk's default schedule, as the
+            bench's: :func:`~drake_manifold.humanoid.experiment.push_bench.walk_timing`).
+        planner: the step planner (default ``StepPlanner.default()``).
+        reach: a :func:`touchdown_reach` result (measured here when None).
+        json_path: also write the result here (strict JSON).
+
+    Returns ``rows`` (per cell and factor: the impulse, the walk's fall and error, the CoM
+    state and capture point just after the push (``measured_at_s``), the step's planned
+    foothold and the other sole's start, and per delay the diverged capture point,
+    the capturing foothold and its verdict), ``counts`` (per factor and delay, how many
+    cells fall in each verdict), ``learnt_range``, ``reach``, ``settings``, ``software``.
+    """
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
+
+    factors = [float(f) for f in factors]
+    delays = [float(d) for d in delays]
+    if not factors or any(not (np.isfinite(f) and f > 0) for f in factors):
+        raise InputError(f"factors must be positive, got {factors}")
+    if not delays or any(not (np.isfinite(d) and d >= 0) for d in delays):
+        raise InputError(f"delays must be >= 0 s, got {delays}")
+    check_seed(seed)
+    if table is not None and not _is_push_table(table):
+        raise InputError(
+            "table must be a push_benchmark result: cells with phase, direction and a "
+            "finite per_step_median_ns > 0, and settings with 0 <= push_step < steps"
+        )
+    planner = planner or StepPlanner.default()
+    if table is None:
+        table = push_bench.push_benchmark(seeds=(seed,), planner=planner, progress=progress)
+    settings = table["settings"]
+    timing = push_bench.walk_timing()
+    box = planner.footholds_range("left")
+    learnt = (np.asarray(box.lower)[:2], np.asarray(box.upper)[:2])
+    reach = reach or touchdown_reach()
+    reach_box = (np.asarray(reach["lower"]), np.asarray(reach["upper"]))
+    parts = {name: part for name, part, _ in push_bench.PHASES}
+    jobs = [(cell, f) for cell in table["cells"] for f in factors]
+    rows = []
+    for cell, factor in progress_bar(jobs, desc="capturability", enabled=progress):
+        impulse = factor * cell["per_step_median_ns"]
+        unit = np.array([*push_bench.DIRECTIONS[cell["direction"]], 0.0])
+        t = push_bench.push_time(cell["phase"], settings["push_step"], timing)
+        force = impulse / push_bench.PUSH_DURATION_S * unit
+        push = Push(t, tuple(force), push_bench.PUSH_DURATION_S)
+        m = measure_push(push, seed, planner, settings["steps"], settings["push_step"])
+        part = parts[cell["phase"]]
+        support = support_box(part, m.other_sole, contact=True)
+        # In the weight shift the swing foot is still where it stood.
+        planned = m.other_sole if part == "weight_shift" else m.planned
+        needs = []
+        for delay in delays:
+            cp_t = diverged_capture_point(m.capture_point, support, m.omega, delay)
+            inside = bool(np.all(cp_t >= support[0]) and np.all(cp_t <= support[1]))
+            verdict, foothold = (
+                ("no step", None)
+                if inside
+                else foothold_verdict(
+                    # The side step starts from the capture point at the push's end.
+                    cp_t if cp_t[1] <= _HALF[1] else m.capture_point,
+                    planned,
+                    learnt,
+                    reach_box,
+                    m.omega,
+                    delay,
+                    swing_down=part == "weight_shift",
+                )
+            )
+            needs.append(
+                {
+                    "delay_s": delay,
+                    "capture_point_m": cp_t.tolist(),
+                    "foothold_m": None if foothold is None else foothold.tolist(),
+                    "verdict": verdict,
+                }
+            )
+        rows.append(
+            {
+                "phase": cell["phase"],
+                "direction": cell["direction"],
+                "factor": factor,
+                "impulse_ns": float(impulse),
+                "fell": m.fell,
+                "error": m.error,
+                "measured_at_s": m.time_s,
+                "planned_foothold_m": m.planned.tolist(),
+                "other_sole_m": m.other_sole.tolist(),
+                "com_m": m.com.tolist(),
+                "com_velocity_m_s": m.com_velocity.tolist(),
+                "omega_per_s": m.omega,
+                "capture_point_m": m.capture_point.tolist(),
+                "needs": needs,
+            }
+        )
+    counts = {
+        f"x{factor:g} after {delay:g} s": {
+            v: sum(
+                1
+                for r in rows
+                if r["factor"] == factor
+                for n in r["needs"]
+                if n["delay_s"] == delay and n["verdict"] == v
+            )
+            for v in VERDICTS
+        }
+        for factor in factors
+        for delay in delays
+    }
+    result = {
+        "rows": rows,
+        "counts": counts,
+        "learnt_range": {"lower": learnt[0].tolist(), "upper": learnt[1].tolist()},
+        "reach": reach,
+        "settings": {
+            "factors": factors,
+            "delays_s": delays,
+            "seed": int(seed),
+            "table_settings": settings,
+            "support_half_extents_m": _HALF.tolist(),
+            "model": "linear inverted pendulum, centre of pressure at the nearest support point",
+        },
+        "software": software_versions(),
+    }
+    if json_path is not None:
+        write_json(json_path, result)
+    return result
+
+
+def format_capturability(result: dict[str, Any]) -> str:
+    """The analysis as a table: per cell and factor, the capture point at the push's end
+    and, per delay, the foothold needed (cm, stance-sole frame) and its verdict."""
+    delays = result["settings"]["delays_s"]
+    head = f"{'phase':13s} {'dir':>3s} {'x':>4s} {'N s':>6s} {'cp at end (cm)':>15s}"
+    head += "".join(f"  {'foothold after ' + format(d, 'g') + ' s (cm)':>34s}" for d in delays)
+    lines = [head, "-" * len(head)]
+    for r in result["rows"]:
+        cp = np.asarray(r["capture_point_m"]) * 100
+        line = (
+            f"{r['phase']:13s} {r['direction']:>3s} {r['factor']:4.1f} {r['impulse_ns']:6.3f} "
+            f"{cp[0]:7.1f},{cp[1]:6.1f}"
+        )
+        for n in r["needs"]:
+            f = n["foothold_m"]
+            where = "" if f is None else f"{100 * f[0]:6.1f},{100 * f[1]:6.1f} "
+            line += f"  {where + n['verdict']:>34s}"
+        lines.append(line)
+    lo, hi = result["learnt_range"]["lower"], result["learnt_range"]["upper"]
+    rlo, rhi = result["reach"]["lower"], result["reach"]["upper"]
+    lines.append(
+        f"learnt range dx {100 * lo[0]:.1f}..{100 * hi[0]:.1f} cm, dy {100 * lo[1]:.1f}.."
+        f"{100 * hi[1]:.1f} cm; the swing skill reaches dx {100 * rlo[0]:.1f}..{100 * rhi[0]:.1f}"
+        f" cm, dy {100 * rlo[1]:.1f}..{100 * rhi[1]:.1f} cm"
+    )
+    for key, count in result["counts"].items():
+        lines.append(f"{key}: " + ", ".join(f"{v} {n}" for v, n in count.items()))
+    return "\n".join(lines)

@@ -1,0 +1,70 @@
+"""Planning steps on the learnt manifolds: phase charts (``phase_chart``), the step planner
+(``step_planner``), footstep sources (``footsteps``) and capture-point re-planning
+(``reactive``).
+"""
+
+from drake_manifold.humanoid.planning.footsteps import (
+    Footstep,
+    FootstepSource,
+    check_footsteps_in_range,
+    footsteps_from_targets,
+    footsteps_to_goal,
+    load_footsteps,
+    random_footsteps,
+)
+from drake_manifold.humanoid.planning.phase_chart import (
+    CHORD_STEPS,
+    SHIPPED_SHAPES,
+    TRAJECTORY_FOLDS,
+    PhaseChart,
+    phase_chart,
+)
+from drake_manifold.humanoid.planning.reactive import (
+    GRAVITY,
+    SwingReplan,
+    WeightShiftReplan,
+    capture_foothold,
+    capture_point,
+    capturing_foothold,
+    double_support_holds,
+    outside_support,
+    replan_swing,
+    replan_weight_shift,
+    support_box,
+)
+from drake_manifold.humanoid.planning.step_planner import (
+    PhasePlan,
+    PlanningError,
+    StepPlan,
+    StepPlanner,
+)
+
+__all__ = [
+    "CHORD_STEPS",
+    "Footstep",
+    "FootstepSource",
+    "GRAVITY",
+    "PhaseChart",
+    "PhasePlan",
+    "PlanningError",
+    "SHIPPED_SHAPES",
+    "StepPlan",
+    "StepPlanner",
+    "SwingReplan",
+    "TRAJECTORY_FOLDS",
+    "WeightShiftReplan",
+    "capture_foothold",
+    "capture_point",
+    "capturing_foothold",
+    "check_footsteps_in_range",
+    "double_support_holds",
+    "footsteps_from_targets",
+    "footsteps_to_goal",
+    "load_footsteps",
+    "outside_support",
+    "phase_chart",
+    "random_footsteps",
+    "replan_swing",
+    "replan_weight_shift",
+    "support_box",
+]

@@ -1,0 +1,388 @@
+"""Footsteps of a KHR-1HV walk: the :class:`Footstep` record, random and user-given
+footstep sequences, and :class:`FootstepSource`, the system that feeds them to the planner.
+
+The planner's ``footsteps`` input is an abstract value: the walk's footsteps, a ``tuple``
+of :class:`Footstep` in order (the planner takes entry ``k`` at the start of step ``k``;
+a source may extend the tuple while the walk runs). :func:`random_footsteps` draws random
+forward steps within the planner's range; :func:`footsteps_from_targets` wraps a user's
+list of world footholds; :func:`footsteps_to_goal` plans a sequence that brings the robot to
+a goal on the ground; :func:`load_footsteps` reads a CSV or JSON file of footholds and
+:func:`check_footsteps_in_range` refuses footholds outside the learnt range, naming the step.
+
+Frames and units: world x forward, y left, z up (the ground is z = 0); metres, radians.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, LeafSystem
+
+from drake_manifold.errors import DataFileError, InputError, UnreachableGoalError, as_array
+from drake_manifold.humanoid.robot.model import (
+    JOINT_NAMES,
+    other_side,
+)
+
+if TYPE_CHECKING:
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
+
+__all__ = [
+    "Footstep",
+    "FootstepSource",
+    "check_footsteps_in_range",
+    "footsteps_from_targets",
+    "footsteps_to_goal",
+    "load_footsteps",
+    "random_footsteps",
+]
+
+#: Step budget of :func:`footsteps_to_goal`.
+DEFAULT_MAX_STEPS = 40
+#: Lateral spacing of the soles' centres where a goal walk stops (m).
+GOAL_STANCE_WIDTH_M = 0.08
+#: Tolerance (m) of a given foothold on the learnt range's edge.
+RANGE_TOL_M = 5e-4
+
+_N = len(JOINT_NAMES)
+
+
+# --------------------------------------------------------------------------------------
+# Footsteps
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """One step of a walk.
+
+    Attributes:
+        stance: ``"left"`` or ``"right"``: the foot that stays down and takes the weight;
+            the other foot swings.
+        target: ``(x, y)`` (m), the world-frame position of the swing sole's centre at
+            touchdown (the ground is z = 0).
+    """
+
+    stance: str
+    target: tuple[float, float]
+
+    def __post_init__(self):
+        if self.stance not in ("left", "right"):
+            raise InputError(f"stance must be 'left' or 'right', got {self.stance!r}")
+        xy = as_array(self.target, "footstep target", (2,))
+        if not np.all(np.isfinite(xy)):
+            raise InputError(f"footstep target must be finite, got {xy}")
+        object.__setattr__(self, "target", (float(xy[0]), float(xy[1])))
+
+    @property
+    def swing(self) -> str:
+        """The side of the swing foot."""
+        return other_side(self.stance)
+
+    @property
+    def xy(self) -> np.ndarray:
+        """The target as a ``(2,)`` array (m, world)."""
+        return np.array(self.target)
+
+
+def _check_alternating(footsteps: Sequence[Footstep]) -> None:
+    for k in range(1, len(footsteps)):
+        if footsteps[k].stance == footsteps[k - 1].stance:
+            raise InputError(
+                f"footsteps {k - 1} and {k} both stand on the {footsteps[k].stance} foot; a "
+                "walk alternates stances (the swing foot of one step is the stance of the next)"
+            )
+
+
+def footsteps_from_targets(
+    targets: Iterable[Sequence[float]], first_stance: str = "left"
+) -> tuple[Footstep, ...]:
+    """Footsteps for a user's list of world footholds ``[(x, y), ...]`` (m), stances
+    alternating from ``first_stance`` (so the first target is for the other foot).
+
+    Returns a ``tuple`` of :class:`Footstep`.
+    """
+    stance = first_stance
+    out = []
+    for xy in targets:
+        out.append(Footstep(stance, tuple(as_array(xy, "foothold", (2,)))))
+        stance = other_side(stance)
+    if not out:
+        raise InputError("the footstep list is empty")
+    return tuple(out)
+
+
+def random_footsteps(
+    planner: StepPlanner,
+    n_steps: int,
+    rng: np.random.Generator | int,
+    stance_xy: Sequence[float],
+    other_xy: Sequence[float],
+    first_stance: str = "left",
+    forward: bool = True,
+    margin: float = 0.003,
+    min_step: float = 0.0,
+) -> tuple[Footstep, ...]:
+    """Random footsteps of a walk, alternating stances from ``first_stance``.
+
+    Each target is drawn uniformly in ``planner.footholds_range(stance)`` (a box with
+    ``lower``/``upper`` or a ``(lower, upper)`` pair: the swing sole's
+    centre in the stance-sole frame, assumed x-forward: the walk does not turn) shrunk by
+    ``margin`` (m) on every side, so that a stance foot that lands a few millimetres off its
+    target still leaves the next target inside the learnt range. With ``forward`` the step's
+    dx (in the stance-sole frame) is drawn in ``[max(lower, 0), upper]``: every step puts the
+    swing foot level with or ahead of the stance foot, so the walk progresses; ``min_step``
+    (m) raises that lower bound (e.g. 0.02: every foot moves 4-5 cm per step), never past
+    the range's upper bound.
+
+    Args:
+        planner: gives the valid range of targets.
+        n_steps: number of steps (>= 1).
+        rng: a seeded ``numpy.random.Generator``, or an int seed for one.
+        stance_xy: ``(2,)`` world position (m) of the first stance sole's centre.
+        other_xy: ``(2,)`` world position (m) of the other (first swing) sole's centre.
+        first_stance: stance foot of step 0.
+        forward: draw non-negative step lengths.
+        margin: inset (m) of the sampling box inside the planner's range.
+        min_step: with ``forward``, the smallest dx (m) of a step in the stance-sole frame.
+
+    Returns:
+        ``tuple`` of ``n_steps`` :class:`Footstep`; step ``k``'s stance foot stands on step
+        ``k - 1``'s target.
+    """
+    if int(n_steps) < 1:
+        raise InputError(f"n_steps must be >= 1, got {n_steps}")
+    rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+    feet = {first_stance: as_array(stance_xy, "stance_xy", (2,))}
+    feet[other_side(first_stance)] = as_array(other_xy, "other_xy", (2,))
+    stance = first_stance
+    out = []
+    for _ in range(int(n_steps)):
+        lower, upper = _bounds(planner.footholds_range(stance))
+        lower, upper = lower + margin, upper - margin
+        if forward:
+            lower[0] = min(max(lower[0], 0.0, float(min_step)), upper[0])
+        if np.any(upper < lower):
+            raise InputError(f"the footholds range {lower}..{upper} is empty after the margin")
+        rel = rng.uniform(lower, upper)
+        target = feet[stance] + rel
+        out.append(Footstep(stance, (target[0], target[1])))
+        feet[other_side(stance)] = target
+        stance = other_side(stance)
+    return tuple(out)
+
+
+def _bounds(box) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` ``(2,)`` of a footholds range: a ``TaskRegion`` or a pair."""
+    lower, upper = (box.lower, box.upper) if hasattr(box, "lower") else box
+    return np.array(lower, dtype=float)[:2], np.array(upper, dtype=float)[:2]
+
+
+def footsteps_to_goal(
+    planner: StepPlanner,
+    goal: Sequence[float],
+    stance_xy: Sequence[float],
+    other_xy: Sequence[float],
+    first_stance: str = "left",
+    max_steps: int = DEFAULT_MAX_STEPS,
+    margin: float = 0.003,
+) -> tuple[Footstep, ...]:
+    """Footsteps within the learnt range that bring the robot to ``goal`` on the ground.
+
+    The walk ends with both soles' centres :data:`GOAL_STANCE_WIDTH_M` apart, side by side
+    around ``goal`` ``(x, y)`` (m, world; the robot does not turn). Each step puts the swing
+    sole as close to its final place as the learnt footholds range of the stance foot
+    (shrunk by ``margin``, m) allows; the plan stops when both soles are at their final
+    places (within 1 mm).
+
+    Raises :class:`~drake_manifold.errors.UnreachableGoalError` when that takes more than
+    ``max_steps`` steps, :class:`~drake_manifold.errors.InputError` for a bad goal.
+    """
+    goal = as_array(goal, "goal", (2,))
+    if not np.all(np.isfinite(goal)):
+        raise InputError(f"the goal must be finite, got {goal}")
+    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
+        raise InputError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+    feet = {first_stance: as_array(stance_xy, "stance_xy", (2,)).copy()}
+    feet[other_side(first_stance)] = as_array(other_xy, "other_xy", (2,)).copy()
+    half = 0.5 * GOAL_STANCE_WIDTH_M
+    final = {"left": goal + [0.0, half], "right": goal - [0.0, half]}
+    stance, out = first_stance, []
+    while not all(np.linalg.norm(feet[s] - final[s]) <= 1e-3 for s in feet):
+        if len(out) >= int(max_steps):
+            raise UnreachableGoalError(
+                f"the goal {goal.tolist()} m cannot be reached within {int(max_steps)} steps "
+                f"in the learnt footholds range (each step puts the swing sole at most "
+                f"{_max_stride(planner, stance, margin) * 100:.1f} cm ahead of the stance "
+                "sole); give a nearer goal or more steps"
+            )
+        lower, upper = _bounds(planner.footholds_range(stance))
+        swing = other_side(stance)
+        rel = np.clip(final[swing] - feet[stance], lower + margin, upper - margin)
+        feet[swing] = feet[stance] + rel
+        out.append(Footstep(stance, (feet[swing][0], feet[swing][1])))
+        stance = swing
+    if not out:
+        raise InputError(f"the robot already stands at the goal {goal.tolist()} m")
+    return tuple(out)
+
+
+def _max_stride(planner: StepPlanner, stance: str, margin: float) -> float:
+    lower, upper = _bounds(planner.footholds_range(stance))
+    return float(max(abs(lower[0]), abs(upper[0])) - margin)
+
+
+def check_footsteps_in_range(
+    planner: StepPlanner,
+    footsteps: Sequence[Footstep],
+    stance_xy: Sequence[float],
+    other_xy: Sequence[float],
+    rows: Sequence[str] | None = None,
+) -> None:
+    """Refuse footsteps whose target lies outside the learnt footholds range of its stance
+    foot (relative to where that foot will stand: the start or its previous target), with
+    an :class:`~drake_manifold.errors.InputError` naming the step (and ``rows[k]``, where
+    it came from, e.g. ``"row 4 of plan.csv"``)."""
+    if not footsteps:
+        raise InputError("the footstep list is empty")
+    _check_alternating(footsteps)
+    first = footsteps[0].stance
+    feet = {first: as_array(stance_xy, "stance_xy", (2,))}
+    feet[other_side(first)] = as_array(other_xy, "other_xy", (2,))
+    for k, step in enumerate(footsteps):
+        lower, upper = _bounds(planner.footholds_range(step.stance))
+        rel = step.xy - feet[step.stance]
+        excess = np.maximum(lower - rel, 0.0) + np.maximum(rel - upper, 0.0)
+        if np.any(excess > RANGE_TOL_M):
+            where = f" ({rows[k]})" if rows is not None else ""
+            raise InputError(
+                f"footstep {k}{where}: target {list(step.target)} m is "
+                f"{np.array2string(rel, precision=4)} m from the {step.stance} sole, "
+                f"{float(np.linalg.norm(excess)) * 1000:.1f} mm outside the learnt footholds "
+                f"range {np.array2string(lower, precision=3)}.."
+                f"{np.array2string(upper, precision=3)} m (stance-sole frame)"
+            )
+        feet[step.swing] = step.xy
+
+
+def load_footsteps(
+    path: str | os.PathLike, first_stance: str = "left"
+) -> tuple[tuple[Footstep, ...], list[str]]:
+    """Read footholds from a CSV or JSON file.
+
+    CSV: a header with ``x`` and ``y`` (world, m) and optionally ``stance``; one footstep
+    per row. JSON: a list of ``[x, y]`` or of ``{"target": [x, y], "stance": ...}``, or an
+    object with such a list under ``"footsteps"``. Without stances they alternate from
+    ``first_stance``. Returns the footsteps and, per step, where it came from (``"row N of
+    FILE"``/``"entry N of FILE"``). Raises :class:`~drake_manifold.errors.DataFileError`
+    for an unreadable or malformed file, naming the row.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataFileError(f"cannot read the footsteps file {path}: {exc}") from None
+    if path.suffix.lower() == ".json":
+        entries, label = _json_entries(text, path), "entry"
+        offset = 0
+    else:
+        entries, label = _csv_entries(text, path), "row"
+        offset = 2  # row 1 is the header
+    if not entries:
+        raise DataFileError(f"{path}: no footsteps")
+    stance, steps, rows = first_stance, [], []
+    for k, (xy, given) in enumerate(entries):
+        row = f"{label} {k + offset} of {path.name}"
+        try:
+            step = Footstep(given or stance, (float(xy[0]), float(xy[1])))
+        except (InputError, TypeError, ValueError, IndexError) as exc:
+            raise DataFileError(f"{path}: footstep {k} ({row}): {exc}") from None
+        steps.append(step)
+        rows.append(row)
+        stance = other_side(step.stance)
+    try:
+        _check_alternating(steps)
+    except InputError as exc:
+        raise DataFileError(f"{path}: {exc}") from None
+    return tuple(steps), rows
+
+
+def _csv_entries(text: str, path: Path) -> list:
+    reader = csv.DictReader(line for line in text.splitlines() if line.strip())
+    fields = {f.strip().lower() for f in (reader.fieldnames or [])}
+    if not {"x", "y"} <= fields:
+        raise DataFileError(
+            f"{path}: the CSV header needs columns x and y, got {reader.fieldnames}"
+        )
+    out = []
+    for n, row in enumerate(reader, start=2):
+        row = {str(k).strip().lower(): (v or "").strip() for k, v in row.items() if k}
+        try:
+            xy = (float(row["x"]), float(row["y"]))
+        except ValueError:
+            raise DataFileError(
+                f"{path}: row {n}: x and y must be numbers, got {row['x']!r}, {row['y']!r}"
+            ) from None
+        out.append((xy, row.get("stance") or None))
+    return out
+
+
+def _json_entries(text: str, path: Path) -> list:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DataFileError(f"{path}: not JSON: {exc}") from None
+    if isinstance(data, dict):
+        data = data.get("footsteps")
+    if not isinstance(data, list):
+        raise DataFileError(f"{path}: expected a list of footholds (or {{'footsteps': [...]}})")
+    out = []
+    for n, entry in enumerate(data):
+        stance = None
+        if isinstance(entry, dict):
+            stance, entry = entry.get("stance"), entry.get("target")
+        if not (isinstance(entry, list) and len(entry) == 2):
+            raise DataFileError(f"{path}: entry {n}: expected [x, y], got {entry!r}")
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in entry):
+            raise DataFileError(f"{path}: entry {n}: x and y must be numbers, got {entry!r}")
+        out.append((entry, stance))
+    return out
+
+
+class FootstepSource(LeafSystem):
+    """A constant source of a walk's footsteps.
+
+    .. pydrake_system::
+
+        name: FootstepSource
+        output_ports:
+        - footsteps
+
+    Output port ``footsteps`` (abstract): all the walk's footsteps, the ``tuple`` of
+    :class:`Footstep` given at construction (step ``k`` is entry ``k``). It depends on
+    nothing, so it is computed once.
+    """
+
+    def __init__(self, footsteps: Sequence[Footstep]):
+        super().__init__()
+        self.footsteps: tuple[Footstep, ...] = tuple(footsteps)
+        if not self.footsteps or not all(isinstance(f, Footstep) for f in self.footsteps):
+            raise InputError("FootstepSource needs a non-empty sequence of Footstep")
+        _check_alternating(self.footsteps)
+        self.DeclareAbstractOutputPort(
+            "footsteps",
+            lambda: AbstractValue.Make(self.footsteps),
+            self._calc,
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
+
+    def _calc(self, context: Context, value: AbstractValue) -> None:
+        value.set_value(self.footsteps)

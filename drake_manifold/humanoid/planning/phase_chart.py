@@ -1,0 +1,363 @@
+"""The sensitivity chart of a KHR-1HV phase: ``x -> q*(x)`` from the demos and their ``dq*/dx``.
+
+:class:`PhaseChart` is a :class:`~drake_manifold.learning.chart.SensitivityChart` of one phase
+(left stance), fitted on the shipped demos and their optimiser sensitivities
+(:mod:`drake_manifold.humanoid.skills.sensitivities`), with the phase's batched kinematics
+(:class:`~drake_manifold.humanoid.robot.kinematics.PhaseTaskMap`) as its task map. What it adds
+for the humanoid (docs/DESIGN.md §13.3):
+
+- the shape parameter is chosen by the held-out error of whole demo trajectories
+  (:data:`TRAJECTORY_FOLDS` folds, each a set of demo trajectories held out and predicted
+  from the rest), which is what a step query asks: a new foothold between or beyond the
+  demonstrated ones. The generic selection's outer slabs also hold out the ends of the
+  weight shift's ``s`` range, which no step query extrapolates to, and there chose a
+  kernel that extrapolates the footholds badly;
+- the task correction uses the kinematics' analytic task Jacobian: ``A = J(q) T`` at
+  the chart's first pose, then chord steps ``q <- q + T A⁻¹ (x - f(q))`` along the
+  chart's tangents ``T`` there (each one batched task map), instead of the generic damped
+  Newton iteration with a finite-difference Jacobian and a chart evaluation per step. The
+  tangents ``T`` come with the poses from one product: a Hermite interpolant of the
+  chart's Jacobian ``dq/dz`` through its values and second derivatives at the demos
+  (:meth:`PhaseChart.chart_poses_and_tangents`, within about 2e-3 of ``dq/dz`` in the box),
+  which costs about two thirds of the analytic Jacobian;
+- beyond the demos' bounding box (grown by :data:`BOX_MARGIN`), the chart's second-order
+  Taylor polynomial at the nearest box point (``extension="taylor"``,
+  :meth:`PhaseChart.chart_poses`): 5-8 mm beyond the widest stance it is 0.01-0.02 deg per
+  joint off the optimiser where the interpolant's own continuation is 0.1-0.2 deg;
+- :meth:`PhaseChart.poses_and_tangents`: the poses with their tangent maps
+  ``dq/dx = T diag(1 / scale)`` ``(n, 19, 3)`` and task Jacobians, which the step
+  planner's chart mode (its default) needs to join the phases, and
+  :meth:`PhaseChart.first_step`, the same after one unchecked chord step;
+- :func:`shipped_phase_charts`: both phases' charts on the shipped demos and
+  sensitivities, at the shapes the selection picks there (:data:`SHIPPED_SHAPES`).
+
+Right-stance queries are answered by mirror symmetry by the caller
+(:func:`~drake_manifold.humanoid.robot.model.mirror_pose`, goal ``y -> -y``), as for every other
+model learnt from the left-stance demos.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from drake_manifold.errors import InputError, as_array
+from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap
+from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities
+from drake_manifold.humanoid.skills.task_space import PHASES
+from drake_manifold.learning.chart import ChartPoses, SensitivityChart, held_out_rmse
+from drake_manifold.skills.demos import DemoSet
+
+__all__ = [
+    "CHORD_STEPS",
+    "SHIPPED_SHAPES",
+    "TRAJECTORY_FOLDS",
+    "PhaseChart",
+    "phase_chart",
+]
+
+#: Chord steps of the task correction before a goal counts as not met.
+CHORD_STEPS = 6
+#: How the chart continues beyond the demos' bounding box (see :meth:`PhaseChart.chart_poses`).
+EXTENSIONS = ("taylor", "none")
+#: The box beyond which the Taylor continuation takes over: the demos' bounding box grown
+#: by this fraction of their median nearest-neighbour spacing (chart coordinates), within
+#: which the interpolant itself is as good as inside. It keeps the swing's apex (2.2 cm,
+#: 0.08 mm above the highest demo) on the interpolant.
+BOX_MARGIN = 0.1
+#: Folds of whole demo trajectories for the shape parameter's selection.
+TRAJECTORY_FOLDS = 5
+#: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
+#: demos and sensitivities (seed 0; a test re-runs the selection and compares), so that the
+#: shipped planner fits its charts without re-running it: ~0.5 s a phase (with its tangents)
+#: instead of ~5 s.
+SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.03}
+
+
+class PhaseChart(SensitivityChart):
+    """:class:`~drake_manifold.learning.chart.SensitivityChart` of phase ``kind`` (left stance).
+
+    ``kind``: ``"swing"`` or ``"weight_shift"``; ``kinematics``: batched kinematics
+    (default: the packaged model's); ``correction``: ``"chord"`` (default: the analytic
+    Jacobian once, then chord steps on the chart, see the module) or ``"newton"`` (the
+    generic damped Newton correction of the base class). Other keywords go to
+    :class:`~drake_manifold.learning.chart.SensitivityChart`. ``fit(demos, sensitivities)`` takes a
+    :class:`~drake_manifold.humanoid.skills.sensitivities.PhaseSensitivities` of the same phase
+    (checked against the demos) or a plain ``(N, 19, 3)`` array.
+    """
+
+    #: A planner, not a baseline (the step planner's chart mode is built on it): the
+    #: comparison reports the chart on its own beside the planner, with its own bars.
+    candidate = True
+
+    def __init__(
+        self,
+        kind: str,
+        kinematics: KHR1HVKinematics | None = None,
+        correction: str = "chord",
+        extension: str = "taylor",
+        **kwargs,
+    ):
+        if kind not in PHASES:
+            raise InputError(f"phase must be one of {PHASES}, got {kind!r}")
+        if correction not in ("chord", "newton"):
+            raise InputError(f"correction must be 'chord' or 'newton', got {correction!r}")
+        if extension not in EXTENSIONS:
+            raise InputError(f"extension must be one of {EXTENSIONS}, got {extension!r}")
+        self.kind = kind
+        self.correction = correction
+        self.extension = extension
+        self.phase_map = PhaseTaskMap(kind, "left", kinematics)
+        super().__init__(self._task_values, **kwargs)
+        if correction == "newton":
+            self.name = "sensitivity chart (demos + dq*/dx, Newton)"
+
+    def _task_values(self, Q: np.ndarray) -> np.ndarray:
+        return self.phase_map.kinematics.task(self.kind, Q, "left", jacobian=False)[0]
+
+    def fit(self, demos: DemoSet, sensitivities=None) -> PhaseChart:
+        if isinstance(sensitivities, PhaseSensitivities):
+            if sensitivities.kind != self.kind:
+                raise InputError(
+                    f"sensitivities of the {sensitivities.kind!r} phase for a {self.kind!r} chart"
+                )
+            sensitivities.check_demos(demos, f"the {self.kind} sensitivities")
+            sensitivities = sensitivities.G
+        if sensitivities is None:
+            raise InputError("the chart needs the demos' sensitivities (phase_sensitivities)")
+        G = as_array(sensitivities, "sensitivities", (len(demos), demos.joint_dim, demos.task_dim))
+        if self.shape is not None:  # chosen before (the shipped charts): no selection
+            self.trajectory_selection_ = []
+            return self._fit_chart(demos, G)
+        grid = self.epsilon_grid
+        self.trajectory_selection_ = _trajectory_selection(
+            demos, G, grid, self.ridge, self.random_state
+        )
+        best = min(self.trajectory_selection_, key=_score)
+        if best["held_out_trajectory_rmse"] is None:
+            raise InputError("no shape parameter gives a well-posed Hermite system")
+        self.epsilon_grid = (best["c"],)
+        try:
+            self._fit_chart(demos, G)
+        finally:
+            self.epsilon_grid = grid
+        return self
+
+    def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:
+        super().fit(demos, G)
+        z = self.chart_coordinates(demos.x)
+        margin = BOX_MARGIN * self.spacing_
+        self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
+        # Derived from chart_: refit it whenever chart_ changes. One BLAS thread: the same
+        # weights in every process, whatever its threads.
+        with _one_blas_thread():
+            self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
+        return self
+
+    def chart_poses(self, z: np.ndarray, jacobian: bool = False):
+        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` (and ``dq/dz``
+        ``(n, 19, 3)``). With ``extension="taylor"``, beyond the demos' bounding box
+        (``box_lower_``/``box_upper_``, grown by :data:`BOX_MARGIN`) the chart's
+        second-order Taylor polynomial at the nearest point ``b`` of the box, its second
+        derivative along ``h = z - b`` taken from the Jacobian at the mirror point ``b - h``
+        inside: ``q(b) + (q'(b) + Δ / 2) h`` with ``Δ = q'(b) - q'(b - h)``, and its
+        derivative ``q'(b) + Δ`` (docs/DESIGN.md §13.3). The interpolant's own continuation
+        there bends towards its affine tail."""
+        if self.extension == "none":
+            return super().chart_poses(z, jacobian)
+        inside, rows = self._box_rows(z)
+        if not len(rows):
+            return super().chart_poses(z, jacobian)
+        # One evaluation for the box points and the mirror points.
+        points = _with_mirror_points(z, inside, rows)
+        q, dq_dz = self._continued(z, inside, rows, super().chart_poses(points, jacobian=True))
+        return (q, dq_dz) if jacobian else q
+
+    def chart_poses_and_tangents(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` and its tangents
+        ``(n, 19, 3)``: the Hermite interpolant of ``dq/dz`` (``tangent_chart_``, through
+        the chart's Jacobian and second derivatives at the demos) in place of the analytic
+        ``dq/dz``, both from one product. On the shipped charts the tangents are within
+        6e-4 of ``dq/dz`` (relative; 1e-4 typical) on the bench's goals between the demos
+        (at most 2.4e-3 on uniform samples of the swing's box, far from any demo), and the
+        poses the same to 1e-8 rad. Beyond the box, the same Taylor polynomial as
+        :meth:`chart_poses` with the tangents as its derivatives: its poses differ by the
+        tangents' error times the distance (up to 3e-4 rad on the bench's extrapolated
+        goals), and its slope steps by the tangents' error at the box's faces. With
+        ``extension="none"``, goals beyond the box get the analytic Jacobian (the tangent
+        interpolant tends to its own affine tail there, where the chart's slope tends to a
+        constant)."""
+        inside, rows = self._box_rows(z)
+        if not len(rows):
+            return self._poses_and_tangents_at(z)
+        if self.extension == "none":
+            return super().chart_poses(z, jacobian=True)
+        at_box = self._poses_and_tangents_at(_with_mirror_points(z, inside, rows))
+        return self._continued(z, inside, rows, at_box)
+
+    def _poses_and_tangents_at(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 3)`` at ``z``."""
+        D = self.joint_dim
+        out = self.tangent_chart_(z)
+        return out[:, :D], out[:, D:].reshape(len(z), D, -1)
+
+    def _box_rows(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``z`` clipped to the grown box, and the rows that lie beyond it."""
+        inside = np.clip(z, self.box_lower_, self.box_upper_)
+        return inside, np.flatnonzero(np.any(inside != z, axis=1))
+
+    @staticmethod
+    def _continued(z, inside, rows, evaluated) -> tuple[np.ndarray, np.ndarray]:
+        """The Taylor continuation from the poses and derivatives ``evaluated`` at the box
+        points ``inside`` and then at the mirror points of ``rows`` (see :meth:`chart_poses`)."""
+        q, dq_dz = evaluated
+        m = len(z)
+        h = (z - inside)[rows]
+        q, dq_dz, bend = q[:m], dq_dz[:m], dq_dz[rows] - dq_dz[m:]
+        q[rows] += np.einsum("mDk,mk->mD", dq_dz[rows] + 0.5 * bend, h)
+        dq_dz[rows] += bend
+        return q, dq_dz
+
+    def describe(self) -> dict:
+        return {
+            **super().describe(),
+            "selection": "held-out demo trajectories" if self.shape is None else "fixed shape",
+            "shape": self.shape,
+            "trajectory_selection": self.trajectory_selection_,
+            "correction": self.correction,
+            "extension": self.extension,
+            "tangents": "Hermite interpolant of dq/dz (values and second derivatives at the demos)",
+        }
+
+    def correct(self, goals: np.ndarray) -> ChartPoses:
+        """The chart's poses for ``goals`` ``(n, 3)`` (left stance), each moved along the
+        chart until its task value is the goal (see the module; ``"newton"``: the base
+        class's correction)."""
+        if self.correction == "newton":
+            return super().correct(goals)
+        return self._chord(goals)[0]
+
+    def poses_and_tangents(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
+        """:meth:`correct`'s poses, the chart's tangent map ``dq/dx`` ``(n, 19, 3)`` (rad per
+        task unit) at the goals and the task Jacobian ``(n, 3, 19)`` at the chart's pose
+        before the correction (which moves it by ~1e-5 rad: ample for projecting a joint
+        offset onto the tangent space, see ``step_planner._PhaseModel.path``)."""
+        return self._chord(goals)
+
+    def first_step(self, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The chart's poses ``(n, 19)`` for ``goals`` ``(n, 3)`` after one chord step, its
+        tangent maps and task Jacobians as :meth:`poses_and_tangents` returns them, the
+        step's result not checked: one task map fewer, for callers that check the task
+        values themselves (the step planner's projection, which also refuses a goal the
+        step leaves too far off)."""
+        with _one_blas_thread():
+            goals = np.asarray(goals, dtype=float)
+            q, dq_dz, f, J, A = self._chart_and_jacobians(goals)
+            q += (dq_dz @ np.linalg.solve(A, (goals - f)[..., None]))[..., 0]
+        return q, dq_dz / self.x_scale_[None, None, :], J
+
+    def _chart_and_jacobians(self, goals: np.ndarray):
+        """The chart's poses and tangents (:meth:`chart_poses_and_tangents`) at ``goals``,
+        their task values and Jacobians, and ``A = J dq/dz`` ``(n, 3, 3)``:
+        ``d f(chart(z)) / dz``."""
+        q, dq_dz = self.chart_poses_and_tangents(self.chart_coordinates(goals))
+        f, J = self.phase_map.task_and_jacobian(q)
+        return q, dq_dz, f, J, J @ dq_dz
+
+    def _chord(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
+        with _one_blas_thread():
+            return self._chord_steps(goals)
+
+    def _chord_steps(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
+        goals = np.asarray(goals, dtype=float)
+        q, dq_dz, f, J, A = self._chart_and_jacobians(goals)
+        residual = goals - f
+        error = np.linalg.norm(residual, axis=1)
+        active = error > self.goal_tolerance
+        steps = 0
+        while steps < min(self.newton_steps, CHORD_STEPS) and active.any():
+            steps += 1
+            rows = np.flatnonzero(active)
+            delta = np.linalg.solve(A[rows], residual[rows][..., None])  # (m, 3, 1)
+            # Along the chart's tangent at its first pose: the steps are ~1e-5 in z, so
+            # the pose leaves the chart by the curvature term only (~1e-10 rad), and no
+            # second evaluation of the chart is needed.
+            q_new = q[rows] + (dq_dz[rows] @ delta)[..., 0]
+            r_new = goals[rows] - self._task_values(q_new)
+            e_new = np.linalg.norm(r_new, axis=1)
+            # A chord step that does not shrink the error (the chart's image does not reach
+            # the goal, or the first Jacobian is too far off) is not taken: that goal stops.
+            better = e_new < error[rows]  # False for NaN
+            moved = rows[better]
+            q[moved], residual[moved], error[moved] = (
+                q_new[better],
+                r_new[better],
+                e_new[better],
+            )
+            active[rows[~better]] = False
+            active &= error > self.goal_tolerance
+        tangents = dq_dz / self.x_scale_[None, None, :]
+        return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents, J
+
+
+def _with_mirror_points(z: np.ndarray, inside: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The box points ``inside`` of ``z``, then the mirror points ``b - h`` of ``rows``."""
+    return np.vstack([inside, 2.0 * inside[rows] - z[rows]])
+
+
+@cache
+def _blas_controller():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _one_blas_thread():
+    """BLAS limited to one thread (docs/DESIGN.md §13.3: the chart's products are just above
+    OpenBLAS's threading threshold, and on a shared machine its second thread waits for a
+    core). The controller is made once: entering its limit costs ~10 µs, where
+    ``threadpool_limits`` inspects the loaded libraries on every call (~1 ms)."""
+    return _blas_controller().limit(limits=1, user_api="blas")
+
+
+def _trajectory_selection(demos: DemoSet, G: np.ndarray, grid, ridge: float, seed) -> list:
+    """Per shape parameter ``c`` of ``grid`` (``epsilon = c / spacing`` in the chart's
+    standardised task coordinates): the RMS joint error (rad) of the chart fitted without
+    each fold of whole demo trajectories at that fold's demos, pooled."""
+    spread = demos.x.std(axis=0)
+    scale = np.where(spread > 0, spread, 1.0)
+    X = (demos.x - demos.x.mean(axis=0)) / scale
+    spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
+    ids = np.random.default_rng(seed).permutation(np.unique(demos.trajectory))
+    folds = min(TRAJECTORY_FOLDS, len(ids))
+    if folds < 2:
+        raise InputError("the chart's selection needs demos of at least 2 trajectories")
+    pairs = []
+    for k in range(folds):
+        held = np.isin(demos.trajectory, ids[k::folds])
+        pairs.append((np.flatnonzero(~held), np.flatnonzero(held)))
+    table = []
+    for c in grid:
+        rmse = held_out_rmse(X, demos.q, G * scale, pairs, (c / spacing) ** 2, ridge)
+        table.append({"c": c, "held_out_trajectory_rmse": rmse if np.isfinite(rmse) else None})
+    return table
+
+
+def _score(row: dict) -> float:
+    value = row["held_out_trajectory_rmse"]
+    return np.inf if value is None else value
+
+
+def phase_chart(
+    kind: str,
+    demos: DemoSet,
+    sensitivities: PhaseSensitivities | np.ndarray,
+    random_state: int = 0,
+    kinematics: KHR1HVKinematics | None = None,
+    **kwargs,
+) -> PhaseChart:
+    """A fitted :class:`PhaseChart` of phase ``kind`` on its left-stance ``demos``."""
+    chart = PhaseChart(kind, kinematics, random_state=random_state, **kwargs)
+    return chart.fit(demos, sensitivities)

@@ -1,0 +1,328 @@
+"""Reacting within a step: the capture point, its foothold, and the rest of a phase
+re-planned on the learnt manifold from a measured pose.
+
+- :func:`capture_point`: ``x_cp = x_com + v / omega``, ``omega = sqrt(g / z)`` (the linear
+  inverted pendulum's instantaneous capture point; z the CoM height above the stance sole).
+- :func:`support_box` / :func:`outside_support`: the support region of a phase in the
+  stance-sole frame (the stance sole alone in the swing, the box around both soles in the
+  weight shift) and how far a point lies outside it.
+- :func:`capture_foothold`: the foothold within the learnt range nearest the capture point
+  (the one that best restores balance: a support that contains the capture point stops the
+  motion), keeping the lateral spacing of the planned one when the capture point is
+  between the feet.
+- :func:`replan_swing`: the rest of a swing from the measured pose's projection onto the
+  learnt swing manifold (the manifold's own pose at the measured swing-sole position) to a
+  (possibly new) target, every via point placed on the manifold from the demos, as the step
+  planner places its own (no optimiser).
+
+Frames and units: the stance-sole frame (x forward, y left, z up), metres, seconds;
+joint vectors ``(19,)`` in :data:`~drake_manifold.humanoid.robot.model.JOINT_NAMES` order (rad).
+See docs/DESIGN.md §6.6 for the rationale.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from drake_manifold.errors import InputError, as_array
+from drake_manifold.humanoid.robot.model import (
+    SOLE_LENGTH,
+    SOLE_SUPPORT_HALF_EXTENTS,
+    SOLE_WIDTH,
+    mirror_pose,
+)
+from drake_manifold.humanoid.skills.task_space import smoothstep
+
+if TYPE_CHECKING:
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
+
+__all__ = [
+    "GRAVITY",
+    "SwingReplan",
+    "WeightShiftReplan",
+    "capture_foothold",
+    "capture_point",
+    "capturing_foothold",
+    "double_support_holds",
+    "outside_support",
+    "replan_swing",
+    "replan_weight_shift",
+    "support_box",
+]
+
+#: Gravity (m/s^2).
+GRAVITY = 9.81
+#: Half extents (m) of one sole's contact rectangle: where the centre of pressure can be.
+_CONTACT_HALF = np.asarray(SOLE_SUPPORT_HALF_EXTENTS, dtype=float)
+
+
+def capture_point(com: np.ndarray, com_velocity: np.ndarray, height: float) -> np.ndarray:
+    """The instantaneous capture point ``(2,)`` (m): ``com[:2] + com_velocity[:2] / omega``
+    with ``omega = sqrt(GRAVITY / height)`` (``height`` the CoM height above the support,
+    m, > 0). Positions and velocity in one frame (m, m/s)."""
+    com = as_array(com, "com", (3,)) if np.size(com) == 3 else as_array(com, "com", (2,))
+    v = np.asarray(com_velocity, dtype=float).ravel()[:2]
+    if not (np.isfinite(height) and height > 0):
+        raise InputError(f"the CoM height must be > 0 m, got {height}")
+    omega = np.sqrt(GRAVITY / float(height))
+    return np.asarray(com[:2], dtype=float) + v / omega
+
+
+def support_box(
+    phase: str, other_sole: np.ndarray | None = None, contact: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` ``(2,)`` (m, stance-sole frame) of the support region: the stance
+    sole's outline (``phase="swing"``), or the box around both soles' outlines
+    (``"weight_shift"``, ``other_sole`` ``(2,)`` the other sole's centre). ``contact``:
+    the soles' contact rectangles instead of their outlines (where the centre of pressure
+    can be)."""
+    half = _CONTACT_HALF if contact else np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0
+    lower, upper = -half, half.copy()
+    if phase == "weight_shift":
+        if other_sole is None:
+            raise InputError("the weight-shift support needs the other sole's centre")
+        o = as_array(other_sole, "other_sole", (2,))
+        lower, upper = np.minimum(lower, o - half), np.maximum(upper, o + half)
+    elif phase != "swing":
+        raise InputError(f"phase must be 'swing' or 'weight_shift', got {phase!r}")
+    return lower, upper
+
+
+def outside_support(point: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> float:
+    """Signed distance (m) of ``point`` ``(2,)`` outside the box ``(lower, upper)``:
+    positive outside, negative inside (minus the distance to the nearest edge)."""
+    lower, upper = (np.asarray(b, dtype=float) for b in box)
+    p = np.asarray(point, dtype=float)[:2]
+    outside = np.maximum(lower - p, 0.0) + np.maximum(p - upper, 0.0)
+    if np.any(outside > 0.0):
+        return float(np.linalg.norm(outside))
+    return -float(np.min(np.concatenate([p - lower, upper - p])))
+
+
+def capturing_foothold(
+    cp: np.ndarray,
+    planned: np.ndarray,
+    within: tuple[np.ndarray, np.ndarray] | None = None,
+    samples: int = 2001,
+) -> np.ndarray | None:
+    """The swing sole's centre ``(2,)`` (m) nearest ``planned`` (``(2,)``), inside the box
+    ``within`` (``(lower, upper)``; None: anywhere), at which the double support after
+    touch-down contains the capture point ``cp`` (``(2,)``); None when no such foothold is
+    inside ``within``.
+
+    The double support is the convex hull of the stance sole's contact rectangle (at the
+    origin) and the swing sole's (at the foothold ``f``), both axis-aligned. ``cp`` lies in
+    it when ``cp = (1 - lam) a + lam b`` for some ``lam`` in ``[0, 1]``, ``a`` in the stance
+    rectangle and ``b`` in the swing one. For a fixed ``lam > 0`` that leaves a box of
+    feasible ``f`` per axis, ``[(cp - (1 - lam) h) / lam - h, (cp + (1 - lam) h) / lam + h]``
+    (``h`` the half extents); the nearest ``f`` over ``samples`` values of ``lam`` is
+    returned (``lam = 1``: the swing sole alone holds ``cp``).
+    """
+    cp = as_array(cp, "capture point", (2,))
+    planned = as_array(planned, "planned foothold", (2,))
+    if int(samples) < 2:
+        raise InputError(f"samples must be >= 2, got {samples}")
+    lam = np.linspace(1.0, 0.0, int(samples), endpoint=False)[:, None]
+    lower = (cp - (1.0 - lam) * _CONTACT_HALF) / lam - _CONTACT_HALF
+    upper = (cp + (1.0 - lam) * _CONTACT_HALF) / lam + _CONTACT_HALF
+    if within is not None:
+        box_lower, box_upper = _box(within, "within")
+        lower, upper = np.maximum(lower, box_lower), np.minimum(upper, box_upper)
+    feasible = np.all(lower <= upper, axis=1)
+    if not np.any(feasible):
+        return None
+    candidates = np.clip(planned, lower[feasible], upper[feasible])
+    return candidates[np.argmin(np.linalg.norm(candidates - planned, axis=1))]
+
+
+def double_support_holds(cp: np.ndarray, foothold: np.ndarray) -> bool:
+    """Whether the double support with the swing sole at ``foothold`` (``(2,)``, m) holds
+    the capture point ``cp`` (``(2,)``): the foothold itself is capturing."""
+    held = capturing_foothold(cp, foothold)
+    return bool(held is not None and np.allclose(held, foothold, rtol=0.0, atol=1e-12))
+
+
+def _box(box, name: str) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        lower, upper = (np.asarray(b, dtype=float).reshape(-1)[:2] for b in box)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a (lower, upper) pair of (2,) arrays") from None
+    if lower.shape != (2,) or upper.shape != (2,) or not np.all(lower <= upper):
+        raise InputError(f"{name} must be a (lower, upper) pair of (2,) arrays, lower <= upper")
+    return lower, upper
+
+
+def capture_foothold(
+    cp: np.ndarray,
+    planned: np.ndarray,
+    box: tuple[np.ndarray, np.ndarray],
+    gain: float = 1.0,
+    inset: float = 0.0,
+) -> np.ndarray:
+    """The foothold ``(2,)`` (m, stance-sole frame) within the learnt range ``box`` that best
+    restores balance for the capture point ``cp`` ``(2,)``.
+
+    The swing sole's centre goes where the capture point is, moved from the planned
+    foothold by ``gain`` times the capture point's excess beyond the stance sole in each
+    axis (so a capture point still within the stance sole's span in an axis keeps the
+    planned coordinate: a lateral push does not shorten the step, a sagittal one does not
+    narrow it), then clipped to the learnt range. ``inset`` (m) shrinks the stance sole's
+    span first (the capture point's excess counts from that far inside the sole's edges).
+    """
+    cp = as_array(cp, "capture point", (2,))
+    planned = as_array(planned, "planned foothold", (2,))
+    lower, upper = (np.asarray(b, dtype=float)[:2] for b in box)
+    half = np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0 - float(inset)
+    excess = np.maximum(cp - half, 0.0) + np.minimum(cp + half, 0.0)
+    # Laterally the swing foot is on one side: only an excess towards it moves the step
+    # (the other side is the stance foot's own; crossing the legs is outside the range).
+    if excess[1] * planned[1] < 0.0:
+        excess[1] = 0.0
+    target = planned + gain * excess
+    return np.clip(target, lower, upper)
+
+
+@dataclass
+class SwingReplan:
+    """The rest of a swing re-planned from a measured pose (stance-sole frame).
+
+    Attributes:
+        path: ``(n, 19)`` via points (rad), from the projection of the measured pose onto
+            the swing manifold to touch-down at ``target``.
+        task: ``(n, 3)`` the swing-sole positions along it (m).
+        measured_task: ``(3,)`` the measured pose's swing-sole position (m).
+        projection_rad: ``max |q_measured - path[0]|`` (rad): how far the measured pose
+            was from the manifold's pose at its own task value.
+        planner_time_s: wall time (s).
+    """
+
+    path: np.ndarray
+    task: np.ndarray
+    measured_task: np.ndarray
+    projection_rad: float
+    planner_time_s: float
+
+
+def _swing_phase(planner: StepPlanner):
+    # The planner's swing manifold, its demo anchors and kinematics (left stance).
+    return planner._phases["swing"]  # noqa: SLF001  same wing, shared internals
+
+
+def replan_swing(
+    planner: StepPlanner,
+    q_measured: np.ndarray,
+    stance: str,
+    target: np.ndarray,
+    n_via: int | None = None,
+) -> SwingReplan:
+    """Re-plan the rest of a swing on the learnt swing manifold.
+
+    Args:
+        planner: the step planner (its swing manifold, demos and kinematics).
+        q_measured: ``(19,)`` the measured joint angles (rad), swing foot in the air.
+        stance: ``"left"`` or ``"right"``.
+        target: ``(2,)`` touch-down foothold (m, stance-sole frame).
+        n_via: via points (default: the planner's).
+
+    The swing-sole position ``x_m`` of ``q_measured`` is its task value; the path runs from
+    the manifold's pose at ``x_m`` horizontally along ``smoothstep`` to the target while the
+    height goes from ``x_m``'s to the ground (with a small arc if the foot still has far to
+    go), touch-down exactly at ``(target, 0)``. Raises
+    :class:`~drake_manifold.humanoid.planning.step_planner.PlanningError` when the manifold cannot
+    carry it.
+    """
+    from drake_manifold.humanoid.planning.step_planner import TASK_TOL
+
+    start_time = time.perf_counter()
+    q_measured = as_array(q_measured, "q_measured", (19,))
+    target = as_array(target, "target", (2,))
+    right = stance == "right"
+    q = mirror_pose(q_measured) if right else q_measured
+    goal = target * np.array([1.0, -1.0]) if right else target
+    planner._check_foothold(goal, "re-planned target", [])  # noqa: SLF001
+    sw = _swing_phase(planner)
+    x_m = sw.task(q[None])[0]
+    n = int(n_via or planner.n_via)
+    tau = np.linspace(0.0, 1.0, n)
+    ss = smoothstep(tau)
+    X = np.empty((n, 3))
+    X[:, :2] = (1.0 - ss)[:, None] * x_m[:2] + ss[:, None] * goal
+    travel = float(np.linalg.norm(goal - x_m[:2]))
+    arc = min(planner.clearance, 0.5 * travel) * np.sin(np.pi * tau)
+    X[:, 2] = np.maximum(x_m[2], 0.0) * (1.0 - ss) + arc
+    X[-1] = [goal[0], goal[1], 0.0]
+    Q, rel, _ = sw.path(X, TASK_TOL)
+    task = rel.p
+    if right:
+        Q, task = mirror_pose(Q), task * np.array([1.0, -1.0, 1.0])
+        x_m = x_m * np.array([1.0, -1.0, 1.0])
+    return SwingReplan(
+        path=Q,
+        task=task,
+        measured_task=x_m,
+        projection_rad=float(np.max(np.abs(q_measured - Q[0]))),
+        planner_time_s=time.perf_counter() - start_time,
+    )
+
+
+@dataclass
+class WeightShiftReplan:
+    """The rest of a weight shift re-planned from a measured pose (stance-sole frame).
+
+    Attributes:
+        path: ``(n, 19)`` via points (rad), from the projection of the measured pose onto
+            the weight-shift manifold to the given lift-off pose.
+        measured_task: ``(3,)`` the measured ``(dx, dy, s)`` (m, m, 1).
+        projection_rad: ``max |q_measured - path[0]|`` (rad).
+        planner_time_s: wall time (s).
+    """
+
+    path: np.ndarray
+    measured_task: np.ndarray
+    projection_rad: float
+    planner_time_s: float
+
+
+def replan_weight_shift(
+    planner: StepPlanner,
+    q_measured: np.ndarray,
+    stance: str,
+    q_lift_off: np.ndarray,
+    n_via: int | None = None,
+) -> WeightShiftReplan:
+    """Re-plan the rest of a weight shift on the learnt weight-shift manifold: from the
+    manifold's pose at the measured task value ``(dx, dy, s)`` of ``q_measured`` (``(19,)``,
+    rad) along ``s -> 1`` (``smoothstep``, the other foot planted) to ``q_lift_off``
+    (``(19,)``, the planned swing's first pose, which the path ends at exactly)."""
+    from drake_manifold.humanoid.planning.step_planner import TASK_TOL
+    from drake_manifold.humanoid.robot.kinematics import weight_shift_task_from
+
+    start_time = time.perf_counter()
+    q_measured = as_array(q_measured, "q_measured", (19,))
+    q_lift_off = as_array(q_lift_off, "q_lift_off", (19,))
+    right = stance == "right"
+    q = mirror_pose(q_measured) if right else q_measured
+    q_end = mirror_pose(q_lift_off) if right else q_lift_off
+    ws = planner._phases["weight_shift"]  # noqa: SLF001  same wing, shared internals
+    rel = planner.kinematics.relative(q, "left", jacobians=False)
+    x_m = weight_shift_task_from(rel, False)[0][0]
+    x_m[2] = float(np.clip(x_m[2], 0.0, 1.0))
+    n = int(n_via or planner.n_via)
+    ss = smoothstep(np.linspace(0.0, 1.0, n))
+    X = np.empty((n, 3))
+    X[:, :2] = x_m[:2]
+    X[:, 2] = x_m[2] + (1.0 - x_m[2]) * ss
+    Q, _, _ = ws.path(X, TASK_TOL, q_last=q_end)
+    if right:
+        Q = mirror_pose(Q)
+        x_m = x_m * np.array([1.0, -1.0, 1.0])
+    return WeightShiftReplan(
+        path=Q,
+        measured_task=x_m,
+        projection_rad=float(np.max(np.abs(q_measured - Q[0]))),
+        planner_time_s=time.perf_counter() - start_time,
+    )

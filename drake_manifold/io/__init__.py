@@ -1,0 +1,59 @@
+"""Files and resources: strict atomic file sets (``files``), the shipped robot models
+(``resources``) and the provenance a report carries (``provenance``: versions, machine load).
+"""
+
+from drake_manifold.io.files import (
+    FILE_SET_KIND,
+    FILE_SET_VERSION,
+    REPORT_FORMAT_VERSION,
+    dumps_strict,
+    load_npz,
+    read_json_object,
+    report_header,
+    require_arrays,
+    save_npz,
+    sha256_of,
+    strict_json,
+    verify_file_set,
+    write_atomic_bytes,
+    write_file_set,
+    write_json,
+)
+from drake_manifold.io.provenance import (
+    MachineLoad,
+    format_machine_load,
+    machine_load,
+    software_versions,
+)
+from drake_manifold.io.resources import (
+    PACKAGE_NAME,
+    ConfigureParser,
+    model_url,
+    models_dir,
+)
+
+__all__ = [
+    "ConfigureParser",
+    "FILE_SET_KIND",
+    "FILE_SET_VERSION",
+    "MachineLoad",
+    "PACKAGE_NAME",
+    "REPORT_FORMAT_VERSION",
+    "dumps_strict",
+    "format_machine_load",
+    "load_npz",
+    "machine_load",
+    "model_url",
+    "models_dir",
+    "read_json_object",
+    "report_header",
+    "require_arrays",
+    "save_npz",
+    "sha256_of",
+    "software_versions",
+    "strict_json",
+    "verify_file_set",
+    "write_atomic_bytes",
+    "write_file_set",
+    "write_json",
+]

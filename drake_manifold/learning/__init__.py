@@ -1,0 +1,44 @@
+"""Stage 2, learning the manifold: the task-space neighbourhood graph (``graph``), the LSML
+tangent model (``lsml``), the sensitivity chart (``chart``) and the pose-model base they
+share with the baselines (``base``).
+"""
+
+from drake_manifold.learning.base import (
+    PoseModel,
+    check_fitted,
+    fade_endpoints,
+    learnt_tangent_map,
+)
+from drake_manifold.learning.chart import (
+    ChartPoses,
+    SensitivityChart,
+    demo_sensitivities,
+    held_out_rmse,
+)
+from drake_manifold.learning.graph import (
+    DisconnectedDataWarning,
+    NeighbourhoodGraph,
+    build_neighbourhood_graph,
+)
+from drake_manifold.learning.lsml import (
+    NotFittedError,
+    TangentSpaceModel,
+    select_model,
+)
+
+__all__ = [
+    "ChartPoses",
+    "DisconnectedDataWarning",
+    "NeighbourhoodGraph",
+    "NotFittedError",
+    "PoseModel",
+    "SensitivityChart",
+    "TangentSpaceModel",
+    "build_neighbourhood_graph",
+    "check_fitted",
+    "demo_sensitivities",
+    "fade_endpoints",
+    "held_out_rmse",
+    "learnt_tangent_map",
+    "select_model",
+]

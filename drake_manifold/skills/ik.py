@@ -1,0 +1,475 @@
+"""A skill whose optimiser is a Drake InverseKinematics program: the solver plumbing, once.
+
+:class:`DrakeIKSkill` owns everything a skill solved by Drake shares: SNOPT with IPOPT as
+the fallback and their tolerances, when SNOPT's "info 41" counts as a success, the time
+inside the solvers' ``Solve`` calls, the re-check of every returned pose against every
+constraint of the program, the active inequality set and the KKT optimality residual. A
+new skill writes only its model, its costs and constraints (:meth:`DrakeIKSkill.build`),
+how a goal moves the goal constraint's bounds (:meth:`DrakeIKSkill.set_goal`), its task map
+and Jacobian, and its region. Rationale: docs/DESIGN.md §9.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+
+from drake_manifold.errors import InputError
+from drake_manifold.skills.skill import OptimalPose, Skill
+
+if TYPE_CHECKING:  # imported when a skill is built: planners need not load Drake's IK
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
+
+#: SNOPT's "current point cannot be improved" exit (a precision limit, not a failure per se).
+SNOPT_INFO_CANNOT_IMPROVE = 41
+
+
+@dataclass
+class _Rows:
+    """The rows of one constraint binding: its name, decision-variable slots and bounds."""
+
+    name: str
+    binding: object
+    slots: np.ndarray
+    joint_limits: bool = False
+    row_names: list[str] = field(default_factory=list)
+
+
+@dataclass
+class ConstraintRows:
+    """Every constraint row of the program evaluated at one decision vector ``z``.
+
+    ``value``/``lower``/``upper``: ``(m,)``; ``jacobian``: ``(m, n_z)`` (only when asked);
+    ``names``: the row's constraint name (joint-limit rows: the joint's name).
+    """
+
+    value: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    names: list[str]
+    joint_limit: np.ndarray
+    jacobian: np.ndarray | None = None
+
+    @property
+    def equality(self) -> np.ndarray:
+        return self.lower == self.upper
+
+    @property
+    def violation(self) -> float:
+        """Largest bound violation over every row (0 when all hold), in the rows' units."""
+        if not len(self.value):
+            return 0.0
+        gap = np.maximum(self.lower - self.value, self.value - self.upper)
+        return float(max(np.max(gap), 0.0))
+
+
+def _recorded_solver_failures(record: logging.LogRecord) -> bool:
+    """Drops Drake's "IPOPT terminated after exceeding the maximum iteration limit" line:
+    every attempt's status is in the returned pose (``details["attempts"]``), and a sweep of
+    hard goals would otherwise print it once per goal."""
+    return not record.getMessage().startswith("IPOPT terminated after exceeding the maximum")
+
+
+class DrakeIKSkill(Skill):
+    """A skill solved by a Drake :class:`~pydrake.multibody.inverse_kinematics.InverseKinematics`.
+
+    **What a subclass writes** (everything else is this class's job):
+
+    - class attributes ``name`` (str), ``task_names`` (length ``d``) and ``region``
+      (:class:`~drake_manifold.skills.skill.TaskRegion`); optionally ``joint_names`` (the pose's
+      ``D`` joints, default: every one-position joint of the plant in position order);
+    - ``__init__`` builds its plant and calls ``super().__init__(plant)`` (a finalized
+      ``MultibodyPlant``; pass ``plant_context`` when the plant lives in a diagram, e.g.
+      for distance constraints);
+    - :meth:`build` ``(ik, q)``: add the costs and constraints (called once, when the
+      program is built; ``ik`` is the InverseKinematics, ``q`` its position variables).
+      Name the inequality constraints with :meth:`name_inequality` so that active sets and
+      margins say which is which;
+    - :meth:`set_goal` ``(x)``: move the goal constraint's bounds to goal ``x`` (``(d,)``);
+    - :meth:`task_map` ``(q)`` and :meth:`task_jacobian` ``(q)`` (see :class:`Skill`).
+
+    Optional hooks: :meth:`program_values` (the full decision vector for a pose, when the
+    program has variables besides the pose, e.g. a floating base), :meth:`initial_values`
+    (the warm start), :meth:`check_solution` (extra checks on every returned pose),
+    :meth:`default_initial_guess`, :meth:`is_reachable`.
+
+    **What this class does on every solve**: set the goal, warm-start, run the solvers in
+    order (``solver`` first, the other as fallback; SNOPT options :attr:`snopt_options`,
+    IPOPT options :attr:`ipopt_options`), time only their ``Solve`` calls
+    (``solver_time_s``), and re-check the returned pose: every constraint row of the
+    program within :attr:`constraint_tolerance`, the task error ``||f(q) - x||`` within
+    :attr:`task_tolerance`, and :meth:`check_solution`. A solve is a success when the solver
+    reports success, or when SNOPT stops with info 41 ("cannot be improved") and the KKT
+    residual is at most :attr:`kkt_tolerance` (``None``: never), and the re-check passes.
+
+    Every returned :class:`~drake_manifold.skills.skill.OptimalPose` carries in ``details``:
+
+    - ``"kkt_residual"`` (float): the first-order optimality residual. With ``g`` the
+      gradient of the cost in the decision variables and ``A`` the Jacobian of the equality
+      rows and of the ACTIVE inequality rows, ``||(I - A⁺A) g|| / 2``: the part of the
+      cost gradient no multiplier can balance. Halved so that a cost ``||q - q_c||²`` under
+      an equality ``f(q) = x`` and no active inequality gives ``||(I - J⁺J)(q - q_c)||``.
+    - ``"kkt_dual_violation"`` (float): how negative the least-squares multipliers of the
+      active inequalities are (0 when every active inequality pushes the right way).
+    - ``"active_set"`` (sorted list of str): the inequality constraints whose margin is at
+      most :attr:`active_tol` at the solution; joint limits are named
+      ``"joint_lower:<joint>"`` / ``"joint_upper:<joint>"``, other inequalities by the
+      name given to :meth:`name_inequality` (unnamed ones by their evaluator's class).
+    - ``"attempts"`` (list of str): each solver tried, its status and its info code.
+
+    :meth:`constraint_margins` ``(q)`` gives every inequality's margin (``>= 0`` feasible).
+    """
+
+    #: SNOPT options (tight, so that the optimal pose is reproducible and smooth in ``x``;
+    #: SNOPT holds linear constraints and bounds to its *minor* feasibility tolerance).
+    snopt_options: ClassVar[dict] = {
+        "Major optimality tolerance": 1e-10,
+        "Major feasibility tolerance": 1e-12,
+        "Minor feasibility tolerance": 1e-12,
+    }
+    #: IPOPT options (the fallback).
+    ipopt_options: ClassVar[dict] = {"tol": 1e-12}
+    #: Largest accepted task error ``||f(q) - x||`` (task units; None: left to
+    #: :meth:`check_solution`).
+    task_tolerance: float | None = 1e-9
+    #: Largest accepted violation of any constraint row of the program (the rows' units).
+    constraint_tolerance: float = 1e-9
+    #: Largest KKT residual with which SNOPT's info 41 counts as a success (None: never).
+    kkt_tolerance: float | None = 1e-7
+    #: Inequality rows with a margin up to this are active (the rows' units).
+    active_tol: float = 1e-6
+
+    def __init__(self, plant, plant_context=None, *, solver: str = "snopt"):
+        if solver not in ("snopt", "ipopt"):
+            raise InputError(f"solver must be 'snopt' or 'ipopt', got {solver!r}")
+        if not plant.is_finalized():
+            raise InputError("DrakeIKSkill needs a finalized MultibodyPlant")
+        self.plant = plant
+        self.plant_context = plant_context or plant.CreateDefaultContext()
+        self.solver_name = solver
+        self._set_joints()
+        from pydrake.multibody.inverse_kinematics import InverseKinematics
+
+        self.ik = InverseKinematics(plant, self.plant_context, with_joint_limits=True)
+        self.q_vars = self.ik.q()
+        self.prog = self.ik.get_mutable_prog()
+        # Keep the evaluators alive: pybind11 then hands back the same Python objects, so
+        # bindings can be recognised by identity.
+        self._limit_evaluators = [b.evaluator() for b in self.prog.bounding_box_constraints()]
+        self._names: list[tuple[object, str]] = []
+        self.build(self.ik, self.q_vars)
+        self._q_slots = self.prog.FindDecisionVariableIndices(self.q_vars)
+        self._rows = self._collect_rows()
+        self._costs = [
+            (b, np.asarray(self.prog.FindDecisionVariableIndices(b.variables())))
+            for b in self.prog.GetAllCosts()
+        ]
+        self._solvers = self._make_solvers()
+
+    # --- what a subclass writes -------------------------------------------------------------
+    def build(self, ik: InverseKinematics, q) -> None:
+        """Add the skill's costs and constraints to ``ik`` (``q``: its position variables).
+
+        Called once, from ``__init__``. Keep the goal constraint's binding (``self.goal =
+        ik.AddPositionConstraint(...)``) for :meth:`set_goal`.
+        """
+        raise NotImplementedError(f"{type(self).__name__} must define build(self, ik, q)")
+
+    def set_goal(self, x: np.ndarray) -> None:
+        """Move the goal constraint's bounds to the checked goal ``x`` (``(d,)``)."""
+        raise NotImplementedError(f"{type(self).__name__} must define set_goal(self, x)")
+
+    # --- helpers for build ------------------------------------------------------------------
+    def name_inequality(self, binding, name: str):
+        """Name an inequality constraint binding (for ``active_set`` and margins); returns it."""
+        if not name or ":" in name:
+            raise InputError(f"inequality names must be non-empty without ':', got {name!r}")
+        binding.evaluator().set_description(name)
+        self._names.append((binding.evaluator(), name))
+        return binding
+
+    # --- optional hooks ---------------------------------------------------------------------
+    def program_values(self, q: np.ndarray) -> np.ndarray:
+        """The program's decision vector for pose ``q`` (``(D,)``): the plant's default
+        positions with the pose's joints set; other variables 0. Override when the program
+        has variables whose values follow from the pose (e.g. a floating base)."""
+        z = np.zeros(self.prog.num_vars())
+        positions = self.plant.GetDefaultPositions().copy()
+        positions[self.pose_index] = q
+        z[self._q_slots] = positions
+        return z
+
+    def initial_values(self, q_guess: np.ndarray) -> np.ndarray:
+        """The solvers' initial decision vector for the warm start ``q_guess`` (``(D,)``)."""
+        return self.program_values(q_guess)
+
+    def check_solution(self, q: np.ndarray, x: np.ndarray, z: np.ndarray) -> tuple[list[str], dict]:
+        """Extra checks of a returned pose: ``(names of violated checks, details)``."""
+        return [], {}
+
+    # --- Skill interface --------------------------------------------------------------------
+    def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
+        guess = self.default_initial_guess(x) if q_init is None else q_init
+        return self.solve_program(x, guess)
+
+    def solve_program(self, x: np.ndarray, q_guess: np.ndarray) -> OptimalPose:
+        """One solve of the program for goal ``x`` warm-started at ``q_guess`` (no input
+        checks and no call timing: :meth:`Skill.solve` adds those)."""
+        self.set_goal(x)
+        z0 = self.initial_values(q_guess)
+        attempts, solver_time = [], 0.0
+        drake_log = logging.getLogger("drake")
+        drake_log.addFilter(_recorded_solver_failures)
+        try:
+            for name in self._solver_order():
+                start = time.perf_counter()
+                result = self._solvers[name].Solve(self.prog, z0, self._options)
+                solver_time += time.perf_counter() - start
+                outcome = self._outcome(name, result, x)
+                attempts.append(outcome)
+                if outcome["success"]:
+                    break
+        finally:
+            drake_log.removeFilter(_recorded_solver_failures)
+        outcome = attempts[-1]
+        return OptimalPose(
+            goal=np.array(x, dtype=float),
+            q=outcome["q"],
+            success=outcome["success"],
+            solver=outcome["solver"],
+            status=outcome["status"],
+            cost=outcome["cost"],
+            solve_time_s=float("nan"),
+            constraint_violation=outcome["violation"],
+            details={
+                "kkt_residual": outcome["kkt"]["residual"],
+                "kkt_dual_violation": outcome["kkt"]["dual_violation"],
+                "active_set": outcome["kkt"]["active_set"],
+                "solver_accepted": outcome["accepted"],
+                "solver_status": outcome["solver_status"],
+                "attempts": [a["summary"] for a in attempts],
+                **outcome["check_details"],
+            },
+            solver_time_s=solver_time,
+        )
+
+    def constraint_margins(self, q: np.ndarray) -> dict[str, float]:
+        """Margin of every inequality of the program at pose ``q`` (``(D,)``): ``>= 0`` when
+        it holds. Joint limits as ``"joint_lower:<joint>"``/``"joint_upper:<joint>"``
+        (radians or metres), other inequalities by name (the smallest over their rows)."""
+        q = self.check_pose(q)
+        return self._inequality_margins(self.evaluate_rows(self.program_values(q)))
+
+    def kkt(self, z: np.ndarray, rows: ConstraintRows | None = None) -> dict:
+        """KKT residual, multiplier-sign violation and active set at decision vector ``z``
+        (``rows``: :meth:`evaluate_rows` at ``z`` with Jacobians, when already computed)."""
+        rows = rows if rows is not None else self.evaluate_rows(z, jacobian=True)
+        active, names = self._active_rows(rows)
+        gradient = self._cost_gradient(z)
+        eq = rows.equality & np.isfinite(rows.lower)
+        # Sign each active row so that its multiplier must be >= 0: at a lower bound the
+        # cost gradient points into the row's gradient, at an upper bound against it.
+        sign = np.where(active == 1, 1.0, -1.0)
+        ineq = active != 0
+        matrix = np.vstack([rows.jacobian[eq], sign[ineq, None] * rows.jacobian[ineq]])
+        if len(matrix):
+            multipliers, *_ = np.linalg.lstsq(matrix.T, gradient, rcond=None)
+            residual = gradient - matrix.T @ multipliers
+            dual = multipliers[int(eq.sum()) :]
+        else:
+            residual, dual = gradient, np.zeros(0)
+        return {
+            "residual": float(np.linalg.norm(residual) / 2.0),
+            "dual_violation": float(max(0.0, -dual.min())) if dual.size else 0.0,
+            "active_set": sorted(set(names)),
+        }
+
+    def evaluate_rows(self, z: np.ndarray, jacobian: bool = False) -> ConstraintRows:
+        """Every constraint row of the program at decision vector ``z`` (``(n_z,)``)."""
+        values, lowers, uppers, names, limit, jacs = [], [], [], [], [], []
+        for rows in self._rows:
+            evaluator = rows.binding.evaluator()
+            zb = z[rows.slots]
+            if jacobian:
+                out = evaluator.Eval(InitializeAutoDiff(zb))
+                value = ExtractValue(out).ravel()
+                local = ExtractGradient(out).reshape(len(value), len(zb))
+                full = np.zeros((len(value), len(z)))
+                np.add.at(full.T, rows.slots, local.T)
+                jacs.append(full)
+            else:
+                value = np.asarray(evaluator.Eval(zb), dtype=float).ravel()
+            values.append(value)
+            lowers.append(np.asarray(evaluator.lower_bound(), dtype=float))
+            uppers.append(np.asarray(evaluator.upper_bound(), dtype=float))
+            names.extend(rows.row_names or [rows.name] * len(value))
+            limit.extend([rows.joint_limits] * len(value))
+        cat = (lambda a: np.concatenate(a)) if values else (lambda a: np.zeros(0))
+        return ConstraintRows(
+            cat(values),
+            cat(lowers),
+            cat(uppers),
+            names,
+            np.array(limit, dtype=bool),
+            np.vstack(jacs) if jacobian and jacs else (np.zeros((0, len(z))) if jacobian else None),
+        )
+
+    def pose_from(self, z: np.ndarray) -> np.ndarray:
+        """The pose ``(D,)`` in a decision vector ``z``."""
+        return np.asarray(z)[self._q_slots][self.pose_index].copy()
+
+    def describe(self) -> dict:
+        return {
+            **super().describe(),
+            "solver": self.solver_name,
+            "fallback": [s for s in self._solver_order() if s != self.solver_name],
+            "snopt_options": dict(self.snopt_options),
+            "ipopt_options": dict(self.ipopt_options),
+            "task_tolerance": self.task_tolerance,
+            "constraint_tolerance": self.constraint_tolerance,
+            "kkt_tolerance_for_snopt_info_41": self.kkt_tolerance,
+        }
+
+    # --- internals --------------------------------------------------------------------------
+    def _set_joints(self) -> None:
+        plant = self.plant
+        by_start = {}
+        for index in plant.GetJointIndices():
+            joint = plant.get_joint(index)
+            if joint.num_positions() == 1:
+                by_start[joint.position_start()] = joint.name()
+        if not hasattr(self, "joint_names") or self.joint_names is None:
+            self.joint_names = tuple(by_start[k] for k in sorted(by_start))
+        try:
+            self.pose_index = np.array(
+                [plant.GetJointByName(n).position_start() for n in self.joint_names], dtype=int
+            )
+        except RuntimeError as exc:
+            raise InputError(
+                f"{type(self).__name__}: joint_names not in the plant ({exc})"
+            ) from exc
+        self._position_names = {start: name for start, name in by_start.items()}
+        if not hasattr(self, "joint_lower"):
+            self.joint_lower = plant.GetPositionLowerLimits()[self.pose_index]
+        if not hasattr(self, "joint_upper"):
+            self.joint_upper = plant.GetPositionUpperLimits()[self.pose_index]
+
+    def _collect_rows(self) -> list[_Rows]:
+        out = []
+        for binding in self.prog.GetAllConstraints():
+            slots = np.asarray(self.prog.FindDecisionVariableIndices(binding.variables()))
+            evaluator = binding.evaluator()
+            if any(evaluator is e for e in self._limit_evaluators):
+                positions = [list(self._q_slots).index(s) for s in slots]
+                names = [self._position_names.get(p, f"position{p}") for p in positions]
+                out.append(_Rows("joint_limits", binding, slots, True, names))
+                continue
+            given = [n for e, n in self._names if e is evaluator]
+            name = given[0] if given else evaluator.get_description()
+            out.append(_Rows(name or type(evaluator).__name__, binding, slots))
+        return out
+
+    def _active_rows(self, rows: ConstraintRows) -> tuple[np.ndarray, list[str]]:
+        """Per row: +1 active at its lower bound, -1 at its upper bound, 0 not active."""
+        finite_lo, finite_hi = np.isfinite(rows.lower), np.isfinite(rows.upper)
+        inequality = ~rows.equality
+        at_lower = inequality & finite_lo & (rows.value - rows.lower <= self.active_tol)
+        at_upper = inequality & finite_hi & (rows.upper - rows.value <= self.active_tol) & ~at_lower
+        active = at_lower.astype(int) - at_upper.astype(int)
+        names = []
+        for i in np.flatnonzero(active):
+            if rows.joint_limit[i]:
+                names.append(f"joint_{'lower' if active[i] == 1 else 'upper'}:{rows.names[i]}")
+            else:
+                names.append(rows.names[i])
+        return active, names
+
+    def _inequality_margins(self, rows: ConstraintRows) -> dict[str, float]:
+        margins: dict[str, float] = {}
+        for i in np.flatnonzero(~rows.equality):
+            sides = []
+            if np.isfinite(rows.lower[i]):
+                sides.append(("lower", rows.value[i] - rows.lower[i]))
+            if np.isfinite(rows.upper[i]):
+                sides.append(("upper", rows.upper[i] - rows.value[i]))
+            for side, margin in sides:
+                key = f"joint_{side}:{rows.names[i]}" if rows.joint_limit[i] else rows.names[i]
+                margins[key] = float(min(margin, margins.get(key, np.inf)))
+        return margins
+
+    def _cost_gradient(self, z: np.ndarray) -> np.ndarray:
+        gradient = np.zeros(len(z))
+        for binding, slots in self._costs:
+            out = binding.evaluator().Eval(InitializeAutoDiff(z[slots]))
+            np.add.at(gradient, slots, ExtractGradient(out).reshape(-1))
+        return gradient
+
+    def _outcome(self, name: str, result, x: np.ndarray) -> dict:
+        z = result.get_x_val()
+        q = self.pose_from(z)
+        details = result.get_solver_details()
+        info = getattr(details, "info", getattr(details, "status", None))
+        status = str(result.get_solution_result()).split(".")[-1]
+        rows = self.evaluate_rows(z, jacobian=True)
+        task_error = float(np.linalg.norm(self.task_map(q) - x))
+        kkt = self.kkt(z, rows)
+        precision_limit = (
+            name == "snopt"
+            and info == SNOPT_INFO_CANNOT_IMPROVE
+            and self.kkt_tolerance is not None
+            and kkt["residual"] <= self.kkt_tolerance
+        )
+        accepted = bool(result.is_success() or precision_limit)
+        program_violated = []
+        if self.task_tolerance is not None and task_error > self.task_tolerance:
+            program_violated.append(
+                f"task error {task_error:.2e} (tolerance {self.task_tolerance:g})"
+            )
+        if rows.violation > self.constraint_tolerance:
+            gap = np.maximum(rows.lower - rows.value, rows.value - rows.upper)
+            program_violated.append(
+                f"constraint {rows.names[int(np.argmax(gap))]} by {rows.violation:.2e}"
+            )
+        checked, check_details = self.check_solution(q, x, z)
+        violated = program_violated + list(checked)
+        text = status if accepted else f"solver {name}: {status}"
+        if violated:
+            text += "; violated: " + ", ".join(violated)
+        return {
+            "q": q,
+            "z": z,
+            "solver": name,
+            "solver_status": status,
+            "status": text,
+            "accepted": accepted,
+            "success": accepted and not violated,
+            "cost": float(result.get_optimal_cost()),
+            "violation": max(task_error, rows.violation),
+            "kkt": kkt,
+            "check_details": {**check_details, "program_violated": program_violated},
+            "summary": f"{name}: {status} (info {None if info is None else int(info)})",
+        }
+
+    def _solver_order(self) -> list[str]:
+        order = [self.solver_name] + [s for s in ("snopt", "ipopt") if s != self.solver_name]
+        return [s for s in order if self._solvers[s].available()]
+
+    def _make_solvers(self) -> dict:
+        solvers = {"snopt": SnoptSolver(), "ipopt": IpoptSolver()}
+        self._options = SolverOptions()
+        for key, value in self.snopt_options.items():
+            self._options.SetOption(SnoptSolver.id(), key, value)
+        for key, value in self.ipopt_options.items():
+            self._options.SetOption(IpoptSolver.id(), key, value)
+        if not any(s.available() for s in solvers.values()):
+            raise InputError("neither SNOPT nor IPOPT is available in this Drake build")
+        return solvers
+
+
+__all__ = ["ConstraintRows", "DrakeIKSkill", "SNOPT_INFO_CANNOT_IMPROVE"]

@@ -1,0 +1,239 @@
+"""The skill abstraction: a Drake model, a task map, an optimiser and a task-space region.
+
+A *skill* is the family of poses an expensive optimiser returns for the goals ``x`` of a
+task. Those poses form a ``d``-dimensional manifold in the ``D``-dimensional joint space
+(``d = task_dim``, ``D = joint_dim``). Everything downstream (demos, graph, tangent model,
+planner, evaluation) only talks to this interface, so a new robot or task is a new
+:class:`Skill` subclass, with no change to the library's internals.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_manifold.errors import InputError, OptimiserFailure, SkillContractError, as_array
+
+
+@dataclass(frozen=True)
+class TaskRegion:
+    """An axis-aligned box of task-space goals: the region of support of a skill's demos.
+
+    ``lower``/``upper`` have shape ``(d,)`` in the task map's units (metres for positions).
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def __post_init__(self):
+        lower = as_array(self.lower, "region lower", (None,))
+        upper = as_array(self.upper, "region upper", lower.shape)
+        if np.any(upper < lower):
+            raise InputError(f"region upper {upper} below lower {lower}")
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+
+    @property
+    def dim(self) -> int:
+        return self.lower.size
+
+    def contains(self, x: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+        """Whether each goal of ``x`` (shape ``(d,)`` or ``(N, d)``) lies in the box."""
+        x = np.asarray(x, dtype=float)
+        return np.all((x >= self.lower - tol) & (x <= self.upper + tol), axis=-1)
+
+    def distance(self, x: np.ndarray) -> np.ndarray:
+        """Euclidean distance of each goal of ``x`` to the box (0 inside)."""
+        x = np.asarray(x, dtype=float)
+        gap = np.maximum(self.lower - x, 0.0) + np.maximum(x - self.upper, 0.0)
+        return np.linalg.norm(gap, axis=-1)
+
+    def grid(self, points_per_axis: int | tuple[int, ...]) -> np.ndarray:
+        """Regular grid over the box, shape ``(prod(points_per_axis), d)``; last axis fastest."""
+        counts = np.broadcast_to(np.asarray(points_per_axis, dtype=int), (self.dim,))
+        axes = [np.linspace(lo, hi, n) for lo, hi, n in zip(self.lower, self.upper, counts)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.dim)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` goals drawn uniformly in the box, shape ``(n, d)``."""
+        return rng.uniform(self.lower, self.upper, size=(n, self.dim))
+
+    def sample_band(
+        self, rng: np.random.Generator, n: int, margin: np.ndarray | float
+    ) -> np.ndarray:
+        """``n`` goals outside the box but inside the box grown by ``margin`` per axis."""
+        margin = np.broadcast_to(np.asarray(margin, dtype=float), (self.dim,))
+        grown = TaskRegion(self.lower - margin, self.upper + margin)
+        out = np.empty((0, self.dim))
+        while len(out) < n:
+            candidates = grown.sample(rng, 4 * n)
+            out = np.vstack([out, candidates[~self.contains(candidates)]])
+        return out[:n]
+
+
+@dataclass
+class OptimalPose:
+    """What the optimiser returned for one goal.
+
+    ``q``: shape ``(D,)``, joint positions in the skill's joint order (radians).
+    ``constraint_violation``: the largest violation of any constraint, checked on ``q``.
+    ``solve_time_s``: wall time of the whole :meth:`Skill.solve` call (checks included);
+    ``solver_time_s``: the time spent inside the solvers' ``Solve`` calls alone (fallbacks
+    included), the fair figure to compare a planner with.
+    """
+
+    goal: np.ndarray
+    q: np.ndarray
+    success: bool
+    solver: str
+    status: str
+    cost: float
+    solve_time_s: float
+    constraint_violation: float
+    details: dict = field(default_factory=dict)
+    #: Must be filled by the skill's ``_solve`` (None is a contract error, see Skill.solve).
+    solver_time_s: float | None = None
+
+    def raise_if_failed(self) -> OptimalPose:
+        if not self.success:
+            goal = np.array2string(self.goal, precision=5)
+            raise OptimiserFailure(
+                f"optimiser ({self.solver}) failed for goal {goal}: {self.status}"
+                f" (constraint violation {self.constraint_violation:.3g})",
+                goal=self.goal,
+                status=self.status,
+            )
+        return self
+
+
+class Skill(ABC):
+    """A robot skill: task map ``f: R^D -> R^d``, optimiser ``x -> q*(x)``, task region.
+
+    **The contract.** Subclasses set ``name``, ``joint_names`` (length ``D``),
+    ``task_names`` (length ``d``), ``joint_lower``/``joint_upper`` (``(D,)``, radians) and
+    ``region`` (a :class:`TaskRegion`), and implement:
+
+    - ``task_map(q)``: ``(D,) -> (d,)`` and ``(N, D) -> (N, d)``;
+    - ``task_jacobian(q)``: ``(D,) -> (d, D)``;
+    - ``_solve(x, q_init)``: run the optimiser for one already checked goal ``x``
+      (``(d,)``), warm-started at ``q_init`` (``(D,)`` or None: a cold start). It must
+      return an :class:`OptimalPose`, decide ``success`` itself (the solver's verdict AND a
+      re-check of the returned pose against the constraints), and fill
+      ``solver_time_s`` with the time spent inside the solvers (an :class:`OptimalPose`
+      whose ``solver_time_s`` is left unset or NaN makes :meth:`solve` raise
+      :class:`~drake_manifold.errors.SkillContractError`). :meth:`solve` fills
+      ``solve_time_s`` (the whole call).
+
+    Optional: :meth:`is_reachable` (goals that cannot be reached at all), :meth:`is_regular_goal`
+    (goals fair to evaluate on: reachable and clear of singular poses),
+    :meth:`default_initial_guess`, :meth:`describe`.
+
+    A skill solved by a Drake InverseKinematics program gets all of ``_solve`` from
+    :class:`~drake_manifold.skills.ik.DrakeIKSkill`, whose docstring lists what is left to write.
+    """
+
+    name: str
+    joint_names: tuple[str, ...]
+    task_names: tuple[str, ...]
+    joint_lower: np.ndarray
+    joint_upper: np.ndarray
+    region: TaskRegion
+
+    @property
+    def joint_dim(self) -> int:
+        """``D``, the dimension of joint space."""
+        return len(self.joint_names)
+
+    @property
+    def task_dim(self) -> int:
+        """``d``, the dimension of the task space and of the skill manifold."""
+        return len(self.task_names)
+
+    @abstractmethod
+    def task_map(self, q: np.ndarray) -> np.ndarray:
+        """Task value ``f(q)``: ``(D,) -> (d,)`` or ``(N, D) -> (N, d)``."""
+
+    @abstractmethod
+    def task_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """``J(q) = df/dq``, shape ``(d, D)`` for one pose ``(D,)``."""
+
+    @abstractmethod
+    def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
+        """Run the optimiser for one checked goal ``x`` of shape ``(d,)``."""
+
+    def is_reachable(self, x: np.ndarray) -> bool:
+        """Cheap necessary check that goal ``x`` can be reached at all (default: always)."""
+        return True
+
+    def is_regular_goal(self, x: np.ndarray) -> bool:
+        """Whether goal ``x`` (``(d,)``) is fair to evaluate a planner on: reachable, and its
+        optimal pose clear of singular configurations (e.g. an arm at full stretch). The
+        evaluation draws its extrapolation goals among these. Default: :meth:`is_reachable`.
+        """
+        return self.is_reachable(x)
+
+    def default_initial_guess(self, x: np.ndarray) -> np.ndarray:
+        """Initial guess for a cold start, shape ``(D,)``."""
+        return 0.5 * (self.joint_lower + self.joint_upper)
+
+    def solve(self, x: np.ndarray, q_init: np.ndarray | None = None) -> OptimalPose:
+        """The optimal pose for task goal ``x`` (shape ``(d,)``), warm-started at ``q_init``.
+
+        Raises :class:`~drake_manifold.errors.UnreachableGoalError` for goals that cannot be
+        reached; a solver failure is reported in the returned ``success``/``status`` (call
+        :meth:`OptimalPose.raise_if_failed` to turn it into an exception).
+        """
+        x = as_array(x, "goal x", (self.task_dim,))
+        if q_init is not None:
+            q_init = as_array(q_init, "q_init", (self.joint_dim,))
+        if not self.is_reachable(x):
+            from drake_manifold.errors import UnreachableGoalError
+
+            raise UnreachableGoalError(f"{self.name}: goal {x} is out of the robot's reach")
+        start = time.perf_counter()
+        result = self._solve(x, q_init)
+        elapsed = time.perf_counter() - start
+        if not isinstance(result, OptimalPose):
+            raise SkillContractError(
+                f"{type(self).__name__}._solve must return an OptimalPose, "
+                f"got {type(result).__name__}"
+            )
+        if result.solver_time_s is None or not np.isfinite(result.solver_time_s):
+            raise SkillContractError(
+                f"{type(self).__name__}._solve left OptimalPose.solver_time_s unset "
+                f"({result.solver_time_s}): fill it with the time inside the solvers"
+            )
+        result.solve_time_s = elapsed
+        return result
+
+    def solve_path(
+        self, goals: np.ndarray, q_init: np.ndarray | None = None, warm_start: bool = True
+    ) -> list[OptimalPose]:
+        """Solve each goal of ``goals`` (``(n, d)``) in order, warm-starting from the previous
+        solution when ``warm_start``. Failures stay in the list (never dropped)."""
+        goals = as_array(goals, "goals", (None, self.task_dim))
+        out: list[OptimalPose] = []
+        guess = q_init
+        for x in goals:
+            result = self.solve(x, guess if warm_start else q_init)
+            out.append(result)
+            if result.success and warm_start:
+                guess = result.q
+        return out
+
+    def check_pose(self, q: np.ndarray, name: str = "q") -> np.ndarray:
+        """Validate a pose (``(D,)``) or poses (``(N, D)``) of this skill's joint space."""
+        return as_array(q, name, (self.joint_dim,), allow_batch=True)
+
+    def describe(self) -> dict:
+        """JSON-ready description of the skill's settings, for reports and data files."""
+        return {
+            "skill": self.name,
+            "joint_names": list(self.joint_names),
+            "task_names": list(self.task_names),
+            "region_lower": self.region.lower.tolist(),
+            "region_upper": self.region.upper.tolist(),
+        }

@@ -1,0 +1,37 @@
+"""Shared utilities of every stage: parameter validation, parallel jobs, progress bars."""
+
+from drake_manifold.utils.parallel import (
+    cached,
+    run_jobs,
+)
+from drake_manifold.utils.progress import (
+    T,
+    progress,
+)
+from drake_manifold.utils.validation import (
+    MAX_RESULT_BYTES,
+    check_dask_address,
+    check_output_dir,
+    check_output_file,
+    check_result_size,
+    check_seed,
+    check_workers,
+    non_negative_int,
+    positive_int,
+)
+
+__all__ = [
+    "MAX_RESULT_BYTES",
+    "T",
+    "cached",
+    "check_dask_address",
+    "check_output_dir",
+    "check_output_file",
+    "check_result_size",
+    "check_seed",
+    "check_workers",
+    "non_negative_int",
+    "positive_int",
+    "progress",
+    "run_jobs",
+]

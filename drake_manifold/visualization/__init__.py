@@ -1,0 +1,103 @@
+"""Figures (``figures``, matplotlib) and Meshcat scenes and pages (``meshcat``)."""
+
+from typing import TYPE_CHECKING
+
+from drake_manifold._lazy import lazy_names
+
+if TYPE_CHECKING:
+    from drake_manifold.visualization.figures import (
+        GRID_STYLE,
+        draw_evaluation_figure,
+        draw_manifold_figure,
+        figure,
+        machine_note,
+        new_3d_figure,
+        plot_bars,
+        plot_graph,
+        plot_joint_manifold,
+        plot_tangent_field,
+        plot_task_paths,
+        plot_task_samples,
+        projection_joints,
+        save_figure,
+        sparse_ticks_3d,
+    )
+    from drake_manifold.visualization.meshcat import (
+        FRONT_VIEW,
+        MESHCAT_FOV_DEG,
+        POLL_PERIOD_S,
+        add_visualizer,
+        aim_camera_at_box,
+        available_models,
+        model_box,
+        page_meshcat,
+        register_pose,
+        register_view,
+        srcdoc_iframe,
+        view_model,
+        write_html,
+    )
+
+#: Names loaded on first use (matplotlib, Meshcat).
+_LAZY = {
+    "GRID_STYLE": "drake_manifold.visualization.figures",
+    "draw_evaluation_figure": "drake_manifold.visualization.figures",
+    "draw_manifold_figure": "drake_manifold.visualization.figures",
+    "figure": "drake_manifold.visualization.figures",
+    "machine_note": "drake_manifold.visualization.figures",
+    "new_3d_figure": "drake_manifold.visualization.figures",
+    "plot_bars": "drake_manifold.visualization.figures",
+    "plot_graph": "drake_manifold.visualization.figures",
+    "plot_joint_manifold": "drake_manifold.visualization.figures",
+    "plot_tangent_field": "drake_manifold.visualization.figures",
+    "plot_task_paths": "drake_manifold.visualization.figures",
+    "plot_task_samples": "drake_manifold.visualization.figures",
+    "projection_joints": "drake_manifold.visualization.figures",
+    "save_figure": "drake_manifold.visualization.figures",
+    "sparse_ticks_3d": "drake_manifold.visualization.figures",
+    "FRONT_VIEW": "drake_manifold.visualization.meshcat",
+    "MESHCAT_FOV_DEG": "drake_manifold.visualization.meshcat",
+    "POLL_PERIOD_S": "drake_manifold.visualization.meshcat",
+    "add_visualizer": "drake_manifold.visualization.meshcat",
+    "aim_camera_at_box": "drake_manifold.visualization.meshcat",
+    "available_models": "drake_manifold.visualization.meshcat",
+    "model_box": "drake_manifold.visualization.meshcat",
+    "page_meshcat": "drake_manifold.visualization.meshcat",
+    "register_pose": "drake_manifold.visualization.meshcat",
+    "register_view": "drake_manifold.visualization.meshcat",
+    "srcdoc_iframe": "drake_manifold.visualization.meshcat",
+    "view_model": "drake_manifold.visualization.meshcat",
+    "write_html": "drake_manifold.visualization.meshcat",
+}
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
+
+__all__ = [
+    "FRONT_VIEW",
+    "GRID_STYLE",
+    "MESHCAT_FOV_DEG",
+    "POLL_PERIOD_S",
+    "add_visualizer",
+    "aim_camera_at_box",
+    "available_models",
+    "draw_evaluation_figure",
+    "draw_manifold_figure",
+    "figure",
+    "machine_note",
+    "model_box",
+    "new_3d_figure",
+    "page_meshcat",
+    "plot_bars",
+    "plot_graph",
+    "plot_joint_manifold",
+    "plot_tangent_field",
+    "plot_task_paths",
+    "plot_task_samples",
+    "projection_joints",
+    "register_pose",
+    "register_view",
+    "save_figure",
+    "sparse_ticks_3d",
+    "srcdoc_iframe",
+    "view_model",
+    "write_html",
+]

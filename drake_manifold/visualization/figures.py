@@ -1,0 +1,374 @@
+"""Figures (matplotlib, PNG/SVG) of skills, manifolds, plans and evaluation reports.
+
+Functions take plain arrays and return the :class:`~matplotlib.figure.Figure`; ``save_figure``
+writes it. Nothing here runs a solver or a planner: the data are computed upstream.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import matplotlib
+
+if not os.environ.get("DISPLAY") and "MPLBACKEND" not in os.environ:
+    matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from drake_manifold.io.files import write_atomic_bytes  # noqa: E402
+from drake_manifold.skills.skill import TaskRegion  # noqa: E402
+
+GRID_STYLE = {"s": 4, "c": "0.6", "alpha": 0.6, "linewidths": 0}
+
+
+def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 120) -> Path:
+    """Save ``fig`` (format from the suffix, e.g. ``.png`` or ``.svg``) and close it."""
+    path = Path(path)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    return write_atomic_bytes(path, buffer.getvalue())
+
+
+def _draw_region(ax, region: TaskRegion, label: str = "region of support") -> None:
+    lo, hi = _plane(region.lower), _plane(region.upper)
+    ax.add_patch(
+        Rectangle(lo, *(hi - lo), fill=False, ls="--", ec="tab:green", lw=1.2, label=label)
+    )
+
+
+def _plane(x: np.ndarray) -> np.ndarray:
+    """The first two task coordinates of ``x`` (``(..., d)``); a zero second one when d = 1."""
+    x = np.asarray(x, dtype=float)
+    if x.shape[-1] >= 2:
+        return x[..., :2]
+    return np.concatenate([x, np.zeros_like(x)], axis=-1)
+
+
+def _task_labels(labels: tuple[str, ...] | None) -> dict:
+    labels = tuple(labels or ("x [m]", "y [m]"))
+    return {"xlabel": labels[0], "ylabel": labels[1] if len(labels) > 1 else ""}
+
+
+def plot_task_samples(
+    ax,
+    grid_x: np.ndarray,
+    train_x: np.ndarray,
+    region: TaskRegion,
+    labels: tuple[str, ...] | None = None,
+    title: str = "(a) Task space",
+) -> None:
+    """Task-space grid (grey) and training goals (blue): the first two task axes."""
+    grid_x, train_x = _plane(grid_x), _plane(train_x)
+    ax.scatter(grid_x[:, 0], grid_x[:, 1], **GRID_STYLE, label="optimal-pose grid")
+    ax.scatter(train_x[:, 0], train_x[:, 1], s=14, c="tab:blue", label="training points")
+    _draw_region(ax, region)
+    ax.set(**_task_labels(labels), title=title, aspect="equal")
+    ax.legend(loc="lower left", fontsize=7)
+
+
+def plot_graph(
+    ax,
+    points: np.ndarray,
+    edges: np.ndarray,
+    title: str = "(b) Neighbourhood graph",
+    labels: tuple[str, ...] | None = None,
+) -> None:
+    """Neighbour pairs drawn between ``points`` (``(N, d)``, task space; first two axes)."""
+    points = _plane(points)
+    segments = points[np.asarray(edges, dtype=int)]
+    from matplotlib.collections import LineCollection
+
+    ax.add_collection(LineCollection(segments, colors="0.4", linewidths=0.6))
+    ax.scatter(points[:, 0], points[:, 1], s=10, c="tab:blue", zorder=3)
+    ax.set(**_task_labels(labels), title=title, aspect="equal")
+    ax.autoscale_view()
+
+
+def projection_joints(q: np.ndarray, n: int = 3) -> np.ndarray:
+    """The joints a joint-space panel shows: all when ``D <= n``, else the ``n`` joints that
+    move most over poses ``q`` (``(N, D)``; largest standard deviation), in joint order."""
+    q = np.asarray(q, dtype=float)
+    if q.shape[1] <= n:
+        return np.arange(q.shape[1])
+    return np.sort(np.argsort(q.std(axis=0))[::-1][:n])
+
+
+def _is_3d(ax) -> bool:
+    return getattr(ax, "name", "") == "3d"
+
+
+def _joint_axes(ax, joints: np.ndarray, joint_names, title: str) -> None:
+    names = [
+        f"{joint_names[j]} [rad]" if joint_names is not None else f"q{j + 1} [rad]" for j in joints
+    ]
+    keys = ("xlabel", "ylabel", "zlabel")[: len(names) if _is_3d(ax) else 2]
+    ax.set(**dict(zip(keys, names)), title=title)
+    if _is_3d(ax):
+        sparse_ticks_3d(ax)
+
+
+def _columns(q: np.ndarray, joints: np.ndarray, ax) -> list[np.ndarray]:
+    """The coordinates to scatter: 3 on 3-D axes, 2 on 2-D axes (a zero one when D = 1)."""
+    cols = [q[:, j] for j in joints[: 3 if _is_3d(ax) else 2]]
+    while len(cols) < (3 if _is_3d(ax) else 2):
+        cols.append(np.zeros(len(q)))
+    return cols
+
+
+def plot_joint_manifold(
+    ax,
+    grid_q: np.ndarray,
+    train_q: np.ndarray,
+    title: str,
+    joints: np.ndarray | None = None,
+    joint_names: tuple[str, ...] | None = None,
+) -> None:
+    """Optimal poses in joint space: grid grey, training blue, radians. Any ``D``: on 3-D
+    axes three joints, on 2-D axes a pair (default :func:`projection_joints`)."""
+    grid_q, train_q = np.atleast_2d(grid_q), np.atleast_2d(train_q)
+    joints = projection_joints(grid_q, 3 if _is_3d(ax) else 2) if joints is None else joints
+    joints = np.asarray(joints, dtype=int)
+    ax.scatter(*_columns(grid_q, joints, ax), **GRID_STYLE)
+    extra = {"depthshade": False} if _is_3d(ax) else {}
+    ax.scatter(*_columns(train_q, joints, ax), s=10, c="tab:blue", **extra)
+    _joint_axes(ax, joints, joint_names, title)
+
+
+def sparse_ticks_3d(ax, n: int = 5) -> None:
+    """At most about ``n`` plain tick labels per axis of a 3-D plot (the default locator
+    crowds them, and a near-constant axis gets an unreadable offset such as
+    ``1e-9 - 7.9999999``)."""
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(n))
+        formatter = axis.get_major_formatter()
+        if hasattr(formatter, "set_useOffset"):
+            formatter.set_useOffset(False)
+
+
+def plot_tangent_field(
+    ax,
+    q: np.ndarray,
+    bases: np.ndarray,
+    length: float = 0.08,
+    joints: np.ndarray | None = None,
+    joint_names: tuple[str, ...] | None = None,
+    title: str = "(d) Learnt tangent space",
+) -> None:
+    """Tangent bases ``(N, D, d)`` at poses ``(N, D)``, projected on the shown joints (see
+    :func:`plot_joint_manifold`): first column blue, second green."""
+    q, bases = np.atleast_2d(q), np.asarray(bases, dtype=float)
+    joints = projection_joints(q, 3 if _is_3d(ax) else 2) if joints is None else joints
+    joints = np.asarray(joints, dtype=int)
+    ax.scatter(*_columns(q, joints, ax), **GRID_STYLE)
+    for k, colour in enumerate(["tab:blue", "tab:green"][: bases.shape[2]]):
+        v = bases[:, :, k] / np.linalg.norm(bases[:, :, k], axis=1, keepdims=True)
+        if _is_3d(ax):
+            ax.quiver(
+                *_columns(q, joints, ax),
+                *_columns(v, joints, ax),
+                length=length,
+                color=colour,
+                linewidth=0.6,
+            )
+        else:
+            x, y = _columns(q, joints, ax)
+            u, w = _columns(v, joints, ax)
+            ax.quiver(
+                x,
+                y,
+                u * length,
+                w * length,
+                color=colour,
+                angles="xy",
+                scale_units="xy",
+                scale=1.0,
+                width=0.003,
+            )
+    _joint_axes(ax, joints, joint_names, title)
+
+
+def plot_task_paths(
+    ax,
+    paths_x: list[np.ndarray],
+    region: TaskRegion,
+    grid_x: np.ndarray | None,
+    title: str,
+    labels: tuple[str, ...] | None = None,
+) -> None:
+    """Planned paths in task space (first two axes), endpoints marked."""
+    if grid_x is not None:
+        grid_x = _plane(grid_x)
+        ax.scatter(grid_x[:, 0], grid_x[:, 1], **GRID_STYLE)
+    _draw_region(ax, region)
+    for path in paths_x:
+        path = _plane(path)
+        (line,) = ax.plot(path[:, 0], path[:, 1], lw=1.2)
+        ax.plot(*path[0], "o", ms=3, color=line.get_color())
+        ax.plot(*path[-1], "s", ms=3, color=line.get_color())
+    ax.set(**_task_labels(labels), title=title, aspect="equal")
+
+
+def plot_bars(
+    ax,
+    labels: list[str],
+    values: list[float],
+    errors: list[float] | None,
+    ylabel: str,
+    title: str,
+    reference: dict[str, float] | None = None,
+    log: bool = True,
+) -> None:
+    """Bar chart (log axis by default) with optional reference markers (e.g. the paper)."""
+    x = np.arange(len(labels))
+    ax.bar(x, values, yerr=errors, capsize=4, color=plt.cm.tab10(np.arange(len(labels))))
+    if reference:
+        for i, label in enumerate(labels):
+            if label in reference:
+                ax.plot([i - 0.4, i + 0.4], [reference[label]] * 2, "k--", lw=1.2)
+        ax.plot([], [], "k--", label="paper")
+        ax.legend(fontsize=7)
+    ax.set_xticks(x, labels)
+    # Each value is written above its bar's whisker, and the axis leaves room above the
+    # highest label and reference line so that none touches the title.
+    upper = np.asarray(values, dtype=float)
+    if errors is not None:
+        whiskers = np.asarray(errors, dtype=float)
+        upper = upper + (whiskers[1] if whiskers.ndim == 2 else whiskers)
+    for i, value in enumerate(values):
+        ax.annotate(
+            f"{value:.2g}",
+            (i, upper[i]),
+            ha="center",
+            va="bottom",
+            fontsize=8,
+            xytext=(0, 2),
+            textcoords="offset points",
+        )
+    top = max([*upper, *(reference or {}).values()])
+    if log:
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=min(v for v in values if v > 0) / 4, top=top * 4)
+    else:
+        ax.set_ylim(top=top * 1.15)
+    ax.set(ylabel=ylabel, title=title)
+
+
+def machine_note(fig: Figure, report: dict) -> None:
+    """Under a figure of timings, the machine's load while they were measured (the
+    report's ``machine`` record, :mod:`drake_manifold.io.provenance`), so that times from a busy
+    machine are not read as a quiet one's. Nothing when the report has none."""
+    load = report.get("machine") or {}
+    ratio = load.get("run_ratio") or load.get("calibration_ratio")
+    if ratio is None:
+        return
+    fig.text(
+        0.5,
+        -0.04,
+        f"Timed with {load.get('cpus', '?')} CPUs at a wall/CPU time ratio of {ratio:.1f} "
+        "(1 = a quiet machine): absolute times are about that many times a quiet machine's; "
+        "the ratios between bars hold.",
+        ha="center",
+        fontsize=9,
+        color="0.3",
+    )
+
+
+def figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (6, 5), **kwargs) -> tuple:
+    """``plt.subplots`` with a consistent size per panel."""
+    return plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), **kwargs)
+
+
+def new_3d_figure(ncols: int = 1, size: tuple[float, float] = (6, 5)) -> tuple[Figure, list]:
+    fig = plt.figure(figsize=(size[0] * ncols, size[1]))
+    axes = [fig.add_subplot(1, ncols, i + 1, projection="3d") for i in range(ncols)]
+    return fig, axes
+
+
+# --- the generic chain's figures (any skill, D and d) ----------------------------------------
+def draw_manifold_figure(demos, manifold, title: str | None = None) -> Figure:
+    """Task-space samples, neighbourhood graph, joint-space manifold, learnt tangent field
+    of a learnt :class:`~drake_manifold.planning.manifold.SkillManifold` and its demos (joint-space
+    panels: the three joints that move most when ``D > 3``)."""
+    train_q, train_x = manifold.support_q, manifold.support_x
+    graph = manifold.metadata.get("graph", {})
+    edges = np.asarray(manifold.metadata.get("graph_edges", graph.get("edges", [])), dtype=int)
+    names = demos.metadata.get("joint_names")
+    labels = tuple(demos.metadata.get("task_names") or ()) or None
+    three_d = demos.joint_dim >= 3
+    fig = plt.figure(figsize=(20, 5))
+    ax_a, ax_b = fig.add_subplot(1, 4, 1), fig.add_subplot(1, 4, 2)
+    kw = {"projection": "3d"} if three_d else {}
+    ax_c, ax_d = fig.add_subplot(1, 4, 3, **kw), fig.add_subplot(1, 4, 4, **kw)
+    plot_task_samples(ax_a, demos.x, train_x, manifold.region, labels)
+    plot_graph(ax_b, train_x, edges.reshape(-1, 2), labels=labels)
+    joints = projection_joints(demos.q, 3 if three_d else 2)
+    panel = "(c) Optimality manifold in joint space"
+    if demos.joint_dim > len(joints):
+        panel += f"\n(the {len(joints)} of {demos.joint_dim} joints that move most)"
+    plot_joint_manifold(ax_c, demos.q, train_q, panel, joints, names)
+    every = max(1, len(demos.q) // 250)
+    grid_q = demos.q[::every]
+    plot_tangent_field(
+        ax_d, grid_q, manifold.model.tangent_basis(grid_q), joints=joints, joint_names=names
+    )
+    fig.suptitle(title or f"The learnt optimality manifold of {manifold.skill_name}")
+    return fig
+
+
+def draw_evaluation_figure(
+    report: dict,
+    paths: dict[str, np.ndarray],
+    skill,
+    grid_x: np.ndarray | None = None,
+    reference: dict[str, float] | None = None,
+    title: str | None = None,
+) -> Figure:
+    """Sample interpolation/extrapolation paths in task space (``skill.task_map`` of the
+    planned paths), optimality RMSE bars (with ``reference`` = ``{"interp": ...,
+    "extrap": ...}`` markers, e.g. a paper's), and median planning times, from an
+    :func:`~drake_manifold.evaluation.protocol.evaluate_manifold` report and its paths."""
+    labels = tuple(f"{n}" for n in skill.task_names)
+    fig, axes = figure(1, 4, size=(5, 4.5))
+    for ax, kind, panel in [
+        (axes[0], "interp", "(a) Interpolation: within the support"),
+        (axes[1], "extrap", "(b) Extrapolation: beyond the support"),
+    ]:
+        sample = paths[f"{kind}_paths"][0][:10]
+        plot_task_paths(
+            ax, [skill.task_map(p) for p in sample], skill.region, grid_x, panel, labels
+        )
+    plot_bars(
+        axes[2],
+        ["interp", "extrap"],
+        [report["interp_rmse_mean"], report["extrap_rmse_mean"]],
+        [report["interp_rmse_std"], report["extrap_rmse_std"]],
+        "optimality RMSE [rad]",
+        "(c) RMSE against the optimiser",
+        reference=reference,
+    )
+    times = {
+        "geodesic\npose→pose": report["planner_time_median_s"],
+        "geodesic\npose→goal": report["task_goal_planner_time_median_s"],
+        "optimiser\nwarm": report["optimiser_time_median_s"],
+        "optimiser\ncold": report.get("optimiser_cold_time_median_s"),
+    }
+    times = {k: v for k, v in times.items() if v is not None}
+    plot_bars(
+        axes[3],
+        list(times),
+        list(times.values()),
+        None,
+        "median time per trajectory [s]",
+        f"(d) Planning time ({report['n_via_points']} via points)",
+    )
+    fig.suptitle(title or f"{skill.name}: geodesic paths on the learnt manifold vs the optimiser")
+    machine_note(fig, report)
+    return fig
