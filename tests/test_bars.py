@@ -1,4 +1,5 @@
-"""Bars and paper figures live in drake_manifold.evaluation.bars, and every user takes them from there."""
+"""Bars and paper figures live in drake_manifold.evaluation.bars, and every user takes them
+from there."""
 
 from __future__ import annotations
 

@@ -292,8 +292,10 @@ def test_face_field_is_tangent_to_the_keep_out_face_and_its_jacobian_is_right():
     )
     np.testing.assert_allclose(field.tangent_basis_jacobian(Q), numeric, atol=1e-6)
     H_fused, dH_fused = field.tangent_basis_and_jacobian(Q, 1)  # the planner's one call
-    np.testing.assert_array_equal(H_fused, H)
-    np.testing.assert_array_equal(dH_fused, field.tangent_basis_jacobian(Q[:1]))
+    # The fused call does the same arithmetic in another order: equal to rounding (BLAS
+    # kernels differ between processors in the last bit).
+    np.testing.assert_allclose(H_fused, H, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(dH_fused, field.tangent_basis_jacobian(Q[:1]), rtol=0, atol=1e-12)
 
 
 @pytest.mark.slow

@@ -1,4 +1,5 @@
-"""Demo and model folders are written as one set, and their readers refuse a mixed one: wrong phases, two runs mixed, a write interrupted between files."""
+"""Demo and model folders are written as one set, and their readers refuse a mixed one: wrong
+phases, two runs mixed, a write interrupted between files."""
 
 import errno
 import os

@@ -1,4 +1,5 @@
-"""Off-manifold poses, bad model files and bad arguments of the manifold API: a warning or a clean error naming the input."""
+"""Off-manifold poses, bad model files and bad arguments of the manifold API: a warning or a
+clean error naming the input."""
 
 import json
 import warnings

@@ -1,8 +1,8 @@
 """``drake-manifold bench --baselines``: the planners and the baselines side by side.
 
 :func:`run_baseline_benchmarks` runs :func:`~drake_manifold.arm.baselines.compare_arm` and
-:func:`~drake_manifold.humanoid.experiment.baselines.compare_humanoid` on each seed, in one process, on
-the same queries, and collects the comparison bars (the default planner's interpolation and
+:func:`~drake_manifold.humanoid.experiment.compare_humanoid` on each seed, in one process,
+on the same queries, and collects the comparison bars (the default planner's interpolation and
 extrapolation RMSE below every learnt baseline's; its time at most
 :data:`MAX_TIME_RATIO` × the regression's). :func:`format_baselines` prints the tables.
 """

@@ -6,11 +6,11 @@ does for the arm):
 
 - :func:`generate_demos`: 20 random optimal steps (:mod:`drake_manifold.humanoid.skills.stepping`),
   each split into a weight-shift and a swing phase (left stance).
-- :func:`learn`: one d = 3 :class:`~drake_manifold.planning.manifold.SkillManifold` per phase, from a
+- :func:`learn`: one d = 3 :class:`~drake_manifold.SkillManifold` per phase, from a
   task-space plus temporal neighbourhood graph; the number of RBFs and λ chosen by held-out
   error (:func:`~drake_manifold.learning.lsml.select_model`); the selection tables are returned.
 - :func:`evaluate`: random steps (start and target footholds within the demonstrated range,
-  alternating stance feet) planned by :class:`~drake_manifold.humanoid.planning.step_planner.StepPlanner`
+  alternating stance feet) planned by :class:`~drake_manifold.humanoid.planning.StepPlanner`
   and compared with the optimiser at every via point (docs/DESIGN.md §3): optimality RMSE
   per phase, foothold error, constraint margins along every path, planner and optimiser time.
 - :func:`regenerate_default_models`: the models shipped in ``drake_manifold/data``.

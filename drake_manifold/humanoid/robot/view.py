@@ -1,4 +1,5 @@
-"""The KHR-1HV's view for :func:`drake_manifold.visualization.meshcat.view_model` (registered by the wing).
+"""The KHR-1HV's view for :func:`drake_manifold.visualization.view_model` (the CLI registers
+it).
 
 The humanoid stands on the ground: the sliders set the 19 joint angles and the torso is
 placed so that the left sole stays flat on the ground (the floating base has no sliders).
@@ -35,7 +36,7 @@ from drake_manifold.visualization.meshcat import (
 
 def view_khr1hv(meshcat: Meshcat, html, duration_s: float) -> Path | None:
     """The KHR-1HV in its nominal crouch on the ground; sliders for the 19 joints, the
-    torso placed so that the left sole stays flat (see :func:`drake_manifold.visualization.meshcat.view_model`)."""
+    torso placed so that the left sole stays flat (see :func:`drake_manifold.visualization.view_model`)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     model = add_khr1hv(plant)

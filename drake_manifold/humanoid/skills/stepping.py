@@ -92,7 +92,7 @@ def demo_goals(demos: DemoSet) -> np.ndarray:
 
 # --- workers -------------------------------------------------------------------------------
 def phase_skill_factory(kind: str, stance: str = "left"):
-    """Picklable factory of a phase's skill, for :func:`~drake_manifold.skills.demos.solve_goal_paths`."""
+    """Picklable factory of a phase's skill, for :func:`~drake_manifold.solve_goal_paths`."""
     return partial(_SKILLS[kind], stance)
 
 
