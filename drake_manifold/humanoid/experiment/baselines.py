@@ -3,9 +3,9 @@
 Every baseline is fitted on the shipped left-stance demos of each phase (the demos the
 shipped manifolds were learnt from); right-stance queries are mirrored, as the planner
 does. Each step is planned by the
-:class:`~drake_manifold.humanoid.planning.StepPlanner` first; then, on the planner's own task path of each phase (the same via-point goals), the
-goal models (:class:`~drake_manifold.baselines.models.RegressionBaseline`,
-:class:`~drake_manifold.baselines.models.NearestDemoBaseline`) give a pose per via point, and the
+:class:`~drake_manifold.humanoid.planning.StepPlanner` first; then, on the planner's own
+task path of each phase (the same via-point goals), the goal models
+(:class:`~drake_manifold.RegressionBaseline`, :class:`~drake_manifold.NearestDemoBaseline`) give a pose per via point, and the
 pose-to-pose models (:class:`~drake_manifold.baselines.models.LinearJointBaseline`,
 :class:`~drake_manifold.baselines.models.ProMPBaseline`) a path between the planner's end poses of
 the phase. Every path is compared with the optimiser at every via point (per-joint RMSE in

@@ -36,7 +36,8 @@ from drake_manifold.visualization.meshcat import (
 
 def view_khr1hv(meshcat: Meshcat, html, duration_s: float) -> Path | None:
     """The KHR-1HV in its nominal crouch on the ground; sliders for the 19 joints, the
-    torso placed so that the left sole stays flat (see :func:`drake_manifold.visualization.view_model`)."""
+    torso placed so that the left sole stays flat (see
+    :func:`drake_manifold.visualization.view_model`)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     model = add_khr1hv(plant)
