@@ -5,10 +5,10 @@ shipped manifolds were learnt from); right-stance queries are mirrored, as the p
 does. Each step is planned by the
 :class:`~drake_manifold.humanoid.planning.StepPlanner` first; then, on the planner's own
 task path of each phase (the same via-point goals), the goal models
-(:class:`~drake_manifold.RegressionBaseline`, :class:`~drake_manifold.NearestDemoBaseline`) give a pose per via point, and the
-pose-to-pose models (:class:`~drake_manifold.baselines.models.LinearJointBaseline`,
-:class:`~drake_manifold.baselines.models.ProMPBaseline`) a path between the planner's end poses of
-the phase. Every path is compared with the optimiser at every via point (per-joint RMSE in
+(:class:`~drake_manifold.RegressionBaseline`, :class:`~drake_manifold.NearestDemoBaseline`)
+give a pose per via point, and the pose-to-pose models
+(:class:`~drake_manifold.LinearJointBaseline`, :class:`~drake_manifold.ProMPBaseline`) a path
+between the planner's end poses of the phase. Every path is compared with the optimiser at every via point (per-joint RMSE in
 degrees, docs/DESIGN.md §3), and with the phase skill's constraints at the via-point goals.
 
 The candidate planner :class:`~drake_manifold.humanoid.planning.phase_chart.PhaseChart` (a
