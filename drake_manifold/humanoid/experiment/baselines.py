@@ -8,8 +8,9 @@ task path of each phase (the same via-point goals), the goal models
 (:class:`~drake_manifold.RegressionBaseline`, :class:`~drake_manifold.NearestDemoBaseline`)
 give a pose per via point, and the pose-to-pose models
 (:class:`~drake_manifold.LinearJointBaseline`, :class:`~drake_manifold.ProMPBaseline`) a path
-between the planner's end poses of the phase. Every path is compared with the optimiser at every via point (per-joint RMSE in
-degrees, docs/DESIGN.md §3), and with the phase skill's constraints at the via-point goals.
+between the planner's end poses of the phase. Every path is compared with the optimiser at
+every via point (per-joint RMSE in degrees, docs/DESIGN.md §3), and with the phase skill's
+constraints at the via-point goals.
 
 The candidate planner :class:`~drake_manifold.humanoid.planning.phase_chart.PhaseChart` (a
 sensitivity chart per phase, fitted on the same demos and their optimiser sensitivities
