@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+import drake_manifold.bench as bench_face  # the face the command calls
 from drake_manifold.baselines.comparison import PLANNER
 from drake_manifold.baselines.models import (
     LinearJointBaseline,
@@ -18,7 +19,6 @@ from drake_manifold.baselines.models import (
     RegressionBaseline,
     fade_endpoints,
 )
-from drake_manifold.bench import baselines as baseline_bench
 from drake_manifold.bench.runs import comparable_metrics, compare_runs, load_run, save_run
 from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError, InputError
@@ -178,7 +178,7 @@ def test_save_and_compare_round_trip(tmp_path):
 def test_bench_cli_save_then_compare_fails_on_injected_regression(tmp_path, capsys, monkeypatch):
     runs = iter([_fake_run(), _fake_run(), _fake_run(scale_rmse=3.0)])
     monkeypatch.setattr(
-        baseline_bench, "run_baseline_benchmarks", lambda *a, **k: next(runs), raising=True
+        bench_face, "run_baseline_benchmarks", lambda *a, **k: next(runs), raising=True
     )
     stored = tmp_path / "run.json"
     assert main(["bench", "--baselines", "--quick", "--save", str(stored)]) == 0

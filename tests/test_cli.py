@@ -133,8 +133,7 @@ def test_output_into_a_missing_folder_is_a_clear_error(command, tmp_path, capsys
 
 
 def test_the_planner_mode_choices_are_the_planners_own():
-    """The CLI spells the modes out, so that ``--help`` need not import the step planner
-    (about 0.9 s); they must stay the step planner's."""
+    """The CLI reads the modes from the step planner: they are the step planner's."""
     from drake_manifold.humanoid.planning.step_planner import PHASE_MODELS, SWING_MODES
 
     choices = {

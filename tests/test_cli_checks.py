@@ -48,8 +48,9 @@ def test_walk_refuses_a_bad_html_before_simulating(tmp_path, no_walk, capsys):
     ],
 )
 def test_every_command_checks_its_outputs_first(argv, message, tmp_path, monkeypatch, capsys):
-    from drake_manifold.arm import experiment as arm
-    from drake_manifold.humanoid.experiment import protocol as humanoid
+    # The faces the commands call.
+    import drake_manifold.arm as arm
+    import drake_manifold.humanoid.experiment as humanoid
     from drake_manifold.humanoid.sim import walk
 
     for module, name in [

@@ -307,7 +307,7 @@ def test_full_push_benchmark_meets_the_bars(planner):
 
 
 def test_bench_walk_push_cli_passes_its_options(monkeypatch, capsys):
-    import drake_manifold.humanoid.experiment.push_bench as push_bench
+    import drake_manifold.humanoid.experiment as experiment  # the face the command calls
     from drake_manifold.cli.main import main
 
     seen = {}
@@ -316,8 +316,8 @@ def test_bench_walk_push_cli_passes_its_options(monkeypatch, capsys):
         seen.update(kwargs)
         return {"passed": {"ratio_min": False, "ratio_median": True}}
 
-    monkeypatch.setattr(push_bench, "push_benchmark", fake_benchmark)
-    monkeypatch.setattr(push_bench, "format_push_table", lambda result: "the table")
+    monkeypatch.setattr(experiment, "push_benchmark", fake_benchmark)
+    monkeypatch.setattr(experiment, "format_push_table", lambda result: "the table")
     assert main(["bench", "walk-push", "--no-progress", "--seed", "3"]) == 1
     assert seen["progress"] is False and seen["seeds"] == (3,) and seen["json_path"] is None
     assert "the table" in capsys.readouterr().out

@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from drake_manifold.bench import suite as bench
+import drake_manifold.bench as bench  # the face the command calls
 from drake_manifold.cli.main import main
 from drake_manifold.errors import InputError
 from drake_manifold.evaluation.protocol import load_report, write_report

@@ -1,0 +1,7 @@
+"""``python -m drake_manifold.cli``: the ``drake-manifold`` command."""
+
+import sys
+
+from drake_manifold.cli import main
+
+sys.exit(main())

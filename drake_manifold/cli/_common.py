@@ -1,0 +1,134 @@
+"""What every command group of the command line shares: the parser and its help format, the
+common options (``--seed``, ``--workers``, ``--no-progress``, ``--sim``), output-file checks,
+JSON printing and the clean handling of the library's errors.
+
+Library imports that pull in the simulation or Meshcat stay inside the functions, so that
+importing the command line (``drake_manifold.cli.version_text``) stays light.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from drake_manifold import DrakeManifoldError
+from drake_manifold.utils import non_negative_int, positive_int
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Run a parsed command: its exit status, or 1 with a one-line message on stderr when the
+    library refuses the input or a file (no traceback)."""
+    try:
+        return int(args.run(args) or 0)
+    except (DrakeManifoldError, OSError) as exc:
+        print(f"drake-manifold: error: {exc}", file=sys.stderr)
+        return 1
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, except where there is none (None, a flag's False) or
+    the help text already says it."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False or "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class Parser(argparse.ArgumentParser):
+    """Every (sub)command's parser shows the defaults in its help."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
+def output_file(value: str) -> Path:
+    """An ``--html``/``--json`` path: its folder must exist (a typo must not create one)."""
+    path = Path(value)
+    folder = path.parent
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {str(folder)!r} does not exist (create it first)")
+    return path  # a folder or an unwritable place: check_output_file, before the work
+
+
+def add_seed(parser: argparse.ArgumentParser, default: int = 0) -> None:
+    parser.add_argument(
+        "--seed",
+        type=non_negative_int,
+        default=default,
+        help=f"random seed, an integer >= 0 (default {default})",
+    )
+
+
+def add_workers(parser: argparse.ArgumentParser, text: str = "parallel joblib workers") -> None:
+    parser.add_argument(
+        "--workers", type=positive_int, default=1, help=f"{text} (default 1: serial)"
+    )
+
+
+def add_quiet(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
+
+
+def add_sim(parser: argparse.ArgumentParser) -> None:
+    """``--sim PRESET``: the simulation settings of a walk (None: the library's default)."""
+    from drake_manifold.humanoid.sim import SIMULATION_PRESETS
+
+    parser.add_argument(
+        "--sim",
+        choices=list(SIMULATION_PRESETS),
+        default=None,
+        help="simulation settings: default (4 ms steps) or legacy (the first walks' 1 ms)",
+    )
+
+
+def own_help(parser: argparse.ArgumentParser) -> None:
+    """A command group given no subcommand prints its own help, not the top-level one."""
+
+    def show(_args) -> int:
+        parser.print_help()
+        return 2
+
+    parser.set_defaults(run=show)
+
+
+#: The keys of an evaluation-protocol report (arm or any skill) that the CLI prints.
+PROTOCOL_REPORT_KEYS = [
+    "interp_rmse_mean",
+    "interp_rmse_std",
+    "extrap_rmse_mean",
+    "extrap_rmse_std",
+    "planner_time_median_s",
+    "optimiser_time_median_s",
+    "speedup_median",
+]
+
+
+def write_protocol_report(report: dict, paths: dict, json_path: Path) -> int:
+    """Write an evaluation-protocol report and its paths, print its headline numbers."""
+    from drake_manifold.evaluation import write_report
+
+    write_report(report, paths, json_path)
+    print_json(report, PROTOCOL_REPORT_KEYS)
+    print(f"wrote {json_path} and {json_path.with_suffix('.npz')}")
+    return 0
+
+
+def print_json(payload: dict, keys: list[str]) -> None:
+    """Print the given keys of ``payload`` (those it has, in this order) as strict JSON."""
+    print(dumps({k: payload[k] for k in keys if k in payload}))
+
+
+def dumps(payload) -> str:
+    """Strict JSON (NaN and inf as null), indented by two."""
+    from drake_manifold.io import dumps_strict
+
+    return dumps_strict(payload, indent=2)
+
+
+def print_wrote(paths) -> None:
+    """One ``wrote PATH`` line per written file."""
+    for path in paths:
+        print(f"wrote {path}")

@@ -1,0 +1,170 @@
+"""The commands for any skill: ``demos``, ``learn``, ``evaluate`` and ``figures``, each with
+``--skill MODULE:CLASS`` naming the user's :class:`~drake_manifold.Skill` subclass."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from drake_manifold import (
+    DemoSet,
+    EvaluationSettings,
+    InputError,
+    LearnSettings,
+    SkillManifold,
+    evaluate_manifold,
+    learn_manifold,
+    load_skill,
+    make_demos,
+)
+from drake_manifold.cli._common import (
+    add_quiet,
+    add_seed,
+    dumps,
+    print_wrote,
+    write_protocol_report,
+)
+from drake_manifold.evaluation import load_report
+from drake_manifold.pipeline import check_demos_for  # not exported by the root face
+from drake_manifold.utils import check_output_dir, check_output_file, positive_int
+
+
+def add_skill_option(parser: argparse.ArgumentParser) -> None:
+    """``--skill MODULE:CLASS`` (required): the user's skill, as :func:`load_skill` reads it."""
+    parser.add_argument(
+        "--skill",
+        required=True,
+        metavar="MODULE:CLASS",
+        help="your Skill subclass, e.g. mypackage.skills:PlanarArm or path/to/file.py:PlanarArm "
+        "(built with no arguments)",
+    )
+
+
+def skill_command(commands, name: str, help_text: str, run) -> argparse.ArgumentParser:
+    """A top-level command on a user skill, with ``--skill`` and ``--no-progress``."""
+    parser = commands.add_parser(name, help=f"{help_text} (--skill MODULE:CLASS)")
+    add_skill_option(parser)
+    add_quiet(parser)
+    parser.set_defaults(run=run)
+    return parser
+
+
+def add_commands(commands) -> None:
+    """Register ``demos``, ``learn``, ``evaluate`` and ``figures`` on the top-level subparsers."""
+    demos = skill_command(
+        commands, "demos", "optimal demos of your skill on a task-space grid", run_demos
+    )
+    demos.add_argument("--grid", type=int, default=10, help="grid points per task axis")
+    demos.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    demos.add_argument("--workers", type=positive_int, default=1, help="parallel joblib workers")
+
+    learn = skill_command(
+        commands, "learn", "graph + model selection + fit: your skill's manifold", run_learn
+    )
+    learn.add_argument("--demos", type=Path, required=True, help="demo file (from 'demos')")
+    learn.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    learn.add_argument("--n-train", type=int, default=None, help="poses to subsample (all)")
+    learn.add_argument("--k", type=int, default=6, help="task-space neighbours of the graph")
+    learn.add_argument("--n-rbf", type=int, nargs="+", default=[10, 20, 30], help="RBF grid")
+    learn.add_argument("--reg", type=float, nargs="+", default=[1e-4, 1e-3], help="λ grid")
+    learn.add_argument(
+        "--rbf-scale", type=float, nargs="+", default=[2.0, 4.0, 8.0], help="RBF scale grid"
+    )
+    learn.add_argument("--restarts", type=int, default=10, help="restarts per fit")
+    learn.add_argument("--n-via", type=int, default=30, help="via points of planned paths")
+    add_seed(learn)
+
+    evaluate = skill_command(
+        commands,
+        "evaluate",
+        "interpolation/extrapolation queries vs the optimiser",
+        run_evaluate,
+    )
+    evaluate.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
+    evaluate.add_argument("--trials", type=int, default=10, help="independent trials")
+    evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
+    evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
+    evaluate.add_argument(
+        "--json", type=Path, default=Path("report.json"), help="report (paths beside it, .npz)"
+    )
+    add_seed(evaluate)
+
+    figures = skill_command(commands, "figures", "manifold and evaluation figures", run_figures)
+    figures.add_argument("--demos", type=Path, required=True, help="demo file (from 'demos')")
+    figures.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
+    figures.add_argument("--report", type=Path, default=None, help="report (.json with its .npz)")
+    figures.add_argument("--out", type=Path, default=Path("out/figures"), help="output folder")
+
+
+def run_demos(args) -> int:
+    """``demos``: the skill's optimal demos on a grid, to OUT/<skill>_demos.npz."""
+    skill = load_skill(args.skill)
+    if args.grid < 2:
+        raise InputError(f"--grid must be >= 2, got {args.grid}")
+    out = check_output_file(args.out / f"{skill.name}_demos.npz", "--out")
+    source = type(skill) if args.workers > 1 else skill
+    demos = make_demos(
+        source,
+        grid=args.grid,
+        workers=args.workers,
+        show_progress=not args.no_progress,
+        metadata={"skill_spec": args.skill, "grid_points": args.grid},
+    )
+    print(f"wrote {demos.save(out)}: {dumps(demos.summary())}")
+    return 0
+
+
+def run_learn(args) -> int:
+    """``learn``: model selection and fit, to OUT/<skill>_manifold.npz."""
+    skill = load_skill(args.skill)
+    out = check_output_file(args.out / f"{skill.name}_manifold.npz", "--out")
+    settings = LearnSettings(
+        n_train=args.n_train,
+        seed=args.seed,
+        k_neighbours=args.k,
+        n_rbf_grid=tuple(args.n_rbf),
+        reg_grid=tuple(args.reg),
+        rbf_scale_grid=tuple(args.rbf_scale),
+        n_restarts=args.restarts,
+        n_via=args.n_via,
+    )
+    manifold = learn_manifold(
+        DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill}
+    )
+    print(f"wrote {manifold.save(out)}: {dumps(manifold.metadata['selected'])}")
+    return 0
+
+
+def run_evaluate(args) -> int:
+    """``evaluate``: the evaluation protocol, to the ``--json`` report (paths beside it)."""
+    settings = EvaluationSettings(
+        trials=args.trials, trajectories=args.trajectories, n_via=args.n_via, seed=args.seed
+    ).check()
+    check_output_file(args.json, "--json")
+    skill = load_skill(args.skill)
+    manifold = SkillManifold.load(args.manifold, skill=skill)
+    report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
+    report["skill_spec"] = args.skill
+    return write_protocol_report(report, paths, args.json)
+
+
+def run_figures(args) -> int:
+    """``figures``: the manifold figure, and the evaluation figure with ``--report``."""
+    from drake_manifold.visualization import (
+        draw_evaluation_figure,
+        draw_manifold_figure,
+        save_figure,
+    )
+
+    check_output_dir(args.out, "--out")
+    skill = load_skill(args.skill)
+    demos = check_demos_for(DemoSet.load(args.demos), skill)
+    manifold = SkillManifold.load(args.manifold, skill=skill)
+    fig = draw_manifold_figure(demos, manifold)
+    written = [save_figure(fig, args.out / f"{skill.name}_manifold.png")]
+    if args.report is not None:
+        report, paths = load_report(args.report)
+        fig = draw_evaluation_figure(report, paths, skill, grid_x=demos.x)
+        written.append(save_figure(fig, args.out / f"{skill.name}_evaluation.png"))
+    print_wrote(written)
+    return 0

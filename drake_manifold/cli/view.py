@@ -1,0 +1,37 @@
+"""``drake-manifold view``: a shipped or user model in Meshcat with joint sliders."""
+
+from __future__ import annotations
+
+from drake_manifold.cli._common import output_file
+from drake_manifold.utils import check_output_file
+
+
+def add_commands(commands) -> None:
+    """Register ``view`` on the top-level subparsers."""
+    view = commands.add_parser(
+        "view", help="show a shipped or user model in Meshcat with joint sliders"
+    )
+    view.add_argument(
+        "model", nargs="?", default="khr1hv", help="a shipped model's name or a .sdf/.urdf file"
+    )
+    view.add_argument("--html", type=output_file, default=None, help="write a static page instead")
+    view.set_defaults(run=run)
+
+
+def run(args) -> int:
+    """``view``: serve the model (live), or write a static page with ``--html``."""
+    from drake_manifold.arm import DEFAULT_Q_C
+    from drake_manifold.humanoid import view_khr1hv
+    from drake_manifold.visualization import register_pose, register_view, view_model
+
+    # The wings' views of their shipped robots: the humanoid's own page, the planar arm seen
+    # from above in its convenience pose (not a line edge-on).
+    register_view("khr1hv", view_khr1hv)
+    register_pose("three_link_arm", "top", DEFAULT_Q_C)
+
+    if args.html is not None:
+        check_output_file(args.html, "--html")
+    path = view_model(args.model, html=args.html)
+    if path is not None:
+        print(f"wrote {path}")
+    return 0
