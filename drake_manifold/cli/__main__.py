@@ -2,6 +2,6 @@
 
 import sys
 
-from drake_manifold.cli import main
+from drake_manifold.cli.main import main
 
 sys.exit(main())
