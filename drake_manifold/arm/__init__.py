@@ -6,6 +6,8 @@ Fig. 1/2 analogues.
 
 from drake_manifold.arm.baselines import compare_arm
 from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
+from drake_manifold.arm.crease_figures import draw_creases_figures
+from drake_manifold.arm.creased import compare_variants
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
 from drake_manifold.arm.figures import draw_arm_figures
 from drake_manifold.arm.skill import DEFAULT_Q_C, ThreeLinkArmSkill, tip_position
@@ -17,6 +19,8 @@ __all__ = [
     "DEFAULT_Q_C",
     "ThreeLinkArmSkill",
     "compare_arm",
+    "compare_variants",
+    "draw_creases_figures",
     "draw_arm_figures",
     "evaluate",
     "generate_demos",

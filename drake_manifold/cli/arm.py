@@ -138,8 +138,7 @@ def add_creases(sub) -> None:
 
 def run_creases(args) -> int:
     # The arm face does not export the creased variants' runners: their own modules do.
-    from drake_manifold.arm.crease_figures import draw_creases_figures
-    from drake_manifold.arm.creased import compare_variants
+    from drake_manifold.arm import compare_variants, draw_creases_figures
 
     settings = arm_settings(args, trials=args.trials).check()
     check_output_dir(args.out, "--out")
