@@ -3,7 +3,7 @@
 ``variant`` names a skill: ``"none"`` (the plain arm), ``"joint_limit"``
 (:class:`ArmJointLimitSkill`) or ``"keep_out"`` (:class:`ArmKeepOutSkill`). Demos, queries
 and settings are the arm's (:class:`~drake_manifold.arm.experiment.ArmSettings`); the
-model is one LSML chart per active set (:class:`~drake_manifold.planning.creases.manifold.CreasedManifold`),
+model is one LSML chart per active set (:class:`~drake_manifold.CreasedManifold`),
 selected per chart with the arm's grid.
 """
 
