@@ -50,14 +50,10 @@ from drake_manifold.pipeline import (
     make_demos,
 )
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
-from drake_manifold.planning.creases.manifold import (
-    CreasedManifold,
-    CreaseWarning,
-    diagnose_creases,
-    learn_creased_manifold,
-)
+from drake_manifold.planning.creases.manifold import CreasedManifold, learn_creased_manifold
 from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
 from drake_manifold.planning.manifold import OutsideSupportWarning, SkillManifold
+from drake_manifold.skills.constraints import CreaseWarning, diagnose_creases
 from drake_manifold.skills.demos import DemoSet, solve_goal_paths
 from drake_manifold.skills.ik import DrakeIKSkill
 from drake_manifold.skills.skill import OptimalPose, Skill, TaskRegion

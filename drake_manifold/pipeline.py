@@ -22,13 +22,13 @@ import numpy as np
 from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhood_graph
 from drake_manifold.learning.lsml import TangentSpaceModel, select_model
-from drake_manifold.planning.creases.manifold import (
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,
     CreaseDiagnosis,
     diagnose_creases,
     warn_if_creased,
 )
-from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.demos import DemoSet, collect_demo_set, solve_goal_path, solve_goal_paths
 from drake_manifold.skills.skill import Skill, TaskRegion
 from drake_manifold.utils.progress import progress
@@ -271,10 +271,9 @@ def diagnose_active_sets(
     demos: DemoSet, skill: Skill, graph: NeighbourhoodGraph
 ) -> CreaseDiagnosis | None:
     """The active inequality sets of the demo poses and the graph edges that cross a switch
-    (:func:`~drake_manifold.planning.creases.manifold.diagnose_creases`, from the skill's
-    ``constraint_margins`` with its ``active_tol``); warns with a
-    :class:`~drake_manifold.planning.creases.manifold.CreaseWarning` when there is more than one set, since
-    one smooth model is then fitted across a crease (docs/DESIGN.md §10.2). None for a
+    (``drake_manifold.diagnose_creases``, from the skill's ``constraint_margins`` with its
+    ``active_tol``); warns with a ``drake_manifold.CreaseWarning`` when there is more than
+    one set, since one smooth model is then fitted across a crease (docs/DESIGN.md §10.2). None for a
     skill without ``constraint_margins``."""
     if not callable(getattr(skill, "constraint_margins", None)):
         return None

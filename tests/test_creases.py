@@ -6,19 +6,21 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError
-from drake_manifold.planning.creases.manifold import (
-    CreaseWarning,
+from drake_manifold.planning.creases.faces import (
     FaceTangentField,
-    _share_via_points,
-    active_set,
     crease_point,
-    diagnose_creases,
     keep_constraints,
+    project_to_face,
+)
+from drake_manifold.planning.creases.manifold import _share_via_points
+from drake_manifold.skills.constraints import (
+    CreaseWarning,
+    active_set,
+    diagnose_creases,
     kkt_multipliers,
     margin_hessian_batch,
     margin_jacobian_batch,
     path_violation,
-    project_to_face,
     warn_if_creased,
 )
 

@@ -3,20 +3,22 @@
 import numpy as np
 import pytest
 
-from drake_manifold.planning.creases.manifold import (
-    ACTIVE_TOLERANCE,
+from drake_manifold.planning.creases.faces import (
     FaceTangentField,
     _CreaseResidual,
     _least_squares_step,
-    _share_via_points,
     _spd_solve,
-    active_set,
     crease_point,
     face_start,
+    project_batch_to_face,
+)
+from drake_manifold.planning.creases.manifold import _share_via_points
+from drake_manifold.skills.constraints import (
+    ACTIVE_TOLERANCE,
+    active_set,
     inequality_margins,
     margin_batch,
     margin_jacobian_batch,
-    project_batch_to_face,
     task_jacobian_batch,
 )
 
@@ -195,14 +197,14 @@ def test_chart_sequence_and_pose_charts_equal_the_per_sample_forms():
 
 
 def test_a_last_short_step_is_the_point_the_next_evaluation_would_accept(monkeypatch):
-    import drake_manifold.planning.creases.manifold as creases
+    import drake_manifold.planning.creases.faces as faces
 
     skill = arm.ArmKeepOutSkill()
     x_a, x_b = np.array([1.0, 1.5]), np.array([1.9, 1.1])  # free, then on the wall
     q0 = skill.solve(0.5 * (x_a + x_b)).raise_if_failed().q
     fast = crease_point(skill, x_a, x_b, [], arm.WALL, q0, 0.5)
     assert 0.0 < fast.s < 1.0
-    monkeypatch.setattr(creases, "_CREASE_LAST_STEP", 0.0)  # every step evaluated again
+    monkeypatch.setattr(faces, "_CREASE_LAST_STEP", 0.0)  # every step evaluated again
     slow = crease_point(skill, x_a, x_b, [], arm.WALL, q0, 0.5)
     assert fast.converged and slow.converged and fast.iterations == slow.iterations - 1
     np.testing.assert_array_equal(fast.q, slow.q)

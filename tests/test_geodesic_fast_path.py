@@ -16,12 +16,8 @@ from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError
 from drake_manifold.learning.lsml import TangentSpaceModel
-from drake_manifold.planning.geodesic import (
-    GeodesicPlanner,
-    _FieldNotFinite,
-    _gram_inverse,
-    manifold_residual,
-)
+from drake_manifold.planning._path_ops import FieldNotFinite, gram_inverse
+from drake_manifold.planning.geodesic import GeodesicPlanner, manifold_residual
 
 
 def sphere_data(n: int = 120, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -184,10 +180,10 @@ def test_fused_call_rejects_bad_input(models):
 def test_gram_inverse_matches_lapack_and_refuses_lost_rank(d):
     H = np.random.default_rng(d).standard_normal((7, 6, d))
     gram = H.transpose(0, 2, 1) @ H
-    np.testing.assert_allclose(_gram_inverse(gram), np.linalg.inv(gram), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(gram_inverse(gram), np.linalg.inv(gram), rtol=1e-12, atol=0)
     H[3, :, 0] = 0.0 if d == 1 else H[3, :, 1]  # a basis that lost rank
-    with pytest.raises(_FieldNotFinite):
-        _gram_inverse(H.transpose(0, 2, 1) @ H)
+    with pytest.raises(FieldNotFinite):
+        gram_inverse(H.transpose(0, 2, 1) @ H)
 
 
 @pytest.mark.parametrize("which", ["lsml", "lsml protocol", "twisted d=3"])

@@ -32,7 +32,8 @@ from drake_manifold.arm.skill import (
     ThreeLinkArmSkill,
 )
 from drake_manifold.errors import InputError
-from drake_manifold.planning.creases.manifold import ACTIVE_TOLERANCE, active_set, project_to_face
+from drake_manifold.planning.creases.faces import project_to_face
+from drake_manifold.skills.constraints import ACTIVE_TOLERANCE, active_set
 from drake_manifold.skills.ik import DrakeIKSkill
 from drake_manifold.skills.skill import OptimalPose, TaskRegion
 

@@ -15,11 +15,8 @@ import numpy as np
 from drake_manifold.arm.creased import generate_demos, skill_factory
 from drake_manifold.arm.experiment import ArmSettings
 from drake_manifold.learning.graph import build_neighbourhood_graph
-from drake_manifold.planning.creases.manifold import (
-    crease_point,
-    diagnose_creases,
-    pose_active_sets,
-)
+from drake_manifold.planning.creases.faces import crease_point
+from drake_manifold.skills.constraints import diagnose_creases, pose_active_sets
 
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 

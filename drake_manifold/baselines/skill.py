@@ -45,9 +45,9 @@ from drake_manifold.evaluation.protocol import EvaluationSettings, query_goals
 from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
-from drake_manifold.planning.creases.manifold import ACTIVE_TOLERANCE, pose_active_sets
 from drake_manifold.planning.geodesic import GeodesicPlanner
 from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.constraints import ACTIVE_TOLERANCE, pose_active_sets
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.skills.skill import Skill
 

@@ -42,13 +42,13 @@ from scipy.linalg import lapack
 
 from drake_manifold.errors import InputError, as_array
 from drake_manifold.learning.chart import SensitivityChart
-from drake_manifold.planning.geodesic import (
-    GeodesicResult,
-    _check_int,
-    _check_positive,
-    _gram_inverse,
-    _line_weights,
+from drake_manifold.planning._path_ops import (
+    check_int,
+    check_positive,
+    gram_inverse,
+    line_weights,
 )
+from drake_manifold.planning.geodesic import GeodesicResult
 
 if TYPE_CHECKING:
     from pydrake.trajectories import PiecewisePolynomial
@@ -131,10 +131,10 @@ class ChartGeodesicPlanner:
         if chart.task_map is None:
             raise InputError("the chart needs the skill's task_map for pose-to-pose queries")
         self.chart = chart
-        self.n_via = _check_int(n_via, "n_via", minimum=3)
-        self.max_iter = _check_int(max_iter, "max_iter", minimum=1)
-        self.tol = _check_positive(tol, "tol")
-        self.max_backtracks = _check_int(max_backtracks, "max_backtracks", minimum=0)
+        self.n_via = check_int(n_via, "n_via", minimum=3)
+        self.max_iter = check_int(max_iter, "max_iter", minimum=1)
+        self.tol = check_positive(tol, "tol")
+        self.max_backtracks = check_int(max_backtracks, "max_backtracks", minimum=0)
 
     def plan(self, q_start: np.ndarray, q_end: np.ndarray) -> ChartGeodesicResult:
         """The geodesic from ``q_start`` to ``q_end`` (both ``(D,)``, radians), ends fixed.
@@ -155,7 +155,7 @@ class ChartGeodesicPlanner:
         x_ends = np.asarray(chart.task_map(ends), dtype=float)
         if x_ends.shape != (2, d):
             raise InputError(f"the chart's task_map must return shape (2, {d}), got {x_ends.shape}")
-        t, one_minus_t = _line_weights(n)
+        t, one_minus_t = line_weights(n)
         z_ends = chart.chart_coordinates(x_ends)
         Z = one_minus_t * z_ends[0] + t * z_ends[1]
         Q, T = chart.chart_poses(Z, jacobian=True)
@@ -287,7 +287,7 @@ def _normal_offsets(
     if lost.all():
         return np.full(len(ends), np.nan)
     gram[lost] = np.eye(gram.shape[1])  # the row is NaN below; keep the inverse finite
-    coeff = _gram_inverse(gram) @ (Tt @ offset[:, :, None])
+    coeff = gram_inverse(gram) @ (Tt @ offset[:, :, None])
     normal = np.linalg.norm(offset - (tangents @ coeff)[..., 0], axis=1)
     return np.where(lost, np.nan, normal)
 

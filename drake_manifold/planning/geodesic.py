@@ -43,13 +43,30 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import lapack
 
 from drake_manifold.errors import InputError, as_array
+from drake_manifold.planning._path_ops import (
+    FieldNotFinite,
+    Segments,
+    TangentField,
+    band_pattern,
+    call_basis,
+    call_jacobian,
+    check_basis,
+    check_int,
+    check_positive,
+    contract_rows,
+    line_weights,
+    path_operator,
+    projector_parts,
+    resample,
+    spacing_violation,
+)
+from drake_manifold.planning._task_reach import TaskReach
 
 if TYPE_CHECKING:  # pydrake is heavy to import; only as_trajectory needs it
     from collections.abc import Callable
@@ -59,15 +76,6 @@ if TYPE_CHECKING:  # pydrake is heavy to import; only as_trajectory needs it
 # Chord steps (reusing the factorised Jacobian) are allowed while the path has moved less
 # than this times max(1, |q_end - q_start|) since the factorisation.
 _REUSE_RADIUS = 1e-3
-# reach_task_goal accepts an RK4 step when its embedded error estimate is below this fraction
-# of the step's length.
-_RK_RTOL = 1e-5
-# A solved path's segments may differ in length by at most this fraction of their median
-# (a fixed point has equally spaced via points up to the curvature's O(h²)): a longer one
-# tunnels across the manifold between two branches near the cut locus.
-_SPACING_RTOL = 0.25
-
-_ADJUGATE_SIGNS = np.array([[1.0, -1.0], [-1.0, 1.0]])
 
 __all__ = [
     "GeodesicPlanner",
@@ -77,19 +85,6 @@ __all__ = [
     "manifold_residual",
     "path_length",
 ]
-
-
-@runtime_checkable
-class TangentField(Protocol):
-    """What the planner needs from a tangent-space model H(q) of a d-dimensional manifold."""
-
-    def tangent_basis(self, Q: np.ndarray) -> np.ndarray:
-        """(N, D) points → (N, D, d): columns span the tangent space; not orthonormal in general."""
-        ...
-
-    def tangent_basis_jacobian(self, Q: np.ndarray) -> np.ndarray:
-        """(N, D) points → (N, D, d, D): ``dH[n, a, k] / dq[n, b]``."""
-        ...
 
 
 # --------------------------------------------------------------------------------------
@@ -238,7 +233,7 @@ def manifold_residual(field: TangentField, path: np.ndarray) -> float:
     if not np.any(keep):
         return 0.0
     mids = 0.5 * (path[1:] + path[:-1])[keep]
-    H = _call_basis(field, mids, path.shape[1])
+    H = call_basis(field, mids, path.shape[1])
     # Orthonormal basis of span H from the SVD; rank decided relative to the largest value.
     U, s, _ = np.linalg.svd(H, full_matrices=False)
     rank_ok = s > s[:, :1] * 1e-12
@@ -246,188 +241,6 @@ def manifold_residual(field: TangentField, path: np.ndarray) -> float:
     dk = delta[keep]
     normal = dk - np.einsum("nak,nk->na", U, np.einsum("nak,na->nk", U, dk))
     return float(np.max(np.linalg.norm(normal, axis=1) / norms[keep]))
-
-
-# --------------------------------------------------------------------------------------
-# Field evaluation helpers
-# --------------------------------------------------------------------------------------
-
-
-class _FieldNotFinite(Exception):
-    """The field returned NaN/inf or a singular basis at some iterate (handled internally)."""
-
-
-def _call_basis(field: TangentField, Z: np.ndarray, D: int) -> np.ndarray:
-    H = np.asarray(field.tangent_basis(Z), dtype=float)
-    _check_basis(H, Z.shape[0], D)
-    return H
-
-
-def _check_basis(H: np.ndarray, N: int, D: int) -> None:
-    if H.ndim != 3 or H.shape[:2] != (N, D) or not 1 <= H.shape[2] < D:
-        raise InputError(
-            f"field.tangent_basis must return shape (N, {D}, d) with 1 <= d < {D} for "
-            f"{N} points, got {H.shape}"
-        )
-
-
-def _call_jacobian(field: TangentField, Z: np.ndarray, D: int, d: int) -> np.ndarray:
-    dH = np.asarray(field.tangent_basis_jacobian(Z), dtype=float)
-    if dH.shape != (Z.shape[0], D, d, D):
-        raise InputError(
-            f"field.tangent_basis_jacobian must return shape ({Z.shape[0]}, {D}, {d}, {D}), "
-            f"got {dH.shape}"
-        )
-    return dH
-
-
-def _projector_parts(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(N, D, d) bases → pseudo-inverses H⁺ (N, d, D), projectors P = H H⁺ and normal
-    projectors I - P (both (N, D, D)).
-
-    Raises :class:`_FieldNotFinite` where a basis has lost rank (or is not finite).
-    """
-    Ht = np.ascontiguousarray(H.transpose(0, 2, 1))  # batched products run faster on it
-    Hp = _gram_inverse(Ht @ H) @ Ht
-    P = H @ Hp
-    return Hp, P, _identity(H.shape[1]) - P
-
-
-def _gram_inverse(gram: np.ndarray) -> np.ndarray:
-    """Inverses of (N, d, d) symmetric Gram matrices HᵀH.
-
-    d ≤ 2 in closed form (the adjugate over the determinant: a few array operations, where
-    LAPACK's batched inverse costs tens of microseconds in call overhead alone at N ~ 60);
-    larger d by ``np.linalg.inv``. A determinant that is not positive (a basis that lost
-    rank, or NaN) raises :class:`_FieldNotFinite`.
-    """
-    d = gram.shape[1]
-    if d == 1:
-        det = gram[:, 0, 0]
-        if not (det > 0.0).all():
-            raise _FieldNotFinite("tangent basis lost rank")
-        return 1.0 / gram
-    if d == 2:
-        g00, g01, g11 = gram[:, 0, 0], gram[:, 0, 1], gram[:, 1, 1]
-        det = g00 * g11 - g01 * g01
-        if not (det > 0.0).all():
-            raise _FieldNotFinite("tangent basis lost rank")
-        inv = gram[:, ::-1, ::-1] * _ADJUGATE_SIGNS  # [[g11, -g10], [-g01, g00]]
-        inv /= det[:, None, None]
-        return inv
-    try:
-        return np.linalg.inv(gram)
-    except np.linalg.LinAlgError as exc:
-        raise _FieldNotFinite("tangent basis lost rank") from exc
-
-
-def _contract_rows(dHt: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``out[n, b, k] = Σ_a v[n, a] dHt[n, b, a, k]`` for dHt (N, D, D, d), v (N, D).
-
-    As one batched (D, D·d) @ (D·d, d) product with the block matrix v ⊗ I_d: broadcasting a
-    row vector against dHt instead costs N·D tiny products (slow at D ~ 20).
-    """
-    N, D, _, d = dHt.shape
-    kron = (v[:, :, None, None] * _identity(d)).reshape(N, D * d, d)
-    return dHt.reshape(N, D, D * d) @ kron
-
-
-@lru_cache(maxsize=16)
-def _identity(D: int) -> np.ndarray:
-    """Read-only D × D identity (the hot loop must not allocate one per call)."""
-    eye = np.eye(D)
-    eye.setflags(write=False)
-    return eye
-
-
-class _Segments:
-    """The segments of one linearised path: r_i = (I - P̄_i) Δ_i, Δ_i, I - P̄_i and Cᵀ_i.
-
-    Enough for the path's manifold residual, and for the residual after a final Newton step
-    below the tolerance without another field call (see :meth:`residual_after`).
-    """
-
-    __slots__ = ("Ct", "IP", "delta", "r")
-
-    def __init__(self, r: np.ndarray, delta: np.ndarray, IP: np.ndarray, Ct: np.ndarray):
-        self.r, self.delta, self.IP, self.Ct = r, delta, IP, Ct
-
-    def residual(self) -> float:
-        """max_i ‖r_i‖ / ‖Δ_i‖ (see :attr:`GeodesicResult.manifold_residual`)."""
-        return _max_ratio(self.r, self.delta)
-
-    def residual_after(self, step: np.ndarray) -> float:
-        """The residual once the interior via points moved by ``step`` (m, D).
-
-        r is updated with its exact first derivatives, dr_i = (I-P̄_i)(s_{i+1} - s_i)
-        - C_i (s_{i+1} + s_i): the error is O(‖step‖²), i.e. ~1e-20 after a step below the
-        Newton tolerance, far below the rounding of r itself.
-        """
-        full = np.zeros((step.shape[0] + 2, step.shape[1]))
-        full[1:-1] = step
-        ds = full[1:] - full[:-1]
-        ss = full[1:] + full[:-1]
-        r = self.r + (self.IP @ ds[:, :, None])[..., 0] - (ss[:, None, :] @ self.Ct)[:, 0, :]
-        return _max_ratio(r, self.delta + ds)
-
-
-@lru_cache(maxsize=64)
-def _line_weights(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``t = linspace(0, 1, n)`` and ``1 - t`` as read-only (n, 1) columns."""
-    t = np.linspace(0.0, 1.0, n)[:, None]
-    one_minus_t = 1.0 - t
-    t.setflags(write=False)
-    one_minus_t.setflags(write=False)
-    return t, one_minus_t
-
-
-@lru_cache(maxsize=64)
-def _path_operator(n: int) -> np.ndarray:
-    """(4n - 7, n) matrix that maps a path Q (n, D) to its stacked linear pieces.
-
-    Rows: the n - 1 segment midpoints ½(q_i + q_{i+1}), the n - 2 interior via points, the
-    n - 1 segments Δ_i = q_{i+1} - q_i, the same halved, and the n - 2 second differences
-    g_j = 2q_j - q_{j-1} - q_{j+1}: one matrix product instead of a dozen small array
-    operations per linearisation. The weights are powers of two, so the midpoints, Δ and ½Δ
-    are exactly the elementwise values.
-    """
-    S, m = n - 1, n - 2
-    L = np.zeros((3 * S + 2 * m, n))
-    i, j = np.arange(S), np.arange(m)
-    L[i, i] = L[i, i + 1] = 0.5
-    L[S + j, j + 1] = 1.0
-    L[S + m + i, i], L[S + m + i, i + 1] = -1.0, 1.0
-    L[2 * S + m + i, i], L[2 * S + m + i, i + 1] = -0.5, 0.5
-    L[3 * S + m + j, j], L[3 * S + m + j, j + 1], L[3 * S + m + j, j + 2] = -1.0, 2.0, -1.0
-    L.setflags(write=False)
-    return L
-
-
-@lru_cache(maxsize=64)
-def _band_pattern(m: int, D: int) -> tuple[np.ndarray, int, tuple[int, int]]:
-    """Flat indices into LAPACK band storage for the block-tridiagonal Jacobian.
-
-    Built once per (number of interior points m, D) and cached: the hot loop then scatters
-    the stacked blocks ``[diag (m), upper (m-1), lower (m-1)]`` with one fancy assignment.
-    dgbtrf storage: ``A[i, j]`` lives at ``ab[kl + ku + i - j, j]`` with ``kl = ku = 2D - 1``.
-    The indices address the C-ordered transpose ``abT`` of shape (N, 3k + 1), so that
-    ``abT.T`` is the Fortran-ordered ``ab`` LAPACK takes without a copy.
-    """
-    N = m * D
-    k = 2 * D - 1
-    a = np.arange(D)
-    rows_in, cols_in = np.meshgrid(a, a, indexing="ij")
-    blocks = [np.arange(m), np.arange(m - 1), np.arange(m - 1)]
-    row_off = [blocks[0], blocks[1], blocks[2] + 1]
-    col_off = [blocks[0], blocks[1] + 1, blocks[2]]
-    idx = []
-    for ro, co in zip(row_off, col_off, strict=True):
-        i = ro[:, None, None] * D + rows_in[None]
-        j = co[:, None, None] * D + cols_in[None]
-        idx.append((j * (3 * k + 1) + 2 * k + i - j).ravel())
-    flat = np.concatenate(idx)
-    flat.setflags(write=False)
-    return flat, k, (N, 3 * k + 1)
 
 
 # --------------------------------------------------------------------------------------
@@ -488,13 +301,13 @@ class GeodesicPlanner:
         # Optional fast path of a field (the LSML model has it): H and dH from one call.
         fused = getattr(field, "tangent_basis_and_jacobian", None)
         self._fused = fused if callable(fused) else None
-        self.n_via = _check_int(n_via, "n_via", minimum=3)
-        self.max_iter = _check_int(max_iter, "max_iter", minimum=1)
-        self.tol = _check_positive(tol, "tol")
+        self.n_via = check_int(n_via, "n_via", minimum=3)
+        self.max_iter = check_int(max_iter, "max_iter", minimum=1)
+        self.tol = check_positive(tol, "tol")
         if init not in ("auto", "linear", "march"):
             raise InputError(f"init must be 'auto', 'linear' or 'march', got {init!r}")
         self.init = init
-        self.max_backtracks = _check_int(max_backtracks, "max_backtracks", minimum=0)
+        self.max_backtracks = check_int(max_backtracks, "max_backtracks", minimum=0)
 
     # ---------------------------------------------------------------- pose -> pose
     def plan(
@@ -553,13 +366,13 @@ class GeodesicPlanner:
             try:
                 Q0 = self._initial_path(attempt, q_start, q_end, n, D, initial_path)
                 Q, conv, fnorm, resid, iters = self._solve(Q0, D, scale)
-            except _FieldNotFinite as exc:
+            except FieldNotFinite as exc:
                 first_error = first_error or exc
                 continue
             total_iter += iters
             reason = "" if conv else f"no fixed point within {self.max_iter} Newton iterations"
             if conv:
-                reason = _spacing_violation(Q)
+                reason = spacing_violation(Q)
                 conv = not reason
             if best is None or (conv and not best[2]) or (conv == best[2] and fnorm < best[0]):
                 best = (fnorm, Q, conv, resid, reason)
@@ -584,9 +397,9 @@ class GeodesicPlanner:
 
     def _initial_path(self, kind, q_start, q_end, n, D, initial_path):
         if kind == "given":
-            Q = _resample(initial_path, n)
+            Q = resample(initial_path, n)
         elif kind == "linear":
-            t, one_minus_t = _line_weights(n)
+            t, one_minus_t = line_weights(n)
             Q = one_minus_t * q_start + t * q_end
         else:
             Q = self._march(q_start, q_end, n, D)
@@ -607,10 +420,10 @@ class GeodesicPlanner:
         dist = float(np.linalg.norm(q_end - q_start))
 
         def direction(p):
-            H = _call_basis(self.field, p[None], D)
+            H = call_basis(self.field, p[None], D)
             if not np.all(np.isfinite(H)):
-                raise _FieldNotFinite("tangent basis not finite during the march")
-            IP = _projector_parts(H)[2]
+                raise FieldNotFinite("tangent basis not finite during the march")
+            IP = projector_parts(H)[2]
             to_go = q_end - p
             v = to_go - IP[0] @ to_go
             nv = np.linalg.norm(v)
@@ -638,8 +451,8 @@ class GeodesicPlanner:
         """
         n = Q.shape[0]
         m = n - 2
-        idx, k, ab_shape = _band_pattern(m, D)
-        F, blocks, seg = self._linearise(Q, D, True)  # _FieldNotFinite: unusable start
+        idx, k, ab_shape = band_pattern(m, D)
+        F, blocks, seg = self._linearise(Q, D, True)  # FieldNotFinite: unusable start
         fnorm = float(np.abs(F).max())
         thresh = self.tol * scale
         radius = _REUSE_RADIUS * scale
@@ -681,7 +494,7 @@ class GeodesicPlanner:
                 try:
                     F_try, blocks_try, seg_try = self._linearise(Q_try, D, need_jac)
                     f_try = float(np.abs(F_try).max())
-                except _FieldNotFinite:
+                except FieldNotFinite:
                     f_try = np.inf  # stepped outside the field's domain: shorten the step
                 # Accept any decrease (or a residual already at the tolerance).
                 if f_try < fnorm or f_try <= thresh:
@@ -711,10 +524,10 @@ class GeodesicPlanner:
         if self._fused is not None:
             H, dH = self._fused(Z, n_jac)
             H, dH = np.asarray(H, dtype=float), np.asarray(dH, dtype=float)
-            _check_basis(H, Z.shape[0], D)
+            check_basis(H, Z.shape[0], D)
         else:
-            H = _call_basis(self.field, Z, D)
-            dH = _call_jacobian(self.field, Z[:n_jac], D, H.shape[2])
+            H = call_basis(self.field, Z, D)
+            dH = call_jacobian(self.field, Z[:n_jac], D, H.shape[2])
         if dH.shape != (n_jac, D, H.shape[2], D):
             raise InputError(
                 f"the field's basis Jacobian must have shape ({n_jac}, {D}, {H.shape[2]}, {D}), "
@@ -741,11 +554,11 @@ class GeodesicPlanner:
         S = n - 1
         m = n - 2
         # Midpoints and via points (the field's points), Δ_i, ½Δ_i and g_j in one product.
-        Y = _path_operator(n) @ Q
+        Y = path_operator(n) @ Q
         Z, delta, half_delta, g = Y[: S + m], Y[S + m : 2 * S + m], Y[2 * S + m : 3 * S + m], Y[-m:]
         H, dH = self._basis_and_jacobian(Z, D, S + m if jacobian else S)
         d = H.shape[2]
-        Hp, P, IP = _projector_parts(H)
+        Hp, P, IP = projector_parts(H)
         dHt = dH.transpose(0, 3, 1, 2)  # dHt[n, b, a, k] = dH[n, a, k, b]
 
         # --- segments: r_i = (I - P̄_i) Δ_i and its exact Jacobian (first derivatives of H).
@@ -754,7 +567,7 @@ class GeodesicPlanner:
         r = (IPs @ delta[:, :, None])[..., 0]
         # ½Gᵀ, G = d(H ε)/dq̄ at fixed ε
         half_Gt = (dHts.reshape(S, D * D, d) @ half_eps).reshape(S, D, D)
-        MrT = _contract_rows(dHts, r)  # Mrᵀ (S, D, d), Mr = Σ_a r_a dH[a]
+        MrT = contract_rows(dHts, r)  # Mrᵀ (S, D, d), Mr = Σ_a r_a dH[a]
         # dr/dq̄ = -(I-P̄) G - H̄⁺ᵀ Mr; each segment end moves q̄ by half, so with
         # C = ½((I-P̄) G + H̄⁺ᵀ Mr): dr/dq_{i+1} = (I-P̄) - C, dr/dq_i = -(I-P̄) - C.
         # Built as Cᵀ = V + ½ Mrᵀ H̄⁺ with V = ½ Gᵀ (I-P̄) = ((I-P̄) C)ᵀ (because (I-P̄) H̄⁺ᵀ = 0).
@@ -770,8 +583,8 @@ class GeodesicPlanner:
         x = g - gM
         F = g - (IPp @ x[:, :, None])[..., 0]
         if not math.isfinite(float(F.sum())):  # NaN/inf anywhere in H or dH ends up in F
-            raise _FieldNotFinite("tangent field returned NaN/inf")
-        seg = _Segments(r, delta, IPs, Ct)
+            raise FieldNotFinite("tangent field returned NaN/inf")
+        seg = Segments(r, delta, IPs, Ct)
         if not jacobian:
             return F, None, seg
 
@@ -794,7 +607,7 @@ class GeodesicPlanner:
         a = Hpp @ x[:, :, None]  # (m, d, 1)
         b = g - F  # = (I-P) x
         At = (dHtp.reshape(m, D * D, d) @ a).reshape(m, D, D)  # Aᵀ
-        BT = _contract_rows(dHtp, b)  # Bᵀ (m, D, d)
+        BT = contract_rows(dHtp, b)  # Bᵀ (m, D, d)
         # K_jj = (I-P_j)(Hdiag + A) + 2 P_j + H⁺ᵀ B; K_j,j±1 = (I-P_j) H_j,j±1 - P_j.
         # Written straight into one buffer in the band pattern's order (diag, upper, lower):
         # concatenating (N, D, D) temporaries cost more than the products themselves.
@@ -858,95 +671,20 @@ class GeodesicPlanner:
         q = as_array(q_start, "q_start", (None,)).copy()
         D = q.shape[0]
         x_goal = as_array(x_goal, "x_goal", (None,))
-        n_substeps = _check_int(n_substeps, "n_substeps", minimum=1)
-        max_iter = _check_int(max_iter, "max_iter", minimum=0)
-        tol = _check_positive(tol, "tol")
-        dx = x_goal.shape[0]
-
-        def f(p):
-            return _task_value(task_map, p, dx)
-
-        def move(p, e):
-            """H(p) (J(p) H(p))⁺ e: the smallest tangent move whose task change is e.
-
-            Returns None where it is undefined (non-finite pose, basis or Jacobian)."""
-            if not np.all(np.isfinite(p)):
-                return None
-            H = _call_basis(self.field, p[None], D)[0]
-            JH = _task_jac(task_jacobian, p, dx, D) @ H
-            if not np.all(np.isfinite(JH)):
-                return None
-            try:
-                if JH.shape[0] == JH.shape[1]:
-                    # The usual square case, cheaper than lstsq; near-singular J H gives a
-                    # huge move, which the step control rejects.
-                    coeff = np.linalg.solve(JH, e)
-                else:
-                    coeff = np.linalg.lstsq(JH, e, rcond=None)[0]
-            except np.linalg.LinAlgError:
-                return None
-            v = H @ coeff
-            return v if np.all(np.isfinite(v)) else None
-
-        x0 = f(q)
-        _task_jac(task_jacobian, q, dx, D)  # a wrong Jacobian shape raises InputError now
-        delta = x_goal - x0
+        n_substeps = check_int(n_substeps, "n_substeps", minimum=1)
+        max_iter = check_int(max_iter, "max_iter", minimum=0)
+        tol = check_positive(tol, "tol")
+        reach = TaskReach(self.field, task_map, task_jacobian, x_goal.shape[0], D)
+        x0 = reach.value(q)
+        reach.jacobian(q)  # a wrong Jacobian shape raises InputError now
         poses = [q.copy()]
-        h_max = 1.0 / n_substeps
-        h_min = h_max / 4096.0
-        h = h_max
-        s = 0.0
-        last_len = 0.0
-        k1 = move(q, delta)
-        reached = k1 is not None
-        while reached and s < 1.0:
-            h = min(h, 1.0 - s)
-            k2 = move(q + 0.5 * h * k1, delta)
-            k3 = None if k2 is None else move(q + 0.5 * h * k2, delta)
-            k4 = None if k3 is None else move(q + h * k3, delta)
-            q_new = k5 = None
-            if k4 is not None:
-                q_new = q + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                k5 = move(q_new, delta)
-            if k5 is not None:
-                length = h * float(np.linalg.norm(k1))
-                err = (h / 6.0) * float(np.linalg.norm(k4 - k5))
-                if err <= _RK_RTOL * length or err == 0.0:
-                    s = 1.0 if 1.0 - (s + h) < 1e-12 else s + h
-                    q, k1, last_len = q_new, k5, length
-                    poses.append(q.copy())
-                    if err < _RK_RTOL * length / 32.0:
-                        h = min(2.0 * h, h_max)  # error ∝ h⁴: doubling stays within bounds
-                    continue
-            h *= 0.5
-            if h < h_min:
-                reached = False  # the manifold does not carry the line further
-
-        err_vec = x_goal - f(q)
+        q, reached, last_len = reach.integrate(q, x_goal - x0, n_substeps, poses)
+        err_vec = x_goal - reach.value(q)
         err = float(np.linalg.norm(err_vec))
         iterations = 0
         if reached:
             cap = max(last_len, 1e-12)
-            while err > tol and iterations < max_iter:
-                iterations += 1
-                step = move(q, err_vec)
-                if step is None:
-                    break
-                norm = float(np.linalg.norm(step))
-                alpha = min(1.0, cap / norm) if norm > 0.0 else 1.0
-                improved = False
-                for _ in range(30):
-                    q_try = q + alpha * step
-                    e_try = x_goal - f(q_try)
-                    n_try = float(np.linalg.norm(e_try))
-                    if np.isfinite(n_try) and n_try < err:
-                        improved = True
-                        break
-                    alpha *= 0.5
-                if not improved:
-                    break  # no descent along the manifold: goal unreachable from here
-                q, err_vec, err = q_try, e_try, n_try
-                poses.append(q.copy())
+            q, err, iterations = reach.correct(q, x_goal, err_vec, err, tol, max_iter, cap, poses)
         return TaskGoalResult(
             pose=q,
             task_error=err,
@@ -955,75 +693,3 @@ class GeodesicPlanner:
             poses=np.asarray(poses),
             solve_time_s=time.perf_counter() - t0,
         )
-
-
-# --------------------------------------------------------------------------------------
-# Small helpers
-# --------------------------------------------------------------------------------------
-
-
-def _task_value(task_map, q: np.ndarray, dx: int) -> np.ndarray:
-    value = np.asarray(task_map(q), dtype=float)
-    if value.shape != (dx,):
-        raise InputError(f"task_map must return shape ({dx},) like x_goal, got {value.shape}")
-    return value
-
-
-def _task_jac(task_jacobian, q: np.ndarray, dx: int, D: int) -> np.ndarray:
-    value = np.asarray(task_jacobian(q), dtype=float)
-    if value.shape != (dx, D):
-        raise InputError(f"task_jacobian must return shape ({dx}, {D}), got {value.shape}")
-    return value
-
-
-def _max_ratio(r: np.ndarray, delta: np.ndarray) -> float:
-    """max_i ‖r_i‖ / ‖Δ_i‖ over the segments; a zero-length segment (r = 0 there) counts 0."""
-    ratio2 = np.einsum("sa,sa->s", r, r) / np.maximum(np.einsum("sa,sa->s", delta, delta), 1e-300)
-    return math.sqrt(float(ratio2.max()))
-
-
-def _spacing_violation(path: np.ndarray) -> str:
-    """Why a solved path's via points are not equally spaced (``""`` when they are)."""
-    seg = np.sort(np.linalg.norm(path[1:] - path[:-1], axis=1))
-    half = seg.size // 2  # the median, as np.median computes it, without its overhead
-    median = float(seg[half] if seg.size % 2 else 0.5 * (seg[half - 1] + seg[half]))
-    spread = float(seg[-1] - seg[0])
-    if median > 0.0 and spread <= _SPACING_RTOL * median:
-        return ""
-    seg = np.linalg.norm(path[1:] - path[:-1], axis=1)
-    worst = int(np.argmax(np.abs(seg - median)))
-    return (
-        f"via points not equally spaced: segment {worst} is {seg[worst] / max(median, 1e-300):.3g}"
-        " times the median segment (the path tunnels across the manifold, e.g. between two "
-        "nearly equally short geodesics)"
-    )
-
-
-def _resample(path: np.ndarray, n: int) -> np.ndarray:
-    """(k, D) polyline → (n, D) points equally spaced in arc length (copy if k == n)."""
-    if path.shape[0] == n:
-        return path.copy()
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0.0:
-        return np.repeat(path[:1], n, axis=0)
-    targets = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(targets, s, path[:, a]) for a in range(path.shape[1])], axis=1)
-
-
-def _check_int(value, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InputError(f"{name} must be an integer, got {type(value).__name__}")
-    if value < minimum:
-        raise InputError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def _check_positive(value, name: str) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a number, got {type(value).__name__}") from exc
-    if not np.isfinite(value) or value <= 0.0:
-        raise InputError(f"{name} must be a positive finite number, got {value}")
-    return value

@@ -1,5 +1,19 @@
-"""Creased manifolds: skills whose active inequality constraints change across the task region."""
+"""Creased manifolds: skills whose active inequality constraints change across the task region.
 
+The planner on one chart per active set (``manifold``), crease points, face projection and
+the face's tangent field (``faces``), the pieces of a path solved as one system (``joined``);
+the skill's constraint facts it re-exports live in :mod:`drake_manifold.skills.constraints`.
+"""
+
+from drake_manifold.planning.creases.faces import (
+    CreasePoint,
+    FaceTangentField,
+    crease_point,
+    face_start,
+    keep_constraints,
+    project_batch_to_face,
+    project_to_face,
+)
 from drake_manifold.planning.creases.joined import (
     PiecewiseField,
     PinnedGeodesicPlanner,
@@ -7,26 +21,23 @@ from drake_manifold.planning.creases.joined import (
     solve_joined_pieces,
 )
 from drake_manifold.planning.creases.manifold import (
-    ACTIVE_TOLERANCE,
     CREASED_KIND,
     CREASED_VERSION,
     CreasedGoalResult,
-    CreaseDiagnosis,
     CreasedManifold,
     CreasedPath,
-    CreasePoint,
+    learn_creased_manifold,
+)
+from drake_manifold.skills.constraints import (
+    ACTIVE_TOLERANCE,
+    CreaseDiagnosis,
     CreaseWarning,
-    FaceTangentField,
     active_set,
     all_inequality_names,
-    crease_point,
     diagnose_creases,
-    face_start,
     inequality_margins,
-    keep_constraints,
     kkt_multipliers,
     kkt_residual,
-    learn_creased_manifold,
     margin_batch,
     margin_hessian_batch,
     margin_jacobian,
@@ -34,8 +45,6 @@ from drake_manifold.planning.creases.manifold import (
     margin_values,
     path_violation,
     pose_active_sets,
-    project_batch_to_face,
-    project_to_face,
     task_jacobian_batch,
     warn_if_creased,
 )

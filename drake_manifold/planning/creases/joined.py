@@ -21,13 +21,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from drake_manifold.planning.geodesic import (
-    GeodesicPlanner,
-    _FieldNotFinite,
-    _identity,
-    _line_weights,
-    _spacing_violation,
+from drake_manifold.planning._path_ops import (
+    FieldNotFinite,
+    identity,
+    line_weights,
+    spacing_violation,
 )
+from drake_manifold.planning.geodesic import GeodesicPlanner
 
 
 class PiecewiseField:
@@ -109,7 +109,7 @@ class PinnedGeodesicPlanner(GeodesicPlanner):
             K = blocks.reshape(3 * m - 2, D, D)
             upper, lower = K[m : 2 * m - 1], K[2 * m - 1 :]
             for j in self.pinned:
-                K[j] = _identity(D)
+                K[j] = identity(D)
                 for k in (j - 1, j):  # the blocks coupling j to its neighbours
                     if 0 <= k < m - 1:
                         upper[k] = 0.0
@@ -142,7 +142,7 @@ def solve_joined_pieces(
     path, offset = np.empty((n, D)), 0
     for a, b, c, start in zip(nodes, nodes[1:], counts, starts):
         if start is None:
-            t, one_minus_t = _line_weights(c)
+            t, one_minus_t = line_weights(c)
             start = one_minus_t * a + t * b
         path[offset : offset + c] = start
         path[offset], path[offset + c - 1] = a, b
@@ -150,13 +150,13 @@ def solve_joined_pieces(
     scale = min(max(1.0, float(np.linalg.norm(b - a))) for a, b in zip(nodes, nodes[1:]))
     try:
         Q, converged, _, residual, iterations = planner._solve(path, D, scale)
-    except _FieldNotFinite:
+    except FieldNotFinite:
         return None
     if not converged:
         return None
     offset = 0
     for c in counts:
-        if _spacing_violation(Q[offset : offset + c]):
+        if spacing_violation(Q[offset : offset + c]):
             return None
         offset += c - 1
     return Q, iterations, residual
