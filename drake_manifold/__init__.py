@@ -41,7 +41,8 @@ from drake_manifold.learning.graph import (
     NeighbourhoodGraph,
     build_neighbourhood_graph,
 )
-from drake_manifold.learning.lsml import TangentSpaceModel, select_model
+from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.learning.selection import select_model
 from drake_manifold.pipeline import (
     LearnSettings,
     grid_goal_paths,

@@ -21,7 +21,8 @@ import numpy as np
 
 from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhood_graph
-from drake_manifold.learning.lsml import TangentSpaceModel, select_model
+from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.learning.selection import select_model
 from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,

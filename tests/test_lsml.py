@@ -13,7 +13,8 @@ from scipy.spatial import cKDTree
 
 from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.io.files import load_npz, save_npz
-from drake_manifold.learning.lsml import NotFittedError, TangentSpaceModel, select_model
+from drake_manifold.learning.lsml import NotFittedError, TangentSpaceModel
+from drake_manifold.learning.selection import select_model
 
 # ---------------------------------------------------------------------- known manifolds
 

@@ -20,11 +20,8 @@ from drake_manifold.learning.graph import (
     NeighbourhoodGraph,
     build_neighbourhood_graph,
 )
-from drake_manifold.learning.lsml import (
-    NotFittedError,
-    TangentSpaceModel,
-    select_model,
-)
+from drake_manifold.learning.lsml import NotFittedError, TangentSpaceModel
+from drake_manifold.learning.selection import select_model
 
 __all__ = [
     "ChartPoses",

@@ -8,7 +8,7 @@ does for the arm):
   each split into a weight-shift and a swing phase (left stance).
 - :func:`learn`: one d = 3 :class:`~drake_manifold.planning.manifold.SkillManifold` per phase, from a
   task-space plus temporal neighbourhood graph; the number of RBFs and λ chosen by held-out
-  error (:func:`~drake_manifold.learning.lsml.select_model`); the selection tables are returned.
+  error (``drake_manifold.select_model``); the selection tables are returned.
 - :func:`evaluate`: random steps (start and target footholds within the demonstrated range,
   alternating stance feet) planned by :class:`~drake_manifold.humanoid.planning.step_planner.StepPlanner`
   and compared with the optimiser at every via point (docs/DESIGN.md §3): optimality RMSE

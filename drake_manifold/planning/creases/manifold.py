@@ -663,7 +663,7 @@ def learn_creased_manifold(
     """One chart per active set of the demos ``Q`` (``(N, D)``, task values ``X``).
 
     ``fit_chart(Q_chart, edges) -> model`` fits a tangent model (e.g. a closure over
-    :func:`~drake_manifold.learning.lsml.select_model`) on one chart's demos and their own
+    ``drake_manifold.select_model``) on one chart's demos and their own
     neighbour graph. Active sets with fewer than ``min_chart_demos`` demos get no chart (a
     path entering one reports it). The diagnosis is of the graph over all demos.
     """
