@@ -6,9 +6,9 @@
   given hyper-parameters), fit; returns a :class:`~drake_manifold.planning.manifold.SkillManifold`
   bound to its skill.
 
-The evaluation protocol on a learnt manifold is :func:`drake_manifold.evaluation.protocol.evaluate_manifold`;
-the figures are in :mod:`drake_manifold.visualization.figures`. The arm and humanoid experiments are thin users
-of this chain.
+The evaluation protocol on a learnt manifold is ``drake_manifold.evaluate_manifold``; the
+figures are in :mod:`drake_manifold.visualization.figures`. The arm and humanoid experiments
+are thin users of this chain.
 """
 
 from __future__ import annotations
@@ -274,8 +274,8 @@ def diagnose_active_sets(
     """The active inequality sets of the demo poses and the graph edges that cross a switch
     (``drake_manifold.diagnose_creases``, from the skill's ``constraint_margins`` with its
     ``active_tol``); warns with a ``drake_manifold.CreaseWarning`` when there is more than
-    one set, since one smooth model is then fitted across a crease (docs/DESIGN.md §10.2). None for a
-    skill without ``constraint_margins``."""
+    one set, since one smooth model is then fitted across a crease (docs/DESIGN.md §10.2).
+    None for a skill without ``constraint_margins``."""
     if not callable(getattr(skill, "constraint_margins", None)):
         return None
     tol = getattr(skill, "active_tol", ACTIVE_TOLERANCE)
