@@ -6,9 +6,9 @@
   given hyper-parameters), fit; returns a :class:`~drake_manifold.planning.manifold.SkillManifold`
   bound to its skill.
 
-The evaluation protocol on a learnt manifold is :func:`drake_manifold.evaluation.protocol.evaluate_manifold`;
-the figures are in :mod:`drake_manifold.visualization.figures`. The arm and humanoid experiments are thin users
-of this chain.
+The evaluation protocol on a learnt manifold is ``drake_manifold.evaluate_manifold``; the
+figures are in :mod:`drake_manifold.visualization.figures`. The arm and humanoid experiments
+are thin users of this chain.
 """
 
 from __future__ import annotations
@@ -21,14 +21,15 @@ import numpy as np
 
 from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhood_graph
-from drake_manifold.learning.lsml import TangentSpaceModel, select_model
-from drake_manifold.planning.creases.manifold import (
+from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.learning.selection import select_model
+from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,
     CreaseDiagnosis,
     diagnose_creases,
     warn_if_creased,
 )
-from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.demos import DemoSet, collect_demo_set, solve_goal_path, solve_goal_paths
 from drake_manifold.skills.skill import Skill, TaskRegion
 from drake_manifold.utils.progress import progress
@@ -271,11 +272,10 @@ def diagnose_active_sets(
     demos: DemoSet, skill: Skill, graph: NeighbourhoodGraph
 ) -> CreaseDiagnosis | None:
     """The active inequality sets of the demo poses and the graph edges that cross a switch
-    (:func:`~drake_manifold.planning.creases.manifold.diagnose_creases`, from the skill's
-    ``constraint_margins`` with its ``active_tol``); warns with a
-    :class:`~drake_manifold.planning.creases.manifold.CreaseWarning` when there is more than one set, since
-    one smooth model is then fitted across a crease (docs/DESIGN.md §10.2). None for a
-    skill without ``constraint_margins``."""
+    (``drake_manifold.diagnose_creases``, from the skill's ``constraint_margins`` with its
+    ``active_tol``); warns with a ``drake_manifold.CreaseWarning`` when there is more than
+    one set, since one smooth model is then fitted across a crease (docs/DESIGN.md §10.2).
+    None for a skill without ``constraint_margins``."""
     if not callable(getattr(skill, "constraint_margins", None)):
         return None
     tol = getattr(skill, "active_tol", ACTIVE_TOLERANCE)
