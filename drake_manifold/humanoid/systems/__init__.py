@@ -1,5 +1,7 @@
-"""The walk's Drake systems: the planner ``LeafSystem`` (``planner``), torso pushes
-(``disturbances``) and the diagram that wires them to the plant (``diagram``).
+"""The walk's Drake systems: the planner ``LeafSystem`` (``planner``), its abstract state
+and records (``planner_state``) and the reactive controller it delegates to within a step
+(``reactive_control``), torso pushes (``disturbances``) and the diagram that wires them to
+the plant (``diagram``).
 """
 
 from drake_manifold.humanoid.systems.diagram import (
@@ -20,12 +22,11 @@ from drake_manifold.humanoid.systems.disturbances import (
 )
 from drake_manifold.humanoid.systems.planner import (
     ManifoldStepPlanner,
-    PlannerState,
-    ReplanRecord,
     ServoDroopCompensation,
-    StepRecord,
     target_in_sole_frame,
 )
+from drake_manifold.humanoid.systems.planner_state import PlannerState, ReplanRecord, StepRecord
+from drake_manifold.humanoid.systems.reactive_control import ReactiveController
 
 __all__ = [
     "DEFAULT_PUSH_DURATION_S",
@@ -33,6 +34,7 @@ __all__ = [
     "PlannerState",
     "Push",
     "PushSource",
+    "ReactiveController",
     "ReplanRecord",
     "ServoDroopCompensation",
     "StepRecord",
