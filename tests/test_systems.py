@@ -33,6 +33,11 @@ from drake_manifold.humanoid.systems.planner import (
     ServoDroopCompensation,
     target_in_sole_frame,
 )
+from drake_manifold.humanoid.systems.planner_state import PlannerState
+from drake_manifold.humanoid.systems.reactive_control import (
+    MIN_REPLAN_REMAINING_S,
+    ReactiveController,
+)
 
 N = len(JOINT_NAMES)
 #: Short phases for the logic tests: weight shift, swing, dwell, first step time (s).
@@ -297,6 +302,95 @@ def test_reanchoring_plans_from_the_manifold_pose_and_blends_continuously(plant_
     t_ws = t1 + 0.4
     q, _ = system.desired_joint_state(state, t_ws + 0.1)
     np.testing.assert_allclose(q, state.trajectory.value(t_ws + 0.1).ravel(), atol=1e-12)
+
+
+# --- the reactive controller, on stand-ins (no plant) --------------------------------------
+class _ConstantOffsets:
+    def offsets(self, q, stance, support="single"):
+        return np.full(N, 0.001 if support == "double" else 0.002)
+
+
+def _reactive_setup(compensation=None):
+    stub = _StubPlanner()
+    tasks = []
+
+    def weight_shift_task(q, stance):
+        tasks.append((np.array(q), stance))
+        return np.array([0.0, -0.08]), 0.7
+
+    controller = ReactiveController(
+        step_planner=stub, weight_shift_duration=0.4, swing_duration=0.6,
+        weight_shift_task=weight_shift_task, compensation=compensation,
+    )  # fmt: skip
+    q0 = np.linspace(-0.1, 0.1, N)
+    target = np.array([0.0, -0.08])
+    plan = _Plan(q0, target, "left")
+    traj = plan.trajectory(0.2, 0.4, 0.6)
+    state = PlannerState(
+        step=1, q_hold=plan.final_pose, offset_hold=np.zeros(N), trajectory=traj,
+        velocity=traj.derivative(1), plan=plan, stance="left", step_start=0.2,
+        target=target, planned_target=target,
+    )  # fmt: skip
+    return controller, stub, tasks, state
+
+
+def test_reactive_controller_checks_only_within_a_phase():
+    controller, _, _, state = _reactive_setup()
+    assert controller.phase_at(PlannerState(0, np.zeros(N), np.zeros(N)), 0.5) is None
+    assert controller.phase_at(state, 0.1) is None  # before the step
+    assert controller.phase_at(state, 0.3) == "weight_shift"
+    assert controller.phase_at(state, 0.6 - MIN_REPLAN_REMAINING_S / 2) is None
+    assert controller.phase_at(state, 0.9) == "swing"
+    assert controller.phase_at(state, 1.2 - MIN_REPLAN_REMAINING_S / 2) is None
+
+
+def test_reactive_controller_keeps_a_plan_that_holds():
+    controller, stub, _, state = _reactive_setup()
+    q_planned, _ = state.planned_joint_state(0.3)
+    assert (
+        controller.react(state, 0.3, "weight_shift", q_planned, np.zeros(2), state.target) is None
+    )
+    assert stub.calls == []
+
+
+def test_reactive_controller_moves_the_foothold_toward_the_capture_point():
+    controller, stub, tasks, state = _reactive_setup(_ConstantOffsets())
+    t = 0.3
+    q_measured, _ = state.planned_joint_state(t)
+    cp = np.array([0.2, 0.0])  # far ahead of both soles
+    new = controller.react(state, t, "weight_shift", q_measured, cp, state.target)
+    # A new foothold in the weight shift: the rest of the step re-planned from the
+    # projection of the measured pose's weight-shift task, to the front of the learnt range.
+    np.testing.assert_array_equal(tasks[0][0], q_measured)
+    ((q_start, stance, target),) = stub.calls
+    np.testing.assert_allclose(q_start, stub.initial_pose("left", np.array([0.0, -0.08]), 0.7))
+    assert stance == "left"
+    np.testing.assert_allclose(target, [0.03, -0.08])
+    np.testing.assert_allclose(new.target, [0.03, -0.08])
+    np.testing.assert_allclose(new.planned_target, state.target)  # the step's own stays
+    (record,) = new.replans
+    assert record.phase == "weight_shift" and record.reasons == ("capture_point",)
+    assert record.deviation_rad == 0.0 and record.capture_outside_m > 0.0
+    np.testing.assert_array_equal(record.capture_point_m, cp)
+    assert record.remaining_s == pytest.approx(0.6 - t)
+    # The servo offsets follow the new trajectory: the swing's at its end.
+    np.testing.assert_allclose(new.offset_hold, np.full(N, 0.002))
+    assert new.offset.end_time() == pytest.approx(new.trajectory.end_time())
+
+
+def test_reactive_controller_clips_a_boundary_target_into_the_learnt_range():
+    controller, _, _, _ = _reactive_setup()
+    target, record = controller.boundary_target(2.0, 3, np.array([0.05, -0.08]), "left")
+    np.testing.assert_allclose(target, [0.03, -0.08])
+    assert record.phase == "boundary" and record.reasons == ("target_out_of_range",)
+    np.testing.assert_allclose(record.target_before_m, [0.05, -0.08])
+    inside = np.array([0.01, -0.08])
+    assert controller.boundary_target(2.0, 3, inside, "left") == (inside, None)
+    with pytest.raises(InputError, match="capture_margin"):
+        ReactiveController(
+            step_planner=_StubPlanner(), weight_shift_duration=0.4, swing_duration=0.6,
+            weight_shift_task=lambda q, stance: (np.zeros(2), 0.5), capture_margin=0.1,
+        )  # fmt: skip
 
 
 # --- servo droop compensation -------------------------------------------------------------

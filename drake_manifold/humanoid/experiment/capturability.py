@@ -1,8 +1,8 @@
 """Which foothold a push needs: the linear inverted pendulum's capture analysis of a measured
 push, set against the learnt footholds range and the swing skill's own reach.
 
-The push benchmark (:mod:`~drake_manifold.humanoid.experiment.push_bench`) says how large a push each
-planner survives. This module says why, and what a stepping planner could survive at best:
+The push benchmark (:mod:`~drake_manifold.humanoid.experiment.push_bench`) says how large a
+push each planner survives. This module says why, and what a stepping planner could survive at best:
 
 - :func:`diverged_capture_point`: the instantaneous capture point after ``delay`` seconds
   when the centre of pressure stays at the support point nearest it (the best an ankle
@@ -40,10 +40,10 @@ import numpy as np
 
 from drake_manifold.errors import DrakeManifoldError, InputError, as_array
 from drake_manifold.humanoid.experiment import push_bench
-from drake_manifold.humanoid.planning.reactive import (  # the private names: same wing, shared
-    _CONTACT_HALF,
+from drake_manifold.humanoid.planning.reactive import (
+    CONTACT_HALF_EXTENTS,
     GRAVITY,
-    _box,
+    as_box,
     capturing_foothold,
     support_box,
 )
@@ -71,8 +71,6 @@ __all__ = [
 
 #: The verdicts of :func:`foothold_verdict`, from the least to the most demanding.
 VERDICTS = ("no step", "learnt range", "reach", "beyond one step", "side step", "outward")
-#: Half extents (m) of one sole's contact rectangle: where the centre of pressure can be.
-_HALF = _CONTACT_HALF
 
 
 def diverged_capture_point(
@@ -117,17 +115,18 @@ def foothold_verdict(
     """
     cp = as_array(cp, "capture point", (2,))
     planned = as_array(planned, "planned foothold", (2,))
-    if cp[1] <= _HALF[1]:
+    if cp[1] <= CONTACT_HALF_EXTENTS[1]:
         for verdict, box in (("learnt range", learnt), ("reach", reach)):
             foothold = capturing_foothold(cp, planned, box)
             if foothold is not None:
                 return verdict, foothold
         return "beyond one step", None
+    sole = (-CONTACT_HALF_EXTENTS, CONTACT_HALF_EXTENTS)  # one sole's contact rectangle
     if not swing_down:
-        cp = diverged_capture_point(cp, (-_HALF, _HALF), omega, delay)
+        cp = diverged_capture_point(cp, sole, omega, delay)
     # From the swing sole: the capture point runs on, then the stance foot must hold it.
-    relative = diverged_capture_point(cp - planned, (-_HALF, _HALF), omega, delay)
-    lower, upper = _box(reach, "reach")
+    relative = diverged_capture_point(cp - planned, sole, omega, delay)
+    lower, upper = as_box(reach, "reach")
     mirrored = (np.array([lower[0], -upper[1]]), np.array([upper[0], -lower[1]]))
     foothold = capturing_foothold(relative, -planned, mirrored)
     if foothold is None:
@@ -301,9 +300,9 @@ def push_capturability(
     """The capture analysis of a push table (see the module docstring).
 
     Args:
-        table: a :func:`~drake_manifold.humanoid.experiment.push_bench.push_benchmark` result; None:
-            it is measured here for ``seed`` alone (all phases and directions, the bench's
-            default bracket, a few minutes).
+        table: a :func:`~drake_manifold.humanoid.experiment.push_bench.push_benchmark`
+            result; None: it is measured here for ``seed`` alone (all phases and
+            directions, the bench's default bracket, a few minutes).
         factors: pushes of these multiples of each cell's per-step survived impulse (median
             over the table's seeds); 1 is the survived impulse, the push bars ask for 1.5
             and 2.
@@ -325,6 +324,45 @@ def push_capturability(
 
     factors = [float(f) for f in factors]
     delays = [float(d) for d in delays]
+    _check_arguments(table, factors, delays, seed)
+    planner = planner or StepPlanner.default()
+    if table is None:
+        table = push_bench.push_benchmark(seeds=(seed,), planner=planner, progress=progress)
+    settings = table["settings"]
+    box = planner.footholds_range("left")
+    learnt = (np.asarray(box.lower)[:2], np.asarray(box.upper)[:2])
+    reach = reach or touchdown_reach()
+    reach_box = (np.asarray(reach["lower"]), np.asarray(reach["upper"]))
+    timing = push_bench.walk_timing()
+    jobs = [(cell, f) for cell in table["cells"] for f in factors]
+    rows = [
+        _cell_row(cell, factor, delays, seed, planner, settings, timing, learnt, reach_box)
+        for cell, factor in progress_bar(jobs, desc="capturability", enabled=progress)
+    ]
+    result = {
+        "rows": rows,
+        "counts": _verdict_counts(rows, factors, delays),
+        "learnt_range": {"lower": learnt[0].tolist(), "upper": learnt[1].tolist()},
+        "reach": reach,
+        "settings": {
+            "factors": factors,
+            "delays_s": delays,
+            "seed": int(seed),
+            "table_settings": settings,
+            "support_half_extents_m": CONTACT_HALF_EXTENTS.tolist(),
+            "model": "linear inverted pendulum, centre of pressure at the nearest support point",
+        },
+        "software": software_versions(),
+    }
+    if json_path is not None:
+        write_json(json_path, result)
+    return result
+
+
+def _check_arguments(
+    table: dict[str, Any] | None, factors: list[float], delays: list[float], seed: int
+) -> None:
+    """:func:`push_capturability`'s arguments checked (InputError)."""
     if not factors or any(not (np.isfinite(f) and f > 0) for f in factors):
         raise InputError(f"factors must be positive, got {factors}")
     if not delays or any(not (np.isfinite(d) and d >= 0) for d in delays):
@@ -335,74 +373,88 @@ def push_capturability(
             "table must be a push_benchmark result: cells with phase, direction and a "
             "finite per_step_median_ns > 0, and settings with 0 <= push_step < steps"
         )
-    planner = planner or StepPlanner.default()
-    if table is None:
-        table = push_bench.push_benchmark(seeds=(seed,), planner=planner, progress=progress)
-    settings = table["settings"]
-    timing = push_bench.walk_timing()
-    box = planner.footholds_range("left")
-    learnt = (np.asarray(box.lower)[:2], np.asarray(box.upper)[:2])
-    reach = reach or touchdown_reach()
-    reach_box = (np.asarray(reach["lower"]), np.asarray(reach["upper"]))
-    parts = {name: part for name, part, _ in push_bench.PHASES}
-    jobs = [(cell, f) for cell in table["cells"] for f in factors]
-    rows = []
-    for cell, factor in progress_bar(jobs, desc="capturability", enabled=progress):
-        impulse = factor * cell["per_step_median_ns"]
-        unit = np.array([*push_bench.DIRECTIONS[cell["direction"]], 0.0])
-        t = push_bench.push_time(cell["phase"], settings["push_step"], timing)
-        force = impulse / push_bench.PUSH_DURATION_S * unit
-        push = Push(t, tuple(force), push_bench.PUSH_DURATION_S)
-        m = measure_push(push, seed, planner, settings["steps"], settings["push_step"])
-        part = parts[cell["phase"]]
-        support = support_box(part, m.other_sole, contact=True)
-        # In the weight shift the swing foot is still where it stood.
-        planned = m.other_sole if part == "weight_shift" else m.planned
-        needs = []
-        for delay in delays:
-            cp_t = diverged_capture_point(m.capture_point, support, m.omega, delay)
-            inside = bool(np.all(cp_t >= support[0]) and np.all(cp_t <= support[1]))
-            verdict, foothold = (
-                ("no step", None)
-                if inside
-                else foothold_verdict(
-                    # The side step starts from the capture point at the push's end.
-                    cp_t if cp_t[1] <= _HALF[1] else m.capture_point,
-                    planned,
-                    learnt,
-                    reach_box,
-                    m.omega,
-                    delay,
-                    swing_down=part == "weight_shift",
-                )
-            )
-            needs.append(
-                {
-                    "delay_s": delay,
-                    "capture_point_m": cp_t.tolist(),
-                    "foothold_m": None if foothold is None else foothold.tolist(),
-                    "verdict": verdict,
-                }
-            )
-        rows.append(
-            {
-                "phase": cell["phase"],
-                "direction": cell["direction"],
-                "factor": factor,
-                "impulse_ns": float(impulse),
-                "fell": m.fell,
-                "error": m.error,
-                "measured_at_s": m.time_s,
-                "planned_foothold_m": m.planned.tolist(),
-                "other_sole_m": m.other_sole.tolist(),
-                "com_m": m.com.tolist(),
-                "com_velocity_m_s": m.com_velocity.tolist(),
-                "omega_per_s": m.omega,
-                "capture_point_m": m.capture_point.tolist(),
-                "needs": needs,
-            }
+
+
+def _cell_row(
+    cell: dict[str, Any],
+    factor: float,
+    delays: list[float],
+    seed: int,
+    planner: StepPlanner,
+    settings: dict[str, Any],
+    timing: Any,
+    learnt: tuple[np.ndarray, np.ndarray],
+    reach_box: tuple[np.ndarray, np.ndarray],
+) -> dict[str, Any]:
+    """One row of :func:`push_capturability`: the push of ``factor`` times the ``cell``'s
+    per-step survived impulse (N s), measured once, and its verdict per delay (s)."""
+    impulse = factor * cell["per_step_median_ns"]
+    unit = np.array([*push_bench.DIRECTIONS[cell["direction"]], 0.0])
+    t = push_bench.push_time(cell["phase"], settings["push_step"], timing)
+    force = impulse / push_bench.PUSH_DURATION_S * unit
+    push = Push(t, tuple(force), push_bench.PUSH_DURATION_S)
+    m = measure_push(push, seed, planner, settings["steps"], settings["push_step"])
+    part = {name: part for name, part, _ in push_bench.PHASES}[cell["phase"]]
+    return {
+        "phase": cell["phase"],
+        "direction": cell["direction"],
+        "factor": factor,
+        "impulse_ns": float(impulse),
+        "fell": m.fell,
+        "error": m.error,
+        "measured_at_s": m.time_s,
+        "planned_foothold_m": m.planned.tolist(),
+        "other_sole_m": m.other_sole.tolist(),
+        "com_m": m.com.tolist(),
+        "com_velocity_m_s": m.com_velocity.tolist(),
+        "omega_per_s": m.omega,
+        "capture_point_m": m.capture_point.tolist(),
+        "needs": [_need(m, part, delay, learnt, reach_box) for delay in delays],
+    }
+
+
+def _need(
+    m: PushMeasurement,
+    part: str,
+    delay: float,
+    learnt: tuple[np.ndarray, np.ndarray],
+    reach_box: tuple[np.ndarray, np.ndarray],
+) -> dict[str, Any]:
+    """The foothold a push measured as ``m`` needs after ``delay`` s in the phase ``part``
+    (``"weight_shift"`` or ``"swing"``): the diverged capture point, the capturing foothold
+    (m, or None) and its verdict."""
+    support = support_box(part, m.other_sole, contact=True)
+    # In the weight shift the swing foot is still where it stood.
+    planned = m.other_sole if part == "weight_shift" else m.planned
+    cp_t = diverged_capture_point(m.capture_point, support, m.omega, delay)
+    inside = bool(np.all(cp_t >= support[0]) and np.all(cp_t <= support[1]))
+    verdict, foothold = (
+        ("no step", None)
+        if inside
+        else foothold_verdict(
+            # The side step starts from the capture point at the push's end.
+            cp_t if cp_t[1] <= CONTACT_HALF_EXTENTS[1] else m.capture_point,
+            planned,
+            learnt,
+            reach_box,
+            m.omega,
+            delay,
+            swing_down=part == "weight_shift",
         )
-    counts = {
+    )
+    return {
+        "delay_s": delay,
+        "capture_point_m": cp_t.tolist(),
+        "foothold_m": None if foothold is None else foothold.tolist(),
+        "verdict": verdict,
+    }
+
+
+def _verdict_counts(
+    rows: list[dict[str, Any]], factors: list[float], delays: list[float]
+) -> dict[str, dict[str, int]]:
+    """Per factor and delay, how many rows need each of :data:`VERDICTS`."""
+    return {
         f"x{factor:g} after {delay:g} s": {
             v: sum(
                 1
@@ -416,24 +468,6 @@ def push_capturability(
         for factor in factors
         for delay in delays
     }
-    result = {
-        "rows": rows,
-        "counts": counts,
-        "learnt_range": {"lower": learnt[0].tolist(), "upper": learnt[1].tolist()},
-        "reach": reach,
-        "settings": {
-            "factors": factors,
-            "delays_s": delays,
-            "seed": int(seed),
-            "table_settings": settings,
-            "support_half_extents_m": _HALF.tolist(),
-            "model": "linear inverted pendulum, centre of pressure at the nearest support point",
-        },
-        "software": software_versions(),
-    }
-    if json_path is not None:
-        write_json(json_path, result)
-    return result
 
 
 def format_capturability(result: dict[str, Any]) -> str:

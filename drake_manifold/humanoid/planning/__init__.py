@@ -1,8 +1,9 @@
 """Planning steps on the learnt manifolds: phase charts (``phase_chart``), the step planner
-(``step_planner``), footstep sources (``footsteps``) and capture-point re-planning
-(``reactive``).
+(``step_planner``, on the phase models of the private ``_phase_model``), footstep sources
+(``footsteps``) and capture-point re-planning (``reactive``).
 """
 
+from drake_manifold.humanoid.planning._phase_model import PlanningError
 from drake_manifold.humanoid.planning.footsteps import (
     Footstep,
     FootstepSource,
@@ -20,9 +21,11 @@ from drake_manifold.humanoid.planning.phase_chart import (
     phase_chart,
 )
 from drake_manifold.humanoid.planning.reactive import (
+    CONTACT_HALF_EXTENTS,
     GRAVITY,
     SwingReplan,
     WeightShiftReplan,
+    as_box,
     capture_foothold,
     capture_point,
     capturing_foothold,
@@ -34,13 +37,13 @@ from drake_manifold.humanoid.planning.reactive import (
 )
 from drake_manifold.humanoid.planning.step_planner import (
     PhasePlan,
-    PlanningError,
     StepPlan,
     StepPlanner,
 )
 
 __all__ = [
     "CHORD_STEPS",
+    "CONTACT_HALF_EXTENTS",
     "Footstep",
     "FootstepSource",
     "GRAVITY",
@@ -53,6 +56,7 @@ __all__ = [
     "SwingReplan",
     "TRAJECTORY_FOLDS",
     "WeightShiftReplan",
+    "as_box",
     "capture_foothold",
     "capture_point",
     "capturing_foothold",

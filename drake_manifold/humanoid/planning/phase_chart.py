@@ -243,7 +243,7 @@ class PhaseChart(SensitivityChart):
         """:meth:`correct`'s poses, the chart's tangent map ``dq/dx`` ``(n, 19, 3)`` (rad per
         task unit) at the goals and the task Jacobian ``(n, 3, 19)`` at the chart's pose
         before the correction (which moves it by ~1e-5 rad: ample for projecting a joint
-        offset onto the tangent space, see ``step_planner._PhaseModel.path``)."""
+        offset onto the tangent space, see ``_phase_model.PhaseModel.path``)."""
         return self._chord(goals)
 
     def first_step(self, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -10,6 +10,9 @@ re-planned on the learnt manifold from a measured pose.
   (the one that best restores balance: a support that contains the capture point stops the
   motion), keeping the lateral spacing of the planned one when the capture point is
   between the feet.
+- :data:`CONTACT_HALF_EXTENTS` and :func:`as_box`: one sole's contact rectangle and a
+  checked ``(lower, upper)`` box, for the capture analysis
+  (:mod:`~drake_manifold.humanoid.experiment.capturability`).
 - :func:`replan_swing`: the rest of a swing from the measured pose's projection onto the
   learnt swing manifold (the manifold's own pose at the measured swing-sole position) to a
   (possibly new) target, every via point placed on the manifold from the demos, as the step
@@ -29,6 +32,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from drake_manifold.errors import InputError, as_array
+from drake_manifold.humanoid.planning._phase_model import TASK_TOL
+from drake_manifold.humanoid.robot.kinematics import weight_shift_task_from
 from drake_manifold.humanoid.robot.model import (
     SOLE_LENGTH,
     SOLE_SUPPORT_HALF_EXTENTS,
@@ -41,9 +46,11 @@ if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
 __all__ = [
+    "CONTACT_HALF_EXTENTS",
     "GRAVITY",
     "SwingReplan",
     "WeightShiftReplan",
+    "as_box",
     "capture_foothold",
     "capture_point",
     "capturing_foothold",
@@ -57,7 +64,7 @@ __all__ = [
 #: Gravity (m/s^2).
 GRAVITY = 9.81
 #: Half extents (m) of one sole's contact rectangle: where the centre of pressure can be.
-_CONTACT_HALF = np.asarray(SOLE_SUPPORT_HALF_EXTENTS, dtype=float)
+CONTACT_HALF_EXTENTS = np.asarray(SOLE_SUPPORT_HALF_EXTENTS, dtype=float)
 
 
 def capture_point(com: np.ndarray, com_velocity: np.ndarray, height: float) -> np.ndarray:
@@ -80,7 +87,7 @@ def support_box(
     (``"weight_shift"``, ``other_sole`` ``(2,)`` the other sole's centre). ``contact``:
     the soles' contact rectangles instead of their outlines (where the centre of pressure
     can be)."""
-    half = _CONTACT_HALF if contact else np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0
+    half = CONTACT_HALF_EXTENTS if contact else np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0
     lower, upper = -half, half.copy()
     if phase == "weight_shift":
         if other_sole is None:
@@ -127,10 +134,10 @@ def capturing_foothold(
     if int(samples) < 2:
         raise InputError(f"samples must be >= 2, got {samples}")
     lam = np.linspace(1.0, 0.0, int(samples), endpoint=False)[:, None]
-    lower = (cp - (1.0 - lam) * _CONTACT_HALF) / lam - _CONTACT_HALF
-    upper = (cp + (1.0 - lam) * _CONTACT_HALF) / lam + _CONTACT_HALF
+    lower = (cp - (1.0 - lam) * CONTACT_HALF_EXTENTS) / lam - CONTACT_HALF_EXTENTS
+    upper = (cp + (1.0 - lam) * CONTACT_HALF_EXTENTS) / lam + CONTACT_HALF_EXTENTS
     if within is not None:
-        box_lower, box_upper = _box(within, "within")
+        box_lower, box_upper = as_box(within, "within")
         lower, upper = np.maximum(lower, box_lower), np.minimum(upper, box_upper)
     feasible = np.all(lower <= upper, axis=1)
     if not np.any(feasible):
@@ -146,7 +153,10 @@ def double_support_holds(cp: np.ndarray, foothold: np.ndarray) -> bool:
     return bool(held is not None and np.allclose(held, foothold, rtol=0.0, atol=1e-12))
 
 
-def _box(box, name: str) -> tuple[np.ndarray, np.ndarray]:
+def as_box(box, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``box`` as a ``(lower, upper)`` pair of ``(2,)`` arrays (m; the first two entries of
+    each bound), ``lower <= upper``; :class:`~drake_manifold.errors.InputError` naming
+    ``name`` otherwise."""
     try:
         lower, upper = (np.asarray(b, dtype=float).reshape(-1)[:2] for b in box)
     except (TypeError, ValueError):
@@ -232,11 +242,9 @@ def replan_swing(
     the manifold's pose at ``x_m`` horizontally along ``smoothstep`` to the target while the
     height goes from ``x_m``'s to the ground (with a small arc if the foot still has far to
     go), touch-down exactly at ``(target, 0)``. Raises
-    :class:`~drake_manifold.humanoid.planning.step_planner.PlanningError` when the manifold cannot
-    carry it.
+    :class:`~drake_manifold.humanoid.planning.step_planner.PlanningError` when the
+    manifold cannot carry it.
     """
-    from drake_manifold.humanoid.planning.step_planner import TASK_TOL
-
     start_time = time.perf_counter()
     q_measured = as_array(q_measured, "q_measured", (19,))
     target = as_array(target, "target", (2,))
@@ -298,9 +306,6 @@ def replan_weight_shift(
     manifold's pose at the measured task value ``(dx, dy, s)`` of ``q_measured`` (``(19,)``,
     rad) along ``s -> 1`` (``smoothstep``, the other foot planted) to ``q_lift_off``
     (``(19,)``, the planned swing's first pose, which the path ends at exactly)."""
-    from drake_manifold.humanoid.planning.step_planner import TASK_TOL
-    from drake_manifold.humanoid.robot.kinematics import weight_shift_task_from
-
     start_time = time.perf_counter()
     q_measured = as_array(q_measured, "q_measured", (19,))
     q_lift_off = as_array(q_lift_off, "q_lift_off", (19,))

@@ -1,0 +1,283 @@
+"""The learnt phase manifolds as the step planner places its via points on them (left
+stance): :class:`PhaseModel` (the demo anchors, their transport along the manifold, the
+chart's poses and the projection onto the task values), :func:`shepard_weights`, the
+tolerances of every via point and :class:`PlanningError`, raised when a manifold cannot
+carry a plan.
+
+Shared by :mod:`~drake_manifold.humanoid.planning.step_planner` and
+:mod:`~drake_manifold.humanoid.planning.reactive`; the method is in docs/DESIGN.md §5.2.
+Shapes and units: poses ``(n, 19)`` joint angles (rad,
+:data:`~drake_manifold.humanoid.robot.model.JOINT_NAMES` order); task values ``(n, 3)`` in the
+stance-sole frame (m, and the dimensionless ``s`` for the weight shift).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial import cKDTree
+
+from drake_manifold.errors import InputError
+from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, weight_shift_task_from
+from drake_manifold.humanoid.robot.model import JOINT_NAMES
+from drake_manifold.humanoid.skills.task_space import smoothstep
+from drake_manifold.planning.manifold import SkillManifold
+
+__all__ = ["ACCEPT_TOL", "TASK_TOL", "PhaseModel", "PlanningError", "shepard_weights"]
+
+_D = len(JOINT_NAMES)
+
+#: Task-space tolerance of every planned via point (m, and units of ``s``).
+TASK_TOL = 1e-9
+#: Largest task error (m, or units of ``s``) accepted when the projection stalls short of
+#: :data:`TASK_TOL`; beyond it the plan is refused (:class:`PlanningError`).
+ACCEPT_TOL = 1e-7
+
+
+class PlanningError(InputError):
+    """The learnt manifold could not carry a plan (a query far outside the demos)."""
+
+
+def shepard_weights(dist: np.ndarray) -> np.ndarray:
+    """Weights ``(..., K)`` of the ``K`` nearest of ``K + 1`` neighbours at distances ``dist``
+    ``(..., K + 1)`` (sorted): ``∝ 1/d_j − 1/d_{K+1}``, normalised. They vanish as a neighbour
+    becomes as far as the (K+1)-th, so they vary continuously with the query; a neighbour
+    at distance 0 takes all the weight."""
+    d = np.maximum(dist, 1e-15)
+    w = (d[..., -1:] - d[..., :-1]) / (d[..., :-1] * d[..., -1:])
+    total = w.sum(axis=-1, keepdims=True)
+    flat = total[..., 0] <= 0.0  # all K + 1 equidistant: equal weights
+    w[flat] = 1.0
+    return w / w.sum(axis=-1, keepdims=True)
+
+
+class PhaseModel:
+    """What the planner precomputes for one phase manifold (left stance): the demo poses
+    ``q`` ``(N, 19)``, their task values ``x`` ``(N, 3)`` and the tangent map
+    ``G = H (J H)⁻¹`` ``(N, 19, 3)`` (joint change per unit task change along the learnt
+    manifold) at each of them; for the weight shift also one cubic spline in ``s`` per demo
+    trajectory (a fixed foothold) of ``q`` and ``G``."""
+
+    def __init__(
+        self,
+        kind: str,
+        manifold: SkillManifold,
+        kinematics: KHR1HVKinematics,
+        n_anchors: int,
+        trajectory: np.ndarray | None,
+    ):
+        self.kind = kind
+        self.manifold = manifold
+        self.field = manifold.model
+        self.kinematics = kinematics
+        self.n_anchors = n_anchors
+        self.q = np.asarray(manifold.support_q, dtype=float)
+        self.x = np.asarray(manifold.support_x, dtype=float)
+        if self.q.shape[1] != _D or self.x.shape[1] != 3:
+            raise InputError(
+                f"{kind} manifold: expected 19-D poses and 3-D task values, got "
+                f"{self.q.shape[1]} and {self.x.shape[1]}"
+            )
+        self.G = self.tangent_map(self.q)
+        if kind == "swing":
+            self.tree = cKDTree(self.x)
+            return
+        # Weight shift: the demo trajectories, each at one foothold, s from 0 to 1.
+        if trajectory is None:
+            raise InputError("the weight-shift manifold needs the demos' trajectory ids")
+        trajectory = np.asarray(trajectory, dtype=int)
+        footholds, self.splines = [], []
+        for t in np.unique(trajectory):
+            idx = np.flatnonzero(trajectory == t)
+            idx = idx[np.argsort(self.x[idx, 2])]
+            if len(idx) < 4:
+                continue
+            footholds.append(self.x[idx, :2].mean(axis=0))
+            values = np.concatenate([self.q[idx], self.G[idx].reshape(len(idx), -1)], axis=1)
+            self.splines.append(CubicSpline(self.x[idx, 2], values, bc_type="natural"))
+        if len(footholds) <= n_anchors:
+            raise InputError(
+                f"the weight-shift manifold has {len(footholds)} demo trajectories; "
+                f"n_anchors={n_anchors} needs at least {n_anchors + 1}"
+            )
+        self.footholds = np.array(footholds)
+
+    # --- kinematics on the learnt manifold ---------------------------------------------
+    def task_and_jacobian(self, Q: np.ndarray):
+        return self.kinematics.task(self.kind, Q, "left", jacobian=True)
+
+    def task(self, Q: np.ndarray) -> np.ndarray:
+        return self.kinematics.task(self.kind, Q, "left", jacobian=False)[0]
+
+    def tangent_map(self, Q: np.ndarray, J: np.ndarray | None = None) -> np.ndarray:
+        """``G = H (J H)⁻¹`` ``(N, 19, 3)`` at poses ``Q`` ``(N, 19)``."""
+        if J is None:
+            _, J = self.task_and_jacobian(Q)
+        H = self.field.tangent_basis(Q)
+        return H @ np.linalg.inv(J @ H)
+
+    # --- anchors -------------------------------------------------------------------------
+    def anchors(self, X: np.ndarray):
+        """Demo anchors of task values ``X`` ``(n, 3)``: poses ``(n, K, 19)``, their task
+        values ``(n, K, 3)``, tangent maps ``(n, K, 19, 3)``, weights ``(n, K)`` and the
+        distance (task units) to the nearest anchor ``(n,)``."""
+        K = self.n_anchors
+        n = len(X)
+        if self.kind == "swing":
+            dist, idx = self.tree.query(X, k=K + 1)
+            idx = idx[:, :K]
+            return self.q[idx], self.x[idx], self.G[idx], shepard_weights(dist), dist[:, 0]
+        # Weight shift: the K trajectories of the nearest footholds, all at each via
+        # point's s (the footholds of one phase are all the same).
+        foot = X[:, :2].mean(axis=0)
+        dist = np.linalg.norm(self.footholds - foot, axis=1)
+        order = np.argsort(dist)[: K + 1]
+        weights = np.broadcast_to(shepard_weights(dist[order]), (n, K))
+        s = X[:, 2]
+        values = np.stack([self.splines[j](s) for j in order[:K]], axis=1)  # (n, K, 76)
+        A = values[..., :_D]
+        GA = values[..., _D:].reshape(n, K, _D, 3)
+        XA = np.empty((n, K, 3))
+        XA[..., :2] = self.footholds[order[:K]]
+        XA[..., 2] = s[:, None]
+        return A, XA, GA, weights, np.full(n, dist[order[0]])
+
+    def transport(self, X: np.ndarray):
+        """Poses on the learnt manifold for task values ``X`` ``(n, 3)``, moved along the
+        manifold from the demo anchors and blended. Returns ``Q`` ``(n, 19)``, the tangent
+        maps ``G`` ``(n, 19, 3)`` and Jacobians ``J`` ``(n, 3, 19)`` near ``Q``, and the
+        distance to the nearest anchor ``(n,)``.
+
+        Each anchor ``a`` (task value ``x_a``, tangent map ``G_a``) is moved to ``x`` with
+        one Heun step of ``dq/dλ = G(q) (x − x_a)`` (trapezoidal: ``G`` at ``a`` and at the
+        Euler point ``q₁ = a + G_a Δx``), then corrected onto ``f(q) = x`` with the
+        linearisation at ``q₁``: one batched kinematics and tangent evaluation for all
+        anchors.
+        """
+        n = len(X)
+        A, XA, GA, W, dist = self.anchors(X)
+        K = A.shape[1]
+        A, XA, GA = A.reshape(n * K, _D), XA.reshape(n * K, 3), GA.reshape(n * K, _D, 3)
+        Xr = np.repeat(X, K, axis=0)
+        dx = (Xr - XA)[:, :, None]
+        q1 = A + (GA @ dx)[:, :, 0]
+        f1, J1 = self.task_and_jacobian(q1)
+        G1 = self.tangent_map(q1, J1)
+        q2 = A + 0.5 * ((GA + G1) @ dx)[:, :, 0]
+        r = Xr - f1 - (J1 @ (q2 - q1)[:, :, None])[:, :, 0]
+        q3 = q2 + (G1 @ r[:, :, None])[:, :, 0]
+        Wf = W.reshape(n, K, 1)
+        Q = np.sum(Wf * q3.reshape(n, K, _D), axis=1)
+        G = np.sum(Wf[..., None] * G1.reshape(n, K, _D, 3), axis=1)
+        J = np.sum(Wf[..., None] * J1.reshape(n, K, 3, _D), axis=1)
+        return Q, G, J, dist
+
+    def place(self, X: np.ndarray, chart=None):
+        """Poses for task values ``X`` ``(n, 3)``: :meth:`transport` from the demo anchors,
+        or with ``chart`` :meth:`from_chart`; same returns, but no anchor distance
+        (``None``) from the chart."""
+        if chart is None:
+            return self.transport(X)
+        return (*self.from_chart(chart, X), None)
+
+    def from_chart(self, chart, X: np.ndarray):
+        """Poses for task values ``X`` ``(n, 3)`` from a sensitivity chart of this phase:
+        ``Q`` ``(n, 19)``, the chart's tangent maps ``G`` ``(n, 19, 3)`` and the task
+        Jacobians ``J`` ``(n, 3, 19)`` at ``Q``, as :meth:`transport` returns them. The poses
+        are the chart's after one chord step
+        (:meth:`~drake_manifold.humanoid.planning.phase_chart.PhaseChart.first_step`), checked by
+        :meth:`project` (which moves them on or refuses them beyond :data:`ACCEPT_TOL`)."""
+        return chart.first_step(X)
+
+    def project(
+        self,
+        Q: np.ndarray,
+        X: np.ndarray,
+        G: np.ndarray,
+        tol: float,
+        free: slice,
+    ):
+        """Move the poses ``Q[free]`` along the manifold onto their task values ``X[free]``:
+        chord steps ``q ← q + G (x − f(q))`` with the tangent maps ``G`` ``(n, 19, 3)`` of
+        the transport (the poses are already within ~1e-6 of their task values), then full
+        Newton steps with fresh tangent maps if the chord steps stall. Returns the poses and
+        their relative kinematics (no Jacobians)."""
+        Q = Q.copy()
+        rel = self.kinematics.relative(Q, "left", jacobians=False)
+        previous = np.inf
+        for _ in range(6):
+            err = X[free] - self._task_from(rel, False)[0][free]
+            norm = float(np.max(np.abs(err), initial=0.0))
+            if norm <= tol:
+                break
+            if norm > 0.1 * previous:
+                _, J = self.task_and_jacobian(Q[free])
+                G = G.copy()
+                G[free] = self.tangent_map(Q[free], J)
+            previous = norm
+            Q[free] += (G[free] @ err[:, :, None])[:, :, 0]
+            rel = self.kinematics.relative(Q, "left", jacobians=False)
+        else:
+            err = X[free] - self._task_from(rel, False)[0][free]
+            norm = float(np.max(np.abs(err), initial=0.0))
+        if not norm <= ACCEPT_TOL:
+            raise PlanningError(
+                f"{self.kind}: the via points could not be placed on the learnt manifold (task "
+                f"error {norm:.3g} after projection); the query is too far from the demos"
+            )
+        return Q, rel
+
+    def _task_from(self, rel, jacobian: bool):
+        if self.kind == "swing":
+            return rel.p, rel.Jp
+        return weight_shift_task_from(rel, jacobian)
+
+    def path(
+        self,
+        X: np.ndarray,
+        tol: float,
+        q_first: np.ndarray | None = None,
+        q_last: np.ndarray | None = None,
+        chart=None,
+    ):
+        """Via points on the manifold for the task path ``X`` ``(n, 3)``: transported from
+        the demo anchors, or, with ``chart`` (a fitted
+        :class:`~drake_manifold.humanoid.planning.phase_chart.PhaseChart` of this phase), the
+        chart's poses (:meth:`from_chart`); then :meth:`join`, which returns the via points
+        ``(n, 19)``, the relative kinematics at them and the distance to the nearest demo
+        anchor of each via point ``(n,)`` (``None`` with ``chart``)."""
+        return self.join(self.place(X, chart), X, tol, q_first, q_last)
+
+    def join(
+        self,
+        placed: tuple,
+        X: np.ndarray,
+        tol: float,
+        q_first: np.ndarray | None = None,
+        q_last: np.ndarray | None = None,
+    ):
+        """The via points of :meth:`path` from the poses ``placed`` (:meth:`place`'s returns)
+        for the task path ``X`` ``(n, 3)``.
+
+        With ``q_first``/``q_last`` the path starts/ends exactly there: the difference
+        between the given pose and the manifold's own pose of ``X[0]``/``X[-1]`` is faded
+        out along the path (only its part normal to the manifold, so the task values
+        stay), and the fixed ends are not moved by the projection."""
+        Q, G, J, dist = placed
+        Q = Q.copy()
+        n = len(X)
+        ramp = smoothstep(np.linspace(0.0, 1.0, n))
+        start, stop = 0, n
+        for q_end, weight, index in ((q_first, 1.0 - ramp, 0), (q_last, ramp, n - 1)):
+            if q_end is None:
+                continue
+            delta = q_end - Q[index]
+            normal = delta[None, :] - (G @ (J @ delta)[:, :, None])[:, :, 0]  # (n, 19)
+            Q += weight[:, None] * normal
+            Q[index] = q_end
+        if q_first is not None:
+            start = 1
+        if q_last is not None:
+            stop = n - 1
+        Q, rel = self.project(Q, X, G, tol, slice(start, stop))
+        return Q, rel, dist
