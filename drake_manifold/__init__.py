@@ -45,6 +45,7 @@ from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.learning.selection import select_model
 from drake_manifold.pipeline import (
     LearnSettings,
+    check_demos_for,
     grid_goal_paths,
     learn_manifold,
     load_skill,
@@ -94,6 +95,7 @@ __all__ = [
     "UnreachableGoalError",
     "__version__",
     "build_neighbourhood_graph",
+    "check_demos_for",
     "compare_skill",
     "diagnose_creases",
     "learn_creased_manifold",

@@ -146,7 +146,7 @@ def add_figures(sub) -> None:
 
 
 def add_swing_mode(parser: argparse.ArgumentParser) -> None:
-    from drake_manifold.humanoid.planning.step_planner import SWING_MODES
+    from drake_manifold.humanoid.planning import SWING_MODES
 
     parser.add_argument(
         "--swing-mode",

@@ -12,6 +12,7 @@ from drake_manifold import (
     InputError,
     LearnSettings,
     SkillManifold,
+    check_demos_for,
     evaluate_manifold,
     learn_manifold,
     load_skill,
@@ -25,7 +26,6 @@ from drake_manifold.cli._common import (
     write_protocol_report,
 )
 from drake_manifold.evaluation import load_report
-from drake_manifold.pipeline import check_demos_for  # not exported by the root face
 from drake_manifold.utils import check_output_dir, check_output_file, positive_int
 
 

@@ -48,7 +48,7 @@ FILE_KINDS = {
 
 def add_commands(commands) -> None:
     """Register ``walk`` on the top-level subparsers."""
-    from drake_manifold.humanoid.planning.step_planner import PHASE_MODELS
+    from drake_manifold.humanoid.planning import PHASE_MODELS
 
     walk = commands.add_parser(
         "walk",

@@ -70,7 +70,8 @@ if TYPE_CHECKING:
         parse_push,
         random_pushes,
     )
-    from drake_manifold.humanoid.systems.planner import ManifoldStepPlanner, ReplanRecord
+    from drake_manifold.humanoid.systems.planner import ManifoldStepPlanner
+    from drake_manifold.humanoid.systems.planner_state import ReplanRecord
 
 #: Names loaded on first use, by module (they pull in the simulation and Meshcat).
 _LAZY = {
@@ -90,7 +91,7 @@ _LAZY = {
     "WalkStart": "drake_manifold.humanoid.systems.diagram",
     "build_walk_diagram": "drake_manifold.humanoid.systems.diagram",
     "ManifoldStepPlanner": "drake_manifold.humanoid.systems.planner",
-    "ReplanRecord": "drake_manifold.humanoid.systems.planner",
+    "ReplanRecord": "drake_manifold.humanoid.systems.planner_state",
 }
 
 __getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())

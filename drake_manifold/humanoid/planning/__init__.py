@@ -36,12 +36,16 @@ from drake_manifold.humanoid.planning.reactive import (
     support_box,
 )
 from drake_manifold.humanoid.planning.step_planner import (
+    PHASE_MODELS,
+    SWING_MODES,
     PhasePlan,
     StepPlan,
     StepPlanner,
 )
 
 __all__ = [
+    "PHASE_MODELS",
+    "SWING_MODES",
     "CHORD_STEPS",
     "CONTACT_HALF_EXTENTS",
     "Footstep",

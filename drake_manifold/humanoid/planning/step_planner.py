@@ -60,10 +60,12 @@ if TYPE_CHECKING:
     from pydrake.trajectories import PiecewisePolynomial
 
 __all__ = [
+    "PHASE_MODELS",
     "PhasePlan",
     "PlanningError",  # raised by the planner; defined beside the phase models
     "StepPlan",
     "StepPlanner",
+    "SWING_MODES",
 ]
 
 _D = len(JOINT_NAMES)
