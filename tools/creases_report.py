@@ -7,9 +7,9 @@ Usage: python tools/creases_report.py [--out docs] [--trials 10]
 import argparse
 from pathlib import Path
 
+from drake_manifold.arm import ArmSettings
 from drake_manifold.arm.creased import compare_variants
-from drake_manifold.arm.experiment import ArmSettings
-from drake_manifold.io.files import dumps_strict
+from drake_manifold.io import dumps_strict
 
 
 def main() -> None:

@@ -6,10 +6,8 @@ Usage: python tools/make_figures.py [--out docs] [--arm-trials 10] [--humanoid-s
 import argparse
 from pathlib import Path
 
-from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
-from drake_manifold.arm.figures import draw_arm_figures
-from drake_manifold.humanoid.experiment.figures import draw_humanoid_figures
-from drake_manifold.humanoid.experiment.protocol import HumanoidSettings, run
+from drake_manifold.arm import ArmSettings, draw_arm_figures, evaluate, generate_demos, learn
+from drake_manifold.humanoid.experiment import HumanoidSettings, draw_humanoid_figures, run
 
 
 def main() -> None:

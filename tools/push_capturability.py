@@ -26,15 +26,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from drake_manifold.errors import DrakeManifoldError  # noqa: E402
-from drake_manifold.humanoid.experiment.capturability import (  # noqa: E402
+from drake_manifold import DrakeManifoldError  # noqa: E402
+from drake_manifold.humanoid.experiment import (  # noqa: E402
     VERDICTS,
     format_capturability,
     push_capturability,
 )
-from drake_manifold.humanoid.robot.model import SOLE_SUPPORT_HALF_EXTENTS  # noqa: E402
-from drake_manifold.utils.validation import check_output_file  # noqa: E402
-from drake_manifold.visualization.figures import save_figure  # noqa: E402
+from drake_manifold.humanoid.robot import SOLE_SUPPORT_HALF_EXTENTS  # noqa: E402
+from drake_manifold.utils import check_output_file  # noqa: E402
+from drake_manifold.visualization import save_figure  # noqa: E402
 
 CM = 100.0
 COLOURS = dict(

@@ -18,10 +18,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from drake_manifold.humanoid.planning.step_planner import StepPlanner  # noqa: E402
-from drake_manifold.humanoid.sim.walk import run_walk  # noqa: E402
-from drake_manifold.humanoid.systems.disturbances import parse_push  # noqa: E402
-from drake_manifold.io.files import write_atomic_bytes  # noqa: E402
+from drake_manifold.humanoid import StepPlanner, parse_push, run_walk  # noqa: E402
+from drake_manifold.io import write_atomic_bytes  # noqa: E402
 
 
 def main() -> None:

@@ -24,8 +24,8 @@ import warnings
 
 import numpy as np
 
-from drake_manifold.io.files import write_json
-from drake_manifold.planning.manifold import OutsideSupportWarning
+from drake_manifold import OutsideSupportWarning
+from drake_manifold.io import write_json
 
 MODES = ("tangents", "analytic")
 
@@ -48,7 +48,7 @@ def plan_in_mode(planner, mode: str, job):
 
 def _jobs(planner, seeds: list[int]) -> list[tuple[str, tuple]]:
     """The bench's steps as ``(kind, (stance, q_start, target))``."""
-    from drake_manifold.humanoid.experiment.baselines import step_goals
+    from drake_manifold.humanoid.experiment import step_goals
 
     jobs = []
     for kind in ("interp", "extrap"):
@@ -82,7 +82,7 @@ def _rounds(planner, jobs: list, rounds: int) -> tuple[dict, dict]:
 
 def timings(rounds: int, seeds: list[int]) -> dict:
     """Median times (ms) per mode, their ratios and the largest path difference."""
-    from drake_manifold.humanoid.planning.step_planner import StepPlanner
+    from drake_manifold.humanoid import StepPlanner
 
     planner = StepPlanner.default()
     try:

@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 
-from drake_manifold.humanoid.sim.walk import walk_benchmark
+from drake_manifold.humanoid.sim import walk_benchmark
 
 
 def main() -> int:
