@@ -7,8 +7,7 @@ Usage: python tools/creases_report.py [--out docs] [--trials 10]
 import argparse
 from pathlib import Path
 
-from drake_manifold.arm import ArmSettings
-from drake_manifold.arm.creased import compare_variants
+from drake_manifold.arm import ArmSettings, compare_variants
 from drake_manifold.io import dumps_strict
 
 

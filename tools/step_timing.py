@@ -4,7 +4,7 @@ tangent interpolant against its analytic Jacobian, interleaved in one process.
 Usage: python tools/step_timing.py [--rounds 3] [--seeds 0 1 2] [--json out.json]
 
 The queries are ``drake-manifold bench --baselines``'s (10 interpolation and 10
-extrapolation steps per seed, :func:`~drake_manifold.humanoid.experiment.baselines.step_goals`). Before
+extrapolation steps per seed, :func:`~drake_manifold.humanoid.experiment.step_goals`). Before
 every step an 8 MB copy evicts the caches, as the optimiser's solves do between the bench's
 steps. Each round plans every step twice, once per mode, in alternating order:
 ``tangents`` (the shipped planner: poses and tangents from one product,

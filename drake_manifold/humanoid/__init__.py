@@ -38,7 +38,13 @@ from drake_manifold.humanoid.robot.model import (
     nominal_pose,
     set_pose,
 )
-from drake_manifold.humanoid.shipped import load_default_sensitivities, write_sensitivities
+from drake_manifold.humanoid.shipped import (
+    load_default_demos,
+    load_default_manifolds,
+    load_default_sensitivities,
+    shipped_phase_charts,
+    write_sensitivities,
+)
 from drake_manifold.humanoid.skills.sensitivities import (
     PhaseSensitivities,
     load_sensitivities,
@@ -124,6 +130,8 @@ __all__ = [
     "footsteps_from_targets",
     "footsteps_to_goal",
     "joint_position_indices",
+    "load_default_demos",
+    "load_default_manifolds",
     "load_default_sensitivities",
     "load_footsteps",
     "load_sensitivities",
@@ -140,6 +148,7 @@ __all__ = [
     "run_default_walk",
     "run_walk",
     "set_pose",
+    "shipped_phase_charts",
     "smoothstep",
     "swing_goals",
     "weight_shift_goals",
