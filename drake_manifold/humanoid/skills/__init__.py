@@ -3,19 +3,9 @@ stepping programs (``programs``), demo generation (``stepping``) and the optimis
 sensitivities at the demos (``sensitivities``).
 """
 
-from drake_manifold.humanoid.skills.programs import (
-    COM_SUPPORT_MARGIN_MIN,
-    COM_TOL,
-    FOOTHOLD_TOL,
-    JOINT_LIMIT_TOL,
-    LEG_DISTANCE_MIN,
-    SOLE_ANGLE_TOL,
-    StepPoseProgram,
-    SwingSkill,
-    WeightShiftSkill,
-    constraint_violations,
-    support_polygon_margin,
-)
+from typing import TYPE_CHECKING
+
+from drake_manifold._lazy import lazy_names
 from drake_manifold.humanoid.skills.sensitivities import (
     DIFFERENCE_STEPS,
     SENSITIVITY_KIND,
@@ -23,21 +13,6 @@ from drake_manifold.humanoid.skills.sensitivities import (
     demos_fingerprint,
     load_sensitivities,
     phase_sensitivities,
-)
-from drake_manifold.humanoid.skills.stepping import (
-    DEMOS_MANIFEST,
-    check_demo_constraints,
-    check_one_run,
-    check_phase,
-    demo_goals,
-    generate_step_demos,
-    load_step_demos,
-    mirror_demo_set,
-    phase_continuity,
-    phase_skill_factory,
-    sample_footholds,
-    solve_phase,
-    write_step_demos,
 )
 from drake_manifold.humanoid.skills.task_space import (
     MAX_CLEARANCE,
@@ -61,6 +36,66 @@ from drake_manifold.humanoid.skills.task_space import (
     swing_goals,
     weight_shift_goals,
 )
+
+if TYPE_CHECKING:
+    from drake_manifold.humanoid.skills.programs import (
+        COM_SUPPORT_MARGIN_MIN,
+        COM_TOL,
+        FOOTHOLD_TOL,
+        JOINT_LIMIT_TOL,
+        LEG_DISTANCE_MIN,
+        SOLE_ANGLE_TOL,
+        StepPoseProgram,
+        SwingSkill,
+        WeightShiftSkill,
+        constraint_violations,
+        support_polygon_margin,
+    )
+    from drake_manifold.humanoid.skills.stepping import (
+        DEMOS_MANIFEST,
+        check_demo_constraints,
+        check_one_run,
+        check_phase,
+        demo_goals,
+        generate_step_demos,
+        load_step_demos,
+        mirror_demo_set,
+        phase_continuity,
+        phase_skill_factory,
+        sample_footholds,
+        solve_phase,
+        write_step_demos,
+    )
+
+#: Names loaded on first use (the Drake stepping programs and the demo generator, which
+#: planning does not need).
+_LAZY = {
+    "COM_SUPPORT_MARGIN_MIN": "drake_manifold.humanoid.skills.programs",
+    "COM_TOL": "drake_manifold.humanoid.skills.programs",
+    "FOOTHOLD_TOL": "drake_manifold.humanoid.skills.programs",
+    "JOINT_LIMIT_TOL": "drake_manifold.humanoid.skills.programs",
+    "LEG_DISTANCE_MIN": "drake_manifold.humanoid.skills.programs",
+    "SOLE_ANGLE_TOL": "drake_manifold.humanoid.skills.programs",
+    "StepPoseProgram": "drake_manifold.humanoid.skills.programs",
+    "SwingSkill": "drake_manifold.humanoid.skills.programs",
+    "WeightShiftSkill": "drake_manifold.humanoid.skills.programs",
+    "constraint_violations": "drake_manifold.humanoid.skills.programs",
+    "support_polygon_margin": "drake_manifold.humanoid.skills.programs",
+    "DEMOS_MANIFEST": "drake_manifold.humanoid.skills.stepping",
+    "check_demo_constraints": "drake_manifold.humanoid.skills.stepping",
+    "check_one_run": "drake_manifold.humanoid.skills.stepping",
+    "check_phase": "drake_manifold.humanoid.skills.stepping",
+    "demo_goals": "drake_manifold.humanoid.skills.stepping",
+    "generate_step_demos": "drake_manifold.humanoid.skills.stepping",
+    "load_step_demos": "drake_manifold.humanoid.skills.stepping",
+    "mirror_demo_set": "drake_manifold.humanoid.skills.stepping",
+    "phase_continuity": "drake_manifold.humanoid.skills.stepping",
+    "phase_skill_factory": "drake_manifold.humanoid.skills.stepping",
+    "sample_footholds": "drake_manifold.humanoid.skills.stepping",
+    "solve_phase": "drake_manifold.humanoid.skills.stepping",
+    "write_step_demos": "drake_manifold.humanoid.skills.stepping",
+}
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 __all__ = [
     "COM_SUPPORT_MARGIN_MIN",
