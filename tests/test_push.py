@@ -28,6 +28,7 @@ from drake_manifold.humanoid.planning.reactive import (
 )
 from drake_manifold.humanoid.planning.step_planner import StepPlanner
 from drake_manifold.humanoid.robot.model import add_ground, add_khr1hv
+from drake_manifold.humanoid.sim.scenario import WalkScenario
 from drake_manifold.humanoid.sim.walk import run_walk
 from drake_manifold.humanoid.systems.diagram import WalkStart
 from drake_manifold.humanoid.systems.disturbances import Push, PushSource, parse_push, random_pushes
@@ -174,7 +175,7 @@ def test_unreachable_goal_is_refused_before_the_simulation(planner, monkeypatch,
 
     monkeypatch.setattr(walk, "build_walk_diagram", no_simulation)
     with pytest.raises(UnreachableGoalError):
-        run_walk(goal=(2.0, 0.5), planner=planner, progress=False)
+        run_walk(WalkScenario(goal=(2.0, 0.5)), planner=planner, progress=False)
     assert main(["walk", "--to", "2,0.5", "--no-progress"]) == 1
     assert "cannot be reached" in capsys.readouterr().err
     assert main(["walk", "--to", "0.3", "--no-progress"]) == 1
@@ -216,10 +217,13 @@ def test_footstep_files_with_bad_rows_are_refused_naming_the_row(planner, tmp_pa
 def pushed_walks(planner):
     """One step (seed 7) pushed sideways at mid swing: 0.3 N s outwards is recovered,
     1.5 N s towards the swing foot falls."""
-    kwargs = dict(steps=1, seed=7, planner=planner, progress=False, final_hold=0.6, reactive=True)
-    soft = run_walk(pushes=[Push(1.8, (0.0, 3.0, 0.0))], **kwargs)
-    hard = run_walk(pushes=[Push(1.75, (0.0, -15.0, 0.0))], **kwargs)
-    return soft, hard
+    fields = dict(steps=1, seed=7, final_hold=0.6, reactive=True)
+    soft = WalkScenario(pushes=[Push(1.8, (0.0, 3.0, 0.0))], **fields)
+    hard = WalkScenario(pushes=[Push(1.75, (0.0, -15.0, 0.0))], **fields)
+    return (
+        run_walk(soft, planner=planner, progress=False),
+        run_walk(hard, planner=planner, progress=False),
+    )
 
 
 def test_a_soft_push_is_recovered(pushed_walks, tmp_path):
@@ -252,7 +256,8 @@ def test_an_inward_push_in_early_swing_lands_as_planned(planner):
     moved the foothold out and landed within 0.35 s, and the landing threw the robot
     over the stance sole (seed 0, 0.75 N s)."""
     push = Push(1.45, (0.0, -7.5, 0.0))
-    walk = run_walk(steps=2, seed=0, planner=planner, pushes=[push], reactive=True, progress=False)
+    scenario = WalkScenario(steps=2, seed=0, pushes=[push], reactive=True)
+    walk = run_walk(scenario, planner=planner, progress=False)
     assert walk["fell"] is False and walk["error"] is None
     assert walk["max_torso_tilt_deg"] > 10.0  # a real push
     assert not any("capture_point" in r["reasons"] for r in walk["replans"])

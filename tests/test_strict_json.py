@@ -70,9 +70,11 @@ def test_demo_summary_and_manifest_are_strict(tmp_path, capsys):
 
 def test_a_falling_walk_writes_strict_json_and_a_consistent_max_tilt(tmp_path, monkeypatch):
     from drake_manifold.humanoid.sim import walk
+    from drake_manifold.humanoid.sim.scenario import WalkScenario
 
     monkeypatch.setattr(walk, "FALL_TILT_DEG", 0.5)  # "falls" at once: a short simulation
-    summary = walk.run_walk(steps=1, seed=0, json_path=tmp_path / "w.json", progress=False)
+    scenario = WalkScenario(steps=1, seed=0, json_path=tmp_path / "w.json")
+    summary = walk.run_walk(scenario, progress=False)
     loaded = strict_load(tmp_path / "w.json")
     assert loaded["fell"] and "torso tilt" in loaded["fall_reason"]
     reason_tilt = float(re.search(r"torso tilt ([\d.]+) deg", summary["fall_reason"]).group(1))

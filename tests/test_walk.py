@@ -17,6 +17,7 @@ from drake_manifold.evaluation.bars import WALK_FOOTHOLD_ERROR_BAR_M, WALK_PLANN
 from drake_manifold.humanoid.planning.footsteps import footsteps_from_targets, random_footsteps
 from drake_manifold.humanoid.planning.step_planner import StepPlanner
 from drake_manifold.humanoid.robot.model import actuator_joint_order, sole_frame
+from drake_manifold.humanoid.sim.scenario import WalkScenario
 from drake_manifold.humanoid.sim.walk import (
     DEFAULT_HTML,
     DEFAULT_JSON,
@@ -40,15 +41,8 @@ def short_walk(planner, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("walk")
     viewer = page_meshcat()
-    summary = run_walk(
-        steps=3,
-        seed=1,
-        planner=planner,
-        meshcat=viewer,
-        html=out / "walk.html",
-        json_path=out / "walk.json",
-        progress=False,
-    )
+    scenario = WalkScenario(steps=3, seed=1, html=out / "walk.html", json_path=out / "walk.json")
+    summary = run_walk(scenario, planner=planner, meshcat=viewer, progress=False)
     # The same recording with the robot hidden: the reference for the robot's pixels.
     viewer.SetProperty("/drake/visualizer/khr1hv", "visible", False)
     (out / "walk_robot_hidden.html").write_text(viewer.StaticHtml())
@@ -149,7 +143,7 @@ def test_html_recording_shows_the_scene_in_headless_chromium(short_walk, tmp_pat
 def test_walk_on_a_user_list_of_footholds(planner):
     start = WalkStart.default("left")
     targets = [(0.015, -0.04), (0.03, 0.04)]
-    summary = run_walk(footholds=targets, planner=planner, progress=False)
+    summary = run_walk(WalkScenario(footholds=targets), planner=planner, progress=False)
     assert not summary["fell"] and summary["steps_completed"] == 2
     assert summary["seed"] is None
     assert [s["target_world_m"] for s in summary["steps"]] == [list(t) for t in targets]
@@ -203,7 +197,7 @@ def test_a_refused_step_stops_the_walk_and_is_reported(planner):
                 raise UnreachableGoalError("out of reach (test)")
             return self.inner.plan_step(q_start, stance, target)
 
-    summary = run_walk(steps=3, planner=Refusing(planner), progress=False)
+    summary = run_walk(WalkScenario(steps=3), planner=Refusing(planner), progress=False)
     assert "UnreachableGoalError: out of reach (test)" in summary["error"]
     assert not summary["fell"]
     # The first step landed before the refusal and is measured.

@@ -67,9 +67,9 @@ PLANNERS = {"reactive": True, "per_step": False}
 
 def walk_timing(**walk_kwargs: Any) -> dict[str, float]:
     """The walk's schedule (s) for :func:`push_time`: ``settle``, ``period`` (one step),
-    ``weight_shift`` and ``swing``, from the :func:`~drake_manifold.humanoid.sim.walk.run_walk`
-    options ``phase_durations``, ``settle_duration`` and ``dwell_duration`` (defaults where
-    absent)."""
+    ``weight_shift`` and ``swing``, from the
+    :class:`~drake_manifold.humanoid.sim.scenario.WalkScenario` fields ``phase_durations``,
+    ``settle_duration`` and ``dwell_duration`` (defaults where absent)."""
     from drake_manifold.humanoid.systems.diagram import (
         DEFAULT_DWELL,
         DEFAULT_PHASE_DURATIONS,
@@ -101,18 +101,13 @@ def push_survives(
     push: Push, reactive: bool, seed: int, steps: int, planner, **walk_kwargs: Any
 ) -> tuple[bool, dict[str, Any]]:
     """Simulate a random walk (``seed``, ``steps``) with one ``push``; ``(survived,
-    summary)``: survived = no fall and no refused step."""
+    summary)``: survived = no fall and no refused step. ``walk_kwargs`` are more
+    :class:`~drake_manifold.humanoid.sim.scenario.WalkScenario` fields."""
+    from drake_manifold.humanoid.sim.scenario import WalkScenario
     from drake_manifold.humanoid.sim.walk import run_walk
 
-    summary = run_walk(
-        steps=steps,
-        seed=seed,
-        planner=planner,
-        pushes=[push],
-        reactive=reactive,
-        progress=False,
-        **walk_kwargs,
-    )
+    scenario = WalkScenario(steps=steps, seed=seed, pushes=[push], reactive=reactive, **walk_kwargs)
+    summary = run_walk(scenario, planner=planner, progress=False)
     return (not summary["fell"] and not summary["error"]), summary
 
 
@@ -157,7 +152,7 @@ def push_benchmark(
         steps: steps of each walk (the push lands in step ``push_step``).
         planner: the step planner (default ``StepPlanner.default()``).
         json_path: also write the result here (strict JSON).
-        walk_kwargs: more :func:`~drake_manifold.humanoid.sim.walk.run_walk` options.
+        walk_kwargs: more :class:`~drake_manifold.humanoid.sim.scenario.WalkScenario` fields.
 
     Returns a dict with ``cells`` (per phase and direction: each planner's survived impulse
     per seed and its median (N s), the ratio of the medians), ``ratio_min``,

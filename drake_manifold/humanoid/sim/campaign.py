@@ -193,15 +193,14 @@ def campaign_walk(
     ``settings`` (its ``files`` empty: the caller writes the files); ``html`` is the
     recording's page when ``policy`` asks for one. The planner is built once per worker
     thread."""
+    from drake_manifold.humanoid.sim.scenario import WalkScenario
     from drake_manifold.humanoid.sim.walk import run_walk
 
     planner = cached(_default_planner)
 
     def walk(html: Path | None) -> dict:
-        summary = run_walk(
-            steps=settings.steps, seed=seed, planner=planner, progress=False,
-            sim=settings.sim, html=html,
-        )  # fmt: skip
+        scenario = WalkScenario(steps=settings.steps, seed=seed, sim=settings.sim, html=html)
+        summary = run_walk(scenario, planner=planner, progress=False)
         summary["files"] = {}
         return summary
 
@@ -565,6 +564,7 @@ def compare_simulations(
     largest horizontal distance between a step's landed sole under a preset and under the
     reference, over every step both completed).
     """
+    from drake_manifold.humanoid.sim.scenario import WalkScenario
     from drake_manifold.humanoid.sim.walk import run_walk
 
     sims = [SimulationSettings.named(p) for p in presets]
@@ -575,7 +575,8 @@ def compare_simulations(
     jobs = [(seed, sim) for seed in seeds for sim in sims]
     for seed, sim in progress_bar(jobs, "walks", enabled=show_progress):
         start = time.perf_counter()
-        summary = run_walk(steps=steps, seed=seed, planner=planner, progress=False, sim=sim)
+        scenario = WalkScenario(steps=steps, seed=seed, sim=sim)
+        summary = run_walk(scenario, planner=planner, progress=False)
         runs[sim.name].append((summary, time.perf_counter() - start))
     reference = sims[-1].name
     result: dict[str, Any] = {

@@ -1,5 +1,11 @@
 """The KHR-1HV walk as a Drake diagram: :func:`build_walk_diagram` and its Meshcat drawing.
 
+:func:`build_walk_diagram` composes one ``Add*`` function per part (each adds its systems
+to a ``DiagramBuilder`` and wires them, keyword arguments only, like Drake's
+``AddToBuilder``): :func:`AddWalkPlant` (plant, scene graph, ground, robot),
+:func:`AddStepPlanner` (footstep source and planner), :func:`AddPushSource`,
+:func:`AddStateLogger` and :func:`AddWalkVisualizer`.
+
 ::
 
     footstep source ──footsteps──► ManifoldStepPlanner ──desired_state──► plant
@@ -57,6 +63,12 @@ if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
 __all__ = [
+    "AddPushSource",
+    "AddStateLogger",
+    "AddStepPlanner",
+    "AddWalkPlant",
+    "AddWalkVisualizer",
+    "SetInitialPose",
     "WalkHandles",
     "WalkStart",
     "aim_camera",
@@ -208,66 +220,37 @@ def build_walk_diagram(
     weight_shift_duration, swing_duration = (float(d) for d in phase_durations)
 
     builder = DiagramBuilder()
-    config = MultibodyPlantConfig(
-        time_step=time_step, discrete_contact_approximation=contact_approximation
+    plant, scene_graph, model = AddWalkPlant(
+        builder=builder, time_step=time_step, contact_approximation=contact_approximation
     )
-    plant, scene_graph = AddMultibodyPlant(config, builder)
-    model = add_khr1hv(plant)
-    add_ground(plant)
-    plant.Finalize()
-
-    # Initial state: the planner's double-support pose, stance sole flat on the ground.
-    q_initial = np.asarray(
-        planner.initial_pose(start.stance, np.asarray(start.foothold, dtype=float), start.s),
-        dtype=float,
+    q_initial = SetInitialPose(plant=plant, model=model, planner=planner, start=start)
+    source, step_planner = AddStepPlanner(
+        builder=builder,
+        plant=plant,
+        model=model,
+        planner=planner,
+        footsteps=footsteps,
+        q_initial=q_initial,
+        weight_shift_duration=weight_shift_duration,
+        swing_duration=swing_duration,
+        dwell_duration=dwell_duration,
+        first_step_time=settle_duration,
+        compensate_droop=compensate_droop,
+        reanchor=reanchor,
+        reactive=reactive,
     )
-    scratch = plant.CreateDefaultContext()
-    X_WS = RigidTransform([start.stance_xy[0], start.stance_xy[1], 0.0])
-    set_pose(plant, scratch, q_initial, start.stance, X_WS, model=model)
-    plant.SetDefaultPositions(plant.GetPositions(scratch))
-
-    source = builder.AddNamedSystem("footstep_source", FootstepSource(footsteps))
-    step_planner = builder.AddNamedSystem(
-        "manifold_step_planner",
-        ManifoldStepPlanner(
-            step_planner=planner,
-            plant=plant,
-            model=model,
-            q_initial=q_initial,
-            weight_shift_duration=weight_shift_duration,
-            swing_duration=swing_duration,
-            dwell_duration=dwell_duration,
-            first_step_time=settle_duration,
-            compensate_droop=compensate_droop,
-            reanchor=reanchor,
-            reactive=reactive,
-        ),
-    )
-    builder.Connect(source.GetOutputPort("footsteps"), step_planner.GetInputPort("footsteps"))
-    builder.Connect(plant.get_state_output_port(), step_planner.GetInputPort("plant_state"))
-    builder.Connect(
-        step_planner.GetOutputPort("desired_state"), plant.get_desired_state_input_port(model)
-    )
-    push_source = None
-    if pushes is not None:
-        push_source = builder.AddNamedSystem(
-            "push_source", PushSource(plant=plant, model=model, pushes=pushes)
-        )
-        builder.Connect(
-            push_source.GetOutputPort("spatial_forces"),
-            plant.get_applied_spatial_force_input_port(),
-        )
-    else:
-        builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
-    state_log = LogVectorOutput(plant.get_state_output_port(), builder, log_period)
-    state_log.set_name("plant_state_log")
-
+    push_source = AddPushSource(builder=builder, plant=plant, model=model, pushes=pushes)
+    state_log = AddStateLogger(builder=builder, plant=plant, log_period=log_period)
     visualizer = None
     if meshcat is not None:
-        params = MeshcatVisualizerParams(role=Role.kIllustration, publish_period=publish_period)
-        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
-        draw_targets(meshcat, footsteps)
-        aim_camera(meshcat, footsteps, start)
+        visualizer = AddWalkVisualizer(
+            builder=builder,
+            scene_graph=scene_graph,
+            meshcat=meshcat,
+            footsteps=footsteps,
+            start=start,
+            publish_period=publish_period,
+        )
 
     diagram = builder.Build()
     diagram.set_name("khr1hv_walk")
@@ -288,6 +271,126 @@ def build_walk_diagram(
         push_source=push_source,
     )
     return diagram, handles
+
+
+# --------------------------------------------------------------------------------------
+# The parts of the diagram
+# --------------------------------------------------------------------------------------
+
+
+def AddWalkPlant(
+    *, builder: DiagramBuilder, time_step: float = 1e-3, contact_approximation: str = "sap"
+) -> tuple[MultibodyPlant, SceneGraph, ModelInstanceIndex]:
+    """Add the walk's plant and scene graph to ``builder``: a discrete MultibodyPlant
+    (``time_step`` s, ``contact_approximation``) with the KHR-1HV on the ground, finalised.
+    Returns ``(plant, scene_graph, model)``, ``model`` the robot's instance."""
+    config = MultibodyPlantConfig(
+        time_step=time_step, discrete_contact_approximation=contact_approximation
+    )
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    model = add_khr1hv(plant)
+    add_ground(plant)
+    plant.Finalize()
+    return plant, scene_graph, model
+
+
+def SetInitialPose(
+    *, plant: MultibodyPlant, model: ModelInstanceIndex, planner: StepPlanner, start: WalkStart
+) -> np.ndarray:
+    """Make the planner's double-support pose of ``start`` (stance sole flat on the ground
+    at ``start.stance_xy``) the plant's default positions; returns its joint angles
+    ``(19,)`` (rad, JOINT_NAMES order)."""
+    q_initial = np.asarray(
+        planner.initial_pose(start.stance, np.asarray(start.foothold, dtype=float), start.s),
+        dtype=float,
+    )
+    scratch = plant.CreateDefaultContext()
+    X_WS = RigidTransform([start.stance_xy[0], start.stance_xy[1], 0.0])
+    set_pose(plant, scratch, q_initial, start.stance, X_WS, model=model)
+    plant.SetDefaultPositions(plant.GetPositions(scratch))
+    return q_initial
+
+
+def AddStepPlanner(
+    *,
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    model: ModelInstanceIndex,
+    planner: StepPlanner,
+    footsteps: Sequence[Footstep],
+    q_initial: np.ndarray,
+    **options,
+) -> tuple[FootstepSource, ManifoldStepPlanner]:
+    """Add the footstep source and the
+    :class:`~drake_manifold.humanoid.systems.planner.ManifoldStepPlanner` (``options``: its
+    keyword arguments after ``q_initial``, e.g. ``weight_shift_duration``) and wire them:
+    footsteps into the planner, the plant state into it, its desired state into the
+    plant's PD servos. Returns ``(source, step_planner)``."""
+    source = builder.AddNamedSystem("footstep_source", FootstepSource(footsteps))
+    step_planner = builder.AddNamedSystem(
+        "manifold_step_planner",
+        ManifoldStepPlanner(
+            step_planner=planner, plant=plant, model=model, q_initial=q_initial, **options
+        ),
+    )
+    builder.Connect(source.GetOutputPort("footsteps"), step_planner.GetInputPort("footsteps"))
+    builder.Connect(plant.get_state_output_port(), step_planner.GetInputPort("plant_state"))
+    builder.Connect(
+        step_planner.GetOutputPort("desired_state"), plant.get_desired_state_input_port(model)
+    )
+    return source, step_planner
+
+
+def AddPushSource(
+    *,
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    model: ModelInstanceIndex,
+    pushes: Sequence[Push] | None,
+) -> PushSource | None:
+    """Add a :class:`~drake_manifold.humanoid.systems.disturbances.PushSource` of
+    ``pushes`` into the plant's applied-spatial-force input and return it; with
+    ``pushes=None``, export that input as the diagram's ``applied_spatial_force`` port
+    instead and return None."""
+    if pushes is None:
+        builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
+        return None
+    push_source = builder.AddNamedSystem(
+        "push_source", PushSource(plant=plant, model=model, pushes=pushes)
+    )
+    builder.Connect(
+        push_source.GetOutputPort("spatial_forces"),
+        plant.get_applied_spatial_force_input_port(),
+    )
+    return push_source
+
+
+def AddStateLogger(
+    *, builder: DiagramBuilder, plant: MultibodyPlant, log_period: float = 0.02
+) -> VectorLogSink:
+    """Add ``plant_state_log``, a VectorLogSink of the plant state ``[q; v]`` every
+    ``log_period`` s."""
+    state_log = LogVectorOutput(plant.get_state_output_port(), builder, log_period)
+    state_log.set_name("plant_state_log")
+    return state_log
+
+
+def AddWalkVisualizer(
+    *,
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    meshcat: Meshcat,
+    footsteps: Sequence[Footstep],
+    start: WalkStart,
+    publish_period: float = 1.0 / 32.0,
+) -> MeshcatVisualizer:
+    """Add a MeshcatVisualizer of the illustration geometry (published every
+    ``publish_period`` s), draw the target footholds and aim the camera at the walk."""
+    params = MeshcatVisualizerParams(role=Role.kIllustration, publish_period=publish_period)
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+    draw_targets(meshcat, footsteps)
+    aim_camera(meshcat, footsteps, start)
+    return visualizer
 
 
 # --------------------------------------------------------------------------------------
