@@ -61,6 +61,7 @@ if TYPE_CHECKING:
         compare_simulations,
         run_campaign,
     )
+    from drake_manifold.humanoid.sim.scenario import WalkScenario, load_walk_scenario
     from drake_manifold.humanoid.sim.settings import SimulationSettings
     from drake_manifold.humanoid.sim.walk import run_default_walk, run_walk
     from drake_manifold.humanoid.systems.diagram import WalkHandles, WalkStart, build_walk_diagram
@@ -75,6 +76,8 @@ if TYPE_CHECKING:
 #: Names loaded on first use, by module (they pull in the simulation and Meshcat).
 _LAZY = {
     "SimulationSettings": "drake_manifold.humanoid.sim.settings",
+    "WalkScenario": "drake_manifold.humanoid.sim.scenario",
+    "load_walk_scenario": "drake_manifold.humanoid.sim.scenario",
     "Push": "drake_manifold.humanoid.systems.disturbances",
     "PushSource": "drake_manifold.humanoid.systems.disturbances",
     "parse_push": "drake_manifold.humanoid.systems.disturbances",
@@ -113,6 +116,7 @@ __all__ = [
     "StepPlan",
     "StepPlanner",
     "WalkHandles",
+    "WalkScenario",
     "WalkStart",
     "view_khr1hv",
     "add_ground",
@@ -126,6 +130,7 @@ __all__ = [
     "load_default_sensitivities",
     "load_footsteps",
     "load_sensitivities",
+    "load_walk_scenario",
     "mirror_goal",
     "mirror_pose",
     "nominal_pose",

@@ -1,5 +1,5 @@
-"""Simulating walks: simulation settings (``settings``), one walk and its summary (``walk``),
-and campaigns of many walks in parallel (``campaign``).
+"""Simulating walks: simulation settings (``settings``), a walk as data (``scenario``), one
+walk and its summary (``walk``), and campaigns of many walks in parallel (``campaign``).
 """
 
 from drake_manifold.humanoid.sim.campaign import (
@@ -16,6 +16,12 @@ from drake_manifold.humanoid.sim.campaign import (
     run_campaign,
     wilson_interval,
 )
+from drake_manifold.humanoid.sim.scenario import (
+    RandomPushes,
+    ScenarioPush,
+    WalkScenario,
+    load_walk_scenario,
+)
 from drake_manifold.humanoid.sim.settings import (
     CONTACT_APPROXIMATIONS,
     SIMULATION_PRESETS,
@@ -25,6 +31,7 @@ from drake_manifold.humanoid.sim.walk import (
     DEFAULT_HTML,
     DEFAULT_JSON,
     DEFAULT_STEPS,
+    FallMonitor,
     is_timing_key,
     run_default_walk,
     run_walk,
@@ -40,15 +47,20 @@ __all__ = [
     "DEFAULT_HTML",
     "DEFAULT_JSON",
     "DEFAULT_STEPS",
+    "FallMonitor",
+    "RandomPushes",
     "RecordPolicy",
     "SIMULATION_PRESETS",
+    "ScenarioPush",
     "SimulationSettings",
+    "WalkScenario",
     "campaign_report",
     "campaign_values",
     "campaign_walk",
     "compare_simulations",
     "draw_campaign",
     "is_timing_key",
+    "load_walk_scenario",
     "load_walks",
     "parse_seeds",
     "run_campaign",

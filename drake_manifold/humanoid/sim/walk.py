@@ -183,24 +183,7 @@ def run_walk(
     pushes = walk_pushes(scenario, len(footsteps))
     viewer, realtime_rate = _open_viewer(meshcat, scenario)
     sim = scenario.simulation()
-    diagram, handles = build_walk_diagram(
-        planner,
-        footsteps,
-        meshcat=viewer,
-        time_step=sim.time_step,
-        phase_durations=tuple(scenario.phase_durations),
-        dwell_duration=scenario.dwell_duration,
-        settle_duration=scenario.settle_duration,
-        final_hold=scenario.final_hold,
-        start=start,
-        compensate_droop=scenario.compensate_droop,
-        reanchor=scenario.reanchor,
-        pushes=pushes,
-        reactive=scenario.reactive,
-        log_period=sim.log_period,
-        publish_period=sim.publish_period,
-        contact_approximation=sim.contact_approximation,
-    )
+    diagram, handles = walk_diagram(scenario, planner, start, footsteps, pushes, viewer)
     live = meshcat is True or isinstance(meshcat, Meshcat)
     recording = handles.visualizer is not None and (scenario.html is not None or meshcat is True)
     if recording:
@@ -265,6 +248,38 @@ def walk_pushes(scenario: WalkScenario, n_steps: int) -> tuple[Push, ...]:
     window = (settle, settle + n_steps * period)
     drawn = random_push_list(n, impulse, np.random.default_rng([scenario.seed, 1]), window)
     return tuple(sorted((*pushes, *drawn), key=lambda p: p.time_s))
+
+
+def walk_diagram(
+    scenario: WalkScenario,
+    planner: StepPlanner,
+    start: WalkStart,
+    footsteps: Sequence[Footstep],
+    pushes: Sequence[Push],
+    viewer: Meshcat | None,
+) -> tuple[Diagram, WalkHandles]:
+    """The scenario's walk diagram
+    (:func:`~drake_manifold.humanoid.systems.diagram.build_walk_diagram`) with its timing,
+    planner options and simulation settings, drawn into ``viewer`` (or not, for None)."""
+    sim = scenario.simulation()
+    return build_walk_diagram(
+        planner,
+        footsteps,
+        meshcat=viewer,
+        time_step=sim.time_step,
+        phase_durations=tuple(scenario.phase_durations),
+        dwell_duration=scenario.dwell_duration,
+        settle_duration=scenario.settle_duration,
+        final_hold=scenario.final_hold,
+        start=start,
+        compensate_droop=scenario.compensate_droop,
+        reanchor=scenario.reanchor,
+        pushes=pushes,
+        reactive=scenario.reactive,
+        log_period=sim.log_period,
+        publish_period=sim.publish_period,
+        contact_approximation=sim.contact_approximation,
+    )
 
 
 def _open_viewer(
