@@ -176,6 +176,7 @@ def test_a_json_file_given_as_npz_says_so(tmp_path, capsys):
 def test_the_api_refuses_negative_seeds_and_huge_humanoid_evaluations():
     from drake_manifold.errors import InputError
     from drake_manifold.humanoid.experiment.protocol import HumanoidSettings, evaluate
+    from drake_manifold.humanoid.sim.scenario import WalkScenario
     from drake_manifold.humanoid.sim.walk import run_walk
     from drake_manifold.humanoid.skills.stepping import generate_step_demos
 
@@ -186,6 +187,6 @@ def test_the_api_refuses_negative_seeds_and_huge_humanoid_evaluations():
         n_via = 30
 
     with pytest.raises(InputError, match="seed must be an integer >= 0"):
-        run_walk(steps=1, seed=-1, planner=Planner())
+        run_walk(WalkScenario(steps=1, seed=-1), planner=Planner())
     with pytest.raises(InputError, match="GiB"):
         evaluate(Planner(), HumanoidSettings(), trials=10**9)

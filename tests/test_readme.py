@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+import drake_manifold.humanoid
+
 README = Path(__file__).resolve().parent.parent / "README.md"
 _FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", flags=re.S | re.M)
 
@@ -55,13 +57,15 @@ def fast_library(monkeypatch, tmp_path):
 
     full_run_walk = walk.run_walk
 
-    def short_run_walk(*args, **kwargs):
-        kwargs["steps"] = min(int(kwargs.get("steps", walk.DEFAULT_STEPS)), 2)
+    def short_run_walk(scenario=None, **kwargs):
+        scenario = scenario or walk.WalkScenario()
         kwargs.setdefault("progress", False)
-        return full_run_walk(*args, **kwargs)
+        return full_run_walk(dataclasses.replace(scenario, steps=min(scenario.steps, 2)), **kwargs)
 
     monkeypatch.setattr(arm_experiment, "ArmSettings", FastArmSettings)
     monkeypatch.setattr(walk, "run_walk", short_run_walk)
+    # The README imports run_walk from the humanoid face, which loads it on first use.
+    monkeypatch.setattr(drake_manifold.humanoid, "run_walk", short_run_walk, raising=False)
     monkeypatch.chdir(tmp_path)
     return tmp_path
 

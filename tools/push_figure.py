@@ -18,7 +18,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from drake_manifold.humanoid import StepPlanner, parse_push, run_walk  # noqa: E402
+from drake_manifold.humanoid import (  # noqa: E402
+    StepPlanner,
+    WalkScenario,
+    parse_push,
+    run_walk,
+)
 from drake_manifold.io import write_atomic_bytes  # noqa: E402
 
 
@@ -34,16 +39,15 @@ def main() -> None:
     planner = StepPlanner.default()
     runs = {}
     for name, reactive in (("reactive", True), ("per-step", False)):
-        runs[name] = run_walk(
+        scenario = WalkScenario(
             steps=args.steps,
             seed=args.seed,
-            planner=planner,
             pushes=[push],
             reactive=reactive,
-            progress=False,
             keep_trace=True,
             html=args.html if reactive else None,
         )
+        runs[name] = run_walk(scenario, planner=planner, progress=False)
     fig, (ax_tilt, ax_path) = plt.subplots(1, 2, figsize=(11, 4))
     colours = {"reactive": "tab:green", "per-step": "tab:red"}
     for name, summary in runs.items():

@@ -130,14 +130,16 @@ def walk_options(args) -> dict:
 
 def run(args) -> int:
     """``walk``: exit 0 for a finished walk, 1 when the robot fell or the walk stopped."""
+    from drake_manifold.humanoid import WalkScenario
     from drake_manifold.humanoid.sim import walk
 
     options = walk_options(args)
+    planner = None
     if args.phase_model != "chart":
         from drake_manifold.humanoid import StepPlanner
 
-        options["planner"] = StepPlanner.default(phase_model=args.phase_model)
-    steered = bool(options["pushes"]) or len(options) > 1 or bool(args.sim)
+        planner = StepPlanner.default(phase_model=args.phase_model)
+    steered = bool(options["pushes"]) or len(options) > 1 or planner is not None or bool(args.sim)
     default_walk = args.steps is None and not (args.meshcat or args.html or args.json or steered)
     # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.
     if default_walk:
@@ -149,15 +151,16 @@ def run(args) -> int:
     if default_walk:
         summary = walk.run_default_walk(".", progress=not args.no_progress)
     else:
-        summary = walk.run_walk(
+        scenario = WalkScenario(
             steps=walk.DEFAULT_STEPS if args.steps is None else args.steps,
             seed=args.seed,
-            meshcat=args.meshcat,
             html=args.html,
             json_path=args.json,
-            progress=not args.no_progress,
-            **options,
             sim=args.sim,
+            **options,
+        )
+        summary = walk.run_walk(
+            scenario, meshcat=args.meshcat, planner=planner, progress=not args.no_progress
         )
     print_json(summary, WALK_SUMMARY_KEYS)
     print_files(summary.get("files", {}))

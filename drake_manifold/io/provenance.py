@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from drake_manifold._version import __version__
+from drake_manifold.utils.threads import one_blas_thread
 
 __all__ = ["MachineLoad", "format_machine_load", "machine_load", "software_versions"]
 
@@ -86,20 +87,12 @@ def machine_load(repeats: int = 40, run: tuple[float, float] | None = None) -> M
     n = CALIBRATION_SIZE
     a = rng.standard_normal((n, n)) + n * np.eye(n)
     b = rng.standard_normal((n, n))
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
-        threadpool_limits = None
-    limits = threadpool_limits(1) if threadpool_limits else None
-    try:
+    with one_blas_thread():
         _workload(a, b)  # warm-up (allocation, BLAS dispatch)
         wall0, cpu0 = time.perf_counter(), time.thread_time()
         for _ in range(repeats):
             _workload(a, b)
         wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
-    finally:
-        if limits is not None:
-            limits.unregister()
     try:
         load = [round(float(v), 2) for v in os.getloadavg()]
     except (AttributeError, OSError):  # pragma: no cover - not on Windows

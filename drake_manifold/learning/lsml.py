@@ -34,7 +34,6 @@ The grid search over ``n_rbf``, ``reg`` and ``rbf_scale`` is ``drake_manifold.se
 
 from __future__ import annotations
 
-import contextlib
 import math
 import sys
 import time
@@ -47,6 +46,7 @@ import numpy as np
 from drake_manifold.errors import DataFileError, DrakeManifoldError, InputError, as_array
 from drake_manifold.io.files import load_npz, require_arrays, save_npz
 from drake_manifold.learning._als import AlsProblem
+from drake_manifold.utils.threads import one_blas_thread
 
 __all__ = ["NotFittedError", "TangentSpaceModel"]
 
@@ -234,7 +234,7 @@ class TangentSpaceModel:
 
         problem = AlsProblem(self._phi_n, float(self.reg), Qn, train_edges, d)
         objectives = np.empty(int(self.n_restarts))
-        with _one_blas_thread():
+        with one_blas_thread():
             best = self._restarts(problem, rng_init, objectives)
 
         self.best_restart_, self.theta_, history = best
@@ -698,15 +698,6 @@ def _rbf_widths(X: np.ndarray, centres: np.ndarray, rbf_scale: float) -> np.ndar
     # Coincident centres (only possible from an emptied cluster) would give zero widths.
     floor = 1e-6 * max(float(np.median(nearest)), 1e-12)
     return rbf_scale * np.maximum(nearest, floor)
-
-
-def _one_blas_thread() -> contextlib.AbstractContextManager:
-    """Limit BLAS to one thread if threadpoolctl is available (docs/DESIGN.md §2.1)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _json_float(value: float) -> float | None:

@@ -1,13 +1,14 @@
-"""Shared utilities of every stage: parameter validation, parallel jobs, progress bars."""
+"""Shared utilities of every stage: parameter validation, parallel jobs, progress bars, BLAS
+threads."""
 
 from drake_manifold.utils.parallel import (
     cached,
     run_jobs,
 )
 from drake_manifold.utils.progress import (
-    T,
     progress,
 )
+from drake_manifold.utils.threads import one_blas_thread
 from drake_manifold.utils.validation import (
     MAX_RESULT_BYTES,
     check_dask_address,
@@ -22,7 +23,6 @@ from drake_manifold.utils.validation import (
 
 __all__ = [
     "MAX_RESULT_BYTES",
-    "T",
     "cached",
     "check_dask_address",
     "check_output_dir",
@@ -31,6 +31,7 @@ __all__ = [
     "check_seed",
     "check_workers",
     "non_negative_int",
+    "one_blas_thread",
     "positive_int",
     "progress",
     "run_jobs",

@@ -38,8 +38,6 @@ model learnt from the left-stance demos.
 
 from __future__ import annotations
 
-from functools import cache
-
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -49,6 +47,7 @@ from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities
 from drake_manifold.humanoid.skills.task_space import PHASES
 from drake_manifold.learning.chart import ChartPoses, SensitivityChart, held_out_rmse
 from drake_manifold.skills.demos import DemoSet
+from drake_manifold.utils.threads import one_blas_thread
 
 __all__ = [
     "CHORD_STEPS",
@@ -152,7 +151,7 @@ class PhaseChart(SensitivityChart):
         self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
         # Derived from chart_: refit it whenever chart_ changes. One BLAS thread: the same
         # weights in every process, whatever its threads.
-        with _one_blas_thread():
+        with one_blas_thread():
             self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
         return self
 
@@ -252,7 +251,7 @@ class PhaseChart(SensitivityChart):
         step's result not checked: one task map fewer, for callers that check the task
         values themselves (the step planner's projection, which also refuses a goal the
         step leaves too far off)."""
-        with _one_blas_thread():
+        with one_blas_thread():
             goals = np.asarray(goals, dtype=float)
             q, dq_dz, f, J, A = self._chart_and_jacobians(goals)
             q += (dq_dz @ np.linalg.solve(A, (goals - f)[..., None]))[..., 0]
@@ -267,7 +266,7 @@ class PhaseChart(SensitivityChart):
         return q, dq_dz, f, J, J @ dq_dz
 
     def _chord(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
-        with _one_blas_thread():
+        with one_blas_thread():
             return self._chord_steps(goals)
 
     def _chord_steps(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
@@ -305,21 +304,6 @@ class PhaseChart(SensitivityChart):
 def _with_mirror_points(z: np.ndarray, inside: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """The box points ``inside`` of ``z``, then the mirror points ``b - h`` of ``rows``."""
     return np.vstack([inside, 2.0 * inside[rows] - z[rows]])
-
-
-@cache
-def _blas_controller():
-    from threadpoolctl import ThreadpoolController
-
-    return ThreadpoolController()
-
-
-def _one_blas_thread():
-    """BLAS limited to one thread (docs/DESIGN.md §13.3: the chart's products are just above
-    OpenBLAS's threading threshold, and on a shared machine its second thread waits for a
-    core). The controller is made once: entering its limit costs ~10 µs, where
-    ``threadpool_limits`` inspects the loaded libraries on every call (~1 ms)."""
-    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 def _trajectory_selection(demos: DemoSet, G: np.ndarray, grid, ridge: float, seed) -> list:

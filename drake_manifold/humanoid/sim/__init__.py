@@ -17,6 +17,7 @@ from drake_manifold.humanoid.sim.campaign import (
     wilson_interval,
 )
 from drake_manifold.humanoid.sim.scenario import (
+    DEFAULT_MIN_STEP_M,
     RandomPushes,
     ScenarioPush,
     WalkScenario,
@@ -41,6 +42,7 @@ from drake_manifold.humanoid.sim.walk import (
 )
 
 __all__ = [
+    "DEFAULT_MIN_STEP_M",
     "CAMPAIGN_FORMAT_VERSION",
     "CONTACT_APPROXIMATIONS",
     "CampaignSettings",

@@ -86,6 +86,7 @@ from drake_manifold.humanoid.systems.disturbances import random_pushes as random
 from drake_manifold.io.files import write_atomic_bytes, write_json
 from drake_manifold.io.provenance import machine_load
 from drake_manifold.utils.progress import progress as progress_bar
+from drake_manifold.utils.threads import one_blas_thread
 from drake_manifold.visualization.meshcat import page_meshcat
 
 if TYPE_CHECKING:
@@ -188,7 +189,8 @@ def run_walk(
     recording = handles.visualizer is not None and (scenario.html is not None or meshcat is True)
     if recording:
         handles.visualizer.StartRecording(set_transforms_while_recording=live)
-    run = simulate_walk(diagram, handles, sim, realtime_rate, progress)
+    with one_blas_thread():  # the same walk in any process (utils/threads.py)
+        run = simulate_walk(diagram, handles, sim, realtime_rate, progress)
     summary = summarise_walk(scenario, planner, handles, run, pushes, realtime_rate)
     if viewer is not None:
         _draw_walk(viewer, handles, run, pushes, recording)

@@ -5,6 +5,12 @@ the plant (``diagram``).
 """
 
 from drake_manifold.humanoid.systems.diagram import (
+    AddPushSource,
+    AddStateLogger,
+    AddStepPlanner,
+    AddWalkPlant,
+    AddWalkVisualizer,
+    SetInitialPose,
     WalkHandles,
     WalkStart,
     aim_camera,
@@ -29,6 +35,12 @@ from drake_manifold.humanoid.systems.planner_state import PlannerState, ReplanRe
 from drake_manifold.humanoid.systems.reactive_control import ReactiveController
 
 __all__ = [
+    "AddPushSource",
+    "AddStateLogger",
+    "AddStepPlanner",
+    "AddWalkPlant",
+    "AddWalkVisualizer",
+    "SetInitialPose",
     "DEFAULT_PUSH_DURATION_S",
     "ManifoldStepPlanner",
     "PlannerState",
