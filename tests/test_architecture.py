@@ -287,3 +287,39 @@ def test_tree_folders_nest_by_indentation():
         "drake_manifold/io",
         "sdf",
     }
+
+
+# --- layers ---------------------------------------------------------------------------------
+#: The generic stages, in the order data flows through them; each imports only earlier ones.
+STAGES = (
+    "utils",
+    "io",
+    "skills",
+    "learning",
+    "planning",
+    "evaluation",
+    "baselines",
+    "visualization",
+)
+#: The layers above the stages: the wings, then the benchmarks and the command line.
+UPPER = ("pipeline", "arm", "humanoid", "bench", "cli")
+
+
+def _layer(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def test_the_stages_import_only_earlier_stages():
+    bad = []
+    for module, path in MODULES.items():
+        layer = _layer(module)
+        if layer not in STAGES:
+            continue
+        allowed = set(STAGES[: STAGES.index(layer) + 1])
+        for target in _edges(module, path):
+            if _layer(target) in UPPER or (
+                _layer(target) in STAGES and _layer(target) not in allowed
+            ):
+                bad.append(f"{module} imports {target}")
+    assert bad == []
