@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import sys
-import types
 
 import numpy as np
 import pytest
@@ -365,16 +363,30 @@ def test_select_model_picks_lowest_held_out_error(sphere):
         select_model(X, edges, 2, test_fraction=0.0)
 
 
-def test_fit_limits_blas_threads_when_threadpoolctl_is_available(monkeypatch, sphere):
+def test_fit_runs_under_one_blas_thread(monkeypatch, sphere):
+    from drake_manifold.learning import lsml
+
     calls = []
 
-    def threadpool_limits(limits, user_api):
-        calls.append((limits, user_api))
+    def one_blas_thread():
+        calls.append("limit")
         return contextlib.nullcontext()
 
-    fake = types.ModuleType("threadpoolctl")
-    fake.threadpool_limits = threadpool_limits
-    monkeypatch.setitem(sys.modules, "threadpoolctl", fake)
+    monkeypatch.setattr(lsml, "one_blas_thread", one_blas_thread)
     X, edges, _ = sphere
     TangentSpaceModel(2, n_rbf=3, n_restarts=1, n_iter=2, random_state=0).fit(X, edges)
-    assert calls == [(1, "blas")]
+    assert calls == ["limit"]
+
+
+def test_one_blas_thread_limits_blas_and_restores_it():
+    from threadpoolctl import threadpool_info
+
+    from drake_manifold.utils import one_blas_thread
+
+    def blas_threads():
+        return {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
+
+    before = blas_threads()
+    with one_blas_thread():
+        assert blas_threads() == {1}
+    assert blas_threads() == before

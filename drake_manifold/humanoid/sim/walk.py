@@ -176,10 +176,29 @@ def run_walk(
         are those :func:`is_timing_key` names; :func:`without_timing` drops them.
     """
     scenario = WalkScenario() if scenario is None else scenario.validate()
-    if planner is None:
-        from drake_manifold.humanoid.planning.step_planner import StepPlanner
+    # Planning and simulating under one BLAS thread make the same walk in any process, a
+    # campaign worker's or this one (utils/threads.py).
+    with one_blas_thread():
+        if planner is None:
+            from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
-        planner = StepPlanner.default()
+            planner = StepPlanner.default()
+        summary, viewer = _simulate_and_summarise(scenario, planner, meshcat, progress)
+    if meshcat is True:
+        summary["meshcat_url"] = viewer.web_url()
+        if wait is None or wait:
+            _wait_for_ctrl_c(viewer)
+    return summary
+
+
+def _simulate_and_summarise(
+    scenario: WalkScenario,
+    planner: StepPlanner,
+    meshcat: bool | Meshcat | None,
+    progress: bool,
+) -> tuple[dict[str, Any], Meshcat | None]:
+    """Build, simulate, summarise and write one walk: its summary and the Meshcat it drew in
+    (None without one)."""
     start, footsteps = walk_footsteps(scenario, planner)
     pushes = walk_pushes(scenario, len(footsteps))
     viewer, realtime_rate = _open_viewer(meshcat, scenario)
@@ -189,17 +208,12 @@ def run_walk(
     recording = handles.visualizer is not None and (scenario.html is not None or meshcat is True)
     if recording:
         handles.visualizer.StartRecording(set_transforms_while_recording=live)
-    with one_blas_thread():  # the same walk in any process (utils/threads.py)
-        run = simulate_walk(diagram, handles, sim, realtime_rate, progress)
+    run = simulate_walk(diagram, handles, sim, realtime_rate, progress)
     summary = summarise_walk(scenario, planner, handles, run, pushes, realtime_rate)
     if viewer is not None:
         _draw_walk(viewer, handles, run, pushes, recording)
     write_walk_outputs(summary, scenario, viewer)
-    if meshcat is True:
-        summary["meshcat_url"] = viewer.web_url()
-        if wait is None or wait:
-            _wait_for_ctrl_c(viewer)
-    return summary
+    return summary, viewer
 
 
 # --------------------------------------------------------------------------------------
