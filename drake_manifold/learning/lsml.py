@@ -104,19 +104,33 @@ class TangentSpaceModel:
     verbose:
         Print the final objective of each restart to stderr.
 
-    Attributes (after :meth:`fit`)
-    ------------------------------
-    centres_ : (n_rbf, D) RBF centres, radians.
-    widths_ : (n_rbf,) RBF widths ``w``, radians².
-    theta_ : (d, D, f) coefficients, ``H(q)[:, k] = theta_[k] @ φ(q)``.
-    offset_ : (D,) data mean; scale_ : float, RMS distance of the data to it (radians).
-    joint_dim_ : int ``D``; n_features_ : int ``f``.
-    train_error_, test_error_ : :meth:`loss` on the training and held-out pairs
-        (``test_error_`` is NaN when nothing was held out).
-    loss_history_ : (n_sweeps,) training objective ``J`` after each sweep of the best restart
-        (non-increasing; at most ``n_iter`` long, shorter if ``J`` stalled at round-off).
-    restart_objectives_ : (n_restarts,) final ``J`` of every restart; best_restart_ : int.
-    n_pairs_train_, n_pairs_test_ : int; fit_time_ : float, seconds.
+    Attributes
+    ----------
+    centres_ : (n_rbf, D)
+        RBF centres, radians (this and every attribute below: after :meth:`fit`).
+    widths_ : (n_rbf,)
+        RBF widths ``w``, radians².
+    theta_ : (d, D, f)
+        coefficients, ``H(q)[:, k] = theta_[k] @ φ(q)``.
+    offset_ : (D,)
+        data mean.
+    scale_ : float
+        RMS distance of the data to it (radians).
+    joint_dim_ : int
+        ``D``.
+    n_features_ : int
+        ``f``.
+    train_error_, test_error_ : float
+        :meth:`loss` on the training and held-out pairs (``test_error_`` is NaN when
+        nothing was held out).
+    loss_history_ : (n_sweeps,)
+        training objective ``J`` after each sweep of the best restart (non-increasing; at
+        most ``n_iter`` long, shorter if ``J`` stalled at round-off).
+    restart_objectives_ : (n_restarts,)
+        final ``J`` of every restart.
+    best_restart_, n_pairs_train_, n_pairs_test_ : int
+    fit_time_ : float
+        seconds.
     """
 
     def __init__(

@@ -128,6 +128,7 @@ class WalkScenario:
 
     Footstep source (at most one of ``footholds``, ``goal``, ``footsteps_file``; random
     steps otherwise):
+
         steps, seed, min_step: ``steps`` random steps drawn with ``seed``
             (``numpy.random.default_rng(seed)``), each at least ``min_step`` (m) forward in
             the stance-sole frame

@@ -64,7 +64,7 @@ _REGIONS_LEFT = {"swing": SWING_REGION_LEFT, "weight_shift": WEIGHT_SHIFT_REGION
 
 # --- reach (beyond it a goal is refused as unreachable) ------------------------------------
 #: Box (m, left-sole frame; y mirrored for the right stance) of other-sole positions the
-#: legs can reach: step length |dx| <= 10 cm, lateral distance 5-16 cm, swing height -5 mm to
+#: legs can reach: step length ``|dx|`` <= 10 cm, lateral distance 5-16 cm, swing height -5 mm to
 #: 8 cm. Goals inside it may still be infeasible; the skills report those as solver failures.
 REACH_LOWER_LEFT = np.array([-0.10, -0.16, -0.005])
 REACH_UPPER_LEFT = np.array([0.10, -0.05, 0.08])

@@ -216,7 +216,7 @@ class ManifoldStepPlanner(LeafSystem):
     ``reactive`` a :class:`~drake_manifold.humanoid.systems.reactive_control.ReactiveController`
     also re-plans within a step (module docstring).
 
-    Args (keyword-only):
+    Keyword Args:
         step_planner: the library planner on the learnt manifolds.
         plant: the (finalised) plant being controlled; private contexts of it serve to
             compute the measured sole poses and the feed-forward.

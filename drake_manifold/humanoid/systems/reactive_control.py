@@ -97,7 +97,7 @@ def _spline(path: np.ndarray, t0: float, duration: float) -> PiecewisePolynomial
 class ReactiveController:
     """Re-plans the rest of a phase from the measured state (module docstring).
 
-    Args (keyword-only):
+    Keyword Args:
         step_planner: the library planner on the learnt manifolds (its ``footholds_range``,
             ``initial_pose``, ``plan_step`` and ``n_via``; the re-plans use its phase
             manifolds).
