@@ -38,6 +38,18 @@ def test_python_blocks_are_found():
     assert len(BLOCKS) >= 3  # the README's API examples
 
 
+#: The README is a guide; the measurements live in docs/results.md.
+MAX_README_LINES = 300
+
+
+def test_the_readme_stays_a_guide():
+    text = README.read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= MAX_README_LINES
+    for section in ("## Quickstart", "## Bring your own skill", "## Troubleshooting"):
+        assert f"\n{section}\n" in text, section
+    assert "docs/results.md" in text
+
+
 @pytest.mark.parametrize("block", BLOCKS, ids=IDS)
 def test_block_compiles(block):
     compile(block, "README.md", "exec")
@@ -72,7 +84,8 @@ def fast_library(monkeypatch, tmp_path):
 
 @pytest.mark.parametrize("block", BLOCKS, ids=IDS)
 def test_block_runs_fast(block, fast_library):
-    exec(compile(block, "README.md", "exec"), {"__name__": "__readme__"})
+    # As a script: a block's ``if __name__ == "__main__":`` part runs too.
+    exec(compile(block, "README.md", "exec"), {"__name__": "__main__"})
 
 
 @pytest.mark.slow
