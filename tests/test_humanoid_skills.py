@@ -98,7 +98,7 @@ def test_task_map_and_jacobian_match_finite_differences(swing, shift):
 
 
 def test_phases_meet_at_touch_down_and_lift_off(swing, shift):
-    """swing(dx, dy, 0) and weight shift(dx, dy, s=1) are the same pose (issue: 1e-3 rad).
+    """swing(dx, dy, 0) and weight shift(dx, dy, s=1) are the same pose (to 1e-3 rad).
 
     Lift-off: the weight shift ends at the start foothold, where the swing begins;
     touch-down: the swing ends at the goal foothold, the pose from which the next weight

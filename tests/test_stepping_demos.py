@@ -57,7 +57,7 @@ def test_swing_clearance_and_phase_continuity(demos):
         assert z.max() >= MIN_CLEARANCE and abs(z[0]) < 1e-6 and abs(z[-1]) < 1e-6
         q_ws = shift.q[shift.trajectory == step]
         q_sw = swing.q[swing.trajectory == step]
-        # Lift-off: the weight shift's last pose is the swing's first (issue: 1e-3 rad).
+        # Lift-off: the weight shift's last pose is the swing's first (to 1e-3 rad).
         assert np.max(np.abs(q_ws[-1] - q_sw[0])) < 1e-3
         np.testing.assert_allclose(shift.x[shift.trajectory == step][[0, -1], 2], [0, 1], atol=1e-6)
     assert swing.metadata["phase_continuity_rad"] < 1e-5

@@ -1,5 +1,5 @@
 """The creased-manifold comparison: the plain arm, the joint-limit arm and the keep-out arm
-with the arm's evaluation protocol in one run, reports and README figures.
+with the arm's evaluation protocol in one run, reports and the figures of docs/results.md.
 
 Usage: python tools/creases_report.py [--out docs] [--trials 10]
 """

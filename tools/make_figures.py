@@ -1,4 +1,4 @@
-"""Regenerate the README's figures (docs/*.png) from fresh evaluations.
+"""Regenerate the figures of the README and docs/results.md (docs/*.png) from fresh evaluations.
 
 Usage: python tools/make_figures.py [--out docs] [--arm-trials 10] [--humanoid-steps 50]
 """

@@ -1,4 +1,4 @@
-"""The walk issue's bars: 20-step random walks with seeds 0-4 on the shipped manifolds.
+"""The walk bars: 20-step random walks with seeds 0-4 on the shipped manifolds.
 
 Usage: python tools/walk_bars.py [--json walk_bars.json] [--sim default|legacy]
 

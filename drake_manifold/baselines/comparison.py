@@ -3,7 +3,7 @@
 :func:`compare_pose_queries` plans every query with every method (the manifold's planner
 and the :mod:`~drake_manifold.baselines.models`), times each one, and compares each path with the
 skill's optimiser at every via point (:func:`~drake_manifold.evaluation.protocol.path_optimality`,
-docs/DESIGN.md §3). :func:`summarise_methods` turns the rows into the table the README and
+docs/DESIGN.md §3). :func:`summarise_methods` turns the rows into the table docs/results.md and
 ``drake-manifold bench --baselines`` show: optimality RMSE (mean and max), task error of the
 pose each method gives for the end goal, largest constraint violation along the path,
 median time, and the median ratio of each method's time to the regression's on the same

@@ -1,7 +1,7 @@
 """Every bar and every paper figure the project measures itself against, in one place.
 
-A *paper figure* is a number that Havoutis & Ramamoorthy (2013) report; a *bar* is the
-bound an issue set for this project (full runs: ``drake-manifold bench``, ``pytest -m
+A *paper figure* is a number that Havoutis & Ramamoorthy (2013) report; a *bar* is a
+bound the project holds itself to (full runs: ``drake-manifold bench``, ``pytest -m
 benchmark``, ``humanoid evaluate``, the walk benchmark), or the looser bound of a quick
 variant that the default test suite runs so that CI catches regressions cheaply. Reports
 copy the dictionaries they were judged by (``report["bars"]``, ``report["paper"]``).
@@ -50,7 +50,7 @@ PAPER_HUMANOID = {
 }
 
 # --- the arm ----------------------------------------------------------------------------------
-#: Bars of the arm experiment (§3.1 protocol; set by the closed arm-experiment issue and
+#: Bars of the arm experiment (§3.1 protocol;
 #: checked by ``drake-manifold bench arm``): the paper's mean RMSE inside the region
 #: (rounded up to 1.9e-4 rad) and beyond it, and a planner at least 5x faster than the
 #: warm-started optimiser (median ratio, same run).
