@@ -1,4 +1,34 @@
 import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("DRAKE_MANIFOLD_NO_PROGRESS", "1")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def work_tree_status() -> str | None:
+    """``git status --porcelain --untracked-files=all`` of the repository (None without git
+    or outside a checkout): what a command left behind shows up here."""
+    if shutil.which("git") is None:
+        return None
+    result = subprocess.run(
+        ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=all"],
+        capture_output=True,
+        text=True,
+    )
+    return result.stdout if result.returncode == 0 else None
+
+
+@pytest.fixture
+def unchanged_work_tree():
+    """Fails the test when it changed the work tree: a file written into the repository,
+    tracked or not (ignored files aside)."""
+    before = work_tree_status()
+    yield
+    after = work_tree_status()
+    assert after == before, f"the work tree changed:\n{after}"

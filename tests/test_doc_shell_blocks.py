@@ -29,7 +29,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -167,15 +166,6 @@ def _saved_files(doc: str) -> dict[str, str]:
     return {b.save: b.text for b in ALL if b.doc == doc and b.save}
 
 
-def _git_status() -> str | None:
-    if shutil.which("git") is None:
-        return None
-    result = subprocess.run(
-        ["git", "-C", str(ROOT), "status", "--porcelain"], capture_output=True, text=True
-    )
-    return result.stdout if result.returncode == 0 else None
-
-
 def run_block(block: Block, folder: Path, timeout_s: float) -> None:
     """Run ``block``'s commands in ``folder``; fail naming the first command that fails."""
     for name, text in _saved_files(block.doc).items():
@@ -288,7 +278,5 @@ def test_the_documents_have_shell_blocks_and_the_install_line_is_skipped():
 
 
 @pytest.mark.parametrize("block", [_param(b) for b in SHELL])
-def test_shell_block_runs(block, tmp_path):
-    before = _git_status()
+def test_shell_block_runs(block, tmp_path, unchanged_work_tree):
     run_block(block, tmp_path, SLOW_TIMEOUT_S if block.slow else QUICK_TIMEOUT_S)
-    assert _git_status() == before, f"{block.where} changed the work tree"

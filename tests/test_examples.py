@@ -17,29 +17,24 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 
 
-def _git_status() -> str:
-    out = subprocess.run(
-        ["git", "status", "--porcelain", "--untracked-files=all"],
-        cwd=ROOT, capture_output=True, text=True, check=True,
-    )  # fmt: skip
-    return out.stdout
+#: No example may change the repository (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("unchanged_work_tree")
 
 
 def run_example(name: str, tmp_path: Path, *args: str) -> tuple[str, Path]:
     """Run ``examples/<name>.py --quick --out OUT`` from an empty folder; return its stdout
-    and ``OUT``, after checking its exit status, the empty folder and the repository."""
+    and ``OUT``, after checking its exit status and the empty folder (the module's fixture
+    checks the repository)."""
     cwd, out = tmp_path / "cwd", tmp_path / "out"
     cwd.mkdir()
     env = dict(os.environ, MPLBACKEND="Agg")
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
-    before = _git_status()
     done = subprocess.run(
         [sys.executable, str(EXAMPLES / f"{name}.py"), "--quick", "--out", str(out), *args],
         cwd=cwd, env=env, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     assert list(cwd.iterdir()) == [], "an example wrote into its working folder"
-    assert _git_status() == before, "an example changed the repository"
     return done.stdout, out
 
 
@@ -105,3 +100,17 @@ def test_campaign_on_dask(tmp_path):
         "seed_000000.json", "seed_000001.json",
     ]  # fmt: skip
     assert (out / "campaign.png").stat().st_size > 0
+
+
+def test_the_work_tree_check_sees_a_new_file():
+    from conftest import work_tree_status
+
+    before = work_tree_status()
+    if before is None:
+        pytest.skip("not in a git checkout")
+    probe = ROOT / "tests" / "probe_untracked.txt"
+    try:
+        probe.write_text("written by a test")
+        assert work_tree_status() != before
+    finally:
+        probe.unlink()

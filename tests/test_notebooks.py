@@ -1,5 +1,6 @@
-"""The notebooks run top to bottom (shortened with DRAKE_MANIFOLD_FAST=1) and are stored
-without outputs; the executed walk notebook holds its Meshcat recording."""
+"""The notebooks run top to bottom (shortened with DRAKE_MANIFOLD_FAST=1), are stored without
+outputs and leave the work tree as it was; the executed walk notebook holds its Meshcat
+recording."""
 
 import os
 from pathlib import Path
@@ -12,7 +13,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs(path, tmp_path, monkeypatch):
+def test_notebook_runs(path, tmp_path, monkeypatch, unchanged_work_tree):
     notebook = nbformat.read(path, as_version=4)
     assert all(not cell.get("outputs") for cell in notebook.cells if cell.cell_type == "code"), (
         f"{path.name} is stored with outputs; clear them"
