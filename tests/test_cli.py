@@ -123,13 +123,32 @@ def test_view_html_says_wrote_once(tmp_path, capsys):
         ["arm", "evaluate", "--json"],
     ],
 )
-def test_output_into_a_missing_folder_is_a_clear_error(command, tmp_path, capsys):
+def test_an_output_in_a_missing_folder_is_accepted_and_nothing_made_yet(command, tmp_path):
+    """One rule for every command: a missing parent folder is created when the file is
+    written, never while the options are read."""
     target = tmp_path / "missing" / "out.file"
-    with pytest.raises(SystemExit) as done:
-        main([*command, str(target)])
-    assert done.value.code == 2
-    assert "does not exist" in capsys.readouterr().err
+    args = build_parser().parse_args([*command, str(target)])
+    assert str(target) in {str(v) for v in vars(args).values()}
     assert not target.parent.exists()
+
+
+@pytest.mark.parametrize(
+    "command, option",
+    [
+        (["view", "khr1hv", "--html"], "--html"),
+        (["walk", "--html"], "--html"),
+        (["walk", "--json"], "--json"),
+        (["bench", "--json"], "--json"),
+        (["humanoid", "evaluate", "--no-progress", "--json"], "--json"),
+        (["arm", "evaluate", "--no-progress", "--json"], "--json"),
+    ],
+)
+def test_an_output_under_a_file_is_refused_naming_the_option(command, option, tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    assert main([*command, str(blocker / "sub" / "out.file")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and option in err and "is a file" in err
 
 
 def test_the_planner_mode_choices_are_the_planners_own():

@@ -1,7 +1,10 @@
 """The README's pushed-walk figure: the same push on the reactive and the per-step planner.
 
 Usage: python tools/push_figure.py [--push 1.75:10,0,0] [--seed 7] [--steps 2]
-       [--out docs/fig5_walk_push.png] [--html out/walk_push.html]
+       [--out out/fig5_walk_push.png] [--html out/walk_push.html]
+
+The README's figure is regenerated with ``--out docs/fig5_walk_push.png``; by default the
+figure goes to out/ (ignored by git), so that a run leaves the tracked figure alone.
 
 Draws the torso tilt and the CoM's ground path of both walks, the push interval shaded and
 the reactive re-plans marked; writes the reactive walk's Meshcat recording (push arrow
@@ -26,15 +29,27 @@ from drake_manifold.humanoid import (  # noqa: E402
 )
 from drake_manifold.io import write_atomic_bytes  # noqa: E402
 
+#: Where the figure goes by default (the docs' copy needs an explicit --out).
+DEFAULT_OUT = Path("out/fig5_walk_push.png")
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--push", default="1.75:10,0,0")
-    parser.add_argument("--seed", type=int, default=7)
-    parser.add_argument("--steps", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=Path("docs/fig5_walk_push.png"))
-    parser.add_argument("--html", type=Path, default=None)
-    args = parser.parse_args()
+
+def build_parser() -> argparse.ArgumentParser:
+    """The tool's options (defaults: the README figure's walk, written to out/)."""
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        allow_abbrev=False,
+    )
+    parser.add_argument("--push", default="1.75:10,0,0", help="the push, T:FX,FY,FZ[:D]")
+    parser.add_argument("--seed", type=int, default=7, help="seed of the random footsteps")
+    parser.add_argument("--steps", type=int, default=2, help="random steps of each walk")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="the figure (PNG)")
+    parser.add_argument("--html", type=Path, default=None, help="the reactive walk's recording")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     push = parse_push(args.push)
     planner = StepPlanner.default()
     runs = {}

@@ -37,28 +37,47 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 class Parser(argparse.ArgumentParser):
-    """Every (sub)command's parser shows the defaults in its help."""
+    """Every (sub)command's parser shows the defaults in its help and takes options only by
+    their full names (``--step`` is not ``--steps``: an abbreviation could silently become
+    another option when options are added)."""
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", HelpFormatter)
+        kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
+
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse's, but a subcommand refuses an unknown option itself, so that the
+        error shows that subcommand's usage (argparse leaves it to the top-level parser,
+        whose usage does not name the subcommand's options)."""
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras and self.is_subcommand:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace, extras
+
+    #: True for every parser made by ``add_parser`` (the top-level parser sets it False).
+    is_subcommand = True
 
 
 def output_file(value: str) -> Path:
-    """An ``--html``/``--json`` path: its folder must exist (a typo must not create one)."""
-    path = Path(value)
-    folder = path.parent
-    if not folder.is_dir():
-        raise argparse.ArgumentTypeError(f"folder {str(folder)!r} does not exist (create it first)")
-    return path  # a folder or an unwritable place: check_output_file, before the work
+    """An output file's path (``--html``, ``--json``, ...). Every command follows one rule:
+    a missing parent folder is created when the file is written (atomically); a parent that
+    is a file, or a place that cannot be written, is refused by ``check_output_file`` before
+    the work starts, naming the option."""
+    if not value.strip():
+        raise argparse.ArgumentTypeError("an empty path; give a file name")
+    return Path(value)
 
 
-def add_seed(parser: argparse.ArgumentParser, default: int = 0) -> None:
+def add_seed(
+    parser: argparse.ArgumentParser, default: int = 0, what: str = "random seed", why: str = ""
+) -> None:
+    """``--seed``: 0 by default; a command with another default says why (``why``)."""
     parser.add_argument(
         "--seed",
         type=non_negative_int,
         default=default,
-        help=f"random seed, an integer >= 0 (default {default})",
+        help=f"{what}, an integer >= 0 (default {default}{why})",
     )
 
 

@@ -70,7 +70,13 @@ def add_evaluate(sub) -> None:
         default=None,
         help="learnt manifold (.npz); default: make demos and learn first",
     )
-    evaluate.add_argument("--trials", type=int, default=10, help="independent trials")
+    evaluate.add_argument(
+        "--trials",
+        type=int,
+        default=10,
+        help="trials: each --trajectories interpolation and extrapolation queries (new goals "
+        "per trial); the report's RMSE is the mean and std over trials",
+    )
     evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
     evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
     evaluate.add_argument(
@@ -109,7 +115,12 @@ def add_run(sub) -> None:
     """``arm run``: the whole pipeline."""
     run = sub.add_parser("run", help="the whole arm pipeline: demos, learn, evaluate, figures")
     run.add_argument("--out", type=Path, default=Path("out/arm"), help="output folder")
-    run.add_argument("--trials", type=int, default=2, help="evaluation trials")
+    run.add_argument(
+        "--trials",
+        type=int,
+        default=2,
+        help="evaluation trials: each a batch of queries with new goals (as 'arm evaluate')",
+    )
     add_seed(run)
     add_quiet(run)
     run.set_defaults(run=run_pipeline)
@@ -126,7 +137,10 @@ def add_creases(sub) -> None:
         "--out", type=Path, default=Path("out/creases"), help="reports and figures (%(default)s)"
     )
     creases.add_argument(
-        "--trials", type=int, default=2, help="trials of 50 queries per kind (default %(default)s)"
+        "--trials",
+        type=int,
+        default=2,
+        help="trials: each 50 queries per kind with new goals (default %(default)s)",
     )
     creases.add_argument(
         "--figures-only", action="store_true", help="redraw the figures from the reports in --out"

@@ -1,8 +1,9 @@
 """``drake-manifold bench``: the planner against the optimiser (and the learnt baselines) on
 fixed seeds, a stored run to compare with, and the humanoid's push-recovery table.
 
-Exit status: 1 when a ratio or an RMSE falls short of its bar, or (with ``--compare``) when
-one regressed beyond its tolerance against the stored run.
+Exit status: 1 when any bar fails (every ``FAIL`` line printed: a ratio, an RMSE, a baselines
+or a candidate planner's bar), or (with ``--compare``) when one regressed beyond its
+tolerance against the stored run.
 """
 
 from __future__ import annotations
@@ -114,7 +115,9 @@ def run(args) -> int:
         result = run_user_skill(args)
     elif getattr(args, "baselines", False):
         seeds = None if args.seed is None else (args.seed,)
-        result = run_baseline_benchmarks(args.names or None, quick=args.quick, seeds=seeds)
+        result = run_baseline_benchmarks(
+            args.names or None, quick=args.quick, seeds=seeds, progress=not args.no_progress
+        )
         print(format_baselines(result))
     else:
         result = run_benchmarks(

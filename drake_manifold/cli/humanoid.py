@@ -81,12 +81,25 @@ def add_learn(sub) -> None:
     learn.set_defaults(run=run_learn)
 
 
+#: Why ``humanoid evaluate/figures`` default to seed 1 (every other ``--seed`` is 0).
+EVAL_SEED_WHY = (
+    ": the protocol's evaluation seed, HumanoidSettings.eval_seed; the demos are drawn with "
+    "seed 0, and docs/results.md reports the steps of seed 1"
+)
+
+
 def add_evaluate(sub) -> None:
     """``humanoid evaluate``: random steps, planner against optimiser."""
     evaluate = sub.add_parser(
         "evaluate", help="random steps planned on the manifolds vs the optimiser (paper §4)"
     )
-    evaluate.add_argument("--trials", type=int, default=50, help="random steps")
+    evaluate.add_argument(
+        "--trials",
+        type=int,
+        default=50,
+        help="trials: each a random step (start and target footholds) planned on the "
+        "manifolds and solved by the optimiser",
+    )
     evaluate.add_argument(
         "--json",
         type=output_file,
@@ -100,7 +113,7 @@ def add_evaluate(sub) -> None:
         help="folder with khr1hv_{swing,weight_shift}_manifold.npz (default: the shipped models)",
     )
     add_swing_mode(evaluate)
-    add_seed(evaluate, default=1)
+    add_seed(evaluate, default=1, what="seed of the random steps", why=EVAL_SEED_WHY)
     add_quiet(evaluate)
     evaluate.set_defaults(run=run_evaluate)
 
@@ -140,7 +153,7 @@ def add_figures(sub) -> None:
         help="evaluation report (.json, with its .npz); default: 10 new steps",
     )
     add_swing_mode(figures)
-    add_seed(figures, default=1)
+    add_seed(figures, default=1, what="seed of the random steps", why=EVAL_SEED_WHY)
     add_quiet(figures)
     figures.set_defaults(run=run_figures)
 

@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="drake-manifold",
         description="Learn skill manifolds from optimal Drake demos and plan geodesics on them.",
     )
+    parser.is_subcommand = False
     parser.add_argument("--version", action="version", version=version_text())
     commands = parser.add_subparsers(title="commands")
     for group in (walk, walks, arm, humanoid, view, bench, skill):

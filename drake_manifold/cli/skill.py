@@ -81,7 +81,13 @@ def add_commands(commands) -> None:
         run_evaluate,
     )
     evaluate.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
-    evaluate.add_argument("--trials", type=int, default=10, help="independent trials")
+    evaluate.add_argument(
+        "--trials",
+        type=int,
+        default=10,
+        help="trials: each --trajectories interpolation and extrapolation queries (new goals "
+        "per trial); the report's RMSE is the mean and std over trials",
+    )
     evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
     evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
     evaluate.add_argument(

@@ -15,54 +15,60 @@ from drake_manifold.cli._common import (
     add_quiet,
     add_seed,
     add_sim,
+    dumps,
     output_file,
-    print_json,
 )
-from drake_manifold.utils import check_output_file
+from drake_manifold.utils import check_output_file, positive_int
 
-#: The keys of a walk summary the command prints (those the summary has).
-WALK_SUMMARY_KEYS = [
-    "steps_completed",
-    "fell",
-    "foothold_error_max_m",
-    "max_torso_tilt_deg",
-    "real_time_factor",
-    "planning_time_median_s",
-    "pushes",
-    "replan_count",
-    "replan_time_median_s",
-    "goal",
-    "footholds_planned",
-    "error",
-    "machine",
-    "html",
-    "json",
-]
-
-#: What each kind of written file is, for the ``wrote`` lines.
-FILE_KINDS = {
-    "html": "the Meshcat recording: open it in a browser",
-    "json": "the walk summary",
-}
+#: What each kind of written file is, for the ``wrote`` line.
+FILE_KINDS = {"html": "recording: open it in a browser", "json": "summary"}
 
 
 def add_commands(commands) -> None:
     """Register ``walk`` on the top-level subparsers."""
     from drake_manifold.humanoid.planning import PHASE_MODELS
+    from drake_manifold.humanoid.sim import (
+        DEFAULT_HTML,
+        DEFAULT_JSON,
+        DEFAULT_MIN_STEP_M,
+        DEFAULT_STEPS,
+    )
 
     walk = commands.add_parser(
         "walk",
         help="random walk of the KHR-1HV as a Drake diagram (the main job)",
-        description="Simulate a walk planned on the shipped learnt manifolds. With no options: "
-        "a short default walk writing walk.html and walk.json to the current folder.",
+        description="Simulate a walk planned on the shipped learnt manifolds; --seed chooses "
+        f"the random footsteps. With no --steps, --html, --json, --meshcat or steering option: "
+        f"the default walk ({DEFAULT_STEPS} steps forward), writing {DEFAULT_HTML} and "
+        f"{DEFAULT_JSON} to the current folder. Prints what happened in one line and where "
+        "the files are (--print-json: the whole summary). Exit 1 when the robot fell or the "
+        "walk stopped.",
     )
-    walk.add_argument("--steps", type=int, default=None, help="number of random steps")
+    walk.add_argument(
+        "--steps",
+        type=positive_int,
+        default=None,
+        help=f"number of random steps (default {DEFAULT_STEPS})",
+    )
+    walk.add_argument(
+        "--min-step",
+        type=float,
+        default=None,
+        metavar="M",
+        help=f"least forward step of the random steps (m; default {DEFAULT_MIN_STEP_M} "
+        "without --steps, as the default walk; 0 with --steps, the steps 'walks' draws)",
+    )
     walk.add_argument("--meshcat", action="store_true", help="live Meshcat server (prints URL)")
     walk.add_argument(
         "--html", type=output_file, default=None, help="write a self-contained recording"
     )
     walk.add_argument(
         "--json", type=output_file, default=None, help="write the walk summary (JSON)"
+    )
+    walk.add_argument(
+        "--print-json",
+        action="store_true",
+        help="print the walk's summary as JSON instead of its one-line account",
     )
     add_steering(walk)
     walk.add_argument(
@@ -141,6 +147,7 @@ def run(args) -> int:
         planner = StepPlanner.default(phase_model=args.phase_model)
     steered = bool(options["pushes"]) or len(options) > 1 or planner is not None or bool(args.sim)
     default_walk = args.steps is None and not (args.meshcat or args.html or args.json or steered)
+    default_walk = default_walk and args.min_step is None
     # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.
     if default_walk:
         check_output_file(Path(walk.DEFAULT_HTML), "--html")
@@ -149,11 +156,15 @@ def run(args) -> int:
         if path is not None:
             check_output_file(path, option)
     if default_walk:
-        summary = walk.run_default_walk(".", progress=not args.no_progress)
+        summary = walk.run_default_walk(".", progress=not args.no_progress, seed=args.seed)
     else:
+        min_step = args.min_step
+        if min_step is None:
+            min_step = walk.DEFAULT_MIN_STEP_M if args.steps is None else 0.0
         scenario = WalkScenario(
             steps=walk.DEFAULT_STEPS if args.steps is None else args.steps,
             seed=args.seed,
+            min_step=min_step,
             html=args.html,
             json_path=args.json,
             sim=args.sim,
@@ -162,14 +173,55 @@ def run(args) -> int:
         summary = walk.run_walk(
             scenario, meshcat=args.meshcat, planner=planner, progress=not args.no_progress
         )
-    print_json(summary, WALK_SUMMARY_KEYS)
-    print_files(summary.get("files", {}))
+    if args.print_json:
+        print(dumps(summary))
+    else:
+        print(walk_line(summary))
+        print(files_line(summary.get("files", {})))
     if summary.get("error"):
         print(f"drake-manifold: walk stopped: {summary['error']}", file=sys.stderr)
     return 1 if summary.get("fell") or summary.get("error") else 0
 
 
-def print_files(files: dict) -> None:
-    """A ``wrote PATH (what it is)`` line per file of a walk summary's ``files``."""
-    for kind, path in files.items():
-        print(f"wrote {Path(path).resolve()} ({FILE_KINDS.get(kind, kind)})")
+def walk_line(summary: dict) -> str:
+    """What happened, in one line: ``walk (seed 0): 6 of 6 steps, no fall, footholds within
+    0.77 mm, 2.4x real time`` (then the goal, the pushes and re-plans where there were)."""
+    seed = summary.get("seed")
+    head = "walk" if seed is None else f"walk (seed {seed})"
+    done, asked = summary.get("steps_completed", 0), summary.get("steps_requested")
+    parts = [f"{done} steps" if asked in (None, done) else f"{done} of {asked} steps"]
+    if summary.get("fell"):
+        when = summary.get("fall_time_s")
+        reason = summary.get("fall_reason")
+        parts.append(
+            "FELL" + (f" at {when:.2f} s" if when is not None else "")
+            + (f" ({reason})" if reason else "")
+        )  # fmt: skip
+    else:
+        parts.append("no fall")
+    error = summary.get("foothold_error_max_m")
+    if error is not None and error == error:  # NaN: no step was completed
+        parts.append(f"footholds within {error * 1e3:.2f} mm")
+    rtf = summary.get("real_time_factor")
+    if rtf is not None and rtf == rtf:
+        parts.append(f"{rtf:.1f}x real time")
+    goal = summary.get("goal")
+    if isinstance(goal, dict) and goal.get("error_m") is not None:
+        parts.append(f"{goal['error_m'] * 1e3:.2f} mm from the goal")
+    if summary.get("pushes"):
+        parts.append(f"{len(summary['pushes'])} push(es)")
+    if summary.get("replan_count"):
+        parts.append(f"{summary['replan_count']} re-plans")
+    if summary.get("error"):
+        parts.append("stopped (see below)")
+    return f"{head}: " + ", ".join(parts)
+
+
+def files_line(files: dict) -> str:
+    """Where the files are: ``wrote walk.html (recording), walk.json (summary)``, or that
+    none was written and how to ask for them."""
+    if not files:
+        return "no files written (use --json F / --html F)"
+    return "wrote " + ", ".join(
+        f"{Path(path)} ({FILE_KINDS.get(kind, kind)})" for kind, path in files.items()
+    )

@@ -278,29 +278,30 @@ def load_footsteps(
 ) -> tuple[tuple[Footstep, ...], list[str]]:
     """Read footholds from a CSV or JSON file.
 
-    CSV: a header with ``x`` and ``y`` (world, m) and optionally ``stance``; one footstep
-    per row. JSON: a list of ``[x, y]`` or of ``{"target": [x, y], "stance": ...}``, or an
-    object with such a list under ``"footsteps"``. Without stances they alternate from
-    ``first_stance``. Returns the footsteps and, per step, where it came from (``"row N of
-    FILE"``/``"entry N of FILE"``). Raises :class:`~drake_manifold.errors.DataFileError`
-    for an unreadable or malformed file, naming the row.
+    CSV: ``x,y[,stance]`` per row (world, m; ``left``/``right``), with or without a first
+    line naming the columns (``x,y[,stance]`` in any order); blank lines are skipped, a
+    UTF-8 byte-order mark is dropped, a row with extra cells is refused; rows are numbered
+    by their line in the file. JSON: a list of ``[x, y]`` or of
+    ``{"target": [x, y], "stance": ...}``, or an object with such a list under
+    ``"footsteps"``. Without stances they alternate from ``first_stance``. Returns the
+    footsteps and, per step, where it came from (``"row N of FILE"``/``"entry N of FILE"``).
+    Raises :class:`~drake_manifold.errors.DataFileError` for an unreadable or malformed
+    file, naming the row.
     """
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
         raise DataFileError(f"cannot read the footsteps file {path}: {exc}") from None
     if path.suffix.lower() == ".json":
         entries, label = _json_entries(text, path), "entry"
-        offset = 0
     else:
         entries, label = _csv_entries(text, path), "row"
-        offset = 2  # row 1 is the header
     if not entries:
         raise DataFileError(f"{path}: no footsteps")
     stance, steps, rows = first_stance, [], []
-    for k, (xy, given) in enumerate(entries):
-        row = f"{label} {k + offset} of {path.name}"
+    for k, (xy, given, number) in enumerate(entries):
+        row = f"{label} {number} of {path.name}"
         try:
             step = Footstep(given or stance, (float(xy[0]), float(xy[1])))
         except (InputError, TypeError, ValueError, IndexError) as exc:
@@ -316,23 +317,58 @@ def load_footsteps(
 
 
 def _csv_entries(text: str, path: Path) -> list:
-    reader = csv.DictReader(line for line in text.splitlines() if line.strip())
-    fields = {f.strip().lower() for f in (reader.fieldnames or [])}
-    if not {"x", "y"} <= fields:
-        raise DataFileError(
-            f"{path}: the CSV header needs columns x and y, got {reader.fieldnames}"
-        )
+    """``(xy, stance or None, line number)`` per footstep row of a CSV text.
+
+    Rows are ``x,y[,stance]``; a first line naming the columns (``x``, ``y`` and optionally
+    ``stance``, in any order) is a header, and a line of numbers is the first footstep. A
+    UTF-8 byte-order mark is dropped; blank lines are skipped but counted, so that a row's
+    number is its line in the file. A row with more cells than the columns is refused.
+    """
+    numbered = [
+        (n, line) for n, line in enumerate(text.lstrip("\ufeff").splitlines(), 1) if line.strip()
+    ]
+    if not numbered:
+        return []
+    columns = ("x", "y", "stance")
+    first = [cell.strip().lower() for cell in next(csv.reader([numbered[0][1]]))]
+    if not _is_number(first[0]):
+        if (
+            not {"x", "y"} <= set(first)
+            or not set(first) <= set(columns)
+            or len(set(first)) < len(first)
+        ):
+            raise DataFileError(
+                f"{path}: row {numbered[0][0]}: the CSV header needs columns x and y "
+                f"(and optionally stance), got {','.join(first)!r}"
+            )
+        columns, numbered = tuple(first), numbered[1:]
     out = []
-    for n, row in enumerate(reader, start=2):
-        row = {str(k).strip().lower(): (v or "").strip() for k, v in row.items() if k}
+    for n, line in numbered:
+        cells = [cell.strip() for cell in next(csv.reader([line]))]
+        if len(cells) > len(columns) or len(cells) < 2:
+            raise DataFileError(
+                f"{path}: row {n}: expected {','.join(columns)} ({len(columns)} columns at "
+                f"most, x and y needed), got {len(cells)}: {line.strip()!r}"
+            )
+        row = dict(zip(columns, cells, strict=False))
+        if "x" not in row or "y" not in row:
+            raise DataFileError(f"{path}: row {n}: x and y are missing in {line.strip()!r}")
         try:
             xy = (float(row["x"]), float(row["y"]))
         except ValueError:
             raise DataFileError(
                 f"{path}: row {n}: x and y must be numbers, got {row['x']!r}, {row['y']!r}"
             ) from None
-        out.append((xy, row.get("stance") or None))
+        out.append((xy, row.get("stance") or None, n))
     return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _json_entries(text: str, path: Path) -> list:
@@ -353,7 +389,7 @@ def _json_entries(text: str, path: Path) -> list:
             raise DataFileError(f"{path}: entry {n}: expected [x, y], got {entry!r}")
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in entry):
             raise DataFileError(f"{path}: entry {n}: x and y must be numbers, got {entry!r}")
-        out.append((entry, stance))
+        out.append((entry, stance, n))
     return out
 
 

@@ -615,15 +615,18 @@ def without_timing(summary: Any) -> Any:
     return summary
 
 
-def run_default_walk(out_dir: str | os.PathLike = ".", progress: bool = True) -> dict[str, Any]:
-    """The embedded default walk (``drake-manifold walk`` with no options): the shipped
-    models, :data:`DEFAULT_STEPS` random forward steps of at least
-    :data:`DEFAULT_MIN_STEP_M` (seed 0), writing :data:`DEFAULT_HTML` and
-    :data:`DEFAULT_JSON` to ``out_dir``. Returns the summary."""
+def run_default_walk(
+    out_dir: str | os.PathLike = ".", progress: bool = True, seed: int = 0
+) -> dict[str, Any]:
+    """The embedded default walk (``drake-manifold walk [--seed S]``): the shipped models,
+    :data:`DEFAULT_STEPS` random forward steps of at least :data:`DEFAULT_MIN_STEP_M` drawn
+    with ``seed`` (0: the walk whose numbers the docs give), writing :data:`DEFAULT_HTML`
+    and :data:`DEFAULT_JSON` to ``out_dir``. Returns the summary (its ``seed`` is
+    ``seed``)."""
     out = Path(out_dir)
     scenario = WalkScenario(
         steps=DEFAULT_STEPS,
-        seed=0,
+        seed=seed,
         min_step=DEFAULT_MIN_STEP_M,
         html=out / DEFAULT_HTML,
         json_path=out / DEFAULT_JSON,
