@@ -18,6 +18,12 @@ SEEDS = (0, 1, 2)
 #: Random KHR-1HV steps per query kind and seed (quick: 2). Three were too few: one step
 #: whose start lies 6 mm outside the learnt box decided a whole cell's mean.
 HUMANOID_TRIALS = 10
+#: The quick run's KHR-1HV steps per query kind, on :data:`QUICK_HUMANOID_SEED` unless a seed
+#: is given. Seed 0's first extrapolated step has no ground truth (the optimiser stops at its
+#: iteration limit at the start foothold), so a quick run on seed 0 had no extrapolation
+#: table at all; seed 5's first steps of both kinds have one.
+HUMANOID_QUICK_TRIALS = 1
+QUICK_HUMANOID_SEED = 5
 
 
 def _arm_settings(seed: int, quick: bool):
@@ -31,17 +37,20 @@ def _arm_settings(seed: int, quick: bool):
     return settings
 
 
-def _arm_table(seed: int, quick: bool, demos) -> dict:
+def _arm_table(seed: int, quick: bool, demos, progress: bool = False) -> dict:
     from drake_manifold.arm.baselines import compare_arm
 
     settings = _arm_settings(seed, quick)
-    return compare_arm(settings, demos, kinematic_trajopt_queries=1 if quick else 2)
+    return compare_arm(
+        settings, demos, kinematic_trajopt_queries=1 if quick else 2, show_progress=progress
+    )
 
 
-def _humanoid_tables(seed: int, quick: bool) -> dict:
+def _humanoid_tables(seed: int, quick: bool, progress: bool = False) -> dict:
     from drake_manifold.humanoid.experiment.baselines import compare_humanoid
 
-    result = compare_humanoid(trials=2 if quick else HUMANOID_TRIALS, seed=seed)
+    trials = HUMANOID_QUICK_TRIALS if quick else HUMANOID_TRIALS
+    result = compare_humanoid(trials=trials, seed=seed, show_progress=progress)
     skipped = len(result["skipped_steps"])  # no ground truth for the planner's own path
     return {
         f"KHR-1HV {phase.replace('_', ' ')}": {**table, "skipped_steps": skipped}
@@ -50,13 +59,23 @@ def _humanoid_tables(seed: int, quick: bool) -> dict:
 
 
 def run_baseline_benchmarks(
-    names: list[str] | None = None, quick: bool = False, seeds: tuple[int, ...] | None = None
+    names: list[str] | None = None,
+    quick: bool = False,
+    seeds: tuple[int, ...] | None = None,
+    progress: bool = True,
 ) -> dict:
     """``{"baselines": {table name: summary}, "passed": bool, ...}`` for the named skills
     (``"arm"``, ``"humanoid"``; default both) on each seed (default :data:`SEEDS`, quick:
-    the first). Each summary is a :func:`~drake_manifold.baselines.comparison.summarise_methods`
-    table with its ``bars`` (none for whole steps: the bars are per phase)."""
+    the first; the humanoid's quick tables use :data:`QUICK_HUMANOID_SEED`). Each summary is
+    a :func:`~drake_manifold.baselines.comparison.summarise_methods`
+    table with its ``bars`` (none for whole steps: the bars are per phase) and its
+    candidates' ``candidate_bars``; ``passed`` is :func:`all_bars_passed` (every bar
+    :func:`format_baselines` prints). ``progress``: a bar per table on stderr (with one
+    inside each table's queries)."""
+    from drake_manifold.utils.progress import progress as progress_bar
+
     names = names or ["arm", "humanoid"]
+    given_seeds = seeds is not None
     seeds = tuple(seeds) if seeds is not None else (SEEDS[:1] if quick else SEEDS)
     tables: dict[str, dict] = {}
     arm_demos = None
@@ -64,15 +83,30 @@ def run_baseline_benchmarks(
         from drake_manifold.arm.experiment import generate_demos
 
         # The demo grid does not depend on the seed (the training subsample does).
-        arm_demos = generate_demos(_arm_settings(seeds[0], quick), show_progress=False)
-    for seed in seeds:
-        if "arm" in names:
-            tables[f"arm seed {seed}"] = _arm_table(seed, quick, arm_demos)
-        if "humanoid" in names:
-            for name, table in _humanoid_tables(seed, quick).items():
-                tables[f"{name} seed {seed}"] = table
-    passed = all(c["passed"] for t in tables.values() for c in t.get("bars", {}).values())
-    return {"baselines": tables, "passed": passed, "quick": quick, "seeds": list(seeds)}
+        arm_demos = generate_demos(_arm_settings(seeds[0], quick), show_progress=progress)
+    jobs = [(seed, name) for seed in seeds for name in ("arm", "humanoid") if name in names]
+    if quick and not given_seeds:
+        jobs = [(QUICK_HUMANOID_SEED if name == "humanoid" else s, name) for s, name in jobs]
+    for seed, name in progress_bar(jobs, "bench --baselines", enabled=progress):
+        if name == "arm":
+            tables[f"arm seed {seed}"] = _arm_table(seed, quick, arm_demos, progress)
+        else:
+            for title, table in _humanoid_tables(seed, quick, progress).items():
+                tables[f"{title} seed {seed}"] = table
+    result = {"baselines": tables, "quick": quick, "seeds": list(seeds)}
+    return {**result, "passed": all_bars_passed(result)}
+
+
+def all_bars_passed(result: dict) -> bool:
+    """Whether every bar of a baselines result passed: the planner's ``bars`` and the
+    candidate planners' ``candidate_bars``, each of which :func:`format_baselines` prints
+    as ``ok`` or ``FAIL`` (so a ``FAIL`` line and exit status 0 never go together)."""
+    return all(
+        check["passed"]
+        for table in result["baselines"].values()
+        for bars in [table.get("bars", {}), *table.get("candidate_bars", {}).values()]
+        for check in bars.values()
+    )
 
 
 def run_skill_baselines(
@@ -95,8 +129,8 @@ def run_skill_baselines(
     settings = EvaluationSettings(trials=1, trajectories=6 if quick else 12, n_via=manifold.n_via)
     per_seed = compare_skill(manifold, demos, seeds, settings)
     tables = {f"{skill.name} seed {seed}": table for seed, table in per_seed.items()}
-    passed = all(c["passed"] for t in tables.values() for c in t["bars"].values())
-    return {"baselines": tables, "passed": passed, "quick": quick, "seeds": list(seeds)}
+    result = {"baselines": tables, "quick": quick, "seeds": list(seeds)}
+    return {**result, "passed": all_bars_passed(result)}
 
 
 def format_baselines(result: dict) -> str:

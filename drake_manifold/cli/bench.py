@@ -56,7 +56,8 @@ def add_run_options(bench) -> None:
         "--baselines",
         action="store_true",
         help="the planners against the learnt baselines (regression, nearest demo, ProMP, ...) "
-        "on the same queries, on seeds 0, 1, 2 (quick: 0; --seed: that one)",
+        "on the same queries, on seeds 0, 1, 2 (quick: 0, the KHR-1HV one step of seed 5; --seed: "
+        "that one); a progress bar per table",
     )
     bench.add_argument(
         "--skill",
