@@ -134,3 +134,13 @@ def test_the_fall_monitor_stops_a_pushed_walk(planner):
     assert "torso" in summary["fall_reason"]
     assert summary["max_torso_tilt_deg"] > 30.0 or summary["min_torso_height_m"] < 0.12
     assert summary["pushes"] == [Push(0.8, (0.0, 60.0, 0.0), 0.2).to_json()]
+
+
+def test_pushes_given_as_mappings_are_read_and_bad_ones_named():
+    scenario = WalkScenario(pushes=[{"time_s": 1.75, "force": [6.0, 0.0, 0.0]}])
+    (push,) = scenario.push_list()
+    assert push.time_s == 1.75 and tuple(push.force) == (6.0, 0.0, 0.0)
+    with pytest.raises(InputError, match="unknown field"):
+        WalkScenario(pushes=[{"time": 1.75, "force": [6.0, 0.0, 0.0]}])
+    with pytest.raises(InputError, match="each push is"):
+        WalkScenario(pushes=[1.75])

@@ -25,6 +25,7 @@ dataclass fields' types.)
 
 import dataclasses
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -103,6 +104,26 @@ class ScenarioPush:
     def to_push(self) -> Push:
         """The checked :class:`Push` (an :class:`InputError` names a bad field)."""
         return Push(self.time_s, tuple(self.force), self.duration_s)
+
+
+def _scenario_push(push: object) -> ScenarioPush:
+    """A push given as a :class:`ScenarioPush`, a :class:`Push` or a mapping of the
+    :class:`ScenarioPush` fields, as a :class:`ScenarioPush`."""
+    if isinstance(push, ScenarioPush):
+        return push
+    if isinstance(push, Push):
+        return ScenarioPush.from_push(push)
+    if isinstance(push, Mapping):
+        unknown = sorted(set(push) - {"time_s", "force", "duration_s"})
+        if unknown:
+            raise InputError(
+                f"pushes: unknown field(s) {unknown}; a push has time_s, force, duration_s"
+            )
+        return ScenarioPush(**push)
+    raise InputError(
+        f"pushes: each push is a Push, a ScenarioPush or a mapping of time_s, force and "
+        f"duration_s, got {type(push).__name__}"
+    )
 
 
 @dataclass
@@ -199,8 +220,7 @@ class WalkScenario:
         """Python spellings to the data form: tuples to lists, :class:`Push` to
         :class:`ScenarioPush`, ``(n, impulse)`` to :class:`RandomPushes`, None ``sim`` to
         ``"default"``, path strings to :class:`~pathlib.Path`."""
-        self.pushes = [ScenarioPush.from_push(p) if isinstance(p, Push) else p
-                       for p in self.pushes]  # fmt: skip
+        self.pushes = [_scenario_push(p) for p in self.pushes]
         if isinstance(self.random_pushes, (tuple, list)):
             self.random_pushes = RandomPushes(*self.random_pushes)
         if self.sim is None:
