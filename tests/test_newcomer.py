@@ -196,7 +196,7 @@ DEFAULT_OUTPUTS = [
     "walk_bars.json",
     "quick.json",
     "before.json",
-    "notebooks/fig5_your_own_skill.png",
+    "notebooks/out/fig5_your_own_skill.png",
     "out/fig5_walk_push.png",
 ]
 

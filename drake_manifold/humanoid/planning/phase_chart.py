@@ -145,13 +145,14 @@ class PhaseChart(SensitivityChart):
         return self
 
     def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:
-        super().fit(demos, G)
-        z = self.chart_coordinates(demos.x)
-        margin = BOX_MARGIN * self.spacing_
-        self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
-        # Derived from chart_: refit it whenever chart_ changes. One BLAS thread: the same
-        # weights in every process, whatever its threads.
+        # One BLAS thread: the same weights in every process, whatever its threads (a walk
+        # in a campaign worker equals the same walk here; utils/threads.py).
         with one_blas_thread():
+            super().fit(demos, G)
+            z = self.chart_coordinates(demos.x)
+            margin = BOX_MARGIN * self.spacing_
+            self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
+            # Derived from chart_: refit it whenever chart_ changes.
             self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
         return self
 
