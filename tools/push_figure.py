@@ -1,4 +1,4 @@
-"""The pushed-walk figure of docs/results.md: the same push on the reactive and the per-step planner.
+"""The pushed-walk figure of docs/results.md: one push on the reactive and the per-step planner.
 
 Usage: python tools/push_figure.py [--push 1.75:10,0,0] [--seed 7] [--steps 2]
        [--out out/fig5_walk_push.png] [--html out/walk_push.html]

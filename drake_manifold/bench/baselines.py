@@ -184,8 +184,8 @@ def _num(value, spec: str) -> str:
 
 
 def markdown_baselines(result: dict, title: str) -> str:
-    """One table of a run as Markdown (the form of docs/results.md): RMSE mean per kind, largest goal
-    error and violation, median time and the median ratio to the regression's time."""
+    """One table of a run as Markdown (the form of docs/results.md): RMSE mean per kind,
+    largest goal error and violation, median time and the median ratio to the regression's time."""
     table = result["baselines"][title]
     unit = "deg" if title.startswith("KHR") else "rad"
     lines = [
