@@ -190,3 +190,24 @@ def test_the_api_refuses_negative_seeds_and_huge_humanoid_evaluations():
         run_walk(WalkScenario(steps=1, seed=-1), planner=Planner())
     with pytest.raises(InputError, match="GiB"):
         evaluate(Planner(), HumanoidSettings(), trials=10**9)
+
+
+def test_check_distinct_files_refuses_collisions(tmp_path):
+    """Two outputs that are one file, an output that is an input, or an output inside an
+    input folder are refused naming both; distinct files pass."""
+    from drake_manifold.errors import InputError
+    from drake_manifold.utils import check_distinct_files
+
+    models = tmp_path / "models"
+    models.mkdir()
+    (models / "m.npz").write_bytes(b"x")
+    check_distinct_files({"--json": tmp_path / "r.json", "--html": tmp_path / "r.html"})
+    with pytest.raises(InputError, match="--html and --json are the same file"):
+        check_distinct_files({"--json": tmp_path / "r.json", "--html": tmp_path / "./r.json"})
+    with pytest.raises(InputError, match="would overwrite --manifold"):
+        check_distinct_files({"--json": models / "m.npz"}, {"--manifold": models / "m.npz"})
+    with pytest.raises(InputError, match="inside --models"):
+        check_distinct_files({"--json": models / "new.json"}, {"--models": models})
+    (tmp_path / "link.npz").symlink_to(models / "m.npz")
+    with pytest.raises(InputError, match="would overwrite"):
+        check_distinct_files({"--json": tmp_path / "link.npz"}, {"--manifold": models / "m.npz"})

@@ -12,6 +12,7 @@ from drake_manifold.utils.threads import one_blas_thread
 from drake_manifold.utils.validation import (
     MAX_RESULT_BYTES,
     check_dask_address,
+    check_distinct_files,
     check_output_dir,
     check_output_file,
     check_result_size,
@@ -25,6 +26,7 @@ __all__ = [
     "MAX_RESULT_BYTES",
     "cached",
     "check_dask_address",
+    "check_distinct_files",
     "check_output_dir",
     "check_output_file",
     "check_result_size",

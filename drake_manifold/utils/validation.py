@@ -12,6 +12,7 @@ import argparse
 import os
 import re
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 
 from drake_manifold.errors import InputError
@@ -60,6 +61,50 @@ def _check_writable_folder(folder: Path, what: str) -> None:
         os.unlink(probe)
     except OSError as exc:
         raise InputError(f"cannot write {what}: {existing} is not writable ({exc})") from exc
+
+
+def check_distinct_files(
+    outputs: Mapping[str, str | os.PathLike | None],
+    inputs: Mapping[str, str | os.PathLike | None] | None = None,
+) -> None:
+    """Fail now if two outputs are one file, or an output is one of the inputs.
+
+    ``outputs`` and ``inputs`` map what a file is to the command's user (``"--json"``,
+    ``"the paths of --json"``, ``"--manifold"``) to its path; ``None`` entries are skipped.
+    An input may be a folder, meaning every file the command reads inside it: an output
+    inside an input folder is refused too. Paths are compared resolved (symlinks, ``..``),
+    and existing files also by inode (hard links).
+    """
+    seen: list[tuple[str, Path]] = []
+    for label, raw in outputs.items():
+        if raw is None:
+            continue
+        path = Path(raw)
+        for other_label, other in seen:
+            if _same_file(path, other):
+                raise InputError(
+                    f"{label} and {other_label} are the same file ({path}); "
+                    "give each output its own name"
+                )
+        seen.append((label, path))
+    for in_label, raw in (inputs or {}).items():
+        if raw is None:
+            continue
+        source = Path(raw)
+        for label, path in seen:
+            inside = source.is_dir() and source.resolve() in path.resolve().parents
+            if inside or _same_file(path, source):
+                where = f"inside {in_label} {source}" if inside else f"{in_label} ({source})"
+                raise InputError(f"{label} {path} would overwrite {where}; write it elsewhere")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def check_seed(seed, name: str = "seed") -> int:
