@@ -193,8 +193,8 @@ def test_the_api_refuses_negative_seeds_and_huge_humanoid_evaluations():
 
 
 def test_check_distinct_files_refuses_collisions(tmp_path):
-    """Two outputs that are one file, an output that is an input, or an output inside an
-    input folder are refused naming both; distinct files pass."""
+    """Two outputs that are one file (also through a symlink) or an output that is an input
+    are refused naming both; distinct files, also beside an input, pass."""
     from drake_manifold.errors import InputError
     from drake_manifold.utils import check_distinct_files
 
@@ -206,8 +206,7 @@ def test_check_distinct_files_refuses_collisions(tmp_path):
         check_distinct_files({"--json": tmp_path / "r.json", "--html": tmp_path / "./r.json"})
     with pytest.raises(InputError, match="would overwrite --manifold"):
         check_distinct_files({"--json": models / "m.npz"}, {"--manifold": models / "m.npz"})
-    with pytest.raises(InputError, match="inside --models"):
-        check_distinct_files({"--json": models / "new.json"}, {"--models": models})
+    check_distinct_files({"--json": models / "new.json"}, {"--models' manifold": models / "m.npz"})
     (tmp_path / "link.npz").symlink_to(models / "m.npz")
     with pytest.raises(InputError, match="would overwrite"):
         check_distinct_files({"--json": tmp_path / "link.npz"}, {"--manifold": models / "m.npz"})

@@ -71,9 +71,9 @@ def check_distinct_files(
 
     ``outputs`` and ``inputs`` map what a file is to the command's user (``"--json"``,
     ``"the paths of --json"``, ``"--manifold"``) to its path; ``None`` entries are skipped.
-    An input may be a folder, meaning every file the command reads inside it: an output
-    inside an input folder is refused too. Paths are compared resolved (symlinks, ``..``),
-    and existing files also by inode (hard links).
+    A command that reads several files of a folder lists each of them (writing a new file
+    beside them is fine). Paths are compared resolved (symlinks, ``..``), and existing files
+    also by inode (hard links).
     """
     seen: list[tuple[str, Path]] = []
     for label, raw in outputs.items():
@@ -92,10 +92,10 @@ def check_distinct_files(
             continue
         source = Path(raw)
         for label, path in seen:
-            inside = source.is_dir() and source.resolve() in path.resolve().parents
-            if inside or _same_file(path, source):
-                where = f"inside {in_label} {source}" if inside else f"{in_label} ({source})"
-                raise InputError(f"{label} {path} would overwrite {where}; write it elsewhere")
+            if _same_file(path, source):
+                raise InputError(
+                    f"{label} {path} would overwrite {in_label} ({source}); write it elsewhere"
+                )
 
 
 def _same_file(a: Path, b: Path) -> bool:
