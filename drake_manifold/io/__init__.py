@@ -1,5 +1,6 @@
 """Files and resources: strict atomic file sets (``files``), the shipped robot models
-(``resources``) and the provenance a report carries (``provenance``: versions, machine load).
+(``resources``), a user's URDF or SDFormat robot (``robot_files``) and the provenance a
+report carries (``provenance``: versions, machine load).
 """
 
 from drake_manifold.io.files import (
@@ -31,6 +32,13 @@ from drake_manifold.io.resources import (
     model_url,
     models_dir,
 )
+from drake_manifold.io.robot_files import (
+    RobotFile,
+    RobotFileWarning,
+    add_robot_file,
+    default_mesh_cache,
+    read_stl,
+)
 
 __all__ = [
     "ConfigureParser",
@@ -39,6 +47,10 @@ __all__ = [
     "MachineLoad",
     "PACKAGE_NAME",
     "REPORT_FORMAT_VERSION",
+    "RobotFile",
+    "RobotFileWarning",
+    "add_robot_file",
+    "default_mesh_cache",
     "dumps_strict",
     "format_machine_load",
     "load_npz",
@@ -46,6 +58,7 @@ __all__ = [
     "model_url",
     "models_dir",
     "read_json_object",
+    "read_stl",
     "report_header",
     "require_arrays",
     "save_npz",
