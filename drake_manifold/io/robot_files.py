@@ -331,10 +331,10 @@ def _summarise_warnings(result: RobotFile) -> None:
         return
     kinds = Counter(message.split("warning: ", 1)[-1] for message in result.parser_warnings)
     common, count = kinds.most_common(1)[0]
+    spread = "all" if len(kinds) == 1 else f"{len(kinds)} kinds; most often, {count}×"
     warnings.warn(
         f"{result.path.name}: Drake's parser warned {len(result.parser_warnings)} times "
-        f"({len(kinds)} kinds; most often, {count}×: {common}); all of them are in "
-        "RobotFile.parser_warnings",
+        f"({spread}: {common}); all of them are in RobotFile.parser_warnings",
         RobotFileWarning,
         stacklevel=3,
     )

@@ -16,7 +16,7 @@ from __future__ import annotations
 import html as html_lib
 import logging
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,7 @@ from pydrake.systems.framework import DiagramBuilder
 from drake_manifold.errors import InputError
 from drake_manifold.io.files import write_atomic_bytes
 from drake_manifold.io.resources import ConfigureParser, model_url, models_dir
+from drake_manifold.io.robot_files import add_robot_file
 
 #: How often a polling viewer (e.g. the KHR-1HV's) reads its sliders (s).
 POLL_PERIOD_S = 0.05
@@ -151,9 +152,16 @@ def view_model(
     html: str | os.PathLike | None = None,
     duration_s: float = float("inf"),
     meshcat: Meshcat | None = None,
+    *,
+    package_paths: Mapping[str, str | os.PathLike] | None = None,
+    weld_base: str | None = None,
 ) -> Path | None:
     """Show model ``name`` (a shipped model's name or a ``.sdf``/``.urdf`` file) in Meshcat
     with joint sliders, or write a static page.
+
+    A user's file is loaded with :func:`drake_manifold.io.add_robot_file`: ``package_paths``
+    resolve its ``package://`` URIs, ``weld_base`` names the link welded to the world, STL
+    meshes are converted.
 
     With ``html`` the scene is written with ``Meshcat.StaticHtml()`` to that file, whose
     path is returned. Otherwise the URL is printed and the sliders run for ``duration_s``
@@ -175,7 +183,8 @@ def view_model(
     meshcat = meshcat or (page_meshcat() if html is not None else Meshcat())
     if name in _VIEWS:
         return _VIEWS[name](meshcat, html, duration_s)
-    return _view_generic(meshcat, url, path, html, duration_s)
+    robot = {"package_paths": package_paths, "weld_base": weld_base}
+    return _view_generic(meshcat, url, path, html, duration_s, robot)
 
 
 def add_visualizer(builder, scene_graph, meshcat) -> None:
@@ -190,14 +199,15 @@ def write_html(meshcat: Meshcat, html) -> Path:
     return write_atomic_bytes(html, meshcat.StaticHtml().encode())
 
 
-def _view_generic(meshcat: Meshcat, url, path: Path, html, duration_s: float) -> Path | None:
+def _view_generic(
+    meshcat: Meshcat, url, path: Path, html, duration_s: float, robot: dict
+) -> Path | None:
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    parser = ConfigureParser(Parser(plant))
-    try:
-        models = parser.AddModels(url=url) if url else parser.AddModels(str(path))
-    except RuntimeError as exc:
-        raise InputError(f"cannot parse {url or path}: {exc}") from exc
+    if url:
+        models = ConfigureParser(Parser(plant)).AddModels(url=url)
+    else:
+        models = add_robot_file(plant, path, **robot).models
     plant.Finalize()
     add_visualizer(builder, scene_graph, meshcat)
     view, q_initial = _POSES.get(path.stem if url else str(path), ("front", None))
