@@ -9,10 +9,11 @@ from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
 from drake_manifold.arm.crease_figures import draw_creases_figures
 from drake_manifold.arm.creased import compare_variants
 from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
-from drake_manifold.arm.figures import draw_arm_figures
+from drake_manifold.arm.figures import ARM_FIGURE_FILES, draw_arm_figures
 from drake_manifold.arm.skill import DEFAULT_Q_C, ThreeLinkArmSkill, tip_position
 
 __all__ = [
+    "ARM_FIGURE_FILES",
     "ArmJointLimitSkill",
     "ArmKeepOutSkill",
     "ArmSettings",

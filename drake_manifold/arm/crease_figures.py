@@ -12,8 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_manifold.arm.creased import generate_demos, skill_factory
+from drake_manifold.arm.creased import VARIANTS, generate_demos, skill_factory
 from drake_manifold.arm.experiment import ArmSettings
+from drake_manifold.errors import DataFileError
+from drake_manifold.evaluation.protocol import SKILL_EVALUATION, load_report
+from drake_manifold.io.files import read_json_object, sha256_of
 from drake_manifold.learning.graph import build_neighbourhood_graph
 from drake_manifold.planning.creases.faces import crease_point
 from drake_manifold.skills.constraints import diagnose_creases, pose_active_sets
@@ -131,17 +134,72 @@ def draw_comparison_figure(out: Path, summary: dict) -> Path:
     return target
 
 
+#: The variants every crease folder holds, and the summary numbers the comparison draws.
+SUMMARY_VARIANTS = ("none", "joint_limit", "keep_out")
+SUMMARY_KEYS = ("interp_rmse_mean", "extrap_rmse_mean", "speedup_median")
+#: The creased variants that get a figure of their own.
+CREASED_VARIANTS = ("joint_limit", "keep_out")
+
+
 def draw_creases_figures(report_dir: Path, out: Path, settings: ArmSettings) -> list[Path]:
-    """All crease figures from the reports ``compare_variants`` wrote to ``report_dir``."""
+    """All crease figures from the reports ``compare_variants`` wrote to ``report_dir``.
 
-    from drake_manifold.evaluation.protocol import load_report
-    from drake_manifold.io.files import read_json_object
+    The summary and every report are read and checked first (:func:`load_crease_results`):
+    nothing is drawn from an incomplete, mixed or foreign folder."""
+    summary, paths = load_crease_results(report_dir)
+    out = Path(out)
+    written = [draw_comparison_figure(out, summary)]
+    for variant in CREASED_VARIANTS:
+        written.append(draw_crease_figure(out, settings, variant, paths[variant]))
+    return written
 
-    report_dir, out = Path(report_dir), Path(out)
+
+def load_crease_results(report_dir: Path) -> tuple[dict, dict[str, dict[str, np.ndarray]]]:
+    """``(summary, {variant: paths})`` of a folder written by ``compare_variants``.
+
+    Raises :class:`DataFileError` naming the file when the summary lacks a variant or one
+    of its numbers (:data:`SUMMARY_KEYS`), when a report is missing, of another skill or
+    not one set with its paths, or when a report is not the one the summary was written
+    with (an interrupted or concurrent run)."""
+    report_dir = Path(report_dir)
     summary_path = report_dir / "creases_summary.json"
     summary = read_json_object(summary_path, "crease comparison")
-    written = [draw_comparison_figure(out, summary)]
-    for variant in ("joint_limit", "keep_out"):
-        _, paths = load_report(report_dir / f"creases_{variant}.json")
-        written.append(draw_crease_figure(out, settings, variant, paths))
-    return written
+    variants = summary.get("variants")
+    if not isinstance(variants, dict) or not isinstance(summary.get("reports"), dict):
+        raise DataFileError(
+            f"{summary_path}: not a crease comparison summary (no variants or reports); "
+            "run 'arm creases' without --figures-only"
+        )
+    for variant in SUMMARY_VARIANTS:
+        numbers = variants.get(variant)
+        bad = [
+            k
+            for k in SUMMARY_KEYS
+            if not isinstance(numbers, dict)
+            or isinstance(numbers.get(k), bool)
+            or not isinstance(numbers.get(k), int | float)
+        ]
+        if bad:
+            raise DataFileError(
+                f"{summary_path}: no {', '.join(bad)} for variant {variant!r}; "
+                "run 'arm creases' without --figures-only"
+            )
+    paths = {}
+    for variant in CREASED_VARIANTS:
+        json_path = report_dir / f"creases_{variant}.json"
+        _, paths[variant] = load_report(
+            json_path,
+            ("interp_rmse_mean",),
+            ("interp_paths",),
+            what=f"{variant} crease report",
+            kind=SKILL_EVALUATION,
+            skill=VARIANTS[variant].name,
+            joint_dim=3,
+        )
+        recorded = summary["reports"].get(variant)
+        if not isinstance(recorded, dict) or recorded.get("sha256") != sha256_of(json_path):
+            raise DataFileError(
+                f"{summary_path} and {json_path} are not of one run (an interrupted or "
+                "concurrent 'arm creases'); run it again without --figures-only"
+            )
+    return summary, paths

@@ -254,23 +254,26 @@ def compare_variants(
     (``creases_<variant>_manifold.npz``, :meth:`CreasedManifold.save`) and
     ``creases_summary.json``.
     The summary holds each variant's headline numbers and, for the creased variants, the
-    bars against ``"none"``."""
+    bars against ``"none"``; written last, it records the SHA-256 of every report JSON
+    (``reports``), so that a summary beside reports of another run is detected."""
     from pathlib import Path
 
     from drake_manifold.evaluation.protocol import write_report
-    from drake_manifold.io.files import write_json
+    from drake_manifold.io.files import sha256_of, write_json
 
     if "none" not in variants:
         raise InputError("compare_variants needs the 'none' variant to compare with")
-    reports = {}
+    reports, files = {}, {}
     for variant in variants:
         report, paths, manifold = run_variant(settings, variant, show_progress=show_progress)
         reports[variant] = report
         if out_dir is not None:
-            write_report(report, paths, Path(out_dir) / f"creases_{variant}.json")
+            json_path, _ = write_report(report, paths, Path(out_dir) / f"creases_{variant}.json")
+            files[variant] = {"name": json_path.name, "sha256": sha256_of(json_path)}
             manifold.save(Path(out_dir) / f"creases_{variant}_manifold.npz")
     summary = summarise_variants(reports, settings)
     if out_dir is not None:
+        summary["reports"] = files
         write_json(Path(out_dir) / "creases_summary.json", summary)
     return summary
 

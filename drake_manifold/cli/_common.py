@@ -125,13 +125,20 @@ PROTOCOL_REPORT_KEYS = [
 ]
 
 
+def report_files(json_path: Path | None, option: str) -> dict[str, Path | None]:
+    """A report's two files (the JSON at ``json_path`` and its planned paths beside it,
+    ``<stem>.npz``), labelled for ``check_distinct_files`` by the ``option`` naming it."""
+    npz = None if json_path is None else Path(json_path).with_suffix(".npz")
+    return {option: json_path, f"the paths of {option}": npz}
+
+
 def write_protocol_report(report: dict, paths: dict, json_path: Path) -> int:
     """Write an evaluation-protocol report and its paths, print its headline numbers."""
     from drake_manifold.evaluation import write_report
 
-    write_report(report, paths, json_path)
+    written, npz = write_report(report, paths, json_path)
     print_json(report, PROTOCOL_REPORT_KEYS)
-    print(f"wrote {json_path} and {json_path.with_suffix('.npz')}")
+    print(f"wrote {written} and {npz}")
     return 0
 
 

@@ -16,9 +16,10 @@ from drake_manifold.cli._common import (
     own_help,
     print_json,
     print_wrote,
+    report_files,
     write_protocol_report,
 )
-from drake_manifold.utils import check_output_dir, check_output_file
+from drake_manifold.utils import check_distinct_files, check_output_dir, check_output_file
 
 
 def add_commands(commands) -> None:
@@ -191,6 +192,9 @@ def run_learn(args) -> int:
     from drake_manifold.arm import learn
 
     check_output_dir(args.out, "--out")
+    check_distinct_files(
+        {"the manifold in --out": args.out / "arm_manifold.npz"}, {"--demos": args.demos}
+    )
     demos = DemoSet.load(args.demos)
     if args.n_train > len(demos):
         raise InputError(f"--n-train {args.n_train} exceeds the {len(demos)} poses in {args.demos}")
@@ -238,6 +242,7 @@ def run_evaluate(args) -> int:
     )
     settings.check()
     check_output_file(args.json, "--json")
+    check_distinct_files(report_files(args.json, "--json"), {"--manifold": args.manifold})
     manifold, _ = arm_manifold(args, settings)
     if args.manifold:
         settings = settings_of(manifold, settings)
@@ -246,9 +251,16 @@ def run_evaluate(args) -> int:
 
 
 def run_figures(args) -> int:
-    from drake_manifold.arm import draw_arm_figures
+    from drake_manifold.arm import ARM_FIGURE_FILES, draw_arm_figures
 
     check_output_dir(args.out, "--out")
+    figures = {"fig1": ARM_FIGURE_FILES["fig1"]}
+    if args.report is not None:
+        figures["fig2"] = ARM_FIGURE_FILES["fig2"]
+    check_distinct_files(
+        {f"{name} in --out": args.out / file for name, file in figures.items()},
+        {"--manifold": args.manifold, **report_files(args.report, "--report")},
+    )
     settings = arm_settings(args)
     written = draw_arm_figures(
         args.out,
@@ -266,7 +278,8 @@ def run_pipeline(args) -> int:
     from drake_manifold.evaluation import write_report
 
     check_output_dir(args.out, "--out")
-    settings = arm_settings(args, trials=args.trials)
+    # Checked now: the evaluation comes after minutes of demos and learning.
+    settings = arm_settings(args, trials=args.trials).check()
     manifold, demos = arm_manifold(args, settings)
     demos.save(args.out / "arm_demos.npz")
     manifold.save(args.out / "arm_manifold.npz")

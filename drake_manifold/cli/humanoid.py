@@ -15,8 +15,14 @@ from drake_manifold.cli._common import (
     own_help,
     print_json,
     print_wrote,
+    report_files,
 )
-from drake_manifold.utils import check_dask_address, check_output_dir, check_output_file
+from drake_manifold.utils import (
+    check_dask_address,
+    check_distinct_files,
+    check_output_dir,
+    check_output_file,
+)
 
 #: The keys of a humanoid evaluation report that ``humanoid evaluate`` prints.
 HUMANOID_REPORT_KEYS = [
@@ -182,11 +188,24 @@ def humanoid_settings(args):
     return settings
 
 
+def step_demo_files(folder) -> dict:
+    """The files ``load_step_demos(folder)`` reads, labelled as ``--demos``' (none: None)."""
+    from drake_manifold.humanoid.skills import DEMOS_MANIFEST
+
+    if folder is None:
+        return {}
+    return {f"--demos' {n}": folder / n for n in ("swing.npz", "weight_shift.npz", DEMOS_MANIFEST)}
+
+
 def run_learn(args) -> int:
-    from drake_manifold.humanoid.experiment import regenerate_default_models
+    from drake_manifold.humanoid.experiment import models_folder_files, regenerate_default_models
     from drake_manifold.humanoid.skills import load_step_demos
 
     check_output_dir(args.out, "--out")
+    check_distinct_files(
+        {f"{name} in --out": path for name, path in models_folder_files(args.out).items()},
+        step_demo_files(args.demos),
+    )
     demos = None if args.demos is None else load_step_demos(args.demos)
     result = regenerate_default_models(
         args.out,
@@ -211,10 +230,16 @@ def models_planner(args, settings):
 
 
 def run_evaluate(args) -> int:
-    from drake_manifold.humanoid.experiment import run
+    from drake_manifold.humanoid.experiment import models_folder_files, run
 
     settings = humanoid_settings(args)
     check_output_file(args.json, "--json")
+    where = "the shipped" if args.models is None else "--models'"
+    models = models_folder_files(args.models)
+    check_distinct_files(
+        report_files(args.json, "--json"),
+        {f"{where} {name}": path for name, path in models.items()},
+    )
     report = run(
         settings,
         planner=models_planner(args, settings),
@@ -223,14 +248,18 @@ def run_evaluate(args) -> int:
         show_progress=not args.no_progress,
     )
     print_json(report, HUMANOID_REPORT_KEYS)
-    print(f"wrote {args.json} and {args.json.with_suffix('.npz')}")
+    print(f"wrote {' and '.join(str(p) for p in report_files(args.json, '--json').values())}")
     return 0
 
 
 def run_figures(args) -> int:
-    from drake_manifold.humanoid.experiment import draw_humanoid_figures
+    from drake_manifold.humanoid.experiment import HUMANOID_FIGURE_FILES, draw_humanoid_figures
 
     check_output_dir(args.out, "--out")
+    check_distinct_files(
+        {f"{name} in --out": args.out / file for name, file in HUMANOID_FIGURE_FILES.items()},
+        report_files(args.report, "--report"),
+    )
     written = draw_humanoid_figures(
         args.out,
         humanoid_settings(args),

@@ -23,10 +23,16 @@ from drake_manifold.cli._common import (
     add_seed,
     dumps,
     print_wrote,
+    report_files,
     write_protocol_report,
 )
 from drake_manifold.evaluation import load_report
-from drake_manifold.utils import check_output_dir, check_output_file, positive_int
+from drake_manifold.utils import (
+    check_distinct_files,
+    check_output_dir,
+    check_output_file,
+    positive_int,
+)
 
 
 def add_skill_option(parser: argparse.ArgumentParser) -> None:
@@ -120,10 +126,19 @@ def run_demos(args) -> int:
     return 0
 
 
+def skill_file(spec: str) -> Path | None:
+    """The file a ``--skill path/file.py:Class`` reads (None for a module name)."""
+    module = str(spec).partition(":")[0]
+    return Path(module) if module.endswith(".py") else None
+
+
 def run_learn(args) -> int:
     """``learn``: model selection and fit, to OUT/<skill>_manifold.npz."""
     skill = load_skill(args.skill)
     out = check_output_file(args.out / f"{skill.name}_manifold.npz", "--out")
+    check_distinct_files(
+        {"the manifold in --out": out}, {"--demos": args.demos, "--skill": skill_file(args.skill)}
+    )
     settings = LearnSettings(
         n_train=args.n_train,
         seed=args.seed,
@@ -147,6 +162,10 @@ def run_evaluate(args) -> int:
         trials=args.trials, trajectories=args.trajectories, n_via=args.n_via, seed=args.seed
     ).check()
     check_output_file(args.json, "--json")
+    check_distinct_files(
+        report_files(args.json, "--json"),
+        {"--manifold": args.manifold, "--skill": skill_file(args.skill)},
+    )
     skill = load_skill(args.skill)
     manifold = SkillManifold.load(args.manifold, skill=skill)
     report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
@@ -154,8 +173,23 @@ def run_evaluate(args) -> int:
     return write_protocol_report(report, paths, args.json)
 
 
+#: What the evaluation figure needs of a report and of its planned paths.
+FIGURE_REPORT_KEYS = (
+    "interp_rmse_mean",
+    "interp_rmse_std",
+    "extrap_rmse_mean",
+    "extrap_rmse_std",
+    "planner_time_median_s",
+    "task_goal_planner_time_median_s",
+    "optimiser_time_median_s",
+    "n_via_points",
+)
+FIGURE_PATH_KEYS = ("interp_paths", "extrap_paths")
+
+
 def run_figures(args) -> int:
-    """``figures``: the manifold figure, and the evaluation figure with ``--report``."""
+    """``figures``: the manifold figure, and the evaluation figure with ``--report``. Every
+    input is read and checked against the skill before any figure is written."""
     from drake_manifold.visualization import (
         draw_evaluation_figure,
         draw_manifold_figure,
@@ -164,13 +198,43 @@ def run_figures(args) -> int:
 
     check_output_dir(args.out, "--out")
     skill = load_skill(args.skill)
+    targets = {
+        "the manifold figure in --out": args.out / f"{skill.name}_manifold.png",
+        "the evaluation figure in --out": args.out / f"{skill.name}_evaluation.png"
+        if args.report is not None
+        else None,
+    }
+    check_distinct_files(
+        targets,
+        {
+            "--demos": args.demos,
+            "--manifold": args.manifold,
+            **report_files(args.report, "--report"),
+            "--skill": skill_file(args.skill),
+        },
+    )
     demos = check_demos_for(DemoSet.load(args.demos), skill)
     manifold = SkillManifold.load(args.manifold, skill=skill)
-    fig = draw_manifold_figure(demos, manifold)
-    written = [save_figure(fig, args.out / f"{skill.name}_manifold.png")]
+    if (manifold.joint_dim, manifold.task_dim) != (skill.joint_dim, skill.task_dim):
+        raise InputError(
+            f"{args.manifold}: a manifold of {manifold.joint_dim} joints and a "
+            f"{manifold.task_dim}-D task, but {skill.name} has {skill.joint_dim} joints and a "
+            f"{skill.task_dim}-D task; learn it again"
+        )
+    report = paths = None
     if args.report is not None:
-        report, paths = load_report(args.report)
+        report, paths = load_report(
+            args.report,
+            FIGURE_REPORT_KEYS,
+            FIGURE_PATH_KEYS,
+            what=f"evaluation report of {skill.name}",
+            skill=skill.name,
+            joint_dim=skill.joint_dim,
+        )
+    fig = draw_manifold_figure(demos, manifold)
+    written = [save_figure(fig, targets["the manifold figure in --out"])]
+    if report is not None:
         fig = draw_evaluation_figure(report, paths, skill, grid_x=demos.x)
-        written.append(save_figure(fig, args.out / f"{skill.name}_evaluation.png"))
+        written.append(save_figure(fig, targets["the evaluation figure in --out"]))
     print_wrote(written)
     return 0

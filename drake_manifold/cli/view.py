@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from drake_manifold.cli._common import output_file
-from drake_manifold.utils import check_output_file
+from drake_manifold.utils import check_distinct_files, check_output_file
 
 
 def add_commands(commands) -> None:
@@ -31,6 +33,9 @@ def run(args) -> int:
 
     if args.html is not None:
         check_output_file(args.html, "--html")
+        # A model given as a file is an input the page must not overwrite.
+        model = Path(args.model) if Path(args.model).suffix else None
+        check_distinct_files({"--html": args.html}, {"the model file": model})
     path = view_model(args.model, html=args.html)
     if path is not None:
         print(f"wrote {path}")

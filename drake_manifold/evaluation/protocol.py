@@ -14,13 +14,14 @@ the same queries.
 from __future__ import annotations
 
 import time
+import uuid
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from drake_manifold.errors import DataFileError, InputError, OptimiserFailure
-from drake_manifold.io.files import load_npz, read_json_object, save_npz, write_json
+from drake_manifold.io.files import load_npz, read_json_object, save_npz, sha256_of, write_json
 from drake_manifold.io.provenance import machine_load
 from drake_manifold.planning.geodesic import GeodesicPlanner
 from drake_manifold.skills.skill import Skill
@@ -99,47 +100,137 @@ def _raise_first_failure(results) -> None:
             )
 
 
-#: Kind and version of the ``.npz`` of planned paths that goes beside every report.
+#: Kind and version of the ``.npz`` of planned paths that goes beside every report
+#: (version 2: its metadata records the ``report_id`` of its JSON).
 PLANNED_PATHS_KIND = "planned_paths"
-PLANNED_PATHS_VERSION = 1
+PLANNED_PATHS_VERSION = 2
+#: The version of an evaluation report's JSON (its ``evaluation_report_version``). Version 2
+#: records its kind (``report_kind``) and its paths file's SHA-256 (``paths_file``); reports
+#: without that link (version 1) are refused: their paths cannot be shown to be theirs.
+EVALUATION_REPORT_VERSION = 2
+#: The ``report_kind`` of a report of :func:`evaluate_manifold` (any skill, the arm's).
+SKILL_EVALUATION = "skill_evaluation"
+
+
+def report_paths_file(json_path) -> Path:
+    """The ``.npz`` of planned paths that belongs to the report ``json_path``: beside it,
+    with the same stem (``r.json`` -> ``r.npz``)."""
+    return Path(json_path).with_suffix(".npz")
 
 
 def write_report(
-    report: dict, paths: dict[str, np.ndarray], json_path, metadata: dict | None = None
+    report: dict,
+    paths: dict[str, np.ndarray],
+    json_path,
+    metadata: dict | None = None,
+    kind: str = SKILL_EVALUATION,
 ) -> tuple[Path, Path]:
-    """Write an evaluation report (JSON) and its companion ``.npz`` of planned paths."""
+    """Write an evaluation report (JSON) and its ``.npz`` of planned paths as one set.
+
+    The paths go first (atomically, tagged with a new ``report_id``), then the JSON
+    (atomically), which records ``kind`` (``report_kind``), the id and the paths file's
+    SHA-256 (``paths_file``). A failure between the two writes (a full disk, a kill) leaves
+    a JSON that does not match the new paths file, which :func:`load_report` refuses.
+    Returns ``(json_path, npz_path)``; raises :class:`InputError` when ``json_path`` ends in
+    ``.npz`` (the report and its paths would be one file).
+    """
     json_path = Path(json_path)
-    written = write_json(json_path, report)
+    npz_path = report_paths_file(json_path)
+    if npz_path == json_path:
+        raise InputError(
+            f"a report cannot be named {json_path}: its paths go to {npz_path}; name it .json"
+        )
+    report_id = uuid.uuid4().hex
     npz = save_npz(
-        json_path.with_suffix(".npz"),
+        npz_path,
         PLANNED_PATHS_KIND,
         PLANNED_PATHS_VERSION,
         paths,
-        {"settings": report.get("settings", {}), **(metadata or {})},
+        {"settings": report.get("settings", {}), **(metadata or {}), "report_id": report_id},
     )
-    return written, npz
+    link = {"name": npz.name, "sha256": sha256_of(npz), "report_id": report_id}
+    payload = {
+        **report,
+        "evaluation_report_version": EVALUATION_REPORT_VERSION,
+        "report_kind": kind,
+        "paths_file": link,
+    }
+    return write_json(json_path, payload), npz
 
 
 def load_report(
-    json_path, report_keys=(), path_keys=(), what: str = "evaluation report"
+    json_path,
+    report_keys=(),
+    path_keys=(),
+    what: str = "evaluation report",
+    kind: str | None = None,
+    skill: str | None = None,
+    joint_dim: int | None = None,
 ) -> tuple[dict, dict[str, np.ndarray]]:
-    """Read a report written by :func:`write_report`: ``(report, paths)``.
+    """Read a report written by :func:`write_report`: ``(report, paths)``, checked to be one
+    set (the paths file's SHA-256 is the one the JSON records).
 
-    ``report_keys`` and ``path_keys``: entries the caller needs (e.g. an arm report's
-    ``interp_rmse_mean`` and ``interp_paths``); a report without them (of another skill, say)
-    is a :class:`DataFileError` naming the file and ``what`` was expected.
+    ``kind`` (``report_kind``) and ``skill`` (the report's ``skill``): what the caller draws;
+    a report of another kind or skill is a :class:`DataFileError` naming the file and
+    ``what`` was expected. So is a report without ``report_keys``, paths without
+    ``path_keys``, or (with ``joint_dim``) ``path_keys`` arrays whose last axis is not
+    ``joint_dim`` joints. Reports written before the link existed are refused, as are
+    newer formats.
     """
     json_path = Path(json_path)
     report = read_json_object(json_path, "report")
+    version = report.get("evaluation_report_version")
+    linked = version is not None
+    if linked and (not isinstance(version, int) or version > EVALUATION_REPORT_VERSION):
+        raise DataFileError(
+            f"{json_path}: evaluation report version {version!r} is not supported (this "
+            f"library reads version {EVALUATION_REPORT_VERSION}); upgrade drake-manifold"
+        )
+    if linked and kind is not None and report.get("report_kind") != kind:
+        raise DataFileError(
+            f"{json_path}: not an {what} (a {report.get('report_kind')!r} report, "
+            f"{kind!r} expected)"
+        )
+    if linked and skill is not None and report.get("skill") != skill:
+        raise DataFileError(
+            f"{json_path}: not an {what} (a report of skill {report.get('skill')!r}, "
+            f"{skill!r} expected)"
+        )
     missing = [k for k in report_keys if k not in report]
     if missing:
         raise DataFileError(f"{json_path}: not an {what} (no {', '.join(missing)})")
-    npz = json_path.with_suffix(".npz")
+    npz = report_paths_file(json_path)
     paths, _ = load_npz(npz, PLANNED_PATHS_KIND, PLANNED_PATHS_VERSION)
+    _check_report_link(json_path, report, npz)
     missing = [k for k in path_keys if k not in paths]
     if missing:
         raise DataFileError(f"{npz}: not the paths of an {what} (no {', '.join(missing)})")
+    for key in path_keys if joint_dim is not None else ():
+        shape = paths[key].shape
+        if len(shape) < 2 or shape[-1] != joint_dim:
+            raise DataFileError(
+                f"{npz}: {key} has shape {shape}, not paths of {joint_dim} joints; "
+                f"not the paths of an {what}"
+            )
     return report, paths
+
+
+def _check_report_link(json_path: Path, report: dict, npz: Path) -> None:
+    """Refuse a report whose paths file is not the one it was written with (by hash: a
+    pair renamed together stays one set)."""
+    link = report.get("paths_file")
+    if report.get("evaluation_report_version") is None or not isinstance(link, dict):
+        raise DataFileError(
+            f"{json_path}: a report without the link to its paths file (written by an older "
+            "drake-manifold, or by hand), so its paths cannot be checked to be its own; "
+            "re-run the evaluation"
+        )
+    if link.get("sha256") != sha256_of(npz):
+        raise DataFileError(
+            f"{json_path} and {npz} are not one set: {npz.name} is not the paths file this "
+            "report was written with (an interrupted or concurrent write, or a file copied "
+            "in by hand); re-run the evaluation"
+        )
 
 
 def mean_std(values) -> tuple[float, float]:

@@ -24,6 +24,7 @@ from drake_manifold.humanoid.experiment.capturability import (
 )
 from drake_manifold.humanoid.experiment.figures import (
     CM,
+    HUMANOID_FIGURE_FILES,
     HUMANOID_REPORT_KEYS,
     PHASE_KEYS,
     draw_fig3,
@@ -39,6 +40,7 @@ from drake_manifold.humanoid.experiment.protocol import (
     learn_phase,
     learn_settings,
     load_models,
+    models_folder_files,
     neighbourhood_graph,
     planner_from,
     planner_options,
@@ -65,6 +67,7 @@ __all__ = [
     "CM",
     "DIRECTIONS",
     "EXTRAPOLATION_BAND_M",
+    "HUMANOID_FIGURE_FILES",
     "HUMANOID_REPORT_KEYS",
     "HumanoidSettings",
     "MODELS_MANIFEST",
@@ -89,6 +92,7 @@ __all__ = [
     "learn_phase",
     "learn_settings",
     "load_models",
+    "models_folder_files",
     "measure_push",
     "neighbourhood_graph",
     "phase_baselines",

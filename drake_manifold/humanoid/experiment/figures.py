@@ -23,6 +23,7 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection
 from drake_manifold.evaluation.bars import PAPER_HUMANOID
 from drake_manifold.evaluation.protocol import load_report
 from drake_manifold.humanoid.experiment.protocol import (
+    HUMANOID_EVALUATION,
     HumanoidSettings,
     evaluate,
     neighbourhood_graph,
@@ -35,6 +36,8 @@ from drake_manifold.skills.demos import DemoSet
 from drake_manifold.visualization import figures as viz
 
 CM = 100.0
+#: The files the humanoid's figures are written to, in their output folder.
+HUMANOID_FIGURE_FILES = {"fig3": "fig3_humanoid_demos.png", "fig4": "fig4_humanoid_evaluation.png"}
 #: What Fig. 4 needs of a report and of its planned paths.
 HUMANOID_REPORT_KEYS = (
     ("swing_rmse_deg_mean", "weight_shift_rmse_deg_mean"),
@@ -100,7 +103,7 @@ def draw_fig3(
         "(cf. paper Fig. 3; 19-D poses, shown through forward kinematics)",
         y=1.04,
     )
-    return viz.save_figure(fig, Path(out) / "fig3_humanoid_demos.png")
+    return viz.save_figure(fig, Path(out) / HUMANOID_FIGURE_FILES["fig3"])
 
 
 def draw_fig4(out: Path, report: dict, paths: dict[str, np.ndarray], max_paths: int = 12) -> Path:
@@ -158,7 +161,7 @@ def draw_fig4(out: Path, report: dict, paths: dict[str, np.ndarray], max_paths: 
         y=1.02,
     )
     viz.machine_note(fig, report)
-    return viz.save_figure(fig, Path(out) / "fig4_humanoid_evaluation.png")
+    return viz.save_figure(fig, Path(out) / HUMANOID_FIGURE_FILES["fig4"])
 
 
 def draw_humanoid_figures(
@@ -183,7 +186,10 @@ def draw_humanoid_figures(
     if report is None and report_path is not None:
         # Read (and check) before any work: a wrong report must not leave Fig. 3 behind.
         report, paths = load_report(
-            report_path, *HUMANOID_REPORT_KEYS, what="humanoid evaluation report"
+            report_path,
+            *HUMANOID_REPORT_KEYS,
+            what="humanoid evaluation report",
+            kind=HUMANOID_EVALUATION,
         )
     demos = demos or load_default_demos()
     planner = planner or StepPlanner.default(**planner_options(settings))

@@ -265,6 +265,20 @@ def regenerate_default_models(
     }
 
 
+def models_folder_files(folder: str | Path | None = None) -> dict[str, Path]:
+    """``{file name: path}`` of every file of a models folder: the set that
+    :func:`regenerate_default_models` writes and :func:`load_models` reads (both manifolds,
+    their demos, the manifest). ``None``: the shipped files (package ``drake_manifold.data``;
+    no manifest). For checking that outputs do not overwrite them."""
+    names = [*DEFAULT_MODEL_FILES.values(), *DEFAULT_DEMO_FILES.values()]
+    if folder is None:
+        from importlib import resources
+
+        data = Path(str(resources.files("drake_manifold.data")))
+        return {name: data / name for name in names}
+    return {name: Path(folder) / name for name in [*names, MODELS_MANIFEST]}
+
+
 def load_models(folder: str | Path) -> dict[str, SkillManifold]:
     """The two phase manifolds of a folder written by :func:`regenerate_default_models`:
     ``{"swing": SkillManifold, "weight_shift": SkillManifold}``.
@@ -520,11 +534,18 @@ def summarise(rows: list[dict], settings: HumanoidSettings, planner: StepPlanner
     return report
 
 
+#: The ``report_kind`` of a humanoid step evaluation's report.
+HUMANOID_EVALUATION = "humanoid_step_evaluation"
+
+
 def write_report(
     report: dict, paths: dict[str, np.ndarray], json_path: str | Path
 ) -> tuple[Path, Path]:
-    """Write the report (JSON) and its companion ``.npz`` of planned paths beside it."""
-    return evaluation.write_report(report, paths, json_path, {"joint_names": list(JOINT_NAMES)})
+    """Write the report (JSON) and its ``.npz`` of planned paths beside it, as one set
+    (:func:`drake_manifold.evaluation.protocol.write_report`, kind :data:`HUMANOID_EVALUATION`)."""
+    return evaluation.write_report(
+        report, paths, json_path, {"joint_names": list(JOINT_NAMES)}, kind=HUMANOID_EVALUATION
+    )
 
 
 def run(
