@@ -100,10 +100,11 @@ def _raise_first_failure(results) -> None:
             )
 
 
-#: Kind and version of the ``.npz`` of planned paths that goes beside every report
-#: (version 2: its metadata records the ``report_id`` of its JSON).
+#: Kind and version of the ``.npz`` of planned paths that goes beside every report (its
+#: metadata also records the ``report_id`` of its JSON: an added entry, readers of version 1
+#: read it unchanged; the link is checked from the JSON's side).
 PLANNED_PATHS_KIND = "planned_paths"
-PLANNED_PATHS_VERSION = 2
+PLANNED_PATHS_VERSION = 1
 #: The version of an evaluation report's JSON (its ``evaluation_report_version``). Version 2
 #: records its kind (``report_kind``) and its paths file's SHA-256 (``paths_file``); reports
 #: without that link (version 1) are refused: their paths cannot be shown to be theirs.
