@@ -222,3 +222,36 @@ def test_creases_figures_only_of_an_empty_summary_is_a_one_line_error(tmp_path, 
     err = capsys.readouterr().err
     assert "not a crease comparison summary" in err and len(err.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["creases_summary.json"]
+
+
+def _crease_folder(folder):
+    """A folder as ``compare_variants`` writes it (reports, then the summary naming them)."""
+    from drake_manifold.io.files import sha256_of, write_json
+
+    numbers = {"interp_rmse_mean": 1e-4, "extrap_rmse_mean": 1e-2, "speedup_median": 9.0}
+    files = {}
+    for variant in ("joint_limit", "keep_out"):
+        path = _arm_report(folder / f"creases_{variant}.json", skill=f"three_link_arm_{variant}")
+        files[variant] = {"name": path.name, "sha256": sha256_of(path)}
+    summary = {"variants": dict.fromkeys(("none", "joint_limit", "keep_out"), numbers)}
+    write_json(folder / "creases_summary.json", {**summary, "reports": files})
+
+
+def test_creases_figures_only_refuse_a_summary_beside_reports_of_another_run(
+    tmp_path, capsys, monkeypatch
+):
+    """A run killed after rewriting a report, before its summary: the old summary does not
+    describe the new report, and nothing is drawn."""
+    from drake_manifold.arm.crease_figures import load_crease_results
+
+    _crease_folder(tmp_path)
+    summary, paths = load_crease_results(tmp_path)
+    assert sorted(paths) == ["joint_limit", "keep_out"]
+    _arm_report(tmp_path / "creases_keep_out.json", skill="three_link_arm_keep_out")
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a figure was drawn before the folder was checked")
+
+    monkeypatch.setattr("drake_manifold.arm.crease_figures.draw_comparison_figure", refuse)
+    assert main(["arm", "creases", "--figures-only", "--out", str(tmp_path)]) == 1
+    assert "are not of one run" in capsys.readouterr().err
