@@ -115,3 +115,21 @@ def test_ascii_and_binary_stl_read_the_same_triangles():
     ascii_vertices, ascii_faces = read_stl(("\n".join(lines) + "\nendsolid box\n").encode())
     np.testing.assert_array_equal(ascii_vertices, vertices)
     np.testing.assert_array_equal(ascii_faces, faces)
+
+
+def test_view_takes_package_paths_and_a_weld(tmp_path, capsys, monkeypatch):
+    """``drake-manifold view FILE --package NAME=FOLDER --weld LINK`` writes the page of a user's
+    URDF whose meshes are STL files behind package:// URIs."""
+    from drake_manifold.cli.main import main
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    html = tmp_path / "arm7.html"
+    argv = ["view", str(URDF), "--html", str(html), "--weld", "base_link"]
+    assert main(argv) == 1
+    assert "--package NAME=FOLDER" in capsys.readouterr().err
+    with pytest.warns(RobotFileWarning):
+        assert main([*argv, "--package", f"arm7_description={PACKAGE}"]) == 0
+    assert html.stat().st_size > 10_000
+    assert len(list((tmp_path / "cache" / "drake-manifold" / "meshes").glob("*.obj"))) == 2
+    assert main(["view", "three_link_arm", "--html", str(html), "--weld", "base"]) == 1
+    assert "shipped model" in capsys.readouterr().err

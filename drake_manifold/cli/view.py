@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from drake_manifold.cli._common import output_file
@@ -17,7 +18,24 @@ def add_commands(commands) -> None:
         "model", nargs="?", default="khr1hv", help="a shipped model's name or a .sdf/.urdf file"
     )
     view.add_argument("--html", type=output_file, default=None, help="write a static page instead")
+    view.add_argument(
+        "--package",
+        type=package_path,
+        action="append",
+        default=[],
+        metavar="NAME=FOLDER",
+        help="where package://NAME/ URIs of a user's file point (repeat for more packages)",
+    )
+    view.add_argument("--weld", default=None, metavar="LINK", help="weld this link to the world")
     view.set_defaults(run=run)
+
+
+def package_path(text: str) -> tuple[str, Path]:
+    """``argparse`` type of ``NAME=FOLDER`` (a package's name and its folder)."""
+    name, sep, folder = text.partition("=")
+    if not sep or not name.strip() or not folder.strip():
+        raise argparse.ArgumentTypeError(f"give NAME=FOLDER, got {text!r}")
+    return name.strip(), Path(folder)
 
 
 def run(args) -> int:
@@ -36,7 +54,9 @@ def run(args) -> int:
         # A model given as a file is an input the page must not overwrite.
         model = Path(args.model) if Path(args.model).suffix else None
         check_distinct_files({"--html": args.html}, {"the model file": model})
-    path = view_model(args.model, html=args.html)
+    path = view_model(
+        args.model, html=args.html, package_paths=dict(args.package), weld_base=args.weld
+    )
     if path is not None:
         print(f"wrote {path}")
     return 0

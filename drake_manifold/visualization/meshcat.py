@@ -180,6 +180,10 @@ def view_model(
             f"unknown model {name!r}; shipped models: {available_models()}, or give an "
             ".sdf/.urdf file"
         )
+    if url and (package_paths or weld_base):
+        raise InputError(
+            f"{name} is a shipped model: package paths and welds are for a user's file"
+        )
     meshcat = meshcat or (page_meshcat() if html is not None else Meshcat())
     if name in _VIEWS:
         return _VIEWS[name](meshcat, html, duration_s)
