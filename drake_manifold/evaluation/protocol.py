@@ -19,11 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_manifold.errors import DataFileError, InputError, OptimiserFailure
+from drake_manifold.errors import (
+    DataFileError,
+    InputError,
+    OptimiserFailure,
+    UnreachableGoalError,
+)
 from drake_manifold.io.files import load_npz, read_json_object, save_npz, write_json
 from drake_manifold.io.provenance import machine_load
 from drake_manifold.planning.geodesic import GeodesicPlanner
-from drake_manifold.skills.skill import Skill
+from drake_manifold.skills.skill import Skill, check_skill_outputs
 from drake_manifold.utils.progress import progress
 
 
@@ -295,6 +300,14 @@ def evaluate_manifold(
     paths)``: the JSON-ready report (:func:`summarise_queries`) and the path arrays
     ``{interp,extrap}_paths`` and ``{interp,extrap}_goal_paths``, each of shape
     ``(trials, trajectories, n_via, D)`` in radians.
+
+    A query whose ground truth the optimiser cannot give (a start, end or via-point solve
+    that fails or is out of reach) is left unscored: its paths are NaN, it is in no mean,
+    and the report counts it (``unscored_queries``) with one entry per such query
+    (``unscored_query_reasons``: ``kind``, ``trial``, ``query`` index, ``reason``). Raises
+    :class:`OptimiserFailure` only when every query of a kind is unscored, and
+    :class:`~drake_manifold.errors.SkillContractError` (before any query) when the skill's
+    methods return the wrong shapes (:func:`~drake_manifold.skills.skill.check_skill_outputs`).
     """
     settings = (settings or EvaluationSettings()).check()
     skill = skill or manifold.skill
@@ -308,6 +321,7 @@ def evaluate_manifold(
         raise InputError(
             f"a manifold of {manifold.skill_name!r} cannot be evaluated on {skill.name!r}"
         )
+    check_skill_outputs(skill)
     planner = GeodesicPlanner(manifold.model, n_via=settings.n_via)
     rows: dict[str, list[dict]] = {kind: [] for kind in QUERY_KINDS}
     shape = (settings.trials, settings.trajectories, settings.n_via, skill.joint_dim)
@@ -323,16 +337,34 @@ def evaluate_manifold(
         for kind in QUERY_KINDS
         for j in range(settings.trajectories)
     ]
+    unscored: list[dict] = []
     wall_start, cpu_start = time.perf_counter(), time.process_time()
     for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
-        result = plan_query(
-            skill, planner, x_start, x_end, settings.reach_substeps, settings.cold_starts
-        )
+        try:
+            result = plan_query(
+                skill, planner, x_start, x_end, settings.reach_substeps, settings.cold_starts
+            )
+        except (OptimiserFailure, UnreachableGoalError) as exc:
+            # A ground truth the optimiser cannot give leaves this query unscored (its paths
+            # NaN), counted and explained in the report, instead of ending the evaluation.
+            unscored.append({"kind": kind, "trial": trial, "query": j, "reason": str(exc)})
+            for tag in ("", "_goal"):
+                paths[f"{kind}{tag}_paths"][trial, j] = np.nan
+            continue
         paths[f"{kind}_paths"][trial, j] = result.pose_path
         paths[f"{kind}_goal_paths"][trial, j] = result.goal_path
         rows[kind].append({"trial": trial, **result.row})
+    for kind in QUERY_KINDS:
+        if not rows[kind]:
+            raise OptimiserFailure(
+                f"{skill.name}: the ground truth failed on every one of the "
+                f"{settings.trials * settings.trajectories} {kind} queries; first: "
+                f"{next(u['reason'] for u in unscored if u['kind'] == kind)}"
+            )
     report = summarise_queries(rows, settings, manifold, skill)
+    report["unscored_queries"] = len(unscored)
+    report["unscored_query_reasons"] = unscored
     # How busy the machine was beside the timings (docs/DESIGN.md §3).
     run = (time.perf_counter() - wall_start, time.process_time() - cpu_start)
     report["machine"] = machine_load(run=run).to_dict()
@@ -346,9 +378,11 @@ def summarise_queries(
     report: dict = {"skill": skill.name}
     for kind, entries in rows.items():
         for tag, key in (("", "rmse"), ("task_goal_", "goal_rmse")):
+            # A trial whose queries were all unscored has no mean to contribute.
             per_trial = [
                 np.mean([e[key] for e in entries if e["trial"] == t])
                 for t in range(settings.trials)
+                if any(e["trial"] == t for e in entries)
             ]
             report[f"{tag}{kind}_rmse_mean"], report[f"{tag}{kind}_rmse_std"] = mean_std(per_trial)
             report[f"{tag}{kind}_rmse_max"] = float(max(e[key] for e in entries))

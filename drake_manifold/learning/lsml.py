@@ -459,27 +459,9 @@ class TangentSpaceModel:
         model.offset_ = np.asarray(arrays["offset"], dtype=float)
         model.loss_history_ = np.asarray(arrays["loss_history"], dtype=float)
         model.restart_objectives_ = np.asarray(arrays["restart_objectives"], dtype=float)
-        dim, f, d = model.joint_dim_, model.n_features_, model.n_components
-        expected_f = model.n_rbf + (1 + dim if model.linear_features else 0)
-        consistent = (
-            model.centres_.shape == (model.n_rbf, dim)
-            and model.widths_.shape == (model.n_rbf,)
-            and model.theta_.shape == (d, dim, f)
-            and model.offset_.shape == (dim,)
-            and f == expected_f
-            and model.scale_ > 0
-            and np.all(model.widths_ > 0)
-            and np.isfinite(model.scale_)
-            and all(
-                np.all(np.isfinite(a))
-                for a in (model.theta_, model.centres_, model.widths_, model.offset_)
-            )
-        )
-        if not consistent:
-            raise DataFileError(
-                f"{source}: inconsistent model arrays (theta {model.theta_.shape}, centres "
-                f"{model.centres_.shape}, widths {model.widths_.shape}, D={dim}, f={f})"
-            )
+        problems = _array_problems(model)
+        if problems:
+            raise DataFileError(f"{source}: inconsistent model arrays: {'; '.join(problems)}")
         model._prepare_features()
         model._prepare_theta()
         return model
@@ -624,6 +606,35 @@ class TangentSpaceModel:
 
 
 # ---------------------------------------------------------------------- helpers
+
+
+def _array_problems(model: TangentSpaceModel) -> list[str]:
+    """What is wrong with a rebuilt model's arrays (empty when nothing): each wrong shape
+    with the shape expected, each array holding NaN or inf with how many such entries."""
+    dim, f, d = model.joint_dim_, model.n_features_, model.n_components
+    expected_f = model.n_rbf + (1 + dim if model.linear_features else 0)
+    problems = []
+    if f != expected_f:
+        problems.append(f"n_features {f}, expected {expected_f} for n_rbf={model.n_rbf}")
+    expected = {
+        "theta": (d, dim, f),
+        "centres": (model.n_rbf, dim),
+        "widths": (model.n_rbf,),
+        "offset": (dim,),
+    }
+    for name, shape in expected.items():
+        array = getattr(model, f"{name}_")
+        if array.shape != shape:
+            problems.append(f"{name} has shape {array.shape}, expected {shape}")
+        bad = int(np.size(array) - np.count_nonzero(np.isfinite(array)))
+        if bad:
+            problems.append(f"{name} holds {bad} non-finite value{'s' if bad > 1 else ''}")
+    widths = model.widths_[np.isfinite(model.widths_)]
+    if np.any(widths <= 0):
+        problems.append(f"widths holds {int(np.sum(widths <= 0))} non-positive value(s)")
+    if not (np.isfinite(model.scale_) and model.scale_ > 0):
+        problems.append(f"scale {model.scale_} is not a positive number")
+    return problems
 
 
 def _check_edges(edges, n_points: int) -> np.ndarray:

@@ -29,6 +29,12 @@ if TYPE_CHECKING:  # imported when a skill is built: planners need not load Drak
 #: SNOPT's "current point cannot be improved" exit (a precision limit, not a failure per se).
 SNOPT_INFO_CANNOT_IMPROVE = 41
 
+#: IPOPT options every skill's fallback gets unless its ``ipopt_options`` set them. IPOPT
+#: by default relaxes every bound by ``bound_relax_factor`` (1e-8, relative), so a pose
+#: on a binding inequality would break the re-check's ``constraint_tolerance`` (1e-9 by
+#: default) and a good solve would count as a failure (docs/DESIGN.md §9).
+IPOPT_BASE_OPTIONS = {"bound_relax_factor": 0.0}
+
 
 @dataclass
 class _Rows:
@@ -133,7 +139,8 @@ class DrakeIKSkill(Skill):
         "Major feasibility tolerance": 1e-12,
         "Minor feasibility tolerance": 1e-12,
     }
-    #: IPOPT options (the fallback).
+    #: IPOPT options (the fallback), on top of :data:`IPOPT_BASE_OPTIONS` (no bound
+    #: relaxation, so that IPOPT's poses meet the re-check's :attr:`constraint_tolerance`).
     ipopt_options: ClassVar[dict] = {"tol": 1e-12}
     #: Largest accepted task error ``||f(q) - x||`` (task units; None: left to
     #: :meth:`check_solution`).
@@ -330,7 +337,7 @@ class DrakeIKSkill(Skill):
             "solver": self.solver_name,
             "fallback": [s for s in self._solver_order() if s != self.solver_name],
             "snopt_options": dict(self.snopt_options),
-            "ipopt_options": dict(self.ipopt_options),
+            "ipopt_options": self.effective_ipopt_options(),
             "task_tolerance": self.task_tolerance,
             "constraint_tolerance": self.constraint_tolerance,
             "kkt_tolerance_for_snopt_info_41": self.kkt_tolerance,
@@ -460,16 +467,20 @@ class DrakeIKSkill(Skill):
         order = [self.solver_name] + [s for s in ("snopt", "ipopt") if s != self.solver_name]
         return [s for s in order if self._solvers[s].available()]
 
+    def effective_ipopt_options(self) -> dict:
+        """The options IPOPT is run with: :data:`IPOPT_BASE_OPTIONS`, then :attr:`ipopt_options`."""
+        return {**IPOPT_BASE_OPTIONS, **self.ipopt_options}
+
     def _make_solvers(self) -> dict:
         solvers = {"snopt": SnoptSolver(), "ipopt": IpoptSolver()}
         self._options = SolverOptions()
         for key, value in self.snopt_options.items():
             self._options.SetOption(SnoptSolver.id(), key, value)
-        for key, value in self.ipopt_options.items():
+        for key, value in self.effective_ipopt_options().items():
             self._options.SetOption(IpoptSolver.id(), key, value)
         if not any(s.available() for s in solvers.values()):
             raise InputError("neither SNOPT nor IPOPT is available in this Drake build")
         return solvers
 
 
-__all__ = ["ConstraintRows", "DrakeIKSkill", "SNOPT_INFO_CANNOT_IMPROVE"]
+__all__ = ["ConstraintRows", "DrakeIKSkill", "IPOPT_BASE_OPTIONS", "SNOPT_INFO_CANNOT_IMPROVE"]

@@ -187,6 +187,8 @@ class Skill(ABC):
         :meth:`OptimalPose.raise_if_failed` to turn it into an exception).
         """
         x = as_array(x, "goal x", (self.task_dim,))
+        if not getattr(self, "_outputs_checked", False):
+            check_skill_outputs(self)
         if q_init is not None:
             q_init = as_array(q_init, "q_init", (self.joint_dim,))
         if not self.is_reachable(x):
@@ -206,6 +208,7 @@ class Skill(ABC):
                 f"{type(self).__name__}._solve left OptimalPose.solver_time_s unset "
                 f"({result.solver_time_s}): fill it with the time inside the solvers"
             )
+        _check_pose_result(self, result)
         result.solve_time_s = elapsed
         return result
 
@@ -237,3 +240,80 @@ class Skill(ABC):
             "region_lower": self.region.lower.tolist(),
             "region_upper": self.region.upper.tolist(),
         }
+
+
+def _contract(skill, method: str, got, expected: str) -> SkillContractError:
+    return SkillContractError(
+        f"skill {getattr(skill, 'name', '?')!r} ({type(skill).__name__}): {method} returned "
+        f"{got}, expected {expected}"
+    )
+
+
+def _checked_output(skill, method: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a float array of ``shape`` with finite entries, else SkillContractError."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise _contract(
+            skill, method, f"a {type(value).__name__}", f"an array of shape {shape}"
+        ) from None
+    if array.shape != shape:
+        raise _contract(skill, method, f"shape {array.shape}", f"shape {shape}")
+    bad = int(array.size - np.count_nonzero(np.isfinite(array)))
+    if bad:
+        raise _contract(skill, method, f"{bad} NaN or infinite value(s)", "finite values")
+    return array
+
+
+def check_skill_outputs(skill: Skill) -> Skill:
+    """Check once, before any long run, that ``skill``'s methods return what the
+    :class:`Skill` contract says, at one pose: its cold start for the centre of its region.
+
+    Checked: ``joint_lower``/``joint_upper`` ``(D,)``, ``region`` of dimension ``d``,
+    ``default_initial_guess(x)`` ``(D,)``, ``task_map`` ``(D,) -> (d,)`` and ``(2, D) ->
+    (2, d)``, ``task_jacobian`` ``(d, D)``, and, when the skill has it,
+    ``constraint_margins(q)`` a dict of names to numbers (none NaN); all finite. Raises
+    :class:`~drake_manifold.errors.SkillContractError` naming the skill, the method, what it
+    returned and what was expected; returns ``skill``. Marks the skill checked, so that
+    :meth:`Skill.solve` does not check it again.
+    """
+    d, dim = skill.task_dim, skill.joint_dim
+    _checked_output(skill, "joint_lower", skill.joint_lower, (dim,))
+    _checked_output(skill, "joint_upper", skill.joint_upper, (dim,))
+    region = getattr(skill, "region", None)
+    if not isinstance(region, TaskRegion):
+        raise _contract(skill, "region", f"a {type(region).__name__}", "a TaskRegion")
+    if region.dim != d:
+        raise _contract(skill, "region", f"a {region.dim}-D region", f"{d}-D (len(task_names))")
+    centre = 0.5 * (region.lower + region.upper)
+    q = _checked_output(
+        skill, "default_initial_guess(x)", skill.default_initial_guess(centre), (dim,)
+    )
+    _checked_output(skill, "task_map(q) for q of shape (D,)", skill.task_map(q), (d,))
+    batch = np.stack([q, q])
+    _checked_output(skill, "task_map(q) for q of shape (2, D)", skill.task_map(batch), (2, d))
+    _checked_output(skill, "task_jacobian(q)", skill.task_jacobian(q), (d, dim))
+    margins_of = getattr(skill, "constraint_margins", None)
+    if callable(margins_of):
+        margins = margins_of(q)
+        if not isinstance(margins, dict):
+            raise _contract(skill, "constraint_margins(q)", f"a {type(margins).__name__}", "a dict")
+        for name, value in margins.items():
+            if not isinstance(value, (int, float, np.floating, np.integer)) or np.isnan(value):
+                raise _contract(
+                    skill, "constraint_margins(q)", f"{value!r} for {name!r}", "a number (not NaN)"
+                )
+    skill._outputs_checked = True
+    return skill
+
+
+def _check_pose_result(skill: Skill, result: OptimalPose) -> None:
+    """What every solve must return: a pose ``(D,)``; finite pose and cost when a success."""
+    q = np.asarray(result.q, dtype=float) if result.q is not None else np.zeros(0)
+    if q.shape != (skill.joint_dim,):
+        raise _contract(skill, "_solve", f"a pose of shape {q.shape}", f"({skill.joint_dim},)")
+    if result.success:
+        if not np.all(np.isfinite(q)):
+            raise _contract(skill, "_solve", "a successful pose with NaN or inf", "finite values")
+        if not np.isfinite(result.cost):
+            raise _contract(skill, "_solve", f"a successful pose of cost {result.cost}", "finite")
