@@ -14,8 +14,11 @@ are thin users of this chain.
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 
@@ -31,7 +34,7 @@ from drake_manifold.skills.constraints import (
     warn_if_creased,
 )
 from drake_manifold.skills.demos import DemoSet, collect_demo_set, solve_goal_path, solve_goal_paths
-from drake_manifold.skills.skill import Skill, TaskRegion
+from drake_manifold.skills.skill import Skill, TaskRegion, check_skill_outputs
 from drake_manifold.utils.progress import progress
 
 
@@ -61,14 +64,25 @@ def make_demos(
     the demo set's ``failures``.
 
     ``skill``: a skill (solved in this process) or, for ``workers > 1``, a picklable factory
-    (the class, or a ``functools.partial``), since Drake programs do not pickle.
+    (the class, or a ``functools.partial``), since Drake programs do not pickle. A skill
+    built by :func:`load_skill` may be given with ``workers > 1`` too: each worker loads it
+    again from its spec (a ``path/file.py:Class`` spec by its absolute path).
+
+    The skill's outputs are checked once, before any solve
+    (:func:`~drake_manifold.skills.skill.check_skill_outputs`).
     """
     instance = skill if isinstance(skill, Skill) else None
     if instance is None and not callable(skill):
         raise InputError(f"skill must be a Skill or a factory of one, got {skill!r}")
     if instance is not None and workers > 1:
-        raise InputError("workers > 1 needs a picklable skill factory (e.g. the class)")
-    probe = instance or skill()
+        spec = _loaded_spec(instance)
+        if spec is None:
+            raise InputError("workers > 1 needs a picklable skill factory (e.g. the class)")
+        skill, probe, instance = partial(load_skill, spec), instance, None
+    else:
+        probe = instance or skill()
+    if isinstance(probe, Skill):
+        check_skill_outputs(probe)
     paths = grid_goal_paths(probe.region, grid) if goal_paths is None else list(goal_paths)
     paths = [np.asarray(p, dtype=float).reshape(-1, probe.task_dim) for p in paths]
     guesses = list(initial_guesses) if initial_guesses is not None else [None] * len(paths)
@@ -291,6 +305,9 @@ def load_skill(spec: str) -> Skill:
     module_name, sep, class_name = str(spec).partition(":")
     if not sep or not module_name or not class_name.isidentifier():
         raise InputError(f"--skill must look like package.module:ClassName, got {spec!r}")
+    if module_name.endswith(".py"):
+        # Absolute, so that a worker (or a later call from another folder) finds the file.
+        module_name = str(Path(module_name).resolve())
     module = _import_skill_module(module_name)
     cls = getattr(module, class_name, None)
     if cls is None:
@@ -298,7 +315,7 @@ def load_skill(spec: str) -> Skill:
     if not (isinstance(cls, type) and issubclass(cls, Skill)):
         raise InputError(f"{spec} is not a Skill subclass")
     try:
-        return cls()
+        skill = cls()
     except DrakeManifoldError:
         raise
     except Exception as exc:
@@ -306,6 +323,25 @@ def load_skill(spec: str) -> Skill:
             f"{spec}() failed: {type(exc).__name__}: {exc} (a --skill class is built with no "
             "arguments)"
         ) from exc
+    try:
+        _LOADED_SPECS[skill] = f"{module_name}:{class_name}"
+    except TypeError:  # an unhashable skill: make_demos then asks for a factory
+        pass
+    return skill
+
+
+#: The spec each skill :func:`load_skill` built was loaded from, so that :func:`make_demos`
+#: can give its workers the spec to load it again (Drake programs do not pickle). Weak: a
+#: freed skill leaves no entry.
+_LOADED_SPECS: weakref.WeakKeyDictionary[Skill, str] = weakref.WeakKeyDictionary()
+
+
+def _loaded_spec(skill: Skill) -> str | None:
+    """The spec :func:`load_skill` built ``skill`` from (None: not built by it)."""
+    try:
+        return _LOADED_SPECS.get(skill)
+    except TypeError:
+        return None
 
 
 def _import_skill_module(name: str):

@@ -108,9 +108,9 @@ def run_demos(args) -> int:
     if args.grid < 2:
         raise InputError(f"--grid must be >= 2, got {args.grid}")
     out = check_output_file(args.out / f"{skill.name}_demos.npz", "--out")
-    source = type(skill) if args.workers > 1 else skill
+    # With --workers, each worker loads the skill again from --skill (make_demos).
     demos = make_demos(
-        source,
+        skill,
         grid=args.grid,
         workers=args.workers,
         show_progress=not args.no_progress,

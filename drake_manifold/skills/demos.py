@@ -16,8 +16,11 @@ import numpy as np
 
 from drake_manifold.errors import (
     DataFileError,
+    DrakeManifoldError,
     InputError,
     OptimiserFailure,
+    SkillContractError,
+    WorkersLostError,
     as_array,
 )
 from drake_manifold.io.files import load_npz, require_arrays, save_npz
@@ -214,11 +217,35 @@ def solve_goal_paths(
         raise InputError("initial_guesses and skill factories must have one entry per goal path")
     jobs = list(zip(factories, goal_paths, guesses))
     results: list = [None] * n
-    for index, result in run_jobs(
-        _solve_in_worker, jobs, max(int(workers), 1), dask_scheduler, desc, show_progress
-    ):
-        results[index] = result
+    try:
+        for index, result in run_jobs(
+            _solve_in_worker, jobs, max(int(workers), 1), dask_scheduler, desc, show_progress
+        ):
+            results[index] = result
+    except DrakeManifoldError:
+        raise
+    except Exception as exc:
+        if int(workers) <= 1 and dask_scheduler is None:
+            raise  # in this process: the skill's own traceback is the useful one
+        from concurrent.futures import BrokenExecutor
+
+        if isinstance(exc, BrokenExecutor):  # loky's TerminatedWorkerError is one too
+            raise WorkersLostError(f"{desc}: the worker pool broke: {_one_line(exc)}") from exc
+        raise SkillContractError(f"{desc}: the skill raised in a worker: {_one_line(exc)}") from exc
     return results
+
+
+def _one_line(exc: BaseException) -> str:
+    """``Type: message`` of what went wrong in a worker: for a pool that broke on a job it
+    could not unpickle, the worker's own last traceback line (e.g. a module it could not
+    import), which is the cause a user can act on."""
+    text = f"{type(exc).__name__}: {exc}"
+    cause = exc.__cause__
+    if cause is not None and type(cause).__name__ == "_RemoteTraceback":
+        lines = [ln.strip() for ln in str(cause).strip().strip('"').splitlines() if ln.strip()]
+        if lines:
+            text = f"{text} ({lines[-1]})"
+    return " ".join(text.split())
 
 
 def collect_demo_set(

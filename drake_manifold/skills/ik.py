@@ -29,11 +29,9 @@ if TYPE_CHECKING:  # imported when a skill is built: planners need not load Drak
 #: SNOPT's "current point cannot be improved" exit (a precision limit, not a failure per se).
 SNOPT_INFO_CANNOT_IMPROVE = 41
 
-#: IPOPT options every skill's fallback gets unless its ``ipopt_options`` set them. IPOPT
-#: by default relaxes every bound by ``bound_relax_factor`` (1e-8, relative), so a pose
-#: on a binding inequality would break the re-check's ``constraint_tolerance`` (1e-9 by
-#: default) and a good solve would count as a failure (docs/DESIGN.md §9).
-IPOPT_BASE_OPTIONS = {"bound_relax_factor": 0.0}
+#: IPOPT's default ``bound_relax_factor``: it relaxes every bound and inequality by this
+#: (relative to ``max(1, |bound|)``) and may return a pose that far outside a binding one.
+IPOPT_DEFAULT_BOUND_RELAX = 1e-8
 
 
 @dataclass
@@ -139,8 +137,9 @@ class DrakeIKSkill(Skill):
         "Major feasibility tolerance": 1e-12,
         "Minor feasibility tolerance": 1e-12,
     }
-    #: IPOPT options (the fallback), on top of :data:`IPOPT_BASE_OPTIONS` (no bound
-    #: relaxation, so that IPOPT's poses meet the re-check's :attr:`constraint_tolerance`).
+    #: IPOPT options (the fallback). Unless they set ``bound_relax_factor``, IPOPT runs
+    #: without bound relaxation when :attr:`constraint_tolerance` is tighter than IPOPT's
+    #: default relaxation (see :meth:`effective_ipopt_options`).
     ipopt_options: ClassVar[dict] = {"tol": 1e-12}
     #: Largest accepted task error ``||f(q) - x||`` (task units; None: left to
     #: :meth:`check_solution`).
@@ -468,8 +467,18 @@ class DrakeIKSkill(Skill):
         return [s for s in order if self._solvers[s].available()]
 
     def effective_ipopt_options(self) -> dict:
-        """The options IPOPT is run with: :data:`IPOPT_BASE_OPTIONS`, then :attr:`ipopt_options`."""
-        return {**IPOPT_BASE_OPTIONS, **self.ipopt_options}
+        """The options IPOPT is run with: :attr:`ipopt_options`, plus ``bound_relax_factor``
+        0 when they do not set it and :attr:`constraint_tolerance` is below
+        :data:`IPOPT_DEFAULT_BOUND_RELAX`. Otherwise IPOPT's pose on a binding inequality can
+        miss it by the relaxation and fail the re-check, so that a good solve counts as a
+        failure (docs/DESIGN.md §9)."""
+        options = dict(self.ipopt_options)
+        if (
+            "bound_relax_factor" not in options
+            and self.constraint_tolerance < IPOPT_DEFAULT_BOUND_RELAX
+        ):
+            options["bound_relax_factor"] = 0.0
+        return options
 
     def _make_solvers(self) -> dict:
         solvers = {"snopt": SnoptSolver(), "ipopt": IpoptSolver()}
@@ -483,4 +492,9 @@ class DrakeIKSkill(Skill):
         return solvers
 
 
-__all__ = ["ConstraintRows", "DrakeIKSkill", "IPOPT_BASE_OPTIONS", "SNOPT_INFO_CANNOT_IMPROVE"]
+__all__ = [
+    "ConstraintRows",
+    "DrakeIKSkill",
+    "IPOPT_DEFAULT_BOUND_RELAX",
+    "SNOPT_INFO_CANNOT_IMPROVE",
+]
