@@ -245,3 +245,17 @@ def test_an_evaluation_with_failed_ground_truths_completes_and_counts_them():
     assert np.isfinite(report["extrap_rmse_mean"]) and np.isfinite(report["interp_rmse_mean"])
     assert np.all(np.isfinite(paths["interp_paths"]))
     json.dumps(report, allow_nan=False)  # the report stays strict JSON
+
+
+def test_demos_along_a_path_with_an_unreachable_goal_record_it_and_go_on():
+    """A demo goal path passes a goal out of the arm's reach: that goal is a recorded
+    failure with its reason, and the other goals of the path are solved."""
+    skill = PlanarFourLink()
+    path = np.array([[0.8, 0.5], [2.0, 0.0], [0.8, 0.6]])
+    demos = make_demos(skill, goal_paths=[path], show_progress=False)
+    assert len(demos) == 2 and len(demos.failures) == 1
+    assert (
+        demos.failures[0]["index"] == 1
+        and "out of the robot's reach" in demos.failures[0]["status"]
+    )
+    np.testing.assert_allclose(demos.x, path[[0, 2]], atol=1e-8)

@@ -15,7 +15,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_manifold.errors import InputError, OptimiserFailure, SkillContractError, as_array
+from drake_manifold.errors import (
+    InputError,
+    OptimiserFailure,
+    SkillContractError,
+    UnreachableGoalError,
+    as_array,
+)
 
 
 @dataclass(frozen=True)
@@ -192,8 +198,6 @@ class Skill(ABC):
         if q_init is not None:
             q_init = as_array(q_init, "q_init", (self.joint_dim,))
         if not self.is_reachable(x):
-            from drake_manifold.errors import UnreachableGoalError
-
             raise UnreachableGoalError(f"{self.name}: goal {x} is out of the robot's reach")
         start = time.perf_counter()
         result = self._solve(x, q_init)
@@ -216,12 +220,18 @@ class Skill(ABC):
         self, goals: np.ndarray, q_init: np.ndarray | None = None, warm_start: bool = True
     ) -> list[OptimalPose]:
         """Solve each goal of ``goals`` (``(n, d)``) in order, warm-starting from the previous
-        solution when ``warm_start``. Failures stay in the list (never dropped)."""
+        solution when ``warm_start``. Failures stay in the list (never dropped): a goal out
+        of reach (:meth:`is_reachable`) is a failed pose (``success`` False, ``solver``
+        ``"none"``, ``q`` NaN, its status the reason), so that one such goal does not end a
+        long run of paths."""
         goals = as_array(goals, "goals", (None, self.task_dim))
         out: list[OptimalPose] = []
         guess = q_init
         for x in goals:
-            result = self.solve(x, guess if warm_start else q_init)
+            try:
+                result = self.solve(x, guess if warm_start else q_init)
+            except UnreachableGoalError as exc:
+                result = _unreachable_pose(self, x, str(exc))
             out.append(result)
             if result.success and warm_start:
                 guess = result.q
@@ -317,3 +327,9 @@ def _check_pose_result(skill: Skill, result: OptimalPose) -> None:
             raise _contract(skill, "_solve", "a successful pose with NaN or inf", "finite values")
         if not np.isfinite(result.cost):
             raise _contract(skill, "_solve", f"a successful pose of cost {result.cost}", "finite")
+
+
+def _unreachable_pose(skill: Skill, x: np.ndarray, reason: str) -> OptimalPose:
+    nan = float("nan")
+    q = np.full(skill.joint_dim, nan)
+    return OptimalPose(x, q, False, "none", reason, nan, 0.0, nan, solver_time_s=0.0)
