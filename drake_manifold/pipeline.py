@@ -242,6 +242,7 @@ def learn_manifold(
     """
     settings = (selection or LearnSettings()).check()
     check_demos_for(demos, skill)
+    check_skill_outputs(skill)
     train = demos
     if settings.n_train is not None:
         if settings.n_train > len(demos):
