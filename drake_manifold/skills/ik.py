@@ -29,6 +29,10 @@ if TYPE_CHECKING:  # imported when a skill is built: planners need not load Drak
 #: SNOPT's "current point cannot be improved" exit (a precision limit, not a failure per se).
 SNOPT_INFO_CANNOT_IMPROVE = 41
 
+#: IPOPT's default ``bound_relax_factor``: it relaxes every bound and inequality by this
+#: (relative to ``max(1, |bound|)``) and may return a pose that far outside a binding one.
+IPOPT_DEFAULT_BOUND_RELAX = 1e-8
+
 
 @dataclass
 class _Rows:
@@ -133,7 +137,9 @@ class DrakeIKSkill(Skill):
         "Major feasibility tolerance": 1e-12,
         "Minor feasibility tolerance": 1e-12,
     }
-    #: IPOPT options (the fallback).
+    #: IPOPT options (the fallback). Unless they set ``bound_relax_factor``, IPOPT runs
+    #: without bound relaxation when :attr:`constraint_tolerance` is tighter than IPOPT's
+    #: default relaxation (see :meth:`effective_ipopt_options`).
     ipopt_options: ClassVar[dict] = {"tol": 1e-12}
     #: Largest accepted task error ``||f(q) - x||`` (task units; None: left to
     #: :meth:`check_solution`).
@@ -330,7 +336,7 @@ class DrakeIKSkill(Skill):
             "solver": self.solver_name,
             "fallback": [s for s in self._solver_order() if s != self.solver_name],
             "snopt_options": dict(self.snopt_options),
-            "ipopt_options": dict(self.ipopt_options),
+            "ipopt_options": self.effective_ipopt_options(),
             "task_tolerance": self.task_tolerance,
             "constraint_tolerance": self.constraint_tolerance,
             "kkt_tolerance_for_snopt_info_41": self.kkt_tolerance,
@@ -460,16 +466,35 @@ class DrakeIKSkill(Skill):
         order = [self.solver_name] + [s for s in ("snopt", "ipopt") if s != self.solver_name]
         return [s for s in order if self._solvers[s].available()]
 
+    def effective_ipopt_options(self) -> dict:
+        """The options IPOPT is run with: :attr:`ipopt_options`, plus ``bound_relax_factor``
+        0 when they do not set it and :attr:`constraint_tolerance` is below
+        :data:`IPOPT_DEFAULT_BOUND_RELAX`. Otherwise IPOPT's pose on a binding inequality can
+        miss it by the relaxation and fail the re-check, so that a good solve counts as a
+        failure (docs/DESIGN.md §9)."""
+        options = dict(self.ipopt_options)
+        if (
+            "bound_relax_factor" not in options
+            and self.constraint_tolerance < IPOPT_DEFAULT_BOUND_RELAX
+        ):
+            options["bound_relax_factor"] = 0.0
+        return options
+
     def _make_solvers(self) -> dict:
         solvers = {"snopt": SnoptSolver(), "ipopt": IpoptSolver()}
         self._options = SolverOptions()
         for key, value in self.snopt_options.items():
             self._options.SetOption(SnoptSolver.id(), key, value)
-        for key, value in self.ipopt_options.items():
+        for key, value in self.effective_ipopt_options().items():
             self._options.SetOption(IpoptSolver.id(), key, value)
         if not any(s.available() for s in solvers.values()):
             raise InputError("neither SNOPT nor IPOPT is available in this Drake build")
         return solvers
 
 
-__all__ = ["ConstraintRows", "DrakeIKSkill", "SNOPT_INFO_CANNOT_IMPROVE"]
+__all__ = [
+    "ConstraintRows",
+    "DrakeIKSkill",
+    "IPOPT_DEFAULT_BOUND_RELAX",
+    "SNOPT_INFO_CANNOT_IMPROVE",
+]
