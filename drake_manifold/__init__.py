@@ -58,7 +58,7 @@ from drake_manifold.planning.manifold import OutsideSupportWarning, SkillManifol
 from drake_manifold.skills.constraints import CreaseWarning, diagnose_creases
 from drake_manifold.skills.demos import DemoSet, solve_goal_paths
 from drake_manifold.skills.ik import DrakeIKSkill
-from drake_manifold.skills.skill import OptimalPose, Skill, TaskRegion
+from drake_manifold.skills.skill import OptimalPose, Skill, TaskRegion, check_skill_outputs
 from drake_manifold.utils.parallel import run_jobs
 
 __all__ = [
@@ -96,6 +96,7 @@ __all__ = [
     "__version__",
     "build_neighbourhood_graph",
     "check_demos_for",
+    "check_skill_outputs",
     "compare_skill",
     "diagnose_creases",
     "learn_creased_manifold",

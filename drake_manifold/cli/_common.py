@@ -122,6 +122,7 @@ PROTOCOL_REPORT_KEYS = [
     "planner_time_median_s",
     "optimiser_time_median_s",
     "speedup_median",
+    "unscored_queries",
 ]
 
 

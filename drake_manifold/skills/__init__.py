@@ -45,6 +45,7 @@ from drake_manifold.skills.skill import (
     OptimalPose,
     Skill,
     TaskRegion,
+    check_skill_outputs,
 )
 
 __all__ = [
@@ -64,6 +65,7 @@ __all__ = [
     "active_set",
     "all_inequality_names",
     "cached_skill",
+    "check_skill_outputs",
     "collect_demo_set",
     "cost_gradient",
     "diagnose_creases",
