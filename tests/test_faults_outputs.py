@@ -255,3 +255,17 @@ def test_creases_figures_only_refuse_a_summary_beside_reports_of_another_run(
     monkeypatch.setattr("drake_manifold.arm.crease_figures.draw_comparison_figure", refuse)
     assert main(["arm", "creases", "--figures-only", "--out", str(tmp_path)]) == 1
     assert "are not of one run" in capsys.readouterr().err
+
+
+def test_demos_refuse_to_overwrite_the_skill_file(tmp_path, capsys):
+    """``demos --skill F.py:Class --out DIR`` whose demo file is F.py (through a link) is
+    refused before any solve, and F.py is left as it was."""
+    from pathlib import Path
+
+    source = (Path(__file__).parent / "user_skill.py").read_text()
+    skill = tmp_path / "skill.py"
+    skill.write_text(source)
+    (tmp_path / "planar_four_link_demos.npz").symlink_to(skill)
+    assert main(["demos", "--skill", f"{skill}:PlanarFourLink", "--out", str(tmp_path)]) == 1
+    assert "would overwrite --skill" in capsys.readouterr().err
+    assert skill.read_text() == source

@@ -114,6 +114,7 @@ def run_demos(args) -> int:
     if args.grid < 2:
         raise InputError(f"--grid must be >= 2, got {args.grid}")
     out = check_output_file(args.out / f"{skill.name}_demos.npz", "--out")
+    check_distinct_files({"the demos in --out": out}, {"--skill": skill_file(args.skill)})
     # With --workers, each worker loads the skill again from --skill (make_demos).
     demos = make_demos(
         skill,
