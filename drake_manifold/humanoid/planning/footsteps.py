@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -36,9 +37,11 @@ if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
 __all__ = [
+    "MAX_WALK_STEPS",
     "Footstep",
     "FootstepSource",
     "check_footsteps_in_range",
+    "check_step_count",
     "footsteps_from_targets",
     "footsteps_to_goal",
     "load_footsteps",
@@ -47,6 +50,11 @@ __all__ = [
 
 #: Step budget of :func:`footsteps_to_goal`.
 DEFAULT_MAX_STEPS = 40
+#: Most steps of one walk (and largest step budget). A step is 2.2 s simulated by default,
+#: so 1000 steps are 2200 s: about 4 min at the walk's 10x real time on a quiet machine
+#: (docs/results.md), a 45 MB plant-state log (51 numbers every 20 ms) and a recording of
+#: 70,000 frames. Longer walks are campaigns of walks.
+MAX_WALK_STEPS = 1000
 #: Lateral spacing of the soles' centres where a goal walk stops (m).
 GOAL_STANCE_WIDTH_M = 0.08
 #: Tolerance (m) of a given foothold on the learnt range's edge.
@@ -91,6 +99,24 @@ class Footstep:
     def xy(self) -> np.ndarray:
         """The target as a ``(2,)`` array (m, world)."""
         return np.array(self.target)
+
+
+def check_step_count(n: object, what: str) -> int:
+    """``n`` as a number of steps, an integer in ``[1,`` :data:`MAX_WALK_STEPS` ``]``; an
+    :class:`InputError` naming ``what`` otherwise."""
+    try:
+        ok = not isinstance(n, bool) and int(n) == n
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok or n < 1:
+        raise InputError(f"{what} must be >= 1 (a whole number), got {n!r}")
+    if n > MAX_WALK_STEPS:
+        raise InputError(
+            f"{what} must be at most {MAX_WALK_STEPS}, got {int(n)}: a walk's time and memory "
+            f"grow with its steps ({MAX_WALK_STEPS} steps simulate 2200 s, about 4 min at 10x "
+            "real time, with a 45 MB state log); walk longer as several walks"
+        )
+    return int(n)
 
 
 def _check_alternating(footsteps: Sequence[Footstep]) -> None:
@@ -204,17 +230,27 @@ def footsteps_to_goal(
     places (within 1 mm).
 
     Raises :class:`~drake_manifold.errors.UnreachableGoalError` when that takes more than
-    ``max_steps`` steps, :class:`~drake_manifold.errors.InputError` for a bad goal.
+    ``max_steps`` steps (at most :data:`MAX_WALK_STEPS`), before planning a step when the
+    goal's distance alone needs more (:func:`goal_steps_lower_bound`);
+    :class:`~drake_manifold.errors.InputError` for a bad goal or budget.
     """
     goal = as_array(goal, "goal", (2,))
     if not np.all(np.isfinite(goal)):
         raise InputError(f"the goal must be finite, got {goal}")
-    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
-        raise InputError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+    max_steps = check_step_count(max_steps, "max_steps")
     feet = {first_stance: as_array(stance_xy, "stance_xy", (2,)).copy()}
     feet[other_side(first_stance)] = as_array(other_xy, "other_xy", (2,)).copy()
     half = 0.5 * GOAL_STANCE_WIDTH_M
     final = {"left": goal + [0.0, half], "right": goal - [0.0, half]}
+    needed, reach = goal_steps_lower_bound(planner, feet, final)
+    if needed > max_steps:
+        count = f"at least {math.ceil(needed)}" if np.isfinite(needed) else "countless"
+        raise UnreachableGoalError(
+            f"the goal {goal.tolist()} m needs {count} steps, more than the budget of "
+            f"{max_steps} (a budget is at most {MAX_WALK_STEPS}): a step puts the swing sole "
+            f"at most {reach * 100:.1f} cm from the stance sole in the learnt footholds "
+            f"range, and {_distance_text(needed * reach)}; give a nearer goal"
+        )
     stance, out = first_stance, []
     while not all(np.linalg.norm(feet[s] - final[s]) <= 1e-3 for s in feet):
         if len(out) >= int(max_steps):
@@ -233,6 +269,32 @@ def footsteps_to_goal(
     if not out:
         raise InputError(f"the robot already stands at the goal {goal.tolist()} m")
     return tuple(out)
+
+
+def goal_steps_lower_bound(planner: StepPlanner, feet: dict, final: dict) -> tuple[float, float]:
+    """``(n, reach)``: at least ``n`` steps bring the soles at ``feet`` to ``final`` (side:
+    ``(2,)`` m, world), where ``reach`` (m) is the farthest a swing sole lands from its
+    stance sole in the learnt footholds ranges (their farthest corner).
+
+    Why: a step moves one sole to within ``reach`` of the other, so the soles' greatest
+    distance from the start's farthest sole grows by at most ``reach`` a step; ``n`` is the
+    distance still to cover over ``reach`` (``inf`` for an overflowing distance)."""
+    reach = 0.0
+    for side in ("left", "right"):
+        lower, upper = _bounds(planner.footholds_range(side))
+        corners = np.maximum(np.abs(lower), np.abs(upper))
+        reach = max(reach, float(np.hypot(*corners)))
+    origin = feet["left"]
+    start = max(float(np.hypot(*(feet[s] - origin))) for s in feet)
+    with np.errstate(over="ignore"):
+        far = max(float(np.hypot(*(final[s] - origin))) for s in final)
+    return max(0.0, far - start) / reach, reach
+
+
+def _distance_text(metres: float) -> str:
+    if np.isfinite(metres):
+        return f"the goal is {metres:.3g} m beyond the feet"
+    return "the goal's distance overflows a float"
 
 
 def _max_stride(planner: StepPlanner, stance: str, margin: float) -> float:
@@ -290,9 +352,19 @@ def load_footsteps(
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
+        data = path.read_bytes()
+    except OSError as exc:
         raise DataFileError(f"cannot read the footsteps file {path}: {exc}") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = None
+    # A NUL is no character of a text file; UTF-16 text of ASCII is full of them.
+    if text is None or "\x00" in text:
+        raise DataFileError(
+            f"the footsteps file {path} is not UTF-8 text (a CSV or JSON file saved as "
+            "UTF-8; UTF-16 and binary files are refused): save it as UTF-8"
+        )
     if path.suffix.lower() == ".json":
         entries, label = _json_entries(text, path), "entry"
     else:
