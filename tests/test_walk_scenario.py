@@ -133,7 +133,10 @@ def test_the_fall_monitor_stops_a_pushed_walk(planner):
     assert summary["steps_completed"] == 0 and summary["foothold_errors_m"] == []
     assert "torso" in summary["fall_reason"]
     assert summary["max_torso_tilt_deg"] > 30.0 or summary["min_torso_height_m"] < 0.12
-    assert summary["pushes"] == [Push(0.8, (0.0, 60.0, 0.0), 0.2).to_json()]
+    # The fall at 0.9 s cut the push: the summary lists the 0.1 s (6 N s) that acted.
+    (push,) = summary["pushes"]
+    assert push["duration_s"] == pytest.approx(0.1) and push["impulse_ns"] == pytest.approx(6.0)
+    assert push["scheduled_duration_s"] == 0.2 and summary["pushes_not_applied"] == []
 
 
 def test_pushes_given_as_mappings_are_read_and_bad_ones_named():

@@ -18,7 +18,7 @@ from drake_manifold.cli._common import (
     dumps,
     output_file,
 )
-from drake_manifold.utils import check_output_file, positive_int
+from drake_manifold.utils import check_distinct_files, check_output_file, positive_int
 
 #: What each kind of written file is, for the ``wrote`` line.
 FILE_KINDS = {"html": "recording: open it in a browser", "json": "summary"}
@@ -33,6 +33,7 @@ def add_commands(commands) -> None:
         DEFAULT_MIN_STEP_M,
         DEFAULT_STEPS,
     )
+    from drake_manifold.humanoid.sim import walk as walk_module
 
     walk = commands.add_parser(
         "walk",
@@ -48,7 +49,8 @@ def add_commands(commands) -> None:
         "--steps",
         type=positive_int,
         default=None,
-        help=f"number of random steps (default {DEFAULT_STEPS})",
+        help=f"number of random steps (default {DEFAULT_STEPS}), at most "
+        f"{walk_module.MAX_WALK_STEPS}; not with --to or --footsteps (they give the steps)",
     )
     walk.add_argument(
         "--min-step",
@@ -70,7 +72,7 @@ def add_commands(commands) -> None:
         action="store_true",
         help="print the walk's summary as JSON instead of its one-line account",
     )
-    add_steering(walk)
+    add_steering(walk, walk_module)
     walk.add_argument(
         "--phase-model",
         choices=PHASE_MODELS,
@@ -84,19 +86,30 @@ def add_commands(commands) -> None:
     walk.set_defaults(run=run)
 
 
-def add_steering(walk: argparse.ArgumentParser) -> None:
-    """The walk's pushes, reactive re-planning, goal and footstep-file options."""
+def add_steering(walk: argparse.ArgumentParser, limits) -> None:
+    """The walk's pushes, reactive re-planning, goal and footstep-file options (``limits``:
+    the walk module, whose ``MAX_*`` bounds the help gives)."""
     walk.add_argument(
         "--push",
         action="append",
         default=[],
         metavar="T:FX,FY,FZ[:DURATION]",
         help="a torso push at T s with force (FX, FY, FZ) N (world), 0.1 s unless given; "
-        "repeatable",
+        "it lasts at least one simulation step (0.004 s by default) and ends by the walk's "
+        "end; repeatable",
     )
-    walk.add_argument("--pushes", type=int, default=0, help="number of random pushes (--seed)")
     walk.add_argument(
-        "--push-impulse", type=float, default=None, help="impulse of each random push (N s)"
+        "--pushes",
+        type=int,
+        default=0,
+        help=f"number of random pushes (--seed; at most {limits.MAX_PUSHES})",
+    )
+    walk.add_argument(
+        "--push-impulse",
+        type=float,
+        default=None,
+        help=f"impulse of each random push (N s; at most {limits.MAX_PUSH_IMPULSE_NS:.1f}, "
+        "10 m/s on the robot's mass)",
     )
     walk.add_argument(
         "--reactive",
@@ -110,7 +123,10 @@ def add_steering(walk: argparse.ArgumentParser) -> None:
         "--footsteps", type=Path, default=None, help="walk the footholds of a CSV or JSON file"
     )
     walk.add_argument(
-        "--max-steps", type=int, default=None, help="step budget of --to (default 40)"
+        "--max-steps",
+        type=int,
+        default=None,
+        help=f"step budget of --to (default 40; at most {limits.MAX_WALK_STEPS})",
     )
 
 
@@ -118,6 +134,12 @@ def walk_options(args) -> dict:
     """run_walk keywords from the steering options (checked before any simulation)."""
     from drake_manifold.humanoid.sim import walk
 
+    for option, value in (("--steps", args.steps), ("--min-step", args.min_step)):
+        given = "--to" if args.to is not None else "--footsteps" if args.footsteps else None
+        if value is not None and given is not None:
+            raise InputError(
+                f"{option} shapes random steps; {given} gives the walk's own steps: drop one"
+            )
     options: dict = {"pushes": walk.parse_pushes(args.push)}
     if args.pushes or args.push_impulse is not None:
         options["random_pushes"] = walk.check_random_pushes(args.pushes, args.push_impulse)
@@ -155,6 +177,9 @@ def run(args) -> int:
     for option, path in (("--html", args.html), ("--json", args.json)):
         if path is not None:
             check_output_file(path, option)
+    check_distinct_files(
+        {"--html": args.html, "--json": args.json}, {"--footsteps": args.footsteps}
+    )
     if default_walk:
         summary = walk.run_default_walk(".", progress=not args.no_progress, seed=args.seed)
     else:

@@ -39,12 +39,32 @@ def goal_summary(goal, final_soles) -> dict[str, Any] | None:
     }
 
 
-def disturbance_summary(pushes, planner_state) -> dict[str, Any]:
-    """The pushes and the reactive re-plans of a walk (JSON-ready)."""
+def disturbance_summary(pushes, planner_state, sim_time: float) -> dict[str, Any]:
+    """The pushes and the reactive re-plans of a walk (JSON-ready).
+
+    ``pushes`` lists what acted before the simulation ended at ``sim_time`` (s): each push
+    that started (``time_s``, ``force_n``, and the ``duration_s`` and ``impulse_ns`` that
+    acted; one cut by a fall or a stopped walk also has ``scheduled_duration_s`` and
+    ``scheduled_impulse_ns``); ``pushes_not_applied`` the scheduled pushes that never
+    started (:meth:`Push.to_json`)."""
     replans = [r.to_json() for r in planner_state.replans]
     timed = [r["planning_time_s"] for r in replans if r["phase"] != "boundary"]
+    acted, not_applied = [], []
+    for push in pushes:
+        entry = push.to_json()
+        duration = push.overlap(push.time_s, float(sim_time))
+        if duration <= 0.0:
+            not_applied.append(entry)
+            continue
+        if duration < push.duration_s - 1e-12:
+            entry["scheduled_duration_s"] = entry["duration_s"]
+            entry["scheduled_impulse_ns"] = entry["impulse_ns"]
+            entry["duration_s"] = duration
+            entry["impulse_ns"] = float(np.linalg.norm(push.force) * duration)
+        acted.append(entry)
     return {
-        "pushes": [p.to_json() for p in pushes],
+        "pushes": acted,
+        "pushes_not_applied": not_applied,
         "replans": replans,
         "replan_count": len(timed),
         "replan_time_median_s": median(timed),

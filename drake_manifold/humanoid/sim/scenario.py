@@ -35,7 +35,12 @@ import yaml
 from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.planning.footsteps import DEFAULT_MAX_STEPS
+from drake_manifold.humanoid.planning.footsteps import (
+    DEFAULT_MAX_STEPS,
+    MAX_WALK_STEPS,
+    check_step_count,
+    load_footsteps,
+)
 from drake_manifold.humanoid.sim.settings import SimulationSettings
 from drake_manifold.humanoid.systems.diagram import (
     DEFAULT_DWELL,
@@ -43,13 +48,20 @@ from drake_manifold.humanoid.systems.diagram import (
     DEFAULT_PHASE_DURATIONS,
     DEFAULT_SETTLE,
 )
-from drake_manifold.humanoid.systems.disturbances import DEFAULT_PUSH_DURATION_S, Push
-from drake_manifold.utils.validation import check_seed
+from drake_manifold.humanoid.systems.disturbances import (
+    DEFAULT_PUSH_DURATION_S,
+    MAX_PUSH_IMPULSE_NS,
+    MAX_PUSHES,
+    ROBOT_MASS_KG,
+    Push,
+)
+from drake_manifold.utils.validation import check_distinct_files, check_seed
 
 __all__ = [
     "DEFAULT_MIN_STEP_M",
     "DEFAULT_REACTIVE",
     "DEFAULT_STEPS",
+    "MAX_WALK_STEPS",
     "RandomPushes",
     "ScenarioPush",
     "WalkScenario",
@@ -70,15 +82,33 @@ DEFAULT_REACTIVE = False
 
 
 def check_random_pushes(n: int, impulse: float | None) -> tuple[int, float]:
-    """``(n, impulse)`` of random pushes, checked: ``n >= 1`` needs an impulse > 0 (N s)."""
-    if isinstance(n, bool) or int(n) != n or n < 0:
+    """``(n, impulse)`` of random pushes, checked: ``1 <= n <=``
+    :data:`~drake_manifold.humanoid.systems.disturbances.MAX_PUSHES` needs an impulse in
+    ``(0,`` :data:`~drake_manifold.humanoid.systems.disturbances.MAX_PUSH_IMPULSE_NS` ``]``
+    (N s)."""
+    try:
+        ok = not isinstance(n, bool) and int(n) == n
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok or n < 0:
         raise InputError(f"the number of random pushes must be an integer >= 0, got {n!r}")
+    if n > MAX_PUSHES:
+        raise InputError(
+            f"at most {MAX_PUSHES} random pushes, got {n}: each push is visited at every plant "
+            "step and drawn as its own arrow, so a walk's time and memory grow with their number"
+        )
     if impulse is None:
         raise InputError("random pushes need an impulse (--push-impulse, N s)")
     if n < 1:
         raise InputError("--push-impulse needs --pushes N (N >= 1)")
-    if not (np.isfinite(impulse) and impulse > 0):
-        raise InputError(f"the push impulse must be > 0 N s, got {impulse}")
+    ok = isinstance(impulse, (int, float, np.number)) and not isinstance(impulse, bool)
+    if not (ok and np.isfinite(impulse) and impulse > 0):
+        raise InputError(f"the push impulse must be > 0 N s, got {impulse!r}")
+    if impulse > MAX_PUSH_IMPULSE_NS:
+        raise InputError(
+            f"the push impulse is at most {MAX_PUSH_IMPULSE_NS:.1f} N s (it would change the "
+            f"whole {ROBOT_MASS_KG} kg robot's velocity by 10 m/s), got {impulse:.4g} N s"
+        )
     return int(n), float(impulse)
 
 
@@ -159,9 +189,14 @@ class WalkScenario:
         goal, max_steps: walk to ``[x, y]`` (m, world) in at most ``max_steps`` steps
             (:func:`~drake_manifold.humanoid.planning.footsteps.footsteps_to_goal`).
         footsteps_file: the footholds of a CSV or JSON file
-            (:func:`~drake_manifold.humanoid.planning.footsteps.load_footsteps`).
+            (:func:`~drake_manifold.humanoid.planning.footsteps.load_footsteps`), read when
+            the scenario is checked (a bad file is refused then) and again by the walk.
         first_stance: stance foot of the first step (``"left"``/``"right"``); the walk starts
             from :meth:`~drake_manifold.humanoid.systems.diagram.WalkStart.default`.
+
+    ``steps`` and ``min_step`` shape the random steps only (another source ignores them; the
+    command line refuses them beside ``--to``/``--footsteps``). A walk has at most
+    :data:`MAX_WALK_STEPS` steps, whatever their source.
 
     Timing (s): ``phase_durations`` ``[weight_shift, swing]``, ``dwell_duration``,
     ``settle_duration``, ``final_hold`` (see
@@ -169,7 +204,12 @@ class WalkScenario:
 
     Disturbances: ``pushes`` (:class:`ScenarioPush`; a
     :class:`~drake_manifold.humanoid.systems.disturbances.Push` is taken too) and
-    ``random_pushes`` (:class:`RandomPushes`, or ``(n, impulse)``).
+    ``random_pushes`` (:class:`RandomPushes`, or ``(n, impulse)``); at most
+    :data:`~drake_manifold.humanoid.systems.disturbances.MAX_PUSHES` in all. Each push lasts
+    at least one plant step (the simulation's ``time_step``: a shorter one could not be
+    applied) and acts within the walk (it ends by :meth:`end_time`; a push cut by the walk's
+    end is refused, before the walk, so that every push listed acts in full unless the
+    robot falls or the planner stops the walk first).
 
     Planner options: ``reactive`` (re-plan within a step from the measured state),
     ``compensate_droop`` (servo droop feed-forward), ``reanchor`` (re-anchor the start poses
@@ -182,7 +222,8 @@ class WalkScenario:
     to 1).
 
     Recording: ``html`` (a self-contained Meshcat recording), ``json_path`` (the summary),
-    ``keep_trace`` (also return the logged CoM and tilt trace).
+    two different files, neither the ``footsteps_file``; ``keep_trace`` (also return the
+    logged CoM and tilt trace).
 
     Construction normalises tuples to lists and checks every field (:meth:`validate`);
     a bad field raises an :class:`~drake_manifold.errors.InputError` naming it.
@@ -246,11 +287,23 @@ class WalkScenario:
         if sum(s is not None for s in sources) > 1:
             raise InputError("give at most one of goal, footsteps_file and footholds")
         if self.source == "random":
-            if isinstance(self.steps, bool) or int(self.steps) < 1:
-                raise InputError(f"steps must be >= 1, got {self.steps}")
+            check_step_count(self.steps, "steps")
             check_seed(self.seed)
+        if self.footholds is not None:
+            check_step_count(len(self.footholds), "the number of footholds")
+        if self.source == "goal":
+            check_step_count(self.max_steps, "max_steps")
+        if self.footsteps_file is not None:
+            # Read now, so that a bad file is refused before the planner loads; the walk
+            # reads it again (it may have changed since).
+            footsteps, _ = load_footsteps(self.footsteps_file, self.first_stance)
+            check_step_count(len(footsteps), f"the number of footsteps in {self.footsteps_file}")
         if self.goal is not None and len(self.goal) != 2:
             raise InputError(f"goal expects [x, y] in metres, got {self.goal!r}")
+        check_distinct_files(
+            {"html": self.html, "json_path": self.json_path},
+            {"footsteps_file": self.footsteps_file},
+        )
         if len(self.phase_durations) != 2:
             raise InputError(
                 f"phase_durations expects [weight_shift, swing] (s), got {self.phase_durations!r}"
@@ -261,11 +314,50 @@ class WalkScenario:
             _finite(getattr(self, name), f"{name} (s)", 0.0, strict=False)
         if self.realtime_rate is not None:
             _finite(self.realtime_rate, "realtime_rate", 0.0, strict=False)
-        self.simulation()
-        self.push_list()
+        sim = self.simulation()
+        pushes = self.push_list()
+        n_random = 0
         if self.random_pushes is not None:
-            check_random_pushes(self.random_pushes.n, self.random_pushes.impulse)
+            n_random = check_random_pushes(self.random_pushes.n, self.random_pushes.impulse)[0]
+        if len(pushes) + n_random > MAX_PUSHES:
+            raise InputError(
+                f"at most {MAX_PUSHES} pushes in a walk, got {len(pushes)} + {n_random} random"
+            )
+        for k, push in enumerate(pushes):
+            if push.duration_s < sim.time_step * (1.0 - 1e-9):
+                raise InputError(
+                    f"pushes: push {k} at {push.time_s:g} s lasts {push.duration_s:g} s, less "
+                    f"than one step of the simulation ({sim.time_step:g} s), which could not "
+                    f"apply it; give it at least {sim.time_step:g} s (the same impulse: "
+                    f"{push.impulse / sim.time_step:.4g} N for {sim.time_step:g} s)"
+                )
+        if self.source in ("random", "footholds"):
+            n = int(self.steps) if self.source == "random" else len(self.footholds)
+            self.check_pushes_within(n)
         return self
+
+    def step_period(self) -> float:
+        """One step's duration (s): weight shift, swing and dwell."""
+        return float(sum(self.phase_durations) + self.dwell_duration)
+
+    def end_time(self, n_steps: int) -> float:
+        """When a walk of ``n_steps`` steps is over (s): the settling, the steps and the
+        final hold (as :func:`~drake_manifold.humanoid.systems.diagram.build_walk_diagram`
+        times it)."""
+        return float(self.settle_duration + n_steps * self.step_period() + self.final_hold)
+
+    def check_pushes_within(self, n_steps: int) -> None:
+        """Refuse a scheduled push that does not end by :meth:`end_time` of ``n_steps``
+        steps (an :class:`InputError` naming the push and the walk's timing)."""
+        end = self.end_time(n_steps)
+        for k, push in enumerate(self.push_list()):
+            if push.end_s > end + 1e-9:
+                raise InputError(
+                    f"pushes: push {k} at {push.time_s:g} s for {push.duration_s:g} s ends at "
+                    f"{push.end_s:g} s, after the walk's end at {end:g} s (settle "
+                    f"{self.settle_duration:g} s + {n_steps} step(s) x {self.step_period():g} s "
+                    f"+ final hold {self.final_hold:g} s); a push must act within the walk"
+                )
 
     @property
     def source(self) -> str:

@@ -49,8 +49,10 @@ from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.evaluation.bars import WALK_FOOTHOLD_ERROR_BAR_M as FOOTHOLD_ERROR_BAR_M
 from drake_manifold.evaluation.bars import WALK_PLANNING_TIME_BAR_S as PLANNING_TIME_BAR_S
 from drake_manifold.humanoid.planning.footsteps import (
+    MAX_WALK_STEPS,
     Footstep,
     check_footsteps_in_range,
+    check_step_count,
     footsteps_from_targets,
     footsteps_to_goal,
     load_footsteps,
@@ -81,7 +83,14 @@ from drake_manifold.humanoid.systems.diagram import (
     build_walk_diagram,
     draw_com_trace,
 )
-from drake_manifold.humanoid.systems.disturbances import Push, draw_push_arrows, parse_push
+from drake_manifold.humanoid.systems.disturbances import (
+    DEFAULT_PUSH_DURATION_S,
+    MAX_PUSH_IMPULSE_NS,
+    MAX_PUSHES,
+    Push,
+    draw_push_arrows,
+    parse_push,
+)
 from drake_manifold.humanoid.systems.disturbances import random_pushes as random_push_list
 from drake_manifold.io.files import write_atomic_bytes, write_json
 from drake_manifold.io.provenance import machine_load
@@ -99,6 +108,9 @@ __all__ = [
     "DEFAULT_REACTIVE",
     "DEFAULT_STEPS",
     "FallMonitor",
+    "MAX_PUSHES",
+    "MAX_PUSH_IMPULSE_NS",
+    "MAX_WALK_STEPS",
     "WalkRun",
     "check_random_pushes",
     "fall_check_times",
@@ -238,6 +250,7 @@ def walk_footsteps(
         )  # fmt: skip
     elif source == "file":
         footsteps, rows = load_footsteps(scenario.footsteps_file, first_stance)
+        check_step_count(len(footsteps), f"the number of footsteps in {scenario.footsteps_file}")
         if footsteps[0].stance != first_stance:
             start = WalkStart.default(footsteps[0].stance)
         check_footsteps_in_range(planner, footsteps, start.stance_xy, start.other_xy, rows)
@@ -254,14 +267,17 @@ def walk_footsteps(
 def walk_pushes(scenario: WalkScenario, n_steps: int) -> tuple[Push, ...]:
     """The scenario's pushes and, with ``random_pushes``, the random ones drawn from
     ``numpy.random.default_rng([seed, 1])`` over the steps' window (after the settling,
-    before the final hold), sorted by start time."""
+    before the final hold; each ends by the walk's end), sorted by start time. A scheduled
+    push that would not end by the walk's end (``scenario.end_time(n_steps)``) is refused
+    here, before any simulation (an :class:`InputError` naming it)."""
+    scenario.check_pushes_within(n_steps)
     pushes = scenario.push_list()
     if scenario.random_pushes is None:
         return pushes
     n, impulse = check_random_pushes(scenario.random_pushes.n, scenario.random_pushes.impulse)
-    period = sum(scenario.phase_durations) + scenario.dwell_duration
     settle = scenario.settle_duration
-    window = (settle, settle + n_steps * period)
+    latest = scenario.end_time(n_steps) - DEFAULT_PUSH_DURATION_S
+    window = (settle, max(settle, min(settle + n_steps * scenario.step_period(), latest)))
     drawn = random_push_list(n, impulse, np.random.default_rng([scenario.seed, 1]), window)
     return tuple(sorted((*pushes, *drawn), key=lambda p: p.time_s))
 
@@ -477,7 +493,7 @@ def summarise_walk(
     summary["cpu_time_s"] = float(run.cpu)
     # How busy the machine was beside the timings (planning time, real-time factor).
     summary["machine"] = machine_load(run=(run.wall, run.cpu)).to_dict()
-    summary.update(disturbance_summary(pushes, planner_state))
+    summary.update(disturbance_summary(pushes, planner_state, run.sim_time))
     # The logged trace is sampled more sparsely than the fall checks: the extremes cover both,
     # so a fall's tilt is never above the summary's maximum.
     extreme_tilts = np.append(run.tilts, monitor.tilts)
@@ -565,16 +581,30 @@ def _draw_walk(
 
 
 def write_walk_outputs(summary: dict[str, Any], scenario: WalkScenario, viewer) -> None:
-    """Write the summary (``json_path``) and the recording (``html``); the summary first:
-    if the recording cannot be written (a full disk), it is kept. Records both paths in
-    ``summary["files"]``."""
-    if scenario.html is not None:
-        summary["files"]["html"] = str(Path(scenario.html))
+    """Write the summary (``json_path``) and the recording (``html``), each atomically,
+    recording in ``summary["files"]`` only the files written.
+
+    The summary is written first, so that it is kept if the recording cannot be written (a
+    full disk); it is written again, listing the recording, once the recording is.
+
+    Raises:
+        OSError: a file could not be written, naming it (and the summary kept, if it was).
+    """
     if scenario.json_path is not None:
         summary["files"]["json"] = str(Path(scenario.json_path))
         write_json(scenario.json_path, summary)
-    if scenario.html is not None:
+    if scenario.html is None:
+        return
+    try:
         write_atomic_bytes(scenario.html, viewer.StaticHtml().encode())
+    except OSError as exc:
+        kept = f" (the summary {scenario.json_path} was written)" if scenario.json_path else ""
+        raise OSError(
+            exc.errno, f"cannot write the recording {scenario.html}: {exc.strerror or exc}{kept}"
+        ) from None
+    summary["files"]["html"] = str(Path(scenario.html))
+    if scenario.json_path is not None:
+        write_json(scenario.json_path, summary)
 
 
 def _wait_for_ctrl_c(viewer: Meshcat) -> None:

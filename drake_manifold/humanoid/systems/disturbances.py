@@ -2,9 +2,12 @@
 and :class:`PushSource`, the system that applies them to the plant.
 
 A push is a constant world-frame force on the torso (applied at the torso body's origin)
-over ``[time_s, time_s + duration_s)``; its impulse is ``|force| * duration`` (N s).
-:class:`PushSource` outputs the active pushes as a list of
-``ExternallyAppliedSpatialForce`` for ``plant.get_applied_spatial_force_input_port()``;
+over ``[time_s, time_s + duration_s)``; its impulse is ``|force| * duration`` (N s), at most
+:data:`MAX_PUSH_IMPULSE_NS` and its force at most :data:`MAX_PUSH_FORCE_N`.
+:class:`PushSource` outputs the pushes as a list of ``ExternallyAppliedSpatialForce`` for
+``plant.get_applied_spatial_force_input_port()``; on a discrete plant each push's force is
+averaged over the plant step, so that the plant (which holds its input over a step) receives
+every push's full impulse whatever its start and duration;
 :func:`draw_push_arrows` draws them in Meshcat (an arrow pointing along the force, at the
 torso, visible while the push is active), live and in a recording.
 
@@ -31,6 +34,9 @@ from drake_manifold.humanoid.robot.model import TORSO_BODY
 
 __all__ = [
     "DEFAULT_PUSH_DURATION_S",
+    "MAX_PUSHES",
+    "MAX_PUSH_FORCE_N",
+    "MAX_PUSH_IMPULSE_NS",
     "Push",
     "PushSource",
     "draw_push_arrows",
@@ -40,6 +46,19 @@ __all__ = [
 
 #: Duration of a push when its spec gives none (s).
 DEFAULT_PUSH_DURATION_S = 0.1
+#: The KHR-1HV's mass (kg, the sum of the SDF's links; a test checks it against the plant):
+#: the push bounds below are in terms of what they would do to it.
+ROBOT_MASS_KG = 1.58
+#: Largest impulse of a push (N s): one that changes the whole robot's velocity by 10 m/s
+#: (36 km/h). No push near it can be survived (the push benchmarks' are below 1 N s), and
+#: beyond it the contact solver is asked for states no walk has.
+MAX_PUSH_IMPULSE_NS = ROBOT_MASS_KG * 10.0
+#: Largest force of a push (N): one that accelerates the whole robot at 1000 g.
+MAX_PUSH_FORCE_N = ROBOT_MASS_KG * 9.81 * 1000.0
+#: Most pushes in one walk: :class:`PushSource` visits each push at every plant step and the
+#: recording draws each as its own arrow, so a walk's cost grows with their number (1000
+#: pushes add about 1 ms per plant step); 1000 is one every 2 ms of a 1-step walk.
+MAX_PUSHES = 1000
 #: Arrow length per newton in Meshcat (m/N), and its bounds (m).
 ARROW_M_PER_N = 0.01
 ARROW_LENGTH_BOUNDS_M = (0.03, 0.25)
@@ -60,14 +79,30 @@ class Push:
     duration_s: float = DEFAULT_PUSH_DURATION_S
 
     def __post_init__(self):
-        force = np.asarray(self.force, dtype=float).ravel()
+        try:
+            force = np.asarray(self.force, dtype=float).ravel()
+        except (TypeError, ValueError):
+            force = np.full(1, np.nan)
         if force.shape != (3,) or not np.all(np.isfinite(force)):
             raise InputError(f"a push force needs 3 finite components (N), got {self.force!r}")
-        t, d = float(self.time_s), float(self.duration_s)
+        t, d = _seconds(self.time_s, "time"), _seconds(self.duration_s, "duration")
         if not (np.isfinite(t) and t >= 0.0):
             raise InputError(f"a push time must be >= 0 s, got {self.time_s!r}")
         if not (np.isfinite(d) and d > 0.0):
             raise InputError(f"a push duration must be > 0 s, got {self.duration_s!r}")
+        scale = float(np.max(np.abs(force)))  # no overflow for a force near the float limit
+        magnitude = scale * float(np.linalg.norm(force / scale)) if scale > 0.0 else 0.0
+        if magnitude > MAX_PUSH_FORCE_N:
+            raise InputError(
+                f"a push force is at most {MAX_PUSH_FORCE_N:.0f} N (1000 g on the robot's "
+                f"{ROBOT_MASS_KG} kg), got {magnitude:.4g} N"
+            )
+        if magnitude * d > MAX_PUSH_IMPULSE_NS:
+            raise InputError(
+                f"a push impulse is at most {MAX_PUSH_IMPULSE_NS:.1f} N s (it would change the "
+                f"whole {ROBOT_MASS_KG} kg robot's velocity by 10 m/s), got "
+                f"{magnitude * d:.4g} N s ({magnitude:.4g} N for {d:g} s)"
+            )
         object.__setattr__(self, "force", tuple(float(f) for f in force))
         object.__setattr__(self, "time_s", t)
         object.__setattr__(self, "duration_s", d)
@@ -86,6 +121,10 @@ class Push:
         """Whether the push acts at time ``t`` (s)."""
         return self.time_s <= t < self.end_s
 
+    def overlap(self, t0: float, t1: float) -> float:
+        """How long (s) the push acts within ``[t0, t1)``."""
+        return max(0.0, min(t1, self.end_s) - max(t0, self.time_s))
+
     def to_json(self) -> dict:
         return {
             "time_s": self.time_s,
@@ -93,6 +132,16 @@ class Push:
             "duration_s": self.duration_s,
             "impulse_ns": self.impulse,
         }
+
+
+def _seconds(value: object, what: str) -> float:
+    """A push's time or duration as a float (s); an :class:`InputError` for a non-number."""
+    if isinstance(value, bool):
+        raise InputError(f"a push {what} must be a number of seconds, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"a push {what} must be a number of seconds, got {value!r}") from None
 
 
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -133,6 +182,8 @@ def random_pushes(
         raise InputError(f"the number of pushes must be an integer >= 0, got {n!r}")
     if not (np.isfinite(impulse) and impulse > 0):
         raise InputError(f"the push impulse must be > 0 N s, got {impulse!r}")
+    if n > MAX_PUSHES:
+        raise InputError(f"at most {MAX_PUSHES} pushes, got {n}")
     lo, hi = (float(v) for v in t_range)
     if not (0.0 <= lo <= hi):
         raise InputError(f"bad push time range {t_range}")
@@ -157,8 +208,13 @@ class PushSource(LeafSystem):
 
     Output port ``spatial_forces`` (abstract): a ``list`` of
     ``ExternallyAppliedSpatialForce`` on the torso body (at its origin, world-frame force),
-    one per push active at the context's time (empty when none), for
-    ``plant.get_applied_spatial_force_input_port()``. It depends on time only.
+    one per push acting in the plant step ``[t, t + h)`` that starts at the context's time
+    ``t`` (empty when none), for ``plant.get_applied_spatial_force_input_port()``. It
+    depends on time only. On a discrete plant (``h = plant.time_step() > 0``) each force is
+    the push's mean over that step (``force * overlap / h``): the plant holds its input
+    over the step, so the momentum it receives is each push's full impulse, also for a push
+    that does not start or end on a step (a push shorter than a step is spread over it). On
+    a continuous plant it is the force of each push active at ``t``.
 
     Args:
         plant: the plant with the robot (finalised).
@@ -171,7 +227,11 @@ class PushSource(LeafSystem):
         self.pushes: tuple[Push, ...] = tuple(sorted(pushes, key=lambda p: p.time_s))
         if not all(isinstance(p, Push) for p in self.pushes):
             raise InputError("PushSource needs a sequence of Push")
+        if len(self.pushes) > MAX_PUSHES:
+            raise InputError(f"at most {MAX_PUSHES} pushes, got {len(self.pushes)}")
         self._body_index = plant.GetBodyByName(TORSO_BODY, model).index()
+        #: The plant's step (s); 0 for a continuous plant.
+        self.time_step = float(plant.time_step())
         self.DeclareAbstractOutputPort(
             "spatial_forces",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -179,24 +239,36 @@ class PushSource(LeafSystem):
             prerequisites_of_calc={self.time_ticket()},
         )
 
-    def active_force(self, t: float) -> np.ndarray:
-        """The total push force ``(3,)`` (N, world) at time ``t`` (s)."""
-        total = np.zeros(3)
+    def step_forces(self, t: float) -> list[np.ndarray]:
+        """The force ``(3,)`` (N, world) of each push acting in the plant step that starts at
+        ``t`` (s): its mean over the step on a discrete plant, its force at ``t`` on a
+        continuous one (see the class docstring)."""
+        h = self.time_step
+        out = []
         for push in self.pushes:
-            if push.active(t):
-                total += push.force
-        return total
+            if push.time_s > t + h:
+                break  # sorted by start: no later push acts in this step
+            if h > 0.0:
+                share = push.overlap(t, t + h) / h
+                if share > 0.0:
+                    out.append(share * np.asarray(push.force))
+            elif push.active(t):
+                out.append(np.asarray(push.force))
+        return out
+
+    def active_force(self, t: float) -> np.ndarray:
+        """The total push force ``(3,)`` (N, world) applied in the plant step that starts at
+        time ``t`` (s)."""
+        return np.sum(self.step_forces(t), axis=0) if self.pushes else np.zeros(3)
 
     def _calc(self, context: Context, value: AbstractValue) -> None:
-        t = context.get_time()
         forces = []
-        for push in self.pushes:
-            if push.active(t):
-                applied = ExternallyAppliedSpatialForce()
-                applied.body_index = self._body_index
-                applied.p_BoBq_B = np.zeros(3)
-                applied.F_Bq_W = SpatialForce(np.zeros(3), np.asarray(push.force))
-                forces.append(applied)
+        for force in self.step_forces(context.get_time()):
+            applied = ExternallyAppliedSpatialForce()
+            applied.body_index = self._body_index
+            applied.p_BoBq_B = np.zeros(3)
+            applied.F_Bq_W = SpatialForce(np.zeros(3), force)
+            forces.append(applied)
         value.set_value(forces)
 
 
@@ -250,12 +322,22 @@ def draw_push_arrows(
             i = int(np.clip(np.searchsorted(times, push.time_s), 0, len(times) - 1))
             meshcat.SetTransform(name, _arrow_pose(torso_positions[i], push.force)[0])
             continue
+        # Only the samples of the push's window (and the one after, to hide it): the cost of
+        # drawing a walk's pushes grows with their durations, not with their number times the
+        # walk's length.
+        first = int(np.searchsorted(times, push.time_s, side="left"))
+        last = int(np.searchsorted(times, push.end_s, side="left"))
         shown = None
-        for t, p in zip(times, torso_positions, strict=True):
-            frame = recording.frame(float(t))
-            active = push.active(float(t))
+        if first > 0:
+            # Hidden from the start: an animation holds its first key before it.
+            recording.SetProperty(recording.frame(float(times[0])), name, "visible", False)
+            shown = False
+        for i in range(first, min(last + 1, len(times))):
+            t = float(times[i])
+            frame = recording.frame(t)
+            active = push.active(t)
             if active:
-                recording.SetTransform(frame, name, _arrow_pose(p, push.force)[0])
+                recording.SetTransform(frame, name, _arrow_pose(torso_positions[i], push.force)[0])
             if active != shown:
                 recording.SetProperty(frame, name, "visible", active)
                 shown = active
