@@ -181,10 +181,12 @@ def run_walk(
         wall time of the simulation), ``cpu_time_s`` (this thread's CPU time in the
         simulation loop), ``planning_time_s`` (per step), its median and max,
         ``error`` (None, or why the planner refused a step: the walk stops there),
-        ``steps`` (per-step details), ``seed``, ``settings``, ``files``; ``pushes`` (each
-        push), ``replans`` (each reactive re-plan: time, reasons, deviation, planning
-        time, targets) with ``replan_count`` and ``replan_time_median_s``; ``trace`` with
-        the scenario's ``keep_trace``. The wall-clock fields (which vary from run to run)
+        ``steps`` (per-step details), ``seed``, ``settings``, ``files`` (only the files
+        written); ``pushes`` (each push that acted, with the duration and impulse that
+        acted) and ``pushes_not_applied`` (those the walk ended before), ``replans``
+        (each reactive re-plan: time, reasons, deviation, planning time, targets) with
+        ``replan_count`` and ``replan_time_median_s``; ``trace`` with the scenario's
+        ``keep_trace``. The wall-clock fields (which vary from run to run)
         are those :func:`is_timing_key` names; :func:`without_timing` drops them.
     """
     scenario = WalkScenario() if scenario is None else scenario.validate()
