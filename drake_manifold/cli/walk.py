@@ -32,8 +32,8 @@ def add_commands(commands) -> None:
         DEFAULT_JSON,
         DEFAULT_MIN_STEP_M,
         DEFAULT_STEPS,
+        MAX_WALK_STEPS,
     )
-    from drake_manifold.humanoid.sim import walk as walk_module
 
     walk = commands.add_parser(
         "walk",
@@ -50,7 +50,7 @@ def add_commands(commands) -> None:
         type=positive_int,
         default=None,
         help=f"number of random steps (default {DEFAULT_STEPS}), at most "
-        f"{walk_module.MAX_WALK_STEPS}; not with --to or --footsteps (they give the steps)",
+        f"{MAX_WALK_STEPS}; not with --to or --footsteps (they give the steps)",
     )
     walk.add_argument(
         "--min-step",
@@ -72,7 +72,7 @@ def add_commands(commands) -> None:
         action="store_true",
         help="print the walk's summary as JSON instead of its one-line account",
     )
-    add_steering(walk, walk_module)
+    add_steering(walk)
     walk.add_argument(
         "--phase-model",
         choices=PHASE_MODELS,
@@ -86,29 +86,31 @@ def add_commands(commands) -> None:
     walk.set_defaults(run=run)
 
 
-def add_steering(walk: argparse.ArgumentParser, limits) -> None:
-    """The walk's pushes, reactive re-planning, goal and footstep-file options (``limits``:
-    the walk module, whose ``MAX_*`` bounds the help gives)."""
+def add_steering(walk: argparse.ArgumentParser) -> None:
+    """The walk's pushes, reactive re-planning, goal and footstep-file options (their help
+    gives the library's bounds)."""
+    from drake_manifold.humanoid.sim import MAX_PUSH_IMPULSE_NS, MAX_PUSHES, MAX_WALK_STEPS
+
     walk.add_argument(
         "--push",
         action="append",
         default=[],
         metavar="T:FX,FY,FZ[:DURATION]",
         help="a torso push at T s with force (FX, FY, FZ) N (world), 0.1 s unless given; "
-        "it lasts at least one simulation step (0.004 s by default) and ends by the walk's "
-        "end; repeatable",
+        "it lasts at least one simulation step (0.004 s with --sim default) and ends by the "
+        "walk's end; repeatable",
     )
     walk.add_argument(
         "--pushes",
         type=int,
         default=0,
-        help=f"number of random pushes (--seed; at most {limits.MAX_PUSHES})",
+        help=f"number of random pushes (--seed; at most {MAX_PUSHES})",
     )
     walk.add_argument(
         "--push-impulse",
         type=float,
         default=None,
-        help=f"impulse of each random push (N s; at most {limits.MAX_PUSH_IMPULSE_NS:.1f}, "
+        help=f"impulse of each random push (N s; at most {MAX_PUSH_IMPULSE_NS:.1f}, "
         "10 m/s on the robot's mass)",
     )
     walk.add_argument(
@@ -126,7 +128,7 @@ def add_steering(walk: argparse.ArgumentParser, limits) -> None:
         "--max-steps",
         type=int,
         default=None,
-        help=f"step budget of --to (default 40; at most {limits.MAX_WALK_STEPS})",
+        help=f"step budget of --to (default 40; at most {MAX_WALK_STEPS})",
     )
 
 
