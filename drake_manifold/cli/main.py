@@ -15,17 +15,36 @@ import warnings
 from drake_manifold.cli import arm, bench, humanoid, skill, view, walk, walks
 from drake_manifold.cli._common import Parser, run_command
 
+#: The exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
+INTERRUPTED = 130
+
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``drake-manifold ARGV``: the exit status (0 done, 1 refused or failed a bar,
-    2 a usage error or no command)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not hasattr(args, "run"):
-        parser.print_help()
-        return 2
-    warnings.simplefilter("default")
-    return run_command(args)
+    2 a usage error or no command, 130 stopped by Ctrl-C: one line on stderr says so and
+    where the partial results are, no traceback)."""
+    args = None
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not hasattr(args, "run"):
+            parser.print_help()
+            return 2
+        warnings.simplefilter("default")
+        return run_command(args)
+    except KeyboardInterrupt as exc:
+        print(f"drake-manifold: interrupted; {interrupted_text(exc, args)}", file=sys.stderr)
+        return INTERRUPTED
+
+
+def interrupted_text(exc: KeyboardInterrupt, args) -> str:
+    """Where a stopped command's partial results are: the interruption's own message (a
+    campaign names its folder and the seeds left), else the command's output folder."""
+    if exc.args and str(exc.args[0]).strip():
+        return str(exc.args[0]).strip()
+    out = getattr(args, "out", None)
+    where = f" in {out}" if out is not None else ""
+    return f"partial results, if any, are{where}: each file is written whole or not at all"
 
 
 def version_text() -> str:

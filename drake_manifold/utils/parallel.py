@@ -8,7 +8,15 @@ on its arguments, never on which worker runs it or in what order.
 A lost worker never loses or duplicates a job: Dask's scheduler re-runs the tasks of a
 worker that died; on joblib, a crashed worker process ends the pool (``TerminatedWorkerError``)
 and :func:`run_jobs` re-runs the jobs that had not yet been yielded in a fresh pool. Each
-index is yielded exactly once.
+index is yielded exactly once. When the work cannot go on (the joblib restart budget is
+spent, every Dask worker is gone, or the scheduler is), :func:`run_jobs` raises
+:class:`~drake_manifold.errors.WorkersLostError` saying so and how many jobs were not done;
+the results yielded before stay valid.
+
+A Dask scheduler address is probed before ``distributed.Client`` sees it
+(:func:`probe_dask_scheduler`): a port that answers another protocol (a dashboard's HTTP, an
+SSH banner) or nothing is refused within seconds, instead of a client that waits forever or
+reads a banner as a message length.
 
 Drake objects do not pickle, so jobs pass picklable factories and workers build (then
 reuse) their own objects with :func:`cached`.
@@ -16,8 +24,12 @@ reuse) their own objects with :func:`cached`.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
+import socket
+import struct
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -27,7 +39,7 @@ from drake_manifold.errors import InputError, WorkersLostError
 from drake_manifold.utils.progress import progress
 from drake_manifold.utils.validation import check_dask_address
 
-__all__ = ["cached", "run_jobs"]
+__all__ = ["cached", "dask_client", "probe_dask_scheduler", "run_jobs", "usable_cores"]
 
 T = TypeVar("T")
 
@@ -35,6 +47,8 @@ T = TypeVar("T")
 DASK_NO_WORKER_TIMEOUT_S = 60.0
 #: Seconds to wait for a Dask scheduler to answer a connection.
 DASK_CONNECT_TIMEOUT_S = 10.0
+#: Largest first message a Dask scheduler sends (its handshake is a few hundred bytes).
+DASK_HANDSHAKE_MAX_BYTES = 1 << 20
 
 # Per thread as well as per process: a Dask worker (or a LocalCluster(processes=False)) runs
 # jobs in threads, and one Drake program or diagram must never be used from two threads at once.
@@ -64,6 +78,14 @@ def factory_key(factory: Callable[[], Any]) -> str:
     return name + json.dumps([repr(a) for a in args] + sorted(map(repr, keywords.items())))
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except (AttributeError, OSError):  # pragma: no cover - macOS, Windows
+        return max(os.cpu_count() or 1, 1)
+
+
 def run_jobs(
     func: Callable[..., T],
     jobs: Sequence[tuple],
@@ -78,14 +100,18 @@ def run_jobs(
     Args:
         func: a picklable (module-level) function.
         jobs: one argument tuple per job (picklable).
-        workers: joblib processes on this machine (1: in this process, in order).
+        workers: joblib processes on this machine (1: in this process, in order); never
+            more processes than jobs start.
         dask_scheduler: run on a Dask cluster instead: a scheduler address such as
-            ``tcp://host:8786``, or a ``distributed.Client``.
+            ``tcp://host:8786`` (probed first, :func:`probe_dask_scheduler`), or a
+            ``distributed.Client``.
         desc, show_progress: the progress bar (one tick per finished job).
         max_restarts: how many times a crashed joblib pool is restarted for the jobs it
             had not finished (Dask's scheduler does its own re-runs).
 
-    Every index is yielded exactly once. An exception raised by a job propagates.
+    Every index is yielded at most once, and exactly once unless the run stops. An exception
+    raised by a job propagates; :class:`~drake_manifold.errors.WorkersLostError` when the
+    joblib pool crashed more than ``max_restarts`` times or the Dask cluster went away.
     """
     jobs = list(jobs)
     if int(workers) < 1:
@@ -110,7 +136,7 @@ def _run_joblib(func, jobs, workers: int, max_restarts: int) -> Iterator[tuple[i
     pending = dict(enumerate(jobs))
     restarts = 0
     # Each new worker watches this process from its start and exits when it is killed.
-    with parallel_config(backend="loky", initializer=_exit_with_parent):
+    with parallel_config(backend="loky", initializer=_worker_setup):
         try:
             while pending:
                 parallel = Parallel(
@@ -121,10 +147,14 @@ def _run_joblib(func, jobs, workers: int, max_restarts: int) -> Iterator[tuple[i
                     for index, result in parallel(calls):
                         if pending.pop(index, None) is not None:
                             yield index, result
-                except TerminatedWorkerError:
+                except TerminatedWorkerError as exc:
                     restarts += 1
                     if restarts > max_restarts:
-                        raise
+                        raise WorkersLostError(
+                            f"a worker process died {restarts} time(s) (killed, or out of "
+                            f"memory) and the restart budget of {max_restarts} restart(s) is "
+                            f"spent: {len(pending)} of {len(jobs)} jobs were not done"
+                        ) from exc
                     # The pool died with a worker: run what it had not delivered in a new pool.
                     continue
         finally:
@@ -132,6 +162,14 @@ def _run_joblib(func, jobs, workers: int, max_restarts: int) -> Iterator[tuple[i
 
 
 _PARENT_WATCH: list[int] = []
+
+
+def _worker_setup() -> None:
+    """In a joblib worker: leave Ctrl-C to the parent (which stops the pool; a terminal
+    sends SIGINT to every process of its group, and each worker would print its own
+    traceback), and exit with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent()
 
 
 def _exit_with_parent(period_s: float = 0.5) -> None:
@@ -158,34 +196,167 @@ def _stop_joblib_workers() -> None:
     get_reusable_executor().shutdown(wait=False, kill_workers=True)
 
 
-def _run_dask(func, jobs, scheduler) -> Iterator[tuple[int, Any]]:
+# --- Dask ----------------------------------------------------------------------------------
+def _client_class():
     try:
         from distributed import Client
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise InputError(
             "a Dask scheduler needs dask.distributed: pip install 'drake-manifold[dask]'"
         ) from exc
-    client = scheduler if isinstance(scheduler, Client) else _connect(Client, scheduler)
+    return Client
+
+
+@contextlib.contextmanager
+def dask_client(scheduler) -> Iterator[Any]:
+    """A ``distributed.Client`` of ``scheduler`` (an address, probed first with
+    :func:`probe_dask_scheduler`, or a client, used as it is), closed on exit if made
+    here. Raises :class:`~drake_manifold.errors.InputError` naming the address when no Dask
+    scheduler answers there within :data:`DASK_CONNECT_TIMEOUT_S` seconds."""
+    client_class = _client_class()
+    if isinstance(scheduler, client_class):
+        yield scheduler
+        return
+    client = _connect(client_class, scheduler)
     try:
+        yield client
+    finally:
+        client.close()
+
+
+def _run_dask(func, jobs, scheduler) -> Iterator[tuple[int, Any]]:
+    from distributed.client import FutureCancelledError
+    from distributed.utils import CancelledError
+
+    with dask_client(scheduler) as client:
+        address = _scheduler_address(client, scheduler)
         futures = [client.submit(_indexed, i, func, job, pure=False) for i, job in enumerate(jobs)]
         seen: set[int] = set()
-        for future in _completed(client, futures, DASK_NO_WORKER_TIMEOUT_S):
-            index, result = future.result()
+        completed = _completed(client, futures, DASK_NO_WORKER_TIMEOUT_S)
+        while True:
+            try:
+                future = next(completed, None)
+                if future is not None and future.status == "cancelled":
+                    raise FutureCancelledError(future.key, "cancelled")
+            except (CancelledError, OSError) as exc:
+                # The scheduler went away (killed, or the network): every future is cancelled.
+                raise WorkersLostError(
+                    f"lost the Dask scheduler at {address} ({_last_line(exc)}); "
+                    f"{len(jobs) - len(seen)} of {len(jobs)} jobs were not done"
+                ) from exc
+            if future is None:
+                return
+            index, result = future.result()  # a job's own exception propagates as it is
             if index not in seen:
                 seen.add(index)
                 yield index, result
-    finally:
-        if client is not scheduler:
-            client.close()
+
+
+def _last_line(exc: BaseException) -> str:
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    reasons = [line for line in lines if "reason" in line.lower() and ":" in line]
+    return (reasons or lines or [type(exc).__name__])[-1]
+
+
+def _scheduler_address(client, given) -> str:
+    try:
+        return str(client.scheduler.address)
+    except AttributeError:  # pragma: no cover - a client without a scheduler comm
+        return str(given)
 
 
 def _connect(client_class, address):
     """A Dask client of the scheduler at ``address``; InputError naming it when there is none."""
-    address = check_dask_address(address)
+    import dask
+
+    address = probe_dask_scheduler(address, DASK_CONNECT_TIMEOUT_S)
+    # The client's own connection timeout, for the part of the handshake the probe skips.
+    timeout = f"{DASK_CONNECT_TIMEOUT_S:g}s"
     try:
-        return client_class(address, timeout=DASK_CONNECT_TIMEOUT_S)
+        with dask.config.set({"distributed.comm.timeouts.connect": timeout}):
+            return client_class(address, timeout=DASK_CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from exc
+
+
+def probe_dask_scheduler(address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S) -> str:
+    """Check that a Dask scheduler answers at ``address`` (within ``timeout_s`` seconds in
+    all): the address checked by :func:`~drake_manifold.utils.validation.check_dask_address`
+    and returned stripped, or :class:`~drake_manifold.errors.InputError` saying what is
+    there instead (nothing, a closed port, a server that waits for a request such as a
+    dashboard's HTTP, or another protocol's banner).
+
+    A ``tcp://`` (or scheme-less) scheduler speaks first on a new connection: an 8-byte
+    little-endian length, then that many bytes of handshake. The probe reads it with the
+    timeout and refuses a length over :data:`DASK_HANDSHAKE_MAX_BYTES`. ``tls://``, ``ws://``
+    and ``wss://`` addresses are checked to accept a TCP connection (their handshake needs
+    the client's encryption or HTTP upgrade); ``inproc://`` and ``ucx://`` are not probed.
+    """
+    address = check_dask_address(address)
+    scheme, _, rest = address.rpartition("://")
+    scheme = scheme or "tcp"
+    if scheme in ("inproc", "ucx"):
+        return address
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout_s
+    try:
+        sock = socket.create_connection((host, int(port)), timeout=timeout_s)
+    except TimeoutError as exc:
+        raise InputError(
+            f"no answer from {address} within {timeout_s:g} s (is the host up, a firewall in "
+            "the way?); give the address of a running Dask scheduler"
+        ) from exc
+    except OSError as exc:
+        raise InputError(
+            f"cannot reach a Dask scheduler at {address} ({exc.strerror or exc}); start one "
+            "(dask scheduler) or give its address (its port is 8786 unless set otherwise)"
+        ) from exc
+    with sock:
+        if scheme != "tcp":
+            return address
+        prelude = _read_exactly(sock, 8, deadline)
+        if prelude is None or len(prelude) < 8:
+            what = "closed the connection" if prelude is not None else "sent nothing"
+            raise InputError(
+                f"the server at {address} {what} within {timeout_s:g} s: not a Dask scheduler "
+                "(an HTTP server such as the Dask dashboard, port 8787, waits for a request; "
+                "the scheduler's port is 8786 unless set otherwise)"
+            )
+        (length,) = struct.unpack("<Q", prelude)
+        if not 0 < length <= DASK_HANDSHAKE_MAX_BYTES:
+            raise InputError(
+                f"the server at {address} is not a Dask scheduler: it speaks another protocol "
+                f"(it sent {prelude!r})"
+            )
+        body = _read_exactly(sock, length, deadline)
+        if body is None or len(body) < length:
+            raise InputError(
+                f"the server at {address} sent a truncated Dask handshake within "
+                f"{timeout_s:g} s: not a working Dask scheduler"
+            )
+    return address
+
+
+def _read_exactly(sock: socket.socket, n: int, deadline: float) -> bytes | None:
+    """Up to ``n`` bytes from ``sock`` before ``deadline`` (``time.monotonic``): fewer if the
+    peer closed the connection, ``None`` if it sent nothing at all before the deadline."""
+    data = b""
+    while len(data) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return data or None
+        sock.settimeout(left)
+        try:
+            chunk = sock.recv(n - len(data))
+        except TimeoutError:
+            return data or None
+        except OSError:
+            return data
+        if not chunk:
+            return data
+        data += chunk
+    return data
 
 
 def _completed(client, futures, no_worker_timeout: float, poll_s: float = 1.0):

@@ -143,13 +143,23 @@ _DASK_ADDRESS = re.compile(
 
 
 def check_dask_address(address: str) -> str:
-    """A Dask scheduler address such as ``tcp://host:8786`` (scheme optional, port needed)."""
+    """A Dask scheduler address such as ``tcp://host:8786`` (scheme optional, a port from 1
+    to 65535 needed), returned stripped. Checks the text only; whether a scheduler answers
+    there is :func:`drake_manifold.utils.parallel.probe_dask_scheduler`'s business."""
     if not isinstance(address, str) or not _DASK_ADDRESS.match(address.strip()):
         raise InputError(
             f"dask scheduler address {address!r} is not of the form tcp://host:port "
             "(e.g. tcp://127.0.0.1:8786)"
         )
-    return address.strip()
+    address = address.strip()
+    if not address.startswith("inproc://"):
+        port = int(address.rpartition(":")[2])
+        if not 1 <= port <= 65535:
+            raise InputError(
+                f"dask scheduler address {address!r}: port {port} is not in 1..65535 "
+                "(a scheduler listens on 8786 unless set otherwise)"
+            )
+    return address
 
 
 # --- argparse types: bad values become usage errors naming the option -----------------------

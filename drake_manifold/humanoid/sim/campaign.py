@@ -8,8 +8,11 @@ under ``out``:
   run with the same ``out`` must have the same settings (:class:`~drake_manifold.errors.InputError`
   otherwise), so one folder never mixes walks of different settings;
 - ``walks/seed_NNNNNN.json``: each walk's summary as soon as it finishes (atomically, strict
-  JSON), the same summary ``drake-manifold walk --seed N --steps S --json`` writes; a re-run
-  skips the seeds that have one;
+  JSON), the same summary ``drake-manifold walk --seed N --steps S --json`` writes, with the
+  software versions of the process that ran it (``software``); a re-run skips the seeds that
+  have one, refuses walks made with other versions unless asked to keep them
+  (:mod:`~drake_manifold.humanoid.sim.campaign_versions`), and runs again a file that lacks
+  its seed or summary;
 - ``recordings/seed_NNNNNN.html``: Meshcat recordings of the walks asked for
   (:class:`RecordPolicy`);
 - ``report.json`` (:func:`campaign_report`) and ``campaign.png`` (:func:`draw_campaign`).
@@ -23,19 +26,27 @@ other machines need no shared folder. Rationale: docs/DESIGN.md §11.3.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import tempfile
 import time
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from drake_manifold.errors import DataFileError, InputError
+from drake_manifold.errors import DataFileError, InputError, WorkersLostError
+from drake_manifold.humanoid.sim.campaign_versions import (
+    check_versions,
+    recorded_versions,
+    seed_text,
+    software_sets,
+    software_versions_here,
+)
 from drake_manifold.humanoid.sim.settings import SimulationSettings
 from drake_manifold.io.files import (
     dumps_strict,
@@ -44,7 +55,7 @@ from drake_manifold.io.files import (
     strict_json,
     write_atomic_bytes,
 )
-from drake_manifold.utils.parallel import cached, run_jobs
+from drake_manifold.utils.parallel import cached, dask_client, run_jobs, usable_cores
 from drake_manifold.utils.progress import progress as progress_bar
 
 __all__ = [
@@ -74,6 +85,14 @@ REPORT = "report.json"
 FIGURE = "campaign.png"
 #: Quantiles of the report's distributions.
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
+#: Most seeds one campaign (or seed list) takes: about 58 core-days of 6-step walks.
+MAX_SEEDS = 1_000_000
+#: Wall-clock seconds of one 6-step walk on one core (measured: ``drake-manifold walk --steps
+#: 6``, 4.9x real time, about 5 s with its diagram), for the seed limit's message.
+WALK_SECONDS_6_STEPS = 5.0
+#: Memory a walk's summary holds in the calling process (bytes, measured with tracemalloc on
+#: a 6-step summary, 21 kB): a base plus a part per step.
+WALK_SUMMARY_BYTES = (3_000, 3_000)
 
 
 # --------------------------------------------------------------------------------------
@@ -115,11 +134,11 @@ class CampaignSettings:
 def parse_seeds(text: str | Iterable[int]) -> list[int]:
     """Seeds from ``"A-B"`` (inclusive), ``"3,5,9"`` or a mix (``"0-9,20-29"``), or from
     an iterable of ints. Returns sorted unique non-negative ints; raises InputError on bad
-    input."""
+    input, and on more than :data:`MAX_SEEDS` seeds (counted before any range is expanded)."""
     if not isinstance(text, str):
         seeds = [int(s) for s in text]
     else:
-        seeds = []
+        ranges = []
         for part in text.replace(" ", "").split(","):
             match = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
             if not match:
@@ -127,10 +146,23 @@ def parse_seeds(text: str | Iterable[int]) -> list[int]:
             first, last = int(match[1]), int(match[2] if match[2] is not None else match[1])
             if last < first:
                 raise InputError(f"bad seed range {part!r}: {last} < {first}")
-            seeds.extend(range(first, last + 1))
+            ranges.append((first, last))
+        _check_seed_count(sum(last - first + 1 for first, last in ranges), text)
+        seeds = [seed for first, last in ranges for seed in range(first, last + 1)]
     if not seeds or min(seeds) < 0:
         raise InputError(f"seeds must be a non-empty list of integers >= 0, got {text!r}")
+    _check_seed_count(len(seeds), "the seed list")
     return sorted(set(seeds))
+
+
+def _check_seed_count(count: int, text: str) -> None:
+    if count > MAX_SEEDS:
+        days = count * WALK_SECONDS_6_STEPS / 86400
+        raise InputError(
+            f"seeds {text} are {count} walks; a campaign takes at most {MAX_SEEDS} (each walk "
+            f"of 6 steps takes about {WALK_SECONDS_6_STEPS:g} s on one core: {count} walks "
+            f"are about {days:.3g} core-days); split the seeds over several campaigns"
+        )
 
 
 @dataclass(frozen=True)
@@ -214,6 +246,12 @@ def campaign_walk(
         return summary, html.read_text()
 
 
+def _walk_job(seed: int, settings: CampaignSettings, policy: RecordPolicy):
+    """One walk in a worker: ``(summary, html or None, the worker's versions)``."""
+    summary, html = campaign_walk(seed, settings, policy)
+    return summary, html, software_versions_here()
+
+
 # --------------------------------------------------------------------------------------
 # Files
 # --------------------------------------------------------------------------------------
@@ -274,8 +312,11 @@ def _flatten(settings: dict, prefix: str = "") -> dict[str, Any]:
     return flat
 
 
-def _write_walk(out: Path, seed: int, settings: CampaignSettings, summary: dict, html) -> dict:
-    """Write one walk's files (recording first, so a summary never names a missing file)."""
+def _write_walk(
+    out: Path, seed: int, settings: CampaignSettings, summary: dict, html, software=None
+) -> dict:
+    """Write one walk's files (recording first, so a summary never names a missing file),
+    with the versions of the process that ran it (``software``, default this one's)."""
     summary = dict(summary, files={})
     if html is not None:
         summary["files"]["html"] = str(
@@ -284,16 +325,30 @@ def _write_walk(out: Path, seed: int, settings: CampaignSettings, summary: dict,
     path = _walk_path(out, seed)
     summary["files"]["json"] = str(path)
     payload = {"kind": WALK_KIND, "format_version": CAMPAIGN_FORMAT_VERSION, "seed": seed,
-               "campaign_settings": settings.to_json(), "summary": summary}  # fmt: skip
+               "campaign_settings": settings.to_json(),
+               "software": software or software_versions_here(), "summary": summary}  # fmt: skip
     write_atomic_bytes(path, _strict_json_bytes(payload))
     return summary
 
 
+#: The summary entries a campaign's report reads (a walk file without them is run again).
+SUMMARY_KEYS = ("seed", "fell", "steps_completed", "steps_requested", "foothold_errors_m",
+                "foothold_error_max_m", "max_torso_tilt_deg", "planning_time_s",
+                "real_time_factor")  # fmt: skip
+
+
 def load_walks(out: str | os.PathLike, seeds: Iterable[int] | None = None) -> dict[int, dict]:
     """The walk summaries already written under ``out`` (``{seed: summary}``), for
-    ``seeds`` (default all). A file that cannot be read, or whose settings differ from the
-    manifest's, is left out with a warning (it will be run again)."""
-    out = Path(out)
+    ``seeds`` (default all). A file that cannot be read, lacks the seed or a summary with
+    :data:`SUMMARY_KEYS`, or whose settings differ from the manifest's, is left out with a
+    warning (it will be run again)."""
+    note = lambda text: warnings.warn(text, stacklevel=3)  # noqa: E731
+    return {seed: summary for seed, (summary, _) in _load_records(Path(out), seeds, note).items()}
+
+
+def _load_records(out: Path, seeds, note) -> dict[int, tuple[dict, dict]]:
+    """``{seed: (summary, versions)}`` of the walk files under ``out``; ``note(text)`` is
+    told of each file left out (one line, naming it)."""
     manifest = _read_json(out / MANIFEST, CAMPAIGN_KIND)
     paths = (
         [_walk_path(out, s) for s in seeds]
@@ -307,12 +362,28 @@ def load_walks(out: str | os.PathLike, seeds: Iterable[int] | None = None) -> di
         try:
             data = _read_json(path, WALK_KIND)
         except DataFileError as exc:
-            warnings.warn(f"{exc}; the walk will be run again", stacklevel=2)
+            note(f"{exc}; the walk will be run again")
             continue
         if strict_json(data.get("campaign_settings")) != manifest["settings"]:
-            warnings.warn(f"{path}: other settings than the campaign's; run again", stacklevel=2)
+            note(f"{path}: other settings than the campaign's; the walk will be run again")
             continue
-        done[int(data["seed"])] = data["summary"]
+        seed, summary = data.get("seed"), data.get("summary")
+        missing = [k for k in SUMMARY_KEYS if k not in summary] if isinstance(summary, dict) else []
+        if not isinstance(seed, int) or path.name != _walk_path(out, seed).name:
+            note(f"{path}: no seed, or not this file's; the walk will be run again")
+        elif not isinstance(summary, dict) or missing or summary["seed"] != seed:
+            what = (
+                "no summary"
+                if not isinstance(summary, dict)
+                else (
+                    f"its summary lacks {', '.join(missing)}"
+                    if missing
+                    else "another seed's summary"
+                )
+            )
+            note(f"{path}: {what}; the walk will be run again")
+        else:
+            done[seed] = (summary, recorded_versions(data))
     return done
 
 
@@ -337,58 +408,85 @@ def run_campaign(
     record: RecordPolicy | str | None = None,
     show_progress: bool = True,
     figure: bool = True,
+    allow_other_versions: bool = False,
+    note: Callable[[str], None] | None = None,
+    max_restarts: int = 3,
 ) -> dict[str, Any]:
     """Run one walk per seed (skipping those already in ``out``), then write the report and
     figure.
 
     Args:
         seeds: the seeds (see :func:`parse_seeds`).
-        out: the campaign folder (created; see the module docstring for its files).
+        out: the campaign folder (created; see the module docstring for its files). Nothing
+            is written there before the Dask scheduler (if any) has answered.
         settings: the :class:`CampaignSettings` (default: 20 steps, default simulation).
-        workers: joblib worker processes (ignored with ``dask_scheduler``).
+        workers: joblib worker processes (ignored with ``dask_scheduler``); at most one per
+            walk to run and per usable CPU core start (the report's ``run`` records how many
+            ran, and ``note`` is told why when fewer than asked).
         dask_scheduler: a Dask scheduler address (``tcp://host:8786``) or a
             ``distributed.Client``: run the walks there.
         record: a :class:`RecordPolicy` or its text (``"fell"``, ``"all"``, ``"3,7"``).
         show_progress: a progress bar over the walks.
         figure: draw ``campaign.png``.
+        allow_other_versions: continue a campaign whose finished walks were made with other
+            software versions (:data:`SOFTWARE_KEYS`) than this process's; refused otherwise.
+            The report lists each set of versions with its seeds (``software``).
+        note: told one-line notes (fewer workers than asked, walk files run again);
+            default :func:`warnings.warn`.
+        max_restarts: how many times a joblib pool whose worker process died is restarted
+            (:func:`~drake_manifold.utils.parallel.run_jobs`) before the campaign stops.
 
     Returns:
-        The report (:func:`campaign_report`), with ``files``.
+        The report (:func:`campaign_report`), with ``run`` and ``files``.
+
+    Raises:
+        InputError: bad input, other settings or versions in ``out``, more walks than
+            memory allows, no Dask scheduler at the address.
+        WorkersLostError: the workers or the scheduler were lost; the message says which
+            seeds are left (finished walks are kept: run again to resume).
+        KeyboardInterrupt: Ctrl-C, its message saying where the finished walks are.
     """
     seeds = parse_seeds(seeds)
     settings = settings or CampaignSettings()
     policy = record if isinstance(record, RecordPolicy) else RecordPolicy.parse(record)
-    if dask_scheduler is None and (not isinstance(workers, int) or workers < 1):
+    if dask_scheduler is None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                   or workers < 1):  # fmt: skip
         raise InputError(f"workers must be an integer >= 1, got {workers!r}")
+    _check_memory(len(seeds), settings.steps)
+    note = note or (lambda text: warnings.warn(text, stacklevel=3))
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    _open_manifest(out, settings)
-    _remove_stale_temporaries(out)
-
-    done = load_walks(out, seeds)
-    todo = [
-        s for s in seeds
-        if s not in done or (policy.wants(s, done[s]) and not done[s].get("files", {}).get("html"))
-    ]  # fmt: skip
-    skipped = len(seeds) - len(todo)
-    start = time.perf_counter()
-    jobs = [(s, settings, policy) for s in todo]
-    for index, (summary, html) in run_jobs(
-        campaign_walk, jobs, workers, dask_scheduler, "walks", show_progress
-    ):
-        seed = todo[index]
-        done[seed] = _write_walk(out, seed, settings, summary, html)
+    client = contextlib.nullcontext() if dask_scheduler is None else dask_client(dask_scheduler)
+    with client as client:
+        out.mkdir(parents=True, exist_ok=True)
+        _open_manifest(out, settings)
+        _remove_stale_temporaries(out)
+        records = _load_records(out, seeds, note)
+        check_versions(out, records, allow_other_versions)
+        done = {seed: summary for seed, (summary, _) in records.items()}
+        software = {seed: versions for seed, (_, versions) in records.items()}
+        todo = [s for s in seeds if s not in done or _wants_recording(policy, s, done[s])]
+        run = _run_info(workers, client, dask_scheduler, len(todo), note)
+        run["walks_skipped"] = len(seeds) - len(todo)
+        start = time.perf_counter()
+        jobs = [(s, settings, policy) for s in todo]
+        finished: set[int] = set()
+        try:
+            for index, (summary, html, versions) in run_jobs(
+                _walk_job, jobs, run["workers"] or 1, client, "walks", show_progress, max_restarts
+            ):
+                seed = todo[index]
+                done[seed] = _write_walk(out, seed, settings, summary, html, versions)
+                software[seed] = versions
+                finished.add(seed)
+        except WorkersLostError as exc:
+            raise WorkersLostError(f"{exc}. {_resume_text(out, seeds, todo, finished)}") from exc
+        except KeyboardInterrupt:
+            raise KeyboardInterrupt(_resume_text(out, seeds, todo, finished)) from None
     wall = time.perf_counter() - start
-
-    report = campaign_report([done[s] for s in seeds], settings)
-    report["run"] = {
-        "walks_run": len(todo),
-        "walks_skipped": skipped,
-        "workers": None if dask_scheduler is not None else int(workers),
-        "dask_scheduler": None if dask_scheduler is None else str(dask_scheduler),
-        "wall_time_s": wall,
-        "walks_per_minute": 60.0 * len(todo) / wall if todo and wall > 0 else None,
-    }
+    run.update(wall_time_s=wall, walks_per_minute=60.0 * len(todo) / wall if todo and wall > 0
+               else None)  # fmt: skip
+    report = campaign_report([done[s] for s in seeds], settings, [software[s] for s in seeds])
+    report["run"] = run
     report["files"] = {"manifest": str(out / MANIFEST), "walks": str(out / WALKS_DIR),
                        "report": str(out / REPORT)}  # fmt: skip
     if figure:
@@ -396,6 +494,68 @@ def run_campaign(
         draw_campaign([done[s] for s in seeds], report, out / FIGURE)
     write_atomic_bytes(out / REPORT, _strict_json_bytes(report))
     return report
+
+
+def _wants_recording(policy: RecordPolicy, seed: int, summary: dict) -> bool:
+    return policy.wants(seed, summary) and not summary.get("files", {}).get("html")
+
+
+def _check_memory(n_walks: int, steps: int) -> None:
+    """Refuse more walks than half this machine's available memory holds as summaries."""
+    base, per_step = WALK_SUMMARY_BYTES
+    need = n_walks * (base + per_step * steps)
+    available = _available_memory()
+    if available is not None and need > available / 2:
+        most = int(available / 2 // (base + per_step * steps))
+        raise InputError(
+            f"{n_walks} walks of {steps} step(s) would hold about {need / 1e9:.3g} GB of "
+            f"summaries in memory, and {available / 1e9:.3g} GB is available (a campaign may "
+            f"use half): at most {most} such walks here; split the seeds over several --out "
+            "folders"
+        )
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to new work (Linux's MemAvailable; None if unknown)."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):  # pragma: no cover - not POSIX
+        return None
+
+
+def _run_info(workers, client, dask_scheduler, n_todo: int, note) -> dict[str, Any]:
+    """The report's ``run`` record of what runs the walks; ``note`` is told when fewer
+    joblib workers run than were asked for, and why."""
+    if client is not None:
+        workers_now = len(client.scheduler_info().get("workers", {}))
+        return {"walks_run": n_todo, "workers": None, "workers_asked": None,
+                "dask_scheduler": str(getattr(client.scheduler, "address", dask_scheduler)),
+                "dask_workers_at_start": workers_now}  # fmt: skip
+    cores = usable_cores()
+    ran = max(min(int(workers), n_todo, cores), 1)
+    if ran < workers:
+        why = (f"only {n_todo} walk(s) to run" if n_todo <= cores else
+               f"this machine has {cores} usable CPU core(s): more processes than cores "
+               "slow every walk down and each holds its own planner")  # fmt: skip
+        note(f"{workers} workers asked, {ran} ran: {why}")
+    return {"walks_run": n_todo, "workers": ran, "workers_asked": int(workers),
+            "dask_scheduler": None}  # fmt: skip
+
+
+def _resume_text(out: Path, seeds, todo, finished: set[int]) -> str:
+    left = [s for s in todo if s not in finished]
+    kept = len(seeds) - len(left)
+    return (
+        f"{kept} of {len(seeds)} walks are done and kept in {out / WALKS_DIR} (partial "
+        f"results; seeds left: {seed_text(left) or 'none'}); run the same command again to "
+        "resume (it skips the walks done)"
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -441,8 +601,13 @@ def campaign_values(summaries: Sequence[dict]) -> dict[str, list[float]]:
     }
 
 
-def campaign_report(summaries: Sequence[dict], settings: CampaignSettings) -> dict[str, Any]:
-    """The statistics of a campaign's walk summaries (one per seed).
+def campaign_report(
+    summaries: Sequence[dict],
+    settings: CampaignSettings,
+    software: Sequence[dict | None] | None = None,
+) -> dict[str, Any]:
+    """The statistics of a campaign's walk summaries (one per seed), and with ``software``
+    (each walk's versions, :data:`SOFTWARE_KEYS`) the versions each walk was made with.
 
     Returns a JSON-ready dict: ``settings``, ``seeds``, ``walks``, ``falls`` (walks that
     fell), ``refused`` (walks the planner stopped on a refused step), ``fall_rate`` and its
@@ -450,10 +615,15 @@ def campaign_report(summaries: Sequence[dict], settings: CampaignSettings) -> di
     ``max``, ``quantiles`` q05..q95) of ``foothold_error_m`` (every completed step of every
     walk, m), ``max_torso_tilt_deg`` (per walk), ``planning_time_s`` (every planned step,
     wall clock) and ``real_time_factor`` (per walk, wall clock); ``per_walk`` (seed,
-    fell, steps completed, largest foothold error, tilt, error, recording).
+    fell, steps completed, largest foothold error, tilt, error, recording); with
+    ``software``, ``software``: one entry per distinct set of versions, most walks first,
+    ``{"versions", "walks", "seeds"}`` (the report's own header names the versions that
+    wrote it, which need not be the walks').
     """
     if not summaries:
         raise InputError("a campaign report needs at least one walk")
+    if software is not None and len(software) != len(summaries):
+        raise InputError(f"{len(software)} version records for {len(summaries)} walks")
     n = len(summaries)
     falls = sum(bool(s["fell"]) for s in summaries)
     low, high = wilson_interval(falls, n)
@@ -482,6 +652,7 @@ def campaign_report(summaries: Sequence[dict], settings: CampaignSettings) -> di
             }
             for s in summaries
         ],
+        **({} if software is None else {"software": software_sets(summaries, software)}),
     }
 
 
