@@ -181,8 +181,19 @@ def test_a_closed_port_is_refused_naming_the_address(tmp_path, capsys):
         f"tcp://127.0.0.1:{port}",
     ]
     code, _, err = _main(argv, capsys)
-    assert code == 1 and f"127.0.0.1:{port}" in err and "cannot reach" in err
+    assert code == 1 and f"127.0.0.1:{port}" in err and "cannot connect" in err
     assert not out.exists()
+
+
+def test_a_real_scheduler_passes_the_probe_and_runs_the_walks(tmp_path, instant):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+        dashboard_address=None,
+    ) as cluster:  # fmt: skip
+        assert cluster.scheduler_address.startswith("tcp://")
+        report = _run(tmp_path / "c", "0-2", dask_scheduler=cluster.scheduler_address)
+    assert report["walks"] == 3 and report["run"]["dask_workers_at_start"] == 1
 
 
 def test_a_port_out_of_range_is_a_usage_error(tmp_path, capsys):

@@ -309,8 +309,8 @@ def probe_dask_scheduler(address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S
         ) from exc
     except OSError as exc:
         raise InputError(
-            f"cannot reach a Dask scheduler at {address} ({exc.strerror or exc}); start one "
-            "(dask scheduler) or give its address (its port is 8786 unless set otherwise)"
+            f"cannot connect to the Dask scheduler at {address} ({exc.strerror or exc}); start "
+            "one (dask scheduler) or give its address (its port is 8786 unless set otherwise)"
         ) from exc
     with sock:
         if scheme != "tcp":
