@@ -244,7 +244,7 @@ def test_more_workers_than_walks_says_so_and_records_what_ran(tmp_path, instant,
     assert notes == ["1000 workers asked, 1 ran: only 1 walk(s) to run"]
     assert report["run"]["workers"] == 1 and report["run"]["workers_asked"] == 1000
     report = _run(tmp_path / "c", "0", workers=1000, note=notes.append)  # nothing left to run
-    assert report["run"]["walks_run"] == 0 and report["run"]["workers"] == 1
+    assert report["run"]["walks_run"] == 0 and report["run"]["workers"] == 0 and len(notes) == 1
 
 
 def test_more_workers_than_cores_says_so(tmp_path, instant, monkeypatch):

@@ -530,16 +530,17 @@ def _available_memory() -> int | None:
 
 
 def _run_info(workers, client, dask_scheduler, n_todo: int, note) -> dict[str, Any]:
-    """The report's ``run`` record of what runs the walks; ``note`` is told when fewer
-    joblib workers run than were asked for, and why."""
+    """The report's ``run`` record of what runs the walks (``workers``: the processes that
+    run them, 1 being this one); ``note`` is told when fewer run than were asked for, and
+    why."""
     if client is not None:
         workers_now = len(client.scheduler_info().get("workers", {}))
         return {"walks_run": n_todo, "workers": None, "workers_asked": None,
                 "dask_scheduler": str(getattr(client.scheduler, "address", dask_scheduler)),
                 "dask_workers_at_start": workers_now}  # fmt: skip
     cores = usable_cores()
-    ran = max(min(int(workers), n_todo, cores), 1)
-    if ran < workers:
+    ran = min(int(workers), n_todo, cores)  # 0: every walk was done already
+    if 0 < ran < workers:
         why = (f"only {n_todo} walk(s) to run" if n_todo <= cores else
                f"this machine has {cores} usable CPU core(s): more processes than cores "
                "slow every walk down and each holds its own planner")  # fmt: skip
