@@ -127,8 +127,10 @@ def test_view_takes_package_paths_and_a_weld(tmp_path, capsys, monkeypatch):
     argv = ["view", str(URDF), "--html", str(html), "--weld", "base_link"]
     assert main(argv) == 1
     assert "--package NAME=FOLDER" in capsys.readouterr().err
-    with pytest.warns(RobotFileWarning):
-        assert main([*argv, "--package", f"arm7_description={PACKAGE}"]) == 0
+    assert main([*argv, "--package", f"arm7_description={PACKAGE}"]) == 0
+    warning_lines = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(warning_lines) == 1 and warning_lines[0].startswith("drake-manifold: warning: ")
+    assert "RobotFileWarning" in warning_lines[0]
     assert html.stat().st_size > 10_000
     assert len(list((tmp_path / "cache" / "drake-manifold" / "meshes").glob("*.obj"))) == 2
     assert main(["view", "three_link_arm", "--html", str(html), "--weld", "base"]) == 1

@@ -30,11 +30,20 @@ def main(argv: list[str] | None = None) -> int:
         if not hasattr(args, "run"):
             parser.print_help()
             return 2
-        warnings.simplefilter("default")
-        return run_command(args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            warnings.showwarning = show_warning
+            return run_command(args)
     except KeyboardInterrupt as exc:
         print(f"drake-manifold: interrupted; {interrupted_text(exc, args)}", file=sys.stderr)
         return INTERRUPTED
+
+
+def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A library warning on the command line: one line, ``drake-manifold: warning: ...``
+    (the message says what to do; the source line of the library that raised it does not)."""
+    text = " ".join(str(message).split())
+    print(f"drake-manifold: warning: {text} [{category.__name__}]", file=file or sys.stderr)
 
 
 def interrupted_text(exc: KeyboardInterrupt, args) -> str:
