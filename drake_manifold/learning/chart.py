@@ -283,6 +283,27 @@ class _Interpolant:
         return np.concatenate([value_rows, *pair_rows]).reshape(-1, (1 + d) * D)
 
     @cached_property
+    def kernel_coefficients(self) -> tuple[np.ndarray, ...]:
+        """``(centres, a, cb, c0, C)``, C-contiguous and read-only, centres last, for
+        evaluating the chart centre by centre: ``s(z) = Σ_j φ_j (a_j + Σ_k r_jk cb_kj) + c0
+        + z C`` with ``r_j = z - centres_j``; ``centres`` ``(d, n)``, ``a`` ``(D, n)``,
+        ``cb`` ``(d, D, n)`` (``2ε² b``), ``c0`` ``(D,)``, ``C`` ``(d, D)`` (blocks of
+        :attr:`value_weights`)."""
+        n, d = self.centres.shape
+        V = self.value_weights
+        parts = (
+            self.centres.T,
+            V[:n].T,
+            V[n : (1 + d) * n].reshape(d, n, -1).transpose(0, 2, 1),
+            V[(1 + d) * n],
+            V[(1 + d) * n + 1 :],
+        )
+        out = tuple(np.array(part, dtype=float, order="C") for part in parts)
+        for part in out:
+            part.setflags(write=False)
+        return out
+
+    @cached_property
     def _centre_columns(self) -> tuple[np.ndarray, ...]:
         """The centres' coordinates as contiguous ``(n,)`` columns (a strided column makes
         the per-direction differences slower)."""
@@ -491,6 +512,23 @@ class SensitivityChart(PoseModel):
         any task correction; with ``jacobian``, also ``dq/dz`` ``(n, D, d)`` (analytic).
         ``z`` is not checked: this is the planners' inner loop."""
         return self.chart_(z, jacobian=jacobian)
+
+    def chart_coefficients(self) -> tuple[tuple[np.ndarray, ...], float] | None:
+        """The fitted chart for compiled evaluation: ``((centres, a, cb, c0, C), ε²)``, with
+        ``q(z) = Σ_j exp(-ε² |r_j|²) (a_j + Σ_k r_jk cb_kj) + c0 + z C`` and
+        ``r_j = z - centres_j`` in chart coordinates, centres last (shapes ``(d, n)``,
+        ``(D, n)``, ``(d, D, n)``, ``(D,)``, ``(d, D)``); ``None`` when a subclass or an instance
+        changes :meth:`chart_poses` or :meth:`chart_hessians` (its poses are not this
+        formula)."""
+        if not hasattr(self, "chart_"):
+            raise InputError("SensitivityChart is not fitted: call fit(demos, sensitivities)")
+        own = all(
+            getattr(type(self), name) is getattr(SensitivityChart, name) and name not in vars(self)
+            for name in ("chart_poses", "chart_hessians")
+        )
+        if not own or type(self.chart_) is not _Interpolant:
+            return None
+        return self.chart_.kernel_coefficients, float(self.chart_.eps2)
 
     def chart_hessians(self, z: np.ndarray) -> np.ndarray:
         """The chart's second derivatives ``d²q/dz_k dz_l`` ``(n, D, d, d)`` (radians per

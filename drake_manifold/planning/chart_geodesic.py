@@ -111,6 +111,11 @@ class ChartGeodesicPlanner:
             one whose successor the contraction predicts below that. The chart's
             own rounding puts a floor near 1e-10 rad under it (docs/DESIGN.md §13.1).
         max_backtracks: step halvings tried when a step does not lower the path energy.
+        compiled: run the iteration compiled by numba (the ``fast`` extra;
+            :mod:`~drake_manifold.planning._chart_kernel`): ``None`` (default) when numba is
+            installed and the chart's poses are the :class:`SensitivityChart` formula (not a
+            subclass's), ``True`` to require it, ``False`` for the numpy path. Both give the
+            same paths to the chart's rounding (docs/DESIGN.md §13.1).
 
     The planner keeps no state between calls except cached index patterns, so one instance
     can be shared.
@@ -123,6 +128,7 @@ class ChartGeodesicPlanner:
         max_iter: int = 20,
         tol: float = 1e-8,
         max_backtracks: int = 12,
+        compiled: bool | None = None,
     ) -> None:
         if not isinstance(chart, SensitivityChart):
             raise InputError(f"chart must be a SensitivityChart, got {type(chart).__name__}")
@@ -135,6 +141,16 @@ class ChartGeodesicPlanner:
         self.max_iter = check_int(max_iter, "max_iter", minimum=1)
         self.tol = check_positive(tol, "tol")
         self.max_backtracks = check_int(max_backtracks, "max_backtracks", minimum=0)
+        if compiled not in (None, True, False):
+            raise InputError(f"compiled must be None, True or False, got {compiled!r}")
+        if compiled and _kernel() is None:
+            raise InputError("compiled=True needs numba: pip install 'drake-manifold[fast]'")
+        if compiled and chart.chart_coefficients() is None:
+            raise InputError(
+                f"compiled=True needs the SensitivityChart's own poses; {type(chart).__name__} "
+                "changes chart_poses or chart_hessians"
+            )
+        self.compiled = compiled
 
     def plan(self, q_start: np.ndarray, q_end: np.ndarray) -> ChartGeodesicResult:
         """The geodesic from ``q_start`` to ``q_end`` (both ``(D,)``, radians), ends fixed.
@@ -155,34 +171,96 @@ class ChartGeodesicPlanner:
         x_ends = np.asarray(chart.task_map(ends), dtype=float)
         if x_ends.shape != (2, d):
             raise InputError(f"the chart's task_map must return shape (2, {d}), got {x_ends.shape}")
-        t, one_minus_t = line_weights(n)
         z_ends = chart.chart_coordinates(x_ends)
-        Z = one_minus_t * z_ends[0] + t * z_ends[1]
-        Q, T = chart.chart_poses(Z, jacobian=True)
-        if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(T))):
+        scale = _path_scale(ends, z_ends)
+        compiled = self._compiled_chart()
+        if compiled is None:
+            t, one_minus_t = line_weights(n)
+            Z = one_minus_t * z_ends[0] + t * z_ends[1]
+            Q, T = chart.chart_poses(Z, jacobian=True)
+            finite = np.all(np.isfinite(Q)) and np.all(np.isfinite(T))
+        else:
+            Z, Q, T, offset = np.empty((n, d)), np.empty((n, D)), np.empty((n, D, d)), np.empty(2)
+            kernel, coefficients, eps2 = compiled
+            finite = kernel.line_start(z_ends, ends, scale, *coefficients, eps2, Z, Q, T, offset)
+        if not finite:
             raise InputError(
                 "the chart's poses along the straight task line between f(q_start) and "
                 "f(q_end) are not finite"
             )
-        scale = _path_scale(ends, z_ends)
-        offset = _normal_offsets(ends, Q[[0, -1]], T[[0, -1]], scale)
+        if compiled is None or d > 2:
+            offset = _normal_offsets(ends, Q[[0, -1]], T[[0, -1]], scale)
         if np.array_equal(q_start, q_end):
             path, task_path = np.repeat(ends[:1], n, axis=0), np.repeat(x_ends[:1], n, axis=0)
             return ChartGeodesicResult(
                 path, task_path, 0.0, 0, True, offset, time.perf_counter() - t0
             )
-        Q, iterations, converged, reason = self._solve(Z[1:-1], Q[1:-1], T[1:-1], ends, scale)
-        path = np.concatenate([ends[:1], Q, ends[1:]])
+        solve = self._solve if compiled is None else self._compiled_solve(compiled)
+        Q, iterations, converged, reason = solve(Z[1:-1], Q[1:-1], T[1:-1], ends, scale)
+        path = np.empty((n, D))
+        path[0], path[1:-1], path[-1] = q_start, Q, q_end
+        task_path = np.empty((n, d))
+        task_path[0], task_path[1:-1], task_path[-1] = x_ends[0], chart.task_map(Q), x_ends[1]
+        if compiled is None:
+            length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        else:
+            length = compiled[0].path_length(path)
         return ChartGeodesicResult(
             path=path,
-            task_path=np.concatenate([x_ends[:1], chart.task_map(Q), x_ends[1:]]),
-            length=float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()),
+            task_path=task_path,
+            length=length,
             iterations=iterations,
             converged=converged,
             end_offset=offset,
             solve_time_s=time.perf_counter() - t0,
             reason=reason,
         )
+
+    def _compiled_chart(self):
+        """``(kernel module, chart coefficients, ε²)`` when this call runs compiled (see
+        ``compiled``), else ``None``."""
+        if self.compiled is False:
+            return None
+        kernel = _kernel()
+        coefficients = None if kernel is None else self.chart.chart_coefficients()
+        if coefficients is None:
+            if self.compiled:  # the chart changed since the planner was made
+                raise InputError("compiled=True needs numba and the SensitivityChart's own poses")
+            return None
+        return kernel, coefficients[0], coefficients[1]
+
+    def _compiled_solve(self, compiled):
+        """:meth:`_solve`'s signature and results, run by the compiled kernel."""
+        kernel, coefficients, eps2 = compiled
+
+        def solve(Z, Q, T, ends, scale):
+            thresh = self.tol * max(1.0, float(np.linalg.norm(ends[1] - ends[0])))
+            Q, T, iterations, status, info, move = kernel.compiled_solve(
+                np.ascontiguousarray(Z),
+                np.ascontiguousarray(Q),
+                np.ascontiguousarray(T),
+                ends,
+                *coefficients,
+                eps2,
+                thresh,
+                self.max_iter,
+                self.max_backtracks,
+                _SLOW_CONTRACTION,
+                _ROUNDING,
+            )
+            if status == kernel.CONVERGED:
+                return Q, iterations, True, ""
+            if status == kernel.SINGULAR:
+                reason = _singular_reason(info, T.shape[2])
+            elif status == kernel.NOT_FINITE:
+                reason = "the Gauss-Newton step is not finite"
+            elif status == kernel.STALLED:
+                reason = _rank_reason(T, scale) or _stall_reason(self.max_backtracks, move, thresh)
+            else:
+                reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
+            return Q, iterations, False, reason
+
+        return solve
 
     def _solve(self, Z, Q, T, ends, scale):
         """Damped Gauss-Newton (Newton's once it contracts slowly) on the path energy over the
@@ -248,6 +326,15 @@ class ChartGeodesicPlanner:
             full = alpha == 1.0
         reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
         return Q, self.max_iter, False, reason
+
+
+@lru_cache(maxsize=1)
+def _kernel():
+    """:mod:`~drake_manifold.planning._chart_kernel` when numba is installed, else ``None``;
+    imported on first use (numba's own import takes about 0.4 s of CPU)."""
+    from drake_manifold.planning import _chart_kernel
+
+    return _chart_kernel if _chart_kernel.AVAILABLE else None
 
 
 #: Gauss-Newton steps shrinking by less than this factor switch the iteration to Newton's.
