@@ -121,3 +121,44 @@ def test_sensitivities_fall_back_to_one_side_at_an_edge_and_raise_past_it():
     beyond = DemoSet(_smooth(far)[0], far, np.zeros(1, dtype=int))
     with pytest.raises(OptimiserFailure, match="refused"):
         demo_sensitivities(_EdgeSkill(), beyond)
+
+
+def test_a_fitted_chart_gives_its_coefficients_unless_a_subclass_changes_its_poses():
+    from drake_manifold.learning.chart import SensitivityChart as Chart
+    from drake_manifold.skills.demos import DemoSet as Demos
+
+    g0, g1 = np.meshgrid(np.linspace(0, 1, 4), np.linspace(0, 1, 4))
+    x = np.stack([g0.ravel(), g1.ravel()], -1)
+    q = np.stack([x[:, 0], x[:, 1], x[:, 0] * x[:, 1]], -1)
+    tangent = np.stack(
+        [
+            np.stack([np.ones(16), np.zeros(16), x[:, 1]], -1),
+            np.stack([np.zeros(16), np.ones(16), x[:, 0]], -1),
+        ],
+        -1,
+    )
+    chart = Chart(lambda p: np.atleast_2d(p)[:, :2], shape=0.3).fit(
+        Demos(q, x, np.zeros(16, int)), tangent
+    )
+    (centres, a, cb, c0, C), eps2 = chart.chart_coefficients()
+    assert centres.shape == (2, 16) and a.shape == (3, 16) and cb.shape == (2, 3, 16)
+    assert c0.shape == (3,) and C.shape == (2, 3) and not centres.flags.writeable
+    z = chart.chart_coordinates(x[:5])
+    r = z[:, None, :] - centres.T[None]
+    phi = np.exp(-eps2 * np.sum(r * r, -1))
+    u = a.T[None] + np.einsum("mnk,knD->mnD", r, cb.transpose(0, 2, 1))
+    assert np.allclose(
+        np.einsum("mn,mnD->mD", phi, u) + c0 + z @ C, chart.chart_poses(z), atol=1e-10
+    )
+
+    class Moved(Chart):
+        def chart_poses(self, z, jacobian=False):
+            return super().chart_poses(z, jacobian)
+
+    moved = Moved(chart.task_map)
+    moved.__dict__.update(vars(chart))
+    assert moved.chart_coefficients() is None
+    chart.chart_hessians = lambda z: None  # an instance override counts too
+    assert chart.chart_coefficients() is None
+    with pytest.raises(InputError, match="not fitted"):
+        Chart(chart.task_map).chart_coefficients()

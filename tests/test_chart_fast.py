@@ -80,3 +80,60 @@ def test_an_empty_batch_gives_empty_values_and_jacobians(layout):
     assert (
         value.shape == (0, 2) and jac.shape == (0, 2, 3) and chart(np.zeros((0, 3))).shape == (0, 2)
     )
+
+
+def _kernel():
+    pytest.importorskip("numba")
+    from drake_manifold.planning import _chart_kernel
+
+    return _chart_kernel
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_the_compiled_chart_evaluation_matches_the_dense_formula(d):
+    kernel = _kernel()
+    rng = np.random.default_rng(d)
+    n, D, m, eps2 = 17, 5, 9, 0.7
+    X = rng.normal(size=(n, d))
+    a, b = rng.normal(size=(n, D)), rng.normal(size=(n, d, D))
+    c0, C = rng.normal(size=D), rng.normal(size=(d, D))
+    chart = _Interpolant.from_coefficients(X, a, b, c0, C, eps2)
+    z = rng.normal(scale=1.5, size=(m, d))
+    Q, T = np.empty((m, D)), np.empty((m, D, d))
+    kernel.chart_values(z, *chart.kernel_coefficients, eps2, Q, T)
+    value, jac = _dense(X, a, b, c0, C, eps2, z)
+    assert np.abs(Q - value).max() < 1e-12 * max(1.0, np.abs(value).max())
+    assert np.abs(T - jac).max() < 1e-12 * max(1.0, np.abs(jac).max())
+    W = rng.normal(size=(m, D))
+    curvature = np.empty((m, d, d))
+    kernel.chart_curvature(z, *chart.kernel_coefficients[:3], eps2, W, curvature)
+    expected = np.einsum("ja,jakl->jkl", W, chart.hessian(z))
+    assert np.abs(curvature - expected).max() < 1e-12 * max(1.0, np.abs(expected).max())
+
+
+def test_the_compiled_banded_cholesky_solves_and_reports_lapacks_minor():
+    from scipy.linalg import lapack
+
+    kernel = _kernel()
+    rng = np.random.default_rng(3)
+    N, kd = 12, 3
+    full = np.zeros((N, N))
+    for i in range(N):
+        for k in range(max(0, i - kd), i + 1):
+            full[i, k] = full[k, i] = rng.normal()
+    full += 8.0 * np.eye(N)  # diagonally dominant: positive definite
+    band = np.array(
+        [[full[i, i - t] if i - t >= 0 else 0.0 for t in range(kd + 1)] for i in range(N)]
+    )
+    rhs, x = rng.normal(size=N), np.empty(N)
+    assert kernel.banded_cholesky_solve(band.copy(), rhs, kd, x) == 0
+    assert np.allclose(full @ x, rhs, atol=1e-12)
+    indefinite = band.copy()
+    indefinite[5, 0] = -1.0
+    ab = np.zeros((kd + 1, N))
+    for i in range(N):
+        for t in range(kd + 1):
+            if i - t >= 0:
+                ab[t, i - t] = indefinite[i, t]
+    info = lapack.dpbsv(ab, rhs[:, None], lower=1)[2]
+    assert kernel.banded_cholesky_solve(indefinite, rhs, kd, x) == info > 0

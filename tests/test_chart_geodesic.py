@@ -292,3 +292,85 @@ def test_on_the_arm_the_chart_geodesic_is_short_optimal_and_agrees_with_the_lsml
         assert np.allclose(skill.task_map(result.path), result.task_path, atol=1e-12)
     trajectory = result.as_trajectory(2.0)
     assert np.allclose(trajectory.value(2.0).ravel(), poses[3])
+
+
+# --------------------------------------------------------------------------------------
+# The compiled iteration (numba, optional) against the numpy one
+# --------------------------------------------------------------------------------------
+
+
+def _same_result(a: ChartGeodesicResult, b: ChartGeodesicResult, atol: float = 1e-9) -> None:
+    """Two plans of the same query agree: same outcome, paths to ``atol`` rad."""
+    assert (a.converged, a.iterations, a.reason) == (b.converged, b.iterations, b.reason)
+    assert np.abs(a.path - b.path).max() <= atol
+    assert np.abs(a.task_path - b.task_path).max() <= atol
+    assert abs(a.length - b.length) <= atol
+    assert np.allclose(a.end_offset, b.end_offset, rtol=0.0, atol=atol, equal_nan=True)
+
+
+def _both_planners(chart, **kwargs):
+    pytest.importorskip("numba")
+    return (
+        ChartGeodesicPlanner(chart, compiled=False, **kwargs),
+        ChartGeodesicPlanner(chart, compiled=True, **kwargs),
+    )
+
+
+def test_the_compiled_planner_plans_the_numpy_planners_paths(cylinder, bump):
+    # The bump's strongly curved surface switches the iteration to Newton's (its curvature
+    # term compiled too); the cylinder's helices converge by Gauss-Newton.
+    queries = {
+        "cylinder": (cylinder, _cylinder(np.array([[0.2, 0.1], [1.4, 0.9]]))),
+        "bump": (bump, _bump(np.array([[-1.2, -0.3], [1.2, 0.4]]))),
+        "bump, off the surface": (bump, _bump(np.array([[-1.0, 0.9], [0.8, -1.1]])) + 0.01),
+    }
+    for name, (chart, (q_a, q_b)) in queries.items():
+        numpy_planner, compiled_planner = _both_planners(chart, n_via=25)
+        expected, result = numpy_planner.plan(q_a, q_b), compiled_planner.plan(q_a, q_b)
+        assert expected.converged, name
+        _same_result(expected, result)
+    assert ChartGeodesicPlanner(bump, n_via=25).plan(q_a, q_b).iterations == result.iterations
+
+
+def test_the_compiled_planner_reports_the_numpy_planners_failures(cylinder):
+    q_a, q_b = _cylinder(np.array([[0.2, 0.1], [1.4, 0.9]]))
+    for planners in (_both_planners(cylinder, n_via=7, max_iter=1),):
+        _same_result(planners[0].plan(q_a, q_b), planners[1].plan(q_a, q_b))
+        _same_result(planners[0].plan(q_a, q_a), planners[1].plan(q_a, q_a))
+    x, rows = _grid((0.0, 0.0), (1.0, 1.0), 4)
+    flat = DemoSet(np.tile([0.3, -0.2, 0.5], (len(x), 1)), x, rows)
+    chart = SensitivityChart(_bump_task, on_failure="keep").fit(flat, np.zeros((len(x), 3, 2)))
+    numpy_planner, compiled_planner = _both_planners(chart, n_via=6)
+    q_a, q_b = np.array([0.2, 0.3, 0.5]), np.array([0.7, 0.6, 0.5])
+    expected, result = numpy_planner.plan(q_a, q_b), compiled_planner.plan(q_a, q_b)
+    assert not result.converged and "lost rank" in result.reason
+    _same_result(expected, result, atol=1e-6)  # a stalled iterate: as far as the chart's rounding
+
+
+def test_compiled_true_refuses_a_chart_whose_poses_are_its_own(cylinder):
+    pytest.importorskip("numba")
+    calls = []
+
+    class Counted(SensitivityChart):
+        def chart_poses(self, z, jacobian=False):
+            calls.append(len(z))
+            return super().chart_poses(z, jacobian)
+
+    counted = Counted(_cylinder_task, on_failure="keep")
+    counted.__dict__.update(vars(cylinder))
+    with pytest.raises(InputError, match="changes chart_poses"):
+        ChartGeodesicPlanner(counted, compiled=True)
+    with pytest.raises(InputError, match="compiled must be"):
+        ChartGeodesicPlanner(cylinder, compiled="yes")
+    # By default such a chart is planned on by the numpy path, through its own poses.
+    q_a, q_b = _cylinder(np.array([[0.2, 0.1], [1.4, 0.9]]))
+    result = ChartGeodesicPlanner(counted, n_via=7).plan(q_a, q_b)
+    assert calls and result.converged
+    _same_result(ChartGeodesicPlanner(cylinder, n_via=7, compiled=False).plan(q_a, q_b), result)
+
+
+def test_on_the_arm_the_compiled_planner_plans_the_numpy_planners_paths(arm):
+    _, _, chart, poses = arm
+    numpy_planner, compiled_planner = _both_planners(chart, n_via=30)
+    for q_a, q_b in ((poses[0], poses[1]), (poses[2], poses[3]), (poses[1], poses[2])):
+        _same_result(numpy_planner.plan(q_a, q_b), compiled_planner.plan(q_a, q_b))
