@@ -11,10 +11,12 @@ protocol's first ``--queries`` interpolation and extrapolation pairs of trial 0,
 poses the optimiser's. Each round times, per query and in alternating order, one
 ``ChartGeodesicPlanner.plan`` call in each mode (``numpy``: ``compiled=False``, the
 iteration as it was; ``compiled``: numba) and the regression's ``plan_goals`` on the
-compiled path's ``task_path`` (its 30 task points); with ``--lsml`` also the paper's LSML
+compiled path's ``task_path`` (its 30 task points; ``rbf call``: the bare scipy
+``RBFInterpolator`` call on them, scaled beforehand); with ``--lsml`` also the paper's LSML
 geodesic (``GeodesicPlanner`` on the learnt manifold, minutes to learn). Before every call
 an 8 MB copy evicts the caches, as the optimiser's solves do between the bench's queries.
-Prints the median time per mode (ms), the median of the per-query ratios to the regression,
+Prints the median time per mode (ms), the median of the per-query ratios to the regression
+and to the bare call,
 the largest path difference between the modes (rad), both modes' interpolation and
 extrapolation RMSE against the optimiser (rad) and the load average before and after
 (docs/DESIGN.md §13.1).
@@ -81,7 +83,8 @@ def measure(seed: int, n_via: int, queries: int, rounds: int, lsml: bool) -> dic
     }
     planners["compiled"].plan(jobs[0][1], jobs[0][2])  # compiles (or loads the cache)
     load_before = os.getloadavg()
-    times = {name: [] for name in (*planners, "regression", *(["lsml"] if lsml else []))}
+    names = (*planners, "regression", "rbf call", *(["lsml"] if lsml else []))
+    times = {name: [] for name in names}
     paths = {name: [None] * len(jobs) for name in planners}
     for r in range(rounds):
         for j, (_, q_a, q_b) in enumerate(jobs):
@@ -92,6 +95,8 @@ def measure(seed: int, n_via: int, queries: int, rounds: int, lsml: bool) -> dic
                 paths[name][j] = result
             goals = paths["compiled"][j].task_path
             times["regression"].append(_timed(regression.plan_goals, goals)[0])
+            scaled = (goals - regression.x_mean_) / regression.x_scale_
+            times["rbf call"].append(_timed(regression.interpolator_, scaled)[0])
             if paper is not None:
                 times["lsml"].append(_timed(paper.plan, q_a, q_b)[0])
     load_after = os.getloadavg()
@@ -108,6 +113,10 @@ def measure(seed: int, n_via: int, queries: int, rounds: int, lsml: bool) -> dic
             name: float(np.median(np.array(t) / regression_times))
             for name, t in times.items()
             if name != "regression"
+        },
+        "median_ratio_to_rbf_call": {
+            name: float(np.median(np.array(times[name]) / np.array(times["rbf call"])))
+            for name in planners
         },
         "numpy_over_compiled": float(
             np.median(np.array(times["numpy"]) / np.array(times["compiled"]))
@@ -148,6 +157,8 @@ def main(argv: list[str] | None = None) -> int:
         ratio = out["median_ratio_to_regression"].get(name)
         beside = "" if ratio is None else f"  ({ratio:.2f}x the regression)"
         print(f"{name:>10}: {ms:.3f} ms{beside}")
+    for name, ratio in out["median_ratio_to_rbf_call"].items():
+        print(f"{name:>10}: {ratio:.2f}x the bare RBFInterpolator call on the same points")
     print(f"numpy / compiled: {out['numpy_over_compiled']:.2f}")
     print(f"largest path difference numpy vs compiled: {out['max_path_difference_rad']:.2e} rad")
     for key, rmse in out["rmse_rad"].items():

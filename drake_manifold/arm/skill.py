@@ -33,6 +33,8 @@ TASK_TOLERANCE = 1e-9
 #: Largest accepted first-order optimality residual, see ``stationarity_residual`` (radians).
 STATIONARITY_TOLERANCE = 1e-7
 LINK_LENGTH = 1.0
+_LINK_LENGTHS = np.full(3, LINK_LENGTH)
+_LINK_LENGTHS.setflags(write=False)
 #: Goals fair to evaluate on stay this close to the base (metres): clear of full stretch.
 REGULAR_REACH = 2.9
 
@@ -47,12 +49,12 @@ def tip_position(q: np.ndarray) -> np.ndarray:
     if q.shape[-1:] != (3,):
         raise InputError(f"arm poses must have shape (3,) or (N, 3), got {q.shape}")
     angles = np.cumsum(q, axis=-1)
-    # Written into one buffer: np.stack costs more than the trigonometry at N ~ 30.
-    out = np.empty(q.shape[:-1] + (2,))
-    np.sum(np.cos(angles), axis=-1, out=out[..., 0])
-    np.sum(np.sin(angles), axis=-1, out=out[..., 1])
-    out *= LINK_LENGTH
-    return out
+    # The cosines and sines in one buffer, summed with the link lengths by one product: at
+    # N ~ 30 the calls cost more than the arithmetic, and np.sum's reductions most.
+    trig = np.empty(q.shape[:-1] + (2, 3))
+    np.cos(angles, out=trig[..., 0, :])
+    np.sin(angles, out=trig[..., 1, :])
+    return trig @ _LINK_LENGTHS
 
 
 def build_arm_plant() -> tuple[MultibodyPlant, object]:
