@@ -67,19 +67,22 @@ def chart_values(Z, X, A, CB, c0, C, eps2, Q, T):
     for i in range(m):
         _kernel_rows(Z[i], X, eps2, R, phi)
         for a in range(D):
-            value = c0[a]
+            # One loop over the centres per term (none nested in another): they vectorise.
             for j in range(n):
-                u = A[a, j]
-                for k in range(d):
-                    u += R[k, j] * CB[k, a, j]
-                pu[j] = phi[j] * u
-                value += pu[j]
-            Q[i, a] = value + _dot(Z[i], C[:, a])
+                pu[j] = A[a, j]
             for k in range(d):
-                slope = C[k, a]
+                for j in range(n):
+                    pu[j] += R[k, j] * CB[k, a, j]
+            value = 0.0
+            for j in range(n):
+                pu[j] *= phi[j]
+                value += pu[j]
+            Q[i, a] = c0[a] + value + _dot(Z[i], C[:, a])
+            for k in range(d):
+                slope = 0.0
                 for j in range(n):
                     slope += phi[j] * CB[k, a, j] - c * R[k, j] * pu[j]
-                T[i, a, k] = slope
+                T[i, a, k] = C[k, a] + slope
 
 
 @_compiled
@@ -389,3 +392,64 @@ def path_length(path):
             s += (path[i, a] - path[i - 1, a]) ** 2
         total += math.sqrt(s)
     return total
+
+
+#: Status of :func:`compiled_plan` beyond :func:`compiled_solve`'s: the chart is not finite
+#: on the straight task line, or the ends coincide (the constant path).
+LINE_NOT_FINITE, COINCIDENT = 5, 6
+
+
+@_compiled
+def compiled_plan(
+    z_ends, ends, tol, X, A, CB, c0, C, eps2, n, max_iter, max_backtracks, slow, rounding
+):
+    """The planner's whole query in one call: the straight line between the chart
+    coordinates ``z_ends`` ``(2, d)`` of the ends ``(2, D)``, :func:`line_start` on it and
+    :func:`compiled_solve` from it (threshold ``tol · max(1, |q_end - q_start|)``). Returns
+    ``(path (n, D), T, line_ends, offsets (2,), scale, iterations, status, info, move,
+    length)``: ``path`` the ends and the last interior iterate, ``T`` its Jacobians,
+    ``line_ends`` ``(Q, T)`` of the line's first and last points (for the end offsets when
+    ``d > 2``), ``scale`` ``|Δq| / |Δz|``, ``length`` the path's; ``status`` also
+    :data:`LINE_NOT_FINITE` and :data:`COINCIDENT` (then ``path`` is undefined)."""
+    d = z_ends.shape[1]
+    D = ends.shape[1]
+    span_q, span_z, same = 0.0, 0.0, True
+    for a in range(D):
+        span_q += (ends[1, a] - ends[0, a]) ** 2
+        same = same and ends[1, a] == ends[0, a]
+    for k in range(d):
+        span_z += (z_ends[1, k] - z_ends[0, k]) ** 2
+    span_q, span_z = math.sqrt(span_q), math.sqrt(span_z)
+    scale = span_q / span_z if span_z > 0.0 else 0.0
+    Z, Q, T = np.empty((n, d)), np.empty((n, D)), np.empty((n, D, d))
+    offsets = np.full(2, math.nan)
+    path = np.empty((n, D))
+    finite = line_start(z_ends, ends, scale, X, A, CB, c0, C, eps2, Z, Q, T, offsets)
+    line_ends = (np.stack((Q[0], Q[-1])), np.stack((T[0], T[-1])))
+    if not finite:
+        return path, T, line_ends, offsets, scale, 0, LINE_NOT_FINITE, 0, 0.0, 0.0
+    if same:
+        return path, T, line_ends, offsets, scale, 0, COINCIDENT, 0, 0.0, 0.0
+    thresh = tol * max(1.0, span_q)
+    inner, T_inner, iterations, status, info, move = compiled_solve(
+        Z[1:-1].copy(),
+        Q[1:-1].copy(),
+        T[1:-1].copy(),
+        ends,
+        X,
+        A,
+        CB,
+        c0,
+        C,
+        eps2,
+        thresh,
+        max_iter,
+        max_backtracks,
+        slow,
+        rounding,
+    )
+    path[0] = ends[0]
+    path[1:-1] = inner
+    path[-1] = ends[1]
+    length = path_length(path)
+    return path, T_inner, line_ends, offsets, scale, iterations, status, info, move, length

@@ -172,45 +172,85 @@ class ChartGeodesicPlanner:
         if x_ends.shape != (2, d):
             raise InputError(f"the chart's task_map must return shape (2, {d}), got {x_ends.shape}")
         z_ends = chart.chart_coordinates(x_ends)
-        scale = _path_scale(ends, z_ends)
         compiled = self._compiled_chart()
-        if compiled is None:
-            t, one_minus_t = line_weights(n)
-            Z = one_minus_t * z_ends[0] + t * z_ends[1]
-            Q, T = chart.chart_poses(Z, jacobian=True)
-            finite = np.all(np.isfinite(Q)) and np.all(np.isfinite(T))
-        else:
-            Z, Q, T, offset = np.empty((n, d)), np.empty((n, D)), np.empty((n, D, d)), np.empty(2)
-            kernel, coefficients, eps2 = compiled
-            finite = kernel.line_start(z_ends, ends, scale, *coefficients, eps2, Z, Q, T, offset)
-        if not finite:
-            raise InputError(
-                "the chart's poses along the straight task line between f(q_start) and "
-                "f(q_end) are not finite"
-            )
-        if compiled is None or d > 2:
-            offset = _normal_offsets(ends, Q[[0, -1]], T[[0, -1]], scale)
+        if compiled is not None:
+            return self._plan_compiled(compiled, ends, x_ends, z_ends, t0)
+        t, one_minus_t = line_weights(n)
+        Z = one_minus_t * z_ends[0] + t * z_ends[1]
+        Q, T = chart.chart_poses(Z, jacobian=True)
+        if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(T))):
+            raise InputError(_LINE_NOT_FINITE)
+        scale = _path_scale(ends, z_ends)
+        offset = _normal_offsets(ends, Q[[0, -1]], T[[0, -1]], scale)
         if np.array_equal(q_start, q_end):
             path, task_path = np.repeat(ends[:1], n, axis=0), np.repeat(x_ends[:1], n, axis=0)
             return ChartGeodesicResult(
                 path, task_path, 0.0, 0, True, offset, time.perf_counter() - t0
             )
-        solve = self._solve if compiled is None else self._compiled_solve(compiled)
-        Q, iterations, converged, reason = solve(Z[1:-1], Q[1:-1], T[1:-1], ends, scale)
-        path = np.empty((n, D))
-        path[0], path[1:-1], path[-1] = q_start, Q, q_end
+        Q, iterations, converged, reason = self._solve(Z[1:-1], Q[1:-1], T[1:-1], ends, scale)
+        path = np.concatenate([ends[:1], Q, ends[1:]])
+        return ChartGeodesicResult(
+            path=path,
+            task_path=np.concatenate([x_ends[:1], chart.task_map(Q), x_ends[1:]]),
+            length=float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()),
+            iterations=iterations,
+            converged=converged,
+            end_offset=offset,
+            solve_time_s=time.perf_counter() - t0,
+            reason=reason,
+        )
+
+    def _plan_compiled(self, compiled, ends, x_ends, z_ends, t0) -> ChartGeodesicResult:
+        """:meth:`plan` from the checked ``ends`` ``(2, D)``, their task values ``x_ends``
+        and chart coordinates ``z_ends`` ``(2, d)``, in one call of the compiled kernel
+        (:func:`~drake_manifold.planning._chart_kernel.compiled_plan`)."""
+        kernel, coefficients, eps2 = compiled
+        n, d = self.n_via, z_ends.shape[1]
+        path, T, line_ends, offset, scale, iterations, status, info, move, length = (
+            kernel.compiled_plan(
+                z_ends,
+                ends,
+                self.tol,
+                *coefficients,
+                eps2,
+                n,
+                self.max_iter,
+                self.max_backtracks,
+                _SLOW_CONTRACTION,
+                _ROUNDING,
+            )
+        )
+        if status == kernel.LINE_NOT_FINITE:
+            raise InputError(_LINE_NOT_FINITE)
+        if d > 2:  # the kernel's closed forms cover d <= 2
+            offset = _normal_offsets(ends, line_ends[0], line_ends[1], scale)
+        if status == kernel.COINCIDENT:
+            path, task_path = np.repeat(ends[:1], n, axis=0), np.repeat(x_ends[:1], n, axis=0)
+            return ChartGeodesicResult(
+                path, task_path, 0.0, 0, True, offset, time.perf_counter() - t0
+            )
         task_path = np.empty((n, d))
-        task_path[0], task_path[1:-1], task_path[-1] = x_ends[0], chart.task_map(Q), x_ends[1]
-        if compiled is None:
-            length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        else:
-            length = compiled[0].path_length(path)
+        task_path[0], task_path[1:-1], task_path[-1] = (
+            x_ends[0],
+            self.chart.task_map(path[1:-1]),
+            x_ends[1],
+        )
+        reason = ""
+        if status == kernel.SINGULAR:
+            reason = _singular_reason(info, d)
+        elif status == kernel.NOT_FINITE:
+            reason = "the Gauss-Newton step is not finite"
+        elif status == kernel.STALLED:
+            thresh = self.tol * max(1.0, float(np.linalg.norm(ends[1] - ends[0])))
+            reason = _rank_reason(T, scale) or _stall_reason(self.max_backtracks, move, thresh)
+        elif status == kernel.CAPPED:
+            reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
         return ChartGeodesicResult(
             path=path,
             task_path=task_path,
             length=length,
             iterations=iterations,
-            converged=converged,
+            converged=status == kernel.CONVERGED,
             end_offset=offset,
             solve_time_s=time.perf_counter() - t0,
             reason=reason,
@@ -228,39 +268,6 @@ class ChartGeodesicPlanner:
                 raise InputError("compiled=True needs numba and the SensitivityChart's own poses")
             return None
         return kernel, coefficients[0], coefficients[1]
-
-    def _compiled_solve(self, compiled):
-        """:meth:`_solve`'s signature and results, run by the compiled kernel."""
-        kernel, coefficients, eps2 = compiled
-
-        def solve(Z, Q, T, ends, scale):
-            thresh = self.tol * max(1.0, float(np.linalg.norm(ends[1] - ends[0])))
-            Q, T, iterations, status, info, move = kernel.compiled_solve(
-                np.ascontiguousarray(Z),
-                np.ascontiguousarray(Q),
-                np.ascontiguousarray(T),
-                ends,
-                *coefficients,
-                eps2,
-                thresh,
-                self.max_iter,
-                self.max_backtracks,
-                _SLOW_CONTRACTION,
-                _ROUNDING,
-            )
-            if status == kernel.CONVERGED:
-                return Q, iterations, True, ""
-            if status == kernel.SINGULAR:
-                reason = _singular_reason(info, T.shape[2])
-            elif status == kernel.NOT_FINITE:
-                reason = "the Gauss-Newton step is not finite"
-            elif status == kernel.STALLED:
-                reason = _rank_reason(T, scale) or _stall_reason(self.max_backtracks, move, thresh)
-            else:
-                reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
-            return Q, iterations, False, reason
-
-        return solve
 
     def _solve(self, Z, Q, T, ends, scale):
         """Damped Gauss-Newton (Newton's once it contracts slowly) on the path energy over the
@@ -336,6 +343,10 @@ def _kernel():
 
     return _chart_kernel if _chart_kernel.AVAILABLE else None
 
+
+_LINE_NOT_FINITE = (
+    "the chart's poses along the straight task line between f(q_start) and f(q_end) are not finite"
+)
 
 #: Gauss-Newton steps shrinking by less than this factor switch the iteration to Newton's.
 _SLOW_CONTRACTION = 0.1
