@@ -333,10 +333,12 @@ def test_the_compiled_planner_plans_the_numpy_planners_paths(cylinder, bump):
 
 
 def test_the_compiled_planner_reports_the_numpy_planners_failures(cylinder):
-    q_a, q_b = _cylinder(np.array([[0.2, 0.1], [1.4, 0.9]]))
-    for planners in (_both_planners(cylinder, n_via=7, max_iter=1),):
-        _same_result(planners[0].plan(q_a, q_b), planners[1].plan(q_a, q_b))
-        _same_result(planners[0].plan(q_a, q_a), planners[1].plan(q_a, q_a))
+    # Ends 1 % off the surface: the first steps are well above the chart's rounding (from
+    # ends on it the straight task line is the helix already, and the steps are rounding).
+    q_a, q_b = _cylinder(np.array([[0.2, 0.1], [1.4, 0.9]])) * np.array([[1.01], [0.99]])
+    capped = _both_planners(cylinder, n_via=7, max_iter=1)
+    _same_result(capped[0].plan(q_a, q_b), capped[1].plan(q_a, q_b))
+    _same_result(capped[0].plan(q_a, q_a), capped[1].plan(q_a, q_a))
     x, rows = _grid((0.0, 0.0), (1.0, 1.0), 4)
     flat = DemoSet(np.tile([0.3, -0.2, 0.5], (len(x), 1)), x, rows)
     chart = SensitivityChart(_bump_task, on_failure="keep").fit(flat, np.zeros((len(x), 3, 2)))
