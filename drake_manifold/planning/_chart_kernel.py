@@ -65,7 +65,7 @@ def chart_values(Z, X, A, CB, c0, C, eps2, Q, T):
     phi = np.empty(n)
     pu = np.empty(n)
     for i in range(m):
-        _kernel_rows(Z[i], X, eps2, R, phi)
+        _kernel_rows(Z[i], X, eps2, R, phi, pu)
         for a in range(D):
             # One loop over the centres per term (none nested in another): they vectorise.
             for j in range(n):
@@ -86,8 +86,9 @@ def chart_values(Z, X, A, CB, c0, C, eps2, Q, T):
 
 
 @_compiled
-def _kernel_rows(z, X, eps2, R, phi):
-    """``R`` ``(d, n)`` = ``z - X_j`` per direction and ``phi`` ``(n,)`` the Gaussians."""
+def _kernel_rows(z, X, eps2, R, phi, scratch):
+    """``R`` ``(d, n)`` = ``z - X_j`` per direction and ``phi`` ``(n,)`` the Gaussians
+    (``scratch`` ``(n,)`` is overwritten)."""
     d, n = X.shape
     for j in range(n):
         phi[j] = 0.0
@@ -96,7 +97,55 @@ def _kernel_rows(z, X, eps2, R, phi):
             R[k, j] = z[k] - X[k, j]
             phi[j] += R[k, j] * R[k, j]
     for j in range(n):
-        phi[j] = math.exp(-eps2 * phi[j])
+        phi[j] *= -eps2
+    exp_nonpositive(phi, scratch)
+
+
+_MAGIC = 6755399441055744.0  # 1.5 · 2^52: adding it rounds to an integer in the low bits
+_MAGIC_BITS = 0x4338000000000000  # its bit pattern
+_INV_LN2 = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 in two parts (Cody-Waite): k · hi is exact
+_LN2_LO = 1.90821492927058770002e-10
+_TAYLOR = tuple(1.0 / math.factorial(i) for i in range(14))
+
+
+@_compiled
+def exp_nonpositive(x, scratch):
+    """``x`` ``(n,)`` (all <= 0 or NaN) replaced by ``exp(x)`` within 1 ulp of libm's, in
+    loops that vectorise (libm's ``exp`` is a call per element, and most of a chart
+    evaluation's time): ``exp(x) = 2^k exp(r)``, ``k = round(x / ln 2)``, ``|r| <= ln 2 / 2``,
+    ``exp(r)`` by its Taylor polynomial of degree 13 (remainder below 1e-17), ``2^k`` built
+    from its exponent bits in ``scratch`` ``(n,)``. Below -708 the result is
+    ``exp(-708)`` (3e-308) instead of a subnormal or 0 (also for -inf); NaN stays NaN.
+    Compiled without fast math: the rounding to an integer must not be reassociated away."""
+    t0, t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11, t12, t13 = _TAYLOR
+    n = x.size
+    for j in range(n):
+        v = x[j]
+        if v < -708.0:
+            v = -708.0
+        t = v * _INV_LN2 + _MAGIC
+        scratch[j] = t
+        k = t - _MAGIC
+        r = (v - k * _LN2_HI) - k * _LN2_LO
+        p = t13 * r + t12
+        p = p * r + t11
+        p = p * r + t10
+        p = p * r + t9
+        p = p * r + t8
+        p = p * r + t7
+        p = p * r + t6
+        p = p * r + t5
+        p = p * r + t4
+        p = p * r + t3
+        p = p * r + t2
+        p = p * r + t1
+        x[j] = p * r + t0
+    bits = scratch.view(np.int64)
+    for j in range(n):
+        bits[j] = (bits[j] - _MAGIC_BITS + 1023) << 52
+    for j in range(n):
+        x[j] *= scratch[j]
 
 
 @_compiled
@@ -118,8 +167,9 @@ def chart_curvature(Z, X, A, CB, eps2, W, out):
     c = 2.0 * eps2
     R = np.empty((d, n))
     phi = np.empty(n)
+    scratch = np.empty(n)
     for i in range(m):
-        _kernel_rows(Z[i], X, eps2, R, phi)
+        _kernel_rows(Z[i], X, eps2, R, phi, scratch)
         for k in range(d):
             for l in range(d):
                 s = 0.0
