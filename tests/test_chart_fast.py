@@ -137,3 +137,16 @@ def test_the_compiled_banded_cholesky_solves_and_reports_lapacks_minor():
                 ab[t, i - t] = indefinite[i, t]
     info = lapack.dpbsv(ab, rhs[:, None], lower=1)[2]
     assert kernel.banded_cholesky_solve(indefinite, rhs, kd, x) == info > 0
+
+
+def test_the_compiled_exponential_is_within_one_ulp_of_numpys_and_keeps_nan():
+    kernel = _kernel()
+    x = -np.random.default_rng(5).uniform(0.0, 708.0, 20_000)
+    x[:6] = [0.0, -1e-300, -0.5 * np.log(2.0), -np.log(2.0), -708.0, -1e-9]
+    out = x.copy()
+    kernel.exp_nonpositive(out, np.empty_like(x))
+    expected = np.exp(x)
+    assert (np.abs(out - expected) <= np.spacing(expected)).all()
+    edge = np.array([np.nan, -np.inf, -800.0])
+    kernel.exp_nonpositive(edge, np.empty(3))
+    assert np.isnan(edge[0]) and np.allclose(edge[1:], np.exp(-708.0), rtol=1e-15)

@@ -48,7 +48,7 @@ def tip_position(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (3,):
         raise InputError(f"arm poses must have shape (3,) or (N, 3), got {q.shape}")
-    angles = np.cumsum(q, axis=-1)
+    angles = q.cumsum(axis=-1)
     # The cosines and sines in one buffer, summed with the link lengths by one product: at
     # N ~ 30 the calls cost more than the arithmetic, and np.sum's reductions most.
     trig = np.empty(q.shape[:-1] + (2, 3))

@@ -164,17 +164,17 @@ class ChartGeodesicPlanner:
         t0 = time.perf_counter()
         chart = self.chart
         D, d = chart.joint_dim, chart.task_dim_
-        q_start = as_array(q_start, "q_start", (D,))
-        q_end = as_array(q_end, "q_end", (D,))
+        q_start = _checked_pose(q_start, "q_start", D)
+        q_end = _checked_pose(q_end, "q_end", D)
         n = self.n_via
         ends = np.stack([q_start, q_end])
         x_ends = np.asarray(chart.task_map(ends), dtype=float)
         if x_ends.shape != (2, d):
             raise InputError(f"the chart's task_map must return shape (2, {d}), got {x_ends.shape}")
-        z_ends = chart.chart_coordinates(x_ends)
         compiled = self._compiled_chart()
         if compiled is not None:
-            return self._plan_compiled(compiled, ends, x_ends, z_ends, t0)
+            return self._plan_compiled(compiled, ends, x_ends, t0)
+        z_ends = chart.chart_coordinates(x_ends)
         t, one_minus_t = line_weights(n)
         Z = one_minus_t * z_ends[0] + t * z_ends[1]
         Q, T = chart.chart_poses(Z, jacobian=True)
@@ -200,12 +200,15 @@ class ChartGeodesicPlanner:
             reason=reason,
         )
 
-    def _plan_compiled(self, compiled, ends, x_ends, z_ends, t0) -> ChartGeodesicResult:
-        """:meth:`plan` from the checked ``ends`` ``(2, D)``, their task values ``x_ends``
-        and chart coordinates ``z_ends`` ``(2, d)``, in one call of the compiled kernel
+    def _plan_compiled(self, compiled, ends, x_ends, t0) -> ChartGeodesicResult:
+        """:meth:`plan` from the checked ``ends`` ``(2, D)`` and their task values
+        ``x_ends`` ``(2, d)`` (shape checked), in one call of the compiled kernel
         (:func:`~drake_manifold.planning._chart_kernel.compiled_plan`)."""
         kernel, coefficients, eps2 = compiled
-        n, d = self.n_via, z_ends.shape[1]
+        n, d = self.n_via, x_ends.shape[1]
+        if not np.isfinite(x_ends).all():
+            self.chart.chart_coordinates(x_ends)  # raises its InputError
+        z_ends = (x_ends - self.chart.x_mean_) / self.chart.x_scale_  # chart_coordinates
         path, T, line_ends, offset, scale, iterations, status, info, move, length = (
             kernel.compiled_plan(
                 z_ends,
@@ -333,6 +336,16 @@ class ChartGeodesicPlanner:
             full = alpha == 1.0
         reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
         return Q, self.max_iter, False, reason
+
+
+def _checked_pose(q, name: str, D: int) -> np.ndarray:
+    """``q`` as a finite float ``(D,)`` array; :func:`~drake_manifold.errors.as_array`'s
+    checks and errors, with a float array of the right shape let through at the cost of one
+    finiteness test (the planner's boundary is part of its time)."""
+    if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (D,):
+        if np.isfinite(q).all():
+            return q
+    return as_array(q, name, (D,))
 
 
 @lru_cache(maxsize=1)
