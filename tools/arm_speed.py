@@ -16,10 +16,9 @@ compiled path's ``task_path`` (its 30 task points; ``rbf call``: the bare scipy
 geodesic (``GeodesicPlanner`` on the learnt manifold, minutes to learn). Before every call
 an 8 MB copy evicts the caches, as the optimiser's solves do between the bench's queries.
 Prints the median time per mode (ms), the median of the per-query ratios to the regression
-and to the bare call,
-the largest path difference between the modes (rad), both modes' interpolation and
-extrapolation RMSE against the optimiser (rad) and the load average before and after
-(docs/DESIGN.md §13.1).
+and to the bare call, the largest path difference between the modes (rad), both modes'
+interpolation and extrapolation RMSE against the optimiser (rad) and the load average
+before and after (docs/DESIGN.md §13.1). Needs numba (the ``fast`` extra).
 """
 
 from __future__ import annotations

@@ -4,16 +4,19 @@
 :meth:`~drake_manifold.planning.chart_geodesic.ChartGeodesicPlanner._solve` (same steps, same
 tests, same constants), with the chart's value, Jacobian and second derivatives summed
 centre by centre instead of formed from feature matrices, and the block-tridiagonal normal
-equations solved by a banded Cholesky written out (LAPACK's ``dpbtf2`` order). Summation
-orders differ from the numpy path's BLAS products, so the two agree to the chart's
-rounding (a few 1e-12 rad on the arm, whose kernel weights reach 5e4), not bit for bit.
+equations solved by a banded Cholesky written out (LAPACK's ``dpbtf2`` order);
+:func:`compiled_plan` wraps it with the straight task line, the end offsets and the path
+length, so that a query is one call. Summation orders differ from the numpy path's BLAS
+products, so the two agree to the chart's rounding, not bit for bit (on the arm, whose
+kernel weights reach 5e4, chart values within 1e-10 rad and planned paths within 6e-12).
 
-On the arm a path costs about 3 chart evaluations of 28 via points x 100 centres: the
-numpy path spends most of its time in the ~40 array calls per iteration around them, this
-one in the 2 800 exponentials per evaluation (docs/DESIGN.md §13.1 has the measurement).
-numba is optional (the ``fast`` extra); without it :data:`AVAILABLE` is False and the
-planner runs the numpy path. The first call compiles (a few seconds) and caches the machine
-code next to this module (``__pycache__``), or in the user's cache where that is read-only.
+On the arm a path costs about 4 chart evaluations of 28-30 via points x 100 centres: the
+numpy path spends most of its time in the array calls around them, this one in the
+evaluations themselves (18 µs each against numpy's 105 µs, with the exponentials
+vectorised: :func:`exp_nonpositive`; docs/DESIGN.md §13.1 has the measurement). numba is
+optional (the ``fast`` extra); without it :data:`AVAILABLE` is False and the planner runs
+the numpy path. The first call compiles (about 8 s of CPU) and caches the machine code
+next to this module (``__pycache__``), or in the user's cache where that is read-only.
 
 Private to :mod:`drake_manifold.planning`.
 """
