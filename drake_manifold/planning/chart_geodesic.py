@@ -111,6 +111,11 @@ class ChartGeodesicPlanner:
             one whose successor the contraction predicts below that. The chart's
             own rounding puts a floor near 1e-10 rad under it (docs/DESIGN.md §13.1).
         max_backtracks: step halvings tried when a step does not lower the path energy.
+        compiled: run the iteration compiled by numba (the ``fast`` extra;
+            :mod:`~drake_manifold.planning._chart_kernel`): ``None`` (default) when numba is
+            installed and the chart's poses are the :class:`SensitivityChart` formula (not a
+            subclass's), ``True`` to require it, ``False`` for the numpy path. Both give the
+            same paths to the chart's rounding (docs/DESIGN.md §13.1).
 
     The planner keeps no state between calls except cached index patterns, so one instance
     can be shared.
@@ -123,6 +128,7 @@ class ChartGeodesicPlanner:
         max_iter: int = 20,
         tol: float = 1e-8,
         max_backtracks: int = 12,
+        compiled: bool | None = None,
     ) -> None:
         if not isinstance(chart, SensitivityChart):
             raise InputError(f"chart must be a SensitivityChart, got {type(chart).__name__}")
@@ -135,6 +141,16 @@ class ChartGeodesicPlanner:
         self.max_iter = check_int(max_iter, "max_iter", minimum=1)
         self.tol = check_positive(tol, "tol")
         self.max_backtracks = check_int(max_backtracks, "max_backtracks", minimum=0)
+        if compiled not in (None, True, False):
+            raise InputError(f"compiled must be None, True or False, got {compiled!r}")
+        if compiled and _kernel() is None:
+            raise InputError("compiled=True needs numba: pip install 'drake-manifold[fast]'")
+        if compiled and chart.chart_coefficients() is None:
+            raise InputError(
+                f"compiled=True needs the SensitivityChart's own poses; {type(chart).__name__} "
+                "changes chart_poses or chart_hessians"
+            )
+        self.compiled = compiled
 
     def plan(self, q_start: np.ndarray, q_end: np.ndarray) -> ChartGeodesicResult:
         """The geodesic from ``q_start`` to ``q_end`` (both ``(D,)``, radians), ends fixed.
@@ -148,22 +164,22 @@ class ChartGeodesicPlanner:
         t0 = time.perf_counter()
         chart = self.chart
         D, d = chart.joint_dim, chart.task_dim_
-        q_start = as_array(q_start, "q_start", (D,))
-        q_end = as_array(q_end, "q_end", (D,))
+        q_start = _checked_pose(q_start, "q_start", D)
+        q_end = _checked_pose(q_end, "q_end", D)
         n = self.n_via
         ends = np.stack([q_start, q_end])
         x_ends = np.asarray(chart.task_map(ends), dtype=float)
         if x_ends.shape != (2, d):
             raise InputError(f"the chart's task_map must return shape (2, {d}), got {x_ends.shape}")
-        t, one_minus_t = line_weights(n)
+        compiled = self._compiled_chart()
+        if compiled is not None:
+            return self._plan_compiled(compiled, ends, x_ends, t0)
         z_ends = chart.chart_coordinates(x_ends)
+        t, one_minus_t = line_weights(n)
         Z = one_minus_t * z_ends[0] + t * z_ends[1]
         Q, T = chart.chart_poses(Z, jacobian=True)
         if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(T))):
-            raise InputError(
-                "the chart's poses along the straight task line between f(q_start) and "
-                "f(q_end) are not finite"
-            )
+            raise InputError(_LINE_NOT_FINITE)
         scale = _path_scale(ends, z_ends)
         offset = _normal_offsets(ends, Q[[0, -1]], T[[0, -1]], scale)
         if np.array_equal(q_start, q_end):
@@ -183,6 +199,78 @@ class ChartGeodesicPlanner:
             solve_time_s=time.perf_counter() - t0,
             reason=reason,
         )
+
+    def _plan_compiled(self, compiled, ends, x_ends, t0) -> ChartGeodesicResult:
+        """:meth:`plan` from the checked ``ends`` ``(2, D)`` and their task values
+        ``x_ends`` ``(2, d)`` (shape checked), in one call of the compiled kernel
+        (:func:`~drake_manifold.planning._chart_kernel.compiled_plan`)."""
+        kernel, coefficients, eps2 = compiled
+        n, d = self.n_via, x_ends.shape[1]
+        if not np.isfinite(x_ends).all():
+            self.chart.chart_coordinates(x_ends)  # raises its InputError
+        z_ends = (x_ends - self.chart.x_mean_) / self.chart.x_scale_  # chart_coordinates
+        path, T, line_ends, offset, scale, iterations, status, info, move, length = (
+            kernel.compiled_plan(
+                z_ends,
+                ends,
+                self.tol,
+                *coefficients,
+                eps2,
+                n,
+                self.max_iter,
+                self.max_backtracks,
+                _SLOW_CONTRACTION,
+                _ROUNDING,
+            )
+        )
+        if status == kernel.LINE_NOT_FINITE:
+            raise InputError(_LINE_NOT_FINITE)
+        if d > 2:  # the kernel's closed forms cover d <= 2
+            offset = _normal_offsets(ends, line_ends[0], line_ends[1], scale)
+        if status == kernel.COINCIDENT:
+            path, task_path = np.repeat(ends[:1], n, axis=0), np.repeat(x_ends[:1], n, axis=0)
+            return ChartGeodesicResult(
+                path, task_path, 0.0, 0, True, offset, time.perf_counter() - t0
+            )
+        task_path = np.empty((n, d))
+        task_path[0], task_path[1:-1], task_path[-1] = (
+            x_ends[0],
+            self.chart.task_map(path[1:-1]),
+            x_ends[1],
+        )
+        reason = ""
+        if status == kernel.SINGULAR:
+            reason = _singular_reason(info, d)
+        elif status == kernel.NOT_FINITE:
+            reason = "the Gauss-Newton step is not finite"
+        elif status == kernel.STALLED:
+            thresh = self.tol * max(1.0, float(np.linalg.norm(ends[1] - ends[0])))
+            reason = _rank_reason(T, scale) or _stall_reason(self.max_backtracks, move, thresh)
+        elif status == kernel.CAPPED:
+            reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
+        return ChartGeodesicResult(
+            path=path,
+            task_path=task_path,
+            length=length,
+            iterations=iterations,
+            converged=status == kernel.CONVERGED,
+            end_offset=offset,
+            solve_time_s=time.perf_counter() - t0,
+            reason=reason,
+        )
+
+    def _compiled_chart(self):
+        """``(kernel module, chart coefficients, ε²)`` when this call runs compiled (see
+        ``compiled``), else ``None``."""
+        if self.compiled is False:
+            return None
+        kernel = _kernel()
+        coefficients = None if kernel is None else self.chart.chart_coefficients()
+        if coefficients is None:
+            if self.compiled:  # the chart changed since the planner was made
+                raise InputError("compiled=True needs numba and the SensitivityChart's own poses")
+            return None
+        return kernel, coefficients[0], coefficients[1]
 
     def _solve(self, Z, Q, T, ends, scale):
         """Damped Gauss-Newton (Newton's once it contracts slowly) on the path energy over the
@@ -249,6 +337,29 @@ class ChartGeodesicPlanner:
         reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
         return Q, self.max_iter, False, reason
 
+
+def _checked_pose(q, name: str, D: int) -> np.ndarray:
+    """``q`` as a finite float ``(D,)`` array; :func:`~drake_manifold.errors.as_array`'s
+    checks and errors, with a float array of the right shape let through at the cost of one
+    finiteness test (the planner's boundary is part of its time)."""
+    if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (D,):
+        if np.isfinite(q).all():
+            return q
+    return as_array(q, name, (D,))
+
+
+@lru_cache(maxsize=1)
+def _kernel():
+    """:mod:`~drake_manifold.planning._chart_kernel` when numba is installed, else ``None``;
+    imported on first use (numba's own import takes about 0.4 s of CPU)."""
+    from drake_manifold.planning import _chart_kernel
+
+    return _chart_kernel if _chart_kernel.AVAILABLE else None
+
+
+_LINE_NOT_FINITE = (
+    "the chart's poses along the straight task line between f(q_start) and f(q_end) are not finite"
+)
 
 #: Gauss-Newton steps shrinking by less than this factor switch the iteration to Newton's.
 _SLOW_CONTRACTION = 0.1
