@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -246,3 +247,56 @@ def test_far_extrapolation_is_refused(planner, plans):
     q0, _ = plans["left"]
     with pytest.raises(PlanningError, match="30.0 mm outside the learnt footholds"):
         planner.plan_step(q0, "left", np.array([0.0, -0.12]))
+
+
+# --- results unchanged by the planner's speed-ups ----------------------------------------
+
+#: Steps ``(stance, start, target)`` (m, stance-sole frame): between the demos, at the
+#: learnt box's corners and beyond it (the chart's Taylor continuation).
+REFERENCE_STEPS = (
+    ("left", (0.012, -0.078), (-0.018, -0.084)),
+    ("right", (0.012, 0.078), (-0.018, 0.084)),
+    ("left", (-0.03, -0.09), (0.03, -0.07)),
+    ("left", (0.0, -0.08), (0.037, -0.095)),
+)
+REFERENCE_FILE = Path(__file__).parent / "data" / "step_planner_reference.npz"
+
+
+def reference_arrays() -> dict[str, np.ndarray]:
+    """Every 4th via point of the shipped planner's steps :data:`REFERENCE_STEPS` (chart
+    mode, and the first two with the anchors) and of a swing and a weight-shift re-plan
+    from a disturbed pose mid phase. ``tests/data/step_planner_reference.npz`` holds them
+    as the planner computed them before its speed-up (commit b385a08)."""
+    from drake_manifold.humanoid.planning.reactive import replan_swing, replan_weight_shift
+    from drake_manifold.utils import one_blas_thread
+
+    out = {}
+    with one_blas_thread(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", OutsideSupportWarning)
+        for mode, steps in (("chart", REFERENCE_STEPS), ("anchors", REFERENCE_STEPS[:2])):
+            planner = StepPlanner.default(mode)
+            for i, (stance, start, target) in enumerate(steps):
+                q0 = planner.initial_pose(stance, np.array(start), 0.0)
+                plan = planner.plan_step(q0, stance, np.array(target))
+                out[f"{mode}{i}_start"] = q0
+                out[f"{mode}{i}_path"] = plan.path[::4]
+                out[f"{mode}{i}_task"] = np.vstack([p.task for p in plan.phases])[::4]
+                if mode == "anchors":
+                    continue
+                q_swing = plan.swing.path[15] + 0.01 * np.sin(np.arange(19))
+                swing = replan_swing(planner, q_swing, stance, np.array(target), 15)
+                out[f"{mode}{i}_replan_swing"] = swing.path[::2]
+                q_shift = plan.weight_shift.path[15] + 0.01 * np.cos(np.arange(19))
+                shift = replan_weight_shift(planner, q_shift, stance, plan.swing.path[0])
+                out[f"{mode}{i}_replan_weight_shift"] = shift.path[::4]
+    return out
+
+
+def test_the_planned_steps_and_replans_are_those_of_the_reference_planner():
+    """Steps and re-plans planned now equal, to 1e-9 rad (and m), those the planner
+    planned before its speed-up (stored arrays)."""
+    expected = np.load(REFERENCE_FILE)
+    actual = reference_arrays()
+    assert sorted(actual) == sorted(expected.files)
+    for key in expected.files:
+        np.testing.assert_allclose(actual[key], expected[key], rtol=0, atol=1e-9, err_msg=key)
