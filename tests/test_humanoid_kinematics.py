@@ -105,3 +105,33 @@ def test_shapes_and_bad_input(kin):
         kin.task("jump", q, "left")
     with pytest.raises(InputError):
         PhaseTaskMap("swing", "left").task_map(np.full(19, np.nan))
+
+
+@pytest.mark.parametrize("stance", ["left", "right"])
+def test_the_compiled_kernel_equals_the_numpy_path(poses, stance):
+    """The compiled kinematics (numba) gives numpy's values and Jacobians to 1e-12, with
+    and without each Jacobian, for one pose and a batch."""
+    pytest.importorskip("numba")
+    fast, slow = KHR1HVKinematics(compiled=True), KHR1HVKinematics(compiled=False)
+    assert fast.compiled and not slow.compiled
+    options = [
+        {},
+        {"jacobians": False},
+        {"com_jacobian": False},
+        {"angular_jacobian": False, "com_jacobian": False},
+    ]
+    for Q in (poses, poses[3]):
+        for kwargs in options:
+            a, b = fast.relative(Q, stance, **kwargs), slow.relative(Q, stance, **kwargs)
+            for name in ("p", "R", "com", "Jp", "Jw", "Jc"):
+                x, y = getattr(a, name), getattr(b, name)
+                assert (x is None) == (y is None), name
+                if x is not None:
+                    np.testing.assert_allclose(x, y, rtol=0, atol=1e-12, err_msg=name)
+
+
+def test_the_kernel_switch_refuses_what_is_not_a_bool(kin):
+    with pytest.raises(InputError, match="compiled must be"):
+        kin.compiled = "yes"
+    with pytest.raises(InputError, match="compiled must be"):
+        KHR1HVKinematics(compiled=1)

@@ -292,11 +292,51 @@ def reference_arrays() -> dict[str, np.ndarray]:
     return out
 
 
-def test_the_planned_steps_and_replans_are_those_of_the_reference_planner():
-    """Steps and re-plans planned now equal, to 1e-9 rad (and m), those the planner
-    planned before its speed-up (stored arrays)."""
+@pytest.fixture
+def numpy_kinematics():
+    """The shared kinematics on its numpy path for one test (then as it was)."""
+    from drake_manifold.humanoid.robot.kinematics import default_kinematics
+
+    kinematics = default_kinematics()
+    compiled = kinematics.compiled
+    kinematics.compiled = False
+    yield kinematics
+    kinematics.compiled = compiled
+
+
+def _assert_reference(actual: dict, joint_atol: float, task_atol: float) -> None:
     expected = np.load(REFERENCE_FILE)
-    actual = reference_arrays()
     assert sorted(actual) == sorted(expected.files)
     for key in expected.files:
-        np.testing.assert_allclose(actual[key], expected[key], rtol=0, atol=1e-9, err_msg=key)
+        atol = task_atol if key.endswith("_task") else joint_atol
+        np.testing.assert_allclose(actual[key], expected[key], rtol=0, atol=atol, err_msg=key)
+
+
+def test_the_planned_steps_and_replans_are_those_of_the_reference_planner(numpy_kinematics):
+    """On the numpy kinematics, steps and re-plans planned now are those the planner
+    planned before its speed-up (stored arrays) to 1e-9 rad and m (here: bit for bit)."""
+    _assert_reference(reference_arrays(), 1e-9, 1e-9)
+
+
+def test_the_compiled_kinematics_plan_the_reference_steps_to_the_charts_rounding():
+    """With the compiled kinematics (its values within ~1e-15 of numpy's) the task values
+    of every via point are the reference's to 1e-9 and the joint angles to 1e-7 rad: the
+    weight-shift chart's outputs move by ~1e-8 rad when its goal moves by one ulp (its
+    flat Gaussians' weights reach 1e7 and cancel), which is the floor of any change in
+    rounding (another BLAS, another processor), four orders below the planner's accuracy
+    against the optimiser."""
+    _assert_reference(reference_arrays(), 1e-7, 1e-9)
+
+
+def test_the_reactive_replans_use_the_planners_public_phases_and_foothold_check(planner):
+    """A re-planned target beyond the robot's reach is refused by the planner's own
+    foothold check, and the re-plans place their via points on ``planner.phases``."""
+    from drake_manifold.humanoid.planning.reactive import replan_swing
+
+    assert set(planner.phases) == {"swing", "weight_shift"}
+    with pytest.raises(UnreachableGoalError, match="re-planned target foothold"):
+        planner.check_foothold(np.array([0.5, -0.08]), "re-planned target", [])
+    q0 = planner.initial_pose("left", START, 0.0)
+    plan = planner.plan_step(q0, "left", TARGET)
+    with pytest.raises(UnreachableGoalError, match="re-planned target"):
+        replan_swing(planner, plan.swing.path[15], "left", np.array([0.5, -0.08]))

@@ -219,7 +219,7 @@ class SwingReplan:
 
 def _swing_phase(planner: StepPlanner):
     # The planner's swing manifold, its demo anchors and kinematics (left stance).
-    return planner._phases["swing"]  # noqa: SLF001  same wing, shared internals
+    return planner.phases["swing"]
 
 
 def replan_swing(
@@ -251,7 +251,7 @@ def replan_swing(
     right = stance == "right"
     q = mirror_pose(q_measured) if right else q_measured
     goal = target * np.array([1.0, -1.0]) if right else target
-    planner._check_foothold(goal, "re-planned target", [])  # noqa: SLF001
+    planner.check_foothold(goal, "re-planned target", [])
     sw = _swing_phase(planner)
     x_m = sw.task(q[None])[0]
     n = int(n_via or planner.n_via)
@@ -312,7 +312,7 @@ def replan_weight_shift(
     right = stance == "right"
     q = mirror_pose(q_measured) if right else q_measured
     q_end = mirror_pose(q_lift_off) if right else q_lift_off
-    ws = planner._phases["weight_shift"]  # noqa: SLF001  same wing, shared internals
+    ws = planner.phases["weight_shift"]
     rel = planner.kinematics.relative(q, "left", jacobians=False)
     x_m = weight_shift_task_from(rel, False)[0][0]
     x_m[2] = float(np.clip(x_m[2], 0.0, 1.0))

@@ -19,6 +19,7 @@ sole's centre in the stance-sole frame (m); task values ``(n, 3)`` in the stance
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -49,8 +50,7 @@ from drake_manifold.humanoid.skills.task_space import (
     SWING_APEX,
     check_stance,
     mirror_task,
-    swing_goals,
-    weight_shift_goals,
+    smoothstep,
 )
 from drake_manifold.planning.geodesic import GeodesicPlanner
 from drake_manifold.planning.manifold import OutsideSupportWarning, SkillManifold
@@ -293,7 +293,10 @@ class StepPlanner:
         self.kinematics = kinematics or default_kinematics()
         self.swing_manifold = swing
         self.weight_shift_manifold = weight_shift
-        self._phases = {
+        #: The phase models (left stance) the via points are placed on, by phase name
+        #: (``"swing"``, ``"weight_shift"``): the demo anchors, the charts' poses and the
+        #: projection (also the reactive re-plans', :mod:`.reactive`).
+        self.phases = {
             kind: PhaseModel(
                 kind,
                 manifold,
@@ -305,6 +308,13 @@ class StepPlanner:
         }
         self.swing_mode = swing_mode
         self.charts = _check_charts(charts)
+        # The goal paths' profiles along the via points, fixed by n_via and the clearance:
+        # the same arithmetic as swing_goals/weight_shift_goals, done once.
+        t = np.linspace(0.0, 1.0, self.n_via)
+        self._ramp = smoothstep(t)
+        self._arc = self.clearance * np.sin(np.pi * t)
+        self._arc[0] = self._arc[-1] = 0.0
+        self._box = TaskRegion(swing.region.lower[:2], swing.region.upper[:2])
         # Lift-off -> apex and apex -> touch-down, sharing the apex via point.
         self._apex = (self.n_via - 1) // 2
         self._geodesic_halves = (
@@ -355,22 +365,32 @@ class StepPlanner:
             lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
         return TaskRegion(lo, hi)
 
-    def _check_foothold(self, foothold: np.ndarray, what: str, notes: list[str]) -> None:
-        """``foothold`` ``(2,)`` in LEFT-stance coordinates: an error beyond the robot's reach,
-        a warning (with the distance) outside the learnt region."""
-        p = np.array([foothold[0], foothold[1], 0.0])
-        where = f"{what} foothold {_metres(foothold)} m (left-stance frame"
-        if np.any(p < REACH_LOWER_LEFT) or np.any(p > REACH_UPPER_LEFT):
+    def check_foothold(self, foothold: np.ndarray, what: str, notes: list[str]) -> None:
+        """Check a foothold ``foothold`` ``(2,)`` (m) in LEFT-stance coordinates (mirror a
+        right-stance one first): an :class:`~drake_manifold.errors.UnreachableGoalError`
+        beyond the robot's reach, a :class:`PlanningError` beyond
+        :data:`MAX_EXTRAPOLATION_M` outside the learnt region, and a warning
+        (:class:`~drake_manifold.planning.manifold.OutsideSupportWarning`, with the
+        distance; its message also appended to ``notes``) outside the learnt region.
+        ``what`` names the foothold in the messages (e.g. ``"target"``)."""
+        fx, fy = float(foothold[0]), float(foothold[1])
+        lo, hi = REACH_LOWER_LEFT, REACH_UPPER_LEFT
+        if not (lo[0] <= fx <= hi[0] and lo[1] <= fy <= hi[1] and lo[2] <= 0.0 <= hi[2]):
             raise UnreachableGoalError(
-                f"{where}; y mirrored for the right stance) is out of the robot's reach: dx in "
+                f"{what} foothold {_metres(foothold)} m (left-stance frame; y mirrored for "
+                f"the right stance) is out of the robot's reach: dx in "
                 f"[{REACH_LOWER_LEFT[0]}, {REACH_UPPER_LEFT[0]}], dy in "
                 f"[{REACH_LOWER_LEFT[1]}, {REACH_UPPER_LEFT[1]}]"
             )
-        region = self.swing_manifold.region
-        box = TaskRegion(region.lower[:2], region.upper[:2])
-        distance = float(box.distance(foothold))
+        box = self._box
+        gx = max(box.lower[0] - fx, 0.0) + max(fx - box.upper[0], 0.0)
+        gy = max(box.lower[1] - fy, 0.0) + max(fy - box.upper[1], 0.0)
+        distance = math.sqrt(gx * gx + gy * gy)  # as TaskRegion.distance computes it
+        if distance <= min(MAX_EXTRAPOLATION_M, self.swing_manifold.warn_distance):
+            return  # inside (or at) the learnt region: no message to format
         outside = (
-            f"{where}) lies {distance * 1000:.1f} mm outside the learnt footholds "
+            f"{what} foothold {_metres(foothold)} m (left-stance frame) lies "
+            f"{distance * 1000:.1f} mm outside the learnt footholds "
             f"[{_metres(box.lower)} .. {_metres(box.upper)}] m"
         )
         if distance > MAX_EXTRAPOLATION_M:
@@ -421,7 +441,7 @@ class StepPlanner:
         if not -0.5 <= s <= 1.5:
             raise InputError(f"s must be in [-0.5, 1.5], got {s}")
         left = mirror_task(foothold) if stance == "right" else foothold
-        self._check_foothold(left, "initial", [])
+        self.check_foothold(left, "initial", [])
         q = self._double_support_pose(left, s)
         return mirror_pose(q) if stance == "right" else q
 
@@ -436,7 +456,7 @@ class StepPlanner:
         is corrected by the differences at both ends (normal parts, weights ``1 - s`` and
         ``s``). In chart mode every pose comes from the phase charts, the same way.
         """
-        sw, ws = self._phases["swing"], self._phases["weight_shift"]
+        sw, ws = self.phases["swing"], self.phases["weight_shift"]
         charts = self.charts or {}
         ends, _, _, _ = sw.place(
             np.array([[-foothold[0], foothold[1], 0.0], [foothold[0], foothold[1], 0.0]]),
@@ -470,6 +490,23 @@ class StepPlanner:
                 )
         return np.vstack([first.path, second.path[1:]])
 
+    def _swing_goals(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """:func:`~drake_manifold.humanoid.skills.task_space.swing_goals` of this planner's
+        ``n_via`` and clearance, ``(n_via, 3)`` (m), from the profiles made once."""
+        X = np.empty((self.n_via, 3))
+        s = self._ramp[:, None]
+        X[:, :2] = (1.0 - s) * start[None, :] + s * goal[None, :]
+        X[:, 2] = self._arc
+        return X
+
+    def _weight_shift_goals(self, start: np.ndarray, s_start: float) -> np.ndarray:
+        """:func:`~drake_manifold.humanoid.skills.task_space.weight_shift_goals` of this
+        planner's ``n_via``, ``(n_via, 3)``, from the profile made once."""
+        X = np.empty((self.n_via, 3))
+        X[:, 0], X[:, 1] = start[0], start[1]
+        X[:, 2] = s_start + (1.0 - s_start) * self._ramp
+        return X
+
     def plan_step(self, q_start: np.ndarray, stance: str, target: np.ndarray) -> StepPlan:
         """Plan a step onto ``stance``: shift the weight onto it, swing the other foot to
         ``target`` and set it down.
@@ -496,7 +533,7 @@ class StepPlanner:
         notes: list[str] = []
 
         # The start pose: both soles down.
-        ws, sw = self._phases["weight_shift"], self._phases["swing"]
+        ws, sw = self.phases["weight_shift"], self.phases["swing"]
         rel = self.kinematics.relative(q0, "left", jacobians=False)
         height = float(rel.p[0, 2])
         tilt = float(np.arctan2(np.hypot(rel.R[0, 0, 2], rel.R[0, 1, 2]), rel.R[0, 2, 2]))
@@ -508,8 +545,8 @@ class StepPlanner:
             )
         x_ws0 = weight_shift_task_from(rel, False)[0][0]
         start = x_ws0[:2].copy()
-        self._check_foothold(start, "start", notes)
-        self._check_foothold(goal, "target", notes)
+        self.check_foothold(start, "start", notes)
+        self.check_foothold(goal, "target", notes)
         charts = self.charts or {}
         if not charts:
             self._check_start_on_manifold(q0, self._double_support_pose(start, x_ws0[2]), notes)
@@ -517,7 +554,7 @@ class StepPlanner:
         # The swing first: lift-off at the start foothold (the weight fully on the stance
         # foot), along the demos' arc, touch-down exactly at the target.
         t0 = time.perf_counter()
-        X_sw = swing_goals(start, goal, self.n_via, self.clearance)
+        X_sw = self._swing_goals(start, goal)
         Q_sw, rel_sw, d_sw = sw.path(X_sw, TASK_TOL, chart=charts.get("swing"))
         if self.swing_mode == "geodesic":
             Q_sw = self._geodesic_swing(Q_sw, notes)
@@ -526,7 +563,7 @@ class StepPlanner:
 
         # Then the weight shift from q_start: (dx0, dy0, s) with s -> 1, the other foot
         # planted, ending exactly at the swing's lift-off pose.
-        X_ws = weight_shift_goals(start, self.n_via, float(x_ws0[2]))
+        X_ws = self._weight_shift_goals(start, float(x_ws0[2]))
         placed = ws.place(X_ws, charts.get("weight_shift"))
         if charts:  # the chart's own pose at the start's task value: the first via point
             self._check_start_on_manifold(q0, placed[0][0], notes)

@@ -82,9 +82,14 @@ class KHR1HVKinematics:
         plant: a finalised MultibodyPlant holding the KHR-1HV (floating torso or an explicit
             floating joint). Default: a fresh plant from ``sdf/khr1hv.sdf``.
         model: the KHR-1HV's model instance in ``plant`` (default: the one named ``khr1hv``).
+        compiled: ``None`` (default): the compiled kernel (:func:`compiled_kernel`) when
+            numba is installed (the ``fast`` extra), else numpy; ``True``: the kernel (an
+            :class:`InputError` without numba); ``False``: numpy. Both give the same values
+            to ~1e-15; the kernel computes :meth:`relative` of 30 poses in ~10 µs where
+            numpy takes ~0.3 ms, most of it the overhead of numpy calls on tiny arrays.
     """
 
-    def __init__(self, plant=None, model=None):
+    def __init__(self, plant=None, model=None, compiled: bool | None = None):
         if plant is None:
             from pydrake.multibody.plant import MultibodyPlant
 
@@ -98,6 +103,59 @@ class KHR1HVKinematics:
         if model is None:
             model = plant.GetModelInstanceByName("khr1hv")
         self._read_plant(plant, model)
+        if compiled is not None and not isinstance(compiled, bool):
+            raise InputError(f"compiled must be None, True or False, got {compiled!r}")
+        kernel = compiled_kernel() if compiled is not False else None
+        if compiled and kernel is None:
+            raise InputError("compiled=True needs numba (pip install 'drake-manifold[fast]')")
+        self._kernel = kernel
+        self._kernel_args = {side: self._stance_arguments(side) for side in ("left", "right")}
+        if kernel is not None:  # load (or compile) it now, not in the first plan
+            self.relative(np.zeros((1, _D)), "left")
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`relative` runs the compiled kernel (else numpy). Settable: ``False``
+        switches to numpy (e.g. to compare the two), ``True`` back to the kernel (an
+        :class:`InputError` without numba)."""
+        return self._kernel is not None
+
+    @compiled.setter
+    def compiled(self, value: bool) -> None:
+        if not isinstance(value, bool):
+            raise InputError(f"compiled must be True or False, got {value!r}")
+        kernel = compiled_kernel() if value else None
+        if value and kernel is None:
+            raise InputError("compiled=True needs numba (pip install 'drake-manifold[fast]')")
+        self._kernel = kernel
+
+    def _stance_arguments(self, stance: str) -> tuple:
+        """The model's arrays the kernel reads for ``stance``, in its argument order."""
+        st, ot = self._sole[stance], self._sole[other_side(stance)]
+        parent = np.full(_D, -1, dtype=np.int64)
+        for k, (a, b) in enumerate(self._bounds):
+            if k:
+                parent[a:b] = (
+                    np.arange(self._bounds[k - 1][0], self._bounds[k - 1][0] + b - a)
+                    if self._chains
+                    else self._level_parents[k]
+                )
+        return (
+            self._coeff_i.reshape(_D, 3, 4, 7).copy(),
+            parent,
+            self._order.astype(np.int64),
+            self._masses_i.copy(),
+            np.ascontiguousarray(self._subtree_mass_i),
+            self._subtree_total_i.copy(),
+            np.asarray(self._torso_moment, dtype=float),
+            self.total_mass,
+            np.ascontiguousarray(st["A"]),
+            np.ascontiguousarray(ot["A"]),
+            st["joint_i"],
+            ot["joint_i"],
+            st["sign_i"][:, 0, 0].copy(),
+            st["chain_i"][:, 0, 0].copy(),
+        )
 
     # --- construction from the plant ------------------------------------------------------
     def _read_plant(self, plant, model) -> None:
@@ -302,7 +360,48 @@ class KHR1HVKinematics:
         skip ``Jc``/``Jw`` (left ``None``)."""
         if stance not in ("left", "right"):
             raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
-        T = self._forward(self._check(Q))  # internal order
+        if self._kernel is not None:
+            return self._relative_compiled(
+                self._check(Q),
+                stance,
+                jacobians,
+                jacobians and com_jacobian,
+                jacobians and angular_jacobian,
+            )
+        return self._relative_numpy(
+            self._check(Q), stance, jacobians, com_jacobian, angular_jacobian
+        )
+
+    def _relative_compiled(self, q, stance, jacobians, com_jacobian, angular_jacobian):
+        n = q.shape[0]
+        p, R, com = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3))
+        Jp = np.empty((n, 3, _D)) if jacobians else _NO_JACOBIAN
+        Jc = np.empty((n, 3, _D)) if com_jacobian else _NO_JACOBIAN
+        Jw = np.empty((n, 3, _D)) if angular_jacobian else _NO_JACOBIAN
+        self._kernel(
+            np.ascontiguousarray(q),
+            *self._kernel_args[stance],
+            p,
+            R,
+            com,
+            jacobians,
+            com_jacobian,
+            angular_jacobian,
+            Jp,
+            Jc,
+            Jw,
+        )
+        return RelativeKinematics(
+            p,
+            R,
+            com,
+            Jp=Jp if jacobians else None,
+            Jw=Jw if angular_jacobian else None,
+            Jc=Jc if com_jacobian else None,
+        )
+
+    def _relative_numpy(self, Q, stance, jacobians, com_jacobian, angular_jacobian):
+        T = self._forward(Q)  # internal order
         st, ot = self._sole[stance], self._sole[other_side(stance)]
         T_TS = T[st["joint_i"], :, :, :4] @ st["A"]  # (N, 4, 4)
         T_TO = T[ot["joint_i"], :, :, :4] @ ot["A"]
@@ -362,6 +461,128 @@ class KHR1HVKinematics:
         if kind == "weight_shift":
             return weight_shift_task_from(rel, jacobian)
         raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
+
+
+#: The placeholder for a Jacobian the compiled kernel is not asked for (one array type).
+_NO_JACOBIAN = np.empty((0, 3, _D))
+
+
+def _relative_kernel(
+    q, coeff, parent, order, masses, subtree_mass, subtree_total, torso_moment, total_mass,
+    A_st, A_ot, st_joint, ot_joint, sign, chain, p_out, R_out, com_out,
+    jacobians, com_jacobian, angular_jacobian, Jp, Jc, Jw,
+):  # fmt: skip
+    """:meth:`KHR1HVKinematics.relative` for poses ``q`` ``(N, 19)`` into the given outputs,
+    one pose at a time, as numba compiles it (:func:`compiled_kernel`). The same formulas as
+    the numpy path (docs/DESIGN.md §4.5), in the internal joint order; only the top three
+    rows of each ``[X | X V]`` block are formed (the fourth is ``[0 0 0 1 0 1 1]``), and
+    the subtree mass moments are summed from the leaves up (``subtree_mass`` is kept for
+    the argument list's symmetry with the numpy path)."""
+    n = q.shape[0]
+    D = coeff.shape[0]
+    T = np.empty((D, 3, 7))
+    moment = np.empty((D, 3))
+    R_TS = np.empty((3, 3))
+    R_TO = np.empty((3, 3))
+    p_TS = np.empty(3)
+    p_TO = np.empty(3)
+    com_T = np.empty(3)
+    v = np.empty(3)
+    w = np.empty(3)
+    for i in range(n):
+        for j in range(D):
+            angle = q[i, order[j]]
+            s = np.sin(angle)
+            c = 1.0 - np.cos(angle)
+            pj = parent[j]
+            for a in range(3):
+                for b in range(7):
+                    T[j, a, b] = coeff[j, 0, a, b] + s * coeff[j, 1, a, b] + c * coeff[j, 2, a, b]
+            if pj >= 0:
+                # X_TC = X_TP X_PC: rows a of the parent times the local block, whose
+                # fourth row is the homogeneous [0 0 0 1 0 1 1].
+                for b in range(7):
+                    l0 = T[j, 0, b]
+                    l1 = T[j, 1, b]
+                    l2 = T[j, 2, b]
+                    h = 0.0 if b < 3 or b == 4 else 1.0
+                    for a in range(3):
+                        w[a] = T[pj, a, 0] * l0 + T[pj, a, 1] * l1 + T[pj, a, 2] * l2
+                        w[a] += T[pj, a, 3] * h
+                    for a in range(3):
+                        T[j, a, b] = w[a]
+        for a in range(3):
+            for b in range(3):
+                R_TS[a, b] = T[st_joint, a, 0] * A_st[0, b] + T[st_joint, a, 1] * A_st[1, b]
+                R_TS[a, b] += T[st_joint, a, 2] * A_st[2, b]
+                R_TO[a, b] = T[ot_joint, a, 0] * A_ot[0, b] + T[ot_joint, a, 1] * A_ot[1, b]
+                R_TO[a, b] += T[ot_joint, a, 2] * A_ot[2, b]
+            p_TS[a] = T[st_joint, a, 0] * A_st[0, 3] + T[st_joint, a, 1] * A_st[1, 3]
+            p_TS[a] += T[st_joint, a, 2] * A_st[2, 3] + T[st_joint, a, 3]
+            p_TO[a] = T[ot_joint, a, 0] * A_ot[0, 3] + T[ot_joint, a, 1] * A_ot[1, 3]
+            p_TO[a] += T[ot_joint, a, 2] * A_ot[2, 3] + T[ot_joint, a, 3]
+        for a in range(3):
+            total = 0.0
+            for j in range(D):
+                total += masses[j] * T[j, a, 6]
+            com_T[a] = (torso_moment[a] + total) / total_mass
+        for a in range(3):
+            p_out[i, a] = 0.0
+            com_out[i, a] = 0.0
+            for b in range(3):
+                p_out[i, a] += R_TS[b, a] * (p_TO[b] - p_TS[b])
+                com_out[i, a] += R_TS[b, a] * (com_T[b] - p_TS[b])
+                R_out[i, a, b] = 0.0
+                for k in range(3):
+                    R_out[i, a, b] += R_TS[k, a] * R_TO[k, b]
+        if not jacobians:
+            continue
+        if com_jacobian:
+            for j in range(D):
+                for a in range(3):
+                    moment[j, a] = masses[j] * T[j, a, 6]
+            for j in range(D - 1, -1, -1):  # children come after their parents
+                if parent[j] >= 0:
+                    for a in range(3):
+                        moment[parent[j], a] += moment[j, a]
+        for j in range(D):
+            col = order[j]
+            ax0, ax1, ax2 = T[j, 0, 4], T[j, 1, 4], T[j, 2, 4]
+            o0, o1, o2 = T[j, 0, 5], T[j, 1, 5], T[j, 2, 5]
+            d0, d1, d2 = p_TO[0] - o0, p_TO[1] - o1, p_TO[2] - o2
+            v[0] = (ax1 * d2 - ax2 * d1) * sign[j]
+            v[1] = (ax2 * d0 - ax0 * d2) * sign[j]
+            v[2] = (ax0 * d1 - ax1 * d0) * sign[j]
+            for a in range(3):
+                Jp[i, a, col] = R_TS[0, a] * v[0] + R_TS[1, a] * v[1] + R_TS[2, a] * v[2]
+            if com_jacobian:
+                l0 = (moment[j, 0] - subtree_total[j] * o0) / total_mass
+                l1 = (moment[j, 1] - subtree_total[j] * o1) / total_mass
+                l2 = (moment[j, 2] - subtree_total[j] * o2) / total_mass
+                l0 -= chain[j] * (com_T[0] - o0)
+                l1 -= chain[j] * (com_T[1] - o1)
+                l2 -= chain[j] * (com_T[2] - o2)
+                w[0] = ax1 * l2 - ax2 * l1
+                w[1] = ax2 * l0 - ax0 * l2
+                w[2] = ax0 * l1 - ax1 * l0
+                for a in range(3):
+                    Jc[i, a, col] = R_TS[0, a] * w[0] + R_TS[1, a] * w[1] + R_TS[2, a] * w[2]
+            if angular_jacobian:
+                for a in range(3):
+                    Jw[i, a, col] = (R_TS[0, a] * ax0 + R_TS[1, a] * ax1 + R_TS[2, a] * ax2) * sign[
+                        j
+                    ]
+
+
+@cache
+def compiled_kernel():
+    """The numba-compiled kinematics kernel (cached on disk after the first compile, a few
+    seconds; loading it takes ~0.1 s), or ``None`` without numba."""
+    try:
+        import numba
+    except ImportError:
+        return None
+    return numba.njit(cache=True, nogil=True)(_relative_kernel)
 
 
 def weight_shift_task_from(

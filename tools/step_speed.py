@@ -1,0 +1,199 @@
+"""Time the shipped step planner: a whole step, the reactive re-plans and the warm optimiser.
+
+Usage: python tools/step_speed.py [--steps 20] [--rounds 5] [--optimiser-steps 3]
+       [--against DIR] [--json out.json]
+
+The steps are ``--steps`` random steps of the left stance (start and target footholds
+uniform in the learnt box, seed 0, the start pose the planner's double-support pose at
+``s = 0``). A round plans each step (``StepPlanner.plan_step``, the shipped default
+planner, chart mode), then re-plans the rest of its swing from its middle via point and
+the rest of its weight shift from its middle via point, both disturbed by 0.01 rad noise
+(``replan_swing`` with half the via points, as the reactive planner re-plans mid swing,
+and ``replan_weight_shift``). All of it under ``one_blas_thread``, as walks run. Prints the
+median times (ms) over all rounds with ``os.getloadavg()`` before and after each round, and
+the warm-started optimiser's time per step (every via point of both phases solved at its
+task value, warm-started along the phase, ``path_optimality``) over the first
+``--optimiser-steps`` steps, with its ratio to the planner's median step.
+
+``--against DIR``: the same rounds also run in a second process on the package found in
+``DIR`` (e.g. a checkout of an earlier commit, ``git worktree add DIR COMMIT``), the two
+processes alternating round by round on the same steps, so that both see the same load;
+prints both and the ratios ``DIR / this``. On a shared machine only such ratios compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from drake_manifold import OutsideSupportWarning
+from drake_manifold.io import write_json
+
+KEYS = ("step", "swing_replan", "weight_shift_replan")
+
+
+def make_jobs(planner, n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``n`` steps ``(q_start, target)`` of the left stance in the learnt box."""
+    rng = np.random.default_rng(seed)
+    box = planner.footholds_range("left")
+    jobs = []
+    for _ in range(n):
+        start, target = rng.uniform(box.lower, box.upper, (2, 2))
+        jobs.append((planner.initial_pose("left", start, 0.0), target))
+    return jobs
+
+
+def one_round(planner, jobs) -> dict[str, list[float]]:
+    """Wall times (s) of each job's step and re-plans, and the load before and after."""
+    from drake_manifold.humanoid.planning import replan_swing, replan_weight_shift
+    from drake_manifold.utils import one_blas_thread
+
+    noise = 0.01 * np.random.default_rng(1).standard_normal((2, 19))
+    n_via = max(8, int(np.ceil(planner.n_via / 2)))
+    times: dict[str, list[float]] = {key: [] for key in KEYS}
+    load = [os.getloadavg()[0]]
+    with one_blas_thread():
+        for q_start, target in jobs:
+            t0 = time.perf_counter()
+            plan = planner.plan_step(q_start, "left", target)
+            times["step"].append(time.perf_counter() - t0)
+            mid = len(plan.swing.path) // 2
+            t0 = time.perf_counter()
+            replan_swing(planner, plan.swing.path[mid] + noise[0], "left", target, n_via)
+            times["swing_replan"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            replan_weight_shift(
+                planner, plan.weight_shift.path[mid] + noise[1], "left", plan.swing.path[0]
+            )
+            times["weight_shift_replan"].append(time.perf_counter() - t0)
+    load.append(os.getloadavg()[0])
+    return {**times, "load": load}
+
+
+def optimiser_times(planner, jobs) -> list[float]:
+    """The warm-started optimiser's time (s) for every via point of each job's step."""
+    from drake_manifold.evaluation import path_optimality
+    from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill
+
+    skills = {"swing": SwingSkill("left"), "weight_shift": WeightShiftSkill("left")}
+    out = []
+    for q_start, target in jobs:
+        plan = planner.plan_step(q_start, "left", target)
+        out.append(
+            sum(path_optimality(skills[p.name], p.path).optimiser_time_s for p in plan.phases)
+        )
+    return out
+
+
+def _planner():
+    from drake_manifold.humanoid import StepPlanner
+
+    return StepPlanner.default()
+
+
+def serve(steps: int) -> int:
+    """Run one round per line read from stdin, printing each round's times as a JSON line."""
+    planner = _planner()
+    jobs = make_jobs(planner, steps)
+    one_round(planner, jobs)  # warm-up
+    print("ready", flush=True)
+    for _ in sys.stdin:
+        print(json.dumps(one_round(planner, jobs)), flush=True)
+    return 0
+
+
+def _other_process(directory: str, steps: int) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(Path(directory).resolve())}
+    process = subprocess.Popen(
+        [sys.executable, __file__, "--serve", "--steps", str(steps)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    if process.stdout.readline().strip() != "ready":
+        raise SystemExit(f"the process on {directory} did not start")
+    return process
+
+
+def _medians(rounds: list[dict]) -> dict[str, float]:
+    return {
+        f"{key}_median_ms": float(np.median([t for r in rounds for t in r[key]])) * 1e3
+        for key in KEYS
+    }
+
+
+def timings(steps: int, rounds: int, optimiser_steps: int, against: str | None) -> dict:
+    """Medians (ms) of this package's rounds (and ``against``'s), loads and the optimiser."""
+    planner = _planner()
+    jobs = make_jobs(planner, steps)
+    other = _other_process(against, steps) if against else None
+    mine, theirs = [], []
+    try:
+        one_round(planner, jobs)  # warm-up
+        for r in range(rounds):
+            order = ("this", "other") if r % 2 == 0 else ("other", "this")
+            for who in order:
+                if who == "this":
+                    mine.append(one_round(planner, jobs))
+                elif other is not None:
+                    other.stdin.write("round\n")
+                    other.stdin.flush()
+                    theirs.append(json.loads(other.stdout.readline()))
+    finally:
+        if other is not None:
+            other.stdin.close()
+            other.wait(timeout=60)
+    result = {"steps": steps, "rounds": rounds, "this": _medians(mine)}
+    result["load_per_round"] = [r["load"] for r in mine]
+    if against:
+        result["against"] = {"dir": against, **_medians(theirs)}
+        result["ratio_against_over_this"] = {
+            key: result["against"][f"{key}_median_ms"] / result["this"][f"{key}_median_ms"]
+            for key in KEYS
+        }
+    if optimiser_steps > 0:
+        optimiser = optimiser_times(planner, jobs[:optimiser_steps])
+        median = float(np.median(optimiser)) * 1e3
+        result["warm_optimiser_step_median_ms"] = median
+        result["warm_optimiser_over_step"] = median / result["this"]["step_median_ms"]
+    result["load_after"] = os.getloadavg()
+    return result
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20, help="random steps per round")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds over all steps")
+    parser.add_argument(
+        "--optimiser-steps", type=int, default=3, help="steps solved by the optimiser"
+    )
+    parser.add_argument("--against", default=None, help="a package tree to compare with")
+    parser.add_argument("--json", default=None, help="also write the results here")
+    parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    for name in ("steps", "rounds"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be >= 1")
+    if args.optimiser_steps < 0:
+        parser.error("--optimiser-steps must be >= 0")
+    warnings.simplefilter("ignore", OutsideSupportWarning)
+    if args.serve:
+        return serve(args.steps)
+    result = timings(args.steps, args.rounds, args.optimiser_steps, args.against)
+    print(json.dumps(result, indent=2))
+    if args.json:
+        write_json(args.json, {"settings": vars(args), **result})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
