@@ -383,3 +383,27 @@ def test_walk_offers_both_phase_models(capsys):
     with pytest.raises(SystemExit):
         main(["walk", "--phase-model", "geodesic"])
     assert "invalid choice: 'geodesic'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["swing", "weight_shift"])
+def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
+    """With the compiled kinematics the shipped chart's poses and tangents (inside its box
+    and beyond it, the Taylor continuation) are numpy's to 1e-12."""
+    pytest.importorskip("numba")
+    from drake_manifold.humanoid.shipped import shipped_phase_charts
+
+    chart = shipped_phase_charts()[kind]
+    kinematics = chart.phase_map.kinematics
+    rng = np.random.default_rng(3)
+    span = chart.box_upper_ - chart.box_lower_
+    z = chart.box_lower_ + span * rng.uniform(-0.2, 1.2, (40, 3))
+    saved = kinematics.compiled
+    try:
+        kinematics.compiled = True
+        fast = chart.chart_poses_and_tangents(z)
+        kinematics.compiled = False
+        slow = chart.chart_poses_and_tangents(z)
+    finally:
+        kinematics.compiled = saved
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)

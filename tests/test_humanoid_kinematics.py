@@ -110,7 +110,8 @@ def test_shapes_and_bad_input(kin):
 @pytest.mark.parametrize("stance", ["left", "right"])
 def test_the_compiled_kernel_equals_the_numpy_path(poses, stance):
     """The compiled kinematics (numba) gives numpy's values and Jacobians to 1e-12, with
-    and without each Jacobian, for one pose and a batch."""
+    and without each Jacobian, for one pose and a batch, and so does the weight-shift task
+    map derived from them."""
     pytest.importorskip("numba")
     fast, slow = KHR1HVKinematics(compiled=True), KHR1HVKinematics(compiled=False)
     assert fast.compiled and not slow.compiled
@@ -128,6 +129,15 @@ def test_the_compiled_kernel_equals_the_numpy_path(poses, stance):
                 assert (x is None) == (y is None), name
                 if x is not None:
                     np.testing.assert_allclose(x, y, rtol=0, atol=1e-12, err_msg=name)
+        for jacobian in (True, False):
+            for a, b in zip(
+                fast.task("weight_shift", Q, stance, jacobian),
+                slow.task("weight_shift", Q, stance, jacobian),
+                strict=True,
+            ):
+                assert (a is None) == (b is None)
+                if a is not None:
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 
 def test_the_kernel_switch_refuses_what_is_not_a_bool(kin):

@@ -42,7 +42,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError, as_array
-from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap
+from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap, numba_kernel
 from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities
 from drake_manifold.humanoid.skills.task_space import PHASES
 from drake_manifold.learning.chart import ChartPoses, SensitivityChart, held_out_rmse
@@ -154,6 +154,7 @@ class PhaseChart(SensitivityChart):
             self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
             # Derived from chart_: refit it whenever chart_ changes.
             self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
+            self._poses_and_tangents_at(z[:1])  # load (or compile) the kernel now
         return self
 
     def chart_poses(self, z: np.ndarray, jacobian: bool = False):
@@ -198,9 +199,21 @@ class PhaseChart(SensitivityChart):
         return self._continued(z, inside, rows, at_box)
 
     def _poses_and_tangents_at(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 3)`` at ``z``."""
+        """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 3)`` at ``z``: its
+        features, then one product with its weights. With the compiled kinematics
+        (``phase_map.kinematics.compiled``) the features come from one compiled loop
+        (:func:`_first_order_features`, the same values bit for bit, half the time: numpy
+        makes ten passes over the ``(n, 400)`` arrays), the product is numpy's."""
         D = self.joint_dim
-        out = self.tangent_chart_(z)
+        interpolant = self.tangent_chart_
+        kernel = numba_kernel(_first_order_features) if self.phase_map.kinematics.compiled else None
+        if kernel is None or z.shape[1] != 3:
+            out = interpolant(z)
+        else:
+            centres = interpolant.centres
+            F = np.empty((len(z), 4 * len(centres) + 4))
+            kernel(np.ascontiguousarray(z, dtype=float), centres, interpolant.eps2, F)
+            out = F @ interpolant.value_weights
         return out[:, :D], out[:, D:].reshape(len(z), D, -1)
 
     def _box_rows(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -300,6 +313,31 @@ class PhaseChart(SensitivityChart):
             active &= error > self.goal_tolerance
         tangents = dq_dz / self.x_scale_[None, None, :]
         return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents, J
+
+
+def _first_order_features(z, centres, eps2, F):
+    """The first-order features ``(m, 4 n + 4)`` of a 3-D interpolant with centres
+    ``centres`` ``(n, 3)`` at ``z`` ``(m, 3)`` into ``F``: ``φ``, ``r_1 φ``, ``r_2 φ``,
+    ``r_3 φ`` (``n`` columns each, ``r = z - centre``, ``φ = exp(-eps2 |r|²)``), then
+    ``1, z`` (the tail), in the interpolant's own order and arithmetic (so the same
+    values); compiled by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`."""
+    m = z.shape[0]
+    n = centres.shape[0]
+    for i in range(m):
+        z0, z1, z2 = z[i, 0], z[i, 1], z[i, 2]
+        for j in range(n):
+            r0 = z0 - centres[j, 0]
+            r1 = z1 - centres[j, 1]
+            r2 = z2 - centres[j, 2]
+            phi = np.exp((r0 * r0 + r1 * r1 + r2 * r2) * -eps2)
+            F[i, j] = phi
+            F[i, n + j] = r0 * phi
+            F[i, 2 * n + j] = r1 * phi
+            F[i, 3 * n + j] = r2 * phi
+        F[i, 4 * n] = 1.0
+        F[i, 4 * n + 1] = z0
+        F[i, 4 * n + 2] = z1
+        F[i, 4 * n + 3] = z2
 
 
 def _with_mirror_points(z: np.ndarray, inside: np.ndarray, rows: np.ndarray) -> np.ndarray:

@@ -33,6 +33,8 @@ from drake_manifold.humanoid.robot.model import JOINT_NAMES, TORSO_BODY, other_s
 
 __all__ = [
     "KHR1HVKinematics",
+    "compiled_kernel",
+    "numba_kernel",
     "PhaseTaskMap",
     "RelativeKinematics",
     "default_kinematics",
@@ -57,6 +59,9 @@ class RelativeKinematics:
     Jp: np.ndarray | None = None
     Jw: np.ndarray | None = None
     Jc: np.ndarray | None = None
+    #: Computed by the compiled kernel: the task maps derived from it
+    #: (:func:`weight_shift_task_from`) run compiled too.
+    compiled: bool = False
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -110,8 +115,8 @@ class KHR1HVKinematics:
             raise InputError("compiled=True needs numba (pip install 'drake-manifold[fast]')")
         self._kernel = kernel
         self._kernel_args = {side: self._stance_arguments(side) for side in ("left", "right")}
-        if kernel is not None:  # load (or compile) it now, not in the first plan
-            self.relative(np.zeros((1, _D)), "left")
+        if kernel is not None:  # load (or compile) the kernels now, not in the first plan
+            self.task("weight_shift", np.zeros((1, _D)), "left")
 
     @property
     def compiled(self) -> bool:
@@ -398,6 +403,7 @@ class KHR1HVKinematics:
             Jp=Jp if jacobians else None,
             Jw=Jw if angular_jacobian else None,
             Jc=Jc if com_jacobian else None,
+            compiled=True,
         )
 
     def _relative_numpy(self, Q, stance, jacobians, com_jacobian, angular_jacobian):
@@ -575,14 +581,22 @@ def _relative_kernel(
 
 
 @cache
-def compiled_kernel():
-    """The numba-compiled kinematics kernel (cached on disk after the first compile, a few
-    seconds; loading it takes ~0.1 s), or ``None`` without numba."""
+def numba_kernel(function):
+    """``function`` compiled by numba (``njit``, cached on disk: the first compile takes
+    seconds, a later process loads it in ~0.1 s), or ``None`` without numba (the ``fast``
+    extra). Kernels are plain loops over numpy arrays, written beside the numpy code they
+    replace and tested equal to it."""
     try:
         import numba
     except ImportError:
         return None
-    return numba.njit(cache=True, nogil=True)(_relative_kernel)
+    return numba.njit(cache=True, nogil=True)(function)
+
+
+def compiled_kernel():
+    """The compiled kinematics kernel (:func:`numba_kernel` of the relative kinematics),
+    or ``None`` without numba."""
+    return numba_kernel(_relative_kernel)
 
 
 def weight_shift_task_from(
@@ -590,6 +604,13 @@ def weight_shift_task_from(
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """``(dx, dy, s)`` ``(N, 3)`` and its Jacobian ``(N, 3, 19)`` from relative kinematics:
     ``s = 1 - (c·o)/(o·o)``, ``o`` the other sole's and ``c`` the CoM's ground projection."""
+    if rel.compiled and (not jacobian or rel.Jc is not None):
+        n = len(rel.p)
+        x, J = np.empty((n, 3)), np.empty((n, 3, _D)) if jacobian else _NO_JACOBIAN
+        jp = rel.Jp if jacobian else _NO_JACOBIAN
+        jc = rel.Jc if jacobian else _NO_JACOBIAN
+        numba_kernel(_weight_shift_kernel)(rel.p, rel.com, jp, jc, jacobian, x, J)
+        return x, (J if jacobian else None)
     o, c = rel.p[:, :2], rel.com[:, :2]
     oo = np.einsum("na,na->n", o, o)
     co = np.einsum("na,na->n", c, o)
@@ -601,6 +622,24 @@ def weight_shift_task_from(
     d_oo = 2.0 * np.einsum("naj,na->nj", jo, o)
     ds = -(d_co * oo[:, None] - co[:, None] * d_oo) / (oo**2)[:, None]
     return x, np.concatenate([jo, ds[:, None, :]], axis=1)
+
+
+def _weight_shift_kernel(p, com, Jp, Jc, jacobian, x, J):
+    """:func:`weight_shift_task_from` into ``x`` ``(N, 3)`` and ``J`` ``(N, 3, 19)``, one
+    pose at a time (compiled by :func:`numba_kernel`)."""
+    for i in range(p.shape[0]):
+        o0, o1, c0, c1 = p[i, 0], p[i, 1], com[i, 0], com[i, 1]
+        oo = o0 * o0 + o1 * o1
+        co = c0 * o0 + c1 * o1
+        x[i, 0], x[i, 1], x[i, 2] = o0, o1, 1.0 - co / oo
+        if not jacobian:
+            continue
+        for j in range(Jp.shape[2]):
+            jo0, jo1 = Jp[i, 0, j], Jp[i, 1, j]
+            d_co = (Jc[i, 0, j] * o0 + Jc[i, 1, j] * o1) + (jo0 * c0 + jo1 * c1)
+            d_oo = 2.0 * (jo0 * o0 + jo1 * o1)
+            J[i, 0, j], J[i, 1, j] = jo0, jo1
+            J[i, 2, j] = -(d_co * oo - co * d_oo) / (oo * oo)
 
 
 @cache
