@@ -79,6 +79,7 @@ class PhaseModel:
                 f"{self.q.shape[1]} and {self.x.shape[1]}"
             )
         self.G = self.tangent_map(self.q)
+        self._ramps: dict[int, np.ndarray] = {}
         if kind == "swing":
             self.tree = cKDTree(self.x)
             return
@@ -266,7 +267,10 @@ class PhaseModel:
         Q, G, J, dist = placed
         Q = Q.copy()
         n = len(X)
-        ramp = smoothstep(np.linspace(0.0, 1.0, n))
+        ramp = self._ramps.get(n)
+        if ramp is None:  # fixed by n: made once (the planner's n_via, a re-plan's)
+            ramp = self._ramps[n] = smoothstep(np.linspace(0.0, 1.0, n))
+            ramp.flags.writeable = False
         start, stop = 0, n
         for q_end, weight, index in ((q_first, 1.0 - ramp, 0), (q_last, ramp, n - 1)):
             if q_end is None:

@@ -590,7 +590,10 @@ def numba_kernel(function):
         import numba
     except ImportError:
         return None
-    return numba.njit(cache=True, nogil=True)(function)
+    try:
+        return numba.njit(cache=True, nogil=True)(function)
+    except RuntimeError:  # no writable cache location (a read-only install): per process
+        return numba.njit(nogil=True)(function)
 
 
 def compiled_kernel():
