@@ -388,7 +388,8 @@ def test_walk_offers_both_phase_models(capsys):
 @pytest.mark.parametrize("kind", ["swing", "weight_shift"])
 def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
     """With the compiled kinematics the shipped chart's poses and tangents (inside its box
-    and beyond it, the Taylor continuation) are numpy's to 1e-12."""
+    and beyond it, the Taylor continuation) and its first chord step towards goals are
+    numpy's to 1e-12."""
     pytest.importorskip("numba")
     from drake_manifold.humanoid.shipped import shipped_phase_charts
 
@@ -399,10 +400,11 @@ def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
     z = chart.box_lower_ + span * rng.uniform(-0.2, 1.2, (40, 3))
     saved = kinematics.compiled
     try:
+        goals = z * chart.x_scale_ + chart.x_mean_  # the task values at z
         kinematics.compiled = True
-        fast = chart.chart_poses_and_tangents(z)
+        fast = (*chart.chart_poses_and_tangents(z), *chart.first_step(goals))
         kinematics.compiled = False
-        slow = chart.chart_poses_and_tangents(z)
+        slow = (*chart.chart_poses_and_tangents(z), *chart.first_step(goals))
     finally:
         kinematics.compiled = saved
     for a, b in zip(fast, slow, strict=True):

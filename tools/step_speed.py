@@ -13,7 +13,9 @@ and ``replan_weight_shift``). All of it under ``one_blas_thread``, as walks run.
 median times (ms) over all rounds with ``os.getloadavg()`` before and after each round, and
 the warm-started optimiser's time per step (every via point of both phases solved at its
 task value, warm-started along the phase, ``path_optimality``) over the first
-``--optimiser-steps`` steps, with its ratio to the planner's median step.
+``--optimiser-steps`` steps, with its ratio to the planner's median step. Beside each wall
+time the thread's CPU time (``time.thread_time``): on a loaded machine the nearer to an
+idle machine's wall time.
 
 ``--against DIR``: the same rounds also run in a second process on the package found in
 ``DIR`` (e.g. a checkout of an earlier commit, ``git worktree add DIR COMMIT``), the two
@@ -58,22 +60,25 @@ def one_round(planner, jobs) -> dict[str, list[float]]:
 
     noise = 0.01 * np.random.default_rng(1).standard_normal((2, 19))
     n_via = max(8, int(np.ceil(planner.n_via / 2)))
-    times: dict[str, list[float]] = {key: [] for key in KEYS}
+    times: dict[str, list[float]] = {key: [] for key in (*KEYS, *(f"{k}_cpu" for k in KEYS))}
+
+    def timed(key, function, *args):
+        wall, cpu = time.perf_counter(), time.thread_time()
+        out = function(*args)
+        times[f"{key}_cpu"].append(time.thread_time() - cpu)
+        times[key].append(time.perf_counter() - wall)
+        return out
+
     load = [os.getloadavg()[0]]
     with one_blas_thread():
         for q_start, target in jobs:
-            t0 = time.perf_counter()
-            plan = planner.plan_step(q_start, "left", target)
-            times["step"].append(time.perf_counter() - t0)
+            plan = timed("step", planner.plan_step, q_start, "left", target)
             mid = len(plan.swing.path) // 2
-            t0 = time.perf_counter()
-            replan_swing(planner, plan.swing.path[mid] + noise[0], "left", target, n_via)
-            times["swing_replan"].append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            replan_weight_shift(
-                planner, plan.weight_shift.path[mid] + noise[1], "left", plan.swing.path[0]
-            )
-            times["weight_shift_replan"].append(time.perf_counter() - t0)
+            q_swing = plan.swing.path[mid] + noise[0]
+            timed("swing_replan", replan_swing, planner, q_swing, "left", target, n_via)
+            q_shift = plan.weight_shift.path[mid] + noise[1]
+            lift_off = plan.swing.path[0]
+            timed("weight_shift_replan", replan_weight_shift, planner, q_shift, "left", lift_off)
     load.append(os.getloadavg()[0])
     return {**times, "load": load}
 
@@ -125,9 +130,12 @@ def _other_process(directory: str, steps: int) -> subprocess.Popen:
 
 
 def _medians(rounds: list[dict]) -> dict[str, float]:
+    """Median wall and thread CPU times (ms) over all rounds: on a loaded machine the CPU
+    time (what the process itself computed) is the nearer to an idle machine's wall time."""
     return {
-        f"{key}_median_ms": float(np.median([t for r in rounds for t in r[key]])) * 1e3
+        f"{key}{kind}_median_ms": float(np.median([t for r in rounds for t in r[key + kind]])) * 1e3
         for key in KEYS
+        for kind in ("", "_cpu")
     }
 
 
@@ -158,7 +166,7 @@ def timings(steps: int, rounds: int, optimiser_steps: int, against: str | None) 
         result["against"] = {"dir": against, **_medians(theirs)}
         result["ratio_against_over_this"] = {
             key: result["against"][f"{key}_median_ms"] / result["this"][f"{key}_median_ms"]
-            for key in KEYS
+            for key in (*KEYS, *(f"{k}_cpu" for k in KEYS))
         }
     if optimiser_steps > 0:
         optimiser = optimiser_times(planner, jobs[:optimiser_steps])

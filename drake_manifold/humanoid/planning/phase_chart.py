@@ -154,7 +154,7 @@ class PhaseChart(SensitivityChart):
             self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
             # Derived from chart_: refit it whenever chart_ changes.
             self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
-            self._poses_and_tangents_at(z[:1])  # load (or compile) the kernel now
+            self.first_step(demos.x[:1])  # load (or compile) the kernels now
         return self
 
     def chart_poses(self, z: np.ndarray, jacobian: bool = False):
@@ -267,6 +267,13 @@ class PhaseChart(SensitivityChart):
         step leaves too far off)."""
         with one_blas_thread():
             goals = np.asarray(goals, dtype=float)
+            kernel = numba_kernel(_chord_step) if self.phase_map.kinematics.compiled else None
+            if kernel is not None:  # the same step as one loop: five numpy calls fewer
+                q, dq_dz = self.chart_poses_and_tangents(self.chart_coordinates(goals))
+                f, J = self.phase_map.task_and_jacobian(q)
+                G = np.empty_like(dq_dz)
+                kernel(q, dq_dz, f, J, goals, np.asarray(self.x_scale_, dtype=float), G)
+                return q, G, J
             q, dq_dz, f, J, A = self._chart_and_jacobians(goals)
             q += (dq_dz @ np.linalg.solve(A, (goals - f)[..., None]))[..., 0]
         return q, dq_dz / self.x_scale_[None, None, :], J
@@ -338,6 +345,48 @@ def _first_order_features(z, centres, eps2, F):
         F[i, 4 * n + 1] = z0
         F[i, 4 * n + 2] = z1
         F[i, 4 * n + 3] = z2
+
+
+def _chord_step(q, dq_dz, f, J, goals, x_scale, G):
+    """:meth:`PhaseChart.first_step`'s chord step in place, one goal at a time (compiled
+    by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`): ``q += T A⁻¹ (x -
+    f)`` with ``T = dq_dz[i]`` ``(19, 3)`` and ``A = J[i] T`` ``(3, 3)`` (Gaussian
+    elimination with partial pivoting; a singular ``A`` gives non-finite poses, which the
+    caller's task check refuses), and ``G = T / x_scale``."""
+    D = q.shape[1]
+    A = np.empty((3, 4))
+    delta = np.empty(3)
+    for i in range(q.shape[0]):
+        for a in range(3):
+            for b in range(3):
+                total = 0.0
+                for j in range(D):
+                    total += J[i, a, j] * dq_dz[i, j, b]
+                A[a, b] = total
+            A[a, 3] = goals[i, a] - f[i, a]
+        for c in range(3):
+            pivot = c
+            for a in range(c + 1, 3):
+                if abs(A[a, c]) > abs(A[pivot, c]):
+                    pivot = a
+            if pivot != c:
+                for b in range(4):
+                    A[c, b], A[pivot, b] = A[pivot, b], A[c, b]
+            for a in range(c + 1, 3):
+                factor = A[a, c] / A[c, c]
+                for b in range(c, 4):
+                    A[a, b] -= factor * A[c, b]
+        for c in range(2, -1, -1):
+            total = A[c, 3]
+            for b in range(c + 1, 3):
+                total -= A[c, b] * delta[b]
+            delta[c] = total / A[c, c]
+        for j in range(D):
+            step = 0.0
+            for b in range(3):
+                step += dq_dz[i, j, b] * delta[b]
+                G[i, j, b] = dq_dz[i, j, b] / x_scale[b]
+            q[i, j] += step
 
 
 def _with_mirror_points(z: np.ndarray, inside: np.ndarray, rows: np.ndarray) -> np.ndarray:
