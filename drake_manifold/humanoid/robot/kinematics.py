@@ -150,7 +150,6 @@ class KHR1HVKinematics:
             parent,
             self._order.astype(np.int64),
             self._masses_i.copy(),
-            np.ascontiguousarray(self._subtree_mass_i),
             self._subtree_total_i.copy(),
             np.asarray(self._torso_moment, dtype=float),
             self.total_mass,
@@ -474,7 +473,7 @@ _NO_JACOBIAN = np.empty((0, 3, _D))
 
 
 def _relative_kernel(
-    q, coeff, parent, order, masses, subtree_mass, subtree_total, torso_moment, total_mass,
+    q, coeff, parent, order, masses, subtree_total, torso_moment, total_mass,
     A_st, A_ot, st_joint, ot_joint, sign, chain, p_out, R_out, com_out,
     jacobians, com_jacobian, angular_jacobian, Jp, Jc, Jw,
 ):  # fmt: skip
@@ -482,8 +481,7 @@ def _relative_kernel(
     one pose at a time, as numba compiles it (:func:`compiled_kernel`). The same formulas as
     the numpy path (docs/DESIGN.md §4.5), in the internal joint order; only the top three
     rows of each ``[X | X V]`` block are formed (the fourth is ``[0 0 0 1 0 1 1]``), and
-    the subtree mass moments are summed from the leaves up (``subtree_mass`` is kept for
-    the argument list's symmetry with the numpy path)."""
+    the subtree mass moments are summed from the leaves up."""
     n = q.shape[0]
     D = coeff.shape[0]
     T = np.empty((D, 3, 7))
