@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -246,3 +247,96 @@ def test_far_extrapolation_is_refused(planner, plans):
     q0, _ = plans["left"]
     with pytest.raises(PlanningError, match="30.0 mm outside the learnt footholds"):
         planner.plan_step(q0, "left", np.array([0.0, -0.12]))
+
+
+# --- results unchanged by the planner's speed-ups ----------------------------------------
+
+#: Steps ``(stance, start, target)`` (m, stance-sole frame): between the demos, at the
+#: learnt box's corners and beyond it (the chart's Taylor continuation).
+REFERENCE_STEPS = (
+    ("left", (0.012, -0.078), (-0.018, -0.084)),
+    ("right", (0.012, 0.078), (-0.018, 0.084)),
+    ("left", (-0.03, -0.09), (0.03, -0.07)),
+    ("left", (0.0, -0.08), (0.037, -0.095)),
+)
+REFERENCE_FILE = Path(__file__).parent / "data" / "step_planner_reference.npz"
+
+
+def reference_arrays() -> dict[str, np.ndarray]:
+    """Every 4th via point of the shipped planner's steps :data:`REFERENCE_STEPS` (chart
+    mode, and the first two with the anchors) and of a swing and a weight-shift re-plan
+    from a disturbed pose mid phase. ``tests/data/step_planner_reference.npz`` holds them
+    as the planner computed them before its speed-up (commit b385a08)."""
+    from drake_manifold.humanoid.planning.reactive import replan_swing, replan_weight_shift
+    from drake_manifold.utils import one_blas_thread
+
+    out = {}
+    with one_blas_thread(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", OutsideSupportWarning)
+        for mode, steps in (("chart", REFERENCE_STEPS), ("anchors", REFERENCE_STEPS[:2])):
+            planner = StepPlanner.default(mode)
+            for i, (stance, start, target) in enumerate(steps):
+                q0 = planner.initial_pose(stance, np.array(start), 0.0)
+                plan = planner.plan_step(q0, stance, np.array(target))
+                out[f"{mode}{i}_start"] = q0
+                out[f"{mode}{i}_path"] = plan.path[::4]
+                out[f"{mode}{i}_task"] = np.vstack([p.task for p in plan.phases])[::4]
+                if mode == "anchors":
+                    continue
+                q_swing = plan.swing.path[15] + 0.01 * np.sin(np.arange(19))
+                swing = replan_swing(planner, q_swing, stance, np.array(target), 15)
+                out[f"{mode}{i}_replan_swing"] = swing.path[::2]
+                q_shift = plan.weight_shift.path[15] + 0.01 * np.cos(np.arange(19))
+                shift = replan_weight_shift(planner, q_shift, stance, plan.swing.path[0])
+                out[f"{mode}{i}_replan_weight_shift"] = shift.path[::4]
+    return out
+
+
+@pytest.fixture
+def numpy_kinematics():
+    """The shared kinematics on its numpy path for one test (then as it was)."""
+    from drake_manifold.humanoid.robot.kinematics import default_kinematics
+
+    kinematics = default_kinematics()
+    compiled = kinematics.compiled
+    kinematics.compiled = False
+    yield kinematics
+    kinematics.compiled = compiled
+
+
+def _assert_reference(actual: dict, joint_atol: float, task_atol: float) -> None:
+    expected = np.load(REFERENCE_FILE)
+    assert sorted(actual) == sorted(expected.files)
+    for key in expected.files:
+        atol = task_atol if key.endswith("_task") else joint_atol
+        np.testing.assert_allclose(actual[key], expected[key], rtol=0, atol=atol, err_msg=key)
+
+
+def test_the_planned_steps_and_replans_are_those_of_the_reference_planner(numpy_kinematics):
+    """On the numpy kinematics, steps and re-plans planned now are those the planner
+    planned before its speed-up (stored arrays) to 1e-9 rad and m (here: bit for bit)."""
+    _assert_reference(reference_arrays(), 1e-9, 1e-9)
+
+
+def test_the_compiled_kinematics_plan_the_reference_steps_to_the_charts_rounding():
+    """With the compiled kinematics (its values within ~1e-15 of numpy's) the task values
+    of every via point are the reference's to 1e-9 and the joint angles to 1e-7 rad: the
+    weight-shift chart's outputs move by ~1e-8 rad when its goal moves by one ulp (its
+    flat Gaussians' weights reach 1e7 and cancel), which is the floor of any change in
+    rounding (another BLAS, another processor), four orders below the planner's accuracy
+    against the optimiser."""
+    _assert_reference(reference_arrays(), 1e-7, 1e-9)
+
+
+def test_the_reactive_replans_use_the_planners_public_phases_and_foothold_check(planner):
+    """A re-planned target beyond the robot's reach is refused by the planner's own
+    foothold check, and the re-plans place their via points on ``planner.phases``."""
+    from drake_manifold.humanoid.planning.reactive import replan_swing
+
+    assert set(planner.phases) == {"swing", "weight_shift"}
+    with pytest.raises(UnreachableGoalError, match="re-planned target foothold"):
+        planner.check_foothold(np.array([0.5, -0.08]), "re-planned target", [])
+    q0 = planner.initial_pose("left", START, 0.0)
+    plan = planner.plan_step(q0, "left", TARGET)
+    with pytest.raises(UnreachableGoalError, match="re-planned target"):
+        replan_swing(planner, plan.swing.path[15], "left", np.array([0.5, -0.08]))

@@ -33,6 +33,8 @@ from drake_manifold.humanoid.robot.model import JOINT_NAMES, TORSO_BODY, other_s
 
 __all__ = [
     "KHR1HVKinematics",
+    "compiled_kernel",
+    "numba_kernel",
     "PhaseTaskMap",
     "RelativeKinematics",
     "default_kinematics",
@@ -57,6 +59,9 @@ class RelativeKinematics:
     Jp: np.ndarray | None = None
     Jw: np.ndarray | None = None
     Jc: np.ndarray | None = None
+    #: Computed by the compiled kernel: the task maps derived from it
+    #: (:func:`weight_shift_task_from`) run compiled too.
+    compiled: bool = False
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -82,9 +87,14 @@ class KHR1HVKinematics:
         plant: a finalised MultibodyPlant holding the KHR-1HV (floating torso or an explicit
             floating joint). Default: a fresh plant from ``sdf/khr1hv.sdf``.
         model: the KHR-1HV's model instance in ``plant`` (default: the one named ``khr1hv``).
+        compiled: ``None`` (default): the compiled kernel (:func:`compiled_kernel`) when
+            numba is installed (the ``fast`` extra), else numpy; ``True``: the kernel (an
+            :class:`InputError` without numba); ``False``: numpy. Both give the same values
+            to ~1e-15; the kernel computes :meth:`relative` of 30 poses in ~10 µs where
+            numpy takes ~0.3 ms, most of it the overhead of numpy calls on tiny arrays.
     """
 
-    def __init__(self, plant=None, model=None):
+    def __init__(self, plant=None, model=None, compiled: bool | None = None):
         if plant is None:
             from pydrake.multibody.plant import MultibodyPlant
 
@@ -98,6 +108,58 @@ class KHR1HVKinematics:
         if model is None:
             model = plant.GetModelInstanceByName("khr1hv")
         self._read_plant(plant, model)
+        if compiled is not None and not isinstance(compiled, bool):
+            raise InputError(f"compiled must be None, True or False, got {compiled!r}")
+        kernel = compiled_kernel() if compiled is not False else None
+        if compiled and kernel is None:
+            raise InputError("compiled=True needs numba (pip install 'drake-manifold[fast]')")
+        self._kernel = kernel
+        self._kernel_args = {side: self._stance_arguments(side) for side in ("left", "right")}
+        if kernel is not None:  # load (or compile) the kernels now, not in the first plan
+            self.task("weight_shift", np.zeros((1, _D)), "left")
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`relative` runs the compiled kernel (else numpy). Settable: ``False``
+        switches to numpy (e.g. to compare the two), ``True`` back to the kernel (an
+        :class:`InputError` without numba)."""
+        return self._kernel is not None
+
+    @compiled.setter
+    def compiled(self, value: bool) -> None:
+        if not isinstance(value, bool):
+            raise InputError(f"compiled must be True or False, got {value!r}")
+        kernel = compiled_kernel() if value else None
+        if value and kernel is None:
+            raise InputError("compiled=True needs numba (pip install 'drake-manifold[fast]')")
+        self._kernel = kernel
+
+    def _stance_arguments(self, stance: str) -> tuple:
+        """The model's arrays the kernel reads for ``stance``, in its argument order."""
+        st, ot = self._sole[stance], self._sole[other_side(stance)]
+        parent = np.full(_D, -1, dtype=np.int64)
+        for k, (a, b) in enumerate(self._bounds):
+            if k:
+                parent[a:b] = (
+                    np.arange(self._bounds[k - 1][0], self._bounds[k - 1][0] + b - a)
+                    if self._chains
+                    else self._level_parents[k]
+                )
+        return (
+            self._coeff_i.reshape(_D, 3, 4, 7).copy(),
+            parent,
+            self._order.astype(np.int64),
+            self._masses_i.copy(),
+            self._subtree_total_i.copy(),
+            np.asarray(self._torso_moment, dtype=float),
+            self.total_mass,
+            np.ascontiguousarray(st["A"]),
+            np.ascontiguousarray(ot["A"]),
+            st["joint_i"],
+            ot["joint_i"],
+            st["sign_i"][:, 0, 0].copy(),
+            st["chain_i"][:, 0, 0].copy(),
+        )
 
     # --- construction from the plant ------------------------------------------------------
     def _read_plant(self, plant, model) -> None:
@@ -302,7 +364,49 @@ class KHR1HVKinematics:
         skip ``Jc``/``Jw`` (left ``None``)."""
         if stance not in ("left", "right"):
             raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
-        T = self._forward(self._check(Q))  # internal order
+        if self._kernel is not None:
+            return self._relative_compiled(
+                self._check(Q),
+                stance,
+                jacobians,
+                jacobians and com_jacobian,
+                jacobians and angular_jacobian,
+            )
+        return self._relative_numpy(
+            self._check(Q), stance, jacobians, com_jacobian, angular_jacobian
+        )
+
+    def _relative_compiled(self, q, stance, jacobians, com_jacobian, angular_jacobian):
+        n = q.shape[0]
+        p, R, com = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3))
+        Jp = np.empty((n, 3, _D)) if jacobians else _NO_JACOBIAN
+        Jc = np.empty((n, 3, _D)) if com_jacobian else _NO_JACOBIAN
+        Jw = np.empty((n, 3, _D)) if angular_jacobian else _NO_JACOBIAN
+        self._kernel(
+            np.ascontiguousarray(q),
+            *self._kernel_args[stance],
+            p,
+            R,
+            com,
+            jacobians,
+            com_jacobian,
+            angular_jacobian,
+            Jp,
+            Jc,
+            Jw,
+        )
+        return RelativeKinematics(
+            p,
+            R,
+            com,
+            Jp=Jp if jacobians else None,
+            Jw=Jw if angular_jacobian else None,
+            Jc=Jc if com_jacobian else None,
+            compiled=True,
+        )
+
+    def _relative_numpy(self, Q, stance, jacobians, com_jacobian, angular_jacobian):
+        T = self._forward(Q)  # internal order
         st, ot = self._sole[stance], self._sole[other_side(stance)]
         T_TS = T[st["joint_i"], :, :, :4] @ st["A"]  # (N, 4, 4)
         T_TO = T[ot["joint_i"], :, :, :4] @ ot["A"]
@@ -364,11 +468,150 @@ class KHR1HVKinematics:
         raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
 
 
+#: The placeholder for a Jacobian the compiled kernel is not asked for (one array type).
+_NO_JACOBIAN = np.empty((0, 3, _D))
+
+
+def _relative_kernel(
+    q, coeff, parent, order, masses, subtree_total, torso_moment, total_mass,
+    A_st, A_ot, st_joint, ot_joint, sign, chain, p_out, R_out, com_out,
+    jacobians, com_jacobian, angular_jacobian, Jp, Jc, Jw,
+):  # fmt: skip
+    """:meth:`KHR1HVKinematics.relative` for poses ``q`` ``(N, 19)`` into the given outputs,
+    one pose at a time, as numba compiles it (:func:`compiled_kernel`). The same formulas as
+    the numpy path (docs/DESIGN.md §4.5), in the internal joint order; only the top three
+    rows of each ``[X | X V]`` block are formed (the fourth is ``[0 0 0 1 0 1 1]``), and
+    the subtree mass moments are summed from the leaves up."""
+    n = q.shape[0]
+    D = coeff.shape[0]
+    T = np.empty((D, 3, 7))
+    moment = np.empty((D, 3))
+    R_TS = np.empty((3, 3))
+    R_TO = np.empty((3, 3))
+    p_TS = np.empty(3)
+    p_TO = np.empty(3)
+    com_T = np.empty(3)
+    v = np.empty(3)
+    w = np.empty(3)
+    for i in range(n):
+        for j in range(D):
+            angle = q[i, order[j]]
+            s = np.sin(angle)
+            c = 1.0 - np.cos(angle)
+            pj = parent[j]
+            for a in range(3):
+                for b in range(7):
+                    T[j, a, b] = coeff[j, 0, a, b] + s * coeff[j, 1, a, b] + c * coeff[j, 2, a, b]
+            if pj >= 0:
+                # X_TC = X_TP X_PC: rows a of the parent times the local block, whose
+                # fourth row is the homogeneous [0 0 0 1 0 1 1].
+                for b in range(7):
+                    l0 = T[j, 0, b]
+                    l1 = T[j, 1, b]
+                    l2 = T[j, 2, b]
+                    h = 0.0 if b < 3 or b == 4 else 1.0
+                    for a in range(3):
+                        w[a] = T[pj, a, 0] * l0 + T[pj, a, 1] * l1 + T[pj, a, 2] * l2
+                        w[a] += T[pj, a, 3] * h
+                    for a in range(3):
+                        T[j, a, b] = w[a]
+        for a in range(3):
+            for b in range(3):
+                R_TS[a, b] = T[st_joint, a, 0] * A_st[0, b] + T[st_joint, a, 1] * A_st[1, b]
+                R_TS[a, b] += T[st_joint, a, 2] * A_st[2, b]
+                R_TO[a, b] = T[ot_joint, a, 0] * A_ot[0, b] + T[ot_joint, a, 1] * A_ot[1, b]
+                R_TO[a, b] += T[ot_joint, a, 2] * A_ot[2, b]
+            p_TS[a] = T[st_joint, a, 0] * A_st[0, 3] + T[st_joint, a, 1] * A_st[1, 3]
+            p_TS[a] += T[st_joint, a, 2] * A_st[2, 3] + T[st_joint, a, 3]
+            p_TO[a] = T[ot_joint, a, 0] * A_ot[0, 3] + T[ot_joint, a, 1] * A_ot[1, 3]
+            p_TO[a] += T[ot_joint, a, 2] * A_ot[2, 3] + T[ot_joint, a, 3]
+        for a in range(3):
+            total = 0.0
+            for j in range(D):
+                total += masses[j] * T[j, a, 6]
+            com_T[a] = (torso_moment[a] + total) / total_mass
+        for a in range(3):
+            p_out[i, a] = 0.0
+            com_out[i, a] = 0.0
+            for b in range(3):
+                p_out[i, a] += R_TS[b, a] * (p_TO[b] - p_TS[b])
+                com_out[i, a] += R_TS[b, a] * (com_T[b] - p_TS[b])
+                R_out[i, a, b] = 0.0
+                for k in range(3):
+                    R_out[i, a, b] += R_TS[k, a] * R_TO[k, b]
+        if not jacobians:
+            continue
+        if com_jacobian:
+            for j in range(D):
+                for a in range(3):
+                    moment[j, a] = masses[j] * T[j, a, 6]
+            for j in range(D - 1, -1, -1):  # children come after their parents
+                if parent[j] >= 0:
+                    for a in range(3):
+                        moment[parent[j], a] += moment[j, a]
+        for j in range(D):
+            col = order[j]
+            ax0, ax1, ax2 = T[j, 0, 4], T[j, 1, 4], T[j, 2, 4]
+            o0, o1, o2 = T[j, 0, 5], T[j, 1, 5], T[j, 2, 5]
+            d0, d1, d2 = p_TO[0] - o0, p_TO[1] - o1, p_TO[2] - o2
+            v[0] = (ax1 * d2 - ax2 * d1) * sign[j]
+            v[1] = (ax2 * d0 - ax0 * d2) * sign[j]
+            v[2] = (ax0 * d1 - ax1 * d0) * sign[j]
+            for a in range(3):
+                Jp[i, a, col] = R_TS[0, a] * v[0] + R_TS[1, a] * v[1] + R_TS[2, a] * v[2]
+            if com_jacobian:
+                l0 = (moment[j, 0] - subtree_total[j] * o0) / total_mass
+                l1 = (moment[j, 1] - subtree_total[j] * o1) / total_mass
+                l2 = (moment[j, 2] - subtree_total[j] * o2) / total_mass
+                l0 -= chain[j] * (com_T[0] - o0)
+                l1 -= chain[j] * (com_T[1] - o1)
+                l2 -= chain[j] * (com_T[2] - o2)
+                w[0] = ax1 * l2 - ax2 * l1
+                w[1] = ax2 * l0 - ax0 * l2
+                w[2] = ax0 * l1 - ax1 * l0
+                for a in range(3):
+                    Jc[i, a, col] = R_TS[0, a] * w[0] + R_TS[1, a] * w[1] + R_TS[2, a] * w[2]
+            if angular_jacobian:
+                for a in range(3):
+                    Jw[i, a, col] = (R_TS[0, a] * ax0 + R_TS[1, a] * ax1 + R_TS[2, a] * ax2) * sign[
+                        j
+                    ]
+
+
+@cache
+def numba_kernel(function):
+    """``function`` compiled by numba (``njit``, cached on disk: the first compile takes
+    seconds, a later process loads it in ~0.1 s), or ``None`` without numba (the ``fast``
+    extra). Kernels are plain loops over numpy arrays, written beside the numpy code they
+    replace and tested equal to it."""
+    try:
+        import numba
+    except ImportError:
+        return None
+    try:
+        return numba.njit(cache=True, nogil=True)(function)
+    except RuntimeError:  # no writable cache location (a read-only install): per process
+        return numba.njit(nogil=True)(function)
+
+
+def compiled_kernel():
+    """The compiled kinematics kernel (:func:`numba_kernel` of the relative kinematics),
+    or ``None`` without numba."""
+    return numba_kernel(_relative_kernel)
+
+
 def weight_shift_task_from(
     rel: RelativeKinematics, jacobian: bool = True
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """``(dx, dy, s)`` ``(N, 3)`` and its Jacobian ``(N, 3, 19)`` from relative kinematics:
     ``s = 1 - (c·o)/(o·o)``, ``o`` the other sole's and ``c`` the CoM's ground projection."""
+    if rel.compiled and (not jacobian or rel.Jc is not None):
+        n = len(rel.p)
+        x, J = np.empty((n, 3)), np.empty((n, 3, _D)) if jacobian else _NO_JACOBIAN
+        jp = rel.Jp if jacobian else _NO_JACOBIAN
+        jc = rel.Jc if jacobian else _NO_JACOBIAN
+        numba_kernel(_weight_shift_kernel)(rel.p, rel.com, jp, jc, jacobian, x, J)
+        return x, (J if jacobian else None)
     o, c = rel.p[:, :2], rel.com[:, :2]
     oo = np.einsum("na,na->n", o, o)
     co = np.einsum("na,na->n", c, o)
@@ -380,6 +623,24 @@ def weight_shift_task_from(
     d_oo = 2.0 * np.einsum("naj,na->nj", jo, o)
     ds = -(d_co * oo[:, None] - co[:, None] * d_oo) / (oo**2)[:, None]
     return x, np.concatenate([jo, ds[:, None, :]], axis=1)
+
+
+def _weight_shift_kernel(p, com, Jp, Jc, jacobian, x, J):
+    """:func:`weight_shift_task_from` into ``x`` ``(N, 3)`` and ``J`` ``(N, 3, 19)``, one
+    pose at a time (compiled by :func:`numba_kernel`)."""
+    for i in range(p.shape[0]):
+        o0, o1, c0, c1 = p[i, 0], p[i, 1], com[i, 0], com[i, 1]
+        oo = o0 * o0 + o1 * o1
+        co = c0 * o0 + c1 * o1
+        x[i, 0], x[i, 1], x[i, 2] = o0, o1, 1.0 - co / oo
+        if not jacobian:
+            continue
+        for j in range(Jp.shape[2]):
+            jo0, jo1 = Jp[i, 0, j], Jp[i, 1, j]
+            d_co = (Jc[i, 0, j] * o0 + Jc[i, 1, j] * o1) + (jo0 * c0 + jo1 * c1)
+            d_oo = 2.0 * (jo0 * o0 + jo1 * o1)
+            J[i, 0, j], J[i, 1, j] = jo0, jo1
+            J[i, 2, j] = -(d_co * oo - co * d_oo) / (oo * oo)
 
 
 @cache
