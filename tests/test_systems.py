@@ -505,3 +505,48 @@ def test_planner_system_gives_the_library_planners_output(plant_and_model, step_
         q = traj.value(min(t, traj.end_time())).ravel()
         expected = q + comp.offsets(q, "left", support)
         np.testing.assert_allclose(out[:19], expected[perm], atol=1e-7)
+
+
+# --- the walk's plant and its parts -------------------------------------------------------
+def test_the_walk_plant_uses_point_contact_and_computes_outputs_only_when_asked():
+    """The walk's plant: point contact (the SDFs have no hydroelastic properties, so that is
+    what Drake's default falls back to, without a hydroelastic query per step) and output
+    ports computed when evaluated, not sampled (and so computed) at every step."""
+    from pydrake.multibody.plant import ContactModel
+
+    from drake_manifold.humanoid.systems.diagram import AddWalkPlant
+
+    builder = DiagramBuilder()
+    plant, _, model = AddWalkPlant(builder=builder, time_step=0.01)
+    assert plant.time_step() == 0.01
+    assert plant.get_contact_model() == ContactModel.kPoint
+    assert not plant.has_sampled_output_ports()
+    # The contact results are still there when asked for: the straight-legged robot with
+    # both soles 1 mm into the ground touches it with their eight corner spheres.
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(context)
+    set_pose(plant, plant_context, np.zeros(N), "left", RigidTransform([0, 0.04, -1e-3]))
+    contacts = plant.get_contact_results_output_port().Eval(plant_context)
+    assert contacts.num_point_pair_contacts() == 8
+
+
+def test_a_walk_without_pushes_has_no_push_source_and_one_with_pushes_has_one(step_planner):
+    """A walk built with no pushes leaves the plant's force input unconnected (no Python
+    source evaluated at every plant step); pushes add a push source; ``pushes=None``
+    exports the input."""
+    from drake_manifold.humanoid.systems.diagram import WalkStart, build_walk_diagram
+    from drake_manifold.humanoid.systems.disturbances import Push
+
+    start = WalkStart.default("left")
+    steps = random_footsteps(step_planner, 1, 0, start.stance_xy, start.other_xy, "left")
+    names = lambda diagram: {s.get_name() for s in diagram.GetSystems()}  # noqa: E731
+
+    diagram, handles = build_walk_diagram(step_planner, steps, pushes=())
+    assert handles.push_source is None and "push_source" not in names(diagram)
+    assert diagram.num_input_ports() == 0
+    diagram, handles = build_walk_diagram(step_planner, steps, pushes=[Push(0.5, (3.0, 0, 0))])
+    assert handles.push_source is not None and "push_source" in names(diagram)
+    diagram, handles = build_walk_diagram(step_planner, steps, pushes=None)
+    assert handles.push_source is None
+    assert diagram.GetInputPort("applied_spatial_force") is not None

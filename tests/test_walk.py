@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +20,7 @@ from drake_manifold.humanoid.planning.footsteps import footsteps_from_targets, r
 from drake_manifold.humanoid.planning.step_planner import StepPlanner
 from drake_manifold.humanoid.robot.model import actuator_joint_order, sole_frame
 from drake_manifold.humanoid.sim.scenario import WalkScenario
+from drake_manifold.humanoid.sim.settings import SIMULATION_PRESETS, SimulationSettings
 from drake_manifold.humanoid.sim.walk import (
     DEFAULT_HTML,
     DEFAULT_JSON,
@@ -203,3 +206,40 @@ def test_a_refused_step_stops_the_walk_and_is_reported(planner):
     # The first step landed before the refusal and is measured.
     assert summary["steps_completed"] == 1
     assert summary["foothold_errors_m"][0] <= FOOTHOLD_TOL
+
+
+def test_the_default_simulation_steps_at_10_ms_and_the_former_4_ms_is_the_fine_preset():
+    """A walk's default plant step is 10 ms; the former default, 4 ms SAP steps, stays
+    available by name (``--sim fine``) beside the first walks' 1 ms."""
+    assert SimulationSettings.default().time_step == 0.01
+    assert WalkScenario().simulation() == SimulationSettings.default()
+    fine = SimulationSettings.named("fine")
+    assert (fine.name, fine.time_step, fine.contact_approximation) == ("fine", 4e-3, "sap")
+    assert fine.fall_check_period == SimulationSettings.default().fall_check_period
+    assert list(SIMULATION_PRESETS) == ["default", "fine", "legacy"]
+    assert WalkScenario(sim="fine").simulation() == fine
+
+
+def _walk_bars_tool():
+    path = Path(__file__).resolve().parent.parent / "tools" / "walk_bars.py"
+    spec = importlib.util.spec_from_file_location("walk_bars_tool", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_walk_bars_judge_the_median_real_time_factor_of_the_default_settings():
+    """tools/walk_bars.py fails the default settings' walks below a median real-time factor
+    of 25 and passes them at or above it; the slower presets get no such bar."""
+    tool = _walk_bars_tool()
+    result = {"real_time_factor_median": 24.9, "bars": {"foothold_error_m": 0.01},
+              "passed": {"no_fall": True}}  # fmt: skip
+    slow = tool.real_time_factor_bar(result, "default")
+    assert slow["passed"] == {"no_fall": True, "real_time_factor_median": False}
+    assert slow["bars"]["real_time_factor_median"] == tool.REAL_TIME_FACTOR_BAR == 25.0
+    fast = tool.real_time_factor_bar(dict(result, real_time_factor_median=25.0), "default")
+    assert fast["passed"]["real_time_factor_median"] is True
+    legacy = tool.real_time_factor_bar(result, "legacy")
+    assert legacy["passed"] == {"no_fall": True}
+    assert legacy["bars"]["real_time_factor_median"] is None
+    assert result["passed"] == {"no_fall": True}  # the input is left as it was

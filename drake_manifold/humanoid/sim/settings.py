@@ -1,12 +1,13 @@
 """How a walk is simulated: :class:`SimulationSettings` (time step, contact, check periods).
 
-Two named presets:
+Three named presets:
 
 - ``"default"`` (:meth:`SimulationSettings.default`): the fast settings of every walk unless
-  asked otherwise;
+  asked otherwise (10 ms steps);
+- ``"fine"`` (:meth:`SimulationSettings.fine`): 4 ms steps, the default before the 10 ms one;
 - ``"legacy"`` (:meth:`SimulationSettings.legacy`): the settings of the first walks (1 ms
-  steps), kept so that both can be compared in one run (``drake-manifold bench walks``,
-  ``--sim legacy``).
+  steps), kept so that the presets can be compared in one run (``drake-manifold bench
+  walks``, ``--sim legacy``).
 
 docs/DESIGN.md §11.1-11.2 has the profile and the measurements behind the default.
 """
@@ -31,7 +32,8 @@ class SimulationSettings:
     time step and the contact approximation; the others change what is checked or drawn).
 
     Attributes:
-        name: the preset this came from (``"default"``, ``"legacy"``) or ``"custom"``.
+        name: the preset this came from (``"default"``, ``"fine"``, ``"legacy"``) or
+            ``"custom"``.
         time_step: the plant's discrete time step (s).
         contact_approximation: MultibodyPlant's ``discrete_contact_approximation`` (one of
             :data:`CONTACT_APPROXIMATIONS`).
@@ -43,7 +45,7 @@ class SimulationSettings:
     """
 
     name: str = "default"
-    time_step: float = 4e-3
+    time_step: float = 1e-2
     contact_approximation: str = "sap"
     fall_check_period: float = 0.05
     log_period: float = 0.02
@@ -64,8 +66,13 @@ class SimulationSettings:
 
     @classmethod
     def default(cls) -> SimulationSettings:
-        """The fast default: 4 ms SAP steps (a fall check every 0.05 s, as before)."""
+        """The fast default: 10 ms SAP steps (a fall check every 0.05 s, as before)."""
         return cls()
+
+    @classmethod
+    def fine(cls) -> SimulationSettings:
+        """The default before the 10 ms one: 4 ms SAP steps, a fall check every 0.05 s."""
+        return cls(name="fine", time_step=4e-3)
 
     @classmethod
     def legacy(cls) -> SimulationSettings:
@@ -74,8 +81,8 @@ class SimulationSettings:
 
     @classmethod
     def named(cls, name: str | SimulationSettings | None) -> SimulationSettings:
-        """A preset by name (``"default"`` or ``"legacy"``); settings pass through; None is
-        the default."""
+        """A preset by name (a :data:`SIMULATION_PRESETS` key: ``"default"``, ``"fine"`` or
+        ``"legacy"``); settings pass through; None is the default."""
         if name is None:
             return cls.default()
         if isinstance(name, SimulationSettings):
@@ -105,4 +112,4 @@ class SimulationSettings:
 
 
 #: Preset names and the constructor of each.
-SIMULATION_PRESETS = {"default": "default", "legacy": "legacy"}
+SIMULATION_PRESETS = {"default": "default", "fine": "fine", "legacy": "legacy"}

@@ -13,8 +13,8 @@ to a ``DiagramBuilder`` and wires them, keyword arguments only, like Drake's
                                           └──────────── plant_state ────────┘
                                                                    (+ SceneGraph, Meshcat)
 
-The plant is discrete (``time_step``, SAP contact) with the KHR-1HV of ``sdf/`` on the
-ground; its joints are PD servos (gains in the SDF) driven through
+The plant is discrete (``time_step``, SAP, point contact) with the KHR-1HV of ``sdf/`` on
+the ground; its joints are PD servos (gains in the SDF) driven through
 ``plant.get_desired_state_input_port(model)``. The walk starts in double support
 (:class:`WalkStart`): by default the first stance sole's centre at ``(0, +-0.04)`` and the
 other sole 8 cm beside it.
@@ -140,7 +140,8 @@ class WalkHandles:
             walk's initial state).
         end_time: the time (s) at which the walk is over (after the final hold).
         push_source: the :class:`~drake_manifold.humanoid.systems.disturbances.PushSource`, or
-            None (the diagram then exports ``applied_spatial_force``).
+            None when there are no pushes (with ``pushes=None`` the diagram exports
+            ``applied_spatial_force``).
     """
 
     plant: MultibodyPlant
@@ -197,8 +198,8 @@ def build_walk_diagram(
             :class:`~drake_manifold.humanoid.systems.planner.ManifoldStepPlanner`.
         pushes: torso pushes (:class:`~drake_manifold.humanoid.systems.disturbances.Push`) applied
             by a :class:`~drake_manifold.humanoid.systems.disturbances.PushSource` into the plant's
-            applied-spatial-force input. None: that input is exported instead as the
-            diagram's ``applied_spatial_force`` port (a list of
+            applied-spatial-force input; empty: no source and no force. None: that input is
+            exported instead as the diagram's ``applied_spatial_force`` port (a list of
             ``ExternallyAppliedSpatialForce``; leave it unconnected for no forces).
         contact_approximation: the plant's discrete contact approximation (``"sap"``,
             ``"similar"`` or ``"lagged"``; see
@@ -282,10 +283,21 @@ def AddWalkPlant(
     *, builder: DiagramBuilder, time_step: float = 1e-3, contact_approximation: str = "sap"
 ) -> tuple[MultibodyPlant, SceneGraph, ModelInstanceIndex]:
     """Add the walk's plant and scene graph to ``builder``: a discrete MultibodyPlant
-    (``time_step`` s, ``contact_approximation``) with the KHR-1HV on the ground, finalised.
+    (``time_step`` s, ``contact_approximation``, point contact, output ports computed when
+    evaluated) with the KHR-1HV on the ground, finalised.
     Returns ``(plant, scene_graph, model)``, ``model`` the robot's instance."""
     config = MultibodyPlantConfig(
-        time_step=time_step, discrete_contact_approximation=contact_approximation
+        time_step=time_step,
+        discrete_contact_approximation=contact_approximation,
+        # The SDFs declare no hydroelastic properties, so Drake's default
+        # "hydroelastic_with_fallback" ends in point contact anyway, after a hydroelastic
+        # query per step; "point" is the same contact without that query.
+        contact_model="point",
+        # Sampled output ports make every step compute every output (reaction forces,
+        # contact results) to store it; the walk reads only the state, so the outputs are
+        # computed when someone evaluates them (about 6 % of a plant step, docs/DESIGN.md
+        # §11.1).
+        use_sampled_output_ports=False,
     )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     model = add_khr1hv(plant)
@@ -351,9 +363,13 @@ def AddPushSource(
     """Add a :class:`~drake_manifold.humanoid.systems.disturbances.PushSource` of
     ``pushes`` into the plant's applied-spatial-force input and return it; with
     ``pushes=None``, export that input as the diagram's ``applied_spatial_force`` port
-    instead and return None."""
+    instead and return None. With no pushes (an empty sequence) nothing is added and the
+    input stays unconnected (no force), and None is returned: a source of no force would
+    still be evaluated in Python at every plant step."""
     if pushes is None:
         builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
+        return None
+    if len(pushes) == 0:
         return None
     push_source = builder.AddNamedSystem(
         "push_source", PushSource(plant=plant, model=model, pushes=pushes)
