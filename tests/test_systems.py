@@ -510,8 +510,9 @@ def test_planner_system_gives_the_library_planners_output(plant_and_model, step_
 # --- the walk's plant and its parts -------------------------------------------------------
 def test_the_walk_plant_uses_point_contact_and_computes_outputs_only_when_asked():
     """The walk's plant: point contact (the SDFs have no hydroelastic properties, so that is
-    what Drake's default falls back to, without a hydroelastic query per step) and output
-    ports computed when evaluated, not sampled (and so computed) at every step."""
+    what Drake's default falls back to, without a hydroelastic query per step), output
+    ports computed when evaluated, not sampled (and so computed) at every step, and a
+    contact as stiff at 10 ms steps as at 1 ms."""
     from pydrake.multibody.plant import ContactModel
 
     from drake_manifold.humanoid.systems.diagram import AddWalkPlant
@@ -521,6 +522,14 @@ def test_the_walk_plant_uses_point_contact_and_computes_outputs_only_when_asked(
     assert plant.time_step() == 0.01
     assert plant.get_contact_model() == ContactModel.kPoint
     assert not plant.has_sampled_output_ports()
+    # SAP's near-rigid threshold keeps the contact time scale of 1 ms steps (Drake's 1.0 at
+    # 1 ms), unless given.
+    assert plant.get_sap_near_rigid_threshold() == pytest.approx(0.1)
+    for time_step, given, expected in ((1e-3, None, 1.0), (4e-3, None, 0.25), (0.01, 0.5, 0.5)):
+        other, _, _ = AddWalkPlant(
+            builder=DiagramBuilder(), time_step=time_step, near_rigid_threshold=given
+        )
+        assert other.get_sap_near_rigid_threshold() == pytest.approx(expected)
     # The contact results are still there when asked for: the straight-legged robot with
     # both soles 1 mm into the ground touches it with their eight corner spheres.
     diagram = builder.Build()

@@ -15,6 +15,7 @@ from screenshots import (
     screenshot,
 )
 
+from drake_manifold.errors import InputError
 from drake_manifold.evaluation.bars import WALK_FOOTHOLD_ERROR_BAR_M, WALK_PLANNING_TIME_BAR_S
 from drake_manifold.humanoid.planning.footsteps import footsteps_from_targets, random_footsteps
 from drake_manifold.humanoid.planning.step_planner import StepPlanner
@@ -97,7 +98,7 @@ def test_short_walk_does_not_fall_and_lands_on_target(short_walk):
         c, s = np.cos(yaw), np.sin(yaw)
         offset = np.asarray(step["target_world_m"]) - [x, y]
         relative = np.array([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
-        # The sole's small tilt (under 1 mrad with 4 ms steps) is left out of ``relative``.
+        # The sole's small tilt (well under 1 mrad) is left out of ``relative``.
         np.testing.assert_allclose(step["target_in_stance_m"], relative, atol=5e-5)
 
 
@@ -215,6 +216,12 @@ def test_the_default_simulation_steps_at_10_ms_and_the_former_4_ms_is_the_fine_p
     assert WalkScenario().simulation() == SimulationSettings.default()
     fine = SimulationSettings.named("fine")
     assert (fine.name, fine.time_step, fine.contact_approximation) == ("fine", 4e-3, "sap")
+    # The former default had Drake's near-rigid threshold; 10 ms steps keep 1 ms contact.
+    assert fine.near_rigid_threshold == SimulationSettings.legacy().near_rigid_threshold == 1.0
+    assert SimulationSettings.default().near_rigid_threshold == 0.1
+    assert SimulationSettings.default().to_json()["near_rigid_threshold"] == 0.1
+    with pytest.raises(InputError, match=r"near_rigid_threshold must be a number in \[0, 1\]"):
+        SimulationSettings(near_rigid_threshold=2.0)
     assert fine.fall_check_period == SimulationSettings.default().fall_check_period
     assert list(SIMULATION_PRESETS) == ["default", "fine", "legacy"]
     assert WalkScenario(sim="fine").simulation() == fine

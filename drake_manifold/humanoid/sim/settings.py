@@ -37,6 +37,10 @@ class SimulationSettings:
         time_step: the plant's discrete time step (s).
         contact_approximation: MultibodyPlant's ``discrete_contact_approximation`` (one of
             :data:`CONTACT_APPROXIMATIONS`).
+        near_rigid_threshold: SAP's near-rigid threshold (MultibodyPlant's
+            ``sap_near_rigid_threshold``, in [0, 1]): SAP softens a contact stiffer than its
+            step resolves to a time scale of about this times ``time_step``; 0.1 at 10 ms
+            keeps the contact of the 1 ms steps (1.0: Drake's default).
         fall_check_period: how often the simulation loop checks for a fall (s); a fall is
             detected at most this late.
         log_period: period of the plant-state log (the CoM trace, tilt and height, s).
@@ -47,6 +51,7 @@ class SimulationSettings:
     name: str = "default"
     time_step: float = 1e-2
     contact_approximation: str = "sap"
+    near_rigid_threshold: float = 0.1
     fall_check_period: float = 0.05
     log_period: float = 0.02
     publish_period: float = 1.0 / 32.0
@@ -56,6 +61,9 @@ class SimulationSettings:
             value = getattr(self, key)
             if not isinstance(value, (int, float)) or not value > 0 or value != value:
                 raise InputError(f"simulation {key} must be a positive number (s), got {value!r}")
+        beta = self.near_rigid_threshold
+        if not isinstance(beta, (int, float)) or not 0.0 <= beta <= 1.0:
+            raise InputError(f"near_rigid_threshold must be a number in [0, 1], got {beta!r}")
         if self.contact_approximation not in CONTACT_APPROXIMATIONS:
             raise InputError(
                 f"contact_approximation must be one of {CONTACT_APPROXIMATIONS}, got "
@@ -66,18 +74,21 @@ class SimulationSettings:
 
     @classmethod
     def default(cls) -> SimulationSettings:
-        """The fast default: 10 ms SAP steps (a fall check every 0.05 s, as before)."""
+        """The fast default: 10 ms SAP steps with the contact of 1 ms steps (near-rigid
+        threshold 0.1), a fall check every 0.05 s."""
         return cls()
 
     @classmethod
     def fine(cls) -> SimulationSettings:
-        """The default before the 10 ms one: 4 ms SAP steps, a fall check every 0.05 s."""
-        return cls(name="fine", time_step=4e-3)
+        """The default before the 10 ms one: 4 ms SAP steps (Drake's near-rigid threshold
+        1.0), a fall check every 0.05 s."""
+        return cls(name="fine", time_step=4e-3, near_rigid_threshold=1.0)
 
     @classmethod
     def legacy(cls) -> SimulationSettings:
-        """The first walks' settings: 1 ms SAP steps, a fall check every 0.05 s."""
-        return cls(name="legacy", time_step=1e-3, fall_check_period=0.05)
+        """The first walks' settings: 1 ms SAP steps (Drake's near-rigid threshold 1.0), a
+        fall check every 0.05 s."""
+        return cls(name="legacy", time_step=1e-3, near_rigid_threshold=1.0, fall_check_period=0.05)
 
     @classmethod
     def named(cls, name: str | SimulationSettings | None) -> SimulationSettings:
@@ -105,6 +116,7 @@ class SimulationSettings:
             "name": data["name"],
             "time_step_s": data["time_step"],
             "contact_approximation": data["contact_approximation"],
+            "near_rigid_threshold": data["near_rigid_threshold"],
             "fall_check_period_s": data["fall_check_period"],
             "log_period_s": data["log_period"],
             "publish_period_s": data["publish_period"],

@@ -176,6 +176,7 @@ def build_walk_diagram(
     pushes: Sequence[Push] | None = None,
     reactive: bool = False,
     contact_approximation: str = "sap",
+    near_rigid_threshold: float | None = None,
 ) -> tuple[Diagram, WalkHandles]:
     """Build the walk diagram: plant (discrete SAP, ground contact), planner, footstep source.
 
@@ -204,6 +205,7 @@ def build_walk_diagram(
         contact_approximation: the plant's discrete contact approximation (``"sap"``,
             ``"similar"`` or ``"lagged"``; see
             :class:`~drake_manifold.humanoid.sim.settings.SimulationSettings`).
+        near_rigid_threshold: SAP's near-rigid threshold (see :func:`AddWalkPlant`).
 
     Returns:
         ``(diagram, handles)``; ``diagram.CreateDefaultContext()`` is the initial state (the
@@ -222,7 +224,10 @@ def build_walk_diagram(
 
     builder = DiagramBuilder()
     plant, scene_graph, model = AddWalkPlant(
-        builder=builder, time_step=time_step, contact_approximation=contact_approximation
+        builder=builder,
+        time_step=time_step,
+        contact_approximation=contact_approximation,
+        near_rigid_threshold=near_rigid_threshold,
     )
     q_initial = SetInitialPose(plant=plant, model=model, planner=planner, start=start)
     source, step_planner = AddStepPlanner(
@@ -280,15 +285,28 @@ def build_walk_diagram(
 
 
 def AddWalkPlant(
-    *, builder: DiagramBuilder, time_step: float = 1e-3, contact_approximation: str = "sap"
+    *,
+    builder: DiagramBuilder,
+    time_step: float = 1e-3,
+    contact_approximation: str = "sap",
+    near_rigid_threshold: float | None = None,
 ) -> tuple[MultibodyPlant, SceneGraph, ModelInstanceIndex]:
     """Add the walk's plant and scene graph to ``builder``: a discrete MultibodyPlant
     (``time_step`` s, ``contact_approximation``, point contact, output ports computed when
     evaluated) with the KHR-1HV on the ground, finalised.
+
+    ``near_rigid_threshold`` is SAP's (in [0, 1]): SAP softens a contact stiffer than its
+    step resolves to a time scale of about this times ``time_step``. None: ``min(1, 1 ms /
+    time_step)``, the time scale of 1 ms steps with Drake's default 1.0 (0.1 at 10 ms).
     Returns ``(plant, scene_graph, model)``, ``model`` the robot's instance."""
+    if near_rigid_threshold is None:
+        near_rigid_threshold = min(1.0, 1e-3 / time_step)
     config = MultibodyPlantConfig(
         time_step=time_step,
         discrete_contact_approximation=contact_approximation,
+        # With Drake's 1.0 a 10 ms step makes the soles' contact soft: the stance sole sinks
+        # 1.9 mm and rolls about 3 degrees on its edge spheres (0.2 mm and flat at 1 ms).
+        sap_near_rigid_threshold=float(near_rigid_threshold),
         # The SDFs declare no hydroelastic properties, so Drake's default
         # "hydroelastic_with_fallback" ends in point contact anyway, after a hydroelastic
         # query per step; "point" is the same contact without that query.
