@@ -29,7 +29,8 @@ CONTACT_APPROXIMATIONS = ("sap", "similar", "lagged")
 @dataclass(frozen=True)
 class SimulationSettings:
     """Settings of a walk's simulation (they change the simulated motion only through the
-    time step and the contact approximation; the others change what is checked or drawn).
+    time step, the contact approximation and the near-rigid threshold; the others change
+    what is checked or drawn).
 
     Attributes:
         name: the preset this came from (``"default"``, ``"fine"``, ``"legacy"``) or
