@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,11 +15,13 @@ from screenshots import (
     screenshot,
 )
 
+from drake_manifold.errors import InputError
 from drake_manifold.evaluation.bars import WALK_FOOTHOLD_ERROR_BAR_M, WALK_PLANNING_TIME_BAR_S
 from drake_manifold.humanoid.planning.footsteps import footsteps_from_targets, random_footsteps
 from drake_manifold.humanoid.planning.step_planner import StepPlanner
 from drake_manifold.humanoid.robot.model import actuator_joint_order, sole_frame
 from drake_manifold.humanoid.sim.scenario import WalkScenario
+from drake_manifold.humanoid.sim.settings import SIMULATION_PRESETS, SimulationSettings
 from drake_manifold.humanoid.sim.walk import (
     DEFAULT_HTML,
     DEFAULT_JSON,
@@ -94,7 +98,7 @@ def test_short_walk_does_not_fall_and_lands_on_target(short_walk):
         c, s = np.cos(yaw), np.sin(yaw)
         offset = np.asarray(step["target_world_m"]) - [x, y]
         relative = np.array([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
-        # The sole's small tilt (under 1 mrad with 4 ms steps) is left out of ``relative``.
+        # The sole's small tilt (well under 1 mrad) is left out of ``relative``.
         np.testing.assert_allclose(step["target_in_stance_m"], relative, atol=5e-5)
 
 
@@ -203,3 +207,46 @@ def test_a_refused_step_stops_the_walk_and_is_reported(planner):
     # The first step landed before the refusal and is measured.
     assert summary["steps_completed"] == 1
     assert summary["foothold_errors_m"][0] <= FOOTHOLD_TOL
+
+
+def test_the_default_simulation_steps_at_10_ms_and_the_former_4_ms_is_the_fine_preset():
+    """A walk's default plant step is 10 ms; the former default, 4 ms SAP steps, stays
+    available by name (``--sim fine``) beside the first walks' 1 ms."""
+    assert SimulationSettings.default().time_step == 0.01
+    assert WalkScenario().simulation() == SimulationSettings.default()
+    fine = SimulationSettings.named("fine")
+    assert (fine.name, fine.time_step, fine.contact_approximation) == ("fine", 4e-3, "sap")
+    # The former default had Drake's near-rigid threshold; 10 ms steps keep 1 ms contact.
+    assert fine.near_rigid_threshold == SimulationSettings.legacy().near_rigid_threshold == 1.0
+    assert SimulationSettings.default().near_rigid_threshold == 0.1
+    assert SimulationSettings.default().to_json()["near_rigid_threshold"] == 0.1
+    with pytest.raises(InputError, match=r"near_rigid_threshold must be a number in \[0, 1\]"):
+        SimulationSettings(near_rigid_threshold=2.0)
+    assert fine.fall_check_period == SimulationSettings.default().fall_check_period
+    assert list(SIMULATION_PRESETS) == ["default", "fine", "legacy"]
+    assert WalkScenario(sim="fine").simulation() == fine
+
+
+def _walk_bars_tool():
+    path = Path(__file__).resolve().parent.parent / "tools" / "walk_bars.py"
+    spec = importlib.util.spec_from_file_location("walk_bars_tool", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_walk_bars_judge_the_median_real_time_factor_of_the_default_settings():
+    """tools/walk_bars.py fails the default settings' walks below a median real-time factor
+    of 25 and passes them at or above it; the slower presets get no such bar."""
+    tool = _walk_bars_tool()
+    result = {"real_time_factor_median": 24.9, "bars": {"foothold_error_m": 0.01},
+              "passed": {"no_fall": True}}  # fmt: skip
+    slow = tool.real_time_factor_bar(result, "default")
+    assert slow["passed"] == {"no_fall": True, "real_time_factor_median": False}
+    assert slow["bars"]["real_time_factor_median"] == tool.REAL_TIME_FACTOR_BAR == 25.0
+    fast = tool.real_time_factor_bar(dict(result, real_time_factor_median=25.0), "default")
+    assert fast["passed"]["real_time_factor_median"] is True
+    legacy = tool.real_time_factor_bar(result, "legacy")
+    assert legacy["passed"] == {"no_fall": True}
+    assert legacy["bars"]["real_time_factor_median"] is None
+    assert result["passed"] == {"no_fall": True}  # the input is left as it was

@@ -13,8 +13,8 @@ to a ``DiagramBuilder`` and wires them, keyword arguments only, like Drake's
                                           └──────────── plant_state ────────┘
                                                                    (+ SceneGraph, Meshcat)
 
-The plant is discrete (``time_step``, SAP contact) with the KHR-1HV of ``sdf/`` on the
-ground; its joints are PD servos (gains in the SDF) driven through
+The plant is discrete (``time_step``, SAP, point contact) with the KHR-1HV of ``sdf/`` on
+the ground; its joints are PD servos (gains in the SDF) driven through
 ``plant.get_desired_state_input_port(model)``. The walk starts in double support
 (:class:`WalkStart`): by default the first stance sole's centre at ``(0, +-0.04)`` and the
 other sole 8 cm beside it.
@@ -140,7 +140,8 @@ class WalkHandles:
             walk's initial state).
         end_time: the time (s) at which the walk is over (after the final hold).
         push_source: the :class:`~drake_manifold.humanoid.systems.disturbances.PushSource`, or
-            None (the diagram then exports ``applied_spatial_force``).
+            None when there are no pushes (with ``pushes=None`` the diagram exports
+            ``applied_spatial_force``).
     """
 
     plant: MultibodyPlant
@@ -175,6 +176,7 @@ def build_walk_diagram(
     pushes: Sequence[Push] | None = None,
     reactive: bool = False,
     contact_approximation: str = "sap",
+    near_rigid_threshold: float | None = None,
 ) -> tuple[Diagram, WalkHandles]:
     """Build the walk diagram: plant (discrete SAP, ground contact), planner, footstep source.
 
@@ -197,12 +199,13 @@ def build_walk_diagram(
             :class:`~drake_manifold.humanoid.systems.planner.ManifoldStepPlanner`.
         pushes: torso pushes (:class:`~drake_manifold.humanoid.systems.disturbances.Push`) applied
             by a :class:`~drake_manifold.humanoid.systems.disturbances.PushSource` into the plant's
-            applied-spatial-force input. None: that input is exported instead as the
-            diagram's ``applied_spatial_force`` port (a list of
+            applied-spatial-force input; empty: no source and no force. None: that input is
+            exported instead as the diagram's ``applied_spatial_force`` port (a list of
             ``ExternallyAppliedSpatialForce``; leave it unconnected for no forces).
         contact_approximation: the plant's discrete contact approximation (``"sap"``,
             ``"similar"`` or ``"lagged"``; see
             :class:`~drake_manifold.humanoid.sim.settings.SimulationSettings`).
+        near_rigid_threshold: SAP's near-rigid threshold (see :func:`AddWalkPlant`).
 
     Returns:
         ``(diagram, handles)``; ``diagram.CreateDefaultContext()`` is the initial state (the
@@ -221,7 +224,10 @@ def build_walk_diagram(
 
     builder = DiagramBuilder()
     plant, scene_graph, model = AddWalkPlant(
-        builder=builder, time_step=time_step, contact_approximation=contact_approximation
+        builder=builder,
+        time_step=time_step,
+        contact_approximation=contact_approximation,
+        near_rigid_threshold=near_rigid_threshold,
     )
     q_initial = SetInitialPose(plant=plant, model=model, planner=planner, start=start)
     source, step_planner = AddStepPlanner(
@@ -279,13 +285,37 @@ def build_walk_diagram(
 
 
 def AddWalkPlant(
-    *, builder: DiagramBuilder, time_step: float = 1e-3, contact_approximation: str = "sap"
+    *,
+    builder: DiagramBuilder,
+    time_step: float = 1e-3,
+    contact_approximation: str = "sap",
+    near_rigid_threshold: float | None = None,
 ) -> tuple[MultibodyPlant, SceneGraph, ModelInstanceIndex]:
     """Add the walk's plant and scene graph to ``builder``: a discrete MultibodyPlant
-    (``time_step`` s, ``contact_approximation``) with the KHR-1HV on the ground, finalised.
+    (``time_step`` s, ``contact_approximation``, point contact, output ports computed when
+    evaluated) with the KHR-1HV on the ground, finalised.
+
+    ``near_rigid_threshold`` is SAP's (in [0, 1]): SAP softens a contact stiffer than its
+    step resolves to a time scale of about this times ``time_step``. None: ``min(1, 1 ms /
+    time_step)``, the time scale of 1 ms steps with Drake's default 1.0 (0.1 at 10 ms).
     Returns ``(plant, scene_graph, model)``, ``model`` the robot's instance."""
+    if near_rigid_threshold is None:
+        near_rigid_threshold = min(1.0, 1e-3 / time_step)
     config = MultibodyPlantConfig(
-        time_step=time_step, discrete_contact_approximation=contact_approximation
+        time_step=time_step,
+        discrete_contact_approximation=contact_approximation,
+        # With Drake's 1.0 a 10 ms step makes the soles' contact soft: the stance sole sinks
+        # 1.9 mm and rolls about 3 degrees on its edge spheres (0.2 mm and flat at 1 ms).
+        sap_near_rigid_threshold=float(near_rigid_threshold),
+        # The SDFs declare no hydroelastic properties, so Drake's default
+        # "hydroelastic_with_fallback" ends in point contact anyway, after a hydroelastic
+        # query per step; "point" is the same contact without that query.
+        contact_model="point",
+        # Sampled output ports make every step compute every output (reaction forces,
+        # contact results) to store it; the walk reads only the state, so the outputs are
+        # computed when someone evaluates them (about 6 % of a plant step, docs/DESIGN.md
+        # §11.1).
+        use_sampled_output_ports=False,
     )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     model = add_khr1hv(plant)
@@ -351,9 +381,13 @@ def AddPushSource(
     """Add a :class:`~drake_manifold.humanoid.systems.disturbances.PushSource` of
     ``pushes`` into the plant's applied-spatial-force input and return it; with
     ``pushes=None``, export that input as the diagram's ``applied_spatial_force`` port
-    instead and return None."""
+    instead and return None. With no pushes (an empty sequence) nothing is added and the
+    input stays unconnected (no force), and None is returned: a source of no force would
+    still be evaluated in Python at every plant step."""
     if pushes is None:
         builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
+        return None
+    if len(pushes) == 0:
         return None
     push_source = builder.AddNamedSystem(
         "push_source", PushSource(plant=plant, model=model, pushes=pushes)
