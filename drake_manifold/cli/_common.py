@@ -99,7 +99,8 @@ def add_sim(parser: argparse.ArgumentParser) -> None:
         "--sim",
         choices=list(SIMULATION_PRESETS),
         default=None,
-        help="simulation settings: default (4 ms steps) or legacy (the first walks' 1 ms)",
+        help="simulation settings: default (10 ms steps), fine (the former 4 ms) or legacy "
+        "(the first walks' 1 ms)",
     )
 
 

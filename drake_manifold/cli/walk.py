@@ -97,7 +97,7 @@ def add_steering(walk: argparse.ArgumentParser) -> None:
         default=[],
         metavar="T:FX,FY,FZ[:DURATION]",
         help="a torso push at T s with force (FX, FY, FZ) N (world), 0.1 s unless given; "
-        "it lasts at least one simulation step (4 ms unless --sim says otherwise) and ends by the "
+        "it lasts at least one simulation step (10 ms unless --sim says otherwise) and ends by the "
         "walk's end; repeatable",
     )
     walk.add_argument(

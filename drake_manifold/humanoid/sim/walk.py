@@ -313,6 +313,7 @@ def walk_diagram(
         log_period=sim.log_period,
         publish_period=sim.publish_period,
         contact_approximation=sim.contact_approximation,
+        near_rigid_threshold=sim.near_rigid_threshold,
     )
 
 
