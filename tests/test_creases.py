@@ -168,14 +168,16 @@ def test_learn_manifold_warns_across_a_crease(joint_limit):
     assert smooth.metadata["active_sets"]["n_active_sets"] == 2
 
 
-def test_an_exit_just_outside_the_limit_is_polished_onto_it():
-    # SNOPT reports success here 1e-8 rad below the limit, above the re-check's tolerance.
+def test_an_exit_just_outside_the_limit_ends_exactly_on_it():
+    # SNOPT stops here 1e-8 rad below the limit, above the re-check's tolerance: the pose is
+    # either polished onto the limit or IPOPT's, which runs without bound relaxation for a
+    # skill that re-checks to 1e-9 (docs/DESIGN.md §9); either way it is on the limit.
     skill = ArmJointLimitSkill()
     q_start = skill.solve(np.array([1.78941079, 0.35604918])).raise_if_failed().q
     result = skill.solve(np.array([1.75554, 0.37068]), q_init=q_start).raise_if_failed()
     assert result.details["active_set"] == ["joint1_lower"]
     assert result.constraint_violation <= 1e-12 and result.details["kkt_residual"] < 1e-9
-    assert "polished" in result.status
+    assert "polished" in result.status or result.solver == "ipopt"
 
 
 def test_keep_out_margin_gradients_match_differences():
