@@ -1,17 +1,15 @@
 """A 7-DoF arm skill as a user writes it for a robot of their own: the arm comes from a URDF
-with STL meshes and a mimic gripper (``tests/robots/arm7_description``), loaded with
+with STL meshes and a mimic gripper (shipped as ``models_dir() / "seven_dof_arm"``), loaded with
 :func:`drake_manifold.io.add_robot_file`; the task is the hand's position (d = 3) in a box in
 front of the robot, under a weighted posture cost and the URDF's joint limits."""
-
-from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from drake_manifold import DrakeIKSkill, TaskRegion
-from drake_manifold.io import add_robot_file
+from drake_manifold.io import add_robot_file, models_dir
 
-PACKAGE = Path(__file__).parent / "robots" / "arm7_description"
+PACKAGE = models_dir() / "seven_dof_arm"
 
 
 class SevenDofReach(DrakeIKSkill):
@@ -25,8 +23,8 @@ class SevenDofReach(DrakeIKSkill):
         plant = MultibodyPlant(0.0)
         add_robot_file(
             plant,
-            PACKAGE / "urdf" / "arm7.urdf",
-            package_paths={"arm7_description": PACKAGE},
+            PACKAGE / "urdf" / "seven_dof_arm.urdf",
+            package_paths={"seven_dof_arm": PACKAGE},
             weld_base="base_link",
             locked_joints=["finger_left_joint"],
         )

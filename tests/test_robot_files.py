@@ -13,11 +13,11 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.io import RobotFileWarning, add_robot_file, read_stl
+from drake_manifold.io import RobotFileWarning, add_robot_file, models_dir, read_stl
 
-PACKAGE = Path(__file__).parent / "robots" / "arm7_description"
-URDF = PACKAGE / "urdf" / "arm7.urdf"
-PACKAGES = {"arm7_description": PACKAGE}
+PACKAGE = models_dir() / "seven_dof_arm"
+URDF = PACKAGE / "urdf" / "seven_dof_arm.urdf"
+PACKAGES = {"seven_dof_arm": PACKAGE}
 
 
 def scene_plant():
@@ -31,7 +31,7 @@ def test_plain_parser_refuses_the_stl_collision_meshes():
     SceneGraph is attached (the reason the loader converts them)."""
     plant = scene_plant()
     parser = Parser(plant)
-    parser.package_map().Add("arm7_description", str(PACKAGE))
+    parser.package_map().Add("seven_dof_arm", str(PACKAGE))
     with pytest.raises(RuntimeError, match="stl"):
         parser.AddModels(str(URDF))
 
@@ -78,10 +78,10 @@ def test_kept_mimic_joint_is_noted_and_no_scene_graph_needs_no_conversion(tmp_pa
 @pytest.mark.parametrize(
     "kwargs, error, match",
     [
-        ({}, InputError, "package 'arm7_description'.*package_paths"),
+        ({}, InputError, "package 'seven_dof_arm'.*package_paths"),
         ({"package_paths": PACKAGES, "locked_joints": ["elbow"]}, InputError, "no joint 'elbow'"),
         ({"package_paths": PACKAGES, "weld_base": "pedestal"}, InputError, "no link 'pedestal'"),
-        ({"package_paths": {"arm7_description": "/nonexistent"}}, InputError, "no such folder"),
+        ({"package_paths": {"seven_dof_arm": "/nonexistent"}}, InputError, "no such folder"),
         (
             {"package_paths": PACKAGES, "locked_joints": {"joint1": float("nan")}},
             InputError,
@@ -127,7 +127,7 @@ def test_view_takes_package_paths_and_a_weld(tmp_path, capsys, monkeypatch):
     argv = ["view", str(URDF), "--html", str(html), "--weld", "base_link"]
     assert main(argv) == 1
     assert "--package NAME=FOLDER" in capsys.readouterr().err
-    assert main([*argv, "--package", f"arm7_description={PACKAGE}"]) == 0
+    assert main([*argv, "--package", f"seven_dof_arm={PACKAGE}"]) == 0
     warning_lines = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
     assert len(warning_lines) == 1 and warning_lines[0].startswith("drake-manifold: warning: ")
     assert "RobotFileWarning" in warning_lines[0]

@@ -1,46 +1,46 @@
 <?xml version="1.0"?>
-<!-- A 7-DoF test arm as public robot descriptions write it: STL meshes behind package:// URIs, a
+<!-- A 7-DoF example arm as public robot descriptions write it: STL meshes behind package:// URIs, a
      two-finger gripper whose right finger mimics the left, and tags Drake does not read. -->
-<robot name="arm7">
+<robot name="seven_dof_arm">
   <link name="base_link">
     <inertial><origin xyz="0 0 0.15"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></collision>
   </link>
   <link name="link1">
     <inertial><origin xyz="0 0 0.15"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></collision>
   </link>
   <link name="link2">
     <inertial><origin xyz="0 0 0.15"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></collision>
   </link>
   <link name="link3">
     <inertial><origin xyz="0 0 0.15"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></collision>
   </link>
   <link name="link4">
     <inertial><origin xyz="0 0 0.15"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></collision>
   </link>
   <link name="link5">
     <inertial><origin xyz="0 0 0.15"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></collision>
   </link>
   <link name="link6">
     <inertial><origin xyz="0 0 0.15"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></collision>
   </link>
   <link name="link7">
     <inertial><origin xyz="0 0 0.15"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://arm7_description/meshes/link.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.15"/><geometry><mesh filename="package://seven_dof_arm/meshes/link.stl"/></geometry></collision>
   </link>
   <joint name="joint1" type="revolute">
     <parent link="base_link"/><child link="link1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
@@ -72,13 +72,13 @@
   </joint>
   <link name="finger_left">
     <inertial><origin xyz="0 0 0.025"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.025"/><geometry><mesh filename="package://arm7_description/meshes/finger.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.025"/><geometry><mesh filename="package://arm7_description/meshes/finger.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.025"/><geometry><mesh filename="package://seven_dof_arm/meshes/finger.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.025"/><geometry><mesh filename="package://seven_dof_arm/meshes/finger.stl"/></geometry></collision>
   </link>
   <link name="finger_right">
     <inertial><origin xyz="0 0 0.025"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.025"/><geometry><mesh filename="package://arm7_description/meshes/finger.stl"/></geometry></visual>
-    <collision><origin xyz="0 0 0.025"/><geometry><mesh filename="package://arm7_description/meshes/finger.stl"/></geometry></collision>
+    <visual><origin xyz="0 0 0.025"/><geometry><mesh filename="package://seven_dof_arm/meshes/finger.stl"/></geometry></visual>
+    <collision><origin xyz="0 0 0.025"/><geometry><mesh filename="package://seven_dof_arm/meshes/finger.stl"/></geometry></collision>
   </link>
   <joint name="finger_left_joint" type="prismatic">
     <parent link="link7"/><child link="finger_left"/><origin xyz="0 0.02 0.3"/><axis xyz="0 1 0"/>
