@@ -3,8 +3,9 @@
 - :func:`grid_goal_paths` / :func:`make_demos`: optimal demos along goal paths (each
   warm-started along itself), by default the rows of a task-space grid over the region;
 - :func:`learn_manifold`: subsample, neighbourhood graph, model selection (or a refit with
-  given hyper-parameters), fit; returns a :class:`~drake_manifold.planning.manifold.SkillManifold`
-  bound to its skill.
+  given hyper-parameters), fit, and the sensitivity chart of the training poses
+  (:func:`fit_manifold_chart`, the default planner's); returns a
+  :class:`~drake_manifold.planning.manifold.SkillManifold` bound to its skill.
 
 The evaluation protocol on a learnt manifold is ``drake_manifold.evaluate_manifold``; the
 figures are in :mod:`drake_manifold.visualization.figures`. The arm and humanoid experiments
@@ -14,12 +15,15 @@ are thin users of this chain.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from drake_manifold.errors import DrakeManifoldError, InputError
+from drake_manifold.baselines.skill import one_active_set
+from drake_manifold.errors import DrakeManifoldError, InputError, OptimiserFailure
+from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
 from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhood_graph
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.learning.selection import select_model
@@ -103,7 +107,9 @@ class LearnSettings:
     ``n_rbf_grid`` × ``reg_grid`` × ``rbf_scale_grid`` by held-out error (``test_fraction``
     of the pairs), ``n_restarts`` restarts of ``n_iter`` sweeps, seed ``model_seed`` (None:
     ``seed``). Manifold: ``n_via`` via points per path, queries warn beyond
-    ``warn_distance`` outside the region (task units).
+    ``warn_distance`` outside the region (task units). ``chart``: also fit the sensitivity
+    chart of the training poses (``2 d`` warm-started solves per pose), whose geodesic is
+    then the manifold's default planner (docs/DESIGN.md §14).
     """
 
     n_train: int | None = None
@@ -119,6 +125,7 @@ class LearnSettings:
     model_seed: int | None = None
     n_via: int = 30
     warn_distance: float = 0.0
+    chart: bool = True
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -224,7 +231,9 @@ def learn_manifold(
     selection table (``"selection"``, empty with ``hyper``), the chosen hyper-parameters
     (``"selected"``), ``"learn_time_s"``, the settings (``"learn_settings"``), for a
     skill with ``constraint_margins`` the demos' active sets and where they switch
-    (``"active_sets"``, see :func:`diagnose_active_sets`) and ``metadata``.
+    (``"active_sets"``, see :func:`diagnose_active_sets`), the sensitivity chart's
+    provenance or why there is none (``"chart"``, :func:`fit_manifold_chart`; with
+    ``settings.chart``) and ``metadata``.
     """
     settings = (selection or LearnSettings()).check()
     check_demos_for(demos, skill)
@@ -245,6 +254,9 @@ def learn_manifold(
         "train_error": float(model.train_error_),
         "test_error": float(model.test_error_),
     }
+    chart, chart_info = (None, {"left_out": "not asked for (LearnSettings.chart=False)"})
+    if settings.chart:
+        chart, chart_info = fit_manifold_chart(skill, train, settings.seed)
     return SkillManifold(
         model,
         train.q,
@@ -262,10 +274,53 @@ def learn_manifold(
             "learn_time_s": learn_time,
             "learn_settings": settings.to_dict(),
             **({} if creases is None else {"active_sets": creases.describe(labels=False)}),
+            "chart": chart_info,
             **(metadata or {}),
         },
         skill=skill,
+        chart=chart,
     )
+
+
+def fit_manifold_chart(
+    skill: Skill, train: DemoSet, seed: int = 0
+) -> tuple[SensitivityChart | None, dict]:
+    """The :class:`~drake_manifold.learning.chart.SensitivityChart` of the training poses with
+    their exact sensitivities ``dq*/dx``
+    (:func:`~drake_manifold.learning.chart.demo_sensitivities`, ``2 d`` warm-started solves
+    per pose), on the poses of the most frequent active set
+    (:func:`~drake_manifold.baselines.skill.one_active_set`). Returns ``(chart, info)``:
+    ``info`` JSON-ready (poses, poses left out on other active sets, fit time). A skill
+    that cannot give its sensitivities (a failed solve) or whose ``task_map`` is not
+    batched ``(N, D) -> (N, d)`` gets ``(None, {"left_out": why})`` and a one-line
+    :class:`UserWarning`: its manifold plans with the LSML geodesic."""
+    start = time.perf_counter()
+    chart_train = one_active_set(skill, train)
+    try:
+        probe = np.asarray(skill.task_map(chart_train.q[:2]))
+        if probe.shape != (min(2, len(chart_train)), skill.task_dim):
+            raise InputError(
+                f"its task_map returns {probe.shape} for 2 poses, not (2, {skill.task_dim}): "
+                "the chart geodesic needs a batched task map"
+            )
+        chart = SensitivityChart(skill.task_map, random_state=seed)
+        chart.fit(chart_train, demo_sensitivities(skill, chart_train))
+    except (OptimiserFailure, InputError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        warnings.warn(
+            f"{skill.name}: no sensitivity chart ({reason}); the manifold plans with the "
+            "LSML geodesic",
+            UserWarning,
+            stacklevel=3,
+        )
+        return None, {"left_out": reason}
+    return chart, {
+        "poses": len(chart_train),
+        "other_active_set_poses": int(chart_train.metadata.get("other_active_set_poses", 0)),
+        "epsilon": chart.epsilon_,
+        "held_out_rmse_rad": chart.held_out_rmse_,
+        "fit_time_s": time.perf_counter() - start,
+    }
 
 
 def diagnose_active_sets(
@@ -348,6 +403,7 @@ __all__ = [
     "LearnSettings",
     "check_demos_for",
     "diagnose_active_sets",
+    "fit_manifold_chart",
     "fit_tangent_model",
     "grid_goal_paths",
     "learn_manifold",

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 import uuid
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -23,7 +24,8 @@ import numpy as np
 from drake_manifold.errors import DataFileError, InputError, OptimiserFailure
 from drake_manifold.io.files import load_npz, read_json_object, save_npz, sha256_of, write_json
 from drake_manifold.io.provenance import machine_load
-from drake_manifold.planning.geodesic import GeodesicPlanner
+from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult
+from drake_manifold.planning.manifold import LSML_PLANNER, OutsideSupportWarning
 from drake_manifold.skills.skill import Skill
 from drake_manifold.utils.progress import progress
 
@@ -357,6 +359,7 @@ def plan_query(
     row = {
         "rmse": pose_opt.rmse,
         "planner_time_s": pose_time,
+        "planner_inner_time_s": float(geodesic.solve_time_s),
         "optimiser_time_s": pose_opt.optimiser_time_s,
         "optimiser_cold_time_s": pose_opt.optimiser_cold_time_s,
         "optimiser_call_time_s": pose_opt.optimiser_call_time_s,
@@ -374,6 +377,131 @@ def plan_query(
     return QueryResult(geodesic.path, to_goal.path, row)
 
 
+class ManifoldQueryPlanner:
+    """One planner of a :class:`~drake_manifold.planning.manifold.SkillManifold` as
+    :func:`plan_query` drives it: ``plan`` is the user's call ``manifold.plan`` (pose checks
+    included, so that the time measured around it is the one a user sees; the result's
+    ``solve_time_s`` is the inner planner's), ``reach_task_goal`` the user's
+    ``manifold.reach``. Results read as :class:`GeodesicResult`; the chart geodesic's have
+    ``manifold_residual`` NaN (it plans on the chart, not on the tangent field)."""
+
+    def __init__(self, manifold, name: str, n_via: int):
+        self.manifold, self.name, self.n_via = manifold, name, int(n_via)
+        manifold.planner_for(name, self.n_via)  # built and warmed before any timing
+
+    def plan(self, q_start: np.ndarray, q_end: np.ndarray) -> GeodesicResult:
+        with warnings.catch_warnings():
+            # Extrapolation queries leave the region on purpose; the report measures them.
+            warnings.simplefilter("ignore", OutsideSupportWarning)
+            result = self.manifold.plan(q_start, q_end, planner=self.name, n_via=self.n_via)
+        if isinstance(result, GeodesicResult):
+            return result
+        return GeodesicResult(
+            result.path,
+            result.length,
+            result.iterations,
+            result.converged,
+            float("nan"),
+            result.solve_time_s,
+            result.reason,
+        )
+
+    def reach_task_goal(self, q_start, x_goal, task_map, task_jacobian, n_substeps: int = 5):
+        extra = {"n_substeps": n_substeps} if self.name == LSML_PLANNER else {}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OutsideSupportWarning)
+            return self.manifold.reach(q_start, x_goal, planner=self.name, **extra)
+
+
+def query_planners(manifold, n_via: int) -> dict[str, ManifoldQueryPlanner]:
+    """The manifold's default planner first, then the LSML geodesic beside it (when it is
+    not the default): ``{name: ManifoldQueryPlanner}`` with ``n_via`` via points."""
+    names = [manifold.default_planner] + [
+        name for name in (LSML_PLANNER,) if name != manifold.default_planner
+    ]
+    return {name: ManifoldQueryPlanner(manifold, name, n_via) for name in names}
+
+
+#: The per-query entries of a planner beside the default (prefixed with its name).
+BESIDE_KEYS = (
+    "rmse",
+    "planner_time_s",
+    "planner_inner_time_s",
+    "optimiser_time_s",
+    "converged",
+    "goal_rmse",
+    "goal_planner_time_s",
+    "goal_optimiser_time_s",
+    "goal_converged",
+    "manifold_residual",
+)
+
+
+def plan_query_beside(
+    skill: Skill,
+    planners: dict,
+    x_start: np.ndarray,
+    x_end: np.ndarray,
+    reach_substeps: int = 5,
+    cold: bool = True,
+) -> QueryResult:
+    """:func:`plan_query` with the first of ``planners`` (the default; its paths and row),
+    then with each other one on the same query (warm optimiser only), whose
+    :data:`BESIDE_KEYS` join the row as ``"<name>_<key>"``."""
+    (first, planner), *others = planners.items()
+    result = plan_query(skill, planner, x_start, x_end, reach_substeps, cold)
+    for name, other in others:
+        row = plan_query(skill, other, x_start, x_end, reach_substeps, cold=False).row
+        result.row.update({f"{name}_{key}": row[key] for key in BESIDE_KEYS})
+    return result
+
+
+def summarise_planners(rows: dict[str, list[dict]], planners: dict) -> dict:
+    """The planners' part of a report: ``planner`` (the default's name), ``planners``
+    (what each is), the default's inner planner time beside the headline
+    ``planner_time_median_s`` (the whole ``manifold.plan`` call, pose checks included), and
+    per planner beside it ``{name: {interp/extrap RMSE means (rad), time medians (s),
+    speedup vs the warm optimiser}}``."""
+    every = rows["interp"] + rows["extrap"]
+    (default, planner), *others = planners.items()
+    descriptions = dict(planner.manifold.planners)
+    out: dict = {
+        "planner": default,
+        "planners": {name: descriptions[name] for name in planners},
+        "planner_inner_time_median_s": _median(every, "planner_inner_time_s"),
+        "planner_timing": (
+            "planner_time: the whole manifold.plan call (pose checks included); "
+            "planner_inner_time: the planner's own solve_time_s"
+        ),
+    }
+    for name, _ in others:
+        entry = {}
+        for kind in QUERY_KINDS:
+            for tag, key in (("", "rmse"), ("task_goal_", "goal_rmse")):
+                values = [e[f"{name}_{key}"] for e in rows[kind]]
+                entry[f"{tag}{kind}_rmse_mean"] = float(np.mean(values)) if values else None
+            entry[f"{kind}_not_converged"] = int(
+                sum(not e[f"{name}_converged"] for e in rows[kind])
+            )
+        warm = np.array([e[f"{name}_optimiser_time_s"] for e in every])
+        time_s = np.array([e[f"{name}_planner_time_s"] for e in every])
+        entry.update(
+            planner_time_median_s=_median(every, f"{name}_planner_time_s"),
+            planner_inner_time_median_s=_median(every, f"{name}_planner_inner_time_s"),
+            task_goal_planner_time_median_s=_median(every, f"{name}_goal_planner_time_s"),
+            speedup_median=float(np.median(warm / time_s)) if len(every) else None,
+            manifold_residual_max=float(max(e[f"{name}_manifold_residual"] for e in every))
+            if every
+            else None,
+        )
+        out[name] = entry
+    return out
+
+
+def _median(entries: list[dict], key: str) -> float | None:
+    return float(np.median([e[key] for e in entries])) if entries else None
+
+
 def evaluate_manifold(
     manifold,
     settings: EvaluationSettings | None = None,
@@ -387,6 +515,13 @@ def evaluate_manifold(
     paths)``: the JSON-ready report (:func:`summarise_queries`) and the path arrays
     ``{interp,extrap}_paths`` and ``{interp,extrap}_goal_paths``, each of shape
     ``(trials, trajectories, n_via, D)`` in radians.
+
+    The paths and the headline (``*_rmse_*``, ``planner_time_median_s``: the whole
+    ``manifold.plan`` call, pose checks included) are the manifold's default planner's
+    (``report["planner"]``); ``planner_inner_time_median_s`` is its own solve time, and the
+    LSML geodesic, when not the default, is reported beside it (``report["lsml"]``, its
+    accuracy and time on the same queries vs the same warm optimiser;
+    :func:`summarise_planners`).
     """
     settings = (settings or EvaluationSettings()).check()
     skill = skill or manifold.skill
@@ -400,7 +535,7 @@ def evaluate_manifold(
         raise InputError(
             f"a manifold of {manifold.skill_name!r} cannot be evaluated on {skill.name!r}"
         )
-    planner = GeodesicPlanner(manifold.model, n_via=settings.n_via)
+    planners = query_planners(manifold, settings.n_via)
     rows: dict[str, list[dict]] = {kind: [] for kind in QUERY_KINDS}
     shape = (settings.trials, settings.trajectories, settings.n_via, skill.joint_dim)
     paths = {f"{k}{tag}_paths": np.zeros(shape) for k in QUERY_KINDS for tag in ("", "_goal")}
@@ -418,13 +553,14 @@ def evaluate_manifold(
     wall_start, cpu_start = time.perf_counter(), time.process_time()
     for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
-        result = plan_query(
-            skill, planner, x_start, x_end, settings.reach_substeps, settings.cold_starts
+        result = plan_query_beside(
+            skill, planners, x_start, x_end, settings.reach_substeps, settings.cold_starts
         )
         paths[f"{kind}_paths"][trial, j] = result.pose_path
         paths[f"{kind}_goal_paths"][trial, j] = result.goal_path
         rows[kind].append({"trial": trial, **result.row})
     report = summarise_queries(rows, settings, manifold, skill)
+    report.update(summarise_planners(rows, planners))
     # How busy the machine was beside the timings (docs/DESIGN.md §3).
     run = (time.perf_counter() - wall_start, time.process_time() - cpu_start)
     report["machine"] = machine_load(run=run).to_dict()

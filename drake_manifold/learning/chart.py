@@ -30,7 +30,14 @@ from drake_manifold.skills.demos import DemoSet
 from drake_manifold.skills.skill import Skill
 from drake_manifold.utils.progress import progress
 
-__all__ = ["ChartPoses", "SensitivityChart", "demo_sensitivities", "held_out_rmse"]
+__all__ = [
+    "ChartPoses",
+    "SensitivityChart",
+    "chart_from_arrays",
+    "chart_to_arrays",
+    "demo_sensitivities",
+    "held_out_rmse",
+]
 
 
 def demo_sensitivities(
@@ -644,3 +651,79 @@ def _newton_step(jacobian: np.ndarray, residual: np.ndarray) -> np.ndarray:
         return np.linalg.solve(jacobian, residual[..., None])[..., 0]
     except np.linalg.LinAlgError:
         return (np.linalg.pinv(jacobian) @ residual[..., None])[..., 0]
+
+
+# --------------------------------------------------------------------------------------
+# Files: a fitted chart as arrays (the skill manifold's file stores one)
+# --------------------------------------------------------------------------------------
+
+#: The constructor settings a stored chart keeps (its fitted state is in the arrays).
+_CHART_SETTINGS = (
+    "epsilon_grid",
+    "test_fraction",
+    "ridge",
+    "newton_steps",
+    "goal_tolerance",
+    "difference_step",
+    "on_failure",
+    "random_state",
+    "shape",
+)
+
+
+def chart_to_arrays(chart: SensitivityChart) -> tuple[dict[str, np.ndarray], dict]:
+    """A fitted chart's state: ``(arrays, meta)``, the arrays the interpolant's centres
+    ``(n, d)`` (chart coordinates), weights and the task scaling, the meta JSON-ready
+    (settings, shape parameter, selection table). :func:`chart_from_arrays` reads them."""
+    if not hasattr(chart, "chart_"):
+        raise InputError("SensitivityChart is not fitted: call fit(demos, sensitivities)")
+    arrays = {
+        "centres": chart.chart_.centres,
+        "value_weights": chart.chart_.value_weights,
+        "x_mean": chart.x_mean_,
+        "x_scale": chart.x_scale_,
+    }
+    meta = {
+        "settings": {name: getattr(chart, name) for name in _CHART_SETTINGS},
+        "eps2": chart.chart_.eps2,
+        "epsilon": chart.epsilon_,
+        "spacing": chart.spacing_,
+        "held_out_rmse": chart.held_out_rmse_,
+        "selection": chart.selection_,
+    }
+    return arrays, meta
+
+
+def chart_from_arrays(
+    arrays: dict[str, np.ndarray],
+    meta: dict,
+    task_map: Callable[[np.ndarray], np.ndarray] | None,
+    source: str = "chart",
+) -> SensitivityChart:
+    """The fitted chart that :func:`chart_to_arrays` stored, bound to ``task_map`` (the
+    skill's batched task map; None: poses for chart coordinates only). Raises
+    :class:`InputError` naming ``source`` when an entry is missing or the shapes disagree."""
+    try:
+        centres = np.asarray(arrays["centres"], dtype=float)
+        weights = np.asarray(arrays["value_weights"], dtype=float)
+        x_mean = np.asarray(arrays["x_mean"], dtype=float)
+        x_scale = np.asarray(arrays["x_scale"], dtype=float)
+        settings = dict(meta["settings"])
+        eps2 = float(meta["eps2"])
+        n, d = centres.shape
+        if weights.ndim != 2 or len(weights) != (1 + d) * n + 1 + d:
+            raise ValueError(f"weights {weights.shape} do not fit {n} centres in {d}-D")
+        if x_mean.shape != (d,) or x_scale.shape != (d,):
+            raise ValueError(f"the task scaling is not {d} numbers")
+        settings["epsilon_grid"] = tuple(settings["epsilon_grid"])
+        chart = SensitivityChart(task_map, **settings)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{source}: not a stored sensitivity chart ({exc})") from exc
+    chart.x_mean_, chart.x_scale_ = x_mean, x_scale
+    chart.spacing_ = float(meta.get("spacing", float("nan")))
+    chart.epsilon_ = float(meta.get("epsilon", np.sqrt(eps2)))
+    chart.held_out_rmse_ = meta.get("held_out_rmse")
+    chart.selection_ = list(meta.get("selection") or [])
+    chart.chart_ = _Interpolant(centres, weights, eps2)
+    chart.task_dim_ = d
+    return chart

@@ -1,13 +1,18 @@
 """A learnt skill manifold: tangent model + the demo poses it was learnt from + its region.
 
-:class:`SkillManifold` is what users plan with. It owns a geodesic planner on the learnt
-tangent model and knows where its data are, so that it warns (with the distance) when a
-query lies far outside the region of support instead of silently extrapolating.
+:class:`SkillManifold` is what users plan with. It owns two planners: the paper's LSML
+geodesic on the learnt tangent model (``"lsml"``), and, when the manifold carries a
+:class:`~drake_manifold.learning.chart.SensitivityChart` of its training poses with their
+exact sensitivities, the chart geodesic (``"chart"``,
+:class:`~drake_manifold.planning.chart_geodesic.ChartGeodesicPlanner`), then the default
+(docs/DESIGN.md §14). It knows where its data are, so that it warns (with the distance)
+when a query lies far outside the region of support instead of silently extrapolating.
 """
 
 from __future__ import annotations
 
 import os
+import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -15,14 +20,28 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from drake_manifold.errors import DataFileError, InputError, as_array
+from drake_manifold.errors import DataFileError, DrakeManifoldError, InputError, as_array
 from drake_manifold.io.files import load_npz, require_arrays, save_npz
+from drake_manifold.learning.chart import SensitivityChart, chart_from_arrays, chart_to_arrays
 from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
 from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
 from drake_manifold.skills.skill import Skill, TaskRegion
 
 MANIFOLD_KIND = "skill_manifold"
-MANIFOLD_VERSION = 1
+#: Version 2 adds the sensitivity chart (``chart/...`` arrays, ``"chart"`` metadata);
+#: version 1 files load and plan with the LSML geodesic.
+MANIFOLD_VERSION = 2
+#: The planners' names (:attr:`SkillManifold.planners`).
+CHART_PLANNER = "chart"
+LSML_PLANNER = "lsml"
+PLANNER_DESCRIPTIONS = {
+    CHART_PLANNER: "chart geodesic on the sensitivity chart of the training poses (demos + dq*/dx)",
+    LSML_PLANNER: "LSML geodesic on the learnt tangent model",
+}
+#: Keyword arguments of the LSML geodesic's plan and reach (the chart geodesic takes none).
+_PLAN_KWARGS = frozenset({"initial_path"})
+_REACH_KWARGS = frozenset({"n_substeps", "tol", "max_iter"})
 #: A pose warns as off the manifold when :meth:`SkillManifold.manifold_offset` exceeds
 #: ``max(OFF_MANIFOLD_MIN_RAD, OFF_MANIFOLD_FACTOR * the model's own leave-one-out offset)``.
 OFF_MANIFOLD_MIN_RAD = 0.01
@@ -58,6 +77,12 @@ class SkillManifold:
             (task units; ``0`` warns for any goal outside the region).
         metadata: JSON-ready provenance (graph, model selection, settings).
         skill: the skill to bind (see :meth:`bind`).
+        chart: a fitted :class:`~drake_manifold.learning.chart.SensitivityChart` on the
+            training poses (``D`` joints, ``d`` task axes); bound to a skill, its chart
+            geodesic is the default planner (:attr:`default_planner`).
+
+    The planners are built and warmed (one plan) when the manifold is built or bound, so
+    that the first call costs what the others do.
     """
 
     def __init__(
@@ -71,6 +96,7 @@ class SkillManifold:
         warn_distance: float = 0.0,
         metadata: dict | None = None,
         skill: Skill | None = None,
+        chart: SensitivityChart | None = None,
     ):
         self.model = model
         self.support_q = as_array(support_q, "support_q", (None, None))
@@ -82,13 +108,21 @@ class SkillManifold:
         if not np.isfinite(self.warn_distance) or self.warn_distance < 0:
             raise InputError(f"warn_distance must be a finite number >= 0, got {warn_distance!r}")
         self.metadata = dict(metadata or {})
-        self.planner = GeodesicPlanner(model, n_via=self.n_via)
+        self.chart = _checked_chart(chart, self.joint_dim, self.task_dim)
+        self._planners: dict[tuple[str, int], GeodesicPlanner | ChartGeodesicPlanner] = {}
         self._tree = cKDTree(self.support_q)
         self._off_threshold: float | None = None
         self._support_spacing = float(np.median(self._tree.query(self.support_q, k=2)[0][:, 1]))
         self.skill: Skill | None = None
         if skill is not None:
             self.bind(skill)
+        else:
+            self.planner_for()
+
+    @property
+    def planner(self) -> GeodesicPlanner | ChartGeodesicPlanner:
+        """The default planner itself (:meth:`planner_for`)."""
+        return self.planner_for()
 
     def bind(self, skill: Skill) -> SkillManifold:
         """Bind the skill whose manifold this is (same name and dimensions); returns self."""
@@ -100,6 +134,12 @@ class SkillManifold:
                 f"manifold D={self.joint_dim}, d={self.task_dim}"
             )
         self.skill = skill
+        if self.chart is not None:
+            # The chart's pose-to-pose plans need the skill's own (batched) task map.
+            self.chart.task_map = skill.task_map
+            self._planners = {k: v for k, v in self._planners.items() if k[0] != CHART_PLANNER}
+        for name in self.planners:
+            self.planner_for(name)
         return self
 
     def _task_functions(self, task_map, task_jacobian) -> tuple[Callable, Callable]:
@@ -221,12 +261,154 @@ class SkillManifold:
             )
         return q
 
+    # --- planners -------------------------------------------------------------------------
+    @property
+    def planners(self) -> dict[str, str]:
+        """``{name: what it is}`` of the planners this manifold can use now: ``"lsml"``
+        always, ``"chart"`` with a sensitivity chart and a bound skill (its task map)."""
+        names = {LSML_PLANNER: PLANNER_DESCRIPTIONS[LSML_PLANNER]}
+        if self.chart is not None and self.skill is not None:
+            names[CHART_PLANNER] = PLANNER_DESCRIPTIONS[CHART_PLANNER]
+        return names
+
+    @property
+    def default_planner(self) -> str:
+        """The planner :meth:`plan`, :meth:`reach` and :meth:`plan_to_goal` use unless told:
+        ``"chart"`` (the chart geodesic) when there is a chart and the skill is bound, else
+        ``"lsml"`` (the LSML geodesic). docs/DESIGN.md §14."""
+        return CHART_PLANNER if CHART_PLANNER in self.planners else LSML_PLANNER
+
+    def planner_for(self, name: str | None = None, n_via: int | None = None):
+        """The planner ``name`` (default :attr:`default_planner`) with ``n_via`` via points
+        (default the manifold's): a :class:`GeodesicPlanner` or a
+        :class:`ChartGeodesicPlanner`, built and warmed once (a first plan pays for cached
+        patterns and lazily formed weights; the warm-up plan does instead)."""
+        name = self.default_planner if name is None else name
+        if name not in self.planners:
+            raise InputError(
+                f"{self.skill_name}: no planner {name!r} on this manifold (it has "
+                f"{', '.join(map(repr, self.planners))}"
+                + (
+                    "; bind its skill for the chart geodesic)"
+                    if name == CHART_PLANNER and self.chart is not None
+                    else ")"
+                )
+            )
+        n_via = self.n_via if n_via is None else int(n_via)
+        key = (name, n_via)
+        if key not in self._planners:
+            if name == CHART_PLANNER:
+                planner = ChartGeodesicPlanner(self.chart, n_via=n_via)
+            else:
+                planner = GeodesicPlanner(self.model, n_via=n_via)
+            self._planners[key] = planner
+            self._warm(planner)
+            if name == LSML_PLANNER and self.skill is not None and self.chart is None:
+                self.off_manifold_threshold  # noqa: B018 - formed now, not in a first plan
+        return self._planners[key]
+
+    def _warm(self, planner) -> None:
+        """One plan between two training poses, so that the user's first call costs what the
+        others do; its result is discarded (a failing warm-up leaves the failure to the
+        user's own call, where it is reported with the user's poses)."""
+        if len(self.support_q) < 2:
+            return
+        far = int(np.argmax(np.linalg.norm(self.support_q - self.support_q[0], axis=1)))
+        try:
+            planner.plan(self.support_q[0], self.support_q[far])
+        except DrakeManifoldError:
+            pass
+
+    def _chart_threshold(self) -> float:
+        """The chart's off-surface offset (rad) beyond which a pose warns:
+        ``OFF_MANIFOLD_FACTOR`` times the chart's held-out error, at least
+        ``OFF_MANIFOLD_MIN_RAD``."""
+        held_out = self.chart.held_out_rmse_ if self.chart is not None else None
+        return max(OFF_MANIFOLD_MIN_RAD, OFF_MANIFOLD_FACTOR * float(held_out or 0.0))
+
+    def _warn_poses(self, q: np.ndarray, names, offsets, threshold: float) -> None:
+        """The two warnings of :meth:`check_pose` for poses ``q`` ``(k, D)`` with their
+        offsets from the manifold ``(k,)`` (NaN: unknown, no warning), one tree query."""
+        distances = self._tree.query(q)[0]
+        for name, offset, distance in zip(names, offsets, distances, strict=True):
+            if offset > threshold:
+                warnings.warn(
+                    OutsideSupportWarning(
+                        f"{self.skill_name}: {name} lies {offset:.3g} rad off the learnt "
+                        f"manifold (warning beyond {threshold:.3g} rad): paths from it are "
+                        "inaccurate; start from a pose on the manifold",
+                        float(offset),
+                    ),
+                    stacklevel=4,
+                )
+            if distance > 10.0 * self._support_spacing:
+                warnings.warn(
+                    OutsideSupportWarning(
+                        f"{self.skill_name}: {name} is {distance:.3g} rad from the nearest "
+                        f"training pose (data spacing {self._support_spacing:.3g} rad): far "
+                        "outside the learnt manifold",
+                        float(distance),
+                    ),
+                    stacklevel=4,
+                )
+
+    def _chart_offsets(self, q: np.ndarray) -> np.ndarray:
+        """``(k,)`` distances (rad) of poses ``q`` ``(k, D)`` from the chart's surface: the
+        part of ``q - q(z)`` normal to the chart's tangent at the chart pose of ``f(q)``."""
+        chart = self.chart
+        poses, tangents = chart.chart_poses(
+            chart.chart_coordinates(chart.task_map(q)), jacobian=True
+        )
+        offset = (q - poses)[:, :, None]
+        Tt = tangents.transpose(0, 2, 1)
+        try:
+            coeff = np.linalg.solve(Tt @ tangents, Tt @ offset)
+        except np.linalg.LinAlgError:  # a tangent that lost rank: its least-squares part
+            coeff = np.linalg.pinv(tangents) @ offset
+        return np.linalg.norm((offset - tangents @ coeff)[..., 0], axis=1)
+
+    def _offsets(self, q: np.ndarray) -> tuple[np.ndarray, float]:
+        """``(offsets (k,), threshold)`` of poses ``q`` ``(k, D)`` for the planners' checks:
+        with a bound chart, the distances from the chart's surface (one batched evaluation,
+        the more accurate manifold; :meth:`_chart_threshold`), else :meth:`manifold_offset`
+        against :attr:`off_manifold_threshold`."""
+        if CHART_PLANNER in self.planners:
+            return self._chart_offsets(q), self._chart_threshold()
+        return self.manifold_offset(q), self.off_manifold_threshold
+
     # --- planning -------------------------------------------------------------------------
-    def plan(self, q_start: np.ndarray, q_end: np.ndarray, **kwargs) -> GeodesicResult:
-        """Geodesic between two poses (``(D,)`` each) on the learnt manifold."""
-        q_start = self.check_pose(q_start, "q_start")
-        q_end = self.check_pose(q_end, "q_end")
-        return self.planner.plan(q_start, q_end, **kwargs)
+    def plan(
+        self,
+        q_start: np.ndarray,
+        q_end: np.ndarray,
+        planner: str | None = None,
+        n_via: int | None = None,
+        **kwargs,
+    ) -> GeodesicResult | ChartGeodesicResult:
+        """Geodesic between two poses (``(D,)`` each, radians) on the learnt manifold.
+
+        ``planner``: a name of :attr:`planners` (default :attr:`default_planner`); ``n_via``:
+        via points (default the manifold's). ``kwargs`` go to the LSML geodesic
+        (``initial_path``); the chart geodesic takes none. Both ends are checked (one
+        batched check; the chart geodesic measures their offsets while planning) and warn
+        as :meth:`check_pose` does. Returns the planner's result: ``path`` ``(n_via, D)``,
+        ``length``, ``converged``, ``reason``, ``solve_time_s`` (the inner planner's time).
+        """
+        name = self.default_planner if planner is None else planner
+        _check_kwargs(name, kwargs, _PLAN_KWARGS, "plan")
+        ends = np.stack(
+            [
+                as_array(q_start, "q_start", (self.joint_dim,)),
+                as_array(q_end, "q_end", (self.joint_dim,)),
+            ]
+        )
+        inner = self.planner_for(name, n_via)
+        if name == CHART_PLANNER:
+            result = inner.plan(ends[0], ends[1])
+            self._warn_poses(ends, ("q_start", "q_end"), result.end_offset, self._chart_threshold())
+            return result
+        self._warn_poses(ends, ("q_start", "q_end"), *self._offsets(ends))
+        return inner.plan(ends[0], ends[1], **kwargs)
 
     def reach(
         self,
@@ -234,21 +416,52 @@ class SkillManifold:
         x_goal: np.ndarray,
         task_map: Callable[[np.ndarray], np.ndarray] | None = None,
         task_jacobian: Callable[[np.ndarray], np.ndarray] | None = None,
+        planner: str | None = None,
         **kwargs,
     ) -> TaskGoalResult:
-        """The pose on the manifold whose task value is ``x_goal``, found from ``q_start``
-        by moving along the manifold (no optimiser). The task map and Jacobian default to
-        the bound skill's."""
+        """The pose on the manifold whose task value is ``x_goal``, without the optimiser.
+
+        The LSML geodesic's (``planner="lsml"``) moves from ``q_start`` along the learnt
+        tangent spaces (``kwargs``: ``n_substeps``, ``tol``, ``max_iter``); the chart's
+        (the default with a chart) is the chart's pose for ``x_goal``, corrected along the
+        chart until its task value is the goal. The task map and Jacobian default to the
+        bound skill's; other task functions plan with the LSML geodesic (the chart knows
+        only its skill's task map)."""
+        return self._reach(q_start, x_goal, task_map, task_jacobian, planner, kwargs, True)
+
+    def _reach(self, q_start, x_goal, task_map, task_jacobian, planner, kwargs, check_start):
+        own = task_map is None and task_jacobian is None
         task_map, task_jacobian = self._task_functions(task_map, task_jacobian)
         for what, function in (("task_map", task_map), ("task_jacobian", task_jacobian)):
             if not callable(function):
                 raise InputError(
                     f"{what} must be a function of a pose (D,), got {type(function).__name__}"
                 )
-        q_start = self.check_pose(q_start, "q_start")
+        name = planner or (self.default_planner if own else LSML_PLANNER)
+        _check_kwargs(name, kwargs, _REACH_KWARGS, "reach")
+        q_start = as_array(q_start, "q_start", (self.joint_dim,))
         x_goal = as_array(x_goal, "x_goal", (self.task_dim,))
         self.check_goal(x_goal)
-        return self.planner.reach_task_goal(q_start, x_goal, task_map, task_jacobian, **kwargs)
+        if name == CHART_PLANNER:
+            self.planner_for(name)  # refuses an unbound manifold
+            if check_start:
+                self._warn_poses(q_start[None], ("q_start",), *self._offsets(q_start[None]))
+            t0 = time.perf_counter()
+            poses = self.chart.correct(x_goal[None])
+            pose = poses.q[0]
+            return TaskGoalResult(
+                pose=pose,
+                task_error=float(poses.task_error[0]),
+                iterations=int(poses.iterations),
+                converged=bool(poses.converged[0]),
+                poses=np.stack([q_start, pose]),
+                solve_time_s=time.perf_counter() - t0,
+            )
+        if check_start:
+            self._warn_poses(q_start[None], ("q_start",), *self._offsets(q_start[None]))
+        return self.planner_for(LSML_PLANNER).reach_task_goal(
+            q_start, x_goal, task_map, task_jacobian, **kwargs
+        )
 
     def nearest_support_pose(self, x: np.ndarray) -> np.ndarray:
         """The training pose whose task value is nearest to ``x`` (a start for :meth:`reach`)."""
@@ -261,23 +474,38 @@ class SkillManifold:
         x_goal: np.ndarray,
         task_map: Callable[[np.ndarray], np.ndarray] | None = None,
         task_jacobian: Callable[[np.ndarray], np.ndarray] | None = None,
-    ) -> tuple[GeodesicResult, TaskGoalResult]:
-        """Pose → task goal: find the goal pose on the manifold, then the geodesic to it
-        (task map and Jacobian: the bound skill's unless given)."""
-        goal = self.reach(q_start, x_goal, task_map, task_jacobian)
+        planner: str | None = None,
+        n_via: int | None = None,
+        **kwargs,
+    ) -> tuple[GeodesicResult | ChartGeodesicResult, TaskGoalResult]:
+        """Pose → task goal: :meth:`reach` the goal pose, then :meth:`plan` the geodesic to
+        it, with the same planner (task map and Jacobian: the bound skill's unless given).
+        ``kwargs``: :meth:`plan`'s and :meth:`reach`'s (``initial_path``; ``n_substeps``,
+        ``tol``, ``max_iter``), each passed where it belongs. ``q_start`` is checked once."""
+        own = task_map is None and task_jacobian is None
+        name = planner or (self.default_planner if own else LSML_PLANNER)
+        _check_kwargs(name, kwargs, _PLAN_KWARGS | _REACH_KWARGS, "plan_to_goal")
+        reach_kwargs = {k: v for k, v in kwargs.items() if k in _REACH_KWARGS}
+        goal = self._reach(q_start, x_goal, task_map, task_jacobian, name, reach_kwargs, False)
         if not goal.converged:
             raise InputError(
                 f"{self.skill_name}: could not reach task goal {x_goal} along the manifold "
                 f"(task error {goal.task_error:.3g})"
             )
-        return self.planner.plan(np.asarray(q_start, float), goal.pose), goal
+        plan_kwargs = {k: v for k, v in kwargs.items() if k in _PLAN_KWARGS}
+        return self.plan(q_start, goal.pose, name, n_via, **plan_kwargs), goal
 
     # --- files ----------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
-        """One ``.npz``: the model's state, the support data and the settings (atomic)."""
+        """One ``.npz``: the model's state, the sensitivity chart's (if any), the support
+        data and the settings (atomic)."""
         model_arrays, model_meta = self.model.to_arrays()
         arrays = {f"model/{k}": v for k, v in model_arrays.items()}
         arrays.update(support_q=self.support_q, support_x=self.support_x)
+        chart_meta = None
+        if self.chart is not None:
+            chart_arrays, chart_meta = chart_to_arrays(self.chart)
+            arrays.update({f"chart/{k}": v for k, v in chart_arrays.items()})
         meta = {
             "skill": self.skill_name,
             "n_via": self.n_via,
@@ -285,6 +513,7 @@ class SkillManifold:
             "region_lower": self.region.lower.tolist(),
             "region_upper": self.region.upper.tolist(),
             "model": model_meta,
+            "chart": chart_meta,
             "metadata": self.metadata,
         }
         return save_npz(path, MANIFOLD_KIND, MANIFOLD_VERSION, arrays, meta)
@@ -294,7 +523,9 @@ class SkillManifold:
         cls, path: str | os.PathLike, skill_name: str | None = None, skill: Skill | None = None
     ) -> SkillManifold:
         """Read a manifold; with ``skill_name`` (or ``skill``), refuse one learnt for another
-        skill; with ``skill``, bind it."""
+        skill; with ``skill``, bind it. A file without a sensitivity chart (format 1, or a
+        skill that gave no sensitivities) plans with the LSML geodesic; loaded with its
+        skill, a format-1 file says so once (:class:`UserWarning`)."""
         if skill is not None:
             skill_name = skill.name
         arrays, meta = load_npz(path, MANIFOLD_KIND, MANIFOLD_VERSION)
@@ -304,8 +535,12 @@ class SkillManifold:
                 f"{path}: a manifold of skill {meta.get('skill')!r}, expected {skill_name!r}"
             )
         model_arrays = {k[6:]: v for k, v in arrays.items() if k.startswith("model/")}
+        chart_arrays = {k[6:]: v for k, v in arrays.items() if k.startswith("chart/")}
         try:
             model = TangentSpaceModel.from_arrays(model_arrays, meta["model"], source=str(path))
+            chart = None
+            if meta.get("chart") is not None:
+                chart = chart_from_arrays(chart_arrays, meta["chart"], None, source=str(path))
             region = TaskRegion(np.array(meta["region_lower"]), np.array(meta["region_upper"]))
             manifold = cls(
                 model,
@@ -316,6 +551,7 @@ class SkillManifold:
                 n_via=meta["n_via"],
                 warn_distance=meta["warn_distance"],
                 metadata=meta.get("metadata"),
+                chart=chart,
             )
         except (KeyError, InputError, ValueError) as exc:
             raise DataFileError(f"{path}: inconsistent manifold file ({exc})") from exc
@@ -324,4 +560,39 @@ class SkillManifold:
                 manifold.bind(skill)
             except InputError as exc:
                 raise DataFileError(f"{path}: {exc}") from exc
+            if meta.get("format_version", 1) < 2:
+                warnings.warn(
+                    f"{path}: a manifold file of format {meta.get('format_version')} has no "
+                    "sensitivity chart: it plans with the LSML geodesic (learn it again for "
+                    "the chart geodesic)",
+                    UserWarning,
+                    stacklevel=2,
+                )
         return manifold
+
+
+def _checked_chart(chart, joint_dim: int, task_dim: int) -> SensitivityChart | None:
+    """``chart`` if it is a fitted sensitivity chart of ``joint_dim`` joints and
+    ``task_dim`` task axes (None passes); else :class:`InputError`."""
+    if chart is None:
+        return None
+    if not isinstance(chart, SensitivityChart) or not hasattr(chart, "chart_"):
+        raise InputError(f"chart must be a fitted SensitivityChart, got {type(chart).__name__}")
+    if (chart.joint_dim, chart.task_dim_) != (joint_dim, task_dim):
+        raise InputError(
+            f"the chart has D={chart.joint_dim}, d={chart.task_dim_}; the manifold "
+            f"D={joint_dim}, d={task_dim}"
+        )
+    return chart
+
+
+def _check_kwargs(planner: str, kwargs: dict, accepted: frozenset, verb: str) -> None:
+    """Refuse keyword arguments that ``planner``'s ``verb`` does not take (the chart
+    geodesic takes none), naming them and what is accepted."""
+    allowed = accepted if planner == LSML_PLANNER else frozenset()
+    unknown = sorted(set(kwargs) - allowed)
+    if unknown:
+        takes = ", ".join(sorted(allowed)) if allowed else "no keyword arguments"
+        raise InputError(
+            f"{verb} with the {planner!r} planner takes {takes}; got {', '.join(unknown)}"
+        )
