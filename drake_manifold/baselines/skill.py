@@ -6,10 +6,14 @@
 needs whole trajectories, on the demo set's trajectories), and compares them with the
 geodesic planner on the evaluation protocol's interpolation and extrapolation queries
 (:func:`~drake_manifold.evaluation.protocol.query_goals`), path by path against the optimiser.
-Beside the planner, as candidates, the :class:`~drake_manifold.learning.chart.SensitivityChart` on
-the same poses with their exact sensitivities (``2 d`` extra solves per training pose):
-its geodesic (:class:`~drake_manifold.planning.chart_geodesic.ChartGeodesicPlanner`) and its
-straight task line. Drake's ``KinematicTrajectoryOptimization`` is left out here: it needs the
+The planner row is the manifold's default planner: the geodesic
+(:class:`~drake_manifold.planning.chart_geodesic.ChartGeodesicPlanner`) on the
+:class:`~drake_manifold.learning.chart.SensitivityChart` that ``learn_manifold`` fitted on the
+training poses with their exact sensitivities, with the paper's LSML geodesic and the
+chart's straight task line beside it as candidates; its bar is that it beats every learnt
+baseline inside and beyond the region. A manifold without a chart (an older file) is
+planned with the LSML geodesic, and a chart fitted here is the candidate. Drake's
+``KinematicTrajectoryOptimization`` is left out here: it needs the
 skill's optimality as a constraint, which only the arm wing writes down.
 
 ``drake-manifold bench --baselines --skill MODULE:CLASS --demos D --manifold M`` runs it.
@@ -18,6 +22,7 @@ docs/DESIGN.md §12.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -46,13 +51,19 @@ from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
 from drake_manifold.planning.geodesic import GeodesicPlanner
-from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.planning.manifold import (
+    CHART_PLANNER,
+    LSML_PLANNER,
+    PLANNER_DESCRIPTIONS,
+    SkillManifold,
+)
 from drake_manifold.skills.constraints import ACTIVE_TOLERANCE, pose_active_sets
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.skills.skill import Skill
 
 __all__ = [
     "CHART_GEODESIC",
+    "LSML_GEODESIC",
     "chart_geodesic_method",
     "compare_on_queries",
     "compare_skill",
@@ -146,8 +157,12 @@ def chart_geodesic_method(chart: SensitivityChart, n_via: int, name: str) -> Met
 
 
 #: The candidate rows of a user skill's comparison: the chart geodesic and the chart's
-#: straight task line, both on the sensitivity chart of the manifold's training poses.
+#: straight task line, both on the sensitivity chart of the manifold's training poses
+#: (the chart geodesic is the ``PLANNER`` row when the manifold carries the chart).
 CHART_GEODESIC = "chart geodesic (demos + dq*/dx)"
+#: The paper's LSML geodesic on the manifold's tangent model, a named row beside the
+#: default planner when the default is the chart geodesic.
+LSML_GEODESIC = "LSML geodesic (paper)"
 
 
 def skill_methods(
@@ -158,17 +173,39 @@ def skill_methods(
     seed: int = 0,
     chart: bool = True,
 ) -> tuple[list[Method], dict[str, str]]:
-    """The manifold's geodesic planner first (the user's manifold file is the default
-    planner), then every learnt baseline (:func:`learnt_baselines`), then, with ``chart``,
-    two candidates on a :class:`~drake_manifold.learning.chart.SensitivityChart` of ``train``: the
-    chart geodesic (:data:`CHART_GEODESIC`) and the chart's straight task line. Returns the
-    methods and ``{method: why it was left out}``: the ProMP without movement_primitives,
-    the charts when the optimiser fails at a sensitivity step."""
+    """The manifold's default planner first (``PLANNER``: the chart geodesic on the
+    manifold's own sensitivity chart when it has one, else the LSML geodesic), then every
+    learnt baseline (:func:`learnt_baselines`), then the candidates: with a chart in the
+    manifold, the LSML geodesic (:data:`LSML_GEODESIC`) and the chart's straight task line;
+    without one and with ``chart``, a :class:`~drake_manifold.learning.chart.SensitivityChart`
+    fitted here on ``train`` (its geodesic, :data:`CHART_GEODESIC`, and its straight task
+    line). Returns the methods and ``{method: why it was left out}``: the ProMP without
+    movement_primitives, the charts when the optimiser fails at a sensitivity step."""
     skill = manifold.skill
     baselines, left_out = learnt_baselines(skill, manifold.model, train, trajectories, seed)
-    planner = GeodesicPlanner(manifold.model, n_via=n_via)
-    methods = [Method(PLANNER, lambda q0, q1: planner.plan(q0, q1).path, None, True)]
-    methods += [baseline_method(b, n_via) for b in baselines]
+    lsml = GeodesicPlanner(manifold.model, n_via=n_via)
+    lsml_plan = Method(PLANNER, lambda q0, q1: lsml.plan(q0, q1).path, None, True)
+    if manifold.default_planner == CHART_PLANNER:
+        # Scored like every baseline: a goal the correction misses keeps its closest pose.
+        own = copy.copy(manifold.chart)
+        own.on_failure = "keep"
+        details = {
+            **manifold.metadata.get("chart", {}),
+            "planner": PLANNER_DESCRIPTIONS[CHART_PLANNER],
+        }
+        default = replace(chart_geodesic_method(own, n_via, PLANNER), details=details)
+        methods = [default, *(baseline_method(b, n_via) for b in baselines)]
+        methods.append(
+            replace(
+                lsml_plan,
+                name=LSML_GEODESIC,
+                candidate=True,
+                details={"planner": PLANNER_DESCRIPTIONS[LSML_PLANNER]},
+            )
+        )
+        methods.append(replace(baseline_method(own, n_via), candidate=True))
+        return methods, left_out
+    methods = [lsml_plan, *(baseline_method(b, n_via) for b in baselines)]
     if chart:
         candidate = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
         chart_train = one_active_set(skill, train)

@@ -22,6 +22,7 @@ from drake_manifold.cli._common import (
     add_quiet,
     add_seed,
     dumps,
+    print_json,
     print_wrote,
     report_files,
     write_protocol_report,
@@ -78,6 +79,12 @@ def add_commands(commands) -> None:
     )
     learn.add_argument("--restarts", type=int, default=10, help="restarts per fit")
     learn.add_argument("--n-via", type=int, default=30, help="via points of planned paths")
+    learn.add_argument(
+        "--no-chart",
+        action="store_true",
+        help="skip the sensitivity chart (2 d extra solves per training pose): the manifold "
+        "then plans with the LSML geodesic instead of the chart geodesic",
+    )
     add_seed(learn)
 
     evaluate = skill_command(
@@ -148,11 +155,14 @@ def run_learn(args) -> int:
         rbf_scale_grid=tuple(args.rbf_scale),
         n_restarts=args.restarts,
         n_via=args.n_via,
+        chart=not args.no_chart,
     )
     manifold = learn_manifold(
         DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill}
     )
     print(f"wrote {manifold.save(out)}: {dumps(manifold.metadata['selected'])}")
+    default = manifold.default_planner
+    print(f"default planner: {default} ({manifold.planners[default]})")
     return 0
 
 
@@ -170,7 +180,12 @@ def run_evaluate(args) -> int:
     manifold = SkillManifold.load(args.manifold, skill=skill)
     report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
     report["skill_spec"] = args.skill
-    return write_protocol_report(report, paths, args.json)
+    status = write_protocol_report(report, paths, args.json)
+    # The planner the headline is of, its own time beside the whole call's, and the
+    # planners reported beside it.
+    beside = [name for name in report.get("planners", {}) if name != report.get("planner")]
+    print_json(report, ["planner", "planner_inner_time_median_s", *beside])
+    return status
 
 
 #: What the evaluation figure needs of a report and of its planned paths.
