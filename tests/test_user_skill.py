@@ -53,6 +53,18 @@ def test_api_chain_on_a_user_skill(chain, tmp_path):
     assert viz.save_figure(fig, tmp_path / "m.png").stat().st_size > 10_000
 
 
+def test_learn_without_the_chart_plans_with_the_lsml_geodesic(tmp_path, monkeypatch, capsys):
+    """learn --no-chart skips the sensitivity solves; the manifold says which planner it has."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["demos", "--skill", SPEC, "--grid", "5", "--out", "d", "--no-progress"]) == 0
+    learn = ["learn", "--skill", SPEC, "--demos", "d/planar_four_link_demos.npz", "--out", "d"]
+    small = ["--n-rbf", "10", "--reg", "1e-3", "--rbf-scale", "4", "--restarts", "2"]
+    assert main([*learn, *small, "--n-via", "10", "--no-chart", "--no-progress"]) == 0
+    assert "default planner: lsml (LSML geodesic" in capsys.readouterr().out
+    loaded = SkillManifold.load("d/planar_four_link_manifold.npz", skill=PlanarFourLink())
+    assert loaded.chart is None and loaded.default_planner == "lsml"
+
+
 def test_loaded_manifold_binds_its_skill(chain, tmp_path):
     skill, _, manifold = chain
     path = manifold.save(tmp_path / "m.npz")
@@ -70,12 +82,18 @@ def test_cli_chain_on_a_user_skill(tmp_path, monkeypatch, capsys):
     assert main(["demos", "--skill", SPEC, "--grid", "7", "--out", "d", "--no-progress"]) == 0
     learn = ["learn", "--skill", SPEC, "--demos", "d/planar_four_link_demos.npz", "--out", "d"]
     small = ["--n-rbf", "10", "--reg", "1e-3", "--rbf-scale", "4", "--restarts", "2"]
+    capsys.readouterr()
     assert main([*learn, *small, "--n-via", "10", "--no-progress"]) == 0
+    assert "default planner: chart (chart geodesic" in capsys.readouterr().out
     manifold = "d/planar_four_link_manifold.npz"
     evaluate = ["evaluate", "--skill", SPEC, "--manifold", manifold, "--json", "r/report.json"]
     assert main([*evaluate, "--trials", "1", "--trajectories", "2", "--n-via", "10"]) == 0
+    assert '"lsml": {' in capsys.readouterr().out
     report = json.loads((tmp_path / "r/report.json").read_text())
     assert report["skill"] == "planar_four_link" and report["evaluation_settings"]["trials"] == 1
+    # The headline is the default planner's whole call; the LSML geodesic's row is beside.
+    assert report["planner"] == "chart" and report["lsml"]["interp_rmse_mean"] > 0
+    assert report["planner_inner_time_median_s"] <= report["planner_time_median_s"]
     figures = ["figures", "--skill", SPEC, "--demos", "d/planar_four_link_demos.npz"]
     assert main([*figures, "--manifold", manifold, "--report", "r/report.json", "--out", "f"]) == 0
     for name in ("manifold", "evaluation"):
