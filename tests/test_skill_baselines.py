@@ -11,7 +11,7 @@ from user_skill import PlanarFourLink
 
 from drake_manifold.baselines.comparison import PLANNER
 from drake_manifold.baselines.skill import (
-    CHART_GEODESIC,
+    LSML_GEODESIC,
     compare_skill,
     manifold_training_set,
     one_active_set,
@@ -55,14 +55,15 @@ def test_the_planner_and_every_baseline_on_the_same_queries(chain):
     }
     # The manifold's paths stay on it; the joint-space line cuts across it.
     assert methods[PLANNER]["interp_rmse_mean"] < methods["joint-space line"]["interp_rmse_mean"]
-    # The chart candidates, with their own bars, fitted on the poses of one active set.
+    # The planner is the chart geodesic on the manifold's chart, fitted on the poses of one
+    # active set; the LSML geodesic and the chart's straight line are candidates beside it.
     charts = [n for n, m in methods.items() if m["candidate"]]
-    assert charts == [CHART_GEODESIC, "sensitivity chart (demos + dq*/dx)"]
+    assert charts == [LSML_GEODESIC, "sensitivity chart (demos + dq*/dx)"]
     assert list(table["candidate_bars"]) == charts and not table["left_out"]
-    fitted = methods[CHART_GEODESIC]["details"]
+    fitted = methods[PLANNER]["details"]
     assert fitted["chart_poses"] + fitted["other_active_set_poses"] == len(manifold.support_q)
     assert fitted["other_active_set_poses"] >= 1  # the fold's corner
-    assert methods[CHART_GEODESIC]["interp_rmse_mean"] < methods[PLANNER]["interp_rmse_mean"]
+    assert methods[PLANNER]["interp_rmse_mean"] < methods[LSML_GEODESIC]["interp_rmse_mean"]
     # The seeds draw different queries from the same fitted methods.
     assert tables[0]["methods"][PLANNER] != tables[1]["methods"][PLANNER]
     json.dumps(table, allow_nan=False)

@@ -189,9 +189,12 @@ def skill_methods(
         # Scored like every baseline: a goal the correction misses keeps its closest pose.
         own = copy.copy(manifold.chart)
         own.on_failure = "keep"
+        fitted = manifold.metadata.get("chart", {})
         details = {
-            **manifold.metadata.get("chart", {}),
+            **own.describe(),
             "planner": PLANNER_DESCRIPTIONS[CHART_PLANNER],
+            "chart_poses": fitted.get("poses", len(own.chart_.centres)),
+            "other_active_set_poses": fitted.get("other_active_set_poses", 0),
         }
         default = replace(chart_geodesic_method(own, n_via, PLANNER), details=details)
         methods = [default, *(baseline_method(b, n_via) for b in baselines)]
