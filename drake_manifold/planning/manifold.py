@@ -316,6 +316,12 @@ class SkillManifold:
         far = int(np.argmax(np.linalg.norm(self.support_q - self.support_q[0], axis=1)))
         try:
             planner.plan(self.support_q[0], self.support_q[far])
+            if isinstance(planner, ChartGeodesicPlanner):
+                # The Newton steps' second derivatives and the goal correction form their
+                # weights on first use, which a smooth warm-up path may not reach.
+                chart = planner.chart
+                chart.chart_hessians(chart.chart_coordinates(self.support_x[:1]))
+                chart.correct(self.support_x[:1])
         except DrakeManifoldError:
             pass
 
