@@ -26,6 +26,12 @@ HUMANOID_QUICK_TRIALS = 1
 QUICK_HUMANOID_SEED = 5
 
 
+def baseline_seeds(quick: bool = False, seeds: tuple[int, ...] | None = None) -> tuple[int, ...]:
+    """The seeds a baselines run records: ``seeds`` if given, else :data:`SEEDS` (quick:
+    its first)."""
+    return tuple(seeds) if seeds is not None else (SEEDS[:1] if quick else SEEDS)
+
+
 def _arm_settings(seed: int, quick: bool):
     from drake_manifold.arm.experiment import ArmSettings
 
@@ -76,7 +82,7 @@ def run_baseline_benchmarks(
 
     names = names or ["arm", "humanoid"]
     given_seeds = seeds is not None
-    seeds = tuple(seeds) if seeds is not None else (SEEDS[:1] if quick else SEEDS)
+    seeds = baseline_seeds(quick, seeds)
     tables: dict[str, dict] = {}
     arm_demos = None
     if "arm" in names:
@@ -125,7 +131,7 @@ def run_skill_baselines(
     skill = load_skill(spec)
     demos = check_demos_for(DemoSet.load(demos_path), skill)
     manifold = SkillManifold.load(manifold_path, skill=skill)
-    seeds = tuple(seeds) if seeds is not None else (SEEDS[:1] if quick else SEEDS)
+    seeds = baseline_seeds(quick, seeds)
     settings = EvaluationSettings(trials=1, trajectories=6 if quick else 12, n_via=manifold.n_via)
     per_seed = compare_skill(manifold, demos, seeds, settings)
     tables = {f"{skill.name} seed {seed}": table for seed, table in per_seed.items()}

@@ -80,7 +80,8 @@ def save_run(path, result: dict, settings: dict | None = None) -> Path:
 
 
 def load_run(path) -> dict:
-    """Read a run written by :func:`save_run`; a clean :class:`DataFileError` otherwise."""
+    """Read a run written by :func:`save_run` and check every figure :func:`compare_runs`
+    reads (:func:`check_run`); a clean :class:`DataFileError` otherwise."""
     path = Path(path)
     run = read_json_object(path, "stored benchmark run", RUN_KIND)
     if run.get("run_version") != RUN_VERSION:
@@ -88,7 +89,99 @@ def load_run(path) -> dict:
             f"{path}: stored run version {run.get('run_version')!r}, this version reads "
             f"{RUN_VERSION}"
         )
+    return check_run(run, path)
+
+
+#: The keys of a suite row that :func:`comparable_metrics` reads (``None`` allowed for the
+#: figures: a NaN stored as strict JSON), and the optional ones it reads when present.
+ROW_KEYS = ("rmse", "ratio")
+OPTIONAL_ROW_KEYS = ("regression_ratio",)
+
+
+def _is_figure(value) -> bool:
+    return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
+
+
+def check_run(run: dict, path="the stored run") -> dict:
+    """``run`` if every figure :func:`comparable_metrics` reads is there and a number (or
+    ``None``): each suite row's ``name``, ``rmse`` and ``ratio`` (``regression_ratio`` when
+    present), each baselines table's ``methods`` with their ``*_rmse_mean`` figures and the
+    planner's ``time_ratio_to_regression``. Raises :class:`DataFileError` naming the row
+    (or table) and the key, so a bad stored run is refused before the benchmark runs."""
+    rows = run.get("rows", [])
+    if not isinstance(rows, list):
+        raise DataFileError(f"{path}: 'rows' must be a list of benchmark rows")
+    for index, row in enumerate(rows):
+        if not isinstance(row, dict) or not isinstance(row.get("name"), str):
+            raise DataFileError(f"{path}: row {index + 1} has no 'name' (a benchmark's name)")
+        for key in ROW_KEYS + OPTIONAL_ROW_KEYS:
+            if key not in row and key in ROW_KEYS:
+                raise DataFileError(f"{path}: row {row['name']!r} has no {key!r}")
+            if not _is_figure(row.get(key)):
+                raise DataFileError(
+                    f"{path}: row {row['name']!r} has {key!r} = {row[key]!r}, not a number"
+                )
+    tables = run.get("baselines", {})
+    if not isinstance(tables, dict):
+        raise DataFileError(f"{path}: 'baselines' must map table names to tables")
+    for title, table in tables.items():
+        methods = table.get("methods") if isinstance(table, dict) else None
+        if not isinstance(methods, dict):
+            raise DataFileError(f"{path}: baselines table {title!r} has no 'methods'")
+        for method, entry in methods.items():
+            if not isinstance(entry, dict):
+                raise DataFileError(f"{path}: {title!r} / {method!r} is not a table row")
+            keys = [k for k in entry if k.endswith("_rmse_mean")]
+            if method == PLANNER:
+                keys.append("time_ratio_to_regression")
+            for key in keys:
+                if key not in entry:
+                    raise DataFileError(f"{path}: {title!r} / {method!r} has no {key!r}")
+                if not _is_figure(entry[key]):
+                    raise DataFileError(
+                        f"{path}: {title!r} / {method!r} has {key!r} = {entry[key]!r}, not a number"
+                    )
     return run
+
+
+def check_tolerance(value, name: str = "ratio_tolerance") -> float:
+    """``value`` as a float if it is a finite number >= 0; :class:`InputError` naming
+    ``name`` otherwise (NaN, infinities, negatives)."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and value >= 0):
+        raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+#: What two runs must share to be compared: the ``--quick`` flag and the seeds.
+IDENTITY_KEYS = ("quick", "seed", "seeds")
+
+
+def planned_run(quick: bool, seed: int | None = None, seeds=None, baselines: bool = False) -> dict:
+    """The settings a run will have, in the form :func:`check_comparable` reads (a run
+    without its figures): so a stored run is checked against them before the work."""
+    if baselines:
+        return {"quick": quick, "seeds": list(seeds), "baselines": {}}
+    return {"quick": quick, "seed": seed, "rows": []}
+
+
+def check_comparable(stored: dict, current: dict) -> None:
+    """Raise :class:`InputError` unless ``stored`` and ``current`` (a run, or a
+    :func:`planned_run`) are of the same kind (suite rows or baselines tables) and have
+    the same ``quick`` flag and seeds."""
+    kind = "baselines" if "baselines" in current else "rows" if "rows" in current else None
+    if kind is not None and kind not in stored:
+        what = {"baselines": "a --baselines run", "rows": "a run without --baselines"}
+        raise InputError(
+            f"the stored run is not {what[kind]}: rerun with the stored run's settings "
+            f"({'with' if kind == 'rows' else 'without'} --baselines)"
+        )
+    for key in IDENTITY_KEYS:
+        if stored.get(key) != current.get(key):
+            raise InputError(
+                f"the runs differ in {key!r} ({stored.get(key)!r} stored, {current.get(key)!r} "
+                "now): rerun with the stored run's settings"
+            )
 
 
 def comparable_metrics(run: dict) -> dict[str, Metric]:
@@ -122,15 +215,10 @@ def compare_runs(
     """Every metric of ``stored`` that ``current`` has and that regressed beyond its
     tolerance. Raises :class:`InputError` when the runs are not comparable (other quick
     flag or seeds) or share no metric."""
-    for name, value in (("ratio_tolerance", ratio_tolerance), ("rmse_tolerance", rmse_tolerance)):
-        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-            raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
-    for key in ("quick", "seed", "seeds"):
-        if stored.get(key) != current.get(key):
-            raise InputError(
-                f"the runs differ in {key!r} ({stored.get(key)!r} stored, {current.get(key)!r} "
-                "now): rerun with the stored run's settings"
-            )
+    check_tolerance(ratio_tolerance, "ratio_tolerance")
+    check_tolerance(rmse_tolerance, "rmse_tolerance")
+    check_comparable(stored, current)
+    check_run(current, "the current run")
     old, new = comparable_metrics(stored), comparable_metrics(current)
     shared = sorted(set(old) & set(new))
     if not shared:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from drake_manifold import InputError
 from drake_manifold.cli._common import add_quiet, output_file
-from drake_manifold.utils import check_output_file, non_negative_int
+from drake_manifold.utils import check_distinct_files, check_output_file, non_negative_int
 
 #: The push-recovery table: a benchmark of its own, run alone (it walks the humanoid).
 WALK_PUSH = "walk-push"
@@ -109,9 +109,7 @@ def run(args) -> int:
     if unknown:
         known = sorted([*BENCHMARKS, WALK_PUSH])
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {known}")
-    if args.json:
-        check_output_file(args.json, "--json")
-    stored = stored_run(args)
+    stored = check_before_work(args)
     if args.skill is not None or args.demos is not None or args.manifold is not None:
         result = run_user_skill(args)
     elif getattr(args, "baselines", False):
@@ -150,13 +148,32 @@ def run_user_skill(args) -> dict:
     return result
 
 
-def stored_run(args) -> dict | None:
-    """The run to compare with, read (and checked) before the long work starts."""
+def check_before_work(args) -> dict | None:
+    """Every option checked before the long work starts: the tolerances, the outputs
+    (writable, none of them the same file or the stored run), and the stored run (read,
+    its figures checked, its settings those of this run). Returns the stored run (or None)."""
+    from drake_manifold.bench import (
+        baseline_seeds,
+        check_comparable,
+        check_tolerance,
+        load_run,
+        planned_run,
+    )
+
+    for flag in ("--ratio-tolerance", "--rmse-tolerance"):
+        check_tolerance(getattr(args, flag[2:].replace("-", "_")), flag)
+    outputs = {"--save": getattr(args, "save", None), "--json": args.json}
+    check_distinct_files(outputs, {"--compare": getattr(args, "compare", None)})
+    for flag, path in outputs.items():
+        if path is not None:
+            check_output_file(path, flag)
     if getattr(args, "compare", None) is None:
         return None
-    from drake_manifold.bench import load_run
-
-    return load_run(args.compare)
+    stored = load_run(args.compare)
+    baselines = bool(getattr(args, "baselines", False))
+    seeds = baseline_seeds(args.quick, None if args.seed is None else (args.seed,))
+    check_comparable(stored, planned_run(args.quick, args.seed, seeds, baselines))
+    return stored
 
 
 def finish_run(args, result: dict, stored: dict | None) -> int:
