@@ -1,5 +1,7 @@
-"""The benchmarks behind ``drake-manifold bench``: the suite against the optimiser
-(``suite``), the baselines tables (``baselines``) and stored runs to compare against (``runs``).
+"""The benchmarks behind ``drake-manifold bench``: the planners against the regression and
+the warm optimiser (``planners``, rows and table in ``rows``), the suite with the creased
+arms and the walks (``suite``), the baselines tables (``baselines``) and stored runs to
+compare against (``runs``).
 """
 
 from drake_manifold.bench.baselines import (
@@ -12,6 +14,7 @@ from drake_manifold.bench.baselines import (
     run_baseline_benchmarks,
     run_skill_baselines,
 )
+from drake_manifold.bench.rows import check, format_table, median_ratio
 from drake_manifold.bench.runs import (
     DEFAULT_RATIO_TOLERANCE,
     DEFAULT_RMSE_TOLERANCE,
@@ -32,21 +35,25 @@ from drake_manifold.bench.runs import (
 )
 from drake_manifold.bench.suite import (
     BENCHMARKS,
+    CAMPAIGN_FULL,
+    CAMPAIGN_QUICK,
     CREASE_QUICK_BARS,
     WALK_BARS,
     WALK_QUICK_BARS,
     BenchRow,
     bench_arm,
+    bench_campaign,
     bench_creases,
     bench_humanoid,
     bench_walks,
-    format_table,
     run_benchmarks,
 )
 
 __all__ = [
     "BENCHMARKS",
     "BenchRow",
+    "CAMPAIGN_FULL",
+    "CAMPAIGN_QUICK",
     "CREASE_QUICK_BARS",
     "DEFAULT_RATIO_TOLERANCE",
     "DEFAULT_RMSE_TOLERANCE",
@@ -62,9 +69,11 @@ __all__ = [
     "WALK_QUICK_BARS",
     "baseline_seeds",
     "bench_arm",
+    "bench_campaign",
     "bench_creases",
     "bench_humanoid",
     "bench_walks",
+    "check",
     "check_comparable",
     "check_run",
     "check_tolerance",
@@ -74,6 +83,7 @@ __all__ = [
     "format_table",
     "load_run",
     "markdown_baselines",
+    "median_ratio",
     "planned_run",
     "run_baseline_benchmarks",
     "run_benchmarks",

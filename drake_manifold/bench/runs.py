@@ -10,7 +10,10 @@ tolerance against a stored run:
 - an **RMSE** (lower is better) regresses when ``new > old · (1 + rmse_tolerance)``;
 - a **ratio** regresses when a speed-up (optimiser time over planner time, higher is
   better) falls below ``old · (1 − ratio_tolerance)``, or when the planner's time over the
-  regression's (lower is better) rises above ``old · (1 + ratio_tolerance)``.
+  regression's (lower is better; a suite row's ``regression_ratio``, a baselines table's
+  ``time_ratio_to_regression``) rises above ``old · (1 + ratio_tolerance)``.
+
+Each regression is named by its row (or table and method) and metric.
 
 Only ratios measured in one run are compared, never absolute times: machines differ.
 """
@@ -185,11 +188,16 @@ def check_comparable(stored: dict, current: dict) -> None:
 
 
 def comparable_metrics(run: dict) -> dict[str, Metric]:
-    """The run's RMSEs and ratios by name (``None`` values left out)."""
+    """The run's RMSEs and ratios by name (``None`` values left out): per suite row its
+    ``rmse``, its speed-up and (when measured) its time over the regression's."""
     out: list[Metric] = []
     for row in run.get("rows", []):
         out.append(Metric(f"{row['name']} / rmse", row["rmse"], "rmse"))
         out.append(Metric(f"{row['name']} / speed-up", row["ratio"], "ratio", True))
+        if row.get("regression_ratio") is not None:
+            out.append(
+                Metric(f"{row['name']} / time over regression", row["regression_ratio"], "ratio")
+            )
     for title, table in run.get("baselines", {}).items():
         for method, entry in table["methods"].items():
             for key, value in entry.items():
@@ -235,6 +243,8 @@ def compare_runs(
         else:
             limit = before.value * (1.0 + ratio_tolerance)
             worse = after.value > limit
+        # A figure that was measured before and is NaN now is lost, never "not worse".
+        worse = worse or not math.isfinite(after.value)
         if worse:
             out.append(Regression(name, before.value, after.value, limit))
     return out

@@ -8,149 +8,16 @@ side by side in one process, on the same queries and fixed seeds.
 
 from __future__ import annotations
 
+import math
 import platform
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 
-from drake_manifold.evaluation.bars import (
-    ARM_BARS,
-    ARM_QUICK_BARS,
-    HUMANOID_BARS,
-    HUMANOID_QUICK_BARS,
-)
-from drake_manifold.io.provenance import format_machine_load, machine_load
+from drake_manifold.bench.planners import bench_arm, bench_humanoid
+from drake_manifold.bench.rows import BenchRow, check
+from drake_manifold.io.provenance import machine_load
 from drake_manifold.utils.progress import progress as progress_bar
-
-
-@dataclass
-class BenchRow:
-    """One benchmark line: a skill's planner and optimiser medians and accuracy."""
-
-    name: str
-    planner_median_s: float
-    optimiser_median_s: float
-    ratio: float
-    rmse: float
-    rmse_unit: str
-    checks: dict[str, dict] = field(default_factory=dict)
-    #: Extra measurements printed under the row (e.g. walks per minute).
-    notes: str = ""
-
-    @property
-    def passed(self) -> bool:
-        return all(c["passed"] for c in self.checks.values())
-
-
-def _check(value: float, bound: float, at_least: bool) -> dict:
-    passed = value >= bound if at_least else value <= bound
-    return {"value": value, "bound": bound, "kind": ">=" if at_least else "<=", "passed": passed}
-
-
-def bench_arm(quick: bool = False, seed: int = 0, progress: bool = False) -> list[BenchRow]:
-    """The arm's §3.1 protocol (quick: 1 trial of 10 queries per kind, a coarser grid);
-    ``progress`` shows the demo and evaluation bars."""
-    from drake_manifold.arm.experiment import ArmSettings, evaluate, generate_demos, learn
-
-    settings = ArmSettings(seed=seed)
-    if quick:
-        settings.grid_points, settings.trials, settings.trajectories = 20, 1, 10
-        settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (20,), (1e-3,), (8.0,)
-    manifold, _ = learn(generate_demos(settings, show_progress=progress), settings)
-    report, _ = evaluate(manifold, settings, show_progress=progress)
-    bars = ARM_QUICK_BARS if quick else ARM_BARS
-    checks = {
-        "interp_rmse_mean": _check(report["interp_rmse_mean"], bars["interp_rmse_mean"], False),
-        "extrap_rmse_mean": _check(report["extrap_rmse_mean"], bars["extrap_rmse_mean"], False),
-        "speedup_median": _check(report["speedup_median"], bars["speedup_median"], True),
-    }
-    return [
-        BenchRow(
-            "arm geodesic (pose→pose)",
-            report["planner_time_median_s"],
-            report["optimiser_time_median_s"],
-            report["speedup_median"],
-            report["interp_rmse_mean"],
-            "rad",
-            checks,
-        ),
-        BenchRow(
-            "arm pose→task goal",
-            report["task_goal_planner_time_median_s"],
-            report["optimiser_time_median_s"],
-            report["task_goal_speedup_median"],
-            report["task_goal_interp_rmse_mean"],
-            "rad",
-        ),
-    ]
-
-
-def bench_humanoid(quick: bool = False, seed: int = 1, progress: bool = False) -> list[BenchRow]:
-    """Random steps planned on the shipped manifolds vs the optimiser (quick: 4 steps);
-    ``progress`` shows the evaluation bars."""
-    from drake_manifold.humanoid.experiment.protocol import HumanoidSettings, run
-
-    trials = 4 if quick else 50
-    report = run(
-        HumanoidSettings(trials=trials, eval_seed=seed), trials=trials, show_progress=progress
-    )
-    bars = HUMANOID_QUICK_BARS if quick else HUMANOID_BARS
-    step_checks = {
-        "foothold_error_m_max": _check(
-            report["foothold_error_m_max"], bars["foothold_error_m_max"], False
-        ),
-        "com_margin_m_min": _check(report["com_margin_m_min"], bars["com_margin_m_min"], True),
-        "speedup_median": _check(report["speedup_median"], bars["speedup_median"], True),
-    }
-    rows = []
-    for phase in ("swing", "weight_shift"):
-        planner = report[f"{phase}_planner_time_median_s"]
-        optimiser = report[f"{phase}_optimiser_time_median_s"]
-        key = f"{phase}_rmse_deg_mean"
-        rows.append(
-            BenchRow(
-                f"KHR-1HV {phase.replace('_', ' ')} phase",
-                planner,
-                optimiser,
-                optimiser / planner,
-                report[key],
-                "deg",
-                {key: _check(report[key], bars[key], False)},
-            )
-        )
-    geodesic = run(
-        HumanoidSettings(trials=trials, eval_seed=seed, swing_mode="geodesic"),
-        trials=trials,
-        show_progress=progress,
-    )
-    rows.append(
-        BenchRow(
-            "KHR-1HV swing phase, geodesic mode",
-            geodesic["swing_planner_time_median_s"],
-            geodesic["swing_optimiser_time_median_s"],
-            geodesic["swing_optimiser_time_median_s"] / geodesic["swing_planner_time_median_s"],
-            geodesic["swing_rmse_deg_mean"],
-            "deg",
-            {
-                "swing_rmse_deg_mean": _check(
-                    geodesic["swing_rmse_deg_mean"], bars["swing_rmse_deg_mean"], False
-                )
-            },
-        )
-    )
-    rows.append(
-        BenchRow(
-            "KHR-1HV whole step",
-            report["planner_step_time_median_s"],
-            report["optimiser_step_time_median_s"],
-            report["speedup_median"],
-            max(report["swing_rmse_deg_mean"], report["weight_shift_rmse_deg_mean"]),
-            "deg",
-            step_checks,
-        )
-    )
-    return rows
-
 
 #: Loose bounds of the quick creased-arm run (the full run uses the crease bars,
 #: ``drake_manifold.arm.creased.CREASE_BARS``).
@@ -184,7 +51,7 @@ def bench_creases(quick: bool = False, seed: int = 0, progress: bool = False) ->
         checks = {}
         for name, bar in summary["bars"][variant].items():
             value = bar["value"]
-            checks[name] = _check(
+            checks[name] = check(
                 float("inf") if value is None else value, bounds[name], bar["at_least"]
             )
         rows.append(
@@ -207,14 +74,17 @@ WALK_BARS = {"speedup": 3.0, "foothold_error_max_m": 0.01, "falls": 0}
 WALK_QUICK_BARS = {**WALK_BARS, "speedup": 2.0}
 
 
-def bench_walks(quick: bool = False, seed: int = 0, progress: bool = False) -> list[BenchRow]:
+def bench_walks(
+    quick: bool = False, seed: int = 0, progress: bool = False, workers: int | None = None
+) -> list[BenchRow]:
     """Random walks under the default and the legacy simulation settings, interleaved in
     one run (quick: 1 walk of 3 steps; full: seeds ``seed..seed+2``, 6 steps; ``progress``
-    is accepted like the other benchmarks' and shows nothing more: each walk is short).
+    is accepted like the other benchmarks' and shows nothing more: each walk is short),
+    then a short campaign's throughput (:func:`bench_campaign`).
 
-    One row: the "planner" column is the default settings' simulation CPU time per walk,
-    the "optimiser" column the legacy settings', the ratio their speedup, the "RMSE" the
-    largest distance between a landed sole under the two settings (m). The checks carry
+    The first row: the "planner" column is the default settings' simulation CPU time per
+    walk, the "optimiser" column the legacy settings', the ratio their speedup, the "RMSE"
+    the largest distance between a landed sole under the two settings (m). The checks carry
     walks per minute and the real-time factor of both (bound: the legacy value)."""
     from drake_manifold.humanoid.sim.campaign import compare_simulations
 
@@ -223,13 +93,13 @@ def bench_walks(quick: bool = False, seed: int = 0, progress: bool = False) -> l
     new, old = result["presets"]["default"], result["presets"]["legacy"]
     bars = WALK_QUICK_BARS if quick else WALK_BARS
     checks = {
-        "speedup": _check(new["speedup"], bars["speedup"], True),
-        "foothold_error_max_m": _check(
+        "speedup": check(new["speedup"], bars["speedup"], True),
+        "foothold_error_max_m": check(
             new["foothold_error_max_m"], bars["foothold_error_max_m"], False
         ),
-        "falls": _check(float(new["falls"]), float(bars["falls"]), False),
-        "walks_per_minute": _check(new["walks_per_minute"], old["walks_per_minute"], True),
-        "real_time_factor": _check(
+        "falls": check(float(new["falls"]), float(bars["falls"]), False),
+        "walks_per_minute": check(new["walks_per_minute"], old["walks_per_minute"], True),
+        "real_time_factor": check(
             new["real_time_factor_median"], old["real_time_factor_median"], True
         ),
     }
@@ -250,8 +120,55 @@ def bench_walks(quick: bool = False, seed: int = 0, progress: bool = False) -> l
                 f"{old['real_time_factor_median']:.2f}), {result['steps']}-step walks, "
                 f"seeds {seeds}"
             ),
-        )
+        ),
+        bench_campaign(quick, seed, workers),
     ]
+
+
+#: The short campaign of :func:`bench_campaign`: (walks per worker, steps per walk).
+CAMPAIGN_QUICK = (2, 2)
+CAMPAIGN_FULL = (2, 6)
+
+
+def bench_campaign(quick: bool = False, seed: int = 0, workers: int | None = None) -> BenchRow:
+    """A short walk campaign's throughput on this machine: walks per hour with ``workers``
+    joblib processes (default: 1 quick, else every CPU), :data:`CAMPAIGN_QUICK` or
+    :data:`CAMPAIGN_FULL` (walks per worker, steps per walk), seeds from ``seed``, in a
+    temporary folder (no figure). The row: the "planner" column is the campaign's wall time
+    per walk (worker start-up included), the "RMSE" the largest foothold error (m); no
+    optimiser. Bars: no fall, footholds within the walk bar."""
+    import tempfile
+
+    from drake_manifold.humanoid.sim.campaign import CampaignSettings, run_campaign
+
+    if workers is None:
+        workers = 1 if quick else _cpu_count()
+    per_worker, steps = CAMPAIGN_QUICK if quick else CAMPAIGN_FULL
+    seeds = list(range(seed, seed + per_worker * workers))
+    with tempfile.TemporaryDirectory(prefix="drake_manifold_bench_") as out:
+        report = run_campaign(
+            seeds, out, CampaignSettings(steps=steps), workers, show_progress=False, figure=False
+        )
+    wall = report["run"]["wall_time_s"]
+    errors = [w["foothold_error_max_m"] for w in report["per_walk"]]
+    # A walk with no completed step has no foothold error: the falls bar fails it.
+    foothold = max((e for e in errors if e is not None and math.isfinite(e)), default=0.0)
+    per_hour = 3600.0 * len(seeds) / wall
+    checks = {
+        "falls": check(float(report["falls"]), float(WALK_BARS["falls"]), False),
+        "foothold_error_max_m": check(foothold, WALK_BARS["foothold_error_max_m"], False),
+    }
+    return BenchRow(
+        f"walk campaign, {workers} worker{'s' if workers > 1 else ''}",
+        wall / len(seeds),
+        float("nan"),
+        float("nan"),
+        foothold,
+        "m",
+        checks,
+        notes=f"{per_hour:.0f} walks/hour on this machine ({len(seeds)} walks of {steps} steps, "
+        f"seeds {seeds[0]}..{seeds[-1]}, {workers} worker{'s' if workers > 1 else ''})",
+    )
 
 
 BENCHMARKS: dict[str, Callable[..., list[BenchRow]]] = {
@@ -267,21 +184,26 @@ def run_benchmarks(
     quick: bool = False,
     seed: int | None = None,
     progress: bool = False,
+    workers: int | None = None,
 ) -> dict:
     """Run the named benchmarks (default: all); return a JSON-ready result with settings.
 
     ``seed``: the query seed of every benchmark (default: each one's own fixed seed);
-    ``progress``: progress bars on stderr."""
+    ``progress``: progress bars on stderr; ``workers``: the campaign's processes in
+    ``walks`` (:func:`bench_campaign`)."""
     rows: list[BenchRow] = []
     wall_start, cpu_start = time.perf_counter(), time.process_time()
     for name in progress_bar(names or list(BENCHMARKS), desc="bench", enabled=progress):
         kwargs = {} if seed is None else {"seed": seed}
+        if name == "walks" and workers is not None:
+            kwargs["workers"] = workers
         rows.extend(BENCHMARKS[name](quick=quick, progress=progress, **kwargs))
     return {
         "rows": [asdict(r) | {"passed": r.passed} for r in rows],
         "passed": all(r.passed for r in rows),
         "quick": quick,
         "seed": seed,
+        "workers": workers,
         "machine": {
             "python": platform.python_version(),
             "processor": platform.processor() or platform.machine(),
@@ -291,27 +213,6 @@ def run_benchmarks(
             ).to_dict(),
         },
     }
-
-
-def format_table(result: dict) -> str:
-    """The benchmark rows as a fixed-width text table."""
-    header = (
-        f"{'benchmark':34s} {'planner':>10s} {'optimiser':>10s} {'ratio':>8s} {'RMSE':>12s}  bars"
-    )
-    lines = [header, "-" * len(header)]
-    for row in result["rows"]:
-        failed = [k for k, c in row["checks"].items() if not c["passed"]]
-        verdict = "-" if not row["checks"] else ("ok" if not failed else "FAIL " + ",".join(failed))
-        lines.append(
-            f"{row['name']:34s} {row['planner_median_s'] * 1e3:8.2f}ms "
-            f"{row['optimiser_median_s'] * 1e3:8.2f}ms {row['ratio']:7.1f}x "
-            f"{row['rmse']:9.2e} {row['rmse_unit']:3s} {verdict}"
-        )
-        if row.get("notes"):
-            lines.append(f"    {row['notes']}")
-    if "load" in result.get("machine", {}):
-        lines.append(format_machine_load(result["machine"]["load"]))
-    return "\n".join(lines)
 
 
 def _cpu_count() -> int:

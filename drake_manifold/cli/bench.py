@@ -12,7 +12,12 @@ from pathlib import Path
 
 from drake_manifold import InputError
 from drake_manifold.cli._common import add_quiet, output_file
-from drake_manifold.utils import check_distinct_files, check_output_file, non_negative_int
+from drake_manifold.utils import (
+    check_distinct_files,
+    check_output_file,
+    non_negative_int,
+    positive_int,
+)
 
 #: The push-recovery table: a benchmark of its own, run alone (it walks the humanoid).
 WALK_PUSH = "walk-push"
@@ -42,6 +47,13 @@ def add_commands(commands) -> None:
         type=non_negative_int,
         default=None,
         help="query seed of every benchmark (default: each one's fixed seed)",
+    )
+    bench.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        help="joblib processes of the walks benchmark's short campaign (default: 1 with "
+        "--quick, else every CPU)",
     )
     add_quiet(bench)
     add_run_options(bench)
@@ -120,7 +132,11 @@ def run(args) -> int:
         print(format_baselines(result))
     else:
         result = run_benchmarks(
-            args.names or None, quick=args.quick, seed=args.seed, progress=not args.no_progress
+            args.names or None,
+            quick=args.quick,
+            seed=args.seed,
+            progress=not args.no_progress,
+            workers=args.workers,
         )
         print(format_table(result))
     if args.json:
