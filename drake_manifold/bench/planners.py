@@ -32,6 +32,7 @@ from drake_manifold.evaluation.protocol import path_optimality, query_goals
 from drake_manifold.planning.manifold import OutsideSupportWarning
 from drake_manifold.utils.progress import progress as progress_bar
 
+
 def _timed(call, *args):
     start = time.perf_counter()
     out = call(*args)
