@@ -2,8 +2,11 @@
 
 ``drake-manifold bench`` and ``pytest -m benchmark`` run :func:`run_benchmarks` with the
 full settings; the default test suite runs the ``quick`` variant with loose bounds, so CI
-catches regressions without the full cost. Every row times the planner and the optimiser
-side by side in one process, on the same queries and fixed seeds.
+catches regressions without the full cost. Every row times the planner and its references
+side by side in one process, on the same queries and fixed seeds: the arm and humanoid
+planners against the regression and the warm optimiser (:mod:`~drake_manifold.bench.planners`),
+the creased arms against the optimiser, the walk simulation against its legacy settings and
+a short campaign's throughput (walks per hour with N workers).
 """
 
 from __future__ import annotations
