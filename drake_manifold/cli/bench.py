@@ -29,9 +29,10 @@ def add_commands(commands) -> None:
 
     bench = commands.add_parser(
         "bench",
-        help="planner vs optimiser: medians, ratios and RMSE against the bars",
-        description="Times the planner and the optimiser side by side on fixed seeds; exits 1 "
-        "when a ratio or an RMSE falls short of its bar.",
+        help="planner vs regression and optimiser: medians, ratios and RMSE against the bars",
+        description="Times each planner, the regression and the warm optimiser side by side "
+        "on the same queries and fixed seeds; exits 1 when a ratio or an RMSE falls short of "
+        "its bar.",
     )
     bench.add_argument(
         "names",
