@@ -37,7 +37,7 @@ def test_quick_bars_are_looser_versions_of_the_full_ones():
 
 def test_the_modules_use_the_bars_from_one_place():
     from drake_manifold.arm import experiment as arm_experiment
-    from drake_manifold.bench import suite as bench
+    from drake_manifold.bench import planners as bench
     from drake_manifold.humanoid.experiment import protocol as humanoid_experiment
     from drake_manifold.humanoid.sim import walk
 

@@ -1,16 +1,20 @@
-"""The benchmarks behind ``drake-manifold bench``: the suite against the optimiser
-(``suite``), the baselines tables (``baselines``) and stored runs to compare against (``runs``).
+"""The benchmarks behind ``drake-manifold bench``: the planners against the regression and
+the warm optimiser (``planners``, rows and table in ``rows``), the suite with the creased
+arms and the walks (``suite``), the baselines tables (``baselines``) and stored runs to
+compare against (``runs``).
 """
 
 from drake_manifold.bench.baselines import (
     HUMANOID_TRIALS,
     MAX_TIME_RATIO,
     SEEDS,
+    baseline_seeds,
     format_baselines,
     markdown_baselines,
     run_baseline_benchmarks,
     run_skill_baselines,
 )
+from drake_manifold.bench.rows import check, format_table, median_ratio
 from drake_manifold.bench.runs import (
     DEFAULT_RATIO_TOLERANCE,
     DEFAULT_RMSE_TOLERANCE,
@@ -19,29 +23,37 @@ from drake_manifold.bench.runs import (
     RUN_VERSION,
     Metric,
     Regression,
+    check_comparable,
+    check_run,
+    check_tolerance,
     comparable_metrics,
     compare_runs,
     load_run,
+    planned_run,
     save_run,
     strict,
 )
 from drake_manifold.bench.suite import (
     BENCHMARKS,
+    CAMPAIGN_FULL,
+    CAMPAIGN_QUICK,
     CREASE_QUICK_BARS,
     WALK_BARS,
     WALK_QUICK_BARS,
     BenchRow,
     bench_arm,
+    bench_campaign,
     bench_creases,
     bench_humanoid,
     bench_walks,
-    format_table,
     run_benchmarks,
 )
 
 __all__ = [
     "BENCHMARKS",
     "BenchRow",
+    "CAMPAIGN_FULL",
+    "CAMPAIGN_QUICK",
     "CREASE_QUICK_BARS",
     "DEFAULT_RATIO_TOLERANCE",
     "DEFAULT_RMSE_TOLERANCE",
@@ -55,16 +67,24 @@ __all__ = [
     "SEEDS",
     "WALK_BARS",
     "WALK_QUICK_BARS",
+    "baseline_seeds",
     "bench_arm",
+    "bench_campaign",
     "bench_creases",
     "bench_humanoid",
     "bench_walks",
+    "check",
+    "check_comparable",
+    "check_run",
+    "check_tolerance",
     "comparable_metrics",
     "compare_runs",
     "format_baselines",
     "format_table",
     "load_run",
     "markdown_baselines",
+    "median_ratio",
+    "planned_run",
     "run_baseline_benchmarks",
     "run_benchmarks",
     "run_skill_baselines",
