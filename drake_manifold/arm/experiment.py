@@ -99,8 +99,10 @@ def evaluation_settings(settings: ArmSettings) -> EvaluationSettings:
 
 def learn_settings(settings: ArmSettings) -> LearnSettings:
     """The generic chain's learning settings of this arm experiment (every goal outside the
-    region warns)."""
-    return LearnSettings.from_settings(settings, warn_distance=0.0)
+    region warns). No chart: this is the paper's experiment, whose manifold plans with the
+    LSML geodesic; the arm's comparison (``arm bench --baselines``) fits the chart geodesic
+    and makes it the default there (docs/DESIGN.md §13.1)."""
+    return LearnSettings.from_settings(settings, warn_distance=0.0, chart=False)
 
 
 def generate_demos(settings: ArmSettings, workers: int = 1, show_progress: bool = True) -> DemoSet:

@@ -111,6 +111,7 @@ class SkillManifold:
         self.chart = _checked_chart(chart, self.joint_dim, self.task_dim)
         self._planners: dict[tuple[str, int], GeodesicPlanner | ChartGeodesicPlanner] = {}
         self._tree = cKDTree(self.support_q)
+        self._support_sq = np.einsum("ij,ij->i", self.support_q, self.support_q)
         self._off_threshold: float | None = None
         self._support_spacing = float(np.median(self._tree.query(self.support_q, k=2)[0][:, 1]))
         self.skill: Skill | None = None
@@ -284,6 +285,10 @@ class SkillManifold:
         :class:`ChartGeodesicPlanner`, built and warmed once (a first plan pays for cached
         patterns and lazily formed weights; the warm-up plan does instead)."""
         name = self.default_planner if name is None else name
+        n_via = self.n_via if n_via is None else int(n_via)
+        cached = self._planners.get((name, n_via))
+        if cached is not None:  # plan's hot path: a planner is only cached once valid
+            return cached
         if name not in self.planners:
             raise InputError(
                 f"{self.skill_name}: no planner {name!r} on this manifold (it has "
@@ -294,7 +299,6 @@ class SkillManifold:
                     else ")"
                 )
             )
-        n_via = self.n_via if n_via is None else int(n_via)
         key = (name, n_via)
         if key not in self._planners:
             if name == CHART_PLANNER:
@@ -334,8 +338,14 @@ class SkillManifold:
 
     def _warn_poses(self, q: np.ndarray, names, offsets, threshold: float) -> None:
         """The two warnings of :meth:`check_pose` for poses ``q`` ``(k, D)`` with their
-        offsets from the manifold ``(k,)`` (NaN: unknown, no warning), one tree query."""
-        distances = self._tree.query(q)[0]
+        offsets from the manifold ``(k,)`` (NaN: unknown, no warning)."""
+        # |s - q|² = |s|² - 2 s·q + |q|², one small product: for the two ends of a path
+        # this is several times cheaper than a tree query, and only compared with
+        # 10× the data's spacing, so its rounding does not matter.
+        squared = (
+            self._support_sq - 2.0 * (q @ self.support_q.T) + np.einsum("ij,ij->i", q, q)[:, None]
+        )
+        distances = np.sqrt(np.maximum(squared.min(axis=1), 0.0))
         for name, offset, distance in zip(names, offsets, distances, strict=True):
             if offset > threshold:
                 warnings.warn(
@@ -401,18 +411,22 @@ class SkillManifold:
         ``length``, ``converged``, ``reason``, ``solve_time_s`` (the inner planner's time).
         """
         name = self.default_planner if planner is None else planner
-        _check_kwargs(name, kwargs, _PLAN_KWARGS, "plan")
+        if kwargs:
+            _check_kwargs(name, kwargs, _PLAN_KWARGS, "plan")
+        inner = self.planner_for(name, n_via)
+        if name == CHART_PLANNER:
+            # The chart geodesic checks both poses itself, keeps them as its path's ends and
+            # measures their offsets from the chart while planning.
+            result = inner.plan(q_start, q_end)
+            ends = result.path[[0, -1]]
+            self._warn_poses(ends, ("q_start", "q_end"), result.end_offset, self._chart_threshold())
+            return result
         ends = np.stack(
             [
                 as_array(q_start, "q_start", (self.joint_dim,)),
                 as_array(q_end, "q_end", (self.joint_dim,)),
             ]
         )
-        inner = self.planner_for(name, n_via)
-        if name == CHART_PLANNER:
-            result = inner.plan(ends[0], ends[1])
-            self._warn_poses(ends, ("q_start", "q_end"), result.end_offset, self._chart_threshold())
-            return result
         self._warn_poses(ends, ("q_start", "q_end"), *self._offsets(ends))
         return inner.plan(ends[0], ends[1], **kwargs)
 

@@ -144,10 +144,12 @@ def generate_demos(
 # --- learning -----------------------------------------------------------------------------
 def learn_settings(kind: str, settings: HumanoidSettings) -> LearnSettings:
     """The generic chain's learning settings of one phase: every demo pose, the task-space
-    graph scaled to metres (see the module docstring), the phase's neighbour count."""
+    graph scaled to metres (see the module docstring), the phase's neighbour count. No
+    chart: the humanoid's phase charts are fitted on their own, with the shipped
+    sensitivities (docs/DESIGN.md §13.3)."""
     k = settings.swing_k_neighbours if kind == "swing" else settings.weight_shift_k_neighbours
     return LearnSettings.from_settings(
-        settings, n_train=None, k_neighbours=k, task_scale=settings.task_scale(kind)
+        settings, n_train=None, k_neighbours=k, task_scale=settings.task_scale(kind), chart=False
     )
 
 
