@@ -495,7 +495,7 @@ def summarise_planners(rows: dict[str, list[dict]], planners: dict) -> dict:
             planner_inner_time_median_s=_median(every, f"{name}_planner_inner_time_s"),
             task_goal_planner_time_median_s=_median(every, f"{name}_goal_planner_time_s"),
             speedup_median=float(np.median(warm / time_s)) if len(every) else None,
-            manifold_residual_max=float(max(e[f"{name}_manifold_residual"] for e in every))
+            manifold_residual_max=_finite_max([e[f"{name}_manifold_residual"] for e in every])
             if every
             else None,
         )
@@ -549,6 +549,8 @@ def evaluate_manifold(
             f"a manifold of {manifold.skill_name!r} cannot be evaluated on {skill.name!r}"
         )
     check_skill_outputs(skill)
+    if manifold.skill is None:  # a manifold loaded without its skill plans to its goals
+        manifold.bind(skill)
     planners = query_planners(manifold, settings.n_via)
     rows: dict[str, list[dict]] = {kind: [] for kind in QUERY_KINDS}
     shape = (settings.trials, settings.trajectories, settings.n_via, skill.joint_dim)
@@ -638,7 +640,7 @@ def summarise_queries(
         task_goal_speedup_median=float(np.median(column("goal_optimiser_time_s") / goal_planner)),
         task_goal_error_max=float(column("goal_task_error").max()),
         task_goal_pose_error_max_rad=float(column("goal_pose_error").max()),
-        manifold_residual_max=float(column("manifold_residual").max()),
+        manifold_residual_max=_finite_max(column("manifold_residual")),
         optimiser_cold_vs_warm_max_rad=float(column("cold_mismatch").max())
         if settings.cold_starts
         else None,
@@ -672,3 +674,11 @@ def summarise_queries(
         ),
     )
     return report
+
+
+def _finite_max(values) -> float | None:
+    """The largest of ``values``, or None when none is finite (a residual the chart geodesic
+    does not have): reports stay strict JSON."""
+    values = np.asarray(values, dtype=float)
+    finite = values[np.isfinite(values)]
+    return float(finite.max()) if finite.size else None
