@@ -76,7 +76,12 @@ def add_commands(commands) -> None:
     learn.add_argument(
         "--rbf-scale", type=float, nargs="+", default=[2.0, 4.0, 8.0], help="RBF scale grid"
     )
-    learn.add_argument("--restarts", type=int, default=10, help="restarts per fit")
+    learn.add_argument(
+        "--restarts",
+        type=int,
+        default=LearnSettings.n_restarts,
+        help="restarts per fit (default %(default)s, LearnSettings' own)",
+    )
     learn.add_argument("--n-via", type=int, default=30, help="via points of planned paths")
     add_seed(learn)
 

@@ -1,0 +1,89 @@
+"""What a user met bringing a robot of their own: model selection that stops on the edge of
+its grid, figures of a 3-D task, the CLI's and the API's restarts, the baselines' memory."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from drake_manifold.learning.selection import GridEdgeWarning, grid_edges, select_model
+from drake_manifold.pipeline import LearnSettings
+
+
+def _sphere_cap(n: int = 60, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Points on a cap of the unit sphere and their 5-nearest-neighbour pairs."""
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(0.5, 1.0, n)
+    azimuth = rng.uniform(0.0, 2 * np.pi, n)
+    r = np.sqrt(1.0 - z**2)
+    X = np.c_[r * np.cos(azimuth), r * np.sin(azimuth), z]
+    _, idx = cKDTree(X).query(X, 6)
+    pairs = np.c_[np.repeat(np.arange(n), 5), idx[:, 1:].ravel()]
+    return X, np.unique(np.sort(pairs, axis=1), axis=0)
+
+
+# --- model selection on the edge of its grid --------------------------------------------------
+def test_selection_on_a_grid_edge_warns_and_records_which_way_to_extend():
+    """A user selects over two RBF counts and one λ: whichever count wins sits on the edge of
+    its grid, so selection warns naming n_rbf, its grid and the way to extend it, and the
+    model records it; the one-value λ grid has no edge."""
+    X, edges = _sphere_cap()
+    with pytest.warns(GridEdgeWarning) as caught:
+        model, table = select_model(
+            X, edges, 2, n_rbf_grid=(4, 8), reg_grid=(1e-3,), random_state=0, n_restarts=2
+        )
+    best = min(table, key=lambda row: row["test_error"])
+    assert model.n_rbf == best["n_rbf"]
+    [edge] = model.grid_edges_
+    upper = best["n_rbf"] == 8
+    assert edge == {
+        "parameter": "n_rbf",
+        "value": best["n_rbf"],
+        "grid": [4, 8],
+        "edge": "largest" if upper else "smallest",
+        "extend": "up" if upper else "down",
+        "try": 12 if upper else 1,
+    }
+    messages = [str(w.message) for w in caught if w.category is GridEdgeWarning]
+    assert len(messages) == 1
+    assert "n_rbf" in messages[0] and "[4, 8]" in messages[0]
+    assert f"extend the grid {'up' if upper else 'down'}" in messages[0]
+
+
+def test_selection_inside_its_grids_or_on_one_value_grids_is_silent():
+    """A choice strictly inside every grid, or grids of a single value, is no edge."""
+    chosen = {"n_rbf": 20, "reg": 1e-3, "rbf_scale": 4.0}
+    assert grid_edges(chosen, {"n_rbf": [10, 20, 30], "reg": [1e-3], "rbf_scale": [2, 4, 8]}) == []
+    X, edges = _sphere_cap()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GridEdgeWarning)
+        model, _ = select_model(X, edges, 2, n_rbf_grid=(4,), reg_grid=(1e-3,), n_restarts=1)
+    assert model.grid_edges_ == []
+
+
+def test_edges_of_log_spaced_grids_suggest_the_next_decade():
+    """The user's arm chose rbf_scale 8 of [2, 4, 8] and λ 1e-4 of [1e-4, 1e-3]."""
+    chosen = {"n_rbf": 30, "reg": 1e-4, "rbf_scale": 8.0}
+    found = grid_edges(
+        chosen, {"n_rbf": [10, 20, 30], "reg": [1e-3, 1e-4], "rbf_scale": [2.0, 4.0, 8.0]}
+    )
+    assert [(e["parameter"], e["extend"]) for e in found] == [
+        ("n_rbf", "up"),
+        ("reg", "down"),
+        ("rbf_scale", "up"),
+    ]
+    assert [e["try"] for e in found] == pytest.approx([40, 1e-5, 16.0])
+
+
+# --- one default of restarts --------------------------------------------------------------------
+def test_cli_learn_restarts_default_is_the_api_default():
+    """``drake-manifold learn`` without ``--restarts`` fits with LearnSettings' restarts."""
+    from drake_manifold.cli.main import build_parser
+
+    args = build_parser().parse_args(
+        ["learn", "--skill", "tests/arm7_skill.py:SevenDofReach", "--demos", "d.npz"]
+    )
+    assert args.restarts == LearnSettings().n_restarts
