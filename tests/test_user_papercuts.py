@@ -87,3 +87,90 @@ def test_cli_learn_restarts_default_is_the_api_default():
         ["learn", "--skill", "tests/arm7_skill.py:SevenDofReach", "--demos", "d.npz"]
     )
     assert args.restarts == LearnSettings().n_restarts
+
+
+# --- figures of a 3-D task ----------------------------------------------------------------------
+def _task_axis_labels(fig) -> set[str]:
+    """The axis labels of the figure's 2-D (task-space) panels."""
+    return {
+        label
+        for ax in fig.axes
+        if getattr(ax, "name", "") != "3d"
+        for label in (ax.get_xlabel(), ax.get_ylabel())
+    }
+
+
+def _reach_3d():
+    """A 3-D task (hand_x, hand_y, hand_z) whose poses are a 4-joint lift of the goals."""
+    from types import SimpleNamespace
+
+    from drake_manifold.learning.lsml import TangentSpaceModel
+    from drake_manifold.skills.demos import DemoSet
+    from drake_manifold.skills.skill import TaskRegion
+
+    g = np.linspace(0.0, 1.0, 4)
+    x = np.stack(np.meshgrid(g, g, 2 * g, indexing="ij"), axis=-1).reshape(-1, 3)
+    q = np.c_[x, np.sin(x.sum(axis=1))]
+    trajectory = np.repeat(np.arange(16), 4)
+    names = ("hand_x", "hand_y", "hand_z")
+    demos = DemoSet(q, x, trajectory, metadata={"task_names": list(names)})
+    edges = np.c_[np.arange(63), np.arange(1, 64)]
+    model = TangentSpaceModel(3, n_rbf=4, n_restarts=1, n_iter=5, random_state=0).fit(q, edges)
+    region = TaskRegion(np.zeros(3), np.array([1.0, 1.0, 2.0]))
+    manifold = SimpleNamespace(
+        support_q=q,
+        support_x=x,
+        metadata={"graph_edges": edges.tolist()},
+        region=region,
+        model=model,
+        skill_name="reach_3d",
+    )
+    skill = SimpleNamespace(
+        name="reach_3d", task_names=names, region=region, task_map=lambda p: p[..., :3]
+    )
+    return demos, manifold, skill
+
+
+def test_figures_of_a_three_dimensional_task_show_every_task_axis():
+    """A user's 7-DoF reach has hand_x, hand_y, hand_z: both figures must draw hand_z too,
+    each task panel labelled from the task names."""
+    from drake_manifold.visualization import figures as viz
+
+    demos, manifold, skill = _reach_3d()
+    fig = viz.draw_manifold_figure(demos, manifold)
+    assert {"hand_x", "hand_y", "hand_z"} <= _task_axis_labels(fig)
+    paths = {
+        f"{kind}_paths": demos.q[None, :3, None].repeat(5, axis=2) for kind in ("interp", "extrap")
+    }
+    report = {
+        "interp_rmse_mean": 1e-3,
+        "interp_rmse_std": 1e-4,
+        "extrap_rmse_mean": 1e-2,
+        "extrap_rmse_std": 1e-3,
+        "planner_time_median_s": 1e-3,
+        "task_goal_planner_time_median_s": 2e-3,
+        "optimiser_time_median_s": 1e-2,
+        "n_via_points": 5,
+    }
+    fig = viz.draw_evaluation_figure(report, paths, skill, grid_x=demos.x)
+    assert {"hand_x", "hand_y", "hand_z"} <= _task_axis_labels(fig)
+    path_panels = [ax for ax in fig.axes if ax.get_xlabel().startswith("hand_")]
+    assert {(ax.get_xlabel(), ax.get_ylabel()) for ax in path_panels} == {
+        ("hand_x", "hand_y"),
+        ("hand_x", "hand_z"),
+    }
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
+def test_task_planes_cover_every_axis():
+    """The panels' axis pairs show each task axis at least once, in ceil(d / 2) panels."""
+    from drake_manifold.visualization.figures import task_planes
+
+    assert task_planes(1) == task_planes(2) == [(0, 1)]
+    assert task_planes(3) == [(0, 1), (0, 2)]
+    for d in range(2, 8):
+        planes = task_planes(d)
+        assert {k for pair in planes for k in pair} == set(range(d))
+        assert len(planes) == (d + 1) // 2

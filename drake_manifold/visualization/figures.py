@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
+from drake_manifold.errors import InputError  # noqa: E402
 from drake_manifold.io.files import write_atomic_bytes  # noqa: E402
 from drake_manifold.skills.skill import TaskRegion  # noqa: E402
 
@@ -35,24 +36,61 @@ def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 120) -> Path:
     return write_atomic_bytes(path, buffer.getvalue())
 
 
-def _draw_region(ax, region: TaskRegion, label: str = "region of support") -> None:
-    lo, hi = _plane(region.lower), _plane(region.upper)
+#: A pair of task axes a task-space panel shows (indices into the task coordinates).
+TaskAxes = tuple[int, int]
+
+#: Axis names of a task without ``task_names``.
+_DEFAULT_TASK_LABELS = ("x [m]", "y [m]", "z [m]")
+
+
+def task_planes(d: int) -> list[TaskAxes]:
+    """The pairs of task axes the task panels of a ``d``-dimensional task show, so that every
+    axis is seen: ``(0, 1)`` first, then ``(2, 3)``, ``(4, 5)``, …, an odd last axis paired
+    with axis 0 (d = 3: ``[(0, 1), (0, 2)]``, i.e. x–y and x–z). ``d <= 2``: ``[(0, 1)]``
+    (a 1-D task is drawn against a zero second coordinate)."""
+    if d < 1:
+        raise InputError(f"a task has at least one axis, got d = {d}")
+    planes = [(0, 1)]
+    for k in range(2, d, 2):
+        planes.append((k, k + 1) if k + 1 < d else (0, k))
+    return planes
+
+
+def _draw_region(
+    ax, region: TaskRegion, label: str = "region of support", axes: TaskAxes = (0, 1)
+) -> None:
+    lo, hi = _plane(region.lower, axes), _plane(region.upper, axes)
     ax.add_patch(
         Rectangle(lo, *(hi - lo), fill=False, ls="--", ec="tab:green", lw=1.2, label=label)
     )
 
 
-def _plane(x: np.ndarray) -> np.ndarray:
-    """The first two task coordinates of ``x`` (``(..., d)``); a zero second one when d = 1."""
+def _plane(x: np.ndarray, axes: TaskAxes = (0, 1)) -> np.ndarray:
+    """The task coordinates ``axes`` of ``x`` (``(..., d)``, giving ``(..., 2)``); an axis
+    beyond ``d`` (the second of a 1-D task) is zero."""
     x = np.asarray(x, dtype=float)
-    if x.shape[-1] >= 2:
-        return x[..., :2]
-    return np.concatenate([x, np.zeros_like(x)], axis=-1)
+    columns = [x[..., k] if k < x.shape[-1] else np.zeros(x.shape[:-1]) for k in axes]
+    return np.stack(columns, axis=-1)
 
 
-def _task_labels(labels: tuple[str, ...] | None) -> dict:
-    labels = tuple(labels or ("x [m]", "y [m]"))
-    return {"xlabel": labels[0], "ylabel": labels[1] if len(labels) > 1 else ""}
+def _task_labels(labels: tuple[str, ...] | None, axes: TaskAxes = (0, 1)) -> dict:
+    labels = tuple(labels or _DEFAULT_TASK_LABELS)
+
+    def name(k: int) -> str:
+        if k < len(labels):
+            return labels[k]
+        # A 1-D task's missing second axis stays unlabelled.
+        return "" if k == 1 and len(labels) == 1 else f"task axis {k + 1}"
+
+    return {"xlabel": name(axes[0]), "ylabel": name(axes[1])}
+
+
+def _plane_title(title: str, labels: tuple[str, ...] | None, axes: TaskAxes, d: int) -> str:
+    """``title`` naming the axes shown when the task has more than two."""
+    if d <= 2:
+        return title
+    names = _task_labels(labels, axes)
+    return f"{title}\n({names['xlabel']} – {names['ylabel']})"
 
 
 def plot_task_samples(
@@ -62,14 +100,18 @@ def plot_task_samples(
     region: TaskRegion,
     labels: tuple[str, ...] | None = None,
     title: str = "(a) Task space",
+    axes: TaskAxes = (0, 1),
+    legend: bool = True,
 ) -> None:
-    """Task-space grid (grey) and training goals (blue): the first two task axes."""
-    grid_x, train_x = _plane(grid_x), _plane(train_x)
+    """Task-space grid (grey) and training goals (blue) on the task axes ``axes`` (default
+    the first two; :func:`task_planes` gives the pairs that show every axis)."""
+    grid_x, train_x = _plane(grid_x, axes), _plane(train_x, axes)
     ax.scatter(grid_x[:, 0], grid_x[:, 1], **GRID_STYLE, label="optimal-pose grid")
     ax.scatter(train_x[:, 0], train_x[:, 1], s=14, c="tab:blue", label="training points")
-    _draw_region(ax, region)
-    ax.set(**_task_labels(labels), title=title, aspect="equal")
-    ax.legend(loc="lower left", fontsize=7)
+    _draw_region(ax, region, axes=axes)
+    ax.set(**_task_labels(labels, axes), title=title, aspect="equal")
+    if legend:
+        ax.legend(loc="lower left", fontsize=7)
 
 
 def plot_graph(
@@ -78,15 +120,17 @@ def plot_graph(
     edges: np.ndarray,
     title: str = "(b) Neighbourhood graph",
     labels: tuple[str, ...] | None = None,
+    axes: TaskAxes = (0, 1),
 ) -> None:
-    """Neighbour pairs drawn between ``points`` (``(N, d)``, task space; first two axes)."""
-    points = _plane(points)
+    """Neighbour pairs drawn between ``points`` (``(N, d)``, task space) on the task axes
+    ``axes`` (default the first two)."""
+    points = _plane(points, axes)
     segments = points[np.asarray(edges, dtype=int)]
     from matplotlib.collections import LineCollection
 
     ax.add_collection(LineCollection(segments, colors="0.4", linewidths=0.6))
     ax.scatter(points[:, 0], points[:, 1], s=10, c="tab:blue", zorder=3)
-    ax.set(**_task_labels(labels), title=title, aspect="equal")
+    ax.set(**_task_labels(labels, axes), title=title, aspect="equal")
     ax.autoscale_view()
 
 
@@ -202,18 +246,20 @@ def plot_task_paths(
     grid_x: np.ndarray | None,
     title: str,
     labels: tuple[str, ...] | None = None,
+    axes: TaskAxes = (0, 1),
 ) -> None:
-    """Planned paths in task space (first two axes), endpoints marked."""
+    """Planned paths in task space on the task axes ``axes`` (default the first two),
+    endpoints marked."""
     if grid_x is not None:
-        grid_x = _plane(grid_x)
+        grid_x = _plane(grid_x, axes)
         ax.scatter(grid_x[:, 0], grid_x[:, 1], **GRID_STYLE)
-    _draw_region(ax, region)
+    _draw_region(ax, region, axes=axes)
     for path in paths_x:
-        path = _plane(path)
+        path = _plane(path, axes)
         (line,) = ax.plot(path[:, 0], path[:, 1], lw=1.2)
         ax.plot(*path[0], "o", ms=3, color=line.get_color())
         ax.plot(*path[-1], "s", ms=3, color=line.get_color())
-    ax.set(**_task_labels(labels), title=title, aspect="equal")
+    ax.set(**_task_labels(labels, axes), title=title, aspect="equal")
 
 
 def plot_bars(
@@ -296,19 +342,39 @@ def new_3d_figure(ncols: int = 1, size: tuple[float, float] = (6, 5)) -> tuple[F
 def draw_manifold_figure(demos, manifold, title: str | None = None) -> Figure:
     """Task-space samples, neighbourhood graph, joint-space manifold, learnt tangent field
     of a learnt :class:`~drake_manifold.planning.manifold.SkillManifold` and its demos (joint-space
-    panels: the three joints that move most when ``D > 3``)."""
+    panels: the three joints that move most when ``D > 3``; task panels: one row per pair
+    of :func:`task_planes`, so a task of ``d >= 3`` shows every axis, named by the demos'
+    ``task_names``)."""
     train_q, train_x = manifold.support_q, manifold.support_x
     graph = manifold.metadata.get("graph", {})
     edges = np.asarray(manifold.metadata.get("graph_edges", graph.get("edges", [])), dtype=int)
     names = demos.metadata.get("joint_names")
     labels = tuple(demos.metadata.get("task_names") or ()) or None
     three_d = demos.joint_dim >= 3
-    fig = plt.figure(figsize=(20, 5))
-    ax_a, ax_b = fig.add_subplot(1, 4, 1), fig.add_subplot(1, 4, 2)
+    planes = task_planes(demos.task_dim)
+    fig = plt.figure(figsize=(20, 5 * len(planes)))
+    grid = fig.add_gridspec(len(planes), 4, hspace=0.4)
+    for row, axes in enumerate(planes):
+        plot_task_samples(
+            fig.add_subplot(grid[row, 0]),
+            demos.x,
+            train_x,
+            manifold.region,
+            labels,
+            _plane_title("(a) Task space", labels, axes, demos.task_dim),
+            axes=axes,
+            legend=row == 0,
+        )
+        plot_graph(
+            fig.add_subplot(grid[row, 1]),
+            train_x,
+            edges.reshape(-1, 2),
+            _plane_title("(b) Neighbourhood graph", labels, axes, demos.task_dim),
+            labels=labels,
+            axes=axes,
+        )
     kw = {"projection": "3d"} if three_d else {}
-    ax_c, ax_d = fig.add_subplot(1, 4, 3, **kw), fig.add_subplot(1, 4, 4, **kw)
-    plot_task_samples(ax_a, demos.x, train_x, manifold.region, labels)
-    plot_graph(ax_b, train_x, edges.reshape(-1, 2), labels=labels)
+    ax_c, ax_d = fig.add_subplot(grid[:, 2], **kw), fig.add_subplot(grid[:, 3], **kw)
     joints = projection_joints(demos.q, 3 if three_d else 2)
     panel = "(c) Optimality manifold in joint space"
     if demos.joint_dim > len(joints):
@@ -334,19 +400,31 @@ def draw_evaluation_figure(
     """Sample interpolation/extrapolation paths in task space (``skill.task_map`` of the
     planned paths), optimality RMSE bars (with ``reference`` = ``{"interp": ...,
     "extrap": ...}`` markers, e.g. a paper's), and median planning times, from an
-    :func:`~drake_manifold.evaluation.protocol.evaluate_manifold` report and its paths."""
+    :func:`~drake_manifold.evaluation.protocol.evaluate_manifold` report and its paths. The
+    path panels take one row per pair of :func:`task_planes`, so that a task of ``d >= 3``
+    shows every axis (named by ``skill.task_names``)."""
     labels = tuple(f"{n}" for n in skill.task_names)
-    fig, axes = figure(1, 4, size=(5, 4.5))
-    for ax, kind, panel in [
-        (axes[0], "interp", "(a) Interpolation: within the support"),
-        (axes[1], "extrap", "(b) Extrapolation: beyond the support"),
+    planes = task_planes(len(labels))
+    fig = plt.figure(figsize=(20, 4.5 * len(planes)))
+    grid = fig.add_gridspec(len(planes), 4, hspace=0.4)
+    for column, kind, panel in [
+        (0, "interp", "(a) Interpolation: within the support"),
+        (1, "extrap", "(b) Extrapolation: beyond the support"),
     ]:
-        sample = paths[f"{kind}_paths"][0][:10]
-        plot_task_paths(
-            ax, [skill.task_map(p) for p in sample], skill.region, grid_x, panel, labels
-        )
+        sample = [skill.task_map(p) for p in paths[f"{kind}_paths"][0][:10]]
+        for row, axes in enumerate(planes):
+            plot_task_paths(
+                fig.add_subplot(grid[row, column]),
+                sample,
+                skill.region,
+                grid_x,
+                _plane_title(panel, labels, axes, len(labels)),
+                labels,
+                axes=axes,
+            )
+    bar_axes = fig.add_subplot(grid[:, 2]), fig.add_subplot(grid[:, 3])
     plot_bars(
-        axes[2],
+        bar_axes[0],
         ["interp", "extrap"],
         [report["interp_rmse_mean"], report["extrap_rmse_mean"]],
         [report["interp_rmse_std"], report["extrap_rmse_std"]],
@@ -362,7 +440,7 @@ def draw_evaluation_figure(
     }
     times = {k: v for k, v in times.items() if v is not None}
     plot_bars(
-        axes[3],
+        bar_axes[1],
         list(times),
         list(times.values()),
         None,
