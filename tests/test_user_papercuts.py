@@ -1,5 +1,5 @@
 """What a user met bringing a robot of their own: model selection that stops on the edge of
-its grid, figures of a 3-D task, the CLI's and the API's restarts, the baselines' memory."""
+its grid, figures of a 3-D task, the CLI's and the API's restarts."""
 
 from __future__ import annotations
 
@@ -174,3 +174,4 @@ def test_task_planes_cover_every_axis():
         planes = task_planes(d)
         assert {k for pair in planes for k in pair} == set(range(d))
         assert len(planes) == (d + 1) // 2
+
