@@ -174,4 +174,3 @@ def test_task_planes_cover_every_axis():
         planes = task_planes(d)
         assert {k for pair in planes for k in pair} == set(range(d))
         assert len(planes) == (d + 1) // 2
-
