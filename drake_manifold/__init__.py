@@ -42,7 +42,7 @@ from drake_manifold.learning.graph import (
     build_neighbourhood_graph,
 )
 from drake_manifold.learning.lsml import TangentSpaceModel
-from drake_manifold.learning.selection import select_model
+from drake_manifold.learning.selection import GridEdgeWarning, select_model
 from drake_manifold.pipeline import (
     LearnSettings,
     check_demos_for,
@@ -74,6 +74,7 @@ __all__ = [
     "EvaluationSettings",
     "GeodesicPlanner",
     "GeodesicResult",
+    "GridEdgeWarning",
     "InputError",
     "LearnSettings",
     "KinematicTrajOptBaseline",

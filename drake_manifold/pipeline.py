@@ -268,6 +268,7 @@ def learn_manifold(
         "rbf_scale": float(model.rbf_scale),
         "train_error": float(model.train_error_),
         "test_error": float(model.test_error_),
+        "grid_edges": list(getattr(model, "grid_edges_", [])),
     }
     chart, chart_info = (None, {"left_out": "not asked for (LearnSettings.chart=False)"})
     if settings.chart:

@@ -174,3 +174,28 @@ def test_task_planes_cover_every_axis():
         planes = task_planes(d)
         assert {k for pair in planes for k in pair} == set(range(d))
         assert len(planes) == (d + 1) // 2
+
+
+# --- the baselines' memory ----------------------------------------------------------------------
+def test_chart_fit_of_many_demos_holds_one_copy_of_its_system():
+    """``bench --baselines --skill`` on a 7-DoF arm's 1000 demos peaked at 619 MB in the
+    sensitivity chart's Hermite fit, several copies of its (n (1 + d))² system at once:
+    the fit must hold about one (here n = 300, d = 3: an 11.5 MB system)."""
+    import tracemalloc
+
+    from drake_manifold.learning.chart import _Interpolant
+
+    rng = np.random.default_rng(0)
+    n, d, D = 300, 3, 7
+    X = rng.uniform(-1.7, 1.7, (n, d))
+    Q, G = rng.normal(size=(n, D)), rng.normal(size=(n, D, d))
+    system_bytes = (n * (1 + d) + 1 + d) ** 2 * 8
+    tracemalloc.start()
+    try:
+        chart = _Interpolant.fit(X, Q, G, eps2=8.0, ridge=1e-10)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 1.5 * system_bytes, f"peak {peak / 2**20:.1f} MB"
+    # Still the interpolant through the values.
+    assert np.abs(chart(X) - Q).max() < 1e-4 * np.abs(Q).max()

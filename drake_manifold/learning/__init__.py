@@ -21,11 +21,12 @@ from drake_manifold.learning.graph import (
     build_neighbourhood_graph,
 )
 from drake_manifold.learning.lsml import NotFittedError, TangentSpaceModel
-from drake_manifold.learning.selection import select_model
+from drake_manifold.learning.selection import GridEdgeWarning, grid_edges, select_model
 
 __all__ = [
     "ChartPoses",
     "DisconnectedDataWarning",
+    "GridEdgeWarning",
     "NeighbourhoodGraph",
     "NotFittedError",
     "PoseModel",
@@ -37,5 +38,6 @@ __all__ = [
     "fade_endpoints",
     "held_out_rmse",
     "learnt_tangent_map",
+    "grid_edges",
     "select_model",
 ]

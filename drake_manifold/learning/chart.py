@@ -87,21 +87,46 @@ _ = OptimiserFailure  # raised through OptimalPose.raise_if_failed (documented a
 
 
 def _hermite_system(X: np.ndarray, eps2: float, ridge: float) -> np.ndarray:
-    """The symmetric positive definite Hermite matrix ``(n (1 + d), n (1 + d))`` of the
-    Gaussian ``exp(-eps2 |x - y|²)`` at centres ``X`` ``(n, d)``: values, then the
-    derivative functionals ordered ``(centre, direction)``."""
+    """The symmetric saddle-point matrix ``(m + 1 + d, m + 1 + d)``, ``m = n (1 + d)``, of
+    the Gaussian ``exp(-eps2 |x - y|²)`` Hermite interpolant at centres ``X`` ``(n, d)``:
+    values, then the derivative functionals ordered ``(centre, direction)``, ``ridge`` on
+    their diagonal, bordered by the affine tail ``[1, x]`` (whose derivative functionals see
+    the slope only). Built block by block into the one array (``n × n`` temporaries), since
+    at a thousand demos of a 3-D task the matrix alone is 128 MB."""
     n, d = X.shape
-    r = X[:, None, :] - X[None, :, :]
-    phi = np.exp(-eps2 * np.sum(r**2, axis=-1))
-    A = np.empty((n * (1 + d), n * (1 + d)))
-    A[:n, :n] = phi
-    grad = 2 * eps2 * r * phi[..., None]  # d phi / d y_k at (x_i, x_j)
-    A[:n, n:] = grad.reshape(n, n * d)
-    A[n:, :n] = -grad.transpose(0, 2, 1).reshape(n * d, n)
-    hess = 2 * eps2 * np.eye(d)[None, None] - 4 * eps2**2 * r[..., :, None] * r[..., None, :]
-    hess = hess * phi[..., None, None]  # (i, j, l, k)
-    A[n:, n:] = hess.transpose(0, 2, 1, 3).reshape(n * d, n * d)
-    return A + ridge * np.eye(len(A))
+    m = n * (1 + d)
+    S = np.zeros((m + 1 + d, m + 1 + d))
+    phi = np.zeros((n, n))
+    rk, rl, block = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    for k in range(d):
+        np.subtract(X[:, None, k], X[None, :, k], out=rk)
+        phi += rk * rk
+    phi *= -eps2
+    np.exp(phi, out=phi)
+    S[:n, :n] = phi
+    for k in range(d):
+        np.subtract(X[:, None, k], X[None, :, k], out=rk)  # x_i - x_j along k
+        np.multiply(rk, phi, out=block)
+        block *= 2 * eps2  # d phi / d y_k at (x_i, x_j)
+        S[:n, n + k : m : d] = block
+        S[n + k : m : d, :n] = -block
+        for l in range(k, d):
+            np.subtract(X[:, None, l], X[None, :, l], out=rl)
+            np.multiply(rk, rl, out=block)
+            block *= -4 * eps2**2
+            if l == k:
+                block += 2 * eps2
+            block *= phi
+            S[n + l : m : d, n + k : m : d] = block
+            if l != k:
+                S[n + k : m : d, n + l : m : d] = block
+    S.flat[: m * len(S) : len(S) + 1] += ridge
+    S[:n, m] = S[m, :n] = 1.0
+    S[:n, m + 1 :] = X
+    S[m + 1 :, :n] = X.T
+    for k in range(d):
+        S[n + k : m : d, m + 1 + k] = S[m + 1 + k, n + k : m : d] = 1.0
+    return S
 
 
 @dataclass(frozen=True)
@@ -129,19 +154,15 @@ class _Interpolant:
         definite interpolant: the kernel coefficients are orthogonal to affine functions)."""
         n, d = X.shape
         D = Q.shape[1]
-        tail = np.zeros((n * (1 + d), 1 + d))
-        tail[:n, 0], tail[:n, 1:] = 1.0, X
-        for k in range(d):
-            tail[n + k :: d, 1 + k] = 1.0  # the derivative functionals see the slope only
-        system = np.block(
-            [[_hermite_system(X, eps2, ridge), tail], [tail.T, np.zeros((1 + d,) * 2)]]
-        )
+        system = _hermite_system(X, eps2, ridge)
         rhs = np.concatenate([Q, G.transpose(0, 2, 1).reshape(-1, D), np.zeros((1 + d, D))])
         with warnings.catch_warnings():
             # Flat Gaussians are ill-conditioned by nature: the ridge regularises them and
             # the held-out error judges the result.
             warnings.simplefilter("ignore", LinAlgWarning)
-            coef = solve(system, rhs, assume_a="sym")
+            # The system is symmetric, so its transpose is the same matrix in the Fortran
+            # order LAPACK factors in place: no copy of it.
+            coef = solve(system.T, rhs, assume_a="sym", overwrite_a=True, overwrite_b=True)
         if not np.all(np.isfinite(coef)):
             raise np.linalg.LinAlgError("the Hermite system is singular")
         m = n * (1 + d)

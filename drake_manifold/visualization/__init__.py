@@ -21,6 +21,7 @@ if TYPE_CHECKING:
         projection_joints,
         save_figure,
         sparse_ticks_3d,
+        task_planes,
     )
     from drake_manifold.visualization.meshcat import (
         FRONT_VIEW,
@@ -42,6 +43,7 @@ if TYPE_CHECKING:
 _LAZY = {
     "GRID_STYLE": "drake_manifold.visualization.figures",
     "draw_evaluation_figure": "drake_manifold.visualization.figures",
+    "task_planes": "drake_manifold.visualization.figures",
     "draw_manifold_figure": "drake_manifold.visualization.figures",
     "figure": "drake_manifold.visualization.figures",
     "machine_note": "drake_manifold.visualization.figures",
@@ -98,6 +100,7 @@ __all__ = [
     "save_figure",
     "sparse_ticks_3d",
     "srcdoc_iframe",
+    "task_planes",
     "view_model",
     "write_html",
 ]
