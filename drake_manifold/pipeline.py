@@ -123,7 +123,10 @@ class LearnSettings:
     ``seed``). Manifold: ``n_via`` via points per path, queries warn beyond
     ``warn_distance`` outside the region (task units). ``chart``: also fit the sensitivity
     chart of the training poses (``2 d`` warm-started solves per pose), whose geodesic is
-    then the manifold's default planner (docs/DESIGN.md §14).
+    then the manifold's default planner (docs/DESIGN.md §14), on at most ``chart_poses`` of
+    them (a subsample with ``seed``; None: all): its fit grows with the cube of the poses
+    and its plans with their number, and a few hundred already reach the optimiser's
+    precision.
     """
 
     n_train: int | None = None
@@ -140,6 +143,7 @@ class LearnSettings:
     n_via: int = 30
     warn_distance: float = 0.0
     chart: bool = True
+    chart_poses: int | None = 400
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -173,6 +177,12 @@ class LearnSettings:
             raise InputError("the model-selection grids must not be empty")
         if not isinstance(self.n_via, int) or self.n_via < 3:
             raise InputError(f"n_via must be an integer >= 3, got {self.n_via!r}")
+        if self.chart_poses is not None and (
+            not isinstance(self.chart_poses, int) or self.chart_poses < 2
+        ):
+            raise InputError(
+                f"chart_poses must be None or an integer >= 2, got {self.chart_poses!r}"
+            )
         return self
 
 
@@ -272,7 +282,7 @@ def learn_manifold(
     }
     chart, chart_info = (None, {"left_out": "not asked for (LearnSettings.chart=False)"})
     if settings.chart:
-        chart, chart_info = fit_manifold_chart(skill, train, settings.seed)
+        chart, chart_info = fit_manifold_chart(skill, train, settings.seed, settings.chart_poses)
     return SkillManifold(
         model,
         train.q,
@@ -299,19 +309,22 @@ def learn_manifold(
 
 
 def fit_manifold_chart(
-    skill: Skill, train: DemoSet, seed: int = 0
+    skill: Skill, train: DemoSet, seed: int = 0, max_poses: int | None = None
 ) -> tuple[SensitivityChart | None, dict]:
     """The :class:`~drake_manifold.learning.chart.SensitivityChart` of the training poses with
     their exact sensitivities ``dq*/dx``
     (:func:`~drake_manifold.learning.chart.demo_sensitivities`, ``2 d`` warm-started solves
     per pose), on the poses of the most frequent active set
-    (:func:`~drake_manifold.baselines.skill.one_active_set`). Returns ``(chart, info)``:
+    (:func:`~drake_manifold.baselines.skill.one_active_set`), at most ``max_poses`` of them
+    (a subsample with ``seed``; None: all). Returns ``(chart, info)``:
     ``info`` JSON-ready (poses, poses left out on other active sets, fit time). A skill
     that cannot give its sensitivities (a failed solve) or whose ``task_map`` is not
     batched ``(N, D) -> (N, d)`` gets ``(None, {"left_out": why})`` and a one-line
     :class:`UserWarning`: its manifold plans with the LSML geodesic."""
     start = time.perf_counter()
     chart_train = one_active_set(skill, train)
+    if max_poses is not None and len(chart_train) > max_poses:
+        chart_train = chart_train.subsample(max_poses, seed)
     try:
         probe = np.asarray(skill.task_map(chart_train.q[:2]))
         if probe.shape != (min(2, len(chart_train)), skill.task_dim):

@@ -4,6 +4,7 @@ costs about what the planner inside it does, from the first call on."""
 
 import time
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -165,3 +166,18 @@ def test_the_skill_bench_rows_the_default_planner_and_the_lsml_geodesic(chain):
     assert methods[LSML_GEODESIC]["candidate"] and not methods[PLANNER]["candidate"]
     assert methods[PLANNER]["interp_rmse_mean"] < methods[LSML_GEODESIC]["interp_rmse_mean"]
     assert LSML_GEODESIC in summary["candidate_bars"]
+
+
+def test_the_chart_is_fitted_on_at_most_chart_poses_training_poses(chain):
+    """The chart's fit grows with the cube of its poses: ``chart_poses`` caps them with a
+    seeded subsample, the same on every run, and the capped chart still plans."""
+    skill, demos, _, q_a, q_b = chain
+    settings = replace(SMALL_LEARN, chart_poses=24)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        capped = learn_manifold(demos, skill, settings)
+        again = learn_manifold(demos, skill, settings)
+    assert capped.metadata["chart"]["poses"] == 24 == len(capped.chart.chart_.centres)
+    np.testing.assert_array_equal(capped.plan(q_a, q_b).path, again.plan(q_a, q_b).path)
+    with pytest.raises(InputError, match="chart_poses"):
+        learn_manifold(demos, skill, replace(SMALL_LEARN, chart_poses=1))

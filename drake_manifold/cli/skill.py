@@ -90,6 +90,12 @@ def add_commands(commands) -> None:
         help="skip the sensitivity chart (2 d extra solves per training pose): the manifold "
         "then plans with the LSML geodesic instead of the chart geodesic",
     )
+    learn.add_argument(
+        "--chart-poses",
+        type=positive_int,
+        default=LearnSettings.chart_poses,
+        help="training poses the sensitivity chart is fitted on, at most (a seeded subsample)",
+    )
     add_seed(learn)
 
     evaluate = skill_command(
@@ -162,6 +168,7 @@ def run_learn(args) -> int:
         n_restarts=args.restarts,
         n_via=args.n_via,
         chart=not args.no_chart,
+        chart_poses=args.chart_poses,
     )
     manifold = learn_manifold(
         DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill}
