@@ -265,15 +265,18 @@ def stand_in_tables(monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "planner, candidate, status", [(True, True, 0), (False, True, 1), (True, False, 1)]
+    "planner, candidate, status", [(True, True, 0), (False, True, 1), (True, False, 0)]
 )
 def test_bench_baselines_exits_1_on_any_fail_line(
     planner, candidate, status, stand_in_tables, capsys
 ):
+    """The default planner's bars decide the exit status and are the only FAIL lines; a
+    candidate's missed bar is reported beside as short."""
     stand_in_tables.update(planner=planner, candidate=candidate)
     assert main(["bench", "--baselines", "humanoid", "--quick", "--no-progress"]) == status
     out = capsys.readouterr().out
     assert ("FAIL" in out) == (status == 1)
+    assert ("short (a candidate's" in out) == (not candidate)
 
 
 def test_bench_baselines_shows_progress_unless_told_not_to(stand_in_tables, monkeypatch, capsys):

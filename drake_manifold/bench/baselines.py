@@ -75,8 +75,8 @@ def run_baseline_benchmarks(
     the first; the humanoid's quick tables use :data:`QUICK_HUMANOID_SEED`). Each summary is
     a :func:`~drake_manifold.baselines.comparison.summarise_methods`
     table with its ``bars`` (none for whole steps: the bars are per phase) and its
-    candidates' ``candidate_bars``; ``passed`` is :func:`all_bars_passed` (every bar
-    :func:`format_baselines` prints). ``progress``: a bar per table on stderr (with one
+    candidates' ``candidate_bars``; ``passed`` is :func:`all_bars_passed` (every bar of
+    the default planners). ``progress``: a bar per table on stderr (with one
     inside each table's queries)."""
     from drake_manifold.utils.progress import progress as progress_bar
 
@@ -104,14 +104,15 @@ def run_baseline_benchmarks(
 
 
 def all_bars_passed(result: dict) -> bool:
-    """Whether every bar of a baselines result passed: the planner's ``bars`` and the
-    candidate planners' ``candidate_bars``, each of which :func:`format_baselines` prints
-    as ``ok`` or ``FAIL`` (so a ``FAIL`` line and exit status 0 never go together)."""
+    """Whether every bar of the default planners passed (each table's ``bars``, which
+    :func:`format_baselines` prints as ``ok`` or ``FAIL``, so a ``FAIL`` line and exit
+    status 0 never go together). The candidates' ``candidate_bars`` (the paper's LSML
+    geodesic beside a chart default, ...) are reported beside, as ``ok`` or ``short``: a
+    planner that is not the default cannot fail the run."""
     return all(
         check["passed"]
         for table in result["baselines"].values()
-        for bars in [table.get("bars", {}), *table.get("candidate_bars", {}).values()]
-        for check in bars.values()
+        for check in table.get("bars", {}).values()
     )
 
 
@@ -172,6 +173,7 @@ def format_baselines(result: dict) -> str:
             lines.append(f"{name:38s} left out: {why}")
         groups = [(PLANNER, table.get("bars", {}))] + list(table.get("candidate_bars", {}).items())
         for who, bars in groups:
+            missed = "FAIL" if who == PLANNER else "short (a candidate's, not a bar of the run)"
             for key, check in bars.items():
                 best = check.get("best_baseline")
                 extra = f" (best baseline: {best})" if best else ""
@@ -179,7 +181,7 @@ def format_baselines(result: dict) -> str:
                 lines.append(
                     f"  bar {key}: {who} {check['value']:.3g} {check['kind']} "
                     f"{'-' if bound is None else f'{bound:.3g}'}{extra}: "
-                    f"{'ok' if check['passed'] else 'FAIL'}"
+                    f"{'ok' if check['passed'] else missed}"
                 )
     return "\n".join(lines)
 
