@@ -22,10 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_manifold.errors import DrakeManifoldError, InputError
+from drake_manifold.errors import DataFileError, DrakeManifoldError, InputError
+from drake_manifold.io.files import load_npz
 from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhood_graph
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.learning.selection import select_model
+from drake_manifold.planning.creases.manifold import (
+    CREASED_KIND,
+    CREASED_VERSION,
+    CreasedManifold,
+    learn_creased_manifold,
+)
 from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,
@@ -381,13 +388,98 @@ def _import_skill_module(name: str):
         raise InputError(f"cannot import {name}: {type(exc).__name__}: {exc}") from exc
 
 
+def learn_creased(
+    demos: DemoSet,
+    skill: Skill,
+    selection: LearnSettings | None = None,
+    metadata: dict | None = None,
+    min_chart_demos: int = 8,
+) -> CreasedManifold:
+    """A creased manifold of any skill: one tangent chart per active set of the demos
+    (docs/DESIGN.md §10), each selected and fitted as :func:`learn_manifold` does its one
+    model, on that set's demos and their own neighbour graph.
+
+    Takes the same settings as :func:`learn_manifold` (``task_scale`` and ``warn_distance``
+    aside); active sets use the skill's ``active_tol``. Active sets with fewer than
+    ``min_chart_demos`` demos get no chart. ``metadata`` of the result: ``"selection"``
+    (one selection table per chart, in chart order), ``"selected"`` (each chart's active
+    set and hyper-parameters), ``"learn_time_s"``, ``"learn_settings"``, ``"trajectory"``
+    and ``metadata``.
+    """
+    settings = (selection or LearnSettings()).check()
+    check_demos_for(demos, skill)
+    check_skill_outputs(skill)
+    if not callable(getattr(skill, "constraint_margins", None)):
+        raise InputError(
+            f"{skill.name} has no constraint_margins(q): a creased manifold needs the skill's "
+            "inequalities (every DrakeIKSkill has them)"
+        )
+    train = demos
+    if settings.n_train is not None:
+        if settings.n_train > len(demos):
+            raise InputError(f"n_train ({settings.n_train}) exceeds the {len(demos)} demo poses")
+        train = demos.subsample(settings.n_train, settings.seed)
+    tables: list = []
+
+    def fit(Q, edges):
+        model, table = fit_tangent_model(Q, edges, skill.task_dim, settings)
+        tables.append(table)
+        return model
+
+    start = time.perf_counter()
+    manifold = learn_creased_manifold(
+        skill,
+        train.q,
+        train.x,
+        train.trajectory,
+        fit,
+        k_neighbours=settings.k_neighbours,
+        n_via=settings.n_via,
+        min_chart_demos=min_chart_demos,
+    )
+    manifold.metadata.update(
+        trajectory=train.trajectory.tolist(),
+        selection=tables,
+        selected=[
+            {
+                "active_set": list(active),
+                "n_rbf": int(model.n_rbf),
+                "reg": float(model.reg),
+                "rbf_scale": float(model.rbf_scale),
+                "train_error": float(model.train_error_),
+                "test_error": float(model.test_error_),
+            }
+            for active, model in manifold.charts.items()
+        ],
+        learn_time_s=time.perf_counter() - start,
+        learn_settings=settings.to_dict(),
+        **(metadata or {}),
+    )
+    return manifold
+
+
+def load_manifold(path, skill: Skill) -> SkillManifold | CreasedManifold:
+    """The manifold in ``path`` bound to ``skill``, by the file's kind: a
+    :class:`SkillManifold` (from :func:`learn_manifold`) or a :class:`CreasedManifold`
+    (from :func:`learn_creased`). A file of another kind or skill raises
+    :class:`~drake_manifold.errors.DataFileError`."""
+    try:
+        load_npz(path, CREASED_KIND, CREASED_VERSION)
+    except DataFileError:
+        # Not a creased manifold: the plain reader says what the file holds instead.
+        return SkillManifold.load(path, skill=skill)
+    return CreasedManifold.load(path, skill)
+
+
 __all__ = [
     "LearnSettings",
     "check_demos_for",
     "diagnose_active_sets",
     "fit_tangent_model",
     "grid_goal_paths",
+    "learn_creased",
     "learn_manifold",
+    "load_manifold",
     "load_skill",
     "make_demos",
     "neighbourhood_graph",

@@ -20,6 +20,7 @@ from drake_manifold.arm.skill import ThreeLinkArmSkill
 from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
 from drake_manifold.evaluation.protocol import (
     QUERY_KINDS,
+    crease_summary,
     plan_query,
     query_goals,
     summarise_queries,
@@ -27,7 +28,6 @@ from drake_manifold.evaluation.protocol import (
 from drake_manifold.pipeline import check_demos_for, fit_tangent_model, grid_goal_paths, make_demos
 from drake_manifold.planning.creases.manifold import CreasedManifold, learn_creased_manifold
 from drake_manifold.planning.manifold import SkillManifold
-from drake_manifold.skills.constraints import path_violation
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.utils.progress import progress
 
@@ -114,9 +114,10 @@ def evaluate(
     settings.check()
     protocol = evaluation_settings(settings)
     skill = manifold.skill
+    planner = manifold.with_n_via(settings.n_via)
     kinds = QUERY_KINDS
     rows: dict[str, list[dict]] = {kind: [] for kind in kinds}
-    shape = (settings.trials, settings.trajectories, settings.n_via, 3)
+    shape = (settings.trials, settings.trajectories, settings.n_via, manifold.joint_dim)
     paths = {f"{kind}{tag}_paths": np.zeros(shape) for kind in kinds for tag in ("", "_goal")}
     jobs = [
         (t, kind, j)
@@ -127,13 +128,12 @@ def evaluate(
     goals = {
         (t, k): query_goals(skill, protocol, t, k) for t in range(settings.trials) for k in kinds
     }
-    reasons: list[str] = []
     unreachable: list[dict] = []
     for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
         try:
             result = plan_query(
-                skill, manifold, x_start, x_end, protocol.reach_substeps, protocol.cold_starts
+                skill, planner, x_start, x_end, protocol.reach_substeps, protocol.cold_starts
             )
         except (UnreachableGoalError, OptimiserFailure) as exc:
             # Reported, never averaged away: the summary lists every query it skipped.
@@ -141,50 +141,16 @@ def evaluate(
             continue
         paths[f"{kind}_paths"][trial, j] = result.pose_path
         paths[f"{kind}_goal_paths"][trial, j] = result.goal_path
-        crossings = len(manifold.plan(result.pose_path[0], result.pose_path[-1]).crossings)
-        row = {
-            "trial": trial,
-            **result.row,
-            "crossings": crossings,
-            "violation": path_violation(skill, result.pose_path),
-            "goal_violation": path_violation(skill, result.goal_path),
-        }
-        rows[kind].append(row)
-        if not row["converged"]:
-            reasons.append(manifold.plan(result.pose_path[0], result.pose_path[-1]).reason)
+        # plan_query adds, on a creased manifold, the crease points crossed and the
+        # constraint violations along both paths.
+        rows[kind].append({"trial": trial, **result.row})
     report = summarise_queries(rows, protocol, _chart_summary_manifold(manifold, settings), skill)
     report.update(crease_summary(rows))
-    report["not_converged_reasons"] = reasons
     report["skipped_queries"] = unreachable
     report["settings"] = settings.to_dict()
     report["model"] = manifold.describe()
     report["model"]["selection"] = manifold.metadata.get("selection")
     return report, paths
-
-
-def crease_summary(rows: dict[str, list[dict]]) -> dict:
-    """Crossing counts, planning time of crossing vs non-crossing queries, violations."""
-    every = rows["interp"] + rows["extrap"]
-    crossing = [e for e in every if e["crossings"] > 0]
-    plain = [e for e in every if e["crossings"] == 0]
-
-    def median(entries, key):
-        return float(np.median([e[key] for e in entries])) if entries else None
-
-    out = {
-        f"{kind}_crossing_queries": int(sum(e["crossings"] > 0 for e in rows[kind]))
-        for kind in rows
-    }
-    t_cross, t_plain = median(crossing, "planner_time_s"), median(plain, "planner_time_s")
-    out.update(
-        crossing_planner_time_median_s=t_cross,
-        plain_planner_time_median_s=t_plain,
-        crossing_time_ratio=(t_cross / t_plain) if t_cross and t_plain else None,
-        crossing_not_converged=int(sum(not e["converged"] for e in crossing)),
-        violation_max=float(max(e["violation"] for e in every)),
-        task_goal_violation_max=float(max(e["goal_violation"] for e in every)),
-    )
-    return out
 
 
 def run_variant(

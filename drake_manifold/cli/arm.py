@@ -146,6 +146,17 @@ def add_creases(sub) -> None:
     creases.add_argument(
         "--figures-only", action="store_true", help="redraw the figures from the reports in --out"
     )
+    creases.add_argument(
+        "--skill",
+        default=None,
+        metavar="MODULE:CLASS",
+        help="your skill instead of the arm's variants: its demos on a --grid, a creased "
+        "manifold and the evaluation protocol, into --out (<skill>_creased_*.{npz,json})",
+    )
+    creases.add_argument("--grid", type=int, default=10, help="grid points per task axis (--skill)")
+    creases.add_argument(
+        "--trajectories", type=int, default=50, help="queries per trial and kind (--skill)"
+    )
     add_seed(creases)
     add_quiet(creases)
     creases.set_defaults(run=run_creases)
@@ -155,6 +166,8 @@ def run_creases(args) -> int:
     # The arm face does not export the creased variants' runners: their own modules do.
     from drake_manifold.arm import compare_variants, draw_creases_figures
 
+    if args.skill is not None:
+        return run_skill_creases(args)
     settings = arm_settings(args, trials=args.trials).check()
     check_output_dir(args.out, "--out")
     args.out.mkdir(parents=True, exist_ok=True)
@@ -163,6 +176,46 @@ def run_creases(args) -> int:
         print(dumps({"variants": summary["variants"], "bars": summary["bars"]}))
     print_wrote(draw_creases_figures(args.out, args.out, settings))
     return 0
+
+
+def run_skill_creases(args) -> int:
+    """``arm creases --skill``: demos → creased manifold → evaluation of the user's skill."""
+    from drake_manifold import (
+        EvaluationSettings,
+        LearnSettings,
+        evaluate_manifold,
+        learn_creased,
+        load_skill,
+        make_demos,
+    )
+
+    if args.figures_only:
+        raise InputError("--figures-only draws the arm's variants; it takes no --skill")
+    if args.grid < 2:
+        raise InputError(f"--grid must be >= 2, got {args.grid}")
+    settings = EvaluationSettings(
+        trials=args.trials, trajectories=args.trajectories, seed=args.seed
+    ).check()
+    check_output_dir(args.out, "--out")
+    skill = load_skill(args.skill)
+    stem = args.out / f"{skill.name}_creased"
+    targets = {
+        "the demos in --out": Path(f"{stem}_demos.npz"),
+        "the manifold in --out": Path(f"{stem}_manifold.npz"),
+        **report_files(Path(f"{stem}.json"), "the report in --out"),
+    }
+    module = str(args.skill).partition(":")[0]
+    check_distinct_files(targets, {"--skill": Path(module) if module.endswith(".py") else None})
+    args.out.mkdir(parents=True, exist_ok=True)
+    show = not args.no_progress
+    demos = make_demos(skill, grid=args.grid, show_progress=show)
+    demos.save(targets["the demos in --out"])
+    manifold = learn_creased(demos, skill, LearnSettings(seed=args.seed))
+    manifold.save(targets["the manifold in --out"])
+    report, paths = evaluate_manifold(manifold, settings, show_progress=show)
+    report["skill_spec"] = args.skill
+    print_wrote([targets["the demos in --out"], targets["the manifold in --out"]])
+    return write_protocol_report(report, paths, Path(f"{stem}.json"))
 
 
 def arm_settings(args, **overrides):

@@ -11,10 +11,11 @@ from drake_manifold import (
     EvaluationSettings,
     InputError,
     LearnSettings,
-    SkillManifold,
     check_demos_for,
     evaluate_manifold,
+    learn_creased,
     learn_manifold,
+    load_manifold,
     load_skill,
     make_demos,
 )
@@ -78,6 +79,13 @@ def add_commands(commands) -> None:
     )
     learn.add_argument("--restarts", type=int, default=10, help="restarts per fit")
     learn.add_argument("--n-via", type=int, default=30, help="via points of planned paths")
+    learn.add_argument(
+        "--creased",
+        action="store_true",
+        help="one chart per active set of the demos' inequalities, joined at exact crease "
+        "points (for a skill whose active constraints change across the region; the other "
+        "commands read either kind of manifold file)",
+    )
     add_seed(learn)
 
     evaluate = skill_command(
@@ -100,6 +108,8 @@ def add_commands(commands) -> None:
         "--json", type=Path, default=Path("report.json"), help="report (paths beside it, .npz)"
     )
     add_seed(evaluate)
+
+    add_plan_command(commands)
 
     figures = skill_command(commands, "figures", "manifold and evaluation figures", run_figures)
     figures.add_argument("--demos", type=Path, required=True, help="demo file (from 'demos')")
@@ -150,9 +160,8 @@ def run_learn(args) -> int:
         n_restarts=args.restarts,
         n_via=args.n_via,
     )
-    manifold = learn_manifold(
-        DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill}
-    )
+    learn = learn_creased if args.creased else learn_manifold
+    manifold = learn(DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill})
     print(f"wrote {manifold.save(out)}: {dumps(manifold.metadata['selected'])}")
     return 0
 
@@ -168,10 +177,74 @@ def run_evaluate(args) -> int:
         {"--manifold": args.manifold, "--skill": skill_file(args.skill)},
     )
     skill = load_skill(args.skill)
-    manifold = SkillManifold.load(args.manifold, skill=skill)
+    manifold = load_manifold(args.manifold, skill)
     report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
     report["skill_spec"] = args.skill
     return write_protocol_report(report, paths, args.json)
+
+
+def add_plan_command(commands) -> None:
+    """``plan``: from the optimal pose at a start goal to a task goal on a manifold file."""
+    plan = skill_command(
+        commands,
+        "plan",
+        "plan from the optimal pose at --start to the task goal --goal on a manifold "
+        "(plain or creased), without the optimiser",
+        run_plan,
+    )
+    plan.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
+    plan.add_argument(
+        "--start", type=float, nargs="+", required=True, help="start task goal (d numbers)"
+    )
+    plan.add_argument("--goal", type=float, nargs="+", required=True, help="task goal (d numbers)")
+    plan.add_argument("--out", type=Path, default=None, help="the planned path (.npz)")
+
+
+def run_plan(args) -> int:
+    """``plan``: ``plan_to_goal`` on the manifold file; prints the path's summary (JSON)
+    and with ``--out`` writes the path. Exits 1 when the path did not converge."""
+    import time
+
+    import numpy as np
+
+    from drake_manifold.io import save_npz
+    from drake_manifold.planning.creases import path_violation
+
+    if args.out is not None:
+        check_output_file(args.out, "--out")
+        check_distinct_files(
+            {"the path in --out": args.out},
+            {"--manifold": args.manifold, "--skill": skill_file(args.skill)},
+        )
+    skill = load_skill(args.skill)
+    for flag, value in (("--start", args.start), ("--goal", args.goal)):
+        if len(value) != skill.task_dim:
+            raise InputError(
+                f"{flag} needs {skill.task_dim} numbers ({', '.join(skill.task_names)}), "
+                f"got {len(value)}"
+            )
+    manifold = load_manifold(args.manifold, skill)
+    q_start = skill.solve(np.array(args.start)).raise_if_failed().q
+    start = time.perf_counter()
+    path, goal = manifold.plan_to_goal(q_start, np.array(args.goal))
+    elapsed = time.perf_counter() - start
+    summary = {
+        "skill": skill.name,
+        "converged": bool(path.converged),
+        "planner_time_s": elapsed,
+        "task_error": float(goal.task_error),
+        "length": float(path.length),
+        "crossings": len(getattr(path, "crossings", [])),
+        "violation": path_violation(skill, path.path)
+        if callable(getattr(skill, "constraint_margins", None))
+        else None,
+        "reason": getattr(path, "reason", "") or "",
+    }
+    print(dumps(summary))
+    if args.out is not None:
+        arrays = {"path": path.path, "goal_pose": goal.pose}
+        print_wrote([save_npz(args.out, "planned_path", 1, arrays, summary)])
+    return 0 if path.converged else 1
 
 
 #: What the evaluation figure needs of a report and of its planned paths.
@@ -215,7 +288,7 @@ def run_figures(args) -> int:
         },
     )
     demos = check_demos_for(DemoSet.load(args.demos), skill)
-    manifold = SkillManifold.load(args.manifold, skill=skill)
+    manifold = load_manifold(args.manifold, skill)
     if (manifold.joint_dim, manifold.task_dim) != (skill.joint_dim, skill.task_dim):
         raise InputError(
             f"{args.manifold}: a manifold of {manifold.joint_dim} joints and a "

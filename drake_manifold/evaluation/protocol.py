@@ -28,7 +28,9 @@ from drake_manifold.errors import (
 )
 from drake_manifold.io.files import load_npz, read_json_object, save_npz, sha256_of, write_json
 from drake_manifold.io.provenance import machine_load
+from drake_manifold.planning.creases.manifold import CreasedManifold
 from drake_manifold.planning.geodesic import GeodesicPlanner
+from drake_manifold.skills.constraints import path_violation
 from drake_manifold.skills.skill import Skill, check_skill_outputs
 from drake_manifold.utils.progress import progress
 
@@ -376,6 +378,12 @@ def plan_query(
         "goal_task_error": goal.task_error,
         "goal_pose_error": float(np.linalg.norm(goal.pose - q_end)),
     }
+    if isinstance(planner, CreasedManifold):
+        row["crossings"] = len(geodesic.crossings)
+        row["not_converged_reason"] = geodesic.reason
+    if callable(getattr(skill, "constraint_margins", None)):
+        row["violation"] = path_violation(skill, geodesic.path)
+        row["goal_violation"] = path_violation(skill, to_goal.path)
     return QueryResult(geodesic.path, to_goal.path, row)
 
 
@@ -414,7 +422,11 @@ def evaluate_manifold(
             f"a manifold of {manifold.skill_name!r} cannot be evaluated on {skill.name!r}"
         )
     check_skill_outputs(skill)
-    planner = GeodesicPlanner(manifold.model, n_via=settings.n_via)
+    creased = isinstance(manifold, CreasedManifold)
+    if creased:
+        planner = manifold.with_n_via(settings.n_via)
+    else:
+        planner = GeodesicPlanner(manifold.model, n_via=settings.n_via)
     rows: dict[str, list[dict]] = {kind: [] for kind in QUERY_KINDS}
     shape = (settings.trials, settings.trajectories, settings.n_via, skill.joint_dim)
     paths = {f"{k}{tag}_paths": np.zeros(shape) for k in QUERY_KINDS for tag in ("", "_goal")}
@@ -455,6 +467,12 @@ def evaluate_manifold(
                 f"{next(u['reason'] for u in unscored if u['kind'] == kind)}"
             )
     report = summarise_queries(rows, settings, manifold, skill)
+    if creased:
+        report.update(crease_summary(rows))
+    elif all("violation" in e for kind in QUERY_KINDS for e in rows[kind]):
+        every = rows["interp"] + rows["extrap"]
+        report["violation_max"] = float(max(e["violation"] for e in every))
+        report["task_goal_violation_max"] = float(max(e["goal_violation"] for e in every))
     report["unscored_queries"] = len(unscored)
     report["unscored_query_reasons"] = unscored
     # How busy the machine was beside the timings (docs/DESIGN.md §3).
@@ -514,14 +532,7 @@ def summarise_queries(
         evaluation_settings=settings.to_dict(),
         skill_settings=skill.describe(),
         model_settings=manifold.metadata.get("settings", manifold.metadata.get("learn_settings")),
-        model={
-            "n_rbf": manifold.model.n_rbf,
-            "reg": manifold.model.reg,
-            "rbf_scale": manifold.model.rbf_scale,
-            "train_error": manifold.model.train_error_,
-            "held_out_error": manifold.model.test_error_,
-            "selection": manifold.metadata.get("selection"),
-        },
+        model=_model_summary(manifold),
         protocol=(
             "Each query: start and end goals drawn in the region (interp) or in the band "
             "around it (extrap, regular goals of the skill only); start and end poses from "
@@ -536,3 +547,49 @@ def summarise_queries(
         ),
     )
     return report
+
+
+def _model_summary(manifold) -> dict:
+    """The report's ``model`` entry: the tangent model's hyper-parameters and errors, or
+    for a :class:`CreasedManifold` each chart's (``charts``) and the demos' diagnosis."""
+    if isinstance(manifold, CreasedManifold):
+        return {**manifold.describe(), "selection": manifold.metadata.get("selection")}
+    return {
+        "n_rbf": manifold.model.n_rbf,
+        "reg": manifold.model.reg,
+        "rbf_scale": manifold.model.rbf_scale,
+        "train_error": manifold.model.train_error_,
+        "held_out_error": manifold.model.test_error_,
+        "selection": manifold.metadata.get("selection"),
+    }
+
+
+def crease_summary(rows: dict[str, list[dict]]) -> dict:
+    """What a creased manifold's report adds (rows of :func:`plan_query` on a
+    :class:`CreasedManifold`): per kind the queries that cross a crease
+    (``<kind>_crossing_queries``), the median planner time of crossing and non-crossing
+    queries and their ratio, the crossing queries that did not converge, the largest
+    inequality violation along planned paths (``violation_max``, ``task_goal_violation_max``;
+    the constraints' units) and why any plan did not converge (``not_converged_reasons``)."""
+    every = [e for kind in rows for e in rows[kind]]
+    crossing = [e for e in every if e["crossings"] > 0]
+    plain = [e for e in every if e["crossings"] == 0]
+
+    def median(entries, key):
+        return float(np.median([e[key] for e in entries])) if entries else None
+
+    out = {
+        f"{kind}_crossing_queries": int(sum(e["crossings"] > 0 for e in rows[kind]))
+        for kind in rows
+    }
+    t_cross, t_plain = median(crossing, "planner_time_s"), median(plain, "planner_time_s")
+    out.update(
+        crossing_planner_time_median_s=t_cross,
+        plain_planner_time_median_s=t_plain,
+        crossing_time_ratio=(t_cross / t_plain) if t_cross and t_plain else None,
+        crossing_not_converged=int(sum(not e["converged"] for e in crossing)),
+        violation_max=float(max(e["violation"] for e in every)),
+        task_goal_violation_max=float(max(e["goal_violation"] for e in every)),
+        not_converged_reasons=[e["not_converged_reason"] for e in every if not e["converged"]],
+    )
+    return out

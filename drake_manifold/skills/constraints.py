@@ -16,6 +16,11 @@ changes across the task region the manifold of optimal poses has a *crease*
 A skill used here provides ``task_map``, ``task_jacobian``, ``constraint_margins(q) ->
 dict[str, float]`` (``>= 0`` feasible; without it the joint limits ``joint_lower``/
 ``joint_upper`` are the inequalities) and, for KKT residuals, ``cost_gradient(q) -> (D,)``.
+Optional batched hooks make the crease planner fast: ``margin_array(Q, names)``,
+``margin_gradients(Q, names)``, ``margin_hessians(Q, names)``, ``task_jacobians(Q)`` and a
+``cost_gradient`` that takes ``(N, D)`` (``cost_gradient_is_batched = True``). Every
+:class:`~drake_manifold.skills.ik.DrakeIKSkill` derives all but ``task_jacobians`` from its
+own program. A skill's ``active_tol`` decides what is active (:func:`active_tolerance`).
 Learning and planning use these facts (``drake_manifold.learn_creased_manifold``).
 """
 
@@ -35,6 +40,7 @@ __all__ = [
     "CreaseDiagnosis",
     "CreaseWarning",
     "active_set",
+    "active_tolerance",
     "all_inequality_names",
     "cost_gradient",
     "diagnose_creases",
@@ -90,6 +96,15 @@ def inequality_margins(skill, q: np.ndarray) -> dict[str, float]:
         out[f"joint_lower:{name}"] = float(value - lo)
         out[f"joint_upper:{name}"] = float(hi - value)
     return out
+
+
+def active_tolerance(skill, tol: float | None = None) -> float:
+    """The margin at or below which an inequality of ``skill`` is active: ``tol`` when
+    given, else the skill's ``active_tol`` (every DrakeIKSkill has one), else
+    :data:`ACTIVE_TOLERANCE`."""
+    if tol is not None:
+        return float(tol)
+    return float(getattr(skill, "active_tol", ACTIVE_TOLERANCE))
 
 
 def active_set(margins: dict[str, float], tol: float = ACTIVE_TOLERANCE) -> ActiveSet:
@@ -263,17 +278,22 @@ class CreaseDiagnosis:
         }
 
 
-def pose_active_sets(skill, Q: np.ndarray, tol: float = ACTIVE_TOLERANCE) -> list[ActiveSet]:
-    """The active set of each pose of ``Q`` (``(N, D)``)."""
+def pose_active_sets(skill, Q: np.ndarray, tol: float | None = None) -> list[ActiveSet]:
+    """The active set of each pose of ``Q`` (``(N, D)``), with :func:`active_tolerance`
+    (the skill's ``active_tol`` unless ``tol`` is given), from one batched margins call."""
     Q = as_array(Q, "poses", (None, None))
-    return [active_set(inequality_margins(skill, q), tol) for q in Q]
+    tol = active_tolerance(skill, tol)
+    names = all_inequality_names(skill, Q[0]) if len(Q) else []
+    rows = margin_batch(skill, Q, names).tolist() if names else [[] for _ in Q]
+    return [active_set(dict(zip(names, row)), tol) for row in rows]
 
 
 def diagnose_creases(
-    skill, Q: np.ndarray, X: np.ndarray, edges: np.ndarray, tol: float = ACTIVE_TOLERANCE
+    skill, Q: np.ndarray, X: np.ndarray, edges: np.ndarray, tol: float | None = None
 ) -> CreaseDiagnosis:
     """Active sets of the demo poses ``Q`` (``(N, D)``, task values ``X`` ``(N, d)``) and
-    the edges of the neighbour graph ``edges`` (``(M, 2)``) that cross a switch."""
+    the edges of the neighbour graph ``edges`` (``(M, 2)``) that cross a switch (active:
+    margin at most :func:`active_tolerance` of the skill, or ``tol``)."""
     Q = as_array(Q, "poses", (None, None))
     X = as_array(X, "task values", (len(Q), None))
     edges = np.asarray(edges, dtype=int).reshape(-1, 2)

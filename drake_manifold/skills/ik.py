@@ -18,7 +18,14 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+from pydrake.solvers import (
+    IpoptSolver,
+    LinearConstraint,
+    LinearCost,
+    QuadraticCost,
+    SnoptSolver,
+    SolverOptions,
+)
 
 from drake_manifold.errors import InputError
 from drake_manifold.skills.skill import OptimalPose, Skill
@@ -35,7 +42,7 @@ IPOPT_DEFAULT_BOUND_RELAX = 1e-8
 
 
 @dataclass
-class _Rows:
+class _ProgramRows:
     """The rows of one constraint binding: its name, decision-variable slots and bounds."""
 
     name: str
@@ -43,6 +50,8 @@ class _Rows:
     slots: np.ndarray
     joint_limits: bool = False
     row_names: list[str] = field(default_factory=list)
+    #: The dense ``A`` of a linear constraint (joint limits included), else None.
+    linear: np.ndarray | None = None
 
 
 @dataclass
@@ -128,6 +137,22 @@ class DrakeIKSkill(Skill):
     - ``"attempts"`` (list of str): each solver tried, its status and its info code.
 
     :meth:`constraint_margins` ``(q)`` gives every inequality's margin (``>= 0`` feasible).
+
+    **Derived from the program** (nothing for a subclass to write; the crease planner,
+    :mod:`drake_manifold.planning.creases`, uses them, docs/DESIGN.md §10.8): the batched
+    margins :meth:`margin_array`, their exact gradients :meth:`margin_gradients` and
+    Hessians :meth:`margin_hessians`, and the cost gradient :meth:`cost_gradient` in the
+    pose (``(D,)`` or ``(N, D)``), all read from the program's own bindings: linear
+    constraints and quadratic/linear costs in closed form over a whole batch, any other
+    binding with Drake's AutoDiff evaluation. :attr:`active_tol` decides active sets here
+    and in the crease code.
+
+    **Names that are the base's** (a subclass must not assign or redefine them): the
+    attributes ``plant``, ``plant_context``, ``solver_name``, ``ik``, ``q_vars``, ``prog``,
+    ``pose_index`` (``joint_names``, ``joint_lower``, ``joint_upper`` may be set as class
+    attributes), the methods above and below, and every private name starting with
+    ``_program_`` (besides ``_solve`` and ``_outcome``). A subclass's own private helpers
+    may use any other name.
     """
 
     #: SNOPT options (tight, so that the optimal pose is reproducible and smooth in ``x``;
@@ -159,7 +184,7 @@ class DrakeIKSkill(Skill):
         self.plant = plant
         self.plant_context = plant_context or plant.CreateDefaultContext()
         self.solver_name = solver
-        self._set_joints()
+        self._program_set_joints()
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
         self.ik = InverseKinematics(plant, self.plant_context, with_joint_limits=True)
@@ -167,16 +192,22 @@ class DrakeIKSkill(Skill):
         self.prog = self.ik.get_mutable_prog()
         # Keep the evaluators alive: pybind11 then hands back the same Python objects, so
         # bindings can be recognised by identity.
-        self._limit_evaluators = [b.evaluator() for b in self.prog.bounding_box_constraints()]
-        self._names: list[tuple[object, str]] = []
+        self._program_limit_evaluators = [
+            b.evaluator() for b in self.prog.bounding_box_constraints()
+        ]
+        self._program_inequality_names: list[tuple[object, str]] = []
+        #: Compiled margins by requested names, the cost's affine gradient ("cost") and the
+        #: decision vector of the zero pose ("z0"); cleared on every solve (set_goal).
+        self._program_layouts: dict = {}
         self.build(self.ik, self.q_vars)
-        self._q_slots = self.prog.FindDecisionVariableIndices(self.q_vars)
-        self._rows = self._collect_rows()
-        self._costs = [
+        self._program_q_slots = self.prog.FindDecisionVariableIndices(self.q_vars)
+        self._program_pose_columns = np.asarray(self._program_q_slots)[self.pose_index]
+        self._program_rows = self._program_collect_rows()
+        self._program_costs = [
             (b, np.asarray(self.prog.FindDecisionVariableIndices(b.variables())))
             for b in self.prog.GetAllCosts()
         ]
-        self._solvers = self._make_solvers()
+        self._program_solvers = self._program_make_solvers()
 
     # --- what a subclass writes -------------------------------------------------------------
     def build(self, ik: InverseKinematics, q) -> None:
@@ -197,7 +228,7 @@ class DrakeIKSkill(Skill):
         if not name or ":" in name:
             raise InputError(f"inequality names must be non-empty without ':', got {name!r}")
         binding.evaluator().set_description(name)
-        self._names.append((binding.evaluator(), name))
+        self._program_inequality_names.append((binding.evaluator(), name))
         return binding
 
     # --- optional hooks ---------------------------------------------------------------------
@@ -208,7 +239,7 @@ class DrakeIKSkill(Skill):
         z = np.zeros(self.prog.num_vars())
         positions = self.plant.GetDefaultPositions().copy()
         positions[self.pose_index] = q
-        z[self._q_slots] = positions
+        z[self._program_q_slots] = positions
         return z
 
     def initial_values(self, q_guess: np.ndarray) -> np.ndarray:
@@ -228,14 +259,15 @@ class DrakeIKSkill(Skill):
         """One solve of the program for goal ``x`` warm-started at ``q_guess`` (no input
         checks and no call timing: :meth:`Skill.solve` adds those)."""
         self.set_goal(x)
+        self._program_layouts.clear()
         z0 = self.initial_values(q_guess)
         attempts, solver_time = [], 0.0
         drake_log = logging.getLogger("drake")
         drake_log.addFilter(_recorded_solver_failures)
         try:
-            for name in self._solver_order():
+            for name in self._program_solver_order():
                 start = time.perf_counter()
-                result = self._solvers[name].Solve(self.prog, z0, self._options)
+                result = self._program_solvers[name].Solve(self.prog, z0, self._program_options)
                 solver_time += time.perf_counter() - start
                 outcome = self._outcome(name, result, x)
                 attempts.append(outcome)
@@ -270,14 +302,14 @@ class DrakeIKSkill(Skill):
         it holds. Joint limits as ``"joint_lower:<joint>"``/``"joint_upper:<joint>"``
         (radians or metres), other inequalities by name (the smallest over their rows)."""
         q = self.check_pose(q)
-        return self._inequality_margins(self.evaluate_rows(self.program_values(q)))
+        return self._program_inequality_margins(self.evaluate_rows(self.program_values(q)))
 
     def kkt(self, z: np.ndarray, rows: ConstraintRows | None = None) -> dict:
         """KKT residual, multiplier-sign violation and active set at decision vector ``z``
         (``rows``: :meth:`evaluate_rows` at ``z`` with Jacobians, when already computed)."""
         rows = rows if rows is not None else self.evaluate_rows(z, jacobian=True)
-        active, names = self._active_rows(rows)
-        gradient = self._cost_gradient(z)
+        active, names = self._program_active_rows(rows)
+        gradient = self._program_cost_gradient(z)
         eq = rows.equality & np.isfinite(rows.lower)
         # Sign each active row so that its multiplier must be >= 0: at a lower bound the
         # cost gradient points into the row's gradient, at an upper bound against it.
@@ -299,7 +331,7 @@ class DrakeIKSkill(Skill):
     def evaluate_rows(self, z: np.ndarray, jacobian: bool = False) -> ConstraintRows:
         """Every constraint row of the program at decision vector ``z`` (``(n_z,)``)."""
         values, lowers, uppers, names, limit, jacs = [], [], [], [], [], []
-        for rows in self._rows:
+        for rows in self._program_rows:
             evaluator = rows.binding.evaluator()
             zb = z[rows.slots]
             if jacobian:
@@ -328,13 +360,13 @@ class DrakeIKSkill(Skill):
 
     def pose_from(self, z: np.ndarray) -> np.ndarray:
         """The pose ``(D,)`` in a decision vector ``z``."""
-        return np.asarray(z)[self._q_slots][self.pose_index].copy()
+        return np.asarray(z)[self._program_q_slots][self.pose_index].copy()
 
     def describe(self) -> dict:
         return {
             **super().describe(),
             "solver": self.solver_name,
-            "fallback": [s for s in self._solver_order() if s != self.solver_name],
+            "fallback": [s for s in self._program_solver_order() if s != self.solver_name],
             "snopt_options": dict(self.snopt_options),
             "ipopt_options": self.effective_ipopt_options(),
             "task_tolerance": self.task_tolerance,
@@ -342,8 +374,196 @@ class DrakeIKSkill(Skill):
             "kkt_tolerance_for_snopt_info_41": self.kkt_tolerance,
         }
 
+    # --- derived from the program, for the crease planner's batched loops -----------------
+    #: :meth:`cost_gradient` takes ``(N, D)`` batches as well (the crease code reads this).
+    cost_gradient_is_batched: ClassVar[bool] = True
+
+    def cost_gradient(self, q: np.ndarray) -> np.ndarray:
+        """Gradient of the program's total cost in the pose: ``(D,) -> (D,)`` or ``(N, D) ->
+        (N, D)`` (cost units per radian or metre). Quadratic and linear costs in closed
+        form over the whole batch, any other cost with AutoDiff one pose at a time; chained
+        through :meth:`program_values` (its Jacobian by central differences when a subclass
+        overrides it)."""
+        Q, single = self._program_pose_batch(q)
+        affine = self._program_cost_affine()
+        if affine is not None:
+            grad = Q @ affine[0] + affine[1]
+            return grad[0] if single else grad
+        Z = self._program_values_batch(Q)
+        grad_z = np.zeros_like(Z)
+        for binding, slots in self._program_costs:
+            grad_z[:, slots] += _cost_block_gradient(binding.evaluator(), Z[:, slots])
+        grad = self._program_to_pose(grad_z[:, None, :], Q)[:, 0]
+        return grad[0] if single else grad
+
+    def margin_array(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """:meth:`constraint_margins` of ``names`` at every pose of ``Q`` (``(N, D)``), shape
+        ``(N, len(names))``: linear rows (joint limits included) in one matrix product,
+        other rows evaluated pose by pose. Unknown names raise :class:`InputError`."""
+        return self._program_margins(Q, names, jacobian=False)[0]
+
+    def margin_gradients(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """``d margin / dq`` of ``names`` at every pose of ``Q``, shape ``(N, len(names), D)``:
+        exact (constant for linear rows, AutoDiff for the others); a name with several rows
+        takes the gradient of the row whose margin is smallest."""
+        return self._program_margins(Q, names, jacobian=True)[1]
+
+    def margin_hessians(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
+        """``d² margin / dq²`` of ``names``, shape ``(N, len(names), D, D)``: zero for linear
+        rows (when :meth:`program_values` is the base's, so that the margins are linear
+        in the pose), central differences of :meth:`margin_gradients` otherwise."""
+        Q, _ = self._program_pose_batch(Q)
+        names = list(names)
+        N, D = Q.shape
+        out = np.zeros((N, len(names), D, D))
+        curved = [k for k, n in enumerate(names) if not self._program_margin_is_linear(n)]
+        if curved:
+            sub = [names[k] for k in curved]
+            steps = _HESSIAN_STEP * np.eye(D)
+            probes = np.concatenate([Q[:, None] + steps, Q[:, None] - steps], axis=1)
+            G = self.margin_gradients(probes.reshape(-1, D), sub).reshape(N, 2, D, len(sub), D)
+            out[:, curved] = ((G[:, 0] - G[:, 1]) / (2 * _HESSIAN_STEP)).transpose(0, 2, 3, 1)
+        return out
+
+    def _program_pose_batch(self, q) -> tuple[np.ndarray, bool]:
+        Q = np.asarray(q, dtype=float)
+        single = Q.ndim == 1
+        Q = np.atleast_2d(Q)
+        if Q.ndim != 2 or Q.shape[1] != self.joint_dim:
+            raise InputError(
+                f"{self.name}: poses must be ({self.joint_dim},) or (N, {self.joint_dim}), "
+                f"got {np.shape(q)}"
+            )
+        return Q, single
+
+    def _program_cost_affine(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(H, g)`` with ``∇J(q) = q H + g`` when every cost is quadratic or linear and
+        :meth:`program_values` is the base's (cached until the next solve), else None."""
+        if "cost" not in self._program_layouts:
+            evaluators = [b.evaluator() for b, _ in self._program_costs]
+            affine = None
+            if self._program_values_default() and all(
+                isinstance(e, (QuadraticCost, LinearCost)) for e in evaluators
+            ):
+                n_z = self.prog.num_vars()
+                M, c = np.zeros((n_z, n_z)), np.zeros(n_z)
+                for evaluator, (_, slots) in zip(evaluators, self._program_costs):
+                    if isinstance(evaluator, QuadraticCost):
+                        Qm = np.asarray(evaluator.Q(), dtype=float)
+                        M[np.ix_(slots, slots)] += 0.5 * (Qm + Qm.T)
+                        c[slots] += np.asarray(evaluator.b(), dtype=float)
+                    else:
+                        c[slots] += np.asarray(evaluator.a(), dtype=float)
+                pose = self._program_pose_columns
+                z0 = self._program_values_batch(np.zeros((1, self.joint_dim)))[0]
+                affine = (M[np.ix_(pose, pose)].T.copy(), (M @ z0 + c)[pose])
+            self._program_layouts["cost"] = affine
+        return self._program_layouts["cost"]
+
+    def _program_values_default(self) -> bool:
+        return type(self).program_values is DrakeIKSkill.program_values
+
+    def _program_values_batch(self, Q: np.ndarray) -> np.ndarray:
+        """:meth:`program_values` of every pose of ``Q``: ``(N, n_z)``."""
+        if self._program_values_default():
+            if "z0" not in self._program_layouts:
+                self._program_layouts["z0"] = self.program_values(np.zeros(self.joint_dim))
+            Z = np.empty((len(Q), self.prog.num_vars()))
+            Z[:] = self._program_layouts["z0"]
+            Z[:, self._program_pose_columns] = Q
+            return Z
+        return np.stack([self.program_values(q) for q in Q])
+
+    def _program_to_pose(self, grad_z: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """Gradients in the decision vector ``(N, k, n_z)`` -> in the pose ``(N, k, D)``."""
+        if self._program_values_default():
+            return grad_z[:, :, self._program_pose_columns]
+        D = Q.shape[1]
+        steps = _HESSIAN_STEP * np.eye(D)
+        plus = self._program_values_batch((Q[:, None] + steps).reshape(-1, D))
+        minus = self._program_values_batch((Q[:, None] - steps).reshape(-1, D))
+        dz_dq = ((plus - minus) / (2 * _HESSIAN_STEP)).reshape(len(Q), D, -1)  # (N, D, n_z)
+        return np.einsum("nkz,ndz->nkd", grad_z, dz_dq)
+
+    def _program_margin_layout(self, names: tuple[str, ...]) -> _MarginLayout:
+        """The compiled entries of ``names``, cached until the next solve (``set_goal`` may
+        move bounds; nothing else does)."""
+        layout = self._program_layouts.get(names)
+        if layout is not None:
+            return layout
+        entries = {n: [] for n in names}
+        for k, rows in enumerate(self._program_rows):
+            evaluator = rows.binding.evaluator()
+            lower = np.asarray(evaluator.lower_bound(), dtype=float)
+            upper = np.asarray(evaluator.upper_bound(), dtype=float)
+            for i in np.flatnonzero(lower != upper):
+                row_name = rows.row_names[i] if rows.row_names else rows.name
+                for side, bound, tag in ((1.0, lower[i], "lower"), (-1.0, upper[i], "upper")):
+                    key = f"joint_{tag}:{row_name}" if rows.joint_limits else row_name
+                    if np.isfinite(bound) and key in entries:
+                        entries[key].append((k, int(i), side, float(bound)))
+        missing = [n for n, e in entries.items() if not e]
+        if missing:
+            raise InputError(f"{self.name}: no inequality named {missing} in its program")
+        layout = _MarginLayout.compile(
+            self._program_rows, [entries[n] for n in names], self.prog.num_vars()
+        )
+        if self._program_values_default() and not layout.curved:
+            # Every margin is affine in the pose: side · (A z0 - bound) + side · A_pose q.
+            z0 = self._program_values_batch(np.zeros((1, self.joint_dim)))[0]
+            rows = layout.constant_rows
+            layout.pose_rows = layout.side[:, None] * rows[:, self._program_pose_columns]
+            layout.offset = layout.side * (rows @ z0 - layout.bound)
+        self._program_layouts[names] = layout
+        return layout
+
+    def _program_margin_is_linear(self, name: str) -> bool:
+        if not self._program_values_default():
+            return False
+        return not self._program_margin_layout((name,)).curved
+
+    def _program_margins(self, Q, names, jacobian: bool):
+        """``(margins (N, n), gradients (N, n, D) or None)`` of ``names`` at poses ``Q``."""
+        Q, _ = self._program_pose_batch(Q)
+        layout = self._program_margin_layout(tuple(names))
+        N = len(Q)
+        if layout.pose_rows is not None:
+            cand = Q @ layout.pose_rows.T + layout.offset  # (N, E)
+            if layout.single:
+                grads = np.broadcast_to(layout.pose_rows, (N, *layout.pose_rows.shape))
+                return cand, (grads.copy() if jacobian else None)
+            margins = np.minimum.reduceat(cand, layout.starts, axis=1)
+            if not jacobian:
+                return margins, None
+            first = layout.first_of_min(cand, margins)
+            grads = np.add.reduceat(first[:, :, None] * layout.pose_rows, layout.starts, axis=1)
+            return margins, grads
+        Z = self._program_values_batch(Q)
+        values, grads = [], []
+        for k in layout.blocks:
+            value, grad = _block_values(self._program_rows[k], Z, jacobian and k in layout.curved)
+            values.append(value)
+            grads.append(grad)
+        V = np.concatenate(values, axis=1) if len(values) > 1 else values[0]
+        cand = layout.side * (V[:, layout.column] - layout.bound)  # (N, E)
+        margins = np.minimum.reduceat(cand, layout.starts, axis=1)
+        if not jacobian:
+            return margins, None
+        weight = layout.first_of_min(cand, margins) * layout.side
+        rows_z = np.broadcast_to(layout.constant_rows, (N, *layout.constant_rows.shape))
+        if layout.curved:
+            rows_z = rows_z.copy()
+            for k, grad in zip(layout.blocks, grads):
+                if grad is not None:
+                    at = layout.entries_of_block[k]
+                    full = np.zeros((N, len(at), Z.shape[1]))
+                    full[:, :, self._program_rows[k].slots] = grad[:, layout.row[at]]
+                    rows_z[:, at] = full
+        grad_z = np.add.reduceat(weight[:, :, None] * rows_z, layout.starts, axis=1)
+        return margins, self._program_to_pose(grad_z, Q)
+
     # --- internals --------------------------------------------------------------------------
-    def _set_joints(self) -> None:
+    def _program_set_joints(self) -> None:
         plant = self.plant
         by_start = {}
         for index in plant.GetJointIndices():
@@ -360,28 +580,39 @@ class DrakeIKSkill(Skill):
             raise InputError(
                 f"{type(self).__name__}: joint_names not in the plant ({exc})"
             ) from exc
-        self._position_names = {start: name for start, name in by_start.items()}
+        self._program_position_names = {start: name for start, name in by_start.items()}
         if not hasattr(self, "joint_lower"):
             self.joint_lower = plant.GetPositionLowerLimits()[self.pose_index]
         if not hasattr(self, "joint_upper"):
             self.joint_upper = plant.GetPositionUpperLimits()[self.pose_index]
 
-    def _collect_rows(self) -> list[_Rows]:
+    def _program_collect_rows(self) -> list[_ProgramRows]:
         out = []
         for binding in self.prog.GetAllConstraints():
             slots = np.asarray(self.prog.FindDecisionVariableIndices(binding.variables()))
             evaluator = binding.evaluator()
-            if any(evaluator is e for e in self._limit_evaluators):
-                positions = [list(self._q_slots).index(s) for s in slots]
-                names = [self._position_names.get(p, f"position{p}") for p in positions]
-                out.append(_Rows("joint_limits", binding, slots, True, names))
+            if any(evaluator is e for e in self._program_limit_evaluators):
+                positions = [list(self._program_q_slots).index(s) for s in slots]
+                names = [self._program_position_names.get(p, f"position{p}") for p in positions]
+                out.append(
+                    _ProgramRows(
+                        "joint_limits", binding, slots, True, names, _linear_matrix(evaluator)
+                    )
+                )
                 continue
-            given = [n for e, n in self._names if e is evaluator]
+            given = [n for e, n in self._program_inequality_names if e is evaluator]
             name = given[0] if given else evaluator.get_description()
-            out.append(_Rows(name or type(evaluator).__name__, binding, slots))
+            out.append(
+                _ProgramRows(
+                    name or type(evaluator).__name__,
+                    binding,
+                    slots,
+                    linear=_linear_matrix(evaluator),
+                )
+            )
         return out
 
-    def _active_rows(self, rows: ConstraintRows) -> tuple[np.ndarray, list[str]]:
+    def _program_active_rows(self, rows: ConstraintRows) -> tuple[np.ndarray, list[str]]:
         """Per row: +1 active at its lower bound, -1 at its upper bound, 0 not active."""
         finite_lo, finite_hi = np.isfinite(rows.lower), np.isfinite(rows.upper)
         inequality = ~rows.equality
@@ -396,7 +627,7 @@ class DrakeIKSkill(Skill):
                 names.append(rows.names[i])
         return active, names
 
-    def _inequality_margins(self, rows: ConstraintRows) -> dict[str, float]:
+    def _program_inequality_margins(self, rows: ConstraintRows) -> dict[str, float]:
         margins: dict[str, float] = {}
         for i in np.flatnonzero(~rows.equality):
             sides = []
@@ -409,9 +640,9 @@ class DrakeIKSkill(Skill):
                 margins[key] = float(min(margin, margins.get(key, np.inf)))
         return margins
 
-    def _cost_gradient(self, z: np.ndarray) -> np.ndarray:
+    def _program_cost_gradient(self, z: np.ndarray) -> np.ndarray:
         gradient = np.zeros(len(z))
-        for binding, slots in self._costs:
+        for binding, slots in self._program_costs:
             out = binding.evaluator().Eval(InitializeAutoDiff(z[slots]))
             np.add.at(gradient, slots, ExtractGradient(out).reshape(-1))
         return gradient
@@ -462,9 +693,9 @@ class DrakeIKSkill(Skill):
             "summary": f"{name}: {status} (info {None if info is None else int(info)})",
         }
 
-    def _solver_order(self) -> list[str]:
+    def _program_solver_order(self) -> list[str]:
         order = [self.solver_name] + [s for s in ("snopt", "ipopt") if s != self.solver_name]
-        return [s for s in order if self._solvers[s].available()]
+        return [s for s in order if self._program_solvers[s].available()]
 
     def effective_ipopt_options(self) -> dict:
         """The options IPOPT is run with: :attr:`ipopt_options`, plus ``bound_relax_factor``
@@ -480,16 +711,121 @@ class DrakeIKSkill(Skill):
             options["bound_relax_factor"] = 0.0
         return options
 
-    def _make_solvers(self) -> dict:
+    def _program_make_solvers(self) -> dict:
         solvers = {"snopt": SnoptSolver(), "ipopt": IpoptSolver()}
-        self._options = SolverOptions()
+        self._program_options = SolverOptions()
         for key, value in self.snopt_options.items():
-            self._options.SetOption(SnoptSolver.id(), key, value)
+            self._program_options.SetOption(SnoptSolver.id(), key, value)
         for key, value in self.effective_ipopt_options().items():
-            self._options.SetOption(IpoptSolver.id(), key, value)
+            self._program_options.SetOption(IpoptSolver.id(), key, value)
         if not any(s.available() for s in solvers.values()):
             raise InputError("neither SNOPT nor IPOPT is available in this Drake build")
         return solvers
+
+
+@dataclass
+class _MarginLayout:
+    """Named margins compiled against the program's blocks: ``E`` entries ``side · (row -
+    bound)`` sorted by name (``starts``: each name's first entry), a name's margin being the
+    smallest of its entries."""
+
+    blocks: list[int]
+    curved: set[int]
+    column: np.ndarray
+    row: np.ndarray
+    side: np.ndarray
+    bound: np.ndarray
+    starts: np.ndarray
+    name_of: np.ndarray
+    constant_rows: np.ndarray
+    entries_of_block: dict[int, np.ndarray]
+    #: When every margin is affine in the pose: ``(E, D)`` and ``(E,)`` of entry = rows·q + offset.
+    pose_rows: np.ndarray | None = None
+    offset: np.ndarray | None = None
+
+    @classmethod
+    def compile(
+        cls, program_rows: list[_ProgramRows], per_name: list[list], n_z: int
+    ) -> _MarginLayout:
+        blocks = sorted({k for entries in per_name for k, *_ in entries})
+        sizes = [len(program_rows[k].binding.evaluator().lower_bound()) for k in blocks]
+        offset = dict(zip(blocks, np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)))
+        flat = [(j, *e) for j, entries in enumerate(per_name) for e in entries]
+        constant = np.zeros((len(flat), n_z))
+        for e, (_, k, i, _, _) in enumerate(flat):
+            A = program_rows[k].linear
+            if A is not None:
+                constant[e, program_rows[k].slots] = A[i]
+        block_of = np.array([k for _, k, *_ in flat])
+        return cls(
+            blocks=blocks,
+            curved={k for k in blocks if program_rows[k].linear is None},
+            column=np.array([offset[k] + i for _, k, i, _, _ in flat], dtype=int),
+            row=np.array([i for _, _, i, _, _ in flat], dtype=int),
+            side=np.array([side for *_, side, _ in flat]),
+            bound=np.array([bound for *_, bound in flat]),
+            starts=np.concatenate([[0], np.cumsum([len(e) for e in per_name])[:-1]]).astype(int),
+            name_of=np.array([j for j, *_ in flat], dtype=int),
+            constant_rows=constant,
+            entries_of_block={k: np.flatnonzero(block_of == k) for k in blocks},
+        )
+
+    def first_of_min(self, cand: np.ndarray, margins: np.ndarray) -> np.ndarray:
+        """``(N, E)`` mask of each name's first entry equal to its margin: a name's
+        gradient is that row's (the gradient of a min)."""
+        hit = cand == margins[:, self.name_of]
+        counts = np.cumsum(hit, axis=1)
+        before = np.concatenate([np.zeros((len(cand), 1)), counts[:, self.starts[1:] - 1]], 1)
+        return hit & (counts - before[:, self.name_of] == 1)
+
+    @property
+    def single(self) -> bool:
+        """Every name has one entry (its margin is that entry)."""
+        return len(self.starts) == len(self.side)
+
+
+#: Difference step of the derived margins' second derivatives and of a subclass's
+#: :meth:`DrakeIKSkill.program_values` Jacobian (radians or metres).
+_HESSIAN_STEP = 1e-5
+
+
+def _linear_matrix(evaluator) -> np.ndarray | None:
+    """The dense ``A`` of a linear constraint (bounding boxes included), else None."""
+    if isinstance(evaluator, LinearConstraint):
+        return np.asarray(evaluator.GetDenseA(), dtype=float)
+    return None
+
+
+def _block_values(rows: _ProgramRows, Z: np.ndarray, jacobian: bool):
+    """Values ``(N, m)`` of one constraint block at decision vectors ``Z`` (``(N, n_z)``) and,
+    with ``jacobian``, their derivatives in the block's slots ``(N, m, n_slots)``."""
+    Zb = Z[:, rows.slots]
+    if rows.linear is not None:
+        A = rows.linear
+        return Zb @ A.T, (np.broadcast_to(A, (len(Z), *A.shape)) if jacobian else None)
+    evaluator = rows.binding.evaluator()
+    if not jacobian:
+        return np.stack([np.asarray(evaluator.Eval(z), dtype=float).ravel() for z in Zb]), None
+    values, grads = [], []
+    for z in Zb:
+        out = evaluator.Eval(InitializeAutoDiff(z))
+        value = ExtractValue(out).ravel()
+        values.append(value)
+        grads.append(ExtractGradient(out).reshape(len(value), len(z)))
+    return np.stack(values), np.stack(grads)
+
+
+def _cost_block_gradient(evaluator, Zb: np.ndarray) -> np.ndarray:
+    """Gradient ``(N, n_slots)`` of one cost at its variables' values ``Zb``: closed form
+    for quadratic (``½zᵀQz + bᵀz``) and linear costs, AutoDiff pose by pose otherwise."""
+    if isinstance(evaluator, QuadraticCost):
+        Qm = np.asarray(evaluator.Q(), dtype=float)
+        return Zb @ (0.5 * (Qm + Qm.T)) + np.asarray(evaluator.b(), dtype=float)
+    if isinstance(evaluator, LinearCost):
+        return np.broadcast_to(np.asarray(evaluator.a(), dtype=float), Zb.shape).copy()
+    return np.stack(
+        [ExtractGradient(evaluator.Eval(InitializeAutoDiff(z))).reshape(-1) for z in Zb]
+    )
 
 
 __all__ = [

@@ -466,12 +466,15 @@ class FaceTangentField:
         J = slice(0, n_jac)
         h = margin_hessian_batch(self.skill, Q[J], self.active)[:, 0]  # (n_jac, D, D)
         uJ = u[J]
-        W = h - uJ[:, :, None] * np.einsum("na,nab->nb", g[J], h)[:, None, :]
-        RtW = (raw[0].T @ W) if self.exact else raw[J].transpose(0, 2, 1) @ W  # (n_jac, d, D)
-        Rtu = gR[J] * inv_norm2[J, None]  # (n_jac, d)
-        dH = uJ[:, :, None, None] * RtW[:, None, :, :]
-        dH += W[:, :, None, :] * Rtu[:, None, :, None]
-        np.negative(dH, out=dH)
+        if h.any():
+            W = h - uJ[:, :, None] * np.einsum("na,nab->nb", g[J], h)[:, None, :]
+            RtW = (raw[0].T @ W) if self.exact else raw[J].transpose(0, 2, 1) @ W
+            Rtu = gR[J] * inv_norm2[J, None]  # (n_jac, d)
+            dH = uJ[:, :, None, None] * RtW[:, None, :, :]
+            dH += W[:, :, None, :] * Rtu[:, None, :, None]
+            np.negative(dH, out=dH)
+        else:  # a linear margin (e.g. a DrakeIKSkill's linear constraint): P is constant
+            dH = np.zeros((n_jac, D, raw.shape[2], D))
         if not self.exact:
             dH_learnt = self._learnt_jacobian(Q[J], n_jac)  # (n_jac, D, d, D)
             dH += (

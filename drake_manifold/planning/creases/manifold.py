@@ -19,6 +19,7 @@ dict[str, float]`` (``>= 0`` feasible; without it the joint limits ``joint_lower
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from collections.abc import Sequence
@@ -47,10 +48,10 @@ from drake_manifold.planning.geodesic import (
     path_length,
 )
 from drake_manifold.skills.constraints import (
-    ACTIVE_TOLERANCE,
     ActiveSet,
     CreaseDiagnosis,
     active_set,
+    active_tolerance,
     all_inequality_names,
     diagnose_creases,
     kkt_multipliers,
@@ -148,6 +149,61 @@ class CreasedManifold:
         self._joined: dict[tuple, object] = {}
         #: Every inequality of the skill, in its margins' order.
         self.inequality_names = all_inequality_names(skill, self.support_q[0])
+        #: A margin at or below this is active: the skill's ``active_tol``.
+        self.active_tol = active_tolerance(skill)
+
+    # --- what the generic tools read of a manifold -------------------------------------
+    @property
+    def skill_name(self) -> str:
+        return self.skill.name
+
+    @property
+    def joint_dim(self) -> int:
+        return int(self.support_q.shape[1])
+
+    @property
+    def task_dim(self) -> int:
+        return int(self.support_x.shape[1])
+
+    @property
+    def region(self):
+        """The skill's task region (what the figures draw)."""
+        return self.skill.region
+
+    @property
+    def model(self) -> CreasedManifold:
+        """The manifold as a tangent model (:meth:`tangent_basis`), for the tools that draw
+        one model's tangent field."""
+        return self
+
+    def tangent_basis(self, Q: np.ndarray) -> np.ndarray:
+        """``(N, D, d)`` tangent basis at every pose of ``Q`` (``(N, D)``): the field of
+        the pose's own chart (:meth:`chart_field`), or of its nearest demo's chart when no
+        chart was learnt for the pose's active set."""
+        Q = as_array(Q, "poses", (None, self.joint_dim))
+        charts = self.pose_charts(Q)
+        nearest = self._nearest(np.asarray(self.skill.task_map(Q), float).reshape(len(Q), -1))
+        out = np.empty((len(Q), self.joint_dim, self.task_dim))
+        for chart in set(charts):
+            at = np.array([c == chart for c in charts])
+            if chart in self.charts:
+                out[at] = self.chart_field(chart).tangent_basis(Q[at])
+                continue
+            for i in np.flatnonzero(at):
+                own = self.active_sets[self.labels[np.atleast_1d(nearest)[i]]]
+                out[i] = self.chart_field(own).tangent_basis(Q[i : i + 1])[0]
+        return out
+
+    def with_n_via(self, n_via: int) -> CreasedManifold:
+        """This manifold planning paths of ``n_via`` via points (itself when it already
+        does; otherwise a copy sharing its charts and its planners' caches)."""
+        if int(n_via) == self.n_via:
+            return self
+        if int(n_via) < 3:
+            raise InputError(f"n_via must be >= 3, got {n_via}")
+        other = copy.copy(self)
+        other.n_via = int(n_via)
+        return other
 
     # --- where things are -------------------------------------------------------------
     def pose_chart(self, q: np.ndarray) -> ActiveSet:
@@ -158,7 +214,7 @@ class CreasedManifold:
         """:meth:`pose_chart` of every pose of ``Q`` (``(N, D)``), in one margins call."""
         names = self.inequality_names
         rows = margin_batch(self.skill, Q, names).tolist()
-        return [active_set(dict(zip(names, row))) for row in rows]
+        return [active_set(dict(zip(names, row)), self.active_tol) for row in rows]
 
     def keep_constraints(self, path: np.ndarray, chart: ActiveSet) -> np.ndarray:
         """:func:`keep_constraints` with this manifold's skill and inequality names."""
@@ -482,6 +538,21 @@ class CreasedManifold:
             time.perf_counter() - t0, charts, crossings, reason,
         )  # fmt: skip
 
+    def plan_to_goal(
+        self, q_start: np.ndarray, x_goal: np.ndarray, **kwargs
+    ) -> tuple[CreasedPath, CreasedGoalResult]:
+        """Pose → task goal across creases: the goal pose on the manifold
+        (:meth:`reach_task_goal`, ``kwargs`` passed on), then the path to it (:meth:`plan`).
+        Raises :class:`InputError` naming why when the goal cannot be reached."""
+        goal = self.reach_task_goal(q_start, x_goal, **kwargs)
+        if not goal.converged:
+            raise InputError(
+                f"{self.skill_name}: could not reach task goal {np.asarray(x_goal).tolist()} "
+                f"along the creased manifold (task error {goal.task_error:.3g}"
+                + (f"; {goal.reason})" if goal.reason else ")")
+            )
+        return self.plan(np.asarray(q_start, float), goal.pose), goal
+
     def _missed_switch(self, pose: np.ndarray, chart: ActiveSet):
         """``(constraint, common set, s guess)`` of a switch that ``pose``, reached in
         ``chart``, shows was missed: a violated inequality, or an active one whose
@@ -489,7 +560,7 @@ class CreasedManifold:
         margins = dict(
             zip(self.inequality_names, margin_values(self.skill, pose, self.inequality_names))
         )
-        violated = [n for n, v in margins.items() if v < -ACTIVE_TOLERANCE and n not in chart]
+        violated = [n for n, v in margins.items() if v < -self.active_tol and n not in chart]
         if violated:
             return violated[0], list(chart), 0.5
         if chart:
@@ -673,7 +744,7 @@ def learn_creased_manifold(
     X = as_array(X, "task values", (len(Q), None))
     trajectory = np.asarray(trajectory, dtype=int).reshape(len(Q))
     graph = build_neighbourhood_graph(X, trajectory, k=k_neighbours)
-    diagnosis = diagnose_creases(skill, Q, X, graph.edges)
+    diagnosis = diagnose_creases(skill, Q, X, graph.edges, tol=active_tolerance(skill))
     charts = {}
     for index, active in enumerate(diagnosis.active_sets):
         member = np.flatnonzero(diagnosis.labels == index)
