@@ -16,7 +16,7 @@ from __future__ import annotations
 import time
 import weakref
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -400,7 +400,8 @@ def learn_creased(
     model, on that set's demos and their own neighbour graph.
 
     Takes the same settings as :func:`learn_manifold` (``task_scale`` and ``warn_distance``
-    aside); active sets use the skill's ``active_tol``. Active sets with fewer than
+    aside; a chart's RBF grid keeps the sizes up to its number of demos); active sets use
+    the skill's ``active_tol``. Active sets with fewer than
     ``min_chart_demos`` demos get no chart. ``metadata`` of the result: ``"selection"``
     (one selection table per chart, in chart order), ``"selected"`` (each chart's active
     set and hyper-parameters), ``"learn_time_s"``, ``"learn_settings"``, ``"trajectory"``
@@ -422,7 +423,12 @@ def learn_creased(
     tables: list = []
 
     def fit(Q, edges):
-        model, table = fit_tangent_model(Q, edges, skill.task_dim, settings)
+        # A chart can have fewer demos than the largest RBF grid value: it needs as many
+        # distinct poses as RBF centres, so its grid keeps only the sizes its demos allow.
+        n = len(np.unique(Q, axis=0))
+        grid = tuple(k for k in settings.n_rbf_grid if k <= n) or (min(settings.n_rbf_grid + (n,)),)
+        chart = replace(settings, n_rbf_grid=grid)
+        model, table = fit_tangent_model(Q, edges, skill.task_dim, chart)
         tables.append(table)
         return model
 

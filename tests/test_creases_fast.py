@@ -292,3 +292,71 @@ def test_a_projection_from_just_off_the_face_takes_one_unchecked_step():
     np.testing.assert_allclose(projected, _old_projection(skill, near, [arm.WALL]), atol=1e-15)
     assert np.abs(margin_batch(skill, projected, [arm.WALL])).max() <= 1e-14
     np.testing.assert_allclose(skill.task_map(projected), skill.task_map(near), atol=1e-14)
+
+
+# --- what a DrakeIKSkill derives from its own program -----------------------------------
+
+
+def _folded_arm(fold_limit=1.9, **attributes):
+    from user_skill import PlanarFourLink
+
+    return type("FoldArm", (PlanarFourLink,), {"fold_limit": fold_limit, **attributes})()
+
+
+def test_a_drake_ik_skill_gives_batched_margins_and_gradients_from_its_program():
+    skill = _folded_arm()
+    Q = np.random.default_rng(3).uniform(-1.0, 1.0, (6, 4))
+    names = list(skill.constraint_margins(Q[0]))
+    assert "fold" in names and "joint_upper:joint2" in names
+    expected = np.array([[skill.constraint_margins(q)[n] for n in names] for q in Q])
+    np.testing.assert_allclose(skill.margin_array(Q, names), expected, atol=1e-15)
+    # The gradients are exact: those of the fold row q2 + q3 and of the joint limits.
+    gradients = skill.margin_gradients(Q, names)
+    assert gradients.shape == (6, len(names), 4)
+    np.testing.assert_array_equal(gradients[:, names.index("fold")], [[0, -1, -1, 0]] * 6)
+    np.testing.assert_array_equal(
+        gradients[:, names.index("joint_lower:joint3")], [[0, 0, 1, 0]] * 6
+    )
+    assert not skill.margin_hessians(Q, names).any()
+    # The batched margins are what the crease code reads (no per-pose constraint_margins).
+    np.testing.assert_allclose(margin_batch(skill, Q, names), expected, atol=1e-15)
+
+
+def test_a_drake_ik_skill_gives_its_cost_gradient_for_one_pose_and_a_batch():
+    skill = _folded_arm()
+    Q = np.random.default_rng(4).uniform(-1.0, 1.0, (5, 4))
+    # The skill's cost: (q - q_rest)ᵀ diag(1, 1, 2, 4) (q - q_rest).
+    expected = 2.0 * (Q - skill.q_rest) * np.array([1.0, 1.0, 2.0, 4.0])
+    np.testing.assert_allclose(skill.cost_gradient(Q), expected, rtol=1e-12)
+    np.testing.assert_allclose(skill.cost_gradient(Q[0]), expected[0], rtol=1e-12)
+    assert skill.cost_gradient_is_batched
+    pose = skill.solve(np.array([0.62, 0.32])).raise_if_failed()
+    assert pose.details["active_set"] == ["fold"]
+    # At the optimum the gradient is balanced by the task and the fold multipliers.
+    from drake_manifold.skills.constraints import kkt_residual
+
+    assert kkt_residual(skill, pose.q, ["fold"]) < 1e-7
+
+
+def test_a_user_helper_named_like_a_private_word_is_not_shadowed_by_the_base():
+    def _rows(self):
+        return "the user's rows"
+
+    def _costs(self):
+        return "the user's costs"
+
+    skill = _folded_arm(_rows=_rows, _costs=_costs)
+    assert skill._rows() == "the user's rows" and skill._costs() == "the user's costs"
+    assert skill.solve(np.array([0.8, 0.5])).success
+
+
+def test_active_sets_use_the_skills_active_tol():
+    from drake_manifold.planning.creases.manifold import CreasedManifold
+    from drake_manifold.skills.constraints import pose_active_sets
+
+    skill = _folded_arm(active_tol=1e-3)
+    q = np.array([0.3, 1.0, 0.8995, 0.2])  # fold margin 5e-4: within the skill's active_tol
+    assert pose_active_sets(skill, q[None]) == [("fold",)]
+    Q = np.stack([q, q + [0.0, -0.1, -0.1, 0.0]])
+    manifold = CreasedManifold(skill, {(): object()}, Q, skill.task_map(Q), [0, 0], [()])
+    assert manifold.pose_charts(Q) == [("fold",), ()]

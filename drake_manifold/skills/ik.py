@@ -13,21 +13,22 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.solvers import (
-    IpoptSolver,
-    LinearConstraint,
-    LinearCost,
-    QuadraticCost,
-    SnoptSolver,
-    SolverOptions,
-)
+from pydrake.solvers import IpoptSolver, LinearCost, QuadraticCost, SnoptSolver, SolverOptions
 
 from drake_manifold.errors import InputError
+from drake_manifold.skills.program_rows import (
+    HESSIAN_STEP,
+    MarginLayout,
+    ProgramRows,
+    block_values,
+    cost_block_gradient,
+    linear_matrix,
+)
 from drake_manifold.skills.skill import OptimalPose, Skill
 
 if TYPE_CHECKING:  # imported when a skill is built: planners need not load Drake's IK
@@ -39,19 +40,6 @@ SNOPT_INFO_CANNOT_IMPROVE = 41
 #: IPOPT's default ``bound_relax_factor``: it relaxes every bound and inequality by this
 #: (relative to ``max(1, |bound|)``) and may return a pose that far outside a binding one.
 IPOPT_DEFAULT_BOUND_RELAX = 1e-8
-
-
-@dataclass
-class _ProgramRows:
-    """The rows of one constraint binding: its name, decision-variable slots and bounds."""
-
-    name: str
-    binding: object
-    slots: np.ndarray
-    joint_limits: bool = False
-    row_names: list[str] = field(default_factory=list)
-    #: The dense ``A`` of a linear constraint (joint limits included), else None.
-    linear: np.ndarray | None = None
 
 
 @dataclass
@@ -392,7 +380,7 @@ class DrakeIKSkill(Skill):
         Z = self._program_values_batch(Q)
         grad_z = np.zeros_like(Z)
         for binding, slots in self._program_costs:
-            grad_z[:, slots] += _cost_block_gradient(binding.evaluator(), Z[:, slots])
+            grad_z[:, slots] += cost_block_gradient(binding.evaluator(), Z[:, slots])
         grad = self._program_to_pose(grad_z[:, None, :], Q)[:, 0]
         return grad[0] if single else grad
 
@@ -419,10 +407,10 @@ class DrakeIKSkill(Skill):
         curved = [k for k, n in enumerate(names) if not self._program_margin_is_linear(n)]
         if curved:
             sub = [names[k] for k in curved]
-            steps = _HESSIAN_STEP * np.eye(D)
+            steps = HESSIAN_STEP * np.eye(D)
             probes = np.concatenate([Q[:, None] + steps, Q[:, None] - steps], axis=1)
             G = self.margin_gradients(probes.reshape(-1, D), sub).reshape(N, 2, D, len(sub), D)
-            out[:, curved] = ((G[:, 0] - G[:, 1]) / (2 * _HESSIAN_STEP)).transpose(0, 2, 3, 1)
+            out[:, curved] = ((G[:, 0] - G[:, 1]) / (2 * HESSIAN_STEP)).transpose(0, 2, 3, 1)
         return out
 
     def _program_pose_batch(self, q) -> tuple[np.ndarray, bool]:
@@ -479,13 +467,13 @@ class DrakeIKSkill(Skill):
         if self._program_values_default():
             return grad_z[:, :, self._program_pose_columns]
         D = Q.shape[1]
-        steps = _HESSIAN_STEP * np.eye(D)
+        steps = HESSIAN_STEP * np.eye(D)
         plus = self._program_values_batch((Q[:, None] + steps).reshape(-1, D))
         minus = self._program_values_batch((Q[:, None] - steps).reshape(-1, D))
-        dz_dq = ((plus - minus) / (2 * _HESSIAN_STEP)).reshape(len(Q), D, -1)  # (N, D, n_z)
+        dz_dq = ((plus - minus) / (2 * HESSIAN_STEP)).reshape(len(Q), D, -1)  # (N, D, n_z)
         return np.einsum("nkz,ndz->nkd", grad_z, dz_dq)
 
-    def _program_margin_layout(self, names: tuple[str, ...]) -> _MarginLayout:
+    def _program_margin_layout(self, names: tuple[str, ...]) -> MarginLayout:
         """The compiled entries of ``names``, cached until the next solve (``set_goal`` may
         move bounds; nothing else does)."""
         layout = self._program_layouts.get(names)
@@ -505,7 +493,7 @@ class DrakeIKSkill(Skill):
         missing = [n for n, e in entries.items() if not e]
         if missing:
             raise InputError(f"{self.name}: no inequality named {missing} in its program")
-        layout = _MarginLayout.compile(
+        layout = MarginLayout.compile(
             self._program_rows, [entries[n] for n in names], self.prog.num_vars()
         )
         if self._program_values_default() and not layout.curved:
@@ -541,7 +529,7 @@ class DrakeIKSkill(Skill):
         Z = self._program_values_batch(Q)
         values, grads = [], []
         for k in layout.blocks:
-            value, grad = _block_values(self._program_rows[k], Z, jacobian and k in layout.curved)
+            value, grad = block_values(self._program_rows[k], Z, jacobian and k in layout.curved)
             values.append(value)
             grads.append(grad)
         V = np.concatenate(values, axis=1) if len(values) > 1 else values[0]
@@ -586,7 +574,7 @@ class DrakeIKSkill(Skill):
         if not hasattr(self, "joint_upper"):
             self.joint_upper = plant.GetPositionUpperLimits()[self.pose_index]
 
-    def _program_collect_rows(self) -> list[_ProgramRows]:
+    def _program_collect_rows(self) -> list[ProgramRows]:
         out = []
         for binding in self.prog.GetAllConstraints():
             slots = np.asarray(self.prog.FindDecisionVariableIndices(binding.variables()))
@@ -595,19 +583,19 @@ class DrakeIKSkill(Skill):
                 positions = [list(self._program_q_slots).index(s) for s in slots]
                 names = [self._program_position_names.get(p, f"position{p}") for p in positions]
                 out.append(
-                    _ProgramRows(
-                        "joint_limits", binding, slots, True, names, _linear_matrix(evaluator)
+                    ProgramRows(
+                        "joint_limits", binding, slots, True, names, linear_matrix(evaluator)
                     )
                 )
                 continue
             given = [n for e, n in self._program_inequality_names if e is evaluator]
             name = given[0] if given else evaluator.get_description()
             out.append(
-                _ProgramRows(
+                ProgramRows(
                     name or type(evaluator).__name__,
                     binding,
                     slots,
-                    linear=_linear_matrix(evaluator),
+                    linear=linear_matrix(evaluator),
                 )
             )
         return out
@@ -721,111 +709,6 @@ class DrakeIKSkill(Skill):
         if not any(s.available() for s in solvers.values()):
             raise InputError("neither SNOPT nor IPOPT is available in this Drake build")
         return solvers
-
-
-@dataclass
-class _MarginLayout:
-    """Named margins compiled against the program's blocks: ``E`` entries ``side · (row -
-    bound)`` sorted by name (``starts``: each name's first entry), a name's margin being the
-    smallest of its entries."""
-
-    blocks: list[int]
-    curved: set[int]
-    column: np.ndarray
-    row: np.ndarray
-    side: np.ndarray
-    bound: np.ndarray
-    starts: np.ndarray
-    name_of: np.ndarray
-    constant_rows: np.ndarray
-    entries_of_block: dict[int, np.ndarray]
-    #: When every margin is affine in the pose: ``(E, D)`` and ``(E,)`` of entry = rows·q + offset.
-    pose_rows: np.ndarray | None = None
-    offset: np.ndarray | None = None
-
-    @classmethod
-    def compile(
-        cls, program_rows: list[_ProgramRows], per_name: list[list], n_z: int
-    ) -> _MarginLayout:
-        blocks = sorted({k for entries in per_name for k, *_ in entries})
-        sizes = [len(program_rows[k].binding.evaluator().lower_bound()) for k in blocks]
-        offset = dict(zip(blocks, np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)))
-        flat = [(j, *e) for j, entries in enumerate(per_name) for e in entries]
-        constant = np.zeros((len(flat), n_z))
-        for e, (_, k, i, _, _) in enumerate(flat):
-            A = program_rows[k].linear
-            if A is not None:
-                constant[e, program_rows[k].slots] = A[i]
-        block_of = np.array([k for _, k, *_ in flat])
-        return cls(
-            blocks=blocks,
-            curved={k for k in blocks if program_rows[k].linear is None},
-            column=np.array([offset[k] + i for _, k, i, _, _ in flat], dtype=int),
-            row=np.array([i for _, _, i, _, _ in flat], dtype=int),
-            side=np.array([side for *_, side, _ in flat]),
-            bound=np.array([bound for *_, bound in flat]),
-            starts=np.concatenate([[0], np.cumsum([len(e) for e in per_name])[:-1]]).astype(int),
-            name_of=np.array([j for j, *_ in flat], dtype=int),
-            constant_rows=constant,
-            entries_of_block={k: np.flatnonzero(block_of == k) for k in blocks},
-        )
-
-    def first_of_min(self, cand: np.ndarray, margins: np.ndarray) -> np.ndarray:
-        """``(N, E)`` mask of each name's first entry equal to its margin: a name's
-        gradient is that row's (the gradient of a min)."""
-        hit = cand == margins[:, self.name_of]
-        counts = np.cumsum(hit, axis=1)
-        before = np.concatenate([np.zeros((len(cand), 1)), counts[:, self.starts[1:] - 1]], 1)
-        return hit & (counts - before[:, self.name_of] == 1)
-
-    @property
-    def single(self) -> bool:
-        """Every name has one entry (its margin is that entry)."""
-        return len(self.starts) == len(self.side)
-
-
-#: Difference step of the derived margins' second derivatives and of a subclass's
-#: :meth:`DrakeIKSkill.program_values` Jacobian (radians or metres).
-_HESSIAN_STEP = 1e-5
-
-
-def _linear_matrix(evaluator) -> np.ndarray | None:
-    """The dense ``A`` of a linear constraint (bounding boxes included), else None."""
-    if isinstance(evaluator, LinearConstraint):
-        return np.asarray(evaluator.GetDenseA(), dtype=float)
-    return None
-
-
-def _block_values(rows: _ProgramRows, Z: np.ndarray, jacobian: bool):
-    """Values ``(N, m)`` of one constraint block at decision vectors ``Z`` (``(N, n_z)``) and,
-    with ``jacobian``, their derivatives in the block's slots ``(N, m, n_slots)``."""
-    Zb = Z[:, rows.slots]
-    if rows.linear is not None:
-        A = rows.linear
-        return Zb @ A.T, (np.broadcast_to(A, (len(Z), *A.shape)) if jacobian else None)
-    evaluator = rows.binding.evaluator()
-    if not jacobian:
-        return np.stack([np.asarray(evaluator.Eval(z), dtype=float).ravel() for z in Zb]), None
-    values, grads = [], []
-    for z in Zb:
-        out = evaluator.Eval(InitializeAutoDiff(z))
-        value = ExtractValue(out).ravel()
-        values.append(value)
-        grads.append(ExtractGradient(out).reshape(len(value), len(z)))
-    return np.stack(values), np.stack(grads)
-
-
-def _cost_block_gradient(evaluator, Zb: np.ndarray) -> np.ndarray:
-    """Gradient ``(N, n_slots)`` of one cost at its variables' values ``Zb``: closed form
-    for quadratic (``½zᵀQz + bᵀz``) and linear costs, AutoDiff pose by pose otherwise."""
-    if isinstance(evaluator, QuadraticCost):
-        Qm = np.asarray(evaluator.Q(), dtype=float)
-        return Zb @ (0.5 * (Qm + Qm.T)) + np.asarray(evaluator.b(), dtype=float)
-    if isinstance(evaluator, LinearCost):
-        return np.broadcast_to(np.asarray(evaluator.a(), dtype=float), Zb.shape).copy()
-    return np.stack(
-        [ExtractGradient(evaluator.Eval(InitializeAutoDiff(z))).reshape(-1) for z in Zb]
-    )
 
 
 __all__ = [

@@ -1,0 +1,138 @@
+"""The rows and costs of a Drake program, read for batches of poses (what
+:class:`~drake_manifold.skills.ik.DrakeIKSkill` derives its batched margins, margin
+gradients and cost gradient from; docs/DESIGN.md §10.8)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.solvers import LinearConstraint, LinearCost, QuadraticCost
+
+__all__ = [
+    "HESSIAN_STEP",
+    "MarginLayout",
+    "ProgramRows",
+    "block_values",
+    "cost_block_gradient",
+    "linear_matrix",
+]
+
+
+@dataclass
+class ProgramRows:
+    """The rows of one constraint binding: its name, decision-variable slots and bounds."""
+
+    name: str
+    binding: object
+    slots: np.ndarray
+    joint_limits: bool = False
+    row_names: list[str] = field(default_factory=list)
+    #: The dense ``A`` of a linear constraint (joint limits included), else None.
+    linear: np.ndarray | None = None
+
+
+@dataclass
+class MarginLayout:
+    """Named margins compiled against the program's blocks: ``E`` entries ``side · (row -
+    bound)`` sorted by name (``starts``: each name's first entry), a name's margin being the
+    smallest of its entries."""
+
+    blocks: list[int]
+    curved: set[int]
+    column: np.ndarray
+    row: np.ndarray
+    side: np.ndarray
+    bound: np.ndarray
+    starts: np.ndarray
+    name_of: np.ndarray
+    constant_rows: np.ndarray
+    entries_of_block: dict[int, np.ndarray]
+    #: When every margin is affine in the pose: ``(E, D)`` and ``(E,)`` of entry = rows·q + offset.
+    pose_rows: np.ndarray | None = None
+    offset: np.ndarray | None = None
+
+    @classmethod
+    def compile(
+        cls, program_rows: list[ProgramRows], per_name: list[list], n_z: int
+    ) -> MarginLayout:
+        blocks = sorted({k for entries in per_name for k, *_ in entries})
+        sizes = [len(program_rows[k].binding.evaluator().lower_bound()) for k in blocks]
+        offset = dict(zip(blocks, np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)))
+        flat = [(j, *e) for j, entries in enumerate(per_name) for e in entries]
+        constant = np.zeros((len(flat), n_z))
+        for e, (_, k, i, _, _) in enumerate(flat):
+            A = program_rows[k].linear
+            if A is not None:
+                constant[e, program_rows[k].slots] = A[i]
+        block_of = np.array([k for _, k, *_ in flat])
+        return cls(
+            blocks=blocks,
+            curved={k for k in blocks if program_rows[k].linear is None},
+            column=np.array([offset[k] + i for _, k, i, _, _ in flat], dtype=int),
+            row=np.array([i for _, _, i, _, _ in flat], dtype=int),
+            side=np.array([side for *_, side, _ in flat]),
+            bound=np.array([bound for *_, bound in flat]),
+            starts=np.concatenate([[0], np.cumsum([len(e) for e in per_name])[:-1]]).astype(int),
+            name_of=np.array([j for j, *_ in flat], dtype=int),
+            constant_rows=constant,
+            entries_of_block={k: np.flatnonzero(block_of == k) for k in blocks},
+        )
+
+    def first_of_min(self, cand: np.ndarray, margins: np.ndarray) -> np.ndarray:
+        """``(N, E)`` mask of each name's first entry equal to its margin: a name's
+        gradient is that row's (the gradient of a min)."""
+        hit = cand == margins[:, self.name_of]
+        counts = np.cumsum(hit, axis=1)
+        before = np.concatenate([np.zeros((len(cand), 1)), counts[:, self.starts[1:] - 1]], 1)
+        return hit & (counts - before[:, self.name_of] == 1)
+
+    @property
+    def single(self) -> bool:
+        """Every name has one entry (its margin is that entry)."""
+        return len(self.starts) == len(self.side)
+
+
+#: Difference step of the derived margins' second derivatives and of a subclass's
+#: :meth:`DrakeIKSkill.program_values` Jacobian (radians or metres).
+HESSIAN_STEP = 1e-5
+
+
+def linear_matrix(evaluator) -> np.ndarray | None:
+    """The dense ``A`` of a linear constraint (bounding boxes included), else None."""
+    if isinstance(evaluator, LinearConstraint):
+        return np.asarray(evaluator.GetDenseA(), dtype=float)
+    return None
+
+
+def block_values(rows: ProgramRows, Z: np.ndarray, jacobian: bool):
+    """Values ``(N, m)`` of one constraint block at decision vectors ``Z`` (``(N, n_z)``) and,
+    with ``jacobian``, their derivatives in the block's slots ``(N, m, n_slots)``."""
+    Zb = Z[:, rows.slots]
+    if rows.linear is not None:
+        A = rows.linear
+        return Zb @ A.T, (np.broadcast_to(A, (len(Z), *A.shape)) if jacobian else None)
+    evaluator = rows.binding.evaluator()
+    if not jacobian:
+        return np.stack([np.asarray(evaluator.Eval(z), dtype=float).ravel() for z in Zb]), None
+    values, grads = [], []
+    for z in Zb:
+        out = evaluator.Eval(InitializeAutoDiff(z))
+        value = ExtractValue(out).ravel()
+        values.append(value)
+        grads.append(ExtractGradient(out).reshape(len(value), len(z)))
+    return np.stack(values), np.stack(grads)
+
+
+def cost_block_gradient(evaluator, Zb: np.ndarray) -> np.ndarray:
+    """Gradient ``(N, n_slots)`` of one cost at its variables' values ``Zb``: closed form
+    for quadratic (``½zᵀQz + bᵀz``) and linear costs, AutoDiff pose by pose otherwise."""
+    if isinstance(evaluator, QuadraticCost):
+        Qm = np.asarray(evaluator.Q(), dtype=float)
+        return Zb @ (0.5 * (Qm + Qm.T)) + np.asarray(evaluator.b(), dtype=float)
+    if isinstance(evaluator, LinearCost):
+        return np.broadcast_to(np.asarray(evaluator.a(), dtype=float), Zb.shape).copy()
+    return np.stack(
+        [ExtractGradient(evaluator.Eval(InitializeAutoDiff(z))).reshape(-1) for z in Zb]
+    )

@@ -1,0 +1,140 @@
+"""Creased manifolds of a user's own skill (a DrakeIKSkill written as the README shows):
+learnt, evaluated and planned on through the API and the CLI, with no code beyond the
+skill's program."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from user_skill import PlanarFourLink
+
+from drake_manifold import (
+    CreasedManifold,
+    CreaseWarning,
+    EvaluationSettings,
+    LearnSettings,
+    SkillManifold,
+    evaluate_manifold,
+    learn_creased,
+    learn_manifold,
+    load_manifold,
+    make_demos,
+)
+from drake_manifold.cli.main import main
+from drake_manifold.errors import DataFileError
+from drake_manifold.planning.creases import path_violation
+
+
+class PartFoldedFourLink(PlanarFourLink):
+    """The planar 4-link arm whose fold bound ``q2 + q3 <= 1.9`` binds on about half of
+    the task region (the optima there would fold further)."""
+
+    name = "part_folded_four_link"
+    fold_limit = 1.9
+
+
+SPEC = f"{Path(__file__).resolve()}:PartFoldedFourLink"
+SMALL_LEARN = LearnSettings(
+    n_rbf_grid=(10, 20), reg_grid=(1e-4,), rbf_scale_grid=(8.0,), n_restarts=2, n_via=12
+)
+#: A start goal where the fold bound binds and an end goal where it does not.
+FOLDED_GOAL, OPEN_GOAL = np.array([0.62, 0.32]), np.array([0.95, 0.65])
+
+
+@pytest.fixture(scope="module")
+def creased():
+    skill = PartFoldedFourLink()
+    demos = make_demos(skill, grid=8, show_progress=False)
+    return skill, demos, learn_creased(demos, skill, SMALL_LEARN)
+
+
+def test_learn_creased_gives_one_chart_per_active_set_of_a_user_skill(creased):
+    skill, demos, manifold = creased
+    assert isinstance(manifold, CreasedManifold) and manifold.skill is skill
+    assert set(manifold.charts) == {(), ("fold",)}
+    assert len(manifold.metadata["selection"]) == 2
+    assert [s["active_set"] for s in manifold.metadata["selected"]] == [
+        list(a) for a in manifold.charts
+    ]
+
+
+def test_plan_to_goal_crosses_the_fold_crease_and_keeps_the_bound(creased):
+    skill, _, manifold = creased
+    q_start = skill.solve(FOLDED_GOAL).raise_if_failed().q
+    assert manifold.pose_chart(q_start) == ("fold",)
+    path, goal = manifold.plan_to_goal(q_start, OPEN_GOAL)
+    assert goal.converged and np.linalg.norm(skill.task_map(goal.pose) - OPEN_GOAL) < 1e-8
+    assert path.converged and len(path.crossings) == 1
+    assert path_violation(skill, path.path) <= 1e-9
+    np.testing.assert_allclose(goal.pose, skill.solve(OPEN_GOAL).q, atol=1e-3)
+
+
+def test_evaluate_manifold_runs_the_protocol_on_a_creased_manifold(creased):
+    _, _, manifold = creased
+    settings = EvaluationSettings(trials=1, trajectories=3, n_via=12)
+    report, paths = evaluate_manifold(manifold, settings, show_progress=False)
+    assert paths["interp_paths"].shape == (1, 3, 12, 4)
+    assert report["interp_not_converged"] == report["extrap_not_converged"] == 0
+    assert report["violation_max"] <= 1e-6 and report["task_goal_violation_max"] <= 1e-6
+    assert report["interp_crossing_queries"] + report["extrap_crossing_queries"] >= 1
+    assert [c["active_set"] for c in report["model"]["charts"]] == [[], ["fold"]]
+    assert report["interp_rmse_mean"] < 0.01
+
+
+def test_load_manifold_reads_either_kind_of_file(creased, tmp_path):
+    skill, demos, manifold = creased
+    creased_file = manifold.save(tmp_path / "creased.npz")
+    assert isinstance(load_manifold(creased_file, skill), CreasedManifold)
+    with pytest.warns(CreaseWarning, match="3 active set|2 active set"):
+        plain = learn_manifold(demos, skill, SMALL_LEARN)
+    plain_file = plain.save(tmp_path / "plain.npz")
+    assert isinstance(load_manifold(plain_file, skill), SkillManifold)
+    with pytest.raises(DataFileError, match="expected 'planar_four_link'"):
+        load_manifold(creased_file, PlanarFourLink())
+    (tmp_path / "demos.npz").write_bytes(demos.save(tmp_path / "d.npz").read_bytes())
+    with pytest.raises(DataFileError, match="holds a 'demo_set'"):
+        load_manifold(tmp_path / "demos.npz", skill)
+
+
+def test_cli_learns_evaluates_and_plans_a_creased_manifold(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["demos", "--skill", SPEC, "--grid", "6", "--out", "d", "--no-progress"]) == 0
+    demos = "d/part_folded_four_link_demos.npz"
+    learn = ["learn", "--skill", SPEC, "--demos", demos, "--out", "d", "--creased"]
+    small = ["--n-rbf", "10", "--reg", "1e-4", "--rbf-scale", "8", "--restarts", "2"]
+    assert main([*learn, *small, "--n-via", "12", "--no-progress"]) == 0
+    manifold = "d/part_folded_four_link_manifold.npz"
+    evaluate = ["evaluate", "--skill", SPEC, "--manifold", manifold, "--json", "r/report.json"]
+    assert main([*evaluate, "--trials", "1", "--trajectories", "2", "--n-via", "12"]) == 0
+    report = json.loads((tmp_path / "r/report.json").read_text())
+    assert report["violation_max"] <= 1e-6 and "crossing_planner_time_median_s" in report
+    capsys.readouterr()
+    plan = ["plan", "--skill", SPEC, "--manifold", manifold, "--out", "p.npz"]
+    assert main([*plan, "--start", "0.62", "0.32", "--goal", "0.95", "0.65"]) == 0
+    printed = capsys.readouterr().out
+    summary = json.loads(printed[: printed.rindex("}") + 1])
+    assert summary["converged"] and summary["crossings"] == 1 and summary["violation"] <= 1e-9
+    assert (tmp_path / "p.npz").is_file()
+    figures = ["figures", "--skill", SPEC, "--demos", demos, "--manifold", manifold]
+    assert main([*figures, "--report", "r/report.json", "--out", "f"]) == 0
+    for name in ("manifold", "evaluation"):
+        assert (tmp_path / f"f/part_folded_four_link_{name}.png").stat().st_size > 10_000
+
+
+def test_plan_refuses_a_goal_of_the_wrong_size(creased, tmp_path, capsys):
+    skill, _, manifold = creased
+    path = manifold.save(tmp_path / "m.npz")
+    plan = ["plan", "--skill", SPEC, "--manifold", str(path), "--start", "0.62", "0.32"]
+    assert main([*plan, "--goal", "0.9"]) == 1
+    assert "--goal needs 2 numbers (tip_x, tip_y), got 1" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_arm_creases_runs_the_protocol_on_a_user_skill(tmp_path, capsys):
+    out = tmp_path / "c"
+    args = ["arm", "creases", "--skill", SPEC, "--grid", "6", "--trials", "1"]
+    assert main([*args, "--trajectories", "2", "--out", str(out), "--no-progress"]) == 0
+    report = json.loads((out / "part_folded_four_link_creased.json").read_text())
+    assert report["violation_max"] <= 1e-6
+    assert (out / "part_folded_four_link_creased_manifold.npz").is_file()
