@@ -314,7 +314,8 @@ def warn_if_creased(diagnosis: CreaseDiagnosis, what: str = "one smooth tangent 
         CreaseWarning(
             f"{what} is fitted across a switch of the active constraints ({diagnosis.message()})."
             " It assumes a smooth manifold and will be inaccurate near the crease; learn one "
-            "chart per active set instead (drake_manifold.learn_creased_manifold)"
+            "chart per active set instead (drake_manifold.learn_creased, or "
+            "drake-manifold learn --creased)"
         ),
         stacklevel=2,
     )

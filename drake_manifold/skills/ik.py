@@ -127,7 +127,7 @@ class DrakeIKSkill(Skill):
     :meth:`constraint_margins` ``(q)`` gives every inequality's margin (``>= 0`` feasible).
 
     **Derived from the program** (nothing for a subclass to write; the crease planner,
-    :mod:`drake_manifold.planning.creases`, uses them, docs/DESIGN.md §10.8): the batched
+    :mod:`drake_manifold.planning.creases`, uses them, docs/DESIGN.md §10.12): the batched
     margins :meth:`margin_array`, their exact gradients :meth:`margin_gradients` and
     Hessians :meth:`margin_hessians`, and the cost gradient :meth:`cost_gradient` in the
     pose (``(D,)`` or ``(N, D)``), all read from the program's own bindings: linear

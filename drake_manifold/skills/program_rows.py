@@ -1,6 +1,6 @@
 """The rows and costs of a Drake program, read for batches of poses (what
 :class:`~drake_manifold.skills.ik.DrakeIKSkill` derives its batched margins, margin
-gradients and cost gradient from; docs/DESIGN.md §10.8)."""
+gradients and cost gradient from; docs/DESIGN.md §10.12)."""
 
 from __future__ import annotations
 
