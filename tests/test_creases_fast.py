@@ -360,3 +360,14 @@ def test_active_sets_use_the_skills_active_tol():
     Q = np.stack([q, q + [0.0, -0.1, -0.1, 0.0]])
     manifold = CreasedManifold(skill, {(): object()}, Q, skill.task_map(Q), [0, 0], [()])
     assert manifold.pose_charts(Q) == [("fold",), ()]
+
+
+@pytest.mark.parametrize("by_differences", [None, True, False])
+def test_a_drake_ik_skill_batches_its_task_jacobian(by_differences):
+    skill = _folded_arm(task_jacobian_by_differences=by_differences)
+    Q = np.random.default_rng(5).uniform(-1.0, 1.0, (7, 4))
+    expected = np.stack([skill.task_jacobian(q) for q in Q])
+    np.testing.assert_allclose(skill.task_jacobians(Q), expected, atol=1e-8)
+    np.testing.assert_allclose(task_jacobian_batch(skill, Q), expected, atol=1e-8)
+    if by_differences is not None:
+        assert skill._program_task_choice is by_differences

@@ -23,6 +23,7 @@ from pydrake.solvers import IpoptSolver, LinearCost, QuadraticCost, SnoptSolver,
 from drake_manifold.errors import InputError
 from drake_manifold.skills.program_rows import (
     HESSIAN_STEP,
+    TASK_STEP,
     MarginLayout,
     ProgramRows,
     block_values,
@@ -187,6 +188,8 @@ class DrakeIKSkill(Skill):
         #: Compiled margins by requested names, the cost's affine gradient ("cost") and the
         #: decision vector of the zero pose ("z0"); cleared on every solve (set_goal).
         self._program_layouts: dict = {}
+        #: Whether :meth:`task_jacobians` differences the task map (decided at first use).
+        self._program_task_choice: bool | None = None
         self.build(self.ik, self.q_vars)
         self._program_q_slots = self.prog.FindDecisionVariableIndices(self.q_vars)
         self._program_pose_columns = np.asarray(self._program_q_slots)[self.pose_index]
@@ -383,6 +386,57 @@ class DrakeIKSkill(Skill):
             grad_z[:, slots] += cost_block_gradient(binding.evaluator(), Z[:, slots])
         grad = self._program_to_pose(grad_z[:, None, :], Q)[:, 0]
         return grad[0] if single else grad
+
+    #: How :meth:`task_jacobians` batches: ``None`` decides once, at its first call, for
+    #: central differences of the (batched) ``task_map`` when they agree with
+    #: ``task_jacobian`` to 1e-7 (relative) there and take less time than calling it pose by
+    #: pose; ``True``/``False`` force either.
+    task_jacobian_by_differences: ClassVar[bool | None] = None
+
+    def task_jacobians(self, Q: np.ndarray) -> np.ndarray:
+        """``J(q)`` at every pose of ``Q`` (``(N, D)``), shape ``(N, d, D)``: the skill's
+        ``task_jacobian`` pose by pose, or central differences of one batched ``task_map``
+        call (step 1e-6; error ~1e-10) when :attr:`task_jacobian_by_differences` says so."""
+        Q, _ = self._program_pose_batch(Q)
+        if self._program_task_by_differences(Q[0]):
+            return self._program_task_differences(Q)
+        return np.stack([np.asarray(self.task_jacobian(q), dtype=float) for q in Q])
+
+    def _program_task_differences(self, Q: np.ndarray) -> np.ndarray:
+        N, D = Q.shape
+        steps = TASK_STEP * np.eye(D)
+        probes = np.concatenate([Q[:, None] + steps, Q[:, None] - steps], axis=1)
+        F = np.asarray(self.task_map(probes.reshape(-1, D)), dtype=float).reshape(N, 2, D, -1)
+        return ((F[:, 0] - F[:, 1]) / (2 * TASK_STEP)).transpose(0, 2, 1)
+
+    def _program_task_by_differences(self, q: np.ndarray) -> bool:
+        if self._program_task_choice is None:
+            forced = self.task_jacobian_by_differences
+            self._program_task_choice = (
+                bool(forced) if forced is not None else self._program_task_differences_pay(q)
+            )
+        return self._program_task_choice
+
+    def _program_task_differences_pay(self, q: np.ndarray) -> bool:
+        """Whether differences of ``task_map`` agree with ``task_jacobian`` at ``q`` and are
+        the faster of the two on a batch of 16 poses."""
+        exact = np.asarray(self.task_jacobian(q), dtype=float)
+        try:
+            differences = self._program_task_differences(q[None])[0]
+        except (TypeError, ValueError):  # a task map that takes no batch of this size
+            return False
+        if differences.shape != exact.shape or np.max(np.abs(differences - exact)) > 1e-7 * max(
+            1.0, float(np.max(np.abs(exact)))
+        ):
+            return False
+        batch = np.repeat(q[None], 16, axis=0)
+        start = time.perf_counter()
+        self._program_task_differences(batch)
+        by_differences = time.perf_counter() - start
+        start = time.perf_counter()
+        for pose in batch:
+            self.task_jacobian(pose)
+        return by_differences < time.perf_counter() - start
 
     def margin_array(self, Q: np.ndarray, names: list[str]) -> np.ndarray:
         """:meth:`constraint_margins` of ``names`` at every pose of ``Q`` (``(N, D)``), shape

@@ -13,6 +13,7 @@ from pydrake.solvers import LinearConstraint, LinearCost, QuadraticCost
 __all__ = [
     "HESSIAN_STEP",
     "MarginLayout",
+    "TASK_STEP",
     "ProgramRows",
     "block_values",
     "cost_block_gradient",
@@ -97,6 +98,9 @@ class MarginLayout:
 #: Difference step of the derived margins' second derivatives and of a subclass's
 #: :meth:`DrakeIKSkill.program_values` Jacobian (radians or metres).
 HESSIAN_STEP = 1e-5
+#: Step of the task Jacobian's central differences (radians or metres): rounding error
+#: ~1e-16/1e-6, truncation ~1e-12 for a task map of unit curvature.
+TASK_STEP = 1e-6
 
 
 def linear_matrix(evaluator) -> np.ndarray | None:

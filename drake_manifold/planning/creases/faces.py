@@ -473,8 +473,12 @@ class FaceTangentField:
             dH = uJ[:, :, None, None] * RtW[:, None, :, :]
             dH += W[:, :, None, :] * Rtu[:, None, :, None]
             np.negative(dH, out=dH)
-        else:  # a linear margin (e.g. a DrakeIKSkill's linear constraint): P is constant
-            dH = np.zeros((n_jac, D, raw.shape[2], D))
+        elif not self.exact:  # a linear margin (a DrakeIKSkill's linear row): P is constant
+            dH_learnt = self._learnt_jacobian(Q[J], n_jac)  # (n_jac, D, d, D)
+            projected = np.einsum("na,nakb->nkb", g[J], dH_learnt)[:, None]
+            return H, dH_learnt - uJ[:, :, None, None] * projected
+        else:
+            return H, np.zeros((n_jac, D, raw.shape[2], D))
         if not self.exact:
             dH_learnt = self._learnt_jacobian(Q[J], n_jac)  # (n_jac, D, d, D)
             dH += (
