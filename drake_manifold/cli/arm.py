@@ -188,6 +188,7 @@ def run_skill_creases(args) -> int:
         load_skill,
         make_demos,
     )
+    from drake_manifold.cli.skill import skill_file
 
     if args.figures_only:
         raise InputError("--figures-only draws the arm's variants; it takes no --skill")
@@ -204,8 +205,7 @@ def run_skill_creases(args) -> int:
         "the manifold in --out": Path(f"{stem}_manifold.npz"),
         **report_files(Path(f"{stem}.json"), "the report in --out"),
     }
-    module = str(args.skill).partition(":")[0]
-    check_distinct_files(targets, {"--skill": Path(module) if module.endswith(".py") else None})
+    check_distinct_files(targets, {"--skill": skill_file(args.skill)})
     args.out.mkdir(parents=True, exist_ok=True)
     show = not args.no_progress
     demos = make_demos(skill, grid=args.grid, show_progress=show)
