@@ -401,6 +401,12 @@ def evaluate_manifold(
     ``{interp,extrap}_paths`` and ``{interp,extrap}_goal_paths``, each of shape
     ``(trials, trajectories, n_via, D)`` in radians.
 
+    ``manifold``: a :class:`~drake_manifold.planning.manifold.SkillManifold` or a
+    :class:`CreasedManifold` (planned on with its own crease planner, at ``settings.n_via``;
+    its report adds :func:`crease_summary`'s keys and each chart's model). For a skill with
+    ``constraint_margins`` the report holds ``violation_max`` and ``task_goal_violation_max``,
+    the largest inequality violation along the planned paths.
+
     A query whose ground truth the optimiser cannot give (a start, end or via-point solve
     that fails or is out of reach) is left unscored: its paths are NaN, it is in no mean,
     and the report counts it (``unscored_queries``) with one entry per such query
