@@ -466,12 +466,19 @@ class FaceTangentField:
         J = slice(0, n_jac)
         h = margin_hessian_batch(self.skill, Q[J], self.active)[:, 0]  # (n_jac, D, D)
         uJ = u[J]
-        W = h - uJ[:, :, None] * np.einsum("na,nab->nb", g[J], h)[:, None, :]
-        RtW = (raw[0].T @ W) if self.exact else raw[J].transpose(0, 2, 1) @ W  # (n_jac, d, D)
-        Rtu = gR[J] * inv_norm2[J, None]  # (n_jac, d)
-        dH = uJ[:, :, None, None] * RtW[:, None, :, :]
-        dH += W[:, :, None, :] * Rtu[:, None, :, None]
-        np.negative(dH, out=dH)
+        if h.any():
+            W = h - uJ[:, :, None] * np.einsum("na,nab->nb", g[J], h)[:, None, :]
+            RtW = (raw[0].T @ W) if self.exact else raw[J].transpose(0, 2, 1) @ W
+            Rtu = gR[J] * inv_norm2[J, None]  # (n_jac, d)
+            dH = uJ[:, :, None, None] * RtW[:, None, :, :]
+            dH += W[:, :, None, :] * Rtu[:, None, :, None]
+            np.negative(dH, out=dH)
+        elif not self.exact:  # a linear margin (a DrakeIKSkill's linear row): P is constant
+            dH_learnt = self._learnt_jacobian(Q[J], n_jac)  # (n_jac, D, d, D)
+            projected = np.einsum("na,nakb->nkb", g[J], dH_learnt)[:, None]
+            return H, dH_learnt - uJ[:, :, None, None] * projected
+        else:
+            return H, np.zeros((n_jac, D, raw.shape[2], D))
         if not self.exact:
             dH_learnt = self._learnt_jacobian(Q[J], n_jac)  # (n_jac, D, d, D)
             dH += (
