@@ -118,6 +118,11 @@ class CreasedManifold:
     #: Samples of a task-space query line classified by the nearest demo.
     line_samples = 48
 
+    #: Its one planner, named as :class:`~drake_manifold.planning.manifold.SkillManifold`
+    #: names its planners (``planners``, ``default_planner``).
+    default_planner = "creased"
+    planners = {"creased": "geodesics in each active set's chart, joined at exact crease points"}
+
     def __init__(
         self,
         skill,
