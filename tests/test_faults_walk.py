@@ -94,7 +94,7 @@ def test_a_push_shorter_than_the_simulation_step_is_refused_with_the_shortest(no
         ["walk", "--steps", "1", "--push", "1.001:2000,0,0:0.002"],
         capsys,
         "0.002 s",
-        "at least 0.004 s",
+        "at least 0.01 s",
     )
     with pytest.raises(InputError, match="at least 0.001 s"):
         WalkScenario(steps=1, sim="legacy", pushes=[Push(1.0, (5.0, 0.0, 0.0), 0.0005)])

@@ -254,9 +254,11 @@ def test_an_inward_push_in_early_swing_lands_as_planned(planner):
     """Toward the swing foot the planned touch-down's double support holds the capture
     point, so the reactive planner keeps the foothold and the timing. Before that rule it
     moved the foothold out and landed within 0.35 s, and the landing threw the robot
-    over the stance sole (seed 0, 0.75 N s)."""
+    over the stance sole (seed 0, 0.75 N s). On the 1 ms reference contact: this push is at
+    the edge of what the robot survives, and there the outcome depends on the contact's
+    discretisation (the 10 ms default falls, 4 ms and 1 ms do not; docs/DESIGN.md §11.2)."""
     push = Push(1.45, (0.0, -7.5, 0.0))
-    scenario = WalkScenario(steps=2, seed=0, pushes=[push], reactive=True)
+    scenario = WalkScenario(steps=2, seed=0, pushes=[push], reactive=True, sim="legacy")
     walk = run_walk(scenario, planner=planner, progress=False)
     assert walk["fell"] is False and walk["error"] is None
     assert walk["max_torso_tilt_deg"] > 10.0  # a real push
