@@ -9,11 +9,13 @@ commands on any skill); ``_common`` holds what they share.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
+from pathlib import Path
 
 from drake_manifold.cli import arm, bench, humanoid, skill, view, walk, walks
-from drake_manifold.cli._common import Parser, run_command
+from drake_manifold.cli._common import Parser, output_file, run_command
 
 #: The exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
 INTERRUPTED = 130
@@ -23,19 +25,21 @@ def main(argv: list[str] | None = None) -> int:
     """Run ``drake-manifold ARGV``: the exit status (0 done, 1 refused or failed a bar,
     2 a usage error or no command, 130 stopped by Ctrl-C: one line on stderr says so and
     where the partial results are, no traceback)."""
-    args = None
+    args, before = None, {}
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
         if not hasattr(args, "run"):
             parser.print_help()
             return 2
+        before = file_states(output_files(parser, args))
         with warnings.catch_warnings():
             warnings.simplefilter("default")
             warnings.showwarning = show_warning
             return run_command(args)
     except KeyboardInterrupt as exc:
-        print(f"drake-manifold: interrupted; {interrupted_text(exc, args)}", file=sys.stderr)
+        text = interrupted_text(exc, args, before)
+        print(f"drake-manifold: interrupted; {text}", file=sys.stderr)
         return INTERRUPTED
 
 
@@ -46,14 +50,74 @@ def show_warning(message, category, filename, lineno, file=None, line=None) -> N
     print(f"drake-manifold: warning: {text} [{category.__name__}]", file=file or sys.stderr)
 
 
-def interrupted_text(exc: KeyboardInterrupt, args) -> str:
+def interrupted_text(exc: KeyboardInterrupt, args, before: dict | None = None) -> str:
     """Where a stopped command's partial results are: the interruption's own message (a
-    campaign names its folder and the seeds left), else the command's output folder."""
+    campaign names its folder and the seeds left), else the command's output folder, else
+    which of its output files (``before``: :func:`file_states` at its start) it wrote."""
     if exc.args and str(exc.args[0]).strip():
         return str(exc.args[0]).strip()
     out = getattr(args, "out", None)
-    where = f" in {out}" if out is not None else ""
-    return f"partial results, if any, are{where}: each file is written whole or not at all"
+    if out is not None:
+        return f"partial results, if any, are in {out}: each file is written whole or not at all"
+    if not before:
+        return "partial results: none (the command was given no output file)"
+    after = file_states({option: path for option, (path, _) in before.items()})
+    wrote = [f"{path} ({option})" for option, (path, state) in after.items()
+             if state is not None and state != before[option][1]]  # fmt: skip
+    if not wrote:
+        files = ", ".join(
+            f"{option} {path}" for option, (path, _) in before.items() if option[0] == "-"
+        )
+        return f"partial results: none, no output file was written ({files})"
+    return f"partial results: wrote {', '.join(wrote)}, each whole; no other output file"
+
+
+def output_files(parser: argparse.ArgumentParser, args) -> dict[str, Path]:
+    """The output files given to the parsed command (``{option: path}``): its options of
+    type ``output_file`` (and the planned paths a JSON report writes beside it, ``.npz``),
+    or the files its own ``outputs(args)`` default names (the default walk's)."""
+    if callable(getattr(args, "outputs", None)):
+        return dict(args.outputs(args))
+    command = _parsed_command(parser, args)
+    files: dict[str, Path] = {}
+    for action in command._actions if command is not None else ():
+        path = getattr(args, action.dest, None)
+        if action.type is output_file and path is not None and action.option_strings:
+            option = action.option_strings[-1]
+            files[option] = Path(path)
+            if Path(path).suffix == ".json":
+                files[f"the paths of {option}"] = Path(path).with_suffix(".npz")
+    return files
+
+
+def _parsed_command(parser: argparse.ArgumentParser, args):
+    """The (sub)command parser that parsed ``args``: the one whose ``run`` default is
+    ``args.run`` and whose options are all in ``args``."""
+    given = vars(args)
+    for action in parser._actions:
+        for sub in getattr(action, "choices", None) or ():
+            child = action.choices[sub] if isinstance(action.choices, dict) else None
+            if not isinstance(child, argparse.ArgumentParser):
+                continue
+            found = _parsed_command(child, args)
+            if found is not None:
+                return found
+    dests = [a.dest for a in parser._actions if a.dest != argparse.SUPPRESS]
+    if parser.get_default("run") is given.get("run") and all(d in given for d in dests):
+        return parser
+    return None
+
+
+def file_states(files: dict[str, Path]) -> dict[str, tuple[Path, tuple | None]]:
+    """``{option: (path, (size, mtime_ns) or None when absent)}`` of ``files``."""
+    states = {}
+    for option, path in files.items():
+        try:
+            stat = os.stat(path)
+            states[option] = (path, (stat.st_size, stat.st_mtime_ns))
+        except OSError:
+            states[option] = (path, None)
+    return states
 
 
 def version_text() -> str:

@@ -83,7 +83,7 @@ def add_commands(commands) -> None:
     add_sim(walk)
     add_seed(walk)
     add_quiet(walk)
-    walk.set_defaults(run=run)
+    walk.set_defaults(run=run, outputs=output_files)
 
 
 def add_steering(walk: argparse.ArgumentParser) -> None:
@@ -158,6 +158,29 @@ def walk_options(args) -> dict:
     return options
 
 
+def is_default_walk(args, options: dict) -> bool:
+    """Whether ``args`` ask for the default walk (no option that shapes or steers the walk
+    or names an output; ``options``: :func:`walk_options`)."""
+    steered = bool(options["pushes"]) or len(options) > 1 or args.phase_model != "chart"
+    steered = steered or bool(args.sim) or args.min_step is not None
+    return args.steps is None and not (args.meshcat or args.html or args.json or steered)
+
+
+def output_files(args) -> dict[str, Path]:
+    """The files this walk writes, ``{option: path}`` (the default walk's two files, named
+    by their options), for the interruption's message."""
+    from drake_manifold.humanoid.sim import walk
+
+    try:
+        default_walk = is_default_walk(args, walk_options(args))
+    except InputError:
+        default_walk = False
+    if default_walk:
+        return {"--html": Path(walk.DEFAULT_HTML), "--json": Path(walk.DEFAULT_JSON)}
+    return {option: path for option, path in (("--html", args.html), ("--json", args.json))
+            if path is not None}  # fmt: skip
+
+
 def run(args) -> int:
     """``walk``: exit 0 for a finished walk, 1 when the robot fell or the walk stopped."""
     from drake_manifold.humanoid import WalkScenario
@@ -169,9 +192,7 @@ def run(args) -> int:
         from drake_manifold.humanoid import StepPlanner
 
         planner = StepPlanner.default(phase_model=args.phase_model)
-    steered = bool(options["pushes"]) or len(options) > 1 or planner is not None or bool(args.sim)
-    default_walk = args.steps is None and not (args.meshcat or args.html or args.json or steered)
-    default_walk = default_walk and args.min_step is None
+    default_walk = is_default_walk(args, options)
     # Refuse a bad output before simulating: nothing is lost, and the user fixes one path.
     if default_walk:
         check_output_file(Path(walk.DEFAULT_HTML), "--html")

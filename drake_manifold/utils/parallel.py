@@ -275,8 +275,16 @@ def _connect(client_class, address):
     try:
         with dask.config.set({"distributed.comm.timeouts.connect": timeout}):
             return client_class(address, timeout=DASK_CONNECT_TIMEOUT_S)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from exc
+    except (OSError, TimeoutError) as exc:
+        raise InputError(
+            f"cannot connect to the Dask scheduler at {address!r}: {_last_line(exc)}"
+        ) from exc
+    except Exception as exc:
+        # distributed raises whatever its decoder hits on a server that only looks like one.
+        raise InputError(
+            f"the server at {address} is not a Dask scheduler: a Dask client could not "
+            f"connect ({type(exc).__name__}: {_last_line(exc)})"
+        ) from exc
 
 
 def probe_dask_scheduler(address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S) -> str:
@@ -288,7 +296,8 @@ def probe_dask_scheduler(address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S
 
     A ``tcp://`` (or scheme-less) scheduler speaks first on a new connection: an 8-byte
     little-endian length, then that many bytes of handshake. The probe reads it with the
-    timeout and refuses a length over :data:`DASK_HANDSHAKE_MAX_BYTES`. ``tls://``, ``ws://``
+    timeout, refuses a length over :data:`DASK_HANDSHAKE_MAX_BYTES`, and decodes the
+    handshake as distributed does (its frames, then a message that must be a dict). ``tls://``, ``ws://``
     and ``wss://`` addresses are checked to accept a TCP connection (their handshake needs
     the client's encryption or HTTP upgrade); ``inproc://`` and ``ucx://`` are not probed.
     """
@@ -335,7 +344,38 @@ def probe_dask_scheduler(address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S
                 f"the server at {address} sent a truncated Dask handshake within "
                 f"{timeout_s:g} s: not a working Dask scheduler"
             )
+        problem = _handshake_problem(sock, body, deadline)
+        if problem:
+            raise InputError(
+                f"the server at {address} is not a Dask scheduler: its first message is no "
+                f"Dask handshake ({problem})"
+            )
     return address
+
+
+def _handshake_problem(sock: socket.socket, body: bytes, deadline: float) -> str | None:
+    """Why ``body`` (the first message's frames, read after its length) is no Dask
+    handshake, or None when distributed decodes it to a dict; frames announced beyond
+    ``body`` are read from ``sock`` before ``deadline``."""
+    try:
+        from distributed.protocol.core import loads
+        from distributed.protocol.utils import unpack_frames
+    except ImportError:  # pragma: no cover - the client would fail to import as well
+        return None
+    try:
+        frames, missing = unpack_frames(body, partial=True)
+        frames = list(frames)
+        for size in missing:
+            if size > DASK_HANDSHAKE_MAX_BYTES:
+                return f"it announces a frame of {size} bytes"
+            frame = _read_exactly(sock, size, deadline) or b""
+            if len(frame) < size:
+                return "its frames end early"
+            frames.append(memoryview(frame))
+        message = loads(frames, deserialize=False)
+    except Exception as exc:  # any decoding failure: struct, msgpack, pickle errors
+        return f"{type(exc).__name__}: {_last_line(exc)}"
+    return None if isinstance(message, dict) else f"it decodes to a {type(message).__name__}"
 
 
 def _read_exactly(sock: socket.socket, n: int, deadline: float) -> bytes | None:
@@ -366,6 +406,7 @@ def _completed(client, futures, no_worker_timeout: float, poll_s: float = 1.0):
 
     pending = set(futures)
     since: float | None = None
+    had_worker = bool(client.scheduler_info().get("workers"))
     while pending:
         try:
             done, pending = wait(pending, timeout=poll_s, return_when="FIRST_COMPLETED")
@@ -376,11 +417,17 @@ def _completed(client, futures, no_worker_timeout: float, poll_s: float = 1.0):
             since = None
             continue
         if client.scheduler_info().get("workers"):
-            since = None
+            since, had_worker = None, True
         elif since is None:
             since = time.monotonic()
         elif time.monotonic() - since > no_worker_timeout:
             client.cancel(list(pending))
+            if not had_worker:
+                raise WorkersLostError(
+                    f"the Dask scheduler at {client.scheduler.address} had no worker within "
+                    f"{no_worker_timeout:g} s; {len(pending)} of {len(futures)} jobs were not "
+                    f"done (start workers: dask worker {client.scheduler.address})"
+                )
             raise WorkersLostError(
                 f"every Dask worker of {client.scheduler.address} is gone and none came back "
                 f"within {no_worker_timeout:g} s; {len(pending)} of {len(futures)} jobs were "

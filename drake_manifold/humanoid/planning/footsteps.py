@@ -101,6 +101,19 @@ class Footstep:
         return np.array(self.target)
 
 
+def check_min_step(min_step: object, what: str = "min_step") -> float:
+    """``min_step`` (m) as a float, finite and >= 0 (0: no least step); an
+    :class:`InputError` naming ``what`` otherwise. The upper bound depends on the planner's
+    footholds range and is checked by :func:`random_footsteps`."""
+    try:
+        value = float(min_step)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(min_step, bool) or not math.isfinite(value) or value < 0:
+        raise InputError(f"{what} must be a finite length >= 0 m, got {min_step!r}")
+    return value
+
+
 def check_step_count(n: object, what: str) -> int:
     """``n`` as a number of steps, an integer in ``[1,`` :data:`MAX_WALK_STEPS` ``]``; an
     :class:`InputError` naming ``what`` otherwise."""
@@ -166,8 +179,10 @@ def random_footsteps(
     target still leaves the next target inside the learnt range. With ``forward`` the step's
     dx (in the stance-sole frame) is drawn in ``[max(lower, 0), upper]``: every step puts the
     swing foot level with or ahead of the stance foot, so the walk progresses; ``min_step``
-    (m) raises that lower bound (e.g. 0.02: every foot moves 4-5 cm per step), never past
-    the range's upper bound.
+    (m) raises that lower bound (e.g. 0.02: every foot moves 4-5 cm per step). A
+    ``min_step`` that is not finite, negative, or longer than the longest forward step the
+    range allows (its upper dx less ``margin``) is refused, so every step is at least
+    ``min_step`` long.
 
     Args:
         planner: gives the valid range of targets.
@@ -178,14 +193,19 @@ def random_footsteps(
         first_stance: stance foot of step 0.
         forward: draw non-negative step lengths.
         margin: inset (m) of the sampling box inside the planner's range.
-        min_step: with ``forward``, the smallest dx (m) of a step in the stance-sole frame.
+        min_step: with ``forward``, the smallest dx (m) of a step in the stance-sole frame,
+            in ``[0, longest forward step]`` (0: no least step).
 
     Returns:
         ``tuple`` of ``n_steps`` :class:`Footstep`; step ``k``'s stance foot stands on step
         ``k - 1``'s target.
+
+    Raises:
+        InputError: ``n_steps < 1``, or a ``min_step`` out of range (naming the range).
     """
     if int(n_steps) < 1:
         raise InputError(f"n_steps must be >= 1, got {n_steps}")
+    min_step = check_min_step(min_step)
     rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
     feet = {first_stance: as_array(stance_xy, "stance_xy", (2,))}
     feet[other_side(first_stance)] = as_array(other_xy, "other_xy", (2,))
@@ -195,7 +215,13 @@ def random_footsteps(
         lower, upper = _bounds(planner.footholds_range(stance))
         lower, upper = lower + margin, upper - margin
         if forward:
-            lower[0] = min(max(lower[0], 0.0, float(min_step)), upper[0])
+            if min_step > upper[0]:
+                raise InputError(
+                    f"min_step {min_step:g} m is longer than the longest forward step the "
+                    f"{stance} stance's footholds range allows ({upper[0]:.4f} m, "
+                    f"{margin:g} m inside its edge): give at most {upper[0]:.4f}"
+                )
+            lower[0] = max(lower[0], 0.0, min_step)
         if np.any(upper < lower):
             raise InputError(f"the footholds range {lower}..{upper} is empty after the margin")
         rel = rng.uniform(lower, upper)

@@ -40,10 +40,19 @@ from typing import Any
 import numpy as np
 
 from drake_manifold.errors import DataFileError, InputError, WorkersLostError
+from drake_manifold.humanoid.sim.campaign_folder import (
+    check_campaign_folder,
+    check_record_seeds,
+    flatten_settings,
+    remove_stale_temporaries,
+    resume_text,
+    walk_seconds,
+    write_named,
+)
 from drake_manifold.humanoid.sim.campaign_versions import (
     check_versions,
     recorded_versions,
-    seed_text,
+    seed_text,  # noqa: F401 - part of this module's namespace (tests read it here)
     software_sets,
     software_versions_here,
 )
@@ -55,6 +64,7 @@ from drake_manifold.io.files import (
     strict_json,
     write_atomic_bytes,
 )
+from drake_manifold.utils import parallel
 from drake_manifold.utils.parallel import cached, dask_client, run_jobs, usable_cores
 from drake_manifold.utils.progress import progress as progress_bar
 
@@ -87,9 +97,6 @@ FIGURE = "campaign.png"
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 #: Most seeds one campaign (or seed list) takes: about 58 core-days of 6-step walks.
 MAX_SEEDS = 1_000_000
-#: Wall-clock seconds of one 6-step walk on one core (measured: ``drake-manifold walk --steps
-#: 6``, 4.9x real time, about 5 s with its diagram), for the seed limit's message.
-WALK_SECONDS_6_STEPS = 5.0
 #: Memory a walk's summary holds in the calling process (bytes, measured with tracemalloc on
 #: a 6-step summary, 21 kB): a base plus a part per step.
 WALK_SUMMARY_BYTES = (3_000, 3_000)
@@ -131,10 +138,11 @@ class CampaignSettings:
         }
 
 
-def parse_seeds(text: str | Iterable[int]) -> list[int]:
+def parse_seeds(text: str | Iterable[int], settings: CampaignSettings | None = None) -> list[int]:
     """Seeds from ``"A-B"`` (inclusive), ``"3,5,9"`` or a mix (``"0-9,20-29"``), or from
     an iterable of ints. Returns sorted unique non-negative ints; raises InputError on bad
-    input, and on more than :data:`MAX_SEEDS` seeds (counted before any range is expanded)."""
+    input, and on more than :data:`MAX_SEEDS` seeds (counted before any range is expanded),
+    with the time they would take as walks of ``settings`` (default: 6-step walks)."""
     if not isinstance(text, str):
         seeds = [int(s) for s in text]
     else:
@@ -147,21 +155,23 @@ def parse_seeds(text: str | Iterable[int]) -> list[int]:
             if last < first:
                 raise InputError(f"bad seed range {part!r}: {last} < {first}")
             ranges.append((first, last))
-        _check_seed_count(sum(last - first + 1 for first, last in ranges), text)
+        _check_seed_count(sum(last - first + 1 for first, last in ranges), text, settings)
         seeds = [seed for first, last in ranges for seed in range(first, last + 1)]
     if not seeds or min(seeds) < 0:
         raise InputError(f"seeds must be a non-empty list of integers >= 0, got {text!r}")
-    _check_seed_count(len(seeds), "the seed list")
+    _check_seed_count(len(seeds), "the seed list", settings)
     return sorted(set(seeds))
 
 
-def _check_seed_count(count: int, text: str) -> None:
+def _check_seed_count(count: int, text: str, settings: CampaignSettings | None) -> None:
     if count > MAX_SEEDS:
-        days = count * WALK_SECONDS_6_STEPS / 86400
+        steps, sim = (6, "default") if settings is None else (settings.steps, settings.sim.name)
+        seconds, basis = walk_seconds(steps, sim)
         raise InputError(
             f"seeds {text} are {count} walks; a campaign takes at most {MAX_SEEDS} (each walk "
-            f"of 6 steps takes about {WALK_SECONDS_6_STEPS:g} s on one core: {count} walks "
-            f"are about {days:.3g} core-days); split the seeds over several campaigns"
+            f"of {steps} step(s) takes about {seconds:.3g} s on one core, from {basis}: "
+            f"{count} walks are about {count * seconds / 86400:.3g} core-days); split the "
+            "seeds over several campaigns"
         )
 
 
@@ -288,8 +298,8 @@ def _open_manifest(out: Path, settings: CampaignSettings) -> None:
     if path.exists():
         manifest = _read_json(path, CAMPAIGN_KIND)
         if manifest.get("settings") != wanted:
-            theirs = _flatten(manifest.get("settings") or {})
-            mine = _flatten(wanted)
+            theirs = flatten_settings(manifest.get("settings") or {})
+            mine = flatten_settings(wanted)
             diff = {k: (theirs.get(k), mine.get(k)) for k in sorted(set(theirs) | set(mine))
                     if theirs.get(k) != mine.get(k)}  # fmt: skip
             raise InputError(
@@ -302,16 +312,6 @@ def _open_manifest(out: Path, settings: CampaignSettings) -> None:
     write_atomic_bytes(path, _strict_json_bytes(payload))
 
 
-def _flatten(settings: dict, prefix: str = "") -> dict[str, Any]:
-    flat = {}
-    for key, value in settings.items():
-        if isinstance(value, dict):
-            flat.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            flat[f"{prefix}{key}"] = value
-    return flat
-
-
 def _write_walk(
     out: Path, seed: int, settings: CampaignSettings, summary: dict, html, software=None
 ) -> dict:
@@ -319,15 +319,13 @@ def _write_walk(
     with the versions of the process that ran it (``software``, default this one's)."""
     summary = dict(summary, files={})
     if html is not None:
-        summary["files"]["html"] = str(
-            write_atomic_bytes(_recording_path(out, seed), html.encode())
-        )
+        summary["files"]["html"] = str(write_named(_recording_path(out, seed), html.encode()))
     path = _walk_path(out, seed)
     summary["files"]["json"] = str(path)
     payload = {"kind": WALK_KIND, "format_version": CAMPAIGN_FORMAT_VERSION, "seed": seed,
                "campaign_settings": settings.to_json(),
                "software": software or software_versions_here(), "summary": summary}  # fmt: skip
-    write_atomic_bytes(path, _strict_json_bytes(payload))
+    write_named(path, _strict_json_bytes(payload))
     return summary
 
 
@@ -387,13 +385,6 @@ def _load_records(out: Path, seeds, note) -> dict[int, tuple[dict, dict]]:
     return done
 
 
-def _remove_stale_temporaries(out: Path) -> None:
-    # Left by a process killed in the middle of an atomic write (never a complete file).
-    for folder in (out / WALKS_DIR, out / RECORDINGS_DIR):
-        for tmp in folder.glob(".seed_*.tmp"):
-            tmp.unlink(missing_ok=True)
-
-
 # --------------------------------------------------------------------------------------
 # The campaign
 # --------------------------------------------------------------------------------------
@@ -446,20 +437,23 @@ def run_campaign(
             seeds are left (finished walks are kept: run again to resume).
         KeyboardInterrupt: Ctrl-C, its message saying where the finished walks are.
     """
-    seeds = parse_seeds(seeds)
     settings = settings or CampaignSettings()
+    seeds = parse_seeds(seeds, settings)
     policy = record if isinstance(record, RecordPolicy) else RecordPolicy.parse(record)
+    if policy.mode == "seeds":
+        check_record_seeds(policy.seeds, seeds)
     if dask_scheduler is None and (isinstance(workers, bool) or not isinstance(workers, int)
                                    or workers < 1):  # fmt: skip
         raise InputError(f"workers must be an integer >= 1, got {workers!r}")
     _check_memory(len(seeds), settings.steps)
     note = note or (lambda text: warnings.warn(text, stacklevel=3))
     out = Path(out)
+    check_campaign_folder(out, MANIFEST, (MANIFEST, WALKS_DIR, RECORDINGS_DIR, REPORT, FIGURE))
     client = contextlib.nullcontext() if dask_scheduler is None else dask_client(dask_scheduler)
     with client as client:
         out.mkdir(parents=True, exist_ok=True)
         _open_manifest(out, settings)
-        _remove_stale_temporaries(out)
+        remove_stale_temporaries(out, (WALKS_DIR, RECORDINGS_DIR))
         records = _load_records(out, seeds, note)
         check_versions(out, records, allow_other_versions)
         done = {seed: summary for seed, (summary, _) in records.items()}
@@ -479,9 +473,15 @@ def run_campaign(
                 software[seed] = versions
                 finished.add(seed)
         except WorkersLostError as exc:
-            raise WorkersLostError(f"{exc}. {_resume_text(out, seeds, todo, finished)}") from exc
+            raise WorkersLostError(f"{exc}. {_resume(out, seeds, todo, finished)}") from exc
         except KeyboardInterrupt:
-            raise KeyboardInterrupt(_resume_text(out, seeds, todo, finished)) from None
+            raise KeyboardInterrupt(_resume(out, seeds, todo, finished)) from None
+        except OSError as exc:
+            if exc.filename is None:
+                raise
+            # A full disk or a folder gone read-only: the walks written before are whole.
+            raise OSError(exc.errno, f"cannot write {exc.filename} ({exc.strerror}); "
+                          f"{_resume(out, seeds, todo, finished)}") from exc  # fmt: skip
     wall = time.perf_counter() - start
     run.update(wall_time_s=wall, walks_per_minute=60.0 * len(todo) / wall if todo and wall > 0
                else None)  # fmt: skip
@@ -535,6 +535,11 @@ def _run_info(workers, client, dask_scheduler, n_todo: int, note) -> dict[str, A
     why."""
     if client is not None:
         workers_now = len(client.scheduler_info().get("workers", {}))
+        if workers_now == 0 and n_todo:
+            address = getattr(client.scheduler, "address", dask_scheduler)
+            note(f"the Dask scheduler at {address} has no workers: waiting up to "
+                 f"{parallel.DASK_NO_WORKER_TIMEOUT_S:g} s for one to join (start one with: "
+                 f"dask worker {address})")  # fmt: skip
         return {"walks_run": n_todo, "workers": None, "workers_asked": None,
                 "dask_scheduler": str(getattr(client.scheduler, "address", dask_scheduler)),
                 "dask_workers_at_start": workers_now}  # fmt: skip
@@ -549,14 +554,8 @@ def _run_info(workers, client, dask_scheduler, n_todo: int, note) -> dict[str, A
             "dask_scheduler": None}  # fmt: skip
 
 
-def _resume_text(out: Path, seeds, todo, finished: set[int]) -> str:
-    left = [s for s in todo if s not in finished]
-    kept = len(seeds) - len(left)
-    return (
-        f"{kept} of {len(seeds)} walks are done and kept in {out / WALKS_DIR} (partial "
-        f"results; seeds left: {seed_text(left) or 'none'}); run the same command again to "
-        "resume (it skips the walks done)"
-    )
+def _resume(out: Path, seeds, todo, finished: set[int]) -> str:
+    return resume_text(out, WALKS_DIR, seeds, todo, finished)
 
 
 # --------------------------------------------------------------------------------------

@@ -38,6 +38,7 @@ from drake_manifold.errors import InputError
 from drake_manifold.humanoid.planning.footsteps import (
     DEFAULT_MAX_STEPS,
     MAX_WALK_STEPS,
+    check_min_step,
     check_step_count,
     load_footsteps,
 )
@@ -289,6 +290,7 @@ class WalkScenario:
         if self.source == "random":
             check_step_count(self.steps, "steps")
             check_seed(self.seed)
+            check_min_step(self.min_step)
         if self.footholds is not None:
             check_step_count(len(self.footholds), "the number of footholds")
         if self.source == "goal":
