@@ -45,19 +45,18 @@ from drake_manifold.skills.constraints import (
     warn_if_creased,
 )
 from drake_manifold.skills.demos import DemoSet, collect_demo_set, solve_goal_path, solve_goal_paths
-from drake_manifold.skills.skill import Skill, TaskRegion, check_skill_outputs
+from drake_manifold.skills.skill import Skill, TaskRegion, check_skill_outputs, grid_counts
 from drake_manifold.utils.progress import progress
+from drake_manifold.utils.validation import check_result_size
 
 
 # --- demos ----------------------------------------------------------------------------------
 def grid_goal_paths(region: TaskRegion, points_per_axis: int | tuple[int, ...]) -> list[np.ndarray]:
     """The rows of a regular task-space grid over ``region``: goal paths along the last task
     axis, each ``(points_per_axis[-1], d)`` (task units)."""
-    counts = np.broadcast_to(np.asarray(points_per_axis, dtype=int), (region.dim,))
-    if np.any(counts < 1):
-        raise InputError(f"points_per_axis must be >= 1, got {points_per_axis}")
-    grid = region.grid(tuple(counts))
-    return list(grid.reshape(-1, int(counts[-1]), region.dim))
+    counts = grid_counts(points_per_axis, region.dim)
+    grid = region.grid(counts)
+    return list(grid.reshape(-1, counts[-1], region.dim))
 
 
 def make_demos(
@@ -118,6 +117,11 @@ def make_demos(
 
 
 # --- learning -------------------------------------------------------------------------------
+#: The most restarts per fit :meth:`LearnSettings.check` accepts: each restart refits every
+#: model-selection candidate (time linear in it); 40x the default of 25.
+MAX_RESTARTS = 1000
+
+
 @dataclass
 class LearnSettings:
     """How :func:`learn_manifold` turns demos into a manifold (recorded in its metadata).
@@ -184,6 +188,16 @@ class LearnSettings:
             raise InputError("the model-selection grids must not be empty")
         if not isinstance(self.n_via, int) or self.n_via < 3:
             raise InputError(f"n_via must be an integer >= 3, got {self.n_via!r}")
+        check_result_size((self.n_via, 1), f"a planned path of n_via={self.n_via} via points")
+        restarts = self.n_restarts
+        if not isinstance(restarts, int) or isinstance(restarts, bool):
+            raise InputError(f"n_restarts must be an integer, got {restarts!r}")
+        if not 1 <= restarts <= MAX_RESTARTS:
+            raise InputError(
+                f"n_restarts must be from 1 to {MAX_RESTARTS}, got {restarts}: each restart "
+                "refits every candidate of the model-selection grid, so the time grows with "
+                f"it (the default is {LearnSettings.n_restarts})"
+            )
         if self.chart_poses is not None and (
             not isinstance(self.chart_poses, int) or self.chart_poses < 2
         ):

@@ -134,6 +134,69 @@ def report_files(json_path: Path | None, option: str) -> dict[str, Path | None]:
     return {option: json_path, f"the paths of {option}": npz}
 
 
+def check_report_paths_free(json_path: Path | None, option: str) -> None:
+    """Refuse a report ``json_path`` whose paths file (``<stem>.npz`` beside it) exists and
+    is not an earlier report's planned paths (a demo set, a manifold, a file of the user's):
+    writing the report would replace it. Reads the existing file's kind only."""
+    from drake_manifold import DataFileError, InputError
+    from drake_manifold.evaluation import PLANNED_PATHS_KIND, PLANNED_PATHS_VERSION
+    from drake_manifold.io import load_npz
+
+    npz = None if json_path is None else Path(json_path).with_suffix(".npz")
+    if npz is None or not npz.exists():
+        return
+    try:
+        load_npz(npz, PLANNED_PATHS_KIND, PLANNED_PATHS_VERSION)
+    except DataFileError as exc:
+        raise InputError(
+            f"{option} {json_path} would overwrite {npz}, which is not a report's planned "
+            f"paths ({exc}); give {option} another name"
+        ) from exc
+
+
+def check_grid_size(grid: int, task_dim: int, option: str = "--grid") -> None:
+    """Refuse ``option`` (points per task axis) below 2, or so large that the grid's
+    ``grid ** task_dim`` goals alone would pass the result-size limit (counted in Python
+    integers: no overflow, no huge array), before any demo is solved."""
+    from drake_manifold import InputError
+    from drake_manifold.utils import check_result_size
+
+    if grid < 2:
+        raise InputError(f"{option} must be >= 2, got {grid}")
+    check_result_size((grid**task_dim, task_dim), f"{option} {grid}: a task grid")
+
+
+def bounded_int(low: int, high: int, why: str):
+    """``argparse`` type of an integer in ``low..high``; the refusal says ``why`` the bound."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from exc
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(
+                f"must be an integer from {low} to {high} ({why}), got {text}"
+            )
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def tolerance(text: str) -> float:
+    """``argparse`` type of a tolerance: a finite number >= 0 (no NaN, no infinity)."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def write_protocol_report(report: dict, paths: dict, json_path: Path) -> int:
     """Write an evaluation-protocol report and its paths, print its headline numbers."""
     from drake_manifold.evaluation import write_report

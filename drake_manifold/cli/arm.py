@@ -11,6 +11,8 @@ from drake_manifold.cli._common import (
     add_quiet,
     add_seed,
     add_workers,
+    check_grid_size,
+    check_report_paths_free,
     dumps,
     output_file,
     own_help,
@@ -192,13 +194,12 @@ def run_skill_creases(args) -> int:
 
     if args.figures_only:
         raise InputError("--figures-only draws the arm's variants; it takes no --skill")
-    if args.grid < 2:
-        raise InputError(f"--grid must be >= 2, got {args.grid}")
     settings = EvaluationSettings(
         trials=args.trials, trajectories=args.trajectories, seed=args.seed
     ).check()
     check_output_dir(args.out, "--out")
     skill = load_skill(args.skill)
+    check_grid_size(args.grid, skill.task_dim)
     stem = args.out / f"{skill.name}_creased"
     targets = {
         "the demos in --out": Path(f"{stem}_demos.npz"),
@@ -231,6 +232,7 @@ def arm_settings(args, **overrides):
 def run_demos(args) -> int:
     from drake_manifold.arm import generate_demos
 
+    check_grid_size(args.grid, 2)
     check_output_dir(args.out, "--out")
     settings = arm_settings(args, grid_points=args.grid)
     demos = generate_demos(settings, workers=args.workers, show_progress=not args.no_progress)
@@ -296,6 +298,7 @@ def run_evaluate(args) -> int:
     settings.check()
     check_output_file(args.json, "--json")
     check_distinct_files(report_files(args.json, "--json"), {"--manifold": args.manifold})
+    check_report_paths_free(args.json, "--json")
     manifold, _ = arm_manifold(args, settings)
     if args.manifold:
         settings = settings_of(manifold, settings)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from drake_manifold import InputError
-from drake_manifold.cli._common import add_quiet, output_file
+from drake_manifold.cli._common import add_quiet, output_file, tolerance
 from drake_manifold.utils import (
     check_distinct_files,
     check_output_file,
@@ -92,13 +92,13 @@ def add_run_options(bench) -> None:
     )
     bench.add_argument(
         "--ratio-tolerance",
-        type=float,
+        type=tolerance,
         default=DEFAULT_RATIO_TOLERANCE,
         help=f"relative loss allowed on a time ratio (default {DEFAULT_RATIO_TOLERANCE})",
     )
     bench.add_argument(
         "--rmse-tolerance",
-        type=float,
+        type=tolerance,
         default=DEFAULT_RMSE_TOLERANCE,
         help=f"relative growth allowed on an RMSE (default {DEFAULT_RMSE_TOLERANCE})",
     )
@@ -116,6 +116,8 @@ def run(args) -> int:
     )
     from drake_manifold.io import write_json
 
+    # A name given twice is one benchmark, run once (in the order first given).
+    args.names = list(dict.fromkeys(args.names))
     if WALK_PUSH in args.names:
         return run_walk_push(args)
     unknown = sorted(set(args.names) - set(BENCHMARKS))

@@ -10,6 +10,7 @@ from drake_manifold.cli._common import (
     add_quiet,
     add_seed,
     add_workers,
+    check_report_paths_free,
     dumps,
     output_file,
     own_help,
@@ -22,6 +23,7 @@ from drake_manifold.utils import (
     check_distinct_files,
     check_output_dir,
     check_output_file,
+    check_result_size,
 )
 
 #: The keys of a humanoid evaluation report that ``humanoid evaluate`` prints.
@@ -240,6 +242,7 @@ def run_evaluate(args) -> int:
         report_files(args.json, "--json"),
         {f"{where} {name}": path for name, path in models.items()},
     )
+    check_report_paths_free(args.json, "--json")
     report = run(
         settings,
         planner=models_planner(args, settings),
@@ -273,6 +276,8 @@ def run_figures(args) -> int:
 def run_demos(args) -> int:
     from drake_manifold.humanoid.skills import write_step_demos
 
+    # Two phases of --steps demos, each --via poses of the robot's 19 joints.
+    check_result_size((2, args.steps, args.via, 19), "the demos' poses (--steps x --via)")
     check_output_dir(args.out, "--out")
     if args.dask_scheduler is not None:
         check_dask_address(args.dask_scheduler)

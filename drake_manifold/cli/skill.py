@@ -22,6 +22,8 @@ from drake_manifold import (
 from drake_manifold.cli._common import (
     add_quiet,
     add_seed,
+    check_grid_size,
+    check_report_paths_free,
     dumps,
     print_json,
     print_wrote,
@@ -29,6 +31,7 @@ from drake_manifold.cli._common import (
     write_protocol_report,
 )
 from drake_manifold.evaluation import load_report
+from drake_manifold.io import sha256_of
 from drake_manifold.utils import (
     check_distinct_files,
     check_output_dir,
@@ -139,8 +142,7 @@ def add_commands(commands) -> None:
 def run_demos(args) -> int:
     """``demos``: the skill's optimal demos on a grid, to OUT/<skill>_demos.npz."""
     skill = load_skill(args.skill)
-    if args.grid < 2:
-        raise InputError(f"--grid must be >= 2, got {args.grid}")
+    check_grid_size(args.grid, skill.task_dim)
     out = check_output_file(args.out / f"{skill.name}_demos.npz", "--out")
     check_distinct_files({"the demos in --out": out}, {"--skill": skill_file(args.skill)})
     # With --workers, each worker loads the skill again from --skill (make_demos).
@@ -181,11 +183,30 @@ def run_learn(args) -> int:
         chart_poses=args.chart_poses,
     )
     learn = learn_creased if args.creased else learn_manifold
-    manifold = learn(DemoSet.load(args.demos), skill, settings, metadata={"skill_spec": args.skill})
+    settings.check()
+    demos = DemoSet.load(args.demos)
+    metadata = {"skill_spec": args.skill, "demos_digest": demos_digest(demos)}
+    manifold = learn(demos, skill, settings, metadata=metadata)
     print(f"wrote {manifold.save(out)}: {dumps(manifold.metadata['selected'])}")
     default = manifold.default_planner
     print(f"default planner: {default} ({manifold.planners[default]})")
     return 0
+
+
+def demos_digest(demos: DemoSet) -> str:
+    """SHA-256 of a demo set's goals and poses (its ``x`` and ``q`` bytes): what ``learn``
+    records in the manifold and ``figures`` compares, so that a copied or re-saved file of
+    the same demos matches and any other demo set does not."""
+    import hashlib
+
+    import numpy as np
+
+    digest = hashlib.sha256()
+    for array in (demos.x, demos.q):
+        array = np.ascontiguousarray(array, dtype=float)
+        digest.update(str(array.shape).encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
 
 
 def run_evaluate(args) -> int:
@@ -198,10 +219,13 @@ def run_evaluate(args) -> int:
         report_files(args.json, "--json"),
         {"--manifold": args.manifold, "--skill": skill_file(args.skill)},
     )
+    check_report_paths_free(args.json, "--json")
     skill = load_skill(args.skill)
     manifold = load_manifold(args.manifold, skill)
+    manifold_sha256 = sha256_of(args.manifold)
     report, paths = evaluate_manifold(manifold, settings, show_progress=not args.no_progress)
     report["skill_spec"] = args.skill
+    report["manifold_sha256"] = manifold_sha256
     status = write_protocol_report(report, paths, args.json)
     # The planner the headline is of, its own time beside the whole call's, and the
     # planners reported beside it.
@@ -332,6 +356,7 @@ def run_figures(args) -> int:
             skill=skill.name,
             joint_dim=skill.joint_dim,
         )
+    check_figure_inputs(args, demos, manifold, report)
     fig = draw_manifold_figure(demos, manifold)
     written = [save_figure(fig, targets["the manifold figure in --out"])]
     if report is not None:
@@ -339,3 +364,22 @@ def run_figures(args) -> int:
         written.append(save_figure(fig, targets["the evaluation figure in --out"]))
     print_wrote(written)
     return 0
+
+
+def check_figure_inputs(args, demos: DemoSet, manifold, report: dict | None) -> None:
+    """Refuse ``--demos`` other than those the ``--manifold`` was learnt from, and a
+    ``--report`` evaluated on another manifold file: the figures would draw two sets. Files
+    written before these records existed (no ``demos_digest`` / ``manifold_sha256``) are
+    not checked."""
+    learnt_from = (getattr(manifold, "metadata", None) or {}).get("demos_digest")
+    if learnt_from is not None and learnt_from != demos_digest(demos):
+        raise InputError(
+            f"--demos {args.demos} are not the demos --manifold {args.manifold} was learnt "
+            "from; give the demo file given to 'learn'"
+        )
+    evaluated_on = None if report is None else report.get("manifold_sha256")
+    if evaluated_on is not None and evaluated_on != sha256_of(args.manifold):
+        raise InputError(
+            f"--report {args.report} evaluates another manifold file than --manifold "
+            f"{args.manifold}; give the manifold given to 'evaluate'"
+        )

@@ -35,6 +35,7 @@ from drake_manifold.planning.manifold import LSML_PLANNER, OutsideSupportWarning
 from drake_manifold.skills.constraints import path_violation
 from drake_manifold.skills.skill import Skill, check_skill_outputs
 from drake_manifold.utils.progress import progress
+from drake_manifold.utils.validation import check_result_size
 
 
 @dataclass
@@ -282,7 +283,18 @@ class EvaluationSettings:
             value = getattr(self, name)
             if not isinstance(value, int) or value < low:
                 raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
+        # The four path arrays of (trials, trajectories, n_via, D), checked at D = 1 here
+        # (no skill yet) and at the skill's D by evaluate_manifold.
+        self.check_size(1)
         return self
+
+    def check_size(self, joint_dim: int) -> None:
+        """:class:`InputError` when the evaluation's planned paths (four float64 arrays of
+        ``(trials, trajectories, n_via, joint_dim)``) would exceed the result-size limit."""
+        check_result_size(
+            (4, self.trials, self.trajectories, self.n_via, joint_dim),
+            "the evaluation's planned paths",
+        )
 
     def margin(self, skill: Skill) -> np.ndarray:
         """The extrapolation band's width per task axis."""
@@ -554,6 +566,7 @@ def evaluate_manifold(
     skill = skill or manifold.skill
     if skill is None:
         raise InputError("evaluate_manifold needs the skill: bind it to the manifold or pass it")
+    settings.check_size(skill.joint_dim)
     if (skill.name, skill.joint_dim, skill.task_dim) != (
         manifold.skill_name,
         manifold.joint_dim,

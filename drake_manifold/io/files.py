@@ -33,19 +33,34 @@ def _default_file_mode() -> int:
 
 
 def write_atomic_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and ``os.replace``."""
+    """Write ``data`` to ``path`` through a temporary file and ``os.replace``.
+
+    A failed write (a full disk, a file-size limit, no permission) raises an
+    :class:`OSError` of the same errno whose message names ``path`` and what was kept (the
+    previous file unchanged, or no file): the temporary file is removed."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    existed = path.exists()
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
         os.chmod(tmp, _default_file_mode())
         os.replace(tmp, path)
+    except OSError as exc:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        kept = "the previous file is unchanged" if existed else "no file was written there"
+        reason = exc.strerror or str(exc)
+        message = f"cannot write {path} ({reason}); {kept}"
+        error = type(exc)(exc.errno, message) if exc.errno is not None else OSError(message)
+        raise error from exc
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
     return path
 
@@ -151,6 +166,8 @@ def load_npz(
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Load a file written by :func:`save_npz`, checking its kind and format version."""
     path = Path(path)
+    if path.is_dir():
+        raise DataFileError(f"{path}: a folder, not a file; give the {kind} file in it")
     if not path.is_file():
         raise DataFileError(f"{path}: no such file")
     if not zipfile.is_zipfile(path):

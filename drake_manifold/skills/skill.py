@@ -22,6 +22,7 @@ from drake_manifold.errors import (
     UnreachableGoalError,
     as_array,
 )
+from drake_manifold.utils.validation import check_result_size
 
 
 @dataclass(frozen=True)
@@ -58,8 +59,13 @@ class TaskRegion:
         return np.linalg.norm(gap, axis=-1)
 
     def grid(self, points_per_axis: int | tuple[int, ...]) -> np.ndarray:
-        """Regular grid over the box, shape ``(prod(points_per_axis), d)``; last axis fastest."""
-        counts = np.broadcast_to(np.asarray(points_per_axis, dtype=int), (self.dim,))
+        """Regular grid over the box, shape ``(prod(points_per_axis), d)``; last axis fastest.
+
+        ``points_per_axis``: one integer >= 1 for every axis, or one per axis. Raises
+        :class:`InputError` for other counts and for a grid whose ``(N, d)`` float64 goals
+        would exceed :data:`~drake_manifold.utils.validation.MAX_RESULT_BYTES` (checked in
+        Python integers, before any array is made)."""
+        counts = grid_counts(points_per_axis, self.dim)
         axes = [np.linspace(lo, hi, n) for lo, hi, n in zip(self.lower, self.upper, counts)]
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.dim)
 
@@ -78,6 +84,27 @@ class TaskRegion:
             candidates = grown.sample(rng, 4 * n)
             out = np.vstack([out, candidates[~self.contains(candidates)]])
         return out[:n]
+
+
+def grid_counts(points_per_axis, dim: int) -> tuple[int, ...]:
+    """``points_per_axis`` (one count, or ``dim`` counts) as ``dim`` Python integers >= 1;
+    :class:`InputError` for anything else and for a grid of more goals than
+    :func:`~drake_manifold.utils.validation.check_result_size` allows for ``(N, dim)``
+    float64 (a count such as 10**20 is refused here, not by a numpy overflow)."""
+    values = np.ravel(np.asarray(points_per_axis, dtype=object)).tolist()
+    if len(values) == 1:
+        values = values * dim
+    ok = all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values)
+    if len(values) != dim or not ok or min(values) < 1:
+        raise InputError(
+            f"points_per_axis must be one integer >= 1 or {dim} of them, got {points_per_axis!r}"
+        )
+    counts = tuple(int(v) for v in values)
+    total = 1
+    for count in counts:
+        total *= count
+    check_result_size((total, dim), f"a task grid of {' x '.join(map(str, counts))} goals")
+    return counts
 
 
 @dataclass
