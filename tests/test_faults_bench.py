@@ -155,7 +155,9 @@ def test_a_tolerance_that_is_not_a_number_at_least_0_fails_before_the_work(
 ):
     stored = _stored(tmp_path, _suite_run())
     argv = ["bench", "arm", "--quick", "--compare", str(stored), f"{flag}={value}"]
-    assert main(argv) == 1
+    with pytest.raises(SystemExit) as usage:  # a usage error, before the work
+        main(argv)
+    assert usage.value.code == 2
     assert flag in capsys.readouterr().err
 
 
