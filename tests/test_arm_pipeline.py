@@ -131,7 +131,7 @@ def test_cli_pipeline_writes_reports_and_figures(tmp_path, monkeypatch):
     [
         (["arm", "evaluate", "--trials", "0"], "trials must be an integer >= 1"),
         (["arm", "evaluate", "--n-via", "2"], "n_via must be an integer >= 3"),
-        (["arm", "demos", "--grid", "-2"], "grid_points must be an integer >= 2"),
+        (["arm", "demos", "--grid", "-2"], "--grid must be >= 2"),
         (["arm", "learn", "--demos", "missing.npz"], "no such file"),
     ],
 )

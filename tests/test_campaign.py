@@ -167,7 +167,8 @@ _write_walk(__import__("pathlib").Path(sys.argv[1]), 4, CampaignSettings(steps=1
 
 
 def test_a_walk_killed_mid_write_leaves_no_half_file(tmp_path):
-    from drake_manifold.humanoid.sim.campaign import _open_manifest, _remove_stale_temporaries
+    from drake_manifold.humanoid.sim.campaign import WALKS_DIR, _open_manifest
+    from drake_manifold.humanoid.sim.campaign_folder import remove_stale_temporaries
 
     _open_manifest(tmp_path, SHORT)
     proc = subprocess.run([sys.executable, "-c", _KILL_MID_WRITE, str(tmp_path)], check=False)
@@ -176,7 +177,7 @@ def test_a_walk_killed_mid_write_leaves_no_half_file(tmp_path):
     assert not (walks / "seed_000004.json").exists()
     assert list(walks.glob(".seed_000004.json.*.tmp"))  # the half-written temporary
     assert load_walks(tmp_path) == {}
-    _remove_stale_temporaries(tmp_path)
+    remove_stale_temporaries(tmp_path, (WALKS_DIR,))
     assert not list(walks.iterdir())
 
 
