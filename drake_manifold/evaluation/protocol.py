@@ -357,10 +357,15 @@ def plan_query(
     x_end: np.ndarray,
     reach_substeps: int = 5,
     cold: bool = True,
+    ends: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> QueryResult:
-    """Plan one start/end query and time the planner and the optimiser on the same paths."""
-    q_start = skill.solve(x_start).raise_if_failed().q
-    q_end = skill.solve(x_end).raise_if_failed().q
+    """Plan one start/end query and time the planner and the optimiser on the same paths.
+
+    ``ends``: the optimal poses ``(D,)`` of ``x_start`` and ``x_end`` when already solved
+    (another planner's row of the same query); solved here otherwise."""
+    if ends is None:
+        ends = (skill.solve(x_start).raise_if_failed().q, skill.solve(x_end).raise_if_failed().q)
+    q_start, q_end = ends
 
     start = time.perf_counter()
     geodesic = planner.plan(q_start, q_end)
@@ -475,8 +480,9 @@ def plan_query_beside(
     :data:`BESIDE_KEYS` join the row as ``"<name>_<key>"``."""
     (first, planner), *others = planners.items()
     result = plan_query(skill, planner, x_start, x_end, reach_substeps, cold)
+    ends = (result.pose_path[0], result.pose_path[-1])  # the optimal end poses, kept exactly
     for name, other in others:
-        row = plan_query(skill, other, x_start, x_end, reach_substeps, cold=False).row
+        row = plan_query(skill, other, x_start, x_end, reach_substeps, False, ends).row
         result.row.update({f"{name}_{key}": row[key] for key in BESIDE_KEYS})
     return result
 
