@@ -107,6 +107,15 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
+def is_whole_number(value) -> bool:
+    """Whether ``value`` is a whole number (an int, or a number equal to one, such as ``3.0``
+    or a numpy integer), not a bool; False for anything ``int()`` refuses (NaN, inf, text)."""
+    try:
+        return not isinstance(value, bool) and int(value) == value
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
 def check_seed(seed, name: str = "seed") -> int:
     """A seed for ``numpy.random.default_rng``: an integer >= 0."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

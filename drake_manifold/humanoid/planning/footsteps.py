@@ -32,6 +32,7 @@ from drake_manifold.humanoid.robot.model import (
     JOINT_NAMES,
     other_side,
 )
+from drake_manifold.utils.validation import is_whole_number
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
@@ -117,11 +118,7 @@ def check_min_step(min_step: object, what: str = "min_step") -> float:
 def check_step_count(n: object, what: str) -> int:
     """``n`` as a number of steps, an integer in ``[1,`` :data:`MAX_WALK_STEPS` ``]``; an
     :class:`InputError` naming ``what`` otherwise."""
-    try:
-        ok = not isinstance(n, bool) and int(n) == n
-    except (TypeError, ValueError, OverflowError):
-        ok = False
-    if not ok or n < 1:
+    if not is_whole_number(n) or n < 1:
         raise InputError(f"{what} must be >= 1 (a whole number), got {n!r}")
     if n > MAX_WALK_STEPS:
         raise InputError(

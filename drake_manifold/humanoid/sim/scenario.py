@@ -56,7 +56,7 @@ from drake_manifold.humanoid.systems.disturbances import (
     ROBOT_MASS_KG,
     Push,
 )
-from drake_manifold.utils.validation import check_distinct_files, check_seed
+from drake_manifold.utils.validation import check_distinct_files, check_seed, is_whole_number
 
 __all__ = [
     "DEFAULT_MIN_STEP_M",
@@ -87,11 +87,7 @@ def check_random_pushes(n: int, impulse: float | None) -> tuple[int, float]:
     :data:`~drake_manifold.humanoid.systems.disturbances.MAX_PUSHES` needs an impulse in
     ``(0,`` :data:`~drake_manifold.humanoid.systems.disturbances.MAX_PUSH_IMPULSE_NS` ``]``
     (N s)."""
-    try:
-        ok = not isinstance(n, bool) and int(n) == n
-    except (TypeError, ValueError, OverflowError):
-        ok = False
-    if not ok or n < 0:
+    if not is_whole_number(n) or n < 0:
         raise InputError(f"the number of random pushes must be an integer >= 0, got {n!r}")
     if n > MAX_PUSHES:
         raise InputError(
