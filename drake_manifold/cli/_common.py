@@ -81,6 +81,19 @@ def add_seed(
     )
 
 
+def add_query_counts(parser: argparse.ArgumentParser) -> None:
+    """``--trials``, ``--trajectories`` and ``--n-via`` of an evaluation-protocol command."""
+    parser.add_argument(
+        "--trials",
+        type=int,
+        default=10,
+        help="trials: each --trajectories interpolation and extrapolation queries (new goals "
+        "per trial); the report's RMSE is the mean and std over trials",
+    )
+    parser.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
+    parser.add_argument("--n-via", type=int, default=30, help="via points per path")
+
+
 def add_workers(parser: argparse.ArgumentParser, text: str = "parallel joblib workers") -> None:
     parser.add_argument(
         "--workers", type=positive_int, default=1, help=f"{text} (default 1: serial)"

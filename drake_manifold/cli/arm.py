@@ -8,6 +8,7 @@ from pathlib import Path
 
 from drake_manifold import DemoSet, InputError, SkillManifold
 from drake_manifold.cli._common import (
+    add_query_counts,
     add_quiet,
     add_seed,
     add_workers,
@@ -73,15 +74,7 @@ def add_evaluate(sub) -> None:
         default=None,
         help="learnt manifold (.npz); default: make demos and learn first",
     )
-    evaluate.add_argument(
-        "--trials",
-        type=int,
-        default=10,
-        help="trials: each --trajectories interpolation and extrapolation queries (new goals "
-        "per trial); the report's RMSE is the mean and std over trials",
-    )
-    evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
-    evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
+    add_query_counts(evaluate)
     evaluate.add_argument(
         "--json",
         type=output_file,

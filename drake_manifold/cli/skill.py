@@ -20,6 +20,7 @@ from drake_manifold import (
     make_demos,
 )
 from drake_manifold.cli._common import (
+    add_query_counts,
     add_quiet,
     add_seed,
     check_grid_size,
@@ -116,15 +117,7 @@ def add_commands(commands) -> None:
         run_evaluate,
     )
     evaluate.add_argument("--manifold", type=Path, required=True, help="manifold (from 'learn')")
-    evaluate.add_argument(
-        "--trials",
-        type=int,
-        default=10,
-        help="trials: each --trajectories interpolation and extrapolation queries (new goals "
-        "per trial); the report's RMSE is the mean and std over trials",
-    )
-    evaluate.add_argument("--trajectories", type=int, default=50, help="queries per trial and kind")
-    evaluate.add_argument("--n-via", type=int, default=30, help="via points per path")
+    add_query_counts(evaluate)
     evaluate.add_argument(
         "--json", type=Path, default=Path("report.json"), help="report (paths beside it, .npz)"
     )
