@@ -13,32 +13,17 @@ import threading
 import time
 
 import pytest
+from campaign_stand_ins import SHORT, instant_walk
 
 from drake_manifold.errors import InputError, WorkersLostError
 from drake_manifold.humanoid.sim import campaign
 from drake_manifold.humanoid.sim.campaign import CampaignSettings, run_campaign
 from drake_manifold.humanoid.sim.campaign_versions import software_versions_here
 
-SHORT = CampaignSettings(steps=1)
-
-
-def _summary(seed: int) -> dict:
-    return {
-        "seed": seed, "fell": False, "error": None, "steps_completed": 1,
-        "steps_requested": 1, "foothold_errors_m": [0.001], "foothold_error_max_m": 0.001,
-        "max_torso_tilt_deg": 2.0, "planning_time_s": [0.004], "real_time_factor": 4.0,
-        "files": {},
-    }  # fmt: skip
-
-
-def _instant_walk(seed, settings, policy):
-    """A stand-in for a walk: its summary at once, with this process's versions."""
-    return _summary(seed), None, software_versions_here()
-
 
 def _slow_walk(seed, settings, policy):
     time.sleep(0.2)
-    return _instant_walk(seed, settings, policy)
+    return instant_walk(seed, settings, policy)
 
 
 def _walk_that_kills_seed_3(seed, settings, policy):
@@ -46,18 +31,18 @@ def _walk_that_kills_seed_3(seed, settings, policy):
     if seed == 3:
         os._exit(1)
     time.sleep(0.05)
-    return _instant_walk(seed, settings, policy)
+    return instant_walk(seed, settings, policy)
 
 
 def _walk_interrupted_at_seed_2(seed, settings, policy):
     if seed == 2:
         raise KeyboardInterrupt
-    return _instant_walk(seed, settings, policy)
+    return instant_walk(seed, settings, policy)
 
 
 @pytest.fixture
 def instant(monkeypatch):
-    monkeypatch.setattr(campaign, "_walk_job", _instant_walk)
+    monkeypatch.setattr(campaign, "_walk_job", instant_walk)
 
 
 def _run(out, seeds="0-2", **kwargs):

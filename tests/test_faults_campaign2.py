@@ -15,31 +15,16 @@ import threading
 from pathlib import Path
 
 import pytest
+from campaign_stand_ins import SHORT, instant_walk
 
 from drake_manifold.errors import InputError, WorkersLostError
 from drake_manifold.humanoid.sim import campaign, campaign_folder
 from drake_manifold.humanoid.sim.campaign import CampaignSettings, parse_seeds, run_campaign
-from drake_manifold.humanoid.sim.campaign_versions import software_versions_here
-
-SHORT = CampaignSettings(steps=1)
-
-
-def _summary(seed: int) -> dict:
-    return {
-        "seed": seed, "fell": False, "error": None, "steps_completed": 1,
-        "steps_requested": 1, "foothold_errors_m": [0.001], "foothold_error_max_m": 0.001,
-        "max_torso_tilt_deg": 2.0, "planning_time_s": [0.004], "real_time_factor": 4.0,
-        "files": {},
-    }  # fmt: skip
-
-
-def _instant_walk(seed, settings, policy):
-    return _summary(seed), None, software_versions_here()
 
 
 @pytest.fixture
 def instant(monkeypatch):
-    monkeypatch.setattr(campaign, "_walk_job", _instant_walk)
+    monkeypatch.setattr(campaign, "_walk_job", instant_walk)
 
 
 def _main(argv, capsys):
