@@ -1,5 +1,6 @@
-"""A stand-in skill for the fault tests: each solve just sleeps, so that a test can kill
-its workers in the middle of a run without paying for Drake programs."""
+"""Stand-in skills for the fault tests, without Drake programs: one whose solves just sleep,
+so that a test can kill its workers in the middle of a run, and the source of a tiny exact
+skill for a test to write to a file (:func:`tiny_skill_source`)."""
 
 import os
 import time
@@ -36,3 +37,33 @@ class SleepySkill:
                 )
             )
         return out
+
+
+def tiny_skill_source(third_joint: str, extra: str = "") -> str:
+    """The source of ``Tiny``, a skill without Drake (so that workers start fast and a CLI
+    chain runs in seconds), for a test to write to a file: D = 3, d = 2, q*(x) = (x0, x1,
+    ``third_joint``), a Python expression in ``x``; ``extra``: more source after the class
+    (subclasses with faults)."""
+    return f"""
+import numpy as np
+from drake_manifold import OptimalPose, Skill, TaskRegion
+
+
+class Tiny(Skill):
+    name = "tiny"
+    joint_names = ("a", "b", "c")
+    task_names = ("x0", "x1")
+    joint_lower = np.full(3, -2.0)
+    joint_upper = np.full(3, 2.0)
+    region = TaskRegion(np.zeros(2), np.ones(2))
+
+    def task_map(self, q):
+        return np.asarray(q, dtype=float)[..., :2]
+
+    def task_jacobian(self, q):
+        return np.eye(2, 3)
+
+    def _solve(self, x, q_init):
+        q = np.array([x[0], x[1], {third_joint}])
+        return OptimalPose(x, q, True, "exact", "ok", 0.0, 0.0, 0.0, solver_time_s=0.0)
+{extra}"""

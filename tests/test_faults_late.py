@@ -7,34 +7,13 @@ import textwrap
 
 import numpy as np
 import pytest
+from fault_skills import tiny_skill_source
 
 from drake_manifold import DemoSet
 from drake_manifold.cli.main import main
 from drake_manifold.io import save_npz, write_json
 
-TINY_SKILL = """
-import numpy as np
-from drake_manifold import OptimalPose, Skill, TaskRegion
-
-
-class Tiny(Skill):
-    name = "tiny"
-    joint_names = ("a", "b", "c")
-    task_names = ("x0", "x1")
-    joint_lower = np.full(3, -2.0)
-    joint_upper = np.full(3, 2.0)
-    region = TaskRegion(np.zeros(2), np.ones(2))
-
-    def task_map(self, q):
-        return np.asarray(q, dtype=float)[..., :2]
-
-    def task_jacobian(self, q):
-        return np.eye(2, 3)
-
-    def _solve(self, x, q_init):
-        q = np.array([x[0], x[1], 0.5 * (x[0] + x[1]) ** 2])
-        return OptimalPose(x, q, True, "exact", "ok", 0.0, 0.0, 0.0, solver_time_s=0.0)
-"""
+TINY_SKILL = tiny_skill_source("0.5 * (x[0] + x[1]) ** 2")
 LEARN = ["--n-rbf", "6", "--reg", "1e-3", "--rbf-scale", "4", "--restarts", "1", "--no-chart"]
 
 

@@ -7,6 +7,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from fault_skills import tiny_skill_source
 from user_skill import FoldedFourLink, PlanarFourLink
 
 from drake_manifold.cli.main import main
@@ -20,30 +21,10 @@ SMALL_LEARN = LearnSettings(
     n_rbf_grid=(10,), reg_grid=(1e-3,), rbf_scale_grid=(4.0,), n_restarts=2, n_via=10
 )
 
-# A skill without Drake (so that workers start fast): q*(x) = (x0, x1, (x0 + x1) / 2).
-TINY_SKILL = """
-import numpy as np
-from drake_manifold import OptimalPose, Skill, TaskRegion
-
-
-class Tiny(Skill):
-    name = "tiny"
-    joint_names = ("a", "b", "c")
-    task_names = ("x0", "x1")
-    joint_lower = np.full(3, -2.0)
-    joint_upper = np.full(3, 2.0)
-    region = TaskRegion(np.zeros(2), np.ones(2))
-
-    def task_map(self, q):
-        return np.asarray(q, dtype=float)[..., :2]
-
-    def task_jacobian(self, q):
-        return np.eye(2, 3)
-
-    def _solve(self, x, q_init):
-        q = np.array([x[0], x[1], 0.5 * (x[0] + x[1])])
-        return OptimalPose(x, q, True, "exact", "ok", 0.0, 0.0, 0.0, solver_time_s=0.0)
-
+# A skill without Drake: q*(x) = (x0, x1, (x0 + x1) / 2), and two with faults.
+TINY_SKILL = tiny_skill_source(
+    "0.5 * (x[0] + x[1])",
+    """
 
 class Raising(Tiny):
     def _solve(self, x, q_init):
@@ -53,7 +34,8 @@ class Raising(Tiny):
 class WrongShape(Tiny):
     def task_map(self, q):
         return np.asarray(q, dtype=float)  # (D,) instead of (d,)
-"""
+""",
+)
 
 
 @pytest.fixture
