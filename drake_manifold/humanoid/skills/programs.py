@@ -1,11 +1,11 @@
-"""Quasi-static stepping skills of the KHR-1HV: leg swing and weight shift (d = 3 each).
+"""Quasi-static stepping skills of the KHR-1HV: leg swing and weight shift (d = 4 each).
 
 Both skills solve the *same* Drake program (:class:`StepPoseProgram`), only with different
 constraint values, so that the phases of a step meet without jumps:
 
     min_q  J(q) = (q_j - q_nom)^T W (q_j - q_nom) + rpy_torso^T W_t rpy_torso
     s.t.   stance sole flat at the world origin (6 equalities),
-           other sole level and yaw-aligned at p in the stance-sole frame (6 equalities),
+           other sole level at p, turned by psi, in the stance-sole frame (6 equalities),
            CoM ground projection at c (2 equalities, a ComInPolyhedronConstraint),
            left-leg / right-leg signed distance >= LEG_DISTANCE_MIN,
            joint limits.
@@ -15,14 +15,16 @@ floating base (an ``RpyFloatingJoint`` here, so no unit-quaternion constraint is
 torso stays near upright, far from the gimbal lock) is a decision variable of the program but
 not part of a skill's pose: everything is relative to the stance sole.
 
-- **Swing** ``x = p`` (m), the swing sole's position in the stance-sole frame; ``c`` = the
-  stance sole centre (0, 0).
-- **Weight shift** ``x = (dx, dy, s)``: ``p = (dx, dy, 0)``, the other sole flat on the
-  ground; ``c = (1 - s) (dx, dy)``, the fraction ``s`` of the way from the OTHER sole's
+- **Swing** ``x = (p, psi)`` (m, rad), the swing sole's position in the stance-sole frame
+  and its yaw about the stance sole's z axis; ``c`` = the stance sole centre (0, 0).
+- **Weight shift** ``x = (dx, dy, psi, s)``: ``p = (dx, dy, 0)``, the other sole flat on
+  the ground, turned by ``psi``; ``c = (1 - s) (dx, dy)``, the fraction ``s`` of the way
+  from the OTHER sole's
   centre (s = 0) to the STANCE sole's centre (s = 1). "Stance" is the foot that carries the
   weight at the end of the shift and stays down during the following swing.
 
-So swing(dx, dy, 0) and weight shift(dx, dy, 1) are one and the same program (tested). The
+So swing(dx, dy, 0, psi) and weight shift(dx, dy, psi, 1) are one and the same program
+(tested). The
 CoM is constrained in both programs, so the cost has no CoM term (it would be constant).
 
 Cost weights (dimensionless cost, weights in 1/rad^2): :data:`JOINT_COST_WEIGHTS` per joint
@@ -33,7 +35,8 @@ upright and 5 degrees of the stance foot's heading). The nominal pose is
 :func:`~drake_manifold.humanoid.robot.model.nominal_pose`.
 
 Stance foot: the program is built for the LEFT stance. Right-stance skills use the model's
-exact mirror symmetry: the goal is mirrored (y -> -y, s unchanged), the left-stance program
+exact mirror symmetry: the goal is mirrored (y -> -y, psi -> -psi, s unchanged), the
+left-stance program
 is solved and the pose mirrored back with :func:`~drake_manifold.humanoid.robot.model.mirror_pose`.
 Their task maps and constraint checks use the right-foot kinematics directly.
 """
@@ -66,8 +69,11 @@ from drake_manifold.humanoid.skills.task_space import (
     REACH_LOWER_LEFT,
     REACH_S,
     REACH_UPPER_LEFT,
+    REACH_Z,
     SWING_REGION_LEFT,
+    TASK_NAMES,
     WEIGHT_SHIFT_REGION_LEFT,
+    foothold_of,
     mirror_task,
     region_for,
 )
@@ -78,7 +84,7 @@ from drake_manifold.skills.skill import OptimalPose, TaskRegion
 #: Foothold position error (m): ``|p(q) - p_goal|``.
 FOOTHOLD_TOL = 1e-6
 #: Sole orientation error (rad): tilt of the other sole relative to the stance sole, and
-#: its yaw misalignment.
+#: its yaw's difference from the goal's.
 SOLE_ANGLE_TOL = 1e-5
 #: CoM ground projection error (m): ``|c(q) - c_goal|``.
 COM_TOL = 1e-6
@@ -210,7 +216,9 @@ class StepPoseProgram:
         ik.AddPositionConstraint(
             self.stance_sole, [0, _LEVER_Y, 0], world, [-inf, -inf, 0], [inf, inf, 0]
         )
-        # Other sole level and yaw-aligned at p, in the stance-sole frame (bounds per solve).
+        # Other sole level at p and turned by psi, in the stance-sole frame: its origin, the
+        # y and z of a point on its x axis and the z of a point on its y axis (bounds per
+        # solve, set_targets).
         self._other_origin = ik.AddPositionConstraint(
             self.other_sole, zero, self.stance_sole, zero, zero
         ).evaluator()
@@ -244,14 +252,18 @@ class StepPoseProgram:
         self._com_slots = prog.FindDecisionVariableIndices(self.com_vars)
         self._num_vars = prog.num_vars()
 
-    def set_targets(self, p_other: np.ndarray, com_xy: np.ndarray) -> None:
+    def set_targets(self, p_other: np.ndarray, yaw: float, com_xy: np.ndarray) -> None:
         """Move the goal bounds: the other sole at ``p_other`` (``(3,)``, m, stance-sole
-        frame), the CoM ground projection at ``com_xy`` (``(2,)``, m)."""
+        frame), level and turned by ``yaw`` (rad, about the stance sole's z axis; |yaw| <
+        90 degrees), the CoM ground projection at ``com_xy`` (``(2,)``, m)."""
         p = np.asarray(p_other, dtype=float)
         c = np.asarray(com_xy, dtype=float)
         inf = np.inf
         self._other_origin.set_bounds(p, p)
-        self._other_x.set_bounds([-inf, p[1], p[2]], [inf, p[1], p[2]])
+        # The x-axis point's y fixes the yaw (its x is left free: fixing both would repeat
+        # the origin's constraint and make the Jacobian rank deficient).
+        y_lever = p[1] + _LEVER_X * np.sin(yaw)
+        self._other_x.set_bounds([-inf, y_lever, p[2]], [inf, y_lever, p[2]])
         self._other_y.set_bounds([-inf, -inf, p[2]], [inf, inf, p[2]])
         self._com.set_bounds(c, c)
 
@@ -294,25 +306,29 @@ class StepPoseProgram:
         com = X_WS.inverse() @ self.plant.CalcCenterOfMassPositionInWorld(ctx)
         return {"X_SO": X_SO, "com": com}
 
-    def relative_jacobians(self, q: np.ndarray, stance: str) -> tuple[np.ndarray, np.ndarray]:
-        """``(dp/dq, dcom/dq)``, each ``(3, 19)``: the other sole's origin and the CoM in the
+    def relative_jacobians(
+        self, q: np.ndarray, stance: str
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(dp/dq, dcom/dq, dyaw/dq)``, shapes ``(3, 19)``, ``(3, 19)`` and ``(19,)``: the
+        other sole's origin, the CoM and the other sole's yaw (:func:`sole_yaw`) in the
         ``stance``-sole frame, differentiated with respect to the 19 joint angles."""
         self._set_joints(q)
         stance_frame = self.plant.GetFrameByName(f"{stance}_sole", self.model)
         other_frame = self.plant.GetFrameByName(f"{other_side(stance)}_sole", self.model)
         # Revolute joints: v = qdot, so the joint columns of the kV Jacobians are d/dq.
-        jp = self.plant.CalcJacobianTranslationalVelocity(
+        spatial = self.plant.CalcJacobianSpatialVelocity(
             self._check_plant_context,
             JacobianWrtVariable.kV,
             other_frame,
             np.zeros(3),
             stance_frame,
             stance_frame,
-        )
+        )[:, self.v_index]
         jc = self.plant.CalcJacobianCenterOfMassTranslationalVelocity(
             self._check_plant_context, JacobianWrtVariable.kV, stance_frame, stance_frame
         )
-        return jp[:, self.v_index], jc[:, self.v_index]
+        R = other_frame.CalcPose(self._check_plant_context, stance_frame).rotation().matrix()
+        return spatial[3:], jc[:, self.v_index], sole_yaw_jacobian(R, spatial[:3])
 
     def leg_distance(self, q: np.ndarray, max_distance: float = 1.0) -> float:
         """Smallest signed distance (m) between left-leg and right-leg collision geometry."""
@@ -323,6 +339,25 @@ class StepPoseProgram:
             if self._leg_geometry[pair.id_A] != self._leg_geometry[pair.id_B]:
                 best = min(best, pair.distance)
         return float(best)
+
+
+def sole_yaw(R: np.ndarray) -> float:
+    """The yaw (rad) of a sole frame with rotation ``R`` (``(3, 3)``) in another sole's frame:
+    the angle of its x axis' ground projection, ``atan2(R[1, 0], R[0, 0])``."""
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def sole_yaw_jacobian(R: np.ndarray, Jw: np.ndarray) -> np.ndarray:
+    """``d(sole_yaw)/dq`` ``(n,)`` from the sole's rotation ``R`` and its angular-velocity
+    Jacobian ``Jw`` ``(3, n)``, both in the reference frame: with ``dR = [w]x R``,
+    ``dyaw = w_z - R[2, 0] (w_x R[0, 0] + w_y R[1, 0]) / (R[0, 0]^2 + R[1, 0]^2)``."""
+    r00, r10, r20 = R[0, 0], R[1, 0], R[2, 0]
+    return Jw[2] - r20 * (Jw[0] * r00 + Jw[1] * r10) / (r00 * r00 + r10 * r10)
+
+
+def wrap_angle(angle: float) -> float:
+    """``angle`` (rad) wrapped into ``(-pi, pi]``."""
+    return float(np.pi - np.mod(np.pi - angle, 2.0 * np.pi))
 
 
 def support_polygon_margin(points_xy: np.ndarray, c: np.ndarray) -> float:
@@ -373,7 +408,7 @@ class _SteppingSkill(DrakeIKSkill):
         self.other = other_side(stance)
         # Always the left-stance program: right-stance skills solve by mirror symmetry.
         self.program = StepPoseProgram("left")
-        self.region = region_for(self._region_left, stance)
+        self.region = region_for(self._region_left, stance, self.base_name)
         self.name = f"{self.base_name}_{stance}_stance"
         super().__init__(self.program.plant, self.program.plant_context)
 
@@ -383,7 +418,8 @@ class _SteppingSkill(DrakeIKSkill):
 
     def set_goal(self, x: np.ndarray) -> None:
         """Goal ``x`` of the LEFT-stance program (right-stance goals arrive mirrored)."""
-        self.program.set_targets(*self._targets(x))
+        p, yaw, com = self._targets(x)
+        self.program.set_targets(p, yaw, com)
 
     def program_values(self, q: np.ndarray) -> np.ndarray:
         return self.program.program_values(q)
@@ -401,15 +437,15 @@ class _SteppingSkill(DrakeIKSkill):
     base_name = "step"
 
     # --- the task (subclasses) -------------------------------------------------------------
-    def _targets(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Other-sole position ``(3,)`` and CoM ground projection ``(2,)`` for goal ``x``, in
-        this skill's stance-sole frame."""
+    def _targets(self, x: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """Other-sole position ``(3,)`` (m), yaw (rad) and CoM ground projection ``(2,)`` (m)
+        for goal ``x``, in this skill's stance-sole frame."""
         raise NotImplementedError
 
-    def _task_from(self, p: np.ndarray, com: np.ndarray) -> np.ndarray:
+    def _task_from(self, p: np.ndarray, yaw: float, com: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
-    def _task_jacobian_from(self, p, com, jp, jc) -> np.ndarray:
+    def _task_jacobian_from(self, p, com, jp, jc, jyaw) -> np.ndarray:
         raise NotImplementedError
 
     def _support_points(self, X_SO: RigidTransform) -> np.ndarray:
@@ -417,43 +453,44 @@ class _SteppingSkill(DrakeIKSkill):
 
     # --- Skill interface --------------------------------------------------------------------
     def task_map(self, q: np.ndarray) -> np.ndarray:
-        """Task value of pose(s) ``q``: ``(19,) -> (3,)`` or ``(N, 19) -> (N, 3)``."""
+        """Task value of pose(s) ``q``: ``(19,) -> (4,)`` or ``(N, 19) -> (N, 4)``."""
         q = self.check_pose(q)
         if q.ndim == 1:
             kin = self.program.relative_kinematics(q, self.stance)
-            return self._task_from(kin["X_SO"].translation(), kin["com"])
+            X_SO = kin["X_SO"]
+            yaw = sole_yaw(X_SO.rotation().matrix())
+            return self._task_from(X_SO.translation(), yaw, kin["com"])
         return np.array([self.task_map(qi) for qi in q]).reshape(len(q), self.task_dim)
 
     def task_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """``df/dq`` at one pose ``q`` (``(19,)``), shape ``(3, 19)`` (units of x per rad)."""
+        """``df/dq`` at one pose ``q`` (``(19,)``), shape ``(4, 19)`` (units of x per rad)."""
         q = as_array(q, "q", (self.joint_dim,))
         kin = self.program.relative_kinematics(q, self.stance)
-        jp, jc = self.program.relative_jacobians(q, self.stance)
-        return self._task_jacobian_from(kin["X_SO"].translation(), kin["com"], jp, jc)
+        jp, jc, jyaw = self.program.relative_jacobians(q, self.stance)
+        return self._task_jacobian_from(kin["X_SO"].translation(), kin["com"], jp, jc, jyaw)
 
     def is_reachable(self, x: np.ndarray) -> bool:
         """False for goals far beyond the leg's reach
         (:data:`~drake_manifold.humanoid.skills.task_space.REACH_LOWER_LEFT`)."""
-        x_left = mirror_task(x) if self.stance == "right" else np.asarray(x, dtype=float)
-        p, _ = self._targets_left(x_left)
-        ok = bool(np.all(p >= REACH_LOWER_LEFT) and np.all(p <= REACH_UPPER_LEFT))
+        kind = self.base_name
+        x_left = mirror_task(x, kind) if self.stance == "right" else np.asarray(x, dtype=float)
+        foothold = foothold_of(x_left, kind)
+        p, _, _ = self._targets(x_left)
+        ok = bool(np.all(foothold >= REACH_LOWER_LEFT) and np.all(foothold <= REACH_UPPER_LEFT))
+        ok = ok and REACH_Z[0] <= p[2] <= REACH_Z[1]
         if self.task_names[-1] == "s":
-            ok = ok and REACH_S[0] <= x_left[2] <= REACH_S[1]
+            ok = ok and REACH_S[0] <= x_left[3] <= REACH_S[1]
         return ok
 
     def default_initial_guess(self, x: np.ndarray) -> np.ndarray:
         """The nominal crouch (cold start), ``(19,)``."""
         return nominal_pose()
 
-    def _targets_left(self, x_left: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # The task definitions are stance-independent in the stance-sole frame.
-        return self._targets(x_left)
-
     def _solve(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
         guess = self.default_initial_guess(x) if q_init is None else q_init
         if self.stance == "left":
             return self._with_violation(self.solve_program(x, guess))
-        pose = self.solve_program(mirror_task(x), mirror_pose(guess))
+        pose = self.solve_program(mirror_task(x, self.base_name), mirror_pose(guess))
         # Back to the right stance: the pose mirrored, re-checked with right-foot kinematics.
         pose.goal = np.array(x, dtype=float)
         pose.q = mirror_pose(pose.q)
@@ -482,7 +519,8 @@ class _SteppingSkill(DrakeIKSkill):
     def check_constraints(self, q: np.ndarray, x: np.ndarray) -> dict:
         """Margins of every constraint of the program for pose ``q`` (``(19,)``) and goal ``x``.
 
-        Keys: ``sole_tilt_rad`` and ``sole_yaw_rad`` (other sole versus stance sole),
+        Keys: ``sole_tilt_rad`` (other sole versus stance sole), ``sole_yaw_rad`` (its yaw's
+        difference from the goal's),
         ``foothold_error_m``, ``com_error_m`` (CoM ground projection versus its goal),
         ``com_support_margin_m`` (distance of the CoM projection inside the support polygon:
         the stance sole's contact rectangle when swinging, the hull of both soles when
@@ -497,13 +535,13 @@ class _SteppingSkill(DrakeIKSkill):
     def _margins(self, q: np.ndarray, x: np.ndarray, stance: str) -> dict:
         kin = self.program.relative_kinematics(q, stance)
         X_SO = kin["X_SO"]
-        p_goal, c_goal = self._targets(x)
+        p_goal, yaw_goal, c_goal = self._targets(x)
         R = X_SO.rotation().matrix()
         com_xy = kin["com"][:2]
         return {
             # atan2 of the z axes' cross and dot products: accurate near zero tilt.
             "sole_tilt_rad": float(np.arctan2(np.hypot(R[0, 2], R[1, 2]), R[2, 2])),
-            "sole_yaw_rad": float(abs(np.arctan2(R[1, 0], R[0, 0]))),
+            "sole_yaw_rad": abs(wrap_angle(sole_yaw(R) - yaw_goal)),
             "foothold_error_m": float(np.linalg.norm(X_SO.translation() - p_goal)),
             "com_error_m": float(np.linalg.norm(com_xy - c_goal)),
             "com_support_margin_m": support_polygon_margin(self._support_points(X_SO), com_xy),
@@ -517,7 +555,7 @@ class _SteppingSkill(DrakeIKSkill):
         return {
             **super().describe(),
             "stance": self.stance,
-            "right_stance_by": "mirror symmetry (mirror_pose, goal y -> -y)",
+            "right_stance_by": "mirror symmetry (mirror_pose, goal y -> -y, yaw -> -yaw)",
             "nominal_pose": nominal_pose().tolist(),
             "joint_cost_weights": self.program.joint_weights.tolist(),
             "torso_cost_weights_rpy": list(TORSO_COST_WEIGHTS),
@@ -560,61 +598,64 @@ def constraint_violations(margins: dict) -> tuple[float, list[str]]:
 
 
 class SwingSkill(_SteppingSkill):
-    """Leg swing: task ``x`` = the swing sole's position (m) in the stance-sole frame.
+    """Leg swing: task ``x = (px, py, pz, psi)``, the swing sole's position (m) and yaw (rad)
+    in the stance-sole frame.
 
-    The stance sole is flat at the origin, the swing sole level and yaw-aligned at ``x``, the
-    CoM ground projection at the stance sole's centre. Region of support (left stance):
-    :data:`~drake_manifold.humanoid.skills.task_space.SWING_REGION_LEFT`; for ``stance="right"``
-    the same with y negated.
+    The stance sole is flat at the origin, the swing sole level at ``(px, py, pz)`` and
+    turned by ``psi``, the CoM ground projection at the stance sole's centre. Region of
+    support (left stance): :data:`~drake_manifold.humanoid.skills.task_space.SWING_REGION_LEFT`;
+    for ``stance="right"`` the same with y and psi negated.
     """
 
     base_name = "swing"
-    task_names = ("swing_x", "swing_y", "swing_z")
+    task_names = TASK_NAMES["swing"]
     _region_left = SWING_REGION_LEFT
 
     def _targets(self, x):
-        return np.asarray(x, dtype=float), np.zeros(2)
+        x = np.asarray(x, dtype=float)
+        return x[:3].copy(), float(x[3]), np.zeros(2)
 
-    def _task_from(self, p, com):
-        return np.asarray(p, dtype=float).copy()
+    def _task_from(self, p, yaw, com):
+        return np.array([p[0], p[1], p[2], yaw])
 
-    def _task_jacobian_from(self, p, com, jp, jc):
-        return jp
+    def _task_jacobian_from(self, p, com, jp, jc, jyaw):
+        return np.vstack([jp, jyaw])
 
     def _support_points(self, X_SO):
         return _sole_corners()
 
 
 class WeightShiftSkill(_SteppingSkill):
-    """Weight shift: task ``x = (dx, dy, s)``, both soles flat on the ground.
+    """Weight shift: task ``x = (dx, dy, psi, s)``, both soles flat on the ground.
 
-    ``(dx, dy)`` (m) is the other sole's position in the stance-sole frame; ``s`` places the
+    ``(dx, dy)`` (m) is the other sole's position in the stance-sole frame, ``psi`` (rad) its
+    yaw; ``s`` places the
     CoM ground projection at ``(1 - s) (dx, dy)``: the fraction ``s`` of the way from the
     other sole's centre (s = 0) to the stance sole's centre (s = 1). The task map measures
     ``s`` as the CoM projection's progress along that segment. Region of support (left
     stance): :data:`~drake_manifold.humanoid.skills.task_space.WEIGHT_SHIFT_REGION_LEFT`; for
-    ``stance="right"`` y negated.
+    ``stance="right"`` y and psi negated.
     """
 
     base_name = "weight_shift"
-    task_names = ("dx", "dy", "s")
+    task_names = TASK_NAMES["weight_shift"]
     _region_left = WEIGHT_SHIFT_REGION_LEFT
 
     def _targets(self, x):
         x = np.asarray(x, dtype=float)
-        return np.array([x[0], x[1], 0.0]), (1.0 - x[2]) * x[:2]
+        return np.array([x[0], x[1], 0.0]), float(x[2]), (1.0 - x[3]) * x[:2]
 
-    def _task_from(self, p, com):
+    def _task_from(self, p, yaw, com):
         o, c = np.asarray(p[:2]), np.asarray(com[:2])
-        return np.array([o[0], o[1], 1.0 - (c @ o) / (o @ o)])
+        return np.array([o[0], o[1], yaw, 1.0 - (c @ o) / (o @ o)])
 
-    def _task_jacobian_from(self, p, com, jp, jc):
+    def _task_jacobian_from(self, p, com, jp, jc, jyaw):
         o, c = p[:2], com[:2]
         jo, jcx = jp[:2], jc[:2]
         oo = o @ o
         # s = 1 - (c.o)/(o.o)
         ds = -((jcx.T @ o + jo.T @ c) * oo - (c @ o) * 2.0 * (jo.T @ o)) / oo**2
-        return np.vstack([jo, ds])
+        return np.vstack([jo, jyaw, ds])
 
     def _support_points(self, X_SO):
         return np.vstack([_sole_corners(), _sole_corners(X_SO)])
@@ -631,5 +672,8 @@ __all__ = [
     "SwingSkill",
     "WeightShiftSkill",
     "constraint_violations",
+    "sole_yaw",
+    "sole_yaw_jacobian",
     "support_polygon_margin",
+    "wrap_angle",
 ]

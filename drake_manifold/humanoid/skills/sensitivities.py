@@ -1,12 +1,13 @@
 """The optimiser's sensitivities ``dq*/dx`` at the shipped KHR-1HV demos (docs/DESIGN.md §13.2).
 
 Each left-stance demo pose ``q_i = q*(x_i)`` of a phase gets the derivative of the phase
-program's optimum with respect to its goal, ``dq*/dx`` ``(19, 3)`` (rad per task unit: per
-metre for the sole and foothold coordinates, per unit of the weight-shift fraction ``s``),
-by :func:`~drake_manifold.learning.chart.demo_sensitivities`: ``2 d = 6`` warm-started solves per
-demo at ``x_i ± h_k e_k``, central differences. The step ``h_k`` is per task axis
-(:data:`DIFFERENCE_STEPS`): 0.1 mm on the metric axes, ``2e-3`` on ``s`` (0.1 mm at the
-planner's 5 cm per unit of ``s``), where the solver's noise and the truncation error balance.
+program's optimum with respect to its goal, ``dq*/dx`` ``(19, 4)`` (rad per task unit: per
+metre for the sole and foothold coordinates, per radian of yaw, per unit of the weight-shift
+fraction ``s``), by :func:`~drake_manifold.learning.chart.demo_sensitivities`: ``2 d = 8``
+warm-started solves per demo at ``x_i ± h_k e_k``, central differences. The step ``h_k`` is
+per task axis (:data:`DIFFERENCE_STEPS`): 0.1 mm on the metric axes, ``2e-3`` rad on the yaw
+(0.1 mm at the sole's toe) and ``2e-3`` on ``s`` (0.1 mm at the planner's 5 cm per unit of
+``s``), where the solver's noise and the truncation error balance.
 
 Central differences are the derivative only where the program's active set is the same on
 both sides of ``x_i``. Every solve's active set is recorded and compared with the demo's
@@ -53,17 +54,22 @@ __all__ = [
 ]
 
 SENSITIVITY_KIND = "demo_sensitivities"
-SENSITIVITY_VERSION = 1
+#: Format 2: four task axes (the sole's yaw added); format 1 files (three axes) are refused.
+SENSITIVITY_VERSION = 2
 #: Central-difference step per task axis (task units). Measured on the shipped demos: on
 #: the swing, the truncation error is ~0.03 (rad/m) at 1 mm and ~3e-4 at 0.1 mm, the
 #: solver's noise ~1e-3 at 0.05 mm; on the weight shift's ``s`` the noise is ~3e-4
 #: (rad per unit s) at a step of 3e-4 and below 2e-5 from 1e-3 to 3e-3.
-DIFFERENCE_STEPS = {"swing": (1e-4, 1e-4, 1e-4), "weight_shift": (1e-4, 1e-4, 2e-3)}
+#: The yaw's step moves the sole's toe (5 cm from its centre) by 0.1 mm, as on the metric axes.
+DIFFERENCE_STEPS = {
+    "swing": (1e-4, 1e-4, 1e-4, 2e-3),
+    "weight_shift": (1e-4, 1e-4, 2e-3, 2e-3),
+}
 #: A demo's differences count as inconsistent (a kink: the active set changes within
 #: ``±h``) when the one-sided differences of an axis differ by more than this fraction of
 #: that axis's largest sensitivity entry.
 KINK_FRACTION = 0.05
-_JOINTS, _TASK = 19, 3
+_JOINTS, _TASK = 19, 4
 
 
 def demos_fingerprint(demos: DemoSet) -> str:
@@ -79,8 +85,8 @@ def demos_fingerprint(demos: DemoSet) -> str:
 class PhaseSensitivities:
     """``dq*/dx`` at every demo of one phase (left stance).
 
-    ``kind``: ``"swing"`` or ``"weight_shift"``; ``G`` ``(N, 19, 3)``: rad per task unit;
-    ``asymmetry`` ``(N, 3)``: per demo and task axis, the largest joint difference between
+    ``kind``: ``"swing"`` or ``"weight_shift"``; ``G`` ``(N, 19, 4)``: rad per task unit;
+    ``asymmetry`` ``(N, 4)``: per demo and task axis, the largest joint difference between
     the forward and the backward one-sided difference (rad per task unit; ``h |q''|``
     where the optimum is smooth; NaN where one side failed and the difference is
     one-sided); ``metadata``: settings, checks, solver statistics and
@@ -184,10 +190,10 @@ class _Recorder:
 def phase_sensitivities(
     kind: str,
     demos: DemoSet,
-    steps: tuple[float, float, float] | None = None,
+    steps: tuple[float, ...] | None = None,
     show_progress: bool = False,
 ) -> PhaseSensitivities:
-    """``dq*/dx`` at every left-stance demo of phase ``kind`` (6 warm-started solves per
+    """``dq*/dx`` at every left-stance demo of phase ``kind`` (8 warm-started solves per
     demo, :func:`~drake_manifold.learning.chart.demo_sensitivities`), with the active-set and
     one-sided-difference checks of the module docstring in the metadata. ``steps``: per
     task axis (default :data:`DIFFERENCE_STEPS`). Warns when a demo's differences are
@@ -202,7 +208,7 @@ def phase_sensitivities(
         raise InputError(f"the {kind} demos must be left-stance demos (mirror them back)")
     h = np.asarray(steps if steps is not None else DIFFERENCE_STEPS[kind], dtype=float)
     if h.shape != (_TASK,) or not np.all(np.isfinite(h)) or np.any(h <= 0):
-        raise InputError(f"steps must be 3 positive numbers, got {steps!r}")
+        raise InputError(f"steps must be {_TASK} positive numbers, got {steps!r}")
     skill = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}[kind]("left")
     recorder = _Recorder(skill, h)
     start = time.perf_counter()

@@ -8,17 +8,17 @@ pose, warm-started along the path:
    down, the right sole at the start foothold ``(dx0, dy0)``; ``s`` goes 0 -> 1 along
    ``smoothstep``: the CoM moves from the right sole's centre onto the left sole's.
 2. **Swing** (:class:`~drake_manifold.humanoid.skills.programs.SwingSkill`): the right sole moves
-   from ``(dx0, dy0, 0)`` to the goal foothold ``(dx1, dy1, 0)``, horizontally along
-   ``smoothstep`` and lifted on the arc ``z = apex sin(pi t)`` (apex 2.2 cm, so the foot
-   clears the ground by at least 1.5 cm).
+   from the start foothold ``(dx0, dy0, psi0)`` to the goal foothold ``(dx1, dy1, psi1)``,
+   horizontally and in yaw along ``smoothstep`` and lifted on the arc ``z = apex sin(pi t)``
+   (apex 2.2 cm, so the foot clears the ground by at least 1.5 cm).
 
 The last weight-shift pose and the first swing pose solve the same program with the same
 goal, so the phases meet (checked and reported as ``phase_continuity_rad``). Right-stance
 demos follow by the model's mirror symmetry: :func:`mirror_demo_set`.
 
-Footholds are drawn uniformly (seeded ``numpy`` Generator) in the region of support: step
-start and goal dx in [-3, 3] cm (step lengths 0-6 cm), lateral distance between the sole
-centres 7-9 cm, no turning.
+Footholds are drawn uniformly (seeded ``numpy`` Generator) in the region of support
+(:data:`~drake_manifold.humanoid.skills.task_space.SWING_REGION_LEFT`): the start and the goal
+foothold of a step independently, position and yaw.
 
 Every phase is an independent job (a deterministic warm-start chain from the nominal
 crouch), run in this process, with joblib (``workers``) or on a Dask cluster
@@ -47,6 +47,9 @@ from drake_manifold.humanoid.skills.task_space import (
     PHASES,
     SWING_APEX,
     SWING_REGION_LEFT,
+    TASK_NAMES,
+    foothold_region,
+    mirror_task,
     step_goal_paths,
 )
 from drake_manifold.io.files import verify_file_set, write_file_set, write_json
@@ -68,15 +71,15 @@ _SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
 
 
 def sample_footholds(n_steps: int, rng: np.random.Generator) -> np.ndarray:
-    """Start and goal footholds of ``n_steps`` steps, shape ``(n_steps, 2, 2)``: ``[i, 0]`` the
-    start and ``[i, 1]`` the goal ``(dx, dy)`` (m) of the right sole in the left-sole frame,
-    uniform in the swing region's horizontal extent."""
-    lo, hi = SWING_REGION_LEFT.lower[:2], SWING_REGION_LEFT.upper[:2]
-    return rng.uniform(lo, hi, size=(n_steps, 2, 2))
+    """Start and goal footholds of ``n_steps`` steps, shape ``(n_steps, 2, 3)``: ``[i, 0]`` the
+    start and ``[i, 1]`` the goal ``(dx, dy, psi)`` (m, m, rad) of the right sole in the
+    left-sole frame, uniform in the swing region's footholds."""
+    box = foothold_region(SWING_REGION_LEFT)
+    return rng.uniform(box.lower, box.upper, size=(n_steps, 2, 3))
 
 
 def demo_goals(demos: DemoSet) -> np.ndarray:
-    """The goal of each stored pose of a set made by :func:`generate_step_demos`, ``(N, 3)``
+    """The goal of each stored pose of a set made by :func:`generate_step_demos`, ``(N, 4)``
     (left stance), rebuilt from the footholds in its metadata; failed solves skipped."""
     meta = demos.metadata
     paths = step_goal_paths(meta["footholds"], meta["n_via"], meta["swing_apex_m"])
@@ -87,7 +90,7 @@ def demo_goals(demos: DemoSet) -> np.ndarray:
         for index, goal in enumerate(path)
         if (step, index) not in failed
     ]
-    return np.asarray(goals).reshape(-1, 3)
+    return np.asarray(goals).reshape(-1, 4)
 
 
 # --- workers -------------------------------------------------------------------------------
@@ -97,7 +100,7 @@ def phase_skill_factory(kind: str, stance: str = "left"):
 
 
 def solve_phase(kind: str, goals: np.ndarray, stance: str = "left") -> list[OptimalPose]:
-    """Solve one phase's goal path ``(n, 3)``: a cold start (nominal crouch) at the first via
+    """Solve one phase's goal path ``(n, 4)``: a cold start (nominal crouch) at the first via
     point, then each via point warm-started from the previous solution. Failures stay in
     the list."""
     return solve_goal_path(cached_skill(phase_skill_factory(kind, stance)), goals)
@@ -219,14 +222,12 @@ def phase_continuity(
 def mirror_demo_set(demos: DemoSet) -> DemoSet:
     """The right-stance demo set of a left-stance one (or back): poses mirrored with
     :func:`~drake_manifold.humanoid.robot.model.mirror_pose`, task values and failure goals with
-    y -> -y. Exact, by the model's mirror symmetry."""
-    x = demos.x.copy()
-    x[:, 1] *= -1.0
-    failures = []
-    for f in demos.failures:
-        goal = list(f["goal"])
-        goal[1] = -goal[1]
-        failures.append({**f, "goal": goal})
+    y -> -y and yaw -> -yaw. Exact, by the model's mirror symmetry."""
+    kind = demos.metadata.get("phase")
+    if kind not in _SKILLS:
+        raise InputError(f"demo set has no known phase in its metadata: {kind!r}")
+    x = mirror_task(demos.x, kind)
+    failures = [{**f, "goal": mirror_task(f["goal"], kind).tolist()} for f in demos.failures]
     stance = demos.metadata.get("stance", "left")
     meta = {**demos.metadata, "stance": "right" if stance == "left" else "left"}
     meta["mirrored_from"] = stance
@@ -243,7 +244,7 @@ def check_demo_constraints(
 ) -> dict:
     """Re-check every pose of a demo set against every constraint of its skill.
 
-    ``goals`` ``(N, 3)``: the goal of each pose (default: :func:`demo_goals` when the
+    ``goals`` ``(N, 4)``: the goal of each pose (default: :func:`demo_goals` when the
     metadata has the footholds, else the poses' own task values ``x``). ``stance`` defaults
     to the set's metadata. Returns the worst margins over the set and the violated
     constraints' names.
@@ -320,13 +321,20 @@ def load_step_demos(folder: str | os.PathLike) -> dict[str, DemoSet]:
 
 
 def check_phase(demos: DemoSet, kind: str, source: str | os.PathLike = "demo set") -> None:
-    """Raise :class:`DataFileError` naming ``source`` unless ``demos`` are left-stance
-    demos of the humanoid's ``kind`` phase (their metadata's ``phase`` and joint count)."""
+    """Raise :class:`DataFileError` naming ``source`` unless ``demos`` are demos of the
+    humanoid's ``kind`` phase (their metadata's ``phase``, joint count and task coordinates:
+    files from before the yaw joined the task are refused with what to do)."""
     phase = demos.metadata.get("phase")
     if phase != kind or demos.joint_dim != 19:
         raise DataFileError(
             f"{source}: holds demos of skill {demos.metadata.get('skill')!r} (phase {phase!r}, "
             f"{demos.joint_dim} joints), not of the KHR-1HV {kind!r} phase"
+        )
+    if demos.task_dim != len(TASK_NAMES[kind]):
+        raise DataFileError(
+            f"{source}: holds {kind} demos with {demos.task_dim} task coordinates, made before "
+            f"the sole's yaw joined the task ({', '.join(TASK_NAMES[kind])}); regenerate them "
+            "with 'drake-manifold humanoid demos'"
         )
 
 

@@ -5,15 +5,18 @@ Pure numpy: the Drake programs (:mod:`drake_manifold.humanoid.skills.programs`),
 (:mod:`drake_manifold.humanoid.planning.step_planner`) all take their task-space definitions from
 here, so the planner needs neither of the first two (docs/DESIGN.md §5.6).
 
-Task values live in the STANCE-sole frame (x forward, y left, z up; metres):
+Task values live in the STANCE-sole frame (x forward, y left, z up; metres, radians):
 
-- **swing** ``x = (px, py, pz)``: the swing sole's position;
-- **weight shift** ``x = (dx, dy, s)``: the other sole at ``(dx, dy)`` on the ground and
-  ``s`` (dimensionless) the CoM ground projection's progress from the other sole's centre
-  (``s = 0``) to the stance sole's (``s = 1``).
+- **swing** ``x = (px, py, pz, psi)``: the swing sole's position and its yaw ``psi`` (rad,
+  about the stance sole's z axis; 0 when the soles point the same way);
+- **weight shift** ``x = (dx, dy, psi, s)``: the other sole at ``(dx, dy)`` on the ground,
+  turned by ``psi``, and ``s`` (dimensionless) the CoM ground projection's progress from
+  the other sole's centre (``s = 0``) to the stance sole's (``s = 1``).
 
-Everything is defined for the LEFT stance (the right foot steps, so ``y < 0``); the right
-stance is its mirror image, ``y -> -y`` for both skills (:func:`mirror_task`).
+A **foothold** is ``(dx, dy, psi)``: where the other sole stands on the ground, relative to
+the stance sole. Everything is defined for the LEFT stance (the right foot steps, so
+``y < 0``); the right stance is its mirror image, ``y -> -y`` and ``psi -> -psi`` for both
+skills (:func:`mirror_task`).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from drake_manifold.errors import InputError, as_array
 from drake_manifold.skills.skill import TaskRegion
 
 __all__ = [
+    "FOOTHOLD_NAMES",
     "MAX_CLEARANCE",
     "MIN_CLEARANCE",
     "PHASES",
@@ -33,8 +37,13 @@ __all__ = [
     "STANCES",
     "SWING_APEX",
     "SWING_REGION_LEFT",
+    "TASK_NAMES",
     "WEIGHT_SHIFT_REGION_LEFT",
+    "YAW_INDEX",
+    "YAW_LENGTH_M",
     "check_stance",
+    "foothold_of",
+    "foothold_region",
     "mirror_goal",
     "mirror_region",
     "mirror_task",
@@ -51,23 +60,44 @@ __all__ = [
 PHASES: tuple[str, str] = ("weight_shift", "swing")
 #: The stance feet.
 STANCES: tuple[str, str] = ("left", "right")
+#: The task coordinates of each phase, in order.
+TASK_NAMES = {
+    "swing": ("swing_x", "swing_y", "swing_z", "swing_yaw"),
+    "weight_shift": ("dx", "dy", "yaw", "s"),
+}
+#: The coordinates of a foothold ``(dx, dy, psi)`` (m, m, rad).
+FOOTHOLD_NAMES = ("dx", "dy", "yaw")
+#: Where the yaw ``psi`` sits in each kind of task value (``"foothold"``: ``(dx, dy, psi)``).
+YAW_INDEX = {"swing": 3, "weight_shift": 2, "foothold": 2}
+#: The length (m) that turns a yaw into a distance where footholds are compared: the sole's
+#: half-length, so a yaw of ``psi`` rad counts as far as it moves the toe (``0.05 psi`` m).
+YAW_LENGTH_M = 0.05
 
 # --- regions of support (where the demos' goals were drawn) -------------------------------
-#: Swing, left stance (right foot swings), metres in the left-sole frame: step length
-#: dx in [-3, 3] cm (so steps of 0-6 cm between start and goal footholds), sole centres
-#: 7-9 cm apart laterally (the soles are 61 mm wide: the inner edges stay >= 9 mm apart),
-#: swing height z in [0, 3] cm. No turning (the swing sole is yaw-aligned).
-SWING_REGION_LEFT = TaskRegion(np.array([-0.03, -0.09, 0.0]), np.array([0.03, -0.07, 0.03]))
-#: Weight shift, left stance: the right sole at (dx, dy) (m) as for the swing, s in [0, 1].
-WEIGHT_SHIFT_REGION_LEFT = TaskRegion(np.array([-0.03, -0.09, 0.0]), np.array([0.03, -0.07, 1.0]))
+_DEG = np.pi / 180.0
+#: Swing, left stance (right foot swings), in the left-sole frame: step length
+#: dx in [-8, 8] cm (so steps of up to 16 cm between start and goal footholds), sole centres
+#: 8.5-13 cm apart laterally (the soles are 100 x 61 mm: turned by 20 degrees their inner
+#: corners stay >= 9 mm apart at the closest spacing), swing height z in [0, 3] cm, yaw
+#: psi in [-20, 20] degrees.
+SWING_REGION_LEFT = TaskRegion(
+    np.array([-0.08, -0.13, 0.0, -20.0 * _DEG]), np.array([0.08, -0.085, 0.03, 20.0 * _DEG])
+)
+#: Weight shift, left stance: the right sole at (dx, dy, psi) as for the swing, s in [0, 1].
+WEIGHT_SHIFT_REGION_LEFT = TaskRegion(
+    np.array([-0.08, -0.13, -20.0 * _DEG, 0.0]), np.array([0.08, -0.085, 20.0 * _DEG, 1.0])
+)
 _REGIONS_LEFT = {"swing": SWING_REGION_LEFT, "weight_shift": WEIGHT_SHIFT_REGION_LEFT}
 
 # --- reach (beyond it a goal is refused as unreachable) ------------------------------------
-#: Box (m, left-sole frame; y mirrored for the right stance) of other-sole positions the
-#: legs can reach: step length ``|dx|`` <= 10 cm, lateral distance 5-16 cm, swing height -5 mm to
-#: 8 cm. Goals inside it may still be infeasible; the skills report those as solver failures.
-REACH_LOWER_LEFT = np.array([-0.10, -0.16, -0.005])
-REACH_UPPER_LEFT = np.array([0.10, -0.05, 0.08])
+#: Box of other-sole footholds ``(dx, dy, psi)`` (m, m, rad; left-sole frame, y and psi
+#: mirrored for the right stance) the legs can reach: step length ``|dx|`` <= 14 cm, lateral
+#: distance 5-17 cm, yaw within 45 degrees. Goals inside it may still be infeasible; the
+#: skills report those as solver failures.
+REACH_LOWER_LEFT = np.array([-0.14, -0.17, -45.0 * _DEG])
+REACH_UPPER_LEFT = np.array([0.14, -0.05, 45.0 * _DEG])
+#: Range of the swing height (m) that counts as reachable.
+REACH_Z = (-0.005, 0.08)
 #: Range of the weight-shift fraction ``s`` that counts as reachable (dimensionless).
 REACH_S = (-0.5, 1.5)
 
@@ -88,36 +118,53 @@ def check_stance(stance: str) -> str:
     return stance
 
 
-def mirror_task(x: np.ndarray) -> np.ndarray:
-    """A copy of task values or footholds ``x`` (``(..., k)``, ``k >= 2``) with y -> -y: the
-    same goal for the other stance foot (swing and weight shift alike; ``s`` unchanged)."""
+def mirror_task(x: np.ndarray, kind: str) -> np.ndarray:
+    """A copy of task values or footholds ``x`` (``(..., k)``) of ``kind`` (``"swing"``,
+    ``"weight_shift"`` or ``"foothold"``) with ``y -> -y`` and ``psi -> -psi``: the same goal
+    for the other stance foot (``z`` and ``s`` unchanged)."""
+    if kind not in YAW_INDEX:
+        raise InputError(f"kind must be one of {tuple(YAW_INDEX)}, got {kind!r}")
     x = np.array(x, dtype=float)
     x[..., 1] *= -1.0
+    x[..., YAW_INDEX[kind]] *= -1.0
     return x
 
 
-def mirror_goal(x: np.ndarray) -> np.ndarray:
-    """A goal ``(3,)`` or goals ``(N, 3)`` of the other stance's skill: y -> -y (checked
-    input, :class:`InputError` for other shapes or NaN)."""
-    return mirror_task(as_array(x, "goal x", (3,), allow_batch=True))
+def mirror_goal(x: np.ndarray, kind: str) -> np.ndarray:
+    """A goal ``(4,)`` or goals ``(N, 4)`` of the other stance's ``kind`` skill: y and psi
+    negated (checked input, :class:`InputError` for other shapes or NaN)."""
+    return mirror_task(as_array(x, "goal x", (4,), allow_batch=True), kind)
 
 
-def mirror_region(region: TaskRegion) -> TaskRegion:
-    """The box ``region`` with its y axis mirrored (its bounds swap)."""
-    lo, hi = mirror_task(region.lower), mirror_task(region.upper)
+def mirror_region(region: TaskRegion, kind: str) -> TaskRegion:
+    """The box ``region`` of ``kind`` values with its y and yaw axes mirrored (their bounds
+    swap)."""
+    lo, hi = mirror_task(region.lower, kind), mirror_task(region.upper, kind)
     return TaskRegion(np.minimum(lo, hi), np.maximum(lo, hi))
 
 
-def region_for(region_left: TaskRegion, stance: str) -> TaskRegion:
-    """A left-stance region for ``stance``: itself for ``"left"``, mirrored for ``"right"``."""
-    return region_left if check_stance(stance) == "left" else mirror_region(region_left)
+def region_for(region_left: TaskRegion, stance: str, kind: str) -> TaskRegion:
+    """A left-stance region of ``kind`` values for ``stance``: itself for ``"left"``,
+    mirrored for ``"right"``."""
+    return region_left if check_stance(stance) == "left" else mirror_region(region_left, kind)
 
 
 def phase_region(phase: str, stance: str = "left") -> TaskRegion:
     """The region of support of ``phase`` (``"swing"`` or ``"weight_shift"``) for ``stance``."""
     if phase not in _REGIONS_LEFT:
         raise InputError(f"phase must be one of {PHASES}, got {phase!r}")
-    return region_for(_REGIONS_LEFT[phase], stance)
+    return region_for(_REGIONS_LEFT[phase], stance, phase)
+
+
+def foothold_of(x: np.ndarray, kind: str) -> np.ndarray:
+    """The foothold ``(dx, dy, psi)`` part of task values ``x`` (``(..., 4)``) of ``kind``."""
+    x = np.asarray(x, dtype=float)
+    return x[..., [0, 1, YAW_INDEX[kind]]]
+
+
+def foothold_region(region: TaskRegion, kind: str = "swing") -> TaskRegion:
+    """The box of footholds ``(dx, dy, psi)`` of a ``kind`` region of support."""
+    return TaskRegion(foothold_of(region.lower, kind), foothold_of(region.upper, kind))
 
 
 def smoothstep(t: np.ndarray) -> np.ndarray:
@@ -128,45 +175,55 @@ def smoothstep(t: np.ndarray) -> np.ndarray:
 
 
 def weight_shift_goals(start: np.ndarray, n_via: int, s_start: float = 0.0) -> np.ndarray:
-    """The weight shift's task line, ``(n_via, 3)``: ``(dx0, dy0, s)`` with the other sole
-    planted at ``start`` ``(2,)`` (m) and ``s = s_start + (1 - s_start) smoothstep(t)`` for
-    ``t`` uniform in [0, 1]: from ``s_start`` onto the stance foot (``s = 1``)."""
+    """The weight shift's task line, ``(n_via, 4)``: ``(dx0, dy0, psi0, s)`` with the other
+    sole planted at the foothold ``start`` ``(3,)`` (m, m, rad) and
+    ``s = s_start + (1 - s_start) smoothstep(t)`` for ``t`` uniform in [0, 1]: from
+    ``s_start`` onto the stance foot (``s = 1``)."""
     _check_n_via(n_via)
+    start = _foothold(start, "start")
     s = s_start + (1.0 - s_start) * smoothstep(np.linspace(0.0, 1.0, n_via))
-    return np.column_stack([np.full(n_via, start[0]), np.full(n_via, start[1]), s])
+    return np.column_stack([np.tile(start, (n_via, 1)), s])
 
 
 def swing_goals(
     start: np.ndarray, goal: np.ndarray, n_via: int, apex: float = SWING_APEX
 ) -> np.ndarray:
-    """The swing arc, ``(n_via, 3)`` (m): from lift-off at ``(start, 0)`` to touch-down at
-    ``(goal, 0)`` (footholds ``(2,)``), horizontal progress ``smoothstep(t)`` and height
-    ``apex sin(pi t)`` for ``t`` uniform in [0, 1]. Both ends are exactly the footholds on
-    the ground."""
+    """The swing arc, ``(n_via, 4)``: from lift-off at the foothold ``start`` to touch-down
+    at ``goal`` (``(3,)`` each: m, m, rad), position and yaw progressing along
+    ``smoothstep(t)`` and height ``apex sin(pi t)`` (m) for ``t`` uniform in [0, 1]. Both
+    ends are exactly the footholds on the ground."""
     _check_n_via(n_via)
+    start, goal = _foothold(start, "start"), _foothold(goal, "goal")
     t = np.linspace(0.0, 1.0, n_via)
     s = smoothstep(t)[:, None]
     # (1 - s) a + s b: exactly the footholds at both ends.
-    xy = (1.0 - s) * np.asarray(start, dtype=float)[None, :] + s * np.asarray(goal)[None, :]
+    moved = (1.0 - s) * start[None, :] + s * goal[None, :]
     z = apex * np.sin(np.pi * t)
     z[0] = z[-1] = 0.0
-    return np.column_stack([xy, z])
+    return np.column_stack([moved[:, :2], z, moved[:, 2]])
 
 
 def step_goal_paths(
     footholds: np.ndarray, n_via: int, apex: float = SWING_APEX
 ) -> dict[str, list[np.ndarray]]:
     """The goal paths of every step's phases, ``{"weight_shift": [...], "swing": [...]}``:
-    one ``(n_via, 3)`` array per step, for ``footholds`` ``(n_steps, 2, 2)`` (``[i, 0]`` the
-    start and ``[i, 1]`` the goal ``(dx, dy)`` of step ``i``, m, left-sole frame). The
-    weight shift starts at ``s = 0``."""
+    one ``(n_via, 4)`` array per step, for ``footholds`` ``(n_steps, 2, 3)`` (``[i, 0]`` the
+    start and ``[i, 1]`` the goal ``(dx, dy, psi)`` of step ``i``, m, m, rad, left-sole
+    frame). The weight shift starts at ``s = 0``."""
     footholds = np.asarray(footholds, dtype=float)
-    if footholds.ndim != 3 or footholds.shape[1:] != (2, 2):
-        raise InputError(f"footholds must have shape (n_steps, 2, 2), got {footholds.shape}")
+    if footholds.ndim != 3 or footholds.shape[1:] != (2, 3):
+        raise InputError(f"footholds must have shape (n_steps, 2, 3), got {footholds.shape}")
     return {
         "weight_shift": [weight_shift_goals(start, n_via) for start, _ in footholds],
         "swing": [swing_goals(start, goal, n_via, apex) for start, goal in footholds],
     }
+
+
+def _foothold(value: np.ndarray, what: str) -> np.ndarray:
+    value = np.asarray(value, dtype=float)
+    if value.shape != (3,):
+        raise InputError(f"{what} foothold must be (dx, dy, psi), shape (3,), got {value.shape}")
+    return value
 
 
 def _check_n_via(n_via: int) -> None:
