@@ -51,7 +51,7 @@ from drake_manifold.humanoid.skills.programs import (
     constraint_violations,
 )
 from drake_manifold.humanoid.skills.stepping import check_one_run, check_phase, generate_step_demos
-from drake_manifold.humanoid.skills.task_space import PHASES
+from drake_manifold.humanoid.skills.task_space import PHASES, YAW_LENGTH_M
 from drake_manifold.io.files import verify_file_set, write_file_set
 from drake_manifold.io.provenance import machine_load
 from drake_manifold.learning.graph import NeighbourhoodGraph
@@ -117,10 +117,12 @@ class HumanoidSettings:
         return cls(**known)
 
     def task_scale(self, kind: str) -> np.ndarray:
-        """Per-axis scale of the task values for the neighbourhood graph (to metres)."""
+        """Per-axis scale of the task values for the neighbourhood graph (to metres): the
+        yaw by :data:`~drake_manifold.humanoid.skills.task_space.YAW_LENGTH_M` per radian,
+        ``s`` by ``weight_shift_s_metres`` per unit."""
         if kind == "swing":
-            return np.ones(3)
-        return np.array([1.0, 1.0, self.weight_shift_s_metres])
+            return np.array([1.0, 1.0, 1.0, YAW_LENGTH_M])
+        return np.array([1.0, 1.0, YAW_LENGTH_M, self.weight_shift_s_metres])
 
 
 # --- demos --------------------------------------------------------------------------------
