@@ -18,6 +18,7 @@ from drake_manifold.cli._common import (
     print_wrote,
     report_files,
 )
+from drake_manifold.humanoid.skills import DEMO_STEPS, DEMO_VIA_POINTS
 from drake_manifold.utils import (
     check_dask_address,
     check_distinct_files,
@@ -53,8 +54,15 @@ def add_commands(commands) -> None:
 def add_demos(sub) -> None:
     """``humanoid demos``: optimal stepping demos of both phases."""
     demos = sub.add_parser("demos", help="optimal stepping demos (swing and weight shift)")
-    demos.add_argument("--steps", type=int, default=20, help="demonstrated steps")
-    demos.add_argument("--via", type=int, default=20, help="via points per phase")
+    demos.add_argument(
+        "--steps", type=int, default=DEMO_STEPS, help="demonstrated steps (%(default)s shipped)"
+    )
+    demos.add_argument(
+        "--via",
+        type=int,
+        default=DEMO_VIA_POINTS,
+        help="via points per phase (%(default)s shipped)",
+    )
     demos.add_argument("--out", type=Path, default=Path("out/humanoid"), help="output folder")
     add_workers(demos)
     demos.add_argument(

@@ -49,9 +49,15 @@ from drake_manifold.humanoid.skills.programs import (
     SwingSkill,
     WeightShiftSkill,
     constraint_violations,
+    wrap_angle,
 )
 from drake_manifold.humanoid.skills.stepping import check_one_run, check_phase, generate_step_demos
-from drake_manifold.humanoid.skills.task_space import PHASES, YAW_LENGTH_M
+from drake_manifold.humanoid.skills.task_space import (
+    DEMO_STEPS,
+    DEMO_VIA_POINTS,
+    PHASES,
+    YAW_LENGTH_M,
+)
 from drake_manifold.io.files import verify_file_set, write_file_set
 from drake_manifold.io.provenance import machine_load
 from drake_manifold.learning.graph import NeighbourhoodGraph
@@ -83,8 +89,8 @@ class HumanoidSettings:
     """
 
     seed: int = 0
-    n_steps: int = 20
-    n_via_demo: int = 20
+    n_steps: int = DEMO_STEPS
+    n_via_demo: int = DEMO_VIA_POINTS
     swing_k_neighbours: int = 6
     weight_shift_k_neighbours: int = 12
     weight_shift_s_metres: float = 0.2
@@ -371,12 +377,12 @@ def evaluate(
     paths = {
         "weight_shift_paths": np.zeros((trials, n, 19)),
         "swing_paths": np.zeros((trials, n, 19)),
-        "weight_shift_tasks": np.zeros((trials, n, 3)),
-        "swing_tasks": np.zeros((trials, n, 3)),
+        "weight_shift_tasks": np.zeros((trials, n, 4)),
+        "swing_tasks": np.zeros((trials, n, 4)),
         "weight_shift_optimal": np.zeros((trials, n, 19)),
         "swing_optimal": np.zeros((trials, n, 19)),
-        "start_footholds": np.zeros((trials, 2)),
-        "target_footholds": np.zeros((trials, 2)),
+        "start_footholds": np.zeros((trials, 3)),
+        "target_footholds": np.zeros((trials, 3)),
         "stance_right": np.zeros(trials, dtype=bool),
     }
     rows = []
@@ -410,7 +416,9 @@ def evaluate(
             paths[f"{name}_tasks"][k] = phase.task
             paths[f"{name}_optimal"][k] = result.optimal
         final = skills["swing", stance].task_map(plan.final_pose)
-        row["foothold_error_m"] = float(np.linalg.norm(final - [*query["target"], 0.0]))
+        target = query["target"]
+        row["foothold_error_m"] = float(np.linalg.norm(final[:3] - [target[0], target[1], 0.0]))
+        row["heading_error_deg"] = float(np.degrees(abs(wrap_angle(final[3] - target[2]))))
         row["swing_apex_m"] = float(plan.swing.task[:, 2].max())
         row["phase_gap_rad"] = float(
             np.max(np.abs(plan.weight_shift.path[-1] - plan.swing.path[0]))
@@ -475,6 +483,7 @@ def summarise(rows: list[dict], settings: HumanoidSettings, planner: StepPlanner
     report.update(
         foothold_error_m_max=float(max(r["foothold_error_m"] for r in rows)),
         foothold_error_m_mean=float(np.mean([r["foothold_error_m"] for r in rows])),
+        heading_error_deg_max=float(max(r["heading_error_deg"] for r in rows)),
         com_margin_m_min=float(min(m["com_support_margin_m_min"] for m in margins)),
         leg_distance_m_min=float(min(m["leg_distance_m_min"] for m in margins)),
         joint_limit_margin_rad_min=float(min(m["joint_limit_margin_rad_min"] for m in margins)),

@@ -43,6 +43,8 @@ from drake_manifold.humanoid.skills.programs import (
     constraint_violations,
 )
 from drake_manifold.humanoid.skills.task_space import (
+    DEMO_STEPS,
+    DEMO_VIA_POINTS,
     MIN_CLEARANCE,
     PHASES,
     SWING_APEX,
@@ -108,9 +110,9 @@ def solve_phase(kind: str, goals: np.ndarray, stance: str = "left") -> list[Opti
 
 # --- the demos -------------------------------------------------------------------------------
 def generate_step_demos(
-    n_steps: int = 20,
+    n_steps: int = DEMO_STEPS,
     seed: int = 0,
-    n_via: int = 20,
+    n_via: int = DEMO_VIA_POINTS,
     workers: int = 1,
     dask_scheduler=None,
     progress: bool = True,  # noqa: A002 - the documented keyword

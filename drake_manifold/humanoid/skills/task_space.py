@@ -27,6 +27,8 @@ from drake_manifold.errors import InputError, as_array
 from drake_manifold.skills.skill import TaskRegion
 
 __all__ = [
+    "DEMO_STEPS",
+    "DEMO_VIA_POINTS",
     "FOOTHOLD_NAMES",
     "MAX_CLEARANCE",
     "MIN_CLEARANCE",
@@ -34,6 +36,7 @@ __all__ = [
     "REACH_LOWER_LEFT",
     "REACH_S",
     "REACH_UPPER_LEFT",
+    "REACH_Z",
     "STANCES",
     "SWING_APEX",
     "SWING_REGION_LEFT",
@@ -102,6 +105,13 @@ REACH_UPPER_LEFT = np.array([0.14, -0.05, 45.0 * _DEG])
 REACH_Z = (-0.005, 0.08)
 #: Range of the weight-shift fraction ``s`` that counts as reachable (dimensionless).
 REACH_S = (-0.5, 1.5)
+
+# --- the shipped demos ---------------------------------------------------------------------
+#: Random steps of the shipped demos (and the default of every demo generator): at d = 4
+#: over the region above, the count the planner's accuracy needs (docs/DESIGN.md §4.6).
+DEMO_STEPS = 100
+#: Via points per phase of the shipped demos.
+DEMO_VIA_POINTS = 12
 
 # --- the swing arc ---------------------------------------------------------------------------
 #: Apex (m) of the demos' swing arc above the ground: 2.2 cm.
