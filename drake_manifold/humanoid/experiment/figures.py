@@ -47,8 +47,8 @@ PHASE_KEYS = ("swing", "weight_shift")
 
 
 def _swing_paths(demos: DemoSet) -> list[np.ndarray]:
-    """Task values ``(n, 3)`` of each demonstrated swing, in cm."""
-    return [CM * demos.x[demos.trajectory == t] for t in np.unique(demos.trajectory)]
+    """Swing-sole positions ``(n, 3)`` of each demonstrated swing, in cm (the yaw left out)."""
+    return [CM * demos.x[demos.trajectory == t, :3] for t in np.unique(demos.trajectory)]
 
 
 def _draw_paths_3d(ax, paths: list[np.ndarray], title: str, mirror: bool = False) -> None:
@@ -92,10 +92,11 @@ def draw_fig3(
         else:
             edges = neighbourhood_graph(demos[kind], kind, settings).edges
         x = demos[kind].x
+        # Three of the four task coordinates (the yaw left out).
         if kind == "swing":
-            points, labels = CM * x, ("x [cm]", "y [cm]", "z [cm]")
+            points, labels = CM * x[:, :3], ("x [cm]", "y [cm]", "z [cm]")
         else:
-            points = np.column_stack([CM * x[:, :2], x[:, 2]])
+            points = np.column_stack([CM * x[:, :2], x[:, 3]])
             labels = ("dx [cm]", "dy [cm]", "s")
         _draw_graph_3d(ax, points, edges, labels, f"{title}\n{len(edges)} pairs")
     fig.suptitle(
@@ -115,8 +116,9 @@ def draw_fig4(out: Path, report: dict, paths: dict[str, np.ndarray], max_paths: 
     ax_d = fig.add_subplot(1, 4, 4)
     right = np.asarray(paths["stance_right"], dtype=bool)
     tasks = np.asarray(paths["swing_tasks"])
-    left_swings = [CM * t for t in tasks[right][:max_paths]]  # right stance: left leg swings
-    right_swings = [CM * t for t in tasks[~right][:max_paths]]
+    # Right stance: the left leg swings. Positions only (the yaw left out).
+    left_swings = [CM * t[:, :3] for t in tasks[right][:max_paths]]
+    right_swings = [CM * t[:, :3] for t in tasks[~right][:max_paths]]
     _draw_paths_3d(ax_a, right_swings, "(a) Planned right-leg swings (left stance)")
     _draw_paths_3d(ax_b, left_swings, "(b) Planned left-leg swings (right stance)")
     means = [report["swing_rmse_deg_mean"], report["weight_shift_rmse_deg_mean"]]
