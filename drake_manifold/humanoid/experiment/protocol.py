@@ -56,6 +56,7 @@ from drake_manifold.humanoid.skills.task_space import (
     DEMO_STEPS,
     DEMO_VIA_POINTS,
     PHASES,
+    TASK_NAMES,
     YAW_LENGTH_M,
 )
 from drake_manifold.io.files import verify_file_set, write_file_set
@@ -305,6 +306,8 @@ def load_models(folder: str | Path) -> dict[str, SkillManifold]:
         kind: SkillManifold.load(folder / DEFAULT_MODEL_FILES[kind], f"{kind}_left_stance")
         for kind in PHASES
     }
+    for kind, manifold in models.items():
+        check_phase_manifold(manifold, kind, folder / DEFAULT_MODEL_FILES[kind])
     runs = {k: (m.metadata.get("demos") or {}).get("run_id") for k, m in models.items()}
     if runs["swing"] != runs["weight_shift"]:
         raise DataFileError(
@@ -313,6 +316,19 @@ def load_models(folder: str | Path) -> dict[str, SkillManifold]:
             "'humanoid learn'"
         )
     return models
+
+
+def check_phase_manifold(manifold: SkillManifold, kind: str, source: str | Path) -> None:
+    """Raise :class:`DataFileError` naming ``source`` unless ``manifold`` has the ``kind``
+    phase's task coordinates (a manifold learnt before the sole's yaw joined the task has
+    three)."""
+    names = TASK_NAMES[kind]
+    if manifold.region.dim != len(names):
+        raise DataFileError(
+            f"{source}: a {kind} manifold with {manifold.region.dim} task coordinates, learnt "
+            f"before the sole's yaw joined the task ({', '.join(names)}); relearn it with "
+            "'drake-manifold humanoid learn'"
+        )
 
 
 # --- evaluation ---------------------------------------------------------------------------

@@ -150,6 +150,12 @@ def load_sensitivities(
     if kind not in PHASES:
         raise InputError(f"phase must be one of {PHASES}, got {kind!r}")
     arrays, meta = load_npz(path, SENSITIVITY_KIND, SENSITIVITY_VERSION)
+    if meta.get("format_version") != SENSITIVITY_VERSION:
+        raise DataFileError(
+            f"{path}: sensitivities of format {meta.get('format_version')}, made for the "
+            "3-D stepping tasks before the sole's yaw joined them; regenerate them with "
+            "'drake-manifold humanoid sensitivities'"
+        )
     require_arrays(path, arrays, ["G", "asymmetry"])
     if meta.get("phase") != kind:
         raise DataFileError(
