@@ -119,20 +119,57 @@ def test_support_and_capture_foothold():
     box = (np.array([-0.03, -0.09]), np.array([0.03, -0.07]))
     planned = np.array([0.01, -0.08])
     # Inside the stance sole: keep the plan. Ahead: step forward, within the learnt range.
-    np.testing.assert_allclose(capture_foothold([0.0, 0.0], planned, box), planned)
-    np.testing.assert_allclose(capture_foothold([0.065, 0.0], planned, box), [0.025, -0.08])
-    np.testing.assert_allclose(capture_foothold([0.2, 0.0], planned, box), [0.03, -0.08])
+    # A planned foothold of positions alone has the soles parallel (yaw 0).
+    np.testing.assert_allclose(capture_foothold([0.0, 0.0], planned, box), [*planned, 0.0])
+    np.testing.assert_allclose(capture_foothold([0.065, 0.0], planned, box), [0.025, -0.08, 0])
+    np.testing.assert_allclose(capture_foothold([0.2, 0.0], planned, box), [0.03, -0.08, 0])
     # Towards the swing side: wider; away from it: the plan's width (no crossing).
-    np.testing.assert_allclose(capture_foothold([0.0, -0.05], planned, box), [0.01, -0.09])
-    np.testing.assert_allclose(capture_foothold([0.0, 0.05], planned, box), planned)
+    np.testing.assert_allclose(capture_foothold([0.0, -0.05], planned, box), [0.01, -0.09, 0])
+    np.testing.assert_allclose(capture_foothold([0.0, 0.05], planned, box), [*planned, 0.0])
     # Between the stance sole and the planned foothold: landing as planned holds it.
     assert double_support_holds([0.0, -0.04], planned)
     assert not double_support_holds([0.08, 0.0], planned)
     assert not double_support_holds([0.0, 0.05], planned)  # past the stance sole's edge
     # From 1 cm inside the sole's edges the excess counts (the planner's default trigger).
     np.testing.assert_allclose(
-        capture_foothold([0.0, -0.03], planned, box, inset=0.01), [0.01, -0.0895]
+        capture_foothold([0.0, -0.03], planned, box, inset=0.01), [0.01, -0.0895, 0.0]
     )
+
+
+def test_a_capture_step_keeps_the_planned_heading_within_the_learnt_yaws():
+    """A pushed robot that planned a turned step moves the foothold toward the capture
+    point and keeps the heading, clipped to the learnt yaw range."""
+    box = (np.array([-0.03, -0.09, -0.2]), np.array([0.03, -0.07, 0.2]))
+    turned = np.array([0.01, -0.08, 0.15])
+    np.testing.assert_allclose(capture_foothold([0.065, 0.0], turned, box), [0.025, -0.08, 0.15])
+    np.testing.assert_allclose(
+        capture_foothold([0.065, 0.0], [0.01, -0.08, 0.5], box), [0.025, -0.08, 0.2]
+    )
+    np.testing.assert_allclose(
+        capture_foothold([0.0, 0.0], [0.01, -0.08, -0.5], box), [0.01, -0.08, -0.2]
+    )
+    with pytest.raises(InputError, match="planned foothold"):
+        capture_foothold([0.0, 0.0], [0.01, -0.08, 0.0, 1.0], box)
+    with pytest.raises(InputError, match="yaw range"):
+        capture_foothold([0.0, 0.0], turned, (box[0], np.array([0.03, -0.07, -0.3])))
+
+
+def test_a_turned_touch_down_holds_what_its_turned_sole_covers():
+    """The double support of a turned swing sole is the hull of its turned outline: a
+    capture point just beyond the parallel sole's toe but under the turned sole's corner
+    is held, and one beside the parallel sole's toe, uncovered once it turns, is not."""
+    from drake_manifold.humanoid.planning.reactive import CONTACT_HALF_EXTENTS as H
+
+    f = np.array([0.0, -0.08])
+    psi = 0.3
+    c, s = np.cos(psi), np.sin(psi)
+    corner = f + np.array([[c, -s], [s, c]]) @ (H * [1, -1])  # the turned front-right corner
+    assert corner[0] > H[0]  # ahead of both parallel soles' toes
+    beyond = corner - np.array([0.001, 0.0])
+    assert double_support_holds(beyond, [*f, psi])
+    assert not double_support_holds(beyond, f)
+    toe = f + np.array([H[0] - 0.001, -H[1] + 0.001])  # the parallel sole's outer toe corner
+    assert double_support_holds(toe, f) and not double_support_holds(toe, [*f, psi])
 
 
 def test_reactive_replans_stay_on_the_manifold_without_the_optimiser(planner, no_optimiser):

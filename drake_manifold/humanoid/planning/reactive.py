@@ -6,10 +6,10 @@ re-planned on the learnt manifold from a measured pose.
 - :func:`support_box` / :func:`outside_support`: the support region of a phase in the
   stance-sole frame (the stance sole alone in the swing, the box around both soles in the
   weight shift) and how far a point lies outside it.
-- :func:`capture_foothold`: the foothold within the learnt range nearest the capture point
-  (the one that best restores balance: a support that contains the capture point stops the
-  motion), keeping the lateral spacing of the planned one when the capture point is
-  between the feet.
+- :func:`capture_foothold`: the foothold ``(dx, dy, psi)`` within the learnt range nearest
+  the capture point (the one that best restores balance: a support that contains the
+  capture point stops the motion), keeping the lateral spacing of the planned one when the
+  capture point is between the feet, and its heading.
 - :data:`CONTACT_HALF_EXTENTS` and :func:`as_box`: one sole's contact rectangle and a
   checked ``(lower, upper)`` box, for the capture analysis
   (:mod:`~drake_manifold.humanoid.experiment.capturability`).
@@ -40,7 +40,7 @@ from drake_manifold.humanoid.robot.model import (
     SOLE_WIDTH,
     mirror_pose,
 )
-from drake_manifold.humanoid.skills.task_space import smoothstep
+from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M, smoothstep
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
@@ -51,14 +51,18 @@ __all__ = [
     "SwingReplan",
     "WeightShiftReplan",
     "as_box",
+    "as_foothold",
     "capture_foothold",
     "capture_point",
     "capturing_foothold",
     "double_support_holds",
+    "foothold_distance",
     "outside_support",
     "replan_swing",
     "replan_weight_shift",
     "support_box",
+    "turned_half_extents",
+    "yaw_range",
 ]
 
 #: Gravity (m/s^2).
@@ -110,32 +114,54 @@ def outside_support(point: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> fl
     return -float(np.min(np.concatenate([p - lower, upper - p])))
 
 
+def turned_half_extents(yaw: float = 0.0) -> np.ndarray:
+    """Half extents ``(2,)`` (m) of the largest axis-aligned rectangle, centred and with the
+    contact rectangle's proportions, inside a sole's contact rectangle
+    (:data:`CONTACT_HALF_EXTENTS`) turned by ``yaw`` (rad) about its centre: the support a
+    turned sole surely offers in the stance-sole frame (the contact rectangle itself at
+    ``yaw = 0``; smaller, never larger, when turned).
+
+    Its corner ``k (a, b)`` lies in the turned rectangle when ``k (a c + b s) <= a`` and
+    ``k (a s + b c) <= b`` (``c = cos|yaw|``, ``s = sin|yaw|``)."""
+    if not np.isfinite(yaw):
+        raise InputError(f"the sole's yaw must be finite, got {yaw}")
+    a, b = CONTACT_HALF_EXTENTS
+    c, s = abs(np.cos(yaw)), abs(np.sin(yaw))
+    k = min(1.0, a / (a * c + b * s), b / (a * s + b * c))
+    return k * CONTACT_HALF_EXTENTS
+
+
 def capturing_foothold(
     cp: np.ndarray,
     planned: np.ndarray,
     within: tuple[np.ndarray, np.ndarray] | None = None,
     samples: int = 2001,
+    yaw: float = 0.0,
 ) -> np.ndarray | None:
-    """The swing sole's centre ``(2,)`` (m) nearest ``planned`` (``(2,)``), inside the box
-    ``within`` (``(lower, upper)``; None: anywhere), at which the double support after
+    """The swing sole's centre ``(2,)`` (m) nearest ``planned`` (``(2,)``, or a foothold
+    ``(3,)`` whose position is used), inside the box ``within`` (``(lower, upper)``, its
+    first two entries the position box; None: anywhere), at which the double support after
     touch-down contains the capture point ``cp`` (``(2,)``); None when no such foothold is
     inside ``within``.
 
     The double support is the convex hull of the stance sole's contact rectangle (at the
-    origin) and the swing sole's (at the foothold ``f``), both axis-aligned. ``cp`` lies in
-    it when ``cp = (1 - lam) a + lam b`` for some ``lam`` in ``[0, 1]``, ``a`` in the stance
+    origin) and the swing sole's (at the foothold ``f``, turned by ``yaw`` rad: its
+    axis-aligned inner rectangle :func:`turned_half_extents`, so a foothold found holds the
+    capture point, and at ``yaw = 0`` exactly the sole's). ``cp`` lies in it when
+    ``cp = (1 - lam) a + lam b`` for some ``lam`` in ``[0, 1]``, ``a`` in the stance
     rectangle and ``b`` in the swing one. For a fixed ``lam > 0`` that leaves a box of
-    feasible ``f`` per axis, ``[(cp - (1 - lam) h) / lam - h, (cp + (1 - lam) h) / lam + h]``
-    (``h`` the half extents); the nearest ``f`` over ``samples`` values of ``lam`` is
-    returned (``lam = 1``: the swing sole alone holds ``cp``).
+    feasible ``f`` per axis, ``[(cp - (1 - lam) h) / lam - g, (cp + (1 - lam) h) / lam + g]``
+    (``h``, ``g`` the stance and swing half extents); the nearest ``f`` over ``samples``
+    values of ``lam`` is returned (``lam = 1``: the swing sole alone holds ``cp``).
     """
     cp = as_array(cp, "capture point", (2,))
-    planned = as_array(planned, "planned foothold", (2,))
+    planned = _position(planned, "planned foothold")
     if int(samples) < 2:
         raise InputError(f"samples must be >= 2, got {samples}")
+    h, g = CONTACT_HALF_EXTENTS, turned_half_extents(yaw)
     lam = np.linspace(1.0, 0.0, int(samples), endpoint=False)[:, None]
-    lower = (cp - (1.0 - lam) * CONTACT_HALF_EXTENTS) / lam - CONTACT_HALF_EXTENTS
-    upper = (cp + (1.0 - lam) * CONTACT_HALF_EXTENTS) / lam + CONTACT_HALF_EXTENTS
+    lower = (cp - (1.0 - lam) * h) / lam - g
+    upper = (cp + (1.0 - lam) * h) / lam + g
     if within is not None:
         box_lower, box_upper = as_box(within, "within")
         lower, upper = np.maximum(lower, box_lower), np.minimum(upper, box_upper)
@@ -147,16 +173,62 @@ def capturing_foothold(
 
 
 def double_support_holds(cp: np.ndarray, foothold: np.ndarray) -> bool:
-    """Whether the double support with the swing sole at ``foothold`` (``(2,)``, m) holds
-    the capture point ``cp`` (``(2,)``): the foothold itself is capturing."""
-    held = capturing_foothold(cp, foothold)
-    return bool(held is not None and np.allclose(held, foothold, rtol=0.0, atol=1e-12))
+    """Whether the double support with the swing sole at ``foothold`` (``(2,)`` m, or
+    ``(3,)`` ``(dx, dy, psi)``: turned by ``psi`` rad) holds the capture point ``cp``
+    (``(2,)``, m): ``cp`` inside the convex hull of both soles' contact rectangles (the
+    stance one at the origin, the swing one turned about its centre), to 1e-12 m."""
+    cp = as_array(cp, "capture point", (2,))
+    f = as_foothold(foothold, "foothold")
+    corners = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * CONTACT_HALF_EXTENTS
+    c, s = np.cos(f[2]), np.sin(f[2])
+    turned = f[:2] + corners @ np.array([[c, s], [-s, c]])
+    hull = _convex_hull(np.vstack([corners, turned]))
+    edges = np.roll(hull, -1, axis=0) - hull
+    to_cp = cp - hull
+    # Counter-clockwise hull: cp is inside when it is left of (or on) every edge.
+    cross = edges[:, 0] * to_cp[:, 1] - edges[:, 1] * to_cp[:, 0]
+    lengths = np.linalg.norm(edges, axis=1)
+    return bool(np.all(cross >= -1e-12 * lengths))
+
+
+def _convex_hull(points: np.ndarray) -> np.ndarray:
+    """The convex hull ``(k, 2)`` of ``points`` ``(n, 2)``, counter-clockwise (monotone
+    chain; collinear points dropped)."""
+    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
+
+    def half(seq):
+        out: list[tuple[float, float]] = []
+        for p in seq:
+            while len(out) >= 2:
+                (ax, ay), (bx, by) = out[-2], out[-1]
+                if (bx - ax) * (p[1] - ay) - (by - ay) * (p[0] - ax) > 0.0:
+                    break
+                out.pop()
+            out.append(p)
+        return out[:-1]
+
+    return np.array(half(pts) + half(pts[::-1]))
+
+
+def as_foothold(foothold: np.ndarray, what: str) -> np.ndarray:
+    """``foothold`` as a ``(3,)`` ``(dx, dy, psi)`` (m, m, rad): a ``(2,)`` position gets
+    ``psi = 0`` (soles parallel); :class:`~drake_manifold.errors.InputError` naming ``what``
+    for other shapes or NaN."""
+    f = np.asarray(foothold, dtype=float).reshape(-1)
+    if f.shape == (2,):
+        f = np.append(f, 0.0)
+    return as_array(f, what, (3,))
+
+
+def _position(foothold: np.ndarray, what: str) -> np.ndarray:
+    """The position ``(2,)`` of a ``(2,)`` or ``(3,)`` foothold (checked)."""
+    return as_foothold(foothold, what)[:2]
 
 
 def as_box(box, name: str) -> tuple[np.ndarray, np.ndarray]:
     """``box`` as a ``(lower, upper)`` pair of ``(2,)`` arrays (m; the first two entries of
-    each bound), ``lower <= upper``; :class:`~drake_manifold.errors.InputError` naming
-    ``name`` otherwise."""
+    each bound: the position part of a foothold box), ``lower <= upper``;
+    :class:`~drake_manifold.errors.InputError` naming ``name`` otherwise."""
     try:
         lower, upper = (np.asarray(b, dtype=float).reshape(-1)[:2] for b in box)
     except (TypeError, ValueError):
@@ -166,6 +238,18 @@ def as_box(box, name: str) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
+def yaw_range(box) -> tuple[float, float]:
+    """The yaw bounds ``(lower, upper)`` (rad) of a foothold box ``(lower, upper)`` of
+    ``(3,)`` ``(dx, dy, psi)``; ``(0, 0)`` for a box of positions ``(2,)`` alone (soles
+    parallel). :class:`~drake_manifold.errors.InputError` when ``lower > upper``."""
+    lower, upper = (np.asarray(b, dtype=float).reshape(-1) for b in box)
+    if lower.size < 3 or upper.size < 3:
+        return 0.0, 0.0
+    if not (np.isfinite(lower[2]) and np.isfinite(upper[2]) and lower[2] <= upper[2]):
+        raise InputError(f"the yaw range must be finite with lower <= upper, got {box}")
+    return float(lower[2]), float(upper[2])
+
+
 def capture_foothold(
     cp: np.ndarray,
     planned: np.ndarray,
@@ -173,27 +257,45 @@ def capture_foothold(
     gain: float = 1.0,
     inset: float = 0.0,
 ) -> np.ndarray:
-    """The foothold ``(2,)`` (m, stance-sole frame) within the learnt range ``box`` that best
-    restores balance for the capture point ``cp`` ``(2,)``.
+    """The foothold ``(3,)`` ``(dx, dy, psi)`` (m, m, rad, stance-sole frame) within the
+    learnt range ``box`` (``(lower, upper)`` of ``(3,)`` footholds, or of ``(2,)``
+    positions: yaw 0) that best restores balance for the capture point ``cp`` ``(2,)``;
+    ``planned`` is the planned foothold (``(3,)``, or ``(2,)``: yaw 0).
 
-    The swing sole's centre goes where the capture point is, moved from the planned
-    foothold by ``gain`` times the capture point's excess beyond the stance sole in each
-    axis (so a capture point still within the stance sole's span in an axis keeps the
+    Position: the swing sole's centre goes where the capture point is, moved from the
+    planned foothold by ``gain`` times the capture point's excess beyond the stance sole in
+    each axis (so a capture point still within the stance sole's span in an axis keeps the
     planned coordinate: a lateral push does not shorten the step, a sagittal one does not
     narrow it), then clipped to the learnt range. ``inset`` (m) shrinks the stance sole's
     span first (the capture point's excess counts from that far inside the sole's edges).
+
+    Heading: the planned one, clipped to the learnt yaw range. The capture point fixes
+    where the sole's centre must go, not how it is turned; the footsteps after this one are
+    laid out from the planned heading, and a turn changes the support only through the
+    sole's turned outline (its corners move by a few millimetres at the learnt yaws), so
+    the heading stays as planned.
     """
     cp = as_array(cp, "capture point", (2,))
-    planned = as_array(planned, "planned foothold", (2,))
-    lower, upper = (np.asarray(b, dtype=float)[:2] for b in box)
+    planned = as_foothold(planned, "planned foothold")
+    lower, upper = as_box(box, "the learnt range")
+    yaw_lo, yaw_hi = yaw_range(box)
     half = np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2.0 - float(inset)
     excess = np.maximum(cp - half, 0.0) + np.minimum(cp + half, 0.0)
     # Laterally the swing foot is on one side: only an excess towards it moves the step
     # (the other side is the stance foot's own; crossing the legs is outside the range).
     if excess[1] * planned[1] < 0.0:
         excess[1] = 0.0
-    target = planned + gain * excess
-    return np.clip(target, lower, upper)
+    target = np.clip(planned[:2] + gain * excess, lower, upper)
+    return np.array([target[0], target[1], np.clip(planned[2], yaw_lo, yaw_hi)])
+
+
+def foothold_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance (m) between two footholds (``(2,)`` or ``(3,)``; a ``(2,)`` one has yaw 0),
+    the yaw difference counted as
+    :data:`~drake_manifold.humanoid.skills.task_space.YAW_LENGTH_M` per radian."""
+    d = as_foothold(a, "foothold") - as_foothold(b, "foothold")
+    d[2] *= YAW_LENGTH_M
+    return float(np.linalg.norm(d))
 
 
 @dataclass

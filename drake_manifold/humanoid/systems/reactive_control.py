@@ -35,8 +35,10 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.humanoid.planning.reactive import (
+    as_foothold,
     capture_foothold,
     double_support_holds,
+    foothold_distance,
     outside_support,
     replan_swing,
     replan_weight_shift,
@@ -69,7 +71,9 @@ DEFAULT_DEVIATION_THRESHOLD_RAD = 0.02
 DEFAULT_CAPTURE_MARGIN_M = 0.01
 #: Longest rest of a swing after a capture-point re-plan (s): land soon, on the new foothold.
 DEFAULT_CAPTURE_SWING_S = 0.35
-#: A capture-point foothold this close to the current target (m) is not a new target.
+#: A capture-point foothold this close to the current target (m; the yaw counted as
+#: :data:`~drake_manifold.humanoid.skills.task_space.YAW_LENGTH_M` per radian) is not a new
+#: target.
 CAPTURE_TARGET_TOL_M = 0.005
 #: Shortest time between two deviation re-plans (s): the servos need a moment to follow.
 REPLAN_COOLDOWN_S = 0.1
@@ -157,29 +161,32 @@ class ReactiveController:
 
     # --- the learnt range ---------------------------------------------------------------
     def learnt_box(self, stance: str) -> tuple[np.ndarray, np.ndarray]:
-        """``(lower, upper)`` ``(2,)`` (m, ``stance``-sole frame) of the learnt footholds."""
+        """``(lower, upper)`` ``(3,)`` (m, m, rad, ``stance``-sole frame) of the learnt
+        footholds ``(dx, dy, psi)``; a planner whose range has positions alone has yaw 0."""
         box = self._planner.footholds_range(stance)
         lower, upper = (box.lower, box.upper) if hasattr(box, "lower") else box
-        return np.asarray(lower, dtype=float)[:2], np.asarray(upper, dtype=float)[:2]
+        return as_foothold(lower, "learnt range"), as_foothold(upper, "learnt range")
 
     def clip_to_learnt_range(self, target: np.ndarray, stance: str) -> np.ndarray:
-        """The foothold nearest ``target`` ``(2,)`` (m) inside :meth:`learnt_box`."""
+        """The foothold ``(3,)`` nearest ``target`` (``(3,)`` ``(dx, dy, psi)``, or ``(2,)``:
+        yaw 0; m, m, rad) inside :meth:`learnt_box`."""
         lower, upper = self.learnt_box(stance)
-        return np.clip(np.asarray(target, dtype=float), lower, upper)
+        return np.clip(as_foothold(target, "target"), lower, upper)
 
     def boundary_target(
         self, t: float, step: int, target: np.ndarray, stance: str
     ) -> tuple[np.ndarray, ReplanRecord | None]:
-        """Step ``step``'s target ``(2,)`` (m, measured stance-sole frame) at its start
+        """Step ``step``'s target ``(3,)`` (m, m, rad, measured stance-sole frame; a ``(2,)``
+        one has yaw 0) at its start
         ``t`` (s): after a reactive foothold the world targets may lie outside the learnt
         range from where the robot stands, so the nearest foothold inside it is taken.
         Returns ``(target, record)``, the record None when the target stays."""
         clipped = self.clip_to_learnt_range(target, stance)
-        if np.linalg.norm(clipped - target) <= 1e-9:
+        if foothold_distance(clipped, target) <= 1e-9:
             return target, None
         record = ReplanRecord(
             t, step, "boundary", ("target_out_of_range",), 0.0, None, 0.0,
-            target.copy(), clipped, 0.0, 0.0, 0.0,
+            as_foothold(target, "target"), clipped, 0.0, 0.0, 0.0,
         )  # fmt: skip
         return clipped, record
 
@@ -218,8 +225,9 @@ class ReactiveController:
             other_sole: ``(2,)`` the other sole's measured centre (m, stance-sole frame).
 
         A capture point ``capture_margin`` outside the phase's support moves the target to
-        :func:`~drake_manifold.humanoid.planning.reactive.capture_foothold` (unless in the
-        swing the planned touch-down's double support holds it, or the move is within
+        :func:`~drake_manifold.humanoid.planning.reactive.capture_foothold` (``(3,)``: the
+        position toward the capture point, the planned heading; unless in the swing the
+        planned touch-down's double support holds it, or the move is within
         :data:`CAPTURE_TARGET_TOL_M`); a deviation above ``deviation_threshold`` at least
         :data:`REPLAN_COOLDOWN_S` after the last re-plan re-plans toward the same target.
         A re-plan the manifold cannot carry keeps the current plan.
@@ -240,7 +248,7 @@ class ReactiveController:
                 self.learnt_box(stance),
                 inset=max(-self.capture_margin, 0.0),
             )
-            if np.linalg.norm(candidate - current.target) > CAPTURE_TARGET_TOL_M:
+            if foothold_distance(candidate, current.target) > CAPTURE_TARGET_TOL_M:
                 reasons.append("capture_point")
                 target = candidate
         last = current.replans[-1].time_s if current.replans else -np.inf
@@ -270,7 +278,8 @@ class ReactiveController:
         reasons: list[str],
     ) -> PlannerState:
         """The rest of the phase re-planned from the measured pose's projection onto the
-        learnt manifold, toward ``target`` ``(2,)`` (m, stance-sole frame), recorded with
+        learnt manifold, toward ``target`` ``(3,)`` ``(dx, dy, psi)`` (m, m, rad,
+        stance-sole frame), recorded with
         ``reasons`` (the record's measurements left at zero for :meth:`react`).
 
         In the weight shift a new target re-plans the whole rest of the step; the same
@@ -281,7 +290,7 @@ class ReactiveController:
         stance = current.stance
         t_ws = current.step_start + self.weight_shift_duration
         start = time.perf_counter()
-        if phase == "weight_shift" and np.linalg.norm(target - current.target) > 1e-9:
+        if phase == "weight_shift" and foothold_distance(target, current.target) > 1e-9:
             # A new foothold: the whole rest of the step, from the projection.
             foothold, s = self._weight_shift_task(q_measured, stance)
             q_projected = np.asarray(
@@ -314,7 +323,7 @@ class ReactiveController:
         offset, offset_end = self.offsets(traj, stance, t, t_ws)
         record = ReplanRecord(
             t, current.step, phase, tuple(reasons), 0.0, None, 0.0,
-            np.asarray(current.target, dtype=float).copy(), np.asarray(target, dtype=float),
+            as_foothold(current.target, "target"), as_foothold(target, "target"),
             projection, elapsed, float(remaining),
         )  # fmt: skip
         return replace(
