@@ -23,6 +23,10 @@ push each planner survives. This module says why, and what a stepping planner co
 - :func:`push_capturability`: for each cell of a push table, pushes of ``factor`` times
   the per-step planner's survived impulse, measured and classified for each touch-down
   delay after the push.
+- :func:`push_capture_limits` (:func:`capture_limit`, :func:`touchdown_delay`): per cell
+  (phase x direction), the largest push impulse that one capture step inside the learnt
+  region (footholds ``(dx, dy, psi)``) captures, touching down when the reactive planner's
+  capture step would.
 
 Frames and units: the stance-sole frame of the pushed step (x forward, y left), left
 stance (a right stance is mirrored), metres, seconds, newton seconds. See
@@ -33,7 +37,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -46,7 +50,9 @@ from drake_manifold.humanoid.planning.reactive import (
     as_box,
     capturing_foothold,
     support_box,
+    yaw_range,
 )
+from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M
 from drake_manifold.humanoid.systems.disturbances import Push
 from drake_manifold.io.files import write_json
 from drake_manifold.io.provenance import software_versions
@@ -57,15 +63,19 @@ if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
 __all__ = [
+    "CAPTURED",
     "VERDICTS",
     "PushMeasurement",
+    "capture_limit",
     "capturing_foothold",
     "diverged_capture_point",
     "foothold_verdict",
     "format_capturability",
     "measure_push",
     "push_capturability",
+    "push_capture_limits",
     "to_stance_frame",
+    "touchdown_delay",
     "touchdown_reach",
 ]
 
@@ -95,14 +105,17 @@ def foothold_verdict(
     omega: float,
     delay: float,
     swing_down: bool = False,
+    yaw: float = 0.0,
 ) -> tuple[str, np.ndarray | None]:
     """Where a capture step for the capture point ``cp`` (``(2,)``, m, left stance: the
     swing sole at y < 0) outside the present support must land: ``(verdict, foothold)``.
 
-    "learnt range" / "reach": the nearest capturing foothold (:func:`capturing_foothold`)
-    of the swing foot inside the ``learnt`` range, else inside the ``reach`` box (both
-    ``(lower, upper)``, m; the reach is the box :func:`touchdown_reach` probed along its
-    axes). "beyond one step": neither holds one.
+    "learnt range" / "reach": the nearest capturing foothold (:func:`capturing_foothold`,
+    position ``(2,)``) of the swing foot inside the ``learnt`` range, the sole turned by
+    ``yaw`` (rad, a heading within the learnt yaws), else inside the ``reach`` box with the
+    soles parallel (both ``(lower, upper)``, their first two entries the position box, m;
+    the reach is the box :func:`touchdown_reach` probed along its axes). "beyond one step":
+    neither holds one.
 
     Past the stance sole's outer edge (y > its half width) no foothold of the swing foot
     can follow ``cp``: the legs cannot cross. The one way left is a side step of the
@@ -116,8 +129,8 @@ def foothold_verdict(
     cp = as_array(cp, "capture point", (2,))
     planned = as_array(planned, "planned foothold", (2,))
     if cp[1] <= CONTACT_HALF_EXTENTS[1]:
-        for verdict, box in (("learnt range", learnt), ("reach", reach)):
-            foothold = capturing_foothold(cp, planned, box)
+        for verdict, box, psi in (("learnt range", learnt, yaw), ("reach", reach, 0.0)):
+            foothold = capturing_foothold(cp, planned, box, yaw=psi)
             if foothold is not None:
                 return verdict, foothold
         return "beyond one step", None
@@ -139,11 +152,17 @@ def touchdown_reach(
 ) -> dict[str, Any]:
     """The swing skill's touch-down reach (left stance), measured with its own optimiser.
 
-    From the nominal foothold ``(dx, dy)`` (m), touch-down goals ``(dx, dy, 0)`` are solved
-    outward along +x, -x, -y (wider) and +y (narrower) in ``resolution`` steps, each warm-
-    started from the last, with the skill's reach pre-check lifted, until a solve fails.
-    Returns ``{"lower": [dx, dy], "upper": [dx, dy], "resolution_m", "solves"}``: the last
-    solved footholds (m) in each direction.
+    From the nominal foothold ``(dx, dy, 0)`` (m, m, rad), touch-down goals ``(dx, dy, 0,
+    psi)`` are solved outward, each warm-started from the last, with the skill's reach
+    pre-check lifted, until a solve fails: first along the yaw (+psi, -psi) at the nominal
+    position, in steps of ``resolution / YAW_LENGTH_M`` rad, then along +x, -x, -y (wider)
+    and +y (narrower) in ``resolution`` steps (m), at psi = 0 and at each of the two yaw
+    limits found.
+
+    Returns ``{"lower": [dx, dy, psi], "upper": [dx, dy, psi]`` (the last solved footholds
+    in each direction: the position ones at psi = 0, m, m, rad), ``"at_yaw"`` (per yaw
+    limit: ``{"yaw_rad", "lower": [dx, dy], "upper": [dx, dy]}``), ``"resolution_m"``,
+    ``"yaw_resolution_rad"``, ``"solves"}``.
     """
     from drake_manifold.humanoid.skills.programs import SwingSkill
 
@@ -154,27 +173,48 @@ def touchdown_reach(
     if not (np.isfinite(resolution) and 0.001 <= resolution <= 0.05):
         raise InputError(f"resolution must be in [0.001, 0.05] m, got {resolution}")
     skill = _ReachProbe("left")
-    start = np.array([*nominal, 0.0])
+    start = np.array([*nominal, 0.0, 0.0])
     q_start = skill.solve(start).raise_if_failed().q
-    solves = 1
-    last = {}
-    for name, axis, sign in (("+x", 0, 1), ("-x", 0, -1), ("+y", 1, 1), ("-y", 1, -1)):
-        goal, q = start.copy(), q_start
+    yaw_step = float(resolution) / YAW_LENGTH_M
+    counter = [1]
+
+    def walk(goal0, q0, axis, step, limit):
+        # Outward along one axis until a solve fails (or ``limit`` from the start).
+        goal, q = goal0.copy(), q0
         while True:
             trial = goal.copy()
-            trial[axis] += sign * resolution
+            trial[axis] += step
             result = skill.solve(trial, q)
-            solves += 1
-            if not result.success or abs(trial[axis] - start[axis]) > 0.5:
-                break
+            counter[0] += 1
+            if not result.success or abs(trial[axis] - goal0[axis]) > limit:
+                return goal, q
             goal, q = trial, result.q
-        last[name] = float(goal[axis])
-    # Rounded: the steps' sums carry float noise in the last digits.
+
+    yaw_ends = {sign: walk(start, q_start, 3, sign * yaw_step, np.pi / 2) for sign in (1, -1)}
+
+    def positions(goal0, q0):
+        last = {}
+        for name, axis, sign in (("+x", 0, 1), ("-x", 0, -1), ("+y", 1, 1), ("-y", 1, -1)):
+            last[name] = float(walk(goal0, q0, axis, sign * resolution, 0.5)[0][axis])
+        # Rounded: the steps' sums carry float noise in the last digits.
+        return [round(last["-x"], 9), round(last["-y"], 9)], [
+            round(last["+x"], 9),
+            round(last["+y"], 9),
+        ]
+
+    lower, upper = positions(start, q_start)
+    at_yaw = []
+    for sign in (-1, 1):
+        goal, q = yaw_ends[sign]
+        lo, hi = positions(goal, q)
+        at_yaw.append({"yaw_rad": round(float(goal[3]), 9), "lower": lo, "upper": hi})
     return {
-        "lower": [round(last["-x"], 9), round(last["-y"], 9)],
-        "upper": [round(last["+x"], 9), round(last["+y"], 9)],
+        "lower": [*lower, at_yaw[0]["yaw_rad"]],
+        "upper": [*upper, at_yaw[1]["yaw_rad"]],
+        "at_yaw": at_yaw,
         "resolution_m": float(resolution),
-        "solves": solves,
+        "yaw_resolution_rad": yaw_step,
+        "solves": counter[0],
     }
 
 
@@ -330,7 +370,7 @@ def push_capturability(
         table = push_bench.push_benchmark(seeds=(seed,), planner=planner, progress=progress)
     settings = table["settings"]
     box = planner.footholds_range("left")
-    learnt = (np.asarray(box.lower)[:2], np.asarray(box.upper)[:2])
+    learnt = (np.asarray(box.lower, dtype=float), np.asarray(box.upper, dtype=float))
     reach = reach or touchdown_reach()
     reach_box = (np.asarray(reach["lower"]), np.asarray(reach["upper"]))
     timing = push_bench.walk_timing()
@@ -428,6 +468,8 @@ def _need(
     planned = m.other_sole if part == "weight_shift" else m.planned
     cp_t = diverged_capture_point(m.capture_point, support, m.omega, delay)
     inside = bool(np.all(cp_t >= support[0]) and np.all(cp_t <= support[1]))
+    # The learnt heading nearest parallel soles: the largest turned-sole support.
+    yaw_lo, yaw_hi = yaw_range(learnt)
     verdict, foothold = (
         ("no step", None)
         if inside
@@ -440,6 +482,7 @@ def _need(
             m.omega,
             delay,
             swing_down=part == "weight_shift",
+            yaw=float(np.clip(0.0, yaw_lo, yaw_hi)),
         )
     )
     return {
@@ -468,6 +511,174 @@ def _verdict_counts(
         for factor in factors
         for delay in delays
     }
+
+
+#: The verdicts of :func:`foothold_verdict` that one step inside the learnt region captures.
+CAPTURED = ("no step", "learnt range")
+
+
+def touchdown_delay(phase: str, timing: dict[str, float] | None = None) -> float:
+    """The time (s) from a push's end to the touch-down of a capture step, for a push in
+    ``phase`` (a :data:`~drake_manifold.humanoid.experiment.push_bench.PHASES` name) on the
+    walk's schedule ``timing`` (:func:`~drake_manifold.humanoid.experiment.push_bench.walk_timing`;
+    default the walk's own): in the swing the rest of the swing, at most the reactive
+    planner's capture swing
+    (:data:`~drake_manifold.humanoid.systems.reactive_control.DEFAULT_CAPTURE_SWING_S`); in
+    the weight shift the rest of the double support (the swing foot is still down)."""
+    from drake_manifold.humanoid.systems.reactive_control import DEFAULT_CAPTURE_SWING_S
+
+    table = {name: (part, frac) for name, part, frac in push_bench.PHASES}
+    if phase not in table:
+        raise InputError(f"unknown phase {phase!r}; choose from {sorted(table)}")
+    timing = timing or push_bench.walk_timing()
+    part, frac = table[phase]
+    rest = max((1.0 - frac) * timing[part] - push_bench.PUSH_DURATION_S, 0.0)
+    return min(rest, DEFAULT_CAPTURE_SWING_S) if part == "swing" else rest
+
+
+def capture_limit(
+    quiet: PushMeasurement,
+    pushed: PushMeasurement,
+    impulse_ns: float,
+    part: str,
+    delay: float,
+    learnt: tuple[np.ndarray, np.ndarray],
+    max_impulse_ns: float = 3.0,
+    resolution_ns: float = 0.005,
+) -> float:
+    """The largest impulse (N s, a multiple of ``resolution_ns`` up to ``max_impulse_ns``)
+    whose push one capture step inside the ``learnt`` region (``(lower, upper)`` footholds
+    ``(dx, dy, psi)``) captures: every impulse up to it has a verdict in :data:`CAPTURED`
+    after ``delay`` s in the phase ``part`` (``"weight_shift"`` or ``"swing"``).
+
+    The capture point at the push's end is taken linear in the impulse (the linear
+    inverted pendulum's velocity jump ``J / m``): through the ``quiet`` walk's (no push)
+    and the ``pushed`` one's (``impulse_ns`` > 0, same walk and push time and direction);
+    the rest of the state is the quiet walk's."""
+    if not (np.isfinite(impulse_ns) and impulse_ns > 0):
+        raise InputError(f"the measured impulse must be > 0 N s, got {impulse_ns}")
+    if not (0 < resolution_ns <= max_impulse_ns and np.isfinite(max_impulse_ns)):
+        raise InputError(
+            f"need 0 < resolution_ns <= max_impulse_ns, got {resolution_ns}, {max_impulse_ns}"
+        )
+    slope = (pushed.capture_point - quiet.capture_point) / float(impulse_ns)
+    steps = int(np.floor(max_impulse_ns / resolution_ns + 1e-9))
+    for k in range(steps + 1):
+        j = k * resolution_ns
+        m = replace(quiet, capture_point=quiet.capture_point + j * slope)
+        if _need(m, part, delay, learnt, learnt)["verdict"] not in CAPTURED:
+            return max(k - 1, 0) * resolution_ns if k else 0.0
+    return steps * resolution_ns
+
+
+def push_capture_limits(
+    phases: Sequence[str] | None = None,
+    directions: Sequence[str] | None = None,
+    seed: int = 0,
+    planner: StepPlanner | None = None,
+    probe_ns: float = 0.3,
+    refinements: int = 1,
+    max_impulse_ns: float = 3.0,
+    resolution_ns: float = 0.005,
+    steps: int = 2,
+    push_step: int = 0,
+    json_path: str | os.PathLike | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Per cell (phase x direction), the largest push impulse (N s) that one capture step
+    inside the LEARNT region captures (:func:`capture_limit`).
+
+    Per phase the quiet walk (``seed``, no push) is measured at the push's end; per cell a
+    push of ``probe_ns`` (halved while the walk falls during it), and then ``refinements``
+    times a push of the limit found (the linear model re-drawn through the measurement
+    nearest the limit). The touch-down delay is :func:`touchdown_delay`.
+
+    Returns ``cells`` (``phase``, ``direction``, ``limit_ns``, ``capped`` (the limit is
+    ``max_impulse_ns``), ``delay_s``, ``measured`` (impulse and capture point of each
+    measured push)), ``learnt_range`` (3-D footholds box), ``settings``, ``software``;
+    also written to ``json_path`` (strict JSON)."""
+    from drake_manifold.humanoid.planning.step_planner import StepPlanner
+
+    phases = list(phases or [p[0] for p in push_bench.PHASES])
+    directions = list(directions or push_bench.DIRECTIONS)
+    bad = [d for d in directions if d not in push_bench.DIRECTIONS]
+    if bad:
+        raise InputError(f"unknown direction(s) {bad}; choose from {list(push_bench.DIRECTIONS)}")
+    check_seed(seed)
+    if not (np.isfinite(probe_ns) and probe_ns > 0) or int(refinements) < 0:
+        raise InputError(f"need probe_ns > 0 and refinements >= 0, got {probe_ns}, {refinements}")
+    planner = planner or StepPlanner.default()
+    box = planner.footholds_range("left")
+    learnt = (np.asarray(box.lower, dtype=float), np.asarray(box.upper, dtype=float))
+    timing = push_bench.walk_timing()
+    parts = {name: part for name, part, _ in push_bench.PHASES}
+
+    def measure(phase, direction, impulse):
+        unit = np.array([*push_bench.DIRECTIONS[direction], 0.0])
+        t = push_bench.push_time(phase, push_step, timing)
+        force = impulse / push_bench.PUSH_DURATION_S * unit
+        push = Push(t, tuple(force), push_bench.PUSH_DURATION_S)
+        return measure_push(push, seed, planner, steps, push_step)
+
+    quiet = {phase: measure(phase, directions[0], 0.0) for phase in phases}
+    cells = []
+    jobs = [(p, d) for p in phases for d in directions]
+    for phase, direction in progress_bar(jobs, desc="capture limits", enabled=progress):
+        part, delay = parts[phase], touchdown_delay(phase, timing)
+        limit_args = (part, delay, learnt, max_impulse_ns, resolution_ns)
+        impulse, pushed = float(probe_ns), None
+        while pushed is None:
+            try:
+                pushed = measure(phase, direction, impulse)
+            except DrakeManifoldError:
+                if impulse < 4 * resolution_ns:
+                    raise
+                impulse *= 0.5
+        measured = [(impulse, pushed)]
+        limit = capture_limit(quiet[phase], pushed, impulse, *limit_args)
+        for _ in range(int(refinements)):
+            if limit <= 0.0 or abs(limit - measured[-1][0]) < resolution_ns:
+                break
+            try:
+                at_limit = measure(phase, direction, limit)
+            except DrakeManifoldError:
+                break  # it falls during the push: the last linear model stands
+            measured.append((limit, at_limit))
+            limit = capture_limit(quiet[phase], at_limit, measured[-1][0], *limit_args)
+        cells.append(
+            {
+                "phase": phase,
+                "direction": direction,
+                "limit_ns": float(limit),
+                "capped": bool(limit >= max_impulse_ns - 1e-12),
+                "delay_s": float(delay),
+                "measured": [
+                    {"impulse_ns": float(j), "capture_point_m": m.capture_point.tolist()}
+                    for j, m in measured
+                ],
+            }
+        )
+    result = {
+        "cells": cells,
+        "learnt_range": {"lower": learnt[0].tolist(), "upper": learnt[1].tolist()},
+        "quiet_capture_point_m": {p: m.capture_point.tolist() for p, m in quiet.items()},
+        "settings": {
+            "seed": int(seed),
+            "probe_ns": float(probe_ns),
+            "refinements": int(refinements),
+            "max_impulse_ns": float(max_impulse_ns),
+            "resolution_ns": float(resolution_ns),
+            "steps": int(steps),
+            "push_step": int(push_step),
+            "captured_verdicts": list(CAPTURED),
+            "model": "linear inverted pendulum, centre of pressure at the nearest support "
+            "point, capture point linear in the impulse through measured pushes",
+        },
+        "software": software_versions(),
+    }
+    if json_path is not None:
+        write_json(json_path, result)
+    return result
 
 
 def format_capturability(result: dict[str, Any]) -> str:
