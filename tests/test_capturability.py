@@ -11,6 +11,8 @@ import pytest
 from drake_manifold.errors import InputError
 from drake_manifold.humanoid.experiment.capturability import (
     VERDICTS,
+    PushMeasurement,
+    capture_limit,
     capturing_foothold,
     diverged_capture_point,
     foothold_verdict,
@@ -18,8 +20,10 @@ from drake_manifold.humanoid.experiment.capturability import (
     measure_push,
     push_capturability,
     to_stance_frame,
+    touchdown_delay,
     touchdown_reach,
 )
+from drake_manifold.humanoid.experiment.push_bench import walk_timing
 from drake_manifold.humanoid.robot.model import SOLE_SUPPORT_HALF_EXTENTS
 from drake_manifold.humanoid.systems.disturbances import Push
 
@@ -88,6 +92,74 @@ def test_verdicts_say_where_the_capture_step_must_land():
         capturing_foothold([0.0, 0.0], PLANNED, within=(0.0, 1.0, 2.0))
     with pytest.raises(InputError, match="samples"):
         capturing_foothold([0.0, 0.0], PLANNED, samples=1)
+
+
+def test_a_capture_step_within_the_learnt_yaws_counts_its_turned_sole():
+    """A learnt region whose yaws exclude parallel soles lands the capture step turned: its
+    smaller axis-aligned support no longer holds a capture point at the parallel sole's
+    edge, which then needs the reach."""
+    cp = np.array([0.0, -0.08 - H[1] - 0.005])  # just beyond the learnt sole's outer edge
+    wide = (np.array([-0.03, -0.09, 0.2]), np.array([0.03, -0.08, 0.3]))
+    kind, f = foothold_verdict(cp, PLANNED, wide, REACH, 7.0, 0.0)
+    assert kind == "learnt range"
+    kind, f = foothold_verdict(cp, PLANNED, wide, REACH, 7.0, 0.0, yaw=0.2)
+    # The parallel sole of the reach holds it with its outer contact edge.
+    assert kind == "reach" and f[1] == pytest.approx(cp[1] + H[1])
+
+
+def _measurement(cp, planned=PLANNED, other=(0.0, -0.08)):
+    return PushMeasurement(
+        fell=False, error=None, time_s=1.0, com=np.array([*cp, 0.2]),
+        com_velocity=np.zeros(3), omega=7.0, capture_point=np.asarray(cp, dtype=float),
+        planned=np.asarray(planned, dtype=float), other_sole=np.asarray(other, dtype=float),
+        stance="left",
+    )  # fmt: skip
+
+
+def test_the_capture_limit_is_the_largest_impulse_one_learnt_step_captures():
+    """A push toward the swing foot in the swing moves the capture point 10 cm per N s: it
+    is captured as long as some learnt foothold's double support holds it at touch-down."""
+    learnt = (np.array([-0.03, -0.09, -0.2]), np.array([0.03, -0.08, 0.2]))
+    quiet, pushed = _measurement([0.0, 0.0]), _measurement([0.0, -0.1])
+    limit = capture_limit(quiet, pushed, 1.0, "swing", 0.1, learnt, resolution_ns=0.01)
+    assert 0.0 < limit < 3.0
+
+    # By hand: the capture point diverges for 0.1 s from the stance sole's edge, then the
+    # widest learnt foothold's outer contact edge must hold it.
+    def diverged(j):
+        return diverged_capture_point(np.array([0.0, -0.1 * j]), SOLE, 7.0, 0.1)
+
+    assert diverged(limit)[1] >= learnt[0][1] - H[1] - 1e-12
+    assert diverged(limit + 0.01)[1] < learnt[0][1] - H[1]
+    # A wider learnt region captures more; a later touch-down less.
+    wider = (learnt[0] - [0.0, 0.02, 0.0], learnt[1])
+    assert capture_limit(quiet, pushed, 1.0, "swing", 0.1, wider, resolution_ns=0.01) > limit
+    assert capture_limit(quiet, pushed, 1.0, "swing", 0.3, learnt, resolution_ns=0.01) < limit
+    # The same capture point from half the impulse: twice the slope, half the limit.
+    half = capture_limit(quiet, pushed, 0.5, "swing", 0.1, learnt, resolution_ns=0.01)
+    assert half == pytest.approx(limit / 2, abs=0.01)
+    # Away from the swing foot no foothold can follow past the stance sole's outer edge.
+    outward = _measurement([0.0, 0.1])
+    assert capture_limit(quiet, outward, 1.0, "swing", 0.1, learnt, resolution_ns=0.01) < 0.3
+    with pytest.raises(InputError, match="impulse"):
+        capture_limit(quiet, pushed, 0.0, "swing", 0.1, learnt)
+    with pytest.raises(InputError, match="resolution"):
+        capture_limit(quiet, pushed, 1.0, "swing", 0.1, learnt, resolution_ns=0.0)
+
+
+def test_the_capture_step_touches_down_when_the_reactive_planner_lands_it():
+    timing = walk_timing()
+    from drake_manifold.humanoid.systems.reactive_control import DEFAULT_CAPTURE_SWING_S
+
+    assert touchdown_delay("late_swing", timing) == pytest.approx(0.25 * timing["swing"] - 0.1)
+    assert touchdown_delay("early_swing", timing) == pytest.approx(
+        min(0.85 * timing["swing"] - 0.1, DEFAULT_CAPTURE_SWING_S)
+    )
+    assert touchdown_delay("weight_shift", timing) == pytest.approx(
+        0.5 * timing["weight_shift"] - 0.1
+    )
+    with pytest.raises(InputError, match="phase"):
+        touchdown_delay("jump", timing)
 
 
 def test_world_points_go_to_the_left_stance_frame():
@@ -176,9 +248,19 @@ def test_push_capturability_classifies_each_cell_and_writes_strict_json(planner,
 
 
 def test_the_swing_skill_reaches_beyond_the_learnt_range():
-    reach = touchdown_reach(resolution=0.02)
+    from drake_manifold.humanoid.skills.task_space import SWING_REGION_LEFT, foothold_region
+
+    learnt = foothold_region(SWING_REGION_LEFT, "swing")
+    reach = touchdown_reach(resolution=0.02, yaw_resolution=0.1)
     lower, upper = np.asarray(reach["lower"]), np.asarray(reach["upper"])
-    assert np.all(lower <= LEARNT[0]) and np.all(upper[0] >= LEARNT[1][0])
+    assert lower.shape == upper.shape == (3,)  # (dx, dy, psi)
+    assert np.all(lower <= learnt.lower) and np.all(upper[[0, 2]] >= learnt.upper[[0, 2]])
     assert upper[1] <= -0.06  # the legs do not cross
+    # At the yaw limits the position reach is measured too, from the turned sole.
+    assert [a["yaw_rad"] for a in reach["at_yaw"]] == [lower[2], upper[2]]
+    for at in reach["at_yaw"]:
+        assert np.all(np.asarray(at["lower"]) <= np.asarray(at["upper"]))
     with pytest.raises(InputError):
         touchdown_reach(resolution=0.0)
+    with pytest.raises(InputError, match="yaw_resolution"):
+        touchdown_reach(yaw_resolution=2.0)

@@ -148,14 +148,17 @@ def foothold_verdict(
 
 
 def touchdown_reach(
-    resolution: float = 0.005, nominal: tuple[float, float] = (0.0, -0.08)
+    resolution: float = 0.005,
+    nominal: tuple[float, float] = (0.0, -0.08),
+    yaw_resolution: float | None = None,
 ) -> dict[str, Any]:
     """The swing skill's touch-down reach (left stance), measured with its own optimiser.
 
     From the nominal foothold ``(dx, dy, 0)`` (m, m, rad), touch-down goals ``(dx, dy, 0,
     psi)`` are solved outward, each warm-started from the last, with the skill's reach
     pre-check lifted, until a solve fails: first along the yaw (+psi, -psi) at the nominal
-    position, in steps of ``resolution / YAW_LENGTH_M`` rad, then along +x, -x, -y (wider)
+    position, in steps of ``yaw_resolution`` rad (default ``resolution / YAW_LENGTH_M``, a
+    yaw moving the toe by ``resolution``; in ``[0.005, 0.5]``), then along +x, -x, -y (wider)
     and +y (narrower) in ``resolution`` steps (m), at psi = 0 and at each of the two yaw
     limits found.
 
@@ -172,10 +175,12 @@ def touchdown_reach(
 
     if not (np.isfinite(resolution) and 0.001 <= resolution <= 0.05):
         raise InputError(f"resolution must be in [0.001, 0.05] m, got {resolution}")
+    yaw_step = float(resolution) / YAW_LENGTH_M if yaw_resolution is None else yaw_resolution
+    if not (np.isfinite(yaw_step) and 0.005 <= yaw_step <= 0.5):
+        raise InputError(f"yaw_resolution must be in [0.005, 0.5] rad, got {yaw_step}")
     skill = _ReachProbe("left")
     start = np.array([*nominal, 0.0, 0.0])
     q_start = skill.solve(start).raise_if_failed().q
-    yaw_step = float(resolution) / YAW_LENGTH_M
     counter = [1]
 
     def walk(goal0, q0, axis, step, limit):
