@@ -339,6 +339,50 @@ def test_quick_push_benchmark_brackets_the_survived_impulse(planner, tmp_path):
     assert saved["settings"]["iterations"] == 2 and "passed" in saved
 
 
+def test_the_push_table_sets_the_reactive_walk_beside_the_capture_limit(monkeypatch):
+    """Per cell the reactive walk is pushed first with the capturable limit itself: the
+    table says on how many seeds it survives it, and the bar holds only when every cell
+    one learnt step captures is survived on every seed."""
+    from drake_manifold.humanoid.experiment import push_bench
+
+    survived = {("mid_swing", 0): 0.9, ("mid_swing", 1): 0.5, ("late_swing", 0): 0.2,
+                ("late_swing", 1): 0.2}  # fmt: skip
+    seen = []
+
+    def stand_in(push, reactive, seed, steps, planner, **kwargs):
+        phase = "mid_swing" if push.time_s < 2.0 else "late_swing"
+        seen.append((phase, seed, push.impulse, reactive, steps))
+        return push.impulse <= survived[phase, seed] + 1e-9, {}
+
+    monkeypatch.setattr(push_bench, "push_survives", stand_in)
+    limits = {
+        "cells": [
+            {"phase": "mid_swing", "direction": "+x", "limit_ns": 0.6},
+            {"phase": "late_swing", "direction": "-y", "limit_ns": 0.0},
+        ],
+        "settings": {"steps": 2, "push_step": 0},
+    }
+    result = push_bench.push_versus_capture(
+        limits, seeds=(0, 1), iterations=3, planner=object(), progress=False
+    )
+    mid, late = result["cells"]
+    assert [p["probes"][0]["force_n"] for p in mid["probes"]] == pytest.approx([6.0, 6.0])
+    assert mid["survives_limit"] == [True, False] and not mid["at_least_limit"]
+    assert mid["survived_ns"][0] >= 0.6 > mid["survived_ns"][1]
+    assert late["survives_limit"] == [True, True]  # no learnt step captures: no bar
+    assert result["passed"] is False
+    assert all(r and steps == 2 for _, _, _, r, steps in seen)  # the reactive walk
+    text = push_bench.format_capture_table(result)
+    assert "1/2 NO" in text and "no learnt step" in text and "NOT passed" in text
+    survived["mid_swing", 1] = 0.7
+    again = push_bench.push_versus_capture(
+        limits, seeds=(0, 1), iterations=2, planner=object(), progress=False
+    )
+    assert again["passed"] is True
+    with pytest.raises(InputError, match="push_capture_limits"):
+        push_bench.push_versus_capture({"cells": []}, planner=object())
+
+
 @pytest.mark.benchmark
 @pytest.mark.slow
 def test_full_push_benchmark_meets_the_bars(planner):

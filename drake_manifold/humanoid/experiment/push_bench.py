@@ -8,7 +8,11 @@ does not fall and the planner refuses no step. The survived impulse is ``F * dur
 the bracket's low end (0 when even the first probe falls). Both planners see the same
 walks and the same pushes. :func:`push_benchmark` returns the table with medians over seeds,
 the ratios reactive / per-step and their median over cells; :func:`format_push_table`
-prints it. See docs/DESIGN.md §6.7.
+prints it. :func:`push_versus_capture` (printed by :func:`format_capture_table`) sets the
+reactive walk's survived impulse beside the capture analysis' limit per cell (the largest
+impulse one step inside the learnt region captures,
+:func:`~drake_manifold.humanoid.experiment.capturability.push_capture_limits`). See
+docs/DESIGN.md §6.7.
 """
 
 from __future__ import annotations
@@ -30,8 +34,10 @@ __all__ = [
     "PHASES",
     "PUSH_BARS",
     "QUICK_SETTINGS",
+    "format_capture_table",
     "format_push_table",
     "push_benchmark",
+    "push_versus_capture",
     "push_survives",
     "push_time",
     "replan_timing",
@@ -233,6 +239,131 @@ def push_benchmark(
     if json_path is not None:
         write_json(json_path, result)
     return result
+
+
+def _bisect_from(survives, start: float, max_force: float, iterations: int):
+    """Largest survived force on ``[0, max_force]`` after ``iterations`` probes, the first
+    at ``start``; returns it, whether ``start`` survived, and the probes."""
+    lo, hi, probes = 0.0, float(max_force), []
+    force = float(start)
+    for _ in range(int(iterations)):
+        ok = survives(force)
+        probes.append({"force_n": force, "survived": bool(ok)})
+        lo, hi = (force, hi) if ok else (lo, force)
+        if ok and force >= hi:
+            break
+        force = 0.5 * (lo + hi)
+    return lo, bool(probes[0]["survived"]), probes
+
+
+def push_versus_capture(
+    limits: dict[str, Any],
+    seeds: Sequence[int] = (0, 1, 2, 3, 4),
+    iterations: int = 3,
+    max_force: float = 40.0,
+    planner=None,
+    json_path: str | os.PathLike | None = None,
+    progress: bool = True,
+    **walk_kwargs: Any,
+) -> dict[str, Any]:
+    """Per cell of ``limits`` (a
+    :func:`~drake_manifold.humanoid.experiment.capturability.push_capture_limits` result),
+    the reactive walk's survived impulse (N s) on each seed, beside the cell's capturable
+    limit.
+
+    The force is bisected on ``[0, max_force]`` (N) with ``iterations`` probes, the first
+    at the limit itself, so whether the walk survives the limit is measured exactly; a
+    cell whose limit is 0 (no push one learnt step captures) starts at ``max_force / 2``.
+    The walks are the limits' (``steps``, ``push_step``; random footsteps of each seed).
+
+    Returns ``cells`` (``phase``, ``direction``, ``limit_ns``, ``survived_ns`` per seed,
+    ``median_ns``, ``survives_limit`` per seed, ``at_least_limit``: every seed survives
+    it), ``passed`` (the bar: every cell with a limit > 0 has ``at_least_limit``),
+    ``settings``, ``software``; also written to ``json_path`` (strict JSON)."""
+    try:
+        cells_in = [(c["phase"], c["direction"], float(c["limit_ns"])) for c in limits["cells"]]
+        steps, push_step = int(limits["settings"]["steps"]), int(limits["settings"]["push_step"])
+    except (KeyError, TypeError, ValueError):
+        raise InputError("limits must be a push_capture_limits result") from None
+    if not cells_in or any(d not in DIRECTIONS or not limit >= 0 for _, d, limit in cells_in):
+        raise InputError("limits must be a push_capture_limits result with cells")
+    if int(iterations) < 1 or not (np.isfinite(max_force) and max_force > 0):
+        raise InputError(f"need iterations >= 1 and max_force > 0, got {iterations}, {max_force}")
+    if planner is None:
+        from drake_manifold.humanoid.planning.step_planner import StepPlanner
+
+        planner = StepPlanner.default()
+    timing = walk_timing(**walk_kwargs)
+    jobs = [(cell, seed) for cell in cells_in for seed in seeds]
+    out: dict[str, dict[str, Any]] = {}
+    for (phase, direction, limit), seed in progress_bar(
+        jobs, desc="push vs capture", enabled=progress
+    ):
+        t = push_time(phase, push_step, timing)
+        unit = np.array([*DIRECTIONS[direction], 0.0])
+        cell = out.setdefault(
+            f"{phase} {direction}",
+            {"phase": phase, "direction": direction, "limit_ns": limit, "survived_ns": [],
+             "survives_limit": [], "probes": []},
+        )  # fmt: skip
+
+        def survives(force, t=t, seed=seed, unit=unit):
+            push = Push(t, tuple(force * unit), PUSH_DURATION_S)
+            return push_survives(push, True, seed, steps, planner, **walk_kwargs)[0]
+
+        start = min(limit / PUSH_DURATION_S, max_force) if limit > 0 else 0.5 * max_force
+        force, ok, probes = _bisect_from(survives, start, max_force, iterations)
+        cell["survived_ns"].append(force * PUSH_DURATION_S)
+        cell["survives_limit"].append(ok if limit > 0 else True)
+        cell["probes"].append({"seed": int(seed), "probes": probes})
+    for cell in out.values():
+        cell["median_ns"] = float(np.median(cell["survived_ns"]))
+        cell["at_least_limit"] = bool(all(cell["survives_limit"]))
+    result = {
+        "cells": list(out.values()),
+        "passed": all(c["at_least_limit"] for c in out.values() if c["limit_ns"] > 0),
+        "settings": {
+            "seeds": [int(s) for s in seeds],
+            "iterations": int(iterations),
+            "max_force_n": float(max_force),
+            "push_duration_s": PUSH_DURATION_S,
+            "steps": steps,
+            "push_step": push_step,
+            "limits_settings": limits.get("settings"),
+        },
+        "software": software_versions(),
+    }
+    if json_path is not None:
+        write_json(json_path, result)
+    return result
+
+
+def format_capture_table(result: dict[str, Any]) -> str:
+    """:func:`push_versus_capture` as a table: per cell the capturable limit, the reactive
+    walk's survived impulse (median and range over seeds, N s) and whether every seed
+    survives the limit; then the bar."""
+    header = (
+        f"{'phase':14s} {'dir':>4s} {'limit':>8s} {'reactive':>9s} {'min..max':>13s} "
+        f"{'survives limit':>15s}"
+    )
+    lines = [header, "-" * len(header)]
+    for c in result["cells"]:
+        got = np.asarray(c["survived_ns"])
+        verdict = f"{sum(c['survives_limit'])}/{len(got)} " + (
+            "yes" if c["at_least_limit"] else "NO"
+        )
+        if c["limit_ns"] <= 0:
+            verdict = "no learnt step"
+        lines.append(
+            f"{c['phase']:14s} {c['direction']:>4s} {c['limit_ns']:6.3f}Ns {c['median_ns']:7.3f}Ns"
+            f" {got.min():5.3f}..{got.max():5.3f} {verdict:>15s}"
+        )
+    seeds = result["settings"]["seeds"]
+    lines.append(
+        f"bar (every cell one learnt step captures is survived on all {len(seeds)} seeds "
+        f"{seeds}): {'passed' if result['passed'] else 'NOT passed'}"
+    )
+    return "\n".join(lines)
 
 
 def replan_timing(planner, n: int = 20, seed: int = 0) -> dict[str, Any]:
