@@ -3,6 +3,13 @@
 Usage: python tools/push_capturability.py [--table out/walk_push.json] [--seed 0]
        [--factors 1 1.5 2] [--delays 0.1 0.2] [--json out/push_capturability.json]
        [--figure docs/fig6_push_capturability.png]
+       python tools/push_capturability.py --limits [--seed 0] [--walk-seeds 0 1 2 3 4]
+       [--iterations 3] [--phases ...] [--directions ...] [--json out/push_capture.json]
+
+With --limits: per cell (phase x direction) the largest push impulse one capture step
+inside the learnt region captures (measured on the walk of --seed), then the reactive
+walk's survived impulse beside it on each of --walk-seeds (the first probe at the limit
+itself) and the bar: every cell one learnt step captures is survived on every seed.
 
 For each cell of the push table (``drake-manifold bench walk-push --json``; without
 ``--table`` the table is measured here for ``--seed`` alone, about 4 minutes), a push of
@@ -30,7 +37,10 @@ from drake_manifold import DrakeManifoldError  # noqa: E402
 from drake_manifold.humanoid.experiment import (  # noqa: E402
     VERDICTS,
     format_capturability,
+    format_capture_table,
     push_capturability,
+    push_capture_limits,
+    push_versus_capture,
 )
 from drake_manifold.humanoid.robot import SOLE_SUPPORT_HALF_EXTENTS  # noqa: E402
 from drake_manifold.utils import check_output_file  # noqa: E402
@@ -100,7 +110,15 @@ def main() -> None:
     parser.add_argument("--delays", type=float, nargs="+", default=[0.1, 0.2])
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--figure", type=Path, default=None, help="write the figure here")
+    parser.add_argument("--limits", action="store_true", help="the capturable-limit table")
+    parser.add_argument("--walk-seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--iterations", type=int, default=3)
+    parser.add_argument("--phases", nargs="+", default=None)
+    parser.add_argument("--directions", nargs="+", default=None)
     args = parser.parse_args()
+    if args.limits:
+        _limits_table(args)
+        return
     table = None
     if args.table is not None:
         try:
@@ -119,6 +137,20 @@ def main() -> None:
     print(format_capturability(result))
     if args.figure is not None:
         print(f"figure: {draw_figure(result, args.figure)}")
+
+
+def _limits_table(args: argparse.Namespace) -> None:
+    """The --limits mode: the capturable limits, then the reactive walk beside them."""
+    try:
+        if args.json is not None:
+            check_output_file(args.json)
+        limits = push_capture_limits(args.phases, args.directions, seed=args.seed)
+        table = push_versus_capture(
+            limits, seeds=args.walk_seeds, iterations=args.iterations, json_path=args.json
+        )
+    except DrakeManifoldError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    print(format_capture_table(table))
 
 
 if __name__ == "__main__":
