@@ -196,7 +196,8 @@ def test_a_measured_forward_push_moves_the_capture_point_forward(planner):
     assert quiet.stance == pushed.stance == "left" and not pushed.fell
     assert 1.85 <= pushed.time_s <= 1.85 + 0.02  # the first sample after the push
     np.testing.assert_allclose(pushed.other_sole, [0.0, -0.08])
-    assert LEARNT[0][1] <= pushed.planned[1] <= LEARNT[1][1]
+    box = planner.footholds_range("left")
+    assert box.lower[1] <= pushed.planned[1] <= box.upper[1]
     assert 6.0 < pushed.omega < 9.0 and 0.1 < pushed.com[2] < 0.2
     assert pushed.com_velocity[0] > 0.1 > abs(quiet.com_velocity[0])
     assert pushed.capture_point[0] > quiet.capture_point[0] + 0.02

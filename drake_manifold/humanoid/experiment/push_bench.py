@@ -379,7 +379,8 @@ def replan_timing(planner, n: int = 20, seed: int = 0) -> dict[str, Any]:
     box = planner.footholds_range("left")
     times: dict[str, list[float]] = {"swing_replan": [], "weight_shift_replan": [], "step": []}
     for _ in range(int(n)):
-        start, target = rng.uniform(box.lower, box.upper, (2, 2))
+        # Footholds (dx, dy, psi) anywhere in the learnt range, turned ones too.
+        start, target = rng.uniform(box.lower, box.upper, (2, len(box.lower)))
         q0 = planner.initial_pose("left", start, 0.5)
         t0 = time.perf_counter()
         plan = planner.plan_step(q0, "left", target)
