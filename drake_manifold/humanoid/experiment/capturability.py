@@ -295,7 +295,7 @@ def measure_push(
     v_s = to_stance_frame((com[i + 1] - com[i]) / (t[i + 1] - t[i]), pose, stance, vectors=True)
     mirror = np.array([1.0, -1.0]) if stance == "right" else np.ones(2)
     if push_step == 0:  # the walk's start foothold, in the (real) stance-sole frame
-        other = mirror * np.asarray(summary["settings"]["start"]["foothold"], dtype=float)
+        other = mirror * np.asarray(summary["settings"]["start"]["foothold"], dtype=float)[:2]
     else:  # the swing foot stood where the previous step's stance sole was
         previous = summary["steps"][push_step - 1]["stance_sole_pose_xyz_yaw"]
         other = to_stance_frame(np.asarray(previous[:3]), pose, stance)[:2]
@@ -308,7 +308,8 @@ def measure_push(
         com_velocity=v_s,
         omega=omega,
         capture_point=com_s[:2] + v_s[:2] / omega,
-        planned=mirror * np.asarray(step["target_in_stance_m"], dtype=float),
+        # The position of the (dx, dy, psi) target: the pendulum's analysis is planar.
+        planned=mirror * np.asarray(step["target_in_stance_m"], dtype=float)[:2],
         other_sole=other,
         stance=stance,
     )
