@@ -450,3 +450,142 @@ def draw_evaluation_figure(
     fig.suptitle(title or f"{skill.name}: geodesic paths on the learnt manifold vs the optimiser")
     machine_note(fig, report)
     return fig
+
+
+# --- a walk's path from above (a walk summary's ``steps`` and ``path``) -----------------------
+#: Colours of the left and right soles in the top views of walks.
+FOOT_COLOURS = {"left": "tab:blue", "right": "tab:orange"}
+
+
+def sole_outline(x: float, y: float, heading_deg: float, size) -> np.ndarray:
+    """The closed outline ``(5, 2)`` (m) of a sole rectangle ``size = (length, width)`` (m)
+    centred at ``(x, y)`` with its length along ``heading_deg`` (deg, from world +x)."""
+    length, width = float(size[0]), float(size[1])
+    corners = 0.5 * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 1]]) * (length, width)
+    h = np.radians(heading_deg)
+    rotation = np.array([[np.cos(h), -np.sin(h)], [np.sin(h), np.cos(h)]])
+    return corners @ rotation.T + (x, y)
+
+
+def _footprint(ax, x, y, heading_deg, size, colour, filled: bool, **kwargs) -> None:
+    """One sole from above: filled (measured) or dashed outline (target); a filled one
+    gets a tick from its centre to its toe, so that its heading reads unambiguously."""
+    outline = sole_outline(x, y, heading_deg, size)
+    if filled:
+        # Light fills with solid edges: consecutive soles overlap (steps are shorter than
+        # a sole), and each outline must stay readable through the others.
+        ax.fill(outline[:, 0], outline[:, 1], color=colour, alpha=0.3, lw=0, **kwargs)
+        ax.plot(outline[:, 0], outline[:, 1], color=colour, lw=0.9)
+        h = np.radians(heading_deg)
+        toe = (x + 0.5 * size[0] * np.cos(h), y + 0.5 * size[0] * np.sin(h))
+        ax.plot([x, toe[0]], [y, toe[1]], color="k", lw=0.6)
+    else:
+        ax.plot(outline[:, 0], outline[:, 1], color=colour, lw=0.9, ls="--", **kwargs)
+
+
+def _walk_path_of(summary: dict) -> dict:
+    path = summary.get("path")
+    if not isinstance(path, dict) or "mid_feet_m" not in path:
+        raise InputError(
+            "the walk summary has no walked path ('path'): it was made by a version that "
+            "did not record it; run the walk again"
+        )
+    return path
+
+
+def plot_walk_path(
+    ax, summary: dict, *, targets: bool = True, com: bool = True, legend: bool = True
+) -> None:
+    """Draw a walk from above into ``ax`` from its summary (``run_walk``'s): the start soles
+    (grey), the measured touch-down footprints (filled, left blue, right orange, a tick to
+    the toe), with ``targets`` the footsteps' target footprints (dashed outlines), the
+    mid-feet path (black, measured: at the start and after each completed step), with
+    ``com`` the CoM's ground track (green), start (circle) and end (square, a red cross
+    after a fall). World x/y in metres, equal axes. An :class:`InputError` for a summary
+    without a walked path."""
+    path = _walk_path_of(summary)
+    size = path["sole_size_m"]
+    for x, y, h in path["start_soles"].values():
+        _footprint(ax, x, y, h, size, "0.55", True)
+    for entry in summary.get("steps", []):
+        swing = "right" if entry["stance"] == "left" else "left"
+        if targets:
+            tx, ty = entry["target_world_m"][:2]
+            _footprint(ax, tx, ty, entry.get("target_heading_deg", 0.0), size,
+                       FOOT_COLOURS[swing], False)  # fmt: skip
+        if "landed_world_m" in entry:
+            lx, ly = entry["landed_world_m"][:2]
+            _footprint(ax, lx, ly, entry.get("landed_heading_deg", 0.0), size,
+                       FOOT_COLOURS[swing], True)  # fmt: skip
+    if com and path.get("com_xy_m"):
+        track = np.asarray(path["com_xy_m"])
+        ax.plot(track[:, 0], track[:, 1], color="tab:green", lw=1.0, label="CoM (ground)")
+    mid = np.asarray(path["mid_feet_m"]).reshape(-1, 2)
+    if len(mid):
+        ax.plot(mid[:, 0], mid[:, 1], "k.-", lw=1.0, ms=3, label="mid-feet")
+        ax.plot(*mid[0], "o", color="k", mfc="w", ms=7, label="start")
+        fell = bool(summary.get("fell"))
+        ax.plot(*mid[-1], "X" if fell else "s", color="tab:red" if fell else "k", ms=7,
+                label="end (fell)" if fell else "end")  # fmt: skip
+    if legend:
+        handles = [
+            plt.Rectangle((0, 0), 1, 1, color=FOOT_COLOURS["left"], alpha=0.5, label="left"),
+            plt.Rectangle((0, 0), 1, 1, color=FOOT_COLOURS["right"], alpha=0.5, label="right"),
+        ]
+        if targets:
+            handles.append(plt.Line2D([], [], color="0.3", ls="--", label="targets"))
+        ax.legend(handles=[*handles, *ax.get_legend_handles_labels()[0]], fontsize=7,
+                  loc="best")  # fmt: skip
+    ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal")
+    ax.grid(True, lw=0.3, alpha=0.5)
+
+
+def _walk_caption(summary: dict) -> str:
+    """One line of what a walk did: steps, distance, turn, speed and its largest errors."""
+
+    def number(key: str, scale: float = 1.0, fmt: str = ".1f") -> str:
+        value = summary.get(key)
+        return "n/a" if value is None or value != value else format(value * scale, fmt)
+
+    done, asked = summary.get("steps_completed", 0), summary.get("steps_requested", 0)
+    return (
+        f"{done}/{asked} steps{', FELL' if summary.get('fell') else ''}; path "
+        f"{number('path_length_m', 1e2)} cm, turn {number('heading_change_deg')} deg, "
+        f"speed {number('walking_speed_m_per_s', 1e3)} mm/s\n"
+        f"touch-down error <= {number('foothold_error_max_m', 1e3, '.2f')} mm, "
+        f"heading error <= {number('heading_error_max_deg', 1.0, '.2f')} deg"
+    )
+
+
+def draw_walk_path_figure(summary: dict, title: str | None = None) -> Figure:
+    """The top view of one walk (:func:`plot_walk_path`) with a caption of its steps, path
+    length, turn, walking speed and largest touch-down and heading errors."""
+    path = _walk_path_of(summary)
+    points = np.vstack([np.asarray(path["mid_feet_m"]).reshape(-1, 2),
+                        np.asarray(path["planned_mid_feet_m"]).reshape(-1, 2)])  # fmt: skip
+    extent = np.ptp(points, axis=0) + 0.25
+    scale = 9.0 / max(extent)
+    fig, ax = plt.subplots(figsize=(max(4.0, extent[0] * scale), max(3.5, extent[1] * scale)))
+    plot_walk_path(ax, summary)
+    seed = summary.get("seed")
+    head = title or ("walk" if seed is None else f"walk (seed {seed})") + " from above"
+    ax.set_title(f"{head}\n{_walk_caption(summary)}", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_walk_paths(ax, summaries, max_walks: int = 12) -> int:
+    """The walked paths of several walks from above into ``ax`` (a campaign's): at most
+    ``max_walks`` of the summaries that have a walked path, evenly spaced over them in
+    order, each its mid-feet path and touch-down footprints (no targets, no CoM), ends
+    marked. Returns how many were drawn."""
+    drawable = [s for s in summaries if isinstance(s.get("path"), dict)]
+    if not drawable:
+        ax.text(0.5, 0.5, "no walked paths recorded", ha="center", va="center",
+                transform=ax.transAxes, fontsize=9, color="0.4")  # fmt: skip
+        ax.set(xticks=[], yticks=[])
+        return 0
+    picks = np.unique(np.linspace(0, len(drawable) - 1, min(max_walks, len(drawable))).round())
+    for i in picks.astype(int):
+        plot_walk_path(ax, drawable[i], targets=False, com=False, legend=False)
+    return len(picks)

@@ -1,22 +1,34 @@
 """The parts of a walk's summary computed from its simulation (for :mod:`.walk`): the torso's
-height and tilt, the logged trace, the per-step results, the goal and the disturbances.
+height and tilt, the logged trace, the per-step results (touch-down position and heading),
+the walked path, the goal and the disturbances.
 
-World frame: x forward, y left, z up; metres, degrees for tilts, seconds.
+World frame: x forward, y left, z up; metres, degrees for tilts and headings (a heading is
+a sole's yaw about the world z axis, 0 = facing world +x), seconds of simulated time.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context
 
-from drake_manifold.humanoid.robot.model import TORSO_BODY
+from drake_manifold.humanoid.robot.model import SOLE_LENGTH, SOLE_WIDTH, TORSO_BODY, sole_frame
+from drake_manifold.humanoid.skills.programs import wrap_angle
 from drake_manifold.humanoid.systems.diagram import WalkHandles
 
 #: A landed sole is "down" when its centre is at most this high (m).
 TOUCHDOWN_HEIGHT_M = 0.003
+#: Spacing (s, simulated) of the CoM ground track kept in a summary's ``path``.
+PATH_COM_PERIOD_S = 0.1
+
+
+def heading_of(step) -> float:
+    """A footstep's heading (rad, world yaw of the swing sole at touch-down; 0 for a
+    footstep that carries none)."""
+    return float(getattr(step, "heading", 0.0))
 
 
 def torso_height_and_tilt(plant: MultibodyPlant, plant_context: Context, model) -> tuple:
@@ -98,18 +110,52 @@ def state_trace(plant: MultibodyPlant, model, data: np.ndarray):
     return np.asarray(com).reshape(-1, 3), np.asarray(heights), np.asarray(tilts)
 
 
+def sole_yaws_at(
+    plant: MultibodyPlant, model, sample_times: np.ndarray, data: np.ndarray
+) -> Callable[[float, str], float]:
+    """``yaw_at(t, side)``: the world yaw (rad) of the ``side`` sole in the last sample of a
+    plant-state log (times ``(N,)`` s, states ``(nx, N)``) at or before ``t`` (the first
+    sample before it)."""
+    ctx = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+    times, data = np.asarray(sample_times, dtype=float), np.asarray(data)
+    frames = {side: sole_frame(plant, model, side) for side in ("left", "right")}
+
+    def yaw_at(t: float, side: str) -> float:
+        i = max(int(np.searchsorted(times, t + 1e-9, side="right")) - 1, 0)
+        plant.SetPositions(ctx, data[:nq, i])
+        R = frames[side].CalcPoseInWorld(ctx).rotation().matrix()
+        return float(np.arctan2(R[1, 0], R[0, 0]))
+
+    return yaw_at
+
+
+def _heading_error_deg(landed_rad: float, target_rad: float) -> float:
+    """The signed heading error (deg) of a landed sole, wrapped into (-180, 180]."""
+    return float(np.degrees(wrap_angle(landed_rad - target_rad)))
+
+
 def step_summary(
-    handles: WalkHandles, records, final_soles, fell, fall_reason, fall_time, sim_time, wall
-) -> dict[str, Any]:
-    """The per-step part of a walk's summary: steps completed, foothold errors (measured at
-    the next step's boundary, or at the end after a refused step), planning times, the fall
-    and the simulated and wall time (s)."""
+    handles: WalkHandles, records, final_soles, fell, fall_reason, fall_time, sim_time, wall,
+    yaw_at: Callable[[float, str], float],
+) -> dict[str, Any]:  # fmt: skip
+    """The per-step part of a walk's summary: steps completed, foothold errors and heading
+    errors (measured at the next step's boundary, or at the end after a refused step;
+    ``yaw_at(t, side)`` gives a sole's measured world yaw, rad, at simulated time ``t``),
+    planning times, the fall and the simulated and wall time (s).
+
+    Per step (``steps``): ``target_world_m`` and ``target_heading_deg`` (the footstep),
+    and once measured ``landed_world_m`` (the swing sole's centre, m), ``landed_at_s``
+    (when, simulated), ``landed_heading_deg``, ``foothold_error_m`` (horizontal distance
+    to the target) and ``heading_error_deg`` (landed minus target heading, signed, in
+    (-180, 180]). ``heading_errors_deg`` lists their absolute values over the completed
+    steps, ``heading_error_max_deg`` the largest."""
     footsteps = handles.footsteps
     planner = handles.planner
     swing_end = planner.weight_shift_duration + planner.swing_duration
     by_step = {r.step: r for r in records}
     steps_out = []
-    errors = []
+    errors, heading_errors = [], []
     completed = 0
     for k, step in enumerate(footsteps):
         rec = by_step.get(k)
@@ -118,6 +164,7 @@ def step_summary(
             "step": k,
             "stance": step.stance,
             "target_world_m": list(step.target),
+            "target_heading_deg": float(np.degrees(heading_of(step))),
             "planned": rec is not None and rec.stance is not None,
         }
         if rec is not None and rec.stance is not None:
@@ -139,12 +186,18 @@ def step_summary(
             landed = final_soles[step.swing]
         if landed is not None:
             error = float(np.linalg.norm(landed[:2] - step.xy))
+            measured_at = float(after.time_s if after is not None else sim_time)
+            yaw = yaw_at(measured_at, step.swing)
+            heading_error = _heading_error_deg(yaw, heading_of(step))
             entry["landed_world_m"] = landed.tolist()
+            entry["landed_at_s"] = measured_at
+            entry["landed_heading_deg"] = float(np.degrees(yaw))
             entry["foothold_error_m"] = error
+            entry["heading_error_deg"] = heading_error
             entry["touched_down"] = bool(abs(landed[2]) <= TOUCHDOWN_HEIGHT_M)
-            measured_at = after.time_s if after is not None else sim_time
             if not (fell and fall_time is not None and fall_time <= measured_at):
                 errors.append(error)
+                heading_errors.append(abs(heading_error))
                 completed += 1
         steps_out.append(entry)
     planned = [r for r in records if r.stance is not None]
@@ -158,6 +211,8 @@ def step_summary(
         "foothold_errors_m": errors,
         "foothold_error_max_m": float(max(errors)) if errors else float("nan"),
         "foothold_error_mean_m": float(np.mean(errors)) if errors else float("nan"),
+        "heading_errors_deg": heading_errors,
+        "heading_error_max_deg": float(max(heading_errors)) if heading_errors else float("nan"),
         "all_touched_down": all(s.get("touched_down", False) for s in steps_out[:completed]),
         "planning_time_s": planning,
         "planning_time_median_s": float(np.median(planning)) if planning else float("nan"),
@@ -171,6 +226,105 @@ def step_summary(
         "real_time_factor": float(sim_time / wall) if wall > 0 else float("nan"),
         "steps": steps_out,
     }
+
+
+def path_summary(
+    start_soles: dict[str, Sequence[float]],
+    footsteps: Sequence,
+    steps: list[dict[str, Any]],
+    completed: int,
+    measured_start: tuple[dict[str, np.ndarray], float] | None,
+    com: np.ndarray,
+    times: np.ndarray,
+) -> dict[str, Any]:
+    """The walked path of a walk's summary (JSON-ready).
+
+    Args:
+        start_soles: ``{"left": (x, y, heading), "right": ...}`` the planned start soles
+            (m, m, rad).
+        footsteps: the walk's footsteps (``stance``, ``target`` (x, y) m, ``heading`` rad).
+        steps: the summary's per-step entries (:func:`step_summary`); each gets
+            ``step_length_m``, the target's distance ahead of the planned stance sole
+            along that sole's heading (m).
+        completed: the steps completed (the first ``completed`` entries).
+        measured_start: ``(soles {side: (3,)} m, t0 s)``, the soles measured at the first
+            step's start, or None (no step started).
+        com: ``(N, 3)`` CoM positions (m) at the log's ``times`` ``(N,)`` (s).
+
+    Returns:
+        Over the footsteps (planned): ``path_length_m`` (the polyline through the soles'
+        midpoint at the start and after each footstep), ``heading_change_deg`` (the last
+        footstep's heading minus the start heading, turns counted: headings are unwrapped
+        step to step), ``heading_range_deg`` ``[min, max]`` and ``heading_span_deg`` of
+        the start heading and the footsteps' (unwrapped), ``step_length_range_m`` and
+        ``step_length_span_m``. Measured: ``walking_speed_m_per_s``, the distance between
+        the soles' midpoints at the first step's start and after the last completed
+        step over the simulated time between them (NaN before a completed step); and
+        ``path``, what a top view draws: ``sole_size_m`` (length, width), ``start_soles``
+        ``{side: [x, y, heading_deg]}``, ``planned_mid_feet_m`` and ``mid_feet_m`` (the
+        measured midpoints at the start and after each completed step) as ``[[x, y],
+        ...]``, ``com_xy_m`` (the CoM's ground track every :data:`PATH_COM_PERIOD_S`).
+    """
+    feet = {side: np.asarray(pose, dtype=float)[:3].copy() for side, pose in start_soles.items()}
+    heading = float(feet[footsteps[0].stance][2]) if footsteps else 0.0
+    headings, lengths = [heading], []
+    planned = [0.5 * (feet["left"][:2] + feet["right"][:2])]
+    for step, entry in zip(footsteps, steps):
+        x, y, h = feet[step.stance]
+        ahead = float(np.dot(np.asarray(step.target) - (x, y), (np.cos(h), np.sin(h))))
+        entry["step_length_m"] = ahead
+        lengths.append(ahead)
+        heading += wrap_angle(heading_of(step) - heading)
+        headings.append(heading)
+        feet[step.swing] = np.array([*step.target, heading_of(step)])
+        planned.append(0.5 * (feet["left"][:2] + feet["right"][:2]))
+    planned = np.asarray(planned)
+    headings_deg = np.degrees(headings)
+    measured, speed = [], float("nan")
+    if measured_start is not None:
+        soles, t0 = measured_start
+        last = {side: np.asarray(p, dtype=float)[:2] for side, p in soles.items()}
+        measured.append(0.5 * (last["left"] + last["right"]))
+        for step, entry in zip(footsteps[:completed], steps[:completed]):
+            last[step.swing] = np.asarray(entry["landed_world_m"][:2], dtype=float)
+            measured.append(0.5 * (last["left"] + last["right"]))
+        if completed:
+            duration = steps[completed - 1]["landed_at_s"] - t0
+            speed = float(np.linalg.norm(measured[-1] - measured[0]) / duration)
+    times = np.asarray(times, dtype=float)
+    keep = _every(times, PATH_COM_PERIOD_S)
+    return {
+        "path_length_m": float(np.sum(np.linalg.norm(np.diff(planned, axis=0), axis=1))),
+        "heading_change_deg": float(headings_deg[-1] - headings_deg[0]),
+        "heading_range_deg": [float(headings_deg.min()), float(headings_deg.max())],
+        "heading_span_deg": float(np.ptp(headings_deg)),
+        "step_length_range_m": [min(lengths), max(lengths)] if lengths else None,
+        "step_length_span_m": float(np.ptp(lengths)) if lengths else float("nan"),
+        "walking_speed_m_per_s": speed,
+        "path": {
+            "sole_size_m": [SOLE_LENGTH, SOLE_WIDTH],
+            "start_soles": {
+                side: [float(p[0]), float(p[1]), float(np.degrees(p[2]))]
+                for side, p in sorted(start_soles.items())
+            },
+            "planned_mid_feet_m": np.round(planned, 5).tolist(),
+            "mid_feet_m": np.round(np.asarray(measured).reshape(-1, 2), 5).tolist(),
+            "com_xy_m": np.round(np.asarray(com)[keep, :2], 5).reshape(-1, 2).tolist(),
+        },
+    }
+
+
+def _every(times: np.ndarray, period: float) -> np.ndarray:
+    """Indices of the samples at ``times`` (s, sorted) at least ``period`` apart, the first
+    and the last kept."""
+    keep, next_t = [], -np.inf
+    for i, t in enumerate(times):
+        if t >= next_t - 1e-9:
+            keep.append(i)
+            next_t = t + period
+    if len(times) and keep[-1] != len(times) - 1:
+        keep.append(len(times) - 1)
+    return np.asarray(keep, dtype=int)
 
 
 def median(values) -> float:

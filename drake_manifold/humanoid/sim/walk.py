@@ -64,6 +64,9 @@ from drake_manifold.humanoid.robot.model import (
 from drake_manifold.humanoid.sim._walk_summary import (
     disturbance_summary,
     goal_summary,
+    heading_of,
+    path_summary,
+    sole_yaws_at,
     state_trace,
     step_summary,
     torso_height_and_tilt,
@@ -102,6 +105,7 @@ if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
 __all__ = [
+    "DEFAULT_FIGURE",
     "DEFAULT_HTML",
     "DEFAULT_JSON",
     "DEFAULT_MIN_STEP_M",
@@ -113,6 +117,7 @@ __all__ = [
     "MAX_WALK_STEPS",
     "WalkRun",
     "check_random_pushes",
+    "draw_walk_path",
     "fall_check_times",
     "run_default_walk",
     "is_timing_key",
@@ -131,6 +136,8 @@ __all__ = [
 #: are :data:`DEFAULT_STEPS` and :data:`DEFAULT_MIN_STEP_M` (of the scenario module).
 DEFAULT_HTML = "walk.html"
 DEFAULT_JSON = "walk.json"
+#: The top view of the walked path written beside them (:func:`draw_walk_path`).
+DEFAULT_FIGURE = "walk_path.png"
 #: The robot has fallen when its torso origin is below this height (m) ...
 FALL_HEIGHT_M = 0.12
 #: ... or the torso's z axis is tilted more than this from the vertical (degrees).
@@ -155,6 +162,7 @@ def run_walk(
     planner: StepPlanner | None = None,
     progress: bool = True,
     wait: bool | None = None,
+    figure: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """Simulate the walk of a :class:`~drake_manifold.humanoid.sim.scenario.WalkScenario`
     and return its summary.
@@ -171,13 +179,18 @@ def run_walk(
         planner: the step planner (default ``StepPlanner.default()``, the shipped models).
         progress: show a progress bar (one tick per step).
         wait: after a walk on a Meshcat server started here, block until Ctrl-C.
+        figure: write the top view of the walked path (:func:`draw_walk_path`, PNG) there,
+            with the summary and the recording (:func:`write_walk_outputs`).
 
     Returns:
         The summary dict: ``steps_requested``, ``steps_completed``, ``fell`` (and
         ``fall_reason``, ``fall_time_s``), ``foothold_errors_m`` (per step: the landed swing
         sole's centre against its target, horizontal, world, measured in the simulation
         ``dwell_duration`` after the swing), ``foothold_error_max_m``,
-        ``max_torso_tilt_deg``, ``min_torso_height_m``, ``real_time_factor`` (simulated /
+        ``heading_errors_deg`` and ``heading_error_max_deg`` (the landed sole's yaw against
+        its footstep's heading), the walked path (``path_length_m``, ``heading_change_deg``,
+        step-length and heading spans, ``walking_speed_m_per_s``, ``path``: see
+        :func:`~drake_manifold.humanoid.sim._walk_summary.path_summary`), ``max_torso_tilt_deg``, ``min_torso_height_m``, ``real_time_factor`` (simulated /
         wall time of the simulation), ``cpu_time_s`` (this thread's CPU time in the
         simulation loop), ``planning_time_s`` (per step), its median and max,
         ``error`` (None, or why the planner refused a step: the walk stops there),
@@ -197,7 +210,7 @@ def run_walk(
             from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
             planner = StepPlanner.default()
-        summary, viewer = _simulate_and_summarise(scenario, planner, meshcat, progress)
+        summary, viewer = _simulate_and_summarise(scenario, planner, meshcat, progress, figure)
     if meshcat is True:
         summary["meshcat_url"] = viewer.web_url()
         if wait is None or wait:
@@ -210,6 +223,7 @@ def _simulate_and_summarise(
     planner: StepPlanner,
     meshcat: bool | Meshcat | None,
     progress: bool,
+    figure: str | os.PathLike | None = None,
 ) -> tuple[dict[str, Any], Meshcat | None]:
     """Build, simulate, summarise and write one walk: its summary and the Meshcat it drew in
     (None without one)."""
@@ -226,7 +240,7 @@ def _simulate_and_summarise(
     summary = summarise_walk(scenario, planner, handles, run, pushes, realtime_rate)
     if viewer is not None:
         _draw_walk(viewer, handles, run, pushes, recording)
-    write_walk_outputs(summary, scenario, viewer)
+    write_walk_outputs(summary, scenario, viewer, figure)
     return summary, viewer
 
 
@@ -486,9 +500,18 @@ def summarise_walk(
         side: sole_frame(plant, model, side).CalcPoseInWorld(plant_context).translation()
         for side in ("left", "right")
     }
+    times, data = run.log.sample_times(), run.log.data()
     summary = step_summary(
         handles, planner_state.records, final_soles, monitor.fell, monitor.fall_reason,
-        monitor.fall_time, run.sim_time, run.wall,
+        monitor.fall_time, run.sim_time, run.wall, sole_yaws_at(plant, model, times, data),
+    )  # fmt: skip
+    first = planner_state.records[0] if planner_state.records else None
+    summary.update(
+        path_summary(
+            _start_soles(handles.start), handles.footsteps, summary["steps"],
+            summary["steps_completed"],
+            None if first is None else (first.sole_positions, first.time_s), run.com, times,
+        )
     )  # fmt: skip
     summary["error"] = run.error
     # CPU time of this thread in the simulation loop: unlike the wall time, it does not
@@ -517,12 +540,23 @@ def summarise_walk(
     summary["seed"] = int(scenario.seed) if scenario.footholds is None else None
     summary["goal"] = goal_summary(scenario.goal, final_soles)
     summary["footholds_planned"] = [
-        {"step": k, "stance": f.stance, "target_world_m": list(f.target)}
+        {"step": k, "stance": f.stance, "target_world_m": list(f.target),
+         "heading_deg": float(np.degrees(heading_of(f)))}
         for k, f in enumerate(handles.footsteps)
-    ]
+    ]  # fmt: skip
     summary["settings"] = _settings_summary(scenario, planner, handles, realtime_rate)
     summary["files"] = {}
     return summary
+
+
+def _start_soles(start: WalkStart) -> dict[str, tuple[float, float, float]]:
+    """The planned start soles ``{side: (x, y, heading)}`` (m, m, rad) of a walk."""
+    heading = float(getattr(start, "heading", 0.0))
+    other = "right" if start.stance == "left" else "left"
+    return {
+        start.stance: (*map(float, start.stance_xy), heading),
+        other: (*map(float, start.other_xy), heading),
+    }
 
 
 def _settings_summary(
@@ -583,12 +617,15 @@ def _draw_walk(
         handles.visualizer.PublishRecording()
 
 
-def write_walk_outputs(summary: dict[str, Any], scenario: WalkScenario, viewer) -> None:
-    """Write the summary (``json_path``) and the recording (``html``), each atomically,
-    recording in ``summary["files"]`` only the files written.
+def write_walk_outputs(
+    summary: dict[str, Any], scenario: WalkScenario, viewer, figure=None
+) -> None:
+    """Write the summary (``json_path``), the recording (``html``) and the top view of the
+    walked path (``figure``, :func:`draw_walk_path`), each atomically, recording in
+    ``summary["files"]`` only the files written.
 
-    The summary is written first, so that it is kept if the recording cannot be written (a
-    full disk); it is written again, listing the recording, once the recording is.
+    The summary is written first, so that it is kept if another file cannot be written (a
+    full disk); it is written again, listing the others, once they are.
 
     Raises:
         OSError: a file could not be written, naming it (and the summary kept, if it was).
@@ -596,18 +633,35 @@ def write_walk_outputs(summary: dict[str, Any], scenario: WalkScenario, viewer) 
     if scenario.json_path is not None:
         summary["files"]["json"] = str(Path(scenario.json_path))
         write_json(scenario.json_path, summary)
-    if scenario.html is None:
-        return
-    try:
-        write_atomic_bytes(scenario.html, viewer.StaticHtml().encode())
-    except OSError as exc:
-        kept = f" (the summary {scenario.json_path} was written)" if scenario.json_path else ""
-        raise OSError(
-            exc.errno, f"cannot write the recording {scenario.html}: {exc.strerror or exc}{kept}"
-        ) from None
-    summary["files"]["html"] = str(Path(scenario.html))
-    if scenario.json_path is not None:
+    outputs = []
+    if scenario.html is not None:
+        page = viewer.StaticHtml().encode()
+        outputs.append(("html", "recording", scenario.html, lambda p: write_atomic_bytes(p, page)))
+    if figure is not None:
+        outputs.append(("figure", "top view", figure, lambda p: draw_walk_path(summary, p)))
+    for kind, what, path, write in outputs:
+        try:
+            write(path)
+        except OSError as exc:
+            kept = f" (the summary {scenario.json_path} was written)" if scenario.json_path else ""
+            raise OSError(
+                exc.errno, f"cannot write the {what} {path}: {exc.strerror or exc}{kept}"
+            ) from None
+        summary["files"][kind] = str(Path(path))
+    if outputs and scenario.json_path is not None:
         write_json(scenario.json_path, summary)
+
+
+def draw_walk_path(summary: dict[str, Any], path: str | os.PathLike) -> Path:
+    """Write the top view of a walk from its summary (:func:`run_walk`'s, or a summary
+    file's) to ``path`` (PNG, atomically): start soles, measured touch-down footprints
+    (100 x 61 mm, left blue, right orange), target footprints (dashed), mid-feet path, CoM
+    ground track, start and end; equal axes in metres; captioned with the path length,
+    turn, walking speed and the largest touch-down and heading errors
+    (:func:`~drake_manifold.visualization.figures.draw_walk_path_figure`)."""
+    from drake_manifold.visualization.figures import draw_walk_path_figure, save_figure
+
+    return save_figure(draw_walk_path_figure(summary), path)
 
 
 def _wait_for_ctrl_c(viewer: Meshcat) -> None:
@@ -667,9 +721,9 @@ def run_default_walk(
 ) -> dict[str, Any]:
     """The embedded default walk (``drake-manifold walk [--seed S]``): the shipped models,
     :data:`DEFAULT_STEPS` random forward steps of at least :data:`DEFAULT_MIN_STEP_M` drawn
-    with ``seed`` (0: the walk whose numbers the docs give), writing :data:`DEFAULT_HTML`
-    and :data:`DEFAULT_JSON` to ``out_dir``. Returns the summary (its ``seed`` is
-    ``seed``)."""
+    with ``seed`` (0: the walk whose numbers the docs give), writing :data:`DEFAULT_HTML`,
+    :data:`DEFAULT_JSON` and :data:`DEFAULT_FIGURE` to ``out_dir``. Returns the summary (its
+    ``seed`` is ``seed``)."""
     out = Path(out_dir)
     scenario = WalkScenario(
         steps=DEFAULT_STEPS,
@@ -678,7 +732,7 @@ def run_default_walk(
         html=out / DEFAULT_HTML,
         json_path=out / DEFAULT_JSON,
     )
-    return run_walk(scenario, progress=progress)
+    return run_walk(scenario, progress=progress, figure=out / DEFAULT_FIGURE)
 
 
 def walk_benchmark(
