@@ -16,11 +16,19 @@ from __future__ import annotations
 import html as html_lib
 import logging
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.geometry import (
+    Box,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Rgba,
+    Role,
+)
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.meshcat import JointSliders
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -229,3 +237,37 @@ def _view_generic(
     print(f"Meshcat: {meshcat.web_url()}  (press Stop or Escape to quit)")
     sliders.Run(diagram, None if np.isinf(duration_s) else duration_s)
     return None
+
+
+#: Colours of the left and right soles' footprints (the walk's target footholds).
+FOOT_RGBA = {"left": Rgba(0.15, 0.45, 0.95, 0.55), "right": Rgba(0.95, 0.35, 0.15, 0.55)}
+
+
+def draw_footprints(
+    meshcat: Meshcat,
+    path: str,
+    poses,
+    size,
+    colours: Sequence,
+    names: Sequence[str] | None = None,
+) -> None:
+    """Draw flat footprints on the ground: one thin box (1 mm high, its top 1 mm above the
+    ground) per pose, replacing what was under ``path``.
+
+    Args:
+        poses: ``(n, 3)`` ``(x, y, heading)`` of each footprint's centre (m, m, rad: the
+            yaw of its length about the world z axis, 0 = along world +x).
+        size: ``(length, width)`` of a footprint (m).
+        colours: one ``pydrake.geometry.Rgba`` per footprint.
+        names: each footprint's name under ``path`` (default its index, ``000``, ...).
+    """
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    if len(colours) != len(poses) or (names is not None and len(names) != len(poses)):
+        raise InputError(f"need one colour (and name) per footprint: {len(poses)} footprints")
+    meshcat.Delete(path)
+    box = Box(float(size[0]), float(size[1]), 0.001)
+    for k, ((x, y, heading), colour) in enumerate(zip(poses, colours)):
+        name = f"{path}/{names[k] if names is not None else f'{k:03d}'}"
+        meshcat.SetObject(name, box, colour)
+        meshcat.SetTransform(name, RigidTransform(RotationMatrix.MakeZRotation(heading),
+                                                  [x, y, 0.0005]))  # fmt: skip

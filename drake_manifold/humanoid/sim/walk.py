@@ -38,9 +38,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from pydrake.geometry import (
-    Meshcat,
-)
+from pydrake.geometry import Meshcat
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, EventStatus
@@ -58,9 +56,7 @@ from drake_manifold.humanoid.planning.footsteps import (
     load_footsteps,
     random_footsteps,
 )
-from drake_manifold.humanoid.robot.model import (
-    sole_frame,
-)
+from drake_manifold.humanoid.robot.model import SOLE_LENGTH, SOLE_WIDTH, sole_frame
 from drake_manifold.humanoid.sim._walk_summary import (
     disturbance_summary,
     goal_summary,
@@ -99,7 +95,7 @@ from drake_manifold.io.files import write_atomic_bytes, write_json
 from drake_manifold.io.provenance import machine_load
 from drake_manifold.utils.progress import progress as progress_bar
 from drake_manifold.utils.threads import one_blas_thread
-from drake_manifold.visualization.meshcat import page_meshcat
+from drake_manifold.visualization.meshcat import FOOT_RGBA, draw_footprints, page_meshcat
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
@@ -189,9 +185,9 @@ def run_walk(
         ``dwell_duration`` after the swing), ``foothold_error_max_m``,
         ``heading_errors_deg`` and ``heading_error_max_deg`` (the landed sole's yaw against
         its footstep's heading), the walked path (``path_length_m``, ``heading_change_deg``,
-        step-length and heading spans, ``walking_speed_m_per_s``, ``path``: see
-        :func:`~drake_manifold.humanoid.sim._walk_summary.path_summary`), ``max_torso_tilt_deg``, ``min_torso_height_m``, ``real_time_factor`` (simulated /
-        wall time of the simulation), ``cpu_time_s`` (this thread's CPU time in the
+        step-length and heading spans, ``walking_speed_m_per_s``, ``path``, the top view's
+        data), ``max_torso_tilt_deg``, ``min_torso_height_m``, ``real_time_factor``
+        (simulated / wall time of the simulation), ``cpu_time_s`` (this thread's CPU time in the
         simulation loop), ``planning_time_s`` (per step), its median and max,
         ``error`` (None, or why the planner refused a step: the walk stops there),
         ``steps`` (per-step details), ``seed``, ``settings``, ``files`` (only the files
@@ -232,6 +228,10 @@ def _simulate_and_summarise(
     viewer, realtime_rate = _open_viewer(meshcat, scenario)
     sim = scenario.simulation()
     diagram, handles = walk_diagram(scenario, planner, start, footsteps, pushes, viewer)
+    if viewer is not None:  # the target footprints, turned to their footsteps' headings
+        draw_footprints(viewer, "/walk/targets", [(*f.target, heading_of(f)) for f in footsteps],
+                        (SOLE_LENGTH, SOLE_WIDTH), [FOOT_RGBA[f.swing] for f in footsteps],
+                        [f"{k:03d}_{f.swing}" for k, f in enumerate(footsteps)])  # fmt: skip
     live = meshcat is True or isinstance(meshcat, Meshcat)
     recording = handles.visualizer is not None and (scenario.html is not None or meshcat is True)
     if recording:
