@@ -589,3 +589,31 @@ def plot_walk_paths(ax, summaries, max_walks: int = 12) -> int:
     for i in picks.astype(int):
         plot_walk_path(ax, drawable[i], targets=False, com=False, legend=False)
     return len(picks)
+
+
+# --- statistics panels (campaigns) ------------------------------------------------------------
+def plot_rate_interval(ax, count: int, n: int, interval, ylabel: str, title: str) -> None:
+    """A rate ``count / n`` as a bar (%) with its confidence ``interval`` ``(low, high)``
+    (fractions) as error bars, ``count/n`` and the interval written above."""
+    rate, (low, high) = count / n, interval
+    ax.bar([0], [100 * rate], width=0.5, color="tab:red", alpha=0.7)
+    ax.errorbar([0], [100 * rate], yerr=[[100 * (rate - low)], [100 * (high - rate)]],
+                color="k", capsize=8)  # fmt: skip
+    ax.set(xlim=(-1, 1), ylim=(0, max(10.0, 100 * high * 1.3)), xticks=[], ylabel=ylabel,
+           title=title)  # fmt: skip
+    ax.text(0, 100 * high, f"{count}/{n}\n[{100 * low:.1f}, {100 * high:.1f}] %",
+            ha="center", va="bottom", fontsize=9)  # fmt: skip
+
+
+def plot_distribution(ax, values, dist: dict, scale: float, label: str, title: str) -> None:
+    """A histogram of ``values`` times ``scale`` (None and NaN left out) with the median and
+    the 5-95 % band of ``dist`` (``n`` and ``quantiles`` ``q05``/``q50``/``q95``, or None)."""
+    values = np.asarray([v for v in values if v is not None and np.isfinite(v)]) * scale
+    if len(values):
+        ax.hist(values, bins=30, color="tab:blue", alpha=0.75)
+    if dist["quantiles"] is not None:
+        q = dist["quantiles"]
+        ax.axvspan(q["q05"] * scale, q["q95"] * scale, color="0.85", zorder=0, label="5-95 %")
+        ax.axvline(q["q50"] * scale, color="k", lw=1.2, label=f"median {q['q50'] * scale:.3g}")
+        ax.legend(fontsize=8, loc="upper right")
+    ax.set(xlabel=label, ylabel="count", title=f"{title} (n = {dist['n']})")

@@ -93,6 +93,8 @@ WALKS_DIR = "walks"
 RECORDINGS_DIR = "recordings"
 REPORT = "report.json"
 FIGURE = "campaign.png"
+#: Most walks whose paths the campaign figure draws.
+PATHS_DRAWN = 12
 #: Quantiles of the report's distributions.
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 #: Most seeds one campaign (or seed list) takes: about 58 core-days of 6-step walks.
@@ -590,14 +592,18 @@ def _distribution(values: Sequence[float]) -> dict[str, Any]:
 
 
 def campaign_values(summaries: Sequence[dict]) -> dict[str, list[float]]:
-    """The values behind the report's distributions: ``foothold_error_m`` (every completed
-    step of every walk), ``max_torso_tilt_deg`` and ``real_time_factor`` (per walk),
-    ``planning_time_s`` (every planned step)."""
+    """The values behind the report's distributions: ``foothold_error_m`` and
+    ``heading_error_deg`` (every completed step of every walk; absolute heading errors),
+    ``max_torso_tilt_deg``, ``real_time_factor`` and ``walking_speed_m_per_s`` (per walk),
+    ``planning_time_s`` (every planned step). Walks summarised before headings and speeds
+    were measured add none of those."""
     return {
         "foothold_error_m": [e for s in summaries for e in s["foothold_errors_m"]],
+        "heading_error_deg": [e for s in summaries for e in s.get("heading_errors_deg", [])],
         "max_torso_tilt_deg": [s["max_torso_tilt_deg"] for s in summaries],
         "planning_time_s": [p for s in summaries for p in s["planning_time_s"]],
         "real_time_factor": [s["real_time_factor"] for s in summaries],
+        "walking_speed_m_per_s": [s.get("walking_speed_m_per_s") for s in summaries],
     }
 
 
@@ -612,10 +618,12 @@ def campaign_report(
     Returns a JSON-ready dict: ``settings``, ``seeds``, ``walks``, ``falls`` (walks that
     fell), ``refused`` (walks the planner stopped on a refused step), ``fall_rate`` and its
     95 % Wilson interval ``fall_rate_ci95``; distributions (``n``, ``mean``, ``min``,
-    ``max``, ``quantiles`` q05..q95) of ``foothold_error_m`` (every completed step of every
-    walk, m), ``max_torso_tilt_deg`` (per walk), ``planning_time_s`` (every planned step,
-    wall clock) and ``real_time_factor`` (per walk, wall clock); ``per_walk`` (seed,
-    fell, steps completed, largest foothold error, tilt, error, recording); with
+    ``max``, ``quantiles`` q05..q95) of ``foothold_error_m`` and ``heading_error_deg``
+    (every completed step of every walk, m and deg), ``max_torso_tilt_deg`` and
+    ``walking_speed_m_per_s`` (per walk), ``planning_time_s`` (every planned step, wall
+    clock) and ``real_time_factor`` (per walk, wall clock); ``per_walk`` (seed, fell, steps
+    completed, largest foothold and heading errors, tilt, walking speed, error,
+    recording); with
     ``software``, ``software``: one entry per distinct set of versions, most walks first,
     ``{"versions", "walks", "seeds"}`` (the report's own header names the versions that
     wrote it, which need not be the walks').
@@ -646,7 +654,9 @@ def campaign_report(
                 "fell": bool(s["fell"]),
                 "steps_completed": s["steps_completed"],
                 "foothold_error_max_m": s["foothold_error_max_m"],
+                "heading_error_max_deg": s.get("heading_error_max_deg"),
                 "max_torso_tilt_deg": s["max_torso_tilt_deg"],
+                "walking_speed_m_per_s": s.get("walking_speed_m_per_s"),
                 "error": s.get("error"),
                 "recording": s.get("files", {}).get("html"),
             }
@@ -662,22 +672,33 @@ def campaign_report(
 
 
 def draw_campaign(summaries: Sequence[dict], report: dict, path: str | os.PathLike) -> Path:
-    """The campaign figure: fall rate with its Wilson interval, and the distributions of
-    foothold error (mm), largest torso tilt per walk (deg) and planning time per step (ms),
-    each a histogram with its median and 5-95 % band. ``summaries`` are the walks'
+    """The campaign figure: fall rate with its Wilson interval; the distributions of
+    foothold error (mm), largest torso tilt per walk (deg), planning time per step (ms),
+    heading error per step (deg) and walking speed per walk (mm/s), each a histogram with
+    its median and 5-95 % band; and the walked paths from above (at most
+    :data:`PATHS_DRAWN` walks, evenly spaced over the seeds). ``summaries`` are the walks'
     summaries, ``report`` their :func:`campaign_report`. Written atomically to ``path``."""
     from drake_manifold.visualization import figures as viz
 
-    fig, axes = viz.figure(1, 4, size=(3.6, 3.2))
-    _draw_fall_rate(axes[0], report)
+    fig, axes = viz.figure(2, 4, size=(3.6, 3.2))
+    axes = axes.ravel()
+    viz.plot_rate_interval(axes[0], report["falls"], report["walks"], report["fall_rate_ci95"],
+                           "falls (%)", "fall rate, 95 % Wilson CI")  # fmt: skip
     values = campaign_values(summaries)
     panels = [
         (axes[1], "foothold_error_m", 1e3, "foothold error (mm)", "landed sole vs target"),
         (axes[2], "max_torso_tilt_deg", 1.0, "largest torso tilt (deg)", "per walk"),
         (axes[3], "planning_time_s", 1e3, "planning time per step (ms)", "wall clock"),
+        (axes[4], "heading_error_deg", 1.0, "heading error (deg)", "landed sole vs target"),
+        (axes[5], "walking_speed_m_per_s", 1e3, "walking speed (mm/s)", "per walk"),
     ]
     for ax, key, scale, label, title in panels:
-        _draw_distribution(ax, values[key], report[key], scale, label, title)
+        viz.plot_distribution(ax, values[key], report[key], scale, label, title)
+    axes[6].remove()
+    axes[7].remove()
+    paths = fig.add_subplot(2, 4, (7, 8))
+    drawn = viz.plot_walk_paths(paths, summaries, PATHS_DRAWN)
+    paths.set_title(f"walked paths from above ({drawn} of {len(summaries)} walks)")
     sim = report["settings"]["simulation"]
     fig.suptitle(
         f"{report['walks']} random walks of {report['settings']['steps']} step(s) "
@@ -687,29 +708,6 @@ def draw_campaign(summaries: Sequence[dict], report: dict, path: str | os.PathLi
     )
     fig.tight_layout()
     return viz.save_figure(fig, path)
-
-
-def _draw_fall_rate(ax, report: dict) -> None:
-    rate, (low, high) = report["fall_rate"], report["fall_rate_ci95"]
-    ax.bar([0], [100 * rate], width=0.5, color="tab:red", alpha=0.7)
-    ax.errorbar([0], [100 * rate], yerr=[[100 * (rate - low)], [100 * (high - rate)]],
-                color="k", capsize=8)  # fmt: skip
-    ax.set(xlim=(-1, 1), ylim=(0, max(10.0, 100 * high * 1.3)), xticks=[], ylabel="falls (%)",
-           title="fall rate, 95 % Wilson CI")  # fmt: skip
-    ax.text(0, 100 * high, f"{report['falls']}/{report['walks']}\n[{100 * low:.1f}, "
-            f"{100 * high:.1f}] %", ha="center", va="bottom", fontsize=9)  # fmt: skip
-
-
-def _draw_distribution(ax, values, dist: dict, scale: float, label: str, title: str) -> None:
-    values = np.asarray([v for v in values if v is not None and np.isfinite(v)]) * scale
-    if len(values):
-        ax.hist(values, bins=30, color="tab:blue", alpha=0.75)
-    if dist["quantiles"] is not None:
-        q = dist["quantiles"]
-        ax.axvspan(q["q05"] * scale, q["q95"] * scale, color="0.85", zorder=0, label="5-95 %")
-        ax.axvline(q["q50"] * scale, color="k", lw=1.2, label=f"median {q['q50'] * scale:.3g}")
-        ax.legend(fontsize=8, loc="upper right")
-    ax.set(xlabel=label, ylabel="count", title=f"{title} (n = {dist['n']})")
 
 
 # --------------------------------------------------------------------------------------
