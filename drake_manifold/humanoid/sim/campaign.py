@@ -689,7 +689,7 @@ def draw_campaign(summaries: Sequence[dict], report: dict, path: str | os.PathLi
         (axes[1], "foothold_error_m", 1e3, "foothold error (mm)", "landed sole vs target"),
         (axes[2], "max_torso_tilt_deg", 1.0, "largest torso tilt (deg)", "per walk"),
         (axes[3], "planning_time_s", 1e3, "planning time per step (ms)", "wall clock"),
-        (axes[4], "heading_error_deg", 1.0, "heading error (deg)", "landed sole vs target"),
+        (axes[4], "heading_error_deg", 1.0, "heading error (deg)", "landed yaw vs heading"),
         (axes[5], "walking_speed_m_per_s", 1e3, "walking speed (mm/s)", "per walk"),
     ]
     for ax, key, scale, label, title in panels:
