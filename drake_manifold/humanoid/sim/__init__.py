@@ -29,6 +29,7 @@ from drake_manifold.humanoid.sim.settings import (
     SimulationSettings,
 )
 from drake_manifold.humanoid.sim.walk import (
+    DEFAULT_FIGURE,
     DEFAULT_HTML,
     DEFAULT_JSON,
     DEFAULT_STEPS,
@@ -36,6 +37,7 @@ from drake_manifold.humanoid.sim.walk import (
     MAX_PUSHES,
     MAX_WALK_STEPS,
     FallMonitor,
+    draw_walk_path,
     is_timing_key,
     run_default_walk,
     run_walk,
@@ -45,12 +47,13 @@ from drake_manifold.humanoid.sim.walk import (
 )
 
 __all__ = [
-    "DEFAULT_MIN_STEP_M",
     "CAMPAIGN_FORMAT_VERSION",
     "CONTACT_APPROXIMATIONS",
     "CampaignSettings",
+    "DEFAULT_FIGURE",
     "DEFAULT_HTML",
     "DEFAULT_JSON",
+    "DEFAULT_MIN_STEP_M",
     "DEFAULT_STEPS",
     "FallMonitor",
     "MAX_PUSHES",
@@ -67,6 +70,7 @@ __all__ = [
     "campaign_walk",
     "compare_simulations",
     "draw_campaign",
+    "draw_walk_path",
     "is_timing_key",
     "load_walk_scenario",
     "load_walks",
