@@ -72,7 +72,7 @@ TRAJECTORY_FOLDS = 5
 #: demos and sensitivities (seed 0; a test re-runs the selection and compares), so that the
 #: shipped planner fits its charts without re-running it: ~0.5 s a phase (with its tangents)
 #: instead of ~5 s.
-SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.03}
+SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.05}
 
 
 class PhaseChart(SensitivityChart):
