@@ -21,7 +21,8 @@ from functools import cached_property
 from itertools import combinations_with_replacement
 
 import numpy as np
-from scipy.linalg import LinAlgWarning, solve
+from scipy.linalg import LinAlgWarning
+from scipy.linalg.lapack import get_lapack_funcs
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError, as_array
@@ -86,6 +87,38 @@ _ = OptimiserFailure  # raised through OptimalPose.raise_if_failed (documented a
 # --------------------------------------------------------------------------------------
 
 
+def _factor_hermite_system(X: np.ndarray, eps2: float, ridge: float) -> tuple:
+    """The Bunch-Kaufman factorisation (LAPACK ``?sytrf``) of :func:`_hermite_system`, for
+    :func:`_solve_factored`: what ``scipy.linalg.solve(assume_a="sym")`` computes, kept so
+    that a second right-hand side costs a back substitution, not a factorisation."""
+    # The system is symmetric, so its transpose is the same matrix in the Fortran order
+    # LAPACK factors in place: no copy of it.
+    system = _hermite_system(X, eps2, ridge).T
+    sytrf, sytrf_lwork = get_lapack_funcs(("sytrf", "sytrf_lwork"), (system,))
+    # The optimal work size: the default (minimal) one runs the unblocked algorithm.
+    lwork = max(1, int(sytrf_lwork(system.shape[0], lower=0)[0]))
+    lu, ipiv, info = sytrf(system, lwork=lwork, lower=0, overwrite_a=True)
+    if info < 0:
+        raise ValueError(f"LAPACK sytrf: argument {-info} is invalid")
+    if info > 0:
+        raise np.linalg.LinAlgError("the Hermite system is singular")
+    return lu, ipiv
+
+
+def _solve_factored(factor: tuple, rhs: np.ndarray) -> np.ndarray:
+    """The solution of a factored Hermite system for ``rhs`` ``(m, k)`` (``?sytrs``)."""
+    lu, ipiv = factor
+    (sytrs,) = get_lapack_funcs(("sytrs",), (lu,))
+    with warnings.catch_warnings():
+        # Flat Gaussians are ill-conditioned by nature: the ridge regularises them and the
+        # held-out error judges the result.
+        warnings.simplefilter("ignore", LinAlgWarning)
+        coef, info = sytrs(lu, ipiv, rhs, lower=0)
+    if info != 0 or not np.all(np.isfinite(coef)):
+        raise np.linalg.LinAlgError("the Hermite system is singular")
+    return coef
+
+
 def _hermite_system(X: np.ndarray, eps2: float, ridge: float) -> np.ndarray:
     """The symmetric saddle-point matrix ``(m + 1 + d, m + 1 + d)``, ``m = n (1 + d)``, of
     the Gaussian ``exp(-eps2 |x - y|²)`` Hermite interpolant at centres ``X`` ``(n, d)``:
@@ -148,27 +181,36 @@ class _Interpolant:
     eps2: float
 
     @classmethod
-    def fit(cls, X: np.ndarray, Q: np.ndarray, G: np.ndarray, eps2: float, ridge: float):
+    def fit(
+        cls,
+        X: np.ndarray,
+        Q: np.ndarray,
+        G: np.ndarray,
+        eps2: float,
+        ridge: float,
+        keep_factor: bool = False,
+        factor: tuple | None = None,
+    ):
         """Through values ``Q`` ``(n, D)`` and gradients ``G`` ``(n, D, d)`` at ``X``, plus
         an affine tail ``c0 + z C`` (the saddle-point system of a conditionally positive
-        definite interpolant: the kernel coefficients are orthogonal to affine functions)."""
+        definite interpolant: the kernel coefficients are orthogonal to affine functions).
+
+        ``keep_factor`` keeps the system's factorisation on the result (``_factor``) for
+        :meth:`with_tangents`, which solves the same system again; ``factor`` is such a
+        factorisation of this ``X``, ``eps2`` and ``ridge``'s system (not formed again)."""
         n, d = X.shape
         D = Q.shape[1]
-        system = _hermite_system(X, eps2, ridge)
         rhs = np.concatenate([Q, G.transpose(0, 2, 1).reshape(-1, D), np.zeros((1 + d, D))])
-        with warnings.catch_warnings():
-            # Flat Gaussians are ill-conditioned by nature: the ridge regularises them and
-            # the held-out error judges the result.
-            warnings.simplefilter("ignore", LinAlgWarning)
-            # The system is symmetric, so its transpose is the same matrix in the Fortran
-            # order LAPACK factors in place: no copy of it.
-            coef = solve(system.T, rhs, assume_a="sym", overwrite_a=True, overwrite_b=True)
-        if not np.all(np.isfinite(coef)):
-            raise np.linalg.LinAlgError("the Hermite system is singular")
+        if factor is None:
+            factor = _factor_hermite_system(X, eps2, ridge)
+        coef = _solve_factored(factor, rhs)
         m = n * (1 + d)
-        return cls.from_coefficients(
+        out = cls.from_coefficients(
             X, coef[:n], coef[n:m].reshape(n, d, D), coef[m], coef[m + 1 :], eps2
         )
+        if keep_factor:
+            object.__setattr__(out, "_factor", factor)  # a frozen dataclass
+        return out
 
     @classmethod
     def from_coefficients(
@@ -197,7 +239,10 @@ class _Interpolant:
         D = self.value_weights.shape[1]
         jacobian = self(self.centres, jacobian=True)[1].reshape(n, D * d)
         second = self.hessian(self.centres).reshape(n, D * d, d)
-        tangents = _Interpolant.fit(self.centres, jacobian, second, self.eps2, ridge)
+        # The same system as this interpolant's: its kept factorisation, if any, serves
+        # once (it is the size of the system) and is dropped.
+        factor = self.__dict__.pop("_factor", None)
+        tangents = _Interpolant.fit(self.centres, jacobian, second, self.eps2, ridge, factor=factor)
         weights = np.concatenate([self.value_weights, tangents.value_weights], axis=1)
         return _Interpolant(self.centres, weights, self.eps2)
 
@@ -438,6 +483,9 @@ class SensitivityChart(PoseModel):
     """
 
     name = "sensitivity chart (demos + dq*/dx)"
+    #: Whether ``chart_.with_tangents`` follows every fit (a subclass that fits tangents):
+    #: ``fit`` then keeps the system's factorisation for it, which halves that second fit.
+    _tangents_follow = False
 
     def __init__(
         self,
@@ -483,7 +531,9 @@ class SensitivityChart(PoseModel):
         if self.shape is not None:
             # A shape parameter chosen before (e.g. shipped with the models): no selection.
             self.epsilon_, self.held_out_rmse_, self.selection_ = self.shape / spacing, None, []
-            self.chart_ = _Interpolant.fit(X, demos.q, Gs, self.epsilon_**2, self.ridge)
+            self.chart_ = _Interpolant.fit(
+                X, demos.q, Gs, self.epsilon_**2, self.ridge, keep_factor=self._tangents_follow
+            )
             self.task_dim_ = demos.task_dim
             return self
         folds = _selection_folds(X, self.test_fraction, self.random_state)
@@ -513,7 +563,9 @@ class SensitivityChart(PoseModel):
             best["held_out_rmse"],
             table,
         )
-        self.chart_ = _Interpolant.fit(X, demos.q, Gs, best["epsilon"] ** 2, self.ridge)
+        self.chart_ = _Interpolant.fit(
+            X, demos.q, Gs, best["epsilon"] ** 2, self.ridge, keep_factor=self._tangents_follow
+        )
         self.task_dim_ = demos.task_dim
         return self
 

@@ -113,6 +113,8 @@ class PhaseChart(SensitivityChart):
         if correction == "newton":
             self.name = "sensitivity chart (demos + dq*/dx, Newton)"
 
+    _tangents_follow = True  # _fit_chart fits the tangents on the value's system
+
     def _task_values(self, Q: np.ndarray) -> np.ndarray:
         return self.phase_map.kinematics.task(self.kind, Q, "left", jacobian=False)[0]
 
