@@ -6,7 +6,8 @@ of :class:`Footstep` in order (the planner takes entry ``k`` at the start of ste
 a source may extend the tuple while the walk runs). :func:`random_footsteps` draws random
 forward steps within the planner's range; :func:`footsteps_from_targets` wraps a user's
 list of world footholds; :func:`footsteps_to_goal` plans a sequence that brings the robot to
-a goal on the ground; :func:`load_footsteps` reads a CSV or JSON file of footholds and
+a goal on the ground (and heading); :func:`load_footsteps` reads a CSV or JSON file of footholds
+(headings in degrees) and
 :func:`check_footsteps_in_range` refuses footholds outside the learnt range, naming the step.
 
 Frames and units: world x forward, y left, z up (the ground is z = 0); metres, radians.
@@ -32,6 +33,8 @@ from drake_manifold.humanoid.robot.model import (
     JOINT_NAMES,
     other_side,
 )
+from drake_manifold.humanoid.skills.programs import wrap_angle
+from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M
 from drake_manifold.utils.validation import is_whole_number
 
 if TYPE_CHECKING:
@@ -56,8 +59,6 @@ DEFAULT_MAX_STEPS = 40
 #: (docs/results.md), a 45 MB plant-state log (51 numbers every 20 ms) and a recording of
 #: 70,000 frames. Longer walks are campaigns of walks.
 MAX_WALK_STEPS = 1000
-#: Lateral spacing of the soles' centres where a goal walk stops (m).
-GOAL_STANCE_WIDTH_M = 0.08
 #: Tolerance (m) of a given foothold on the learnt range's edge.
 RANGE_TOL_M = 5e-4
 
@@ -78,10 +79,13 @@ class Footstep:
             the other foot swings.
         target: ``(x, y)`` (m), the world-frame position of the swing sole's centre at
             touchdown (the ground is z = 0).
+        heading: the world yaw (rad) of the swing sole at touchdown (0: facing world +x,
+            as the robot starts), finite, stored wrapped into ``(-pi, pi]``.
     """
 
     stance: str
     target: tuple[float, float]
+    heading: float = 0.0
 
     def __post_init__(self):
         if self.stance not in ("left", "right"):
@@ -89,7 +93,13 @@ class Footstep:
         xy = as_array(self.target, "footstep target", (2,))
         if not np.all(np.isfinite(xy)):
             raise InputError(f"footstep target must be finite, got {xy}")
+        heading = self.heading
+        if isinstance(heading, bool) or not isinstance(heading, int | float | np.number):
+            raise InputError(f"footstep heading must be a number (rad), got {heading!r}")
+        if not math.isfinite(heading):
+            raise InputError(f"footstep heading must be finite (rad), got {heading!r}")
         object.__setattr__(self, "target", (float(xy[0]), float(xy[1])))
+        object.__setattr__(self, "heading", wrap_angle(float(heading)))
 
     @property
     def swing(self) -> str:
@@ -100,6 +110,59 @@ class Footstep:
     def xy(self) -> np.ndarray:
         """The target as a ``(2,)`` array (m, world)."""
         return np.array(self.target)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``(x, y, heading)`` of the swing sole at touchdown, ``(3,)`` (m, m, rad; world)."""
+        return np.array([*self.target, self.heading])
+
+
+def sole_pose(pose: Sequence[float], what: str) -> np.ndarray:
+    """A sole's ground pose ``(x, y, heading)`` ``(3,)`` (m, m, rad; world) from ``(x, y)``
+    (heading 0: facing world +x) or ``(x, y, heading)``; an :class:`InputError` naming
+    ``what`` for another shape or a value that is not finite."""
+    p = np.asarray(pose, dtype=float).ravel() if _numeric(pose) else None
+    if p is None or p.shape not in ((2,), (3,)) or not np.all(np.isfinite(p)):
+        raise InputError(f"{what} must be (x, y) or (x, y, heading) (m, m, rad), got {pose!r}")
+    return np.array([p[0], p[1], p[2] if len(p) == 3 else 0.0])
+
+
+def _numeric(value: object) -> bool:
+    try:
+        return np.asarray(value, dtype=float) is not None
+    except (TypeError, ValueError):
+        return False
+
+
+def _rotation(heading: float) -> np.ndarray:
+    c, s = math.cos(heading), math.sin(heading)
+    return np.array([[c, -s], [s, c]])
+
+
+def foothold_in_sole_frame(stance_pose: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """The ground pose ``pose`` ``(3,)`` (world ``(x, y, heading)``) as a foothold
+    ``(dx, dy, psi)`` ``(3,)`` (m, m, rad) in the frame of a sole at ``stance_pose`` (world
+    ``(x, y, heading)``): x forward along that sole's heading, ``psi`` wrapped into
+    ``(-pi, pi]``. The planar counterpart of
+    :func:`~drake_manifold.humanoid.systems.planner.target_in_sole_frame`."""
+    d = _rotation(stance_pose[2]).T @ (np.asarray(pose[:2]) - stance_pose[:2])
+    return np.array([d[0], d[1], wrap_angle(float(pose[2] - stance_pose[2]))])
+
+
+def pose_of_foothold(stance_pose: np.ndarray, foothold: np.ndarray) -> np.ndarray:
+    """The world ground pose ``(x, y, heading)`` ``(3,)`` of a foothold ``(dx, dy, psi)``
+    of a sole at ``stance_pose``: the inverse of :func:`foothold_in_sole_frame`."""
+    p = stance_pose[:2] + _rotation(stance_pose[2]) @ np.asarray(foothold[:2])
+    return np.array([p[0], p[1], wrap_angle(float(stance_pose[2] + foothold[2]))])
+
+
+def inverse_foothold(foothold: np.ndarray) -> np.ndarray:
+    """Where the stance sole stands seen from the sole at ``foothold`` ``(dx, dy, psi)``
+    (``(..., 3)``): the foothold the next step's weight shift starts from, ``(..., 3)``."""
+    f = np.asarray(foothold, dtype=float)
+    c, s = np.cos(f[..., 2]), np.sin(f[..., 2])
+    dx, dy = f[..., 0], f[..., 1]
+    return np.stack([-(c * dx + s * dy), s * dx - c * dy, -f[..., 2]], axis=-1)
 
 
 def check_min_step(min_step: object, what: str = "min_step") -> float:
@@ -141,7 +204,8 @@ def _check_alternating(footsteps: Sequence[Footstep]) -> None:
 def footsteps_from_targets(
     targets: Iterable[Sequence[float]], first_stance: str = "left"
 ) -> tuple[Footstep, ...]:
-    """Footsteps for a user's list of world footholds ``[(x, y), ...]`` (m), stances
+    """Footsteps for a user's list of world footholds ``[(x, y[, heading_deg]), ...]`` (m,
+    m, DEGREES as in footstep files and scenarios; heading 0 when left out), stances
     alternating from ``first_stance`` (so the first target is for the other foot).
 
     Returns a ``tuple`` of :class:`Footstep`.
@@ -149,11 +213,50 @@ def footsteps_from_targets(
     stance = first_stance
     out = []
     for xy in targets:
-        out.append(Footstep(stance, tuple(as_array(xy, "foothold", (2,)))))
+        entry = np.asarray(xy, dtype=float).ravel() if _numeric(xy) else None
+        if entry is None or entry.shape not in ((2,), (3,)):
+            raise InputError(f"a foothold is (x, y) or (x, y, heading_deg), got {xy!r}")
+        heading = math.radians(entry[2]) if len(entry) == 3 else 0.0
+        out.append(Footstep(stance, (entry[0], entry[1]), heading))
         stance = other_side(stance)
     if not out:
         raise InputError("the footstep list is empty")
     return tuple(out)
+
+
+#: Mean run (steps) of a random walk's turn in one direction: each step's yaw is drawn on
+#: the run's side of the range, and the side flips with probability ``1 / TURN_RUN_STEPS``
+#: after each step, so that headings wander (a walk of 20 steps turns through at least 30
+#: degrees on seeds 0-4, not on every seed: 19.5 on seed 6; tests/test_footsteps_heading.py)
+#: instead of averaging out.
+TURN_RUN_STEPS = 8
+
+
+def footholds_box(planner: StepPlanner, stance: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` ``(3,)`` each of ``planner.footholds_range(stance)``, footholds
+    ``(dx, dy, psi)`` (m, m, rad; ``stance``-sole frame); a ``TaskRegion`` or a
+    ``(lower, upper)`` pair. A range without the yaw is refused (an :class:`InputError`)."""
+    box = planner.footholds_range(stance)
+    lower, upper = (box.lower, box.upper) if hasattr(box, "lower") else box
+    lower, upper = np.array(lower, dtype=float).ravel(), np.array(upper, dtype=float).ravel()
+    if lower.shape != (3,) or upper.shape != (3,):
+        raise InputError(
+            f"the planner's footholds range must be 3-D (dx, dy, psi), got {lower.size} "
+            "coordinates: a planner learnt before the sole's yaw joined the stepping tasks"
+        )
+    return lower, upper
+
+
+def _inset(lower: np.ndarray, upper: np.ndarray, margin: float):
+    """The box shrunk by ``margin`` m, the yaw by ``margin / YAW_LENGTH_M`` rad."""
+    inset = margin * np.array([1.0, 1.0, 1.0 / YAW_LENGTH_M])
+    return lower + inset, upper - inset
+
+
+def _in_box(f: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 0.0):
+    """Whether footholds ``f`` ``(..., 3)`` lie in the box (``tol`` m, the yaw scaled)."""
+    t = tol * np.array([1.0, 1.0, 1.0 / YAW_LENGTH_M])
+    return np.all((f >= lower - t) & (f <= upper + t), axis=-1)
 
 
 def random_footsteps(
@@ -167,50 +270,58 @@ def random_footsteps(
     margin: float = 0.003,
     min_step: float = 0.0,
 ) -> tuple[Footstep, ...]:
-    """Random footsteps of a walk, alternating stances from ``first_stance``.
+    """Random footsteps of a walk that turns and meanders, stances alternating from
+    ``first_stance``.
 
-    Each target is drawn uniformly in ``planner.footholds_range(stance)`` (a box with
-    ``lower``/``upper`` or a ``(lower, upper)`` pair: the swing sole's
-    centre in the stance-sole frame, assumed x-forward: the walk does not turn) shrunk by
-    ``margin`` (m) on every side, so that a stance foot that lands a few millimetres off its
-    target still leaves the next target inside the learnt range. With ``forward`` the step's
-    dx (in the stance-sole frame) is drawn in ``[max(lower, 0), upper]``: every step puts the
-    swing foot level with or ahead of the stance foot, so the walk progresses; ``min_step``
-    (m) raises that lower bound (e.g. 0.02: every foot moves 4-5 cm per step). A
-    ``min_step`` that is not finite, negative, or longer than the longest forward step the
-    range allows (its upper dx less ``margin``) is refused, so every step is at least
-    ``min_step`` long.
+    Each step's foothold ``(dx, dy, psi)`` is drawn uniformly in the planner's 3-D
+    ``footholds_range(stance)`` (in the stance sole's frame: x forward along its heading),
+    shrunk by ``margin`` (m) on every side and the yaw by ``margin / YAW_LENGTH_M`` (rad),
+    so that a stance foot that lands a few millimetres off its target still leaves the next
+    target inside the learnt range. Two conditions shape the draw:
+
+    - the yaw lies on the side of the current turn (the side flips with probability
+      ``1 / TURN_RUN_STEPS`` after each step; :data:`TURN_RUN_STEPS`), so headings wander;
+    - the stance sole, seen from the landed swing sole, lies in the shrunk range of the
+      next step's stance (:func:`inverse_foothold`): the next step's weight shift starts
+      inside the learnt range too (a turned step moves it sideways). A draw that misses is
+      drawn again (uniform on the intersection).
+
+    With ``forward`` the step's dx is drawn in ``[max(lower, 0, min_step), upper]``: every
+    step puts the swing foot level with or ahead of the stance foot along the stance sole's
+    heading, so the walk progresses (``min_step``, m, e.g. 0.02). A ``min_step`` that is not
+    finite, negative, or longer than the longest forward step the range allows (its upper
+    dx less ``margin``) is refused.
 
     Args:
-        planner: gives the valid range of targets.
+        planner: gives the valid range of footholds (``footholds_range``).
         n_steps: number of steps (>= 1).
         rng: a seeded ``numpy.random.Generator``, or an int seed for one.
-        stance_xy: ``(2,)`` world position (m) of the first stance sole's centre.
-        other_xy: ``(2,)`` world position (m) of the other (first swing) sole's centre.
+        stance_xy: the first stance sole's ``(x, y)`` (m, world; heading 0) or ``(x, y,
+            heading)`` (m, m, rad).
+        other_xy: the other (first swing) sole's, the same way.
         first_stance: stance foot of step 0.
         forward: draw non-negative step lengths.
         margin: inset (m) of the sampling box inside the planner's range.
-        min_step: with ``forward``, the smallest dx (m) of a step in the stance-sole frame,
-            in ``[0, longest forward step]`` (0: no least step).
+        min_step: with ``forward``, the smallest dx (m) of a step in the stance-sole frame.
 
     Returns:
-        ``tuple`` of ``n_steps`` :class:`Footstep`; step ``k``'s stance foot stands on step
-        ``k - 1``'s target.
+        ``tuple`` of ``n_steps`` :class:`Footstep` (world targets and headings); step
+        ``k``'s stance foot stands on step ``k - 1``'s target.
 
     Raises:
-        InputError: ``n_steps < 1``, or a ``min_step`` out of range (naming the range).
+        InputError: ``n_steps < 1``, a ``min_step`` out of range (naming the range), or a
+            range with no foothold left after the margin.
     """
-    if int(n_steps) < 1:
+    if not is_whole_number(n_steps) or int(n_steps) < 1:
         raise InputError(f"n_steps must be >= 1, got {n_steps}")
     min_step = check_min_step(min_step)
     rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
-    feet = {first_stance: as_array(stance_xy, "stance_xy", (2,))}
-    feet[other_side(first_stance)] = as_array(other_xy, "other_xy", (2,))
-    stance = first_stance
-    out = []
+    feet = {first_stance: sole_pose(stance_xy, "stance_xy")}
+    feet[other_side(first_stance)] = sole_pose(other_xy, "other_xy")
+    stance, out = first_stance, []
+    turn = 1.0 if rng.random() < 0.5 else -1.0
     for _ in range(int(n_steps)):
-        lower, upper = _bounds(planner.footholds_range(stance))
-        lower, upper = lower + margin, upper - margin
+        lower, upper = _inset(*footholds_box(planner, stance), margin)
         if forward:
             if min_step > upper[0]:
                 raise InputError(
@@ -221,18 +332,46 @@ def random_footsteps(
             lower[0] = max(lower[0], 0.0, min_step)
         if np.any(upper < lower):
             raise InputError(f"the footholds range {lower}..{upper} is empty after the margin")
-        rel = rng.uniform(lower, upper)
-        target = feet[stance] + rel
-        out.append(Footstep(stance, (target[0], target[1])))
-        feet[other_side(stance)] = target
-        stance = other_side(stance)
+        swing = other_side(stance)
+        rel = _draw_foothold(
+            rng, lower, upper, _inset(*footholds_box(planner, swing), margin), turn
+        )
+        feet[swing] = pose_of_foothold(feet[stance], rel)
+        out.append(Footstep(stance, (feet[swing][0], feet[swing][1]), feet[swing][2]))
+        stance = swing
+        if rng.random() < 1.0 / TURN_RUN_STEPS:
+            turn = -turn
     return tuple(out)
 
 
-def _bounds(box) -> tuple[np.ndarray, np.ndarray]:
-    """``(lower, upper)`` ``(2,)`` of a footholds range: a ``TaskRegion`` or a pair."""
-    lower, upper = (box.lower, box.upper) if hasattr(box, "lower") else box
-    return np.array(lower, dtype=float)[:2], np.array(upper, dtype=float)[:2]
+def _draw_foothold(rng, lower, upper, next_box, turn: float, tries: int = 20) -> np.ndarray:
+    """A foothold in the box ``lower..upper`` whose inverse lies in ``next_box``: the yaw
+    uniform on the side ``turn`` (+1: left, -1: right; the whole yaw range when that side
+    is empty), then ``(dx, dy)`` uniform among those that fit with it (50 draws a yaw; an
+    :class:`InputError` when ``tries`` yaws find none). The yaw is drawn first so that the
+    narrow fit of long turned steps does not make large turns rare."""
+    lo, hi = lower.copy(), upper.copy()
+    if turn > 0 and hi[2] > 0:
+        lo[2] = max(lo[2], 0.0)
+    elif turn < 0 and lo[2] < 0:
+        hi[2] = min(hi[2], 0.0)
+    for _ in range(tries):
+        f = rng.uniform(lo, hi, size=(50, 3))
+        f[:, 2] = f[0, 2]
+        ok = _in_box(inverse_foothold(f), *next_box)
+        if np.any(ok):
+            return f[np.argmax(ok)]
+    raise InputError(
+        f"no foothold in the range {lower}..{upper} leaves the stance sole inside the next "
+        "step's range: the footholds range is too narrow for the margin"
+    )
+
+
+def goal_stance_width(planner: StepPlanner) -> float:
+    """Spacing (m) of the soles' centres where a goal walk stops: the middle of the
+    footholds range's lateral extent (both stances), so that either sole can stand there."""
+    boxes = [footholds_box(planner, side) for side in ("left", "right")]
+    return float(np.mean([0.5 * (abs(lo[1]) + abs(hi[1])) for lo, hi in boxes]))
 
 
 def footsteps_to_goal(
@@ -246,83 +385,170 @@ def footsteps_to_goal(
 ) -> tuple[Footstep, ...]:
     """Footsteps within the learnt range that bring the robot to ``goal`` on the ground.
 
-    The walk ends with both soles' centres :data:`GOAL_STANCE_WIDTH_M` apart, side by side
-    around ``goal`` ``(x, y)`` (m, world; the robot does not turn). Each step puts the swing
-    sole as close to its final place as the learnt footholds range of the stance foot
-    (shrunk by ``margin``, m) allows; the plan stops when both soles are at their final
-    places (within 1 mm).
+    ``goal`` is ``(x, y)`` (m, world) or ``(x, y, heading)`` (m, m, rad): the walk ends with
+    both soles facing ``heading`` (default: the soles' heading at the start, their mean),
+    side by side around ``(x, y)``, their centres :func:`goal_stance_width` apart. Each step
+    takes the foothold in the stance foot's footholds range (shrunk by ``margin``, m, the
+    yaw by ``margin / YAW_LENGTH_M``; its stance sole seen from it inside the next step's
+    range too, :func:`inverse_foothold`) nearest the swing sole's final place, with the yaw
+    scaled by :data:`YAW_LENGTH_M`: the longest steps the range allows toward the goal,
+    the sole turned as far as it allows to face the goal (or away from it, walking backward,
+    when the goal lies behind the stance sole) until the goal is within
+    :data:`APPROACH_STEPS` longest steps, then to the final heading (turning in place, the
+    yaw weighted by :data:`TURN_WEIGHT_M`).
+    The plan stops when both soles are at their final poses (within 1 mm, the yaw scaled).
 
     Raises :class:`~drake_manifold.errors.UnreachableGoalError` when that takes more than
     ``max_steps`` steps (at most :data:`MAX_WALK_STEPS`), before planning a step when the
-    goal's distance alone needs more (:func:`goal_steps_lower_bound`);
+    goal's distance or turn alone needs more (:func:`goal_steps_lower_bound`);
     :class:`~drake_manifold.errors.InputError` for a bad goal or budget.
     """
-    goal = as_array(goal, "goal", (2,))
-    if not np.all(np.isfinite(goal)):
-        raise InputError(f"the goal must be finite, got {goal}")
+    goal = np.asarray(goal, dtype=float).ravel() if _numeric(goal) else None
+    if goal is None or goal.shape not in ((2,), (3,)) or not np.all(np.isfinite(goal)):
+        raise InputError(f"the goal must be finite (x, y) or (x, y, heading), got {goal}")
     max_steps = check_step_count(max_steps, "max_steps")
-    feet = {first_stance: as_array(stance_xy, "stance_xy", (2,)).copy()}
-    feet[other_side(first_stance)] = as_array(other_xy, "other_xy", (2,)).copy()
-    half = 0.5 * GOAL_STANCE_WIDTH_M
-    final = {"left": goal + [0.0, half], "right": goal - [0.0, half]}
-    needed, reach = goal_steps_lower_bound(planner, feet, final)
+    feet = {first_stance: sole_pose(stance_xy, "stance_xy")}
+    feet[other_side(first_stance)] = sole_pose(other_xy, "other_xy")
+    heading = goal[2] if len(goal) == 3 else _mean_heading(feet)
+    final = _final_poses(goal[:2], heading, goal_stance_width(planner))
+    needed, reach, turn = goal_steps_lower_bound(planner, feet, final)
     if needed > max_steps:
         count = f"at least {math.ceil(needed)}" if np.isfinite(needed) else "countless"
         raise UnreachableGoalError(
-            f"the goal {goal.tolist()} m needs {count} steps, more than the budget of "
+            f"the goal {_goal_text(goal)} needs {count} steps, more than the budget of "
             f"{max_steps} (a budget is at most {MAX_WALK_STEPS}): a step puts the swing sole "
-            f"at most {reach * 100:.1f} cm from the stance sole in the learnt footholds "
-            f"range, and {_distance_text(needed * reach)}; give a nearer goal"
+            f"at most {reach * 100:.1f} cm from the stance sole and turns it at most "
+            f"{math.degrees(turn):.1f} deg in the learnt footholds range, and "
+            f"{_distance_text(feet, final)}; give a nearer goal"
         )
-    stance, out = first_stance, []
-    while not all(np.linalg.norm(feet[s] - final[s]) <= 1e-3 for s in feet):
+    boxes = {side: _inset(*footholds_box(planner, side), margin) for side in ("left", "right")}
+    stride = min(float(boxes[s][1][0]) for s in boxes)
+    stance, out, near = first_stance, [], False
+    while not all(_pose_distance(feet[s], final[s]) <= 1e-3 for s in feet):
         if len(out) >= int(max_steps):
             raise UnreachableGoalError(
-                f"the goal {goal.tolist()} m cannot be reached within {int(max_steps)} steps "
+                f"the goal {_goal_text(goal)} cannot be reached within {int(max_steps)} steps "
                 f"in the learnt footholds range (each step puts the swing sole at most "
-                f"{_max_stride(planner, stance, margin) * 100:.1f} cm ahead of the stance "
-                "sole); give a nearer goal or more steps"
+                f"{stride * 100:.1f} cm ahead of the stance sole and turns it at most "
+                f"{math.degrees(turn):.1f} deg); give a nearer goal or more steps"
             )
-        lower, upper = _bounds(planner.footholds_range(stance))
         swing = other_side(stance)
-        rel = np.clip(final[swing] - feet[stance], lower + margin, upper - margin)
-        feet[swing] = feet[stance] + rel
-        out.append(Footstep(stance, (feet[swing][0], feet[swing][1])))
+        mid = 0.5 * (feet["left"][:2] + feet["right"][:2])
+        bearing = math.atan2(goal[1] - mid[1], goal[0] - mid[0])
+        if abs(wrap_angle(bearing - feet[stance][2])) > 0.5 * math.pi:
+            # The range steps as far back as forward: walk backward rather than turn round.
+            bearing = wrap_angle(bearing + math.pi)
+        # Once near, stay near: the bearing of a goal close by swings about.
+        near = near or np.hypot(*(goal[:2] - mid)) <= APPROACH_STEPS * stride
+        wanted = np.array([*final[swing][:2], heading if near else bearing])
+        misaligned = abs(wrap_angle(wanted[2] - feet[stance][2])) > 0.5 * turn
+        weight = TURN_WEIGHT_M if near or misaligned else YAW_LENGTH_M
+        rel = _nearest_foothold(feet[stance], wanted, boxes[stance], boxes[swing], weight)
+        feet[swing] = pose_of_foothold(feet[stance], rel)
+        out.append(Footstep(stance, (feet[swing][0], feet[swing][1]), feet[swing][2]))
         stance = swing
     if not out:
-        raise InputError(f"the robot already stands at the goal {goal.tolist()} m")
+        raise InputError(f"the robot already stands at the goal {_goal_text(goal)}")
     return tuple(out)
 
 
-def goal_steps_lower_bound(planner: StepPlanner, feet: dict, final: dict) -> tuple[float, float]:
-    """``(n, reach)``: at least ``n`` steps bring the soles at ``feet`` to ``final`` (side:
-    ``(2,)`` m, world), where ``reach`` (m) is the farthest a swing sole lands from its
-    stance sole in the learnt footholds ranges (their farthest corner).
+#: Weight (m/rad) of the heading in the choice of a goal walk's footholds near the goal:
+#: large, so that the soles turn to the final heading as fast as the range allows and the
+#: feet then close in on their places (with :data:`YAW_LENGTH_M` a sole turned away from
+#: its place creeps sideways in the narrow lateral range instead).
+TURN_WEIGHT_M = 1.0
+#: A goal walk turns to the final heading within this many of its longest steps of the
+#: goal: there, turning in place; farther, the soles' lateral range (about 1 cm) leaves a
+#: sole turned early creeping sideways to its place.
+APPROACH_STEPS = 1.5
+
+
+def _goal_text(goal: np.ndarray) -> str:
+    text = f"({goal[0]:g}, {goal[1]:g}) m"
+    return text if len(goal) == 2 else f"{text} heading {math.degrees(goal[2]):g} deg"
+
+
+def _mean_heading(feet: dict) -> float:
+    h = np.array([f[2] for f in feet.values()])
+    return math.atan2(np.sin(h).sum(), np.cos(h).sum())
+
+
+def _final_poses(xy: np.ndarray, heading: float, width: float) -> dict[str, np.ndarray]:
+    left = _rotation(heading) @ np.array([0.0, 0.5 * width])
+    return {
+        "left": np.array([*(xy + left), heading]),
+        "right": np.array([*(xy - left), heading]),
+    }
+
+
+def _pose_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance (m) of two ground poses, the yaw scaled by :data:`YAW_LENGTH_M`."""
+    return float(np.hypot(np.hypot(*(a[:2] - b[:2])), YAW_LENGTH_M * wrap_angle(a[2] - b[2])))
+
+
+def _nearest_foothold(
+    stance: np.ndarray, wanted: np.ndarray, box, next_box, weight: float
+) -> np.ndarray:
+    """The foothold ``(3,)`` in ``box`` whose inverse lies in ``next_box`` nearest the world
+    pose ``wanted`` ``(3,)`` (the yaw scaled by ``weight``, m/rad): the wanted one when it
+    fits, else the best of the box clipped to it and a 15 x 7 x 15 grid of the box."""
+    lower, upper = box
+    target = foothold_in_sole_frame(stance, wanted)
+    clipped = np.clip(target, lower, upper)
+    if np.allclose(clipped, target) and _in_box(inverse_foothold(target), *next_box):
+        return target
+    axes = [np.linspace(lower[i], upper[i], n) for i, n in enumerate((15, 7, 15))]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    yaws = np.unique(np.concatenate([axes[2], [clipped[2]]]))
+    extra = np.column_stack([np.repeat(clipped[None, :2], len(yaws), 0), yaws])
+    candidates = np.vstack([extra, grid])
+    candidates = candidates[_in_box(inverse_foothold(candidates), *next_box)]
+    if not len(candidates):
+        raise InputError("no foothold of the range leaves the stance sole in the next range")
+    scale = np.array([1.0, 1.0, weight])
+    cost = np.sum(((candidates - target) * scale) ** 2, axis=1)
+    return candidates[int(np.argmin(cost))]
+
+
+def goal_steps_lower_bound(
+    planner: StepPlanner, feet: dict, final: dict
+) -> tuple[float, float, float]:
+    """``(n, reach, turn)``: at least ``n`` steps bring the soles at ``feet`` to ``final``
+    (side: ``(2,)`` or ``(3,)`` ground pose, m and rad, world), where ``reach`` (m) is the
+    farthest a swing sole lands from its stance sole in the learnt footholds ranges (their
+    farthest corner) and ``turn`` (rad) the most it turns from the stance sole's heading.
 
     Why: a step moves one sole to within ``reach`` of the other, so the soles' greatest
-    distance from the start's farthest sole grows by at most ``reach`` a step; ``n`` is the
-    distance still to cover over ``reach`` (``inf`` for an overflowing distance)."""
-    reach = 0.0
+    distance from the start's farthest sole grows by at most ``reach`` a step; and it turns
+    one sole to within ``turn`` of the other's heading, so the smaller of the soles'
+    heading errors shrinks by at most ``turn`` a step. ``n`` is the larger of the distance
+    still to cover over ``reach`` and that heading error over ``turn`` (``inf`` for an
+    overflowing distance)."""
+    reach, turn = 0.0, 0.0
     for side in ("left", "right"):
-        lower, upper = _bounds(planner.footholds_range(side))
+        lower, upper = footholds_box(planner, side)
         corners = np.maximum(np.abs(lower), np.abs(upper))
-        reach = max(reach, float(np.hypot(*corners)))
-    origin = feet["left"]
-    start = max(float(np.hypot(*(feet[s] - origin))) for s in feet)
-    with np.errstate(over="ignore"):
-        far = max(float(np.hypot(*(final[s] - origin))) for s in final)
-    return max(0.0, far - start) / reach, reach
+        reach = max(reach, float(np.hypot(corners[0], corners[1])))
+        turn = max(turn, float(corners[2]))
+    origin = np.asarray(feet["left"][:2], dtype=float)
+    start = max(float(np.hypot(*(np.asarray(feet[s][:2]) - origin))) for s in feet)
+    with np.errstate(over="ignore", invalid="ignore"):
+        far = max(float(np.hypot(*(np.asarray(final[s][:2]) - origin))) for s in final)
+    n = max(0.0, far - start) / reach
+    if all(len(feet[s]) == 3 and len(final[s]) == 3 for s in ("left", "right")):
+        error = min(abs(wrap_angle(final[s][2] - feet[s][2])) for s in ("left", "right"))
+        n = max(n, error / turn if turn > 0 else (math.inf if error > 0 else 0.0))
+    return n, reach, turn
 
 
-def _distance_text(metres: float) -> str:
+def _distance_text(feet: dict, final: dict) -> str:
+    origin = np.asarray(feet["left"][:2])
+    with np.errstate(over="ignore", invalid="ignore"):
+        metres = max(float(np.hypot(*(np.asarray(final[s][:2]) - origin))) for s in final)
+    turn = min(abs(wrap_angle(final[s][2] - feet[s][2])) for s in ("left", "right"))
     if np.isfinite(metres):
-        return f"the goal is {metres:.3g} m beyond the feet"
+        return f"the goal is {metres:.3g} m away and {math.degrees(turn):.0f} deg around"
     return "the goal's distance overflows a float"
-
-
-def _max_stride(planner: StepPlanner, stance: str, margin: float) -> float:
-    lower, upper = _bounds(planner.footholds_range(stance))
-    return float(max(abs(lower[0]), abs(upper[0])) - margin)
 
 
 def check_footsteps_in_range(
@@ -332,30 +558,45 @@ def check_footsteps_in_range(
     other_xy: Sequence[float],
     rows: Sequence[str] | None = None,
 ) -> None:
-    """Refuse footsteps whose target lies outside the learnt footholds range of its stance
-    foot (relative to where that foot will stand: the start or its previous target), with
-    an :class:`~drake_manifold.errors.InputError` naming the step (and ``rows[k]``, where
-    it came from, e.g. ``"row 4 of plan.csv"``)."""
+    """Refuse footsteps whose foothold ``(dx, dy, psi)`` lies outside the learnt footholds
+    range of its stance foot (relative to where that foot will stand: the start or its
+    previous target and heading), or, for a step another step follows, whose stance sole
+    seen from the landed sole (:func:`inverse_foothold`, where the next weight shift
+    starts) lies outside the next stance's range: an
+    :class:`~drake_manifold.errors.InputError` naming the step (and ``rows[k]``, where it
+    came from, e.g. ``"row 4 of plan.csv"``) and the distance outside the box with the yaw
+    scaled by :data:`YAW_LENGTH_M`. ``stance_xy``/``other_xy``: ``(x, y)`` or ``(x, y,
+    heading)`` (m, m, rad)."""
     if not footsteps:
         raise InputError("the footstep list is empty")
     _check_alternating(footsteps)
     first = footsteps[0].stance
-    feet = {first: as_array(stance_xy, "stance_xy", (2,))}
-    feet[other_side(first)] = as_array(other_xy, "other_xy", (2,))
+    feet = {first: sole_pose(stance_xy, "stance_xy")}
+    feet[other_side(first)] = sole_pose(other_xy, "other_xy")
     for k, step in enumerate(footsteps):
-        lower, upper = _bounds(planner.footholds_range(step.stance))
-        rel = step.xy - feet[step.stance]
-        excess = np.maximum(lower - rel, 0.0) + np.maximum(rel - upper, 0.0)
-        if np.any(excess > RANGE_TOL_M):
-            where = f" ({rows[k]})" if rows is not None else ""
-            raise InputError(
-                f"footstep {k}{where}: target {list(step.target)} m is "
-                f"{np.array2string(rel, precision=4)} m from the {step.stance} sole, "
-                f"{float(np.linalg.norm(excess)) * 1000:.1f} mm outside the learnt footholds "
-                f"range {np.array2string(lower, precision=3)}.."
-                f"{np.array2string(upper, precision=3)} m (stance-sole frame)"
-            )
-        feet[step.swing] = step.xy
+        rel = foothold_in_sole_frame(feet[step.stance], step.pose)
+        checks = [(rel, step.stance, "")]
+        if k + 1 < len(footsteps):
+            checks.append((inverse_foothold(rel), step.swing, ", where the next step starts,"))
+        for foothold, side, note in checks:
+            lower, upper = footholds_box(planner, side)
+            scale = np.array([1.0, 1.0, YAW_LENGTH_M])
+            excess = (np.maximum(lower - foothold, 0.0) + np.maximum(foothold - upper, 0.0)) * scale
+            if np.any(excess > RANGE_TOL_M):
+                where = f" ({rows[k]})" if rows is not None else ""
+                seen = "target" if not note else f"{step.stance} sole"
+                raise InputError(
+                    f"footstep {k}{where}: the {seen} at {_foothold_text(foothold)}{note} from "
+                    f"the {side} sole is {float(np.linalg.norm(excess)) * 1000:.1f} mm outside "
+                    f"the learnt footholds range {_foothold_text(lower)}.."
+                    f"{_foothold_text(upper)} (stance-sole frame; the yaw counted at "
+                    f"{YAW_LENGTH_M:g} m/rad)"
+                )
+        feet[step.swing] = step.pose
+
+
+def _foothold_text(f: np.ndarray) -> str:
+    return f"({f[0]:.4f}, {f[1]:.4f}) m {math.degrees(f[2]):.1f} deg"
 
 
 def load_footsteps(
@@ -363,12 +604,15 @@ def load_footsteps(
 ) -> tuple[tuple[Footstep, ...], list[str]]:
     """Read footholds from a CSV or JSON file.
 
-    CSV: ``x,y[,stance]`` per row (world, m; ``left``/``right``), with or without a first
-    line naming the columns (``x,y[,stance]`` in any order); blank lines are skipped, a
-    UTF-8 byte-order mark is dropped, a row with extra cells is refused; rows are numbered
-    by their line in the file. JSON: a list of ``[x, y]`` or of
-    ``{"target": [x, y], "stance": ...}``, or an object with such a list under
-    ``"footsteps"``. Without stances they alternate from ``first_stance``. Returns the
+    CSV: ``x,y[,stance][,heading_deg]`` per row (world, m; ``left``/``right``; the swing
+    sole's world heading at touchdown in DEGREES, 0 facing world +x, 0 when left out), with
+    or without a first line naming the columns (``x``, ``y``, optionally ``stance`` and
+    ``heading_deg``, in any order; without it a third or fourth cell that is a number is the
+    heading); blank lines are skipped, a UTF-8 byte-order mark is dropped, a row with extra
+    cells is refused; rows are numbered by their line in the file. JSON: a list of ``[x,
+    y]``, ``[x, y, heading_deg]`` or ``{"target": [x, y], "stance": ..., "heading_deg":
+    ...}``, or an object with such a list under ``"footsteps"``. Without stances they
+    alternate from ``first_stance``. Returns the
     footsteps and, per step, where it came from (``"row N of FILE"``/``"entry N of FILE"``).
     Raises :class:`~drake_manifold.errors.DataFileError` for an unreadable or malformed
     file, naming the row.
@@ -395,10 +639,11 @@ def load_footsteps(
     if not entries:
         raise DataFileError(f"{path}: no footsteps")
     stance, steps, rows = first_stance, [], []
-    for k, (xy, given, number) in enumerate(entries):
+    for k, (xy, given, number, degrees) in enumerate(entries):
         row = f"{label} {number} of {path.name}"
         try:
-            step = Footstep(given or stance, (float(xy[0]), float(xy[1])))
+            heading = math.radians(degrees) if degrees is not None else 0.0
+            step = Footstep(given or stance, (float(xy[0]), float(xy[1])), heading)
         except (InputError, TypeError, ValueError, IndexError) as exc:
             raise DataFileError(f"{path}: footstep {k} ({row}): {exc}") from None
         steps.append(step)
@@ -412,10 +657,12 @@ def load_footsteps(
 
 
 def _csv_entries(text: str, path: Path) -> list:
-    """``(xy, stance or None, line number)`` per footstep row of a CSV text.
+    """``(xy, stance or None, line number, heading_deg or None)`` per footstep row of a
+    CSV text.
 
-    Rows are ``x,y[,stance]``; a first line naming the columns (``x``, ``y`` and optionally
-    ``stance``, in any order) is a header, and a line of numbers is the first footstep. A
+    Rows are ``x,y[,stance][,heading_deg]``; a first line naming the columns (``x``, ``y``
+    and optionally ``stance`` and ``heading_deg``, in any order) is a header, and a line of
+    numbers is the first footstep (its third or fourth cell, a number, the heading). A
     UTF-8 byte-order mark is dropped; blank lines are skipped but counted, so that a row's
     number is its line in the file. A row with more cells than the columns is refused.
     """
@@ -424,7 +671,8 @@ def _csv_entries(text: str, path: Path) -> list:
     ]
     if not numbered:
         return []
-    columns = ("x", "y", "stance")
+    columns = ("x", "y", "stance", "heading_deg")
+    header = False
     first = [cell.strip().lower() for cell in next(csv.reader([numbered[0][1]]))]
     if not _is_number(first[0]):
         if (
@@ -434,9 +682,9 @@ def _csv_entries(text: str, path: Path) -> list:
         ):
             raise DataFileError(
                 f"{path}: row {numbered[0][0]}: the CSV header needs columns x and y "
-                f"(and optionally stance), got {','.join(first)!r}"
+                f"(and optionally stance and heading_deg), got {','.join(first)!r}"
             )
-        columns, numbered = tuple(first), numbered[1:]
+        columns, numbered, header = tuple(first), numbered[1:], True
     out = []
     for n, line in numbered:
         cells = [cell.strip() for cell in next(csv.reader([line]))]
@@ -445,7 +693,18 @@ def _csv_entries(text: str, path: Path) -> list:
                 f"{path}: row {n}: expected {','.join(columns)} ({len(columns)} columns at "
                 f"most, x and y needed), got {len(cells)}: {line.strip()!r}"
             )
-        row = dict(zip(columns, cells, strict=False))
+        if header:
+            row = dict(zip(columns, cells, strict=False))
+        else:
+            row = {"x": cells[0], "y": cells[1]}
+            for cell in cells[2:]:
+                key = "heading_deg" if _is_number(cell) else "stance"
+                if key in row:
+                    raise DataFileError(
+                        f"{path}: row {n}: expected x,y[,stance][,heading_deg], got "
+                        f"{line.strip()!r}"
+                    )
+                row[key] = cell
         if "x" not in row or "y" not in row:
             raise DataFileError(f"{path}: row {n}: x and y are missing in {line.strip()!r}")
         try:
@@ -454,7 +713,15 @@ def _csv_entries(text: str, path: Path) -> list:
             raise DataFileError(
                 f"{path}: row {n}: x and y must be numbers, got {row['x']!r}, {row['y']!r}"
             ) from None
-        out.append((xy, row.get("stance") or None, n))
+        degrees = None
+        if row.get("heading_deg"):
+            if not _is_number(row["heading_deg"]):
+                raise DataFileError(
+                    f"{path}: row {n}: heading_deg must be a number (degrees), got "
+                    f"{row['heading_deg']!r}"
+                )
+            degrees = float(row["heading_deg"])
+        out.append((xy, row.get("stance") or None, n, degrees))
     return out
 
 
@@ -476,15 +743,29 @@ def _json_entries(text: str, path: Path) -> list:
     if not isinstance(data, list):
         raise DataFileError(f"{path}: expected a list of footholds (or {{'footsteps': [...]}})")
     out = []
+    number = lambda v: isinstance(v, int | float) and not isinstance(v, bool)  # noqa: E731
     for n, entry in enumerate(data):
-        stance = None
+        stance, degrees = None, None
         if isinstance(entry, dict):
-            stance, entry = entry.get("stance"), entry.get("target")
+            stance, degrees = entry.get("stance"), entry.get("heading_deg")
+            entry = entry.get("target")
+            if degrees is not None and not number(degrees):
+                raise DataFileError(
+                    f"{path}: entry {n}: heading_deg must be a number (degrees), got {degrees!r}"
+                )
+        elif isinstance(entry, list) and len(entry) == 3:
+            entry, degrees = entry[:2], entry[2]
+            if not number(degrees):
+                raise DataFileError(
+                    f"{path}: entry {n}: the heading (degrees) must be a number, got {degrees!r}"
+                )
         if not (isinstance(entry, list) and len(entry) == 2):
-            raise DataFileError(f"{path}: entry {n}: expected [x, y], got {entry!r}")
-        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in entry):
+            raise DataFileError(
+                f"{path}: entry {n}: expected [x, y] or [x, y, heading_deg], got {entry!r}"
+            )
+        if not all(number(v) for v in entry):
             raise DataFileError(f"{path}: entry {n}: x and y must be numbers, got {entry!r}")
-        out.append((entry, stance, n))
+        out.append((entry, stance, n, degrees))
     return out
 
 
