@@ -16,6 +16,7 @@ from drake_manifold.errors import InputError
 from drake_manifold.humanoid.planning.footsteps import (
     Footstep,
     FootstepSource,
+    foothold_in_sole_frame,
     footsteps_from_targets,
     random_footsteps,
 )
@@ -28,6 +29,7 @@ from drake_manifold.humanoid.robot.model import (
     joint_position_indices,
     set_pose,
 )
+from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M
 from drake_manifold.humanoid.systems.planner import (
     ManifoldStepPlanner,
     ServoDroopCompensation,
@@ -79,7 +81,7 @@ class _StubPlanner:
 
     def footholds_range(self, stance):
         sign = 1.0 if stance == "left" else -1.0
-        lo, hi = np.array([-0.03, -0.09 * sign]), np.array([0.03, -0.07 * sign])
+        lo, hi = np.array([-0.03, -0.09 * sign, -0.2]), np.array([0.03, -0.07 * sign, 0.2])
         return np.minimum(lo, hi), np.maximum(lo, hi)
 
     def plan_step(self, q_start, stance, target):
@@ -139,16 +141,18 @@ def test_random_footsteps_are_seeded_in_range_and_go_forward():
     b = random_footsteps(planner, 12, np.random.default_rng(7), **kwargs)
     c = random_footsteps(planner, 12, 8, **kwargs)
     assert a == b and a != c
-    feet = {"left": np.array([0.0, 0.04]), "right": np.array([0.0, -0.04])}
-    margin = 0.003
+    feet = {"left": np.array([0.0, 0.04, 0.0]), "right": np.array([0.0, -0.04, 0.0])}
+    inset = 0.003 * np.array([1.0, 1.0, 1.0 / YAW_LENGTH_M])
     for k, step in enumerate(a):
         assert step.stance == ("left" if k % 2 == 0 else "right")
-        rel = step.xy - feet[step.stance]
+        # The foothold in the stance sole's frame (x along its heading), yaw relative.
+        rel = foothold_in_sole_frame(feet[step.stance], step.pose)
         lo, hi = planner.footholds_range(step.stance)
-        assert np.all(rel >= lo + margin - 1e-12) and np.all(rel <= hi - margin + 1e-12)
+        assert np.all(rel >= lo + inset - 1e-12) and np.all(rel <= hi - inset + 1e-12)
         assert rel[0] >= 0.0  # forward progress
-        feet[step.swing] = step.xy
+        feet[step.swing] = step.pose
     assert feet["left"][0] > 0.05 and feet["right"][0] > 0.05
+    assert len({s.heading for s in a}) > 1  # the walk turns
 
 
 def test_footstep_source_outputs_the_footsteps():
@@ -160,8 +164,15 @@ def test_footstep_source_outputs_the_footsteps():
 
 def test_target_in_sole_frame_uses_the_sole_pose():
     X_WS = RigidTransform(RollPitchYaw(0, 0, np.pi / 2), [1.0, 2.0, 0.001])
-    # A point 1 cm along world +x is 1 cm along the sole's -y (the sole faces world +y).
-    np.testing.assert_allclose(target_in_sole_frame(X_WS, [1.01, 2.0]), [0.0, -0.01], atol=1e-12)
+    # A point 1 cm along world +x is 1 cm along the sole's -y (the sole faces world +y); a
+    # swing sole facing world +x is turned -90 degrees from it, one facing -y +180.
+    np.testing.assert_allclose(
+        target_in_sole_frame(X_WS, [1.01, 2.0]), [0.0, -0.01, -np.pi / 2], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        target_in_sole_frame(X_WS, [1.0, 2.02], np.pi / 2 + 0.1), [0.02, 0.0, 0.1], atol=1e-12
+    )
+    assert target_in_sole_frame(X_WS, [1.0, 2.0], -np.pi / 2)[2] == pytest.approx(np.pi)
 
 
 # --- the planner system (logic, with the stand-in planner) ---------------------------------
@@ -189,7 +200,8 @@ def test_planner_system_replans_from_the_measured_stance_sole(plant_and_model):
     # The robot stands with its left sole yawed by 0.1 rad, 2 mm off the nominal spot.
     X_WS = RigidTransform(RollPitchYaw(0, 0, 0.1), [0.002, 0.041, 0.0])
     x = _state_with_sole_at(plant, model, q0, "left", X_WS)
-    steps = footsteps_from_targets([(0.02, -0.04), (0.04, 0.04)])
+    # The first swing sole lands turned 30 degrees in the world, the second 20.
+    steps = footsteps_from_targets([(0.02, -0.04, 30.0), (0.04, 0.04, 20.0)])
     # Before the first step: hold q0.
     context = system.CreateDefaultContext()
     system.GetInputPort("plant_state").FixValue(context, x)
@@ -202,7 +214,11 @@ def test_planner_system_replans_from_the_measured_stance_sole(plant_and_model):
     q_start, stance, target = stub.calls[0]
     np.testing.assert_array_equal(q_start, q0)
     assert stance == "left"
-    np.testing.assert_allclose(target, target_in_sole_frame(X_WS, steps[0].xy), atol=1e-12)
+    np.testing.assert_allclose(
+        target, target_in_sole_frame(X_WS, steps[0].xy, steps[0].heading), atol=1e-12
+    )
+    # The yaw asked of the planner is relative to the measured (turned) stance sole.
+    assert target[2] == pytest.approx(np.radians(30.0) - 0.1)
     # The second step starts from the first plan's final (commanded) pose, stance right,
     # the target expressed in the measured right sole.
     q_start, stance, target = stub.calls[1]
@@ -210,11 +226,36 @@ def test_planner_system_replans_from_the_measured_stance_sole(plant_and_model):
     np.testing.assert_array_equal(q_start, first_final)
     assert stance == "right"
     X_WR = system.measured_sole_poses(x)["right"]
-    np.testing.assert_allclose(target, target_in_sole_frame(X_WR, steps[1].xy), atol=1e-12)
+    np.testing.assert_allclose(
+        target, target_in_sole_frame(X_WR, steps[1].xy, steps[1].heading), atol=1e-12
+    )
     records = system.get_state(context).records
+    assert records[1].target_heading_rad == pytest.approx(np.radians(20.0))
+    np.testing.assert_allclose(records[1].target_in_stance, target, atol=1e-12)
     assert [r.step for r in records] == [0, 1]
     assert records[0].planning_time_s >= 0 and records[0].planner_time_s == 2e-4
     np.testing.assert_allclose(records[0].stance_sole_pose, [0.002, 0.041, 0.0, 0.1], atol=1e-12)
+
+
+def test_the_weight_shift_task_measures_a_turned_other_sole(plant_and_model):
+    """A double-support pose whose right hip is yawed: the task gives the right sole's
+    yaw in the left sole's frame (the foothold's third entry), and s as before."""
+    plant, model = plant_and_model
+    system = ManifoldStepPlanner(
+        step_planner=_StubPlanner(), plant=plant, model=model, q_initial=np.zeros(N)
+    )
+    q = np.zeros(N)
+    q[JOINT_NAMES.index("right_hip_yaw")] = 0.2
+    foothold, s = system.weight_shift_task(q, "left")
+    ctx = plant.CreateDefaultContext()
+    set_pose(plant, ctx, q, "left", model=model)
+    soles = system.measured_sole_poses(plant.GetPositionsAndVelocities(ctx))
+    X_SO = soles["left"].inverse() @ soles["right"]
+    R = X_SO.rotation().matrix()
+    assert foothold.shape == (3,) and abs(foothold[2]) > 0.1
+    assert foothold[2] == pytest.approx(np.arctan2(R[1, 0], R[0, 0]), abs=1e-12)
+    np.testing.assert_allclose(foothold[:2], X_SO.translation()[:2], atol=1e-12)
+    assert 0.0 <= s <= 1.0
 
 
 def test_planner_state_is_shared_by_copies_and_replaced_by_updates(plant_and_model):

@@ -38,7 +38,7 @@ from pydrake.geometry import (
     Role,
     SceneGraph,
 )
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -435,13 +435,17 @@ _FOOT_COLOURS = {"left": Rgba(0.15, 0.45, 0.95, 0.55), "right": Rgba(0.95, 0.35,
 
 
 def draw_targets(meshcat: Meshcat, footsteps: Sequence[Footstep], path: str = "/walk") -> None:
-    """Draw each footstep's target sole outline (a thin box, 1 mm above the ground; blue
-    for the left foot, orange for the right) under ``{path}/targets``."""
+    """Draw each footstep's target sole outline (a thin box, 1 mm above the ground, turned
+    to the footstep's heading; blue for the left foot, orange for the right) under
+    ``{path}/targets``."""
     meshcat.Delete(f"{path}/targets")
     for k, step in enumerate(footsteps):
         name = f"{path}/targets/{k:03d}_{step.swing}"
         meshcat.SetObject(name, Box(SOLE_LENGTH, SOLE_WIDTH, 0.001), _FOOT_COLOURS[step.swing])
-        meshcat.SetTransform(name, RigidTransform([step.target[0], step.target[1], 0.0005]))
+        X = RigidTransform(
+            RotationMatrix.MakeZRotation(step.heading), [step.target[0], step.target[1], 0.0005]
+        )
+        meshcat.SetTransform(name, X)
 
 
 def aim_camera(meshcat: Meshcat, footsteps: Sequence[Footstep], start: WalkStart) -> None:
@@ -451,7 +455,8 @@ def aim_camera(meshcat: Meshcat, footsteps: Sequence[Footstep], start: WalkStart
     from drake_manifold.visualization.meshcat import aim_camera_at_box
 
     points = np.vstack([np.asarray(start.stance_xy), start.other_xy, *[f.xy for f in footsteps]])
-    half_sole = np.array([SOLE_LENGTH, SOLE_WIDTH]) / 2
+    # A turned sole's outline reaches at most its half-diagonal from its centre.
+    half_sole = np.full(2, np.hypot(SOLE_LENGTH, SOLE_WIDTH) / 2)
     lower = np.append(points.min(axis=0) - half_sole, 0.0)
     upper = np.append(points.max(axis=0) + half_sole, ROBOT_HEIGHT_M)
     aim_camera_at_box(meshcat, lower, upper, view="front", fill=0.8)

@@ -14,12 +14,13 @@ Timing: step ``k`` (``k = 0, 1, ...``) starts at ``t_k = first_step_time + k T``
 ``T = weight_shift_duration + swing_duration + dwell_duration`` (weight shift, swing, then
 a dwell holding the step's final pose); before ``t_0`` the initial pose is held
 (docs/DESIGN.md §6.1). At each ``t_k`` the planner reads the plant's measured state and
-plans step ``k`` to its world-frame target expressed in the measured stance-sole frame,
-from the commanded pose (docs/DESIGN.md §6.2). The set-points carry the static-torque
-feed-forward of :class:`ServoDroopCompensation` unless ``compensate_droop=False``
-(docs/DESIGN.md §6.3); with ``reanchor=True`` each plan starts from the manifold's own pose
-of the commanded pose's task value, the difference blended out over the weight shift as
-``delta (1 - smoothstep)`` (docs/DESIGN.md §6.4).
+plans step ``k`` to its world-frame target and heading expressed in the measured stance-sole
+frame (a foothold ``(dx, dy, psi)``, :func:`target_in_sole_frame`), from the commanded
+pose (docs/DESIGN.md §6.2). The set-points carry the static-torque feed-forward of
+:class:`ServoDroopCompensation` unless ``compensate_droop=False`` (docs/DESIGN.md §6.3);
+with ``reanchor=True`` each plan starts from the manifold's own pose of the commanded pose's
+task value (the other sole's foothold ``(dx, dy, psi)`` and ``s``), the difference blended
+out over the weight shift as ``delta (1 - smoothstep)`` (docs/DESIGN.md §6.4).
 
 The ``footsteps`` input is an abstract value: all the walk's footsteps, a ``tuple`` of
 :class:`~drake_manifold.humanoid.planning.footsteps.Footstep` in order (entry ``k`` is taken
@@ -73,6 +74,7 @@ from drake_manifold.humanoid.robot.model import (
     set_pose,
     sole_frame,
 )
+from drake_manifold.humanoid.skills.programs import sole_yaw, wrap_angle
 from drake_manifold.humanoid.systems.planner_state import PlannerState, ReplanRecord, StepRecord
 from drake_manifold.humanoid.systems.reactive_control import (
     DEFAULT_CAPTURE_MARGIN_M,
@@ -94,19 +96,25 @@ __all__ = [
 _N = len(JOINT_NAMES)
 
 
-def target_in_sole_frame(X_WS: RigidTransform, target_world: np.ndarray) -> np.ndarray:
-    """A world-frame ground target ``(2,)`` (m) in the sole frame ``X_WS``, ``(2,)`` (m).
+def target_in_sole_frame(
+    X_WS: RigidTransform, target_world: np.ndarray, heading: float = 0.0
+) -> np.ndarray:
+    """A world-frame ground target ``(2,)`` (m) and the swing sole's world heading
+    ``heading`` (rad) as a foothold ``(dx, dy, psi)`` ``(3,)`` (m, m, rad) in the sole frame
+    ``X_WS``: ``psi = wrap_angle(heading - yaw(X_WS))``, the yaw the planner turns the
+    swing sole by relative to the stance sole.
 
     The target is taken at the sole's height (a foothold on the same ground), so a sole
     that sits a little into or above the ground, or is tilted slightly, does not shift it.
     """
     p_W = np.array([target_world[0], target_world[1], X_WS.translation()[2]])
-    return (X_WS.inverse() @ p_W)[:2]
+    d = (X_WS.inverse() @ p_W)[:2]
+    return np.array([d[0], d[1], wrap_angle(float(heading) - _yaw(X_WS))])
 
 
 def _yaw(X: RigidTransform) -> float:
-    R = X.rotation().matrix()
-    return float(np.arctan2(R[1, 0], R[0, 0]))
+    """The yaw (rad) of a sole frame: its x axis' ground projection (``sole_yaw``)."""
+    return sole_yaw(X.rotation().matrix())
 
 
 class ServoDroopCompensation:
@@ -208,7 +216,8 @@ class ManifoldStepPlanner(LeafSystem):
         prerequisites are time and the planner's abstract state.
 
     At ``t_k`` (see the module docstring) the planner measures the stance sole, expresses
-    footstep ``k``'s world target in it and calls
+    footstep ``k``'s world target and heading in it (the foothold ``(dx, dy, psi)``,
+    :func:`target_in_sole_frame`) and calls
     ``step_planner.plan_step(q_start, stance, target)`` with ``q_start`` the commanded pose
     (the previous plan's final pose). ``q_d(t) = plan.trajectory(t_k, ...)(t) + offset(t)``,
     ``v_d(t)`` the trajectory's derivative; ``offset`` is the servo droop feed-forward
@@ -422,16 +431,18 @@ class ManifoldStepPlanner(LeafSystem):
 
     def weight_shift_task(self, q: np.ndarray, stance: str) -> tuple[np.ndarray, float]:
         """The weight-shift task value of a double-support pose ``q`` (``(19,)``):
-        ``(foothold (2,), s)``: the other sole's centre in the ``stance``-sole frame (m) and
-        the CoM ground projection's progress ``s = 1 - (c.o)/(o.o)`` from the other sole's
-        centre (0) to the stance sole's (1)."""
+        ``(foothold (3,), s)``: the other sole's foothold ``(dx, dy, psi)`` in the
+        ``stance``-sole frame (m, m, rad; ``psi`` its yaw about the stance sole's z axis)
+        and the CoM ground projection's progress ``s = 1 - (c.o)/(o.o)`` from the other
+        sole's centre (0) to the stance sole's (1), ``o = (dx, dy)``."""
         ctx = self._plant_context
         set_pose(self._plant, ctx, q, stance, model=self._model)
         X_WS = self._soles[stance].CalcPoseInWorld(ctx)
-        o = (X_WS.inverse() @ self._soles[other_side(stance)].CalcPoseInWorld(ctx)).translation()
+        X_SO = X_WS.inverse() @ self._soles[other_side(stance)].CalcPoseInWorld(ctx)
         c = X_WS.inverse() @ self._plant.CalcCenterOfMassPositionInWorld(ctx, [self._model])
-        o, c = o[:2], c[:2]
-        return o.copy(), float(1.0 - (c @ o) / (o @ o))
+        o, c = X_SO.translation()[:2], c[:2]
+        foothold = np.array([o[0], o[1], sole_yaw(X_SO.rotation().matrix())])
+        return foothold, float(1.0 - (c @ o) / (o @ o))
 
     def measured_balance(self, plant_state: np.ndarray, stance: str):
         """The measured CoM state in the ``stance``-sole frame: ``(capture point (2,),
@@ -516,7 +527,7 @@ class ManifoldStepPlanner(LeafSystem):
         from the measured soles ``soles`` (world poses)."""
         k = current.step
         X_WS = soles[step.stance]
-        target = target_in_sole_frame(X_WS, step.xy)
+        target = target_in_sole_frame(X_WS, step.xy, step.heading)
         replans = current.replans
         if self.reactive:
             boundary: ReplanRecord | None
@@ -544,6 +555,7 @@ class ManifoldStepPlanner(LeafSystem):
             time_s=t,
             stance=step.stance,
             target_world=step.xy,
+            target_heading_rad=step.heading,
             target_in_stance=np.asarray(target, dtype=float),
             stance_sole_pose=np.array([*X_WS.translation(), _yaw(X_WS)]),
             sole_positions=sole_positions,

@@ -53,8 +53,9 @@ class StepRecord:
         time_s: the step's start time ``t_k`` (s).
         stance: stance foot of the step.
         target_world: ``(2,)`` target of the swing sole's centre (m).
-        target_in_stance: ``(2,)`` the same target in the *measured* stance-sole frame
-            (m): the goal given to the planner.
+        target_in_stance: ``(3,)`` the same target and heading in the *measured*
+            stance-sole frame, the foothold ``(dx, dy, psi)`` (m, m, rad): the goal given to
+            the planner.
         stance_sole_pose: ``(x, y, z, yaw)`` of the measured stance sole (m, rad).
         sole_positions: ``{"left": (3,), "right": (3,)}`` measured sole-centre positions
             (m) at ``t_k``: for ``k >= 1`` the previous step's touchdown (after the dwell).
@@ -69,6 +70,8 @@ class StepRecord:
             from the manifold's pose of the same task value, blended out over the weight
             shift (0 without re-anchoring).
         reanchor_time_s: wall time of the re-anchoring (s), part of ``planning_time_s``.
+        target_heading_rad: the footstep's world heading of the swing sole (rad), None
+            where no footstep was left (so that the record stays strict JSON).
     """
 
     step: int
@@ -86,6 +89,7 @@ class StepRecord:
     warnings: tuple[str, ...] = ()
     reanchor_rad: float = 0.0
     reanchor_time_s: float = 0.0
+    target_heading_rad: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (arrays as lists)."""
@@ -155,7 +159,8 @@ class PlannerState:
         records: one :class:`StepRecord` per boundary handled so far.
         stance: the current step's stance foot, or None.
         step_start: the current step's start time ``t_k`` (s).
-        target: ``(2,)`` the current step's target (m, measured stance-sole frame), or None;
+        target: ``(3,)`` the current step's foothold ``(dx, dy, psi)`` (m, m, rad; measured
+            stance-sole frame), or None;
             ``planned_target`` the one planned at ``t_k`` (before any reactive change).
         replans: every reactive re-plan so far (:class:`ReplanRecord`).
     """
