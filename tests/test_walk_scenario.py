@@ -81,11 +81,27 @@ def test_simulation_settings_by_preset_or_by_fields():
         ("sim: {time_step: 0.5}", "too coarse"),
         ("sim: {step: 0.001}", "sim has unknown fields"),
         ("time_step: 0", "positive number"),
+        ("goal_heading_deg: 30", "needs a goal"),
+        ("goal: [0.3, 0.1]\ngoal_heading_deg: .nan", "finite angle in degrees"),
+        ("footholds: [[0.02, -0.04, 10, 1]]", r"\[x, y\] or \[x, y, heading_deg\]"),
     ],
 )
 def test_bad_yaml_and_bad_fields_are_clear_input_errors(text, match):
     with pytest.raises(InputError, match=match):
         WalkScenario.from_yaml(text)
+
+
+def test_a_goal_with_a_heading_round_trips_and_older_scenarios_keep_facing_forward():
+    """A goal heading (degrees in the scenario) reaches the goal walk in radians; a scenario
+    written before the field existed reads back as the same walk, facing forward."""
+    scenario = WalkScenario(goal=(0.3, 0.1), goal_heading_deg=30.0, footholds=None)
+    assert WalkScenario.from_yaml(scenario.to_yaml()) == scenario
+    x, y, heading = scenario.goal_pose()
+    assert (x, y) == (0.3, 0.1) and heading == pytest.approx(0.5235987755982988)
+    old = WalkScenario.from_yaml("goal: [0.3, 0.1]")
+    assert old.goal_heading_deg is None and old.goal_pose() == (0.3, 0.1)
+    turned = WalkScenario.from_yaml("footholds: [[0.02, -0.04, 15], [0.04, 0.04]]")
+    assert turned.footholds == [[0.02, -0.04, 15.0], [0.04, 0.04]]
 
 
 def test_bad_sources_are_input_errors(tmp_path):

@@ -162,6 +162,13 @@ class RandomPushes:
     impulse: float | None = None
 
 
+def _finite_angle(value: Any, what: str) -> float:
+    ok = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
+    if not (ok and np.isfinite(value)):
+        raise InputError(f"{what} must be a finite angle in degrees, got {value!r}")
+    return float(value)
+
+
 def _finite(value: Any, what: str, low: float, strict: bool) -> float:
     ok = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
     ok = ok and bool(np.isfinite(value)) and (value > low if strict else value >= low)
@@ -181,10 +188,15 @@ class WalkScenario:
             (``numpy.random.default_rng(seed)``), each at least ``min_step`` (m) forward in
             the stance-sole frame
             (:func:`~drake_manifold.humanoid.planning.footsteps.random_footsteps`).
-        footholds: ``[[x, y], ...]`` (m, world) for the swing sole of each step, stances
-            alternating from ``first_stance``.
-        goal, max_steps: walk to ``[x, y]`` (m, world) in at most ``max_steps`` steps
-            (:func:`~drake_manifold.humanoid.planning.footsteps.footsteps_to_goal`).
+        footholds: ``[[x, y], ...]`` or ``[[x, y, heading_deg], ...]`` (m, m, degrees;
+            world) for the swing sole of each step (its heading at touchdown, 0 facing world
+            +x, 0 when left out), stances alternating from ``first_stance``.
+        goal, goal_heading_deg, max_steps: walk to ``[x, y]`` (m, world) in at most
+            ``max_steps`` steps and end facing ``goal_heading_deg`` (degrees, world; None:
+            the heading the robot starts with, world +x)
+            (:func:`~drake_manifold.humanoid.planning.footsteps.footsteps_to_goal`; the
+            walk passes it :meth:`goal_pose`). A field added with a default, as every field
+            of the scenario: a scenario written without it reads back as the same walk.
         footsteps_file: the footholds of a CSV or JSON file
             (:func:`~drake_manifold.humanoid.planning.footsteps.load_footsteps`), read when
             the scenario is checked (a bad file is refused then) and again by the walk.
@@ -231,6 +243,7 @@ class WalkScenario:
     min_step: float = 0.0
     footholds: list[list[float]] | None = None
     goal: list[float] | None = None
+    goal_heading_deg: float | None = None
     max_steps: int = DEFAULT_MAX_STEPS
     footsteps_file: Path | None = None
     first_stance: str = "left"
@@ -298,6 +311,16 @@ class WalkScenario:
             check_step_count(len(footsteps), f"the number of footsteps in {self.footsteps_file}")
         if self.goal is not None and len(self.goal) != 2:
             raise InputError(f"goal expects [x, y] in metres, got {self.goal!r}")
+        if self.goal_heading_deg is not None:
+            if self.goal is None:
+                raise InputError("goal_heading_deg is the heading at the goal: it needs a goal")
+            _finite_angle(self.goal_heading_deg, "goal_heading_deg")
+        for k, foothold in enumerate(self.footholds or ()):
+            if len(foothold) not in (2, 3):
+                raise InputError(
+                    f"footholds: foothold {k} expects [x, y] or [x, y, heading_deg] (m, m, "
+                    f"degrees), got {foothold!r}"
+                )
         check_distinct_files(
             {"html": self.html, "json_path": self.json_path},
             {"footsteps_file": self.footsteps_file},
@@ -368,6 +391,17 @@ class WalkScenario:
         if self.footholds is not None:
             return "footholds"
         return "random"
+
+    def goal_pose(self) -> tuple[float, ...] | None:
+        """The goal for :func:`~drake_manifold.humanoid.planning.footsteps.footsteps_to_goal`:
+        ``(x, y)`` (m), or ``(x, y, heading)`` (m, m, rad) with a ``goal_heading_deg``;
+        None without a goal."""
+        if self.goal is None:
+            return None
+        xy = (float(self.goal[0]), float(self.goal[1]))
+        if self.goal_heading_deg is None:
+            return xy
+        return (*xy, float(np.radians(self.goal_heading_deg)))
 
     def simulation(self) -> SimulationSettings:
         """The :class:`SimulationSettings` of ``sim``, with ``time_step`` if given."""
