@@ -210,3 +210,27 @@ def test_check_distinct_files_refuses_collisions(tmp_path):
     (tmp_path / "link.npz").symlink_to(models / "m.npz")
     with pytest.raises(InputError, match="would overwrite"):
         check_distinct_files({"--json": tmp_path / "link.npz"}, {"--manifold": models / "m.npz"})
+
+
+def test_walk_to_a_goal_and_heading_passes_the_heading_in_degrees(monkeypatch, capsys):
+    """``walk --to 0.3,0.1,30``: the walk's scenario ends at (0.3, 0.1) facing 30 degrees;
+    ``--to 0.3,0.1`` keeps the start's heading; a heading that is no number is refused."""
+    from drake_manifold.humanoid.sim import walk
+
+    seen = []
+
+    def capture(scenario, **kwargs):
+        seen.append(scenario)
+        return {"fell": False, "error": None, "files": {}}
+
+    monkeypatch.setattr(walk, "run_walk", capture)
+    monkeypatch.setattr("drake_manifold.cli.walk.walk_line", lambda summary: "")
+    assert main(["walk", "--to", "0.3,0.1,30", "--no-progress"]) == 0
+    assert seen[-1].goal == [0.3, 0.1] and seen[-1].goal_heading_deg == 30.0
+    assert seen[-1].goal_pose()[2] == pytest.approx(np.radians(30.0))
+    assert main(["walk", "--to", "0.3,0.1", "--no-progress"]) == 0
+    assert seen[-1].goal_heading_deg is None
+    capsys.readouterr()
+    assert main(["walk", "--to", "0.3,0.1,east", "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "--to expects X,Y" in err and "HEADING_DEG" in err and len(seen) == 2

@@ -7,6 +7,7 @@ object (``walk.run_walk``, ``walk.run_default_walk``) so that a caller may repla
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -120,9 +121,19 @@ def add_steering(walk: argparse.ArgumentParser) -> None:
         help="re-plan within a step from the measured state (default off)",
     )
     goal = walk.add_mutually_exclusive_group()
-    goal.add_argument("--to", default=None, metavar="X,Y", help="walk to this goal (m, world)")
     goal.add_argument(
-        "--footsteps", type=Path, default=None, help="walk the footholds of a CSV or JSON file"
+        "--to",
+        default=None,
+        metavar="X,Y[,HEADING_DEG]",
+        help="walk to this goal (m, world) and end facing HEADING_DEG (degrees, world; 0 faces "
+        "+x as the robot starts, the default)",
+    )
+    goal.add_argument(
+        "--footsteps",
+        type=Path,
+        default=None,
+        help="walk the footholds of a CSV (x,y[,stance][,heading_deg]) or JSON file ([x, y], "
+        "[x, y, heading_deg] or {target, stance, heading_deg}); headings in degrees, world",
     )
     walk.add_argument(
         "--max-steps",
@@ -148,7 +159,9 @@ def walk_options(args) -> dict:
     if args.reactive is not None:
         options["reactive"] = args.reactive
     if args.to is not None:
-        options["goal"] = walk.parse_xy(args.to, "--to")
+        options["goal"], heading = parse_goal(args.to)
+        if heading is not None:
+            options["goal_heading_deg"] = heading
     if args.max_steps is not None:
         if args.to is None:
             raise InputError("--max-steps is the step budget of --to X,Y")
@@ -156,6 +169,22 @@ def walk_options(args) -> dict:
     if args.footsteps is not None:
         options["footsteps_file"] = args.footsteps
     return options
+
+
+def parse_goal(text: str) -> tuple[list[float], float | None]:
+    """``"X,Y[,HEADING_DEG]"`` as ``([x, y], heading_deg or None)``, finite floats (m, m,
+    degrees); an :class:`InputError` naming ``--to`` otherwise."""
+    parts = str(text).split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise InputError(
+            f"--to expects X,Y in metres and optionally HEADING_DEG in degrees (e.g. 0.3,0.05 "
+            f"or 0.3,0.1,30), got {text!r}"
+        )
+    return values[:2], (values[2] if len(values) == 3 else None)
 
 
 def is_default_walk(args, options: dict) -> bool:
