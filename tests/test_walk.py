@@ -27,6 +27,7 @@ from drake_manifold.humanoid.sim.walk import (
     DEFAULT_JSON,
     run_walk,
     walk_benchmark,
+    walk_footsteps,
 )
 from drake_manifold.humanoid.systems.diagram import WalkStart, build_walk_diagram
 
@@ -76,7 +77,7 @@ def test_build_walk_diagram_starts_on_the_ground(planner):
         build_walk_diagram(planner, steps, start=WalkStart.default("left"))
 
 
-def test_short_walk_does_not_fall_and_lands_on_target(short_walk):
+def test_short_walk_does_not_fall_and_lands_on_target(short_walk, planner):
     summary, _ = short_walk
     assert summary["fell"] is False, summary["fall_reason"]
     assert summary["steps_completed"] == summary["steps_requested"] == 3
@@ -89,17 +90,21 @@ def test_short_walk_does_not_fall_and_lands_on_target(short_walk):
     # Times are the benchmark's business (slow test); here only that they were recorded.
     assert np.all(np.isfinite(summary["planning_time_s"]))
     assert summary["seed"] == 1 and summary["settings"]["steps"] == 3
-    for step in summary["steps"]:
+    _, footsteps = walk_footsteps(WalkScenario(steps=3, seed=1), planner)
+    for step, footstep in zip(summary["steps"], footsteps, strict=True):
         assert step["planned"] and step["touched_down"]
         # The planner got the target in the measured stance-sole frame: the swing foot's
         # world target seen from the measured stance sole (the feet land within
-        # millimetres, so the stance frame is within millimetres of its own target).
+        # millimetres, so the stance frame is within millimetres of its own target), and
+        # the footstep's heading relative to the measured (possibly turned) stance sole.
         x, y, _, yaw = step["stance_sole_pose_xyz_yaw"]
         c, s = np.cos(yaw), np.sin(yaw)
         offset = np.asarray(step["target_world_m"]) - [x, y]
         relative = np.array([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
         # The sole's small tilt (well under 1 mrad) is left out of ``relative``.
-        np.testing.assert_allclose(step["target_in_stance_m"], relative, atol=5e-5)
+        np.testing.assert_allclose(step["target_in_stance_m"][:2], relative, atol=5e-5)
+        psi = np.angle(np.exp(1j * (footstep.heading - yaw)))
+        assert step["target_in_stance_m"][2] == pytest.approx(psi, abs=1e-9)
 
 
 def test_summary_json_is_written(short_walk):

@@ -72,9 +72,9 @@ __all__ = [
 
 #: The embedded default walk's number of steps.
 DEFAULT_STEPS = 6
-#: ... each swing foot landing 2.2-2.7 cm ahead of the stance foot (the learnt range ends at
-#: 3 cm, less the sampling margin), so that every foot moves about 5 cm per step and the
-#: default walk covers about 15 cm instead of stepping in place.
+#: ... each swing foot landing at least 2.2 cm ahead of the stance foot (up to the learnt
+#: range's end, less the sampling margin), so that every foot moves at least 4.4 cm per
+#: step and the default walk covers at least 13 cm instead of stepping in place.
 DEFAULT_MIN_STEP_M = 0.022
 #: Reactive re-planning within a step is off by default: on the push benchmark (seeds 0-4)
 #: it survives the same impulse as the per-step planner in all 16 cells, no more
