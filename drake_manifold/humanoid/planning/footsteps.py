@@ -3,12 +3,13 @@ footstep sequences, and :class:`FootstepSource`, the system that feeds them to t
 
 The planner's ``footsteps`` input is an abstract value: the walk's footsteps, a ``tuple``
 of :class:`Footstep` in order (the planner takes entry ``k`` at the start of step ``k``;
-a source may extend the tuple while the walk runs). :func:`random_footsteps` draws random
-forward steps within the planner's range; :func:`footsteps_from_targets` wraps a user's
-list of world footholds; :func:`footsteps_to_goal` plans a sequence that brings the robot to
-a goal on the ground (and heading); :func:`load_footsteps` reads a CSV or JSON file of footholds
-(headings in degrees) and
-:func:`check_footsteps_in_range` refuses footholds outside the learnt range, naming the step.
+a source may extend the tuple while the walk runs). A footstep is a world target and the
+swing sole's world heading. :func:`random_footsteps` draws random forward steps that turn
+within the planner's range; :func:`footsteps_from_targets` wraps a user's list of world
+footholds; :func:`footsteps_to_goal` plans a sequence that brings the robot to a goal on the
+ground, facing a heading; :func:`load_footsteps` reads a CSV or JSON file of footholds
+(headings in degrees) and :func:`check_footsteps_in_range` refuses footholds outside the
+learnt range, naming the step.
 
 Frames and units: world x forward, y left, z up (the ground is z = 0); metres, radians.
 """
@@ -224,11 +225,10 @@ def footsteps_from_targets(
     return tuple(out)
 
 
-#: Mean run (steps) of a random walk's turn in one direction: each step's yaw is drawn on
-#: the run's side of the range, and the side flips with probability ``1 / TURN_RUN_STEPS``
-#: after each step, so that headings wander (a walk of 20 steps turns through at least 30
-#: degrees on seeds 0-4, not on every seed: 19.5 on seed 6; tests/test_footsteps_heading.py)
-#: instead of averaging out.
+#: Mean run (steps) of a random walk's turn one way: each yaw is drawn on the run's side of
+#: the range, the side flipping with probability ``1 / TURN_RUN_STEPS`` after each step, so
+#: headings wander instead of averaging out (20 steps span >= 30 deg on seeds 0-4, not on
+#: every seed: 19.5 deg on seed 6 with the current region).
 TURN_RUN_STEPS = 8
 
 
