@@ -226,16 +226,16 @@ def footsteps_from_targets(
 
 
 #: Mean run (steps) of a random walk's turn one way: each yaw is drawn on the run's side of
-#: the range, the side flipping with probability ``1 / TURN_RUN_STEPS`` after each step, so
-#: headings wander instead of averaging out (20 steps span >= 30 deg on seeds 0-4, not on
-#: every seed: 19.5 deg on seed 6 with the current region).
+#: the range, the side flipping with probability ``1 / TURN_RUN_STEPS`` after each step once
+#: the headings span :data:`WANDER_DEG`, so headings wander instead of averaging out (20
+#: steps span 32-75 deg on seeds 0-199 with the current region).
 TURN_RUN_STEPS = 8
+WANDER_DEG = 30.0
 
 
 def footholds_box(planner: StepPlanner, stance: str) -> tuple[np.ndarray, np.ndarray]:
-    """``(lower, upper)`` ``(3,)`` each of ``planner.footholds_range(stance)``, footholds
-    ``(dx, dy, psi)`` (m, m, rad; ``stance``-sole frame); a ``TaskRegion`` or a
-    ``(lower, upper)`` pair. A range without the yaw is refused (an :class:`InputError`)."""
+    """``(lower, upper)`` ``(3,)`` of ``planner.footholds_range(stance)`` (a ``TaskRegion`` or
+    a pair) of footholds ``(dx, dy, psi)`` (m, m, rad); one without the yaw is refused."""
     box = planner.footholds_range(stance)
     lower, upper = (box.lower, box.upper) if hasattr(box, "lower") else box
     lower, upper = np.array(lower, dtype=float).ravel(), np.array(upper, dtype=float).ravel()
@@ -253,10 +253,9 @@ def _inset(lower: np.ndarray, upper: np.ndarray, margin: float):
     return lower + inset, upper - inset
 
 
-def _in_box(f: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 0.0):
-    """Whether footholds ``f`` ``(..., 3)`` lie in the box (``tol`` m, the yaw scaled)."""
-    t = tol * np.array([1.0, 1.0, 1.0 / YAW_LENGTH_M])
-    return np.all((f >= lower - t) & (f <= upper + t), axis=-1)
+def _in_box(f: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+    """Whether footholds ``f`` ``(..., 3)`` lie in the box."""
+    return np.all((f >= lower) & (f <= upper), axis=-1)
 
 
 def random_footsteps(
@@ -279,8 +278,9 @@ def random_footsteps(
     so that a stance foot that lands a few millimetres off its target still leaves the next
     target inside the learnt range. Two conditions shape the draw:
 
-    - the yaw lies on the side of the current turn (the side flips with probability
-      ``1 / TURN_RUN_STEPS`` after each step; :data:`TURN_RUN_STEPS`), so headings wander;
+    - the yaw lies on the side of the current turn (the first turn lasts until the headings
+      span :data:`WANDER_DEG`, then the side flips with probability ``1 / TURN_RUN_STEPS``
+      after each step), so headings wander;
     - the stance sole, seen from the landed swing sole, lies in the shrunk range of the
       next step's stance (:func:`inverse_foothold`): the next step's weight shift starts
       inside the learnt range too (a turned step moves it sideways). A draw that misses is
@@ -320,6 +320,7 @@ def random_footsteps(
     feet[other_side(first_stance)] = sole_pose(other_xy, "other_xy")
     stance, out = first_stance, []
     turn = 1.0 if rng.random() < 0.5 else -1.0
+    headings = [feet[first_stance][2]]  # unwrapped
     for _ in range(int(n_steps)):
         lower, upper = _inset(*footholds_box(planner, stance), margin)
         if forward:
@@ -339,7 +340,9 @@ def random_footsteps(
         feet[swing] = pose_of_foothold(feet[stance], rel)
         out.append(Footstep(stance, (feet[swing][0], feet[swing][1]), feet[swing][2]))
         stance = swing
-        if rng.random() < 1.0 / TURN_RUN_STEPS:
+        headings.append(headings[-1] + rel[2])
+        spanned = math.degrees(max(headings) - min(headings)) >= WANDER_DEG
+        if spanned and rng.random() < 1.0 / TURN_RUN_STEPS:
             turn = -turn
     return tuple(out)
 
@@ -403,13 +406,12 @@ def footsteps_to_goal(
     goal's distance or turn alone needs more (:func:`goal_steps_lower_bound`);
     :class:`~drake_manifold.errors.InputError` for a bad goal or budget.
     """
-    goal = np.asarray(goal, dtype=float).ravel() if _numeric(goal) else None
-    if goal is None or goal.shape not in ((2,), (3,)) or not np.all(np.isfinite(goal)):
-        raise InputError(f"the goal must be finite (x, y) or (x, y, heading), got {goal}")
+    given = sole_pose(goal, "the goal")
     max_steps = check_step_count(max_steps, "max_steps")
     feet = {first_stance: sole_pose(stance_xy, "stance_xy")}
     feet[other_side(first_stance)] = sole_pose(other_xy, "other_xy")
-    heading = goal[2] if len(goal) == 3 else _mean_heading(feet)
+    heading = given[2] if len(np.ravel(goal)) == 3 else _mean_heading(feet)
+    goal = np.array([given[0], given[1], heading])
     final = _final_poses(goal[:2], heading, goal_stance_width(planner))
     needed, reach, turn = goal_steps_lower_bound(planner, feet, final)
     if needed > max_steps:
@@ -464,13 +466,11 @@ APPROACH_STEPS = 1.5
 
 
 def _goal_text(goal: np.ndarray) -> str:
-    text = f"({goal[0]:g}, {goal[1]:g}) m"
-    return text if len(goal) == 2 else f"{text} heading {math.degrees(goal[2]):g} deg"
+    return f"({goal[0]:g}, {goal[1]:g}) m heading {math.degrees(goal[2]):g} deg"
 
 
 def _mean_heading(feet: dict) -> float:
-    h = np.array([f[2] for f in feet.values()])
-    return math.atan2(np.sin(h).sum(), np.cos(h).sum())
+    return float(np.angle(sum(np.exp(1j * f[2]) for f in feet.values())))
 
 
 def _final_poses(xy: np.ndarray, heading: float, width: float) -> dict[str, np.ndarray]:
@@ -575,16 +575,16 @@ def check_footsteps_in_range(
     feet[other_side(first)] = sole_pose(other_xy, "other_xy")
     for k, step in enumerate(footsteps):
         rel = foothold_in_sole_frame(feet[step.stance], step.pose)
-        checks = [(rel, step.stance, "")]
+        checks = [(rel, step.stance, "target", "")]
         if k + 1 < len(footsteps):
-            checks.append((inverse_foothold(rel), step.swing, ", where the next step starts,"))
-        for foothold, side, note in checks:
+            next_start = ", where the next step starts,"
+            checks.append((inverse_foothold(rel), step.swing, f"{step.stance} sole", next_start))
+        for foothold, side, seen, note in checks:
             lower, upper = footholds_box(planner, side)
-            scale = np.array([1.0, 1.0, YAW_LENGTH_M])
-            excess = (np.maximum(lower - foothold, 0.0) + np.maximum(foothold - upper, 0.0)) * scale
+            excess = np.maximum(lower - foothold, 0.0) + np.maximum(foothold - upper, 0.0)
+            excess *= [1.0, 1.0, YAW_LENGTH_M]
             if np.any(excess > RANGE_TOL_M):
                 where = f" ({rows[k]})" if rows is not None else ""
-                seen = "target" if not note else f"{step.stance} sole"
                 raise InputError(
                     f"footstep {k}{where}: the {seen} at {_foothold_text(foothold)}{note} from "
                     f"the {side} sole is {float(np.linalg.norm(excess)) * 1000:.1f} mm outside "
