@@ -160,6 +160,41 @@ def test_walk_on_a_user_list_of_footholds(planner):
     assert footsteps_from_targets(targets)[0].stance == start.stance
 
 
+def _landed_yaws_deg(summary: dict, footsteps) -> tuple[np.ndarray, np.ndarray]:
+    """``(measured, planned)`` world yaws (deg) of each landed swing sole: the stance sole of
+    step ``k + 1`` measured at its start against footstep ``k``'s heading."""
+    measured = [np.degrees(s["stance_sole_pose_xyz_yaw"][3]) for s in summary["steps"][1:]]
+    planned = [np.degrees(f.heading) for f in footsteps[: len(measured)]]
+    return np.array(measured), np.array(planned)
+
+
+@pytest.mark.slow
+def test_a_random_walk_turns_and_does_not_fall(planner):
+    """Six random steps (seed 0) turn the walk: no fall, and each landed sole's measured
+    yaw is its footstep's heading within 2 degrees."""
+    scenario = WalkScenario(steps=6, seed=0, min_step=0.022)
+    summary = run_walk(scenario, planner=planner, progress=False)
+    assert not summary["fell"] and summary["steps_completed"] == 6, summary.get("fall_reason")
+    _, footsteps = walk_footsteps(scenario, planner)
+    measured, planned = _landed_yaws_deg(summary, footsteps)
+    assert np.ptp(planned) > 5.0  # the walk turns
+    np.testing.assert_allclose(measured, planned, atol=2.0)
+
+
+@pytest.mark.slow
+def test_a_walk_to_a_goal_ends_there_facing_the_heading(planner):
+    """``walk --to 0.3,0.1,30``: no fall, the soles' midpoint within 1 cm of the goal and
+    the last landed soles facing 30 degrees within 2."""
+    scenario = WalkScenario(goal=[0.3, 0.1], goal_heading_deg=30.0)
+    summary = run_walk(scenario, planner=planner, progress=False)
+    assert not summary["fell"] and summary["error"] is None, summary.get("fall_reason")
+    assert summary["goal"]["error_m"] <= 0.01
+    _, footsteps = walk_footsteps(scenario, planner)
+    assert footsteps[-1].heading == pytest.approx(np.radians(30.0))
+    measured, planned = _landed_yaws_deg(summary, footsteps)
+    np.testing.assert_allclose(measured, planned, atol=2.0)
+
+
 def test_default_walk_writes_walk_html_and_json_to_the_current_folder(
     planner, tmp_path, monkeypatch
 ):
