@@ -357,14 +357,14 @@ def _reactive_setup(compensation=None):
 
     def weight_shift_task(q, stance):
         tasks.append((np.array(q), stance))
-        return np.array([0.0, -0.08]), 0.7
+        return np.array([0.0, -0.08, 0.0]), 0.7
 
     controller = ReactiveController(
         step_planner=stub, weight_shift_duration=0.4, swing_duration=0.6,
         weight_shift_task=weight_shift_task, compensation=compensation,
     )  # fmt: skip
     q0 = np.linspace(-0.1, 0.1, N)
-    target = np.array([0.0, -0.08])
+    target = np.array([0.0, -0.08, 0.1])  # the swing sole turned 0.1 rad
     plan = _Plan(q0, target, "left")
     traj = plan.trajectory(0.2, 0.4, 0.6)
     state = PlannerState(
@@ -389,7 +389,8 @@ def test_reactive_controller_keeps_a_plan_that_holds():
     controller, stub, _, state = _reactive_setup()
     q_planned, _ = state.planned_joint_state(0.3)
     assert (
-        controller.react(state, 0.3, "weight_shift", q_planned, np.zeros(2), state.target) is None
+        controller.react(state, 0.3, "weight_shift", q_planned, np.zeros(2), state.target[:2])
+        is None
     )
     assert stub.calls == []
 
@@ -399,15 +400,16 @@ def test_reactive_controller_moves_the_foothold_toward_the_capture_point():
     t = 0.3
     q_measured, _ = state.planned_joint_state(t)
     cp = np.array([0.2, 0.0])  # far ahead of both soles
-    new = controller.react(state, t, "weight_shift", q_measured, cp, state.target)
+    new = controller.react(state, t, "weight_shift", q_measured, cp, state.target[:2])
     # A new foothold in the weight shift: the rest of the step re-planned from the
     # projection of the measured pose's weight-shift task, to the front of the learnt range.
     np.testing.assert_array_equal(tasks[0][0], q_measured)
     ((q_start, stance, target),) = stub.calls
-    np.testing.assert_allclose(q_start, stub.initial_pose("left", np.array([0.0, -0.08]), 0.7))
+    np.testing.assert_allclose(q_start, stub.initial_pose("left", np.array([0.0, -0.08, 0.0]), 0.7))
     assert stance == "left"
-    np.testing.assert_allclose(target, [0.03, -0.08])
-    np.testing.assert_allclose(new.target, [0.03, -0.08])
+    # The capture step keeps the planned step's yaw (inside the learnt yaws).
+    np.testing.assert_allclose(target, [0.03, -0.08, 0.1])
+    np.testing.assert_allclose(new.target, [0.03, -0.08, 0.1])
     np.testing.assert_allclose(new.planned_target, state.target)  # the step's own stays
     (record,) = new.replans
     assert record.phase == "weight_shift" and record.reasons == ("capture_point",)
@@ -421,16 +423,16 @@ def test_reactive_controller_moves_the_foothold_toward_the_capture_point():
 
 def test_reactive_controller_clips_a_boundary_target_into_the_learnt_range():
     controller, _, _, _ = _reactive_setup()
-    target, record = controller.boundary_target(2.0, 3, np.array([0.05, -0.08]), "left")
-    np.testing.assert_allclose(target, [0.03, -0.08])
+    target, record = controller.boundary_target(2.0, 3, np.array([0.05, -0.08, 0.3]), "left")
+    np.testing.assert_allclose(target, [0.03, -0.08, 0.2])  # the yaw clipped too
     assert record.phase == "boundary" and record.reasons == ("target_out_of_range",)
-    np.testing.assert_allclose(record.target_before_m, [0.05, -0.08])
-    inside = np.array([0.01, -0.08])
+    np.testing.assert_allclose(record.target_before_m, [0.05, -0.08, 0.3])
+    inside = np.array([0.01, -0.08, -0.1])
     assert controller.boundary_target(2.0, 3, inside, "left") == (inside, None)
     with pytest.raises(InputError, match="capture_margin"):
         ReactiveController(
             step_planner=_StubPlanner(), weight_shift_duration=0.4, swing_duration=0.6,
-            weight_shift_task=lambda q, stance: (np.zeros(2), 0.5), capture_margin=0.1,
+            weight_shift_task=lambda q, stance: (np.zeros(3), 0.5), capture_margin=0.1,
         )  # fmt: skip
 
 
