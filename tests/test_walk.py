@@ -27,6 +27,7 @@ from drake_manifold.humanoid.sim.walk import (
     DEFAULT_JSON,
     run_walk,
     walk_benchmark,
+    walk_footsteps,
 )
 from drake_manifold.humanoid.systems.diagram import WalkStart, build_walk_diagram
 
@@ -76,7 +77,7 @@ def test_build_walk_diagram_starts_on_the_ground(planner):
         build_walk_diagram(planner, steps, start=WalkStart.default("left"))
 
 
-def test_short_walk_does_not_fall_and_lands_on_target(short_walk):
+def test_short_walk_does_not_fall_and_lands_on_target(short_walk, planner):
     summary, _ = short_walk
     assert summary["fell"] is False, summary["fall_reason"]
     assert summary["steps_completed"] == summary["steps_requested"] == 3
@@ -89,17 +90,21 @@ def test_short_walk_does_not_fall_and_lands_on_target(short_walk):
     # Times are the benchmark's business (slow test); here only that they were recorded.
     assert np.all(np.isfinite(summary["planning_time_s"]))
     assert summary["seed"] == 1 and summary["settings"]["steps"] == 3
-    for step in summary["steps"]:
+    _, footsteps = walk_footsteps(WalkScenario(steps=3, seed=1), planner)
+    for step, footstep in zip(summary["steps"], footsteps, strict=True):
         assert step["planned"] and step["touched_down"]
         # The planner got the target in the measured stance-sole frame: the swing foot's
         # world target seen from the measured stance sole (the feet land within
-        # millimetres, so the stance frame is within millimetres of its own target).
+        # millimetres, so the stance frame is within millimetres of its own target), and
+        # the footstep's heading relative to the measured (possibly turned) stance sole.
         x, y, _, yaw = step["stance_sole_pose_xyz_yaw"]
         c, s = np.cos(yaw), np.sin(yaw)
         offset = np.asarray(step["target_world_m"]) - [x, y]
         relative = np.array([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
         # The sole's small tilt (well under 1 mrad) is left out of ``relative``.
-        np.testing.assert_allclose(step["target_in_stance_m"], relative, atol=5e-5)
+        np.testing.assert_allclose(step["target_in_stance_m"][:2], relative, atol=5e-5)
+        psi = np.angle(np.exp(1j * (footstep.heading - yaw)))
+        assert step["target_in_stance_m"][2] == pytest.approx(psi, abs=1e-9)
 
 
 def test_summary_json_is_written(short_walk):
@@ -153,6 +158,41 @@ def test_walk_on_a_user_list_of_footholds(planner):
     assert [s["target_world_m"] for s in summary["steps"]] == [list(t) for t in targets]
     assert summary["foothold_error_max_m"] <= FOOTHOLD_TOL
     assert footsteps_from_targets(targets)[0].stance == start.stance
+
+
+def _landed_yaws_deg(summary: dict, footsteps) -> tuple[np.ndarray, np.ndarray]:
+    """``(measured, planned)`` world yaws (deg) of each landed swing sole: the stance sole of
+    step ``k + 1`` measured at its start against footstep ``k``'s heading."""
+    measured = [np.degrees(s["stance_sole_pose_xyz_yaw"][3]) for s in summary["steps"][1:]]
+    planned = [np.degrees(f.heading) for f in footsteps[: len(measured)]]
+    return np.array(measured), np.array(planned)
+
+
+@pytest.mark.slow
+def test_a_random_walk_turns_and_does_not_fall(planner):
+    """Six random steps (seed 0) turn the walk: no fall, and each landed sole's measured
+    yaw is its footstep's heading within 2 degrees."""
+    scenario = WalkScenario(steps=6, seed=0, min_step=0.022)
+    summary = run_walk(scenario, planner=planner, progress=False)
+    assert not summary["fell"] and summary["steps_completed"] == 6, summary.get("fall_reason")
+    _, footsteps = walk_footsteps(scenario, planner)
+    measured, planned = _landed_yaws_deg(summary, footsteps)
+    assert np.ptp(planned) > 5.0  # the walk turns
+    np.testing.assert_allclose(measured, planned, atol=2.0)
+
+
+@pytest.mark.slow
+def test_a_walk_to_a_goal_ends_there_facing_the_heading(planner):
+    """``walk --to 0.3,0.1,30``: no fall, the soles' midpoint within 1 cm of the goal and
+    the last landed soles facing 30 degrees within 2."""
+    scenario = WalkScenario(goal=[0.3, 0.1], goal_heading_deg=30.0)
+    summary = run_walk(scenario, planner=planner, progress=False)
+    assert not summary["fell"] and summary["error"] is None, summary.get("fall_reason")
+    assert summary["goal"]["error_m"] <= 0.01
+    _, footsteps = walk_footsteps(scenario, planner)
+    assert footsteps[-1].heading == pytest.approx(np.radians(30.0))
+    measured, planned = _landed_yaws_deg(summary, footsteps)
+    np.testing.assert_allclose(measured, planned, atol=2.0)
 
 
 def test_default_walk_writes_walk_html_and_json_to_the_current_folder(
