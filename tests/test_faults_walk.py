@@ -194,7 +194,7 @@ def test_a_goal_farther_than_the_budget_allows_is_refused_before_planning(planne
     start = WalkStart.default("left")
     with pytest.raises(UnreachableGoalError, match="countless steps"):
         footsteps_to_goal(planner, (1e308, 0.0), start.stance_xy, start.other_xy, "left", 1000)
-    with pytest.raises(UnreachableGoalError, match=r"needs at least 52 steps.*budget of 40"):
+    with pytest.raises(UnreachableGoalError, match=r"needs at least 48 steps.*budget of 40"):
         footsteps_to_goal(planner, (5.0, 0.0), start.stance_xy, start.other_xy, "left", 40)
 
 

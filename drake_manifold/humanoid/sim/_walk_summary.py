@@ -39,16 +39,30 @@ def torso_height_and_tilt(plant: MultibodyPlant, plant_context: Context, model) 
     return float(X.translation()[2]), float(tilt)
 
 
-def goal_summary(goal, final_soles) -> dict[str, Any] | None:
-    """Where the walk ended against its goal: the soles' midpoint (m, world)."""
+def goal_summary(goal, final_soles, final_yaws=None) -> dict[str, Any] | None:
+    """Where the walk ended against its goal ``(x, y)`` (m, world) or ``(x, y, heading)``
+    (heading in rad): the soles' midpoint (m, world) and its distance to the goal; with
+    ``final_yaws`` (``{side: rad}``, the soles' world yaws), the heading they end at (their
+    mean direction) and its error against the goal's heading (deg; the start's heading, 0,
+    when the goal has none)."""
     if goal is None:
         return None
+    goal = [float(g) for g in goal]
     middle = 0.5 * (final_soles["left"][:2] + final_soles["right"][:2])
-    return {
-        "goal_m": [float(g) for g in goal],
+    out = {
+        "goal_m": goal[:2],
         "reached_m": middle.tolist(),
-        "error_m": float(np.linalg.norm(middle - np.asarray(goal, dtype=float))),
+        "error_m": float(np.linalg.norm(middle - np.asarray(goal[:2], dtype=float))),
     }
+    if final_yaws is not None:
+        target = goal[2] if len(goal) > 2 else 0.0
+        yaws = np.array([final_yaws["left"], final_yaws["right"]])
+        heading = float(np.angle(np.exp(1j * yaws).sum()))
+        out["goal_heading_deg"] = float(np.degrees(target))
+        out["reached_heading_deg"] = float(np.degrees(heading))
+        error = np.angle(np.exp(1j * (heading - target)))
+        out["heading_error_deg"] = float(np.degrees(abs(error)))
+    return out
 
 
 def disturbance_summary(pushes, planner_state, sim_time: float) -> dict[str, Any]:

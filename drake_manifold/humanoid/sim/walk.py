@@ -76,6 +76,7 @@ from drake_manifold.humanoid.sim.scenario import (
     check_random_pushes,
 )
 from drake_manifold.humanoid.sim.settings import SimulationSettings
+from drake_manifold.humanoid.skills.programs import sole_yaw
 from drake_manifold.humanoid.systems.diagram import (
     WalkHandles,
     WalkStart,
@@ -261,7 +262,7 @@ def walk_footsteps(
     source = scenario.source
     if source == "goal":
         footsteps = footsteps_to_goal(
-            planner, scenario.goal, start.stance_xy, start.other_xy, first_stance,
+            planner, scenario.goal_pose(), start.stance_xy, start.other_xy, first_stance,
             scenario.max_steps,
         )  # fmt: skip
     elif source == "file":
@@ -496,10 +497,12 @@ def summarise_walk(
     plant, model, monitor = handles.plant, handles.model, run.monitor
     plant_context = plant.GetMyContextFromRoot(context)
     planner_state = handles.planner.get_state(handles.planner.GetMyContextFromRoot(context))
-    final_soles = {
-        side: sole_frame(plant, model, side).CalcPoseInWorld(plant_context).translation()
+    final_poses = {
+        side: sole_frame(plant, model, side).CalcPoseInWorld(plant_context)
         for side in ("left", "right")
     }
+    final_soles = {side: X.translation() for side, X in final_poses.items()}
+    final_yaws = {side: sole_yaw(X.rotation().matrix()) for side, X in final_poses.items()}
     times, data = run.log.sample_times(), run.log.data()
     summary = step_summary(
         handles, planner_state.records, final_soles, monitor.fell, monitor.fall_reason,
@@ -538,7 +541,7 @@ def summarise_walk(
             "torso_tilt_deg": run.tilts.tolist(),
         }
     summary["seed"] = int(scenario.seed) if scenario.footholds is None else None
-    summary["goal"] = goal_summary(scenario.goal, final_soles)
+    summary["goal"] = goal_summary(scenario.goal_pose(), final_soles, final_yaws)
     summary["footholds_planned"] = [
         {"step": k, "stance": f.stance, "target_world_m": list(f.target),
          "heading_deg": float(np.degrees(heading_of(f)))}
