@@ -17,8 +17,9 @@ the stance sole's bottom surface, x forward, y left, z up; ``O`` is the other so
   of ``O`` relative to ``S``, expressed in ``S``, per unit joint rate (dimensionless);
 - ``com`` ``(N, 3)``: whole-body centre of mass in ``S`` (m), with ``Jc`` ``(N, 3, 19)``.
 
-The task maps of the skills follow (docs/DESIGN.md §3.1): swing ``x = p``; weight shift
-``x = (p_x, p_y, 1 - (c·o)/(o·o))`` with ``o = p_xy``, ``c = com_xy``.
+The task maps of the skills follow (docs/DESIGN.md §3.1), with the other sole's yaw
+``psi = atan2(R10, R00)`` (:func:`sole_yaw`): swing ``x = (p, psi)``; weight shift
+``x = (p_x, p_y, psi, 1 - (c·o)/(o·o))`` with ``o = p_xy``, ``c = com_xy``.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ __all__ = [
     "PhaseTaskMap",
     "RelativeKinematics",
     "default_kinematics",
+    "phase_task_from",
+    "sole_yaw",
     "weight_shift_task_from",
 ]
 
@@ -60,7 +63,7 @@ class RelativeKinematics:
     Jw: np.ndarray | None = None
     Jc: np.ndarray | None = None
     #: Computed by the compiled kernel: the task maps derived from it
-    #: (:func:`weight_shift_task_from`) run compiled too.
+    #: (:func:`phase_task_from`) run compiled too.
     compiled: bool = False
 
 
@@ -447,25 +450,22 @@ class KHR1HVKinematics:
     def task(
         self, kind: str, Q: np.ndarray, stance: str, jacobian: bool = True
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Task values ``(N, 3)`` and Jacobians ``(N, 3, 19)`` (or ``None``) of a phase skill.
+        """Task values ``(N, 4)`` and Jacobians ``(N, 4, 19)`` (or ``None``) of a phase skill.
 
-        ``kind``: ``"swing"`` (the other sole's position, m) or ``"weight_shift"``
-        (``(dx, dy, s)``), both in the ``stance``-sole frame.
+        ``kind``: ``"swing"`` (``(px, py, pz, psi)``: the other sole's position, m, and yaw,
+        rad) or ``"weight_shift"`` (``(dx, dy, psi, s)``), both in the ``stance``-sole frame
+        (:func:`phase_task_from`).
         """
-        if kind not in ("swing", "weight_shift"):
+        if kind not in _KINDS:
             raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
         rel = self.relative(
             Q,
             stance,
             jacobians=jacobian,
             com_jacobian=kind == "weight_shift",
-            angular_jacobian=False,
+            angular_jacobian=True,
         )
-        if kind == "swing":
-            return rel.p, rel.Jp
-        if kind == "weight_shift":
-            return weight_shift_task_from(rel, jacobian)
-        raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
+        return phase_task_from(kind, rel, jacobian)
 
 
 #: The placeholder for a Jacobian the compiled kernel is not asked for (one array type).
@@ -600,47 +600,113 @@ def compiled_kernel():
     return numba_kernel(_relative_kernel)
 
 
+_KINDS = ("swing", "weight_shift")
+
+
+def sole_yaw(R: np.ndarray, Jw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """The other sole's yaw ``psi`` ``(N,)`` (rad) in the stance-sole frame from its
+    rotations ``R`` ``(N, 3, 3)``: ``atan2(R10, R00)``, the angle of its x axis' ground
+    projection; with the angular Jacobians ``Jw`` ``(N, 3, 19)`` also ``dpsi/dq``
+    ``(N, 19)``: ``Jw_z - R20 (Jw_x R00 + Jw_y R10) / (R00² + R10²)`` (exact, as
+    :func:`~drake_manifold.humanoid.skills.programs.sole_yaw_jacobian`)."""
+    r00, r10, r20 = R[:, 0, 0], R[:, 1, 0], R[:, 2, 0]
+    yaw = np.arctan2(r10, r00)
+    if Jw is None:
+        return yaw, None
+    scale = (r20 / (r00 * r00 + r10 * r10))[:, None]
+    return yaw, Jw[:, 2] - scale * (Jw[:, 0] * r00[:, None] + Jw[:, 1] * r10[:, None])
+
+
+def phase_task_from(
+    kind: str, rel: RelativeKinematics, jacobian: bool = True
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The task values ``(N, 4)`` and Jacobians ``(N, 4, 19)`` (or ``None``) of phase
+    ``kind`` from relative kinematics (with ``Jw``, and for the weight shift ``Jc``, when
+    ``jacobian``): swing ``(px, py, pz, psi)``, weight shift ``(dx, dy, psi, s)``
+    (:func:`weight_shift_task_from`), ``psi`` from :func:`sole_yaw`."""
+    if kind == "weight_shift":
+        return weight_shift_task_from(rel, jacobian)
+    if kind != "swing":
+        raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
+    if jacobian and rel.Jw is None:
+        raise InputError("the swing task's Jacobian needs the angular Jacobian Jw")
+    if rel.compiled:
+        return _compiled_task(False, rel, jacobian)
+    yaw, dyaw = sole_yaw(rel.R, rel.Jw if jacobian else None)
+    x = np.column_stack([rel.p, yaw])
+    if not jacobian:
+        return x, None
+    return x, np.concatenate([rel.Jp, dyaw[:, None, :]], axis=1)
+
+
 def weight_shift_task_from(
     rel: RelativeKinematics, jacobian: bool = True
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """``(dx, dy, s)`` ``(N, 3)`` and its Jacobian ``(N, 3, 19)`` from relative kinematics:
-    ``s = 1 - (c·o)/(o·o)``, ``o`` the other sole's and ``c`` the CoM's ground projection."""
-    if rel.compiled and (not jacobian or rel.Jc is not None):
-        n = len(rel.p)
-        x, J = np.empty((n, 3)), np.empty((n, 3, _D)) if jacobian else _NO_JACOBIAN
-        jp = rel.Jp if jacobian else _NO_JACOBIAN
-        jc = rel.Jc if jacobian else _NO_JACOBIAN
-        numba_kernel(_weight_shift_kernel)(rel.p, rel.com, jp, jc, jacobian, x, J)
-        return x, (J if jacobian else None)
+    """``(dx, dy, psi, s)`` ``(N, 4)`` and its Jacobian ``(N, 4, 19)`` from relative
+    kinematics (with ``Jp``, ``Jw`` and ``Jc`` when ``jacobian``): ``s = 1 - (c·o)/(o·o)``,
+    ``o`` the other sole's and ``c`` the CoM's ground projection, ``psi`` the other sole's
+    yaw (:func:`sole_yaw`)."""
+    if jacobian and (rel.Jc is None or rel.Jw is None):
+        raise InputError("the weight shift's Jacobian needs the CoM and angular Jacobians")
+    if rel.compiled:
+        return _compiled_task(True, rel, jacobian)
     o, c = rel.p[:, :2], rel.com[:, :2]
     oo = np.einsum("na,na->n", o, o)
     co = np.einsum("na,na->n", c, o)
-    x = np.column_stack([o, 1.0 - co / oo])
+    yaw, dyaw = sole_yaw(rel.R, rel.Jw if jacobian else None)
+    x = np.column_stack([o, yaw, 1.0 - co / oo])
     if not jacobian:
         return x, None
     jo, jc = rel.Jp[:, :2], rel.Jc[:, :2]
     d_co = np.einsum("naj,na->nj", jc, o) + np.einsum("naj,na->nj", jo, c)
     d_oo = 2.0 * np.einsum("naj,na->nj", jo, o)
     ds = -(d_co * oo[:, None] - co[:, None] * d_oo) / (oo**2)[:, None]
-    return x, np.concatenate([jo, ds[:, None, :]], axis=1)
+    return x, np.concatenate([jo, dyaw[:, None, :], ds[:, None, :]], axis=1)
 
 
-def _weight_shift_kernel(p, com, Jp, Jc, jacobian, x, J):
-    """:func:`weight_shift_task_from` into ``x`` ``(N, 3)`` and ``J`` ``(N, 3, 19)``, one
-    pose at a time (compiled by :func:`numba_kernel`)."""
+def _compiled_task(weight_shift: bool, rel: RelativeKinematics, jacobian: bool):
+    """:func:`phase_task_from` by the compiled :func:`_task_kernel`."""
+    n = len(rel.p)
+    x = np.empty((n, 4))
+    J = np.empty((n, 4, _D)) if jacobian else _NO_JACOBIAN
+    jp = rel.Jp if jacobian else _NO_JACOBIAN
+    jw = rel.Jw if jacobian else _NO_JACOBIAN
+    jc = rel.Jc if jacobian and weight_shift else _NO_JACOBIAN
+    numba_kernel(_task_kernel)(weight_shift, rel.p, rel.R, rel.com, jp, jw, jc, jacobian, x, J)
+    return x, (J if jacobian else None)
+
+
+def _task_kernel(weight_shift, p, R, com, Jp, Jw, Jc, jacobian, x, J):
+    """:func:`phase_task_from` into ``x`` ``(N, 4)`` and ``J`` ``(N, 4, 19)``, one pose at a
+    time (compiled by :func:`numba_kernel`): the swing's ``(px, py, pz, psi)`` or, with
+    ``weight_shift``, ``(dx, dy, psi, s)``."""
     for i in range(p.shape[0]):
-        o0, o1, c0, c1 = p[i, 0], p[i, 1], com[i, 0], com[i, 1]
+        r00, r10, r20 = R[i, 0, 0], R[i, 1, 0], R[i, 2, 0]
+        yaw = np.arctan2(r10, r00)
+        scale = r20 / (r00 * r00 + r10 * r10)
+        o0, o1 = p[i, 0], p[i, 1]
+        c0, c1 = com[i, 0], com[i, 1]
         oo = o0 * o0 + o1 * o1
         co = c0 * o0 + c1 * o1
-        x[i, 0], x[i, 1], x[i, 2] = o0, o1, 1.0 - co / oo
+        x[i, 0], x[i, 1] = o0, o1
+        if weight_shift:
+            x[i, 2], x[i, 3] = yaw, 1.0 - co / oo
+        else:
+            x[i, 2], x[i, 3] = p[i, 2], yaw
         if not jacobian:
             continue
         for j in range(Jp.shape[2]):
             jo0, jo1 = Jp[i, 0, j], Jp[i, 1, j]
-            d_co = (Jc[i, 0, j] * o0 + Jc[i, 1, j] * o1) + (jo0 * c0 + jo1 * c1)
-            d_oo = 2.0 * (jo0 * o0 + jo1 * o1)
+            dyaw = Jw[i, 2, j] - scale * (Jw[i, 0, j] * r00 + Jw[i, 1, j] * r10)
             J[i, 0, j], J[i, 1, j] = jo0, jo1
-            J[i, 2, j] = -(d_co * oo - co * d_oo) / (oo * oo)
+            if weight_shift:
+                d_co = (Jc[i, 0, j] * o0 + Jc[i, 1, j] * o1) + (jo0 * c0 + jo1 * c1)
+                d_oo = 2.0 * (jo0 * o0 + jo1 * o1)
+                J[i, 2, j] = dyaw
+                J[i, 3, j] = -(d_co * oo - co * d_oo) / (oo * oo)
+            else:
+                J[i, 2, j] = Jp[i, 2, j]
+                J[i, 3, j] = dyaw
 
 
 @cache
@@ -652,13 +718,13 @@ def default_kinematics() -> KHR1HVKinematics:
 class PhaseTaskMap:
     """The task map of one phase skill (``kind``, ``stance``) on batched kinematics.
 
-    ``task_map(q)``: ``(19,) -> (3,)`` or ``(N, 19) -> (N, 3)``; ``task_jacobian(q)``:
-    ``(19,) -> (3, 19)`` or ``(N, 19) -> (N, 3, 19)``. Same values as the skills'
+    ``task_map(q)``: ``(19,) -> (4,)`` or ``(N, 19) -> (N, 4)``; ``task_jacobian(q)``:
+    ``(19,) -> (4, 19)`` or ``(N, 19) -> (N, 4, 19)``. Same values as the skills'
     ``task_map``/``task_jacobian`` (Drake), much faster.
     """
 
     def __init__(self, kind: str, stance: str, kinematics: KHR1HVKinematics | None = None):
-        if kind not in ("swing", "weight_shift"):
+        if kind not in _KINDS:
             raise InputError(f"kind must be 'swing' or 'weight_shift', got {kind!r}")
         if stance not in ("left", "right"):
             raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
