@@ -7,8 +7,10 @@ carry a plan.
 Shared by :mod:`~drake_manifold.humanoid.planning.step_planner` and
 :mod:`~drake_manifold.humanoid.planning.reactive`; the method is in docs/DESIGN.md §5.2.
 Shapes and units: poses ``(n, 19)`` joint angles (rad,
-:data:`~drake_manifold.humanoid.robot.model.JOINT_NAMES` order); task values ``(n, 3)`` in the
-stance-sole frame (m, and the dimensionless ``s`` for the weight shift).
+:data:`~drake_manifold.humanoid.robot.model.JOINT_NAMES` order); task values ``(n, 4)`` in the
+stance-sole frame: swing ``(px, py, pz, psi)``, weight shift ``(dx, dy, psi, s)`` (m, rad,
+and the dimensionless ``s``); footholds ``(dx, dy, psi)``, compared by distance with the yaw
+scaled by :data:`~drake_manifold.humanoid.skills.task_space.YAW_LENGTH_M`.
 """
 
 from __future__ import annotations
@@ -18,16 +20,18 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, weight_shift_task_from
+from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, phase_task_from
 from drake_manifold.humanoid.robot.model import JOINT_NAMES
-from drake_manifold.humanoid.skills.task_space import smoothstep
+from drake_manifold.humanoid.skills.task_space import YAW_INDEX, YAW_LENGTH_M, smoothstep
 from drake_manifold.planning.manifold import SkillManifold
 
 __all__ = ["ACCEPT_TOL", "TASK_TOL", "PhaseModel", "PlanningError", "shepard_weights"]
 
 _D = len(JOINT_NAMES)
+#: The task dimension of both phases.
+_K = 4
 
-#: Task-space tolerance of every planned via point (m, and units of ``s``).
+#: Task-space tolerance of every planned via point (m, rad, and units of ``s``).
 TASK_TOL = 1e-9
 #: Largest task error (m, or units of ``s``) accepted when the projection stalls short of
 #: :data:`TASK_TOL`; beyond it the plan is refused (:class:`PlanningError`).
@@ -53,10 +57,12 @@ def shepard_weights(dist: np.ndarray) -> np.ndarray:
 
 class PhaseModel:
     """What the planner precomputes for one phase manifold (left stance): the demo poses
-    ``q`` ``(N, 19)``, their task values ``x`` ``(N, 3)`` and the tangent map
-    ``G = H (J H)⁻¹`` ``(N, 19, 3)`` (joint change per unit task change along the learnt
-    manifold) at each of them; for the weight shift also one cubic spline in ``s`` per demo
-    trajectory (a fixed foothold) of ``q`` and ``G``."""
+    ``q`` ``(N, 19)``, their task values ``x`` ``(N, 4)`` and the tangent map
+    ``G = H (J H)⁻¹`` ``(N, 19, 4)`` (joint change per unit task change along the learnt
+    manifold) at each of them; for the weight shift also one cubic spline in ``s`` (column
+    3) per demo trajectory (a fixed foothold ``(dx, dy, psi)``) of ``q`` and ``G``. Nearest
+    demos are found with the yaw scaled by ``YAW_LENGTH_M`` (:attr:`metric`, m per task
+    unit)."""
 
     def __init__(
         self,
@@ -73,15 +79,19 @@ class PhaseModel:
         self.n_anchors = n_anchors
         self.q = np.asarray(manifold.support_q, dtype=float)
         self.x = np.asarray(manifold.support_x, dtype=float)
-        if self.q.shape[1] != _D or self.x.shape[1] != 3:
+        if self.q.ndim != 2 or self.x.ndim != 2 or self.q.shape[1] != _D or self.x.shape[1] != _K:
             raise InputError(
-                f"{kind} manifold: expected 19-D poses and 3-D task values, got "
+                f"{kind} manifold: expected 19-D poses and 4-D task values, got "
                 f"{self.q.shape[1]} and {self.x.shape[1]}"
             )
         self.G = self.tangent_map(self.q)
         self._ramps: dict[int, np.ndarray] = {}
+        #: Metres per task unit for the nearest-demo search: the yaw counts as far as it
+        #: moves the sole's toe (``YAW_LENGTH_M``).
+        self.metric = np.ones(_K)
+        self.metric[YAW_INDEX[kind]] = YAW_LENGTH_M
         if kind == "swing":
-            self.tree = cKDTree(self.x)
+            self.tree = cKDTree(self.x * self.metric)
             return
         # Weight shift: the demo trajectories, each at one foothold, s from 0 to 1.
         if trajectory is None:
@@ -90,18 +100,21 @@ class PhaseModel:
         footholds, self.splines = [], []
         for t in np.unique(trajectory):
             idx = np.flatnonzero(trajectory == t)
-            idx = idx[np.argsort(self.x[idx, 2])]
+            idx = idx[np.argsort(self.x[idx, 3])]
             if len(idx) < 4:
                 continue
-            footholds.append(self.x[idx, :2].mean(axis=0))
+            footholds.append(self.x[idx, :3].mean(axis=0))
             values = np.concatenate([self.q[idx], self.G[idx].reshape(len(idx), -1)], axis=1)
-            self.splines.append(CubicSpline(self.x[idx, 2], values, bc_type="natural"))
+            self.splines.append(CubicSpline(self.x[idx, 3], values, bc_type="natural"))
         if len(footholds) <= n_anchors:
             raise InputError(
                 f"the weight-shift manifold has {len(footholds)} demo trajectories; "
                 f"n_anchors={n_anchors} needs at least {n_anchors + 1}"
             )
+        #: The demo trajectories' footholds ``(dx, dy, psi)`` ``(T, 3)``.
         self.footholds = np.array(footholds)
+        self._foothold_metric = self.metric[:3]
+        self._scaled_footholds = self.footholds * self._foothold_metric
 
     # --- kinematics on the learnt manifold ---------------------------------------------
     def task_and_jacobian(self, Q: np.ndarray):
@@ -111,7 +124,7 @@ class PhaseModel:
         return self.kinematics.task(self.kind, Q, "left", jacobian=False)[0]
 
     def tangent_map(self, Q: np.ndarray, J: np.ndarray | None = None) -> np.ndarray:
-        """``G = H (J H)⁻¹`` ``(N, 19, 3)`` at poses ``Q`` ``(N, 19)``."""
+        """``G = H (J H)⁻¹`` ``(N, 19, 4)`` at poses ``Q`` ``(N, 19)``."""
         if J is None:
             _, J = self.task_and_jacobian(Q)
         H = self.field.tangent_basis(Q)
@@ -119,34 +132,34 @@ class PhaseModel:
 
     # --- anchors -------------------------------------------------------------------------
     def anchors(self, X: np.ndarray):
-        """Demo anchors of task values ``X`` ``(n, 3)``: poses ``(n, K, 19)``, their task
-        values ``(n, K, 3)``, tangent maps ``(n, K, 19, 3)``, weights ``(n, K)`` and the
-        distance (task units) to the nearest anchor ``(n,)``."""
+        """Demo anchors of task values ``X`` ``(n, 4)``: poses ``(n, K, 19)``, their task
+        values ``(n, K, 4)``, tangent maps ``(n, K, 19, 4)``, weights ``(n, K)`` and the
+        distance (m, the yaw scaled by :attr:`metric`) to the nearest anchor ``(n,)``."""
         K = self.n_anchors
         n = len(X)
         if self.kind == "swing":
-            dist, idx = self.tree.query(X, k=K + 1)
+            dist, idx = self.tree.query(X * self.metric, k=K + 1)
             idx = idx[:, :K]
             return self.q[idx], self.x[idx], self.G[idx], shepard_weights(dist), dist[:, 0]
         # Weight shift: the K trajectories of the nearest footholds, all at each via
         # point's s (the footholds of one phase are all the same).
-        foot = X[:, :2].mean(axis=0)
-        dist = np.linalg.norm(self.footholds - foot, axis=1)
+        foot = X[:, :3].mean(axis=0) * self._foothold_metric
+        dist = np.linalg.norm(self._scaled_footholds - foot, axis=1)
         order = np.argsort(dist)[: K + 1]
         weights = np.broadcast_to(shepard_weights(dist[order]), (n, K))
-        s = X[:, 2]
-        values = np.stack([self.splines[j](s) for j in order[:K]], axis=1)  # (n, K, 76)
+        s = X[:, 3]
+        values = np.stack([self.splines[j](s) for j in order[:K]], axis=1)  # (n, K, 95)
         A = values[..., :_D]
-        GA = values[..., _D:].reshape(n, K, _D, 3)
-        XA = np.empty((n, K, 3))
-        XA[..., :2] = self.footholds[order[:K]]
-        XA[..., 2] = s[:, None]
+        GA = values[..., _D:].reshape(n, K, _D, _K)
+        XA = np.empty((n, K, _K))
+        XA[..., :3] = self.footholds[order[:K]]
+        XA[..., 3] = s[:, None]
         return A, XA, GA, weights, np.full(n, dist[order[0]])
 
     def transport(self, X: np.ndarray):
-        """Poses on the learnt manifold for task values ``X`` ``(n, 3)``, moved along the
+        """Poses on the learnt manifold for task values ``X`` ``(n, 4)``, moved along the
         manifold from the demo anchors and blended. Returns ``Q`` ``(n, 19)``, the tangent
-        maps ``G`` ``(n, 19, 3)`` and Jacobians ``J`` ``(n, 3, 19)`` near ``Q``, and the
+        maps ``G`` ``(n, 19, 4)`` and Jacobians ``J`` ``(n, 4, 19)`` near ``Q``, and the
         distance to the nearest anchor ``(n,)``.
 
         Each anchor ``a`` (task value ``x_a``, tangent map ``G_a``) is moved to ``x`` with
@@ -158,7 +171,7 @@ class PhaseModel:
         n = len(X)
         A, XA, GA, W, dist = self.anchors(X)
         K = A.shape[1]
-        A, XA, GA = A.reshape(n * K, _D), XA.reshape(n * K, 3), GA.reshape(n * K, _D, 3)
+        A, XA, GA = A.reshape(n * K, _D), XA.reshape(n * K, _K), GA.reshape(n * K, _D, _K)
         Xr = np.repeat(X, K, axis=0)
         dx = (Xr - XA)[:, :, None]
         q1 = A + (GA @ dx)[:, :, 0]
@@ -169,12 +182,12 @@ class PhaseModel:
         q3 = q2 + (G1 @ r[:, :, None])[:, :, 0]
         Wf = W.reshape(n, K, 1)
         Q = np.sum(Wf * q3.reshape(n, K, _D), axis=1)
-        G = np.sum(Wf[..., None] * G1.reshape(n, K, _D, 3), axis=1)
-        J = np.sum(Wf[..., None] * J1.reshape(n, K, 3, _D), axis=1)
+        G = np.sum(Wf[..., None] * G1.reshape(n, K, _D, _K), axis=1)
+        J = np.sum(Wf[..., None] * J1.reshape(n, K, _K, _D), axis=1)
         return Q, G, J, dist
 
     def place(self, X: np.ndarray, chart=None):
-        """Poses for task values ``X`` ``(n, 3)``: :meth:`transport` from the demo anchors,
+        """Poses for task values ``X`` ``(n, 4)``: :meth:`transport` from the demo anchors,
         or with ``chart`` :meth:`from_chart`; same returns, but no anchor distance
         (``None``) from the chart."""
         if chart is None:
@@ -182,9 +195,9 @@ class PhaseModel:
         return (*self.from_chart(chart, X), None)
 
     def from_chart(self, chart, X: np.ndarray):
-        """Poses for task values ``X`` ``(n, 3)`` from a sensitivity chart of this phase:
-        ``Q`` ``(n, 19)``, the chart's tangent maps ``G`` ``(n, 19, 3)`` and the task
-        Jacobians ``J`` ``(n, 3, 19)`` at ``Q``, as :meth:`transport` returns them. The poses
+        """Poses for task values ``X`` ``(n, 4)`` from a sensitivity chart of this phase:
+        ``Q`` ``(n, 19)``, the chart's tangent maps ``G`` ``(n, 19, 4)`` and the task
+        Jacobians ``J`` ``(n, 4, 19)`` at ``Q``, as :meth:`transport` returns them. The poses
         are the chart's after one chord step
         (:meth:`~drake_manifold.humanoid.planning.phase_chart.PhaseChart.first_step`), checked by
         :meth:`project` (which moves them on or refuses them beyond :data:`ACCEPT_TOL`)."""
@@ -199,7 +212,7 @@ class PhaseModel:
         free: slice,
     ):
         """Move the poses ``Q[free]`` along the manifold onto their task values ``X[free]``:
-        chord steps ``q ← q + G (x − f(q))`` with the tangent maps ``G`` ``(n, 19, 3)`` of
+        chord steps ``q ← q + G (x − f(q))`` with the tangent maps ``G`` ``(n, 19, 4)`` of
         the transport (the poses are already within ~1e-6 of their task values), then full
         Newton steps with fresh tangent maps if the chord steps stall. Returns the poses and
         their relative kinematics (no Jacobians)."""
@@ -229,9 +242,7 @@ class PhaseModel:
         return Q, rel
 
     def _task_from(self, rel, jacobian: bool):
-        if self.kind == "swing":
-            return rel.p, rel.Jp
-        return weight_shift_task_from(rel, jacobian)
+        return phase_task_from(self.kind, rel, jacobian)
 
     def path(
         self,
@@ -241,7 +252,7 @@ class PhaseModel:
         q_last: np.ndarray | None = None,
         chart=None,
     ):
-        """Via points on the manifold for the task path ``X`` ``(n, 3)``: transported from
+        """Via points on the manifold for the task path ``X`` ``(n, 4)``: transported from
         the demo anchors, or, with ``chart`` (a fitted
         :class:`~drake_manifold.humanoid.planning.phase_chart.PhaseChart` of this phase), the
         chart's poses (:meth:`from_chart`); then :meth:`join`, which returns the via points
@@ -258,7 +269,7 @@ class PhaseModel:
         q_last: np.ndarray | None = None,
     ):
         """The via points of :meth:`path` from the poses ``placed`` (:meth:`place`'s returns)
-        for the task path ``X`` ``(n, 3)``.
+        for the task path ``X`` ``(n, 4)``.
 
         With ``q_first``/``q_last`` the path starts/ends exactly there: the difference
         between the given pose and the manifold's own pose of ``X[0]``/``X[-1]`` is faded

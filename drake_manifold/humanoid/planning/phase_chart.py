@@ -25,15 +25,15 @@ for the humanoid (docs/DESIGN.md §13.3):
   :meth:`PhaseChart.chart_poses`): 5-8 mm beyond the widest stance it is 0.01-0.02 deg per
   joint off the optimiser where the interpolant's own continuation is 0.1-0.2 deg;
 - :meth:`PhaseChart.poses_and_tangents`: the poses with their tangent maps
-  ``dq/dx = T diag(1 / scale)`` ``(n, 19, 3)`` and task Jacobians, which the step
+  ``dq/dx = T diag(1 / scale)`` ``(n, 19, 4)`` and task Jacobians, which the step
   planner's chart mode (its default) needs to join the phases, and
   :meth:`PhaseChart.first_step`, the same after one unchecked chord step;
 - :func:`shipped_phase_charts`: both phases' charts on the shipped demos and
   sensitivities, at the shapes the selection picks there (:data:`SHIPPED_SHAPES`).
 
 Right-stance queries are answered by mirror symmetry by the caller
-(:func:`~drake_manifold.humanoid.robot.model.mirror_pose`, goal ``y -> -y``), as for every other
-model learnt from the left-stance demos.
+(:func:`~drake_manifold.humanoid.robot.model.mirror_pose`, goal ``y -> -y`` and
+``psi -> -psi``), as for every other model learnt from the left-stance demos.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ class PhaseChart(SensitivityChart):
     generic damped Newton correction of the base class). Other keywords go to
     :class:`~drake_manifold.learning.chart.SensitivityChart`. ``fit(demos, sensitivities)`` takes a
     :class:`~drake_manifold.humanoid.skills.sensitivities.PhaseSensitivities` of the same phase
-    (checked against the demos) or a plain ``(N, 19, 3)`` array.
+    (checked against the demos) or a plain ``(N, 19, 4)`` array.
     """
 
     #: A planner, not a baseline (the step planner's chart mode is built on it): the
@@ -158,8 +158,8 @@ class PhaseChart(SensitivityChart):
         return self
 
     def chart_poses(self, z: np.ndarray, jacobian: bool = False):
-        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` (and ``dq/dz``
-        ``(n, 19, 3)``). With ``extension="taylor"``, beyond the demos' bounding box
+        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 4)`` (and ``dq/dz``
+        ``(n, 19, 4)``). With ``extension="taylor"``, beyond the demos' bounding box
         (``box_lower_``/``box_upper_``, grown by :data:`BOX_MARGIN`) the chart's
         second-order Taylor polynomial at the nearest point ``b`` of the box, its second
         derivative along ``h = z - b`` taken from the Jacobian at the mirror point ``b - h``
@@ -177,8 +177,8 @@ class PhaseChart(SensitivityChart):
         return (q, dq_dz) if jacobian else q
 
     def chart_poses_and_tangents(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` and its tangents
-        ``(n, 19, 3)``: the Hermite interpolant of ``dq/dz`` (``tangent_chart_``, through
+        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 4)`` and its tangents
+        ``(n, 19, 4)``: the Hermite interpolant of ``dq/dz`` (``tangent_chart_``, through
         the chart's Jacobian and second derivatives at the demos) in place of the analytic
         ``dq/dz``, both from one product. On the shipped charts the tangents are within
         6e-4 of ``dq/dz`` (relative; 1e-4 typical) on the bench's goals between the demos
@@ -199,19 +199,20 @@ class PhaseChart(SensitivityChart):
         return self._continued(z, inside, rows, at_box)
 
     def _poses_and_tangents_at(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 3)`` at ``z``: its
+        """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 4)`` at ``z``: its
         features, then one product with its weights. With the compiled kinematics
         (``phase_map.kinematics.compiled``) the features come from one compiled loop
         (:func:`_first_order_features`, the same values bit for bit, half the time: numpy
-        makes ten passes over the ``(n, 400)`` arrays), the product is numpy's."""
+        makes a dozen passes over the ``(n, 500)`` arrays), the product is numpy's."""
         D = self.joint_dim
         interpolant = self.tangent_chart_
         kernel = numba_kernel(_first_order_features) if self.phase_map.kinematics.compiled else None
-        if kernel is None or z.shape[1] != 3:
+        if kernel is None:
             out = interpolant(z)
         else:
             centres = interpolant.centres
-            F = np.empty((len(z), 4 * len(centres) + 4))
+            d = centres.shape[1]
+            F = np.empty((len(z), (1 + d) * len(centres) + 1 + d))
             kernel(np.ascontiguousarray(z, dtype=float), centres, interpolant.eps2, F)
             out = F @ interpolant.value_weights
         return out[:, :D], out[:, D:].reshape(len(z), D, -1)
@@ -245,7 +246,7 @@ class PhaseChart(SensitivityChart):
         }
 
     def correct(self, goals: np.ndarray) -> ChartPoses:
-        """The chart's poses for ``goals`` ``(n, 3)`` (left stance), each moved along the
+        """The chart's poses for ``goals`` ``(n, 4)`` (left stance), each moved along the
         chart until its task value is the goal (see the module; ``"newton"``: the base
         class's correction)."""
         if self.correction == "newton":
@@ -253,14 +254,14 @@ class PhaseChart(SensitivityChart):
         return self._chord(goals)[0]
 
     def poses_and_tangents(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
-        """:meth:`correct`'s poses, the chart's tangent map ``dq/dx`` ``(n, 19, 3)`` (rad per
-        task unit) at the goals and the task Jacobian ``(n, 3, 19)`` at the chart's pose
+        """:meth:`correct`'s poses, the chart's tangent map ``dq/dx`` ``(n, 19, 4)`` (rad per
+        task unit) at the goals and the task Jacobian ``(n, 4, 19)`` at the chart's pose
         before the correction (which moves it by ~1e-5 rad: ample for projecting a joint
         offset onto the tangent space, see ``_phase_model.PhaseModel.path``)."""
         return self._chord(goals)
 
     def first_step(self, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The chart's poses ``(n, 19)`` for ``goals`` ``(n, 3)`` after one chord step, its
+        """The chart's poses ``(n, 19)`` for ``goals`` ``(n, 4)`` after one chord step, its
         tangent maps and task Jacobians as :meth:`poses_and_tangents` returns them, the
         step's result not checked: one task map fewer, for callers that check the task
         values themselves (the step planner's projection, which also refuses a goal the
@@ -280,7 +281,7 @@ class PhaseChart(SensitivityChart):
 
     def _chart_and_jacobians(self, goals: np.ndarray):
         """The chart's poses and tangents (:meth:`chart_poses_and_tangents`) at ``goals``,
-        their task values and Jacobians, and ``A = J dq/dz`` ``(n, 3, 3)``:
+        their task values and Jacobians, and ``A = J dq/dz`` ``(n, 4, 4)``:
         ``d f(chart(z)) / dz``."""
         q, dq_dz = self.chart_poses_and_tangents(self.chart_coordinates(goals))
         f, J = self.phase_map.task_and_jacobian(q)
@@ -300,7 +301,7 @@ class PhaseChart(SensitivityChart):
         while steps < min(self.newton_steps, CHORD_STEPS) and active.any():
             steps += 1
             rows = np.flatnonzero(active)
-            delta = np.linalg.solve(A[rows], residual[rows][..., None])  # (m, 3, 1)
+            delta = np.linalg.solve(A[rows], residual[rows][..., None])  # (m, 4, 1)
             # Along the chart's tangent at its first pose: the steps are ~1e-5 in z, so
             # the pose leaves the chart by the curvature term only (~1e-10 rad), and no
             # second evaluation of the chart is needed.
@@ -323,67 +324,67 @@ class PhaseChart(SensitivityChart):
 
 
 def _first_order_features(z, centres, eps2, F):
-    """The first-order features ``(m, 4 n + 4)`` of a 3-D interpolant with centres
-    ``centres`` ``(n, 3)`` at ``z`` ``(m, 3)`` into ``F``: ``φ``, ``r_1 φ``, ``r_2 φ``,
-    ``r_3 φ`` (``n`` columns each, ``r = z - centre``, ``φ = exp(-eps2 |r|²)``), then
+    """The first-order features ``(m, (1 + d) n + 1 + d)`` of a ``d``-D interpolant with
+    centres ``centres`` ``(n, d)`` at ``z`` ``(m, d)`` into ``F``: ``φ``, ``r_1 φ``, ...,
+    ``r_d φ`` (``n`` columns each, ``r = z - centre``, ``φ = exp(-eps2 |r|²)``), then
     ``1, z`` (the tail), in the interpolant's own order and arithmetic (so the same
     values); compiled by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`."""
-    m = z.shape[0]
+    m, d = z.shape
     n = centres.shape[0]
+    r = np.empty(d)
     for i in range(m):
-        z0, z1, z2 = z[i, 0], z[i, 1], z[i, 2]
         for j in range(n):
-            r0 = z0 - centres[j, 0]
-            r1 = z1 - centres[j, 1]
-            r2 = z2 - centres[j, 2]
-            phi = np.exp((r0 * r0 + r1 * r1 + r2 * r2) * -eps2)
+            total = 0.0
+            for k in range(d):
+                r[k] = z[i, k] - centres[j, k]
+                total += r[k] * r[k]
+            phi = np.exp(total * -eps2)
             F[i, j] = phi
-            F[i, n + j] = r0 * phi
-            F[i, 2 * n + j] = r1 * phi
-            F[i, 3 * n + j] = r2 * phi
-        F[i, 4 * n] = 1.0
-        F[i, 4 * n + 1] = z0
-        F[i, 4 * n + 2] = z1
-        F[i, 4 * n + 3] = z2
+            for k in range(d):
+                F[i, (1 + k) * n + j] = r[k] * phi
+        F[i, (1 + d) * n] = 1.0
+        for k in range(d):
+            F[i, (1 + d) * n + 1 + k] = z[i, k]
 
 
 def _chord_step(q, dq_dz, f, J, goals, x_scale, G):
     """:meth:`PhaseChart.first_step`'s chord step in place, one goal at a time (compiled
     by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`): ``q += T A⁻¹ (x -
-    f)`` with ``T = dq_dz[i]`` ``(19, 3)`` and ``A = J[i] T`` ``(3, 3)`` (Gaussian
+    f)`` with ``T = dq_dz[i]`` ``(19, d)`` and ``A = J[i] T`` ``(d, d)`` (Gaussian
     elimination with partial pivoting; a singular ``A`` gives non-finite poses, which the
     caller's task check refuses), and ``G = T / x_scale``."""
     D = q.shape[1]
-    A = np.empty((3, 4))
-    delta = np.empty(3)
+    d = dq_dz.shape[2]
+    A = np.empty((d, d + 1))
+    delta = np.empty(d)
     for i in range(q.shape[0]):
-        for a in range(3):
-            for b in range(3):
+        for a in range(d):
+            for b in range(d):
                 total = 0.0
                 for j in range(D):
                     total += J[i, a, j] * dq_dz[i, j, b]
                 A[a, b] = total
-            A[a, 3] = goals[i, a] - f[i, a]
-        for c in range(3):
+            A[a, d] = goals[i, a] - f[i, a]
+        for c in range(d):
             pivot = c
-            for a in range(c + 1, 3):
+            for a in range(c + 1, d):
                 if abs(A[a, c]) > abs(A[pivot, c]):
                     pivot = a
             if pivot != c:
-                for b in range(4):
+                for b in range(d + 1):
                     A[c, b], A[pivot, b] = A[pivot, b], A[c, b]
-            for a in range(c + 1, 3):
+            for a in range(c + 1, d):
                 factor = A[a, c] / A[c, c]
-                for b in range(c, 4):
+                for b in range(c, d + 1):
                     A[a, b] -= factor * A[c, b]
-        for c in range(2, -1, -1):
-            total = A[c, 3]
-            for b in range(c + 1, 3):
+        for c in range(d - 1, -1, -1):
+            total = A[c, d]
+            for b in range(c + 1, d):
                 total -= A[c, b] * delta[b]
             delta[c] = total / A[c, c]
         for j in range(D):
             step = 0.0
-            for b in range(3):
+            for b in range(d):
                 step += dq_dz[i, j, b] * delta[b]
                 G[i, j, b] = dq_dz[i, j, b] / x_scale[b]
             q[i, j] += step

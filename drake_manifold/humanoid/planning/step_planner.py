@@ -4,7 +4,7 @@
 weight-shift phase (the other foot planted, the CoM moving onto the stance foot along the
 task line of :func:`~drake_manifold.humanoid.skills.task_space.weight_shift_goals`), then a swing
 phase (the other foot on the arc of :func:`~drake_manifold.humanoid.skills.task_space.swing_goals`,
-touching down exactly at the target). Each phase is planned on its own learnt ``d = 3``
+touching down exactly at the target). Each phase is planned on its own learnt ``d = 4``
 :class:`~drake_manifold.planning.manifold.SkillManifold` (learnt for the LEFT stance; the right
 stance by mirror symmetry), every via point found on the manifold from the nearest demo
 poses. The Drake optimiser is never called. The method and its reasons are in
@@ -12,9 +12,12 @@ docs/DESIGN.md §5: the via points in docs/DESIGN.md §5.2, how the phases are j
 docs/DESIGN.md §5.4.
 
 Shapes and units: poses ``(19,)`` or ``(n, 19)`` joint angles (rad,
-:data:`~drake_manifold.humanoid.robot.model.JOINT_NAMES` order); footholds ``(2,)``, the swing
-sole's centre in the stance-sole frame (m); task values ``(n, 3)`` in the stance-sole frame
-(m, and the dimensionless ``s`` for the weight shift); times in seconds.
+:data:`~drake_manifold.humanoid.robot.model.JOINT_NAMES` order); footholds ``(3,)``
+``(dx, dy, psi)``, the swing sole's centre (m) and yaw (rad) in the stance-sole frame;
+task values ``(n, 4)`` in the stance-sole frame (swing ``(px, py, pz, psi)``, weight shift
+``(dx, dy, psi, s)``: m, rad, and the dimensionless ``s``); times in seconds. Footholds are
+compared by distance with the yaw scaled by
+:data:`~drake_manifold.humanoid.skills.task_space.YAW_LENGTH_M` (m per rad).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from drake_manifold.humanoid.planning.phase_chart import phase_chart
 from drake_manifold.humanoid.robot.kinematics import (
     KHR1HVKinematics,
     default_kinematics,
-    weight_shift_task_from,
+    phase_task_from,
 )
 from drake_manifold.humanoid.robot.model import JOINT_NAMES, mirror_pose
 from drake_manifold.humanoid.shipped import (
@@ -48,8 +51,11 @@ from drake_manifold.humanoid.skills.task_space import (
     REACH_LOWER_LEFT,
     REACH_UPPER_LEFT,
     SWING_APEX,
+    YAW_LENGTH_M,
     check_stance,
+    foothold_region,
     mirror_task,
+    region_for,
     smoothstep,
 )
 from drake_manifold.planning.geodesic import GeodesicPlanner
@@ -75,9 +81,10 @@ _D = len(JOINT_NAMES)
 #: 0.6 rad off, the weight shift would miss the optimum by about 0.6 deg per joint.
 START_OFFSET_WARN_RAD = 0.02
 START_OFFSET_MAX_RAD = 0.2
-#: Footholds this far outside the learnt region (m) are refused. Measured swing error per
-#: joint against the optimiser: 0.005-0.015 deg at 5 mm outside, up to 0.05 deg at 10 mm,
-#: 0.13 deg at 15 mm and 1.9 deg at 20 mm (laterally outwards).
+#: Footholds this far outside the learnt region (m; a yaw beyond it counts
+#: ``YAW_LENGTH_M`` m per rad) are refused. Measured swing error per joint against the
+#: optimiser on the yaw-free demos: 0.005-0.015 deg at 5 mm outside, up to 0.05 deg at
+#: 10 mm, 0.13 deg at 15 mm and 1.9 deg at 20 mm (laterally outwards).
 MAX_EXTRAPOLATION_M = 0.01
 
 #: How the swing phase is planned (see :class:`StepPlanner`).
@@ -85,9 +92,6 @@ SWING_MODES = ("anchors", "geodesic")
 #: How :meth:`StepPlanner.default` places each phase's via points.
 PHASE_MODELS = ("chart", "anchors")
 
-#: Task-space scale used to find the nearest demo pose of a task value: metres for the
-#: foothold/swing-sole coordinates and this many metres per unit of ``s``.
-S_METRES = 0.05
 #: The other sole counts as "down" in a start pose when its height and tilt relative to the
 #: stance sole are below these (m, rad).
 SOLE_DOWN_HEIGHT_TOL = 2e-3
@@ -107,10 +111,12 @@ class PhasePlan:
 
     ``name``: ``"weight_shift"`` or ``"swing"``; ``stance``: ``"left"``/``"right"``;
     ``path`` ``(n, 19)`` joint angles (rad, :data:`~drake_manifold.humanoid.robot.model.JOINT_NAMES`
-    order); ``task`` ``(n, 3)`` the phase skill's task values along it (stance-sole frame:
-    metres, and ``s`` for the weight shift); ``planner_time_s`` wall time of this phase;
+    order); ``task`` ``(n, 4)`` the phase skill's task values along it (stance-sole frame:
+    swing ``(px, py, pz, psi)``, weight shift ``(dx, dy, psi, s)``); ``planner_time_s``
+    wall time of this phase;
     ``anchor_distance`` the largest task-space distance from a via point to its nearest demo
-    anchor (m; for the weight shift the foothold's distance to the nearest demo foothold),
+    anchor (m, the yaw scaled by ``YAW_LENGTH_M``; for the weight shift the foothold's
+    distance to the nearest demo foothold),
     ``None`` in chart mode, which moves no anchors (a goal beyond the learnt region is
     reported by :class:`~drake_manifold.planning.manifold.OutsideSupportWarning`, with its
     distance).
@@ -128,9 +134,9 @@ class PhasePlan:
 class StepPlan:
     """A planned step: weight shift onto ``stance``, then the swing of the other foot.
 
-    ``start_foothold``/``target_foothold`` ``(2,)``: the swing-sole centre in the stance-sole
-    frame (m) before and after the step. ``planner_time_s``: wall time of the whole
-    :meth:`StepPlanner.plan_step` call.
+    ``start_foothold``/``target_foothold`` ``(3,)``: the swing sole's foothold
+    ``(dx, dy, psi)`` in the stance-sole frame (m, m, rad) before and after the step.
+    ``planner_time_s``: wall time of the whole :meth:`StepPlanner.plan_step` call.
     """
 
     stance: str
@@ -207,10 +213,34 @@ class StepPlan:
 # --------------------------------------------------------------------------------------
 
 
-def _metres(values: np.ndarray) -> str:
-    """``values`` as ``[a, b]`` to 0.1 mm, for the planner's messages: a step beyond the
-    learnt region formats three of them, and ``np.array2string`` takes ~50 µs each."""
-    return "[" + ", ".join(f"{v:.4f}" for v in values) + "]"
+def _foothold_text(foothold: np.ndarray) -> str:
+    """A foothold ``(dx, dy, psi)`` as ``dx 0.0100 m, dy -0.0850 m, yaw 5.0 deg`` for the
+    planner's messages (a step beyond the learnt region formats three of them, and
+    ``np.array2string`` takes ~50 µs each)."""
+    return (
+        f"dx {foothold[0]:.4f} m, dy {foothold[1]:.4f} m, yaw {math.degrees(foothold[2]):.1f} deg"
+    )
+
+
+def _outside(foothold: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Distance (m) of ``foothold`` ``(dx, dy, psi)`` outside the box ``[lower, upper]``,
+    the yaw's part scaled by ``YAW_LENGTH_M`` (0 inside), as ``TaskRegion.distance``
+    computes a box distance."""
+    total = 0.0
+    for k in range(3):
+        gap = max(lower[k] - foothold[k], 0.0) + max(foothold[k] - upper[k], 0.0)
+        if k == 2:
+            gap *= YAW_LENGTH_M
+        total += gap * gap
+    return math.sqrt(total)
+
+
+def _as_foothold(value, name: str) -> np.ndarray:
+    """``value`` as a foothold ``(3,)``: a ``(2,)`` one gets ``psi = 0`` (soles parallel)."""
+    value = np.asarray(value, dtype=float)
+    if value.shape == (2,):
+        value = np.append(value, 0.0)
+    return as_array(value, name, (3,))
 
 
 def _check_charts(charts: dict | None) -> dict | None:
@@ -314,7 +344,7 @@ class StepPlanner:
         self._ramp = smoothstep(t)
         self._arc = self.clearance * np.sin(np.pi * t)
         self._arc[0] = self._arc[-1] = 0.0
-        self._box = TaskRegion(swing.region.lower[:2], swing.region.upper[:2])
+        self._box = foothold_region(swing.region, "swing")
         # Lift-off -> apex and apex -> touch-down, sharing the apex via point.
         self._apex = (self.n_via - 1) // 2
         self._geodesic_halves = (
@@ -356,42 +386,39 @@ class StepPlanner:
 
     # --- ranges ------------------------------------------------------------------------
     def footholds_range(self, stance: str) -> TaskRegion:
-        """The box of target footholds ``(dx, dy)`` (m, ``stance``-sole frame) that the swing
-        manifold was learnt on (its region of support): valid, accurate targets."""
-        region = self.swing_manifold.region
-        lo, hi = region.lower[:2].copy(), region.upper[:2].copy()
-        if check_stance(stance) == "right":
-            lo, hi = mirror_task(hi), mirror_task(lo)
-            lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
-        return TaskRegion(lo, hi)
+        """The box of target footholds ``(dx, dy, psi)`` (m, m, rad, ``stance``-sole frame)
+        that the swing manifold was learnt on (its region of support): valid, accurate
+        targets."""
+        return region_for(self._box, stance, "foothold")
 
     def check_foothold(self, foothold: np.ndarray, what: str, notes: list[str]) -> None:
-        """Check a foothold ``foothold`` ``(2,)`` (m) in LEFT-stance coordinates (mirror a
-        right-stance one first): an :class:`~drake_manifold.errors.UnreachableGoalError`
-        beyond the robot's reach, a :class:`PlanningError` beyond
-        :data:`MAX_EXTRAPOLATION_M` outside the learnt region, and a warning
+        """Check a foothold ``foothold`` ``(3,)`` ``(dx, dy, psi)`` (m, m, rad) in LEFT-stance
+        coordinates (mirror a right-stance one first): an
+        :class:`~drake_manifold.errors.UnreachableGoalError` outside the robot's reach
+        (``REACH_LOWER_LEFT``/``REACH_UPPER_LEFT``), a :class:`PlanningError` beyond
+        :data:`MAX_EXTRAPOLATION_M` outside the learnt region (distances with the yaw scaled
+        by ``YAW_LENGTH_M``), and a warning
         (:class:`~drake_manifold.planning.manifold.OutsideSupportWarning`, with the
         distance; its message also appended to ``notes``) outside the learnt region.
         ``what`` names the foothold in the messages (e.g. ``"target"``)."""
-        fx, fy = float(foothold[0]), float(foothold[1])
-        lo, hi = REACH_LOWER_LEFT, REACH_UPPER_LEFT
-        if not (lo[0] <= fx <= hi[0] and lo[1] <= fy <= hi[1] and lo[2] <= 0.0 <= hi[2]):
+        reach = _outside(foothold, REACH_LOWER_LEFT, REACH_UPPER_LEFT)
+        if not reach == 0.0:  # also NaN
+            lo, hi = REACH_LOWER_LEFT, REACH_UPPER_LEFT
             raise UnreachableGoalError(
-                f"{what} foothold {_metres(foothold)} m (left-stance frame; y mirrored for "
-                f"the right stance) is out of the robot's reach: dx in "
-                f"[{REACH_LOWER_LEFT[0]}, {REACH_UPPER_LEFT[0]}], dy in "
-                f"[{REACH_LOWER_LEFT[1]}, {REACH_UPPER_LEFT[1]}]"
+                f"{what} foothold ({_foothold_text(foothold)}; left-stance frame, y and yaw "
+                f"mirrored for the right stance) is {reach * 1000:.1f} mm out of the robot's "
+                f"reach: dx in [{lo[0]}, {hi[0]}] m, dy in [{lo[1]}, {hi[1]}] m, yaw in "
+                f"[{math.degrees(lo[2]):.0f}, {math.degrees(hi[2]):.0f}] deg"
             )
         box = self._box
-        gx = max(box.lower[0] - fx, 0.0) + max(fx - box.upper[0], 0.0)
-        gy = max(box.lower[1] - fy, 0.0) + max(fy - box.upper[1], 0.0)
-        distance = math.sqrt(gx * gx + gy * gy)  # as TaskRegion.distance computes it
+        distance = _outside(foothold, box.lower, box.upper)
         if distance <= min(MAX_EXTRAPOLATION_M, self.swing_manifold.warn_distance):
             return  # inside (or at) the learnt region: no message to format
         outside = (
-            f"{what} foothold {_metres(foothold)} m (left-stance frame) lies "
+            f"{what} foothold ({_foothold_text(foothold)}; left-stance frame) lies "
             f"{distance * 1000:.1f} mm outside the learnt footholds "
-            f"[{_metres(box.lower)} .. {_metres(box.upper)}] m"
+            f"[{_foothold_text(box.lower)} .. {_foothold_text(box.upper)}] (a yaw counts "
+            f"{YAW_LENGTH_M * 1000:.0f} mm per rad)"
         )
         if distance > MAX_EXTRAPOLATION_M:
             raise PlanningError(
@@ -429,48 +456,45 @@ class StepPlanner:
     # --- poses -------------------------------------------------------------------------
     def initial_pose(self, stance: str, foothold: np.ndarray, s: float = 0.5) -> np.ndarray:
         """A double-support pose ``(19,)`` (rad) on the weight-shift manifold of ``stance``:
-        the other sole at ``foothold`` ``(2,)`` (m, ``stance``-sole frame), the CoM the
-        fraction ``s`` of the way from the other sole's centre to the stance sole's.
+        the other sole at ``foothold`` ``(dx, dy, psi)`` (``(3,)``, m, m, rad, or ``(2,)``
+        with ``psi = 0``; ``stance``-sole frame), the CoM the fraction ``s`` of the way from
+        the other sole's centre to the stance sole's.
 
         Found on the phase charts (chart mode) or on the learnt manifold from the nearest
         demo poses (no optimiser); start a walk from it, or re-anchor a commanded pose on it.
         """
         stance = check_stance(stance)
-        foothold = as_array(foothold, "foothold", (2,))
+        foothold = _as_foothold(foothold, "foothold")
         s = float(as_array(s, "s", ()))
         if not -0.5 <= s <= 1.5:
             raise InputError(f"s must be in [-0.5, 1.5], got {s}")
-        left = mirror_task(foothold) if stance == "right" else foothold
+        left = mirror_task(foothold, "foothold") if stance == "right" else foothold
         self.check_foothold(left, "initial", [])
         q = self._double_support_pose(left, s)
         return mirror_pose(q) if stance == "right" else q
 
     def _double_support_pose(self, foothold: np.ndarray, s: float) -> np.ndarray:
-        """Left-stance weight-shift pose at ``(foothold, s)``.
+        """Left-stance weight-shift pose at ``(foothold (3,), s)``.
 
-        Both ends of the weight shift are poses of the swing manifold (the same program,
-        exactly): ``s = 1`` is the swing pose with the sole down at the foothold, ``s = 0``
-        the mirror image of the swing pose at ``(-dx, dy, 0)`` (the CoM over the other sole
-        with the feet swapped). The swing manifold is learnt from demos that move across the
-        footholds, so its poses there are the more accurate; the weight-shift pose at ``s``
-        is corrected by the differences at both ends (normal parts, weights ``1 - s`` and
-        ``s``). In chart mode every pose comes from the phase charts, the same way.
+        The end ``s = 1`` of the weight shift is a pose of the swing manifold (the same
+        program, exactly): the swing pose with the sole down at the foothold. The swing
+        manifold is learnt from demos that move across the footholds, so its poses there are
+        the more accurate; the weight-shift pose at ``s`` is corrected by the difference
+        there (its normal part, weight ``s``). The other end, ``s = 0``, is the mirrored
+        swing pose of the swapped feet only for parallel soles: the torso's cost is relative
+        to the stance sole, so a turned sole changes the optimum. In chart mode every pose
+        comes from the phase charts, the same way.
         """
         sw, ws = self.phases["swing"], self.phases["weight_shift"]
         charts = self.charts or {}
-        ends, _, _, _ = sw.place(
-            np.array([[-foothold[0], foothold[1], 0.0], [foothold[0], foothold[1], 0.0]]),
-            charts.get("swing"),
-        )
-        E = (mirror_pose(ends[0]), ends[1])  # s = 0, s = 1
-        X = np.array([[foothold[0], foothold[1], v] for v in (0.0, s, 1.0)])
+        dx, dy, psi = (float(v) for v in foothold)
+        end, _, _, _ = sw.place(np.array([[dx, dy, 0.0, psi]]), charts.get("swing"))
+        X = np.array([[dx, dy, psi, v] for v in (s, 1.0)])
         T, G, J, _ = ws.place(X, charts.get("weight_shift"))
         w = float(np.clip(s, 0.0, 1.0))
-        q = T[1].copy()
-        for weight, end, pose in ((1.0 - w, E[0], T[0]), (w, E[1], T[2])):
-            delta = end - pose
-            q += weight * (delta - G[1] @ (J[1] @ delta))
-        Q, _ = ws.project(q[None], X[1:2], G[1:2], TASK_TOL, slice(0, 1))
+        delta = end[0] - T[1]
+        q = T[0] + w * (delta - G[0] @ (J[0] @ delta))
+        Q, _ = ws.project(q[None], X[:1], G[:1], TASK_TOL, slice(0, 1))
         return Q[0]
 
     # --- steps ---------------------------------------------------------------------------
@@ -492,19 +516,23 @@ class StepPlanner:
 
     def _swing_goals(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """:func:`~drake_manifold.humanoid.skills.task_space.swing_goals` of this planner's
-        ``n_via`` and clearance, ``(n_via, 3)`` (m), from the profiles made once."""
-        X = np.empty((self.n_via, 3))
+        ``n_via`` and clearance from the foothold ``start`` to ``goal`` (``(3,)`` each),
+        ``(n_via, 4)`` ``(px, py, pz, psi)``, from the profiles made once."""
+        X = np.empty((self.n_via, 4))
         s = self._ramp[:, None]
-        X[:, :2] = (1.0 - s) * start[None, :] + s * goal[None, :]
+        moved = (1.0 - s) * start[None, :] + s * goal[None, :]
+        X[:, :2] = moved[:, :2]
         X[:, 2] = self._arc
+        X[:, 3] = moved[:, 2]
         return X
 
     def _weight_shift_goals(self, start: np.ndarray, s_start: float) -> np.ndarray:
         """:func:`~drake_manifold.humanoid.skills.task_space.weight_shift_goals` of this
-        planner's ``n_via``, ``(n_via, 3)``, from the profile made once."""
-        X = np.empty((self.n_via, 3))
-        X[:, 0], X[:, 1] = start[0], start[1]
-        X[:, 2] = s_start + (1.0 - s_start) * self._ramp
+        planner's ``n_via`` at the foothold ``start`` ``(3,)``, ``(n_via, 4)``
+        ``(dx, dy, psi, s)``, from the profile made once."""
+        X = np.empty((self.n_via, 4))
+        X[:, :3] = start[None, :]
+        X[:, 3] = s_start + (1.0 - s_start) * self._ramp
         return X
 
     def plan_step(self, q_start: np.ndarray, stance: str, target: np.ndarray) -> StepPlan:
@@ -515,7 +543,9 @@ class StepPlanner:
             q_start: ``(19,)`` current commanded pose (rad), both soles down, on the
                 weight-shift manifold of ``stance`` (any ``s``).
             stance: ``"left"`` or ``"right"``, the foot that carries the weight.
-            target: ``(2,)`` the swing sole's new centre (m) in the stance-sole frame.
+            target: ``(3,)`` the swing sole's foothold ``(dx, dy, psi)`` after the step
+                (m, m, rad) in the stance-sole frame; ``(2,)`` means ``psi = 0`` (the
+                soles parallel).
 
         Raises :class:`~drake_manifold.errors.InputError` for bad shapes, NaN or a start pose
         whose soles are not both down, and :class:`~drake_manifold.errors.UnreachableGoalError`
@@ -526,10 +556,10 @@ class StepPlanner:
         t_start = time.perf_counter()
         q_start = as_array(q_start, "q_start", (_D,))
         stance = check_stance(stance)
-        target = as_array(target, "target", (2,))
+        target = _as_foothold(target, "target")
         right = stance == "right"
         q0 = mirror_pose(q_start) if right else q_start
-        goal = mirror_task(target) if right else target
+        goal = mirror_task(target, "foothold") if right else target
         notes: list[str] = []
 
         # The start pose: both soles down.
@@ -543,13 +573,13 @@ class StepPlanner:
                 f" sole is {height * 1000:.1f} mm above and tilted {np.degrees(tilt):.2f} deg "
                 f"relative to the {stance} sole"
             )
-        x_ws0 = weight_shift_task_from(rel, False)[0][0]
-        start = x_ws0[:2].copy()
+        x_ws0 = phase_task_from("weight_shift", rel, False)[0][0]
+        start = x_ws0[:3].copy()
         self.check_foothold(start, "start", notes)
         self.check_foothold(goal, "target", notes)
         charts = self.charts or {}
         if not charts:
-            self._check_start_on_manifold(q0, self._double_support_pose(start, x_ws0[2]), notes)
+            self._check_start_on_manifold(q0, self._double_support_pose(start, x_ws0[3]), notes)
 
         # The swing first: lift-off at the start foothold (the weight fully on the stance
         # foot), along the demos' arc, touch-down exactly at the target.
@@ -561,16 +591,16 @@ class StepPlanner:
             rel_sw = self.kinematics.relative(Q_sw, "left", jacobians=False)
         t1 = time.perf_counter()
 
-        # Then the weight shift from q_start: (dx0, dy0, s) with s -> 1, the other foot
-        # planted, ending exactly at the swing's lift-off pose.
-        X_ws = self._weight_shift_goals(start, float(x_ws0[2]))
+        # Then the weight shift from q_start: (dx0, dy0, psi0, s) with s -> 1, the other
+        # foot planted, ending exactly at the swing's lift-off pose.
+        X_ws = self._weight_shift_goals(start, float(x_ws0[3]))
         placed = ws.place(X_ws, charts.get("weight_shift"))
         if charts:  # the chart's own pose at the start's task value: the first via point
             self._check_start_on_manifold(q0, placed[0][0], notes)
         Q_ws, rel_ws, d_ws = ws.join(placed, X_ws, TASK_TOL, q_first=q0, q_last=Q_sw[0])
         t2 = time.perf_counter()
-        f_ws = weight_shift_task_from(rel_ws, False)[0]
-        f_sw = rel_sw.p
+        f_ws = phase_task_from("weight_shift", rel_ws, False)[0]
+        f_sw = phase_task_from("swing", rel_sw, False)[0]
 
         phases = []
         for name, Q, f, dist, elapsed in (
@@ -578,10 +608,10 @@ class StepPlanner:
             ("swing", Q_sw, f_sw, d_sw, t1 - t0),
         ):
             if right:
-                Q, f = mirror_pose(Q), mirror_task(f)
+                Q, f = mirror_pose(Q), mirror_task(f, name)
             anchor = None if dist is None else float(np.max(dist))
             phases.append(PhasePlan(name, stance, Q, f, elapsed, anchor))
-        start_out = mirror_task(start) if right else start
+        start_out = mirror_task(start, "foothold") if right else start
         return StepPlan(
             stance,
             start_out,
