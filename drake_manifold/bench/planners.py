@@ -175,12 +175,13 @@ def _humanoid_setup(seed: int):
     return planner, geodesic, skills, regressions
 
 
-def _regression_time(regression, task: np.ndarray, right: bool) -> float:
-    """The regression's time for a phase's task points (stance frame; a right stance's are
-    mirrored into the left-stance frame the demos are in, as the planner does)."""
+def _regression_time(regression, task: np.ndarray, right: bool, kind: str) -> float:
+    """The regression's time for the task points of a ``kind`` phase (stance frame; a right
+    stance's are mirrored into the left-stance frame the demos are in, y and yaw, as the
+    planner does)."""
     from drake_manifold.humanoid.skills.task_space import mirror_task
 
-    goals = mirror_task(task) if right else task
+    goals = mirror_task(task, kind) if right else task
     return _timed(regression.plan_goals, goals)[1]
 
 
@@ -220,7 +221,9 @@ def bench_humanoid(quick: bool = False, seed: int = 1, progress: bool = False) -
             step = [0.0, 0.0, 0.0]  # regression, optimiser, worst RMSE
             for phase in plan.phases:
                 skill = skills[phase.name, stance]
-                regression = _regression_time(regressions[phase.name], phase.task, right)
+                regression = _regression_time(
+                    regressions[phase.name], phase.task, right, phase.name
+                )
                 optimiser, rmse = truth(skill, phase.path)
                 samples[phase.name].add(phase.planner_time_s, regression, optimiser, rmse, "")
                 step = [step[0] + regression, step[1] + optimiser, max(step[2], rmse)]
@@ -230,13 +233,13 @@ def bench_humanoid(quick: bool = False, seed: int = 1, progress: bool = False) -
             footholds.append(float(np.linalg.norm(final - [*target, 0.0])))
 
             swing = geodesic.plan_step(q_start, stance, target).swing
-            regression = _regression_time(regressions["swing"], swing.task, right)
+            regression = _regression_time(regressions["swing"], swing.task, right, "swing")
             optimiser, rmse = truth(skills["swing", stance], swing.path)
             samples["geodesic swing"].add(swing.planner_time_s, regression, optimiser, rmse, "")
 
             q_mid = plan.swing.path[len(plan.swing.path) // 2]
             replan, replan_time = _timed(replan_swing, planner, q_mid, stance, target)
-            regression = _regression_time(regressions["swing"], replan.task, right)
+            regression = _regression_time(regressions["swing"], replan.task, right, "swing")
             optimiser, rmse = truth(skills["swing", stance], replan.path)
             samples["re-plan"].add(replan_time, regression, optimiser, rmse, "")
     bars = HUMANOID_QUICK_BARS if quick else HUMANOID_BARS

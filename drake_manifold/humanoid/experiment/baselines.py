@@ -50,6 +50,7 @@ from drake_manifold.humanoid.skills.programs import (
     constraint_violations,
 )
 from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities
+from drake_manifold.humanoid.skills.task_space import mirror_task
 from drake_manifold.planning.manifold import OutsideSupportWarning
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.utils.progress import progress
@@ -57,12 +58,6 @@ from drake_manifold.utils.progress import progress
 #: Extrapolation queries: footholds at most this far outside the learnt box (m).
 EXTRAPOLATION_BAND_M = 0.008
 _SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
-
-
-def _mirror_task(x: np.ndarray) -> np.ndarray:
-    x = np.array(x, dtype=float)
-    x[..., 1] *= -1.0
-    return x
 
 
 def phase_baselines(kind: str, demos: DemoSet, planner: StepPlanner, seed: int = 0) -> list:
@@ -116,7 +111,7 @@ def _violation_along(skill, path: np.ndarray, goals: np.ndarray) -> float:
 
 def _baseline_phase_path(baseline, phase, right: bool) -> tuple[np.ndarray, float, bool]:
     """The baseline's path for one planned phase (stance frame) and its time."""
-    goals = _mirror_task(phase.task) if right else phase.task
+    goals = mirror_task(phase.task, phase.name) if right else phase.task
     ends = mirror_pose(phase.path[[0, -1]]) if right else phase.path[[0, -1]]
     start = time.perf_counter()
     if "goals" in baseline.answers:

@@ -14,9 +14,10 @@ re-planned on the learnt manifold from a measured pose.
   checked ``(lower, upper)`` box, for the capture analysis
   (:mod:`~drake_manifold.humanoid.experiment.capturability`).
 - :func:`replan_swing`: the rest of a swing from the measured pose's projection onto the
-  learnt swing manifold (the manifold's own pose at the measured swing-sole position) to a
-  (possibly new) target, every via point placed on the manifold from the demos, as the step
-  planner places its own (no optimiser).
+  learnt swing manifold (the manifold's own pose at the measured swing-sole position and
+  yaw) to a (possibly new) target foothold ``(dx, dy, psi)``, every via point placed on the
+  manifold from the demos, as the step planner places its own (no optimiser);
+  :func:`replan_weight_shift` the same for the rest of a weight shift.
 
 Frames and units: the stance-sole frame (x forward, y left, z up), metres, seconds;
 joint vectors ``(19,)`` in :data:`~drake_manifold.humanoid.robot.model.JOINT_NAMES` order (rad).
@@ -33,14 +34,14 @@ import numpy as np
 
 from drake_manifold.errors import InputError, as_array
 from drake_manifold.humanoid.planning._phase_model import TASK_TOL
-from drake_manifold.humanoid.robot.kinematics import weight_shift_task_from
+from drake_manifold.humanoid.robot.kinematics import phase_task_from
 from drake_manifold.humanoid.robot.model import (
     SOLE_LENGTH,
     SOLE_SUPPORT_HALF_EXTENTS,
     SOLE_WIDTH,
     mirror_pose,
 )
-from drake_manifold.humanoid.skills.task_space import smoothstep
+from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M, mirror_task, smoothstep
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
@@ -203,8 +204,8 @@ class SwingReplan:
     Attributes:
         path: ``(n, 19)`` via points (rad), from the projection of the measured pose onto
             the swing manifold to touch-down at ``target``.
-        task: ``(n, 3)`` the swing-sole positions along it (m).
-        measured_task: ``(3,)`` the measured pose's swing-sole position (m).
+        task: ``(n, 4)`` the swing sole's ``(px, py, pz, psi)`` along it (m, rad).
+        measured_task: ``(4,)`` the measured pose's swing-sole position and yaw (m, rad).
         projection_rad: ``max |q_measured - path[0]|`` (rad): how far the measured pose
             was from the manifold's pose at its own task value.
         planner_time_s: wall time (s).
@@ -235,39 +236,46 @@ def replan_swing(
         planner: the step planner (its swing manifold, demos and kinematics).
         q_measured: ``(19,)`` the measured joint angles (rad), swing foot in the air.
         stance: ``"left"`` or ``"right"``.
-        target: ``(2,)`` touch-down foothold (m, stance-sole frame).
+        target: ``(3,)`` touch-down foothold ``(dx, dy, psi)`` (m, m, rad, stance-sole
+            frame); ``(2,)`` means ``psi = 0``.
         n_via: via points (default: the planner's).
 
-    The swing-sole position ``x_m`` of ``q_measured`` is its task value; the path runs from
-    the manifold's pose at ``x_m`` horizontally along ``smoothstep`` to the target while the
-    height goes from ``x_m``'s to the ground (with a small arc if the foot still has far to
-    go), touch-down exactly at ``(target, 0)``. Raises
+    The swing-sole position and yaw ``x_m`` of ``q_measured`` is its task value; the path
+    runs from the manifold's pose at ``x_m`` horizontally and in yaw along ``smoothstep`` to
+    the target while the height goes from ``x_m``'s to the ground (with a small arc if the
+    foot still has far to go: the distance left, the yaw counted ``YAW_LENGTH_M`` m per
+    rad), touch-down exactly at ``(dx, dy, 0, psi)``. Raises
     :class:`~drake_manifold.humanoid.planning.step_planner.PlanningError` when the
     manifold cannot carry it.
     """
     start_time = time.perf_counter()
     q_measured = as_array(q_measured, "q_measured", (19,))
-    target = as_array(target, "target", (2,))
+    target = np.asarray(target, dtype=float)
+    if target.shape == (2,):
+        target = np.append(target, 0.0)
+    target = as_array(target, "target", (3,))
     right = stance == "right"
     q = mirror_pose(q_measured) if right else q_measured
-    goal = target * np.array([1.0, -1.0]) if right else target
+    goal = mirror_task(target, "foothold") if right else target
     planner.check_foothold(goal, "re-planned target", [])
     sw = _swing_phase(planner)
     x_m = sw.task(q[None])[0]
     n = int(n_via or planner.n_via)
     tau = np.linspace(0.0, 1.0, n)
     ss = smoothstep(tau)
-    X = np.empty((n, 3))
-    X[:, :2] = (1.0 - ss)[:, None] * x_m[:2] + ss[:, None] * goal
-    travel = float(np.linalg.norm(goal - x_m[:2]))
+    X = np.empty((n, 4))
+    X[:, :2] = (1.0 - ss)[:, None] * x_m[:2] + ss[:, None] * goal[:2]
+    X[:, 3] = (1.0 - ss) * x_m[3] + ss * goal[2]
+    left = goal - x_m[[0, 1, 3]]
+    travel = float(np.hypot(np.hypot(left[0], left[1]), YAW_LENGTH_M * left[2]))
     arc = min(planner.clearance, 0.5 * travel) * np.sin(np.pi * tau)
     X[:, 2] = np.maximum(x_m[2], 0.0) * (1.0 - ss) + arc
-    X[-1] = [goal[0], goal[1], 0.0]
+    X[-1] = [goal[0], goal[1], 0.0, goal[2]]
     Q, rel, _ = sw.path(X, TASK_TOL)
-    task = rel.p
+    task = phase_task_from("swing", rel, False)[0]
     if right:
-        Q, task = mirror_pose(Q), task * np.array([1.0, -1.0, 1.0])
-        x_m = x_m * np.array([1.0, -1.0, 1.0])
+        Q, task = mirror_pose(Q), mirror_task(task, "swing")
+        x_m = mirror_task(x_m, "swing")
     return SwingReplan(
         path=Q,
         task=task,
@@ -284,7 +292,7 @@ class WeightShiftReplan:
     Attributes:
         path: ``(n, 19)`` via points (rad), from the projection of the measured pose onto
             the weight-shift manifold to the given lift-off pose.
-        measured_task: ``(3,)`` the measured ``(dx, dy, s)`` (m, m, 1).
+        measured_task: ``(4,)`` the measured ``(dx, dy, psi, s)`` (m, m, rad, 1).
         projection_rad: ``max |q_measured - path[0]|`` (rad).
         planner_time_s: wall time (s).
     """
@@ -303,8 +311,8 @@ def replan_weight_shift(
     n_via: int | None = None,
 ) -> WeightShiftReplan:
     """Re-plan the rest of a weight shift on the learnt weight-shift manifold: from the
-    manifold's pose at the measured task value ``(dx, dy, s)`` of ``q_measured`` (``(19,)``,
-    rad) along ``s -> 1`` (``smoothstep``, the other foot planted) to ``q_lift_off``
+    manifold's pose at the measured task value ``(dx, dy, psi, s)`` of ``q_measured``
+    (``(19,)``, rad) along ``s -> 1`` (``smoothstep``, the other foot planted) to ``q_lift_off``
     (``(19,)``, the planned swing's first pose, which the path ends at exactly)."""
     start_time = time.perf_counter()
     q_measured = as_array(q_measured, "q_measured", (19,))
@@ -314,17 +322,17 @@ def replan_weight_shift(
     q_end = mirror_pose(q_lift_off) if right else q_lift_off
     ws = planner.phases["weight_shift"]
     rel = planner.kinematics.relative(q, "left", jacobians=False)
-    x_m = weight_shift_task_from(rel, False)[0][0]
-    x_m[2] = float(np.clip(x_m[2], 0.0, 1.0))
+    x_m = phase_task_from("weight_shift", rel, False)[0][0]
+    x_m[3] = float(np.clip(x_m[3], 0.0, 1.0))
     n = int(n_via or planner.n_via)
     ss = smoothstep(np.linspace(0.0, 1.0, n))
-    X = np.empty((n, 3))
-    X[:, :2] = x_m[:2]
-    X[:, 2] = x_m[2] + (1.0 - x_m[2]) * ss
+    X = np.empty((n, 4))
+    X[:, :3] = x_m[:3]
+    X[:, 3] = x_m[3] + (1.0 - x_m[3]) * ss
     Q, _, _ = ws.path(X, TASK_TOL, q_last=q_end)
     if right:
         Q = mirror_pose(Q)
-        x_m = x_m * np.array([1.0, -1.0, 1.0])
+        x_m = mirror_task(x_m, "weight_shift")
     return WeightShiftReplan(
         path=Q,
         measured_task=x_m,
