@@ -13,6 +13,7 @@ import pytest
 
 from drake_manifold.baselines.comparison import PLANNER
 from drake_manifold.errors import DataFileError, InputError
+from drake_manifold.humanoid.planning.phase_chart import SHIPPED_SHAPES
 from drake_manifold.humanoid.shipped import DEFAULT_SENSITIVITY_FILES, load_default_sensitivities
 from drake_manifold.humanoid.skills.sensitivities import (
     SENSITIVITY_KIND,
@@ -20,27 +21,28 @@ from drake_manifold.humanoid.skills.sensitivities import (
     demos_fingerprint,
     load_sensitivities,
 )
+from drake_manifold.humanoid.skills.task_space import mirror_task
 from drake_manifold.io.files import save_npz
 from drake_manifold.skills.demos import DemoSet
 
 
 def _demos(n=5, seed=0) -> DemoSet:
     rng = np.random.default_rng(seed)
-    return DemoSet(rng.normal(size=(n, 19)), rng.normal(size=(n, 3)), np.zeros(n, dtype=int))
+    return DemoSet(rng.normal(size=(n, 19)), rng.normal(size=(n, 4)), np.zeros(n, dtype=int))
 
 
 def _sensitivities(demos: DemoSet, kind="swing") -> PhaseSensitivities:
-    G = np.arange(len(demos) * 57, dtype=float).reshape(len(demos), 19, 3)
-    meta = {"demos_sha256": demos_fingerprint(demos), "difference_steps": [1e-4] * 3}
-    return PhaseSensitivities(kind, G, np.zeros((len(demos), 3)), meta)
+    G = np.arange(len(demos) * 76, dtype=float).reshape(len(demos), 19, 4)
+    meta = {"demos_sha256": demos_fingerprint(demos), "difference_steps": [1e-4] * 4}
+    return PhaseSensitivities(kind, G, np.zeros((len(demos), 4)), meta)
 
 
 def test_sensitivity_file_round_trip(tmp_path):
     demos = _demos()
     path = _sensitivities(demos).save(tmp_path / "s.npz")
     back = load_sensitivities(path, "swing", demos)
-    assert np.array_equal(back.G, np.arange(5 * 57, dtype=float).reshape(5, 19, 3))
-    assert back.metadata["difference_steps"] == [1e-4] * 3
+    assert np.array_equal(back.G, np.arange(5 * 76, dtype=float).reshape(5, 19, 4))
+    assert back.metadata["difference_steps"] == [1e-4] * 4
 
 
 def test_sensitivity_loader_refuses_wrong_files(tmp_path):
@@ -74,9 +76,12 @@ def test_sensitivity_loader_refuses_wrong_files(tmp_path):
 
 
 def test_shipped_sensitivities_belong_to_the_shipped_demos():
-    shipped = load_default_sensitivities()
+    from drake_manifold.humanoid.shipped import load_default_demos
+
+    demos = load_default_demos()
+    shipped = load_default_sensitivities(demos)
     for kind, sens in shipped.items():
-        assert sens.G.shape == (400, 19, 3) and np.all(np.isfinite(sens.G))
+        assert sens.G.shape == (len(demos[kind]), 19, 4) and np.all(np.isfinite(sens.G))
         checks = sens.metadata["checks"]
         # Measured when they were made: the active set never changes within the step and
         # the one-sided differences agree to well under a percent of the derivative.
@@ -137,7 +142,8 @@ def swing_chart():
 
     demos = load_default_demos()
     sens = load_default_sensitivities(demos)
-    return phase_chart("swing", demos["swing"], sens["swing"], epsilon_grid=(0.1,)), demos
+    shape = SHIPPED_SHAPES["swing"]
+    return phase_chart("swing", demos["swing"], sens["swing"], epsilon_grid=(shape,)), demos
 
 
 def test_phase_chart_refuses_other_sensitivities(swing_chart):
@@ -169,7 +175,7 @@ def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
     i, goals = _between_demos(d, 4, seed=3, neighbour=5)
     poses, tangents, jacobians = chart.poses_and_tangents(goals)
     assert poses.converged.all() and poses.task_error.max() <= 1e-9
-    assert tangents.shape == (4, 19, 3)
+    assert tangents.shape == (4, 19, 4)
     # The Jacobians are the task map's, at the chart's pose before its ~1e-5 rad correction.
     _, exact = chart.phase_map.task_and_jacobian(poses.q)
     assert np.abs(jacobians - exact).max() < 1e-3 * np.abs(exact).max()
@@ -196,7 +202,7 @@ def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart)
     for z, tolerance in ((z_demo, 1e-4), (z_between, 1e-3)):
         q, jacobian = chart.chart_poses(z, jacobian=True)
         q_t, tangents = chart.chart_poses_and_tangents(z)
-        assert tangents.shape == jacobian.shape == (len(z), 19, 3)
+        assert tangents.shape == jacobian.shape == (len(z), 19, 4)
         assert np.abs(q_t - q).max() < 1e-7
         assert np.abs(tangents - jacobian).max() < tolerance * np.abs(jacobian).max()
     # Beyond the box: the same Taylor continuation, on the tangents.
@@ -216,25 +222,32 @@ def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing
     chart, demos = swing_chart
     d = demos["swing"]
     sens = load_default_sensitivities(demos)["swing"]
-    plain = PhaseChart("swing", shape=0.1, extension="none").fit(d, sens)
+    plain = PhaseChart("swing", shape=SHIPPED_SHAPES["swing"], extension="none").fit(d, sens)
     assert chart.extension == "taylor" and plain.describe()["extension"] == "none"
     # Continuous with a continuous derivative across the box face.
     z_face = chart.chart_coordinates(d.x[:1]).copy()
     z_face[0, 1] = chart.box_lower_[1]
     q_face, J_face = chart.chart_poses(z_face, jacobian=True)
-    outward = z_face - np.array([[0.0, 1e-7, 0.0]])
+    outward = z_face - np.array([[0.0, 1e-7, 0.0, 0.0]])
     q_out, J_out = chart.chart_poses(outward, jacobian=True)
     assert np.allclose(q_out, q_face - 1e-7 * J_face[:, :, 1], atol=1e-12)
     assert np.allclose(J_out, J_face, atol=1e-5)
     assert np.array_equal(chart.chart_poses(z_face), plain.chart_poses(z_face))
     # Without the continuation, goals beyond the box get the analytic Jacobian: the tangent
     # interpolant tends to its own affine tail out there.
-    far = z_face - np.array([[0.0, 3.0, 0.0]])
+    far = z_face - np.array([[0.0, 3.0, 0.0, 0.0]])
     for got, want in zip(plain.chart_poses_and_tangents(far), plain.chart_poses(far, True)):
         assert np.array_equal(got, want)
     # On the ground 5-8 mm beyond the widest demonstrated stance, where the interpolant's
-    # own continuation is 0.1-0.2 deg per joint off the optimiser, the polynomial is closer.
-    goals = np.array([[0.015, -0.098, 0.0], [-0.004, -0.096, 0.0], [0.028, -0.097, 0.0]])
+    # own continuation is further off the optimiser, the polynomial is closer.
+    widest = d.x[:, 1].min()
+    goals = np.array(
+        [
+            [0.015, widest - 0.008, 0.0, 0.05],
+            [-0.004, widest - 0.006, 0.0, 0.0],
+            [0.028, widest - 0.007, 0.0, -0.1],
+        ]
+    )
     assert np.all(chart.chart_coordinates(goals)[:, 1] < chart.box_lower_[1])
     skill = SwingSkill("left")
     errors = {}
@@ -251,8 +264,10 @@ def test_mirrored_queries_answer_the_right_stance(swing_chart):
     from drake_manifold.humanoid.robot.kinematics import PhaseTaskMap
 
     chart, demos = swing_chart
-    left = demos["swing"].x[10:13] + np.array([0.001, 0.0005, 0.0])
-    right = left * np.array([1.0, -1.0, 1.0])
+    left = demos["swing"].x[10:13] + np.array([0.001, 0.0005, 0.0, 0.01])
+    left[:, 3] += 0.05  # turned steps: the yaw is mirrored too
+    right = mirror_task(left, "swing")
+    assert np.all(right[:, 3] == -left[:, 3])
     phase = PhasePlan("swing", "right", np.zeros((3, 19)), right, 0.0)
     path, _, goals = _baseline_phase_path(chart, phase, right=True)
     assert goals
@@ -264,7 +279,7 @@ def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_char
 
     chart, demos = swing_chart
     sens = load_default_sensitivities(demos)["swing"]
-    fixed = phase_chart("swing", demos["swing"], sens, shape=0.1)
+    fixed = phase_chart("swing", demos["swing"], sens, shape=SHIPPED_SHAPES["swing"])
     assert fixed.epsilon_ == chart.epsilon_
     assert fixed.selection_ == [] and fixed.held_out_rmse_ is None
     assert fixed.describe()["selection"] == "fixed shape"
@@ -327,8 +342,9 @@ def test_chart_mode_meets_footholds_and_the_optimiser(chart_planner, stance):
     assert np.array_equal(plan.weight_shift.path[0], q0)
     assert np.array_equal(plan.weight_shift.path[-1], plan.swing.path[0])
     swing = SwingSkill(stance)
+    assert target.shape == (3,) and plan.target_foothold.shape == (3,)
     foothold = swing.task_map(plan.final_pose)
-    assert np.linalg.norm(foothold - [*target, 0.0]) < 1e-9
+    assert np.linalg.norm(foothold - [target[0], target[1], 0.0, target[2]]) < 1e-9
     skills = {"swing": swing, "weight_shift": WeightShiftSkill(stance)}
     for phase in plan.phases:
         # A few via points against the optimiser (warm-started at the plan's own pose).
@@ -361,7 +377,7 @@ def test_regenerated_sensitivities_reproduce_the_shipped_ones(tmp_path, capsys):
     index = np.array([0, 57, 213])
     few = {kind: d.subset(index) for kind, d in demos.items()}
     summary = write_sensitivities(tmp_path, few, show_progress=False)
-    assert summary["swing"]["solver_statistics"]["solves"] == 3 * 6
+    assert summary["swing"]["solver_statistics"]["solves"] == 3 * 8  # 2 d per demo
     back = load_sensitivity_folder(tmp_path, few)
     shipped = load_default_sensitivities(demos)
     for kind in back:
@@ -397,7 +413,8 @@ def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
     kinematics = chart.phase_map.kinematics
     rng = np.random.default_rng(3)
     span = chart.box_upper_ - chart.box_lower_
-    z = chart.box_lower_ + span * rng.uniform(-0.2, 1.2, (40, 3))
+    z = chart.box_lower_ + span * rng.uniform(-0.2, 1.2, (40, len(span)))
+    assert len(span) == 4
     saved = kinematics.compiled
     try:
         goals = z * chart.x_scale_ + chart.x_mean_  # the task values at z
