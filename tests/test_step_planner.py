@@ -1,5 +1,10 @@
 """The KHR-1HV step planner on the shipped manifolds: touch-down, clearance, continuity,
-optimality at a few via points, timing law, mirror symmetry and bad input."""
+optimality at a few via points, timing law, mirror symmetry and bad input.
+
+Footholds are ``(dx, dy, psi)`` placed by fractions of the learnt box (the regions are read
+from ``task_space``, never written here). ``python tests/test_step_planner.py`` rewrites
+``tests/data/step_planner_reference.npz`` from the shipped planner (see
+:func:`reference_arrays`)."""
 
 from __future__ import annotations
 
@@ -15,11 +20,29 @@ from drake_manifold.evaluation.bars import HUMANOID_BARS
 from drake_manifold.humanoid.planning.step_planner import PhasePlan, StepPlan, StepPlanner
 from drake_manifold.humanoid.robot.model import mirror_pose
 from drake_manifold.humanoid.skills.programs import SwingSkill, WeightShiftSkill
-from drake_manifold.humanoid.skills.task_space import MIN_CLEARANCE
+from drake_manifold.humanoid.skills.task_space import (
+    MIN_CLEARANCE,
+    REACH_UPPER_LEFT,
+    SWING_REGION_LEFT,
+    YAW_LENGTH_M,
+    foothold_region,
+    mirror_task,
+    region_for,
+)
 from drake_manifold.planning.manifold import OutsideSupportWarning
 
-START = np.array([0.012, -0.078])
-TARGET = np.array([-0.018, -0.084])
+#: The learnt footholds ``(dx, dy, psi)`` (left stance).
+BOX = foothold_region(SWING_REGION_LEFT, "swing")
+
+
+def _at(*fractions: float) -> np.ndarray:
+    """The left-stance foothold at ``fractions`` of the learnt box per axis (0 lower, 1
+    upper; beyond them outside)."""
+    return BOX.lower + np.array(fractions) * (BOX.upper - BOX.lower)
+
+
+START = _at(0.62, 0.7, 0.65)  # turned inwards...
+TARGET = _at(0.31, 0.3, 0.2)  # ...and outwards
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +59,13 @@ def skills():
     }
 
 
-def _mirror(xy):
-    return np.array([xy[0], -xy[1]])
+def _mirror(foothold):
+    return mirror_task(foothold, "foothold")
+
+
+def _down(foothold):
+    """The swing task value ``(px, py, 0, psi)`` of the sole down at ``foothold``."""
+    return np.array([foothold[0], foothold[1], 0.0, foothold[2]])
 
 
 @pytest.fixture(scope="module")
@@ -55,15 +83,16 @@ def plans(planner):
 def test_default_loads_the_shipped_models(planner):
     assert planner.n_via == 30 and planner.clearance == pytest.approx(0.022)
     for manifold in (planner.swing_manifold, planner.weight_shift_manifold):
-        assert manifold.joint_dim == 19 and manifold.task_dim == 3
-        assert manifold.model.n_components == 3
+        assert manifold.joint_dim == 19 and manifold.task_dim == 4
+        assert manifold.model.n_components == 4
         assert manifold.metadata["selected"]["n_rbf"] in manifold.model.get_params().values()
-    box = planner.footholds_range("left")
-    np.testing.assert_allclose(box.lower, [-0.03, -0.09])
-    np.testing.assert_allclose(box.upper, [0.03, -0.07])
+    for stance in ("left", "right"):
+        box, want = planner.footholds_range(stance), region_for(BOX, stance, "foothold")
+        assert box.lower.shape == (3,)
+        np.testing.assert_allclose(box.lower, want.lower)
+        np.testing.assert_allclose(box.upper, want.upper)
     right = planner.footholds_range("right")
-    np.testing.assert_allclose(right.lower, [-0.03, 0.07])
-    np.testing.assert_allclose(right.upper, [0.03, 0.09])
+    assert right.lower[1] > 0 and right.lower[2] == -BOX.upper[2]
 
 
 @pytest.mark.parametrize("stance", ["left", "right"])
@@ -73,25 +102,31 @@ def test_step_touches_down_at_the_target_with_clearance(plans, skills, stance):
     target = TARGET if stance == "left" else _mirror(TARGET)
     for phase in plan.phases:
         assert isinstance(phase, PhasePlan) and phase.stance == stance
-        assert phase.path.shape == (30, 19) and phase.task.shape == (30, 3)
+        assert phase.path.shape == (30, 19) and phase.task.shape == (30, 4)
         assert phase.planner_time_s > 0
     assert [p.name for p in plan.phases] == ["weight_shift", "swing"]
     # Touch-down: Drake's forward kinematics of the final pose against the target.
     final = skills["swing", stance].task_map(plan.final_pose)
-    assert np.linalg.norm(final - [*target, 0.0]) <= HUMANOID_BARS["foothold_error_m_max"]
-    assert np.linalg.norm(final - [*target, 0.0]) <= 1e-8  # in fact to the solver tolerance
+    assert np.linalg.norm(final - _down(target)) <= HUMANOID_BARS["foothold_error_m_max"]
+    assert np.linalg.norm(final - _down(target)) <= 1e-8  # in fact to the solver tolerance
     np.testing.assert_allclose(plan.target_foothold, target)
     np.testing.assert_allclose(plan.start_foothold, START if stance == "left" else _mirror(START))
-    # Clearance: the swing sole rises at least 1.5 cm; it is down at both ends.
-    z = skills["swing", stance].task_map(plan.swing.path)[:, 2]
+    # Clearance: the swing sole rises at least 1.5 cm; it is down at both ends. It turns
+    # from the start's yaw to the target's.
+    sw = skills["swing", stance].task_map(plan.swing.path)
+    z = sw[:, 2]
     assert z.max() >= MIN_CLEARANCE
     assert abs(z[0]) < 1e-6 and abs(z[-1]) < 1e-8
-    # Weight shift: the other foot stays planted, the CoM moves onto the stance foot.
+    assert sw[0, 3] == pytest.approx(plan.start_foothold[2], abs=1e-8)
+    np.testing.assert_allclose(plan.swing.task, sw, atol=1e-10)
+    # Weight shift: the other foot stays planted (and turned), the CoM moves onto the
+    # stance foot.
     ws = skills["weight_shift", stance].task_map(plan.weight_shift.path)
-    np.testing.assert_allclose(ws[:, :2], np.tile(ws[0, :2], (30, 1)), atol=1e-8)
+    np.testing.assert_allclose(ws[:, :3], np.tile(ws[0, :3], (30, 1)), atol=1e-8)
+    np.testing.assert_allclose(ws[0, :3], plan.start_foothold, atol=1e-8)
     # Ends: exactly the start pose (s = 0) and the swing's lift-off pose, whose CoM is over the
     # stance sole centre to the manifold's accuracy (micrometres: s within 1e-4).
-    assert ws[0, 2] == pytest.approx(0.0, abs=1e-8) and ws[-1, 2] == pytest.approx(1.0, abs=1e-4)
+    assert ws[0, 3] == pytest.approx(0.0, abs=1e-8) and ws[-1, 3] == pytest.approx(1.0, abs=1e-4)
     np.testing.assert_allclose(plan.weight_shift.task, ws, atol=1e-10)
     # Continuity: from the commanded pose, phases meeting exactly.
     np.testing.assert_array_equal(plan.weight_shift.path[0], q0)
@@ -156,14 +191,14 @@ def test_initial_pose_is_on_the_weight_shift_manifold(planner, skills):
 
 def test_chained_steps_alternate_stance_without_drift(planner, skills):
     q = planner.initial_pose("left", START, 0.0)
-    targets = [TARGET, np.array([0.02, 0.08]), np.array([0.0, -0.075])]
+    targets = [TARGET, _mirror(_at(0.8, 0.5, 0.9)), _at(0.5, 0.9, 0.4)]
     for stance, target in zip(("left", "right", "left"), targets, strict=True):
         plan = planner.plan_step(q, stance, target)
         q = plan.final_pose
         x = skills["swing", stance].task_map(q)
-        np.testing.assert_allclose(x, [*target, 0.0], atol=1e-8)
+        np.testing.assert_allclose(x, _down(target), atol=1e-8)
     # The final pose is the manifold's own pose of that touch-down: no accumulated error.
-    truth = skills["swing", "left"].solve([*targets[-1], 0.0], q)
+    truth = skills["swing", "left"].solve(_down(targets[-1]), q)
     assert np.degrees(np.sqrt(np.mean((truth.q - q) ** 2))) < 0.02
 
 
@@ -181,20 +216,33 @@ def test_planning_is_much_faster_than_the_optimiser(planner, plans, skills):
 
 def test_bad_input(planner, plans):
     q0, _ = plans["left"]
+    middle = _at(0.5, 0.5, 0.5)
     with pytest.raises(UnreachableGoalError, match="out of the robot's reach"):
-        planner.plan_step(q0, "left", [0.3, -0.08])
+        planner.plan_step(q0, "left", [0.3, middle[1]])
     with pytest.raises(UnreachableGoalError):
-        planner.plan_step(q0, "left", [0.0, 0.08])  # the right foot left of the left one
+        planner.plan_step(q0, "left", [0.0, -middle[1]])  # the right foot left of the left one
+    with pytest.raises(UnreachableGoalError, match=r"yaw 63\.0 deg.*yaw in \[-45, 45\] deg"):
+        planner.plan_step(q0, "left", [0.0, middle[1], REACH_UPPER_LEFT[2] + np.radians(18.0)])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        plan = planner.plan_step(q0, "left", [0.038, -0.08])
+        plan = planner.plan_step(q0, "left", [BOX.upper[0] + 0.008, middle[1], 0.0])
     outside = [w.message for w in caught if isinstance(w.message, OutsideSupportWarning)]
     assert outside and outside[0].distance == pytest.approx(0.008)
     assert "8.0 mm outside" in str(outside[0]) and plan.warnings
+    # A yaw beyond the learnt ones counts YAW_LENGTH_M per rad: 0.1 rad is 5 mm.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        plan = planner.plan_step(q0, "left", [middle[0], middle[1], BOX.upper[2] + 0.1])
+    outside = [w.message for w in caught if isinstance(w.message, OutsideSupportWarning)]
+    assert outside and outside[0].distance == pytest.approx(0.1 * YAW_LENGTH_M)
+    assert "5.0 mm outside" in str(outside[0]) and "yaw" in str(outside[0])
+    # A (2,) target is a foothold with the soles parallel.
+    flat = planner.plan_step(q0, "left", TARGET[:2])
+    np.testing.assert_array_equal(flat.target_foothold, [*TARGET[:2], 0.0])
     with pytest.raises(InputError, match="NaN"):
-        planner.plan_step(q0, "left", [np.nan, -0.08])
+        planner.plan_step(q0, "left", [np.nan, -0.08, 0.0])
     with pytest.raises(InputError, match="shape"):
-        planner.plan_step(q0, "left", [0.0, -0.08, 0.0])
+        planner.plan_step(q0, "left", [0.0, -0.08, 0.0, 0.0])
     with pytest.raises(InputError, match="shape"):
         planner.plan_step(q0[:18], "left", TARGET)
     with pytest.raises(InputError, match="stance"):
@@ -220,7 +268,7 @@ def test_geodesic_swing_mode_plans_on_the_manifold(skills):
     z = skill.task_map(plan.swing.path)[:, 2]
     assert z.max() >= MIN_CLEARANCE and z[1:-1].min() > 0.0  # lifted clear between the ends
     final = skill.task_map(plan.final_pose)
-    assert np.linalg.norm(final - [*TARGET, 0.0]) <= 1e-8
+    assert np.linalg.norm(final - _down(TARGET)) <= 1e-8
     np.testing.assert_array_equal(plan.weight_shift.path[-1], plan.swing.path[0])
     errors = [
         plan.swing.path[i] - skill.solve(plan.swing.task[i], plan.swing.path[i]).q
@@ -245,19 +293,25 @@ def test_far_extrapolation_is_refused(planner, plans):
     from drake_manifold.humanoid.planning.step_planner import PlanningError
 
     q0, _ = plans["left"]
+    far = _at(0.5, 0.5, 0.5)
+    far[1] = BOX.lower[1] - 0.03
     with pytest.raises(PlanningError, match="30.0 mm outside the learnt footholds"):
-        planner.plan_step(q0, "left", np.array([0.0, -0.12]))
+        planner.plan_step(q0, "left", far)
+    turned = _at(0.5, 0.5, 0.5)
+    turned[2] = BOX.lower[2] - 0.3  # 15 mm at the toe
+    with pytest.raises(PlanningError, match="15.0 mm outside the learnt footholds"):
+        planner.plan_step(q0, "left", turned)
 
 
 # --- results unchanged by the planner's speed-ups ----------------------------------------
 
-#: Steps ``(stance, start, target)`` (m, stance-sole frame): between the demos, at the
-#: learnt box's corners and beyond it (the chart's Taylor continuation).
+#: Steps ``(stance, start, target)`` (footholds ``(dx, dy, psi)``, stance-sole frame): between
+#: the demos, at the learnt box's corners and beyond it (the chart's Taylor continuation).
 REFERENCE_STEPS = (
-    ("left", (0.012, -0.078), (-0.018, -0.084)),
-    ("right", (0.012, 0.078), (-0.018, 0.084)),
-    ("left", (-0.03, -0.09), (0.03, -0.07)),
-    ("left", (0.0, -0.08), (0.037, -0.095)),
+    ("left", START, TARGET),
+    ("right", _mirror(START), _mirror(TARGET)),
+    ("left", _at(0, 0, 0), _at(1, 1, 1)),
+    ("left", _at(0.5, 0.2, 0.5), _at(1.07, -0.4, 1.1)),
 )
 REFERENCE_FILE = Path(__file__).parent / "data" / "step_planner_reference.npz"
 
@@ -266,7 +320,9 @@ def reference_arrays() -> dict[str, np.ndarray]:
     """Every 4th via point of the shipped planner's steps :data:`REFERENCE_STEPS` (chart
     mode, and the first two with the anchors) and of a swing and a weight-shift re-plan
     from a disturbed pose mid phase. ``tests/data/step_planner_reference.npz`` holds them
-    as the planner computed them before its speed-up (commit b385a08)."""
+    as the planner computed them on the shipped data, written by running this module
+    (``python tests/test_step_planner.py``, one BLAS thread, the numpy kinematics): any
+    later change of the planner that moves its plans shows against it."""
     from drake_manifold.humanoid.planning.reactive import replan_swing, replan_weight_shift
     from drake_manifold.utils import one_blas_thread
 
@@ -338,8 +394,46 @@ def test_the_reactive_replans_use_the_planners_public_phases_and_foothold_check(
 
     assert set(planner.phases) == {"swing", "weight_shift"}
     with pytest.raises(UnreachableGoalError, match="re-planned target foothold"):
-        planner.check_foothold(np.array([0.5, -0.08]), "re-planned target", [])
+        planner.check_foothold(np.array([0.5, -0.08, 0.0]), "re-planned target", [])
     q0 = planner.initial_pose("left", START, 0.0)
     plan = planner.plan_step(q0, "left", TARGET)
     with pytest.raises(UnreachableGoalError, match="re-planned target"):
-        replan_swing(planner, plan.swing.path[15], "left", np.array([0.5, -0.08]))
+        replan_swing(planner, plan.swing.path[15], "left", np.array([0.5, -0.08, 0.0]))
+
+
+def test_a_turned_swing_replan_lands_turned_and_mirrors(planner, skills):
+    """A swing re-planned mid-air to a turned target touches down at its position and yaw,
+    for both stances, the right stance the mirror of the left."""
+    from drake_manifold.humanoid.planning.reactive import replan_swing
+
+    q0 = planner.initial_pose("left", START, 0.0)
+    plan = planner.plan_step(q0, "left", TARGET)
+    new = _at(0.6, 0.4, 0.9)
+    left = replan_swing(planner, plan.swing.path[12], "left", new)
+    right = replan_swing(planner, mirror_pose(plan.swing.path[12]), "right", _mirror(new))
+    assert left.task.shape == (30, 4) and left.measured_task.shape == (4,)
+    np.testing.assert_allclose(left.task[-1], _down(new), atol=1e-9)
+    np.testing.assert_allclose(
+        skills["swing", "left"].task_map(left.path[-1]), _down(new), atol=1e-9
+    )
+    np.testing.assert_allclose(right.path, mirror_pose(left.path), atol=1e-9)
+    np.testing.assert_allclose(right.task, mirror_task(left.task, "swing"), atol=1e-9)
+    np.testing.assert_allclose(right.measured_task, mirror_task(left.measured_task, "swing"))
+
+
+def _write_reference() -> None:
+    """Rewrite :data:`REFERENCE_FILE` from the shipped planner, atomically (the numpy
+    kinematics, as the reference test plans)."""
+    import io
+
+    from drake_manifold.humanoid.robot.kinematics import default_kinematics
+    from drake_manifold.io.files import write_atomic_bytes
+
+    default_kinematics().compiled = False
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **reference_arrays())
+    print(write_atomic_bytes(REFERENCE_FILE, buffer.getvalue()))
+
+
+if __name__ == "__main__":
+    _write_reference()
