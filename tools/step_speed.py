@@ -4,18 +4,18 @@ Usage: python tools/step_speed.py [--steps 20] [--rounds 5] [--optimiser-steps 3
        [--against DIR] [--json out.json]
 
 The steps are ``--steps`` random steps of the left stance (start and target footholds
-uniform in the learnt box, seed 0, the start pose the planner's double-support pose at
-``s = 0``). A round plans each step (``StepPlanner.plan_step``, the shipped default
-planner, chart mode), then re-plans the rest of its swing from its middle via point and
-the rest of its weight shift from its middle via point, both disturbed by 0.01 rad noise
-(``replan_swing`` with half the via points, as the reactive planner re-plans mid swing,
-and ``replan_weight_shift``). All of it under ``one_blas_thread``, as walks run. Prints the
-median times (ms) over all rounds with ``os.getloadavg()`` before and after each round, and
-the warm-started optimiser's time per step (every via point of both phases solved at its
-task value, warm-started along the phase, ``path_optimality``) over the first
-``--optimiser-steps`` steps, with its ratio to the planner's median step. Beside each wall
-time the thread's CPU time (``time.thread_time``): on a loaded machine the nearer to an
-idle machine's wall time.
+``(dx, dy, psi)`` uniform in the learnt box, seed 0, the start pose the planner's
+double-support pose at ``s = 0``). A round plans each step (``StepPlanner.plan_step``, the
+shipped default planner, chart mode), then re-plans the rest of its swing from its middle
+via point and the rest of its weight shift from its middle via point, both disturbed by
+0.01 rad noise (``replan_swing`` with half the via points, as the reactive planner
+re-plans mid swing, and ``replan_weight_shift``). All of it under ``one_blas_thread``, as
+walks run. Prints the median times (ms) over all rounds with ``os.getloadavg()`` before and
+after each round, and the warm-started optimiser's time per step (every via point of both
+phases solved at its task value, warm-started along the phase, ``path_optimality``) over
+the first ``--optimiser-steps`` steps, with its ratio to the planner's median step. Beside
+each wall time the thread's CPU time (``time.thread_time``): on a loaded machine the nearer
+to an idle machine's wall time.
 
 ``--against DIR``: the same rounds also run in a second process on the package found in
 ``DIR`` (e.g. a checkout of an earlier commit, ``git worktree add DIR COMMIT``), the two
@@ -43,12 +43,13 @@ KEYS = ("step", "swing_replan", "weight_shift_replan")
 
 
 def make_jobs(planner, n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``n`` steps ``(q_start, target)`` of the left stance in the learnt box."""
+    """``n`` steps ``(q_start, target)`` of the left stance in the learnt box of footholds
+    ``(dx, dy, psi)``."""
     rng = np.random.default_rng(seed)
     box = planner.footholds_range("left")
     jobs = []
     for _ in range(n):
-        start, target = rng.uniform(box.lower, box.upper, (2, 2))
+        start, target = rng.uniform(box.lower, box.upper, (2, len(box.lower)))
         jobs.append((planner.initial_pose("left", start, 0.0), target))
     return jobs
 
