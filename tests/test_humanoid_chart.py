@@ -426,3 +426,71 @@ def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
         kinematics.compiled = saved
     for a, b in zip(fast, slow, strict=True):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def test_a_grid_chart_is_evaluated_by_its_separable_sums():
+    """An interpolant on a grid of centres (trajectories at one leading point, all at the
+    same last coordinates) gives the dense product's values at goals sharing their leading
+    coordinates, one or several groups of them; centres that are no grid get no
+    separable form."""
+    from drake_manifold.humanoid.planning.phase_chart import _SeparableChart
+    from drake_manifold.learning.chart import _Interpolant
+
+    rng = np.random.default_rng(0)
+    lead, last = rng.normal(size=(7, 3)), np.linspace(-1.0, 1.0, 5)
+    centres = np.array([[*f, s] for f in lead for s in last])[rng.permutation(35)]
+    weights = rng.normal(size=(5 * 35 + 5, 3))
+    interpolant = _Interpolant(centres, weights, 0.3)
+    separable = _SeparableChart.of(interpolant)
+    z = np.column_stack([np.tile(rng.normal(size=3), (6, 1)), np.linspace(-1.2, 1.2, 6)])
+    np.testing.assert_allclose(separable(z), interpolant(z), rtol=0, atol=1e-12)
+    two = np.vstack([z, z + [0.3, 0.0, -0.2, 0.1]])
+    np.testing.assert_allclose(separable(two), interpolant(two), rtol=0, atol=1e-12)
+    assert separable(rng.normal(size=(9, 4))) is None  # more groups than MAX_GROUPS
+    moved = centres.copy()
+    moved[0, 0] += 1e-3
+    assert _SeparableChart.of(_Interpolant(moved, weights, 0.3)) is None
+
+
+def test_the_weight_shift_chart_fits_its_demos_on_their_grid():
+    """Demo task values within GRID_TOL of a grid (a weight shift's: one foothold per
+    trajectory, the same values of s) are fitted on the grid; other demos unchanged."""
+    from drake_manifold.humanoid.planning.phase_chart import GRID_TOL, _snapped_to_grid
+
+    rng = np.random.default_rng(1)
+    foothold = rng.normal(size=(4, 3))
+    s = np.linspace(0.0, 1.0, 6)
+    grid = np.array([[*f, v] for f in foothold for v in s])
+    noisy = grid + rng.uniform(-0.1, 0.1, grid.shape) * GRID_TOL
+    demos = DemoSet(rng.normal(size=(24, 19)), noisy, np.repeat(np.arange(4), 6))
+    snapped = _snapped_to_grid(demos)
+    assert np.abs(snapped.x - grid).max() < 0.2 * GRID_TOL
+    assert len(np.unique(snapped.x[:, :3], axis=0)) == 4 and len(np.unique(snapped.x[:, 3])) == 6
+    assert snapped.q is demos.q
+    swing_like = DemoSet(demos.q, rng.normal(size=(24, 4)), demos.trajectory)
+    assert _snapped_to_grid(swing_like) is swing_like
+    off = DemoSet(demos.q, grid.copy(), demos.trajectory)
+    off.x[0, 0] += 1e3 * GRID_TOL  # one pose off its trajectory's foothold
+    assert _snapped_to_grid(off) is off
+
+
+def test_the_shipped_weight_shift_chart_is_separable_and_so_is_its_planning():
+    """The shipped weight-shift chart evaluates a weight shift's via points by its separable
+    sums: the dense product's poses to its rounding floor (the flat Gaussians' weights
+    cancel), and the step planner's weight shifts on them."""
+    from drake_manifold.humanoid.shipped import shipped_phase_charts
+
+    chart = shipped_phase_charts()["weight_shift"]
+    assert chart.separable_ is not None and shipped_phase_charts()["swing"].separable_ is None
+    box_lo, box_hi = chart.x_mean_ - chart.x_scale_, chart.x_mean_ + chart.x_scale_
+    goals = np.tile(0.5 * (box_lo + box_hi), (30, 1))
+    goals[:, 3] = np.linspace(0.0, 1.0, 30)
+    z = chart.chart_coordinates(goals)
+    fast = chart.chart_poses_and_tangents(z)
+    separable, chart.separable_ = chart.separable_, None
+    try:
+        dense = chart.chart_poses_and_tangents(z)
+    finally:
+        chart.separable_ = separable
+    np.testing.assert_allclose(fast[0], dense[0], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(fast[1], dense[1], rtol=0, atol=1e-5 * np.abs(dense[1]).max())

@@ -28,6 +28,10 @@ for the humanoid (docs/DESIGN.md §13.3):
   ``dq/dx = T diag(1 / scale)`` ``(n, 19, 4)`` and task Jacobians, which the step
   planner's chart mode (its default) needs to join the phases, and
   :meth:`PhaseChart.first_step`, the same after one unchecked chord step;
+- a chart on a grid of demos (the weight shift's: every trajectory at one foothold, all at
+  the same values of ``s``) is fitted on the exact grid and evaluates goals that share
+  their foothold (a weight shift's via points) by separable sums (:class:`_SeparableChart`,
+  about 10x faster than the dense product on the shipped demos);
 - :func:`shipped_phase_charts`: both phases' charts on the shipped demos and
   sensitivities, at the shapes the selection picks there (:data:`SHIPPED_SHAPES`).
 
@@ -66,6 +70,9 @@ EXTENSIONS = ("taylor", "none")
 #: which the interpolant itself is as good as inside. It keeps the swing's apex (2.2 cm,
 #: 0.08 mm above the highest demo) on the interpolant.
 BOX_MARGIN = 0.1
+#: Task values of demos (task units) this close count as one grid value: the demos'
+#: task values are measured, within ~1e-11 of their goals.
+GRID_TOL = 1e-9
 #: Folds of whole demo trajectories for the shape parameter's selection.
 TRAJECTORY_FOLDS = 5
 #: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
@@ -145,6 +152,11 @@ class PhaseChart(SensitivityChart):
         return self
 
     def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:
+        # A grid of task values (the weight shift's) within GRID_TOL is fitted as the exact
+        # grid: the chart is then separable (_SeparableChart). Its flat Gaussians cancel,
+        # so centres moved by 1e-12 after the fit would move its poses by 1e-3 rad; moved
+        # before it, its poses move by about the task change times the slope (~1e-11 rad).
+        demos = _snapped_to_grid(demos)
         # One BLAS thread: the same weights in every process, whatever its threads (a walk
         # in a campaign worker equals the same walk here; utils/threads.py).
         with one_blas_thread():
@@ -154,6 +166,7 @@ class PhaseChart(SensitivityChart):
             self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
             # Derived from chart_: refit it whenever chart_ changes.
             self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
+            self.separable_ = _SeparableChart.of(self.tangent_chart_)
             self.first_step(demos.x[:1])  # load (or compile) the kernels now
         return self
 
@@ -203,8 +216,16 @@ class PhaseChart(SensitivityChart):
         features, then one product with its weights. With the compiled kinematics
         (``phase_map.kinematics.compiled``) the features come from one compiled loop
         (:func:`_first_order_features`, the same values bit for bit, half the time: numpy
-        makes a dozen passes over the ``(n, 500)`` arrays), the product is numpy's."""
+        makes a dozen passes over the ``(n, 500)`` arrays), the product is numpy's. On a
+        chart whose demos form a grid in the last coordinate (the weight shift's: every
+        demo trajectory at one foothold, all at the same values of ``s``), goals sharing
+        their other coordinates (a weight shift's via points) are evaluated by
+        :class:`_SeparableChart`, the same sums in another order."""
         D = self.joint_dim
+        separable = getattr(self, "separable_", None)
+        out = None if separable is None else separable(z)
+        if out is not None:
+            return out[:, :D], out[:, D:].reshape(len(z), D, -1)
         interpolant = self.tangent_chart_
         kernel = numba_kernel(_first_order_features) if self.phase_map.kinematics.compiled else None
         if kernel is None:
@@ -388,6 +409,110 @@ def _chord_step(q, dq_dz, f, J, goals, x_scale, G):
                 step += dq_dz[i, j, b] * delta[b]
                 G[i, j, b] = dq_dz[i, j, b] / x_scale[b]
             q[i, j] += step
+
+
+class _SeparableChart:
+    """A Gaussian interpolant (``learning.chart``'s, value weights ``V``) whose centres are a
+    grid: ``T`` points ``L_t`` of the first ``d - 1`` coordinates times ``I`` values
+    ``σ_i`` of the last. At goals ``z_k = (f, s_k)`` sharing ``f`` the Gaussian factors,
+    ``φ_ti(z_k) = A_t B_ki`` with ``A_t = exp(-ε² |f - L_t|²)`` and
+    ``B_ki = exp(-ε² (s_k - σ_i)²)``, and so do its first-order features, so the product
+    ``F V`` (``(m, (1 + d) T I)`` times ``((1 + d) T I, K)``) becomes sums over ``t`` once
+    (``d T`` by ``I K``) and over ``i`` per goal (``m`` by ``I``): about 25 times fewer
+    operations on the weight shift's shipped chart (its values to rounding: ~1e-10 rad,
+    the flat Gaussians' weights cancel)."""
+
+    #: More distinct leading coordinates than this among the goals: the dense product.
+    MAX_GROUPS = 4
+
+    def __init__(self, lead, last, lead_weights, last_weights, tail, eps2):
+        self.lead, self.last = lead, last  # (T, d - 1), (I,)
+        self.lead_weights = lead_weights  # (d T, I K): the φ block, then r_1 .. r_{d-1}
+        self.last_weights = last_weights  # (T, I K): the r_d block
+        self.tail = tail  # (1 + d, K): c0, then C
+        self.eps2 = eps2
+
+    @classmethod
+    def of(cls, interpolant) -> _SeparableChart | None:
+        """The separable form of ``interpolant``, or ``None`` when its centres are no grid."""
+        centres = interpolant.centres
+        n, d = centres.shape
+        lead, t_index = np.unique(centres[:, :-1], axis=0, return_inverse=True)
+        last, i_index = np.unique(centres[:, -1], return_inverse=True)
+        t_index, i_index = t_index.ravel(), i_index.ravel()
+        T, I = len(lead), len(last)
+        slot = t_index * I + i_index
+        if d < 2 or T < 2 or T * I != n or len(np.unique(slot)) != n:
+            return None
+        V = interpolant.value_weights
+        K = V.shape[1]
+        blocks = V[: (1 + d) * n].reshape(1 + d, n, K)[:, np.argsort(slot)]
+        blocks = blocks.reshape(1 + d, T, I * K)
+        return cls(
+            lead,
+            last,
+            np.ascontiguousarray(blocks[:d].reshape(d * T, I * K)),
+            np.ascontiguousarray(blocks[d]),
+            V[(1 + d) * n :].copy(),
+            float(interpolant.eps2),
+        )
+
+    def __call__(self, z: np.ndarray) -> np.ndarray | None:
+        """The interpolant's values ``(m, K)`` at ``z`` ``(m, d)``, or ``None`` when the goals
+        have more than :attr:`MAX_GROUPS` distinct leading coordinates."""
+        head = z[:, :-1]
+        if np.all(head == head[0]):
+            return self._group(head[0], z)
+        leads, group = np.unique(head, axis=0, return_inverse=True)
+        if len(leads) > self.MAX_GROUPS:
+            return None
+        out = np.empty((len(z), self.tail.shape[1]))
+        group = group.ravel()
+        for g, lead in enumerate(leads):
+            rows = np.flatnonzero(group == g)
+            out[rows] = self._group(lead, z[rows])
+        return out
+
+    def _group(self, f: np.ndarray, z: np.ndarray) -> np.ndarray:
+        r = f[None, :] - self.lead  # (T, d - 1)
+        A = np.exp(np.einsum("tk,tk->t", r, r) * -self.eps2)
+        coefficients = np.concatenate([A, (A[:, None] * r).T.ravel()])
+        I = len(self.last)
+        P = (coefficients @ self.lead_weights).reshape(I, -1)
+        P_last = (A @ self.last_weights).reshape(I, -1)
+        rs = z[:, -1:] - self.last[None, :]  # (m, I)
+        B = np.exp(rs * rs * -self.eps2)
+        out = B @ P + (B * rs) @ P_last
+        out += self.tail[0]
+        out += z @ self.tail[1:]
+        return out
+
+
+def _snapped_to_grid(demos: DemoSet) -> DemoSet:
+    """``demos`` with task values on their grid when they form one within :data:`GRID_TOL`:
+    every trajectory at one value of the first ``d - 1`` coordinates (their mean) and the
+    last coordinate from one set of values shared by all (the means of its clusters), each
+    (trajectory, value) once. Otherwise ``demos`` itself."""
+    x = demos.x
+    ids, t_index = np.unique(demos.trajectory, return_inverse=True)
+    t_index = t_index.ravel()
+    lead = np.array([x[t_index == t, :-1].mean(axis=0) for t in range(len(ids))])
+    values = np.sort(x[:, -1])
+    starts = np.flatnonzero(np.diff(values) > GRID_TOL) + 1
+    last = np.array([c.mean() for c in np.split(values, starts)])
+    i_index = np.abs(x[:, -1, None] - last[None, :]).argmin(axis=1)
+    slots = t_index * len(last) + i_index
+    grid = np.column_stack([lead[t_index], last[i_index]])
+    if (
+        len(ids) < 2
+        or len(ids) * len(last) != len(x)
+        or len(np.unique(slots)) != len(x)
+        or np.abs(grid - x).max() > GRID_TOL
+    ):
+        return demos
+    return DemoSet(
+        demos.q, grid, demos.trajectory, demos.failures, demos.metadata, demos.solve_time_s
+    )
 
 
 def _with_mirror_points(z: np.ndarray, inside: np.ndarray, rows: np.ndarray) -> np.ndarray:
