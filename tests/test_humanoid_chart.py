@@ -17,6 +17,7 @@ from drake_manifold.humanoid.planning.phase_chart import SHIPPED_SHAPES
 from drake_manifold.humanoid.shipped import DEFAULT_SENSITIVITY_FILES, load_default_sensitivities
 from drake_manifold.humanoid.skills.sensitivities import (
     SENSITIVITY_KIND,
+    SENSITIVITY_VERSION,
     PhaseSensitivities,
     demos_fingerprint,
     load_sensitivities,
@@ -65,12 +66,21 @@ def test_sensitivity_loader_refuses_wrong_files(tmp_path):
     bad = save_npz(
         tmp_path / "bad.npz",
         SENSITIVITY_KIND,
-        1,
+        SENSITIVITY_VERSION,
         {"G": np.zeros((2, 18, 4)), "asymmetry": np.zeros((2, 4))},
         {"phase": "swing"},
     )
     with pytest.raises(DataFileError, match="inconsistent sensitivity file"):
         load_sensitivities(bad, "swing")
+    old = save_npz(
+        tmp_path / "old.npz",
+        SENSITIVITY_KIND,
+        1,
+        {"G": np.zeros((2, 19, 3)), "asymmetry": np.zeros((2, 3))},
+        {"phase": "swing"},
+    )
+    with pytest.raises(DataFileError, match="3-D stepping tasks"):
+        load_sensitivities(old, "swing")
     with pytest.raises(InputError, match="phase"):
         load_sensitivities(path, "walk")
 
