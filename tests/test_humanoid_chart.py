@@ -13,34 +13,37 @@ import pytest
 
 from drake_manifold.baselines.comparison import PLANNER
 from drake_manifold.errors import DataFileError, InputError
+from drake_manifold.humanoid.planning.phase_chart import SHIPPED_SHAPES
 from drake_manifold.humanoid.shipped import DEFAULT_SENSITIVITY_FILES, load_default_sensitivities
 from drake_manifold.humanoid.skills.sensitivities import (
     SENSITIVITY_KIND,
+    SENSITIVITY_VERSION,
     PhaseSensitivities,
     demos_fingerprint,
     load_sensitivities,
 )
+from drake_manifold.humanoid.skills.task_space import mirror_task
 from drake_manifold.io.files import save_npz
 from drake_manifold.skills.demos import DemoSet
 
 
 def _demos(n=5, seed=0) -> DemoSet:
     rng = np.random.default_rng(seed)
-    return DemoSet(rng.normal(size=(n, 19)), rng.normal(size=(n, 3)), np.zeros(n, dtype=int))
+    return DemoSet(rng.normal(size=(n, 19)), rng.normal(size=(n, 4)), np.zeros(n, dtype=int))
 
 
 def _sensitivities(demos: DemoSet, kind="swing") -> PhaseSensitivities:
-    G = np.arange(len(demos) * 57, dtype=float).reshape(len(demos), 19, 3)
-    meta = {"demos_sha256": demos_fingerprint(demos), "difference_steps": [1e-4] * 3}
-    return PhaseSensitivities(kind, G, np.zeros((len(demos), 3)), meta)
+    G = np.arange(len(demos) * 76, dtype=float).reshape(len(demos), 19, 4)
+    meta = {"demos_sha256": demos_fingerprint(demos), "difference_steps": [1e-4] * 4}
+    return PhaseSensitivities(kind, G, np.zeros((len(demos), 4)), meta)
 
 
 def test_sensitivity_file_round_trip(tmp_path):
     demos = _demos()
     path = _sensitivities(demos).save(tmp_path / "s.npz")
     back = load_sensitivities(path, "swing", demos)
-    assert np.array_equal(back.G, np.arange(5 * 57, dtype=float).reshape(5, 19, 3))
-    assert back.metadata["difference_steps"] == [1e-4] * 3
+    assert np.array_equal(back.G, np.arange(5 * 76, dtype=float).reshape(5, 19, 4))
+    assert back.metadata["difference_steps"] == [1e-4] * 4
 
 
 def test_sensitivity_loader_refuses_wrong_files(tmp_path):
@@ -63,20 +66,32 @@ def test_sensitivity_loader_refuses_wrong_files(tmp_path):
     bad = save_npz(
         tmp_path / "bad.npz",
         SENSITIVITY_KIND,
-        1,
-        {"G": np.zeros((2, 18, 3)), "asymmetry": np.zeros((2, 3))},
+        SENSITIVITY_VERSION,
+        {"G": np.zeros((2, 18, 4)), "asymmetry": np.zeros((2, 4))},
         {"phase": "swing"},
     )
     with pytest.raises(DataFileError, match="inconsistent sensitivity file"):
         load_sensitivities(bad, "swing")
+    old = save_npz(
+        tmp_path / "old.npz",
+        SENSITIVITY_KIND,
+        1,
+        {"G": np.zeros((2, 19, 3)), "asymmetry": np.zeros((2, 3))},
+        {"phase": "swing"},
+    )
+    with pytest.raises(DataFileError, match="3-D stepping tasks"):
+        load_sensitivities(old, "swing")
     with pytest.raises(InputError, match="phase"):
         load_sensitivities(path, "walk")
 
 
 def test_shipped_sensitivities_belong_to_the_shipped_demos():
-    shipped = load_default_sensitivities()
+    from drake_manifold.humanoid.shipped import load_default_demos
+
+    demos = load_default_demos()
+    shipped = load_default_sensitivities(demos)
     for kind, sens in shipped.items():
-        assert sens.G.shape == (400, 19, 3) and np.all(np.isfinite(sens.G))
+        assert sens.G.shape == (len(demos[kind]), 19, 4) and np.all(np.isfinite(sens.G))
         checks = sens.metadata["checks"]
         # Measured when they were made: the active set never changes within the step and
         # the one-sided differences agree to well under a percent of the derivative.
@@ -137,7 +152,8 @@ def swing_chart():
 
     demos = load_default_demos()
     sens = load_default_sensitivities(demos)
-    return phase_chart("swing", demos["swing"], sens["swing"], epsilon_grid=(0.1,)), demos
+    shape = SHIPPED_SHAPES["swing"]
+    return phase_chart("swing", demos["swing"], sens["swing"], epsilon_grid=(shape,)), demos
 
 
 def test_phase_chart_refuses_other_sensitivities(swing_chart):
@@ -169,7 +185,7 @@ def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
     i, goals = _between_demos(d, 4, seed=3, neighbour=5)
     poses, tangents, jacobians = chart.poses_and_tangents(goals)
     assert poses.converged.all() and poses.task_error.max() <= 1e-9
-    assert tangents.shape == (4, 19, 3)
+    assert tangents.shape == (4, 19, 4)
     # The Jacobians are the task map's, at the chart's pose before its ~1e-5 rad correction.
     _, exact = chart.phase_map.task_and_jacobian(poses.q)
     assert np.abs(jacobians - exact).max() < 1e-3 * np.abs(exact).max()
@@ -184,7 +200,8 @@ def test_phase_chart_meets_goals_and_matches_the_optimiser(swing_chart):
     # The tangent is the optimiser's sensitivity at a demo.
     _, at_demo, _ = chart.poses_and_tangents(d.x[i[:1]])
     sens = load_default_sensitivities(demos)["swing"].G[i[0]]
-    assert np.abs(at_demo[0] - sens).max() < 1e-3 * np.abs(sens).max()
+    # Within the ridge's smoothing of the Hermite fit: 1.4e-3 on the shipped d = 4 demos.
+    assert np.abs(at_demo[0] - sens).max() < 2e-3 * np.abs(sens).max()
 
 
 def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart):
@@ -196,7 +213,7 @@ def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart)
     for z, tolerance in ((z_demo, 1e-4), (z_between, 1e-3)):
         q, jacobian = chart.chart_poses(z, jacobian=True)
         q_t, tangents = chart.chart_poses_and_tangents(z)
-        assert tangents.shape == jacobian.shape == (len(z), 19, 3)
+        assert tangents.shape == jacobian.shape == (len(z), 19, 4)
         assert np.abs(q_t - q).max() < 1e-7
         assert np.abs(tangents - jacobian).max() < tolerance * np.abs(jacobian).max()
     # Beyond the box: the same Taylor continuation, on the tangents.
@@ -204,7 +221,7 @@ def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart)
     z_out[:, 1] = chart.box_lower_[1] - 0.3
     q, jacobian = chart.chart_poses(z_out, jacobian=True)
     q_t, tangents = chart.chart_poses_and_tangents(z_out)
-    assert np.abs(q_t - q).max() < 5e-5  # rad: the tangents' error times the distance
+    assert np.abs(q_t - q).max() < 2e-4  # rad: the tangents' error times the distance (1.1e-4)
     assert np.abs(tangents - jacobian).max() < 1e-2 * np.abs(jacobian).max()
     assert not np.allclose(q_t, chart.chart_(np.clip(z_out, chart.box_lower_, chart.box_upper_)))
 
@@ -216,25 +233,32 @@ def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing
     chart, demos = swing_chart
     d = demos["swing"]
     sens = load_default_sensitivities(demos)["swing"]
-    plain = PhaseChart("swing", shape=0.1, extension="none").fit(d, sens)
+    plain = PhaseChart("swing", shape=SHIPPED_SHAPES["swing"], extension="none").fit(d, sens)
     assert chart.extension == "taylor" and plain.describe()["extension"] == "none"
     # Continuous with a continuous derivative across the box face.
     z_face = chart.chart_coordinates(d.x[:1]).copy()
     z_face[0, 1] = chart.box_lower_[1]
     q_face, J_face = chart.chart_poses(z_face, jacobian=True)
-    outward = z_face - np.array([[0.0, 1e-7, 0.0]])
+    outward = z_face - np.array([[0.0, 1e-7, 0.0, 0.0]])
     q_out, J_out = chart.chart_poses(outward, jacobian=True)
     assert np.allclose(q_out, q_face - 1e-7 * J_face[:, :, 1], atol=1e-12)
     assert np.allclose(J_out, J_face, atol=1e-5)
     assert np.array_equal(chart.chart_poses(z_face), plain.chart_poses(z_face))
     # Without the continuation, goals beyond the box get the analytic Jacobian: the tangent
     # interpolant tends to its own affine tail out there.
-    far = z_face - np.array([[0.0, 3.0, 0.0]])
+    far = z_face - np.array([[0.0, 3.0, 0.0, 0.0]])
     for got, want in zip(plain.chart_poses_and_tangents(far), plain.chart_poses(far, True)):
         assert np.array_equal(got, want)
     # On the ground 5-8 mm beyond the widest demonstrated stance, where the interpolant's
-    # own continuation is 0.1-0.2 deg per joint off the optimiser, the polynomial is closer.
-    goals = np.array([[0.015, -0.098, 0.0], [-0.004, -0.096, 0.0], [0.028, -0.097, 0.0]])
+    # own continuation is further off the optimiser, the polynomial is closer.
+    widest = d.x[:, 1].min()
+    goals = np.array(
+        [
+            [0.015, widest - 0.008, 0.0, 0.05],
+            [-0.004, widest - 0.006, 0.0, 0.0],
+            [0.028, widest - 0.007, 0.0, -0.1],
+        ]
+    )
     assert np.all(chart.chart_coordinates(goals)[:, 1] < chart.box_lower_[1])
     skill = SwingSkill("left")
     errors = {}
@@ -251,8 +275,10 @@ def test_mirrored_queries_answer_the_right_stance(swing_chart):
     from drake_manifold.humanoid.robot.kinematics import PhaseTaskMap
 
     chart, demos = swing_chart
-    left = demos["swing"].x[10:13] + np.array([0.001, 0.0005, 0.0])
-    right = left * np.array([1.0, -1.0, 1.0])
+    left = demos["swing"].x[10:13] + np.array([0.001, 0.0005, 0.0, 0.01])
+    left[:, 3] += 0.05  # turned steps: the yaw is mirrored too
+    right = mirror_task(left, "swing")
+    assert np.all(right[:, 3] == -left[:, 3])
     phase = PhasePlan("swing", "right", np.zeros((3, 19)), right, 0.0)
     path, _, goals = _baseline_phase_path(chart, phase, right=True)
     assert goals
@@ -264,7 +290,7 @@ def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_char
 
     chart, demos = swing_chart
     sens = load_default_sensitivities(demos)["swing"]
-    fixed = phase_chart("swing", demos["swing"], sens, shape=0.1)
+    fixed = phase_chart("swing", demos["swing"], sens, shape=SHIPPED_SHAPES["swing"])
     assert fixed.epsilon_ == chart.epsilon_
     assert fixed.selection_ == [] and fixed.held_out_rmse_ is None
     assert fixed.describe()["selection"] == "fixed shape"
@@ -275,6 +301,7 @@ def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_char
             PhaseChart("swing", shape=bad)
 
 
+@pytest.mark.slow  # about 5 minutes a phase on the 1200 shipped demos
 @pytest.mark.parametrize("kind", ["swing", "weight_shift"])
 def test_the_shipped_shapes_are_the_ones_the_selection_picks(kind):
     """The shipped planner fits its charts at SHIPPED_SHAPES; the trajectory selection on
@@ -327,8 +354,9 @@ def test_chart_mode_meets_footholds_and_the_optimiser(chart_planner, stance):
     assert np.array_equal(plan.weight_shift.path[0], q0)
     assert np.array_equal(plan.weight_shift.path[-1], plan.swing.path[0])
     swing = SwingSkill(stance)
+    assert target.shape == (3,) and plan.target_foothold.shape == (3,)
     foothold = swing.task_map(plan.final_pose)
-    assert np.linalg.norm(foothold - [*target, 0.0]) < 1e-9
+    assert np.linalg.norm(foothold - [target[0], target[1], 0.0, target[2]]) < 1e-9
     skills = {"swing": swing, "weight_shift": WeightShiftSkill(stance)}
     for phase in plan.phases:
         # A few via points against the optimiser (warm-started at the plan's own pose).
@@ -361,7 +389,7 @@ def test_regenerated_sensitivities_reproduce_the_shipped_ones(tmp_path, capsys):
     index = np.array([0, 57, 213])
     few = {kind: d.subset(index) for kind, d in demos.items()}
     summary = write_sensitivities(tmp_path, few, show_progress=False)
-    assert summary["swing"]["solver_statistics"]["solves"] == 3 * 6
+    assert summary["swing"]["solver_statistics"]["solves"] == 3 * 8  # 2 d per demo
     back = load_sensitivity_folder(tmp_path, few)
     shipped = load_default_sensitivities(demos)
     for kind in back:
@@ -397,7 +425,8 @@ def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
     kinematics = chart.phase_map.kinematics
     rng = np.random.default_rng(3)
     span = chart.box_upper_ - chart.box_lower_
-    z = chart.box_lower_ + span * rng.uniform(-0.2, 1.2, (40, 3))
+    z = chart.box_lower_ + span * rng.uniform(-0.2, 1.2, (40, len(span)))
+    assert len(span) == 4
     saved = kinematics.compiled
     try:
         goals = z * chart.x_scale_ + chart.x_mean_  # the task values at z
@@ -409,3 +438,71 @@ def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
         kinematics.compiled = saved
     for a, b in zip(fast, slow, strict=True):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def test_a_grid_chart_is_evaluated_by_its_separable_sums():
+    """An interpolant on a grid of centres (trajectories at one leading point, all at the
+    same last coordinates) gives the dense product's values at goals sharing their leading
+    coordinates, one or several groups of them; centres that are no grid get no
+    separable form."""
+    from drake_manifold.humanoid.planning.phase_chart import _SeparableChart
+    from drake_manifold.learning.chart import _Interpolant
+
+    rng = np.random.default_rng(0)
+    lead, last = rng.normal(size=(7, 3)), np.linspace(-1.0, 1.0, 5)
+    centres = np.array([[*f, s] for f in lead for s in last])[rng.permutation(35)]
+    weights = rng.normal(size=(5 * 35 + 5, 3))
+    interpolant = _Interpolant(centres, weights, 0.3)
+    separable = _SeparableChart.of(interpolant)
+    z = np.column_stack([np.tile(rng.normal(size=3), (6, 1)), np.linspace(-1.2, 1.2, 6)])
+    np.testing.assert_allclose(separable(z), interpolant(z), rtol=0, atol=1e-12)
+    two = np.vstack([z, z + [0.3, 0.0, -0.2, 0.1]])
+    np.testing.assert_allclose(separable(two), interpolant(two), rtol=0, atol=1e-12)
+    assert separable(rng.normal(size=(9, 4))) is None  # more groups than MAX_GROUPS
+    moved = centres.copy()
+    moved[0, 0] += 1e-3
+    assert _SeparableChart.of(_Interpolant(moved, weights, 0.3)) is None
+
+
+def test_the_weight_shift_chart_fits_its_demos_on_their_grid():
+    """Demo task values within GRID_TOL of a grid (a weight shift's: one foothold per
+    trajectory, the same values of s) are fitted on the grid; other demos unchanged."""
+    from drake_manifold.humanoid.planning.phase_chart import GRID_TOL, _snapped_to_grid
+
+    rng = np.random.default_rng(1)
+    foothold = rng.normal(size=(4, 3))
+    s = np.linspace(0.0, 1.0, 6)
+    grid = np.array([[*f, v] for f in foothold for v in s])
+    noisy = grid + rng.uniform(-0.1, 0.1, grid.shape) * GRID_TOL
+    demos = DemoSet(rng.normal(size=(24, 19)), noisy, np.repeat(np.arange(4), 6))
+    snapped = _snapped_to_grid(demos)
+    assert np.abs(snapped.x - grid).max() < 0.2 * GRID_TOL
+    assert len(np.unique(snapped.x[:, :3], axis=0)) == 4 and len(np.unique(snapped.x[:, 3])) == 6
+    assert snapped.q is demos.q
+    swing_like = DemoSet(demos.q, rng.normal(size=(24, 4)), demos.trajectory)
+    assert _snapped_to_grid(swing_like) is swing_like
+    off = DemoSet(demos.q, grid.copy(), demos.trajectory)
+    off.x[0, 0] += 1e3 * GRID_TOL  # one pose off its trajectory's foothold
+    assert _snapped_to_grid(off) is off
+
+
+def test_the_shipped_weight_shift_chart_is_separable_and_so_is_its_planning():
+    """The shipped weight-shift chart evaluates a weight shift's via points by its separable
+    sums: the dense product's poses to its rounding floor (the flat Gaussians' weights
+    cancel), and the step planner's weight shifts on them."""
+    from drake_manifold.humanoid.shipped import shipped_phase_charts
+
+    chart = shipped_phase_charts()["weight_shift"]
+    assert chart.separable_ is not None and shipped_phase_charts()["swing"].separable_ is None
+    box_lo, box_hi = chart.x_mean_ - chart.x_scale_, chart.x_mean_ + chart.x_scale_
+    goals = np.tile(0.5 * (box_lo + box_hi), (30, 1))
+    goals[:, 3] = np.linspace(0.0, 1.0, 30)
+    z = chart.chart_coordinates(goals)
+    fast = chart.chart_poses_and_tangents(z)
+    separable, chart.separable_ = chart.separable_, None
+    try:
+        dense = chart.chart_poses_and_tangents(z)
+    finally:
+        chart.separable_ = separable
+    np.testing.assert_allclose(fast[0], dense[0], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(fast[1], dense[1], rtol=0, atol=1e-5 * np.abs(dense[1]).max())

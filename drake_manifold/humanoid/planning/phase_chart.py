@@ -25,15 +25,19 @@ for the humanoid (docs/DESIGN.md §13.3):
   :meth:`PhaseChart.chart_poses`): 5-8 mm beyond the widest stance it is 0.01-0.02 deg per
   joint off the optimiser where the interpolant's own continuation is 0.1-0.2 deg;
 - :meth:`PhaseChart.poses_and_tangents`: the poses with their tangent maps
-  ``dq/dx = T diag(1 / scale)`` ``(n, 19, 3)`` and task Jacobians, which the step
+  ``dq/dx = T diag(1 / scale)`` ``(n, 19, 4)`` and task Jacobians, which the step
   planner's chart mode (its default) needs to join the phases, and
   :meth:`PhaseChart.first_step`, the same after one unchecked chord step;
+- a chart on a grid of demos (the weight shift's: every trajectory at one foothold, all at
+  the same values of ``s``) is fitted on the exact grid and evaluates goals that share
+  their foothold (a weight shift's via points) by separable sums (:class:`_SeparableChart`,
+  about 10x faster than the dense product on the shipped demos);
 - :func:`shipped_phase_charts`: both phases' charts on the shipped demos and
   sensitivities, at the shapes the selection picks there (:data:`SHIPPED_SHAPES`).
 
 Right-stance queries are answered by mirror symmetry by the caller
-(:func:`~drake_manifold.humanoid.robot.model.mirror_pose`, goal ``y -> -y``), as for every other
-model learnt from the left-stance demos.
+(:func:`~drake_manifold.humanoid.robot.model.mirror_pose`, goal ``y -> -y`` and
+``psi -> -psi``), as for every other model learnt from the left-stance demos.
 """
 
 from __future__ import annotations
@@ -66,6 +70,9 @@ EXTENSIONS = ("taylor", "none")
 #: which the interpolant itself is as good as inside. It keeps the swing's apex (2.2 cm,
 #: 0.08 mm above the highest demo) on the interpolant.
 BOX_MARGIN = 0.1
+#: Task values of demos (task units) this close count as one grid value: the demos'
+#: task values are measured, within ~1e-11 of their goals.
+GRID_TOL = 1e-9
 #: Folds of whole demo trajectories for the shape parameter's selection.
 TRAJECTORY_FOLDS = 5
 #: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
@@ -84,7 +91,7 @@ class PhaseChart(SensitivityChart):
     generic damped Newton correction of the base class). Other keywords go to
     :class:`~drake_manifold.learning.chart.SensitivityChart`. ``fit(demos, sensitivities)`` takes a
     :class:`~drake_manifold.humanoid.skills.sensitivities.PhaseSensitivities` of the same phase
-    (checked against the demos) or a plain ``(N, 19, 3)`` array.
+    (checked against the demos) or a plain ``(N, 19, 4)`` array.
     """
 
     #: A planner, not a baseline (the step planner's chart mode is built on it): the
@@ -147,6 +154,11 @@ class PhaseChart(SensitivityChart):
         return self
 
     def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:
+        # A grid of task values (the weight shift's) within GRID_TOL is fitted as the exact
+        # grid: the chart is then separable (_SeparableChart). Its flat Gaussians cancel,
+        # so centres moved by 1e-12 after the fit would move its poses by 1e-3 rad; moved
+        # before it, its poses move by about the task change times the slope (~1e-11 rad).
+        demos = _snapped_to_grid(demos)
         # One BLAS thread: the same weights in every process, whatever its threads (a walk
         # in a campaign worker equals the same walk here; utils/threads.py).
         with one_blas_thread():
@@ -156,12 +168,13 @@ class PhaseChart(SensitivityChart):
             self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
             # Derived from chart_: refit it whenever chart_ changes.
             self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
+            self.separable_ = _SeparableChart.of(self.tangent_chart_)
             self.first_step(demos.x[:1])  # load (or compile) the kernels now
         return self
 
     def chart_poses(self, z: np.ndarray, jacobian: bool = False):
-        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` (and ``dq/dz``
-        ``(n, 19, 3)``). With ``extension="taylor"``, beyond the demos' bounding box
+        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 4)`` (and ``dq/dz``
+        ``(n, 19, 4)``). With ``extension="taylor"``, beyond the demos' bounding box
         (``box_lower_``/``box_upper_``, grown by :data:`BOX_MARGIN`) the chart's
         second-order Taylor polynomial at the nearest point ``b`` of the box, its second
         derivative along ``h = z - b`` taken from the Jacobian at the mirror point ``b - h``
@@ -179,8 +192,8 @@ class PhaseChart(SensitivityChart):
         return (q, dq_dz) if jacobian else q
 
     def chart_poses_and_tangents(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 3)`` and its tangents
-        ``(n, 19, 3)``: the Hermite interpolant of ``dq/dz`` (``tangent_chart_``, through
+        """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 4)`` and its tangents
+        ``(n, 19, 4)``: the Hermite interpolant of ``dq/dz`` (``tangent_chart_``, through
         the chart's Jacobian and second derivatives at the demos) in place of the analytic
         ``dq/dz``, both from one product. On the shipped charts the tangents are within
         6e-4 of ``dq/dz`` (relative; 1e-4 typical) on the bench's goals between the demos
@@ -201,19 +214,28 @@ class PhaseChart(SensitivityChart):
         return self._continued(z, inside, rows, at_box)
 
     def _poses_and_tangents_at(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 3)`` at ``z``: its
+        """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 4)`` at ``z``: its
         features, then one product with its weights. With the compiled kinematics
         (``phase_map.kinematics.compiled``) the features come from one compiled loop
         (:func:`_first_order_features`, the same values bit for bit, half the time: numpy
-        makes ten passes over the ``(n, 400)`` arrays), the product is numpy's."""
+        makes a dozen passes over the ``(n, 500)`` arrays), the product is numpy's. On a
+        chart whose demos form a grid in the last coordinate (the weight shift's: every
+        demo trajectory at one foothold, all at the same values of ``s``), goals sharing
+        their other coordinates (a weight shift's via points) are evaluated by
+        :class:`_SeparableChart`, the same sums in another order."""
         D = self.joint_dim
+        separable = getattr(self, "separable_", None)
+        out = None if separable is None else separable(z)
+        if out is not None:
+            return out[:, :D], out[:, D:].reshape(len(z), D, -1)
         interpolant = self.tangent_chart_
         kernel = numba_kernel(_first_order_features) if self.phase_map.kinematics.compiled else None
-        if kernel is None or z.shape[1] != 3:
+        if kernel is None:
             out = interpolant(z)
         else:
             centres = interpolant.centres
-            F = np.empty((len(z), 4 * len(centres) + 4))
+            d = centres.shape[1]
+            F = np.empty((len(z), (1 + d) * len(centres) + 1 + d))
             kernel(np.ascontiguousarray(z, dtype=float), centres, interpolant.eps2, F)
             out = F @ interpolant.value_weights
         return out[:, :D], out[:, D:].reshape(len(z), D, -1)
@@ -247,7 +269,7 @@ class PhaseChart(SensitivityChart):
         }
 
     def correct(self, goals: np.ndarray) -> ChartPoses:
-        """The chart's poses for ``goals`` ``(n, 3)`` (left stance), each moved along the
+        """The chart's poses for ``goals`` ``(n, 4)`` (left stance), each moved along the
         chart until its task value is the goal (see the module; ``"newton"``: the base
         class's correction)."""
         if self.correction == "newton":
@@ -255,14 +277,14 @@ class PhaseChart(SensitivityChart):
         return self._chord(goals)[0]
 
     def poses_and_tangents(self, goals: np.ndarray) -> tuple[ChartPoses, np.ndarray, np.ndarray]:
-        """:meth:`correct`'s poses, the chart's tangent map ``dq/dx`` ``(n, 19, 3)`` (rad per
-        task unit) at the goals and the task Jacobian ``(n, 3, 19)`` at the chart's pose
+        """:meth:`correct`'s poses, the chart's tangent map ``dq/dx`` ``(n, 19, 4)`` (rad per
+        task unit) at the goals and the task Jacobian ``(n, 4, 19)`` at the chart's pose
         before the correction (which moves it by ~1e-5 rad: ample for projecting a joint
         offset onto the tangent space, see ``_phase_model.PhaseModel.path``)."""
         return self._chord(goals)
 
     def first_step(self, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The chart's poses ``(n, 19)`` for ``goals`` ``(n, 3)`` after one chord step, its
+        """The chart's poses ``(n, 19)`` for ``goals`` ``(n, 4)`` after one chord step, its
         tangent maps and task Jacobians as :meth:`poses_and_tangents` returns them, the
         step's result not checked: one task map fewer, for callers that check the task
         values themselves (the step planner's projection, which also refuses a goal the
@@ -282,7 +304,7 @@ class PhaseChart(SensitivityChart):
 
     def _chart_and_jacobians(self, goals: np.ndarray):
         """The chart's poses and tangents (:meth:`chart_poses_and_tangents`) at ``goals``,
-        their task values and Jacobians, and ``A = J dq/dz`` ``(n, 3, 3)``:
+        their task values and Jacobians, and ``A = J dq/dz`` ``(n, 4, 4)``:
         ``d f(chart(z)) / dz``."""
         q, dq_dz = self.chart_poses_and_tangents(self.chart_coordinates(goals))
         f, J = self.phase_map.task_and_jacobian(q)
@@ -302,7 +324,7 @@ class PhaseChart(SensitivityChart):
         while steps < min(self.newton_steps, CHORD_STEPS) and active.any():
             steps += 1
             rows = np.flatnonzero(active)
-            delta = np.linalg.solve(A[rows], residual[rows][..., None])  # (m, 3, 1)
+            delta = np.linalg.solve(A[rows], residual[rows][..., None])  # (m, 4, 1)
             # Along the chart's tangent at its first pose: the steps are ~1e-5 in z, so
             # the pose leaves the chart by the curvature term only (~1e-10 rad), and no
             # second evaluation of the chart is needed.
@@ -325,70 +347,174 @@ class PhaseChart(SensitivityChart):
 
 
 def _first_order_features(z, centres, eps2, F):
-    """The first-order features ``(m, 4 n + 4)`` of a 3-D interpolant with centres
-    ``centres`` ``(n, 3)`` at ``z`` ``(m, 3)`` into ``F``: ``φ``, ``r_1 φ``, ``r_2 φ``,
-    ``r_3 φ`` (``n`` columns each, ``r = z - centre``, ``φ = exp(-eps2 |r|²)``), then
+    """The first-order features ``(m, (1 + d) n + 1 + d)`` of a ``d``-D interpolant with
+    centres ``centres`` ``(n, d)`` at ``z`` ``(m, d)`` into ``F``: ``φ``, ``r_1 φ``, ...,
+    ``r_d φ`` (``n`` columns each, ``r = z - centre``, ``φ = exp(-eps2 |r|²)``), then
     ``1, z`` (the tail), in the interpolant's own order and arithmetic (so the same
     values); compiled by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`."""
-    m = z.shape[0]
+    m, d = z.shape
     n = centres.shape[0]
+    r = np.empty(d)
     for i in range(m):
-        z0, z1, z2 = z[i, 0], z[i, 1], z[i, 2]
         for j in range(n):
-            r0 = z0 - centres[j, 0]
-            r1 = z1 - centres[j, 1]
-            r2 = z2 - centres[j, 2]
-            phi = np.exp((r0 * r0 + r1 * r1 + r2 * r2) * -eps2)
+            total = 0.0
+            for k in range(d):
+                r[k] = z[i, k] - centres[j, k]
+                total += r[k] * r[k]
+            phi = np.exp(total * -eps2)
             F[i, j] = phi
-            F[i, n + j] = r0 * phi
-            F[i, 2 * n + j] = r1 * phi
-            F[i, 3 * n + j] = r2 * phi
-        F[i, 4 * n] = 1.0
-        F[i, 4 * n + 1] = z0
-        F[i, 4 * n + 2] = z1
-        F[i, 4 * n + 3] = z2
+            for k in range(d):
+                F[i, (1 + k) * n + j] = r[k] * phi
+        F[i, (1 + d) * n] = 1.0
+        for k in range(d):
+            F[i, (1 + d) * n + 1 + k] = z[i, k]
 
 
 def _chord_step(q, dq_dz, f, J, goals, x_scale, G):
     """:meth:`PhaseChart.first_step`'s chord step in place, one goal at a time (compiled
     by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`): ``q += T A⁻¹ (x -
-    f)`` with ``T = dq_dz[i]`` ``(19, 3)`` and ``A = J[i] T`` ``(3, 3)`` (Gaussian
+    f)`` with ``T = dq_dz[i]`` ``(19, d)`` and ``A = J[i] T`` ``(d, d)`` (Gaussian
     elimination with partial pivoting; a singular ``A`` gives non-finite poses, which the
     caller's task check refuses), and ``G = T / x_scale``."""
     D = q.shape[1]
-    A = np.empty((3, 4))
-    delta = np.empty(3)
+    d = dq_dz.shape[2]
+    A = np.empty((d, d + 1))
+    delta = np.empty(d)
     for i in range(q.shape[0]):
-        for a in range(3):
-            for b in range(3):
+        for a in range(d):
+            for b in range(d):
                 total = 0.0
                 for j in range(D):
                     total += J[i, a, j] * dq_dz[i, j, b]
                 A[a, b] = total
-            A[a, 3] = goals[i, a] - f[i, a]
-        for c in range(3):
+            A[a, d] = goals[i, a] - f[i, a]
+        for c in range(d):
             pivot = c
-            for a in range(c + 1, 3):
+            for a in range(c + 1, d):
                 if abs(A[a, c]) > abs(A[pivot, c]):
                     pivot = a
             if pivot != c:
-                for b in range(4):
+                for b in range(d + 1):
                     A[c, b], A[pivot, b] = A[pivot, b], A[c, b]
-            for a in range(c + 1, 3):
+            for a in range(c + 1, d):
                 factor = A[a, c] / A[c, c]
-                for b in range(c, 4):
+                for b in range(c, d + 1):
                     A[a, b] -= factor * A[c, b]
-        for c in range(2, -1, -1):
-            total = A[c, 3]
-            for b in range(c + 1, 3):
+        for c in range(d - 1, -1, -1):
+            total = A[c, d]
+            for b in range(c + 1, d):
                 total -= A[c, b] * delta[b]
             delta[c] = total / A[c, c]
         for j in range(D):
             step = 0.0
-            for b in range(3):
+            for b in range(d):
                 step += dq_dz[i, j, b] * delta[b]
                 G[i, j, b] = dq_dz[i, j, b] / x_scale[b]
             q[i, j] += step
+
+
+class _SeparableChart:
+    """A Gaussian interpolant (``learning.chart``'s, value weights ``V``) whose centres are a
+    grid: ``T`` points ``L_t`` of the first ``d - 1`` coordinates times ``I`` values
+    ``σ_i`` of the last. At goals ``z_k = (f, s_k)`` sharing ``f`` the Gaussian factors,
+    ``φ_ti(z_k) = A_t B_ki`` with ``A_t = exp(-ε² |f - L_t|²)`` and
+    ``B_ki = exp(-ε² (s_k - σ_i)²)``, and so do its first-order features, so the product
+    ``F V`` (``(m, (1 + d) T I)`` times ``((1 + d) T I, K)``) becomes sums over ``t`` once
+    (``d T`` by ``I K``) and over ``i`` per goal (``m`` by ``I``): about 25 times fewer
+    operations on the weight shift's shipped chart (its values to rounding: ~1e-10 rad,
+    the flat Gaussians' weights cancel)."""
+
+    #: More distinct leading coordinates than this among the goals: the dense product.
+    MAX_GROUPS = 4
+
+    def __init__(self, lead, last, lead_weights, last_weights, tail, eps2):
+        self.lead, self.last = lead, last  # (T, d - 1), (I,)
+        self.lead_weights = lead_weights  # (d T, I K): the φ block, then r_1 .. r_{d-1}
+        self.last_weights = last_weights  # (T, I K): the r_d block
+        self.tail = tail  # (1 + d, K): c0, then C
+        self.eps2 = eps2
+
+    @classmethod
+    def of(cls, interpolant) -> _SeparableChart | None:
+        """The separable form of ``interpolant``, or ``None`` when its centres are no grid."""
+        centres = interpolant.centres
+        n, d = centres.shape
+        lead, t_index = np.unique(centres[:, :-1], axis=0, return_inverse=True)
+        last, i_index = np.unique(centres[:, -1], return_inverse=True)
+        t_index, i_index = t_index.ravel(), i_index.ravel()
+        T, I = len(lead), len(last)
+        slot = t_index * I + i_index
+        if d < 2 or T < 2 or T * I != n or len(np.unique(slot)) != n:
+            return None
+        V = interpolant.value_weights
+        K = V.shape[1]
+        blocks = V[: (1 + d) * n].reshape(1 + d, n, K)[:, np.argsort(slot)]
+        blocks = blocks.reshape(1 + d, T, I * K)
+        return cls(
+            lead,
+            last,
+            np.ascontiguousarray(blocks[:d].reshape(d * T, I * K)),
+            np.ascontiguousarray(blocks[d]),
+            V[(1 + d) * n :].copy(),
+            float(interpolant.eps2),
+        )
+
+    def __call__(self, z: np.ndarray) -> np.ndarray | None:
+        """The interpolant's values ``(m, K)`` at ``z`` ``(m, d)``, or ``None`` when the goals
+        have more than :attr:`MAX_GROUPS` distinct leading coordinates."""
+        head = z[:, :-1]
+        if np.all(head == head[0]):
+            return self._group(head[0], z)
+        leads, group = np.unique(head, axis=0, return_inverse=True)
+        if len(leads) > self.MAX_GROUPS:
+            return None
+        out = np.empty((len(z), self.tail.shape[1]))
+        group = group.ravel()
+        for g, lead in enumerate(leads):
+            rows = np.flatnonzero(group == g)
+            out[rows] = self._group(lead, z[rows])
+        return out
+
+    def _group(self, f: np.ndarray, z: np.ndarray) -> np.ndarray:
+        r = f[None, :] - self.lead  # (T, d - 1)
+        A = np.exp(np.einsum("tk,tk->t", r, r) * -self.eps2)
+        coefficients = np.concatenate([A, (A[:, None] * r).T.ravel()])
+        I = len(self.last)
+        P = (coefficients @ self.lead_weights).reshape(I, -1)
+        P_last = (A @ self.last_weights).reshape(I, -1)
+        rs = z[:, -1:] - self.last[None, :]  # (m, I)
+        B = np.exp(rs * rs * -self.eps2)
+        out = B @ P + (B * rs) @ P_last
+        out += self.tail[0]
+        out += z @ self.tail[1:]
+        return out
+
+
+def _snapped_to_grid(demos: DemoSet) -> DemoSet:
+    """``demos`` with task values on their grid when they form one within :data:`GRID_TOL`:
+    every trajectory at one value of the first ``d - 1`` coordinates (their mean) and the
+    last coordinate from one set of values shared by all (the means of its clusters), each
+    (trajectory, value) once. Otherwise ``demos`` itself."""
+    x = demos.x
+    ids, t_index = np.unique(demos.trajectory, return_inverse=True)
+    t_index = t_index.ravel()
+    lead = np.array([x[t_index == t, :-1].mean(axis=0) for t in range(len(ids))])
+    values = np.sort(x[:, -1])
+    starts = np.flatnonzero(np.diff(values) > GRID_TOL) + 1
+    last = np.array([c.mean() for c in np.split(values, starts)])
+    i_index = np.abs(x[:, -1, None] - last[None, :]).argmin(axis=1)
+    slots = t_index * len(last) + i_index
+    grid = np.column_stack([lead[t_index], last[i_index]])
+    if (
+        len(ids) < 2
+        or len(ids) * len(last) != len(x)
+        or len(np.unique(slots)) != len(x)
+        or np.abs(grid - x).max() > GRID_TOL
+    ):
+        return demos
+    return DemoSet(
+        demos.q, grid, demos.trajectory, demos.failures, demos.metadata, demos.solve_time_s
+    )
 
 
 def _with_mirror_points(z: np.ndarray, inside: np.ndarray, rows: np.ndarray) -> np.ndarray:
