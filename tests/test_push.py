@@ -180,7 +180,7 @@ def test_reactive_replans_stay_on_the_manifold_without_the_optimiser(planner, no
     q_measured = plan.swing.path[mid] + 0.01 * np.sin(np.arange(19))
     target = np.array([0.03, 0.085])
     swing = replan_swing(planner, q_measured, "right", target)
-    np.testing.assert_allclose(swing.task[-1], [*target, 0.0], atol=1e-7)
+    np.testing.assert_allclose(swing.task[-1], [*target, 0.0, 0.0], atol=1e-7)
     np.testing.assert_allclose(swing.task[0], swing.measured_task, atol=1e-6)
     assert np.all(swing.task[:, 2] >= -1e-7)
     assert 0.0 < swing.projection_rad < 0.05
@@ -189,7 +189,7 @@ def test_reactive_replans_stay_on_the_manifold_without_the_optimiser(planner, no
     q_ws = plan.weight_shift.path[5] + 0.005
     shift = replan_weight_shift(planner, q_ws, "right", plan.swing.path[0])
     np.testing.assert_array_equal(shift.path[-1], plan.swing.path[0])
-    assert shift.measured_task[2] == pytest.approx(plan.weight_shift.task[5, 2], abs=0.05)
+    assert shift.measured_task[3] == pytest.approx(plan.weight_shift.task[5, 3], abs=0.05)
 
 
 # --- footsteps to a goal and from files ---------------------------------------------------------

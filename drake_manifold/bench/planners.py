@@ -230,7 +230,7 @@ def bench_humanoid(quick: bool = False, seed: int = 1, progress: bool = False) -
                 margins.append(_com_margin(skill, phase.path, phase.task))
             samples["step"].add(step_time, *step, "")
             final = skills["swing", stance].task_map(plan.final_pose)
-            footholds.append(float(np.linalg.norm(final - [*target, 0.0])))
+            footholds.append(float(np.linalg.norm(final[:3] - [target[0], target[1], 0.0])))
 
             swing = geodesic.plan_step(q_start, stance, target).swing
             regression = _regression_time(regressions["swing"], swing.task, right, "swing")

@@ -50,14 +50,17 @@ from drake_manifold.humanoid.skills.programs import (
     constraint_violations,
 )
 from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities
-from drake_manifold.humanoid.skills.task_space import mirror_task
+from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M, mirror_task
 from drake_manifold.planning.manifold import OutsideSupportWarning
 from drake_manifold.skills.demos import DemoSet
+from drake_manifold.skills.skill import TaskRegion
 from drake_manifold.utils.progress import progress
 
 #: Extrapolation queries: footholds at most this far outside the learnt box (m).
 EXTRAPOLATION_BAND_M = 0.008
 _SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
+#: Metres per unit of each foothold coordinate (dx, dy, yaw), for the extrapolation band.
+_FOOTHOLD_METRES = np.array([1.0, 1.0, YAW_LENGTH_M])
 
 
 def phase_baselines(kind: str, demos: DemoSet, planner: StepPlanner, seed: int = 0) -> list:
@@ -94,8 +97,12 @@ def step_goals(
         if kind == "interp":
             start, target = box.sample(rng, 2)
         elif kind == "extrap":
-            band = box.sample_band(rng, 40, EXTRAPOLATION_BAND_M)
-            start, target = band[box.distance(band) <= EXTRAPOLATION_BAND_M][:2]
+            # The band in metres, the yaw counted by the toe's motion (as the planner's
+            # foothold checks count it).
+            scaled = TaskRegion(box.lower * _FOOTHOLD_METRES, box.upper * _FOOTHOLD_METRES)
+            band = scaled.sample_band(rng, 40, EXTRAPOLATION_BAND_M)
+            band = band[scaled.distance(band) <= EXTRAPOLATION_BAND_M] / _FOOTHOLD_METRES
+            start, target = band[:2]
         else:
             raise InputError(f"query kind must be 'interp' or 'extrap', got {kind!r}")
         out.append((stance, start, target))
@@ -217,7 +224,9 @@ def compare_humanoid(
                     "method": name,
                     "query": k,
                     **step[name],
-                    "goal_task_error": float(np.linalg.norm(foothold - [*target, 0.0])),
+                    "goal_task_error": float(
+                        np.linalg.norm(foothold - [target[0], target[1], 0.0, target[2]])
+                    ),
                 }
             )
     if not all(rows["step"][q] for q in kinds):

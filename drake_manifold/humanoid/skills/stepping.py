@@ -72,12 +72,23 @@ _RUN_KEYS = ("generator", "n_steps", "seed", "n_via", "swing_apex_m", "footholds
 _SKILLS = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}
 
 
+#: The chance that a demo foothold's coordinate is drawn on one of the box's two faces
+#: instead of inside (each face half of it): the chart's error is largest near the demos'
+#: boundary, and uniform draws leave the box's edges and corners sparse.
+FACE_FRACTION = 0.5
+
+
 def sample_footholds(n_steps: int, rng: np.random.Generator) -> np.ndarray:
     """Start and goal footholds of ``n_steps`` steps, shape ``(n_steps, 2, 3)``: ``[i, 0]`` the
     start and ``[i, 1]`` the goal ``(dx, dy, psi)`` (m, m, rad) of the right sole in the
-    left-sole frame, uniform in the swing region's footholds."""
+    left-sole frame, in the swing region's footholds box: each coordinate uniform, except
+    that with probability :data:`FACE_FRACTION` it is the box's lower or upper bound."""
     box = foothold_region(SWING_REGION_LEFT)
-    return rng.uniform(box.lower, box.upper, size=(n_steps, 2, 3))
+    shape = (n_steps, 2, 3)
+    values = rng.uniform(box.lower, box.upper, size=shape)
+    on_face = rng.uniform(size=shape) < FACE_FRACTION
+    face = np.where(rng.uniform(size=shape) < 0.5, box.lower, box.upper)
+    return np.where(on_face, face, values)
 
 
 def demo_goals(demos: DemoSet) -> np.ndarray:
