@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap, sole_yaw
+from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap, sole_yaws
 from drake_manifold.humanoid.robot.model import JOINT_NAMES, mirror_pose, nominal_pose
 from drake_manifold.humanoid.skills.programs import (
     StepPoseProgram,
@@ -171,7 +171,7 @@ def test_the_yaw_and_its_jacobian_match_drake_and_finite_differences(program, po
     kin = KHR1HVKinematics(compiled=compiled)
     for stance in ("left", "right"):
         rel = kin.relative(poses, stance)
-        yaw, dyaw = sole_yaw(rel.R, rel.Jw)
+        yaw, dyaw = sole_yaws(rel.R, rel.Jw)
         sw, J_sw = kin.task("swing", poses, stance)
         ws, J_ws = kin.task("weight_shift", poses, stance)
         np.testing.assert_allclose(sw[:, 3], yaw, rtol=0, atol=1e-15)

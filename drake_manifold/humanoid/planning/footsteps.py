@@ -34,8 +34,7 @@ from drake_manifold.humanoid.robot.model import (
     JOINT_NAMES,
     other_side,
 )
-from drake_manifold.humanoid.skills.programs import wrap_angle
-from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M
+from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M, wrap_angle
 from drake_manifold.utils.validation import is_whole_number
 
 if TYPE_CHECKING:

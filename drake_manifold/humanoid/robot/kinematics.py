@@ -18,7 +18,7 @@ the stance sole's bottom surface, x forward, y left, z up; ``O`` is the other so
 - ``com`` ``(N, 3)``: whole-body centre of mass in ``S`` (m), with ``Jc`` ``(N, 3, 19)``.
 
 The task maps of the skills follow (docs/DESIGN.md §3.1), with the other sole's yaw
-``psi = atan2(R10, R00)`` (:func:`sole_yaw`): swing ``x = (p, psi)``; weight shift
+``psi = atan2(R10, R00)`` (:func:`sole_yaws`): swing ``x = (p, psi)``; weight shift
 ``x = (p_x, p_y, psi, 1 - (c·o)/(o·o))`` with ``o = p_xy``, ``c = com_xy``.
 """
 
@@ -40,7 +40,7 @@ __all__ = [
     "RelativeKinematics",
     "default_kinematics",
     "phase_task_from",
-    "sole_yaw",
+    "sole_yaws",
     "weight_shift_task_from",
 ]
 
@@ -603,12 +603,12 @@ def compiled_kernel():
 _KINDS = ("swing", "weight_shift")
 
 
-def sole_yaw(R: np.ndarray, Jw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+def sole_yaws(R: np.ndarray, Jw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """The other sole's yaw ``psi`` ``(N,)`` (rad) in the stance-sole frame from its
     rotations ``R`` ``(N, 3, 3)``: ``atan2(R10, R00)``, the angle of its x axis' ground
     projection; with the angular Jacobians ``Jw`` ``(N, 3, 19)`` also ``dpsi/dq``
     ``(N, 19)``: ``Jw_z - R20 (Jw_x R00 + Jw_y R10) / (R00² + R10²)`` (exact, as
-    :func:`~drake_manifold.humanoid.skills.programs.sole_yaw_jacobian`)."""
+    :func:`~drake_manifold.humanoid.skills.task_space.sole_yaw_jacobian`)."""
     r00, r10, r20 = R[:, 0, 0], R[:, 1, 0], R[:, 2, 0]
     yaw = np.arctan2(r10, r00)
     if Jw is None:
@@ -623,7 +623,7 @@ def phase_task_from(
     """The task values ``(N, 4)`` and Jacobians ``(N, 4, 19)`` (or ``None``) of phase
     ``kind`` from relative kinematics (with ``Jw``, and for the weight shift ``Jc``, when
     ``jacobian``): swing ``(px, py, pz, psi)``, weight shift ``(dx, dy, psi, s)``
-    (:func:`weight_shift_task_from`), ``psi`` from :func:`sole_yaw`."""
+    (:func:`weight_shift_task_from`), ``psi`` from :func:`sole_yaws`."""
     if kind == "weight_shift":
         return weight_shift_task_from(rel, jacobian)
     if kind != "swing":
@@ -632,7 +632,7 @@ def phase_task_from(
         raise InputError("the swing task's Jacobian needs the angular Jacobian Jw")
     if rel.compiled:
         return _compiled_task(False, rel, jacobian)
-    yaw, dyaw = sole_yaw(rel.R, rel.Jw if jacobian else None)
+    yaw, dyaw = sole_yaws(rel.R, rel.Jw if jacobian else None)
     x = np.column_stack([rel.p, yaw])
     if not jacobian:
         return x, None
@@ -645,7 +645,7 @@ def weight_shift_task_from(
     """``(dx, dy, psi, s)`` ``(N, 4)`` and its Jacobian ``(N, 4, 19)`` from relative
     kinematics (with ``Jp``, ``Jw`` and ``Jc`` when ``jacobian``): ``s = 1 - (c·o)/(o·o)``,
     ``o`` the other sole's and ``c`` the CoM's ground projection, ``psi`` the other sole's
-    yaw (:func:`sole_yaw`)."""
+    yaw (:func:`sole_yaws`)."""
     if jacobian and (rel.Jc is None or rel.Jw is None):
         raise InputError("the weight shift's Jacobian needs the CoM and angular Jacobians")
     if rel.compiled:
@@ -653,7 +653,7 @@ def weight_shift_task_from(
     o, c = rel.p[:, :2], rel.com[:, :2]
     oo = np.einsum("na,na->n", o, o)
     co = np.einsum("na,na->n", c, o)
-    yaw, dyaw = sole_yaw(rel.R, rel.Jw if jacobian else None)
+    yaw, dyaw = sole_yaws(rel.R, rel.Jw if jacobian else None)
     x = np.column_stack([o, yaw, 1.0 - co / oo])
     if not jacobian:
         return x, None

@@ -16,7 +16,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context
 
 from drake_manifold.humanoid.robot.model import SOLE_LENGTH, SOLE_WIDTH, TORSO_BODY, sole_frame
-from drake_manifold.humanoid.skills.programs import wrap_angle
+from drake_manifold.humanoid.skills.task_space import wrap_angle
 from drake_manifold.humanoid.systems.diagram import WalkHandles
 
 #: A landed sole is "down" when its centre is at most this high (m).

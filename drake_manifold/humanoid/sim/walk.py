@@ -76,7 +76,7 @@ from drake_manifold.humanoid.sim.scenario import (
     check_random_pushes,
 )
 from drake_manifold.humanoid.sim.settings import SimulationSettings
-from drake_manifold.humanoid.skills.programs import sole_yaw
+from drake_manifold.humanoid.skills.task_space import sole_yaw
 from drake_manifold.humanoid.systems.diagram import (
     WalkHandles,
     WalkStart,

@@ -41,9 +41,12 @@ from drake_manifold.humanoid.skills.task_space import (
     phase_region,
     region_for,
     smoothstep,
+    sole_yaw,
+    sole_yaw_jacobian,
     step_goal_paths,
     swing_goals,
     weight_shift_goals,
+    wrap_angle,
 )
 
 if TYPE_CHECKING:
@@ -58,10 +61,7 @@ if TYPE_CHECKING:
         SwingSkill,
         WeightShiftSkill,
         constraint_violations,
-        sole_yaw,
-        sole_yaw_jacobian,
         support_polygon_margin,
-        wrap_angle,
     )
     from drake_manifold.humanoid.skills.stepping import (
         DEMOS_MANIFEST,
@@ -93,9 +93,6 @@ _LAZY = {
     "WeightShiftSkill": "drake_manifold.humanoid.skills.programs",
     "constraint_violations": "drake_manifold.humanoid.skills.programs",
     "support_polygon_margin": "drake_manifold.humanoid.skills.programs",
-    "sole_yaw": "drake_manifold.humanoid.skills.programs",
-    "sole_yaw_jacobian": "drake_manifold.humanoid.skills.programs",
-    "wrap_angle": "drake_manifold.humanoid.skills.programs",
     "DEMOS_MANIFEST": "drake_manifold.humanoid.skills.stepping",
     "check_demo_constraints": "drake_manifold.humanoid.skills.stepping",
     "check_one_run": "drake_manifold.humanoid.skills.stepping",

@@ -76,6 +76,9 @@ from drake_manifold.humanoid.skills.task_space import (
     foothold_of,
     mirror_task,
     region_for,
+    sole_yaw,
+    sole_yaw_jacobian,
+    wrap_angle,
 )
 from drake_manifold.skills.ik import DrakeIKSkill
 from drake_manifold.skills.skill import OptimalPose, TaskRegion
@@ -339,25 +342,6 @@ class StepPoseProgram:
             if self._leg_geometry[pair.id_A] != self._leg_geometry[pair.id_B]:
                 best = min(best, pair.distance)
         return float(best)
-
-
-def sole_yaw(R: np.ndarray) -> float:
-    """The yaw (rad) of a sole frame with rotation ``R`` (``(3, 3)``) in another sole's frame:
-    the angle of its x axis' ground projection, ``atan2(R[1, 0], R[0, 0])``."""
-    return float(np.arctan2(R[1, 0], R[0, 0]))
-
-
-def sole_yaw_jacobian(R: np.ndarray, Jw: np.ndarray) -> np.ndarray:
-    """``d(sole_yaw)/dq`` ``(n,)`` from the sole's rotation ``R`` and its angular-velocity
-    Jacobian ``Jw`` ``(3, n)``, both in the reference frame: with ``dR = [w]x R``,
-    ``dyaw = w_z - R[2, 0] (w_x R[0, 0] + w_y R[1, 0]) / (R[0, 0]^2 + R[1, 0]^2)``."""
-    r00, r10, r20 = R[0, 0], R[1, 0], R[2, 0]
-    return Jw[2] - r20 * (Jw[0] * r00 + Jw[1] * r10) / (r00 * r00 + r10 * r10)
-
-
-def wrap_angle(angle: float) -> float:
-    """``angle`` (rad) wrapped into ``(-pi, pi]``."""
-    return float(np.pi - np.mod(np.pi - angle, 2.0 * np.pi))
 
 
 def support_polygon_margin(points_xy: np.ndarray, c: np.ndarray) -> float:
@@ -672,8 +656,5 @@ __all__ = [
     "SwingSkill",
     "WeightShiftSkill",
     "constraint_violations",
-    "sole_yaw",
-    "sole_yaw_jacobian",
     "support_polygon_margin",
-    "wrap_angle",
 ]

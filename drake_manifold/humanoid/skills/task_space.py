@@ -53,9 +53,12 @@ __all__ = [
     "phase_region",
     "region_for",
     "smoothstep",
+    "sole_yaw",
+    "sole_yaw_jacobian",
     "step_goal_paths",
     "swing_goals",
     "weight_shift_goals",
+    "wrap_angle",
 ]
 
 #: The phases of a step, in the order they run: shift the weight onto the stance foot, then
@@ -121,6 +124,25 @@ SWING_APEX = 0.022
 MIN_CLEARANCE = 0.015
 #: The largest swing apex the planner accepts (m).
 MAX_CLEARANCE = 0.05
+
+
+def sole_yaw(R: np.ndarray) -> float:
+    """The yaw (rad) of a sole frame with rotation ``R`` (``(3, 3)``) in another sole's frame:
+    the angle of its x axis' ground projection, ``atan2(R[1, 0], R[0, 0])``."""
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def sole_yaw_jacobian(R: np.ndarray, Jw: np.ndarray) -> np.ndarray:
+    """``d(sole_yaw)/dq`` ``(n,)`` from the sole's rotation ``R`` and its angular-velocity
+    Jacobian ``Jw`` ``(3, n)``, both in the reference frame: with ``dR = [w]x R``,
+    ``dyaw = w_z - R[2, 0] (w_x R[0, 0] + w_y R[1, 0]) / (R[0, 0]^2 + R[1, 0]^2)``."""
+    r00, r10, r20 = R[0, 0], R[1, 0], R[2, 0]
+    return Jw[2] - r20 * (Jw[0] * r00 + Jw[1] * r10) / (r00 * r00 + r10 * r10)
+
+
+def wrap_angle(angle: float) -> float:
+    """``angle`` (rad) wrapped into ``(-pi, pi]``."""
+    return float(np.pi - np.mod(np.pi - angle, 2.0 * np.pi))
 
 
 def check_stance(stance: str) -> str:

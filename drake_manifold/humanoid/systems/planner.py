@@ -74,7 +74,7 @@ from drake_manifold.humanoid.robot.model import (
     set_pose,
     sole_frame,
 )
-from drake_manifold.humanoid.skills.programs import sole_yaw, wrap_angle
+from drake_manifold.humanoid.skills.task_space import sole_yaw, wrap_angle
 from drake_manifold.humanoid.systems.planner_state import PlannerState, ReplanRecord, StepRecord
 from drake_manifold.humanoid.systems.reactive_control import (
     DEFAULT_CAPTURE_MARGIN_M,
