@@ -29,9 +29,13 @@ CoM is constrained in both programs, so the cost has no CoM term (it would be co
 
 Cost weights (dimensionless cost, weights in 1/rad^2): :data:`JOINT_COST_WEIGHTS` per joint
 (legs 1, arms 2 so the arms balance only a little, head 10 so it stays straight ahead) and
-:data:`TORSO_COST_WEIGHTS` on the torso's roll, pitch, yaw relative to the stance sole
-(30, 30, 3: upright first; over the regions the torso then stays within about 3 degrees of
-upright and 5 degrees of the stance foot's heading). The nominal pose is
+:data:`TORSO_COST_WEIGHTS` on the torso's roll and pitch relative to the stance sole and on
+its yaw relative to the soles' mean heading, ``psi / 2`` in the stance-sole frame (30, 30,
+3: upright first; over the regions the torso then stays within about 3 degrees of upright
+and 5 degrees of the soles' mean heading). Measured from the mean heading, the cost is the
+same whichever sole is the stance one, so that in double support the weight shift onto one
+foot (s = 1) and the next step's weight shift away from it (s = 0) are one optimum: the
+steps of a walk meet exactly, as the phases of a step do. The nominal pose is
 :func:`~drake_manifold.humanoid.robot.model.nominal_pose`.
 
 Stance foot: the program is built for the LEFT stance. Right-stance skills use the model's
@@ -246,11 +250,14 @@ class StepPoseProgram:
         name_inequality(
             ik.AddMinimumDistanceLowerBoundConstraint(LEG_DISTANCE_MIN, 0.01), "legs_apart"
         )
-        # Cost: deviation from the nominal crouch, torso upright.
+        # Cost: deviation from the nominal crouch, torso upright and facing the soles' mean
+        # heading (its yaw target moves with the goal, set_targets).
         prog.AddQuadraticErrorCost(np.diag(self.joint_weights), self.q_nominal, q[self.q_index])
         base = plant.GetJointByName("base", self.model)
         rpy = q[base.position_start() : base.position_start() + 3]
-        prog.AddQuadraticErrorCost(np.diag(TORSO_COST_WEIGHTS), np.zeros(3), rpy)
+        self._torso_cost = prog.AddQuadraticErrorCost(
+            np.diag(TORSO_COST_WEIGHTS), np.zeros(3), rpy
+        ).evaluator()
         self._q_slots = prog.FindDecisionVariableIndices(q)
         self._com_slots = prog.FindDecisionVariableIndices(self.com_vars)
         self._num_vars = prog.num_vars()
@@ -269,6 +276,12 @@ class StepPoseProgram:
         self._other_x.set_bounds([-inf, y_lever, p[2]], [inf, y_lever, p[2]])
         self._other_y.set_bounds([-inf, -inf, p[2]], [inf, inf, p[2]])
         self._com.set_bounds(c, c)
+        # (r - r_d)^T W (r - r_d) = 1/2 r^T (2 W) r + (-2 W r_d)^T r + r_d^T W r_d.
+        weights = np.diag(TORSO_COST_WEIGHTS)
+        target = np.array([0.0, 0.0, 0.5 * yaw])
+        self._torso_cost.UpdateCoefficients(
+            2.0 * weights, -2.0 * weights @ target, float(target @ weights @ target)
+        )
 
     def program_values(self, q: np.ndarray) -> np.ndarray:
         """The decision vector for joint angles ``q`` (``(19,)``): the plant positions with
@@ -543,6 +556,7 @@ class _SteppingSkill(DrakeIKSkill):
             "nominal_pose": nominal_pose().tolist(),
             "joint_cost_weights": self.program.joint_weights.tolist(),
             "torso_cost_weights_rpy": list(TORSO_COST_WEIGHTS),
+            "torso_yaw_target": "the soles' mean heading (psi / 2 in the stance-sole frame)",
             "solver": "snopt (ipopt fallback)",
             "com_constraint": "ComPositionConstraint + bounds on its x, y variables",
             "snopt_optimality_tol": SNOPT_OPTIMALITY_TOL,
