@@ -78,6 +78,9 @@ __all__ = [
 ]
 
 
+#: Lateral spacing of the soles' centres where a walk starts (m): the middle of the learnt
+#: spacings (8-9 cm), so the first step's start foothold is not on the region's edge.
+START_STANCE_WIDTH_M = 0.085
 #: Default phase durations (s): weight shift, swing.
 DEFAULT_PHASE_DURATIONS = (1.0, 1.0)
 #: Default time holding each step's final pose after the swing (s).
@@ -104,17 +107,19 @@ class WalkStart:
     """
 
     stance: str = "left"
-    stance_xy: tuple[float, float] = (0.0, 0.04)
-    foothold: tuple[float, float] = (0.0, -0.08)
+    stance_xy: tuple[float, float] = (0.0, 0.5 * START_STANCE_WIDTH_M)
+    foothold: tuple[float, float] = (0.0, -START_STANCE_WIDTH_M)
     s: float = 0.5
 
     @classmethod
     def default(cls, stance: str = "left") -> WalkStart:
-        """Soles 8 cm apart, centred on the world's x axis; CoM in the middle."""
+        """Soles :data:`START_STANCE_WIDTH_M` apart, centred on the world's x axis, facing
+        +x; CoM in the middle."""
         sign = 1.0 if stance == "left" else -1.0
         if stance not in ("left", "right"):
             raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
-        return cls(stance, (0.0, 0.04 * sign), (0.0, -0.08 * sign), 0.5)
+        half = 0.5 * START_STANCE_WIDTH_M
+        return cls(stance, (0.0, half * sign), (0.0, -START_STANCE_WIDTH_M * sign), 0.5)
 
     @property
     def other_xy(self) -> np.ndarray:
