@@ -66,13 +66,20 @@ def test_a_three_dimensional_phase_manifold_is_refused():
 
 
 def test_demo_footholds_and_goal_paths_carry_the_yaw():
-    """Sampled footholds fill the region's (dx, dy, yaw) box; each step's swing goes from
-    the start foothold's yaw to the goal's, and its weight shift keeps the start's yaw."""
+    """Sampled footholds fill the region's (dx, dy, yaw) box, its faces included; each
+    step's swing goes from the start foothold's yaw to the goal's, and its weight shift
+    keeps the start's yaw."""
     footholds = sample_footholds(50, np.random.default_rng(1))
     box = foothold_region(SWING_REGION_LEFT)
     assert footholds.shape == (50, 2, 3)
     assert box.contains(footholds.reshape(-1, 3)).all()
     assert np.ptp(footholds[..., 2]) > 0.5 * (box.upper[2] - box.lower[2])
+    flat = footholds.reshape(-1, 3)
+    # The box's faces are covered (about half of each coordinate's draws), and no two
+    # footholds coincide (a corner is never drawn exactly).
+    on_face = np.isclose(flat, box.lower) | np.isclose(flat, box.upper)
+    assert 0.3 < on_face.mean() < 0.6 and not on_face.all(axis=1).any()
+    assert len(np.unique(flat, axis=0)) == len(flat)
     paths = step_goal_paths(footholds, 7)
     for (start, goal), swing, shift in zip(footholds, paths["swing"], paths["weight_shift"]):
         assert swing.shape == (7, 4) and shift.shape == (7, 4)

@@ -82,12 +82,17 @@ def sample_footholds(n_steps: int, rng: np.random.Generator) -> np.ndarray:
     """Start and goal footholds of ``n_steps`` steps, shape ``(n_steps, 2, 3)``: ``[i, 0]`` the
     start and ``[i, 1]`` the goal ``(dx, dy, psi)`` (m, m, rad) of the right sole in the
     left-sole frame, in the swing region's footholds box: each coordinate uniform, except
-    that with probability :data:`FACE_FRACTION` it is the box's lower or upper bound."""
+    that with probability :data:`FACE_FRACTION` it is the box's lower or upper bound. At most
+    two coordinates of a foothold lie on faces (one of three drawn there is drawn inside
+    again), so no two footholds coincide: the charts' Hermite systems need distinct demos."""
     box = foothold_region(SWING_REGION_LEFT)
     shape = (n_steps, 2, 3)
     values = rng.uniform(box.lower, box.upper, size=shape)
     on_face = rng.uniform(size=shape) < FACE_FRACTION
     face = np.where(rng.uniform(size=shape) < 0.5, box.lower, box.upper)
+    inside_again = rng.integers(0, 3, size=shape[:2])
+    corner = on_face.all(axis=-1)
+    on_face[corner, inside_again[corner]] = False
     return np.where(on_face, face, values)
 
 
