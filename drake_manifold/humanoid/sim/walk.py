@@ -56,7 +56,7 @@ from drake_manifold.humanoid.planning.footsteps import (
     load_footsteps,
     random_footsteps,
 )
-from drake_manifold.humanoid.robot.model import SOLE_LENGTH, SOLE_WIDTH, sole_frame
+from drake_manifold.humanoid.robot.model import sole_frame
 from drake_manifold.humanoid.sim._walk_summary import (
     disturbance_summary,
     goal_summary,
@@ -96,7 +96,7 @@ from drake_manifold.io.files import write_atomic_bytes, write_json
 from drake_manifold.io.provenance import machine_load
 from drake_manifold.utils.progress import progress as progress_bar
 from drake_manifold.utils.threads import one_blas_thread
-from drake_manifold.visualization.meshcat import FOOT_RGBA, draw_footprints, page_meshcat
+from drake_manifold.visualization.meshcat import page_meshcat
 
 if TYPE_CHECKING:
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
@@ -229,10 +229,6 @@ def _simulate_and_summarise(
     viewer, realtime_rate = _open_viewer(meshcat, scenario)
     sim = scenario.simulation()
     diagram, handles = walk_diagram(scenario, planner, start, footsteps, pushes, viewer)
-    if viewer is not None:  # the target footprints, turned to their footsteps' headings
-        draw_footprints(viewer, "/walk/targets", [(*f.target, heading_of(f)) for f in footsteps],
-                        (SOLE_LENGTH, SOLE_WIDTH), [FOOT_RGBA[f.swing] for f in footsteps],
-                        [f"{k:03d}_{f.swing}" for k, f in enumerate(footsteps)])  # fmt: skip
     live = meshcat is True or isinstance(meshcat, Meshcat)
     recording = handles.visualizer is not None and (scenario.html is not None or meshcat is True)
     if recording:

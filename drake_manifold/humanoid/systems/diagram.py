@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.geometry import (
-    Box,
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
@@ -38,7 +37,7 @@ from pydrake.geometry import (
     Role,
     SceneGraph,
 )
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -436,21 +435,21 @@ def AddWalkVisualizer(
 # Drawing
 # --------------------------------------------------------------------------------------
 
-_FOOT_COLOURS = {"left": Rgba(0.15, 0.45, 0.95, 0.55), "right": Rgba(0.95, 0.35, 0.15, 0.55)}
-
 
 def draw_targets(meshcat: Meshcat, footsteps: Sequence[Footstep], path: str = "/walk") -> None:
     """Draw each footstep's target sole outline (a thin box, 1 mm above the ground, turned
     to the footstep's heading; blue for the left foot, orange for the right) under
-    ``{path}/targets``."""
-    meshcat.Delete(f"{path}/targets")
-    for k, step in enumerate(footsteps):
-        name = f"{path}/targets/{k:03d}_{step.swing}"
-        meshcat.SetObject(name, Box(SOLE_LENGTH, SOLE_WIDTH, 0.001), _FOOT_COLOURS[step.swing])
-        X = RigidTransform(
-            RotationMatrix.MakeZRotation(step.heading), [step.target[0], step.target[1], 0.0005]
-        )
-        meshcat.SetTransform(name, X)
+    ``{path}/targets`` (:func:`~drake_manifold.visualization.meshcat.draw_footprints`)."""
+    from drake_manifold.visualization.meshcat import FOOT_RGBA, draw_footprints
+
+    draw_footprints(
+        meshcat,
+        f"{path}/targets",
+        [(*step.target, step.heading) for step in footsteps],
+        (SOLE_LENGTH, SOLE_WIDTH),
+        [FOOT_RGBA[step.swing] for step in footsteps],
+        [f"{k:03d}_{step.swing}" for k, step in enumerate(footsteps)],
+    )
 
 
 def aim_camera(meshcat: Meshcat, footsteps: Sequence[Footstep], start: WalkStart) -> None:
