@@ -7,29 +7,45 @@ Every module that needs shipped data reads it here; nothing here plans or simula
 
 from __future__ import annotations
 
+import hashlib
 import os
 import uuid
+import warnings
 from functools import cache
 from importlib import resources
 from pathlib import Path
 
-from drake_manifold.errors import DataFileError
+import numpy as np
+
+from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.humanoid.planning.phase_chart import SHIPPED_SHAPES, PhaseChart, phase_chart
 from drake_manifold.humanoid.skills.sensitivities import (
     PhaseSensitivities,
+    demos_fingerprint,
     load_sensitivities,
     phase_sensitivities,
 )
 from drake_manifold.humanoid.skills.task_space import PHASES
+from drake_manifold.io.cache import (
+    CacheWarning,
+    cache_key,
+    platform_fingerprint,
+    read_cached,
+    write_cached,
+)
 from drake_manifold.io.files import verify_file_set, write_file_set
 from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.demos import DemoSet
 
 __all__ = [
+    "CHART_CACHE_FILES",
+    "CHART_CACHE_KIND",
+    "CHART_CACHE_VERSION",
     "DEFAULT_DEMO_FILES",
     "DEFAULT_MODEL_FILES",
     "DEFAULT_SENSITIVITY_FILES",
     "SENSITIVITIES_MANIFEST",
+    "chart_cache_key",
     "load_default_demos",
     "load_default_manifolds",
     "load_default_sensitivities",
@@ -55,6 +71,12 @@ DEFAULT_SENSITIVITY_FILES = {
 }
 #: The manifest :func:`write_sensitivities` writes last into its folder.
 SENSITIVITIES_MANIFEST = "sensitivities_manifest.json"
+#: The cache entries of :func:`shipped_phase_charts`, one per phase, in the user's cache
+#: folder (:func:`~drake_manifold.io.cache.cache_folder`).
+CHART_CACHE_FILES = {kind: f"khr1hv_{kind}_phase_chart.npz" for kind in PHASES}
+#: The kind and format version of a cached phase chart (:meth:`PhaseChart.fitted_arrays`).
+CHART_CACHE_KIND = "phase_chart_cache"
+CHART_CACHE_VERSION = 1
 
 
 def load_default_demos() -> dict[str, DemoSet]:
@@ -95,13 +117,71 @@ def load_default_sensitivities(
 @cache
 def shipped_phase_charts() -> dict[str, PhaseChart]:
     """The charts of both phases on the shipped demos and sensitivities, at
-    :data:`SHIPPED_SHAPES` (fitted once per process; read-only once fitted, so shared)."""
+    :data:`SHIPPED_SHAPES` (read-only once made, so shared within a process).
+
+    Each is read from the user's cache (:data:`CHART_CACHE_FILES` in
+    :func:`~drake_manifold.io.cache.cache_folder`; ``DRAKE_MANIFOLD_CACHE=off`` disables
+    it) when an entry there was stored under the same key (:func:`chart_cache_key`), else
+    fitted (about 10 s a phase) and stored: a loaded chart gives the fitted chart's poses
+    bit for bit. A damaged entry is refitted and overwritten, an unwritable folder leaves
+    the charts in memory (one :class:`~drake_manifold.io.cache.CacheWarning` each)."""
     demos = load_default_demos()
     sensitivities = load_default_sensitivities(demos)
-    return {
-        kind: phase_chart(kind, demos[kind], sensitivities[kind], shape=SHIPPED_SHAPES[kind])
-        for kind in PHASES
-    }
+    charts, store = {}, True
+    for kind in PHASES:
+        key = chart_cache_key(kind, demos[kind], sensitivities[kind])
+        charts[kind] = _cached_chart(kind, key)
+        if charts[kind] is None:
+            charts[kind] = phase_chart(
+                kind, demos[kind], sensitivities[kind], shape=SHIPPED_SHAPES[kind]
+            )
+            # One warning for an unwritable folder, not one per phase.
+            store = store and _store_chart(kind, key, charts[kind])
+    return charts
+
+
+def chart_cache_key(kind: str, demos: DemoSet, sensitivities: PhaseSensitivities) -> str:
+    """The key a cached shipped chart of phase ``kind`` is stored under: the SHA-256 of
+    what its fit depends on, the demos' and sensitivities' contents (SHA-256 each), the
+    shape parameter, the chart's settings (:meth:`PhaseChart.settings`), the cache's format
+    version and the platform (:func:`~drake_manifold.io.cache.platform_fingerprint`:
+    package, numpy and scipy versions, CPU)."""
+    G = np.ascontiguousarray(sensitivities.G, dtype=np.float64)
+    settings = PhaseChart(kind, shape=SHIPPED_SHAPES[kind], random_state=0).settings()
+    return cache_key(
+        {
+            "demos_sha256": demos_fingerprint(demos),
+            "sensitivities_sha256": hashlib.sha256(G.tobytes()).hexdigest(),
+            "sensitivities_shape": list(G.shape),
+            "shape": SHIPPED_SHAPES[kind],
+            "settings": settings,
+            "format_version": CHART_CACHE_VERSION,
+            "platform": platform_fingerprint(),
+        }
+    )
+
+
+def _cached_chart(kind: str, key: str) -> PhaseChart | None:
+    """The cached chart of ``kind`` stored under ``key``, or ``None`` (none, stale or
+    damaged: then one warning)."""
+    entry = read_cached(CHART_CACHE_FILES[kind], CHART_CACHE_KIND, CHART_CACHE_VERSION, key)
+    if entry is None:
+        return None
+    arrays, meta = entry
+    try:
+        return PhaseChart.from_fitted(arrays, meta, source=CHART_CACHE_FILES[kind])
+    except InputError as exc:
+        warnings.warn(
+            CacheWarning(f"ignoring a cached phase chart: {exc}; fitting it again"), stacklevel=3
+        )
+        return None
+
+
+def _store_chart(kind: str, key: str, chart: PhaseChart) -> bool:
+    """Store ``chart`` under ``key``; whether the cache took it (or is off)."""
+    arrays, meta = chart.fitted_arrays()
+    name = CHART_CACHE_FILES[kind]
+    return write_cached(name, CHART_CACHE_KIND, CHART_CACHE_VERSION, key, arrays, meta) is not None
 
 
 def write_sensitivities(

@@ -42,6 +42,8 @@ Right-stance queries are answered by mirror symmetry by the caller
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -49,7 +51,13 @@ from drake_manifold.errors import InputError, as_array
 from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap, numba_kernel
 from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities
 from drake_manifold.humanoid.skills.task_space import PHASES
-from drake_manifold.learning.chart import ChartPoses, SensitivityChart, held_out_rmse
+from drake_manifold.learning.chart import (
+    ChartPoses,
+    SensitivityChart,
+    chart_from_arrays,
+    chart_to_arrays,
+    held_out_rmse,
+)
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.utils.threads import one_blas_thread
 
@@ -171,6 +179,95 @@ class PhaseChart(SensitivityChart):
             self.separable_ = _SeparableChart.of(self.tangent_chart_)
             self.first_step(demos.x[:1])  # load (or compile) the kernels now
         return self
+
+    def settings(self) -> dict:
+        """What this chart's fit depends on besides its demos and sensitivities (JSON-ready):
+        its constructor's settings (the kinematics aside: the fit does not use them) and
+        this module's constants that enter the fit (:data:`BOX_MARGIN`, :data:`GRID_TOL`,
+        :data:`TRAJECTORY_FOLDS`). A cache of fitted charts keys on it."""
+        base = inspect.signature(SensitivityChart.__init__).parameters
+        own = {name: getattr(self, name) for name in base if name not in ("self", "task_map")}
+        own["epsilon_grid"] = list(own["epsilon_grid"])
+        return {
+            "class": type(self).__name__,
+            "kind": self.kind,
+            "correction": self.correction,
+            "extension": self.extension,
+            **own,
+            "box_margin": BOX_MARGIN,
+            "grid_tol": GRID_TOL,
+            "trajectory_folds": TRAJECTORY_FOLDS,
+        }
+
+    def fitted_arrays(self) -> tuple[dict[str, np.ndarray], dict]:
+        """The fitted chart as ``(arrays, meta)`` for :meth:`from_fitted`: the base chart's
+        (:func:`~drake_manifold.learning.chart.chart_to_arrays`: centres ``(n, 4)``, value
+        weights ``(5 n + 5, 19)``, task scaling) plus the tangent interpolant's weights
+        ``(5 n + 5, 95)``, the grown box ``(4,)`` twice (chart coordinates); the meta
+        JSON-ready (:meth:`settings`, shape parameter, selection tables). Everything else a
+        fit sets is derived from these (the separable evaluator) or is settings."""
+        if not hasattr(self, "tangent_chart_"):
+            raise InputError("PhaseChart is not fitted: call fit(demos, sensitivities)")
+        arrays, meta = chart_to_arrays(self)
+        arrays = {
+            **arrays,
+            "tangent_weights": self.tangent_chart_.value_weights,
+            "box_lower": self.box_lower_,
+            "box_upper": self.box_upper_,
+        }
+        meta = {
+            **meta,
+            "phase_chart": self.settings(),
+            "trajectory_selection": self.trajectory_selection_,
+        }
+        return arrays, meta
+
+    @classmethod
+    def from_fitted(
+        cls,
+        arrays: dict[str, np.ndarray],
+        meta: dict,
+        kinematics: KHR1HVKinematics | None = None,
+        source: str = "phase chart",
+    ) -> PhaseChart:
+        """The chart that :meth:`fitted_arrays` stored, with ``kinematics`` (default: the
+        packaged model's): its poses, tangents and corrections are those of the chart that
+        was stored, bit for bit. Raises :class:`InputError` naming ``source`` when an entry
+        is missing or the shapes disagree."""
+        try:
+            own = dict(meta["phase_chart"])
+            weights = np.array(arrays["value_weights"], dtype=float, order="C")
+            tangents = np.array(arrays["tangent_weights"], dtype=float, order="C")
+            lower = np.array(arrays["box_lower"], dtype=float)
+            upper = np.array(arrays["box_upper"], dtype=float)
+            if own.get("class") != cls.__name__:
+                raise ValueError(f"a {own.get('class')!r}, not a {cls.__name__}")
+            base = chart_from_arrays(arrays, meta, None, source)
+            D, d = weights.shape[1], base.task_dim_
+            if tangents.shape != (len(weights), D * (1 + d)) or not np.array_equal(
+                tangents[:, :D], weights
+            ):
+                raise ValueError(f"tangent weights {tangents.shape} do not match the chart's")
+            if lower.shape != (d,) or upper.shape != (d,) or not np.all(lower <= upper):
+                raise ValueError(f"the box is not two ordered {d}-vectors")
+            chart = cls(
+                own["kind"],
+                kinematics,
+                own["correction"],
+                own["extension"],
+                **{k: v for k, v in meta["settings"].items()},
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{source}: not a stored phase chart ({exc})") from exc
+        # The base chart's fitted state (attributes ending in "_"), then this class's.
+        vars(chart).update({k: v for k, v in vars(base).items() if k.endswith("_")})
+        chart.trajectory_selection_ = list(meta.get("trajectory_selection") or [])
+        chart.box_lower_, chart.box_upper_ = lower, upper
+        centres = chart.chart_.centres
+        chart.tangent_chart_ = type(chart.chart_)(centres, tangents, chart.chart_.eps2)
+        chart.separable_ = _SeparableChart.of(chart.tangent_chart_)
+        chart.first_step(chart.x_mean_[None])  # load (or compile) the kernels now, as fit does
+        return chart
 
     def chart_poses(self, z: np.ndarray, jacobian: bool = False):
         """The chart's poses ``(n, 19)`` at chart coordinates ``z`` ``(n, 4)`` (and ``dq/dz``
