@@ -203,7 +203,7 @@ def test_the_cache_can_be_turned_off_and_defaults_to_the_user_cache(
     small_shipped, tmp_path, monkeypatch
 ):
     charts_of, folder, fits = small_shipped
-    monkeypatch.setenv(CACHE_ENV, "off")
+    monkeypatch.setenv(CACHE_ENV, "OFF")
     assert cache_folder() is None
     charts_of()
     charts_of()

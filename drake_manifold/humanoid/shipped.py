@@ -1,6 +1,7 @@
 """What the package ships for the KHR-1HV, and the loaders for it: the demo sets, the learnt
 manifolds, the optimiser's sensitivities at the demos and the phase charts fitted on them
-(package ``drake_manifold.data``, left stance; right-stance steps use the mirror).
+(package ``drake_manifold.data``, left stance; right-stance steps use the mirror). The
+fitted charts are kept in the user's cache folder (:mod:`drake_manifold.io.cache`).
 
 Every module that needs shipped data reads it here; nothing here plans or simulates.
 """

@@ -36,10 +36,8 @@ __all__ = [
     "write_cached",
 ]
 
-#: The environment variable naming the cache folder; ``off`` disables the cache.
+#: The environment variable naming the cache folder; ``off`` (any case) disables the cache.
 CACHE_ENV = "DRAKE_MANIFOLD_CACHE"
-#: Values of :data:`CACHE_ENV` that disable the cache (case-insensitive).
-_OFF = ("off", "0", "false", "no", "none")
 #: The largest format version read: every version is read, so that an entry of another
 #: version (another install sharing the folder) counts as stale, not as unreadable.
 _ANY_VERSION = 2**31 - 1
@@ -55,7 +53,7 @@ class CacheWarning(UserWarning):
 def cache_folder() -> Path | None:
     """The cache folder (see the module), or ``None`` when ``DRAKE_MANIFOLD_CACHE=off``."""
     value = os.environ.get(CACHE_ENV, "").strip()
-    if value.lower() in _OFF:
+    if value.lower() == "off":
         return None
     if value:
         return Path(value).expanduser()

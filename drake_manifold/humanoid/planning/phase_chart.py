@@ -255,7 +255,7 @@ class PhaseChart(SensitivityChart):
                 kinematics,
                 own["correction"],
                 own["extension"],
-                **{k: v for k, v in meta["settings"].items()},
+                **meta["settings"],
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{source}: not a stored phase chart ({exc})") from exc
