@@ -264,8 +264,8 @@ class StepPoseProgram:
 
     def set_targets(self, p_other: np.ndarray, yaw: float, com_xy: np.ndarray) -> None:
         """Move the goal bounds: the other sole at ``p_other`` (``(3,)``, m, stance-sole
-XX
-        90 degrees), the CoM ground projection at ``com_xy`` (``(2,)``, m)."""
+        frame), level and turned by ``yaw`` (rad, about the stance sole's z axis, within
+        90 degrees of 0), the CoM ground projection at ``com_xy`` (``(2,)``, m)."""
         p = np.asarray(p_other, dtype=float)
         c = np.asarray(com_xy, dtype=float)
         inf = np.inf
