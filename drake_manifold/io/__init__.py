@@ -1,8 +1,10 @@
 """Files and resources: strict atomic file sets (``files``), the shipped robot models
-(``resources``), a user's URDF or SDFormat robot (``robot_files``) and the provenance a
-report carries (``provenance``: versions, machine load).
+(``resources``), a user's URDF or SDFormat robot (``robot_files``), the provenance a
+report carries (``provenance``: versions, machine load) and the per-user cache of fitted
+models (``cache``).
 """
 
+from drake_manifold.io.cache import CACHE_ENV, CacheWarning, cache_folder
 from drake_manifold.io.files import (
     FILE_SET_KIND,
     FILE_SET_VERSION,
@@ -41,6 +43,8 @@ from drake_manifold.io.robot_files import (
 )
 
 __all__ = [
+    "CACHE_ENV",
+    "CacheWarning",
     "ConfigureParser",
     "FILE_SET_KIND",
     "FILE_SET_VERSION",
@@ -50,6 +54,7 @@ __all__ = [
     "RobotFile",
     "RobotFileWarning",
     "add_robot_file",
+    "cache_folder",
     "default_mesh_cache",
     "dumps_strict",
     "format_machine_load",
