@@ -85,8 +85,8 @@ GRID_TOL = 1e-9
 TRAJECTORY_FOLDS = 5
 #: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
 #: demos and sensitivities (seed 0; a test re-runs the selection and compares), so that the
-#: shipped planner fits its charts without re-running it: ~0.5 s a phase (with its tangents)
-#: instead of ~5 s.
+#: shipped planner fits its charts without re-running it (one fit a phase, with its tangents,
+#: instead of 30; the fitted charts are then cached, docs/DESIGN.md §13.3).
 SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.05}
 
 
