@@ -87,7 +87,7 @@ TRAJECTORY_FOLDS = 5
 #: demos and sensitivities (seed 0; a test re-runs the selection and compares), so that the
 #: shipped planner fits its charts without re-running it (one fit a phase, with its tangents,
 #: instead of 30; the fitted charts are then cached, docs/DESIGN.md §13.3).
-SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.05}
+SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.03}
 
 
 class PhaseChart(SensitivityChart):

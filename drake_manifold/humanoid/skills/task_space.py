@@ -112,7 +112,7 @@ REACH_S = (-0.5, 1.5)
 # --- the shipped demos ---------------------------------------------------------------------
 #: Random steps of the shipped demos (and the default of every demo generator): at d = 4
 #: over the region above, the count the planner's accuracy needs (docs/DESIGN.md §4.6).
-DEMO_STEPS = 100
+DEMO_STEPS = 120
 #: Via points per phase of the shipped demos.
 DEMO_VIA_POINTS = 12
 
