@@ -1,7 +1,7 @@
 """A KHR-1HV walk pushed on the torso, with reactive re-planning on.
 
 The walk's forward footsteps are random (``--seed``); a push of ``--push-force`` newtons
-forward acts for 0.1 s in the first step's swing. The planner system re-plans within the
+forward acts for 0.1 s in the first step's weight shift. The planner system re-plans within the
 step, on the learnt manifolds only, whenever the measured joints leave the plan or the
 capture point leaves the support. The summary (fall, foothold errors, tilt, every push and
 re-plan) is printed; a self-contained Meshcat recording (the push drawn as a red arrow)
@@ -32,8 +32,8 @@ def main() -> None:
     scenario = WalkScenario(
         steps=2 if args.quick else args.steps,
         seed=args.seed,
-        min_step=DEFAULT_MIN_STEP_M,  # forward steps of 2.2-2.7 cm, as `drake-manifold walk`
-        pushes=[Push(time_s=1.75, force=(args.push_force, 0.0, 0.0), duration_s=0.1)],
+        min_step=DEFAULT_MIN_STEP_M,  # forward steps of 2.2-4.7 cm, as `drake-manifold walk`
+        pushes=[Push(time_s=0.6, force=(args.push_force, 0.0, 0.0), duration_s=0.1)],
         reactive=True,
         html=args.out / "walk_push.html",
         json_path=args.out / "walk_push.json",

@@ -25,6 +25,7 @@ from drake_manifold.humanoid.experiment.capturability import (
 )
 from drake_manifold.humanoid.experiment.push_bench import walk_timing
 from drake_manifold.humanoid.robot.model import SOLE_SUPPORT_HALF_EXTENTS
+from drake_manifold.humanoid.systems.diagram import WalkStart
 from drake_manifold.humanoid.systems.disturbances import Push
 
 H = np.asarray(SOLE_SUPPORT_HALF_EXTENTS)
@@ -195,7 +196,7 @@ def test_a_measured_forward_push_moves_the_capture_point_forward(planner):
     pushed = measure_push(Push(1.75, (6.0, 0.0, 0.0), 0.1), 0, planner)
     assert quiet.stance == pushed.stance == "left" and not pushed.fell
     assert 1.85 <= pushed.time_s <= 1.85 + 0.02  # the first sample after the push
-    np.testing.assert_allclose(pushed.other_sole, [0.0, -0.08])
+    np.testing.assert_allclose(pushed.other_sole, WalkStart.default("left").foothold)
     box = planner.footholds_range("left")
     assert box.lower[1] <= pushed.planned[1] <= box.upper[1]
     assert 6.0 < pushed.omega < 9.0 and 0.1 < pushed.com[2] < 0.2

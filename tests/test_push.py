@@ -249,12 +249,20 @@ def test_footstep_files_with_bad_rows_are_refused_naming_the_row(planner, tmp_pa
     assert load_footsteps(js)[0] == steps[:2]
 
 
+#: The phase durations and dwell the push times below were chosen for (1 s phases; the
+#: default walk is faster).
+FORMER_TIMING = {"phase_durations": [1.0, 1.0], "dwell_duration": 0.2}
+
+
 # --- walks with pushes ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def pushed_walks(planner):
     """One step (seed 7) pushed sideways at mid swing: 0.3 N s outwards is recovered,
-    1.5 N s towards the swing foot falls."""
-    fields = dict(steps=1, seed=7, final_hold=0.6, reactive=True)
+    1.5 N s towards the swing foot falls (at the former 1 s phases and 0.2 s dwell, which
+    these push times were chosen for)."""
+    fields = dict(
+        steps=1, seed=7, final_hold=0.6, reactive=True, **FORMER_TIMING
+    )
     soft = WalkScenario(pushes=[Push(1.8, (0.0, 3.0, 0.0))], **fields)
     hard = WalkScenario(pushes=[Push(1.75, (0.0, -15.0, 0.0))], **fields)
     return (
@@ -295,7 +303,9 @@ def test_an_inward_push_in_early_swing_lands_as_planned(planner):
     the edge of what the robot survives, and there the outcome depends on the contact's
     discretisation (the 10 ms default falls, 4 ms and 1 ms do not; docs/DESIGN.md §11.2)."""
     push = Push(1.45, (0.0, -7.5, 0.0))
-    scenario = WalkScenario(steps=2, seed=0, pushes=[push], reactive=True, sim="legacy")
+    scenario = WalkScenario(
+        steps=2, seed=0, pushes=[push], reactive=True, sim="legacy", **FORMER_TIMING
+    )
     walk = run_walk(scenario, planner=planner, progress=False)
     assert walk["fell"] is False and walk["error"] is None
     assert walk["max_torso_tilt_deg"] > 10.0  # a real push

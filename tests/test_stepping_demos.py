@@ -30,7 +30,7 @@ def test_sets_hold_every_pose_and_statistics(demos):
     assert set(demos) == {"swing", "weight_shift"}
     for kind, demo in demos.items():
         assert isinstance(demo, DemoSet)
-        assert demo.q.shape == (2 * 8, 19) and demo.x.shape == (16, 3)
+        assert demo.q.shape == (2 * 8, 19) and demo.x.shape == (16, 4)
         np.testing.assert_array_equal(demo.trajectory, np.repeat([0, 1], 8))
         assert demo.failures == []
         stats = demo.metadata["solver_statistics"]
@@ -59,7 +59,7 @@ def test_swing_clearance_and_phase_continuity(demos):
         q_sw = swing.q[swing.trajectory == step]
         # Lift-off: the weight shift's last pose is the swing's first (to 1e-3 rad).
         assert np.max(np.abs(q_ws[-1] - q_sw[0])) < 1e-3
-        np.testing.assert_allclose(shift.x[shift.trajectory == step][[0, -1], 2], [0, 1], atol=1e-6)
+        np.testing.assert_allclose(shift.x[shift.trajectory == step][[0, -1], 3], [0, 1], atol=1e-6)
     assert swing.metadata["phase_continuity_rad"] < 1e-5
 
 
