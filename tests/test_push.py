@@ -257,14 +257,14 @@ FORMER_TIMING = {"phase_durations": [1.0, 1.0], "dwell_duration": 0.2}
 # --- walks with pushes ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def pushed_walks(planner):
-    """One step (seed 7) pushed sideways at mid swing: 0.3 N s outwards is recovered,
-    1.5 N s towards the swing foot falls (at the former 1 s phases and 0.2 s dwell, which
-    these push times were chosen for)."""
+    """One step (seed 7) pushed at mid swing: 0.3 N s sideways outwards is recovered, 2 N s
+    forward falls (at the former 1 s phases and 0.2 s dwell, which these push times were
+    chosen for)."""
     fields = dict(
         steps=1, seed=7, final_hold=0.6, reactive=True, **FORMER_TIMING
     )
     soft = WalkScenario(pushes=[Push(1.8, (0.0, 3.0, 0.0))], **fields)
-    hard = WalkScenario(pushes=[Push(1.75, (0.0, -15.0, 0.0))], **fields)
+    hard = WalkScenario(pushes=[Push(1.75, (20.0, 0.0, 0.0))], **fields)
     return (
         run_walk(soft, planner=planner, progress=False),
         run_walk(hard, planner=planner, progress=False),
