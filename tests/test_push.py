@@ -287,6 +287,16 @@ def test_a_hard_push_falls_and_is_reported(pushed_walks):
     assert replan["planning_time_s"] > 0 and replan["capture_point_m"] is not None
 
 
+def test_a_reactive_walk_without_pushes_walks_as_the_per_step_one(planner):
+    """A reactive walk with no push triggers no re-plan and stands, as the per-step walk
+    does (seed 1, 2 steps: the shipped phases track to within about 0.031 rad at lift-off,
+    so a threshold below that re-planned the quiet walk and it fell by torso tilt)."""
+    reactive = run_walk(WalkScenario(steps=2, seed=1, reactive=True), planner=planner,
+                        progress=False)  # fmt: skip
+    assert reactive["fell"] is False and reactive["error"] is None
+    assert reactive["replan_count"] == 0
+
+
 def test_an_inward_push_in_early_swing_lands_as_planned(planner):
     """Toward the swing foot the planned touch-down's double support holds the capture
     point, so the reactive planner keeps the foothold and the timing. Before that rule it

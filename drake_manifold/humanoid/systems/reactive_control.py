@@ -63,8 +63,10 @@ __all__ = [
 _N = len(JOINT_NAMES)
 
 #: Joint deviation from the plan (rad, any joint) that triggers a reactive re-plan: above
-#: the tracking error of a walk without pushes (see docs/DESIGN.md §6.6).
-DEFAULT_DEVIATION_THRESHOLD_RAD = 0.02
+#: the tracking error of a walk without pushes, which on the shipped 0.55 s / 0.4 s phases
+#: peaks at 0.031 rad (a knee just after lift-off; 20-step walks of seeds 0-4), so a quiet
+#: walk re-plans nothing (see docs/DESIGN.md §6.6).
+DEFAULT_DEVIATION_THRESHOLD_RAD = 0.05
 #: Capture-point distance outside the support (m) that triggers a new foothold (negative:
 #: inside the support's edges; a walk without pushes keeps it within 3 mm of the stance
 #: sole's centre line in the swing). Measured with -0.01 m: no gain on the pushes tried.
