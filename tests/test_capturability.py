@@ -265,3 +265,47 @@ def test_the_swing_skill_reaches_beyond_the_learnt_range():
         touchdown_reach(resolution=0.0)
     with pytest.raises(InputError, match="yaw_resolution"):
         touchdown_reach(yaw_resolution=2.0)
+
+
+def test_the_capture_limits_follow_the_measured_pushes_not_a_line(monkeypatch):
+    """The stance foot resists a small push, so the capture point hardly moves below
+    0.5 N s and then runs 10 cm per N s toward the swing side; above 1.2 N s the walk falls
+    during the push. The limit is the largest measured push whose capture point one learnt
+    step holds, not the line through the small probe (which would reach 3 N s), and a push
+    the walk falls under is never inside it."""
+    from drake_manifold.errors import DrakeManifoldError
+    from drake_manifold.humanoid.experiment import capturability
+
+    def cp_of(j):
+        return np.array([0.0, -0.1 * max(j - 0.5, 0.0) - 0.001 * j])
+
+    measured = []
+
+    def stand_in(push, seed, planner, steps=2, push_step=0, **kwargs):
+        j = push.impulse
+        measured.append(j)
+        if j > 1.2:
+            raise DrakeManifoldError("the walk's log ends before the push's end")
+        return _measurement(cp_of(j), planned=(0.0, -0.085), other=(0.0, -0.085))
+
+    class Planner:
+        def footholds_range(self, stance):
+            from types import SimpleNamespace
+
+            return SimpleNamespace(lower=[-0.05, -0.09, -0.2], upper=[0.05, -0.08, 0.2])
+
+    monkeypatch.setattr(capturability, "measure_push", stand_in)
+    result = capturability.push_capture_limits(
+        ["mid_swing"], ["-y"], planner=Planner(), resolution_ns=0.01, progress=False
+    )
+    (cell,) = result["cells"]
+    # By hand: above 0.5 N s the capture point is the line from cp_of(0.5).
+    learnt = (np.array([-0.05, -0.09, -0.2]), np.array([0.05, -0.08, 0.2]))
+    base, later = (_measurement(cp_of(j), other=(0.0, -0.085)) for j in (0.5, 1.5))
+    expected = 0.5 + capture_limit(base, later, 1.0, "swing", cell["delay_s"], learnt,
+                                   resolution_ns=0.001)  # fmt: skip
+    limit = cell["limit_ns"]
+    assert 0.5 < limit < 1.2 and not cell["capped"]
+    assert expected - 0.01 - 1e-9 <= limit <= expected + 1e-9
+    assert any(abs(m["impulse_ns"] - limit) < 1e-9 for m in cell["measured"])  # measured
+    assert len(measured) <= 16

@@ -592,17 +592,22 @@ def push_capture_limits(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Per cell (phase x direction), the largest push impulse (N s) that one capture step
-    inside the LEARNT region captures (:func:`capture_limit`).
+    inside the LEARNT region captures, found on measured pushes (:func:`_cell_limit`).
 
-    Per phase the quiet walk (``seed``, no push) is measured at the push's end; per cell a
-    push of ``probe_ns`` (halved while the walk falls during it), and then ``refinements``
-    times a push of the limit found (the linear model re-drawn through the measurement
-    nearest the limit). The touch-down delay is :func:`touchdown_delay`.
+    Per phase the quiet walk (``seed``, no push) is measured at the push's end (a quiet
+    walk not captured gives 0); per cell a push of ``probe_ns``, then ``refinements``
+    pushes at the limit of the linear model through the last measurement
+    (:func:`capture_limit`), then a bisection of measured pushes to ``resolution_ns``.
+    A push is captured when its measured capture point has a verdict in :data:`CAPTURED`
+    after the touch-down delay (:func:`touchdown_delay`); a walk that falls during the push
+    is not. The capture point is not linear in the impulse: the stance foot resists a small
+    push, so a line through a small probe overstates the limit many times.
 
-    Returns ``cells`` (``phase``, ``direction``, ``limit_ns``, ``capped`` (the limit is
-    ``max_impulse_ns``), ``delay_s``, ``measured`` (impulse and capture point of each
-    measured push)), ``learnt_range`` (3-D footholds box), ``settings``, ``software``;
-    also written to ``json_path`` (strict JSON)."""
+    Returns ``cells`` (``phase``, ``direction``, ``limit_ns`` (the largest measured push
+    captured, or 0), ``capped`` (the limit is ``max_impulse_ns``), ``delay_s``,
+    ``measured`` (each push: ``impulse_ns``, ``captured``, ``capture_point_m`` or None when
+    it fell during the push)), ``learnt_range`` (3-D footholds box), ``settings``,
+    ``software``; also written to ``json_path`` (strict JSON)."""
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     phases = list(phases or [p[0] for p in push_bench.PHASES])
@@ -613,6 +618,10 @@ def push_capture_limits(
     check_seed(seed)
     if not (np.isfinite(probe_ns) and probe_ns > 0) or int(refinements) < 0:
         raise InputError(f"need probe_ns > 0 and refinements >= 0, got {probe_ns}, {refinements}")
+    if not (0 < resolution_ns <= max_impulse_ns and np.isfinite(max_impulse_ns)):
+        raise InputError(
+            f"need 0 < resolution_ns <= max_impulse_ns, got {resolution_ns}, {max_impulse_ns}"
+        )
     planner = planner or StepPlanner.default()
     box = planner.footholds_range("left")
     learnt = (np.asarray(box.lower, dtype=float), np.asarray(box.upper, dtype=float))
@@ -631,26 +640,11 @@ def push_capture_limits(
     jobs = [(p, d) for p in phases for d in directions]
     for phase, direction in progress_bar(jobs, desc="capture limits", enabled=progress):
         part, delay = parts[phase], touchdown_delay(phase, timing)
-        limit_args = (part, delay, learnt, max_impulse_ns, resolution_ns)
-        impulse, pushed = float(probe_ns), None
-        while pushed is None:
-            try:
-                pushed = measure(phase, direction, impulse)
-            except DrakeManifoldError:
-                if impulse < 4 * resolution_ns:
-                    raise
-                impulse *= 0.5
-        measured = [(impulse, pushed)]
-        limit = capture_limit(quiet[phase], pushed, impulse, *limit_args)
-        for _ in range(int(refinements)):
-            if limit <= 0.0 or abs(limit - measured[-1][0]) < resolution_ns:
-                break
-            try:
-                at_limit = measure(phase, direction, limit)
-            except DrakeManifoldError:
-                break  # it falls during the push: the last linear model stands
-            measured.append((limit, at_limit))
-            limit = capture_limit(quiet[phase], at_limit, measured[-1][0], *limit_args)
+        limit, measured = _cell_limit(
+            lambda j, p=phase, d=direction: measure(p, d, j),
+            quiet[phase], (part, delay, learnt),
+            float(probe_ns), int(refinements), float(max_impulse_ns), float(resolution_ns),
+        )  # fmt: skip
         cells.append(
             {
                 "phase": phase,
@@ -658,10 +652,7 @@ def push_capture_limits(
                 "limit_ns": float(limit),
                 "capped": bool(limit >= max_impulse_ns - 1e-12),
                 "delay_s": float(delay),
-                "measured": [
-                    {"impulse_ns": float(j), "capture_point_m": m.capture_point.tolist()}
-                    for j, m in measured
-                ],
+                "measured": measured,
             }
         )
     result = {
@@ -678,13 +669,67 @@ def push_capture_limits(
             "push_step": int(push_step),
             "captured_verdicts": list(CAPTURED),
             "model": "linear inverted pendulum, centre of pressure at the nearest support "
-            "point, capture point linear in the impulse through measured pushes",
+            "point; the limit bisected on measured pushes (a fall during the push is not "
+            "captured)",
         },
         "software": software_versions(),
     }
     if json_path is not None:
         write_json(json_path, result)
     return result
+
+
+def _cell_limit(
+    measure,
+    quiet: PushMeasurement,
+    analysis: tuple[str, float, tuple[np.ndarray, np.ndarray]],
+    probe_ns: float,
+    refinements: int,
+    max_impulse_ns: float,
+    resolution_ns: float,
+) -> tuple[float, list[dict[str, Any]]]:
+    """One cell of :func:`push_capture_limits`: ``(limit (N s), measured pushes)``.
+
+    ``measure(j)`` is the :class:`PushMeasurement` of a push of ``j`` N s (raising
+    :class:`~drake_manifold.errors.DrakeManifoldError` when the walk falls during it);
+    ``analysis`` is ``(part, delay, learnt)`` for :func:`_need`. The verdict is taken
+    monotone in the impulse: the limit is the bracket's low end, a measured captured push
+    within ``resolution_ns`` of the smallest measured one that is not (or
+    ``max_impulse_ns`` when that push is captured)."""
+    part, delay, learnt = analysis
+    measured: list[dict[str, Any]] = []
+    if _need(quiet, part, delay, learnt, learnt)["verdict"] not in CAPTURED:
+        return 0.0, measured
+    lo, hi, last = 0.0, None, (0.0, quiet)
+
+    def probe(j):
+        nonlocal lo, hi, last
+        try:
+            m = measure(j)
+        except DrakeManifoldError:  # it falls during the push: not captured
+            m = None
+        ok = m is not None and _need(m, part, delay, learnt, learnt)["verdict"] in CAPTURED
+        cp = None if m is None else m.capture_point.tolist()
+        measured.append({"impulse_ns": float(j), "captured": bool(ok), "capture_point_m": cp})
+        if m is not None and j > 0:
+            last = (j, m)
+        lo, hi = (max(lo, j), hi) if ok else (lo, j if hi is None else min(hi, j))
+
+    probe(min(probe_ns, max_impulse_ns))
+    for _ in range(refinements):
+        if last[0] <= 0:
+            break
+        guess = capture_limit(quiet, last[1], last[0], part, delay, learnt, max_impulse_ns,
+                              resolution_ns)  # fmt: skip
+        top = max_impulse_ns if hi is None else hi
+        if not lo + resolution_ns < guess < top - resolution_ns:
+            break
+        probe(guess)
+    if hi is None and lo < max_impulse_ns:
+        probe(max_impulse_ns)
+    while hi is not None and hi - lo > resolution_ns:
+        probe(0.5 * (lo + hi))
+    return (max_impulse_ns if hi is None else lo), measured
 
 
 def format_capturability(result: dict[str, Any]) -> str:
