@@ -381,6 +381,7 @@ def test_the_push_table_sets_the_reactive_walk_beside_the_capture_limit(monkeypa
     assert mid["survived_ns"][0] >= 0.6 > mid["survived_ns"][1]
     assert late["survives_limit"] == [True, True]  # no learnt step captures: no bar
     assert result["passed"] is False
+    assert result["limits"]["cells"] == limits["cells"]  # the table carries its analysis
     assert all(r and steps == 2 for _, _, _, r, steps in seen)  # the reactive walk
     text = push_bench.format_capture_table(result)
     assert "1/2 NO" in text and "no learnt step" in text and "NOT passed" in text

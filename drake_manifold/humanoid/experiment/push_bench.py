@@ -279,7 +279,8 @@ def push_versus_capture(
     Returns ``cells`` (``phase``, ``direction``, ``limit_ns``, ``survived_ns`` per seed,
     ``median_ns``, ``survives_limit`` per seed, ``at_least_limit``: every seed survives
     it), ``passed`` (the bar: every cell with a limit > 0 has ``at_least_limit``),
-    ``settings``, ``software``; also written to ``json_path`` (strict JSON)."""
+    ``limits`` (the ``limits``' ``cells`` and ``learnt_range``), ``settings``,
+    ``software``; also written to ``json_path`` (strict JSON)."""
     try:
         cells_in = [(c["phase"], c["direction"], float(c["limit_ns"])) for c in limits["cells"]]
         steps, push_step = int(limits["settings"]["steps"]), int(limits["settings"]["push_step"])
@@ -331,6 +332,9 @@ def push_versus_capture(
             "push_step": push_step,
             "limits_settings": limits.get("settings"),
         },
+        # The analysis itself (each cell's measured pushes, the learnt range), so that the
+        # written table stands on its own.
+        "limits": {k: limits[k] for k in ("cells", "learnt_range") if k in limits},
         "software": software_versions(),
     }
     if json_path is not None:
