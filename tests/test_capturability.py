@@ -191,11 +191,15 @@ def planner():
 
 
 def test_a_measured_forward_push_moves_the_capture_point_forward(planner):
-    quiet = measure_push(Push(1.75, (0.0, 0.0, 0.0), 0.1), 0, planner)
-    pushed = measure_push(Push(1.75, (6.0, 0.0, 0.0), 0.1), 0, planner)
+    from drake_manifold.humanoid.experiment.push_bench import push_time
+    from drake_manifold.humanoid.systems.diagram import WalkStart
+
+    t = push_time("mid_swing", 0, walk_timing())  # on the walk's own schedule
+    quiet = measure_push(Push(t, (0.0, 0.0, 0.0), 0.1), 0, planner)
+    pushed = measure_push(Push(t, (6.0, 0.0, 0.0), 0.1), 0, planner)
     assert quiet.stance == pushed.stance == "left" and not pushed.fell
-    assert 1.85 <= pushed.time_s <= 1.85 + 0.02  # the first sample after the push
-    np.testing.assert_allclose(pushed.other_sole, [0.0, -0.08])
+    assert t + 0.1 <= pushed.time_s <= t + 0.1 + 0.02  # the first sample after the push
+    np.testing.assert_allclose(pushed.other_sole, WalkStart.default().foothold)
     box = planner.footholds_range("left")
     assert box.lower[1] <= pushed.planned[1] <= box.upper[1]
     assert 6.0 < pushed.omega < 9.0 and 0.1 < pushed.com[2] < 0.2
