@@ -252,11 +252,12 @@ def test_footstep_files_with_bad_rows_are_refused_naming_the_row(planner, tmp_pa
 # --- walks with pushes ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def pushed_walks(planner):
-    """One step (seed 7) pushed sideways at mid swing: 0.3 N s outwards is recovered,
-    1.5 N s towards the swing foot falls."""
+    """One step (seed 7) pushed at mid swing (1.03 s on the default schedule): 0.3 N s
+    outwards is recovered, 1.0 N s forwards falls (its capture point leaves the planned
+    touch-down's double support, so the reactive planner moves the foothold first)."""
     fields = dict(steps=1, seed=7, final_hold=0.6, reactive=True)
-    soft = WalkScenario(pushes=[Push(1.8, (0.0, 3.0, 0.0))], **fields)
-    hard = WalkScenario(pushes=[Push(1.75, (0.0, -15.0, 0.0))], **fields)
+    soft = WalkScenario(pushes=[Push(1.03, (0.0, 3.0, 0.0))], **fields)
+    hard = WalkScenario(pushes=[Push(1.03, (10.0, 0.0, 0.0))], **fields)
     return (
         run_walk(soft, planner=planner, progress=False),
         run_walk(hard, planner=planner, progress=False),
@@ -267,7 +268,7 @@ def test_a_soft_push_is_recovered(pushed_walks, tmp_path):
     soft, _ = pushed_walks
     assert soft["fell"] is False and soft["error"] is None
     assert soft["steps_completed"] == 1
-    assert soft["pushes"] == [Push(1.8, (0.0, 3.0, 0.0)).to_json()]
+    assert soft["pushes"] == [Push(1.03, (0.0, 3.0, 0.0)).to_json()]
     assert soft["settings"]["reactive"] is True
     assert soft["max_torso_tilt_deg"] > 1.0  # the push did move the robot
     path = write_json(tmp_path / "walk.json", soft)
@@ -277,12 +278,12 @@ def test_a_soft_push_is_recovered(pushed_walks, tmp_path):
 def test_a_hard_push_falls_and_is_reported(pushed_walks):
     _, hard = pushed_walks
     assert hard["fell"] is True
-    assert hard["fall_time_s"] > 1.75 and "torso" in hard["fall_reason"]
+    assert hard["fall_time_s"] > 1.03 and "torso" in hard["fall_reason"]
     assert hard["steps_completed"] == 0
     # The reactive planner saw it and re-planned on the manifolds (recorded in the summary).
     assert hard["replan_count"] >= 1
     replan = hard["replans"][0]
-    assert replan["time_s"] >= 1.75 and replan["phase"] == "swing"
+    assert replan["time_s"] >= 1.03 and replan["phase"] == "swing"
     assert set(replan["reasons"]) <= {"capture_point", "deviation"}
     assert replan["planning_time_s"] > 0 and replan["capture_point_m"] is not None
 
