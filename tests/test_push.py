@@ -257,14 +257,12 @@ FORMER_TIMING = {"phase_durations": [1.0, 1.0], "dwell_duration": 0.2}
 # --- walks with pushes ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def pushed_walks(planner):
-    """One step (seed 7) pushed at mid swing: 0.3 N s sideways outwards is recovered, 2 N s
-    forward falls (at the former 1 s phases and 0.2 s dwell, which these push times were
-    chosen for)."""
-    fields = dict(
-        steps=1, seed=7, final_hold=0.6, reactive=True, **FORMER_TIMING
-    )
-    soft = WalkScenario(pushes=[Push(1.8, (0.0, 3.0, 0.0))], **fields)
-    hard = WalkScenario(pushes=[Push(1.75, (20.0, 0.0, 0.0))], **fields)
+    """One step (seed 7) pushed at mid swing (1.03 s on the default schedule): 0.3 N s
+    outwards is recovered, 1.0 N s forwards falls (its capture point leaves the planned
+    touch-down's double support, so the reactive planner moves the foothold first)."""
+    fields = dict(steps=1, seed=7, final_hold=0.6, reactive=True)
+    soft = WalkScenario(pushes=[Push(1.03, (0.0, 3.0, 0.0))], **fields)
+    hard = WalkScenario(pushes=[Push(1.03, (10.0, 0.0, 0.0))], **fields)
     return (
         run_walk(soft, planner=planner, progress=False),
         run_walk(hard, planner=planner, progress=False),
@@ -275,7 +273,7 @@ def test_a_soft_push_is_recovered(pushed_walks, tmp_path):
     soft, _ = pushed_walks
     assert soft["fell"] is False and soft["error"] is None
     assert soft["steps_completed"] == 1
-    assert soft["pushes"] == [Push(1.8, (0.0, 3.0, 0.0)).to_json()]
+    assert soft["pushes"] == [Push(1.03, (0.0, 3.0, 0.0)).to_json()]
     assert soft["settings"]["reactive"] is True
     assert soft["max_torso_tilt_deg"] > 1.0  # the push did move the robot
     path = write_json(tmp_path / "walk.json", soft)
@@ -285,14 +283,24 @@ def test_a_soft_push_is_recovered(pushed_walks, tmp_path):
 def test_a_hard_push_falls_and_is_reported(pushed_walks):
     _, hard = pushed_walks
     assert hard["fell"] is True
-    assert hard["fall_time_s"] > 1.75 and "torso" in hard["fall_reason"]
+    assert hard["fall_time_s"] > 1.03 and "torso" in hard["fall_reason"]
     assert hard["steps_completed"] == 0
     # The reactive planner saw it and re-planned on the manifolds (recorded in the summary).
     assert hard["replan_count"] >= 1
     replan = hard["replans"][0]
-    assert replan["time_s"] >= 1.75 and replan["phase"] == "swing"
+    assert replan["time_s"] >= 1.03 and replan["phase"] == "swing"
     assert set(replan["reasons"]) <= {"capture_point", "deviation"}
     assert replan["planning_time_s"] > 0 and replan["capture_point_m"] is not None
+
+
+def test_a_reactive_walk_without_pushes_walks_as_the_per_step_one(planner):
+    """A reactive walk with no push triggers no re-plan and stands, as the per-step walk
+    does (seed 1, 2 steps: the shipped phases track to within about 0.031 rad at lift-off,
+    so a threshold below that re-planned the quiet walk and it fell by torso tilt)."""
+    reactive = run_walk(WalkScenario(steps=2, seed=1, reactive=True), planner=planner,
+                        progress=False)  # fmt: skip
+    assert reactive["fell"] is False and reactive["error"] is None
+    assert reactive["replan_count"] == 0
 
 
 def test_an_inward_push_in_early_swing_lands_as_planned(planner):
@@ -381,6 +389,7 @@ def test_the_push_table_sets_the_reactive_walk_beside_the_capture_limit(monkeypa
     assert mid["survived_ns"][0] >= 0.6 > mid["survived_ns"][1]
     assert late["survives_limit"] == [True, True]  # no learnt step captures: no bar
     assert result["passed"] is False
+    assert result["limits"]["cells"] == limits["cells"]  # the table carries its analysis
     assert all(r and steps == 2 for _, _, _, r, steps in seen)  # the reactive walk
     text = push_bench.format_capture_table(result)
     assert "1/2 NO" in text and "no learnt step" in text and "NOT passed" in text
