@@ -69,6 +69,12 @@ def add_commands(commands) -> None:
         "--json", type=output_file, default=None, help="write the walk summary (JSON)"
     )
     walk.add_argument(
+        "--figure",
+        type=output_file,
+        default=None,
+        help="draw the walked path from above, with the footprints (PNG)",
+    )
+    walk.add_argument(
         "--print-json",
         action="store_true",
         help="print the walk's summary as JSON instead of its one-line account",
@@ -192,11 +198,12 @@ def is_default_walk(args, options: dict) -> bool:
     or names an output; ``options``: :func:`walk_options`)."""
     steered = bool(options["pushes"]) or len(options) > 1 or args.phase_model != "chart"
     steered = steered or bool(args.sim) or args.min_step is not None
-    return args.steps is None and not (args.meshcat or args.html or args.json or steered)
+    named = args.html or args.json or args.figure
+    return args.steps is None and not (args.meshcat or named or steered)
 
 
 def output_files(args) -> dict[str, Path]:
-    """The files this walk writes, ``{option: path}`` (the default walk's two files, named
+    """The files this walk writes, ``{option: path}`` (the default walk's three files, named
     by their options), for the interruption's message."""
     from drake_manifold.humanoid.sim import walk
 
@@ -205,9 +212,13 @@ def output_files(args) -> dict[str, Path]:
     except InputError:
         default_walk = False
     if default_walk:
-        return {"--html": Path(walk.DEFAULT_HTML), "--json": Path(walk.DEFAULT_JSON)}
-    return {option: path for option, path in (("--html", args.html), ("--json", args.json))
-            if path is not None}  # fmt: skip
+        return {
+            "--html": Path(walk.DEFAULT_HTML),
+            "--json": Path(walk.DEFAULT_JSON),
+            "--figure": Path(walk.DEFAULT_FIGURE),
+        }
+    chosen = (("--html", args.html), ("--json", args.json), ("--figure", args.figure))
+    return {option: path for option, path in chosen if path is not None}
 
 
 def run(args) -> int:
@@ -226,12 +237,12 @@ def run(args) -> int:
     if default_walk:
         check_output_file(Path(walk.DEFAULT_HTML), "--html")
         check_output_file(Path(walk.DEFAULT_JSON), "--json")
-    for option, path in (("--html", args.html), ("--json", args.json)):
+        check_output_file(Path(walk.DEFAULT_FIGURE), "--figure")
+    outputs = {"--html": args.html, "--json": args.json, "--figure": args.figure}
+    for option, path in outputs.items():
         if path is not None:
             check_output_file(path, option)
-    check_distinct_files(
-        {"--html": args.html, "--json": args.json}, {"--footsteps": args.footsteps}
-    )
+    check_distinct_files(outputs, {"--footsteps": args.footsteps})
     if default_walk:
         summary = walk.run_default_walk(".", progress=not args.no_progress, seed=args.seed)
     else:
@@ -248,7 +259,11 @@ def run(args) -> int:
             **options,
         )
         summary = walk.run_walk(
-            scenario, meshcat=args.meshcat, planner=planner, progress=not args.no_progress
+            scenario,
+            meshcat=args.meshcat,
+            planner=planner,
+            progress=not args.no_progress,
+            figure=args.figure,
         )
     if args.print_json:
         print(dumps(summary))
