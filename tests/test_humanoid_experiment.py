@@ -110,10 +110,12 @@ def _max_sine(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(residual, axis=1).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["swing", "weight_shift"])
 def test_regenerated_model_agrees_with_the_shipped_one(kind):
     """Refit the selected model from the shipped demos with the shipped settings and seed:
-    the same tangent spaces at every demo pose (the full selection: the slow test below)."""
+    the same tangent spaces at every demo pose (the full selection: the slow test below).
+    Slow: a refit on the 1440 poses of a phase takes 15-30 s."""
     shipped = _shipped()[kind]
     demos = load_default_demos()[kind]
     settings = HumanoidSettings.from_dict(shipped.metadata["settings"])
