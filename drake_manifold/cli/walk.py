@@ -300,6 +300,8 @@ def walk_line(summary: dict) -> str:
     goal = summary.get("goal")
     if isinstance(goal, dict) and goal.get("error_m") is not None:
         parts.append(f"{goal['error_m'] * 1e3:.2f} mm from the goal")
+        if goal.get("heading_error_deg") is not None:
+            parts.append(f"{goal['heading_error_deg']:.2f} deg off its heading")
     if summary.get("pushes"):
         parts.append(f"{len(summary['pushes'])} push(es)")
     if summary.get("replan_count"):
