@@ -2,6 +2,7 @@
 a skill file or module, skill methods returning wrong shapes or NaN, a manifold file with a
 NaN in its model, and evaluations whose optimiser misses some queries."""
 
+import gc
 import json
 import textwrap
 
@@ -64,6 +65,8 @@ def test_a_skill_raising_in_a_worker_is_a_one_line_error(tiny_file, tmp_path, ca
     the exception, no traceback."""
     spec = f"{tiny_file}:Raising"
     command = ["demos", "--skill", spec, "--grid", "3", "--workers", "2", "--out", str(tmp_path)]
+    gc.collect()  # what earlier tests left to finalise warns now, not inside the command
+    capsys.readouterr()
     assert main([*command, "--no-progress"]) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "RuntimeError: the solver exploded" in err
