@@ -25,12 +25,6 @@ TOUCHDOWN_HEIGHT_M = 0.003
 PATH_COM_PERIOD_S = 0.1
 
 
-def heading_of(step) -> float:
-    """A footstep's heading (rad, world yaw of the swing sole at touch-down; 0 for a
-    footstep that carries none)."""
-    return float(getattr(step, "heading", 0.0))
-
-
 def torso_height_and_tilt(plant: MultibodyPlant, plant_context: Context, model) -> tuple:
     """``(height m, tilt deg)`` of the torso: its origin's z and the angle of its z axis
     from the world's vertical."""
@@ -60,8 +54,7 @@ def goal_summary(goal, final_soles, final_yaws=None) -> dict[str, Any] | None:
         heading = float(np.angle(np.exp(1j * yaws).sum()))
         out["goal_heading_deg"] = float(np.degrees(target))
         out["reached_heading_deg"] = float(np.degrees(heading))
-        error = np.angle(np.exp(1j * (heading - target)))
-        out["heading_error_deg"] = float(np.degrees(abs(error)))
+        out["heading_error_deg"] = abs(_heading_error_deg(heading, target))
     return out
 
 
@@ -178,7 +171,7 @@ def step_summary(
             "step": k,
             "stance": step.stance,
             "target_world_m": list(step.target),
-            "target_heading_deg": float(np.degrees(heading_of(step))),
+            "target_heading_deg": float(np.degrees(step.heading)),
             "planned": rec is not None and rec.stance is not None,
         }
         if rec is not None and rec.stance is not None:
@@ -202,7 +195,7 @@ def step_summary(
             error = float(np.linalg.norm(landed[:2] - step.xy))
             measured_at = float(after.time_s if after is not None else sim_time)
             yaw = yaw_at(measured_at, step.swing)
-            heading_error = _heading_error_deg(yaw, heading_of(step))
+            heading_error = _heading_error_deg(yaw, step.heading)
             entry["landed_world_m"] = landed.tolist()
             entry["landed_at_s"] = measured_at
             entry["landed_heading_deg"] = float(np.degrees(yaw))
@@ -288,9 +281,9 @@ def path_summary(
         ahead = float(np.dot(np.asarray(step.target) - (x, y), (np.cos(h), np.sin(h))))
         entry["step_length_m"] = ahead
         lengths.append(ahead)
-        heading += wrap_angle(heading_of(step) - heading)
+        heading += wrap_angle(step.heading - heading)
         headings.append(heading)
-        feet[step.swing] = np.array([*step.target, heading_of(step)])
+        feet[step.swing] = np.array([*step.target, step.heading])
         planned.append(0.5 * (feet["left"][:2] + feet["right"][:2]))
     planned = np.asarray(planned)
     headings_deg = np.degrees(headings)

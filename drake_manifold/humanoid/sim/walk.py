@@ -60,7 +60,6 @@ from drake_manifold.humanoid.robot.model import sole_frame
 from drake_manifold.humanoid.sim._walk_summary import (
     disturbance_summary,
     goal_summary,
-    heading_of,
     path_summary,
     sole_yaws_at,
     state_trace,
@@ -540,7 +539,7 @@ def summarise_walk(
     summary["goal"] = goal_summary(scenario.goal_pose(), final_soles, final_yaws)
     summary["footholds_planned"] = [
         {"step": k, "stance": f.stance, "target_world_m": list(f.target),
-         "heading_deg": float(np.degrees(heading_of(f)))}
+         "heading_deg": float(np.degrees(f.heading))}
         for k, f in enumerate(handles.footsteps)
     ]  # fmt: skip
     summary["settings"] = _settings_summary(scenario, planner, handles, realtime_rate)
@@ -550,7 +549,7 @@ def summarise_walk(
 
 def _start_soles(start: WalkStart) -> dict[str, tuple[float, float, float]]:
     """The planned start soles ``{side: (x, y, heading)}`` (m, m, rad) of a walk."""
-    heading = float(getattr(start, "heading", 0.0))
+    heading = 0.0  # a walk starts facing world +x (WalkStart)
     other = "right" if start.stance == "left" else "left"
     return {
         start.stance: (*map(float, start.stance_xy), heading),
