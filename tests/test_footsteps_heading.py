@@ -62,6 +62,37 @@ def test_a_twenty_step_random_walk_turns_and_travels(planner, seed):
     assert random_footsteps(planner, 20, seed, *START) == steps
 
 
+def _step_lengths(steps, start):
+    """Each footstep's dx (m): its target ahead of the stance sole, along the sole's heading."""
+    feet = {"left": np.array([*start[0], 0.0]), "right": np.array([*start[1], 0.0])}
+    lengths = []
+    for step in steps:
+        stance = feet[step.stance]
+        lengths.append((step.xy - stance[:2]) @ [math.cos(stance[2]), math.sin(stance[2])])
+        feet[step.swing] = step.pose
+    return np.array(lengths)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_wandering_random_walk_reaches_both_ends_of_the_step_lengths(planner, seed):
+    """20 steps drawn both ways with half of them the longest: the step lengths span the
+    footholds range's dx less its margins, forward and backward, and all stay in range."""
+    lower, upper = footholds_box(planner, "left")
+    steps = random_footsteps(planner, 20, seed, *START, forward=False, long_steps=0.5)
+    lengths = _step_lengths(steps, START)
+    assert lengths.max() == pytest.approx(upper[0] - 0.003)
+    assert lengths.min() == pytest.approx(lower[0] + 0.003)
+    check_footsteps_in_range(planner, steps, *START)
+    uniform = random_footsteps(planner, 20, seed, *START, forward=False)
+    assert np.ptp(_step_lengths(uniform, START)) < np.ptp(lengths)
+
+
+def test_long_steps_must_be_a_fraction(planner):
+    for bad in (-0.1, 1.5, math.nan, "half", True):
+        with pytest.raises(InputError, match="long_steps must be a fraction"):
+            random_footsteps(planner, 2, 0, *START, long_steps=bad)
+
+
 def test_random_forward_steps_go_forward_along_the_stance_sole(planner):
     steps = random_footsteps(planner, 12, 3, *START, min_step=0.02)
     feet = {"left": np.array([0.0, 0.04, 0.0]), "right": np.array([0.0, -0.04, 0.0])}
@@ -96,7 +127,9 @@ def test_a_goal_walk_to_a_heading_is_near_the_longest_step_count(planner):
 
 def test_a_goal_walk_without_heading_keeps_facing_forward(planner):
     steps = footsteps_to_goal(planner, (0.3, 0.05), *START)
-    assert steps[-1].heading == pytest.approx(0.0) and steps[-2].heading == pytest.approx(0.0)
+    # The plan ends with both soles within 1 mm of their places, the yaw scaled.
+    yaw_tolerance = 1e-3 / YAW_LENGTH_M
+    assert abs(steps[-1].heading) <= yaw_tolerance and abs(steps[-2].heading) <= yaw_tolerance
     with pytest.raises(UnreachableGoalError, match="turns it at most"):
         footsteps_to_goal(planner, (0.0, 0.0, math.pi), *START, max_steps=3)
 
@@ -110,7 +143,10 @@ def test_a_turned_footstep_out_of_range_is_refused_naming_the_step(planner):
 def test_the_next_step_starts_in_range_or_the_plan_is_refused(planner):
     """A long turned step whose stance sole, seen from the landed sole, leaves the range."""
     lower, upper = footholds_box(planner, "left")
-    f = np.array([upper[0], lower[1], lower[2]])
+    corners = np.array(
+        [[upper[0], dy, yaw] for dy in (lower[1], upper[1]) for yaw in (lower[2], upper[2])]
+    )
+    f = corners[np.argmin(inverse_foothold(corners)[:, 1])]
     assert inverse_foothold(f)[1] < footholds_box(planner, "right")[0][1] - 5e-4
     heading = float(f[2])
     steps = (

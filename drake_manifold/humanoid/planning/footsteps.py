@@ -4,12 +4,12 @@ footstep sequences, and :class:`FootstepSource`, the system that feeds them to t
 The planner's ``footsteps`` input is an abstract value: the walk's footsteps, a ``tuple``
 of :class:`Footstep` in order (the planner takes entry ``k`` at the start of step ``k``;
 a source may extend the tuple while the walk runs). A footstep is a world target and the
-swing sole's world heading. :func:`random_footsteps` draws random forward steps that turn
-within the planner's range; :func:`footsteps_from_targets` wraps a user's list of world
-footholds; :func:`footsteps_to_goal` plans a sequence that brings the robot to a goal on the
-ground, facing a heading; :func:`load_footsteps` reads a CSV or JSON file of footholds
-(headings in degrees) and :func:`check_footsteps_in_range` refuses footholds outside the
-learnt range, naming the step.
+swing sole's world heading. :func:`random_footsteps` draws random steps that turn (forward
+only, or wandering both ways) within the planner's range; :func:`footsteps_from_targets`
+wraps a user's list of world footholds; :func:`footsteps_to_goal` plans a sequence that
+brings the robot to a goal on the ground, facing a heading; :func:`load_footsteps` reads a
+CSV or JSON file of footholds (headings in degrees) and :func:`check_footsteps_in_range`
+refuses footholds outside the learnt range, naming the step.
 
 Frames and units: world x forward, y left, z up (the ground is z = 0); metres, radians.
 """
@@ -230,6 +230,10 @@ def footsteps_from_targets(
 #: steps span 32-75 deg on seeds 0-199 with the current region).
 TURN_RUN_STEPS = 8
 WANDER_DEG = 30.0
+#: Fraction of a wandering random walk's steps taken at the longest step length, forward or
+#: backward (``random_footsteps(long_steps=...)``): with uniform lengths alone a 20-step walk
+#: often misses the ends of the range, and the ends are where a walk is hardest to track.
+WANDER_LONG_STEPS = 0.5
 
 
 def footholds_box(planner: StepPlanner, stance: str) -> tuple[np.ndarray, np.ndarray]:
@@ -267,6 +271,7 @@ def random_footsteps(
     forward: bool = True,
     margin: float = 0.003,
     min_step: float = 0.0,
+    long_steps: float = 0.0,
 ) -> tuple[Footstep, ...]:
     """Random footsteps of a walk that turns and meanders, stances alternating from
     ``first_stance``.
@@ -291,6 +296,13 @@ def random_footsteps(
     finite, negative, or longer than the longest forward step the range allows (its upper
     dx less ``margin``) is refused.
 
+    ``long_steps`` is the fraction of steps (in [0, 1]) whose dx is the longest the shrunk
+    range allows: forward, the upper dx; without ``forward``, the upper or the lower dx (the
+    longest backward step) with equal chance. The others are drawn as above. With
+    ``long_steps`` of 0.5 and no ``forward`` a walk of 20 steps reaches both ends of the
+    step lengths (unless no fit leaves the next step in range: then the step is drawn as
+    the others are).
+
     Args:
         planner: gives the valid range of footholds (``footholds_range``).
         n_steps: number of steps (>= 1).
@@ -302,24 +314,27 @@ def random_footsteps(
         forward: draw non-negative step lengths.
         margin: inset (m) of the sampling box inside the planner's range.
         min_step: with ``forward``, the smallest dx (m) of a step in the stance-sole frame.
+        long_steps: fraction of steps at the longest dx (see above).
 
     Returns:
         ``tuple`` of ``n_steps`` :class:`Footstep` (world targets and headings); step
         ``k``'s stance foot stands on step ``k - 1``'s target.
 
     Raises:
-        InputError: ``n_steps < 1``, a ``min_step`` out of range (naming the range), or a
-            range with no foothold left after the margin.
+        InputError: ``n_steps < 1``, a ``min_step`` out of range (naming the range), a
+            ``long_steps`` outside [0, 1], or a range with no foothold left after the margin.
     """
     if not is_whole_number(n_steps) or int(n_steps) < 1:
         raise InputError(f"n_steps must be >= 1, got {n_steps}")
     min_step = check_min_step(min_step)
+    long_steps = check_long_steps(long_steps)
     rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
     feet = {first_stance: sole_pose(stance_xy, "stance_xy")}
     feet[other_side(first_stance)] = sole_pose(other_xy, "other_xy")
     stance, out = first_stance, []
     turn = 1.0 if rng.random() < 0.5 else -1.0
     headings = [feet[first_stance][2]]  # unwrapped
+    long_ends = [0, 0]  # long steps taken forward, backward
     for _ in range(int(n_steps)):
         lower, upper = _inset(*footholds_box(planner, stance), margin)
         if forward:
@@ -333,9 +348,16 @@ def random_footsteps(
         if np.any(upper < lower):
             raise InputError(f"the footholds range {lower}..{upper} is empty after the margin")
         swing = other_side(stance)
-        rel = _draw_foothold(
-            rng, lower, upper, _inset(*footholds_box(planner, swing), margin), turn
-        )
+        next_box = _inset(*footholds_box(planner, swing), margin)
+        rel = None
+        if long_steps > 0.0 and rng.random() < long_steps:
+            backward = _long_step_backward(rng, forward, long_ends)
+            dx = lower[0] if backward else upper[0]
+            rel = _draw_foothold(rng, lower, upper, next_box, turn, dx=dx, strict=False)
+            if rel is not None:
+                long_ends[int(backward)] += 1
+        if rel is None:
+            rel = _draw_foothold(rng, lower, upper, next_box, turn)
         feet[swing] = pose_of_foothold(feet[stance], rel)
         out.append(Footstep(stance, (feet[swing][0], feet[swing][1]), feet[swing][2]))
         stance = swing
@@ -346,12 +368,43 @@ def random_footsteps(
     return tuple(out)
 
 
-def _draw_foothold(rng, lower, upper, next_box, turn: float, tries: int = 20) -> np.ndarray:
+def _long_step_backward(rng: np.random.Generator, forward: bool, long_ends: list) -> bool:
+    """Whether a long step goes to the backward end: never for a forward walk, else the
+    end taken fewer times so far (``long_ends``: forward, backward counts; a tie is a coin
+    toss), so that a short walk reaches both."""
+    if forward:
+        return False
+    if long_ends[0] != long_ends[1]:
+        return long_ends[1] < long_ends[0]
+    return bool(rng.random() < 0.5)
+
+
+def check_long_steps(long_steps: object) -> float:
+    """``long_steps`` as a float in [0, 1] (the fraction of a random walk's steps at the
+    longest step length); anything else is refused with an :class:`InputError`."""
+    ok = _numeric(long_steps) and not isinstance(long_steps, (bool, np.bool_))
+    ok = ok and np.ndim(long_steps) == 0 and 0.0 <= float(long_steps) <= 1.0
+    if not ok:
+        raise InputError(f"long_steps must be a fraction in [0, 1], got {long_steps!r}")
+    return float(long_steps)
+
+
+def _draw_foothold(
+    rng,
+    lower,
+    upper,
+    next_box,
+    turn: float,
+    tries: int = 20,
+    dx: float | None = None,
+    strict: bool = True,
+) -> np.ndarray | None:
     """A foothold in the box ``lower..upper`` whose inverse lies in ``next_box``: the yaw
     uniform on the side ``turn`` (+1: left, -1: right; the whole yaw range when that side
-    is empty), then ``(dx, dy)`` uniform among those that fit with it (50 draws a yaw; an
-    :class:`InputError` when ``tries`` yaws find none). The yaw is drawn first so that the
-    narrow fit of long turned steps does not make large turns rare."""
+    is empty), then ``(dx, dy)`` uniform among those that fit with it (50 draws a yaw), the
+    dx fixed at ``dx`` (m) when given. The yaw is drawn first so that the narrow fit of long
+    turned steps does not make large turns rare. When ``tries`` yaws find none: an
+    :class:`InputError` if ``strict``, else None."""
     lo, hi = lower.copy(), upper.copy()
     if turn > 0 and hi[2] > 0:
         lo[2] = max(lo[2], 0.0)
@@ -360,9 +413,13 @@ def _draw_foothold(rng, lower, upper, next_box, turn: float, tries: int = 20) ->
     for _ in range(tries):
         f = rng.uniform(lo, hi, size=(50, 3))
         f[:, 2] = f[0, 2]
+        if dx is not None:
+            f[:, 0] = dx
         ok = _in_box(inverse_foothold(f), *next_box)
         if np.any(ok):
             return f[np.argmax(ok)]
+    if not strict:
+        return None
     raise InputError(
         f"no foothold in the range {lower}..{upper} leaves the stance sole inside the next "
         "step's range: the footholds range is too narrow for the margin"

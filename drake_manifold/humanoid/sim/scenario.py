@@ -184,10 +184,14 @@ class WalkScenario:
     Footstep source (at most one of ``footholds``, ``goal``, ``footsteps_file``; random
     steps otherwise):
 
-        steps, seed, min_step: ``steps`` random steps drawn with ``seed``
-            (``numpy.random.default_rng(seed)``), each at least ``min_step`` (m) forward in
-            the stance-sole frame
-            (:func:`~drake_manifold.humanoid.planning.footsteps.random_footsteps`).
+        steps, seed, wander, min_step: ``steps`` random steps drawn with ``seed``
+            (``numpy.random.default_rng(seed)``;
+            :func:`~drake_manifold.humanoid.planning.footsteps.random_footsteps`). With
+            ``wander`` (the default) they step either way over the whole learnt range, a
+            fraction :data:`~drake_manifold.humanoid.planning.footsteps.WANDER_LONG_STEPS`
+            of them the longest forward or backward step it allows, so that a walk covers
+            the region's step lengths; without it every step is at least ``min_step`` (m)
+            forward in the stance-sole frame (``min_step`` > 0 needs ``wander=False``).
         footholds: ``[[x, y], ...]`` or ``[[x, y, heading_deg], ...]`` (m, m, degrees;
             world) for the swing sole of each step (its heading at touchdown, 0 facing world
             +x, 0 when left out), stances alternating from ``first_stance``.
@@ -203,8 +207,8 @@ class WalkScenario:
         first_stance: stance foot of the first step (``"left"``/``"right"``); the walk starts
             from :meth:`~drake_manifold.humanoid.systems.diagram.WalkStart.default`.
 
-    ``steps`` and ``min_step`` shape the random steps only (another source ignores them; the
-    command line refuses them beside ``--to``/``--footsteps``). A walk has at most
+    ``steps``, ``wander`` and ``min_step`` shape the random steps only (another source
+    ignores them; the command line refuses them beside ``--to``/``--footsteps``). A walk has at most
     :data:`MAX_WALK_STEPS` steps, whatever their source.
 
     Timing (s): ``phase_durations`` ``[weight_shift, swing]``, ``dwell_duration``,
@@ -240,6 +244,7 @@ class WalkScenario:
 
     steps: int = DEFAULT_STEPS
     seed: int = 0
+    wander: bool = True
     min_step: float = 0.0
     footholds: list[list[float]] | None = None
     goal: list[float] | None = None
@@ -300,6 +305,13 @@ class WalkScenario:
             check_step_count(self.steps, "steps")
             check_seed(self.seed)
             check_min_step(self.min_step)
+            if not isinstance(self.wander, (bool, np.bool_)):
+                raise InputError(f"wander must be true or false, got {self.wander!r}")
+            if self.wander and self.min_step > 0:
+                raise InputError(
+                    f"min_step {self.min_step:g} m shapes forward random steps, and a "
+                    "wandering walk steps both ways: give wander=False with it"
+                )
         if self.footholds is not None:
             check_step_count(len(self.footholds), "the number of footholds")
         if self.source == "goal":

@@ -48,6 +48,7 @@ from drake_manifold.evaluation.bars import WALK_FOOTHOLD_ERROR_BAR_M as FOOTHOLD
 from drake_manifold.evaluation.bars import WALK_PLANNING_TIME_BAR_S as PLANNING_TIME_BAR_S
 from drake_manifold.humanoid.planning.footsteps import (
     MAX_WALK_STEPS,
+    WANDER_LONG_STEPS,
     Footstep,
     check_footsteps_in_range,
     check_step_count,
@@ -271,7 +272,9 @@ def walk_footsteps(
     else:
         footsteps = random_footsteps(
             planner, int(scenario.steps), np.random.default_rng(scenario.seed),
-            start.stance_xy, start.other_xy, first_stance, min_step=scenario.min_step,
+            start.stance_xy, start.other_xy, first_stance, forward=not scenario.wander,
+            min_step=scenario.min_step,
+            long_steps=WANDER_LONG_STEPS if scenario.wander else 0.0,
         )  # fmt: skip
     return start, tuple(footsteps)
 
@@ -569,7 +572,7 @@ def _settings_summary(
         "footholds": "user list",
         "goal": f"goal {list(map(float, s.goal or ()))}",
         "file": f"file {s.footsteps_file}",
-        "random": "random (forward)",
+        "random": "random (wander)" if s.wander else "random (forward)",
     }[s.source]
     return {
         "steps": len(handles.footsteps),
@@ -726,6 +729,7 @@ def run_default_walk(
     scenario = WalkScenario(
         steps=DEFAULT_STEPS,
         seed=seed,
+        wander=False,
         min_step=DEFAULT_MIN_STEP_M,
         html=out / DEFAULT_HTML,
         json_path=out / DEFAULT_JSON,
