@@ -307,6 +307,52 @@ def test_planner_system_output_follows_the_plan_in_actuator_order(plant_and_mode
     assert records[-1].stance is None and set(records[-1].sole_positions) == {"left", "right"}
 
 
+def test_the_desired_state_at_the_plant_steps_is_tabulated_once_per_plan(
+    plant_and_model, monkeypatch
+):
+    """The plant evaluates the desired state at its step times k * time_step: there the
+    output comes from a table made once per planner state, bit for bit the plan's value
+    (trajectory, re-anchoring blend and servo offsets), without evaluating the plan per
+    step; between step times it is evaluated directly."""
+    from drake_manifold.humanoid.systems.planner import desired_joint_states
+
+    plant, model = plant_and_model
+    q0 = np.linspace(-0.1, 0.1, N)
+    system = ManifoldStepPlanner(
+        step_planner=_StubPlanner(), plant=plant, model=model, q_initial=q0,
+        reanchor=True, **_DURATIONS,
+    )  # fmt: skip
+    x = _state_with_sole_at(plant, model, q0, "left", RigidTransform([0, 0.04, 0]))
+    steps = footsteps_from_targets([(0.02, -0.04), (0.03, 0.04)])
+    simulator, context = _run_planner_alone(system, x, steps, 0.2 + 1.1 + 1e-9)
+    state = system.get_state(context)
+    assert state.blend is not None and state.offset is not None
+    calls = []
+    exact = PlannerState.desired_joint_state
+    monkeypatch.setattr(
+        PlannerState, "desired_joint_state", lambda self, t: calls.append(t) or exact(self, t)
+    )
+    perm = actuator_joint_order(plant, model)
+    dt = plant.time_step()
+    grid = [k * dt for k in range(1301, 2400, 37)]
+    for t in grid:
+        simulator.AdvanceTo(t)
+        q, v = exact(system.get_state(context), t)
+        out = system.GetOutputPort("desired_state").Eval(context)
+        assert np.array_equal(out, np.concatenate([q[perm], v[perm]]))
+    assert calls == []
+    simulator.AdvanceTo(grid[-1] + 0.4 * dt)
+    system.GetOutputPort("desired_state").Eval(context)
+    assert len(calls) == 1
+    # The batch evaluation is bit for bit the evaluation at each time, in every part of a
+    # step (held pose before it, blend, weight shift, swing, dwell).
+    times = np.linspace(1.0, 2.6, 97)
+    q, v = desired_joint_states(state, times)
+    for i, t in enumerate(times):
+        q_t, v_t = exact(state, t)
+        assert np.array_equal(q[i], q_t) and np.array_equal(v[i], v_t)
+
+
 def test_reanchoring_plans_from_the_manifold_pose_and_blends_continuously(plant_and_model):
     plant, model = plant_and_model
     stub = _StubPlanner()

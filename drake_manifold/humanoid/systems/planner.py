@@ -90,6 +90,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ManifoldStepPlanner",
     "ServoDroopCompensation",
+    "desired_joint_states",
     "target_in_sole_frame",
 ]
 
@@ -115,6 +116,35 @@ def target_in_sole_frame(
 def _yaw(X: RigidTransform) -> float:
     """The yaw (rad) of a sole frame: its x axis' ground projection (``sole_yaw``)."""
     return sole_yaw(X.rotation().matrix())
+
+
+def desired_joint_states(state: PlannerState, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`PlannerState.desired_joint_state` at each of ``times`` (``(n,)``, s) in one
+    evaluation per trajectory: ``(q_d, v_d)``, each ``(n, 19)`` (rad, rad/s, JOINT_NAMES
+    order), bit for bit the values of evaluating each time alone."""
+    times = np.asarray(times, dtype=float)
+    n = len(times)
+    q = np.broadcast_to(state.q_hold, (n, _N)).copy()
+    v = np.zeros((n, _N))
+    traj = state.trajectory
+    if traj is not None and n:
+        on = (times >= traj.start_time()) & (times <= traj.end_time())
+        if on.any():
+            ts = times[on]
+            q_on, v_on = traj.vector_values(ts).T, state.velocity.vector_values(ts).T
+            blend = state.blend
+            if blend is not None:
+                near = ts <= blend.end_time()
+                if near.any():
+                    q_on[near] = q_on[near] + blend.vector_values(ts[near]).T
+                    v_on[near] = v_on[near] + state.blend_velocity.vector_values(ts[near]).T
+            q[on], v[on] = q_on, v_on
+    offset = np.broadcast_to(state.offset_hold, (n, _N)).copy()
+    if state.offset is not None and n:
+        inside = (times >= state.offset.start_time()) & (times <= state.offset.end_time())
+        if inside.any():
+            offset[inside] = state.offset.vector_values(times[inside]).T
+    return q + offset, v
 
 
 class ServoDroopCompensation:
@@ -155,6 +185,10 @@ class ServoDroopCompensation:
         start = torso.floating_velocities_start_in_v()
         self._base_v = np.arange(start, start + 6)
         self._joint_v = joint_velocity_indices(plant, model)
+        # Looked up once: the offsets are computed about twenty times per step.
+        self._torso = torso
+        self._joint_q = joint_position_indices(plant, model)
+        self._identity = RigidTransform()
         perm = actuator_joint_order(plant, model)
         kp = np.empty(_N)
         for a, j in zip(plant.GetJointActuatorIndices(model), perm, strict=True):
@@ -162,6 +196,21 @@ class ServoDroopCompensation:
         self.kp = kp  # (19,) N m / rad, JOINT_NAMES order
         w = np.array([1.0 / self.MOMENT_ARM**2] * 3 + [1.0] * 3)
         self._inverse_weights = np.concatenate([1.0 / w, 1.0 / w])
+
+    def _place(self, q: np.ndarray, stance: str) -> None:
+        """:func:`~drake_manifold.humanoid.robot.model.set_pose` of ``q`` on the ``stance``
+        sole at the world origin in the private context, with the indices looked up once."""
+        plant, context = self._plant, self._context
+        if not self._torso.is_floating_base_body():
+            set_pose(plant, context, q, stance, model=self._model)
+            return
+        positions = plant.GetPositions(context).copy()
+        positions[self._joint_q] = q
+        plant.SetPositions(context, positions)
+        X_BS = self._soles[stance].CalcPose(context, self._torso.body_frame())
+        plant.SetFloatingBaseBodyPoseInWorldFrame(
+            context, self._torso, self._identity @ X_BS.inverse()
+        )
 
     def _jacobian(self, side: str) -> np.ndarray:
         world = self._plant.world_frame()
@@ -175,7 +224,9 @@ class ServoDroopCompensation:
         q = as_array(q, "q", (_N,))
         if support not in ("single", "double"):
             raise InputError(f"support must be 'single' or 'double', got {support!r}")
-        set_pose(self._plant, self._context, q, stance, model=self._model)
+        if stance not in self._soles:
+            raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
+        self._place(q, stance)
         tau_g = self._plant.CalcGravityGeneralizedForces(self._context)
         if support == "single":
             J = self._jacobian(stance)
@@ -304,6 +355,9 @@ class ManifoldStepPlanner(LeafSystem):
         self._joint_q = joint_position_indices(plant, model)
         self._nq = plant.num_positions()
         self._compensation = ServoDroopCompensation(plant, model)
+        # The desired-state table of one planner state: (state, first step index, rows).
+        self._time_step = float(plant.time_step())
+        self._desired_table: tuple[PlannerState, int, np.ndarray] | None = None
         # Built (and its settings checked) whether or not it runs.
         self._reactive = ReactiveController(
             step_planner=step_planner,
@@ -419,9 +473,35 @@ class ManifoldStepPlanner(LeafSystem):
         return planner_state.desired_joint_state(t)
 
     def _calc_desired_state(self, context: Context, output: BasicVector) -> None:
-        q, v = self.get_state(context).desired_joint_state(context.get_time())
+        # The plant evaluates this once per step, at t = k * time_step: a row of the table
+        # of the planner state in effect (built once per state, when first evaluated) is
+        # the same value as evaluating the trajectories there (docs/DESIGN.md §11.2).
+        state, t = self.get_state(context), context.get_time()
+        table = self._desired_table
+        if table is None or table[0] is not state:
+            table = self._desired_table = self._tabulate(state, t)
+        _, k0, rows = table
+        if self._time_step > 0.0:
+            k = round(t / self._time_step) - k0
+            if 0 <= k < len(rows) and (k + k0) * self._time_step == t:
+                output.SetFromVector(rows[k])
+                return
+        q, v = state.desired_joint_state(t)
         perm = self._actuator_perm
         output.SetFromVector(np.concatenate([q[perm], v[perm]]))
+
+    def _tabulate(self, state: PlannerState, t: float) -> tuple[PlannerState, int, np.ndarray]:
+        """``(state, k0, rows)``: ``rows[i]`` (``(n, 38)``, actuator order) the desired state
+        of ``state`` at the plant step time ``(k0 + i) * time_step`` from the first step at
+        or after ``t`` (s) over one step period; no rows for a continuous plant."""
+        dt = self._time_step
+        if dt <= 0.0:
+            return state, 0, np.empty((0, 2 * _N))
+        k0 = int(np.ceil(t / dt - 1e-9))
+        times = (k0 + np.arange(int(np.ceil(self.step_period / dt)) + 2)) * dt
+        q, v = desired_joint_states(state, times)
+        perm = self._actuator_perm
+        return state, k0, np.hstack([q[:, perm], v[:, perm]])
 
     # --- kinematics of the measured state --------------------------------------------------
     def measured_sole_poses(self, plant_state: np.ndarray) -> dict[str, RigidTransform]:
