@@ -290,3 +290,19 @@ def test_walk_bars_judge_the_median_real_time_factor_of_the_default_settings():
     assert legacy["passed"] == {"no_fall": True}
     assert legacy["bars"]["real_time_factor_median"] is None
     assert result["passed"] == {"no_fall": True}  # the input is left as it was
+
+
+def test_walk_bars_fail_a_walk_that_lands_a_sole_more_than_a_degree_off_its_heading():
+    """tools/walk_bars.py judges the landed soles' headings (at most 1 degree off) and gives
+    the median real-time factor in the simulation loop's CPU time beside the wall time's."""
+    tool = _walk_bars_tool()
+    runs = [{"heading_error_max_deg": 0.4, "sim_time_s": 20.0, "cpu_time_s": 1.0},
+            {"heading_error_max_deg": 1.2, "sim_time_s": 20.0, "cpu_time_s": 0.5},
+            {"heading_error_max_deg": 0.7, "sim_time_s": 20.0, "cpu_time_s": 2.0}]  # fmt: skip
+    result = {"runs": runs, "bars": {"foothold_error_m": 0.01}, "passed": {"no_fall": True}}
+    off = tool.heading_bar(result)
+    assert off["passed"] == {"no_fall": True, "headings_within_1deg": False}
+    assert off["heading_error_max_deg"] == 1.2 and off["bars"]["heading_error_deg"] == 1.0
+    assert off["real_time_factor_cpu_median"] == 20.0
+    within = tool.heading_bar(dict(result, runs=runs[::2]))
+    assert within["passed"]["headings_within_1deg"] is True
