@@ -183,12 +183,13 @@ class ServoDroopCompensation:
         self._soles = {side: sole_frame(plant, model, side) for side in ("left", "right")}
         torso = plant.GetBodyByName(TORSO_BODY, model)
         start = torso.floating_velocities_start_in_v()
-        self._base_v = np.arange(start, start + 6)
+        self._base_v = slice(start, start + 6)
         self._joint_v = joint_velocity_indices(plant, model)
         # Looked up once: the offsets are computed about twenty times per step.
         self._torso = torso
         self._joint_q = joint_position_indices(plant, model)
         self._identity = RigidTransform()
+        self._world = plant.world_frame()
         perm = actuator_joint_order(plant, model)
         kp = np.empty(_N)
         for a, j in zip(plant.GetJointActuatorIndices(model), perm, strict=True):
@@ -213,7 +214,7 @@ class ServoDroopCompensation:
         )
 
     def _jacobian(self, side: str) -> np.ndarray:
-        world = self._plant.world_frame()
+        world = self._world
         return self._plant.CalcJacobianSpatialVelocity(
             self._context, JacobianWrtVariable.kV, self._soles[side], np.zeros(3), world, world
         )
