@@ -186,9 +186,6 @@ class ServoDroopCompensation:
         self._base_v = slice(start, start + 6)
         self._joint_v = joint_velocity_indices(plant, model)
         # Looked up once: the offsets are computed about twenty times per step.
-        self._torso = torso
-        self._joint_q = joint_position_indices(plant, model)
-        self._identity = RigidTransform()
         self._world = plant.world_frame()
         perm = actuator_joint_order(plant, model)
         kp = np.empty(_N)
@@ -197,21 +194,6 @@ class ServoDroopCompensation:
         self.kp = kp  # (19,) N m / rad, JOINT_NAMES order
         w = np.array([1.0 / self.MOMENT_ARM**2] * 3 + [1.0] * 3)
         self._inverse_weights = np.concatenate([1.0 / w, 1.0 / w])
-
-    def _place(self, q: np.ndarray, stance: str) -> None:
-        """:func:`~drake_manifold.humanoid.robot.model.set_pose` of ``q`` on the ``stance``
-        sole at the world origin in the private context, with the indices looked up once."""
-        plant, context = self._plant, self._context
-        if not self._torso.is_floating_base_body():
-            set_pose(plant, context, q, stance, model=self._model)
-            return
-        positions = plant.GetPositions(context).copy()
-        positions[self._joint_q] = q
-        plant.SetPositions(context, positions)
-        X_BS = self._soles[stance].CalcPose(context, self._torso.body_frame())
-        plant.SetFloatingBaseBodyPoseInWorldFrame(
-            context, self._torso, self._identity @ X_BS.inverse()
-        )
 
     def _jacobian(self, side: str) -> np.ndarray:
         world = self._world
@@ -225,9 +207,7 @@ class ServoDroopCompensation:
         q = as_array(q, "q", (_N,))
         if support not in ("single", "double"):
             raise InputError(f"support must be 'single' or 'double', got {support!r}")
-        if stance not in self._soles:
-            raise InputError(f"stance must be 'left' or 'right', got {stance!r}")
-        self._place(q, stance)
+        set_pose(self._plant, self._context, q, stance, model=self._model)
         tau_g = self._plant.CalcGravityGeneralizedForces(self._context)
         if support == "single":
             J = self._jacobian(stance)
