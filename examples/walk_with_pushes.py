@@ -32,8 +32,7 @@ def main() -> None:
     scenario = WalkScenario(
         steps=2 if args.quick else args.steps,
         seed=args.seed,
-        wander=False,  # forward steps of at least 2.2 cm, as `drake-manifold walk`
-        min_step=DEFAULT_MIN_STEP_M,
+        min_step=DEFAULT_MIN_STEP_M,  # forward steps of 2.2-4.7 cm, as `drake-manifold walk`
         pushes=[Push(time_s=0.6, force=(args.push_force, 0.0, 0.0), duration_s=0.1)],
         reactive=True,
         html=args.out / "walk_push.html",

@@ -185,19 +185,19 @@ def test_walk_refuses_a_least_step_it_cannot_give(tmp_path, capsys, value):
         assert "longest forward step" in err
 
 
-def test_walk_forward_beside_a_goal_is_refused_before_the_walk(tmp_path, capsys):
+def test_walk_wander_beside_a_goal_is_refused_before_the_walk(tmp_path, capsys):
     json_path = tmp_path / "o.json"
-    code, _, err = _main(["walk", "--to", "0.3,0", "--forward", "--json", str(json_path),
+    code, _, err = _main(["walk", "--to", "0.3,0", "--wander", "--json", str(json_path),
                           "--no-progress"], capsys)  # fmt: skip
-    assert code == 1 and "--forward shapes random steps" in err and not json_path.exists(), err
+    assert code == 1 and "--wander shapes random steps" in err and not json_path.exists(), err
 
 
 def test_a_wandering_scenario_refuses_a_least_forward_step():
     from drake_manifold.humanoid import WalkScenario
 
-    with pytest.raises(InputError, match="give wander=False with it"):
-        WalkScenario(steps=2, min_step=0.02)
-    assert WalkScenario(steps=2, wander=False, min_step=0.02).min_step == 0.02
+    with pytest.raises(InputError, match="wandering walk steps both ways"):
+        WalkScenario(steps=2, wander=True, min_step=0.02)
+    assert WalkScenario(steps=2, wander=True).wander
 
 
 def test_random_footsteps_are_each_at_least_the_least_step_asked_for():

@@ -71,12 +71,7 @@ def test_walk_seed_chooses_the_default_walk(walks_seen, capsys):
     assert [s.seed for s in walks_seen] == [0, 3, 4]
     # Seed 0 is the default walk of before: 6 forward steps, walk.html and walk.json here.
     today = WalkScenario(
-        steps=6,
-        seed=0,
-        wander=False,
-        min_step=DEFAULT_MIN_STEP_M,
-        html="walk.html",
-        json_path="walk.json",
+        steps=6, seed=0, min_step=DEFAULT_MIN_STEP_M, html="walk.html", json_path="walk.json"
     )
     assert walks_seen[0] == today
     assert walks_seen[1] == WalkScenario(**{**vars(today), "seed": 3})

@@ -172,7 +172,7 @@ def _landed_yaws_deg(summary: dict, footsteps) -> tuple[np.ndarray, np.ndarray]:
 def test_a_random_walk_turns_and_does_not_fall(planner):
     """Six random steps (seed 0) turn the walk: no fall, and each landed sole's measured
     yaw is its footstep's heading within 2 degrees."""
-    scenario = WalkScenario(steps=6, seed=0, wander=False, min_step=0.022)
+    scenario = WalkScenario(steps=6, seed=0, min_step=0.022)
     summary = run_walk(scenario, planner=planner, progress=False)
     assert not summary["fell"] and summary["steps_completed"] == 6, summary.get("fall_reason")
     _, footsteps = walk_footsteps(scenario, planner)

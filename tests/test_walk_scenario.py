@@ -27,7 +27,6 @@ def test_a_scenario_round_trips_its_yaml(tmp_path):
     scenario = WalkScenario(
         steps=3,
         seed=7,
-        wander=False,
         min_step=0.01,
         phase_durations=(0.9, 1.1),
         pushes=[Push(1.8, (0.0, 5.0, 0.0)), ScenarioPush(2.5, [8.0, 0.0, 0.0], 0.05)],
@@ -129,10 +128,8 @@ def test_the_fall_checks_keep_the_first_walks_schedule():
 def test_a_scenario_walk_is_the_walk_of_its_fields(planner):
     """The YAML-driven walk and the one built from the same fields in Python are one walk
     (every summary field but the wall-clock ones)."""
-    from_yaml = WalkScenario.from_yaml(
-        "steps: 2\nseed: 4\nwander: false\nmin_step: 0.022\nsim: default"
-    )
-    from_fields = WalkScenario(steps=2, seed=4, wander=False, min_step=0.022)
+    from_yaml = WalkScenario.from_yaml("steps: 2\nseed: 4\nmin_step: 0.022\nsim: default")
+    from_fields = WalkScenario(steps=2, seed=4, min_step=0.022)
     a = without_timing(run_walk(from_yaml, planner=planner, progress=False))
     b = without_timing(run_walk(from_fields, planner=planner, progress=False))
     assert a == b

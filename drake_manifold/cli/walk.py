@@ -59,13 +59,13 @@ def add_commands(commands) -> None:
         default=None,
         metavar="M",
         help=f"least forward step of the random steps (m; default {DEFAULT_MIN_STEP_M} "
-        "without --steps, as the default walk; 0 with --forward); implies --forward",
+        "without --steps, as the default walk; 0 with --steps, the steps 'walks' draws)",
     )
     walk.add_argument(
-        "--forward",
+        "--wander",
         action="store_true",
-        help="random steps forward only; with --steps and without it they wander both ways "
-        "over the whole learnt range, half of them its longest (the steps 'walks' draws)",
+        help="random steps both ways over the whole learnt range, half of them its longest "
+        "forward or backward step (default: forward steps); not with --min-step",
     )
     walk.add_argument("--meshcat", action="store_true", help="live Meshcat server (prints URL)")
     walk.add_argument(
@@ -159,7 +159,7 @@ def walk_options(args) -> dict:
     """run_walk keywords from the steering options (checked before any simulation)."""
     from drake_manifold.humanoid.sim import walk
 
-    shaping = ("--steps", args.steps), ("--min-step", args.min_step), ("--forward", args.forward)
+    shaping = ("--steps", args.steps), ("--min-step", args.min_step), ("--wander", args.wander)
     for option, value in shaping:
         given = "--to" if args.to is not None else "--footsteps" if args.footsteps else None
         if value not in (None, False) and given is not None:
@@ -204,7 +204,7 @@ def is_default_walk(args, options: dict) -> bool:
     """Whether ``args`` ask for the default walk (no option that shapes or steers the walk
     or names an output; ``options``: :func:`walk_options`)."""
     steered = bool(options["pushes"]) or len(options) > 1 or args.phase_model != "chart"
-    steered = steered or bool(args.sim) or args.min_step is not None or args.forward
+    steered = steered or bool(args.sim) or args.min_step is not None or args.wander
     named = args.html or args.json or args.figure
     return args.steps is None and not (args.meshcat or named or steered)
 
@@ -253,14 +253,13 @@ def run(args) -> int:
     if default_walk:
         summary = walk.run_default_walk(".", progress=not args.no_progress, seed=args.seed)
     else:
-        forward = args.steps is None or args.forward or args.min_step is not None
         min_step = args.min_step
         if min_step is None:
             min_step = walk.DEFAULT_MIN_STEP_M if args.steps is None else 0.0
         scenario = WalkScenario(
             steps=walk.DEFAULT_STEPS if args.steps is None else args.steps,
             seed=args.seed,
-            wander=not forward,
+            wander=args.wander,
             min_step=min_step,
             html=args.html,
             json_path=args.json,

@@ -136,7 +136,7 @@ class CampaignSettings:
             "steps": self.steps,
             "simulation": self.sim.to_json(),
             "planner": "StepPlanner.default() (shipped models, chart mode)",
-            "walk": "run_walk defaults (random footholds wandering both ways, first stance left)",
+            "walk": "run_walk defaults (random forward footholds, first stance left)",
         }
 
 

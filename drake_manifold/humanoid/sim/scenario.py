@@ -186,12 +186,12 @@ class WalkScenario:
 
         steps, seed, wander, min_step: ``steps`` random steps drawn with ``seed``
             (``numpy.random.default_rng(seed)``;
-            :func:`~drake_manifold.humanoid.planning.footsteps.random_footsteps`). With
-            ``wander`` (the default) they step either way over the whole learnt range, a
-            fraction :data:`~drake_manifold.humanoid.planning.footsteps.WANDER_LONG_STEPS`
-            of them the longest forward or backward step it allows, so that a walk covers
-            the region's step lengths; without it every step is at least ``min_step`` (m)
-            forward in the stance-sole frame (``min_step`` > 0 needs ``wander=False``).
+            :func:`~drake_manifold.humanoid.planning.footsteps.random_footsteps`): each at
+            least ``min_step`` (m) forward in the stance-sole frame; with ``wander`` they
+            step either way over the whole learnt range instead, a fraction
+            :data:`~drake_manifold.humanoid.planning.footsteps.WANDER_LONG_STEPS` of them
+            the longest forward or backward step it allows, so that a walk covers the
+            region's step lengths (``min_step`` must then be 0).
         footholds: ``[[x, y], ...]`` or ``[[x, y, heading_deg], ...]`` (m, m, degrees;
             world) for the swing sole of each step (its heading at touchdown, 0 facing world
             +x, 0 when left out), stances alternating from ``first_stance``.
@@ -244,7 +244,7 @@ class WalkScenario:
 
     steps: int = DEFAULT_STEPS
     seed: int = 0
-    wander: bool = True
+    wander: bool = False
     min_step: float = 0.0
     footholds: list[list[float]] | None = None
     goal: list[float] | None = None
@@ -310,7 +310,7 @@ class WalkScenario:
             if self.wander and self.min_step > 0:
                 raise InputError(
                     f"min_step {self.min_step:g} m shapes forward random steps, and a "
-                    "wandering walk steps both ways: give wander=False with it"
+                    "wandering walk steps both ways: give one of them"
                 )
         if self.footholds is not None:
             check_step_count(len(self.footholds), "the number of footholds")

@@ -729,7 +729,6 @@ def run_default_walk(
     scenario = WalkScenario(
         steps=DEFAULT_STEPS,
         seed=seed,
-        wander=False,
         min_step=DEFAULT_MIN_STEP_M,
         html=out / DEFAULT_HTML,
         json_path=out / DEFAULT_JSON,
