@@ -21,6 +21,13 @@ to an idle machine's wall time.
 ``DIR`` (e.g. a checkout of an earlier commit, ``git worktree add DIR COMMIT``), the two
 processes alternating round by round on the same steps, so that both see the same load;
 prints both and the ratios ``DIR / this``. On a shared machine only such ratios compare.
+
+``--kernel-reach``: instead of timing, what the charts' Gaussians reach at the planned via
+points of the steps (docs/DESIGN.md §5.7): per phase the largest exponent ``eps2 |z - c|²``
+over every (via point, centre) pair, so the smallest kernel value, and the share of pairs
+whose kernel is above ``CUTOFF`` (what a cut-off there would keep); and the rounding of the
+chart's own product, its poses and tangents at the first step's via points against the
+same sums in long double (the floor below which no evaluation order is "the same").
 """
 
 from __future__ import annotations
@@ -40,6 +47,9 @@ from drake_manifold import OutsideSupportWarning
 from drake_manifold.io import write_json
 
 KEYS = ("step", "swing_replan", "weight_shift_replan")
+#: A kernel value (relative to its largest, 1) below which a centre adds nothing a double
+#: resolves: the cut-off ``--kernel-reach`` judges.
+CUTOFF = 1e-17
 
 
 def make_jobs(planner, n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -82,6 +92,49 @@ def one_round(planner, jobs) -> dict[str, list[float]]:
             timed("weight_shift_replan", replan_weight_shift, planner, q_shift, "left", lift_off)
     load.append(os.getloadavg()[0])
     return {**times, "load": load}
+
+
+def _features(z, centres, eps2, dtype=float) -> np.ndarray:
+    """The charts' first-order features ``(m, 5 n + 5)`` at ``z`` ``(m, 4)`` (``φ``,
+    ``r_k φ``, then ``1, z``; ``r = z - centre``) in ``dtype``."""
+    z, centres = np.asarray(z, dtype=dtype), np.asarray(centres, dtype=dtype)
+    r = z[:, None, :] - centres[None, :, :]  # (m, n, 4)
+    phi = np.exp(-dtype(eps2) * np.einsum("mnk,mnk->mn", r, r))
+    blocks = [phi] + [r[:, :, k] * phi for k in range(z.shape[1])]
+    return np.concatenate([*blocks, np.ones((len(z), 1), dtype=dtype), z], axis=1)
+
+
+def kernel_reach(planner, jobs) -> dict:
+    """Per phase: the largest exponent ``eps2 |z - c|²`` over the jobs' planned via points
+    and the chart's centres, ``exp`` of it, the share of pairs above :data:`CUTOFF`, and
+    the largest difference (rad, and rad per chart unit) of the chart's poses and tangents
+    at the first job's via points from the same sums in long double."""
+    out = {}
+    for kind in ("weight_shift", "swing"):
+        chart = planner.charts[kind]
+        interpolant = chart.tangent_chart_
+        centres, eps2 = interpolant.centres, float(interpolant.eps2)
+        largest, kept, pairs = 0.0, 0, 0
+        for k, (q_start, target) in enumerate(jobs):
+            phase = getattr(planner.plan_step(q_start, "left", target), kind)
+            z = chart.chart_coordinates(phase.task)
+            exponent = eps2 * ((z[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+            largest = max(largest, float(exponent.max()))
+            kept += int(np.count_nonzero(np.exp(-exponent) > CUTOFF))
+            pairs += exponent.size
+            if k == 0:
+                weights = interpolant.value_weights
+                double = _features(z, centres, eps2) @ weights
+                exact = _features(z, centres, eps2, np.longdouble) @ weights.astype(np.longdouble)
+                rounding = float(np.abs(double - exact).max())
+        out[kind] = {
+            "centres": len(centres),
+            "largest_exponent": largest,
+            "smallest_kernel": float(np.exp(-largest)),
+            "share_above_cutoff": kept / pairs,
+            "product_rounding": rounding,
+        }
+    return out
 
 
 def optimiser_times(planner, jobs) -> list[float]:
@@ -187,6 +240,9 @@ def main() -> int:
     )
     parser.add_argument("--against", default=None, help="a package tree to compare with")
     parser.add_argument("--json", default=None, help="also write the results here")
+    parser.add_argument(
+        "--kernel-reach", action="store_true", help="what the charts' kernels reach, no timing"
+    )
     parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     for name in ("steps", "rounds"):
@@ -197,7 +253,14 @@ def main() -> int:
     warnings.simplefilter("ignore", OutsideSupportWarning)
     if args.serve:
         return serve(args.steps)
-    result = timings(args.steps, args.rounds, args.optimiser_steps, args.against)
+    if args.kernel_reach:
+        planner = _planner()
+        result = {
+            "steps": args.steps,
+            "kernel_reach": kernel_reach(planner, make_jobs(planner, args.steps)),
+        }
+    else:
+        result = timings(args.steps, args.rounds, args.optimiser_steps, args.against)
     print(json.dumps(result, indent=2))
     if args.json:
         write_json(args.json, {"settings": vars(args), **result})
