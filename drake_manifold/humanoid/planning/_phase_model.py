@@ -20,7 +20,11 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, phase_task_from
+from drake_manifold.humanoid.robot.kinematics import (
+    KHR1HVKinematics,
+    numba_kernel,
+    phase_task_from,
+)
 from drake_manifold.humanoid.robot.model import JOINT_NAMES
 from drake_manifold.humanoid.skills.task_space import YAW_INDEX, YAW_LENGTH_M, smoothstep
 from drake_manifold.planning.manifold import SkillManifold
@@ -106,6 +110,12 @@ class PhaseModel:
             footholds.append(self.x[idx, :3].mean(axis=0))
             values = np.concatenate([self.q[idx], self.G[idx].reshape(len(idx), -1)], axis=1)
             self.splines.append(CubicSpline(self.x[idx, 3], values, bc_type="natural"))
+        # The splines' breakpoints (T, P) and power-form coefficients (T, 4, P - 1, 95) as
+        # arrays, for the compiled evaluation of several at once (_spline_values).
+        self._spline_breaks = self._spline_coefficients = None
+        if len({len(spline.x) for spline in self.splines}) == 1:
+            self._spline_breaks = np.array([spline.x for spline in self.splines])
+            self._spline_coefficients = np.ascontiguousarray([sp.c for sp in self.splines])
         if len(footholds) <= n_anchors:
             raise InputError(
                 f"the weight-shift manifold has {len(footholds)} demo trajectories; "
@@ -148,7 +158,12 @@ class PhaseModel:
         order = np.argsort(dist)[: K + 1]
         weights = np.broadcast_to(shepard_weights(dist[order]), (n, K))
         s = X[:, 3]
-        values = np.stack([self.splines[j](s) for j in order[:K]], axis=1)  # (n, K, 95)
+        kernel = numba_kernel(_spline_values) if self.kinematics.compiled else None
+        if kernel is not None and self._spline_breaks is not None:
+            values = np.empty((n, K, self._spline_coefficients.shape[-1]))
+            kernel(self._spline_breaks, self._spline_coefficients, order[:K], s, values)
+        else:
+            values = np.stack([self.splines[j](s) for j in order[:K]], axis=1)  # (n, K, 95)
         A = values[..., :_D]
         GA = values[..., _D:].reshape(n, K, _D, _K)
         XA = np.empty((n, K, _K))
@@ -176,6 +191,12 @@ class PhaseModel:
         dx = (Xr - XA)[:, :, None]
         q1 = A + (GA @ dx)[:, :, 0]
         f1, J1 = self.task_and_jacobian(q1)
+        kernel = numba_kernel(_transported) if self.kinematics.compiled else None
+        if kernel is not None:  # the same steps as one loop: a dozen small numpy calls fewer
+            Q, G, J = np.empty((n, _D)), np.empty((n, _D, _K)), np.empty((n, _K, _D))
+            H = self.field.tangent_basis(q1)
+            kernel(A, GA, dx[:, :, 0], q1, f1, J1, H, Xr, W, Q, G, J)
+            return Q, G, J, dist
         G1 = self.tangent_map(q1, J1)
         q2 = A + 0.5 * ((GA + G1) @ dx)[:, :, 0]
         r = Xr - f1 - (J1 @ (q2 - q1)[:, :, None])[:, :, 0]
@@ -296,3 +317,98 @@ class PhaseModel:
             stop = n - 1
         Q, rel = self.project(Q, X, G, tol, slice(start, stop))
         return Q, rel, dist
+
+
+def _transported(A, GA, dx, q1, f1, J1, H, Xr, W, Q, G, J):
+    """:meth:`PhaseModel.transport` after its kinematics, one anchor at a time (compiled by
+    :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`): per anchor row ``a``
+    (``n K`` rows, ``K`` anchors of each of ``n`` task values) the tangent map
+    ``G1 = H (J1 H)⁻¹`` (Gauss-Jordan elimination with partial pivoting; a singular
+    ``J1 H`` gives non-finite poses, which the projection refuses), the Heun point
+    ``q2 = A + (GA + G1) dx / 2``, its correction ``q3 = q2 + G1 (Xr - f1 - J1 (q2 - q1))``,
+    and into ``Q`` ``(n, D)``, ``G`` ``(n, D, k)`` and ``J`` ``(n, k, D)`` the sums of
+    ``q3``, ``G1`` and ``J1`` over each task value's anchors weighted by ``W`` ``(n, K)``."""
+    n, K = W.shape
+    D, k = H.shape[1], H.shape[2]
+    M = np.empty((k, 2 * k))
+    G1 = np.empty((D, k))
+    q2 = np.empty(D)
+    r = np.empty(k)
+    Q[:] = 0.0
+    G[:] = 0.0
+    J[:] = 0.0
+    for a in range(n * K):
+        for i in range(k):
+            for j in range(k):
+                total = 0.0
+                for c in range(D):
+                    total += J1[a, i, c] * H[a, c, j]
+                M[i, j] = total
+                M[i, k + j] = 1.0 if i == j else 0.0
+        for c in range(k):
+            pivot = c
+            for i in range(c + 1, k):
+                if abs(M[i, c]) > abs(M[pivot, c]):
+                    pivot = i
+            if pivot != c:
+                for j in range(2 * k):
+                    M[c, j], M[pivot, j] = M[pivot, j], M[c, j]
+            scale = 1.0 / M[c, c]
+            for j in range(2 * k):
+                M[c, j] *= scale
+            for i in range(k):
+                if i != c:
+                    factor = M[i, c]
+                    for j in range(2 * k):
+                        M[i, j] -= factor * M[c, j]
+        for c in range(D):
+            for j in range(k):
+                total = 0.0
+                for i in range(k):
+                    total += H[a, c, i] * M[i, k + j]
+                G1[c, j] = total
+        for c in range(D):
+            total = 0.0
+            for j in range(k):
+                total += (GA[a, c, j] + G1[c, j]) * dx[a, j]
+            q2[c] = A[a, c] + 0.5 * total
+        for i in range(k):
+            total = 0.0
+            for c in range(D):
+                total += J1[a, i, c] * (q2[c] - q1[a, c])
+            r[i] = Xr[a, i] - f1[a, i] - total
+        t, w = a // K, W[a // K, a % K]
+        for c in range(D):
+            total = 0.0
+            for j in range(k):
+                total += G1[c, j] * r[j]
+                G[t, c, j] += w * G1[c, j]
+            Q[t, c] += w * (q2[c] + total)
+        for i in range(k):
+            for c in range(D):
+                J[t, i, c] += w * J1[a, i, c]
+
+
+def _spline_values(breaks, coefficients, rows, s, out):
+    """The cubic splines ``rows`` of breakpoints ``breaks`` ``(T, P)`` and power-form
+    coefficients ``coefficients`` ``(T, 4, P - 1, V)`` (``scipy.interpolate.CubicSpline.c``)
+    at ``s`` ``(n,)`` into ``out`` ``(n, len(rows), V)``, as scipy evaluates them (the same
+    interval, extrapolated beyond the ends, and the same sums: ``c3 + c2 h + c1 h² + c0 h³``
+    with ``h`` the distance from the interval's start, so the same values bit for bit);
+    compiled by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`."""
+    P = breaks.shape[1]
+    V = coefficients.shape[3]
+    for k in range(len(rows)):
+        t = rows[k]
+        for m in range(len(s)):
+            x = s[m]
+            i = 0
+            while i < P - 2 and breaks[t, i + 1] <= x:
+                i += 1
+            h = x - breaks[t, i]
+            h2 = h * h
+            h3 = h2 * h
+            for v in range(V):
+                value = coefficients[t, 3, i, v] + coefficients[t, 2, i, v] * h
+                value = value + coefficients[t, 1, i, v] * h2
+                out[m, k, v] = value + coefficients[t, 0, i, v] * h3
