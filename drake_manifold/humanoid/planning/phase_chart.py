@@ -313,10 +313,9 @@ class PhaseChart(SensitivityChart):
     def _poses_and_tangents_at(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 4)`` at ``z``: its
         features, then one product with its weights. With the compiled kinematics
-        (``phase_map.kinematics.compiled``) the features come from a compiled loop
-        (:func:`_first_order_features`: two passes around numpy's exponential, the same
-        values bit for bit, a seventh of numpy's own features' time, which makes a dozen
-        passes over the ``(n, 7205)`` arrays), the product is numpy's. On a
+        (``phase_map.kinematics.compiled``) the features come from one compiled loop
+        (:func:`_first_order_features`, the same values bit for bit, half the time: numpy
+        makes a dozen passes over the ``(n, 500)`` arrays), the product is numpy's. On a
         chart whose demos form a grid in the last coordinate (the weight shift's: every
         demo trajectory at one foothold, all at the same values of ``s``), goals sharing
         their other coordinates (a weight shift's via points) are evaluated by
@@ -332,14 +331,9 @@ class PhaseChart(SensitivityChart):
             out = interpolant(z)
         else:
             centres = interpolant.centres
-            n, d = centres.shape
-            z = np.ascontiguousarray(z, dtype=float)
-            F = np.empty((len(z), (1 + d) * n + 1 + d))
-            kernel(z, centres, interpolant.eps2, F, False)
-            # numpy's exponential, as the interpolant's own features take it: the same
-            # values bit for bit, and faster than the loop's scalar one per centre.
-            np.exp(F[:, :n], out=F[:, :n])
-            kernel(z, centres, interpolant.eps2, F, True)
+            d = centres.shape[1]
+            F = np.empty((len(z), (1 + d) * len(centres) + 1 + d))
+            kernel(np.ascontiguousarray(z, dtype=float), centres, interpolant.eps2, F)
             out = F @ interpolant.value_weights
         return out[:, :D], out[:, D:].reshape(len(z), D, -1)
 
@@ -449,32 +443,25 @@ class PhaseChart(SensitivityChart):
         return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents, J
 
 
-def _first_order_features(z, centres, eps2, F, second_pass):
+def _first_order_features(z, centres, eps2, F):
     """The first-order features ``(m, (1 + d) n + 1 + d)`` of a ``d``-D interpolant with
-    centres ``centres`` ``(n, d)`` at ``z`` ``(m, d)`` into ``F`` in two passes around the
-    caller's exponential: the first (``second_pass`` false) writes the exponents
-    ``-eps2 |r|²`` (``r = z - centre``) into the ``φ`` block ``F[:, :n]``, which the caller
-    exponentiates in place (``φ = exp(-eps2 |r|²)``, numpy's); the second writes
-    ``r_1 φ``, ..., ``r_d φ`` (``n`` columns each), then ``1, z`` (the tail). The
-    interpolant's own order and arithmetic (so the same values); compiled by
-    :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`. Centre-major in the
-    first pass, block-major in the second: each writes its columns in order."""
+    centres ``centres`` ``(n, d)`` at ``z`` ``(m, d)`` into ``F``: ``φ``, ``r_1 φ``, ...,
+    ``r_d φ`` (``n`` columns each, ``r = z - centre``, ``φ = exp(-eps2 |r|²)``), then
+    ``1, z`` (the tail), in the interpolant's own order and arithmetic (so the same
+    values); compiled by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`."""
     m, d = z.shape
     n = centres.shape[0]
+    r = np.empty(d)
     for i in range(m):
-        if not second_pass:
-            for j in range(n):
-                total = 0.0
-                for k in range(d):
-                    r = z[i, k] - centres[j, k]
-                    total += r * r
-                F[i, j] = total * -eps2
-            continue
-        for k in range(d):
-            base = (1 + k) * n
-            zk = z[i, k]
-            for j in range(n):
-                F[i, base + j] = (zk - centres[j, k]) * F[i, j]
+        for j in range(n):
+            total = 0.0
+            for k in range(d):
+                r[k] = z[i, k] - centres[j, k]
+                total += r[k] * r[k]
+            phi = np.exp(total * -eps2)
+            F[i, j] = phi
+            for k in range(d):
+                F[i, (1 + k) * n + j] = r[k] * phi
         F[i, (1 + d) * n] = 1.0
         for k in range(d):
             F[i, (1 + d) * n + 1 + k] = z[i, k]
