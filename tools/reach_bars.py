@@ -1,12 +1,13 @@
 """The whole-reach walk bars: random walks that turn, a walk to a goal and heading, a straight
 metre at speed, on the shipped manifolds and the default walk settings.
 
-Usage: python tools/reach_bars.py [--seeds 0-4] [--steps 20] [--json reach_bars.json]
+Usage: python tools/reach_bars.py [--seeds 0-4] [--steps 20] [--wander] [--json reach_bars.json]
 
 - Random walks (``--steps`` each, one per seed): no fall, every foothold within 1 cm and every
   heading within 1 degree of its footstep, and the footsteps span at least 10 cm of step
   length (the swing sole's distance ahead of the stance sole, along the stance sole's
-  heading) and 30 degrees of heading over the walk.
+  heading) and 30 degrees of heading over the walk. The random steps go forward, or with
+  ``--wander`` both ways over the whole learnt range (``WalkScenario(wander=True)``).
 - ``walk --to 1.0,0.5,90``: no fall, ends within 2 cm and 3 degrees of the goal, in no more
   than 1.5x the steps of the reference plan: the distance over the longest step the learnt
   region allows plus the turn over the largest turn a step allows (both rounded up).
@@ -74,11 +75,11 @@ def _walk(scenario: WalkScenario) -> dict:
     }
 
 
-def measure(seeds: list[int], steps: int) -> dict:
+def measure(seeds: list[int], steps: int, wander: bool = False) -> dict:
     planner = StepPlanner.default()
     out: dict = {"random": {}, "bars": BARS}
     for seed in seeds:
-        out["random"][seed] = row = _walk(WalkScenario(steps=steps, seed=seed))
+        out["random"][seed] = row = _walk(WalkScenario(steps=steps, seed=seed, wander=wander))
         print(f"random walk seed {seed}: {json.dumps(row)}", flush=True)
     goal = _walk(WalkScenario(goal=list(GOAL[:2]), goal_heading_deg=GOAL[2]))
     goal["reference_steps"] = reference_steps(planner, GOAL)
@@ -116,9 +117,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0-4", help="random walk seeds, FIRST-LAST")
     parser.add_argument("--steps", type=int, default=20, help="steps of each random walk")
+    parser.add_argument(
+        "--wander", action="store_true", help="random steps both ways over the learnt range"
+    )
     parser.add_argument("--json", default="reach_bars.json", help="where to write the results")
     args = parser.parse_args()
-    result = measure(_seeds(args.seeds), args.steps)
+    result = measure(_seeds(args.seeds), args.steps, args.wander)
     result["passed"] = verdicts(result)
     result["machine"] = machine_load().to_dict()
     result["software"] = software_versions()
