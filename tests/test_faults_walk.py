@@ -16,7 +16,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError, InputError, UnreachableGoalError
-from drake_manifold.humanoid.planning.footsteps import footsteps_to_goal, load_footsteps
+from drake_manifold.humanoid.planning.footstep_files import load_footsteps
+from drake_manifold.humanoid.planning.footsteps import footsteps_to_goal
 from drake_manifold.humanoid.robot.model import add_khr1hv
 from drake_manifold.humanoid.sim import walk
 from drake_manifold.humanoid.sim._walk_summary import disturbance_summary
@@ -149,9 +150,7 @@ def test_absurd_pushes_are_refused_before_walking(argv, needles, no_walk, capsys
 def test_pushes_at_or_past_the_walks_end_are_refused_before_walking(no_walk, capsys):
     """A 1-step walk ends at 1.85 s (0.3 s settling, a 1.05 s step, 0.5 s final hold)."""
     for push in ("100:5,0,0", "1.85:5,0,0", "1.8:5,0,0"):
-        _refused(
-            ["walk", "--steps", "1", "--push", push], capsys, "after the walk's end at 1.85 s"
-        )
+        _refused(["walk", "--steps", "1", "--push", push], capsys, "after the walk's end at 1.85 s")
     # One that ends exactly with the walk acts in full: accepted.
     WalkScenario(steps=1, pushes=[Push(1.75, (5.0, 0.0, 0.0), 0.1)])
 

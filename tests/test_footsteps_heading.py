@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import DataFileError, InputError, UnreachableGoalError
+from drake_manifold.humanoid.planning.footstep_files import load_footsteps
 from drake_manifold.humanoid.planning.footsteps import (
     Footstep,
     check_footsteps_in_range,
     footholds_box,
     footsteps_to_goal,
     inverse_foothold,
-    load_footsteps,
     random_footsteps,
 )
 from drake_manifold.humanoid.skills.task_space import (

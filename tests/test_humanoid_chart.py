@@ -147,13 +147,11 @@ def test_candidate_is_reported_beside_the_planner_not_as_a_rival():
 # --- the chart on the shipped demos ----------------------------------------------------------
 @pytest.fixture(scope="module")
 def swing_chart():
-    from drake_manifold.humanoid.planning.phase_chart import phase_chart
-    from drake_manifold.humanoid.shipped import load_default_demos
+    """The shipped swing chart (fitted at its shape, or read from the chart cache) and the
+    shipped demos."""
+    from drake_manifold.humanoid.shipped import load_default_demos, shipped_phase_charts
 
-    demos = load_default_demos()
-    sens = load_default_sensitivities(demos)
-    shape = SHIPPED_SHAPES["swing"]
-    return phase_chart("swing", demos["swing"], sens["swing"], epsilon_grid=(shape,)), demos
+    return shipped_phase_charts()["swing"], load_default_demos()
 
 
 def test_phase_chart_refuses_other_sensitivities(swing_chart):
@@ -286,19 +284,36 @@ def test_mirrored_queries_answer_the_right_stance(swing_chart):
 
 
 def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_chart):
+    """A fit at a fixed shape selects nothing, and gives the shipped chart's poses (which
+    the shipped planner may have read from the chart cache) bit for bit."""
     from drake_manifold.humanoid.planning.phase_chart import PhaseChart, phase_chart
 
-    chart, demos = swing_chart
+    shipped, demos = swing_chart
     sens = load_default_sensitivities(demos)["swing"]
     fixed = phase_chart("swing", demos["swing"], sens, shape=SHIPPED_SHAPES["swing"])
-    assert fixed.epsilon_ == chart.epsilon_
+    assert fixed.epsilon_ == shipped.epsilon_
     assert fixed.selection_ == [] and fixed.held_out_rmse_ is None
     assert fixed.describe()["selection"] == "fixed shape"
     goals = demos["swing"].x[5:8] + 1e-3
-    assert np.allclose(fixed.correct(goals).q, chart.correct(goals).q, atol=1e-12)
+    assert np.array_equal(fixed.correct(goals).q, shipped.correct(goals).q)
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(InputError, match="shape must be a positive number"):
             PhaseChart("swing", shape=bad)
+
+
+@pytest.mark.slow  # the held-out selection refits the 1440-pose chart for every fold
+def test_a_selection_over_one_shape_is_the_fixed_shape_fit():
+    from drake_manifold.humanoid.planning.phase_chart import phase_chart
+    from drake_manifold.humanoid.shipped import load_default_demos
+
+    demos = load_default_demos()
+    sens = load_default_sensitivities(demos)["swing"]
+    shape = SHIPPED_SHAPES["swing"]
+    selected = phase_chart("swing", demos["swing"], sens, epsilon_grid=(shape,))
+    fixed = phase_chart("swing", demos["swing"], sens, shape=shape)
+    assert fixed.epsilon_ == selected.epsilon_
+    goals = demos["swing"].x[5:8] + 1e-3
+    assert np.allclose(fixed.correct(goals).q, selected.correct(goals).q, atol=1e-12)
 
 
 @pytest.mark.slow  # about 5 minutes a phase on the 1200 shipped demos

@@ -14,7 +14,8 @@ import pytest
 
 from drake_manifold.cli.main import build_parser, main
 from drake_manifold.errors import DataFileError
-from drake_manifold.humanoid.planning.footsteps import footsteps_from_targets, load_footsteps
+from drake_manifold.humanoid.planning.footstep_files import load_footsteps
+from drake_manifold.humanoid.planning.footsteps import footsteps_from_targets
 
 REPO = Path(__file__).resolve().parents[1]
 

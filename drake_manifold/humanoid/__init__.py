@@ -17,13 +17,13 @@ Meshcat, joblib or Dask.
 from typing import TYPE_CHECKING
 
 from drake_manifold._lazy import lazy_names
+from drake_manifold.humanoid.planning.footstep_files import load_footsteps
 from drake_manifold.humanoid.planning.footsteps import (
     Footstep,
     FootstepSource,
     check_footsteps_in_range,
     footsteps_from_targets,
     footsteps_to_goal,
-    load_footsteps,
     random_footsteps,
 )
 from drake_manifold.humanoid.planning.phase_chart import PhaseChart, phase_chart

@@ -4,13 +4,13 @@
 """
 
 from drake_manifold.humanoid.planning._phase_model import PlanningError
+from drake_manifold.humanoid.planning.footstep_files import load_footsteps
 from drake_manifold.humanoid.planning.footsteps import (
     Footstep,
     FootstepSource,
     check_footsteps_in_range,
     footsteps_from_targets,
     footsteps_to_goal,
-    load_footsteps,
     random_footsteps,
 )
 from drake_manifold.humanoid.planning.phase_chart import (

@@ -35,12 +35,12 @@ import yaml
 from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 
 from drake_manifold.errors import InputError
+from drake_manifold.humanoid.planning.footstep_files import load_footsteps
 from drake_manifold.humanoid.planning.footsteps import (
     DEFAULT_MAX_STEPS,
     MAX_WALK_STEPS,
     check_min_step,
     check_step_count,
-    load_footsteps,
 )
 from drake_manifold.humanoid.sim.settings import SimulationSettings
 from drake_manifold.humanoid.systems.diagram import (
@@ -202,7 +202,7 @@ class WalkScenario:
             walk passes it :meth:`goal_pose`). A field added with a default, as every field
             of the scenario: a scenario written without it reads back as the same walk.
         footsteps_file: the footholds of a CSV or JSON file
-            (:func:`~drake_manifold.humanoid.planning.footsteps.load_footsteps`), read when
+            (:func:`~drake_manifold.humanoid.planning.footstep_files.load_footsteps`), read when
             the scenario is checked (a bad file is refused then) and again by the walk.
         first_stance: stance foot of the first step (``"left"``/``"right"``); the walk starts
             from :meth:`~drake_manifold.humanoid.systems.diagram.WalkStart.default`.

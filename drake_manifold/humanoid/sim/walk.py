@@ -46,6 +46,7 @@ from pydrake.systems.framework import Context, Diagram, EventStatus
 from drake_manifold.errors import DrakeManifoldError, InputError
 from drake_manifold.evaluation.bars import WALK_FOOTHOLD_ERROR_BAR_M as FOOTHOLD_ERROR_BAR_M
 from drake_manifold.evaluation.bars import WALK_PLANNING_TIME_BAR_S as PLANNING_TIME_BAR_S
+from drake_manifold.humanoid.planning.footstep_files import load_footsteps
 from drake_manifold.humanoid.planning.footsteps import (
     MAX_WALK_STEPS,
     WANDER_LONG_STEPS,
@@ -54,7 +55,6 @@ from drake_manifold.humanoid.planning.footsteps import (
     check_step_count,
     footsteps_from_targets,
     footsteps_to_goal,
-    load_footsteps,
     random_footsteps,
 )
 from drake_manifold.humanoid.robot.model import sole_frame
