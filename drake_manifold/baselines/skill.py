@@ -50,6 +50,7 @@ from drake_manifold.evaluation.protocol import EvaluationSettings, query_goals
 from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
+from drake_manifold.planning.creases.manifold import CreasedManifold
 from drake_manifold.planning.geodesic import GeodesicPlanner
 from drake_manifold.planning.manifold import (
     CHART_PLANNER,
@@ -64,9 +65,12 @@ from drake_manifold.skills.skill import Skill
 __all__ = [
     "CHART_GEODESIC",
     "LSML_GEODESIC",
+    "CreasedPlan",
+    "chart_candidates",
     "chart_geodesic_method",
     "compare_on_queries",
     "compare_skill",
+    "creased_methods",
     "learnt_baselines",
     "manifold_training_set",
     "one_active_set",
@@ -100,13 +104,14 @@ def skill_violation(skill: Skill) -> Callable[[np.ndarray], float]:
 
 def learnt_baselines(
     skill: Skill,
-    model: TangentSpaceModel,
+    model: TangentSpaceModel | CreasedManifold,
     train: DemoSet,
     trajectories: DemoSet,
     seed: int = 0,
 ) -> tuple[list[Baseline], dict[str, str]]:
     """Every learnt baseline fitted on ``train`` (the ProMP on ``trajectories``, the
-    tangent step along ``model``, the manifold's tangent model). Returns them and
+    tangent step along ``model``: the manifold's tangent model, or a creased manifold's
+    piecewise field). Returns them and
     ``{baseline: why it was left out}`` (the ProMP without movement_primitives)."""
     tangent_map = learnt_tangent_map(model, skill.task_jacobian)
     baselines: list[Baseline] = [
@@ -131,8 +136,9 @@ def one_active_set(skill: Skill, demos: DemoSet) -> DemoSet:
     """The demos on the most frequent active inequality set of a skill with
     ``constraint_margins`` (all of them otherwise): one smooth chart cannot span a crease,
     and a single demo on another face, with its kinked sensitivity, spoils a Gaussian
-    Hermite chart everywhere (docs/DESIGN.md §12). The subset's metadata says how many
-    poses were left out (``"other_active_set_poses"``)."""
+    Hermite chart everywhere (docs/DESIGN.md §12). The subset's metadata says which set
+    it kept (``"active_set"``, a list of inequality names) and how many poses were left
+    out (``"other_active_set_poses"``)."""
     if not callable(getattr(skill, "constraint_margins", None)):
         return demos
     sets = pose_active_sets(skill, demos.q, getattr(skill, "active_tol", ACTIVE_TOLERANCE))
@@ -140,6 +146,7 @@ def one_active_set(skill: Skill, demos: DemoSet) -> DemoSet:
     keep = np.array([s == common for s in sets])
     subset = demos.subset(np.flatnonzero(keep))
     subset.metadata["other_active_set_poses"] = int((~keep).sum())
+    subset.metadata["active_set"] = list(common)
     return subset
 
 
@@ -210,28 +217,146 @@ def skill_methods(
         return methods, left_out
     methods = [lsml_plan, *(baseline_method(b, n_via) for b in baselines)]
     if chart:
-        candidate = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
-        chart_train = one_active_set(skill, train)
-        try:
-            candidate.fit(chart_train, demo_sensitivities(skill, chart_train))
-        except OptimiserFailure as exc:
-            for name in (CHART_GEODESIC, candidate.name):
-                left_out[name] = f"no sensitivities: {exc}"
-        else:
-            fitted_on = {
-                "chart_poses": len(chart_train),
-                "other_active_set_poses": chart_train.metadata.get("other_active_set_poses", 0),
-            }
-            for method in (
-                chart_geodesic_method(candidate, n_via, CHART_GEODESIC),
-                baseline_method(candidate, n_via),
-            ):
-                methods.append(replace(method, candidate=True, details=method.details | fitted_on))
+        methods += chart_candidates(skill, train, n_via, seed, left_out)
+    return methods, left_out
+
+
+def chart_candidates(
+    skill: Skill, train: DemoSet, n_via: int, seed: int, left_out: dict[str, str]
+) -> list[Method]:
+    """The candidate rows of a :class:`~drake_manifold.learning.chart.SensitivityChart` fitted
+    here on the poses of ``train``'s most frequent active set (:func:`one_active_set`): its
+    geodesic (:data:`CHART_GEODESIC`) and its straight task line, each with the poses it was
+    fitted on in its details. When the optimiser fails at a sensitivity step both are left
+    out: named in ``left_out`` (updated in place) with why, and none returned."""
+    candidate = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
+    chart_train = one_active_set(skill, train)
+    try:
+        candidate.fit(chart_train, demo_sensitivities(skill, chart_train))
+    except OptimiserFailure as exc:
+        for name in (CHART_GEODESIC, candidate.name):
+            left_out[name] = f"no sensitivities: {exc}"
+        return []
+    fitted_on = {
+        "chart_poses": len(chart_train),
+        "other_active_set_poses": chart_train.metadata.get("other_active_set_poses", 0),
+    }
+    if "active_set" in chart_train.metadata:
+        fitted_on["active_set"] = chart_train.metadata["active_set"]
+    return [
+        replace(method, candidate=True, details=method.details | fitted_on)
+        for method in (
+            chart_geodesic_method(candidate, n_via, CHART_GEODESIC),
+            baseline_method(candidate, n_via),
+        )
+    ]
+
+
+class CreasedPlan:
+    """A :class:`~drake_manifold.planning.creases.manifold.CreasedManifold`'s own planner as a
+    :class:`~drake_manifold.baselines.comparison.Method`'s ``plan`` and ``pose_for``.
+
+    ``self(q_start, q_end) -> (n_via, D)``: the path of :meth:`CreasedManifold.plan` (the
+    call a user makes, every via point kept on its active face), radians; it tallies the
+    plans, those that crossed a crease and those that did not converge (with the reason),
+    which :meth:`tally` reports and clears. ``pose_for(x) -> (D,)``: the pose
+    :meth:`CreasedManifold.reach_task_goal` reaches for task goal ``x`` from the training
+    demo nearest to it in the task space (a goal it misses keeps its closest pose, which
+    the goal error column shows)."""
+
+    def __init__(self, manifold: CreasedManifold, n_via: int):
+        self.manifold = manifold.with_n_via(n_via)
+        self._plans = self._crossing = 0
+        self._reasons: list[str] = []
+
+    def __call__(self, q_start: np.ndarray, q_end: np.ndarray) -> np.ndarray:
+        result = self.manifold.plan(q_start, q_end)
+        self._plans += 1
+        self._crossing += bool(result.crossings)
+        if not result.converged:
+            self._reasons.append(result.reason or "did not converge")
+        return result.path
+
+    def pose_for(self, x: np.ndarray) -> np.ndarray:
+        manifold = self.manifold
+        x = np.asarray(x, dtype=float)
+        nearest = int(np.argmin(np.linalg.norm(manifold.support_x - x, axis=1)))
+        return manifold.reach_task_goal(manifold.support_q[nearest], x).pose
+
+    def tally(self) -> dict:
+        """``{"plans", "crossing_plans", "not_converged", "reasons"}`` since the last call
+        (``reasons``: the distinct reasons, at most 5), then cleared."""
+        reasons = list(dict.fromkeys(self._reasons))[:5]
+        out = {
+            "plans": self._plans,
+            "crossing_plans": self._crossing,
+            "not_converged": len(self._reasons),
+            "reasons": reasons,
+        }
+        self._plans = self._crossing = 0
+        self._reasons = []
+        return out
+
+
+def creased_methods(
+    manifold: CreasedManifold,
+    train: DemoSet,
+    trajectories: DemoSet,
+    n_via: int,
+    seed: int = 0,
+    chart: bool = True,
+) -> tuple[list[Method], dict[str, str]]:
+    """:func:`skill_methods` for a creased manifold: its own planner first (``PLANNER``, a
+    :class:`CreasedPlan`), then every learnt baseline fitted on ``train`` (all its faces'
+    poses; the tangent step along the manifold's piecewise tangent field), then the smooth
+    candidates, which cannot span a crease and are fitted on the poses of ``train``'s most
+    frequent active set only (their details name the set and the poses left out): the
+    LSML geodesic on the manifold's own chart of that set (:data:`LSML_GEODESIC`) and,
+    with ``chart``, the sensitivity chart's rows (:func:`chart_candidates`). Returns the
+    methods and ``{method: why it was left out}``."""
+    skill = manifold.skill
+    baselines, left_out = learnt_baselines(skill, manifold, train, trajectories, seed)
+    own = CreasedPlan(manifold, n_via)
+    counts = {
+        "charts": [
+            {"active_set": list(s), "poses": int(np.sum(manifold.labels == i))}
+            for i, s in enumerate(manifold.active_sets)
+            if s in manifold.charts
+        ],
+        "training_poses": len(train),
+    }
+    details = {
+        "planner": manifold.planners[manifold.default_planner],
+        "pose_for": "reach_task_goal from the nearest training demo",
+        **counts,
+    }
+    methods = [Method(PLANNER, own, own.pose_for, True, details)]
+    methods += [baseline_method(b, n_via) for b in baselines]
+    common = one_active_set(skill, train)
+    active = tuple(common.metadata["active_set"])
+    one_face = {
+        "active_set": list(active),
+        "chart_poses": len(common),
+        "other_active_set_poses": common.metadata["other_active_set_poses"],
+        "note": "a smooth chart cannot span a crease: fitted on one active set's poses",
+    }
+    if active in manifold.charts:
+        lsml = GeodesicPlanner(manifold.charts[active], n_via=n_via)
+        row = {"planner": PLANNER_DESCRIPTIONS[LSML_PLANNER], **one_face}
+        plan = lambda q0, q1: lsml.plan(q0, q1).path  # noqa: E731
+        methods.append(Method(LSML_GEODESIC, plan, details=row, candidate=True))
+    else:
+        left_out[LSML_GEODESIC] = f"the manifold has no chart of active set {list(active)}"
+    if chart:
+        methods += [
+            replace(m, details=m.details | {"note": one_face["note"]})
+            for m in chart_candidates(skill, train, n_via, seed, left_out)
+        ]
     return methods, left_out
 
 
 def compare_skill(
-    manifold: SkillManifold,
+    manifold: SkillManifold | CreasedManifold,
     demos: DemoSet,
     seeds: tuple[int, ...] = (0,),
     settings: EvaluationSettings | None = None,
@@ -242,10 +367,12 @@ def compare_skill(
     ``settings.trials`` × ``settings.trajectories`` queries of each kind (default: 1 × 12,
     ``n_via`` the manifold's; ``settings.seed`` is replaced by each seed). ``demos``: the
     set the manifold was learnt from (checked against the manifold's skill); its
-    trajectories train the ProMP. Returns ``{seed: summary}``, each JSON-ready: the
-    per-method table (RMSE in rad, the skill's task units for the goal error), the
-    optimiser's medians, the bars and ``left_out`` (methods that could not be fitted, and
-    why)."""
+    trajectories train the ProMP. ``manifold``: a :class:`SkillManifold` (its methods:
+    :func:`skill_methods`) or a creased manifold (:func:`creased_methods`). Returns
+    ``{seed: summary}``, each JSON-ready: the per-method table (RMSE in rad, the skill's
+    task units for the goal error), the optimiser's medians, the bars and ``left_out``
+    (methods that could not be fitted, and why); a creased manifold's summaries add
+    ``creased_planner`` (:meth:`CreasedPlan.tally` of that seed's queries)."""
     skill = getattr(manifold, "skill", None)
     if skill is None:
         raise InputError("bind the manifold to its skill first (SkillManifold.load(path, skill))")
@@ -259,20 +386,24 @@ def compare_skill(
     settings = (
         settings or EvaluationSettings(trials=1, trajectories=12, n_via=manifold.n_via)
     ).check()
-    methods, left_out = skill_methods(
+    build = creased_methods if isinstance(manifold, CreasedManifold) else skill_methods
+    methods, left_out = build(
         manifold, manifold_training_set(manifold), demos, settings.n_via, seeds[0], chart
     )
-    return {
-        seed: compare_on_queries(
+    own = methods[0].plan if isinstance(methods[0].plan, CreasedPlan) else None
+    tables = {}
+    for seed in seeds:
+        table = compare_on_queries(
             skill,
             methods,
             replace(settings, seed=seed),
             violation=skill_violation(skill),
             show_progress=show_progress,
         )
-        | {"left_out": left_out}
-        for seed in seeds
-    }
+        tables[seed] = table | {"left_out": left_out}
+        if own is not None:
+            tables[seed]["creased_planner"] = own.tally()
+    return tables
 
 
 def compare_on_queries(

@@ -121,23 +121,46 @@ def run_skill_baselines(
 ) -> dict:
     """:func:`run_baseline_benchmarks`'s result for a user skill (``MODULE:CLASS``, see
     :func:`~drake_manifold.pipeline.load_skill`), its demo file and the manifold learnt
-    from it: :func:`~drake_manifold.baselines.skill.compare_skill` on each query seed (6
-    queries per kind quick, else 12)."""
+    from it, smooth or creased (``learn`` or ``learn --creased``, read by its file's kind):
+    :func:`~drake_manifold.baselines.skill.compare_skill` on each query seed (6 queries per
+    kind quick, else 12). A file of neither kind raises
+    :class:`~drake_manifold.errors.DataFileError` naming both."""
     from drake_manifold.baselines.skill import compare_skill
     from drake_manifold.evaluation.protocol import EvaluationSettings
     from drake_manifold.pipeline import check_demos_for, load_skill
-    from drake_manifold.planning.manifold import SkillManifold
     from drake_manifold.skills.demos import DemoSet
 
     skill = load_skill(spec)
     demos = check_demos_for(DemoSet.load(demos_path), skill)
-    manifold = SkillManifold.load(manifold_path, skill=skill)
+    manifold = load_either_manifold(manifold_path, skill)
     seeds = baseline_seeds(quick, seeds)
     settings = EvaluationSettings(trials=1, trajectories=6 if quick else 12, n_via=manifold.n_via)
     per_seed = compare_skill(manifold, demos, seeds, settings)
     tables = {f"{skill.name} seed {seed}": table for seed, table in per_seed.items()}
     result = {"baselines": tables, "quick": quick, "seeds": list(seeds)}
     return {**result, "passed": all_bars_passed(result)}
+
+
+def load_either_manifold(path, skill):
+    """:func:`~drake_manifold.pipeline.load_manifold` (a smooth or a creased manifold, by the
+    file's kind), whose refusal of a file of another kind names both kinds it reads."""
+    from drake_manifold.errors import DataFileError
+    from drake_manifold.pipeline import load_manifold
+    from drake_manifold.planning.creases.manifold import CREASED_KIND
+    from drake_manifold.planning.manifold import MANIFOLD_KIND
+
+    try:
+        return load_manifold(path, skill)
+    except DataFileError as exc:
+        # The smooth reader's refusal names only its own kind; this one reads two.
+        expected = f", expected a {MANIFOLD_KIND!r}"
+        message = str(exc)
+        if not message.endswith(expected):
+            raise
+        raise DataFileError(
+            f"{message[: -len(expected)]}, expected a {MANIFOLD_KIND!r} or a {CREASED_KIND!r} "
+            "('learn' or 'learn --creased' writes one)"
+        ) from exc
 
 
 def format_baselines(result: dict) -> str:
@@ -171,6 +194,13 @@ def format_baselines(result: dict) -> str:
             )
         for name, why in table.get("left_out", {}).items():
             lines.append(f"{name:38s} left out: {why}")
+        if "creased_planner" in table:
+            tally = table["creased_planner"]
+            lines.append(
+                f"{PLANNER} (creased): {tally['crossing_plans']} of {tally['plans']} paths "
+                f"crossed a crease, {tally['not_converged']} did not converge"
+                + (f" ({'; '.join(tally['reasons'])})" if tally["reasons"] else "")
+            )
         groups = [(PLANNER, table.get("bars", {}))] + list(table.get("candidate_bars", {}).items())
         for who, bars in groups:
             missed = "FAIL" if who == PLANNER else "short (a candidate's, not a bar of the run)"
