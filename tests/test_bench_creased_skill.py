@@ -77,7 +77,6 @@ def test_cli_bench_refuses_a_manifold_file_of_neither_kind(creased, tmp_path, ca
     assert len(err.splitlines()) == 1
 
 
-@pytest.mark.slow
 def test_cli_bench_runs_the_table_on_a_creased_manifold_file(creased, tmp_path, capsys):
     """``bench --baselines --skill S --demos D --manifold creased.npz --quick``: the table
     is printed with the creased planner first, written as strict JSON with the versions,

@@ -80,7 +80,13 @@ def add_run_options(bench) -> None:
         "--manifold, from 'demos' and 'learn')",
     )
     bench.add_argument("--demos", type=Path, default=None, help="--skill's demo file")
-    bench.add_argument("--manifold", type=Path, default=None, help="--skill's manifold file")
+    bench.add_argument(
+        "--manifold",
+        type=Path,
+        default=None,
+        help="--skill's manifold file, smooth or creased ('learn' or 'learn --creased'; a "
+        "creased one's own planner is the default row)",
+    )
     bench.add_argument("--save", type=Path, default=None, help="store this run (strict JSON)")
     bench.add_argument(
         "--compare",
