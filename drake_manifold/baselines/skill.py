@@ -74,6 +74,7 @@ __all__ = [
     "learnt_baselines",
     "manifold_training_set",
     "one_active_set",
+    "one_face",
     "skill_methods",
     "skill_violation",
 ]
@@ -142,7 +143,13 @@ def one_active_set(skill: Skill, demos: DemoSet) -> DemoSet:
     if not callable(getattr(skill, "constraint_margins", None)):
         return demos
     sets = pose_active_sets(skill, demos.q, getattr(skill, "active_tol", ACTIVE_TOLERANCE))
-    common = sorted(set(sets), key=lambda s: (-sets.count(s), s))[0]  # ties: by name
+    return _most_frequent_set(demos, sets)
+
+
+def _most_frequent_set(demos: DemoSet, sets: list[tuple[str, ...]]) -> DemoSet:
+    """The demos whose active set (``sets``, one per demo) is the most frequent one (ties:
+    by name), with the set and the number of poses left out in the subset's metadata."""
+    common = sorted(set(sets), key=lambda s: (-sets.count(s), s))[0]
     keep = np.array([s == common for s in sets])
     subset = demos.subset(np.flatnonzero(keep))
     subset.metadata["other_active_set_poses"] = int((~keep).sum())
@@ -217,20 +224,20 @@ def skill_methods(
         return methods, left_out
     methods = [lsml_plan, *(baseline_method(b, n_via) for b in baselines)]
     if chart:
-        methods += chart_candidates(skill, train, n_via, seed, left_out)
+        methods += chart_candidates(skill, one_active_set(skill, train), n_via, seed, left_out)
     return methods, left_out
 
 
 def chart_candidates(
-    skill: Skill, train: DemoSet, n_via: int, seed: int, left_out: dict[str, str]
+    skill: Skill, chart_train: DemoSet, n_via: int, seed: int, left_out: dict[str, str]
 ) -> list[Method]:
     """The candidate rows of a :class:`~drake_manifold.learning.chart.SensitivityChart` fitted
-    here on the poses of ``train``'s most frequent active set (:func:`one_active_set`): its
-    geodesic (:data:`CHART_GEODESIC`) and its straight task line, each with the poses it was
-    fitted on in its details. When the optimiser fails at a sensitivity step both are left
-    out: named in ``left_out`` (updated in place) with why, and none returned."""
+    here on ``chart_train`` (the poses of one active set, :func:`one_active_set`, whose
+    metadata it reports): its geodesic (:data:`CHART_GEODESIC`) and its straight task line,
+    each with the poses it was fitted on in its details. When the optimiser fails at a
+    sensitivity step both are left out: named in ``left_out`` (updated in place) with why,
+    and none returned."""
     candidate = SensitivityChart(skill.task_map, on_failure="keep", random_state=seed)
-    chart_train = one_active_set(skill, train)
     try:
         candidate.fit(chart_train, demo_sensitivities(skill, chart_train))
     except OptimiserFailure as exc:
@@ -298,6 +305,14 @@ class CreasedPlan:
         return out
 
 
+def one_face(manifold: CreasedManifold, demos: DemoSet) -> DemoSet:
+    """:func:`one_active_set` by the creased manifold's own active sets
+    (:meth:`~drake_manifold.planning.creases.manifold.CreasedManifold.pose_charts`: the
+    skill's named inequalities, or its joint limits without ``constraint_margins``): the
+    demos on the most frequent one (ties: by name), with the same metadata."""
+    return _most_frequent_set(demos, manifold.pose_charts(demos.q))
+
+
 def creased_methods(
     manifold: CreasedManifold,
     train: DemoSet,
@@ -317,7 +332,9 @@ def creased_methods(
     skill = manifold.skill
     baselines, left_out = learnt_baselines(skill, manifold, train, trajectories, seed)
     own = CreasedPlan(manifold, n_via)
-    counts = {
+    details = {
+        "planner": manifold.planners[manifold.default_planner],
+        "pose_for": "reach_task_goal from the nearest training demo",
         "charts": [
             {"active_set": list(s), "poses": int(np.sum(manifold.labels == i))}
             for i, s in enumerate(manifold.active_sets)
@@ -325,16 +342,11 @@ def creased_methods(
         ],
         "training_poses": len(train),
     }
-    details = {
-        "planner": manifold.planners[manifold.default_planner],
-        "pose_for": "reach_task_goal from the nearest training demo",
-        **counts,
-    }
     methods = [Method(PLANNER, own, own.pose_for, True, details)]
     methods += [baseline_method(b, n_via) for b in baselines]
-    common = one_active_set(skill, train)
+    common = one_face(manifold, train)
     active = tuple(common.metadata["active_set"])
-    one_face = {
+    fitted_on = {
         "active_set": list(active),
         "chart_poses": len(common),
         "other_active_set_poses": common.metadata["other_active_set_poses"],
@@ -342,15 +354,15 @@ def creased_methods(
     }
     if active in manifold.charts:
         lsml = GeodesicPlanner(manifold.charts[active], n_via=n_via)
-        row = {"planner": PLANNER_DESCRIPTIONS[LSML_PLANNER], **one_face}
+        row = {"planner": PLANNER_DESCRIPTIONS[LSML_PLANNER], **fitted_on}
         plan = lambda q0, q1: lsml.plan(q0, q1).path  # noqa: E731
         methods.append(Method(LSML_GEODESIC, plan, details=row, candidate=True))
     else:
         left_out[LSML_GEODESIC] = f"the manifold has no chart of active set {list(active)}"
     if chart:
         methods += [
-            replace(m, details=m.details | {"note": one_face["note"]})
-            for m in chart_candidates(skill, train, n_via, seed, left_out)
+            replace(m, details=m.details | {"note": fitted_on["note"]})
+            for m in chart_candidates(skill, common, n_via, seed, left_out)
         ]
     return methods, left_out
 
