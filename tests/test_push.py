@@ -11,11 +11,11 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError, InputError, UnreachableGoalError
+from drake_manifold.humanoid.planning.footstep_files import load_footsteps
 from drake_manifold.humanoid.planning.footsteps import (
     check_footsteps_in_range,
     footsteps_from_targets,
     footsteps_to_goal,
-    load_footsteps,
 )
 from drake_manifold.humanoid.planning.reactive import (
     capture_foothold,
