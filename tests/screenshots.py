@@ -24,8 +24,9 @@ def screenshot(html: Path, png: Path, tmp_path: Path) -> None:
         pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
     # A render takes 2-20 s; now and then headless Chromium hangs at start-up (its zygote
     # stops answering) and renders the same page at once on a second try, with a fresh
-    # profile.
-    for attempt in (1, 2):
+    # profile: so the first try waits 30 s (a loaded machine's slowest render and then some),
+    # the second 90 s.
+    for attempt, timeout in ((1, 30), (2, 90)):
         cmd = [
             chromium,
             "--headless",
@@ -43,7 +44,7 @@ def screenshot(html: Path, png: Path, tmp_path: Path) -> None:
             Path(html).resolve().as_uri(),
         ]
         try:
-            subprocess.run(cmd, check=True, capture_output=True, timeout=90)
+            subprocess.run(cmd, check=True, capture_output=True, timeout=timeout)
             return
         except subprocess.TimeoutExpired:
             if attempt == 2:
