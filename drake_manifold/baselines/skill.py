@@ -198,7 +198,7 @@ def skill_methods(
     skill = manifold.skill
     baselines, left_out = learnt_baselines(skill, manifold.model, train, trajectories, seed)
     lsml = GeodesicPlanner(manifold.model, n_via=n_via)
-    lsml_plan = Method(PLANNER, lambda q0, q1: lsml.plan(q0, q1).path, None, True)
+    lsml_plan = Method(PLANNER, _path_of(lsml), None, True)
     if manifold.default_planner == CHART_PLANNER:
         # Scored like every baseline: a goal the correction misses keeps its closest pose.
         own = copy.copy(manifold.chart)
@@ -355,8 +355,7 @@ def creased_methods(
     if active in manifold.charts:
         lsml = GeodesicPlanner(manifold.charts[active], n_via=n_via)
         row = {"planner": PLANNER_DESCRIPTIONS[LSML_PLANNER], **fitted_on}
-        plan = lambda q0, q1: lsml.plan(q0, q1).path  # noqa: E731
-        methods.append(Method(LSML_GEODESIC, plan, details=row, candidate=True))
+        methods.append(Method(LSML_GEODESIC, _path_of(lsml), details=row, candidate=True))
     else:
         left_out[LSML_GEODESIC] = f"the manifold has no chart of active set {list(active)}"
     if chart:
@@ -365,6 +364,11 @@ def creased_methods(
             for m in chart_candidates(skill, common, n_via, seed, left_out)
         ]
     return methods, left_out
+
+
+def _path_of(planner: GeodesicPlanner) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """``planner.plan``'s path ``(n_via, D)`` between two poses, as a method's ``plan``."""
+    return lambda q_start, q_end: planner.plan(q_start, q_end).path
 
 
 def compare_skill(
