@@ -192,6 +192,25 @@ def test_reactive_replans_stay_on_the_manifold_without_the_optimiser(planner, no
     assert shift.measured_task[3] == pytest.approx(plan.weight_shift.task[5, 3], abs=0.05)
 
 
+def test_a_replanned_swing_stays_as_low_as_the_demonstrated_swings(planner):
+    """From mid-swing of a long step, the rest of the swing to its target keeps the sole at
+    or below its measured height and the planner's clearance (the demonstrated arcs' apex),
+    where the manifold holds the optimiser's poses."""
+    from drake_manifold.humanoid.skills.programs import SwingSkill
+
+    q0 = planner.initial_pose("left", np.array([-0.045, -0.085, -0.15]), 0.0)
+    target = np.array([0.045, -0.085, 0.15])
+    plan = planner.plan_step(q0, "left", target)
+    q_mid = plan.swing.path[len(plan.swing.path) // 2]
+    swing = replan_swing(planner, q_mid, "left", target)
+    ceiling = max(swing.measured_task[2], planner.clearance)
+    assert swing.task[:, 2].max() <= ceiling + 1e-7
+    skill = SwingSkill("left")
+    for k in (5, 10, 15):
+        optimum = skill.solve(swing.task[k], swing.path[k]).raise_if_failed().q
+        assert np.degrees(np.abs(swing.path[k] - optimum).max()) < 0.02
+
+
 # --- footsteps to a goal and from files ---------------------------------------------------------
 def test_footsteps_to_goal_stay_in_range_and_end_at_the_goal(planner):
     steps = footsteps_to_goal(planner, (0.3, 0.05), START.stance_xy, START.other_xy)

@@ -344,9 +344,11 @@ def replan_swing(
 
     The swing-sole position and yaw ``x_m`` of ``q_measured`` is its task value; the path
     runs from the manifold's pose at ``x_m`` horizontally and in yaw along ``smoothstep`` to
-    the target while the height goes from ``x_m``'s to the ground (with a small arc if the
-    foot still has far to go: the distance left, the yaw counted ``YAW_LENGTH_M`` m per
-    rad), touch-down exactly at ``(dx, dy, 0, psi)``. Raises
+    the target while the height goes from ``x_m``'s to the ground, or follows an arc of at
+    most the planner's clearance where that is higher (a foot still low with far to go: half
+    the distance left, the yaw counted ``YAW_LENGTH_M`` m per rad), touch-down exactly at
+    ``(dx, dy, 0, psi)``. The sole therefore never rises above the larger of its measured
+    height and the clearance, the height of the demonstrated swings. Raises
     :class:`~drake_manifold.humanoid.planning.step_planner.PlanningError` when the
     manifold cannot carry it.
     """
@@ -371,7 +373,9 @@ def replan_swing(
     left = goal - x_m[[0, 1, 3]]
     travel = float(np.hypot(np.hypot(left[0], left[1]), YAW_LENGTH_M * left[2]))
     arc = min(planner.clearance, 0.5 * travel) * np.sin(np.pi * tau)
-    X[:, 2] = np.maximum(x_m[2], 0.0) * (1.0 - ss) + arc
+    # The larger of the two, not their sum: a sum lifts the sole above the demonstrated
+    # arcs (up to 3.4 cm from mid-swing), where the manifold is extrapolated (0.1 deg off).
+    X[:, 2] = np.maximum(np.maximum(x_m[2], 0.0) * (1.0 - ss), arc)
     X[-1] = [goal[0], goal[1], 0.0, goal[2]]
     Q, rel, _ = sw.path(X, TASK_TOL)
     task = phase_task_from("swing", rel, False)[0]
