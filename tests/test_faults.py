@@ -50,6 +50,31 @@ def test_dask_fails_cleanly_once_every_worker_is_gone(monkeypatch):
             assert time.monotonic() - start < 30.0
 
 
+def test_a_finished_result_whose_worker_left_fails_cleanly_instead_of_waiting_forever():
+    """A finished job's result lives on its worker: with the cluster scaled to nothing, the
+    scheduler recomputes it and the future waits for a worker forever. The wait ends with
+    WorkersLostError once the cluster has had no worker for the timeout."""
+
+    class Scheduler:
+        address = "tcp://127.0.0.1:8786"
+
+    class NoWorkers:
+        scheduler = Scheduler()
+
+        def scheduler_info(self):
+            return {"workers": {}}
+
+    class RecomputedFuture:
+        def result(self, timeout=None):
+            time.sleep(timeout)
+            raise TimeoutError
+
+    start = time.monotonic()
+    with pytest.raises(WorkersLostError, match="every Dask worker .* is gone"):
+        parallel._future_result(NoWorkers(), RecomputedFuture(), 0.2, poll_s=0.05)
+    assert time.monotonic() - start < 2.0
+
+
 @pytest.mark.parametrize("address", ["not a url", "tcp://", "http//x:1"])
 def test_a_bad_dask_address_is_a_clean_error(address):
     with pytest.raises(InputError, match="not of the form tcp://host:port"):

@@ -246,10 +246,33 @@ def _run_dask(func, jobs, scheduler) -> Iterator[tuple[int, Any]]:
                 ) from exc
             if future is None:
                 return
-            index, result = future.result()  # a job's own exception propagates as it is
+            # A job's own exception propagates as it is.
+            index, result = _future_result(client, future, DASK_NO_WORKER_TIMEOUT_S)
             if index not in seen:
                 seen.add(index)
                 yield index, result
+
+
+def _future_result(client, future, no_worker_timeout: float, poll_s: float = 1.0):
+    """``future.result()`` of a finished future, or WorkersLostError once the cluster has had
+    no worker for ``no_worker_timeout`` seconds while waiting: a result held by a worker that
+    left is computed again, which waits for a worker forever."""
+    since: float | None = None
+    while True:
+        try:
+            return future.result(timeout=poll_s)
+        except TimeoutError:
+            pass
+        if client.scheduler_info().get("workers"):
+            since = None
+        elif since is None:
+            since = time.monotonic()
+        elif time.monotonic() - since > no_worker_timeout:
+            raise WorkersLostError(
+                f"every Dask worker of {client.scheduler.address} is gone and none came back "
+                f"within {no_worker_timeout:g} s, with a finished job's result on one of them "
+                "(start workers and run again)"
+            )
 
 
 def _last_line(exc: BaseException) -> str:
