@@ -35,6 +35,30 @@ def test_wheel_contains_models_and_package_xml(installed):
     for model in ("package.xml", "three_link_arm.sdf", "khr1hv.sdf", "ground.sdf"):
         assert f"drake_manifold/sdf/{model}" in names
     assert "drake_manifold/py.typed" in names  # PEP 561: the package is typed
+    for model in (
+        "seven_dof_arm/package.xml",
+        "seven_dof_arm/urdf/seven_dof_arm.urdf",
+        "seven_dof_arm/meshes/link.stl",
+    ):
+        assert f"drake_manifold/sdf/{model}" in names
+
+
+def test_the_package_list_names_every_folder_of_the_tree():
+    """pyproject.toml lists packages by hand (the models' folder is mapped from sdf/); a
+    folder left off the list would be missing from the wheel, or warned about by setuptools."""
+    import tomllib
+
+    listed = set(
+        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
+    roots = {"drake_manifold": ROOT / "drake_manifold", "drake_manifold.sdf": ROOT / "sdf"}
+    found = set()
+    for name, folder in roots.items():
+        found.add(name)
+        for sub in folder.rglob("*"):
+            if sub.is_dir() and "__pycache__" not in sub.parts and any(sub.iterdir()):
+                found.add(".".join([name, *sub.relative_to(folder).parts]))
+    assert listed == found
 
 
 def test_license_and_citation_files_exist():
