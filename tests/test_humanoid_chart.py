@@ -430,29 +430,62 @@ def test_walk_offers_both_phase_models(capsys):
 
 @pytest.mark.parametrize("kind", ["swing", "weight_shift"])
 def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
-    """With the compiled kinematics the shipped chart's poses and tangents (inside its box
-    and beyond it, the Taylor continuation) and its first chord step towards goals are
-    numpy's to 1e-12."""
+    """With the compiled kinematics the shipped chart's features are numpy's to two ulps
+    (bit for bit where numpy's ``exp`` is the C library's; its AVX-512 ``exp`` rounds about
+    one Gaussian in twenty the other way, and ``r φ`` carries that ulp), so its poses and
+    tangents (inside its box and beyond it, the Taylor continuation) are numpy's within
+    what such a change of the features can move them through the weights (``|F| |W|``
+    times two ulps, elementwise: the flat Gaussians' weights reach 1e7 and cancel), and its
+    first chord step from the same chart poses is numpy's to 1e-12."""
     pytest.importorskip("numba")
+    from drake_manifold.humanoid.planning.phase_chart import _chord_step, _first_order_features
+    from drake_manifold.humanoid.robot.kinematics import numba_kernel
     from drake_manifold.humanoid.shipped import shipped_phase_charts
 
     chart = shipped_phase_charts()[kind]
     kinematics = chart.phase_map.kinematics
+    interpolant = chart.tangent_chart_
     rng = np.random.default_rng(3)
     span = chart.box_upper_ - chart.box_lower_
     z = chart.box_lower_ + span * rng.uniform(-0.2, 1.2, (40, len(span)))
     assert len(span) == 4
+    features = interpolant._features(z, False)
+    compiled = np.empty_like(features)
+    numba_kernel(_first_order_features)(z, interpolant.centres, interpolant.eps2, compiled)
+    np.testing.assert_allclose(compiled, features, rtol=4.5e-16, atol=0)
+
+    ulp_reach = 4.5e-16 * (np.abs(features) @ np.abs(interpolant.value_weights))
+    assert ulp_reach.max() > 1e-12  # the bound is the weights', not a tolerance of 1e-12
     saved = kinematics.compiled
     try:
-        goals = z * chart.x_scale_ + chart.x_mean_  # the task values at z
         kinematics.compiled = True
-        fast = (*chart.chart_poses_and_tangents(z), *chart.first_step(goals))
+        fast = chart.chart_poses_and_tangents(z)
         kinematics.compiled = False
-        slow = (*chart.chart_poses_and_tangents(z), *chart.first_step(goals))
+        slow = chart.chart_poses_and_tangents(z)
+        goals = z * chart.x_scale_ + chart.x_mean_  # the task values at z
+        q, dq_dz, f, J, A = chart._chart_and_jacobians(goals)
     finally:
         kinematics.compiled = saved
     for a, b in zip(fast, slow, strict=True):
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        assert np.all(np.abs(a - b) <= 1e-12 + ulp_reach_of(chart, z, a.shape, ulp_reach))
+
+    stepped, G = q.copy(), np.empty_like(dq_dz)
+    numba_kernel(_chord_step)(stepped, dq_dz, f, J, goals, np.asarray(chart.x_scale_), G)
+    expected = q + (dq_dz @ np.linalg.solve(A, (goals - f)[..., None]))[..., 0]
+    np.testing.assert_allclose(stepped, expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(G, dq_dz / chart.x_scale_[None, None, :])
+
+
+def ulp_reach_of(chart, z, shape, ulp_reach):
+    """``ulp_reach`` (the interpolant's outputs, poses then tangents) at ``z``, shaped as
+    :meth:`chart_poses_and_tangents`'s poses ``(n, 19)`` or tangents ``(n, 19, 4)``; beyond
+    the box the continuation's outputs are sums of the box point's and the mirror point's,
+    so the bound there is taken as the largest over the points, doubled."""
+    D = chart.joint_dim
+    inside = np.all((z >= chart.box_lower_) & (z <= chart.box_upper_), axis=1)
+    reach = np.where(inside[:, None], ulp_reach, 2 * ulp_reach.max(axis=0))
+    part = reach[:, :D] if len(shape) == 2 else reach[:, D:].reshape(len(z), D, -1)
+    return part
 
 
 def test_a_grid_chart_is_evaluated_by_its_separable_sums():

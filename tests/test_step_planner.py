@@ -370,20 +370,36 @@ def _assert_reference(actual: dict, joint_atol: float, task_atol: float) -> None
 
 def test_the_planned_steps_and_replans_are_those_of_the_reference_planner(numpy_kinematics):
     """On the numpy kinematics, steps and re-plans planned now are those the planner
-    planned before its speed-up (stored arrays): task values to 1e-9 m and rad, joint
-    angles to 1e-7 rad, the weight-shift chart's rounding floor (see the next test): the
-    chart's fit solves its Hermite system in place, which rounds differently from the
-    copy the reference was planned with, and moves its poses by 1.4e-9 rad."""
-    _assert_reference(reference_arrays(), 1e-7, 1e-9)
+    planned before its speed-up (stored arrays): task values to 2e-9 (each plan meets its
+    goals to the chord step's 1e-9) and joint angles to 5e-6 rad. The joint bound is the
+    charts' fit on another processor: OpenBLAS picks its kernels by processor, the fit's
+    dense Hermite solve (weights up to 1e7 that cancel) rounds differently, and the charts'
+    poses move by up to 2.0e-6 rad (measured on an AMD EPYC with OpenBLAS's Haswell kernels
+    against the machine the reference was planned on; on that machine, 1.4e-9 rad), an
+    order below the planner's error against the optimiser (about 2e-5 rad)."""
+    _assert_reference(reference_arrays(), 5e-6, 2e-9)
 
 
-def test_the_compiled_kinematics_plan_the_reference_steps_to_the_charts_rounding():
-    """With the compiled kinematics (its values within ~1e-15 of numpy's) the task values
-    of every via point are the reference's to 1e-9 and the joint angles to 1e-6 rad: the
-    charts' outputs move by up to ~4e-7 rad when a goal moves by one ulp (their flat
-    Gaussians' weights cancel), which is the floor of any change in rounding (another BLAS,
-    another processor), two orders below the planner's accuracy against the optimiser."""
-    _assert_reference(reference_arrays(), 1e-6, 1e-9)
+def test_the_compiled_kinematics_plan_the_numpy_steps_to_the_charts_rounding():
+    """With the compiled kinematics (its values within ~1e-15 of numpy's, the charts'
+    features within two ulps) the task values of every via point are numpy's to 2e-9 and
+    the joint angles to 1e-6 rad: the charts' outputs move by up to ~4e-7 rad when a goal
+    or a feature moves by an ulp (their flat Gaussians' weights cancel)."""
+    from drake_manifold.humanoid.robot.kinematics import default_kinematics
+
+    kinematics = default_kinematics()
+    saved = kinematics.compiled
+    try:
+        kinematics.compiled = False
+        slow = reference_arrays()
+        kinematics.compiled = True
+        fast = reference_arrays()
+    finally:
+        kinematics.compiled = saved
+    assert sorted(fast) == sorted(slow)
+    for key, value in slow.items():
+        atol = 2e-9 if key.endswith("_task") else 1e-6
+        np.testing.assert_allclose(fast[key], value, rtol=0, atol=atol, err_msg=key)
 
 
 def test_the_reactive_replans_use_the_planners_public_phases_and_foothold_check(planner):

@@ -314,8 +314,9 @@ class PhaseChart(SensitivityChart):
         """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 4)`` at ``z``: its
         features, then one product with its weights. With the compiled kinematics
         (``phase_map.kinematics.compiled``) the features come from one compiled loop
-        (:func:`_first_order_features`, the same values bit for bit, half the time: numpy
-        makes a dozen passes over the ``(n, 500)`` arrays), the product is numpy's. On a
+        (:func:`_first_order_features`, the same values to two ulps, half the time: numpy
+        makes a dozen passes over the ``(n, 500)`` arrays; numpy's AVX-512 ``exp`` rounds
+        some Gaussians the other way), the product is numpy's. On a
         chart whose demos form a grid in the last coordinate (the weight shift's: every
         demo trajectory at one foothold, all at the same values of ``s``), goals sharing
         their other coordinates (a weight shift's via points) are evaluated by
