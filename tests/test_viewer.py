@@ -55,7 +55,11 @@ def test_srcdoc_iframe_escapes_the_page():
 @pytest.mark.parametrize("name", ["khr1hv", "three_link_arm"])
 def test_view_page_shows_the_model_filling_the_frame(name, tmp_path):
     """Screenshots of the page and of the same scene with the model hidden: the model's
-    pixels span at least a third of the frame's height."""
+    pixels span at least a third of the frame's height (the views ``drake-manifold view``
+    shows: the wings' own, registered as the command registers them)."""
+    from drake_manifold.cli.view import register_shipped_views
+
+    register_shipped_views()
     meshcat = page_meshcat()
     page = view_model(name, html=tmp_path / "page.html", meshcat=meshcat)
     meshcat.SetProperty(f"/drake/visualizer/{name}", "visible", False)

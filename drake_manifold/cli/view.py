@@ -38,17 +38,22 @@ def package_path(text: str) -> tuple[str, Path]:
     return name.strip(), Path(folder)
 
 
-def run(args) -> int:
-    """``view``: serve the model (live), or write a static page with ``--html``."""
+def register_shipped_views() -> None:
+    """Register the wings' views of their shipped robots with the viewer: the humanoid's
+    own page, the planar arm seen from above in its convenience pose (not a line edge-on)."""
     from drake_manifold.arm import DEFAULT_Q_C
     from drake_manifold.humanoid import view_khr1hv
-    from drake_manifold.visualization import register_pose, register_view, view_model
+    from drake_manifold.visualization import register_pose, register_view
 
-    # The wings' views of their shipped robots: the humanoid's own page, the planar arm seen
-    # from above in its convenience pose (not a line edge-on).
     register_view("khr1hv", view_khr1hv)
     register_pose("three_link_arm", "top", DEFAULT_Q_C)
 
+
+def run(args) -> int:
+    """``view``: serve the model (live), or write a static page with ``--html``."""
+    from drake_manifold.visualization import view_model
+
+    register_shipped_views()
     if args.html is not None:
         check_output_file(args.html, "--html")
         # A model given as a file is an input the page must not overwrite.
