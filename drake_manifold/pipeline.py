@@ -27,10 +27,11 @@ import numpy as np
 from drake_manifold.baselines.skill import one_active_set
 from drake_manifold.errors import DataFileError, DrakeManifoldError, InputError, OptimiserFailure
 from drake_manifold.io.files import load_npz
-from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
+from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhood_graph
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.learning.selection import select_model
+from drake_manifold.learning.sensitivities import demo_sensitivities
 from drake_manifold.planning.creases.manifold import (
     CREASED_KIND,
     CREASED_VERSION,
@@ -334,7 +335,7 @@ def fit_manifold_chart(
 ) -> tuple[SensitivityChart | None, dict]:
     """The :class:`~drake_manifold.learning.chart.SensitivityChart` of the training poses with
     their exact sensitivities ``dq*/dx``
-    (:func:`~drake_manifold.learning.chart.demo_sensitivities`, ``2 d`` warm-started solves
+    (:func:`~drake_manifold.learning.sensitivities.demo_sensitivities`, ``2 d`` warm-started solves
     per pose), on the poses of the most frequent active set
     (:func:`~drake_manifold.baselines.skill.one_active_set`), at most ``max_poses`` of them
     (a subsample with ``seed``; None: all). Returns ``(chart, info)``:

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError, UnreachableGoalError
-from drake_manifold.learning.chart import SensitivityChart, _Interpolant, demo_sensitivities
+from drake_manifold.learning.chart import SensitivityChart, _Interpolant
+from drake_manifold.learning.sensitivities import demo_sensitivities
 
 
 def _smooth(x):
@@ -60,6 +61,53 @@ def test_selection_scores_interpolation_and_extrapolation(arm_chart):
     assert np.isclose(best["score"], np.sqrt(best["held_out_rmse"] * best["held_out_extrap_rmse"]))
 
 
+def test_selection_scores_the_corrected_poses_a_plan_returns(arm_chart):
+    """The held-out score of a shape is the error of the fold's chart after the task
+    correction (what ``plan_goals`` returns), not of its raw values: recomputed here with
+    the base class's correction on one interpolation fold."""
+    import copy
+
+    from drake_manifold.learning.chart import _selection_folds, held_out_rmse
+
+    _, chart, demos, sensitivities = arm_chart
+    X = chart.chart_coordinates(demos.x)
+    Gs = sensitivities * chart.x_scale_
+    folds = _selection_folds(X, chart.test_fraction, chart.random_state)
+    eps2 = chart.epsilon_**2
+    ((train, test),) = folds["interp"]
+    fold = copy.copy(chart)
+    fold.chart_ = _Interpolant.fit(X[train], demos.q[train], Gs[train], eps2, chart.ridge)
+    corrected = SensitivityChart.correct(fold, demos.x[test]).q
+    expected = np.sqrt(np.mean(np.sum((corrected - demos.q[test]) ** 2, axis=1)))
+    best = next(r for r in chart.selection_ if r["epsilon"] == chart.epsilon_)
+    assert best["held_out_rmse"] == pytest.approx(expected, rel=1e-9)
+    raw = held_out_rmse(X, demos.q, Gs, folds["interp"], eps2, chart.ridge)
+    assert expected < raw  # the correction removes the error along the task directions
+
+
+def test_sensitivities_difference_precise_solves(arm_chart):
+    """Every solve of the central differences asks for the optimiser's tightest tolerance;
+    a DrakeIKSkill's precise solve runs IPOPT first and repeats its pose to 1e-11 rad from
+    two warm starts 1e-3 rad apart."""
+    skill, _, demos, _ = arm_chart
+    asked = []
+
+    class Recording:
+        name = skill.name
+
+        def solve(self, x, q_init=None, *, precise=False):
+            asked.append(precise)
+            return skill.solve(x, q_init, precise=precise)
+
+    demo_sensitivities(Recording(), demos.subset(np.arange(2)))
+    assert asked and all(asked)
+    x, q = demos.x[5], demos.q[5]
+    ends = [skill.solve(x, q + offset, precise=True) for offset in (1e-3, -1e-3)]
+    assert all(end.success and end.solver == "ipopt" for end in ends)
+    assert np.abs(ends[0].q - ends[1].q).max() < 1e-11
+    assert skill.solve(x, q).solver == "snopt"  # the everyday solve is unchanged
+
+
 def test_correction_meets_goals_far_beyond_the_demos(arm_chart):
     # The region is [0.6, 1.8]^2 m. These goals lie up to 0.4 m beyond it, where the
     # previous chart (no affine tail, two undamped Newton steps) ended up to 0.14 m off.
@@ -94,7 +142,7 @@ class _EdgeSkill:
 
     name = "edge"
 
-    def solve(self, x, q_init=None):
+    def solve(self, x, q_init=None, *, precise=False):
         from drake_manifold.skills.skill import OptimalPose
 
         x = np.asarray(x, dtype=float)

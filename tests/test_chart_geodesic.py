@@ -252,7 +252,7 @@ def test_coincident_ends_a_capped_iteration_and_bad_input(cylinder):
 @pytest.fixture(scope="module")
 def arm():
     from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn
-    from drake_manifold.learning.chart import demo_sensitivities
+    from drake_manifold.learning.sensitivities import demo_sensitivities
 
     settings = ArmSettings(grid_points=12, n_train=80, n_rbf_grid=(20,), reg_grid=(1e-4,))
     settings.n_restarts = 4

@@ -29,7 +29,8 @@ from drake_manifold.baselines.skill import (
     learnt_baselines,
 )
 from drake_manifold.errors import InputError
-from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
+from drake_manifold.learning.chart import SensitivityChart
+from drake_manifold.learning.sensitivities import demo_sensitivities
 from drake_manifold.planning.geodesic import GeodesicPlanner
 from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.demos import DemoSet

@@ -47,8 +47,9 @@ from drake_manifold.baselines.models import (
 )
 from drake_manifold.errors import InputError, OptimiserFailure
 from drake_manifold.evaluation.protocol import EvaluationSettings, query_goals
-from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
+from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.learning.sensitivities import demo_sensitivities
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
 from drake_manifold.planning.creases.manifold import CreasedManifold
 from drake_manifold.planning.geodesic import GeodesicPlanner

@@ -85,7 +85,8 @@ def _arm_setup(quick: bool, seed: int, progress: bool):
     same ``n_train`` demo poses."""
     from drake_manifold.arm.experiment import ArmSettings, generate_demos, learn
     from drake_manifold.baselines.models import RegressionBaseline
-    from drake_manifold.learning.chart import SensitivityChart, demo_sensitivities
+    from drake_manifold.learning.chart import SensitivityChart
+    from drake_manifold.learning.sensitivities import demo_sensitivities
     from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
 
     settings = ArmSettings(seed=seed)

@@ -139,9 +139,10 @@ def add_sensitivities(sub) -> None:
     sensitivities = sub.add_parser(
         "sensitivities",
         help="the optimiser's sensitivities dq*/dx at the demos (for the sensitivity chart)",
-        description="Six warm-started solves per demo pose (central differences), with "
-        "active-set and one-sided-difference checks; writes khr1hv_{swing,weight_shift}"
-        "_sensitivities.npz. Copy them to drake_manifold/data to ship them.",
+        description="Eight warm-started precise solves per demo pose (central differences "
+        "along the four task axes), with active-set and one-sided-difference checks; "
+        "writes khr1hv_{swing,weight_shift}_sensitivities.npz. Copy them to "
+        "drake_manifold/data to ship them.",
     )
     sensitivities.add_argument(
         "--demos",

@@ -1,6 +1,7 @@
 """Stage 2, learning the manifold: the task-space neighbourhood graph (``graph``), the LSML
-tangent model (``lsml``), the sensitivity chart (``chart``) and the pose-model base they
-share with the baselines (``base``).
+tangent model (``lsml``), the optimiser's sensitivities at the demos (``sensitivities``),
+the sensitivity chart (``chart``) and the pose-model base they share with the baselines
+(``base``).
 """
 
 from drake_manifold.learning.base import (
@@ -9,12 +10,7 @@ from drake_manifold.learning.base import (
     fade_endpoints,
     learnt_tangent_map,
 )
-from drake_manifold.learning.chart import (
-    ChartPoses,
-    SensitivityChart,
-    demo_sensitivities,
-    held_out_rmse,
-)
+from drake_manifold.learning.chart import ChartPoses, SensitivityChart, held_out_rmse
 from drake_manifold.learning.graph import (
     DisconnectedDataWarning,
     NeighbourhoodGraph,
@@ -22,6 +18,7 @@ from drake_manifold.learning.graph import (
 )
 from drake_manifold.learning.lsml import NotFittedError, TangentSpaceModel
 from drake_manifold.learning.selection import GridEdgeWarning, grid_edges, select_model
+from drake_manifold.learning.sensitivities import demo_sensitivities
 
 __all__ = [
     "ChartPoses",

@@ -2,18 +2,19 @@
 
 Each demo pose ``q_i = q*(x_i)`` can carry the exact tangent of the skill manifold there,
 the sensitivity ``dq*/dx`` (``(D, d)``), from ``2 d`` extra warm-started solves at
-``x_i ± h e_k`` (:func:`demo_sensitivities`; central differences, valid where the
-optimiser's active set stays the same on both sides). :class:`SensitivityChart` interpolates
-values *and* sensitivities (Hermite interpolation with a Gaussian kernel, shape parameter
-chosen by held-out error), then corrects each pose so that its task value is the goal
-(damped Newton steps on the chart coordinate, :meth:`SensitivityChart.correct`). Compared
-with a value-only regression from the same poses it knows the manifold's tangent at every
-demo: the error shrinks most where the demos are sparse and beyond the region of support.
-docs/DESIGN.md §13.
+``x_i ± h e_k`` (:func:`~drake_manifold.learning.sensitivities.demo_sensitivities`; central
+differences, valid where the optimiser's active set stays the same on both sides).
+:class:`SensitivityChart` interpolates values *and* sensitivities (Hermite interpolation
+with a Gaussian kernel, shape parameter chosen by held-out error), then corrects each pose
+so that its task value is the goal (damped Newton steps on the chart coordinate,
+:meth:`SensitivityChart.correct`). Compared with a value-only regression from the same poses
+it knows the manifold's tangent at every demo: the error shrinks most where the demos are
+sparse and beyond the region of support. docs/DESIGN.md §13.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -22,69 +23,23 @@ from itertools import combinations_with_replacement
 import numpy as np
 from scipy.spatial import cKDTree
 
-from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError, as_array
+from drake_manifold.errors import InputError, UnreachableGoalError, as_array
 from drake_manifold.learning._hermite import factor_hermite_system, solve_factored
 from drake_manifold.learning.base import PoseModel
 from drake_manifold.skills.demos import DemoSet
-from drake_manifold.skills.skill import Skill
-from drake_manifold.utils.progress import progress
 
 __all__ = [
     "ChartPoses",
     "SensitivityChart",
     "chart_from_arrays",
     "chart_to_arrays",
-    "demo_sensitivities",
     "held_out_rmse",
 ]
-
-
-def demo_sensitivities(
-    skill: Skill,
-    demos: DemoSet,
-    step: float | Sequence[float] = 1e-4,
-    show_progress: bool = False,
-) -> np.ndarray:
-    """``dq*/dx`` ``(N, D, d)`` at every demo by central differences of the optimiser,
-    warm-started at the demo pose (``step`` in task units: one for every axis, or ``(d,)``
-    one per axis). Where the optimiser refuses one side (a demo on the region's edge, or
-    where an inequality starts to bind), the second-order one-sided difference from the
-    other side, ``±(−3 q_i + 4 q(x_i ± h) − q(x_i ± 2h)) / 2h``. Raises
-    :class:`OptimiserFailure` naming the goal when neither side can be solved."""
-    steps = np.broadcast_to(np.asarray(step, dtype=float), (demos.task_dim,))
-    if not np.all(np.isfinite(steps) & (steps > 0)):
-        raise InputError(f"the difference step must be > 0 on every task axis, got {step!r}")
-    out = np.empty((len(demos), demos.joint_dim, demos.task_dim))
-    offsets = np.diag(steps)
-    for i in progress(range(len(demos)), f"{skill.name} sensitivities", enabled=show_progress):
-        for k in range(demos.task_dim):
-            out[i, :, k] = _sensitivity_column(
-                skill, demos.x[i], demos.q[i], offsets[k], float(steps[k])
-            )
-    return out
-
-
-def _sensitivity_column(skill: Skill, x, q, offset: np.ndarray, step: float) -> np.ndarray:
-    ends = [skill.solve(x + sign * offset, q) for sign in (1, -1)]
-    if all(end.success for end in ends):
-        return (ends[0].q - ends[1].q) / (2 * step)
-    for sign, end in zip((1, -1), ends, strict=True):
-        if end.success:
-            far = skill.solve(x + 2 * sign * offset, end.q)
-            if far.success:
-                return sign * (-3 * q + 4 * end.q - far.q) / (2 * step)
-    ends[0 if not ends[0].success else 1].raise_if_failed()
-    raise AssertionError("unreachable: a failed end raised")  # pragma: no cover
-
-
-_ = OptimiserFailure  # raised through OptimalPose.raise_if_failed (documented above)
 
 
 # --------------------------------------------------------------------------------------
 # The Gaussian Hermite interpolant
 # --------------------------------------------------------------------------------------
-
-
 
 
 @dataclass(frozen=True)
@@ -392,19 +347,20 @@ class SensitivityChart(PoseModel):
     """Hermite RBF chart ``x -> q`` through demo poses and sensitivities (see the module).
 
     ``fit(demos, sensitivities)``; ``sensitivities`` ``(N, D, d)`` from
-    :func:`demo_sensitivities`. The skill's batched ``task_map`` ``(N, D) -> (N, d)``
-    drives the task correction (:meth:`correct`: at most ``newton_steps`` damped Newton
-    steps on the chart coordinate until ``|f(q) - goal| <= goal_tolerance``) and the
-    pose-to-pose queries (the straight task line). ``on_failure``: ``"raise"`` (a goal the
-    correction cannot meet raises :class:`UnreachableGoalError`) or ``"keep"`` (its
-    closest pose is returned; the caller measures the task error, as the baseline
-    comparison does). ``shape``: a shape parameter ``c`` fixed in advance (``epsilon = c /
-    spacing``, the median nearest-demo distance in standardised task coordinates): no
-    selection, ``selection_`` empty and ``held_out_rmse_`` ``None``. Learnt: ``epsilon_``,
-    ``held_out_rmse_``, ``selection_`` (per shape parameter: the interpolation and
-    extrapolation held-out RMSE and their geometric mean, the score it is chosen by),
-    ``chart_``, ``spacing_`` (the demos' median nearest-neighbour distance in chart
-    coordinates).
+    :func:`~drake_manifold.learning.sensitivities.demo_sensitivities`. The skill's batched
+    ``task_map`` ``(N, D) -> (N, d)`` drives the task correction (:meth:`correct`: at most
+    ``newton_steps`` damped Newton steps on the chart coordinate until
+    ``|f(q) - goal| <= goal_tolerance``) and the pose-to-pose queries (the straight task
+    line). ``on_failure``: ``"raise"`` (a goal the correction cannot meet raises
+    :class:`UnreachableGoalError`) or ``"keep"`` (its closest pose is returned; the caller
+    measures the task error, as the baseline comparison does). ``shape``: a shape
+    parameter ``c`` fixed in advance (``epsilon = c / spacing``, the median nearest-demo
+    distance in standardised task coordinates): no selection, ``selection_`` empty and
+    ``held_out_rmse_`` ``None``. Learnt: ``epsilon_``, ``held_out_rmse_``, ``selection_``
+    (per shape parameter: the interpolation and extrapolation held-out RMSE and their
+    geometric mean, the score it is chosen by; both after the task correction when the task
+    map takes batches), ``chart_``, ``spacing_`` (the demos' median nearest-neighbour
+    distance in chart coordinates).
     """
 
     name = "sensitivity chart (demos + dq*/dx)"
@@ -462,11 +418,17 @@ class SensitivityChart(PoseModel):
             self.task_dim_ = demos.task_dim
             return self
         folds = _selection_folds(X, self.test_fraction, self.random_state)
+        self.task_dim_ = demos.task_dim
+        corrected = self._batched_task_map(demos.q[:2])
         table = []
         for c in self.epsilon_grid:
             eps2 = (c / spacing) ** 2
             scores = {
-                kind: held_out_rmse(X, demos.q, Gs, pairs, eps2, self.ridge)
+                kind: (
+                    self._corrected_held_out_rmse(X, demos, Gs, pairs, eps2)
+                    if corrected
+                    else held_out_rmse(X, demos.q, Gs, pairs, eps2, self.ridge)
+                )
                 for kind, pairs in folds.items()
                 if pairs
             }
@@ -493,6 +455,41 @@ class SensitivityChart(PoseModel):
         )
         self.task_dim_ = demos.task_dim
         return self
+
+    def _batched_task_map(self, Q: np.ndarray) -> bool:
+        """Whether the task map takes a batch of poses ``Q`` ``(2, D)`` to ``(2, d)`` (the
+        correction needs one); a chart without one is scored on its raw values."""
+        if self.task_map is None:
+            return False
+        try:
+            return np.asarray(self.task_map(Q)).shape == (len(Q), self.task_dim_)
+        except (TypeError, ValueError, IndexError):
+            return False
+
+    def _corrected_held_out_rmse(
+        self, X: np.ndarray, demos: DemoSet, Gs: np.ndarray, pairs, eps2: float
+    ) -> float:
+        """The held-out score of shape ``eps2`` (squared, in the chart coordinates ``X``
+        ``(N, d)``): RMS joint error (radians, Euclidean per pose) at each ``(train, test)``
+        pair's test demos of the interpolant fitted on its train demos, after the task
+        correction a plan makes (:meth:`correct`, the generic one), pooled over ``pairs``;
+        ``inf`` when a system is singular. Scoring the interpolant's raw values instead
+        (:func:`held_out_rmse`, what a chart without a batched task map is scored by)
+        counts the error along the task directions that the correction removes, and picks
+        shapes whose corrected poses are worse (on a 7-DoF reach, 0.1 over 0.2: 6.5x the
+        error, docs/DESIGN.md §14)."""
+        fold = copy.copy(self)
+        errors = []
+        for train, test in pairs:
+            try:
+                fold.chart_ = _Interpolant.fit(
+                    X[train], demos.q[train], Gs[train], eps2, self.ridge
+                )
+            except np.linalg.LinAlgError:
+                return float("inf")
+            poses = SensitivityChart.correct(fold, demos.x[test])
+            errors.append(np.sum((poses.q - demos.q[test]) ** 2, axis=1))
+        return float(np.sqrt(np.mean(np.concatenate(errors))))
 
     def _scaled(self, goals: np.ndarray) -> np.ndarray:
         if not hasattr(self, "chart_"):

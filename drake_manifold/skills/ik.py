@@ -140,8 +140,8 @@ class DrakeIKSkill(Skill):
     attributes ``plant``, ``plant_context``, ``solver_name``, ``ik``, ``q_vars``, ``prog``,
     ``pose_index`` (``joint_names``, ``joint_lower``, ``joint_upper`` may be set as class
     attributes), the methods above and below, and every private name starting with
-    ``_program_`` (besides ``_solve`` and ``_outcome``). A subclass's own private helpers
-    may use any other name.
+    ``_program_`` (besides ``_solve``, ``_solve_precise`` and ``_outcome``). A subclass's
+    own private helpers may use any other name.
     """
 
     #: SNOPT options (tight, so that the optimal pose is reproducible and smooth in ``x``;
@@ -155,6 +155,11 @@ class DrakeIKSkill(Skill):
     #: without bound relaxation when :attr:`constraint_tolerance` is tighter than IPOPT's
     #: default relaxation (see :meth:`effective_ipopt_options`).
     ipopt_options: ClassVar[dict] = {"tol": 1e-12}
+    #: The solver a precise solve runs first (``solve(..., precise=True)``, which the
+    #: sensitivities' central differences use): IPOPT's Newton steps meet its ``tol``, so
+    #: its poses repeat to ~1e-12 rad from different warm starts, where SNOPT's stop
+    #: within ~1e-8 of each other (docs/DESIGN.md §14).
+    precise_solver: ClassVar[str] = "ipopt"
     #: Largest accepted task error ``||f(q) - x||`` (task units; None: left to
     #: :meth:`check_solution`).
     task_tolerance: float | None = 1e-9
@@ -173,6 +178,8 @@ class DrakeIKSkill(Skill):
         self.plant = plant
         self.plant_context = plant_context or plant.CreateDefaultContext()
         self.solver_name = solver
+        #: True inside a precise solve (:meth:`_solve_precise`): :attr:`precise_solver` first.
+        self._program_precise = False
         self._program_set_joints()
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
@@ -246,9 +253,19 @@ class DrakeIKSkill(Skill):
         guess = self.default_initial_guess(x) if q_init is None else q_init
         return self.solve_program(x, guess)
 
+    def _solve_precise(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
+        """:meth:`_solve` (a subclass's own, if it has one) with :attr:`precise_solver` run
+        first and the other solver as fallback."""
+        self._program_precise = True
+        try:
+            return self._solve(x, q_init)
+        finally:
+            self._program_precise = False
+
     def solve_program(self, x: np.ndarray, q_guess: np.ndarray) -> OptimalPose:
         """One solve of the program for goal ``x`` warm-started at ``q_guess`` (no input
-        checks and no call timing: :meth:`Skill.solve` adds those)."""
+        checks and no call timing: :meth:`Skill.solve` adds those): :attr:`solver_name`
+        first (:attr:`precise_solver` in a precise solve), the other as fallback."""
         self.set_goal(x)
         self._program_layouts.clear()
         z0 = self.initial_values(q_guess)
@@ -358,6 +375,7 @@ class DrakeIKSkill(Skill):
             **super().describe(),
             "solver": self.solver_name,
             "fallback": [s for s in self._program_solver_order() if s != self.solver_name],
+            "precise_solver": self.precise_solver,
             "snopt_options": dict(self.snopt_options),
             "ipopt_options": self.effective_ipopt_options(),
             "task_tolerance": self.task_tolerance,
@@ -736,7 +754,8 @@ class DrakeIKSkill(Skill):
         }
 
     def _program_solver_order(self) -> list[str]:
-        order = [self.solver_name] + [s for s in ("snopt", "ipopt") if s != self.solver_name]
+        first = self.precise_solver if self._program_precise else self.solver_name
+        order = [first] + [s for s in ("snopt", "ipopt") if s != first]
         return [s for s in order if self._program_solvers[s].available()]
 
     def effective_ipopt_options(self) -> dict:

@@ -212,8 +212,22 @@ class Skill(ABC):
         """Initial guess for a cold start, shape ``(D,)``."""
         return 0.5 * (self.joint_lower + self.joint_upper)
 
-    def solve(self, x: np.ndarray, q_init: np.ndarray | None = None) -> OptimalPose:
+    def _solve_precise(self, x: np.ndarray, q_init: np.ndarray | None) -> OptimalPose:
+        """:meth:`_solve` run to the optimiser's tightest tolerance, for one checked goal
+        ``x`` ``(d,)`` (what ``solve(..., precise=True)`` calls). Default: :meth:`_solve`
+        itself; a skill whose everyday solver stops short of that (SNOPT's poses scatter
+        by ~1e-8 rad between warm starts) overrides it, as
+        :class:`~drake_manifold.skills.ik.DrakeIKSkill` does."""
+        return self._solve(x, q_init)
+
+    def solve(
+        self, x: np.ndarray, q_init: np.ndarray | None = None, *, precise: bool = False
+    ) -> OptimalPose:
         """The optimal pose for task goal ``x`` (shape ``(d,)``), warm-started at ``q_init``.
+
+        ``precise``: solve to the optimiser's tightest tolerance (:meth:`_solve_precise`),
+        as the sensitivities' central differences need: a difference of two solves ``2h``
+        apart carries their scatter divided by ``2h`` (docs/DESIGN.md §14).
 
         Raises :class:`~drake_manifold.errors.UnreachableGoalError` for goals that cannot be
         reached; a solver failure is reported in the returned ``success``/``status`` (call
@@ -227,7 +241,7 @@ class Skill(ABC):
         if not self.is_reachable(x):
             raise UnreachableGoalError(f"{self.name}: goal {x} is out of the robot's reach")
         start = time.perf_counter()
-        result = self._solve(x, q_init)
+        result = (self._solve_precise if precise else self._solve)(x, q_init)
         elapsed = time.perf_counter() - start
         if not isinstance(result, OptimalPose):
             raise SkillContractError(

@@ -397,6 +397,11 @@ class _SteppingSkill(DrakeIKSkill):
     constraint_tolerance = FOOTHOLD_TOL
     # The shipped demos were made without accepting SNOPT's info 41 (IPOPT takes over).
     kkt_tolerance = None
+    # The shipped sensitivities were differenced from SNOPT's solves. IPOPT's (12 ms a
+    # solve) differ from them by up to 2.6e-3 (median 3e-6) but move the bench's swing RMSE
+    # only from 1.00717e-3 to 1.00670e-3 deg: the 1440-demo charts are limited by their
+    # interpolation, not by the solves' scatter, so the shipped ones stay reproducible.
+    precise_solver = "snopt"
 
     def __init__(self, stance: str = "left"):
         if stance not in ("left", "right"):

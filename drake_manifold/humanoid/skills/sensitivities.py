@@ -3,7 +3,7 @@
 Each left-stance demo pose ``q_i = q*(x_i)`` of a phase gets the derivative of the phase
 program's optimum with respect to its goal, ``dq*/dx`` ``(19, 4)`` (rad per task unit: per
 metre for the sole and foothold coordinates, per radian of yaw, per unit of the weight-shift
-fraction ``s``), by :func:`~drake_manifold.learning.chart.demo_sensitivities`: ``2 d = 8``
+fraction ``s``), by :func:`~drake_manifold.learning.sensitivities.demo_sensitivities`: ``2 d = 8``
 warm-started solves per demo at ``x_i ± h_k e_k``, central differences. The step ``h_k`` is
 per task axis (:data:`DIFFERENCE_STEPS`): 0.1 mm on the metric axes, ``2e-3`` rad on the yaw
 (0.1 mm at the sole's toe) and ``2e-3`` on ``s`` (0.1 mm at the planner's 5 cm per unit of
@@ -40,7 +40,7 @@ from drake_manifold.io.files import (
     require_arrays,
     save_npz,
 )
-from drake_manifold.learning.chart import demo_sensitivities
+from drake_manifold.learning.sensitivities import demo_sensitivities
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.skills.skill import OptimalPose
 
@@ -181,9 +181,11 @@ class _Recorder:
         self.poses: list[OptimalPose] = []
         self.by_goal: dict[bytes, OptimalPose] = {}
 
-    def solve(self, x: np.ndarray, q_init: np.ndarray | None = None) -> OptimalPose:
+    def solve(
+        self, x: np.ndarray, q_init: np.ndarray | None = None, *, precise: bool = False
+    ) -> OptimalPose:
         x = np.asarray(x, dtype=float)
-        pose = self.skill.solve(x, q_init)
+        pose = self.skill.solve(x, q_init, precise=precise)
         self.poses.append(pose)
         self.by_goal.setdefault(x.tobytes(), pose)
         return pose
@@ -199,9 +201,9 @@ def phase_sensitivities(
     steps: tuple[float, ...] | None = None,
     show_progress: bool = False,
 ) -> PhaseSensitivities:
-    """``dq*/dx`` at every left-stance demo of phase ``kind`` (8 warm-started solves per
-    demo, :func:`~drake_manifold.learning.chart.demo_sensitivities`), with the active-set and
-    one-sided-difference checks of the module docstring in the metadata. ``steps``: per
+    """``dq*/dx`` at every left-stance demo of phase ``kind`` (8 warm-started solves per demo,
+    :func:`~drake_manifold.learning.sensitivities.demo_sensitivities`), with the active-set
+    and one-sided-difference checks of the module docstring in the metadata. ``steps``: per
     task axis (default :data:`DIFFERENCE_STEPS`). Warns when a demo's differences are
     inconsistent; raises :class:`~drake_manifold.errors.OptimiserFailure` naming the goal
     when a solve fails."""
@@ -240,7 +242,7 @@ def phase_sensitivities(
         **report_header(),
         "generator": "drake_manifold.humanoid.skills.sensitivities.phase_sensitivities",
         "method": "central differences of the optimiser, 2 d warm-started solves per demo "
-        "(drake_manifold.learning.chart.demo_sensitivities)",
+        "(drake_manifold.learning.sensitivities.demo_sensitivities)",
         "phase": kind,
         "skill": skill.name,
         "stance": "left",
