@@ -135,3 +135,20 @@ def test_view_takes_package_paths_and_a_weld(tmp_path, capsys, monkeypatch):
     assert len(list((tmp_path / "cache" / "drake-manifold" / "meshes").glob("*.obj"))) == 2
     assert main(["view", "three_link_arm", "--html", str(html), "--weld", "base"]) == 1
     assert "shipped model" in capsys.readouterr().err
+
+
+def test_parallel_demos_summarise_the_parser_warnings_once(tmp_path):
+    """`demos --workers 2` on the 7-DoF arm's skill: the command's one-line summary of the
+    parser's warnings, and none again from the workers that build the same skill."""
+    import subprocess
+    import sys
+
+    skill = Path(__file__).parent / "arm7_skill.py"
+    command = [sys.executable, "-m", "drake_manifold.cli", "demos", "--skill"]
+    command += [f"{skill}:SevenDofReach", "--grid", "3", "--workers", "2", "--no-progress"]
+    done = subprocess.run(
+        [*command, "--out", str(tmp_path)], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    lines = [line for line in done.stderr.splitlines() if "parser warned" in line]
+    assert len(lines) == 1 and lines[0].startswith("drake-manifold: warning:"), done.stderr

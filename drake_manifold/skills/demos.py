@@ -7,7 +7,9 @@ solve (goal and solver status): failures are reported, never dropped silently.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,8 +180,17 @@ def solve_goal_path(
 def cached_skill(factory: Callable[[], Skill]) -> Skill:
     """This thread's skill built by ``factory`` (built on first use, then reused; see
     :func:`drake_manifold.utils.parallel.cached`: Drake programs do not pickle, so workers get a
-    factory, and one program is never solved from two threads at once)."""
-    return cached(factory)
+    factory, and one program is never solved from two threads at once). In a worker process
+    the robot file's parser summary (:class:`~drake_manifold.io.robot_files.RobotFileWarning`)
+    is not shown again: the process that started the run built the same skill and showed it
+    once, and a worker's copy would print in Python's raw two-line format."""
+    if multiprocessing.parent_process() is None:
+        return cached(factory)
+    from drake_manifold.io.robot_files import RobotFileWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)
+        return cached(factory)
 
 
 def _solve_in_worker(
