@@ -181,3 +181,27 @@ def test_the_chart_is_fitted_on_at_most_chart_poses_training_poses(chain):
     np.testing.assert_array_equal(capped.plan(q_a, q_b).path, again.plan(q_a, q_b).path)
     with pytest.raises(InputError, match="chart_poses"):
         learn_manifold(demos, skill, replace(SMALL_LEARN, chart_poses=1))
+
+
+def test_a_path_that_leaves_an_inequality_of_a_creased_manifold_warns_once(chain, tmp_path):
+    """The 4-link arm's demos have two active sets (one demo on the fold face): a path of
+    its smooth manifold that runs into the fold violates it, and the first such path warns
+    (a CreaseWarning naming the creased learning); a path that keeps it does not."""
+    from drake_manifold import CreaseWarning, load_manifold
+    from drake_manifold.skills.constraints import path_violation
+
+    skill, _, manifold, q_a, q_b = chain
+    fresh = load_manifold(manifold.save(tmp_path / "manifold.npz"), skill)
+    assert fresh.metadata["active_sets"]["n_active_sets"] == 2
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        inside = fresh.plan(q_a, q_b)
+        assert path_violation(skill, inside.path) <= 1e-6
+        assert not [w for w in seen if issubclass(w.category, CreaseWarning)]
+        into_fold, _ = fresh.plan_to_goal(q_a, np.array([0.55, 0.3]))
+        fresh.plan_to_goal(q_a, np.array([0.5, 0.3]))
+    assert path_violation(skill, into_fold.path) > 1e-2
+    crease = [w for w in seen if issubclass(w.category, CreaseWarning)]
+    assert len(crease) == 1
+    assert "violates the skill's inequalities" in str(crease[0].message)
+    assert "learn --creased" in str(crease[0].message)

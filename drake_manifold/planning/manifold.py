@@ -26,6 +26,7 @@ from drake_manifold.learning.chart import SensitivityChart, chart_from_arrays, c
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
 from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
+from drake_manifold.skills.constraints import CreaseWarning, margin_batch
 from drake_manifold.skills.skill import Skill, TaskRegion
 
 MANIFOLD_KIND = "skill_manifold"
@@ -48,6 +49,9 @@ OFF_MANIFOLD_MIN_RAD = 0.01
 OFF_MANIFOLD_FACTOR = 20.0
 #: Midpoint steps of the tangent flow that projects a pose onto the manifold.
 _PROJECTION_STEPS = 6
+#: A manifold learnt across a crease warns (once) when a planned path violates one of the
+#: skill's inequalities by more than this (the rows' own units: radians for joint bounds).
+PATH_VIOLATION_WARN = 1e-6
 
 
 class OutsideSupportWarning(UserWarning):
@@ -115,6 +119,7 @@ class SkillManifold:
         self._off_threshold: float | None = None
         self._support_spacing = float(np.median(self._tree.query(self.support_q, k=2)[0][:, 1]))
         self.skill: Skill | None = None
+        self._crease_warned = False
         if skill is not None:
             self.bind(skill)
         else:
@@ -420,15 +425,43 @@ class SkillManifold:
             result = inner.plan(q_start, q_end)
             ends = result.path[[0, -1]]
             self._warn_poses(ends, ("q_start", "q_end"), result.end_offset, self._chart_threshold())
-            return result
-        ends = np.stack(
-            [
-                as_array(q_start, "q_start", (self.joint_dim,)),
-                as_array(q_end, "q_end", (self.joint_dim,)),
-            ]
-        )
-        self._warn_poses(ends, ("q_start", "q_end"), *self._offsets(ends))
-        return inner.plan(ends[0], ends[1], **kwargs)
+        else:
+            ends = np.stack(
+                [
+                    as_array(q_start, "q_start", (self.joint_dim,)),
+                    as_array(q_end, "q_end", (self.joint_dim,)),
+                ]
+            )
+            self._warn_poses(ends, ("q_start", "q_end"), *self._offsets(ends))
+            result = inner.plan(ends[0], ends[1], **kwargs)
+        self._warn_if_path_leaves_inequalities(result.path)
+        return result
+
+    def _warn_if_path_leaves_inequalities(self, path: np.ndarray) -> None:
+        """One :class:`~drake_manifold.skills.constraints.CreaseWarning` per manifold when a
+        planned ``path`` ``(n, D)`` violates an inequality that is active at some training
+        demo by more than :data:`PATH_VIOLATION_WARN`, checked only for a manifold whose
+        training demos had more than one active set (``metadata["active_sets"]``): one smooth
+        model does not follow an inequality that starts to bind along a path (docs/DESIGN.md
+        §10.2). One batched margins call on those inequalities only."""
+        info = self.metadata.get("active_sets")
+        if self._crease_warned or self.skill is None or not isinstance(info, dict):
+            return
+        names = sorted({name for active in info.get("active_sets", []) for name in active})
+        if int(info.get("n_active_sets", 1)) < 2 or not names:
+            return
+        violation = max(0.0, -float(margin_batch(self.skill, path, names).min()))
+        if violation > PATH_VIOLATION_WARN:
+            self._crease_warned = True
+            warnings.warn(
+                f"{self.skill_name}: a planned path violates the skill's inequalities "
+                f"{names} by {violation:.3g}: this manifold was learnt across a crease "
+                f"({info['n_active_sets']} active sets) and one smooth model does not follow "
+                "it; learn one chart per active set (drake-manifold learn --creased, "
+                "drake_manifold.learn_creased). Further paths of this manifold are not checked.",
+                CreaseWarning,
+                stacklevel=3,
+            )
 
     def reach(
         self,
