@@ -5,7 +5,9 @@ for any shipped data."""
 
 from __future__ import annotations
 
+import importlib.util
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +20,8 @@ from drake_manifold.humanoid.robot.kinematics import numba_kernel
 
 pytest.importorskip("numba")
 
+TOOLS = Path(__file__).resolve().parent.parent / "tools"
+
 
 @pytest.fixture(scope="module")
 def planner():
@@ -25,14 +29,12 @@ def planner():
 
 
 def _steps(planner, n: int, seed: int):
-    """``n`` random left-stance steps ``(q_start, target)`` in the learnt box of footholds."""
-    rng = np.random.default_rng(seed)
-    box = planner.footholds_range("left")
-    out = []
-    for _ in range(n):
-        start, target = rng.uniform(box.lower, box.upper, (2, len(box.lower)))
-        out.append((planner.initial_pose("left", start, 0.0), target))
-    return out
+    """``n`` random left-stance steps ``(q_start, target)`` in the learnt box of footholds,
+    drawn as ``tools/step_speed.py`` draws the steps it times (its ``make_jobs``)."""
+    spec = importlib.util.spec_from_file_location("step_speed_tool", TOOLS / "step_speed.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool.make_jobs(planner, n, seed)
 
 
 def test_the_compiled_splines_are_scipys_bit_for_bit(planner):
