@@ -26,7 +26,7 @@ from drake_manifold.learning.chart import SensitivityChart, chart_from_arrays, c
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
 from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
-from drake_manifold.skills.constraints import CreaseWarning, margin_batch
+from drake_manifold.skills.constraints import CreaseWarning, path_violation
 from drake_manifold.skills.skill import Skill, TaskRegion
 
 MANIFOLD_KIND = "skill_manifold"
@@ -450,7 +450,7 @@ class SkillManifold:
         names = sorted({name for active in info.get("active_sets", []) for name in active})
         if int(info.get("n_active_sets", 1)) < 2 or not names:
             return
-        violation = max(0.0, -float(margin_batch(self.skill, path, names).min()))
+        violation = path_violation(self.skill, path, names)
         if violation > PATH_VIOLATION_WARN:
             self._crease_warned = True
             warnings.warn(
