@@ -54,7 +54,8 @@ from drake_manifold.pipeline import (
     make_demos,
 )
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
-from drake_manifold.planning.creases.manifold import CreasedManifold, learn_creased_manifold
+from drake_manifold.planning.creases.learn import learn_creased_manifold
+from drake_manifold.planning.creases.manifold import CreasedManifold
 from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
 from drake_manifold.planning.manifold import OutsideSupportWarning, SkillManifold
 from drake_manifold.skills.constraints import CreaseWarning, diagnose_creases

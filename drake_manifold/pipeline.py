@@ -32,11 +32,12 @@ from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhoo
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.learning.selection import select_model
 from drake_manifold.learning.sensitivities import demo_sensitivities
+from drake_manifold.planning.creases.face_charts import face_planner_checks
+from drake_manifold.planning.creases.learn import learn_creased_manifold
 from drake_manifold.planning.creases.manifold import (
     CREASED_KIND,
     CREASED_VERSION,
     CreasedManifold,
-    learn_creased_manifold,
 )
 from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.constraints import (
@@ -343,31 +344,48 @@ def fit_manifold_chart(
     that cannot give its sensitivities (a failed solve) or whose ``task_map`` is not
     batched ``(N, D) -> (N, d)`` gets ``(None, {"left_out": why})`` and a one-line
     :class:`UserWarning`: its manifold plans with the LSML geodesic."""
-    start = time.perf_counter()
     chart_train = one_active_set(skill, train)
-    if max_poses is not None and len(chart_train) > max_poses:
-        chart_train = chart_train.subsample(max_poses, seed)
+    chart, info = fit_sensitivity_chart(skill, chart_train, seed, max_poses, "the manifold")
+    if chart is not None:
+        info["other_active_set_poses"] = int(chart_train.metadata.get("other_active_set_poses", 0))
+    return chart, info
+
+
+def fit_sensitivity_chart(
+    skill: Skill,
+    poses: DemoSet,
+    seed: int = 0,
+    max_poses: int | None = None,
+    planned_by: str = "the manifold",
+) -> tuple[SensitivityChart | None, dict]:
+    """The :class:`~drake_manifold.learning.chart.SensitivityChart` of ``poses`` (demos on one
+    active set) with their sensitivities, on at most ``max_poses`` of them (a subsample with
+    ``seed``). Returns ``(chart, info)`` as :func:`fit_manifold_chart` does; when the
+    skill cannot give the sensitivities, ``(None, {"left_out": why})`` and one
+    :class:`UserWarning` saying that ``planned_by`` plans with the LSML geodesic."""
+    start = time.perf_counter()
+    if max_poses is not None and len(poses) > max_poses:
+        poses = poses.subsample(max_poses, seed)
     try:
-        probe = np.asarray(skill.task_map(chart_train.q[:2]))
-        if probe.shape != (min(2, len(chart_train)), skill.task_dim):
+        probe = np.asarray(skill.task_map(poses.q[:2]))
+        if probe.shape != (min(2, len(poses)), skill.task_dim):
             raise InputError(
                 f"its task_map returns {probe.shape} for 2 poses, not (2, {skill.task_dim}): "
                 "the chart geodesic needs a batched task map"
             )
         chart = SensitivityChart(skill.task_map, random_state=seed)
-        chart.fit(chart_train, demo_sensitivities(skill, chart_train))
+        chart.fit(poses, demo_sensitivities(skill, poses))
     except (OptimiserFailure, InputError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         warnings.warn(
-            f"{skill.name}: no sensitivity chart ({reason}); the manifold plans with the "
+            f"{skill.name}: no sensitivity chart ({reason}); {planned_by} plans with the "
             "LSML geodesic",
             UserWarning,
             stacklevel=3,
         )
         return None, {"left_out": reason}
     return chart, {
-        "poses": len(chart_train),
-        "other_active_set_poses": int(chart_train.metadata.get("other_active_set_poses", 0)),
+        "poses": len(poses),
         "epsilon": chart.epsilon_,
         "held_out_rmse_rad": chart.held_out_rmse_,
         "fit_time_s": time.perf_counter() - start,
@@ -481,15 +499,21 @@ def learn_creased(
 ) -> CreasedManifold:
     """A creased manifold of any skill: one tangent chart per active set of the demos
     (docs/DESIGN.md §10), each selected and fitted as :func:`learn_manifold` does its one
-    model, on that set's demos and their own neighbour graph.
+    model, on that set's demos and their own neighbour graph; with ``selection.chart``
+    also each set's sensitivity chart (:func:`fit_sensitivity_chart`, on at most
+    ``chart_poses`` of its demos), kept where its poses beat the LSML chart's against the
+    optimiser at midpoints of the set's demos
+    (:func:`~drake_manifold.planning.creases.face_charts.face_planner_checks`): there its
+    chart geodesics are the default planner.
 
     Takes the same settings as :func:`learn_manifold` (``task_scale`` and ``warn_distance``
     aside; a chart's RBF grid keeps the sizes up to its number of demos); active sets use
     the skill's ``active_tol``. Active sets with fewer than
     ``min_chart_demos`` demos get no chart. ``metadata`` of the result: ``"selection"``
     (one selection table per chart, in chart order), ``"selected"`` (each chart's active
-    set and hyper-parameters), ``"learn_time_s"``, ``"learn_settings"``, ``"trajectory"``
-    and ``metadata``.
+    set and hyper-parameters), ``"face_charts"`` (each sensitivity chart's provenance, or
+    why there is none), ``"learn_time_s"``, ``"learn_settings"``, ``"trajectory"`` and
+    ``metadata``.
     """
     settings = (selection or LearnSettings()).check()
     check_demos_for(demos, skill)
@@ -516,6 +540,18 @@ def learn_creased(
         tables.append(table)
         return model
 
+    face_info: list[dict] = []
+
+    def fit_face(active, member):
+        if not settings.chart:
+            return None
+        chart, info = fit_sensitivity_chart(
+            skill, train.subset(member), settings.seed, settings.chart_poses,
+            f"active set {list(active)}",
+        )  # fmt: skip
+        face_info.append({"active_set": list(active), **info})
+        return chart
+
     start = time.perf_counter()
     manifold = learn_creased_manifold(
         skill,
@@ -526,8 +562,18 @@ def learn_creased(
         k_neighbours=settings.k_neighbours,
         n_via=settings.n_via,
         min_chart_demos=min_chart_demos,
+        fit_face_chart=fit_face,
     )
+    for entry in face_info:
+        active = tuple(entry["active_set"])
+        if active in manifold.face_charts:
+            entry.update(face_planner_checks(manifold, active, seed=settings.seed))
+            if entry["planner"] != "chart":
+                del manifold.face_charts[active]
     manifold.metadata.update(
+        face_charts=face_info
+        if settings.chart
+        else {"left_out": "not asked for (LearnSettings.chart=False)"},
         trajectory=train.trajectory.tolist(),
         selection=tables,
         selected=[
@@ -566,6 +612,7 @@ __all__ = [
     "check_demos_for",
     "diagnose_active_sets",
     "fit_manifold_chart",
+    "fit_sensitivity_chart",
     "fit_tangent_model",
     "grid_goal_paths",
     "learn_creased",

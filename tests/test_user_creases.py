@@ -22,7 +22,7 @@ from drake_manifold import (
     make_demos,
 )
 from drake_manifold.cli.main import main
-from drake_manifold.errors import DataFileError
+from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.planning.creases import path_violation
 
 
@@ -79,7 +79,67 @@ def test_evaluate_manifold_runs_the_protocol_on_a_creased_manifold(creased):
     assert report["violation_max"] <= 1e-6 and report["task_goal_violation_max"] <= 1e-6
     assert report["interp_crossing_queries"] + report["extrap_crossing_queries"] >= 1
     assert [c["active_set"] for c in report["model"]["charts"]] == [[], ["fold"]]
+    assert report["planner"] == "creased" and "interp_rmse_mean" in report["creased-lsml"]
     assert report["interp_rmse_mean"] < 0.01
+
+
+def test_each_face_plans_with_the_planner_that_wins_its_checks(creased):
+    skill, _, manifold = creased
+    entries = {tuple(e["active_set"]): e for e in manifold.metadata["face_charts"]}
+    assert set(entries) == {(), ("fold",)}
+    for active, entry in entries.items():
+        assert entry["checks"] > 0
+        chart_wins = entry["planner"] == "chart"
+        assert (active in manifold.face_charts) == chart_wins
+        if chart_wins:
+            assert entry["chart_failed"] <= entry["lsml_failed"]
+            assert entry["chart_rmse_rad"] < entry["lsml_rmse_rad"]
+    # The free face's chart interpolates the optimiser's poses and their sensitivities:
+    # it wins there by far (the fold's face bends too sharply between its 37 demos).
+    assert entries[()]["planner"] == "chart"
+    assert entries[()]["chart_rmse_rad"] < 0.1 * entries[()]["lsml_rmse_rad"]
+    assert set(manifold.planners) == {"creased", "creased-lsml"}
+
+
+def test_the_default_planner_plans_the_free_face_on_its_chart(creased):
+    skill, _, manifold = creased
+    a, b = (skill.solve(np.array(x)).raise_if_failed().q for x in ([0.9, 0.6], [0.98, 0.45]))
+    assert manifold.pose_charts(np.stack([a, b])) == [(), ()]
+    errors = {}
+    for name in manifold.planners:
+        path = manifold.with_planner(name).plan(a, b)
+        assert path.converged and not path.crossings
+        truth = [
+            skill.solve(x, q).raise_if_failed().q
+            for x, q in zip(skill.task_map(path.path), path.path)
+        ]
+        errors[name] = np.abs(np.array(truth) - path.path).max()
+    assert np.isnan(manifold.plan(a, b).manifold_residual)  # a chart geodesic: no field
+    assert errors["creased"] < 0.5 * errors["creased-lsml"]
+    with pytest.raises(InputError, match="unknown creased planner 'chart'"):
+        manifold.with_planner("chart")
+
+
+def test_saved_face_charts_plan_the_same_paths(creased, tmp_path):
+    skill, _, manifold = creased
+    loaded = load_manifold(manifold.save(tmp_path / "m.npz"), skill)
+    assert set(loaded.face_charts) == set(manifold.face_charts)
+    q_start = skill.solve(FOLDED_GOAL).raise_if_failed().q
+    q_end = skill.solve(OPEN_GOAL).raise_if_failed().q
+    np.testing.assert_allclose(
+        loaded.plan(q_start, q_end).path, manifold.plan(q_start, q_end).path, atol=1e-12
+    )
+    # A manifold without face charts (a version-1 file's) has the LSML planner only.
+    plain = CreasedManifold(
+        skill, manifold.charts, manifold.support_q, manifold.support_x, manifold.labels,
+        manifold.active_sets, n_via=manifold.n_via,
+    )  # fmt: skip
+    assert list(plain.planners) == ["creased"]
+    np.testing.assert_allclose(
+        plain.plan(q_start, q_end).path,
+        manifold.with_planner("creased-lsml").plan(q_start, q_end).path,
+        atol=1e-12,
+    )
 
 
 def test_load_manifold_reads_either_kind_of_file(creased, tmp_path):

@@ -26,7 +26,8 @@ from drake_manifold.evaluation.protocol import (
     summarise_queries,
 )
 from drake_manifold.pipeline import check_demos_for, fit_tangent_model, grid_goal_paths, make_demos
-from drake_manifold.planning.creases.manifold import CreasedManifold, learn_creased_manifold
+from drake_manifold.planning.creases.learn import learn_creased_manifold
+from drake_manifold.planning.creases.manifold import CreasedManifold
 from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.utils.progress import progress

@@ -487,15 +487,16 @@ def plan_query_beside(
     return result
 
 
-def summarise_planners(rows: dict[str, list[dict]], planners: dict) -> dict:
+def summarise_planners(
+    rows: dict[str, list[dict]], planners: dict, descriptions: dict[str, str]
+) -> dict:
     """The planners' part of a report: ``planner`` (the default's name), ``planners``
-    (what each is), the default's inner planner time beside the headline
+    (what each is, from ``descriptions``), the default's inner planner time beside the headline
     ``planner_time_median_s`` (the whole ``manifold.plan`` call, pose checks included), and
     per planner beside it ``{name: {interp/extrap RMSE means (rad), time medians (s),
     speedup vs the warm optimiser}}``."""
     every = rows["interp"] + rows["extrap"]
-    (default, planner), *others = planners.items()
-    descriptions = dict(planner.manifold.planners)
+    (default, _), *others = planners.items()
     out: dict = {
         "planner": default,
         "planners": {name: descriptions[name] for name in planners},
@@ -548,10 +549,12 @@ def evaluate_manifold(
     ``(trials, trajectories, n_via, D)`` in radians.
 
     ``manifold``: a :class:`~drake_manifold.planning.manifold.SkillManifold` or a
-    :class:`CreasedManifold` (planned on with its own crease planner, at ``settings.n_via``;
-    its report adds :func:`crease_summary`'s keys and each chart's model). For a skill with
-    ``constraint_margins`` the report holds ``violation_max`` and ``task_goal_violation_max``,
-    the largest inequality violation along the planned paths.
+    :class:`CreasedManifold` (planned on with its own crease planners, at ``settings.n_via``;
+    its report adds :func:`crease_summary`'s keys and each chart's model, and the
+    ``"creased-lsml"`` planner beside the default when some face has a sensitivity
+    chart). For a skill with ``constraint_margins`` the report holds ``violation_max``
+    and ``task_goal_violation_max``, the largest inequality violation along the planned
+    paths.
 
     The paths and the headline (``*_rmse_*``, ``planner_time_median_s``: the whole
     ``manifold.plan`` call, pose checks included) are the manifold's default planner's
@@ -584,7 +587,10 @@ def evaluate_manifold(
     check_skill_outputs(skill)
     creased = isinstance(manifold, CreasedManifold)
     if creased:
-        planners = {"creased": manifold.with_n_via(settings.n_via)}
+        planners = {
+            name: manifold.with_n_via(settings.n_via).with_planner(name)
+            for name in manifold.planners
+        }
     else:
         if manifold.skill is None:  # a manifold loaded without its skill plans to its goals
             manifold.bind(skill)
@@ -637,8 +643,7 @@ def evaluate_manifold(
         report["task_goal_violation_max"] = float(max(e["goal_violation"] for e in every))
     report["unscored_queries"] = len(unscored)
     report["unscored_query_reasons"] = unscored
-    if not creased:
-        report.update(summarise_planners(rows, planners))
+    report.update(summarise_planners(rows, planners, manifold.planners))
     # How busy the machine was beside the timings (docs/DESIGN.md §3).
     run = (time.perf_counter() - wall_start, time.process_time() - cpu_start)
     report["machine"] = machine_load(run=run).to_dict()

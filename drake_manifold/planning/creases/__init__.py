@@ -20,13 +20,15 @@ from drake_manifold.planning.creases.joined import (
     joined_planner,
     solve_joined_pieces,
 )
+from drake_manifold.planning.creases.learn import learn_creased_manifold
 from drake_manifold.planning.creases.manifold import (
     CREASED_KIND,
+    CREASED_LSML_PLANNER,
+    CREASED_PLANNER,
     CREASED_VERSION,
     CreasedGoalResult,
     CreasedManifold,
     CreasedPath,
-    learn_creased_manifold,
 )
 from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,
@@ -52,6 +54,8 @@ from drake_manifold.skills.constraints import (
 __all__ = [
     "ACTIVE_TOLERANCE",
     "CREASED_KIND",
+    "CREASED_LSML_PLANNER",
+    "CREASED_PLANNER",
     "CREASED_VERSION",
     "CreaseDiagnosis",
     "CreasePoint",

@@ -6,7 +6,11 @@ tangent model fitted across it is wrong on both sides (docs/DESIGN.md §10). Thi
 plans on a piecewise manifold, one LSML chart per active set (:class:`CreasedManifold`): a
 path is planned in every chart it passes through and the pieces join at exact crease points
 (:func:`~drake_manifold.planning.creases.faces.crease_point`), every via point kept on its
-active face. :func:`learn_creased_manifold` learns one from demos.
+active face. Where a face also has a sensitivity chart (its demos' poses and the optimiser's
+``dq*/dx`` there, :class:`~drake_manifold.learning.chart.SensitivityChart`), its pieces are
+chart geodesics (:class:`~drake_manifold.planning.chart_geodesic.ChartGeodesicPlanner`): the
+default planner, ``"creased"``; ``"creased-lsml"`` plans every piece on the LSML charts.
+:func:`~drake_manifold.planning.creases.learn.learn_creased_manifold` learns one from demos.
 
 The skill's constraint facts (margins, active sets, KKT multipliers, the diagnosis of a demo
 set) are in :mod:`drake_manifold.skills.constraints`; crease points, face projection and the
@@ -31,14 +35,27 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import DataFileError, InputError, as_array
-from drake_manifold.io.files import load_npz, require_arrays, save_npz
+from drake_manifold.io.files import save_npz
+from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.planning._path_ops import resample
+from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
+from drake_manifold.planning.creases.face_charts import (
+    CREASED_LSML_PLANNER,
+    CREASED_PLANNER,
+    check_face_charts,
+)
 from drake_manifold.planning.creases.faces import (
     CreasePoint,
     FaceTangentField,
     crease_point,
     face_start,
     keep_constraints,
+)
+from drake_manifold.planning.creases.files import (
+    CREASED_KIND,
+    CREASED_VERSION,
+    creased_contents,
+    read_creased_parts,
 )
 from drake_manifold.planning.creases.joined import joined_planner, solve_joined_pieces
 from drake_manifold.planning.geodesic import (
@@ -53,7 +70,6 @@ from drake_manifold.skills.constraints import (
     active_set,
     active_tolerance,
     all_inequality_names,
-    diagnose_creases,
     kkt_multipliers,
     margin_batch,
     margin_values,
@@ -61,16 +77,20 @@ from drake_manifold.skills.constraints import (
 
 __all__ = [
     "CREASED_KIND",
+    "CREASED_LSML_PLANNER",
+    "CREASED_PLANNER",
     "CREASED_VERSION",
     "CreasedGoalResult",
     "CreasedManifold",
     "CreasedPath",
-    "learn_creased_manifold",
 ]
 
-#: Kind and format version of a saved :class:`CreasedManifold`.
-CREASED_KIND = "creased_manifold"
-CREASED_VERSION = 1
+_PLANNER_DESCRIPTIONS = {
+    CREASED_PLANNER: "chart geodesics on each active set's sensitivity chart (LSML geodesics "
+    "where a set has none), joined at exact crease points",
+    CREASED_LSML_PLANNER: "LSML geodesics in each active set's tangent chart, joined at exact "
+    "crease points",
+}
 #: Up to this many support demos, nearest-demo look-ups compare against every demo at once.
 _BRUTE_FORCE_DEMOS = 256
 
@@ -108,20 +128,25 @@ class CreasedManifold:
         active_sets: the distinct active sets of the demos.
         n_via: via points of a planned path (all pieces together).
         diagnosis: the :class:`CreaseDiagnosis` of the training demos.
+        face_charts: active set -> fitted
+            :class:`~drake_manifold.learning.chart.SensitivityChart` of that set's demos
+            (bound to the skill's task map), for the sets that have one.
+        planner: :data:`CREASED_PLANNER` (default) or :data:`CREASED_LSML_PLANNER`
+            (:meth:`with_planner`).
 
     A query line through the task space is split where the nearest demos' active set
     changes; each switch is then solved exactly (:func:`crease_point`) and the path
-    planned with the geodesic planner of each chart. A skill with one active set has one
-    chart, and planning is exactly :class:`~drake_manifold.planning.geodesic.GeodesicPlanner`'s.
+    planned piece by piece: with a face's sensitivity chart its chart geodesic, otherwise
+    the geodesic planner of its tangent chart. A skill with one active set has one chart,
+    and planning is exactly that chart's planner's.
     """
 
     #: Samples of a task-space query line classified by the nearest demo.
     line_samples = 48
 
-    #: Its one planner, named as :class:`~drake_manifold.planning.manifold.SkillManifold`
+    #: Its default planner, named as :class:`~drake_manifold.planning.manifold.SkillManifold`
     #: names its planners (``planners``, ``default_planner``).
-    default_planner = "creased"
-    planners = {"creased": "geodesics in each active set's chart, joined at exact crease points"}
+    default_planner = CREASED_PLANNER
 
     def __init__(
         self,
@@ -134,6 +159,8 @@ class CreasedManifold:
         n_via: int = 30,
         diagnosis: CreaseDiagnosis | None = None,
         metadata: dict | None = None,
+        face_charts: dict[ActiveSet, SensitivityChart] | None = None,
+        planner: str = CREASED_PLANNER,
     ):
         if not charts:
             raise InputError("a creased manifold needs at least one chart")
@@ -146,9 +173,14 @@ class CreasedManifold:
         self.n_via = int(n_via)
         self.diagnosis = diagnosis
         self.metadata = dict(metadata or {})
+        self.face_charts = check_face_charts(
+            face_charts, self.charts, self.support_q.shape[1], self.support_x.shape[1]
+        )
+        self.planner_name = _checked_planner(planner)
         self._tree = cKDTree(self.support_x)
         self._support_columns = np.ascontiguousarray(self.support_x.T)  # (d, N)
         self._planners: dict[tuple[ActiveSet, int], GeodesicPlanner] = {}
+        self._chart_planners: dict[tuple[ActiveSet, int], ChartGeodesicPlanner] = {}
         self._fields: dict[ActiveSet, object] = {}
         #: Pinned planners of multi-piece paths, by charts and via points per piece.
         self._joined: dict[tuple, object] = {}
@@ -156,6 +188,30 @@ class CreasedManifold:
         self.inequality_names = all_inequality_names(skill, self.support_q[0])
         #: A margin at or below this is active: the skill's ``active_tol``.
         self.active_tol = active_tolerance(skill)
+
+    @property
+    def planners(self) -> dict[str, str]:
+        """The planners by name, with what each is (the LSML one beside the default only
+        when some face has a sensitivity chart: otherwise the two are the same)."""
+        names = [CREASED_PLANNER] + ([CREASED_LSML_PLANNER] if self.face_charts else [])
+        return {name: _PLANNER_DESCRIPTIONS[name] for name in names}
+
+    def with_planner(self, name: str) -> CreasedManifold:
+        """This manifold planning with the planner ``name`` (one of :attr:`planners`; itself
+        when it already does; otherwise a copy sharing its charts and caches)."""
+        name = _checked_planner(name)
+        if name == self.planner_name:
+            return self
+        other = copy.copy(self)
+        other.planner_name = name
+        return other
+
+    def face_chart(self, chart: ActiveSet) -> SensitivityChart | None:
+        """The sensitivity chart this manifold's planner uses on ``chart``'s face (None: the
+        LSML chart's geodesic plans there)."""
+        if self.planner_name == CREASED_LSML_PLANNER:
+            return None
+        return self.face_charts.get(chart)
 
     # --- what the generic tools read of a manifold -------------------------------------
     @property
@@ -242,10 +298,22 @@ class CreasedManifold:
         return self._fields[chart]
 
     def planner(self, chart: ActiveSet, n_via: int) -> GeodesicPlanner:
+        """The LSML geodesic planner of ``chart``'s tangent field with ``n_via`` via points."""
         key = (chart, n_via)
         if key not in self._planners:
             self._planners[key] = GeodesicPlanner(self.chart_field(chart), n_via=n_via)
         return self._planners[key]
+
+    def chart_planner(self, chart: ActiveSet, n_via: int) -> ChartGeodesicPlanner:
+        """The chart geodesic planner of ``chart``'s sensitivity chart with ``n_via`` via
+        points; raises :class:`InputError` when the face has none."""
+        key = (chart, n_via)
+        if key not in self._chart_planners:
+            face = self.face_charts.get(chart)
+            if face is None:
+                raise InputError(f"active set {list(chart)} has no sensitivity chart")
+            self._chart_planners[key] = ChartGeodesicPlanner(face, n_via=n_via)
+        return self._chart_planners[key]
 
     def _chart_sequence(self, x_a, x_b, first: ActiveSet, last: ActiveSet):
         """Charts met along the segment ``x_a -> x_b`` and the brackets ``(s_lo, s_hi)`` of
@@ -400,48 +468,62 @@ class CreasedManifold:
         nodes = [q_start] + [c.q for c in crossings] + [q_end]
         counts = _share_via_points([np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])],
                                    self.n_via)  # fmt: skip
-        joined = self._joined_pieces(charts, nodes, counts)
-        if joined is not None:
-            return CreasedPath(
-                joined[0], path_length(joined[0]), joined[1], True, joined[2],
-                time.perf_counter() - t0, "", charts, crossings,
-            )  # fmt: skip
-        pieces, converged, residual, iterations, reason = [], True, 0.0, 0, None
+        if not any(self.face_chart(c) is not None for c in charts):
+            joined = self._joined_pieces(charts, nodes, counts)
+            if joined is not None:
+                return CreasedPath(
+                    joined[0], path_length(joined[0]), joined[1], True, joined[2],
+                    time.perf_counter() - t0, "", charts, crossings,
+                )  # fmt: skip
+        pieces, residual, iterations, reason = [], float("nan"), 0, None
         for k, (chart, a, b, n) in enumerate(zip(charts, nodes, nodes[1:], counts)):
-            if n == 2 or np.array_equal(a, b):
-                piece = np.linspace(a, b, n)
-            else:
-                # On a face, start from the chord's points moved onto the face (a straight
-                # chord across a curved face can trap the Newton iteration): one
-                # minimum-norm step along the margins' gradients (docs/DESIGN.md §10.6).
-                start = face_start(skill, np.linspace(a, b, n), chart) if chart else None
-                result = self.planner(chart, n).plan(a, b, initial_path=start)
-                if not result.converged:
-                    # Start again from the chart's own poses along the task line.
-                    walk = self.planner(chart, n).reach_task_goal(
-                        a, skill.task_map(b), skill.task_map, skill.task_jacobian, n_substeps=n
-                    )
-                    retry = self.planner(chart, n).plan(
-                        a, b, initial_path=np.vstack([walk.poses, b[None]])
-                    )
-                    if retry.converged:
-                        result = retry
-                    elif walk.converged:
-                        # No geodesic, but the walk itself lies on the chart: return it
-                        # (resampled) rather than a diverged iterate; still not converged.
-                        result.path = resample(np.vstack([walk.poses, b[None]]), n)
-                piece, iterations = result.path, iterations + result.iterations
-                residual = max(residual, result.manifold_residual)
-                if not result.converged and reason is None:
-                    converged = False
-                    reason = f"piece {k} in chart {list(chart)} did not converge"
-                    reason += f" ({result.reason})" if result.reason else ""
-            pieces.append(self.keep_constraints(piece, chart))
+            piece = self._plan_piece(chart, a, b, n)
+            iterations += piece.iterations
+            residual = float(np.fmax(residual, piece.manifold_residual))
+            if not piece.converged and reason is None:
+                reason = f"piece {k} in chart {list(chart)} did not converge"
+                reason += f" ({piece.reason})" if piece.reason else ""
+            pieces.append(self.keep_constraints(piece.path, chart))
         path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
         return CreasedPath(
-            path, path_length(path), iterations, converged, residual,
+            path, path_length(path), iterations, reason is None, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
         )  # fmt: skip
+
+    def _plan_piece(self, chart: ActiveSet, a: np.ndarray, b: np.ndarray, n: int):
+        """One piece ``(n, D)`` from ``a`` to ``b`` in ``chart``, as a
+        :class:`GeodesicResult` (``manifold_residual`` NaN for a chart geodesic): the face's
+        chart geodesic when it has a sensitivity chart and it converges, otherwise the
+        LSML geodesic of its tangent chart."""
+        if n == 2 or np.array_equal(a, b):
+            return GeodesicResult(np.linspace(a, b, n), 0.0, 0, True, 0.0, 0.0)
+        if self.face_chart(chart) is not None:
+            result = self.chart_planner(chart, n).plan(a, b)
+            if result.converged:
+                return GeodesicResult(
+                    result.path, result.length, result.iterations, True, float("nan"),
+                    result.solve_time_s,
+                )  # fmt: skip
+        skill = self.skill
+        # On a face, start from the chord's points moved onto the face (a straight chord
+        # across a curved face can trap the Newton iteration): one minimum-norm step along
+        # the margins' gradients (docs/DESIGN.md §10.6).
+        start = face_start(skill, np.linspace(a, b, n), chart) if chart else None
+        result = self.planner(chart, n).plan(a, b, initial_path=start)
+        if result.converged:
+            return result
+        # Start again from the chart's own poses along the task line.
+        walk = self.planner(chart, n).reach_task_goal(
+            a, skill.task_map(b), skill.task_map, skill.task_jacobian, n_substeps=n
+        )
+        retry = self.planner(chart, n).plan(a, b, initial_path=np.vstack([walk.poses, b[None]]))
+        if retry.converged:
+            return retry
+        if walk.converged:
+            # No geodesic, but the walk itself lies on the chart: return it (resampled)
+            # rather than a diverged iterate; still not converged.
+            result.path = resample(np.vstack([walk.poses, b[None]]), n)
+        return result
 
     def _joined_pieces(self, charts, nodes, counts):
         """The pieces solved as one pinned path (:mod:`drake_manifold.planning.creases.joined`),
@@ -480,13 +562,15 @@ class CreasedManifold:
     ) -> CreasedGoalResult:
         """The pose on the manifold with task value ``x_goal``, from ``q_start``, without the
         optimiser: jump to the exact crease points on the task line, then move along the
-        last chart (:meth:`GeodesicPlanner.reach_task_goal`) and project onto its face.
+        last chart (its sensitivity chart corrected to the goal, or
+        :meth:`GeodesicPlanner.reach_task_goal` on its LSML chart) and project onto its face.
 
         ``task_map``/``task_jacobian`` default to the skill's (same signature as the
         single-chart planner's); ``kwargs`` go to the last chart's reach.
         """
         t0 = time.perf_counter()
         skill = self.skill
+        own = task_map in (None, skill.task_map) and task_jacobian in (None, skill.task_jacobian)
         task_map = task_map or skill.task_map
         task_jacobian = task_jacobian or skill.task_jacobian
         q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
@@ -509,8 +593,8 @@ class CreasedManifold:
             )  # fmt: skip
         q = crossings[-1].q if crossings else q_start
         chart = charts[-1]
-        planner = self.planner(chart, self.n_via)
-        goal = planner.reach_task_goal(q, x_goal, task_map, task_jacobian, **kwargs)
+        reach = (task_map, task_jacobian, own, kwargs)
+        goal = self._reach_in(chart, q, x_goal, *reach)
         # The goal's chart was only guessed from the nearest demo: if the reached pose
         # violates a constraint of another chart, or has a negative multiplier, the line
         # crosses one more crease. Find it exactly and reach on from there.
@@ -528,12 +612,11 @@ class CreasedManifold:
             crossings.append(point)
             charts.append(new_chart)
             q, chart = point.q, new_chart
-            goal = self.planner(chart, self.n_via).reach_task_goal(
-                q, x_goal, task_map, task_jacobian, **kwargs
-            )
+            goal = self._reach_in(chart, q, x_goal, *reach)
         pose = self.keep_constraints(np.stack([q, goal.pose, goal.pose]), chart)[1]
         err = float(np.linalg.norm(task_map(pose) - x_goal))
-        tol = kwargs.get("tol", 1e-10)
+        face = self.face_chart(chart) if own else None
+        tol = kwargs.get("tol", 1e-10 if face is None else face.goal_tolerance)
         reason = None
         if not goal.converged:
             reason = _reach_failure_reason(self, goal, chart, x_goal)
@@ -542,6 +625,28 @@ class CreasedManifold:
             pose, err, goal.iterations, bool(goal.converged and err <= tol), poses,
             time.perf_counter() - t0, charts, crossings, reason,
         )  # fmt: skip
+
+    def _reach_in(self, chart, q, x_goal, task_map, task_jacobian, own: bool, kwargs):
+        """The pose with task value ``x_goal`` on ``chart``'s face from ``q``: the face's
+        sensitivity chart corrected to the goal when it has one and the task functions are
+        the skill's own (``own``; the chart knows only its skill's task map), otherwise the
+        LSML chart's :meth:`GeodesicPlanner.reach_task_goal` (``kwargs`` passed on)."""
+        face = self.face_chart(chart) if own else None
+        if face is None:
+            return self.planner(chart, self.n_via).reach_task_goal(
+                q, x_goal, task_map, task_jacobian, **kwargs
+            )
+        t0 = time.perf_counter()
+        poses = face.correct(x_goal[None])
+        pose = poses.q[0]
+        return TaskGoalResult(
+            pose=pose,
+            task_error=float(poses.task_error[0]),
+            iterations=int(poses.iterations),
+            converged=bool(poses.converged[0]),
+            poses=np.stack([q, pose]),
+            solve_time_s=time.perf_counter() - t0,
+        )
 
     def plan_to_goal(
         self, q_start: np.ndarray, x_goal: np.ndarray, **kwargs
@@ -578,83 +683,30 @@ class CreasedManifold:
 
     # --- files ----------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
-        """One ``.npz`` (atomic, with a format version): every chart's model, the support
-        demos with their active-set labels, the diagnosis and the metadata. Charts must be
-        :class:`~drake_manifold.learning.lsml.TangentSpaceModel` s (anything with ``to_arrays``)."""
-        arrays = {
-            "support_q": self.support_q,
-            "support_x": self.support_x,
-            "labels": self.labels,
-        }
-        charts = []
-        for k, (active, model) in enumerate(self.charts.items()):
-            if not callable(getattr(model, "to_arrays", None)):
-                raise InputError(
-                    f"chart {list(active)} is a {type(model).__name__}, which cannot be saved "
-                    "(no to_arrays); save needs TangentSpaceModel charts"
-                )
-            model_arrays, model_meta = model.to_arrays()
-            arrays.update({f"chart{k}/{name}": v for name, v in model_arrays.items()})
-            charts.append({"active_set": list(active), "model": model_meta})
-        if self.diagnosis is not None:
-            arrays["switching_edges"] = self.diagnosis.switching_edges
-            arrays["switch_points"] = self.diagnosis.switch_points
-        meta = {
-            "skill": getattr(self.skill, "name", None),
-            "n_via": self.n_via,
-            "active_sets": [list(a) for a in self.active_sets],
-            "charts": charts,
-            "has_diagnosis": self.diagnosis is not None,
-            "metadata": self.metadata,
-        }
-        return save_npz(path, CREASED_KIND, CREASED_VERSION, arrays, meta)
+        """One ``.npz`` (atomic, with a format version): every chart's model, the faces'
+        sensitivity charts, the support demos with their active-set labels, the diagnosis
+        and the metadata (:func:`~drake_manifold.planning.creases.files.creased_contents`).
+        Charts must be :class:`~drake_manifold.learning.lsml.TangentSpaceModel` s (anything
+        with ``to_arrays``)."""
+        return save_npz(path, CREASED_KIND, CREASED_VERSION, *creased_contents(self))
 
     @classmethod
     def load(cls, path: str | os.PathLike, skill) -> CreasedManifold:
         """Read a file written by :meth:`save` and bind it to ``skill``; refuses a file
         learnt for another skill, or one whose active sets are not the skill's
-        inequalities (:class:`~drake_manifold.errors.DataFileError`)."""
-        from drake_manifold.learning.lsml import TangentSpaceModel
-
-        arrays, meta = load_npz(path, CREASED_KIND, CREASED_VERSION)
-        require_arrays(path, arrays, ["support_q", "support_x", "labels"])
-        name = getattr(skill, "name", None)
-        if meta.get("skill") != name:
-            raise DataFileError(
-                f"{path}: a creased manifold of skill {meta.get('skill')!r}, expected {name!r}"
-            )
+        inequalities (:class:`~drake_manifold.errors.DataFileError`). A version-1 file has
+        no sensitivity charts: every piece is planned on its LSML charts."""
+        parts = read_creased_parts(path, skill)
         try:
-            active_sets = [tuple(a) for a in meta["active_sets"]]
-            charts = {}
-            for k, entry in enumerate(meta["charts"]):
-                prefix = f"chart{k}/"
-                model_arrays = {
-                    n[len(prefix) :]: v for n, v in arrays.items() if n.startswith(prefix)
-                }
-                charts[tuple(entry["active_set"])] = TangentSpaceModel.from_arrays(
-                    model_arrays, entry["model"], source=str(path)
-                )
-            diagnosis = None
-            if meta["has_diagnosis"]:
-                require_arrays(path, arrays, ["switching_edges", "switch_points"])
-                diagnosis = CreaseDiagnosis(
-                    active_sets,
-                    np.asarray(arrays["labels"], dtype=int),
-                    np.asarray(arrays["switching_edges"], dtype=int).reshape(-1, 2),
-                    np.asarray(arrays["switch_points"], dtype=float),
-                )
-            manifold = cls(
-                skill, charts, arrays["support_q"], arrays["support_x"], arrays["labels"],
-                active_sets, n_via=meta["n_via"], diagnosis=diagnosis,
-                metadata=meta.get("metadata"),
-            )  # fmt: skip
+            manifold = cls(skill, **parts)
         except (KeyError, TypeError, InputError, ValueError) as exc:
             raise DataFileError(f"{path}: inconsistent creased-manifold file ({exc})") from exc
-        unknown = sorted({n for a in active_sets for n in a} - set(manifold.inequality_names))
+        named = {n for a in manifold.active_sets for n in a}
+        unknown = sorted(named - set(manifold.inequality_names))
         if unknown:
             raise DataFileError(
                 f"{path}: its active sets name {unknown}, which are not inequalities of "
-                f"skill {name!r}"
+                f"skill {skill.name!r}"
             )
         return manifold
 
@@ -672,9 +724,21 @@ class CreasedManifold:
                 for s, m in self.charts.items()
             ]
         }
+        out["planner"] = self.planner_name
+        out["face_charts"] = [
+            {"active_set": list(s), **chart.describe()} for s, chart in self.face_charts.items()
+        ]
         if self.diagnosis is not None:
             out["diagnosis"] = self.diagnosis.describe(labels=False)
         return out
+
+
+def _checked_planner(name: str) -> str:
+    if name not in _PLANNER_DESCRIPTIONS:
+        raise InputError(
+            f"unknown creased planner {name!r}; the planners are {sorted(_PLANNER_DESCRIPTIONS)}"
+        )
+    return name
 
 
 def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str:
@@ -718,57 +782,3 @@ def _share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:
     while counts.sum() > segments:
         counts[np.argmax(np.where(counts > 1, counts - share, -np.inf))] -= 1
     return (counts + 1).tolist()
-
-
-# --------------------------------------------------------------------------------------
-# Learning
-# --------------------------------------------------------------------------------------
-
-
-def learn_creased_manifold(
-    skill,
-    Q: np.ndarray,
-    X: np.ndarray,
-    trajectory: np.ndarray,
-    fit_chart,
-    k_neighbours: int = 6,
-    n_via: int = 30,
-    min_chart_demos: int = 8,
-    metadata: dict | None = None,
-) -> CreasedManifold:
-    """One chart per active set of the demos ``Q`` (``(N, D)``, task values ``X``).
-
-    ``fit_chart(Q_chart, edges) -> model`` fits a tangent model (e.g. a closure over
-    ``drake_manifold.select_model``) on one chart's demos and their own
-    neighbour graph. Active sets with fewer than ``min_chart_demos`` demos get no chart (a
-    path entering one reports it). The diagnosis is of the graph over all demos.
-    """
-    from drake_manifold.learning.graph import build_neighbourhood_graph
-
-    Q = as_array(Q, "poses", (None, None))
-    X = as_array(X, "task values", (len(Q), None))
-    trajectory = np.asarray(trajectory, dtype=int).reshape(len(Q))
-    graph = build_neighbourhood_graph(X, trajectory, k=k_neighbours)
-    diagnosis = diagnose_creases(skill, Q, X, graph.edges, tol=active_tolerance(skill))
-    charts = {}
-    for index, active in enumerate(diagnosis.active_sets):
-        member = np.flatnonzero(diagnosis.labels == index)
-        if len(member) < min_chart_demos:
-            continue
-        sub = build_neighbourhood_graph(X[member], trajectory[member], k=k_neighbours)
-        charts[active] = fit_chart(Q[member], sub.edges)
-    if not charts:
-        raise InputError(
-            f"no active set has {min_chart_demos} demos or more: {diagnosis.message()}"
-        )
-    return CreasedManifold(
-        skill,
-        charts,
-        Q,
-        X,
-        diagnosis.labels,
-        diagnosis.active_sets,
-        n_via=n_via,
-        diagnosis=diagnosis,
-        metadata=metadata,
-    )

@@ -1,0 +1,109 @@
+"""Which planner each face of a creased manifold uses: its sensitivity chart's geodesic or
+its LSML chart's, chosen by their errors against the optimiser at held-out task values
+(docs/DESIGN.md §10.13).
+
+A face's sensitivity chart interpolates the optimal poses of that face's demos with the
+optimiser's ``dq*/dx``; where the face's optimum bends sharply between demos (near a
+singular configuration) it can lose to the face-projected LSML field. So each face is
+checked at the midpoints of neighbouring demos on it: the optimiser solves each midpoint
+(warm-started at the demo), and both planners reach that task value from the demo; the
+one with the smaller RMSE plans on that face.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from drake_manifold.errors import InputError
+from drake_manifold.learning.chart import SensitivityChart
+from drake_manifold.skills.constraints import ActiveSet, pose_active_sets
+
+__all__ = ["CREASED_LSML_PLANNER", "CREASED_PLANNER", "check_face_charts", "face_planner_checks"]
+
+#: The default planner of a creased manifold: chart geodesics on the faces with a
+#: sensitivity chart, LSML geodesics on the others.
+CREASED_PLANNER = "creased"
+#: The paper's tangent fields on every face.
+CREASED_LSML_PLANNER = "creased-lsml"
+
+
+def check_face_charts(face_charts, charts: dict, joint_dim: int, task_dim: int) -> dict:
+    """``face_charts`` (None: none) after checking that each is a fitted
+    :class:`SensitivityChart` of ``joint_dim`` joints and ``task_dim`` task axes, bound to
+    a task map, on an active set that has a tangent chart; raises :class:`InputError`."""
+    out = dict(face_charts or {})
+    for active, chart in out.items():
+        if active not in charts:
+            raise InputError(
+                f"a sensitivity chart for active set {list(active)}, which has no chart"
+            )
+        if not isinstance(chart, SensitivityChart) or not hasattr(chart, "chart_"):
+            raise InputError(
+                f"the face chart of {list(active)} must be a fitted SensitivityChart, got "
+                f"{type(chart).__name__}"
+            )
+        if (chart.joint_dim, chart.task_dim_) != (joint_dim, task_dim) or chart.task_map is None:
+            raise InputError(
+                f"the face chart of {list(active)} must map the skill's {joint_dim} joints to "
+                f"its {task_dim} task axes and be bound to its task map"
+            )
+    return out
+
+
+def face_planner_checks(manifold, active: ActiveSet, checks: int = 20, seed=0) -> dict:
+    """Both planners of ``manifold`` (a :class:`~drake_manifold.planning.creases.manifold.
+    CreasedManifold` with a sensitivity chart on ``active``) against the optimiser at up
+    to ``checks`` midpoints of neighbouring demos of that face whose optimum stays on it.
+    Returns ``{"checks", "chart_rmse_rad", "lsml_rmse_rad", "chart_failed",
+    "lsml_failed", "planner"}``: RMSE per joint (radians) over the poses each planner
+    reached, the reaches that did not converge, and ``planner`` ``"chart"`` when the
+    chart failed no more often and its RMSE is the smaller, else ``"lsml"`` (also when no
+    midpoint could be checked)."""
+    skill = manifold.skill
+    member = np.flatnonzero(manifold.labels == manifold.active_sets.index(active))
+    X, Q = manifold.support_x[member], manifold.support_q[member]
+    order = np.random.default_rng(seed).permutation(len(member))
+    nearest = cKDTree(X).query(X, k=2)[1][:, 1] if len(member) > 1 else np.zeros(1, int)
+    planners = {
+        "chart": manifold.with_planner(CREASED_PLANNER),
+        "lsml": manifold.with_planner(CREASED_LSML_PLANNER),
+    }
+    errors: dict[str, list[np.ndarray]] = {name: [] for name in planners}
+    failed = dict.fromkeys(planners, 0)
+    done = 0
+    for i in order[: 4 * checks]:
+        if done >= checks:
+            break
+        x_mid = 0.5 * (X[i] + X[nearest[i]])
+        truth = skill.solve(x_mid, Q[i])
+        if not truth.success or tuple(pose_active_sets(skill, truth.q[None])[0]) != active:
+            continue
+        done += 1
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for name, planner in planners.items():
+                reached = planner.reach_task_goal(Q[i], x_mid)
+                if reached.converged:
+                    errors[name].append(reached.pose - truth.q)
+                else:
+                    failed[name] += 1
+    rmse = {
+        name: float(np.sqrt(np.mean(np.square(e)))) if e else None for name, e in errors.items()
+    }
+    wins = (
+        done > 0
+        and rmse["chart"] is not None
+        and failed["chart"] <= failed["lsml"]
+        and (rmse["lsml"] is None or rmse["chart"] < rmse["lsml"])
+    )
+    return {
+        "checks": done,
+        "chart_rmse_rad": rmse["chart"],
+        "lsml_rmse_rad": rmse["lsml"],
+        "chart_failed": failed["chart"],
+        "lsml_failed": failed["lsml"],
+        "planner": "chart" if wins else "lsml",
+    }
