@@ -322,6 +322,36 @@ def test_a_drake_ik_skill_gives_batched_margins_and_gradients_from_its_program()
     np.testing.assert_allclose(margin_batch(skill, Q, names), expected, atol=1e-15)
 
 
+def test_compiled_margins_outlive_a_solve_only_while_their_bounds_stay():
+    """A plan between two solves compiles its margins once: a solve whose goal moves no
+    inequality keeps the compiled layout; one whose goal moves the fold bound drops it,
+    and the margins follow the new bound."""
+
+    class MovingFold(type(_folded_arm())):
+        def build(self, ik, q):
+            super().build(ik, q)
+            self.fold_binding = self.ik.get_mutable_prog().linear_constraints()[-1]
+
+        def set_goal(self, x):
+            super().set_goal(x)
+            if len(x) and x[1] > 0.6:  # a goal that also loosens the fold bound
+                self.fold_binding.evaluator().UpdateUpperBound([2.2])
+            else:
+                self.fold_binding.evaluator().UpdateUpperBound([1.9])
+
+    skill = MovingFold()
+    Q = np.random.default_rng(5).uniform(-1.0, 1.0, (4, 4))
+    names = ["fold"]
+    before = margin_batch(skill, Q, names)
+    layout = skill._program_margin_layout(tuple(names))
+    skill.solve(np.array([0.8, 0.5]))
+    assert skill._program_margin_layout(tuple(names)) is layout
+    np.testing.assert_array_equal(margin_batch(skill, Q, names), before)
+    skill.solve(np.array([0.8, 0.65]))
+    assert skill._program_margin_layout(tuple(names)) is not layout
+    np.testing.assert_allclose(margin_batch(skill, Q, names), before + 0.3, atol=1e-12)
+
+
 def test_a_drake_ik_skill_gives_its_cost_gradient_for_one_pose_and_a_batch():
     skill = _folded_arm()
     Q = np.random.default_rng(4).uniform(-1.0, 1.0, (5, 4))

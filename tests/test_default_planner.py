@@ -185,8 +185,9 @@ def test_the_chart_is_fitted_on_at_most_chart_poses_training_poses(chain):
 
 def test_a_path_that_leaves_an_inequality_of_a_creased_manifold_warns_once(chain, tmp_path):
     """The 4-link arm's demos have two active sets (one demo on the fold face): a path of
-    its smooth manifold that runs into the fold violates it, and the first such path warns
-    (a CreaseWarning naming the creased learning); a path that keeps it does not."""
+    its smooth manifold that runs into the fold is moved back onto it, and the first such
+    path warns (a CreaseWarning naming the creased learning); a path that keeps it does
+    not."""
     from drake_manifold import CreaseWarning, load_manifold
     from drake_manifold.skills.constraints import path_violation
 
@@ -200,7 +201,9 @@ def test_a_path_that_leaves_an_inequality_of_a_creased_manifold_warns_once(chain
         assert not [w for w in seen if issubclass(w.category, CreaseWarning)]
         into_fold, _ = fresh.plan_to_goal(q_a, np.array([0.55, 0.3]))
         fresh.plan_to_goal(q_a, np.array([0.5, 0.3]))
-    assert path_violation(skill, into_fold.path) > 1e-2
+    # The smooth chart runs into the fold; the returned path is moved back onto it.
+    assert path_violation(skill, fresh.planner.plan(q_a, into_fold.path[-1]).path) > 1e-2
+    assert path_violation(skill, into_fold.path) <= 1e-9
     crease = [w for w in seen if issubclass(w.category, CreaseWarning)]
     assert len(crease) == 1
     assert "violates the skill's inequalities" in str(crease[0].message)

@@ -211,7 +211,9 @@ def skill_methods(
             "chart_poses": fitted.get("poses", len(own.chart_.centres)),
             "other_active_set_poses": fitted.get("other_active_set_poses", 0),
         }
-        default = replace(chart_geodesic_method(own, n_via, PLANNER), details=details)
+        default = _kept_feasible(
+            manifold, replace(chart_geodesic_method(own, n_via, PLANNER), details=details)
+        )
         methods = [default, *(baseline_method(b, n_via) for b in baselines)]
         methods.append(
             replace(
@@ -227,6 +229,21 @@ def skill_methods(
     if chart:
         methods += chart_candidates(skill, one_active_set(skill, train), n_via, seed, left_out)
     return methods, left_out
+
+
+def _kept_feasible(manifold: SkillManifold, method: Method) -> Method:
+    """``method`` with its paths and goal poses kept on the skill's inequalities as the
+    manifold's own ``plan`` and ``reach`` keep them (:meth:`SkillManifold.feasible_path`)."""
+    plan, pose_for = method.plan, method.pose_for
+
+    def feasible_plan(q_start: np.ndarray, q_end: np.ndarray) -> np.ndarray:
+        return manifold.feasible_path(plan(q_start, q_end))
+
+    def feasible_pose(x: np.ndarray) -> np.ndarray:
+        pose = pose_for(x)
+        return manifold.feasible_path(np.stack([pose, pose, pose]))[1]
+
+    return replace(method, plan=feasible_plan, pose_for=feasible_pose)
 
 
 def chart_candidates(

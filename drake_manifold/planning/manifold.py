@@ -25,8 +25,19 @@ from drake_manifold.io.files import load_npz, require_arrays, save_npz
 from drake_manifold.learning.chart import SensitivityChart, chart_from_arrays, chart_to_arrays
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
-from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
-from drake_manifold.skills.constraints import CreaseWarning, path_violation
+from drake_manifold.planning.creases.faces import keep_constraints
+from drake_manifold.planning.geodesic import (
+    GeodesicPlanner,
+    GeodesicResult,
+    TaskGoalResult,
+    path_length,
+)
+from drake_manifold.skills.constraints import (
+    CreaseWarning,
+    all_inequality_names,
+    margin_batch,
+    path_violation,
+)
 from drake_manifold.skills.skill import Skill, TaskRegion
 
 MANIFOLD_KIND = "skill_manifold"
@@ -120,6 +131,8 @@ class SkillManifold:
         self._support_spacing = float(np.median(self._tree.query(self.support_q, k=2)[0][:, 1]))
         self.skill: Skill | None = None
         self._crease_warned = False
+        #: The bound skill's inequalities, in its margins' order (none without margins).
+        self._inequality_names: list[str] = []
         if skill is not None:
             self.bind(skill)
         else:
@@ -140,6 +153,11 @@ class SkillManifold:
                 f"manifold D={self.joint_dim}, d={self.task_dim}"
             )
         self.skill = skill
+        self._inequality_names = (
+            all_inequality_names(skill, self.support_q[0])
+            if callable(getattr(skill, "constraint_margins", None))
+            else []
+        )
         if self.chart is not None:
             # The chart's pose-to-pose plans need the skill's own (batched) task map.
             self.chart.task_map = skill.task_map
@@ -412,7 +430,9 @@ class SkillManifold:
         via points (default the manifold's). ``kwargs`` go to the LSML geodesic
         (``initial_path``); the chart geodesic takes none. Both ends are checked (one
         batched check; the chart geodesic measures their offsets while planning) and warn
-        as :meth:`check_pose` does. Returns the planner's result: ``path`` ``(n_via, D)``,
+        as :meth:`check_pose` does. Interior via points that violate one of the skill's
+        inequalities are moved onto its face, their task values held (:meth:`feasible_path`).
+        Returns the planner's result: ``path`` ``(n_via, D)``,
         ``length``, ``converged``, ``reason``, ``solve_time_s`` (the inner planner's time).
         """
         name = self.default_planner if planner is None else planner
@@ -435,7 +455,23 @@ class SkillManifold:
             self._warn_poses(ends, ("q_start", "q_end"), *self._offsets(ends))
             result = inner.plan(ends[0], ends[1], **kwargs)
         self._warn_if_path_leaves_inequalities(result.path)
+        feasible = self.feasible_path(result.path)
+        if feasible is not result.path:
+            result.path, result.length = feasible, path_length(feasible)
         return result
+
+    def feasible_path(self, path: np.ndarray) -> np.ndarray:
+        """``path`` ``(n, D)`` with every interior via point that violates one of the bound
+        skill's inequalities moved onto its face, its task value held
+        (:func:`~drake_manifold.planning.creases.faces.keep_constraints`; the ends are the
+        caller's): a smooth model extrapolates past where an inequality starts to bind
+        (docs/DESIGN.md §10.8). ``path`` itself when no point violates one (one batched
+        margins call)."""
+        if not self._inequality_names:
+            return path
+        if (margin_batch(self.skill, path[1:-1], self._inequality_names) >= 0.0).all():
+            return path
+        return keep_constraints(self.skill, path, (), self._inequality_names)
 
     def _warn_if_path_leaves_inequalities(self, path: np.ndarray) -> None:
         """One :class:`~drake_manifold.skills.constraints.CreaseWarning` per manifold when a
@@ -455,7 +491,8 @@ class SkillManifold:
             self._crease_warned = True
             warnings.warn(
                 f"{self.skill_name}: a planned path violates the skill's inequalities "
-                f"{names} by {violation:.3g}: this manifold was learnt across a crease "
+                f"{names} by {violation:.3g} (its via points are moved back onto them, "
+                "which is feasible but not optimal): this manifold was learnt across a crease "
                 f"({info['n_active_sets']} active sets) and one smooth model does not follow "
                 "it; learn one chart per active set (drake-manifold learn --creased, "
                 "drake_manifold.learn_creased). Further paths of this manifold are not checked.",
@@ -477,7 +514,8 @@ class SkillManifold:
         The LSML geodesic's (``planner="lsml"``) moves from ``q_start`` along the learnt
         tangent spaces (``kwargs``: ``n_substeps``, ``tol``, ``max_iter``); the chart's
         (the default with a chart) is the chart's pose for ``x_goal``, corrected along the
-        chart until its task value is the goal. The task map and Jacobian default to the
+        chart until its task value is the goal, then moved onto the face of any of the
+        skill's inequalities it violates (task value held). The task map and Jacobian default to the
         bound skill's; other task functions plan with the LSML geodesic (the chart knows
         only its skill's task map)."""
         return self._reach(q_start, x_goal, task_map, task_jacobian, planner, kwargs, True)
@@ -501,7 +539,7 @@ class SkillManifold:
                 self._warn_poses(q_start[None], ("q_start",), *self._offsets(q_start[None]))
             t0 = time.perf_counter()
             poses = self.chart.correct(x_goal[None])
-            pose = poses.q[0]
+            pose = self.feasible_path(np.stack([q_start, poses.q[0], poses.q[0]]))[1]
             return TaskGoalResult(
                 pose=pose,
                 task_error=float(poses.task_error[0]),

@@ -27,8 +27,10 @@ from drake_manifold.skills.program_rows import (
     MarginLayout,
     ProgramRows,
     block_values,
+    bounds_unchanged,
     cost_block_gradient,
     linear_matrix,
+    named_bound_entries,
 )
 from drake_manifold.skills.skill import OptimalPose, Skill
 
@@ -193,8 +195,11 @@ class DrakeIKSkill(Skill):
         ]
         self._program_inequality_names: list[tuple[object, str]] = []
         #: Compiled margins by requested names, the cost's affine gradient ("cost") and the
-        #: decision vector of the zero pose ("z0"); cleared on every solve (set_goal).
+        #: decision vector of the zero pose ("z0"); after every solve's set_goal only the
+        #: margin layouts whose bindings kept their bounds stay (:attr:`_program_layout_bounds`).
         self._program_layouts: dict = {}
+        #: Per margin layout, ``(evaluator, lower, upper)`` of the bindings it was compiled from.
+        self._program_layout_bounds: dict = {}
         #: Whether :meth:`task_jacobians` differences the task map (decided at first use).
         self._program_task_choice: bool | None = None
         self.build(self.ik, self.q_vars)
@@ -267,7 +272,7 @@ class DrakeIKSkill(Skill):
         checks and no call timing: :meth:`Skill.solve` adds those): :attr:`solver_name`
         first (:attr:`precise_solver` in a precise solve), the other as fallback."""
         self.set_goal(x)
-        self._program_layouts.clear()
+        self._program_forget_moved_bounds()
         z0 = self.initial_values(q_guess)
         attempts, solver_time = [], 0.0
         drake_log = logging.getLogger("drake")
@@ -545,23 +550,24 @@ class DrakeIKSkill(Skill):
         dz_dq = ((plus - minus) / (2 * HESSIAN_STEP)).reshape(len(Q), D, -1)  # (N, D, n_z)
         return np.einsum("nkz,ndz->nkd", grad_z, dz_dq)
 
+    def _program_forget_moved_bounds(self) -> None:
+        """After ``set_goal``: drop the cost's and the zero pose's entries and every margin
+        layout whose bindings' bounds moved (``set_goal`` may move any bound; nothing else
+        does). A plan between solves then compiles its margins once, not after every solve."""
+        kept = {}
+        for key, snapshot in self._program_layout_bounds.items():
+            if key in self._program_layouts and bounds_unchanged(snapshot):
+                kept[key] = self._program_layouts[key]
+        self._program_layouts = kept
+        self._program_layout_bounds = {key: self._program_layout_bounds[key] for key in kept}
+
     def _program_margin_layout(self, names: tuple[str, ...]) -> MarginLayout:
-        """The compiled entries of ``names``, cached until the next solve (``set_goal`` may
-        move bounds; nothing else does)."""
+        """The compiled entries of ``names``, kept until a solve's ``set_goal`` moves the
+        bounds of a binding they were compiled from."""
         layout = self._program_layouts.get(names)
         if layout is not None:
             return layout
-        entries = {n: [] for n in names}
-        for k, rows in enumerate(self._program_rows):
-            evaluator = rows.binding.evaluator()
-            lower = np.asarray(evaluator.lower_bound(), dtype=float)
-            upper = np.asarray(evaluator.upper_bound(), dtype=float)
-            for i in np.flatnonzero(lower != upper):
-                row_name = rows.row_names[i] if rows.row_names else rows.name
-                for side, bound, tag in ((1.0, lower[i], "lower"), (-1.0, upper[i], "upper")):
-                    key = f"joint_{tag}:{row_name}" if rows.joint_limits else row_name
-                    if np.isfinite(bound) and key in entries:
-                        entries[key].append((k, int(i), side, float(bound)))
+        entries, snapshot = named_bound_entries(self._program_rows, names)
         missing = [n for n, e in entries.items() if not e]
         if missing:
             raise InputError(f"{self.name}: no inequality named {missing} in its program")
@@ -575,6 +581,7 @@ class DrakeIKSkill(Skill):
             layout.pose_rows = layout.side[:, None] * rows[:, self._program_pose_columns]
             layout.offset = layout.side * (rows @ z0 - layout.bound)
         self._program_layouts[names] = layout
+        self._program_layout_bounds[names] = snapshot
         return layout
 
     def _program_margin_is_linear(self, name: str) -> bool:

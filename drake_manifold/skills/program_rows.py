@@ -16,8 +16,10 @@ __all__ = [
     "TASK_STEP",
     "ProgramRows",
     "block_values",
+    "bounds_unchanged",
     "cost_block_gradient",
     "linear_matrix",
+    "named_bound_entries",
 ]
 
 
@@ -101,6 +103,42 @@ HESSIAN_STEP = 1e-5
 #: Step of the task Jacobian's central differences (radians or metres): rounding error
 #: ~1e-16/1e-6, truncation ~1e-12 for a task map of unit curvature.
 TASK_STEP = 1e-6
+
+
+def named_bound_entries(program_rows: list[ProgramRows], names) -> tuple[dict, list]:
+    """The finite, non-equality bounds of the named inequalities ``names`` among
+    ``program_rows``: ``{name: [(block, row, side, bound), ...]}`` (``side`` +1 for a lower
+    bound, -1 for an upper; a joint limit's name is ``joint_lower:<joint>`` or
+    ``joint_upper:<joint>``), and the snapshot ``[(evaluator, lower, upper)]`` of every
+    binding with a row of one of those names, for :func:`bounds_unchanged`."""
+    entries: dict[str, list] = {n: [] for n in names}
+    snapshot = []
+    for k, rows in enumerate(program_rows):
+        evaluator = rows.binding.evaluator()
+        lower = np.asarray(evaluator.lower_bound(), dtype=float)
+        upper = np.asarray(evaluator.upper_bound(), dtype=float)
+        row_names = rows.row_names or [rows.name]
+        tags = ("lower", "upper") if rows.joint_limits else ("",)
+        keys = {f"joint_{t}:{n}" if rows.joint_limits else n for n in row_names for t in tags}
+        if keys & entries.keys():
+            snapshot.append((evaluator, lower.copy(), upper.copy()))
+        for i in np.flatnonzero(lower != upper):
+            row_name = rows.row_names[i] if rows.row_names else rows.name
+            for side, bound, tag in ((1.0, lower[i], "lower"), (-1.0, upper[i], "upper")):
+                key = f"joint_{tag}:{row_name}" if rows.joint_limits else row_name
+                if np.isfinite(bound) and key in entries:
+                    entries[key].append((k, int(i), side, float(bound)))
+    return entries, snapshot
+
+
+def bounds_unchanged(snapshot: list) -> bool:
+    """Whether every binding of ``snapshot`` (:func:`named_bound_entries`) still has the
+    bounds recorded there."""
+    return all(
+        np.array_equal(evaluator.lower_bound(), lower)
+        and np.array_equal(evaluator.upper_bound(), upper)
+        for evaluator, lower, upper in snapshot
+    )
 
 
 def linear_matrix(evaluator) -> np.ndarray | None:
