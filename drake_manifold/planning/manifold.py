@@ -36,7 +36,6 @@ from drake_manifold.skills.constraints import (
     CreaseWarning,
     all_inequality_names,
     margin_batch,
-    path_violation,
 )
 from drake_manifold.skills.skill import Skill, TaskRegion
 
@@ -454,39 +453,49 @@ class SkillManifold:
             )
             self._warn_poses(ends, ("q_start", "q_end"), *self._offsets(ends))
             result = inner.plan(ends[0], ends[1], **kwargs)
-        self._warn_if_path_leaves_inequalities(result.path)
-        feasible = self.feasible_path(result.path)
+        margins = self._interior_margins(result.path)
+        self._warn_if_path_leaves_inequalities(margins)
+        feasible = self.feasible_path(result.path, margins)
         if feasible is not result.path:
             result.path, result.length = feasible, path_length(feasible)
         return result
 
-    def feasible_path(self, path: np.ndarray) -> np.ndarray:
+    def _interior_margins(self, path: np.ndarray) -> np.ndarray | None:
+        """The margins ``(n - 2, m)`` of the bound skill's inequalities
+        (``_inequality_names``) at the interior via points of ``path`` (one batched call);
+        None for a skill without inequalities."""
+        if not self._inequality_names:
+            return None
+        return margin_batch(self.skill, path[1:-1], self._inequality_names)
+
+    def feasible_path(self, path: np.ndarray, margins: np.ndarray | None = None) -> np.ndarray:
         """``path`` ``(n, D)`` with every interior via point that violates one of the bound
         skill's inequalities moved onto its face, its task value held
         (:func:`~drake_manifold.planning.creases.faces.keep_constraints`; the ends are the
         caller's): a smooth model extrapolates past where an inequality starts to bind
-        (docs/DESIGN.md §10.8). ``path`` itself when no point violates one (one batched
-        margins call)."""
-        if not self._inequality_names:
-            return path
-        if (margin_batch(self.skill, path[1:-1], self._inequality_names) >= 0.0).all():
+        (docs/DESIGN.md §10.8). ``path`` itself when no point violates one. ``margins``:
+        those of the interior points, if already computed (one batched call otherwise)."""
+        if margins is None:
+            margins = self._interior_margins(path)
+        if margins is None or (margins >= 0.0).all():
             return path
         return keep_constraints(self.skill, path, (), self._inequality_names)
 
-    def _warn_if_path_leaves_inequalities(self, path: np.ndarray) -> None:
+    def _warn_if_path_leaves_inequalities(self, margins: np.ndarray | None) -> None:
         """One :class:`~drake_manifold.skills.constraints.CreaseWarning` per manifold when a
-        planned ``path`` ``(n, D)`` violates an inequality that is active at some training
-        demo by more than :data:`PATH_VIOLATION_WARN`, checked only for a manifold whose
-        training demos had more than one active set (``metadata["active_sets"]``): one smooth
-        model does not follow an inequality that starts to bind along a path (docs/DESIGN.md
-        §10.2). One batched margins call on those inequalities only."""
+        planned path's interior ``margins`` (:meth:`_interior_margins`) show it violates an
+        inequality that is active at some training demo by more than
+        :data:`PATH_VIOLATION_WARN`, checked only for a manifold whose training demos had more
+        than one active set (``metadata["active_sets"]``): one smooth model does not follow
+        an inequality that starts to bind along a path (docs/DESIGN.md §10.2)."""
         info = self.metadata.get("active_sets")
-        if self._crease_warned or self.skill is None or not isinstance(info, dict):
+        if self._crease_warned or margins is None or not isinstance(info, dict):
             return
         names = sorted({name for active in info.get("active_sets", []) for name in active})
         if int(info.get("n_active_sets", 1)) < 2 or not names:
             return
-        violation = path_violation(self.skill, path, names)
+        columns = [self._inequality_names.index(n) for n in names if n in self._inequality_names]
+        violation = float(max(0.0, -margins[:, columns].min(initial=0.0)))
         if violation > PATH_VIOLATION_WARN:
             self._crease_warned = True
             warnings.warn(
