@@ -65,3 +65,19 @@ class SevenDofReach(DrakeIKSkill):
             self.plant.world_frame(),
             self.plant.world_frame(),
         )
+
+
+class SevenDofConeReach(SevenDofReach):
+    """The same reach with the hand's x axis kept within :attr:`cone` rad of pointing down
+    (an ``AddAngleBetweenVectorsConstraint``, named ``"hand_down"``): the unconstrained
+    optima point it 17–52° from down over the box, so 0.55 rad binds on about half of it."""
+
+    name = "seven_dof_cone_reach"
+    cone = 0.55
+
+    def build(self, ik, q):
+        super().build(ik, q)
+        down = ik.AddAngleBetweenVectorsConstraint(
+            self.plant.world_frame(), [0.0, 0.0, -1.0], self._hand, [1.0, 0.0, 0.0], 0.0, self.cone
+        )
+        self.name_inequality(down, "hand_down")

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from drake_manifold.errors import InputError, OptimiserFailure
+from drake_manifold.skills.constraints import pose_active_sets
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.skills.skill import Skill
 from drake_manifold.utils.progress import progress
@@ -26,32 +27,52 @@ def demo_sensitivities(
     warm-started at the demo pose (``step`` in task units: one for every axis, or ``(d,)``
     one per axis). Every solve is a precise one (``skill.solve(..., precise=True)``), since
     the difference divides the two solves' scatter by ``2 step``. Where the optimiser
-    refuses one side (a demo on the region's edge, or where an inequality starts to bind),
-    the second-order one-sided difference from the other side,
-    ``±(−3 q_i + 4 q(x_i ± h) − q(x_i ± 2h)) / 2h``. Raises
-    :class:`OptimiserFailure` naming the goal when neither side can be solved."""
+    refuses one side (a demo on the region's edge), or, for a skill with
+    ``constraint_margins``, one side's optimum has another active set than the demo's (a
+    demo within ``step`` of a crease, whose central difference would mix the two faces'
+    slopes), the second-order one-sided difference from the other side,
+    ``±(−3 q_i + 4 q(x_i ± h) − q(x_i ± 2h)) / 2h``; when neither side can give one, the
+    central difference of whatever the two sides solved. Raises :class:`OptimiserFailure`
+    naming the goal when neither side can be solved."""
     steps = np.broadcast_to(np.asarray(step, dtype=float), (demos.task_dim,))
     if not np.all(np.isfinite(steps) & (steps > 0)):
         raise InputError(f"the difference step must be > 0 on every task axis, got {step!r}")
     out = np.empty((len(demos), demos.joint_dim, demos.task_dim))
     offsets = np.diag(steps)
+    face_of = _face_of(skill)
     for i in progress(range(len(demos)), f"{skill.name} sensitivities", enabled=show_progress):
+        face = None if face_of is None else face_of(demos.q[i])
         for k in range(demos.task_dim):
             out[i, :, k] = _sensitivity_column(
-                skill, demos.x[i], demos.q[i], offsets[k], float(steps[k])
+                skill, demos.x[i], demos.q[i], offsets[k], float(steps[k]), face_of, face
             )
     return out
 
 
-def _sensitivity_column(skill: Skill, x, q, offset: np.ndarray, step: float) -> np.ndarray:
+def _face_of(skill: Skill):
+    """``q -> active set`` of a skill with ``constraint_margins`` (its ``active_tol``), or
+    None."""
+    if not callable(getattr(skill, "constraint_margins", None)):
+        return None
+    return lambda q: pose_active_sets(skill, np.asarray(q, dtype=float)[None])[0]
+
+
+def _sensitivity_column(skill: Skill, x, q, offset, step: float, face_of, face) -> np.ndarray:
     ends = [skill.solve(x + sign * offset, q, precise=True) for sign in (1, -1)]
+
+    def on_face(pose) -> bool:
+        return pose.success and (face_of is None or face_of(pose.q) == face)
+
+    kept = [on_face(end) for end in ends]
+    if all(kept):
+        return (ends[0].q - ends[1].q) / (2 * step)
+    for sign, end, ok in zip((1, -1), ends, kept, strict=True):
+        if ok:
+            far = skill.solve(x + 2 * sign * offset, end.q, precise=True)
+            if on_face(far):
+                return sign * (-3 * q + 4 * end.q - far.q) / (2 * step)
     if all(end.success for end in ends):
         return (ends[0].q - ends[1].q) / (2 * step)
-    for sign, end in zip((1, -1), ends, strict=True):
-        if end.success:
-            far = skill.solve(x + 2 * sign * offset, end.q, precise=True)
-            if far.success:
-                return sign * (-3 * q + 4 * end.q - far.q) / (2 * step)
     ends[0 if not ends[0].success else 1].raise_if_failed()
     raise AssertionError("unreachable: a failed end raised")  # pragma: no cover
 

@@ -1,6 +1,6 @@
-"""Which planner each face of a creased manifold uses: its sensitivity chart's geodesic or
-its LSML chart's, chosen by their errors against the optimiser at held-out task values
-(docs/DESIGN.md §10.13).
+"""Which planner each face of a creased manifold uses (its sensitivity chart's geodesic or
+its LSML chart's, chosen by their errors against the optimiser at held-out task values),
+and on which face each via point of a planned path lies (docs/DESIGN.md §10.13).
 
 A face's sensitivity chart interpolates the optimal poses of that face's demos with the
 optimiser's ``dq*/dx``; where the face's optimum bends sharply between demos (near a
@@ -19,9 +19,15 @@ from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError
 from drake_manifold.learning.chart import SensitivityChart
-from drake_manifold.skills.constraints import ActiveSet, pose_active_sets
+from drake_manifold.skills.constraints import ActiveSet, margin_batch, pose_active_sets
 
-__all__ = ["CREASED_LSML_PLANNER", "CREASED_PLANNER", "check_face_charts", "face_planner_checks"]
+__all__ = [
+    "CREASED_LSML_PLANNER",
+    "CREASED_PLANNER",
+    "check_face_charts",
+    "face_planner_checks",
+    "on_optimal_faces",
+]
 
 #: The default planner of a creased manifold: chart geodesics on the faces with a
 #: sensitivity chart, LSML geodesics on the others.
@@ -107,3 +113,50 @@ def face_planner_checks(manifold, active: ActiveSet, checks: int = 20, seed=0) -
         "lsml_failed": failed["lsml"],
         "planner": "chart" if wins else "lsml",
     }
+
+
+def on_optimal_faces(manifold, path: np.ndarray, planned: list) -> np.ndarray:
+    """``path`` ``(n, D)`` of ``manifold`` (a :class:`~drake_manifold.planning.creases.manifold.
+    CreasedManifold`) with each interior via point moved to the face its optimum
+    lies on: the first face (fewest active inequalities first) whose sensitivity
+    chart's pose at the point's task value violates none of the other inequalities by
+    more than the skill's ``active_tol``, then kept on that face. ``planned``: the
+    active set each interior point was planned on (None: a crease point, kept), whose
+    own pose stands for its chart's. A piece's geodesic bends in task space, so it can
+    cross the switching surface away from the crease point found on the straight task
+    line; its via points there lie on the other face (docs/DESIGN.md §10.13).
+    Unchanged with fewer than two face charts in use; a point no face accepts keeps
+    its planned pose."""
+    faces = sorted((c for c in manifold.face_charts if manifold.face_chart(c) is not None), key=len)
+    if len(faces) < 2 or len(path) <= 2:
+        return path
+    out = path.copy()
+    inner = out[1:-1]  # a view: rows written here are the path's
+    names = manifold.inequality_names
+    planned_margins = margin_batch(manifold.skill, inner, names)
+    open_rows = np.array([p is not None for p in planned], dtype=bool)
+    moved = np.zeros(len(inner), dtype=bool)
+    X = None
+    for face in faces:
+        others = np.array([n not in face for n in names], dtype=bool)
+        own = np.flatnonzero(open_rows & np.array([p == face for p in planned], dtype=bool))
+        rest = np.flatnonzero(open_rows & np.array([p != face for p in planned], dtype=bool))
+        ok_own = (planned_margins[own][:, others] >= -manifold.active_tol).all(axis=1)
+        open_rows[own[ok_own]] = False
+        if len(rest):
+            if X is None:
+                X = np.asarray(manifold.skill.task_map(inner), dtype=float)
+            poses = manifold.face_charts[face].correct(X[rest])
+            margins = margin_batch(manifold.skill, poses.q, names)[:, others]
+            accepted = poses.converged & (margins >= -manifold.active_tol).all(axis=1)
+            rows = rest[accepted]
+            inner[rows] = poses.q[accepted]
+            open_rows[rows], moved[rows] = False, True
+            for row in rows:
+                planned[row] = face
+    for face in faces:
+        rows = np.flatnonzero(moved & np.array([p == face for p in planned], dtype=bool))
+        if len(rows):
+            framed = np.vstack([out[:1], inner[rows], out[-1:]])
+            inner[rows] = manifold.keep_constraints(framed, face)[1:-1]
+    return out

@@ -1,0 +1,74 @@
+"""A creased manifold of a nonlinear inequality: the 7-DoF arm's hand kept within 0.55 rad
+of pointing down (``arm7_skill.SevenDofConeReach``, binding on about half the box), with a
+sensitivity chart on each face."""
+
+import numpy as np
+import pytest
+from arm7_skill import SevenDofConeReach
+
+from drake_manifold import LearnSettings, learn_creased, make_demos
+from drake_manifold.learning.sensitivities import demo_sensitivities
+from drake_manifold.planning.creases import path_violation, pose_active_sets
+
+SMALL = LearnSettings(
+    n_rbf_grid=(20,), reg_grid=(1e-3,), rbf_scale_grid=(8.0,), n_restarts=1, n_via=30
+)
+
+
+@pytest.fixture(scope="module")
+def cone():
+    skill = SevenDofConeReach()
+    demos = make_demos(skill, grid=6, show_progress=False)
+    return skill, demos, learn_creased(demos, skill, SMALL)
+
+
+def test_both_faces_plan_on_their_sensitivity_charts(cone):
+    _, _, manifold = cone
+    assert set(manifold.face_charts) == {(), ("hand_down",)}
+    for entry in manifold.metadata["face_charts"]:
+        assert entry["planner"] == "chart" and entry["chart_failed"] == 0
+        assert entry["chart_rmse_rad"] < 0.1 * entry["lsml_rmse_rad"]
+
+
+def test_a_bent_crossing_path_keeps_each_via_point_on_its_optimum_s_face(cone):
+    """The geodesic from this start to this end crosses the switching surface away from
+    the crease point on the straight task line: its via points there lie on the other
+    face, and are planned there."""
+    skill, _, manifold = cone
+    q_start, q_end = (
+        skill.solve(np.array(x)).raise_if_failed().q
+        for x in ([0.931, -0.054, 0.775], [0.611, 0.152, 0.769])
+    )
+    path = manifold.plan(q_start, q_end)
+    assert path.converged and path.crossings
+    goals = skill.task_map(path.path)
+    optimal = np.array([skill.solve(x, q, precise=True).q for x, q in zip(goals, path.path)])
+    assert manifold.pose_charts(path.path) == pose_active_sets(skill, optimal)
+    assert np.abs(path.path - optimal).max() < 1e-3
+    assert path_violation(skill, path.path) <= 1e-9
+
+
+def test_sensitivities_at_a_demo_beside_a_crease_stay_on_its_face(cone):
+    """A demo just inside the free face: a central difference would mix the cone face's
+    slope into its sensitivity; the one-sided difference from the free side is the free
+    face's own."""
+    skill, _, manifold = cone
+    goals = np.array([[0.931, -0.054, 0.775], [0.611, 0.152, 0.769]])
+    path = manifold.plan(*(skill.solve(x).q for x in goals))
+    crossing = path.crossings[0]
+    # A pose a hair onto the free side of the crease, along the query line (6e-5 m: the
+    # cone's margin grows by 0.03 rad/m there, past its 1e-6 active tolerance; the
+    # difference step, 1e-4 m, reaches back across the crease).
+    free_end = goals[path.charts.index(())]
+    direction = (free_end - crossing.x) / np.linalg.norm(free_end - crossing.x)
+    x = crossing.x + 6e-5 * direction
+    pose = skill.solve(x, crossing.q, precise=True).raise_if_failed()
+    assert pose_active_sets(skill, pose.q[None]) == [()]
+    from drake_manifold.skills.demos import DemoSet
+
+    demo = DemoSet(pose.q[None], x[None], np.zeros(1, dtype=int))
+    sensitivity = demo_sensitivities(skill, demo)[0]
+    reference = manifold.face_charts[()]
+    tangent = reference.chart_poses(reference.chart_coordinates(x[None]), jacobian=True)[1][0]
+    tangent = tangent / reference.x_scale_
+    assert np.abs(sensitivity - tangent).max() < 0.02 * np.abs(tangent).max()
