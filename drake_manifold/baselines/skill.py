@@ -240,8 +240,7 @@ def _kept_feasible(manifold: SkillManifold, method: Method) -> Method:
         return manifold.feasible_path(plan(q_start, q_end))
 
     def feasible_pose(x: np.ndarray) -> np.ndarray:
-        pose = pose_for(x)
-        return manifold.feasible_path(np.stack([pose, pose, pose]))[1]
+        return manifold.feasible_pose(pose_for(x))
 
     return replace(method, plan=feasible_plan, pose_for=feasible_pose)
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -48,12 +49,12 @@ from drake_manifold.planning._path_ops import (
     gram_inverse,
     line_weights,
 )
-from drake_manifold.planning.geodesic import GeodesicResult
+from drake_manifold.planning.geodesic import GeodesicResult, TaskGoalResult
 
 if TYPE_CHECKING:
     from pydrake.trajectories import PiecewisePolynomial
 
-__all__ = ["ChartGeodesicPlanner", "ChartGeodesicResult"]
+__all__ = ["ChartGeodesicPlanner", "ChartGeodesicResult", "chart_reach"]
 
 
 @dataclass
@@ -336,6 +337,30 @@ class ChartGeodesicPlanner:
             full = alpha == 1.0
         reason = f"no convergence within {self.max_iter} Gauss-Newton iterations"
         return Q, self.max_iter, False, reason
+
+
+def chart_reach(
+    chart: SensitivityChart,
+    q_start: np.ndarray,
+    x_goal: np.ndarray,
+    polish: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> TaskGoalResult:
+    """The chart's pose for task goal ``x_goal`` ``(d,)`` (its corrected pose,
+    :meth:`~drake_manifold.learning.chart.SensitivityChart.correct`) as a reach from
+    ``q_start`` ``(D,)``: ``poses`` is the start and the goal pose, ``task_error`` and
+    ``converged`` the correction's. ``polish(pose) -> pose`` (e.g. moving it onto a face
+    the skill's inequalities require) is applied to the corrected pose."""
+    t0 = time.perf_counter()
+    poses = chart.correct(np.asarray(x_goal, dtype=float)[None])
+    pose = poses.q[0] if polish is None else polish(poses.q[0])
+    return TaskGoalResult(
+        pose=pose,
+        task_error=float(poses.task_error[0]),
+        iterations=int(poses.iterations),
+        converged=bool(poses.converged[0]),
+        poses=np.stack([q_start, pose]),
+        solve_time_s=time.perf_counter() - t0,
+    )
 
 
 def _checked_pose(q, name: str, D: int) -> np.ndarray:

@@ -12,7 +12,6 @@ when a query lies far outside the region of support instead of silently extrapol
 from __future__ import annotations
 
 import os
-import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -24,7 +23,11 @@ from drake_manifold.errors import DataFileError, DrakeManifoldError, InputError,
 from drake_manifold.io.files import load_npz, require_arrays, save_npz
 from drake_manifold.learning.chart import SensitivityChart, chart_from_arrays, chart_to_arrays
 from drake_manifold.learning.lsml import TangentSpaceModel
-from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
+from drake_manifold.planning.chart_geodesic import (
+    ChartGeodesicPlanner,
+    ChartGeodesicResult,
+    chart_reach,
+)
 from drake_manifold.planning.creases.faces import keep_constraints
 from drake_manifold.planning.geodesic import (
     GeodesicPlanner,
@@ -481,6 +484,11 @@ class SkillManifold:
             return path
         return keep_constraints(self.skill, path, (), self._inequality_names)
 
+    def feasible_pose(self, q: np.ndarray) -> np.ndarray:
+        """Pose ``q`` ``(D,)`` moved onto the face of any of the bound skill's inequalities it
+        violates, its task value held (:meth:`feasible_path`'s step for one pose)."""
+        return self.feasible_path(np.stack([q, q, q]))[1]
+
     def _warn_if_path_leaves_inequalities(self, margins: np.ndarray | None) -> None:
         """One :class:`~drake_manifold.skills.constraints.CreaseWarning` per manifold when a
         planned path's interior ``margins`` (:meth:`_interior_margins`) show it violates an
@@ -546,17 +554,7 @@ class SkillManifold:
             self.planner_for(name)  # refuses an unbound manifold
             if check_start:
                 self._warn_poses(q_start[None], ("q_start",), *self._offsets(q_start[None]))
-            t0 = time.perf_counter()
-            poses = self.chart.correct(x_goal[None])
-            pose = self.feasible_path(np.stack([q_start, poses.q[0], poses.q[0]]))[1]
-            return TaskGoalResult(
-                pose=pose,
-                task_error=float(poses.task_error[0]),
-                iterations=int(poses.iterations),
-                converged=bool(poses.converged[0]),
-                poses=np.stack([q_start, pose]),
-                solve_time_s=time.perf_counter() - t0,
-            )
+            return chart_reach(self.chart, q_start, x_goal, self.feasible_pose)
         if check_start:
             self._warn_poses(q_start[None], ("q_start",), *self._offsets(q_start[None]))
         return self.planner_for(LSML_PLANNER).reach_task_goal(

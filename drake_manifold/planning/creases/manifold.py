@@ -38,7 +38,7 @@ from drake_manifold.errors import DataFileError, InputError, as_array
 from drake_manifold.io.files import save_npz
 from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.planning._path_ops import resample
-from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner
+from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, chart_reach
 from drake_manifold.planning.creases.face_charts import (
     CREASED_LSML_PLANNER,
     CREASED_PLANNER,
@@ -642,17 +642,7 @@ class CreasedManifold:
             return self.planner(chart, self.n_via).reach_task_goal(
                 q, x_goal, task_map, task_jacobian, **kwargs
             )
-        t0 = time.perf_counter()
-        poses = face.correct(x_goal[None])
-        pose = poses.q[0]
-        return TaskGoalResult(
-            pose=pose,
-            task_error=float(poses.task_error[0]),
-            iterations=int(poses.iterations),
-            converged=bool(poses.converged[0]),
-            poses=np.stack([q, pose]),
-            solve_time_s=time.perf_counter() - t0,
-        )
+        return chart_reach(face, q, x_goal)
 
     def plan_to_goal(
         self, q_start: np.ndarray, x_goal: np.ndarray, **kwargs
