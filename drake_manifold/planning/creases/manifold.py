@@ -486,11 +486,11 @@ class CreasedManifold:
                 reason += f" ({piece.reason})" if piece.reason else ""
             pieces.append(self.keep_constraints(piece.path, chart))
         path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
-        # The chart of each interior via point's piece (-1: a crease point, exact on both).
-        planned = np.concatenate(
-            [[charts.index(c)] * (len(p) - 2) + [-1] for c, p in zip(charts, pieces)]
-        )[:-1]
-        path = on_optimal_faces(self, path, [charts[k] if k >= 0 else None for k in planned])
+        # The chart of each interior via point's piece (None: a crease point, on both).
+        planned: list[ActiveSet | None] = []
+        for chart, piece in zip(charts, pieces):
+            planned += [chart] * (len(piece) - 2) + [None]
+        path = on_optimal_faces(self, path, planned[:-1])
         return CreasedPath(
             path, path_length(path), iterations, reason is None, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
