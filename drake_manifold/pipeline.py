@@ -569,7 +569,7 @@ def learn_creased(
         if active in manifold.face_charts:
             entry.update(face_planner_checks(manifold, active, seed=settings.seed))
             if entry["planner"] != "chart":
-                del manifold.face_charts[active]
+                manifold.drop_face_chart(active)
     manifold.metadata.update(
         face_charts=face_info
         if settings.chart

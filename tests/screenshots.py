@@ -22,11 +22,11 @@ def screenshot(html: Path, png: Path, tmp_path: Path) -> None:
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
-    # A render takes 2-20 s; now and then headless Chromium hangs at start-up (its zygote
-    # stops answering) and renders the same page at once on a second try, with a fresh
-    # profile: so the first try waits 30 s (a loaded machine's slowest render and then some),
-    # the second 90 s.
-    for attempt, timeout in ((1, 30), (2, 90)):
+    # A render of the walk's recording takes 1.5-8 s here (20 s on a loaded machine); about
+    # one start in five, headless Chromium hangs (with or without its zygote) and renders
+    # the same page at once on another try with a fresh profile. Two tries left one
+    # screenshot in 25 unmade, so up to five tries, the later ones with more time.
+    for attempt, timeout in enumerate((25, 25, 30, 45, 90), start=1):
         cmd = [
             chromium,
             "--headless",
@@ -47,7 +47,7 @@ def screenshot(html: Path, png: Path, tmp_path: Path) -> None:
             subprocess.run(cmd, check=True, capture_output=True, timeout=timeout)
             return
         except subprocess.TimeoutExpired:
-            if attempt == 2:
+            if attempt == 5:
                 raise
 
 

@@ -207,6 +207,12 @@ class CreasedManifold:
         other.planner_name = name
         return other
 
+    def drop_face_chart(self, chart: ActiveSet) -> None:
+        """Plan ``chart``'s face on its LSML chart from now on (its sensitivity chart lost
+        its checks, :func:`~drake_manifold.planning.creases.face_charts.face_planner_checks`)."""
+        self.face_charts.pop(chart, None)
+        self._chart_planners = {k: v for k, v in self._chart_planners.items() if k[0] != chart}
+
     def face_chart(self, chart: ActiveSet) -> SensitivityChart | None:
         """The sensitivity chart this manifold's planner uses on ``chart``'s face (None: the
         LSML chart's geodesic plans there)."""
