@@ -175,7 +175,7 @@ class PhaseChart(SensitivityChart):
             margin = BOX_MARGIN * self.spacing_
             self.box_lower_, self.box_upper_ = z.min(axis=0) - margin, z.max(axis=0) + margin
             # Derived from chart_: refit it whenever chart_ changes.
-            self.tangent_chart_ = self.chart_.with_tangents(self.ridge)
+            self.tangent_chart_ = _column_major(self.chart_.with_tangents(self.ridge))
             self.separable_ = _SeparableChart.of(self.tangent_chart_)
             self.first_step(demos.x[:1])  # load (or compile) the kernels now
         return self
@@ -264,7 +264,9 @@ class PhaseChart(SensitivityChart):
         chart.trajectory_selection_ = list(meta.get("trajectory_selection") or [])
         chart.box_lower_, chart.box_upper_ = lower, upper
         centres = chart.chart_.centres
-        chart.tangent_chart_ = type(chart.chart_)(centres, tangents, chart.chart_.eps2)
+        chart.tangent_chart_ = _column_major(
+            type(chart.chart_)(centres, tangents, chart.chart_.eps2)
+        )
         chart.separable_ = _SeparableChart.of(chart.tangent_chart_)
         chart.first_step(chart.x_mean_[None])  # load (or compile) the kernels now, as fit does
         return chart
@@ -442,6 +444,14 @@ class PhaseChart(SensitivityChart):
             active &= error > self.goal_tolerance
         tangents = dq_dz / self.x_scale_[None, None, :]
         return ChartPoses(q, error, error <= self.goal_tolerance, steps), tangents, J
+
+
+def _column_major(interpolant):
+    """``interpolant`` with its weights stored column-major: the product of the swing's
+    ``(30, 7205)`` features with its ``(7205, 95)`` weights takes 10 % less time that way
+    (the same BLAS kernel; the same values bit for bit, measured on the shipped steps)."""
+    weights = np.asfortranarray(interpolant.value_weights)
+    return type(interpolant)(interpolant.centres, weights, interpolant.eps2)
 
 
 def _first_order_features(z, centres, eps2, F):
