@@ -401,3 +401,35 @@ def test_a_drake_ik_skill_batches_its_task_jacobian(by_differences):
     np.testing.assert_allclose(task_jacobian_batch(skill, Q), expected, atol=1e-8)
     if by_differences is not None:
         assert skill._program_task_choice is by_differences
+
+
+class _FoldingLine:
+    """A 1-D stub skill whose optimum ``q = (x, 0)`` folds onto ``q = (x, 1)`` past
+    ``x = 0`` (a face ``("fold",)``, margin ``0.5 - q[1]``) and which cannot solve below
+    ``x = -5e-4``: a demo at ``x = 0`` has its ``+`` side on the other face and its ``-``
+    side out of reach."""
+
+    name = "folding_line"
+    active_tol = 1e-6
+
+    def solve(self, x, q_init=None, precise=False):
+        from drake_manifold.skills.skill import OptimalPose
+
+        x = np.asarray(x, dtype=float)
+        q = np.array([x[0], 1.0 if x[0] > 0 else 0.0])
+        ok = bool(x[0] > -5e-4)
+        return OptimalPose(x, q, ok, "stub", "solved" if ok else "out of reach", 0.0, 0.0, 0.0)
+
+    def constraint_margins(self, q):
+        return {"fold": 0.5 - float(np.asarray(q)[1])}
+
+
+def test_a_sensitivity_with_one_side_off_its_face_and_the_other_unsolved_is_one_sided():
+    from drake_manifold.learning.sensitivities import demo_sensitivities
+    from drake_manifold.skills.demos import DemoSet
+
+    demo = DemoSet(np.array([[0.0, 0.0]]), np.array([[0.0]]), np.zeros(1, dtype=int))
+    sensitivity = demo_sensitivities(_FoldingLine(), demo, step=1e-3)[0]
+    # Only the + side solved (onto the fold's face): its own second-order one-sided
+    # difference, (-3 q(0) + 4 q(h) - q(2h)) / 2h. It raised OptimiserFailure before.
+    np.testing.assert_allclose(sensitivity[:, 0], [1.0, 1500.0])

@@ -208,3 +208,20 @@ def test_a_path_that_leaves_an_inequality_of_a_creased_manifold_warns_once(chain
     assert len(crease) == 1
     assert "violates the skill's inequalities" in str(crease[0].message)
     assert "learn --creased" in str(crease[0].message)
+
+
+def test_feasible_path_moves_only_points_beyond_the_rounding_of_a_face(chain):
+    """A via point 1e-10 past the fold bound (the optimiser's own rounding on a face) is
+    left as it is; one 1e-4 past it is moved onto the bound, its task value held."""
+    from drake_manifold.planning.manifold import FEASIBILITY_TOL
+    from drake_manifold.skills.constraints import margin_batch
+
+    skill, _, manifold, q_a, q_b = chain
+    for excess, moved in ((0.1 * FEASIBILITY_TOL, False), (1e-4, True)):
+        q = np.array([0.1, 1.2, 1.2 + excess, 0.3])  # q2 + q3 = 2.4 + excess
+        path = np.stack([q_a, q, q_b])
+        feasible = manifold.feasible_path(path)
+        assert (feasible is not path) == moved
+        margin = margin_batch(skill, feasible[1:2], ["fold"])[0, 0]
+        assert margin >= -FEASIBILITY_TOL
+        np.testing.assert_allclose(skill.task_map(feasible[1]), skill.task_map(q), atol=1e-10)

@@ -142,6 +142,21 @@ def test_saved_face_charts_plan_the_same_paths(creased, tmp_path):
     )
 
 
+def test_a_copy_keeps_its_own_planner_and_face_charts(creased, tmp_path):
+    skill, _, manifold = creased
+    lsml = manifold.with_planner("creased-lsml")
+    assert (manifold.default_planner, lsml.default_planner) == ("creased", "creased-lsml")
+    assert list(lsml.planners) == ["creased-lsml", "creased"]
+    assert load_manifold(lsml.save(tmp_path / "lsml.npz"), skill).default_planner == "creased-lsml"
+    report, _ = evaluate_manifold(
+        lsml, EvaluationSettings(trials=1, trajectories=2, n_via=12), show_progress=False
+    )
+    assert report["planner"] == "creased-lsml" and "creased" in report
+    copy = manifold.with_n_via(20)
+    copy.drop_face_chart(())
+    assert () in manifold.face_charts and () not in copy.face_charts
+
+
 def test_load_manifold_reads_either_kind_of_file(creased, tmp_path):
     skill, demos, manifold = creased
     creased_file = manifold.save(tmp_path / "creased.npz")

@@ -32,8 +32,9 @@ def demo_sensitivities(
     demo within ``step`` of a crease, whose central difference would mix the two faces'
     slopes), the second-order one-sided difference from the other side,
     ``±(−3 q_i + 4 q(x_i ± h) − q(x_i ± 2h)) / 2h``; when neither side can give one, the
-    central difference of whatever the two sides solved. Raises :class:`OptimiserFailure`
-    naming the goal when neither side can be solved."""
+    central difference of whatever the two sides solved, or with one side solved its own
+    difference (one-sided, first order without its far point). Raises
+    :class:`OptimiserFailure` naming the goal when neither side can be solved."""
     steps = np.broadcast_to(np.asarray(step, dtype=float), (demos.task_dim,))
     if not np.all(np.isfinite(steps) & (steps > 0)):
         raise InputError(f"the difference step must be > 0 on every task axis, got {step!r}")
@@ -66,14 +67,25 @@ def _sensitivity_column(skill: Skill, x, q, offset, step: float, face_of, face) 
     kept = [on_face(end) for end in ends]
     if all(kept):
         return (ends[0].q - ends[1].q) / (2 * step)
+    fars = {}
     for sign, end, ok in zip((1, -1), ends, kept, strict=True):
         if ok:
-            far = skill.solve(x + 2 * sign * offset, end.q, precise=True)
-            if on_face(far):
-                return sign * (-3 * q + 4 * end.q - far.q) / (2 * step)
+            fars[sign] = skill.solve(x + 2 * sign * offset, end.q, precise=True)
+            if on_face(fars[sign]):
+                return sign * (-3 * q + 4 * end.q - fars[sign].q) / (2 * step)
     if all(end.success for end in ends):
         return (ends[0].q - ends[1].q) / (2 * step)
-    ends[0 if not ends[0].success else 1].raise_if_failed()
+    # One side solved, off the demo's face or with its far point off it: that side's
+    # difference, as the optimiser gives it.
+    for sign, end in zip((1, -1), ends, strict=True):
+        if end.success:
+            if sign not in fars:
+                fars[sign] = skill.solve(x + 2 * sign * offset, end.q, precise=True)
+            far = fars[sign]
+            if far.success:
+                return sign * (-3 * q + 4 * end.q - far.q) / (2 * step)
+            return sign * (end.q - q) / step
+    ends[0].raise_if_failed()
     raise AssertionError("unreachable: a failed end raised")  # pragma: no cover
 
 

@@ -65,6 +65,11 @@ _PROJECTION_STEPS = 6
 #: A manifold learnt across a crease warns (once) when a planned path violates one of the
 #: skill's inequalities by more than this (the rows' own units: radians for joint bounds).
 PATH_VIOLATION_WARN = 1e-6
+#: A planned via point that violates one of the skill's inequalities by more than this (the
+#: rows' units) is moved onto its face (:meth:`SkillManifold.feasible_path`): the chart's
+#: poses on a face the demos hold sit within about 1e-10 of it on either side, which is
+#: the optimiser's own rounding, not a violation.
+FEASIBILITY_TOL = 1e-9
 
 
 class OutsideSupportWarning(UserWarning):
@@ -476,11 +481,12 @@ class SkillManifold:
         skill's inequalities moved onto its face, its task value held
         (:func:`~drake_manifold.planning.creases.faces.keep_constraints`; the ends are the
         caller's): a smooth model extrapolates past where an inequality starts to bind
-        (docs/DESIGN.md §10.8). ``path`` itself when no point violates one. ``margins``:
+        (docs/DESIGN.md §10.8). ``path`` itself when no point violates one by more than
+        :data:`FEASIBILITY_TOL`. ``margins``:
         those of the interior points, if already computed (one batched call otherwise)."""
         if margins is None:
             margins = self._interior_margins(path)
-        if margins is None or (margins >= 0.0).all():
+        if margins is None or (margins >= -FEASIBILITY_TOL).all():
             return path
         return keep_constraints(self.skill, path, (), self._inequality_names)
 

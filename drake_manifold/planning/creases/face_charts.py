@@ -17,8 +17,9 @@ import warnings
 import numpy as np
 from scipy.spatial import cKDTree
 
-from drake_manifold.errors import InputError
+from drake_manifold.errors import InputError, UnreachableGoalError
 from drake_manifold.learning.chart import SensitivityChart
+from drake_manifold.planning.chart_geodesic import chart_reach
 from drake_manifold.skills.constraints import ActiveSet, margin_batch, pose_active_sets
 
 __all__ = [
@@ -73,9 +74,12 @@ def face_planner_checks(manifold, active: ActiveSet, checks: int = 20, seed=0) -
     X, Q = manifold.support_x[member], manifold.support_q[member]
     order = np.random.default_rng(seed).permutation(len(member))
     nearest = cKDTree(X).query(X, k=2)[1][:, 1] if len(member) > 1 else np.zeros(1, int)
+    face = manifold.face_charts[active]
+    lsml = manifold.with_planner(CREASED_LSML_PLANNER)
+    # The chart's own reach (no LSML fallback, which the manifold's reach would take).
     planners = {
-        "chart": manifold.with_planner(CREASED_PLANNER),
-        "lsml": manifold.with_planner(CREASED_LSML_PLANNER),
+        "chart": lambda q, x: chart_reach(face, q, x),
+        "lsml": lsml.reach_task_goal,
     }
     errors: dict[str, list[np.ndarray]] = {name: [] for name in planners}
     failed = dict.fromkeys(planners, 0)
@@ -84,14 +88,17 @@ def face_planner_checks(manifold, active: ActiveSet, checks: int = 20, seed=0) -
         if done >= checks:
             break
         x_mid = 0.5 * (X[i] + X[nearest[i]])
-        truth = skill.solve(x_mid, Q[i])
+        try:
+            truth = skill.solve(x_mid, Q[i])
+        except UnreachableGoalError:
+            continue
         if not truth.success or tuple(pose_active_sets(skill, truth.q[None])[0]) != active:
             continue
         done += 1
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            for name, planner in planners.items():
-                reached = planner.reach_task_goal(Q[i], x_mid)
+            for name, reach in planners.items():
+                reached = reach(Q[i], x_mid)
                 if reached.converged:
                     errors[name].append(reached.pose - truth.q)
                 else:
@@ -115,16 +122,21 @@ def face_planner_checks(manifold, active: ActiveSet, checks: int = 20, seed=0) -
     }
 
 
-def on_optimal_faces(manifold, path: np.ndarray, planned: list) -> np.ndarray:
+def on_optimal_faces(
+    manifold, path: np.ndarray, planned: list, unprojected: np.ndarray | None = None
+) -> np.ndarray:
     """``path`` ``(n, D)`` of ``manifold`` (a :class:`~drake_manifold.planning.creases.manifold.
     CreasedManifold`) with each interior via point moved to the face its optimum
     lies on: the first face (fewest active inequalities first) whose sensitivity
     chart's pose at the point's task value violates none of the other inequalities by
     more than the skill's ``active_tol``, then kept on that face. ``planned``: the
     active set each interior point was planned on (None: a crease point, kept), whose
-    own pose stands for its chart's. A piece's geodesic bends in task space, so it can
-    cross the switching surface away from the crease point found on the straight task
-    line; its via points there lie on the other face (docs/DESIGN.md §10.13).
+    own pose stands for its chart's; ``unprojected`` ``(n, D)``: the same path before its
+    pieces were kept on their faces (default ``path``), whose margins decide whether that
+    pose is feasible (a point the projection moved onto another inequality was not). A
+    piece's geodesic bends in task space, so it can cross the switching surface away from
+    the crease point found on the straight task line; its via points there lie on the other
+    face (docs/DESIGN.md §10.13).
     Unchanged with fewer than two face charts in use; a point no face accepts keeps
     its planned pose."""
     faces = sorted((c for c in manifold.face_charts if manifold.face_chart(c) is not None), key=len)
@@ -133,14 +145,15 @@ def on_optimal_faces(manifold, path: np.ndarray, planned: list) -> np.ndarray:
     out = path.copy()
     inner = out[1:-1]  # a view: rows written here are the path's
     names = manifold.inequality_names
-    planned_margins = margin_batch(manifold.skill, inner, names)
+    planned_poses = inner if unprojected is None else np.asarray(unprojected)[1:-1]
+    planned_margins = margin_batch(manifold.skill, planned_poses, names)
     open_rows = np.array([p is not None for p in planned], dtype=bool)
     moved = np.zeros(len(inner), dtype=bool)
     X = None
     for face in faces:
         others = np.array([n not in face for n in names], dtype=bool)
-        own = np.flatnonzero(open_rows & np.array([p == face for p in planned], dtype=bool))
-        rest = np.flatnonzero(open_rows & np.array([p != face for p in planned], dtype=bool))
+        on_face = np.array([p == face for p in planned], dtype=bool)
+        own, rest = np.flatnonzero(open_rows & on_face), np.flatnonzero(open_rows & ~on_face)
         ok_own = (planned_margins[own][:, others] >= -manifold.active_tol).all(axis=1)
         open_rows[own[ok_own]] = False
         if len(rest):

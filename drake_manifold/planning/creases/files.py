@@ -54,6 +54,7 @@ def creased_contents(manifold) -> tuple[dict[str, np.ndarray], dict]:
         "active_sets": [list(a) for a in manifold.active_sets],
         "charts": charts,
         "face_charts": faces,
+        "planner": manifold.planner_name,
         "has_diagnosis": manifold.diagnosis is not None,
         "metadata": manifold.metadata,
     }
@@ -111,6 +112,7 @@ def read_creased_parts(path: str | os.PathLike, skill) -> dict:
             "diagnosis": diagnosis,
             "metadata": meta.get("metadata"),
             "face_charts": face_charts,
+            "planner": meta.get("planner", "creased"),
         }
     except (KeyError, TypeError, InputError, ValueError) as exc:
         raise DataFileError(f"{path}: inconsistent creased-manifold file ({exc})") from exc

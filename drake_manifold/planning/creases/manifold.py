@@ -145,10 +145,6 @@ class CreasedManifold:
     #: Samples of a task-space query line classified by the nearest demo.
     line_samples = 48
 
-    #: Its default planner, named as :class:`~drake_manifold.planning.manifold.SkillManifold`
-    #: names its planners (``planners``, ``default_planner``).
-    default_planner = CREASED_PLANNER
-
     def __init__(
         self,
         skill,
@@ -191,10 +187,18 @@ class CreasedManifold:
         self.active_tol = active_tolerance(skill)
 
     @property
+    def default_planner(self) -> str:
+        """The planner :meth:`plan` and :meth:`reach_task_goal` use (:meth:`with_planner`),
+        named as :class:`~drake_manifold.planning.manifold.SkillManifold` names its own."""
+        return self.planner_name
+
+    @property
     def planners(self) -> dict[str, str]:
-        """The planners by name, with what each is (the LSML one beside the default only
-        when some face has a sensitivity chart: otherwise the two are the same)."""
-        names = [CREASED_PLANNER] + ([CREASED_LSML_PLANNER] if self.face_charts else [])
+        """The planners by name, this manifold's own first, with what each is (the LSML one
+        only when some face has a sensitivity chart: otherwise the two are the same)."""
+        both = self.face_charts or self.planner_name == CREASED_LSML_PLANNER
+        names = [CREASED_PLANNER, CREASED_LSML_PLANNER] if both else [CREASED_PLANNER]
+        names.sort(key=lambda name: name != self.planner_name)
         return {name: _PLANNER_DESCRIPTIONS[name] for name in names}
 
     def with_planner(self, name: str) -> CreasedManifold:
@@ -210,7 +214,8 @@ class CreasedManifold:
     def drop_face_chart(self, chart: ActiveSet) -> None:
         """Plan ``chart``'s face on its LSML chart from now on (its sensitivity chart lost
         its checks, :func:`~drake_manifold.planning.creases.face_charts.face_planner_checks`)."""
-        self.face_charts.pop(chart, None)
+        # New containers: copies (with_planner, with_n_via) keep theirs.
+        self.face_charts = {k: v for k, v in self.face_charts.items() if k != chart}
         self._chart_planners = {k: v for k, v in self._chart_planners.items() if k[0] != chart}
 
     def face_chart(self, chart: ActiveSet) -> SensitivityChart | None:
@@ -482,7 +487,7 @@ class CreasedManifold:
                     joined[0], path_length(joined[0]), joined[1], True, joined[2],
                     time.perf_counter() - t0, "", charts, crossings,
                 )  # fmt: skip
-        pieces, residual, iterations, reason = [], float("nan"), 0, None
+        pieces, raw, residual, iterations, reason = [], [], float("nan"), 0, None
         for k, (chart, a, b, n) in enumerate(zip(charts, nodes, nodes[1:], counts)):
             piece = self._plan_piece(chart, a, b, n)
             iterations += piece.iterations
@@ -490,13 +495,15 @@ class CreasedManifold:
             if not piece.converged and reason is None:
                 reason = f"piece {k} in chart {list(chart)} did not converge"
                 reason += f" ({piece.reason})" if piece.reason else ""
+            raw.append(piece.path)
             pieces.append(self.keep_constraints(piece.path, chart))
         path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
+        planned_path = np.vstack([raw[0]] + [p[1:] for p in raw[1:]])
         # The chart of each interior via point's piece (None: a crease point, on both).
         planned: list[ActiveSet | None] = []
         for chart, piece in zip(charts, pieces):
             planned += [chart] * (len(piece) - 2) + [None]
-        path = on_optimal_faces(self, path, planned[:-1])
+        path = on_optimal_faces(self, path, planned[:-1], planned_path)
         return CreasedPath(
             path, path_length(path), iterations, reason is None, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
@@ -508,7 +515,8 @@ class CreasedManifold:
         chart geodesic when it has a sensitivity chart and it converges, otherwise the
         LSML geodesic of its tangent chart."""
         if n == 2 or np.array_equal(a, b):
-            return GeodesicResult(np.linspace(a, b, n), 0.0, 0, True, 0.0, 0.0)
+            chord = np.linspace(a, b, n)
+            return GeodesicResult(chord, path_length(chord), 0, True, float("nan"), 0.0)
         if self.face_chart(chart) is not None:
             result = self.chart_planner(chart, n).plan(a, b)
             if result.converged:
@@ -628,7 +636,7 @@ class CreasedManifold:
         pose = self.keep_constraints(np.stack([q, goal.pose, goal.pose]), chart)[1]
         err = float(np.linalg.norm(task_map(pose) - x_goal))
         face = self.face_chart(chart) if own else None
-        tol = kwargs.get("tol", 1e-10 if face is None else face.goal_tolerance)
+        tol = kwargs.get("tol", 1e-10 if face is None else max(1e-10, face.goal_tolerance))
         reason = None
         if not goal.converged:
             reason = _reach_failure_reason(self, goal, chart, x_goal)
@@ -640,15 +648,18 @@ class CreasedManifold:
 
     def _reach_in(self, chart, q, x_goal, task_map, task_jacobian, own: bool, kwargs):
         """The pose with task value ``x_goal`` on ``chart``'s face from ``q``: the face's
-        sensitivity chart corrected to the goal when it has one and the task functions are
-        the skill's own (``own``; the chart knows only its skill's task map), otherwise the
-        LSML chart's :meth:`GeodesicPlanner.reach_task_goal` (``kwargs`` passed on)."""
+        sensitivity chart corrected to the goal when it has one, the task functions are the
+        skill's own (``own``; the chart knows only its skill's task map) and the correction
+        converges; otherwise the LSML chart's :meth:`GeodesicPlanner.reach_task_goal`
+        (``kwargs`` passed on)."""
         face = self.face_chart(chart) if own else None
-        if face is None:
-            return self.planner(chart, self.n_via).reach_task_goal(
-                q, x_goal, task_map, task_jacobian, **kwargs
-            )
-        return chart_reach(face, q, x_goal)
+        if face is not None:
+            reached = chart_reach(face, q, x_goal)
+            if reached.converged:
+                return reached
+        return self.planner(chart, self.n_via).reach_task_goal(
+            q, x_goal, task_map, task_jacobian, **kwargs
+        )
 
     def plan_to_goal(
         self, q_start: np.ndarray, x_goal: np.ndarray, **kwargs
