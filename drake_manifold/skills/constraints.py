@@ -327,10 +327,8 @@ def all_inequality_names(skill, q: np.ndarray) -> list[str]:
     return list(inequality_margins(skill, q).keys())
 
 
-def path_violation(skill, path: np.ndarray, names: Sequence[str] | None = None) -> float:
-    """Largest violation of the inequalities ``names`` (None: all of the skill's) over the
-    via points of ``path`` (``(n, D)``), in the rows' units; 0 if none."""
+def path_violation(skill, path: np.ndarray) -> float:
+    """Largest inequality violation over the via points of ``path`` (``(n, D)``); 0 if none."""
     path = np.asarray(path, dtype=float)
-    names = all_inequality_names(skill, path[0]) if names is None else list(names)
-    worst = margin_batch(skill, path, names).min()
+    worst = margin_batch(skill, path, all_inequality_names(skill, path[0])).min()
     return max(0.0, -float(worst))

@@ -554,12 +554,10 @@ class DrakeIKSkill(Skill):
         """After ``set_goal``: drop the cost's and the zero pose's entries and every margin
         layout whose bindings' bounds moved (``set_goal`` may move any bound; nothing else
         does). A plan between solves then compiles its margins once, not after every solve."""
-        kept = {}
-        for key, snapshot in self._program_layout_bounds.items():
-            if key in self._program_layouts and bounds_unchanged(snapshot):
-                kept[key] = self._program_layouts[key]
-        self._program_layouts = kept
-        self._program_layout_bounds = {key: self._program_layout_bounds[key] for key in kept}
+        bounds = self._program_layout_bounds
+        kept = [key for key, snapshot in bounds.items() if bounds_unchanged(snapshot)]
+        self._program_layouts = {key: self._program_layouts[key] for key in kept}
+        self._program_layout_bounds = {key: bounds[key] for key in kept}
 
     def _program_margin_layout(self, names: tuple[str, ...]) -> MarginLayout:
         """The compiled entries of ``names``, kept until a solve's ``set_goal`` moves the

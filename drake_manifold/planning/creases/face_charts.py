@@ -147,6 +147,7 @@ def on_optimal_faces(
     names = manifold.inequality_names
     planned_poses = inner if unprojected is None else np.asarray(unprojected)[1:-1]
     planned_margins = margin_batch(manifold.skill, planned_poses, names)
+    planned = list(planned)  # this function's record of each point's face; the caller's stays
     open_rows = np.array([p is not None for p in planned], dtype=bool)
     moved = np.zeros(len(inner), dtype=bool)
     X = None
