@@ -37,6 +37,7 @@ from typing import Any, TypeVar
 
 from drake_manifold.errors import InputError, WorkersLostError
 from drake_manifold.utils.progress import progress
+from drake_manifold.utils.threads import set_product_threads, usable_cores
 from drake_manifold.utils.validation import check_dask_address
 
 __all__ = ["cached", "dask_client", "probe_dask_scheduler", "run_jobs", "usable_cores"]
@@ -76,14 +77,6 @@ def factory_key(factory: Callable[[], Any]) -> str:
     keywords = getattr(factory, "keywords", {})
     name = f"{getattr(func, '__module__', '')}.{getattr(func, '__qualname__', repr(func))}"
     return name + json.dumps([repr(a) for a in args] + sorted(map(repr, keywords.items())))
-
-
-def usable_cores() -> int:
-    """The CPU cores this process may run on (its affinity mask where the OS has one)."""
-    try:
-        return max(len(os.sched_getaffinity(0)), 1)
-    except (AttributeError, OSError):  # pragma: no cover - macOS, Windows
-        return max(os.cpu_count() or 1, 1)
 
 
 def run_jobs(
@@ -167,9 +160,11 @@ _PARENT_WATCH: list[int] = []
 def _worker_setup() -> None:
     """In a joblib worker: leave Ctrl-C to the parent (which stops the pool; a terminal
     sends SIGINT to every process of its group, and each worker would print its own
-    traceback), and exit with the parent."""
+    traceback), exit with the parent, and split no product between threads (the workers
+    already fill the CPUs; the results are the same, utils/threads.py)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _exit_with_parent()
+    set_product_threads(1)
 
 
 def _exit_with_parent(period_s: float = 0.5) -> None:

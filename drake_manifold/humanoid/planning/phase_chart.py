@@ -59,7 +59,7 @@ from drake_manifold.learning.chart import (
     held_out_rmse,
 )
 from drake_manifold.skills.demos import DemoSet
-from drake_manifold.utils.threads import one_blas_thread
+from drake_manifold.utils.threads import one_blas_thread, split_product
 
 __all__ = [
     "CHORD_STEPS",
@@ -318,7 +318,8 @@ class PhaseChart(SensitivityChart):
         (``phase_map.kinematics.compiled``) the features come from one compiled loop
         (:func:`_first_order_features`, the same values to two ulps, half the time: numpy
         makes a dozen passes over the ``(n, 500)`` arrays; numpy's AVX-512 ``exp`` rounds
-        some Gaussians the other way), the product is numpy's. On a
+        some Gaussians the other way), and both are split between two threads
+        (:func:`~drake_manifold.utils.threads.split_product`, the same values bit for bit). On a
         chart whose demos form a grid in the last coordinate (the weight shift's: every
         demo trajectory at one foothold, all at the same values of ``s``), goals sharing
         their other coordinates (a weight shift's via points) are evaluated by
@@ -333,11 +334,14 @@ class PhaseChart(SensitivityChart):
         if kernel is None:
             out = interpolant(z)
         else:
-            centres = interpolant.centres
-            d = centres.shape[1]
-            F = np.empty((len(z), (1 + d) * len(centres) + 1 + d))
-            kernel(np.ascontiguousarray(z, dtype=float), centres, interpolant.eps2, F)
-            out = F @ interpolant.value_weights
+            centres, eps2 = interpolant.centres, interpolant.eps2
+            z = np.ascontiguousarray(z, dtype=float)
+
+            def fill(F, a, b):
+                kernel(z[a:b], centres, eps2, F[a:b])
+
+            W = interpolant.value_weights
+            out = split_product(fill, len(z), W)
         return out[:, :D], out[:, D:].reshape(len(z), D, -1)
 
     def _box_rows(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
