@@ -12,7 +12,7 @@ from drake_manifold.planning.creases.faces import (
     keep_constraints,
     project_to_face,
 )
-from drake_manifold.planning.creases.manifold import _share_via_points
+from drake_manifold.planning._path_ops import share_via_points
 from drake_manifold.skills.constraints import (
     CreaseWarning,
     active_set,
@@ -101,11 +101,11 @@ def test_projection_holds_the_task_and_meets_the_face():
 
 
 def test_via_points_are_shared_by_length():
-    assert _share_via_points([1.0, 1.0], 31) == [16, 16]
-    counts = _share_via_points([3.0, 0.01, 1.0], 30)
+    assert share_via_points([1.0, 1.0], 31) == [16, 16]
+    counts = share_via_points([3.0, 0.01, 1.0], 30)
     assert sum(c - 1 for c in counts) == 29 and min(counts) >= 2
     with pytest.raises(InputError):
-        _share_via_points([1.0] * 5, 4)
+        share_via_points([1.0] * 5, 4)
 
 
 # --- the Drake arm skills -------------------------------------------------------------------

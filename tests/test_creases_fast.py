@@ -12,7 +12,7 @@ from drake_manifold.planning.creases.faces import (
     face_start,
     project_batch_to_face,
 )
-from drake_manifold.planning.creases.manifold import _share_via_points
+from drake_manifold.planning._path_ops import share_via_points
 from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,
     active_set,
@@ -276,7 +276,7 @@ def test_joined_pieces_equal_the_pieces_solved_one_by_one(monkeypatch):
         # The junctions are the crease points exactly: pinned points never move.
         nodes = [q_a] + [c.q for c in joined.crossings] + [q_b]
         lengths = [np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])]
-        junctions = np.cumsum([c - 1 for c in _share_via_points(lengths, manifold.n_via)])[:-1]
+        junctions = np.cumsum([c - 1 for c in share_via_points(lengths, manifold.n_via)])[:-1]
         for j, point in zip(junctions, joined.crossings):
             np.testing.assert_array_equal(joined.path[j], point.q)
     assert crossing >= 3

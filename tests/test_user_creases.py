@@ -120,6 +120,28 @@ def test_the_default_planner_plans_the_free_face_on_its_chart(creased):
         manifold.with_planner("chart")
 
 
+def test_the_default_planner_moves_the_fold_face_points_to_their_optima(creased):
+    skill, _, manifold = creased
+    path = manifold.plan(*(skill.solve(x).raise_if_failed().q for x in (FOLDED_GOAL, OPEN_GOAL)))
+    lsml = manifold.with_planner("creased-lsml").plan(path.path[0], path.path[-1])
+    assert path.converged and lsml.converged
+    errors = {}
+    for name, planned in (("creased", path.path), ("creased-lsml", lsml.path)):
+        on_fold = np.array([c == ("fold",) for c in manifold.pose_charts(planned)])
+        assert on_fold[1:-1].any()
+        truth = np.array(
+            [
+                skill.solve(x, q).raise_if_failed().q
+                for x, q in zip(skill.task_map(planned), planned)
+            ]
+        )
+        errors[name] = np.abs(truth - planned)[on_fold].max()
+    # The LSML chart of the fold's face is 1e-4 off; Newton steps on the face's optimality
+    # conditions take its points to the optimiser's.
+    assert errors["creased-lsml"] > 1e-5
+    assert errors["creased"] < 1e-7
+
+
 def test_saved_face_charts_plan_the_same_paths(creased, tmp_path):
     skill, _, manifold = creased
     loaded = load_manifold(manifold.save(tmp_path / "m.npz"), skill)
@@ -129,14 +151,15 @@ def test_saved_face_charts_plan_the_same_paths(creased, tmp_path):
     np.testing.assert_allclose(
         loaded.plan(q_start, q_end).path, manifold.plan(q_start, q_end).path, atol=1e-12
     )
-    # A manifold without face charts (a version-1 file's) has the LSML planner only.
+    # A manifold without face charts (a version-1 file's) plans its pieces with LSML; its
+    # default refines the via points on the fold face, the LSML planner does not.
     plain = CreasedManifold(
         skill, manifold.charts, manifold.support_q, manifold.support_x, manifold.labels,
         manifold.active_sets, n_via=manifold.n_via,
     )  # fmt: skip
-    assert list(plain.planners) == ["creased"]
+    assert list(plain.planners) == ["creased", "creased-lsml"]
     np.testing.assert_allclose(
-        plain.plan(q_start, q_end).path,
+        plain.with_planner("creased-lsml").plan(q_start, q_end).path,
         manifold.with_planner("creased-lsml").plan(q_start, q_end).path,
         atol=1e-12,
     )

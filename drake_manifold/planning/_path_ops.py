@@ -10,6 +10,7 @@ planners use these; the public face is ``drake_manifold.planning``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 from typing import Protocol, runtime_checkable
 
@@ -266,3 +267,21 @@ def check_positive(value, name: str) -> float:
     if not np.isfinite(value) or value <= 0.0:
         raise InputError(f"{name} must be a positive finite number, got {value}")
     return value
+
+
+def share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:
+    """Points per piece (each >= 2, sharing junctions) in proportion to ``lengths``, so that
+    ``sum(n_k - 1) + 1 == n_via``."""
+    k = len(lengths)
+    segments = n_via - 1
+    if segments < k:
+        raise InputError(f"{n_via} via points cannot cover {k} pieces")
+    lengths = np.maximum(np.asarray(lengths, float), 0.0)
+    total = lengths.sum()
+    share = np.full(k, segments / k) if total <= 0 else lengths / total * segments
+    counts = np.maximum(1, np.floor(share).astype(int))
+    while counts.sum() < segments:
+        counts[np.argmax(share - counts)] += 1
+    while counts.sum() > segments:
+        counts[np.argmax(np.where(counts > 1, counts - share, -np.inf))] -= 1
+    return (counts + 1).tolist()

@@ -26,7 +26,6 @@ from __future__ import annotations
 import copy
 import os
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -37,7 +36,7 @@ from scipy.spatial import cKDTree
 from drake_manifold.errors import DataFileError, InputError, as_array
 from drake_manifold.io.files import save_npz
 from drake_manifold.learning.chart import SensitivityChart
-from drake_manifold.planning._path_ops import resample
+from drake_manifold.planning._path_ops import resample, share_via_points
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, chart_reach
 from drake_manifold.planning.creases.face_charts import (
     CREASED_LSML_PLANNER,
@@ -59,6 +58,7 @@ from drake_manifold.planning.creases.files import (
     read_creased_parts,
 )
 from drake_manifold.planning.creases.joined import joined_planner, solve_joined_pieces
+from drake_manifold.planning.creases.optimality import refine_on_faces
 from drake_manifold.planning.geodesic import (
     GeodesicPlanner,
     GeodesicResult,
@@ -88,7 +88,8 @@ __all__ = [
 
 _PLANNER_DESCRIPTIONS = {
     CREASED_PLANNER: "chart geodesics on each active set's sensitivity chart (LSML geodesics "
-    "where a set has none), joined at exact crease points",
+    "where a set has none), joined at exact crease points, the via points on a face where "
+    "inequalities bind moved to its optimum (Newton steps on its optimality conditions)",
     CREASED_LSML_PLANNER: "LSML geodesics in each active set's tangent chart, joined at exact "
     "crease points",
 }
@@ -195,8 +196,13 @@ class CreasedManifold:
     @property
     def planners(self) -> dict[str, str]:
         """The planners by name, this manifold's own first, with what each is (the LSML one
-        only when some face has a sensitivity chart: otherwise the two are the same)."""
-        both = self.face_charts or self.planner_name == CREASED_LSML_PLANNER
+        only when some face has a sensitivity chart or the skill has a cost gradient:
+        otherwise the two are the same)."""
+        both = (
+            self.face_charts
+            or self.planner_name == CREASED_LSML_PLANNER
+            or callable(getattr(self.skill, "cost_gradient", None))
+        )
         names = [CREASED_PLANNER, CREASED_LSML_PLANNER] if both else [CREASED_PLANNER]
         names.sort(key=lambda name: name != self.planner_name)
         return {name: _PLANNER_DESCRIPTIONS[name] for name in names}
@@ -478,13 +484,14 @@ class CreasedManifold:
                 time.perf_counter() - t0, reason, charts, crossings,
             )  # fmt: skip
         nodes = [q_start] + [c.q for c in crossings] + [q_end]
-        counts = _share_via_points([np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])],
+        counts = share_via_points([np.linalg.norm(b - a) for a, b in zip(nodes, nodes[1:])],
                                    self.n_via)  # fmt: skip
         if not any(self.face_chart(c) is not None for c in charts):
             joined = self._joined_pieces(charts, nodes, counts)
             if joined is not None:
+                path = self._refined(joined[0])
                 return CreasedPath(
-                    joined[0], path_length(joined[0]), joined[1], True, joined[2],
+                    path, path_length(path), joined[1], True, joined[2],
                     time.perf_counter() - t0, "", charts, crossings,
                 )  # fmt: skip
         pieces, raw, residual, iterations, reason = [], [], float("nan"), 0, None
@@ -503,11 +510,23 @@ class CreasedManifold:
         planned: list[ActiveSet | None] = []
         for chart, piece in zip(charts, pieces):
             planned += [chart] * (len(piece) - 2) + [None]
-        path = on_optimal_faces(self, path, planned[:-1], planned_path)
+        path = self._refined(on_optimal_faces(self, path, planned[:-1], planned_path))
         return CreasedPath(
             path, path_length(path), iterations, reason is None, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
         )  # fmt: skip
+
+    def _refined(self, path: np.ndarray) -> np.ndarray:
+        """``path`` with its interior via points on a face where inequalities bind moved to
+        the face's optimum (:func:`~drake_manifold.planning.creases.optimality.
+        refine_on_faces`): the default planner's last step, for a skill with a cost
+        gradient. A chart interpolates the optimum worst there (docs/DESIGN.md §10.14)."""
+        if self.planner_name != CREASED_PLANNER or not callable(
+            getattr(self.skill, "cost_gradient", None)
+        ):
+            return path
+        names, tol = self.inequality_names, self.active_tol
+        return refine_on_faces(self.skill, path, names, tol, self.support_x.shape[1])
 
     def _plan_piece(self, chart: ActiveSet, a: np.ndarray, b: np.ndarray, n: int):
         """One piece ``(n, D)`` from ``a`` to ``b`` in ``chart``, as a
@@ -633,7 +652,7 @@ class CreasedManifold:
             charts.append(new_chart)
             q, chart = point.q, new_chart
             goal = self._reach_in(chart, q, x_goal, *reach)
-        pose = self.keep_constraints(np.stack([q, goal.pose, goal.pose]), chart)[1]
+        pose = self._refined(self.keep_constraints(np.stack([q, goal.pose, goal.pose]), chart))[1]
         err = float(np.linalg.norm(task_map(pose) - x_goal))
         face = self.face_chart(chart) if own else None
         tol = kwargs.get("tol", 1e-10 if face is None else max(1e-10, face.goal_tolerance))
@@ -777,21 +796,3 @@ def _unit_samples(n: int) -> np.ndarray:
     s = np.linspace(0.0, 1.0, n)
     s.setflags(write=False)
     return s
-
-
-def _share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:
-    """Points per piece (each >= 2, sharing junctions) in proportion to ``lengths``, so that
-    ``sum(n_k - 1) + 1 == n_via``."""
-    k = len(lengths)
-    segments = n_via - 1
-    if segments < k:
-        raise InputError(f"{n_via} via points cannot cover {k} pieces")
-    lengths = np.maximum(np.asarray(lengths, float), 0.0)
-    total = lengths.sum()
-    share = np.full(k, segments / k) if total <= 0 else lengths / total * segments
-    counts = np.maximum(1, np.floor(share).astype(int))
-    while counts.sum() < segments:
-        counts[np.argmax(share - counts)] += 1
-    while counts.sum() > segments:
-        counts[np.argmax(np.where(counts > 1, counts - share, -np.inf))] -= 1
-    return (counts + 1).tolist()

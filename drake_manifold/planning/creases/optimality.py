@@ -1,0 +1,163 @@
+"""Newton steps on a face's first-order optimality conditions: via points of a creased path
+moved from a learnt chart's pose to the optimum of their face (docs/DESIGN.md §10.14).
+
+On a face where inequalities bind, the optimum bends with the constraint, and a chart
+learnt from a grid of demos interpolates it worst there (on the 4-link fold arm's face
+3e-3 rad for its sensitivity chart, 5e-4 for its LSML chart). The conditions themselves
+are cheap to evaluate from what a skill already gives (its task map and Jacobian, the
+margins and their gradients, the cost gradient), so a few Gauss-Newton steps on them,
+batched over the via points, take a chart's pose to the optimum: from 5e-4 rad to 1e-9
+in two steps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from drake_manifold.skills.constraints import (
+    cost_gradient,
+    margin_batch,
+    margin_jacobian_batch,
+    task_jacobian_batch,
+)
+
+__all__ = [
+    "REFINE_STEPS",
+    "cost_gradients",
+    "optimal_on_face",
+    "refine_on_faces",
+    "stationarity",
+]
+
+#: Steps of :func:`optimal_on_face`.
+REFINE_STEPS = 4
+#: Forward-difference step of the conditions' Jacobian (rad): its error, ~1e-7 relative,
+#: only slows the steps' convergence near the optimum, where they are already small.
+_FD_STEP = 1e-7
+#: Steps all below this (rad) are the last: they leave O(step²) times the conditions' curvature
+#: (about 1e-11 rad on the 4-link fold arm), so the check that would follow is skipped.
+_LAST_STEP = 1e-6
+
+
+def cost_gradients(skill, Q: np.ndarray) -> np.ndarray:
+    """``∇J`` at every pose of ``Q`` ``(N, D)``, shape ``(N, D)``: one call of the skill's
+    ``cost_gradient`` when it takes batches (``cost_gradient_is_batched``), else pose by
+    pose; :class:`~drake_manifold.errors.InputError` without one."""
+    if getattr(skill, "cost_gradient_is_batched", False):
+        return np.asarray(skill.cost_gradient(Q), dtype=float)
+    return np.stack([cost_gradient(skill, q) for q in Q])
+
+
+def stationarity(gradients: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``∇J - Gᵀν`` ``(N, D)`` with the least-squares multipliers ``ν`` of ``∇J = Gᵀν``
+    (normal equations; ``G`` = ``rows`` ``(N, k, D)`` of full row rank away from singular
+    poses): zero at a KKT point of the constraints whose gradients ``rows`` holds."""
+    rows_t = rows.transpose(0, 2, 1)
+    A = rows @ rows_t
+    b = rows @ gradients[:, :, None]
+    nu = b / A if A.shape[1] == 1 else np.linalg.solve(A, b)
+    return gradients - (rows_t @ nu)[..., 0]
+
+
+def _conditions(skill, Q: np.ndarray, X: np.ndarray, names: list[str]) -> np.ndarray:
+    """``(N, d + |A| + D)``: ``f(Q) - X``, the margins of ``names`` and the stationarity on
+    their face."""
+    rows = task_jacobian_batch(skill, Q)
+    if names:
+        rows = np.concatenate([rows, margin_jacobian_batch(skill, Q, names)], axis=1)
+    return np.concatenate(
+        [
+            np.asarray(skill.task_map(Q), dtype=float) - X,
+            margin_batch(skill, Q, names) if names else np.empty((len(Q), 0)),
+            stationarity(cost_gradients(skill, Q), rows),
+        ],
+        axis=1,
+    )
+
+
+def optimal_on_face(
+    skill, Q: np.ndarray, X: np.ndarray, active: Sequence[str], steps: int = REFINE_STEPS
+) -> np.ndarray:
+    """Poses ``Q`` ``(N, D)`` moved by up to ``steps`` Gauss-Newton steps onto the optimum of
+    the face of ``active`` (inequalities held at zero margin) at task values ``X``
+    ``(N, d)``: the roots of ``f(q) = x``, ``g_A(q) = 0`` and the stationarity
+    ``∇J = Gᵀν``. The conditions' Jacobian comes from forward differences at the start,
+    every pose and its ``D`` probes in one batched evaluation, and serves every step (chord
+    steps: each after the first multiplies the error by about the start's distance from
+    the optimum, times the conditions' curvature). Returns the poses ``(N, D)``; a pose
+    keeps the last of its iterates whose conditions decreased (its start if none did)."""
+    Q = np.array(Q, dtype=float, copy=True)
+    X = np.asarray(X, dtype=float)
+    names = list(active)
+    N, D = Q.shape
+    probes = np.concatenate([np.zeros((1, D)), _FD_STEP * np.eye(D)])
+    R = _conditions(skill, (Q[:, None] + probes).reshape(-1, D), np.repeat(X, D + 1, 0), names)
+    R = R.reshape(N, D + 1, -1)
+    jac_t = (R[:, 1:] - R[:, :1]) / _FD_STEP  # (N, D, m): the Jacobian's transpose
+    try:
+        solve = np.linalg.solve(jac_t @ jac_t.transpose(0, 2, 1), jac_t)  # (N, D, m)
+    except np.linalg.LinAlgError:  # a singular pose: no step
+        return Q
+    best, best_norm = Q.copy(), np.linalg.norm(R[:, 0], axis=1)
+    moving = np.isfinite(best_norm)  # poses whose last step decreased the conditions
+    residual = R[:, 0]
+    for _ in range(steps):
+        step = (solve @ residual[:, :, None])[..., 0]
+        Q[moving] -= step[moving]
+        if float(np.abs(step[moving]).max(initial=0.0)) <= _LAST_STEP:
+            # O(step²) from the root: taken without another evaluation.
+            best[moving] = Q[moving]
+            return best
+        residual = _conditions(skill, Q, X, names)
+        moving &= _keep_better(Q, np.linalg.norm(residual, axis=1), best, best_norm)
+        if not moving.any():
+            break
+    return best
+
+
+def _keep_better(Q, norm, best, best_norm) -> np.ndarray:
+    """Where ``norm`` is below ``best_norm``: record ``Q`` and ``norm`` as the best (in
+    place) and return True."""
+    better = norm < best_norm
+    best[better], best_norm[better] = Q[better], norm[better]
+    return better
+
+
+def refine_on_faces(
+    skill,
+    path: np.ndarray,
+    names: Sequence[str],
+    active_tol: float,
+    task_dim: int,
+    steps: int = REFINE_STEPS,
+) -> np.ndarray:
+    """``path`` ``(n, D)`` (task values ``(n, task_dim)``) with each interior via point on a
+    face (some inequality of ``names`` within ``active_tol`` of zero) moved to that face's
+    optimum at its own task value (:func:`optimal_on_face`), one batch per face; the ends
+    are the caller's. Points on a face whose binding inequalities and task leave the pose
+    no freedom (``|A| + d >= D``) are left as they are: held on the face with their task
+    value (the caller's projection), they already are its optimum. A refined point that
+    violates another inequality by more than ``active_tol`` keeps its pose."""
+    names = list(names)
+    if len(path) <= 2 or not names:
+        return path
+    inner = path[1:-1]
+    on = np.abs(margin_batch(skill, inner, names)) <= active_tol
+    free = path.shape[1] - task_dim  # the pose's freedom at a task value
+    faces: dict[tuple[bool, ...], list[int]] = {}
+    for i in np.flatnonzero(on.any(axis=1)):
+        if on[i].sum() < free:  # the face and the task fix the pose: the caller's is it
+            faces.setdefault(tuple(on[i].tolist()), []).append(int(i))
+    if not faces:
+        return path
+    out = path.copy()
+    X = np.asarray(skill.task_map(inner), dtype=float)
+    for key, rows in faces.items():
+        active = [n for n, held in zip(names, key) if held]
+        refined = optimal_on_face(skill, inner[rows], X[rows], active, steps)
+        others = ~np.array(key, dtype=bool)
+        ok = (margin_batch(skill, refined, names)[:, others] >= -active_tol).all(axis=1)
+        out[1:-1][np.asarray(rows)[ok]] = refined[ok]
+    return out

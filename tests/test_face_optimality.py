@@ -1,0 +1,138 @@
+"""Newton steps on a face's optimality conditions, on a small skill with a known optimum (no
+Drake): the poses converge to it, the pose's freedom decides what is refined, and a refined
+point that would break another inequality keeps its pose."""
+
+import numpy as np
+from scipy.optimize import minimize
+
+from drake_manifold.planning.creases.optimality import (
+    cost_gradients,
+    optimal_on_face,
+    refine_on_faces,
+    stationarity,
+)
+
+TARGET = np.array([0.3, -0.2, 0.5])
+
+
+class BentPlane:
+    """Three joints, the task ``x = sin(q0) + q1`` (d = 1), the cost ``|q - TARGET|² / 2`` and
+    two inequalities: ``tilt = q2 - q0 >= 0`` and ``cap = 2 - q1 >= 0``."""
+
+    task_dim = 1
+    cost_gradient_is_batched = True
+    names = ("tilt", "cap")
+
+    def task_map(self, Q):
+        Q = np.atleast_2d(Q)
+        return (np.sin(Q[:, 0]) + Q[:, 1])[:, None]
+
+    def task_jacobians(self, Q):
+        J = np.zeros((len(Q), 1, 3))
+        J[:, 0, 0], J[:, 0, 1] = np.cos(Q[:, 0]), 1.0
+        return J
+
+    def cost_gradient(self, Q):
+        return np.asarray(Q) - TARGET
+
+    def margin_array(self, Q, names):
+        values = {"tilt": Q[:, 2] - Q[:, 0], "cap": 2.0 - Q[:, 1]}
+        return np.stack([values[n] for n in names], axis=1)
+
+    def margin_gradients(self, Q, names):
+        rows = {"tilt": [-1.0, 0.0, 1.0], "cap": [0.0, -1.0, 0.0]}
+        return np.broadcast_to(np.array([rows[n] for n in names]), (len(Q), len(names), 3))
+
+
+def _optimum_on_tilt(x: float) -> np.ndarray:
+    """The optimum with ``tilt`` held at zero and the task at ``x`` (SLSQP, tight)."""
+    skill = BentPlane()
+    result = minimize(
+        lambda q: 0.5 * np.sum((q - TARGET) ** 2),
+        np.array([0.0, x, 0.0]),
+        jac=lambda q: q - TARGET,
+        constraints=[
+            {"type": "eq", "fun": lambda q: skill.task_map(q)[0] - x},
+            {"type": "eq", "fun": lambda q: [q[2] - q[0]]},
+        ],
+        method="SLSQP",
+        options={"ftol": 1e-15, "maxiter": 200},
+    )
+    assert result.success
+    return result.x
+
+
+def _on_face(x: float, offset: float) -> np.ndarray:
+    """A pose on the tilt face with task value ``x``, ``offset`` along the face from its
+    optimum (the error a chart leaves)."""
+    q = _optimum_on_tilt(x).copy()
+    q[0] += offset
+    q[2] = q[0]
+    q[1] = x - np.sin(q[0])
+    return q
+
+
+def test_stationarity_vanishes_at_the_optimum_and_not_beside_it():
+    skill = BentPlane()
+    q = _optimum_on_tilt(0.4)[None]
+    rows = np.concatenate([skill.task_jacobians(q), skill.margin_gradients(q, ["tilt"])], 1)
+    assert np.abs(stationarity(cost_gradients(skill, q), rows)).max() < 1e-7
+    beside = _on_face(0.4, 1e-3)[None]
+    rows = np.concatenate(
+        [skill.task_jacobians(beside), skill.margin_gradients(beside, ["tilt"])], 1
+    )
+    assert np.abs(stationarity(cost_gradients(skill, beside), rows)).max() > 1e-4
+
+
+def test_newton_steps_reach_the_face_optimum():
+    skill = BentPlane()
+    xs = np.array([0.1, 0.4, 0.7])
+    start = np.stack([_on_face(x, 3e-3) for x in xs])
+    truth = np.stack([_optimum_on_tilt(x) for x in xs])
+    refined = optimal_on_face(skill, start, xs[:, None], ["tilt"])
+    assert np.abs(start - truth).max() > 1e-3
+    assert np.abs(refined - truth).max() < 1e-8
+    assert np.abs(skill.task_map(refined)[:, 0] - xs).max() < 1e-10
+    assert np.abs(refined[:, 2] - refined[:, 0]).max() < 1e-10
+
+
+def test_no_step_makes_a_pose_worse():
+    skill = BentPlane()
+    q = _optimum_on_tilt(0.4)[None]
+    np.testing.assert_allclose(optimal_on_face(skill, q, np.array([[0.4]]), ["tilt"]), q, atol=1e-9)
+
+
+def test_refine_moves_face_points_only():
+    skill = BentPlane()
+    free = np.array([0.0, 0.2, 0.5])  # tilt 0.5: no inequality binds
+    on_tilt = _on_face(0.4, 3e-3)
+    path = np.stack([free, on_tilt, free, free])
+    out = refine_on_faces(skill, path, BentPlane.names, active_tol=1e-9, task_dim=1)
+    np.testing.assert_array_equal(out[[0, 2, 3]], path[[0, 2, 3]])
+    assert np.abs(out[1] - _optimum_on_tilt(0.4)).max() < 1e-8
+
+
+def test_a_face_that_fixes_the_pose_is_left_alone():
+    q = np.array([0.3, 2.0, 0.3])  # tilt and cap both bind: with the task, no freedom left
+    path = np.stack([q, q, q])
+    out = refine_on_faces(BentPlane(), path, BentPlane.names, active_tol=1e-9, task_dim=1)
+    assert out is path
+
+
+class CappedPlane(BentPlane):
+    """:class:`BentPlane` with the cap at ``q1 <= -0.06``: the tilt face's optimum at
+    ``x = 0.4`` (``q1 = -0.050``) breaks it, a pose 0.03 rad along the face does not."""
+
+    def margin_array(self, Q, names):
+        values = {"tilt": Q[:, 2] - Q[:, 0], "cap": -0.06 - Q[:, 1]}
+        return np.stack([values[n] for n in names], axis=1)
+
+
+def test_a_refined_point_that_breaks_another_inequality_keeps_its_pose():
+    start = _on_face(0.4, 3e-2)
+    path = np.stack([start, start, start])
+    out = refine_on_faces(CappedPlane(), path, BentPlane.names, active_tol=1e-9, task_dim=1)
+    np.testing.assert_array_equal(out, path)
+    # Without the cap the same point is refined.
+    free = refine_on_faces(BentPlane(), path, BentPlane.names, active_tol=1e-9, task_dim=1)
+    assert np.abs(free[1] - _optimum_on_tilt(0.4)).max() < 1e-8
