@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from drake_manifold.errors import InputError
+from drake_manifold.planning._path_ops import share_via_points
 from drake_manifold.planning.creases.faces import (
     FaceTangentField,
     crease_point,
     keep_constraints,
     project_to_face,
 )
-from drake_manifold.planning._path_ops import share_via_points
 from drake_manifold.skills.constraints import (
     CreaseWarning,
     active_set,

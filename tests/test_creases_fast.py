@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
+from drake_manifold.planning._path_ops import share_via_points
 from drake_manifold.planning.creases.faces import (
     FaceTangentField,
     _CreaseResidual,
     _least_squares_step,
-    _spd_solve,
     crease_point,
     face_start,
     project_batch_to_face,
 )
-from drake_manifold.planning._path_ops import share_via_points
+from drake_manifold.planning.creases.optimality import spd_solve
 from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,
     active_set,
@@ -29,7 +29,7 @@ def test_small_spd_solve_equals_numpy():
         M = rng.normal(size=(7, k, k))
         A = M @ M.transpose(0, 2, 1) + 0.1 * np.eye(k)
         B = rng.normal(size=(7, k, 2))
-        np.testing.assert_allclose(_spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-12)
+        np.testing.assert_allclose(spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-12)
 
 
 def test_least_squares_step_equals_lstsq():

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from drake_manifold.planning._path_ops import identity
+from drake_manifold.planning.creases.optimality import cost_gradients, spd_solve, stationarity
 from drake_manifold.skills.constraints import (
     all_inequality_names,
     cost_gradient,
@@ -87,16 +88,6 @@ class CreasePoint:
     iterations: int
 
 
-def _spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A⁻¹ B`` for batches of symmetric positive definite ``A`` (``(N, k, k)``, ``B``
-    ``(N, k, m)``): a division for ``k = 1`` (LAPACK's batched call costs more in overhead
-    than the arithmetic), ``np.linalg.solve`` otherwise (as fast as a closed form at
-    ``k = 2``)."""
-    if A.shape[1] == 1:
-        return B / A
-    return np.linalg.solve(A, B)
-
-
 class _CreaseResidual:
     """The crease conditions on the segment ``x_a + s dx`` as a batched function of
     ``Z = (q, s)`` rows (``(N, D + 1)`` -> ``(N, d + |C| + 1 + D)``): the task, the margins
@@ -108,10 +99,8 @@ class _CreaseResidual:
         self.skill, self.x_a, self.dx = skill, x_a, dx
         self.common = list(common)
         self.names = self.common + [switching]
-        self.gradient = getattr(skill, "cost_gradient", None)
-        if not callable(self.gradient):
+        if not callable(getattr(skill, "cost_gradient", None)):
             cost_gradient(skill, x_a)  # raises the plain error
-        self.batched = bool(getattr(skill, "cost_gradient_is_batched", False))
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
         skill = self.skill
@@ -119,15 +108,7 @@ class _CreaseResidual:
         rows = task_jacobian_batch(skill, Q)
         if self.common:
             rows = np.concatenate([rows, margin_jacobian_batch(skill, Q, self.common)], axis=1)
-        if self.batched:
-            grad = np.asarray(self.gradient(Q), dtype=float)
-        else:
-            grad = np.stack([np.asarray(self.gradient(q), dtype=float) for q in Q])
-        # Least-squares multipliers of grad = Gᵀν by the normal equations (G has full row
-        # rank away from singular poses).
-        rows_t = rows.transpose(0, 2, 1)
-        nu = _spd_solve(rows @ rows_t, rows @ grad[:, :, None])
-        stat = grad - (rows_t @ nu)[..., 0]
+        stat = stationarity(cost_gradients(skill, Q), rows)
         out = np.empty((len(Z), self.x_a.size + len(self.names) + Q.shape[1]))
         d, k = self.x_a.size, self.x_a.size + len(self.names)
         np.subtract(skill.task_map(Q), self.x_a, out=out[:, :d])
@@ -306,7 +287,7 @@ def face_start(skill, chord: np.ndarray, names: Sequence[str]) -> np.ndarray:
     inner = out[1:-1]
     g = margin_batch(skill, inner, names)[:, :, None]  # (m, k, 1)
     G = margin_jacobian_batch(skill, inner, names)  # (m, k, D)
-    inner -= (G.transpose(0, 2, 1) @ _spd_solve(G @ G.transpose(0, 2, 1), g))[..., 0]
+    inner -= (G.transpose(0, 2, 1) @ spd_solve(G @ G.transpose(0, 2, 1), g))[..., 0]
     return out
 
 

@@ -2,13 +2,12 @@
 moved from a learnt chart's pose to the optimum of their face (docs/DESIGN.md §10.14).
 
 On a face where inequalities bind, the optimum bends with the constraint, and a chart
-learnt from a grid of demos interpolates it worst there (on the 4-link fold arm's face
-3e-3 rad for its sensitivity chart, 5e-4 for its LSML chart). The conditions themselves
-are cheap to evaluate from what a skill already gives (its task map and Jacobian, the
-margins and their gradients, the cost gradient), so a few Gauss-Newton steps on them,
-batched over the via points, take a chart's pose to the optimum: from 5e-4 rad to 1e-9
-in two steps.
-"""
+learnt from a grid of demos interpolates it worst there (on the 4-link fold arm's face its
+LSML chart is up to 2e-3 rad off, its sensitivity chart up to 3e-2). The conditions
+themselves are cheap to evaluate from what a skill already gives (its task map and
+Jacobian, the margins and their gradients, the cost gradient), so a few Gauss-Newton steps
+on them, batched over the via points, take a chart's pose to the optimum: from the LSML
+chart's 2e-3 rad to 1e-8 in four steps."""
 
 from __future__ import annotations
 
@@ -28,6 +27,7 @@ __all__ = [
     "cost_gradients",
     "optimal_on_face",
     "refine_on_faces",
+    "spd_solve",
     "stationarity",
 ]
 
@@ -39,6 +39,9 @@ _FD_STEP = 1e-7
 #: Steps all below this (rad) are the last: they leave O(step²) times the conditions' curvature
 #: (about 1e-11 rad on the 4-link fold arm), so the check that would follow is skipped.
 _LAST_STEP = 1e-6
+#: How far below zero a refined point's margins may be (rounding: the skill's face holds them
+#: to about 1e-12 once the steps converge).
+_ROUNDING = 1e-9
 
 
 def cost_gradients(skill, Q: np.ndarray) -> np.ndarray:
@@ -50,14 +53,22 @@ def cost_gradients(skill, Q: np.ndarray) -> np.ndarray:
     return np.stack([cost_gradient(skill, q) for q in Q])
 
 
+def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A⁻¹ B`` for batches of symmetric positive definite ``A`` (``(N, k, k)``, ``B``
+    ``(N, k, m)``): a division for ``k = 1`` (LAPACK's batched call costs more in overhead
+    than the arithmetic), ``np.linalg.solve`` otherwise (as fast as a closed form at
+    ``k = 2``)."""
+    if A.shape[1] == 1:
+        return B / A
+    return np.linalg.solve(A, B)
+
+
 def stationarity(gradients: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """``∇J - Gᵀν`` ``(N, D)`` with the least-squares multipliers ``ν`` of ``∇J = Gᵀν``
     (normal equations; ``G`` = ``rows`` ``(N, k, D)`` of full row rank away from singular
     poses): zero at a KKT point of the constraints whose gradients ``rows`` holds."""
     rows_t = rows.transpose(0, 2, 1)
-    A = rows @ rows_t
-    b = rows @ gradients[:, :, None]
-    nu = b / A if A.shape[1] == 1 else np.linalg.solve(A, b)
+    nu = spd_solve(rows @ rows_t, rows @ gradients[:, :, None])
     return gradients - (rows_t @ nu)[..., 0]
 
 
@@ -139,7 +150,8 @@ def refine_on_faces(
     are the caller's. Points on a face whose binding inequalities and task leave the pose
     no freedom (``|A| + d >= D``) are left as they are: held on the face with their task
     value (the caller's projection), they already are its optimum. A refined point that
-    violates another inequality by more than ``active_tol`` keeps its pose."""
+    violates an inequality (its face's included) by more than rounding (1e-9) keeps its
+    pose: so does one whose steps did not converge."""
     names = list(names)
     if len(path) <= 2 or not names:
         return path
@@ -157,7 +169,8 @@ def refine_on_faces(
     for key, rows in faces.items():
         active = [n for n, held in zip(names, key) if held]
         refined = optimal_on_face(skill, inner[rows], X[rows], active, steps)
-        others = ~np.array(key, dtype=bool)
-        ok = (margin_batch(skill, refined, names)[:, others] >= -active_tol).all(axis=1)
+        # Every inequality, the held ones too: far from the demos a step can trade a
+        # violation of the face for a smaller stationarity residual.
+        ok = (margin_batch(skill, refined, names) >= -_ROUNDING).all(axis=1)
         out[1:-1][np.asarray(rows)[ok]] = refined[ok]
     return out
