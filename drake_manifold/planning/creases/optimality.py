@@ -153,11 +153,11 @@ def refine_on_faces(
     violates an inequality (its face's included) by more than rounding (1e-9) keeps its
     pose: so does one whose steps did not converge."""
     names = list(names)
-    if len(path) <= 2 or not names:
+    free = path.shape[1] - task_dim  # the pose's freedom at a task value
+    if len(path) <= 2 or not names or free <= 1:  # no face with an inequality has freedom
         return path
     inner = path[1:-1]
     on = np.abs(margin_batch(skill, inner, names)) <= active_tol
-    free = path.shape[1] - task_dim  # the pose's freedom at a task value
     faces: dict[tuple[bool, ...], list[int]] = {}
     for i in np.flatnonzero(on.any(axis=1)):
         if on[i].sum() < free:  # the face and the task fix the pose: the caller's is it
