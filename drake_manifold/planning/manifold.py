@@ -134,10 +134,12 @@ class SkillManifold:
         self._planners: dict[tuple[str, int], GeodesicPlanner | ChartGeodesicPlanner] = {}
         self._tree = cKDTree(self.support_q)
         self._support_sq = np.einsum("ij,ij->i", self.support_q, self.support_q)
+        self._support_t2 = np.ascontiguousarray(-2.0 * self.support_q.T)  # (D, N)
         self._off_threshold: float | None = None
         self._support_spacing = float(np.median(self._tree.query(self.support_q, k=2)[0][:, 1]))
         self.skill: Skill | None = None
         self._crease_warned = False
+        self._crease_columns: list[int] | None = None  # set by bind
         #: The bound skill's inequalities, in its margins' order (none without margins).
         self._inequality_names: list[str] = []
         if skill is not None:
@@ -165,6 +167,7 @@ class SkillManifold:
             if callable(getattr(skill, "constraint_margins", None))
             else []
         )
+        self._crease_columns = self._crease_check_columns()
         if self.chart is not None:
             # The chart's pose-to-pose plans need the skill's own (batched) task map.
             self.chart.task_map = skill.task_map
@@ -372,11 +375,10 @@ class SkillManifold:
         # |s - q|² = |s|² - 2 s·q + |q|², one small product: for the two ends of a path
         # this is several times cheaper than a tree query, and only compared with
         # 10× the data's spacing, so its rounding does not matter.
-        squared = (
-            self._support_sq - 2.0 * (q @ self.support_q.T) + np.einsum("ij,ij->i", q, q)[:, None]
-        )
-        distances = np.sqrt(np.maximum(squared.min(axis=1), 0.0))
-        for name, offset, distance in zip(names, offsets, distances, strict=True):
+        nearest = q @ self._support_t2
+        nearest += self._support_sq
+        for name, offset, pose, least in zip(names, offsets, q, nearest.min(axis=1).tolist()):
+            distance = max(least + float(pose @ pose), 0.0) ** 0.5
             if offset > threshold:
                 warnings.warn(
                     OutsideSupportWarning(
@@ -495,23 +497,31 @@ class SkillManifold:
         violates, its task value held (:meth:`feasible_path`'s step for one pose)."""
         return self.feasible_path(np.stack([q, q, q]))[1]
 
+    def _crease_check_columns(self) -> list[int] | None:
+        """The columns of :meth:`_interior_margins` that :meth:`_warn_if_path_leaves_inequalities`
+        reads: the inequalities active at some training demo of a manifold whose demos had
+        more than one active set (``metadata["active_sets"]``); None for any other."""
+        info = self.metadata.get("active_sets")
+        if not isinstance(info, dict) or int(info.get("n_active_sets", 1)) < 2:
+            return None
+        names = sorted({name for active in info.get("active_sets", []) for name in active})
+        columns = [self._inequality_names.index(n) for n in names if n in self._inequality_names]
+        return columns or None
+
     def _warn_if_path_leaves_inequalities(self, margins: np.ndarray | None) -> None:
         """One :class:`~drake_manifold.skills.constraints.CreaseWarning` per manifold when a
         planned path's interior ``margins`` (:meth:`_interior_margins`) show it violates an
         inequality that is active at some training demo by more than
-        :data:`PATH_VIOLATION_WARN`, checked only for a manifold whose training demos had more
-        than one active set (``metadata["active_sets"]``): one smooth model does not follow
-        an inequality that starts to bind along a path (docs/DESIGN.md §10.2)."""
-        info = self.metadata.get("active_sets")
-        if self._crease_warned or margins is None or not isinstance(info, dict):
+        :data:`PATH_VIOLATION_WARN` (:meth:`_crease_check_columns`): one smooth model does
+        not follow an inequality that starts to bind along a path (docs/DESIGN.md §10.2)."""
+        columns = self._crease_columns
+        if self._crease_warned or margins is None or columns is None:
             return
-        names = sorted({name for active in info.get("active_sets", []) for name in active})
-        if int(info.get("n_active_sets", 1)) < 2 or not names:
-            return
-        columns = [self._inequality_names.index(n) for n in names if n in self._inequality_names]
         violation = float(max(0.0, -margins[:, columns].min(initial=0.0)))
         if violation > PATH_VIOLATION_WARN:
             self._crease_warned = True
+            info = self.metadata["active_sets"]
+            names = [self._inequality_names[c] for c in columns]
             warnings.warn(
                 f"{self.skill_name}: a planned path violates the skill's inequalities "
                 f"{names} by {violation:.3g} (its via points are moved back onto them, "
