@@ -377,8 +377,9 @@ class SkillManifold:
         # 10× the data's spacing, so its rounding does not matter.
         nearest = q @ self._support_t2
         nearest += self._support_sq
-        for name, offset, pose, least in zip(names, offsets, q, nearest.min(axis=1).tolist()):
-            distance = max(least + float(pose @ pose), 0.0) ** 0.5
+        least = nearest.min(axis=1).tolist()
+        for name, offset, pose, square in zip(names, offsets, q, least, strict=True):
+            distance = max(square + float(pose @ pose), 0.0) ** 0.5
             if offset > threshold:
                 warnings.warn(
                     OutsideSupportWarning(

@@ -107,8 +107,8 @@ def split_product(fill, rows: int, weights: np.ndarray) -> np.ndarray:
     ``(k, n)`` (column-major, so that each share is contiguous), split after a multiple of
     :data:`COLUMN_BLOCK`. ``fill`` and the products must release the GIL (a compiled
     ``nogil`` loop, numpy's BLAS); BLAS's own threads stay as the caller set them
-    (:func:`one_blas_thread`). Weights of fewer than two blocks of columns, or one row: one
-    thread, one product.
+    (:func:`one_blas_thread`). Weights of at most :data:`COLUMN_BLOCK` columns, or one row:
+    one product on this thread.
 
     The result does not depend on the thread count: one thread computes the same two
     products in turn, reading the weights once as two threads do. Here it is also the one
