@@ -1,5 +1,5 @@
 """Shared utilities of every stage: parameter validation, parallel jobs, progress bars, BLAS
-threads."""
+threads and the two-thread chart product."""
 
 from drake_manifold.utils.parallel import (
     cached,
@@ -8,7 +8,12 @@ from drake_manifold.utils.parallel import (
 from drake_manifold.utils.progress import (
     progress,
 )
-from drake_manifold.utils.threads import one_blas_thread
+from drake_manifold.utils.threads import (
+    one_blas_thread,
+    product_threads,
+    set_product_threads,
+    split_product,
+)
 from drake_manifold.utils.validation import (
     MAX_RESULT_BYTES,
     check_dask_address,
@@ -35,6 +40,9 @@ __all__ = [
     "non_negative_int",
     "one_blas_thread",
     "positive_int",
+    "product_threads",
     "progress",
     "run_jobs",
+    "set_product_threads",
+    "split_product",
 ]

@@ -1,7 +1,8 @@
 """Creased manifolds: skills whose active inequality constraints change across the task region.
 
 The planner on one chart per active set (``manifold``), crease points, face projection and
-the face's tangent field (``faces``), the pieces of a path solved as one system (``joined``);
+the face's tangent field (``faces``), the pieces of a path solved as one system (``joined``),
+via points moved to their face's optimum (``optimality``);
 the skill's constraint facts it re-exports live in :mod:`drake_manifold.skills.constraints`.
 """
 
@@ -30,6 +31,7 @@ from drake_manifold.planning.creases.manifold import (
     CreasedManifold,
     CreasedPath,
 )
+from drake_manifold.planning.creases.optimality import optimal_on_face, refine_on_faces
 from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,
     CreaseDiagnosis,
@@ -82,10 +84,12 @@ __all__ = [
     "margin_jacobian",
     "margin_jacobian_batch",
     "margin_values",
+    "optimal_on_face",
     "path_violation",
     "pose_active_sets",
     "project_batch_to_face",
     "project_to_face",
+    "refine_on_faces",
     "solve_joined_pieces",
     "task_jacobian_batch",
     "warn_if_creased",
