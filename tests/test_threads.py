@@ -102,3 +102,18 @@ def test_a_forked_child_makes_its_own_helper(restore_threads):
     child.join(timeout=60)
     assert child.exitcode == 0, "the forked child hung or failed on the product"
     assert queue.get(timeout=5) == expected
+
+
+def test_after_interpreter_shutdown_the_product_runs_on_this_thread(
+    product, restore_threads, monkeypatch
+):
+    class ShutDown:
+        def submit(self, *args, **kwargs):
+            raise RuntimeError("cannot schedule new futures after interpreter shutdown")
+
+    F, W = product
+    threads.set_product_threads(1)
+    expected = threads.split_product(_filler(F), len(F), W)
+    threads.set_product_threads(2)
+    monkeypatch.setattr(threads, "_helper_thread", ShutDown)
+    np.testing.assert_array_equal(threads.split_product(_filler(F), len(F), W), expected)

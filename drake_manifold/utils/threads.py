@@ -120,15 +120,17 @@ def split_product(fill, rows: int, weights: np.ndarray) -> np.ndarray:
         fill(F, 0, rows)
         return F @ weights
     out = np.empty((rows, n))
-    if _product_threads == 1:
+    pool = _helper_thread() if _product_threads == 2 else None
+    try:
+        job = None if pool is None else pool.submit(fill, F, rows // 2, rows)
+    except RuntimeError:  # the interpreter is shutting down: no new threads
+        job = None
+    if job is None:
         fill(F, 0, rows)
         out[:, :split] = F @ weights[:, :split]
         out[:, split:] = F @ weights[:, split:]
         return out
-    pool = _helper_thread()
-    half = rows // 2
-    job = pool.submit(fill, F, half, rows)
-    fill(F, 0, half)
+    fill(F, 0, rows // 2)
     job.result()
     job = pool.submit(np.matmul, F, weights[:, split:])
     out[:, :split] = F @ weights[:, :split]
