@@ -186,6 +186,8 @@ class CreasedManifold:
         self.inequality_names = all_inequality_names(skill, self.support_q[0])
         #: A margin at or below this is active: the skill's ``active_tol``.
         self.active_tol = active_tolerance(skill)
+        # The default planner refines face points (:meth:`_refined`) given a cost gradient.
+        self._refines = callable(getattr(skill, "cost_gradient", None))
 
     @property
     def default_planner(self) -> str:
@@ -198,11 +200,7 @@ class CreasedManifold:
         """The planners by name, this manifold's own first, with what each is (the LSML one
         only when some face has a sensitivity chart or the skill has a cost gradient:
         otherwise the two are the same)."""
-        both = (
-            self.face_charts
-            or self.planner_name == CREASED_LSML_PLANNER
-            or callable(getattr(self.skill, "cost_gradient", None))
-        )
+        both = self.face_charts or self._refines or self.planner_name == CREASED_LSML_PLANNER
         names = [CREASED_PLANNER, CREASED_LSML_PLANNER] if both else [CREASED_PLANNER]
         names.sort(key=lambda name: name != self.planner_name)
         return {name: _PLANNER_DESCRIPTIONS[name] for name in names}
@@ -521,9 +519,7 @@ class CreasedManifold:
         the face's optimum (:func:`~drake_manifold.planning.creases.optimality.
         refine_on_faces`): the default planner's last step, for a skill with a cost
         gradient. A chart interpolates the optimum worst there (docs/DESIGN.md §10.14)."""
-        if self.planner_name != CREASED_PLANNER or not callable(
-            getattr(self.skill, "cost_gradient", None)
-        ):
+        if self.planner_name != CREASED_PLANNER or not self._refines:
             return path
         names, tol = self.inequality_names, self.active_tol
         return refine_on_faces(self.skill, path, names, tol, self.support_x.shape[1])
