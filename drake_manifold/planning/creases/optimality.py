@@ -160,7 +160,7 @@ def refine_on_faces(
     on = np.abs(margin_batch(skill, inner, names)) <= active_tol
     faces: dict[tuple[bool, ...], list[int]] = {}
     for i in np.flatnonzero(on.any(axis=1)):
-        if on[i].sum() < free:  # the face and the task fix the pose: the caller's is it
+        if on[i].sum() < free:  # otherwise face and task fix the pose: it is the optimum
             faces.setdefault(tuple(on[i].tolist()), []).append(int(i))
     if not faces:
         return path
