@@ -13,7 +13,11 @@ import pytest
 
 from drake_manifold.baselines.comparison import PLANNER
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.humanoid.planning.phase_chart import SHIPPED_SHAPES
+from drake_manifold.humanoid.planning.phase_chart import (
+    SHIPPED_AXIS_SCALES,
+    SHIPPED_SHAPES,
+    shipped_chart_parameters,
+)
 from drake_manifold.humanoid.shipped import DEFAULT_SENSITIVITY_FILES, load_default_sensitivities
 from drake_manifold.humanoid.skills.sensitivities import (
     SENSITIVITY_KIND,
@@ -231,7 +235,8 @@ def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing
     chart, demos = swing_chart
     d = demos["swing"]
     sens = load_default_sensitivities(demos)["swing"]
-    plain = PhaseChart("swing", shape=SHIPPED_SHAPES["swing"], extension="none").fit(d, sens)
+    shipped = shipped_chart_parameters("swing")
+    plain = PhaseChart("swing", extension="none", **shipped).fit(d, sens)
     assert chart.extension == "taylor" and plain.describe()["extension"] == "none"
     # Continuous with a continuous derivative across the box face.
     z_face = chart.chart_coordinates(d.x[:1]).copy()
@@ -290,7 +295,7 @@ def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_char
 
     shipped, demos = swing_chart
     sens = load_default_sensitivities(demos)["swing"]
-    fixed = phase_chart("swing", demos["swing"], sens, shape=SHIPPED_SHAPES["swing"])
+    fixed = phase_chart("swing", demos["swing"], sens, **shipped_chart_parameters("swing"))
     assert fixed.epsilon_ == shipped.epsilon_
     assert fixed.selection_ == [] and fixed.held_out_rmse_ is None
     assert fixed.describe()["selection"] == "fixed shape"
@@ -308,32 +313,33 @@ def test_a_selection_over_one_shape_is_the_fixed_shape_fit():
 
     demos = load_default_demos()
     sens = load_default_sensitivities(demos)["swing"]
-    shape = SHIPPED_SHAPES["swing"]
-    selected = phase_chart("swing", demos["swing"], sens, epsilon_grid=(shape,))
-    fixed = phase_chart("swing", demos["swing"], sens, shape=shape)
+    shape, axis_scales = SHIPPED_SHAPES["swing"], SHIPPED_AXIS_SCALES["swing"]
+    selected = phase_chart(
+        "swing", demos["swing"], sens, epsilon_grid=(shape,), axis_scales=axis_scales
+    )
+    fixed = phase_chart("swing", demos["swing"], sens, shape=shape, axis_scales=axis_scales)
     assert fixed.epsilon_ == selected.epsilon_
     goals = demos["swing"].x[5:8] + 1e-3
     assert np.allclose(fixed.correct(goals).q, selected.correct(goals).q, atol=1e-12)
 
 
-@pytest.mark.slow  # about 5 minutes a phase on the 1200 shipped demos
+@pytest.mark.slow  # about 6 minutes a phase on the 1440 shipped demos
 @pytest.mark.parametrize("kind", ["swing", "weight_shift"])
 def test_the_shipped_shapes_are_the_ones_the_selection_picks(kind):
-    """The shipped planner fits its charts at SHIPPED_SHAPES; the trajectory selection on
-    the shipped demos and sensitivities (seed 0) must still pick them."""
-    from drake_manifold.humanoid.planning.phase_chart import (
-        SHIPPED_SHAPES,
-        _score,
-        _trajectory_selection,
-    )
+    """The shipped planner fits its charts at SHIPPED_SHAPES and SHIPPED_AXIS_SCALES; the
+    trajectory selection on the shipped demos and sensitivities (seed 0: the shape grid,
+    then the axis scales' coordinate search) must still pick them."""
+    from drake_manifold.humanoid.planning.phase_chart import PhaseChart, _score
     from drake_manifold.humanoid.shipped import load_default_demos
-    from drake_manifold.learning.chart import SensitivityChart
 
     demos = load_default_demos()[kind]
     sens = load_default_sensitivities()[kind]
-    defaults = SensitivityChart(lambda q: q)
-    table = _trajectory_selection(demos, sens.G, defaults.epsilon_grid, defaults.ridge, 0)
-    assert min(table, key=_score)["c"] == SHIPPED_SHAPES[kind]
+    table = PhaseChart(kind)._trajectory_selection(demos, sens.G)
+    best = min(table, key=_score)
+    assert best["c"] == pytest.approx(SHIPPED_SHAPES[kind], rel=1e-3)
+    assert best["axis_scales"] == pytest.approx(list(SHIPPED_AXIS_SCALES[kind]), rel=1e-3)
+    unit = [row for row in table if row["axis_scales"] == [1.0] * 4]
+    assert best["held_out_trajectory_rmse"] < min(r["held_out_trajectory_rmse"] for r in unit)
 
 
 # --- the step planner's chart mode ------------------------------------------------------------
@@ -346,12 +352,12 @@ def chart_planner():
 
 
 def test_the_shipped_planner_is_in_chart_mode(chart_planner):
-    from drake_manifold.humanoid.planning.phase_chart import SHIPPED_SHAPES
     from drake_manifold.humanoid.planning.step_planner import StepPlanner
 
     planner, anchors = chart_planner
     assert anchors.charts is None
     assert {k: c.shape for k, c in planner.charts.items()} == SHIPPED_SHAPES
+    assert {k: c.axis_scales for k, c in planner.charts.items()} == SHIPPED_AXIS_SCALES
     with pytest.raises(InputError, match="phase_model must be one of"):
         StepPlanner.default(phase_model="charts")
 

@@ -19,7 +19,11 @@ from pathlib import Path
 import numpy as np
 
 from drake_manifold.errors import DataFileError, InputError
-from drake_manifold.humanoid.planning.phase_chart import SHIPPED_SHAPES, PhaseChart, phase_chart
+from drake_manifold.humanoid.planning.phase_chart import (
+    PhaseChart,
+    phase_chart,
+    shipped_chart_parameters,
+)
 from drake_manifold.humanoid.skills.sensitivities import (
     PhaseSensitivities,
     demos_fingerprint,
@@ -118,7 +122,7 @@ def load_default_sensitivities(
 @cache
 def shipped_phase_charts() -> dict[str, PhaseChart]:
     """The charts of both phases on the shipped demos and sensitivities, at
-    :data:`SHIPPED_SHAPES` (read-only once made, so shared within a process).
+    :func:`shipped_chart_parameters` (read-only once made, so shared within a process).
 
     Each is read from the user's cache (:data:`CHART_CACHE_FILES` in
     :func:`~drake_manifold.io.cache.cache_folder`; ``DRAKE_MANIFOLD_CACHE=off`` disables
@@ -134,7 +138,7 @@ def shipped_phase_charts() -> dict[str, PhaseChart]:
         charts[kind] = _cached_chart(kind, key)
         if charts[kind] is None:
             charts[kind] = phase_chart(
-                kind, demos[kind], sensitivities[kind], shape=SHIPPED_SHAPES[kind]
+                kind, demos[kind], sensitivities[kind], **shipped_chart_parameters(kind)
             )
             # One warning for an unwritable folder, not one per phase.
             store = store and _store_chart(kind, key, charts[kind])
@@ -148,13 +152,14 @@ def chart_cache_key(kind: str, demos: DemoSet, sensitivities: PhaseSensitivities
     version and the platform (:func:`~drake_manifold.io.cache.platform_fingerprint`:
     package, numpy and scipy versions, CPU)."""
     G = np.ascontiguousarray(sensitivities.G, dtype=np.float64)
-    settings = PhaseChart(kind, shape=SHIPPED_SHAPES[kind], random_state=0).settings()
+    parameters = shipped_chart_parameters(kind)
+    settings = PhaseChart(kind, random_state=0, **parameters).settings()
     return cache_key(
         {
             "demos_sha256": demos_fingerprint(demos),
             "sensitivities_sha256": hashlib.sha256(G.tobytes()).hexdigest(),
             "sensitivities_shape": list(G.shape),
-            "shape": SHIPPED_SHAPES[kind],
+            "shape": parameters["shape"],
             "settings": settings,
             "format_version": CHART_CACHE_VERSION,
             "platform": platform_fingerprint(),

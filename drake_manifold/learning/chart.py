@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError, UnreachableGoalError, as_array
 from drake_manifold.learning._hermite import factor_hermite_system, solve_factored
+from drake_manifold.learning.axis_scales import axis_factors, check_axis_scales, standard_scales
 from drake_manifold.learning.base import PoseModel
 from drake_manifold.skills.demos import DemoSet
 
@@ -355,12 +356,16 @@ class SensitivityChart(PoseModel):
     :class:`UnreachableGoalError`) or ``"keep"`` (its closest pose is returned; the caller
     measures the task error, as the baseline comparison does). ``shape``: a shape
     parameter ``c`` fixed in advance (``epsilon = c / spacing``, the median nearest-demo
-    distance in standardised task coordinates): no selection, ``selection_`` empty and
-    ``held_out_rmse_`` ``None``. Learnt: ``epsilon_``, ``held_out_rmse_``, ``selection_``
-    (per shape parameter: the interpolation and extrapolation held-out RMSE and their
-    geometric mean, the score it is chosen by; both after the task correction when the task
-    map takes batches), ``chart_``, ``spacing_`` (the demos' median nearest-neighbour
-    distance in chart coordinates).
+    distance in the chart coordinates): no selection, ``selection_`` empty and
+    ``held_out_rmse_`` ``None``. ``axis_scales``: ``d`` positive factors on the length
+    scale of each task axis. The chart coordinate of axis ``k`` is ``z_k = (x_k - mean_k) /
+    (std_k * axis_scales[k])`` over the demos, so a factor above 1 makes the kernel wider
+    along an axis over which the optimum bends little (None: all 1, every axis
+    standardised; docs/DESIGN.md §13.3). Learnt: ``axis_scales_`` (the factors used),
+    ``epsilon_``, ``held_out_rmse_``, ``selection_`` (per shape parameter: the
+    interpolation and extrapolation held-out RMSE and their geometric mean, the score it is
+    chosen by; both after the task correction when the task map takes batches), ``chart_``,
+    ``spacing_`` (the demos' median nearest-neighbour distance in chart coordinates).
     """
 
     name = "sensitivity chart (demos + dq*/dx)"
@@ -380,11 +385,13 @@ class SensitivityChart(PoseModel):
         on_failure: str = "raise",
         random_state: int = 0,
         shape: float | None = None,
+        axis_scales: Sequence[float] | None = None,
     ):
         super().__init__(task_map)
         if shape is not None and not (np.isfinite(shape) and shape > 0):
             raise InputError(f"shape must be a positive number or None, got {shape!r}")
         self.shape = None if shape is None else float(shape)
+        self.axis_scales = check_axis_scales(axis_scales)
         if on_failure not in ("raise", "keep"):
             raise InputError(f"on_failure must be 'raise' or 'keep', got {on_failure!r}")
         if not 0.0 < test_fraction < 1.0:
@@ -403,8 +410,8 @@ class SensitivityChart(PoseModel):
             raise InputError("the chart needs the demos' sensitivities (demo_sensitivities)")
         G = as_array(sensitivities, "sensitivities", (len(demos), demos.joint_dim, demos.task_dim))
         self.x_mean_ = demos.x.mean(axis=0)
-        spread = demos.x.std(axis=0)
-        self.x_scale_ = np.where(spread > 0, spread, 1.0)
+        self.axis_scales_ = axis_factors(self.axis_scales, demos.task_dim)
+        self.x_scale_ = standard_scales(demos.x) * self.axis_scales_
         X = (demos.x - self.x_mean_) / self.x_scale_
         Gs = G * self.x_scale_  # dq / d(scaled x)
         spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
@@ -425,7 +432,7 @@ class SensitivityChart(PoseModel):
             eps2 = (c / spacing) ** 2
             scores = {
                 kind: (
-                    self._corrected_held_out_rmse(X, demos, Gs, pairs, eps2)
+                    self.corrected_held_out_rmse(X, demos, Gs, pairs, eps2)
                     if corrected
                     else held_out_rmse(X, demos.q, Gs, pairs, eps2, self.ridge)
                 )
@@ -466,7 +473,7 @@ class SensitivityChart(PoseModel):
         except (TypeError, ValueError, IndexError):
             return False
 
-    def _corrected_held_out_rmse(
+    def corrected_held_out_rmse(
         self, X: np.ndarray, demos: DemoSet, Gs: np.ndarray, pairs, eps2: float
     ) -> float:
         """The held-out score of shape ``eps2`` (squared, in the chart coordinates ``X``
@@ -615,6 +622,7 @@ class SensitivityChart(PoseModel):
     def describe(self) -> dict:
         return {
             "epsilon": self.epsilon_,
+            "axis_scales": self.axis_scales_.tolist(),
             "held_out_rmse_rad": self.held_out_rmse_,
             "kernel": "gaussian (Hermite)",
             "goal_tolerance": self.goal_tolerance,
@@ -701,6 +709,7 @@ _CHART_SETTINGS = (
     "on_failure",
     "random_state",
     "shape",
+    "axis_scales",
 )
 
 
@@ -750,6 +759,7 @@ def chart_from_arrays(
             raise ValueError(f"the task scaling is not {d} numbers")
         settings["epsilon_grid"] = tuple(settings["epsilon_grid"])
         chart = SensitivityChart(task_map, **settings)
+        chart.axis_scales_ = axis_factors(chart.axis_scales, d)
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{source}: not a stored sensitivity chart ({exc})") from exc
     chart.x_mean_, chart.x_scale_ = x_mean, x_scale

@@ -15,10 +15,12 @@ from drake_manifold.humanoid.planning.footsteps import (
 )
 from drake_manifold.humanoid.planning.phase_chart import (
     CHORD_STEPS,
+    SHIPPED_AXIS_SCALES,
     SHIPPED_SHAPES,
     TRAJECTORY_FOLDS,
     PhaseChart,
     phase_chart,
+    shipped_chart_parameters,
 )
 from drake_manifold.humanoid.planning.reactive import (
     CONTACT_HALF_EXTENTS,
@@ -54,6 +56,7 @@ __all__ = [
     "PhaseChart",
     "PhasePlan",
     "PlanningError",
+    "SHIPPED_AXIS_SCALES",
     "SHIPPED_SHAPES",
     "StepPlan",
     "StepPlanner",
@@ -71,6 +74,7 @@ __all__ = [
     "load_footsteps",
     "outside_support",
     "phase_chart",
+    "shipped_chart_parameters",
     "random_footsteps",
     "replan_swing",
     "replan_weight_shift",

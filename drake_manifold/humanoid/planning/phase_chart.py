@@ -12,6 +12,11 @@ for the humanoid (docs/DESIGN.md §13.3):
   demonstrated ones. The generic selection's outer slabs also hold out the ends of the
   weight shift's ``s`` range, which no step query extrapolates to, and there chose a
   kernel that extrapolates the footholds badly;
+- with it, a factor on each task axis's length scale
+  (:mod:`drake_manifold.learning.axis_scales`), chosen by a coordinate search on the same
+  score: standardising every axis by its spread makes the kernel as narrow along the
+  swing's 1 cm of sideways foothold as along its 10 cm forward, and the factors make the
+  held-out error 41x (swing) and 113x (weight shift) smaller;
 - the task correction uses the kinematics' analytic task Jacobian: ``A = J(q) T`` at
   the chart's first pose, then chord steps ``q <- q + T A⁻¹ (x - f(q))`` along the
   chart's tangents ``T`` there (each one batched task map), instead of the generic damped
@@ -33,7 +38,8 @@ for the humanoid (docs/DESIGN.md §13.3):
   their foothold (a weight shift's via points) by separable sums (:class:`_SeparableChart`,
   about 10x faster than the dense product on the shipped demos);
 - :func:`shipped_phase_charts`: both phases' charts on the shipped demos and
-  sensitivities, at the shapes the selection picks there (:data:`SHIPPED_SHAPES`).
+  sensitivities, at the shapes and axis scales the selection picks there
+  (:func:`shipped_chart_parameters`).
 
 Right-stance queries are answered by mirror symmetry by the caller
 (:func:`~drake_manifold.humanoid.robot.model.mirror_pose`, goal ``y -> -y`` and
@@ -51,22 +57,24 @@ from drake_manifold.errors import InputError, as_array
 from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap, numba_kernel
 from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities
 from drake_manifold.humanoid.skills.task_space import PHASES
+from drake_manifold.learning.axis_scales import axis_factors, search_axis_scales, standard_scales
 from drake_manifold.learning.chart import (
     ChartPoses,
     SensitivityChart,
     chart_from_arrays,
     chart_to_arrays,
-    held_out_rmse,
 )
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.utils.threads import one_blas_thread, split_product
 
 __all__ = [
     "CHORD_STEPS",
+    "SHIPPED_AXIS_SCALES",
     "SHIPPED_SHAPES",
     "TRAJECTORY_FOLDS",
     "PhaseChart",
     "phase_chart",
+    "shipped_chart_parameters",
 ]
 
 #: Chord steps of the task correction before a goal counts as not met.
@@ -86,8 +94,24 @@ TRAJECTORY_FOLDS = 5
 #: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
 #: demos and sensitivities (seed 0; a test re-runs the selection and compares), so that the
 #: shipped planner fits its charts without re-running it (one fit a phase, with its tangents,
-#: instead of 30; the fitted charts are then cached, docs/DESIGN.md §13.3).
-SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.03}
+#: instead of the selection's 185-290 fold fits; the fitted charts are then cached,
+#: docs/DESIGN.md §13.3).
+SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.0588}
+#: The factors on each task axis's length scale (swing ``(px, py, pz, psi)``, weight shift
+#: ``(dx, dy, psi, s)``) that the same selection's coordinate search picks with
+#: :data:`SHIPPED_SHAPES`, rounded to four digits (a test re-runs it and compares).
+SHIPPED_AXIS_SCALES = {
+    "swing": (0.2603, 1.0, 0.5102, 1.4),
+    "weight_shift": (1.0, 2.319, 3.842, 0.3644),
+}
+
+
+def shipped_chart_parameters(kind: str) -> dict:
+    """The keywords of phase ``kind``'s shipped chart, ``shape`` and ``axis_scales``
+    (:data:`SHIPPED_SHAPES`, :data:`SHIPPED_AXIS_SCALES`): a fit with them selects nothing."""
+    if kind not in PHASES:
+        raise InputError(f"phase must be one of {PHASES}, got {kind!r}")
+    return {"shape": SHIPPED_SHAPES[kind], "axis_scales": SHIPPED_AXIS_SCALES[kind]}
 
 
 class PhaseChart(SensitivityChart):
@@ -147,19 +171,34 @@ class PhaseChart(SensitivityChart):
         if self.shape is not None:  # chosen before (the shipped charts): no selection
             self.trajectory_selection_ = []
             return self._fit_chart(demos, G)
-        grid = self.epsilon_grid
-        self.trajectory_selection_ = _trajectory_selection(
-            demos, G, grid, self.ridge, self.random_state
-        )
+        self.trajectory_selection_ = self._trajectory_selection(demos, G)
         best = min(self.trajectory_selection_, key=_score)
         if best["held_out_trajectory_rmse"] is None:
             raise InputError("no shape parameter gives a well-posed Hermite system")
-        self.epsilon_grid = (best["c"],)
+        grid, axis_scales = self.epsilon_grid, self.axis_scales
+        self.epsilon_grid, self.axis_scales = (best["c"],), tuple(best["axis_scales"])
         try:
             self._fit_chart(demos, G)
         finally:
-            self.epsilon_grid = grid
+            self.epsilon_grid, self.axis_scales = grid, axis_scales
         return self
+
+    def _trajectory_selection(self, demos: DemoSet, G: np.ndarray) -> list[dict]:
+        """The held-out trajectory scores (:func:`_trajectory_scorer`) of every shape
+        parameter ``c`` of ``epsilon_grid`` at the given ``axis_scales``; without given
+        ones, then the coordinate search of the axis factors and ``c`` from the grid's best
+        (:func:`~drake_manifold.learning.axis_scales.search_axis_scales`). Rows of ``c``,
+        ``axis_scales`` and ``held_out_trajectory_rmse`` (rad; None: a singular system),
+        in the order scored."""
+        score = _trajectory_scorer(self, demos, G)
+        factors = axis_factors(self.axis_scales, demos.task_dim)
+        with one_blas_thread():
+            table = [_row(c, factors, score(c, factors)) for c in self.epsilon_grid]
+            start = min(table, key=_score)
+            if self.axis_scales is not None or start["held_out_trajectory_rmse"] is None:
+                return table
+            search = search_axis_scales(score, start["c"], demos.task_dim)
+        return table + [_row(r["c"], r["axis_scales"], r["score"]) for r in search.table[1:]]
 
     def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:
         # A grid of task values (the weight shift's) within GRID_TOL is fitted as the exact
@@ -634,15 +673,13 @@ def _with_mirror_points(z: np.ndarray, inside: np.ndarray, rows: np.ndarray) -> 
     return np.vstack([inside, 2.0 * inside[rows] - z[rows]])
 
 
-def _trajectory_selection(demos: DemoSet, G: np.ndarray, grid, ridge: float, seed) -> list:
-    """Per shape parameter ``c`` of ``grid`` (``epsilon = c / spacing`` in the chart's
-    standardised task coordinates): the RMS joint error (rad) of the chart fitted without
-    each fold of whole demo trajectories at that fold's demos, pooled."""
-    spread = demos.x.std(axis=0)
-    scale = np.where(spread > 0, spread, 1.0)
-    X = (demos.x - demos.x.mean(axis=0)) / scale
-    spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
-    ids = np.random.default_rng(seed).permutation(np.unique(demos.trajectory))
+def _trajectory_scorer(chart: PhaseChart, demos: DemoSet, G: np.ndarray):
+    """``score(c, factors)``: the RMS joint error (rad) at the held-out demos of the chart
+    fitted without each fold of whole demo trajectories (:data:`TRAJECTORY_FOLDS`, drawn
+    with ``chart.random_state``), after the task correction, pooled; ``c`` the shape
+    parameter (``epsilon = c / spacing`` in the chart coordinates), ``factors`` the axis
+    scales ``(d,)``; ``inf`` for a singular system."""
+    ids = np.random.default_rng(chart.random_state).permutation(np.unique(demos.trajectory))
     folds = min(TRAJECTORY_FOLDS, len(ids))
     if folds < 2:
         raise InputError("the chart's selection needs demos of at least 2 trajectories")
@@ -650,11 +687,28 @@ def _trajectory_selection(demos: DemoSet, G: np.ndarray, grid, ridge: float, see
     for k in range(folds):
         held = np.isin(demos.trajectory, ids[k::folds])
         pairs.append((np.flatnonzero(~held), np.flatnonzero(held)))
-    table = []
-    for c in grid:
-        rmse = held_out_rmse(X, demos.q, G * scale, pairs, (c / spacing) ** 2, ridge)
-        table.append({"c": c, "held_out_trajectory_rmse": rmse if np.isfinite(rmse) else None})
-    return table
+    fold = SensitivityChart(chart._task_values, ridge=chart.ridge, on_failure="keep")
+    fold.x_mean_, fold.task_dim_ = demos.x.mean(axis=0), demos.task_dim
+    standard = standard_scales(demos.x)
+
+    def score(c: float, factors: np.ndarray) -> float:
+        fold.x_scale_ = standard * factors
+        X = (demos.x - fold.x_mean_) / fold.x_scale_
+        spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
+        eps2 = (c / spacing) ** 2
+        return fold.corrected_held_out_rmse(X, demos, G * fold.x_scale_, pairs, eps2)
+
+    return score
+
+
+def _row(c: float, factors, rmse: float) -> dict:
+    """A row of the trajectory selection's table (JSON-ready)."""
+    finite = rmse is not None and np.isfinite(rmse)
+    return {
+        "c": float(c),
+        "axis_scales": [float(f) for f in factors],
+        "held_out_trajectory_rmse": float(rmse) if finite else None,
+    }
 
 
 def _score(row: dict) -> float:
