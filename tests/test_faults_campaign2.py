@@ -175,13 +175,13 @@ def test_a_scheduler_with_no_workers_says_so_at_once_and_at_the_end(tmp_path, mo
 
 
 # --- walk --min-step ---------------------------------------------------------------------------
-@pytest.mark.parametrize("value", ["1", "0.05", "-1", "nan", "inf"])
+@pytest.mark.parametrize("value", ["1", "0.06", "-1", "nan", "inf"])
 def test_walk_refuses_a_least_step_it_cannot_give(tmp_path, capsys, value):
     json_path = tmp_path / "o.json"
     code, _, err = _main(["walk", "--steps", "1", "--min-step", value, "--json",
                           str(json_path), "--no-progress"], capsys)  # fmt: skip
     assert code == 1 and "min_step" in err and not json_path.exists(), err
-    if value in ("1", "0.05"):
+    if value in ("1", "0.06"):
         assert "longest forward step" in err
 
 
@@ -209,7 +209,7 @@ def test_random_footsteps_are_each_at_least_the_least_step_asked_for():
     xs = [0.0, 0.0] + [s.target[0] for s in steps]
     assert min(b - a for a, b in zip(xs, xs[2:])) >= 0.02 - 1e-12
     with pytest.raises(InputError, match="longest forward step"):
-        random_footsteps(planner, 1, 0, (0.0, 0.02), (0.0, -0.02), min_step=0.05)
+        random_footsteps(planner, 1, 0, (0.0, 0.02), (0.0, -0.02), min_step=0.06)
     with pytest.raises(InputError, match="finite"):
         random_footsteps(planner, 1, 0, (0.0, 0.02), (0.0, -0.02), min_step=math.nan)
 

@@ -148,17 +148,17 @@ def test_absurd_pushes_are_refused_before_walking(argv, needles, no_walk, capsys
 
 
 def test_pushes_at_or_past_the_walks_end_are_refused_before_walking(no_walk, capsys):
-    """A 1-step walk ends at 1.85 s (0.3 s settling, a 1.05 s step, 0.5 s final hold)."""
-    for push in ("100:5,0,0", "1.85:5,0,0", "1.8:5,0,0"):
-        _refused(["walk", "--steps", "1", "--push", push], capsys, "after the walk's end at 1.85 s")
+    """A 1-step walk ends at 1.95 s (0.3 s settling, a 1.15 s step, 0.5 s final hold)."""
+    for push in ("100:5,0,0", "1.95:5,0,0", "1.9:5,0,0"):
+        _refused(["walk", "--steps", "1", "--push", push], capsys, "after the walk's end at 1.95 s")
     # One that ends exactly with the walk acts in full: accepted.
-    WalkScenario(steps=1, pushes=[Push(1.75, (5.0, 0.0, 0.0), 0.1)])
+    WalkScenario(steps=1, pushes=[Push(1.85, (5.0, 0.0, 0.0), 0.1)])
 
 
 def test_pushes_past_the_end_of_a_goal_walk_are_refused_once_its_steps_are_known():
     scenario = WalkScenario(goal=[0.05, 0.0], pushes=[Push(2.0, (5.0, 0.0, 0.0))])
-    assert len(walk.walk_pushes(scenario, 2)) == 1  # 2 steps: the walk ends at 2.9 s
-    with pytest.raises(InputError, match="after the walk's end at 1.85 s"):
+    assert len(walk.walk_pushes(scenario, 2)) == 1  # 2 steps: the walk ends at 3.1 s
+    with pytest.raises(InputError, match="after the walk's end at 1.95 s"):
         walk.walk_pushes(scenario, 1)
 
 
@@ -195,7 +195,7 @@ def test_a_goal_farther_than_the_budget_allows_is_refused_before_planning(planne
     start = WalkStart.default("left")
     with pytest.raises(UnreachableGoalError, match="countless steps"):
         footsteps_to_goal(planner, (1e308, 0.0), start.stance_xy, start.other_xy, "left", 1000)
-    with pytest.raises(UnreachableGoalError, match=r"needs at least 48 steps.*budget of 40"):
+    with pytest.raises(UnreachableGoalError, match=r"needs at least 47 steps.*budget of 40"):
         footsteps_to_goal(planner, (5.0, 0.0), start.stance_xy, start.other_xy, "left", 40)
 
 

@@ -323,7 +323,7 @@ def test_a_selection_over_one_shape_is_the_fixed_shape_fit():
     assert np.allclose(fixed.correct(goals).q, selected.correct(goals).q, atol=1e-12)
 
 
-@pytest.mark.slow  # about 6 minutes a phase on the 1440 shipped demos
+@pytest.mark.slow  # 10-20 minutes a phase on the 1440 shipped demos
 @pytest.mark.parametrize("kind", ["swing", "weight_shift"])
 def test_the_shipped_shapes_are_the_ones_the_selection_picks(kind):
     """The shipped planner fits its charts at SHIPPED_SHAPES and SHIPPED_AXIS_SCALES; the

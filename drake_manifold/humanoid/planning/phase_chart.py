@@ -15,8 +15,8 @@ for the humanoid (docs/DESIGN.md §13.3):
 - with it, a factor on each task axis's length scale
   (:mod:`drake_manifold.learning.axis_scales`), chosen by a coordinate search on the same
   score: standardising every axis by its spread makes the kernel as narrow along the
-  swing's 1 cm of sideways foothold as along its 10 cm forward, and the factors make the
-  held-out error 41x (swing) and 113x (weight shift) smaller;
+  swing's 1 cm of sideways foothold as along its 11 cm forward, and the factors make the
+  held-out error 44x (swing) and 240x (weight shift) smaller;
 - the task correction uses the kinematics' analytic task Jacobian: ``A = J(q) T`` at
   the chart's first pose, then chord steps ``q <- q + T A⁻¹ (x - f(q))`` along the
   chart's tangents ``T`` there (each one batched task map), instead of the generic damped
@@ -94,15 +94,15 @@ TRAJECTORY_FOLDS = 5
 #: The shape parameter ``c`` per phase that the trajectory selection picks on the shipped
 #: demos and sensitivities (seed 0; a test re-runs the selection and compares), so that the
 #: shipped planner fits its charts without re-running it (one fit a phase, with its tangents,
-#: instead of the selection's 185-290 fold fits; the fitted charts are then cached,
+#: instead of the selection's 180-495 fold fits; the fitted charts are then cached,
 #: docs/DESIGN.md §13.3).
-SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.0588}
+SHIPPED_SHAPES = {"swing": 0.1, "weight_shift": 0.0355}
 #: The factors on each task axis's length scale (swing ``(px, py, pz, psi)``, weight shift
 #: ``(dx, dy, psi, s)``) that the same selection's coordinate search picks with
 #: :data:`SHIPPED_SHAPES`, rounded to four digits (a test re-runs it and compares).
 SHIPPED_AXIS_SCALES = {
-    "swing": (0.2603, 1.0, 0.5102, 1.4),
-    "weight_shift": (1.0, 2.319, 3.842, 0.3644),
+    "swing": (0.1859, 1.0, 0.3644, 1.0),
+    "weight_shift": (1.0, 12.47, 4.545, 0.3644),
 }
 
 

@@ -82,18 +82,18 @@ YAW_LENGTH_M = 0.05
 # --- regions of support (where the demos' goals were drawn) -------------------------------
 _DEG = np.pi / 180.0
 #: Swing, left stance (right foot swings), in the left-sole frame: step length
-#: dx in [-5, 5] cm (so steps of up to 10 cm between start and goal footholds), sole centres
+#: dx in [-5.5, 5.5] cm (so steps of up to 11 cm between start and goal footholds), sole centres
 #: 8-9 cm apart laterally, swing height z in [0, 3] cm, yaw psi in [-12, 12] degrees. Inside
 #: it no inequality of the program binds (the optimum is smooth); the joint limits bound it
 #: (docs/DESIGN.md §4.6): the swing ankle's roll (0.6 rad) and the swing-side shoulder's roll
 #: (0.05 rad) reach their limits at wider or longer steps, and turned by 12 degrees the
 #: soles' inner corners stay >= 9 mm apart at the closest spacing.
 SWING_REGION_LEFT = TaskRegion(
-    np.array([-0.05, -0.09, 0.0, -12.0 * _DEG]), np.array([0.05, -0.08, 0.03, 12.0 * _DEG])
+    np.array([-0.055, -0.09, 0.0, -12.0 * _DEG]), np.array([0.055, -0.08, 0.03, 12.0 * _DEG])
 )
 #: Weight shift, left stance: the right sole at (dx, dy, psi) as for the swing, s in [0, 1].
 WEIGHT_SHIFT_REGION_LEFT = TaskRegion(
-    np.array([-0.05, -0.09, -12.0 * _DEG, 0.0]), np.array([0.05, -0.08, 12.0 * _DEG, 1.0])
+    np.array([-0.055, -0.09, -12.0 * _DEG, 0.0]), np.array([0.055, -0.08, 12.0 * _DEG, 1.0])
 )
 _REGIONS_LEFT = {"swing": SWING_REGION_LEFT, "weight_shift": WEIGHT_SHIFT_REGION_LEFT}
 

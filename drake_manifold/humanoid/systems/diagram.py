@@ -80,10 +80,11 @@ __all__ = [
 #: Lateral spacing of the soles' centres where a walk starts (m): the middle of the learnt
 #: spacings (8-9 cm), so the first step's start foothold is not on the region's edge.
 START_STANCE_WIDTH_M = 0.085
-#: Default phase durations (s): weight shift, swing. A step takes 1.05 s with the dwell, so
-#: the longest steps walk at 4.1 cm/s; shorter weight shifts (0.4-0.45 s) fall, and the
-#: swing sole's heading error grows with the pace (docs/DESIGN.md §6.1).
-DEFAULT_PHASE_DURATIONS = (0.55, 0.4)
+#: Default phase durations (s): weight shift, swing. A step takes 1.15 s with the dwell, so
+#: the longest steps (5.2 cm) walk at 4.1 cm/s; shorter weight shifts (0.4-0.45 s) fall, and
+#: the swing sole's heading error grows with the pace: 0.55 s / 0.4 s landed long turned
+#: steps up to 1.4 degrees off their heading (docs/DESIGN.md §6.1).
+DEFAULT_PHASE_DURATIONS = (0.6, 0.45)
 #: Default time holding each step's final pose after the swing (s).
 DEFAULT_DWELL = 0.1
 #: Default settling time before the first step (s).
