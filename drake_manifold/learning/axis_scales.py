@@ -104,11 +104,14 @@ def search_axis_scales(
     ``max_rounds`` rounds. Deterministic: the same score gives the same path. When
     ``c`` is relative to the demos' spacing in the chart coordinates, a common factor on
     every axis leaves the score unchanged, so only the factors' ratios mean anything.
+    ``show_progress``: a bar on stderr counting the scores.
     """
     if not (np.isfinite(step) and step > min_step > 1.0):
         raise InputError(f"the search needs step > min_step > 1, got {step} and {min_step}")
     table: list[dict] = []
     seen: dict[tuple, float] = {}
+    # The number of scores is not known in advance: the bar counts them.
+    bar = progress(None, "axis scales (held-out scores)", enabled=show_progress)
 
     def scored(c: float, factors: np.ndarray) -> float:
         key = (round(c, 12), *np.round(factors, 12))
@@ -117,12 +120,21 @@ def search_axis_scales(
             seen[key] = value
             finite = value if np.isfinite(value) else None
             table.append({"c": c, "axis_scales": factors.tolist(), "score": finite})
+            bar.update(1)
         return seen[key]
 
+    try:
+        return _search(scored, shape, task_dim, step, min_step, max_rounds, table)
+    finally:
+        bar.close()
+
+
+def _search(scored, shape, task_dim, step, min_step, max_rounds, table) -> AxisScaleSearch:
+    """The rounds of :func:`search_axis_scales` on its memoised score ``scored``."""
     c, factors = float(shape), np.ones(task_dim)
     best = scored(c, factors)
     moves = [*range(task_dim), "c"]
-    for _ in progress(range(max_rounds), "axis scales", enabled=show_progress):
+    for _ in range(max_rounds):
         moved = False
         for move in moves:
             for f in (1.0 / step, step):

@@ -12,8 +12,10 @@ from tqdm import tqdm
 T = TypeVar("T")
 
 
-def progress(iterable: Iterable[T], desc: str, total: int | None = None, enabled: bool = True):
-    """Wrap ``iterable`` in a progress bar on stderr.
+def progress(
+    iterable: Iterable[T] | None, desc: str, total: int | None = None, enabled: bool = True
+):
+    """Wrap ``iterable`` in a progress bar on stderr (None: a bar counted by ``update``).
 
     Disabled when ``enabled`` is false or ``DRAKE_MANIFOLD_NO_PROGRESS`` is set (tests, CI logs).
     """

@@ -40,7 +40,7 @@ from drake_manifold.baselines.models import (
 from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
 from drake_manifold.evaluation.protocol import path_optimality
 from drake_manifold.humanoid.experiment.protocol import PHASES
-from drake_manifold.humanoid.planning.phase_chart import phase_chart
+from drake_manifold.humanoid.planning.phase_chart import phase_chart, shipped_chart_parameters
 from drake_manifold.humanoid.planning.step_planner import StepPlanner
 from drake_manifold.humanoid.robot.model import mirror_pose
 from drake_manifold.humanoid.shipped import load_default_demos, load_default_sensitivities
@@ -78,11 +78,21 @@ def phase_baselines(kind: str, demos: DemoSet, planner: StepPlanner, seed: int =
 
 
 def phase_candidates(
-    kind: str, demos: DemoSet, sensitivities: PhaseSensitivities, seed: int = 0
+    kind: str,
+    demos: DemoSet,
+    sensitivities: PhaseSensitivities,
+    seed: int = 0,
+    chart_parameters: dict | None = None,
 ) -> list:
-    """The candidate planners of one phase: its sensitivity chart. A goal the chart's
-    correction cannot meet is kept (the goal error column shows it), not raised."""
-    return [phase_chart(kind, demos, sensitivities, random_state=seed, on_failure="keep")]
+    """The candidate planners of one phase: its sensitivity chart, fitted at
+    ``chart_parameters`` (``shape`` and ``axis_scales``; default the shipped chart's,
+    :func:`~drake_manifold.humanoid.planning.phase_chart.shipped_chart_parameters`: one
+    fit, where the selection takes 10-20 minutes a phase). A goal the chart's correction
+    cannot meet is kept (the goal error column shows it), not raised."""
+    parameters = chart_parameters or shipped_chart_parameters(kind)
+    return [
+        phase_chart(kind, demos, sensitivities, random_state=seed, on_failure="keep", **parameters)
+    ]
 
 
 def step_goals(

@@ -65,6 +65,7 @@ from drake_manifold.learning.chart import (
     chart_to_arrays,
 )
 from drake_manifold.skills.demos import DemoSet
+from drake_manifold.utils.progress import progress
 from drake_manifold.utils.threads import one_blas_thread, split_product
 
 __all__ = [
@@ -192,12 +193,13 @@ class PhaseChart(SensitivityChart):
         in the order scored."""
         score = _trajectory_scorer(self, demos, G)
         factors = axis_factors(self.axis_scales, demos.task_dim)
+        grid = progress(self.epsilon_grid, f"{self.kind} chart: shape grid")
         with one_blas_thread():
-            table = [_row(c, factors, score(c, factors)) for c in self.epsilon_grid]
+            table = [_row(c, factors, score(c, factors)) for c in grid]
             start = min(table, key=_score)
             if self.axis_scales is not None or start["held_out_trajectory_rmse"] is None:
                 return table
-            search = search_axis_scales(score, start["c"], demos.task_dim)
+            search = search_axis_scales(score, start["c"], demos.task_dim, show_progress=True)
         return table + [_row(r["c"], r["axis_scales"], r["score"]) for r in search.table[1:]]
 
     def _fit_chart(self, demos: DemoSet, G: np.ndarray) -> PhaseChart:

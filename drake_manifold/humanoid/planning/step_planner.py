@@ -377,8 +377,10 @@ class StepPlanner:
         """The shipped planner (:meth:`default`) in chart mode: each phase's via points
         from a :class:`~drake_manifold.humanoid.planning.phase_chart.PhaseChart` fitted on
         ``demos`` and their ``sensitivities`` (default: the shipped ones, which the
-        shipped models were learnt from). Fitting takes a few seconds per phase.
-        ``kwargs`` go to the constructor."""
+        shipped models were learnt from), with the chart's own selection of its shape and
+        axis scales (10-20 minutes a phase at 1440 demos, with a progress bar; the shipped
+        charts' choice is recorded in ``phase_chart.shipped_chart_parameters``). ``kwargs``
+        go to the constructor."""
         demos = demos or load_default_demos()
         sensitivities = sensitivities or load_default_sensitivities(demos)
         charts = {k: phase_chart(k, demos[k], sensitivities[k]) for k in ("swing", "weight_shift")}
