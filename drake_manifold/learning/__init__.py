@@ -1,9 +1,10 @@
 """Stage 2, learning the manifold: the task-space neighbourhood graph (``graph``), the LSML
 tangent model (``lsml``), the optimiser's sensitivities at the demos (``sensitivities``),
-the sensitivity chart (``chart``) and the pose-model base they share with the baselines
-(``base``).
+the sensitivity chart (``chart``) with its length scale per task axis (``axis_scales``) and
+the pose-model base they share with the baselines (``base``).
 """
 
+from drake_manifold.learning.axis_scales import AxisScaleSearch, search_axis_scales
 from drake_manifold.learning.base import (
     PoseModel,
     check_fitted,
@@ -21,6 +22,7 @@ from drake_manifold.learning.selection import GridEdgeWarning, grid_edges, selec
 from drake_manifold.learning.sensitivities import demo_sensitivities
 
 __all__ = [
+    "AxisScaleSearch",
     "ChartPoses",
     "DisconnectedDataWarning",
     "GridEdgeWarning",
@@ -35,6 +37,7 @@ __all__ = [
     "fade_endpoints",
     "held_out_rmse",
     "learnt_tangent_map",
+    "search_axis_scales",
     "grid_edges",
     "select_model",
 ]
