@@ -3,7 +3,7 @@ coordinate search that picks them by a held-out score.
 
 A chart standardises each task axis by the demos' spread, so one kernel width serves axes
 of any unit. That treats an axis along which the optimum bends little (the KHR-1HV swing's
-1 cm of sideways foothold) like one along which it bends much (its 10 cm forward): a factor
+1 cm of sideways foothold) like one along which it bends much (its 11 cm forward): a factor
 per axis on the length scale corrects it. :func:`search_axis_scales` chooses the factors and
 the shape parameter together by a held-out score (docs/DESIGN.md §13.3).
 """

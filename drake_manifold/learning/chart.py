@@ -35,6 +35,7 @@ __all__ = [
     "chart_from_arrays",
     "chart_to_arrays",
     "held_out_rmse",
+    "median_spacing",
 ]
 
 
@@ -414,7 +415,7 @@ class SensitivityChart(PoseModel):
         self.x_scale_ = standard_scales(demos.x) * self.axis_scales_
         X = (demos.x - self.x_mean_) / self.x_scale_
         Gs = G * self.x_scale_  # dq / d(scaled x)
-        spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
+        spacing = median_spacing(X)
         self.spacing_ = spacing
         if self.shape is not None:
             # A shape parameter chosen before (e.g. shipped with the models): no selection.
@@ -627,6 +628,12 @@ class SensitivityChart(PoseModel):
             "kernel": "gaussian (Hermite)",
             "goal_tolerance": self.goal_tolerance,
         }
+
+
+def median_spacing(X: np.ndarray) -> float:
+    """The median distance from each of the points ``X`` ``(n, d)`` (chart coordinates) to
+    its nearest other point: the unit of the shape parameter, ``epsilon = c / spacing``."""
+    return float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
 
 
 def _selection_folds(X: np.ndarray, fraction: float, seed) -> dict[str, list]:

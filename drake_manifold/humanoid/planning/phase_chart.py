@@ -51,7 +51,6 @@ from __future__ import annotations
 import inspect
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError, as_array
 from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap, numba_kernel
@@ -63,6 +62,7 @@ from drake_manifold.learning.chart import (
     SensitivityChart,
     chart_from_arrays,
     chart_to_arrays,
+    median_spacing,
 )
 from drake_manifold.skills.demos import DemoSet
 from drake_manifold.utils.progress import progress
@@ -696,8 +696,7 @@ def _trajectory_scorer(chart: PhaseChart, demos: DemoSet, G: np.ndarray):
     def score(c: float, factors: np.ndarray) -> float:
         fold.x_scale_ = standard * factors
         X = (demos.x - fold.x_mean_) / fold.x_scale_
-        spacing = float(np.median(cKDTree(X).query(X, k=2)[0][:, 1]))
-        eps2 = (c / spacing) ** 2
+        eps2 = (c / median_spacing(X)) ** 2
         return fold.corrected_held_out_rmse(X, demos, G * fold.x_scale_, pairs, eps2)
 
     return score
