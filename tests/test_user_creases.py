@@ -236,3 +236,21 @@ def test_arm_creases_runs_the_protocol_on_a_user_skill(tmp_path, capsys):
     report = json.loads((out / "part_folded_four_link_creased.json").read_text())
     assert report["violation_max"] <= 1e-6
     assert (out / "part_folded_four_link_creased_manifold.npz").is_file()
+
+
+def test_only_the_refined_faces_lsml_geodesic_stops_early(creased):
+    """On the fold face the default planner moves every via point to the face's optimum
+    afterwards, so its LSML geodesic stops at the looser step; the free face, and every face
+    of the planner without that step, keep the geodesic planner's own tolerance."""
+    from drake_manifold.planning.creases.manifold import (
+        CREASED_LSML_PLANNER,
+        REFINED_FACE_GEODESIC_TOL,
+    )
+    from drake_manifold.planning.geodesic import GeodesicPlanner
+
+    _, _, manifold = creased
+    default_tol = GeodesicPlanner(manifold.chart_field(()), n_via=12).tol
+    assert manifold.planner(("fold",), 12).tol == REFINED_FACE_GEODESIC_TOL > default_tol
+    assert manifold.planner((), 12).tol == default_tol
+    lsml = manifold.with_planner(CREASED_LSML_PLANNER)
+    assert lsml.planner(("fold",), 12).tol == default_tol

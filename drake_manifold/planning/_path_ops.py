@@ -285,3 +285,11 @@ def share_via_points(lengths: Sequence[float], n_via: int) -> list[int]:
     while counts.sum() > segments:
         counts[np.argmax(np.where(counts > 1, counts - share, -np.inf))] -= 1
     return (counts + 1).tolist()
+
+
+@lru_cache(maxsize=8)
+def unit_samples(n: int) -> np.ndarray:
+    """``linspace(0, 1, n)``, read-only (the same on every call)."""
+    s = np.linspace(0.0, 1.0, n)
+    s.setflags(write=False)
+    return s

@@ -43,7 +43,9 @@ __all__ = [
     "project_to_face",
 ]
 
-#: Step of the central differences of the crease conditions (joint units, and ``s``).
+#: Step of the forward differences of the crease conditions (joint units, and ``s``): their
+#: O(step) error only slows the Gauss-Newton steps near the root (the residual is exact),
+#: and they cost ``D + 2`` rows a step where central ones cost ``2 D + 3``.
 _FD_STEP = 1e-6
 #: Tolerance of the face-projection Newton iteration (task and margin units).
 _NEWTON_TOL = 1e-12
@@ -153,7 +155,7 @@ def crease_point(
     It solves the KKT conditions of the smaller set (stationarity with ``common`` only,
     i.e. the switching multiplier is 0) together with ``g_switching(q) = 0``, the task
     ``f(q) = x_a + s (x_b - x_a)``: ``D + 1`` unknowns ``(q, s)``, solved by Gauss-Newton
-    from ``(q0, s0)``, e.g. a demo next to the switch. Its Jacobian comes from central
+    from ``(q0, s0)``, e.g. a demo next to the switch. Its Jacobian comes from forward
     differences, evaluated with the residual in one batched call per iteration. A step
     below ``_CREASE_LAST_STEP`` is taken as the last one without a further call; the
     residual reported is then its first-order update (error O(step²)).
@@ -163,8 +165,8 @@ def crease_point(
     residual = _CreaseResidual(skill, x_a, dx, common, switching)
     z = np.append(np.asarray(q0, dtype=float), float(s0))
     n = z.size
-    # The point itself and its central-difference probes, as offsets of one batch.
-    offsets = np.concatenate([np.zeros((1, n)), _FD_STEP * np.eye(n), -_FD_STEP * np.eye(n)])
+    # The point itself and its forward-difference probes, as offsets of one batch.
+    offsets = np.concatenate([np.zeros((1, n)), _FD_STEP * np.eye(n)])
     norm, best_z, step, alpha, it = np.inf, z, np.zeros(n), 1.0, 0
     # One batched residual call per iteration: the point itself and its difference probes.
     while it < max_iter:
@@ -180,7 +182,7 @@ def crease_point(
         best_z, norm, alpha = z, r_norm, 1.0
         if norm <= _CREASE_TOL:
             break
-        jac = ((values[1 : n + 1] - values[n + 1 :]) / (2 * _FD_STEP)).T
+        jac = ((values[1:] - values[0]) / _FD_STEP).T
         step = _least_squares_step(jac, values[0])
         z = best_z + step
         if it < max_iter and float(np.abs(step).max()) <= _CREASE_LAST_STEP:

@@ -27,7 +27,6 @@ import copy
 import os
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +35,7 @@ from scipy.spatial import cKDTree
 from drake_manifold.errors import DataFileError, InputError, as_array
 from drake_manifold.io.files import save_npz
 from drake_manifold.learning.chart import SensitivityChart
-from drake_manifold.planning._path_ops import resample, share_via_points
+from drake_manifold.planning._path_ops import resample, share_via_points, unit_samples
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, chart_reach
 from drake_manifold.planning.creases.face_charts import (
     CREASED_LSML_PLANNER,
@@ -84,6 +83,7 @@ __all__ = [
     "CreasedGoalResult",
     "CreasedManifold",
     "CreasedPath",
+    "REFINED_FACE_GEODESIC_TOL",
 ]
 
 _PLANNER_DESCRIPTIONS = {
@@ -95,6 +95,9 @@ _PLANNER_DESCRIPTIONS = {
 }
 #: Up to this many support demos, nearest-demo look-ups compare against every demo at once.
 _BRUTE_FORCE_DEMOS = 256
+#: The LSML geodesic's Newton-step tolerance on a face whose via points are then moved to
+#: its optimum: the LSML chart is 1e-4-2e-3 rad off there (docs/DESIGN.md §10.14).
+REFINED_FACE_GEODESIC_TOL = 1e-6
 
 
 @dataclass
@@ -177,7 +180,7 @@ class CreasedManifold:
         self.planner_name = _checked_planner(planner)
         self._tree = cKDTree(self.support_x)
         self._support_columns = np.ascontiguousarray(self.support_x.T)  # (d, N)
-        self._planners: dict[tuple[ActiveSet, int], GeodesicPlanner] = {}
+        self._planners: dict[tuple[ActiveSet, int, bool], GeodesicPlanner] = {}
         self._chart_planners: dict[tuple[ActiveSet, int], ChartGeodesicPlanner] = {}
         self._fields: dict[ActiveSet, object] = {}
         #: Pinned planners of multi-piece paths, by charts and via points per piece.
@@ -314,10 +317,17 @@ class CreasedManifold:
         return self._fields[chart]
 
     def planner(self, chart: ActiveSet, n_via: int) -> GeodesicPlanner:
-        """The LSML geodesic planner of ``chart``'s tangent field with ``n_via`` via points."""
-        key = (chart, n_via)
+        """The LSML geodesic planner of ``chart``'s tangent field with ``n_via`` via points,
+        stopping at :data:`REFINED_FACE_GEODESIC_TOL` on a face whose via points
+        :meth:`_refined` then moves to their optimum (binding inequalities that leave the
+        pose freedom at a task value)."""
+        refined = self.planner_name == CREASED_PLANNER and self._refines
+        refined = refined and 0 < len(chart) < self.joint_dim - self.task_dim
+        key = (chart, n_via, refined)
         if key not in self._planners:
-            self._planners[key] = GeodesicPlanner(self.chart_field(chart), n_via=n_via)
+            options = {"tol": REFINED_FACE_GEODESIC_TOL} if refined else {}
+            field = self.chart_field(chart)
+            self._planners[key] = GeodesicPlanner(field, n_via=n_via, **options)
         return self._planners[key]
 
     def chart_planner(self, chart: ActiveSet, n_via: int) -> ChartGeodesicPlanner:
@@ -334,7 +344,7 @@ class CreasedManifold:
     def _chart_sequence(self, x_a, x_b, first: ActiveSet, last: ActiveSet):
         """Charts met along the segment ``x_a -> x_b`` and the brackets ``(s_lo, s_hi)`` of
         each switch, from the nearest demos; the end charts are the given ones."""
-        s = _unit_samples(self.line_samples)
+        s = unit_samples(self.line_samples)
         idx = self._nearest(x_a[None] + s[:, None] * (x_b - x_a)[None])
         # Consecutive samples compared as label indices (the end charts, which may be no
         # demo's set, get their own), one comparison for the whole line.
@@ -784,11 +794,3 @@ def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str
     return (
         f"reach stopped {goal.task_error:.3g} from the goal in chart {list(chart)}: {kind}; {where}"
     )
-
-
-@lru_cache(maxsize=8)
-def _unit_samples(n: int) -> np.ndarray:
-    """``linspace(0, 1, n)``, read-only (the same on every query line)."""
-    s = np.linspace(0.0, 1.0, n)
-    s.setflags(write=False)
-    return s
