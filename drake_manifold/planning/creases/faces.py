@@ -406,7 +406,7 @@ class FaceTangentField:
         N, D = Q.shape
         G = margin_jacobian_batch(self.skill, Q, self.active)
         P, Gp = self._projector(Q, G)
-        raw = self._raw(Q)
+        raw, dH_learnt = self._raw_and_jacobian(Q, n_jac)
         H = P @ raw
         # dP = -P dGᵀ G⁺ᵀ - G⁺ dG P, with dG/dq_b the margins' second derivatives.
         J = slice(0, n_jac)
@@ -417,15 +417,20 @@ class FaceTangentField:
         dH = np.ascontiguousarray((dP @ raw_j[:, None]).transpose(0, 2, 3, 1))
         if not self.exact:
             d = raw.shape[2]
-            dH_learnt = self._learnt_jacobian(Q[J], n_jac)
             dH += (P[J] @ dH_learnt.reshape(n_jac, D, d * D)).reshape(n_jac, D, d, D)
         return H, dH
 
-    def _learnt_jacobian(self, Q: np.ndarray, n_jac: int) -> np.ndarray:
+    def _raw_and_jacobian(self, Q: np.ndarray, n_jac: int):
+        """The raw basis (``(1, D, d)`` when exact, else the learnt ``(N, D, d)``) and the
+        learnt basis's Jacobian at the first ``n_jac`` poses (``(n_jac, D, d, D)``; None
+        when exact): one fused call of the learnt field when it has one."""
+        if self.exact:
+            return self.basis[None], None
         fused = getattr(self.field, "tangent_basis_and_jacobian", None)
         if callable(fused):
-            return fused(Q, n_jac)[1]  # (n_jac, D, d, D)
-        return self.field.tangent_basis_jacobian(Q)
+            raw, jac = fused(Q, n_jac)
+            return np.asarray(raw, dtype=float), np.asarray(jac, dtype=float)
+        return self.field.tangent_basis(Q), self.field.tangent_basis_jacobian(Q[:n_jac])
 
     def _one_constraint_basis_and_jacobian(
         self, Q: np.ndarray, n_jac: int
@@ -443,7 +448,7 @@ class FaceTangentField:
         g = margin_jacobian_batch(self.skill, Q, self.active)[:, 0]  # (N, D)
         inv_norm2 = 1.0 / np.einsum("na,na->n", g, g)
         u = g * inv_norm2[:, None]
-        raw = self._raw(Q)  # (1, D, d) when exact, else (N, D, d)
+        raw, dH_learnt = self._raw_and_jacobian(Q, n_jac)  # raw (1, D, d) when exact
         gR = g @ raw[0] if self.exact else np.einsum("na,nak->nk", g, raw)  # (N, d)
         H = raw - u[:, :, None] * gR[:, None, :]
         J = slice(0, n_jac)
@@ -457,13 +462,11 @@ class FaceTangentField:
             dH += W[:, :, None, :] * Rtu[:, None, :, None]
             np.negative(dH, out=dH)
         elif not self.exact:  # a linear margin (a DrakeIKSkill's linear row): P is constant
-            dH_learnt = self._learnt_jacobian(Q[J], n_jac)  # (n_jac, D, d, D)
             projected = np.einsum("na,nakb->nkb", g[J], dH_learnt)[:, None]
             return H, dH_learnt - uJ[:, :, None, None] * projected
         else:
             return H, np.zeros((n_jac, D, raw.shape[2], D))
         if not self.exact:
-            dH_learnt = self._learnt_jacobian(Q[J], n_jac)  # (n_jac, D, d, D)
             dH += (
                 dH_learnt
                 - uJ[:, :, None, None] * np.einsum("na,nakb->nkb", g[J], dH_learnt)[:, None]
