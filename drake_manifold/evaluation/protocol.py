@@ -413,17 +413,17 @@ class ManifoldQueryPlanner:
     included, so that the time measured around it is the one a user sees; the result's
     ``solve_time_s`` is the inner planner's), ``reach_task_goal`` the user's
     ``manifold.reach``. Results read as :class:`GeodesicResult`; the chart geodesic's have
-    ``manifold_residual`` NaN (it plans on the chart, not on the tangent field)."""
+    ``manifold_residual`` NaN (it plans on the chart, not on the tangent field). Warnings
+    pass through: :func:`evaluate_manifold` silences the extrapolation queries'
+    :class:`~drake_manifold.planning.manifold.OutsideSupportWarning` around each query, not
+    inside the timed calls."""
 
     def __init__(self, manifold, name: str, n_via: int):
         self.manifold, self.name, self.n_via = manifold, name, int(n_via)
         manifold.planner_for(name, self.n_via)  # built and warmed before any timing
 
     def plan(self, q_start: np.ndarray, q_end: np.ndarray) -> GeodesicResult:
-        with warnings.catch_warnings():
-            # Extrapolation queries leave the region on purpose; the report measures them.
-            warnings.simplefilter("ignore", OutsideSupportWarning)
-            result = self.manifold.plan(q_start, q_end, planner=self.name, n_via=self.n_via)
+        result = self.manifold.plan(q_start, q_end, planner=self.name, n_via=self.n_via)
         if isinstance(result, GeodesicResult):
             return result
         return GeodesicResult(
@@ -438,9 +438,7 @@ class ManifoldQueryPlanner:
 
     def reach_task_goal(self, q_start, x_goal, task_map, task_jacobian, n_substeps: int = 5):
         extra = {"n_substeps": n_substeps} if self.name == LSML_PLANNER else {}
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", OutsideSupportWarning)
-            return self.manifold.reach(q_start, x_goal, planner=self.name, **extra)
+        return self.manifold.reach(q_start, x_goal, planner=self.name, **extra)
 
 
 def query_planners(manifold, n_via: int) -> dict[str, ManifoldQueryPlanner]:
@@ -614,9 +612,13 @@ def evaluate_manifold(
     for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
         try:
-            result = plan_query_beside(
-                skill, planners, x_start, x_end, settings.reach_substeps, settings.cold_starts
-            )
+            with warnings.catch_warnings():
+                # Extrapolation queries leave the region on purpose; the report measures
+                # them. Set here, around the query, so that no timed call pays for it.
+                warnings.simplefilter("ignore", OutsideSupportWarning)
+                result = plan_query_beside(
+                    skill, planners, x_start, x_end, settings.reach_substeps, settings.cold_starts
+                )
         except (OptimiserFailure, UnreachableGoalError) as exc:
             # A ground truth the optimiser cannot give leaves this query unscored (its paths
             # NaN), counted and explained in the report, instead of ending the evaluation.
