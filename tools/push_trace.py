@@ -27,12 +27,12 @@ from drake_manifold.humanoid import StepPlanner, WalkScenario, run_walk  # noqa:
 from drake_manifold.humanoid.experiment import DIRECTIONS, push_time, walk_timing  # noqa: E402
 from drake_manifold.humanoid.robot import SOLE_SUPPORT_HALF_EXTENTS  # noqa: E402
 from drake_manifold.humanoid.sim import ScenarioPush  # noqa: E402
+from drake_manifold.humanoid.systems import DEFAULT_PUSH_DURATION_S as PUSH_DURATION_S  # noqa: E402
 from drake_manifold.io import write_json  # noqa: E402
 from drake_manifold.utils import check_output_file  # noqa: E402
 from drake_manifold.visualization import save_figure  # noqa: E402
 
 DEFAULT_OUT = Path("out/fig_push_spring_back.png")
-PUSH_DURATION_S = 0.1
 #: The CoM's extremes are taken over this long from the push's start (s): the pushed step.
 WINDOW_S = 1.0
 CM = 100.0
