@@ -321,8 +321,7 @@ class CreasedManifold:
         stopping at :data:`REFINED_FACE_GEODESIC_TOL` on a face whose via points
         :meth:`_refined` then moves to their optimum (binding inequalities that leave the
         pose freedom at a task value)."""
-        refined = self.planner_name == CREASED_PLANNER and self._refines
-        refined = refined and 0 < len(chart) < self.joint_dim - self.task_dim
+        refined = self._refining and 0 < len(chart) < self.joint_dim - self.task_dim
         key = (chart, n_via, refined)
         if key not in self._planners:
             options = {"tol": REFINED_FACE_GEODESIC_TOL} if refined else {}
@@ -524,12 +523,17 @@ class CreasedManifold:
             time.perf_counter() - t0, reason or "", charts, crossings,
         )  # fmt: skip
 
+    @property
+    def _refining(self) -> bool:
+        """Whether this planner moves face points to their optimum (:meth:`_refined`)."""
+        return self.planner_name == CREASED_PLANNER and self._refines
+
     def _refined(self, path: np.ndarray) -> np.ndarray:
         """``path`` with its interior via points on a face where inequalities bind moved to
         the face's optimum (:func:`~drake_manifold.planning.creases.optimality.
         refine_on_faces`): the default planner's last step, for a skill with a cost
         gradient. A chart interpolates the optimum worst there (docs/DESIGN.md §10.14)."""
-        if self.planner_name != CREASED_PLANNER or not self._refines:
+        if not self._refining:
             return path
         names, tol = self.inequality_names, self.active_tol
         return refine_on_faces(self.skill, path, names, tol, self.support_x.shape[1])
