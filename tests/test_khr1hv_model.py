@@ -327,3 +327,21 @@ def test_viewer_writes_a_static_page_and_runs_the_sliders(tmp_path):
     assert "<html" in text.lower() and len(text) > len(Meshcat().StaticHtml()) + 20_000
     # The slider loop runs (and returns) for a bounded wall time.
     assert view_model("khr1hv", duration_s=0.2, meshcat=meshcat) is None
+
+
+def test_a_second_view_on_the_same_meshcat_finds_the_first_views_sliders_gone(tmp_path):
+    # With the collector off the first view's diagram is not freed when it returns (a
+    # reference cycle, or a collection that has not run yet): its sliders must still go.
+    import gc
+
+    from pydrake.geometry import Meshcat
+
+    from drake_manifold.visualization.meshcat import view_model
+
+    meshcat = Meshcat()
+    gc.disable()
+    try:
+        view_model("three_link_arm", html=tmp_path / "arm.html", meshcat=meshcat)
+        assert view_model("three_link_arm", duration_s=0.05, meshcat=meshcat) is None
+    finally:
+        gc.enable()

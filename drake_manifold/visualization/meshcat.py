@@ -231,12 +231,17 @@ def _view_generic(
     if q_initial is not None:
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q_initial)
     aim_camera_at_box(meshcat, *model_box(plant, scene_graph, context, models), view=view, fill=0.7)
-    if html is not None:
-        diagram.ForcedPublish(context)
-        return write_html(meshcat, html)
-    print(f"Meshcat: {meshcat.web_url()}  (press Stop or Escape to quit)")
-    sliders.Run(diagram, None if np.isinf(duration_s) else duration_s)
-    return None
+    # The sliders leave the (caller's) Meshcat on return, not whenever the diagram happens
+    # to be collected: a second view on the same Meshcat would find their names taken.
+    try:
+        if html is not None:
+            diagram.ForcedPublish(context)
+            return write_html(meshcat, html)
+        print(f"Meshcat: {meshcat.web_url()}  (press Stop or Escape to quit)")
+        sliders.Run(diagram, None if np.isinf(duration_s) else duration_s)
+        return None
+    finally:
+        sliders.Delete()
 
 
 #: Colours of the left and right soles' footprints (the walk's target footholds).
