@@ -9,6 +9,20 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("DRAKE_MANIFOLD_NO_PROGRESS", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The default run's marker expression (pyproject.toml's addopts).
+DEFAULT_MARKERS = "not slow and not benchmark"
+
+
+def pytest_xdist_auto_num_workers(config) -> int:
+    """Worker processes of ``-n auto`` (the default options): two for the default run on a
+    machine with two or more usable cores, none (one process) for a run that selects other
+    markers: the slow and benchmark tests time what they measure, and a second worker would
+    take the core their planners and campaigns use."""
+    if config.getoption("markexpr") != DEFAULT_MARKERS:
+        return 0
+    affinity = getattr(os, "sched_getaffinity", None)  # not on macOS and Windows
+    cores = len(affinity(0)) if affinity is not None else os.cpu_count() or 1
+    return 2 if cores > 1 else 0
 
 
 def work_tree_status() -> str | None:
