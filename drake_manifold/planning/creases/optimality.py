@@ -72,12 +72,21 @@ def stationarity(gradients: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return gradients - (rows_t @ nu)[..., 0]
 
 
-def _conditions(skill, Q: np.ndarray, X: np.ndarray, names: list[str]) -> np.ndarray:
-    """``(N, d + |A| + D)``: ``f(Q) - X``, the margins of ``names`` and the stationarity on
-    their face."""
+def _constraint_rows(skill, Q: np.ndarray, names: list[str]) -> np.ndarray:
+    """``(N, d + |A|, D)``: the task Jacobian and the gradients of the margins ``names``."""
     rows = task_jacobian_batch(skill, Q)
     if names:
         rows = np.concatenate([rows, margin_jacobian_batch(skill, Q, names)], axis=1)
+    return rows
+
+
+def _conditions(
+    skill, Q: np.ndarray, X: np.ndarray, names: list[str], rows: np.ndarray | None = None
+) -> np.ndarray:
+    """``(N, d + |A| + D)``: ``f(Q) - X``, the margins of ``names`` and the stationarity on
+    their face (``rows``: :func:`_constraint_rows` at ``Q`` when the caller has them)."""
+    if rows is None:
+        rows = _constraint_rows(skill, Q, names)
     return np.concatenate(
         [
             np.asarray(skill.task_map(Q), dtype=float) - X,
@@ -88,32 +97,44 @@ def _conditions(skill, Q: np.ndarray, X: np.ndarray, names: list[str]) -> np.nda
     )
 
 
+def _conditions_jacobian_t(
+    skill, Q: np.ndarray, names: list[str], rows: np.ndarray, residual: np.ndarray
+) -> np.ndarray:
+    """The transpose ``(N, D, d + |A| + D)`` of the conditions' Jacobian at ``Q``: the task
+    and margin rows are ``rows`` themselves (their gradients, exact); only the stationarity
+    (``residual``'s last ``D`` columns at ``Q``) is differenced forwards, from its values
+    at the ``D`` probes of every pose in one batched evaluation."""
+    N, D = Q.shape
+    probes = (Q[:, None] + _FD_STEP * np.eye(D)).reshape(-1, D)
+    probed = stationarity(cost_gradients(skill, probes), _constraint_rows(skill, probes, names))
+    stat_t = (probed.reshape(N, D, D) - residual[:, None, -D:]) / _FD_STEP
+    return np.concatenate([rows.transpose(0, 2, 1), stat_t], axis=2)
+
+
 def optimal_on_face(
     skill, Q: np.ndarray, X: np.ndarray, active: Sequence[str], steps: int = REFINE_STEPS
 ) -> np.ndarray:
     """Poses ``Q`` ``(N, D)`` moved by up to ``steps`` Gauss-Newton steps onto the optimum of
     the face of ``active`` (inequalities held at zero margin) at task values ``X``
     ``(N, d)``: the roots of ``f(q) = x``, ``g_A(q) = 0`` and the stationarity
-    ``∇J = Gᵀν``. The conditions' Jacobian comes from forward differences at the start,
-    every pose and its ``D`` probes in one batched evaluation, and serves every step (chord
-    steps: each after the first multiplies the error by about the start's distance from
-    the optimum, times the conditions' curvature). Returns the poses ``(N, D)``; a pose
-    keeps the last of its iterates whose conditions decreased (its start if none did)."""
+    ``∇J = Gᵀν``. The conditions' Jacobian is taken once, at the start
+    (:func:`_conditions_jacobian_t`: the constraints' exact gradients, the stationarity by
+    forward differences), and serves every step (chord steps: each after the first
+    multiplies the error by about the start's distance from the optimum, times the
+    conditions' curvature). Returns the poses ``(N, D)``; a pose keeps the last of its
+    iterates whose conditions decreased (its start if none did)."""
     Q = np.array(Q, dtype=float, copy=True)
     X = np.asarray(X, dtype=float)
     names = list(active)
-    N, D = Q.shape
-    probes = np.concatenate([np.zeros((1, D)), _FD_STEP * np.eye(D)])
-    R = _conditions(skill, (Q[:, None] + probes).reshape(-1, D), np.repeat(X, D + 1, 0), names)
-    R = R.reshape(N, D + 1, -1)
-    jac_t = (R[:, 1:] - R[:, :1]) / _FD_STEP  # (N, D, m): the Jacobian's transpose
+    rows = _constraint_rows(skill, Q, names)
+    residual = _conditions(skill, Q, X, names, rows)
+    jac_t = _conditions_jacobian_t(skill, Q, names, rows, residual)
     try:
         solve = np.linalg.solve(jac_t @ jac_t.transpose(0, 2, 1), jac_t)  # (N, D, m)
     except np.linalg.LinAlgError:  # a singular pose: no step
         return Q
-    best, best_norm = Q.copy(), np.linalg.norm(R[:, 0], axis=1)
+    best, best_norm = Q.copy(), np.linalg.norm(residual, axis=1)
     moving = np.isfinite(best_norm)  # poses whose last step decreased the conditions
-    residual = R[:, 0]
     for _ in range(steps):
         step = (solve @ residual[:, :, None])[..., 0]
         Q[moving] -= step[moving]
