@@ -96,6 +96,28 @@ def test_newton_steps_reach_the_face_optimum():
     assert np.abs(refined[:, 2] - refined[:, 0]).max() < 1e-10
 
 
+class CountingPlane(BentPlane):
+    """:class:`BentPlane` counting the poses its task map and margins are evaluated at."""
+
+    def __init__(self):
+        self.valued = 0
+
+    def task_map(self, Q):
+        self.valued += len(np.atleast_2d(Q))
+        return super().task_map(Q)
+
+
+def test_the_conditions_jacobian_evaluates_no_task_map_at_its_probes():
+    # Its task and margin rows are their gradients; only the stationarity is differenced,
+    # so a skill that maps poses one by one pays for the map at the poses alone.
+    skill = CountingPlane()
+    xs = np.array([0.1, 0.4, 0.7])
+    start = np.stack([_on_face(x, 3e-3) for x in xs])
+    refined = optimal_on_face(skill, start, xs[:, None], ["tilt"], steps=1)
+    assert skill.valued == 2 * len(xs)  # the start's conditions and the one step's
+    assert np.abs(refined - np.stack([_optimum_on_tilt(x) for x in xs])).max() < 1e-4
+
+
 def test_no_step_makes_a_pose_worse():
     skill = BentPlane()
     q = _optimum_on_tilt(0.4)[None]

@@ -80,35 +80,44 @@ def _constraint_rows(skill, Q: np.ndarray, names: list[str]) -> np.ndarray:
     return rows
 
 
-def _conditions(
-    skill, Q: np.ndarray, X: np.ndarray, names: list[str], rows: np.ndarray | None = None
-) -> np.ndarray:
+def _conditions(skill, Q: np.ndarray, X: np.ndarray, names: list[str]) -> np.ndarray:
     """``(N, d + |A| + D)``: ``f(Q) - X``, the margins of ``names`` and the stationarity on
-    their face (``rows``: :func:`_constraint_rows` at ``Q`` when the caller has them)."""
-    if rows is None:
-        rows = _constraint_rows(skill, Q, names)
+    their face."""
+    return _with_values(skill, Q, X, names, _stationarity_at(skill, Q, names)[1])
+
+
+def _stationarity_at(skill, Q: np.ndarray, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """``(rows, stationarity)`` at ``Q``: :func:`_constraint_rows` and :func:`stationarity`."""
+    rows = _constraint_rows(skill, Q, names)
+    return rows, stationarity(cost_gradients(skill, Q), rows)
+
+
+def _with_values(skill, Q, X, names, stationary) -> np.ndarray:
+    """The conditions at ``Q`` from their ``stationary`` part ``(N, D)``."""
     return np.concatenate(
         [
             np.asarray(skill.task_map(Q), dtype=float) - X,
             margin_batch(skill, Q, names) if names else np.empty((len(Q), 0)),
-            stationarity(cost_gradients(skill, Q), rows),
+            stationary,
         ],
         axis=1,
     )
 
 
-def _conditions_jacobian_t(
-    skill, Q: np.ndarray, names: list[str], rows: np.ndarray, residual: np.ndarray
-) -> np.ndarray:
-    """The transpose ``(N, D, d + |A| + D)`` of the conditions' Jacobian at ``Q``: the task
-    and margin rows are ``rows`` themselves (their gradients, exact); only the stationarity
-    (``residual``'s last ``D`` columns at ``Q``) is differenced forwards, from its values
-    at the ``D`` probes of every pose in one batched evaluation."""
+def _conditions_and_jacobian_t(
+    skill, Q: np.ndarray, X: np.ndarray, names: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The conditions at ``Q`` (:func:`_conditions`) and the transpose ``(N, D, d + |A| +
+    D)`` of their Jacobian: the task and margin rows are their exact gradients; only the
+    stationarity is differenced forwards, from every pose and its ``D`` probes in one
+    batched evaluation of the gradients (the task map and the margins at the poses only)."""
     N, D = Q.shape
-    probes = (Q[:, None] + _FD_STEP * np.eye(D)).reshape(-1, D)
-    probed = stationarity(cost_gradients(skill, probes), _constraint_rows(skill, probes, names))
-    stat_t = (probed.reshape(N, D, D) - residual[:, None, -D:]) / _FD_STEP
-    return np.concatenate([rows.transpose(0, 2, 1), stat_t], axis=2)
+    probes = np.concatenate([np.zeros((1, D)), _FD_STEP * np.eye(D)])
+    rows, stationary = _stationarity_at(skill, (Q[:, None] + probes).reshape(-1, D), names)
+    rows, stationary = rows[:: D + 1], stationary.reshape(N, D + 1, D)
+    residual = _with_values(skill, Q, X, names, stationary[:, 0])
+    stationary_t = (stationary[:, 1:] - stationary[:, :1]) / _FD_STEP
+    return residual, np.concatenate([rows.transpose(0, 2, 1), stationary_t], axis=2)
 
 
 def optimal_on_face(
@@ -118,7 +127,7 @@ def optimal_on_face(
     the face of ``active`` (inequalities held at zero margin) at task values ``X``
     ``(N, d)``: the roots of ``f(q) = x``, ``g_A(q) = 0`` and the stationarity
     ``∇J = Gᵀν``. The conditions' Jacobian is taken once, at the start
-    (:func:`_conditions_jacobian_t`: the constraints' exact gradients, the stationarity by
+    (:func:`_conditions_and_jacobian_t`: the constraints' exact gradients, the stationarity by
     forward differences), and serves every step (chord steps: each after the first
     multiplies the error by about the start's distance from the optimum, times the
     conditions' curvature). Returns the poses ``(N, D)``; a pose keeps the last of its
@@ -126,9 +135,7 @@ def optimal_on_face(
     Q = np.array(Q, dtype=float, copy=True)
     X = np.asarray(X, dtype=float)
     names = list(active)
-    rows = _constraint_rows(skill, Q, names)
-    residual = _conditions(skill, Q, X, names, rows)
-    jac_t = _conditions_jacobian_t(skill, Q, names, rows, residual)
+    residual, jac_t = _conditions_and_jacobian_t(skill, Q, X, names)
     try:
         solve = np.linalg.solve(jac_t @ jac_t.transpose(0, 2, 1), jac_t)  # (N, D, m)
     except np.linalg.LinAlgError:  # a singular pose: no step
