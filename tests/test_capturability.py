@@ -18,6 +18,7 @@ from drake_manifold.humanoid.experiment.capturability import (
     foothold_verdict,
     format_capturability,
     measure_push,
+    measured_at,
     push_capturability,
     to_stance_frame,
     touchdown_delay,
@@ -148,6 +149,32 @@ def test_the_capture_limit_is_the_largest_impulse_one_learnt_step_captures():
         capture_limit(quiet, pushed, 1.0, "swing", 0.1, learnt, resolution_ns=0.0)
 
 
+def test_a_push_ending_just_before_touch_down_is_caught_by_the_planned_foothold_only():
+    # No re-plan starts within MIN_REPLAN_REMAINING_S of the touch-down, so a wider learnt
+    # region captures no more; earlier in the swing it does.
+    learnt = (np.array([-0.03, -0.09, -0.2]), np.array([0.03, -0.08, 0.2]))
+    wider = (learnt[0] - [0.0, 0.02, 0.0], learnt[1])
+    quiet, pushed = _measurement([0.0, 0.0]), _measurement([0.0, -0.1])
+    late = [capture_limit(quiet, pushed, 1.0, "swing", 0.01, box) for box in (learnt, wider)]
+    assert late[0] == late[1] > 0
+    early = [capture_limit(quiet, pushed, 1.0, "swing", 0.1, box) for box in (learnt, wider)]
+    assert early[1] > early[0]
+
+
+def test_a_weight_shift_push_needs_the_foothold_after_a_whole_swing():
+    """Measured at the lift-off, the capture point just inside the swing foot's side of the
+    stance sole's edge runs on for a whole swing (0.45 s here): the push is captured while
+    the widest learnt foothold's outer contact edge holds it at touch-down."""
+    learnt = (np.array([-0.03, -0.09, -0.2]), np.array([0.03, -0.08, 0.2]))
+    quiet = _measurement([0.0, -H[1] - 0.002])
+    pushed = _measurement([0.0, -H[1] - 0.012])  # 1 cm further per N s
+    limit = capture_limit(quiet, pushed, 1.0, "weight_shift", 0.45, learnt, resolution_ns=0.001)
+    by_hand = (0.09 / np.exp(7.0 * 0.45) - 0.002) / 0.01
+    assert limit == pytest.approx(by_hand, abs=0.0011)
+    # The same capture point half a swing before touch-down is captured further out.
+    assert capture_limit(quiet, pushed, 1.0, "weight_shift", 0.2, learnt) > limit
+
+
 def test_the_capture_step_touches_down_when_the_reactive_planner_lands_it():
     timing = walk_timing()
     from drake_manifold.humanoid.systems.reactive_control import DEFAULT_CAPTURE_SWING_S
@@ -156,8 +183,13 @@ def test_the_capture_step_touches_down_when_the_reactive_planner_lands_it():
     assert touchdown_delay("early_swing", timing) == pytest.approx(
         min(0.85 * timing["swing"] - 0.1, DEFAULT_CAPTURE_SWING_S)
     )
-    assert touchdown_delay("weight_shift", timing) == pytest.approx(
-        0.5 * timing["weight_shift"] - 0.1
+    # In the weight shift a new foothold re-plans the rest of the step: a whole swing after
+    # the lift-off, where the push is measured.
+    assert touchdown_delay("weight_shift", timing) == pytest.approx(timing["swing"])
+    lift_off = timing["settle"] + timing["period"] + timing["weight_shift"]
+    assert measured_at("weight_shift", 1, timing) == pytest.approx(lift_off)
+    assert measured_at("mid_swing", 1, timing) == pytest.approx(
+        lift_off + 0.45 * timing["swing"] + 0.1
     )
     with pytest.raises(InputError, match="phase"):
         touchdown_delay("jump", timing)
@@ -285,7 +317,7 @@ def test_the_capture_limits_follow_the_measured_pushes_not_a_line(monkeypatch):
 
     measured = []
 
-    def stand_in(push, seed, planner, steps=2, push_step=0, **kwargs):
+    def stand_in(push, seed, planner, steps=2, push_step=0, at_s=None, **kwargs):
         j = push.impulse
         measured.append(j)
         if j > 1.2:

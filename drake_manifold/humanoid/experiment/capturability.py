@@ -19,14 +19,16 @@ push each planner survives. This module says why, and what a stepping planner co
 - :func:`touchdown_reach`: the box of touch-down footholds the swing skill's optimiser
   solves (its reach pre-check lifted), found outward from the nominal foothold.
 - :func:`measure_push`: one per-step walk with one push; the CoM state and the capture
-  point at the first logged sample after the push's end, in the stance-sole frame.
+  point in the stance-sole frame after the push's end (:func:`measured_at`: a push in the
+  weight shift at the lift-off, the walk's own double support carrying it until then).
 - :func:`push_capturability`: for each cell of a push table, pushes of ``factor`` times
   the per-step planner's survived impulse, measured and classified for each touch-down
-  delay after the push.
+  delay after the measurement.
 - :func:`push_capture_limits` (:func:`capture_limit`, :func:`touchdown_delay`): per cell
   (phase x direction), the largest push impulse that one capture step inside the learnt
   region (footholds ``(dx, dy, psi)``) captures, touching down when the reactive planner's
-  capture step would.
+  capture step would (in the weight shift after a whole swing; the planned foothold only
+  when the push ends too close to the touch-down for a re-plan).
 
 Frames and units: the stance-sole frame of the pushed step (x forward, y left), left
 stance (a right stance is mirrored), metres, seconds, newton seconds. See
@@ -72,6 +74,7 @@ __all__ = [
     "foothold_verdict",
     "format_capturability",
     "measure_push",
+    "measured_at",
     "push_capturability",
     "push_capture_limits",
     "to_stance_frame",
@@ -272,22 +275,25 @@ def measure_push(
     planner: StepPlanner,
     steps: int = 2,
     push_step: int = 0,
+    at_s: float | None = None,
     **walk_kwargs: Any,
 ) -> PushMeasurement:
     """Walk ``steps`` random steps (``seed``) with the per-step planner and one ``push`` in
     step ``push_step``; the :class:`PushMeasurement` at the first logged sample at or after
-    ``push.end_s``. Raises :class:`~drake_manifold.errors.DrakeManifoldError` when the log
-    ends within one period of the push's end (a walk that fell during the push)."""
+    ``at_s`` (s, default ``push.end_s``; not before it). Raises
+    :class:`~drake_manifold.errors.DrakeManifoldError` when the log ends within one period of
+    that time (a walk that fell before it)."""
     _, summary = push_bench.push_survives(
         push, False, seed, steps, planner, keep_trace=True, **walk_kwargs
     )
     t = np.asarray(summary["trace"]["time_s"])
     com = np.asarray(summary["trace"]["com_m"])
-    i = int(np.searchsorted(t, push.end_s - 1e-9))
+    at = push.end_s if at_s is None else max(float(at_s), push.end_s)
+    i = int(np.searchsorted(t, at - 1e-9))
     if i + 1 >= len(t):
         raise DrakeManifoldError(
-            f"the walk's log ends at {t[-1]:.3f} s, before the push's end at {push.end_s:.3f} s "
-            "plus one log period: nothing to measure after the push"
+            f"the walk's log ends at {t[-1]:.3f} s, before {at:.3f} s (the push ends at "
+            f"{push.end_s:.3f} s) plus one log period: nothing to measure after the push"
         )
     step = summary["steps"][push_step]
     pose, stance = step["stance_sole_pose_xyz_yaw"], step["stance"]
@@ -352,8 +358,9 @@ def push_capturability(
         factors: pushes of these multiples of each cell's per-step survived impulse (median
             over the table's seeds); 1 is the survived impulse, the push bars ask for 1.5
             and 2.
-        delays: touch-down delays after the push's end (s) at which a capturing foothold
-            is sought.
+        delays: touch-down delays (s) at which a capturing foothold is sought, after the
+            measurement (:func:`measured_at`: the push's end in the swing, the lift-off in
+            the weight shift).
         seed: the walk's seed for the measurements (the walk's default schedule, as the
             bench's: :func:`~drake_manifold.humanoid.experiment.push_bench.walk_timing`).
         planner: the step planner (default ``StepPlanner.default()``).
@@ -361,7 +368,7 @@ def push_capturability(
         json_path: also write the result here (strict JSON).
 
     Returns ``rows`` (per cell and factor: the impulse, the walk's fall and error, the CoM
-    state and capture point just after the push (``measured_at_s``), the step's planned
+    state and capture point when measured (``measured_at_s``), the step's planned
     foothold and the other sole's start, and per delay the diverged capture point,
     the capturing foothold and its verdict), ``counts`` (per factor and delay, how many
     cells fall in each verdict), ``learnt_range``, ``reach``, ``settings``, ``software``.
@@ -439,7 +446,8 @@ def _cell_row(
     t = push_bench.push_time(cell["phase"], settings["push_step"], timing)
     force = impulse / push_bench.PUSH_DURATION_S * unit
     push = Push(t, tuple(force), push_bench.PUSH_DURATION_S)
-    m = measure_push(push, seed, planner, settings["steps"], settings["push_step"])
+    at = measured_at(cell["phase"], settings["push_step"], timing)
+    m = measure_push(push, seed, planner, settings["steps"], settings["push_step"], at)
     part = {name: part for name, part, _ in push_bench.PHASES}[cell["phase"]]
     return {
         "phase": cell["phase"],
@@ -466,12 +474,17 @@ def _need(
     learnt: tuple[np.ndarray, np.ndarray],
     reach_box: tuple[np.ndarray, np.ndarray],
 ) -> dict[str, Any]:
-    """The foothold a push measured as ``m`` needs after ``delay`` s in the phase ``part``
-    (``"weight_shift"`` or ``"swing"``): the diverged capture point, the capturing foothold
-    (m, or None) and its verdict."""
-    support = support_box(part, m.other_sole, contact=True)
-    # In the weight shift the swing foot is still where it stood.
-    planned = m.other_sole if part == "weight_shift" else m.planned
+    """The foothold a push measured as ``m`` needs for a step that touches down ``delay`` s
+    later, the swing foot up until then (``m`` measured in the swing, or at the lift-off of
+    a push in the weight shift, ``part``): the capture point diverged from the stance
+    sole, the capturing foothold (m, or None) and its verdict. A touch-down less than
+    :data:`~drake_manifold.humanoid.systems.reactive_control.MIN_REPLAN_REMAINING_S` after a
+    swing's push leaves no time for a re-plan: the planned foothold is the only one."""
+    from drake_manifold.humanoid.systems.reactive_control import MIN_REPLAN_REMAINING_S
+
+    support, planned = support_box("swing", contact=True), m.planned
+    if part == "swing" and delay < MIN_REPLAN_REMAINING_S:
+        learnt = tuple(np.r_[planned, bound[2:]] for bound in learnt)
     cp_t = diverged_capture_point(m.capture_point, support, m.omega, delay)
     inside = bool(np.all(cp_t >= support[0]) and np.all(cp_t <= support[1]))
     # The learnt heading nearest parallel soles: the largest turned-sole support.
@@ -487,7 +500,6 @@ def _need(
             reach_box,
             m.omega,
             delay,
-            swing_down=part == "weight_shift",
             yaw=float(np.clip(0.0, yaw_lo, yaw_hi)),
         )
     )
@@ -524,22 +536,43 @@ CAPTURED = ("no step", "learnt range")
 
 
 def touchdown_delay(phase: str, timing: dict[str, float] | None = None) -> float:
-    """The time (s) from a push's end to the touch-down of a capture step, for a push in
-    ``phase`` (a :data:`~drake_manifold.humanoid.experiment.push_bench.PHASES` name) on the
-    walk's schedule ``timing`` (:func:`~drake_manifold.humanoid.experiment.push_bench.walk_timing`;
-    default the walk's own): in the swing the rest of the swing, at most the reactive
-    planner's capture swing
+    """The time (s) from a push's measurement (:func:`measured_at`) to the touch-down of a
+    capture step, for a push in ``phase`` (a
+    :data:`~drake_manifold.humanoid.experiment.push_bench.PHASES` name) on the walk's
+    schedule ``timing`` (:func:`~drake_manifold.humanoid.experiment.push_bench.walk_timing`;
+    default the walk's own), as the reactive planner lands it: in the swing the rest of the
+    swing after the push, at most its capture swing
     (:data:`~drake_manifold.humanoid.systems.reactive_control.DEFAULT_CAPTURE_SWING_S`); in
-    the weight shift the rest of the double support (the swing foot is still down)."""
+    the weight shift a whole swing after the lift-off (a new foothold there re-plans the
+    rest of the step)."""
     from drake_manifold.humanoid.systems.reactive_control import DEFAULT_CAPTURE_SWING_S
 
+    part, rest = _push_part(phase, timing)
+    timing = timing or push_bench.walk_timing()
+    return min(rest, DEFAULT_CAPTURE_SWING_S) if part == "swing" else timing["swing"]
+
+
+def measured_at(phase: str, push_step: int, timing: dict[str, float] | None = None) -> float:
+    """When (s, walk time) the capture analysis measures a push in ``phase`` of step
+    ``push_step``: at its end in the swing; in the weight shift at the lift-off, so that the
+    walk itself carries it through the rest of the double support, where the weight shift
+    moves the centre of pressure (a pendulum left alone there would not shift the weight)."""
+    part, _ = _push_part(phase, timing)
+    timing = timing or push_bench.walk_timing()
+    if part == "swing":
+        return push_bench.push_time(phase, push_step, timing) + push_bench.PUSH_DURATION_S
+    return timing["settle"] + push_step * timing["period"] + timing["weight_shift"]
+
+
+def _push_part(phase: str, timing: dict[str, float] | None) -> tuple[str, float]:
+    """``(part, rest)``: the part of the step a push in ``phase`` lands in and the time
+    (s, at least 0) left of it at the push's end."""
     table = {name: (part, frac) for name, part, frac in push_bench.PHASES}
     if phase not in table:
         raise InputError(f"unknown phase {phase!r}; choose from {sorted(table)}")
     timing = timing or push_bench.walk_timing()
     part, frac = table[phase]
-    rest = max((1.0 - frac) * timing[part] - push_bench.PUSH_DURATION_S, 0.0)
-    return min(rest, DEFAULT_CAPTURE_SWING_S) if part == "swing" else rest
+    return part, max((1.0 - frac) * timing[part] - push_bench.PUSH_DURATION_S, 0.0)
 
 
 def capture_limit(
@@ -633,7 +666,9 @@ def push_capture_limits(
         t = push_bench.push_time(phase, push_step, timing)
         force = impulse / push_bench.PUSH_DURATION_S * unit
         push = Push(t, tuple(force), push_bench.PUSH_DURATION_S)
-        return measure_push(push, seed, planner, steps, push_step)
+        return measure_push(
+            push, seed, planner, steps, push_step, measured_at(phase, push_step, timing)
+        )
 
     quiet = {phase: measure(phase, directions[0], 0.0) for phase in phases}
     cells = []
