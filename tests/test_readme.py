@@ -75,9 +75,11 @@ def fast_library(monkeypatch, tmp_path):
         return full_run_walk(dataclasses.replace(scenario, steps=min(scenario.steps, 2)), **kwargs)
 
     monkeypatch.setattr(arm_experiment, "ArmSettings", FastArmSettings)
+    # The README imports run_walk from the humanoid face, which loads it on first use and
+    # keeps it: the face is patched first, so that what it loads, and the undo puts back,
+    # is the real one (patched after walk, it kept the stand-in for every later test).
+    monkeypatch.setattr(drake_manifold.humanoid, "run_walk", short_run_walk)
     monkeypatch.setattr(walk, "run_walk", short_run_walk)
-    # The README imports run_walk from the humanoid face, which loads it on first use.
-    monkeypatch.setattr(drake_manifold.humanoid, "run_walk", short_run_walk, raising=False)
     monkeypatch.chdir(tmp_path)
     return tmp_path
 
