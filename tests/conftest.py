@@ -1,3 +1,4 @@
+import gc
 import os
 import shutil
 import subprocess
@@ -36,6 +37,16 @@ def work_tree_status() -> str | None:
         text=True,
     )
     return result.stdout if result.returncode == 0 else None
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _collect_garbage_on_the_main_thread():
+    """Collects a test file's garbage when it ends, on the main thread. Drake objects a test
+    left in reference cycles (a Meshcat and the diagram that holds it) must be destroyed on
+    the thread that made them; left to a later collection they may be freed on a Dask
+    cluster's event-loop thread, which aborted a worker process."""
+    yield
+    gc.collect()
 
 
 @pytest.fixture
