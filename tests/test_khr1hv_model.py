@@ -345,3 +345,27 @@ def test_a_second_view_on_the_same_meshcat_finds_the_first_views_sliders_gone(tm
         assert view_model("three_link_arm", duration_s=0.05, meshcat=meshcat) is None
     finally:
         gc.enable()
+
+
+def test_pages_share_one_emptied_meshcat_per_thread_and_kind():
+    # A Meshcat drawn into by a walk's diagram is never freed, so pages reuse one per thread
+    # (one for recordings, one for still pages) instead of leaving a server per page.
+    import threading
+
+    from pydrake.geometry import Sphere
+
+    from drake_manifold.visualization.meshcat import page_meshcat
+
+    page = page_meshcat()
+    page.SetObject("/drake/ball", Sphere(0.1))
+    page.AddButton("Stop")
+    assert page_meshcat() is page and not page.HasPath("/drake/ball")
+    with pytest.raises(RuntimeError):
+        page.GetButtonClicks("Stop")  # deleted with the page's other controls
+    recording = page_meshcat(recording=True)
+    assert recording is not page and page_meshcat(recording=True) is recording
+    other = []
+    thread = threading.Thread(target=lambda: other.append(id(page_meshcat())))
+    thread.start()
+    thread.join()
+    assert other and other[0] != id(page)

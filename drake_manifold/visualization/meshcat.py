@@ -16,6 +16,7 @@ from __future__ import annotations
 import html as html_lib
 import logging
 import os
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -63,16 +64,38 @@ def register_pose(name: str, view: str = "front", q_initial=None) -> None:
     _POSES[name] = (view, None if q_initial is None else np.asarray(q_initial, dtype=float))
 
 
-def page_meshcat() -> Meshcat:
-    """A Meshcat for writing static pages: Drake's "Meshcat listening for connections at
-    http://localhost:..." log line is not shown, since nobody is meant to connect."""
+#: Each thread's page Meshcats (:func:`page_meshcat`), by whether they carry a recording.
+_pages = threading.local()
+
+
+def page_meshcat(recording: bool = False) -> Meshcat:
+    """The calling thread's Meshcat for writing static pages, emptied for the new page (its
+    scene and controls deleted; each page aims its own camera). Drake's "Meshcat listening
+    for connections at http://localhost:..." log line is not shown, since nobody is meant
+    to connect. ``recording``: the page will carry an animation (a walk's recording), which
+    replaces the last one; such pages have a Meshcat of their own, since a Meshcat keeps its
+    last animation.
+
+    One per thread, not one per page: a diagram with Python systems (a walk's planner) is
+    never freed in pydrake, nor the Meshcat it draws into, so a new Meshcat per page kept a
+    server (thread and port) for every recording, until the 100 ports from 7000 ran out;
+    and a Meshcat may only be destroyed on the thread that made it."""
+    pages = getattr(_pages, "by_kind", None)
+    if pages is None:
+        pages = _pages.by_kind = {}
+    meshcat = pages.get(bool(recording))
+    if meshcat is not None:
+        meshcat.Delete()
+        meshcat.DeleteAddedControls()
+        return meshcat
     logger = logging.getLogger("drake")
     level = logger.level
     logger.setLevel(max(level, logging.WARNING))
     try:
-        return Meshcat()
+        meshcat = pages[bool(recording)] = Meshcat()
     finally:
         logger.setLevel(level)
+    return meshcat
 
 
 def srcdoc_iframe(page: str, height_px: int = 480) -> str:

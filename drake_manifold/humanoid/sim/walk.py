@@ -342,7 +342,7 @@ def _open_viewer(
     elif meshcat is True:
         viewer = Meshcat()
     elif scenario.html is not None:
-        viewer = page_meshcat()  # only for the recording: no server log line
+        viewer = page_meshcat(recording=True)  # only for the recording: no server log line
     if meshcat is True:
         print(f"Meshcat: {viewer.web_url()}", flush=True)
         if realtime_rate is None:

@@ -439,7 +439,9 @@ def AddWalkVisualizer(
 # --------------------------------------------------------------------------------------
 
 
-def draw_targets(meshcat: Meshcat, footsteps: Sequence[Footstep], path: str = "/walk") -> None:
+def draw_targets(
+    meshcat: Meshcat, footsteps: Sequence[Footstep], path: str = "/drake/walk"
+) -> None:
     """Draw each footstep's target sole outline (a thin box, 1 mm above the ground, turned
     to the footstep's heading; blue for the left foot, orange for the right) under
     ``{path}/targets`` (:func:`~drake_manifold.visualization.meshcat.draw_footprints`)."""
@@ -469,7 +471,7 @@ def aim_camera(meshcat: Meshcat, footsteps: Sequence[Footstep], start: WalkStart
     aim_camera_at_box(meshcat, lower, upper, view="front", fill=0.8)
 
 
-def draw_com_trace(meshcat: Meshcat, com: np.ndarray, path: str = "/walk") -> None:
+def draw_com_trace(meshcat: Meshcat, com: np.ndarray, path: str = "/drake/walk") -> None:
     """Draw the centre-of-mass trace ``com`` (``(N, 3)``, m, world) and its ground
     projection under ``{path}/com_trace`` and ``{path}/com_ground_trace``."""
     com = np.asarray(com, dtype=float)

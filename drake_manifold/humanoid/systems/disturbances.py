@@ -297,7 +297,7 @@ def draw_push_arrows(
     times: np.ndarray,
     torso_positions: np.ndarray,
     recording: MeshcatAnimation | None = None,
-    path: str = "/walk/pushes",
+    path: str = "/drake/walk/pushes",
 ) -> None:
     """Draw each push as a red arrow ending at the torso and pointing along the force,
     shown only while the push is active.
