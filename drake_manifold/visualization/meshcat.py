@@ -78,7 +78,7 @@ def page_meshcat(recording: bool = False) -> Meshcat:
 
     One per thread, not one per page: a diagram with Python systems (a walk's planner) is
     never freed in pydrake, nor the Meshcat it draws into, so a new Meshcat per page kept a
-    server (thread and port) for every recording, until the 100 ports from 7000 ran out;
+    server (thread and port) for every recording, until the ports 7000–7999 ran out;
     and a Meshcat may only be destroyed on the thread that made it."""
     pages = getattr(_pages, "by_kind", None)
     if pages is None:
