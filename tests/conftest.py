@@ -21,6 +21,8 @@ def pytest_xdist_auto_num_workers(config) -> int:
     take the core their planners and campaigns use."""
     if config.getoption("markexpr") != DEFAULT_MARKERS:
         return 0
+    # drake_manifold.utils.threads.usable_cores counts the same, but importing it here
+    # would load Drake in the controller process (about a second) for three lines.
     affinity = getattr(os, "sched_getaffinity", None)  # not on macOS and Windows
     cores = len(affinity(0)) if affinity is not None else os.cpu_count() or 1
     return 2 if cores > 1 else 0

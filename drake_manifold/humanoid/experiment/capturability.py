@@ -547,8 +547,7 @@ def touchdown_delay(phase: str, timing: dict[str, float] | None = None) -> float
     rest of the step)."""
     from drake_manifold.humanoid.systems.reactive_control import DEFAULT_CAPTURE_SWING_S
 
-    part, rest = _push_part(phase, timing)
-    timing = timing or push_bench.walk_timing()
+    part, rest, timing = _push_part(phase, timing)
     return min(rest, DEFAULT_CAPTURE_SWING_S) if part == "swing" else timing["swing"]
 
 
@@ -557,22 +556,22 @@ def measured_at(phase: str, push_step: int, timing: dict[str, float] | None = No
     ``push_step``: at its end in the swing; in the weight shift at the lift-off, so that the
     walk itself carries it through the rest of the double support, where the weight shift
     moves the centre of pressure (a pendulum left alone there would not shift the weight)."""
-    part, _ = _push_part(phase, timing)
-    timing = timing or push_bench.walk_timing()
+    part, _, timing = _push_part(phase, timing)
     if part == "swing":
         return push_bench.push_time(phase, push_step, timing) + push_bench.PUSH_DURATION_S
     return timing["settle"] + push_step * timing["period"] + timing["weight_shift"]
 
 
-def _push_part(phase: str, timing: dict[str, float] | None) -> tuple[str, float]:
-    """``(part, rest)``: the part of the step a push in ``phase`` lands in and the time
-    (s, at least 0) left of it at the push's end."""
+def _push_part(phase: str, timing: dict[str, float] | None) -> tuple[str, float, dict[str, float]]:
+    """``(part, rest, timing)``: the part of the step a push in ``phase`` lands in, the time
+    (s, at least 0) left of it at the push's end, and the schedule used (``timing``, or the
+    walk's own)."""
     table = {name: (part, frac) for name, part, frac in push_bench.PHASES}
     if phase not in table:
         raise InputError(f"unknown phase {phase!r}; choose from {sorted(table)}")
     timing = timing or push_bench.walk_timing()
     part, frac = table[phase]
-    return part, max((1.0 - frac) * timing[part] - push_bench.PUSH_DURATION_S, 0.0)
+    return part, max((1.0 - frac) * timing[part] - push_bench.PUSH_DURATION_S, 0.0), timing
 
 
 def capture_limit(

@@ -425,12 +425,12 @@ class FaceTangentField:
         learnt basis's Jacobian at the first ``n_jac`` poses (``(n_jac, D, d, D)``; None
         when exact): one fused call of the learnt field when it has one."""
         if self.exact:
-            return self.basis[None], None
+            return self._raw(Q), None
         fused = getattr(self.field, "tangent_basis_and_jacobian", None)
         if callable(fused):
             raw, jac = fused(Q, n_jac)
             return np.asarray(raw, dtype=float), np.asarray(jac, dtype=float)
-        return self.field.tangent_basis(Q), self.field.tangent_basis_jacobian(Q[:n_jac])
+        return self._raw(Q), self.field.tangent_basis_jacobian(Q[:n_jac])
 
     def _one_constraint_basis_and_jacobian(
         self, Q: np.ndarray, n_jac: int
