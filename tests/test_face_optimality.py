@@ -97,7 +97,7 @@ def test_newton_steps_reach_the_face_optimum():
 
 
 class CountingPlane(BentPlane):
-    """:class:`BentPlane` counting the poses its task map and margins are evaluated at."""
+    """:class:`BentPlane` counting the poses its task map is evaluated at."""
 
     def __init__(self):
         self.valued = 0
