@@ -648,3 +648,74 @@ def test_a_walk_without_pushes_has_no_push_source_and_one_with_pushes_has_one(st
     diagram, handles = build_walk_diagram(step_planner, steps, pushes=None)
     assert handles.push_source is None
     assert diagram.GetInputPort("applied_spatial_force") is not None
+
+
+# --- lifetimes: a built walk is freed with its last reference --------------------------------
+def _drake_frees_python_systems() -> bool:
+    """Whether this drake frees a diagram's Python ``LeafSystem`` once the diagram is gone
+    (drake 1.51 never does; 1.58 does)."""
+    import gc
+    import weakref
+
+    from pydrake.systems.framework import LeafSystem
+
+    class Empty(LeafSystem):
+        pass
+
+    builder = DiagramBuilder()
+    probe = weakref.ref(builder.AddSystem(Empty()))
+    builder.Build()
+    del builder
+    gc.collect()
+    return probe() is None
+
+
+def test_weak_method_calls_through_and_keeps_nothing_alive():
+    import gc
+    import weakref
+
+    from drake_manifold.utils import weak_method
+
+    class Counter:
+        def __init__(self):
+            self.calls = []
+
+        def add(self, *args):
+            self.calls.append(args)
+            return len(self.calls)
+
+    counter = Counter()
+    call = weak_method(counter.add)
+    assert call(1, "a") == 1 and counter.calls == [(1, "a")]
+    alive = weakref.ref(counter)
+    del counter
+    gc.collect()
+    assert alive() is None
+    with pytest.raises(ReferenceError, match="Counter.add"):
+        call(2)
+
+
+@pytest.mark.skipif(
+    not _drake_frees_python_systems(), reason="this drake keeps every Python LeafSystem alive"
+)
+def test_a_built_reactive_walk_with_pushes_is_freed_with_its_diagram(step_planner):
+    """No callback, frame or body held by the walk's Python systems keeps the diagram alive:
+    walks run one after another in a process (campaigns) do not accumulate."""
+    import gc
+    import weakref
+
+    from drake_manifold.humanoid.systems.diagram import WalkStart, build_walk_diagram
+    from drake_manifold.humanoid.systems.disturbances import Push
+
+    start = WalkStart.default("left")
+    steps = random_footsteps(step_planner, 1, 0, start.stance_xy, start.other_xy, "left")
+    diagram, handles = build_walk_diagram(
+        step_planner, steps, pushes=[Push(0.4, (3.0, 0, 0))], reactive=True
+    )
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.45)
+    parts = [handles.planner, handles.footstep_source, handles.push_source, handles.plant]
+    alive = [weakref.ref(part) for part in parts]
+    del diagram, handles, simulator, parts
+    gc.collect()
+    assert [ref() is None for ref in alive] == [True] * 4

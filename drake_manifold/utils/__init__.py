@@ -1,6 +1,9 @@
 """Shared utilities of every stage: parameter validation, parallel jobs, progress bars, BLAS
-threads and the two-thread chart product."""
+threads and the two-thread chart product, and callbacks that Drake systems hand to C++."""
 
+from drake_manifold.utils.callbacks import (
+    weak_method,
+)
 from drake_manifold.utils.parallel import (
     cached,
     run_jobs,
@@ -45,4 +48,5 @@ __all__ = [
     "run_jobs",
     "set_product_threads",
     "split_product",
+    "weak_method",
 ]

@@ -32,6 +32,7 @@ from drake_manifold.humanoid.robot.model import (
     other_side,
 )
 from drake_manifold.humanoid.skills.task_space import YAW_LENGTH_M, wrap_angle
+from drake_manifold.utils.callbacks import weak_method
 from drake_manifold.utils.validation import is_whole_number
 
 if TYPE_CHECKING:
@@ -671,10 +672,11 @@ class FootstepSource(LeafSystem):
         if not self.footsteps or not all(isinstance(f, Footstep) for f in self.footsteps):
             raise InputError("FootstepSource needs a non-empty sequence of Footstep")
         check_alternating(self.footsteps)
+        footsteps = self.footsteps  # the allocator must not hold the system (weak_method)
         self.DeclareAbstractOutputPort(
             "footsteps",
-            lambda: AbstractValue.Make(self.footsteps),
-            self._calc,
+            lambda: AbstractValue.Make(footsteps),
+            weak_method(self._calc),
             prerequisites_of_calc={self.nothing_ticket()},
         )
 

@@ -199,6 +199,22 @@ def sole_frame(plant: MultibodyPlant, model: ModelInstanceIndex, side: str) -> F
     return plant.GetFrameByName(f"{_check_side(side)}_sole", model)
 
 
+class SoleFrames:
+    """Both sole frames of ``model`` in ``plant``, looked up by index at each use:
+    ``frames["left"]`` is :func:`sole_frame` ``(plant, model, "left")``.
+
+    For objects that a system of the plant's diagram keeps: a Python system that holds a
+    Drake ``Frame`` or ``Body`` of a plant in its own diagram keeps that diagram alive for
+    the rest of the process (docs/DESIGN.md §7); an index does not."""
+
+    def __init__(self, plant: MultibodyPlant, model: ModelInstanceIndex):
+        self._plant = plant
+        self._index = {side: sole_frame(plant, model, side).index() for side in ("left", "right")}
+
+    def __getitem__(self, side: str) -> Frame:
+        return self._plant.get_frame(self._index[_check_side(side)])
+
+
 def set_pose(
     plant: MultibodyPlant,
     context: Context,

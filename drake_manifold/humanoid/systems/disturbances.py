@@ -31,6 +31,7 @@ from pydrake.systems.framework import Context, LeafSystem
 
 from drake_manifold.errors import InputError
 from drake_manifold.humanoid.robot.model import TORSO_BODY
+from drake_manifold.utils.callbacks import weak_method
 
 __all__ = [
     "DEFAULT_PUSH_DURATION_S",
@@ -235,7 +236,7 @@ class PushSource(LeafSystem):
         self.DeclareAbstractOutputPort(
             "spatial_forces",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._calc,
+            weak_method(self._calc),
             prerequisites_of_calc={self.time_ticket()},
         )
 

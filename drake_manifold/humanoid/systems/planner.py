@@ -67,12 +67,12 @@ from drake_manifold.humanoid.planning.reactive import capture_point
 from drake_manifold.humanoid.robot.model import (
     JOINT_NAMES,
     TORSO_BODY,
+    SoleFrames,
     actuator_joint_order,
     joint_position_indices,
     joint_velocity_indices,
     other_side,
     set_pose,
-    sole_frame,
 )
 from drake_manifold.humanoid.skills.task_space import sole_yaw, wrap_angle
 from drake_manifold.humanoid.systems.planner_state import PlannerState, ReplanRecord, StepRecord
@@ -180,13 +180,11 @@ class ServoDroopCompensation:
         self._plant = plant
         self._model = model
         self._context = plant.CreateDefaultContext()
-        self._soles = {side: sole_frame(plant, model, side) for side in ("left", "right")}
+        self._soles = SoleFrames(plant, model)
         torso = plant.GetBodyByName(TORSO_BODY, model)
         start = torso.floating_velocities_start_in_v()
         self._base_v = slice(start, start + 6)
         self._joint_v = joint_velocity_indices(plant, model)
-        # Looked up once: the offsets are computed about twenty times per step.
-        self._world = plant.world_frame()
         perm = actuator_joint_order(plant, model)
         kp = np.empty(_N)
         for a, j in zip(plant.GetJointActuatorIndices(model), perm, strict=True):
@@ -196,7 +194,7 @@ class ServoDroopCompensation:
         self._inverse_weights = np.concatenate([1.0 / w, 1.0 / w])
 
     def _jacobian(self, side: str) -> np.ndarray:
-        world = self._world
+        world = self._plant.world_frame()
         return self._plant.CalcJacobianSpatialVelocity(
             self._context, JacobianWrtVariable.kV, self._soles[side], np.zeros(3), world, world
         )
@@ -331,7 +329,7 @@ class ManifoldStepPlanner(LeafSystem):
 
         # Kinematics of the measured state, in a private context of the plant.
         self._plant_context = plant.CreateDefaultContext()
-        self._soles = {side: sole_frame(plant, model, side) for side in ("left", "right")}
+        self._soles = SoleFrames(plant, model)
         self._actuator_perm = actuator_joint_order(plant, model)
         self._joint_q = joint_position_indices(plant, model)
         self._nq = plant.num_positions()
@@ -488,7 +486,7 @@ class ManifoldStepPlanner(LeafSystem):
     def measured_sole_poses(self, plant_state: np.ndarray) -> dict[str, RigidTransform]:
         """World poses ``X_WS`` of both soles for a plant state ``[q; v]``."""
         self._plant.SetPositions(self._plant_context, np.asarray(plant_state)[: self._nq])
-        return {s: f.CalcPoseInWorld(self._plant_context) for s, f in self._soles.items()}
+        return {s: self._soles[s].CalcPoseInWorld(self._plant_context) for s in ("left", "right")}
 
     def weight_shift_task(self, q: np.ndarray, stance: str) -> tuple[np.ndarray, float]:
         """The weight-shift task value of a double-support pose ``q`` (``(19,)``):
