@@ -64,6 +64,29 @@ def test_a_walk_reports_each_touch_down_heading_error_against_its_footstep_headi
     assert summary["steps"][0]["landed_at_s"] == pytest.approx(3.2)
 
 
+def test_each_step_reports_how_far_its_stance_sole_tipped_over_its_own_window():
+    """``stance_sole_tilt_max_deg`` of step ``k`` is the stance sole's tilt over the time
+    from step ``k``'s boundary to step ``k + 1``'s (a push that rocks the robot onto a sole
+    edge shows there); without a tilt log the field is left out."""
+    footsteps = turning_steps(3, 0.0)
+    records, yaw_at = _records(footsteps, [0.0, 0.0, 0.0])
+    handles = SimpleNamespace(footsteps=footsteps, planner=SimpleNamespace(
+        weight_shift_duration=0.6, swing_duration=0.8))  # fmt: skip
+    asked = []
+
+    def tilt_max(t0, t1, side):
+        asked.append((round(t0, 6), round(t1, 6), side))
+        return 10.0 * len(asked)
+
+    final = records[-1].sole_positions
+    summary = step_summary(handles, records, final, False, None, None, 10.0, 1.0, yaw_at,
+                           tilt_max)  # fmt: skip
+    assert [s["stance_sole_tilt_max_deg"] for s in summary["steps"]] == [10.0, 20.0, 30.0]
+    assert asked == [(1.0, 3.2, "left"), (3.2, 5.4, "right"), (5.4, 7.6, "left")]
+    plain = _step_summary(footsteps, [0.0, 0.0, 0.0])
+    assert all("stance_sole_tilt_max_deg" not in s for s in plain["steps"])
+
+
 def test_a_turning_walk_reports_its_path_length_turn_spans_and_speed():
     """Six footsteps turning 15 deg each, 3 cm ahead of the stance sole: the summary says
     the walk turned 90 deg, headings spanned 0..90 deg, every step was 3 cm long, and gives

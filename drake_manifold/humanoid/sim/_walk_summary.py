@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context
 
-from drake_manifold.humanoid.robot.model import SOLE_LENGTH, SOLE_WIDTH, TORSO_BODY, sole_frame
+from drake_manifold.humanoid.robot.model import SOLE_LENGTH, SOLE_WIDTH, TORSO_BODY, SoleFrames
 from drake_manifold.humanoid.skills.task_space import wrap_angle
 from drake_manifold.humanoid.systems.diagram import WalkHandles
 
@@ -126,7 +126,7 @@ def sole_yaws_at(
     ctx = plant.CreateDefaultContext()
     nq = plant.num_positions()
     times, data = np.asarray(sample_times, dtype=float), np.asarray(data)
-    frames = {side: sole_frame(plant, model, side) for side in ("left", "right")}
+    frames = SoleFrames(plant, model)
 
     def yaw_at(t: float, side: str) -> float:
         i = max(int(np.searchsorted(times, t + 1e-9, side="right")) - 1, 0)
@@ -137,6 +137,29 @@ def sole_yaws_at(
     return yaw_at
 
 
+def sole_tilts_over(
+    plant: MultibodyPlant, model, sample_times: np.ndarray, data: np.ndarray
+) -> Callable[[float, float, str], float]:
+    """``tilt_max(t0, t1, side)``: the largest tilt (deg) of the ``side`` sole's z axis from
+    the vertical over the samples of a plant-state log (times ``(N,)`` s, states
+    ``(nx, N)``) in ``[t0, t1]`` (s; 0 when none is): how far a sole rocked onto an edge
+    (a flat sole on the ground is within a fraction of a degree)."""
+    ctx = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+    times, data = np.asarray(sample_times, dtype=float), np.asarray(data)
+    frames = SoleFrames(plant, model)
+
+    def tilt_max(t0: float, t1: float, side: str) -> float:
+        tilts = [0.0]
+        for i in np.flatnonzero((times >= t0) & (times <= t1)):
+            plant.SetPositions(ctx, data[:nq, i])
+            z = frames[side].CalcPoseInWorld(ctx).rotation().matrix()[2, 2]
+            tilts.append(float(np.degrees(np.arccos(np.clip(z, -1.0, 1.0)))))
+        return max(tilts)
+
+    return tilt_max
+
+
 def _heading_error_deg(landed_rad: float, target_rad: float) -> float:
     """The signed heading error (deg) of a landed sole, wrapped into (-180, 180]."""
     return float(np.degrees(wrap_angle(landed_rad - target_rad)))
@@ -145,11 +168,15 @@ def _heading_error_deg(landed_rad: float, target_rad: float) -> float:
 def step_summary(
     handles: WalkHandles, records, final_soles, fell, fall_reason, fall_time, sim_time, wall,
     yaw_at: Callable[[float, str], float],
+    tilt_max: Callable[[float, float, str], float] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """The per-step part of a walk's summary: steps completed, foothold errors and heading
     errors (measured at the next step's boundary, or at the end after a refused step;
     ``yaw_at(t, side)`` gives a sole's measured world yaw, rad, at simulated time ``t``),
-    planning times, the fall and the simulated and wall time (s).
+    planning times, the fall and the simulated and wall time (s). With ``tilt_max``
+    (:func:`sole_tilts_over`), each planned step also gets ``stance_sole_tilt_max_deg``:
+    how far its stance sole tipped from flat between the step's start and the next one's
+    (or the walk's end).
 
     Per step (``steps``): ``target_world_m`` and ``target_heading_deg`` (the footstep),
     and once measured ``landed_world_m`` (the swing sole's centre, m), ``landed_at_s``
@@ -185,6 +212,9 @@ def step_summary(
             entry["planner_warnings"] = list(rec.warnings)
             entry["reanchor_rad"] = rec.reanchor_rad
             entry["reanchor_time_s"] = rec.reanchor_time_s
+            if tilt_max is not None:
+                t_end = after.time_s if after is not None else sim_time
+                entry["stance_sole_tilt_max_deg"] = tilt_max(rec.time_s, t_end, step.stance)
         landed = None
         if after is not None:
             landed = after.sole_positions[step.swing]

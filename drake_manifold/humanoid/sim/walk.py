@@ -62,6 +62,7 @@ from drake_manifold.humanoid.sim._walk_summary import (
     disturbance_summary,
     goal_summary,
     path_summary,
+    sole_tilts_over,
     sole_yaws_at,
     state_trace,
     step_summary,
@@ -191,7 +192,9 @@ def run_walk(
         (simulated / wall time of the simulation), ``cpu_time_s`` (this thread's CPU time in the
         simulation loop), ``planning_time_s`` (per step), its median and max,
         ``error`` (None, or why the planner refused a step: the walk stops there),
-        ``steps`` (per-step details), ``seed``, ``settings``, ``files`` (only the files
+        ``steps`` (per-step details, among them ``stance_sole_tilt_max_deg``: how far the
+        step's stance sole tipped onto an edge, about 1 deg in a walk without pushes),
+        ``seed``, ``settings``, ``files`` (only the files
         written); ``pushes`` (each push that acted, with the duration and impulse that
         acted) and ``pushes_not_applied`` (those the walk ended before), ``replans``
         (each reactive re-plan: time, reasons, deviation, planning time, targets) with
@@ -505,6 +508,7 @@ def summarise_walk(
     summary = step_summary(
         handles, planner_state.records, final_soles, monitor.fell, monitor.fall_reason,
         monitor.fall_time, run.sim_time, run.wall, sole_yaws_at(plant, model, times, data),
+        sole_tilts_over(plant, model, times, data),
     )  # fmt: skip
     first = planner_state.records[0] if planner_state.records else None
     summary.update(
