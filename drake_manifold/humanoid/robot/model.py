@@ -203,9 +203,10 @@ class SoleFrames:
     """Both sole frames of ``model`` in ``plant``, looked up by index at each use:
     ``frames["left"]`` is :func:`sole_frame` ``(plant, model, "left")``.
 
-    For objects that a system of the plant's diagram keeps: a Python system that holds a
-    Drake ``Frame`` or ``Body`` of a plant in its own diagram keeps that diagram alive for
-    the rest of the process (docs/DESIGN.md §7); an index does not."""
+    Use it in what a system of the plant's own diagram keeps: a Python system that holds a
+    Drake ``Frame`` or ``Body`` of such a plant (itself or through an object of its own)
+    keeps the diagram alive for the rest of the process (docs/DESIGN.md §7); an index does
+    not."""
 
     def __init__(self, plant: MultibodyPlant, model: ModelInstanceIndex):
         self._plant = plant
