@@ -44,6 +44,8 @@ def test_a_traced_walk_reports_the_push_and_the_stance_sole(tool):
     walk = tool.traced_walk(StepPlanner.default(), 0, "mid_swing", 0.1)
     assert not walk["fell"] and walk["first_step_touched_down"]
     assert abs(walk["stance_sole_y_m"] - 0.0425) < 0.005
+    # A small push leaves the stance sole flat on the ground (within a few degrees).
+    assert 0.0 <= walk["first_step_stance_sole_tilt_max_deg"] < 3.0
     # The CoM stays inside the stance sole's outer contact edge (and then moves on to the
     # next stance, toward -y).
     assert walk["com_y_max_after_push_m"] < walk["stance_sole_y_m"] + 0.0275

@@ -8,8 +8,8 @@ first step, a left stance) in mid swing or in the weight shift of that step, on 
 reactive walk of ``--seed`` at the default settings. The figure draws the CoM's lateral
 position (world y, cm) over time beside the stance sole's contact edges, the push shaded
 and each fall marked; the JSON holds, per walk, the fall, the CoM's lateral extremes within
-1 s of the push, the first step's landing and the re-plans, with the settings (the software
-versions head the report). The docs' copy is regenerated with
+1 s of the push, the first step's landing, how far its stance sole tipped and the re-plans,
+with the settings (the software versions head the report). The docs' copy is regenerated with
 ``--out docs/fig_push_spring_back.png``; by default the figure goes to out/ (ignored by git),
 so that a run leaves the tracked figure alone.
 """
@@ -80,6 +80,7 @@ def traced_walk(planner: StepPlanner, seed: int, phase: str, impulse: float) -> 
         "stance_sole_y_m": float(first["stance_sole_pose_xyz_yaw"][1]),
         "first_step_touched_down": first.get("touched_down"),
         "first_step_landed_height_m": first.get("landed_world_m", [None] * 3)[2],
+        "first_step_stance_sole_tilt_max_deg": first.get("stance_sole_tilt_max_deg"),
         "replans": [[r["time_s"], r["phase"], list(r["reasons"])] for r in summary["replans"]],
         "time_s": time_s.tolist(),
         "com_y_m": com[:, 1].tolist(),
@@ -145,7 +146,8 @@ def main(argv: list[str] | None = None) -> None:
             + f"; CoM y within {WINDOW_S:g} s of the push "
             f"{CM * walk['com_y_min_after_push_m']:.1f} to "
             f"{CM * walk['com_y_max_after_push_m']:.1f} cm (stance sole centre "
-            f"{CM * walk['stance_sole_y_m']:.2f} cm)"
+            f"{CM * walk['stance_sole_y_m']:.2f} cm, tipped up to "
+            f"{walk['first_step_stance_sole_tilt_max_deg']:.1f} deg)"
         )
     print(f"wrote {draw(walks, args.out)}")
     if args.json is not None:
