@@ -76,10 +76,10 @@ def page_meshcat(recording: bool = False) -> Meshcat:
     replaces the last one; such pages have a Meshcat of their own, since a Meshcat keeps its
     last animation.
 
-    One per thread, not one per page: a diagram with Python systems (a walk's planner) is
-    never freed in pydrake, nor the Meshcat it draws into, so a new Meshcat per page kept a
+    One per thread, not one per page: drake 1.51 never frees a diagram with Python systems
+    (a walk's planner), nor the Meshcat it draws into, so a new Meshcat per page kept a
     server (thread and port) for every recording, until the ports 7000–7999 ran out;
-    and a Meshcat may only be destroyed on the thread that made it."""
+    and a Meshcat may only be destroyed on the thread that made it (docs/DESIGN.md §7)."""
     pages = getattr(_pages, "by_kind", None)
     if pages is None:
         pages = _pages.by_kind = {}

@@ -117,21 +117,34 @@ def state_trace(plant: MultibodyPlant, model, data: np.ndarray):
     return np.asarray(com).reshape(-1, 3), np.asarray(heights), np.asarray(tilts)
 
 
+def _sole_rotations(
+    plant: MultibodyPlant, model, data: np.ndarray
+) -> Callable[[int, str], np.ndarray]:
+    """``rotation(i, side)``: the world rotation matrix ``(3, 3)`` of the ``side`` sole in
+    sample ``i`` of a plant-state log (states ``(nx, N)``)."""
+    ctx = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+    data = np.asarray(data)
+    frames = SoleFrames(plant, model)
+
+    def rotation(i: int, side: str) -> np.ndarray:
+        plant.SetPositions(ctx, data[:nq, i])
+        return frames[side].CalcPoseInWorld(ctx).rotation().matrix()
+
+    return rotation
+
+
 def sole_yaws_at(
     plant: MultibodyPlant, model, sample_times: np.ndarray, data: np.ndarray
 ) -> Callable[[float, str], float]:
     """``yaw_at(t, side)``: the world yaw (rad) of the ``side`` sole in the last sample of a
     plant-state log (times ``(N,)`` s, states ``(nx, N)``) at or before ``t`` (the first
     sample before it)."""
-    ctx = plant.CreateDefaultContext()
-    nq = plant.num_positions()
-    times, data = np.asarray(sample_times, dtype=float), np.asarray(data)
-    frames = SoleFrames(plant, model)
+    times = np.asarray(sample_times, dtype=float)
+    rotation = _sole_rotations(plant, model, data)
 
     def yaw_at(t: float, side: str) -> float:
-        i = max(int(np.searchsorted(times, t + 1e-9, side="right")) - 1, 0)
-        plant.SetPositions(ctx, data[:nq, i])
-        R = frames[side].CalcPoseInWorld(ctx).rotation().matrix()
+        R = rotation(max(int(np.searchsorted(times, t + 1e-9, side="right")) - 1, 0), side)
         return float(np.arctan2(R[1, 0], R[0, 0]))
 
     return yaw_at
@@ -144,18 +157,13 @@ def sole_tilts_over(
     the vertical over the samples of a plant-state log (times ``(N,)`` s, states
     ``(nx, N)``) in ``[t0, t1]`` (s; 0 when none is): how far a sole rocked onto an edge
     (a flat sole on the ground is within a fraction of a degree)."""
-    ctx = plant.CreateDefaultContext()
-    nq = plant.num_positions()
-    times, data = np.asarray(sample_times, dtype=float), np.asarray(data)
-    frames = SoleFrames(plant, model)
+    times = np.asarray(sample_times, dtype=float)
+    rotation = _sole_rotations(plant, model, data)
 
     def tilt_max(t0: float, t1: float, side: str) -> float:
-        tilts = [0.0]
-        for i in np.flatnonzero((times >= t0) & (times <= t1)):
-            plant.SetPositions(ctx, data[:nq, i])
-            z = frames[side].CalcPoseInWorld(ctx).rotation().matrix()[2, 2]
-            tilts.append(float(np.degrees(np.arccos(np.clip(z, -1.0, 1.0)))))
-        return max(tilts)
+        samples = np.flatnonzero((times >= t0) & (times <= t1))
+        cosines = [rotation(i, side)[2, 2] for i in samples]
+        return float(np.degrees(np.arccos(np.clip(min(cosines, default=1.0), -1.0, 1.0))))
 
     return tilt_max
 
