@@ -63,8 +63,8 @@ __all__ = [
 _N = len(JOINT_NAMES)
 
 #: Joint deviation from the plan (rad, any joint) that triggers a reactive re-plan: above
-#: the tracking error of a walk without pushes, which on 0.55 s / 0.4 s phases
-#: peaks at 0.031 rad (a knee just after lift-off; 20-step walks of seeds 0-4), so a quiet
+#: the tracking error of a walk without pushes, which on the default 0.6 s / 0.45 s phases
+#: peaks at 0.030 rad (a knee late in the swing; 20-step walks of seeds 0-4), so a quiet
 #: walk re-plans nothing (see docs/DESIGN.md §6.6).
 DEFAULT_DEVIATION_THRESHOLD_RAD = 0.05
 #: Capture-point distance outside the support (m) that triggers a new foothold (negative:
