@@ -437,8 +437,8 @@ def test_walk_offers_both_phase_models(capsys):
 @pytest.mark.parametrize("kind", ["swing", "weight_shift"])
 def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
     """With the compiled kinematics the shipped chart's features are numpy's to two ulps
-    (bit for bit where numpy's ``exp`` is the C library's; its AVX-512 ``exp`` rounds about
-    one Gaussian in twenty the other way, and ``r φ`` carries that ulp), so its poses and
+    (numpy's own ``exp`` of exponents whose sums of squares may round the other way, and
+    ``r φ`` carries that ulp), so its poses and
     tangents (inside its box and beyond it, the Taylor continuation) are numpy's within
     what such a change of the features can move them through the weights (``|F| |W|``
     times two ulps, elementwise: the flat Gaussians' weights reach 1e7 and cancel), and its
@@ -457,7 +457,7 @@ def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
     assert len(span) == 4
     features = interpolant._features(z, False)
     compiled = np.empty_like(features)
-    numba_kernel(_first_order_features)(z, interpolant.centres, interpolant.eps2, compiled)
+    _first_order_features(z, interpolant.centres_by_axis, interpolant.eps2, compiled)
     np.testing.assert_allclose(compiled, features, rtol=4.5e-16, atol=0)
 
     ulp_reach = 4.5e-16 * (np.abs(features) @ np.abs(interpolant.value_weights))

@@ -259,6 +259,14 @@ class _Interpolant:
         return out
 
     @cached_property
+    def centres_by_axis(self) -> np.ndarray:
+        """The centres as one C-contiguous ``(d, n)`` array, read-only: a compiled loop over
+        the centres of one axis then reads them in order."""
+        out = np.ascontiguousarray(self.centres.T)
+        out.setflags(write=False)
+        return out
+
+    @cached_property
     def _centre_columns(self) -> tuple[np.ndarray, ...]:
         """The centres' coordinates as contiguous ``(n,)`` columns (a strided column makes
         the per-direction differences slower)."""

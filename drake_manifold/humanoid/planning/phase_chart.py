@@ -356,10 +356,11 @@ class PhaseChart(SensitivityChart):
     def _poses_and_tangents_at(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 4)`` at ``z``: its
         features, then one product with its weights. With the compiled kinematics
-        (``phase_map.kinematics.compiled``) the features come from one compiled loop
-        (:func:`_first_order_features`, the same values to two ulps, half the time: numpy
-        makes a dozen passes over the ``(n, 500)`` arrays; numpy's AVX-512 ``exp`` rounds
-        some Gaussians the other way), and both are split between two threads
+        (``phase_map.kinematics.compiled``) the features come from two compiled loops
+        around numpy's ``exp`` (:func:`_first_order_features`, the same values to two ulps
+        in a fifth of the time: numpy makes a dozen passes over the ``(n, 1441)`` arrays;
+        its sums of squares round some exponents the other way), and both are split
+        between two threads
         (:func:`~drake_manifold.utils.threads.split_product`, the same values bit for bit). On a
         chart whose demos form a grid in the last coordinate (the weight shift's: every
         demo trajectory at one foothold, all at the same values of ``s``), goals sharing
@@ -371,15 +372,14 @@ class PhaseChart(SensitivityChart):
         if out is not None:
             return out[:, :D], out[:, D:].reshape(len(z), D, -1)
         interpolant = self.tangent_chart_
-        kernel = numba_kernel(_first_order_features) if self.phase_map.kinematics.compiled else None
-        if kernel is None:
+        if not self.phase_map.kinematics.compiled:
             out = interpolant(z)
         else:
-            centres, eps2 = interpolant.centres, interpolant.eps2
+            centres, eps2 = interpolant.centres_by_axis, interpolant.eps2
             z = np.ascontiguousarray(z, dtype=float)
 
             def fill(F, a, b):
-                kernel(z[a:b], centres, eps2, F[a:b])
+                _first_order_features(z[a:b], centres, eps2, F[a:b])
 
             W = interpolant.value_weights
             out = split_product(fill, len(z), W)
@@ -499,25 +499,53 @@ def _column_major(interpolant):
     return type(interpolant)(interpolant.centres, weights, interpolant.eps2)
 
 
-def _first_order_features(z, centres, eps2, F):
+def _first_order_features(z, centres_by_axis, eps2, F) -> None:
     """The first-order features ``(m, (1 + d) n + 1 + d)`` of a ``d``-D interpolant with
-    centres ``centres`` ``(n, d)`` at ``z`` ``(m, d)`` into ``F``: ``φ``, ``r_1 φ``, ...,
-    ``r_d φ`` (``n`` columns each, ``r = z - centre``, ``φ = exp(-eps2 |r|²)``), then
-    ``1, z`` (the tail), in the interpolant's own order and arithmetic (so the same
-    values); compiled by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`."""
+    centres ``centres_by_axis`` ``(d, n)`` (one row per axis) at ``z`` ``(m, d)`` into
+    ``F``: ``φ``, ``r_1 φ``, ..., ``r_d φ`` (``n`` columns each, ``r = z - centre``,
+    ``φ = exp(-eps2 |r|²)``), then ``1, z`` (the tail), in the interpolant's own order and
+    arithmetic. Two compiled loops (:func:`_gaussian_exponents`,
+    :func:`_first_order_products`) around numpy's own ``exp`` of the exponents, so the
+    Gaussians are numpy's wherever the exponents are (numpy's ``exp`` is SIMD: one compiled
+    loop calling the C library's per element took six times as long, docs/DESIGN.md §5.7).
+    Only the compiled kinematics' planners call it (it needs numba)."""
+    n = centres_by_axis.shape[1]
+    numba_kernel(_gaussian_exponents)(z, centres_by_axis, eps2, F)
+    phi = F[:, :n]
+    np.exp(phi, out=phi)
+    numba_kernel(_first_order_products)(z, centres_by_axis, F)
+
+
+def _gaussian_exponents(z, centres_by_axis, eps2, F):
+    """``-eps2 |z_i - c_j|²`` into ``F[i, j]`` (``j < n``), the squares summed axis by axis
+    from zero as the interpolant sums them; compiled by
+    :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel` (the loop over the
+    centres of one axis is contiguous, so it vectorises)."""
     m, d = z.shape
-    n = centres.shape[0]
-    r = np.empty(d)
+    n = centres_by_axis.shape[1]
     for i in range(m):
         for j in range(n):
-            total = 0.0
-            for k in range(d):
-                r[k] = z[i, k] - centres[j, k]
-                total += r[k] * r[k]
-            phi = np.exp(total * -eps2)
-            F[i, j] = phi
-            for k in range(d):
-                F[i, (1 + k) * n + j] = r[k] * phi
+            F[i, j] = 0.0
+        for k in range(d):
+            zk = z[i, k]
+            for j in range(n):
+                r = zk - centres_by_axis[k, j]
+                F[i, j] += r * r
+        for j in range(n):
+            F[i, j] *= -eps2
+
+
+def _first_order_products(z, centres_by_axis, F):
+    """With ``φ`` in ``F[:, :n]``: ``r_k φ`` into its ``k``-th block of ``n`` columns and
+    the tail ``1, z`` into the last ``1 + d``; compiled like :func:`_gaussian_exponents`."""
+    m, d = z.shape
+    n = centres_by_axis.shape[1]
+    for i in range(m):
+        for k in range(d):
+            zk = z[i, k]
+            base = (1 + k) * n
+            for j in range(n):
+                F[i, base + j] = (zk - centres_by_axis[k, j]) * F[i, j]
         F[i, (1 + d) * n] = 1.0
         for k in range(d):
             F[i, (1 + d) * n + 1 + k] = z[i, k]
