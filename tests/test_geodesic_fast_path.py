@@ -133,6 +133,24 @@ def dense_from_blocks(blocks: np.ndarray, m: int, D: int) -> np.ndarray:
     return K
 
 
+class CurveField:
+    """The helix-like curve q(u) = (u, sin u, u² / 2) in R^3 (d = 1), its unnormalised tangent
+    as the basis."""
+
+    def on_curve(self, u: float) -> np.ndarray:
+        return np.r_[u, np.sin(u), 0.5 * u * u]
+
+    def tangent_basis(self, Q):
+        u = Q[:, 0]
+        return np.stack([np.ones_like(u), np.cos(u), u], axis=1)[:, :, None]
+
+    def tangent_basis_jacobian(self, Q):
+        dH = np.zeros((len(Q), 3, 1, 3))
+        dH[:, 1, 0, 0] = -np.sin(Q[:, 0])
+        dH[:, 2, 0, 0] = 1.0
+        return dH
+
+
 def bent_path(q0: np.ndarray, q1: np.ndarray, n: int, bend: np.ndarray) -> np.ndarray:
     t = np.linspace(0.0, 1.0, n)[:, None]
     return (1 - t) * q0 + t * q1 + np.sin(np.pi * t) * bend
@@ -214,6 +232,64 @@ def test_linearisation_matches_the_dense_reference(models, which):
     moved = Q.copy()
     moved[1:-1] += step
     assert seg.residual_after(step) == pytest.approx(manifold_residual(field, moved), rel=1e-6)
+
+
+@pytest.mark.parametrize("which", ["lsml", "twisted d=3", "curve d=1"])
+def test_the_compiled_linearisation_equals_the_numpy_one(models, which):
+    """The compiled linearisation (numba) gives the numpy path's residual, Jacobian blocks and
+    segments to rounding, with and without the Jacobian, for d = 1, 2 and 3 (the Gram
+    inverse's three branches); whole plans are the same to rounding, in as many iterations."""
+    pytest.importorskip("numba")
+    if which == "twisted d=3":
+        field = TwistedGraphField()
+        q0, q1 = np.r_[0.1, -0.2, 0.3, 0.0, 0.0, 0.0], np.r_[0.6, 0.3, -0.1, 0.0, 0.0, 0.0]
+        q0[3:], q1[3:] = field.A * np.sin(field.W @ q0[:3]), field.A * np.sin(field.W @ q1[:3])
+    elif which == "curve d=1":
+        field = CurveField()
+        q0, q1 = field.on_curve(-0.4), field.on_curve(0.7)
+    else:
+        field = models["rbf+linear"]
+        q0, q1 = np.r_[0.3, 0.1, 0.95], np.r_[-0.2, 0.5, 0.84]
+        q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
+    D = len(q0)
+    bend = 0.05 * np.sin(np.arange(1, D + 1))
+    Q = bent_path(q0, q1, 9, bend)
+    fast = GeodesicPlanner(field, n_via=9, compiled=True)
+    plain = GeodesicPlanner(field, n_via=9, compiled=False)
+    for jacobian in (True, False):
+        got, want = fast._linearise(Q, D, jacobian), plain._linearise(Q, D, jacobian)
+        F, blocks, seg = got
+        F_ref, blocks_ref, seg_ref = want
+        scale = max(1.0, np.abs(F_ref).max())
+        np.testing.assert_allclose(F, F_ref, rtol=0, atol=1e-13 * scale)
+        if jacobian:
+            tol = 1e-12 * np.abs(blocks_ref).max()
+            np.testing.assert_allclose(blocks, blocks_ref, rtol=0, atol=tol)
+        else:
+            assert blocks is None and blocks_ref is None
+        for name in ("r", "IP", "Ct", "delta"):
+            ref = getattr(seg_ref, name)
+            tol = 1e-12 * max(1.0, np.abs(ref).max())
+            np.testing.assert_allclose(getattr(seg, name), ref, rtol=0, atol=tol)
+    a, b = fast.plan(q0, q1), plain.plan(q0, q1)
+    assert a.converged and b.converged and a.iterations == b.iterations
+    np.testing.assert_allclose(a.path, b.path, rtol=0, atol=1e-12)
+
+
+def test_the_compiled_linearisation_refuses_a_basis_that_lost_rank():
+    pytest.importorskip("numba")
+
+    class Flat(CurveField):
+        def tangent_basis(self, Q):
+            return 0.0 * super().tangent_basis(Q)
+
+    field = Flat()
+    Q = bent_path(field.on_curve(-0.4), field.on_curve(0.7), 9, np.r_[0.01, 0.02, -0.01])
+    for compiled in (True, False):
+        with pytest.raises(FieldNotFinite, match="lost rank"):
+            GeodesicPlanner(field, n_via=9, compiled=compiled)._linearise(Q, 3, True)
+    with pytest.raises(InputError, match="compiled must be None, True or False"):
+        GeodesicPlanner(field, compiled="yes")
 
 
 # ------------------------------------------------------------------------- whole plans

@@ -212,6 +212,14 @@ def path_length(path: np.ndarray) -> float:
     return _length(path)
 
 
+def _linearise_kernel():
+    """:mod:`~drake_manifold.planning._geodesic_kernel` when numba is installed, else
+    ``None``; imported on first use (numba's own import takes about 0.4 s of CPU)."""
+    from drake_manifold.planning import _geodesic_kernel
+
+    return _geodesic_kernel if _geodesic_kernel.AVAILABLE else None
+
+
 def _length(path: np.ndarray) -> float:
     """path_length of a checked (n >= 2, D) float array (the planner's own results)."""
     return float(np.linalg.norm(path[1:] - path[:-1], axis=1).sum())
@@ -264,6 +272,11 @@ class GeodesicPlanner:
             manifold; costs 2(n-2) single-point field calls). ``"auto"`` (default): linear,
             and if that does not converge, march and solve again.
         max_backtracks: step halvings tried when a Newton step does not reduce the residual.
+        compiled: the linearisation after each field call compiled by numba (the ``fast``
+            extra; :mod:`~drake_manifold.planning._geodesic_kernel`): ``None`` (default) when
+            numba is installed, ``True`` to require it, ``False`` for the numpy path. Both
+            linearise to rounding alike, so they plan the same paths within ``tol`` (the
+            field stays numpy; docs/DESIGN.md §2.3).
 
     Callers should know:
         * Both endpoints must lie on the manifold (in the field's region of support). If the
@@ -288,6 +301,7 @@ class GeodesicPlanner:
         tol: float = 1e-10,
         init: str = "auto",
         max_backtracks: int = 12,
+        compiled: bool | None = None,
     ) -> None:
         if not (
             callable(getattr(field, "tangent_basis", None))
@@ -308,6 +322,13 @@ class GeodesicPlanner:
             raise InputError(f"init must be 'auto', 'linear' or 'march', got {init!r}")
         self.init = init
         self.max_backtracks = check_int(max_backtracks, "max_backtracks", minimum=0)
+        if compiled not in (None, True, False):
+            raise InputError(f"compiled must be None, True or False, got {compiled!r}")
+        kernel = _linearise_kernel()
+        if compiled and kernel is None:
+            raise InputError("compiled=True needs numba: pip install 'drake-manifold[fast]'")
+        self.compiled = compiled
+        self._kernel = None if compiled is False else kernel
 
     # ---------------------------------------------------------------- pose -> pose
     def plan(
@@ -557,6 +578,8 @@ class GeodesicPlanner:
         Y = path_operator(n) @ Q
         Z, delta, half_delta, g = Y[: S + m], Y[S + m : 2 * S + m], Y[2 * S + m : 3 * S + m], Y[-m:]
         H, dH = self._basis_and_jacobian(Z, D, S + m if jacobian else S)
+        if self._kernel is not None:
+            return self._linearise_compiled(H, dH, delta, g, jacobian)
         d = H.shape[2]
         Hp, P, IP = projector_parts(H)
         dHt = dH.transpose(0, 3, 1, 2)  # dHt[n, b, a, k] = dH[n, a, k, b]
@@ -623,6 +646,25 @@ class GeodesicPlanner:
         np.matmul(Hup, IPp[1:], out=Kl.transpose(0, 2, 1))  # (I-P) Hupᵀ = (Hup (I-P))ᵀ
         Kl -= Pp[1:]
         return F, blocks.reshape(-1), seg
+
+    def _linearise_compiled(self, H, dH, delta, g, jacobian):
+        """:meth:`_linearise`'s returns from the field's ``H`` and ``dH`` by the compiled
+        :func:`~drake_manifold.planning._geodesic_kernel.linearise` (new arrays each call, so
+        that a rejected trial step leaves the accepted linearisation intact)."""
+        S, D = delta.shape
+        m = g.shape[0]
+        F = np.empty((m, D))
+        blocks = np.empty((3 * m - 2 if jacobian else 0, D, D))
+        r, IPs, Ct = np.empty((S, D)), np.empty((S, D, D)), np.empty((S, D, D))
+        status = self._kernel.linearise(
+            np.ascontiguousarray(H), np.ascontiguousarray(dH), np.ascontiguousarray(delta),
+            np.ascontiguousarray(g), jacobian, F, blocks, r, IPs, Ct,
+        )  # fmt: skip
+        if status == self._kernel.RANK_LOST:
+            raise FieldNotFinite("tangent basis lost rank")
+        if status != self._kernel.OK:
+            raise FieldNotFinite("tangent field returned NaN/inf")
+        return F, (blocks.reshape(-1) if jacobian else None), Segments(r, delta, IPs, Ct)
 
     # ---------------------------------------------------------------- pose -> task goal
     def reach_task_goal(
