@@ -276,6 +276,50 @@ def test_the_compiled_linearisation_equals_the_numpy_one(models, which):
     np.testing.assert_allclose(a.path, b.path, rtol=0, atol=1e-12)
 
 
+def test_the_default_planner_keeps_the_numpy_linearisation_above_the_joint_cap(monkeypatch):
+    """Above COMPILED_MAX_JOINTS the default (compiled=None) linearises with numpy, where
+    its batched products beat the compiled loops; compiled=True still takes the kernel."""
+    pytest.importorskip("numba")
+    from drake_manifold.planning.geodesic import COMPILED_MAX_JOINTS
+
+    D = COMPILED_MAX_JOINTS + 1
+    field = GraphLeafField(D)
+    Q = bent_path(field.on_leaf(-0.3), field.on_leaf(0.4), 9, 0.01 * np.sin(np.arange(D)))
+    calls = []
+    real = GeodesicPlanner._linearise_compiled
+    monkeypatch.setattr(
+        GeodesicPlanner,
+        "_linearise_compiled",
+        lambda self, *a: calls.append(1) or real(self, *a),
+    )
+    GeodesicPlanner(field, n_via=9)._linearise(Q, D, True)
+    assert calls == []
+    GeodesicPlanner(field, n_via=9, compiled=True)._linearise(Q, D, True)
+    assert calls == [1]
+
+
+class GraphLeafField:
+    """The graph q[1:] = a sin(w q[0]) in R^D (d = 1): a curve in many joints."""
+
+    def __init__(self, D: int):
+        self.a, self.w = np.linspace(0.2, 0.6, D - 1), np.linspace(0.5, 1.5, D - 1)
+
+    def on_leaf(self, u: float) -> np.ndarray:
+        return np.r_[u, self.a * np.sin(self.w * u)]
+
+    def tangent_basis(self, Q):
+        u = Q[:, :1]
+        return np.concatenate([np.ones_like(u), self.a * self.w * np.cos(self.w * u)], 1)[
+            :, :, None
+        ]
+
+    def tangent_basis_jacobian(self, Q):
+        u = Q[:, 0]
+        dH = np.zeros((len(Q), Q.shape[1], 1, Q.shape[1]))
+        dH[:, 1:, 0, 0] = -self.a * self.w**2 * np.sin(np.outer(u, self.w))
+        return dH
+
+
 def test_the_compiled_linearisation_refuses_a_basis_that_lost_rank():
     pytest.importorskip("numba")
 

@@ -77,7 +77,13 @@ if TYPE_CHECKING:  # pydrake is heavy to import; only as_trajectory needs it
 # than this times max(1, |q_end - q_start|) since the factorisation.
 _REUSE_RADIUS = 1e-3
 
+#: Most joints at which the default planner takes the compiled linearisation: its loops
+#: beat the numpy path's batched products at 3 joints (1.6-1.7x a plan) and 7 (1.3x), and
+#: lose to them at the KHR-1HV's 19 (0.94x; docs/DESIGN.md §2.3).
+COMPILED_MAX_JOINTS = 12
+
 __all__ = [
+    "COMPILED_MAX_JOINTS",
     "GeodesicPlanner",
     "GeodesicResult",
     "TangentField",
@@ -274,9 +280,10 @@ class GeodesicPlanner:
         max_backtracks: step halvings tried when a Newton step does not reduce the residual.
         compiled: the linearisation after each field call compiled by numba (the ``fast``
             extra; :mod:`~drake_manifold.planning._geodesic_kernel`): ``None`` (default) when
-            numba is installed, ``True`` to require it, ``False`` for the numpy path. Both
-            linearise to rounding alike, so they plan the same paths within ``tol`` (the
-            field stays numpy; docs/DESIGN.md §2.3).
+            numba is installed and the joints are at most :data:`COMPILED_MAX_JOINTS`,
+            ``True`` to require it, ``False`` for the numpy path. Both linearise to rounding
+            alike, so they plan the same paths within ``tol`` (the field stays numpy;
+            docs/DESIGN.md §2.3).
 
     Callers should know:
         * Both endpoints must lie on the manifold (in the field's region of support). If the
@@ -578,7 +585,7 @@ class GeodesicPlanner:
         Y = path_operator(n) @ Q
         Z, delta, half_delta, g = Y[: S + m], Y[S + m : 2 * S + m], Y[2 * S + m : 3 * S + m], Y[-m:]
         H, dH = self._basis_and_jacobian(Z, D, S + m if jacobian else S)
-        if self._kernel is not None:
+        if self._kernel is not None and (self.compiled or D <= COMPILED_MAX_JOINTS):
             return self._linearise_compiled(H, dH, delta, g, jacobian)
         d = H.shape[2]
         Hp, P, IP = projector_parts(H)
