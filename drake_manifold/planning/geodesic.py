@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from functools import cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -218,6 +219,7 @@ def path_length(path: np.ndarray) -> float:
     return _length(path)
 
 
+@cache
 def _linearise_kernel():
     """:mod:`~drake_manifold.planning._geodesic_kernel` when numba is installed, else
     ``None``; imported on first use (numba's own import takes about 0.4 s of CPU)."""
@@ -331,11 +333,11 @@ class GeodesicPlanner:
         self.max_backtracks = check_int(max_backtracks, "max_backtracks", minimum=0)
         if compiled not in (None, True, False):
             raise InputError(f"compiled must be None, True or False, got {compiled!r}")
-        kernel = _linearise_kernel()
-        if compiled and kernel is None:
+        available = _linearise_kernel() is not None
+        if compiled and not available:
             raise InputError("compiled=True needs numba: pip install 'drake-manifold[fast]'")
         self.compiled = compiled
-        self._kernel = None if compiled is False else kernel
+        self._compiles = compiled is not False and available  # a flag: planners pickle
 
     # ---------------------------------------------------------------- pose -> pose
     def plan(
@@ -585,7 +587,7 @@ class GeodesicPlanner:
         Y = path_operator(n) @ Q
         Z, delta, half_delta, g = Y[: S + m], Y[S + m : 2 * S + m], Y[2 * S + m : 3 * S + m], Y[-m:]
         H, dH = self._basis_and_jacobian(Z, D, S + m if jacobian else S)
-        if self._kernel is not None and (self.compiled or D <= COMPILED_MAX_JOINTS):
+        if self._compiles and (self.compiled or D <= COMPILED_MAX_JOINTS):
             return self._linearise_compiled(H, dH, delta, g, jacobian)
         d = H.shape[2]
         Hp, P, IP = projector_parts(H)
@@ -658,18 +660,19 @@ class GeodesicPlanner:
         """:meth:`_linearise`'s returns from the field's ``H`` and ``dH`` by the compiled
         :func:`~drake_manifold.planning._geodesic_kernel.linearise` (new arrays each call, so
         that a rejected trial step leaves the accepted linearisation intact)."""
+        kernel = _linearise_kernel()
         S, D = delta.shape
         m = g.shape[0]
         F = np.empty((m, D))
         blocks = np.empty((3 * m - 2 if jacobian else 0, D, D))
         r, IPs, Ct = np.empty((S, D)), np.empty((S, D, D)), np.empty((S, D, D))
-        status = self._kernel.linearise(
+        status = kernel.linearise(
             np.ascontiguousarray(H), np.ascontiguousarray(dH), np.ascontiguousarray(delta),
             np.ascontiguousarray(g), jacobian, F, blocks, r, IPs, Ct,
         )  # fmt: skip
-        if status == self._kernel.RANK_LOST:
+        if status == kernel.RANK_LOST:
             raise FieldNotFinite("tangent basis lost rank")
-        if status != self._kernel.OK:
+        if status != kernel.OK:
             raise FieldNotFinite("tangent field returned NaN/inf")
         return F, (blocks.reshape(-1) if jacobian else None), Segments(r, delta, IPs, Ct)
 

@@ -357,10 +357,9 @@ class PhaseChart(SensitivityChart):
         """``tangent_chart_``'s poses ``(n, 19)`` and tangents ``(n, 19, 4)`` at ``z``: its
         features, then one product with its weights. With the compiled kinematics
         (``phase_map.kinematics.compiled``) the features come from two compiled loops
-        around numpy's ``exp`` (:func:`_first_order_features`, the same values to two ulps
-        in a fifth of the time: numpy makes a dozen passes over the ``(n, 1441)`` arrays;
-        its sums of squares round some exponents the other way), and both are split
-        between two threads
+        around numpy's ``exp`` (:func:`_first_order_features`: numpy's own features to two
+        ulps, bit for bit on the shipped charts here, without numpy's dozen passes over
+        ``(n, 1440)`` arrays), and both are split between two threads
         (:func:`~drake_manifold.utils.threads.split_product`, the same values bit for bit). On a
         chart whose demos form a grid in the last coordinate (the weight shift's: every
         demo trajectory at one foothold, all at the same values of ``s``), goals sharing
