@@ -333,11 +333,11 @@ class GeodesicPlanner:
         self.max_backtracks = check_int(max_backtracks, "max_backtracks", minimum=0)
         if compiled not in (None, True, False):
             raise InputError(f"compiled must be None, True or False, got {compiled!r}")
-        available = _linearise_kernel() is not None
-        if compiled and not available:
+        # numba is imported only for a planner that may compile (its import takes ~0.4 s).
+        self._compiles = compiled is not False and _linearise_kernel() is not None
+        if compiled and not self._compiles:
             raise InputError("compiled=True needs numba: pip install 'drake-manifold[fast]'")
         self.compiled = compiled
-        self._compiles = compiled is not False and available  # a flag: planners pickle
 
     # ---------------------------------------------------------------- pose -> pose
     def plan(
