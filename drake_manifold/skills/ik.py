@@ -493,7 +493,8 @@ class DrakeIKSkill(Skill):
     def _program_pose_batch(self, q) -> tuple[np.ndarray, bool]:
         Q = np.asarray(q, dtype=float)
         single = Q.ndim == 1
-        Q = np.atleast_2d(Q)
+        if single:
+            Q = Q[None]
         if Q.ndim != 2 or Q.shape[1] != self.joint_dim:
             raise InputError(
                 f"{self.name}: poses must be ({self.joint_dim},) or (N, {self.joint_dim}), "
@@ -595,8 +596,9 @@ class DrakeIKSkill(Skill):
         if layout.pose_rows is not None:
             cand = Q @ layout.pose_rows.T + layout.offset  # (N, E)
             if layout.single:
-                grads = np.broadcast_to(layout.pose_rows, (N, *layout.pose_rows.shape))
-                return cand, (grads.copy() if jacobian else None)
+                if not jacobian:
+                    return cand, None
+                return cand, np.repeat(layout.pose_rows[None], N, axis=0)
             margins = np.minimum.reduceat(cand, layout.starts, axis=1)
             if not jacobian:
                 return margins, None

@@ -449,7 +449,7 @@ class FaceTangentField:
         inv_norm2 = 1.0 / np.einsum("na,na->n", g, g)
         u = g * inv_norm2[:, None]
         raw, dH_learnt = self._raw_and_jacobian(Q, n_jac)  # raw (1, D, d) when exact
-        gR = g @ raw[0] if self.exact else np.einsum("na,nak->nk", g, raw)  # (N, d)
+        gR = g @ raw[0] if self.exact else (g[:, None, :] @ raw)[:, 0]  # (N, d)
         H = raw - u[:, :, None] * gR[:, None, :]
         J = slice(0, n_jac)
         h = margin_hessian_batch(self.skill, Q[J], self.active)[:, 0]  # (n_jac, D, D)
@@ -462,13 +462,16 @@ class FaceTangentField:
             dH += W[:, :, None, :] * Rtu[:, None, :, None]
             np.negative(dH, out=dH)
         elif not self.exact:  # a linear margin (a DrakeIKSkill's linear row): P is constant
-            projected = np.einsum("na,nakb->nkb", g[J], dH_learnt)[:, None]
-            return H, dH_learnt - uJ[:, :, None, None] * projected
+            return H, dH_learnt - uJ[:, :, None, None] * _along(g[J], dH_learnt)
         else:
             return H, np.zeros((n_jac, D, raw.shape[2], D))
         if not self.exact:
-            dH += (
-                dH_learnt
-                - uJ[:, :, None, None] * np.einsum("na,nakb->nkb", g[J], dH_learnt)[:, None]
-            )
+            dH += dH_learnt - uJ[:, :, None, None] * _along(g[J], dH_learnt)
         return H, dH
+
+
+def _along(g: np.ndarray, dH: np.ndarray) -> np.ndarray:
+    """``gᵀ dH`` over the first joint axis: ``g`` ``(n, D)``, ``dH`` ``(n, D, d, D)`` ->
+    ``(n, 1, d, D)`` (one matrix product; ``einsum`` costs more in overhead here)."""
+    n, D, d, _ = dH.shape
+    return (g[:, None, :] @ dH.reshape(n, D, d * D)).reshape(n, 1, d, D)
