@@ -445,8 +445,8 @@ def test_the_compiled_chart_features_give_the_numpy_poses_and_tangents(kind):
     first chord step from the same chart poses is numpy's to 1e-12."""
     pytest.importorskip("numba")
     from drake_manifold.humanoid.planning.phase_chart import _chord_step, _first_order_features
-    from drake_manifold.humanoid.robot.kinematics import numba_kernel
     from drake_manifold.humanoid.shipped import shipped_phase_charts
+    from drake_manifold.utils import numba_kernel
 
     chart = shipped_phase_charts()[kind]
     kinematics = chart.phase_map.kinematics

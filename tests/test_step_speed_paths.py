@@ -16,7 +16,7 @@ from drake_manifold import OutsideSupportWarning
 from drake_manifold.humanoid import StepPlanner
 from drake_manifold.humanoid.planning import replan_swing, replan_weight_shift
 from drake_manifold.humanoid.planning._phase_model import _spline_values, _transported
-from drake_manifold.humanoid.robot.kinematics import numba_kernel
+from drake_manifold.utils import numba_kernel
 
 pytest.importorskip("numba")
 

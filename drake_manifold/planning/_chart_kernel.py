@@ -27,24 +27,18 @@ import math
 
 import numpy as np
 
-try:
-    from numba import njit
-except ImportError:  # the numpy path runs instead (AVAILABLE is False)
-    njit = None
+from drake_manifold.utils.kernels import compile_if_available, numba_available, numba_kernel
 
 #: Whether numba compiles these functions (else they are plain Python: not for use).
-AVAILABLE = njit is not None
+AVAILABLE = numba_available()
 
-
-def _compiled(function):
-    return njit(cache=True, nogil=True)(function) if AVAILABLE else function
+_compiled = compile_if_available
 
 
 def _reduction(function):
     """Compiled with reassociation allowed (sums over the centres vectorise; no other fast
     math: NaN and inf keep their meaning)."""
-    flags = {"reassoc", "contract"}
-    return njit(cache=True, nogil=True, fastmath=flags)(function) if AVAILABLE else function
+    return numba_kernel(function, fastmath=frozenset({"reassoc", "contract"})) or function
 
 
 #: Status codes of :func:`compiled_solve`.

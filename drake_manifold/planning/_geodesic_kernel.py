@@ -17,20 +17,15 @@ from __future__ import annotations
 
 import numpy as np
 
-try:
-    from numba import njit
-except ImportError:  # the numpy path runs instead (AVAILABLE is False)
-    njit = None
+from drake_manifold.utils.kernels import compile_if_available, numba_available
 
 #: Whether numba compiles :func:`linearise` (else it is plain Python: not for use).
-AVAILABLE = njit is not None
+AVAILABLE = numba_available()
 
 #: Status codes of :func:`linearise`.
 OK, RANK_LOST, NOT_FINITE = 0, 1, 2
 
-
-def _compiled(function):
-    return njit(cache=True, nogil=True)(function) if AVAILABLE else function
+_compiled = compile_if_available
 
 
 @_compiled

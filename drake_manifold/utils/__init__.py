@@ -1,8 +1,14 @@
 """Shared utilities of every stage: parameter validation, parallel jobs, progress bars, BLAS
-threads and the two-thread chart product, and callbacks that Drake systems hand to C++."""
+threads and the two-thread chart product, optional numba kernels, and callbacks that Drake
+systems hand to C++."""
 
 from drake_manifold.utils.callbacks import (
     weak_method,
+)
+from drake_manifold.utils.kernels import (
+    compile_if_available,
+    numba_available,
+    numba_kernel,
 )
 from drake_manifold.utils.parallel import (
     cached,
@@ -40,7 +46,10 @@ __all__ = [
     "check_result_size",
     "check_seed",
     "check_workers",
+    "compile_if_available",
     "non_negative_int",
+    "numba_available",
+    "numba_kernel",
     "one_blas_thread",
     "positive_int",
     "product_threads",

@@ -20,14 +20,11 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError
-from drake_manifold.humanoid.robot.kinematics import (
-    KHR1HVKinematics,
-    numba_kernel,
-    phase_task_from,
-)
+from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, phase_task_from
 from drake_manifold.humanoid.robot.model import JOINT_NAMES
 from drake_manifold.humanoid.skills.task_space import YAW_INDEX, YAW_LENGTH_M, smoothstep
 from drake_manifold.planning.manifold import SkillManifold
+from drake_manifold.utils.kernels import numba_kernel
 
 __all__ = ["ACCEPT_TOL", "TASK_TOL", "PhaseModel", "PlanningError", "shepard_weights"]
 
@@ -321,7 +318,7 @@ class PhaseModel:
 
 def _transported(A, GA, dx, q1, f1, J1, H, Xr, W, Q, G, J):
     """:meth:`PhaseModel.transport` after its kinematics, one anchor at a time (compiled by
-    :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`): per anchor row ``a``
+    :func:`~drake_manifold.utils.numba_kernel`): per anchor row ``a``
     (``n K`` rows, ``K`` anchors of each of ``n`` task values) the tangent map
     ``G1 = H (J1 H)⁻¹`` (Gauss-Jordan elimination with partial pivoting; a singular
     ``J1 H`` gives non-finite poses, which the projection refuses), the Heun point
@@ -395,7 +392,7 @@ def _spline_values(breaks, coefficients, rows, s, out):
     at ``s`` ``(n,)`` into ``out`` ``(n, len(rows), V)``, as scipy evaluates them (the same
     interval, extrapolated beyond the ends, and the same sums: ``c3 + c2 h + c1 h² + c0 h³``
     with ``h`` the distance from the interval's start, so the same values bit for bit);
-    compiled by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`."""
+    compiled by :func:`~drake_manifold.utils.numba_kernel`."""
     P = breaks.shape[1]
     V = coefficients.shape[3]
     for k in range(len(rows)):

@@ -53,7 +53,7 @@ import inspect
 import numpy as np
 
 from drake_manifold.errors import InputError, as_array
-from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap, numba_kernel
+from drake_manifold.humanoid.robot.kinematics import KHR1HVKinematics, PhaseTaskMap
 from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities
 from drake_manifold.humanoid.skills.task_space import PHASES
 from drake_manifold.learning.axis_scales import axis_factors, search_axis_scales, standard_scales
@@ -65,6 +65,7 @@ from drake_manifold.learning.chart import (
     median_spacing,
 )
 from drake_manifold.skills.demos import DemoSet
+from drake_manifold.utils.kernels import numba_kernel
 from drake_manifold.utils.progress import progress
 from drake_manifold.utils.threads import one_blas_thread, split_product
 
@@ -518,7 +519,7 @@ def _first_order_features(z, centres_by_axis, eps2, F) -> None:
 def _gaussian_exponents(z, centres_by_axis, eps2, F):
     """``-eps2 |z_i - c_j|²`` into ``F[i, j]`` (``j < n``), the squares summed axis by axis
     from zero as the interpolant sums them; compiled by
-    :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel` (the loop over the
+    :func:`~drake_manifold.utils.numba_kernel` (the loop over the
     centres of one axis is contiguous, so it vectorises)."""
     m, d = z.shape
     n = centres_by_axis.shape[1]
@@ -552,7 +553,7 @@ def _first_order_products(z, centres_by_axis, F):
 
 def _chord_step(q, dq_dz, f, J, goals, x_scale, G):
     """:meth:`PhaseChart.first_step`'s chord step in place, one goal at a time (compiled
-    by :func:`~drake_manifold.humanoid.robot.kinematics.numba_kernel`): ``q += T A⁻¹ (x -
+    by :func:`~drake_manifold.utils.numba_kernel`): ``q += T A⁻¹ (x -
     f)`` with ``T = dq_dz[i]`` ``(19, d)`` and ``A = J[i] T`` ``(d, d)`` (Gaussian
     elimination with partial pivoting; a singular ``A`` gives non-finite poses, which the
     caller's task check refuses), and ``G = T / x_scale``."""

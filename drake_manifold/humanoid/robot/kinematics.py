@@ -31,11 +31,11 @@ import numpy as np
 
 from drake_manifold.errors import InputError, as_array
 from drake_manifold.humanoid.robot.model import JOINT_NAMES, TORSO_BODY, other_side
+from drake_manifold.utils.kernels import numba_kernel
 
 __all__ = [
     "KHR1HVKinematics",
     "compiled_kernel",
-    "numba_kernel",
     "PhaseTaskMap",
     "RelativeKinematics",
     "default_kinematics",
@@ -578,25 +578,9 @@ def _relative_kernel(
                     ]
 
 
-@cache
-def numba_kernel(function):
-    """``function`` compiled by numba (``njit``, cached on disk: the first compile takes
-    seconds, a later process loads it in ~0.1 s), or ``None`` without numba (the ``fast``
-    extra). Kernels are plain loops over numpy arrays, written beside the numpy code they
-    replace and tested equal to it."""
-    try:
-        import numba
-    except ImportError:
-        return None
-    try:
-        return numba.njit(cache=True, nogil=True)(function)
-    except RuntimeError:  # no writable cache location (a read-only install): per process
-        return numba.njit(nogil=True)(function)
-
-
 def compiled_kernel():
-    """The compiled kinematics kernel (:func:`numba_kernel` of the relative kinematics),
-    or ``None`` without numba."""
+    """The compiled kinematics kernel (:func:`~drake_manifold.utils.numba_kernel` of the
+    relative kinematics), or ``None`` without numba."""
     return numba_kernel(_relative_kernel)
 
 
@@ -678,8 +662,8 @@ def _compiled_task(weight_shift: bool, rel: RelativeKinematics, jacobian: bool):
 
 def _task_kernel(weight_shift, p, R, com, Jp, Jw, Jc, jacobian, x, J):
     """:func:`phase_task_from` into ``x`` ``(N, 4)`` and ``J`` ``(N, 4, 19)``, one pose at a
-    time (compiled by :func:`numba_kernel`): the swing's ``(px, py, pz, psi)`` or, with
-    ``weight_shift``, ``(dx, dy, psi, s)``."""
+    time (compiled by :func:`~drake_manifold.utils.numba_kernel`): the swing's
+    ``(px, py, pz, psi)`` or, with ``weight_shift``, ``(dx, dy, psi, s)``."""
     for i in range(p.shape[0]):
         r00, r10, r20 = R[i, 0, 0], R[i, 1, 0], R[i, 2, 0]
         yaw = np.arctan2(r10, r00)
