@@ -55,3 +55,26 @@ def test_figures_of_timings_carry_the_machine_note():
     viz.machine_note(fig, {"machine": machine_load(repeats=2, run=(3.0, 1.0)).to_dict()})
     assert "wall/CPU time ratio of 3.0" in fig.texts[0].get_text()
     plt.close(fig)
+
+
+def test_the_blas_libraries_and_their_kernel_are_recorded(monkeypatch):
+    import numpy as np
+
+    np.ones((2, 2)) @ np.ones((2, 2))  # numpy's BLAS is loaded
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")
+    load = machine_load(repeats=2)
+    libraries = load.to_dict()["blas"]
+    assert libraries and any(b["for"] == "numpy" for b in libraries)
+    for b in libraries:
+        assert b["library"] and b["threads"] >= 1
+        assert b["overrides"].get("OPENBLAS_CORETYPE") == "Haswell"
+    line = format_machine_load(load)
+    assert "; BLAS " in line and "numpy: " in line
+    assert "OPENBLAS_CORETYPE=Haswell" in line
+    json.dumps(load.to_dict(), allow_nan=False)
+
+
+def test_a_record_without_blas_still_formats():
+    old = machine_load(repeats=2).to_dict()
+    del old["blas"]  # a report written before the BLAS was recorded
+    assert "BLAS" not in format_machine_load(old)

@@ -12,6 +12,11 @@ a CPU only a third of the time, so that short timings taken around it are typica
 that many times longer than a quiet machine's. Both times come from the same run, so the
 ratio needs no reference machine; ``calibration_wall_s`` compares machines.
 
+The BLAS library and the kernel it chose for this processor are recorded too
+(``blas``): the same planner on the same machine ran a KHR-1HV step 8-13 % faster with
+OpenBLAS's AVX-512 kernels than with the AVX2 ones that ``OPENBLAS_CORETYPE=Haswell``
+forces, so a reader comparing runs needs to know which one ran.
+
 The calibration is a snapshot. A caller that timed a long run also passes that run's wall
 and process CPU time (``run=(wall_s, cpu_s)``): ``run_ratio`` = wall / CPU is then the same
 measure over the whole run (e.g. a walk's real-time factor would be about ``run_ratio``
@@ -22,14 +27,22 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from drake_manifold._version import __version__
 from drake_manifold.utils.threads import one_blas_thread
 
-__all__ = ["MachineLoad", "format_machine_load", "machine_load", "software_versions"]
+__all__ = [
+    "BLAS_OVERRIDES",
+    "MachineLoad",
+    "blas_in_use",
+    "format_machine_load",
+    "machine_load",
+    "software_versions",
+]
 
 #: Size of the calibration workload (an LU solve and a matrix product of this order).
 CALIBRATION_SIZE = 120
@@ -49,6 +62,7 @@ class MachineLoad:
         repeats: repetitions of the workload.
         run_wall_s, run_cpu_s, run_ratio: the caller's timed run (wall time, this process's
             CPU time, their ratio), or None.
+        blas: the BLAS libraries loaded (:func:`blas_in_use`; empty when none is known).
     """
 
     cpus: int
@@ -60,9 +74,47 @@ class MachineLoad:
     run_wall_s: float | None = None
     run_cpu_s: float | None = None
     run_ratio: float | None = None
+    blas: list[dict] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+#: Environment variables that override OpenBLAS's choice of kernel or its cache sizes.
+BLAS_OVERRIDES = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
+
+
+def blas_in_use() -> list[dict]:
+    """The BLAS libraries loaded in this process, from threadpoolctl (numpy's and scipy's
+    wheels each carry their own OpenBLAS): per library ``for`` (the package whose wheel
+    holds it, e.g. ``"numpy"``; its file name where none does), ``library`` (e.g.
+    ``"openblas"``), ``version``, ``kernel`` (the processor architecture it chose, e.g.
+    ``"SkylakeX"``; None where the library does not say) and ``threads``; the environment's
+    overrides of the kernel (:data:`BLAS_OVERRIDES`) are in each entry's ``overrides``."""
+    from threadpoolctl import threadpool_info
+
+    overrides = {k: os.environ[k] for k in BLAS_OVERRIDES if k in os.environ}
+    out = []
+    for info in threadpool_info():
+        if info.get("user_api") != "blas":
+            continue
+        path = Path(str(info.get("filepath", "")))
+        owner = (
+            path.parent.name.removesuffix(".libs")
+            if path.parent.name.endswith(".libs")
+            else path.name
+        )
+        out.append(
+            {
+                "for": owner,
+                "library": str(info.get("internal_api")),
+                "version": None if info.get("version") is None else str(info["version"]),
+                "kernel": None if info.get("architecture") is None else str(info["architecture"]),
+                "threads": int(info.get("num_threads", 1)),
+                "overrides": dict(overrides),
+            }
+        )
+    return out
 
 
 def _cpu_count() -> int:
@@ -108,6 +160,7 @@ def machine_load(repeats: int = 40, run: tuple[float, float] | None = None) -> M
         calibration_cpu_s=float(cpu),
         calibration_ratio=float(max(wall / cpu, 1.0)) if cpu > 0 else 1.0,
         repeats=int(repeats),
+        blas=blas_in_use(),
     )
 
 
@@ -122,6 +175,15 @@ def format_machine_load(load: MachineLoad | dict) -> str:
     )
     if data.get("run_ratio") is not None:
         line += f", whole run {data['run_ratio']:.2f}"
+    libraries = data.get("blas") or []
+    if libraries:
+        line += "; BLAS " + ", ".join(
+            f"{b['for']}: {b['library']} {b.get('version') or ''}".rstrip()
+            + (f" {b['kernel']}" if b.get("kernel") else "")
+            for b in libraries
+        )
+        overrides = libraries[0].get("overrides") or {}
+        line += "".join(f", {k}={v}" for k, v in overrides.items())
     return line
 
 

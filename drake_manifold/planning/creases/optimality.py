@@ -186,16 +186,18 @@ def refine_on_faces(
         return path
     inner = path[1:-1]
     on = np.abs(margin_batch(skill, inner, names)) <= active_tol
-    faces: dict[tuple[bool, ...], list[int]] = {}
-    for i in np.flatnonzero(on.any(axis=1)):
-        if on[i].sum() < free:  # otherwise face and task fix the pose: it is the optimum
-            faces.setdefault(tuple(on[i].tolist()), []).append(int(i))
-    if not faces:
+    held = on.sum(axis=1)
+    # Otherwise no inequality binds, or face and task fix the pose: it is the optimum.
+    candidates = np.flatnonzero((held > 0) & (held < free))
+    if not len(candidates):
         return path
+    faces: dict[bytes, list[int]] = {}  # one batch per face: the points' binding patterns
+    for i, pattern in zip(candidates.tolist(), on[candidates]):
+        faces.setdefault(pattern.tobytes(), []).append(i)
     out = path.copy()
     X = np.asarray(skill.task_map(inner), dtype=float)
-    for key, rows in faces.items():
-        active = [n for n, held in zip(names, key) if held]
+    for rows in faces.values():
+        active = [n for n, binds in zip(names, on[rows[0]]) if binds]
         refined = optimal_on_face(skill, inner[rows], X[rows], active, steps)
         # Every inequality, the held ones too: far from the demos a step can trade a
         # violation of the face for a smaller stationarity residual.
