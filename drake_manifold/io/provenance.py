@@ -13,7 +13,7 @@ that many times longer than a quiet machine's. Both times come from the same run
 ratio needs no reference machine; ``calibration_wall_s`` compares machines.
 
 The BLAS library and the kernel it chose for this processor are recorded too
-(``blas``): the same planner on the same machine ran a KHR-1HV step 8-13 % faster with
+(``blas``): the same planner on the same machine ran a KHR-1HV step 4-12 % faster with
 OpenBLAS's AVX-512 kernels than with the AVX2 ones that ``OPENBLAS_CORETYPE=Haswell``
 forces, so a reader comparing runs needs to know which one ran.
 
