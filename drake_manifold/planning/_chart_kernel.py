@@ -16,7 +16,8 @@ evaluations themselves (18 µs each against numpy's 105 µs, with the exponentia
 vectorised: :func:`exp_nonpositive`; docs/DESIGN.md §13.1 has the measurement). numba is
 optional (the ``fast`` extra); without it :data:`AVAILABLE` is False and the planner runs
 the numpy path. The first call compiles (about 8 s of CPU) and caches the machine code
-next to this module (``__pycache__``), or in the user's cache where that is read-only.
+next to this module (``__pycache__``), or in the user's cache where that is read-only
+(:func:`~drake_manifold.utils.numba_kernel`; once per process where neither is writable).
 
 Private to :mod:`drake_manifold.planning`.
 """
