@@ -156,7 +156,8 @@ def crease_point(
     i.e. the switching multiplier is 0) together with ``g_switching(q) = 0``, the task
     ``f(q) = x_a + s (x_b - x_a)``: ``D + 1`` unknowns ``(q, s)``, solved by Gauss-Newton
     from ``(q0, s0)``, e.g. a demo next to the switch. Its Jacobian comes from forward
-    differences, evaluated with the residual in one batched call per iteration. A step
+    differences in the pose, evaluated with the residual in one batched call per
+    iteration; in ``s`` it is exact (only the task rows depend on ``s``: ``-dx``). A step
     below ``_CREASE_LAST_STEP`` is taken as the last one without a further call; the
     residual reported is then its first-order update (error O(step²)).
     """
@@ -165,8 +166,8 @@ def crease_point(
     residual = _CreaseResidual(skill, x_a, dx, common, switching)
     z = np.append(np.asarray(q0, dtype=float), float(s0))
     n = z.size
-    # The point itself and its forward-difference probes, as offsets of one batch.
-    offsets = np.concatenate([np.zeros((1, n)), _FD_STEP * np.eye(n)])
+    # The point itself and its forward-difference probes in the pose, as offsets of one batch.
+    offsets = np.concatenate([np.zeros((1, n)), _FD_STEP * np.eye(n)[:-1]])
     norm, best_z, step, alpha, it = np.inf, z, np.zeros(n), 1.0, 0
     # One batched residual call per iteration: the point itself and its difference probes.
     while it < max_iter:
@@ -182,7 +183,10 @@ def crease_point(
         best_z, norm, alpha = z, r_norm, 1.0
         if norm <= _CREASE_TOL:
             break
-        jac = ((values[1:] - values[0]) / _FD_STEP).T
+        jac = np.empty((values.shape[1], n))
+        jac[:, :-1] = ((values[1:] - values[0]) / _FD_STEP).T
+        jac[:, -1] = 0.0
+        jac[: dx.size, -1] = -dx
         step = _least_squares_step(jac, values[0])
         z = best_z + step
         if it < max_iter and float(np.abs(step).max()) <= _CREASE_LAST_STEP:
