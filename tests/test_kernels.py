@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from drake_manifold.utils import kernels
-from drake_manifold.utils.kernels import compile_if_available, numba_available, numba_kernel
+from drake_manifold.utils.kernels import (
+    compile_if_available,
+    kernel_module,
+    numba_available,
+    numba_kernel,
+)
 
 
 def _weighted_sum(x, w):
@@ -74,5 +79,16 @@ def test_without_numba_callers_get_none_or_the_python(monkeypatch):
         assert not numba_available()
         assert numba_kernel(_weighted_sum) is None
         assert compile_if_available(_weighted_sum) is _weighted_sum
+        kernel_module.cache_clear()
+        assert kernel_module("drake_manifold.planning._geodesic_kernel") is None
     finally:
         numba_kernel.cache_clear()
+        kernel_module.cache_clear()
+
+
+def test_a_kernel_module_is_loaded_once_with_numba():
+    pytest.importorskip("numba")
+    kernel_module.cache_clear()
+    module = kernel_module("drake_manifold.planning._geodesic_kernel")
+    assert module is not None and hasattr(module, "linearise")
+    assert kernel_module("drake_manifold.planning._geodesic_kernel") is module

@@ -14,10 +14,11 @@ On the arm a path costs about 4 chart evaluations of 28-30 via points x 100 cent
 numpy path spends most of its time in the array calls around them, this one in the
 evaluations themselves (18 µs each against numpy's 105 µs, with the exponentials
 vectorised: :func:`exp_nonpositive`; docs/DESIGN.md §13.1 has the measurement). numba is
-optional (the ``fast`` extra); without it :data:`AVAILABLE` is False and the planner runs
-the numpy path. The first call compiles (about 8 s of CPU) and caches the machine code
-next to this module (``__pycache__``), or in the user's cache where that is read-only
-(:func:`~drake_manifold.utils.numba_kernel`; once per process where neither is writable).
+optional (the ``fast`` extra); without it the planner runs the numpy path and does not
+load this module (:func:`~drake_manifold.utils.kernel_module`). The first call compiles
+(about 8 s of CPU) and caches the machine code next to this module (``__pycache__``), or in
+the user's cache where that is read-only (:func:`~drake_manifold.utils.numba_kernel`; once
+per process where neither is writable).
 
 Private to :mod:`drake_manifold.planning`.
 """
@@ -28,10 +29,7 @@ import math
 
 import numpy as np
 
-from drake_manifold.utils.kernels import compile_if_available, numba_available, numba_kernel
-
-#: Whether numba compiles these functions (else they are plain Python: not for use).
-AVAILABLE = numba_available()
+from drake_manifold.utils.kernels import compile_if_available, numba_kernel
 
 _compiled = compile_if_available
 

@@ -7,8 +7,8 @@ segments' state, in loops over the segments and via points instead of about fort
 numpy calls on ``(N, D, D)`` arrays, whose call overhead is most of a linearisation at
 ``D`` of 3 to 7. The arithmetic is the numpy path's, term by term, with the sums in another
 order: the two agree to rounding (tested to 1e-12 relative). The field itself (the LSML
-model, a face's projection, a user's field) stays numpy. Without numba :data:`AVAILABLE`
-is False and the planner keeps the numpy path.
+model, a face's projection, a user's field) stays numpy. Without numba the planner keeps
+the numpy path and does not load this module (:func:`~drake_manifold.utils.kernel_module`).
 
 Private to :mod:`drake_manifold.planning`.
 """
@@ -17,10 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_manifold.utils.kernels import compile_if_available, numba_available
-
-#: Whether numba compiles :func:`linearise` (else it is plain Python: not for use).
-AVAILABLE = numba_available()
+from drake_manifold.utils.kernels import compile_if_available
 
 #: Status codes of :func:`linearise`.
 OK, RANK_LOST, NOT_FINITE = 0, 1, 2

@@ -50,6 +50,7 @@ from drake_manifold.planning._path_ops import (
     line_weights,
 )
 from drake_manifold.planning.geodesic import GeodesicResult, TaskGoalResult
+from drake_manifold.utils.kernels import kernel_module
 
 if TYPE_CHECKING:
     from pydrake.trajectories import PiecewisePolynomial
@@ -373,13 +374,10 @@ def _checked_pose(q, name: str, D: int) -> np.ndarray:
     return as_array(q, name, (D,))
 
 
-@lru_cache(maxsize=1)
 def _kernel():
-    """:mod:`~drake_manifold.planning._chart_kernel` when numba is installed, else ``None``;
-    imported on first use (numba's own import takes about 0.4 s of CPU)."""
-    from drake_manifold.planning import _chart_kernel
-
-    return _chart_kernel if _chart_kernel.AVAILABLE else None
+    """:mod:`~drake_manifold.planning._chart_kernel` when numba is installed, else ``None``
+    (:func:`~drake_manifold.utils.kernel_module`)."""
+    return kernel_module("drake_manifold.planning._chart_kernel")
 
 
 _LINE_NOT_FINITE = (

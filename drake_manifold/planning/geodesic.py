@@ -43,7 +43,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from functools import cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -68,6 +67,7 @@ from drake_manifold.planning._path_ops import (
     spacing_violation,
 )
 from drake_manifold.planning._task_reach import TaskReach
+from drake_manifold.utils.kernels import kernel_module
 
 if TYPE_CHECKING:  # pydrake is heavy to import; only as_trajectory needs it
     from collections.abc import Callable
@@ -219,13 +219,10 @@ def path_length(path: np.ndarray) -> float:
     return _length(path)
 
 
-@cache
 def _linearise_kernel():
     """:mod:`~drake_manifold.planning._geodesic_kernel` when numba is installed, else
-    ``None``; imported on first use (numba's own import takes about 0.4 s of CPU)."""
-    from drake_manifold.planning import _geodesic_kernel
-
-    return _geodesic_kernel if _geodesic_kernel.AVAILABLE else None
+    ``None`` (:func:`~drake_manifold.utils.kernel_module`)."""
+    return kernel_module("drake_manifold.planning._geodesic_kernel")
 
 
 def _length(path: np.ndarray) -> float:

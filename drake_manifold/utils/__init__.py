@@ -7,6 +7,7 @@ from drake_manifold.utils.callbacks import (
 )
 from drake_manifold.utils.kernels import (
     compile_if_available,
+    kernel_module,
     numba_available,
     numba_kernel,
 )
@@ -47,6 +48,7 @@ __all__ = [
     "check_seed",
     "check_workers",
     "compile_if_available",
+    "kernel_module",
     "non_negative_int",
     "numba_available",
     "numba_kernel",

@@ -7,10 +7,12 @@ own import takes about 0.4 s of CPU, so it is imported on first use, not with th
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from functools import cache
+from types import ModuleType
 
-__all__ = ["compile_if_available", "numba_available", "numba_kernel"]
+__all__ = ["compile_if_available", "kernel_module", "numba_available", "numba_kernel"]
 
 
 @cache
@@ -52,3 +54,11 @@ def compile_if_available(function: Callable) -> Callable:
     numba (plain Python, far too slow for use: its callers check :func:`numba_available`
     and take their numpy path)."""
     return numba_kernel(function) or function
+
+
+@cache
+def kernel_module(name: str) -> ModuleType | None:
+    """The module ``name`` of compiled loops (a planner's private kernels, whose functions
+    are decorated with :func:`compile_if_available`), imported on first use, or ``None``
+    without numba: its caller then takes its numpy path."""
+    return importlib.import_module(name) if numba_available() else None
