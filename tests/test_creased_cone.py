@@ -2,13 +2,17 @@
 of pointing down (``arm7_skill.SevenDofConeReach``, binding on about half the box), with a
 sensitivity chart on each face."""
 
+import copy
+
 import numpy as np
 import pytest
 from arm7_skill import SevenDofConeReach
 
-from drake_manifold import LearnSettings, learn_creased, make_demos
+from drake_manifold import CreasedManifold, LearnSettings, learn_creased, make_demos
+from drake_manifold.errors import InputError
 from drake_manifold.learning.sensitivities import demo_sensitivities
 from drake_manifold.planning.creases import path_violation, pose_active_sets
+from drake_manifold.planning.creases.support import CHART_MARGIN_TOL
 
 SMALL = LearnSettings(
     n_rbf_grid=(20,), reg_grid=(1e-3,), rbf_scale_grid=(8.0,), n_restarts=1, n_via=30
@@ -72,3 +76,32 @@ def test_sensitivities_at_a_demo_beside_a_crease_stay_on_its_face(cone):
     tangent = reference.chart_poses(reference.chart_coordinates(x[None]), jacobian=True)[1][0]
     tangent = tangent / reference.x_scale_
     assert np.abs(sensitivity - tangent).max() < 0.02 * np.abs(tangent).max()
+
+
+def test_via_points_away_from_the_crease_keep_their_chart_poses(cone):
+    """With a finite band only the via points near the crease are moved to their face's
+    optimum; by default (an infinite band) every one is, and the two paths differ only
+    where the chart's poses were kept, by the chart's error."""
+    skill, _, manifold = cone
+    q_start, q_end = (
+        skill.solve(np.array(x)).raise_if_failed().q
+        for x in ([0.95, 0.25, 0.6], [0.611, 0.152, 0.769])
+    )
+    assert manifold.crease_band == np.inf
+    everywhere = manifold.plan(q_start, q_end)
+    band = copy.copy(manifold)
+    band.crease_band = 1.5
+    banded = band.plan(q_start, q_end)
+    assert banded.converged and everywhere.converged and banded.crossings
+    assert path_violation(skill, everywhere.path) <= 1e-9
+    assert path_violation(skill, banded.path) <= CHART_MARGIN_TOL
+    moved = np.abs(banded.path - everywhere.path).max(axis=1)
+    assert 0 < np.count_nonzero(moved) < len(moved) - 2
+    assert moved.max() < 1e-3
+    with pytest.raises(InputError, match="crease_band"):
+        band.crease_band = float("nan")
+    with pytest.raises(InputError, match="crease_band"):
+        CreasedManifold(
+            skill, manifold.charts, manifold.support_q, manifold.support_x, manifold.labels,
+            manifold.active_sets, crease_band=-1.0,
+        )  # fmt: skip

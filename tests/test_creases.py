@@ -4,9 +4,11 @@ import warnings
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from drake_manifold.errors import InputError
 from drake_manifold.planning._path_ops import share_via_points
+from drake_manifold.planning.creases.crossings import line_crossings
 from drake_manifold.planning.creases.faces import (
     FaceTangentField,
     crease_point,
@@ -367,7 +369,10 @@ def test_a_far_extrapolated_crossing_is_found_from_the_end_poses(joint_limit):
     ends = np.stack([skill.solve(x_a).q, skill.solve(x_b).q])
     charts, brackets = manifold._chart_sequence(x_a, x_b, *manifold.pose_charts(ends))
     assert charts == [(), ("joint1_lower",)]
-    reason = manifold._crossings(x_a, x_b, charts, brackets)[2]
+    nearest = cKDTree(manifold.support_x).query  # the manifold's own look-up, as a tree
+    reason = line_crossings(
+        skill, lambda x: nearest(x)[1], manifold.support_q, x_a, x_b, charts, brackets
+    )[2]
     assert "no exact crease point" in reason and "s = 1.746" in reason
     path = manifold.plan(*ends)
     assert path.converged, path.reason

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from drake_manifold.planning._path_ops import share_via_points
 from drake_manifold.planning.creases.faces import (
@@ -160,7 +161,7 @@ def test_square_face_projection_equals_the_minimum_norm_step(max_iter):
 def _old_chart_sequence(manifold, x_a, x_b, first, last):
     # The per-sample loop as it was.
     s = np.linspace(0.0, 1.0, manifold.line_samples)
-    idx = manifold._tree.query(x_a[None] + s[:, None] * (x_b - x_a)[None])[1]
+    idx = cKDTree(manifold.support_x).query(x_a[None] + s[:, None] * (x_b - x_a)[None])[1]
     sets = [manifold.active_sets[manifold.labels[i]] for i in idx]
     sets[0], sets[-1] = first, last
     charts, brackets = [sets[0]], []
@@ -190,9 +191,6 @@ def test_chart_sequence_and_pose_charts_equal_the_per_sample_forms():
                 manifold, x_a, x_b, first, last
             )
     assert manifold.pose_charts(Q) == [active_set(inequality_margins(skill, q)) for q in Q]
-    probes = rng.uniform([1.0, 0.2], [2.4, 1.8], size=(200, 2))
-    np.testing.assert_array_equal(manifold._nearest(probes), manifold._tree.query(probes)[1])
-    assert manifold._nearest(probes[3]) == manifold._tree.query(probes[3])[1]
     assert manifold.pose_charts(Q) == [sets[i] for i in labels]
 
 

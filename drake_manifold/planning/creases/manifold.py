@@ -24,19 +24,21 @@ dict[str, float]`` (``>= 0`` feasible; without it the joint limits ``joint_lower
 from __future__ import annotations
 
 import copy
+import math
 import os
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from drake_manifold.errors import DataFileError, InputError, as_array
 from drake_manifold.io.files import save_npz
 from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.planning._path_ops import resample, share_via_points, unit_samples
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, chart_reach
+from drake_manifold.planning.creases.crossings import line_crossings
 from drake_manifold.planning.creases.face_charts import (
     CREASED_LSML_PLANNER,
     CREASED_PLANNER,
@@ -58,6 +60,11 @@ from drake_manifold.planning.creases.files import (
 )
 from drake_manifold.planning.creases.joined import joined_planner, solve_joined_pieces
 from drake_manifold.planning.creases.optimality import refine_on_faces
+from drake_manifold.planning.creases.support import (
+    CHART_MARGIN_TOL,
+    DemoSupport,
+    on_interior_rows,
+)
 from drake_manifold.planning.geodesic import (
     GeodesicPlanner,
     GeodesicResult,
@@ -93,8 +100,6 @@ _PLANNER_DESCRIPTIONS = {
     CREASED_LSML_PLANNER: "LSML geodesics in each active set's tangent chart, joined at exact "
     "crease points",
 }
-#: Up to this many support demos, nearest-demo look-ups compare against every demo at once.
-_BRUTE_FORCE_DEMOS = 256
 #: The LSML geodesic's Newton-step tolerance on a face whose via points are then moved to
 #: its optimum: the LSML chart is 1e-4-2e-3 rad off there (docs/DESIGN.md §10.14).
 REFINED_FACE_GEODESIC_TOL = 1e-6
@@ -138,6 +143,12 @@ class CreasedManifold:
             (bound to the skill's task map), for the sets that have one.
         planner: :data:`CREASED_PLANNER` (default) or :data:`CREASED_LSML_PLANNER`
             (:meth:`with_planner`).
+        crease_band: width, in median demo spacings, of the band beside a crease (from the
+            other faces' demos) whose via points a piece planned on a sensitivity chart moves
+            onto its face and to the face's optimum, as it does those beyond its own face's
+            demos; the others keep the chart's poses (within :data:`CHART_MARGIN_TOL` of the
+            inequalities): faster, less accurate by the chart's error. Default ``inf``: every
+            via point, as on a face planned on its LSML chart (docs/DESIGN.md §10.15).
 
     A query line through the task space is split where the nearest demos' active set
     changes; each switch is then solved exactly (:func:`crease_point`) and the path
@@ -162,6 +173,7 @@ class CreasedManifold:
         metadata: dict | None = None,
         face_charts: dict[ActiveSet, SensitivityChart] | None = None,
         planner: str = CREASED_PLANNER,
+        crease_band: float = math.inf,
     ):
         if not charts:
             raise InputError("a creased manifold needs at least one chart")
@@ -178,8 +190,8 @@ class CreasedManifold:
             face_charts, self.charts, self.support_q.shape[1], self.support_x.shape[1]
         )
         self.planner_name = _checked_planner(planner)
-        self._tree = cKDTree(self.support_x)
-        self._support_columns = np.ascontiguousarray(self.support_x.T)  # (d, N)
+        self._support = DemoSupport(self.support_x, self.labels, len(self.active_sets))
+        self.crease_band = crease_band
         self._planners: dict[tuple[ActiveSet, int, bool], GeodesicPlanner] = {}
         self._chart_planners: dict[tuple[ActiveSet, int], ChartGeodesicPlanner] = {}
         self._fields: dict[ActiveSet, object] = {}
@@ -191,6 +203,17 @@ class CreasedManifold:
         self.active_tol = active_tolerance(skill)
         # The default planner refines face points (:meth:`_refined`) given a cost gradient.
         self._refines = callable(getattr(skill, "cost_gradient", None))
+
+    @property
+    def crease_band(self) -> float:
+        """Width, in median demo spacings, of the band beside a crease whose via points a
+        sensitivity chart's piece moves to its face's optimum (``inf``, the default: every
+        one; see the constructor). Settable; raises :class:`InputError` below 0 or NaN."""
+        return self._crease_band
+
+    @crease_band.setter
+    def crease_band(self, band: float) -> None:
+        self._crease_band = _checked_band(band)
 
     @property
     def default_planner(self) -> str:
@@ -262,7 +285,9 @@ class CreasedManifold:
         chart was learnt for the pose's active set."""
         Q = as_array(Q, "poses", (None, self.joint_dim))
         charts = self.pose_charts(Q)
-        nearest = self._nearest(np.asarray(self.skill.task_map(Q), float).reshape(len(Q), -1))
+        nearest = self._support.nearest(
+            np.asarray(self.skill.task_map(Q), float).reshape(len(Q), -1)
+        )
         out = np.empty((len(Q), self.joint_dim, self.task_dim))
         for chart in set(charts):
             at = np.array([c == chart for c in charts])
@@ -302,7 +327,7 @@ class CreasedManifold:
 
     def goal_chart(self, x: np.ndarray) -> ActiveSet:
         """The active set of the demo nearest to task goal ``x``."""
-        return self.active_sets[self.labels[self._nearest(np.asarray(x, float))]]
+        return self.active_sets[self.labels[self._support.nearest(np.asarray(x, float))]]
 
     def chart_field(self, chart: ActiveSet):
         """The tangent field planned on in ``chart``: the learnt model, projected onto the
@@ -344,7 +369,7 @@ class CreasedManifold:
         """Charts met along the segment ``x_a -> x_b`` and the brackets ``(s_lo, s_hi)`` of
         each switch, from the nearest demos; the end charts are the given ones."""
         s = unit_samples(self.line_samples)
-        idx = self._nearest(x_a[None] + s[:, None] * (x_b - x_a)[None])
+        idx = self._support.nearest(x_a[None] + s[:, None] * (x_b - x_a)[None])
         # Consecutive samples compared as label indices (the end charts, which may be no
         # demo's set, get their own), one comparison for the whole line.
         lab = self.labels[idx]
@@ -356,104 +381,12 @@ class CreasedManifold:
         brackets = [(s[k - 1], s[k]) for k in switches]
         return charts, brackets
 
-    def _nearest(self, x: np.ndarray):
-        """Index of the support demo nearest to task value ``x`` (``(d,)``; an ``(M, d)``
-        batch gives ``(M,)``): the k-d tree, or for up to ``_BRUTE_FORCE_DEMOS`` demos the
-        same sums of squared differences, one task coordinate at a time, against every demo
-        at once (a third of the tree's call overhead for one point at the arm's 100 demos,
-        three quarters for a query line's 48)."""
-        if len(self.support_x) > _BRUTE_FORCE_DEMOS:
-            return self._tree.query(x)[1]
-        x = np.asarray(x, float)
-        P = x.reshape(-1, x.shape[-1])
-        columns = self._support_columns
-        diff = P[:, :1] - columns[0]
-        dist2 = diff * diff
-        for k in range(1, P.shape[1]):
-            diff = P[:, k : k + 1] - columns[k]
-            dist2 += diff * diff
-        index = np.argmin(dist2, axis=1)
-        return index if x.ndim > 1 else int(index[0])
-
     def _set_index(self, active: ActiveSet, missing: int) -> int:
         """Index of ``active`` in :attr:`active_sets`, ``missing`` if it is none of them."""
         try:
             return self.active_sets.index(active)
         except ValueError:
             return missing
-
-    def _crossings(self, x_a, x_b, charts, brackets, strict_end: bool = True, ends=None):
-        """Exact crease points of the switches in ``brackets``; returns the charts actually
-        crossed (a guessed switch with no crease point is skipped, a switch and its undoing
-        at one point cancel), the crease points and a failure reason (None on success).
-        With ``strict_end`` the last chart must be ``charts[-1]`` (known from a pose);
-        ``ends`` ``(2, D)``, the query's end poses, seed a last search for that switch."""
-        out_charts, crossings, skipped = [charts[0]], [], []
-        for b, (lo, hi) in zip(charts[1:], brackets):
-            a = out_charts[-1]
-            if a == b:
-                continue
-            diff = set(a) ^ set(b)
-            if len(diff) != 1:
-                return (
-                    out_charts,
-                    crossings,
-                    (
-                        f"the path switches {sorted(diff)} at once between charts {list(a)} and "
-                        f"{list(b)}; only one constraint may switch at a crease"
-                    ),
-                )
-            s0 = 0.5 * (lo + hi)
-            switching = diff.pop()
-            after = crossings[-1].s if crossings else 0.0
-            common = sorted(set(a) & set(b))
-            seeds = self._crease_seeds(x_a, x_b, s0, after, strict_end and b == charts[-1], ends)
-            for seed, q0 in seeds:
-                point = crease_point(self.skill, x_a, x_b, common, switching, q0, seed)
-                if point.converged and after - 1e-9 <= point.s <= 1 + 1e-9:
-                    break
-            if not point.converged or not after - 1e-9 <= point.s <= 1 + 1e-9:
-                # No crease on the segment here: the nearest-demo labels only guessed one.
-                skipped.append(
-                    f"{switching!r} near s = {s0:.3f} (KKT residual {point.residual:.2e}, "
-                    f"s = {point.s:.3f})"
-                )
-                continue
-            if crossings and abs(point.s - crossings[-1].s) < 1e-7 and len(out_charts) > 1:
-                # The nearest-demo labels flickered at one crease: no piece in between.
-                crossings.pop()
-                out_charts.pop()
-                continue
-            crossings.append(point)
-            out_charts.append(b)
-        if strict_end and out_charts[-1] != charts[-1]:
-            return (
-                out_charts,
-                crossings,
-                (
-                    f"the path must end in chart {list(charts[-1])} but no exact crease point "
-                    f"into it was found on the task line (tried: {'; '.join(skipped)})"
-                ),
-            )
-        return out_charts, crossings, None
-
-    def _crease_seeds(self, x_a, x_b, s0: float, after: float, needed: bool, ends):
-        """``(s, q0)`` starts of the crease-point search, lazily: the nearest demo at the
-        guessed switch first; when the path needs this switch to end in the right chart,
-        demos along the rest of the segment; last, with ``ends``, the straight joint line
-        between the end poses there. Far beyond the region the nearest demos can lie
-        nearer another root of the crease conditions (an extrapolated query whose every
-        demo seed converged at s = 1.75, its crease at s = 0.35); the end poses are exact
-        optimal poses of the query itself."""
-        yield s0, self.support_q[self._nearest(x_a + s0 * (x_b - x_a))]
-        if not needed:
-            return
-        spread = [after + f * (1.0 - after) for f in (0.1, 0.3, 0.5, 0.7, 0.9)]
-        for s in spread:
-            yield s, self.support_q[self._nearest(x_a + s * (x_b - x_a))]
-        if ends is not None:
-            for s in spread:
-                yield s, (1.0 - s) * ends[0] + s * ends[1]
 
     def _missing_chart(self, charts) -> str | None:
         for c in charts:
@@ -467,7 +400,9 @@ class CreasedManifold:
 
         Pieces are geodesics of each chart between consecutive crease points (via points
         shared in proportion to the pieces' joint-space chord lengths); every interior via
-        point is projected onto its active face. Never raises on a planning failure:
+        point is projected onto its active face and, with the default planner, moved to the
+        face's optimum; with a finite :attr:`crease_band`, those a sensitivity chart planned
+        away from the creases keep its poses. Never raises on a planning failure:
         ``converged`` is False and ``reason`` says why.
         """
         t0 = time.perf_counter()
@@ -481,7 +416,10 @@ class CreasedManifold:
         reason = self._missing_chart(charts)
         crossings: list[CreasePoint] = []
         if reason is None:
-            charts, crossings, reason = self._crossings(x_a, x_b, charts, brackets, ends=ends)
+            charts, crossings, reason = line_crossings(
+                self.skill, self._support.nearest, self.support_q, x_a, x_b, charts, brackets,
+                ends=ends,
+            )  # fmt: skip
         if reason is not None:
             # No plan: the straight chord, its via points still moved onto the faces they
             # would violate, so that even a failed plan keeps the constraints.
@@ -501,23 +439,34 @@ class CreasedManifold:
                     path, path_length(path), joined[1], True, joined[2],
                     time.perf_counter() - t0, "", charts, crossings,
                 )  # fmt: skip
-        pieces, raw, residual, iterations, reason = [], [], float("nan"), 0, None
+        pieces, raw, charted = [], [], []
+        residual, iterations, reason = float("nan"), 0, None
         for k, (chart, a, b, n) in enumerate(zip(charts, nodes, nodes[1:], counts)):
-            piece = self._plan_piece(chart, a, b, n)
+            piece, task_path = self._plan_piece(chart, a, b, n)
             iterations += piece.iterations
             residual = float(np.fmax(residual, piece.manifold_residual))
             if not piece.converged and reason is None:
                 reason = f"piece {k} in chart {list(chart)} did not converge"
                 reason += f" ({piece.reason})" if piece.reason else ""
             raw.append(piece.path)
-            pieces.append(self.keep_constraints(piece.path, chart))
+            kept = self._charted_rows(chart, piece.path, task_path)
+            charted.append(np.append(kept, False))  # then the crease point ending the piece
+            pieces.append(
+                on_interior_rows(
+                    piece.path, np.flatnonzero(~kept), partial(self.keep_constraints, chart=chart)
+                )
+            )
         path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
         planned_path = np.vstack([raw[0]] + [p[1:] for p in raw[1:]])
         # The chart of each interior via point's piece (None: a crease point, on both).
         planned: list[ActiveSet | None] = []
         for chart, piece in zip(charts, pieces):
             planned += [chart] * (len(piece) - 2) + [None]
-        path = self._refined(on_optimal_faces(self, path, planned[:-1], planned_path))
+        exact = np.flatnonzero(~np.concatenate(charted)[:-1])
+        moves = partial(
+            self._on_exact_faces, planned=planned, planned_path=planned_path, rows=exact
+        )
+        path = on_interior_rows(path, exact, moves)
         return CreasedPath(
             path, path_length(path), iterations, reason is None, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
@@ -538,21 +487,52 @@ class CreasedManifold:
         names, tol = self.inequality_names, self.active_tol
         return refine_on_faces(self.skill, path, names, tol, self.support_x.shape[1])
 
+    def _charted_rows(self, chart: ActiveSet, piece: np.ndarray, task_path) -> np.ndarray:
+        """``(n - 2,)`` bool: which interior via points of a ``piece`` ``(n, D)`` planned on
+        ``chart``'s sensitivity chart (task values ``task_path`` ``(n, d)``; None: planned on
+        its LSML chart, no point) keep their chart poses: those inside the face's demos and
+        away from every other face's (:meth:`DemoSupport.inside` with :attr:`crease_band`)
+        whose margins are within :data:`CHART_MARGIN_TOL` of the face (its inequalities)
+        and of feasibility (the others). The rest are moved onto the face and to its
+        optimum (docs/DESIGN.md §10.15)."""
+        inside = np.zeros(len(piece) - 2, dtype=bool)
+        if task_path is None or not len(inside):
+            return inside
+        inside = self._support.inside(self._set_index(chart, -1), task_path[1:-1], self.crease_band)
+        rows = np.flatnonzero(inside)
+        if len(rows):
+            margins = margin_batch(self.skill, piece[1:-1][rows], self.inequality_names)
+            held = np.array([name in chart for name in self.inequality_names], dtype=bool)
+            tol = CHART_MARGIN_TOL
+            ok = (margins >= -tol).all(axis=1) & (np.abs(margins[:, held]) <= tol).all(axis=1)
+            inside[rows[~ok]] = False
+        return inside
+
+    def _on_exact_faces(self, framed, planned, planned_path, rows) -> np.ndarray:
+        """The interior via points ``rows`` of a planned path, ``framed`` by its ends, moved to
+        the face their optimum lies on (:func:`on_optimal_faces`; ``planned`` the chart of
+        every interior point, ``planned_path`` the path before its pieces were kept on their
+        faces) and to that face's optimum (:meth:`_refined`)."""
+        unprojected = planned_path[np.concatenate([[0], rows + 1, [len(planned_path) - 1]])]
+        moved = on_optimal_faces(self, framed, [planned[i] for i in rows], unprojected)
+        return self._refined(moved)
+
     def _plan_piece(self, chart: ActiveSet, a: np.ndarray, b: np.ndarray, n: int):
-        """One piece ``(n, D)`` from ``a`` to ``b`` in ``chart``, as a
-        :class:`GeodesicResult` (``manifold_residual`` NaN for a chart geodesic): the face's
-        chart geodesic when it has a sensitivity chart and it converges, otherwise the
-        LSML geodesic of its tangent chart."""
+        """One piece ``(n, D)`` from ``a`` to ``b`` in ``chart``: ``(result, task_path)``, a
+        :class:`GeodesicResult` (``manifold_residual`` NaN for a chart geodesic) and its
+        task values ``(n, d)`` or None. The face's chart geodesic when it has a sensitivity
+        chart and it converges (with its task values), otherwise the LSML geodesic of its
+        tangent chart (None)."""
         if n == 2 or np.array_equal(a, b):
             chord = np.linspace(a, b, n)
-            return GeodesicResult(chord, path_length(chord), 0, True, float("nan"), 0.0)
+            return GeodesicResult(chord, path_length(chord), 0, True, float("nan"), 0.0), None
         if self.face_chart(chart) is not None:
             result = self.chart_planner(chart, n).plan(a, b)
             if result.converged:
                 return GeodesicResult(
                     result.path, result.length, result.iterations, True, float("nan"),
                     result.solve_time_s,
-                )  # fmt: skip
+                ), result.task_path  # fmt: skip
         skill = self.skill
         # On a face, start from the chord's points moved onto the face (a straight chord
         # across a curved face can trap the Newton iteration): one minimum-norm step along
@@ -560,19 +540,19 @@ class CreasedManifold:
         start = face_start(skill, np.linspace(a, b, n), chart) if chart else None
         result = self.planner(chart, n).plan(a, b, initial_path=start)
         if result.converged:
-            return result
+            return result, None
         # Start again from the chart's own poses along the task line.
         walk = self.planner(chart, n).reach_task_goal(
             a, skill.task_map(b), skill.task_map, skill.task_jacobian, n_substeps=n
         )
         retry = self.planner(chart, n).plan(a, b, initial_path=np.vstack([walk.poses, b[None]]))
         if retry.converged:
-            return retry
+            return retry, None
         if walk.converged:
             # No geodesic, but the walk itself lies on the chart: return it (resampled)
             # rather than a diverged iterate; still not converged.
             result.path = resample(np.vstack([walk.poses, b[None]]), n)
-        return result
+        return result, None
 
     def _joined_pieces(self, charts, nodes, counts):
         """The pieces solved as one pinned path (:mod:`drake_manifold.planning.creases.joined`),
@@ -631,9 +611,10 @@ class CreasedManifold:
         reason = self._missing_chart(charts)
         crossings: list[CreasePoint] = []
         if reason is None:
-            charts, crossings, reason = self._crossings(
-                x_a, x_goal, charts, brackets, strict_end=False
-            )
+            charts, crossings, reason = line_crossings(
+                self.skill, self._support.nearest, self.support_q, x_a, x_goal, charts,
+                brackets, strict_end=False,
+            )  # fmt: skip
         if reason is not None:
             err = float(np.linalg.norm(task_map(q_start) - x_goal))
             return CreasedGoalResult(
@@ -653,7 +634,7 @@ class CreasedManifold:
                 break
             switching, common, s0 = missed
             x_from = np.asarray(task_map(q), float)
-            q0 = self.support_q[self._nearest(x_from + s0 * (x_goal - x_from))]
+            q0 = self.support_q[self._support.nearest(x_from + s0 * (x_goal - x_from))]
             point = crease_point(skill, x_from, x_goal, common, switching, q0, s0)
             new_chart = tuple(sorted(set(chart) ^ {switching}))
             if not point.converged or not 0.0 <= point.s <= 1.0 or new_chart not in self.charts:
@@ -773,6 +754,18 @@ class CreasedManifold:
         if self.diagnosis is not None:
             out["diagnosis"] = self.diagnosis.describe(labels=False)
         return out
+
+
+def _checked_band(band) -> float:
+    try:
+        value = float(band)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not value >= 0.0:
+        raise InputError(
+            f"crease_band must be a number of demo spacings >= 0 (or inf), got {band!r}"
+        )
+    return value
 
 
 def _checked_planner(name: str) -> str:
