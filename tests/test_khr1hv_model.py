@@ -236,6 +236,31 @@ def test_set_pose_places_the_stance_sole(robot):
     np.testing.assert_array_equal(
         plant.GetPositions(context)[joint_position_indices(plant, model)], nominal_pose()
     )
+    # With the indices kept by the caller: the same placement, bit for bit.
+    kept, fresh = plant.CreateDefaultContext(), plant.CreateDefaultContext()
+    q = mirror_pose(nominal_pose()) + 0.01
+    X_WB = set_pose(
+        plant, kept, q, "right", X_WS, position_indices=joint_position_indices(plant, model)
+    )
+    assert X_WB.IsExactlyEqualTo(set_pose(plant, fresh, q, "right", X_WS))
+    np.testing.assert_array_equal(plant.GetPositions(kept), plant.GetPositions(fresh))
+
+
+def test_torso_height_and_tilt_by_name_and_by_index(robot):
+    from drake_manifold.humanoid.sim import torso_height_and_tilt
+
+    plant, _, model, _, _ = robot
+    context = plant.CreateDefaultContext()
+    tilted = RigidTransform(RotationMatrix.MakeXRotation(0.2), [0.0, 0.0, 0.0])
+    set_pose(plant, context, nominal_pose(), "left", tilted)
+    torso = plant.GetBodyByName(M.TORSO_BODY, model)
+    height, tilt = torso_height_and_tilt(plant, context, model)
+    assert (height, tilt) == torso_height_and_tilt(plant, context, model, torso.index())
+    expected = torso.EvalPoseInWorld(context)
+    assert height == expected.translation()[2]
+    cos_tilt = expected.rotation().matrix()[2, 2]
+    assert tilt == pytest.approx(np.degrees(np.arccos(cos_tilt)), abs=1e-12)
+    assert 0.0 < tilt < 90.0
 
 
 def test_legs_apart_in_the_nominal_pose():

@@ -223,18 +223,24 @@ def set_pose(
     stance: str = "left",
     X_WS: RigidTransform | None = None,  # Drake's monogram notation
     model: ModelInstanceIndex | None = None,
+    *,
+    position_indices: np.ndarray | None = None,
 ) -> RigidTransform:
     """Set the 19 joint angles ``q`` (rad, :data:`JOINT_NAMES` order) and place the torso so
     that the ``stance`` sole frame is at ``X_WS`` (default identity: flat on the ground at the
     world origin, x forward). Velocities are left unchanged. Returns the torso pose ``X_WB``.
 
-    ``model`` defaults to the plant's model instance named ``khr1hv``.
+    ``model`` defaults to the plant's model instance named ``khr1hv``;
+    ``position_indices``, to :func:`joint_position_indices` of it (a caller that places
+    many poses keeps them: the look-up by name is half the call).
     """
     q = as_array(q, "q", (len(JOINT_NAMES),))
     model = plant.GetModelInstanceByName("khr1hv") if model is None else model
     X_WS = RigidTransform() if X_WS is None else X_WS
+    if position_indices is None:
+        position_indices = joint_position_indices(plant, model)
     positions = plant.GetPositions(context).copy()
-    positions[joint_position_indices(plant, model)] = q
+    positions[position_indices] = q
     plant.SetPositions(context, positions)
     torso = plant.GetBodyByName(TORSO_BODY, model)
     # The sole's pose relative to the torso depends on the joints only.

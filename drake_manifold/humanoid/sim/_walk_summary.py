@@ -8,11 +8,13 @@ a sole's yaw about the world z axis, 0 = facing world +x), seconds of simulated 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import Context
 
 from drake_manifold.humanoid.robot.model import SOLE_LENGTH, SOLE_WIDTH, TORSO_BODY, SoleFrames
@@ -25,12 +27,17 @@ TOUCHDOWN_HEIGHT_M = 0.003
 PATH_COM_PERIOD_S = 0.1
 
 
-def torso_height_and_tilt(plant: MultibodyPlant, plant_context: Context, model) -> tuple:
+def torso_height_and_tilt(
+    plant: MultibodyPlant, plant_context: Context, model, torso: BodyIndex | None = None
+) -> tuple[float, float]:
     """``(height m, tilt deg)`` of the torso: its origin's z and the angle of its z axis
-    from the world's vertical."""
-    X = plant.EvalBodyPoseInWorld(plant_context, plant.GetBodyByName(TORSO_BODY, model))
-    tilt = np.degrees(np.arccos(np.clip(X.rotation().matrix()[2, 2], -1.0, 1.0)))
-    return float(X.translation()[2]), float(tilt)
+    from the world's vertical. ``torso``: its body's index, when the caller kept it (the
+    fall checks run at 100 Hz; a look-up by name costs as much as the pose)."""
+    body = plant.GetBodyByName(TORSO_BODY, model) if torso is None else plant.get_body(torso)
+    X = plant.EvalBodyPoseInWorld(plant_context, body)
+    # Scalar math: numpy's clip and arccos on one number cost several times the pose.
+    cos_tilt = min(1.0, max(-1.0, float(X.rotation().matrix()[2, 2])))
+    return float(X.translation()[2]), math.degrees(math.acos(cos_tilt))
 
 
 def goal_summary(goal, final_soles, final_yaws=None) -> dict[str, Any] | None:

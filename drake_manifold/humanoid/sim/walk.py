@@ -57,7 +57,7 @@ from drake_manifold.humanoid.planning.footsteps import (
     footsteps_to_goal,
     random_footsteps,
 )
-from drake_manifold.humanoid.robot.model import sole_frame
+from drake_manifold.humanoid.robot.model import TORSO_BODY, sole_frame
 from drake_manifold.humanoid.sim._walk_summary import (
     disturbance_summary,
     goal_summary,
@@ -382,6 +382,7 @@ class FallMonitor:
 
     def __init__(self, system, plant: MultibodyPlant, model, check_times: Sequence[float]):
         self._system, self._plant, self._model = system, plant, model
+        self._torso = plant.GetBodyByName(TORSO_BODY, model).index()
         self._times = list(check_times)
         self._next = 0
         self.heights: list[float] = []
@@ -394,7 +395,7 @@ class FallMonitor:
             return EventStatus.Succeeded()
         self._next += 1
         plant_context = self._plant.GetMyContextFromRoot(root_context)
-        height, tilt = torso_height_and_tilt(self._plant, plant_context, self._model)
+        height, tilt = torso_height_and_tilt(self._plant, plant_context, self._model, self._torso)
         self.heights.append(height)
         self.tilts.append(tilt)
         if height < FALL_HEIGHT_M:

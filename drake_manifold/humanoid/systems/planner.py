@@ -185,6 +185,7 @@ class ServoDroopCompensation:
         start = torso.floating_velocities_start_in_v()
         self._base_v = slice(start, start + 6)
         self._joint_v = joint_velocity_indices(plant, model)
+        self._joint_q = joint_position_indices(plant, model)
         perm = actuator_joint_order(plant, model)
         kp = np.empty(_N)
         for a, j in zip(plant.GetJointActuatorIndices(model), perm, strict=True):
@@ -205,7 +206,9 @@ class ServoDroopCompensation:
         q = as_array(q, "q", (_N,))
         if support not in ("single", "double"):
             raise InputError(f"support must be 'single' or 'double', got {support!r}")
-        set_pose(self._plant, self._context, q, stance, model=self._model)
+        set_pose(
+            self._plant, self._context, q, stance, model=self._model, position_indices=self._joint_q
+        )
         tau_g = self._plant.CalcGravityGeneralizedForces(self._context)
         if support == "single":
             J = self._jacobian(stance)
