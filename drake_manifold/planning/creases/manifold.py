@@ -62,6 +62,7 @@ from drake_manifold.planning.creases.joined import joined_planner, solve_joined_
 from drake_manifold.planning.creases.optimality import refine_on_faces
 from drake_manifold.planning.creases.support import (
     CHART_MARGIN_TOL,
+    FACE_SWITCH_BAND,
     DemoSupport,
     on_interior_rows,
 )
@@ -439,7 +440,7 @@ class CreasedManifold:
                     path, path_length(path), joined[1], True, joined[2],
                     time.perf_counter() - t0, "", charts, crossings,
                 )  # fmt: skip
-        pieces, raw, charted = [], [], []
+        pieces, raw, kept_rows, settled_rows = [], [], [], []
         residual, iterations, reason = float("nan"), 0, None
         for k, (chart, a, b, n) in enumerate(zip(charts, nodes, nodes[1:], counts)):
             piece, task_path = self._plan_piece(chart, a, b, n)
@@ -449,8 +450,9 @@ class CreasedManifold:
                 reason = f"piece {k} in chart {list(chart)} did not converge"
                 reason += f" ({piece.reason})" if piece.reason else ""
             raw.append(piece.path)
-            kept = self._charted_rows(chart, piece.path, task_path)
-            charted.append(np.append(kept, False))  # then the crease point ending the piece
+            kept, settled = self._piece_rows(chart, piece.path, task_path)
+            kept_rows.append(np.append(kept, False))  # then the crease point ending the piece
+            settled_rows.append(np.append(settled, False))
             pieces.append(
                 on_interior_rows(
                     piece.path, np.flatnonzero(~kept), partial(self.keep_constraints, chart=chart)
@@ -462,11 +464,11 @@ class CreasedManifold:
         planned: list[ActiveSet | None] = []
         for chart, piece in zip(charts, pieces):
             planned += [chart] * (len(piece) - 2) + [None]
-        exact = np.flatnonzero(~np.concatenate(charted)[:-1])
-        moves = partial(
-            self._on_exact_faces, planned=planned, planned_path=planned_path, rows=exact
-        )
-        path = on_interior_rows(path, exact, moves)
+        kept, settled = np.concatenate(kept_rows)[:-1], np.concatenate(settled_rows)[:-1]
+        switching = np.flatnonzero(~kept & ~settled)
+        moved = partial(self._on_optimal_faces, planned=planned, raw=planned_path, rows=switching)
+        path = on_interior_rows(path, switching, moved)
+        path = on_interior_rows(path, np.flatnonzero(~kept), self._refined)
         return CreasedPath(
             path, path_length(path), iterations, reason is None, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
@@ -487,35 +489,39 @@ class CreasedManifold:
         names, tol = self.inequality_names, self.active_tol
         return refine_on_faces(self.skill, path, names, tol, self.support_x.shape[1])
 
-    def _charted_rows(self, chart: ActiveSet, piece: np.ndarray, task_path) -> np.ndarray:
-        """``(n - 2,)`` bool: which interior via points of a ``piece`` ``(n, D)`` planned on
-        ``chart``'s sensitivity chart (task values ``task_path`` ``(n, d)``; None: planned on
-        its LSML chart, no point) keep their chart poses: those inside the face's demos and
-        away from every other face's (:meth:`DemoSupport.inside` with :attr:`crease_band`)
-        whose margins are within :data:`CHART_MARGIN_TOL` of the face (its inequalities)
-        and of feasibility (the others). The rest are moved onto the face and to its
-        optimum (docs/DESIGN.md §10.15)."""
-        inside = np.zeros(len(piece) - 2, dtype=bool)
-        if task_path is None or not len(inside):
-            return inside
-        inside = self._support.inside(self._set_index(chart, -1), task_path[1:-1], self.crease_band)
-        rows = np.flatnonzero(inside)
+    def _piece_rows(self, chart: ActiveSet, piece: np.ndarray, task_path):
+        """``(kept, settled)``, each ``(n - 2,)`` bool, of the interior via points of a
+        ``piece`` ``(n, D)`` planned on ``chart``'s sensitivity chart (task values
+        ``task_path`` ``(n, d)``; None: planned on its LSML chart, all False).
+
+        ``settled``: among the face's demos and farther than :data:`FACE_SWITCH_BAND`
+        spacings from every other face's (:meth:`DemoSupport.inside`), so their optimum lies
+        on this face and :func:`on_optimal_faces` need not look. ``kept``: the same with
+        :attr:`crease_band` (none by default), and with margins within
+        :data:`CHART_MARGIN_TOL` of the face (its inequalities) and of feasibility (the
+        others): they keep their chart poses, where the rest are moved onto the face and
+        to its optimum (docs/DESIGN.md §10.15)."""
+        none = np.zeros(len(piece) - 2, dtype=bool)
+        if task_path is None or not len(none):
+            return none, none
+        index, X = self._set_index(chart, -1), task_path[1:-1]
+        settled = self._support.inside(index, X, FACE_SWITCH_BAND)
+        kept = self._support.inside(index, X, self.crease_band)
+        rows = np.flatnonzero(kept)
         if len(rows):
             margins = margin_batch(self.skill, piece[1:-1][rows], self.inequality_names)
             held = np.array([name in chart for name in self.inequality_names], dtype=bool)
             tol = CHART_MARGIN_TOL
             ok = (margins >= -tol).all(axis=1) & (np.abs(margins[:, held]) <= tol).all(axis=1)
-            inside[rows[~ok]] = False
-        return inside
+            kept[rows[~ok]] = False
+        return kept, settled
 
-    def _on_exact_faces(self, framed, planned, planned_path, rows) -> np.ndarray:
+    def _on_optimal_faces(self, framed, planned, raw, rows) -> np.ndarray:
         """The interior via points ``rows`` of a planned path, ``framed`` by its ends, moved to
         the face their optimum lies on (:func:`on_optimal_faces`; ``planned`` the chart of
-        every interior point, ``planned_path`` the path before its pieces were kept on their
-        faces) and to that face's optimum (:meth:`_refined`)."""
-        unprojected = planned_path[np.concatenate([[0], rows + 1, [len(planned_path) - 1]])]
-        moved = on_optimal_faces(self, framed, [planned[i] for i in rows], unprojected)
-        return self._refined(moved)
+        every interior point, ``raw`` the path before its pieces were kept on their faces)."""
+        unprojected = raw[np.concatenate([[0], rows + 1, [len(raw) - 1]])]
+        return on_optimal_faces(self, framed, [planned[i] for i in rows], unprojected)
 
     def _plan_piece(self, chart: ActiveSet, a: np.ndarray, b: np.ndarray, n: int):
         """One piece ``(n, D)`` from ``a`` to ``b`` in ``chart``: ``(result, task_path)``, a

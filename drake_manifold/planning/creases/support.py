@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["CHART_MARGIN_TOL", "DemoSupport", "on_interior_rows"]
+__all__ = ["CHART_MARGIN_TOL", "FACE_SWITCH_BAND", "DemoSupport", "on_interior_rows"]
 
 #: Up to this many demos :meth:`DemoSupport.nearest` sums squared differences against
 #: every demo at once: below it a k-d tree's call overhead costs more.
@@ -25,6 +25,13 @@ _BRUTE_FORCE_DEMOS = 256
 #: own accuracy there is ~1e-8 rad. A pose beyond it is moved onto its face like one near a
 #: crease.
 CHART_MARGIN_TOL = 1e-7
+
+#: A via point planned on a face's sensitivity chart among that face's demos and farther
+#: than this many demo spacings from every other face's has its optimum on that face: the
+#: creased planner does not look for another face for it (``on_optimal_faces``). On the
+#: cone arm's 24 seed-0 queries the paths are the same to the bit from a band of 1 spacing
+#: on (docs/DESIGN.md §10.15).
+FACE_SWITCH_BAND = 2.0
 
 
 class DemoSupport:
