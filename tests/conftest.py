@@ -14,6 +14,17 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MARKERS = "not slow and not benchmark"
 
 
+def pytest_configure(config) -> None:
+    """In an xdist controller, import the package before any worker reports: the controller
+    re-creates each warning a worker records by importing its category's module, from one
+    thread per worker, and two first imports of the package at once can each meet the other's
+    half-initialised modules ("cannot import name ... from partially initialized module").
+    A run in one process, and a worker, skip it."""
+    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
+        return
+    import drake_manifold  # noqa: F401
+
+
 def pytest_xdist_auto_num_workers(config) -> int:
     """Worker processes of ``-n auto`` (the default options): two for the default run on a
     machine with two or more usable cores, none (one process) for a run that selects other
