@@ -11,8 +11,7 @@ from arm7_skill import SevenDofConeReach
 from drake_manifold import CreasedManifold, LearnSettings, learn_creased, make_demos
 from drake_manifold.errors import InputError
 from drake_manifold.learning.sensitivities import demo_sensitivities
-from drake_manifold.planning.creases import path_violation, pose_active_sets
-from drake_manifold.planning.creases.support import CHART_MARGIN_TOL
+from drake_manifold.planning.creases import CHART_MARGIN_TOL, path_violation, pose_active_sets
 
 SMALL = LearnSettings(
     n_rbf_grid=(20,), reg_grid=(1e-3,), rbf_scale_grid=(8.0,), n_restarts=1, n_via=30

@@ -2,10 +2,12 @@
 
 The planner on one chart per active set (``manifold``), crease points, face projection and
 the face's tangent field (``faces``), the pieces of a path solved as one system (``joined``),
-via points moved to their face's optimum (``optimality``);
+via points moved to their face's optimum (``optimality``), the crease points of a task line
+(``crossings``) and where the demos lie (``support``);
 the skill's constraint facts it re-exports live in :mod:`drake_manifold.skills.constraints`.
 """
 
+from drake_manifold.planning.creases.crossings import line_crossings
 from drake_manifold.planning.creases.faces import (
     CreasePoint,
     FaceTangentField,
@@ -32,6 +34,12 @@ from drake_manifold.planning.creases.manifold import (
     CreasedPath,
 )
 from drake_manifold.planning.creases.optimality import optimal_on_face, refine_on_faces
+from drake_manifold.planning.creases.support import (
+    CHART_MARGIN_TOL,
+    FACE_SWITCH_BAND,
+    DemoSupport,
+    on_interior_rows,
+)
 from drake_manifold.skills.constraints import (
     ACTIVE_TOLERANCE,
     CreaseDiagnosis,
@@ -55,6 +63,7 @@ from drake_manifold.skills.constraints import (
 
 __all__ = [
     "ACTIVE_TOLERANCE",
+    "CHART_MARGIN_TOL",
     "CREASED_KIND",
     "CREASED_LSML_PLANNER",
     "CREASED_PLANNER",
@@ -65,6 +74,8 @@ __all__ = [
     "CreasedGoalResult",
     "CreasedManifold",
     "CreasedPath",
+    "DemoSupport",
+    "FACE_SWITCH_BAND",
     "FaceTangentField",
     "PiecewiseField",
     "PinnedGeodesicPlanner",
@@ -79,11 +90,13 @@ __all__ = [
     "kkt_multipliers",
     "kkt_residual",
     "learn_creased_manifold",
+    "line_crossings",
     "margin_batch",
     "margin_hessian_batch",
     "margin_jacobian",
     "margin_jacobian_batch",
     "margin_values",
+    "on_interior_rows",
     "optimal_on_face",
     "path_violation",
     "pose_active_sets",
