@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from drake_manifold.planning.creases.support import DemoSupport, on_interior_rows
+from drake_manifold.errors import InputError
+from drake_manifold.planning.creases.support import (
+    DemoSupport,
+    check_crease_band,
+    on_interior_rows,
+)
 
 
 def _grid_support(n: int = 10):
@@ -61,3 +66,10 @@ def test_on_interior_rows_changes_only_the_rows_given_and_frames_them_by_the_end
     np.testing.assert_array_equal(out, expected)
     assert on_interior_rows(path, np.array([], dtype=int), double) is not path
     assert len(seen) == 1  # no rows, no call
+
+
+def test_a_crease_band_is_a_non_negative_number_of_spacings():
+    assert check_crease_band(2) == 2.0 and check_crease_band(np.inf) == np.inf
+    for bad in (-1.0, float("nan"), "wide", None):
+        with pytest.raises(InputError, match="crease_band"):
+            check_crease_band(bad)

@@ -38,6 +38,7 @@ from drake_manifold.planning.creases.support import (
     CHART_MARGIN_TOL,
     FACE_SWITCH_BAND,
     DemoSupport,
+    check_crease_band,
     on_interior_rows,
 )
 from drake_manifold.skills.constraints import (
@@ -81,6 +82,7 @@ __all__ = [
     "PinnedGeodesicPlanner",
     "active_set",
     "all_inequality_names",
+    "check_crease_band",
     "crease_point",
     "diagnose_creases",
     "face_start",

@@ -64,6 +64,7 @@ from drake_manifold.planning.creases.support import (
     CHART_MARGIN_TOL,
     FACE_SWITCH_BAND,
     DemoSupport,
+    check_crease_band,
     on_interior_rows,
 )
 from drake_manifold.planning.geodesic import (
@@ -214,7 +215,7 @@ class CreasedManifold:
 
     @crease_band.setter
     def crease_band(self, band: float) -> None:
-        self._crease_band = _checked_band(band)
+        self._crease_band = check_crease_band(band)
 
     @property
     def default_planner(self) -> str:
@@ -760,18 +761,6 @@ class CreasedManifold:
         if self.diagnosis is not None:
             out["diagnosis"] = self.diagnosis.describe(labels=False)
         return out
-
-
-def _checked_band(band) -> float:
-    try:
-        value = float(band)
-    except (TypeError, ValueError):
-        value = float("nan")
-    if not value >= 0.0:
-        raise InputError(
-            f"crease_band must be a number of demo spacings >= 0 (or inf), got {band!r}"
-        )
-    return value
 
 
 def _checked_planner(name: str) -> str:

@@ -14,7 +14,15 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["CHART_MARGIN_TOL", "FACE_SWITCH_BAND", "DemoSupport", "on_interior_rows"]
+from drake_manifold.errors import InputError
+
+__all__ = [
+    "CHART_MARGIN_TOL",
+    "FACE_SWITCH_BAND",
+    "DemoSupport",
+    "check_crease_band",
+    "on_interior_rows",
+]
 
 #: Up to this many demos :meth:`DemoSupport.nearest` sums squared differences against
 #: every demo at once: below it a k-d tree's call overhead costs more.
@@ -98,3 +106,17 @@ def on_interior_rows(path: np.ndarray, rows: np.ndarray, function) -> np.ndarray
         framed = np.vstack([path[:1], path[1:-1][rows], path[-1:]])
         out[1:-1][rows] = function(framed)[1:-1]
     return out
+
+
+def check_crease_band(band) -> float:
+    """``band`` as a float: a number of demo spacings ``>= 0`` or ``inf``; raises
+    :class:`~drake_manifold.errors.InputError` otherwise (NaN, negative, not a number)."""
+    try:
+        value = float(band)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not value >= 0.0:
+        raise InputError(
+            f"crease_band must be a number of demo spacings >= 0 (or inf), got {band!r}"
+        )
+    return value
