@@ -1,6 +1,6 @@
 """The exact crease points where a creased plan's straight task line crosses from one
-active set to the next (docs/DESIGN.md §10.4), from the switches the nearest demos' labels
-guess along it."""
+active set to the next (docs/DESIGN.md §10.5, §10.6), from the switches that the nearest
+demos' labels guess along it."""
 
 from __future__ import annotations
 

@@ -6,7 +6,9 @@ crease, where they end: there the chart extrapolates a face whose optimum bends.
 finite ``crease_band`` the creased planner moves only the via points near a crease (or
 beyond their face's demos) to their face's exact optimum, and keeps the chart's poses
 elsewhere, checked against the skill's inequalities (:meth:`DemoSupport.inside`): faster,
-and less accurate by the chart's error. By default it moves every one.
+and less accurate by the chart's error. By default it moves every one, and only skips, for
+the points far from every other face's demos (:data:`FACE_SWITCH_BAND`), the search for
+another face their optimum might lie on: the same paths, less work.
 """
 
 from __future__ import annotations
