@@ -66,6 +66,9 @@ def test_on_interior_rows_changes_only_the_rows_given_and_frames_them_by_the_end
     np.testing.assert_array_equal(out, expected)
     assert on_interior_rows(path, np.array([], dtype=int), double) is not path
     assert len(seen) == 1  # no rows, no call
+    # Every interior point: the function gets the path itself.
+    np.testing.assert_array_equal(on_interior_rows(path, np.arange(4), double), 2.0 * path)
+    assert seen[-1] is not None and np.array_equal(seen[-1], path) and len(seen) == 2
 
 
 def test_a_crease_band_is_a_non_negative_number_of_spacings():

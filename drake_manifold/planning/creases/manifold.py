@@ -441,6 +441,10 @@ class CreasedManifold:
                     path, path_length(path), joined[1], True, joined[2],
                     time.perf_counter() - t0, "", charts, crossings,
                 )  # fmt: skip
+        # Chart poses kept (a finite band) or the face check restricted (two face charts):
+        # otherwise every via point takes every exact stage, as the planner always did.
+        two_faces = sum(self.face_chart(c) is not None for c in self.face_charts) > 1
+        selective = two_faces or math.isfinite(self.crease_band)
         pieces, raw, kept_rows, settled_rows = [], [], [], []
         residual, iterations, reason = float("nan"), 0, None
         for k, (chart, a, b, n) in enumerate(zip(charts, nodes, nodes[1:], counts)):
@@ -451,9 +455,12 @@ class CreasedManifold:
                 reason = f"piece {k} in chart {list(chart)} did not converge"
                 reason += f" ({piece.reason})" if piece.reason else ""
             raw.append(piece.path)
-            kept, settled = self._piece_rows(chart, piece.path, task_path)
-            kept_rows.append(np.append(kept, False))  # then the crease point ending the piece
-            settled_rows.append(np.append(settled, False))
+            if not selective:
+                pieces.append(self.keep_constraints(piece.path, chart))
+                continue
+            kept, settled = self._piece_rows(chart, piece.path, task_path, two_faces)
+            kept_rows += [kept, [False]]  # then the crease point ending the piece
+            settled_rows += [settled, [False]]
             pieces.append(
                 on_interior_rows(
                     piece.path, np.flatnonzero(~kept), partial(self.keep_constraints, chart=chart)
@@ -465,11 +472,16 @@ class CreasedManifold:
         planned: list[ActiveSet | None] = []
         for chart, piece in zip(charts, pieces):
             planned += [chart] * (len(piece) - 2) + [None]
-        kept, settled = np.concatenate(kept_rows)[:-1], np.concatenate(settled_rows)[:-1]
-        switching = np.flatnonzero(~kept & ~settled)
-        moved = partial(self._on_optimal_faces, planned=planned, raw=planned_path, rows=switching)
-        path = on_interior_rows(path, switching, moved)
-        path = on_interior_rows(path, np.flatnonzero(~kept), self._refined)
+        if not selective:
+            path = self._refined(on_optimal_faces(self, path, planned[:-1], planned_path))
+        else:
+            kept, settled = np.concatenate(kept_rows)[:-1], np.concatenate(settled_rows)[:-1]
+            switching = np.flatnonzero(~kept & ~settled)
+            moved = partial(
+                self._on_optimal_faces, planned=planned, raw=planned_path, rows=switching
+            )
+            path = on_interior_rows(path, switching, moved)
+            path = on_interior_rows(path, np.flatnonzero(~kept), self._refined)
         return CreasedPath(
             path, path_length(path), iterations, reason is None, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
@@ -490,23 +502,22 @@ class CreasedManifold:
         names, tol = self.inequality_names, self.active_tol
         return refine_on_faces(self.skill, path, names, tol, self.support_x.shape[1])
 
-    def _piece_rows(self, chart: ActiveSet, piece: np.ndarray, task_path):
+    def _piece_rows(self, chart: ActiveSet, piece: np.ndarray, task_path, two_faces: bool):
         """``(kept, settled)``, each ``(n - 2,)`` bool, of the interior via points of a
         ``piece`` ``(n, D)`` planned on ``chart``'s sensitivity chart (task values
         ``task_path`` ``(n, d)``; None: planned on its LSML chart, all False).
 
-        ``settled``: among the face's demos and farther than :data:`FACE_SWITCH_BAND`
-        spacings from every other face's (:meth:`DemoSupport.inside`), so their optimum lies
-        on this face and :func:`on_optimal_faces` need not look. ``kept``: the same with
-        :attr:`crease_band` (none by default), and with margins within
-        :data:`CHART_MARGIN_TOL` of the face (its inequalities) and of feasibility (the
-        others): they keep their chart poses, where the rest are moved onto the face and
-        to its optimum (docs/DESIGN.md §10.15)."""
+        ``settled`` (only with ``two_faces``, two face charts in use): among the face's demos
+        and farther than :data:`FACE_SWITCH_BAND` spacings from every other face's
+        (:meth:`DemoSupport.inside`), so their optimum is on this face and
+        :func:`on_optimal_faces` need not look. ``kept``: the same with :attr:`crease_band`
+        (none by default) and margins within :data:`CHART_MARGIN_TOL` of the face and of
+        feasibility: they keep their chart poses (docs/DESIGN.md §10.15)."""
         none = np.zeros(len(piece) - 2, dtype=bool)
         if task_path is None or not len(none):
             return none, none
         index, X = self._set_index(chart, -1), task_path[1:-1]
-        settled = self._support.inside(index, X, FACE_SWITCH_BAND)
+        settled = self._support.inside(index, X, FACE_SWITCH_BAND) if two_faces else none
         kept = self._support.inside(index, X, self.crease_band)
         rows = np.flatnonzero(kept)
         if len(rows):

@@ -101,9 +101,12 @@ def on_interior_rows(path: np.ndarray, rows: np.ndarray, function) -> np.ndarray
     ``path[1:-1]``) replaced by ``function``'s: it is called on the path of the same ends
     through those points only, and must treat each interior point on its own (as the face
     projection, the face moves and the refinement do). The other points are kept; no
-    ``rows``, no call."""
-    out = np.array(path, dtype=float, copy=True)
+    ``rows``, no call; every interior point (``rows`` sorted, without repeats), the path
+    itself is passed."""
     rows = np.asarray(rows, dtype=int)
+    if len(rows) and len(rows) == len(path) - 2:  # every interior point: no framing
+        return function(path)
+    out = np.array(path, dtype=float, copy=True)
     if len(rows):
         framed = np.vstack([path[:1], path[1:-1][rows], path[-1:]])
         out[1:-1][rows] = function(framed)[1:-1]
