@@ -12,7 +12,13 @@ from drake_manifold.io.files import load_npz, require_arrays
 from drake_manifold.learning.chart import chart_from_arrays, chart_to_arrays
 from drake_manifold.skills.constraints import CreaseDiagnosis
 
-__all__ = ["CREASED_KIND", "CREASED_VERSION", "creased_contents", "read_creased_parts"]
+__all__ = [
+    "CREASED_KIND",
+    "CREASED_VERSION",
+    "creased_contents",
+    "creased_description",
+    "read_creased_parts",
+]
 
 #: Kind and format version of a saved creased manifold (2: with the faces' sensitivity
 #: charts; a version-1 file plans every piece on its LSML charts).
@@ -116,3 +122,31 @@ def read_creased_parts(path: str | os.PathLike, skill) -> dict:
         }
     except (KeyError, TypeError, InputError, ValueError) as exc:
         raise DataFileError(f"{path}: inconsistent creased-manifold file ({exc})") from exc
+
+
+def creased_description(manifold) -> dict:
+    """What a :class:`~drake_manifold.planning.creases.manifold.CreasedManifold` is, for
+    reports (strict JSON): per chart its active set, demo count and hyper-parameters
+    (``n_rbf``, ``reg``, ``rbf_scale``, ``held_out_error``, None for a model without them),
+    the planner's name, each face chart's :meth:`describe` with its active set, and the
+    diagnosis without its per-demo labels."""
+    out = {
+        "charts": [
+            {
+                "active_set": list(s),
+                "n_demos": int(np.sum(manifold.labels == manifold.active_sets.index(s))),
+                "n_rbf": getattr(m, "n_rbf", None),
+                "reg": getattr(m, "reg", None),
+                "rbf_scale": getattr(m, "rbf_scale", None),
+                "held_out_error": getattr(m, "test_error_", None),
+            }
+            for s, m in manifold.charts.items()
+        ]
+    }
+    out["planner"] = manifold.planner_name
+    out["face_charts"] = [
+        {"active_set": list(s), **chart.describe()} for s, chart in manifold.face_charts.items()
+    ]
+    if manifold.diagnosis is not None:
+        out["diagnosis"] = manifold.diagnosis.describe(labels=False)
+    return out

@@ -56,6 +56,7 @@ from drake_manifold.planning.creases.files import (
     CREASED_KIND,
     CREASED_VERSION,
     creased_contents,
+    creased_description,
     read_creased_parts,
 )
 from drake_manifold.planning.creases.joined import joined_planner, solve_joined_pieces
@@ -752,26 +753,9 @@ class CreasedManifold:
         return manifold
 
     def describe(self) -> dict:
-        out = {
-            "charts": [
-                {
-                    "active_set": list(s),
-                    "n_demos": int(np.sum(self.labels == self.active_sets.index(s))),
-                    "n_rbf": getattr(m, "n_rbf", None),
-                    "reg": getattr(m, "reg", None),
-                    "rbf_scale": getattr(m, "rbf_scale", None),
-                    "held_out_error": getattr(m, "test_error_", None),
-                }
-                for s, m in self.charts.items()
-            ]
-        }
-        out["planner"] = self.planner_name
-        out["face_charts"] = [
-            {"active_set": list(s), **chart.describe()} for s, chart in self.face_charts.items()
-        ]
-        if self.diagnosis is not None:
-            out["diagnosis"] = self.diagnosis.describe(labels=False)
-        return out
+        """The manifold's charts, planner, face charts and diagnosis
+        (:func:`~drake_manifold.planning.creases.files.creased_description`)."""
+        return creased_description(self)
 
 
 def _checked_planner(name: str) -> str:
