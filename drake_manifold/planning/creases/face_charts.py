@@ -139,7 +139,7 @@ def on_optimal_faces(
     face (docs/DESIGN.md §10.13).
     Unchanged with fewer than two face charts in use; a point no face accepts keeps
     its planned pose."""
-    faces = sorted((c for c in manifold.face_charts if manifold.face_chart(c) is not None), key=len)
+    faces = manifold.charted_faces()
     if len(faces) < 2 or len(path) <= 2:
         return path
     out = path.copy()

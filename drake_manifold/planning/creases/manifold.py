@@ -258,6 +258,11 @@ class CreasedManifold:
             return None
         return self.face_charts.get(chart)
 
+    def charted_faces(self) -> list[ActiveSet]:
+        """The active sets whose faces this planner plans on their sensitivity charts,
+        fewest active inequalities first."""
+        return sorted((c for c in self.face_charts if self.face_chart(c) is not None), key=len)
+
     # --- what the generic tools read of a manifold -------------------------------------
     @property
     def skill_name(self) -> str:
@@ -444,7 +449,7 @@ class CreasedManifold:
                 )  # fmt: skip
         # Chart poses kept (a finite band) or the face check restricted (two face charts):
         # otherwise every via point takes every exact stage, as the planner always did.
-        two_faces = sum(self.face_chart(c) is not None for c in self.face_charts) > 1
+        two_faces = len(self.charted_faces()) > 1
         selective = two_faces or math.isfinite(self.crease_band)
         pieces, raw, kept_rows, settled_rows = [], [], [], []
         residual, iterations, reason = float("nan"), 0, None
