@@ -28,8 +28,30 @@ PLANNER_ROWS = (
 )
 
 
-def test_quick_benchmarks_meet_loose_bounds():
-    result = run_benchmarks(quick=True)
+@pytest.fixture(scope="module")
+def quick_run():
+    """``run_benchmarks(quick=True)`` once, and the rows each benchmark returned, by name
+    (the command's test prints the arm's again rather than measuring them twice)."""
+    from drake_manifold.bench import suite
+
+    returned = {}
+
+    def keeping(name, benchmark):
+        def run(**kwargs):
+            returned[name] = benchmark(**kwargs)
+            return returned[name]
+
+        return run
+
+    with pytest.MonkeyPatch.context() as patch:
+        for name, benchmark in list(suite.BENCHMARKS.items()):
+            patch.setitem(suite.BENCHMARKS, name, keeping(name, benchmark))
+        result = run_benchmarks(quick=True)
+    return result, returned
+
+
+def test_quick_benchmarks_meet_loose_bounds(quick_run):
+    result, _ = quick_run
     _assert_rows_pass(result)
     table = format_table(result)
     assert "ratio" in table and "calibration ratio" in table  # the machine's load beside
@@ -51,12 +73,18 @@ def test_quick_benchmarks_meet_loose_bounds():
         assert header in table.splitlines()[0]
 
 
-def test_bench_cli_writes_json(tmp_path, capsys):
+def test_bench_cli_writes_json(tmp_path, capsys, monkeypatch, quick_run):
+    from drake_manifold.bench import suite
+
+    arm_rows = quick_run[1]["arm"]
+    seen = []
+    monkeypatch.setitem(suite.BENCHMARKS, "arm", lambda **kwargs: seen.append(kwargs) or arm_rows)
     out = tmp_path / "bench.json"
     assert main(["bench", "arm", "--quick", "--json", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "arm chart geodesic" in printed and "arm LSML geodesic" in printed
     assert "load average" in printed  # the machine's load beside the table
+    assert seen == [{"quick": True, "progress": True}]  # the arm's quick run, measured above
     stored = json.loads(out.read_text())
     assert stored["quick"] is True
     assert all(row["regression_ratio"] > 0 for row in stored["rows"])

@@ -158,6 +158,19 @@ def swing_chart():
     return shipped_phase_charts()["swing"], load_default_demos()
 
 
+@pytest.fixture(scope="module")
+def plain_swing_chart(swing_chart):
+    """The swing chart fitted here at the shipped shape without the Taylor continuation
+    beyond the demos box (one fit of the 1440-pose chart for the tests that compare one)."""
+    from drake_manifold.humanoid.planning.phase_chart import phase_chart
+
+    _, demos = swing_chart
+    sens = load_default_sensitivities(demos)["swing"]
+    return phase_chart(
+        "swing", demos["swing"], sens, extension="none", **shipped_chart_parameters("swing")
+    )
+
+
 def test_phase_chart_refuses_other_sensitivities(swing_chart):
     from drake_manifold.humanoid.planning.phase_chart import PhaseChart
 
@@ -228,15 +241,13 @@ def test_the_chart_tangents_interpolate_its_jacobian_in_one_product(swing_chart)
     assert not np.allclose(q_t, chart.chart_(np.clip(z_out, chart.box_lower_, chart.box_upper_)))
 
 
-def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(swing_chart):
-    from drake_manifold.humanoid.planning.phase_chart import PhaseChart
+def test_beyond_the_demos_box_the_chart_continues_by_its_taylor_polynomial(
+    swing_chart, plain_swing_chart
+):
     from drake_manifold.humanoid.skills.programs import SwingSkill
 
     chart, demos = swing_chart
-    d = demos["swing"]
-    sens = load_default_sensitivities(demos)["swing"]
-    shipped = shipped_chart_parameters("swing")
-    plain = PhaseChart("swing", extension="none", **shipped).fit(d, sens)
+    d, plain = demos["swing"], plain_swing_chart
     assert chart.extension == "taylor" and plain.describe()["extension"] == "none"
     # Continuous with a continuous derivative across the box face.
     z_face = chart.chart_coordinates(d.x[:1]).copy()
@@ -288,18 +299,23 @@ def test_mirrored_queries_answer_the_right_stance(swing_chart):
     assert np.allclose(PhaseTaskMap("swing", "right").task_map(path), right, atol=1e-9)
 
 
-def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(swing_chart):
+def test_a_fixed_shape_fits_the_chart_of_that_shape_without_selection(
+    swing_chart, plain_swing_chart
+):
     """A fit at a fixed shape selects nothing, and gives the shipped chart's poses (which
-    the shipped planner may have read from the chart cache) bit for bit."""
-    from drake_manifold.humanoid.planning.phase_chart import PhaseChart, phase_chart
+    the shipped planner may have read from the chart cache) bit for bit inside the demos
+    box, where the continuation beyond it plays no part."""
+    from drake_manifold.humanoid.planning.phase_chart import PhaseChart
 
     shipped, demos = swing_chart
-    sens = load_default_sensitivities(demos)["swing"]
-    fixed = phase_chart("swing", demos["swing"], sens, **shipped_chart_parameters("swing"))
+    fixed = plain_swing_chart
     assert fixed.epsilon_ == shipped.epsilon_
     assert fixed.selection_ == [] and fixed.held_out_rmse_ is None
     assert fixed.describe()["selection"] == "fixed shape"
-    goals = demos["swing"].x[5:8] + 1e-3
+    x = demos["swing"].x
+    goals = 0.9 * x[5:8] + 0.1 * x.mean(axis=0)  # between demos, inside the box
+    z = shipped.chart_coordinates(goals)
+    assert np.all((z >= shipped.box_lower_) & (z <= shipped.box_upper_))
     assert np.array_equal(fixed.correct(goals).q, shipped.correct(goals).q)
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(InputError, match="shape must be a positive number"):
