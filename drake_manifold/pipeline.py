@@ -31,7 +31,7 @@ from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.learning.graph import NeighbourhoodGraph, build_neighbourhood_graph
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.learning.selection import select_model
-from drake_manifold.learning.sensitivities import demo_sensitivities
+from drake_manifold.learning.sensitivities import demo_sensitivities, sensitivity_method
 from drake_manifold.planning.creases.face_charts import face_planner_checks
 from drake_manifold.planning.creases.learn import learn_creased_manifold
 from drake_manifold.planning.creases.manifold import (
@@ -135,7 +135,7 @@ class LearnSettings:
     of the pairs), ``n_restarts`` restarts of ``n_iter`` sweeps, seed ``model_seed`` (None:
     ``seed``). Manifold: ``n_via`` via points per path, queries warn beyond
     ``warn_distance`` outside the region (task units). ``chart``: also fit the sensitivity
-    chart of the training poses (``2 d`` warm-started solves per pose), whose geodesic is
+    chart of the training poses (with their sensitivities ``dq*/dx``), whose geodesic is
     then the manifold's default planner (docs/DESIGN.md §14), on at most ``chart_poses`` of
     them (a subsample with ``seed``; None: all): its fit grows with the cube of the poses
     and its plans with their number, and a few hundred already reach the optimiser's
@@ -336,8 +336,9 @@ def fit_manifold_chart(
 ) -> tuple[SensitivityChart | None, dict]:
     """The :class:`~drake_manifold.learning.chart.SensitivityChart` of the training poses with
     their exact sensitivities ``dq*/dx``
-    (:func:`~drake_manifold.learning.sensitivities.demo_sensitivities`, ``2 d`` warm-started solves
-    per pose), on the poses of the most frequent active set
+    (:func:`~drake_manifold.learning.sensitivities.demo_sensitivities`: from the program's
+    KKT conditions for a Drake skill, ``2 d`` warm-started solves per pose otherwise), on
+    the poses of the most frequent active set
     (:func:`~drake_manifold.baselines.skill.one_active_set`), at most ``max_poses`` of them
     (a subsample with ``seed``; None: all). Returns ``(chart, info)``:
     ``info`` JSON-ready (poses, poses left out on other active sets, fit time). A skill
@@ -388,6 +389,7 @@ def fit_sensitivity_chart(
         "poses": len(poses),
         "epsilon": chart.epsilon_,
         "held_out_rmse_rad": chart.held_out_rmse_,
+        "sensitivities": sensitivity_method(skill),
         "fit_time_s": time.perf_counter() - start,
     }
 

@@ -92,8 +92,8 @@ def add_commands(commands) -> None:
     learn.add_argument(
         "--no-chart",
         action="store_true",
-        help="skip the sensitivity chart (2 d extra solves per training pose): the manifold "
-        "then plans with the LSML geodesic instead of the chart geodesic",
+        help="skip the sensitivity chart (the optimiser's dq*/dx at every training pose): "
+        "the manifold then plans with the LSML geodesic instead of the chart geodesic",
     )
     learn.add_argument(
         "--chart-poses",

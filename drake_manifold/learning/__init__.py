@@ -19,7 +19,7 @@ from drake_manifold.learning.graph import (
 )
 from drake_manifold.learning.lsml import NotFittedError, TangentSpaceModel
 from drake_manifold.learning.selection import GridEdgeWarning, grid_edges, select_model
-from drake_manifold.learning.sensitivities import demo_sensitivities
+from drake_manifold.learning.sensitivities import demo_sensitivities, sensitivity_method
 
 __all__ = [
     "AxisScaleSearch",
@@ -34,6 +34,7 @@ __all__ = [
     "build_neighbourhood_graph",
     "check_fitted",
     "demo_sensitivities",
+    "sensitivity_method",
     "fade_endpoints",
     "held_out_rmse",
     "learnt_tangent_map",

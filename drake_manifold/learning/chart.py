@@ -1,9 +1,10 @@
 """A chart ``x -> q*(x)`` of a skill manifold from demos that carry the optimiser's sensitivity.
 
 Each demo pose ``q_i = q*(x_i)`` can carry the exact tangent of the skill manifold there,
-the sensitivity ``dq*/dx`` (``(D, d)``), from ``2 d`` extra warm-started solves at
-``x_i ± h e_k`` (:func:`~drake_manifold.learning.sensitivities.demo_sensitivities`; central
-differences, valid where the optimiser's active set stays the same on both sides).
+the sensitivity ``dq*/dx`` (``(D, d)``), from the program's KKT conditions at the demo or
+from ``2 d`` extra warm-started solves at ``x_i ± h e_k``
+(:func:`~drake_manifold.learning.sensitivities.demo_sensitivities`; either holds the
+demo's active set).
 :class:`SensitivityChart` interpolates values *and* sensitivities (Hermite interpolation
 with a Gaussian kernel, shape parameter chosen by held-out error), then corrects each pose
 so that its task value is the goal (damped Newton steps on the chart coordinate,

@@ -21,6 +21,7 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.solvers import IpoptSolver, LinearCost, QuadraticCost, SnoptSolver, SolverOptions
 
 from drake_manifold.errors import InputError
+from drake_manifold.skills._kkt_sensitivity import OptimumSensitivity
 from drake_manifold.skills.program_rows import (
     HESSIAN_STEP,
     TASK_STEP,
@@ -80,7 +81,7 @@ def _recorded_solver_failures(record: logging.LogRecord) -> bool:
     return not record.getMessage().startswith("IPOPT terminated after exceeding the maximum")
 
 
-class DrakeIKSkill(Skill):
+class DrakeIKSkill(OptimumSensitivity, Skill):
     """A skill solved by a Drake :class:`~pydrake.multibody.inverse_kinematics.InverseKinematics`.
 
     **What a subclass writes** (everything else is this class's job):
@@ -129,14 +130,14 @@ class DrakeIKSkill(Skill):
 
     :meth:`constraint_margins` ``(q)`` gives every inequality's margin (``>= 0`` feasible).
 
-    **Derived from the program** (nothing for a subclass to write; the crease planner,
-    :mod:`drake_manifold.planning.creases`, uses them, docs/DESIGN.md §10.12): the batched
-    margins :meth:`margin_array`, their exact gradients :meth:`margin_gradients` and
-    Hessians :meth:`margin_hessians`, and the cost gradient :meth:`cost_gradient` in the
-    pose (``(D,)`` or ``(N, D)``), all read from the program's own bindings: linear
-    constraints and quadratic/linear costs in closed form over a whole batch, any other
-    binding with Drake's AutoDiff evaluation. :attr:`active_tol` decides active sets here
-    and in the crease code.
+    **Derived from the program** (nothing for a subclass to write; the crease planner and
+    the sensitivity chart use them, docs/DESIGN.md §10.12, §14): the batched margins
+    :meth:`margin_array`, their gradients :meth:`margin_gradients` and Hessians
+    :meth:`margin_hessians`, the cost gradient :meth:`cost_gradient` in the pose (``(D,)`` or
+    ``(N, D)``) and the optimum's ``dq*/dx`` :meth:`optimum_sensitivity`, all read from the
+    program's own bindings: linear constraints and quadratic/linear costs in closed form
+    over a whole batch, any other binding with Drake's AutoDiff evaluation.
+    :attr:`active_tol` decides active sets here and in the crease code.
 
     **Names that are the base's** (a subclass must not assign or redefine them): the
     attributes ``plant``, ``plant_context``, ``solver_name``, ``ik``, ``q_vars``, ``prog``,

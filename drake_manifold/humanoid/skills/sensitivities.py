@@ -220,7 +220,10 @@ def phase_sensitivities(
     skill = {"swing": SwingSkill, "weight_shift": WeightShiftSkill}[kind]("left")
     recorder = _Recorder(skill, h)
     start = time.perf_counter()
-    G = demo_sensitivities(recorder, demos, step=h, show_progress=show_progress)
+    # Differences: the recorded solves are the consistency checks below.
+    G = demo_sensitivities(
+        recorder, demos, step=h, show_progress=show_progress, method="differences"
+    )
     elapsed = time.perf_counter() - start
     ends = [[recorder.ends(demos.x[i], k) for k in range(_TASK)] for i in range(len(demos))]
     asymmetry = np.full((len(demos), _TASK), np.nan)  # NaN: a one-sided difference only
