@@ -22,10 +22,11 @@ def screenshot(html: Path, png: Path, tmp_path: Path) -> None:
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
-    # A render of the walk's recording takes 1.5-8 s here (20 s on a loaded machine); about
-    # one start in five, headless Chromium hangs (with or without its zygote) and renders
-    # the same page at once on another try with a fresh profile. Two tries left one
-    # screenshot in 25 unmade, so up to five tries, the later ones with more time.
+    # The shot is taken when the page has loaded (``--timeout`` caps the wait). With
+    # ``--virtual-time-budget`` instead, 4 starts in 10 on the walk's recording (its
+    # animation playing) hung without writing the shot, with the old and the new headless
+    # mode alike; with ``--timeout``, none in 20, in 1.5-3 s each. The tries remain for a
+    # loaded machine (a render there took 20 s).
     for attempt, timeout in enumerate((25, 25, 30, 45, 90), start=1):
         cmd = [
             chromium,
@@ -40,7 +41,7 @@ def screenshot(html: Path, png: Path, tmp_path: Path) -> None:
             f"--user-data-dir={tmp_path / f'chromium-profile-{attempt}'}",
             f"--screenshot={png}",
             f"--window-size={WINDOW[0]},{WINDOW[1]}",
-            "--virtual-time-budget=5000",
+            "--timeout=6000",
             Path(html).resolve().as_uri(),
         ]
         try:
