@@ -16,6 +16,9 @@ KKT_POINT_TOL = 1e-6
 #: directions the conditions leave free (a decision variable no cost or held row reaches, such
 #: as a plant position outside the pose; dependent active rows).
 KKT_SINGULAR_RTOL = 1e-10
+#: Largest residual of the KKT solve, relative to its right-hand side, for which that side
+#: counts as in the matrix's range.
+KKT_RANGE_RTOL = 1e-8
 #: Largest pose component (decision units) of a free direction that still leaves the pose's
 #: derivative determined.
 KKT_FREE_POSE_TOL = 1e-8
@@ -63,7 +66,7 @@ class OptimumSensitivity:
             inequality = ~rows.equality[held]
             if np.any(sides[inequality] * multipliers[inequality] < -KKT_POINT_TOL * scale):
                 return None
-            hessian = self._program_lagrangian_hessian(z, held, multipliers)
+            hessian = self._program_lagrangian_hessian(z, held, sides, multipliers)
             in_goal = self._program_kkt_goal_derivative(x, z, held, sides, multipliers)
         finally:
             self._program_set_goal(x)
@@ -77,9 +80,9 @@ class OptimumSensitivity:
         entries), or None when ``rhs`` is not in ``kkt``'s range or a free direction of
         ``kkt`` moves the pose."""
         U, S, Vt = np.linalg.svd(kkt)
-        rank = int(np.sum(S > KKT_SINGULAR_RTOL * S[0])) if len(S) else 0
+        rank = int(np.sum(S > KKT_SINGULAR_RTOL * S[0]))
         solution = Vt[:rank].T @ ((U[:, :rank].T @ rhs) / S[:rank, None])
-        if np.abs(kkt @ solution - rhs).max() > 1e-8 * max(1.0, float(np.abs(rhs).max())):
+        if np.abs(kkt @ solution - rhs).max() > KKT_RANGE_RTOL * max(1.0, np.abs(rhs).max()):
             return None
         free = Vt[rank:, :n]
         if len(free) and max(np.abs(self.pose_from(v)).max() for v in free) > KKT_FREE_POSE_TOL:
@@ -92,37 +95,37 @@ class OptimumSensitivity:
         self.set_goal(x)
         self._program_forget_moved_bounds()
 
-    def _program_lagrangian_gradient(self, z, held, multipliers) -> np.ndarray:
-        """``∇J(z) − G_held(z)ᵀ λ`` ``(n_z,)``."""
+    def _program_held_conditions(self, z, held, sides, multipliers) -> np.ndarray:
+        """The held KKT conditions at ``z`` for the current goal, ``(n_z + m,)``: the
+        Lagrangian's gradient ``∇J − Gᵀλ``, then each held row's value minus its bound."""
         rows = self.evaluate_rows(z, jacobian=True)
-        return self._program_cost_gradient(z) - rows.jacobian[held].T @ multipliers
+        stationarity = self._program_cost_gradient(z) - rows.jacobian[held].T @ multipliers
+        bound = np.where(sides > 0, rows.lower[held], rows.upper[held])
+        return np.concatenate([stationarity, rows.value[held] - bound])
 
-    def _program_lagrangian_hessian(self, z, held, multipliers) -> np.ndarray:
+    def _program_lagrangian_hessian(self, z, held, sides, multipliers) -> np.ndarray:
         """The Lagrangian's Hessian ``(n_z, n_z)`` in the decision vector, symmetrised."""
         h, n = self.sensitivity_hessian_step, len(z)
         hessian = np.empty((n, n))
         for i in range(n):
             probe = np.zeros(n)
             probe[i] = h
-            plus = self._program_lagrangian_gradient(z + probe, held, multipliers)
-            minus = self._program_lagrangian_gradient(z - probe, held, multipliers)
-            hessian[:, i] = (plus - minus) / (2 * h)
+            plus = self._program_held_conditions(z + probe, held, sides, multipliers)
+            minus = self._program_held_conditions(z - probe, held, sides, multipliers)
+            hessian[:, i] = (plus[:n] - minus[:n]) / (2 * h)
         return 0.5 * (hessian + hessian.T)
 
     def _program_kkt_goal_derivative(self, x, z, held, sides, multipliers) -> np.ndarray:
-        """``∂/∂x`` of the held KKT conditions ``(∇J − Gᵀλ, g_held − bound)`` at the fixed
-        decision vector ``z``: ``(n_z + m, d)``, by central differences of ``set_goal``."""
+        """``∂/∂x`` of the held KKT conditions at the fixed decision vector ``z``:
+        ``(n_z + m, d)``, by central differences of ``set_goal``."""
         step = self.sensitivity_goal_step
         columns = []
         for k in range(len(x)):
-            sides_of = []
+            at = []
             for sign in (1.0, -1.0):
                 goal = x.copy()
                 goal[k] += sign * step
                 self._program_set_goal(goal)
-                rows = self.evaluate_rows(z, jacobian=True)
-                bound = np.where(sides > 0, rows.lower[held], rows.upper[held])
-                stationarity = self._program_cost_gradient(z) - rows.jacobian[held].T @ multipliers
-                sides_of.append(np.concatenate([stationarity, rows.value[held] - bound]))
-            columns.append((sides_of[0] - sides_of[1]) / (2 * step))
+                at.append(self._program_held_conditions(z, held, sides, multipliers))
+            columns.append((at[0] - at[1]) / (2 * step))
         return np.stack(columns, axis=1)
