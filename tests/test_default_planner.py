@@ -43,6 +43,7 @@ def test_a_learnt_skill_plans_with_the_chart_geodesic_and_keeps_the_lsml_one_by_
     skill, _, manifold, q_a, q_b = chain
     assert manifold.default_planner == "chart" and set(manifold.planners) == {"chart", "lsml"}
     assert manifold.metadata["chart"]["poses"] == 63  # one active set: the fold pose left out
+    assert manifold.metadata["chart"]["sensitivities"] == "kkt"  # from the program, no solve
     chart_path = manifold.plan(q_a, q_b)
     lsml_path = manifold.plan(q_a, q_b, planner="lsml")
     assert isinstance(chart_path, ChartGeodesicResult) and chart_path.converged
