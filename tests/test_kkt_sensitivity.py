@@ -125,3 +125,27 @@ def test_free_directions_leave_the_pose_alone_or_refuse():
     )
     # A right-hand side outside the matrix's range: no derivative either.
     assert OptimumSensitivity._program_pose_derivative(host, kkt, rhs + [[0], [0], [1]], 3) is None
+
+
+def test_the_check_tool_prints_both_methods_side_by_side(tmp_path, capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("check", root / "tools" / "sensitivity_check.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    out = tmp_path / "check.json"
+    skill = f"{Path(__file__).with_name('test_kkt_sensitivity.py')}:PartFoldedFourLink"
+    assert tool.main(["--skill", skill, "--goals", "4", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "KKT against differences: relative difference max" in printed
+    assert "time per demo: KKT" in printed and "load average" in printed
+    stored = json.loads(out.read_text())
+    assert stored["demos"] + stored["refused_goals"] + stored["undetermined_demos"] == 4
+    assert stored["relative_difference_max"] < 1e-6 and stored["differences_over_kkt"] > 0
+    assert len(stored["per_demo"]) == stored["demos"] and "drake" in stored["versions"]
+    assert tool.main(["--skill", "no_such_module:Skill"]) == 2  # one line, no traceback
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith("sensitivity_check: ")
