@@ -99,13 +99,33 @@ def constant_doc(face: str, name: str) -> list[str]:
     return []
 
 
+def _private_class(cls: type) -> bool:
+    """Whether ``cls`` is defined in a private module of the package
+    (``drake_manifold.skills._kkt_sensitivity``)."""
+    module = getattr(cls, "__module__", "") or ""
+    return module.startswith("drake_manifold.") and any(
+        part.startswith("_") for part in module.split(".")
+    )
+
+
+def _public_bases(app, name, obj, options, bases) -> None:
+    """``autodoc-process-bases``: a class's "Bases" line names its public bases only."""
+    bases[:] = [base for base in bases if not _private_class(base)]
+
+
 def describe(face: str, name: str) -> list[str]:
     """The reST that documents ``face.name``."""
     obj = getattr(importlib.import_module(face), name)
     full = f"{face}.{name}"
     if inspect.isclass(obj):
         kind = "autoexception" if issubclass(obj, BaseException) else "autoclass"
-        return [f".. {kind}:: {full}", "   :members:", "   :show-inheritance:", ""]
+        lines = [f".. {kind}:: {full}", "   :members:", "   :show-inheritance:"]
+        if any(_private_class(base) for base in obj.__bases__):
+            # The public members of a private mixin (a class's methods kept in a module of
+            # their own) are the class's: documented with it, the public bases' left out.
+            public = {base.__name__ for base in obj.__mro__[1:] if not _private_class(base)}
+            lines.append(f"   :inherited-members: {', '.join(sorted(public))}")
+        return [*lines, ""]
     if inspect.isroutine(inspect.unwrap(obj)):  # functions, lru_cache-wrapped ones too
         return [f".. autofunction:: {full}", ""]
     value = repr(obj)
@@ -176,4 +196,5 @@ class PydrakeSystemDirective(SphinxDirective):
 def setup(app):
     app.add_directive("face", FaceDirective)
     app.add_directive("pydrake_system", PydrakeSystemDirective)
+    app.connect("autodoc-process-bases", _public_bases)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
