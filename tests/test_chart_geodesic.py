@@ -80,7 +80,7 @@ def bump():
     return _chart(_bump, _bump_tangent, _bump_task, (-1.5, -1.5), (1.5, 1.5), n=9)
 
 
-def test_the_chart_hessian_is_the_derivative_of_its_jacobian():
+def test_the_chart_hessian_is_the_derivative_of_its_jacobian(monkeypatch):
     from drake_manifold.learning.chart import _Interpolant
 
     X = _grid((-1.0, -1.0), (1.0, 1.0), 5)[0]
@@ -94,6 +94,14 @@ def test_the_chart_hessian_is_the_derivative_of_its_jacobian():
     )
     assert H.shape == (10, 3, 2, 2) and np.allclose(H, H.transpose(0, 1, 3, 2))
     assert np.abs(H - numeric).max() < 1e-6 * np.abs(H).max()
+    # Many rows are evaluated in blocks of rows, with the values of one block (the same bits
+    # here and on the shipped phase charts; BLAS does not promise them in general).
+    from drake_manifold.learning import chart as chart_module
+
+    many = rng.uniform(-3.0, 3.0, (3 * chart_module._HESSIAN_ROWS + 5, 2))
+    blocked = chart.hessian(many)
+    monkeypatch.setattr(chart_module, "_HESSIAN_ROWS", len(many))
+    assert np.allclose(blocked, chart.hessian(many), rtol=0, atol=1e-13 * np.abs(blocked).max())
 
 
 @pytest.mark.parametrize("d", [1, 2, 3])

@@ -277,8 +277,13 @@ class _Interpolant:
         """Second derivatives ``d²s/dz_k dz_l`` ``(m, D, d, d)`` at ``z`` ``(m, d)`` (the
         affine tail has none): linear in the features ``φ``, ``r_k φ``, ``r_k r_l φ`` and
         ``r_k r_l r_p φ`` (non-decreasing index tuples), one product with
-        :attr:`_hessian_weights`."""
+        :attr:`_hessian_weights`, :data:`_HESSIAN_ROWS` rows of ``z`` at a time."""
         m, d = z.shape
+        if m > _HESSIAN_ROWS:
+            # At every centre of a 1440-demo chart the features alone would be 580 MB:
+            # blocks of rows keep them in the cache, each row's arithmetic unchanged.
+            blocks = [self.hessian(z[i : i + _HESSIAN_ROWS]) for i in range(0, m, _HESSIAN_ROWS)]
+            return np.concatenate(blocks)
         r = [z[:, k, None] - self.centres[None, :, k] for k in range(d)]
         features = [np.exp(-self.eps2 * sum(rk * rk for rk in r))]
         for order in (1, 2, 3):
@@ -696,6 +701,8 @@ def _finite_or_none(value: float) -> float | None:
 #: chart (2 100) is faster with the one product, the KHR-1HV phase charts (159 600) with
 #: the blocks, from a single goal on (docs/DESIGN.md §13).
 _BLOCK_PRODUCTS_MIN = 20_000
+#: Rows of ``z`` that :meth:`_Interpolant.hessian` evaluates at a time.
+_HESSIAN_ROWS = 64
 
 #: Step halvings of the line search before a goal counts as stalled.
 _HALVINGS = 8
