@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from user_skill import PlanarFourLink
+from user_skill import PartFoldedFourLink, PlanarFourLink
 
 from drake_manifold.arm.constrained import ArmKeepOutSkill
 from drake_manifold.errors import InputError
@@ -14,11 +14,6 @@ from drake_manifold.learning import demo_sensitivities, sensitivity_method
 from drake_manifold.skills._kkt_sensitivity import OptimumSensitivity
 from drake_manifold.skills.constraints import pose_active_sets
 from drake_manifold.skills.demos import DemoSet
-
-
-class PartFoldedFourLink(PlanarFourLink):
-    name = "part_folded_four_link"
-    fold_limit = 1.9  # binds on about half of the region
 
 
 class MovingRestFourLink(PlanarFourLink):

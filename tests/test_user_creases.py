@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from user_skill import PlanarFourLink
+from user_skill import PartFoldedFourLink, PlanarFourLink
 
 from drake_manifold import (
     CreasedManifold,
@@ -24,15 +24,6 @@ from drake_manifold import (
 from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.planning.creases import path_violation
-
-
-class PartFoldedFourLink(PlanarFourLink):
-    """The planar 4-link arm whose fold bound ``q2 + q3 <= 1.9`` binds on about half of
-    the task region (the optima there would fold further)."""
-
-    name = "part_folded_four_link"
-    fold_limit = 1.9
-
 
 SPEC = f"{Path(__file__).resolve()}:PartFoldedFourLink"
 SMALL_LEARN = LearnSettings(

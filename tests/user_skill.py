@@ -77,3 +77,11 @@ class FoldedFourLink(PlanarFourLink):
 
     name = "folded_four_link"
     fold_limit = 0.5
+
+
+class PartFoldedFourLink(PlanarFourLink):
+    """The planar 4-link arm whose fold bound ``q2 + q3 <= 1.9`` binds on about half of
+    the task region (the optima there would fold further)."""
+
+    name = "part_folded_four_link"
+    fold_limit = 1.9
