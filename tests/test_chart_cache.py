@@ -7,6 +7,7 @@ the cache folder is a temporary one (``DRAKE_MANIFOLD_CACHE``).
 
 from __future__ import annotations
 
+import time
 import warnings
 
 import numpy as np
@@ -17,7 +18,7 @@ from drake_manifold.humanoid import shipped
 from drake_manifold.humanoid.planning.phase_chart import PhaseChart, phase_chart
 from drake_manifold.humanoid.skills.sensitivities import PhaseSensitivities, demos_fingerprint
 from drake_manifold.humanoid.skills.task_space import PHASES
-from drake_manifold.io.cache import CACHE_ENV, CacheWarning, cache_folder
+from drake_manifold.io.cache import CACHE_ENV, ENTRIES_KEPT, CacheWarning, cache_folder
 from drake_manifold.io.files import load_npz, save_npz
 
 
@@ -82,6 +83,12 @@ def _answers(chart: PhaseChart) -> list[np.ndarray]:
     return out
 
 
+def _entries(folder, kind: str) -> list:
+    """The cache files of phase ``kind`` in ``folder``, oldest first."""
+    stem = shipped.CHART_CACHE_FILES[kind].removesuffix(".npz")
+    return sorted(folder.glob(f"{stem}.*.npz"), key=lambda path: path.stat().st_mtime)
+
+
 def _same_bits(a: list[np.ndarray], b: list[np.ndarray]) -> bool:
     return len(a) == len(b) and all(
         x.shape == y.shape and x.tobytes() == y.tobytes() for x, y in zip(a, b, strict=True)
@@ -121,7 +128,8 @@ def test_the_shipped_charts_are_fitted_once_then_read_from_the_cache(small_shipp
     charts_of, folder, fits = small_shipped
     first = charts_of()
     assert sorted(fits) == sorted(PHASES)
-    assert sorted(p.name for p in folder.iterdir()) == sorted(shipped.CHART_CACHE_FILES.values())
+    assert all(len(_entries(folder, kind)) == 1 for kind in PHASES)
+    assert len(list(folder.iterdir())) == len(PHASES)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         second = charts_of()
@@ -130,13 +138,13 @@ def test_the_shipped_charts_are_fitted_once_then_read_from_the_cache(small_shipp
         assert _same_bits(_answers(second[kind]), _answers(first[kind]))
 
 
-def test_a_cached_chart_of_other_demos_or_versions_is_refitted_and_replaced(
+def test_a_cached_chart_of_other_demos_or_versions_is_refitted_beside_it(
     small_shipped, small_sets, monkeypatch
 ):
     charts_of, folder, fits = small_shipped
     charts_of()
-    path = folder / shipped.CHART_CACHE_FILES["swing"]
-    old_key = load_npz(path, shipped.CHART_CACHE_KIND, 1)[1]["cache_key"]
+    (old,) = _entries(folder, "swing")
+    old_key = load_npz(old, shipped.CHART_CACHE_KIND, 1)[1]["cache_key"]
     # Other sensitivities (the same demos): the swing is refitted, the weight shift is not.
     demos, sens = small_sets
     other = dict(sens)
@@ -148,8 +156,11 @@ def test_a_cached_chart_of_other_demos_or_versions_is_refitted_and_replaced(
         warnings.simplefilter("error")  # a stale entry is no warning
         charts_of()
     assert fits == ["swing"]
-    new_key = load_npz(path, shipped.CHART_CACHE_KIND, 1)[1]["cache_key"]
-    assert new_key != old_key
+    assert old in _entries(folder, "swing")  # kept for the install that made it
+    new_keys = {
+        load_npz(p, shipped.CHART_CACHE_KIND, 1)[1]["cache_key"] for p in _entries(folder, "swing")
+    }
+    assert len(new_keys) == 2 and old_key in new_keys
     # Another numpy (the platform's fingerprint): both refitted.
     real = shipped.platform_fingerprint
     monkeypatch.setattr(shipped, "platform_fingerprint", lambda: {**real(), "numpy": "0.0"})
@@ -158,13 +169,36 @@ def test_a_cached_chart_of_other_demos_or_versions_is_refitted_and_replaced(
     assert sorted(fits) == sorted(PHASES)
 
 
+def test_installs_sharing_the_cache_each_keep_their_entry_up_to_a_limit(small_shipped, monkeypatch):
+    """Installs with other numpy versions (two virtual environments, say) alternate
+    without refitting; beyond :data:`ENTRIES_KEPT` installs the least recently used entry
+    goes."""
+    charts_of, folder, fits = small_shipped
+    real = shipped.platform_fingerprint
+
+    def install(k: int):
+        time.sleep(0.02)  # file times tick at a few milliseconds
+        monkeypatch.setattr(shipped, "platform_fingerprint", lambda: {**real(), "numpy": f"{k}"})
+        fits.clear()
+        charts_of()
+        return sorted(fits)
+
+    assert install(0) == install(1) == sorted(PHASES)
+    assert install(0) == install(1) == []
+    for k in range(2, ENTRIES_KEPT + 1):  # install 0 is now the least recently used
+        assert install(k) == sorted(PHASES)
+    assert all(len(_entries(folder, kind)) == ENTRIES_KEPT for kind in PHASES)
+    assert install(1) == []
+    assert install(0) == sorted(PHASES)
+
+
 @pytest.mark.parametrize("damage", ["garbage", "truncated", "foreign", "tampered"])
 def test_a_damaged_cache_entry_is_refitted_with_one_warning(small_shipped, damage):
     """A corrupt, truncated, foreign or tampered cache file costs one warning line and a
     fit, never a traceback, and is replaced by a good entry."""
     charts_of, folder, fits = small_shipped
     first = charts_of()
-    path = folder / shipped.CHART_CACHE_FILES["weight_shift"]
+    (path,) = _entries(folder, "weight_shift")
     if damage == "garbage":
         path.write_bytes(b"not an archive")
     elif damage == "truncated":
