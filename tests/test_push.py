@@ -23,6 +23,7 @@ from drake_manifold.humanoid.planning.reactive import (
     double_support_holds,
     outside_support,
     replan_swing,
+    replan_via_points,
     replan_weight_shift,
     support_box,
 )
@@ -170,6 +171,15 @@ def test_a_turned_touch_down_holds_what_its_turned_sole_covers():
     assert not double_support_holds(beyond, f)
     toe = f + np.array([H[0] - 0.001, -H[1] + 0.001])  # the parallel sole's outer toe corner
     assert double_support_holds(toe, f) and not double_support_holds(toe, [*f, psi])
+
+
+def test_a_swing_replan_keeps_the_planner_spacing_on_the_time_left():
+    """The planner system, the bench and the timing tools re-plan the rest of a swing on
+    the planner's via-point spacing over the time left, rounded up, at least 8."""
+    assert replan_via_points(30, 0.5) == 15
+    assert replan_via_points(30, 0.51) == 16
+    assert replan_via_points(30, 1.0) == 30
+    assert replan_via_points(30, 0.1) == replan_via_points(30, 0.0) == 8
 
 
 def test_reactive_replans_stay_on_the_manifold_without_the_optimiser(planner, no_optimiser):

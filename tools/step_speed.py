@@ -66,11 +66,15 @@ def make_jobs(planner, n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarr
 
 def one_round(planner, jobs) -> dict[str, list[float]]:
     """Wall times (s) of each job's step and re-plans, and the load before and after."""
-    from drake_manifold.humanoid.planning import replan_swing, replan_weight_shift
+    from drake_manifold.humanoid.planning import (
+        replan_swing,
+        replan_via_points,
+        replan_weight_shift,
+    )
     from drake_manifold.utils import one_blas_thread
 
     noise = 0.01 * np.random.default_rng(1).standard_normal((2, 19))
-    n_via = max(8, int(np.ceil(planner.n_via / 2)))
+    n_via = replan_via_points(planner.n_via, 0.5)
     times: dict[str, list[float]] = {key: [] for key in (*KEYS, *(f"{k}_cpu" for k in KEYS))}
 
     def timed(key, function, *args):

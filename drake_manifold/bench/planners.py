@@ -199,7 +199,7 @@ def bench_humanoid(quick: bool = False, seed: int = 1, progress: bool = False) -
     optimiser; the bars: each phase's RMSE, the foothold error, the CoM margin and the
     whole step's speed-up."""
     from drake_manifold.humanoid.experiment.protocol import HumanoidSettings, step_queries
-    from drake_manifold.humanoid.planning.reactive import replan_swing
+    from drake_manifold.humanoid.planning.reactive import replan_swing, replan_via_points
 
     planner, geodesic, skills, regressions = _humanoid_setup(seed)
     trials = 4 if quick else 50
@@ -239,7 +239,9 @@ def bench_humanoid(quick: bool = False, seed: int = 1, progress: bool = False) -
             samples["geodesic swing"].add(swing.planner_time_s, regression, optimiser, rmse, "")
 
             q_mid = plan.swing.path[len(plan.swing.path) // 2]
-            replan, replan_time = _timed(replan_swing, planner, q_mid, stance, target)
+            # With the via points the planner system gives the half of the swing left.
+            n_via = replan_via_points(planner.n_via, 0.5)
+            replan, replan_time = _timed(replan_swing, planner, q_mid, stance, target, n_via)
             regression = _regression_time(regressions["swing"], replan.task, right, "swing")
             optimiser, rmse = truth(skills["swing", stance], replan.path)
             samples["re-plan"].add(replan_time, regression, optimiser, rmse, "")
@@ -280,6 +282,7 @@ def bench_humanoid(quick: bool = False, seed: int = 1, progress: bool = False) -
             "KHR-1HV reactive swing re-plan",
             "deg",
             rmse_bar("re-plan", "swing_rmse_deg_mean"),
-            notes="the rest of the swing from the planned mid-swing pose, to the same target",
+            notes="the rest of the swing from the planned mid-swing pose, to the same target, "
+            "on the via points the planner system takes for the half left",
         ),
     ]

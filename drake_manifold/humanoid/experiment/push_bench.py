@@ -377,7 +377,11 @@ def replan_timing(planner, n: int = 20, seed: int = 0) -> dict[str, Any]:
     pose off the manifold), mid phase, the swing with the via points of the half left."""
     import time
 
-    from drake_manifold.humanoid.planning.reactive import replan_swing, replan_weight_shift
+    from drake_manifold.humanoid.planning.reactive import (
+        replan_swing,
+        replan_via_points,
+        replan_weight_shift,
+    )
 
     rng = np.random.default_rng(seed)
     box = planner.footholds_range("left")
@@ -392,7 +396,7 @@ def replan_timing(planner, n: int = 20, seed: int = 0) -> dict[str, Any]:
         mid = len(plan.swing.path) // 2
         noise = 0.01 * rng.standard_normal((2, 19))
         # Mid swing the planner system re-plans the remaining half with half the via points.
-        n_via = max(8, int(np.ceil(planner.n_via / 2)))
+        n_via = replan_via_points(planner.n_via, 0.5)
         swing = replan_swing(planner, plan.swing.path[mid] + noise[0], "left", target, n_via)
         times["swing_replan"].append(swing.planner_time_s)
         shift = replan_weight_shift(

@@ -34,6 +34,7 @@ from drake_manifold.humanoid.planning.reactive import (
     double_support_holds,
     outside_support,
     replan_swing,
+    replan_via_points,
     replan_weight_shift,
     support_box,
 )
@@ -77,6 +78,7 @@ __all__ = [
     "shipped_chart_parameters",
     "random_footsteps",
     "replan_swing",
+    "replan_via_points",
     "replan_weight_shift",
     "support_box",
 ]

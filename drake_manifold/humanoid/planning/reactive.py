@@ -60,6 +60,7 @@ __all__ = [
     "foothold_distance",
     "outside_support",
     "replan_swing",
+    "replan_via_points",
     "replan_weight_shift",
     "support_box",
     "turned_half_extents",
@@ -68,6 +69,8 @@ __all__ = [
 
 #: Gravity (m/s^2).
 GRAVITY = 9.81
+#: Fewest via points of a re-planned rest of a swing.
+MIN_REPLAN_VIA = 8
 #: Half extents (m) of one sole's contact rectangle: where the centre of pressure can be.
 CONTACT_HALF_EXTENTS = np.asarray(SOLE_SUPPORT_HALF_EXTENTS, dtype=float)
 
@@ -323,6 +326,14 @@ class SwingReplan:
 def _swing_phase(planner: StepPlanner):
     # The planner's swing manifold, its demo anchors and kinematics (left stance).
     return planner.phases["swing"]
+
+
+def replan_via_points(n_via: int, fraction_left: float) -> int:
+    """Via points of a re-plan of the rest of a swing: the planner's spacing (``n_via`` over
+    the whole swing) on the ``fraction_left`` of the swing's time still to go (in [0, 1]),
+    rounded up, and at least :data:`MIN_REPLAN_VIA` (a mid-swing re-plan of a 30-point
+    swing: 15)."""
+    return max(MIN_REPLAN_VIA, int(np.ceil(n_via * float(fraction_left))))
 
 
 def replan_swing(

@@ -41,6 +41,7 @@ from drake_manifold.humanoid.planning.reactive import (
     foothold_distance,
     outside_support,
     replan_swing,
+    replan_via_points,
     replan_weight_shift,
     support_box,
 )
@@ -316,8 +317,7 @@ class ReactiveController:
             remaining = current.trajectory.end_time() - t
             if "capture_point" in reasons:
                 remaining = min(remaining, self.capture_swing_duration)
-            # Via points in proportion to the time left (the planner's spacing), at least 8.
-            n_via = max(8, int(np.ceil(self._planner.n_via * remaining / self.swing_duration)))
+            n_via = replan_via_points(self._planner.n_via, remaining / self.swing_duration)
             swing = replan_swing(self._planner, q_measured, stance, target, n_via=n_via)
             elapsed = time.perf_counter() - start
             traj = _spline(swing.path, t, remaining)
