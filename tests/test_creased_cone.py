@@ -104,3 +104,14 @@ def test_via_points_away_from_the_crease_keep_their_chart_poses(cone):
             skill, manifold.charts, manifold.support_q, manifold.support_x, manifold.labels,
             manifold.active_sets, crease_band=-1.0,
         )  # fmt: skip
+
+
+def test_the_cone_s_margins_in_a_batch_are_its_evaluator_s_pose_by_pose():
+    """A nonlinear inequality's margins at many poses come from one vectorised evaluation
+    of its Drake evaluator: the same values as the program's pose-by-pose margins."""
+    skill = SevenDofConeReach()
+    Q = skill.q_rest + 0.3 * np.random.default_rng(2).standard_normal((9, 7))
+    names = ["hand_down", "joint_upper:joint2"]
+    one_by_one = np.array([[skill.constraint_margins(q)[n] for n in names] for q in Q])
+    np.testing.assert_allclose(skill.margin_array(Q, names), one_by_one, rtol=0, atol=1e-15)
+    assert skill.margin_array(Q[:0], names).shape == (0, 2)
