@@ -158,9 +158,9 @@ def block_values(rows: ProgramRows, Z: np.ndarray, jacobian: bool):
     if rows.linear is not None:
         A = rows.linear
         return Zb @ A.T, (np.broadcast_to(A, (len(Z), *A.shape)) if jacobian else None)
-    evaluator = rows.binding.evaluator()
     if not jacobian:
         return _batch_values(rows, Zb), None
+    evaluator = rows.binding.evaluator()
     values, grads = [], []
     for z in Zb:
         out = evaluator.Eval(InitializeAutoDiff(z))
