@@ -5,6 +5,7 @@ front of the robot, under a weighted posture cost and the URDF's joint limits.""
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from drake_manifold import DrakeIKSkill, TaskRegion
 from drake_manifold.io import add_robot_file, models_dir
@@ -54,8 +55,6 @@ class SevenDofReach(DrakeIKSkill):
         return self._hand.CalcPoseInWorld(self._context).translation().copy()
 
     def task_jacobian(self, q):
-        from pydrake.multibody.tree import JacobianWrtVariable
-
         self.plant.SetPositions(self._context, np.asarray(q, dtype=float))
         return self.plant.CalcJacobianTranslationalVelocity(
             self._context,

@@ -115,3 +115,33 @@ def test_the_cone_s_margins_in_a_batch_are_its_evaluator_s_pose_by_pose():
     one_by_one = np.array([[skill.constraint_margins(q)[n] for n in names] for q in Q])
     np.testing.assert_allclose(skill.margin_array(Q, names), one_by_one, rtol=0, atol=1e-15)
     assert skill.margin_array(Q[:0], names).shape == (0, 2)
+
+
+def test_the_cone_s_margin_gradients_in_a_batch_are_autodiff_s_pose_by_pose():
+    """The batched AutoDiff of a nonlinear evaluator (one seeding and one read-out call for
+    all poses) gives each pose's values and gradients as a pose-by-pose AutoDiff evaluation
+    does, to the bit; an empty batch keeps the shapes."""
+    from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+    from pydrake.multibody.inverse_kinematics import (
+        AngleBetweenVectorsConstraint,
+        PositionConstraint,
+    )
+
+    from drake_manifold.skills.program_rows import values_and_gradients
+
+    skill = SevenDofConeReach()
+    plant, world = skill.plant, skill.plant.world_frame()
+    hand, context = plant.GetFrameByName("hand"), plant.CreateDefaultContext()
+    evaluators = [
+        AngleBetweenVectorsConstraint(plant, world, [0, 0, -1], hand, [1, 0, 0], 0, 0.55, context),
+        PositionConstraint(plant, world, [0.5, 0, 0.5], [1, 0.3, 1], hand, [0, 0, 0], context),
+    ]
+    Q = skill.q_rest + 0.3 * np.random.default_rng(3).standard_normal((9, 7))
+    for evaluator in evaluators:
+        outs = [evaluator.Eval(InitializeAutoDiff(q)) for q in Q]
+        values, gradients = values_and_gradients(evaluator.Eval, Q)
+        assert np.array_equal(values, np.stack([ExtractValue(o).ravel() for o in outs]))
+        assert np.array_equal(gradients, np.stack([ExtractGradient(o) for o in outs]))
+        empty_values, empty_gradients = values_and_gradients(evaluator.Eval, Q[:0])
+        m = values.shape[1]
+        assert empty_values.shape == (0, m) and empty_gradients.shape == (0, m, 7)

@@ -20,6 +20,7 @@ __all__ = [
     "cost_block_gradient",
     "linear_matrix",
     "named_bound_entries",
+    "values_and_gradients",
 ]
 
 
@@ -161,13 +162,26 @@ def block_values(rows: ProgramRows, Z: np.ndarray, jacobian: bool):
     if not jacobian:
         return _batch_values(rows, Zb), None
     evaluator = rows.binding.evaluator()
-    values, grads = [], []
-    for z in Zb:
-        out = evaluator.Eval(InitializeAutoDiff(z))
-        value = ExtractValue(out).ravel()
-        values.append(value)
-        grads.append(ExtractGradient(out).reshape(len(value), len(z)))
-    return np.stack(values), np.stack(grads)
+    return values_and_gradients(evaluator.Eval, Zb)
+
+
+def values_and_gradients(function, Zb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Values ``(N, m)`` and derivatives ``(N, m, n)`` of ``function`` (an evaluator's
+    ``Eval``: an AutoDiff vector ``(n,)`` to ``(m,)``) at the rows of ``Zb`` ``(N, n)``,
+    evaluated with AutoDiff row by row. The rows' AutoDiff inputs are made, and the
+    outputs' values and gradients read, in one pydrake call each rather than one per row
+    (the same numbers: AutoDiff's unit seeds and its derivatives are exact)."""
+    N, n = Zb.shape
+    if not N:
+        m = function(InitializeAutoDiff(np.zeros(n))).size
+        return np.empty((0, m)), np.empty((0, m, n))
+    # Column j of the (n, N) input is row j of Zb, seeded with the unit derivatives e_0..e_n-1
+    # (the seeds are given in column-major order of the input).
+    inputs = InitializeAutoDiff(np.ascontiguousarray(Zb.T), np.tile(np.eye(n), (N, 1)))
+    outputs = np.stack([np.asarray(function(inputs[:, j])).ravel() for j in range(N)])
+    m = outputs.shape[1]
+    # ExtractGradient reads the (m, N) outputs column-major: row j * m + i is output i of row j.
+    return ExtractValue(outputs), ExtractGradient(outputs.T).reshape(N, m, n)
 
 
 def _batch_values(rows: ProgramRows, Zb: np.ndarray) -> np.ndarray:
@@ -193,6 +207,4 @@ def cost_block_gradient(evaluator, Zb: np.ndarray) -> np.ndarray:
         return Zb @ (0.5 * (Qm + Qm.T)) + np.asarray(evaluator.b(), dtype=float)
     if isinstance(evaluator, LinearCost):
         return np.broadcast_to(np.asarray(evaluator.a(), dtype=float), Zb.shape).copy()
-    return np.stack(
-        [ExtractGradient(evaluator.Eval(InitializeAutoDiff(z))).reshape(-1) for z in Zb]
-    )
+    return values_and_gradients(evaluator.Eval, Zb)[1][:, 0, :]
