@@ -118,6 +118,47 @@ def test_the_conditions_jacobian_evaluates_no_task_map_at_its_probes():
     assert np.abs(refined - np.stack([_optimum_on_tilt(x) for x in xs])).max() < 1e-4
 
 
+class GradientCountingPlane(BentPlane):
+    """:class:`BentPlane` counting the poses its cost gradient is evaluated at (with the
+    constraint rows, once per stationarity evaluation)."""
+
+    def __init__(self):
+        self.graded = 0
+
+    def cost_gradient(self, Q):
+        self.graded += len(np.atleast_2d(Q))
+        return super().cost_gradient(Q)
+
+
+def test_near_the_optimum_the_face_directions_suffice():
+    # From a chart's distance (1e-5 along the face) the stationarity differenced along the
+    # face's one free direction reaches the optimum as the full Jacobian does, with one probe
+    # a pose instead of three.
+    xs = np.array([0.1, 0.4, 0.7])
+    start = np.stack([_on_face(x, 1e-5) for x in xs])
+    truth = np.stack([_optimum_on_tilt(x) for x in xs])
+    near, full = GradientCountingPlane(), GradientCountingPlane()
+    by_face = optimal_on_face(near, start, xs[:, None], ["tilt"], near_optimum=True)
+    by_all = optimal_on_face(full, start, xs[:, None], ["tilt"])
+    assert np.abs(by_face - truth).max() < 1e-8
+    assert np.abs(by_face - by_all).max() < 1e-12
+    assert near.graded < full.graded
+
+
+def test_far_from_the_optimum_the_face_directions_fall_back_to_the_full_jacobian():
+    # 0.2 rad along the face the chord steps contract slowly: the face-only steps fail the
+    # contraction test, and the full Jacobian, taken again at their best iterate, finishes
+    # (four full chord steps from the start alone end 1e-6 off).
+    xs = np.array([0.1, 0.4, 0.7])
+    start = np.stack([_on_face(x, 0.2) for x in xs])
+    truth = np.stack([_optimum_on_tilt(x) for x in xs])
+    near, full = GradientCountingPlane(), GradientCountingPlane()
+    refined = optimal_on_face(near, start, xs[:, None], ["tilt"], near_optimum=True)
+    optimal_on_face(full, start, xs[:, None], ["tilt"])
+    assert np.abs(refined - truth).max() < 1e-8
+    assert near.graded > full.graded  # the face-only attempt, then the full one
+
+
 def test_no_step_makes_a_pose_worse():
     skill = BentPlane()
     q = _optimum_on_tilt(0.4)[None]

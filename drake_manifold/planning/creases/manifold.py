@@ -506,7 +506,8 @@ class CreasedManifold:
         if not self._refining:
             return path
         names, tol = self.inequality_names, self.active_tol
-        return refine_on_faces(self.skill, path, names, tol, self.support_x.shape[1])
+        d, charted = self.support_x.shape[1], self.charted_faces()
+        return refine_on_faces(self.skill, path, names, tol, d, near_faces=charted)
 
     def _piece_rows(self, chart: ActiveSet, piece: np.ndarray, task_path, two_faces: bool):
         """``(kept, settled)``, each ``(n - 2,)`` bool, of the interior via points of a

@@ -11,7 +11,7 @@ chart's 2e-3 rad to 1e-8 in four steps."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 import numpy as np
 
@@ -42,6 +42,11 @@ _LAST_STEP = 1e-6
 #: How far below zero a refined point's margins may be (rounding: the skill's face holds them
 #: to about 1e-12 once the steps converge).
 _ROUNDING = 1e-9
+#: With the stationarity differenced along the face only (``near_optimum``), a point has
+#: converged when its step is at most ``_LAST_STEP`` and at most this fraction of its step
+#: before (its error then shrinks at least that fast), or below ``_NEGLIGIBLE_STEP``.
+_CONTRACTION = 1e-2
+_NEGLIGIBLE_STEP = 1e-9
 
 
 def cost_gradients(skill, Q: np.ndarray) -> np.ndarray:
@@ -120,8 +125,33 @@ def _conditions_and_jacobian_t(
     return residual, np.concatenate([rows.transpose(0, 2, 1), stationary_t], axis=2)
 
 
+def _conditions_and_face_jacobian_t(
+    skill, Q: np.ndarray, X: np.ndarray, names: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`_conditions_and_jacobian_t`, the stationarity differenced only along the
+    ``k = D - d - |A|`` directions ``n_j`` that keep the task and margin rows (the rows'
+    null space, from their SVD): its Jacobian is taken as ``Σ_j (∂s/∂n_j) n_jᵀ``, which
+    leaves out how a step across the rows moves the stationarity. From a pose on the face
+    within ``e`` of the optimum that step is ``O(e²)`` and so is what is left out: ``k``
+    probes a pose instead of ``D``, in a second batched evaluation after the pose's own."""
+    N, D = Q.shape
+    rows, stationary = _stationarity_at(skill, Q, names)
+    m = rows.shape[1]
+    free = np.linalg.svd(rows)[2][:, m:, :]  # (N, k, D), orthonormal
+    probes = (Q[:, None, :] + _FD_STEP * free).reshape(-1, D)
+    along = _stationarity_at(skill, probes, names)[1].reshape(N, D - m, D) - stationary[:, None]
+    stationary_t = free.transpose(0, 2, 1) @ (along / _FD_STEP)
+    residual = _with_values(skill, Q, X, names, stationary)
+    return residual, np.concatenate([rows.transpose(0, 2, 1), stationary_t], axis=2)
+
+
 def optimal_on_face(
-    skill, Q: np.ndarray, X: np.ndarray, active: Sequence[str], steps: int = REFINE_STEPS
+    skill,
+    Q: np.ndarray,
+    X: np.ndarray,
+    active: Sequence[str],
+    steps: int = REFINE_STEPS,
+    near_optimum: bool = False,
 ) -> np.ndarray:
     """Poses ``Q`` ``(N, D)`` moved by up to ``steps`` Gauss-Newton steps onto the optimum of
     the face of ``active`` (inequalities held at zero margin) at task values ``X``
@@ -131,37 +161,68 @@ def optimal_on_face(
     forward differences), and serves every step (chord steps: each after the first
     multiplies the error by about the start's distance from the optimum, times the
     conditions' curvature). Returns the poses ``(N, D)``; a pose keeps the last of its
-    iterates whose conditions decreased (its start if none did)."""
+    iterates whose conditions decreased (its start if none did).
+
+    ``near_optimum``: the poses start on the face close to its optimum (a sensitivity
+    chart's poses, ~1e-6 rad off), so the stationarity is differenced along the face only
+    (:func:`_conditions_and_face_jacobian_t`, ``D - d - |A|`` probes a pose instead of
+    ``D``). A pose converges when a step of at most 1e-6 rad is also at most a hundredth of
+    the step before it (or below 1e-9); the others are refined again from their best
+    iterate with the full Jacobian."""
     Q = np.array(Q, dtype=float, copy=True)
     X = np.asarray(X, dtype=float)
     names = list(active)
-    residual, jac_t = _conditions_and_jacobian_t(skill, Q, X, names)
-    try:
-        solve = np.linalg.solve(jac_t @ jac_t.transpose(0, 2, 1), jac_t)  # (N, D, m)
-    except np.linalg.LinAlgError:  # a singular pose: no step
-        return Q
-    best, best_norm = Q.copy(), np.linalg.norm(residual, axis=1)
-    moving = np.isfinite(best_norm)  # poses whose last step decreased the conditions
-    for _ in range(steps):
-        step = (solve @ residual[:, :, None])[..., 0]
-        Q[moving] -= step[moving]
-        if float(np.abs(step[moving]).max(initial=0.0)) <= _LAST_STEP:
-            # O(step²) from the root: taken without another evaluation.
-            best[moving] = Q[moving]
-            return best
-        residual = _conditions(skill, Q, X, names)
-        moving &= _keep_better(Q, np.linalg.norm(residual, axis=1), best, best_norm)
-        if not moving.any():
-            break
+    if not near_optimum:
+        return _chord_steps(skill, Q, X, names, steps, face_only=False)[0]
+    best, converged = _chord_steps(skill, Q, X, names, steps, face_only=True)
+    if not converged.all():
+        rows = np.flatnonzero(~converged)
+        best[rows] = _chord_steps(skill, best[rows], X[rows], names, steps, face_only=False)[0]
     return best
 
 
-def _keep_better(Q, norm, best, best_norm) -> np.ndarray:
-    """Where ``norm`` is below ``best_norm``: record ``Q`` and ``norm`` as the best (in
-    place) and return True."""
-    better = norm < best_norm
-    best[better], best_norm[better] = Q[better], norm[better]
-    return better
+def _chord_steps(skill, Q, X, names, steps, face_only):
+    """:func:`optimal_on_face`'s chord steps from ``Q`` (changed in place), with the
+    stationarity differenced along the face only (``face_only``) or in every direction:
+    the best iterates ``(N, D)`` and whether each pose converged. With ``face_only`` a pose
+    converges by the contraction test of ``near_optimum`` and then stops; otherwise the
+    steps stop once every pose's step is at most ``_LAST_STEP``."""
+    jacobian = _conditions_and_face_jacobian_t if face_only else _conditions_and_jacobian_t
+    residual, jac_t = jacobian(skill, Q, X, names)
+    converged = np.zeros(len(Q), dtype=bool)
+    try:
+        solve = np.linalg.solve(jac_t @ jac_t.transpose(0, 2, 1), jac_t)  # (N, D, m)
+    except np.linalg.LinAlgError:  # a singular pose: no step
+        return Q, converged
+    best, best_norm = Q.copy(), np.linalg.norm(residual, axis=1)
+    moving = np.isfinite(best_norm)  # poses whose last step decreased the conditions
+    previous = np.full(len(Q), np.nan)  # each pose's step before (NaN: none yet)
+    for _ in range(steps):
+        step = (solve @ residual[:, :, None])[..., 0]
+        size = np.abs(step).max(axis=1)
+        Q[moving] -= step[moving]
+        done = size <= _LAST_STEP
+        if face_only:
+            done &= (size <= _CONTRACTION * previous) | (size <= _NEGLIGIBLE_STEP)
+        done &= moving
+        if np.array_equal(done, moving):
+            # O(step²) from the root: taken without another evaluation.
+            best[moving] = Q[moving]
+            converged |= moving
+            return best, converged
+        if face_only:  # a converged pose stops where it is
+            best[done], converged[done] = Q[done], True
+            moving &= ~done
+        previous = size
+        rows = np.flatnonzero(moving)
+        residual[rows] = _conditions(skill, Q[rows], X[rows], names)
+        norm = np.linalg.norm(residual[rows], axis=1)
+        better = norm < best_norm[rows]
+        best[rows[better]], best_norm[rows[better]] = Q[rows[better]], norm[better]
+        moving[rows[~better]] = False
+        if not moving.any():
+            break
+    return best, converged
 
 
 def refine_on_faces(
@@ -171,6 +232,7 @@ def refine_on_faces(
     active_tol: float,
     task_dim: int,
     steps: int = REFINE_STEPS,
+    near_faces: Collection[Collection[str]] = (),
 ) -> np.ndarray:
     """``path`` ``(n, D)`` (task values ``(n, task_dim)``) with each interior via point on a
     face (some inequality of ``names`` within ``active_tol`` of zero) moved to that face's
@@ -179,7 +241,9 @@ def refine_on_faces(
     no freedom (``|A| + d >= D``) are left as they are: held on the face with their task
     value (the caller's projection), they already are its optimum. A refined point that
     violates an inequality (its face's included) by more than rounding (1e-9) keeps its
-    pose: so does one whose steps did not converge."""
+    pose: so does one whose steps did not converge. ``near_faces``: the faces (each its
+    binding inequalities) whose points start near their optimum, planned on a sensitivity
+    chart: refined with ``near_optimum``."""
     names = list(names)
     free = path.shape[1] - task_dim  # the pose's freedom at a task value
     if len(path) <= 2 or not names or free <= 1:  # no face with an inequality has freedom
@@ -196,9 +260,11 @@ def refine_on_faces(
         faces.setdefault(pattern.tobytes(), []).append(i)
     out = path.copy()
     X = np.asarray(skill.task_map(inner), dtype=float)
+    near = {frozenset(face) for face in near_faces}
     for rows in faces.values():
         active = [n for n, binds in zip(names, on[rows[0]]) if binds]
-        refined = optimal_on_face(skill, inner[rows], X[rows], active, steps)
+        near_optimum = frozenset(active) in near
+        refined = optimal_on_face(skill, inner[rows], X[rows], active, steps, near_optimum)
         # Every inequality, the held ones too: far from the demos a step can trade a
         # violation of the face for a smaller stationarity residual.
         ok = (margin_batch(skill, refined, names) >= -_ROUNDING).all(axis=1)
