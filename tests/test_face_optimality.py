@@ -97,14 +97,19 @@ def test_newton_steps_reach_the_face_optimum():
 
 
 class CountingPlane(BentPlane):
-    """:class:`BentPlane` counting the poses its task map is evaluated at."""
+    """:class:`BentPlane` counting the poses its task map is evaluated at (``valued``) and
+    its cost gradient (``graded``: once per stationarity evaluation)."""
 
     def __init__(self):
-        self.valued = 0
+        self.valued = self.graded = 0
 
     def task_map(self, Q):
         self.valued += len(np.atleast_2d(Q))
         return super().task_map(Q)
+
+    def cost_gradient(self, Q):
+        self.graded += len(np.atleast_2d(Q))
+        return super().cost_gradient(Q)
 
 
 def test_the_conditions_jacobian_evaluates_no_task_map_at_its_probes():
@@ -118,18 +123,6 @@ def test_the_conditions_jacobian_evaluates_no_task_map_at_its_probes():
     assert np.abs(refined - np.stack([_optimum_on_tilt(x) for x in xs])).max() < 1e-4
 
 
-class GradientCountingPlane(BentPlane):
-    """:class:`BentPlane` counting the poses its cost gradient is evaluated at (with the
-    constraint rows, once per stationarity evaluation)."""
-
-    def __init__(self):
-        self.graded = 0
-
-    def cost_gradient(self, Q):
-        self.graded += len(np.atleast_2d(Q))
-        return super().cost_gradient(Q)
-
-
 def test_near_the_optimum_the_face_directions_suffice():
     # From a chart's distance (1e-5 along the face) the stationarity differenced along the
     # face's one free direction reaches the optimum as the full Jacobian does, with one probe
@@ -137,7 +130,7 @@ def test_near_the_optimum_the_face_directions_suffice():
     xs = np.array([0.1, 0.4, 0.7])
     start = np.stack([_on_face(x, 1e-5) for x in xs])
     truth = np.stack([_optimum_on_tilt(x) for x in xs])
-    near, full = GradientCountingPlane(), GradientCountingPlane()
+    near, full = CountingPlane(), CountingPlane()
     by_face = optimal_on_face(near, start, xs[:, None], ["tilt"], near_optimum=True)
     by_all = optimal_on_face(full, start, xs[:, None], ["tilt"])
     assert np.abs(by_face - truth).max() < 1e-8
@@ -152,7 +145,7 @@ def test_far_from_the_optimum_the_face_directions_fall_back_to_the_full_jacobian
     xs = np.array([0.1, 0.4, 0.7])
     start = np.stack([_on_face(x, 0.2) for x in xs])
     truth = np.stack([_optimum_on_tilt(x) for x in xs])
-    near, full = GradientCountingPlane(), GradientCountingPlane()
+    near, full = CountingPlane(), CountingPlane()
     refined = optimal_on_face(near, start, xs[:, None], ["tilt"], near_optimum=True)
     optimal_on_face(full, start, xs[:, None], ["tilt"])
     assert np.abs(refined - truth).max() < 1e-8
