@@ -114,13 +114,14 @@ class CountingPlane(BentPlane):
 
 def test_the_conditions_jacobian_evaluates_no_task_map_at_its_probes():
     # Its task and margin rows are their gradients; only the stationarity is differenced,
-    # so a skill that maps poses one by one pays for the map at the poses alone.
+    # so a skill that maps poses one by one pays for the map at the poses alone. From 1e-7
+    # off the first step converges and is taken without another evaluation.
     skill = CountingPlane()
     xs = np.array([0.1, 0.4, 0.7])
-    start = np.stack([_on_face(x, 3e-3) for x in xs])
-    refined = optimal_on_face(skill, start, xs[:, None], ["tilt"], steps=1)
-    assert skill.valued == 2 * len(xs)  # the start's conditions and the one step's
-    assert np.abs(refined - np.stack([_optimum_on_tilt(x) for x in xs])).max() < 1e-4
+    start = np.stack([_on_face(x, 1e-7) for x in xs])
+    refined = optimal_on_face(skill, start, xs[:, None], ["tilt"])
+    assert skill.valued == len(xs)  # the start's conditions only, no probe's
+    assert np.abs(refined - np.stack([_optimum_on_tilt(x) for x in xs])).max() < 1e-8
 
 
 def test_near_the_optimum_the_face_directions_suffice():
@@ -138,18 +139,18 @@ def test_near_the_optimum_the_face_directions_suffice():
     assert near.graded < full.graded
 
 
-def test_far_from_the_optimum_the_face_directions_fall_back_to_the_full_jacobian():
-    # 0.2 rad along the face the chord steps contract slowly: the face-only steps fail the
-    # contraction test, and the full Jacobian, taken again at their best iterate, finishes
-    # (four full chord steps from the start alone end 1e-6 off).
+def test_chord_steps_that_stall_far_from_the_optimum_start_again_from_their_best():
+    # 0.2 rad along the face four chord steps of the start's Jacobian end about 1e-6 off:
+    # those poses are refined once more with the full Jacobian taken at their best iterate,
+    # with either Jacobian for the first steps.
     xs = np.array([0.1, 0.4, 0.7])
     start = np.stack([_on_face(x, 0.2) for x in xs])
     truth = np.stack([_optimum_on_tilt(x) for x in xs])
-    near, full = CountingPlane(), CountingPlane()
-    refined = optimal_on_face(near, start, xs[:, None], ["tilt"], near_optimum=True)
-    optimal_on_face(full, start, xs[:, None], ["tilt"])
-    assert np.abs(refined - truth).max() < 1e-8
-    assert near.graded > full.graded  # the face-only attempt, then the full one
+    for near_optimum in (False, True):
+        refined = optimal_on_face(
+            BentPlane(), start, xs[:, None], ["tilt"], near_optimum=near_optimum
+        )
+        assert np.abs(refined - truth).max() < 1e-8
 
 
 def test_no_step_makes_a_pose_worse():

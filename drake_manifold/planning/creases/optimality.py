@@ -166,17 +166,17 @@ def optimal_on_face(
     ``near_optimum``: the poses start on the face close to its optimum (a sensitivity
     chart's poses, ~1e-6 rad off), so the stationarity is differenced along the face only
     (:func:`_conditions_and_face_jacobian_t`, ``D - d - |A|`` probes a pose instead of
-    ``D``). A pose converges when a step of at most 1e-6 rad is also at most a hundredth of
-    the step before it (or below 1e-9); the others are refined again from their best
-    iterate with the full Jacobian."""
+    ``D``); a pose has converged when a step of at most 1e-6 rad is also at most a
+    hundredth of the step before it (or below 1e-9). Otherwise a pose has converged when
+    its last step was at most 1e-6 rad. A pose that has not is refined once more, from its
+    best iterate, with the full Jacobian taken there: beyond the demos, where a chart's
+    poses start far off, the chord steps of the start's Jacobian stall."""
     Q = np.array(Q, dtype=float, copy=True)
     X = np.asarray(X, dtype=float)
     names = list(active)
-    if not near_optimum:
-        return _chord_steps(skill, Q, X, names, steps, face_only=False)[0]
-    best, converged = _chord_steps(skill, Q, X, names, steps, face_only=True)
-    if not converged.all():
-        rows = np.flatnonzero(~converged)
+    best, converged = _chord_steps(skill, Q, X, names, steps, face_only=near_optimum)
+    rows = np.flatnonzero(~converged)
+    if len(rows):
         best[rows] = _chord_steps(skill, best[rows], X[rows], names, steps, face_only=False)[0]
     return best
 
@@ -184,9 +184,9 @@ def optimal_on_face(
 def _chord_steps(skill, Q, X, names, steps, face_only):
     """:func:`optimal_on_face`'s chord steps from ``Q`` (changed in place), with the
     stationarity differenced along the face only (``face_only``) or in every direction:
-    the best iterates ``(N, D)`` and whether each pose converged. With ``face_only`` a pose
-    converges by the contraction test of ``near_optimum`` and then stops; otherwise the
-    steps stop once every pose's step is at most ``_LAST_STEP``."""
+    the best iterates ``(N, D)`` and whether each pose converged (:func:`optimal_on_face`'s
+    tests). With ``face_only`` a pose stops once it has converged; otherwise the steps stop
+    once every pose's step is at most ``_LAST_STEP``."""
     jacobian = _conditions_and_face_jacobian_t if face_only else _conditions_and_jacobian_t
     residual, jac_t = jacobian(skill, Q, X, names)
     converged = np.zeros(len(Q), dtype=bool)
@@ -196,24 +196,24 @@ def _chord_steps(skill, Q, X, names, steps, face_only):
         return Q, converged
     best, best_norm = Q.copy(), np.linalg.norm(residual, axis=1)
     moving = np.isfinite(best_norm)  # poses whose last step decreased the conditions
-    previous = np.full(len(Q), np.nan)  # each pose's step before (NaN: none yet)
+    last = np.full(len(Q), np.nan)  # each pose's last step (NaN: none yet)
     for _ in range(steps):
         step = (solve @ residual[:, :, None])[..., 0]
         size = np.abs(step).max(axis=1)
         Q[moving] -= step[moving]
         done = size <= _LAST_STEP
         if face_only:
-            done &= (size <= _CONTRACTION * previous) | (size <= _NEGLIGIBLE_STEP)
+            done &= (size <= _CONTRACTION * last) | (size <= _NEGLIGIBLE_STEP)
         done &= moving
+        last[moving] = size[moving]
         if np.array_equal(done, moving):
             # O(step²) from the root: taken without another evaluation.
             best[moving] = Q[moving]
             converged |= moving
-            return best, converged
+            break
         if face_only:  # a converged pose stops where it is
             best[done], converged[done] = Q[done], True
             moving &= ~done
-        previous = size
         rows = np.flatnonzero(moving)
         residual[rows] = _conditions(skill, Q[rows], X[rows], names)
         norm = np.linalg.norm(residual[rows], axis=1)
@@ -222,6 +222,8 @@ def _chord_steps(skill, Q, X, names, steps, face_only):
         moving[rows[~better]] = False
         if not moving.any():
             break
+    if not face_only:
+        converged = last <= _LAST_STEP
     return best, converged
 
 
