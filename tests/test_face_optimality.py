@@ -153,6 +153,27 @@ def test_chord_steps_that_stall_far_from_the_optimum_start_again_from_their_best
         assert np.abs(refined - truth).max() < 1e-8
 
 
+class HolePlane(BentPlane):
+    """:class:`BentPlane` whose margin gradients are not finite at ``q0 > 0.45`` (a skill's
+    evaluation that fails at some pose)."""
+
+    def margin_gradients(self, Q, names):
+        rows = np.array(super().margin_gradients(Q, names))
+        rows[np.atleast_2d(Q)[:, 0] > 0.45] = np.nan
+        return rows
+
+
+def test_a_pose_with_non_finite_conditions_is_left_and_the_others_refined():
+    xs = np.array([0.1, 0.7])  # the optimum at x = 0.7 has q0 > 0.45, at 0.1 not
+    start = np.stack([_on_face(x, 1e-5) for x in xs])
+    for near_optimum in (False, True):
+        refined = optimal_on_face(
+            HolePlane(), start, xs[:, None], ["tilt"], near_optimum=near_optimum
+        )
+        np.testing.assert_array_equal(refined[1], start[1])
+        assert np.abs(refined[0] - _optimum_on_tilt(0.1)).max() < 1e-8
+
+
 def test_no_step_makes_a_pose_worse():
     skill = BentPlane()
     q = _optimum_on_tilt(0.4)[None]

@@ -137,7 +137,11 @@ def _conditions_and_face_jacobian_t(
     N, D = Q.shape
     rows, stationary = _stationarity_at(skill, Q, names)
     m = rows.shape[1]
-    free = np.linalg.svd(rows)[2][:, m:, :]  # (N, k, D), orthonormal
+    # A pose whose rows are not finite gets no directions (its conditions are not finite
+    # either, so it takes no step): LAPACK's SVD refuses the whole batch otherwise.
+    finite = np.isfinite(rows).all(axis=(1, 2))
+    free = np.zeros((N, D - m, D))
+    free[finite] = np.linalg.svd(rows[finite])[2][:, m:, :]  # (N, k, D), orthonormal
     probes = (Q[:, None, :] + _FD_STEP * free).reshape(-1, D)
     along = _stationarity_at(skill, probes, names)[1].reshape(N, D - m, D) - stationary[:, None]
     stationary_t = free.transpose(0, 2, 1) @ (along / _FD_STEP)
