@@ -83,7 +83,9 @@ def test_far_goal_warns_with_distance(pipeline):
 def test_cli_pipeline_writes_reports_and_figures(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["arm", "demos", "--grid", "12", "--out", "d", "--no-progress"]) == 0
-    assert main(["arm", "learn", "--demos", "d/arm_demos.npz", "--out", "d", "--no-progress"]) == 0
+    # 40 training poses: this checks the command; tests/test_lsml.py checks the model.
+    learn = ["arm", "learn", "--demos", "d/arm_demos.npz", "--out", "d", "--n-train", "40"]
+    assert main([*learn, "--no-progress"]) == 0
     (tmp_path / "r").mkdir()  # a --json file goes into an existing folder
     assert (
         main(
