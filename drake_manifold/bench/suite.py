@@ -45,7 +45,7 @@ def bench_creases(quick: bool = False, seed: int = 0, progress: bool = False) ->
     if quick:
         settings.grid_points, settings.trials, settings.trajectories = 16, 1, 8
         settings.n_rbf_grid, settings.reg_grid, settings.rbf_scale_grid = (20,), (1e-3,), (8.0,)
-        settings.n_restarts = 10
+        settings.n_restarts = 4  # the quick bars keep wide margins (RMSE ratios 0.2-2.9 of 10)
     summary = compare_variants(settings, show_progress=progress)
     bounds = CREASE_QUICK_BARS if quick else CREASE_BARS
     rows = []
