@@ -3,12 +3,16 @@ Drake): the poses converge to it, the pose's freedom decides what is refined, an
 point that would break another inequality keeps its pose."""
 
 import numpy as np
+import pytest
 from scipy.optimize import minimize
 
+from drake_manifold import InputError
 from drake_manifold.planning.creases.optimality import (
+    binding_faces,
     cost_gradients,
     optimal_on_face,
     refine_on_faces,
+    refine_on_planned_faces,
     stationarity,
 )
 
@@ -214,3 +218,42 @@ def test_a_refined_point_that_breaks_another_inequality_keeps_its_pose():
     # Without the cap the same point is refined.
     free = refine_on_faces(BentPlane(), path, BentPlane.names, active_tol=1e-9, task_dim=1)
     assert np.abs(free[1] - _optimum_on_tilt(0.4)).max() < 1e-8
+
+
+def _off_face(x: float, offset: float, off: float) -> np.ndarray:
+    """:func:`_on_face` moved ``off`` across the tilt face (its margin ``off``), the task
+    value held: a chart's pose, not yet projected onto the face."""
+    q = _on_face(x, offset)
+    q[2] += off
+    return q
+
+
+def test_a_point_planned_on_a_face_is_refined_from_off_it():
+    # A chart's pose 1e-6 off its face and 1e-5 along it: with its face given, the steps
+    # hold the face as well as reaching its optimum, with either Jacobian; read from the
+    # margins, the face is missed at a tolerance below the offset and nothing moves.
+    xs = [0.1, 0.4, 0.7]
+    free = np.array([0.0, 0.2, 0.5])
+    path = np.stack([free] + [_off_face(x, 1e-5, 1e-6) for x in xs] + [free])
+    truth = np.stack([_optimum_on_tilt(x) for x in xs])
+    names, faces = BentPlane.names, [("tilt",)] * len(xs)
+    assert binding_faces(BentPlane(), path[1:-1], names, 1e-9) == [()] * len(xs)
+    for near in ((), [("tilt",)]):
+        out, refined = refine_on_planned_faces(BentPlane(), path, faces, names, 1, near_faces=near)
+        assert refined.all()
+        assert np.abs(out[1:-1] - truth).max() < 1e-8
+    np.testing.assert_array_equal(refine_on_faces(BentPlane(), path, names, 1e-9, 1), path)
+
+
+def test_a_planned_point_whose_refinement_is_refused_is_reported():
+    start = _off_face(0.4, 3e-2, 1e-6)
+    path = np.stack([start, start, start])
+    out, refined = refine_on_planned_faces(CappedPlane(), path, [("tilt",)], BentPlane.names, 1)
+    assert not refined.any()
+    np.testing.assert_array_equal(out, path)
+
+
+def test_planned_faces_are_one_per_interior_point():
+    q = _on_face(0.4, 0.0)
+    with pytest.raises(InputError, match="one per interior via point"):
+        refine_on_planned_faces(BentPlane(), np.stack([q, q, q]), [], BentPlane.names, 1)

@@ -245,3 +245,31 @@ def test_only_the_refined_faces_lsml_geodesic_stops_early(creased):
     assert manifold.planner((), 12).tol == default_tol
     lsml = manifold.with_planner(CREASED_LSML_PLANNER)
     assert lsml.planner(("fold",), 12).tol == default_tol
+
+
+def test_fold_face_points_go_to_the_refinement_unprojected(creased, monkeypatch):
+    # The fold piece's LSML poses are refined on their face directly. The path is the one
+    # that projecting them first gives, and a point whose refinement is refused is projected
+    # and refined as before.
+    import drake_manifold.planning.creases.manifold as creased_module
+
+    skill, _, manifold = creased
+    ends = [skill.solve(x).raise_if_failed().q for x in (FOLDED_GOAL, OPEN_GOAL)]
+    deferred = manifold.plan(*ends).path
+    with monkeypatch.context() as patch:
+        patch.setattr(CreasedManifold, "_defers_projection", lambda self, chart: False)
+        projected = manifold.plan(*ends).path
+    np.testing.assert_allclose(deferred, projected, atol=1e-9)
+    refine, calls = creased_module.refine_on_planned_faces, []
+
+    def refuse_first(skill, path, faces, *args, **kwargs):
+        calls.append(len(path))
+        if len(calls) == 1:  # every point of the first call refused
+            return path, np.zeros(len(path) - 2, dtype=bool)
+        return refine(skill, path, faces, *args, **kwargs)
+
+    monkeypatch.setattr(creased_module, "refine_on_planned_faces", refuse_first)
+    refused = manifold.plan(*ends)
+    assert len(calls) > 1 and refused.converged
+    np.testing.assert_allclose(refused.path, projected, atol=1e-9)
+    assert path_violation(skill, refused.path) <= 1e-9

@@ -20,6 +20,7 @@ from drake_manifold.planning.creases.faces import (
 from drake_manifold.planning.creases.joined import (
     PiecewiseField,
     PinnedGeodesicPlanner,
+    joined_pieces,
     joined_planner,
     solve_joined_pieces,
 )
@@ -33,7 +34,12 @@ from drake_manifold.planning.creases.manifold import (
     CreasedManifold,
     CreasedPath,
 )
-from drake_manifold.planning.creases.optimality import optimal_on_face, refine_on_faces
+from drake_manifold.planning.creases.optimality import (
+    binding_faces,
+    optimal_on_face,
+    refine_on_faces,
+    refine_on_planned_faces,
+)
 from drake_manifold.planning.creases.support import (
     CHART_MARGIN_TOL,
     FACE_SWITCH_BAND,
@@ -82,11 +88,13 @@ __all__ = [
     "PinnedGeodesicPlanner",
     "active_set",
     "all_inequality_names",
+    "binding_faces",
     "check_crease_band",
     "crease_point",
     "diagnose_creases",
     "face_start",
     "inequality_margins",
+    "joined_pieces",
     "joined_planner",
     "keep_constraints",
     "kkt_multipliers",
@@ -105,6 +113,7 @@ __all__ = [
     "project_batch_to_face",
     "project_to_face",
     "refine_on_faces",
+    "refine_on_planned_faces",
     "solve_joined_pieces",
     "task_jacobian_batch",
     "warn_if_creased",

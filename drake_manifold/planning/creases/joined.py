@@ -17,7 +17,7 @@ Callers fall back to solving the pieces one by one when this does not converge.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -27,6 +27,7 @@ from drake_manifold.planning._path_ops import (
     line_weights,
     spacing_violation,
 )
+from drake_manifold.planning.creases.faces import face_start
 from drake_manifold.planning.geodesic import GeodesicPlanner
 
 
@@ -159,4 +160,42 @@ def solve_joined_pieces(
         if spacing_violation(Q[offset : offset + c]):
             return None
         offset += c - 1
+    return Q, iterations, residual
+
+
+def joined_pieces(
+    skill,
+    planners: dict,
+    field_of: Callable,
+    keep: Callable[[np.ndarray, tuple], np.ndarray],
+    charts: Sequence[tuple],
+    nodes: Sequence[np.ndarray],
+    counts: Sequence[int],
+):
+    """The pieces of a path in ``charts`` between consecutive ``nodes`` (``counts`` via points
+    each) solved as one pinned path, each then kept on its face by ``keep(piece, chart)``:
+    ``(path, iterations, residual)``, or None when there is one piece, a piece of zero
+    length, or the joint solve did not converge (the caller then solves the pieces one by
+    one). ``planners``: a cache of :func:`joined_planner` by charts and counts, filled here;
+    ``field_of(chart)``: a chart's tangent field. Each piece on a face starts from its chord
+    moved onto the face (:func:`~drake_manifold.planning.creases.faces.face_start`)."""
+    if len(charts) < 2 or max(counts) < 3:
+        return None
+    if any(np.array_equal(a, b) for a, b in zip(nodes, nodes[1:])):
+        return None
+    key = (tuple(charts), tuple(counts))
+    if key not in planners:
+        planners[key] = joined_planner([field_of(c) for c in charts], counts)
+    starts = [
+        face_start(skill, np.linspace(a, b, n), c) if c else None
+        for c, a, b, n in zip(charts, nodes, nodes[1:], counts)
+    ]
+    solved = solve_joined_pieces(planners[key], nodes, counts, starts)
+    if solved is None:
+        return None
+    Q, iterations, residual = solved
+    offset = 0
+    for chart, n in zip(charts, counts):
+        Q[offset : offset + n] = keep(Q[offset : offset + n], chart)
+        offset += n - 1
     return Q, iterations, residual

@@ -59,8 +59,8 @@ from drake_manifold.planning.creases.files import (
     creased_description,
     read_creased_parts,
 )
-from drake_manifold.planning.creases.joined import joined_planner, solve_joined_pieces
-from drake_manifold.planning.creases.optimality import refine_on_faces
+from drake_manifold.planning.creases.joined import joined_pieces
+from drake_manifold.planning.creases.optimality import binding_faces, refine_on_planned_faces
 from drake_manifold.planning.creases.support import (
     CHART_MARGIN_TOL,
     FACE_SWITCH_BAND,
@@ -461,33 +461,41 @@ class CreasedManifold:
                 reason = f"piece {k} in chart {list(chart)} did not converge"
                 reason += f" ({piece.reason})" if piece.reason else ""
             raw.append(piece.path)
+            # A piece whose points the refinement holds on its face is not projected first.
+            unprojected = self._defers_projection(chart)
             if not selective:
-                pieces.append(self.keep_constraints(piece.path, chart))
+                pieces.append(
+                    piece.path if unprojected else self.keep_constraints(piece.path, chart)
+                )
                 continue
             kept, settled = self._piece_rows(chart, piece.path, task_path, two_faces)
             kept_rows += [kept, [False]]  # then the crease point ending the piece
             settled_rows += [settled, [False]]
-            pieces.append(
-                on_interior_rows(
-                    piece.path, np.flatnonzero(~kept), partial(self.keep_constraints, chart=chart)
-                )
-            )
+            keep = partial(self.keep_constraints, chart=chart)
+            rows = np.flatnonzero(~kept)
+            pieces.append(piece.path if unprojected else on_interior_rows(piece.path, rows, keep))
         path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
         planned_path = np.vstack([raw[0]] + [p[1:] for p in raw[1:]])
         # The chart of each interior via point's piece (None: a crease point, on both).
         planned: list[ActiveSet | None] = []
         for chart, piece in zip(charts, pieces):
             planned += [chart] * (len(piece) - 2) + [None]
+        planned = planned[:-1]
         if not selective:
-            path = self._refined(on_optimal_faces(self, path, planned[:-1], planned_path))
+            path = self._refined(on_optimal_faces(self, path, planned, planned_path), planned)
         else:
             kept, settled = np.concatenate(kept_rows)[:-1], np.concatenate(settled_rows)[:-1]
             switching = np.flatnonzero(~kept & ~settled)
             moved = partial(
                 self._on_optimal_faces, planned=planned, raw=planned_path, rows=switching
             )
-            path = on_interior_rows(path, switching, moved)
-            path = on_interior_rows(path, np.flatnonzero(~kept), self._refined)
+            before, path = path, on_interior_rows(path, switching, moved)
+            # A point moved to another face was projected onto it there.
+            stays = ~np.any(path[1:-1] != before[1:-1], axis=1)
+            planned = [p if still else None for p, still in zip(planned, stays)]
+            rows = np.flatnonzero(~kept)
+            refine = partial(self._refined, planned=[planned[i] for i in rows])
+            path = on_interior_rows(path, rows, refine)
         return CreasedPath(
             path, path_length(path), iterations, reason is None, residual,
             time.perf_counter() - t0, reason or "", charts, crossings,
@@ -498,16 +506,33 @@ class CreasedManifold:
         """Whether this planner moves face points to their optimum (:meth:`_refined`)."""
         return self.planner_name == CREASED_PLANNER and self._refines
 
-    def _refined(self, path: np.ndarray) -> np.ndarray:
+    def _defers_projection(self, chart: ActiveSet) -> bool:
+        """Whether a piece planned on ``chart`` goes to the refinement unprojected: it holds
+        each point on its face (`chart` binds an inequality and leaves the pose freedom)."""
+        return self._refining and 0 < len(chart) < self.joint_dim - self.task_dim
+
+    def _refined(self, path: np.ndarray, planned: list | None = None) -> np.ndarray:
         """``path`` with its interior via points on a face where inequalities bind moved to
         the face's optimum (:func:`~drake_manifold.planning.creases.optimality.
-        refine_on_faces`): the default planner's last step, for a skill with a cost
-        gradient. A chart interpolates the optimum worst there (docs/DESIGN.md §10.14)."""
+        refine_on_planned_faces`): the default planner's last step, for a skill with a
+        cost gradient. A chart interpolates the optimum worst there (docs/DESIGN.md §10.14).
+        ``planned``: per interior point, the face of a piece left unprojected
+        (:meth:`_defers_projection`), else None (the face is read from its margins)."""
         if not self._refining:
             return path
-        names, tol = self.inequality_names, self.active_tol
-        d, charted = self.support_x.shape[1], self.charted_faces()
-        return refine_on_faces(self.skill, path, names, tol, d, near_faces=charted)
+        skill, names, d = self.skill, self.inequality_names, self.task_dim
+        planned = planned if planned is not None else [None] * (len(path) - 2)
+        late = np.array([p is not None and self._defers_projection(p) for p in planned], bool)
+        faces = binding_faces(skill, path[1:-1], names, self.active_tol)
+        faces = [p if deferred else f for p, f, deferred in zip(planned, faces, late)]
+        charted = self.charted_faces()
+        path, refined = refine_on_planned_faces(skill, path, faces, names, d, near_faces=charted)
+        for face in {faces[i] for i in np.flatnonzero(late & ~refined)}:
+            # Refused from its unprojected pose: projected, then refined as any other point.
+            rows = np.flatnonzero(late & ~refined & [f == face for f in faces])
+            path = on_interior_rows(path, rows, partial(self.keep_constraints, chart=face))
+            path = on_interior_rows(path, rows, self._refined)
+        return path
 
     def _piece_rows(self, chart: ActiveSet, piece: np.ndarray, task_path, two_faces: bool):
         """``(kept, settled)``, each ``(n - 2,)`` bool, of the interior via points of a
@@ -580,31 +605,12 @@ class CreasedManifold:
         return result, None
 
     def _joined_pieces(self, charts, nodes, counts):
-        """The pieces solved as one pinned path (:mod:`drake_manifold.planning.creases.joined`),
-        each projected onto its face: ``(path, iterations, residual)``, or None when there
-        is one piece, a piece of zero length, or the joint solve did not converge (the
-        pieces are then solved one by one). A two-point piece is its chord either way."""
-        if len(charts) < 2 or max(counts) < 3:
-            return None
-        if any(np.array_equal(a, b) for a, b in zip(nodes, nodes[1:])):
-            return None
-        key = (tuple(charts), tuple(counts))
-        if key not in self._joined:
-            fields = [self.chart_field(c) for c in charts]
-            self._joined[key] = joined_planner(fields, counts)
-        starts = [
-            face_start(self.skill, np.linspace(a, b, n), c) if c else None
-            for c, a, b, n in zip(charts, nodes, nodes[1:], counts)
-        ]
-        solved = solve_joined_pieces(self._joined[key], nodes, counts, starts)
-        if solved is None:
-            return None
-        Q, iterations, residual = solved
-        offset = 0
-        for chart, n in zip(charts, counts):
-            Q[offset : offset + n] = self.keep_constraints(Q[offset : offset + n], chart)
-            offset += n - 1
-        return Q, iterations, residual
+        """The pieces solved as one pinned path (:func:`~drake_manifold.planning.creases.
+        joined.joined_pieces`), each projected onto its face, or None."""
+        return joined_pieces(
+            self.skill, self._joined, self.chart_field, self.keep_constraints, charts, nodes,
+            counts,
+        )  # fmt: skip
 
     def reach_task_goal(
         self,

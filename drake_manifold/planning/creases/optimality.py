@@ -15,6 +15,7 @@ from collections.abc import Collection, Sequence
 
 import numpy as np
 
+from drake_manifold.errors import InputError
 from drake_manifold.skills.constraints import (
     cost_gradient,
     margin_batch,
@@ -26,7 +27,9 @@ __all__ = [
     "REFINE_STEPS",
     "cost_gradients",
     "optimal_on_face",
+    "binding_faces",
     "refine_on_faces",
+    "refine_on_planned_faces",
     "spd_solve",
     "stationarity",
 ]
@@ -251,28 +254,65 @@ def refine_on_faces(
     binding inequalities) whose points start near their optimum, planned on a sensitivity
     chart: refined with ``near_optimum``."""
     names = list(names)
+    if len(path) <= 2 or not names:
+        return path
+    faces = binding_faces(skill, path[1:-1], names, active_tol)
+    return refine_on_planned_faces(skill, path, faces, names, task_dim, steps, near_faces)[0]
+
+
+def binding_faces(
+    skill, Q: np.ndarray, names: Sequence[str], active_tol: float
+) -> list[tuple[str, ...]]:
+    """The face of each pose of ``Q`` ``(m, D)``: the inequalities of ``names`` whose margin
+    is within ``active_tol`` of zero there, in the order of ``names`` (``()``: none)."""
+    names = list(names)
+    if not len(Q) or not names:
+        return [() for _ in range(len(Q))]
+    on = np.abs(margin_batch(skill, Q, names)) <= active_tol
+    return [tuple(n for n, binds in zip(names, row) if binds) for row in on.tolist()]
+
+
+def refine_on_planned_faces(
+    skill,
+    path: np.ndarray,
+    faces: Sequence[Collection[str]],
+    names: Sequence[str],
+    task_dim: int,
+    steps: int = REFINE_STEPS,
+    near_faces: Collection[Collection[str]] = (),
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`refine_on_faces` with the face of each interior via point given: ``faces``
+    (one per interior point, each the inequalities it binds; ``()``: none) instead of read
+    from the margins, so that a point planned on a face may start off it by a chart's error
+    (the steps hold its inequalities at zero margin). Returns the path and which interior
+    points were moved to their optimum ``(n - 2,)`` bool; the others, the points with no
+    inequality or no freedom on their face and those whose refinement was refused (not
+    converged, or violating an inequality by more than rounding), keep their poses."""
+    names = list(names)
+    refined = np.zeros(max(len(path) - 2, 0), dtype=bool)
     free = path.shape[1] - task_dim  # the pose's freedom at a task value
     if len(path) <= 2 or not names or free <= 1:  # no face with an inequality has freedom
-        return path
+        return path, refined
+    if len(faces) != len(path) - 2:
+        raise InputError(f"faces: one per interior via point ({len(path) - 2}), got {len(faces)}")
+    batches: dict[frozenset, list[int]] = {}  # one batch per face
+    for i, face in enumerate(faces):
+        if 0 < len(face) < free:  # otherwise face and task fix the pose: it is the optimum
+            batches.setdefault(frozenset(face), []).append(i)
+    if not batches:
+        return path, refined
     inner = path[1:-1]
-    on = np.abs(margin_batch(skill, inner, names)) <= active_tol
-    held = on.sum(axis=1)
-    # Otherwise no inequality binds, or face and task fix the pose: it is the optimum.
-    candidates = np.flatnonzero((held > 0) & (held < free))
-    if not len(candidates):
-        return path
-    faces: dict[bytes, list[int]] = {}  # one batch per face: the points' binding patterns
-    for i, pattern in zip(candidates.tolist(), on[candidates]):
-        faces.setdefault(pattern.tobytes(), []).append(i)
     out = path.copy()
     X = np.asarray(skill.task_map(inner), dtype=float)
     near = {frozenset(face) for face in near_faces}
-    for rows in faces.values():
-        active = [n for n, binds in zip(names, on[rows[0]]) if binds]
-        near_optimum = frozenset(active) in near
-        refined = optimal_on_face(skill, inner[rows], X[rows], active, steps, near_optimum)
+    for face, rows in batches.items():
+        active = [n for n in names if n in face]
+        near_optimum = face in near
+        poses = optimal_on_face(skill, inner[rows], X[rows], active, steps, near_optimum)
         # Every inequality, the held ones too: far from the demos a step can trade a
         # violation of the face for a smaller stationarity residual.
-        ok = (margin_batch(skill, refined, names) >= -_ROUNDING).all(axis=1)
-        out[1:-1][np.asarray(rows)[ok]] = refined[ok]
-    return out
+        ok = (margin_batch(skill, poses, names) >= -_ROUNDING).all(axis=1)
+        accepted = np.asarray(rows)[ok]
+        out[1:-1][accepted] = poses[ok]
+        refined[accepted] = True
+    return out, refined
