@@ -257,3 +257,15 @@ def test_planned_faces_are_one_per_interior_point():
     q = _on_face(0.4, 0.0)
     with pytest.raises(InputError, match="one per interior via point"):
         refine_on_planned_faces(BentPlane(), np.stack([q, q, q]), [], BentPlane.names, 1)
+
+
+def test_at_their_own_task_values_the_poses_are_mapped_once_less():
+    xs = np.array([0.1, 0.4, 0.7])
+    start = np.stack([_on_face(x, 1e-5) for x in xs])
+    given, own = CountingPlane(), CountingPlane()
+    X = given.task_map(start)
+    given.valued = 0
+    by_values = optimal_on_face(given, start, X, ["tilt"], near_optimum=True)
+    by_own = optimal_on_face(own, start, None, ["tilt"], near_optimum=True)
+    np.testing.assert_array_equal(by_own, by_values)
+    assert own.valued == given.valued  # its one mapping of the start replaces the conditions'

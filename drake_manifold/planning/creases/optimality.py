@@ -100,11 +100,12 @@ def _stationarity_at(skill, Q: np.ndarray, names: list[str]) -> tuple[np.ndarray
     return rows, stationarity(cost_gradients(skill, Q), rows)
 
 
-def _with_values(skill, Q, X, names, stationary) -> np.ndarray:
-    """The conditions at ``Q`` from their ``stationary`` part ``(N, D)``."""
+def _with_values(skill, Q, X, names, stationary, at_task=False) -> np.ndarray:
+    """The conditions at ``Q`` from their ``stationary`` part ``(N, D)``; ``at_task``: ``X``
+    is ``f(Q)`` itself, so the task rows are zero without mapping ``Q`` again."""
     return np.concatenate(
         [
-            np.asarray(skill.task_map(Q), dtype=float) - X,
+            np.zeros_like(X) if at_task else np.asarray(skill.task_map(Q), dtype=float) - X,
             margin_batch(skill, Q, names) if names else np.empty((len(Q), 0)),
             stationary,
         ],
@@ -113,7 +114,7 @@ def _with_values(skill, Q, X, names, stationary) -> np.ndarray:
 
 
 def _conditions_and_jacobian_t(
-    skill, Q: np.ndarray, X: np.ndarray, names: list[str]
+    skill, Q: np.ndarray, X: np.ndarray, names: list[str], at_task: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """The conditions at ``Q`` (:func:`_conditions`) and the transpose ``(N, D, d + |A| +
     D)`` of their Jacobian: the task and margin rows are their exact gradients; only the
@@ -123,13 +124,13 @@ def _conditions_and_jacobian_t(
     probes = np.concatenate([np.zeros((1, D)), _FD_STEP * np.eye(D)])
     rows, stationary = _stationarity_at(skill, (Q[:, None] + probes).reshape(-1, D), names)
     rows, stationary = rows[:: D + 1], stationary.reshape(N, D + 1, D)
-    residual = _with_values(skill, Q, X, names, stationary[:, 0])
+    residual = _with_values(skill, Q, X, names, stationary[:, 0], at_task)
     stationary_t = (stationary[:, 1:] - stationary[:, :1]) / _FD_STEP
     return residual, np.concatenate([rows.transpose(0, 2, 1), stationary_t], axis=2)
 
 
 def _conditions_and_face_jacobian_t(
-    skill, Q: np.ndarray, X: np.ndarray, names: list[str]
+    skill, Q: np.ndarray, X: np.ndarray, names: list[str], at_task: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """As :func:`_conditions_and_jacobian_t`, the stationarity differenced only along the
     ``k = D - d - |A|`` directions ``n_j`` that keep the task and margin rows (the rows'
@@ -148,21 +149,22 @@ def _conditions_and_face_jacobian_t(
     probes = (Q[:, None, :] + _FD_STEP * free).reshape(-1, D)
     along = _stationarity_at(skill, probes, names)[1].reshape(N, D - m, D) - stationary[:, None]
     stationary_t = free.transpose(0, 2, 1) @ (along / _FD_STEP)
-    residual = _with_values(skill, Q, X, names, stationary)
+    residual = _with_values(skill, Q, X, names, stationary, at_task)
     return residual, np.concatenate([rows.transpose(0, 2, 1), stationary_t], axis=2)
 
 
 def optimal_on_face(
     skill,
     Q: np.ndarray,
-    X: np.ndarray,
+    X: np.ndarray | None,
     active: Sequence[str],
     steps: int = REFINE_STEPS,
     near_optimum: bool = False,
 ) -> np.ndarray:
     """Poses ``Q`` ``(N, D)`` moved by up to ``steps`` Gauss-Newton steps onto the optimum of
     the face of ``active`` (inequalities held at zero margin) at task values ``X``
-    ``(N, d)``: the roots of ``f(q) = x``, ``g_A(q) = 0`` and the stationarity
+    ``(N, d)`` (None: the poses' own, ``f(Q)``, mapped once): the roots of ``f(q) = x``,
+    ``g_A(q) = 0`` and the stationarity
     ``∇J = Gᵀν``. The conditions' Jacobian is taken once, at the start
     (:func:`_conditions_and_jacobian_t`: the constraints' exact gradients, the stationarity by
     forward differences), and serves every step (chord steps: each after the first
@@ -179,23 +181,24 @@ def optimal_on_face(
     best iterate, with the full Jacobian taken there: beyond the demos, where a chart's
     poses start far off, the chord steps of the start's Jacobian stall."""
     Q = np.array(Q, dtype=float, copy=True)
-    X = np.asarray(X, dtype=float)
+    at_task = X is None
+    X = np.asarray(skill.task_map(Q) if at_task else X, dtype=float)
     names = list(active)
-    best, converged = _chord_steps(skill, Q, X, names, steps, face_only=near_optimum)
+    best, converged = _chord_steps(skill, Q, X, names, steps, near_optimum, at_task)
     rows = np.flatnonzero(~converged)
     if len(rows):
-        best[rows] = _chord_steps(skill, best[rows], X[rows], names, steps, face_only=False)[0]
+        best[rows] = _chord_steps(skill, best[rows], X[rows], names, steps, False)[0]
     return best
 
 
-def _chord_steps(skill, Q, X, names, steps, face_only):
-    """:func:`optimal_on_face`'s chord steps from ``Q`` (changed in place), with the
-    stationarity differenced along the face only (``face_only``) or in every direction:
-    the best iterates ``(N, D)`` and whether each pose converged (:func:`optimal_on_face`'s
-    tests). With ``face_only`` a pose stops once it has converged; otherwise the steps stop
+def _chord_steps(skill, Q, X, names, steps, face_only, at_task=False):
+    """:func:`optimal_on_face`'s chord steps from ``Q`` (changed in place; ``at_task``: ``X``
+    is ``f(Q)``), with the stationarity differenced along the face only (``face_only``) or
+    in every direction: the best iterates ``(N, D)`` and whether each pose converged
+    (:func:`optimal_on_face`'s tests). With ``face_only`` a pose stops once it has converged; otherwise the steps stop
     once every pose's step is at most ``_LAST_STEP``."""
     jacobian = _conditions_and_face_jacobian_t if face_only else _conditions_and_jacobian_t
-    residual, jac_t = jacobian(skill, Q, X, names)
+    residual, jac_t = jacobian(skill, Q, X, names, at_task)
     converged = np.zeros(len(Q), dtype=bool)
     try:
         solve = np.linalg.solve(jac_t @ jac_t.transpose(0, 2, 1), jac_t)  # (N, D, m)
@@ -303,12 +306,11 @@ def refine_on_planned_faces(
         return path, refined
     inner = path[1:-1]
     out = path.copy()
-    X = np.asarray(skill.task_map(inner), dtype=float)
     near = {frozenset(face) for face in near_faces}
     for face, rows in batches.items():
         active = [n for n in names if n in face]
-        near_optimum = face in near
-        poses = optimal_on_face(skill, inner[rows], X[rows], active, steps, near_optimum)
+        # At each point's own task value.
+        poses = optimal_on_face(skill, inner[rows], None, active, steps, face in near)
         # Every inequality, the held ones too: far from the demos a step can trade a
         # violation of the face for a smaller stationarity residual.
         ok = (margin_batch(skill, poses, names) >= -_ROUNDING).all(axis=1)
