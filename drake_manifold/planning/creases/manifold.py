@@ -518,8 +518,8 @@ class CreasedManifold:
         cost gradient. A chart interpolates the optimum worst there (docs/DESIGN.md §10.14).
         ``planned``: per interior point, the face of a piece left unprojected
         (:meth:`_defers_projection`), else None (the face is read from its margins)."""
-        if not self._refining:
-            return path
+        if not self._refining or self.joint_dim - self.task_dim <= 1:
+            return path  # no face with an inequality leaves the pose freedom
         skill, names, d = self.skill, self.inequality_names, self.task_dim
         planned = planned if planned is not None else [None] * (len(path) - 2)
         late = np.array([p is not None and self._defers_projection(p) for p in planned], bool)

@@ -25,9 +25,9 @@ from drake_manifold.skills.constraints import (
 
 __all__ = [
     "REFINE_STEPS",
+    "binding_faces",
     "cost_gradients",
     "optimal_on_face",
-    "binding_faces",
     "refine_on_faces",
     "refine_on_planned_faces",
     "spd_solve",
@@ -164,13 +164,12 @@ def optimal_on_face(
     """Poses ``Q`` ``(N, D)`` moved by up to ``steps`` Gauss-Newton steps onto the optimum of
     the face of ``active`` (inequalities held at zero margin) at task values ``X``
     ``(N, d)`` (None: the poses' own, ``f(Q)``, mapped once): the roots of ``f(q) = x``,
-    ``g_A(q) = 0`` and the stationarity
-    ``∇J = Gᵀν``. The conditions' Jacobian is taken once, at the start
-    (:func:`_conditions_and_jacobian_t`: the constraints' exact gradients, the stationarity by
-    forward differences), and serves every step (chord steps: each after the first
-    multiplies the error by about the start's distance from the optimum, times the
-    conditions' curvature). Returns the poses ``(N, D)``; a pose keeps the last of its
-    iterates whose conditions decreased (its start if none did).
+    ``g_A(q) = 0`` and the stationarity ``∇J = Gᵀν``. The conditions' Jacobian is taken
+    once, at the start (:func:`_conditions_and_jacobian_t`: the constraints' exact
+    gradients, the stationarity by forward differences), and serves every step (chord
+    steps: each after the first multiplies the error by about the start's distance from the
+    optimum, times the conditions' curvature). Returns the poses ``(N, D)``; a pose keeps
+    the last of its iterates whose conditions decreased (its start if none did).
 
     ``near_optimum``: the poses start on the face close to its optimum (a sensitivity
     chart's poses, ~1e-6 rad off), so the stationarity is differenced along the face only
@@ -195,8 +194,8 @@ def _chord_steps(skill, Q, X, names, steps, face_only, at_task=False):
     """:func:`optimal_on_face`'s chord steps from ``Q`` (changed in place; ``at_task``: ``X``
     is ``f(Q)``), with the stationarity differenced along the face only (``face_only``) or
     in every direction: the best iterates ``(N, D)`` and whether each pose converged
-    (:func:`optimal_on_face`'s tests). With ``face_only`` a pose stops once it has converged; otherwise the steps stop
-    once every pose's step is at most ``_LAST_STEP``."""
+    (:func:`optimal_on_face`'s tests). With ``face_only`` a pose stops once it has
+    converged; otherwise the steps stop once every pose's step is at most ``_LAST_STEP``."""
     jacobian = _conditions_and_face_jacobian_t if face_only else _conditions_and_jacobian_t
     residual, jac_t = jacobian(skill, Q, X, names, at_task)
     converged = np.zeros(len(Q), dtype=bool)
@@ -257,8 +256,8 @@ def refine_on_faces(
     binding inequalities) whose points start near their optimum, planned on a sensitivity
     chart: refined with ``near_optimum``."""
     names = list(names)
-    if len(path) <= 2 or not names:
-        return path
+    if len(path) <= 2 or not names or path.shape[1] - task_dim <= 1:
+        return path  # no interior point, or no face with an inequality has freedom
     faces = binding_faces(skill, path[1:-1], names, active_tol)
     return refine_on_planned_faces(skill, path, faces, names, task_dim, steps, near_faces)[0]
 
