@@ -593,6 +593,7 @@ def learn_creased(
         learn_settings=settings.to_dict(),
         **(metadata or {}),
     )
+    manifold.warm()
     return manifold
 
 

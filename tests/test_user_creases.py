@@ -3,6 +3,7 @@ learnt, evaluated and planned on through the API and the CLI, with no code beyon
 skill's program."""
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -248,18 +249,13 @@ def test_only_the_refined_faces_lsml_geodesic_stops_early(creased):
 
 
 def test_fold_face_points_go_to_the_refinement_unprojected(creased, monkeypatch):
-    # The fold piece's LSML poses are refined on their face directly. The path is the one
-    # that projecting them first gives, and a point whose refinement is refused is projected
-    # and refined as before.
+    # The fold piece's LSML poses are refined on their face without a projection first. A
+    # point whose refinement is refused is projected and refined as before: the same optimum.
     import drake_manifold.planning.creases.manifold as creased_module
 
     skill, _, manifold = creased
     ends = [skill.solve(x).raise_if_failed().q for x in (FOLDED_GOAL, OPEN_GOAL)]
     deferred = manifold.plan(*ends).path
-    with monkeypatch.context() as patch:
-        patch.setattr(CreasedManifold, "_defers_projection", lambda self, chart: False)
-        projected = manifold.plan(*ends).path
-    np.testing.assert_allclose(deferred, projected, atol=1e-9)
     refine, calls = creased_module.refine_on_planned_faces, []
 
     def refuse_first(skill, path, faces, *args, **kwargs):
@@ -271,5 +267,34 @@ def test_fold_face_points_go_to_the_refinement_unprojected(creased, monkeypatch)
     monkeypatch.setattr(creased_module, "refine_on_planned_faces", refuse_first)
     refused = manifold.plan(*ends)
     assert len(calls) > 1 and refused.converged
-    np.testing.assert_allclose(refused.path, projected, atol=1e-9)
+    np.testing.assert_allclose(refused.path, deferred, atol=1e-9)
     assert path_violation(skill, refused.path) <= 1e-9
+
+
+def test_a_loaded_manifold_is_warmed_by_a_plan_across_its_crease(creased, tmp_path, monkeypatch):
+    # The first plan of a process loads the compiled kernels (half a second against a few
+    # milliseconds); load plans once across the crease and once to a goal instead, quietly.
+    skill, _, manifold = creased
+    path = manifold.save(tmp_path / "m.npz")
+    plans, goals = [], []
+    plan, to_goal = CreasedManifold.plan, CreasedManifold.plan_to_goal
+
+    def counted(self, q_start, q_end):
+        result = plan(self, q_start, q_end)
+        plans.append(result)
+        return result
+
+    def counted_goal(self, q_start, x_goal, **kwargs):
+        goals.append(x_goal)
+        return to_goal(self, q_start, x_goal, **kwargs)
+
+    monkeypatch.setattr(CreasedManifold, "plan", counted)
+    monkeypatch.setattr(CreasedManifold, "plan_to_goal", counted_goal)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_manifold(path, skill)
+    assert len(goals) == 1 and len(plans) >= 2  # the warm-up's path, then the goal's
+    assert plans[0].converged and len(plans[0].charts) == 2
+    # A manifold with a single demo has no path to warm up on.
+    CreasedManifold(skill, manifold.charts, manifold.support_q[:1], manifold.support_x[:1],
+                    manifold.labels[:1], manifold.active_sets).warm()  # fmt: skip

@@ -25,7 +25,9 @@ from drake_manifold.skills.constraints import ActiveSet, margin_batch, pose_acti
 __all__ = [
     "CREASED_LSML_PLANNER",
     "CREASED_PLANNER",
+    "PLANNER_DESCRIPTIONS",
     "check_face_charts",
+    "checked_planner",
     "face_planner_checks",
     "on_optimal_faces",
 ]
@@ -35,6 +37,23 @@ __all__ = [
 CREASED_PLANNER = "creased"
 #: The paper's tangent fields on every face.
 CREASED_LSML_PLANNER = "creased-lsml"
+#: What each planner of a creased manifold is.
+PLANNER_DESCRIPTIONS = {
+    CREASED_PLANNER: "chart geodesics on each active set's sensitivity chart (LSML geodesics "
+    "where a set has none), joined at exact crease points, the via points on a face where "
+    "inequalities bind moved to its optimum (Newton steps on its optimality conditions)",
+    CREASED_LSML_PLANNER: "LSML geodesics in each active set's tangent chart, joined at exact "
+    "crease points",
+}
+
+
+def checked_planner(name: str) -> str:
+    """``name`` when it is a creased planner's; :class:`InputError` otherwise."""
+    if name not in PLANNER_DESCRIPTIONS:
+        raise InputError(
+            f"unknown creased planner {name!r}; the planners are {sorted(PLANNER_DESCRIPTIONS)}"
+        )
+    return name
 
 
 def check_face_charts(face_charts, charts: dict, joint_dim: int, task_dim: int) -> dict:

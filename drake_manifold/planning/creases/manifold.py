@@ -23,17 +23,19 @@ dict[str, float]`` (``>= 0`` feasible; without it the joint limits ``joint_lower
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from drake_manifold.errors import DataFileError, InputError, as_array
+from drake_manifold.errors import DataFileError, DrakeManifoldError, InputError, as_array
 from drake_manifold.io.files import save_npz
 from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.planning._path_ops import resample, share_via_points, unit_samples
@@ -42,7 +44,9 @@ from drake_manifold.planning.creases.crossings import line_crossings
 from drake_manifold.planning.creases.face_charts import (
     CREASED_LSML_PLANNER,
     CREASED_PLANNER,
+    PLANNER_DESCRIPTIONS,
     check_face_charts,
+    checked_planner,
     on_optimal_faces,
 )
 from drake_manifold.planning.creases.faces import (
@@ -96,13 +100,6 @@ __all__ = [
     "REFINED_FACE_GEODESIC_TOL",
 ]
 
-_PLANNER_DESCRIPTIONS = {
-    CREASED_PLANNER: "chart geodesics on each active set's sensitivity chart (LSML geodesics "
-    "where a set has none), joined at exact crease points, the via points on a face where "
-    "inequalities bind moved to its optimum (Newton steps on its optimality conditions)",
-    CREASED_LSML_PLANNER: "LSML geodesics in each active set's tangent chart, joined at exact "
-    "crease points",
-}
 #: The LSML geodesic's Newton-step tolerance on a face whose via points are then moved to
 #: its optimum: the LSML chart is 1e-4-2e-3 rad off there (docs/DESIGN.md §10.14).
 REFINED_FACE_GEODESIC_TOL = 1e-6
@@ -192,7 +189,7 @@ class CreasedManifold:
         self.face_charts = check_face_charts(
             face_charts, self.charts, self.support_q.shape[1], self.support_x.shape[1]
         )
-        self.planner_name = _checked_planner(planner)
+        self.planner_name = checked_planner(planner)
         self._support = DemoSupport(self.support_x, self.labels, len(self.active_sets))
         self.crease_band = crease_band
         self._planners: dict[tuple[ActiveSet, int, bool], GeodesicPlanner] = {}
@@ -232,12 +229,12 @@ class CreasedManifold:
         both = self.face_charts or self._refines or self.planner_name == CREASED_LSML_PLANNER
         names = [CREASED_PLANNER, CREASED_LSML_PLANNER] if both else [CREASED_PLANNER]
         names.sort(key=lambda name: name != self.planner_name)
-        return {name: _PLANNER_DESCRIPTIONS[name] for name in names}
+        return {name: PLANNER_DESCRIPTIONS[name] for name in names}
 
     def with_planner(self, name: str) -> CreasedManifold:
         """This manifold planning with the planner ``name`` (one of :attr:`planners`; itself
         when it already does; otherwise a copy sharing its charts and caches)."""
-        name = _checked_planner(name)
+        name = checked_planner(name)
         if name == self.planner_name:
             return self
         other = copy.copy(self)
@@ -354,7 +351,7 @@ class CreasedManifold:
         stopping at :data:`REFINED_FACE_GEODESIC_TOL` on a face whose via points
         :meth:`_refined` then moves to their optimum (binding inequalities that leave the
         pose freedom at a task value)."""
-        refined = self._refining and 0 < len(chart) < self.joint_dim - self.task_dim
+        refined = self._refines_face(chart)
         key = (chart, n_via, refined)
         if key not in self._planners:
             options = {"tol": REFINED_FACE_GEODESIC_TOL} if refined else {}
@@ -462,7 +459,7 @@ class CreasedManifold:
                 reason += f" ({piece.reason})" if piece.reason else ""
             raw.append(piece.path)
             # A piece whose points the refinement holds on its face is not projected first.
-            unprojected = self._defers_projection(chart)
+            unprojected = self._refines_face(chart)
             if not selective:
                 pieces.append(
                     piece.path if unprojected else self.keep_constraints(piece.path, chart)
@@ -506,9 +503,10 @@ class CreasedManifold:
         """Whether this planner moves face points to their optimum (:meth:`_refined`)."""
         return self.planner_name == CREASED_PLANNER and self._refines
 
-    def _defers_projection(self, chart: ActiveSet) -> bool:
-        """Whether a piece planned on ``chart`` goes to the refinement unprojected: it holds
-        each point on its face (`chart` binds an inequality and leaves the pose freedom)."""
+    def _refines_face(self, chart: ActiveSet) -> bool:
+        """Whether this planner moves the points of ``chart``'s face to its optimum (it binds
+        an inequality and leaves the pose freedom); a piece there is not projected first,
+        the refinement holds it on the face (docs/DESIGN.md §10.8)."""
         return self._refining and 0 < len(chart) < self.joint_dim - self.task_dim
 
     def _refined(self, path: np.ndarray, planned: list | None = None) -> np.ndarray:
@@ -517,12 +515,12 @@ class CreasedManifold:
         refine_on_planned_faces`): the default planner's last step, for a skill with a
         cost gradient. A chart interpolates the optimum worst there (docs/DESIGN.md §10.14).
         ``planned``: per interior point, the face of a piece left unprojected
-        (:meth:`_defers_projection`), else None (the face is read from its margins)."""
+        (:meth:`_refines_face`), else None (the face is read from its margins)."""
         if not self._refining or self.joint_dim - self.task_dim <= 1:
             return path  # no face with an inequality leaves the pose freedom
         skill, names, d = self.skill, self.inequality_names, self.task_dim
         planned = planned if planned is not None else [None] * (len(path) - 2)
-        late = np.array([p is not None and self._defers_projection(p) for p in planned], bool)
+        late = np.array([p is not None and self._refines_face(p) for p in planned], bool)
         faces = binding_faces(skill, path[1:-1], names, self.active_tol)
         faces = [p if deferred else f for p, f, deferred in zip(planned, faces, late)]
         charted = self.charted_faces()
@@ -605,8 +603,7 @@ class CreasedManifold:
         return result, None
 
     def _joined_pieces(self, charts, nodes, counts):
-        """The pieces solved as one pinned path (:func:`~drake_manifold.planning.creases.
-        joined.joined_pieces`), each projected onto its face, or None."""
+        """The pieces solved as one pinned path, each projected onto its face, or None."""
         return joined_pieces(
             self.skill, self._joined, self.chart_field, self.keep_constraints, charts, nodes,
             counts,
@@ -762,20 +759,28 @@ class CreasedManifold:
                 f"{path}: its active sets name {unknown}, which are not inequalities of "
                 f"skill {skill.name!r}"
             )
+        manifold.warm()
         return manifold
+
+    def warm(self) -> None:
+        """Plan once between two training poses (across a crease where the demos have one) and
+        to the second's task value, so that the user's first call costs what the others do
+        (a process's first plan loads the compiled kernels, about half a second). Results,
+        warnings and failures are discarded. :meth:`load` and ``learn_creased`` call it."""
+        labels, Q, X = self.labels, self.support_q, self.support_x
+        other = np.flatnonzero(labels != labels[0])
+        far = other if len(other) else np.arange(1, len(Q))
+        if len(far):
+            j = int(far[np.argmax(np.linalg.norm(X[far] - X[0], axis=1))])
+            with warnings.catch_warnings(), contextlib.suppress(DrakeManifoldError):
+                warnings.simplefilter("ignore")
+                self.plan(Q[0], Q[j])
+                self.plan_to_goal(Q[0], X[j])
 
     def describe(self) -> dict:
         """The manifold's charts, planner, face charts and diagnosis
         (:func:`~drake_manifold.planning.creases.files.creased_description`)."""
         return creased_description(self)
-
-
-def _checked_planner(name: str) -> str:
-    if name not in _PLANNER_DESCRIPTIONS:
-        raise InputError(
-            f"unknown creased planner {name!r}; the planners are {sorted(_PLANNER_DESCRIPTIONS)}"
-        )
-    return name
 
 
 def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str:
