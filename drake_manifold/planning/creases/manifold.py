@@ -765,8 +765,8 @@ class CreasedManifold:
     def warm(self) -> None:
         """Plan once between two training poses (across a crease where the demos have one) and
         to the second's task value, so that the user's first call costs what the others do
-        (a process's first plan loads the compiled kernels, about half a second). Results,
-        warnings and failures are discarded. :meth:`load` and ``learn_creased`` call it."""
+        (a process's first plan loads the compiled kernels, about half a second); results,
+        warnings and planning errors are left out. :meth:`load`, ``learn_creased`` call it."""
         labels, Q, X = self.labels, self.support_q, self.support_x
         other = np.flatnonzero(labels != labels[0])
         far = other if len(other) else np.arange(1, len(Q))
