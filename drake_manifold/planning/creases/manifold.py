@@ -521,8 +521,8 @@ class CreasedManifold:
         skill, names, d = self.skill, self.inequality_names, self.task_dim
         planned = planned if planned is not None else [None] * (len(path) - 2)
         late = np.array([p is not None and self._refines_face(p) for p in planned], bool)
-        faces = binding_faces(skill, path[1:-1], names, self.active_tol)
-        faces = [p if deferred else f for p, f, deferred in zip(planned, faces, late)]
+        read = iter(binding_faces(skill, path[1:-1][~late], names, self.active_tol))
+        faces = [p if deferred else next(read) for p, deferred in zip(planned, late)]
         charted = self.charted_faces()
         path, refined = refine_on_planned_faces(skill, path, faces, names, d, near_faces=charted)
         for face in {faces[i] for i in np.flatnonzero(late & ~refined)}:
