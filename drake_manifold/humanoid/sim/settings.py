@@ -71,7 +71,12 @@ class SimulationSettings:
                 f"{self.contact_approximation!r}"
             )
         if self.time_step > 0.01:
-            raise InputError(f"time_step {self.time_step} s is too coarse for the servos (<= 0.01)")
+            # Coarser steps still walk, but the stance sole turns more under the robot and
+            # turned steps land over 1 deg off their headings (docs/DESIGN.md §11.2).
+            raise InputError(
+                f"time_step {self.time_step} s is too coarse: above 0.01 s turned steps land "
+                "more than 1 degree off their headings"
+            )
 
     @classmethod
     def default(cls) -> SimulationSettings:
