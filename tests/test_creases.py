@@ -266,7 +266,9 @@ def test_single_active_set_plans_exactly_like_the_smooth_planner(joint_limit):
     np.testing.assert_array_equal(result.path, plain.path)
 
 
-def test_a_missing_chart_is_the_stated_reason(joint_limit):
+def test_a_face_that_fixes_the_pose_plans_without_its_chart(joint_limit):
+    # On the 3-link arm one binding limit leaves the pose no freedom (D - d = 1): the face
+    # is the manifold there, and its own tangents plan it as its chart would.
     skill, manifold, _ = joint_limit
     charts = {(): manifold.charts[()]}
     crippled = type(manifold)(
@@ -275,8 +277,10 @@ def test_a_missing_chart_is_the_stated_reason(joint_limit):
     )  # fmt: skip
     q_a = skill.solve(np.array([0.9, 1.5])).raise_if_failed().q
     q_b = skill.solve(np.array([1.2, 1.2])).raise_if_failed().q
-    result = crippled.plan(q_a, q_b)
-    assert not result.converged and "no chart was learnt" in result.reason
+    full, result = manifold.plan(q_a, q_b), crippled.plan(q_a, q_b)
+    assert len(set(full.charts)) == 2 and full.converged
+    assert result.converged and result.charts == full.charts
+    np.testing.assert_allclose(result.path, full.path, rtol=0, atol=1e-12)
 
 
 def test_face_field_is_tangent_to_the_keep_out_face_and_its_jacobian_is_right():

@@ -10,6 +10,7 @@ from drake_manifold import InputError
 from drake_manifold.planning.creases.optimality import (
     binding_faces,
     cost_gradients,
+    optimal_at_goal,
     optimal_on_face,
     refine_on_faces,
     refine_on_planned_faces,
@@ -126,6 +127,25 @@ def test_the_conditions_jacobian_evaluates_no_task_map_at_its_probes():
     refined = optimal_on_face(skill, start, xs[:, None], ["tilt"])
     assert skill.valued == len(xs)  # the start's conditions only, no probe's
     assert np.abs(refined - np.stack([_optimum_on_tilt(x) for x in xs])).max() < 1e-8
+
+
+def test_a_goal_pose_left_near_its_optimum_lands_on_the_goal():
+    # A pose 1e-9 off the goal's optimum along the face and in the task (what a path's last
+    # chord step leaves) is moved onto it; a move that would break an inequality is refused.
+    goal = np.array([0.4])
+    near = _on_face(0.4, 1e-9)
+    near[1] += 1e-9
+    pose, error = optimal_at_goal(BentPlane(), near, goal, ["tilt"], BentPlane.names)
+    assert abs(BentPlane().task_map(pose)[0, 0] - 0.4) == error and error < 1e-14
+    assert np.abs(pose - _optimum_on_tilt(0.4)).max() < 1e-8
+
+    class Capped(BentPlane):
+        def margin_array(self, Q, names):
+            return super().margin_array(Q, names) - 10.0 * (np.array(names) == "cap")
+
+    kept, kept_error = optimal_at_goal(Capped(), near, goal, ["tilt"], BentPlane.names)
+    np.testing.assert_array_equal(kept, near)
+    assert kept_error == abs(BentPlane().task_map(near)[0, 0] - 0.4) > 1e-10
 
 
 def test_near_the_optimum_the_face_directions_suffice():

@@ -112,6 +112,36 @@ def test_the_default_planner_plans_the_free_face_on_its_chart(creased):
         manifold.with_planner("chart")
 
 
+def test_a_face_no_demo_lies_on_is_planned_on_when_it_fixes_the_pose(creased):
+    # Beyond the region (y < 0.3) the fold and joint 3's upper limit bind together: no demo
+    # has that active set, but with D - d = 2 inequalities binding the face is the manifold.
+    skill, _, manifold = creased
+    both, goal = ("fold", "joint_upper:joint3"), np.array([0.48, 0.22])
+    start, end = (skill.solve(x).raise_if_failed().q for x in (FOLDED_GOAL, goal))
+    assert manifold.pose_chart(end) == both and both not in manifold.charts
+    assert manifold.has_chart(both) and not manifold.has_chart((*both, "joint_lower:joint2"))
+    for path in (manifold.plan(start, end), manifold.plan(end, start)):
+        assert path.converged and set(path.charts) == {("fold",), both}
+        assert path_violation(skill, path.path) <= 1e-9
+        truth = [
+            skill.solve(x, q).raise_if_failed().q
+            for x, q in zip(skill.task_map(path.path), path.path)
+        ]
+        assert np.abs(np.array(truth) - path.path).max() < 1e-7
+
+
+def test_a_missing_chart_of_a_face_with_freedom_is_the_stated_reason(creased):
+    skill, _, manifold = creased
+    crippled = CreasedManifold(
+        skill, {(): manifold.charts[()]}, manifold.support_q, manifold.support_x,
+        manifold.labels, manifold.active_sets, n_via=manifold.n_via,
+    )  # fmt: skip
+    assert not crippled.has_chart(("fold",))  # one bound of D - d = 2 leaves freedom
+    q_a, q_b = (skill.solve(x).raise_if_failed().q for x in (FOLDED_GOAL, OPEN_GOAL))
+    result = crippled.plan(q_a, q_b)
+    assert not result.converged and "no chart was learnt" in result.reason
+
+
 def test_the_default_planner_moves_the_fold_face_points_to_their_optima(creased):
     skill, _, manifold = creased
     path = manifold.plan(*(skill.solve(x).raise_if_failed().q for x in (FOLDED_GOAL, OPEN_GOAL)))
@@ -182,6 +212,22 @@ def test_load_manifold_reads_either_kind_of_file(creased, tmp_path):
     assert isinstance(load_manifold(plain_file, skill), SkillManifold)
     with pytest.raises(DataFileError, match="expected 'planar_four_link'"):
         load_manifold(creased_file, PlanarFourLink())
+
+    # The same name, but its bound called otherwise: the file names an unknown inequality.
+    class Renamed(PlanarFourLink):
+        name = skill.name
+
+        def build(self, ik, q):
+            tip, inf = self.plant.GetFrameByName("tip"), np.inf
+            self.goal = ik.AddPositionConstraint(
+                tip, np.zeros(3), self.plant.world_frame(), [0, 0, -inf], [0, 0, inf]
+            )
+            bend = ik.get_mutable_prog().AddLinearConstraint(q[1] + q[2] <= self.fold_limit)
+            self.name_inequality(bend, "bend")
+
+    unfolded = Renamed()
+    with pytest.raises(DataFileError, match=r"name \['fold'\], which are not inequalities"):
+        CreasedManifold.load(creased_file, unfolded)
     (tmp_path / "demos.npz").write_bytes(demos.save(tmp_path / "d.npz").read_bytes())
     with pytest.raises(DataFileError, match="holds a 'demo_set'"):
         load_manifold(tmp_path / "demos.npz", skill)

@@ -3,11 +3,11 @@
 The planner on one chart per active set (``manifold``), crease points, face projection and
 the face's tangent field (``faces``), the pieces of a path solved as one system (``joined``),
 via points moved to their face's optimum (``optimality``), the crease points of a task line
-(``crossings``) and where the demos lie (``support``);
+and the switches a reach missed (``crossings``) and where the demos lie (``support``);
 the skill's constraint facts it re-exports live in :mod:`drake_manifold.skills.constraints`.
 """
 
-from drake_manifold.planning.creases.crossings import line_crossings
+from drake_manifold.planning.creases.crossings import line_crossings, missed_switch
 from drake_manifold.planning.creases.faces import (
     CreasePoint,
     FaceTangentField,
@@ -36,6 +36,7 @@ from drake_manifold.planning.creases.manifold import (
 )
 from drake_manifold.planning.creases.optimality import (
     binding_faces,
+    optimal_at_goal,
     optimal_on_face,
     refine_on_faces,
     refine_on_planned_faces,
@@ -106,7 +107,9 @@ __all__ = [
     "margin_jacobian",
     "margin_jacobian_batch",
     "margin_values",
+    "missed_switch",
     "on_interior_rows",
+    "optimal_at_goal",
     "optimal_on_face",
     "path_violation",
     "pose_active_sets",

@@ -4,14 +4,14 @@ demos' labels guess along it."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from drake_manifold.planning.creases.faces import CreasePoint, crease_point
-from drake_manifold.skills.constraints import ActiveSet
+from drake_manifold.skills.constraints import ActiveSet, kkt_multipliers, margin_values
 
-__all__ = ["line_crossings"]
+__all__ = ["line_crossings", "missed_switch"]
 
 
 def line_crossings(
@@ -103,3 +103,23 @@ def _crease_seeds(nearest, support_q, x_a, x_b, s0: float, after: float, needed:
     if ends is not None:
         for s in spread:
             yield s, (1.0 - s) * ends[0] + s * ends[1]
+
+
+def missed_switch(
+    skill, pose: np.ndarray, chart: ActiveSet, names: Sequence[str], active_tol: float
+) -> tuple[str, list[str], float] | None:
+    """``(constraint, common set, s guess)`` of a switch that ``pose`` (``(D,)``), reached in
+    ``chart``, shows was missed: a violated inequality of ``names`` (margin below
+    ``-active_tol``), or an active one whose multiplier has turned negative; None if the
+    pose is a KKT point of ``chart``."""
+    margins = dict(zip(names, margin_values(skill, pose, list(names))))
+    violated = [n for n, v in margins.items() if v < -active_tol and n not in chart]
+    if violated:
+        return violated[0], list(chart), 0.5
+    if chart:
+        nu, _ = kkt_multipliers(skill, pose, list(chart))
+        mu = nu[-len(chart) :]
+        if mu.min() < 0.0:
+            k = int(np.argmin(mu))
+            return chart[k], [c for i, c in enumerate(chart) if i != k], 0.5
+    return None

@@ -10,7 +10,7 @@ import numpy as np
 from drake_manifold.errors import DataFileError, InputError
 from drake_manifold.io.files import load_npz, require_arrays
 from drake_manifold.learning.chart import chart_from_arrays, chart_to_arrays
-from drake_manifold.skills.constraints import CreaseDiagnosis
+from drake_manifold.skills.constraints import CreaseDiagnosis, all_inequality_names
 
 __all__ = [
     "CREASED_KIND",
@@ -70,8 +70,8 @@ def creased_contents(manifold) -> tuple[dict[str, np.ndarray], dict]:
 def read_creased_parts(path: str | os.PathLike, skill) -> dict:
     """The constructor's arguments (all but ``skill``) stored in ``path`` by
     :func:`creased_contents`, the face charts bound to ``skill``'s task map. Raises
-    :class:`DataFileError` for a file of another kind, version or skill, or an
-    inconsistent one."""
+    :class:`DataFileError` for a file of another kind, version or skill, an inconsistent
+    one, or one whose active sets name inequalities the skill does not have."""
     from drake_manifold.learning.lsml import TangentSpaceModel
 
     arrays, meta = load_npz(path, CREASED_KIND, CREASED_VERSION)
@@ -87,6 +87,7 @@ def read_creased_parts(path: str | os.PathLike, skill) -> dict:
 
     try:
         active_sets = [tuple(a) for a in meta["active_sets"]]
+        _check_inequalities(path, active_sets, skill, arrays["support_q"][0])
         charts = {
             tuple(entry["active_set"]): TangentSpaceModel.from_arrays(
                 entries(f"chart{k}/"), entry["model"], source=str(path)
@@ -122,6 +123,17 @@ def read_creased_parts(path: str | os.PathLike, skill) -> dict:
         }
     except (KeyError, TypeError, InputError, ValueError) as exc:
         raise DataFileError(f"{path}: inconsistent creased-manifold file ({exc})") from exc
+
+
+def _check_inequalities(path, active_sets, skill, q: np.ndarray) -> None:
+    """:class:`DataFileError` when ``active_sets`` name inequalities that ``skill`` (its
+    margins at pose ``q``) does not have."""
+    unknown = sorted({n for a in active_sets for n in a} - set(all_inequality_names(skill, q)))
+    if unknown:
+        raise DataFileError(
+            f"{path}: its active sets name {unknown}, which are not inequalities of "
+            f"skill {skill.name!r}"
+        )
 
 
 def creased_description(manifold) -> dict:

@@ -40,7 +40,7 @@ from drake_manifold.io.files import save_npz
 from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.planning._path_ops import resample, share_via_points, unit_samples
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, chart_reach
-from drake_manifold.planning.creases.crossings import line_crossings
+from drake_manifold.planning.creases.crossings import line_crossings, missed_switch
 from drake_manifold.planning.creases.face_charts import (
     CREASED_LSML_PLANNER,
     CREASED_PLANNER,
@@ -64,7 +64,11 @@ from drake_manifold.planning.creases.files import (
     read_creased_parts,
 )
 from drake_manifold.planning.creases.joined import joined_pieces
-from drake_manifold.planning.creases.optimality import binding_faces, refine_on_planned_faces
+from drake_manifold.planning.creases.optimality import (
+    binding_faces,
+    optimal_at_goal,
+    refine_on_planned_faces,
+)
 from drake_manifold.planning.creases.support import (
     CHART_MARGIN_TOL,
     FACE_SWITCH_BAND,
@@ -84,9 +88,7 @@ from drake_manifold.skills.constraints import (
     active_set,
     active_tolerance,
     all_inequality_names,
-    kkt_multipliers,
     margin_batch,
-    margin_values,
 )
 
 __all__ = [
@@ -296,7 +298,7 @@ class CreasedManifold:
         out = np.empty((len(Q), self.joint_dim, self.task_dim))
         for chart in set(charts):
             at = np.array([c == chart for c in charts])
-            if chart in self.charts:
+            if self.has_chart(chart):
                 out[at] = self.chart_field(chart).tangent_basis(Q[at])
                 continue
             for i in np.flatnonzero(at):
@@ -336,15 +338,31 @@ class CreasedManifold:
 
     def chart_field(self, chart: ActiveSet):
         """The tangent field planned on in ``chart``: the learnt model, projected onto the
-        chart's active face when it has active constraints (:class:`FaceTangentField`)."""
+        chart's active face when it has active constraints (:class:`FaceTangentField`); on
+        a face that fixes the pose at each task value, the face's own tangents (learnt or
+        not: :meth:`has_chart`)."""
         if chart not in self._fields:
-            model = self.charts[chart]
+            model = self.charts.get(chart)
             if chart:
-                member = self.support_q[self.labels == self.active_sets.index(chart)]
-                q_ref = member[np.argmin(np.linalg.norm(member - member.mean(0), axis=1))]
-                model = FaceTangentField(model, self.skill, chart, q_ref, self.support_x.shape[1])
+                q_ref = self._reference_pose(chart)
+                model = FaceTangentField(model, self.skill, chart, q_ref, self.task_dim)
             self._fields[chart] = model
         return self._fields[chart]
+
+    def has_chart(self, chart: ActiveSet) -> bool:
+        """Whether paths can be planned in active set ``chart``: it has a learnt chart, or
+        its face fixes the pose at each task value (``D - d`` inequalities bind), so that
+        the face is the manifold there and its tangents need no demos (docs/DESIGN.md
+        §10.6)."""
+        return chart in self.charts or 0 < len(chart) == self.joint_dim - self.task_dim
+
+    def _reference_pose(self, chart: ActiveSet) -> np.ndarray:
+        """The demo nearest the mean of ``chart``'s demos, or of the demos binding the most
+        of its inequalities (and no other) when none binds them all: where its face's
+        tangent basis is taken."""
+        shared = [len(a) if set(a) <= set(chart) else -1 for a in self.active_sets]
+        member = self.support_q[np.asarray(shared)[self.labels] == max(shared)]
+        return member[np.argmin(np.linalg.norm(member - member.mean(0), axis=1))]
 
     def planner(self, chart: ActiveSet, n_via: int) -> GeodesicPlanner:
         """The LSML geodesic planner of ``chart``'s tangent field with ``n_via`` via points,
@@ -395,7 +413,7 @@ class CreasedManifold:
 
     def _missing_chart(self, charts) -> str | None:
         for c in charts:
-            if c not in self.charts:
+            if not self.has_chart(c):
                 return f"the path enters active set {list(c)}, for which no chart was learnt"
         return None
 
@@ -657,7 +675,11 @@ class CreasedManifold:
         # violates a constraint of another chart, or has a negative multiplier, the line
         # crosses one more crease. Find it exactly and reach on from there.
         for _ in range(len(self.charts)):
-            missed = self._missed_switch(goal.pose, chart) if goal.converged else None
+            missed = (
+                missed_switch(skill, goal.pose, chart, self.inequality_names, self.active_tol)
+                if goal.converged
+                else None
+            )
             if missed is None:
                 break
             switching, common, s0 = missed
@@ -665,7 +687,7 @@ class CreasedManifold:
             q0 = self.support_q[self._support.nearest(x_from + s0 * (x_goal - x_from))]
             point = crease_point(skill, x_from, x_goal, common, switching, q0, s0)
             new_chart = tuple(sorted(set(chart) ^ {switching}))
-            if not point.converged or not 0.0 <= point.s <= 1.0 or new_chart not in self.charts:
+            if not point.converged or not 0.0 <= point.s <= 1.0 or not self.has_chart(new_chart):
                 break
             crossings.append(point)
             charts.append(new_chart)
@@ -675,6 +697,8 @@ class CreasedManifold:
         err = float(np.linalg.norm(task_map(pose) - x_goal))
         face = self.face_chart(chart) if own else None
         tol = kwargs.get("tol", 1e-10 if face is None else max(1e-10, face.goal_tolerance))
+        if own and err > tol and self._refines_face(chart):  # its last chord step: ~1e-9
+            pose, err = optimal_at_goal(skill, pose, x_goal, chart, self.inequality_names)
         reason = None
         if not goal.converged:
             reason = _reach_failure_reason(self, goal, chart, x_goal)
@@ -714,24 +738,6 @@ class CreasedManifold:
             )
         return self.plan(np.asarray(q_start, float), goal.pose), goal
 
-    def _missed_switch(self, pose: np.ndarray, chart: ActiveSet):
-        """``(constraint, common set, s guess)`` of a switch that ``pose``, reached in
-        ``chart``, shows was missed: a violated inequality, or an active one whose
-        multiplier has turned negative; None if the pose is a KKT point of ``chart``."""
-        margins = dict(
-            zip(self.inequality_names, margin_values(self.skill, pose, self.inequality_names))
-        )
-        violated = [n for n, v in margins.items() if v < -self.active_tol and n not in chart]
-        if violated:
-            return violated[0], list(chart), 0.5
-        if chart:
-            nu, _ = kkt_multipliers(self.skill, pose, list(chart))
-            mu = nu[-len(chart) :]
-            if mu.min() < 0.0:
-                k = int(np.argmin(mu))
-                return chart[k], [c for i, c in enumerate(chart) if i != k], 0.5
-        return None
-
     # --- files ----------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
         """One ``.npz`` (atomic, with a format version): every chart's model, the faces'
@@ -752,13 +758,6 @@ class CreasedManifold:
             manifold = cls(skill, **parts)
         except (KeyError, TypeError, InputError, ValueError) as exc:
             raise DataFileError(f"{path}: inconsistent creased-manifold file ({exc})") from exc
-        named = {n for a in manifold.active_sets for n in a}
-        unknown = sorted(named - set(manifold.inequality_names))
-        if unknown:
-            raise DataFileError(
-                f"{path}: its active sets name {unknown}, which are not inequalities of "
-                f"skill {skill.name!r}"
-            )
         manifold.warm()
         return manifold
 

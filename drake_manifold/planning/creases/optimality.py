@@ -27,6 +27,7 @@ __all__ = [
     "REFINE_STEPS",
     "binding_faces",
     "cost_gradients",
+    "optimal_at_goal",
     "optimal_on_face",
     "refine_on_faces",
     "refine_on_planned_faces",
@@ -234,6 +235,25 @@ def _chord_steps(skill, Q, X, names, steps, face_only, at_task=False):
     if not face_only:
         converged = last <= _LAST_STEP
     return best, converged
+
+
+def optimal_at_goal(
+    skill, q: np.ndarray, x_goal: np.ndarray, active: Sequence[str], names: Sequence[str]
+) -> tuple[np.ndarray, float]:
+    """``(pose, task error)``: ``q`` (``(D,)``, near the optimum) moved to the optimum of the
+    face of ``active`` at the task goal ``x_goal`` (``(d,)``) by :func:`optimal_on_face`
+    with the conditions' Jacobian taken at ``q``, so that a pose a path's refinement left
+    ~1e-9 off (its last chord step) lands within rounding; ``q`` and its error when the
+    move would not lower the task error or would violate an inequality of ``names`` by
+    more than rounding."""
+    x_goal = np.asarray(x_goal, dtype=float)
+    moved = optimal_on_face(skill, q[None], x_goal[None], list(active))
+    errors = np.linalg.norm(
+        np.asarray(skill.task_map(np.vstack([q[None], moved])), float) - x_goal, axis=1
+    )
+    if errors[1] < errors[0] and (margin_batch(skill, moved, list(names)) >= -_ROUNDING).all():
+        return moved[0], float(errors[1])
+    return np.asarray(q, dtype=float), float(errors[0])
 
 
 def refine_on_faces(
