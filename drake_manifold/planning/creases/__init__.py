@@ -3,7 +3,7 @@
 The planner on one chart per active set (``manifold``), crease points, face projection and
 the face's tangent field (``faces``), the pieces of a path solved as one system (``joined``),
 via points moved to their face's optimum (``optimality``), the crease points of a task line
-and the switches a reach missed (``crossings``) and where the demos lie (``support``);
+and the switches a reach missed (``crossings``), and where the demos lie (``support``);
 the skill's constraint facts it re-exports live in :mod:`drake_manifold.skills.constraints`.
 """
 
