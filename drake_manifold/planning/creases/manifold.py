@@ -675,11 +675,9 @@ class CreasedManifold:
         # violates a constraint of another chart, or has a negative multiplier, the line
         # crosses one more crease. Find it exactly and reach on from there.
         for _ in range(len(self.charts)):
-            missed = (
-                missed_switch(skill, goal.pose, chart, self.inequality_names, self.active_tol)
-                if goal.converged
-                else None
-            )
+            if not goal.converged:
+                break
+            missed = missed_switch(skill, goal.pose, chart, self.inequality_names, self.active_tol)
             if missed is None:
                 break
             switching, common, s0 = missed

@@ -251,9 +251,15 @@ def optimal_at_goal(
     errors = np.linalg.norm(
         np.asarray(skill.task_map(np.vstack([q[None], moved])), float) - x_goal, axis=1
     )
-    if errors[1] < errors[0] and (margin_batch(skill, moved, list(names)) >= -_ROUNDING).all():
+    if errors[1] < errors[0] and _feasible(skill, moved, names)[0]:
         return moved[0], float(errors[1])
     return np.asarray(q, dtype=float), float(errors[0])
+
+
+def _feasible(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """``(N,)`` bool: whether each pose of ``Q`` violates no inequality of ``names`` by more
+    than rounding (:data:`_ROUNDING`)."""
+    return (margin_batch(skill, Q, list(names)) >= -_ROUNDING).all(axis=1)
 
 
 def refine_on_faces(
@@ -332,7 +338,7 @@ def refine_on_planned_faces(
         poses = optimal_on_face(skill, inner[rows], None, active, steps, face in near)
         # Every inequality, the held ones too: far from the demos a step can trade a
         # violation of the face for a smaller stationarity residual.
-        ok = (margin_batch(skill, poses, names) >= -_ROUNDING).all(axis=1)
+        ok = _feasible(skill, poses, names)
         accepted = np.asarray(rows)[ok]
         out[1:-1][accepted] = poses[ok]
         refined[accepted] = True
