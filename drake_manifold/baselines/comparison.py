@@ -20,7 +20,7 @@ import numpy as np
 
 from drake_manifold.baselines.models import Baseline
 from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
-from drake_manifold.evaluation.protocol import path_optimality
+from drake_manifold.evaluation.protocol import path_optimality, query_end_poses
 from drake_manifold.skills.skill import Skill
 from drake_manifold.utils.progress import progress
 
@@ -96,8 +96,7 @@ def compare_pose_queries(
     jobs = [(kind, j) for kind, goals in queries.items() for j in range(len(goals))]
     for kind, j in progress(jobs, f"{skill.name} baselines", enabled=show_progress):
         x_start, x_end = queries[kind][j]
-        q_start = skill.solve(x_start).raise_if_failed().q
-        q_end = skill.solve(x_end).raise_if_failed().q
+        q_start, q_end = query_end_poses(skill, x_start, x_end)
         for index, method in enumerate(methods):
             if method.max_queries is not None and j >= method.max_queries:
                 continue

@@ -28,7 +28,7 @@ from drake_manifold.evaluation.bars import (
     HUMANOID_BARS,
     HUMANOID_QUICK_BARS,
 )
-from drake_manifold.evaluation.protocol import path_optimality, query_goals
+from drake_manifold.evaluation.protocol import path_optimality, query_end_poses, query_goals
 from drake_manifold.planning.manifold import OutsideSupportWarning
 from drake_manifold.utils.progress import progress as progress_bar
 
@@ -130,8 +130,7 @@ def bench_arm(quick: bool = False, seed: int = 0, progress: bool = False) -> lis
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OutsideSupportWarning)  # extrapolation: expected
         for kind, (x_start, x_end) in progress_bar(jobs, "bench arm", enabled=progress):
-            q_start = skill.solve(x_start).raise_if_failed().q
-            q_end = skill.solve(x_end).raise_if_failed().q
+            q_start, q_end = query_end_poses(skill, x_start, x_end)
             for name, plan in planners.items():
                 result, planner_time = _timed(plan, q_start, q_end)
                 task_points = skill.task_map(result.path)

@@ -350,6 +350,33 @@ class QueryResult:
     row: dict
 
 
+#: Relative cost improvement at which a query end's warm-started solve replaces its cold one
+#: (:func:`query_end_poses`): a different optimum, not the same one solved twice.
+END_POSE_COST_RTOL = 1e-6
+
+
+def query_end_poses(
+    skill: Skill, x_start: np.ndarray, x_end: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The optimal poses ``(D,)`` of a query's ends ``x_start`` and ``x_end`` (``(d,)``):
+    at each end the optimiser's cold solve, or its solve warm-started at the other end's
+    cold pose when that one costs less (by more than :data:`END_POSE_COST_RTOL`).
+
+    A cold solve can stop in a worse local optimum than the branch the other end lies
+    on; the query's ground truth, the optimiser continued from the start along the path
+    (:func:`path_optimality`), then ends on another pose than the one the planner was
+    given, and no continuous path of optima joins the two. Raises
+    :class:`~drake_manifold.errors.OptimiserFailure` when a cold solve fails."""
+    goals = (x_start, x_end)
+    cold = [skill.solve(x).raise_if_failed() for x in goals]
+    ends = []
+    for x, own, other in zip(goals, cold, cold[::-1]):
+        warm = skill.solve(x, other.q)
+        better = own.cost - END_POSE_COST_RTOL * max(1.0, abs(own.cost))
+        ends.append(warm.q if warm.success and warm.cost < better else own.q)
+    return ends[0], ends[1]
+
+
 def plan_query(
     skill: Skill,
     planner: GeodesicPlanner,
@@ -362,9 +389,9 @@ def plan_query(
     """Plan one start/end query and time the planner and the optimiser on the same paths.
 
     ``ends``: the optimal poses ``(D,)`` of ``x_start`` and ``x_end`` when already solved
-    (another planner's row of the same query); solved here otherwise."""
+    (another planner's row of the same query); :func:`query_end_poses` otherwise."""
     if ends is None:
-        ends = (skill.solve(x_start).raise_if_failed().q, skill.solve(x_end).raise_if_failed().q)
+        ends = query_end_poses(skill, x_start, x_end)
     q_start, q_end = ends
 
     start = time.perf_counter()
