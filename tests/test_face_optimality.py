@@ -289,3 +289,26 @@ def test_at_their_own_task_values_the_poses_are_mapped_once_less():
     by_own = optimal_on_face(own, start, None, ["tilt"], near_optimum=True)
     np.testing.assert_array_equal(by_own, by_values)
     assert own.valued == given.valued  # its one mapping of the start replaces the conditions'
+
+
+@pytest.mark.parametrize("off", [2e-9, 1e-3])
+def test_a_refined_point_left_just_off_its_face_is_put_back_on_it(monkeypatch, off):
+    # The last chord step, taken without another evaluation, can leave a far start's
+    # refined pose a few 1e-9 past its own face: projected back onto it, not refused. A pose
+    # farther off is a step that traded the face for stationarity: refused.
+    import drake_manifold.planning.creases.optimality as optimality
+
+    x, truth = 0.4, _optimum_on_tilt(0.4)
+    past_face = truth - [0.0, 0.0, off]  # tilt margin -off, the task value held
+    monkeypatch.setattr(optimality, "optimal_on_face", lambda *args, **kw: past_face[None])
+    start = _on_face(x, 3e-2)
+    path = np.stack([start, start, start])
+    out, refined = refine_on_planned_faces(BentPlane(), path, [("tilt",)], BentPlane.names, 1)
+    if off > 1e-6:
+        assert not refined.any()
+        np.testing.assert_array_equal(out, path)
+        return
+    assert refined.all()
+    assert np.abs(out[1] - truth).max() < 1e-8
+    assert BentPlane().margin_array(out[1:2], ["tilt"])[0, 0] >= -1e-15
+    assert abs(BentPlane().task_map(out[1])[0, 0] - x) < 1e-15

@@ -350,8 +350,7 @@ class QueryResult:
     row: dict
 
 
-#: Relative cost improvement at which a query end's warm-started solve replaces its cold one
-#: (:func:`query_end_poses`): a different optimum, not the same one solved twice.
+#: Relative cost gain at which a query end's warm solve replaces its cold one (another optimum).
 END_POSE_COST_RTOL = 1e-6
 
 

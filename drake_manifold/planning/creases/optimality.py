@@ -46,6 +46,10 @@ _LAST_STEP = 1e-6
 #: How far below zero a refined point's margins may be (rounding: the skill's face holds them
 #: to about 1e-12 once the steps converge).
 _ROUNDING = 1e-9
+#: Largest violation (margin units) of a refined pose that is put back on its face rather
+#: than refused: a chord step's remainder, not a step that traded the face for stationarity
+#: (those reach 1e-4 rad and more beyond the demos).
+_NEAR_FACE = 1e-6
 #: With the stationarity differenced along the face only (``near_optimum``), a point has
 #: converged when its step is at most ``_LAST_STEP`` and at most this fraction of its step
 #: before (its error then shrinks at least that fast), or below ``_NEGLIGIBLE_STEP``.
@@ -248,10 +252,11 @@ def optimal_at_goal(
     more than rounding."""
     x_goal = np.asarray(x_goal, dtype=float)
     moved = optimal_on_face(skill, q[None], x_goal[None], list(active))
+    moved, ok = _kept_on_face(skill, moved, x_goal[None], list(active), names, at_goals=True)
     errors = np.linalg.norm(
         np.asarray(skill.task_map(np.vstack([q[None], moved])), float) - x_goal, axis=1
     )
-    if errors[1] < errors[0] and _feasible(skill, moved, names)[0]:
+    if errors[1] < errors[0] and ok[0]:
         return moved[0], float(errors[1])
     return np.asarray(q, dtype=float), float(errors[0])
 
@@ -260,6 +265,42 @@ def _feasible(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """``(N,)`` bool: whether each pose of ``Q`` violates no inequality of ``names`` by more
     than rounding (:data:`_ROUNDING`)."""
     return (margin_batch(skill, Q, list(names)) >= -_ROUNDING).all(axis=1)
+
+
+def _kept_on_face(
+    skill,
+    Q: np.ndarray,
+    held: np.ndarray,
+    active: list[str],
+    names: Sequence[str],
+    at_goals: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(poses, feasible)`` for refined poses ``Q`` ``(N, D)``, each refined at the task
+    value of the pose ``held[i]`` ``(N, D)`` (``at_goals``: ``held`` is those task values
+    themselves, ``(N, d)``): each pose that :func:`_feasible` refuses but whose every margin
+    is above ``-``:data:`_NEAR_FACE` (the remainder of a last chord step taken without
+    another evaluation, ~1e-9 from far starts) first takes one minimum-norm Gauss-Newton
+    step onto ``f(q) = x``, ``g_A(q) = 0`` (``A`` = ``active``), which leaves the
+    remainder's square; then ``feasible`` says which poses :func:`_feasible` accepts."""
+    ok = _feasible(skill, Q, names)
+    if ok.all():
+        return Q, ok
+    rows = np.flatnonzero(~ok)
+    near = margin_batch(skill, Q[rows], list(names)).min(axis=1) >= -_NEAR_FACE
+    rows = rows[near]
+    if not len(rows):
+        return Q, ok
+    P = Q[rows]
+    X = held[rows] if at_goals else np.asarray(skill.task_map(held[rows]), dtype=float)
+    residual = np.concatenate(
+        [np.asarray(skill.task_map(P), dtype=float) - X, margin_batch(skill, P, active)], axis=1
+    )
+    G = _constraint_rows(skill, P, active)
+    G_t = G.transpose(0, 2, 1)
+    Q = Q.copy()
+    Q[rows] = P - (G_t @ spd_solve(G @ G_t, residual[:, :, None]))[..., 0]
+    ok[rows] = _feasible(skill, Q[rows], names)
+    return Q, ok
 
 
 def refine_on_faces(
@@ -338,7 +379,7 @@ def refine_on_planned_faces(
         poses = optimal_on_face(skill, inner[rows], None, active, steps, face in near)
         # Every inequality, the held ones too: far from the demos a step can trade a
         # violation of the face for a smaller stationarity residual.
-        ok = _feasible(skill, poses, names)
+        poses, ok = _kept_on_face(skill, poses, inner[rows], active, names)
         accepted = np.asarray(rows)[ok]
         out[1:-1][accepted] = poses[ok]
         refined[accepted] = True
