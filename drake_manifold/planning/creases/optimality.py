@@ -297,8 +297,12 @@ def _kept_on_face(
     )
     G = _constraint_rows(skill, P, active)
     G_t = G.transpose(0, 2, 1)
+    try:
+        step = (G_t @ spd_solve(G @ G_t, residual[:, :, None]))[..., 0]
+    except np.linalg.LinAlgError:  # a singular pose: those stay refused
+        return Q, ok
     Q = Q.copy()
-    Q[rows] = P - (G_t @ spd_solve(G @ G_t, residual[:, :, None]))[..., 0]
+    Q[rows] = P - step
     ok[rows] = _feasible(skill, Q[rows], names)
     return Q, ok
 
