@@ -30,12 +30,8 @@ from drake_manifold.errors import (
     SkillContractError,
     UnreachableGoalError,
 )
-from drake_manifold.evaluation.protocol import (
-    EvaluationSettings,
-    PathOptimality,
-    evaluate_manifold,
-    path_optimality,
-)
+from drake_manifold.evaluation.protocol import PathOptimality, evaluate_manifold, path_optimality
+from drake_manifold.evaluation.queries import EvaluationSettings
 from drake_manifold.learning.graph import (
     DisconnectedDataWarning,
     NeighbourhoodGraph,
@@ -54,7 +50,7 @@ from drake_manifold.pipeline import (
     make_demos,
 )
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, ChartGeodesicResult
-from drake_manifold.planning.creases.learn import learn_creased_manifold
+from drake_manifold.planning.creases.learn import UnchartedFaceWarning, learn_creased_manifold
 from drake_manifold.planning.creases.manifold import CreasedManifold
 from drake_manifold.planning.geodesic import GeodesicPlanner, GeodesicResult, TaskGoalResult
 from drake_manifold.planning.manifold import OutsideSupportWarning, SkillManifold
@@ -95,6 +91,7 @@ __all__ = [
     "TangentSpaceModel",
     "TaskGoalResult",
     "TaskRegion",
+    "UnchartedFaceWarning",
     "SkillContractError",
     "UnreachableGoalError",
     "__version__",

@@ -1,4 +1,5 @@
-"""Exceptions raised by drake-manifold, and the input checks that raise them.
+"""Exceptions raised by drake-manifold, the warning it gives for a query beyond its learnt
+region, and the input checks that raise them.
 
 Every check turns bad input into one clear message naming the argument, instead of a
 traceback from deep inside numpy or Drake.
@@ -41,6 +42,14 @@ class WorkersLostError(DrakeManifoldError, RuntimeError):
 
 class DataFileError(DrakeManifoldError, OSError):
     """A saved dataset or model file is missing, corrupt, of another kind or version."""
+
+
+class OutsideSupportWarning(UserWarning):
+    """A query lies outside the region the manifold was learnt from; carries the distance."""
+
+    def __init__(self, message: str, distance: float):
+        super().__init__(message)
+        self.distance = distance
 
 
 def as_array(

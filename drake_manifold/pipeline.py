@@ -220,6 +220,19 @@ def check_demos_for(demos: DemoSet, skill: Skill) -> DemoSet:
     return demos
 
 
+def check_learnt_from(demos: DemoSet, manifold, demos_name: str, manifold_name: str) -> None:
+    """Refuse ``demos`` other than those ``manifold`` was learnt from (its metadata's
+    ``demos_digest``, which ``learn`` records; a manifold without one is not checked):
+    a table or figure of the two would mix two demo sets. ``*_name``: how the message names
+    each (e.g. the command-line option and file)."""
+    learnt_from = (getattr(manifold, "metadata", None) or {}).get("demos_digest")
+    if learnt_from is not None and learnt_from != demos.digest():
+        raise InputError(
+            f"{demos_name} are not the demos {manifold_name} was learnt from; give the demo "
+            "file given to 'learn'"
+        )
+
+
 def neighbourhood_graph(demos: DemoSet, settings: LearnSettings) -> NeighbourhoodGraph:
     """Task-space (scaled by ``settings.task_scale``) plus temporal neighbourhood graph."""
     scale = np.ones(demos.task_dim) if settings.task_scale is None else settings.task_scale

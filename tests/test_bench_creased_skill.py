@@ -10,7 +10,7 @@ import pytest
 from drake_manifold.baselines.comparison import PLANNER
 from drake_manifold.baselines.skill import CHART_GEODESIC, LSML_GEODESIC, compare_skill
 from drake_manifold.cli.main import main
-from drake_manifold.evaluation.protocol import EvaluationSettings
+from drake_manifold.evaluation.queries import EvaluationSettings
 from drake_manifold.pipeline import LearnSettings, learn_creased, load_skill, make_demos
 from drake_manifold.planning.creases import CreasedManifold
 
@@ -98,3 +98,20 @@ def test_cli_bench_runs_the_table_on_a_creased_manifold_file(creased, tmp_path, 
     assert code == (1 if failed else 0)
     assert all(f"bar {k}: {PLANNER}" in out and "FAIL" in out for k in failed)
     assert np.isfinite(table["optimiser"]["warm_time_median_s"])
+
+
+def test_cli_bench_refuses_demos_the_manifold_was_not_learnt_from(creased, tmp_path, capsys):
+    """The baselines would be fitted on other demos than the manifold's: refused before any
+    work, as ``figures`` refuses them."""
+    import copy
+
+    _, demos, manifold = creased
+    recorded = copy.copy(manifold)
+    recorded.metadata = {**manifold.metadata, "demos_digest": demos.digest()}  # as 'learn' does
+    manifold_path = recorded.save(tmp_path / "creased.npz")
+    other_path = demos.subset(np.arange(len(demos) - 1)).save(tmp_path / "other.npz")
+    args = ["bench", "--baselines", "--skill", SPEC, "--demos", str(other_path)]
+    args += ["--manifold", str(manifold_path), "--quick", "--no-progress"]
+    assert main([*args, "--json", str(tmp_path / "r.json")]) == 1
+    assert "are not the demos --manifold" in capsys.readouterr().err
+    assert not (tmp_path / "r.json").exists()

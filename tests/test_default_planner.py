@@ -14,11 +14,8 @@ from drake_manifold import ChartGeodesicResult, GeodesicResult, SkillManifold
 from drake_manifold.baselines.comparison import PLANNER
 from drake_manifold.baselines.skill import LSML_GEODESIC, compare_skill
 from drake_manifold.errors import InputError, OptimiserFailure
-from drake_manifold.evaluation.protocol import (
-    EvaluationSettings,
-    evaluate_manifold,
-    path_optimality,
-)
+from drake_manifold.evaluation.protocol import evaluate_manifold, path_optimality
+from drake_manifold.evaluation.queries import EvaluationSettings
 from drake_manifold.io.files import load_npz, save_npz
 from drake_manifold.pipeline import LearnSettings, learn_manifold, make_demos
 

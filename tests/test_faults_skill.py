@@ -13,7 +13,8 @@ from user_skill import FoldedFourLink, PlanarFourLink
 
 from drake_manifold.cli.main import main
 from drake_manifold.errors import DataFileError, SkillContractError
-from drake_manifold.evaluation.protocol import EvaluationSettings, evaluate_manifold
+from drake_manifold.evaluation.protocol import evaluate_manifold
+from drake_manifold.evaluation.queries import EvaluationSettings
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.pipeline import LearnSettings, learn_manifold, load_skill, make_demos
 from drake_manifold.skills.skill import OptimalPose, Skill, TaskRegion, check_skill_outputs

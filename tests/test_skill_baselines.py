@@ -19,7 +19,7 @@ from drake_manifold.baselines.skill import (
 )
 from drake_manifold.cli.main import main
 from drake_manifold.errors import InputError
-from drake_manifold.evaluation.protocol import EvaluationSettings
+from drake_manifold.evaluation.queries import EvaluationSettings
 from drake_manifold.pipeline import LearnSettings, learn_manifold, make_demos
 from drake_manifold.planning.manifold import SkillManifold
 

@@ -3,6 +3,7 @@ learnt, evaluated and planned on through the API and the CLI, with no code beyon
 skill's program."""
 
 import json
+import types
 import warnings
 from pathlib import Path
 
@@ -15,7 +16,9 @@ from drake_manifold import (
     CreaseWarning,
     EvaluationSettings,
     LearnSettings,
+    OutsideSupportWarning,
     SkillManifold,
+    UnchartedFaceWarning,
     evaluate_manifold,
     learn_creased,
     learn_manifold,
@@ -49,6 +52,9 @@ def test_learn_creased_gives_one_chart_per_active_set_of_a_user_skill(creased):
     assert [s["active_set"] for s in manifold.metadata["selected"]] == [
         list(a) for a in manifold.charts
     ]
+    # The graph of all demos that the diagnosis read, for the figures' graph panel.
+    edges = np.asarray(manifold.metadata["graph_edges"])
+    assert edges.shape[1] == 2 and edges.max() < len(demos) and len(edges) >= len(demos)
 
 
 def test_plan_to_goal_crosses_the_fold_crease_and_keeps_the_bound(creased):
@@ -73,6 +79,61 @@ def test_evaluate_manifold_runs_the_protocol_on_a_creased_manifold(creased):
     assert [c["active_set"] for c in report["model"]["charts"]] == [[], ["fold"]]
     assert report["planner"] == "creased" and "interp_rmse_mean" in report["creased-lsml"]
     assert report["interp_rmse_mean"] < 0.01
+
+
+def test_a_face_with_too_few_demos_is_named_at_learning_and_its_paths_are_not_timed(creased):
+    # Five fold demos: no chart for the fold face. Learning says so; the tangent field there
+    # (what the figures draw) is the nearest charted demo's; the plans into the fold fail
+    # with that reason, and the evaluation times only the plans that converged.
+    skill, demos, full = creased
+    fold = np.flatnonzero(full.labels == full.active_sets.index(("fold",)))
+    keep = np.concatenate([np.flatnonzero(full.labels != full.labels[fold[0]]), fold[:5]])
+    with pytest.warns(UnchartedFaceWarning, match=r"\['fold'\] \(5 demos\)"):
+        manifold = learn_creased(demos.subset(keep), skill, SMALL_LEARN)
+    assert list(manifold.charts) == [()]
+    q_fold = skill.solve(FOLDED_GOAL).raise_if_failed().q
+    basis = manifold.tangent_basis(q_fold[None])
+    np.testing.assert_array_equal(basis, full.chart_field(()).tangent_basis(q_fold[None]))
+    settings = EvaluationSettings(trials=1, trajectories=4, n_via=12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        report, _ = evaluate_manifold(manifold, settings, show_progress=False)
+    failed = report["interp_not_converged"] + report["extrap_not_converged"]
+    assert failed >= 1 and report["timed_queries"] == 8 - failed
+    assert np.isfinite(report["speedup_median"])
+
+
+def test_a_creased_plan_refuses_an_infeasible_end_and_warns_beyond_its_demos(creased):
+    skill, _, manifold = creased
+    q_fold = skill.solve(FOLDED_GOAL).raise_if_failed().q
+    q_open = skill.solve(OPEN_GOAL).raise_if_failed().q
+    past = q_fold + [0.0, 0.3, 0.3, 0.0]  # 0.6 rad past the fold bound
+    with pytest.raises(InputError, match=r"q_start violates 'fold' by 0\.6"):
+        manifold.plan(past, q_open)
+    with pytest.raises(InputError, match=r"q_start violates 'fold'"):
+        manifold.reach_task_goal(past, OPEN_GOAL)
+    with pytest.warns(OutsideSupportWarning, match="outside the learnt region"):
+        manifold.reach_task_goal(q_open, np.array([1.2, 0.2]))
+    far = q_open + [0.0, -1.5, 0.0, 1.5]  # feasible, far from every demo pose
+    with pytest.warns(OutsideSupportWarning, match="from the nearest demo pose"):
+        manifold.plan(far, q_open)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an end inside the region, among the demos: silent
+        assert manifold.plan(q_fold, q_open).converged
+
+
+@pytest.mark.parametrize("goal", [OPEN_GOAL, FOLDED_GOAL])  # a charted face, the fold face
+@pytest.mark.parametrize(
+    "options, message",
+    [({"bogus": 1}, "unknown reach option"), ({"n_substeps": -3}, "n_substeps must be >= 1")],
+)
+def test_reach_options_are_checked_whichever_face_the_goal_is_on(creased, goal, options, message):
+    skill, _, manifold = creased
+    q_start = skill.solve(OPEN_GOAL).raise_if_failed().q
+    with pytest.raises(InputError, match=message):
+        manifold.reach_task_goal(q_start, goal, **options)
+    with pytest.raises(InputError, match=message):
+        manifold.plan_to_goal(q_start, goal, **options)
 
 
 def test_each_face_plans_with_the_planner_that_wins_its_checks(creased):
@@ -228,6 +289,10 @@ def test_load_manifold_reads_either_kind_of_file(creased, tmp_path):
     unfolded = Renamed()
     with pytest.raises(DataFileError, match=r"name \['fold'\], which are not inequalities"):
         CreasedManifold.load(creased_file, unfolded)
+    # The same name, but three joints: the skill is named as the mismatch, not the file.
+    three = types.SimpleNamespace(name=skill.name, joint_dim=3, task_dim=2)
+    with pytest.raises(DataFileError, match="4 joints and a 2-D task, but skill .* has 3 joints"):
+        CreasedManifold.load(creased_file, three)
     (tmp_path / "demos.npz").write_bytes(demos.save(tmp_path / "d.npz").read_bytes())
     with pytest.raises(DataFileError, match="holds a 'demo_set'"):
         load_manifold(tmp_path / "demos.npz", skill)
@@ -263,7 +328,10 @@ def test_plan_refuses_a_goal_of_the_wrong_size(creased, tmp_path, capsys):
     path = manifold.save(tmp_path / "m.npz")
     plan = ["plan", "--skill", SPEC, "--manifold", str(path), "--start", "0.62", "0.32"]
     assert main([*plan, "--goal", "0.9"]) == 1
-    assert "--goal needs 2 numbers (tip_x, tip_y), got 1" in capsys.readouterr().err
+    assert "--goal needs 2 finite numbers (tip_x, tip_y), got 0.9" in capsys.readouterr().err
+    plan[-2] = "nan"  # the start, named as the start
+    assert main([*plan, "--goal", "0.9", "0.5"]) == 1
+    assert "--start needs 2 finite numbers (tip_x, tip_y), got nan 0.32" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ selected per chart with the arm's grid.
 from __future__ import annotations
 
 import time
+import warnings
 from functools import partial
 
 import numpy as np
@@ -17,14 +18,14 @@ import numpy as np
 from drake_manifold.arm.constrained import ArmJointLimitSkill, ArmKeepOutSkill
 from drake_manifold.arm.experiment import ArmSettings, evaluation_settings, learn_settings
 from drake_manifold.arm.skill import ThreeLinkArmSkill
-from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
-from drake_manifold.evaluation.protocol import (
-    QUERY_KINDS,
-    crease_summary,
-    plan_query,
-    query_goals,
-    summarise_queries,
+from drake_manifold.errors import (
+    InputError,
+    OptimiserFailure,
+    OutsideSupportWarning,
+    UnreachableGoalError,
 )
+from drake_manifold.evaluation.protocol import crease_summary, plan_query, summarise_queries
+from drake_manifold.evaluation.queries import QUERY_KINDS, query_goals
 from drake_manifold.pipeline import check_demos_for, fit_tangent_model, grid_goal_paths, make_demos
 from drake_manifold.planning.creases.learn import learn_creased_manifold
 from drake_manifold.planning.creases.manifold import CreasedManifold
@@ -133,9 +134,12 @@ def evaluate(
     for trial, kind, j in progress(jobs, f"{skill.name} evaluate", enabled=show_progress):
         x_start, x_end = goals[trial, kind][j]
         try:
-            result = plan_query(
-                skill, planner, x_start, x_end, protocol.reach_substeps, protocol.cold_starts
-            )
+            with warnings.catch_warnings():
+                # Extrapolation queries leave the region on purpose (as in evaluate_manifold).
+                warnings.simplefilter("ignore", OutsideSupportWarning)
+                result = plan_query(
+                    skill, planner, x_start, x_end, protocol.reach_substeps, protocol.cold_starts
+                )
         except (UnreachableGoalError, OptimiserFailure) as exc:
             # Reported, never averaged away: the summary lists every query it skipped.
             unreachable.append({"trial": trial, "kind": kind, "query": j, "error": str(exc)})

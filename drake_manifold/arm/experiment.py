@@ -21,7 +21,8 @@ from drake_manifold.arm.skill import (
 )
 from drake_manifold.errors import InputError
 from drake_manifold.evaluation.bars import PAPER_ARM
-from drake_manifold.evaluation.protocol import EvaluationSettings, evaluate_manifold
+from drake_manifold.evaluation.protocol import evaluate_manifold
+from drake_manifold.evaluation.queries import EvaluationSettings
 from drake_manifold.pipeline import LearnSettings, grid_goal_paths, learn_manifold, make_demos
 from drake_manifold.planning.manifold import SkillManifold
 from drake_manifold.skills.demos import DemoSet

@@ -20,7 +20,8 @@ import numpy as np
 
 from drake_manifold.baselines.models import Baseline
 from drake_manifold.errors import InputError, OptimiserFailure, UnreachableGoalError
-from drake_manifold.evaluation.protocol import path_optimality, query_end_poses
+from drake_manifold.evaluation.protocol import path_optimality
+from drake_manifold.evaluation.queries import query_end_poses
 from drake_manifold.skills.skill import Skill
 from drake_manifold.utils.progress import progress
 

@@ -23,6 +23,7 @@ docs/DESIGN.md §12.
 from __future__ import annotations
 
 import copy
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -45,8 +46,8 @@ from drake_manifold.baselines.models import (
     RegressionBaseline,
     learnt_tangent_map,
 )
-from drake_manifold.errors import InputError, OptimiserFailure
-from drake_manifold.evaluation.protocol import EvaluationSettings, query_goals
+from drake_manifold.errors import InputError, OptimiserFailure, OutsideSupportWarning
+from drake_manifold.evaluation.queries import EvaluationSettings, query_goals
 from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.learning.lsml import TangentSpaceModel
 from drake_manifold.learning.sensitivities import demo_sensitivities
@@ -294,7 +295,10 @@ class CreasedPlan:
         self._reasons: list[str] = []
 
     def __call__(self, q_start: np.ndarray, q_end: np.ndarray) -> np.ndarray:
-        result = self.manifold.plan(q_start, q_end)
+        with warnings.catch_warnings():
+            # The comparison's extrapolation queries lie beyond the region by design.
+            warnings.simplefilter("ignore", OutsideSupportWarning)
+            result = self.manifold.plan(q_start, q_end)
         self._plans += 1
         self._crossing += bool(result.crossings)
         if not result.converged:
@@ -305,7 +309,9 @@ class CreasedPlan:
         manifold = self.manifold
         x = np.asarray(x, dtype=float)
         nearest = int(np.argmin(np.linalg.norm(manifold.support_x - x, axis=1)))
-        return manifold.reach_task_goal(manifold.support_q[nearest], x).pose
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OutsideSupportWarning)
+            return manifold.reach_task_goal(manifold.support_q[nearest], x).pose
 
     def tally(self) -> dict:
         """``{"plans", "crossing_plans", "not_converged", "reasons"}`` since the last call

@@ -126,13 +126,14 @@ def run_skill_baselines(
     kind quick, else 12). A file of neither kind raises
     :class:`~drake_manifold.errors.DataFileError` naming both."""
     from drake_manifold.baselines.skill import compare_skill
-    from drake_manifold.evaluation.protocol import EvaluationSettings
-    from drake_manifold.pipeline import check_demos_for, load_skill
+    from drake_manifold.evaluation.queries import EvaluationSettings
+    from drake_manifold.pipeline import check_demos_for, check_learnt_from, load_skill
     from drake_manifold.skills.demos import DemoSet
 
     skill = load_skill(spec)
     demos = check_demos_for(DemoSet.load(demos_path), skill)
     manifold = load_either_manifold(manifold_path, skill)
+    check_learnt_from(demos, manifold, f"--demos {demos_path}", f"--manifold {manifold_path}")
     seeds = baseline_seeds(quick, seeds)
     settings = EvaluationSettings(trials=1, trajectories=6 if quick else 12, n_via=manifold.n_via)
     per_seed = compare_skill(manifold, demos, seeds, settings)

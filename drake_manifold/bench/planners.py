@@ -28,7 +28,8 @@ from drake_manifold.evaluation.bars import (
     HUMANOID_BARS,
     HUMANOID_QUICK_BARS,
 )
-from drake_manifold.evaluation.protocol import path_optimality, query_end_poses, query_goals
+from drake_manifold.evaluation.protocol import path_optimality
+from drake_manifold.evaluation.queries import query_end_poses, query_goals
 from drake_manifold.planning.manifold import OutsideSupportWarning
 from drake_manifold.utils.progress import progress as progress_bar
 

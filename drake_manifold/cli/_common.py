@@ -136,6 +136,8 @@ PROTOCOL_REPORT_KEYS = [
     "planner_time_median_s",
     "optimiser_time_median_s",
     "speedup_median",
+    "interp_not_converged",
+    "extrap_not_converged",
     "unscored_queries",
 ]
 

@@ -33,6 +33,7 @@ from drake_manifold.cli._common import (
 )
 from drake_manifold.evaluation import load_report
 from drake_manifold.io import sha256_of
+from drake_manifold.pipeline import check_learnt_from
 from drake_manifold.utils import (
     check_distinct_files,
     check_output_dir,
@@ -178,28 +179,12 @@ def run_learn(args) -> int:
     learn = learn_creased if args.creased else learn_manifold
     settings.check()
     demos = DemoSet.load(args.demos)
-    metadata = {"skill_spec": args.skill, "demos_digest": demos_digest(demos)}
+    metadata = {"skill_spec": args.skill, "demos_digest": demos.digest()}
     manifold = learn(demos, skill, settings, metadata=metadata)
     print(f"wrote {manifold.save(out)}: {dumps(manifold.metadata['selected'])}")
     default = manifold.default_planner
     print(f"default planner: {default} ({manifold.planners[default]})")
     return 0
-
-
-def demos_digest(demos: DemoSet) -> str:
-    """SHA-256 of a demo set's goals and poses (its ``x`` and ``q`` bytes): what ``learn``
-    records in the manifold and ``figures`` compares, so that a copied or re-saved file of
-    the same demos matches and any other demo set does not."""
-    import hashlib
-
-    import numpy as np
-
-    digest = hashlib.sha256()
-    for array in (demos.x, demos.q):
-        array = np.ascontiguousarray(array, dtype=float)
-        digest.update(str(array.shape).encode())
-        digest.update(array.tobytes())
-    return digest.hexdigest()
 
 
 def run_evaluate(args) -> int:
@@ -262,10 +247,10 @@ def run_plan(args) -> int:
         )
     skill = load_skill(args.skill)
     for flag, value in (("--start", args.start), ("--goal", args.goal)):
-        if len(value) != skill.task_dim:
+        if len(value) != skill.task_dim or not np.all(np.isfinite(value)):
             raise InputError(
-                f"{flag} needs {skill.task_dim} numbers ({', '.join(skill.task_names)}), "
-                f"got {len(value)}"
+                f"{flag} needs {skill.task_dim} finite numbers ({', '.join(skill.task_names)}), "
+                f"got {' '.join(str(v) for v in value)}"
             )
     manifold = load_manifold(args.manifold, skill)
     q_start = skill.solve(np.array(args.start)).raise_if_failed().q
@@ -364,12 +349,7 @@ def check_figure_inputs(args, demos: DemoSet, manifold, report: dict | None) -> 
     ``--report`` evaluated on another manifold file: the figures would draw two sets. Files
     written before these records existed (no ``demos_digest`` / ``manifold_sha256``) are
     not checked."""
-    learnt_from = (getattr(manifold, "metadata", None) or {}).get("demos_digest")
-    if learnt_from is not None and learnt_from != demos_digest(demos):
-        raise InputError(
-            f"--demos {args.demos} are not the demos --manifold {args.manifold} was learnt "
-            "from; give the demo file given to 'learn'"
-        )
+    check_learnt_from(demos, manifold, f"--demos {args.demos}", f"--manifold {args.manifold}")
     evaluated_on = None if report is None else report.get("manifold_sha256")
     if evaluated_on is not None and evaluated_on != sha256_of(args.manifold):
         raise InputError(

@@ -1,5 +1,6 @@
-"""Stage 4, evaluation: the optimality protocol against the optimiser (``protocol``) and the
-accuracy and speed bars the benchmarks check (``bars``).
+"""Stage 4, evaluation: the queries (``queries``: settings, goals, end poses), the optimality
+protocol against the optimiser (``protocol``) and the accuracy and speed bars the benchmarks
+check (``bars``).
 """
 
 from drake_manifold.evaluation.bars import (
@@ -15,8 +16,6 @@ from drake_manifold.evaluation.bars import (
 from drake_manifold.evaluation.protocol import (
     PLANNED_PATHS_KIND,
     PLANNED_PATHS_VERSION,
-    QUERY_KINDS,
-    EvaluationSettings,
     PathOptimality,
     QueryResult,
     evaluate_manifold,
@@ -24,10 +23,14 @@ from drake_manifold.evaluation.protocol import (
     mean_std,
     path_optimality,
     plan_query,
-    query_end_poses,
-    query_goals,
     summarise_queries,
     write_report,
+)
+from drake_manifold.evaluation.queries import (
+    QUERY_KINDS,
+    EvaluationSettings,
+    query_end_poses,
+    query_goals,
 )
 
 __all__ = [

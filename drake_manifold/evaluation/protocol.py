@@ -16,7 +16,7 @@ from __future__ import annotations
 import time
 import uuid
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +27,12 @@ from drake_manifold.errors import (
     OptimiserFailure,
     UnreachableGoalError,
 )
+from drake_manifold.evaluation.queries import (
+    QUERY_KINDS,
+    EvaluationSettings,
+    query_end_poses,
+    query_goals,
+)
 from drake_manifold.io.files import load_npz, read_json_object, save_npz, sha256_of, write_json
 from drake_manifold.io.provenance import machine_load
 from drake_manifold.planning.creases.manifold import CreasedManifold
@@ -35,7 +41,6 @@ from drake_manifold.planning.manifold import LSML_PLANNER, OutsideSupportWarning
 from drake_manifold.skills.constraints import path_violation
 from drake_manifold.skills.skill import Skill, check_skill_outputs
 from drake_manifold.utils.progress import progress
-from drake_manifold.utils.validation import check_result_size
 
 
 @dataclass
@@ -250,92 +255,6 @@ def mean_std(values) -> tuple[float, float]:
 
 
 # --- the evaluation protocol, for any skill ------------------------------------------------
-#: The kinds of query: start and end goals inside the region, or in the band around it.
-QUERY_KINDS = ("interp", "extrap")
-
-
-@dataclass
-class EvaluationSettings:
-    """The evaluation protocol's settings (recorded in reports).
-
-    ``trials`` × ``trajectories`` queries of each kind, ``n_via`` via points per path, seed
-    ``seed`` (queries of trial ``t``: ``default_rng([seed, t, 0 interp / 1 extrap])``).
-    Extrapolation goals lie outside the region but within ``extrapolation_margin`` of it
-    (task units, per axis; None: a third of the region's extent), among the skill's
-    :meth:`~drake_manifold.skills.skill.Skill.is_regular_goal` goals. ``reach_substeps``: RK4
-    substeps of the task-goal reach. ``cold_starts``: also time the optimiser cold.
-    """
-
-    trials: int = 10
-    trajectories: int = 50
-    n_via: int = 30
-    seed: int = 0
-    extrapolation_margin: float | list[float] | None = None
-    reach_substeps: int = 5
-    cold_starts: bool = True
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def check(self) -> EvaluationSettings:
-        minimum = {"trials": 1, "trajectories": 1, "n_via": 3, "reach_substeps": 1}
-        for name, low in minimum.items():
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < low:
-                raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
-        # The four path arrays of (trials, trajectories, n_via, D), checked at D = 1 here
-        # (no skill yet) and at the skill's D by evaluate_manifold.
-        self.check_size(1)
-        return self
-
-    def check_size(self, joint_dim: int) -> None:
-        """:class:`InputError` when the evaluation's planned paths (four float64 arrays of
-        ``(trials, trajectories, n_via, joint_dim)``) would exceed the result-size limit."""
-        check_result_size(
-            (4, self.trials, self.trajectories, self.n_via, joint_dim),
-            "the evaluation's planned paths",
-        )
-
-    def margin(self, skill: Skill) -> np.ndarray:
-        """The extrapolation band's width per task axis."""
-        if self.extrapolation_margin is None:
-            return (skill.region.upper - skill.region.lower) / 3.0
-        margin = np.broadcast_to(np.asarray(self.extrapolation_margin, float), (skill.task_dim,))
-        if np.any(margin <= 0):
-            raise InputError(f"extrapolation_margin must be positive, got {margin}")
-        return margin
-
-
-def query_goals(skill: Skill, settings: EvaluationSettings, trial: int, kind: str) -> np.ndarray:
-    """``(trajectories, 2, d)`` start/end goals of one trial and kind (seeded, see
-    :class:`EvaluationSettings`)."""
-    if kind not in QUERY_KINDS:
-        raise InputError(f"query kind must be one of {QUERY_KINDS}, got {kind!r}")
-    rng = np.random.default_rng([settings.seed, trial, QUERY_KINDS.index(kind)])
-    n = 2 * settings.trajectories
-    if kind == "interp":
-        goals = skill.region.sample(rng, n)
-    else:
-        goals = _regular_band_goals(skill, rng, n, settings.margin(skill))
-    return goals.reshape(settings.trajectories, 2, skill.task_dim)
-
-
-def _regular_band_goals(
-    skill: Skill, rng: np.random.Generator, n: int, margin: np.ndarray, max_rounds: int = 100
-) -> np.ndarray:
-    out = np.empty((0, skill.task_dim))
-    for _ in range(max_rounds):
-        band = skill.region.sample_band(rng, 4 * n, margin)
-        keep = np.array([skill.is_regular_goal(x) for x in band], dtype=bool)
-        out = np.vstack([out, band[keep]])
-        if len(out) >= n:
-            return out[:n]
-    raise InputError(
-        f"{skill.name}: too few regular goals (is_regular_goal) in the extrapolation band of "
-        f"width {margin}; narrow it"
-    )
-
-
 @dataclass
 class QueryResult:
     """One query planned both ways and compared with the optimiser.
@@ -348,32 +267,6 @@ class QueryResult:
     pose_path: np.ndarray
     goal_path: np.ndarray
     row: dict
-
-
-#: Relative cost gain at which a query end's warm solve replaces its cold one (another optimum).
-END_POSE_COST_RTOL = 1e-6
-
-
-def query_end_poses(
-    skill: Skill, x_start: np.ndarray, x_end: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The optimal poses ``(D,)`` of a query's ends ``x_start`` and ``x_end`` (``(d,)``):
-    at each end the optimiser's cold solve, or its solve warm-started at the other end's
-    cold pose when that one costs less (by more than :data:`END_POSE_COST_RTOL`).
-
-    A cold solve can stop in a worse local optimum than the branch the other end lies
-    on; the query's ground truth, the optimiser continued from the start along the path
-    (:func:`path_optimality`), then ends on another pose than the one the planner was
-    given, and no continuous path of optima joins the two. Raises
-    :class:`~drake_manifold.errors.OptimiserFailure` when a cold solve fails."""
-    goals = (x_start, x_end)
-    cold = [skill.solve(x).raise_if_failed() for x in goals]
-    ends = []
-    for x, own, other in zip(goals, cold, cold[::-1]):
-        warm = skill.solve(x, other.q)
-        better = own.cost - END_POSE_COST_RTOL * max(1.0, abs(own.cost))
-        ends.append(warm.q if warm.success and warm.cost < better else own.q)
-    return ends[0], ends[1]
 
 
 def plan_query(
@@ -524,7 +417,9 @@ def summarise_planners(
     out: dict = {
         "planner": default,
         "planners": {name: descriptions[name] for name in planners},
-        "planner_inner_time_median_s": _median(every, "planner_inner_time_s"),
+        "planner_inner_time_median_s": _median(
+            [e for e in every if e["converged"]], "planner_inner_time_s"
+        ),
         "planner_timing": (
             "planner_time: the whole manifold.plan call (pose checks included); "
             "planner_inner_time: the planner's own solve_time_s"
@@ -539,13 +434,16 @@ def summarise_planners(
             entry[f"{kind}_not_converged"] = int(
                 sum(not e[f"{name}_converged"] for e in rows[kind])
             )
-        warm = np.array([e[f"{name}_optimiser_time_s"] for e in every])
-        time_s = np.array([e[f"{name}_planner_time_s"] for e in every])
+        timed = [e for e in every if e[f"{name}_converged"]]  # as the default's: converged
+        warm = np.array([e[f"{name}_optimiser_time_s"] for e in timed])
+        time_s = np.array([e[f"{name}_planner_time_s"] for e in timed])
         entry.update(
-            planner_time_median_s=_median(every, f"{name}_planner_time_s"),
-            planner_inner_time_median_s=_median(every, f"{name}_planner_inner_time_s"),
-            task_goal_planner_time_median_s=_median(every, f"{name}_goal_planner_time_s"),
-            speedup_median=float(np.median(warm / time_s)) if len(every) else None,
+            planner_time_median_s=_median(timed, f"{name}_planner_time_s"),
+            planner_inner_time_median_s=_median(timed, f"{name}_planner_inner_time_s"),
+            task_goal_planner_time_median_s=_median(
+                [e for e in every if e[f"{name}_goal_converged"]], f"{name}_goal_planner_time_s"
+            ),
+            speedup_median=float(np.median(warm / time_s)) if timed else None,
             manifold_residual_max=_finite_max([e[f"{name}_manifold_residual"] for e in every])
             if every
             else None,
@@ -699,22 +597,32 @@ def summarise_queries(
         )
     every = rows["interp"] + rows["extrap"]
 
-    def column(key: str) -> np.ndarray:
-        return np.array([e[key] for e in every])
+    def column(key: str, only: str | None = None) -> np.ndarray:
+        # Times of a failed plan (the chord, returned at once) are no plan's: ``only`` keeps
+        # the queries whose plan (``converged``) or goal (``goal_converged``) converged.
+        return np.array([e[key] for e in every if only is None or e[only]], dtype=float)
 
-    planner, warm = column("planner_time_s"), column("optimiser_time_s")
-    cold = column("optimiser_cold_time_s")
-    goal_planner = column("goal_planner_time_s")
+    def median(values: np.ndarray) -> float | None:
+        return float(np.median(values)) if values.size else None
+
+    planner, warm = column("planner_time_s", "converged"), column("optimiser_time_s", "converged")
+    cold, call = (
+        column("optimiser_cold_time_s", "converged"),
+        column("optimiser_call_time_s", "converged"),
+    )
+    goal_planner = column("goal_planner_time_s", "goal_converged")
+    goal_warm = column("goal_optimiser_time_s", "goal_converged")
     report.update(
-        planner_time_median_s=float(np.median(planner)),
-        optimiser_time_median_s=float(np.median(warm)),
-        optimiser_cold_time_median_s=float(np.median(cold)) if settings.cold_starts else None,
-        speedup_median=float(np.median(warm / planner)),
-        speedup_cold_median=float(np.median(cold / planner)) if settings.cold_starts else None,
-        optimiser_call_time_median_s=float(np.median(column("optimiser_call_time_s"))),
-        speedup_call_median=float(np.median(column("optimiser_call_time_s") / planner)),
-        task_goal_planner_time_median_s=float(np.median(goal_planner)),
-        task_goal_speedup_median=float(np.median(column("goal_optimiser_time_s") / goal_planner)),
+        timed_queries=int(planner.size),
+        planner_time_median_s=median(planner),
+        optimiser_time_median_s=median(warm),
+        optimiser_cold_time_median_s=median(cold) if settings.cold_starts else None,
+        speedup_median=median(warm / planner),
+        speedup_cold_median=median(cold / planner) if settings.cold_starts else None,
+        optimiser_call_time_median_s=median(call),
+        speedup_call_median=median(call / planner),
+        task_goal_planner_time_median_s=median(goal_planner),
+        task_goal_speedup_median=median(goal_warm / goal_planner),
         task_goal_error_max=float(column("goal_task_error").max()),
         task_goal_pose_error_max_rad=float(column("goal_pose_error").max()),
         manifold_residual_max=_finite_max(column("manifold_residual")),
@@ -740,7 +648,8 @@ def summarise_queries(
             "each trial's queries, then mean and std over trials. Optimiser time: the time "
             "inside the solvers' Solve calls over all via points of the path, warm (cold: "
             "each from the skill's default initial guess); optimiser_call_time also counts "
-            "the library's checks around them."
+            "the library's checks around them. Times and speed-ups: medians over the queries "
+            "whose plan converged (timed_queries; task goals: whose goal converged)."
         ),
     )
     return report

@@ -19,7 +19,13 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from drake_manifold.errors import DataFileError, DrakeManifoldError, InputError, as_array
+from drake_manifold.errors import (
+    DataFileError,
+    DrakeManifoldError,
+    InputError,
+    OutsideSupportWarning,
+    as_array,
+)
 from drake_manifold.io.files import load_npz, require_arrays, save_npz
 from drake_manifold.learning.chart import SensitivityChart, chart_from_arrays, chart_to_arrays
 from drake_manifold.learning.lsml import TangentSpaceModel
@@ -70,14 +76,6 @@ PATH_VIOLATION_WARN = 1e-6
 #: poses on a face the demos hold sit within about 1e-10 of it on either side, which is
 #: the optimiser's own rounding, not a violation.
 FEASIBILITY_TOL = 1e-9
-
-
-class OutsideSupportWarning(UserWarning):
-    """A query lies outside the region the manifold was learnt from; carries the distance."""
-
-    def __init__(self, message: str, distance: float):
-        super().__init__(message)
-        self.distance = distance
 
 
 class SkillManifold:

@@ -7,6 +7,7 @@ solve (goal and solver status): failures are reported, never dropped silently.
 
 from __future__ import annotations
 
+import hashlib
 import multiprocessing
 import os
 import warnings
@@ -91,6 +92,17 @@ class DemoSet:
     @property
     def n_trajectories(self) -> int:
         return len(np.unique(self.trajectory))
+
+    def digest(self) -> str:
+        """SHA-256 of the goals and poses (the ``x`` and ``q`` bytes and shapes): what
+        ``learn`` records in a manifold's metadata (``demos_digest``), so that a copied or
+        re-saved file of the same demos matches and any other demo set does not."""
+        digest = hashlib.sha256()
+        for array in (self.x, self.q):
+            array = np.ascontiguousarray(array, dtype=float)
+            digest.update(str(array.shape).encode())
+            digest.update(array.tobytes())
+        return digest.hexdigest()
 
     def subset(self, index: np.ndarray) -> DemoSet:
         """The poses at ``index`` (kept in their stored order), same failures and metadata."""

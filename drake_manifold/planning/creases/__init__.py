@@ -24,7 +24,7 @@ from drake_manifold.planning.creases.joined import (
     joined_planner,
     solve_joined_pieces,
 )
-from drake_manifold.planning.creases.learn import learn_creased_manifold
+from drake_manifold.planning.creases.learn import UnchartedFaceWarning, learn_creased_manifold
 from drake_manifold.planning.creases.manifold import (
     CREASED_KIND,
     CREASED_LSML_PLANNER,
@@ -87,6 +87,7 @@ __all__ = [
     "FaceTangentField",
     "PiecewiseField",
     "PinnedGeodesicPlanner",
+    "UnchartedFaceWarning",
     "active_set",
     "all_inequality_names",
     "binding_faces",

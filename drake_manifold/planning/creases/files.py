@@ -81,6 +81,14 @@ def read_creased_parts(path: str | os.PathLike, skill) -> dict:
         raise DataFileError(
             f"{path}: a creased manifold of skill {meta.get('skill')!r}, expected {name!r}"
         )
+    dims = (np.shape(arrays["support_q"])[-1], np.shape(arrays["support_x"])[-1])
+    own = (getattr(skill, "joint_dim", None), getattr(skill, "task_dim", None))
+    if dims != own:
+        raise DataFileError(
+            f"{path}: a creased manifold of {dims[0]} joints and a {dims[1]}-D task, but skill "
+            f"{name!r} has {own[0]} joints and a {own[1]}-D task: a skill of that name, not "
+            "the one it was learnt for"
+        )
 
     def entries(prefix: str) -> dict[str, np.ndarray]:
         return {n[len(prefix) :]: v for n, v in arrays.items() if n.startswith(prefix)}

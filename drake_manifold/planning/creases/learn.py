@@ -3,13 +3,19 @@ one tangent chart (and optionally one sensitivity chart) per active set."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from drake_manifold.errors import InputError, as_array
 from drake_manifold.planning.creases.manifold import CreasedManifold
 from drake_manifold.skills.constraints import active_tolerance, diagnose_creases
 
-__all__ = ["learn_creased_manifold"]
+__all__ = ["UnchartedFaceWarning", "learn_creased_manifold"]
+
+
+class UnchartedFaceWarning(UserWarning):
+    """An active set of the demos got no chart (too few demos): no path can enter it."""
 
 
 def learn_creased_manifold(
@@ -54,7 +60,7 @@ def learn_creased_manifold(
         raise InputError(
             f"no active set has {min_chart_demos} demos or more: {diagnosis.message()}"
         )
-    return CreasedManifold(
+    manifold = CreasedManifold(
         skill,
         charts,
         Q,
@@ -63,6 +69,26 @@ def learn_creased_manifold(
         diagnosis.active_sets,
         n_via=n_via,
         diagnosis=diagnosis,
-        metadata=metadata,
+        # The graph of all demos, which the diagnosis read (the figures draw it).
+        metadata={
+            **(metadata or {}),
+            "graph": graph.describe(),
+            "graph_edges": graph.edges.tolist(),
+        },
         face_charts=face_charts,
     )
+    counts = np.bincount(diagnosis.labels, minlength=len(diagnosis.active_sets))
+    missing = [
+        f"{list(active)} ({n} demos)"
+        for active, n in zip(diagnosis.active_sets, counts)
+        if not manifold.has_chart(active)
+    ]
+    if missing:
+        warnings.warn(
+            f"{skill.name}: no chart for active set {', '.join(missing)}: a chart needs "
+            f"{min_chart_demos} demos or more, and no path can be planned into a set without "
+            "one; more demos (a finer grid) would chart it",
+            UnchartedFaceWarning,
+            stacklevel=2,
+        )
+    return manifold

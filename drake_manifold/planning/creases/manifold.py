@@ -41,6 +41,11 @@ from drake_manifold.learning.chart import SensitivityChart
 from drake_manifold.planning._path_ops import resample, share_via_points, unit_samples
 from drake_manifold.planning.chart_geodesic import ChartGeodesicPlanner, chart_reach
 from drake_manifold.planning.creases.crossings import line_crossings, missed_switch
+from drake_manifold.planning.creases.ends import (
+    EndChecks,
+    checked_reach_options,
+    reach_failure_reason,
+)
 from drake_manifold.planning.creases.face_charts import (
     CREASED_LSML_PLANNER,
     CREASED_PLANNER,
@@ -205,6 +210,7 @@ class CreasedManifold:
         self.active_tol = active_tolerance(skill)
         # The default planner refines face points (:meth:`_refined`) given a cost gradient.
         self._refines = callable(getattr(skill, "cost_gradient", None))
+        self._ends = EndChecks(self, self.support_q)
 
     @property
     def crease_band(self) -> float:
@@ -288,13 +294,13 @@ class CreasedManifold:
 
     def tangent_basis(self, Q: np.ndarray) -> np.ndarray:
         """``(N, D, d)`` tangent basis at every pose of ``Q`` (``(N, D)``): the field of
-        the pose's own chart (:meth:`chart_field`), or of its nearest demo's chart when no
-        chart was learnt for the pose's active set."""
+        the pose's own chart (:meth:`chart_field`), or, when its active set has none, of the
+        chart of the nearest demo whose set has one."""
         Q = as_array(Q, "poses", (None, self.joint_dim))
         charts = self.pose_charts(Q)
-        nearest = self._support.nearest(
-            np.asarray(self.skill.task_map(Q), float).reshape(len(Q), -1)
-        )
+        X = np.asarray(self.skill.task_map(Q), float).reshape(len(Q), -1)
+        sets = [a for a in self.active_sets if self.has_chart(a)]
+        usable = np.isin(self.labels, [self.active_sets.index(a) for a in sets])
         out = np.empty((len(Q), self.joint_dim, self.task_dim))
         for chart in set(charts):
             at = np.array([c == chart for c in charts])
@@ -302,7 +308,8 @@ class CreasedManifold:
                 out[at] = self.chart_field(chart).tangent_basis(Q[at])
                 continue
             for i in np.flatnonzero(at):
-                own = self.active_sets[self.labels[np.atleast_1d(nearest)[i]]]
+                gap = np.linalg.norm(self.support_x[usable] - X[i], axis=1)
+                own = self.active_sets[self.labels[usable][np.argmin(gap)]]
                 out[i] = self.chart_field(own).tangent_basis(Q[i : i + 1])[0]
         return out
 
@@ -433,7 +440,7 @@ class CreasedManifold:
         q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
         q_end = as_array(q_end, "q_end", (self.support_q.shape[1],))
         ends = np.stack([q_start, q_end])
-        first, last = self.pose_charts(ends)
+        first, last = self._ends.charts(ends, ("q_start", "q_end"))
         x_a, x_b = np.asarray(skill.task_map(ends), float)
         charts, brackets = self._chart_sequence(x_a, x_b, first, last)
         reason = self._missing_chart(charts)
@@ -645,15 +652,16 @@ class CreasedManifold:
         """
         t0 = time.perf_counter()
         skill = self.skill
+        kwargs = checked_reach_options(kwargs)
         own = task_map in (None, skill.task_map) and task_jacobian in (None, skill.task_jacobian)
         task_map = task_map or skill.task_map
         task_jacobian = task_jacobian or skill.task_jacobian
         q_start = as_array(q_start, "q_start", (self.support_q.shape[1],))
         x_goal = as_array(x_goal, "x_goal", (self.support_x.shape[1],))
         x_a = np.asarray(task_map(q_start), float)
-        charts, brackets = self._chart_sequence(
-            x_a, x_goal, self.pose_chart(q_start), self.goal_chart(x_goal)
-        )
+        self._ends.goal(x_goal)
+        first = self._ends.charts(q_start[None], ("q_start",))[0]
+        charts, brackets = self._chart_sequence(x_a, x_goal, first, self.goal_chart(x_goal))
         reason = self._missing_chart(charts)
         crossings: list[CreasePoint] = []
         if reason is None:
@@ -699,7 +707,7 @@ class CreasedManifold:
             pose, err = optimal_at_goal(skill, pose, x_goal, chart, self.inequality_names)
         reason = None
         if not goal.converged:
-            reason = _reach_failure_reason(self, goal, chart, x_goal)
+            reason = reach_failure_reason(self, goal, chart, x_goal)
         poses = np.vstack([q_start[None]] + [c.q[None] for c in crossings] + [goal.poses, pose])
         return CreasedGoalResult(
             pose, err, goal.iterations, bool(goal.converged and err <= tol), poses,
@@ -778,20 +786,3 @@ class CreasedManifold:
         """The manifold's charts, planner, face charts and diagnosis
         (:func:`~drake_manifold.planning.creases.files.creased_description`)."""
         return creased_description(self)
-
-
-def _reach_failure_reason(manifold: CreasedManifold, goal, chart, x_goal) -> str:
-    """Why a reach in one chart stopped short: singular J·H, or a goal outside the region."""
-    skill = manifold.skill
-    region = getattr(skill, "region", None)
-    if region is not None and float(region.distance(x_goal)) > 0.0:
-        where = f"goal lies {float(region.distance(x_goal)):.3g} outside the region of support"
-    else:
-        where = "goal lies inside the region of support"
-    H = manifold.chart_field(chart).tangent_basis(goal.pose[None])[0]
-    sv = np.linalg.svd(np.asarray(skill.task_jacobian(goal.pose)) @ H, compute_uv=False)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
-    kind = "singular J·H" if cond > 1e6 else f"J·H condition number {cond:.3g}"
-    return (
-        f"reach stopped {goal.task_error:.3g} from the goal in chart {list(chart)}: {kind}; {where}"
-    )
