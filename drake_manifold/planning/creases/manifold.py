@@ -708,6 +708,8 @@ class CreasedManifold:
         reason = None
         if not goal.converged:
             reason = reach_failure_reason(self, goal, chart, x_goal)
+        elif err > tol:  # reached in its chart, then moved off the goal onto the face
+            reason = f"the pose kept on face {list(chart)} is {err:.3g} from the goal"
         poses = np.vstack([q_start[None]] + [c.q[None] for c in crossings] + [goal.poses, pose])
         return CreasedGoalResult(
             pose, err, goal.iterations, bool(goal.converged and err <= tol), poses,
