@@ -312,3 +312,24 @@ def test_a_refined_point_left_just_off_its_face_is_put_back_on_it(monkeypatch, o
     assert np.abs(out[1] - truth).max() < 1e-8
     assert BentPlane().margin_array(out[1:2], ["tilt"])[0, 0] >= -1e-15
     assert abs(BentPlane().task_map(out[1])[0, 0] - x) < 1e-15
+
+
+def test_a_goal_pose_far_from_its_optimum_is_tracked_there_along_the_face():
+    # A goal pose on its task value but 0.6 rad along the face from the optimum (a reach far
+    # beyond the demos): the optimum is tracked from an optimum of the face at another task
+    # value instead; where the tracking breaks another inequality, the pose is kept and
+    # reported off the conditions.
+    from drake_manifold.planning.creases.optimality import optimal_goal_pose
+
+    x, far = 0.4, _on_face(0.4, 0.6)
+    q_from = _optimum_on_tilt(0.1)
+    pose, error, off = optimal_goal_pose(
+        BentPlane(), far, 0.0, q_from, np.array([x]), ["tilt"], BentPlane.names, 1e-10
+    )
+    assert off is None and error < 1e-12
+    assert np.abs(pose - _optimum_on_tilt(x)).max() < 1e-8
+    pose, error, off = optimal_goal_pose(
+        CappedPlane(), far, 0.0, q_from, np.array([x]), ["tilt"], BentPlane.names, 1e-10
+    )
+    np.testing.assert_array_equal(pose, far)
+    assert off is not None and off > 1e-2

@@ -71,7 +71,7 @@ from drake_manifold.planning.creases.files import (
 from drake_manifold.planning.creases.joined import joined_pieces
 from drake_manifold.planning.creases.optimality import (
     binding_faces,
-    optimal_at_goal,
+    optimal_goal_pose,
     refine_on_planned_faces,
 )
 from drake_manifold.planning.creases.support import (
@@ -703,16 +703,21 @@ class CreasedManifold:
         err = float(np.linalg.norm(task_map(pose) - x_goal))
         face = self.face_chart(chart) if own else None
         tol = kwargs.get("tol", 1e-10 if face is None else max(1e-10, face.goal_tolerance))
-        if own and err > tol and self._refines_face(chart):  # its last chord step: ~1e-9
-            pose, err = optimal_at_goal(skill, pose, x_goal, chart, self.inequality_names)
+        off, landed = None, goal.converged
+        if own and self._refines_face(chart):  # at its face's optimum, tracked there if need be
+            names = self.inequality_names
+            pose, err, off = optimal_goal_pose(skill, pose, err, q, x_goal, chart, names, tol)
+            landed = off is None
         reason = None
-        if not goal.converged:
+        if not landed and not goal.converged:
             reason = reach_failure_reason(self, goal, chart, x_goal)
+        elif not landed:  # far from the demos, and the optimum not tracked along the face
+            reason = f"the goal pose is {off:.3g} off face {list(chart)}'s optimality conditions"
         elif err > tol:  # reached in its chart, then moved off the goal onto the face
             reason = f"the pose kept on face {list(chart)} is {err:.3g} from the goal"
         poses = np.vstack([q_start[None]] + [c.q[None] for c in crossings] + [goal.poses, pose])
         return CreasedGoalResult(
-            pose, err, goal.iterations, bool(goal.converged and err <= tol), poses,
+            pose, err, goal.iterations, bool(landed and err <= tol), poses,
             time.perf_counter() - t0, charts, crossings, reason,
         )  # fmt: skip
 

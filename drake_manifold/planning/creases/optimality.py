@@ -27,7 +27,10 @@ __all__ = [
     "REFINE_STEPS",
     "binding_faces",
     "cost_gradients",
+    "GOAL_CONDITIONS_TOL",
+    "GOAL_TRACK_STEPS",
     "optimal_at_goal",
+    "optimal_goal_pose",
     "optimal_on_face",
     "refine_on_faces",
     "refine_on_planned_faces",
@@ -50,6 +53,11 @@ _ROUNDING = 1e-9
 #: than refused: a chord step's remainder, not a step that traded the face for stationarity
 #: (those reach 1e-4 rad and more beyond the demos).
 _NEAR_FACE = 1e-6
+#: Largest norm of a face's optimality conditions at a task goal's pose that counts as the
+#: face's optimum there (a converged refinement leaves about 1e-9).
+GOAL_CONDITIONS_TOL = 1e-6
+#: Equal task steps in which :func:`optimal_goal_pose` tracks a goal's optimum along its face.
+GOAL_TRACK_STEPS = 8
 #: With the stationarity differenced along the face only (``near_optimum``), a point has
 #: converged when its step is at most ``_LAST_STEP`` and at most this fraction of its step
 #: before (its error then shrinks at least that fast), or below ``_NEGLIGIBLE_STEP``.
@@ -259,6 +267,51 @@ def optimal_at_goal(
     if errors[1] < errors[0] and ok[0]:
         return moved[0], float(errors[1])
     return np.asarray(q, dtype=float), float(errors[0])
+
+
+def optimal_goal_pose(
+    skill,
+    pose: np.ndarray,
+    error: float,
+    q_from: np.ndarray,
+    x_goal: np.ndarray,
+    active: Sequence[str],
+    names: Sequence[str],
+    tol: float,
+) -> tuple[np.ndarray, float, float | None]:
+    """``(pose, task error, off)``: a task goal's pose ``pose`` (``(D,)``, ``error`` from
+    ``x_goal``) on the face of ``active``, landed on its optimum there. A pose more than
+    ``tol`` off its goal first takes :func:`optimal_at_goal`; one whose optimality conditions
+    are then still off by more than :data:`GOAL_CONDITIONS_TOL` (a refinement that started
+    too far from the optimum, beyond the demos) is replaced by the optimum tracked along the
+    face from ``q_from`` (an optimum on it, e.g. the last crease point) in
+    :data:`GOAL_TRACK_STEPS` equal task steps, when every step converges and keeps the
+    inequalities of ``names``. ``off``: None at the face's optimum, else the conditions'
+    norm at the pose returned."""
+    if error > tol:
+        pose, error = optimal_at_goal(skill, pose, x_goal, active, names)
+    off = _conditions_norm(skill, pose, x_goal, active)
+    if off <= GOAL_CONDITIONS_TOL:
+        return pose, error, None
+    q, x_from = np.asarray(q_from, dtype=float), np.asarray(skill.task_map(q_from[None]), float)[0]
+    for k in range(1, GOAL_TRACK_STEPS + 1):
+        x = x_from + k / GOAL_TRACK_STEPS * (np.asarray(x_goal, dtype=float) - x_from)
+        q = optimal_on_face(skill, q[None], x[None], list(active))[0]
+        if _conditions_norm(skill, q, x, active) > GOAL_CONDITIONS_TOL:
+            return pose, error, off
+        if not _feasible(skill, q[None], names)[0]:
+            return pose, error, off
+    error = float(np.linalg.norm(np.asarray(skill.task_map(q[None]), float)[0] - x_goal))
+    if error > tol:  # the last chord step's remainder, ~1e-9
+        q, error = optimal_at_goal(skill, q, x_goal, active, names)
+    return q, error, None
+
+
+def _conditions_norm(skill, q: np.ndarray, x: np.ndarray, active: Sequence[str]) -> float:
+    """The norm of the face's optimality conditions (:func:`_conditions`) at pose ``q``
+    ``(D,)`` and task value ``x`` ``(d,)``."""
+    residual = _conditions(skill, q[None], np.asarray(x, dtype=float)[None], list(active))
+    return float(np.linalg.norm(residual[0]))
 
 
 def _feasible(skill, Q: np.ndarray, names: Sequence[str]) -> np.ndarray:
