@@ -257,3 +257,86 @@ def test_a_footsteps_file_that_is_not_utf8_text_is_named_and_refused(
 def test_a_push_of_the_python_api_with_a_bad_field_is_an_input_error(push, message):
     with pytest.raises(InputError, match=message):
         WalkScenario(steps=1, pushes=[push])
+
+
+# --- the second hostile pass over the walk ----------------------------------------------------
+
+
+def test_a_figure_matplotlib_cannot_write_is_refused_before_walking(tmp_path, no_walk, capsys):
+    figure = tmp_path / "top.jpg2"
+    _refused(["walk", "--steps", "2", "--figure", str(figure)], capsys, "'.jpg2'", ".png")
+
+
+def test_a_footsteps_json_with_an_unknown_key_or_a_huge_number_is_refused(tmp_path):
+    typo = tmp_path / "typo.json"
+    typo.write_text('{"footsteps": [{"target": [0.03, -0.045], "heading": 10}]}')
+    with pytest.raises(DataFileError, match=r"unknown key\(s\) \['heading'\].*heading_deg"):
+        load_footsteps(typo)
+    huge = tmp_path / "huge.json"
+    huge.write_text("[[1" + "0" * 400 + ", 0.0]]")
+    with pytest.raises(DataFileError, match="footstep 0"):
+        load_footsteps(huge)
+
+
+def test_a_campaign_with_too_many_steps_leaves_no_folder(tmp_path, capsys):
+    out = tmp_path / "poisoned"
+    argv = ["walks", "--seeds", "0", "--steps", "1001", "--out", str(out), "--no-progress"]
+    _refused(argv, capsys, "steps must be at most 1000")
+    assert not out.exists()
+
+
+def test_api_footholds_out_of_the_learnt_range_are_refused_before_simulating(planner):
+    scenario = WalkScenario(footholds=[[0.09, -0.04]])  # 9 cm ahead: outside the ±5.5 cm box
+    with pytest.raises(InputError, match="footstep 0.*outside the learnt footholds range"):
+        walk.walk_footsteps(scenario, planner)
+
+
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        ({"goal": ["x", 0.0]}, "goal expects"),
+        ({"goal": [0.3, float("nan")]}, "goal expects"),
+        ({"reactive": "false"}, "reactive must be true or false"),
+    ],
+)
+def test_api_scenario_fields_of_the_wrong_kind_are_input_errors(fields, message):
+    with pytest.raises(InputError, match=message):
+        WalkScenario(**fields)
+
+
+def test_a_check_period_shorter_than_a_plant_step_is_refused():
+    # 1e-6 s listed 2.3 million fall checks for a 2.3 s walk before it started.
+    with pytest.raises(InputError, match="fall_check_period 1e-06 s is shorter than the plant"):
+        walk.SimulationSettings(fall_check_period=1e-6)
+
+
+def test_a_goal_behind_needs_no_equals_sign_on_the_command_line():
+    from drake_manifold.cli.main import joined_signed_values
+
+    assert joined_signed_values(["walk", "--to", "-0.3,0"]) == ["walk", "--to=-0.3,0"]
+    assert joined_signed_values(["walk", "--to", "0.3,0"]) == ["walk", "--to", "0.3,0"]
+    assert joined_signed_values(["walk", "--to", "--json"]) == ["walk", "--to", "--json"]
+
+
+@pytest.mark.parametrize(
+    "goal, most",
+    [
+        ((0.0, 0.1), 36),
+        ((0.1, 0.1), 21),
+        ((0.1, 0.1, np.radians(45)), 13),
+        ((1.0, 0.5, np.pi / 2), 32),
+    ],
+)
+def test_goals_to_the_side_are_walked_facing_them_when_that_is_shorter(planner, goal, most):
+    # Side-stepping moves the soles about 2 mm a step in the learnt range, so a goal 10 cm to
+    # the left is turned to, walked to and turned at (35 steps; 46 before, over the budget).
+    start = WalkStart.default("left")
+    steps = footsteps_to_goal(planner, goal, start.stance_xy, start.other_xy, "left", 40)
+    assert len(steps) <= most
+
+
+def test_a_wandering_walk_needs_no_step_count(tmp_path, no_walk, monkeypatch):
+    # The default walk's forward minimum step is not imposed on a wandering one: it starts.
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(AssertionError, match="the walk started"):
+        main(["walk", "--wander", "--json", "w.json", "--no-progress"])

@@ -19,6 +19,9 @@ from drake_manifold.cli._common import Parser, output_file, run_command
 
 #: The exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
 INTERRUPTED = 130
+#: Options whose value may start with a minus sign (``walk --to -0.3,0``: a goal behind the
+#: robot), which argparse would otherwise read as an option of its own.
+SIGNED_VALUE_OPTIONS = ("--to",)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     args, before = None, {}
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args = parser.parse_args(joined_signed_values(sys.argv[1:] if argv is None else argv))
         if not hasattr(args, "run"):
             parser.print_help()
             return 2
@@ -41,6 +44,24 @@ def main(argv: list[str] | None = None) -> int:
         text = interrupted_text(exc, args, before)
         print(f"drake-manifold: interrupted; {text}", file=sys.stderr)
         return INTERRUPTED
+
+
+def joined_signed_values(argv: list[str]) -> list[str]:
+    """``argv`` with each option of :data:`SIGNED_VALUE_OPTIONS` followed by a value that
+    starts with a minus sign and a digit joined to it (``--to -0.3,0`` -> ``--to=-0.3,0``)."""
+    out: list[str] = []
+    for arg in argv:
+        value = arg[1:2]
+        if (
+            out
+            and out[-1] in SIGNED_VALUE_OPTIONS
+            and arg.startswith("-")
+            and (value.isdigit() or value == ".")
+        ):
+            out[-1] = f"{out[-1]}={arg}"
+        else:
+            out.append(arg)
+    return out
 
 
 def show_warning(message, category, filename, lineno, file=None, line=None) -> None:

@@ -249,13 +249,19 @@ def run(args) -> int:
     for option, path in outputs.items():
         if path is not None:
             check_output_file(path, option)
+    if args.figure is not None:
+        from drake_manifold.visualization.figures import check_figure_file
+
+        check_figure_file(args.figure, "--figure")
     check_distinct_files(outputs, {"--footsteps": args.footsteps})
     if default_walk:
         summary = walk.run_default_walk(".", progress=not args.no_progress, seed=args.seed)
     else:
         min_step = args.min_step
-        if min_step is None:
-            min_step = walk.DEFAULT_MIN_STEP_M if args.steps is None else 0.0
+        if min_step is None:  # the default walk's forward steps: no other walk has them
+            random = args.to is None and args.footsteps is None
+            default = random and args.steps is None and not args.wander
+            min_step = walk.DEFAULT_MIN_STEP_M if default else 0.0
         scenario = WalkScenario(
             steps=walk.DEFAULT_STEPS if args.steps is None else args.steps,
             seed=args.seed,

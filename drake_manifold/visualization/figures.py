@@ -23,8 +23,23 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from drake_manifold.errors import InputError  # noqa: E402
 from drake_manifold.io.files import write_atomic_bytes  # noqa: E402
 from drake_manifold.skills.skill import TaskRegion  # noqa: E402
+from drake_manifold.utils.validation import check_output_file  # noqa: E402
 
 GRID_STYLE = {"s": 4, "c": "0.6", "alpha": 0.6, "linewidths": 0}
+
+
+def check_figure_file(path: str | os.PathLike, name: str = "figure") -> Path:
+    """``path`` after checking, before any work, that a figure can be saved there: a
+    writable file (:func:`~drake_manifold.utils.validation.check_output_file`) whose suffix
+    names a format matplotlib writes (none: PNG); :class:`InputError` otherwise."""
+    path = check_output_file(path, name)
+    formats = Figure().canvas.get_supported_filetypes()
+    if path.suffix and path.suffix.lstrip(".").lower() not in formats:
+        raise InputError(
+            f"{name} {path}: matplotlib cannot write {path.suffix!r} figures; give one of "
+            f"{', '.join('.' + f for f in sorted(formats))}"
+        )
+    return path
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 120) -> Path:

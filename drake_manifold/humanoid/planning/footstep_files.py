@@ -65,7 +65,7 @@ def load_footsteps(
         try:
             heading = math.radians(degrees) if degrees is not None else 0.0
             step = Footstep(given or stance, (float(xy[0]), float(xy[1])), heading)
-        except (InputError, TypeError, ValueError, IndexError) as exc:
+        except (InputError, TypeError, ValueError, IndexError, OverflowError) as exc:
             raise DataFileError(f"{path}: footstep {k} ({row}): {exc}") from None
         steps.append(step)
         rows.append(row)
@@ -168,6 +168,12 @@ def _json_entries(text: str, path: Path) -> list:
     for n, entry in enumerate(data):
         stance, degrees = None, None
         if isinstance(entry, dict):
+            unknown = sorted(set(entry) - {"target", "stance", "heading_deg"})
+            if unknown:
+                raise DataFileError(
+                    f"{path}: entry {n}: unknown key(s) {unknown}; a footstep's keys are "
+                    "target, stance and heading_deg"
+                )
             stance, degrees = entry.get("stance"), entry.get("heading_deg")
             entry = entry.get("target")
             if degrees is not None and not number(degrees):

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -121,7 +122,8 @@ def sole_pose(pose: Sequence[float], what: str) -> np.ndarray:
     p = np.asarray(pose, dtype=float).ravel() if _numeric(pose) else None
     if p is None or p.shape not in ((2,), (3,)) or not np.all(np.isfinite(p)):
         raise InputError(f"{what} must be (x, y) or (x, y, heading) (m, m, rad), got {pose!r}")
-    return np.array([p[0], p[1], p[2] if len(p) == 3 else 0.0])
+    # The heading wrapped to (-pi, pi]: unwrapped, a huge one rounds the yaw errors away.
+    return np.array([p[0], p[1], wrap_angle(float(p[2])) if len(p) == 3 else 0.0])
 
 
 def _numeric(value: object) -> bool:
@@ -478,15 +480,62 @@ def footsteps_to_goal(
         )
     boxes = {side: _inset(*footholds_box(planner, side), margin) for side in ("left", "right")}
     stride = min(float(boxes[s][1][0]) for s in boxes)
-    stance, out, near = first_stance, [], False
+    # Turning to the final heading only near the goal walks far goals with the longest steps;
+    # a goal a few strides to the side is nearer walked to facing it and turned at.
+    walk = partial(_goal_walk, boxes=boxes, turn=turn, max_steps=max_steps)
+    plans = [
+        walk(dict(feet), final, goal, first_stance, approach=steps * stride)
+        for steps in (APPROACH_STEPS, NEAR_APPROACH_STEPS)
+    ]
+    plans.append(
+        _turn_walk_turn(walk, dict(feet), final, goal, first_stance, goal_stance_width(planner))
+    )
+    plans = [plan for plan in plans if plan is not None and len(plan) <= max_steps]
+    if not plans:
+        raise UnreachableGoalError(
+            f"the goal {_goal_text(goal)} cannot be reached within {int(max_steps)} steps "
+            f"in the learnt footholds range (each step puts the swing sole at most "
+            f"{stride * 100:.1f} cm ahead of the stance sole and turns it at most "
+            f"{math.degrees(turn):.1f} deg); give a nearer goal or more steps"
+        )
+    out = min(plans, key=len)
+    if not out:
+        raise InputError(f"the robot already stands at the goal {_goal_text(goal)}")
+    return tuple(out)
+
+
+def _turn_walk_turn(walk, feet: dict, final: dict, goal: np.ndarray, stance: str, width: float):
+    """The other plan :func:`footsteps_to_goal` weighs: turn in place to face the goal (or
+    away from it, to walk backward, whichever turns less), walk to it facing so, then turn in
+    place to its heading, each leg a :func:`_goal_walk` to side-by-side soles; None when a
+    leg exceeds the budget."""
+    mid = 0.5 * (feet["left"][:2] + feet["right"][:2])
+    bearing = math.atan2(goal[1] - mid[1], goal[0] - mid[0])
+    if abs(wrap_angle(bearing - _mean_heading(feet))) > 0.5 * math.pi:
+        bearing = wrap_angle(bearing + math.pi)
+    legs = [(mid, bearing), (goal[:2], bearing), (goal[:2], goal[2])]
+    out: list[Footstep] = []
+    for k, (xy, heading) in enumerate(legs):
+        place = final if k == len(legs) - 1 else _final_poses(np.asarray(xy), heading, width)
+        steps = walk(feet, place, np.array([*xy, heading]), stance, approach=math.inf)
+        if steps is None:
+            return None
+        out += steps
+        stance = other_side(steps[-1].stance) if steps else stance
+    return out
+
+
+def _goal_walk(
+    feet: dict, final: dict, goal: np.ndarray, stance: str, approach: float,
+    boxes: dict, turn: float, max_steps: int,
+) -> list[Footstep] | None:  # fmt: skip
+    """:func:`footsteps_to_goal`'s steps from the soles ``feet`` to their ``final`` poses,
+    facing the goal's bearing until the soles' midpoint is within ``approach`` (m) of it,
+    then its heading; None when that takes more than ``max_steps`` steps."""
+    heading, out, near = goal[2], [], False
     while not all(_pose_distance(feet[s], final[s]) <= 1e-3 for s in feet):
         if len(out) >= int(max_steps):
-            raise UnreachableGoalError(
-                f"the goal {_goal_text(goal)} cannot be reached within {int(max_steps)} steps "
-                f"in the learnt footholds range (each step puts the swing sole at most "
-                f"{stride * 100:.1f} cm ahead of the stance sole and turns it at most "
-                f"{math.degrees(turn):.1f} deg); give a nearer goal or more steps"
-            )
+            return None
         swing = other_side(stance)
         mid = 0.5 * (feet["left"][:2] + feet["right"][:2])
         bearing = math.atan2(goal[1] - mid[1], goal[0] - mid[0])
@@ -494,7 +543,7 @@ def footsteps_to_goal(
             # The range steps as far back as forward: walk backward rather than turn round.
             bearing = wrap_angle(bearing + math.pi)
         # Once near, stay near: the bearing of a goal close by swings about.
-        near = near or np.hypot(*(goal[:2] - mid)) <= APPROACH_STEPS * stride
+        near = near or np.hypot(*(goal[:2] - mid)) <= approach
         wanted = np.array([*final[swing][:2], heading if near else bearing])
         misaligned = abs(wrap_angle(wanted[2] - feet[stance][2])) > 0.5 * turn
         weight = TURN_WEIGHT_M if near or misaligned else YAW_LENGTH_M
@@ -502,9 +551,7 @@ def footsteps_to_goal(
         feet[swing] = pose_of_foothold(feet[stance], rel)
         out.append(Footstep(stance, (feet[swing][0], feet[swing][1]), feet[swing][2]))
         stance = swing
-    if not out:
-        raise InputError(f"the robot already stands at the goal {_goal_text(goal)}")
-    return tuple(out)
+    return out
 
 
 #: Weight (m/rad) of the heading in the choice of a goal walk's footholds near the goal:
@@ -516,6 +563,9 @@ TURN_WEIGHT_M = 1.0
 #: goal: there, turning in place; farther, the soles' lateral range (about 1 cm) leaves a
 #: sole turned early creeping sideways to its place.
 APPROACH_STEPS = 1.5
+#: A second plan turns to the final heading only within this many longest steps of the goal
+#: (the shorter plan is walked: at 0.3 m diagonally it saves two steps).
+NEAR_APPROACH_STEPS = 0.25
 
 
 def _goal_text(goal: np.ndarray) -> str:

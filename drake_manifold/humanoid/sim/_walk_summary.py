@@ -265,7 +265,10 @@ def step_summary(
         "foothold_error_mean_m": float(np.mean(errors)) if errors else float("nan"),
         "heading_errors_deg": heading_errors,
         "heading_error_max_deg": float(max(heading_errors)) if heading_errors else float("nan"),
-        "all_touched_down": all(s.get("touched_down", False) for s in steps_out[:completed]),
+        # None when no step completed: "every step landed" says nothing of zero steps.
+        "all_touched_down": (
+            all(s.get("touched_down", False) for s in steps_out[:completed]) if completed else None
+        ),
         "planning_time_s": planning,
         "planning_time_median_s": float(np.median(planning)) if planning else float("nan"),
         "planning_time_max_s": float(np.max(planning)) if planning else float("nan"),

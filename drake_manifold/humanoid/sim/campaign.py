@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from drake_manifold.errors import DataFileError, InputError, WorkersLostError
+from drake_manifold.humanoid.planning.footsteps import check_step_count
 from drake_manifold.humanoid.sim.campaign_folder import (
     check_campaign_folder,
     check_record_seeds,
@@ -125,9 +126,9 @@ class CampaignSettings:
     sim: SimulationSettings = field(default_factory=SimulationSettings.default)
 
     def __post_init__(self):
-        if not isinstance(self.steps, (int, np.integer)) or int(self.steps) < 1:
-            raise InputError(f"steps must be an integer >= 1, got {self.steps!r}")
-        object.__setattr__(self, "steps", int(self.steps))
+        # Checked here, before a campaign folder records the settings (a walk would refuse
+        # them only once running, the folder then holding settings no run can match).
+        object.__setattr__(self, "steps", check_step_count(self.steps, "steps"))
         object.__setattr__(self, "sim", SimulationSettings.named(self.sim))
 
     def to_json(self) -> dict[str, Any]:

@@ -321,8 +321,16 @@ class WalkScenario:
             # reads it again (it may have changed since).
             footsteps, _ = load_footsteps(self.footsteps_file, self.first_stance)
             check_step_count(len(footsteps), f"the number of footsteps in {self.footsteps_file}")
-        if self.goal is not None and len(self.goal) != 2:
-            raise InputError(f"goal expects [x, y] in metres, got {self.goal!r}")
+        if self.goal is not None and (
+            len(self.goal) != 2
+            or not all(isinstance(v, int | float | np.number) and np.isfinite(v) for v in self.goal)
+            or any(isinstance(v, bool) for v in self.goal)
+        ):
+            raise InputError(
+                f"goal expects [x, y], two finite numbers in metres, got {self.goal!r}"
+            )
+        if not isinstance(self.reactive, (bool, np.bool_)):
+            raise InputError(f"reactive must be true or false, got {self.reactive!r}")
         if self.goal_heading_deg is not None:
             if self.goal is None:
                 raise InputError("goal_heading_deg is the heading at the goal: it needs a goal")

@@ -77,6 +77,14 @@ class SimulationSettings:
                 f"time_step {self.time_step} s is too coarse: above 0.01 s turned steps land "
                 "more than 1 degree off their headings"
             )
+        for key in ("fall_check_period", "log_period", "publish_period"):
+            # Shorter than a plant step, a period only multiplies its callbacks (a 1e-6 s
+            # check period lists 2.3 million checks for a 2.3 s walk before it starts).
+            if getattr(self, key) < self.time_step:
+                raise InputError(
+                    f"simulation {key} {getattr(self, key)!r} s is shorter than the plant's "
+                    f"time_step {self.time_step!r} s; give at least one step"
+                )
 
     @classmethod
     def default(cls) -> SimulationSettings:

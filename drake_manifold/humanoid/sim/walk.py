@@ -272,6 +272,7 @@ def walk_footsteps(
         check_footsteps_in_range(planner, footsteps, start.stance_xy, start.other_xy, rows)
     elif source == "footholds":
         footsteps = footsteps_from_targets(scenario.footholds, first_stance)
+        check_footsteps_in_range(planner, footsteps, start.stance_xy, start.other_xy)
     else:
         footsteps = random_footsteps(
             planner, int(scenario.steps), np.random.default_rng(scenario.seed),
@@ -469,8 +470,7 @@ def simulate_walk(
                     break
             if monitor.fell:
                 break
-        # One more tick so that the boundary event at the end of the last step (which only
-        # measures the landed soles) has run.
+        # One more tick: the last step's boundary event (it measures the landed soles) runs.
         if not monitor.fell:
             simulator.AdvanceTo(handles.end_time + 1e-3)
     except DrakeManifoldError as exc:
