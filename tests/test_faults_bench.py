@@ -193,3 +193,43 @@ def test_a_good_stored_run_still_compares(tmp_path, capsys, monkeypatch):
     assert main(argv) == 0
     assert "no regression" in capsys.readouterr().out
     assert json.loads(out.read_text())["quick"] is True
+
+
+def test_a_stored_run_with_a_bare_nan_is_refused_before_the_work(tmp_path, capsys, no_work):
+    """A bare ``NaN`` (not strict JSON) made every comparison false: a silent pass."""
+    stored = _stored(tmp_path, _suite_run())
+    stored.write_text(stored.read_text().replace('"rmse": 1e-05', '"rmse": NaN'))
+    assert main(["bench", "arm", "--quick", "--compare", str(stored)]) == 1
+    assert "rmse" in capsys.readouterr().err
+
+
+def test_a_stored_run_of_other_benchmarks_is_refused_before_the_work(tmp_path, capsys, no_work):
+    stored = save_run(tmp_path / "s.json", _suite_run(), {"quick": True, "names": ["arm"]})
+    assert main(["bench", "walks", "--quick", "--compare", str(stored)]) == 1
+    assert "stores a run of names ['arm'], this run's are ['walks']" in capsys.readouterr().err
+
+
+def test_a_stored_metric_this_run_lacks_fails_the_comparison(tmp_path, capsys, monkeypatch):
+    """A planner row that vanished (or was renamed) is not "no regression"."""
+    monkeypatch.setattr(bench_face, "run_benchmarks", lambda *a, **k: _suite_run(), raising=True)
+    monkeypatch.setattr(bench_face, "format_table", lambda result: "table", raising=True)
+    two_rows = {**_suite_run(), "rows": [_row(), _row("humanoid step planner")]}
+    stored = _stored(tmp_path, two_rows)
+    assert main(["bench", "arm", "--quick", "--compare", str(stored)]) == 1
+    out = capsys.readouterr().out
+    assert "2 of 4 stored metrics, no regression" in out
+    assert "MISSING humanoid step planner / rmse" in out
+
+
+def test_walk_push_refuses_the_options_it_does_not_take(tmp_path, capsys, monkeypatch):
+    from drake_manifold.humanoid import experiment
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the push table ran")
+
+    monkeypatch.setattr(experiment, "push_benchmark", refuse)
+    argv = ["bench", "walk-push", "--quick", "--save", str(tmp_path / "s.json")]
+    assert main(argv) == 1
+    assert "takes --quick, --seed, --json and --no-progress; not ['--save']" in (
+        capsys.readouterr().err
+    )

@@ -94,7 +94,7 @@ def test_a_json_named_npz_is_refused_as_one_file_with_its_paths(arm_files, tmp_p
     """``--json r.npz`` would put the report and its paths in one file: refused up front."""
     argv = ["arm", "evaluate", "--manifold", str(arm_files[1]), "--json", str(tmp_path / "r.npz")]
     assert main([*argv, "--trials", "1", "--trajectories", "1", "--no-progress"]) == 1
-    assert "--json are the same file" in capsys.readouterr().err
+    assert "names the report's JSON; give a .json name" in capsys.readouterr().err
     assert not (tmp_path / "r.npz").exists()
     with pytest.raises(InputError, match="its paths go to"):
         write_report({"a": 1}, {"p": np.zeros(2)}, tmp_path / "r.npz")

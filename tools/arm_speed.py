@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 
 import numpy as np
@@ -41,6 +40,7 @@ from drake_manifold.arm import ArmSettings, generate_demos, learn
 from drake_manifold.evaluation import query_goals
 from drake_manifold.io import write_json
 from drake_manifold.learning import SensitivityChart, demo_sensitivities
+from drake_manifold.utils import check_output_file, run_tool
 
 _EVICT = np.ones(1 << 20)  # 8 MB
 
@@ -142,7 +142,7 @@ def measure(seed: int, n_via: int, queries: int, rounds: int, lsml: bool) -> dic
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--queries", type=int, default=12, help="queries per kind")
     parser.add_argument("--rounds", type=int, default=5)
@@ -150,6 +150,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lsml", action="store_true", help="also time the LSML geodesic")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
+    for name, value, least in (("--queries", args.queries, 1), ("--rounds", args.rounds, 1)):
+        if value < least:
+            parser.error(f"{name} must be at least {least}")
+    if args.n_via < 3:
+        parser.error("--n-via must be at least 3")
+    if args.json:
+        check_output_file(args.json, "--json")  # before the timing, not after it
     out = measure(args.seed, args.n_via, args.queries, args.rounds, args.lsml)
     print(f"load average before {out['load_average_before']}, after {out['load_average_after']}")
     for name, ms in out["median_ms"].items():
@@ -168,4 +175,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(run_tool(main))

@@ -9,10 +9,11 @@ from pathlib import Path
 
 from drake_manifold.arm import ArmSettings, compare_variants
 from drake_manifold.io import dumps_strict
+from drake_manifold.utils import run_tool
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("out/creases"))
     parser.add_argument("--trials", type=int, default=10)
     args = parser.parse_args()
@@ -24,4 +25,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_tool(main))

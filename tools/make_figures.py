@@ -8,10 +8,11 @@ from pathlib import Path
 
 from drake_manifold.arm import ArmSettings, draw_arm_figures, evaluate, generate_demos, learn
 from drake_manifold.humanoid.experiment import HumanoidSettings, draw_humanoid_figures, run
+from drake_manifold.utils import run_tool
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("docs"))
     parser.add_argument("--arm-trials", type=int, default=10)
     parser.add_argument("--humanoid-steps", type=int, default=50)
@@ -34,4 +35,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_tool(main))

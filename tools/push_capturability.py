@@ -43,7 +43,7 @@ from drake_manifold.humanoid.experiment import (  # noqa: E402
     push_versus_capture,
 )
 from drake_manifold.humanoid.robot import SOLE_SUPPORT_HALF_EXTENTS  # noqa: E402
-from drake_manifold.utils import check_output_file  # noqa: E402
+from drake_manifold.utils import check_distinct_files, check_output_file, run_tool  # noqa: E402
 from drake_manifold.visualization import save_figure  # noqa: E402
 
 CM = 100.0
@@ -103,7 +103,7 @@ def draw_figure(result: dict, path: Path) -> Path:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--table", type=Path, default=None, help="a bench walk-push JSON")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--factors", type=float, nargs="+", default=[1.0, 1.5, 2.0])
@@ -129,6 +129,9 @@ def main() -> None:
         for out in (args.json, args.figure):
             if out is not None:
                 check_output_file(out)
+        check_distinct_files(
+            {"--json": args.json, "--figure": args.figure}, {"--table": args.table}
+        )
         result = push_capturability(
             table, factors=args.factors, delays=args.delays, seed=args.seed, json_path=args.json
         )
@@ -154,4 +157,4 @@ def _limits_table(args: argparse.Namespace) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_tool(main))

@@ -28,6 +28,7 @@ from drake_manifold.humanoid import (  # noqa: E402
     run_walk,
 )
 from drake_manifold.io import write_atomic_bytes  # noqa: E402
+from drake_manifold.utils import run_tool  # noqa: E402
 
 #: Where the figure goes by default (the docs' copy needs an explicit --out).
 DEFAULT_OUT = Path("out/fig5_walk_push.png")
@@ -36,7 +37,7 @@ DEFAULT_OUT = Path("out/fig5_walk_push.png")
 def build_parser() -> argparse.ArgumentParser:
     """The tool's options (defaults: the README figure's walk, written to out/)."""
     parser = argparse.ArgumentParser(
-        description=__doc__.splitlines()[0],
+        description=__doc__.split("\n\n")[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         allow_abbrev=False,
     )
@@ -92,4 +93,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_tool(main))

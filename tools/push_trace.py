@@ -29,7 +29,7 @@ from drake_manifold.humanoid.robot import SOLE_SUPPORT_HALF_EXTENTS  # noqa: E40
 from drake_manifold.humanoid.sim import ScenarioPush  # noqa: E402
 from drake_manifold.humanoid.systems import DEFAULT_PUSH_DURATION_S as PUSH_DURATION_S  # noqa: E402
 from drake_manifold.io import write_json  # noqa: E402
-from drake_manifold.utils import check_output_file  # noqa: E402
+from drake_manifold.utils import check_output_file, run_tool  # noqa: E402
 from drake_manifold.visualization import save_figure  # noqa: E402
 
 DEFAULT_OUT = Path("out/fig_push_spring_back.png")
@@ -40,7 +40,7 @@ CM = 100.0
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        description=__doc__.splitlines()[0],
+        description=__doc__.split("\n\n")[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         allow_abbrev=False,
     )
@@ -157,4 +157,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_tool(main))

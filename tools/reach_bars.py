@@ -23,10 +23,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 
 from drake_manifold.humanoid import StepPlanner, WalkScenario, run_walk
 from drake_manifold.io import machine_load, software_versions, write_json
+from drake_manifold.utils import run_tool
 
 BARS = {
     "foothold_error_max_m": 0.01,
@@ -43,8 +43,18 @@ STRAIGHT = (1.0, 0.0)
 
 
 def _seeds(text: str) -> list[int]:
+    """``FIRST-LAST`` (or one seed) as its seeds; an ``argparse`` error for anything else,
+    a reversed range included (it would measure no walk and pass every bar)."""
     first, _, last = text.partition("-")
-    return list(range(int(first), int(last or first) + 1))
+    try:
+        seeds = list(range(int(first), int(last or first) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds are FIRST-LAST, got {text!r}") from None
+    if not seeds or seeds[0] < 0:
+        raise argparse.ArgumentTypeError(
+            f"seeds are FIRST-LAST with 0 <= FIRST <= LAST, got {text!r}"
+        )
+    return seeds
 
 
 def reference_steps(planner: StepPlanner, goal: tuple[float, float, float]) -> int:
@@ -114,15 +124,15 @@ def verdicts(result: dict) -> dict[str, bool]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", default="0-4", help="random walk seeds, FIRST-LAST")
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=_seeds, default="0-4", help="random walk seeds, FIRST-LAST")
     parser.add_argument("--steps", type=int, default=20, help="steps of each random walk")
     parser.add_argument(
         "--wander", action="store_true", help="random steps both ways over the learnt range"
     )
     parser.add_argument("--json", default="reach_bars.json", help="where to write the results")
     args = parser.parse_args()
-    result = measure(_seeds(args.seeds), args.steps, args.wander)
+    result = measure(args.seeds, args.steps, args.wander)
     result["passed"] = verdicts(result)
     result["machine"] = machine_load().to_dict()
     result["software"] = software_versions()
@@ -134,4 +144,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(run_tool(main))

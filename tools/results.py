@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import argparse
 import re
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 from drake_manifold.io import format_machine_load, read_json_object, write_atomic_bytes
+from drake_manifold.utils import run_tool
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results.md"
@@ -94,7 +94,7 @@ def _pairs(values: list[str]) -> list[tuple[str, Path]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     mode = parser.add_mutually_exclusive_group(required=True)
     mode.add_argument("--check", nargs="+", metavar="NAME=FILE", help="compare the tables")
     mode.add_argument("--write", nargs="+", metavar="NAME=FILE", help="rewrite the tables")
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     text = args.results.read_text(encoding="utf-8")
     new_text, differing = text, []
     for name, file in _pairs(args.check or args.write):
-        result = read_json_object(file, f"the {name} run's results")
+        result = read_json_object(file, f"{name} run's results")
         table = TABLES[name](result)
         print(f"{name} ({file}): {machine_line(result)}")
         difference = first_difference(section(new_text, name).group(2), table)
@@ -121,4 +121,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(run_tool(main))

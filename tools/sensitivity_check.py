@@ -29,7 +29,13 @@ from drake_manifold import DemoSet, DrakeManifoldError, load_skill
 from drake_manifold.io import format_machine_load, machine_load, software_versions, write_json
 from drake_manifold.learning import demo_sensitivities
 from drake_manifold.skills import pose_active_sets
-from drake_manifold.utils import check_output_file
+from drake_manifold.utils import (
+    check_distinct_files,
+    check_output_file,
+    non_negative_int,
+    run_tool,
+    skill_file,
+)
 
 
 def _demos(skill, goals: np.ndarray) -> tuple[DemoSet, int]:
@@ -93,13 +99,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--skill", required=True, help="MODULE:CLASS or path/file.py:CLASS")
     parser.add_argument("--goals", type=int, default=12)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     if args.goals < 1:
         parser.error("--goals must be at least 1")
     if args.json:
         check_output_file(args.json, "--json")
+        check_distinct_files({"--json": args.json}, {"--skill": skill_file(args.skill)})
     try:
         result = measure(args.skill, args.goals, args.seed)
     except DrakeManifoldError as exc:
@@ -126,4 +133,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(run_tool(main))

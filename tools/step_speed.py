@@ -236,7 +236,7 @@ def timings(steps: int, rounds: int, optimiser_steps: int, against: str | None) 
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=20, help="random steps per round")
     parser.add_argument("--rounds", type=int, default=5, help="rounds over all steps")
     parser.add_argument(
@@ -272,4 +272,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main())  # its worker processes may import another copy of the package

@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import warnings
 
 import numpy as np
 
 from drake_manifold import OutsideSupportWarning
 from drake_manifold.io import write_json
+from drake_manifold.utils import positive_int, run_tool
 
 MODES = ("tangents", "analytic")
 
@@ -107,8 +107,8 @@ def timings(rounds: int, seeds: list[int]) -> dict:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=3, help="rounds over all steps")
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=positive_int, default=3, help="rounds over all steps")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="query seeds")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args()
@@ -120,4 +120,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(run_tool(main))

@@ -24,12 +24,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 import numpy as np
 
 from drake_manifold.humanoid.skills import SwingSkill, WeightShiftSkill
 from drake_manifold.io import software_versions, write_json
+from drake_manifold.utils import run_tool
 
 _DEG = np.pi / 180.0
 _YAWS = (-35, -30, -25, -20, -15, -10, 0, 10, 15, 20, 25, 30, 35)
@@ -147,6 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.grid and args.box is None:
         parser.error("give --grid or --box")
+    if args.box is not None and not all(math.isfinite(v) for v in args.box):
+        parser.error(f"--box takes four finite numbers, got {args.box}")
     out = {"settings": vars(args), "software": software_versions()}
     if args.grid:
         out["grid"] = grid(args.joint_margin)
@@ -162,4 +166,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_tool(main))

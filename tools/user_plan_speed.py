@@ -18,14 +18,19 @@ versions (docs/DESIGN.md §14).
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 import numpy as np
 
 from drake_manifold import load_manifold, load_skill
 from drake_manifold.io import format_machine_load, machine_load, write_json
-from drake_manifold.utils import check_output_file
+from drake_manifold.utils import (
+    check_distinct_files,
+    check_output_file,
+    non_negative_int,
+    run_tool,
+    skill_file,
+)
 
 
 def _timed(call, *args):
@@ -87,13 +92,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skill", required=True, help="MODULE:CLASS or path/file.py:CLASS")
     parser.add_argument("--manifold", required=True, help="the skill's manifold file")
     parser.add_argument("--queries", type=int, default=20)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     if args.queries < 1:
         parser.error("--queries must be at least 1")
     if args.json:
         check_output_file(args.json, "--json")
+        inputs = {"--manifold": args.manifold, "--skill": skill_file(args.skill)}
+        check_distinct_files({"--json": args.json}, inputs)
     result = measure(args.skill, args.manifold, args.queries, args.seed)
     print(f"{result['skill']} ({result['planner']} planner), {args.queries} queries:")
     print(f"{'call':<14}{'planner':>10}{'optimiser':>11}{'speed-up':>10}{'RMSE':>11}")
@@ -109,4 +116,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(run_tool(main))

@@ -14,14 +14,13 @@ design); the JSON gets it beside the other bars.
 import argparse
 import json
 import os
-import sys
 
 import numpy as np
 
 from drake_manifold import InputError
 from drake_manifold.humanoid.sim import SIMULATION_PRESETS, walk_benchmark
 from drake_manifold.io import write_json
-from drake_manifold.utils import check_output_file
+from drake_manifold.utils import check_output_file, run_tool
 
 #: The walks' median real-time factor with the default simulation settings, at least.
 REAL_TIME_FACTOR_BAR = 25.0
@@ -59,7 +58,7 @@ def real_time_factor_bar(result: dict, sim: str) -> dict:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", default="walk_bars.json", help="where to write the results")
     parser.add_argument(
         "--sim", choices=list(SIMULATION_PRESETS), default="default", help="simulation settings"
@@ -86,4 +85,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(run_tool(main))

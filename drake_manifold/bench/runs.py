@@ -102,7 +102,9 @@ OPTIONAL_ROW_KEYS = ("regression_ratio",)
 
 
 def _is_figure(value) -> bool:
-    return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
+    # A bare NaN or Infinity (not strict JSON) would make every comparison false: no check.
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    return value is None or (number and math.isfinite(value))
 
 
 def check_run(run: dict, path="the stored run") -> dict:

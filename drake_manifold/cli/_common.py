@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_manifold import DrakeManifoldError
+from drake_manifold import DrakeManifoldError, InputError
 from drake_manifold.utils import non_negative_int, positive_int
 
 
@@ -145,6 +145,11 @@ PROTOCOL_REPORT_KEYS = [
 def report_files(json_path: Path | None, option: str) -> dict[str, Path | None]:
     """A report's two files (the JSON at ``json_path`` and its planned paths beside it,
     ``<stem>.npz``), labelled for ``check_distinct_files`` by the ``option`` naming it."""
+    if json_path is not None and Path(json_path).suffix.lower() == ".npz":
+        raise InputError(
+            f"{option} {json_path} names the report's JSON; give a .json name (the planned "
+            "paths are written beside it as <name>.npz)"
+        )
     npz = None if json_path is None else Path(json_path).with_suffix(".npz")
     return {option: json_path, f"the paths of {option}": npz}
 

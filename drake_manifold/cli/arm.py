@@ -183,7 +183,7 @@ def run_skill_creases(args) -> int:
         load_skill,
         make_demos,
     )
-    from drake_manifold.cli.skill import skill_file
+    from drake_manifold.utils import skill_file
 
     if args.figures_only:
         raise InputError("--figures-only draws the arm's variants; it takes no --skill")

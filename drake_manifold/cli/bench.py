@@ -198,13 +198,20 @@ def check_before_work(args) -> dict | None:
     baselines = bool(getattr(args, "baselines", False))
     seeds = baseline_seeds(args.quick, None if args.seed is None else (args.seed,))
     check_comparable(stored, planned_run(args.quick, args.seed, seeds, baselines))
+    settings = stored.get("settings") or {}
+    for key, now in (("names", args.names), ("skill", args.skill)):
+        if key in settings and settings[key] != now:
+            raise InputError(
+                f"--compare {args.compare} stores a run of {key} {settings[key]!r}, this run's "
+                f"are {now!r}: rerun with the stored run's settings"
+            )
     return stored
 
 
 def finish_run(args, result: dict, stored: dict | None) -> int:
     """Store the run (``--save``) and give the exit status: the bars' verdict, or with a
     stored run the comparison's (1 naming every regression)."""
-    from drake_manifold.bench import compare_runs, save_run
+    from drake_manifold.bench import comparable_metrics, compare_runs, save_run
 
     if getattr(args, "save", None) is not None:
         settings = {
@@ -221,14 +228,19 @@ def finish_run(args, result: dict, stored: dict | None) -> int:
     if stored is None:
         return 0 if result["passed"] else 1
     regressions = compare_runs(stored, result, args.ratio_tolerance, args.rmse_tolerance)
+    old, new = comparable_metrics(stored), comparable_metrics(result)
+    missing = sorted(set(old) - set(new))  # a row that vanished is no "no regression"
     print(
         f"compared with {args.compare} (ratio tolerance {args.ratio_tolerance:g}, "
-        f"RMSE tolerance {args.rmse_tolerance:g}): "
+        f"RMSE tolerance {args.rmse_tolerance:g}): {len(old) - len(missing)} of {len(old)} "
+        "stored metrics, "
         + ("no regression" if not regressions else f"{len(regressions)} regression(s)")
     )
     for regression in regressions:
         print(f"REGRESSED {regression}")
-    return 1 if regressions else 0
+    for name in missing:
+        print(f"MISSING {name} (stored, not measured by this run)")
+    return 1 if regressions or missing else 0
 
 
 def run_walk_push(args) -> int:
@@ -241,6 +253,15 @@ def run_walk_push(args) -> int:
 
     if args.names != [WALK_PUSH]:
         raise InputError(f"run {WALK_PUSH} on its own: drake-manifold bench {WALK_PUSH}")
+    ignored = [
+        flag
+        for flag in ("--compare", "--save", "--baselines", "--skill", "--demos", "--manifold")
+        if getattr(args, flag[2:], None) not in (None, False)
+    ]
+    if ignored:
+        raise InputError(
+            f"bench {WALK_PUSH} takes --quick, --seed, --json and --no-progress; not {ignored}"
+        )
     settings = dict(QUICK_SETTINGS) if args.quick else {}
     if args.seed is not None:
         settings["seeds"] = (args.seed,)

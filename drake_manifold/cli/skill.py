@@ -39,6 +39,7 @@ from drake_manifold.utils import (
     check_output_dir,
     check_output_file,
     positive_int,
+    skill_file,
 )
 
 
@@ -149,12 +150,6 @@ def run_demos(args) -> int:
     )
     print(f"wrote {demos.save(out)}: {dumps(demos.summary())}")
     return 0
-
-
-def skill_file(spec: str) -> Path | None:
-    """The file a ``--skill path/file.py:Class`` reads (None for a module name)."""
-    module = str(spec).partition(":")[0]
-    return Path(module) if module.endswith(".py") else None
 
 
 def run_learn(args) -> int:

@@ -1,6 +1,6 @@
 """Shared utilities of every stage: parameter validation, parallel jobs, progress bars, BLAS
-threads and the two-thread chart product, optional numba kernels, and callbacks that Drake
-systems hand to C++."""
+threads and the two-thread chart product, optional numba kernels, callbacks that Drake
+systems hand to C++, and how a script of ``tools/`` ends on an error."""
 
 from drake_manifold.utils.callbacks import (
     weak_method,
@@ -24,6 +24,7 @@ from drake_manifold.utils.threads import (
     set_product_threads,
     split_product,
 )
+from drake_manifold.utils.tools import run_tool
 from drake_manifold.utils.validation import (
     MAX_RESULT_BYTES,
     check_dask_address,
@@ -35,6 +36,7 @@ from drake_manifold.utils.validation import (
     check_workers,
     non_negative_int,
     positive_int,
+    skill_file,
 )
 
 __all__ = [
@@ -57,7 +59,9 @@ __all__ = [
     "product_threads",
     "progress",
     "run_jobs",
+    "run_tool",
     "set_product_threads",
+    "skill_file",
     "split_product",
     "weak_method",
 ]

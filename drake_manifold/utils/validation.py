@@ -63,6 +63,13 @@ def _check_writable_folder(folder: Path, what: str) -> None:
         raise InputError(f"cannot write {what}: {existing} is not writable ({exc})") from exc
 
 
+def skill_file(spec: str) -> Path | None:
+    """The file a skill spec ``path/file.py:Class`` reads (None for ``module:Class``): an
+    input that no output may overwrite."""
+    module = str(spec).partition(":")[0]
+    return Path(module) if module.endswith(".py") else None
+
+
 def check_distinct_files(
     outputs: Mapping[str, str | os.PathLike | None],
     inputs: Mapping[str, str | os.PathLike | None] | None = None,
