@@ -243,10 +243,16 @@ def neighbourhood_graph(demos: DemoSet, settings: LearnSettings) -> Neighbourhoo
 
 
 def fit_tangent_model(
-    q: np.ndarray, edges: np.ndarray, d: int, settings: LearnSettings, hyper: dict | None = None
+    q: np.ndarray,
+    edges: np.ndarray,
+    d: int,
+    settings: LearnSettings,
+    hyper: dict | None = None,
+    show_progress: bool = False,
 ) -> tuple[TangentSpaceModel, list[dict]]:
     """Select (or, with ``hyper`` = ``{"n_rbf", "reg", "rbf_scale"[, "test_error"]}``, only
-    refit) the tangent model of dimension ``d`` on poses ``q`` and graph ``edges``."""
+    refit) the tangent model of dimension ``d`` on poses ``q`` and graph ``edges``
+    (``show_progress``: a bar over the selection's grid)."""
     seed = settings.seed if settings.model_seed is None else settings.model_seed
     fit = {"n_restarts": settings.n_restarts, "n_iter": settings.n_iter}
     if hyper is None:
@@ -259,6 +265,7 @@ def fit_tangent_model(
             rbf_scale_grid=settings.rbf_scale_grid,
             random_state=seed,
             test_fraction=settings.test_fraction,
+            show_progress=show_progress,
             **fit,
         )
     try:
@@ -283,6 +290,7 @@ def learn_manifold(
     selection: LearnSettings | None = None,
     hyper: dict | None = None,
     metadata: dict | None = None,
+    show_progress: bool = False,
 ) -> SkillManifold:
     """Subsample, build the graph, select and fit the tangent model: the skill's manifold.
 
@@ -293,7 +301,7 @@ def learn_manifold(
     skill with ``constraint_margins`` the demos' active sets and where they switch
     (``"active_sets"``, see :func:`diagnose_active_sets`), the sensitivity chart's
     provenance or why there is none (``"chart"``, :func:`fit_manifold_chart`; with
-    ``settings.chart``) and ``metadata``.
+    ``settings.chart``) and ``metadata``. ``show_progress``: a bar over the model selection.
     """
     settings = (selection or LearnSettings()).check()
     check_demos_for(demos, skill)
@@ -306,7 +314,9 @@ def learn_manifold(
     graph = neighbourhood_graph(train, settings)
     creases = diagnose_active_sets(train, skill, graph)
     start = time.perf_counter()
-    model, table = fit_tangent_model(train.q, graph.edges, skill.task_dim, settings, hyper)
+    model, table = fit_tangent_model(
+        train.q, graph.edges, skill.task_dim, settings, hyper, show_progress
+    )
     learn_time = time.perf_counter() - start
     selected = {
         "n_rbf": int(model.n_rbf),
@@ -511,6 +521,7 @@ def learn_creased(
     selection: LearnSettings | None = None,
     metadata: dict | None = None,
     min_chart_demos: int = 8,
+    show_progress: bool = False,
 ) -> CreasedManifold:
     """A creased manifold of any skill: one tangent chart per active set of the demos
     (docs/DESIGN.md §10), each selected and fitted as :func:`learn_manifold` does its one
@@ -528,7 +539,7 @@ def learn_creased(
     (one selection table per chart, in chart order), ``"selected"`` (each chart's active
     set and hyper-parameters), ``"face_charts"`` (each sensitivity chart's provenance, or
     why there is none), ``"learn_time_s"``, ``"learn_settings"``, ``"trajectory"`` and
-    ``metadata``.
+    ``metadata``. ``show_progress``: a bar over each chart's model selection.
     """
     settings = (selection or LearnSettings()).check()
     check_demos_for(demos, skill)
@@ -551,7 +562,7 @@ def learn_creased(
         n = len(np.unique(Q, axis=0))
         grid = tuple(k for k in settings.n_rbf_grid if k <= n) or (min(settings.n_rbf_grid + (n,)),)
         chart = replace(settings, n_rbf_grid=grid)
-        model, table = fit_tangent_model(Q, edges, skill.task_dim, chart)
+        model, table = fit_tangent_model(Q, edges, skill.task_dim, chart, None, show_progress)
         tables.append(table)
         return model
 

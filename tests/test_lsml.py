@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import warnings
 
 import numpy as np
 import pytest
@@ -390,3 +391,15 @@ def test_one_blas_thread_limits_blas_and_restores_it():
     with one_blas_thread():
         assert blas_threads() == {1}
     assert blas_threads() == before
+
+
+def test_select_model_shows_a_bar_over_its_grid_when_asked(sphere, monkeypatch, capsys):
+    X, edges, _ = sphere
+    monkeypatch.delenv("DRAKE_MANIFOLD_NO_PROGRESS", raising=False)
+    kwargs = dict(n_rbf_grid=(4,), reg_grid=(1e-3, 1.0), random_state=0, n_restarts=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        select_model(X, edges, 2, **kwargs)
+        assert "LSML model selection" not in capsys.readouterr().err
+        select_model(X, edges, 2, show_progress=True, **kwargs)
+    assert "LSML model selection" in capsys.readouterr().err

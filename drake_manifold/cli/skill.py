@@ -175,7 +175,7 @@ def run_learn(args) -> int:
     settings.check()
     demos = DemoSet.load(args.demos)
     metadata = {"skill_spec": args.skill, "demos_digest": demos.digest()}
-    manifold = learn(demos, skill, settings, metadata=metadata)
+    manifold = learn(demos, skill, settings, metadata=metadata, show_progress=not args.no_progress)
     print(f"wrote {manifold.save(out)}: {dumps(manifold.metadata['selected'])}")
     default = manifold.default_planner
     print(f"default planner: {default} ({manifold.planners[default]})")

@@ -38,14 +38,16 @@ def select_model(
     reg_grid: Iterable[float] = (1e-4, 1e-3, 1e-2),
     random_state: int | None = None,
     rbf_scale_grid: Iterable[float] | None = None,
+    show_progress: bool = False,
     **kw: Any,
 ) -> tuple[TangentSpaceModel, list[dict[str, float]]]:
     """Grid-search ``n_rbf × reg (× rbf_scale)`` by held-out error; refit the best on all pairs.
 
     Every combination is fitted with the same seed, hence the same held-out pairs
     (``test_fraction``, default 0.2, must be > 0). ``rbf_scale_grid`` (default: only
-    ``kw["rbf_scale"]`` or the model's default) adds the RBF width scale to the grid. ``kw``
-    are further :class:`TangentSpaceModel` parameters. Returns the best combination refitted
+    ``kw["rbf_scale"]`` or the model's default) adds the RBF width scale to the grid.
+    ``show_progress``: a bar over the grid. ``kw`` are further :class:`TangentSpaceModel`
+    parameters. Returns the best combination refitted
     on all pairs (its ``train_error_`` is on all pairs; its ``test_error_`` is the held-out
     error measured during selection; its ``grid_edges_`` the :func:`grid_edges` of the
     choice, each also warned about with a :class:`GridEdgeWarning`) and the table
@@ -67,7 +69,7 @@ def select_model(
         raise InputError("select_model: n_rbf_grid, reg_grid and rbf_scale_grid must not be empty")
     table: list[dict[str, float]] = []
     for n_rbf, reg, scale in progress(
-        grid, "LSML model selection", enabled=bool(kw.get("verbose"))
+        grid, "LSML model selection", enabled=show_progress or bool(kw.get("verbose"))
     ):
         model = TangentSpaceModel(
             n_components,
