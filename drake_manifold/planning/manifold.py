@@ -29,6 +29,11 @@ from drake_manifold.errors import (
 from drake_manifold.io.files import load_npz, require_arrays, save_npz
 from drake_manifold.learning.chart import SensitivityChart, chart_from_arrays, chart_to_arrays
 from drake_manifold.learning.lsml import TangentSpaceModel
+from drake_manifold.planning._support_warnings import (
+    FAR_FROM_DEMOS,
+    warn_beyond_region,
+    warn_far_from_demos,
+)
 from drake_manifold.planning.chart_geodesic import (
     ChartGeodesicPlanner,
     ChartGeodesicResult,
@@ -210,15 +215,7 @@ class SkillManifold:
         x = as_array(x, "x", (self.task_dim,))
         distance = float(self.region.distance(x))
         if distance > self.warn_distance:
-            warnings.warn(
-                OutsideSupportWarning(
-                    f"{self.skill_name}: goal {np.array2string(np.asarray(x), precision=4)} lies "
-                    f"{distance:.4g} outside the learnt region of support "
-                    f"[{self.region.lower} .. {self.region.upper}]; the plan extrapolates",
-                    distance,
-                ),
-                stacklevel=3,
-            )
+            warn_beyond_region(self.skill_name, x, distance, self.region)
         return distance
 
     def project(self, q: np.ndarray) -> np.ndarray:
@@ -281,16 +278,8 @@ class SkillManifold:
                 stacklevel=3,
             )
         distance = float(self.support_distance(q))
-        if distance > 10.0 * self._support_spacing:
-            warnings.warn(
-                OutsideSupportWarning(
-                    f"{self.skill_name}: {name} is {distance:.3g} rad from the nearest training "
-                    f"pose (data spacing {self._support_spacing:.3g} rad): far outside the "
-                    "learnt manifold",
-                    distance,
-                ),
-                stacklevel=3,
-            )
+        if distance > FAR_FROM_DEMOS * self._support_spacing:
+            warn_far_from_demos(self.skill_name, name, distance, self._support_spacing)
         return q
 
     # --- planners -------------------------------------------------------------------------

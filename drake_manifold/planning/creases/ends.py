@@ -5,19 +5,22 @@ the learnt region warn, as a smooth manifold's do."""
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from drake_manifold.errors import InputError, OutsideSupportWarning
+from drake_manifold.errors import InputError
 from drake_manifold.planning._path_ops import check_int, check_positive
+from drake_manifold.planning._support_warnings import (
+    FAR_FROM_DEMOS,
+    warn_beyond_region,
+    warn_far_from_demos,
+)
 from drake_manifold.skills.constraints import ActiveSet, active_set, margin_batch
 
 __all__ = [
     "END_VIOLATION_TOL",
-    "FAR_FROM_DEMOS",
     "EndChecks",
     "checked_reach_options",
     "reach_failure_reason",
@@ -26,8 +29,6 @@ __all__ = [
 #: Largest violation (margin units) of an inequality at a path's end pose: beyond it the pose
 #: is not one of the skill's optima (the optimiser keeps them to about 1e-9).
 END_VIOLATION_TOL = 1e-6
-#: An end pose farther than this many demo spacings (joint space) from every demo warns.
-FAR_FROM_DEMOS = 10.0
 
 
 class EndChecks:
@@ -62,15 +63,7 @@ class EndChecks:
                 )
         for label, distance in zip(labels, self._tree.query(Q)[0]):
             if self.spacing > 0.0 and distance > FAR_FROM_DEMOS * self.spacing:
-                warnings.warn(
-                    OutsideSupportWarning(
-                        f"{manifold.skill_name}: {label} is {distance:.3g} rad from the nearest "
-                        f"demo pose (data spacing {self.spacing:.3g} rad): far outside the "
-                        "learnt manifold",
-                        float(distance),
-                    ),
-                    stacklevel=3,
-                )
+                warn_far_from_demos(manifold.skill_name, label, distance, self.spacing)
         return [active_set(dict(zip(names, row)), manifold.active_tol) for row in rows.tolist()]
 
     def goal(self, x: np.ndarray) -> None:
@@ -79,15 +72,7 @@ class EndChecks:
         region = self.manifold.region
         distance = float(region.distance(x))
         if distance > 1e-9 * max(1.0, float(np.max(region.upper - region.lower))):
-            warnings.warn(
-                OutsideSupportWarning(
-                    f"{self.manifold.skill_name}: goal {np.array2string(x, precision=4)} lies "
-                    f"{distance:.4g} outside the learnt region of support "
-                    f"[{region.lower} .. {region.upper}]; the plan extrapolates",
-                    distance,
-                ),
-                stacklevel=3,
-            )
+            warn_beyond_region(self.manifold.skill_name, x, distance, region)
 
 
 def checked_reach_options(options: dict) -> dict:
@@ -112,8 +97,9 @@ def reach_failure_reason(manifold, goal, chart: ActiveSet, x_goal: np.ndarray) -
     """Why a reach in one chart stopped short: singular J·H, or a goal outside the region."""
     skill = manifold.skill
     region = getattr(skill, "region", None)
-    if region is not None and float(region.distance(x_goal)) > 0.0:
-        where = f"goal lies {float(region.distance(x_goal)):.3g} outside the region of support"
+    distance = 0.0 if region is None else float(region.distance(x_goal))
+    if distance > 0.0:
+        where = f"goal lies {distance:.3g} outside the region of support"
     else:
         where = "goal lies inside the region of support"
     H = manifold.chart_field(chart).tangent_basis(goal.pose[None])[0]

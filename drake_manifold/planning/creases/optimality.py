@@ -335,12 +335,9 @@ def _kept_on_face(
     another evaluation, ~1e-9 from far starts) first takes one minimum-norm Gauss-Newton
     step onto ``f(q) = x``, ``g_A(q) = 0`` (``A`` = ``active``), which leaves the
     remainder's square; then ``feasible`` says which poses :func:`_feasible` accepts."""
-    ok = _feasible(skill, Q, names)
-    if ok.all():
-        return Q, ok
-    rows = np.flatnonzero(~ok)
-    near = margin_batch(skill, Q[rows], list(names)).min(axis=1) >= -_NEAR_FACE
-    rows = rows[near]
+    worst = margin_batch(skill, Q, list(names)).min(axis=1, initial=np.inf)
+    ok = worst >= -_ROUNDING  # as _feasible, from the margins read once
+    rows = np.flatnonzero(~ok & (worst >= -_NEAR_FACE))
     if not len(rows):
         return Q, ok
     P = Q[rows]
